@@ -1,0 +1,19 @@
+"""servogen — robot-control mathematics turned into fast, trustworthy numeric code.
+
+Data flows one way: description (:mod:`servogen.robots`) → derivation
+(:mod:`servogen.derive`, SymPy) → export (:mod:`servogen.export`, CasADi and C) →
+``generated/`` → runtime (:mod:`servogen.runtime`) → simulation (:mod:`servogen.sim`).
+Importing this package does not import SymPy.
+"""
+
+__version__ = "0.1.0"
+
+
+def load(robot, backend="compiled", **kwargs):
+    """Load a generated robot model; see :func:`servogen.export.loader.load`."""
+    from servogen.export.loader import load as _load
+
+    return _load(robot, backend=backend, **kwargs)
+
+
+__all__ = ["__version__", "load"]
