@@ -1,0 +1,97 @@
+"""Parameter bounds ``L < l < m <= theta <= M < u < U`` of the bounding term (49).
+
+The default is built from a nominal ``theta`` with factors ``L=0.05, l=0.1, m=0.2, M=3,
+u=4, U=5``; for a negative nominal value the interval is mirrored (``L = -5|theta|`` ...
+``U = -0.05|theta|``); a zero nominal value has no default and is an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from servogen.runtime.errors import BoundsError
+
+DEFAULT_FACTORS = {"L": 0.05, "l": 0.1, "m": 0.2, "M": 3.0, "u": 4.0, "U": 5.0}
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Per-parameter bounds (arrays of length ``p``), checked at construction.
+
+    Parameters
+    ----------
+    L, l, m, M, u, U : array_like
+        ``L < l < m <= M < u < U`` element-wise. ``theta_hat`` is pushed back above ``l``
+        and below ``u`` and stays inside ``(L, U)``.
+    names : tuple of str, optional
+        Parameter names, for messages.
+    """
+
+    L: np.ndarray
+    l: np.ndarray  # noqa: E741
+    m: np.ndarray
+    M: np.ndarray
+    u: np.ndarray
+    U: np.ndarray
+    names: tuple = ()
+
+    def __post_init__(self):
+        arrs = {}
+        for k in "LlmMuU":
+            a = np.array(getattr(self, k), dtype=float).ravel()
+            a.setflags(write=False)
+            arrs[k] = a
+            object.__setattr__(self, k, a)
+        p = arrs["L"].size
+        if any(a.size != p for a in arrs.values()):
+            raise BoundsError(f"bounds must all have the same length, got "
+                              f"{ {k: a.size for k, a in arrs.items()} }")
+        for k, a in arrs.items():
+            if not np.all(np.isfinite(a)):
+                raise BoundsError(f"bound {k} has non-finite values: {a}")
+        names = self.names or tuple(f"theta[{i}]" for i in range(p))
+        object.__setattr__(self, "names", tuple(names))
+        chain = [("L", "l", np.less), ("l", "m", np.less), ("m", "M", np.less_equal),
+                 ("M", "u", np.less), ("u", "U", np.less)]
+        for a, b, op in chain:
+            bad = ~op(arrs[a], arrs[b])
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise BoundsError(
+                    f"bounds of {names[i]}: need {a} {'<' if op is np.less else '<='} {b}, got "
+                    f"{a} = {arrs[a][i]:.6g}, {b} = {arrs[b][i]:.6g}")
+
+    @property
+    def n(self):
+        return self.L.size
+
+    @classmethod
+    def from_nominal(cls, theta, factors=None, names=()):
+        """Bounds from a nominal ``theta`` (factors default to ALGORITHM §10)."""
+        f = dict(DEFAULT_FACTORS)
+        if factors:
+            unknown = set(factors) - set(f)
+            if unknown:
+                raise BoundsError(f"unknown bound factor(s) {sorted(unknown)}; known {sorted(f)}")
+            f.update(factors)
+        theta = np.asarray(theta, float).ravel()
+        names = tuple(names) or tuple(f"theta[{i}]" for i in range(theta.size))
+        zero = np.flatnonzero(theta == 0)
+        if zero.size:
+            raise BoundsError(
+                f"nominal value of {names[zero[0]]} is 0: no default bounds; give Bounds(...)"
+                " explicitly for that parameter")
+        a = np.abs(theta)
+        pos = theta > 0
+        out = {}
+        mirror = {"L": "U", "l": "u", "m": "M", "M": "m", "u": "l", "U": "L"}
+        for k in "LlmMuU":
+            out[k] = np.where(pos, f[k] * a, -f[mirror[k]] * a)
+        return cls(names=names, **out)
+
+    def contains(self, theta, strict_outer=True):
+        """Whether ``theta`` lies inside ``[L, U]`` element-wise."""
+        theta = np.asarray(theta)
+        return bool(np.all((theta >= self.L) & (theta <= self.U)))

@@ -1,0 +1,227 @@
+"""Desired image trajectories (ALGORITHM §4): ``y_d, y_d', y_d''`` at each sample.
+
+Every trajectory has the same contract:
+
+- ``reset(t0, y0)`` fixes the start (``y0`` is the measured image at ``t0``);
+- ``evaluate(t, out)`` writes ``[y_d, y_d', y_d'']`` into the ``(3, 2)`` array ``out``;
+- ``advance(t, T)`` moves its own state (if any) to ``t + T``;
+- ``symbolic(t, xs, T)`` gives the same in CasADi (for the whole-step function):
+  ``(y_d, y_d', y_d'', xs_next)`` with ``xs`` the trajectory state (``n_state`` values).
+
+Pure numerics: this module knows nothing about robots or cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+
+class Trajectory:
+    """Base class; subclasses implement ``evaluate`` and ``symbolic``."""
+
+    n_state = 0
+
+    def reset(self, t0, y0):
+        """Start the trajectory at time ``t0`` from the image ``y0``."""
+        self.t0 = float(t0)
+
+    def advance(self, t, T):
+        """Advance the trajectory's own state from ``t`` to ``t + T`` (stateless: no-op)."""
+
+    def state(self):
+        """The trajectory state vector (empty for stateless trajectories)."""
+        return np.zeros(self.n_state)
+
+    def __call__(self, t):
+        """Convenience: ``(y_d, y_d', y_d'')`` at ``t`` as a new ``(3, 2)`` array."""
+        out = np.empty((3, 2))
+        self.evaluate(t, out)
+        return out
+
+    def initial(self, t0=0.0):
+        """``y_d(t0)`` (before any reset: for inverse kinematics of the start)."""
+        raise NotImplementedError
+
+
+@dataclass
+class Circle(Trajectory):
+    """Circle (52): ``y_d = c + r [sin(w t), -cos(w t)]`` (px).
+
+    Parameters
+    ----------
+    center : (2,) px, default (265, 185)
+    radius : px, default 60
+    omega : rad/s, default 0.2
+    """
+
+    center: tuple = (265.0, 185.0)
+    radius: float = 60.0
+    omega: float = 0.2
+    t0: float = field(default=0.0, repr=False)
+
+    def initial(self, t0=0.0):
+        return np.array([self.center[0] + self.radius * math.sin(self.omega * t0),
+                         self.center[1] - self.radius * math.cos(self.omega * t0)])
+
+    def evaluate(self, t, out):
+        w, r = self.omega, self.radius
+        s, c = math.sin(w * t), math.cos(w * t)
+        out[0, 0] = self.center[0] + r * s  # (52)
+        out[0, 1] = self.center[1] - r * c
+        out[1, 0] = r * w * c
+        out[1, 1] = r * w * s
+        out[2, 0] = -r * w * w * s
+        out[2, 1] = r * w * w * c
+        return out
+
+    def symbolic(self, t, xs, T):
+        w, r = self.omega, self.radius
+        s, c = ca.sin(w * t), ca.cos(w * t)
+        yd = ca.vertcat(self.center[0] + r * s, self.center[1] - r * c)
+        return yd, ca.vertcat(r * w * c, r * w * s), ca.vertcat(-r * w * w * s, r * w * w * c), xs
+
+
+@dataclass
+class Quintic(Trajectory):
+    """Quintic point-to-point from ``y(t0)`` to ``y_f`` in ``t_f`` s, at rest at both ends.
+
+    Parameters
+    ----------
+    y_f : (2,) px, target image
+    t_f : s, duration of the motion (held at ``y_f`` afterwards)
+    y_start : (2,) px or None; default the image at ``reset``
+    """
+
+    y_f: tuple = (300.0, 200.0)
+    t_f: float = 5.0
+    y_start: tuple | None = None
+
+    def __post_init__(self):
+        if not (self.t_f > 0):
+            raise ValueError(f"Quintic: t_f must be > 0, got {self.t_f!r}")
+        self.t0 = 0.0
+        self._y0 = None if self.y_start is None else np.asarray(self.y_start, float).copy()
+        self._yf = np.asarray(self.y_f, float).copy()
+
+    def initial(self, t0=0.0):
+        if self._y0 is None:
+            raise ValueError("Quintic: y_start unknown before reset (give y_start)")
+        return self._y0.copy()
+
+    def reset(self, t0, y0):
+        self.t0 = float(t0)
+        if self.y_start is None:
+            self._y0 = np.asarray(y0, float).copy()
+
+    def evaluate(self, t, out):
+        tf = self.t_f
+        tau = min(max((t - self.t0) / tf, 0.0), 1.0)
+        p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
+        pd = 30 * tau * tau * (1 - tau) ** 2 / tf
+        pdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / (tf * tf)
+        for i in range(2):
+            d = self._yf[i] - self._y0[i]
+            out[0, i] = self._y0[i] + d * p
+            out[1, i] = d * pd
+            out[2, i] = d * pdd
+        return out
+
+    def symbolic(self, t, xs, T):
+        tf = self.t_f
+        tau = ca.fmin(ca.fmax((t - self.t0) / tf, 0), 1)
+        p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
+        pd = 30 * tau * tau * (1 - tau) ** 2 / tf
+        pdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / (tf * tf)
+        d = ca.DM(self._yf - self._y0)
+        return ca.DM(self._y0) + d * p, d * pd, d * pdd, xs
+
+
+def velocity_field_rates(yd, y_f, k0, k1, eps, lib=np):
+    """Velocity field (63) and its analytic derivative.
+
+    ``y_d' = k1 (y_f - y_d) - k0 e/(|e| + eps)``, ``e = y_d - y_f`` (§9: ``y_d``, not
+    ``y``), and ``y_d'' = -k1 y_d' - k0 [e'/(|e|+eps) - e (e.e')/(|e| (|e|+eps)^2)]``.
+    """
+    e = yd - y_f
+    ne = lib.sqrt(e[0] * e[0] + e[1] * e[1])
+    yd_d = k1 * (y_f - yd) - k0 * e / (ne + eps)  # (63)
+    ed = yd_d
+    ee = e[0] * ed[0] + e[1] * ed[1]
+    if lib is np:
+        corr = e * (ee / (ne * (ne + eps) ** 2)) if ne > 0 else 0.0 * e
+    else:
+        corr = e * ca.if_else(ne > 0, ee / (ne * (ne + eps) ** 2 + 1e-300), 0)
+    yd_dd = -k1 * yd_d - k0 * (ed / (ne + eps) - corr)
+    return yd_d, yd_dd
+
+
+@dataclass
+class VelocityField(Trajectory):
+    """Velocity field (63) towards ``y_f``; ``y_d`` is its own state (Euler at the sample rate).
+
+    Parameters
+    ----------
+    y_f : (2,) px, goal
+    k0 : px/s, constant-speed part
+    k1 : 1/s, linear part
+    eps : px, smoothing of ``e/|e|``
+    """
+
+    y_f: tuple = (300.0, 200.0)
+    k0: float = 10.0
+    k1: float = 0.5
+    eps: float = 5.0
+
+    n_state = 2
+
+    def __post_init__(self):
+        self._yf = np.asarray(self.y_f, float).copy()
+        self._yd = None
+        self.t0 = 0.0
+
+    def initial(self, t0=0.0):
+        raise ValueError("VelocityField starts at the measured image; no initial y_d")
+
+    def reset(self, t0, y0):
+        self.t0 = float(t0)
+        self._yd = np.asarray(y0, float).copy()
+
+    def state(self):
+        return self._yd.copy()
+
+    def evaluate(self, t, out):
+        yd_d, yd_dd = velocity_field_rates(self._yd, self._yf, self.k0, self.k1, self.eps)
+        out[0] = self._yd
+        out[1] = yd_d
+        out[2] = yd_dd
+        return out
+
+    def advance(self, t, T):
+        yd_d, _ = velocity_field_rates(self._yd, self._yf, self.k0, self.k1, self.eps)
+        self._yd += T * yd_d
+
+    def symbolic(self, t, xs, T):
+        yd_d, yd_dd = velocity_field_rates(xs, ca.DM(self._yf), self.k0, self.k1, self.eps, lib=ca)
+        return xs, yd_d, yd_dd, xs + T * yd_d
+
+
+def make_trajectory(spec):
+    """Build a trajectory from a mapping ``{"kind": "circle"|"quintic"|"velocity_field", ...}``."""
+    spec = dict(spec)
+    kind = spec.pop("kind", "circle")
+    kinds = {"circle": Circle, "quintic": Quintic, "velocity_field": VelocityField}
+    if kind not in kinds:
+        raise ValueError(f"unknown trajectory kind {kind!r}; expected one of {sorted(kinds)}")
+    cls = kinds[kind]
+    names = set(cls.__dataclass_fields__) - {"t0"}
+    for k in spec:
+        if k not in names:
+            raise ValueError(f"trajectory {kind!r}: unknown parameter {k!r}; expected {sorted(names)}")
+    for k in ("center", "y_f", "y_start"):
+        if k in spec and spec[k] is not None:
+            spec[k] = tuple(float(v) for v in spec[k])
+    return cls(**spec)

@@ -1,0 +1,128 @@
+"""The camera: its parameters and the measured image (noise, quantisation, frame rate,
+latency).
+
+:class:`Camera` holds ``[alpha, lambda, o3, phi, o1, o2, u0, v0]`` (ALGORITHM §3); the
+controller is given a nominal one and the plant the true one. :class:`Measurement` turns
+the true image at each control sample into what the controller reads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera over the robot plane (SCENARIOS.md defaults).
+
+    Parameters
+    ----------
+    alpha : px/m; lam : focal length (m); o3 : distance to the plane (m)
+    phi : rotation (rad); o1, o2 : camera origin in the robot plane (m)
+    u0, v0 : principal point (px); width, height : image size (px)
+    """
+
+    alpha: float = 72727.0
+    lam: float = 0.008
+    o3: float = 1.2
+    phi: float = 0.0
+    o1: float = 0.413
+    o2: float = 0.137
+    u0: float = 320.0
+    v0: float = 240.0
+    width: float = 640.0
+    height: float = 480.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"camera {f.name} = {v!r} must be a finite number")
+            object.__setattr__(self, f.name, float(v))
+        if self.alpha <= 0 or self.lam <= 0 or self.o3 <= self.lam:
+            raise ValueError(f"camera needs alpha > 0 and o3 > lam > 0, got alpha={self.alpha},"
+                             f" lam={self.lam}, o3={self.o3}")
+
+    def vector(self):
+        """``[alpha, lambda, o3, phi, o1, o2, u0, v0]`` (the generated functions' ``cam``)."""
+        return np.array([self.alpha, self.lam, self.o3, self.phi, self.o1, self.o2,
+                         self.u0, self.v0])
+
+    @property
+    def alpha_l(self):
+        """``alpha lambda / (o3 - lambda)`` (px/m)."""
+        return self.alpha * self.lam / (self.o3 - self.lam)
+
+    def replace(self, **kw):
+        return replace(self, **kw)
+
+    def to_plane(self, y):
+        """Robot-plane point whose image is ``y`` (inverse of (3))."""
+        c, s = math.cos(self.phi), math.sin(self.phi)
+        R = np.array([[c, s], [s, -c]])
+        return R @ (np.asarray(y, float) - [self.u0, self.v0]) / self.alpha_l + [self.o1, self.o2]
+
+    def to_image(self, x):
+        """Image of the robot-plane point ``x`` (3)."""
+        c, s = math.cos(self.phi), math.sin(self.phi)
+        R = np.array([[c, s], [s, -c]])
+        return self.alpha_l * R @ (np.asarray(x, float) - [self.o1, self.o2]) + [self.u0, self.v0]
+
+
+@dataclass
+class Measurement:
+    """What the controller reads from the camera at each control sample.
+
+    Parameters
+    ----------
+    noise_px : float, standard deviation of additive Gaussian pixel noise (0: none)
+    seed : int, seed of the noise generator (runs are reproducible)
+    quantize : bool, round to whole pixels
+    frame_rate : float or None, camera frames per second (None: one frame per sample);
+        between frames the last frame is held
+    latency : float, s, delay between capture and availability (rounded to samples)
+    """
+
+    noise_px: float = 0.0
+    seed: int = 0
+    quantize: bool = False
+    frame_rate: float | None = None
+    latency: float = 0.0
+
+    def __post_init__(self):
+        if not (self.noise_px >= 0 and math.isfinite(self.noise_px)):
+            raise ValueError(f"noise_px = {self.noise_px!r} must be >= 0")
+        if self.frame_rate is not None and not self.frame_rate > 0:
+            raise ValueError(f"frame_rate = {self.frame_rate!r} must be > 0 or None")
+        if not self.latency >= 0:
+            raise ValueError(f"latency = {self.latency!r} must be >= 0")
+
+    @property
+    def ideal(self):
+        return self.noise_px == 0 and not self.quantize and self.frame_rate is None \
+            and self.latency == 0
+
+    def reset(self, T, n_samples):
+        """Prepare for ``n_samples`` control samples of period ``T``."""
+        self._rng = np.random.default_rng(self.seed)
+        self._every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
+        self._delay = round(self.latency / T)
+        self._frames = np.zeros((n_samples + 1, 2))
+        self._out = np.zeros(2)
+
+    def measure(self, k, y_true):
+        """The image available at sample ``k`` given the true image ``y_true`` at ``k``."""
+        if k % self._every == 0:  # a frame is captured now
+            f = self._frames[k]
+            f[:] = y_true
+            if self.noise_px > 0:
+                f += self._rng.normal(0.0, self.noise_px, 2)
+            if self.quantize:
+                np.round(f, out=f)
+        c = k - self._delay
+        c = 0 if c < 0 else (c // self._every) * self._every
+        self._out[:] = self._frames[c]
+        return self._out

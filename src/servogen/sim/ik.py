@@ -1,0 +1,102 @@
+"""Inverse kinematics of an image point for a two-link planar arm, and workspace checks.
+
+The link lengths are read off the generated model (``|J[:, 1]| = l2``, ``|fk(0)| = l1 +
+l2``); a Newton polish on ``fk`` makes the result exact for any target offset.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from servogen.runtime.errors import SingularConfigurationError, UnreachableError, WorkspaceError
+
+
+def link_lengths(model):
+    """``(l1, l2)`` of a two-link planar model from its ``fk`` and ``jacobian``."""
+    J = np.asarray(model.jacobian(np.array([0.3, 0.7])))
+    l2 = float(np.hypot(J[0, 1], J[1, 1]))
+    l12 = float(np.hypot(*np.asarray(model.fk(np.zeros(2)))))
+    return l12 - l2, l2
+
+
+def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
+    """Joint angles putting the target at the plane point ``x``.
+
+    Parameters
+    ----------
+    elbow : {"up", "down"}; "up" is the solution whose elbow is higher (larger y)
+    singular_tol : ``|sin q2|`` below this is an error (det J ~ 0)
+    """
+    if elbow not in ("up", "down"):
+        raise ValueError(f"elbow must be 'up' or 'down', got {elbow!r}")
+    l1, l2 = link_lengths(model)
+    x = np.asarray(x, float)
+    r2 = float(x @ x)
+    c2 = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if not -1.0 <= c2 <= 1.0:
+        raise UnreachableError(
+            f"{where} at plane point {x.round(4).tolist()} m (distance {math.sqrt(r2):.4f} m) is "
+            f"outside the reach [{abs(l1 - l2):.4f}, {l1 + l2:.4f}] m of the arm")
+    best = None
+    for sgn in (1.0, -1.0):
+        q2 = sgn * math.acos(c2)
+        q1 = math.atan2(x[1], x[0]) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+        q = np.array([q1, q2])
+        # Newton polish on the generated fk (exact for any target offset)
+        for _ in range(20):
+            e = x - np.asarray(model.fk(q))
+            if np.max(np.abs(e)) < 1e-13:
+                break
+            J = np.asarray(model.jacobian(q))
+            if abs(np.linalg.det(J)) < 1e-12:
+                break
+            q = q + np.linalg.solve(J, e)
+        elbow_y = l1 * math.sin(q[0])
+        if best is None or (elbow == "up") == (elbow_y > best[0]):
+            best = (elbow_y, q)
+    q = best[1]
+    q = np.array([math.remainder(q[0], 2 * math.pi), math.remainder(q[1], 2 * math.pi)])
+    if abs(math.sin(q[1])) < singular_tol:
+        raise SingularConfigurationError(
+            f"{where} at plane point {x.round(4).tolist()} m needs q2 = {q[1]:.4f} rad: "
+            f"|sin q2| = {abs(math.sin(q[1])):.3g} < {singular_tol:g}, at or near the singularity "
+            "(det J ~ 0); move the start away from a stretched or folded arm")
+    return q
+
+
+def ik_image(model, camera, y, elbow="up", singular_tol=0.02):
+    """Joint angles whose image through ``camera`` is ``y`` (px)."""
+    return ik_plane(model, camera.to_plane(y), elbow=elbow, singular_tol=singular_tol,
+                    where=f"image point {np.asarray(y, float).round(3).tolist()} px")
+
+
+def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0.01,
+                               singular_tol=0.02):
+    """Check that ``y_d`` stays in the reachable, non-singular image region over the run.
+
+    Raises :class:`WorkspaceError` naming the first time where it leaves. Stateful
+    trajectories are rolled forward on a copy.
+    """
+    import copy
+
+    traj = copy.deepcopy(trajectory)
+    traj.reset(t0, y0)
+    l1, l2 = link_lengths(model)
+    rmin2 = l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(math.pi - math.asin(singular_tol))
+    rmax2 = l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(math.asin(singular_tol))
+    out = np.zeros((3, 2))
+    n = int(math.ceil(duration / dt))
+    for i in range(n + 1):
+        t = t0 + min(i * dt, duration)
+        traj.evaluate(t, out)
+        x = camera.to_plane(out[0])
+        r2 = float(x @ x)
+        if not (rmin2 <= r2 <= rmax2) or not np.all(np.isfinite(out)):
+            raise WorkspaceError(
+                f"the desired trajectory leaves the reachable image region at t = {t:.3f} s: "
+                f"y_d = {out[0].round(2).tolist()} px maps to plane point {x.round(4).tolist()} m"
+                f" at distance {math.sqrt(r2):.4f} m, outside [{math.sqrt(rmin2):.4f}, "
+                f"{math.sqrt(rmax2):.4f}] m (reach with |sin q2| >= {singular_tol:g})", t=t)
+        traj.advance(t, dt)

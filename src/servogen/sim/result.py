@@ -1,0 +1,120 @@
+"""Simulation results: named signals, status, metrics; saved as ``result.npz`` and
+``summary.json``; loaded back with :meth:`Result.load`; plotted by :mod:`servogen.sim.figures`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
+
+
+def settle_time(duration, settle=None):
+    """Default settling time: 15 s, or the second half of runs shorter than 30 s."""
+    if settle is not None:
+        return float(settle)
+    return 15.0 if duration >= 30.0 else duration / 2.0
+
+
+class Result:
+    """A closed-loop run: signals sampled at the control instants ``t_k``.
+
+    Parameters
+    ----------
+    signals : dict of name -> ndarray, first axis time (at least :data:`REQUIRED`)
+    meta : dict, JSON-serialisable description of the run (scenario, bounds, wall time...)
+    status : {"ok", "diverged", "error"}
+    message : str, why the run stopped early (empty when ``status == "ok"``)
+    """
+
+    def __init__(self, signals, meta=None, status="ok", message=""):
+        self.signals = {k: np.asarray(v) for k, v in signals.items()}
+        self.meta = dict(meta or {})
+        self.status = status
+        self.message = message
+        self._summary = None
+
+    def __getattr__(self, name):
+        sig = self.__dict__.get("signals", {})
+        if name in sig:
+            return sig[name]
+        raise AttributeError(name)
+
+    def __repr__(self):
+        t = self.signals.get("t", np.zeros(1))
+        return (f"Result({self.meta.get('scenario', {}).get('name', '?')!r}, status={self.status!r},"
+                f" {len(t)} samples, t_end={t[-1] if len(t) else 0:.3f} s)")
+
+    # -------------------------------------------------------------- metrics
+    def metrics(self, settle=None):
+        """Error and torque metrics after the settling time (see :func:`settle_time`)."""
+        t = self.signals["t"]
+        duration = float(self.meta.get("duration", t[-1] if len(t) else 0.0))
+        ts = settle_time(duration, settle)
+        sel = t >= ts - 1e-12
+        m = {"settle_time": ts, "status": self.status, "message": self.message,
+             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": int(len(t))}
+        for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
+            e = self.signals["y"][sel] - self.signals[ref][sel]
+            if e.size:
+                m[f"{name}_max_px"] = np.max(np.abs(e), axis=0).tolist()
+                m[f"{name}_rms_px"] = np.sqrt(np.mean(e * e, axis=0)).tolist()
+            else:
+                m[f"{name}_max_px"] = m[f"{name}_rms_px"] = None
+        tau = self.signals["tau"]
+        m["peak_torque_Nm"] = np.max(np.abs(tau), axis=0).tolist() if len(tau) else None
+        b = self.meta.get("bounds")
+        th = self.signals["theta_hat"]
+        if b and len(th):
+            L, U = np.asarray(b["L"]), np.asarray(b["U"])
+            m["theta_hat_in_bounds"] = bool(np.all((th >= L) & (th <= U)))
+        m["theta_hat_final"] = th[-1].tolist() if len(th) else None
+        for k in ("wall_time_s", "law", "path"):
+            if k in self.meta:
+                m[k] = self.meta[k]
+        return m
+
+    @property
+    def summary(self):
+        if self._summary is None:
+            self._summary = self.metrics()
+        return self._summary
+
+    # -------------------------------------------------------------- save/load
+    def save(self, out_dir):
+        """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out / "result.npz", **self.signals)
+        doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
+               "meta": self.meta}
+        (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+        return out
+
+    @classmethod
+    def load(cls, out_dir):
+        """Read a result written by :meth:`save`."""
+        out = Path(out_dir)
+        with np.load(out / "result.npz") as f:
+            signals = {k: f[k] for k in f.files}
+        doc = json.loads((out / "summary.json").read_text())
+        return cls(signals, doc.get("meta"), doc.get("status", "ok"), doc.get("message", ""))
+
+    def plot(self, out_dir=None, which=None, formats=("png", "pdf")):
+        """Draw the figures (see :func:`servogen.sim.figures.plot_result`)."""
+        from servogen.sim.figures import plot_result
+
+        return plot_result(self, out_dir=out_dir, which=which, formats=formats)
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    return str(o)
