@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from servogen.runtime.errors import DivergenceError, ServogenError
+from servogen.runtime.errors import DivergenceError, ServogenError, SingularConfigurationError
 from servogen.sim.result import Result
 
 
@@ -103,6 +103,10 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
         k = N + 1
     except DivergenceError as e:
         status, message = "diverged", str(e)
+    except SingularConfigurationError as e:
+        if k <= 0:
+            raise
+        status, message = "diverged", f"diverged into the singularity: {e}"
     except ServogenError as e:
         # bad input (NaN measurement, singular configuration...): raise, results attached
         status, message = "error", f"{type(e).__name__}: {e}"
