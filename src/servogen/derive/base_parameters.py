@@ -1,0 +1,152 @@
+"""Base parameters: the minimal set of linear combinations of the standard parameters that
+the model depends on (ALGORITHM.md §2, Property 25), and the map ``theta = beta(pi)``.
+
+Deterministic by construction: columns of the standard regressor are taken in the fixed
+standard order, and a column is kept (becomes a base parameter) iff it is independent of
+the columns kept before it; every other column is regrouped onto the kept ones.
+
+- Planar arms keep their lengths symbolic, so the regrouping is found *exactly*: every
+  regressor entry is a sum of (coefficient in ``l, g0``) x (one trigonometric atom) x
+  (monomial in ``q', q''``), and these are linearly independent functions, so linear
+  dependence of the columns is linear dependence of their coefficient vectors — a
+  reduced row echelon form over the field ``QQ(l, g0)``.
+- Spatial arms have numeric geometry; the columns are sampled at random states (fixed
+  seed) and reduced by Gram–Schmidt with a relative tolerance; the regrouping
+  coefficients are least-squares solutions, rounded to 12 decimals and checked.
+
+Both results are checked against a numerical rank of the sampled regressor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from sympy.polys.matrices import DomainMatrix
+
+RANK_RTOL = 1e-8
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    pivots: tuple[int, ...]        # indices (into the standard list) of the kept columns
+    names: tuple[str, ...]         # e.g. ("ZZ1R", "MX1R", "FV1", ...)
+    theta_of_std: sp.Matrix        # theta as linear combinations of the standard symbols
+    descriptions: tuple[str, ...]  # human-readable, e.g. "ZZ1 + l1**2*M2"
+
+
+def _trig_atoms(exprs) -> list[sp.Expr]:
+    atoms = set()
+    for e in exprs:
+        atoms |= {a for a in e.atoms(sp.sin, sp.cos)}
+    return sorted(atoms, key=sp.default_sort_key)
+
+
+def _coefficient_matrix(Y: sp.Matrix, sym) -> sp.Matrix:
+    gens = list(sym.qd) + list(sym.qdd) + _trig_atoms(Y)
+    rows: dict[tuple, dict[int, sp.Expr]] = {}
+    for j in range(Y.shape[1]):
+        for k in range(Y.shape[0]):
+            e = sp.expand(Y[k, j])
+            if e == 0:
+                continue
+            for monom, coeff in sp.Poly(e, *gens).terms():
+                rows.setdefault((k, monom), {})[j] = coeff
+    keys = sorted(rows, key=lambda r: (r[0], r[1]))
+    M = sp.zeros(len(keys), Y.shape[1])
+    for r, key in enumerate(keys):
+        for j, c in rows[key].items():
+            M[r, j] = c
+    return M
+
+
+def _exact_reduction(Y: sp.Matrix, sym) -> tuple[list[int], sp.Matrix]:
+    M = _coefficient_matrix(Y, sym)
+    if M.shape[0] == 0:
+        return [], sp.zeros(0, Y.shape[1])
+    dM = DomainMatrix.from_Matrix(M).to_field()
+    R, pivots = dM.rref()
+    R = R.to_Matrix()
+    return list(pivots), R[: len(pivots), :].applyfunc(sp.factor)
+
+
+def sample_regressor(Y: sp.Matrix, sym, subs: dict, n_samples: int, seed: int = 0) -> np.ndarray:
+    """Stack ``Y`` evaluated at random states (fixed seed) into a tall numeric matrix."""
+    args = list(sym.q) + list(sym.qd) + list(sym.qdd)
+    f = sp.lambdify(args, Y.xreplace(subs), modules="numpy", cse=True)
+    rng = np.random.default_rng(seed)
+    n = len(sym.q)
+    blocks = []
+    for _ in range(n_samples):
+        x = np.concatenate([rng.uniform(-np.pi, np.pi, n), rng.normal(size=2 * n)])
+        blocks.append(np.asarray(f(*x), float).reshape(n, -1))
+    return np.vstack(blocks)
+
+
+def _greedy_independent(W: np.ndarray) -> list[int]:
+    scale = np.linalg.norm(W, axis=0)
+    ref = scale.max() if scale.size else 0.0
+    basis: list[np.ndarray] = []
+    keep = []
+    for j in range(W.shape[1]):
+        v = W[:, j].copy()
+        if scale[j] <= RANK_RTOL * ref:
+            continue
+        for _ in range(2):  # Gram–Schmidt, re-orthogonalised
+            for b in basis:
+                v -= (b @ v) * b
+        if np.linalg.norm(v) > RANK_RTOL * scale[j] * 1e2:
+            basis.append(v / np.linalg.norm(v))
+            keep.append(j)
+    return keep
+
+
+def _numeric_reduction(W: np.ndarray) -> tuple[list[int], sp.Matrix]:
+    piv = _greedy_independent(W)
+    K, *_ = np.linalg.lstsq(W[:, piv], W, rcond=None)
+    K = np.round(K, 12)
+    resid = np.linalg.norm(W[:, piv] @ K - W) / max(np.linalg.norm(W), 1.0)
+    if resid > 1e-9:
+        raise RuntimeError(f"base-parameter regrouping does not reproduce the regressor (residual {resid:.2e})")
+    R = sp.Matrix(len(piv), W.shape[1], lambda i, j: sp.Float(K[i, j], 12) if K[i, j] != 0 else sp.Integer(0))
+    for i, p in enumerate(piv):
+        R[i, p] = sp.Integer(1)
+    return piv, R
+
+
+def _describe(pivot_name: str, row, std_names, pivot_idx) -> str:
+    parts = [pivot_name]
+    for j, c in enumerate(row):
+        if j == pivot_idx or c == 0:
+            continue
+        term = sp.sstr(c * sp.Symbol(std_names[j]), order="none")
+        parts.append(term)
+    return " + ".join(parts).replace("+ -", "- ")
+
+
+def find_base_parameters(Y_std: sp.Matrix, sym, exact: bool, subs: dict) -> BaseParameters:
+    """Base parameters of a standard regressor ``Y_std`` (columns in ``sym.std`` order).
+
+    ``subs`` gives numbers for every non-state symbol (geometry, g0) for the numerical
+    rank check.
+    """
+    p = Y_std.shape[1]
+    n = Y_std.shape[0]
+    W = sample_regressor(Y_std, sym, subs, n_samples=max(8, 3 * p // n + 4))
+    if exact:
+        piv, R = _exact_reduction(Y_std, sym)
+        if len(piv) != len(_greedy_independent(W)):
+            raise RuntimeError(
+                "exact base-parameter reduction disagrees with the numerical rank "
+                f"({len(piv)} vs {len(_greedy_independent(W))}); please report this robot"
+            )
+    else:
+        piv, R = _numeric_reduction(W)
+    names, descr = [], []
+    for i, j in enumerate(piv):
+        regrouped = any(R[i, k] != 0 for k in range(p) if k != j)
+        names.append(sym.std_names[j] + ("R" if regrouped else ""))
+        descr.append(_describe(sym.std_names[j], list(R[i, :]), sym.std_names, j))
+    theta = R * sym.std if piv else sp.zeros(0, 1)
+    return BaseParameters(tuple(piv), tuple(names), theta, tuple(descr))

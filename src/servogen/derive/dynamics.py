@@ -1,0 +1,110 @@
+"""Euler–Lagrange model (1)–(2) in the standard parameters (SymPy).
+
+``H`` from the kinetic energy, ``C`` from the Christoffel symbols (so that ``H' - 2C`` is
+skew), ``g`` from the potential energy, ``D = diag(FV)``. Everything is linear in the
+standard parameters ``Symbols.std``.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from servogen.derive.kinematics import (
+    absolute_angles,
+    dh_transforms,
+    joint_axes,
+    phasor_dot,
+)
+from servogen.derive.parameters import Symbols, std_symbol
+
+
+def _skew(v: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def _tidy(e: sp.Expr, sym: Symbols) -> sp.Expr:
+    """Canonical, compact form: expanded, then grouped by standard parameter."""
+    return sp.collect(sp.expand(e), list(sym.std) + [sym.g0])
+
+
+def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
+    """Kinetic and potential energy of a planar arm (ALGORITHM.md §1).
+
+    Per link, with ``v_o`` the link-origin velocity and ``ms = MX u(theta) + MY u(theta+pi/2)``:
+    ``K_i = 1/2 M |v_o|^2 + v_o . (omega x ms) + 1/2 ZZ omega^2`` and
+    ``V_i = g0 (M y_o + ms_y)``.
+    """
+    th = absolute_angles(sym.q)
+    thd = absolute_angles(sym.qd)  # theta_i' = qd_1 + ... + qd_i
+    ls = list(sym.geometry)
+    half = sp.Rational(1, 2)
+    K, V = sp.Integer(0), sp.Integer(0)
+    for i in range(robot.n):
+        S = lambda k: std_symbol(sym, f"{k}{i + 1}")  # noqa: E731
+        vo = [(ls[k] * thd[k], th[k] + sp.pi / 2) for k in range(i)]
+        w_ms = [(S("MX") * thd[i], th[i] + sp.pi / 2), (S("MY") * thd[i], th[i] + sp.pi)]
+        K += half * S("M") * phasor_dot(vo, vo) + phasor_dot(vo, w_ms) + half * S("ZZ") * thd[i] ** 2
+        yo = sum((ls[k] * sp.sin(th[k]) for k in range(i)), sp.Integer(0))
+        V += sym.g0 * (S("M") * yo + S("MX") * sp.sin(th[i]) + S("MY") * sp.cos(th[i]))
+    return K, V
+
+
+def spatial_inertia_and_potential(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
+    """H(q) and V(q) of a spatial arm from link-origin Jacobians:
+
+    ``H = sum_i M J_o^T J_o + J_w^T S(ms) J_o + J_o^T S(ms)^T J_w + J_w^T I_o J_w``
+    with ``ms`` and ``I_o`` (about the link origin) rotated into the base frame.
+    """
+    n = robot.n
+    Ts = dh_transforms(robot, sym)
+    axes = joint_axes(robot, Ts)
+    H = sp.zeros(n, n)
+    V = sp.Integer(0)
+    for i in range(n):
+        S = lambda k: std_symbol(sym, f"{k}{i + 1}")  # noqa: E731
+        R, p = Ts[i][:3, :3], Ts[i][:3, 3]
+        Jo = p.jacobian(sym.q)
+        Jw = sp.zeros(3, n)
+        for j in range(i + 1):
+            Jw[:, j] = axes[j]
+        Io = sp.Matrix(
+            [[S("XX"), S("XY"), S("XZ")], [S("XY"), S("YY"), S("YZ")], [S("XZ"), S("YZ"), S("ZZ")]]
+        )
+        ms = R * sp.Matrix([S("MX"), S("MY"), S("MZ")])
+        cross = Jw.T * _skew(ms) * Jo
+        H += S("M") * Jo.T * Jo + cross + cross.T + Jw.T * (R * Io * R.T) * Jw
+        V += sym.g0 * (S("M") * p[2] + ms[2])
+    return H.applyfunc(lambda e: _tidy(e, sym)), _tidy(V, sym)
+
+
+def inertia_matrix(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
+    """``H(q)`` (symmetric) and the potential energy ``V(q)``."""
+    if robot.kind == "planar":
+        K, V = planar_energies(robot, sym)
+        H = sp.hessian(K, list(sym.qd)).applyfunc(lambda e: _tidy(e, sym))
+        return H, V
+    return spatial_inertia_and_potential(robot, sym)
+
+
+def coriolis_matrix(H: sp.Matrix, sym: Symbols) -> sp.Matrix:
+    """C_kj = sum_i c_ijk qd_i, c_ijk = 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k)."""
+    n = H.shape[0]
+    dH = [H.diff(qi) for qi in sym.q]
+    C = sp.zeros(n, n)
+    half = sp.Rational(1, 2)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = _tidy(
+                sum(half * (dH[i][k, j] + dH[j][k, i] - dH[k][i, j]) * sym.qd[i] for i in range(n)), sym
+            )
+    return C
+
+
+def gravity_vector(V: sp.Expr, sym: Symbols) -> sp.Matrix:
+    """g = dV/dq."""
+    return sp.Matrix([_tidy(V.diff(qi), sym) for qi in sym.q])
+
+
+def damping_matrix(robot, sym: Symbols) -> sp.Matrix:
+    """D = diag(FV) (viscous friction; Coulomb friction is not in the model)."""
+    return sp.diag(*[std_symbol(sym, f"FV{i}") for i in range(1, robot.n + 1)])
