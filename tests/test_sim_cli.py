@@ -1,0 +1,55 @@
+"""The ``simulate`` CLI module: parser, a short run writing results and figures."""
+
+import argparse
+import io
+import json
+
+import pytest
+from runtime_model import get_model
+
+import servogen.sim.runner as runner
+from servogen.sim.cli_simulate import add_simulate_parser, run_demo, run_simulate
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="servogen")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_simulate_parser(sub)
+    return p.parse_args(["simulate", *argv])
+
+
+def test_parser_options():
+    a = _parse(["paper-circle", "--phi", "45", "--phi-nominal", "20", "--law", "nonadaptive",
+                "--duration", "2", "--out", "x", "--whole-step"])
+    assert (a.scenario, a.phi, a.phi_nominal, a.law, a.duration, a.out, a.whole_step) == (
+        "paper-circle", 45.0, 20.0, "nonadaptive", 2.0, "x", True)
+    with pytest.raises(SystemExit):
+        _parse(["paper-circle", "--law", "pid"])
+
+
+@pytest.fixture
+def standin_loader(monkeypatch):
+    m = get_model()
+    monkeypatch.setattr(runner, "_load_model", lambda robot, backend: m)
+
+
+def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):
+    a = _parse(["paper-circle", "--phi", "45", "--duration", "0.5", "--out", str(tmp_path),
+                "--whole-step", "--no-progress"])
+    out = io.StringIO()
+    assert run_simulate(a, stream=out) == 0
+    assert "max |y - y_d|" in out.getvalue()
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    assert doc["meta"]["phi_deg"] == pytest.approx(45.0)
+    assert doc["meta"]["phi_nominal_deg"] == pytest.approx(45.0)
+    assert (tmp_path / "result.npz").exists()
+    assert (tmp_path / "figures" / "path.pdf").exists()
+    assert (tmp_path / "figures" / "tracking.png").exists()
+
+
+def test_run_demo(tmp_path, standin_loader):
+    out = io.StringIO()
+    summary = run_demo(tmp_path, stream=out, duration=0.3, whole_step=True, progress=False)
+    assert set(summary) == {"paper-circle", "paper-circle-45", "paper-circle-misaligned"}
+    assert "figures:" in out.getvalue()
+    assert (tmp_path / "paper-circle-misaligned" / "figures" / "image.png").exists()
