@@ -1,0 +1,250 @@
+"""Loading a generated model: ``servogen.load(robot, backend=...)``.
+
+Three interchangeable backends behind one object:
+
+- ``"compiled"``: the generated C compiled on demand (``-O3``) into an ignored build folder
+  and loaded with ``casadi.external``;
+- ``"casadi"``: the serialised ``casadi.Function`` files (SX interpreter);
+- ``"sympy"``: ``lambdify`` of a fresh SymPy derivation (slow to load; for cross-checks).
+
+``model.<function>(...)`` is the convenient, shape-checked numpy call;
+``model.fast(name)`` gives preallocated, bound buffers for the per-sample path
+(CasADi's buffer interface: well under a microsecond of overhead per call).
+This module does not import SymPy unless the ``"sympy"`` backend is asked for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from servogen.export.c_code import compile_shared
+
+BACKENDS = ("compiled", "casadi", "sympy")
+_REPO = Path(__file__).resolve().parents[3]
+
+
+class ModelNotFound(FileNotFoundError):
+    """No generated artifacts for the requested robot."""
+
+
+class InputError(ValueError):
+    """A generated function was called with an input of the wrong shape or type."""
+
+
+def generated_root() -> Path:
+    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the repository's ``generated/``."""
+    return Path(os.environ.get("SERVOGEN_GENERATED", _REPO / "generated"))
+
+
+def build_root(model_dir: Path) -> Path:
+    """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR`` or ``build/`` beside ``generated/``."""
+    env = os.environ.get("SERVOGEN_BUILD_DIR")
+    return Path(env) if env else Path(model_dir).resolve().parent.parent / "build"
+
+
+def resolve(robot) -> Path:
+    p = Path(str(robot))
+    if (p / "manifest.json").is_file():
+        return p
+    cand = generated_root() / str(robot)
+    if (cand / "manifest.json").is_file():
+        return cand
+    raise ModelNotFound(
+        f"no generated model for {robot!r} (looked in {p} and {cand}); "
+        f"run `servogen generate {robot}` (or `make generate`) first"
+    )
+
+
+class FastFunction:
+    """Preallocated, bound buffers of one function: ``f.inputs``, ``f.outputs``, ``f()``.
+
+    Inputs are contiguous float64 arrays (vectors 1-D, matrices 2-D Fortran-ordered);
+    outputs are views in the same layout. Nothing is allocated per call.
+    """
+
+    def __init__(self, name, shapes_in, shapes_out, evaluate=None, buffer_of=None):
+        self.name = name
+        self._flat_in = [np.zeros(r * c) for r, c in shapes_in]
+        self._flat_out = [np.zeros(r * c) for r, c in shapes_out]
+        self.inputs = tuple(_view(a, s) for a, s in zip(self._flat_in, shapes_in))
+        self.outputs = tuple(_view(a, s) for a, s in zip(self._flat_out, shapes_out))
+        if buffer_of is not None:
+            self._buf, trigger = buffer_of.buffer()
+            for i, a in enumerate(self._flat_in):
+                self._buf.set_arg(i, memoryview(a))
+            for j, a in enumerate(self._flat_out):
+                self._buf.set_res(j, memoryview(a))
+            self._eval = trigger
+        else:
+            self._eval = lambda: evaluate(self._flat_in, self._flat_out)
+
+    def __call__(self, *args):
+        if args:
+            for dst, a in zip(self.inputs, args):
+                dst[...] = a
+            self._eval()
+            return self.outputs[0]
+        self._eval()
+        return None
+
+    def __repr__(self):
+        return f"<FastFunction {self.name}>"
+
+
+def _view(flat, shape):
+    r, c = shape
+    return flat if c == 1 else flat.reshape((r, c), order="F")
+
+
+class Model:
+    """A generated robot model: contract functions, layouts and nominal parameters."""
+
+    def __init__(self, path: Path, backend: str):
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+        self.path = Path(path)
+        self.backend = backend
+        self.manifest = json.loads((self.path / "manifest.json").read_text())
+        man = self.manifest
+        self.name = man["robot"]
+        self.n = int(man["n"])
+        self.planar = man["kind"] == "planar"
+        lay = man["layouts"]
+        self.pi_names = tuple(lay["pi"])
+        self.theta_names = tuple(lay["theta"])
+        self.theta_expressions = tuple(lay["theta_of_standard"])
+        self.cam_names = tuple(lay["cam"])
+        self.n_pi, self.n_theta = len(self.pi_names), len(self.theta_names)
+        self.pi_nominal = np.array(man["pi_nominal"], float)
+        self.theta_nominal = np.array(man["theta_nominal"], float)
+        self.function_names = tuple(man["functions"])
+        self._sig = man["functions"]
+        self._serialised: dict[str, ca.Function] = {}
+        self._impl: dict[str, object] = {}
+        if backend == "compiled":
+            c_file = self.path / f"{_c_base(self.name)}.c"
+            self.library = compile_shared(c_file, build_root(self.path))
+        elif backend == "sympy":
+            from servogen.export.sympy_backend import lambdified
+
+            self._lambdified = lambdified(self.manifest)
+
+    # ---- functions ----------------------------------------------------------------------
+    def casadi(self, name: str) -> ca.Function:
+        """The serialised ``casadi.Function`` (any backend): for composing new graphs."""
+        self._check_name(name)
+        if name not in self._serialised:
+            self._serialised[name] = ca.Function.load(str(self.path / f"{name}.casadi"))
+        return self._serialised[name]
+
+    def _backend_function(self, name):
+        if name not in self._impl:
+            if self.backend == "compiled":
+                self._impl[name] = ca.external(self._sig[name]["c_symbol"], str(self.library))
+            elif self.backend == "casadi":
+                self._impl[name] = self.casadi(name)
+            else:
+                self._impl[name] = self._lambdified[name]
+        return self._impl[name]
+
+    def _shapes(self, name, key):
+        return [tuple(d["shape"]) for d in self._sig[name][key]]
+
+    def fast(self, name: str) -> FastFunction:
+        """Bound buffers for ``name`` (see :class:`FastFunction`)."""
+        self._check_name(name)
+        f = self._backend_function(name)
+        shapes_in, shapes_out = self._shapes(name, "inputs"), self._shapes(name, "outputs")
+        if isinstance(f, ca.Function):
+            return FastFunction(name, shapes_in, shapes_out, buffer_of=f)
+
+        def evaluate(ins, outs, f=f):
+            args = [a if s[1] == 1 else a.reshape(s, order="F") for a, s in zip(ins, shapes_in)]
+            res = f(*args)
+            outs[0][:] = np.asarray(res, float).reshape(-1, order="F")
+
+        return FastFunction(name, shapes_in, shapes_out, evaluate=evaluate)
+
+    def call(self, name: str, *args):
+        """Shape-checked call: numpy in, numpy out (vectors 1-D, matrices 2-D)."""
+        self._check_name(name)
+        sig = self._sig[name]
+        if len(args) != len(sig["inputs"]):
+            names = ", ".join(d["name"] for d in sig["inputs"])
+            raise InputError(f"{self.name}.{name} takes {len(sig['inputs'])} inputs ({names}), got {len(args)}")
+        fast = self._fast_cache(name)
+        for k, (a, d, dst) in enumerate(zip(args, sig["inputs"], fast.inputs)):
+            dst[...] = _checked(a, d, f"{self.name}.{name}")
+        fast()
+        return tuple(o.copy() for o in fast.outputs) if len(fast.outputs) > 1 else fast.outputs[0].copy()
+
+    def _fast_cache(self, name):
+        key = ("_call", name)
+        if key not in self._impl:
+            self._impl[key] = self.fast(name)
+        return self._impl[key]
+
+    def _check_name(self, name):
+        if name not in self._sig:
+            raise AttributeError(
+                f"robot {self.name!r} has no function {name!r}; it has: {', '.join(self.function_names)}"
+            )
+
+    def __getattr__(self, name):
+        if name.startswith("_") or name not in self.__dict__.get("_sig", {}):
+            raise AttributeError(name)
+        fn = lambda *args: self.call(name, *args)  # noqa: E731
+        fn.__name__ = name
+        fn.__doc__ = self._doc(name)
+        return fn
+
+    def _doc(self, name):
+        s = self._sig[name]
+        ins = ", ".join(f"{d['name']}{tuple(d['shape'])}" for d in s["inputs"])
+        outs = ", ".join(f"{d['name']}{tuple(d['shape'])}" for d in s["outputs"])
+        return f"{name}({ins}) -> {outs}: {s['doc']}"
+
+    def __dir__(self):
+        return sorted(set(super().__dir__()) | set(self.function_names))
+
+    def __repr__(self):
+        return f"<servogen.Model {self.name!r} n={self.n} backend={self.backend!r} from {self.path}>"
+
+
+def _c_base(robot: str) -> str:
+    from servogen.export.c_code import c_identifier
+
+    return c_identifier(robot)
+
+
+def _checked(a, d, where) -> np.ndarray:
+    r, c = d["shape"]
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: input {d['name']!r} must be numeric, got {type(a).__name__} {a!r:.60}") from None
+    ok = arr.shape == (r, c) or (c == 1 and arr.shape in ((r,), (r, 1))) or (r * c == 1 and arr.size == 1)
+    if not ok:
+        want = f"({r},)" if c == 1 else f"({r}, {c})"
+        raise InputError(f"{where}: input {d['name']!r} must have shape {want}, got {arr.shape}")
+    if c == 1:
+        return arr.reshape(-1)
+    return arr.reshape(r, c)
+
+
+def load(robot, backend: str = "compiled") -> Model:
+    """Load a generated model by preset name or by the path of a ``generated/<robot>`` folder.
+
+    Parameters
+    ----------
+    robot : str or path
+        ``"a465_planar"``, ``"pelican"``, ``"puma560"`` or a folder holding ``manifest.json``.
+    backend : {"compiled", "casadi", "sympy"}
+        Which implementation evaluates the functions (see the module docstring).
+    """
+    return Model(resolve(robot), backend)

@@ -1,0 +1,137 @@
+"""SymPy → CasADi SX conversion, one walk of the expression graph.
+
+The expressions are first reduced by :func:`sympy.cse`; each distinct node is then
+converted once and memoised, so shared subexpressions stay shared in the SX graph.
+Only the functions the derivation emits are supported; anything else is an error that
+names the function (and every free symbol must be an input, or the error names it).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+import casadi as ca
+import sympy as sp
+
+_UNARY = {
+    sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan,
+    sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan,
+    sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.tanh: ca.tanh,
+    sp.exp: ca.exp, sp.log: ca.log, sp.Abs: ca.fabs, sp.sign: ca.sign,
+    sp.floor: ca.floor, sp.ceiling: ca.ceil,
+}
+
+
+class ConversionError(ValueError):
+    """An expression uses a function or a symbol the converter does not accept."""
+
+
+def _pow(base, e: sp.Expr):
+    if e.is_Integer:
+        k = int(e)
+        if k == 2:
+            return base**2
+        if k == -1:
+            return 1 / base
+        if k == 1:
+            return base
+        return ca.power(base, k) if k > 0 else 1 / ca.power(base, -k)
+    if e == sp.Rational(1, 2):
+        return ca.sqrt(base)
+    if e == sp.Rational(-1, 2):
+        return 1 / ca.sqrt(base)
+    return None
+
+
+class Converter:
+    """Converts SymPy expressions over the given input symbols to CasADi SX."""
+
+    def __init__(self, inputs: dict[sp.Symbol, ca.SX]):
+        self.memo: dict[sp.Basic, ca.SX] = dict(inputs)
+        self._inputs = set(inputs)
+        self._calls = 0
+
+    def _node(self, e: sp.Basic):
+        memo = self.memo
+        hit = memo.get(e)
+        if hit is not None:
+            return hit
+        # iterative post-order walk: deep expressions must not hit the recursion limit
+        stack = [(e, False)]
+        while stack:
+            node, ready = stack.pop()
+            if node in memo:
+                continue
+            if node.is_Number or node is sp.pi or node is sp.E:
+                memo[node] = ca.SX(float(node))
+                continue
+            if node.is_Symbol:
+                raise ConversionError(
+                    f"free symbol {node} is not an input of the function "
+                    f"(inputs: {', '.join(sorted(map(str, self._inputs)))})"
+                )
+            if not ready:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if a not in memo)
+                continue
+            args = [memo[a] for a in node.args]
+            memo[node] = self._apply(node, args)
+        return memo[e]
+
+    def _apply(self, node, args):
+        if node.is_Add:
+            out = args[0]
+            for a in args[1:]:
+                out = out + a
+            return out
+        if node.is_Mul:
+            out = args[0]
+            for a in args[1:]:
+                out = out * a
+            return out
+        if node.is_Pow:
+            p = _pow(args[0], node.exp)
+            return p if p is not None else ca.power(args[0], args[1])
+        f = _UNARY.get(node.func)
+        if f is not None:
+            return f(args[0])
+        if node.func is sp.atan2:
+            return ca.atan2(args[0], args[1])
+        if node.func in (sp.Min, sp.Max):
+            g = ca.fmin if node.func is sp.Min else ca.fmax
+            out = args[0]
+            for a in args[1:]:
+                out = g(out, a)
+            return out
+        raise ConversionError(
+            f"cannot convert SymPy function {node.func.__name__!r} (in {sp.sstr(node)[:80]}); "
+            "supported: +, *, powers, sqrt, " + ", ".join(f.__name__ for f in _UNARY) + ", atan2, Min, Max"
+        )
+
+    def convert(self, exprs: Iterable[sp.Expr]) -> list[ca.SX]:
+        """Convert a list of scalar expressions, sharing common subexpressions."""
+        exprs = list(exprs)
+        self._calls += 1  # fresh CSE symbols per call: they are memo keys
+        tmp = sp.numbered_symbols(f"_cse{self._calls}_")
+        repl, reduced = sp.cse(exprs, symbols=tmp, order="none")
+        for s, e in repl:
+            self.memo[s] = self._node(e)
+        return [self._node(e) for e in reduced]
+
+
+def matrix_to_sx(M: sp.Matrix, inputs: dict[sp.Symbol, ca.SX]) -> ca.SX:
+    """Convert a SymPy matrix into an SX matrix of the same shape."""
+    M = sp.Matrix(M)
+    flat = Converter(inputs).convert(list(M))  # row-major
+    out = ca.SX(M.shape[0], M.shape[1])
+    for k, v in enumerate(flat):
+        out[k // M.shape[1], k % M.shape[1]] = v
+    return out
+
+
+def symbol_inputs(symbols: Iterable[sp.Symbol], sx: ca.SX) -> dict[sp.Symbol, ca.SX]:
+    """Pair SymPy symbols with the entries of an SX vector."""
+    symbols = list(symbols)
+    if len(symbols) != sx.numel():
+        raise ValueError(f"{len(symbols)} symbols for an SX of {sx.numel()} entries")
+    return {s: sx[i] for i, s in enumerate(symbols)}
