@@ -105,7 +105,7 @@ def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
     b, good = _run(model, 4.0, law="nonadaptive")
     b2 = build("paper-circle", model=model, duration=4.0, law="nonadaptive")
-    b2["controller"].R_nom = np.eye(2)
+    b2["controller"]._R = ((1.0, 0.0), (0.0, 1.0))  # literal tau = J^T F_c
     bad = run_closed_loop(b2["controller"], b2["plant"], b2["measurement"], b2["q0"], 4.0,
                           1e-3, meta=b2["meta"], progress=False)
     e_bad = np.max(np.abs(bad.y - bad.y_d))

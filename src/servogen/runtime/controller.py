@@ -168,9 +168,21 @@ class Controller:
         self._YN.inputs[2][:] = self.cam
         # workspace
         self.state = ControllerState.zeros(p)
-        v2 = lambda: np.zeros(2)  # noqa: E731
-        (self.z, self.s_d, self.yhat_d, self.yo_d, self.s, self.s1, self.sigma_d, self.yr_d,
-         self.yr_dd, self.s_o, self.F_c, self.RF, self.tau, self._t2) = (v2() for _ in range(14))
+        self.tau = np.zeros(2)
+        self._so = np.zeros(2)
+        self._F2 = np.zeros(2)
+        self._last = (0.0,) * 20
+        self._Fc = (0.0, 0.0)
+        self._Lz, self._Ly = tuple(self.Lz.tolist()), tuple(self.Ly.tolist())
+        self._Kb, self._Kg, self._Kp = (tuple(v.tolist()) for v in (self.Kb, self.Kg, self.Kp))
+        self._R = tuple(tuple(r) for r in self.R_nom.tolist())
+        b = self.bounds
+        self._u, self._l = b.u.tolist(), b.l.tolist()
+        self._Uu, self._lL = (b.U - b.u).tolist(), (b.l - b.L).tolist()
+        self._rho = self.rho.tolist()
+        self._fb_set = False
+        self._b1 = 1.0 - self.a_f
+        self._cz = self.c_m * self.gains.zeta_2
         self.yd3 = np.zeros((3, 2))
         self.Y_f = np.zeros((2, p))
         self.YfTYf = np.zeros((p, p))
@@ -178,10 +190,30 @@ class Controller:
         self._App = np.zeros((p, p))
         self._Wpp = np.zeros((p, p))
         self.YaTso, self.YfTFf, self.G, self.f_b = (np.zeros(p) for _ in range(4))
-        self._p1, self._p2, self._rhs = (np.zeros(p) for _ in range(3))
+        self._p1, self._p2, self._rhs, self._cv = (np.zeros(p) for _ in range(4))
+        self._T2p = np.zeros((2, p))
+        self._Pdiag2 = np.zeros(p)
+        self._Pdiag_view = np.einsum("ii->i", self.P)
+        self._Adiag = np.einsum("ii->i", self._App)
+        self._make_solver()
         self.zeta_1 = 0.0
         self.k = 0
         self._reset_done = False
+
+    def _make_solver(self):
+        """A generated ``p x p`` linear solve bound to ``_App``, ``_rhs`` -> ``theta_hat``."""
+        import casadi as ca
+
+        p = self.p
+        A = ca.SX.sym("A", p, p)
+        r = ca.SX.sym("r", p)
+        f = ca.Function("theta_solve", [A, r], [ca.densify(ca.solve(A, r))])
+        self._solve_fn = f
+        self._solve_buf, self._solve_trigger = f.buffer()
+        # A is symmetric: row- and column-major layouts coincide
+        self._solve_buf.set_arg(0, memoryview(self._App.reshape(-1)))
+        self._solve_buf.set_arg(1, memoryview(self._rhs))
+        self._solve_buf.set_res(0, memoryview(self.state.theta_hat))
 
     # ------------------------------------------------------------------ reset
     def reset(self, t0, q0, y0):
@@ -227,123 +259,209 @@ class Controller:
     def step(self, t, q, y):
         """Controller output ``tau_k`` for the sample ``(t_k, q_k, y_k)``; advances the state.
 
-        Returns the internal ``tau`` array (copy it to keep it).
+        Returns the internal ``tau`` array (copy it to keep it). The two-vector algebra
+        of (17)–(31) runs on Python floats (cheaper than numpy calls on 2 elements); the
+        p-dimensional algebra of (44)–(49) on preallocated arrays.
         """
         if not self._reset_done:
             raise RuntimeError("Controller.step called before reset(t0, q0, y0)")
         k = self.k
-        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
+        q0_, q1_ = float(q[0]), float(q[1])
+        y0_, y1_ = float(y[0]), float(y[1])
+        if not (math.isfinite(q0_) and math.isfinite(q1_)):
             self._check_finite(q, "q", k, t)
-        if not (math.isfinite(y[0]) and math.isfinite(y[1])):
+        if not (math.isfinite(y0_) and math.isfinite(y1_)):
             self._check_finite(y, "y", k, t)
-        if abs(math.sin(q[1])) < self.singular_tol:
+        if abs(math.sin(q1_)) < self.singular_tol:
             self._check_singular(q, k, t)
         g, st, T = self.gains, self.state, self.T
-        yd3, t2 = self.yd3, self._t2
-        self.trajectory.evaluate(t, yd3)
-        yd, yd_d, yd_dd = yd3[0], yd3[1], yd3[2]
-        np.multiply(st.s0, math.exp(-g.k * (t - st.t0)), out=self.s_d)  # (26)
-        observer_rates(y, st.y_hat, st.w, yd, yd_d, self.s_d, self.Lz, self.Ly, g.k_d,
-                       self.z, self.yhat_d, self.yo_d, t2)  # (17)-(20)
-        s, s1, sigma_d, yr_d, yr_dd = self.s, self.s1, self.sigma_d, self.yr_d, self.yr_dd
-        np.subtract(st.y_hat, yd, out=t2)
-        t2 *= self.Ly  # Lambda_y (y_hat - y_d)
-        np.subtract(self.yhat_d, yd_d, out=s)
-        s += t2  # (24)
-        np.subtract(s, self.s_d, out=s1)  # (25)
-        np.multiply(self.Kb, s1, out=sigma_d)
-        sigma_d += np.sign(s1)  # (29)
-        np.subtract(yd_d, t2, out=yr_d)
-        yr_d += self.s_d
-        np.multiply(self.Kg, st.sigma, out=t2)
-        yr_d -= t2  # (22)
-        np.subtract(self.yhat_d, yd_d, out=t2)
-        t2 *= self.Ly
-        np.subtract(yd_dd, t2, out=yr_dd)
-        np.multiply(self.s_d, g.k, out=t2)
-        yr_dd -= t2
-        np.multiply(self.Kg, sigma_d, out=t2)
-        yr_dd -= t2  # (23)
-        np.subtract(self.yo_d, yr_d, out=self.s_o)  # (31)
-        s_o = self.s_o
+        self.trajectory.evaluate(t, self.yd3)
+        (yd0, yd1), (v0, v1), (a0, a1) = self.yd3.tolist()
+        yh0, yh1 = st.y_hat.tolist()
+        w0, w1 = st.w.tolist()
+        sg0, sg1 = st.sigma.tolist()
+        e = math.exp(-g.k * (t - st.t0))
+        sd0, sd1 = st.s0.tolist()
+        sd0 *= e  # (26)
+        sd1 *= e
+        (Lz0, Lz1), (Ly0, Ly1), kd = self._Lz, self._Ly, g.k_d
+        (Kb0, Kb1), (Kg0, Kg1) = self._Kb, self._Kg
+        z0 = y0_ - yh0  # (17)
+        z1 = y1_ - yh1
+        ey0 = Ly0 * (yh0 - yd0)
+        ey1 = Ly1 * (yh1 - yd1)
+        yhd0 = v0 - ey0 + sd0 + kd * Lz0 * w0 + (Lz0 + kd) * z0  # (19)-(20)
+        yhd1 = v1 - ey1 + sd1 + kd * Lz1 * w1 + (Lz1 + kd) * z1
+        yod0 = yhd0 - Lz0 * z0  # (18)
+        yod1 = yhd1 - Lz1 * z1
+        s0 = yhd0 - v0 + ey0  # (24), with y_hat'
+        s1 = yhd1 - v1 + ey1
+        s10 = s0 - sd0  # (25)
+        s11 = s1 - sd1
+        sgd0 = Kb0 * s10 + ((s10 > 0) - (s10 < 0))  # (29)
+        sgd1 = Kb1 * s11 + ((s11 > 0) - (s11 < 0))
+        yrd0 = v0 - ey0 + sd0 - Kg0 * sg0  # (22)
+        yrd1 = v1 - ey1 + sd1 - Kg1 * sg1
+        yrdd0 = a0 - Ly0 * (yhd0 - v0) - g.k * sd0 - Kg0 * sgd0  # (23), with y_hat'
+        yrdd1 = a1 - Ly1 * (yhd1 - v1) - g.k * sd1 - Kg1 * sgd1
+        so0 = yod0 - yrd0  # (31)
+        so1 = yod1 - yrd1
+        self._last = (z0, z1, sd0, sd1, yhd0, yhd1, yod0, yod1, s0, s1, s10, s11, sgd0, sgd1,
+                      yrd0, yrd1, yrdd0, yrdd1, so0, so1)
         jac = self._jac
-        jac.inputs[0][:] = q
+        jin = jac.inputs[0]
+        jin[0] = q0_
+        jin[1] = q1_
         jac()
-        J = jac.outputs[0]
+        (J00, J01), (J10, J11) = jac.outputs[0].tolist()
+        Kp0, Kp1 = self._Kp
         if self.adaptive:
-            self._adaptive(q)
+            Fc0, Fc1 = self._adaptive(q0_, q1_, yhd0, yhd1, yrd0, yrd1, yrdd0, yrdd1, so0, so1)
+            Fc0 -= Kp0 * so0  # (33)
+            Fc1 -= Kp1 * so1
         else:
-            np.multiply(self.Kp, s_o, out=self.F_c)
-            self.F_c *= -1.0  # (30) = (33) with theta_hat = 0
-        np.dot(self.R_nom, self.F_c, out=self.RF)
-        np.dot(J.T, self.RF, out=self.tau)  # (36): tau = J^T R_phi' F_c
+            Fc0 = -Kp0 * so0  # (30) = (33) with theta_hat = 0
+            Fc1 = -Kp1 * so1
+        self._Fc = (Fc0, Fc1)
+        (R00, R01), (R10, R11) = self._R
+        RF0 = R00 * Fc0 + R01 * Fc1
+        RF1 = R10 * Fc0 + R11 * Fc1
+        tau = self.tau
+        tau[0] = J00 * RF0 + J10 * RF1  # (36): tau = J^T R_phi' F_c
+        tau[1] = J01 * RF0 + J11 * RF1
         # ---- advance to t_{k+1}
         self.trajectory.advance(t, T)
-        observer_advance(st.y_hat, st.w, self.yhat_d, self.z, T)
-        np.multiply(sigma_d, T, out=t2)
-        st.sigma += t2
+        yh = st.y_hat
+        yh[0] = yh0 + T * yhd0
+        yh[1] = yh1 + T * yhd1
+        ww = st.w
+        ww[0] = w0 + T * z0
+        ww[1] = w1 + T * z1
+        sg = st.sigma
+        sg[0] = sg0 + T * sgd0
+        sg[1] = sg1 + T * sgd1
         if self.adaptive:
-            self._advance_adaptive()
+            self._advance_adaptive(Fc0, Fc1)
         self.k = k + 1
-        return self.tau
+        return tau
 
-    def _adaptive(self, q):
+    def _adaptive(self, q0, q1, yhd0, yhd1, yrd0, yrd1, yrdd0, yrdd1, so0, so1):
+        """Regressors, filtered regressor, P, zeta_1, G, f_b; returns ``Y_a theta_hat``."""
         g, st = self.gains, self.state
         fa, fp, fn = self._Ya, self._YP, self._YN
-        fa.inputs[0][:] = q
-        fa.inputs[1][:] = self.yr_d
-        fa.inputs[2][:] = self.yr_dd
+        ia, ip, iN = fa.inputs, fp.inputs, fn.inputs
+        ia[0][0] = ip[0][0] = iN[0][0] = q0
+        ia[0][1] = ip[0][1] = iN[0][1] = q1
+        ia[1][0], ia[1][1], ia[2][0], ia[2][1] = yrd0, yrd1, yrdd0, yrdd1
+        ip[1][0] = iN[1][0] = yhd0
+        ip[1][1] = iN[1][1] = yhd1
         fa()
-        fp.inputs[0][:] = q
-        fp.inputs[1][:] = self.yhat_d
         fp()
-        fn.inputs[0][:] = q
-        fn.inputs[1][:] = self.yhat_d
         fn()
         Y_a, Y_P, Y_N = fa.outputs[0], fp.outputs[0], fn.outputs[0]
-        Y_f = filtered_regressor(Y_P, st.P_f, st.N_f, g.lambda_f, self.Y_f)
+        so = self._so
+        so[0], so[1] = so0, so1
+        Y_f = self.Y_f
+        np.subtract(Y_P, st.P_f, out=Y_f)
+        Y_f *= g.lambda_f
+        Y_f += st.N_f  # Y_f = lambda_f (Y_P - W Y_P) + W Y_N
         np.dot(Y_f.T, Y_f, out=self.YfTYf)
-        np.multiply(self.YfTYf, g.zeta_0, out=self.P)
-        self.P += st.Z  # P = Z + zeta_0 Y_f^T Y_f
-        lmin = gershgorin_lower(self.P, self._Wpp, self._p1)
-        np.dot(Y_a.T, self.s_o, out=self.YaTso)
-        self.zeta_1 = z1 = zeta_1_rule(math.sqrt(float(np.dot(self.YaTso, self.YaTso))), lmin,
-                                       g.alpha_1, g.alpha_2, g.eps_1, g.eps_2)  # (48)
+        P = self.P
+        np.multiply(self.YfTYf, g.zeta_0, out=P)
+        P += st.Z  # (48): P = Z + zeta_0 Y_f^T Y_f
+        W, r = self._Wpp, self._p1
+        np.abs(P, out=W)
+        W.sum(axis=1, out=r)
+        np.multiply(self._Pdiag_view, 2.0, out=self._Pdiag2)
+        np.subtract(self._Pdiag2, r, out=r)  # 2 P_ii - sum_j |P_ij| (P_ii >= 0)
+        lmin = float(r.min())
+        if lmin < 0.0:
+            lmin = 0.0
+        np.dot(Y_a.T, so, out=self.YaTso)
+        nrm = math.sqrt(float(np.dot(self.YaTso, self.YaTso)))
+        self.zeta_1 = z1 = g.alpha_1 * nrm / ((lmin + g.eps_2) * g.eps_1) + g.alpha_2  # (48)
         np.dot(Y_f.T, st.F_f, out=self.YfTFf)
+        cv = self._cv
+        np.multiply(self.YfTFf, g.zeta_0, out=cv)
+        cv += st.b  # b + zeta_0 Y_f^T F_f
         G = self.G
-        np.dot(self.P, st.theta_hat, out=G)
-        G -= st.b
-        np.multiply(self.YfTFf, g.zeta_0, out=self._p1)
-        G -= self._p1
+        np.dot(P, st.theta_hat, out=G)
+        G -= cv
         G *= z1
         G += self.YaTso  # G = Y_a^T s_o + zeta_1 (P theta_hat - b - zeta_0 Y_f^T F_f)
-        bounding_term(st.theta_hat, G, self.bounds, self.rho, self.f_b, self._p1)  # (49)
-        np.dot(Y_a, st.theta_hat, out=self.F_c)
-        np.multiply(self.Kp, self.s_o, out=self._t2)
-        self.F_c -= self._t2  # (33)
+        # (49), only where theta_hat is outside [l, u]
+        th = st.theta_hat.tolist()
+        fb = self.f_b
+        if self._fb_set:
+            fb.fill(0.0)
+            self._fb_set = False
+        for i in range(self.p):
+            ti = th[i]
+            if ti >= self._u[i]:
+                fb[i] = -self._rho[i] * (ti - self._u[i]) / self._Uu[i] * abs(G[i])
+                self._fb_set = True
+            elif ti <= self._l[i]:
+                fb[i] = self._rho[i] * (self._l[i] - ti) / self._lL[i] * abs(G[i])
+                self._fb_set = True
+        np.dot(Y_a, st.theta_hat, out=self._F2)
+        return self._F2.tolist()
 
-    def _advance_adaptive(self):
+    def _advance_adaptive(self, Fc0, Fc1):
         g, st, T = self.gains, self.state, self.T
         if self.theta_update == "implicit":
-            implicit_theta_update(self.Gamma, T, self.zeta_1, self.P, st.theta_hat, self.YaTso,
-                                  st.b, self.YfTFf, g.zeta_0, self.f_b, self._App, self._rhs)
+            # (Gamma + T zeta_1 P) theta+ = Gamma theta - T (Y_a^T s_o - zeta_1 cv - f_b)
+            A, rhs = self._App, self._rhs
+            np.multiply(self.P, T * self.zeta_1, out=A)
+            self._Adiag += self.Gamma
+            np.multiply(self._cv, self.zeta_1, out=rhs)
+            rhs -= self.YaTso
+            if self._fb_set:
+                rhs += self.f_b
+            rhs *= T
+            np.multiply(self.Gamma, st.theta_hat, out=self._p2)
+            rhs += self._p2
+            self._solve_trigger()  # theta_hat <- A^-1 rhs (generated linear solve)
         else:
-            explicit_theta_update(self.Gamma, T, self.G, self.f_b, st.theta_hat)
-        a_f, a, c = self.a_f, self.a_m, self.c_m
-        b1 = 1.0 - a_f
-        st.F_f *= a_f
-        np.multiply(self.F_c, b1, out=self._t2)
-        st.F_f += self._t2
+            st.theta_hat -= T * (self.G - self.f_b) / self.Gamma
+        a_f, b1, a, cz = self.a_f, self._b1, self.a_m, self._cz
+        F = st.F_f
+        f0, f1 = F.tolist()
+        F[0] = a_f * f0 + b1 * Fc0
+        F[1] = a_f * f1 + b1 * Fc1
+        tmp = self._T2p
         st.P_f *= a_f
-        st.P_f += b1 * self._YP.outputs[0]
+        np.multiply(self._YP.outputs[0], b1, out=tmp)
+        st.P_f += tmp
         st.N_f *= a_f
-        st.N_f += b1 * self._YN.outputs[0]
+        np.multiply(self._YN.outputs[0], b1, out=tmp)
+        st.N_f += tmp
         st.Z *= a
-        np.multiply(self.YfTYf, c * g.zeta_2, out=self._Wpp)
+        np.multiply(self.YfTYf, cz, out=self._Wpp)
         st.Z += self._Wpp
         st.b *= a
-        np.multiply(self.YfTFf, c * g.zeta_2, out=self._p1)
+        np.multiply(self.YfTFf, cz, out=self._p1)
         st.b += self._p1
+
+    # ------------------------------------------------------------------ last-sample signals
+    def _sig(i):  # noqa: N805
+        return property(lambda self: np.array(self._last[i:i + 2]),
+                        doc="value at the last step (a new array)")
+
+    z = _sig(0)
+    s_d = _sig(2)
+    yhat_d = _sig(4)
+    yo_d = _sig(6)
+    s = _sig(8)
+    s1 = _sig(10)
+    sigma_d = _sig(12)
+    yr_d = _sig(14)
+    yr_dd = _sig(16)
+    s_o = _sig(18)
+    del _sig
+
+    @property
+    def F_c(self):
+        return np.array(self._Fc)
 
     # ------------------------------------------------------------------ views
     @property
