@@ -211,3 +211,44 @@ def test_whole_step_compiled(model, tmp_path):
         np.testing.assert_allclose(ctrl.step(k * 1e-3, q0, y), ref.step(k * 1e-3, q0, y),
                                    rtol=0, atol=1e-10)
     assert (tmp_path / "libwhole_step_a465_planar.so").exists()
+
+
+@pytest.mark.parametrize("traj", [
+    {"kind": "velocity_field", "y_f": [300.0, 160.0], "k0": 5.0, "k1": 0.5, "eps": 5.0},
+    {"kind": "quintic", "y_f": [300.0, 160.0], "t_f": 1.5}])
+def test_whole_step_agrees_with_stateful_and_quintic_trajectories(model, traj):
+    from servogen.runtime.trajectories import make_trajectory
+    res = {}
+    for ws in (False, True):
+        t = make_trajectory(traj)
+        if traj["kind"] == "quintic":
+            t = make_trajectory(dict(traj, y_start=[265.0, 125.0]))
+        sc = {"name": "p2p", "y0": [265.0, 125.0], "gains": {"Gamma": 1000.0}}
+        res[ws] = simulate(sc, model=model, duration=2.0, whole_step=ws, trajectory=t,
+                           progress=False)
+        assert res[ws].status == "ok"
+    for key in ("tau", "theta_hat", "y_hat", "y_d"):
+        np.testing.assert_allclose(res[True].signals[key], res[False].signals[key],
+                                   rtol=0, atol=1e-10, err_msg=key)
+    assert np.linalg.norm(res[True].y_d[-1] - [300.0, 160.0]) < 25.0
+
+
+def test_scaled_gamma_follows_column_sizes(model):
+    from servogen.runtime.gains import scaled_gamma
+    from servogen.sim.ik import ik_image
+    cam = Camera()
+    traj = Circle()
+    ts = np.linspace(0, 31.4, 40)
+    qs, vs, as_ = [], [], []
+    for t in ts:
+        yd = traj(t)
+        qs.append(ik_image(model, cam, yd[0]))
+        vs.append(yd[1])
+        as_.append(yd[2])
+    G = scaled_gamma(model, cam.vector(), qs, vs, as_, gamma=100.0)
+    assert len(G) == model.n_theta and all(g > 0 for g in G)
+    i_mx2 = list(model.theta_names).index("MX2")
+    i_zz2 = list(model.theta_names).index("ZZ2")
+    assert G[i_mx2] > 100 * G[i_zz2]  # gravity columns ~ g0 times larger
+    assert np.median(np.sqrt(G)) == pytest.approx(10.0)  # gamma * (c_i / median c)^2
+    Gains(Gamma=G)  # a valid per-parameter Gamma
