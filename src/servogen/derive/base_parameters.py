@@ -109,7 +109,10 @@ def _numeric_reduction(W: np.ndarray) -> tuple[list[int], sp.Matrix]:
     resid = np.linalg.norm(W[:, piv] @ K - W) / max(np.linalg.norm(W), 1.0)
     if resid > 1e-9:
         raise RuntimeError(f"base-parameter regrouping does not reproduce the regressor (residual {resid:.2e})")
-    R = sp.Matrix(len(piv), W.shape[1], lambda i, j: sp.Float(K[i, j], 12) if K[i, j] != 0 else sp.Integer(0))
+    def num(x):
+        return sp.Integer(int(round(x))) if x == round(x) else sp.Float(x, 12)
+
+    R = sp.Matrix(len(piv), W.shape[1], lambda i, j: num(K[i, j]))
     for i, p in enumerate(piv):
         R[i, p] = sp.Integer(1)
     return piv, R

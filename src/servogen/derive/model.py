@@ -16,6 +16,7 @@ import sympy as sp
 from servogen.derive import dynamics, kinematics
 from servogen.derive.base_parameters import BaseParameters, find_base_parameters
 from servogen.derive.parameters import Symbols, make_symbols
+from servogen.derive.trig_ring import spatial_model
 from servogen.robots import load_robot
 
 
@@ -96,24 +97,28 @@ def derive(robot, *, verbose: bool = False) -> JointModel:
     t = {}
     t0 = time.perf_counter()
     sym = make_symbols(robot)
-    x = kinematics.target_position(robot, sym)
-    J = x.jacobian(sym.q).applyfunc(sp.expand)
-    Jd = kinematics.jacobian_dot(J, sym.q, sym.qd).applyfunc(sp.expand)
-    t["kinematics"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    H, V = dynamics.inertia_matrix(robot, sym)
-    t["inertia"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    C = dynamics.coriolis_matrix(H, sym)
-    g = dynamics.gravity_vector(V, sym)
     D = dynamics.damping_matrix(robot, sym)
-    t["coriolis_gravity"] = time.perf_counter() - t0
+    if robot.kind == "spatial":
+        x, J, Jd, H, C, g, V, Y_std = spatial_model(robot, sym)
+        t["dynamics"] = time.perf_counter() - t0
+    else:
+        x = kinematics.target_position(robot, sym)
+        J = x.jacobian(sym.q).applyfunc(sp.expand)
+        Jd = kinematics.jacobian_dot(J, sym.q, sym.qd).applyfunc(sp.expand)
+        t["kinematics"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    tau = H * sym.qdd + C * sym.qd + D * sym.qd + g
-    Y_std = tau.jacobian(sym.std).applyfunc(sp.expand) if len(sym.std) else sp.zeros(robot.n, 0)
-    t["regressor"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        H, V = dynamics.inertia_matrix(robot, sym)
+        t["inertia"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        C = dynamics.coriolis_matrix(H, sym)
+        g = dynamics.gravity_vector(V, sym)
+        t["coriolis_gravity"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        tau = H * sym.qdd + C * sym.qd + D * sym.qd + g
+        Y_std = tau.jacobian(sym.std).applyfunc(sp.expand) if len(sym.std) else sp.zeros(robot.n, 0)
+        t["regressor"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     consts = dict(sym.geometry)
     if sym.g0 != 0:
