@@ -118,7 +118,7 @@ def test_explicit_theta_update_unstable_implicit_not(model):
     gains = dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0)
     out = {}
     for upd in ("explicit", "implicit"):
-        b = build("paper-circle", model=model, duration=0.5, gains=gains)
+        b = build("paper-circle", model=model, duration=0.5, gains=gains, core="numpy")
         b["controller"].theta_update = upd
         out[upd] = run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"],
                                    0.5, 1e-3, meta=b["meta"], progress=False)
@@ -171,7 +171,7 @@ def test_nonfinite_measurement_in_run_keeps_results(model):
 
 
 def test_diverging_run_stops_and_keeps_results(model):
-    b = build("paper-circle", model=model, duration=1.0,
+    b = build("paper-circle", model=model, duration=1.0, core="numpy",
               gains=dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0))
     b["controller"].theta_update = "explicit"
     r = run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"], 1.0, 1e-3,
@@ -185,13 +185,14 @@ def test_bad_gains_in_scenario_override(model):
         simulate("paper-circle", model=model, duration=0.01, gains={"K_p": -1.0})
 
 
-@pytest.mark.parametrize("law", ["adaptive", "nonadaptive"])
-def test_whole_step_agrees_with_runtime(model, law):
+@pytest.mark.parametrize("law,core", [("adaptive", "numpy"), ("adaptive", "generated"),
+                                       ("nonadaptive", "numpy")])
+def test_whole_step_agrees_with_runtime(model, law, core):
     """The one-function controller and the step-by-step runtime agree to 1e-10 over a run."""
     res = {}
     for ws in (False, True):
         res[ws] = simulate("paper-circle", model=model, duration=5.0, law=law,
-                           whole_step=ws, progress=False)
+                           whole_step=ws, progress=False, core=core)
         assert res[ws].status == "ok"
     for key in ("tau", "theta_hat", "y_hat", "y", "sigma", "zeta_1", "y_d", "q"):
         np.testing.assert_allclose(res[True].signals[key], res[False].signals[key],
@@ -220,12 +221,12 @@ def test_whole_step_agrees_with_stateful_and_quintic_trajectories(model, traj):
     from servogen.runtime.trajectories import make_trajectory
     res = {}
     for ws in (False, True):
-        t = make_trajectory(traj)
+        t = make_trajectory(traj)  # runtime path: numpy core
         if traj["kind"] == "quintic":
             t = make_trajectory(dict(traj, y_start=[265.0, 125.0]))
         sc = {"name": "p2p", "y0": [265.0, 125.0], "gains": {"Gamma": 1000.0}}
         res[ws] = simulate(sc, model=model, duration=2.0, whole_step=ws, trajectory=t,
-                           progress=False)
+                           progress=False, core="numpy")
         assert res[ws].status == "ok"
     for key in ("tau", "theta_hat", "y_hat", "y_d"):
         np.testing.assert_allclose(res[True].signals[key], res[False].signals[key],

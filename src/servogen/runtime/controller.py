@@ -75,8 +75,19 @@ class ControllerState:
 
     @classmethod
     def zeros(cls, p):
-        return cls(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, p)),
-                   np.zeros((2, p)), np.zeros((p, p)), np.zeros(p), np.zeros(p), np.zeros(2))
+        """A zero state whose arrays are views into one packed vector ``packed``."""
+        sizes = cls.sizes(p)
+        x = np.zeros(sum(sizes.values()))
+        shapes = {"P_f": (2, p), "N_f": (2, p), "Z": (p, p)}
+        parts, i = {}, 0
+        for name, n in sizes.items():
+            v = x[i:i + n]
+            parts[name] = v.reshape(shapes[name], order="F") if name in shapes else v
+            i += n
+        parts["t0"] = 0.0
+        st = cls(**parts)
+        st.packed = x
+        return st
 
     def pack(self):
         """All states in one vector (matrices column-major), the whole-step layout."""
@@ -123,11 +134,15 @@ class Controller:
     adaptive : bool, False for the non-adaptive law (30)
     theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
     singular_tol : float, a configuration with ``|sin q2| < singular_tol`` is an error
+    core : {"numpy", "generated"}
+        How the p-dimensional adaptive algebra (44)–(49) is evaluated: in-place numpy
+        (every intermediate inspectable: ``P``, ``Y_f``, ``G``, ``f_b``...) or one generated
+        CasADi function through its buffer (faster; intermediates not kept).
     """
 
     def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,
                  theta_hat0=None, theta_hat0_factor=0.5, adaptive=True,
-                 theta_update="implicit", singular_tol=0.02):
+                 theta_update="implicit", singular_tol=0.02, core="numpy"):
         self.model = model
         self.cam = camera_vector(camera)
         self.trajectory = trajectory
@@ -140,6 +155,9 @@ class Controller:
             raise ValueError(f"theta_update must be 'implicit' or 'explicit', got {theta_update!r}")
         self.theta_update = theta_update
         self.singular_tol = float(singular_tol)
+        if core not in ("numpy", "generated"):
+            raise ValueError(f"core must be 'numpy' or 'generated', got {core!r}")
+        self.core = core
         p = self.p = int(model.n_theta)
         if bounds is None:
             bounds = Bounds.from_nominal(model.theta_nominal, names=tuple(model.theta_names))
@@ -196,6 +214,8 @@ class Controller:
         self._Pdiag_view = np.einsum("ii->i", self.P)
         self._Adiag = np.einsum("ii->i", self._App)
         self._make_solver()
+        if self.core == "generated" and self.adaptive:
+            self._make_core()
         self.zeta_1 = 0.0
         self.k = 0
         self._reset_done = False
@@ -214,6 +234,23 @@ class Controller:
         self._solve_buf.set_arg(0, memoryview(self._App.reshape(-1)))
         self._solve_buf.set_arg(1, memoryview(self._rhs))
         self._solve_buf.set_res(0, memoryview(self.state.theta_hat))
+
+    def _make_core(self):
+        from servogen.runtime.whole_step import adaptive_core_function
+
+        p = self.p
+        f = self._core_fn = adaptive_core_function(self)
+        self._core_q, self._core_v = np.zeros(2), np.zeros(8)
+        self._core_out = np.zeros(3)
+        i0 = 6
+        na = 2 + 4 * p + p * p + 2 * p
+        self._xa = self.state.packed[i0:i0 + na]
+        self._xa_next = np.zeros(na)
+        self._core_buf, self._core_trigger = f.buffer()
+        for i, a in enumerate((self._core_q, self._core_v, self._xa)):
+            self._core_buf.set_arg(i, memoryview(a))
+        self._core_buf.set_res(0, memoryview(self._core_out))
+        self._core_buf.set_res(1, memoryview(self._xa_next))
 
     # ------------------------------------------------------------------ reset
     def reset(self, t0, q0, y0):
@@ -315,7 +352,13 @@ class Controller:
         jac()
         (J00, J01), (J10, J11) = jac.outputs[0].tolist()
         Kp0, Kp1 = self._Kp
-        if self.adaptive:
+        if self.adaptive and self.core == "generated":
+            cq, cv = self._core_q, self._core_v
+            cq[0], cq[1] = q0_, q1_
+            cv[:] = (yhd0, yhd1, yrd0, yrd1, yrdd0, yrdd1, so0, so1)
+            self._core_trigger()  # (33), (44)-(49) and the filters, generated
+            Fc0, Fc1, self.zeta_1 = self._core_out.tolist()
+        elif self.adaptive:
             Fc0, Fc1 = self._adaptive(q0_, q1_, yhd0, yhd1, yrd0, yrd1, yrdd0, yrdd1, so0, so1)
             Fc0 -= Kp0 * so0  # (33)
             Fc1 -= Kp1 * so1
@@ -340,7 +383,9 @@ class Controller:
         sg = st.sigma
         sg[0] = sg0 + T * sgd0
         sg[1] = sg1 + T * sgd1
-        if self.adaptive:
+        if self.adaptive and self.core == "generated":
+            self._xa[:] = self._xa_next
+        elif self.adaptive:
             self._advance_adaptive(Fc0, Fc1)
         self.k = k + 1
         return tau

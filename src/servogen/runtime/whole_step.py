@@ -29,6 +29,80 @@ def _diag(v):
     return ca.DM(np.asarray(v, float))
 
 
+def adaptive_graph(ctrl, q, yhat_d, yr_d, yr_dd, s_o, F_f, P_f, N_f, Z, b, th):
+    """The adaptive law (33), (44)–(49) of one sample as a CasADi graph.
+
+    Returns ``F_c, zeta_1, (F_f+, P_f+, N_f+, Z+, b+, theta_hat+)``.
+    """
+    m, g, p, T = ctrl.model, ctrl.gains, ctrl.p, ctrl.T
+    cam = ca.DM(ctrl.cam)
+    Kp = _diag(ctrl.Kp)
+    Y_a = m.casadi("regressor_y")(q, yr_d, yr_dd, cam)  # (33)
+    Y_P = m.casadi("momentum_regressor_y")(q, yhat_d, cam)
+    Y_N = m.casadi("regressor_n_y")(q, yhat_d, cam)
+    Y_f = g.lambda_f * (Y_P - P_f) + N_f
+    YfTYf = ca.mtimes(Y_f.T, Y_f)
+    P = Z + g.zeta_0 * YfTYf
+    rows = [P[i, i] - sum(ca.fabs(P[i, j]) for j in range(p) if j != i) for i in range(p)]
+    lmin = ca.fmax(0, ca.mmin(ca.vertcat(*rows)))  # Gershgorin
+    YaTso = ca.mtimes(Y_a.T, s_o)
+    zeta_1 = g.alpha_1 * ca.norm_2(YaTso) / ((lmin + g.eps_2) * g.eps_1) + g.alpha_2  # (48)
+    YfTFf = ca.mtimes(Y_f.T, F_f)
+    G = YaTso + zeta_1 * (ca.mtimes(P, th) - b - g.zeta_0 * YfTFf)
+    bd = ctrl.bounds
+    fb = []
+    for i in range(p):
+        up = -ctrl.rho[i] * (th[i] - bd.u[i]) / (bd.U[i] - bd.u[i]) * ca.fabs(G[i])
+        lo = ctrl.rho[i] * (bd.l[i] - th[i]) / (bd.l[i] - bd.L[i]) * ca.fabs(G[i])
+        fb.append(ca.if_else(th[i] >= bd.u[i], up, ca.if_else(th[i] <= bd.l[i], lo, 0)))
+    f_b = ca.vertcat(*fb)  # (49)
+    F_c = ca.mtimes(Y_a, th) - Kp * s_o  # (33)
+    Gam = _diag(ctrl.Gamma)
+    if ctrl.theta_update == "implicit":
+        A = ca.diag(Gam) + T * zeta_1 * P
+        rhs = Gam * th - T * (YaTso - zeta_1 * (b + g.zeta_0 * YfTFf) - f_b)
+        th_next = ca.solve(A, rhs)
+    else:
+        th_next = th - T * (G - f_b) / Gam
+    a_f, a, c = ctrl.a_f, ctrl.a_m, ctrl.c_m
+    F_f_n = a_f * F_f + (1 - a_f) * F_c
+    P_f_n = a_f * P_f + (1 - a_f) * Y_P
+    N_f_n = a_f * N_f + (1 - a_f) * Y_N
+    Z_n = a * Z + c * g.zeta_2 * YfTYf
+    b_n = a * b + c * g.zeta_2 * YfTFf
+    return F_c, zeta_1, (F_f_n, P_f_n, N_f_n, Z_n, b_n, th_next)
+
+
+def adaptive_core_function(ctrl):
+    """``adaptive_core(q, v, xa) -> (out, xa_next)`` for the runtime's generated core.
+
+    ``v = [y_hat', y_r', y_r'', s_o]``; ``xa = [F_f, vec P_f, vec N_f, vec Z, b,
+    theta_hat]`` (contiguous in :meth:`ControllerState.pack`); ``out = [F_c, zeta_1]``.
+    """
+    p = ctrl.p
+    q = ca.SX.sym("q", 2)
+    v = ca.SX.sym("v", 8)
+    xa = ca.SX.sym("xa", 2 + 4 * p + p * p + 2 * p)
+    o = [0]
+
+    def take(n):
+        r = xa[o[0]:o[0] + n]
+        o[0] += n
+        return r
+
+    F_f = take(2)
+    P_f = ca.reshape(take(2 * p), 2, p)
+    N_f = ca.reshape(take(2 * p), 2, p)
+    Z = ca.reshape(take(p * p), p, p)
+    b = take(p)
+    th = take(p)
+    F_c, zeta_1, nxt = adaptive_graph(ctrl, q, v[0:2], v[2:4], v[4:6], v[6:8], F_f, P_f, N_f,
+                                      Z, b, th)
+    xa_n = ca.vertcat(nxt[0], ca.vec(nxt[1]), ca.vec(nxt[2]), ca.vec(nxt[3]), nxt[4], nxt[5])
+    return ca.Function("adaptive_core", [q, v, xa],
+                       [ca.densify(ca.vertcat(F_c, zeta_1)), ca.densify(xa_n)])
+
+
 def build_whole_step(ctrl, sym=ca.SX):
     """Build ``whole_step`` for the configuration of a (numeric) :class:`Controller`."""
     m, g, p, T = ctrl.model, ctrl.gains, ctrl.p, ctrl.T
@@ -67,39 +141,8 @@ def build_whole_step(ctrl, sym=ca.SX):
     J = m.casadi("jacobian")(q)
     R = ca.DM(ctrl.R_nom)
     if ctrl.adaptive:
-        Y_a = m.casadi("regressor_y")(q, yr_d, yr_dd, cam)  # (33)
-        Y_P = m.casadi("momentum_regressor_y")(q, yhat_d, cam)
-        Y_N = m.casadi("regressor_n_y")(q, yhat_d, cam)
-        Y_f = g.lambda_f * (Y_P - P_f) + N_f
-        YfTYf = ca.mtimes(Y_f.T, Y_f)
-        P = Z + g.zeta_0 * YfTYf
-        rows = [P[i, i] - sum(ca.fabs(P[i, j]) for j in range(p) if j != i) for i in range(p)]
-        lmin = ca.fmax(0, ca.mmin(ca.vertcat(*rows)))  # Gershgorin
-        YaTso = ca.mtimes(Y_a.T, s_o)
-        zeta_1 = g.alpha_1 * ca.norm_2(YaTso) / ((lmin + g.eps_2) * g.eps_1) + g.alpha_2  # (48)
-        YfTFf = ca.mtimes(Y_f.T, F_f)
-        G = YaTso + zeta_1 * (ca.mtimes(P, th) - b - g.zeta_0 * YfTFf)
-        bd = ctrl.bounds
-        fb = []
-        for i in range(p):
-            up = -ctrl.rho[i] * (th[i] - bd.u[i]) / (bd.U[i] - bd.u[i]) * ca.fabs(G[i])
-            lo = ctrl.rho[i] * (bd.l[i] - th[i]) / (bd.l[i] - bd.L[i]) * ca.fabs(G[i])
-            fb.append(ca.if_else(th[i] >= bd.u[i], up, ca.if_else(th[i] <= bd.l[i], lo, 0)))
-        f_b = ca.vertcat(*fb)  # (49)
-        F_c = ca.mtimes(Y_a, th) - Kp * s_o  # (33)
-        Gam = _diag(ctrl.Gamma)
-        if ctrl.theta_update == "implicit":
-            A = ca.diag(Gam) + T * zeta_1 * P
-            rhs = Gam * th - T * (YaTso - zeta_1 * (b + g.zeta_0 * YfTFf) - f_b)
-            th_next = ca.solve(A, rhs)
-        else:
-            th_next = th - T * (G - f_b) / Gam
-        a_f, a, c = ctrl.a_f, ctrl.a_m, ctrl.c_m
-        F_f_n = a_f * F_f + (1 - a_f) * F_c
-        P_f_n = a_f * P_f + (1 - a_f) * Y_P
-        N_f_n = a_f * N_f + (1 - a_f) * Y_N
-        Z_n = a * Z + c * g.zeta_2 * YfTYf
-        b_n = a * b + c * g.zeta_2 * YfTFf
+        F_c, zeta_1, (F_f_n, P_f_n, N_f_n, Z_n, b_n, th_next) = adaptive_graph(
+            ctrl, q, yhat_d, yr_d, yr_dd, s_o, F_f, P_f, N_f, Z, b, th)
     else:
         zeta_1 = sym(0)
         F_c = -Kp * s_o  # (30)

@@ -68,10 +68,12 @@ class Plant:
         to ``tau_p`` (forces the Python RK4 path)
     T : float, control sample time; substeps : RK4 substeps per sample
     integrator : {"rk4", "solve_ivp"}; ``solve_ivp`` uses RK45 with ``rtol``/``atol``
+    compile : bool, generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``
     """
 
     def __init__(self, model, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
-                 substeps=10, integrator="rk4", rtol=1e-9, atol=1e-11):
+                 substeps=10, integrator="rk4", rtol=1e-9, atol=1e-11, compile=False,
+                 build_dir="build/plant_step"):
         self.model = model
         self.camera = camera
         self.n = model.n
@@ -98,6 +100,11 @@ class Plant:
         self.x = np.zeros(2 * self.n)
         if integrator == "rk4" and disturbance is None:
             self.plant_step = make_plant_step(model, self.T, self.substeps, self.v_s)
+            if compile:
+                from servogen.runtime.whole_step import compile_function
+
+                self.plant_step = compile_function(
+                    self.plant_step, build_dir, name=f"plant_step_{model.name}")
             self._x_in = np.zeros(2 * self.n)
             self._tau_in = np.zeros(self.n)
             self._x_out = np.zeros(2 * self.n)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -136,7 +137,7 @@ _MODEL_CACHE = {}
 _OVERRIDES = ("phi", "phi_nominal", "law", "duration", "whole_step", "compile", "build_dir",
               "progress", "backend", "T", "substeps", "integrator", "gains", "measurement",
               "elbow", "theta_hat0_factor", "disturbance", "pi_true", "model", "trajectory",
-              "check_workspace", "y_bound")
+              "check_workspace", "y_bound", "core")
 
 
 def _load_model(robot, backend):
@@ -218,14 +219,15 @@ def build(scenario, **overrides):
         ctrl = WholeStepController(model, cam_nom, traj, compile=bool(get("compile")),
                                    build_dir=ov.get("build_dir", "build/whole_step"), **kw)
     else:
-        ctrl = Controller(model, cam_nom, traj, **kw)
+        ctrl = Controller(model, cam_nom, traj, core=ov.get("core", "generated"), **kw)
     psec = sc.section("plant")
     pi_true = ov.get("pi_true", psec.get("pi_true"))
     if pi_true is None and "pi_scale" in psec:
         pi_true = [v * psec["pi_scale"] for v in model.pi_nominal]
     plant = Plant(model, cam_true, pi_true=pi_true, v_s=psec.get("v_s", 0.01),
                   disturbance=ov.get("disturbance"), T=T, substeps=int(get("substeps")),
-                  integrator=get("integrator"))
+                  integrator=get("integrator"), compile=bool(get("compile")),
+                  build_dir=str(Path(ov.get("build_dir", "build/whole_step")) / "plant"))
     msec = sc.section("measurement")
     msec.update(ov.get("measurement", {}) or {})
     meas = Measurement(**msec)
@@ -256,7 +258,9 @@ def simulate(scenario, **overrides):
         ``build_dir``, ``progress``, ``backend``, ``gains`` (dict), ``measurement``
         (dict), ``elbow``, ``theta_hat0_factor``, ``disturbance`` (callable
         ``d(t, q, qd)``), ``pi_true``, ``model`` (a loaded model), ``trajectory``,
-        ``check_workspace``, ``y_bound``. An unknown override is a ``TypeError``.
+        ``check_workspace``, ``y_bound``, ``core`` ("generated" (default) or "numpy": how
+        the runtime path evaluates the adaptive algebra). An unknown override is a
+        ``TypeError``.
         Overriding ``phi`` alone keeps the scenario's ``phi' - phi`` offset.
     """
     b = build(scenario, **overrides)
