@@ -192,3 +192,16 @@ def test_scenario_unknown_key_names_key_and_file(tmp_path):
 def test_simulate_unknown_override(model):
     with pytest.raises(TypeError, match="phii"):
         simulate("paper-circle", model=model, phii=3)
+
+
+def test_runtime_imports_neither_sympy_nor_derive():
+    import subprocess
+    import sys
+
+    code = ("import sys; import servogen.runtime.controller, servogen.runtime.whole_step, "
+            "servogen.runtime.trajectories, servogen.runtime.gains, servogen.runtime.bounds, "
+            "servogen.runtime.observer, servogen.runtime.adaptive, servogen.runtime.errors; "
+            "bad = [m for m in sys.modules if m == 'sympy' or m.startswith('servogen.derive')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
