@@ -267,3 +267,40 @@ def simulate(scenario, **overrides):
     return run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"],
                            b["duration"], b["T"], progress=b["progress"], y_bound=b["y_bound"],
                            meta=b["meta"], desc=b["meta"]["scenario"]["name"])
+
+
+def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
+    """Per-parameter ``Gamma`` scaled to the regressor's columns along the reference.
+
+    Samples ``y_d, y_d', y_d''`` over the run, maps ``y_d`` to joint angles through the
+    *nominal* camera (what the controller knows) and calls
+    :func:`servogen.runtime.gains.scaled_gamma`. Use the result as
+    ``simulate(..., gains={"Gamma": reference_gamma(...)})``.
+    """
+    import copy
+
+    from servogen.runtime.gains import scaled_gamma
+    from servogen.sim.ik import ik_image
+
+    b = build(scenario, **overrides)
+    traj = copy.deepcopy(b["trajectory"])
+    cam = b["camera_nominal"]
+    y0 = b["model"].image(b["q0"], b["camera"].vector())
+    traj.reset(0.0, y0)
+    dt = b["duration"] / n_samples
+    qs, vs, as_ = [], [], []
+    out = np.zeros((3, 2))
+    elbow = overrides.get("elbow") or load_scenario_elbow(scenario)
+    for i in range(n_samples + 1):
+        traj.evaluate(i * dt, out)
+        qs.append(ik_image(b["model"], cam, out[0], elbow=elbow))
+        vs.append(out[1].copy())
+        as_.append(out[2].copy())
+        traj.advance(i * dt, dt)
+    return scaled_gamma(b["model"], cam.vector(), qs, vs, as_, gamma=gamma)
+
+
+def load_scenario_elbow(scenario):
+    from servogen.sim.scenarios import load_scenario
+
+    return load_scenario(scenario).get("elbow")
