@@ -5,7 +5,8 @@
 """
 
 from servogen.sim.result import Result
-from servogen.sim.runner import run_closed_loop, simulate
+from servogen.sim.runner import reference_gamma, run_closed_loop, simulate
 from servogen.sim.scenarios import list_scenarios, load_scenario
 
-__all__ = ["Result", "list_scenarios", "load_scenario", "run_closed_loop", "simulate"]
+__all__ = ["Result", "list_scenarios", "load_scenario", "reference_gamma", "run_closed_loop",
+           "simulate"]
