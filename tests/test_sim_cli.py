@@ -47,6 +47,7 @@ def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):
     assert (tmp_path / "figures" / "tracking.png").exists()
 
 
+@pytest.mark.slow
 def test_run_demo(tmp_path, standin_loader):
     out = io.StringIO()
     summary = run_demo(tmp_path, stream=out, duration=0.3, whole_step=True, progress=False)
