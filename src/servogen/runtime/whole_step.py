@@ -156,16 +156,24 @@ def build_whole_step(ctrl, sym=ca.SX):
                        ["t", "q", "y", "x"], ["tau", "x_next", "aux"])
 
 
-def compile_function(f, build_dir, name=None, flags=("-O3",)):
-    """Generate C for ``f`` and compile it into ``build_dir``; return ``casadi.external``.
+def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
+    """Generate C for ``f`` (and ``functions``) and compile it into ``build_dir``; return
+    ``casadi.external`` of ``f`` (and of each of ``functions``, as a tuple, if given).
 
+    The compiled library is cached by the hash of its C source and flags
+    (``build_dir/<name>-<hash>/lib<name>.so``, copied to ``build_dir/lib<name>.so``): the
+    same function is compiled once, and a changed one never loads a stale library.
     The compiler's output is shown in the error if it fails.
     """
+    from servogen.export.c_code import CompilerError, compile_shared
+
     build_dir = Path(build_dir)
     build_dir.mkdir(parents=True, exist_ok=True)
     name = name or f.name()
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     cg.add(f)
+    for g in functions:
+        cg.add(g)
     cwd = os.getcwd()
     try:
         os.chdir(build_dir)
@@ -173,16 +181,21 @@ def compile_function(f, build_dir, name=None, flags=("-O3",)):
     finally:
         os.chdir(cwd)
     src = build_dir / f"{name}.c"
-    lib = build_dir / f"lib{name}.so"
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
         raise RuntimeError("no C compiler (gcc/cc) found for compile=True")
-    proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"compiling {src} failed ({cc} exit {proc.returncode}):\n"
-                           f"{proc.stdout}\n{proc.stderr}")
-    return ca.external(f.name(), str(lib.resolve()))
+    try:
+        lib = compile_shared(src, build_dir, flags=tuple(flags))
+    except CompilerError as e:
+        raise RuntimeError(f"compiling {src} failed:\n{e}") from None
+    plain = build_dir / f"lib{name}.so"
+    tmp = plain.with_suffix(f".so.tmp{os.getpid()}")
+    shutil.copyfile(lib, tmp)
+    os.replace(tmp, plain)
+    lib = str(lib.resolve())
+    ext = ca.external(f.name(), lib)
+    if functions:
+        return (ext,) + tuple(ca.external(g.name(), lib) for g in functions)
+    return ext
 
 
 class WholeStepController:
@@ -199,7 +212,8 @@ class WholeStepController:
         r = self.ref
         self.p, self.T, self.bounds, self.gains = r.p, r.T, r.bounds, r.gains
         self.trajectory = trajectory
-        self.function = build_whole_step(r)
+        self.function = self.sx_function = build_whole_step(r)
+        self.compile, self.build_dir = bool(compile), build_dir
         if compile:
             self.function = compile_function(self.function, build_dir,
                                              name=f"whole_step_{model.name}")

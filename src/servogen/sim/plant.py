@@ -99,7 +99,8 @@ class Plant:
         self._img.inputs[1][:] = self.cam
         self.x = np.zeros(2 * self.n)
         if integrator == "rk4" and disturbance is None:
-            self.plant_step = make_plant_step(model, self.T, self.substeps, self.v_s)
+            self.plant_step = self.plant_step_sx = make_plant_step(model, self.T, self.substeps,
+                                                                   self.v_s)
             if compile:
                 from servogen.runtime.whole_step import compile_function
 
@@ -113,7 +114,7 @@ class Plant:
                 self._buf.set_arg(i, memoryview(a))
             self._buf.set_res(0, memoryview(self._x_out))
         else:
-            self.plant_step = None
+            self.plant_step = self.plant_step_sx = None
 
     def reset(self, q0, qd0=None):
         """Set the state ``x = [q, q']`` (at rest by default)."""

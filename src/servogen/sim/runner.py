@@ -28,7 +28,7 @@ def _progress(enabled, total, desc):
 
 
 def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
-                    y_bound=1e4, meta=None, desc="simulate"):
+                    y_bound=1e4, meta=None, desc="simulate", fused=None):
     """Run the closed loop from rest at ``q0`` for ``duration`` seconds.
 
     Parameters
@@ -41,12 +41,19 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     progress : bool or None; None shows a tqdm bar on a terminal for long runs
     y_bound : px; ``|y - (u0, v0)|`` beyond this (or a non-finite torque) stops the run
         as diverged, keeping the samples so far
+    fused : bool or None; run many samples per call of one generated function (see
+        :func:`run_fused`); None: whenever :func:`fused_eligible`
 
     Returns
     -------
     Result
     """
     N = int(round(duration / T))
+    if fused is None:
+        fused = fused_eligible(controller, plant, measurement)
+    if fused:
+        return run_fused(controller, plant, measurement, q0, duration, T, t0=t0,
+                         progress=progress, y_bound=y_bound, meta=meta, desc=desc)
     n, p = plant.n, controller.p
     sig = {
         "t": np.zeros(N + 1), "q": np.zeros((N + 1, n)), "qd": np.zeros((N + 1, n)),
@@ -121,6 +128,178 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
                    time.perf_counter() - wall0)
 
 
+# ---------------------------------------------------------------------------- fused
+def fused_eligible(controller, plant, measurement):
+    """True when the loop can run as :func:`run_fused`: a whole-step controller, the
+    generated RK4 ``plant_step`` (no disturbance function) and an ideal measurement."""
+    return (getattr(controller, "sx_function", None) is not None
+            and getattr(plant, "plant_step_sx", None) is not None
+            and getattr(measurement, "ideal", False))
+
+
+def _signal_slices(controller, n):
+    """Row layout of the fused function's per-sample record."""
+    p = controller.p
+    sizes = (("q", n), ("qd", n), ("y", 2), ("y_hat", 2), ("theta_hat", p), ("sigma", 2),
+             ("tau", n), ("y_d", 2), ("zeta_1", 1))
+    out, i = {}, 0
+    for name, k in sizes:
+        out[name] = slice(i, i + k)
+        i += k
+    return out, i
+
+
+def fused_function(controller, plant, chunk=1000):
+    """``periods(xc, xp, t[1 x chunk]) -> (XC, XP, REC)``: ``chunk`` control periods.
+
+    One period is the true image of the plant state, the whole-step controller and the
+    plant's RK4 substeps under the held torque (the same generated functions the
+    per-sample loop calls, composed into one graph); ``casadi.Function.mapaccum`` chains
+    ``chunk`` of them. ``XC``, ``XP`` are the controller and plant states after each
+    period, ``REC`` the recorded signals at each sample (layout :func:`_signal_slices`).
+    """
+    import casadi as ca
+
+    ws, ps = controller.sx_function, plant.plant_step_sx
+    n = plant.n
+    xc = ca.SX.sym("xc", ws.nnz_in(3))
+    xp = ca.SX.sym("xp", 2 * n)
+    t = ca.SX.sym("t")
+    q = xp[:n]
+    y = plant.model.casadi("image")(q, ca.DM(plant.cam))
+    tau, xc_n, aux = ws(t, q, y, xc)
+    xp_n = ps(xp, tau, ca.DM(plant.pi), ca.DM(plant.fc))
+    sl = controller._sl
+    rec = ca.vertcat(xp, y, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]], tau, aux)
+    period = ca.Function("period", [xc, xp, t], [xc_n, xp_n, rec])
+    return period.mapaccum(f"periods_{chunk}", chunk, 2)
+
+
+def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
+              y_bound=1e4, meta=None, desc="simulate", chunk=1000):
+    """:func:`run_closed_loop` evaluating ``chunk`` samples per call of one generated
+    function (:func:`fused_function`; compiled to C when the controller is
+    ``compile=True``). Same samples, checks, messages and :class:`Result` as the
+    per-sample loop (to rounding); the divergence checks run on each chunk afterwards,
+    in sample order, and the run is cut at the first failing sample."""
+    N = int(round(duration / T))
+    n, p = plant.n, controller.p
+    sl, nr = _signal_slices(controller, n)
+    F = fused_function(controller, plant, chunk)
+    if getattr(controller, "compile", False):
+        from servogen.runtime.whole_step import compile_function
+
+        name = f"fused_{getattr(plant.model, 'name', 'robot')}"
+        F = compile_function(F, Path(controller.build_dir) / "fused", name=name)
+    nxc = controller.x.size
+    xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
+    XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
+    buf, trig = F.buffer()
+    for i, a in enumerate((xc_in, xp_in, tt)):
+        buf.set_arg(i, memoryview(a))
+    for j, a in enumerate((XC, XP, REC)):
+        buf.set_res(j, memoryview(a.reshape(-1)))
+    sig = {
+        "t": np.zeros(N + 1), "q": np.zeros((N + 1, n)), "qd": np.zeros((N + 1, n)),
+        "y": np.zeros((N + 1, 2)), "y_meas": np.zeros((N + 1, 2)), "y_d": np.zeros((N + 1, 2)),
+        "y_hat": np.zeros((N + 1, 2)), "tau": np.zeros((N + 1, n)),
+        "theta_hat": np.zeros((N + 1, p)), "sigma": np.zeros((N + 1, 2)),
+        "zeta_1": np.zeros(N + 1),
+    }
+    plant.reset(q0)
+    measurement.reset(T, N)
+    center = plant.cam[6:8]
+    tol = controller.ref.singular_tol
+    y_true = np.zeros(2)
+    status, message = "ok", ""
+    bar = _progress(progress, N + 1, desc)
+    wall0 = time.perf_counter()
+    k = -1
+    ks = np.arange(chunk, dtype=float)
+
+    def settle(xc, xp, last, steps):
+        controller.x[:] = xc
+        plant.x[:] = xp
+        controller.k = steps
+        if last is not None:
+            controller.tau[:] = last[sl["tau"]]
+            controller._aux[:] = last[nr - 3:]
+
+    try:
+        plant.image(y_true)
+        y_meas = measurement.measure(0, y_true)
+        controller.reset(t0, plant.q.copy(), y_meas.copy())
+        xc_in[:] = controller.x
+        xp_in[:] = plant.x
+        k0 = 0
+        while k0 <= N:
+            m = min(chunk, N + 1 - k0)
+            np.multiply(ks + k0, T, out=tt)
+            tt += t0
+            trig()
+            rec = REC[:m]
+            seg = slice(k0, k0 + m)
+            sig["t"][seg] = tt[:m]
+            for key in ("q", "qd", "y", "y_hat", "theta_hat", "sigma", "tau", "y_d"):
+                sig[key][seg] = rec[:, sl[key]]
+            sig["y_meas"][seg] = sig["y"][seg]
+            sig["zeta_1"][seg] = rec[:, sl["zeta_1"]][:, 0]
+            # the per-sample loop's checks, in its order
+            y = rec[:, sl["y"]]
+            dy0, dy1 = y[:, 0] - center[0], y[:, 1] - center[1]
+            bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
+            bad_s = np.abs(np.sin(rec[:, sl["q"]][:, 1])) < tol
+            bad_tau = ~np.all(np.isfinite(rec[:, sl["tau"]]), axis=1)
+            bad_x = ~np.all(np.isfinite(XP[:m]), axis=1)
+            if k0 + m - 1 == N:
+                bad_x[m - 1] = False  # no plant step after the last sample
+            bad = bad_y | bad_s | bad_tau | bad_x
+            if bad.any():
+                j = int(np.argmax(bad))
+                k = k0 + j
+                t = float(tt[j])
+                prev_c = XC[j - 1] if j else xc_in
+                prev_p = XP[j - 1] if j else xp_in
+                if bad_y[j]:
+                    settle(prev_c, prev_p, None, k)
+                    raise DivergenceError(
+                        f"diverged at sample {k} (t = {t:.4f} s): image y = {y[j].tolist()} px "
+                        f"is more than {y_bound:g} px from the image centre")
+                if bad_s[j]:
+                    settle(prev_c, prev_p, None, k)
+                    controller.ref._check_singular(sig["q"][k], k, t)
+                settle(XC[j], prev_p if bad_tau[j] else XP[j], rec[j], k + 1)
+                if bad_tau[j]:
+                    raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): torque "
+                                          f"{rec[j, sl['tau']].tolist()} is not finite")
+                raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): plant state "
+                                      f"{XP[j].tolist()} is not finite")
+            xc_in[:] = XC[m - 1]
+            xp_in[:] = XP[m - 1]
+            k0 += m
+            if bar is not None:
+                bar.update(m)
+        last = REC[m - 1]
+        settle(xc_in, last[: 2 * n], last, N + 1)
+        k = N + 1
+    except DivergenceError as e:
+        status, message = "diverged", str(e)
+    except SingularConfigurationError as e:
+        if k <= 0:
+            raise
+        status, message = "diverged", f"diverged into the singularity: {e}"
+    except ServogenError as e:
+        status, message = "error", f"{type(e).__name__}: {e}"
+        e.result = _result(sig, max(k, 0), meta, duration, T, controller, status, message,
+                           time.perf_counter() - wall0)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    return _result(sig, max(k, 0), meta, duration, T, controller, status, message,
+                   time.perf_counter() - wall0)
+
+
 def _result(sig, kept, meta, duration, T, controller, status, message, wall):
     signals = {key: v[:kept] for key, v in sig.items()}
     meta = dict(meta or {})
@@ -137,7 +316,7 @@ _MODEL_CACHE = {}
 _OVERRIDES = ("phi", "phi_nominal", "law", "duration", "whole_step", "compile", "build_dir",
               "progress", "backend", "T", "substeps", "integrator", "gains", "measurement",
               "elbow", "theta_hat0_factor", "disturbance", "pi_true", "model", "trajectory",
-              "check_workspace", "y_bound", "core")
+              "check_workspace", "y_bound", "core", "fused")
 
 
 def _load_model(robot, backend):
@@ -242,7 +421,7 @@ def build(scenario, **overrides):
     return {"model": model, "camera": cam_true, "camera_nominal": cam_nom, "trajectory": traj,
             "controller": ctrl, "plant": plant, "measurement": meas, "q0": q0,
             "duration": duration, "T": T, "meta": meta, "y_bound": float(get("y_bound")),
-            "progress": ov.get("progress")}
+            "progress": ov.get("progress"), "fused": ov.get("fused")}
 
 
 def simulate(scenario, **overrides):
@@ -266,7 +445,7 @@ def simulate(scenario, **overrides):
     b = build(scenario, **overrides)
     return run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"],
                            b["duration"], b["T"], progress=b["progress"], y_bound=b["y_bound"],
-                           meta=b["meta"], desc=b["meta"]["scenario"]["name"])
+                           meta=b["meta"], desc=b["meta"]["scenario"]["name"], fused=b["fused"])
 
 
 def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
