@@ -1,4 +1,5 @@
-"""Figures of a Result, apart from the simulation (matplotlib, Agg backend).
+"""Figures of a Result, apart from the simulation (matplotlib ``Figure`` objects, no pyplot:
+drawing them never changes the process's matplotlib backend or global state).
 
 The paper's Figures 2–5 — ``y, y_d, y_hat`` per coordinate; tracking error ``y - y_d``;
 observation error ``y - y_hat``; the image-plane path — plus torques and ``theta_hat``.
@@ -14,13 +15,23 @@ import numpy as np
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
 
 
+class _Figures:
+    """The two pyplot calls the drawing functions use, on free-standing Figures."""
+
+    @staticmethod
+    def subplots(*args, figsize=None, **kwargs):
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize)
+        return fig, fig.subplots(*args, **kwargs)
+
+    @staticmethod
+    def close(fig):
+        fig.clear()
+
+
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return _Figures
 
 
 def _title(result):
