@@ -22,6 +22,30 @@ _UNARY = {
 }
 
 
+_CSE_MAX_HEIGHT = 100  # sympy.cse recurses (~3 frames per level): deeper batches skip it
+
+
+def _height_exceeds(exprs, limit: int) -> bool:
+    """Whether any expression tree is more than ``limit`` levels deep (iterative walk)."""
+    height: dict[int, int] = {}
+    for root in exprs:
+        stack = [(root, False)]
+        while stack:
+            node, ready = stack.pop()
+            k = id(node)
+            if k in height:
+                continue
+            if not ready:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if id(a) not in height)
+                continue
+            h = 1 + max((height[id(a)] for a in node.args), default=0)
+            if h > limit:
+                return True
+            height[k] = h
+    return False
+
+
 class ConversionError(ValueError):
     """An expression uses a function or a symbol the converter does not accept."""
 
@@ -104,7 +128,7 @@ class Converter:
                 out = g(out, a)
             return out
         raise ConversionError(
-            f"cannot convert SymPy function {node.func.__name__!r} (in {sp.sstr(node)[:80]}); "
+            f"cannot convert SymPy function {node.func.__name__!r} (in {_short(node)}); "
             "supported: +, *, powers, sqrt, " + ", ".join(f.__name__ for f in _UNARY) + ", atan2, Min, Max"
         )
 
@@ -113,10 +137,22 @@ class Converter:
         exprs = list(exprs)
         self._calls += 1  # fresh CSE symbols per call: they are memo keys
         tmp = sp.numbered_symbols(f"_cse{self._calls}_")
-        repl, reduced = sp.cse(exprs, symbols=tmp, order="none")
+        if _height_exceeds(exprs, _CSE_MAX_HEIGHT):
+            # sympy.cse would hit the recursion limit; the memoised walk alone still shares
+            # identical subtrees (and ca.cse runs on the result)
+            repl, reduced = [], exprs
+        else:
+            repl, reduced = sp.cse(exprs, symbols=tmp, order="none")
         for s, e in repl:
             self.memo[s] = self._node(e)
         return [self._node(e) for e in reduced]
+
+
+def _short(node) -> str:
+    try:
+        return sp.sstr(node)[:80]
+    except RecursionError:
+        return f"{node.func.__name__}(...)"
 
 
 def matrix_to_sx(M: sp.Matrix, inputs: dict[sp.Symbol, ca.SX]) -> ca.SX:
