@@ -82,18 +82,62 @@ class FastFunction:
             self._eval = trigger
         else:
             self._eval = lambda: evaluate(self._flat_in, self._flat_out)
+        # the copying call, unrolled for this number of inputs (see _arity_class)
+        for k, a in enumerate(self._flat_in):
+            setattr(self, f"_mv{k}", memoryview(a))
+        self._out0 = self.outputs[0] if self.outputs else None
+        self.__class__ = _arity_class(len(shapes_in))
 
-    def __call__(self, *args):
-        if args:
-            for dst, a in zip(self.inputs, args):
-                dst[...] = a
-            self._eval()
-            return self.outputs[0]
-        self._eval()
-        return None
+    def __call__(self, *args):  # replaced per number of inputs by _arity_class
+        raise NotImplementedError
+
+    def _copy_in(self, args):
+        """The general copy (lists, other dtypes, matrices): numpy assignment."""
+        for dst, a in zip(self.inputs, args):
+            dst[...] = a
+
+    def _wrong_count(self, got):
+        return TypeError(f"FastFunction {self.name} takes {len(self.inputs)} inputs (or none), got {got}")
 
     def __repr__(self):
         return f"<FastFunction {self.name}>"
+
+
+_ARITY_CLASSES: dict[int, type] = {}
+_CALL_TEMPLATE = """
+def __call__(self, *args):
+    if not args:
+        self._eval()
+        return None
+    if len(args) != {n}:
+        raise self._wrong_count(len(args))
+    try:  # memoryview slice assignment: a plain memcpy for same-length float64 vectors
+{copies}
+    except (TypeError, ValueError):
+        self._copy_in(args)
+    self._eval()
+    return self._out0
+"""
+
+
+def _arity_class(n: int) -> type:
+    """A ``FastFunction`` subclass whose ``__call__`` copies ``n`` arguments unrolled.
+
+    ``dst[...] = a`` in a ``zip`` loop costs about as much per input as the evaluation of
+    a two-link function; assigning into prebuilt memoryviews of the flat buffers, one
+    statement per input, is about a third cheaper. Anything a memoryview refuses
+    (lists, other dtypes, matrices, wrong lengths) falls back to numpy assignment, which
+    broadcasts or raises exactly as before.
+    """
+    cls = _ARITY_CLASSES.get(n)
+    if cls is None:
+        copies = "\n".join(f"        self._mv{k}[:] = args[{k}]" for k in range(n)) or "        pass"
+        ns: dict = {}
+        exec(_CALL_TEMPLATE.format(n=n, copies=copies), ns)  # noqa: S102 - fixed template
+        cls = type(f"FastFunction{n}", (FastFunction,), {"__call__": ns["__call__"], "__slots__": ()})
+        cls.__qualname__ = cls.__name__ = "FastFunction"
+        _ARITY_CLASSES[n] = cls
+    return cls
 
 
 def _view(flat, shape):
@@ -196,8 +240,11 @@ class Model:
             )
 
     def __getattr__(self, name):
-        if name.startswith("_") or name not in self.__dict__.get("_sig", {}):
+        sig = self.__dict__.get("_sig")
+        if name.startswith("_") or sig is None:
             raise AttributeError(name)
+        if name not in sig:
+            self._check_name(name)  # AttributeError listing the functions
         fn = lambda *args: self.call(name, *args)  # noqa: E731
         fn.__name__ = name
         fn.__doc__ = self._doc(name)
@@ -224,10 +271,18 @@ def _c_base(robot: str) -> str:
 
 def _checked(a, d, where) -> np.ndarray:
     r, c = d["shape"]
+    kind = None
     try:
-        arr = np.asarray(a, dtype=float)
+        arr = np.asarray(a)
+        kind = arr.dtype.kind
+        # strings, None (which float conversion would turn into nan), dates: not numbers;
+        # complex: float conversion would drop the imaginary part with only a warning
+        if kind not in "biuf" and (kind != "O" or any(v is None for v in arr.flat)):
+            raise TypeError
+        arr = arr.astype(float, copy=False)
     except (TypeError, ValueError):
-        raise InputError(f"{where}: input {d['name']!r} must be numeric, got {type(a).__name__} {a!r:.60}") from None
+        what = "real, got complex values" if kind == "c" else f"numeric, got {type(a).__name__}"
+        raise InputError(f"{where}: input {d['name']!r} must be {what} {a!r:.60}") from None
     ok = arr.shape == (r, c) or (c == 1 and arr.shape in ((r,), (r, 1))) or (r * c == 1 and arr.size == 1)
     if not ok:
         want = f"({r},)" if c == 1 else f"({r}, {c})"
