@@ -137,7 +137,8 @@ class Controller:
     core : {"numpy", "generated"}
         How the p-dimensional adaptive algebra (44)–(49) is evaluated: in-place numpy
         (every intermediate inspectable: ``P``, ``Y_f``, ``G``, ``f_b``...) or one generated
-        CasADi function through its buffer (faster; intermediates not kept).
+        CasADi function through its buffer (faster; intermediates not kept; compiled to C,
+        cached in the model's build folder, when the model's backend is "compiled").
     """
 
     def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,
@@ -240,6 +241,15 @@ class Controller:
 
         p = self.p
         f = self._core_fn = adaptive_core_function(self)
+        if getattr(self.model, "backend", None) == "compiled":
+            # the model is compiled C: compile the core too (cached by its source's hash,
+            # into the model's build folder), the SX interpreter costs ~10x more per sample
+            from servogen.export.loader import build_root
+            from servogen.runtime.whole_step import compile_function
+
+            f = self._core_fn = compile_function(
+                f, build_root(self.model.path) / "adaptive_core",
+                name=f"adaptive_core_{self.model.name}")
         self._core_q, self._core_v = np.zeros(2), np.zeros(8)
         self._core_out = np.zeros(3)
         i0 = 6

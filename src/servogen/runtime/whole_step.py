@@ -167,6 +167,8 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     """
     from servogen.export.c_code import CompilerError, compile_shared
 
+    import tempfile
+
     build_dir = Path(build_dir)
     build_dir.mkdir(parents=True, exist_ok=True)
     name = name or f.name()
@@ -174,19 +176,18 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     cg.add(f)
     for g in functions:
         cg.add(g)
-    cwd = os.getcwd()
-    try:
-        os.chdir(build_dir)
-        cg.generate()
-    finally:
-        os.chdir(cwd)
-    src = build_dir / f"{name}.c"
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         raise RuntimeError("no C compiler (gcc/cc) found for compile=True")
-    try:
-        lib = compile_shared(src, build_dir, flags=tuple(flags))
-    except CompilerError as e:
-        raise RuntimeError(f"compiling {src} failed:\n{e}") from None
+    # generate in a private folder: concurrent processes never compile each other's source
+    with tempfile.TemporaryDirectory(dir=build_dir, prefix=f".{name}-") as tmpd:
+        cg.generate(str(Path(tmpd)) + os.sep)
+        src_tmp = Path(tmpd) / f"{name}.c"
+        try:
+            lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
+        except CompilerError as e:
+            raise RuntimeError(f"compiling {name}.c failed:\n{e}") from None
+        src = build_dir / f"{name}.c"
+        os.replace(src_tmp, src)
     plain = build_dir / f"lib{name}.so"
     tmp = plain.with_suffix(f".so.tmp{os.getpid()}")
     shutil.copyfile(lib, tmp)

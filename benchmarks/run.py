@@ -1,0 +1,676 @@
+"""servogen benchmark suite (``make bench``): writes BENCHMARKS.md and
+benchmarks/generation_scaling.png.
+
+    python benchmarks/run.py [--sections 1 2 3 4 5] [--with-puma | --no-puma]
+                             [--out BENCHMARKS.md] [--json results.json]
+
+Sections:
+
+1. per-call cost of the two-link functions from Python, per backend and call path,
+   beside Pinocchio's ``rnea``;
+2. native cost of the generated C (a C harness, -O3, varying inputs, volatile sink);
+3. controller step: runtime ``Controller`` (numpy / generated core), the whole-step
+   function (interpreted, compiled) from Python, and the whole-step C from a C loop;
+4. simulation throughput of the 40 s ``paper-circle`` run per path;
+5. generation scaling: derive / convert / compile times and operation counts for planar
+   arms of 2-6 joints (and puma560).
+
+Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
+medians over many batches with the 10th-90th percentile spread; they are measurements,
+never pass/fail tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import gc
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from measure_export import CAM, sample_inputs  # noqa: E402  (the export timings' inputs)
+
+ROBOT = "a465_planar"
+FUNCS = ("inverse_dynamics", "inertia", "coriolis", "gravity", "regressor", "regressor_y")
+# Puma's derivation + conversion (~60 s) and -O3 compile (~100 s CPU) fit in the 10 min
+# budget on the reference machine; --no-puma leaves it out.
+PUMA_DEFAULT = True
+
+
+def log(*a):
+    print(*a, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------ timing
+def spread(fn, total=0.3, batches=40):
+    """Per-call seconds of ``fn()``: (median, p10, p90) over ``batches`` timed batches."""
+    fn()
+    number = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt >= total / batches or number > 10**7:
+            break
+        number *= 2
+    gcold = gc.isenabled()
+    gc.disable()
+    try:
+        per = []
+        for _ in range(batches):
+            t0 = time.perf_counter()
+            for _ in range(number):
+                fn()
+            per.append((time.perf_counter() - t0) / number)
+    finally:
+        if gcold:
+            gc.enable()
+    return stats(per)
+
+
+def stats(samples):
+    a = np.asarray(samples, float)
+    return float(np.median(a)), float(np.percentile(a, 10)), float(np.percentile(a, 90))
+
+
+def fmt_t(s, unit="us"):
+    """``median (p10-p90)`` in µs or ns."""
+    k = 1e6 if unit == "us" else 1e9
+    m, lo, hi = (x * k for x in s)
+    d = 2 if m < 10 else 1 if m < 100 else 0
+    return f"{m:.{d}f} ({lo:.{d}f}–{hi:.{d}f})"
+
+
+# ------------------------------------------------------------------------------ machine
+def machine():
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import casadi
+    import sympy
+
+    try:
+        import pinocchio
+
+        pin_v = pinocchio.__version__
+    except ImportError:
+        pin_v = "not installed"
+    try:
+        gcc = subprocess.run(["gcc", "-dumpfullversion"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        gcc = "not found"
+    return {
+        "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+        "python": platform.python_version(), "numpy": np.__version__, "casadi": casadi.__version__,
+        "sympy": sympy.__version__, "gcc": gcc, "pinocchio": pin_v,
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "loadavg_start": os.getloadavg()[0],
+    }
+
+
+# ------------------------------------------------------------------------------ section 1
+def pinocchio_model(robot):
+    """2-joint planar Pinocchio model: revolute-Z joints, links along x, gravity -y."""
+    import pinocchio as pin
+
+    model = pin.Model()
+    parent, place = 0, pin.SE3.Identity()
+    for i, ln in enumerate(robot.links):
+        jid = model.addJoint(parent, pin.JointModelRZ(), place, f"j{i + 1}")
+        I = np.diag([ln.Izz, ln.Izz, ln.Izz])
+        model.appendBodyToJoint(jid, pin.Inertia(ln.m, np.array([ln.cx, ln.cy, 0.0]), I),
+                                pin.SE3.Identity())
+        parent = jid
+        place = pin.SE3(np.eye(3), np.array([ln.length, 0.0, 0.0]))
+    model.gravity.linear = np.array([0.0, -robot.g0, 0.0])
+    return model
+
+
+def section_calls():
+    import servogen
+    from servogen.robots import load_robot
+
+    rng = np.random.default_rng(0)
+    rows = []
+    models = {}
+    for backend in ("compiled", "casadi", "sympy"):
+        t0 = time.perf_counter()
+        m = models[backend] = servogen.load(ROBOT, backend=backend)
+        log(f"  loaded {backend} in {time.perf_counter() - t0:.2f} s")
+        for name in FUNCS:
+            args = sample_inputs(m, name, rng)
+            f = m.fast(name)
+            for dst, a in zip(f.inputs, args):
+                dst[...] = a
+            raw = m._backend_function(name)
+            conv = getattr(m, name)
+            r = {"backend": backend, "function": name,
+                 "fast": spread(f), "fast_args": spread(lambda: f(*args)),
+                 "call": spread(lambda: conv(*args)), "plain": spread(lambda: raw(*args))}
+            rows.append(r)
+        log(f"  {backend}: done")
+    # Pinocchio rnea + D qd
+    import pinocchio as pin
+
+    robot = load_robot(ROBOT)
+    pm = pinocchio_model(robot)
+    pd = pm.createData()
+    fv = np.array([ln.fv for ln in robot.links])
+    q, qd, qdd = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)
+    ours = models["compiled"].inverse_dynamics(q, qd, qdd, models["compiled"].pi_nominal)
+    theirs = pin.rnea(pm, pd, q, qd, qdd) + fv * qd
+    pin_row = {"rnea": spread(lambda: pin.rnea(pm, pd, q, qd, qdd)),
+               "rnea_D": spread(lambda: pin.rnea(pm, pd, q, qd, qdd) + fv * qd),
+               "agree": float(np.max(np.abs(ours - theirs)))}
+    return {"rows": rows, "pinocchio": pin_row}
+
+
+# ------------------------------------------------------------------------------ C harness
+HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#define casadi_real double
+#define casadi_int long long int
+int SYM(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int SYM_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts);
+                          return ts.tv_sec + 1e-9 * ts.tv_nsec; }
+static const int n_in = N_IN, n_out = N_OUT;
+static const int sz_in[] = {SZ_IN}, sz_out[] = {SZ_OUT};
+int main(int argc, char** argv) {
+  FILE* fp = fopen(argv[1], "rb");
+  long S; if (fread(&S, sizeof(long), 1, fp) != 1) return 2;
+  int stride = 0; for (int i = 0; i < n_in; i++) stride += sz_in[i];
+  double* data = malloc(sizeof(double) * S * stride);
+  if (fread(data, sizeof(double), S * stride, fp) != (size_t)(S * stride)) return 3;
+  fclose(fp);
+  long runs = atol(argv[2]); double target = atof(argv[3]);
+  casadi_int n_arg, n_res, n_iw, n_w;
+  SYM_work(&n_arg, &n_res, &n_iw, &n_w);
+  const double** arg = malloc(sizeof(double*) * (n_arg > n_in ? n_arg : n_in));
+  double** res = malloc(sizeof(double*) * (n_res > n_out ? n_res : n_out));
+  casadi_int* iw = malloc(sizeof(casadi_int) * (n_iw + 1));
+  double* w = malloc(sizeof(double) * (n_w + 1));
+  for (int j = 0; j < n_out; j++) res[j] = calloc(sz_out[j], sizeof(double));
+  volatile double sink = 0.0;
+  long iters = 1;
+  for (;;) {  /* calibrate: one run lasts about `target` seconds */
+    double t0 = now(); long s = 0;
+    for (long it = 0; it < iters; it++) {
+      const double* d = data + s * stride;
+      for (int i = 0, o = 0; i < n_in; o += sz_in[i], i++) arg[i] = d + o;
+      SYM(arg, res, iw, w, 0); sink += res[0][0];
+      if (++s == S) s = 0;
+    }
+    if (now() - t0 > target) break;
+    iters *= 2;
+  }
+  for (long r = 0; r < runs; r++) {
+    double t0 = now(); long s = 0;
+    for (long it = 0; it < iters; it++) {
+      const double* d = data + s * stride;
+      for (int i = 0, o = 0; i < n_in; o += sz_in[i], i++) arg[i] = d + o;
+      SYM(arg, res, iw, w, 0); sink += res[0][0];
+      if (++s == S) s = 0;
+    }
+    printf("%.6e\n", (now() - t0) / iters);
+  }
+  fprintf(stderr, "sink %g\n", (double)sink);
+  return 0;
+}
+"""
+
+
+def c_harness(obj, symbol, sz_in, sz_out, samples, work, runs=25, target=0.01):
+    """Compile a harness against ``obj`` (an object file defining ``symbol``) and return
+    per-call seconds (median, p10, p90); ``samples`` is (S, sum(sz_in))."""
+    work = Path(work)
+    src = (HARNESS.replace("SYM", symbol).replace("N_IN", str(len(sz_in)))
+           .replace("N_OUT", str(len(sz_out))).replace("SZ_IN", ", ".join(map(str, sz_in)))
+           .replace("SZ_OUT", ", ".join(map(str, sz_out))))
+    c = work / f"harness_{symbol}.c"
+    c.write_text(src)
+    exe = work / f"harness_{symbol}"
+    subprocess.run(["gcc", "-O3", "-o", str(exe), str(c), str(obj), "-lm"], check=True)
+    data = work / f"data_{symbol}.bin"
+    samples = np.ascontiguousarray(samples, float)
+    with open(data, "wb") as fh:
+        fh.write(np.array([samples.shape[0]], dtype=np.int64).tobytes())
+        fh.write(samples.tobytes())
+    out = subprocess.run([str(exe), str(data), str(runs), str(target)], capture_output=True,
+                         text=True, check=True).stdout
+    return stats([float(x) for x in out.split()])
+
+
+def compile_object(c_file, work):
+    obj = Path(work) / (Path(c_file).stem + ".o")
+    subprocess.run(["gcc", "-O3", "-fPIC", "-c", "-o", str(obj), str(c_file)], check=True)
+    return obj
+
+
+def section_native(work):
+    import servogen
+
+    m = servogen.load(ROBOT, backend="casadi")
+    obj = compile_object(m.path / f"{ROBOT}.c", work)
+    rng = np.random.default_rng(1)
+    rows = []
+    for name in FUNCS:
+        sig = m.manifest["functions"][name]
+        sz_in = [d["shape"][0] * d["shape"][1] for d in sig["inputs"]]
+        sz_out = [d["shape"][0] * d["shape"][1] for d in sig["outputs"]]
+        samples = np.array([np.concatenate(sample_inputs(m, name, rng)) for _ in range(256)])
+        rows.append({"function": name, "n_instructions": sig["n_instructions"],
+                     "native": c_harness(obj, f"{ROBOT}_{name}", sz_in, sz_out, samples, work)})
+        log(f"  native {name}: {rows[-1]['native'][0] * 1e9:.1f} ns")
+    return {"rows": rows}
+
+
+# ------------------------------------------------------------------------------ section 3
+def record_run(duration=2.0):
+    """A closed-loop record (t, q, y_meas) of paper-circle to feed the controllers."""
+    from servogen.sim.runner import simulate
+
+    r = simulate("paper-circle", duration=duration, progress=False, whole_step=True)
+    return r.signals["t"], r.signals["q"], r.signals["y_meas"]
+
+
+def time_steps(ctrl, rec, batch=100, passes=4):
+    t, q, y = rec
+    S = (len(t) - 1) // batch * batch
+    per = []
+    for _ in range(passes):
+        ctrl.reset(t[0], q[0], y[0])
+        step = ctrl.step
+        gc.disable()
+        for b0 in range(0, S, batch):
+            t0 = time.perf_counter()
+            for k in range(b0, b0 + batch):
+                step(t[k], q[k], y[k])
+            per.append((time.perf_counter() - t0) / batch)
+        gc.enable()
+    return stats(per)
+
+
+def section_controller(work):
+    import casadi as ca
+
+    from servogen.sim.runner import build
+
+    rec = record_run()
+    rows = []
+    for label, kw in (("runtime `Controller`, core=\"numpy\"", dict(core="numpy")),
+                      ("runtime `Controller`, core=\"generated\" (SX interpreter)", dict(core="generated")),
+                      ("runtime `Controller`, core=\"generated\", backend=\"compiled\" (C core)",
+                       dict(core="generated", backend="compiled")),
+                      ("`WholeStepController` (SX interpreter)", dict(whole_step=True)),
+                      ("`WholeStepController`, compile=True", dict(whole_step=True, compile=True))):
+        b = build("paper-circle", duration=2.0, build_dir=str(Path(work) / "ws"), **kw)
+        ctrl = b["controller"]
+        rows.append({"path": label, "step": time_steps(ctrl, rec)})
+        if kw.get("whole_step"):
+            ctrl.reset(rec[0][0], rec[1][0], rec[2][0])
+            rows.append({"path": label.replace("`WholeStepController`", "whole-step buffer `trigger()` only"),
+                         "step": spread(ctrl._trig)})
+        log(f"  {label}: {rows[-1]['step'][0] * 1e6:.2f} us")
+    # native: the whole-step C and plant_step C in a C loop, on recorded inputs
+    b = build("paper-circle", duration=2.0, whole_step=True)
+    ctrl, plant = b["controller"], b["plant"]
+    t, q, y = rec
+    ctrl.reset(t[0], q[0], y[0])
+    xs, taus = [], []
+    for k in range(len(t) - 1):
+        xs.append(ctrl.x.copy())
+        taus.append(ctrl.step(t[k], q[k], y[k]).copy())
+    samples = np.column_stack([t[:-1], q[:-1], y[:-1], np.array(xs)])
+    f = ctrl.sx_function
+    cg_dir = Path(work) / "cg"
+    cg_dir.mkdir(exist_ok=True)
+    cg = ca.CodeGenerator("bench_native.c", {"with_header": False})
+    cg.add(f)
+    cg.add(plant.plant_step_sx)
+    cwd = os.getcwd()
+    os.chdir(cg_dir)
+    try:
+        cg.generate()
+    finally:
+        os.chdir(cwd)
+    obj = compile_object(cg_dir / "bench_native.c", work)
+    native = [{"path": "whole_step C from a C loop", "step": c_harness(
+        obj, "whole_step", [1, 2, 2, f.nnz_in(3)], [2, f.nnz_out(1), 3], samples, work)}]
+    xp = np.column_stack([q[:-1], np.zeros_like(q[:-1])])
+    ps = plant.plant_step_sx
+    psamp = np.column_stack([xp, np.array(taus), np.tile(plant.pi, (len(xp), 1)),
+                             np.tile(plant.fc, (len(xp), 1))])
+    native.append({"path": "plant_step C (10 RK4 substeps) from a C loop", "step": c_harness(
+        obj, "plant_step", [ps.nnz_in(i) for i in range(4)], [ps.nnz_out(0)], psamp, work)})
+    for r in native:
+        log(f"  {r['path']}: {r['step'][0] * 1e9:.0f} ns")
+    return {"rows": rows, "native": native}
+
+
+# ------------------------------------------------------------------------------ section 4
+def section_simulation(work):
+    from servogen.sim.runner import simulate
+
+    rows = []
+    ref = None
+    bd = Path(work) / "sim"
+    for label, kw in (
+            ("runtime, core=\"numpy\"", dict(core="numpy")),
+            ("runtime, core=\"generated\" (default)", dict()),
+            ("runtime, core=\"generated\", backend=\"compiled\"", dict(backend="compiled")),
+            ("whole-step, sample by sample", dict(whole_step=True, fused=False)),
+            ("whole-step + compiled, sample by sample", dict(whole_step=True, compile=True, fused=False)),
+            ("whole-step, fused (1000 periods per call, SX interpreter)", dict(whole_step=True)),
+            ("whole-step + compiled, fused (1000 periods per call, C)", dict(whole_step=True, compile=True))):
+        t0 = time.perf_counter()
+        r = simulate("paper-circle", progress=False, build_dir=str(bd), **kw)
+        total = time.perf_counter() - t0
+        wall = r.meta["wall_time_s"]
+        row = {"path": label, "status": r.status, "wall": wall, "total": total,
+               "rate": r.meta["duration"] / wall, "samples": len(r.t)}
+        if ref is None:
+            ref = r
+            row["dtau"] = 0.0
+        else:
+            row["dtau"] = float(np.max(np.abs(r.signals["tau"] - ref.signals["tau"])))
+            row["dy"] = float(np.max(np.abs(r.signals["y"] - ref.signals["y"])))
+        rows.append(row)
+        log(f"  {label}: {wall:.2f} s loop, {total:.2f} s total, {row['rate']:.0f}x real time")
+    # a second compiled fused run: library cached
+    t0 = time.perf_counter()
+    r = simulate("paper-circle", progress=False, build_dir=str(bd), whole_step=True, compile=True)
+    rows.append({"path": "whole-step + compiled, fused, library cached (second run)",
+                 "status": r.status, "wall": r.meta["wall_time_s"],
+                 "total": time.perf_counter() - t0, "rate": 40.0 / r.meta["wall_time_s"],
+                 "samples": len(r.t),
+                 "dtau": float(np.max(np.abs(r.signals["tau"] - ref.signals["tau"]))),
+                 "dy": float(np.max(np.abs(r.signals["y"] - ref.signals["y"])))})
+    return {"rows": rows}
+
+
+# ------------------------------------------------------------------------------ section 5
+def planar(n):
+    from servogen.robots import PlanarArm, PlanarLink
+
+    return PlanarArm(name=f"planar{n}", links=tuple(
+        PlanarLink(length=0.3, m=1.0, cx=0.1, cy=0.01, Izz=0.01, fv=0.1) for _ in range(n)))
+
+
+def section_generation(work, with_puma):
+    from servogen.export.c_code import compile_shared
+    from servogen.export.generate import generate
+
+    rows = []
+    robots = [(n, planar(n)) for n in range(2, 7)]
+    if with_puma:
+        robots.append((6, "puma560"))
+    for n, robot in robots:
+        name = robot if isinstance(robot, str) else robot.name
+        out = Path(work) / "gen" / name
+        t0 = time.perf_counter()
+        rep = generate(robot, out, force=True)
+        gen_total = time.perf_counter() - t0
+        c_file = next(out.glob("*.c"))
+        t0 = time.perf_counter()
+        compile_shared(c_file, Path(work) / "gen_build")
+        comp = time.perf_counter() - t0
+        man = json.loads((out / "manifest.json").read_text())
+        fn = man["functions"]
+        rows.append({"robot": name, "n": n, **rep.timings, "generate_total": gen_total,
+                     "compile": comp, "total": gen_total + comp,
+                     "tau_ops": fn["inverse_dynamics"]["n_instructions"],
+                     "fd_ops": fn["forward_dynamics"]["n_instructions"],
+                     "Y_ops": fn["regressor"]["n_instructions"],
+                     "c_kB": c_file.stat().st_size / 1e3, "n_theta": len(man["layouts"]["theta"])})
+        log(f"  {name}: derive {rep.timings['derive']:.1f} s, convert {rep.timings['convert']:.1f} s, "
+            f"write {rep.timings['write']:.1f} s, compile {comp:.1f} s")
+    return {"rows": rows}
+
+
+def plot(gen, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in gen["rows"] if r["robot"].startswith("planar")]
+    puma = [r for r in gen["rows"] if r["robot"] == "puma560"]
+    n = [r["n"] for r in rows]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for key, lab in (("derive", "derive"), ("convert", "convert"), ("write", "write (serialise + C)"),
+                     ("compile", "compile (gcc -O3)"), ("total", "total")):
+        ln, = a.plot(n, [r[key] for r in rows], "o-", label=lab)
+        if puma:
+            a.plot([6.15], [puma[0][key]], "*", ms=11, color=ln.get_color())
+    a.axhline(30, ls=":", color="gray")
+    a.text(2, 31, "target: 6 joints in 30 s", color="gray", fontsize=8, va="bottom")
+    a.set_yscale("log")
+    a.set_xlabel("joints (planar arm; star: puma560)")
+    a.set_ylabel("seconds")
+    a.set_title("generation time")
+    a.legend(fontsize=8)
+    for key, lab in (("tau_ops", "inverse_dynamics"), ("Y_ops", "regressor"),
+                     ("fd_ops", "forward_dynamics")):
+        ln, = b.plot(n, [r[key] for r in rows], "o-", label=lab)
+        if puma:
+            b.plot([6.15], [puma[0][key]], "*", ms=11, color=ln.get_color())
+    b.set_yscale("log")
+    b.set_xlabel("joints (planar arm; star: puma560)")
+    b.set_ylabel("CasADi instructions (n_instructions)")
+    b.set_title("operation count")
+    b.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------ report
+def targets_table(res):
+    out = ["| target | goal | measured | met |", "|---|---|---|---|"]
+
+    def row(what, goal, val, ok, note=""):
+        out.append(f"| {what} | {goal} | {val}{note} | {'yes' if ok else '**no**'} |")
+
+    if "calls" in res:
+        rows = [r for r in res["calls"]["rows"] if r["backend"] == "compiled"]
+        worst = max(rows, key=lambda r: r["fast_args"][0])
+        best = max(r["fast"][0] for r in rows)
+        row("two-link functions from Python, compiled loader", "≤ 2 µs per call",
+            f"`fast()` ≤ {best * 1e6:.2f} µs, `fast(*args)` ≤ {worst['fast_args'][0] * 1e6:.2f} µs "
+            f"(slowest: {worst['function']})", worst["fast_args"][0] <= 2e-6)
+    if "native" in res:
+        r = next(r for r in res["native"]["rows"] if r["function"] == "inverse_dynamics")
+        row("native generated `inverse_dynamics`", "≤ 50 ns", f"{r['native'][0] * 1e9:.1f} ns",
+            r["native"][0] <= 50e-9)
+    if "controller" in res:
+        rows = res["controller"]["rows"]
+        rt = min((r for r in rows if r["path"].startswith("runtime")), key=lambda r: r["step"][0])
+        ws = min((r for r in rows if "WholeStepController" in r["path"]), key=lambda r: r["step"][0])
+        row("adaptive controller step from Python, runtime", "≤ 20 µs",
+            f"{rt['step'][0] * 1e6:.1f} µs ({rt['path']})", rt["step"][0] <= 20e-6)
+        row("adaptive controller step from Python, whole-step function", "≤ 5 µs",
+            f"{ws['step'][0] * 1e6:.2f} µs ({ws['path']})", ws["step"][0] <= 5e-6)
+    if "simulation" in res:
+        rows = [r for r in res["simulation"]["rows"] if r["status"] == "ok"]
+        best = min(rows, key=lambda r: r["wall"])
+        row("40 s paper-circle run", "≤ 1 s wall (≥ 40× real time)",
+            f"{best['wall']:.2f} s, {best['rate']:.0f}× ({best['path']})", best["wall"] <= 1.0)
+    if "generation" in res:
+        r = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
+        row("six-joint planar arm derived, exported, compiled", "≤ 30 s",
+            f"{r['total']:.1f} s (derive {r['derive']:.1f}, convert {r['convert']:.1f}, "
+            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 30)
+    return out
+
+
+NOTES = [
+    "Where a target is missed, why, and what would reach it:", "",
+    "- *compiled loader, `fast(*args)`*: the evaluation through the buffer (`fast()`) is "
+    "well under 2 µs; the rest is numpy copying each argument into its bound buffer "
+    "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
+    "`f.inputs` (write into them, call `f()`), or evaluate many samples per call "
+    "(`casadi.Function.map`), as the fused simulation does.",
+    "- *native `inverse_dynamics`*: four libm trig calls (cos q1, cos q2, sin q2, "
+    "cos(q1+q2)) are most of the cost (~31 ns idle, PERF-NOTES); gcc does not merge CasADi's "
+    "separate `sin`/`cos` of `q2` into one `sincos`. Below 50 ns on an idle machine; lower "
+    "needs fewer trig calls (`sincos`, or `cos(q1+q2)` from the angle-sum identity).",
+    "- *runtime step*: with `backend=\"casadi\"` (the scenarios' default) the generated "
+    "adaptive core runs in CasADi's SX interpreter (~10 µs); with `backend=\"compiled\"` "
+    "it is compiled C (~1 µs) and the step is the Python-float algebra of (17)-(31) plus "
+    "three buffer calls.",
+    "",
+]
+
+
+def markdown(res, mach, elapsed, with_puma):
+    L = ["# servogen benchmarks", "",
+         "Written by `make bench` (`python benchmarks/run.py`); not part of `make test`. "
+         "Timings are medians with the 10th–90th percentile spread in parentheses.", "",
+         f"- machine: {mach['cpu']}, {mach['cores']} cores ({mach['platform']}); "
+         f"load average at start {mach['loadavg_start']:.2f}",
+         f"- versions: Python {mach['python']}, numpy {mach['numpy']}, casadi {mach['casadi']}, "
+         f"sympy {mach['sympy']}, gcc {mach['gcc']}, pinocchio {mach['pinocchio']}",
+         f"- date: {mach['date']}; the whole suite took {elapsed / 60:.1f} min", ""]
+    L += ["## Targets", ""] + targets_table(res) + [""] + NOTES
+    if mach["loadavg_start"] > mach["cores"] * 0.75 or mach.get("loadavg_end", 0) > mach["cores"] * 0.75:
+        L += [f"**This run shared the machine** (load average {mach['loadavg_start']:.1f} at the start, "
+              f"{mach.get('loadavg_end', float('nan')):.1f} at the end, on {mach['cores']} cores): "
+              "per-call figures are inflated (about 2× against an idle machine, judging by "
+              "`pin.rnea`, ~0.6 µs idle); rerun `make bench` on an idle machine for the "
+              "reference figures.", ""]
+    if "calls" in res:
+        c = res["calls"]
+        L += ["## 1. Per-call cost from Python (two-link `a465_planar`), µs", "",
+              "Paths: (a) `f = m.fast(name); f()` — evaluate only, inputs already in the bound "
+              "buffers (CasADi buffer interface; sympy: the lambdified call on the buffers); "
+              "(b) `f(*args)` — copy the numpy arguments in, evaluate; (c) `m.<name>(*args)` — "
+              "shape-checked, returns copies; (d) the backend's own callable with numpy "
+              "arguments (`casadi.Function.__call__` of the external / deserialised SX function, "
+              "the lambdified function).", "",
+              "| backend | function | (a) `fast()` | (b) `fast(*args)` | (c) `m.<name>(*args)` | (d) plain call |",
+              "|---|---|---:|---:|---:|---:|"]
+        for r in c["rows"]:
+            L.append(f"| {r['backend']} | {r['function']} | {fmt_t(r['fast'])} | "
+                     f"{fmt_t(r['fast_args'])} | {fmt_t(r['call'])} | {fmt_t(r['plain'])} |")
+        L += ["", "`inertia` + `coriolis` + `gravity` (sum of medians), µs: " + ", ".join(
+            f"{b} {sum(r['fast_args'][0] for r in c['rows'] if r['backend'] == b and r['function'] in ('inertia', 'coriolis', 'gravity')) * 1e6:.2f} "
+            f"(`fast(*args)`) / "
+            f"{sum(r['fast'][0] for r in c['rows'] if r['backend'] == b and r['function'] in ('inertia', 'coriolis', 'gravity')) * 1e6:.2f} (`fast()`)"
+            for b in ("compiled", "casadi", "sympy")), ""]
+        p = c["pinocchio"]
+        L += [f"Pinocchio `pin.rnea(model, data, q, v, a)` from Python: {fmt_t(p['rnea'])} µs; "
+              f"with `+ D qd`: {fmt_t(p['rnea_D'])} µs (2-joint planar model built from "
+              f"`a465_planar`: revolute-Z joints, links along x, `pin.Inertia(m, c, I_com)`, "
+              f"gravity (0, -9.81, 0)); agrees with `inverse_dynamics` to {p['agree']:.1e} N m.", ""]
+    if "native" in res:
+        L += ["## 2. Native cost of the generated C, ns per call", "",
+              "A C harness (written and compiled with gcc -O3 by the benchmark) links "
+              f"`generated/{ROBOT}/{ROBOT}.c` compiled separately (-O3, no inlining across the "
+              "call), cycles through 256 random input sets and adds `res[0][0]` to a volatile "
+              "sink; 25 runs of ≥ 10 ms.", "",
+              "| function | n_instructions | ns per call |", "|---|---:|---:|"]
+        for r in res["native"]["rows"]:
+            L.append(f"| {r['function']} | {r['n_instructions']} | {fmt_t(r['native'], 'ns')} |")
+        L.append("")
+    if "controller" in res:
+        L += ["## 3. Controller step (adaptive law), µs per sample", "",
+              "From Python: `ctrl.step(t, q, y)` on a recorded closed-loop `paper-circle` "
+              "sequence (2 s), batches of 100 steps; the buffer row is the evaluation alone "
+              "(`trigger()`, no Python checks, no state copy).", "",
+              "| path | µs per step |", "|---|---:|"]
+        for r in res["controller"]["rows"]:
+            L.append(f"| {r['path']} | {fmt_t(r['step'])} |")
+        L += ["", "Native (the same generated functions from a C loop over the recorded inputs):", "",
+              "| function | ns per call |", "|---|---:|"]
+        for r in res["controller"]["native"]:
+            L.append(f"| {r['path']} | {fmt_t(r['step'], 'ns')} |")
+        L.append("")
+    if "simulation" in res:
+        L += ["## 4. Simulation throughput: 40 s `paper-circle` (40 001 samples, plant RK4 at 0.1 ms)", "",
+              "`loop` is the closed loop alone (`result.meta['wall_time_s']`); `total` adds "
+              "building the controller and plant (and compiling, in a fresh build folder for the "
+              "first compiled run). Δ: largest difference from the first row's torque (N m) and "
+              "image (px).", "",
+              "| path | loop, s | simulated s per wall s | total, s | Δtau | Δy |",
+              "|---|---:|---:|---:|---:|---:|"]
+        for r in res["simulation"]["rows"]:
+            L.append(f"| {r['path']} | {r['wall']:.2f} | {r['rate']:.0f} | {r['total']:.2f} | "
+                     f"{r.get('dtau', 0):.1e} | {r.get('dy', 0):.1e} |")
+        L.append("")
+    if "generation" in res:
+        L += ["## 5. Generation scaling", "",
+              "`servogen.export.generate.generate(robot, tmp, force=True)` (derive: SymPy; "
+              "convert: SymPy → CasADi; write: serialise, C, manifest) and "
+              "`compile_shared` (gcc -O3, fresh folder) for planar arms of n identical links "
+              "(l = 0.3, m = 1, cx = 0.1, cy = 0.01, Izz = 0.01, fv = 0.1)"
+              + (" and `puma560` (measured once)." if with_puma else
+                 "; `puma560` left out of this run (`--with-puma` adds it)."), "",
+              "| robot | joints | base params | derive, s | convert, s | write, s | compile, s | total, s | ops: tau | ops: Y | ops: fd | C size |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in res["generation"]["rows"]:
+            L.append(f"| {r['robot']} | {r['n']} | {r['n_theta']} | {r['derive']:.2f} | {r['convert']:.2f} | "
+                     f"{r['write']:.2f} | {r['compile']:.2f} | {r['total']:.1f} | {r['tau_ops']} | "
+                     f"{r['Y_ops']} | {r['fd_ops']} | {r['c_kB']:.0f} kB |")
+        L += ["", "![generation scaling](benchmarks/generation_scaling.png)", ""]
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5])
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--with-puma", dest="puma", action="store_true", default=PUMA_DEFAULT)
+    g.add_argument("--no-puma", dest="puma", action="store_false")
+    ap.add_argument("--out", type=Path, default=REPO / "BENCHMARKS.md")
+    ap.add_argument("--plot", type=Path, default=HERE / "generation_scaling.png")
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    mach = machine()
+    res = {}
+    with tempfile.TemporaryDirectory(prefix="servogen-bench-") as work:
+        os.environ.setdefault("SERVOGEN_BUILD_DIR", str(Path(work) / "build"))
+        steps = {1: ("calls", section_calls), 2: ("native", lambda: section_native(work)),
+                 3: ("controller", lambda: section_controller(work)),
+                 4: ("simulation", lambda: section_simulation(work)),
+                 5: ("generation", lambda: section_generation(work, a.puma))}
+        for s in a.sections:
+            key, fn = steps[s]
+            t0 = time.perf_counter()
+            log(f"section {s} ({key}) ...")
+            res[key] = fn()
+            log(f"section {s} done in {time.perf_counter() - t0:.0f} s")
+    if "generation" in res:
+        plot(res["generation"], a.plot)
+    elapsed = time.perf_counter() - t_start
+    mach["loadavg_end"] = os.getloadavg()[0]
+    a.out.write_text(markdown(res, mach, elapsed, a.puma))
+    log(f"wrote {a.out} in {elapsed:.0f} s")
+    if a.json:
+        a.json.write_text(json.dumps({"machine": mach, "results": res}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
