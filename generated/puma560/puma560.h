@@ -154,10 +154,10 @@ const casadi_int* puma560_inverse_dynamics_sparsity_in(casadi_int i);
 const casadi_int* puma560_inverse_dynamics_sparsity_out(casadi_int i);
 int puma560_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int puma560_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define puma560_inverse_dynamics_SZ_ARG 4
-#define puma560_inverse_dynamics_SZ_RES 1
+#define puma560_inverse_dynamics_SZ_ARG 7
+#define puma560_inverse_dynamics_SZ_RES 2
 #define puma560_inverse_dynamics_SZ_IW 0
-#define puma560_inverse_dynamics_SZ_W 0
+#define puma560_inverse_dynamics_SZ_W 1985
 int puma560_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int puma560_forward_dynamics_checkout(void);
 void puma560_forward_dynamics_release(int mem);
@@ -172,10 +172,10 @@ const casadi_int* puma560_forward_dynamics_sparsity_in(casadi_int i);
 const casadi_int* puma560_forward_dynamics_sparsity_out(casadi_int i);
 int puma560_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int puma560_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define puma560_forward_dynamics_SZ_ARG 4
-#define puma560_forward_dynamics_SZ_RES 1
+#define puma560_forward_dynamics_SZ_ARG 7
+#define puma560_forward_dynamics_SZ_RES 2
 #define puma560_forward_dynamics_SZ_IW 0
-#define puma560_forward_dynamics_SZ_W 0
+#define puma560_forward_dynamics_SZ_W 1985
 int puma560_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int puma560_regressor_checkout(void);
 void puma560_regressor_release(int mem);

@@ -36,24 +36,22 @@ class BaseParameters:
     descriptions: tuple[str, ...]  # human-readable, e.g. "ZZ1 + l1**2*M2"
 
 
-def _trig_atoms(exprs) -> list[sp.Expr]:
-    atoms = set()
-    for e in exprs:
-        atoms |= {a for a in e.atoms(sp.sin, sp.cos)}
-    return sorted(atoms, key=sp.default_sort_key)
-
-
 def _coefficient_matrix(Y: sp.Matrix, sym) -> sp.Matrix:
-    gens = list(sym.qd) + list(sym.qdd) + _trig_atoms(Y)
+    """Rows: (joint, state monomial) — a product of trigonometric atoms and rates;
+    columns: parameters; entries: coefficients in the geometry and g0."""
+    state = set(sym.q) | set(sym.qd) | set(sym.qdd)
     rows: dict[tuple, dict[int, sp.Expr]] = {}
     for j in range(Y.shape[1]):
         for k in range(Y.shape[0]):
-            e = sp.expand(Y[k, j])
-            if e == 0:
-                continue
-            for monom, coeff in sp.Poly(e, *gens).terms():
-                rows.setdefault((k, monom), {})[j] = coeff
-    keys = sorted(rows, key=lambda r: (r[0], r[1]))
+            for term in sp.Add.make_args(sp.expand(Y[k, j])):
+                if term == 0:
+                    continue
+                coeff, key = [], []
+                for f in sp.Mul.make_args(term):
+                    (key if f.free_symbols & state else coeff).append(f)
+                row = rows.setdefault((k, sp.Mul(*key)), {})
+                row[j] = row.get(j, 0) + sp.Mul(*coeff)
+    keys = sorted(rows, key=lambda r: (r[0], sp.default_sort_key(r[1])))
     M = sp.zeros(len(keys), Y.shape[1])
     for r, key in enumerate(keys):
         for j, c in rows[key].items():
@@ -74,7 +72,7 @@ def _exact_reduction(Y: sp.Matrix, sym) -> tuple[list[int], sp.Matrix]:
 def sample_regressor(Y: sp.Matrix, sym, subs: dict, n_samples: int, seed: int = 0) -> np.ndarray:
     """Stack ``Y`` evaluated at random states (fixed seed) into a tall numeric matrix."""
     args = list(sym.q) + list(sym.qd) + list(sym.qdd)
-    f = sp.lambdify(args, Y.xreplace(subs), modules="numpy", cse=True)
+    f = sp.lambdify(args, Y.xreplace(subs), modules="numpy", cse=False)  # cse costs more than it saves here
     rng = np.random.default_rng(seed)
     n = len(sym.q)
     blocks = []

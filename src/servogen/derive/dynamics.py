@@ -23,8 +23,40 @@ def _skew(v: sp.Matrix) -> sp.Matrix:
 
 
 def _tidy(e: sp.Expr, sym: Symbols) -> sp.Expr:
-    """Canonical, compact form: expanded, then grouped by standard parameter."""
-    return sp.collect(sp.expand(e), list(sym.std) + [sym.g0])
+    """Canonical form: expanded (a sum of parameter x trigonometric-atom x rate terms)."""
+    return sp.expand(e)
+
+
+def linear_coefficients(e: sp.Expr, params) -> dict:
+    """{parameter: coefficient} of an expanded expression linear in ``params``, in one
+    pass over its terms (much faster than differentiating or ``collect``)."""
+    params = set(params)
+    out: dict = {}
+    for term in sp.Add.make_args(e):
+        hit = [f for f in sp.Mul.make_args(term) if f in params]
+        if len(hit) != 1:
+            if term == 0:
+                continue
+            raise ValueError(f"term {term} is not linear in exactly one parameter")
+        p = hit[0]
+        out[p] = out.get(p, 0) + term / p
+    return out
+
+
+def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
+    """Y_std with ``H qdd + C qd + D qd + g = Y_std std``, from the parameter coefficients
+    of each (expanded) entry — no product ``tau`` is ever expanded."""
+    n = H.shape[0]
+    col = {p: j for j, p in enumerate(sym.std)}
+    acc = [[[] for _ in sym.std] for _ in range(n)]
+    for k in range(n):
+        for M, rate in ((H, sym.qdd), (C, sym.qd), (D, sym.qd)):
+            for j in range(n):
+                for p, c in linear_coefficients(M[k, j], sym.std).items():
+                    acc[k][col[p]].append(sp.expand(c * rate[j]))
+        for p, c in linear_coefficients(g[k], sym.std).items():
+            acc[k][col[p]].append(c)
+    return sp.Matrix(n, len(sym.std), lambda k, j: sp.Add(*acc[k][j]))
 
 
 def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:

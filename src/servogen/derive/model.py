@@ -116,8 +116,7 @@ def derive(robot, *, verbose: bool = False) -> JointModel:
         t["coriolis_gravity"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        tau = H * sym.qdd + C * sym.qd + D * sym.qd + g
-        Y_std = tau.jacobian(sym.std).applyfunc(sp.expand) if len(sym.std) else sp.zeros(robot.n, 0)
+        Y_std = dynamics.standard_regressor(H, C, D, g, sym)
         t["regressor"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     consts = dict(sym.geometry)

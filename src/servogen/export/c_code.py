@@ -44,7 +44,8 @@ def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_
     lines = []
     for name, f in funcs.items():
         sym = c_symbol(robot, name)
-        g = ca.Function(sym, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+        args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+        g = ca.Function(sym, args, f.call(args), f.name_in(), f.name_out())
         cg.add(g)
         ins = ", ".join(f"{f.name_in(i)}[{f.size1_in(i)}x{f.size2_in(i)}]" for i in range(f.n_in()))
         outs = ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}x{f.size2_out(i)}]" for i in range(f.n_out()))

@@ -67,8 +67,15 @@ def _inv2(M):
     return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
 
 
-def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
+INLINE_LIMIT = 5000  # instructions of inertia + coriolis above which dynamics call them
+
+
+def build_functions(model, *, cse: bool = True, inline_limit: int = INLINE_LIMIT
+                    ) -> tuple[dict[str, ca.Function], dict]:
     """All contract functions of a derived :class:`~servogen.derive.model.JointModel`.
+
+    ``inverse_dynamics`` and ``forward_dynamics`` inline ``H``, ``C`` and ``g`` unless
+    those exceed ``inline_limit`` instructions together; then they call them.
 
     Returns the functions by name and the conversion timings.
     """
@@ -119,7 +126,25 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         if cse:
             o = [ca.cse(e) for e in o]
         funcs[s.name] = ca.Function(s.name, i, o, list(s.inputs), list(s.outputs))
+    if funcs["inertia"].n_instructions() + funcs["coriolis"].n_instructions() > inline_limit:
+        _call_instead_of_inline(funcs, D, q, qd, pi)
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
+
+
+def _call_instead_of_inline(funcs, D, q, qd, pi):
+    """Large models: ``inverse_dynamics`` and ``forward_dynamics`` *call* ``inertia``,
+    ``coriolis`` and ``gravity`` instead of inlining copies of them, so the generated C
+    holds each big expression once (a PUMA 560's C shrinks about 2x, and so does its
+    compile time) at the cost of a few function calls."""
+    n, npi = q.numel(), pi.numel()
+    damping = ca.Function("joint_damping", [qd, pi], [ca.densify(D @ qd)], ["qd", "pi"], ["D_qd"])
+    Q, QD, QDD, TAU, PI = (ca.MX.sym(k, m) for k, m in (("q", n), ("qd", n), ("qdd", n), ("tau", n), ("pi", npi)))
+    H = funcs["inertia"](Q, PI)
+    bias = funcs["coriolis"](Q, QD, PI) @ QD + damping(QD, PI) + funcs["gravity"](Q, PI)
+    funcs["inverse_dynamics"] = ca.Function(
+        "inverse_dynamics", [Q, QD, QDD, PI], [H @ QDD + bias], ["q", "qd", "qdd", "pi"], ["tau"])
+    funcs["forward_dynamics"] = ca.Function(
+        "forward_dynamics", [Q, QD, TAU, PI], [ca.solve(H, TAU - bias)], ["q", "qd", "tau", "pi"], ["qdd"])
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,10 +19,10 @@ import casadi as ca
 import numpy as np
 
 import servogen
-from servogen.export.c_code import c_symbol, generate_c
+from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 1  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 2  # bump when the generated output changes for the same input
 CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
 
 
@@ -124,10 +125,9 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     timings["convert"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    tmp = out_dir.with_name(out_dir.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp.chmod(0o755)
     for name, f in funcs.items():
         f.save(str(tmp / f"{name}.casadi"))
     info = {"version": servogen.__version__, "casadi": ca.__version__, "digest": robot.digest()}
@@ -140,7 +140,8 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
         "`manifest.json`. Do not edit by hand; regenerate with "
         f"`servogen generate {robot.name}` or `make generate`.\n\n"
         "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
-        f"- `{robot.name}.c`, `{robot.name}.h`: C code, symbols `{robot.name}_<function>`\n"
+        f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
+        f"`{c_identifier(robot.name)}_<function>`\n"
         "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
     )
     if out_dir.exists():
