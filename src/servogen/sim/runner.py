@@ -13,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from servogen.runtime.errors import DivergenceError, ServogenError, SingularConfigurationError
+from servogen.runtime.errors import (
+    DivergenceError,
+    ScenarioError,
+    ServogenError,
+    SingularConfigurationError,
+)
 from servogen.sim.result import Result
 
 
@@ -319,12 +324,39 @@ _OVERRIDES = ("phi", "phi_nominal", "law", "duration", "whole_step", "compile", 
               "check_workspace", "y_bound", "core", "fused")
 
 
-def _load_model(robot, backend):
-    key = (robot, backend)
-    if key not in _MODEL_CACHE:
-        import servogen
+def _resolve_robot(robot, source):
+    """A scenario's ``robot``: a preset name, a generated folder, or a robot description
+    TOML (generated on first use into ``build/models/``); relative paths are taken from
+    the scenario file's folder."""
+    robot = str(robot)
+    p = Path(robot)
+    if not p.is_absolute() and source and not source.startswith("<"):
+        cand = Path(source).resolve().parent / p
+        if cand.exists():
+            p = cand
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
+        from servogen.export.generate import generate  # needs SymPy: only for descriptions
+        from servogen.export.loader import build_root
+        from servogen.robots import load_robot
 
-        _MODEL_CACHE[key] = servogen.load(robot, backend=backend)
+        desc = load_robot(p)
+        out = build_root(p.parent / "generated" / desc.name) / "models" / desc.name
+        generate(desc, out)
+        return str(out)
+    return str(p) if p.exists() else robot
+
+
+def _load_model(robot, backend):
+    import servogen
+    from servogen.export.loader import resolve
+
+    folder = resolve(robot)
+    man = folder / "manifest.json"
+    key = (str(folder.resolve()), backend, man.stat().st_mtime_ns)  # a regenerated folder reloads
+    if key not in _MODEL_CACHE:
+        _MODEL_CACHE[key] = servogen.load(folder, backend=backend)
     return _MODEL_CACHE[key]
 
 
@@ -363,7 +395,8 @@ def build(scenario, **overrides):
     sc = load_scenario(scenario)
     ov = {k: v for k, v in overrides.items() if v is not None}
     get = lambda k: ov.get(k, sc.get(k))  # noqa: E731
-    model = ov.get("model") or _load_model(sc.get("robot", "a465_planar"), get("backend"))
+    model = ov.get("model") or _load_model(
+        _resolve_robot(sc.get("robot", "a465_planar"), sc.source), get("backend"))
     cam_sec = sc.section("camera")
     if "phi" in ov:
         cam_sec.pop("phi", None)
