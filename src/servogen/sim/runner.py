@@ -486,8 +486,13 @@ def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
 
     Samples ``y_d, y_d', y_d''`` over the run, maps ``y_d`` to joint angles through the
     *nominal* camera (what the controller knows) and calls
-    :func:`servogen.runtime.gains.scaled_gamma`. Use the result as
-    ``simulate(..., gains={"Gamma": reference_gamma(...)})``.
+    :func:`servogen.runtime.gains.scaled_gamma`; pass the result as
+    ``simulate(..., gains={"Gamma": ...})``.
+
+    An aid for exploring, not a tuned default: on ``paper-circle`` the median-normalised
+    scaling with ``gamma=100`` gives the smallest columns ``Gamma`` below 1 and the loop
+    diverges within 0.1 s; renormalised so that its smallest entry is 100 it is stable,
+    but the gravity parameters then get ``Gamma`` ~1e6–1e7 and barely adapt.
     """
     import copy
 
