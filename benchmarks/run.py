@@ -417,6 +417,19 @@ def planar(n):
         PlanarLink(length=0.3, m=1.0, cx=0.1, cy=0.01, Izz=0.01, fv=0.1) for _ in range(n)))
 
 
+def sx_ops(folder, name):
+    """Operation count of a generated function: ``n_instructions`` of its SX form
+    (an MX function, e.g. puma560's composed ones, is expanded first: its own
+    ``n_instructions`` counts calls as one)."""
+    import casadi as ca
+
+    f = ca.Function.load(str(Path(folder) / f"{name}.casadi"))
+    try:
+        return int((f if f.is_a("SXFunction") else f.expand()).n_instructions())
+    except RuntimeError:  # not expandable (a linear solve node): count of the MX graph
+        return None
+
+
 def section_generation(work, with_puma):
     from servogen.export.c_code import compile_shared
     from servogen.export.generate import generate
@@ -439,9 +452,10 @@ def section_generation(work, with_puma):
         fn = man["functions"]
         rows.append({"robot": name, "n": n, **rep.timings, "generate_total": gen_total,
                      "compile": comp, "total": gen_total + comp,
-                     "tau_ops": fn["inverse_dynamics"]["n_instructions"],
-                     "fd_ops": fn["forward_dynamics"]["n_instructions"],
-                     "Y_ops": fn["regressor"]["n_instructions"],
+                     "tau_ops": sx_ops(out, "inverse_dynamics"),
+                     "fd_ops": sx_ops(out, "forward_dynamics"),
+                     "Y_ops": sx_ops(out, "regressor"),
+                     "tau_instr": fn["inverse_dynamics"]["n_instructions"],
                      "c_kB": c_file.stat().st_size / 1e3, "n_theta": len(man["layouts"]["theta"])})
         log(f"  {name}: derive {rep.timings['derive']:.1f} s, convert {rep.timings['convert']:.1f} s, "
             f"write {rep.timings['write']:.1f} s, compile {comp:.1f} s")
@@ -464,20 +478,20 @@ def plot(gen, path):
         if puma:
             a.plot([6.15], [puma[0][key]], "*", ms=11, color=ln.get_color())
     a.axhline(30, ls=":", color="gray")
-    a.text(2, 31, "target: 6 joints in 30 s", color="gray", fontsize=8, va="bottom")
+    a.text(3.5, 31, "target: 6 joints in 30 s", color="gray", fontsize=8, va="bottom")
     a.set_yscale("log")
     a.set_xlabel("joints (planar arm; star: puma560)")
     a.set_ylabel("seconds")
     a.set_title("generation time")
-    a.legend(fontsize=8)
+    a.legend(fontsize=8, loc="lower right")
     for key, lab in (("tau_ops", "inverse_dynamics"), ("Y_ops", "regressor"),
                      ("fd_ops", "forward_dynamics")):
         ln, = b.plot(n, [r[key] for r in rows], "o-", label=lab)
-        if puma:
+        if puma and puma[0][key] is not None:
             b.plot([6.15], [puma[0][key]], "*", ms=11, color=ln.get_color())
     b.set_yscale("log")
     b.set_xlabel("joints (planar arm; star: puma560)")
-    b.set_ylabel("CasADi instructions (n_instructions)")
+    b.set_ylabel("SX operations (n_instructions)")
     b.set_title("operation count")
     b.legend(fontsize=8)
     fig.tight_layout()
@@ -624,6 +638,9 @@ def markdown(res, mach, elapsed, with_puma):
               "convert: SymPy → CasADi; write: serialise, C, manifest) and "
               "`compile_shared` (gcc -O3, fresh folder) for planar arms of n identical links "
               "(l = 0.3, m = 1, cx = 0.1, cy = 0.01, Izz = 0.01, fv = 0.1)"
+              " — ops: SX operations (`n_instructions`; MX functions expanded to SX first:"
+              " the manifest's count for puma560's composed `inverse_dynamics` is the number of"
+              " calls)"
               + (" and `puma560` (measured once)." if with_puma else
                  "; `puma560` left out of this run (`--with-puma` adds it)."), "",
               "| robot | joints | base params | derive, s | convert, s | write, s | compile, s | total, s | ops: tau | ops: Y | ops: fd | C size |",
@@ -631,7 +648,8 @@ def markdown(res, mach, elapsed, with_puma):
         for r in res["generation"]["rows"]:
             L.append(f"| {r['robot']} | {r['n']} | {r['n_theta']} | {r['derive']:.2f} | {r['convert']:.2f} | "
                      f"{r['write']:.2f} | {r['compile']:.2f} | {r['total']:.1f} | {r['tau_ops']} | "
-                     f"{r['Y_ops']} | {r['fd_ops']} | {r['c_kB']:.0f} kB |")
+                     f"{r['Y_ops']} | {r['fd_ops'] if r['fd_ops'] is not None else '— (linear-solve node)'} | "
+                     f"{r['c_kB']:.0f} kB |")
         L += ["", "![generation scaling](benchmarks/generation_scaling.png)", ""]
     return "\n".join(L) + "\n"
 
