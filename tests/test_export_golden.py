@@ -178,3 +178,11 @@ def test_cli_subprocess_and_usage_errors(tmp_path):
     assert (tmp_path / "gen" / "my_arm" / "manifest.json").is_file()
     p = run()
     assert p.returncode == 2 and "name a preset, a TOML file, or --all" in p.stderr
+
+
+def test_output_path_containing_the_c_file_name(tmp_path):
+    """CasADi rejects an output prefix containing '<name>.c'; the generator must not care
+    what the user's folder is called (this once failed when a temporary name began with c)."""
+    out = tmp_path / "work.a465_planar.c_files" / "a465_planar"
+    assert generate("a465_planar", out, force=True).regenerated
+    assert not differing(out, GENERATED / "a465_planar")

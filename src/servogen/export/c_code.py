@@ -11,6 +11,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -50,8 +51,8 @@ def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_
         ins = ", ".join(f"{f.name_in(i)}[{f.size1_in(i)}x{f.size2_in(i)}]" for i in range(f.n_in()))
         outs = ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}x{f.size2_out(i)}]" for i in range(f.n_out()))
         lines.append(f" *   {sym}: {ins} -> {outs}")
-    tmp = out_dir / ".cg_tmp"
-    tmp.mkdir(parents=True, exist_ok=True)
+    # CasADi refuses an output prefix that contains "<name>.c": use a neutral folder
+    tmp = Path(tempfile.mkdtemp(prefix="servogen-cg-"))
     cg.generate(str(tmp) + os.sep)
     paths = []
     for ext, what in (("c", "C source"), ("h", "C header")):

@@ -126,7 +126,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
 
     t0 = time.perf_counter()
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
     tmp.chmod(0o755)
     for name, f in funcs.items():
         f.save(str(tmp / f"{name}.casadi"))

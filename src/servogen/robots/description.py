@@ -111,8 +111,54 @@ def _check_inertia(robot, link, I: np.ndarray) -> None:
         )
 
 
+class _Arm:
+    """What planar and spatial arms share: layout of ``pi``, identity, common checks."""
+
+    FIELDS: tuple[str, ...] = ()
+
+    def _check_common(self, link_type, target_names) -> None:
+        object.__setattr__(self, "links", tuple(self.links))
+        if not self.name or not isinstance(self.name, str):
+            raise DescriptionError(f"robot name must be a non-empty string, got {self.name!r}")
+        if len(self.links) < 1:
+            raise DescriptionError(f"robot {self.name!r}: needs at least one link, got 0")
+        target = tuple(self.target)
+        if len(target) != len(target_names):
+            raise DescriptionError(
+                f"{_where(self.name, None, 'target')}: expected [{', '.join(target_names)}], got {list(target)!r}"
+            )
+        object.__setattr__(self, "target", tuple(_finite(self.name, None, nm, t) for t, nm in zip(target, target_names)))
+        object.__setattr__(self, "g0", _nonneg(self.name, None, "g0", self.g0))
+        for i, L in enumerate(self.links, 1):
+            if not isinstance(L, link_type):
+                raise DescriptionError(
+                    f"robot {self.name!r}, link {i}: expected a {link_type.__name__}, got {type(L).__name__}"
+                )
+
+    @property
+    def n(self) -> int:
+        return len(self.links)
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return self.FIELDS
+
+    def physical_vector(self) -> np.ndarray:
+        """``pi``: per link the fields of :attr:`field_names`, links concatenated."""
+        return np.array([getattr(L, k) for L in self.links for k in self.FIELDS], float)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["links"] = [{**ld, "zeros": list(ld["zeros"])} for ld in d["links"]]
+        d["target"] = list(self.target)
+        return d
+
+    def digest(self) -> str:
+        return description_hash(self)
+
+
 @dataclass(frozen=True)
-class PlanarArm:
+class PlanarArm(_Arm):
     """A planar serial arm of revolute joints (ALGORITHM.md §1).
 
     ``gravity`` True means a vertical plane with gravity ``(0, -g0)``; ``target`` is the
@@ -128,21 +174,8 @@ class PlanarArm:
     kind: str = field(default="planar", init=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "links", tuple(self.links))
-        object.__setattr__(self, "target", tuple(float(t) for t in self.target))
-        if not self.name or not isinstance(self.name, str):
-            raise DescriptionError(f"robot name must be a non-empty string, got {self.name!r}")
-        if len(self.links) < 1:
-            raise DescriptionError(f"robot {self.name!r}: needs at least one link, got 0")
-        if len(self.target) != 2:
-            raise DescriptionError(f"{_where(self.name, None, 'target')}: expected [tx, ty], got {self.target!r}")
-        for t, nm in zip(self.target, ("tx", "ty")):
-            _finite(self.name, None, nm, t)
-        g0 = _nonneg(self.name, None, "g0", self.g0)
-        object.__setattr__(self, "g0", g0)
+        self._check_common(PlanarLink, ("tx", "ty"))
         for i, L in enumerate(self.links, 1):
-            if not isinstance(L, PlanarLink):
-                raise DescriptionError(f"robot {self.name!r}, link {i}: expected a PlanarLink, got {type(L).__name__}")
             if _finite(self.name, i, "length", L.length) <= 0:
                 raise DescriptionError(f"{_where(self.name, i, 'length')} = {L.length!r} must be > 0")
             vals = {k: _finite(self.name, i, k, getattr(L, k)) for k in PLANAR_FIELDS}
@@ -152,30 +185,11 @@ class PlanarArm:
                 raise DescriptionError(f"{_where(self.name, i, 'Izz')} = {vals['Izz']!r} must be > 0 (inertia about the COM)")
             _zeros(self.name, i, L.zeros, PLANAR_ZEROABLE, vals)
 
-    @property
-    def n(self) -> int:
-        return len(self.links)
-
-    @property
-    def field_names(self) -> tuple[str, ...]:
-        return PLANAR_FIELDS
-
-    def physical_vector(self) -> np.ndarray:
-        """``pi``: per link ``(m, cx, cy, Izz, fv, fc)``, links concatenated."""
-        return np.array([getattr(L, k) for L in self.links for k in PLANAR_FIELDS], float)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["links"] = [{**ld, "zeros": list(ld["zeros"])} for ld in d["links"]]
-        d["target"] = list(self.target)
-        return d
-
-    def digest(self) -> str:
-        return description_hash(self)
+    FIELDS = PLANAR_FIELDS
 
 
 @dataclass(frozen=True)
-class SpatialArm:
+class SpatialArm(_Arm):
     """A spatial serial arm of revolute joints in standard or modified DH.
 
     Gravity acts along ``-z`` of the base frame with magnitude ``g0`` (0 or
@@ -192,22 +206,12 @@ class SpatialArm:
     kind: str = field(default="spatial", init=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "links", tuple(self.links))
-        object.__setattr__(self, "target", tuple(float(t) for t in self.target))
-        if not self.name or not isinstance(self.name, str):
-            raise DescriptionError(f"robot name must be a non-empty string, got {self.name!r}")
+        self._check_common(SpatialLink, ("tx", "ty", "tz"))
         if self.convention not in ("standard", "modified"):
             raise DescriptionError(
                 f"{_where(self.name, None, 'convention')} = {self.convention!r}; use 'standard' or 'modified'"
             )
-        if len(self.links) < 1:
-            raise DescriptionError(f"robot {self.name!r}: needs at least one link, got 0")
-        if len(self.target) != 3:
-            raise DescriptionError(f"{_where(self.name, None, 'target')}: expected [tx, ty, tz], got {self.target!r}")
-        object.__setattr__(self, "g0", _nonneg(self.name, None, "g0", self.g0))
         for i, L in enumerate(self.links, 1):
-            if not isinstance(L, SpatialLink):
-                raise DescriptionError(f"robot {self.name!r}, link {i}: expected a SpatialLink, got {type(L).__name__}")
             for k in ("a", "alpha", "d", "offset"):
                 _finite(self.name, i, k, getattr(L, k))
             vals = {k: _finite(self.name, i, k, getattr(L, k)) for k in SPATIAL_FIELDS}
@@ -216,26 +220,7 @@ class SpatialArm:
             _check_inertia(self.name, i, inertia_matrix(L))
             _zeros(self.name, i, L.zeros, SPATIAL_ZEROABLE, vals)
 
-    @property
-    def n(self) -> int:
-        return len(self.links)
-
-    @property
-    def field_names(self) -> tuple[str, ...]:
-        return SPATIAL_FIELDS
-
-    def physical_vector(self) -> np.ndarray:
-        """``pi``: per link ``(m, cx, cy, cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz, fv, fc)``."""
-        return np.array([getattr(L, k) for L in self.links for k in SPATIAL_FIELDS], float)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["links"] = [{**ld, "zeros": list(ld["zeros"])} for ld in d["links"]]
-        d["target"] = list(self.target)
-        return d
-
-    def digest(self) -> str:
-        return description_hash(self)
+    FIELDS = SPATIAL_FIELDS
 
 
 def inertia_matrix(L: SpatialLink) -> np.ndarray:

@@ -76,6 +76,11 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     status, message = "ok", ""
     bar = _progress(progress, N + 1, desc)
     wall0 = time.perf_counter()
+
+    def finish(status, message):
+        return _result(sig, max(k, 0), meta, duration, T, controller, status, message,
+                       time.perf_counter() - wall0)
+
     k = -1
     try:
         plant.image(y_true)
@@ -114,23 +119,12 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
             if bar is not None and k % 1000 == 0:
                 bar.update(min(1000, N + 1 - k))
         k = N + 1
-    except DivergenceError as e:
-        status, message = "diverged", str(e)
-    except SingularConfigurationError as e:
-        if k <= 0:
-            raise
-        status, message = "diverged", f"diverged into the singularity: {e}"
     except ServogenError as e:
-        # bad input (NaN measurement, singular configuration...): raise, results attached
-        status, message = "error", f"{type(e).__name__}: {e}"
-        e.result = _result(sig, max(k, 0), meta, duration, T, controller, status, message,
-                           time.perf_counter() - wall0)
-        raise
+        status, message = _stopped(e, k, finish)
     finally:
         if bar is not None:
             bar.close()
-    return _result(sig, max(k, 0), meta, duration, T, controller, status, message,
-                   time.perf_counter() - wall0)
+    return finish(status, message)
 
 
 # ---------------------------------------------------------------------------- fused
@@ -219,6 +213,11 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     status, message = "ok", ""
     bar = _progress(progress, N + 1, desc)
     wall0 = time.perf_counter()
+
+    def finish(status, message):
+        return _result(sig, max(k, 0), meta, duration, T, controller, status, message,
+                       time.perf_counter() - wall0)
+
     k = -1
     ks = np.arange(chunk, dtype=float)
 
@@ -287,22 +286,26 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
         last = REC[m - 1]
         settle(xc_in, last[: 2 * n], last, N + 1)
         k = N + 1
-    except DivergenceError as e:
-        status, message = "diverged", str(e)
-    except SingularConfigurationError as e:
-        if k <= 0:
-            raise
-        status, message = "diverged", f"diverged into the singularity: {e}"
     except ServogenError as e:
-        status, message = "error", f"{type(e).__name__}: {e}"
-        e.result = _result(sig, max(k, 0), meta, duration, T, controller, status, message,
-                           time.perf_counter() - wall0)
-        raise
+        status, message = _stopped(e, k, finish)
     finally:
         if bar is not None:
             bar.close()
-    return _result(sig, max(k, 0), meta, duration, T, controller, status, message,
-                   time.perf_counter() - wall0)
+    return finish(status, message)
+
+
+def _stopped(e, k, finish):
+    """How a run that raised ``e`` at sample ``k`` ends: a divergence stops it (its
+    samples kept); bad input (NaN measurement, singular start...) is raised again with
+    the samples so far attached as ``e.result``."""
+    if isinstance(e, DivergenceError):
+        return "diverged", str(e)
+    if isinstance(e, SingularConfigurationError):
+        if k <= 0:
+            raise e
+        return "diverged", f"diverged into the singularity: {e}"
+    e.result = finish("error", f"{type(e).__name__}: {e}")
+    raise e
 
 
 def _result(sig, kept, meta, duration, T, controller, status, message, wall):
