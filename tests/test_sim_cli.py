@@ -54,3 +54,16 @@ def test_run_demo(tmp_path, standin_loader):
     assert set(summary) == {"paper-circle", "paper-circle-45", "paper-circle-misaligned"}
     assert "figures:" in out.getvalue()
     assert (tmp_path / "paper-circle-misaligned" / "figures" / "image.png").exists()
+
+
+def test_cli_reports_bad_input_as_one_message(capsys):
+    """Bad input at the command line is a one-line message and exit code 2, no traceback."""
+    from servogen.cli import main
+
+    assert main(["simulate", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err
+    assert "ScenarioError" in err and "no-such-scenario" in err and "Traceback" not in err
+    assert main(["simulate", "paper-circle", "--phi", "100", "--phi-nominal", "0"]) == 2
+    assert "phi" in capsys.readouterr().err
+    assert main(["generate", "/nonexistent/robot.toml"]) == 2
+    assert "/nonexistent/robot.toml" in capsys.readouterr().err

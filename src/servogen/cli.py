@@ -84,9 +84,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _user_errors() -> tuple[type, ...]:
+    """Errors that describe bad input or a broken environment: shown as one message."""
+    from servogen.export.c_code import CompilerError
+    from servogen.export.loader import InputError, ModelNotFound
+    from servogen.export.sympy_to_casadi import ConversionError
+    from servogen.robots.description import DescriptionError
+    from servogen.runtime.errors import ServogenError
+
+    return (CompilerError, ConversionError, DescriptionError, InputError, ModelNotFound, ServogenError)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except _user_errors() as e:
+        print(f"servogen {args.command}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
