@@ -9,22 +9,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from servogen.derive.kinematics import (
-    absolute_angles,
-    dh_transforms,
-    joint_axes,
-    phasor_dot,
-)
+from servogen.derive.kinematics import absolute_angles, phasor_dot
 from servogen.derive.parameters import Symbols, std_symbol
-
-
-def _skew(v: sp.Matrix) -> sp.Matrix:
-    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-
-
-def _tidy(e: sp.Expr, sym: Symbols) -> sp.Expr:
-    """Canonical form: expanded (a sum of parameter x trigonometric-atom x rate terms)."""
-    return sp.expand(e)
 
 
 def linear_coefficients(e: sp.Expr, params) -> dict:
@@ -81,41 +67,14 @@ def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
     return K, V
 
 
-def spatial_inertia_and_potential(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
-    """H(q) and V(q) of a spatial arm from link-origin Jacobians:
-
-    ``H = sum_i M J_o^T J_o + J_w^T S(ms) J_o + J_o^T S(ms)^T J_w + J_w^T I_o J_w``
-    with ``ms`` and ``I_o`` (about the link origin) rotated into the base frame.
-    """
-    n = robot.n
-    Ts = dh_transforms(robot, sym)
-    axes = joint_axes(robot, Ts)
-    H = sp.zeros(n, n)
-    V = sp.Integer(0)
-    for i in range(n):
-        S = lambda k: std_symbol(sym, f"{k}{i + 1}")  # noqa: E731
-        R, p = Ts[i][:3, :3], Ts[i][:3, 3]
-        Jo = p.jacobian(sym.q)
-        Jw = sp.zeros(3, n)
-        for j in range(i + 1):
-            Jw[:, j] = axes[j]
-        Io = sp.Matrix(
-            [[S("XX"), S("XY"), S("XZ")], [S("XY"), S("YY"), S("YZ")], [S("XZ"), S("YZ"), S("ZZ")]]
-        )
-        ms = R * sp.Matrix([S("MX"), S("MY"), S("MZ")])
-        cross = Jw.T * _skew(ms) * Jo
-        H += S("M") * Jo.T * Jo + cross + cross.T + Jw.T * (R * Io * R.T) * Jw
-        V += sym.g0 * (S("M") * p[2] + ms[2])
-    return H.applyfunc(lambda e: _tidy(e, sym)), _tidy(V, sym)
-
-
 def inertia_matrix(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
-    """``H(q)`` (symmetric) and the potential energy ``V(q)``."""
-    if robot.kind == "planar":
-        K, V = planar_energies(robot, sym)
-        H = sp.hessian(K, list(sym.qd)).applyfunc(lambda e: _tidy(e, sym))
-        return H, V
-    return spatial_inertia_and_potential(robot, sym)
+    """``H(q)`` (symmetric, entries expanded) and the potential energy ``V(q)`` of a
+    planar arm (spatial arms: :func:`servogen.derive.trig_ring.spatial_model`)."""
+    if robot.kind != "planar":
+        raise TypeError(f"robot {robot.name!r} is spatial: use servogen.derive.trig_ring.spatial_model")
+    K, V = planar_energies(robot, sym)
+    H = sp.hessian(K, list(sym.qd)).applyfunc(sp.expand)
+    return H, V
 
 
 def coriolis_matrix(H: sp.Matrix, sym: Symbols) -> sp.Matrix:
@@ -126,15 +85,15 @@ def coriolis_matrix(H: sp.Matrix, sym: Symbols) -> sp.Matrix:
     half = sp.Rational(1, 2)
     for k in range(n):
         for j in range(n):
-            C[k, j] = _tidy(
-                sum(half * (dH[i][k, j] + dH[j][k, i] - dH[k][i, j]) * sym.qd[i] for i in range(n)), sym
+            C[k, j] = sp.expand(
+                sum(half * (dH[i][k, j] + dH[j][k, i] - dH[k][i, j]) * sym.qd[i] for i in range(n))
             )
     return C
 
 
 def gravity_vector(V: sp.Expr, sym: Symbols) -> sp.Matrix:
     """g = dV/dq."""
-    return sp.Matrix([_tidy(V.diff(qi), sym) for qi in sym.q])
+    return sp.Matrix([sp.expand(V.diff(qi)) for qi in sym.q])
 
 
 def damping_matrix(robot, sym: Symbols) -> sp.Matrix:

@@ -4,7 +4,7 @@ Planar arms are written in *phasor* form: a planar vector is a sum of terms
 ``c * u(angle)`` with ``u(a) = [cos a, sin a]``, so that dot products come out directly as
 ``cos`` of angle differences — the compact textbook form (``cos q2`` rather than
 ``cos q1 cos(q1+q2) + sin q1 sin(q1+q2)``) with no simplification pass.
-Spatial arms use standard or modified DH homogeneous transforms with exact constants.
+Spatial arms are derived in :mod:`servogen.derive.trig_ring`.
 """
 
 from __future__ import annotations
@@ -48,57 +48,12 @@ def planar_target_phasor(robot, sym: Symbols) -> Phasor:
     return p
 
 
-def _rot(axis: str, a: sp.Expr) -> sp.Matrix:
-    c, s = sp.cos(a), sp.sin(a)
-    R = {"x": [[1, 0, 0], [0, c, -s], [0, s, c]], "z": [[c, -s, 0], [s, c, 0], [0, 0, 1]]}[axis]
-    T = sp.eye(4)
-    T[:3, :3] = sp.Matrix(R)
-    return T
-
-
-def _trans(axis: str, d: sp.Expr) -> sp.Matrix:
-    T = sp.eye(4)
-    T["xyz".index(axis), 3] = d
-    return T
-
-
-def dh_transforms(robot, sym: Symbols) -> list[sp.Matrix]:
-    """Base-to-link homogeneous transforms ``T_0i`` for i = 1..n.
-
-    Standard DH: ``T_{i-1,i} = Rz(q_i + offset) Tz(d) Tx(a) Rx(alpha)``.
-    Modified DH (Craig): the link's ``a, alpha`` are ``a_{i-1}, alpha_{i-1}``:
-    ``T_{i-1,i} = Rx(alpha) Tx(a) Rz(q_i + offset) Tz(d)``.
-    """
-    T = sp.eye(4)
-    out = []
-    for qi, L in zip(sym.q, robot.links):
-        a, al, d, off = exact(L.a), exact(L.alpha), exact(L.d), exact(L.offset)
-        th = qi + off
-        if robot.convention == "standard":
-            Ti = _rot("z", th) * _trans("z", d) * _trans("x", a) * _rot("x", al)
-        else:
-            Ti = _rot("x", al) * _trans("x", a) * _rot("z", th) * _trans("z", d)
-        T = (T * Ti).applyfunc(sp.expand)
-        out.append(T)
-    return out
-
-
-def joint_axes(robot, Ts: list[sp.Matrix]) -> list[sp.Matrix]:
-    """Unit axis of each joint in the base frame."""
-    if robot.convention == "standard":
-        frames = [sp.eye(4)] + Ts[:-1]
-    else:
-        frames = Ts
-    return [F[:3, 2] for F in frames]
-
-
 def target_position(robot, sym: Symbols) -> sp.Matrix:
-    """x(q): the target in the robot (base) frame — 2 coordinates planar, 3 spatial."""
-    if robot.kind == "planar":
-        return phasor_xy(planar_target_phasor(robot, sym))
-    T = dh_transforms(robot, sym)[-1]
-    t = sp.Matrix([exact(v) for v in robot.target] + [1])
-    return (T * t)[:3, 0].applyfunc(sp.expand)
+    """x(q): the target of a planar arm in the robot frame (spatial arms:
+    :func:`servogen.derive.trig_ring.spatial_model`)."""
+    if robot.kind != "planar":
+        raise TypeError(f"robot {robot.name!r} is spatial: use servogen.derive.trig_ring.spatial_model")
+    return phasor_xy(planar_target_phasor(robot, sym))
 
 
 def jacobian_dot(J: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:

@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from servogen.export.c_code import compile_shared
+from servogen.export.c_code import c_identifier, compile_shared
 
 BACKENDS = ("compiled", "casadi", "sympy")
 _REPO = Path(__file__).resolve().parents[3]
@@ -171,7 +171,7 @@ class Model:
         self._serialised: dict[str, ca.Function] = {}
         self._impl: dict[str, object] = {}
         if backend == "compiled":
-            c_file = self.path / f"{_c_base(self.name)}.c"
+            c_file = self.path / f"{c_identifier(self.name)}.c"
             self.library = compile_shared(c_file, build_root(self.path))
         elif backend == "sympy":
             from servogen.export.sympy_backend import lambdified
@@ -222,7 +222,7 @@ class Model:
             names = ", ".join(d["name"] for d in sig["inputs"])
             raise InputError(f"{self.name}.{name} takes {len(sig['inputs'])} inputs ({names}), got {len(args)}")
         fast = self._fast_cache(name)
-        for k, (a, d, dst) in enumerate(zip(args, sig["inputs"], fast.inputs)):
+        for a, d, dst in zip(args, sig["inputs"], fast.inputs):
             dst[...] = _checked(a, d, f"{self.name}.{name}")
         fast()
         return tuple(o.copy() for o in fast.outputs) if len(fast.outputs) > 1 else fast.outputs[0].copy()
@@ -261,12 +261,6 @@ class Model:
 
     def __repr__(self):
         return f"<servogen.Model {self.name!r} n={self.n} backend={self.backend!r} from {self.path}>"
-
-
-def _c_base(robot: str) -> str:
-    from servogen.export.c_code import c_identifier
-
-    return c_identifier(robot)
 
 
 def _checked(a, d, where) -> np.ndarray:
