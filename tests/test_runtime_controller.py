@@ -8,7 +8,7 @@ import pytest
 from runtime_model import get_model
 
 from servogen.runtime.controller import Controller, rotation_phi
-from servogen.runtime.errors import (
+from servogen.errors import (
     CameraMisalignmentError, GainsError, NonFiniteMeasurementError, SingularConfigurationError)
 from servogen.runtime.gains import Gains
 from servogen.runtime.trajectories import Circle

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from servogen.runtime.bounds import Bounds
-from servogen.runtime.errors import BoundsError, CameraMisalignmentError, GainsError
+from servogen.errors import BoundsError, CameraMisalignmentError, GainsError
 from servogen.runtime.gains import Gains, check_camera_alignment, check_sample_time
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.runtime.errors import ScenarioError, SingularConfigurationError, UnreachableError
-from servogen.runtime.errors import WorkspaceError
+from servogen.errors import ScenarioError, SingularConfigurationError, UnreachableError
+from servogen.errors import WorkspaceError
 from servogen.runtime.trajectories import Circle
 from servogen.sim.camera import Camera, Measurement
 from servogen.sim.ik import check_trajectory_workspace, ik_image, ik_plane, link_lengths
@@ -200,7 +200,7 @@ def test_runtime_imports_neither_sympy_nor_derive():
 
     code = ("import sys; import servogen.runtime.controller, servogen.runtime.whole_step, "
             "servogen.runtime.trajectories, servogen.runtime.gains, servogen.runtime.bounds, "
-            "servogen.runtime.observer, servogen.runtime.adaptive, servogen.runtime.errors; "
+            "servogen.runtime.observer, servogen.runtime.adaptive, servogen.errors; "
             "bad = [m for m in sys.modules if m == 'sympy' or m.startswith('servogen.derive')]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -4,7 +4,7 @@ or a generated folder, by a path relative to the scenario file."""
 import numpy as np
 import pytest
 
-from servogen.runtime.errors import ScenarioError
+from servogen.errors import ScenarioError
 from servogen.sim.runner import simulate
 
 ROBOT = """

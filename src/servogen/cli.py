@@ -90,7 +90,7 @@ def _user_errors() -> tuple[type, ...]:
     from servogen.export.loader import InputError, ModelNotFound
     from servogen.export.sympy_to_casadi import ConversionError
     from servogen.robots.description import DescriptionError
-    from servogen.runtime.errors import ServogenError
+    from servogen.errors import ServogenError
 
     return (CompilerError, ConversionError, DescriptionError, InputError, ModelNotFound, ServogenError)
 

@@ -14,12 +14,10 @@ from functools import cached_property
 import sympy as sp
 
 from servogen.derive.model import JointModel
+from servogen.errors import NotImagePlanar
 
 CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
 
-
-class NotImagePlanar(ValueError):
-    """The image-space model exists only for two-joint planar arms."""
 
 
 def require_image_model(model: JointModel) -> None:

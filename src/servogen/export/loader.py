@@ -22,18 +22,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from servogen.errors import InputError, ModelNotFound
 from servogen.export.c_code import c_identifier, compile_shared
 
 BACKENDS = ("compiled", "casadi", "sympy")
 _REPO = Path(__file__).resolve().parents[3]
 
 
-class ModelNotFound(FileNotFoundError):
-    """No generated artifacts for the requested robot."""
-
-
-class InputError(ValueError):
-    """A generated function was called with an input of the wrong shape or type."""
 
 
 def generated_root() -> Path:

@@ -13,6 +13,8 @@ from typing import Iterable
 import casadi as ca
 import sympy as sp
 
+from servogen.errors import ConversionError
+
 _UNARY = {
     sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan,
     sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan,
@@ -45,9 +47,6 @@ def _height_exceeds(exprs, limit: int) -> bool:
             height[k] = h
     return False
 
-
-class ConversionError(ValueError):
-    """An expression uses a function or a symbol the converter does not accept."""
 
 
 def _pow(base, e: sp.Expr):

@@ -13,15 +13,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from servogen.errors import DescriptionError
+
 PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
 SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
 # Which physical fields may be declared structural zeros.
 PLANAR_ZEROABLE = ("cx", "cy", "fv")
 SPATIAL_ZEROABLE = ("cx", "cy", "cz", "Ixy", "Ixz", "Iyz", "fv")
 
-
-class DescriptionError(ValueError):
-    """A robot description is malformed; the message names the field and the value."""
 
 
 def _where(robot: str, link: int | None, name: str) -> str:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servogen.runtime.errors import BoundsError
+from servogen.errors import BoundsError
 
 DEFAULT_FACTORS = {"L": 0.05, "l": 0.1, "m": 0.2, "M": 3.0, "u": 4.0, "U": 5.0}
 

@@ -28,7 +28,7 @@ from servogen.runtime.adaptive import (
     zeta_1_rule,
 )
 from servogen.runtime.bounds import Bounds
-from servogen.runtime.errors import (
+from servogen.errors import (
     GainsError,
     NonFiniteMeasurementError,
     SingularConfigurationError,

@@ -1,7 +1,7 @@
 """Controller gains (ALGORITHM §10 defaults), their validation, and Gamma scaling.
 
 :class:`Gains` is a frozen dataclass: every field is checked at construction and a bad
-value raises :class:`~servogen.runtime.errors.GainsError` naming the field and the value.
+value raises :class:`~servogen.errors.GainsError` naming the field and the value.
 Diagonal gains accept a scalar or one value per image coordinate; ``Gamma`` and ``rho``
 accept a scalar or one value per base parameter.
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from servogen.runtime.errors import CameraMisalignmentError, GainsError
+from servogen.errors import CameraMisalignmentError, GainsError
 
 # name -> (lower bound, strict?) ; every gain must also be finite
 _RANGES = {

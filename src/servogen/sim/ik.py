@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from servogen.runtime.errors import SingularConfigurationError, UnreachableError, WorkspaceError
+from servogen.errors import SingularConfigurationError, UnreachableError, WorkspaceError
 
 
 def link_lengths(model):

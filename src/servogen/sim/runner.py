@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from servogen.runtime.errors import (
+from servogen.errors import (
     DivergenceError,
     ScenarioError,
     ServogenError,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
-from servogen.runtime.errors import ScenarioError
+from servogen.errors import ScenarioError
 from servogen.runtime.gains import Gains
 
 _NUM = (int, float)
