@@ -171,7 +171,7 @@ def test_packaged_scenarios_load():
     s = load_scenario("paper-circle-misaligned")
     assert s.section("camera")["phi_deg"] == 45.0
     assert s.section("camera_nominal")["phi_offset"] == -0.5
-    assert s.get("theta_hat0_factor") == 0.5 and s.get("elbow") == "up"
+    assert s.get("theta_hat0_factor") == 0.5 and s.get("elbow") == "down"
 
 
 def test_scenario_unknown_key_names_key_and_file(tmp_path):
