@@ -16,4 +16,11 @@ def load(robot, backend="compiled", **kwargs):
     return _load(robot, backend=backend, **kwargs)
 
 
-__all__ = ["__version__", "load"]
+def sweep(spec, client=None, **kwargs):
+    """Run a sweep, one row per run; see :func:`servogen.sweep.run.sweep`."""
+    from servogen.sweep.run import sweep as _sweep
+
+    return _sweep(spec, client=client, **kwargs)
+
+
+__all__ = ["__version__", "load", "sweep"]

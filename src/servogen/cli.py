@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     from servogen.sim.cli_simulate import add_simulate_parser
 
     add_simulate_parser(sub)
+    from servogen.sweep.cli import add_sweep_parser
+
+    add_sweep_parser(sub)
     d = sub.add_parser("demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
     d.add_argument("--out", default="results", help="output folder (default: results)")
     d.add_argument("--duration", type=float, default=None, metavar="S", help="override the 40 s runs")

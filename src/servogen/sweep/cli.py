@@ -1,0 +1,56 @@
+"""The ``servogen sweep`` command: ``add_sweep_parser(subparsers)`` and ``run_sweep(args)``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def add_sweep_parser(subparsers):
+    """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object."""
+    p = subparsers.add_parser(
+        "sweep", help="run a sweep of scenarios on Dask (this machine or a cluster)",
+        description="Run every point of a sweep spec (packaged name or TOML file) and write "
+                    "DIR/runs.parquet, DIR/sweep.json and DIR/figures/.")
+    p.add_argument("spec", metavar="SWEEP|FILE",
+                   help="packaged sweep name (e.g. paper-gamma) or a sweep TOML file")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler, tcp://HOST:PORT (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default results/sweeps/<name>)")
+    p.add_argument("--resume", action="store_true", help="run only the runs missing from DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="write results only")
+    p.set_defaults(func=run_sweep)
+    return p
+
+
+def run_sweep(args, stream=None):
+    """Run ``servogen sweep`` from parsed arguments; returns the process exit code."""
+    from servogen.sweep.results import read_sweep_json
+    from servogen.sweep.run import sweep
+    from servogen.sweep.spec import load_sweep
+
+    stream = stream or sys.stdout
+    spec = load_sweep(args.spec)
+    out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
+    df = sweep(spec, out=out, resume=args.resume, workers=args.workers,
+               scheduler=args.scheduler, progress=False if args.no_progress else None,
+               figures=not args.no_figures)
+    doc = read_sweep_json(out) or {}
+    tot = doc.get("totals", {})
+    tim = doc.get("timings", {})
+    print(f"{spec.name}: {len(df)} runs — " + ", ".join(
+        f"{k} {v}" for k, v in tot.items() if k != "total" and v), file=stream)
+    if tim.get("runs_s"):
+        print(f"  {tim.get('runs_this_session', 0)} runs in {tim['runs_s']:.1f} s "
+              f"({tim.get('runs_per_s', 0):.2f} runs/s), total {tim.get('total_s', 0):.1f} s",
+              file=stream)
+    ok = df[df["status"] == "ok"] if len(df) else df
+    if len(ok):
+        print(f"  worst tracking error after settling: median {ok['tracking_worst_px'].median():.3g}"
+              f" px, max {ok['tracking_worst_px'].max():.3g} px (runs with status ok)", file=stream)
+    print(f"  results in {out}", file=stream)
+    return 0

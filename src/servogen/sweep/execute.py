@@ -1,0 +1,214 @@
+"""Running a sweep's runs on Dask: a LocalCluster, or a running scheduler.
+
+Three phases, each a ``client.map`` of plain functions on :class:`~servogen.sweep.expand.
+RunPoint` objects (nothing but data crosses to the workers):
+
+1. **check** every run's set-up (:func:`check_point`: gains, camera, bounds, measurement,
+   start) — a bad value stops the sweep before any run, naming the run's axis values;
+2. **prepare** the compiled libraries: one short run per distinct library configuration
+   (:func:`library_key`), so each library is generated and compiled once, keyed by the
+   hash of its C source, in the worker's build folder (shared by the worker processes of
+   one machine); the runs then find it built;
+3. **run** (:func:`run_point`): each run through :func:`servogen.sim.simulate` on the
+   whole-step path, compiled (the fused loop whenever the measurement is ideal). A run
+   that diverges, meets a singular configuration or raises becomes a row with its status
+   and message; the sweep goes on.
+
+:func:`run_point` is the only place that knows how a run is made. This module knows
+nothing of files: finished rows go to a callback (see :mod:`servogen.sweep.results`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+from servogen.errors import SchedulerError, ServogenError, SweepSpecError
+
+# scenario keys that only change a run's start, length or measurement, never the C code
+# of its compiled libraries (a key missing here only costs a compile during the runs)
+RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "settle",
+            "y_bound", "singular_tol", "y0", "measurement")
+OUTCOMES = {"SingularConfigurationError": "singular", "UnreachableError": "singular",
+            "WorkspaceError": "singular"}
+
+
+def default_build_dir():
+    """Where a worker keeps compiled libraries: ``$SERVOGEN_BUILD_DIR/sweep`` or the
+    per-user cache (``platformdirs.user_cache_dir("servogen")/sweep``)."""
+    env = os.environ.get("SERVOGEN_BUILD_DIR")
+    if env:
+        return str(Path(env) / "sweep")
+    import platformdirs
+
+    return str(Path(platformdirs.user_cache_dir("servogen")) / "sweep")
+
+
+# ------------------------------------------------------------------ the coupling
+def _simulate(point, build_dir, duration=None):
+    """The one call into the simulator: the run's scenario on the compiled whole-step path."""
+    from servogen.sim.runner import simulate
+    from servogen.sim.scenarios import Scenario
+
+    return simulate(Scenario(copy.deepcopy(point.scenario), point.source), whole_step=True,
+                    compile=True, progress=False, duration=duration,
+                    build_dir=build_dir or default_build_dir())
+
+
+def run_point(point, build_dir=None):
+    """Run one point; return its row (``run``, axis values, ``status``, ``message``, metrics).
+
+    Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
+    and its metrics so far; a start at the singularity or outside the workspace is
+    ``"singular"``; any other exception is ``"error"`` with ``Type: message``.
+    """
+    from servogen.sweep.results import metrics_row
+
+    t0 = time.perf_counter()
+    row = {"run": point.run, **point.values}
+    try:
+        r = _simulate(point, build_dir)
+        row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
+        row["status"], row["message"] = r.status, r.message
+    except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
+        row["status"] = OUTCOMES.get(type(e).__name__, "error")
+        row["message"] = f"{type(e).__name__}: {e}"
+    row["run_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def check_point(point, build_dir=None):
+    """Set a run up without running it: ``(run, problem or None, (n_joints, theta_names))``.
+
+    Starts at the singularity, outside the reach or trajectories leaving the workspace are
+    run outcomes (recorded as ``singular``), not problems.
+    """
+    from servogen.sim.runner import build
+    from servogen.sim.scenarios import Scenario
+
+    try:
+        b = build(Scenario(copy.deepcopy(point.scenario), point.source))
+        return point.run, None, (b["model"].n, list(b["model"].theta_names))
+    except ServogenError as e:
+        if type(e).__name__ in OUTCOMES:
+            return point.run, None, None
+        return point.run, f"{type(e).__name__}: {e}", None
+    except (ValueError, TypeError) as e:
+        return point.run, f"{type(e).__name__}: {e}", None
+
+
+def library_key(point):
+    """Runs with the same key use the same compiled libraries (see :data:`RUN_ONLY`)."""
+    d = {k: v for k, v in point.scenario.items() if k not in RUN_ONLY}
+    m = point.scenario.get("measurement", {})
+    ideal = not (m.get("noise_px", 0) or m.get("quantize", False) or m.get("latency", 0)
+                 or m.get("frame_rate") is not None)
+    return json.dumps([d, ideal, point.source], sort_keys=True, default=str)
+
+
+def prepare_point(point, build_dir=None):
+    """Generate and compile the libraries of ``point``'s configuration (a 10-sample run)."""
+    t0 = time.perf_counter()
+    try:
+        T = float(point.scenario.get("T", 1e-3))
+        _simulate(point, build_dir, duration=10 * T)
+    except Exception:  # noqa: BLE001 - the real run records what went wrong
+        pass
+    return time.perf_counter() - t0
+
+
+# ------------------------------------------------------------------ the cluster
+@contextlib.contextmanager
+def connect(scheduler=None, workers=None, timeout=5.0):
+    """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``), or on a new
+    LocalCluster of ``workers`` single-threaded processes (default: one per core).
+
+    Raises
+    ------
+    SchedulerError
+        the scheduler does not answer within ``timeout`` seconds.
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SchedulerError(
+                f"cannot reach the Dask scheduler at {scheduler!r} within {timeout:g} s "
+                f"({type(e).__name__}: {e}); start one with `dask scheduler` and workers with "
+                "`dask worker ADDRESS`, or leave out --scheduler to use this machine") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = int(workers or os.cpu_count() or 1)
+    if n < 1:
+        raise SweepSpecError(f"--workers {workers!r}: need at least one worker")
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster, set_as_default=False)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _wait_workers(client, timeout=30.0):
+    t_end = time.monotonic() + timeout
+    while not client.scheduler_info().get("workers"):
+        if time.monotonic() > t_end:
+            raise SchedulerError(f"the Dask scheduler at {client.scheduler.address} has no "
+                                 f"worker after {timeout:g} s; start one with `dask worker "
+                                 f"{client.scheduler.address}`")
+        time.sleep(0.2)
+
+
+def check(client, points, build_dir=None):
+    """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model.
+
+    Raises
+    ------
+    SweepSpecError
+        naming the first bad run's axis values and the problem.
+    """
+    _wait_workers(client)
+    info = None
+    futures = client.map(check_point, points, build_dir=build_dir, pure=False)
+    results = client.gather(futures)
+    by_run = {p.run: p for p in points}
+    for run, problem, inf in sorted(results, key=lambda r: r[0]):
+        if problem:
+            raise SweepSpecError(f"run {run} ({by_run[run].label()}): {problem}")
+        info = info or inf
+    return info
+
+
+def prepare(client, points, build_dir=None):
+    """Phase 2: compile each distinct library configuration once; returns its count."""
+    first = {}
+    for p in points:
+        first.setdefault(library_key(p), p)
+    client.gather(client.map(prepare_point, list(first.values()), build_dir=build_dir,
+                             pure=False))
+    return len(first)
+
+
+def run_all(client, points, on_row, build_dir=None):
+    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order)."""
+    from distributed import as_completed
+
+    futures = client.map(run_point, points, build_dir=build_dir, pure=False)
+    try:
+        for fut in as_completed(futures, loop=client.loop):
+            on_row(fut.result())
+    finally:
+        for f in futures:
+            f.release()

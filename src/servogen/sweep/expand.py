@@ -1,0 +1,165 @@
+"""From a sweep spec to its runs: the grid crossed with jointly sampled random axes.
+
+Grid axes (``values``) give every combination; random axes (``uniform``, ``loguniform``,
+``choice``) are drawn together, ``samples`` times, from one Latin hypercube
+(``scipy.stats.qmc.LatinHypercube``, seeded: the same spec gives the same runs), and
+every draw is crossed with every grid point. Each run's scenario is the base scenario with
+``[set]`` and the run's axis values applied (dotted keys reach into tables) and validated
+by the scenario loader; :func:`expand` raises :class:`~servogen.errors.SweepSpecError`
+naming the axis and the value on the first bad one, before anything runs.
+
+This module knows scenarios as data only; it does not run, build or import Dask.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from servogen.errors import ScenarioError, SweepSpecError
+from servogen.sweep.spec import SweepSpec
+
+
+@dataclass(frozen=True)
+class RunPoint:
+    """One run of a sweep: its index, its axis values and its scenario (a plain dict)."""
+
+    run: int
+    values: dict
+    scenario: dict
+    source: str = "<dict>"  # the base scenario's file: relative robot paths resolve from it
+
+    def label(self):
+        """``key = value, ...`` for messages."""
+        return ", ".join(f"{k} = {v!r}" for k, v in self.values.items())
+
+
+def set_dotted(data, key, value, where):
+    """Set ``data[a][b] = value`` for ``key = "a.b"`` (creating the table if missing)."""
+    parts = key.split(".")
+    node = data
+    for i, p in enumerate(parts[:-1]):
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise SweepSpecError(f"{where}: key {key!r}: {'.'.join(parts[:i + 1])!r} is not a "
+                                 f"table (it is {nxt!r})")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def _flatten(d, prefix=""):
+    """``{"measurement": {"noise_px": 0.2}}`` -> ``{"measurement.noise_px": 0.2}``."""
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _native(v):
+    """numpy scalars to Python scalars (TOML types, JSON, parquet)."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def random_values(spec: SweepSpec):
+    """The ``samples`` draws of the random axes: a list of dicts ``key -> value``.
+
+    One Latin hypercube of dimension ``len(random_axes)``, seeded by ``spec.seed``; column
+    ``j`` maps to axis ``j``: ``uniform`` linearly, ``loguniform`` linearly in log,
+    ``choice`` by equal bins.
+    """
+    axes = spec.random_axes
+    if not axes:
+        return [{}]
+    from scipy.stats import qmc
+
+    u = qmc.LatinHypercube(d=len(axes), seed=spec.seed).random(spec.samples)
+    draws = []
+    for row in u:
+        d = {}
+        for a, x in zip(axes, row):
+            if a.kind == "uniform":
+                lo, hi = a.uniform
+                d[a.key] = float(lo + x * (hi - lo))
+            elif a.kind == "loguniform":
+                lo, hi = a.loguniform
+                d[a.key] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
+            else:
+                d[a.key] = _native(a.choice[min(int(x * len(a.choice)), len(a.choice) - 1)])
+        draws.append(d)
+    return draws
+
+
+def grid_values(spec: SweepSpec):
+    """Every combination of the grid axes, first axis slowest: a list of dicts."""
+    axes = spec.grid_axes
+    return [dict(zip([a.key for a in axes], combo))
+            for combo in itertools.product(*[a.values for a in axes])]
+
+
+def _base(spec):
+    from servogen.sim.scenarios import load_scenario
+
+    try:
+        sc = load_scenario(spec.base_path())
+    except ScenarioError as e:
+        raise SweepSpecError(f"sweep spec {spec.source}: base = {spec.base!r}: {e}") from None
+    data = copy.deepcopy(sc.data)
+    for key, value in _flatten(spec.set).items():
+        set_dotted(data, key, value, f"sweep spec {spec.source}: [set]")
+    return data, sc.source
+
+
+def expand(spec: SweepSpec):
+    """The runs of ``spec``, each with a validated scenario; grid outer, draws inner.
+
+    Raises
+    ------
+    SweepSpecError
+        a ``[set]`` key or an axis value the scenario rejects: the message names the axis
+        (or ``[set]``), the value and the scenario's complaint.
+    """
+    from servogen.sim.scenarios import Scenario
+
+    base, source = _base(spec)
+    try:
+        Scenario(copy.deepcopy(base), source)
+    except ScenarioError as e:
+        raise SweepSpecError(f"sweep spec {spec.source}: [set] makes an invalid scenario: "
+                             f"{e}") from None
+    # each axis value alone first: the error then names exactly one axis and one value
+    draws = random_values(spec)
+    for a in spec.axis:
+        seen = a.values if a.is_grid else list(dict.fromkeys(d[a.key] for d in draws))
+        for v in seen:
+            data = copy.deepcopy(base)
+            set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
+            try:
+                Scenario(data, source)
+            except ScenarioError as e:
+                raise SweepSpecError(f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: "
+                                     f"{_strip(e, source)}") from None
+    runs = []
+    for g in grid_values(spec):
+        for d in draws:
+            values = {a.key: (g if a.is_grid else d)[a.key] for a in spec.axis}
+            data = copy.deepcopy(base)
+            for k, v in values.items():
+                set_dotted(data, k, v, f"sweep spec {spec.source}: axis {k!r}")
+            data["name"] = f"{spec.name}-{len(runs)}"
+            Scenario(data, source)  # combinations too
+            runs.append(RunPoint(len(runs), values, data, source))
+    return runs
+
+
+def _strip(e, source):
+    """The scenario's message without its (base file) prefix."""
+    s = str(e)
+    return s[len(source) + 2:] if s.startswith(f"{source}: ") else s

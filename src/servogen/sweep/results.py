@@ -1,0 +1,208 @@
+"""Sweep results on disk: ``DIR/runs.parquet`` (one row per run) and ``DIR/sweep.json``.
+
+``runs.parquet`` is a folder of parquet part files (a pyarrow dataset; ``pandas.
+read_parquet(DIR / "runs.parquet")`` reads it whole). Each batch of finished runs is
+written as one part, atomically (written aside, then renamed), so a killed sweep keeps
+every batch it finished and never a half-written one; ``--resume`` reads the run indices
+already there and runs only the others.
+
+Columns: ``run``; one per axis, named by its key; ``status``, ``message``; the metrics of
+``Result.metrics()`` with vectors split per component (``tracking_max_px_u``,
+``peak_torque_Nm_1``, ``theta_hat_final_<name>``...), ``tracking_worst_px`` (the larger
+image coordinate of ``tracking_max_px``), and ``run_time_s`` (the whole run in its worker,
+set-up included). This module knows nothing of Dask or of how runs are made.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+RUNS = "runs.parquet"
+SWEEP_JSON = "sweep.json"
+PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observation_rms_px")
+TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a row's identity
+STATUSES = ("ok", "diverged", "singular", "error")
+
+
+def metric_columns(n_joints, theta_names):
+    """The metric columns (after ``run``, the axes, ``status`` and ``message``)."""
+    cols = ["tracking_worst_px"]
+    for m in PER_COORD:
+        cols += [f"{m}_u", f"{m}_v"]
+    cols += [f"peak_torque_Nm_{i + 1}" for i in range(n_joints)]
+    cols += ["theta_hat_in_bounds"]
+    cols += [f"theta_hat_final_{n}" for n in theta_names]
+    cols += ["settle_time", "t_end", "n_samples", "wall_time_s", "run_time_s"]
+    return cols
+
+
+def metrics_row(m, theta_names):
+    """Flatten ``Result.metrics()`` into row columns (vectors split per component)."""
+    row = {}
+    for key in PER_COORD:
+        v = m.get(key)
+        row[f"{key}_u"], row[f"{key}_v"] = (None, None) if v is None else (v[0], v[1])
+    tm = m.get("tracking_max_px")
+    row["tracking_worst_px"] = None if tm is None else float(max(tm))
+    for i, v in enumerate(m.get("peak_torque_Nm") or ()):
+        row[f"peak_torque_Nm_{i + 1}"] = v
+    row["theta_hat_in_bounds"] = m.get("theta_hat_in_bounds")
+    for name, v in zip(theta_names, m.get("theta_hat_final") or ()):
+        row[f"theta_hat_final_{name}"] = v
+    for key in ("settle_time", "t_end", "n_samples", "wall_time_s"):
+        row[key] = m.get(key)
+    return row
+
+
+def _axis_type(values):
+    import pyarrow as pa
+
+    vals = [v for v in values if v is not None]
+    if vals and all(isinstance(v, bool) for v in vals):
+        return pa.bool_()
+    if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+        return pa.int64()
+    if vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return pa.float64()
+    if vals and all(isinstance(v, list) for v in vals):
+        return pa.list_(pa.float64())
+    return pa.string()
+
+
+def schema(axis_values, n_joints, theta_names):
+    """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes."""
+    import pyarrow as pa
+
+    fields = [pa.field("run", pa.int64())]
+    fields += [pa.field(k, _axis_type(v)) for k, v in axis_values.items()]
+    fields += [pa.field("status", pa.string()), pa.field("message", pa.string())]
+    for c in metric_columns(n_joints, theta_names):
+        typ = pa.bool_() if c == "theta_hat_in_bounds" else (
+            pa.int64() if c == "n_samples" else pa.float64())
+        fields.append(pa.field(c, typ))
+    return pa.schema(fields)
+
+
+class RunsWriter:
+    """Append rows to ``DIR/runs.parquet/`` in batches, one atomically written part each.
+
+    Parameters
+    ----------
+    out : folder of the sweep
+    schema : pyarrow.Schema of the rows (:func:`schema`)
+    batch : rows per part; ``every_s``: also write when this many seconds have passed
+    """
+
+    def __init__(self, out, schema, batch=32, every_s=10.0):
+        self.dir = Path(out) / RUNS
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.schema = schema
+        self.batch, self.every_s = int(batch), float(every_s)
+        self.rows, self._last = [], time.monotonic()
+        self._next = 1 + max((int(p.stem.split("-")[1]) for p in self.dir.glob("part-*.parquet")),
+                             default=-1)
+
+    def add(self, row):
+        self.rows.append(row)
+        if len(self.rows) >= self.batch or time.monotonic() - self._last >= self.every_s:
+            self.flush()
+
+    def flush(self):
+        """Write the pending rows as one part (nothing if none)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self._last = time.monotonic()
+        if not self.rows:
+            return None
+        names = self.schema.names
+        table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in self.rows],
+                                     schema=self.schema)
+        path = self.dir / f"part-{self._next:05d}.parquet"
+        tmp = self.dir / f".{path.name}.tmp{os.getpid()}"
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+        self._next += 1
+        self.rows = []
+        return path
+
+
+def read_runs(out):
+    """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none)."""
+    import pandas as pd
+    import pyarrow.dataset as ds
+
+    d = Path(out) / RUNS
+    parts = sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+    if not parts:
+        return pd.DataFrame()
+    table = ds.dataset([str(p) for p in parts], format="parquet").to_table()
+    return table.to_pandas().sort_values("run", kind="stable").reset_index(drop=True)
+
+
+def done_runs(out):
+    """The run indices already in ``out/runs.parquet``."""
+    import pyarrow.dataset as ds
+
+    d = Path(out) / RUNS
+    parts = sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+    if not parts:
+        return set()
+    col = ds.dataset([str(p) for p in parts], format="parquet").to_table(columns=["run"])
+    return set(col.column("run").to_pylist())
+
+
+def versions():
+    """Versions of the tools a sweep's numbers depend on."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("servogen", "numpy", "casadi", "scipy", "pandas", "pyarrow", "dask",
+                "distributed", "pydantic"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    if out["servogen"] is None:  # run from a source tree
+        import servogen
+
+        out["servogen"] = servogen.__version__
+    return out
+
+
+def totals(df):
+    """Counts of runs by status."""
+    counts = {s: 0 for s in STATUSES}
+    if len(df):
+        for s, n in df["status"].value_counts().items():
+            counts[str(s)] = int(n)
+    counts["total"] = int(len(df))
+    return counts
+
+
+def write_sweep_json(out, doc):
+    """Write ``out/sweep.json`` atomically."""
+    path = Path(out) / SWEEP_JSON
+    tmp = path.with_suffix(f".json.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_sweep_json(out):
+    path = Path(out) / SWEEP_JSON
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

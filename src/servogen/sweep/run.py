@@ -1,0 +1,192 @@
+"""``sweep(spec, client=None, ...) -> DataFrame``: a sweep from its spec to its rows.
+
+Loads and expands the spec (:mod:`~servogen.sweep.spec`, :mod:`~servogen.sweep.expand`),
+runs the points on Dask (:mod:`~servogen.sweep.execute`), appends rows to
+``out/runs.parquet`` as they finish and writes ``out/sweep.json``
+(:mod:`~servogen.sweep.results`), and draws the figures (:mod:`~servogen.sweep.figures`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from servogen.errors import SweepSpecError
+
+
+@contextlib.contextmanager
+def _sigterm_exits():
+    """SIGTERM ends the sweep like Ctrl-C: finished rows are written, the cluster closed."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _bar(enabled, total, initial):
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="run", desc="sweep", dynamic_ncols=True)
+
+
+def sweep(spec, client=None, out=None, resume=False, progress=False, workers=None,
+          scheduler=None, figures=False, build_dir=None):
+    """Run a sweep and return one row per run (a ``pandas.DataFrame`` sorted by ``run``).
+
+    Parameters
+    ----------
+    spec : str, path, dict or SweepSpec
+        A packaged sweep name (``"paper-gamma"``), a TOML file, or its content.
+    client : distributed.Client, optional
+        Run on this client; otherwise on ``scheduler`` (``"tcp://HOST:PORT"``) or on a new
+        LocalCluster of ``workers`` single-threaded processes (default: one per core).
+    out : folder, optional
+        Write ``runs.parquet`` (appended in batches as runs finish) and ``sweep.json``
+        there; without it nothing is written.
+    resume : bool
+        With ``out``: run only the runs missing from ``out/runs.parquet``.
+    progress : bool or None
+        A progress bar (None: on a terminal).
+    figures : bool
+        With ``out``: draw the figures into ``out/figures/``.
+    build_dir : folder for the compiled libraries on the workers (default: each worker's
+        user cache, see :func:`servogen.sweep.execute.default_build_dir`)
+
+    Raises
+    ------
+    SweepSpecError
+        a bad spec, key or value (naming the axis and the value), or an ``out`` that
+        holds another sweep.
+    SchedulerError
+        ``scheduler`` cannot be reached.
+    """
+    from servogen.sweep import execute, results
+    from servogen.sweep.expand import expand
+    from servogen.sweep.spec import load_sweep
+
+    t_start = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    spec = load_sweep(spec)
+    points = expand(spec)
+    t_expand = time.perf_counter() - t_start
+    done = set()
+    if out is not None:
+        out = Path(out)
+        done = results.done_runs(out)
+        prev = results.read_sweep_json(out)
+        if done and not resume:
+            raise SweepSpecError(f"{out} already holds {len(done)} runs of a sweep; pass "
+                                 "--resume to complete it, or choose another --out")
+        if resume and prev and prev.get("digest") != spec.digest():
+            raise SweepSpecError(f"--resume: {out} holds sweep {prev.get('name')!r} with a "
+                                 f"different spec (digest {prev.get('digest')} != "
+                                 f"{spec.digest()}); choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+    todo = [p for p in points if p.run not in done]
+    axis_values = {a.key: [p.values[a.key] for p in points] for a in spec.axis}
+    rows, failures = [], 0
+    doc = {"name": spec.name, "description": spec.description, "digest": spec.digest(),
+           "spec": spec.document(), "spec_source": spec.source, "versions": results.versions(),
+           "started": started, "state": "running", "runs": len(points),
+           "resumed_with": len(done)}
+    timings = {"expand_s": t_expand}
+    writer = None
+    bar = None
+    with _sigterm_exits():
+        try:
+            if client is None:
+                cm = execute.connect(scheduler, workers)
+            else:
+                cm = contextlib.nullcontext(client)
+            with cm as cl:
+                doc["engine"] = {"scheduler": cl.scheduler.address if scheduler or client
+                                 else "LocalCluster", "workers": len(cl.scheduler_info().get(
+                                     "workers", {})) or workers}
+                t = time.perf_counter()
+                info = execute.check(cl, todo or points[:1], build_dir)
+                timings["check_s"] = time.perf_counter() - t
+                n_joints, theta_names = info or (2, [])
+                sch = results.schema(axis_values, n_joints, theta_names)
+                if out is not None:
+                    writer = results.RunsWriter(out, sch)
+                    results.write_sweep_json(out, doc)
+                t = time.perf_counter()
+                doc["libraries"] = execute.prepare(cl, todo, build_dir) if todo else 0
+                timings["prepare_s"] = time.perf_counter() - t
+                bar = _bar(progress, len(points), len(done))
+
+                def on_row(row):
+                    nonlocal failures
+                    rows.append(row)
+                    failures += row["status"] != "ok"
+                    if writer is not None:
+                        writer.add(row)
+                    if bar is not None:
+                        bar.set_postfix_str(f"failed {failures}", refresh=False)
+                        bar.update(1)
+
+                t = time.perf_counter()
+                execute.run_all(cl, todo, on_row, build_dir)
+                timings["runs_s"] = time.perf_counter() - t
+            doc["state"] = "finished"
+        except BaseException:
+            doc["state"] = "interrupted"
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            if writer is not None:
+                writer.flush()
+            if out is not None and "engine" in doc:
+                timings["total_s"] = time.perf_counter() - t_start
+                _finish_doc(doc, timings, rows, out)
+                results.write_sweep_json(out, doc)
+    if out is not None:
+        df = results.read_runs(out)
+        if figures:
+            from servogen.sweep.figures import plot_sweep
+
+            plot_sweep(df, spec, out / "figures")
+    else:
+        import pyarrow as pa
+
+        df = pa.Table.from_pylist([{k: r.get(k) for k in sch.names} for r in rows],
+                                  schema=sch).to_pandas()
+        df = df.sort_values("run", kind="stable").reset_index(drop=True)
+    return df
+
+
+def _finish_doc(doc, timings, rows, out):
+    from servogen.sweep import results
+
+    df = results.read_runs(out)
+    doc["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    doc["totals"] = results.totals(df)
+    n = len(rows)
+    if n:
+        loop = [r.get("wall_time_s") or 0.0 for r in rows]
+        whole = [r.get("run_time_s") or 0.0 for r in rows]
+        timings["runs_this_session"] = n
+        if timings.get("runs_s"):
+            timings["runs_per_s"] = n / timings["runs_s"]
+        timings["mean_loop_s"] = sum(loop) / n
+        timings["mean_run_s"] = sum(whole) / n
+        timings["mean_overhead_s"] = (sum(whole) - sum(loop)) / n
+    doc["timings"] = timings
