@@ -1,0 +1,198 @@
+"""Figures of a sweep (PNG + PDF), drawn from its rows.
+
+- Two or more grid axes: a **stability map** of the first two (cells: the worst tracking
+  error after settling, ``tracking_worst_px``, on a log colour scale, its value written in
+  the cell; failed runs hatched and labelled by status), one panel per value of each
+  further grid axis.
+- One grid axis: the worst tracking error against it.
+- Random axes: the **distribution** of the error (histogram of ``log10``), and its
+  **scatter** against each random axis (failed runs marked at the top, by status).
+
+Knows the row columns of :mod:`servogen.sweep.results` and nothing of running.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+
+METRIC = "tracking_worst_px"
+MARK = {"diverged": "x", "singular": "s", "error": "!"}
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def _save(fig, out, name, formats):
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in formats:
+        p = out / f"{name}.{ext}"
+        fig.savefig(p, dpi=130, bbox_inches="tight")
+        paths.append(p)
+    return paths
+
+
+def _label(key):
+    return {"gains.Gamma": "Gamma (x I)", "camera.phi_deg": "phi (deg)",
+            "camera_nominal.phi_offset": "phi' - phi (rad)",
+            "elbow": "start (elbow)"}.get(key, key)
+
+
+def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png", "pdf")):
+    """Stability map of ``METRIC`` over two grid axes; one panel per value of ``panels``.
+
+    Parameters
+    ----------
+    df : the sweep's rows; x_key, y_key : the two axes (columns); panels : further grid
+        axes, one panel per combination of their values
+    Returns the figure, or the written paths if ``out`` is given.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    xs = list(dict.fromkeys(df[x_key].tolist()))
+    ys = list(dict.fromkeys(df[y_key].tolist()))
+    combos = list(itertools.product(*[list(dict.fromkeys(df[k].tolist())) for k in panels]))
+    ok = df[(df["status"] == "ok") & np.isfinite(df[METRIC].astype(float))]
+    vals = ok[METRIC].astype(float)
+    vmin = max(float(vals.min()) if len(vals) else 0.1, 1e-3)
+    vmax = max(float(vals.max()) if len(vals) else 10.0, vmin * 10)
+    norm = LogNorm(vmin=vmin, vmax=vmax)
+    n = len(combos)
+    fig, axes = plt.subplots(1, n, figsize=(1.1 * len(xs) * n + 2.5, 0.75 * len(ys) + 2.0),
+                             squeeze=False, constrained_layout=True)
+    im = None
+    for ax, combo in zip(axes[0], combos):
+        sel = df
+        for k, v in zip(panels, combo):
+            sel = sel[sel[k] == v]
+        Z = np.full((len(ys), len(xs)), np.nan)
+        for _, r in sel.iterrows():
+            i, j = ys.index(r[y_key]), xs.index(r[x_key])
+            if r["status"] == "ok" and np.isfinite(r[METRIC]):
+                Z[i, j] = r[METRIC]
+                ax.text(j, i, f"{r[METRIC]:.2g}", ha="center", va="center", fontsize=8,
+                        color="white" if norm(r[METRIC]) < 0.5 else "black")
+            else:
+                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
+                                           edgecolor="0.4", lw=0))
+                ax.text(j, i, r["status"], ha="center", va="center", fontsize=7, color="k")
+        im = ax.imshow(Z, norm=norm, cmap="viridis", origin="lower", aspect="auto")
+        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs])
+        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+        ax.set_xlabel(_label(x_key))
+        ax.set_ylabel(_label(y_key))
+        ax.set_title(", ".join(f"{_label(k)} = {_fmt(v)}" for k, v in zip(panels, combo)),
+                     fontsize=9)
+    cb = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
+    cb.set_label("worst |y - y_d| after settling (px)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    if out is None:
+        return fig
+    paths = _save(fig, Path(out), "map", formats)
+    plt.close(fig)
+    return paths
+
+
+def _failed_marks(ax, df, x_key, top):
+    for status, m in MARK.items():
+        f = df[df["status"] == status]
+        if len(f):
+            ax.scatter(f[x_key], np.full(len(f), top), marker=m, color="C3", s=18,
+                       label=f"{status} ({len(f)})", clip_on=False)
+
+
+def line_plot(df, x_key, title="", out=None, formats=("png", "pdf")):
+    """``METRIC`` against one grid axis (log scale); failed runs marked at the top."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
+    ok = df[df["status"] == "ok"]
+    ax.plot(ok[x_key], ok[METRIC], "o-")
+    ax.set_yscale("log")
+    top = ax.get_ylim()[1]
+    _failed_marks(ax, df, x_key, top)
+    ax.set_xlabel(_label(x_key))
+    ax.set_ylabel("worst |y - y_d| after settling (px)")
+    ax.set_title(title, fontsize=10)
+    if out is None:
+        return fig
+    paths = _save(fig, Path(out), "line", formats)
+    plt.close(fig)
+    return paths
+
+
+def distribution(df, keys, title="", out=None, formats=("png", "pdf")):
+    """Histogram of ``log10 METRIC`` (ok runs) and its scatter against each random axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = df[(df["status"] == "ok") & np.isfinite(df[METRIC].astype(float))]
+    failed = len(df) - len(ok)
+    fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
+    v = ok[METRIC].astype(float).clip(lower=1e-6)
+    if len(v):
+        lo, hi = math.floor(np.log10(v.min()) * 4) / 4, math.ceil(np.log10(v.max()) * 4) / 4
+        ax.hist(v, bins=np.logspace(lo, max(hi, lo + 0.25), 40), color="C0")
+        ax.axvline(float(v.median()), color="k", lw=1, ls="--",
+                   label=f"median {float(v.median()):.3g} px")
+        ax.legend(fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("worst |y - y_d| after settling (px)")
+    ax.set_ylabel("runs")
+    ax.set_title(f"{title} — {len(ok)} ok, {failed} failed", fontsize=10)
+    paths = [] if out is None else _save(fig, Path(out), "distribution", formats)
+    plt.close(fig)
+    ncol = min(3, len(keys))
+    nrow = math.ceil(len(keys) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False,
+                             constrained_layout=True)
+    for ax, k in zip(axes.flat, keys):
+        ax.scatter(ok[k], ok[METRIC], s=6, alpha=0.6)
+        ax.set_yscale("log")
+        top = ax.get_ylim()[1] if len(ok) else 10.0
+        _failed_marks(ax, df, k, top)
+        ax.set_xlabel(_label(k))
+        ax.set_ylabel("worst |y - y_d| (px)")
+        if failed:
+            ax.legend(fontsize=7, loc="lower right")
+    for ax in list(axes.flat)[len(keys):]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=10)
+    if out is not None:
+        paths += _save(fig, Path(out), "scatter", formats)
+    plt.close(fig)
+    return paths
+
+
+def plot_sweep(df, spec, out, formats=("png", "pdf")):
+    """Every figure that fits the spec's axes into ``out``; returns the written paths."""
+    if not len(df):
+        return []
+    grid = [a.key for a in spec.grid_axes]
+    rand = [a.key for a in spec.random_axes]
+    paths = []
+    title = spec.name
+    if len(grid) >= 2 and not rand:
+        paths += stability_map(df, grid[0], grid[1], grid[2:], title, out, formats)
+    elif len(grid) == 1 and not rand:
+        paths += line_plot(df, grid[0], title, out, formats)
+    if rand:
+        paths += distribution(df, rand, title, out, formats)
+    return paths
