@@ -50,17 +50,20 @@ def default_build_dir():
 
 
 # ------------------------------------------------------------------ the coupling
-def _simulate(point, build_dir, duration=None):
-    """The one call into the simulator: the run's scenario on the compiled whole-step path."""
+def _simulate(point, build_dir, duration=None, checked=False):
+    """The one call into the simulator: the run's scenario on the compiled whole-step path.
+
+    ``checked``: the run's set-up passed :func:`check_point` (workspace included), so the
+    simulator's own workspace check is skipped."""
     from servogen.sim.runner import simulate
     from servogen.sim.scenarios import Scenario
 
     return simulate(Scenario(copy.deepcopy(point.scenario), point.source), whole_step=True,
                     compile=True, progress=False, duration=duration,
-                    build_dir=build_dir or default_build_dir())
+                    check_workspace=not checked, build_dir=build_dir or default_build_dir())
 
 
-def run_point(point, build_dir=None):
+def run_point(point, build_dir=None, checked=False):
     """Run one point; return its row (``run``, axis values, ``status``, ``message``, metrics).
 
     Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
@@ -72,7 +75,7 @@ def run_point(point, build_dir=None):
     t0 = time.perf_counter()
     row = {"run": point.run, **point.values}
     try:
-        r = _simulate(point, build_dir)
+        r = _simulate(point, build_dir, checked=checked)
         row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
         row["status"], row["message"] = r.status, r.message
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
@@ -83,10 +86,12 @@ def run_point(point, build_dir=None):
 
 
 def check_point(point, build_dir=None):
-    """Set a run up without running it: ``(run, problem or None, (n_joints, theta_names))``.
+    """Set a run up without running it: ``(run, problem, info)``.
 
-    Starts at the singularity, outside the reach or trajectories leaving the workspace are
-    run outcomes (recorded as ``singular``), not problems.
+    ``problem`` is None or the error's message; ``info`` is ``(n_joints, theta_names)``
+    when the set-up passed, None otherwise. Starts at the singularity, outside the reach
+    or trajectories leaving the workspace are run outcomes (the run records them as
+    ``singular``), not problems.
     """
     from servogen.sim.runner import build
     from servogen.sim.scenarios import Scenario
@@ -172,7 +177,9 @@ def _wait_workers(client, timeout=30.0):
 
 
 def check(client, points, build_dir=None):
-    """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model.
+    """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model
+
+    and the set of runs whose set-up passed whole (their runs skip the workspace check).
 
     Raises
     ------
@@ -180,15 +187,17 @@ def check(client, points, build_dir=None):
         naming the first bad run's axis values and the problem.
     """
     _wait_workers(client)
-    info = None
+    info, passed = None, set()
     futures = client.map(check_point, points, build_dir=build_dir, pure=False)
     results = client.gather(futures)
     by_run = {p.run: p for p in points}
     for run, problem, inf in sorted(results, key=lambda r: r[0]):
         if problem:
             raise SweepSpecError(f"run {run} ({by_run[run].label()}): {problem}")
+        if inf is not None:
+            passed.add(run)
         info = info or inf
-    return info
+    return info, passed
 
 
 def prepare(client, points, build_dir=None):
@@ -201,11 +210,14 @@ def prepare(client, points, build_dir=None):
     return len(first)
 
 
-def run_all(client, points, on_row, build_dir=None):
-    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order)."""
+def run_all(client, points, on_row, build_dir=None, checked=()):
+    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
+    ``checked``: runs whose set-up :func:`check` passed."""
     from distributed import as_completed
 
-    futures = client.map(run_point, points, build_dir=build_dir, pure=False)
+    checked = set(checked)
+    futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in checked,
+                             pure=False) for p in points]
     try:
         for fut in as_completed(futures, loop=client.loop):
             on_row(fut.result())

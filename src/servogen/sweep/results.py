@@ -96,10 +96,13 @@ class RunsWriter:
     ----------
     out : folder of the sweep
     schema : pyarrow.Schema of the rows (:func:`schema`)
-    batch : rows per part; ``every_s``: also write when this many seconds have passed
+    batch : rows per part (default: about a twentieth of ``total``, 1 to 32); ``every_s``:
+        also write when this many seconds have passed
     """
 
-    def __init__(self, out, schema, batch=32, every_s=10.0):
+    def __init__(self, out, schema, total=None, batch=None, every_s=10.0):
+        if batch is None:
+            batch = max(1, min(32, (total or 640) // 20))
         self.dir = Path(out) / RUNS
         self.dir.mkdir(parents=True, exist_ok=True)
         self.schema = schema

@@ -120,12 +120,12 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info = execute.check(cl, todo or points[:1], build_dir)
+                info, checked = execute.check(cl, todo or points[:1], build_dir)
                 timings["check_s"] = time.perf_counter() - t
                 n_joints, theta_names = info or (2, [])
                 sch = results.schema(axis_values, n_joints, theta_names)
                 if out is not None:
-                    writer = results.RunsWriter(out, sch)
+                    writer = results.RunsWriter(out, sch, total=len(points))
                     results.write_sweep_json(out, doc)
                 t = time.perf_counter()
                 doc["libraries"] = execute.prepare(cl, todo, build_dir) if todo else 0
@@ -143,7 +143,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                         bar.update(1)
 
                 t = time.perf_counter()
-                execute.run_all(cl, todo, on_row, build_dir)
+                execute.run_all(cl, todo, on_row, build_dir, checked)
                 timings["runs_s"] = time.perf_counter() - t
             doc["state"] = "finished"
         except BaseException:
