@@ -185,7 +185,7 @@ def plot_sweep(df, spec, out, formats=("png", "pdf")):
     """Every figure that fits the spec's axes into ``out``; returns the written paths."""
     if not len(df):
         return []
-    grid = [a.key for a in spec.grid_axes]
+    grid = [a.key for a in spec.grid_axes if len(set(map(repr, a.values))) > 1]  # varying
     rand = [a.key for a in spec.random_axes]
     paths = []
     title = spec.name
