@@ -157,7 +157,7 @@ def connect(scheduler=None, workers=None, timeout=5.0):
     if n < 1:
         raise SweepSpecError(f"--workers {workers!r}: need at least one worker")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     client = Client(cluster, set_as_default=False)
     try:
         yield client

@@ -1,0 +1,129 @@
+"""Sweeps across processes: a scheduler and a worker started as subprocesses give the same
+rows as a LocalCluster; a sweep killed with SIGTERM and resumed has every row once."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from servogen.sweep.results import TIMING, read_runs, read_sweep_json
+from servogen.sweep.run import sweep
+
+SPEC = """
+name = "small-cluster"
+base = "paper-circle"
+[set]
+duration = 1.0
+[[axis]]
+key = "gains.Gamma"
+values = [100.0, 1000.0]
+[[axis]]
+key = "elbow"
+values = ["down", "up"]
+"""
+
+
+def _spec(tmp_path, text=SPEC):
+    f = tmp_path / "spec.toml"
+    f.write_text(text)
+    return f
+
+
+def _popen(args, log):
+    return subprocess.Popen([sys.executable, *args], stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(proc, timeout=15):
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+@pytest.fixture
+def scheduler(tmp_path):
+    """``dask scheduler`` on loopback (random port) plus one ``dask worker``; torn down."""
+    sfile = tmp_path / "scheduler.json"
+    log = open(tmp_path / "cluster.log", "w")
+    procs = [_popen(["-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                     "0", "--no-dashboard", "--scheduler-file", str(sfile)], log)]
+    try:
+        t_end = time.monotonic() + 60
+        while not sfile.exists():
+            assert procs[0].poll() is None, (tmp_path / "cluster.log").read_text()
+            assert time.monotonic() < t_end, "scheduler did not start within 60 s"
+            time.sleep(0.1)
+        time.sleep(0.2)  # the file is written whole, give it a moment
+        import json
+
+        address = json.loads(sfile.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        procs.append(_popen(["-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                             "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"], log))
+        yield address
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        log.close()
+
+
+@pytest.mark.slow
+def test_local_cluster_and_separate_scheduler_give_identical_rows(tmp_path, scheduler):
+    spec = _spec(tmp_path)
+    local = sweep(spec, workers=1, out=tmp_path / "local")
+    remote = sweep(spec, scheduler=scheduler, out=tmp_path / "remote")
+    assert len(local) == 4 and (local["status"] == "ok").all()
+    pd.testing.assert_frame_equal(local.drop(columns=list(TIMING)),
+                                  remote.drop(columns=list(TIMING)))
+    doc = read_sweep_json(tmp_path / "remote")
+    assert doc["engine"]["scheduler"] == scheduler and doc["state"] == "finished"
+
+
+@pytest.mark.slow
+def test_killed_sweep_resumes_with_every_row_once(tmp_path):
+    n = 24
+    spec = _spec(tmp_path, SPEC.replace('values = ["down", "up"]', 'values = ["down", "up"]\n'
+                                        '[[axis]]\nkey = "theta_hat0_factor"\n'
+                                        f"values = {[0.3 + 0.1 * i for i in range(n // 4)]}"))
+    out = tmp_path / "o"
+    log = open(tmp_path / "sweep.log", "w")
+    env = dict(os.environ)
+    proc = subprocess.Popen([sys.executable, "-m", "servogen.cli", "sweep", str(spec), "--out",
+                             str(out), "--workers", "1", "--no-progress", "--no-figures"],
+                            stdout=log, stderr=subprocess.STDOUT, env=env)
+    parts = out / "runs.parquet"
+    try:
+        t_end = time.monotonic() + 120
+        while not (parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2):
+            assert proc.poll() is None, (tmp_path / "sweep.log").read_text()
+            assert time.monotonic() < t_end, "no rows within 120 s"
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(60)
+    finally:
+        _stop(proc)
+        log.close()
+    assert rc != 0
+    before = read_runs(out)
+    assert 2 <= len(before) < n, f"{len(before)} rows: not killed part-way"
+    assert before["run"].is_unique
+    assert read_sweep_json(out)["state"] == "interrupted"
+    after = sweep(spec, workers=1, out=out, resume=True)
+    assert sorted(after["run"]) == list(range(n))  # every row exactly once
+    assert (after["status"] == "ok").all()
+    kept = after[after["run"].isin(before["run"])].reset_index(drop=True)
+    pd.testing.assert_frame_equal(kept, before.reset_index(drop=True))
+    assert read_sweep_json(out)["resumed_with"] == len(before)
+    files = list(Path(parts).iterdir())
+    assert all(f.name.startswith("part-") and f.suffix == ".parquet" for f in files)
