@@ -136,8 +136,10 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf")):
     return paths
 
 
-def distribution(df, keys, title="", out=None, formats=("png", "pdf")):
-    """Histogram of ``log10 METRIC`` (ok runs) and its scatter against each random axis."""
+def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=()):
+    """Histogram of ``METRIC`` (ok runs, log bins) and its scatter against each random axis
+    (axes in ``log_keys`` on a log scale), with the fraction of failed runs per decile of
+    the axis (right-hand scale)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,8 +172,20 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf")):
         _failed_marks(ax, df, k, top)
         ax.set_xlabel(_label(k))
         ax.set_ylabel("worst |y - y_d| (px)")
+        if k in log_keys:
+            ax.set_xscale("log")
         if failed:
             ax.legend(fontsize=7, loc="lower right")
+            x = df[k].astype(float)
+            edges = np.unique(np.quantile(x, np.linspace(0, 1, 11)))
+            idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+            bad = (df["status"] != "ok").to_numpy()
+            frac = [bad[idx == i].mean() if np.any(idx == i) else np.nan
+                    for i in range(len(edges) - 1)]
+            tw = ax.twinx()
+            tw.step(edges, frac + frac[-1:], where="post", color="C3", lw=1.2, alpha=0.8)
+            tw.set_ylim(0, 1.05)
+            tw.set_ylabel("failed fraction", color="C3", fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
         ax.set_visible(False)
     fig.suptitle(title, fontsize=10)
@@ -194,5 +208,6 @@ def plot_sweep(df, spec, out, formats=("png", "pdf")):
     elif len(grid) == 1 and not rand:
         paths += line_plot(df, grid[0], title, out, formats)
     if rand:
-        paths += distribution(df, rand, title, out, formats)
+        logs = [a.key for a in spec.random_axes if a.kind == "loguniform"]
+        paths += distribution(df, rand, title, out, formats, log_keys=logs)
     return paths
