@@ -4,7 +4,8 @@ Three phases, each a ``client.map`` of plain functions on :class:`~servogen.swee
 RunPoint` objects (nothing but data crosses to the workers):
 
 1. **check** every run's set-up (:func:`check_point`: gains, camera, bounds, measurement,
-   start) — a bad value stops the sweep before any run, naming the run's axis values;
+   start; one sample on the scenario's own path) — a bad value stops the sweep before any
+   run, naming the run's axis values;
 2. **prepare** the compiled libraries: one short run per distinct library configuration
    (:func:`library_key`), so each library is generated and compiled once, keyed by the
    hash of its C source, in the worker's build folder (shared by the worker processes of
@@ -14,7 +15,7 @@ RunPoint` objects (nothing but data crosses to the workers):
    that diverges, meets a singular configuration or raises becomes a row with its status
    and message; the sweep goes on.
 
-:func:`run_point` is the only place that knows how a run is made. This module knows
+:func:`_simulate` is the only place that knows how a run is made. This module knows
 nothing of files: finished rows go to a callback (see :mod:`servogen.sweep.results`).
 """
 
@@ -50,20 +51,21 @@ def default_build_dir():
 
 
 # ------------------------------------------------------------------ the coupling
-def _simulate(point, build_dir, duration=None, checked=False):
-    """The one call into the simulator: the run's scenario on the compiled whole-step path.
-
-    ``checked``: the run's set-up passed :func:`check_point` (workspace included), so the
-    simulator's own workspace check is skipped."""
+def _simulate(point, build_dir=None, duration=None, fast=True):
+    """The one call into the simulator. ``fast``: the run's scenario on the compiled
+    whole-step path (the fused loop when the measurement is ideal); otherwise the
+    scenario's own path (a set-up check: no compiling)."""
     from servogen.sim.runner import simulate
     from servogen.sim.scenarios import Scenario
 
-    return simulate(Scenario(copy.deepcopy(point.scenario), point.source), whole_step=True,
-                    compile=True, progress=False, duration=duration,
-                    check_workspace=not checked, build_dir=build_dir or default_build_dir())
+    sc = Scenario(copy.deepcopy(point.scenario), point.source)
+    if not fast:
+        return simulate(sc, progress=False, duration=duration)
+    return simulate(sc, whole_step=True, compile=True, progress=False, duration=duration,
+                    build_dir=build_dir or default_build_dir())
 
 
-def run_point(point, build_dir=None, checked=False):
+def run_point(point, build_dir=None):
     """Run one point; return its row (``run``, axis values, ``status``, ``message``, metrics).
 
     Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
@@ -75,7 +77,7 @@ def run_point(point, build_dir=None, checked=False):
     t0 = time.perf_counter()
     row = {"run": point.run, **point.values}
     try:
-        r = _simulate(point, build_dir, checked=checked)
+        r = _simulate(point, build_dir)
         row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
         row["status"], row["message"] = r.status, r.message
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
@@ -86,19 +88,17 @@ def run_point(point, build_dir=None, checked=False):
 
 
 def check_point(point, build_dir=None):
-    """Set a run up without running it: ``(run, problem, info)``.
+    """Set a run up and take one sample: ``(run, problem, info)``.
 
     ``problem`` is None or the error's message; ``info`` is ``(n_joints, theta_names)``
     when the set-up passed, None otherwise. Starts at the singularity, outside the reach
     or trajectories leaving the workspace are run outcomes (the run records them as
     ``singular``), not problems.
     """
-    from servogen.sim.runner import build
-    from servogen.sim.scenarios import Scenario
-
     try:
-        b = build(Scenario(copy.deepcopy(point.scenario), point.source))
-        return point.run, None, (b["model"].n, list(b["model"].theta_names))
+        T = float(point.scenario.get("T", 1e-3))
+        r = _simulate(point, duration=T, fast=False)
+        return point.run, None, (int(r.signals["q"].shape[1]), list(r.meta["theta_names"]))
     except ServogenError as e:
         if type(e).__name__ in OUTCOMES:
             return point.run, None, None
@@ -179,7 +179,6 @@ def _wait_workers(client, timeout=30.0):
 def check(client, points, build_dir=None):
     """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model
 
-    and the set of runs whose set-up passed whole (their runs skip the workspace check).
 
     Raises
     ------
@@ -187,17 +186,15 @@ def check(client, points, build_dir=None):
         naming the first bad run's axis values and the problem.
     """
     _wait_workers(client)
-    info, passed = None, set()
+    info = None
     futures = client.map(check_point, points, build_dir=build_dir, pure=False)
     results = client.gather(futures)
     by_run = {p.run: p for p in points}
     for run, problem, inf in sorted(results, key=lambda r: r[0]):
         if problem:
             raise SweepSpecError(f"run {run} ({by_run[run].label()}): {problem}")
-        if inf is not None:
-            passed.add(run)
         info = info or inf
-    return info, passed
+    return info
 
 
 def prepare(client, points, build_dir=None):
@@ -210,14 +207,11 @@ def prepare(client, points, build_dir=None):
     return len(first)
 
 
-def run_all(client, points, on_row, build_dir=None, checked=()):
-    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
-    ``checked``: runs whose set-up :func:`check` passed."""
+def run_all(client, points, on_row, build_dir=None):
+    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order)."""
     from distributed import as_completed
 
-    checked = set(checked)
-    futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in checked,
-                             pure=False) for p in points]
+    futures = client.map(run_point, points, build_dir=build_dir, pure=False)
     try:
         for fut in as_completed(futures, loop=client.loop):
             on_row(fut.result())

@@ -120,7 +120,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info, checked = execute.check(cl, todo or points[:1], build_dir)
+                info = execute.check(cl, todo or points[:1], build_dir)
                 timings["check_s"] = time.perf_counter() - t
                 n_joints, theta_names = info or (2, [])
                 sch = results.schema(axis_values, n_joints, theta_names)
@@ -143,7 +143,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                         bar.update(1)
 
                 t = time.perf_counter()
-                execute.run_all(cl, todo, on_row, build_dir, checked)
+                execute.run_all(cl, todo, on_row, build_dir)
                 timings["runs_s"] = time.perf_counter() - t
             doc["state"] = "finished"
         except BaseException:
