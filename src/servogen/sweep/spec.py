@@ -198,7 +198,7 @@ def load_sweep(spec):
         return parse_sweep(spec)
     s = str(spec)
     path = Path(s)
-    if not (path.suffix == ".toml" or path.exists()):
+    if not (path.suffix == ".toml" or path.is_file()):  # a folder named like a sweep: the sweep
         path = sweep_dir() / f"{s}.toml"
         if not path.exists():
             raise SweepSpecError(f"no sweep {s!r}: not a file, and not one of the packaged "
