@@ -3,7 +3,6 @@ rows as a LocalCluster; a sweep killed with SIGTERM and resumed has every row on
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -55,7 +54,11 @@ def _stop(proc, timeout=15):
 def scheduler(tmp_path):
     """``dask scheduler`` on loopback (random port) plus one ``dask worker``; torn down."""
     sfile = tmp_path / "scheduler.json"
-    log = open(tmp_path / "cluster.log", "w")
+    with open(tmp_path / "cluster.log", "w") as log:
+        yield from _cluster(tmp_path, sfile, log)
+
+
+def _cluster(tmp_path, sfile, log):
     procs = [_popen(["-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
                      "0", "--no-dashboard", "--scheduler-file", str(sfile)], log)]
     try:
@@ -75,7 +78,6 @@ def scheduler(tmp_path):
     finally:
         for p in reversed(procs):
             _stop(p)
-        log.close()
 
 
 @pytest.mark.slow
@@ -97,23 +99,21 @@ def test_killed_sweep_resumes_with_every_row_once(tmp_path):
                                         '[[axis]]\nkey = "theta_hat0_factor"\n'
                                         f"values = {[0.3 + 0.1 * i for i in range(n // 4)]}"))
     out = tmp_path / "o"
-    log = open(tmp_path / "sweep.log", "w")
-    env = dict(os.environ)
-    proc = subprocess.Popen([sys.executable, "-m", "servogen.cli", "sweep", str(spec), "--out",
-                             str(out), "--workers", "1", "--no-progress", "--no-figures"],
-                            stdout=log, stderr=subprocess.STDOUT, env=env)
     parts = out / "runs.parquet"
-    try:
-        t_end = time.monotonic() + 120
-        while not (parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2):
-            assert proc.poll() is None, (tmp_path / "sweep.log").read_text()
-            assert time.monotonic() < t_end, "no rows within 120 s"
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGTERM)
-        rc = proc.wait(60)
-    finally:
-        _stop(proc)
-        log.close()
+    with open(tmp_path / "sweep.log", "w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "servogen.cli", "sweep", str(spec),
+                                 "--out", str(out), "--workers", "1", "--no-progress",
+                                 "--no-figures"], stdout=log, stderr=subprocess.STDOUT)
+        try:
+            t_end = time.monotonic() + 120
+            while not (parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 2):
+                assert proc.poll() is None, (tmp_path / "sweep.log").read_text()
+                assert time.monotonic() < t_end, "no rows within 120 s"
+                time.sleep(0.02)
+            proc.send_signal(signal.SIGTERM)
+            rc = proc.wait(60)
+        finally:
+            _stop(proc)
     assert rc != 0
     before = read_runs(out)
     assert 2 <= len(before) < n, f"{len(before)} rows: not killed part-way"

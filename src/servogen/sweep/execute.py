@@ -119,11 +119,8 @@ def library_key(point):
 def prepare_point(point, build_dir=None):
     """Generate and compile the libraries of ``point``'s configuration (a 10-sample run)."""
     t0 = time.perf_counter()
-    try:
-        T = float(point.scenario.get("T", 1e-3))
-        _simulate(point, build_dir, duration=10 * T)
-    except Exception:  # noqa: BLE001 - the real run records what went wrong
-        pass
+    with contextlib.suppress(Exception):  # the real run records what went wrong
+        _simulate(point, build_dir, duration=10 * float(point.scenario.get("T", 1e-3)))
     return time.perf_counter() - t0
 
 

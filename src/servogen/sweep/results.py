@@ -185,7 +185,7 @@ def totals(df):
     if len(df):
         for s, n in df["status"].value_counts().items():
             counts[str(s)] = int(n)
-    counts["total"] = int(len(df))
+    counts["total"] = len(df)
     return counts
 
 

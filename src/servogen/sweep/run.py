@@ -13,7 +13,7 @@ import signal
 import sys
 import threading
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from servogen.errors import SweepSpecError
@@ -82,7 +82,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     from servogen.sweep.spec import load_sweep
 
     t_start = time.perf_counter()
-    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    started = datetime.now(UTC).isoformat(timespec="seconds")
     spec = load_sweep(spec)
     points = expand(spec)
     t_expand = time.perf_counter() - t_start
@@ -177,7 +177,7 @@ def _finish_doc(doc, timings, rows, out):
     from servogen.sweep import results
 
     df = results.read_runs(out)
-    doc["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    doc["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
     doc["totals"] = results.totals(df)
     n = len(rows)
     if n:
