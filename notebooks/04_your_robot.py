@@ -182,8 +182,9 @@ print("regressor x base_parameters = inverse_dynamics; forward_dynamics inverts 
 # generated folder** — here the one just written. (It must be the generated folder, not the
 # description TOML; a relative path is taken from the current working directory.) Keys not
 # given take the defaults (ALGORITHM.md §10 gains, the paper's camera, `T = 1` ms, RK4 at
-# 0.1 ms). Here the camera is rotated by 20°, and `Gamma = 1000` as in the shipped
-# scenarios (docs/runtime.md explains why not §10's 100).
+# 0.1 ms). Here the camera is rotated by 20°, and `Gamma = 1000`: the scenario starts
+# elbow up (the default `elbow`), where on the paper's arm §10's 100 limit-cycles (the
+# `paper-gamma` sweep maps this; `paper-circle-elbow-up` is that start).
 #
 # The runner checks the whole trajectory against the workspace and the elbow singularity
 # before starting; the cell below shows the margin: the circle seen through this camera,
