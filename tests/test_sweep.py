@@ -127,9 +127,8 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path, capsys)
     assert len(err.splitlines()) == 1 and "SchedulerError" in err and "127.0.0.1:9" in err
     from servogen.sweep.execute import connect
 
-    with pytest.raises(SchedulerError):
-        with connect("tcp://127.0.0.1:9", timeout=1.0):
-            pass
+    with pytest.raises(SchedulerError), connect("tcp://127.0.0.1:9", timeout=1.0):
+        pass
 
 
 # ---------------------------------------------------------------- expansion
@@ -189,7 +188,7 @@ def test_sweep_row_equals_servogen_simulate(tmp_path, client, capsys):
 
     df = servogen.sweep(S.parse_sweep(__import__("tomllib").loads(SMALL)), client=client)
     assert list(df["run"]) == [0, 1, 2, 3] and (df["status"] == "ok").all()
-    import servogen.sweep.spec  # noqa: F401 - importing the package keeps servogen.sweep callable
+    import servogen.sweep.spec
 
     assert callable(servogen.sweep)
     row = df[(df["law"] == "nonadaptive") & (df["camera.phi_deg"] == 45.0)].iloc[0]
