@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -186,9 +187,9 @@ def test_set_accepts_quoted_and_table_dotted_keys(tmp_path):
 def test_sweep_row_equals_servogen_simulate(tmp_path, client, capsys):
     import servogen
 
-    df = servogen.sweep(S.parse_sweep(__import__("tomllib").loads(SMALL)), client=client)
+    df = servogen.sweep(S.parse_sweep(tomllib.loads(SMALL)), client=client)
     assert list(df["run"]) == [0, 1, 2, 3] and (df["status"] == "ok").all()
-    import servogen.sweep.spec
+    import servogen.sweep.spec  # importing the package keeps servogen.sweep callable
 
     assert callable(servogen.sweep)
     row = df[(df["law"] == "nonadaptive") & (df["camera.phi_deg"] == 45.0)].iloc[0]
