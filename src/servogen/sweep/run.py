@@ -43,7 +43,7 @@ def _bar(enabled, total, initial):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep", dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, unit="run", desc="sweep")
 
 
 def sweep(spec, client=None, out=None, resume=False, progress=False, workers=None,
@@ -81,6 +81,8 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     from servogen.sweep.expand import expand
     from servogen.sweep.spec import load_sweep
 
+    if progress is None:  # decided now: starting a cluster may replace sys.stderr
+        progress = sys.stderr.isatty()
     t_start = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")
     spec = load_sweep(spec)
