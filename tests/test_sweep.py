@@ -268,3 +268,21 @@ def test_figures_map_and_distribution(tmp_path):
     assert sorted(p.name for p in paths) == ["distribution.pdf", "distribution.png",
                                              "scatter.pdf", "scatter.png"]
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_base_scenario_file_relative_to_the_spec(tmp_path):
+    from servogen.sim.scenarios import scenario_dir
+
+    sub = tmp_path / "specs"
+    sub.mkdir()
+    text = (scenario_dir() / "paper-circle.toml").read_text().replace(
+        "radius = 60.0", "radius = 50.0")
+    (sub / "mine.toml").write_text(text)
+    spec = S.load_sweep(_write(sub, SMALL.replace('base = "paper-circle"', 'base = "mine.toml"')))
+    runs = E.expand(spec)
+    assert runs[0].scenario["trajectory"]["radius"] == 50.0
+    assert runs[0].source == str(sub / "mine.toml")
+    missing = S.load_sweep(_write(sub, SMALL.replace('base = "paper-circle"',
+                                                     'base = "nope.toml"'), "m.toml"))
+    with pytest.raises(SweepSpecError, match=r"base = 'nope.toml'.*does not exist"):
+        E.expand(missing)
