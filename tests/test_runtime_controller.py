@@ -103,8 +103,9 @@ def test_nonadaptive_torque_is_JT_R_nominal(model):
 @pytest.mark.slow
 def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
-    b, good = _run(model, 4.0, law="nonadaptive")
-    b2 = build("paper-circle", model=model, duration=4.0, law="nonadaptive")
+    # from the elbow-up start (the non-adaptive transient from elbow down peaks at ~33 px)
+    b, good = _run(model, 4.0, law="nonadaptive", elbow="up")
+    b2 = build("paper-circle", model=model, duration=4.0, law="nonadaptive", elbow="up")
     b2["controller"]._R = ((1.0, 0.0), (0.0, 1.0))  # literal tau = J^T F_c
     bad = run_closed_loop(b2["controller"], b2["plant"], b2["measurement"], b2["q0"], 4.0,
                           1e-3, meta=b2["meta"], progress=False)
