@@ -9,8 +9,8 @@ Sections:
 1. per-call cost of the two-link functions from Python, per backend and call path,
    beside Pinocchio's ``rnea``;
 2. native cost of the generated C (a C harness, -O3, varying inputs, volatile sink);
-3. controller step: runtime ``Controller`` (numpy / generated core), the whole-step
-   function (interpreted, compiled) from Python, and the whole-step C from a C loop;
+3. controller step: the runtime ``Controller`` evaluating the law graph (interpreted,
+   compiled) from Python, and the law's C from a C loop;
 4. simulation throughput of the 40 s ``paper-circle`` run per path;
 5. generation scaling: derive / convert / compile times and operation counts for planar
    arms of 2-6 joints (and puma560).
@@ -290,7 +290,7 @@ def record_run(duration=2.0):
     """A closed-loop record (t, q, y_meas) of paper-circle to feed the controllers."""
     from servogen.sim.runner import simulate
 
-    r = simulate("paper-circle", duration=duration, progress=False, whole_step=True)
+    r = simulate("paper-circle", duration=duration, progress=False, compile=False)
     return r.signals["t"], r.signals["q"], r.signals["y_meas"]
 
 
@@ -314,27 +314,24 @@ def time_steps(ctrl, rec, batch=100, passes=4):
 def section_controller(work):
     import casadi as ca
 
-    from servogen.sim.runner import build
+    from servogen.sim.run import make_run
 
     rec = record_run()
     rows = []
-    for label, kw in (("runtime `Controller`, core=\"numpy\"", dict(core="numpy")),
-                      ("runtime `Controller`, core=\"generated\" (SX interpreter)", dict(core="generated")),
-                      ("runtime `Controller`, core=\"generated\", backend=\"compiled\" (C core)",
-                       dict(core="generated", backend="compiled")),
-                      ("`WholeStepController` (SX interpreter)", dict(whole_step=True)),
-                      ("`WholeStepController`, compile=True", dict(whole_step=True, compile=True))):
-        b = build("paper-circle", duration=2.0, build_dir=str(Path(work) / "ws"), **kw)
-        ctrl = b["controller"]
+    for label, kw in (("runtime `Controller` (law in the SX interpreter)", dict(compile=False)),
+                      ("runtime `Controller`, compile=True (law compiled to C)",
+                       dict(compile=True))):
+        ctrl = make_run("paper-circle", duration=2.0, path="runtime",
+                        build_dir=str(Path(work) / "ws"), **kw).controller
         rows.append({"path": label, "step": time_steps(ctrl, rec)})
-        if kw.get("whole_step"):
-            ctrl.reset(rec[0][0], rec[1][0], rec[2][0])
-            rows.append({"path": label.replace("`WholeStepController`", "whole-step buffer `trigger()` only"),
-                         "step": spread(ctrl._trig)})
         log(f"  {label}: {rows[-1]['step'][0] * 1e6:.2f} us")
-    # native: the whole-step C and plant_step C in a C loop, on recorded inputs
-    b = build("paper-circle", duration=2.0, whole_step=True)
-    ctrl, plant = b["controller"], b["plant"]
+        ctrl.reset(rec[0][0], rec[1][0], rec[2][0])
+        rows.append({"path": "law buffer `trigger()` only" + (", compile=True" if kw["compile"]
+                                                               else " (SX interpreter)"),
+                     "step": spread(ctrl._trig)})
+    # native: the law's C and plant_step C in a C loop, on recorded inputs
+    b = make_run("paper-circle", duration=2.0, path="runtime", compile=False)
+    ctrl, plant = b.controller, b.plant
     t, q, y = rec
     ctrl.reset(t[0], q[0], y[0])
     xs, taus = [], []
@@ -342,7 +339,7 @@ def section_controller(work):
         xs.append(ctrl.x.copy())
         taus.append(ctrl.step(t[k], q[k], y[k]).copy())
     samples = np.column_stack([t[:-1], q[:-1], y[:-1], np.array(xs)])
-    f = ctrl.sx_function
+    f = ctrl.function
     cg_dir = Path(work) / "cg"
     cg_dir.mkdir(exist_ok=True)
     cg = ca.CodeGenerator("bench_native.c", {"with_header": False})
@@ -355,8 +352,8 @@ def section_controller(work):
     finally:
         os.chdir(cwd)
     obj = compile_object(cg_dir / "bench_native.c", work)
-    native = [{"path": "whole_step C from a C loop", "step": c_harness(
-        obj, "whole_step", [1, 2, 2, f.nnz_in(3)], [2, f.nnz_out(1), 3], samples, work)}]
+    native = [{"path": "law C from a C loop", "step": c_harness(
+        obj, "law", [1, 2, 2, f.nnz_in(3)], [2, f.nnz_out(1), 3], samples, work)}]
     xp = np.column_stack([q[:-1], np.zeros_like(q[:-1])])
     ps = plant.plant_step_sx
     psamp = np.column_stack([xp, np.array(taus), np.tile(plant.pi, (len(xp), 1)),
@@ -376,13 +373,11 @@ def section_simulation(work):
     ref = None
     bd = Path(work) / "sim"
     for label, kw in (
-            ("runtime, core=\"numpy\"", dict(core="numpy")),
-            ("runtime, core=\"generated\" (default)", dict()),
-            ("runtime, core=\"generated\", backend=\"compiled\"", dict(backend="compiled")),
-            ("whole-step, sample by sample", dict(whole_step=True, fused=False)),
-            ("whole-step + compiled, sample by sample", dict(whole_step=True, compile=True, fused=False)),
-            ("whole-step, fused (1000 periods per call, SX interpreter)", dict(whole_step=True)),
-            ("whole-step + compiled, fused (1000 periods per call, C)", dict(whole_step=True, compile=True))):
+            ("runtime (per sample), SX interpreter", dict(path="runtime", compile=False)),
+            ("runtime (per sample), law and plant compiled", dict(path="runtime", compile=True)),
+            ("fused (1000 periods per call, SX interpreter)", dict(path="fused", compile=False)),
+            ("fused + compiled (1000 periods per call, C; the default)",
+             dict(path="fused", compile=True))):
         t0 = time.perf_counter()
         r = simulate("paper-circle", progress=False, build_dir=str(bd), **kw)
         total = time.perf_counter() - t0
@@ -399,8 +394,8 @@ def section_simulation(work):
         log(f"  {label}: {wall:.2f} s loop, {total:.2f} s total, {row['rate']:.0f}x real time")
     # a second compiled fused run: library cached
     t0 = time.perf_counter()
-    r = simulate("paper-circle", progress=False, build_dir=str(bd), whole_step=True, compile=True)
-    rows.append({"path": "whole-step + compiled, fused, library cached (second run)",
+    r = simulate("paper-circle", progress=False, build_dir=str(bd), path="fused", compile=True)
+    rows.append({"path": "fused + compiled, library cached (second run)",
                  "status": r.status, "wall": r.meta["wall_time_s"],
                  "total": time.perf_counter() - t0, "rate": 40.0 / r.meta["wall_time_s"],
                  "samples": len(r.t),
@@ -520,10 +515,11 @@ def targets_table(res):
     if "controller" in res:
         rows = res["controller"]["rows"]
         rt = min((r for r in rows if r["path"].startswith("runtime")), key=lambda r: r["step"][0])
-        ws = min((r for r in rows if "WholeStepController" in r["path"]), key=lambda r: r["step"][0])
+        ws = min((r for r in rows if r["path"].startswith("runtime") and "compile=True" in r["path"]),
+                 key=lambda r: r["step"][0])
         row("adaptive controller step from Python, runtime", "≤ 20 µs",
             f"{rt['step'][0] * 1e6:.1f} µs ({rt['path']})", rt["step"][0] <= 20e-6)
-        row("adaptive controller step from Python, whole-step function", "≤ 5 µs",
+        row("adaptive controller step from Python, compiled law", "≤ 5 µs",
             f"{ws['step'][0] * 1e6:.2f} µs ({ws['path']})", ws["step"][0] <= 5e-6)
     if "simulation" in res:
         rows = [r for r in res["simulation"]["rows"] if r["status"] == "ok"]
@@ -549,10 +545,10 @@ NOTES = [
     "cos(q1+q2)) are most of the cost (~31 ns idle, PERF-NOTES); gcc does not merge CasADi's "
     "separate `sin`/`cos` of `q2` into one `sincos`. Below 50 ns on an idle machine; lower "
     "needs fewer trig calls (`sincos`, or `cos(q1+q2)` from the angle-sum identity).",
-    "- *runtime step*: with `backend=\"casadi\"` (the scenarios' default) the generated "
-    "adaptive core runs in CasADi's SX interpreter (~10 µs); with `backend=\"compiled\"` "
-    "it is compiled C (~1 µs) and the step is the Python-float algebra of (17)-(31) plus "
-    "three buffer calls.",
+    "- *runtime step*: the `Controller` evaluates the one law graph through one buffer "
+    "call; interpreted (`compile=False`) that call is ~13 µs of CasADi's SX interpreter, "
+    "compiled (`compile=True`, the default when a C compiler is found) ~1 µs of C, and the "
+    "rest is the Python checks and the state copy.",
     "",
 ]
 

@@ -1,5 +1,5 @@
 """The sampled-data controller (docs/runtime.md): §9 corrections pinned, bad input,
-implicit vs explicit theta_hat update, whole-step vs runtime agreement."""
+implicit vs explicit theta_hat update, the per-sample and the fused loops agree."""
 
 import math
 
@@ -7,14 +7,17 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.runtime.controller import Controller, rotation_phi
+import servogen.runtime.law as law
 from servogen.errors import (
     CameraMisalignmentError, GainsError, NonFiniteMeasurementError, SingularConfigurationError)
+from servogen.runtime.controller import Controller
 from servogen.runtime.gains import Gains
+from servogen.runtime.law import rotation_phi
 from servogen.runtime.trajectories import Circle
-from servogen.runtime.whole_step import WholeStepController
 from servogen.sim.camera import Camera, Measurement
-from servogen.sim.runner import build, run_closed_loop, simulate
+from servogen.sim.loop import run_closed_loop
+from servogen.sim.run import make_run
+from servogen.sim.runner import simulate
 
 
 @pytest.fixture(scope="module")
@@ -22,17 +25,21 @@ def model():
     return get_model()
 
 
+def _loop(b, measurement=None, duration=None):
+    return run_closed_loop(b.controller, b.plant, measurement or b.measurement, b.q0,
+                           duration or b.duration, b.T, meta=b.meta, progress=False)
+
+
 def _run(model, duration, **kw):
-    b = build("paper-circle", model=model, duration=duration, **kw)
-    return b, run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"],
-                              duration, b["T"], meta=b["meta"], progress=False)
+    b = make_run("paper-circle", model=model, duration=duration, **kw)
+    return b, _loop(b)
 
 
 def _setup(model, phi=0.0, **kw):
     cam = Camera(phi=phi)
-    b = build("paper-circle", model=model, duration=1.0)
-    c = Controller(model, cam, Circle(), **kw)
-    return c, b["q0"], model.image(b["q0"], cam.vector())
+    b = make_run("paper-circle", model=model, duration=1.0, compile=False)
+    c = Controller(model, cam, Circle(), inspect=True, **kw)
+    return c, b.q0, model.image(b.q0, cam.vector())
 
 
 def test_reset_fixes_s0_robot_at_rest(model):
@@ -43,13 +50,13 @@ def test_reset_fixes_s0_robot_at_rest(model):
     yd = Circle()(0.0)
     np.testing.assert_allclose(c.state.s0, -yd[1] + 5.0 * (y0 - yd[0]))
     c.step(0.0, q0, y0)
-    np.testing.assert_allclose(c.yhat_d, 0.0, atol=1e-12)  # robot at rest
-    np.testing.assert_allclose(c.s_d, c.state.s0)
+    np.testing.assert_allclose(c.last["yhat_d"], 0.0, atol=1e-12)  # robot at rest
+    np.testing.assert_allclose(c.last["s_d"], c.state.s0)
     c2, *_ = _setup(model)
     c2.reset(0.0, q0, y0)
     c2.step(0.0, q0, y0)
     c2.step(0.3, q0, y0)
-    np.testing.assert_allclose(c2.s_d, c2.state.s0 * math.exp(-5.0 * 0.3))
+    np.testing.assert_allclose(c2.last["s_d"], c2.state.s0 * math.exp(-5.0 * 0.3))
 
 
 def test_sliding_terms_use_observer_velocity(model):
@@ -65,13 +72,17 @@ def test_sliding_terms_use_observer_velocity(model):
     c.step(t, q0, y)
     yd, yd_d, yd_dd = Circle()(t)
     Ly, k, Kg = 5.0, 5.0, 2.0
-    np.testing.assert_allclose(c.s, c.yhat_d - yd_d + Ly * (y_hat - yd))  # (24)
-    sd = c.s_d
-    sig_d = 5.0 * (c.s - sd) + np.sign(c.s - sd)  # (29)
-    np.testing.assert_allclose(c.sigma_d, sig_d)
-    np.testing.assert_allclose(c.yr_d, yd_d - Ly * (y_hat - yd) + sd - Kg * sigma)  # (22)
-    np.testing.assert_allclose(c.yr_dd, yd_dd - Ly * (c.yhat_d - yd_d) - k * sd - Kg * sig_d)
-    np.testing.assert_allclose(c.s_o, c.yhat_d - 20.0 * (y - y_hat) - c.yr_d)  # (18), (31)
+    np.testing.assert_allclose(c.last["s"], c.last["yhat_d"] - yd_d + Ly * (y_hat - yd))  # (24)
+    sd = c.last["s_d"]
+    sig_d = 5.0 * (c.last["s"] - sd) + np.sign(c.last["s"] - sd)  # (29)
+    np.testing.assert_allclose(c.last["sigma_d"], sig_d)
+    np.testing.assert_allclose(c.last["yr_d"], yd_d - Ly * (y_hat - yd) + sd
+                               - Kg * sigma)  # (22)
+    last = c.last
+    np.testing.assert_allclose(last["yr_dd"], yd_dd - Ly * (last["yhat_d"] - yd_d) - k * sd
+                               - Kg * sig_d)  # (23)
+    np.testing.assert_allclose(last["s_o"], last["yhat_d"] - 20.0 * (y - y_hat)
+                               - last["yr_d"])  # (18), (31)
 
 
 def test_P_uses_zeta_0_and_zeta_1_rule(model):
@@ -82,11 +93,13 @@ def test_P_uses_zeta_0_and_zeta_1_rule(model):
     for k in range(30):
         Z_old = c.state.Z.copy()
         c.step(k * 1e-3, q0, y0 + [0.05 * k, 0.02 * k])
-    np.testing.assert_allclose(c.P, Z_old + 3.0 * c.Y_f.T @ c.Y_f, rtol=1e-12, atol=1e-15)
-    P = c.P
+    last = c.last
+    np.testing.assert_allclose(last["P"], Z_old + 3.0 * last["Y_f"].T @ last["Y_f"], rtol=1e-12,
+                               atol=1e-15)
+    P = c.last["P"]
     lmin = max(0.0, min(P[i, i] - sum(abs(P[i, j]) for j in range(6) if j != i)
                         for i in range(6)))
-    z1 = 2.5 * np.linalg.norm(c.YaTso) / ((lmin + 1.0) * 1000.0) + 1.0
+    z1 = 2.5 * np.linalg.norm(c.last["YaTso"]) / ((lmin + 1.0) * 1000.0) + 1.0
     assert c.zeta_1 == pytest.approx(z1, rel=1e-12)
     assert c.zeta_1 != 1.0
 
@@ -97,17 +110,18 @@ def test_nonadaptive_torque_is_JT_R_nominal(model):
     c.reset(0.0, q0, y0)
     tau = c.step(0.0, q0, y0 + [0.3, 0.2]).copy()
     J = model.jacobian(q0)
-    np.testing.assert_allclose(tau, -J.T @ rotation_phi(0.4) @ (0.05 * c.s_o), rtol=1e-12)
+    np.testing.assert_allclose(tau, -J.T @ rotation_phi(0.4) @ (0.05 * c.last["s_o"]), rtol=1e-12)
 
 
 @pytest.mark.slow
 def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
-    b, good = _run(model, 4.0, law="nonadaptive")
-    b2 = build("paper-circle", model=model, duration=4.0, law="nonadaptive")
-    b2["controller"]._R = ((1.0, 0.0), (0.0, 1.0))  # literal tau = J^T F_c
-    bad = run_closed_loop(b2["controller"], b2["plant"], b2["measurement"], b2["q0"], 4.0,
-                          1e-3, meta=b2["meta"], progress=False)
+    b, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(law, "rotation_phi", lambda phi: np.eye(2))  # literal tau = J^T F_c
+        b2 = make_run("paper-circle", model=model, duration=4.0, law="nonadaptive",
+                      path="runtime", compile=False)
+    bad = _loop(b2)
     e_bad = np.max(np.abs(bad.y - bad.y_d))
     assert np.max(np.abs(good.y - good.y_d)) < 10.0
     assert bad.status == "diverged" or e_bad > 50.0
@@ -118,10 +132,9 @@ def test_explicit_theta_update_unstable_implicit_not(model):
     gains = dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0)
     out = {}
     for upd in ("explicit", "implicit"):
-        b = build("paper-circle", model=model, duration=0.5, gains=gains, core="numpy")
-        b["controller"].theta_update = upd
-        out[upd] = run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"],
-                                   0.5, 1e-3, meta=b["meta"], progress=False)
+        b = make_run("paper-circle", model=model, duration=0.5, gains=gains, theta_update=upd,
+                     path="runtime", compile=False)
+        out[upd] = _loop(b)
     assert out["explicit"].status == "diverged"
     assert out["explicit"].t[-1] < 0.2
     assert out["implicit"].status == "ok"
@@ -163,19 +176,16 @@ def test_nonfinite_measurement_in_run_keeps_results(model):
                 out[0] = np.nan
             return out
 
-    b = build("paper-circle", model=model, duration=0.05)
+    b = make_run("paper-circle", model=model, duration=0.05, compile=False)
     with pytest.raises(NonFiniteMeasurementError, match="sample 7") as e:
-        run_closed_loop(b["controller"], b["plant"], Broken(), b["q0"], 0.05, 1e-3,
-                        meta=b["meta"], progress=False)
+        _loop(b, measurement=Broken())
     assert e.value.result.status == "error" and len(e.value.result.t) == 7
 
 
 def test_diverging_run_stops_and_keeps_results(model):
-    b = build("paper-circle", model=model, duration=1.0, core="numpy",
-              gains=dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0))
-    b["controller"].theta_update = "explicit"
-    r = run_closed_loop(b["controller"], b["plant"], b["measurement"], b["q0"], 1.0, 1e-3,
-                        meta=b["meta"], progress=False)
+    b = make_run("paper-circle", model=model, duration=1.0, theta_update="explicit",
+                 compile=False, gains=dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0))
+    r = _loop(b)
     assert r.status == "diverged" and "diverged at sample" in r.message
     assert 10 < len(r.t) < 1000 and np.all(np.isfinite(r.tau))
 
@@ -185,48 +195,45 @@ def test_bad_gains_in_scenario_override(model):
         simulate("paper-circle", model=model, duration=0.01, gains={"K_p": -1.0})
 
 
-@pytest.mark.parametrize("law,core", [("adaptive", "numpy"), ("adaptive", "generated"),
-                                       ("nonadaptive", "numpy")])
-def test_whole_step_agrees_with_runtime(model, law, core):
-    """The one-function controller and the step-by-step runtime agree to 1e-10 over a run."""
+@pytest.mark.parametrize("law_", ["adaptive", "nonadaptive"])
+def test_fused_agrees_with_runtime(model, law_):
+    """The fused loop and the per-sample loop agree to 1e-10 over a run."""
     res = {}
-    for ws in (False, True):
-        res[ws] = simulate("paper-circle", model=model, duration=5.0, law=law,
-                           whole_step=ws, progress=False, core=core)
-        assert res[ws].status == "ok"
+    for path in ("runtime", "fused"):
+        res[path] = simulate("paper-circle", model=model, duration=5.0, law=law_,
+                             path=path, progress=False, compile=False)
+        assert res[path].status == "ok" and res[path].meta["path"] == path
     for key in ("tau", "theta_hat", "y_hat", "y", "sigma", "zeta_1", "y_d", "q"):
-        np.testing.assert_allclose(res[True].signals[key], res[False].signals[key],
+        np.testing.assert_allclose(res["fused"].signals[key], res["runtime"].signals[key],
                                    rtol=0, atol=1e-10, err_msg=key)
 
 
-def test_whole_step_compiled(model, tmp_path):
-    ctrl = WholeStepController(model, Camera(), Circle(), compile=True,
-                               build_dir=tmp_path, gains=Gains(Gamma=1000.0))
-    ref = Controller(model, Camera(), Circle(), gains=Gains(Gamma=1000.0))
-    b = build("paper-circle", model=model, duration=0.2)
-    q0, y0 = b["q0"], model.image(b["q0"], Camera().vector())
+def test_compiled_law_agrees_with_interpreted(model, tmp_path):
+    ctrl = Controller(model, Camera(), Circle(), compile=True, build_dir=tmp_path,
+                      gains=Gains(Gamma=1000.0))
+    ref = Controller(model, Camera(), Circle(), gains=Gains(Gamma=1000.0), inspect=True)
+    b = make_run("paper-circle", model=model, duration=0.2, compile=False)
+    q0, y0 = b.q0, model.image(b.q0, Camera().vector())
     ctrl.reset(0.0, q0, y0)
     ref.reset(0.0, q0, y0)
     for k in range(50):
         y = y0 + [0.1 * k, -0.05 * k]
         np.testing.assert_allclose(ctrl.step(k * 1e-3, q0, y), ref.step(k * 1e-3, q0, y),
                                    rtol=0, atol=1e-10)
-    assert (tmp_path / "libwhole_step_a465_planar.so").exists()
+    assert (tmp_path / "liblaw_a465_planar.so").exists()
 
 
 @pytest.mark.parametrize("traj", [
     {"kind": "velocity_field", "y_f": [300.0, 160.0], "k0": 5.0, "k1": 0.5, "eps": 5.0},
     {"kind": "quintic", "y_f": [300.0, 160.0], "t_f": 1.5}])
-def test_whole_step_agrees_with_stateful_and_quintic_trajectories(model, traj):
+def test_fused_agrees_with_stateful_and_quintic_trajectories(model, traj):
     from servogen.runtime.trajectories import make_trajectory
     res = {}
     for ws in (False, True):
-        t = make_trajectory(traj)  # runtime path: numpy core
-        if traj["kind"] == "quintic":
-            t = make_trajectory(dict(traj, y_start=[265.0, 125.0]))
+        t = make_trajectory(traj)
         sc = {"name": "p2p", "y0": [265.0, 125.0], "gains": {"Gamma": 1000.0}}
-        res[ws] = simulate(sc, model=model, duration=2.0, whole_step=ws, trajectory=t,
-                           progress=False, core="numpy")
+        res[ws] = simulate(sc, model=model, duration=2.0, path="fused" if ws else "runtime",
+                           trajectory=t, progress=False, compile=False)
         assert res[ws].status == "ok"
     for key in ("tau", "theta_hat", "y_hat", "y_d"):
         np.testing.assert_allclose(res[True].signals[key], res[False].signals[key],

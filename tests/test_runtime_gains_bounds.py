@@ -13,7 +13,7 @@ from servogen.runtime.gains import Gains, check_camera_alignment, check_sample_t
 def test_defaults_are_section_10():
     g = Gains()
     assert (g.Lambda_z, g.Lambda_y, g.k_d, g.K_beta, g.K_gamma, g.K_p, g.k) == (20, 5, 30, 5, 2, 0.05, 5)
-    assert (g.lambda_f, g.lam, g.zeta_0, g.zeta_2) == (20, 1, 1, 1)
+    assert (g.lambda_f, g.forgetting, g.zeta_0, g.zeta_2) == (20, 1, 1, 1)
     assert (g.alpha_1, g.alpha_2, g.eps_1, g.eps_2, g.Gamma, g.rho) == (2.5, 1, 1000, 1, 100, 2)
 
 

@@ -7,7 +7,7 @@ import json
 import pytest
 from runtime_model import get_model
 
-import servogen.sim.runner as runner
+import servogen.sim.run as run_setup
 from servogen.sim.cli_simulate import add_simulate_parser, run_demo, run_simulate
 
 
@@ -30,7 +30,7 @@ def test_parser_options():
 @pytest.fixture
 def standin_loader(monkeypatch):
     m = get_model()
-    monkeypatch.setattr(runner, "_load_model", lambda robot, backend: m)
+    monkeypatch.setattr(run_setup, "load_model", lambda robot, backend: m)
 
 
 def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):

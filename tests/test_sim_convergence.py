@@ -52,7 +52,8 @@ def test_nonadaptive_law(model):
 
 @pytest.mark.slow
 def test_runtime_path_converges_too(model):
-    """The step-by-step (numpy) runtime path, not only the whole-step function."""
-    r = simulate("paper-circle-45", model=model, duration=DURATION, progress=False)
+    """The per-sample runtime path, not only the fused loop."""
+    r = simulate("paper-circle-45", model=model, duration=DURATION, progress=False,
+                 path="runtime")
     m = r.metrics(settle=15.0)
     assert max(m["tracking_max_px"]) < 1.0 and max(m["observation_max_px"]) < 0.1

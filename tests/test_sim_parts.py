@@ -198,9 +198,9 @@ def test_runtime_imports_neither_sympy_nor_derive():
     import subprocess
     import sys
 
-    code = ("import sys; import servogen.runtime.controller, servogen.runtime.whole_step, "
-            "servogen.runtime.trajectories, servogen.runtime.gains, servogen.runtime.bounds, "
-            "servogen.runtime.observer, servogen.runtime.adaptive, servogen.errors; "
+    code = ("import sys; import servogen.runtime.controller, servogen.runtime.law, "
+            "servogen.runtime.state, servogen.runtime.trajectories, servogen.runtime.gains, "
+            "servogen.runtime.bounds, servogen.errors, servogen.export.compile; "
             "bad = [m for m in sys.modules if m == 'sympy' or m.startswith('servogen.derive')]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

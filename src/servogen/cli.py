@@ -1,13 +1,40 @@
-"""Command line: ``servogen generate | simulate | demo | notebooks | bench``.
+"""servogen's command line: ``servogen list | generate | simulate | demo | notebooks | bench``.
 
-Nothing imports this module; it only wires the package's functions to arguments.
+Each sub-command is declared by its module (``add_<cmd>_parser(subparsers)`` plus a run
+function) and wired here in one line. Every error servogen raises on purpose
+(:class:`~servogen.errors.ServogenError`) ends in one line on stderr and exit code 2;
+anything else is a bug: one line saying so and how to report it, exit code 70, and the
+traceback with ``--debug``. Nothing imports this module.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
+
+from servogen.errors import ServogenError
+
+DESCRIPTION = """\
+servogen turns the mathematics of robot-control papers into fast, checked numeric code:
+it derives a robot's model with SymPy, exports it as CasADi functions and compiled C,
+and runs the adaptive image-based visual servoing controller (observer, controller and
+adaptive law) in closed-loop simulations."""
+
+EPILOG = """\
+common commands:
+  servogen list                          robot presets, scenarios and sweeps
+  servogen generate a465_planar          derive and export a preset into generated/
+  servogen simulate paper-circle         run a scenario; results in results/paper-circle/
+  servogen simulate my.toml --duration 5 --path runtime
+  servogen demo                          the paper's experiment (three scenarios)
+
+`servogen COMMAND --help` shows a command's options; --debug shows tracebacks."""
+
+BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (the command "
+              "line and the output of the same command with --debug) to the servogen issue "
+              "tracker")
 
 
 def _generate(args) -> int:
@@ -28,12 +55,14 @@ def _generate(args) -> int:
     return 0
 
 
-def _demo(args) -> int:
-    from servogen.sim.cli_simulate import run_demo
-
-    over = {"duration": args.duration} if args.duration else {}
-    summary = run_demo(args.out, **over)
-    return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1
+def add_generate_parser(sub):
+    g = sub.add_parser("generate", help="derive and export robot models into generated/")
+    g.add_argument("robots", nargs="*", help="preset names or TOML robot descriptions")
+    g.add_argument("--all", action="store_true", help="every preset")
+    g.add_argument("--out", default="generated",
+                   help="output root (default: generated); one folder per robot")
+    g.add_argument("--force", action="store_true", help="regenerate even if the input is unchanged")
+    g.set_defaults(func=_generate)
 
 
 def _notebooks(args) -> int:
@@ -42,66 +71,80 @@ def _notebooks(args) -> int:
     return run_notebooks(html=not args.no_html, names=args.names)
 
 
+def add_notebooks_parser(sub):
+    nb = sub.add_parser("notebooks", help="execute the notebooks and render HTML")
+    nb.add_argument("names", nargs="*", help="notebook names (default: all)")
+    nb.add_argument("--no-html", action="store_true", help="execute only")
+    nb.set_defaults(func=_notebooks)
+
+
 def _bench(args) -> int:
     import runpy
 
     script = Path(__file__).resolve().parents[2] / "benchmarks" / "run.py"
     if not script.exists():
-        print(f"benchmarks not found at {script} (they live in the source repository)", file=sys.stderr)
+        print(f"servogen bench: benchmarks not found at {script} (they live in the source "
+              "repository)", file=sys.stderr)
         return 2
     sys.argv = [str(script), *args.rest]
     runpy.run_path(str(script), run_name="__main__")
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="servogen", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
-
-    g = sub.add_parser("generate", help="derive and export robot models into generated/")
-    g.add_argument("robots", nargs="*", help="preset names or TOML robot descriptions")
-    g.add_argument("--all", action="store_true", help="every preset")
-    g.add_argument("--out", default="generated", help="output root (default: generated); one folder per robot")
-    g.add_argument("--force", action="store_true", help="regenerate even if the input is unchanged")
-    g.set_defaults(func=_generate)
-
-    from servogen.sim.cli_simulate import add_simulate_parser
-
-    add_simulate_parser(sub)
-    d = sub.add_parser("demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
-    d.add_argument("--out", default="results", help="output folder (default: results)")
-    d.add_argument("--duration", type=float, default=None, metavar="S", help="override the 40 s runs")
-    d.set_defaults(func=_demo)
-
-    nb = sub.add_parser("notebooks", help="execute the notebooks and render HTML")
-    nb.add_argument("names", nargs="*", help="notebook names (default: all)")
-    nb.add_argument("--no-html", action="store_true", help="execute only")
-    nb.set_defaults(func=_notebooks)
-
+def add_bench_parser(sub):
     b = sub.add_parser("bench", help="run the benchmarks (writes BENCHMARKS.md)")
     b.add_argument("rest", nargs=argparse.REMAINDER)
     b.set_defaults(func=_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from servogen.sim.cli_list import add_list_parser
+    from servogen.sim.cli_simulate import add_demo_parser, add_simulate_parser
+
+    p = argparse.ArgumentParser(prog="servogen", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback of any error")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_list_parser(sub)
+    add_generate_parser(sub)
+    add_simulate_parser(sub)
+    add_demo_parser(sub)
+    add_notebooks_parser(sub)
+    add_bench_parser(sub)
     return p
 
 
-def _user_errors() -> tuple[type, ...]:
-    """Errors that describe bad input or a broken environment: shown as one message."""
-    from servogen.export.c_code import CompilerError
-    from servogen.export.loader import InputError, ModelNotFound
-    from servogen.export.sympy_to_casadi import ConversionError
-    from servogen.robots.description import DescriptionError
-    from servogen.errors import ServogenError
-
-    return (CompilerError, ConversionError, DescriptionError, InputError, ModelNotFound, ServogenError)
+def _one_line(text):
+    lines = [ln for ln in str(text).splitlines() if ln.strip()]
+    if not lines:
+        return ""
+    return lines[0] + (" (more with --debug)" if len(lines) > 1 else "")
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv  # accepted anywhere on the line
+    args = build_parser().parse_args([a for a in argv if a != "--debug"])
+    cmd = f"servogen {args.command}"
     try:
         return int(args.func(args) or 0)
-    except _user_errors() as e:
-        print(f"servogen {args.command}: {type(e).__name__}: {e}", file=sys.stderr)
+    except ServogenError as e:
+        if debug:
+            traceback.print_exc()
+            print(f"{cmd}: {type(e).__name__}: {e}", file=sys.stderr)
+        else:
+            print(f"{cmd}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{cmd}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # a bug: say so, and how to report it
+        if debug:
+            traceback.print_exc()
+        print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",
+              file=sys.stderr)
+        return 70
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
-"""Controller gains (ALGORITHM §10 defaults), their validation, and Gamma scaling.
+"""Controller gains (the paper's section-10 defaults), their schema, and Gamma scaling.
 
-:class:`Gains` is a frozen dataclass: every field is checked at construction and a bad
-value raises :class:`~servogen.errors.GainsError` naming the field and the value.
+:class:`Gains` is a frozen dataclass checked at construction by the pydantic model
+:class:`GainsModel` (the same model validates a scenario's ``[gains]`` table); a bad
+value raises :class:`~servogen.errors.GainsError` naming the gain, the value and the range.
 Diagonal gains accept a scalar or one value per image coordinate; ``Gamma`` and ``rho``
 accept a scalar or one value per base parameter.
 """
@@ -10,24 +11,58 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Annotated
 
 import numpy as np
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import CameraMisalignmentError, GainsError
+from servogen.validation import describe
 
-# name -> (lower bound, strict?) ; every gain must also be finite
-_RANGES = {
-    "Lambda_z": (0.0, True), "Lambda_y": (0.0, True), "k_d": (0.0, False),
-    "K_beta": (0.0, True), "K_gamma": (0.0, True), "K_p": (0.0, True), "k": (0.0, True),
-    "lambda_f": (0.0, True), "lam": (0.0, True), "zeta_0": (0.0, True), "zeta_2": (0.0, True),
-    "alpha_1": (0.0, False), "alpha_2": (0.0, True), "eps_1": (0.0, True), "eps_2": (0.0, True),
-    "Gamma": (0.0, True), "rho": (1.0, True),
-}
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+AboveOne = Annotated[float, Field(gt=1, allow_inf_nan=False)]
+_Diag = Positive | tuple[Positive, Positive]  # scalar or one value per image coordinate
+_PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base parameter
+
+
+class GainsModel(BaseModel):
+    """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`).
+
+    ``lam`` is accepted for ``forgetting`` (its name before servogen 0.2).
+    """
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, strict=False)
+
+    Lambda_z: _Diag = 20.0
+    Lambda_y: _Diag = 5.0
+    k_d: NonNegative = 30.0
+    K_beta: _Diag = 5.0
+    K_gamma: _Diag = 2.0
+    K_p: _Diag = 0.05
+    k: Positive = 5.0
+    lambda_f: Positive = 20.0
+    forgetting: Positive = Field(1.0, validation_alias=AliasChoices("forgetting", "lam"))
+    zeta_0: Positive = 1.0
+    zeta_2: Positive = 1.0
+    alpha_1: NonNegative = 2.5
+    alpha_2: Positive = 1.0
+    eps_1: Positive = 1000.0
+    eps_2: Positive = 1.0
+    Gamma: _PerParam = 100.0
+    rho: Annotated[float, Field(gt=1, allow_inf_nan=False)] | tuple[AboveOne, ...] = 2.0
+
+
+ALIASES = {"lam": "forgetting"}
+"""Old spellings accepted for a gain (in scenario files and :meth:`Gains.replace`)."""
 
 
 @dataclass(frozen=True)
 class Gains:
     """Gains of the observer (17)–(20), controller (21)–(36) and adaptive law (44)–(49).
+
+    Every value is checked by :class:`GainsModel` at construction; a bad one raises
+    :class:`~servogen.errors.GainsError` naming the gain, the value and the allowed range.
 
     Parameters
     ----------
@@ -37,7 +72,7 @@ class Gains:
     K_p : feedback gain (30), (33); > 0
     k : decay rate of ``s_d`` (26); > 0
     lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
-    lam : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0
+    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``)
     zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
     alpha_1 (>= 0), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
     Gamma : adaptation "mass" (44), scalar or per parameter; > 0
@@ -52,7 +87,7 @@ class Gains:
     K_p: float | tuple = 0.05
     k: float = 5.0
     lambda_f: float = 20.0
-    lam: float = 1.0
+    forgetting: float = 1.0
     zeta_0: float = 1.0
     zeta_2: float = 1.0
     alpha_1: float = 2.5
@@ -63,35 +98,26 @@ class Gains:
     rho: float | tuple = 2.0
 
     def __post_init__(self):
+        raw = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (list, tuple, np.ndarray)):
-                v = tuple(float(x) for x in np.ravel(v))
-                object.__setattr__(self, f.name, v)
-                vals = v
-                if f.name in ("k_d", "k", "lambda_f", "lam", "zeta_0", "zeta_2", "alpha_1",
-                              "alpha_2", "eps_1", "eps_2"):
-                    raise GainsError(f"gain {f.name} must be a scalar, got {v!r}")
-                if f.name not in ("Gamma", "rho") and len(v) != 2:
-                    raise GainsError(f"gain {f.name} must be a scalar or 2 values, got {v!r}")
-            else:
-                try:
-                    v = float(v)
-                except (TypeError, ValueError):
-                    raise GainsError(f"gain {f.name} must be a number, got {v!r}") from None
-                object.__setattr__(self, f.name, v)
-                vals = (v,)
-            lo, strict = _RANGES[f.name]
-            for x in vals:
-                ok = math.isfinite(x) and (x > lo if strict else x >= lo)
-                if not ok:
-                    rel = ">" if strict else ">="
-                    raise GainsError(
-                        f"gain {f.name} = {getattr(self, f.name)!r} is invalid: need finite "
-                        f"values {rel} {lo:g}")
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            if isinstance(v, list):
+                v = tuple(v)
+            raw[f.name] = v
+        try:
+            checked = GainsModel.model_validate(raw)
+        except ValidationError as e:
+            raise GainsError(describe(e, "gains").replace("gains: ", "gain ", 1)) from None
+        for f in fields(self):
+            v = getattr(checked, f.name)
+            object.__setattr__(self, f.name, tuple(float(x) for x in v)
+                               if isinstance(v, tuple) else float(v))
 
     def replace(self, **changes):
-        """A copy with some gains changed (validated again)."""
+        """A copy with some gains changed (validated again); old spellings accepted."""
+        changes = {ALIASES.get(k, k): v for k, v in changes.items()}
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: "

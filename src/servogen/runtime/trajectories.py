@@ -1,4 +1,4 @@
-"""Desired image trajectories (ALGORITHM §4): ``y_d, y_d', y_d''`` at each sample.
+"""Desired image trajectories (the paper's section 4): ``y_d, y_d', y_d''`` at each sample.
 
 Every trajectory has the same contract:
 
@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from servogen.errors import ScenarioError
 
 
 class Trajectory:
@@ -100,22 +102,29 @@ class Quintic(Trajectory):
     t_f: float = 5.0
     y_start: tuple | None = None
 
+    n_state = 2  # the start image y(t0), fixed at reset
+
     def __post_init__(self):
-        if not (self.t_f > 0):
-            raise ValueError(f"Quintic: t_f must be > 0, got {self.t_f!r}")
+        if not (self.t_f > 0 and math.isfinite(self.t_f)):
+            raise ScenarioError(f"trajectory quintic: t_f = {self.t_f!r} must be a finite "
+                                "number > 0 (s)")
         self.t0 = 0.0
         self._y0 = None if self.y_start is None else np.asarray(self.y_start, float).copy()
         self._yf = np.asarray(self.y_f, float).copy()
 
     def initial(self, t0=0.0):
         if self._y0 is None:
-            raise ValueError("Quintic: y_start unknown before reset (give y_start)")
+            raise ScenarioError("trajectory quintic: the start image is unknown before the run "
+                                "starts; give y_start (or the scenario's y0)")
         return self._y0.copy()
 
     def reset(self, t0, y0):
         self.t0 = float(t0)
         if self.y_start is None:
             self._y0 = np.asarray(y0, float).copy()
+
+    def state(self):
+        return self._y0.copy()
 
     def evaluate(self, t, out):
         tf = self.t_f
@@ -136,8 +145,8 @@ class Quintic(Trajectory):
         p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
         pd = 30 * tau * tau * (1 - tau) ** 2 / tf
         pdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / (tf * tf)
-        d = ca.DM(self._yf - self._y0)
-        return ca.DM(self._y0) + d * p, d * pd, d * pdd, xs
+        d = ca.DM(self._yf) - xs  # xs = y(t0)
+        return xs + d * p, d * pd, d * pdd, xs
 
 
 def velocity_field_rates(yd, y_f, k0, k1, eps, lib=np):
@@ -184,7 +193,8 @@ class VelocityField(Trajectory):
         self.t0 = 0.0
 
     def initial(self, t0=0.0):
-        raise ValueError("VelocityField starts at the measured image; no initial y_d")
+        raise ScenarioError("trajectory velocity_field starts at the measured image: give the "
+                            "scenario's y0")
 
     def reset(self, t0, y0):
         self.t0 = float(t0)
@@ -215,12 +225,13 @@ def make_trajectory(spec):
     kind = spec.pop("kind", "circle")
     kinds = {"circle": Circle, "quintic": Quintic, "velocity_field": VelocityField}
     if kind not in kinds:
-        raise ValueError(f"unknown trajectory kind {kind!r}; expected one of {sorted(kinds)}")
+        raise ScenarioError(f"unknown trajectory kind {kind!r}; expected one of {sorted(kinds)}")
     cls = kinds[kind]
     names = set(cls.__dataclass_fields__) - {"t0"}
     for k in spec:
         if k not in names:
-            raise ValueError(f"trajectory {kind!r}: unknown parameter {k!r}; expected {sorted(names)}")
+            raise ScenarioError(f"trajectory {kind!r}: unknown parameter {k!r}; expected "
+                                f"{sorted(names)}")
     for k in ("center", "y_f", "y_start"):
         if k in spec and spec[k] is not None:
             spec[k] = tuple(float(v) for v in spec[k])

@@ -1,9 +1,11 @@
 """The camera: its parameters and the measured image (noise, quantisation, frame rate,
 latency).
 
-:class:`Camera` holds ``[alpha, lambda, o3, phi, o1, o2, u0, v0]`` (ALGORITHM §3); the
-controller is given a nominal one and the plant the true one. :class:`Measurement` turns
-the true image at each control sample into what the controller reads.
+:class:`Camera` holds the camera vector (layout
+:data:`~servogen.camera_layout.CAMERA_NAMES`: ``alpha, focal, o3, phi, o1, o2, u0, v0``)
+and the image size; the controller is given a nominal one and the plant the true one.
+:class:`Measurement` turns the true image at each control sample into what the
+controller reads.
 """
 
 from __future__ import annotations
@@ -13,20 +15,23 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from servogen.camera_layout import CAMERA_NAMES, camera_problem
+from servogen.errors import CameraError, ScenarioError
+
 
 @dataclass(frozen=True)
 class Camera:
-    """Pinhole camera over the robot plane (SCENARIOS.md defaults).
+    """Pinhole camera over the robot plane (defaults: the paper's camera).
 
     Parameters
     ----------
-    alpha : px/m; lam : focal length (m); o3 : distance to the plane (m)
+    alpha : px/m; focal : focal length lambda (m); o3 : distance to the plane (m)
     phi : rotation (rad); o1, o2 : camera origin in the robot plane (m)
     u0, v0 : principal point (px); width, height : image size (px)
     """
 
     alpha: float = 72727.0
-    lam: float = 0.008
+    focal: float = 0.008
     o3: float = 1.2
     phi: float = 0.0
     o1: float = 0.413
@@ -39,22 +44,23 @@ class Camera:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"camera {f.name} = {v!r} must be a finite number")
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise CameraError(f"camera {f.name} = {v!r} must be a finite number")
             object.__setattr__(self, f.name, float(v))
-        if self.alpha <= 0 or self.lam <= 0 or self.o3 <= self.lam:
-            raise ValueError(f"camera needs alpha > 0 and o3 > lam > 0, got alpha={self.alpha},"
-                             f" lam={self.lam}, o3={self.o3}")
+        problem = camera_problem({k: getattr(self, k) for k in CAMERA_NAMES})
+        if problem:
+            raise CameraError(problem)
+        if not (self.width > 0 and self.height > 0):
+            raise CameraError(f"camera image size {self.width} x {self.height} must be > 0")
 
     def vector(self):
-        """``[alpha, lambda, o3, phi, o1, o2, u0, v0]`` (the generated functions' ``cam``)."""
-        return np.array([self.alpha, self.lam, self.o3, self.phi, self.o1, self.o2,
-                         self.u0, self.v0])
+        """The camera vector ``cam`` (layout ``CAMERA_NAMES``, the generated functions')."""
+        return np.array([getattr(self, k) for k in CAMERA_NAMES])
 
     @property
     def alpha_l(self):
-        """``alpha lambda / (o3 - lambda)`` (px/m)."""
-        return self.alpha * self.lam / (self.o3 - self.lam)
+        """``alpha focal / (o3 - focal)`` (px/m)."""
+        return self.alpha * self.focal / (self.o3 - self.focal)
 
     def replace(self, **kw):
         return replace(self, **kw)
@@ -94,11 +100,13 @@ class Measurement:
 
     def __post_init__(self):
         if not (self.noise_px >= 0 and math.isfinite(self.noise_px)):
-            raise ValueError(f"noise_px = {self.noise_px!r} must be >= 0")
-        if self.frame_rate is not None and not self.frame_rate > 0:
-            raise ValueError(f"frame_rate = {self.frame_rate!r} must be > 0 or None")
-        if not self.latency >= 0:
-            raise ValueError(f"latency = {self.latency!r} must be >= 0")
+            raise ScenarioError(f"measurement noise_px = {self.noise_px!r} must be finite, >= 0")
+        if self.frame_rate is not None and not (self.frame_rate > 0
+                                                and math.isfinite(self.frame_rate)):
+            raise ScenarioError(f"measurement frame_rate = {self.frame_rate!r} must be finite, "
+                                "> 0 (or None)")
+        if not (self.latency >= 0 and math.isfinite(self.latency)):
+            raise ScenarioError(f"measurement latency = {self.latency!r} must be finite, >= 0")
 
     @property
     def ideal(self):

@@ -1,8 +1,9 @@
 """The ``servogen simulate`` and ``servogen demo`` commands (called by ``servogen.cli``).
 
-``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` runs
-the scenario, writes ``result.npz``, ``summary.json`` and the figures, and prints the
-metrics; ``run_demo(out_dir)`` runs the three paper scenarios.
+``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` checks
+them (finite numbers in range, a writable ``--out``), runs the scenario, writes
+``result.npz``, ``summary.json`` and the figures, and prints the metrics.
+``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from servogen.errors import OutputError
+
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
 
@@ -20,26 +23,57 @@ def add_simulate_parser(subparsers):
     p = subparsers.add_parser(
         "simulate", help="run a closed-loop scenario and write results and figures",
         description="Run a scenario (packaged name or TOML file); write result.npz, "
-                    "summary.json and figures into --out.")
+                    "summary.json and figures into --out. By default the fused loop runs, "
+                    "compiled to C when a C compiler is found.")
     p.add_argument("scenario", metavar="SCENARIO|FILE",
-                   help="packaged scenario name (e.g. paper-circle) or a TOML file")
+                   help="packaged scenario name (see `servogen list`) or a TOML file")
     p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
     p.add_argument("--phi-nominal", type=float, default=None, metavar="DEG",
                    help="nominal camera angle phi' used by the controller")
     p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
-    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds, > 0")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/<scenario>)")
-    p.add_argument("--whole-step", action="store_true",
-                   help="run the controller as one generated CasADi function per sample")
-    p.add_argument("--compile", action="store_true",
-                   help="with --whole-step: generate C and compile it (gcc -O3)")
+    p.add_argument("--path", choices=("fused", "runtime"), default=None,
+                   help="fused (default): many samples per generated call; runtime: the "
+                        "per-sample Controller")
+    p.add_argument("--whole-step", action="store_true", help=argparse.SUPPRESS)  # old: --path fused
+    c = p.add_mutually_exclusive_group()
+    c.add_argument("--compile", dest="compile", action="store_true", default=None,
+                   help="compile the generated code to C (default: when a compiler is found)")
+    c.add_argument("--no-compile", dest="compile", action="store_false",
+                   help="evaluate in CasADi's interpreter")
     p.add_argument("--backend", choices=("compiled", "casadi", "sympy"), default=None,
-                   help="model backend for servogen.load")
+                   help="model backend for servogen.load (default: compiled)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="write results only")
     p.set_defaults(func=run_simulate)
     return p
+
+
+def add_demo_parser(subparsers):
+    """Add the ``demo`` sub-command."""
+    d = subparsers.add_parser(
+        "demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
+    d.add_argument("--out", default="results", help="output folder (default: results)")
+    d.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="override the 40 s runs")
+    d.set_defaults(func=run_demo_command)
+    return d
+
+
+def prepare_out(out):
+    """Create the output folder; an :class:`OutputError` naming it if that fails."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".servogen-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
+                          "another --out") from None
+    return out
 
 
 def _print_metrics(name, result, out, stream):
@@ -50,23 +84,27 @@ def _print_metrics(name, result, out, stream):
     print(f"  after {m['settle_time']:g} s: max |y - y_d| = [{fmt(m['tracking_max_px'])}] px, "
           f"max |y - y_hat| = [{fmt(m['observation_max_px'])}] px", file=stream)
     print(f"  peak |tau| = [{fmt(m['peak_torque_Nm'])}] N m; theta_hat in bounds: "
-          f"{m.get('theta_hat_in_bounds')}; wall time {m.get('wall_time_s', 0):.2f} s", file=stream)
+          f"{m.get('theta_hat_in_bounds')}; wall time {m.get('wall_time_s', 0):.2f} s "
+          f"({m.get('path', '?')} path)", file=stream)
     print(f"  results in {out}", file=stream)
 
 
 def run_simulate(args, stream=None):
     """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
+    from servogen.sim.run import check_overrides
     from servogen.sim.runner import simulate
 
     stream = stream or sys.stdout
+    path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
+    over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
+                duration=args.duration, path=path, compile=getattr(args, "compile", None),
+                backend=getattr(args, "backend", None))
+    check_overrides({k: v for k, v in over.items() if v is not None}, where="command line",
+                    option_names=True)
     name = Path(args.scenario).stem
-    out = Path(args.out) if args.out else Path("results") / name
-    result = simulate(args.scenario, phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
-                      duration=args.duration, whole_step=args.whole_step or None,
-                      compile=getattr(args, "compile", False) or None,
-                      backend=getattr(args, "backend", None),
-                      progress=False if getattr(args, "no_progress", False) else None,
-                      build_dir=str(out / "build"))
+    out = prepare_out(Path(args.out) if args.out else Path("results") / name)
+    result = simulate(args.scenario, progress=False if getattr(args, "no_progress", False)
+                      else None, build_dir=str(out / "build"), **over)
     result.save(out)
     if not getattr(args, "no_figures", False):
         result.plot(out / "figures")
@@ -79,7 +117,7 @@ def run_demo(out_dir="results", stream=None, **overrides):
     from servogen.sim.runner import simulate
 
     stream = stream or sys.stdout
-    out_dir = Path(out_dir)
+    out_dir = prepare_out(out_dir)
     summary = {}
     for name in PAPER_SCENARIOS:
         r = simulate(name, **overrides)
@@ -94,13 +132,21 @@ def run_demo(out_dir="results", stream=None, **overrides):
     return summary
 
 
+def run_demo_command(args):
+    """``servogen demo`` from parsed arguments; returns the exit code."""
+    from servogen.sim.run import check_overrides
+
+    over = {"duration": args.duration} if args.duration is not None else {}
+    check_overrides(over, where="command line", option_names=True)
+    summary = run_demo(args.out, **over)
+    return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1
+
+
 def main(argv=None):
     """Stand-alone entry point: ``python -m servogen.sim.cli_simulate SCENARIO ...``."""
-    parser = argparse.ArgumentParser(prog="servogen")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_simulate_parser(sub)
-    args = parser.parse_args(["simulate", *(sys.argv[1:] if argv is None else argv)])
-    return args.func(args)
+    from servogen.cli import main as cli_main
+
+    return cli_main(["simulate", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

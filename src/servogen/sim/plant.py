@@ -11,6 +11,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from servogen.errors import ScenarioError
+
 
 def coulomb_indices(model):
     """Indices of the Coulomb coefficients ``fc_i`` in the physical vector ``pi``."""
@@ -79,16 +81,17 @@ class Plant:
         self.n = model.n
         self.pi = np.array(model.pi_nominal if pi_true is None else pi_true, float).ravel()
         if self.pi.size != model.n_pi:
-            raise ValueError(f"pi_true has {self.pi.size} values, model needs {model.n_pi}")
+            raise ScenarioError(f"[plant] pi_true has {self.pi.size} values, the model "
+                                f"{model.name} needs {model.n_pi} ({', '.join(model.pi_names)})")
         self.fc = np.ascontiguousarray(self.pi[coulomb_indices(model)])
         self.v_s = float(v_s)
         self.disturbance = disturbance
         self.T = float(T)
         self.substeps = int(substeps)
         if self.substeps < 1:
-            raise ValueError(f"substeps = {substeps!r} must be >= 1")
+            raise ScenarioError(f"substeps = {substeps!r} must be >= 1")
         if integrator not in ("rk4", "solve_ivp"):
-            raise ValueError(f"integrator must be 'rk4' or 'solve_ivp', got {integrator!r}")
+            raise ScenarioError(f"integrator must be 'rk4' or 'solve_ivp', got {integrator!r}")
         self.integrator = integrator
         self.rtol, self.atol = rtol, atol
         self.cam = np.ascontiguousarray(camera.vector() if hasattr(camera, "vector") else camera,
@@ -102,7 +105,7 @@ class Plant:
             self.plant_step = self.plant_step_sx = make_plant_step(model, self.T, self.substeps,
                                                                    self.v_s)
             if compile:
-                from servogen.runtime.whole_step import compile_function
+                from servogen.export.compile import compile_function
 
                 self.plant_step = compile_function(
                     self.plant_step, build_dir, name=f"plant_step_{model.name}")

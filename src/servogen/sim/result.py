@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.errors import OutputError
+
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
 
 
@@ -87,11 +89,15 @@ class Result:
     def save(self, out_dir):
         """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into ``out_dir``."""
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / "result.npz", **self.signals)
-        doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
-               "meta": self.meta}
-        (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(out / "result.npz", **self.signals)
+            doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
+                   "meta": self.meta}
+            (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable)
+                                              + "\n")
+        except OSError as e:
+            raise OutputError(f"cannot write the result into {out}: {e.strerror or e}") from None
         return out
 
     @classmethod

@@ -1,108 +1,249 @@
 """Scenarios: TOML files describing a closed-loop run, shipped in ``sim/scenarios/``.
 
-A scenario names the robot preset, the true and the nominal camera, the trajectory, the
-law, gain overrides, duration, sample time and plant integration. :func:`load_scenario`
-validates it: an unknown key is an error naming the key and the file.
+A scenario names the robot, the true and the nominal camera, the trajectory, the law,
+gain overrides, duration, sample time, the plant and the measurement. One pydantic model,
+:class:`ScenarioModel` (tables :class:`CameraTable`, ``[camera_nominal]``,
+``[trajectory]``, ``[gains]`` (:class:`~servogen.runtime.gains.GainsModel`), ``[bounds]``,
+``[plant]``, ``[measurement]``), checks every key and value where the file is read: an
+unknown key, a wrong type, a non-finite number or a value out of range raises
+:class:`~servogen.errors.ScenarioError` naming the file, the table, the key, the value and
+the allowed range (gains given in code, ``Gains(...)``, raise
+:class:`~servogen.errors.GainsError` from the same schema).
+:func:`scenario_json_schema` gives the JSON Schema (committed as
+``docs/schemas/scenario.schema.json`` for editors).
+
+Old spellings accepted: ``[camera] lam`` for ``focal``, ``[gains] lam`` for ``forgetting``.
+Knows nothing of how a run is set up or executed (that is :mod:`servogen.sim.run`).
 """
 
 from __future__ import annotations
 
 import copy
-import math
+import json
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import (AliasChoices, BaseModel, ConfigDict, Field, ValidationError,
+                      model_validator)
 
 from servogen.errors import ScenarioError
-from servogen.runtime.gains import Gains
+from servogen.runtime.gains import GainsModel
+from servogen.validation import describe
 
-_NUM = (int, float)
-_TOP = {
-    "name": str, "description": str, "robot": str, "backend": str, "law": str,
-    "duration": _NUM, "T": _NUM, "substeps": int, "integrator": str, "elbow": str,
-    "theta_hat0_factor": _NUM, "whole_step": bool, "compile": bool, "y_bound": _NUM,
-    "settle": _NUM, "singular_tol": _NUM, "y0": list,
-}
-_CAMERA = {k: _NUM for k in ("alpha", "lam", "o3", "phi", "phi_deg", "o1", "o2", "u0", "v0",
-                             "width", "height")}
-_SECTIONS = {
-    "camera": _CAMERA,
-    "camera_nominal": dict(_CAMERA, phi_offset=_NUM),
-    "trajectory": None,  # validated by make_trajectory
-    "gains": {f.name: (int, float, list) for f in fields(Gains)},
-    "bounds": {k: _NUM for k in "LlmMuU"},
-    "plant": {"v_s": _NUM, "pi_true": list, "pi_scale": _NUM},
-    "measurement": {"noise_px": _NUM, "seed": int, "quantize": bool, "frame_rate": _NUM,
-                    "latency": _NUM},
-}
-_CHOICES = {"law": ("adaptive", "nonadaptive"), "integrator": ("rk4", "solve_ivp"),
-            "elbow": ("up", "down"), "backend": ("compiled", "casadi", "sympy")}
-DEFAULTS = {"backend": "casadi", "law": "adaptive", "duration": 40.0, "T": 1e-3,
-            "substeps": 10, "integrator": "rk4", "elbow": "up", "theta_hat0_factor": 0.5,
-            "whole_step": False, "compile": False, "y_bound": 1e4, "singular_tol": 0.02}
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+Pair = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class CameraTable(_Table):
+    """``[camera]``: the true camera (defaults: the paper's camera)."""
+
+    alpha: Positive = Field(72727.0, description="pixels per metre, > 0")
+    focal: Positive = Field(0.008, validation_alias=AliasChoices("focal", "lam"),
+                            description="focal length lambda (m), > 0; `lam` accepted")
+    o3: Positive = Field(1.2, description="distance from the camera to the plane (m), > focal")
+    phi: Finite | None = Field(None, description="rotation (rad); or phi_deg")
+    phi_deg: Finite | None = Field(None, description="rotation (degrees); or phi")
+    o1: Finite = 0.413
+    o2: Finite = 0.137
+    u0: Finite = 320.0
+    v0: Finite = 240.0
+    width: Positive = 640.0
+    height: Positive = 480.0
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.o3 <= self.focal:
+            raise ValueError(f"o3 = {self.o3!r} must be > focal = {self.focal!r} (the robot "
+                             "plane lies beyond the focal point)")
+        if self.phi is not None and self.phi_deg is not None:
+            raise ValueError("give phi or phi_deg, not both")
+        return self
+
+
+class CameraNominalTable(_Table):
+    """``[camera_nominal]``: what the controller believes; the true camera unless a key is
+    given here. ``phi' = phi + phi_offset``."""
+
+    alpha: Positive | None = None
+    focal: Positive | None = Field(None, validation_alias=AliasChoices("focal", "lam"))
+    o3: Positive | None = None
+    phi: Finite | None = None
+    phi_deg: Finite | None = None
+    phi_offset: Finite | None = Field(None, description="rad, phi' = phi + phi_offset")
+    o1: Finite | None = None
+    o2: Finite | None = None
+    u0: Finite | None = None
+    v0: Finite | None = None
+    width: Positive | None = None
+    height: Positive | None = None
+
+
+class CircleTable(_Table):
+    """Circle (52): ``y_d = center + radius [sin(omega t), -cos(omega t)]`` (px)."""
+
+    kind: Literal["circle"] = "circle"
+    center: Pair = [265.0, 185.0]
+    radius: Positive = 60.0
+    omega: Finite = 0.2
+
+
+class QuinticTable(_Table):
+    """Quintic point-to-point to ``y_f`` in ``t_f`` s."""
+
+    kind: Literal["quintic"]
+    y_f: Pair = [300.0, 200.0]
+    t_f: Positive = 5.0
+    y_start: Pair | None = None
+
+
+class VelocityFieldTable(_Table):
+    """Velocity field (63) towards ``y_f``."""
+
+    kind: Literal["velocity_field"]
+    y_f: Pair = [300.0, 200.0]
+    k0: NonNegative = 10.0
+    k1: NonNegative = 0.5
+    eps: Positive = 5.0
+
+
+Trajectory = Annotated[Union[CircleTable, QuinticTable, VelocityFieldTable],
+                       Field(discriminator="kind")]
+
+
+class BoundsTable(_Table):
+    """``[bounds]``: factors of the nominal ``theta`` giving ``L < l < m <= M < u < U``."""
+
+    L: Positive | None = None
+    l: Positive | None = None  # noqa: E741
+    m: Positive | None = None
+    M: Positive | None = None
+    u: Positive | None = None
+    U: Positive | None = None
+
+
+class PlantTable(_Table):
+    """``[plant]``: the simulated robot (``engine`` chooses it; see ``servogen.sim.plants``)."""
+
+    engine: str = Field("servogen", description='plant engine: "servogen" (generated RK4)')
+    v_s: Positive = Field(0.01, description="Coulomb smoothing velocity (rad/s)")
+    pi_true: list[Finite] | None = Field(None, description="true physical parameters")
+    pi_scale: Positive | None = Field(None, description="true = pi_scale * nominal")
+
+
+class MeasurementTable(_Table):
+    """``[measurement]``: what the controller reads from the camera."""
+
+    camera: str = Field("model", description='"model": the camera model applied to the true state')
+    noise_px: NonNegative = Field(0.0, description="std of Gaussian pixel noise (px), >= 0")
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    quantize: Annotated[bool, Field(strict=True)] = False
+    frame_rate: Positive | None = Field(None, description="frames per second, > 0")
+    latency: NonNegative = Field(0.0, description="capture-to-use delay (s), >= 0")
+
+
+class ScenarioModel(_Table):
+    """A scenario file (TOML). Every key is optional; the defaults run ``paper-circle``."""
+
+    name: str | None = None
+    description: str | None = None
+    robot: str = Field("a465_planar", description="preset, generated folder or description TOML")
+    backend: Literal["compiled", "casadi", "sympy"] = "compiled"
+    law: Literal["adaptive", "nonadaptive"] = "adaptive"
+    path: Literal["fused", "runtime"] = Field(
+        "fused", description="fused: many samples per generated call; runtime: per sample")
+    duration: Positive = Field(40.0, description="s, > 0")
+    T: Positive = Field(1e-3, description="sample time (s), > 0")
+    substeps: Annotated[int, Field(strict=True, ge=1)] = Field(10, description="RK4 substeps, >= 1")
+    integrator: Literal["rk4", "solve_ivp"] = "rk4"
+    elbow: Literal["up", "down"] = "up"
+    theta_hat0_factor: Finite = 0.5
+    whole_step: Annotated[bool, Field(strict=True)] | None = Field(
+        None, description="old spelling: true = path fused, false = path runtime")
+    compile: Annotated[bool, Field(strict=True)] | None = Field(
+        None, description="compile to C (default: when a C compiler is found)")
+    y_bound: Positive = Field(1e4, description="px from the image centre that ends a run")
+    settle: NonNegative | None = None
+    singular_tol: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = 0.02
+    y0: Pair | None = None
+    camera: CameraTable = CameraTable()
+    camera_nominal: CameraNominalTable = CameraNominalTable()
+    trajectory: Trajectory = CircleTable()
+    gains: GainsModel = GainsModel()
+    bounds: BoundsTable = BoundsTable()
+    plant: PlantTable = PlantTable()
+    measurement: MeasurementTable = MeasurementTable()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_kind(cls, data):
+        if isinstance(data, dict) and isinstance(data.get("trajectory"), dict):
+            data = dict(data)
+            data["trajectory"] = {"kind": "circle", **data["trajectory"]}
+        return data
+
+
+TABLES = ("camera", "camera_nominal", "trajectory", "gains", "bounds", "plant", "measurement")
+_TAGS = ("circle", "quintic", "velocity_field")
+
+
+def scenario_json_schema():
+    """The JSON Schema of a scenario file (``docs/schemas/scenario.schema.json``)."""
+    schema = ScenarioModel.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "servogen scenario"
+    return schema
+
+
+def scenario_json_schema_text():
+    """:func:`scenario_json_schema` as the committed file's text."""
+    return json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
+
+
+def validate(data, source="<dict>"):
+    """Validate scenario ``data`` (the TOML tables); returns the :class:`ScenarioModel`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario is a TOML table, got {type(data).__name__}")
+    try:
+        return ScenarioModel.model_validate(data)
+    except ValidationError as e:
+        raise ScenarioError(describe(e, source, tables=TABLES, tags=_TAGS)) from None
 
 
 @dataclass
 class Scenario:
-    """A validated scenario: ``data`` (the TOML tables) and where it came from."""
+    """A validated scenario: ``data`` (the TOML tables as given), ``model`` (validated,
+    defaults filled in) and where it came from."""
 
     data: dict
     source: str = "<dict>"
     name: str = field(init=False)
+    model: ScenarioModel = field(init=False, repr=False)
 
     def __post_init__(self):
-        validate(self.data, self.source)
-        self.name = self.data.get("name", Path(self.source).stem)
+        self.model = validate(self.data, self.source)
+        self.name = self.model.name or Path(self.source).stem
 
     def get(self, key, default=None):
-        if key in self.data:
-            return self.data[key]
-        return DEFAULTS.get(key, default)
+        """A top-level value (the default when the file does not give it)."""
+        v = getattr(self.model, key, None)
+        return default if v is None else v
 
-    def section(self, name):
-        return dict(self.data.get(name, {}))
+    def section(self, name, given_only=False):
+        """A table as a dict (``given_only``: only the keys the file gives)."""
+        table = getattr(self.model, name)
+        return table.model_dump(exclude_unset=given_only, exclude_none=True)
 
     def copy(self):
         return Scenario(copy.deepcopy(self.data), self.source)
-
-
-def _check_type(value, typ, where):
-    if typ is _NUM and isinstance(value, bool):
-        raise ScenarioError(f"{where}: expected a number, got {value!r}")
-    if not isinstance(value, typ):
-        names = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
-        raise ScenarioError(f"{where}: expected {names}, got {value!r}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise ScenarioError(f"{where}: value {value!r} is not finite")
-
-
-def validate(data, source="<dict>"):
-    """Check keys, types and choices; raise :class:`ScenarioError` naming key and file."""
-    for key, value in data.items():
-        if key in _SECTIONS:
-            if not isinstance(value, dict):
-                raise ScenarioError(f"{source}: [{key}] must be a table, got {value!r}")
-            schema = _SECTIONS[key]
-            if schema is None:
-                continue
-            for k2, v2 in value.items():
-                if k2 not in schema:
-                    raise ScenarioError(f"{source}: unknown key {k2!r} in [{key}]; "
-                                        f"known keys: {sorted(schema)}")
-                _check_type(v2, schema[k2], f"{source}: [{key}] {k2}")
-        elif key in _TOP:
-            _check_type(value, _TOP[key], f"{source}: {key}")
-            if key in _CHOICES and value not in _CHOICES[key]:
-                raise ScenarioError(f"{source}: {key} = {value!r}; expected one of "
-                                    f"{list(_CHOICES[key])}")
-            if key in ("duration", "T") and not value > 0:
-                raise ScenarioError(f"{source}: {key} = {value!r} must be > 0")
-        else:
-            raise ScenarioError(f"{source}: unknown key {key!r}; known keys: "
-                                f"{sorted(_TOP) + sorted(_SECTIONS)}")
-    if "camera" in data and "phi" in data["camera"] and "phi_deg" in data["camera"]:
-        raise ScenarioError(f"{source}: [camera] gives both phi and phi_deg")
 
 
 def scenario_dir():
@@ -113,6 +254,30 @@ def scenario_dir():
 def list_scenarios():
     """Names of the packaged scenarios."""
     return sorted(p.stem for p in scenario_dir().glob("*.toml"))
+
+
+def read_toml(path, what="scenario"):
+    """The tables of a TOML file; a missing, unreadable, binary or malformed file is a
+    :class:`ScenarioError` naming it."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{what} file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{what} file {path} is a folder, not a TOML file") from None
+    except OSError as e:
+        raise ScenarioError(f"{what} file {path} cannot be read: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {e.start}); a {what} is a "
+                            "TOML file") from None
+    if "\x00" in text:
+        raise ScenarioError(f"{path}: not a text file (contains NUL bytes); a {what} is a "
+                            "TOML file")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: invalid TOML: {e}") from None
 
 
 def load_scenario(name_or_path):
@@ -127,11 +292,5 @@ def load_scenario(name_or_path):
         path = scenario_dir() / f"{s}.toml"
         if not path.exists():
             raise ScenarioError(f"no scenario {s!r}: not a file, and not one of the packaged "
-                                f"scenarios {list_scenarios()}")
-    if not path.exists():
-        raise ScenarioError(f"scenario file {path} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: invalid TOML: {e}") from None
-    return Scenario(data, str(path))
+                                f"scenarios {list_scenarios()} (`servogen list` shows them)")
+    return Scenario(read_toml(path), str(path))

@@ -1,18 +1,48 @@
-"""Adaptive-law pieces: bounding term (49), filters' exact discretisation, Gershgorin,
-the linearly implicit theta_hat update (§8)."""
+"""Pieces of the law graph (servogen.runtime.law), evaluated on numbers: bounding term
+(49), filters' exact discretisation, Gershgorin, the linearly implicit theta_hat update
+(§8)."""
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from servogen.runtime.adaptive import (
-    bounding_term, bounding_term_reference, filter_coefficients, gershgorin_lower,
-    implicit_theta_update)
 from servogen.runtime.bounds import Bounds
+from servogen.runtime.law import (
+    bounding_term as _bounding_term, filter_coefficients, gershgorin_lower as _gershgorin,
+    implicit_theta_update as _implicit)
 
 B = Bounds.from_nominal([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+
+
+def _np(v):
+    return np.array(ca.DM(v)).ravel()
+
+
+def bounding_term(theta, G, bounds, rho, out, work):
+    out[:] = _np(_bounding_term(ca.DM(theta), ca.DM(G), bounds, rho))
+    return out
+
+
+def bounding_term_reference(theta_hat, G, bounds, rho):
+    """Literal, allocating form of (49): -sgn rho delta |G|."""
+    th = np.asarray(theta_hat, float)
+    sgn = np.where(th > bounds.M, 1.0, np.where(th < bounds.m, -1.0, 0.0))
+    delta = np.where(th >= bounds.u, (th - bounds.u) / (bounds.U - bounds.u),
+                     np.where(th <= bounds.l, (bounds.l - th) / (bounds.l - bounds.L), 0.0))
+    return -sgn * np.asarray(rho) * delta * np.abs(G)
+
+
+def gershgorin_lower(P, work_pp, work_p):
+    return float(_gershgorin(ca.DM(P)))
+
+
+def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_0, f_b, A, rhs):
+    theta_hat[:] = _np(_implicit(ca.DM(Gamma), T, zeta_1, ca.DM(P), ca.DM(theta_hat),
+                                 ca.DM(YaTso), ca.DM(b), ca.DM(YfTFf), zeta_0, ca.DM(f_b)))
+    return theta_hat
 
 
 @pytest.mark.parametrize("th,expect", [

@@ -1,0 +1,72 @@
+"""Compiling a ``casadi.Function`` to C and loading it back: ``compile_function``.
+
+Used for the law of :mod:`servogen.runtime.law`, the plant step and the fused loop. The
+C source is generated in a private folder (concurrent processes never compile each
+other's source), compiled by :func:`servogen.export.c_code.compile_shared` (cached by the
+source's hash), and loaded with ``casadi.external``. Every failure is a
+:class:`~servogen.errors.CompilerError`. Knows nothing of what the function computes.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from servogen.errors import CompilerError
+from servogen.export.c_code import compile_shared
+
+
+def have_compiler():
+    """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``."""
+    cc = os.environ.get("CC")
+    return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc")
+                or shutil.which("clang"))
+
+
+def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
+    """Generate C for ``f`` (and ``functions``), compile it into ``build_dir`` and return
+    ``casadi.external`` of ``f`` (with ``functions``: a tuple, ``f``'s first).
+
+    The library is cached by the hash of its C source and flags
+    (``build_dir/<name>-<hash>/lib<name>.so``, copied to ``build_dir/lib<name>.so``): the
+    same function is compiled once, and a changed one never loads a stale library.
+
+    Raises
+    ------
+    CompilerError
+        No C compiler, the compiler failed (its output is in the message), or the build
+        folder cannot be written.
+    """
+    name = name or f.name()
+    if not have_compiler():
+        raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "
+                            "clang); install one (e.g. `apt-get install gcc`) or run "
+                            "without compiling (compile=False, --no-compile)")
+    build_dir = Path(build_dir)
+    try:
+        build_dir.mkdir(parents=True, exist_ok=True)
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(f)
+        for g in functions:
+            cg.add(g)
+        with tempfile.TemporaryDirectory(dir=build_dir, prefix=f".{name}-") as tmpd:
+            cg.generate(str(Path(tmpd)) + os.sep)
+            src_tmp = Path(tmpd) / f"{name}.c"
+            lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
+            os.replace(src_tmp, build_dir / f"{name}.c")
+        plain = build_dir / f"lib{name}.so"
+        tmp = plain.with_suffix(f".so.tmp{os.getpid()}")
+        shutil.copyfile(lib, tmp)
+        os.replace(tmp, plain)
+    except OSError as e:
+        raise CompilerError(f"compiling {name} into {build_dir}: {e.strerror or e}; choose a "
+                            "writable build folder") from None
+    lib = str(Path(lib).resolve())
+    ext = ca.external(f.name(), lib)
+    if functions:
+        return (ext,) + tuple(ca.external(g.name(), lib) for g in functions)
+    return ext

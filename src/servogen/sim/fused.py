@@ -1,0 +1,175 @@
+"""The fused closed loop: ``chunk`` control periods per call of one generated function.
+
+:func:`fused_function` composes one period — the true image of the plant state, the law
+(:attr:`Controller.function <servogen.runtime.controller.Controller.function>`, the same
+graph the per-sample loop evaluates) and the plant's RK4 substeps under the held torque —
+and chains ``chunk`` of them with ``casadi.Function.mapaccum``; :func:`run_fused` runs it,
+compiled to C when asked. Same samples, checks, messages and :class:`Result` as the
+per-sample loop (:mod:`servogen.sim.loop`), to rounding. Knows nothing of scenarios.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from servogen.errors import DivergenceError, ServogenError
+from servogen.runtime.controller import check_configuration
+from servogen.sim.loop import (diverged_image, end_of_run, make_result, new_signals,
+                               progress_bar)
+
+
+def fused_eligible(plant, measurement):
+    """True when the loop can run fused: the generated RK4 ``plant_step`` (no
+    disturbance function) and an ideal measurement."""
+    return (getattr(plant, "plant_step_sx", None) is not None
+            and getattr(measurement, "ideal", False))
+
+
+def record_slices(p, n):
+    """Row layout of the fused function's per-sample record; returns (slices, width)."""
+    sizes = (("q", n), ("qd", n), ("y", 2), ("y_hat", 2), ("theta_hat", p), ("sigma", 2),
+             ("tau", n), ("y_d", 2), ("zeta_1", 1))
+    out, i = {}, 0
+    for name, k in sizes:
+        out[name] = slice(i, i + k)
+        i += k
+    return out, i
+
+
+def fused_function(controller, plant, chunk=1000):
+    """``periods(xc, xp, t[1 x chunk]) -> (XC, XP, REC)``: ``chunk`` control periods.
+
+    ``XC``, ``XP`` are the controller and plant states after each period, ``REC`` the
+    recorded signals at each sample (layout :func:`record_slices`).
+    """
+    import casadi as ca
+
+    law, ps = controller.function, plant.plant_step_sx
+    n = plant.n
+    xc = ca.SX.sym("xc", law.nnz_in(3))
+    xp = ca.SX.sym("xp", 2 * n)
+    t = ca.SX.sym("t")
+    q = xp[:n]
+    y = plant.model.casadi("image")(q, ca.DM(plant.cam))
+    tau, xc_n, aux = law(t, q, y, xc)
+    xp_n = ps(xp, tau, ca.DM(plant.pi), ca.DM(plant.fc))
+    sl = controller.slices
+    rec = ca.vertcat(xp, y, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]], tau, aux)
+    period = ca.Function("period", [xc, xp, t], [xc_n, xp_n, rec])
+    return period.mapaccum(f"periods_{chunk}", chunk, 2)
+
+
+def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
+              y_bound=1e4, meta=None, desc="simulate", chunk=1000, compile=False,
+              build_dir="build"):
+    """:func:`servogen.sim.loop.run_closed_loop` evaluating ``chunk`` samples per call of
+    :func:`fused_function` (compiled to C into ``build_dir/fused`` with ``compile``).
+
+    The divergence checks run on each chunk afterwards, in sample order, and the run is
+    cut at the first failing sample.
+    """
+    N = int(round(duration / T))
+    n, p = plant.n, controller.p
+    sl, nr = record_slices(p, n)
+    F = fused_function(controller, plant, chunk)
+    if compile:
+        from servogen.export.compile import compile_function
+
+        name = f"fused_{getattr(plant.model, 'name', 'robot')}"
+        F = compile_function(F, Path(build_dir) / "fused", name=name)
+    nxc = controller.x.size
+    xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
+    XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
+    buf, trig = F.buffer()
+    for i, a in enumerate((xc_in, xp_in, tt)):
+        buf.set_arg(i, memoryview(a))
+    for j, a in enumerate((XC, XP, REC)):
+        buf.set_res(j, memoryview(a.reshape(-1)))
+    sig = new_signals(N + 1, n, p)
+    plant.reset(q0)
+    measurement.reset(T, N)
+    center = plant.cam[6:8]
+    tol = controller.singular_tol
+    y_true = np.zeros(2)
+    status, message = "ok", ""
+    bar = progress_bar(progress, N + 1, desc)
+    wall0 = time.perf_counter()
+
+    def finish(status, message):
+        return make_result(sig, max(k, 0), meta, duration, T, controller.bounds, status,
+                           message, time.perf_counter() - wall0)
+
+    k = -1
+    ks = np.arange(chunk, dtype=float)
+
+    def settle(xc, xp, last, steps):
+        plant.x[:] = xp
+        if last is None:
+            controller.set_state(xc, steps)
+        else:
+            controller.set_state(xc, steps, tau=last[sl["tau"]], aux=last[nr - 3:])
+
+    try:
+        plant.image(y_true)
+        y_meas = measurement.measure(0, y_true)
+        controller.reset(t0, plant.q.copy(), y_meas.copy())
+        xc_in[:] = controller.x
+        xp_in[:] = plant.x
+        k0 = 0
+        while k0 <= N:
+            m = min(chunk, N + 1 - k0)
+            np.multiply(ks + k0, T, out=tt)
+            tt += t0
+            trig()
+            rec = REC[:m]
+            seg = slice(k0, k0 + m)
+            sig["t"][seg] = tt[:m]
+            for key in ("q", "qd", "y", "y_hat", "theta_hat", "sigma", "tau", "y_d"):
+                sig[key][seg] = rec[:, sl[key]]
+            sig["y_meas"][seg] = sig["y"][seg]
+            sig["zeta_1"][seg] = rec[:, sl["zeta_1"]][:, 0]
+            # the per-sample loop's checks, in its order
+            y = rec[:, sl["y"]]
+            dy0, dy1 = y[:, 0] - center[0], y[:, 1] - center[1]
+            bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
+            bad_s = np.abs(np.sin(rec[:, sl["q"]][:, 1])) < tol
+            bad_tau = ~np.all(np.isfinite(rec[:, sl["tau"]]), axis=1)
+            bad_x = ~np.all(np.isfinite(XP[:m]), axis=1)
+            if k0 + m - 1 == N:
+                bad_x[m - 1] = False  # no plant step after the last sample
+            bad = bad_y | bad_s | bad_tau | bad_x
+            if bad.any():
+                j = int(np.argmax(bad))
+                k = k0 + j
+                t = float(tt[j])
+                prev_c = XC[j - 1] if j else xc_in
+                prev_p = XP[j - 1] if j else xp_in
+                if bad_y[j]:
+                    settle(prev_c, prev_p, None, k)
+                    raise diverged_image(k, t, y[j].tolist(), y_bound)
+                if bad_s[j]:
+                    settle(prev_c, prev_p, None, k)
+                    check_configuration(sig["q"][k], k, t, tol)
+                settle(XC[j], prev_p if bad_tau[j] else XP[j], rec[j], k + 1)
+                if bad_tau[j]:
+                    raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): torque "
+                                          f"{rec[j, sl['tau']].tolist()} is not finite")
+                raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): plant state "
+                                      f"{XP[j].tolist()} is not finite")
+            xc_in[:] = XC[m - 1]
+            xp_in[:] = XP[m - 1]
+            k0 += m
+            if bar is not None:
+                bar.update(m)
+        last = REC[m - 1]
+        settle(xc_in, last[: 2 * n], last, N + 1)
+        k = N + 1
+    except ServogenError as e:
+        status, message = end_of_run(e, k, finish)
+    finally:
+        if bar is not None:
+            bar.close()
+    return finish(status, message)

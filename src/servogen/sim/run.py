@@ -1,0 +1,270 @@
+"""Setting a run up: a scenario plus overrides -> a :class:`Run` (nothing executed yet).
+
+:func:`make_run` validates the scenario (:mod:`servogen.sim.scenarios`), loads the model,
+builds the true and the nominal camera, the trajectory, the gains and bounds, the
+controller (:class:`~servogen.runtime.controller.Controller`), the plant and the
+measurement (through :mod:`servogen.sim.plants`), and checks the start and the
+workspace. Knows nothing of how the loop runs (:mod:`servogen.sim.loop`,
+:mod:`servogen.sim.fused`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from servogen.errors import ScenarioError
+from servogen.sim.scenarios import Finite, Positive
+from servogen.validation import describe
+
+OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
+             "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
+             "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
+             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect")
+"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
+
+_MODEL_CACHE = {}
+
+
+@dataclass(frozen=True)
+class Run:
+    """Everything a closed-loop run needs, built by :func:`make_run`.
+
+    Attributes
+    ----------
+    scenario : Scenario, the validated scenario
+    model : the loaded servogen model
+    camera, camera_nominal : Camera, the true camera (plant) and the controller's
+    trajectory : Trajectory
+    controller : Controller
+    plant : plant (see :mod:`servogen.sim.plants`)
+    measurement : measurement (see :mod:`servogen.sim.plants`)
+    q0 : ndarray, the start configuration (at rest)
+    duration, T : float, s
+    y_bound : float, px from the image centre that ends the run as diverged
+    path : {"fused", "runtime"}, the loop that will run (fused only when eligible)
+    compile : bool, generated code compiled to C
+    build_dir : Path, where compiled code goes
+    progress : bool or None, progress bar (None: on a terminal, for long runs)
+    meta : dict, JSON-serialisable description of the run (saved with the result)
+    """
+
+    scenario: object
+    model: object
+    camera: object
+    camera_nominal: object
+    trajectory: object
+    controller: object
+    plant: object
+    measurement: object
+    q0: np.ndarray
+    duration: float
+    T: float
+    y_bound: float
+    path: str
+    compile: bool
+    build_dir: Path
+    progress: object
+    meta: dict
+
+
+def resolve_robot(robot, source):
+    """A scenario's ``robot``: a preset name, a generated folder, or a robot description
+    TOML (generated on first use into ``build/models/``); relative paths are taken from
+    the scenario file's folder."""
+    robot = str(robot)
+    p = Path(robot)
+    if not p.is_absolute() and source and not source.startswith("<"):
+        cand = Path(source).resolve().parent / p
+        if cand.exists():
+            p = cand
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
+        from servogen.export.generate import generate  # needs SymPy: only for descriptions
+        from servogen.export.loader import build_root
+        from servogen.robots import load_robot
+
+        desc = load_robot(p)
+        out = build_root(p.parent / "generated" / desc.name) / "models" / desc.name
+        generate(desc, out)
+        return str(out)
+    return str(p) if p.exists() else robot
+
+
+def load_model(robot, backend):
+    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
+    import servogen
+    from servogen.export.loader import resolve
+
+    folder = resolve(robot)
+    man = folder / "manifest.json"
+    key = (str(folder.resolve()), backend, man.stat().st_mtime_ns)
+    if key not in _MODEL_CACHE:
+        _MODEL_CACHE[key] = servogen.load(folder, backend=backend)
+    return _MODEL_CACHE[key]
+
+
+def _camera(section, base=None):
+    from servogen.sim.camera import Camera
+
+    sec = dict(section)
+    offset = sec.pop("phi_offset", None)
+    if "phi_deg" in sec:
+        sec["phi"] = math.radians(sec.pop("phi_deg"))
+    cam = (base or Camera()).replace(**sec)
+    if offset is not None:
+        cam = cam.replace(phi=cam.phi + offset)
+    return cam
+
+
+def _choose_path(sc, ov):
+    """The loop asked for: the override ``path`` (or the old spellings ``whole_step`` and
+    ``fused``), else the scenario's ``path`` (or its old ``whole_step``)."""
+    if "path" in ov:
+        return ov["path"]
+    for old in ("whole_step", "fused"):
+        if old in ov:
+            return "fused" if ov[old] else "runtime"
+    if "path" not in sc.data and sc.get("whole_step") is not None:
+        return "fused" if sc.get("whole_step") else "runtime"
+    return sc.get("path")
+
+
+class OverridesModel(BaseModel):
+    """The numbers and choices of :func:`make_run`'s overrides (and the CLI's options)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    phi: Finite | None = None
+    phi_nominal: Finite | None = None
+    duration: Positive | None = None
+    T: Positive | None = None
+    substeps: Annotated[int, Field(strict=True, ge=1)] | None = None
+    y_bound: Positive | None = None
+    theta_hat0_factor: Finite | None = None
+    law: Literal["adaptive", "nonadaptive"] | None = None
+    path: Literal["fused", "runtime"] | None = None
+    backend: Literal["compiled", "casadi", "sympy"] | None = None
+    integrator: Literal["rk4", "solve_ivp"] | None = None
+    elbow: Literal["up", "down"] | None = None
+    theta_update: Literal["implicit", "explicit"] | None = None
+
+
+def check_overrides(ov, where="simulate", option_names=False):
+    """Validate the overrides ``ov`` (finite numbers, ranges, choices); a bad one is a
+    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``)."""
+    try:
+        OverridesModel.model_validate(ov)
+    except ValidationError as e:
+        msg = describe(e, where)
+        key = str(e.errors()[0]["loc"][0])
+        if option_names:
+            msg = msg.replace(f": {key} =", f": --{key.replace('_', '-')} =", 1)
+        raise ScenarioError(msg) from None
+
+
+def make_run(scenario, **overrides):
+    """Set up a run from a scenario and overrides (see :func:`servogen.sim.simulate`).
+
+    Returns
+    -------
+    Run
+    """
+    from servogen.export.compile import have_compiler
+    from servogen.export.loader import build_root
+    from servogen.runtime.bounds import Bounds
+    from servogen.runtime.controller import Controller
+    from servogen.runtime.gains import Gains, check_camera_alignment
+    from servogen.runtime.trajectories import make_trajectory
+    from servogen.sim.fused import fused_eligible
+    from servogen.sim.ik import check_trajectory_workspace, ik_image
+    from servogen.sim.plants import MeasurementSpec, PlantSpec, make_measurement, make_plant
+    from servogen.sim.scenarios import load_scenario
+
+    bad = set(overrides) - set(OVERRIDES)
+    if bad:
+        raise TypeError(f"simulate: unknown override(s) {sorted(bad)}; known: {list(OVERRIDES)}")
+    sc = load_scenario(scenario)
+    ov = {k: v for k, v in overrides.items() if v is not None}
+    check_overrides(ov)
+    get = lambda k: ov.get(k, sc.get(k))  # noqa: E731
+    backend = get("backend")
+    if "backend" not in ov and "backend" not in sc.data and not have_compiler():
+        backend = "casadi"  # the default "compiled" needs a C compiler
+    model = ov.get("model") or load_model(resolve_robot(get("robot"), sc.source), backend)
+    cam_sec = sc.section("camera")
+    if "phi" in ov:
+        cam_sec.pop("phi", None)
+        cam_sec["phi_deg"] = float(ov["phi"])
+    cam_true = _camera(cam_sec)
+    nom_sec = sc.section("camera_nominal")
+    if "phi_nominal" in ov:
+        nom_sec.pop("phi_offset", None)
+        nom_sec.pop("phi", None)
+        nom_sec["phi_deg"] = float(ov["phi_nominal"])
+    cam_nom = _camera(nom_sec, base=cam_true)
+    check_camera_alignment(cam_true.phi, cam_nom.phi)
+    traj = ov.get("trajectory") or make_trajectory(sc.section("trajectory"))
+    gains = Gains().replace(**sc.section("gains", given_only=True))
+    if ov.get("gains"):
+        gains = gains.replace(**ov["gains"])
+    bounds = Bounds.from_nominal(model.theta_nominal,
+                                 factors=sc.section("bounds", given_only=True) or None,
+                                 names=tuple(model.theta_names))
+    T = float(get("T"))
+    duration = float(get("duration"))
+    singular_tol = float(sc.get("singular_tol"))
+    y0 = sc.get("y0")
+    y_start = traj.initial(0.0) if y0 is None else np.asarray(y0, float)
+    q0 = ik_image(model, cam_true, y_start, elbow=get("elbow"), singular_tol=singular_tol)
+    if ov.get("check_workspace", True):
+        check_trajectory_workspace(model, cam_true, traj, 0.0, duration, y_start,
+                                   singular_tol=singular_tol)
+    compile_ = get("compile")
+    if compile_ is None:
+        compile_ = have_compiler()
+    compile_ = bool(compile_)
+    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root(model.path) / "sim"
+    psec = sc.section("plant")
+    pi_true = ov.get("pi_true", psec.pop("pi_true", None))
+    scale = psec.pop("pi_scale", None)
+    if pi_true is None and scale is not None:
+        pi_true = [v * scale for v in model.pi_nominal]
+    plant = make_plant(PlantSpec(
+        engine=psec.pop("engine"), model=model, camera=cam_true, T=T,
+        substeps=int(get("substeps")), integrator=get("integrator"), v_s=psec.pop("v_s"),
+        pi_true=None if pi_true is None else tuple(pi_true), disturbance=ov.get("disturbance"),
+        compile=compile_, build_dir=build_dir, robot=str(get("robot")), options=psec))
+    msec = sc.section("measurement")
+    msec.update(ov.get("measurement", {}) or {})
+    meas = make_measurement(MeasurementSpec(camera=msec.pop("camera", "model"), options=msec,
+                                            camera_model=cam_true, plant=plant))
+    path = _choose_path(sc, ov)
+    if path == "fused" and not fused_eligible(plant, meas):
+        path = "runtime"  # a disturbance function, solve_ivp or a non-ideal camera
+    law = get("law")
+    ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
+                      theta_hat0_factor=float(get("theta_hat0_factor")),
+                      adaptive=(law == "adaptive"), singular_tol=singular_tol,
+                      theta_update=ov.get("theta_update", "implicit"),
+                      compile=compile_ and path == "runtime", build_dir=build_dir / "law",
+                      inspect=bool(ov.get("inspect", False)))
+    meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
+            "law": law, "path": path, "compile": compile_, "backend": model.backend,
+            "duration": duration, "camera": cam_true.vector().tolist(),
+            "camera_nominal": cam_nom.vector().tolist(), "phi_deg": math.degrees(cam_true.phi),
+            "phi_nominal_deg": math.degrees(cam_nom.phi), "gains": gains.__dict__,
+            "theta_names": list(model.theta_names),
+            "theta_nominal": [float(v) for v in model.theta_nominal], "q0": q0.tolist(),
+            "robot": model.name}
+    return Run(scenario=sc, model=model, camera=cam_true, camera_nominal=cam_nom,
+               trajectory=traj, controller=ctrl, plant=plant, measurement=meas, q0=q0,
+               duration=duration, T=T, y_bound=float(get("y_bound")), path=path,
+               compile=compile_, build_dir=build_dir, progress=ov.get("progress"), meta=meta)

@@ -1,0 +1,66 @@
+"""Turning a pydantic ``ValidationError`` into servogen's one-line messages.
+
+The schemas themselves live next to what they validate (``runtime/gains.py``,
+``sim/scenarios.py``); this module only knows how to name the file, the table, the key,
+the value and the allowed range of the most telling error. It imports nothing from
+servogen.
+"""
+
+from __future__ import annotations
+
+# errors that only say "not this type of the union": a constraint error is more telling
+_TYPE_ONLY = ("_type", "_parsing", "union_tag", "literal_error", "model_attributes_type")
+
+
+def _rank(err):
+    kind = err.get("type", "")
+    return (kind.endswith(_TYPE_ONLY) or kind in ("literal_error",), -len(err.get("loc", ())))
+
+
+def _key(loc, tags=()):
+    """``('gains', 'Gamma', 'tuple[...]', 1)`` -> ``('gains', 'Gamma[1]')``: drop union tags."""
+    parts = []
+    for p in loc:
+        if p in tags:
+            continue
+        if isinstance(p, int):
+            if parts:
+                parts[-1] = f"{parts[-1]}[{p}]"
+            continue
+        if (any(c in p for c in "[]()") or p.startswith(("constrained-", "function-"))
+                or p in ("float", "int", "str", "bool", "list", "tuple", "dict")):
+            continue
+        parts.append(p)
+    return parts
+
+
+def describe(exc, where, tables=(), tags=()):
+    """One line for the pydantic ``ValidationError`` ``exc``.
+
+    Parameters
+    ----------
+    exc : pydantic.ValidationError
+    where : str, where the values came from (a file name, ``"gains"``...)
+    tables : names of the sub-models that are TOML tables (written ``[name] key``)
+    tags : discriminator values of tagged unions (left out of the key's name)
+    """
+    errs = sorted(exc.errors(include_url=False), key=_rank)
+    e = errs[0]
+    parts = _key(e.get("loc", ()), tags)
+    if parts and parts[0] in tables:
+        name = f"[{parts[0]}] " + ".".join(parts[1:]) if len(parts) > 1 else f"[{parts[0]}]"
+    else:
+        name = ".".join(parts)
+    msg = e.get("msg", "invalid")
+    kind = e.get("type", "")
+    if kind == "extra_forbidden":
+        if parts and parts[0] in tables and len(parts) > 1:
+            return (f"{where}: unknown key {parts[-1]!r} in [{parts[0]}]; check its spelling "
+                    "against the schema (docs/schemas/)")
+        return f"{where}: unknown key {name!r}; check its spelling against the schema"
+    if kind == "missing":
+        return f"{where}: missing required key {name}"
+    if kind == "value_error":  # a check across keys (model validator)
+        return f"{where}: {name + ': ' if name else ''}{msg.removeprefix('Value error, ')}"
+    value = e.get("input")
+    return f"{where}: {name} = {value!r} is invalid: {msg[0].lower() + msg[1:]}"
