@@ -4,7 +4,12 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup test test-fast demo generate notebooks bench clean
+.PHONY: help setup test test-fast demo generate notebooks bench clean
+.DEFAULT_GOAL := help
+
+## List the targets (this message).
+help:
+	@awk '/^## /{doc=substr($$0, 4); next} /^[a-z][a-z-]*:/{if (doc != "") {split($$0, t, ":"); printf "  make %-10s %s\n", t[1], doc}; doc=""}' $(MAKEFILE_LIST)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -12,6 +17,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+## Create .venv and install servogen with every extra (the other targets do it on first use).
 setup: $(STAMP)
 
 ## Run the whole test suite (slow closed-loop runs included), on both cores.
@@ -22,7 +28,7 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -n 2 -m "not slow"
 
-## The paper's experiment: paper-circle at 0 and 45 degrees and the misaligned camera.
+## The paper's experiment (paper-circle at 0, 45 degrees, misaligned camera; fused, compiled).
 demo: $(STAMP)
 	$(PY) -m servogen.cli demo --out results
 
@@ -38,5 +44,6 @@ notebooks: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
 
+## Remove build/, results/ and caches.
 clean:
 	rm -rf build results .pytest_cache

@@ -140,14 +140,3 @@ def run_demo_command(args):
     check_overrides(over, where="command line", option_names=True)
     summary = run_demo(args.out, **over)
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1
-
-
-def main(argv=None):
-    """Stand-alone entry point: ``python -m servogen.sim.cli_simulate SCENARIO ...``."""
-    from servogen.cli import main as cli_main
-
-    return cli_main(["simulate", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
