@@ -1,21 +1,21 @@
 """Independent plain-NumPy reference for servogen's image-based visual servoing.
 
 This module shares **no code** with ``servogen`` (it must never import it).  It
-re-implements, by hand, from ``shared/ALGORITHM.md`` and ``docs/runtime.md``:
+re-implements, by hand, from the paper and ``docs/runtime.md``:
 
-* the two-link planar vertical arm (ALGORITHM §1-§2) in closed form: ``fk``, ``J``,
+* the two-link planar vertical arm (the paper's sections 1-2) in closed form: ``fk``, ``J``,
   ``Jdot``, ``H``, ``C`` (Christoffel), ``g``, ``D`` and forward dynamics, with the
   physical vector per link ``(m, cx, cy, Izz, fv, fc)``;
 * the 6 base parameters of ``a465_planar`` (``cy = 0``)
   ``theta = [ZZ1 + l1^2 M2, MX1 + l1 M2, FV1, ZZ2, MX2, FV2]`` and the joint-space
   regressor ``Y(q, v, a)`` in that order;
 * the camera (3) and the image-space model (11)-(16) and regressors ``Y_y``, ``Y_P``,
-  ``Y_N``, evaluated *numerically* through the mapping formulas of ALGORITHM §3;
+  ``Y_N``, evaluated *numerically* through the mapping formulas of the paper's section 3;
 * :class:`ReferenceController` - the sampled-data controller of docs/runtime.md;
 * :class:`ReferencePlant` - RK4 plant with Coulomb friction;
 * :func:`initial_configuration` and :func:`simulate_reference`.
 
-Derivation of the closed form (frames as in ALGORITHM §1: ``q1`` from the robot x-axis,
+Derivation of the closed form (frames as in the paper's section 1: ``q1`` from the robot x-axis,
 ``q2`` relative, x right, y up, gravity ``(0, -g0)``).  With ``R(a)`` the planar
 rotation, the COM of link 1 is ``p1 = R(q1) [cx1, cy1]`` and that of link 2 is
 ``p2 = l1 [c1, s1] + R(q1+q2) [cx2, cy2]``; angular rates ``w1 = q1'``,
@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 # --------------------------------------------------------------------------------------
-# Scenario constants (SCENARIOS.md)
+# Scenario constants (the paper's experiment)
 # --------------------------------------------------------------------------------------
 
 L1 = 0.305
@@ -63,7 +63,7 @@ CAM_PAPER = np.array([72727.0, 0.008, 1.2, 0.0, 0.413, 0.137, 320.0, 240.0])
 
 THETA_NAMES = ("ZZ1R", "MX1R", "FV1", "ZZ2", "MX2", "FV2")
 
-#: ALGORITHM.md §10 defaults
+#: the paper's section-10 defaults
 DEFAULT_GAINS = dict(
     Lambda_z=20.0,
     Lambda_y=5.0,
@@ -278,7 +278,7 @@ def regressor(q, v, a, lengths=LENGTHS, g0=G0):
 
 
 # --------------------------------------------------------------------------------------
-# Camera and image-space model (ALGORITHM §3)
+# Camera and image-space model (the paper's section 3)
 # --------------------------------------------------------------------------------------
 
 

@@ -1,4 +1,4 @@
-"""Gains and bounds: defaults of ALGORITHM §10, validation naming field and value."""
+"""Gains and bounds: defaults of the paper's section 10, validation naming field and value."""
 
 import math
 

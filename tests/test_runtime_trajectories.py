@@ -1,4 +1,4 @@
-"""Trajectories (ALGORITHM §4): derivatives against finite differences; CasADi = numpy."""
+"""Trajectories (the paper's section 4): derivatives against finite differences; CasADi = numpy."""
 
 import casadi as ca
 import numpy as np

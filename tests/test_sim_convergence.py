@@ -1,4 +1,4 @@
-"""Acceptance: the paper's scenarios converge (ALGORITHM §10 table), measured after 15 s."""
+"""Acceptance: the paper's scenarios converge (the paper's section 10 table), measured after 15 s."""
 
 import time
 

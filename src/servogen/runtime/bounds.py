@@ -69,7 +69,7 @@ class Bounds:
 
     @classmethod
     def from_nominal(cls, theta, factors=None, names=()):
-        """Bounds from a nominal ``theta`` (factors default to ALGORITHM §10)."""
+        """Bounds from a nominal ``theta`` (factors default to the paper's section 10)."""
         f = dict(DEFAULT_FACTORS)
         if factors:
             unknown = set(factors) - set(f)

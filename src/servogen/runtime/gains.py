@@ -29,7 +29,7 @@ _PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base para
 class GainsModel(BaseModel):
     """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`).
 
-    ``lam`` is accepted for ``forgetting`` (its name before servogen 0.2).
+    ``lam`` (the old spelling) is accepted for ``forgetting``.
     """
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True, strict=False)
