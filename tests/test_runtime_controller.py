@@ -7,9 +7,13 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-import servogen.runtime.law as law
 from servogen.errors import (
-    CameraMisalignmentError, GainsError, NonFiniteMeasurementError, SingularConfigurationError)
+    CameraMisalignmentError,
+    GainsError,
+    NonFiniteMeasurementError,
+    SingularConfigurationError,
+)
+from servogen.runtime import law
 from servogen.runtime.controller import Controller
 from servogen.runtime.gains import Gains
 from servogen.runtime.law import rotation_phi
@@ -116,7 +120,7 @@ def test_nonadaptive_torque_is_JT_R_nominal(model):
 @pytest.mark.slow
 def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
-    b, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False)
+    _, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(law, "rotation_phi", lambda phi: np.eye(2))  # literal tau = J^T F_c
         b2 = make_run("paper-circle", model=model, duration=4.0, law="nonadaptive",

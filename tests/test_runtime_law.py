@@ -10,9 +10,10 @@ import pytest
 from scipy.linalg import expm
 
 from servogen.runtime.bounds import Bounds
-from servogen.runtime.law import (
-    bounding_term as _bounding_term, filter_coefficients, gershgorin_lower as _gershgorin,
-    implicit_theta_update as _implicit)
+from servogen.runtime.law import bounding_term as _bounding_term
+from servogen.runtime.law import filter_coefficients
+from servogen.runtime.law import gershgorin_lower as _gershgorin
+from servogen.runtime.law import implicit_theta_update as _implicit
 
 B = Bounds.from_nominal([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 

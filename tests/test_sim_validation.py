@@ -11,8 +11,13 @@ import servogen
 import servogen.sim.run as run_setup
 from servogen.cli import main
 from servogen.errors import CameraError, ScenarioError, ServogenError
-from servogen.sim.scenarios import (ScenarioModel, load_scenario, scenario_dir,
-                                    scenario_json_schema, scenario_json_schema_text)
+from servogen.sim.scenarios import (
+    ScenarioModel,
+    load_scenario,
+    scenario_dir,
+    scenario_json_schema,
+    scenario_json_schema_text,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -93,8 +98,8 @@ def test_old_spellings_are_accepted(tmp_path):
     ("camera", "alpha", "0.0", r"\[camera\] alpha = 0.0 .*greater than 0", CameraError),
     ("camera", "lam", "-1.0", r"\[camera\] lam = -1.0 .*greater than 0", CameraError),
     ("camera", "o3", "0.001", r"o3 = 0.001 must be > focal", CameraError),
-    ("measurement", "noise_px", "-1.0", r"\[measurement\] noise_px = -1.0 .*greater than or "
-                                        "equal to 0", ScenarioError),
+    ("measurement", "noise_px", "-1.0", (r"\[measurement\] noise_px = -1.0 .*greater than or "
+                                         "equal to 0"), ScenarioError),
     ("measurement", "frame_rate", "0.0", r"frame_rate = 0.0 .*greater than 0", ScenarioError),
     ("measurement", "latency", "-0.1", r"latency = -0.1", ScenarioError),
     ("gains", "K_p", "nan", r"\[gains\] K_p = nan .*finite", ScenarioError),

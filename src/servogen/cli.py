@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{cmd}: interrupted", file=sys.stderr)
         return 130
-    except Exception as e:  # a bug: say so, and how to report it
+    except Exception as e:  # noqa: BLE001 -- a bug: say so, and how to report it
         if debug:
             traceback.print_exc()
         print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",

@@ -30,7 +30,7 @@ class Bounds:
     """
 
     L: np.ndarray
-    l: np.ndarray  # noqa: E741
+    l: np.ndarray
     m: np.ndarray
     M: np.ndarray
     u: np.ndarray

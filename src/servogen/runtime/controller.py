@@ -19,12 +19,20 @@ import math
 
 import numpy as np
 
-from servogen.errors import (BoundsError, NonFiniteMeasurementError,
-                             SingularConfigurationError)
+from servogen.errors import (
+    BoundsError,
+    NonFiniteMeasurementError,
+    SingularConfigurationError,
+)
 from servogen.runtime.bounds import Bounds
 from servogen.runtime.gains import Gains
 from servogen.runtime.law import inspect_slices, law_function, s0_at_rest
-from servogen.runtime.state import ControllerConfig, ControllerState, state_sizes, state_slices
+from servogen.runtime.state import (
+    ControllerConfig,
+    ControllerState,
+    state_sizes,
+    state_slices,
+)
 
 
 def check_finite(v, name, sample, t):

@@ -133,7 +133,7 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
     N_f = ca.reshape(parts["N_f"], 2, p)
     Z = ca.reshape(parts["Z"], p, p)
     b, th, s0, t0 = parts["b"], parts["theta_hat"], parts["s0"], parts["t0"]
-    dm = lambda v: ca.DM(np.asarray(v, float))  # noqa: E731
+    dm = lambda v: ca.DM(np.asarray(v, float))
     Lz, Ly = dm(g.diag("Lambda_z")), dm(g.diag("Lambda_y"))
     Kb, Kg, Kp = dm(g.diag("K_beta")), dm(g.diag("K_gamma")), dm(g.diag("K_p"))
     cam = ca.DM(config.camera)

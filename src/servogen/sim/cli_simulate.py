@@ -78,7 +78,7 @@ def prepare_out(out):
 
 def _print_metrics(name, result, out, stream):
     m = result.metrics()
-    fmt = lambda v: "n/a" if v is None else ", ".join(f"{x:.3f}" for x in v)  # noqa: E731
+    fmt = lambda v: "n/a" if v is None else ", ".join(f"{x:.3f}" for x in v)
     print(f"{name}: status {result.status}" + (f" ({result.message})" if result.message else ""),
           file=stream)
     print(f"  after {m['settle_time']:g} s: max |y - y_d| = [{fmt(m['tracking_max_px'])}] px, "

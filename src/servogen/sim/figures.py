@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
 
 

@@ -10,15 +10,20 @@ per-sample loop (:mod:`servogen.sim.loop`), to rounding. Knows nothing of scenar
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
 from servogen.errors import DivergenceError, ServogenError
 from servogen.runtime.controller import check_configuration
-from servogen.sim.loop import (diverged_image, end_of_run, make_result, new_signals,
-                               progress_bar)
+from servogen.sim.loop import (
+    begin,
+    diverged_image,
+    end_of_run,
+    new_signals,
+    progress_bar,
+    result_maker,
+)
 
 
 def fused_eligible(plant, measurement):
@@ -89,19 +94,11 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     for j, a in enumerate((XC, XP, REC)):
         buf.set_res(j, memoryview(a.reshape(-1)))
     sig = new_signals(N + 1, n, p)
-    plant.reset(q0)
-    measurement.reset(T, N)
     center = plant.cam[6:8]
     tol = controller.singular_tol
-    y_true = np.zeros(2)
     status, message = "ok", ""
     bar = progress_bar(progress, N + 1, desc)
-    wall0 = time.perf_counter()
-
-    def finish(status, message):
-        return make_result(sig, max(k, 0), meta, duration, T, controller.bounds, status,
-                           message, time.perf_counter() - wall0)
-
+    finish = result_maker(sig, meta, duration, T, controller.bounds)
     k = -1
     ks = np.arange(chunk, dtype=float)
 
@@ -113,9 +110,7 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             controller.set_state(xc, steps, tau=last[sl["tau"]], aux=last[nr - 3:])
 
     try:
-        plant.image(y_true)
-        y_meas = measurement.measure(0, y_true)
-        controller.reset(t0, plant.q.copy(), y_meas.copy())
+        begin(controller, plant, measurement, q0, T, N, t0)
         xc_in[:] = controller.x
         xp_in[:] = plant.x
         k0 = 0
@@ -172,4 +167,4 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     finally:
         if bar is not None:
             bar.close()
-    return finish(status, message)
+    return finish(k, status, message)

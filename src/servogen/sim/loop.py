@@ -40,6 +40,18 @@ def new_signals(n_samples, n, p):
             "theta_hat": np.zeros((N, p)), "sigma": np.zeros((N, 2)), "zeta_1": np.zeros(N)}
 
 
+def begin(controller, plant, measurement, q0, T, N, t0):
+    """Reset plant, measurement and controller for ``N + 1`` samples from rest at ``q0``;
+    returns the true and the measured image at ``t0``."""
+    plant.reset(q0)
+    measurement.reset(T, N)
+    y_true = np.zeros(2)
+    plant.image(y_true)
+    y_meas = measurement.measure(0, y_true)
+    controller.reset(t0, plant.q.copy(), y_meas.copy())
+    return y_true, y_meas
+
+
 def end_of_run(e, k, finish):
     """How a run that raised ``e`` at sample ``k`` ends: a divergence stops it (its
     samples kept); bad input (NaN measurement, singular start...) is raised again with
@@ -50,19 +62,25 @@ def end_of_run(e, k, finish):
         if k <= 0:
             raise e
         return "diverged", f"diverged into the singularity: {e}"
-    e.result = finish("error", f"{type(e).__name__}: {e}")
+    e.result = finish(k, "error", f"{type(e).__name__}: {e}")
     raise e
 
 
-def make_result(sig, kept, meta, duration, T, bounds, status, message, wall):
-    """The :class:`Result` of the first ``kept`` samples of ``sig``."""
-    signals = {key: v[:kept] for key, v in sig.items()}
-    meta = dict(meta or {})
-    meta.setdefault("duration", duration)
-    meta["T"] = T
-    meta["wall_time_s"] = wall
-    meta["bounds"] = {k2: getattr(bounds, k2).tolist() for k2 in "LlmMuU"}
-    return Result(signals, meta, status, message)
+def result_maker(sig, meta, duration, T, bounds):
+    """``finish(k, status, message) -> Result`` of the samples before ``k`` (wall time
+    counted from this call)."""
+    wall0 = time.perf_counter()
+
+    def finish(k, status, message):
+        signals = {key: v[:max(k, 0)] for key, v in sig.items()}
+        m = dict(meta or {})
+        m.setdefault("duration", duration)
+        m["T"] = T
+        m["wall_time_s"] = time.perf_counter() - wall0
+        m["bounds"] = {k2: getattr(bounds, k2).tolist() for k2 in "LlmMuU"}
+        return Result(signals, m, status, message)
+
+    return finish
 
 
 def diverged_image(k, t, y, y_bound):
@@ -94,23 +112,13 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     sig = new_signals(N + 1, n, p)
     t_, q_, qd_, y_, ym_, yd_, yh_, tau_, th_, sg_, z1_ = (sig[k] for k in (
         "t", "q", "qd", "y", "y_meas", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1"))
-    plant.reset(q0)
-    measurement.reset(T, N)
     center = plant.cam[6:8]
-    y_true = np.zeros(2)
     status, message = "ok", ""
     bar = progress_bar(progress, N + 1, desc)
-    wall0 = time.perf_counter()
-
-    def finish(status, message):
-        return make_result(sig, max(k, 0), meta, duration, T, controller.bounds, status,
-                           message, time.perf_counter() - wall0)
-
+    finish = result_maker(sig, meta, duration, T, controller.bounds)
     k = -1
     try:
-        plant.image(y_true)
-        y_meas = measurement.measure(0, y_true)
-        controller.reset(t0, plant.q.copy(), y_meas.copy())
+        y_true, y_meas = begin(controller, plant, measurement, q0, T, N, t0)
         for k in range(N + 1):
             t = t0 + k * T
             if k:
@@ -147,4 +155,4 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     finally:
         if bar is not None:
             bar.close()
-    return finish(status, message)
+    return finish(k, status, message)

@@ -69,13 +69,16 @@ PLANT_ENGINES = {"servogen": _servogen_plant}
 """``[plant] engine`` -> factory ``f(PlantSpec) -> plant``."""
 
 
+def _dispatch(registry, key, where, spec):
+    factory = registry.get(key)
+    if factory is None:
+        raise ScenarioError(f"{where} = {key!r} is unknown; choose one of {sorted(registry)}")
+    return factory(spec)
+
+
 def make_plant(spec):
     """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine)."""
-    factory = PLANT_ENGINES.get(spec.engine)
-    if factory is None:
-        raise ScenarioError(f"[plant] engine = {spec.engine!r} is unknown; choose one of "
-                            f"{sorted(PLANT_ENGINES)}")
-    return factory(spec)
+    return _dispatch(PLANT_ENGINES, spec.engine, "[plant] engine", spec)
 
 
 @dataclass(frozen=True)
@@ -102,8 +105,4 @@ MEASUREMENT_CAMERAS = {"model": _model_measurement}
 
 def make_measurement(spec):
     """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one)."""
-    factory = MEASUREMENT_CAMERAS.get(spec.camera)
-    if factory is None:
-        raise ScenarioError(f"[measurement] camera = {spec.camera!r} is unknown; choose one of "
-                            f"{sorted(MEASUREMENT_CAMERAS)}")
-    return factory(spec)
+    return _dispatch(MEASUREMENT_CAMERAS, spec.camera, "[measurement] camera", spec)

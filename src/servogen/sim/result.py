@@ -58,7 +58,7 @@ class Result:
         ts = settle_time(duration, settle)
         sel = t >= ts - 1e-12
         m = {"settle_time": ts, "status": self.status, "message": self.message,
-             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": int(len(t))}
+             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": len(t)}
         for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
             e = self.signals["y"][sel] - self.signals[ref][sel]
             if e.size:

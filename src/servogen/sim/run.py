@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-
 from typing import Annotated, Literal
 
 import numpy as np
@@ -87,7 +86,9 @@ def resolve_robot(robot, source):
     if p.suffix == ".toml":
         if not p.is_file():
             raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
-        from servogen.export.generate import generate  # needs SymPy: only for descriptions
+        from servogen.export.generate import (
+            generate,  # needs SymPy: only for descriptions
+        )
         from servogen.export.loader import build_root
         from servogen.robots import load_robot
 
@@ -185,7 +186,12 @@ def make_run(scenario, **overrides):
     from servogen.runtime.trajectories import make_trajectory
     from servogen.sim.fused import fused_eligible
     from servogen.sim.ik import check_trajectory_workspace, ik_image
-    from servogen.sim.plants import MeasurementSpec, PlantSpec, make_measurement, make_plant
+    from servogen.sim.plants import (
+        MeasurementSpec,
+        PlantSpec,
+        make_measurement,
+        make_plant,
+    )
     from servogen.sim.scenarios import load_scenario
 
     bad = set(overrides) - set(OVERRIDES)
@@ -194,7 +200,7 @@ def make_run(scenario, **overrides):
     sc = load_scenario(scenario)
     ov = {k: v for k, v in overrides.items() if v is not None}
     check_overrides(ov)
-    get = lambda k: ov.get(k, sc.get(k))  # noqa: E731
+    get = lambda k: ov.get(k, sc.get(k))
     backend = get("backend")
     if "backend" not in ov and "backend" not in sc.data and not have_compiler():
         backend = "casadi"  # the default "compiled" needs a C compiler

@@ -24,10 +24,16 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
-from pydantic import (AliasChoices, BaseModel, ConfigDict, Field, ValidationError,
-                      model_validator)
+from pydantic import (
+    AliasChoices,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from servogen.errors import CameraError, ScenarioError
 from servogen.runtime.gains import GainsModel
@@ -115,7 +121,7 @@ class VelocityFieldTable(_Table):
     eps: Positive = 5.0
 
 
-Trajectory = Annotated[Union[CircleTable, QuinticTable, VelocityFieldTable],
+Trajectory = Annotated[CircleTable | QuinticTable | VelocityFieldTable,
                        Field(discriminator="kind")]
 
 
@@ -123,7 +129,7 @@ class BoundsTable(_Table):
     """``[bounds]``: factors of the nominal ``theta`` giving ``L < l < m <= M < u < U``."""
 
     L: Positive | None = None
-    l: Positive | None = None  # noqa: E741
+    l: Positive | None = None
     m: Positive | None = None
     M: Positive | None = None
     u: Positive | None = None
