@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-from servogen.errors import SingularConfigurationError, UnreachableError, WorkspaceError
+from servogen.errors import (ScenarioError, SingularConfigurationError, UnreachableError,
+                             WorkspaceError)
 
 
 def link_lengths(model):
@@ -30,7 +31,7 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
     singular_tol : ``|sin q2|`` below this is an error (det J ~ 0)
     """
     if elbow not in ("up", "down"):
-        raise ValueError(f"elbow must be 'up' or 'down', got {elbow!r}")
+        raise ScenarioError(f"elbow must be 'up' or 'down', got {elbow!r}")
     l1, l2 = link_lengths(model)
     x = np.asarray(x, float)
     r2 = float(x @ x)
