@@ -73,7 +73,8 @@ class Controller:
     adaptive : bool, False for the non-adaptive law (30)
     theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
     singular_tol : float, a configuration with ``|sin q2| < singular_tol`` is an error
-    compile : bool, generate C for the law and compile it (cached by its source's hash)
+    compile : bool, generate C for the law and compile it (cached by its source's hash;
+        not with ``inspect``, which evaluates the graph with its extra output interpreted)
     build_dir : folder for the compiled law (default: the model's build folder)
     inspect : bool, evaluate the law with its inspection output (see :attr:`last`)
 
@@ -110,14 +111,14 @@ class Controller:
             build_dir = build_root(model.path) / "law"
         self.build_dir = build_dir
         f = self.function
-        if self.compile:
+        self.inspect = bool(inspect)
+        if self.inspect:  # the graph with its inspection output (interpreted)
+            f = law_function(model, self.config, trajectory, inspect=True, name="law_inspect")
+            self._info_slices = inspect_slices(p)
+        elif self.compile:
             from servogen.export.compile import compile_function
 
             f = compile_function(f, build_dir, name=f"law_{model.name}")
-        self.inspect = bool(inspect)
-        if self.inspect:
-            f = law_function(model, self.config, trajectory, inspect=True, name="law_inspect")
-            self._info_slices = inspect_slices(p)
         self.evaluated = f
         self._nxc = sum(state_sizes(p).values())
         self._sl = state_slices(p)

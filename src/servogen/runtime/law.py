@@ -25,6 +25,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from servogen.camera_layout import CAMERA_INDEX
 from servogen.runtime.state import state_sizes
 
 
@@ -151,7 +152,7 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
     yr_dd = yd_dd - Ly * (yhat_d - yd_d) - g.k * s_d - Kg * sigma_d  # (23), with y_hat'
     s_o = yo_d - yr_d  # (31)
     J = model.casadi("jacobian")(q)
-    R = ca.DM(rotation_phi(config.camera[3]))  # the nominal phi'
+    R = ca.DM(rotation_phi(config.camera[CAMERA_INDEX["phi"]]))  # the nominal phi'
 
     # ---- adaptive law, (33), (44)-(49)
     info = {}
