@@ -87,9 +87,9 @@ def test_bad_spec_is_one_error(tmp_path, text, match):
     ('key = "camera.phi_deg"', 'key = "camera.phii_deg"',
      r"axis 'camera.phii_deg', value 0.0: unknown key 'phii_deg' in \[camera\]"),
     ('values = ["adaptive", "nonadaptive"]', 'values = ["adaptive", "pid"]',
-     r"axis 'law', value 'pid': law = 'pid'; expected one of"),
+     r"axis 'law', value 'pid': law = 'pid' is invalid: input should be 'adaptive' or"),
     ('values = [0.0, 45.0]', 'values = [0.0, "a lot"]',
-     r"axis 'camera.phi_deg', value 'a lot': \[camera\] phi_deg: expected int/float"),
+     r"axis 'camera.phi_deg', value 'a lot': .*phi_deg"),
 ])
 def test_bad_key_or_value_names_axis_and_value(tmp_path, old, new, match):
     spec = S.load_sweep(_write(tmp_path, SMALL.replace(old, new)))
@@ -107,15 +107,24 @@ def test_cli_bad_specs_exit_2_with_one_line(tmp_path, capsys):
 
 
 def test_cli_bad_value_found_before_running_exit_2(tmp_path, capsys):
-    """Gamma = -1 passes the scenario's type check; the run set-up check rejects it."""
-    bad = _write(tmp_path, SMALL.replace('key = "law"', 'key = "gains.Gamma"').replace(
-        '["adaptive", "nonadaptive"]', "[100.0, -1.0]"))
-    out = tmp_path / "o"
-    assert main(["sweep", str(bad), "--out", str(out), "--workers", "1", "--no-progress"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1
-    assert "gains.Gamma = -1.0" in err and "Gamma" in err
-    assert not (out / "runs.parquet").exists() or not list((out / "runs.parquet").iterdir())
+    """A value the scenario rejects (Gamma = -1) is found when expanding; one that only the
+    run's set-up rejects (|phi - phi'| >= pi/2) by the check on the workers. Neither runs."""
+    cases = [(SMALL.replace('key = "law"', 'key = "gains.Gamma"').replace(
+                 '["adaptive", "nonadaptive"]', "[100.0, -1.0]"),
+              ("axis 'gains.Gamma', value -1.0", "Gamma = -1.0", "greater than 0")),
+             (SMALL.replace('key = "law"', 'key = "camera_nominal.phi_offset"').replace(
+                 '["adaptive", "nonadaptive"]', "[0.0, 2.0]"),
+              ("camera_nominal.phi_offset = 2.0", "CameraMisalignmentError"))]
+    for i, (text, parts) in enumerate(cases):
+        out = tmp_path / f"o{i}"
+        spec = _write(tmp_path, text, f"s{i}.toml")
+        assert main(["sweep", str(spec), "--out", str(out), "--workers", "1",
+                     "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        for part in parts:
+            assert part in err, (part, err)
+        assert not list(out.glob("runs.parquet/part-*"))
 
 
 def test_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path, capsys):

@@ -6,7 +6,7 @@ Data flows one way: description (:mod:`servogen.robots`) → derivation
 Importing this package does not import SymPy.
 """
 
-__version__ = "0.1.0"
+from servogen._version import __version__
 
 
 def load(robot, backend="compiled", **kwargs):

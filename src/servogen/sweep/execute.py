@@ -52,16 +52,17 @@ def default_build_dir():
 
 # ------------------------------------------------------------------ the coupling
 def _simulate(point, build_dir=None, duration=None, fast=True):
-    """The one call into the simulator. ``fast``: the run's scenario on the compiled
-    whole-step path (the fused loop when the measurement is ideal); otherwise the
-    scenario's own path (a set-up check: no compiling)."""
+    """The one call into the simulator. ``fast``: the run's scenario on the fused loop,
+    compiled (the simulator falls back to the per-sample loop, compiled, when the
+    measurement is not ideal); otherwise the per-sample loop, interpreted (a set-up check:
+    nothing compiled)."""
     from servogen.sim.runner import simulate
     from servogen.sim.scenarios import Scenario
 
     sc = Scenario(copy.deepcopy(point.scenario), point.source)
     if not fast:
-        return simulate(sc, progress=False, duration=duration)
-    return simulate(sc, whole_step=True, compile=True, progress=False, duration=duration,
+        return simulate(sc, path="runtime", compile=False, progress=False, duration=duration)
+    return simulate(sc, path="fused", compile=True, progress=False, duration=duration,
                     build_dir=build_dir or default_build_dir())
 
 

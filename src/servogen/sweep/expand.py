@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servogen.errors import ScenarioError, SweepSpecError
+from servogen.errors import ServogenError, SweepSpecError
 from servogen.sweep.spec import SweepSpec
 
 
@@ -109,7 +109,7 @@ def _base(spec):
 
     try:
         sc = load_scenario(spec.base_path())
-    except ScenarioError as e:
+    except ServogenError as e:
         raise SweepSpecError(f"sweep spec {spec.source}: base = {spec.base!r}: {e}") from None
     data = copy.deepcopy(sc.data)
     for key, value in _flatten(spec.set).items():
@@ -131,7 +131,7 @@ def expand(spec: SweepSpec):
     base, source = _base(spec)
     try:
         Scenario(copy.deepcopy(base), source)
-    except ScenarioError as e:
+    except ServogenError as e:
         raise SweepSpecError(f"sweep spec {spec.source}: [set] makes an invalid scenario: "
                              f"{e}") from None
     # each axis value alone first: the error then names exactly one axis and one value
@@ -143,7 +143,7 @@ def expand(spec: SweepSpec):
             set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
             try:
                 Scenario(data, source)
-            except ScenarioError as e:
+            except ServogenError as e:
                 raise SweepSpecError(f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: "
                                      f"{_strip(e, source)}") from None
     runs = []

@@ -173,9 +173,9 @@ def versions():
         except metadata.PackageNotFoundError:
             out[pkg] = None
     if out["servogen"] is None:  # run from a source tree
-        import servogen
+        from servogen._version import __version__
 
-        out["servogen"] = servogen.__version__
+        out["servogen"] = __version__
     return out
 
 

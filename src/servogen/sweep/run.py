@@ -77,8 +77,17 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     SchedulerError
         ``scheduler`` cannot be reached.
     """
-    from servogen.sweep import execute, results
+    from servogen.sweep.execute import check, connect, prepare, run_all
     from servogen.sweep.expand import expand
+    from servogen.sweep.results import (
+        RunsWriter,
+        done_runs,
+        read_runs,
+        read_sweep_json,
+        schema,
+        versions,
+        write_sweep_json,
+    )
     from servogen.sweep.spec import load_sweep
 
     if progress is None:  # decided now: starting a cluster may replace sys.stderr
@@ -91,8 +100,8 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     done = set()
     if out is not None:
         out = Path(out)
-        done = results.done_runs(out)
-        prev = results.read_sweep_json(out)
+        done = done_runs(out)
+        prev = read_sweep_json(out)
         if done and not resume:
             raise SweepSpecError(f"{out} already holds {len(done)} runs of a sweep; pass "
                                  "--resume to complete it, or choose another --out")
@@ -105,7 +114,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     axis_values = {a.key: [p.values[a.key] for p in points] for a in spec.axis}
     rows, failures = [], 0
     doc = {"name": spec.name, "description": spec.description, "digest": spec.digest(),
-           "spec": spec.document(), "spec_source": spec.source, "versions": results.versions(),
+           "spec": spec.document(), "spec_source": spec.source, "versions": versions(),
            "started": started, "state": "running", "runs": len(points),
            "resumed_with": len(done)}
     timings = {"expand_s": t_expand}
@@ -114,7 +123,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     with _sigterm_exits():
         try:
             if client is None:
-                cm = execute.connect(scheduler, workers)
+                cm = connect(scheduler, workers)
             else:
                 cm = contextlib.nullcontext(client)
             with cm as cl:
@@ -122,15 +131,15 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info = execute.check(cl, todo or points[:1], build_dir)
+                info = check(cl, todo or points[:1], build_dir)
                 timings["check_s"] = time.perf_counter() - t
                 n_joints, theta_names = info or (2, [])
-                sch = results.schema(axis_values, n_joints, theta_names)
+                sch = schema(axis_values, n_joints, theta_names)
                 if out is not None:
-                    writer = results.RunsWriter(out, sch, total=len(points))
-                    results.write_sweep_json(out, doc)
+                    writer = RunsWriter(out, sch, total=len(points))
+                    write_sweep_json(out, doc)
                 t = time.perf_counter()
-                doc["libraries"] = execute.prepare(cl, todo, build_dir) if todo else 0
+                doc["libraries"] = prepare(cl, todo, build_dir) if todo else 0
                 timings["prepare_s"] = time.perf_counter() - t
                 bar = _bar(progress, len(points), len(done))
 
@@ -145,7 +154,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                         bar.update(1)
 
                 t = time.perf_counter()
-                execute.run_all(cl, todo, on_row, build_dir)
+                run_all(cl, todo, on_row, build_dir)
                 timings["runs_s"] = time.perf_counter() - t
             doc["state"] = "finished"
         except BaseException:
@@ -159,9 +168,9 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
             if out is not None and "engine" in doc:
                 timings["total_s"] = time.perf_counter() - t_start
                 _finish_doc(doc, timings, rows, out)
-                results.write_sweep_json(out, doc)
+                write_sweep_json(out, doc)
     if out is not None:
-        df = results.read_runs(out)
+        df = read_runs(out)
         if figures:
             from servogen.sweep.figures import plot_sweep
 
@@ -176,11 +185,11 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
 
 
 def _finish_doc(doc, timings, rows, out):
-    from servogen.sweep import results
+    from servogen.sweep.results import read_runs, totals
 
-    df = results.read_runs(out)
+    df = read_runs(out)
     doc["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
-    doc["totals"] = results.totals(df)
+    doc["totals"] = totals(df)
     n = len(rows)
     if n:
         loop = [r.get("wall_time_s") or 0.0 for r in rows]
