@@ -2,7 +2,7 @@
 
     python benchmarks/bench_sweep.py [--robustness] [--json FILE]
 
-1. ``servogen simulate paper-circle --no-figures --whole-step --compile``: the whole process
+1. ``servogen simulate paper-circle --no-figures`` (the fused loop, compiled): the whole process
    (start-up, load, cached library, 40 s run, writing results) against the 40 s simulated,
    and the loop alone (``wall_time_s`` of summary.json); the library cache is warmed first.
 2. ``servogen sweep paper-gamma`` (24 runs x 40 s) on a LocalCluster (one worker per core):
@@ -42,7 +42,7 @@ def _run(args, env=None, cwd=None):
 
 def simulate(tmp):
     out = Path(tmp) / "sim"
-    args = ["simulate", "paper-circle", "--no-figures", "--whole-step", "--compile",
+    args = ["simulate", "paper-circle", "--no-figures",
             "--no-progress", "--out", str(out)]
     _run(args)  # warm the library cache
     load = _load()

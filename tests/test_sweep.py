@@ -204,7 +204,7 @@ def test_sweep_row_equals_servogen_simulate(tmp_path, client, capsys):
     row = df[(df["law"] == "nonadaptive") & (df["camera.phi_deg"] == 45.0)].iloc[0]
     out = tmp_path / "sim"
     assert main(["simulate", "paper-circle", "--phi", "45", "--law", "nonadaptive",
-                 "--duration", "1", "--whole-step", "--compile", "--no-figures",
+                 "--duration", "1", "--no-figures",
                  "--no-progress", "--out", str(out)]) == 0
     m = json.loads((out / "summary.json").read_text())["metrics"]
     for key in ("tracking_max_px", "tracking_rms_px", "observation_max_px"):
