@@ -3,19 +3,20 @@
 Three phases, each a ``client.map`` of plain functions on :class:`~servogen.sweep.expand.
 RunPoint` objects (nothing but data crosses to the workers):
 
-1. **check** every run's set-up (:func:`check_point`: gains, camera, bounds, measurement,
-   start; one sample on the scenario's own path) — a bad value stops the sweep before any
-   run, naming the run's axis values;
+1. **check** every run's set-up (:func:`check_point`: ``make_run`` — gains, camera,
+   bounds, measurement, start, the trajectory's workspace; nothing compiled, nothing run)
+   — a bad value stops the sweep before any run, naming the run's axis values;
 2. **prepare** the compiled libraries: one short run per distinct library configuration
    (:func:`library_key`), so each library is generated and compiled once, keyed by the
    hash of its C source, in the worker's build folder (shared by the worker processes of
    one machine); the runs then find it built;
 3. **run** (:func:`run_point`): each run through :func:`servogen.sim.simulate` on the
-   whole-step path, compiled (the fused loop whenever the measurement is ideal). A run
+   fused loop, compiled (the per-sample loop when the measurement is not ideal). A run
    that diverges, meets a singular configuration or raises becomes a row with its status
    and message; the sweep goes on.
 
-:func:`_simulate` is the only place that knows how a run is made. This module knows
+:func:`_simulate` and :func:`check_point` are the only places that know how a run is
+made. This module knows
 nothing of files: finished rows go to a callback (see :mod:`servogen.sweep.results`).
 """
 
@@ -51,22 +52,47 @@ def default_build_dir():
 
 
 # ------------------------------------------------------------------ the coupling
-def _simulate(point, build_dir=None, duration=None, fast=True):
-    """The one call into the simulator. ``fast``: the run's scenario on the fused loop,
-    compiled (the simulator falls back to the per-sample loop, compiled, when the
-    measurement is not ideal); otherwise the per-sample loop, interpreted (a set-up check:
-    nothing compiled)."""
-    from servogen.sim.runner import simulate
+def _scenario(point):
     from servogen.sim.scenarios import Scenario
 
-    sc = Scenario(copy.deepcopy(point.scenario), point.source)
-    if not fast:
-        return simulate(sc, path="runtime", compile=False, progress=False, duration=duration)
-    return simulate(sc, path="fused", compile=True, progress=False, duration=duration,
+    return Scenario(copy.deepcopy(point.scenario), point.source)
+
+
+def _simulate(point, build_dir=None, duration=None, checked=False):
+    """The one call that runs a point: its scenario on the fused loop, compiled (the
+    simulator falls back to the per-sample loop, compiled, when the measurement is not
+    ideal). ``checked``: :func:`check_point` passed, workspace included, so the simulator
+    does not check the trajectory's workspace a second time."""
+    from servogen.sim.runner import simulate
+
+    return simulate(_scenario(point), path="fused", compile=True, progress=False,
+                    duration=duration, check_workspace=not checked,
                     build_dir=build_dir or default_build_dir())
 
 
-def run_point(point, build_dir=None):
+def check_point(point, build_dir=None):
+    """Set a run up without running it (``make_run``, nothing compiled): ``(run,
+    problem, info)``.
+
+    ``problem`` is None or the error's message; ``info`` is ``(n_joints, theta_names)``
+    when the set-up passed whole, None otherwise. Starts at the singularity, outside the
+    reach or trajectories leaving the workspace are run outcomes (the run records them as
+    ``singular``), not problems.
+    """
+    from servogen.sim.run import make_run
+
+    try:
+        run = make_run(_scenario(point), path="runtime", compile=False, progress=False)
+        return point.run, None, (int(run.model.n), list(run.meta["theta_names"]))
+    except ServogenError as e:
+        if type(e).__name__ in OUTCOMES:
+            return point.run, None, None
+        return point.run, f"{type(e).__name__}: {e}", None
+    except (ValueError, TypeError) as e:
+        return point.run, f"{type(e).__name__}: {e}", None
+
+
+def run_point(point, build_dir=None, checked=False):
     """Run one point; return its row (``run``, axis values, ``status``, ``message``, metrics).
 
     Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
@@ -78,7 +104,7 @@ def run_point(point, build_dir=None):
     t0 = time.perf_counter()
     row = {"run": point.run, **point.values}
     try:
-        r = _simulate(point, build_dir)
+        r = _simulate(point, build_dir, checked=checked)
         row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
         row["status"], row["message"] = r.status, r.message
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
@@ -86,26 +112,6 @@ def run_point(point, build_dir=None):
         row["message"] = f"{type(e).__name__}: {e}"
     row["run_time_s"] = time.perf_counter() - t0
     return row
-
-
-def check_point(point, build_dir=None):
-    """Set a run up and take one sample: ``(run, problem, info)``.
-
-    ``problem`` is None or the error's message; ``info`` is ``(n_joints, theta_names)``
-    when the set-up passed, None otherwise. Starts at the singularity, outside the reach
-    or trajectories leaving the workspace are run outcomes (the run records them as
-    ``singular``), not problems.
-    """
-    try:
-        T = float(point.scenario.get("T", 1e-3))
-        r = _simulate(point, duration=T, fast=False)
-        return point.run, None, (int(r.signals["q"].shape[1]), list(r.meta["theta_names"]))
-    except ServogenError as e:
-        if type(e).__name__ in OUTCOMES:
-            return point.run, None, None
-        return point.run, f"{type(e).__name__}: {e}", None
-    except (ValueError, TypeError) as e:
-        return point.run, f"{type(e).__name__}: {e}", None
 
 
 def library_key(point):
@@ -176,7 +182,7 @@ def _wait_workers(client, timeout=30.0):
 
 def check(client, points, build_dir=None):
     """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model
-
+    and the set of runs whose set-up passed whole.
 
     Raises
     ------
@@ -184,15 +190,17 @@ def check(client, points, build_dir=None):
         naming the first bad run's axis values and the problem.
     """
     _wait_workers(client)
-    info = None
+    info, passed = None, set()
     futures = client.map(check_point, points, build_dir=build_dir, pure=False)
     results = client.gather(futures)
     by_run = {p.run: p for p in points}
     for run, problem, inf in sorted(results, key=lambda r: r[0]):
         if problem:
             raise SweepSpecError(f"run {run} ({by_run[run].label()}): {problem}")
+        if inf is not None:
+            passed.add(run)
         info = info or inf
-    return info
+    return info, passed
 
 
 def prepare(client, points, build_dir=None):
@@ -205,11 +213,14 @@ def prepare(client, points, build_dir=None):
     return len(first)
 
 
-def run_all(client, points, on_row, build_dir=None):
-    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order)."""
+def run_all(client, points, on_row, build_dir=None, checked=()):
+    """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
+    ``checked``: the runs whose set-up :func:`check` passed whole."""
     from distributed import as_completed
 
-    futures = client.map(run_point, points, build_dir=build_dir, pure=False)
+    checked = set(checked)
+    futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in checked,
+                             pure=False) for p in points]
     try:
         for fut in as_completed(futures, loop=client.loop):
             on_row(fut.result())

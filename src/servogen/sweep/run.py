@@ -131,7 +131,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info = check(cl, todo or points[:1], build_dir)
+                info, checked = check(cl, todo or points[:1], build_dir)
                 timings["check_s"] = time.perf_counter() - t
                 n_joints, theta_names = info or (2, [])
                 sch = schema(axis_values, n_joints, theta_names)
@@ -154,7 +154,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                         bar.update(1)
 
                 t = time.perf_counter()
-                run_all(cl, todo, on_row, build_dir)
+                run_all(cl, todo, on_row, build_dir, checked)
                 timings["runs_s"] = time.perf_counter() - t
             doc["state"] = "finished"
         except BaseException:
