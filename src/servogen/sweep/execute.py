@@ -120,6 +120,9 @@ def library_key(point):
     m = point.scenario.get("measurement", {})
     ideal = not (m.get("noise_px", 0) or m.get("quantize", False) or m.get("latency", 0)
                  or m.get("frame_rate") is not None)
+    if not ideal:  # the per-sample loop: the true parameters are an input of plant_step
+        d["plant"] = {k: v for k, v in d.get("plant", {}).items()
+                      if k not in ("pi_scale", "pi_true")}
     return json.dumps([d, ideal, point.source], sort_keys=True, default=str)
 
 
