@@ -1,0 +1,253 @@
+"""A serial kinematic chain: the one form every robot description maps onto.
+
+Planar arms, spatial arms in standard or modified DH and URDF files all become a
+:class:`Chain`: per joint its type, the fixed transform from the parent body frame to the
+joint frame (URDF's ``<origin xyz rpy>``), the joint axis in the joint frame, and the
+inertial parameters of the body it moves; plus gravity in the base frame and the target
+(tip) offset. The recursive dynamics of :mod:`servogen.derive.recursive` work on this.
+
+Conventions (URDF's): a transform ``Origin(xyz, rpy)`` is ``Trans(xyz) Rz(y) Ry(p) Rx(r)``;
+a sequence of origins is composed left to right. Joint ``i`` moves body ``i`` by
+``Rot(axis, q_i + offset)`` (revolute) or ``Trans(axis (q_i + offset))`` (prismatic) after
+its origin. A body's inertial parameters are given in its *inertial frame* (``frame``,
+relative to the body frame; the identity unless set): mass, centre of mass in that frame,
+inertia tensor about the centre of mass in that frame's axes. The standard parameters
+(first moments, inertias about a frame origin) that the dynamics are linear in are taken
+about the inertial frame, so a DH link keeps its textbook parameters.
+
+``fields`` is the layout of the physical vector ``pi`` per joint (what the generated
+functions take); fields a layout lacks (a planar arm's ``cz, Ixx, ...``) are zero, and
+``zeros`` per joint lists the fields that are structural zeros.
+
+This module knows nothing of SymPy, CasADi or file formats; numbers stay as given (the
+derivation makes them exact).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from servogen.errors import DescriptionError
+
+SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
+PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
+JOINT_TYPES = ("revolute", "prismatic")
+
+
+@dataclass(frozen=True)
+class Origin:
+    """``Trans(xyz) Rz(rpy[2]) Ry(rpy[1]) Rx(rpy[0])`` (URDF ``<origin>``)."""
+
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "xyz", _vec3(self.xyz, "origin xyz"))
+        object.__setattr__(self, "rpy", _vec3(self.rpy, "origin rpy"))
+
+    @property
+    def is_identity(self) -> bool:
+        return self.xyz == (0.0, 0.0, 0.0) and self.rpy == (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """Inertial parameters of one body, in its inertial frame ``frame`` (origins relative
+    to the body frame, composed left to right; empty = the body frame).
+
+    ``com`` is the centre of mass and ``inertia = (ixx, ixy, ixz, iyy, iyz, izz)`` the
+    tensor about the centre of mass, both in the inertial frame. From URDF: ``frame = ()``,
+    ``com`` the ``<inertial><origin xyz>`` and the tensor turned into the body axes (or
+    ``frame = (Origin(rpy=...),)`` and ``com`` in that rotated frame).
+    """
+
+    m: float
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    frame: tuple[Origin, ...] = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "com", _vec3(self.com, "com"))
+        vals = tuple(float(v) for v in self.inertia)
+        if len(vals) != 6:
+            raise DescriptionError(f"inertia must be (ixx, ixy, ixz, iyy, iyz, izz), got {self.inertia!r}")
+        object.__setattr__(self, "inertia", vals)
+        object.__setattr__(self, "frame", _origins(self.frame))
+
+    def values(self) -> dict[str, float]:
+        """The physical fields by name (``m, cx, cy, cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz``)."""
+        ixx, ixy, ixz, iyy, iyz, izz = self.inertia
+        return {"m": float(self.m), "cx": self.com[0], "cy": self.com[1], "cz": self.com[2],
+                "Ixx": ixx, "Ixy": ixy, "Ixz": ixz, "Iyy": iyy, "Iyz": iyz, "Izz": izz}
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint and the body it moves.
+
+    ``origin``: fixed transform from the parent body frame to the joint frame (one
+    :class:`Origin` or a sequence composed left to right). ``axis``: unit vector in the
+    joint frame. ``offset``: added to the joint variable (DH ``theta`` / ``d`` offsets).
+    ``zeros``: physical fields of this joint that are structural zeros.
+    """
+
+    name: str
+    type: str
+    origin: tuple[Origin, ...]
+    axis: tuple[float, float, float]
+    inertial: Inertial
+    fv: float = 0.0
+    fc: float = 0.0
+    offset: float = 0.0
+    zeros: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if self.type not in JOINT_TYPES:
+            raise DescriptionError(f"joint {self.name!r}: type {self.type!r}; use 'revolute' or 'prismatic'")
+        object.__setattr__(self, "origin", _origins(self.origin))
+        ax = _vec3(self.axis, f"joint {self.name!r} axis")
+        norm = math.sqrt(sum(a * a for a in ax))
+        if not abs(norm - 1.0) < 1e-9:
+            raise DescriptionError(f"joint {self.name!r}: axis {ax!r} must be a unit vector (norm {norm:.6g})")
+        object.__setattr__(self, "axis", ax)
+        object.__setattr__(self, "zeros", tuple(self.zeros))
+
+    def values(self) -> dict[str, float]:
+        """Every physical field of this joint by name (spatial layout)."""
+        return {**self.inertial.values(), "fv": float(self.fv), "fc": float(self.fc)}
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A serial chain of joints from the base to the tip.
+
+    ``gravity``: gravity acceleration vector in the base frame (m/s^2). ``tip``: the
+    target's transform from the last body frame (origins composed left to right).
+    ``fields``: the physical vector layout per joint (``SPATIAL_FIELDS`` or
+    ``PLANAR_FIELDS``). ``planar``: motion in the base x-y plane (target is 2-D).
+    """
+
+    name: str
+    joints: tuple[Joint, ...]
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    tip: tuple[Origin, ...] = ()
+    fields: tuple[str, ...] = SPATIAL_FIELDS
+    planar: bool = False
+    source: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "joints", tuple(self.joints))
+        if not self.joints:
+            raise DescriptionError(f"chain {self.name!r}: needs at least one joint")
+        object.__setattr__(self, "gravity", _vec3(self.gravity, "gravity"))
+        object.__setattr__(self, "tip", _origins(self.tip))
+        object.__setattr__(self, "fields", tuple(self.fields))
+        for j in self.joints:
+            bad = [z for z in j.zeros if z not in self.fields]
+            if bad:
+                raise DescriptionError(f"chain {self.name!r}, joint {j.name!r}: zeros {bad} not in fields {self.fields}")
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    def physical_vector(self) -> list[float]:
+        """``pi``: per joint the values of :attr:`fields`, joints concatenated."""
+        return [j.values()[k] for j in self.joints for k in self.fields]
+
+
+def _vec3(v, what) -> tuple[float, float, float]:
+    try:
+        t = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise DescriptionError(f"{what}: expected three numbers, got {v!r}") from None
+    if len(t) != 3 or not all(math.isfinite(x) for x in t):
+        raise DescriptionError(f"{what}: expected three finite numbers, got {v!r}")
+    return t
+
+
+def _origins(o) -> tuple[Origin, ...]:
+    if isinstance(o, Origin):
+        return (o,)
+    out = tuple(o)
+    if not all(isinstance(x, Origin) for x in out):
+        raise DescriptionError(f"expected an Origin or a sequence of Origins, got {o!r}")
+    return tuple(x for x in out if not x.is_identity)
+
+
+# ---- descriptions -> chains -------------------------------------------------------------
+
+_Z = (0.0, 0.0, 1.0)
+_X = (1.0, 0.0, 0.0)
+
+
+def _joint_type(link) -> str:
+    return getattr(link, "joint", "revolute") or "revolute"
+
+
+def chain_from_description(desc) -> Chain:
+    """The chain of a planar or spatial (standard / modified DH) arm description.
+
+    Planar arm: joint ``i`` turns about ``z`` at the tip of link ``i - 1`` (a prismatic
+    joint slides along the link's ``x``); the body frame is the link frame. Standard DH
+    (``Rz(theta) Tz(d) Tx(a) Rx(alpha)``): body ``i``'s frame is link frame ``i - 1`` turned
+    by ``theta_i``; its inertial frame is ``Tz(d_i) Tx(a_i) Rx(alpha_i)`` from there (the
+    DH link frame ``i``). Modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``): the body frame is
+    the DH link frame. A prismatic DH joint moves ``d`` (the description's ``d`` becomes
+    the offset).
+    """
+    kind = getattr(desc, "kind", None)
+    if kind == "planar":
+        return _planar_chain(desc)
+    if kind == "spatial":
+        return _dh_chain(desc)
+    raise DescriptionError(f"cannot make a chain of {type(desc).__name__} (kind {kind!r})")
+
+
+def _planar_chain(desc) -> Chain:
+    joints = []
+    prev = 0.0
+    for i, L in enumerate(desc.links, 1):
+        typ = _joint_type(L)
+        inert = Inertial(L.m, (L.cx, L.cy, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, L.Izz))
+        joints.append(Joint(f"joint{i}", typ, (Origin((prev, 0.0, 0.0)),), _Z if typ == "revolute" else _X,
+                            inert, L.fv, L.fc, 0.0, tuple(L.zeros)))
+        prev = L.length
+    tx, ty = desc.target
+    g = (0.0, -desc.g0 if desc.gravity else 0.0, 0.0)
+    tip = (Origin((desc.links[-1].length, 0.0, 0.0)), Origin((tx, ty, 0.0)))
+    return Chain(desc.name, tuple(joints), g, tip, PLANAR_FIELDS, True, desc.source)
+
+
+def _dh_chain(desc) -> Chain:
+    joints = []
+    std = desc.convention == "standard"
+    after: tuple[Origin, ...] = ()           # standard DH: X_{i-1} = Tz(d) Tx(a) Rx(alpha)
+    for i, L in enumerate(desc.links, 1):
+        typ = _joint_type(L)
+        inert = Inertial(L.m, (L.cx, L.cy, L.cz), (L.Ixx, L.Ixy, L.Ixz, L.Iyy, L.Iyz, L.Izz))
+        if std:
+            if typ == "revolute":
+                origin, offset = after, L.offset
+                frame = (Origin((L.a, 0.0, L.d), (L.alpha, 0.0, 0.0)),)
+            else:                            # Rz(theta) then Tz(q + d), then Tx(a) Rx(alpha)
+                origin, offset = after + (Origin(rpy=(0.0, 0.0, L.offset)),), L.d
+                frame = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)),)
+            inert = Inertial(inert.m, inert.com, inert.inertia, frame)
+            after = frame
+        else:                                # Rx(alpha) Tx(a) then Rz(q + theta) Tz(d)
+            if typ == "revolute":
+                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin((0.0, 0.0, L.d)))
+                offset = L.offset
+            else:
+                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, L.offset)))
+                offset = L.d
+        joints.append(Joint(f"joint{i}", typ, origin, _Z, inert, L.fv, L.fc, offset, tuple(L.zeros)))
+    g = (0.0, 0.0, -desc.g0 if desc.gravity else 0.0)
+    tip = (after if std else ()) + (Origin(tuple(desc.target)),)
+    return Chain(desc.name, tuple(joints), g, tip, SPATIAL_FIELDS, False, desc.source)
+
+
+__all__ = ["Chain", "Joint", "Inertial", "Origin", "chain_from_description",
+           "SPATIAL_FIELDS", "PLANAR_FIELDS", "JOINT_TYPES"]
