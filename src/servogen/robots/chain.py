@@ -249,5 +249,13 @@ def _dh_chain(desc) -> Chain:
     return Chain(desc.name, tuple(joints), g, tip, SPATIAL_FIELDS, False, desc.source)
 
 
-__all__ = ["Chain", "Joint", "Inertial", "Origin", "chain_from_description",
-           "SPATIAL_FIELDS", "PLANAR_FIELDS", "JOINT_TYPES"]
+__all__ = [
+    "JOINT_TYPES",
+    "PLANAR_FIELDS",
+    "SPATIAL_FIELDS",
+    "Chain",
+    "Inertial",
+    "Joint",
+    "Origin",
+    "chain_from_description",
+]
