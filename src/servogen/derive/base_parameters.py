@@ -151,3 +151,58 @@ def find_base_parameters(Y_std: sp.Matrix, sym, exact: bool, subs: dict) -> Base
         descr.append(_describe(sym.std_names[j], list(R[i, :]), sym.std_names, j))
     theta = R * sym.std if piv else sp.zeros(0, 1)
     return BaseParameters(tuple(piv), tuple(names), theta, tuple(descr))
+
+
+def _coef(c) -> sp.Expr:
+    """An exact coefficient for display: a finite decimal as a short Float, else as is."""
+    c = sp.nsimplify(c) if not isinstance(c, sp.Basic) else c
+    if c.is_Rational and not c.is_Integer:
+        q = int(c.q)
+        while q % 2 == 0:
+            q //= 2
+        while q % 5 == 0:
+            q //= 5
+        if q == 1:
+            return sp.Float(str(float(c)), 15) if len(repr(float(c))) < 18 else c
+    return c
+
+
+def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BaseParameters:
+    """Base parameters from exact samples of the standard regressor (rows of Fractions,
+    columns in ``std_names`` order).
+
+    With ``exact`` (every number of the robot exact), the reduced row echelon form over
+    QQ gives the pivots (greedy in the fixed order) and exact regrouping coefficients; they
+    must reproduce ``check_rows`` (fresh samples) exactly and agree with the numerical
+    rank. Otherwise (a twist or offset that is not a multiple of pi/2: its sine and cosine
+    are rounded) the regrouping is found numerically, as for spatial arms before.
+    """
+    from sympy.polys.domains import QQ
+
+    p = len(std_names)
+    W = np.array([[float(x) for x in r] for r in rows], float).reshape(-1, p)
+    piv_num = _greedy_independent(W)
+    R = None
+    if exact:
+        dM = DomainMatrix([[QQ(x.numerator, x.denominator) for x in r] for r in rows], (len(rows), p), QQ)
+        Rd, piv = dM.rref()
+        piv = list(piv)
+        Rrows = Rd.to_Matrix()[: len(piv), :]
+        ok = len(piv) == len(piv_num)
+        if ok:
+            for r in check_rows:
+                rv = sp.Matrix([[sp.Rational(x.numerator, x.denominator) for x in r]])
+                if rv.extract([0], piv) * Rrows != rv:
+                    ok = False
+                    break
+        if ok:
+            R = Rrows
+    if R is None:
+        piv, R = _numeric_reduction(W)
+    names, descr = [], []
+    for i, j in enumerate(piv):
+        regrouped = any(R[i, k] != 0 for k in range(p) if k != j)
+        names.append(std_names[j] + ("R" if regrouped else ""))
+        descr.append(_describe(std_names[j], [_coef(c) for c in R[i, :]], std_names, j))
+    theta = R * std if piv else sp.zeros(0, 1)
+    return BaseParameters(tuple(piv), tuple(names), theta, tuple(descr))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -37,6 +38,28 @@ def c_symbol(robot: str, function: str) -> str:
     return f"{c_identifier(robot)}_{function}"
 
 
+_DEFINITION = re.compile(r"^(?P<head>[A-Za-z_][\w \t\*]*?\b\w+\((?P<params>[^()]*)\))\s*\{\s*$")
+
+
+def _mark_parameters_used(text: str) -> str:
+    """``(void)p;`` for every parameter of every function definition: CasADi's generated
+    functions take ``iw, w, mem`` whether they use them or not, and the C must compile
+    warning-free with ``-Wall -Wextra -pedantic``."""
+    out = []
+    for line in text.splitlines(keepends=True):
+        out.append(line)
+        m = _DEFINITION.match(line)
+        if m and not line.startswith((" ", "\t")):
+            names = []
+            for p in m.group("params").split(","):
+                p = p.strip()
+                if p and p != "void":
+                    names.append(re.split(r"[\s\*]+", p)[-1])
+            if names:
+                out.append("  " + " ".join(f"(void){n};" for n in names) + "\n")
+    return "".join(out)
+
+
 def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict) -> list[Path]:
     """Write ``<robot>.c`` and ``<robot>.h`` into ``out_dir``; returns the paths."""
     base = c_identifier(robot)
@@ -57,6 +80,8 @@ def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_
     for ext, what in (("c", "C source"), ("h", "C header")):
         src = tmp / f"{base}.{ext}"
         text = src.read_text()
+        if ext == "c":
+            text = _mark_parameters_used(text)
         head = HEADER.format(what=what, robot=robot, listing="\n".join(lines), **header_info)
         dst = out_dir / f"{base}.{ext}"
         dst.write_text(head + text)

@@ -1,7 +1,8 @@
 """The public contract: one named ``casadi.Function`` per model quantity.
 
-Joint-space quantities are converted from the SymPy derivation with the description's
-numbers substituted; the image-space quantities (two-joint planar arms) are composed in
+Joint-space quantities are converted step by step from the recursive programs of
+:mod:`servogen.derive.recursive` (numbers exact, ``sin q_i, cos q_i`` once per joint);
+the image-space quantities (two-joint planar arms) are composed in
 CasADi from them by (6)–(16), so the SymPy image-space expressions of
 :mod:`servogen.derive.image` stay an independent second derivation that the tests compare
 against.
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from servogen.export.sympy_to_casadi import Converter, symbol_inputs
+from servogen.export.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,10 @@ SIGNATURES: tuple[Signature, ...] = (
     Signature("forward_dynamics", ("q", "qd", "tau", "pi"), ("qdd",), "qdd = H^-1 (tau - C qd - D qd - g)"),
     Signature("regressor", ("q", "qd", "qdd"), ("Y",), "Y(q, qd, qdd) theta = H qdd + C qd + D qd + g"),
     Signature("base_parameters", ("pi",), ("theta",), "theta = beta(pi)"),
+    Signature("inverse_dynamics_theta", ("q", "qd", "qdd", "theta"), ("tau",),
+              "tau = Y(q, qd, qdd) theta, by the recursion in the base parameters"),
+    Signature("forward_dynamics_theta", ("q", "qd", "tau", "theta"), ("qdd",),
+              "qdd = H(theta)^-1 (tau - bias(theta)), in the base parameters"),
     Signature("image", ("q", "cam"), ("y",), "(3) y = alpha_l R_phi (x - o) + [u0, v0]", True),
     Signature("image_jacobian", ("q", "cam"), ("J_img",), "(6) alpha_l R_phi J", True),
     Signature("inertia_y", ("q", "pi", "cam"), ("H_y",), "(12) H_y", True),
@@ -53,7 +58,7 @@ SIGNATURE = {s.name: s for s in SIGNATURES}
 
 def signatures_for(model) -> list[Signature]:
     """The functions a robot has: image-space ones only for two-joint planar arms."""
-    image = model.robot.kind == "planar" and model.robot.n == 2
+    image = model.chain.planar and model.n == 2
     return [s for s in SIGNATURES if image or not s.image]
 
 
@@ -67,15 +72,48 @@ def _inv2(M):
     return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
 
 
-INLINE_LIMIT = 5000  # instructions of inertia + coriolis above which dynamics call them
+def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
+    """``H^-1 b`` by an unrolled LDL^T factorisation of the symmetric positive definite
+    ``H`` (no square roots, one division per joint)."""
+    n = H.shape[0]
+    L = [[None] * n for _ in range(n)]
+    d, dinv = [None] * n, [None] * n
+    for j in range(n):
+        v = [L[j][k] * d[k] for k in range(j)]                  # L_jk d_k
+        d[j] = H[j, j] - sum((L[j][k] * v[k] for k in range(j)), ca.SX(0))
+        dinv[j] = 1 / d[j]
+        for i in range(j + 1, n):
+            L[i][j] = (H[i, j] - sum((L[i][k] * v[k] for k in range(j)), ca.SX(0))) * dinv[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] * dinv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)
 
 
-def build_functions(model, *, cse: bool = True, inline_limit: int = INLINE_LIMIT
-                    ) -> tuple[dict[str, ca.Function], dict]:
-    """All contract functions of a derived :class:`~servogen.derive.model.JointModel`.
+def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
+    """``C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i`` (so ``H' - 2C`` is
+    skew), by differentiating the recursive ``H``."""
+    n = q.numel()
+    dH = [ca.jacobian(H[:, j], q) for j in range(n)]        # dH[j][k, i] = dH_kj / dq_i
+    C = ca.SX(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = 0.5 * sum(((dH[j][k, i] + dH[i][k, j] - dH[j][i, k]) * qd[i] for i in range(n)), ca.SX(0))
+    return C
 
-    ``inverse_dynamics`` and ``forward_dynamics`` inline ``H``, ``C`` and ``g`` unless
-    those exceed ``inline_limit`` instructions together; then they call them.
+
+def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
+    """All contract functions of a :class:`~servogen.derive.recursive.RecursiveModel`.
+
+    Every function starts from ``sin q_i``, ``cos q_i`` computed once per joint; the
+    recursive programs are converted step by step. ``inverse_dynamics`` is the
+    Newton–Euler recursion, ``gravity`` the recursion at rest, ``inertia`` the
+    composite-rigid-body recursion, ``coriolis`` its Christoffel form,
+    ``forward_dynamics`` an LDL^T solve with the recursion's bias at ``qdd = 0``; the
+    ``*_theta`` variants take the base parameters instead of ``pi`` (no per-call map).
 
     Returns the functions by name and the conversion timings.
     """
@@ -84,24 +122,46 @@ def build_functions(model, *, cse: bool = True, inline_limit: int = INLINE_LIMIT
     npi, nth = len(sym.pi), len(model.base.names)
     q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
     pi = ca.SX.sym("pi", npi)
-    ins = {**symbol_inputs(sym.q, q), **symbol_inputs(sym.qd, qd), **symbol_inputs(sym.qdd, qdd),
-           **symbol_inputs(sym.pi, pi)}
-    conv = Converter(ins)
+    theta = ca.SX.sym("theta", nth)
+    trig = {}
+    for i in range(n):
+        trig[sym.s[i]] = ca.sin(q[i])   # once per joint
+        trig[sym.c[i]] = ca.cos(q[i])
+        trig[sym.q[i]] = q[i]
+    zero = {s: ca.SX(0) for s in (*sym.qd, *sym.qdd)}
+    rates = {**symbol_inputs(sym.qd, qd), **symbol_inputs(sym.qdd, qdd)}
+    std_pi = dict(zip(sym.std, Converter(symbol_inputs(sym.pi, pi)).convert(list(sym.std_of_pi))))
+    std_th = {s: ca.SX(0) for s in sym.std}
+    for j, k in enumerate(model.base.pivots):
+        std_th[sym.std[k]] = theta[j]
+    P = model.program
 
-    def sx(M):
-        M = sp.Matrix(M)
-        flat = conv.convert(list(M))
-        return ca.reshape(ca.vertcat(*flat), M.shape[1], M.shape[0]).T if flat else ca.SX(*M.shape)
+    def sx(outputs, *maps, shape=None):
+        env = {**trig}
+        for m in maps:
+            env.update(m)
+        flat = program_to_sx(P, list(outputs), env)
+        if shape is None:
+            return ca.vertcat(*flat) if flat else ca.SX(0, 1)
+        r, c = shape
+        return ca.reshape(ca.vertcat(*flat), c, r).T if flat else ca.SX(r, c)
 
-    x = sx(model.numeric(model.x))
-    J = sx(model.numeric(model.J))
-    Jd = sx(model.numeric(model.Jd))
-    H = sx(model.in_pi(model.H))
-    C = sx(model.in_pi(model.C))
-    g = sx(model.in_pi(model.g))
-    D = sx(model.in_pi(model.D))
-    Y = sx(model.numeric(model.Y))
-    theta = sx(model.beta)
+    Hs = list(model.H)
+    x = sx(model.x)
+    J = ca.jacobian(x, q)
+    Jd = ca.jtimes(J, q, qd)
+    H = sx(Hs, std_pi, shape=(n, n))
+    g = sx(model.tau, std_pi, zero)
+    tau_pi = sx(model.tau, std_pi, rates)
+    bias = sx(model.tau, std_pi, rates, {s: ca.SX(0) for s in sym.qdd})
+    C = christoffel(H, q, qd)
+    fv = [std_pi.get(s, ca.SX(0)) for s in (sp.Symbol(f"FV{i}", real=True) for i in range(1, n + 1))]
+    D = ca.diag(ca.vertcat(*fv))
+    Y = sx(list(model.Y), rates, shape=model.Y.shape)
+    beta = sx(list(model.beta), symbol_inputs(sym.pi, pi))
+    H_th = sx(Hs, std_th, shape=(n, n))
+    tau_th = sx(model.tau, std_th, rates)
+    bias_th = sx(model.tau, std_th, rates, {s: ca.SX(0) for s in sym.qdd})
     t_convert = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -112,12 +172,14 @@ def build_functions(model, *, cse: bool = True, inline_limit: int = INLINE_LIMIT
         "inertia": ([q, pi], [H]),
         "coriolis": ([q, qd, pi], [C]),
         "gravity": ([q, pi], [g]),
-        "inverse_dynamics": ([q, qd, qdd, pi], [H @ qdd + C @ qd + D @ qd + g]),
-        "forward_dynamics": ([q, qd, tau, pi], [ca.solve(H, tau - C @ qd - D @ qd - g)]),
+        "inverse_dynamics": ([q, qd, qdd, pi], [tau_pi]),
+        "forward_dynamics": ([q, qd, tau, pi], [ldl_solve(H, tau - bias)]),
         "regressor": ([q, qd, qdd], [Y]),
-        "base_parameters": ([pi], [theta]),
+        "base_parameters": ([pi], [beta]),
+        "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
+        "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
     }
-    if n == 2 and model.robot.kind == "planar":
+    if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
     funcs = {}
     for s in signatures_for(model):
@@ -126,25 +188,7 @@ def build_functions(model, *, cse: bool = True, inline_limit: int = INLINE_LIMIT
         if cse:
             o = [ca.cse(e) for e in o]
         funcs[s.name] = ca.Function(s.name, i, o, list(s.inputs), list(s.outputs))
-    if funcs["inertia"].n_instructions() + funcs["coriolis"].n_instructions() > inline_limit:
-        _call_instead_of_inline(funcs, D, q, qd, pi)
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
-
-
-def _call_instead_of_inline(funcs, D, q, qd, pi):
-    """Large models: ``inverse_dynamics`` and ``forward_dynamics`` *call* ``inertia``,
-    ``coriolis`` and ``gravity`` instead of inlining copies of them, so the generated C
-    holds each big expression once (a PUMA 560's C shrinks about 2x, and so does its
-    compile time) at the cost of a few function calls."""
-    n, npi = q.numel(), pi.numel()
-    damping = ca.Function("joint_damping", [qd, pi], [ca.densify(D @ qd)], ["qd", "pi"], ["D_qd"])
-    Q, QD, QDD, TAU, PI = (ca.MX.sym(k, m) for k, m in (("q", n), ("qd", n), ("qdd", n), ("tau", n), ("pi", npi)))
-    H = funcs["inertia"](Q, PI)
-    bias = funcs["coriolis"](Q, QD, PI) @ QD + damping(QD, PI) + funcs["gravity"](Q, PI)
-    funcs["inverse_dynamics"] = ca.Function(
-        "inverse_dynamics", [Q, QD, QDD, PI], [H @ QDD + bias], ["q", "qd", "qdd", "pi"], ["tau"])
-    funcs["forward_dynamics"] = ca.Function(
-        "forward_dynamics", [Q, QD, TAU, PI], [ca.solve(H, TAU - bias)], ["q", "qd", "tau", "pi"], ["qdd"])
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):

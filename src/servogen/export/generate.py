@@ -22,7 +22,7 @@ import servogen
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 2  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 3  # bump when the generated output changes for the same input
 CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
 
 
@@ -103,7 +103,7 @@ def _manifest(robot, model, funcs, key) -> dict:
 
 def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
     """Derive, convert and write the artifacts of ``robot`` into ``out_dir``."""
-    from servogen.derive.model import derive
+    from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
 
     robot = load_robot(robot)
@@ -118,7 +118,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             pass
     timings = {}
     t0 = time.perf_counter()
-    model = derive(robot)
+    model = derive_recursive(robot)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     funcs, _ = build_functions(model)

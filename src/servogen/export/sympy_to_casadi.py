@@ -131,6 +131,16 @@ class Converter:
             "supported: +, *, powers, sqrt, " + ", ".join(f.__name__ for f in _UNARY) + ", atan2, Min, Max"
         )
 
+    def define(self, symbol: sp.Symbol, expr: sp.Expr) -> ca.SX:
+        """Bind ``symbol`` to the conversion of ``expr`` (a program step): later
+        expressions use the same SX node, so shared steps stay shared."""
+        self.memo[symbol] = out = self._node(sp.sympify(expr))
+        return out
+
+    def node(self, expr: sp.Expr) -> ca.SX:
+        """Convert one expression node by node (no ``sympy.cse``: program steps are small)."""
+        return self._node(sp.sympify(expr))
+
     def convert(self, exprs: Iterable[sp.Expr]) -> list[ca.SX]:
         """Convert a list of scalar expressions, sharing common subexpressions."""
         exprs = list(exprs)
@@ -145,6 +155,16 @@ class Converter:
         for s, e in repl:
             self.memo[s] = self._node(e)
         return [self._node(e) for e in reduced]
+
+
+def program_to_sx(program, outputs, inputs: dict) -> list[ca.SX]:
+    """Convert the outputs of a :class:`~servogen.derive.program.Program`, step by step,
+    without re-expanding: each step becomes one SX node (CasADi simplifies the steps that
+    ``inputs`` make zero). ``inputs`` maps the program's free symbols to SX."""
+    conv = Converter(inputs)
+    for s, e in program.used_by(outputs):
+        conv.define(s, e)
+    return [conv.node(o) for o in outputs]
 
 
 def _short(node) -> str:

@@ -1,0 +1,111 @@
+"""Straight-line symbolic programs: the recursive dynamics as shared subexpressions.
+
+A :class:`Program` is an ordered list of assignments ``w_k = expr`` where each ``expr`` is
+a small SymPy expression over the program's inputs and earlier ``w``'s. Recursions
+(velocities, accelerations, forces propagated link by link) build their quantities with
+:meth:`Program.let`, so nothing is ever re-expanded: the program's size grows linearly
+with the recursion. ``let`` hash-conses (the same expression gets the same symbol) and
+keeps atoms, numbers and ``number * atom`` inline; SymPy's own evaluation removes exact
+zeros and ones, so structural zeros of a robot vanish while the program is built.
+
+:func:`exact_evaluator` turns a program into a Python function over ``fractions``
+(exact rational evaluation, used for exact base parameters).
+
+SymPy only; knows nothing of CasADi.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import sympy as sp
+from sympy.printing.str import StrPrinter
+
+
+def _inline(e: sp.Expr) -> bool:
+    if e.is_Atom:
+        return True
+    if e.is_Mul and len(e.args) == 2 and e.args[0].is_Number and e.args[1].is_Atom:
+        return True
+    return False
+
+
+class Program:
+    """Assignments ``(symbol, expression)`` in evaluation order."""
+
+    def __init__(self, prefix: str = "w"):
+        self.steps: list[tuple[sp.Symbol, sp.Expr]] = []
+        self._prefix = prefix
+        self._memo: dict[sp.Expr, sp.Symbol] = {}
+
+    def let(self, e) -> sp.Expr:
+        """A symbol for ``e`` (or ``e`` itself when it is an atom or ``number * atom``)."""
+        e = sp.sympify(e)
+        if _inline(e):
+            return e
+        hit = self._memo.get(e)
+        if hit is not None:
+            return hit
+        s = sp.Symbol(f"{self._prefix}{len(self.steps)}", real=True)
+        self.steps.append((s, e))
+        self._memo[e] = s
+        return s
+
+    def vec(self, v) -> list[sp.Expr]:
+        return [self.let(x) for x in v]
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    def used_by(self, outputs) -> list[tuple[sp.Symbol, sp.Expr]]:
+        """The steps the outputs depend on, in order (dead steps dropped)."""
+        need = set()
+        for o in outputs:
+            need |= sp.sympify(o).free_symbols
+        out = []
+        for s, e in reversed(self.steps):
+            if s in need:
+                out.append((s, e))
+                need |= e.free_symbols
+        return out[::-1]
+
+    def expand(self, outputs) -> list[sp.Expr]:
+        """The outputs as plain expressions (steps substituted) — for review and tests only."""
+        sub: dict = {}
+        for s, e in self.used_by(outputs):
+            sub[s] = e.xreplace(sub)
+        return [sp.sympify(o).xreplace(sub) for o in outputs]
+
+
+class _FractionPrinter(StrPrinter):
+    def _print_Rational(self, e):
+        return f"_F({e.p}, {e.q})"
+
+    def _print_Integer(self, e):
+        return f"_F({e.p})"
+
+    def _print_Float(self, e):  # noqa: ARG002 - an inexact number has no exact value
+        raise ValueError("program holds a floating-point number: no exact evaluation")
+
+
+def exact_evaluator(program: Program, inputs, outputs):
+    """``f(*input_values) -> list`` evaluating ``outputs`` exactly over ``Fraction``.
+
+    Raises ``ValueError`` when the program holds a non-rational number.
+    """
+    pr = _FractionPrinter()
+    names = {s: f"x{i}" for i, s in enumerate(inputs)}
+    steps = program.used_by(outputs)
+    for k, (s, _) in enumerate(steps):
+        names[s] = f"t{k}"
+    ren = {s: sp.Symbol(n) for s, n in names.items()}
+    lines = [f"def _f({', '.join(names[s] for s in inputs)}):"]
+    for s, e in steps:
+        if not e.is_number and not all(a in names for a in e.free_symbols):
+            raise ValueError(f"step {s} uses symbols that are neither inputs nor steps: {e.free_symbols - set(names)}")
+        lines.append(f"    {names[s]} = {pr.doprint(e.xreplace(ren))}")
+    outs = ", ".join(pr.doprint(sp.sympify(o).xreplace(ren)) for o in outputs)
+    lines.append(f"    return [{outs}]")
+    ns = {"_F": Fraction}
+    exec("\n".join(lines), ns)  # noqa: S102 - source generated from our own expressions
+    return ns["_f"]

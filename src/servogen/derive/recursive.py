@@ -1,0 +1,477 @@
+"""Recursive dynamics of a serial chain as straight-line programs (SymPy).
+
+The numeric functions are derived here in recursive form, each quantity a step of a
+:class:`~servogen.derive.program.Program` over the inputs ``s_i = sin q_i``,
+``c_i = cos q_i`` (each computed once), ``q_i`` (prismatic joints), ``q', q''`` and the
+standard parameters:
+
+- inverse dynamics ``tau`` by recursive Newton–Euler (velocities and accelerations
+  forward, wrenches backward; gravity as a base acceleration ``-g``), so that gravity is
+  the recursion at rest and the bias ``C q' + D q' + g`` the recursion at ``q'' = 0``;
+- the base regressor from the linearity of the recursion in each link's parameters: each
+  base parameter's column is that link's unit wrench propagated down the chain;
+- ``H`` by the composite-rigid-body recursion;
+- the target position by the chain of transforms.
+
+Numbers of the chain (lengths, twists, gravity) enter as exact rationals of their decimal
+digits (``Rational(repr(x))``); angles that are multiples of ``pi/2`` give exact 0 and +-1,
+so structural zeros stay zero. The Euler–Lagrange derivation (:mod:`.model`) stays the
+reviewed model and the source of the Christoffel ``C``; the tests check both agree.
+
+Exact base parameters: the standard regressor program is evaluated exactly (rational
+arithmetic) at rational points of the joint torus (``s, c`` from Pythagorean triples);
+the reduced row echelon form over QQ of those samples gives the base columns and exact
+regrouping coefficients (checked on fresh samples).
+
+SymPy only; knows nothing of CasADi.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+
+from servogen.derive.base_parameters import BaseParameters, base_from_samples
+from servogen.derive.parameters import SPATIAL_STD
+from servogen.derive.program import Program, exact_evaluator
+from servogen.robots.chain import Chain, chain_from_description
+
+Vec = list  # three SymPy expressions
+
+
+# ---- exact numbers and fixed transforms --------------------------------------------------
+
+def num(x: float) -> sp.Rational:
+    """The exact rational with the decimal digits of ``x``."""
+    x = float(x)
+    return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
+
+
+def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
+    """``(cos, sin, exact)`` of a fixed angle: exact for multiples of ``pi/2``."""
+    k = round(float(angle) / (math.pi / 2))
+    if abs(float(angle) - k * math.pi / 2) < 1e-12:
+        return ((sp.Integer(1), sp.Integer(0)), (sp.Integer(0), sp.Integer(1)),
+                (sp.Integer(-1), sp.Integer(0)), (sp.Integer(0), sp.Integer(-1)))[k % 4] + (True,)
+    return num(math.cos(angle)), num(math.sin(angle)), False
+
+
+def _rpy(rpy) -> tuple[sp.Matrix, bool]:
+    (cr, sr, e1), (cp, sp_, e2), (cy, sy, e3) = (cos_sin(a) for a in rpy)
+    Rx = sp.Matrix([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = sp.Matrix([[cp, 0, sp_], [0, 1, 0], [-sp_, 0, cp]])
+    Rz = sp.Matrix([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz * Ry * Rx, e1 and e2 and e3
+
+
+def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
+    """``(R, p, exact)`` of origins composed left to right."""
+    R, p, exact = sp.eye(3), sp.zeros(3, 1), True
+    for o in origins:
+        Ro, e = _rpy(o.rpy)
+        p = p + R * sp.Matrix([num(v) for v in o.xyz])
+        R = R * Ro
+        exact = exact and e
+    return R, p, exact
+
+
+def cross(a, b) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dot(a, b):
+    return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
+
+
+def matvec(R, v) -> list:
+    return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
+
+
+def matTvec(R, v) -> list:
+    return [sum((R[k, r] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
+
+
+# ---- symbols ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ChainSymbols:
+    """Inputs and parameters of a chain's programs (names as in :mod:`.parameters`)."""
+
+    q: sp.Matrix
+    qd: sp.Matrix
+    qdd: sp.Matrix
+    s: tuple            # sin q_i (program inputs)
+    c: tuple            # cos q_i
+    pi: sp.Matrix
+    pi_names: tuple[str, ...]
+    zero_pi: dict
+    std: sp.Matrix
+    std_names: tuple[str, ...]
+    std_of_pi: sp.Matrix
+    dropped_std: tuple[str, ...]
+
+
+def chain_symbols(chain: Chain) -> ChainSymbols:
+    n = chain.n
+    q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
+    qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
+    qdd = sp.Matrix(sp.symbols(f"qdd1:{n + 1}", real=True))
+    s = sp.symbols(f"_s1:{n + 1}", real=True)
+    c = sp.symbols(f"_c1:{n + 1}", real=True)
+    pi_names = tuple(f"{k}{i}" for i in range(1, n + 1) for k in chain.fields)
+    pi = sp.Matrix(sp.symbols(pi_names, real=True))
+    zero_pi = {}
+    names, exprs, dropped = [], [], []
+    for i, jt in enumerate(chain.joints, 1):
+        P = {}
+        for k, f in enumerate(chain.fields):
+            sym = pi[(i - 1) * len(chain.fields) + k]
+            if f in jt.zeros:
+                zero_pi[sym] = sp.Integer(0)
+                P[f] = sp.Integer(0)
+            else:
+                P[f] = sym
+        g = lambda k: P.get(k, sp.Integer(0))  # noqa: E731 - fields a layout lacks are 0
+        m = g("m")
+        cc = sp.Matrix([g("cx"), g("cy"), g("cz")])
+        Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
+        Io = Ic + m * ((cc.T * cc)[0] * sp.eye(3) - cc * cc.T)     # parallel axes
+        ex = {"XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2], "YY": Io[1, 1], "YZ": Io[1, 2],
+              "ZZ": Io[2, 2], "MX": m * cc[0], "MY": m * cc[1], "MZ": m * cc[2], "M": m, "FV": g("fv")}
+        for k in SPATIAL_STD:
+            e = sp.expand(ex[k])
+            (dropped.append(f"{k}{i}") if e == 0 else (names.append(f"{k}{i}"), exprs.append(e)))
+    return ChainSymbols(q, qd, qdd, s, c, pi, pi_names, zero_pi,
+                        sp.Matrix(sp.symbols(names, real=True)) if names else sp.zeros(0, 1),
+                        tuple(names), sp.Matrix(exprs) if exprs else sp.zeros(0, 1), tuple(dropped))
+
+
+# ---- the recursions -----------------------------------------------------------------------
+
+@dataclass
+class _Link:
+    """Per joint: fixed origin (R_o, p_o), motion, and inertial frame (R_F, p_F)."""
+
+    revolute: bool
+    axis: list
+    R_o: sp.Matrix
+    p_o: sp.Matrix
+    R_F: sp.Matrix
+    p_F: sp.Matrix
+    F_identity: bool
+    cth: sp.Expr = None   # cos / sin of q_i + offset (revolute)
+    sth: sp.Expr = None
+    disp: sp.Expr = None  # q_i + offset (prismatic)
+
+
+class ChainPrograms:
+    """Builds the programs of one chain (shared kinematics, one :class:`Program`)."""
+
+    def __init__(self, chain: Chain, sym: ChainSymbols):
+        self.chain, self.sym = chain, sym
+        self.P = Program("w")
+        self.exact = True
+        self.links: list[_Link] = []
+        for i, jt in enumerate(chain.joints):
+            R_o, p_o, e1 = fixed_transform(jt.origin)
+            R_F, p_F, e2 = fixed_transform(jt.inertial.frame)
+            ax = [num(a) for a in jt.axis]
+            if sum(a * a for a in ax) != 1:
+                self.exact = False
+            self.exact = self.exact and e1 and e2
+            L = _Link(jt.type == "revolute", ax, R_o, p_o, R_F, p_F, not jt.inertial.frame)
+            if L.revolute:
+                co, so, e3 = cos_sin(jt.offset)
+                self.exact = self.exact and e3
+                L.cth = self.P.let(sym.c[i] * co - sym.s[i] * so)
+                L.sth = self.P.let(sym.s[i] * co + sym.c[i] * so)
+            else:
+                L.disp = sym.q[i] + num(jt.offset)
+            self.links.append(L)
+        self.gravity = [num(g) for g in chain.gravity]
+
+    # rotation of the joint motion and of the whole joint transform
+    def _Rm(self, L: _Link) -> sp.Matrix:
+        if not L.revolute:
+            return sp.eye(3)
+        c, s = L.cth, L.sth
+        k = L.axis
+        if k == [0, 0, 1]:
+            return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        K = sp.Matrix([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        return sp.eye(3) + s * K + (1 - c) * K * K   # Rodrigues
+
+    def rotT(self, i: int, v) -> list:
+        """``E_i^T v``: a parent-frame vector in body ``i``'s frame."""
+        L = self.links[i]
+        v = self.P.vec(matTvec(L.R_o, v))
+        return self.P.vec(matTvec(self._Rm(L), v)) if L.revolute else v
+
+    def rot(self, i: int, v) -> list:
+        """``E_i v``: a body-``i`` vector in the parent frame."""
+        L = self.links[i]
+        if L.revolute:
+            v = self.P.vec(matvec(self._Rm(L), v))
+        return self.P.vec(matvec(L.R_o, v))
+
+    def P_of(self, i: int) -> list:
+        """Position of body ``i``'s origin in the parent frame."""
+        L = self.links[i]
+        p = list(L.p_o)
+        if not L.revolute:
+            p = [p[r] + sum((L.R_o[r, k] * L.axis[k] for k in range(3)), sp.Integer(0)) * L.disp for r in range(3)]
+        return self.P.vec(p)
+
+    def _shift_acc(self, a, w, wd, p) -> list:
+        """Acceleration of a point ``p`` of a body: ``a + wd x p + w x (w x p)``."""
+        P = self.P
+        if all(x == 0 for x in p):
+            return list(a)
+        wxp = P.vec(cross(w, p))
+        return P.vec([a[r] + x + y for r, (x, y) in enumerate(zip(cross(wd, p), cross(w, wxp)))])
+
+    def kinematics(self, qd, qdd, gravity=True):
+        """Forward recursion: per body (w, wd, a) in its frame, ``a`` of its origin with the
+        base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors."""
+        P, z0 = self.P, sp.Integer(0)
+        w, wd = [z0] * 3, [z0] * 3
+        a = [-g for g in self.gravity] if gravity else [z0] * 3
+        out = []
+        for i, L in enumerate(self.links):
+            a_par = self._shift_acc(a, w, wd, self.P_of(i))
+            wj, wdj, aj = self.rotT(i, w), self.rotT(i, wd), self.rotT(i, a_par)
+            ax = L.axis
+            if L.revolute:
+                w = P.vec([wj[r] + ax[r] * qd[i] for r in range(3)])
+                wd = P.vec([wdj[r] + x * qd[i] + ax[r] * qdd[i] for r, x in enumerate(cross(wj, ax))])
+                a = aj
+            else:
+                w, wd = wj, wdj
+                a = P.vec([aj[r] + 2 * x * qd[i] + ax[r] * qdd[i] for r, x in enumerate(cross(w, ax))])
+            out.append((w, wd, a))
+        return out
+
+    def link_wrench(self, i: int, kin, M, MS, I) -> tuple[list, list]:
+        """Newton–Euler wrench (force, moment about the body origin, body frame) of link
+        ``i`` with standard parameters ``M, MS, I`` (about its inertial frame)."""
+        P, L = self.P, self.links[i]
+        w, wd, a = kin
+        if not L.F_identity:
+            aF = self._shift_acc(a, w, wd, list(L.p_F))
+            w, wd, a = (P.vec(matTvec(L.R_F, v)) for v in (w, wd, aF))
+        wxms = P.vec(cross(w, MS))
+        F = P.vec([M * a[r] + x + y for r, (x, y) in enumerate(zip(cross(wd, MS), cross(w, wxms)))])
+        Iw = P.vec(matvec(I, w))
+        N = P.vec([x + y + z for x, y, z in zip(matvec(I, wd), cross(w, Iw), cross(MS, a))])
+        if not L.F_identity:
+            F = P.vec(matvec(L.R_F, F))
+            N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
+        return F, N
+
+    def project(self, i: int, f, n):
+        L = self.links[i]
+        return self.P.let(dot(L.axis, n if L.revolute else f))
+
+    def to_parent(self, i: int, f, n) -> tuple[list, list]:
+        f2 = self.rot(i, f)
+        n2 = self.P.vec([x + y for x, y in zip(self.rot(i, n), cross(self.P_of(i), f2))])
+        return f2, n2
+
+    def std_of_link(self, i: int, std: dict):
+        """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0)."""
+        g = lambda k: std.get(f"{k}{i + 1}", sp.Integer(0))  # noqa: E731
+        I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
+        return g("M"), [g("MX"), g("MY"), g("MZ")], I
+
+    def inverse_dynamics(self, qd, qdd, std: dict, gravity=True) -> list:
+        """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler."""
+        kin = self.kinematics(qd, qdd, gravity)
+        n = len(self.links)
+        tau = [None] * n
+        f = nn = None
+        for i in reversed(range(n)):
+            F, N = self.link_wrench(i, kin[i], *self.std_of_link(i, std))
+            if f is not None:
+                fp, np_ = self.to_parent(i + 1, f, nn)
+                F, N = self.P.vec([x + y for x, y in zip(F, fp)]), self.P.vec([x + y for x, y in zip(N, np_)])
+            f, nn = F, N
+            tau[i] = self.P.let(self.project(i, f, nn) + std.get(f"FV{i + 1}", 0) * qd[i])
+        return tau
+
+    def regressor_columns(self, qd, qdd, names) -> dict[str, list]:
+        """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``)."""
+        kin = self.kinematics(qd, qdd, True)
+        n, z = len(self.links), sp.Integer(0)
+        cols = {}
+        for name in names:
+            k, i = name.rstrip("0123456789"), int(name[len(name.rstrip("0123456789")):]) - 1
+            col = [z] * n
+            if k == "FV":
+                col[i] = qd[i]
+                cols[name] = col
+                continue
+            M, MS, I = self.std_of_link(i, {name: sp.Integer(1)})
+            f, nn = self.link_wrench(i, kin[i], M, MS, I)
+            for j in range(i, -1, -1):
+                col[j] = self.project(j, f, nn)
+                if j:
+                    f, nn = self.to_parent(j, f, nn)
+            cols[name] = col
+        return cols
+
+    def _shift(self, M, h, I, rotate, p):
+        """Body parameters (mass, first moment and inertia about its frame origin) in a
+        frame where the body frame sits at ``rotate`` (``v -> R v``) and position ``p``:
+        ``h' = R h + M p``, ``I' = R I R^T + M(|p|^2 E - p p^T) + 2(p.Rh)E - p Rh^T - Rh p^T``."""
+        P = self.P
+        Rh = rotate(h)
+        A = [rotate([I[0, k], I[1, k], I[2, k]]) for k in range(3)]        # columns of R I
+        B = [rotate([A[0][r], A[1][r], A[2][r]]) for r in range(3)]        # R (R I)^T = R I R^T
+        RI = sp.Matrix(3, 3, lambda r, k: B[k][r])
+        if all(x == 0 for x in p):
+            return M, Rh, RI
+        E3 = sp.eye(3)
+        pp, ph = dot(p, p), P.let(dot(p, Rh))
+        I2 = sp.Matrix(3, 3, lambda r, k: P.let(RI[r, k] + M * (pp * E3[r, k] - p[r] * p[k])
+                                                 + 2 * ph * E3[r, k] - p[r] * Rh[k] - Rh[r] * p[k]))
+        return M, P.vec([Rh[r] + M * p[r] for r in range(3)]), I2
+
+    def inertia(self, std: dict) -> sp.Matrix:
+        """``H(q)`` by the composite-rigid-body recursion."""
+        P, n = self.P, len(self.links)
+        comp = [None] * n
+        for i in reversed(range(n)):
+            L = self.links[i]
+            M, MS, I = self.std_of_link(i, std)
+            if not L.F_identity:
+                M, MS, I = self._shift(M, MS, I, lambda v, R=L.R_F: P.vec(matvec(R, v)), list(L.p_F))
+            if i + 1 < n:
+                Mc, hc, Ic = comp[i + 1]
+                Mc, hc, Ic = self._shift(Mc, hc, Ic, lambda v, j=i + 1: self.rot(j, v), self.P_of(i + 1))
+                M, MS, I = P.let(M + Mc), P.vec([x + y for x, y in zip(MS, hc)]), I + Ic
+                I = sp.Matrix(3, 3, lambda r, k, I=I: P.let(I[r, k]))
+            comp[i] = (M, MS, I)
+        H = sp.zeros(n, n)
+        for i in range(n):
+            L = self.links[i]
+            M, h, I = comp[i]
+            ax = L.axis
+            if L.revolute:
+                f, nn = P.vec(cross(ax, h)), P.vec(matvec(I, ax))
+            else:
+                f, nn = P.vec([M * a for a in ax]), P.vec(cross(h, ax))
+            for j in range(i, -1, -1):
+                H[j, i] = H[i, j] = self.project(j, f, nn)
+                if j:
+                    f, nn = self.to_parent(j, f, nn)
+        return H
+
+    def target(self) -> list:
+        """Target position in the base frame (the chain of transforms and the tip)."""
+        _, pt, e = fixed_transform(self.chain.tip)
+        self.exact = self.exact and e
+        x = list(pt)
+        for i in reversed(range(len(self.links))):   # x_parent = E_i x + P_i
+            x = self.P.vec([u + v for u, v in zip(self.rot(i, x), self.P_of(i))])
+        return x
+
+
+# ---- the model --------------------------------------------------------------------------
+
+@dataclass
+class RecursiveModel:
+    """Programs of a chain's numeric functions and its exact base parameters.
+
+    ``program`` holds every step; ``tau``, ``H``, ``Y`` (base columns), ``x`` are its
+    outputs. ``std_symbols`` are the program's parameter inputs (``sym.std``);
+    ``theta = base.theta_of_std`` (exact).
+    """
+
+    robot: object
+    chain: Chain
+    sym: ChainSymbols
+    program: Program
+    tau: list
+    H: sp.Matrix
+    Y: sp.Matrix
+    x: list
+    base: BaseParameters
+    exact: bool
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.chain.n
+
+    @property
+    def beta(self) -> sp.Matrix:
+        """``theta = beta(pi)`` (structural zeros applied)."""
+        return self.base.theta_of_std.xreplace(dict(zip(self.sym.std, self.sym.std_of_pi)))
+
+    @property
+    def std(self) -> dict:
+        return dict(zip(self.sym.std_names, self.sym.std))
+
+
+def _torus_point(rng, n, nq):
+    """A rational point: (s_i, c_i) on the unit circle, q (prismatic), qd, qdd."""
+    s, c = [], []
+    for _ in range(n):
+        t = Fraction(int(rng.integers(-9, 10)), int(rng.integers(1, 8)))
+        s.append(2 * t / (1 + t * t))
+        c.append((1 - t * t) / (1 + t * t))
+    r = lambda: Fraction(int(rng.integers(-20, 21)), int(rng.integers(1, 6)))  # noqa: E731
+    return s, c, [r() for _ in range(nq)], [r() for _ in range(n)], [r() for _ in range(n)]
+
+
+def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
+    """Programs and exact base parameters of a description (or preset name / TOML path)
+    or a :class:`~servogen.robots.chain.Chain`."""
+    from servogen.robots import load_robot
+
+    t0 = time.perf_counter()
+    if isinstance(robot, Chain):
+        chain = robot
+    else:
+        robot = load_robot(robot)
+        chain = chain_from_description(robot)
+    sym = chain_symbols(chain)
+    cp = ChainPrograms(chain, sym)
+    std = dict(zip(sym.std_names, sym.std))
+    tau = cp.inverse_dynamics(list(sym.qd), list(sym.qdd), std)
+    H = cp.inertia(std)
+    x = cp.target()
+    if chain.planar:
+        x = x[:2]
+    cols = cp.regressor_columns(list(sym.qd), list(sym.qdd), sym.std_names)
+    t = {"programs": time.perf_counter() - t0}
+
+    t0 = time.perf_counter()
+    prism = [i for i, j in enumerate(chain.joints) if j.type == "prismatic"]
+    flat = [cols[nm][k] for k in range(chain.n) for nm in sym.std_names]
+    inputs = [*sym.s, *sym.c, *[sym.q[i] for i in prism], *sym.qd, *sym.qdd]
+    exact = cp.exact
+    rng = np.random.default_rng(0)
+    p, n = len(sym.std_names), chain.n
+
+    def rows(k):
+        out = []
+        for _ in range(k):
+            s, c, qp, qd, qdd = _torus_point(rng, n, len(prism))
+            v = f_exact(*s, *c, *qp, *qd, *qdd)
+            out.extend(v[r * p:(r + 1) * p] for r in range(n))
+        return out
+
+    f_exact = exact_evaluator(cp.P, inputs, flat)
+    n_samples = -(-p // n) + 3
+    base = base_from_samples(rows(n_samples), rows(3), sym.std_names, sym.std, exact=exact)
+    t["base_parameters"] = time.perf_counter() - t0
+    Y = sp.Matrix(n, len(base.pivots), lambda k, j: cols[sym.std_names[base.pivots[j]]][k])
+    if verbose:
+        print(f"derived {chain.name} (recursive): {len(cp.P)} steps, " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+    return RecursiveModel(robot, chain, sym, cp.P, tau, H, Y, x, base, exact, t)
