@@ -12,6 +12,8 @@
  *   a465_planar_forward_dynamics: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> qdd[2x1]
  *   a465_planar_regressor: q[2x1], qd[2x1], qdd[2x1] -> Y[2x6]
  *   a465_planar_base_parameters: pi[12x1] -> theta[6x1]
+ *   a465_planar_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> tau[2x1]
+ *   a465_planar_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> qdd[2x1]
  *   a465_planar_image: q[2x1], cam[8x1] -> y[2x1]
  *   a465_planar_image_jacobian: q[2x1], cam[8x1] -> J_img[2x2]
  *   a465_planar_inertia_y: q[2x1], pi[12x1], cam[8x1] -> H_y[2x2]
@@ -64,7 +66,9 @@ extern "C" {
 #define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f17 CASADI_PREFIX(f17)
 #define casadi_f18 CASADI_PREFIX(f18)
+#define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
+#define casadi_f20 CASADI_PREFIX(f20)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -99,6 +103,7 @@ casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void a465_planar__casadi_version(int* major, int* minor, int* patch) {
+  (void)major; (void)minor; (void)patch;
   *major = 3;
   *minor = 8;
   *patch = 2;
@@ -115,28 +120,34 @@ static const casadi_int casadi_s5[3] = {8, 1, 1};
 
 /* a465_planar_fk:(q[2])->(x[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5;
-  a0=3.3000000000000002e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a2=(a1+a2);
-  a3=cos(a2);
-  a3=(a0*a3);
-  a4=3.0499999999999999e-01;
-  a5=cos(a1);
-  a5=(a4*a5);
-  a3=(a3+a5);
-  if (res[0]!=0) res[0][0]=a3;
-  a2=sin(a2);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=cos(a0);
+  a2=3.0499999999999999e-01;
+  a3=3.3000000000000002e-01;
+  a4=arg[0]? arg[0][1] : 0;
+  a5=cos(a4);
+  a5=(a3*a5);
+  a2=(a2+a5);
+  a5=(a1*a2);
+  a6=-3.3000000000000002e-01;
+  a0=sin(a0);
+  a6=(a6*a0);
+  a4=sin(a4);
+  a6=(a6*a4);
+  a5=(a5+a6);
+  if (res[0]!=0) res[0][0]=a5;
   a0=(a0*a2);
-  a1=sin(a1);
-  a4=(a4*a1);
-  a0=(a0+a4);
+  a3=(a3*a1);
+  a3=(a3*a4);
+  a0=(a0+a3);
   if (res[0]!=0) res[0][1]=a0;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f0(arg, res, iw, w, mem);
 }
 
@@ -145,6 +156,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_fk_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_fk_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_fk_incref(void) {
@@ -158,12 +170,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_fk_n_in(void) { return 1;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_fk_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_fk_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_fk_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     default: return 0;
@@ -171,6 +185,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_fk_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_fk_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "x";
     default: return 0;
@@ -178,6 +193,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_fk_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_fk_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -185,6 +201,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_fk_sparsity_in(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_fk_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -192,6 +209,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_fk_sparsity_out(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_fk_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -200,6 +218,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_fk_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_fk_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -209,32 +228,45 @@ CASADI_SYMBOL_EXPORT int a465_planar_fk_work_bytes(casadi_int *sz_arg, casadi_in
 
 /* a465_planar_jacobian:(q[2])->(J[2x2]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
-  a0=-3.0499999999999999e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=sin(a1);
-  a0=(a0*a2);
-  a2=3.3000000000000002e-01;
-  a3=arg[0]? arg[0][1] : 0;
-  a3=(a1+a3);
-  a4=sin(a3);
-  a4=(a2*a4);
-  a0=(a0-a4);
-  if (res[0]!=0) res[0][0]=a0;
-  a3=cos(a3);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[0]? arg[0][1] : 0;
+  a1=sin(a0);
+  a2=-3.3000000000000002e-01;
+  a3=arg[0]? arg[0][0] : 0;
+  a4=cos(a3);
+  a5=(a2*a4);
+  a5=(a1*a5);
+  a6=3.0499999999999999e-01;
+  a7=3.3000000000000002e-01;
+  a0=cos(a0);
+  a8=(a7*a0);
+  a6=(a6+a8);
+  a3=sin(a3);
+  a8=(a6*a3);
+  a5=(a5-a8);
+  if (res[0]!=0) res[0][0]=a5;
+  a6=(a6*a4);
+  a5=(a7*a3);
+  a5=(a1*a5);
+  a6=(a6-a5);
+  if (res[0]!=0) res[0][1]=a6;
   a2=(a2*a3);
-  a3=3.0499999999999999e-01;
-  a1=cos(a1);
+  a2=(a2*a0);
+  a1=(a7*a1);
+  a6=(a4*a1);
+  a2=(a2-a6);
+  if (res[0]!=0) res[0][2]=a2;
+  a7=(a7*a4);
+  a7=(a7*a0);
   a3=(a3*a1);
-  a3=(a2+a3);
-  if (res[0]!=0) res[0][1]=a3;
-  a4=(-a4);
-  if (res[0]!=0) res[0][2]=a4;
-  if (res[0]!=0) res[0][3]=a2;
+  a7=(a7-a3);
+  if (res[0]!=0) res[0][3]=a7;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f1(arg, res, iw, w, mem);
 }
 
@@ -243,6 +275,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_jacobian_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_jacobian_incref(void) {
@@ -256,12 +289,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_jacobian_n_in(void) { return 1;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_jacobian_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_jacobian_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     default: return 0;
@@ -269,6 +304,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "J";
     default: return 0;
@@ -276,6 +312,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -283,6 +320,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_sparsity_in(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -290,6 +328,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_sparsity_out(casadi_
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -298,6 +337,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_work(casadi_int *sz_arg, casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -307,43 +347,76 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_work_bytes(casadi_int *sz_arg, cas
 
 /* a465_planar_jacobian_dot:(q[2],qd[2])->(Jd[2x2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
-  a0=3.3000000000000002e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a2=(a1+a2);
-  a3=cos(a2);
-  a3=(a0*a3);
-  a4=arg[1]? arg[1][0] : 0;
-  a5=(a3*a4);
-  a6=arg[1]? arg[1][1] : 0;
-  a3=(a3*a6);
-  a5=(a5+a3);
-  a3=3.0499999999999999e-01;
-  a3=(a3*a4);
-  a7=cos(a1);
-  a7=(a3*a7);
-  a7=(a5+a7);
-  a7=(-a7);
-  if (res[0]!=0) res[0][0]=a7;
-  a2=sin(a2);
-  a0=(a0*a2);
-  a4=(a0*a4);
-  a0=(a0*a6);
-  a4=(a4+a0);
-  a1=sin(a1);
-  a3=(a3*a1);
-  a3=(a4+a3);
-  a3=(-a3);
-  if (res[0]!=0) res[0][1]=a3;
-  a5=(-a5);
-  if (res[0]!=0) res[0][2]=a5;
-  a4=(-a4);
-  if (res[0]!=0) res[0][3]=a4;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14;
+  a00=-3.3000000000000002e-01;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=cos(a01);
+  a03=(a00*a02);
+  a04=arg[0]? arg[0][1] : 0;
+  a05=cos(a04);
+  a06=arg[1]? arg[1][1] : 0;
+  a07=(a05*a06);
+  a03=(a03*a07);
+  a04=sin(a04);
+  a01=sin(a01);
+  a08=arg[1]? arg[1][0] : 0;
+  a09=(a01*a08);
+  a10=(a00*a09);
+  a10=(a04*a10);
+  a03=(a03-a10);
+  a10=3.0499999999999999e-01;
+  a11=3.3000000000000002e-01;
+  a12=(a11*a05);
+  a10=(a10+a12);
+  a08=(a02*a08);
+  a12=(a10*a08);
+  a06=(a04*a06);
+  a13=(a11*a06);
+  a14=(a01*a13);
+  a12=(a12-a14);
+  a03=(a03-a12);
+  if (res[0]!=0) res[0][0]=a03;
+  a13=(a02*a13);
+  a10=(a10*a09);
+  a13=(a13+a10);
+  a10=(a11*a01);
+  a10=(a10*a07);
+  a03=(a11*a08);
+  a03=(a04*a03);
+  a10=(a10+a03);
+  a13=(a13+a10);
+  a13=(-a13);
+  if (res[0]!=0) res[0][1]=a13;
+  a13=(a00*a08);
+  a13=(a05*a13);
+  a00=(a00*a01);
+  a00=(a00*a06);
+  a13=(a13-a00);
+  a07=(a11*a07);
+  a00=(a02*a07);
+  a04=(a11*a04);
+  a10=(a04*a09);
+  a00=(a00-a10);
+  a13=(a13-a00);
+  if (res[0]!=0) res[0][2]=a13;
+  a09=(a11*a09);
+  a05=(a05*a09);
+  a11=(a11*a02);
+  a11=(a11*a06);
+  a05=(a05+a11);
+  a04=(a04*a08);
+  a01=(a01*a07);
+  a04=(a04+a01);
+  a05=(a05+a04);
+  a05=(-a05);
+  if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f2(arg, res, iw, w, mem);
 }
 
@@ -352,6 +425,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_jacobian_dot_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_jacobian_dot_incref(void) {
@@ -365,12 +439,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_jacobian_dot_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_jacobian_dot_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_jacobian_dot_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_dot_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -379,6 +455,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_dot_name_in(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_dot_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Jd";
     default: return 0;
@@ -386,6 +463,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_jacobian_dot_name_out(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_dot_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -394,6 +472,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_dot_sparsity_in(casa
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_dot_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -401,6 +480,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_jacobian_dot_sparsity_out(cas
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -409,6 +489,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot_work(casadi_int *sz_arg, casad
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -418,41 +499,43 @@ CASADI_SYMBOL_EXPORT int a465_planar_jacobian_dot_work_bytes(casadi_int *sz_arg,
 
 /* a465_planar_inertia:(q[2],pi[12])->(H[2x2]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
-  a0=arg[1]? arg[1][9] : 0;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[1]? arg[1][1] : 0;
+  a1=casadi_sq(a1);
+  a0=(a0*a1);
+  a1=arg[1]? arg[1][3] : 0;
+  a0=(a0+a1);
   a1=arg[1]? arg[1][6] : 0;
   a2=arg[1]? arg[1][7] : 0;
   a3=casadi_sq(a2);
   a3=(a1*a3);
-  a0=(a0+a3);
-  a3=arg[1]? arg[1][3] : 0;
-  a3=(a0+a3);
+  a4=arg[1]? arg[1][9] : 0;
+  a3=(a3+a4);
   a4=6.0999999999999999e-01;
   a2=(a2*a1);
   a5=arg[0]? arg[0][1] : 0;
   a5=cos(a5);
   a2=(a2*a5);
   a4=(a4*a2);
-  a3=(a3+a4);
-  a4=9.3024999999999997e-02;
-  a4=(a4*a1);
-  a3=(a3+a4);
-  a4=arg[1]? arg[1][0] : 0;
-  a1=arg[1]? arg[1][1] : 0;
-  a1=casadi_sq(a1);
-  a4=(a4*a1);
-  a3=(a3+a4);
-  if (res[0]!=0) res[0][0]=a3;
-  a3=3.0499999999999999e-01;
-  a3=(a3*a2);
-  a3=(a0+a3);
-  if (res[0]!=0) res[0][1]=a3;
-  if (res[0]!=0) res[0][2]=a3;
-  if (res[0]!=0) res[0][3]=a0;
+  a4=(a3+a4);
+  a5=9.3024999999999997e-02;
+  a5=(a5*a1);
+  a4=(a4+a5);
+  a0=(a0+a4);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=3.0499999999999999e-01;
+  a0=(a0*a2);
+  a0=(a3+a0);
+  if (res[0]!=0) res[0][1]=a0;
+  if (res[0]!=0) res[0][2]=a0;
+  if (res[0]!=0) res[0][3]=a3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f3(arg, res, iw, w, mem);
 }
 
@@ -461,6 +544,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inertia_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inertia_incref(void) {
@@ -474,12 +558,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_inertia_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_inertia_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_inertia_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -488,6 +574,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "H";
     default: return 0;
@@ -495,6 +582,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -503,6 +591,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_sparsity_in(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -510,6 +599,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_sparsity_out(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -518,6 +608,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -527,31 +618,37 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_work_bytes(casadi_int *sz_arg, casa
 
 /* a465_planar_coriolis:(q[2],qd[2],pi[12])->(C[2x2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2;
-  a0=3.0499999999999999e-01;
-  a1=arg[2]? arg[2][7] : 0;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=5.0000000000000000e-01;
+  a1=6.0999999999999999e-01;
+  a2=arg[2]? arg[2][7] : 0;
+  a3=arg[2]? arg[2][6] : 0;
+  a2=(a2*a3);
+  a3=arg[0]? arg[0][1] : 0;
+  a3=sin(a3);
+  a2=(a2*a3);
+  a1=(a1*a2);
+  a2=arg[1]? arg[1][1] : 0;
+  a2=(a1*a2);
+  a3=(a0*a2);
+  a3=(-a3);
+  if (res[0]!=0) res[0][0]=a3;
+  a3=arg[1]? arg[1][0] : 0;
+  a1=(a1*a3);
+  a3=(a0*a1);
+  if (res[0]!=0) res[0][1]=a3;
+  a1=(a1+a2);
   a0=(a0*a1);
-  a1=arg[2]? arg[2][6] : 0;
-  a0=(a0*a1);
-  a1=arg[0]? arg[0][1] : 0;
-  a1=sin(a1);
-  a0=(a0*a1);
-  a1=arg[1]? arg[1][1] : 0;
-  a1=(a0*a1);
-  a2=(-a1);
-  if (res[0]!=0) res[0][0]=a2;
-  a2=arg[1]? arg[1][0] : 0;
-  a0=(a0*a2);
-  if (res[0]!=0) res[0][1]=a0;
-  a1=(a1+a0);
-  a1=(-a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a1=0.;
-  if (res[0]!=0) res[0][3]=a1;
+  a0=(-a0);
+  if (res[0]!=0) res[0][2]=a0;
+  a0=0.;
+  if (res[0]!=0) res[0][3]=a0;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f4(arg, res, iw, w, mem);
 }
 
@@ -560,6 +657,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_coriolis_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_coriolis_incref(void) {
@@ -573,12 +671,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_coriolis_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_coriolis_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_coriolis_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -588,6 +688,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "C";
     default: return 0;
@@ -595,6 +696,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -604,6 +706,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_sparsity_in(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -611,6 +714,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_sparsity_out(casadi_
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -619,6 +723,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_work(casadi_int *sz_arg, casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -628,34 +733,48 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_work_bytes(casadi_int *sz_arg, cas
 
 /* a465_planar_gravity:(q[2],pi[12])->(g[2]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=9.8100000000000005e+00;
-  a1=arg[1]? arg[1][7] : 0;
-  a1=(a0*a1);
-  a2=arg[1]? arg[1][6] : 0;
+  a1=arg[1]? arg[1][1] : 0;
+  a2=arg[1]? arg[1][0] : 0;
   a1=(a1*a2);
-  a3=arg[0]? arg[0][0] : 0;
-  a4=arg[0]? arg[0][1] : 0;
-  a4=(a3+a4);
-  a4=cos(a4);
-  a1=(a1*a4);
-  a4=2.9920499999999999e+00;
-  a3=cos(a3);
-  a4=(a4*a3);
-  a4=(a4*a2);
-  a4=(a1+a4);
-  a0=(a0*a3);
-  a3=arg[1]? arg[1][1] : 0;
-  a0=(a0*a3);
-  a3=arg[1]? arg[1][0] : 0;
-  a0=(a0*a3);
-  a4=(a4+a0);
-  if (res[0]!=0) res[0][0]=a4;
-  if (res[0]!=0) res[0][1]=a1;
+  a1=(a0*a1);
+  a2=arg[0]? arg[0][0] : 0;
+  a3=cos(a2);
+  a1=(a1*a3);
+  a4=arg[1]? arg[1][7] : 0;
+  a5=arg[1]? arg[1][6] : 0;
+  a4=(a4*a5);
+  a6=arg[0]? arg[0][1] : 0;
+  a7=cos(a6);
+  a3=(a0*a3);
+  a8=(a7*a3);
+  a6=sin(a6);
+  a2=sin(a2);
+  a0=(a0*a2);
+  a2=(a6*a0);
+  a8=(a8-a2);
+  a4=(a4*a8);
+  a2=3.0499999999999999e-01;
+  a8=(a5*a8);
+  a8=(a7*a8);
+  a7=(a7*a0);
+  a3=(a6*a3);
+  a7=(a7+a3);
+  a5=(a5*a7);
+  a6=(a6*a5);
+  a8=(a8+a6);
+  a2=(a2*a8);
+  a2=(a4+a2);
+  a1=(a1+a2);
+  if (res[0]!=0) res[0][0]=a1;
+  if (res[0]!=0) res[0][1]=a4;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f5(arg, res, iw, w, mem);
 }
 
@@ -664,6 +783,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_gravity_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_gravity_incref(void) {
@@ -677,12 +797,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_gravity_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_gravity_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_gravity_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -691,6 +813,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "g";
     default: return 0;
@@ -698,6 +821,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -706,6 +830,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_sparsity_in(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -713,6 +838,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_sparsity_out(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -721,6 +847,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -730,87 +857,84 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_work_bytes(casadi_int *sz_arg, casa
 
 /* a465_planar_inverse_dynamics:(q[2],qd[2],qdd[2],pi[12])->(tau[2]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14;
-  a00=arg[3]? arg[3][9] : 0;
-  a01=arg[3]? arg[3][6] : 0;
-  a02=arg[3]? arg[3][7] : 0;
-  a03=casadi_sq(a02);
-  a03=(a01*a03);
-  a00=(a00+a03);
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[3]? arg[3][1] : 0;
+  a02=casadi_sq(a01);
+  a02=(a00*a02);
   a03=arg[3]? arg[3][3] : 0;
-  a03=(a00+a03);
-  a04=6.0999999999999999e-01;
-  a05=(a02*a01);
-  a06=arg[0]? arg[0][1] : 0;
-  a07=cos(a06);
-  a05=(a05*a07);
-  a04=(a04*a05);
-  a03=(a03+a04);
-  a04=9.3024999999999997e-02;
-  a04=(a04*a01);
-  a03=(a03+a04);
-  a04=arg[3]? arg[3][0] : 0;
-  a07=arg[3]? arg[3][1] : 0;
-  a08=casadi_sq(a07);
-  a08=(a04*a08);
-  a03=(a03+a08);
-  a08=arg[2]? arg[2][0] : 0;
-  a03=(a03*a08);
-  a09=3.0499999999999999e-01;
-  a05=(a09*a05);
-  a05=(a00+a05);
-  a10=arg[2]? arg[2][1] : 0;
-  a11=(a05*a10);
-  a03=(a03+a11);
-  a09=(a09*a02);
-  a09=(a09*a01);
-  a11=sin(a06);
-  a09=(a09*a11);
-  a11=arg[1]? arg[1][1] : 0;
-  a12=(a09*a11);
+  a02=(a02+a03);
+  a03=arg[2]? arg[2][0] : 0;
+  a02=(a02*a03);
+  a04=9.8100000000000005e+00;
+  a01=(a01*a00);
+  a01=(a04*a01);
+  a00=arg[0]? arg[0][0] : 0;
+  a05=cos(a00);
+  a01=(a01*a05);
+  a02=(a02+a01);
+  a01=arg[3]? arg[3][7] : 0;
+  a06=arg[3]? arg[3][6] : 0;
+  a07=(a01*a06);
+  a08=arg[0]? arg[0][1] : 0;
+  a09=cos(a08);
+  a10=3.0499999999999999e-01;
+  a11=(a10*a03);
+  a05=(a04*a05);
+  a11=(a11+a05);
+  a05=(a09*a11);
+  a08=sin(a08);
+  a12=-3.0499999999999999e-01;
   a13=arg[1]? arg[1][0] : 0;
-  a14=(a12*a13);
-  a09=(a09*a13);
-  a12=(a12+a09);
-  a12=(a12*a11);
-  a14=(a14+a12);
-  a03=(a03-a14);
-  a14=arg[3]? arg[3][4] : 0;
-  a14=(a14*a13);
-  a03=(a03+a14);
-  a14=9.8100000000000005e+00;
-  a02=(a14*a02);
-  a02=(a02*a01);
-  a12=arg[0]? arg[0][0] : 0;
-  a06=(a12+a06);
-  a06=cos(a06);
-  a02=(a02*a06);
-  a06=2.9920499999999999e+00;
-  a12=cos(a12);
-  a06=(a06*a12);
-  a06=(a06*a01);
-  a06=(a02+a06);
-  a14=(a14*a12);
-  a14=(a14*a07);
-  a14=(a14*a04);
-  a06=(a06+a14);
-  a03=(a03+a06);
-  if (res[0]!=0) res[0][0]=a03;
-  a05=(a05*a08);
-  a00=(a00*a10);
-  a05=(a05+a00);
-  a09=(a09*a13);
-  a05=(a05+a09);
-  a09=arg[3]? arg[3][10] : 0;
-  a09=(a09*a11);
-  a05=(a05+a09);
-  a05=(a05+a02);
-  if (res[0]!=0) res[0][1]=a05;
+  a14=casadi_sq(a13);
+  a12=(a12*a14);
+  a00=sin(a00);
+  a04=(a04*a00);
+  a12=(a12+a04);
+  a04=(a08*a12);
+  a05=(a05-a04);
+  a04=(a07*a05);
+  a01=casadi_sq(a01);
+  a01=(a06*a01);
+  a00=arg[3]? arg[3][9] : 0;
+  a01=(a01+a00);
+  a00=arg[2]? arg[2][1] : 0;
+  a03=(a03+a00);
+  a01=(a01*a03);
+  a04=(a04+a01);
+  a05=(a06*a05);
+  a03=(a07*a03);
+  a05=(a05+a03);
+  a05=(a09*a05);
+  a09=(a09*a12);
+  a11=(a08*a11);
+  a09=(a09+a11);
+  a06=(a06*a09);
+  a09=arg[1]? arg[1][1] : 0;
+  a11=(a13+a09);
+  a07=(a07*a11);
+  a11=(a11*a07);
+  a06=(a06-a11);
+  a08=(a08*a06);
+  a05=(a05+a08);
+  a10=(a10*a05);
+  a10=(a04+a10);
+  a02=(a02+a10);
+  a10=arg[3]? arg[3][4] : 0;
+  a10=(a10*a13);
+  a02=(a02+a10);
+  if (res[0]!=0) res[0][0]=a02;
+  a02=arg[3]? arg[3][10] : 0;
+  a02=(a02*a09);
+  a04=(a04+a02);
+  if (res[0]!=0) res[0][1]=a04;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f6(arg, res, iw, w, mem);
 }
 
@@ -819,6 +943,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_incref(void) {
@@ -832,12 +957,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_n_in(void) { return
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_inverse_dynamics_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -848,6 +975,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_name_in(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "tau";
     default: return 0;
@@ -855,6 +983,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_name_out(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -865,6 +994,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_sparsity_in(
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -872,6 +1002,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_sparsity_out
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -880,6 +1011,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_work(casadi_int *sz_arg, c
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -889,93 +1021,96 @@ CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_work_bytes(casadi_int *sz_
 
 /* a465_planar_forward_dynamics:(q[2],qd[2],tau[2],pi[12])->(qdd[2]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14;
-  a00=arg[3]? arg[3][9] : 0;
-  a01=arg[3]? arg[3][6] : 0;
-  a02=arg[3]? arg[3][7] : 0;
-  a03=casadi_sq(a02);
-  a03=(a01*a03);
-  a00=(a00+a03);
-  a03=arg[3]? arg[3][3] : 0;
-  a03=(a00+a03);
-  a04=6.0999999999999999e-01;
-  a05=(a02*a01);
-  a06=arg[0]? arg[0][1] : 0;
-  a07=cos(a06);
-  a05=(a05*a07);
-  a04=(a04*a05);
-  a03=(a03+a04);
-  a04=9.3024999999999997e-02;
-  a04=(a04*a01);
-  a03=(a03+a04);
-  a04=arg[3]? arg[3][0] : 0;
-  a07=arg[3]? arg[3][1] : 0;
-  a08=casadi_sq(a07);
-  a08=(a04*a08);
-  a03=(a03+a08);
-  a08=(a03*a00);
-  a09=3.0499999999999999e-01;
-  a05=(a09*a05);
-  a05=(a00+a05);
-  a10=casadi_sq(a05);
-  a08=(a08-a10);
-  a00=(a00/a08);
-  a10=arg[2]? arg[2][0] : 0;
-  a09=(a09*a02);
-  a09=(a09*a01);
-  a11=sin(a06);
+  casadi_real a12, a13, a14, a15, a16;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=9.8100000000000005e+00;
+  a02=arg[3]? arg[3][1] : 0;
+  a03=arg[3]? arg[3][0] : 0;
+  a04=(a02*a03);
+  a04=(a01*a04);
+  a05=arg[0]? arg[0][0] : 0;
+  a06=cos(a05);
+  a04=(a04*a06);
+  a07=arg[3]? arg[3][7] : 0;
+  a08=arg[3]? arg[3][6] : 0;
+  a09=(a07*a08);
+  a10=arg[0]? arg[0][1] : 0;
+  a11=cos(a10);
+  a06=(a01*a06);
+  a12=(a11*a06);
+  a10=sin(a10);
+  a13=-3.0499999999999999e-01;
+  a14=arg[1]? arg[1][0] : 0;
+  a15=casadi_sq(a14);
+  a13=(a13*a15);
+  a05=sin(a05);
+  a01=(a01*a05);
+  a13=(a13+a01);
+  a01=(a10*a13);
+  a12=(a12-a01);
+  a01=(a09*a12);
+  a05=3.0499999999999999e-01;
+  a12=(a08*a12);
+  a12=(a11*a12);
+  a13=(a11*a13);
+  a06=(a10*a06);
+  a13=(a13+a06);
+  a13=(a08*a13);
+  a06=arg[1]? arg[1][1] : 0;
+  a15=(a14+a06);
+  a16=(a09*a15);
+  a15=(a15*a16);
+  a13=(a13-a15);
+  a10=(a10*a13);
+  a12=(a12+a10);
+  a12=(a05*a12);
+  a12=(a01+a12);
+  a04=(a04+a12);
+  a12=arg[3]? arg[3][4] : 0;
+  a12=(a12*a14);
+  a04=(a04+a12);
+  a00=(a00-a04);
+  a02=casadi_sq(a02);
+  a03=(a03*a02);
+  a02=arg[3]? arg[3][3] : 0;
+  a03=(a03+a02);
+  a07=casadi_sq(a07);
+  a07=(a08*a07);
+  a02=arg[3]? arg[3][9] : 0;
+  a07=(a07+a02);
+  a02=6.0999999999999999e-01;
   a09=(a09*a11);
-  a11=arg[1]? arg[1][1] : 0;
-  a12=(a09*a11);
-  a13=arg[1]? arg[1][0] : 0;
-  a14=(a12*a13);
-  a09=(a09*a13);
-  a12=(a12+a09);
-  a12=(a12*a11);
-  a14=(a14+a12);
-  a10=(a10+a14);
-  a14=arg[3]? arg[3][4] : 0;
-  a14=(a14*a13);
-  a10=(a10-a14);
-  a14=9.8100000000000005e+00;
-  a02=(a14*a02);
-  a02=(a02*a01);
-  a12=arg[0]? arg[0][0] : 0;
-  a06=(a12+a06);
-  a06=cos(a06);
-  a02=(a02*a06);
-  a06=2.9920499999999999e+00;
-  a12=cos(a12);
-  a06=(a06*a12);
-  a06=(a06*a01);
-  a06=(a02+a06);
-  a14=(a14*a12);
-  a14=(a14*a07);
-  a14=(a14*a04);
-  a06=(a06+a14);
-  a10=(a10-a06);
-  a00=(a00*a10);
-  a05=(a05/a08);
-  a06=arg[2]? arg[2][1] : 0;
-  a09=(a09*a13);
-  a06=(a06-a09);
-  a09=arg[3]? arg[3][10] : 0;
-  a09=(a09*a11);
-  a06=(a06-a09);
-  a06=(a06-a02);
-  a02=(a05*a06);
-  a00=(a00-a02);
-  if (res[0]!=0) res[0][0]=a00;
-  a03=(a03/a08);
-  a03=(a03*a06);
-  a05=(a05*a10);
-  a03=(a03-a05);
-  if (res[0]!=0) res[0][1]=a03;
+  a02=(a02*a09);
+  a02=(a07+a02);
+  a11=9.3024999999999997e-02;
+  a11=(a11*a08);
+  a02=(a02+a11);
+  a03=(a03+a02);
+  a02=(a00/a03);
+  a05=(a05*a09);
+  a05=(a07+a05);
+  a03=(a05/a03);
+  a09=arg[2]? arg[2][1] : 0;
+  a11=arg[3]? arg[3][10] : 0;
+  a11=(a11*a06);
+  a01=(a01+a11);
+  a09=(a09-a01);
+  a00=(a03*a00);
+  a09=(a09-a00);
+  a05=(a03*a05);
+  a07=(a07-a05);
+  a09=(a09/a07);
+  a03=(a03*a09);
+  a02=(a02-a03);
+  if (res[0]!=0) res[0][0]=a02;
+  if (res[0]!=0) res[0][1]=a09;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f7(arg, res, iw, w, mem);
 }
 
@@ -984,6 +1119,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_incref(void) {
@@ -997,12 +1133,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_n_in(void) { return
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_forward_dynamics_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -1013,6 +1151,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_name_in(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "qdd";
     default: return 0;
@@ -1020,6 +1159,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_name_out(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -1030,6 +1170,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_sparsity_in(
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -1037,6 +1178,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_sparsity_out
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1045,6 +1187,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_work(casadi_int *sz_arg, c
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1054,7 +1197,8 @@ CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_work_bytes(casadi_int *sz_
 
 /* a465_planar_regressor:(q[2],qd[2],qdd[2])->(Y[2x6]) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[2]? arg[2][0] : 0;
   if (res[0]!=0) res[0][0]=a00;
   a01=0.;
@@ -1065,50 +1209,45 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=(a02*a04);
   if (res[0]!=0) res[0][2]=a04;
   if (res[0]!=0) res[0][3]=a01;
-  a04=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][4]=a04;
+  a05=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a01;
-  a05=arg[2]? arg[2][1] : 0;
-  a06=(a00+a05);
+  a06=arg[2]? arg[2][1] : 0;
+  a06=(a00+a06);
   if (res[0]!=0) res[0][6]=a06;
   if (res[0]!=0) res[0][7]=a06;
-  a06=arg[0]? arg[0][1] : 0;
-  a03=(a03+a06);
-  a03=cos(a03);
+  a07=arg[0]? arg[0][1] : 0;
+  a08=cos(a07);
+  a09=3.0499999999999999e-01;
+  a00=(a09*a00);
+  a00=(a00+a04);
+  a00=(a08*a00);
+  a07=sin(a07);
+  a04=-3.0499999999999999e-01;
+  a10=casadi_sq(a05);
+  a04=(a04*a10);
+  a03=sin(a03);
   a02=(a02*a03);
-  a03=6.0999999999999999e-01;
-  a07=cos(a06);
-  a00=(a07*a00);
-  a03=(a03*a00);
-  a03=(a02+a03);
-  a08=3.0499999999999999e-01;
-  a06=sin(a06);
-  a09=(a08*a06);
-  a10=arg[1]? arg[1][1] : 0;
-  a11=casadi_sq(a10);
-  a11=(a09*a11);
-  a03=(a03-a11);
-  a07=(a08*a07);
+  a04=(a04+a02);
+  a04=(a07*a04);
+  a00=(a00-a04);
+  a08=(a08*a06);
+  a06=arg[1]? arg[1][1] : 0;
+  a05=(a05+a06);
+  a05=casadi_sq(a05);
   a07=(a07*a05);
-  a03=(a03+a07);
-  a07=-6.0999999999999999e-01;
-  a07=(a07*a06);
-  a07=(a07*a04);
-  a07=(a07*a10);
-  a03=(a03+a07);
-  if (res[0]!=0) res[0][8]=a03;
-  a08=(a08*a00);
-  a02=(a02+a08);
-  a04=casadi_sq(a04);
-  a09=(a09*a04);
-  a02=(a02+a09);
-  if (res[0]!=0) res[0][9]=a02;
+  a08=(a08-a07);
+  a09=(a09*a08);
+  a09=(a00+a09);
+  if (res[0]!=0) res[0][8]=a09;
+  if (res[0]!=0) res[0][9]=a00;
   if (res[0]!=0) res[0][10]=a01;
-  if (res[0]!=0) res[0][11]=a10;
+  if (res[0]!=0) res[0][11]=a06;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f8(arg, res, iw, w, mem);
 }
 
@@ -1117,6 +1256,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_incref(void) {
@@ -1130,12 +1270,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_regressor_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -1145,6 +1287,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y";
     default: return 0;
@@ -1152,6 +1295,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -1161,6 +1305,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sparsity_in(casadi_
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -1168,6 +1313,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sparsity_out(casadi
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1176,6 +1322,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1185,6 +1332,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_work_bytes(casadi_int *sz_arg, ca
 
 /* a465_planar_base_parameters:(pi[12])->(theta[6]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[0]? arg[0][3] : 0;
   a1=9.3024999999999997e-02;
@@ -1218,6 +1366,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_base_parameters(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f9(arg, res, iw, w, mem);
 }
 
@@ -1226,6 +1375,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_base_parameters_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_base_parameters_incref(void) {
@@ -1239,12 +1389,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_base_parameters_n_in(void) { return 
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_base_parameters_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_base_parameters_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_base_parameters_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "pi";
     default: return 0;
@@ -1252,6 +1404,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_base_parameters_name_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_base_parameters_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "theta";
     default: return 0;
@@ -1259,6 +1412,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_base_parameters_name_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_base_parameters_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s2;
     default: return 0;
@@ -1266,6 +1420,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_base_parameters_sparsity_in(c
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_base_parameters_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s4;
     default: return 0;
@@ -1273,6 +1428,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_base_parameters_sparsity_out(
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1281,6 +1437,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_work(casadi_int *sz_arg, ca
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1288,9 +1445,310 @@ CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_work_bytes(casadi_int *sz_a
   return 0;
 }
 
-/* a465_planar_image:(q[2],cam[8])->(y[2]) */
+/* a465_planar_inverse_dynamics_theta:(q[2],qd[2],qdd[2],theta[6])->(tau[2]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[2]? arg[2][0] : 0;
+  a00=(a00*a01);
+  a02=9.8100000000000005e+00;
+  a03=arg[3]? arg[3][1] : 0;
+  a03=(a02*a03);
+  a04=arg[0]? arg[0][0] : 0;
+  a05=cos(a04);
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][4] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=3.0499999999999999e-01;
+  a09=(a08*a01);
+  a05=(a02*a05);
+  a09=(a09+a05);
+  a09=(a07*a09);
+  a06=sin(a06);
+  a05=-3.0499999999999999e-01;
+  a10=arg[1]? arg[1][0] : 0;
+  a11=casadi_sq(a10);
+  a05=(a05*a11);
+  a04=sin(a04);
+  a02=(a02*a04);
+  a05=(a05+a02);
+  a05=(a06*a05);
+  a09=(a09-a05);
+  a09=(a03*a09);
+  a05=arg[3]? arg[3][3] : 0;
+  a02=arg[2]? arg[2][1] : 0;
+  a01=(a01+a02);
+  a05=(a05*a01);
+  a09=(a09+a05);
+  a01=(a03*a01);
+  a07=(a07*a01);
+  a01=arg[1]? arg[1][1] : 0;
+  a05=(a10+a01);
+  a03=(a03*a05);
+  a05=(a05*a03);
+  a06=(a06*a05);
+  a07=(a07-a06);
+  a08=(a08*a07);
+  a08=(a09+a08);
+  a00=(a00+a08);
+  a08=arg[3]? arg[3][2] : 0;
+  a08=(a08*a10);
+  a00=(a00+a08);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[3]? arg[3][5] : 0;
+  a00=(a00*a01);
+  a09=(a09+a00);
+  if (res[0]!=0) res[0][1]=a09;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_theta_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_theta_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_theta_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_theta_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_theta_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real a465_planar_inverse_dynamics_theta_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_theta_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_theta_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_theta_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_theta_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* a465_planar_forward_dynamics_theta:(q[2],qd[2],tau[2],theta[6])->(qdd[2]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=9.8100000000000005e+00;
+  a02=arg[3]? arg[3][1] : 0;
+  a02=(a01*a02);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=cos(a03);
+  a02=(a02*a04);
+  a05=arg[3]? arg[3][4] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a04=(a01*a04);
+  a04=(a07*a04);
+  a06=sin(a06);
+  a08=-3.0499999999999999e-01;
+  a09=arg[1]? arg[1][0] : 0;
+  a10=casadi_sq(a09);
+  a08=(a08*a10);
+  a03=sin(a03);
+  a01=(a01*a03);
+  a08=(a08+a01);
+  a08=(a06*a08);
+  a04=(a04-a08);
+  a04=(a05*a04);
+  a08=3.0499999999999999e-01;
+  a01=arg[1]? arg[1][1] : 0;
+  a03=(a09+a01);
+  a10=(a05*a03);
+  a03=(a03*a10);
+  a06=(a06*a03);
+  a06=(a08*a06);
+  a06=(a04-a06);
+  a02=(a02+a06);
+  a06=arg[3]? arg[3][2] : 0;
+  a06=(a06*a09);
+  a02=(a02+a06);
+  a00=(a00-a02);
+  a02=arg[3]? arg[3][0] : 0;
+  a06=arg[3]? arg[3][3] : 0;
+  a09=6.0999999999999999e-01;
+  a05=(a05*a07);
+  a09=(a09*a05);
+  a09=(a06+a09);
+  a02=(a02+a09);
+  a09=(a00/a02);
+  a08=(a08*a05);
+  a08=(a06+a08);
+  a02=(a08/a02);
+  a05=arg[2]? arg[2][1] : 0;
+  a07=arg[3]? arg[3][5] : 0;
+  a07=(a07*a01);
+  a04=(a04+a07);
+  a05=(a05-a04);
+  a00=(a02*a00);
+  a05=(a05-a00);
+  a08=(a02*a08);
+  a06=(a06-a08);
+  a05=(a05/a06);
+  a02=(a02*a05);
+  a09=(a09-a02);
+  if (res[0]!=0) res[0][0]=a09;
+  if (res[0]!=0) res[0][1]=a05;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f11(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_theta_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_theta_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_theta_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_theta_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_theta_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real a465_planar_forward_dynamics_theta_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_theta_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_theta_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "qdd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_theta_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_theta_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* a465_planar_image:(q[2],cam[8])->(y[2]) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[1]? arg[1][1] : 0;
   a0=(a0*a1);
@@ -1300,34 +1758,38 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a2=arg[1]? arg[1][3] : 0;
   a1=cos(a2);
   a1=(a0*a1);
-  a3=3.3000000000000002e-01;
-  a4=arg[0]? arg[0][0] : 0;
-  a5=arg[0]? arg[0][1] : 0;
-  a5=(a4+a5);
-  a6=cos(a5);
-  a6=(a3*a6);
-  a7=3.0499999999999999e-01;
-  a8=cos(a4);
-  a8=(a7*a8);
-  a6=(a6+a8);
-  a8=arg[1]? arg[1][4] : 0;
-  a6=(a6-a8);
-  a8=(a1*a6);
+  a3=arg[0]? arg[0][0] : 0;
+  a4=cos(a3);
+  a5=3.0499999999999999e-01;
+  a6=3.3000000000000002e-01;
+  a7=arg[0]? arg[0][1] : 0;
+  a8=cos(a7);
+  a8=(a6*a8);
+  a5=(a5+a8);
+  a8=(a4*a5);
+  a9=-3.3000000000000002e-01;
+  a3=sin(a3);
+  a9=(a9*a3);
+  a7=sin(a7);
+  a9=(a9*a7);
+  a8=(a8+a9);
+  a9=arg[1]? arg[1][4] : 0;
+  a8=(a8-a9);
+  a9=(a1*a8);
   a2=sin(a2);
   a0=(a0*a2);
-  a5=sin(a5);
   a3=(a3*a5);
-  a4=sin(a4);
-  a7=(a7*a4);
-  a3=(a3+a7);
-  a7=arg[1]? arg[1][5] : 0;
-  a3=(a3-a7);
-  a7=(a0*a3);
-  a8=(a8+a7);
-  a7=arg[1]? arg[1][6] : 0;
-  a8=(a8+a7);
-  if (res[0]!=0) res[0][0]=a8;
-  a0=(a0*a6);
+  a6=(a6*a4);
+  a6=(a6*a7);
+  a3=(a3+a6);
+  a6=arg[1]? arg[1][5] : 0;
+  a3=(a3-a6);
+  a6=(a0*a3);
+  a9=(a9+a6);
+  a6=arg[1]? arg[1][6] : 0;
+  a9=(a9+a6);
+  if (res[0]!=0) res[0][0]=a9;
+  a0=(a0*a8);
   a1=(a1*a3);
   a0=(a0-a1);
   a1=arg[1]? arg[1][7] : 0;
@@ -1337,7 +1799,8 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_checkout(void) {
@@ -1345,6 +1808,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_image_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_image_incref(void) {
@@ -1358,12 +1822,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_image_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_image_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_image_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_image_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "cam";
@@ -1372,6 +1838,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_image_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_image_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "y";
     default: return 0;
@@ -1379,6 +1846,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_image_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s5;
@@ -1387,6 +1855,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_sparsity_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -1394,6 +1863,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1402,6 +1872,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1410,57 +1881,70 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* a465_planar_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[1]? arg[1][0] : 0;
-  a1=arg[1]? arg[1][1] : 0;
-  a0=(a0*a1);
-  a2=arg[1]? arg[1][2] : 0;
-  a2=(a2-a1);
-  a0=(a0/a2);
-  a2=arg[1]? arg[1][3] : 0;
-  a1=cos(a2);
-  a1=(a0*a1);
-  a3=-3.0499999999999999e-01;
-  a4=arg[0]? arg[0][0] : 0;
-  a5=sin(a4);
-  a3=(a3*a5);
-  a5=3.3000000000000002e-01;
-  a6=arg[0]? arg[0][1] : 0;
-  a6=(a4+a6);
-  a7=sin(a6);
-  a7=(a5*a7);
-  a3=(a3-a7);
-  a8=(a1*a3);
-  a2=sin(a2);
-  a0=(a0*a2);
-  a6=cos(a6);
-  a5=(a5*a6);
-  a6=3.0499999999999999e-01;
-  a4=cos(a4);
-  a6=(a6*a4);
-  a6=(a5+a6);
-  a4=(a0*a6);
-  a8=(a8+a4);
-  if (res[0]!=0) res[0][0]=a8;
-  a3=(a0*a3);
-  a6=(a1*a6);
-  a3=(a3-a6);
-  if (res[0]!=0) res[0][1]=a3;
-  a3=(a0*a5);
-  a6=(a1*a7);
-  a3=(a3-a6);
-  if (res[0]!=0) res[0][2]=a3;
-  a0=(a0*a7);
-  a1=(a1*a5);
-  a0=(a0+a1);
-  a0=(-a0);
-  if (res[0]!=0) res[0][3]=a0;
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=arg[1]? arg[1][1] : 0;
+  a00=(a00*a01);
+  a02=arg[1]? arg[1][2] : 0;
+  a02=(a02-a01);
+  a00=(a00/a02);
+  a02=arg[1]? arg[1][3] : 0;
+  a01=cos(a02);
+  a01=(a00*a01);
+  a03=arg[0]? arg[0][1] : 0;
+  a04=sin(a03);
+  a05=-3.3000000000000002e-01;
+  a06=arg[0]? arg[0][0] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a08=(a04*a08);
+  a09=3.0499999999999999e-01;
+  a10=3.3000000000000002e-01;
+  a03=cos(a03);
+  a11=(a10*a03);
+  a09=(a09+a11);
+  a06=sin(a06);
+  a11=(a09*a06);
+  a08=(a08-a11);
+  a11=(a01*a08);
+  a02=sin(a02);
+  a00=(a00*a02);
+  a09=(a09*a07);
+  a02=(a10*a06);
+  a02=(a04*a02);
+  a09=(a09-a02);
+  a02=(a00*a09);
+  a11=(a11+a02);
+  if (res[0]!=0) res[0][0]=a11;
+  a08=(a00*a08);
+  a09=(a01*a09);
+  a08=(a08-a09);
+  if (res[0]!=0) res[0][1]=a08;
+  a05=(a05*a06);
+  a05=(a05*a03);
+  a04=(a10*a04);
+  a08=(a07*a04);
+  a05=(a05-a08);
+  a08=(a01*a05);
+  a10=(a10*a07);
+  a10=(a10*a03);
+  a06=(a06*a04);
+  a10=(a10-a06);
+  a06=(a00*a10);
+  a08=(a08+a06);
+  if (res[0]!=0) res[0][2]=a08;
+  a00=(a00*a05);
+  a01=(a01*a10);
+  a00=(a00-a01);
+  if (res[0]!=0) res[0][3]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_checkout(void) {
@@ -1468,6 +1952,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_image_jacobian_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_image_jacobian_incref(void) {
@@ -1481,12 +1966,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_image_jacobian_n_in(void) { return 2
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_image_jacobian_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_image_jacobian_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_image_jacobian_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "cam";
@@ -1495,6 +1982,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_image_jacobian_name_in(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_image_jacobian_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "J_img";
     default: return 0;
@@ -1502,6 +1990,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_image_jacobian_name_out(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_jacobian_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s5;
@@ -1510,6 +1999,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_jacobian_sparsity_in(ca
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_jacobian_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -1517,6 +2007,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_image_jacobian_sparsity_out(c
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1525,6 +2016,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work(casadi_int *sz_arg, cas
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1533,126 +2025,139 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work_bytes(casadi_int *sz_ar
 }
 
 /* a465_planar_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a06=(a02*a06);
-  a07=-3.0499999999999999e-01;
-  a08=sin(a03);
-  a07=(a07*a08);
-  a05=sin(a05);
-  a02=(a02*a05);
-  a07=(a07-a02);
-  a05=(a07*a06);
-  a08=3.0499999999999999e-01;
-  a03=cos(a03);
-  a03=(a08*a03);
-  a03=(a06+a03);
-  a09=(a02*a03);
-  a05=(a05+a09);
-  a06=(a06/a05);
-  a09=(a01*a06);
-  a00=sin(a00);
-  a02=(a02/a05);
-  a10=(a00*a02);
-  a09=(a09+a10);
-  a10=arg[1]? arg[1][9] : 0;
-  a11=arg[1]? arg[1][6] : 0;
-  a12=arg[1]? arg[1][7] : 0;
-  a13=casadi_sq(a12);
-  a13=(a11*a13);
-  a10=(a10+a13);
-  a13=arg[1]? arg[1][3] : 0;
-  a13=(a10+a13);
-  a14=6.0999999999999999e-01;
-  a12=(a12*a11);
-  a04=cos(a04);
-  a12=(a12*a04);
-  a14=(a14*a12);
-  a13=(a13+a14);
-  a14=9.3024999999999997e-02;
-  a14=(a14*a11);
-  a13=(a13+a14);
-  a14=arg[1]? arg[1][0] : 0;
-  a11=arg[1]? arg[1][1] : 0;
-  a11=casadi_sq(a11);
-  a14=(a14*a11);
-  a13=(a13+a14);
-  a14=(a09*a13);
-  a07=(a07/a05);
-  a11=(a00*a07);
-  a03=(a03/a05);
-  a05=(a01*a03);
-  a11=(a11-a05);
-  a08=(a08*a12);
-  a08=(a10+a08);
-  a12=(a11*a08);
-  a14=(a14+a12);
-  a12=(a14*a06);
-  a09=(a09*a08);
-  a11=(a11*a10);
-  a09=(a09+a11);
-  a11=(a09*a03);
-  a12=(a12-a11);
-  a11=(a12*a01);
-  a14=(a14*a02);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-3.3000000000000002e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=3.0499999999999999e-01;
+  a12=(a02*a07);
+  a12=(a11+a12);
+  a13=(a12*a03);
+  a10=(a10-a13);
+  a13=(a10*a05);
+  a09=(a09*a03);
   a09=(a09*a07);
-  a14=(a14+a09);
-  a09=(a14*a00);
-  a11=(a11+a09);
-  a09=arg[2]? arg[2][0] : 0;
-  a05=arg[2]? arg[2][1] : 0;
-  a09=(a09*a05);
-  a04=arg[2]? arg[2][2] : 0;
-  a04=(a04-a05);
-  a09=(a09/a04);
-  a11=(a11/a09);
-  if (res[0]!=0) res[0][0]=a11;
-  a11=(a00*a06);
-  a04=(a01*a02);
-  a11=(a11-a04);
-  a13=(a11*a13);
-  a04=(a00*a03);
-  a05=(a01*a07);
-  a04=(a04+a05);
-  a05=(a04*a08);
-  a13=(a13-a05);
-  a06=(a13*a06);
-  a11=(a11*a08);
-  a04=(a04*a10);
-  a11=(a11-a04);
-  a03=(a11*a03);
-  a06=(a06-a03);
-  a03=(a06*a01);
-  a13=(a13*a02);
-  a11=(a11*a07);
-  a13=(a13+a11);
-  a11=(a13*a00);
-  a03=(a03+a11);
-  a03=(a03/a09);
-  if (res[0]!=0) res[0][1]=a03;
-  a12=(a12*a00);
-  a14=(a14*a01);
-  a12=(a12-a14);
-  a12=(a12/a09);
-  if (res[0]!=0) res[0][2]=a12;
-  a06=(a06*a00);
-  a13=(a13*a01);
-  a06=(a06-a13);
-  a06=(a06/a09);
-  if (res[0]!=0) res[0][3]=a06;
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a12=(a12*a04);
+  a02=(a02*a03);
+  a06=(a06*a02);
+  a12=(a12-a06);
+  a06=(a09*a12);
+  a13=(a13-a06);
+  a05=(a05/a13);
+  a06=(a01*a05);
+  a00=sin(a00);
+  a09=(a09/a13);
+  a02=(a00*a09);
+  a06=(a06-a02);
+  a02=arg[1]? arg[1][0] : 0;
+  a03=arg[1]? arg[1][1] : 0;
+  a03=casadi_sq(a03);
+  a02=(a02*a03);
+  a03=arg[1]? arg[1][3] : 0;
+  a02=(a02+a03);
+  a03=arg[1]? arg[1][6] : 0;
+  a04=arg[1]? arg[1][7] : 0;
+  a08=casadi_sq(a04);
+  a08=(a03*a08);
+  a14=arg[1]? arg[1][9] : 0;
+  a08=(a08+a14);
+  a14=6.0999999999999999e-01;
+  a04=(a04*a03);
+  a04=(a04*a07);
+  a14=(a14*a04);
+  a14=(a08+a14);
+  a07=9.3024999999999997e-02;
+  a07=(a07*a03);
+  a14=(a14+a07);
+  a02=(a02+a14);
+  a14=(a06*a02);
+  a10=(a10/a13);
+  a07=(a00*a10);
+  a12=(a12/a13);
+  a13=(a01*a12);
+  a07=(a07-a13);
+  a11=(a11*a04);
+  a11=(a08+a11);
+  a04=(a07*a11);
+  a14=(a14+a04);
+  a04=(a14*a05);
+  a06=(a06*a11);
+  a07=(a07*a08);
+  a06=(a06+a07);
+  a07=(a06*a12);
+  a04=(a04-a07);
+  a07=(a04*a01);
+  a06=(a06*a10);
+  a14=(a14*a09);
+  a06=(a06-a14);
+  a14=(a06*a00);
+  a07=(a07+a14);
+  a14=arg[2]? arg[2][0] : 0;
+  a13=arg[2]? arg[2][1] : 0;
+  a14=(a14*a13);
+  a03=arg[2]? arg[2][2] : 0;
+  a03=(a03-a13);
+  a14=(a14/a03);
+  a07=(a07/a14);
+  if (res[0]!=0) res[0][0]=a07;
+  a07=(a00*a05);
+  a03=(a01*a09);
+  a07=(a07+a03);
+  a02=(a07*a02);
+  a03=(a00*a12);
+  a13=(a01*a10);
+  a03=(a03+a13);
+  a13=(a03*a11);
+  a02=(a02-a13);
+  a05=(a02*a05);
+  a07=(a07*a11);
+  a03=(a03*a08);
+  a07=(a07-a03);
+  a12=(a07*a12);
+  a05=(a05-a12);
+  a12=(a05*a01);
+  a07=(a07*a10);
+  a02=(a02*a09);
+  a07=(a07-a02);
+  a02=(a07*a00);
+  a12=(a12+a02);
+  a12=(a12/a14);
+  if (res[0]!=0) res[0][1]=a12;
+  a04=(a04*a00);
+  a06=(a06*a01);
+  a04=(a04-a06);
+  a04=(a04/a14);
+  if (res[0]!=0) res[0][2]=a04;
+  a05=(a05*a00);
+  a07=(a07*a01);
+  a05=(a05-a07);
+  a05=(a05/a14);
+  if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_checkout(void) {
@@ -1660,6 +2165,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inertia_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_inertia_y_incref(void) {
@@ -1673,12 +2179,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_inertia_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_inertia_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_inertia_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -1688,6 +2196,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "H_y";
     default: return 0;
@@ -1695,6 +2204,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_inertia_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -1704,6 +2214,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_y_sparsity_in(casadi_
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -1711,6 +2222,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inertia_y_sparsity_out(casadi
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1719,6 +2231,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1727,203 +2240,245 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   a00=arg[3]? arg[3][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a06=(a02*a06);
-  a07=-3.0499999999999999e-01;
-  a08=sin(a03);
-  a07=(a07*a08);
-  a05=sin(a05);
-  a02=(a02*a05);
-  a07=(a07-a02);
-  a05=(a07*a06);
-  a09=3.0499999999999999e-01;
-  a03=cos(a03);
-  a10=(a09*a03);
-  a10=(a06+a10);
-  a11=(a02*a10);
-  a05=(a05+a11);
-  a11=(a06/a05);
-  a12=(a01*a11);
-  a00=sin(a00);
-  a13=(a02/a05);
-  a14=(a00*a13);
-  a12=(a12+a14);
-  a14=arg[2]? arg[2][7] : 0;
-  a15=(a09*a14);
-  a16=arg[2]? arg[2][6] : 0;
-  a15=(a15*a16);
-  a17=sin(a04);
-  a15=(a15*a17);
-  a07=(a07/a05);
-  a17=(a07*a00);
-  a10=(a10/a05);
-  a05=(a10*a01);
-  a17=(a17-a05);
-  a05=arg[1]? arg[1][0] : 0;
-  a17=(a17*a05);
-  a18=(a10*a00);
-  a19=(a07*a01);
-  a18=(a18+a19);
-  a19=arg[1]? arg[1][1] : 0;
-  a18=(a18*a19);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
+  a08=(a08-a10);
+  a10=-3.3000000000000002e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
+  a13=3.0499999999999999e-01;
+  a14=(a02*a07);
+  a14=(a13+a14);
+  a15=(a14*a03);
+  a12=(a12-a15);
+  a15=(a12*a08);
+  a16=(a10*a03);
+  a17=(a16*a07);
+  a18=(a04*a09);
   a17=(a17-a18);
-  a18=arg[3]? arg[3][0] : 0;
-  a20=arg[3]? arg[3][1] : 0;
-  a18=(a18*a20);
-  a21=arg[3]? arg[3][2] : 0;
-  a21=(a21-a20);
-  a18=(a18/a21);
-  a17=(a17/a18);
-  a21=(a15*a17);
-  a20=(a11*a01);
-  a22=(a13*a00);
-  a20=(a20+a22);
-  a20=(a20*a05);
-  a05=(a11*a00);
-  a22=(a13*a01);
-  a05=(a05-a22);
-  a05=(a05*a19);
-  a20=(a20+a05);
-  a20=(a20/a18);
-  a15=(a15*a20);
-  a05=(a21+a15);
-  a19=(a05*a10);
-  a22=(a21*a11);
-  a19=(a19-a22);
-  a22=arg[2]? arg[2][9] : 0;
-  a23=casadi_sq(a14);
-  a23=(a16*a23);
-  a22=(a22+a23);
-  a23=arg[2]? arg[2][3] : 0;
-  a23=(a22+a23);
-  a24=6.0999999999999999e-01;
-  a14=(a14*a16);
-  a04=cos(a04);
-  a14=(a14*a04);
-  a24=(a24*a14);
-  a23=(a23+a24);
-  a24=9.3024999999999997e-02;
-  a24=(a24*a16);
-  a23=(a23+a24);
-  a24=arg[2]? arg[2][0] : 0;
-  a16=arg[2]? arg[2][1] : 0;
-  a16=casadi_sq(a16);
-  a24=(a24*a16);
-  a23=(a23+a24);
-  a24=(a06*a20);
-  a06=(a06*a17);
-  a24=(a24+a06);
-  a06=(a09*a20);
-  a03=(a06*a03);
-  a03=(a24+a03);
-  a16=(a11*a03);
-  a20=(a02*a20);
-  a02=(a02*a17);
-  a20=(a20+a02);
-  a06=(a06*a08);
-  a06=(a20+a06);
-  a08=(a13*a06);
-  a16=(a16+a08);
-  a08=(a16*a11);
-  a02=(a11*a24);
-  a17=(a13*a20);
-  a02=(a02+a17);
-  a17=(a02*a10);
-  a08=(a08-a17);
-  a17=(a23*a08);
-  a09=(a09*a14);
-  a09=(a22+a09);
-  a06=(a07*a06);
-  a03=(a10*a03);
-  a06=(a06-a03);
-  a03=(a06*a11);
-  a20=(a07*a20);
-  a24=(a10*a24);
-  a20=(a20-a24);
-  a24=(a20*a10);
-  a03=(a03-a24);
-  a24=(a09*a03);
-  a17=(a17+a24);
-  a19=(a19+a17);
-  a17=(a12*a19);
-  a24=(a00*a07);
-  a14=(a01*a10);
-  a24=(a24-a14);
-  a14=(a15*a11);
-  a08=(a09*a08);
-  a03=(a22*a03);
-  a08=(a08+a03);
-  a14=(a14+a08);
-  a08=(a24*a14);
-  a17=(a17+a08);
-  a08=(a17*a01);
-  a16=(a16*a13);
-  a02=(a02*a07);
-  a16=(a16+a02);
-  a23=(a23*a16);
-  a06=(a06*a13);
-  a20=(a20*a07);
-  a06=(a06+a20);
-  a20=(a09*a06);
-  a23=(a23+a20);
-  a21=(a21*a13);
-  a05=(a05*a07);
-  a21=(a21+a05);
-  a23=(a23-a21);
-  a12=(a12*a23);
-  a15=(a15*a13);
-  a09=(a09*a16);
-  a22=(a22*a06);
-  a09=(a09+a22);
-  a15=(a15+a09);
-  a24=(a24*a15);
-  a12=(a12+a24);
-  a24=(a12*a00);
-  a08=(a08+a24);
-  a08=(a08/a18);
-  if (res[0]!=0) res[0][0]=a08;
-  a11=(a00*a11);
-  a13=(a01*a13);
-  a11=(a11-a13);
-  a19=(a11*a19);
-  a10=(a00*a10);
-  a07=(a01*a07);
-  a10=(a10+a07);
-  a14=(a10*a14);
-  a19=(a19-a14);
-  a14=(a19*a01);
-  a11=(a11*a23);
-  a10=(a10*a15);
+  a18=(a14*a04);
+  a19=(a02*a03);
+  a20=(a06*a19);
+  a18=(a18-a20);
+  a20=(a17*a18);
+  a15=(a15-a20);
+  a08=(a08/a15);
+  a20=(a01*a08);
+  a00=sin(a00);
+  a17=(a17/a15);
+  a21=(a00*a17);
+  a20=(a20-a21);
+  a21=5.0000000000000000e-01;
+  a22=6.0999999999999999e-01;
+  a23=arg[2]? arg[2][7] : 0;
+  a24=arg[2]? arg[2][6] : 0;
+  a25=(a23*a24);
+  a26=(a25*a06);
+  a26=(a22*a26);
+  a27=(a08*a01);
+  a28=(a17*a00);
+  a27=(a27-a28);
+  a28=arg[1]? arg[1][0] : 0;
+  a27=(a27*a28);
+  a29=(a08*a00);
+  a30=(a17*a01);
+  a29=(a29+a30);
+  a30=arg[1]? arg[1][1] : 0;
+  a29=(a29*a30);
+  a27=(a27+a29);
+  a29=arg[3]? arg[3][0] : 0;
+  a31=arg[3]? arg[3][1] : 0;
+  a29=(a29*a31);
+  a32=arg[3]? arg[3][2] : 0;
+  a32=(a32-a31);
+  a29=(a29/a32);
+  a27=(a27/a29);
+  a32=(a26*a27);
+  a12=(a12/a15);
+  a31=(a12*a00);
+  a18=(a18/a15);
+  a15=(a18*a01);
+  a31=(a31-a15);
+  a31=(a31*a28);
+  a28=(a18*a00);
+  a15=(a12*a01);
+  a28=(a28+a15);
+  a28=(a28*a30);
+  a31=(a31-a28);
+  a31=(a31/a29);
+  a26=(a26*a31);
+  a28=(a32+a26);
+  a28=(a21*a28);
+  a30=(a28*a18);
+  a26=(a21*a26);
+  a15=(a26*a08);
+  a30=(a30-a15);
+  a15=arg[2]? arg[2][0] : 0;
+  a33=arg[2]? arg[2][1] : 0;
+  a33=casadi_sq(a33);
+  a15=(a15*a33);
+  a33=arg[2]? arg[2][3] : 0;
+  a15=(a15+a33);
+  a23=casadi_sq(a23);
+  a23=(a24*a23);
+  a33=arg[2]? arg[2][9] : 0;
+  a23=(a23+a33);
+  a25=(a25*a07);
+  a22=(a22*a25);
+  a22=(a23+a22);
+  a33=9.3024999999999997e-02;
+  a33=(a33*a24);
+  a22=(a22+a33);
+  a15=(a15+a22);
+  a22=(a04*a27);
+  a33=(a10*a22);
+  a33=(a07*a33);
+  a24=(a06*a31);
+  a16=(a16*a24);
+  a33=(a33-a16);
+  a31=(a07*a31);
+  a16=(a02*a31);
+  a34=(a04*a16);
+  a27=(a03*a27);
+  a35=(a09*a27);
+  a34=(a34-a35);
+  a33=(a33-a34);
+  a34=(a08*a33);
+  a35=(a02*a27);
+  a07=(a07*a35);
+  a05=(a05*a24);
+  a07=(a07+a05);
+  a09=(a09*a22);
+  a16=(a03*a16);
+  a09=(a09+a16);
+  a07=(a07+a09);
+  a09=(a17*a07);
+  a34=(a34+a09);
+  a09=(a34*a18);
+  a11=(a11*a31);
+  a10=(a10*a27);
+  a10=(a06*a10);
   a11=(a11-a10);
-  a10=(a11*a00);
-  a14=(a14+a10);
-  a14=(a14/a18);
-  if (res[0]!=0) res[0][1]=a14;
-  a17=(a17*a00);
-  a12=(a12*a01);
-  a17=(a17-a12);
-  a17=(a17/a18);
-  if (res[0]!=0) res[0][2]=a17;
+  a10=(a14*a22);
+  a24=(a02*a24);
+  a03=(a03*a24);
+  a10=(a10-a03);
+  a11=(a11-a10);
+  a10=(a08*a11);
+  a04=(a04*a24);
+  a14=(a14*a27);
+  a04=(a04+a14);
+  a19=(a19*a31);
+  a02=(a02*a22);
+  a06=(a06*a02);
+  a19=(a19+a06);
+  a04=(a04+a19);
+  a19=(a17*a04);
+  a10=(a10+a19);
+  a19=(a10*a08);
+  a09=(a09-a19);
+  a19=(a15*a09);
+  a13=(a13*a25);
+  a13=(a23+a13);
+  a11=(a18*a11);
+  a04=(a12*a04);
+  a11=(a11+a04);
+  a04=(a11*a08);
+  a33=(a18*a33);
+  a07=(a12*a07);
+  a33=(a33+a07);
+  a07=(a33*a18);
+  a04=(a04-a07);
+  a07=(a13*a04);
+  a19=(a19+a07);
+  a30=(a30+a19);
+  a19=(a20*a30);
+  a07=(a00*a12);
+  a25=(a01*a18);
+  a07=(a07-a25);
+  a21=(a21*a32);
+  a32=(a21*a08);
+  a09=(a13*a09);
+  a04=(a23*a04);
+  a09=(a09+a04);
+  a32=(a32+a09);
+  a09=(a07*a32);
+  a19=(a19+a09);
+  a09=(a19*a01);
+  a26=(a26*a17);
+  a28=(a28*a12);
+  a26=(a26-a28);
+  a10=(a10*a17);
+  a34=(a34*a12);
+  a10=(a10-a34);
+  a15=(a15*a10);
+  a33=(a33*a12);
+  a11=(a11*a17);
+  a33=(a33-a11);
+  a11=(a13*a33);
+  a15=(a15+a11);
+  a26=(a26+a15);
+  a20=(a20*a26);
+  a13=(a13*a10);
+  a23=(a23*a33);
+  a13=(a13+a23);
+  a21=(a21*a17);
+  a13=(a13-a21);
+  a07=(a07*a13);
+  a20=(a20+a07);
+  a07=(a20*a00);
+  a09=(a09+a07);
+  a09=(a09/a29);
+  if (res[0]!=0) res[0][0]=a09;
+  a08=(a00*a08);
+  a17=(a01*a17);
+  a08=(a08+a17);
+  a30=(a08*a30);
+  a18=(a00*a18);
+  a12=(a01*a12);
+  a18=(a18+a12);
+  a32=(a18*a32);
+  a30=(a30-a32);
+  a32=(a30*a01);
+  a08=(a08*a26);
+  a18=(a18*a13);
+  a08=(a08-a18);
+  a18=(a08*a00);
+  a32=(a32+a18);
+  a32=(a32/a29);
+  if (res[0]!=0) res[0][1]=a32;
   a19=(a19*a00);
-  a11=(a11*a01);
-  a19=(a19-a11);
-  a19=(a19/a18);
-  if (res[0]!=0) res[0][3]=a19;
+  a20=(a20*a01);
+  a19=(a19-a20);
+  a19=(a19/a29);
+  if (res[0]!=0) res[0][2]=a19;
+  a30=(a30*a00);
+  a08=(a08*a01);
+  a30=(a30-a08);
+  a30=(a30/a29);
+  if (res[0]!=0) res[0][3]=a30;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_checkout(void) {
@@ -1931,6 +2486,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_coriolis_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_coriolis_y_incref(void) {
@@ -1944,12 +2500,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_coriolis_y_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_coriolis_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_coriolis_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "yd";
@@ -1960,6 +2518,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "C_y";
     default: return 0;
@@ -1967,6 +2526,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_coriolis_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -1977,6 +2537,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_y_sparsity_in(casadi
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -1984,6 +2545,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_coriolis_y_sparsity_out(casad
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1992,6 +2554,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work(casadi_int *sz_arg, casadi_
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2000,96 +2563,110 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work_bytes(casadi_int *sz_arg, c
 }
 
 /* a465_planar_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a04=(a03+a04);
-  a05=cos(a04);
-  a05=(a02*a05);
-  a06=-3.0499999999999999e-01;
-  a07=sin(a03);
-  a06=(a06*a07);
-  a04=sin(a04);
-  a02=(a02*a04);
-  a06=(a06-a02);
-  a04=(a06*a05);
-  a07=3.0499999999999999e-01;
-  a03=cos(a03);
-  a07=(a07*a03);
-  a07=(a05+a07);
-  a03=(a02*a07);
-  a04=(a04+a03);
-  a05=(a05/a04);
-  a03=(a01*a05);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-3.3000000000000002e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=3.0499999999999999e-01;
+  a12=(a02*a07);
+  a11=(a11+a12);
+  a12=(a11*a03);
+  a10=(a10-a12);
+  a12=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a11=(a11*a04);
+  a02=(a02*a03);
+  a06=(a06*a02);
+  a11=(a11-a06);
+  a06=(a09*a11);
+  a12=(a12-a06);
+  a05=(a05/a12);
+  a06=(a01*a05);
   a00=sin(a00);
-  a02=(a02/a04);
-  a08=(a00*a02);
-  a03=(a03+a08);
-  a08=arg[1]? arg[1][4] : 0;
-  a03=(a03*a08);
-  a09=(a03*a05);
-  a06=(a06/a04);
-  a10=(a00*a06);
-  a07=(a07/a04);
-  a04=(a01*a07);
-  a10=(a10-a04);
-  a04=arg[1]? arg[1][10] : 0;
-  a10=(a10*a04);
-  a11=(a10*a07);
-  a09=(a09-a11);
-  a11=(a09*a01);
-  a03=(a03*a02);
-  a10=(a10*a06);
-  a03=(a03+a10);
-  a10=(a03*a00);
-  a11=(a11+a10);
-  a10=arg[2]? arg[2][0] : 0;
-  a12=arg[2]? arg[2][1] : 0;
-  a10=(a10*a12);
+  a09=(a09/a12);
+  a02=(a00*a09);
+  a06=(a06-a02);
+  a02=arg[1]? arg[1][4] : 0;
+  a06=(a06*a02);
+  a03=(a06*a05);
+  a10=(a10/a12);
+  a04=(a00*a10);
+  a11=(a11/a12);
+  a12=(a01*a11);
+  a04=(a04-a12);
+  a12=arg[1]? arg[1][10] : 0;
+  a04=(a04*a12);
+  a08=(a04*a11);
+  a03=(a03-a08);
+  a08=(a03*a01);
+  a04=(a04*a10);
+  a06=(a06*a09);
+  a04=(a04-a06);
+  a06=(a04*a00);
+  a08=(a08+a06);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=arg[2]? arg[2][1] : 0;
+  a06=(a06*a07);
   a13=arg[2]? arg[2][2] : 0;
-  a13=(a13-a12);
-  a10=(a10/a13);
-  a11=(a11/a10);
-  if (res[0]!=0) res[0][0]=a11;
-  a11=(a00*a05);
-  a13=(a01*a02);
-  a11=(a11-a13);
-  a11=(a11*a08);
-  a05=(a11*a05);
-  a08=(a00*a07);
-  a13=(a01*a06);
+  a13=(a13-a07);
+  a06=(a06/a13);
+  a08=(a08/a06);
+  if (res[0]!=0) res[0][0]=a08;
+  a08=(a00*a05);
+  a13=(a01*a09);
   a08=(a08+a13);
-  a08=(a08*a04);
-  a07=(a08*a07);
-  a05=(a05+a07);
-  a07=(a05*a01);
-  a11=(a11*a02);
-  a08=(a08*a06);
-  a11=(a11-a08);
-  a08=(a11*a00);
-  a07=(a07+a08);
-  a07=(a07/a10);
-  if (res[0]!=0) res[0][1]=a07;
-  a09=(a09*a00);
-  a03=(a03*a01);
-  a09=(a09-a03);
-  a09=(a09/a10);
-  if (res[0]!=0) res[0][2]=a09;
+  a08=(a08*a02);
+  a05=(a08*a05);
+  a02=(a00*a11);
+  a13=(a01*a10);
+  a02=(a02+a13);
+  a02=(a02*a12);
+  a11=(a02*a11);
+  a05=(a05+a11);
+  a11=(a05*a01);
+  a08=(a08*a09);
+  a02=(a02*a10);
+  a08=(a08+a02);
+  a02=(a08*a00);
+  a11=(a11-a02);
+  a11=(a11/a06);
+  if (res[0]!=0) res[0][1]=a11;
+  a03=(a03*a00);
+  a04=(a04*a01);
+  a03=(a03-a04);
+  a03=(a03/a06);
+  if (res[0]!=0) res[0][2]=a03;
   a05=(a05*a00);
-  a11=(a11*a01);
-  a05=(a05-a11);
-  a05=(a05/a10);
+  a08=(a08*a01);
+  a05=(a05+a08);
+  a05=(a05/a06);
   if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y_checkout(void) {
@@ -2097,6 +2674,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_damping_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_damping_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_damping_y_incref(void) {
@@ -2110,12 +2688,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_damping_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_damping_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_damping_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_damping_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -2125,6 +2705,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_damping_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_damping_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "D_y";
     default: return 0;
@@ -2132,6 +2713,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_damping_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_damping_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -2141,6 +2723,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_damping_y_sparsity_in(casadi_
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_damping_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -2148,6 +2731,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_damping_y_sparsity_out(casadi
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2156,6 +2740,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2164,76 +2749,100 @@ CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12;
+  casadi_real a12, a13, a14, a15, a16, a17;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a04=(a03+a04);
-  a05=cos(a04);
-  a06=(a02*a05);
-  a07=-3.0499999999999999e-01;
-  a08=sin(a03);
-  a07=(a07*a08);
-  a04=sin(a04);
-  a02=(a02*a04);
-  a07=(a07-a02);
-  a04=(a07*a06);
-  a08=3.0499999999999999e-01;
-  a03=cos(a03);
-  a08=(a08*a03);
-  a08=(a06+a08);
-  a09=(a02*a08);
-  a04=(a04+a09);
-  a06=(a06/a04);
-  a09=(a01*a06);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-3.3000000000000002e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=3.0499999999999999e-01;
+  a12=(a02*a07);
+  a12=(a11+a12);
+  a13=(a12*a03);
+  a10=(a10-a13);
+  a13=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a12=(a12*a04);
+  a02=(a02*a03);
+  a02=(a06*a02);
+  a12=(a12-a02);
+  a02=(a09*a12);
+  a13=(a13-a02);
+  a05=(a05/a13);
+  a02=(a01*a05);
   a00=sin(a00);
-  a02=(a02/a04);
-  a10=(a00*a02);
-  a09=(a09+a10);
-  a10=9.8100000000000005e+00;
-  a11=arg[1]? arg[1][7] : 0;
-  a11=(a10*a11);
-  a12=arg[1]? arg[1][6] : 0;
-  a11=(a11*a12);
-  a11=(a11*a05);
-  a05=2.9920499999999999e+00;
-  a05=(a05*a03);
-  a05=(a05*a12);
-  a05=(a11+a05);
-  a10=(a10*a03);
-  a03=arg[1]? arg[1][1] : 0;
-  a10=(a10*a03);
-  a03=arg[1]? arg[1][0] : 0;
-  a10=(a10*a03);
-  a05=(a05+a10);
-  a09=(a09*a05);
-  a07=(a07/a04);
-  a10=(a00*a07);
-  a08=(a08/a04);
-  a04=(a01*a08);
-  a10=(a10-a04);
-  a10=(a10*a11);
-  a09=(a09+a10);
-  if (res[0]!=0) res[0][0]=a09;
-  a06=(a00*a06);
-  a02=(a01*a02);
-  a06=(a06-a02);
-  a06=(a06*a05);
-  a00=(a00*a08);
-  a01=(a01*a07);
+  a09=(a09/a13);
+  a08=(a00*a09);
+  a02=(a02-a08);
+  a08=9.8100000000000005e+00;
+  a14=arg[1]? arg[1][1] : 0;
+  a15=arg[1]? arg[1][0] : 0;
+  a14=(a14*a15);
+  a14=(a08*a14);
+  a14=(a14*a04);
+  a15=arg[1]? arg[1][7] : 0;
+  a16=arg[1]? arg[1][6] : 0;
+  a15=(a15*a16);
+  a04=(a08*a04);
+  a17=(a07*a04);
+  a08=(a08*a03);
+  a03=(a06*a08);
+  a17=(a17-a03);
+  a15=(a15*a17);
+  a17=(a16*a17);
+  a17=(a07*a17);
+  a07=(a07*a08);
+  a04=(a06*a04);
+  a07=(a07+a04);
+  a16=(a16*a07);
+  a06=(a06*a16);
+  a17=(a17+a06);
+  a11=(a11*a17);
+  a11=(a15+a11);
+  a14=(a14+a11);
+  a02=(a02*a14);
+  a10=(a10/a13);
+  a11=(a00*a10);
+  a12=(a12/a13);
+  a13=(a01*a12);
+  a11=(a11-a13);
+  a11=(a11*a15);
+  a02=(a02+a11);
+  if (res[0]!=0) res[0][0]=a02;
+  a05=(a00*a05);
+  a09=(a01*a09);
+  a05=(a05+a09);
+  a05=(a05*a14);
+  a00=(a00*a12);
+  a01=(a01*a10);
   a00=(a00+a01);
-  a00=(a00*a11);
-  a06=(a06-a00);
-  if (res[0]!=0) res[0][1]=a06;
+  a00=(a00*a15);
+  a05=(a05-a00);
+  if (res[0]!=0) res[0][1]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_checkout(void) {
@@ -2241,6 +2850,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_gravity_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_gravity_y_incref(void) {
@@ -2254,12 +2864,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_gravity_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_gravity_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_gravity_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -2269,6 +2881,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "g_y";
     default: return 0;
@@ -2276,6 +2889,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_gravity_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -2285,6 +2899,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_y_sparsity_in(casadi_
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -2292,6 +2907,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_gravity_y_sparsity_out(casadi
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2300,6 +2916,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2308,206 +2925,241 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x6]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36;
   a00=arg[3]? arg[3][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-3.0499999999999999e-01;
-  a09=sin(a03);
-  a08=(a08*a09);
-  a05=sin(a05);
-  a02=(a02*a05);
-  a08=(a08-a02);
-  a05=(a08*a07);
-  a10=3.0499999999999999e-01;
-  a03=cos(a03);
-  a11=(a10*a03);
-  a11=(a07+a11);
-  a12=(a02*a11);
-  a05=(a05+a12);
-  a12=(a07/a05);
-  a13=(a01*a12);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
+  a08=(a08-a10);
+  a10=-3.3000000000000002e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
+  a13=3.0499999999999999e-01;
+  a14=(a02*a07);
+  a14=(a13+a14);
+  a15=(a14*a03);
+  a12=(a12-a15);
+  a15=(a12*a08);
+  a16=(a10*a03);
+  a17=(a16*a07);
+  a18=(a04*a09);
+  a17=(a17-a18);
+  a18=(a14*a04);
+  a19=(a02*a03);
+  a20=(a06*a19);
+  a18=(a18-a20);
+  a20=(a17*a18);
+  a15=(a15-a20);
+  a08=(a08/a15);
+  a20=(a01*a08);
   a00=sin(a00);
-  a14=(a02/a05);
-  a15=(a00*a14);
-  a13=(a13+a15);
-  a15=(a12*a01);
-  a16=(a14*a00);
-  a15=(a15+a16);
-  a16=arg[2]? arg[2][0] : 0;
-  a17=(a15*a16);
-  a18=(a12*a00);
-  a19=(a14*a01);
-  a18=(a18-a19);
-  a19=arg[2]? arg[2][1] : 0;
-  a20=(a18*a19);
-  a17=(a17+a20);
-  a20=arg[1]? arg[1][0] : 0;
-  a15=(a15*a20);
-  a21=arg[1]? arg[1][1] : 0;
-  a18=(a18*a21);
-  a15=(a15+a18);
-  a18=arg[3]? arg[3][0] : 0;
-  a22=arg[3]? arg[3][1] : 0;
-  a18=(a18*a22);
-  a23=arg[3]? arg[3][2] : 0;
-  a23=(a23-a22);
-  a18=(a18/a23);
-  a15=(a15/a18);
-  a23=(a07*a15);
-  a08=(a08/a05);
-  a22=(a08*a00);
-  a11=(a11/a05);
-  a05=(a11*a01);
-  a22=(a22-a05);
-  a05=(a22*a20);
-  a24=(a11*a00);
-  a25=(a08*a01);
+  a17=(a17/a15);
+  a21=(a00*a17);
+  a20=(a20-a21);
+  a21=(a08*a01);
+  a22=(a17*a00);
+  a21=(a21-a22);
+  a22=arg[2]? arg[2][0] : 0;
+  a23=(a21*a22);
+  a24=(a08*a00);
+  a25=(a17*a01);
   a24=(a24+a25);
-  a25=(a24*a21);
-  a05=(a05-a25);
-  a05=(a05/a18);
-  a07=(a07*a05);
-  a23=(a23+a07);
-  a07=(a10*a15);
-  a25=(a07*a03);
-  a25=(a23+a25);
-  a26=(a12*a25);
-  a27=(a02*a15);
-  a02=(a02*a05);
-  a27=(a27+a02);
-  a07=(a07*a09);
-  a07=(a27+a07);
-  a09=(a14*a07);
-  a26=(a26+a09);
-  a09=(a26*a12);
-  a02=(a12*a23);
-  a28=(a14*a27);
-  a02=(a02+a28);
-  a28=(a02*a11);
-  a09=(a09-a28);
-  a28=(a09*a01);
-  a26=(a26*a14);
-  a02=(a02*a08);
-  a26=(a26+a02);
-  a02=(a26*a00);
-  a28=(a28+a02);
-  a28=(a28*a20);
+  a25=arg[2]? arg[2][1] : 0;
+  a26=(a24*a25);
+  a23=(a23+a26);
+  a26=arg[1]? arg[1][0] : 0;
+  a21=(a21*a26);
+  a27=arg[1]? arg[1][1] : 0;
+  a24=(a24*a27);
+  a21=(a21+a24);
+  a24=arg[3]? arg[3][0] : 0;
+  a28=arg[3]? arg[3][1] : 0;
+  a24=(a24*a28);
+  a29=arg[3]? arg[3][2] : 0;
+  a29=(a29-a28);
+  a24=(a24/a29);
+  a21=(a21/a24);
+  a29=(a04*a21);
+  a28=(a10*a29);
+  a28=(a07*a28);
+  a12=(a12/a15);
+  a30=(a12*a00);
+  a18=(a18/a15);
+  a15=(a18*a01);
+  a30=(a30-a15);
+  a15=(a30*a26);
+  a31=(a18*a00);
+  a32=(a12*a01);
+  a31=(a31+a32);
+  a32=(a31*a27);
+  a15=(a15-a32);
+  a15=(a15/a24);
+  a32=(a06*a15);
+  a16=(a16*a32);
+  a28=(a28-a16);
+  a16=(a07*a15);
+  a33=(a02*a16);
+  a34=(a04*a33);
+  a35=(a03*a21);
+  a36=(a09*a35);
+  a34=(a34-a36);
+  a28=(a28-a34);
+  a34=(a08*a28);
+  a36=(a02*a35);
+  a36=(a07*a36);
+  a05=(a05*a32);
+  a36=(a36+a05);
+  a09=(a09*a29);
+  a33=(a03*a33);
+  a09=(a09+a33);
+  a36=(a36+a09);
+  a09=(a17*a36);
+  a34=(a34+a09);
+  a09=(a34*a18);
+  a11=(a11*a16);
+  a10=(a10*a35);
+  a10=(a06*a10);
+  a11=(a11-a10);
+  a10=(a14*a29);
+  a32=(a02*a32);
+  a33=(a03*a32);
+  a10=(a10-a33);
+  a11=(a11-a10);
+  a10=(a08*a11);
+  a32=(a04*a32);
+  a14=(a14*a35);
+  a32=(a32+a14);
+  a19=(a19*a16);
+  a02=(a02*a29);
+  a02=(a06*a02);
+  a19=(a19+a02);
+  a32=(a32+a19);
+  a19=(a17*a32);
+  a10=(a10+a19);
+  a19=(a10*a08);
+  a09=(a09-a19);
+  a19=(a09*a01);
+  a10=(a10*a17);
+  a34=(a34*a12);
+  a10=(a10-a34);
+  a34=(a10*a00);
+  a19=(a19+a34);
+  a19=(a19*a26);
   a09=(a09*a00);
-  a26=(a26*a01);
-  a09=(a09-a26);
-  a09=(a09*a21);
-  a28=(a28+a09);
-  a17=(a17+a28);
-  a17=(a17/a18);
-  a28=(a13*a17);
-  if (res[0]!=0) res[0][0]=a28;
-  a28=(a00*a12);
-  a09=(a01*a14);
-  a28=(a28-a09);
-  a09=(a28*a17);
+  a10=(a10*a01);
+  a09=(a09-a10);
+  a09=(a09*a27);
+  a19=(a19+a09);
+  a23=(a23+a19);
+  a23=(a23/a24);
+  a19=(a20*a23);
+  if (res[0]!=0) res[0][0]=a19;
+  a19=(a00*a08);
+  a09=(a01*a17);
+  a19=(a19+a09);
+  a09=(a19*a23);
   if (res[0]!=0) res[0][1]=a09;
   a09=9.8100000000000005e+00;
-  a03=(a09*a03);
-  a26=(a13*a03);
-  if (res[0]!=0) res[0][2]=a26;
-  a03=(a28*a03);
-  if (res[0]!=0) res[0][3]=a03;
-  a03=(a13*a15);
-  if (res[0]!=0) res[0][4]=a03;
-  a03=(a28*a15);
-  if (res[0]!=0) res[0][5]=a03;
-  a22=(a22*a16);
-  a24=(a24*a19);
-  a22=(a22-a24);
-  a07=(a08*a07);
-  a25=(a11*a25);
-  a07=(a07-a25);
-  a12=(a07*a12);
-  a27=(a08*a27);
-  a23=(a11*a23);
-  a27=(a27-a23);
-  a23=(a27*a11);
-  a12=(a12-a23);
-  a23=(a12*a01);
-  a07=(a07*a14);
-  a27=(a27*a08);
-  a07=(a07+a27);
-  a27=(a07*a00);
-  a23=(a23+a27);
-  a23=(a23*a20);
-  a12=(a12*a00);
-  a07=(a07*a01);
-  a12=(a12-a07);
-  a12=(a12*a21);
-  a23=(a23+a12);
-  a22=(a22+a23);
-  a22=(a22/a18);
-  a18=(a17+a22);
-  a23=(a13*a18);
-  a12=(a00*a08);
-  a21=(a01*a11);
-  a12=(a12-a21);
-  a21=(a12*a18);
-  a23=(a23+a21);
-  if (res[0]!=0) res[0][6]=a23;
-  a23=(a28*a18);
-  a00=(a00*a11);
-  a01=(a01*a08);
+  a04=(a09*a04);
+  a10=(a20*a04);
+  if (res[0]!=0) res[0][2]=a10;
+  a10=(a19*a04);
+  if (res[0]!=0) res[0][3]=a10;
+  a10=(a20*a21);
+  if (res[0]!=0) res[0][4]=a10;
+  a10=(a19*a21);
+  if (res[0]!=0) res[0][5]=a10;
+  a30=(a30*a22);
+  a31=(a31*a25);
+  a30=(a30-a31);
+  a11=(a18*a11);
+  a32=(a12*a32);
+  a11=(a11+a32);
+  a08=(a11*a08);
+  a28=(a18*a28);
+  a36=(a12*a36);
+  a28=(a28+a36);
+  a36=(a28*a18);
+  a08=(a08-a36);
+  a36=(a08*a01);
+  a28=(a28*a12);
+  a11=(a11*a17);
+  a28=(a28-a11);
+  a11=(a28*a00);
+  a36=(a36+a11);
+  a36=(a36*a26);
+  a08=(a08*a00);
+  a28=(a28*a01);
+  a08=(a08-a28);
+  a08=(a08*a27);
+  a36=(a36+a08);
+  a30=(a30+a36);
+  a30=(a30/a24);
+  a30=(a23+a30);
+  a24=(a20*a30);
+  a36=(a00*a12);
+  a08=(a01*a18);
+  a36=(a36-a08);
+  a08=(a36*a30);
+  a24=(a24+a08);
+  if (res[0]!=0) res[0][6]=a24;
+  a24=(a19*a30);
+  a00=(a00*a18);
+  a01=(a01*a12);
   a00=(a00+a01);
-  a18=(a00*a18);
-  a23=(a23-a18);
-  if (res[0]!=0) res[0][7]=a23;
-  a09=(a09*a06);
-  a06=6.0999999999999999e-01;
-  a23=cos(a04);
-  a17=(a23*a17);
-  a06=(a06*a17);
-  a06=(a09+a06);
-  a04=sin(a04);
-  a18=(a10*a04);
-  a01=casadi_sq(a05);
-  a01=(a18*a01);
-  a06=(a06-a01);
-  a23=(a10*a23);
-  a23=(a23*a22);
-  a06=(a06+a23);
-  a23=-6.0999999999999999e-01;
-  a23=(a23*a04);
-  a23=(a23*a15);
-  a23=(a23*a05);
-  a06=(a06+a23);
-  a13=(a13*a06);
-  a10=(a10*a17);
-  a09=(a09+a10);
-  a15=casadi_sq(a15);
-  a18=(a18*a15);
-  a09=(a09+a18);
-  a18=(a12*a09);
-  a13=(a13+a18);
-  if (res[0]!=0) res[0][8]=a13;
-  a28=(a28*a06);
-  a09=(a00*a09);
-  a28=(a28-a09);
-  if (res[0]!=0) res[0][9]=a28;
-  a12=(a12*a05);
-  if (res[0]!=0) res[0][10]=a12;
-  a00=(a00*a05);
+  a01=(a00*a30);
+  a24=(a24-a01);
+  if (res[0]!=0) res[0][7]=a24;
+  a23=(a13*a23);
+  a23=(a23+a04);
+  a23=(a07*a23);
+  a04=-3.0499999999999999e-01;
+  a24=casadi_sq(a21);
+  a04=(a04*a24);
+  a09=(a09*a03);
+  a04=(a04+a09);
+  a04=(a06*a04);
+  a23=(a23-a04);
+  a07=(a07*a30);
+  a21=(a21+a15);
+  a21=casadi_sq(a21);
+  a06=(a06*a21);
+  a07=(a07-a06);
+  a13=(a13*a07);
+  a13=(a23+a13);
+  a20=(a20*a13);
+  a07=(a36*a23);
+  a20=(a20+a07);
+  if (res[0]!=0) res[0][8]=a20;
+  a19=(a19*a13);
+  a23=(a00*a23);
+  a19=(a19-a23);
+  if (res[0]!=0) res[0][9]=a19;
+  a36=(a36*a15);
+  if (res[0]!=0) res[0][10]=a36;
+  a00=(a00*a15);
   a00=(-a00);
   if (res[0]!=0) res[0][11]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_checkout(void) {
@@ -2515,6 +3167,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_y_incref(void) {
@@ -2528,12 +3181,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_y_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_regressor_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -2544,6 +3199,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_y";
     default: return 0;
@@ -2551,6 +3207,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_y_name_out(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -2561,6 +3218,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_y_sparsity_in(casad
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -2568,6 +3226,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_y_sparsity_out(casa
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2576,6 +3235,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work(casadi_int *sz_arg, casadi
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2584,120 +3244,137 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work_bytes(casadi_int *sz_arg, 
 }
 
 /* a465_planar_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x6]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16;
+  casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-3.0499999999999999e-01;
-  a09=sin(a03);
-  a08=(a08*a09);
-  a05=sin(a05);
-  a02=(a02*a05);
-  a08=(a08-a02);
-  a05=(a08*a07);
-  a09=3.0499999999999999e-01;
-  a03=cos(a03);
-  a03=(a09*a03);
-  a03=(a07+a03);
-  a10=(a02*a03);
-  a05=(a05+a10);
-  a07=(a07/a05);
-  a10=(a01*a07);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-3.3000000000000002e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=3.0499999999999999e-01;
+  a12=(a02*a07);
+  a12=(a11+a12);
+  a13=(a12*a03);
+  a10=(a10-a13);
+  a13=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a12=(a12*a04);
+  a02=(a02*a03);
+  a02=(a06*a02);
+  a12=(a12-a02);
+  a02=(a09*a12);
+  a13=(a13-a02);
+  a05=(a05/a13);
+  a02=(a01*a05);
   a00=sin(a00);
-  a02=(a02/a05);
-  a11=(a00*a02);
-  a10=(a10+a11);
-  a11=(a07*a01);
-  a12=(a02*a00);
-  a11=(a11+a12);
-  a12=arg[1]? arg[1][0] : 0;
-  a11=(a11*a12);
-  a13=(a07*a00);
-  a14=(a02*a01);
-  a13=(a13-a14);
-  a14=arg[1]? arg[1][1] : 0;
-  a13=(a13*a14);
-  a11=(a11+a13);
-  a13=arg[2]? arg[2][0] : 0;
-  a15=arg[2]? arg[2][1] : 0;
-  a13=(a13*a15);
-  a16=arg[2]? arg[2][2] : 0;
-  a16=(a16-a15);
-  a13=(a13/a16);
-  a11=(a11/a13);
-  a16=(a10*a11);
-  if (res[0]!=0) res[0][0]=a16;
-  a07=(a00*a07);
-  a02=(a01*a02);
-  a07=(a07-a02);
-  a02=(a07*a11);
-  if (res[0]!=0) res[0][1]=a02;
-  a02=0.;
-  if (res[0]!=0) res[0][2]=a02;
-  if (res[0]!=0) res[0][3]=a02;
-  if (res[0]!=0) res[0][4]=a02;
-  if (res[0]!=0) res[0][5]=a02;
-  a08=(a08/a05);
-  a16=(a08*a00);
-  a03=(a03/a05);
-  a05=(a03*a01);
-  a16=(a16-a05);
-  a16=(a16*a12);
-  a12=(a03*a00);
-  a05=(a08*a01);
-  a12=(a12+a05);
-  a12=(a12*a14);
-  a16=(a16-a12);
-  a16=(a16/a13);
-  a13=(a11+a16);
-  a12=(a10*a13);
-  a14=(a00*a08);
-  a05=(a01*a03);
-  a14=(a14-a05);
-  a05=(a14*a13);
-  a12=(a12+a05);
-  if (res[0]!=0) res[0][6]=a12;
-  a12=(a07*a13);
-  a00=(a00*a03);
-  a01=(a01*a08);
+  a09=(a09/a13);
+  a08=(a00*a09);
+  a02=(a02-a08);
+  a08=(a05*a01);
+  a14=(a09*a00);
+  a08=(a08-a14);
+  a14=arg[1]? arg[1][0] : 0;
+  a08=(a08*a14);
+  a15=(a05*a00);
+  a16=(a09*a01);
+  a15=(a15+a16);
+  a16=arg[1]? arg[1][1] : 0;
+  a15=(a15*a16);
+  a08=(a08+a15);
+  a15=arg[2]? arg[2][0] : 0;
+  a17=arg[2]? arg[2][1] : 0;
+  a15=(a15*a17);
+  a18=arg[2]? arg[2][2] : 0;
+  a18=(a18-a17);
+  a15=(a15/a18);
+  a08=(a08/a15);
+  a18=(a02*a08);
+  if (res[0]!=0) res[0][0]=a18;
+  a05=(a00*a05);
+  a09=(a01*a09);
+  a05=(a05+a09);
+  a09=(a05*a08);
+  if (res[0]!=0) res[0][1]=a09;
+  a09=0.;
+  if (res[0]!=0) res[0][2]=a09;
+  if (res[0]!=0) res[0][3]=a09;
+  if (res[0]!=0) res[0][4]=a09;
+  if (res[0]!=0) res[0][5]=a09;
+  a10=(a10/a13);
+  a18=(a10*a00);
+  a12=(a12/a13);
+  a13=(a12*a01);
+  a18=(a18-a13);
+  a18=(a18*a14);
+  a14=(a12*a00);
+  a13=(a10*a01);
+  a14=(a14+a13);
+  a14=(a14*a16);
+  a18=(a18-a14);
+  a18=(a18/a15);
+  a18=(a08+a18);
+  a15=(a02*a18);
+  a14=(a00*a10);
+  a16=(a01*a12);
+  a14=(a14-a16);
+  a16=(a14*a18);
+  a15=(a15+a16);
+  if (res[0]!=0) res[0][6]=a15;
+  a15=(a05*a18);
+  a00=(a00*a12);
+  a01=(a01*a10);
   a00=(a00+a01);
-  a13=(a00*a13);
-  a12=(a12-a13);
-  if (res[0]!=0) res[0][7]=a12;
-  a12=9.8100000000000005e+00;
-  a12=(a12*a06);
-  a06=6.0999999999999999e-01;
-  a04=cos(a04);
-  a11=(a04*a11);
-  a06=(a06*a11);
-  a06=(a12+a06);
-  a04=(a09*a04);
-  a04=(a04*a16);
-  a06=(a06+a04);
-  a06=(a06-a12);
-  a10=(a10*a06);
-  a09=(a09*a11);
-  a14=(a14*a09);
-  a10=(a10+a14);
-  if (res[0]!=0) res[0][8]=a10;
-  a07=(a07*a06);
-  a00=(a00*a09);
-  a07=(a07-a00);
-  if (res[0]!=0) res[0][9]=a07;
-  if (res[0]!=0) res[0][10]=a02;
-  if (res[0]!=0) res[0][11]=a02;
+  a01=(a00*a18);
+  a15=(a15-a01);
+  if (res[0]!=0) res[0][7]=a15;
+  a08=(a11*a08);
+  a15=9.8100000000000005e+00;
+  a04=(a15*a04);
+  a08=(a08+a04);
+  a08=(a07*a08);
+  a15=(a15*a03);
+  a06=(a06*a15);
+  a08=(a08-a06);
+  a18=(a07*a18);
+  a11=(a11*a18);
+  a11=(a08+a11);
+  a07=(a07*a04);
+  a07=(a07-a06);
+  a11=(a11-a07);
+  a02=(a02*a11);
+  a08=(a08-a07);
+  a14=(a14*a08);
+  a02=(a02+a14);
+  if (res[0]!=0) res[0][8]=a02;
+  a05=(a05*a11);
+  a00=(a00*a08);
+  a05=(a05-a00);
+  if (res[0]!=0) res[0][9]=a05;
+  if (res[0]!=0) res[0][10]=a09;
+  if (res[0]!=0) res[0][11]=a09;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_checkout(void) {
@@ -2705,6 +3382,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_momentum_regressor_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_momentum_regressor_y_incref(void) {
@@ -2718,12 +3396,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_momentum_regressor_y_n_in(void) { re
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_momentum_regressor_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_momentum_regressor_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_momentum_regressor_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -2733,6 +3413,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_momentum_regressor_y_name_in(casadi
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_momentum_regressor_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_P";
     default: return 0;
@@ -2740,6 +3421,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_momentum_regressor_y_name_out(casad
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_momentum_regressor_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -2749,6 +3431,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_momentum_regressor_y_sparsity
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_momentum_regressor_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -2756,6 +3439,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_momentum_regressor_y_sparsity
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2764,6 +3448,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work(casadi_int *sz_ar
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2772,312 +3457,349 @@ CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work_bytes(casadi_int 
 }
 
 /* a465_planar_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x6]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=3.3000000000000002e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-3.0499999999999999e-01;
-  a09=sin(a03);
-  a10=(a08*a09);
-  a05=sin(a05);
-  a11=(a02*a05);
-  a10=(a10-a11);
-  a12=(a10*a07);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
+  a08=(a08-a10);
+  a10=-3.3000000000000002e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
   a13=3.0499999999999999e-01;
-  a03=cos(a03);
-  a14=(a13*a03);
-  a14=(a07+a14);
-  a15=(a11*a14);
-  a12=(a12+a15);
-  a15=(a07/a12);
-  a16=(a01*a15);
+  a14=(a02*a07);
+  a14=(a13+a14);
+  a15=(a14*a03);
+  a12=(a12-a15);
+  a15=(a12*a08);
+  a16=(a10*a03);
+  a17=(a16*a07);
+  a18=(a04*a09);
+  a17=(a17-a18);
+  a18=(a14*a04);
+  a19=(a02*a03);
+  a20=(a06*a19);
+  a18=(a18-a20);
+  a20=(a17*a18);
+  a15=(a15-a20);
+  a20=(a08/a15);
+  a21=(a01*a20);
   a00=sin(a00);
-  a17=(a11/a12);
-  a18=(a00*a17);
-  a16=(a16+a18);
-  a18=(a15*a01);
-  a19=(a17*a00);
-  a18=(a18+a19);
-  a19=arg[1]? arg[1][0] : 0;
-  a18=(a18*a19);
-  a20=(a15*a00);
-  a21=(a17*a01);
-  a20=(a20-a21);
-  a21=arg[1]? arg[1][1] : 0;
-  a20=(a20*a21);
-  a18=(a18+a20);
-  a20=arg[2]? arg[2][0] : 0;
-  a22=arg[2]? arg[2][1] : 0;
-  a20=(a20*a22);
-  a23=arg[2]? arg[2][2] : 0;
-  a23=(a23-a22);
-  a20=(a20/a23);
-  a18=(a18/a20);
-  a23=(a07*a18);
-  a22=(a10/a12);
+  a22=(a17/a15);
+  a23=(a00*a22);
+  a21=(a21-a23);
+  a23=(a20*a01);
   a24=(a22*a00);
-  a25=(a14/a12);
-  a26=(a25*a01);
-  a24=(a24-a26);
-  a24=(a24*a19);
-  a26=(a25*a00);
-  a27=(a22*a01);
-  a26=(a26+a27);
-  a26=(a26*a21);
-  a24=(a24-a26);
-  a24=(a24/a20);
-  a26=(a07*a24);
-  a23=(a23+a26);
-  a26=(a13*a18);
-  a27=(a26*a03);
-  a27=(a23+a27);
-  a28=(a15*a27);
-  a29=(a11*a18);
-  a30=(a11*a24);
-  a29=(a29+a30);
-  a26=(a26*a09);
-  a26=(a29+a26);
-  a30=(a17*a26);
-  a28=(a28+a30);
-  a30=(a28*a15);
-  a31=(a15*a23);
-  a32=(a17*a29);
-  a31=(a31+a32);
-  a32=(a31*a25);
-  a30=(a30-a32);
-  a32=(a30*a01);
-  a28=(a28*a17);
-  a31=(a31*a22);
-  a28=(a28+a31);
-  a31=(a28*a00);
-  a32=(a32+a31);
-  a32=(a32*a19);
-  a30=(a30*a00);
-  a28=(a28*a01);
-  a30=(a30-a28);
-  a30=(a30*a21);
-  a32=(a32+a30);
-  a32=(a32/a20);
-  a30=(a16*a32);
-  a28=(a18+a24);
-  a31=(a06*a28);
-  a31=(a02*a31);
-  a33=(a31/a12);
-  a34=(a17/a12);
-  a35=(a03*a18);
-  a08=(a08*a35);
-  a08=(a08-a31);
-  a07=(a07*a08);
-  a05=(a05*a28);
-  a02=(a02*a05);
-  a10=(a10*a02);
-  a07=(a07-a10);
-  a14=(a14*a31);
-  a09=(a09*a18);
-  a09=(a13*a09);
-  a09=(a02+a09);
-  a11=(a11*a09);
-  a14=(a14-a11);
-  a07=(a07+a14);
-  a34=(a34*a07);
-  a33=(a33-a34);
-  a34=(a00*a33);
-  a02=(a02/a12);
-  a14=(a15/a12);
-  a14=(a14*a07);
-  a02=(a02+a14);
-  a14=(a01*a02);
-  a34=(a34-a14);
-  a14=(a18*a34);
-  a11=(a19*a34);
-  a02=(a00*a02);
-  a33=(a01*a33);
-  a02=(a02+a33);
-  a33=(a21*a02);
-  a11=(a11-a33);
-  a11=(a11/a20);
-  a33=(a16*a11);
-  a14=(a14+a33);
-  a30=(a30-a14);
-  if (res[0]!=0) res[0][0]=a30;
-  a30=(a00*a15);
-  a14=(a01*a17);
-  a30=(a30-a14);
-  a14=(a30*a32);
-  a33=(a30*a11);
-  a31=(a18*a02);
-  a33=(a33-a31);
-  a14=(a14-a33);
-  if (res[0]!=0) res[0][1]=a14;
-  a14=9.8100000000000005e+00;
-  a03=(a14*a03);
-  a33=(a16*a03);
-  if (res[0]!=0) res[0][2]=a33;
-  a03=(a30*a03);
-  if (res[0]!=0) res[0][3]=a03;
-  a03=(a16*a18);
-  if (res[0]!=0) res[0][4]=a03;
-  a03=(a30*a18);
-  if (res[0]!=0) res[0][5]=a03;
-  a26=(a22*a26);
-  a27=(a25*a27);
-  a26=(a26-a27);
-  a15=(a26*a15);
-  a29=(a22*a29);
-  a23=(a25*a23);
-  a29=(a29-a23);
-  a23=(a29*a25);
-  a15=(a15-a23);
-  a23=(a15*a01);
-  a26=(a26*a17);
-  a29=(a29*a22);
-  a26=(a26+a29);
-  a29=(a26*a00);
-  a23=(a23+a29);
-  a23=(a23*a19);
-  a15=(a15*a00);
-  a26=(a26*a01);
-  a15=(a15-a26);
-  a15=(a15*a21);
-  a23=(a23+a15);
-  a23=(a23/a20);
-  a15=(a32+a23);
-  a26=(a16*a15);
-  a29=(a00*a22);
-  a17=(a01*a25);
-  a29=(a29-a17);
-  a17=(a29*a15);
-  a26=(a26+a17);
-  a17=(a28*a34);
-  a08=(a08/a12);
-  a27=(a22/a12);
-  a27=(a27*a07);
-  a08=(a08-a27);
-  a27=(a00*a08);
-  a09=(a09/a12);
-  a12=(a25/a12);
-  a12=(a12*a07);
-  a09=(a09+a12);
-  a12=(a01*a09);
-  a27=(a27+a12);
-  a19=(a19*a27);
-  a08=(a01*a08);
-  a09=(a00*a09);
-  a08=(a08-a09);
-  a21=(a21*a08);
-  a19=(a19-a21);
-  a19=(a19/a20);
-  a20=(a11+a19);
-  a21=(a16*a20);
-  a17=(a17+a21);
-  a21=(a28*a27);
-  a09=(a29*a20);
-  a21=(a21+a09);
-  a17=(a17+a21);
-  a26=(a26-a17);
-  if (res[0]!=0) res[0][6]=a26;
-  a26=(a30*a15);
-  a00=(a00*a25);
-  a01=(a01*a22);
-  a00=(a00+a01);
-  a15=(a00*a15);
-  a26=(a26-a15);
-  a15=(a30*a20);
-  a01=(a28*a02);
-  a15=(a15-a01);
-  a28=(a28*a08);
-  a20=(a00*a20);
-  a28=(a28+a20);
-  a15=(a15-a28);
-  a26=(a26-a15);
-  if (res[0]!=0) res[0][7]=a26;
-  a06=(a14*a06);
-  a26=6.0999999999999999e-01;
-  a15=cos(a04);
-  a32=(a15*a32);
-  a28=(a26*a32);
-  a28=(a06+a28);
-  a04=sin(a04);
-  a20=(a13*a04);
-  a01=casadi_sq(a24);
-  a01=(a20*a01);
-  a28=(a28-a01);
-  a01=(a13*a15);
-  a23=(a01*a23);
-  a28=(a28+a23);
-  a23=-6.0999999999999999e-01;
-  a23=(a23*a04);
-  a23=(a23*a18);
+  a23=(a23-a24);
+  a24=arg[1]? arg[1][0] : 0;
   a23=(a23*a24);
-  a28=(a28+a23);
-  a23=(a16*a28);
-  a32=(a13*a32);
-  a32=(a06+a32);
-  a22=casadi_sq(a18);
-  a20=(a20*a22);
-  a32=(a32+a20);
-  a20=(a29*a32);
-  a23=(a23+a20);
-  a20=(a15*a18);
-  a22=(a26*a20);
-  a22=(a06+a22);
-  a25=(a01*a24);
-  a22=(a22+a25);
-  a22=(a22-a06);
-  a34=(a22*a34);
-  a15=(a15*a11);
-  a04=(a04*a24);
-  a18=(a18*a04);
-  a15=(a15-a18);
-  a26=(a26*a15);
-  a14=(a14*a05);
-  a26=(a26-a14);
-  a01=(a01*a19);
-  a04=(a13*a04);
-  a04=(a24*a04);
-  a01=(a01-a04);
-  a26=(a26+a01);
-  a26=(a26+a14);
-  a16=(a16*a26);
-  a34=(a34+a16);
-  a20=(a13*a20);
-  a27=(a20*a27);
-  a13=(a13*a15);
-  a15=(a29*a13);
-  a27=(a27+a15);
-  a34=(a34+a27);
-  a23=(a23-a34);
-  if (res[0]!=0) res[0][8]=a23;
-  a28=(a30*a28);
-  a32=(a00*a32);
-  a28=(a28-a32);
-  a30=(a30*a26);
-  a22=(a22*a02);
-  a30=(a30-a22);
-  a20=(a20*a08);
-  a13=(a00*a13);
-  a20=(a20+a13);
-  a30=(a30-a20);
-  a28=(a28-a30);
-  if (res[0]!=0) res[0][9]=a28;
-  a29=(a29*a24);
-  if (res[0]!=0) res[0][10]=a29;
-  a00=(a00*a24);
+  a25=(a20*a00);
+  a26=(a22*a01);
+  a25=(a25+a26);
+  a26=arg[1]? arg[1][1] : 0;
+  a25=(a25*a26);
+  a23=(a23+a25);
+  a25=arg[2]? arg[2][0] : 0;
+  a27=arg[2]? arg[2][1] : 0;
+  a25=(a25*a27);
+  a28=arg[2]? arg[2][2] : 0;
+  a28=(a28-a27);
+  a25=(a25/a28);
+  a23=(a23/a25);
+  a28=(a04*a23);
+  a27=(a10*a28);
+  a27=(a07*a27);
+  a29=(a12/a15);
+  a30=(a29*a00);
+  a31=(a18/a15);
+  a32=(a31*a01);
+  a30=(a30-a32);
+  a30=(a30*a24);
+  a32=(a31*a00);
+  a33=(a29*a01);
+  a32=(a32+a33);
+  a32=(a32*a26);
+  a30=(a30-a32);
+  a30=(a30/a25);
+  a32=(a06*a30);
+  a16=(a16*a32);
+  a27=(a27-a16);
+  a16=(a07*a30);
+  a33=(a02*a16);
+  a34=(a04*a33);
+  a35=(a03*a23);
+  a36=(a09*a35);
+  a34=(a34-a36);
+  a27=(a27-a34);
+  a34=(a20*a27);
+  a36=(a02*a35);
+  a36=(a07*a36);
+  a05=(a05*a32);
+  a36=(a36+a05);
+  a09=(a09*a28);
+  a33=(a03*a33);
+  a09=(a09+a33);
+  a36=(a36+a09);
+  a09=(a22*a36);
+  a34=(a34+a09);
+  a09=(a34*a31);
+  a11=(a11*a16);
+  a10=(a10*a35);
+  a10=(a06*a10);
+  a11=(a11-a10);
+  a10=(a14*a28);
+  a33=(a02*a32);
+  a05=(a03*a33);
+  a10=(a10-a05);
+  a11=(a11-a10);
+  a10=(a20*a11);
+  a33=(a04*a33);
+  a14=(a14*a35);
+  a33=(a33+a14);
+  a19=(a19*a16);
+  a02=(a02*a28);
+  a02=(a06*a02);
+  a19=(a19+a02);
+  a33=(a33+a19);
+  a19=(a22*a33);
+  a10=(a10+a19);
+  a19=(a10*a20);
+  a09=(a09-a19);
+  a19=(a09*a01);
+  a10=(a10*a22);
+  a34=(a34*a29);
+  a10=(a10-a34);
+  a34=(a10*a00);
+  a19=(a19+a34);
+  a19=(a19*a24);
+  a09=(a09*a00);
+  a10=(a10*a01);
+  a09=(a09-a10);
+  a09=(a09*a26);
+  a19=(a19+a09);
+  a19=(a19/a25);
+  a09=(a21*a19);
+  a10=(a27/a15);
+  a34=(a22/a15);
+  a08=(a08*a11);
+  a12=(a12*a36);
+  a08=(a08-a12);
+  a18=(a18*a27);
+  a17=(a17*a33);
+  a18=(a18-a17);
+  a08=(a08-a18);
+  a34=(a34*a08);
+  a10=(a10-a34);
+  a34=(a01*a10);
+  a18=(a36/a15);
+  a17=(a20/a15);
+  a17=(a17*a08);
+  a18=(a18+a17);
+  a17=(a00*a18);
+  a34=(a34-a17);
+  a17=(a26*a34);
+  a18=(a01*a18);
+  a10=(a00*a10);
+  a18=(a18+a10);
+  a10=(a24*a18);
+  a17=(a17-a10);
+  a17=(a17/a25);
+  a10=(a21*a17);
+  a12=(a23*a18);
+  a10=(a10-a12);
+  a09=(a09-a10);
+  if (res[0]!=0) res[0][0]=a09;
+  a09=(a00*a20);
+  a10=(a01*a22);
+  a09=(a09+a10);
+  a10=(a09*a19);
+  a12=(a23*a34);
+  a02=(a09*a17);
+  a12=(a12+a02);
+  a10=(a10-a12);
+  if (res[0]!=0) res[0][1]=a10;
+  a10=9.8100000000000005e+00;
+  a04=(a10*a04);
+  a12=(a21*a04);
+  if (res[0]!=0) res[0][2]=a12;
+  a12=(a09*a04);
+  if (res[0]!=0) res[0][3]=a12;
+  a12=(a21*a23);
+  if (res[0]!=0) res[0][4]=a12;
+  a12=(a09*a23);
+  if (res[0]!=0) res[0][5]=a12;
+  a12=(a31*a11);
+  a02=(a29*a33);
+  a12=(a12+a02);
+  a20=(a12*a20);
+  a27=(a31*a27);
+  a36=(a29*a36);
+  a27=(a27+a36);
+  a36=(a27*a31);
+  a20=(a20-a36);
+  a36=(a20*a01);
+  a27=(a27*a29);
+  a12=(a12*a22);
+  a27=(a27-a12);
+  a12=(a27*a00);
+  a36=(a36+a12);
+  a36=(a36*a24);
+  a20=(a20*a00);
+  a27=(a27*a01);
+  a20=(a20-a27);
+  a20=(a20*a26);
+  a36=(a36+a20);
+  a36=(a36/a25);
+  a36=(a19+a36);
+  a20=(a21*a36);
+  a27=(a00*a29);
+  a12=(a01*a31);
+  a27=(a27-a12);
+  a12=(a27*a36);
+  a20=(a20+a12);
+  a11=(a11/a15);
+  a12=(a29/a15);
+  a12=(a12*a08);
+  a11=(a11-a12);
+  a12=(a00*a11);
+  a33=(a33/a15);
+  a15=(a31/a15);
+  a15=(a15*a08);
+  a33=(a33+a15);
+  a15=(a01*a33);
+  a12=(a12+a15);
+  a24=(a24*a12);
+  a11=(a01*a11);
+  a33=(a00*a33);
+  a11=(a11-a33);
+  a26=(a26*a11);
+  a24=(a24-a26);
+  a24=(a24/a25);
+  a24=(a17+a24);
+  a25=(a21*a24);
+  a26=(a23+a30);
+  a33=(a26*a18);
+  a25=(a25-a33);
+  a33=(a26*a12);
+  a15=(a27*a24);
+  a33=(a33+a15);
+  a25=(a25+a33);
+  a20=(a20-a25);
+  if (res[0]!=0) res[0][6]=a20;
+  a20=(a09*a36);
+  a00=(a00*a31);
+  a01=(a01*a29);
+  a00=(a00+a01);
+  a01=(a00*a36);
+  a20=(a20-a01);
+  a01=(a26*a34);
+  a29=(a09*a24);
+  a01=(a01+a29);
+  a29=(a26*a11);
+  a31=(a00*a24);
+  a29=(a29+a31);
+  a01=(a01-a29);
+  a20=(a20-a01);
+  if (res[0]!=0) res[0][7]=a20;
+  a19=(a13*a19);
+  a19=(a19+a04);
+  a19=(a07*a19);
+  a20=-3.0499999999999999e-01;
+  a01=casadi_sq(a23);
+  a20=(a20*a01);
+  a03=(a10*a03);
+  a20=(a20+a03);
+  a20=(a06*a20);
+  a19=(a19-a20);
+  a36=(a07*a36);
+  a20=casadi_sq(a26);
+  a20=(a06*a20);
+  a36=(a36-a20);
+  a36=(a13*a36);
+  a36=(a19+a36);
+  a20=(a21*a36);
+  a01=(a27*a19);
+  a20=(a20+a01);
+  a17=(a13*a17);
+  a35=(a10*a35);
+  a17=(a17-a35);
+  a17=(a07*a17);
+  a23=(a13*a23);
+  a23=(a23+a04);
+  a01=(a23*a32);
+  a17=(a17-a01);
+  a16=(a03*a16);
+  a10=(a10*a28);
+  a10=(a06*a10);
+  a16=(a16+a10);
+  a17=(a17-a16);
+  a24=(a07*a24);
+  a10=(a26*a32);
+  a24=(a24-a10);
+  a24=(a13*a24);
+  a24=(a17+a24);
+  a32=(a04*a32);
+  a35=(a07*a35);
+  a32=(a32+a35);
+  a32=(a32+a16);
+  a24=(a24+a32);
+  a21=(a21*a24);
+  a23=(a07*a23);
+  a06=(a06*a03);
+  a23=(a23-a06);
+  a26=(a07*a26);
+  a13=(a13*a26);
+  a13=(a23+a13);
+  a07=(a07*a04);
+  a07=(a07-a06);
+  a13=(a13-a07);
+  a18=(a13*a18);
+  a21=(a21-a18);
+  a23=(a23-a07);
+  a12=(a23*a12);
+  a17=(a17+a32);
+  a32=(a27*a17);
+  a12=(a12+a32);
+  a21=(a21+a12);
+  a20=(a20-a21);
+  if (res[0]!=0) res[0][8]=a20;
+  a36=(a09*a36);
+  a19=(a00*a19);
+  a36=(a36-a19);
+  a13=(a13*a34);
+  a09=(a09*a24);
+  a13=(a13+a09);
+  a23=(a23*a11);
+  a17=(a00*a17);
+  a23=(a23+a17);
+  a13=(a13-a23);
+  a36=(a36-a13);
+  if (res[0]!=0) res[0][9]=a36;
+  a27=(a27*a30);
+  if (res[0]!=0) res[0][10]=a27;
+  a00=(a00*a30);
   a00=(-a00);
   if (res[0]!=0) res[0][11]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_checkout(void) {
@@ -3085,6 +3807,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_n_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void a465_planar_regressor_n_y_incref(void) {
@@ -3098,12 +3821,14 @@ CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_n_y_n_in(void) { return 3;
 CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_n_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real a465_planar_regressor_n_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_n_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -3113,6 +3838,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_n_y_name_in(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_n_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_N";
     default: return 0;
@@ -3120,6 +3846,7 @@ CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_n_y_name_out(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_n_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -3129,6 +3856,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_n_y_sparsity_in(cas
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_n_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -3136,6 +3864,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_n_y_sparsity_out(ca
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3144,6 +3873,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_work(casadi_int *sz_arg, casa
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -12,6 +12,8 @@
  *   pelican_forward_dynamics: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> qdd[2x1]
  *   pelican_regressor: q[2x1], qd[2x1], qdd[2x1] -> Y[2x8]
  *   pelican_base_parameters: pi[12x1] -> theta[8x1]
+ *   pelican_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[8x1] -> tau[2x1]
+ *   pelican_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[8x1] -> qdd[2x1]
  *   pelican_image: q[2x1], cam[8x1] -> y[2x1]
  *   pelican_image_jacobian: q[2x1], cam[8x1] -> J_img[2x2]
  *   pelican_inertia_y: q[2x1], pi[12x1], cam[8x1] -> H_y[2x2]
@@ -64,7 +66,9 @@ extern "C" {
 #define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f17 CASADI_PREFIX(f17)
 #define casadi_f18 CASADI_PREFIX(f18)
+#define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
+#define casadi_f20 CASADI_PREFIX(f20)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -98,6 +102,7 @@ casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void pelican__casadi_version(int* major, int* minor, int* patch) {
+  (void)major; (void)minor; (void)patch;
   *major = 3;
   *minor = 8;
   *patch = 2;
@@ -113,27 +118,33 @@ static const casadi_int casadi_s4[3] = {8, 1, 1};
 
 /* pelican_fk:(q[2])->(x[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
-  a0=2.6000000000000001e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a2=(a1+a2);
-  a3=cos(a2);
-  a3=(a0*a3);
-  a4=cos(a1);
-  a4=(a0*a4);
-  a3=(a3+a4);
-  if (res[0]!=0) res[0][0]=a3;
-  a2=sin(a2);
-  a2=(a0*a2);
-  a1=sin(a1);
-  a0=(a0*a1);
-  a2=(a2+a0);
-  if (res[0]!=0) res[0][1]=a2;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=cos(a0);
+  a2=2.6000000000000001e-01;
+  a3=arg[0]? arg[0][1] : 0;
+  a4=cos(a3);
+  a4=(a2*a4);
+  a4=(a2+a4);
+  a5=(a1*a4);
+  a6=-2.6000000000000001e-01;
+  a0=sin(a0);
+  a6=(a6*a0);
+  a3=sin(a3);
+  a6=(a6*a3);
+  a5=(a5+a6);
+  if (res[0]!=0) res[0][0]=a5;
+  a0=(a0*a4);
+  a2=(a2*a1);
+  a2=(a2*a3);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][1]=a0;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_fk(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f0(arg, res, iw, w, mem);
 }
 
@@ -142,6 +153,7 @@ CASADI_SYMBOL_EXPORT int pelican_fk_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_fk_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_fk_incref(void) {
@@ -155,12 +167,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_fk_n_in(void) { return 1;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_fk_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_fk_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_fk_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     default: return 0;
@@ -168,6 +182,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_fk_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_fk_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "x";
     default: return 0;
@@ -175,6 +190,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_fk_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_fk_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -182,6 +198,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_fk_sparsity_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_fk_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -189,6 +206,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_fk_sparsity_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT int pelican_fk_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -197,6 +215,7 @@ CASADI_SYMBOL_EXPORT int pelican_fk_work(casadi_int *sz_arg, casadi_int* sz_res,
 }
 
 CASADI_SYMBOL_EXPORT int pelican_fk_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -206,31 +225,44 @@ CASADI_SYMBOL_EXPORT int pelican_fk_work_bytes(casadi_int *sz_arg, casadi_int* s
 
 /* pelican_jacobian:(q[2])->(J[2x2]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
-  a0=-2.6000000000000001e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=sin(a1);
-  a0=(a0*a2);
-  a2=2.6000000000000001e-01;
-  a3=arg[0]? arg[0][1] : 0;
-  a3=(a1+a3);
-  a4=sin(a3);
-  a4=(a2*a4);
-  a0=(a0-a4);
-  if (res[0]!=0) res[0][0]=a0;
-  a3=cos(a3);
-  a3=(a2*a3);
-  a1=cos(a1);
-  a2=(a2*a1);
-  a2=(a3+a2);
-  if (res[0]!=0) res[0][1]=a2;
-  a4=(-a4);
-  if (res[0]!=0) res[0][2]=a4;
-  if (res[0]!=0) res[0][3]=a3;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[0]? arg[0][1] : 0;
+  a1=sin(a0);
+  a2=-2.6000000000000001e-01;
+  a3=arg[0]? arg[0][0] : 0;
+  a4=cos(a3);
+  a5=(a2*a4);
+  a5=(a1*a5);
+  a6=2.6000000000000001e-01;
+  a0=cos(a0);
+  a7=(a6*a0);
+  a7=(a6+a7);
+  a3=sin(a3);
+  a8=(a7*a3);
+  a5=(a5-a8);
+  if (res[0]!=0) res[0][0]=a5;
+  a7=(a7*a4);
+  a5=(a6*a3);
+  a5=(a1*a5);
+  a7=(a7-a5);
+  if (res[0]!=0) res[0][1]=a7;
+  a2=(a2*a3);
+  a2=(a2*a0);
+  a1=(a6*a1);
+  a7=(a4*a1);
+  a2=(a2-a7);
+  if (res[0]!=0) res[0][2]=a2;
+  a6=(a6*a4);
+  a6=(a6*a0);
+  a3=(a3*a1);
+  a6=(a6-a3);
+  if (res[0]!=0) res[0][3]=a6;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f1(arg, res, iw, w, mem);
 }
 
@@ -239,6 +271,7 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_jacobian_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_jacobian_incref(void) {
@@ -252,12 +285,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_jacobian_n_in(void) { return 1;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_jacobian_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_jacobian_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_jacobian_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     default: return 0;
@@ -265,6 +300,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_jacobian_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_jacobian_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "J";
     default: return 0;
@@ -272,6 +308,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_jacobian_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -279,6 +316,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_sparsity_in(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -286,6 +324,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_sparsity_out(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -294,6 +333,7 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_work(casadi_int *sz_arg, casadi_int* s
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -303,41 +343,75 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_work_bytes(casadi_int *sz_arg, casadi_
 
 /* pelican_jacobian_dot:(q[2],qd[2])->(Jd[2x2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=2.6000000000000001e-01;
-  a1=arg[1]? arg[1][0] : 0;
-  a1=(a0*a1);
-  a2=arg[0]? arg[0][0] : 0;
-  a3=arg[0]? arg[0][1] : 0;
-  a3=(a2+a3);
-  a4=cos(a3);
-  a5=(a1*a4);
-  a6=arg[1]? arg[1][1] : 0;
-  a0=(a0*a6);
-  a4=(a4*a0);
-  a5=(a5+a4);
-  a4=cos(a2);
-  a4=(a1*a4);
-  a4=(a5+a4);
-  a4=(-a4);
-  if (res[0]!=0) res[0][0]=a4;
-  a3=sin(a3);
-  a4=(a1*a3);
-  a0=(a0*a3);
-  a4=(a4+a0);
-  a2=sin(a2);
-  a1=(a1*a2);
-  a1=(a4+a1);
-  a1=(-a1);
-  if (res[0]!=0) res[0][1]=a1;
-  a5=(-a5);
-  if (res[0]!=0) res[0][2]=a5;
-  a4=(-a4);
-  if (res[0]!=0) res[0][3]=a4;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14;
+  a00=-2.6000000000000001e-01;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=cos(a01);
+  a03=(a00*a02);
+  a04=arg[0]? arg[0][1] : 0;
+  a05=cos(a04);
+  a06=arg[1]? arg[1][1] : 0;
+  a07=(a05*a06);
+  a03=(a03*a07);
+  a04=sin(a04);
+  a01=sin(a01);
+  a08=arg[1]? arg[1][0] : 0;
+  a09=(a01*a08);
+  a10=(a00*a09);
+  a10=(a04*a10);
+  a03=(a03-a10);
+  a10=2.6000000000000001e-01;
+  a11=(a10*a05);
+  a11=(a10+a11);
+  a08=(a02*a08);
+  a12=(a11*a08);
+  a06=(a04*a06);
+  a13=(a10*a06);
+  a14=(a01*a13);
+  a12=(a12-a14);
+  a03=(a03-a12);
+  if (res[0]!=0) res[0][0]=a03;
+  a13=(a02*a13);
+  a11=(a11*a09);
+  a13=(a13+a11);
+  a11=(a10*a01);
+  a11=(a11*a07);
+  a03=(a10*a08);
+  a03=(a04*a03);
+  a11=(a11+a03);
+  a13=(a13+a11);
+  a13=(-a13);
+  if (res[0]!=0) res[0][1]=a13;
+  a13=(a00*a08);
+  a13=(a05*a13);
+  a00=(a00*a01);
+  a00=(a00*a06);
+  a13=(a13-a00);
+  a07=(a10*a07);
+  a00=(a02*a07);
+  a04=(a10*a04);
+  a11=(a04*a09);
+  a00=(a00-a11);
+  a13=(a13-a00);
+  if (res[0]!=0) res[0][2]=a13;
+  a09=(a10*a09);
+  a05=(a05*a09);
+  a10=(a10*a02);
+  a10=(a10*a06);
+  a05=(a05+a10);
+  a04=(a04*a08);
+  a01=(a01*a07);
+  a04=(a04+a01);
+  a05=(a05+a04);
+  a05=(-a05);
+  if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian_dot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f2(arg, res, iw, w, mem);
 }
 
@@ -346,6 +420,7 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_dot_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_jacobian_dot_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_jacobian_dot_incref(void) {
@@ -359,12 +434,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_jacobian_dot_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_jacobian_dot_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_jacobian_dot_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_jacobian_dot_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -373,6 +450,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_jacobian_dot_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_jacobian_dot_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Jd";
     default: return 0;
@@ -380,6 +458,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_jacobian_dot_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_dot_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -388,6 +467,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_dot_sparsity_in(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_dot_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -395,6 +475,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_jacobian_dot_sparsity_out(casadi_
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian_dot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -403,6 +484,7 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_dot_work(casadi_int *sz_arg, casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int pelican_jacobian_dot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -412,56 +494,55 @@ CASADI_SYMBOL_EXPORT int pelican_jacobian_dot_work_bytes(casadi_int *sz_arg, cas
 
 /* pelican_inertia:(q[2],pi[12])->(H[2x2]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[1]? arg[1][9] : 0;
-  a1=arg[1]? arg[1][6] : 0;
-  a2=arg[1]? arg[1][7] : 0;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[1]? arg[1][2] : 0;
+  a1=casadi_sq(a1);
+  a1=(a0*a1);
+  a2=arg[1]? arg[1][1] : 0;
+  a2=casadi_sq(a2);
+  a0=(a0*a2);
+  a1=(a1+a0);
+  a0=arg[1]? arg[1][3] : 0;
+  a1=(a1+a0);
+  a0=arg[1]? arg[1][6] : 0;
+  a2=arg[1]? arg[1][8] : 0;
   a3=casadi_sq(a2);
-  a3=(a1*a3);
-  a0=(a0+a3);
-  a3=arg[1]? arg[1][8] : 0;
-  a4=casadi_sq(a3);
-  a4=(a1*a4);
-  a0=(a0+a4);
-  a4=arg[1]? arg[1][3] : 0;
-  a4=(a0+a4);
-  a5=6.7599999999999993e-02;
-  a5=(a5*a1);
-  a4=(a4+a5);
+  a3=(a0*a3);
+  a4=arg[1]? arg[1][7] : 0;
+  a5=casadi_sq(a4);
+  a5=(a0*a5);
+  a3=(a3+a5);
+  a5=arg[1]? arg[1][9] : 0;
+  a3=(a3+a5);
   a5=5.2000000000000002e-01;
-  a5=(a5*a1);
+  a4=(a4*a0);
   a6=arg[0]? arg[0][1] : 0;
   a7=cos(a6);
-  a2=(a2*a7);
-  a7=(a5*a2);
-  a4=(a4+a7);
-  a7=arg[1]? arg[1][0] : 0;
-  a8=arg[1]? arg[1][1] : 0;
-  a8=casadi_sq(a8);
-  a8=(a7*a8);
-  a4=(a4+a8);
-  a8=arg[1]? arg[1][2] : 0;
-  a8=casadi_sq(a8);
-  a7=(a7*a8);
-  a4=(a4+a7);
+  a4=(a4*a7);
+  a2=(a2*a0);
   a6=sin(a6);
-  a3=(a3*a6);
-  a5=(a5*a3);
-  a4=(a4-a5);
-  if (res[0]!=0) res[0][0]=a4;
-  a4=2.6000000000000001e-01;
-  a4=(a4*a1);
-  a2=(a2*a4);
-  a2=(a0+a2);
-  a3=(a3*a4);
-  a2=(a2-a3);
-  if (res[0]!=0) res[0][1]=a2;
-  if (res[0]!=0) res[0][2]=a2;
-  if (res[0]!=0) res[0][3]=a0;
+  a2=(a2*a6);
+  a4=(a4-a2);
+  a5=(a5*a4);
+  a5=(a3+a5);
+  a2=6.7599999999999993e-02;
+  a2=(a2*a0);
+  a5=(a5+a2);
+  a1=(a1+a5);
+  if (res[0]!=0) res[0][0]=a1;
+  a1=2.6000000000000001e-01;
+  a1=(a1*a4);
+  a1=(a3+a1);
+  if (res[0]!=0) res[0][1]=a1;
+  if (res[0]!=0) res[0][2]=a1;
+  if (res[0]!=0) res[0][3]=a3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f3(arg, res, iw, w, mem);
 }
 
@@ -470,6 +551,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inertia_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inertia_incref(void) {
@@ -483,12 +565,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_inertia_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_inertia_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_inertia_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inertia_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -497,6 +581,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inertia_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inertia_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "H";
     default: return 0;
@@ -504,6 +589,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inertia_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -512,6 +598,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_sparsity_in(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -519,6 +606,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_sparsity_out(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -527,6 +615,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -536,39 +625,42 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_work_bytes(casadi_int *sz_arg, casadi_i
 
 /* pelican_coriolis:(q[2],qd[2],pi[12])->(C[2x2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
-  a0=2.6000000000000001e-01;
-  a1=arg[2]? arg[2][6] : 0;
-  a0=(a0*a1);
-  a1=arg[1]? arg[1][1] : 0;
-  a1=(a0*a1);
+  a0=5.0000000000000000e-01;
+  a1=5.2000000000000002e-01;
   a2=arg[2]? arg[2][7] : 0;
-  a3=arg[0]? arg[0][1] : 0;
-  a4=sin(a3);
-  a2=(a2*a4);
-  a4=(a1*a2);
+  a3=arg[2]? arg[2][6] : 0;
+  a2=(a2*a3);
+  a4=arg[0]? arg[0][1] : 0;
+  a5=sin(a4);
+  a2=(a2*a5);
   a5=arg[2]? arg[2][8] : 0;
-  a3=cos(a3);
   a5=(a5*a3);
-  a1=(a1*a5);
-  a4=(a4+a1);
-  a1=(-a4);
-  if (res[0]!=0) res[0][0]=a1;
-  a1=arg[1]? arg[1][0] : 0;
-  a0=(a0*a1);
-  a2=(a2*a0);
-  a5=(a5*a0);
+  a4=cos(a4);
+  a5=(a5*a4);
   a2=(a2+a5);
-  if (res[0]!=0) res[0][1]=a2;
-  a4=(a4+a2);
-  a4=(-a4);
-  if (res[0]!=0) res[0][2]=a4;
-  a4=0.;
-  if (res[0]!=0) res[0][3]=a4;
+  a1=(a1*a2);
+  a2=arg[1]? arg[1][1] : 0;
+  a2=(a1*a2);
+  a5=(a0*a2);
+  a5=(-a5);
+  if (res[0]!=0) res[0][0]=a5;
+  a5=arg[1]? arg[1][0] : 0;
+  a1=(a1*a5);
+  a5=(a0*a1);
+  if (res[0]!=0) res[0][1]=a5;
+  a1=(a1+a2);
+  a0=(a0*a1);
+  a0=(-a0);
+  if (res[0]!=0) res[0][2]=a0;
+  a0=0.;
+  if (res[0]!=0) res[0][3]=a0;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f4(arg, res, iw, w, mem);
 }
 
@@ -577,6 +669,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_coriolis_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_coriolis_incref(void) {
@@ -590,12 +683,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_coriolis_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_coriolis_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_coriolis_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_coriolis_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -605,6 +700,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_coriolis_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_coriolis_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "C";
     default: return 0;
@@ -612,6 +708,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_coriolis_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -621,6 +718,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_sparsity_in(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -628,6 +726,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_sparsity_out(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -636,6 +735,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_work(casadi_int *sz_arg, casadi_int* s
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -645,44 +745,58 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_work_bytes(casadi_int *sz_arg, casadi_
 
 /* pelican_gravity:(q[2],pi[12])->(g[2]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=9.8100000000000005e+00;
-  a1=arg[1]? arg[1][6] : 0;
-  a2=(a0*a1);
-  a3=arg[1]? arg[1][7] : 0;
-  a3=(a2*a3);
-  a4=arg[0]? arg[0][0] : 0;
-  a5=arg[0]? arg[0][1] : 0;
-  a5=(a4+a5);
-  a6=cos(a5);
-  a3=(a3*a6);
-  a6=arg[1]? arg[1][8] : 0;
-  a2=(a2*a6);
-  a5=sin(a5);
-  a2=(a2*a5);
-  a3=(a3-a2);
-  a2=2.5506000000000002e+00;
-  a5=cos(a4);
-  a2=(a2*a5);
-  a2=(a2*a1);
-  a2=(a3+a2);
-  a1=arg[1]? arg[1][0] : 0;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=-9.8100000000000005e+00;
+  a1=arg[1]? arg[1][2] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a1=(a1*a2);
   a0=(a0*a1);
-  a5=(a5*a0);
-  a1=arg[1]? arg[1][1] : 0;
+  a1=arg[0]? arg[0][0] : 0;
+  a3=sin(a1);
+  a0=(a0*a3);
+  a4=9.8100000000000005e+00;
+  a5=arg[1]? arg[1][1] : 0;
+  a5=(a5*a2);
+  a5=(a4*a5);
+  a1=cos(a1);
   a5=(a5*a1);
-  a2=(a2+a5);
-  a5=arg[1]? arg[1][2] : 0;
-  a0=(a0*a5);
-  a4=sin(a4);
-  a0=(a0*a4);
-  a2=(a2-a0);
-  if (res[0]!=0) res[0][0]=a2;
-  if (res[0]!=0) res[0][1]=a3;
+  a0=(a0+a5);
+  a5=arg[1]? arg[1][7] : 0;
+  a2=arg[1]? arg[1][6] : 0;
+  a5=(a5*a2);
+  a6=arg[0]? arg[0][1] : 0;
+  a7=cos(a6);
+  a1=(a4*a1);
+  a8=(a7*a1);
+  a6=sin(a6);
+  a4=(a4*a3);
+  a3=(a6*a4);
+  a8=(a8-a3);
+  a5=(a5*a8);
+  a3=arg[1]? arg[1][8] : 0;
+  a3=(a3*a2);
+  a4=(a7*a4);
+  a1=(a6*a1);
+  a4=(a4+a1);
+  a3=(a3*a4);
+  a5=(a5-a3);
+  a3=2.6000000000000001e-01;
+  a8=(a2*a8);
+  a7=(a7*a8);
+  a2=(a2*a4);
+  a6=(a6*a2);
+  a7=(a7+a6);
+  a3=(a3*a7);
+  a3=(a5+a3);
+  a0=(a0+a3);
+  if (res[0]!=0) res[0][0]=a0;
+  if (res[0]!=0) res[0][1]=a5;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f5(arg, res, iw, w, mem);
 }
 
@@ -691,6 +805,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_gravity_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_gravity_incref(void) {
@@ -704,12 +819,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_gravity_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_gravity_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_gravity_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_gravity_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -718,6 +835,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_gravity_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_gravity_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "g";
     default: return 0;
@@ -725,6 +843,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_gravity_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -733,6 +852,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_sparsity_in(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -740,6 +860,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_sparsity_out(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -748,6 +869,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -757,114 +879,105 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_work_bytes(casadi_int *sz_arg, casadi_i
 
 /* pelican_inverse_dynamics:(q[2],qd[2],qdd[2],pi[12])->(tau[2]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18;
-  a00=arg[3]? arg[3][9] : 0;
-  a01=arg[3]? arg[3][6] : 0;
-  a02=arg[3]? arg[3][7] : 0;
-  a03=casadi_sq(a02);
-  a03=(a01*a03);
-  a00=(a00+a03);
-  a03=arg[3]? arg[3][8] : 0;
+  casadi_real a12, a13, a14;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[3]? arg[3][2] : 0;
+  a02=casadi_sq(a01);
+  a02=(a00*a02);
+  a03=arg[3]? arg[3][1] : 0;
   a04=casadi_sq(a03);
-  a04=(a01*a04);
-  a00=(a00+a04);
+  a04=(a00*a04);
+  a02=(a02+a04);
   a04=arg[3]? arg[3][3] : 0;
-  a04=(a00+a04);
-  a05=6.7599999999999993e-02;
+  a02=(a02+a04);
+  a04=arg[2]? arg[2][0] : 0;
+  a02=(a02*a04);
+  a05=-9.8100000000000005e+00;
+  a01=(a01*a00);
   a05=(a05*a01);
-  a04=(a04+a05);
-  a05=5.2000000000000002e-01;
-  a05=(a05*a01);
-  a06=arg[0]? arg[0][1] : 0;
-  a07=cos(a06);
-  a08=(a02*a07);
-  a09=(a05*a08);
-  a04=(a04+a09);
-  a09=arg[3]? arg[3][0] : 0;
-  a10=arg[3]? arg[3][1] : 0;
-  a11=casadi_sq(a10);
-  a11=(a09*a11);
-  a04=(a04+a11);
-  a11=arg[3]? arg[3][2] : 0;
-  a12=casadi_sq(a11);
-  a12=(a09*a12);
-  a04=(a04+a12);
-  a12=sin(a06);
-  a13=(a03*a12);
-  a05=(a05*a13);
-  a04=(a04-a05);
-  a05=arg[2]? arg[2][0] : 0;
-  a04=(a04*a05);
-  a14=2.6000000000000001e-01;
-  a14=(a14*a01);
-  a08=(a08*a14);
-  a08=(a00+a08);
-  a13=(a13*a14);
-  a08=(a08-a13);
-  a13=arg[2]? arg[2][1] : 0;
-  a15=(a08*a13);
-  a04=(a04+a15);
-  a15=arg[1]? arg[1][1] : 0;
-  a16=(a14*a15);
-  a12=(a02*a12);
-  a17=(a16*a12);
-  a07=(a03*a07);
-  a16=(a16*a07);
-  a17=(a17+a16);
-  a16=arg[1]? arg[1][0] : 0;
-  a18=(a17*a16);
-  a14=(a14*a16);
+  a01=arg[0]? arg[0][0] : 0;
+  a06=sin(a01);
+  a05=(a05*a06);
+  a02=(a02+a05);
+  a05=9.8100000000000005e+00;
+  a03=(a03*a00);
+  a03=(a05*a03);
+  a01=cos(a01);
+  a03=(a03*a01);
+  a02=(a02+a03);
+  a03=arg[3]? arg[3][7] : 0;
+  a00=arg[3]? arg[3][6] : 0;
+  a07=(a03*a00);
+  a08=arg[0]? arg[0][1] : 0;
+  a09=cos(a08);
+  a10=2.6000000000000001e-01;
+  a11=(a10*a04);
+  a01=(a05*a01);
+  a11=(a11+a01);
+  a01=(a09*a11);
+  a08=sin(a08);
+  a12=-2.6000000000000001e-01;
+  a13=arg[1]? arg[1][0] : 0;
+  a14=casadi_sq(a13);
   a12=(a12*a14);
+  a05=(a05*a06);
+  a12=(a12+a05);
+  a05=(a08*a12);
+  a01=(a01-a05);
+  a05=(a07*a01);
+  a06=arg[3]? arg[3][8] : 0;
+  a14=casadi_sq(a06);
+  a14=(a00*a14);
+  a03=casadi_sq(a03);
+  a03=(a00*a03);
+  a14=(a14+a03);
+  a03=arg[3]? arg[3][9] : 0;
+  a14=(a14+a03);
+  a03=arg[2]? arg[2][1] : 0;
+  a04=(a04+a03);
+  a14=(a14*a04);
+  a05=(a05+a14);
+  a06=(a06*a00);
+  a12=(a09*a12);
+  a11=(a08*a11);
+  a12=(a12+a11);
+  a11=(a06*a12);
+  a05=(a05-a11);
+  a01=(a00*a01);
+  a11=(a07*a04);
+  a01=(a01+a11);
+  a11=arg[1]? arg[1][1] : 0;
+  a14=(a13+a11);
+  a03=(a06*a14);
+  a03=(a14*a03);
+  a01=(a01-a03);
+  a09=(a09*a01);
+  a00=(a00*a12);
+  a06=(a06*a04);
+  a00=(a00-a06);
   a07=(a07*a14);
-  a12=(a12+a07);
-  a17=(a17+a12);
-  a17=(a17*a15);
-  a18=(a18+a17);
-  a04=(a04-a18);
-  a18=arg[3]? arg[3][4] : 0;
-  a18=(a18*a16);
-  a04=(a04+a18);
-  a18=9.8100000000000005e+00;
-  a17=(a18*a01);
-  a02=(a17*a02);
-  a07=arg[0]? arg[0][0] : 0;
-  a06=(a07+a06);
-  a14=cos(a06);
-  a02=(a02*a14);
-  a17=(a17*a03);
-  a06=sin(a06);
-  a17=(a17*a06);
-  a02=(a02-a17);
-  a17=2.5506000000000002e+00;
-  a06=cos(a07);
-  a17=(a17*a06);
-  a17=(a17*a01);
-  a17=(a02+a17);
-  a18=(a18*a09);
-  a06=(a06*a18);
-  a06=(a06*a10);
-  a17=(a17+a06);
-  a18=(a18*a11);
-  a07=sin(a07);
-  a18=(a18*a07);
-  a17=(a17-a18);
-  a04=(a04+a17);
-  if (res[0]!=0) res[0][0]=a04;
-  a08=(a08*a05);
-  a00=(a00*a13);
-  a08=(a08+a00);
-  a12=(a12*a16);
-  a08=(a08+a12);
-  a12=arg[3]? arg[3][10] : 0;
-  a12=(a12*a15);
-  a08=(a08+a12);
-  a08=(a08+a02);
-  if (res[0]!=0) res[0][1]=a08;
+  a14=(a14*a07);
+  a00=(a00-a14);
+  a08=(a08*a00);
+  a09=(a09+a08);
+  a10=(a10*a09);
+  a10=(a05+a10);
+  a02=(a02+a10);
+  a10=arg[3]? arg[3][4] : 0;
+  a10=(a10*a13);
+  a02=(a02+a10);
+  if (res[0]!=0) res[0][0]=a02;
+  a02=arg[3]? arg[3][10] : 0;
+  a02=(a02*a11);
+  a05=(a05+a02);
+  if (res[0]!=0) res[0][1]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f6(arg, res, iw, w, mem);
 }
 
@@ -873,6 +986,7 @@ CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_incref(void) {
@@ -886,12 +1000,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_inverse_dynamics_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -902,6 +1018,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_name_in(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "tau";
     default: return 0;
@@ -909,6 +1026,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_name_out(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -919,6 +1037,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_sparsity_in(casa
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -926,6 +1045,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_sparsity_out(cas
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -934,6 +1054,7 @@ CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_work(casadi_int *sz_arg, casad
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -943,120 +1064,117 @@ CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_work_bytes(casadi_int *sz_arg,
 
 /* pelican_forward_dynamics:(q[2],qd[2],tau[2],pi[12])->(qdd[2]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18;
-  a00=arg[3]? arg[3][9] : 0;
-  a01=arg[3]? arg[3][6] : 0;
-  a02=arg[3]? arg[3][7] : 0;
-  a03=casadi_sq(a02);
-  a03=(a01*a03);
-  a00=(a00+a03);
-  a03=arg[3]? arg[3][8] : 0;
-  a04=casadi_sq(a03);
-  a04=(a01*a04);
-  a00=(a00+a04);
-  a04=arg[3]? arg[3][3] : 0;
-  a04=(a00+a04);
-  a05=6.7599999999999993e-02;
-  a05=(a05*a01);
-  a04=(a04+a05);
-  a05=5.2000000000000002e-01;
-  a05=(a05*a01);
-  a06=arg[0]? arg[0][1] : 0;
-  a07=cos(a06);
-  a08=(a02*a07);
-  a09=(a05*a08);
-  a04=(a04+a09);
-  a09=arg[3]? arg[3][0] : 0;
-  a10=arg[3]? arg[3][1] : 0;
-  a11=casadi_sq(a10);
-  a11=(a09*a11);
-  a04=(a04+a11);
-  a11=arg[3]? arg[3][2] : 0;
-  a12=casadi_sq(a11);
-  a12=(a09*a12);
-  a04=(a04+a12);
-  a12=sin(a06);
-  a13=(a03*a12);
-  a05=(a05*a13);
-  a04=(a04-a05);
-  a05=(a04*a00);
-  a14=2.6000000000000001e-01;
-  a14=(a14*a01);
-  a08=(a08*a14);
-  a08=(a00+a08);
-  a13=(a13*a14);
-  a08=(a08-a13);
-  a13=casadi_sq(a08);
-  a05=(a05-a13);
-  a00=(a00/a05);
-  a13=arg[2]? arg[2][0] : 0;
-  a15=arg[1]? arg[1][1] : 0;
-  a16=(a14*a15);
-  a12=(a02*a12);
-  a17=(a16*a12);
-  a07=(a03*a07);
-  a16=(a16*a07);
-  a17=(a17+a16);
-  a16=arg[1]? arg[1][0] : 0;
-  a18=(a17*a16);
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=-9.8100000000000005e+00;
+  a02=arg[3]? arg[3][2] : 0;
+  a03=arg[3]? arg[3][0] : 0;
+  a04=(a02*a03);
+  a01=(a01*a04);
+  a04=arg[0]? arg[0][0] : 0;
+  a05=sin(a04);
+  a01=(a01*a05);
+  a06=9.8100000000000005e+00;
+  a07=arg[3]? arg[3][1] : 0;
+  a08=(a07*a03);
+  a08=(a06*a08);
+  a04=cos(a04);
+  a08=(a08*a04);
+  a01=(a01+a08);
+  a08=arg[3]? arg[3][7] : 0;
+  a09=arg[3]? arg[3][6] : 0;
+  a10=(a08*a09);
+  a11=arg[0]? arg[0][1] : 0;
+  a12=cos(a11);
+  a04=(a06*a04);
+  a13=(a12*a04);
+  a11=sin(a11);
+  a14=-2.6000000000000001e-01;
+  a15=arg[1]? arg[1][0] : 0;
+  a16=casadi_sq(a15);
   a14=(a14*a16);
-  a12=(a12*a14);
-  a07=(a07*a14);
-  a12=(a12+a07);
-  a17=(a17+a12);
-  a17=(a17*a15);
-  a18=(a18+a17);
-  a13=(a13+a18);
-  a18=arg[3]? arg[3][4] : 0;
-  a18=(a18*a16);
-  a13=(a13-a18);
-  a18=9.8100000000000005e+00;
-  a17=(a18*a01);
-  a02=(a17*a02);
-  a07=arg[0]? arg[0][0] : 0;
-  a06=(a07+a06);
-  a14=cos(a06);
-  a02=(a02*a14);
-  a17=(a17*a03);
-  a06=sin(a06);
-  a17=(a17*a06);
-  a02=(a02-a17);
-  a17=2.5506000000000002e+00;
-  a06=cos(a07);
-  a17=(a17*a06);
-  a17=(a17*a01);
-  a17=(a02+a17);
-  a18=(a18*a09);
-  a06=(a06*a18);
-  a06=(a06*a10);
-  a17=(a17+a06);
-  a18=(a18*a11);
-  a07=sin(a07);
-  a18=(a18*a07);
-  a17=(a17-a18);
-  a13=(a13-a17);
-  a00=(a00*a13);
-  a08=(a08/a05);
-  a17=arg[2]? arg[2][1] : 0;
-  a12=(a12*a16);
-  a17=(a17-a12);
-  a12=arg[3]? arg[3][10] : 0;
-  a12=(a12*a15);
-  a17=(a17-a12);
-  a17=(a17-a02);
-  a02=(a08*a17);
-  a00=(a00-a02);
-  if (res[0]!=0) res[0][0]=a00;
-  a04=(a04/a05);
-  a04=(a04*a17);
-  a08=(a08*a13);
-  a04=(a04-a08);
-  if (res[0]!=0) res[0][1]=a04;
+  a06=(a06*a05);
+  a14=(a14+a06);
+  a06=(a11*a14);
+  a13=(a13-a06);
+  a06=(a10*a13);
+  a05=arg[3]? arg[3][8] : 0;
+  a16=(a05*a09);
+  a14=(a12*a14);
+  a04=(a11*a04);
+  a14=(a14+a04);
+  a04=(a16*a14);
+  a06=(a06-a04);
+  a04=2.6000000000000001e-01;
+  a13=(a09*a13);
+  a17=arg[1]? arg[1][1] : 0;
+  a18=(a15+a17);
+  a19=(a16*a18);
+  a19=(a18*a19);
+  a13=(a13-a19);
+  a13=(a12*a13);
+  a14=(a09*a14);
+  a19=(a10*a18);
+  a18=(a18*a19);
+  a14=(a14-a18);
+  a14=(a11*a14);
+  a13=(a13+a14);
+  a13=(a04*a13);
+  a13=(a06+a13);
+  a01=(a01+a13);
+  a13=arg[3]? arg[3][4] : 0;
+  a13=(a13*a15);
+  a01=(a01+a13);
+  a00=(a00-a01);
+  a02=casadi_sq(a02);
+  a02=(a03*a02);
+  a07=casadi_sq(a07);
+  a03=(a03*a07);
+  a02=(a02+a03);
+  a03=arg[3]? arg[3][3] : 0;
+  a02=(a02+a03);
+  a05=casadi_sq(a05);
+  a05=(a09*a05);
+  a08=casadi_sq(a08);
+  a08=(a09*a08);
+  a05=(a05+a08);
+  a08=arg[3]? arg[3][9] : 0;
+  a05=(a05+a08);
+  a08=5.2000000000000002e-01;
+  a10=(a10*a12);
+  a16=(a16*a11);
+  a10=(a10-a16);
+  a08=(a08*a10);
+  a08=(a05+a08);
+  a16=6.7599999999999993e-02;
+  a16=(a16*a09);
+  a08=(a08+a16);
+  a02=(a02+a08);
+  a08=(a00/a02);
+  a04=(a04*a10);
+  a04=(a05+a04);
+  a02=(a04/a02);
+  a10=arg[2]? arg[2][1] : 0;
+  a16=arg[3]? arg[3][10] : 0;
+  a16=(a16*a17);
+  a06=(a06+a16);
+  a10=(a10-a06);
+  a00=(a02*a00);
+  a10=(a10-a00);
+  a04=(a02*a04);
+  a05=(a05-a04);
+  a10=(a10/a05);
+  a02=(a02*a10);
+  a08=(a08-a02);
+  if (res[0]!=0) res[0][0]=a08;
+  if (res[0]!=0) res[0][1]=a10;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f7(arg, res, iw, w, mem);
 }
 
@@ -1065,6 +1183,7 @@ CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_incref(void) {
@@ -1078,12 +1197,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_forward_dynamics_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -1094,6 +1215,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_name_in(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "qdd";
     default: return 0;
@@ -1101,6 +1223,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_name_out(casadi_int i)
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -1111,6 +1234,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_sparsity_in(casa
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -1118,6 +1242,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_sparsity_out(cas
 }
 
 CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1126,6 +1251,7 @@ CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_work(casadi_int *sz_arg, casad
 }
 
 CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1135,8 +1261,8 @@ CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_work_bytes(casadi_int *sz_arg,
 
 /* pelican_regressor:(q[2],qd[2],qdd[2])->(Y[2x8]) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17;
   a00=arg[2]? arg[2][0] : 0;
   if (res[0]!=0) res[0][0]=a00;
   a01=0.;
@@ -1147,72 +1273,61 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=(a02*a04);
   if (res[0]!=0) res[0][2]=a04;
   if (res[0]!=0) res[0][3]=a01;
-  a04=-9.8100000000000005e+00;
-  a05=sin(a03);
-  a04=(a04*a05);
-  if (res[0]!=0) res[0][4]=a04;
+  a05=-9.8100000000000005e+00;
+  a03=sin(a03);
+  a05=(a05*a03);
+  if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a01;
-  a04=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][6]=a04;
+  a05=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][6]=a05;
   if (res[0]!=0) res[0][7]=a01;
-  a05=arg[2]? arg[2][1] : 0;
-  a06=(a00+a05);
+  a06=arg[2]? arg[2][1] : 0;
+  a06=(a00+a06);
   if (res[0]!=0) res[0][8]=a06;
   if (res[0]!=0) res[0][9]=a06;
-  a06=arg[0]? arg[0][1] : 0;
-  a03=(a03+a06);
-  a07=cos(a03);
-  a07=(a02*a07);
-  a08=cos(a06);
-  a09=5.2000000000000002e-01;
-  a10=(a09*a00);
-  a11=(a08*a10);
-  a11=(a07+a11);
-  a12=2.6000000000000001e-01;
-  a13=(a12*a08);
-  a14=(a13*a05);
-  a11=(a11+a14);
-  a14=arg[1]? arg[1][1] : 0;
-  a15=casadi_sq(a14);
-  a06=sin(a06);
-  a16=(a12*a06);
-  a17=(a15*a16);
-  a11=(a11-a17);
-  a09=(a09*a04);
-  a09=(a09*a14);
-  a17=(a06*a09);
-  a11=(a11-a17);
-  if (res[0]!=0) res[0][10]=a11;
-  a04=casadi_sq(a04);
-  a11=(a04*a16);
-  a07=(a07+a11);
-  a11=(a13*a00);
-  a07=(a07+a11);
-  if (res[0]!=0) res[0][11]=a07;
-  a03=sin(a03);
+  a07=arg[0]? arg[0][1] : 0;
+  a08=cos(a07);
+  a09=2.6000000000000001e-01;
+  a00=(a09*a00);
+  a00=(a00+a04);
+  a04=(a08*a00);
+  a07=sin(a07);
+  a10=-2.6000000000000001e-01;
+  a11=casadi_sq(a05);
+  a10=(a10*a11);
   a02=(a02*a03);
-  a15=(a15*a13);
-  a15=(a02+a15);
-  a06=(a06*a10);
-  a15=(a15+a06);
-  a05=(a16*a05);
-  a15=(a15+a05);
-  a09=(a08*a09);
-  a15=(a15+a09);
-  a15=(-a15);
-  if (res[0]!=0) res[0][12]=a15;
-  a12=(a12*a04);
-  a12=(a12*a08);
-  a16=(a16*a00);
-  a02=(a02+a16);
-  a12=(a12-a02);
-  if (res[0]!=0) res[0][13]=a12;
+  a10=(a10+a02);
+  a02=(a07*a10);
+  a04=(a04-a02);
+  a02=(a08*a06);
+  a03=arg[1]? arg[1][1] : 0;
+  a05=(a05+a03);
+  a05=casadi_sq(a05);
+  a11=(a07*a05);
+  a02=(a02-a11);
+  a02=(a09*a02);
+  a02=(a04+a02);
+  if (res[0]!=0) res[0][10]=a02;
+  if (res[0]!=0) res[0][11]=a04;
+  a10=(a08*a10);
+  a00=(a07*a00);
+  a10=(a10+a00);
+  a08=(a08*a05);
+  a07=(a07*a06);
+  a08=(a08+a07);
+  a09=(a09*a08);
+  a09=(a10+a09);
+  a09=(-a09);
+  if (res[0]!=0) res[0][12]=a09;
+  a10=(-a10);
+  if (res[0]!=0) res[0][13]=a10;
   if (res[0]!=0) res[0][14]=a01;
-  if (res[0]!=0) res[0][15]=a14;
+  if (res[0]!=0) res[0][15]=a03;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f8(arg, res, iw, w, mem);
 }
 
@@ -1221,6 +1336,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_incref(void) {
@@ -1234,12 +1350,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_regressor_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "qd";
@@ -1249,6 +1367,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y";
     default: return 0;
@@ -1256,6 +1375,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -1265,6 +1385,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sparsity_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -1272,6 +1393,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1280,6 +1402,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1289,6 +1412,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_work_bytes(casadi_int *sz_arg, casadi
 
 /* pelican_base_parameters:(pi[12])->(theta[8]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][3] : 0;
   a1=6.7599999999999993e-02;
@@ -1334,6 +1458,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int pelican_base_parameters(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   return casadi_f9(arg, res, iw, w, mem);
 }
 
@@ -1342,6 +1467,7 @@ CASADI_SYMBOL_EXPORT int pelican_base_parameters_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_base_parameters_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_base_parameters_incref(void) {
@@ -1355,12 +1481,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_base_parameters_n_in(void) { return 1;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_base_parameters_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_base_parameters_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_base_parameters_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "pi";
     default: return 0;
@@ -1368,6 +1496,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_base_parameters_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_base_parameters_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "theta";
     default: return 0;
@@ -1375,6 +1504,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_base_parameters_name_out(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_base_parameters_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s2;
     default: return 0;
@@ -1382,6 +1512,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_base_parameters_sparsity_in(casad
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_base_parameters_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s4;
     default: return 0;
@@ -1389,6 +1520,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_base_parameters_sparsity_out(casa
 }
 
 CASADI_SYMBOL_EXPORT int pelican_base_parameters_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1397,6 +1529,7 @@ CASADI_SYMBOL_EXPORT int pelican_base_parameters_work(casadi_int *sz_arg, casadi
 }
 
 CASADI_SYMBOL_EXPORT int pelican_base_parameters_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1404,9 +1537,345 @@ CASADI_SYMBOL_EXPORT int pelican_base_parameters_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* pelican_image:(q[2],cam[8])->(y[2]) */
+/* pelican_inverse_dynamics_theta:(q[2],qd[2],qdd[2],theta[8])->(tau[2]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[2]? arg[2][0] : 0;
+  a00=(a00*a01);
+  a02=-9.8100000000000005e+00;
+  a03=arg[3]? arg[3][2] : 0;
+  a02=(a02*a03);
+  a03=arg[0]? arg[0][0] : 0;
+  a04=sin(a03);
+  a02=(a02*a04);
+  a00=(a00+a02);
+  a02=9.8100000000000005e+00;
+  a05=arg[3]? arg[3][1] : 0;
+  a05=(a02*a05);
+  a03=cos(a03);
+  a05=(a05*a03);
+  a00=(a00+a05);
+  a05=arg[3]? arg[3][5] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=2.6000000000000001e-01;
+  a09=(a08*a01);
+  a03=(a02*a03);
+  a09=(a09+a03);
+  a03=(a07*a09);
+  a06=sin(a06);
+  a10=-2.6000000000000001e-01;
+  a11=arg[1]? arg[1][0] : 0;
+  a12=casadi_sq(a11);
+  a10=(a10*a12);
+  a02=(a02*a04);
+  a10=(a10+a02);
+  a02=(a06*a10);
+  a03=(a03-a02);
+  a03=(a05*a03);
+  a02=arg[3]? arg[3][4] : 0;
+  a04=arg[2]? arg[2][1] : 0;
+  a01=(a01+a04);
+  a02=(a02*a01);
+  a03=(a03+a02);
+  a02=arg[3]? arg[3][6] : 0;
+  a10=(a07*a10);
+  a09=(a06*a09);
+  a10=(a10+a09);
+  a10=(a02*a10);
+  a03=(a03-a10);
+  a10=(a05*a01);
+  a09=arg[1]? arg[1][1] : 0;
+  a04=(a11+a09);
+  a12=(a02*a04);
+  a12=(a04*a12);
+  a10=(a10-a12);
+  a07=(a07*a10);
+  a02=(a02*a01);
+  a05=(a05*a04);
+  a04=(a04*a05);
+  a02=(a02+a04);
+  a06=(a06*a02);
+  a07=(a07-a06);
+  a08=(a08*a07);
+  a08=(a03+a08);
+  a00=(a00+a08);
+  a08=arg[3]? arg[3][3] : 0;
+  a08=(a08*a11);
+  a00=(a00+a08);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[3]? arg[3][7] : 0;
+  a00=(a00*a09);
+  a03=(a03+a00);
+  if (res[0]!=0) res[0][1]=a03;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_theta_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_theta_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_theta_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_theta_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_theta_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pelican_inverse_dynamics_theta_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_theta_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_theta_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_theta_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_theta_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pelican_forward_dynamics_theta:(q[2],qd[2],tau[2],theta[8])->(qdd[2]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=-9.8100000000000005e+00;
+  a02=arg[3]? arg[3][2] : 0;
+  a01=(a01*a02);
+  a02=arg[0]? arg[0][0] : 0;
+  a03=sin(a02);
+  a01=(a01*a03);
+  a04=9.8100000000000005e+00;
+  a05=arg[3]? arg[3][1] : 0;
+  a05=(a04*a05);
+  a02=cos(a02);
+  a05=(a05*a02);
+  a01=(a01+a05);
+  a05=arg[3]? arg[3][5] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a02=(a04*a02);
+  a08=(a07*a02);
+  a06=sin(a06);
+  a09=-2.6000000000000001e-01;
+  a10=arg[1]? arg[1][0] : 0;
+  a11=casadi_sq(a10);
+  a09=(a09*a11);
+  a04=(a04*a03);
+  a09=(a09+a04);
+  a04=(a06*a09);
+  a08=(a08-a04);
+  a08=(a05*a08);
+  a04=arg[3]? arg[3][6] : 0;
+  a09=(a07*a09);
+  a02=(a06*a02);
+  a09=(a09+a02);
+  a09=(a04*a09);
+  a08=(a08-a09);
+  a09=2.6000000000000001e-01;
+  a02=arg[1]? arg[1][1] : 0;
+  a03=(a10+a02);
+  a11=(a04*a03);
+  a11=(a03*a11);
+  a11=(a07*a11);
+  a12=(a05*a03);
+  a03=(a03*a12);
+  a03=(a06*a03);
+  a11=(a11+a03);
+  a11=(a09*a11);
+  a11=(a08-a11);
+  a01=(a01+a11);
+  a11=arg[3]? arg[3][3] : 0;
+  a11=(a11*a10);
+  a01=(a01+a11);
+  a00=(a00-a01);
+  a01=arg[3]? arg[3][0] : 0;
+  a11=arg[3]? arg[3][4] : 0;
+  a10=5.2000000000000002e-01;
+  a05=(a05*a07);
+  a04=(a04*a06);
+  a05=(a05-a04);
+  a10=(a10*a05);
+  a10=(a11+a10);
+  a01=(a01+a10);
+  a10=(a00/a01);
+  a09=(a09*a05);
+  a09=(a11+a09);
+  a01=(a09/a01);
+  a05=arg[2]? arg[2][1] : 0;
+  a04=arg[3]? arg[3][7] : 0;
+  a04=(a04*a02);
+  a08=(a08+a04);
+  a05=(a05-a08);
+  a00=(a01*a00);
+  a05=(a05-a00);
+  a09=(a01*a09);
+  a11=(a11-a09);
+  a05=(a05/a11);
+  a01=(a01*a05);
+  a10=(a10-a01);
+  if (res[0]!=0) res[0][0]=a10;
+  if (res[0]!=0) res[0][1]=a05;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f11(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_theta_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_theta_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_theta_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_theta_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_theta_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pelican_forward_dynamics_theta_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_theta_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "tau";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_theta_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "qdd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_theta_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_theta_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pelican_image:(q[2],cam[8])->(y[2]) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[1]? arg[1][1] : 0;
   a0=(a0*a1);
@@ -1416,34 +1885,38 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a2=arg[1]? arg[1][3] : 0;
   a1=cos(a2);
   a1=(a0*a1);
-  a3=2.6000000000000001e-01;
-  a4=arg[0]? arg[0][0] : 0;
-  a5=arg[0]? arg[0][1] : 0;
-  a5=(a4+a5);
-  a6=cos(a5);
-  a6=(a3*a6);
-  a7=cos(a4);
-  a7=(a3*a7);
-  a6=(a6+a7);
-  a7=arg[1]? arg[1][4] : 0;
-  a6=(a6-a7);
-  a7=(a1*a6);
+  a3=arg[0]? arg[0][0] : 0;
+  a4=cos(a3);
+  a5=2.6000000000000001e-01;
+  a6=arg[0]? arg[0][1] : 0;
+  a7=cos(a6);
+  a7=(a5*a7);
+  a7=(a5+a7);
+  a8=(a4*a7);
+  a9=-2.6000000000000001e-01;
+  a3=sin(a3);
+  a9=(a9*a3);
+  a6=sin(a6);
+  a9=(a9*a6);
+  a8=(a8+a9);
+  a9=arg[1]? arg[1][4] : 0;
+  a8=(a8-a9);
+  a9=(a1*a8);
   a2=sin(a2);
   a0=(a0*a2);
-  a5=sin(a5);
-  a5=(a3*a5);
-  a4=sin(a4);
-  a3=(a3*a4);
-  a5=(a5+a3);
-  a3=arg[1]? arg[1][5] : 0;
-  a5=(a5-a3);
-  a3=(a0*a5);
-  a7=(a7+a3);
-  a3=arg[1]? arg[1][6] : 0;
-  a7=(a7+a3);
-  if (res[0]!=0) res[0][0]=a7;
-  a0=(a0*a6);
-  a1=(a1*a5);
+  a3=(a3*a7);
+  a5=(a5*a4);
+  a5=(a5*a6);
+  a3=(a3+a5);
+  a5=arg[1]? arg[1][5] : 0;
+  a3=(a3-a5);
+  a5=(a0*a3);
+  a9=(a9+a5);
+  a5=arg[1]? arg[1][6] : 0;
+  a9=(a9+a5);
+  if (res[0]!=0) res[0][0]=a9;
+  a0=(a0*a8);
+  a1=(a1*a3);
   a0=(a0-a1);
   a1=arg[1]? arg[1][7] : 0;
   a0=(a0+a1);
@@ -1452,7 +1925,8 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_checkout(void) {
@@ -1460,6 +1934,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_image_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_image_incref(void) {
@@ -1473,12 +1948,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_image_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_image_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_image_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_image_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "cam";
@@ -1487,6 +1964,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_image_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_image_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "y";
     default: return 0;
@@ -1494,6 +1972,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_image_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s4;
@@ -1502,6 +1981,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_sparsity_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -1509,6 +1989,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_sparsity_out(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1517,6 +1998,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_work(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1525,56 +2007,69 @@ CASADI_SYMBOL_EXPORT int pelican_image_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* pelican_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[1]? arg[1][0] : 0;
-  a1=arg[1]? arg[1][1] : 0;
-  a0=(a0*a1);
-  a2=arg[1]? arg[1][2] : 0;
-  a2=(a2-a1);
-  a0=(a0/a2);
-  a2=arg[1]? arg[1][3] : 0;
-  a1=cos(a2);
-  a1=(a0*a1);
-  a3=-2.6000000000000001e-01;
-  a4=arg[0]? arg[0][0] : 0;
-  a5=sin(a4);
-  a3=(a3*a5);
-  a5=2.6000000000000001e-01;
-  a6=arg[0]? arg[0][1] : 0;
-  a6=(a4+a6);
-  a7=sin(a6);
-  a7=(a5*a7);
-  a3=(a3-a7);
-  a8=(a1*a3);
-  a2=sin(a2);
-  a0=(a0*a2);
-  a6=cos(a6);
-  a6=(a5*a6);
-  a4=cos(a4);
-  a5=(a5*a4);
-  a5=(a6+a5);
-  a4=(a0*a5);
-  a8=(a8+a4);
-  if (res[0]!=0) res[0][0]=a8;
-  a3=(a0*a3);
-  a5=(a1*a5);
-  a3=(a3-a5);
-  if (res[0]!=0) res[0][1]=a3;
-  a3=(a0*a6);
-  a5=(a1*a7);
-  a3=(a3-a5);
-  if (res[0]!=0) res[0][2]=a3;
-  a0=(a0*a7);
-  a1=(a1*a6);
-  a0=(a0+a1);
-  a0=(-a0);
-  if (res[0]!=0) res[0][3]=a0;
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=arg[1]? arg[1][1] : 0;
+  a00=(a00*a01);
+  a02=arg[1]? arg[1][2] : 0;
+  a02=(a02-a01);
+  a00=(a00/a02);
+  a02=arg[1]? arg[1][3] : 0;
+  a01=cos(a02);
+  a01=(a00*a01);
+  a03=arg[0]? arg[0][1] : 0;
+  a04=sin(a03);
+  a05=-2.6000000000000001e-01;
+  a06=arg[0]? arg[0][0] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a08=(a04*a08);
+  a09=2.6000000000000001e-01;
+  a03=cos(a03);
+  a10=(a09*a03);
+  a10=(a09+a10);
+  a06=sin(a06);
+  a11=(a10*a06);
+  a08=(a08-a11);
+  a11=(a01*a08);
+  a02=sin(a02);
+  a00=(a00*a02);
+  a10=(a10*a07);
+  a02=(a09*a06);
+  a02=(a04*a02);
+  a10=(a10-a02);
+  a02=(a00*a10);
+  a11=(a11+a02);
+  if (res[0]!=0) res[0][0]=a11;
+  a08=(a00*a08);
+  a10=(a01*a10);
+  a08=(a08-a10);
+  if (res[0]!=0) res[0][1]=a08;
+  a05=(a05*a06);
+  a05=(a05*a03);
+  a04=(a09*a04);
+  a08=(a07*a04);
+  a05=(a05-a08);
+  a08=(a01*a05);
+  a09=(a09*a07);
+  a09=(a09*a03);
+  a06=(a06*a04);
+  a09=(a09-a06);
+  a06=(a00*a09);
+  a08=(a08+a06);
+  if (res[0]!=0) res[0][2]=a08;
+  a00=(a00*a05);
+  a01=(a01*a09);
+  a00=(a00-a01);
+  if (res[0]!=0) res[0][3]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian_checkout(void) {
@@ -1582,6 +2077,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_jacobian_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_image_jacobian_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_image_jacobian_incref(void) {
@@ -1595,12 +2091,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_image_jacobian_n_in(void) { return 2;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_image_jacobian_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_image_jacobian_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_image_jacobian_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "cam";
@@ -1609,6 +2107,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_image_jacobian_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_image_jacobian_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "J_img";
     default: return 0;
@@ -1616,6 +2115,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_image_jacobian_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_jacobian_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s4;
@@ -1624,6 +2124,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_jacobian_sparsity_in(casadi
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_jacobian_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -1631,6 +2132,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_image_jacobian_sparsity_out(casad
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1639,6 +2141,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work(casadi_int *sz_arg, casadi_
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1647,140 +2150,149 @@ CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work_bytes(casadi_int *sz_arg, c
 }
 
 /* pelican_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17;
+  casadi_real a12, a13, a14, a15, a16;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a06=(a02*a06);
-  a07=-2.6000000000000001e-01;
-  a08=sin(a03);
-  a07=(a07*a08);
-  a05=sin(a05);
-  a05=(a02*a05);
-  a07=(a07-a05);
-  a08=(a07*a06);
-  a03=cos(a03);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-2.6000000000000001e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=(a02*a07);
+  a11=(a02+a11);
+  a12=(a11*a03);
+  a10=(a10-a12);
+  a12=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a11=(a11*a04);
   a03=(a02*a03);
-  a03=(a06+a03);
-  a09=(a05*a03);
-  a08=(a08+a09);
-  a06=(a06/a08);
-  a09=(a01*a06);
+  a03=(a06*a03);
+  a11=(a11-a03);
+  a03=(a09*a11);
+  a12=(a12-a03);
+  a05=(a05/a12);
+  a03=(a01*a05);
   a00=sin(a00);
-  a05=(a05/a08);
-  a10=(a00*a05);
-  a09=(a09+a10);
-  a10=arg[1]? arg[1][9] : 0;
-  a11=arg[1]? arg[1][6] : 0;
-  a12=arg[1]? arg[1][7] : 0;
-  a13=casadi_sq(a12);
-  a13=(a11*a13);
-  a10=(a10+a13);
+  a09=(a09/a12);
+  a04=(a00*a09);
+  a03=(a03-a04);
+  a04=arg[1]? arg[1][0] : 0;
+  a08=arg[1]? arg[1][2] : 0;
+  a08=casadi_sq(a08);
+  a08=(a04*a08);
+  a13=arg[1]? arg[1][1] : 0;
+  a13=casadi_sq(a13);
+  a04=(a04*a13);
+  a08=(a08+a04);
+  a04=arg[1]? arg[1][3] : 0;
+  a08=(a08+a04);
+  a04=arg[1]? arg[1][6] : 0;
   a13=arg[1]? arg[1][8] : 0;
   a14=casadi_sq(a13);
-  a14=(a11*a14);
-  a10=(a10+a14);
-  a14=arg[1]? arg[1][3] : 0;
-  a14=(a10+a14);
-  a15=6.7599999999999993e-02;
-  a15=(a15*a11);
-  a14=(a14+a15);
-  a15=5.2000000000000002e-01;
-  a15=(a15*a11);
-  a16=cos(a04);
-  a12=(a12*a16);
-  a16=(a15*a12);
-  a14=(a14+a16);
-  a16=arg[1]? arg[1][0] : 0;
-  a17=arg[1]? arg[1][1] : 0;
-  a17=casadi_sq(a17);
-  a17=(a16*a17);
-  a14=(a14+a17);
-  a17=arg[1]? arg[1][2] : 0;
-  a17=casadi_sq(a17);
-  a16=(a16*a17);
-  a14=(a14+a16);
-  a04=sin(a04);
-  a13=(a13*a04);
-  a15=(a15*a13);
-  a14=(a14-a15);
-  a15=(a09*a14);
-  a07=(a07/a08);
-  a04=(a00*a07);
-  a03=(a03/a08);
-  a08=(a01*a03);
-  a04=(a04-a08);
-  a02=(a02*a11);
-  a12=(a12*a02);
-  a12=(a10+a12);
-  a13=(a13*a02);
-  a12=(a12-a13);
-  a13=(a04*a12);
-  a15=(a15+a13);
-  a13=(a15*a06);
-  a09=(a09*a12);
-  a04=(a04*a10);
-  a09=(a09+a04);
-  a04=(a09*a03);
-  a13=(a13-a04);
-  a04=(a13*a01);
-  a15=(a15*a05);
-  a09=(a09*a07);
-  a15=(a15+a09);
-  a09=(a15*a00);
-  a04=(a04+a09);
-  a09=arg[2]? arg[2][0] : 0;
-  a02=arg[2]? arg[2][1] : 0;
-  a09=(a09*a02);
-  a11=arg[2]? arg[2][2] : 0;
-  a11=(a11-a02);
-  a09=(a09/a11);
-  a04=(a04/a09);
-  if (res[0]!=0) res[0][0]=a04;
-  a04=(a00*a06);
-  a11=(a01*a05);
-  a04=(a04-a11);
   a14=(a04*a14);
-  a11=(a00*a03);
-  a02=(a01*a07);
-  a11=(a11+a02);
-  a02=(a11*a12);
-  a14=(a14-a02);
-  a06=(a14*a06);
-  a04=(a04*a12);
-  a11=(a11*a10);
-  a04=(a04-a11);
-  a03=(a04*a03);
-  a06=(a06-a03);
-  a03=(a06*a01);
-  a14=(a14*a05);
-  a04=(a04*a07);
-  a14=(a14+a04);
-  a04=(a14*a00);
-  a03=(a03+a04);
-  a03=(a03/a09);
-  if (res[0]!=0) res[0][1]=a03;
-  a13=(a13*a00);
-  a15=(a15*a01);
-  a13=(a13-a15);
-  a13=(a13/a09);
-  if (res[0]!=0) res[0][2]=a13;
-  a06=(a06*a00);
-  a14=(a14*a01);
-  a06=(a06-a14);
-  a06=(a06/a09);
-  if (res[0]!=0) res[0][3]=a06;
+  a15=arg[1]? arg[1][7] : 0;
+  a16=casadi_sq(a15);
+  a16=(a04*a16);
+  a14=(a14+a16);
+  a16=arg[1]? arg[1][9] : 0;
+  a14=(a14+a16);
+  a16=5.2000000000000002e-01;
+  a15=(a15*a04);
+  a15=(a15*a07);
+  a13=(a13*a04);
+  a13=(a13*a06);
+  a15=(a15-a13);
+  a16=(a16*a15);
+  a16=(a14+a16);
+  a13=6.7599999999999993e-02;
+  a13=(a13*a04);
+  a16=(a16+a13);
+  a08=(a08+a16);
+  a16=(a03*a08);
+  a10=(a10/a12);
+  a13=(a00*a10);
+  a11=(a11/a12);
+  a12=(a01*a11);
+  a13=(a13-a12);
+  a02=(a02*a15);
+  a02=(a14+a02);
+  a15=(a13*a02);
+  a16=(a16+a15);
+  a15=(a16*a05);
+  a03=(a03*a02);
+  a13=(a13*a14);
+  a03=(a03+a13);
+  a13=(a03*a11);
+  a15=(a15-a13);
+  a13=(a15*a01);
+  a03=(a03*a10);
+  a16=(a16*a09);
+  a03=(a03-a16);
+  a16=(a03*a00);
+  a13=(a13+a16);
+  a16=arg[2]? arg[2][0] : 0;
+  a12=arg[2]? arg[2][1] : 0;
+  a16=(a16*a12);
+  a04=arg[2]? arg[2][2] : 0;
+  a04=(a04-a12);
+  a16=(a16/a04);
+  a13=(a13/a16);
+  if (res[0]!=0) res[0][0]=a13;
+  a13=(a00*a05);
+  a04=(a01*a09);
+  a13=(a13+a04);
+  a08=(a13*a08);
+  a04=(a00*a11);
+  a12=(a01*a10);
+  a04=(a04+a12);
+  a12=(a04*a02);
+  a08=(a08-a12);
+  a05=(a08*a05);
+  a13=(a13*a02);
+  a04=(a04*a14);
+  a13=(a13-a04);
+  a11=(a13*a11);
+  a05=(a05-a11);
+  a11=(a05*a01);
+  a13=(a13*a10);
+  a08=(a08*a09);
+  a13=(a13-a08);
+  a08=(a13*a00);
+  a11=(a11+a08);
+  a11=(a11/a16);
+  if (res[0]!=0) res[0][1]=a11;
+  a15=(a15*a00);
+  a03=(a03*a01);
+  a15=(a15-a03);
+  a15=(a15/a16);
+  if (res[0]!=0) res[0][2]=a15;
+  a05=(a05*a00);
+  a13=(a13*a01);
+  a05=(a05-a13);
+  a05=(a05/a16);
+  if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y_checkout(void) {
@@ -1788,6 +2300,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inertia_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_inertia_y_incref(void) {
@@ -1801,12 +2314,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_inertia_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_inertia_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_inertia_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inertia_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -1816,6 +2331,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inertia_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_inertia_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "H_y";
     default: return 0;
@@ -1823,6 +2339,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_inertia_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -1832,6 +2349,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_y_sparsity_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -1839,6 +2357,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_inertia_y_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1847,6 +2366,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_y_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -1855,222 +2375,257 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   a00=arg[3]? arg[3][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-2.6000000000000001e-01;
-  a09=sin(a03);
-  a08=(a08*a09);
-  a05=sin(a05);
-  a10=(a02*a05);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
   a08=(a08-a10);
-  a11=(a08*a07);
-  a03=cos(a03);
-  a12=(a02*a03);
-  a12=(a07+a12);
-  a13=(a10*a12);
-  a11=(a11+a13);
-  a07=(a07/a11);
-  a13=(a01*a07);
-  a00=sin(a00);
-  a10=(a10/a11);
-  a14=(a00*a10);
-  a13=(a13+a14);
-  a14=arg[2]? arg[2][6] : 0;
-  a15=(a02*a14);
-  a08=(a08/a11);
-  a16=(a08*a00);
-  a12=(a12/a11);
-  a11=(a12*a01);
-  a16=(a16-a11);
-  a11=arg[1]? arg[1][0] : 0;
-  a16=(a16*a11);
-  a17=(a12*a00);
-  a18=(a08*a01);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][1] : 0;
-  a17=(a17*a18);
+  a10=-2.6000000000000001e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
+  a13=(a02*a07);
+  a13=(a02+a13);
+  a14=(a13*a03);
+  a12=(a12-a14);
+  a14=(a12*a08);
+  a15=(a10*a03);
+  a16=(a15*a07);
+  a17=(a04*a09);
   a16=(a16-a17);
-  a17=arg[3]? arg[3][0] : 0;
-  a19=arg[3]? arg[3][1] : 0;
-  a17=(a17*a19);
-  a20=arg[3]? arg[3][2] : 0;
-  a20=(a20-a19);
-  a17=(a17/a20);
-  a16=(a16/a17);
-  a20=(a15*a16);
-  a19=arg[2]? arg[2][7] : 0;
-  a21=sin(a04);
-  a22=(a19*a21);
-  a23=(a20*a22);
-  a24=arg[2]? arg[2][8] : 0;
-  a04=cos(a04);
-  a25=(a24*a04);
-  a20=(a20*a25);
-  a23=(a23+a20);
-  a20=(a07*a01);
-  a26=(a10*a00);
-  a20=(a20+a26);
-  a20=(a20*a11);
-  a11=(a07*a00);
-  a26=(a10*a01);
-  a11=(a11-a26);
-  a11=(a11*a18);
-  a20=(a20+a11);
-  a20=(a20/a17);
-  a11=(a15*a20);
-  a22=(a22*a11);
-  a25=(a25*a11);
-  a22=(a22+a25);
-  a25=(a23+a22);
-  a11=(a25*a12);
-  a18=(a23*a07);
-  a11=(a11-a18);
-  a18=arg[2]? arg[2][9] : 0;
-  a26=casadi_sq(a19);
-  a26=(a14*a26);
-  a18=(a18+a26);
-  a26=casadi_sq(a24);
-  a26=(a14*a26);
-  a18=(a18+a26);
-  a26=arg[2]? arg[2][3] : 0;
-  a26=(a18+a26);
+  a17=(a13*a04);
+  a18=(a02*a03);
+  a19=(a06*a18);
+  a17=(a17-a19);
+  a19=(a16*a17);
+  a14=(a14-a19);
+  a08=(a08/a14);
+  a19=(a01*a08);
+  a00=sin(a00);
+  a16=(a16/a14);
+  a20=(a00*a16);
+  a19=(a19-a20);
+  a20=5.0000000000000000e-01;
+  a21=5.2000000000000002e-01;
+  a22=arg[2]? arg[2][7] : 0;
+  a23=arg[2]? arg[2][6] : 0;
+  a24=(a22*a23);
+  a25=(a24*a06);
+  a26=arg[2]? arg[2][8] : 0;
+  a27=(a26*a23);
+  a28=(a27*a07);
+  a25=(a25+a28);
+  a25=(a21*a25);
+  a28=(a08*a01);
+  a29=(a16*a00);
+  a28=(a28-a29);
+  a29=arg[1]? arg[1][0] : 0;
+  a28=(a28*a29);
+  a30=(a08*a00);
+  a31=(a16*a01);
+  a30=(a30+a31);
+  a31=arg[1]? arg[1][1] : 0;
+  a30=(a30*a31);
+  a28=(a28+a30);
+  a30=arg[3]? arg[3][0] : 0;
+  a32=arg[3]? arg[3][1] : 0;
+  a30=(a30*a32);
+  a33=arg[3]? arg[3][2] : 0;
+  a33=(a33-a32);
+  a30=(a30/a33);
+  a28=(a28/a30);
+  a33=(a25*a28);
+  a12=(a12/a14);
+  a32=(a12*a00);
+  a17=(a17/a14);
+  a14=(a17*a01);
+  a32=(a32-a14);
+  a32=(a32*a29);
+  a29=(a17*a00);
+  a14=(a12*a01);
+  a29=(a29+a14);
+  a29=(a29*a31);
+  a32=(a32-a29);
+  a32=(a32/a30);
+  a25=(a25*a32);
+  a29=(a33+a25);
+  a29=(a20*a29);
+  a31=(a29*a17);
+  a25=(a20*a25);
+  a14=(a25*a08);
+  a31=(a31-a14);
+  a14=arg[2]? arg[2][0] : 0;
+  a34=arg[2]? arg[2][2] : 0;
+  a34=casadi_sq(a34);
+  a34=(a14*a34);
+  a35=arg[2]? arg[2][1] : 0;
+  a35=casadi_sq(a35);
+  a14=(a14*a35);
+  a34=(a34+a14);
+  a14=arg[2]? arg[2][3] : 0;
+  a34=(a34+a14);
+  a26=casadi_sq(a26);
+  a26=(a23*a26);
+  a22=casadi_sq(a22);
+  a22=(a23*a22);
+  a26=(a26+a22);
+  a22=arg[2]? arg[2][9] : 0;
+  a26=(a26+a22);
+  a24=(a24*a07);
+  a27=(a27*a06);
+  a24=(a24-a27);
+  a21=(a21*a24);
+  a21=(a26+a21);
   a27=6.7599999999999993e-02;
-  a27=(a27*a14);
-  a26=(a26+a27);
-  a27=5.2000000000000002e-01;
-  a27=(a27*a14);
-  a19=(a19*a04);
-  a04=(a27*a19);
-  a26=(a26+a04);
-  a04=arg[2]? arg[2][0] : 0;
-  a14=arg[2]? arg[2][1] : 0;
-  a14=casadi_sq(a14);
-  a14=(a04*a14);
-  a26=(a26+a14);
-  a14=arg[2]? arg[2][2] : 0;
-  a14=casadi_sq(a14);
-  a04=(a04*a14);
-  a26=(a26+a04);
-  a24=(a24*a21);
-  a27=(a27*a24);
-  a26=(a26-a27);
-  a20=(a02*a20);
-  a27=(a20*a06);
-  a02=(a02*a16);
-  a06=(a06*a02);
-  a27=(a27+a06);
-  a03=(a20*a03);
-  a03=(a27+a03);
-  a06=(a07*a03);
-  a16=(a20*a05);
-  a02=(a02*a05);
-  a16=(a16+a02);
-  a20=(a20*a09);
-  a20=(a16+a20);
-  a09=(a10*a20);
-  a06=(a06+a09);
-  a09=(a06*a07);
-  a02=(a07*a27);
-  a05=(a10*a16);
-  a02=(a02+a05);
-  a05=(a02*a12);
-  a09=(a09-a05);
-  a05=(a26*a09);
-  a19=(a19*a15);
-  a19=(a18+a19);
-  a24=(a24*a15);
-  a19=(a19-a24);
-  a20=(a08*a20);
-  a03=(a12*a03);
-  a20=(a20-a03);
-  a03=(a20*a07);
-  a16=(a08*a16);
-  a27=(a12*a27);
-  a16=(a16-a27);
-  a27=(a16*a12);
-  a03=(a03-a27);
-  a27=(a19*a03);
-  a05=(a05+a27);
-  a11=(a11+a05);
-  a05=(a13*a11);
-  a27=(a00*a08);
-  a24=(a01*a12);
-  a27=(a27-a24);
-  a24=(a22*a07);
-  a09=(a19*a09);
-  a03=(a18*a03);
-  a09=(a09+a03);
-  a24=(a24+a09);
-  a09=(a27*a24);
-  a05=(a05+a09);
-  a09=(a05*a01);
-  a06=(a06*a10);
-  a02=(a02*a08);
-  a06=(a06+a02);
-  a26=(a26*a06);
-  a20=(a20*a10);
-  a16=(a16*a08);
-  a20=(a20+a16);
-  a16=(a19*a20);
-  a26=(a26+a16);
-  a23=(a23*a10);
-  a25=(a25*a08);
-  a23=(a23+a25);
-  a26=(a26-a23);
-  a13=(a13*a26);
-  a22=(a22*a10);
-  a19=(a19*a06);
-  a18=(a18*a20);
-  a19=(a19+a18);
-  a22=(a22+a19);
-  a27=(a27*a22);
-  a13=(a13+a27);
-  a27=(a13*a00);
-  a09=(a09+a27);
-  a09=(a09/a17);
+  a27=(a27*a23);
+  a21=(a21+a27);
+  a34=(a34+a21);
+  a21=(a04*a28);
+  a27=(a10*a21);
+  a27=(a07*a27);
+  a23=(a06*a32);
+  a15=(a15*a23);
+  a27=(a27-a15);
+  a32=(a07*a32);
+  a15=(a02*a32);
+  a22=(a04*a15);
+  a28=(a03*a28);
+  a14=(a09*a28);
+  a22=(a22-a14);
+  a27=(a27-a22);
+  a22=(a08*a27);
+  a14=(a02*a28);
+  a07=(a07*a14);
+  a05=(a05*a23);
+  a07=(a07+a05);
+  a09=(a09*a21);
+  a15=(a03*a15);
+  a09=(a09+a15);
+  a07=(a07+a09);
+  a09=(a16*a07);
+  a22=(a22+a09);
+  a09=(a22*a17);
+  a11=(a11*a32);
+  a10=(a10*a28);
+  a10=(a06*a10);
+  a11=(a11-a10);
+  a10=(a13*a21);
+  a23=(a02*a23);
+  a03=(a03*a23);
+  a10=(a10-a03);
+  a11=(a11-a10);
+  a10=(a08*a11);
+  a04=(a04*a23);
+  a13=(a13*a28);
+  a04=(a04+a13);
+  a18=(a18*a32);
+  a21=(a02*a21);
+  a06=(a06*a21);
+  a18=(a18+a06);
+  a04=(a04+a18);
+  a18=(a16*a04);
+  a10=(a10+a18);
+  a18=(a10*a08);
+  a09=(a09-a18);
+  a18=(a34*a09);
+  a02=(a02*a24);
+  a02=(a26+a02);
+  a11=(a17*a11);
+  a04=(a12*a04);
+  a11=(a11+a04);
+  a04=(a11*a08);
+  a27=(a17*a27);
+  a07=(a12*a07);
+  a27=(a27+a07);
+  a07=(a27*a17);
+  a04=(a04-a07);
+  a07=(a02*a04);
+  a18=(a18+a07);
+  a31=(a31+a18);
+  a18=(a19*a31);
+  a07=(a00*a12);
+  a24=(a01*a17);
+  a07=(a07-a24);
+  a20=(a20*a33);
+  a33=(a20*a08);
+  a09=(a02*a09);
+  a04=(a26*a04);
+  a09=(a09+a04);
+  a33=(a33+a09);
+  a09=(a07*a33);
+  a18=(a18+a09);
+  a09=(a18*a01);
+  a25=(a25*a16);
+  a29=(a29*a12);
+  a25=(a25-a29);
+  a10=(a10*a16);
+  a22=(a22*a12);
+  a10=(a10-a22);
+  a34=(a34*a10);
+  a27=(a27*a12);
+  a11=(a11*a16);
+  a27=(a27-a11);
+  a11=(a02*a27);
+  a34=(a34+a11);
+  a25=(a25+a34);
+  a19=(a19*a25);
+  a02=(a02*a10);
+  a26=(a26*a27);
+  a02=(a02+a26);
+  a20=(a20*a16);
+  a02=(a02-a20);
+  a07=(a07*a02);
+  a19=(a19+a07);
+  a07=(a19*a00);
+  a09=(a09+a07);
+  a09=(a09/a30);
   if (res[0]!=0) res[0][0]=a09;
-  a07=(a00*a07);
-  a10=(a01*a10);
-  a07=(a07-a10);
-  a11=(a07*a11);
-  a12=(a00*a12);
-  a08=(a01*a08);
-  a12=(a12+a08);
-  a24=(a12*a24);
-  a11=(a11-a24);
-  a24=(a11*a01);
-  a07=(a07*a26);
-  a12=(a12*a22);
-  a07=(a07-a12);
-  a12=(a07*a00);
-  a24=(a24+a12);
-  a24=(a24/a17);
-  if (res[0]!=0) res[0][1]=a24;
-  a05=(a05*a00);
-  a13=(a13*a01);
-  a05=(a05-a13);
-  a05=(a05/a17);
-  if (res[0]!=0) res[0][2]=a05;
-  a11=(a11*a00);
-  a07=(a07*a01);
-  a11=(a11-a07);
-  a11=(a11/a17);
-  if (res[0]!=0) res[0][3]=a11;
+  a08=(a00*a08);
+  a16=(a01*a16);
+  a08=(a08+a16);
+  a31=(a08*a31);
+  a17=(a00*a17);
+  a12=(a01*a12);
+  a17=(a17+a12);
+  a33=(a17*a33);
+  a31=(a31-a33);
+  a33=(a31*a01);
+  a08=(a08*a25);
+  a17=(a17*a02);
+  a08=(a08-a17);
+  a17=(a08*a00);
+  a33=(a33+a17);
+  a33=(a33/a30);
+  if (res[0]!=0) res[0][1]=a33;
+  a18=(a18*a00);
+  a19=(a19*a01);
+  a18=(a18-a19);
+  a18=(a18/a30);
+  if (res[0]!=0) res[0][2]=a18;
+  a31=(a31*a00);
+  a08=(a08*a01);
+  a31=(a31-a08);
+  a31=(a31/a30);
+  if (res[0]!=0) res[0][3]=a31;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y_checkout(void) {
@@ -2078,6 +2633,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_coriolis_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_coriolis_y_incref(void) {
@@ -2091,12 +2647,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_coriolis_y_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_coriolis_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_coriolis_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_coriolis_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "yd";
@@ -2107,6 +2665,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_coriolis_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_coriolis_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "C_y";
     default: return 0;
@@ -2114,6 +2673,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_coriolis_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -2124,6 +2684,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_y_sparsity_in(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -2131,6 +2692,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_coriolis_y_sparsity_out(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2139,6 +2701,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work(casadi_int *sz_arg, casadi_int*
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2147,95 +2710,109 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* pelican_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a04=(a03+a04);
-  a05=cos(a04);
-  a05=(a02*a05);
-  a06=-2.6000000000000001e-01;
-  a07=sin(a03);
-  a06=(a06*a07);
-  a04=sin(a04);
-  a04=(a02*a04);
-  a06=(a06-a04);
-  a07=(a06*a05);
-  a03=cos(a03);
-  a02=(a02*a03);
-  a02=(a05+a02);
-  a03=(a04*a02);
-  a07=(a07+a03);
-  a05=(a05/a07);
-  a03=(a01*a05);
-  a00=sin(a00);
-  a04=(a04/a07);
-  a08=(a00*a04);
-  a03=(a03+a08);
-  a08=arg[1]? arg[1][4] : 0;
-  a03=(a03*a08);
-  a09=(a03*a05);
-  a06=(a06/a07);
-  a10=(a00*a06);
-  a02=(a02/a07);
-  a07=(a01*a02);
-  a10=(a10-a07);
-  a07=arg[1]? arg[1][10] : 0;
-  a10=(a10*a07);
-  a11=(a10*a02);
-  a09=(a09-a11);
-  a11=(a09*a01);
-  a03=(a03*a04);
-  a10=(a10*a06);
-  a03=(a03+a10);
-  a10=(a03*a00);
-  a11=(a11+a10);
-  a10=arg[2]? arg[2][0] : 0;
-  a12=arg[2]? arg[2][1] : 0;
-  a10=(a10*a12);
-  a13=arg[2]? arg[2][2] : 0;
-  a13=(a13-a12);
-  a10=(a10/a13);
-  a11=(a11/a10);
-  if (res[0]!=0) res[0][0]=a11;
-  a11=(a00*a05);
-  a13=(a01*a04);
-  a11=(a11-a13);
-  a11=(a11*a08);
-  a05=(a11*a05);
-  a08=(a00*a02);
-  a13=(a01*a06);
-  a08=(a08+a13);
-  a08=(a08*a07);
-  a02=(a08*a02);
-  a05=(a05+a02);
-  a02=(a05*a01);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-2.6000000000000001e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=(a02*a07);
+  a11=(a02+a11);
+  a12=(a11*a03);
+  a10=(a10-a12);
+  a12=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
   a11=(a11*a04);
-  a08=(a08*a06);
-  a11=(a11-a08);
-  a08=(a11*a00);
-  a02=(a02+a08);
-  a02=(a02/a10);
-  if (res[0]!=0) res[0][1]=a02;
-  a09=(a09*a00);
-  a03=(a03*a01);
-  a09=(a09-a03);
-  a09=(a09/a10);
-  if (res[0]!=0) res[0][2]=a09;
+  a02=(a02*a03);
+  a06=(a06*a02);
+  a11=(a11-a06);
+  a06=(a09*a11);
+  a12=(a12-a06);
+  a05=(a05/a12);
+  a06=(a01*a05);
+  a00=sin(a00);
+  a09=(a09/a12);
+  a02=(a00*a09);
+  a06=(a06-a02);
+  a02=arg[1]? arg[1][4] : 0;
+  a06=(a06*a02);
+  a03=(a06*a05);
+  a10=(a10/a12);
+  a04=(a00*a10);
+  a11=(a11/a12);
+  a12=(a01*a11);
+  a04=(a04-a12);
+  a12=arg[1]? arg[1][10] : 0;
+  a04=(a04*a12);
+  a08=(a04*a11);
+  a03=(a03-a08);
+  a08=(a03*a01);
+  a04=(a04*a10);
+  a06=(a06*a09);
+  a04=(a04-a06);
+  a06=(a04*a00);
+  a08=(a08+a06);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=arg[2]? arg[2][1] : 0;
+  a06=(a06*a07);
+  a13=arg[2]? arg[2][2] : 0;
+  a13=(a13-a07);
+  a06=(a06/a13);
+  a08=(a08/a06);
+  if (res[0]!=0) res[0][0]=a08;
+  a08=(a00*a05);
+  a13=(a01*a09);
+  a08=(a08+a13);
+  a08=(a08*a02);
+  a05=(a08*a05);
+  a02=(a00*a11);
+  a13=(a01*a10);
+  a02=(a02+a13);
+  a02=(a02*a12);
+  a11=(a02*a11);
+  a05=(a05+a11);
+  a11=(a05*a01);
+  a08=(a08*a09);
+  a02=(a02*a10);
+  a08=(a08+a02);
+  a02=(a08*a00);
+  a11=(a11-a02);
+  a11=(a11/a06);
+  if (res[0]!=0) res[0][1]=a11;
+  a03=(a03*a00);
+  a04=(a04*a01);
+  a03=(a03-a04);
+  a03=(a03/a06);
+  if (res[0]!=0) res[0][2]=a03;
   a05=(a05*a00);
-  a11=(a11*a01);
-  a05=(a05-a11);
-  a05=(a05/a10);
+  a08=(a08*a01);
+  a05=(a05+a08);
+  a05=(a05/a06);
   if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y_checkout(void) {
@@ -2243,6 +2820,7 @@ CASADI_SYMBOL_EXPORT int pelican_damping_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_damping_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_damping_y_incref(void) {
@@ -2256,12 +2834,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_damping_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_damping_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_damping_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_damping_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -2271,6 +2851,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_damping_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_damping_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "D_y";
     default: return 0;
@@ -2278,6 +2859,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_damping_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_damping_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -2287,6 +2869,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_damping_y_sparsity_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_damping_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s1;
     default: return 0;
@@ -2294,6 +2877,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_damping_y_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2302,6 +2886,7 @@ CASADI_SYMBOL_EXPORT int pelican_damping_y_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2310,83 +2895,109 @@ CASADI_SYMBOL_EXPORT int pelican_damping_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15;
+  casadi_real a12, a13, a14, a15, a16, a17;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a04=(a03+a04);
-  a05=cos(a04);
-  a06=(a02*a05);
-  a07=-2.6000000000000001e-01;
-  a08=sin(a03);
-  a07=(a07*a08);
-  a04=sin(a04);
-  a09=(a02*a04);
-  a07=(a07-a09);
-  a10=(a07*a06);
-  a03=cos(a03);
-  a02=(a02*a03);
-  a02=(a06+a02);
-  a11=(a09*a02);
-  a10=(a10+a11);
-  a06=(a06/a10);
-  a11=(a01*a06);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-2.6000000000000001e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=(a02*a07);
+  a11=(a02+a11);
+  a12=(a11*a03);
+  a10=(a10-a12);
+  a12=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a11=(a11*a04);
+  a08=(a02*a03);
+  a08=(a06*a08);
+  a11=(a11-a08);
+  a08=(a09*a11);
+  a12=(a12-a08);
+  a05=(a05/a12);
+  a08=(a01*a05);
   a00=sin(a00);
-  a09=(a09/a10);
-  a12=(a00*a09);
-  a11=(a11+a12);
-  a12=9.8100000000000005e+00;
-  a13=arg[1]? arg[1][6] : 0;
-  a14=(a12*a13);
-  a15=arg[1]? arg[1][7] : 0;
-  a15=(a14*a15);
-  a15=(a15*a05);
-  a05=arg[1]? arg[1][8] : 0;
-  a14=(a14*a05);
-  a14=(a14*a04);
-  a15=(a15-a14);
-  a14=2.5506000000000002e+00;
+  a09=(a09/a12);
+  a13=(a00*a09);
+  a08=(a08-a13);
+  a13=-9.8100000000000005e+00;
+  a14=arg[1]? arg[1][2] : 0;
+  a15=arg[1]? arg[1][0] : 0;
+  a14=(a14*a15);
+  a13=(a13*a14);
+  a13=(a13*a03);
+  a14=9.8100000000000005e+00;
+  a16=arg[1]? arg[1][1] : 0;
+  a16=(a16*a15);
+  a16=(a14*a16);
+  a16=(a16*a04);
+  a13=(a13+a16);
+  a16=arg[1]? arg[1][7] : 0;
+  a15=arg[1]? arg[1][6] : 0;
+  a16=(a16*a15);
+  a04=(a14*a04);
+  a17=(a07*a04);
   a14=(a14*a03);
-  a14=(a14*a13);
-  a14=(a15+a14);
-  a13=arg[1]? arg[1][0] : 0;
-  a12=(a12*a13);
-  a03=(a03*a12);
-  a13=arg[1]? arg[1][1] : 0;
-  a03=(a03*a13);
-  a14=(a14+a03);
-  a03=arg[1]? arg[1][2] : 0;
-  a12=(a12*a03);
-  a12=(a12*a08);
-  a14=(a14-a12);
-  a11=(a11*a14);
-  a07=(a07/a10);
-  a12=(a00*a07);
-  a02=(a02/a10);
-  a10=(a01*a02);
-  a12=(a12-a10);
-  a12=(a12*a15);
-  a11=(a11+a12);
-  if (res[0]!=0) res[0][0]=a11;
-  a06=(a00*a06);
+  a03=(a06*a14);
+  a17=(a17-a03);
+  a16=(a16*a17);
+  a03=arg[1]? arg[1][8] : 0;
+  a03=(a03*a15);
+  a14=(a07*a14);
+  a04=(a06*a04);
+  a14=(a14+a04);
+  a03=(a03*a14);
+  a16=(a16-a03);
+  a17=(a15*a17);
+  a07=(a07*a17);
+  a15=(a15*a14);
+  a06=(a06*a15);
+  a07=(a07+a06);
+  a02=(a02*a07);
+  a02=(a16+a02);
+  a13=(a13+a02);
+  a08=(a08*a13);
+  a10=(a10/a12);
+  a02=(a00*a10);
+  a11=(a11/a12);
+  a12=(a01*a11);
+  a02=(a02-a12);
+  a02=(a02*a16);
+  a08=(a08+a02);
+  if (res[0]!=0) res[0][0]=a08;
+  a05=(a00*a05);
   a09=(a01*a09);
-  a06=(a06-a09);
-  a06=(a06*a14);
-  a00=(a00*a02);
-  a01=(a01*a07);
+  a05=(a05+a09);
+  a05=(a05*a13);
+  a00=(a00*a11);
+  a01=(a01*a10);
   a00=(a00+a01);
-  a00=(a00*a15);
-  a06=(a06-a00);
-  if (res[0]!=0) res[0][1]=a06;
+  a00=(a00*a16);
+  a05=(a05-a00);
+  if (res[0]!=0) res[0][1]=a05;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y_checkout(void) {
@@ -2394,6 +3005,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_gravity_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_gravity_y_incref(void) {
@@ -2407,12 +3019,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_gravity_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_gravity_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_gravity_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_gravity_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "pi";
@@ -2422,6 +3036,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_gravity_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_gravity_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "g_y";
     default: return 0;
@@ -2429,6 +3044,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_gravity_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s2;
@@ -2438,6 +3054,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_y_sparsity_in(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     default: return 0;
@@ -2445,6 +3062,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_gravity_y_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2453,6 +3071,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_y_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2461,234 +3080,261 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x8]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   a00=arg[3]? arg[3][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-2.6000000000000001e-01;
-  a09=sin(a03);
-  a08=(a08*a09);
-  a05=sin(a05);
-  a10=(a02*a05);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
   a08=(a08-a10);
-  a11=(a08*a07);
-  a03=cos(a03);
-  a12=(a02*a03);
-  a12=(a07+a12);
-  a13=(a10*a12);
-  a11=(a11+a13);
-  a07=(a07/a11);
-  a13=(a01*a07);
+  a10=-2.6000000000000001e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
+  a13=(a02*a07);
+  a13=(a02+a13);
+  a14=(a13*a03);
+  a12=(a12-a14);
+  a14=(a12*a08);
+  a15=(a10*a03);
+  a16=(a15*a07);
+  a17=(a04*a09);
+  a16=(a16-a17);
+  a17=(a13*a04);
+  a18=(a02*a03);
+  a19=(a06*a18);
+  a17=(a17-a19);
+  a19=(a16*a17);
+  a14=(a14-a19);
+  a08=(a08/a14);
+  a19=(a01*a08);
   a00=sin(a00);
-  a10=(a10/a11);
-  a14=(a00*a10);
-  a13=(a13+a14);
-  a14=(a07*a01);
-  a15=(a10*a00);
-  a14=(a14+a15);
-  a15=arg[2]? arg[2][0] : 0;
-  a16=(a14*a15);
-  a17=(a07*a00);
-  a18=(a10*a01);
-  a17=(a17-a18);
-  a18=arg[2]? arg[2][1] : 0;
-  a19=(a17*a18);
-  a16=(a16+a19);
-  a19=arg[1]? arg[1][0] : 0;
-  a14=(a14*a19);
-  a20=arg[1]? arg[1][1] : 0;
-  a17=(a17*a20);
-  a14=(a14+a17);
-  a17=arg[3]? arg[3][0] : 0;
-  a21=arg[3]? arg[3][1] : 0;
-  a17=(a17*a21);
-  a22=arg[3]? arg[3][2] : 0;
-  a22=(a22-a21);
-  a17=(a17/a22);
-  a14=(a14/a17);
-  a22=(a02*a14);
-  a21=(a22*a06);
-  a08=(a08/a11);
+  a16=(a16/a14);
+  a20=(a00*a16);
+  a19=(a19-a20);
+  a20=(a08*a01);
+  a21=(a16*a00);
+  a20=(a20-a21);
+  a21=arg[2]? arg[2][0] : 0;
+  a22=(a20*a21);
   a23=(a08*a00);
-  a12=(a12/a11);
-  a11=(a12*a01);
-  a23=(a23-a11);
-  a11=(a23*a19);
-  a24=(a12*a00);
-  a25=(a08*a01);
-  a24=(a24+a25);
-  a25=(a24*a20);
-  a11=(a11-a25);
-  a11=(a11/a17);
-  a25=(a02*a11);
-  a26=(a06*a25);
-  a21=(a21+a26);
-  a26=(a22*a03);
-  a26=(a21+a26);
-  a27=(a07*a26);
-  a28=(a22*a05);
-  a25=(a25*a05);
-  a28=(a28+a25);
-  a22=(a22*a09);
-  a22=(a28+a22);
-  a25=(a10*a22);
-  a27=(a27+a25);
-  a25=(a27*a07);
-  a29=(a07*a21);
-  a30=(a10*a28);
-  a29=(a29+a30);
-  a30=(a29*a12);
-  a25=(a25-a30);
-  a30=(a25*a01);
-  a27=(a27*a10);
-  a29=(a29*a08);
-  a27=(a27+a29);
-  a29=(a27*a00);
-  a30=(a30+a29);
-  a30=(a30*a19);
-  a25=(a25*a00);
+  a24=(a16*a01);
+  a23=(a23+a24);
+  a24=arg[2]? arg[2][1] : 0;
+  a25=(a23*a24);
+  a22=(a22+a25);
+  a25=arg[1]? arg[1][0] : 0;
+  a20=(a20*a25);
+  a26=arg[1]? arg[1][1] : 0;
+  a23=(a23*a26);
+  a20=(a20+a23);
+  a23=arg[3]? arg[3][0] : 0;
+  a27=arg[3]? arg[3][1] : 0;
+  a23=(a23*a27);
+  a28=arg[3]? arg[3][2] : 0;
+  a28=(a28-a27);
+  a23=(a23/a28);
+  a20=(a20/a23);
+  a28=(a04*a20);
+  a27=(a10*a28);
+  a27=(a07*a27);
+  a12=(a12/a14);
+  a29=(a12*a00);
+  a17=(a17/a14);
+  a14=(a17*a01);
+  a29=(a29-a14);
+  a14=(a29*a25);
+  a30=(a17*a00);
+  a31=(a12*a01);
+  a30=(a30+a31);
+  a31=(a30*a26);
+  a14=(a14-a31);
+  a14=(a14/a23);
+  a31=(a06*a14);
+  a15=(a15*a31);
+  a27=(a27-a15);
+  a15=(a07*a14);
+  a32=(a02*a15);
+  a33=(a04*a32);
+  a34=(a03*a20);
+  a35=(a09*a34);
+  a33=(a33-a35);
+  a27=(a27-a33);
+  a33=(a08*a27);
+  a35=(a02*a34);
+  a35=(a07*a35);
+  a05=(a05*a31);
+  a35=(a35+a05);
+  a09=(a09*a28);
+  a32=(a03*a32);
+  a09=(a09+a32);
+  a35=(a35+a09);
+  a09=(a16*a35);
+  a33=(a33+a09);
+  a09=(a33*a17);
+  a11=(a11*a15);
+  a32=(a10*a34);
+  a32=(a06*a32);
+  a11=(a11-a32);
+  a32=(a13*a28);
+  a31=(a02*a31);
+  a05=(a03*a31);
+  a32=(a32-a05);
+  a11=(a11-a32);
+  a32=(a08*a11);
+  a31=(a04*a31);
+  a13=(a13*a34);
+  a31=(a31+a13);
+  a18=(a18*a15);
+  a28=(a02*a28);
+  a28=(a06*a28);
+  a18=(a18+a28);
+  a31=(a31+a18);
+  a18=(a16*a31);
+  a32=(a32+a18);
+  a18=(a32*a08);
+  a09=(a09-a18);
+  a18=(a09*a01);
+  a32=(a32*a16);
+  a33=(a33*a12);
+  a32=(a32-a33);
+  a33=(a32*a00);
+  a18=(a18+a33);
+  a18=(a18*a25);
+  a09=(a09*a00);
+  a32=(a32*a01);
+  a09=(a09-a32);
+  a09=(a09*a26);
+  a18=(a18+a09);
+  a22=(a22+a18);
+  a22=(a22/a23);
+  a18=(a19*a22);
+  if (res[0]!=0) res[0][0]=a18;
+  a18=(a00*a08);
+  a09=(a01*a16);
+  a18=(a18+a09);
+  a09=(a18*a22);
+  if (res[0]!=0) res[0][1]=a09;
+  a09=9.8100000000000005e+00;
+  a04=(a09*a04);
+  a32=(a19*a04);
+  if (res[0]!=0) res[0][2]=a32;
+  a32=(a18*a04);
+  if (res[0]!=0) res[0][3]=a32;
+  a32=-9.8100000000000005e+00;
+  a32=(a32*a03);
+  a33=(a19*a32);
+  if (res[0]!=0) res[0][4]=a33;
+  a32=(a18*a32);
+  if (res[0]!=0) res[0][5]=a32;
+  a32=(a19*a20);
+  if (res[0]!=0) res[0][6]=a32;
+  a32=(a18*a20);
+  if (res[0]!=0) res[0][7]=a32;
+  a29=(a29*a21);
+  a30=(a30*a24);
+  a29=(a29-a30);
+  a11=(a17*a11);
+  a31=(a12*a31);
+  a11=(a11+a31);
+  a08=(a11*a08);
+  a27=(a17*a27);
+  a35=(a12*a35);
+  a27=(a27+a35);
+  a35=(a27*a17);
+  a08=(a08-a35);
+  a35=(a08*a01);
+  a27=(a27*a12);
+  a11=(a11*a16);
+  a27=(a27-a11);
+  a11=(a27*a00);
+  a35=(a35+a11);
+  a35=(a35*a25);
+  a08=(a08*a00);
   a27=(a27*a01);
-  a25=(a25-a27);
-  a25=(a25*a20);
-  a30=(a30+a25);
-  a16=(a16+a30);
-  a16=(a16/a17);
-  a30=(a13*a16);
-  if (res[0]!=0) res[0][0]=a30;
-  a30=(a00*a07);
-  a25=(a01*a10);
-  a30=(a30-a25);
-  a25=(a30*a16);
-  if (res[0]!=0) res[0][1]=a25;
-  a25=9.8100000000000005e+00;
-  a03=(a25*a03);
-  a27=(a13*a03);
-  if (res[0]!=0) res[0][2]=a27;
-  a03=(a30*a03);
-  if (res[0]!=0) res[0][3]=a03;
-  a03=-9.8100000000000005e+00;
-  a03=(a03*a09);
-  a09=(a13*a03);
-  if (res[0]!=0) res[0][4]=a09;
-  a03=(a30*a03);
-  if (res[0]!=0) res[0][5]=a03;
-  a03=(a13*a14);
-  if (res[0]!=0) res[0][6]=a03;
-  a03=(a30*a14);
-  if (res[0]!=0) res[0][7]=a03;
-  a23=(a23*a15);
-  a24=(a24*a18);
-  a23=(a23-a24);
-  a22=(a08*a22);
-  a26=(a12*a26);
-  a22=(a22-a26);
-  a07=(a22*a07);
-  a28=(a08*a28);
-  a21=(a12*a21);
-  a28=(a28-a21);
-  a21=(a28*a12);
-  a07=(a07-a21);
-  a21=(a07*a01);
-  a22=(a22*a10);
-  a28=(a28*a08);
-  a22=(a22+a28);
-  a28=(a22*a00);
-  a21=(a21+a28);
-  a21=(a21*a19);
-  a07=(a07*a00);
-  a22=(a22*a01);
-  a07=(a07-a22);
-  a07=(a07*a20);
-  a21=(a21+a07);
-  a23=(a23+a21);
-  a23=(a23/a17);
-  a17=(a16+a23);
-  a21=(a13*a17);
-  a07=(a00*a08);
-  a20=(a01*a12);
-  a07=(a07-a20);
-  a20=(a07*a17);
-  a21=(a21+a20);
-  if (res[0]!=0) res[0][8]=a21;
-  a21=(a30*a17);
-  a00=(a00*a12);
-  a01=(a01*a08);
+  a08=(a08-a27);
+  a08=(a08*a26);
+  a35=(a35+a08);
+  a29=(a29+a35);
+  a29=(a29/a23);
+  a29=(a22+a29);
+  a23=(a19*a29);
+  a35=(a00*a12);
+  a08=(a01*a17);
+  a35=(a35-a08);
+  a08=(a35*a29);
+  a23=(a23+a08);
+  if (res[0]!=0) res[0][8]=a23;
+  a23=(a18*a29);
+  a00=(a00*a17);
+  a01=(a01*a12);
   a00=(a00+a01);
-  a17=(a00*a17);
-  a21=(a21-a17);
-  if (res[0]!=0) res[0][9]=a21;
-  a06=(a25*a06);
-  a21=cos(a04);
-  a17=5.2000000000000002e-01;
-  a01=(a17*a16);
-  a08=(a21*a01);
-  a08=(a06+a08);
-  a12=(a02*a21);
-  a20=(a12*a23);
-  a08=(a08+a20);
-  a20=casadi_sq(a11);
-  a04=sin(a04);
-  a22=(a02*a04);
-  a19=(a20*a22);
-  a08=(a08-a19);
-  a17=(a17*a14);
-  a17=(a17*a11);
-  a19=(a04*a17);
-  a08=(a08-a19);
-  a19=(a13*a08);
-  a14=casadi_sq(a14);
-  a28=(a14*a22);
-  a06=(a06+a28);
-  a28=(a12*a16);
-  a06=(a06+a28);
-  a28=(a07*a06);
-  a19=(a19+a28);
-  if (res[0]!=0) res[0][10]=a19;
-  a08=(a30*a08);
-  a06=(a00*a06);
-  a08=(a08-a06);
-  if (res[0]!=0) res[0][11]=a08;
-  a02=(a02*a14);
-  a02=(a02*a21);
-  a25=(a25*a05);
-  a16=(a22*a16);
-  a16=(a25+a16);
-  a02=(a02-a16);
-  a16=(a07*a02);
-  a20=(a20*a12);
-  a25=(a25+a20);
-  a04=(a04*a01);
-  a25=(a25+a04);
-  a22=(a22*a23);
-  a25=(a25+a22);
-  a21=(a21*a17);
-  a25=(a25+a21);
-  a13=(a13*a25);
-  a16=(a16-a13);
-  if (res[0]!=0) res[0][12]=a16;
-  a30=(a30*a25);
-  a02=(a00*a02);
-  a30=(a30+a02);
-  a30=(-a30);
-  if (res[0]!=0) res[0][13]=a30;
-  a07=(a07*a11);
-  if (res[0]!=0) res[0][14]=a07;
-  a00=(a00*a11);
+  a01=(a00*a29);
+  a23=(a23-a01);
+  if (res[0]!=0) res[0][9]=a23;
+  a22=(a02*a22);
+  a22=(a22+a04);
+  a04=(a07*a22);
+  a23=casadi_sq(a20);
+  a10=(a10*a23);
+  a09=(a09*a03);
+  a10=(a10+a09);
+  a09=(a06*a10);
+  a04=(a04-a09);
+  a09=(a07*a29);
+  a20=(a20+a14);
+  a20=casadi_sq(a20);
+  a03=(a06*a20);
+  a09=(a09-a03);
+  a09=(a02*a09);
+  a09=(a04+a09);
+  a03=(a19*a09);
+  a23=(a35*a04);
+  a03=(a03+a23);
+  if (res[0]!=0) res[0][10]=a03;
+  a09=(a18*a09);
+  a04=(a00*a04);
+  a09=(a09-a04);
+  if (res[0]!=0) res[0][11]=a09;
+  a10=(a07*a10);
+  a22=(a06*a22);
+  a10=(a10+a22);
+  a07=(a07*a20);
+  a06=(a06*a29);
+  a07=(a07+a06);
+  a02=(a02*a07);
+  a02=(a10+a02);
+  a19=(a19*a02);
+  a07=(a35*a10);
+  a19=(a19+a07);
+  a19=(-a19);
+  if (res[0]!=0) res[0][12]=a19;
+  a10=(a00*a10);
+  a18=(a18*a02);
+  a10=(a10-a18);
+  if (res[0]!=0) res[0][13]=a10;
+  a35=(a35*a14);
+  if (res[0]!=0) res[0][14]=a35;
+  a00=(a00*a14);
   a00=(-a00);
   if (res[0]!=0) res[0][15]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y_checkout(void) {
@@ -2696,6 +3342,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_y_incref(void) {
@@ -2709,12 +3356,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_y_n_in(void) { return 4;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_regressor_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -2725,6 +3374,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_y";
     default: return 0;
@@ -2732,6 +3382,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -2742,6 +3393,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_y_sparsity_in(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -2749,6 +3401,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_y_sparsity_out(casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2757,6 +3410,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_y_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2765,59 +3419,72 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_y_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* pelican_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x8]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17;
+  casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-2.6000000000000001e-01;
-  a09=sin(a03);
-  a08=(a08*a09);
-  a05=sin(a05);
-  a09=(a02*a05);
-  a08=(a08-a09);
-  a10=(a08*a07);
-  a03=cos(a03);
-  a03=(a02*a03);
-  a03=(a07+a03);
-  a11=(a09*a03);
-  a10=(a10+a11);
-  a07=(a07/a10);
-  a11=(a01*a07);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a05=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a08=(a02*a06);
+  a09=(a03*a08);
+  a05=(a05-a09);
+  a09=-2.6000000000000001e-01;
+  a10=(a09*a04);
+  a10=(a06*a10);
+  a11=(a02*a07);
+  a11=(a02+a11);
+  a12=(a11*a03);
+  a10=(a10-a12);
+  a12=(a10*a05);
+  a09=(a09*a03);
+  a09=(a09*a07);
+  a08=(a04*a08);
+  a09=(a09-a08);
+  a11=(a11*a04);
+  a08=(a02*a03);
+  a08=(a06*a08);
+  a11=(a11-a08);
+  a08=(a09*a11);
+  a12=(a12-a08);
+  a05=(a05/a12);
+  a08=(a01*a05);
   a00=sin(a00);
-  a09=(a09/a10);
-  a12=(a00*a09);
-  a11=(a11+a12);
-  a12=(a07*a01);
-  a13=(a09*a00);
-  a12=(a12+a13);
-  a13=arg[1]? arg[1][0] : 0;
-  a12=(a12*a13);
-  a14=(a07*a00);
-  a15=(a09*a01);
-  a14=(a14-a15);
-  a15=arg[1]? arg[1][1] : 0;
-  a14=(a14*a15);
-  a12=(a12+a14);
-  a14=arg[2]? arg[2][0] : 0;
-  a16=arg[2]? arg[2][1] : 0;
-  a14=(a14*a16);
-  a17=arg[2]? arg[2][2] : 0;
-  a17=(a17-a16);
-  a14=(a14/a17);
-  a12=(a12/a14);
-  a17=(a11*a12);
-  if (res[0]!=0) res[0][0]=a17;
-  a07=(a00*a07);
+  a09=(a09/a12);
+  a13=(a00*a09);
+  a08=(a08-a13);
+  a13=(a05*a01);
+  a14=(a09*a00);
+  a13=(a13-a14);
+  a14=arg[1]? arg[1][0] : 0;
+  a13=(a13*a14);
+  a15=(a05*a00);
+  a16=(a09*a01);
+  a15=(a15+a16);
+  a16=arg[1]? arg[1][1] : 0;
+  a15=(a15*a16);
+  a13=(a13+a15);
+  a15=arg[2]? arg[2][0] : 0;
+  a17=arg[2]? arg[2][1] : 0;
+  a15=(a15*a17);
+  a18=arg[2]? arg[2][2] : 0;
+  a18=(a18-a17);
+  a15=(a15/a18);
+  a13=(a13/a15);
+  a18=(a08*a13);
+  if (res[0]!=0) res[0][0]=a18;
+  a05=(a00*a05);
   a09=(a01*a09);
-  a07=(a07-a09);
-  a09=(a07*a12);
+  a05=(a05+a09);
+  a09=(a05*a13);
   if (res[0]!=0) res[0][1]=a09;
   a09=0.;
   if (res[0]!=0) res[0][2]=a09;
@@ -2826,77 +3493,82 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   if (res[0]!=0) res[0][5]=a09;
   if (res[0]!=0) res[0][6]=a09;
   if (res[0]!=0) res[0][7]=a09;
-  a08=(a08/a10);
-  a17=(a08*a00);
-  a03=(a03/a10);
-  a10=(a03*a01);
-  a17=(a17-a10);
-  a17=(a17*a13);
-  a13=(a03*a00);
-  a10=(a08*a01);
-  a13=(a13+a10);
-  a13=(a13*a15);
-  a17=(a17-a13);
-  a17=(a17/a14);
-  a14=(a12+a17);
-  a13=(a11*a14);
-  a15=(a00*a08);
-  a10=(a01*a03);
-  a15=(a15-a10);
-  a10=(a15*a14);
-  a13=(a13+a10);
-  if (res[0]!=0) res[0][8]=a13;
-  a13=(a07*a14);
-  a00=(a00*a03);
-  a01=(a01*a08);
+  a10=(a10/a12);
+  a18=(a10*a00);
+  a11=(a11/a12);
+  a12=(a11*a01);
+  a18=(a18-a12);
+  a18=(a18*a14);
+  a14=(a11*a00);
+  a12=(a10*a01);
+  a14=(a14+a12);
+  a14=(a14*a16);
+  a18=(a18-a14);
+  a18=(a18/a15);
+  a18=(a13+a18);
+  a15=(a08*a18);
+  a14=(a00*a10);
+  a16=(a01*a11);
+  a14=(a14-a16);
+  a16=(a14*a18);
+  a15=(a15+a16);
+  if (res[0]!=0) res[0][8]=a15;
+  a15=(a05*a18);
+  a00=(a00*a11);
+  a01=(a01*a10);
   a00=(a00+a01);
-  a14=(a00*a14);
-  a13=(a13-a14);
-  if (res[0]!=0) res[0][9]=a13;
-  a13=9.8100000000000005e+00;
-  a06=(a13*a06);
-  a14=cos(a04);
-  a01=5.2000000000000002e-01;
-  a01=(a01*a12);
-  a08=(a14*a01);
-  a08=(a06+a08);
-  a14=(a02*a14);
-  a03=(a14*a17);
-  a08=(a08+a03);
-  a08=(a08-a06);
-  a06=(a11*a08);
-  a14=(a14*a12);
-  a03=(a15*a14);
-  a06=(a06+a03);
-  if (res[0]!=0) res[0][10]=a06;
-  a08=(a07*a08);
-  a14=(a00*a14);
-  a08=(a08-a14);
-  if (res[0]!=0) res[0][11]=a08;
-  a13=(a13*a05);
-  a04=sin(a04);
-  a01=(a04*a01);
-  a01=(a13+a01);
-  a02=(a02*a04);
-  a17=(a02*a17);
-  a01=(a01+a17);
-  a13=(a13-a01);
-  a11=(a11*a13);
-  a02=(a02*a12);
-  a15=(a15*a02);
-  a11=(a11-a15);
-  if (res[0]!=0) res[0][12]=a11;
-  a07=(a07*a13);
-  a00=(a00*a02);
-  a07=(a07+a00);
-  if (res[0]!=0) res[0][13]=a07;
+  a01=(a00*a18);
+  a15=(a15-a01);
+  if (res[0]!=0) res[0][9]=a15;
+  a13=(a02*a13);
+  a15=9.8100000000000005e+00;
+  a04=(a15*a04);
+  a13=(a13+a04);
+  a01=(a07*a13);
+  a15=(a15*a03);
+  a03=(a06*a15);
+  a01=(a01-a03);
+  a10=(a07*a18);
+  a10=(a02*a10);
+  a10=(a01+a10);
+  a11=(a07*a04);
+  a11=(a11-a03);
+  a10=(a10-a11);
+  a03=(a08*a10);
+  a01=(a01-a11);
+  a11=(a14*a01);
+  a03=(a03+a11);
+  if (res[0]!=0) res[0][10]=a03;
+  a10=(a05*a10);
+  a01=(a00*a01);
+  a10=(a10-a01);
+  if (res[0]!=0) res[0][11]=a10;
+  a07=(a07*a15);
+  a04=(a06*a04);
+  a04=(a07+a04);
+  a13=(a06*a13);
+  a07=(a07+a13);
+  a06=(a06*a18);
+  a02=(a02*a06);
+  a02=(a07+a02);
+  a02=(a04-a02);
+  a08=(a08*a02);
+  a04=(a04-a07);
+  a14=(a14*a04);
+  a08=(a08+a14);
+  if (res[0]!=0) res[0][12]=a08;
+  a05=(a05*a02);
+  a00=(a00*a04);
+  a05=(a05-a00);
+  if (res[0]!=0) res[0][13]=a05;
   if (res[0]!=0) res[0][14]=a09;
   if (res[0]!=0) res[0][15]=a09;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_checkout(void) {
@@ -2904,6 +3576,7 @@ CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_momentum_regressor_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_momentum_regressor_y_incref(void) {
@@ -2917,12 +3590,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_momentum_regressor_y_n_in(void) { return
 CASADI_SYMBOL_EXPORT casadi_int pelican_momentum_regressor_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_momentum_regressor_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_momentum_regressor_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -2932,6 +3607,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_momentum_regressor_y_name_in(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_momentum_regressor_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_P";
     default: return 0;
@@ -2939,6 +3615,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_momentum_regressor_y_name_out(casadi_in
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_momentum_regressor_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -2948,6 +3625,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_momentum_regressor_y_sparsity_in(
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_momentum_regressor_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -2955,6 +3633,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_momentum_regressor_y_sparsity_out
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2963,6 +3642,7 @@ CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work(casadi_int *sz_arg, c
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
@@ -2971,379 +3651,414 @@ CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work_bytes(casadi_int *sz_
 }
 
 /* pelican_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x8]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37;
+  casadi_real a36;
   a00=arg[2]? arg[2][3] : 0;
   a01=cos(a00);
   a02=2.6000000000000001e-01;
   a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=(a03+a04);
-  a06=cos(a05);
-  a07=(a02*a06);
-  a08=-2.6000000000000001e-01;
-  a09=sin(a03);
-  a10=(a08*a09);
-  a05=sin(a05);
-  a11=(a02*a05);
-  a10=(a10-a11);
-  a12=(a10*a07);
-  a03=cos(a03);
-  a13=(a02*a03);
-  a13=(a07+a13);
-  a14=(a11*a13);
-  a12=(a12+a14);
-  a14=(a07/a12);
-  a15=(a01*a14);
+  a04=cos(a03);
+  a05=(a02*a04);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a05*a07);
+  a03=sin(a03);
+  a06=sin(a06);
+  a09=(a02*a06);
+  a10=(a03*a09);
+  a08=(a08-a10);
+  a10=-2.6000000000000001e-01;
+  a11=(a10*a04);
+  a12=(a06*a11);
+  a13=(a02*a07);
+  a13=(a02+a13);
+  a14=(a13*a03);
+  a12=(a12-a14);
+  a14=(a12*a08);
+  a15=(a10*a03);
+  a16=(a15*a07);
+  a17=(a04*a09);
+  a16=(a16-a17);
+  a17=(a13*a04);
+  a18=(a02*a03);
+  a19=(a06*a18);
+  a17=(a17-a19);
+  a19=(a16*a17);
+  a14=(a14-a19);
+  a19=(a08/a14);
+  a20=(a01*a19);
   a00=sin(a00);
-  a16=(a11/a12);
-  a17=(a00*a16);
-  a15=(a15+a17);
-  a17=(a14*a01);
-  a18=(a16*a00);
-  a17=(a17+a18);
-  a18=arg[1]? arg[1][0] : 0;
-  a17=(a17*a18);
-  a19=(a14*a00);
-  a20=(a16*a01);
-  a19=(a19-a20);
-  a20=arg[1]? arg[1][1] : 0;
-  a19=(a19*a20);
-  a17=(a17+a19);
-  a19=arg[2]? arg[2][0] : 0;
-  a21=arg[2]? arg[2][1] : 0;
-  a19=(a19*a21);
-  a22=arg[2]? arg[2][2] : 0;
-  a22=(a22-a21);
-  a19=(a19/a22);
-  a17=(a17/a19);
-  a22=(a02*a17);
-  a21=(a22*a06);
-  a23=(a10/a12);
-  a24=(a23*a00);
-  a25=(a13/a12);
-  a26=(a25*a01);
-  a24=(a24-a26);
-  a24=(a24*a18);
-  a26=(a25*a00);
-  a27=(a23*a01);
-  a26=(a26+a27);
-  a26=(a26*a20);
-  a24=(a24-a26);
-  a24=(a24/a19);
-  a26=(a02*a24);
-  a27=(a06*a26);
-  a21=(a21+a27);
-  a27=(a22*a03);
-  a27=(a21+a27);
-  a28=(a14*a27);
-  a29=(a22*a05);
-  a26=(a26*a05);
-  a29=(a29+a26);
-  a22=(a22*a09);
-  a22=(a29+a22);
-  a26=(a16*a22);
-  a28=(a28+a26);
-  a26=(a28*a14);
-  a30=(a14*a21);
-  a31=(a16*a29);
-  a30=(a30+a31);
-  a31=(a30*a25);
-  a26=(a26-a31);
-  a31=(a26*a01);
-  a28=(a28*a16);
-  a30=(a30*a23);
-  a28=(a28+a30);
-  a30=(a28*a00);
-  a31=(a31+a30);
-  a31=(a31*a18);
-  a26=(a26*a00);
-  a28=(a28*a01);
-  a26=(a26-a28);
-  a26=(a26*a20);
-  a31=(a31+a26);
-  a31=(a31/a19);
-  a26=(a15*a31);
-  a28=(a17+a24);
-  a30=(a06*a28);
-  a32=(a02*a30);
-  a33=(a32/a12);
-  a34=(a16/a12);
-  a35=(a03*a17);
-  a08=(a08*a35);
-  a08=(a08-a32);
-  a07=(a07*a08);
-  a35=(a05*a28);
-  a36=(a02*a35);
-  a10=(a10*a36);
-  a07=(a07-a10);
-  a13=(a13*a32);
-  a32=(a09*a17);
-  a32=(a02*a32);
-  a32=(a36+a32);
-  a11=(a11*a32);
-  a13=(a13-a11);
-  a07=(a07+a13);
-  a34=(a34*a07);
-  a33=(a33-a34);
-  a34=(a00*a33);
-  a36=(a36/a12);
-  a13=(a14/a12);
-  a13=(a13*a07);
-  a36=(a36+a13);
-  a13=(a01*a36);
-  a34=(a34-a13);
-  a13=(a17*a34);
-  a11=(a18*a34);
-  a36=(a00*a36);
-  a33=(a01*a33);
-  a36=(a36+a33);
-  a33=(a20*a36);
-  a11=(a11-a33);
-  a11=(a11/a19);
-  a33=(a15*a11);
-  a13=(a13+a33);
-  a26=(a26-a13);
-  if (res[0]!=0) res[0][0]=a26;
-  a26=(a00*a14);
-  a13=(a01*a16);
-  a26=(a26-a13);
-  a13=(a26*a31);
-  a33=(a26*a11);
-  a10=(a17*a36);
-  a33=(a33-a10);
-  a13=(a13-a33);
-  if (res[0]!=0) res[0][1]=a13;
-  a13=9.8100000000000005e+00;
-  a03=(a13*a03);
-  a33=(a15*a03);
-  if (res[0]!=0) res[0][2]=a33;
-  a03=(a26*a03);
-  if (res[0]!=0) res[0][3]=a03;
-  a03=-9.8100000000000005e+00;
-  a03=(a03*a09);
-  a09=(a15*a03);
-  if (res[0]!=0) res[0][4]=a09;
-  a03=(a26*a03);
-  if (res[0]!=0) res[0][5]=a03;
-  a03=(a15*a17);
-  if (res[0]!=0) res[0][6]=a03;
-  a03=(a26*a17);
-  if (res[0]!=0) res[0][7]=a03;
-  a22=(a23*a22);
-  a27=(a25*a27);
-  a22=(a22-a27);
-  a14=(a22*a14);
-  a29=(a23*a29);
-  a21=(a25*a21);
-  a29=(a29-a21);
-  a21=(a29*a25);
-  a14=(a14-a21);
-  a21=(a14*a01);
-  a22=(a22*a16);
+  a21=(a16/a14);
+  a22=(a00*a21);
+  a20=(a20-a22);
+  a22=(a19*a01);
+  a23=(a21*a00);
+  a22=(a22-a23);
+  a23=arg[1]? arg[1][0] : 0;
+  a22=(a22*a23);
+  a24=(a19*a00);
+  a25=(a21*a01);
+  a24=(a24+a25);
+  a25=arg[1]? arg[1][1] : 0;
+  a24=(a24*a25);
+  a22=(a22+a24);
+  a24=arg[2]? arg[2][0] : 0;
+  a26=arg[2]? arg[2][1] : 0;
+  a24=(a24*a26);
+  a27=arg[2]? arg[2][2] : 0;
+  a27=(a27-a26);
+  a24=(a24/a27);
+  a22=(a22/a24);
+  a27=(a04*a22);
+  a26=(a10*a27);
+  a26=(a07*a26);
+  a28=(a12/a14);
+  a29=(a28*a00);
+  a30=(a17/a14);
+  a31=(a30*a01);
+  a29=(a29-a31);
   a29=(a29*a23);
-  a22=(a22+a29);
-  a29=(a22*a00);
-  a21=(a21+a29);
-  a21=(a21*a18);
-  a14=(a14*a00);
-  a22=(a22*a01);
-  a14=(a14-a22);
-  a14=(a14*a20);
-  a21=(a21+a14);
-  a21=(a21/a19);
-  a14=(a31+a21);
-  a22=(a15*a14);
-  a29=(a00*a23);
-  a16=(a01*a25);
-  a29=(a29-a16);
-  a16=(a29*a14);
-  a22=(a22+a16);
-  a16=(a28*a34);
-  a08=(a08/a12);
-  a27=(a23/a12);
-  a27=(a27*a07);
-  a08=(a08-a27);
-  a27=(a00*a08);
-  a32=(a32/a12);
-  a12=(a25/a12);
-  a12=(a12*a07);
-  a32=(a32+a12);
-  a12=(a01*a32);
-  a27=(a27+a12);
-  a18=(a18*a27);
-  a08=(a01*a08);
+  a31=(a30*a00);
+  a32=(a28*a01);
+  a31=(a31+a32);
+  a31=(a31*a25);
+  a29=(a29-a31);
+  a29=(a29/a24);
+  a31=(a06*a29);
+  a15=(a15*a31);
+  a26=(a26-a15);
+  a15=(a07*a29);
+  a32=(a02*a15);
+  a33=(a04*a32);
+  a34=(a03*a22);
+  a35=(a09*a34);
+  a33=(a33-a35);
+  a26=(a26-a33);
+  a33=(a19*a26);
+  a35=(a02*a34);
+  a35=(a07*a35);
+  a05=(a05*a31);
+  a35=(a35+a05);
+  a09=(a09*a27);
+  a32=(a03*a32);
+  a09=(a09+a32);
+  a35=(a35+a09);
+  a09=(a21*a35);
+  a33=(a33+a09);
+  a09=(a33*a30);
+  a11=(a11*a15);
+  a32=(a10*a34);
+  a32=(a06*a32);
+  a11=(a11-a32);
+  a32=(a13*a27);
+  a05=(a02*a31);
+  a36=(a03*a05);
+  a32=(a32-a36);
+  a11=(a11-a32);
+  a32=(a19*a11);
+  a05=(a04*a05);
+  a13=(a13*a34);
+  a05=(a05+a13);
+  a18=(a18*a15);
+  a13=(a02*a27);
+  a13=(a06*a13);
+  a18=(a18+a13);
+  a05=(a05+a18);
+  a18=(a21*a05);
+  a32=(a32+a18);
+  a18=(a32*a19);
+  a09=(a09-a18);
+  a18=(a09*a01);
+  a32=(a32*a21);
+  a33=(a33*a28);
+  a32=(a32-a33);
+  a33=(a32*a00);
+  a18=(a18+a33);
+  a18=(a18*a23);
+  a09=(a09*a00);
+  a32=(a32*a01);
+  a09=(a09-a32);
+  a09=(a09*a25);
+  a18=(a18+a09);
+  a18=(a18/a24);
+  a09=(a20*a18);
+  a32=(a26/a14);
+  a33=(a21/a14);
+  a08=(a08*a11);
+  a12=(a12*a35);
+  a08=(a08-a12);
+  a17=(a17*a26);
+  a16=(a16*a05);
+  a17=(a17-a16);
+  a08=(a08-a17);
+  a33=(a33*a08);
+  a32=(a32-a33);
+  a33=(a01*a32);
+  a17=(a35/a14);
+  a16=(a19/a14);
+  a16=(a16*a08);
+  a17=(a17+a16);
+  a16=(a00*a17);
+  a33=(a33-a16);
+  a16=(a25*a33);
+  a17=(a01*a17);
   a32=(a00*a32);
-  a08=(a08-a32);
-  a20=(a20*a08);
-  a18=(a18-a20);
-  a18=(a18/a19);
-  a19=(a11+a18);
-  a20=(a15*a19);
-  a16=(a16+a20);
-  a20=(a28*a27);
-  a32=(a29*a19);
-  a20=(a20+a32);
-  a16=(a16+a20);
-  a22=(a22-a16);
-  if (res[0]!=0) res[0][8]=a22;
-  a22=(a26*a14);
-  a00=(a00*a25);
-  a01=(a01*a23);
-  a00=(a00+a01);
-  a14=(a00*a14);
-  a22=(a22-a14);
-  a14=(a26*a19);
-  a01=(a28*a36);
-  a14=(a14-a01);
-  a28=(a28*a08);
-  a19=(a00*a19);
-  a28=(a28+a19);
-  a14=(a14-a28);
-  a22=(a22-a14);
-  if (res[0]!=0) res[0][9]=a22;
-  a06=(a13*a06);
-  a22=cos(a04);
-  a14=5.2000000000000002e-01;
-  a28=(a14*a31);
-  a19=(a22*a28);
-  a19=(a06+a19);
-  a01=(a02*a22);
-  a23=(a01*a21);
-  a19=(a19+a23);
-  a23=casadi_sq(a24);
-  a04=sin(a04);
-  a25=(a02*a04);
-  a16=(a23*a25);
-  a19=(a19-a16);
-  a16=(a14*a17);
-  a20=(a16*a24);
-  a32=(a04*a20);
-  a19=(a19-a32);
-  a32=(a15*a19);
-  a12=casadi_sq(a17);
-  a07=(a12*a25);
-  a07=(a06+a07);
-  a03=(a01*a31);
-  a07=(a07+a03);
-  a03=(a29*a07);
-  a32=(a32+a03);
-  a03=(a22*a16);
-  a03=(a06+a03);
-  a09=(a01*a24);
-  a03=(a03+a09);
-  a03=(a03-a06);
-  a06=(a03*a34);
-  a14=(a14*a11);
-  a09=(a22*a14);
-  a33=(a04*a24);
-  a10=(a16*a33);
-  a09=(a09-a10);
-  a35=(a13*a35);
-  a09=(a09-a35);
-  a10=(a01*a18);
-  a33=(a02*a33);
-  a37=(a24*a33);
-  a10=(a10-a37);
-  a09=(a09+a10);
-  a09=(a09+a35);
-  a35=(a15*a09);
-  a06=(a06+a35);
-  a35=(a01*a17);
-  a10=(a35*a27);
-  a37=(a01*a11);
-  a33=(a17*a33);
-  a37=(a37-a33);
-  a33=(a29*a37);
-  a10=(a10+a33);
-  a06=(a06+a10);
-  a32=(a32-a06);
-  if (res[0]!=0) res[0][10]=a32;
-  a19=(a26*a19);
-  a07=(a00*a07);
-  a19=(a19-a07);
-  a09=(a26*a09);
-  a03=(a03*a36);
-  a09=(a09-a03);
-  a35=(a35*a08);
-  a37=(a00*a37);
-  a35=(a35+a37);
-  a09=(a09-a35);
-  a19=(a19-a09);
-  if (res[0]!=0) res[0][11]=a19;
-  a12=(a02*a12);
-  a12=(a12*a22);
-  a05=(a13*a05);
-  a31=(a25*a31);
-  a31=(a05+a31);
-  a12=(a12-a31);
-  a31=(a29*a12);
-  a23=(a23*a01);
-  a23=(a05+a23);
-  a28=(a04*a28);
-  a23=(a23+a28);
-  a21=(a25*a21);
-  a23=(a23+a21);
-  a20=(a22*a20);
-  a23=(a23+a20);
-  a20=(a15*a23);
-  a31=(a31-a20);
-  a20=(a04*a16);
-  a20=(a05+a20);
-  a21=(a25*a24);
-  a20=(a20+a21);
-  a05=(a05-a20);
-  a34=(a05*a34);
-  a13=(a13*a30);
-  a22=(a22*a24);
-  a16=(a16*a22);
-  a04=(a04*a14);
-  a16=(a16+a04);
-  a16=(a13+a16);
-  a02=(a02*a22);
-  a22=(a24*a02);
-  a18=(a25*a18);
-  a22=(a22+a18);
-  a16=(a16+a22);
-  a13=(a13-a16);
-  a15=(a15*a13);
-  a34=(a34+a15);
-  a15=(a25*a17);
-  a27=(a15*a27);
-  a17=(a17*a02);
+  a17=(a17+a32);
+  a32=(a23*a17);
+  a16=(a16-a32);
+  a16=(a16/a24);
+  a32=(a20*a16);
+  a12=(a22*a17);
+  a32=(a32-a12);
+  a09=(a09-a32);
+  if (res[0]!=0) res[0][0]=a09;
+  a09=(a00*a19);
+  a32=(a01*a21);
+  a09=(a09+a32);
+  a32=(a09*a18);
+  a12=(a22*a33);
+  a13=(a09*a16);
+  a12=(a12+a13);
+  a32=(a32-a12);
+  if (res[0]!=0) res[0][1]=a32;
+  a32=9.8100000000000005e+00;
+  a04=(a32*a04);
+  a12=(a20*a04);
+  if (res[0]!=0) res[0][2]=a12;
+  a12=(a09*a04);
+  if (res[0]!=0) res[0][3]=a12;
+  a12=-9.8100000000000005e+00;
+  a12=(a12*a03);
+  a13=(a20*a12);
+  if (res[0]!=0) res[0][4]=a13;
+  a12=(a09*a12);
+  if (res[0]!=0) res[0][5]=a12;
+  a12=(a20*a22);
+  if (res[0]!=0) res[0][6]=a12;
+  a12=(a09*a22);
+  if (res[0]!=0) res[0][7]=a12;
+  a12=(a30*a11);
+  a13=(a28*a05);
+  a12=(a12+a13);
+  a19=(a12*a19);
+  a26=(a30*a26);
+  a35=(a28*a35);
+  a26=(a26+a35);
+  a35=(a26*a30);
+  a19=(a19-a35);
+  a35=(a19*a01);
+  a26=(a26*a28);
+  a12=(a12*a21);
+  a26=(a26-a12);
+  a12=(a26*a00);
+  a35=(a35+a12);
+  a35=(a35*a23);
+  a19=(a19*a00);
+  a26=(a26*a01);
+  a19=(a19-a26);
+  a19=(a19*a25);
+  a35=(a35+a19);
+  a35=(a35/a24);
+  a35=(a18+a35);
+  a19=(a20*a35);
+  a26=(a00*a28);
+  a12=(a01*a30);
+  a26=(a26-a12);
+  a12=(a26*a35);
+  a19=(a19+a12);
+  a11=(a11/a14);
+  a12=(a28/a14);
+  a12=(a12*a08);
+  a11=(a11-a12);
+  a12=(a00*a11);
+  a05=(a05/a14);
+  a14=(a30/a14);
+  a14=(a14*a08);
+  a05=(a05+a14);
+  a14=(a01*a05);
+  a12=(a12+a14);
+  a23=(a23*a12);
+  a11=(a01*a11);
+  a05=(a00*a05);
+  a11=(a11-a05);
   a25=(a25*a11);
-  a17=(a17+a25);
-  a25=(a29*a17);
-  a27=(a27+a25);
-  a34=(a34-a27);
+  a23=(a23-a25);
+  a23=(a23/a24);
+  a23=(a16+a23);
+  a24=(a20*a23);
+  a25=(a22+a29);
+  a05=(a25*a17);
+  a24=(a24-a05);
+  a05=(a25*a12);
+  a14=(a26*a23);
+  a05=(a05+a14);
+  a24=(a24+a05);
+  a19=(a19-a24);
+  if (res[0]!=0) res[0][8]=a19;
+  a19=(a09*a35);
+  a00=(a00*a30);
+  a01=(a01*a28);
+  a00=(a00+a01);
+  a01=(a00*a35);
+  a19=(a19-a01);
+  a01=(a25*a33);
+  a28=(a09*a23);
+  a01=(a01+a28);
+  a28=(a25*a11);
+  a30=(a00*a23);
+  a28=(a28+a30);
+  a01=(a01-a28);
+  a19=(a19-a01);
+  if (res[0]!=0) res[0][9]=a19;
+  a18=(a02*a18);
+  a18=(a18+a04);
+  a19=(a07*a18);
+  a01=casadi_sq(a22);
+  a10=(a10*a01);
+  a03=(a32*a03);
+  a10=(a10+a03);
+  a01=(a06*a10);
+  a19=(a19-a01);
+  a01=(a07*a35);
+  a28=casadi_sq(a25);
+  a30=(a06*a28);
+  a01=(a01-a30);
+  a01=(a02*a01);
+  a01=(a19+a01);
+  a30=(a20*a01);
+  a24=(a26*a19);
+  a30=(a30+a24);
+  a16=(a02*a16);
+  a34=(a32*a34);
+  a16=(a16-a34);
+  a24=(a07*a16);
+  a22=(a02*a22);
+  a22=(a22+a04);
+  a05=(a22*a31);
+  a24=(a24-a05);
+  a05=(a03*a15);
+  a32=(a32*a27);
+  a27=(a06*a32);
+  a05=(a05+a27);
+  a24=(a24-a05);
+  a27=(a07*a23);
+  a14=(a25*a31);
+  a27=(a27-a14);
+  a27=(a02*a27);
+  a27=(a24+a27);
+  a14=(a04*a31);
+  a08=(a07*a34);
+  a14=(a14+a08);
+  a14=(a14+a05);
+  a27=(a27+a14);
+  a05=(a20*a27);
+  a08=(a07*a22);
+  a21=(a06*a03);
+  a08=(a08-a21);
+  a13=(a07*a25);
+  a13=(a02*a13);
+  a13=(a08+a13);
+  a36=(a07*a04);
+  a36=(a36-a21);
+  a13=(a13-a36);
+  a21=(a13*a17);
+  a05=(a05-a21);
+  a08=(a08-a36);
+  a36=(a08*a12);
+  a24=(a24+a14);
+  a14=(a26*a24);
+  a36=(a36+a14);
+  a05=(a05+a36);
+  a30=(a30-a05);
+  if (res[0]!=0) res[0][10]=a30;
+  a01=(a09*a01);
+  a19=(a00*a19);
+  a01=(a01-a19);
+  a13=(a13*a33);
+  a27=(a09*a27);
+  a13=(a13+a27);
+  a08=(a08*a11);
+  a24=(a00*a24);
+  a08=(a08+a24);
+  a13=(a13-a08);
+  a01=(a01-a13);
+  if (res[0]!=0) res[0][11]=a01;
+  a10=(a07*a10);
+  a18=(a06*a18);
+  a10=(a10+a18);
+  a28=(a07*a28);
+  a35=(a06*a35);
+  a28=(a28+a35);
+  a28=(a02*a28);
+  a28=(a10+a28);
+  a35=(a20*a28);
+  a18=(a26*a10);
+  a35=(a35+a18);
+  a32=(a07*a32);
+  a31=(a03*a31);
+  a32=(a32-a31);
+  a31=(a04*a15);
+  a34=(a06*a34);
   a31=(a31-a34);
-  if (res[0]!=0) res[0][12]=a31;
-  a23=(a26*a23);
-  a12=(a00*a12);
-  a23=(a23+a12);
-  a26=(a26*a13);
-  a05=(a05*a36);
-  a26=(a26-a05);
-  a15=(a15*a08);
-  a17=(a00*a17);
-  a15=(a15+a17);
-  a26=(a26+a15);
-  a23=(a23+a26);
-  a23=(-a23);
-  if (res[0]!=0) res[0][13]=a23;
-  a29=(a29*a24);
-  if (res[0]!=0) res[0][14]=a29;
-  a00=(a00*a24);
+  a31=(a32+a31);
+  a34=(a22*a15);
+  a16=(a06*a16);
+  a34=(a34+a16);
+  a32=(a32+a34);
+  a15=(a25*a15);
+  a23=(a06*a23);
+  a15=(a15+a23);
+  a15=(a02*a15);
+  a15=(a32+a15);
+  a15=(a31-a15);
+  a20=(a20*a15);
+  a07=(a07*a03);
+  a04=(a06*a04);
+  a04=(a07+a04);
+  a22=(a06*a22);
+  a07=(a07+a22);
+  a06=(a06*a25);
+  a02=(a02*a06);
+  a02=(a07+a02);
+  a02=(a04-a02);
+  a17=(a02*a17);
+  a20=(a20-a17);
+  a04=(a04-a07);
+  a12=(a04*a12);
+  a31=(a31-a32);
+  a32=(a26*a31);
+  a12=(a12+a32);
+  a20=(a20+a12);
+  a35=(a35+a20);
+  a35=(-a35);
+  if (res[0]!=0) res[0][12]=a35;
+  a10=(a00*a10);
+  a28=(a09*a28);
+  a10=(a10-a28);
+  a02=(a02*a33);
+  a09=(a09*a15);
+  a02=(a02+a09);
+  a04=(a04*a11);
+  a31=(a00*a31);
+  a04=(a04+a31);
+  a02=(a02-a04);
+  a10=(a10-a02);
+  if (res[0]!=0) res[0][13]=a10;
+  a26=(a26*a29);
+  if (res[0]!=0) res[0][14]=a26;
+  a00=(a00*a29);
   a00=(-a00);
   if (res[0]!=0) res[0][15]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_checkout(void) {
@@ -3351,6 +4066,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_checkout(void) {
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_n_y_release(int mem) {
+  (void)mem;
 }
 
 CASADI_SYMBOL_EXPORT void pelican_regressor_n_y_incref(void) {
@@ -3364,12 +4080,14 @@ CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_n_y_n_in(void) { return 3;}
 CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_n_y_n_out(void) { return 1;}
 
 CASADI_SYMBOL_EXPORT casadi_real pelican_regressor_n_y_default_in(casadi_int i) {
+  (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_n_y_name_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "q";
     case 1: return "v";
@@ -3379,6 +4097,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_n_y_name_in(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const char* pelican_regressor_n_y_name_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return "Y_N";
     default: return 0;
@@ -3386,6 +4105,7 @@ CASADI_SYMBOL_EXPORT const char* pelican_regressor_n_y_name_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_n_y_sparsity_in(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
@@ -3395,6 +4115,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_n_y_sparsity_in(casadi_
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_n_y_sparsity_out(casadi_int i) {
+  (void)i;
   switch (i) {
     case 0: return casadi_s3;
     default: return 0;
@@ -3402,6 +4123,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_n_y_sparsity_out(casadi
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3410,6 +4132,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_work(casadi_int *sz_arg, casadi_i
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -162,8 +162,10 @@ def _coef(c) -> sp.Expr:
             q //= 2
         while q % 5 == 0:
             q //= 5
-        if q == 1:
-            return sp.Float(str(float(c)), 15) if len(repr(float(c))) < 18 else c
+        if q == 1 and len(repr(float(c))) < 18:
+            return sp.Float(str(float(c)), 15)
+        if c.q > 10**6:   # an exact but unwieldy rational (a generic twist): show its value
+            return sp.Float(float(c), 15)
     return c
 
 

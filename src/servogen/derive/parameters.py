@@ -66,7 +66,7 @@ def make_symbols(robot) -> Symbols:
     for i, link in enumerate(robot.links):
         for z in link.zeros:
             zero_pi[pi[i * len(fields) + fields.index(z)]] = sp.Integer(0)
-    P = lambda k, i: pi[(i - 1) * len(fields) + fields.index(k)]  # noqa: E731
+    P = lambda k, i: pi[(i - 1) * len(fields) + fields.index(k)]
 
     std_all, std_expr = [], []
     if isinstance(robot, PlanarArm):

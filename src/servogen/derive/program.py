@@ -84,7 +84,7 @@ class _FractionPrinter(StrPrinter):
     def _print_Integer(self, e):
         return f"_F({e.p})"
 
-    def _print_Float(self, e):  # noqa: ARG002 - an inexact number has no exact value
+    def _print_Float(self, e):
         raise ValueError("program holds a floating-point number: no exact evaluation")
 
 

@@ -53,12 +53,18 @@ def num(x: float) -> sp.Rational:
 
 
 def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
-    """``(cos, sin, exact)`` of a fixed angle: exact for multiples of ``pi/2``."""
-    k = round(float(angle) / (math.pi / 2))
-    if abs(float(angle) - k * math.pi / 2) < 1e-12:
+    """``(cos, sin, exact)`` of a fixed angle: exact for multiples of ``pi/2``; otherwise
+    the point of the unit circle at ``t = tan(angle/2)`` rounded to a rational, so that
+    ``cos^2 + sin^2 = 1`` holds exactly (rotations stay orthogonal over QQ) and both are
+    within rounding of the true values."""
+    a = float(angle)
+    k = round(a / (math.pi / 2))
+    if abs(a - k * math.pi / 2) < 1e-12:
         return ((sp.Integer(1), sp.Integer(0)), (sp.Integer(0), sp.Integer(1)),
                 (sp.Integer(-1), sp.Integer(0)), (sp.Integer(0), sp.Integer(-1)))[k % 4] + (True,)
-    return num(math.cos(angle)), num(math.sin(angle)), False
+    r = a - 2 * math.pi * round(a / (2 * math.pi))       # in [-pi, pi]: tan(r/2) is finite
+    t = sp.Rational(repr(math.tan(r / 2)))
+    return (1 - t**2) / (1 + t**2), 2 * t / (1 + t**2), True
 
 
 def _rpy(rpy) -> tuple[sp.Matrix, bool]:
@@ -136,7 +142,7 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
                 P[f] = sp.Integer(0)
             else:
                 P[f] = sym
-        g = lambda k: P.get(k, sp.Integer(0))  # noqa: E731 - fields a layout lacks are 0
+        g = lambda k: P.get(k, sp.Integer(0))
         m = g("m")
         cc = sp.Matrix([g("cx"), g("cy"), g("cz")])
         Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
@@ -284,7 +290,7 @@ class ChainPrograms:
 
     def std_of_link(self, i: int, std: dict):
         """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0)."""
-        g = lambda k: std.get(f"{k}{i + 1}", sp.Integer(0))  # noqa: E731
+        g = lambda k: std.get(f"{k}{i + 1}", sp.Integer(0))
         I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
         return g("M"), [g("MX"), g("MY"), g("MZ")], I
 
@@ -425,7 +431,7 @@ def _torus_point(rng, n, nq):
         t = Fraction(int(rng.integers(-9, 10)), int(rng.integers(1, 8)))
         s.append(2 * t / (1 + t * t))
         c.append((1 - t * t) / (1 + t * t))
-    r = lambda: Fraction(int(rng.integers(-20, 21)), int(rng.integers(1, 6)))  # noqa: E731
+    r = lambda: Fraction(int(rng.integers(-20, 21)), int(rng.integers(1, 6)))
     return s, c, [r() for _ in range(nq)], [r() for _ in range(n)], [r() for _ in range(n)]
 
 

@@ -240,7 +240,7 @@ class Model:
             raise AttributeError(name)
         if name not in sig:
             self._check_name(name)  # AttributeError listing the functions
-        fn = lambda *args: self.call(name, *args)  # noqa: E731
+        fn = lambda *args: self.call(name, *args)
         fn.__name__ = name
         fn.__doc__ = self._doc(name)
         return fn

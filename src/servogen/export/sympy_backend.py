@@ -41,6 +41,17 @@ def lambdified(manifest: dict) -> dict:
         "regressor": _lam([q, qd, qdd], m.numeric(m.Y)),
         "base_parameters": _lam([pi], m.beta),
     }
+    # the *_theta variants: the model at the standard parameters that put theta on the
+    # base columns and zero elsewhere (Y_std std' = Y theta = tau)
+    th = sp.Matrix(sp.symbols(f"_theta1:{len(m.base.names) + 1}", real=True))
+    emb = {p: 0 for p in s.std}
+    for j, k in enumerate(m.base.pivots):
+        emb[s.std[k]] = th[j]
+    H_th = _lam([q, th], m.numeric(m.H).xreplace(emb))
+    bias_th = _lam([q, qd, th], m.numeric(m.C * qd + m.D * qd + m.g).xreplace(emb))
+    out["inverse_dynamics_theta"] = _lam([q, qd, qdd, th], m.numeric(m.Y) * th)
+    out["forward_dynamics_theta"] = lambda q_, qd_, tau_, th_: np.linalg.solve(
+        H_th(q_, th_), np.ravel(tau_) - bias_th(q_, qd_, th_).ravel())
     if "image" in manifest["functions"]:
         im = ImageModel(m)
         cam, v, a = im.cam, im.v, im.a

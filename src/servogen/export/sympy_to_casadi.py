@@ -8,7 +8,7 @@ names the function (and every free symbol must be an input, or the error names i
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import casadi as ca
 import sympy as sp
