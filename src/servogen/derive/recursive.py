@@ -120,6 +120,7 @@ class ChainSymbols:
     std_names: tuple[str, ...]
     std_of_pi: sp.Matrix
     dropped_std: tuple[str, ...]
+    links: tuple = ()   # per joint {"m", "c" (3), "I" (3x3 about the COM), "fv"} in pi (zeros applied)
 
 
 def chain_symbols(chain: Chain) -> ChainSymbols:
@@ -132,7 +133,7 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
     pi_names = tuple(f"{k}{i}" for i in range(1, n + 1) for k in chain.fields)
     pi = sp.Matrix(sp.symbols(pi_names, real=True))
     zero_pi = {}
-    names, exprs, dropped = [], [], []
+    names, exprs, dropped, links = [], [], [], []
     for i, jt in enumerate(chain.joints, 1):
         P = {}
         for k, f in enumerate(chain.fields):
@@ -146,6 +147,7 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
         m = g("m")
         cc = sp.Matrix([g("cx"), g("cy"), g("cz")])
         Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
+        links.append({"m": m, "c": list(cc), "I": Ic, "fv": g("fv")})
         Io = Ic + m * ((cc.T * cc)[0] * sp.eye(3) - cc * cc.T)     # parallel axes
         ex = {"XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2], "YY": Io[1, 1], "YZ": Io[1, 2],
               "ZZ": Io[2, 2], "MX": m * cc[0], "MY": m * cc[1], "MZ": m * cc[2], "M": m, "FV": g("fv")}
@@ -154,7 +156,8 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
             (dropped.append(f"{k}{i}") if e == 0 else (names.append(f"{k}{i}"), exprs.append(e)))
     return ChainSymbols(q, qd, qdd, s, c, pi, pi_names, zero_pi,
                         sp.Matrix(sp.symbols(names, real=True)) if names else sp.zeros(0, 1),
-                        tuple(names), sp.Matrix(exprs) if exprs else sp.zeros(0, 1), tuple(dropped))
+                        tuple(names), sp.Matrix(exprs) if exprs else sp.zeros(0, 1), tuple(dropped),
+                        tuple(links))
 
 
 # ---- the recursions -----------------------------------------------------------------------
@@ -279,6 +282,24 @@ class ChainPrograms:
             N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
         return F, N
 
+    def link_wrench_com(self, i: int, kin, m, c, Ic) -> tuple[list, list]:
+        """The same wrench from the physical parameters (mass, COM, inertia about the COM,
+        in the inertial frame): ``F = m a_c``, ``N = I_c wd + w x (I_c w) + c x F`` —
+        no per-call map to the standard parameters."""
+        P, L = self.P, self.links[i]
+        w, wd, a = kin
+        if not L.F_identity:
+            aF = self._shift_acc(a, w, wd, list(L.p_F))
+            w, wd, a = (P.vec(matTvec(L.R_F, v)) for v in (w, wd, aF))
+        ac = self._shift_acc(a, w, wd, c)
+        F = P.vec([m * x for x in ac])
+        Iw = P.vec(matvec(Ic, w))
+        N = P.vec([x + y + z for x, y, z in zip(matvec(Ic, wd), cross(w, Iw), cross(c, F))])
+        if not L.F_identity:
+            F = P.vec(matvec(L.R_F, F))
+            N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
+        return F, N
+
     def project(self, i: int, f, n):
         L = self.links[i]
         return self.P.let(dot(L.axis, n if L.revolute else f))
@@ -294,19 +315,26 @@ class ChainPrograms:
         I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
         return g("M"), [g("MX"), g("MY"), g("MZ")], I
 
-    def inverse_dynamics(self, qd, qdd, std: dict, gravity=True) -> list:
-        """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler."""
+    def inverse_dynamics(self, qd, qdd, std: dict | None = None, gravity=True, links=None) -> list:
+        """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler, in the standard
+        parameters ``std`` ({name: value}) or in the physical ones (``links``: per joint
+        ``{"m", "c", "I", "fv"}``)."""
         kin = self.kinematics(qd, qdd, gravity)
         n = len(self.links)
         tau = [None] * n
         f = nn = None
         for i in reversed(range(n)):
-            F, N = self.link_wrench(i, kin[i], *self.std_of_link(i, std))
+            if links is not None:
+                F, N = self.link_wrench_com(i, kin[i], links[i]["m"], links[i]["c"], links[i]["I"])
+                fv = links[i]["fv"]
+            else:
+                F, N = self.link_wrench(i, kin[i], *self.std_of_link(i, std))
+                fv = std.get(f"FV{i + 1}", 0)
             if f is not None:
                 fp, np_ = self.to_parent(i + 1, f, nn)
                 F, N = self.P.vec([x + y for x, y in zip(F, fp)]), self.P.vec([x + y for x, y in zip(N, np_)])
             f, nn = F, N
-            tau[i] = self.P.let(self.project(i, f, nn) + std.get(f"FV{i + 1}", 0) * qd[i])
+            tau[i] = self.P.let(self.project(i, f, nn) + fv * qd[i])
         return tau
 
     def regressor_columns(self, qd, qdd, names) -> dict[str, list]:
@@ -402,7 +430,8 @@ class RecursiveModel:
     chain: Chain
     sym: ChainSymbols
     program: Program
-    tau: list
+    tau: list             # in the standard parameters (the *_theta variants)
+    tau_pi: list          # in the physical parameters pi (no per-call map)
     H: sp.Matrix
     Y: sp.Matrix
     x: list
@@ -450,6 +479,7 @@ def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
     cp = ChainPrograms(chain, sym)
     std = dict(zip(sym.std_names, sym.std))
     tau = cp.inverse_dynamics(list(sym.qd), list(sym.qdd), std)
+    tau_pi = cp.inverse_dynamics(list(sym.qd), list(sym.qdd), links=sym.links)
     H = cp.inertia(std)
     x = cp.target()
     if chain.planar:
@@ -480,4 +510,4 @@ def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
     Y = sp.Matrix(n, len(base.pivots), lambda k, j: cols[sym.std_names[base.pivots[j]]][k])
     if verbose:
         print(f"derived {chain.name} (recursive): {len(cp.P)} steps, " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-    return RecursiveModel(robot, chain, sym, cp.P, tau, H, Y, x, base, exact, t)
+    return RecursiveModel(robot, chain, sym, cp.P, tau, tau_pi, H, Y, x, base, exact, t)

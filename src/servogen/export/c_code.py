@@ -60,6 +60,49 @@ def _mark_parameters_used(text: str) -> str:
     return "".join(out)
 
 
+_INPUT_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+
+
+def _hoist_input_checks(text: str, zeros: str, n_zeros: int) -> str:
+    """CasADi reads each input element as ``arg[i]? arg[i][k] : 0`` (a missing input is
+    zeros). Check each input pointer once per function instead — ``in_i = arg[i] ? arg[i]
+    : zeros`` — so the reads are plain loads: the same semantics, no branch per element,
+    and gcc then pairs the ``sin`` and ``cos`` of one joint into one ``sincos`` call
+    (a per-element branch hides that they share their argument)."""
+    out, body, used = [], [], set()
+
+    def flush():
+        if used:
+            decl = "".join(f"  const casadi_real* in{i} = arg[{i}] ? arg[{i}] : {zeros};\n" for i in sorted(used))
+            body.insert(0, decl)
+        out.extend(body)
+        body.clear()
+        used.clear()
+
+    inside = False
+    for line in text.splitlines(keepends=True):
+        if _DEFINITION.match(line) and line.startswith("static int casadi_f"):
+            flush()
+            out.append(line)
+            inside = True
+            continue
+        if inside:
+            if line.startswith("}"):
+                flush()
+                out.append(line)
+                inside = False
+                continue
+            new = _INPUT_READ.sub(lambda m: (used.add(int(m.group(1))), f"in{m.group(1)}[{m.group(2)}]")[1], line)
+            body.append(new)
+        else:
+            out.append(line)
+    flush()
+    text = "".join(out)
+    first = text.find("static int casadi_f")
+    first = text.rfind("\n/*", 0, first) + 1 if first > 0 else first
+    return text[:first] + f"static const casadi_real {zeros}[{n_zeros}] = {{0}};\n\n" + text[first:]
+
+
 def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict) -> list[Path]:
     """Write ``<robot>.c`` and ``<robot>.h`` into ``out_dir``; returns the paths."""
     base = c_identifier(robot)
@@ -81,7 +124,8 @@ def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_
         src = tmp / f"{base}.{ext}"
         text = src.read_text()
         if ext == "c":
-            text = _mark_parameters_used(text)
+            n_zeros = max(f.nnz_in(i) for f in funcs.values() for i in range(f.n_in()))
+            text = _mark_parameters_used(_hoist_input_checks(text, f"{base}_zeros", n_zeros))
         head = HEADER.format(what=what, robot=robot, listing="\n".join(lines), **header_info)
         dst = out_dir / f"{base}.{ext}"
         dst.write_text(head + text)
