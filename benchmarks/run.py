@@ -1,7 +1,8 @@
 """servogen benchmark suite (``make bench``): writes BENCHMARKS.md and
 benchmarks/generation_scaling.png.
 
-    python benchmarks/run.py [--sections 1 2 3 4 5] [--with-puma | --no-puma]
+    python benchmarks/run.py [--sections 1 2 3 4 5 6] [--with-puma | --no-puma]
+                             [--peer-python PY --peer-path DIR]
                              [--out BENCHMARKS.md] [--json results.json]
 
 Sections:
@@ -13,7 +14,12 @@ Sections:
    function (interpreted, compiled) from Python, and the whole-step C from a C loop;
 4. simulation throughput of the 40 s ``paper-circle`` run per path;
 5. generation scaling: derive / convert / compile times and operation counts for planar
-   arms of 2-6 joints (and puma560).
+   arms of 2-6 joints (and puma560);
+6. generated code against its peer: PUMA 560 inverse dynamics and regressor beside
+   SymPyBotics' generated C in the same C loop (when ``--peer-python`` / ``--peer-path``
+   or ``$SERVOGEN_PEER_PYTHON`` / ``$SERVOGEN_PEER_PATH`` give a Python with numpy < 2 and
+   a SymPyBotics checkout; skipped with a note otherwise), ``a465_planar``'s inverse
+   dynamics beside four libm trig calls, forward dynamics beside Pinocchio's ABA.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -41,6 +47,7 @@ REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from measure_export import CAM, sample_inputs  # noqa: E402  (the export timings' inputs)
+from peer import section_peer  # noqa: E402
 
 ROBOT = "a465_planar"
 FUNCS = ("inverse_dynamics", "inertia", "coriolis", "gravity", "regressor", "regressor_y")
@@ -532,9 +539,35 @@ def targets_table(res):
             f"{best['wall']:.2f} s, {best['rate']:.0f}× ({best['path']})", best["wall"] <= 1.0)
     if "generation" in res:
         r = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
-        row("six-joint planar arm derived, exported, compiled", "≤ 30 s",
+        row("six-joint planar arm derived, exported, compiled", "≤ 3 s",
             f"{r['total']:.1f} s (derive {r['derive']:.1f}, convert {r['convert']:.1f}, "
-            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 30)
+            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 3)
+        p = next((r for r in res["generation"]["rows"] if r["robot"] == "puma560"), None)
+        if p:
+            row("puma560 derived, exported, compiled", "≤ 10 s",
+                f"{p['total']:.1f} s (derive {p['derive']:.1f}, convert {p['convert']:.1f}, "
+                f"write {p['write']:.1f}, compile {p['compile']:.1f})", p["total"] <= 10)
+    if "codegen" in res:
+        cg = res["codegen"]
+        nat = {r["case"]: r["t"][0] for r in cg["native"]}
+        sg = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics ("))
+        th = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics_theta"))
+        peer = next((v for k, v in nat.items() if k.startswith("SymPyBotics tau")), None)
+        if peer:
+            row("puma560 `inverse_dynamics` native vs SymPyBotics' C, same loop", "≤ 0.8×",
+                f"{sg / peer:.2f}× ({sg * 1e9:.0f} vs {peer * 1e9:.0f} ns; `_theta`: {th / peer:.2f}×)",
+                sg / peer <= 0.8)
+        else:
+            row("puma560 `inverse_dynamics` native vs SymPyBotics' C", "≤ 0.8×",
+                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg * 1e9:.0f} ns", False)
+        ops = cg["ops"]["regressor"]
+        row("puma560 base regressor (6×42), SX operations", "≤ 1,200",
+            f"{ops:,}" + (f" (SymPyBotics, same count: {cg['peer_ops']['regressor']:,})" if "peer_ops" in cg else ""),
+            ops <= 1200)
+        a = cg["a465"]
+        row("a465_planar `inverse_dynamics` native vs four libm trig calls, same loop", "≤ 1×",
+            f"{a['inverse_dynamics'][0] / a['trig4'][0]:.2f}× ({a['inverse_dynamics'][0] * 1e9:.1f} vs "
+            f"{a['trig4'][0] * 1e9:.1f} ns)", a["inverse_dynamics"][0] <= a["trig4"][0])
     return out
 
 
@@ -545,10 +578,13 @@ NOTES = [
     "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
     "`f.inputs` (write into them, call `f()`), or evaluate many samples per call "
     "(`casadi.Function.map`), as the fused simulation does.",
-    "- *native `inverse_dynamics`*: four libm trig calls (cos q1, cos q2, sin q2, "
-    "cos(q1+q2)) are most of the cost (~31 ns idle, PERF-NOTES); gcc does not merge CasADi's "
-    "separate `sin`/`cos` of `q2` into one `sincos`. Below 50 ns on an idle machine; lower "
-    "needs fewer trig calls (`sincos`, or `cos(q1+q2)` from the angle-sum identity).",
+    "- *native `inverse_dynamics`*: the recursive form computes `sin q_i, cos q_i` once per "
+    "joint (gcc pairs them into one `sincos` call each) and nothing else transcendental; for "
+    "the two-link arm the two `sincos` calls are most of the cost, so it sits at about the "
+    "cost of four separate libm calls, not below. Lower needs a cheaper `sincos` than libm's.",
+    "- *regressor operations*: servogen counts `n_instructions` of one SX function with dense "
+    "outputs (252 output assignments, inputs and constants included); SymPyBotics' code "
+    "converted and counted the same way is in section 6.",
     "- *runtime step*: with `backend=\"casadi\"` (the scenarios' default) the generated "
     "adaptive core runs in CasADi's SX interpreter (~10 µs); with `backend=\"compiled\"` "
     "it is compiled C (~1 µs) and the step is the Python-float algebra of (17)-(31) plus "
@@ -651,12 +687,59 @@ def markdown(res, mach, elapsed, with_puma):
                      f"{r['Y_ops']} | {r['fd_ops'] if r['fd_ops'] is not None else '— (linear-solve node)'} | "
                      f"{r['c_kB']:.0f} kB |")
         L += ["", "![generation scaling](benchmarks/generation_scaling.png)", ""]
+    if "codegen" in res:
+        L += section_codegen_markdown(res["codegen"])
     return "\n".join(L) + "\n"
+
+
+def section_codegen_markdown(cg):
+    peer = cg["peer"]
+    L = ["## 6. Generated code against its peer (PUMA 560), and the trig floor", "",
+         "servogen's `generated/puma560/puma560.c` and SymPyBotics' generated C for the same "
+         "arm (standard DH, same inertial values, viscous friction), each compiled `gcc -O3` "
+         "into its own object, called in one C loop over the same 256 random states, cases "
+         "interleaved, 25 runs each. SymPyBotics' `tau` takes its barycentric parameters "
+         "(the standard parameters); servogen's `inverse_dynamics` takes the physical `pi`, "
+         "`inverse_dynamics_theta` the 42 base parameters.", ""]
+    if "skipped" in peer:
+        L += [f"*Peer not run:* {peer['skipped']}.", ""]
+    else:
+        sec = peer["seconds"]
+        L += [f"SymPyBotics (sympy {peer['versions']['sympy']}, numpy {peer['versions']['numpy']}): "
+              f"{peer['n_base']} base parameters; derivation {sec['derive']:.1f} s, base parameters "
+              f"{sec['base_parameters']:.1f} s, with C text {sec['total']:.1f} s (this run).", ""]
+    L += ["| function (C loop) | ns per call |", "|---|---:|"]
+    for r in cg["native"]:
+        L.append(f"| {r['case']} | {fmt_t(r['t'], 'ns')} |")
+    L += ["", "SX operations (`n_instructions`, dense outputs; the peer's code converted node by "
+          "node and counted the same way):", "",
+          "| function | servogen | SymPyBotics |", "|---|---:|---:|"]
+    po = cg.get("peer_ops", {})
+    L.append(f"| inverse dynamics | {cg['ops']['inverse_dynamics']} (`_theta`: {cg['ops']['inverse_dynamics_theta']}) "
+             f"| {po.get('tau', '—')} |")
+    L.append(f"| base regressor 6×42 | {cg['ops']['regressor']} | {po.get('regressor', '—')} |")
+    L.append(f"| forward dynamics | {cg['ops']['forward_dynamics']} (`_theta`: {cg['ops']['forward_dynamics_theta']}) | — |")
+    L += ["", f"servogen's whole `puma560.c` (every function): {cg['c_kB']:.0f} kB.", ""]
+    a = cg["a465"]
+    L += [f"`a465_planar` `inverse_dynamics` ({a['ops']} operations: two `sincos`) "
+          f"{fmt_t(a['inverse_dynamics'], 'ns')} ns beside four separate libm calls "
+          f"(`cos q1 + cos q2 + sin q2 + cos(q1+q2)`, its own object) {fmt_t(a['trig4'], 'ns')} ns, "
+          "same loop.", ""]
+    fd = cg["fd_python"]
+    L += ["Forward dynamics of the PUMA 560 from Python, µs per call (compiled loader): "
+          f"`fast()` {fmt_t(fd['servogen_fast'])}, `forward_dynamics_theta` `fast()` "
+          f"{fmt_t(fd['servogen_theta_fast'])}, `fast(*args)` {fmt_t(fd['servogen_fast_args'])}; "
+          f"Pinocchio `pin.aba` {fmt_t(fd['pinocchio_aba'])} (agree to {fd['agree']:.1e}).", ""]
+    return L
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5])
+    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--peer-python", default=os.environ.get("SERVOGEN_PEER_PYTHON"),
+                    help="a Python with numpy<2 and sympy for SymPyBotics (section 6)")
+    ap.add_argument("--peer-path", default=os.environ.get("SERVOGEN_PEER_PATH"),
+                    help="a SymPyBotics checkout (github cdsousa/SymPyBotics)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--with-puma", dest="puma", action="store_true", default=PUMA_DEFAULT)
     g.add_argument("--no-puma", dest="puma", action="store_false")
@@ -672,7 +755,8 @@ def main(argv=None):
         steps = {1: ("calls", section_calls), 2: ("native", lambda: section_native(work)),
                  3: ("controller", lambda: section_controller(work)),
                  4: ("simulation", lambda: section_simulation(work)),
-                 5: ("generation", lambda: section_generation(work, a.puma))}
+                 5: ("generation", lambda: section_generation(work, a.puma)),
+                 6: ("codegen", lambda: section_peer(work, a.peer_python, a.peer_path))}
         for s in a.sections:
             key, fn = steps[s]
             t0 = time.perf_counter()
