@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
 """
 
 
-def c_loop(work: Path, objects, decls: str, cases: list[str], X: np.ndarray, runs=25, target=0.01):
+def c_loop(work: Path, objects, decls: str, cases: list[str], X: np.ndarray, runs=41, target=0.005):
     """Time ``cases`` (C statements using ``x``, the current state row, writing ``out``) in
     one C loop; returns per-case (median, p10, p90) seconds per call."""
     src = (HARNESS.replace("DECLS", decls + f"\nstatic long ITERS[{len(cases)}];\n"

@@ -698,7 +698,7 @@ def section_codegen_markdown(cg):
          "servogen's `generated/puma560/puma560.c` and SymPyBotics' generated C for the same "
          "arm (standard DH, same inertial values, viscous friction), each compiled `gcc -O3` "
          "into its own object, called in one C loop over the same 256 random states, cases "
-         "interleaved, 25 runs each. SymPyBotics' `tau` takes its barycentric parameters "
+         "interleaved, 41 runs of ≥ 5 ms each. SymPyBotics' `tau` takes its barycentric parameters "
          "(the standard parameters); servogen's `inverse_dynamics` takes the physical `pi`, "
          "`inverse_dynamics_theta` the 42 base parameters.", ""]
     if "skipped" in peer:
