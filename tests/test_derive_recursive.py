@@ -355,3 +355,18 @@ def test_generated_c_pairs_sin_and_cos(tmp_path):
     subprocess.run([_gcc(), "-std=c99", "-O2", "-S", str(c), "-o", str(asm)], check=True)
     text = asm.read_text()
     assert "sincos" in text
+
+
+def test_a_chain_generates_and_loads(tmp_path, built):
+    """A Chain given directly (as a URDF conversion gives it) generates, caches and loads;
+    the loaded functions are the ones checked against Pinocchio above."""
+    import servogen
+    from servogen.export.generate import generate
+
+    rep = generate(prismatic_chain(), tmp_path / "prism3")
+    assert rep.regenerated and not generate(prismatic_chain(), tmp_path / "prism3").regenerated
+    m = servogen.load(tmp_path / "prism3", backend="casadi")
+    _, rm, F = built("prism3")
+    for q, qd, qdd, pi in _states(rm, 9, 3):
+        assert _rel(m.inverse_dynamics(q, qd, qdd, pi), F["inverse_dynamics"](q, qd, qdd, pi)) < 1e-15
+    assert m.n_theta == len(rm.base.names) and m.n_pi == len(rm.chain.physical_vector())

@@ -47,6 +47,29 @@ def _versions() -> dict:
             "generator": GENERATOR_VERSION}
 
 
+class _ChainSource:
+    """A :class:`~servogen.robots.chain.Chain` given directly (e.g. converted from URDF),
+    with the few description methods generation needs."""
+
+    def __init__(self, chain):
+        from dataclasses import asdict
+
+        self.chain, self.name, self.n = chain, chain.name, chain.n
+        self.kind = "planar" if chain.planar else "spatial"
+        self.field_names = chain.fields
+        self._dict = {"chain": asdict(chain)}
+
+    def physical_vector(self):
+        return np.array(self.chain.physical_vector(), float)
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(self._dict))
+
+    def digest(self) -> str:
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
 def input_key(robot) -> str:
     """What the generated files depend on: the description and the tool versions."""
     text = json.dumps({"description": robot.to_dict(), "versions": _versions()}, sort_keys=True)
@@ -102,11 +125,14 @@ def _manifest(robot, model, funcs, key) -> dict:
 
 
 def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
-    """Derive, convert and write the artifacts of ``robot`` into ``out_dir``."""
+    """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
+    description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
     from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
 
-    robot = load_robot(robot)
+    from servogen.robots.chain import Chain
+
+    robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
     out_dir = Path(out_dir)
     key = input_key(robot)
     man_path = out_dir / "manifest.json"
@@ -118,7 +144,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             pass
     timings = {}
     t0 = time.perf_counter()
-    model = derive_recursive(robot)
+    model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     funcs, _ = build_functions(model)

@@ -12,6 +12,7 @@ import sympy as sp
 
 from servogen.derive.image import ImageModel
 from servogen.derive.model import derive
+from servogen.errors import InputError
 from servogen.robots import from_dict
 
 
@@ -21,8 +22,14 @@ def _lam(args, expr):
 
 
 def lambdified(manifest: dict) -> dict:
+    if "chain" in manifest["description"]:
+        raise InputError(
+            f"robot {manifest['robot']!r} was generated from a chain (e.g. URDF): the sympy backend "
+            "re-derives DH and planar descriptions only; use backend='compiled' or 'casadi'")
     robot = from_dict(manifest["description"], origin=f"manifest of {manifest['robot']!r}")
     m = derive(robot)
+    if tuple(m.base.names) != tuple(manifest["layouts"]["theta"]):
+        raise RuntimeError(f"sympy backend: base parameters {m.base.names} differ from the manifest's")
     s = m.sym
     q, qd, qdd, pi = s.q, s.qd, s.qdd, s.pi
     H = _lam([q, pi], m.in_pi(m.H))
