@@ -582,6 +582,13 @@ NOTES = [
     "joint (gcc pairs them into one `sincos` call each) and nothing else transcendental; for "
     "the two-link arm the two `sincos` calls are most of the cost, so it sits at about the "
     "cost of four separate libm calls, not below. Lower needs a cheaper `sincos` than libm's.",
+    "- *PUMA 560 `inverse_dynamics` against SymPyBotics*: the recursion has about 20 % fewer "
+    "arithmetic operations than the peer's code (the Newton–Euler wrench about the centre of "
+    "mass takes `pi` directly; its cost per link equals the standard-parameter form's, so "
+    "there is no map to pay), and both evaluate the same five `sincos`; the time ratio "
+    "follows the operation ratio plus that shared trigonometric floor. Reaching 0.8× needs "
+    "fewer operations per link than the textbook recursion (e.g. the base-parameter form "
+    "`inverse_dynamics_theta`, or a cheaper `sincos`).",
     "- *regressor operations*: servogen counts `n_instructions` of one SX function with dense "
     "outputs (252 output assignments, inputs and constants included); SymPyBotics' code "
     "converted and counted the same way is in section 6.",
@@ -746,7 +753,14 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=REPO / "BENCHMARKS.md")
     ap.add_argument("--plot", type=Path, default=HERE / "generation_scaling.png")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--from-json", type=Path, default=None,
+                    help="rewrite the report from a --json file of an earlier run (no measuring)")
     a = ap.parse_args(argv)
+    if a.from_json:
+        saved = json.loads(a.from_json.read_text())
+        res, mach = saved["results"], saved["machine"]
+        a.out.write_text(markdown(res, mach, saved.get("elapsed", 0.0), a.puma))
+        return 0
     t_start = time.perf_counter()
     mach = machine()
     res = {}
@@ -770,7 +784,7 @@ def main(argv=None):
     a.out.write_text(markdown(res, mach, elapsed, a.puma))
     log(f"wrote {a.out} in {elapsed:.0f} s")
     if a.json:
-        a.json.write_text(json.dumps({"machine": mach, "results": res}, indent=1))
+        a.json.write_text(json.dumps({"machine": mach, "results": res, "elapsed": elapsed}, indent=1))
     return 0
 
 
