@@ -59,8 +59,8 @@ def peer_ops(code: dict, names: dict) -> int:
 
     from servogen.export.sympy_to_casadi import Converter
 
-    steps = [(sp.sympify(eval(s, vars(sp))), eval(e, vars(sp))) for s, e in code["steps"]]  # noqa: S307
-    outs = [eval(e, vars(sp)) for e in code["outputs"]]  # noqa: S307 - the peer's srepr
+    steps = [(sp.sympify(eval(s, vars(sp))), eval(e, vars(sp))) for s, e in code["steps"]]
+    outs = [eval(e, vars(sp)) for e in code["outputs"]]
     free = set().union(*(e.free_symbols for _, e in steps), *(e.free_symbols for e in outs)) - {s for s, _ in steps}
     sx = {s: ca.SX.sym(str(s)) for s in sorted(free, key=str)}
     conv = Converter(sx)
@@ -234,8 +234,8 @@ def section_peer(work, peer_python=None, peer_path=None):
     decl = ("int a465_planar_inverse_dynamics(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
             "void trig4(const double*, double*);")
     ta = c_loop(work, [_object(a.path / "a465_planar.c", work), _object(t4, work)], decl,
-                ["arg[0] = x; arg[1] = x + 2; arg[2] = x + 4; arg[3] = x + 6; "
-                 "a465_planar_inverse_dynamics(arg, res, iw, w, 0)", "trig4(x, out)"], Xa)
+                [("arg[0] = x; arg[1] = x + 2; arg[2] = x + 4; arg[3] = x + 6; "
+                 "a465_planar_inverse_dynamics(arg, res, iw, w, 0)"), "trig4(x, out)"], Xa)
     res["a465"] = {"inverse_dynamics": ta[0], "trig4": ta[1],
                    "ops": int(a.manifest["functions"]["inverse_dynamics"]["n_instructions"])}
 

@@ -38,8 +38,8 @@ REPO = Path(__file__).resolve().parents[1]
 def standard_dh4() -> SpatialArm:
     """Four joints in standard DH with twists 0, +-pi/2, offsets and full inertia tensors."""
     rng = np.random.default_rng(7)
-    geo = [dict(a=0.1, alpha=np.pi / 2, d=0.3, offset=0.0), dict(a=0.4, alpha=0.0, d=0.05, offset=np.pi / 2),
-           dict(a=0.02, alpha=-np.pi / 2, d=0.1, offset=0.0), dict(a=0.0, alpha=np.pi / 2, d=0.35, offset=-np.pi)]
+    geo = [{"a": 0.1, "alpha": np.pi / 2, "d": 0.3, "offset": 0.0}, {"a": 0.4, "alpha": 0.0, "d": 0.05, "offset": np.pi / 2},
+           {"a": 0.02, "alpha": -np.pi / 2, "d": 0.1, "offset": 0.0}, {"a": 0.0, "alpha": np.pi / 2, "d": 0.35, "offset": -np.pi}]
     links = []
     for g in geo:
         A = rng.normal(size=(3, 3)) * 0.05
@@ -152,7 +152,7 @@ def _pi_model(pm, src, pi, chain):
     per = len(chain.fields)
     for i in range(chain.n):
         vals = dict(zip(chain.fields, pi[i * per:(i + 1) * per]))
-        g = lambda k: vals.get(k, 0.0)
+        g = lambda k, vals=vals: vals.get(k, 0.0)
         I = np.array([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
         if chain.planar:
             I = np.diag([g("Izz")] * 3)
@@ -236,7 +236,7 @@ def _el_functions(m):
 
 
 def _compare_el(built, name, m):
-    src, rm, F = built(name)
+    _, rm, F = built(name)
     E = _el_functions(m)
     assert rm.base.names == m.base.names          # same base parameters, same order
     for q, qd, qdd, pi in _states(rm, 3, 8):
@@ -263,7 +263,7 @@ def test_puma560_matches_euler_lagrange(built, derived_puma):  # the Lagrangian 
 
 @pytest.mark.parametrize("name", ALL)
 def test_regressor_times_theta_is_tau(built, name):
-    src, rm, F = built(name)
+    _, rm, F = built(name)
     tol = 1e-14 if rm.exact else 1e-10   # mdh3 has a generic twist: regrouping found numerically
     for q, qd, qdd, pi in _states(rm, 4):
         th = np.array(F["base_parameters"](pi)).ravel()
@@ -344,7 +344,7 @@ def test_generated_c_compiles_warning_free(name, tmp_path):
     c = REPO / "generated" / name / f"{name}.c"
     cmd = [_gcc(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-c", str(c), "-o",
            str(tmp_path / "x.o")]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr[:4000]
 
 

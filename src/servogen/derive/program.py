@@ -25,9 +25,7 @@ from sympy.printing.str import StrPrinter
 def _inline(e: sp.Expr) -> bool:
     if e.is_Atom:
         return True
-    if e.is_Mul and len(e.args) == 2 and e.args[0].is_Number and e.args[1].is_Atom:
-        return True
-    return False
+    return bool(e.is_Mul and len(e.args) == 2 and e.args[0].is_Number and e.args[1].is_Atom)
 
 
 class Program:

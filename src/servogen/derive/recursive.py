@@ -143,7 +143,7 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
                 P[f] = sp.Integer(0)
             else:
                 P[f] = sym
-        g = lambda k: P.get(k, sp.Integer(0))
+        g = lambda k, P=P: P.get(k, sp.Integer(0))
         m = g("m")
         cc = sp.Matrix([g("cx"), g("cy"), g("cz")])
         Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])

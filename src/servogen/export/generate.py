@@ -129,7 +129,6 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
     from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
-
     from servogen.robots.chain import Chain
 
     robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)

@@ -27,6 +27,10 @@ def lambdified(manifest: dict) -> dict:
             f"robot {manifest['robot']!r} was generated from a chain (e.g. URDF): the sympy backend "
             "re-derives DH and planar descriptions only; use backend='compiled' or 'casadi'")
     robot = from_dict(manifest["description"], origin=f"manifest of {manifest['robot']!r}")
+    if any(getattr(L, "joint", "revolute") != "revolute" for L in robot.links):
+        raise InputError(
+            f"robot {manifest['robot']!r} has a prismatic joint: the sympy backend's Lagrangian "
+            "derivation covers revolute arms only; use backend='compiled' or 'casadi'")
     m = derive(robot)
     if tuple(m.base.names) != tuple(manifest["layouts"]["theta"]):
         raise RuntimeError(f"sympy backend: base parameters {m.base.names} differ from the manifest's")
