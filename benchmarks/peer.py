@@ -52,8 +52,17 @@ def run_peer(python: str | None, path: str | None):
     return out
 
 
-def peer_ops(code: dict, names: dict) -> int:
-    """``n_instructions`` of the peer's code as one SX function (dense outputs)."""
+def arithmetic(f) -> int:
+    """Instructions of an SX function that compute (no input, output or constant loads)."""
+    import casadi as ca
+
+    skip = (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST)
+    return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in skip)
+
+
+def peer_ops(code: dict, names: dict) -> tuple[int, int]:
+    """``n_instructions`` of the peer's code as one SX function (dense outputs), and its
+    arithmetic instructions alone."""
     import casadi as ca
     import sympy as sp
 
@@ -68,7 +77,7 @@ def peer_ops(code: dict, names: dict) -> int:
         conv.define(s, e)
     y = [conv.node(e) for e in outs]
     f = ca.Function("peer", [ca.vertcat(*sx.values())], [ca.cse(ca.densify(ca.vertcat(*y)))])
-    return int(f.n_instructions())
+    return int(f.n_instructions()), arithmetic(f)
 
 
 def std_of_pi_numbers(robot) -> dict:
@@ -223,6 +232,7 @@ def section_peer(work, peer_python=None, peer_path=None):
     res["ops"] = {k: int(m.manifest["functions"][k]["n_instructions"])
                   for k in ("inverse_dynamics", "inverse_dynamics_theta", "regressor", "forward_dynamics",
                             "forward_dynamics_theta")}
+    res["arith"] = {k: arithmetic(m.casadi(k)) for k in res["ops"]}
     res["c_kB"] = (m.path / "puma560.c").stat().st_size / 1e3
 
     # a465_planar inverse dynamics beside four libm trig calls, same loop

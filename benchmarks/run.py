@@ -545,25 +545,29 @@ def targets_table(res):
                 f"write {p['write']:.1f}, compile {p['compile']:.1f})", p["total"] <= 10)
     if "codegen" in res:
         cg = res["codegen"]
-        nat = {r["case"]: r["t"][0] for r in cg["native"]}
+        # ratios of the fastest decile (p10) of interleaved runs: interference on a shared
+        # machine only ever adds time; the medians are in section 6
+        nat = {r["case"]: r["t"] for r in cg["native"]}
         sg = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics ("))
         th = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics_theta"))
         peer = next((v for k, v in nat.items() if k.startswith("SymPyBotics tau")), None)
         if peer:
-            row("puma560 `inverse_dynamics` native vs SymPyBotics' C, same loop", "≤ 0.8×",
-                f"{sg / peer:.2f}× ({sg * 1e9:.0f} vs {peer * 1e9:.0f} ns; `_theta`: {th / peer:.2f}×)",
-                sg / peer <= 0.8)
+            row("puma560 `inverse_dynamics` native vs SymPyBotics' C, same loop (p10)", "≤ 0.8×",
+                f"{sg[1] / peer[1]:.2f}× ({sg[1] * 1e9:.0f} vs {peer[1] * 1e9:.0f} ns; medians "
+                f"{sg[0] / peer[0]:.2f}×; `_theta`: {th[1] / peer[1]:.2f}×)", sg[1] / peer[1] <= 0.8)
         else:
             row("puma560 `inverse_dynamics` native vs SymPyBotics' C", "≤ 0.8×",
-                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg * 1e9:.0f} ns", False)
-        ops = cg["ops"]["regressor"]
-        row("puma560 base regressor (6×42), SX operations", "≤ 1,200",
-            f"{ops:,}" + (f" (SymPyBotics, same count: {cg['peer_ops']['regressor']:,})" if "peer_ops" in cg else ""),
-            ops <= 1200)
+                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg[0] * 1e9:.0f} ns", False)
+        po = cg.get("peer_ops", {})
+        ar = cg["arith"]["regressor"]
+        row("puma560 base regressor (6×42), arithmetic SX operations", "≤ 1,200",
+            f"{ar:,} ({cg['ops']['regressor']:,} instructions with the 252 dense outputs and inputs)"
+            + (f"; SymPyBotics: {po['regressor'][1]:,} ({po['regressor'][0]:,}), its `tau` "
+               f"{po['tau'][1]:,}" if po else ""), ar <= 1200)
         a = cg["a465"]
-        row("a465_planar `inverse_dynamics` native vs four libm trig calls, same loop", "≤ 1×",
-            f"{a['inverse_dynamics'][0] / a['trig4'][0]:.2f}× ({a['inverse_dynamics'][0] * 1e9:.1f} vs "
-            f"{a['trig4'][0] * 1e9:.1f} ns)", a["inverse_dynamics"][0] <= a["trig4"][0])
+        row("a465_planar `inverse_dynamics` native vs four libm trig calls, same loop (p10)", "≤ 1×",
+            f"{a['inverse_dynamics'][1] / a['trig4'][1]:.2f}× ({a['inverse_dynamics'][1] * 1e9:.1f} vs "
+            f"{a['trig4'][1] * 1e9:.1f} ns)", a["inverse_dynamics"][1] <= a["trig4"][1])
     return out
 
 
@@ -585,9 +589,9 @@ NOTES = [
     "follows the operation ratio plus that shared trigonometric floor. Reaching 0.8× needs "
     "fewer operations per link than the textbook recursion (e.g. the base-parameter form "
     "`inverse_dynamics_theta`, or a cheaper `sincos`).",
-    "- *regressor operations*: servogen counts `n_instructions` of one SX function with dense "
-    "outputs (252 output assignments, inputs and constants included); SymPyBotics' code "
-    "converted and counted the same way is in section 6.",
+    "- *operation counts*: the arithmetic instructions of one SX function (input, output and "
+    "constant loads left out — on that count SymPyBotics' `tau` has about the 921 operations "
+    "the target was set against); the full `n_instructions` with dense outputs is in section 6.",
     "- *runtime step*: the `Controller` evaluates the one law graph through one buffer "
     "call; interpreted (`compile=False`) that call is ~13 µs of CasADi's SX interpreter, "
     "compiled (`compile=True`, the default when a C compiler is found) ~1 µs of C, and the "
@@ -714,14 +718,21 @@ def section_codegen_markdown(cg):
     L += ["| function (C loop) | ns per call |", "|---|---:|"]
     for r in cg["native"]:
         L.append(f"| {r['case']} | {fmt_t(r['t'], 'ns')} |")
-    L += ["", "SX operations (`n_instructions`, dense outputs; the peer's code converted node by "
-          "node and counted the same way):", "",
+    L += ["", "SX operations: `n_instructions` (dense outputs; input, output and constant "
+          "instructions included) / arithmetic alone; the peer's code converted node by node "
+          "and counted the same way:", "",
           "| function | servogen | SymPyBotics |", "|---|---:|---:|"]
     po = cg.get("peer_ops", {})
-    L.append(f"| inverse dynamics | {cg['ops']['inverse_dynamics']} (`_theta`: {cg['ops']['inverse_dynamics_theta']}) "
-             f"| {po.get('tau', '—')} |")
-    L.append(f"| base regressor 6×42 | {cg['ops']['regressor']} | {po.get('regressor', '—')} |")
-    L.append(f"| forward dynamics | {cg['ops']['forward_dynamics']} (`_theta`: {cg['ops']['forward_dynamics_theta']}) | — |")
+    ops, ar = cg["ops"], cg["arith"]
+
+    def pc(k):
+        return f"{po[k][0]} / {po[k][1]}" if k in po else "—"
+
+    L.append(f"| inverse dynamics | {ops['inverse_dynamics']} / {ar['inverse_dynamics']} "
+             f"(`_theta`: {ops['inverse_dynamics_theta']} / {ar['inverse_dynamics_theta']}) | {pc('tau')} |")
+    L.append(f"| base regressor 6×42 | {ops['regressor']} / {ar['regressor']} | {pc('regressor')} |")
+    L.append(f"| forward dynamics | {ops['forward_dynamics']} / {ar['forward_dynamics']} "
+             f"(`_theta`: {ops['forward_dynamics_theta']} / {ar['forward_dynamics_theta']}) | — |")
     L += ["", f"servogen's whole `puma560.c` (every function): {cg['c_kB']:.0f} kB.", ""]
     a = cg["a465"]
     L += [f"`a465_planar` `inverse_dynamics` ({a['ops']} operations: two `sincos`) "

@@ -17,7 +17,7 @@
 # This notebook rebuilds the joint-space model (1)–(2) of the paper's arm (a CRS A465 with
 # shoulder and elbow moving in a vertical plane) **with servogen's own derivation
 # functions**, shows every quantity as the equations a control engineer would write, and
-# checks the identities of ALGORITHM.md §2 numerically on random states:
+# checks the identities of docs/algorithm.md §2 numerically on random states:
 #
 # $$H(q)\,\ddot q + C(q,\dot q)\,\dot q + D\,\dot q + g(q) = \tau - \tau_p \tag{1–2}$$
 #
@@ -97,7 +97,7 @@ print("dropped (structurally zero) standard parameters:", sym.dropped_std)
 print("geometry:", sym.geometry, " g0 =", sym.g0_value)
 
 # %% [markdown]
-# ## 2. Kinematics (ALGORITHM.md §1)
+# ## 2. Kinematics (docs/algorithm.md §1)
 #
 # Standard DH with $a_i = l_i$, $\alpha_i = d_i = 0$: link $i$ points at the absolute angle
 # $\vartheta_i = q_1 + \dots + q_i$. The target (the sphere whose image is $y$) is at the
@@ -271,7 +271,7 @@ print(len(model8.base.names), "base parameters:", dict(zip(model8.base.names, mo
 assert len(model8.base.names) == 8
 
 # %% [markdown]
-# ## 10. The identities of ALGORITHM.md §2, checked numerically
+# ## 10. The identities of docs/algorithm.md §2, checked numerically
 #
 # Everything is turned into numbers with the description's geometry and $g_0$, as a
 # function of $\pi$ (`model.in_pi`), and evaluated at random states **and random

@@ -18,7 +18,7 @@
 # $y \in \mathbb{R}^2$ (pixels) of a target on the arm's tip, seen by a fixed camera
 # looking at the arm's plane. This notebook builds the image-space model of `a465_planar`
 # with `servogen.derive.image.ImageModel`, checks the properties the stability proof uses
-# (ALGORITHM.md §3) numerically with `assert`s, shows how the two camera quantities the
+# (docs/algorithm.md §3) numerically with `assert`s, shows how the two camera quantities the
 # controller cannot know exactly — the rotation $\phi$ and the scale $\alpha_l$ — enter,
 # and compares everything with the generated, compiled functions of
 # `servogen.load("a465_planar", backend="compiled")` (contract: `docs/model-api.md`).
@@ -106,7 +106,7 @@ show("J^{-1}", im.Jinv.applyfunc(sp.simplify))
 # $$D_y = \tfrac{1}{\alpha_l} R_\phi J^{-T} D J^{-1} R_\phi \quad(14)\qquad
 #   g_y = R_\phi J^{-T} g \quad(15)\qquad F = R_\phi J^{-T}\tau \quad(16)$$
 #
-# **Departure from the printed paper (ALGORITHM.md §9):** (13) is printed with
+# **Departure from the printed paper (docs/algorithm.md §9):** (13) is printed with
 # $+HJ^{-1}\dot J J^{-1}$; the paper itself defines $\dot J^{-1} = \frac{d}{dt}J^{-1} =
 # -J^{-1}\dot J J^{-1}$, and only this sign makes (11) equal to (1) — checked in §4 below.
 #
@@ -311,7 +311,7 @@ plt.show()
 # ### The nominal camera: $\tilde R = R_{\phi'} R_\phi$
 #
 # The controller knows only a nominal rotation $\phi'$; the torque it applies is
-# $\tau = J^T R_{\phi'} F_c$ (ALGORITHM.md §6, (36) as corrected in §9), so the image
+# $\tau = J^T R_{\phi'} F_c$ (docs/algorithm.md §6, (36) as corrected in §9), so the image
 # force that reaches the loop is $R_\phi J^{-T}\tau = R_\phi R_{\phi'} F_c$. Since both
 # matrices are reflections, $R_{\phi}R_{\phi'}$ is a pure rotation by
 # $\tilde\phi = \phi - \phi'$, whose symmetric part is $\cos\tilde\phi\, I$: positive

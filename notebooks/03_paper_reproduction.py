@@ -24,7 +24,7 @@
 # the observer (17)–(20). The controller starts with half the true base parameters,
 # $\hat\theta(0) = \theta/2$, and the plant has Coulomb friction the model does not know.
 # The loop is sampled at $T = 1$ ms (torque held between samples) and the plant is
-# integrated with RK4 at 0.1 ms (ALGORITHM.md §8).
+# integrated with RK4 at 0.1 ms (docs/algorithm.md §8).
 #
 # Runs here:
 #
@@ -217,7 +217,7 @@ plt.show()
 # (15 s for runs of 30 s or more, else half the run: here from 10 s), peak torques, and
 # whether $\hat\theta$ stayed within the outer bounds $[L, U]$.
 #
-# For reference, ALGORITHM.md §10 reports, for a plain implementation over 15–30 s of the
+# For reference, docs/algorithm.md §10 reports, for a plain implementation over 15–30 s of the
 # 40 s runs (largest |error|, px): tracking 0.39 / 0.13 at 0°, 0.64 / 0.42 at 45°,
 # 0.83 / 0.09 misaligned, 0.76 / 0.95 non-adaptive; observation ≤ 0.07. The windows
 # differ (10–20 s here), so the numbers are comparable in size, not identical.

@@ -181,7 +181,7 @@ print("regressor x base_parameters = inverse_dynamics; forward_dynamics inverts 
 # key is handed to `servogen.load`, so besides a preset name it can be **the path of a
 # generated folder** — here the one just written. (It must be the generated folder, not the
 # description TOML; a relative path is taken from the current working directory.) Keys not
-# given take the defaults (ALGORITHM.md §10 gains, the paper's camera, `T = 1` ms, RK4 at
+# given take the defaults (docs/algorithm.md §10 gains, the paper's camera, `T = 1` ms, RK4 at
 # 0.1 ms). Here the camera is rotated by 20°, and `Gamma = 1000` as in the shipped
 # scenarios (docs/runtime.md explains why not §10's 100).
 #

@@ -1,4 +1,4 @@
-"""Identities of the derived joint-space model (ALGORITHM.md §2).
+"""Identities of the derived joint-space model (docs/algorithm.md §2).
 
 Every check is numerical, on many random states with fixed seeds, against either an
 identity of the model (regressor, Property 22, Property 24) or an independent plain-NumPy

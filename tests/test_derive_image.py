@@ -1,4 +1,4 @@
-"""The image-space model (ALGORITHM.md §3, (3)–(16), (64)) against the joint-space model.
+"""The image-space model (docs/algorithm.md §3, (3)–(16), (64)) against the joint-space model.
 
 Joint rates are recovered from image rates by (64) here in plain NumPy (``J^-1``,
 ``d/dt J^-1 = -J^-1 J' J^-1``) from the joint-space J and J', never from the image module.

@@ -1,5 +1,5 @@
 """Base parameters: the minimal set of linear combinations of the standard parameters that
-the model depends on (ALGORITHM.md §2, Property 25), and the map ``theta = beta(pi)``.
+the model depends on (docs/algorithm.md §2, Property 25), and the map ``theta = beta(pi)``.
 
 Deterministic by construction: columns of the standard regressor are taken in the fixed
 standard order, and a column is kept (becomes a base parameter) iff it is independent of

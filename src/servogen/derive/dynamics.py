@@ -46,7 +46,7 @@ def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
 
 
 def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
-    """Kinetic and potential energy of a planar arm (ALGORITHM.md §1).
+    """Kinetic and potential energy of a planar arm (docs/algorithm.md §1).
 
     Per link, with ``v_o`` the link-origin velocity and ``ms = MX u(theta) + MY u(theta+pi/2)``:
     ``K_i = 1/2 M |v_o|^2 + v_o . (omega x ms) + 1/2 ZZ omega^2`` and

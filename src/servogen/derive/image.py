@@ -25,7 +25,7 @@ def require_image_model(model: JointModel) -> None:
     if r.kind != "planar" or r.n != 2:
         raise NotImagePlanar(
             f"robot {r.name!r} is a {r.n}-joint {r.kind} arm: the image-space model "
-            "(ALGORITHM.md §3) is defined for two-joint planar arms only"
+            "(docs/algorithm.md §3) is defined for two-joint planar arms only"
         )
 
 

@@ -4,7 +4,7 @@ The *physical* vector ``pi`` (per link ``m, cx, cy, Izz, fv, fc`` for planar arm
 cx, cy, cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz, fv, fc`` for spatial ones) is what users give.
 The *standard* parameters (per link ``ZZ, MX, MY, M, FV`` planar; ``XX, XY, XZ, YY, YZ,
 ZZ, MX, MY, MZ, M, FV`` spatial; inertias about the link-frame origin, first moments
-``M c``) are what the equations are linear in (ALGORITHM.md §2). Structural zeros of the
+``M c``) are what the equations are linear in (docs/algorithm.md §2). Structural zeros of the
 description are substituted as exact zeros, so that a standard parameter that vanishes
 identically drops out of the model.
 
