@@ -1,70 +1,40 @@
 """Robot descriptions as data: planar and spatial serial arms, validated on construction.
 
 This module knows nothing of SymPy or CasADi. A description is an immutable value; its
-``physical_vector()`` is the layout ``pi`` that every generated function takes.
+``physical_vector()`` is the layout ``pi`` that every generated function takes. The
+checks themselves live in :mod:`servogen.robots.schema` (pydantic models of the file
+format); constructing a dataclass runs them on the dataclass's own dictionary.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from servogen.errors import DescriptionError
-
-PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
-SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
-# Which physical fields may be declared structural zeros.
-PLANAR_ZEROABLE = ("cx", "cy", "fv")
-SPATIAL_ZEROABLE = ("cx", "cy", "cz", "Ixy", "Ixz", "Iyz", "fv")
-
-
-
-def _where(robot: str, link: int | None, name: str) -> str:
-    return f"robot {robot!r}" + (f", link {link}" if link is not None else "") + f", field {name!r}"
+from servogen.robots.schema import (  # noqa: F401  (re-exported layout constants)
+    PLANAR_FIELDS,
+    PLANAR_ZEROABLE,
+    SPATIAL_FIELDS,
+    SPATIAL_ZEROABLE,
+    validate,
+)
 
 
-def _finite(robot, link, name, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise DescriptionError(f"{_where(robot, link, name)}: expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise DescriptionError(f"{_where(robot, link, name)}: expected a finite number, got {value!r}")
-    return v
-
-
-def _nonneg(robot, link, name, value) -> float:
-    v = _finite(robot, link, name, value)
-    if v < 0:
-        raise DescriptionError(f"{_where(robot, link, name)} = {v!r} is negative; it must be >= 0")
-    return v
-
-
-def _zeros(robot, link, zeros, allowed, values) -> tuple[str, ...]:
-    zeros = tuple(zeros)
-    for z in zeros:
-        if z not in allowed:
-            raise DescriptionError(
-                f"{_where(robot, link, 'zeros')}: {z!r} cannot be a structural zero; "
-                f"allowed: {', '.join(allowed)}"
-            )
-        if values[z] != 0.0:
-            raise DescriptionError(
-                f"{_where(robot, link, z)} = {values[z]!r} is declared a structural zero "
-                f"(in 'zeros') but is not 0; set it to 0 or remove it from 'zeros'"
-            )
-    return tuple(sorted(set(zeros), key=allowed.index))
 
 
 @dataclass(frozen=True)
 class PlanarLink:
     """One link of a planar arm: length, mass, COM ``(cx, cy)`` in the link frame,
     inertia ``Izz`` about the COM, viscous ``fv`` and Coulomb ``fc`` friction.
-    ``zeros`` lists structural zeros (e.g. ``("cy",)`` for a symmetric link)."""
+    ``zeros`` lists structural zeros (e.g. ``("cy",)`` for a symmetric link).
+
+    ``joint = "revolute"``: ``q_i`` is the angle of the link to the previous one;
+    ``"prismatic"``: the link keeps the previous link's direction and ``q_i`` slides it
+    along that direction (its frame's origin is ``q_i`` beyond the previous tip)."""
 
     length: float
     m: float
@@ -74,13 +44,17 @@ class PlanarLink:
     fv: float = 0.0
     fc: float = 0.0
     zeros: tuple[str, ...] = ()
+    joint: str = "revolute"
 
 
 @dataclass(frozen=True)
 class SpatialLink:
     """One link of a spatial arm in DH form: ``a, alpha, d, offset`` (joint angle offset),
     mass, COM ``(cx, cy, cz)`` and inertia tensor about the COM, both in the link frame,
-    and friction."""
+    and friction.
+
+    ``joint = "prismatic"``: the DH distance is the joint variable, ``d = q_i + offset``
+    (the field ``d`` stays 0) and ``theta`` is the constant DH angle."""
 
     a: float
     alpha: float
@@ -99,15 +73,8 @@ class SpatialLink:
     fv: float = 0.0
     fc: float = 0.0
     zeros: tuple[str, ...] = ()
-
-
-def _check_inertia(robot, link, I: np.ndarray) -> None:
-    w = np.linalg.eigvalsh(I)
-    if w.min() <= 0:
-        raise DescriptionError(
-            f"robot {robot!r}, link {link}: inertia tensor about the COM is not positive "
-            f"definite (eigenvalues {np.array2string(w, precision=4)}); check Ixx..Izz"
-        )
+    joint: str = "revolute"
+    theta: float = 0.0
 
 
 class _Arm:
@@ -115,24 +82,27 @@ class _Arm:
 
     FIELDS: tuple[str, ...] = ()
 
-    def _check_common(self, link_type, target_names) -> None:
+    def _check(self, link_type) -> None:
+        """Validate with the file-format schema (the same checks as a TOML file) and
+        normalise ``links``, ``target``, ``g0`` and ``zeros``."""
         object.__setattr__(self, "links", tuple(self.links))
         if not self.name or not isinstance(self.name, str):
             raise DescriptionError(f"robot name must be a non-empty string, got {self.name!r}")
-        if len(self.links) < 1:
-            raise DescriptionError(f"robot {self.name!r}: needs at least one link, got 0")
-        target = tuple(self.target)
-        if len(target) != len(target_names):
-            raise DescriptionError(
-                f"{_where(self.name, None, 'target')}: expected [{', '.join(target_names)}], got {list(target)!r}"
-            )
-        object.__setattr__(self, "target", tuple(_finite(self.name, None, nm, t) for t, nm in zip(target, target_names)))
-        object.__setattr__(self, "g0", _nonneg(self.name, None, "g0", self.g0))
         for i, L in enumerate(self.links, 1):
             if not isinstance(L, link_type):
                 raise DescriptionError(
                     f"robot {self.name!r}, link {i}: expected a {link_type.__name__}, got {type(L).__name__}"
                 )
+        spec = validate(self.to_dict(), origin=f"robot {self.name!r}")
+        object.__setattr__(self, "target", tuple(spec.target))
+        object.__setattr__(self, "g0", spec.g0)
+        allowed = PLANAR_ZEROABLE if self.kind == "planar" else SPATIAL_ZEROABLE
+        links = tuple(
+            L if L.zeros == (z := tuple(sorted(set(L.zeros), key=allowed.index)))
+            else replace(L, zeros=z)
+            for L in self.links
+        )
+        object.__setattr__(self, "links", links)
 
     @property
     def n(self) -> int:
@@ -146,9 +116,24 @@ class _Arm:
         """``pi``: per link the fields of :attr:`field_names`, links concatenated."""
         return np.array([getattr(L, k) for L in self.links for k in self.FIELDS], float)
 
+    @property
+    def joint_types(self) -> tuple[str, ...]:
+        """``"revolute"`` or ``"prismatic"`` per joint, base to tip."""
+        return tuple(L.joint for L in self.links)
+
     def to_dict(self) -> dict:
+        """The TOML layout. Revolute links omit ``joint`` (and spatial ones ``theta``), so
+        descriptions of revolute arms keep the identity they had before prismatic joints."""
         d = asdict(self)
-        d["links"] = [{**ld, "zeros": list(ld["zeros"])} for ld in d["links"]]
+        links = []
+        for ld in d["links"]:
+            ld = {**ld, "zeros": list(ld["zeros"])}
+            if ld.get("joint") == "revolute":
+                ld.pop("joint")
+                if ld.get("theta") == 0.0:
+                    ld.pop("theta", None)
+            links.append(ld)
+        d["links"] = links
         d["target"] = list(self.target)
         return d
 
@@ -158,7 +143,7 @@ class _Arm:
 
 @dataclass(frozen=True)
 class PlanarArm(_Arm):
-    """A planar serial arm of revolute joints (ALGORITHM.md §1).
+    """A planar serial arm of revolute and prismatic joints.
 
     ``gravity`` True means a vertical plane with gravity ``(0, -g0)``; ``target`` is the
     offset ``(tx, ty)`` of the target from the tip of the last link, in its frame.
@@ -173,23 +158,14 @@ class PlanarArm(_Arm):
     kind: str = field(default="planar", init=False)
 
     def __post_init__(self):
-        self._check_common(PlanarLink, ("tx", "ty"))
-        for i, L in enumerate(self.links, 1):
-            if _finite(self.name, i, "length", L.length) <= 0:
-                raise DescriptionError(f"{_where(self.name, i, 'length')} = {L.length!r} must be > 0")
-            vals = {k: _finite(self.name, i, k, getattr(L, k)) for k in PLANAR_FIELDS}
-            for k in ("m", "fv", "fc"):
-                _nonneg(self.name, i, k, vals[k])
-            if vals["Izz"] <= 0:
-                raise DescriptionError(f"{_where(self.name, i, 'Izz')} = {vals['Izz']!r} must be > 0 (inertia about the COM)")
-            _zeros(self.name, i, L.zeros, PLANAR_ZEROABLE, vals)
+        self._check(PlanarLink)
 
     FIELDS = PLANAR_FIELDS
 
 
 @dataclass(frozen=True)
 class SpatialArm(_Arm):
-    """A spatial serial arm of revolute joints in standard or modified DH.
+    """A spatial serial arm of revolute and prismatic joints in standard or modified DH.
 
     Gravity acts along ``-z`` of the base frame with magnitude ``g0`` (0 or
     ``gravity=False`` turns it off). ``target`` is the target offset in the last link frame.
@@ -205,19 +181,7 @@ class SpatialArm(_Arm):
     kind: str = field(default="spatial", init=False)
 
     def __post_init__(self):
-        self._check_common(SpatialLink, ("tx", "ty", "tz"))
-        if self.convention not in ("standard", "modified"):
-            raise DescriptionError(
-                f"{_where(self.name, None, 'convention')} = {self.convention!r}; use 'standard' or 'modified'"
-            )
-        for i, L in enumerate(self.links, 1):
-            for k in ("a", "alpha", "d", "offset"):
-                _finite(self.name, i, k, getattr(L, k))
-            vals = {k: _finite(self.name, i, k, getattr(L, k)) for k in SPATIAL_FIELDS}
-            for k in ("m", "fv", "fc"):
-                _nonneg(self.name, i, k, vals[k])
-            _check_inertia(self.name, i, inertia_matrix(L))
-            _zeros(self.name, i, L.zeros, SPATIAL_ZEROABLE, vals)
+        self._check(SpatialLink)
 
     FIELDS = SPATIAL_FIELDS
 

@@ -6,27 +6,17 @@ Every error names the file, the field and the value, and says what to do.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import fields
 from importlib import resources
 from pathlib import Path
 
-from servogen.robots.description import (
-    DescriptionError,
-    PlanarArm,
-    PlanarLink,
-    SpatialArm,
-    SpatialLink,
-)
+from servogen.errors import DescriptionError, InputFileError
+from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
+from servogen.robots.schema import validate
 
-_TOP = {
-    "planar": {"name", "kind", "gravity", "g0", "target", "source", "links"},
-    "spatial": {"name", "kind", "convention", "gravity", "g0", "target", "source", "links"},
-}
-_LINK = {
-    "planar": (PlanarLink, {f.name for f in fields(PlanarLink)}, {"length", "m"}),
-    "spatial": (SpatialLink, {f.name for f in fields(SpatialLink)}, {"a", "alpha", "d", "m"}),
-}
 
+class DescriptionFileError(InputFileError, DescriptionError):
+    """A robot description that is not UTF-8 text or not TOML: both a bad input file and a
+    bad description (callers may catch either)."""
 
 def preset_names() -> list[str]:
     """Names of the presets shipped with servogen."""
@@ -43,71 +33,66 @@ def preset(name: str):
     return from_toml_text(path.read_text(), origin=f"preset {name!r}")
 
 
+def read_text_file(path: Path, what: str = "robot description") -> str:
+    """The UTF-8 text of ``path``, or one :class:`InputFileError` line saying why not."""
+    try:
+        data = Path(path).read_bytes()
+    except IsADirectoryError:
+        raise DescriptionFileError(f"{what} {str(path)!r} is a folder, not a file") from None
+    except OSError as e:
+        raise DescriptionFileError(f"{what} {str(path)!r} cannot be read: {e.strerror or e}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise DescriptionFileError(
+            f"{what} {str(path)!r} is not UTF-8 text (byte {e.start}: {data[e.start:e.start + 1]!r}); "
+            "give a TOML robot description"
+        ) from None
+
+
 def load_robot(spec):
     """A description from a preset name, a TOML path, or a description (returned as is)."""
     if isinstance(spec, (PlanarArm, SpatialArm)):
         return spec
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise DescriptionError(f"robot file {str(p)!r} does not exist")
-        return from_toml_text(p.read_text(), origin=str(p))
+        if not p.exists():
+            raise DescriptionFileError(f"robot file {str(p)!r} does not exist")
+        return from_toml_text(read_text_file(p), origin=str(p))
     return preset(str(spec))
 
 
 def from_toml_text(text: str, origin: str = "<string>"):
     """Parse and validate a TOML robot description."""
+    if "\x00" in text:
+        raise DescriptionFileError(f"{origin}: not valid TOML: the text contains NUL bytes (a binary file?)")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise DescriptionError(f"{origin}: not valid TOML: {e}") from None
+        raise DescriptionFileError(f"{origin}: not valid TOML: {e}") from None
     return from_dict(data, origin)
 
 
 def from_dict(data: dict, origin: str = "<dict>"):
-    """Build a validated description from a plain dictionary (the TOML layout)."""
-    kind = data.get("kind", "planar")
-    if kind not in _TOP:
-        raise DescriptionError(f"{origin}: field 'kind' = {kind!r}; use 'planar' or 'spatial'")
-    unknown = set(data) - _TOP[kind]
-    if unknown:
-        raise DescriptionError(
-            f"{origin}: unknown field(s) {sorted(unknown)} for a {kind} robot; "
-            f"allowed: {sorted(_TOP[kind])}"
-        )
-    if "name" not in data:
-        raise DescriptionError(f"{origin}: missing field 'name'")
-    links = data.get("links")
-    if not isinstance(links, list) or not links:
-        raise DescriptionError(f"{origin}: field 'links' must be a non-empty list of [[links]] tables, got {links!r}")
-    cls, allowed, required = _LINK[kind]
-    built = []
-    for i, ld in enumerate(links, 1):
-        if not isinstance(ld, dict):
-            raise DescriptionError(f"{origin}: link {i} must be a table, got {ld!r}")
-        bad = set(ld) - allowed
-        if bad:
-            raise DescriptionError(
-                f"{origin}: link {i}: unknown field(s) {sorted(bad)}; allowed: {sorted(allowed)}"
-            )
-        missing = required - set(ld)
-        if missing:
-            raise DescriptionError(f"{origin}: link {i}: missing field(s) {sorted(missing)}")
+    """Build a validated description from a plain dictionary (the TOML layout).
+
+    Raises
+    ------
+    DescriptionError
+        Naming ``origin``, the table (``links[2]``), the key, the value and the allowed range.
+    """
+    spec = validate(data, origin)
+    top = {k: v for k, v in data.items() if k not in ("kind", "links")}
+    top["target"] = tuple(spec.target)
+    links = []
+    for ld in data["links"]:
         ld = dict(ld)
         if "zeros" in ld:
-            if not isinstance(ld["zeros"], list) or not all(isinstance(z, str) for z in ld["zeros"]):
-                raise DescriptionError(f"{origin}: link {i}: 'zeros' must be a list of field names, got {ld['zeros']!r}")
             ld["zeros"] = tuple(ld["zeros"])
-        for k, v in ld.items():
-            if k != "zeros" and (isinstance(v, bool) or not isinstance(v, (int, float))):
-                raise DescriptionError(f"{origin}: link {i}, field {k!r}: expected a number, got {v!r}")
-        built.append(cls(**ld))
-    top = {k: v for k, v in data.items() if k not in ("kind", "links")}
-    if "gravity" in top and not isinstance(top["gravity"], bool):
-        raise DescriptionError(f"{origin}: field 'gravity' must be true or false, got {top['gravity']!r}")
+        links.append(ld)
     try:
-        if kind == "planar":
-            return PlanarArm(links=tuple(built), **top)
-        return SpatialArm(links=tuple(built), **top)
-    except DescriptionError as e:
+        if spec.kind == "planar":
+            return PlanarArm(links=tuple(PlanarLink(**ld) for ld in links), **top)
+        return SpatialArm(links=tuple(SpatialLink(**{"d": 0.0, **ld}) for ld in links), **top)
+    except DescriptionError as e:  # only what the file format cannot see
         raise DescriptionError(f"{origin}: {e}") from None
