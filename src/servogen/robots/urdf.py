@@ -1,0 +1,262 @@
+"""URDF input: the serial chain from a base link to a tip link of a URDF file.
+
+Parsed with yourdfpy (no hand-written XML handling); the chain is built from the joint
+origins (``xyz``, ``rpy``) and axes directly, without any DH conversion:
+
+- revolute and continuous joints become revolute joints, prismatic ones prismatic;
+- fixed joints on the path compose into the next joint's origin (or the tip);
+- every link rigidly attached to a chain body — by fixed joints, or by movable joints off
+  the chain, which are held at zero — is merged into that body: masses add, the centre of
+  mass is the mass-weighted mean, inertias are rotated into the body frame and moved to
+  the common centre of mass (parallel axes); this is what Pinocchio's
+  ``buildReducedModel`` does with the held joints;
+- ``<dynamics damping friction>`` become ``fv`` and ``fc``;
+- gravity acts along ``-z`` of the base link unless given.
+
+Links above the base (and their other branches) are fixed to the ground and ignored.
+
+This module knows nothing of SymPy or CasADi; it only maps a file to a
+:class:`~servogen.robots.chain.Chain`. Every problem is one :class:`DescriptionError`
+(or :class:`InputFileError` for a file that is not UTF-8 XML) naming the file and the
+link or joint.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from servogen.errors import DescriptionError, InputFileError
+from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
+
+MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
+SUPPORTED = ("revolute", "continuous", "prismatic", "fixed")
+
+
+@dataclass
+class _Body:
+    """A rigid body being assembled: mass, first moment and inertia about its frame origin,
+    all in the body frame."""
+
+    m: float = 0.0
+    mc: np.ndarray = None        # m * com
+    I_o: np.ndarray = None       # inertia about the body frame's origin
+
+    def __post_init__(self):
+        self.mc = np.zeros(3) if self.mc is None else self.mc
+        self.I_o = np.zeros((3, 3)) if self.I_o is None else self.I_o
+
+    def add(self, T: np.ndarray, inertial) -> None:
+        """Add a link's ``<inertial>`` whose link frame is at ``T`` in the body frame."""
+        if inertial is None:
+            return
+        m = float(inertial.mass or 0.0)
+        T_i = T @ (inertial.origin if inertial.origin is not None else np.eye(4))
+        R, c = T_i[:3, :3], T_i[:3, 3]
+        I_c = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), float)
+        self.m += m
+        self.mc = self.mc + m * c
+        self.I_o = self.I_o + R @ I_c @ R.T + m * (c @ c * np.eye(3) - np.outer(c, c))
+
+    def inertial(self) -> Inertial:
+        c = self.mc / self.m if self.m > 0 else np.zeros(3)
+        I_c = self.I_o - self.m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axes back
+        I_c = (I_c + I_c.T) / 2
+        return Inertial(self.m, tuple(_clean(c)),
+                        tuple(_clean([I_c[0, 0], I_c[0, 1], I_c[0, 2], I_c[1, 1], I_c[1, 2], I_c[2, 2]])))
+
+
+def _clean(v, digits: int = 15):
+    """Floats rounded to ``digits`` significant digits (merging leaves 1e-17 dust that
+    would otherwise become huge exact rationals), exact zeros kept."""
+    return [float(f"{x:.{digits}g}") if x != 0 else 0.0 for x in np.asarray(v, float).ravel()]
+
+
+def _origin(T: np.ndarray) -> Origin:
+    """URDF ``<origin xyz rpy>`` of a homogeneous transform (``R = Rz(y) Ry(p) Rx(r)``)."""
+    R = T[:3, :3]
+    p = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+    if abs(R[2, 0]) < 1 - 1e-12:
+        r = math.atan2(R[2, 1], R[2, 2])
+        y = math.atan2(R[1, 0], R[0, 0])
+    else:  # gimbal lock: put everything in yaw
+        r = 0.0
+        y = math.atan2(-R[0, 1], R[1, 1])
+    return Origin(tuple(_clean(T[:3, 3])), tuple(_clean([r, p, y])))
+
+
+def _c_name(name: str) -> str:
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name or "robot")
+    return out if not out[0].isdigit() else "_" + out
+
+
+def _read(path) -> tuple[str, str]:
+    path = Path(path)
+    origin = str(path)
+    try:
+        data = path.read_bytes()
+    except IsADirectoryError:
+        raise InputFileError(f"URDF {origin!r} is a folder, not a file") from None
+    except OSError as e:
+        raise InputFileError(f"URDF {origin!r} cannot be read: {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputFileError(f"URDF {origin!r} is not UTF-8 text (byte {e.start}); give a URDF (XML) file") from None
+    return origin, text
+
+
+def _parse(origin: str, text: str):
+    import yourdfpy
+    from lxml import etree
+
+    if "<robot" not in text:
+        raise InputFileError(f"URDF {origin!r} is not a URDF file: no <robot> element")
+    try:
+        urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), build_scene_graph=False, load_meshes=False,
+                                  build_collision_scene_graph=False, load_collision_meshes=False)
+    except etree.XMLSyntaxError as e:
+        raise InputFileError(f"URDF {origin!r} is not XML: {e}") from None
+    except (ValueError, TypeError, AttributeError, KeyError, IndexError) as e:
+        raise DescriptionError(f"URDF {origin!r} cannot be parsed: {type(e).__name__}: {e}") from None
+    return urdf.robot
+
+
+def _float(x, what) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise DescriptionError(f"{what}: expected a number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise DescriptionError(f"{what}: expected a finite number, got {x!r}")
+    return v
+
+
+def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
+              g0: float = 9.81) -> Chain:
+    """The chain from ``base`` to ``tip`` of a URDF file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file (meshes are not loaded).
+    base, tip : str
+        Link names: the fixed base and the last body; the tip link's frame is the target.
+    name : str, optional
+        The model name (a C identifier); default: the URDF's robot name made one.
+    gravity : sequence of 3 floats, optional
+        Gravity acceleration in the base frame; default ``(0, 0, -g0)``.
+
+    Returns
+    -------
+    Chain
+
+    Raises
+    ------
+    InputFileError
+        The file cannot be read, is not UTF-8 or not XML.
+    DescriptionError
+        A missing link, a closed loop, a mimic or unsupported joint on the chain, no chain
+        from ``base`` to ``tip``, a bad number.
+    """
+    origin, text = _read(path)
+    robot = _parse(origin, text)
+    where = f"URDF {origin!r}"
+    links = {L.name: L for L in robot.links}
+    if not links:
+        raise DescriptionError(f"{where}: no <link> elements")
+    for j in robot.joints:
+        for role in ("parent", "child"):
+            ln = getattr(j, role)
+            if ln not in links:
+                raise DescriptionError(f"{where}: joint {j.name!r} names {role} link {ln!r}, which is not defined")
+    parent_joint: dict[str, object] = {}
+    for j in robot.joints:
+        if j.child in parent_joint:
+            raise DescriptionError(
+                f"{where}: closed loop: link {j.child!r} is the child of joints "
+                f"{parent_joint[j.child].name!r} and {j.name!r} (a URDF must be a tree)")
+        parent_joint[j.child] = j
+    children: dict[str, list] = {}
+    for j in robot.joints:
+        children.setdefault(j.parent, []).append(j)
+    roots = [ln for ln in links if ln not in parent_joint]
+    if not roots:
+        raise DescriptionError(f"{where}: closed loop: every link has a parent joint (no root link)")
+    for ln in (base, tip):
+        if ln not in links:
+            raise DescriptionError(f"{where}: no link {ln!r}; links: {', '.join(links)}")
+    # the path tip -> base through parent joints
+    path_joints, ln, seen = [], tip, set()
+    while ln != base:
+        if ln in seen:
+            raise DescriptionError(f"{where}: closed loop through link {ln!r}")
+        seen.add(ln)
+        j = parent_joint.get(ln)
+        if j is None:
+            raise DescriptionError(
+                f"{where}: no chain from {base!r} to {tip!r}: {tip!r} is not below {base!r} "
+                f"(its root is {ln!r})")
+        path_joints.append(j)
+        ln = j.parent
+    path_joints.reverse()
+    if base == tip:
+        raise DescriptionError(f"{where}: base and tip are the same link {base!r}")
+    for j in path_joints:
+        if j.type not in SUPPORTED:
+            raise DescriptionError(
+                f"{where}: joint {j.name!r} on the chain is {j.type!r}; supported: {', '.join(SUPPORTED)}")
+        if j.mimic is not None:
+            raise DescriptionError(
+                f"{where}: joint {j.name!r} on the chain mimics {j.mimic.joint!r}; mimic joints are not "
+                "supported on the chain (choose a tip before it)")
+    movable = [j for j in path_joints if j.type in MOVABLE]
+    if not movable:
+        raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
+    chain_joints = {j.name for j in movable}
+
+    def attached(link_name: str, T: np.ndarray, body: _Body) -> None:
+        """Merge ``link_name`` (at ``T`` in the body frame) and everything rigidly hung on
+        it into ``body``: fixed joints, and movable joints off the chain held at zero (their
+        origin only); the chain's own movable joints start the next body."""
+        body.add(T, links[link_name].inertial)
+        for j in children.get(link_name, []):
+            if j.name not in chain_joints:
+                attached(j.child, T @ _T(j), body)
+
+    joints = []
+    pending: list[Origin] = []       # fixed origins since the last movable joint
+    for j in path_joints:
+        pending.append(_origin(_T(j)))
+        if j.type == "fixed":
+            continue
+        axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
+        nrm = np.linalg.norm(axis)
+        if not nrm > 0 or not np.all(np.isfinite(axis)):
+            raise DescriptionError(f"{where}: joint {j.name!r} has axis {axis.tolist()!r}; give a non-zero vector")
+        body = _Body()
+        attached(j.child, np.eye(4), body)
+        dyn = j.dynamics
+        fv = _float(dyn.damping, f"{where}: joint {j.name!r} damping") if dyn is not None and dyn.damping is not None else 0.0
+        fc = _float(dyn.friction, f"{where}: joint {j.name!r} friction") if dyn is not None and dyn.friction is not None else 0.0
+        if fv < 0 or fc < 0:
+            raise DescriptionError(f"{where}: joint {j.name!r}: damping {fv} and friction {fc} must be >= 0")
+        joints.append(Joint(j.name, MOVABLE[j.type], tuple(pending), tuple(_clean(axis / nrm)),
+                            body.inertial(), fv, fc))
+        pending = []
+    if name is None:
+        name = _c_name(robot.name)
+    elif not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", str(name)):
+        raise DescriptionError(f"name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
+    g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
+    source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
+    return Chain(name, tuple(joints), g, tuple(o for o in pending), SPATIAL_FIELDS, False, source)
+
+
+def _T(j) -> np.ndarray:
+    return np.asarray(j.origin if j.origin is not None else np.eye(4), float)

@@ -1,0 +1,211 @@
+"""URDF input: the chain parsed from a URDF reproduces Pinocchio's dynamics of the same
+file (reduced where joints are held) — rnea, crba and gravity at random states to 1e-9 —
+for the UR5, the Franka Panda (to panda_hand, fingers held) and a prismatic test arm; bad
+URDFs end in one clear error each."""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robots_reference import RefJoint, mass_matrix, rnea, rpy, transform
+from servogen.errors import DescriptionError, InputFileError
+from servogen.robots.urdf import load_urdf
+
+
+def _erd(rel: str) -> Path:
+    """A file of the example-robot-data package's share folder."""
+    for f in importlib.metadata.files("example-robot-data") or ():
+        if str(f).endswith(rel):
+            return Path(f.locate())
+    pytest.skip(f"example-robot-data has no {rel}")
+
+
+UR5 = "robots/ur_description/urdf/ur5_robot.urdf"
+PANDA = "robots/panda_description/urdf/panda.urdf"
+
+PRISMATIC_URDF = """<?xml version="1.0"?>
+<robot name="slider_arm">
+  <link name="base"/>
+  <link name="l1">
+    <inertial><origin xyz="0.01 0.02 0.15" rpy="0.1 -0.2 0.3"/><mass value="3.0"/>
+      <inertia ixx="0.05" ixy="0.001" ixz="-0.002" iyy="0.04" iyz="0.003" izz="0.02"/></inertial>
+  </link>
+  <link name="l2">
+    <inertial><origin xyz="0.0 0.0 -0.1" rpy="0 0 0"/><mass value="1.5"/>
+      <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.004"/></inertial>
+  </link>
+  <link name="bracket">
+    <inertial><origin xyz="0.05 0 0" rpy="0 0.5 0"/><mass value="0.4"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.0015"/></inertial>
+  </link>
+  <link name="l3">
+    <inertial><origin xyz="0.1 0.0 0.0" rpy="0 0 0"/><mass value="0.8"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.006" iyz="0" izz="0.006"/></inertial>
+  </link>
+  <link name="flap">
+    <inertial><origin xyz="0 0.03 0" rpy="0 0 0"/><mass value="0.2"/>
+      <inertia ixx="0.0002" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0002"/></inertial>
+  </link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="l1"/><origin xyz="0 0 0.1" rpy="0 0 0.2"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="1"/>
+    <dynamics damping="0.7" friction="0.2"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="l1"/><child link="l2"/><origin xyz="0.05 0 0.3" rpy="1.5707963267948966 0 0.4"/>
+    <axis xyz="0.6 0 0.8"/><limit lower="-0.2" upper="0.2" effort="50" velocity="1"/>
+    <dynamics damping="3.0"/>
+  </joint>
+  <joint name="jb" type="fixed">
+    <parent link="l2"/><child link="bracket"/><origin xyz="0 0.04 -0.2" rpy="0.3 0 0"/>
+  </joint>
+  <joint name="j3" type="continuous">
+    <parent link="bracket"/><child link="l3"/><origin xyz="0.1 0 0" rpy="0 -0.7 0.1"/>
+    <axis xyz="0 1 0"/>
+  </joint>
+  <joint name="jflap" type="revolute">
+    <parent link="l3"/><child link="flap"/><origin xyz="0.15 0 0.02" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="jtool" type="fixed">
+    <parent link="l3"/><child link="tool"/><origin xyz="0.2 0 0" rpy="0 0 0"/>
+  </joint>
+</robot>
+"""
+
+
+def _T(origins) -> np.ndarray:
+    T = np.eye(4)
+    for o in origins:
+        T = T @ transform(rpy(*o.rpy), o.xyz)
+    return T
+
+
+def ref_chain(chain) -> list[RefJoint]:
+    out = []
+    for j in chain.joints:
+        inn = j.inertial
+        F = _T(inn.frame)
+        R = F[:3, :3]
+        ixx, ixy, ixz, iyy, iyz, izz = inn.inertia
+        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        out.append(RefJoint(j.type, _T(j.origin), np.array(j.axis), inn.m,
+                            F[:3, 3] + R @ np.array(inn.com), R @ I @ R.T, j.fv))
+    return out
+
+
+def pin_model(urdf: Path | str, held: list[str], xml: bool = False):
+    model = pin.buildModelFromXML(urdf) if xml else pin.buildModelFromUrdf(str(urdf))
+    if held:
+        ids = [model.getJointId(n) for n in held]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    return model, model.createData()
+
+
+def compare(chain, model, data, seed=0, samples=5):
+    assert model.nq == model.nv == chain.n
+    assert [model.names[i] for i in range(1, model.njoints)] == [j.name for j in chain.joints]
+    ref = ref_chain(chain)
+    rng = np.random.default_rng(seed)
+    for _ in range(samples):
+        q = rng.uniform(-1.5, 1.5, chain.n)
+        qd, qdd = rng.normal(size=chain.n), rng.normal(size=chain.n)
+        tau = pin.rnea(model, data, q, qd, qdd)
+        np.testing.assert_allclose(rnea(ref, q, qd, qdd, gravity=chain.gravity, friction=False), tau,
+                                   rtol=0, atol=1e-9 * (1 + np.abs(tau).max()))
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(mass_matrix(ref, q), M, rtol=0, atol=1e-9 * (1 + np.abs(M).max()))
+        g = pin.computeGeneralizedGravity(model, data, q)
+        np.testing.assert_allclose(rnea(ref, q, 0 * q, 0 * q, gravity=chain.gravity, friction=False), g,
+                                   rtol=0, atol=1e-9 * (1 + np.abs(g).max()))
+
+
+def test_ur5_matches_pinocchio():
+    path = _erd(UR5)
+    chain = load_urdf(path, base="base_link", tip="ee_link")
+    assert chain.name == "ur5" and chain.n == 6 and chain.gravity == (0.0, 0.0, -9.81)
+    assert all(j.type == "revolute" for j in chain.joints)
+    compare(chain, *pin_model(path, []))
+
+
+def test_panda_to_hand_with_fingers_held_matches_pinocchio():
+    path = _erd(PANDA)
+    chain = load_urdf(path, base="panda_link0", tip="panda_hand", name="panda")
+    assert chain.name == "panda" and chain.n == 7
+    assert [j.fv for j in chain.joints] == [0.003] * 7
+    # the hand and both fingers are merged into link 7
+    model, data = pin_model(path, ["panda_finger_joint1", "panda_finger_joint2"])
+    assert chain.joints[-1].inertial.m == pytest.approx(model.inertias[7].mass, abs=1e-12)
+    compare(chain, model, data)
+
+
+def test_prismatic_urdf_matches_pinocchio(tmp_path):
+    p = tmp_path / "slider.urdf"
+    p.write_text(PRISMATIC_URDF)
+    chain = load_urdf(p, base="base", tip="tool")
+    assert [j.type for j in chain.joints] == ["revolute", "prismatic", "revolute"]
+    assert [(j.fv, j.fc) for j in chain.joints] == [(0.7, 0.2), (3.0, 0.0), (0.0, 0.0)]
+    assert chain.joints[1].axis == pytest.approx((0.6, 0.0, 0.8))
+    # l2 + bracket merged; l3 + flap (held) merged; the tool frame is the tip
+    assert chain.joints[1].inertial.m == pytest.approx(1.9)
+    assert chain.joints[2].inertial.m == pytest.approx(1.0)
+    np.testing.assert_allclose(_T(chain.tip)[:3, 3], [0.2, 0, 0])
+    model, data = pin_model(PRISMATIC_URDF, ["jflap"], xml=True)
+    compare(chain, model, data, seed=3)
+    # gravity given explicitly
+    assert load_urdf(p, base="base", tip="tool", gravity=(0, -9.8, 0)).gravity == (0.0, -9.8, 0.0)
+
+
+def test_partial_chain_and_tip_frame(tmp_path):
+    """A tip in the middle: everything below it (movable joints included) is held and
+    merged; the tip may be reached by fixed joints only."""
+    p = tmp_path / "slider.urdf"
+    p.write_text(PRISMATIC_URDF)
+    chain = load_urdf(p, base="base", tip="bracket")
+    assert [j.name for j in chain.joints] == ["j1", "j2"]
+    assert chain.joints[1].inertial.m == pytest.approx(1.5 + 0.4 + 0.8 + 0.2)
+    model, data = pin_model(PRISMATIC_URDF, ["j3", "jflap"], xml=True)
+    compare(chain, model, data, seed=4)
+
+
+def _bad(tmp_path, text, match, exc=DescriptionError, **kw):
+    p = tmp_path / "bad.urdf"
+    p.write_bytes(text if isinstance(text, bytes) else text.encode())
+    kw = {"base": "base", "tip": "tool", **kw}
+    with pytest.raises(exc) as e:
+        load_urdf(p, **kw)
+    msg = str(e.value)
+    assert "\n" not in msg and str(p) in msg
+    for m in match:
+        assert m in msg, msg
+    return msg
+
+
+def test_bad_urdfs(tmp_path):
+    _bad(tmp_path, "name = 'toml'\n", ["not a URDF"], InputFileError)
+    _bad(tmp_path, "<robot name='x'><link name='a'></robot>", ["not XML"], InputFileError)
+    _bad(tmp_path, b"\xff\xfe<robot/>", ["not UTF-8"], InputFileError)
+    with pytest.raises(InputFileError, match="cannot be read"):
+        load_urdf(tmp_path / "missing.urdf", base="a", tip="b")
+    _bad(tmp_path, PRISMATIC_URDF.replace('<child link="l3"/>', '<child link="l33"/>'),
+         ["joint 'j3'", "child link 'l33'", "not defined"])
+    _bad(tmp_path, PRISMATIC_URDF, ["no link 'hand'", "links:", "bracket"], tip="hand")
+    loop = PRISMATIC_URDF.replace("</robot>", '<joint name="jloop" type="fixed"><parent link="l3"/>'
+                                  '<child link="l1"/></joint></robot>')
+    _bad(tmp_path, loop, ["closed loop", "'l1'", "'j1'", "'jloop'"])
+    mimic = PRISMATIC_URDF.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1"/>')
+    _bad(tmp_path, mimic, ["'j3'", "mimic", "'j1'"])
+    for t in ("floating", "planar"):
+        _bad(tmp_path, PRISMATIC_URDF.replace('name="j3" type="continuous"', f'name="j3" type="{t}"'),
+             ["'j3'", repr(t), "supported"])
+    _bad(tmp_path, PRISMATIC_URDF, ["no chain from 'l2' to 'l1'", "not below"], base="l2", tip="l1")
+    _bad(tmp_path, PRISMATIC_URDF, ["no movable joint"], base="l2", tip="bracket")
+    _bad(tmp_path, PRISMATIC_URDF, ["'9x'", "C identifier"], name="9x")
+    _bad(tmp_path, PRISMATIC_URDF.replace('damping="3.0"', 'damping="fast"'), ["'j2'", "damping", "fast"])
