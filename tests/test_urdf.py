@@ -108,21 +108,31 @@ def pin_model(urdf: Path | str, held: list[str], xml: bool = False):
     return model, model.createData()
 
 
+def pin_q(model, q) -> np.ndarray:
+    """Pinocchio's configuration of joint values ``q`` (continuous joints: cos, sin)."""
+    out = []
+    for k in range(1, model.njoints):
+        qi = q[model.joints[k].idx_v]
+        out += [np.cos(qi), np.sin(qi)] if model.joints[k].nq == 2 else [qi]
+    return np.array(out)
+
+
 def compare(chain, model, data, seed=0, samples=5):
-    assert model.nq == model.nv == chain.n
+    assert model.nv == chain.n
     assert [model.names[i] for i in range(1, model.njoints)] == [j.name for j in chain.joints]
     ref = ref_chain(chain)
     rng = np.random.default_rng(seed)
     for _ in range(samples):
         q = rng.uniform(-1.5, 1.5, chain.n)
         qd, qdd = rng.normal(size=chain.n), rng.normal(size=chain.n)
-        tau = pin.rnea(model, data, q, qd, qdd)
+        qp = pin_q(model, q)
+        tau = pin.rnea(model, data, qp, qd, qdd)
         np.testing.assert_allclose(rnea(ref, q, qd, qdd, gravity=chain.gravity, friction=False), tau,
                                    rtol=0, atol=1e-9 * (1 + np.abs(tau).max()))
-        M = pin.crba(model, data, q)
+        M = pin.crba(model, data, qp)
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_allclose(mass_matrix(ref, q), M, rtol=0, atol=1e-9 * (1 + np.abs(M).max()))
-        g = pin.computeGeneralizedGravity(model, data, q)
+        g = pin.computeGeneralizedGravity(model, data, qp)
         np.testing.assert_allclose(rnea(ref, q, 0 * q, 0 * q, gravity=chain.gravity, friction=False), g,
                                    rtol=0, atol=1e-9 * (1 + np.abs(g).max()))
 
@@ -189,7 +199,8 @@ def _bad(tmp_path, text, match, exc=DescriptionError, **kw):
 
 
 def test_bad_urdfs(tmp_path):
-    _bad(tmp_path, "name = 'toml'\n", ["not a URDF"], InputFileError)
+    _bad(tmp_path, "name = 'toml'\n", ["not XML"], InputFileError)
+    _bad(tmp_path, "<sdf version='1.6'/>", ["not a URDF", "<sdf>"], InputFileError)
     _bad(tmp_path, "<robot name='x'><link name='a'></robot>", ["not XML"], InputFileError)
     _bad(tmp_path, b"\xff\xfe<robot/>", ["not UTF-8"], InputFileError)
     with pytest.raises(InputFileError, match="cannot be read"):

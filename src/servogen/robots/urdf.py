@@ -115,13 +115,15 @@ def _parse(origin: str, text: str):
     import yourdfpy
     from lxml import etree
 
-    if "<robot" not in text:
-        raise InputFileError(f"URDF {origin!r} is not a URDF file: no <robot> element")
+    try:  # yourdfpy's parser recovers from broken XML: check well-formedness first
+        root = etree.fromstring(text.encode(), etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as e:
+        raise InputFileError(f"URDF {origin!r} is not XML: {e}") from None
+    if root.tag != "robot":
+        raise InputFileError(f"URDF {origin!r} is not a URDF file: its root element is <{root.tag}>, not <robot>")
     try:
         urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), build_scene_graph=False, load_meshes=False,
                                   build_collision_scene_graph=False, load_collision_meshes=False)
-    except etree.XMLSyntaxError as e:
-        raise InputFileError(f"URDF {origin!r} is not XML: {e}") from None
     except (ValueError, TypeError, AttributeError, KeyError, IndexError) as e:
         raise DescriptionError(f"URDF {origin!r} cannot be parsed: {type(e).__name__}: {e}") from None
     return urdf.robot
@@ -252,7 +254,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     if name is None:
         name = _c_name(robot.name)
     elif not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", str(name)):
-        raise DescriptionError(f"name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
+        raise DescriptionError(f"{where}: name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
     g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
     source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
     return Chain(name, tuple(joints), g, tuple(o for o in pending), SPATIAL_FIELDS, False, source)
