@@ -10,6 +10,7 @@ from importlib import resources
 from pathlib import Path
 
 from servogen.errors import DescriptionError, InputFileError
+from servogen.robots.chain import Chain
 from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
 from servogen.robots.schema import validate
 
@@ -51,8 +52,9 @@ def read_text_file(path: Path, what: str = "robot description") -> str:
 
 
 def load_robot(spec):
-    """A description from a preset name, a TOML path, or a description (returned as is)."""
-    if isinstance(spec, (PlanarArm, SpatialArm)):
+    """A description from a preset name, a TOML path, or a description or
+    :class:`~servogen.robots.chain.Chain` (returned as is)."""
+    if isinstance(spec, (PlanarArm, SpatialArm, Chain)):
         return spec
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():

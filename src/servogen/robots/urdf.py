@@ -23,16 +23,40 @@ link or joint.
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
+
+@dataclass(frozen=True)
+class URDFChain(Chain):
+    """A :class:`Chain` read from a URDF, with what the generator records of a description:
+    ``kind`` (``"urdf"``), ``field_names`` (the spatial layout of ``pi``), ``to_dict()`` (every
+    number of the chain) and ``digest()`` (its SHA-256, the model's identity)."""
+
+    kind = "urdf"
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return self.fields
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["kind"] = self.kind
+        return json.loads(json.dumps(d))  # tuples -> lists: the JSON layout
+
+    def digest(self) -> str:
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
 
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 SUPPORTED = ("revolute", "continuous", "prismatic", "fixed")
@@ -140,7 +164,7 @@ def _float(x, what) -> float:
 
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
-              g0: float = 9.81) -> Chain:
+              g0: float = 9.81) -> URDFChain:
     """The chain from ``base`` to ``tip`` of a URDF file.
 
     Parameters
@@ -156,7 +180,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
 
     Returns
     -------
-    Chain
+    URDFChain
 
     Raises
     ------
@@ -257,7 +281,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         raise DescriptionError(f"{where}: name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
     g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
     source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
-    return Chain(name, tuple(joints), g, tuple(o for o in pending), SPATIAL_FIELDS, False, source)
+    return URDFChain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)
 
 
 def _T(j) -> np.ndarray:
