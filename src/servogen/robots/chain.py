@@ -194,8 +194,8 @@ def chain_from_description(desc) -> Chain:
     (``Rz(theta) Tz(d) Tx(a) Rx(alpha)``): body ``i``'s frame is link frame ``i - 1`` turned
     by ``theta_i``; its inertial frame is ``Tz(d_i) Tx(a_i) Rx(alpha_i)`` from there (the
     DH link frame ``i``). Modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``): the body frame is
-    the DH link frame. A prismatic DH joint moves ``d`` (the description's ``d`` becomes
-    the offset).
+    the DH link frame. A prismatic DH joint moves ``d = q + offset`` (the description's
+    ``d`` is 0) and turns by its constant ``theta``.
     """
     kind = getattr(desc, "kind", None)
     if kind == "planar":
@@ -232,7 +232,7 @@ def _dh_chain(desc) -> Chain:
                 origin, offset = after, L.offset
                 frame = (Origin((L.a, 0.0, L.d), (L.alpha, 0.0, 0.0)),)
             else:                            # Rz(theta) then Tz(q + d), then Tx(a) Rx(alpha)
-                origin, offset = after + (Origin(rpy=(0.0, 0.0, L.offset)),), L.d
+                origin, offset = after + (Origin(rpy=(0.0, 0.0, L.theta)),), L.offset + L.d
                 frame = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)),)
             inert = Inertial(inert.m, inert.com, inert.inertia, frame)
             after = frame
@@ -241,8 +241,8 @@ def _dh_chain(desc) -> Chain:
                 origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin((0.0, 0.0, L.d)))
                 offset = L.offset
             else:
-                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, L.offset)))
-                offset = L.d
+                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, L.theta)))
+                offset = L.offset + L.d
         joints.append(Joint(f"joint{i}", typ, origin, _Z, inert, L.fv, L.fc, offset, tuple(L.zeros)))
     g = (0.0, 0.0, -desc.g0 if desc.gravity else 0.0)
     tip = (after if std else ()) + (Origin(tuple(desc.target)),)
