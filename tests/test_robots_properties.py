@@ -1,8 +1,11 @@
 """Property-based: random valid planar descriptions (n <= 3) derive, and their model
 satisfies ``Y theta = H q'' + C q' + D q' + g``, both sides equal to an independent
-NumPy Newton–Euler of the same arm, at random states."""
+NumPy Newton–Euler of the same arm, at random states; with prismatic joints mixed in,
+the generated functions do the same."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import sympy as sp
@@ -10,7 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from robots_reference import planar_chain, rnea
+import servogen
 from servogen.derive.model import derive
+from servogen.export.generate import generate
 from servogen.robots import PlanarArm, PlanarLink
 
 pos = st.floats(0.05, 1.0)
@@ -61,3 +66,28 @@ def test_random_planar_arms_satisfy_the_model_identity(robot, seed):
         scale = 1.0 + np.abs(t_ref).max()
         assert np.abs(t_reg - t_model).max() <= 1e-10 * scale
         assert np.abs(t_model - t_ref).max() <= 1e-10 * scale
+
+
+@st.composite
+def mixed_planar_arms(draw):
+    n = draw(st.integers(1, 3))
+    links = tuple(dataclasses.replace(draw(planar_links()), joint=draw(st.sampled_from(["revolute", "prismatic"])))
+                  for _ in range(n))
+    return PlanarArm(name="rand_mixed", links=links, gravity=draw(st.booleans()), g0=9.81)
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(robot=mixed_planar_arms(), seed=st.integers(0, 2**16))
+def test_random_planar_arms_with_sliders_generate_and_match_newton_euler(robot, seed, tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen") / robot.name
+    generate(robot, out)
+    m = servogen.load(out, backend="casadi")
+    chain, g = planar_chain(robot)
+    rng = np.random.default_rng(seed)
+    n = robot.n
+    for _ in range(3):
+        q, qd, qdd = rng.uniform(-1.0, 1.0, n), rng.normal(size=n), rng.normal(size=n)
+        t_ref = rnea(chain, q, qd, qdd, gravity=g)
+        tol = 1e-9 * (1.0 + np.abs(t_ref).max())
+        np.testing.assert_allclose(m.inverse_dynamics(q, qd, qdd, m.pi_nominal), t_ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(m.regressor(q, qd, qdd) @ m.theta_nominal, t_ref, rtol=0, atol=tol)
