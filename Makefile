@@ -26,9 +26,9 @@ test-fast: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m servogen.cli demo --out results
 
-## Rebuild every preset's generated model into generated/.
+## Rebuild every preset's generated model into src/servogen/presets_generated/ (package data).
 generate: $(STAMP)
-	$(PY) -m servogen.cli generate --all --out generated
+	$(PY) -m servogen.cli generate --all --out src/servogen/presets_generated
 
 ## Execute the notebooks and render them to HTML.
 notebooks: $(STAMP)

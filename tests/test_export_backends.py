@@ -23,7 +23,7 @@ import servogen
 from servogen.export.loader import generated_root
 
 REPO = Path(__file__).resolve().parents[1]
-GENERATED = REPO / "generated"
+GENERATED = REPO / "src" / "servogen" / "presets_generated"  # the packaged presets
 TWO_LINK = ("a465_planar", "pelican")
 CAM = (72727.0, 0.008, 1.2, 0.0, 0.413, 0.137, 320.0, 240.0)
 RTOL = 1e-12

@@ -18,7 +18,7 @@ from servogen.cli import main as cli_main
 from servogen.export.generate import generate, input_key
 
 REPO = Path(__file__).resolve().parents[1]
-GENERATED = REPO / "generated"
+GENERATED = REPO / "src" / "servogen" / "presets_generated"  # the packaged presets
 
 
 def tree(d: Path) -> dict[str, bytes]:

@@ -122,7 +122,7 @@ def test_prismatic_links_parse_and_keep_revolute_identity():
     assert from_dict(p.to_dict()) == p
     # presets are revolute and keep their identity (the generated manifests' hashes)
     for name in ("a465_planar", "pelican", "puma560"):
-        man = json.loads((REPO / "generated" / name / "manifest.json").read_text())
+        man = json.loads((REPO / "src" / "servogen" / "presets_generated" / name / "manifest.json").read_text())
         assert preset(name).digest() == man["description_hash"]
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 
 def _generate(args) -> int:
     from servogen.export.generate import generate
-    from servogen.robots import load_robot, preset_names
+    from servogen.robots import preset_names
+    from servogen.robots.targets import robot_from_target
 
     targets = list(args.robots)
     if args.all:
@@ -22,7 +23,7 @@ def _generate(args) -> int:
         return 2
     out = Path(args.out)
     for t in targets:
-        robot = load_robot(t)
+        robot = robot_from_target(t, args)
         rep = generate(robot, out / robot.name, force=args.force)
         print(rep.line(), flush=True)
     return 0
@@ -59,10 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     g = sub.add_parser("generate", help="derive and export robot models into generated/")
-    g.add_argument("robots", nargs="*", help="preset names or TOML robot descriptions")
+    g.add_argument("robots", nargs="*", help="preset names, TOML robot descriptions or URDF files")
     g.add_argument("--all", action="store_true", help="every preset")
     g.add_argument("--out", default="generated", help="output root (default: generated); one folder per robot")
     g.add_argument("--force", action="store_true", help="regenerate even if the input is unchanged")
+    from servogen.robots.targets import add_generate_arguments
+
+    add_generate_arguments(g)
     g.set_defaults(func=_generate)
 
     from servogen.sim.cli_simulate import add_simulate_parser

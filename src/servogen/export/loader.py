@@ -26,33 +26,80 @@ from servogen.errors import InputError, ModelNotFound
 from servogen.export.c_code import c_identifier, compile_shared
 
 BACKENDS = ("compiled", "casadi", "sympy")
-_REPO = Path(__file__).resolve().parents[3]
+PRESETS_PACKAGE_DIR = "presets_generated"  # servogen/presets_generated/<preset>/: package data
 
 
+def presets_root() -> Path:
+    """The presets' generated artifacts shipped in the package (``servogen/presets_generated``)."""
+    from importlib import resources
+
+    return Path(str(resources.files("servogen") / PRESETS_PACKAGE_DIR))
 
 
 def generated_root() -> Path:
-    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the repository's ``generated/``."""
-    return Path(os.environ.get("SERVOGEN_GENERATED", _REPO / "generated"))
+    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the packaged presets."""
+    env = os.environ.get("SERVOGEN_GENERATED")
+    return Path(env) if env else presets_root()
 
 
-def build_root(model_dir: Path) -> Path:
-    """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR`` or ``build/`` beside ``generated/``."""
+def cache_root() -> Path:
+    """The per-user cache: ``$SERVOGEN_CACHE`` or the platform's user cache folder
+    (``~/.cache/servogen`` on Linux). Never inside the installed package or the sources."""
+    env = os.environ.get("SERVOGEN_CACHE")
+    if env:
+        return Path(env)
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("servogen", appauthor=False))
+
+
+def build_root(model_dir: Path | None = None) -> Path:
+    """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR``, else ``build/`` in the per-user
+    cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
+    cache serves every model folder (``model_dir`` is accepted for compatibility)."""
     env = os.environ.get("SERVOGEN_BUILD_DIR")
-    return Path(env) if env else Path(model_dir).resolve().parent.parent / "build"
+    return Path(env) if env else cache_root() / "build"
+
+
+def search_path(robot) -> list[Path]:
+    """The folders :func:`load` tries for ``robot``, in order: the path itself, then
+    ``./generated/<robot>`` (what ``servogen generate`` writes), then
+    ``$SERVOGEN_GENERATED/<robot>`` if set, then the packaged presets."""
+    p = Path(str(robot))
+    out = [p, Path.cwd() / "generated" / str(robot)]
+    env = os.environ.get("SERVOGEN_GENERATED")
+    if env:
+        out.append(Path(env) / str(robot))
+    out.append(presets_root() / str(robot))
+    seen, uniq = set(), []
+    for c in out:
+        if c not in seen:
+            seen.add(c)
+            uniq.append(c)
+    return uniq
 
 
 def resolve(robot) -> Path:
-    p = Path(str(robot))
-    if (p / "manifest.json").is_file():
-        return p
-    cand = generated_root() / str(robot)
-    if (cand / "manifest.json").is_file():
-        return cand
+    tried = search_path(robot)
+    for cand in tried:
+        if (cand / "manifest.json").is_file():
+            return cand
+    name = Path(str(robot)).name
+    hint = (f"`servogen generate {name}`" if name in _preset_names()
+            else f"`servogen generate {name}.toml` (your description; writes ./generated/<name>)")
     raise ModelNotFound(
-        f"no generated model for {robot!r} (looked in {p} and {cand}); "
-        f"run `servogen generate {robot}` (or `make generate`) first"
+        f"no generated model for {str(robot)!r} (looked in {', '.join(str(c) for c in tried)}); "
+        f"run {hint} first, or give the folder that holds manifest.json"
     )
+
+
+def _preset_names() -> list[str]:
+    try:
+        from servogen.robots import preset_names
+
+        return preset_names()
+    except Exception:  # noqa: BLE001 - only for the hint in an error message
+        return []
 
 
 class FastFunction:
@@ -282,12 +329,18 @@ def _checked(a, d, where) -> np.ndarray:
 
 
 def load(robot, backend: str = "compiled") -> Model:
-    """Load a generated model by preset name or by the path of a ``generated/<robot>`` folder.
+    """Load a generated model by name or by the path of a ``generated/<robot>`` folder.
+
+    A name is looked up in ``./generated/<name>`` (what ``servogen generate`` writes),
+    ``$SERVOGEN_GENERATED/<name>`` if set, then the presets shipped in the package
+    (:func:`search_path`); compiled libraries are built in the per-user cache
+    (:func:`build_root`).
 
     Parameters
     ----------
     robot : str or path
-        ``"a465_planar"``, ``"pelican"``, ``"puma560"`` or a folder holding ``manifest.json``.
+        A name (``"a465_planar"``, ``"pelican"``, ``"puma560"``, ``"my_arm"``) or a folder
+        holding ``manifest.json``.
     backend : {"compiled", "casadi", "sympy"}
         Which implementation evaluates the functions (see the module docstring).
     """
