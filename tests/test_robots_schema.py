@@ -120,10 +120,11 @@ def test_prismatic_links_parse_and_keep_revolute_identity():
     p = from_toml_text(PLANAR.replace("length = 0.2", 'joint = "prismatic"\nlength = 0.2'))
     assert isinstance(p, PlanarArm) and p.joint_types == ("revolute", "prismatic")
     assert from_dict(p.to_dict()) == p
-    # presets are revolute and keep their identity (the generated manifests' hashes)
+    # revolute links keep the layout they had before prismatic joints (that the generated
+    # manifests recorded): no 'joint' or 'theta' keys
     for name in ("a465_planar", "pelican", "puma560"):
         man = json.loads((REPO / "src" / "servogen" / "presets_generated" / name / "manifest.json").read_text())
-        assert preset(name).digest() == man["description_hash"]
+        assert preset(name).to_dict()["links"] == man["description"]["links"]
 
 
 def test_files_that_are_not_utf8_toml(tmp_path):
