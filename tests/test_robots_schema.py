@@ -84,7 +84,9 @@ def test_message_names_file_table_key_value_and_range(tmp_path):
     assert "links[2] (link 2), key 'm' = True: expected a number" in _msg(DescriptionError, load_robot, str(p))
     p.write_text(PLANAR.replace("m = 0.5", "m = 0.5\nvolume = 3"))
     msg = _msg(DescriptionError, load_robot, str(p))
-    assert "links[2] (link 2), unknown field 'volume' = 3" in msg and "allowed:" in msg and "Izz" in msg
+    assert msg == f"{p}: links[2] (link 2), unknown field 'volume' = 3; allowed: Izz, cx, cy, fc, fv, joint, length, m, zeros"
+    p.write_text(PLANAR.replace("Izz = 0.005\n", ""))
+    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: links[2] (link 2), missing field 'Izz'"
 
 
 def test_spatial_ranges():
@@ -155,7 +157,7 @@ def test_committed_json_schema_is_current():
     link = s["$defs"]["PlanarLinkSpec"]
     assert link["additionalProperties"] is False
     assert link["properties"]["m"]["minimum"] == 0 and link["properties"]["length"]["exclusiveMinimum"] == 0
-    assert set(link["required"]) == {"length", "m"}
+    assert set(link["required"]) == {"length", "m", "Izz"}
     assert s["$defs"]["SpatialSpec"]["properties"]["convention"]["enum"] == ["standard", "modified"]
 
 

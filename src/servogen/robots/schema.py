@@ -68,7 +68,7 @@ class PlanarLinkSpec(_Strict):
     m: NonNegative = Field(description="mass, kg")
     cx: Number = Field(0.0, description="centre of mass along the link, m")
     cy: Number = Field(0.0, description="centre of mass across the link, m")
-    Izz: Positive = Field(0.0, validate_default=True, description="inertia about the centre of mass, kg m^2 (> 0)")
+    Izz: Positive = Field(description="inertia about the centre of mass, kg m^2 (> 0)")
     fv: NonNegative = Field(0.0, description="viscous friction, N m s (N s for prismatic)")
     fc: NonNegative = Field(0.0, description="Coulomb friction (plant only)")
     zeros: list[str] = Field(default_factory=list, description=f"structural zeros among {', '.join(PLANAR_ZEROABLE)}")
@@ -248,8 +248,6 @@ def _explain(err: dict, allowed_keys) -> str:
         return f"= {_value(v)}: expected a list"
     if t in ("model_type", "model_attributes_type", "dict_type"):
         return f"= {_value(v)}: must be a table"
-    if t == "extra_forbidden":
-        return f"= {_value(v)}: unknown field; allowed: {', '.join(allowed_keys)}"
     if t == "too_short":
         return "must be a non-empty list"
     msg = err["msg"]
@@ -264,7 +262,7 @@ def _message(err: dict, spec: type[BaseModel], origin: str) -> str:
     if err["type"] == "missing":
         return f"{where}missing field {key!r}"
     if err["type"] == "extra_forbidden":
-        return f"{where}unknown field {key!r} {_explain(err, allowed)}"
+        return f"{where}unknown field {key!r} = {_value(err.get('input'))}; allowed: {', '.join(allowed)}"
     if key is None:  # a whole table or a whole-model check
         return f"{where.rstrip(', ')}: {_explain(err, allowed)}"
     if key == "links" and err["type"] in ("too_short", "value_error", "list_type"):
