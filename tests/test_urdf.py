@@ -220,3 +220,39 @@ def test_bad_urdfs(tmp_path):
     _bad(tmp_path, PRISMATIC_URDF, ["no movable joint"], base="l2", tip="bracket")
     _bad(tmp_path, PRISMATIC_URDF, ["'9x'", "C identifier"], name="9x")
     _bad(tmp_path, PRISMATIC_URDF.replace('damping="3.0"', 'damping="fast"'), ["'j2'", "damping", "fast"])
+
+
+# ---- property-based: mutated URDFs raise only servogen errors ----------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from servogen.errors import ServogenError  # noqa: E402
+
+_TOKENS = ["0", "-1", "nan", "inf", "1e400", "x", "", "1 2", "0 0 0", "fixed", "floating", "prismatic",
+           "base", "l1", "l3", "tool", "<", ">", "\"", "</joint>", "<link name='z'/>", "\x00"]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_mutated_urdfs_raise_only_servogen_errors(data, tmp_path):
+    import re
+
+    text = PRISMATIC_URDF
+    values = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
+    for _ in range(data.draw(st.integers(1, 3))):
+        i = data.draw(st.integers(0, len(values) - 1))
+        a, b = values[i]
+        new = data.draw(st.sampled_from(_TOKENS) | st.text(max_size=4))
+        text = text[:a] + new.replace('"', "'") + text[b:]
+        values = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
+        if not values:
+            break
+    p = tmp_path / "m.urdf"
+    p.write_bytes(text.encode("utf-8", "surrogatepass"))
+    try:
+        chain = load_urdf(p, base="base", tip="tool")
+    except ServogenError as e:
+        assert isinstance(e, (DescriptionError, InputFileError)) and "\n" not in str(e), str(e)
+        return
+    assert all(np.isfinite(chain.physical_vector()))

@@ -35,6 +35,7 @@ import numpy as np
 
 from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
+from servogen.robots.schema import check_inertia
 
 @dataclass(frozen=True)
 class URDFChain(Chain):
@@ -75,14 +76,22 @@ class _Body:
         self.mc = np.zeros(3) if self.mc is None else self.mc
         self.I_o = np.zeros((3, 3)) if self.I_o is None else self.I_o
 
-    def add(self, T: np.ndarray, inertial) -> None:
+    def add(self, T: np.ndarray, inertial, where: str) -> None:
         """Add a link's ``<inertial>`` whose link frame is at ``T`` in the body frame."""
         if inertial is None:
             return
-        m = float(inertial.mass or 0.0)
-        T_i = T @ (inertial.origin if inertial.origin is not None else np.eye(4))
+        m = _float(inertial.mass if inertial.mass is not None else 0.0, f"{where}: <mass value>")
+        if m < 0:
+            raise DescriptionError(f"{where}: <mass value> = {m!r} is negative; allowed: >= 0")
+        T_i = T @ _matrix(inertial.origin, f"{where}: <inertial><origin>")
         R, c = T_i[:3, :3], T_i[:3, 3]
         I_c = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), float)
+        if I_c.shape != (3, 3) or not np.all(np.isfinite(I_c)):
+            raise DescriptionError(f"{where}: <inertia> must be six finite numbers, got {I_c.tolist()!r}")
+        try:
+            check_inertia(I_c)
+        except ValueError as e:
+            raise DescriptionError(f"{where}: <inertia>: {e}") from None
         self.m += m
         self.mc = self.mc + m * c
         self.I_o = self.I_o + R @ I_c @ R.T + m * (c @ c * np.eye(3) - np.outer(c, c))
@@ -250,15 +259,15 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         """Merge ``link_name`` (at ``T`` in the body frame) and everything rigidly hung on
         it into ``body``: fixed joints, and movable joints off the chain held at zero (their
         origin only); the chain's own movable joints start the next body."""
-        body.add(T, links[link_name].inertial)
+        body.add(T, links[link_name].inertial, f"{where}: link {link_name!r}")
         for j in children.get(link_name, []):
             if j.name not in chain_joints:
-                attached(j.child, T @ _T(j), body)
+                attached(j.child, T @ _T(j, where), body)
 
     joints = []
     pending: list[Origin] = []       # fixed origins since the last movable joint
     for j in path_joints:
-        pending.append(_origin(_T(j)))
+        pending.append(_origin(_T(j, where)))
         if j.type == "fixed":
             continue
         axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
@@ -284,5 +293,12 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     return URDFChain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)
 
 
-def _T(j) -> np.ndarray:
-    return np.asarray(j.origin if j.origin is not None else np.eye(4), float)
+def _matrix(T, what: str) -> np.ndarray:
+    T = np.eye(4) if T is None else np.asarray(T, float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise DescriptionError(f"{what}: xyz and rpy must be finite numbers")
+    return T
+
+
+def _T(j, where: str) -> np.ndarray:
+    return _matrix(j.origin, f"{where}: joint {j.name!r} <origin>")
