@@ -235,6 +235,7 @@ _TOKENS = ["0", "-1", "nan", "inf", "1e400", "x", "", "1 2", "0 0 0", "fixed", "
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # yourdfpy's transforms of nan origins
 def test_mutated_urdfs_raise_only_servogen_errors(data, tmp_path):
     import re
 
@@ -256,3 +257,19 @@ def test_mutated_urdfs_raise_only_servogen_errors(data, tmp_path):
         assert isinstance(e, (DescriptionError, InputFileError)) and "\n" not in str(e), str(e)
         return
     assert all(np.isfinite(chain.physical_vector()))
+
+
+def test_chain_dict_round_trip_and_urdf_paths_in_load_robot(tmp_path):
+    from servogen.robots import from_dict, load_robot
+
+    chain = load_urdf(_erd(PANDA), base="panda_link0", tip="panda_hand", name="panda")
+    d = chain.to_dict()
+    assert d["kind"] == "urdf" and len(d["joints"]) == 7
+    back = from_dict(d)
+    assert back == chain and back.digest() == chain.digest()
+    with pytest.raises(DescriptionError, match="not a URDF chain"):
+        from_dict({**d, "joints": [{"name": "x"}]})
+    p = tmp_path / "r.urdf"
+    p.write_text(PRISMATIC_URDF)
+    with pytest.raises(DescriptionError, match="is a URDF: say which chain"):
+        load_robot(str(p))

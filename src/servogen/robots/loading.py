@@ -57,6 +57,12 @@ def load_robot(spec):
     if isinstance(spec, (PlanarArm, SpatialArm, Chain)):
         return spec
     p = Path(spec)
+    if p.suffix.lower() == ".urdf":
+        raise DescriptionError(
+            f"{str(p)!r} is a URDF: say which chain to model, with "
+            "servogen.robots.load_urdf(path, base=LINK, tip=LINK) or "
+            "`servogen generate robot.urdf --base LINK --tip LINK`"
+        )
     if p.suffix == ".toml" or p.exists():
         if not p.exists():
             raise DescriptionFileError(f"robot file {str(p)!r} does not exist")
@@ -83,6 +89,10 @@ def from_dict(data: dict, origin: str = "<dict>"):
     DescriptionError
         Naming ``origin``, the table (``links[2]``), the key, the value and the allowed range.
     """
+    if isinstance(data, dict) and data.get("kind") == "urdf":   # a chain read from a URDF
+        from servogen.robots.urdf import URDFChain
+
+        return URDFChain.from_dict(data, origin)
     spec = validate(data, origin)
     top = {k: v for k, v in data.items() if k not in ("kind", "links")}
     top["target"] = tuple(spec.target)

@@ -58,6 +58,24 @@ class URDFChain(Chain):
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
+    @classmethod
+    def from_dict(cls, d: dict, origin: str = "<dict>") -> URDFChain:
+        """The chain of :meth:`to_dict` (e.g. a generated manifest's ``description``)."""
+        def origins(seq):
+            return tuple(Origin(tuple(o["xyz"]), tuple(o["rpy"])) for o in seq)
+
+        try:
+            joints = tuple(
+                Joint(j["name"], j["type"], origins(j["origin"]), tuple(j["axis"]),
+                      Inertial(j["inertial"]["m"], tuple(j["inertial"]["com"]), tuple(j["inertial"]["inertia"]),
+                               origins(j["inertial"]["frame"])),
+                      j["fv"], j["fc"], j["offset"], tuple(j["zeros"]))
+                for j in d["joints"])
+            return cls(d["name"], joints, tuple(d["gravity"]), origins(d["tip"]), tuple(d["fields"]),
+                       bool(d["planar"]), d["source"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise DescriptionError(f"{origin}: not a URDF chain description ({type(e).__name__}: {e})") from None
+
 
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 SUPPORTED = ("revolute", "continuous", "prismatic", "fixed")
