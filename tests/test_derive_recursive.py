@@ -341,7 +341,7 @@ def _gcc():
 
 @pytest.mark.parametrize("name", ["a465_planar", "pelican", "puma560"])
 def test_generated_c_compiles_warning_free(name, tmp_path):
-    c = REPO / "generated" / name / f"{name}.c"
+    c = REPO / "src" / "servogen" / "presets_generated" / name / f"{name}.c"
     cmd = [_gcc(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-c", str(c), "-o",
            str(tmp_path / "x.o")]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -350,7 +350,7 @@ def test_generated_c_compiles_warning_free(name, tmp_path):
 
 def test_generated_c_pairs_sin_and_cos(tmp_path):
     """gcc merges the sin and cos of one joint angle into one sincos call."""
-    c = REPO / "generated" / "a465_planar" / "a465_planar.c"
+    c = REPO / "src" / "servogen" / "presets_generated" / "a465_planar" / "a465_planar.c"
     asm = tmp_path / "x.s"
     subprocess.run([_gcc(), "-std=c99", "-O2", "-S", str(c), "-o", str(asm)], check=True)
     text = asm.read_text()
