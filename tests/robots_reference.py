@@ -28,9 +28,9 @@ def rot(axis, angle) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-def transform(R=np.eye(3), p=(0, 0, 0)) -> np.ndarray:
+def transform(R=None, p=(0, 0, 0)) -> np.ndarray:
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
+    T[:3, :3], T[:3, 3] = (np.eye(3) if R is None else R), p
     return T
 
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from robots_reference import planar_chain, rnea
 
 import servogen
-from robots_reference import planar_chain, rnea
 from servogen.export.generate import generate
 from servogen.robots import from_toml_text
 
@@ -77,8 +77,8 @@ fv = 2.0
 """
 
 
-def _se3(R=np.eye(3), p=(0, 0, 0)) -> pin.SE3:
-    return pin.SE3(np.asarray(R, float), np.asarray(p, float))
+def _se3(R=None, p=(0, 0, 0)) -> pin.SE3:
+    return pin.SE3(np.eye(3) if R is None else np.asarray(R, float), np.asarray(p, float))
 
 
 def _rx(a):

@@ -11,8 +11,8 @@ import numpy as np
 import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from robots_reference import planar_chain, rnea
+
 import servogen
 from servogen.derive.model import derive
 from servogen.export.generate import generate

@@ -15,7 +15,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from servogen.errors import DescriptionError, InputFileError, ServogenError
-from servogen.robots import PlanarArm, SpatialArm, from_dict, from_toml_text, load_robot, preset
+from servogen.robots import (
+    PlanarArm,
+    SpatialArm,
+    from_dict,
+    from_toml_text,
+    load_robot,
+    preset,
+)
 from servogen.robots.schema import json_schema, json_schema_text
 
 REPO = Path(__file__).resolve().parents[1]

@@ -6,14 +6,17 @@ URDFs end in one clear error each."""
 from __future__ import annotations
 
 import importlib.metadata
+import re
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from robots_reference import RefJoint, mass_matrix, rnea, rpy, transform
-from servogen.errors import DescriptionError, InputFileError
+
+from servogen.errors import DescriptionError, InputFileError, ServogenError
 from servogen.robots.urdf import load_urdf
 
 
@@ -224,11 +227,6 @@ def test_bad_urdfs(tmp_path):
 
 # ---- property-based: mutated URDFs raise only servogen errors ----------------------------
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from servogen.errors import ServogenError  # noqa: E402
-
 _TOKENS = ["0", "-1", "nan", "inf", "1e400", "x", "", "1 2", "0 0 0", "fixed", "floating", "prismatic",
            "base", "l1", "l3", "tool", "<", ">", "\"", "</joint>", "<link name='z'/>", "\x00"]
 
@@ -237,8 +235,6 @@ _TOKENS = ["0", "-1", "nan", "inf", "1e400", "x", "", "1 2", "0 0 0", "fixed", "
 @given(data=st.data())
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # yourdfpy's transforms of nan origins
 def test_mutated_urdfs_raise_only_servogen_errors(data, tmp_path):
-    import re
-
     text = PRISMATIC_URDF
     values = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
     for _ in range(data.draw(st.integers(1, 3))):

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_urdf import PRISMATIC_URDF
 
 import servogen
 from servogen.cli import main as cli_main
 from servogen.errors import ModelNotFound
 from servogen.export.loader import build_root, cache_root, presets_root
-from test_urdf import PRISMATIC_URDF
 
 TOML = """\
 name = "my_arm"
@@ -64,7 +64,7 @@ def test_bad_generate_inputs_exit_2_with_one_line(tmp_path, argv, words):
     (tmp_path / "notxml.urdf").write_text("robot: not xml\n")
     (tmp_path / "my.toml").write_text(TOML)
     p = subprocess.run([sys.executable, "-m", "servogen.cli", "generate", *argv], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=120)
+                       check=False, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_urdf import PANDA, PRISMATIC_URDF, UR5, _erd, pin_model, pin_q
 
 import servogen
 from servogen.export.generate import generate
 from servogen.robots.urdf import load_urdf
-from test_urdf import PANDA, PRISMATIC_URDF, UR5, _erd, pin_model, pin_q
 
 CASES = {
     "ur5": (UR5, "base_link", "ee_link", []),
@@ -77,7 +77,7 @@ def test_generated_functions_match_pinocchio(generated, name):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_base_parameter_count_is_the_rank_of_pinocchios_regressor(generated, name):
-    chain, m, model, data = generated(name)
+    _, m, model, data = generated(name)
     rng = np.random.default_rng(11)
     blocks = []
     for _ in range(max(20, 12 * model.nv)):

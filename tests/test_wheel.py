@@ -76,7 +76,7 @@ def _dep_dirs() -> list[str]:
 
 
 def _run(args, cwd, env, timeout=300):
-    p = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(args, cwd=cwd, env=env, check=False, capture_output=True, text=True, timeout=timeout)
     assert p.returncode == 0, f"{args} failed ({p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-3000:]}"
     return p.stdout
 
@@ -93,7 +93,7 @@ def test_wheel_in_a_fresh_venv_from_an_empty_folder(tmp_path):
         shutil.copy(REPO / f, src / f)
     dist = tmp_path / "dist"
     p = subprocess.run([sys.executable, "-m", "build", "--wheel", "--outdir", str(dist), str(src)],
-                       capture_output=True, text=True, timeout=600)
+                       check=False, capture_output=True, text=True, timeout=600)
     if p.returncode != 0 and any(w in p.stdout + p.stderr for w in ("NewConnectionError", "Could not find a version")):
         pytest.skip("python -m build needs the package index for its build environment")
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]

@@ -1,4 +1,4 @@
-"""Robot descriptions: dataclasses, TOML loading and validation, named presets."""
+"""Robot descriptions: dataclasses, TOML and URDF loading, validation (pydantic), the chain form, presets."""
 
 from servogen.robots.description import (
     DescriptionError,
@@ -7,8 +7,13 @@ from servogen.robots.description import (
     SpatialArm,
     SpatialLink,
 )
-from servogen.robots.loading import from_dict, from_toml_text, load_robot, preset, preset_names
-
+from servogen.robots.loading import (
+    from_dict,
+    from_toml_text,
+    load_robot,
+    preset,
+    preset_names,
+)
 
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, **kwargs):

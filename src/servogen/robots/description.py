@@ -15,15 +15,13 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from servogen.errors import DescriptionError
-from servogen.robots.schema import (  # noqa: F401  (re-exported layout constants)
+from servogen.robots.schema import (
     PLANAR_FIELDS,
     PLANAR_ZEROABLE,
     SPATIAL_FIELDS,
     SPATIAL_ZEROABLE,
     validate,
 )
-
-
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from servogen.errors import DescriptionError
 
@@ -251,7 +258,7 @@ def _explain(err: dict, allowed_keys) -> str:
     if t == "too_short":
         return "must be a non-empty list"
     msg = err["msg"]
-    return msg[len("Value error, "):] if msg.startswith("Value error, ") else msg
+    return msg.removeprefix("Value error, ")
 
 
 def _message(err: dict, spec: type[BaseModel], origin: str) -> str:
@@ -267,7 +274,7 @@ def _message(err: dict, spec: type[BaseModel], origin: str) -> str:
         return f"{where.rstrip(', ')}: {_explain(err, allowed)}"
     if key == "links" and err["type"] in ("too_short", "value_error", "list_type"):
         return f"{where}key 'links' must be a non-empty list of [[links]] tables, got {_value(err.get('input'))}"
-    if key.startswith("target") or key.startswith("zeros"):
+    if key.startswith(("target", "zeros")):
         key = key.split(".")[0]
     if err["type"] == "value_error":
         return f"{where}key {key!r} = {_value(err.get('input'))}: {_explain(err, allowed)}"

@@ -37,6 +37,7 @@ from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
 from servogen.robots.schema import check_inertia
 
+
 @dataclass(frozen=True)
 class URDFChain(Chain):
     """A :class:`Chain` read from a URDF, with what the generator records of a description:
