@@ -56,12 +56,20 @@ def test_generate_urdf_from_the_command_line(tmp_path, capsys, monkeypatch):
     (["slider.urdf", "--base", "base", "--tip", "nowhere"], ["no link 'nowhere'"]),
     (["slider.urdf", "--base", "base", "--tip", "tool", "--name", "9 bad"], ["C identifier"]),
     (["notxml.urdf", "--base", "a", "--tip", "b"], ["not XML"]),
+    (["loop.urdf", "--base", "base", "--tip", "tool"], ["closed loop", "'jloop'"]),
+    (["mimic.urdf", "--base", "base", "--tip", "tool"], ["mimic"]),
+    (["floating.urdf", "--base", "base", "--tip", "tool"], ["'floating'", "supported"]),
+    (["slider.urdf", "--base", "l2", "--tip", "l1"], ["no chain from 'l2' to 'l1'"]),
     (["my.toml", "--base", "a", "--tip", "b"], ["URDF files only"]),
     (["my.toml", "--name", "9 bad"], ["C identifier"]),
 ])
 def test_bad_generate_inputs_exit_2_with_one_line(tmp_path, argv, words):
     (tmp_path / "slider.urdf").write_text(PRISMATIC_URDF)
     (tmp_path / "notxml.urdf").write_text("robot: not xml\n")
+    (tmp_path / "loop.urdf").write_text(PRISMATIC_URDF.replace(
+        "</robot>", '<joint name="jloop" type="fixed"><parent link="l3"/><child link="l1"/></joint></robot>'))
+    (tmp_path / "mimic.urdf").write_text(PRISMATIC_URDF.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1"/>'))
+    (tmp_path / "floating.urdf").write_text(PRISMATIC_URDF.replace('name="j3" type="continuous"', 'name="j3" type="floating"'))
     (tmp_path / "my.toml").write_text(TOML)
     p = subprocess.run([sys.executable, "-m", "servogen.cli", "generate", *argv], cwd=tmp_path,
                        check=False, capture_output=True, text=True, timeout=120)
