@@ -1,6 +1,7 @@
 """URDF input: the chain parsed from a URDF reproduces Pinocchio's dynamics of the same
 file (reduced where joints are held) — rnea, crba and gravity at random states to 1e-9 —
-for the UR5, the Franka Panda (to panda_hand, fingers held) and a prismatic test arm; bad
+for the UR5, the Franka Panda (to panda_hand, fingers held), a prismatic test arm and random
+trees (fixed links, held branches) written by hypothesis; bad
 URDFs end in one clear error each."""
 
 from __future__ import annotations
@@ -269,3 +270,79 @@ def test_chain_dict_round_trip_and_urdf_paths_in_load_robot(tmp_path):
     p.write_text(PRISMATIC_URDF)
     with pytest.raises(DescriptionError, match="is a URDF: say which chain"):
         load_robot(str(p))
+
+
+@st.composite
+def random_urdfs(draw):
+    """A random tree: a chain of 1-4 movable joints (revolute, continuous, prismatic) with
+    fixed links between them, and branches off the chain (fixed and movable, to be held)."""
+    f = st.floats(-1.0, 1.0)
+    links, joints, held = [], [], []
+    counter = iter(range(1000))
+
+    def inertial():
+        if draw(st.booleans()) and len(links) > 0 and draw(st.integers(0, 4)) == 0:
+            return ""   # a link without <inertial>
+        a = np.array([draw(f) for _ in range(9)]).reshape(3, 3)
+        I = a @ a.T * 0.1 + np.eye(3) * 0.01
+        xyz = " ".join(f"{draw(f) * 0.2:.6g}" for _ in range(3))
+        rpy = " ".join(f"{draw(f) * 3:.6g}" for _ in range(3))
+        return (f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{draw(st.floats(0.0, 3.0)):.6g}"/>'
+                f'<inertia ixx="{I[0, 0]:.9g}" ixy="{I[0, 1]:.9g}" ixz="{I[0, 2]:.9g}" iyy="{I[1, 1]:.9g}" '
+                f'iyz="{I[1, 2]:.9g}" izz="{I[2, 2]:.9g}"/></inertial>')
+
+    def link(name):
+        links.append(f'<link name="{name}">{inertial()}</link>')
+        return name
+
+    def joint(kind, parent, child):
+        name = f"j{next(counter)}"
+        xyz = " ".join(f"{draw(f) * 0.3:.6g}" for _ in range(3))
+        rpy = " ".join(f"{draw(f) * 3:.6g}" for _ in range(3))
+        axis = np.array([draw(f) for _ in range(3)]) + np.array([0, 0, 1.5])
+        extra = ""
+        if kind != "fixed":
+            extra = f'<axis xyz="{" ".join(f"{x:.6g}" for x in axis)}"/>'
+            if kind in ("revolute", "prismatic"):
+                extra += '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
+        joints.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                      f'<origin xyz="{xyz}" rpy="{rpy}"/>{extra}</joint>')
+        return name
+
+    def branch(parent, depth):
+        for _ in range(draw(st.integers(0, 1 if depth else 2))):
+            kind = draw(st.sampled_from(["fixed", "revolute", "prismatic"]))
+            child = link(f"b{next(counter)}")
+            name = joint(kind, parent, child)
+            if kind != "fixed":
+                held.append(name)
+            if depth < 1:
+                branch(child, depth + 1)
+
+    prev = link("base")
+    chain = []
+    for _ in range(draw(st.integers(1, 4))):
+        for _ in range(draw(st.integers(0, 1))):
+            nxt = link(f"f{next(counter)}")
+            joint("fixed", prev, nxt)
+            prev = nxt
+        nxt = link(f"m{next(counter)}")
+        chain.append(joint(draw(st.sampled_from(["revolute", "continuous", "prismatic"])), prev, nxt))
+        branch(nxt, 0)
+        prev = nxt
+    tip = link("tip")
+    joint("fixed", prev, tip)
+    text = '<?xml version="1.0"?>\n<robot name="rand">' + "".join(links) + "".join(joints) + "</robot>"
+    return text, chain, held
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=random_urdfs(), seed=st.integers(0, 2**16))
+def test_random_urdf_trees_match_pinocchio(case, seed, tmp_path_factory):
+    text, chain_joints, held = case
+    p = tmp_path_factory.mktemp("rand") / "rand.urdf"
+    p.write_text(text)
+    chain = load_urdf(p, base="base", tip="tip")
+    assert [j.name for j in chain.joints] == chain_joints
+    model, data = pin_model(text, held, xml=True)
+    compare(chain, model, data, seed=seed, samples=2)
