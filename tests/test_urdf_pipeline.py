@@ -86,3 +86,16 @@ def test_base_parameter_count_is_the_rank_of_pinocchios_regressor(generated, nam
                                                       rng.normal(size=m.n), rng.normal(size=m.n)).copy())
     rank = _rank(np.vstack(blocks))
     assert m.n_theta == rank + m.n, (m.theta_names, rank)  # + one FV column per joint
+
+
+def test_compiled_backend_agrees(generated, tmp_path, monkeypatch):
+    monkeypatch.setenv("SERVOGEN_BUILD_DIR", str(tmp_path / "build"))
+    _, m, _, _ = generated("panda")
+    c = servogen.load(m.path, backend="compiled")
+    assert (tmp_path / "build") in c.library.parents
+    rng = np.random.default_rng(3)
+    q, qd, qdd = rng.normal(size=(3, m.n))
+    for name, args in (("inverse_dynamics", (q, qd, qdd, m.pi_nominal)), ("regressor", (q, qd, qdd)),
+                       ("inertia", (q, m.pi_nominal)), ("fk", (q,))):
+        want = m.call(name, *args)
+        np.testing.assert_allclose(c.call(name, *args), want, rtol=0, atol=1e-12 * (1 + np.abs(want).max()))
