@@ -6,7 +6,9 @@ URDFs end in one clear error each."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.metadata
+import json
 import re
 from pathlib import Path
 
@@ -260,12 +262,11 @@ def test_chain_dict_round_trip_and_urdf_paths_in_load_robot(tmp_path):
     from servogen.robots import from_dict, load_robot
 
     chain = load_urdf(_erd(PANDA), base="panda_link0", tip="panda_hand", name="panda")
-    d = chain.to_dict()
-    assert d["kind"] == "urdf" and len(d["joints"]) == 7
-    back = from_dict(d)
-    assert back == chain and back.digest() == chain.digest()
-    with pytest.raises(DescriptionError, match="not a URDF chain"):
-        from_dict({**d, "joints": [{"name": "x"}]})
+    d = {"chain": json.loads(json.dumps(dataclasses.asdict(chain)))}   # a manifest's description
+    assert len(d["chain"]["joints"]) == 7
+    assert from_dict(d) == chain
+    with pytest.raises(DescriptionError, match="not a chain description"):
+        from_dict({"chain": {**d["chain"], "joints": [{"name": "x"}]}})
     p = tmp_path / "r.urdf"
     p.write_text(PRISMATIC_URDF)
     with pytest.raises(DescriptionError, match="is a URDF: say which chain"):

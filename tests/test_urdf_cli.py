@@ -18,6 +18,7 @@ import servogen
 from servogen.cli import main as cli_main
 from servogen.errors import ModelNotFound
 from servogen.export.loader import build_root, cache_root, presets_root
+from servogen.robots import from_dict, load_urdf
 
 TOML = """\
 name = "my_arm"
@@ -41,7 +42,8 @@ def test_generate_urdf_from_the_command_line(tmp_path, capsys, monkeypatch):
     assert cli_main(["generate", "slider.urdf", "--base", "base", "--tip", "tool", "--name", "slider"]) == 0
     assert "slider: generated" in capsys.readouterr().out
     man = json.loads((tmp_path / "generated" / "slider" / "manifest.json").read_text())
-    assert man["kind"] == "urdf" and man["n"] == 3 and man["description"]["joints"][1]["type"] == "prismatic"
+    assert man["n"] == 3 and man["description"]["chain"]["joints"][1]["type"] == "prismatic"
+    assert from_dict(man["description"]) == load_urdf("slider.urdf", base="base", tip="tool", name="slider")
     m = servogen.load("slider", backend="casadi")          # found in ./generated
     assert m.path == tmp_path / "generated" / "slider"
     q = np.array([0.1, 0.05, -0.3])

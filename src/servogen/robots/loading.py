@@ -10,7 +10,7 @@ from importlib import resources
 from pathlib import Path
 
 from servogen.errors import DescriptionError, InputFileError
-from servogen.robots.chain import Chain
+from servogen.robots.chain import Chain, Inertial, Joint, Origin
 from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
 from servogen.robots.schema import validate
 
@@ -89,10 +89,8 @@ def from_dict(data: dict, origin: str = "<dict>"):
     DescriptionError
         Naming ``origin``, the table (``links[2]``), the key, the value and the allowed range.
     """
-    if isinstance(data, dict) and data.get("kind") == "urdf":   # a chain read from a URDF
-        from servogen.robots.urdf import URDFChain
-
-        return URDFChain.from_dict(data, origin)
+    if isinstance(data, dict) and set(data) == {"chain"}:   # a chain given directly (URDF)
+        return chain_from_dict(data["chain"], origin)
     spec = validate(data, origin)
     top = {k: v for k, v in data.items() if k not in ("kind", "links")}
     top["target"] = tuple(spec.target)
@@ -108,3 +106,22 @@ def from_dict(data: dict, origin: str = "<dict>"):
         return SpatialArm(links=tuple(SpatialLink(**{"d": 0.0, **ld}) for ld in links), **top)
     except DescriptionError as e:  # only what the file format cannot see
         raise DescriptionError(f"{origin}: {e}") from None
+
+
+def chain_from_dict(d: dict, origin: str = "<dict>") -> Chain:
+    """The :class:`Chain` of ``dataclasses.asdict(chain)`` in JSON form (what a generated
+    manifest records as ``description["chain"]`` for a chain given directly, e.g. a URDF's)."""
+    def origins(seq):
+        return tuple(Origin(tuple(o["xyz"]), tuple(o["rpy"])) for o in seq)
+
+    try:
+        joints = tuple(
+            Joint(j["name"], j["type"], origins(j["origin"]), tuple(j["axis"]),
+                  Inertial(j["inertial"]["m"], tuple(j["inertial"]["com"]), tuple(j["inertial"]["inertia"]),
+                           origins(j["inertial"]["frame"])),
+                  j["fv"], j["fc"], j["offset"], tuple(j["zeros"]))
+            for j in d["joints"])
+        return Chain(d["name"], joints, tuple(d["gravity"]), origins(d["tip"]), tuple(d["fields"]),
+                     bool(d["planar"]), d["source"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise DescriptionError(f"{origin}: not a chain description ({type(e).__name__}: {e})") from None

@@ -23,12 +23,10 @@ link or joint.
 
 from __future__ import annotations
 
-import hashlib
 import io
-import json
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,47 +34,6 @@ import numpy as np
 from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
 from servogen.robots.schema import check_inertia
-
-
-@dataclass(frozen=True)
-class URDFChain(Chain):
-    """A :class:`Chain` read from a URDF, with what the generator records of a description:
-    ``kind`` (``"urdf"``), ``field_names`` (the spatial layout of ``pi``), ``to_dict()`` (every
-    number of the chain) and ``digest()`` (its SHA-256, the model's identity)."""
-
-    kind = "urdf"
-
-    @property
-    def field_names(self) -> tuple[str, ...]:
-        return self.fields
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["kind"] = self.kind
-        return json.loads(json.dumps(d))  # tuples -> lists: the JSON layout
-
-    def digest(self) -> str:
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
-
-    @classmethod
-    def from_dict(cls, d: dict, origin: str = "<dict>") -> URDFChain:
-        """The chain of :meth:`to_dict` (e.g. a generated manifest's ``description``)."""
-        def origins(seq):
-            return tuple(Origin(tuple(o["xyz"]), tuple(o["rpy"])) for o in seq)
-
-        try:
-            joints = tuple(
-                Joint(j["name"], j["type"], origins(j["origin"]), tuple(j["axis"]),
-                      Inertial(j["inertial"]["m"], tuple(j["inertial"]["com"]), tuple(j["inertial"]["inertia"]),
-                               origins(j["inertial"]["frame"])),
-                      j["fv"], j["fc"], j["offset"], tuple(j["zeros"]))
-                for j in d["joints"])
-            return cls(d["name"], joints, tuple(d["gravity"]), origins(d["tip"]), tuple(d["fields"]),
-                       bool(d["planar"]), d["source"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise DescriptionError(f"{origin}: not a URDF chain description ({type(e).__name__}: {e})") from None
-
 
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 SUPPORTED = ("revolute", "continuous", "prismatic", "fixed")
@@ -192,7 +149,7 @@ def _float(x, what) -> float:
 
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
-              g0: float = 9.81) -> URDFChain:
+              g0: float = 9.81) -> Chain:
     """The chain from ``base`` to ``tip`` of a URDF file.
 
     Parameters
@@ -208,7 +165,8 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
 
     Returns
     -------
-    URDFChain
+    Chain
+        Give it to :func:`servogen.export.generate.generate` like a description.
 
     Raises
     ------
@@ -309,7 +267,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         raise DescriptionError(f"{where}: name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
     g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
     source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
-    return URDFChain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)
+    return Chain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)
 
 
 def _matrix(T, what: str) -> np.ndarray:
