@@ -22,7 +22,7 @@ import servogen
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 2  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 3  # bump when the generated output changes for the same input
 CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
 
 
@@ -45,6 +45,29 @@ def _versions() -> dict:
 
     return {"servogen": servogen.__version__, "sympy": sympy.__version__, "casadi": ca.__version__,
             "generator": GENERATOR_VERSION}
+
+
+class _ChainSource:
+    """A :class:`~servogen.robots.chain.Chain` given directly (e.g. converted from URDF),
+    with the few description methods generation needs."""
+
+    def __init__(self, chain):
+        from dataclasses import asdict
+
+        self.chain, self.name, self.n = chain, chain.name, chain.n
+        self.kind = "planar" if chain.planar else "spatial"
+        self.field_names = chain.fields
+        self._dict = {"chain": asdict(chain)}
+
+    def physical_vector(self):
+        return np.array(self.chain.physical_vector(), float)
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(self._dict))
+
+    def digest(self) -> str:
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
 
 
 def input_key(robot) -> str:
@@ -102,11 +125,14 @@ def _manifest(robot, model, funcs, key) -> dict:
 
 
 def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
-    """Derive, convert and write the artifacts of ``robot`` into ``out_dir``."""
-    from servogen.derive.model import derive
+    """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
+    description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
+    from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
 
-    robot = load_robot(robot)
+    from servogen.robots.chain import Chain
+
+    robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
     out_dir = Path(out_dir)
     key = input_key(robot)
     man_path = out_dir / "manifest.json"
@@ -118,7 +144,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             pass
     timings = {}
     t0 = time.perf_counter()
-    model = derive(robot)
+    model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     funcs, _ = build_functions(model)
