@@ -52,15 +52,24 @@ def run_peer(python: str | None, path: str | None):
     return out
 
 
-def peer_ops(code: dict, names: dict) -> int:
-    """``n_instructions`` of the peer's code as one SX function (dense outputs)."""
+def arithmetic(f) -> int:
+    """Instructions of an SX function that compute (no input, output or constant loads)."""
+    import casadi as ca
+
+    skip = (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST)
+    return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in skip)
+
+
+def peer_ops(code: dict, names: dict) -> tuple[int, int]:
+    """``n_instructions`` of the peer's code as one SX function (dense outputs), and its
+    arithmetic instructions alone."""
     import casadi as ca
     import sympy as sp
 
     from servogen.export.sympy_to_casadi import Converter
 
-    steps = [(sp.sympify(eval(s, vars(sp))), eval(e, vars(sp))) for s, e in code["steps"]]  # noqa: S307
-    outs = [eval(e, vars(sp)) for e in code["outputs"]]  # noqa: S307 - the peer's srepr
+    steps = [(sp.sympify(eval(s, vars(sp))), eval(e, vars(sp))) for s, e in code["steps"]]
+    outs = [eval(e, vars(sp)) for e in code["outputs"]]
     free = set().union(*(e.free_symbols for _, e in steps), *(e.free_symbols for e in outs)) - {s for s, _ in steps}
     sx = {s: ca.SX.sym(str(s)) for s in sorted(free, key=str)}
     conv = Converter(sx)
@@ -68,7 +77,7 @@ def peer_ops(code: dict, names: dict) -> int:
         conv.define(s, e)
     y = [conv.node(e) for e in outs]
     f = ca.Function("peer", [ca.vertcat(*sx.values())], [ca.cse(ca.densify(ca.vertcat(*y)))])
-    return int(f.n_instructions())
+    return int(f.n_instructions()), arithmetic(f)
 
 
 def std_of_pi_numbers(robot) -> dict:
@@ -223,6 +232,7 @@ def section_peer(work, peer_python=None, peer_path=None):
     res["ops"] = {k: int(m.manifest["functions"][k]["n_instructions"])
                   for k in ("inverse_dynamics", "inverse_dynamics_theta", "regressor", "forward_dynamics",
                             "forward_dynamics_theta")}
+    res["arith"] = {k: arithmetic(m.casadi(k)) for k in res["ops"]}
     res["c_kB"] = (m.path / "puma560.c").stat().st_size / 1e3
 
     # a465_planar inverse dynamics beside four libm trig calls, same loop
@@ -234,8 +244,8 @@ def section_peer(work, peer_python=None, peer_path=None):
     decl = ("int a465_planar_inverse_dynamics(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);\n"
             "void trig4(const double*, double*);")
     ta = c_loop(work, [_object(a.path / "a465_planar.c", work), _object(t4, work)], decl,
-                ["arg[0] = x; arg[1] = x + 2; arg[2] = x + 4; arg[3] = x + 6; "
-                 "a465_planar_inverse_dynamics(arg, res, iw, w, 0)", "trig4(x, out)"], Xa)
+                [("arg[0] = x; arg[1] = x + 2; arg[2] = x + 4; arg[3] = x + 6; "
+                 "a465_planar_inverse_dynamics(arg, res, iw, w, 0)"), "trig4(x, out)"], Xa)
     res["a465"] = {"inverse_dynamics": ta[0], "trig4": ta[1],
                    "ops": int(a.manifest["functions"]["inverse_dynamics"]["n_instructions"])}
 
