@@ -1,0 +1,374 @@
+"""A robot description as a MuJoCo model (MJCF): the independent plant's physics.
+
+:func:`to_mjcf` writes, from a :mod:`servogen.robots` description (planar or spatial DH,
+standard or modified) and optionally a true physical vector ``pi``, an MJCF document
+MuJoCo compiles and its viewer opens: one body per link with a hinge (or slide, for
+descriptions whose links say ``joint = "prismatic"``) joint, mass, centre of mass and the
+full inertia tensor about it (``fullinertia``), viscous friction as joint ``damping = fv``,
+Coulomb friction either as MuJoCo's ``frictionloss`` or left out (so the plant applies
+servogen's ``fc tanh(q'/v_s)`` as a force), one unlimited torque (force) motor per joint,
+gravity, the target as a site carrying a small emissive marker, and optionally the camera
+(:func:`camera_pose`, from the camera parameters of the image model).
+
+Frames. Planar arms move in the MuJoCo ``x, y`` plane (joints about ``z``), gravity
+``(0, -g0, 0)``; the camera looks down ``-z`` onto that plane. Spatial arms keep their
+base frame; gravity is ``(0, 0, -g0)``. A body's frame is the link frame at which its
+joint turns: for standard DH the body of link ``i`` is frame ``i-1`` turned by ``q_i``
+about its ``z`` (the link frame ``i`` is then a fixed transform inside it); for modified
+DH it is frame ``i`` itself.
+
+This module writes XML only: it knows nothing of servogen's generated functions or of
+rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+FRICTION_MODES = ("frictionloss", "tanh", "none")
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+
+MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)  # the target marker: pure emissive red
+LINK_RGBA = (0.55, 0.6, 0.65, 1.0)
+
+
+# ----------------------------------------------------------------------- geometry
+def _rz(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _quat(R):
+    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix (Shepperd's method)."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = [0.0] * 4
+        q[0] = (R[k, j] - R[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (R[j, i] + R[i, j]) / s
+        q[1 + k] = (R[k, i] + R[i, k]) / s
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def _num(v):
+    return repr(float(v))
+
+
+def _vec(v):
+    return " ".join(_num(x) for x in v)
+
+
+# ----------------------------------------------------------------------- descriptions
+def with_physical(robot, pi):
+    """The description with its physical fields replaced by the vector ``pi`` (the layout
+    of ``robot.physical_vector()``: per link the fields of ``robot.field_names``)."""
+    if pi is None:
+        return robot
+    pi = np.asarray(pi, float).ravel()
+    names = robot.field_names
+    if pi.size != len(names) * robot.n:
+        raise ValueError(f"pi has {pi.size} values; robot {robot.name!r} needs "
+                         f"{len(names) * robot.n} ({len(names)} per link)")
+    links = [replace(L, **{k: float(pi[i * len(names) + j]) for j, k in enumerate(names)})
+             for i, L in enumerate(robot.links)]
+    return replace(robot, links=tuple(links))
+
+
+def _joint_kind(link):
+    kind = getattr(link, "joint", "revolute")
+    if kind not in ("revolute", "prismatic"):
+        raise ValueError(f"link joint = {kind!r}: MJCF export knows 'revolute' and 'prismatic'")
+    return "slide" if kind == "prismatic" else "hinge"
+
+
+def _links(robot):
+    """Per link: ``(joint kind, body pose in parent (p, R), link-frame pose in body (p, R),
+    inertia tensor about the COM in the link frame, COM in the link frame, capsule from,
+    capsule to)``; poses for ``q = 0``."""
+    out = []
+    if robot.kind == "planar":
+        for L in robot.links:
+            if getattr(L, "joint", "revolute") != "revolute":
+                raise ValueError(f"robot {robot.name!r}: planar MJCF export has revolute joints only")
+            I = np.diag([L.Izz, L.Izz, L.Izz])  # only Izz acts in the plane; a valid tensor
+            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, 0.0]),
+                            I=I, link_p=np.zeros(3), link_R=np.eye(3),
+                            child_p=np.array([L.length, 0.0, 0.0]), child_R=np.eye(3), m=L.m,
+                            fv=L.fv, fc=L.fc, seg=(np.zeros(3), np.array([L.length, 0.0, 0.0]))))
+        return out
+    from servogen.robots.description import inertia_matrix
+
+    for L in robot.links:
+        prismatic = getattr(L, "joint", "revolute") == "prismatic"
+        # a prismatic joint's variable is d (offset along z at q = 0 is d itself)
+        th0 = L.offset
+        if robot.convention == "standard":  # body = F_{i-1} Rz(q); link frame Rz(off) Tz(d) Tx(a) Rx(al)
+            R = _rz(th0) @ _rx(L.alpha)
+            p = _rz(th0) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, L.d])
+            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, L.cz]),
+                            I=inertia_matrix(L), link_p=p, link_R=R, child_p=p, child_R=R,
+                            m=L.m, fv=L.fv, fc=L.fc, seg=(np.zeros(3), p), pre=None,
+                            prismatic=prismatic))
+        else:  # modified: body = F_i = F_{i-1} Rx(al) Tx(a) Rz(q + off) Tz(d)
+            Rb = _rx(L.alpha) @ _rz(th0)
+            pb = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, L.d])
+            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, L.cz]),
+                            I=inertia_matrix(L), link_p=np.zeros(3), link_R=np.eye(3),
+                            body_p=pb, body_R=Rb, child_p=None, child_R=None, m=L.m,
+                            fv=L.fv, fc=L.fc, seg=None, prismatic=prismatic))
+    if robot.convention == "modified":  # draw each link towards the next joint
+        for a, b in zip(out, out[1:]):
+            a["seg"] = (np.zeros(3), b["body_p"])
+    return out
+
+
+# ----------------------------------------------------------------------- camera
+def camera_pose(camera):
+    """MuJoCo camera placement from the image model's camera parameters.
+
+    The image model (3) is ``y = alpha_l R_phi (x - [o1, o2]) + [u0, v0]`` with
+    ``alpha_l = alpha lambda / (o3 - lambda)``: a pinhole of focal length ``lambda`` at
+    ``o3 - lambda`` above the robot plane, pixels ``1/alpha`` m wide, image ``u`` along
+    ``(cos phi, sin phi)`` and ``v`` along ``(sin phi, -cos phi)`` of the plane, so the
+    camera looks down ``-z``. MuJoCo's camera frame has ``x`` to the image right and ``y``
+    up the image, so ``x_cam = (cos phi, sin phi, 0)``, ``y_cam = (-sin phi, cos phi, 0)``.
+
+    Returns a dict of MJCF camera attributes: ``pos``, ``xyaxes``, ``resolution``,
+    ``sensorsize`` (m), ``focal`` (m) and ``principal`` (m).
+
+    Pixel convention: servogen's ``(u, v)`` puts pixel centres at integers (OpenCV's); an
+    unshifted MuJoCo camera has its axis at ``((W - 1)/2, (H - 1)/2)`` in that convention,
+    and MuJoCo's ``principal`` moves the image by minus its value (measured), hence
+    ``principal = ((W - 1)/2 - u0, (H - 1)/2 - v0) / alpha``.
+    """
+    c, s = math.cos(camera.phi), math.sin(camera.phi)
+    W, H = int(round(camera.width)), int(round(camera.height))
+    pitch = 1.0 / camera.alpha
+    return {
+        "pos": (camera.o1, camera.o2, camera.o3 - camera.lam),
+        "xyaxes": (c, s, 0.0, -s, c, 0.0),
+        "resolution": (W, H),
+        "sensorsize": (W * pitch, H * pitch),
+        "focal": (camera.lam, camera.lam),
+        "principal": (((W - 1) / 2 - camera.u0) * pitch, ((H - 1) / 2 - camera.v0) * pitch),
+    }
+
+
+# ----------------------------------------------------------------------- MJCF
+def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e-4,
+            integrator="RK4", marker_radius=0.012, comment=None):
+    """The MJCF document of a robot.
+
+    Parameters
+    ----------
+    robot : PlanarArm or SpatialArm (:mod:`servogen.robots`)
+    pi : array_like or None, the physical vector to use instead of the description's (the
+        plant's *true* parameters)
+    camera : servogen.sim.camera.Camera or None, adds ``<camera name="camera">`` placed by
+        :func:`camera_pose` (planar arms)
+    friction : {"frictionloss", "tanh", "none"}
+        ``"frictionloss"``: Coulomb ``fc`` as MuJoCo's joint ``frictionloss`` (a soft
+        constraint solved with the dynamics, no smoothing velocity); ``"tanh"`` and
+        ``"none"`` leave it out (``"tanh"``: the plant applies ``fc tanh(q'/v_s)``)
+    timestep : float, s, MuJoCo's step (the plant's sub-step)
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+    marker_radius : float, m, radius of the emissive disc (planar) or sphere (spatial)
+        carried by the target site
+    comment : str or None, an XML comment at the top (what made the file)
+
+    Returns
+    -------
+    str
+    """
+    if friction not in FRICTION_MODES:
+        raise ValueError(f"friction = {friction!r}; expected one of {list(FRICTION_MODES)}")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator = {integrator!r}; expected one of {list(INTEGRATORS)}")
+    if not timestep > 0:
+        raise ValueError(f"timestep = {timestep!r} must be > 0")
+    robot = with_physical(robot, pi)
+    planar = robot.kind == "planar"
+    g0 = robot.g0 if robot.gravity else 0.0
+    gravity = (0.0, -g0, 0.0) if planar else (0.0, 0.0, -g0)
+    links = _links(robot)
+    unphysical = [i for i, lk in enumerate(links, 1) if not _physical(lk["I"])]
+    # link geometry sits below the plane z = 0 (planar) so that the camera above sees the
+    # marker, whose top face is the plane itself
+    zlink = -3.0 * marker_radius if planar else 0.0
+    rlink = 0.8 * marker_radius if planar else 0.02
+    lines = ['<?xml version="1.0"?>']
+    if comment:
+        lines.append(f"<!-- {comment.replace('--', '- -')} -->")
+    balance = ""
+    if unphysical:
+        lines.append(
+            f"<!-- links {unphysical} have inertia tensors that break the triangle inequality "
+            "(A + B >= C), which MuJoCo's compiler refuses: balanceinertia lets this file load "
+            "(in the viewer, with those tensors altered); servogen.sim.mjcf.compile_model "
+            "restores the exact tensors in the compiled model. -->")
+        balance = ' balanceinertia="true"'
+    massless = [i for i, lk in enumerate(links, 1) if lk["m"] <= 0]
+    if massless:
+        lines.append(
+            f"<!-- links {massless} are massless in the description; MuJoCo's compiler needs "
+            "moving bodies to have mass, so boundmass gives them 1e-9 kg here; "
+            "servogen.sim.mjcf.compile_model sets them back to 0. -->")
+        balance += ' boundmass="1e-9"'
+    lines += [
+        f'<mujoco model={quoteattr(robot.name)}>',
+        f'  <compiler angle="radian" inertiafromgeom="false" autolimits="true"{balance}/>',
+        f'  <option timestep="{_num(timestep)}" integrator="{integrator}" '
+        f'gravity="{_vec(gravity)}">',
+        '    <flag contact="disable"/>',
+        '  </option>',
+        '  <visual>',
+        '    <quality offsamples="8"/>',
+        '    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>',
+        '    <map znear="0.01"/>',
+        '  </visual>',
+        '  <asset>',
+        f'    <material name="marker" rgba="{_vec(MARKER_RGBA)}" emission="1" specular="0" '
+        'shininess="0"/>',
+        f'    <material name="link" rgba="{_vec(LINK_RGBA)}" specular="0.1"/>',
+        '  </asset>',
+        '  <worldbody>',
+    ]
+    if camera is not None:
+        cp = camera_pose(camera)
+        lines.append(
+            f'    <camera name="camera" mode="fixed" pos="{_vec(cp["pos"])}" '
+            f'xyaxes="{_vec(cp["xyaxes"])}" resolution="{cp["resolution"][0]} '
+            f'{cp["resolution"][1]}" sensorsize="{_vec(cp["sensorsize"])}" '
+            f'focal="{_vec(cp["focal"])}" principal="{_vec(cp["principal"])}"/>')
+    indent = "    "
+    closers = []
+    prev_child = (np.zeros(3), np.eye(3))  # pose of the next body in the current body
+    for i, lk in enumerate(links, 1):
+        if "body_p" in lk:  # modified DH: the body pose comes with the link
+            bp, bR = lk["body_p"], lk["body_R"]
+        else:
+            bp, bR = prev_child
+        lines.append(f'{indent}<body name="link{i}" pos="{_vec(bp)}" quat="{_vec(_quat(bR))}">')
+        ind = indent + "  "
+        jt = lk["kind"]
+        fl = f' frictionloss="{_num(lk["fc"])}"' if friction == "frictionloss" and lk["fc"] > 0 else ""
+        lines.append(f'{ind}<joint name="q{i}" type="{jt}" axis="0 0 1" pos="0 0 0" '
+                     f'damping="{_num(lk["fv"])}"{fl} armature="0"/>')
+        # inertial: COM and tensor given in the link frame, which sits at (link_p, link_R)
+        lp, lR = lk["link_p"], lk["link_R"]
+        com = lp + lR @ lk["c"]
+        I = lR @ lk["I"] @ lR.T
+        lines.append(f'{ind}<inertial pos="{_vec(com)}" mass="{_num(lk["m"])}" fullinertia="'
+                     f'{_vec((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>')
+        # a capsule along the link (visual only)
+        if lk["seg"] is not None:
+            a, b = lk["seg"]
+        else:  # modified DH: along the next body's offset, drawn by the next body
+            a, b = np.zeros(3), np.zeros(3)
+        a = a + [0.0, 0.0, zlink]
+        b = b + [0.0, 0.0, zlink]
+        if np.linalg.norm(b - a) > 1e-9:
+            lines.append(f'{ind}<geom type="capsule" fromto="{_vec(a)} {_vec(b)}" '
+                         f'size="{_num(rlink)}" material="link" contype="0" conaffinity="0"/>')
+        lines.append(f'{ind}<geom type="cylinder" pos="0 0 {_num(zlink)}" size="{_num(1.3 * rlink)} '
+                     f'{_num(1.2 * rlink)}" material="link" contype="0" conaffinity="0"/>')
+        if i == len(links):
+            _target_site(lines, ind, robot, lk, marker_radius, planar)
+        if lk["child_p"] is not None:
+            prev_child = (lk["child_p"], lk["child_R"])
+        closers.append(f"{indent}</body>")
+        indent = ind
+    lines += reversed(closers)
+    lines.append("  </worldbody>")
+    lines.append("  <actuator>")
+    for i in range(1, len(links) + 1):
+        lines.append(f'    <motor name="tau{i}" joint="q{i}" gear="1"/>')
+    lines.append("  </actuator>")
+    lines.append("</mujoco>")
+    return "\n".join(lines) + "\n"
+
+
+def _target_site(lines, ind, robot, lk, r, planar):
+    """The target as a site (its position is the plant's ``x``) carrying the marker geom."""
+    if planar:
+        L = robot.links[-1]
+        t = np.array([L.length + robot.target[0], robot.target[1], 0.0])
+        lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}"/>')
+        # a flat disc whose top face is the robot plane: its image is a disc centred on the
+        # image of the target point (a sphere's perspective image is not centred)
+        h = r / 10
+        lines.append(f'{ind}<geom name="marker" type="cylinder" pos="{_vec(t - [0, 0, h])}" '
+                     f'size="{_num(r)} {_num(h)}" material="marker" contype="0" conaffinity="0"/>')
+        return
+    t = lk["link_p"] + lk["link_R"] @ np.asarray(robot.target, float)
+    lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}"/>')
+    lines.append(f'{ind}<geom name="marker" type="sphere" pos="{_vec(t)}" size="{_num(r)}" '
+                 'material="marker" contype="0" conaffinity="0"/>')
+
+
+def _physical(I, tol=1e-12):
+    """True when the principal moments of ``I`` satisfy MuJoCo's ``A + B >= C``."""
+    w = np.linalg.eigvalsh(I)
+    return w[0] + w[1] >= w[2] - tol * max(1.0, w[2])
+
+
+def compile_model(robot, pi=None, **kw):
+    """Compile :func:`to_mjcf` into a ``mujoco.MjModel`` whose inertias are the
+    description's, exactly.
+
+    MuJoCo stores a body's mass as ``body_mass`` and its inertia as principal moments ``body_inertia`` about axes
+    ``body_iquat`` at ``body_ipos``, computed when compiling; a tensor that breaks the
+    triangle inequality (some published data sets, e.g. PUMA 560 link 3 as tabulated) only
+    compiles with ``balanceinertia``, which alters it, and a massless moving body only with
+    ``boundmass``. Here each such body's mass, principal moments and axes are set back to those of the exact tensor after compiling, and
+    ``mj_setConst`` recomputes what depends on them. Returns ``(model, xml)``.
+    """
+    import mujoco
+
+    xml = to_mjcf(robot, pi, **kw)
+    m = mujoco.MjModel.from_xml_string(xml)
+    links = _links(with_physical(robot, pi))
+    fixed = False
+    for i, lk in enumerate(links, 1):
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link{i}")
+        if lk["m"] <= 0:
+            m.body_mass[b] = 0.0
+            fixed = True
+        if _physical(lk["I"]):
+            continue
+        I = lk["link_R"] @ lk["I"] @ lk["link_R"].T
+        w, V = np.linalg.eigh(I)
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        m.body_inertia[b] = w
+        m.body_iquat[b] = _quat(V)
+        fixed = True
+    if fixed:
+        d = mujoco.MjData(m)
+        mujoco.mj_setConst(m, d)
+    return m, xml
+
+
+def write_mjcf(path, robot, pi=None, **kw):
+    """Write :func:`to_mjcf` to ``path`` (e.g. ``results/<run>/model.xml``); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(to_mjcf(robot, pi, **kw))
+    return path
