@@ -10,9 +10,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-import servogen  # noqa: E402
-from servogen.robots import from_dict  # noqa: E402
-from servogen.sim.mjcf import compile_model, to_mjcf, write_mjcf  # noqa: E402
+import servogen
+from servogen.robots import from_dict
+from servogen.sim.mjcf import compile_model, to_mjcf, write_mjcf
 
 MDH3 = {
     "name": "mdh3", "kind": "spatial", "convention": "modified", "gravity": True, "g0": 9.81,

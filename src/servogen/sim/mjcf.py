@@ -23,6 +23,7 @@ rendering.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -98,44 +99,47 @@ def _joint_kind(link):
     return "slide" if kind == "prismatic" else "hinge"
 
 
+def _link(L, c, I, *, link_p=None, link_R=None, child=None, body=None, seg=None):
+    """One link's MJCF data: joint kind, COM ``c`` and tensor ``I`` about it in the link
+    frame, the link frame's pose in the body frame, the next body's pose in this body
+    (``child``) or this body's pose in its parent (``body``), a segment to draw."""
+    return {"kind": _joint_kind(L), "c": np.asarray(c, float), "I": I, "m": L.m, "fv": L.fv,
+            "fc": L.fc, "link_p": np.zeros(3) if link_p is None else link_p,
+            "link_R": np.eye(3) if link_R is None else link_R, "child": child, "body": body,
+            "seg": seg}
+
+
 def _links(robot):
-    """Per link: ``(joint kind, body pose in parent (p, R), link-frame pose in body (p, R),
-    inertia tensor about the COM in the link frame, COM in the link frame, capsule from,
-    capsule to)``; poses for ``q = 0``."""
+    """Per link, :func:`_link` for ``q = 0``. A prismatic joint's variable adds to ``d``
+    (along the joint's ``z``), so the same fixed transforms serve both joint kinds."""
     out = []
     if robot.kind == "planar":
         for L in robot.links:
             if getattr(L, "joint", "revolute") != "revolute":
                 raise ValueError(f"robot {robot.name!r}: planar MJCF export has revolute joints only")
+            tip = np.array([L.length, 0.0, 0.0])
             I = np.diag([L.Izz, L.Izz, L.Izz])  # only Izz acts in the plane; a valid tensor
-            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, 0.0]),
-                            I=I, link_p=np.zeros(3), link_R=np.eye(3),
-                            child_p=np.array([L.length, 0.0, 0.0]), child_R=np.eye(3), m=L.m,
-                            fv=L.fv, fc=L.fc, seg=(np.zeros(3), np.array([L.length, 0.0, 0.0]))))
+            out.append(_link(L, [L.cx, L.cy, 0.0], I, child=(tip, np.eye(3)),
+                             seg=(np.zeros(3), tip)))
         return out
     from servogen.robots.description import inertia_matrix
 
     for L in robot.links:
-        prismatic = getattr(L, "joint", "revolute") == "prismatic"
-        # a prismatic joint's variable is d (offset along z at q = 0 is d itself)
-        th0 = L.offset
-        if robot.convention == "standard":  # body = F_{i-1} Rz(q); link frame Rz(off) Tz(d) Tx(a) Rx(al)
-            R = _rz(th0) @ _rx(L.alpha)
-            p = _rz(th0) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, L.d])
-            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, L.cz]),
-                            I=inertia_matrix(L), link_p=p, link_R=R, child_p=p, child_R=R,
-                            m=L.m, fv=L.fv, fc=L.fc, seg=(np.zeros(3), p), pre=None,
-                            prismatic=prismatic))
-        else:  # modified: body = F_i = F_{i-1} Rx(al) Tx(a) Rz(q + off) Tz(d)
-            Rb = _rx(L.alpha) @ _rz(th0)
-            pb = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, L.d])
-            out.append(dict(kind=_joint_kind(L), axis=(0, 0, 1), c=np.array([L.cx, L.cy, L.cz]),
-                            I=inertia_matrix(L), link_p=np.zeros(3), link_R=np.eye(3),
-                            body_p=pb, body_R=Rb, child_p=None, child_R=None, m=L.m,
-                            fv=L.fv, fc=L.fc, seg=None, prismatic=prismatic))
-    if robot.convention == "modified":  # draw each link towards the next joint
-        for a, b in zip(out, out[1:]):
-            a["seg"] = (np.zeros(3), b["body_p"])
+        c = [L.cx, L.cy, L.cz]
+        if robot.convention == "standard":
+            # body = F_{i-1} Rz(q); link frame F_i = body Rz(off) Tz(d) Tx(a) Rx(alpha)
+            R = _rz(L.offset) @ _rx(L.alpha)
+            p = _rz(L.offset) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, L.d])
+            out.append(_link(L, c, inertia_matrix(L), link_p=p, link_R=R, child=(p, R),
+                             seg=(np.zeros(3), p)))
+        else:
+            # modified (Craig): body = F_i = F_{i-1} Rx(alpha) Tx(a) Rz(q + off) Tz(d)
+            R = _rx(L.alpha) @ _rz(L.offset)
+            p = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, L.d])
+            out.append(_link(L, c, inertia_matrix(L), body=(p, R)))
+    if robot.kind == "spatial" and robot.convention == "modified":
+        for a, b in itertools.pairwise(out):  # draw each link towards the next joint
+            a["seg"] = (np.zeros(3), b["body"][0])
     return out
 
 
@@ -159,7 +163,7 @@ def camera_pose(camera):
     ``principal = ((W - 1)/2 - u0, (H - 1)/2 - v0) / alpha``.
     """
     c, s = math.cos(camera.phi), math.sin(camera.phi)
-    W, H = int(round(camera.width)), int(round(camera.height))
+    W, H = round(camera.width), round(camera.height)
     pitch = 1.0 / camera.alpha
     return {
         "pos": (camera.o1, camera.o2, camera.o3 - camera.lam),
@@ -234,8 +238,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     lines += [
         f'<mujoco model={quoteattr(robot.name)}>',
         f'  <compiler angle="radian" inertiafromgeom="false" autolimits="true"{balance}/>',
-        f'  <option timestep="{_num(timestep)}" integrator="{integrator}" '
-        f'gravity="{_vec(gravity)}">',
+        (f'  <option timestep="{_num(timestep)}" integrator="{integrator}" '
+        f'gravity="{_vec(gravity)}">'),
         '    <flag contact="disable"/>',
         '  </option>',
         '  <visual>',
@@ -244,8 +248,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         '    <map znear="0.01"/>',
         '  </visual>',
         '  <asset>',
-        f'    <material name="marker" rgba="{_vec(MARKER_RGBA)}" emission="1" specular="0" '
-        'shininess="0"/>',
+        (f'    <material name="marker" rgba="{_vec(MARKER_RGBA)}" emission="1" specular="0" '
+        'shininess="0"/>'),
         f'    <material name="link" rgba="{_vec(LINK_RGBA)}" specular="0.1"/>',
         '  </asset>',
         '  <worldbody>',
@@ -261,10 +265,7 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     closers = []
     prev_child = (np.zeros(3), np.eye(3))  # pose of the next body in the current body
     for i, lk in enumerate(links, 1):
-        if "body_p" in lk:  # modified DH: the body pose comes with the link
-            bp, bR = lk["body_p"], lk["body_R"]
-        else:
-            bp, bR = prev_child
+        bp, bR = lk["body"] if lk["body"] is not None else prev_child
         lines.append(f'{indent}<body name="link{i}" pos="{_vec(bp)}" quat="{_vec(_quat(bR))}">')
         ind = indent + "  "
         jt = lk["kind"]
@@ -278,10 +279,7 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         lines.append(f'{ind}<inertial pos="{_vec(com)}" mass="{_num(lk["m"])}" fullinertia="'
                      f'{_vec((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>')
         # a capsule along the link (visual only)
-        if lk["seg"] is not None:
-            a, b = lk["seg"]
-        else:  # modified DH: along the next body's offset, drawn by the next body
-            a, b = np.zeros(3), np.zeros(3)
+        a, b = lk["seg"] if lk["seg"] is not None else (np.zeros(3), np.zeros(3))
         a = a + [0.0, 0.0, zlink]
         b = b + [0.0, 0.0, zlink]
         if np.linalg.norm(b - a) > 1e-9:
@@ -291,8 +289,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
                      f'{_num(1.2 * rlink)}" material="link" contype="0" conaffinity="0"/>')
         if i == len(links):
             _target_site(lines, ind, robot, lk, marker_radius, planar)
-        if lk["child_p"] is not None:
-            prev_child = (lk["child_p"], lk["child_R"])
+        if lk["child"] is not None:
+            prev_child = lk["child"]
         closers.append(f"{indent}</body>")
         indent = ind
     lines += reversed(closers)
