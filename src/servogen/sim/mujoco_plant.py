@@ -1,0 +1,197 @@
+"""The true robot as a MuJoCo model: an independent plant for the closed loop.
+
+:class:`MujocoPlant` has the interface of :class:`servogen.sim.plant.Plant` (``reset``,
+``step``, ``q``, ``qd``, ``x``, ``image``) but its dynamics are MuJoCo's, compiled from the
+robot *description* by :mod:`servogen.sim.mjcf`; no servogen-generated function is called.
+Each control sample the torque is held in ``ctrl`` and MuJoCo takes ``substeps`` steps of
+``T / substeps`` (``mj_step``, integrator RK4 by default). ``image()`` is the model
+camera (3) applied to the target site's position.
+
+Coulomb friction is one of
+- ``"frictionloss"``: MuJoCo's joint ``frictionloss``, a dry-friction constraint solved
+  with the dynamics (true sticking up to ``fc``, softened by MuJoCo's ``solreffriction``),
+- ``"tanh"``: servogen's plant law ``fc tanh(q'/v_s)``, added to the passive force by
+  MuJoCo's ``mjcb_passive`` callback, so it is evaluated at every stage of the
+  integrator like servogen's RK4 evaluates it (the callback is process-wide: it is
+  installed for the duration of :meth:`MujocoPlant.step` only and the previous one
+  restored),
+- ``"tanh-held"``: the same law applied as ``qfrc_applied``, evaluated at the start of
+  every MuJoCo step and held over it (no callback; first order in the step),
+- ``"none"``.
+
+This module knows nothing of the controller or of rendering.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from servogen.sim.mjcf import compile_model
+
+FRICTION = ("frictionloss", "tanh", "tanh-held", "none")
+
+
+def description_of(model_or_robot):
+    """The robot description of a loaded servogen model (its manifest), or the
+    description itself."""
+    man = getattr(model_or_robot, "manifest", None)
+    if man is None:
+        return model_or_robot
+    from servogen.robots import from_dict
+
+    return from_dict(man["description"], origin=f"{model_or_robot.path}/manifest.json")
+
+
+class MujocoPlant:
+    """The true arm simulated by MuJoCo, advanced one control sample at a time.
+
+    Parameters
+    ----------
+    robot : a loaded servogen model (its manifest's description is used, not its
+        functions) or a robot description
+    camera : servogen.sim.camera.Camera, the *true* camera (for :meth:`image`; also put
+        in the MJCF as ``camera``, for the rendered camera and the viewer)
+    pi_true : array_like, optional, true physical vector (default: the description's)
+    v_s : float, smoothing velocity of the ``"tanh"`` friction (rad/s)
+    disturbance : callable ``d(t, q, qd) -> (n,)`` or None, extra perturbation torque
+        (subtracted like ``tau_p``), evaluated at each MuJoCo step
+    T : float, control sample time; substeps : MuJoCo steps per sample
+    friction : {"frictionloss", "tanh", "tanh-held", "none"}
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}, MuJoCo's integrator
+    marker_radius : float, m, radius of the target marker
+    """
+
+    engine = "mujoco"
+
+    def __init__(self, robot, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
+                 substeps=10, friction="frictionloss", integrator="RK4", marker_radius=0.012):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = robot if hasattr(robot, "manifest") else None
+        self.robot = description_of(robot)
+        self.n = self.robot.n
+        self.camera = camera
+        self.cam = np.asarray(camera.vector(), float)
+        self.T = float(T)
+        self.substeps = int(substeps)
+        if self.substeps < 1:
+            raise ValueError(f"substeps = {substeps!r} must be >= 1")
+        if friction not in FRICTION:
+            raise ValueError(f"friction = {friction!r}; expected one of {list(FRICTION)}")
+        self.friction = friction
+        self._t0 = 0.0
+        self.v_s = float(v_s)
+        self.disturbance = disturbance
+        self.pi = np.asarray(self.robot.physical_vector() if pi_true is None else pi_true,
+                             float).ravel()
+        self.mj_model, self.xml = compile_model(
+            self.robot, self.pi, camera=camera if self.robot.kind == "planar" else None,
+            friction="frictionloss" if friction == "frictionloss" else "none", timestep=self.T / self.substeps, integrator=integrator,
+            marker_radius=marker_radius,
+            comment=f"servogen.sim.mjcf: robot {self.robot.name!r}, friction {friction!r}, "
+                    f"integrator {integrator}, timestep {self.T / self.substeps:g} s")
+        self.mj_data = mujoco.MjData(self.mj_model)
+        nf = len(self.robot.field_names)
+        self.fc = np.array([self.pi[i * nf + self.robot.field_names.index("fc")]
+                            for i in range(self.n)])
+        self._site = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_SITE, "target")
+        self.x = np.zeros(2 * self.n)
+        self.plant_step = self.plant_step_sx = None  # never fused with generated code
+        self.reset(np.zeros(self.n))
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q0, qd0=None):
+        """Set the state ``x = [q, q']`` (at rest by default)."""
+        mj, d = self._mj, self.mj_data
+        mj.mj_resetData(self.mj_model, d)
+        d.qpos[:] = q0
+        d.qvel[:] = 0.0 if qd0 is None else qd0
+        mj.mj_forward(self.mj_model, d)
+        self._sync()
+
+    def _sync(self):
+        d = self.mj_data
+        self.x[: self.n] = d.qpos
+        self.x[self.n:] = d.qvel
+
+    @property
+    def q(self):
+        return self.x[: self.n]
+
+    @property
+    def qd(self):
+        return self.x[self.n:]
+
+    @property
+    def target(self):
+        """Position of the target site (m, world frame) at the current state."""
+        return self.mj_data.site_xpos[self._site]
+
+    def write_model(self, path):
+        """Write the MJCF of this plant (e.g. ``model.xml`` next to the results)."""
+        from pathlib import Path
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.xml)
+        return path
+
+    # ------------------------------------------------------------------ measurement
+    def image(self, out=None):
+        """The model camera (3) applied to the target site: true image at the state."""
+        y = self.camera.to_image(self.target[:2])
+        if out is not None:
+            out[:] = y
+            return out
+        return y
+
+    # ------------------------------------------------------------------ dynamics
+    def tau_p(self, t, q, qd):
+        """The perturbation torque applied by this plant (``"tanh"`` friction and the
+        disturbance); MuJoCo's own ``frictionloss`` is not included."""
+        tanh = self.friction in ("tanh", "tanh-held")
+        tp = self.fc * np.tanh(qd / self.v_s) if tanh else np.zeros(self.n)
+        if self.disturbance is not None:
+            tp = tp + np.asarray(self.disturbance(t, q, qd), float)
+        return tp
+
+    def _passive(self, m, d):
+        """``mjcb_passive``: subtract ``tau_p`` at the integrator stage's state."""
+        d.qfrc_passive[:] -= self.tau_p(self._t0 + d.time, d.qpos, d.qvel)
+
+    def step(self, t, tau):
+        """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``."""
+        mj, m, d = self._mj, self.mj_model, self.mj_data
+        d.ctrl[:] = tau
+        if self.friction == "tanh-held":
+            h = self.T / self.substeps
+            for i in range(self.substeps):
+                d.qfrc_applied[:] = -self.tau_p(t + i * h, d.qpos, d.qvel)
+                mj.mj_step(m, d)
+        elif self.friction == "tanh" or self.disturbance is not None:
+            self._t0 = t - d.time
+            previous = mj.get_mjcb_passive()
+            mj.set_mjcb_passive(self._passive)
+            try:
+                mj.mj_step(m, d, self.substeps)
+            finally:
+                mj.set_mjcb_passive(previous)
+        else:
+            mj.mj_step(m, d, self.substeps)
+        mj.mj_kinematics(m, d)  # positions (site, camera view) at the new state
+        self._sync()
+        return self.x
+
+
+def run_open_loop(plant, q0, taus):
+    """States of ``plant`` from rest at ``q0`` under the torque samples ``taus``
+    (``(N, n)``, each held for one sample): ``(N + 1, 2n)``."""
+    taus = np.asarray(taus, float)
+    plant.reset(np.asarray(q0, float))
+    X = np.zeros((len(taus) + 1, 2 * plant.n))
+    X[0] = plant.x
+    for k, tau in enumerate(taus):
+        plant.step(k * plant.T, tau)
+        X[k + 1] = plant.x
+    return X
