@@ -109,6 +109,11 @@ class DivergenceError(ServogenError, RuntimeError):
     """The closed loop diverged (image beyond its bound, or a non-finite torque)."""
 
 
+class MarkerLostError(DivergenceError):
+    """The rendered camera's frame shows no marker: the run ends with status ``lost``,
+    keeping its samples."""
+
+
 class RenderingError(ServogenError, RuntimeError):
     """Offscreen rendering is unavailable (the message names the packages to install)."""
 

@@ -35,7 +35,27 @@ FRICTION_MODES = ("frictionloss", "tanh", "none")
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 
 MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)  # the target marker: pure emissive red
-LINK_RGBA = (0.55, 0.6, 0.65, 1.0)
+LINK_RGBA = (0.6, 0.6, 0.6, 1.0)  # neutral grey: R - max(G, B) is then the marker coverage
+
+
+def import_mujoco():
+    """``import mujoco``, choosing headless EGL rendering when ``MUJOCO_GL`` is unset.
+
+    MuJoCo picks its OpenGL backend when first imported, so every servogen module that
+    needs it imports it through here; a missing package raises ``ImportError`` naming the
+    extra to install.
+    """
+    import os
+    import platform
+
+    if platform.system() == "Linux" and not os.environ.get("MUJOCO_GL"):
+        os.environ["MUJOCO_GL"] = "egl"
+    try:
+        import mujoco
+    except ImportError as e:  # pragma: no cover - the extra is part of dev installs
+        raise ImportError(f"the MuJoCo plant needs the 'mujoco' package: pip install "
+                          f"'servogen[mujoco]' ({e})") from None
+    return mujoco
 
 
 # ----------------------------------------------------------------------- geometry
@@ -308,15 +328,15 @@ def _target_site(lines, ind, robot, lk, r, planar):
     if planar:
         L = robot.links[-1]
         t = np.array([L.length + robot.target[0], robot.target[1], 0.0])
-        lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}"/>')
+        lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}" group="5"/>')
         # a flat disc whose top face is the robot plane: its image is a disc centred on the
         # image of the target point (a sphere's perspective image is not centred)
-        h = r / 10
+        h = 1e-5  # thin: a taller disc shows its side wall, whose image is off-centre
         lines.append(f'{ind}<geom name="marker" type="cylinder" pos="{_vec(t - [0, 0, h])}" '
                      f'size="{_num(r)} {_num(h)}" material="marker" contype="0" conaffinity="0"/>')
         return
     t = lk["link_p"] + lk["link_R"] @ np.asarray(robot.target, float)
-    lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}"/>')
+    lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}" group="5"/>')
     lines.append(f'{ind}<geom name="marker" type="sphere" pos="{_vec(t)}" size="{_num(r)}" '
                  'material="marker" contype="0" conaffinity="0"/>')
 
@@ -338,8 +358,7 @@ def compile_model(robot, pi=None, **kw):
     ``boundmass``. Here each such body's mass, principal moments and axes are set back to those of the exact tensor after compiling, and
     ``mj_setConst`` recomputes what depends on them. Returns ``(model, xml)``.
     """
-    import mujoco
-
+    mujoco = import_mujoco()
     xml = to_mjcf(robot, pi, **kw)
     m = mujoco.MjModel.from_xml_string(xml)
     links = _links(with_physical(robot, pi))

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from servogen.sim.mjcf import compile_model
+from servogen.sim.mjcf import compile_model, import_mujoco
 
 FRICTION = ("frictionloss", "tanh", "tanh-held", "none")
 
@@ -65,8 +65,7 @@ class MujocoPlant:
 
     def __init__(self, robot, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
                  substeps=10, friction="frictionloss", integrator="RK4", marker_radius=0.012):
-        import mujoco
-
+        mujoco = import_mujoco()
         self._mj = mujoco
         self.model = robot if hasattr(robot, "manifest") else None
         self.robot = description_of(robot)

@@ -1,0 +1,179 @@
+"""A camera that sees pixels: MuJoCo renders the scene, OpenCV finds the marker.
+
+:class:`RenderedMeasurement` is a :class:`servogen.sim.camera.Measurement` whose frames
+are not the image model evaluated at the state but RGB images rendered offscreen by
+MuJoCo through the plant's ``camera`` (placed by :func:`servogen.sim.mjcf.camera_pose`)
+at ``frame_rate`` (default 60 Hz), from which :func:`marker_centroid` extracts the
+target's centroid to sub-pixel precision (``cv2.inRange`` colour threshold, then
+``cv2.moments`` of the red excess around it). Latency, holding between frames, noise and
+quantisation are the :class:`Measurement`'s. A frame without the marker ends the run
+(:class:`~servogen.errors.MarkerLostError`); a marker not seen at the very first frame is
+bad input (:class:`~servogen.errors.CameraError`).
+
+Rendering is headless: ``MUJOCO_GL=egl`` (default on Linux; Debian packages ``libegl1
+libopengl0 libgl1-mesa-dri``) or ``MUJOCO_GL=osmesa`` (``libosmesa6``). Without them
+:class:`~servogen.errors.RenderingError` names the packages.
+
+This module knows the plant only as ``mj_model``, ``mj_data`` and ``camera``; it knows
+nothing of the controller.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from servogen.errors import CameraError, MarkerLostError, RenderingError
+from servogen.sim.camera import Measurement
+from servogen.sim.mjcf import import_mujoco
+
+PACKAGES = ("Debian packages libegl1 libopengl0 libgl1-mesa-dri (MUJOCO_GL=egl) or "
+            "libosmesa6 (MUJOCO_GL=osmesa)")
+
+# colour threshold of the marker (RGB): saturated red, little green or blue
+MARKER_LO = (96, 0, 0)
+MARKER_HI = (255, 80, 80)
+MIN_PIXELS = 4  # fewer thresholded pixels than this: the marker is not in the frame
+
+
+def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
+    """Sub-pixel centroid ``(u, v)`` of the red marker in an RGB image, or None.
+
+    ``cv2.inRange`` finds the marker's pixels; the centroid is ``cv2.moments`` of the red
+    excess ``R - max(G, B)`` (which weights the anti-aliased rim by its coverage) over
+    the thresholded pixels' bounding box grown by two pixels. Pixel centres are at
+    integer coordinates, ``u`` to the right and ``v`` down.
+    """
+    import cv2
+
+    mask = cv2.inRange(rgb, np.array(lo, np.uint8), np.array(hi, np.uint8))
+    if cv2.countNonZero(mask) < min_pixels:
+        return None
+    x, y, w, h = cv2.boundingRect(mask)
+    H, W = mask.shape
+    x0, y0 = max(x - 2, 0), max(y - 2, 0)
+    x1, y1 = min(x + w + 2, W), min(y + h + 2, H)
+    roi = rgb[y0:y1, x0:x1].astype(np.int16)
+    excess = np.clip(roi[..., 0] - np.maximum(roi[..., 1], roi[..., 2]), 0, None)
+    mom = cv2.moments(excess.astype(np.float32), binaryImage=False)
+    if mom["m00"] <= 0:
+        return None
+    return np.array([x0 + mom["m10"] / mom["m00"], y0 + mom["m01"] / mom["m00"]])
+
+
+class Renderer:
+    """Offscreen RGB frames of a MuJoCo model through its camera ``camera``.
+
+    Raises :class:`~servogen.errors.RenderingError` when no headless OpenGL is available.
+    """
+
+    def __init__(self, mj_model, width, height, camera="camera"):
+        mujoco = import_mujoco()
+        self._mj = mujoco
+        gl = os.environ.get("MUJOCO_GL", "")
+        if mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            raise CameraError(f"the MuJoCo model has no camera {camera!r} (planar arms only)")
+        mj_model.vis.global_.offwidth = max(mj_model.vis.global_.offwidth, int(width))
+        mj_model.vis.global_.offheight = max(mj_model.vis.global_.offheight, int(height))
+        try:
+            self._r = mujoco.Renderer(mj_model, int(height), int(width))
+        except Exception as e:  # noqa: BLE001 - ImportError, RuntimeError, mujoco.FatalError, GL errors
+            raise RenderingError(
+                f"offscreen rendering is unavailable (MUJOCO_GL={gl or 'unset'}): "
+                f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}; install the "
+                f"{PACKAGES}, or run without --camera rendered") from None
+        self.camera = camera
+        self.width, self.height = int(width), int(height)
+
+    def render(self, mj_data):
+        """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``."""
+        self._r.update_scene(mj_data, camera=self.camera)
+        return self._r.render()
+
+    def close(self):
+        r, self._r = getattr(self, "_r", None), None
+        if r is not None:
+            r.close()
+
+
+@dataclass
+class RenderedMeasurement(Measurement):
+    """What a camera watching the MuJoCo plant reads (see the module docstring).
+
+    Parameters
+    ----------
+    plant : servogen.sim.mujoco_plant.MujocoPlant (needs ``mj_model``, ``mj_data``,
+        ``camera``)
+    frame_rate : float, frames per second (default 60; rounded to whole samples)
+    latency, noise_px, seed, quantize : as :class:`Measurement`
+    on_frame : callable ``f(k, rgb, y)`` or None, called with each rendered frame
+    """
+
+    plant: object = None
+    frame_rate: float | None = 60.0
+    on_frame: object = None
+    frames_rendered: int = field(default=0, init=False)
+    render_time_s: float = field(default=0.0, init=False)
+    _renderer: object = field(default=None, init=False, repr=False)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.plant is None or not hasattr(self.plant, "mj_model"):
+            raise CameraError("the rendered camera needs the MuJoCo plant (--plant mujoco)")
+        if self.frame_rate is None:
+            self.frame_rate = 60.0
+
+    @property
+    def ideal(self):
+        return False
+
+    @property
+    def renderer(self):
+        if self._renderer is None:
+            cam = self.plant.camera
+            self._renderer = Renderer(self.plant.mj_model, cam.width, cam.height)
+        return self._renderer
+
+    def reset(self, T, n_samples):
+        super().reset(T, n_samples)
+        self.frames_rendered = 0
+        self.render_time_s = 0.0
+        _ = self.renderer  # fail now, before the run, if rendering is unavailable
+
+    def capture(self, k):
+        """Render the plant now and extract the marker: ``(u, v)`` (raises if lost)."""
+        import time
+
+        t0 = time.perf_counter()
+        rgb = self.renderer.render(self.plant.mj_data)
+        y = marker_centroid(rgb)
+        self.render_time_s += time.perf_counter() - t0
+        self.frames_rendered += 1
+        if self.on_frame is not None:
+            self.on_frame(k, rgb, y)
+        if y is None:
+            cam = self.plant.camera
+            where = self.plant.image()
+            if k == 0:
+                raise CameraError(
+                    f"the camera does not see the target at the start: the image model puts "
+                    f"it at ({where[0]:.1f}, {where[1]:.1f}) px, the rendered "
+                    f"{cam.width:.0f}x{cam.height:.0f} frame has no marker; move the camera "
+                    f"([camera] o1, o2, phi) or the start (y0)")
+            raise MarkerLostError(
+                f"marker lost at sample {k}: the rendered frame shows no target (the image "
+                f"model puts it at ({where[0]:.1f}, {where[1]:.1f}) px, frame "
+                f"{cam.width:.0f}x{cam.height:.0f})")
+        return y
+
+    def measure(self, k, y_true):
+        """The rendered image available at sample ``k`` (``y_true`` is not used for it)."""
+        y = self.capture(k) if k % self._every == 0 else y_true
+        return super().measure(k, y)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
