@@ -63,6 +63,35 @@ def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
     return np.array([x0 + mom["m10"] / mom["m00"], y0 + mom["m01"] / mom["m00"]])
 
 
+def gl_context(width, height):
+    """A current headless OpenGL context: ``MUJOCO_GL`` if it names one (``egl``,
+    ``osmesa``, ``glfw``), else EGL then OSMesa. Returns ``(context, backend)``.
+
+    Chosen here rather than through ``mujoco.Renderer`` because MuJoCo fixes that one's
+    backend when first imported, which may have happened before ``MUJOCO_GL`` was set.
+    """
+    import_mujoco()
+    gl = os.environ.get("MUJOCO_GL", "").lower().strip()
+    order = [gl] if gl in ("egl", "osmesa", "glfw") else ["egl", "osmesa"]
+    errors = []
+    for backend in order:
+        try:
+            if backend == "egl":
+                from mujoco.egl import GLContext
+            elif backend == "osmesa":
+                from mujoco.osmesa import GLContext
+            else:
+                from mujoco.glfw import GLContext
+            ctx = GLContext(int(width), int(height))
+            ctx.make_current()
+            return ctx, backend
+        except Exception as e:  # noqa: BLE001 - ImportError, OSError, GL errors of any kind
+            msg = str(e).splitlines()[0] if str(e) else ""
+            errors.append(f"{backend}: {type(e).__name__}: {msg}")
+    raise RenderingError(f"offscreen rendering is unavailable ({'; '.join(errors)}); install "
+                         f"the {PACKAGES}, or run without --camera rendered")
+
+
 class Renderer:
     """Offscreen RGB frames of a MuJoCo model through its camera ``camera``.
 
@@ -72,30 +101,45 @@ class Renderer:
     def __init__(self, mj_model, width, height, camera="camera"):
         mujoco = import_mujoco()
         self._mj = mujoco
-        gl = os.environ.get("MUJOCO_GL", "")
-        if mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        cam_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
             raise CameraError(f"the MuJoCo model has no camera {camera!r} (planar arms only)")
-        mj_model.vis.global_.offwidth = max(mj_model.vis.global_.offwidth, int(width))
-        mj_model.vis.global_.offheight = max(mj_model.vis.global_.offheight, int(height))
-        try:
-            self._r = mujoco.Renderer(mj_model, int(height), int(width))
-        except Exception as e:  # noqa: BLE001 - ImportError, RuntimeError, mujoco.FatalError, GL errors
-            raise RenderingError(
-                f"offscreen rendering is unavailable (MUJOCO_GL={gl or 'unset'}): "
-                f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}; install the "
-                f"{PACKAGES}, or run without --camera rendered") from None
-        self.camera = camera
         self.width, self.height = int(width), int(height)
+        mj_model.vis.global_.offwidth = max(mj_model.vis.global_.offwidth, self.width)
+        mj_model.vis.global_.offheight = max(mj_model.vis.global_.offheight, self.height)
+        self._ctx, self.backend = gl_context(self.width, self.height)
+        try:
+            self._con = mujoco.MjrContext(mj_model, mujoco.mjtFontScale.mjFONTSCALE_100)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        except Exception as e:  # noqa: BLE001 - mujoco.FatalError and GL errors
+            raise RenderingError(f"offscreen rendering is unavailable ({self.backend}: "
+                                 f"{type(e).__name__}: {e}); install the {PACKAGES}") from None
+        self._model = mj_model
+        self._scene = mujoco.MjvScene(mj_model, maxgeom=1000)
+        self._opt = mujoco.MjvOption()
+        self._pert = mujoco.MjvPerturb()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = cam_id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.zeros((self.height, self.width, 3), np.uint8)
+        self.camera = camera
 
     def render(self, mj_data):
         """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``."""
-        self._r.update_scene(mj_data, camera=self.camera)
-        return self._r.render()
+        mj = self._mj
+        self._ctx.make_current()
+        mj.mjv_updateScene(self._model, mj_data, self._opt, self._pert, self._cam,
+                           mj.mjtCatBit.mjCAT_ALL, self._scene)
+        mj.mjr_render(self._rect, self._scene, self._con)
+        mj.mjr_readPixels(self._rgb, None, self._rect, self._con)
+        return np.flipud(self._rgb)
 
     def close(self):
-        r, self._r = getattr(self, "_r", None), None
-        if r is not None:
-            r.close()
+        ctx, self._ctx = getattr(self, "_ctx", None), None
+        if ctx is not None:
+            self._con.free()
+            ctx.free()
 
 
 @dataclass
