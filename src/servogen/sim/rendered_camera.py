@@ -159,6 +159,7 @@ class RenderedMeasurement(Measurement):
     frame_rate: float | None = 60.0
     on_frame: object = None
     frames_rendered: int = field(default=0, init=False)
+    frame_log: list = field(default_factory=list, init=False, repr=False)
     render_time_s: float = field(default=0.0, init=False)
     _renderer: object = field(default=None, init=False, repr=False)
 
@@ -184,6 +185,7 @@ class RenderedMeasurement(Measurement):
         super().reset(T, n_samples)
         self.frames_rendered = 0
         self.render_time_s = 0.0
+        self.frame_log = []
         _ = self.renderer  # fail now, before the run, if rendering is unavailable
 
     def capture(self, k):
@@ -197,9 +199,10 @@ class RenderedMeasurement(Measurement):
         self.frames_rendered += 1
         if self.on_frame is not None:
             self.on_frame(k, rgb, y)
+        where = self.plant.image()
+        self.frame_log.append((k, *(y if y is not None else (np.nan, np.nan)), *where))
         if y is None:
             cam = self.plant.camera
-            where = self.plant.image()
             if k == 0:
                 raise CameraError(
                     f"the camera does not see the target at the start: the image model puts "
@@ -211,6 +214,11 @@ class RenderedMeasurement(Measurement):
                 f"model puts it at ({where[0]:.1f}, {where[1]:.1f}) px, frame "
                 f"{cam.width:.0f}x{cam.height:.0f})")
         return y
+
+    def centroid_errors(self):
+        """Per rendered frame: ``(k, u, v, u_model, v_model)``, the extracted centroid and
+        the image model's projection of the target at that state (``(n, 5)``)."""
+        return np.array(self.frame_log, float).reshape(-1, 5)
 
     def measure(self, k, y_true):
         """The rendered image available at sample ``k`` (``y_true`` is not used for it)."""
