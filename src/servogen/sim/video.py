@@ -79,7 +79,7 @@ def write_video(result, robot, camera, out_dir, fps=25.0, gif_fps=10.0, pi_true=
     if len(t) < 2:
         raise ValueError("write_video: the result has fewer than two samples")
     plant = MujocoPlant(robot, camera, pi_true=pi_true)
-    W, H = int(round(camera.width)), int(round(camera.height))
+    W, H = round(camera.width), round(camera.height)
     ren = Renderer(plant.mj_model, W, H)
     path = out / "video.mp4"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (W, H))
