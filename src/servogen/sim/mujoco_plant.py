@@ -24,6 +24,8 @@ This module knows nothing of the controller or of rendering.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from servogen.sim.mjcf import compile_model, import_mujoco
@@ -94,6 +96,7 @@ class MujocoPlant:
         nf = len(self.robot.field_names)
         self.fc = np.array([self.pi[i * nf + self.robot.field_names.index("fc")]
                             for i in range(self.n)])
+        self._fc_list = [float(v) for v in self.fc]
         self._site = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_SITE, "target")
         self.x = np.zeros(2 * self.n)
         self.plant_step = self.plant_step_sx = None  # never fused with generated code
@@ -157,7 +160,12 @@ class MujocoPlant:
 
     def _passive(self, m, d):
         """``mjcb_passive``: subtract ``tau_p`` at the integrator stage's state."""
-        d.qfrc_passive[:] -= self.tau_p(self._t0 + d.time, d.qpos, d.qvel)
+        if self.disturbance is not None:
+            d.qfrc_passive[:] -= self.tau_p(self._t0 + d.time, d.qpos, d.qvel)
+            return
+        f, qv, fc, vs = d.qfrc_passive, d.qvel, self._fc_list, self.v_s
+        for i in range(len(fc)):  # plain floats: cheaper than NumPy for a few joints
+            f[i] -= fc[i] * math.tanh(qv[i] / vs)
 
     def step(self, t, tau):
         """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``."""
