@@ -202,3 +202,40 @@ def run_open_loop(plant, q0, taus):
         plant.step(k * plant.T, tau)
         X[k + 1] = plant.x
     return X
+
+
+PLANT_OPTIONS = ("friction", "mujoco_integrator", "marker_radius")
+
+
+def plant_from_spec(spec):
+    """The ``[plant] engine = "mujoco"`` factory: a :class:`MujocoPlant` from a plant
+    spec (``model, camera, T, substeps, v_s, pi_true, disturbance, integrator, options``).
+
+    ``[plant]`` options: ``friction`` (default ``"frictionloss"``), ``mujoco_integrator``
+    (default ``"RK4"``), ``marker_radius`` (m). The scenario's ``integrator`` must stay
+    ``"rk4"`` (MuJoCo's own integrators are chosen with ``mujoco_integrator``).
+    """
+    from servogen.errors import ScenarioError
+
+    opts = dict(getattr(spec, "options", {}) or {})
+    bad = sorted(set(opts) - set(PLANT_OPTIONS))
+    if bad:
+        raise ScenarioError(f"[plant] engine = 'mujoco': unknown key(s) {bad}; known: "
+                            f"{list(PLANT_OPTIONS)}")
+    if getattr(spec, "integrator", "rk4") not in ("rk4", None):
+        raise ScenarioError(f"integrator = {spec.integrator!r} is servogen's plant's; the MuJoCo "
+                            "plant integrates with [plant] mujoco_integrator (RK4, Euler, "
+                            "implicit, implicitfast)")
+    friction = opts.get("friction", "frictionloss")
+    if friction not in FRICTION:
+        raise ScenarioError(f"[plant] friction = {friction!r}; expected one of {list(FRICTION)}")
+    integ = opts.get("mujoco_integrator", "RK4")
+    from servogen.sim.mjcf import INTEGRATORS
+
+    if integ not in INTEGRATORS:
+        raise ScenarioError(f"[plant] mujoco_integrator = {integ!r}; expected one of "
+                            f"{list(INTEGRATORS)}")
+    return MujocoPlant(spec.model, spec.camera, pi_true=spec.pi_true, v_s=spec.v_s,
+                       disturbance=spec.disturbance, T=spec.T, substeps=spec.substeps,
+                       friction=friction, integrator=integ,
+                       marker_radius=float(opts.get("marker_radius", 0.012)))

@@ -229,3 +229,13 @@ class RenderedMeasurement(Measurement):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def measurement_from_spec(spec):
+    """The ``[measurement] camera = "rendered"`` factory: a :class:`RenderedMeasurement`
+    of ``spec.plant`` with ``spec.options`` (``noise_px, seed, quantize, frame_rate,
+    latency``; ``frame_rate`` defaults to 60 Hz)."""
+    opts = dict(getattr(spec, "options", {}) or {})
+    if opts.get("frame_rate") is None:
+        opts["frame_rate"] = 60.0
+    return RenderedMeasurement(plant=spec.plant, **opts)
