@@ -124,6 +124,11 @@ class Renderer:
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._rgb = np.zeros((self.height, self.width, 3), np.uint8)
         self.camera = camera
+        import atexit
+        import weakref
+
+        ref = weakref.ref(self)
+        atexit.register(lambda: ref() is not None and ref().close())  # free GL before exit
 
     def render(self, mj_data):
         """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``."""
@@ -136,8 +141,10 @@ class Renderer:
         return np.flipud(self._rgb)
 
     def close(self):
+        """Free the GL context (also done at exit)."""
         ctx, self._ctx = getattr(self, "_ctx", None), None
         if ctx is not None:
+            ctx.make_current()
             self._con.free()
             ctx.free()
 
