@@ -84,7 +84,7 @@ def test_rendered_closed_loop_converges():
 
 def _cli(args, env=None, cwd=None):
     e = dict(os.environ, **(env or {}))
-    return subprocess.run([sys.executable, "-m", "servogen", *args], check=False, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "servogen.cli", *args], check=False, capture_output=True,
                           text=True, env=e, cwd=cwd, timeout=300)
 
 
