@@ -47,6 +47,12 @@ def add_simulate_parser(subparsers):
                    help="model backend for servogen.load (default: compiled)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="write results only")
+    p.add_argument("--plant", choices=("servogen", "mujoco"), default=None,
+                   help="plant engine ([plant] engine; mujoco also writes model.xml)")
+    p.add_argument("--camera", choices=("model", "rendered"), default=None,
+                   help="measurement ([measurement] camera; rendered needs --plant mujoco)")
+    p.add_argument("--video", action="store_true",
+                   help="write video.mp4 (or video.gif) of the rendered view")
     p.set_defaults(func=run_simulate)
     return p
 
@@ -91,8 +97,8 @@ def _print_metrics(name, result, out, stream):
 
 def run_simulate(args, stream=None):
     """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
-    from servogen.sim.run import check_overrides
-    from servogen.sim.runner import simulate
+    from servogen.sim.run import check_overrides, make_run
+    from servogen.sim.runner import execute
 
     stream = stream or sys.stdout
     path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
@@ -103,13 +109,39 @@ def run_simulate(args, stream=None):
                     option_names=True)
     name = Path(args.scenario).stem
     out = prepare_out(Path(args.out) if args.out else Path("results") / name)
-    result = simulate(args.scenario, progress=False if getattr(args, "no_progress", False)
-                      else None, build_dir=str(out / "build"), **over)
+    run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress", False)
+                   else None, build_dir=str(out / "build"), **over)
+    result = execute(run)
     result.save(out)
+    if hasattr(run.plant, "write_model"):  # the MuJoCo plant: its MJCF next to the results
+        run.plant.write_model(out / "model.xml")
     if not getattr(args, "no_figures", False):
         result.plot(out / "figures")
+    if getattr(args, "video", False):
+        from servogen.sim.video import write_video
+
+        video = write_video(result, run.model, run.camera, out,
+                            pi_true=getattr(run.plant, "pi", None))
+        print(f"  video: {video}", file=stream)
     _print_metrics(name, result, out, stream)
     return 0 if result.status == "ok" else 1
+
+
+def _with_engines(args):
+    """The scenario, with ``--plant`` / ``--camera`` put into ``[plant] engine`` and
+    ``[measurement] camera`` when given."""
+    plant, camera = getattr(args, "plant", None), getattr(args, "camera", None)
+    if plant is None and camera is None:
+        return args.scenario
+    from servogen.sim.scenarios import Scenario, load_scenario
+
+    sc = load_scenario(args.scenario)
+    data = sc.copy().data
+    if plant is not None:
+        data.setdefault("plant", {})["engine"] = plant
+    if camera is not None:
+        data.setdefault("measurement", {})["camera"] = camera
+    return Scenario(data, sc.source)
 
 
 def run_demo(out_dir="results", stream=None, **overrides):

@@ -16,7 +16,12 @@ import time
 
 import numpy as np
 
-from servogen.errors import DivergenceError, ServogenError, SingularConfigurationError
+from servogen.errors import (
+    DivergenceError,
+    MarkerLostError,
+    ServogenError,
+    SingularConfigurationError,
+)
 from servogen.sim.result import Result
 
 
@@ -56,6 +61,8 @@ def end_of_run(e, k, finish):
     """How a run that raised ``e`` at sample ``k`` ends: a divergence stops it (its
     samples kept); bad input (NaN measurement, singular start...) is raised again with
     the samples so far attached as ``e.result``. Returns ``(status, message)``."""
+    if isinstance(e, MarkerLostError):
+        return "lost", str(e)
     if isinstance(e, DivergenceError):
         return "diverged", str(e)
     if isinstance(e, SingularConfigurationError):

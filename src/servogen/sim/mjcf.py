@@ -186,11 +186,11 @@ def camera_pose(camera):
     W, H = round(camera.width), round(camera.height)
     pitch = 1.0 / camera.alpha
     return {
-        "pos": (camera.o1, camera.o2, camera.o3 - camera.lam),
+        "pos": (camera.o1, camera.o2, camera.o3 - camera.focal),
         "xyaxes": (c, s, 0.0, -s, c, 0.0),
         "resolution": (W, H),
         "sensorsize": (W * pitch, H * pitch),
-        "focal": (camera.lam, camera.lam),
+        "focal": (camera.focal, camera.focal),
         "principal": (((W - 1) / 2 - camera.u0) * pitch, ((H - 1) / 2 - camera.v0) * pitch),
     }
 

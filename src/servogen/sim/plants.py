@@ -65,7 +65,13 @@ def _servogen_plant(spec):
                  build_dir=str(Path(spec.build_dir) / "plant"))
 
 
-PLANT_ENGINES = {"servogen": _servogen_plant}
+def _mujoco_plant(spec):
+    from servogen.sim.mujoco_plant import plant_from_spec
+
+    return plant_from_spec(spec)
+
+
+PLANT_ENGINES = {"servogen": _servogen_plant, "mujoco": _mujoco_plant}
 """``[plant] engine`` -> factory ``f(PlantSpec) -> plant``."""
 
 
@@ -99,7 +105,13 @@ def _model_measurement(spec):
     return Measurement(**spec.options)
 
 
-MEASUREMENT_CAMERAS = {"model": _model_measurement}
+def _rendered_measurement(spec):
+    from servogen.sim.rendered_camera import measurement_from_spec
+
+    return measurement_from_spec(spec)
+
+
+MEASUREMENT_CAMERAS = {"model": _model_measurement, "rendered": _rendered_measurement}
 """``[measurement] camera`` -> factory ``f(MeasurementSpec) -> measurement``."""
 
 

@@ -139,16 +139,24 @@ class BoundsTable(_Table):
 class PlantTable(_Table):
     """``[plant]``: the simulated robot (``engine`` chooses it; see ``servogen.sim.plants``)."""
 
-    engine: str = Field("servogen", description='plant engine: "servogen" (generated RK4)')
+    engine: str = Field("servogen", description='plant engine: "servogen" (generated RK4) or '
+                        '"mujoco" (MuJoCo, docs/mujoco.md)')
     v_s: Positive = Field(0.01, description="Coulomb smoothing velocity (rad/s)")
     pi_true: list[Finite] | None = Field(None, description="true physical parameters")
     pi_scale: Positive | None = Field(None, description="true = pi_scale * nominal")
+    friction: Literal["frictionloss", "tanh", "tanh-held", "none"] | None = Field(
+        None, description='engine "mujoco": Coulomb friction model (default "frictionloss")')
+    mujoco_integrator: Literal["RK4", "Euler", "implicit", "implicitfast"] | None = Field(
+        None, description='engine "mujoco": MuJoCo integrator (default "RK4")')
+    marker_radius: Positive | None = Field(
+        None, description='engine "mujoco": radius of the target marker (m, default 0.012)')
 
 
 class MeasurementTable(_Table):
     """``[measurement]``: what the controller reads from the camera."""
 
-    camera: str = Field("model", description='"model": the camera model applied to the true state')
+    camera: str = Field("model", description='"model": the camera model applied to the true state; '
+                        '"rendered": MuJoCo frames and OpenCV (needs engine "mujoco")')
     noise_px: NonNegative = Field(0.0, description="std of Gaussian pixel noise (px), >= 0")
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     quantize: Annotated[bool, Field(strict=True)] = False
