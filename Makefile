@@ -28,9 +28,11 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -n 2 -m "not slow"
 
-## The paper's experiment (paper-circle at 0, 45 degrees, misaligned camera; fused, compiled).
+## The paper's experiment (paper-circle at 0, 45 degrees, misaligned camera), and paper-circle on MuJoCo + rendered camera with video.
 demo: $(STAMP)
 	$(PY) -m servogen.cli demo --out results
+	$(PY) -m servogen.cli simulate paper-circle --plant mujoco --camera rendered --video \
+		--no-progress --out results/paper-circle-mujoco-rendered
 
 ## Rebuild every preset's generated model into generated/.
 generate: $(STAMP)
