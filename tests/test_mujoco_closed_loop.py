@@ -131,3 +131,18 @@ def test_cli_mujoco_writes_model_and_video(tmp_path):
     if video.suffix == ".mp4":
         cap = cv2.VideoCapture(str(video))
         assert cap.get(cv2.CAP_PROP_FRAME_COUNT) >= 9  # 0.4 s at 25 frames/s
+
+
+def test_marker_leaving_the_frame_ends_the_run_lost():
+    """A 290 px wide image: the circle (starting at u = 265, moving right) leaves it."""
+    why = _rendering_available()
+    if why:
+        pytest.skip(f"offscreen rendering impossible here: {why}")
+    sc = scenario(camera="rendered", duration=5.0)
+    sc["camera"]["width"] = 290.0
+    r = simulate(sc, path="runtime")
+    assert r.status == "lost", (r.status, r.message)
+    assert "marker lost at sample" in r.message
+    t_end = r.signals["t"][-1]
+    assert 2.0 < t_end < 5.0  # the samples before the loss are kept
+    assert r.signals["y"][-1, 0] > 290.0  # the target has left the image
