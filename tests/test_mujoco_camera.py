@@ -122,6 +122,19 @@ def _no_warning_check():
     return quiet()
 
 
-def test_needs_mujoco_plant():
-    with pytest.raises(CameraError, match="--plant mujoco"):
+def test_needs_a_plant_with_a_model():
+    with pytest.raises(CameraError, match="needs a plant with a robot model"):
         RenderedMeasurement(plant=object())
+
+
+def test_rendered_camera_on_servogen_plant(model, can_render):
+    """Watching servogen's plant: a MuJoCo model is posed at its state for each frame."""
+    from servogen.sim.plant import Plant
+
+    cam = CAMERAS[1]
+    plant = Plant(model, cam)
+    rm = RenderedMeasurement(plant=plant)
+    rm.reset(1e-3, 1)
+    for q, y in _poses(model, cam, 5, seed=9):
+        plant.reset(q)
+        assert np.linalg.norm(rm.capture(1) - y) <= 0.5

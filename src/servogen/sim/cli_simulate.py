@@ -50,7 +50,7 @@ def add_simulate_parser(subparsers):
     p.add_argument("--plant", choices=("servogen", "mujoco"), default=None,
                    help="plant engine ([plant] engine; mujoco also writes model.xml)")
     p.add_argument("--camera", choices=("model", "rendered"), default=None,
-                   help="measurement ([measurement] camera; rendered needs --plant mujoco)")
+                   help="measurement ([measurement] camera; rendered: MuJoCo frames, OpenCV)")
     p.add_argument("--video", action="store_true",
                    help="write video.mp4 (or video.gif) of the rendered view")
     p.set_defaults(func=run_simulate)

@@ -14,8 +14,10 @@ Rendering is headless: ``MUJOCO_GL=egl`` (default on Linux; Debian packages ``li
 libopengl0 libgl1-mesa-dri``) or ``MUJOCO_GL=osmesa`` (``libosmesa6``). Without them
 :class:`~servogen.errors.RenderingError` names the packages.
 
-This module knows the plant only as ``mj_model``, ``mj_data`` and ``camera``; it knows
-nothing of the controller.
+With the MuJoCo plant the frames show its own state; with another plant (servogen's)
+a MuJoCo model of the same robot (kinematics only) is posed at that plant's ``q`` before
+each frame. This module knows the plant only as ``mj_model``, ``mj_data``, ``camera`` (or
+``model``, ``camera``, ``q``); it knows nothing of the controller.
 """
 
 from __future__ import annotations
@@ -155,8 +157,8 @@ class RenderedMeasurement(Measurement):
 
     Parameters
     ----------
-    plant : servogen.sim.mujoco_plant.MujocoPlant (needs ``mj_model``, ``mj_data``,
-        ``camera``)
+    plant : the plant watched: a :class:`~servogen.sim.mujoco_plant.MujocoPlant`, or any
+        plant with ``model`` (a loaded servogen model), ``camera`` and ``q``
     frame_rate : float, frames per second (default 60; rounded to whole samples)
     latency, noise_px, seed, quantize : as :class:`Measurement`
     on_frame : callable ``f(k, rgb, y)`` or None, called with each rendered frame
@@ -169,11 +171,19 @@ class RenderedMeasurement(Measurement):
     frame_log: list = field(default_factory=list, init=False, repr=False)
     render_time_s: float = field(default=0.0, init=False)
     _renderer: object = field(default=None, init=False, repr=False)
+    _scene: object = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         super().__post_init__()
-        if self.plant is None or not hasattr(self.plant, "mj_model"):
-            raise CameraError("the rendered camera needs the MuJoCo plant (--plant mujoco)")
+        self._scene = self.plant
+        if not hasattr(self.plant, "mj_model"):
+            if not all(hasattr(self.plant, a) for a in ("model", "camera", "q")):
+                raise CameraError("the rendered camera needs a plant with a robot model and "
+                                  "a camera (servogen's or MuJoCo's)")
+            from servogen.sim.mujoco_plant import MujocoPlant
+
+            self._scene = MujocoPlant(self.plant.model, self.plant.camera,
+                                      pi_true=getattr(self.plant, "pi", None))
         if self.frame_rate is None:
             self.frame_rate = 60.0
 
@@ -184,8 +194,8 @@ class RenderedMeasurement(Measurement):
     @property
     def renderer(self):
         if self._renderer is None:
-            cam = self.plant.camera
-            self._renderer = Renderer(self.plant.mj_model, cam.width, cam.height)
+            cam = self._scene.camera
+            self._renderer = Renderer(self._scene.mj_model, cam.width, cam.height)
         return self._renderer
 
     def reset(self, T, n_samples):
@@ -200,16 +210,18 @@ class RenderedMeasurement(Measurement):
         import time
 
         t0 = time.perf_counter()
-        rgb = self.renderer.render(self.plant.mj_data)
+        if self._scene is not self.plant:  # pose the MuJoCo model at the plant's state
+            self._scene.reset(self.plant.q)
+        rgb = self.renderer.render(self._scene.mj_data)
         y = marker_centroid(rgb)
         self.render_time_s += time.perf_counter() - t0
         self.frames_rendered += 1
         if self.on_frame is not None:
             self.on_frame(k, rgb, y)
-        where = self.plant.image()
+        where = self._scene.image()
         self.frame_log.append((k, *(y if y is not None else (np.nan, np.nan)), *where))
         if y is None:
-            cam = self.plant.camera
+            cam = self._scene.camera
             if k == 0:
                 raise CameraError(
                     f"the camera does not see the target at the start: the image model puts "

@@ -156,7 +156,7 @@ class MeasurementTable(_Table):
     """``[measurement]``: what the controller reads from the camera."""
 
     camera: str = Field("model", description='"model": the camera model applied to the true state; '
-                        '"rendered": MuJoCo frames and OpenCV (needs engine "mujoco")')
+                        '"rendered": MuJoCo frames and OpenCV')
     noise_px: NonNegative = Field(0.0, description="std of Gaussian pixel noise (px), >= 0")
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
     quantize: Annotated[bool, Field(strict=True)] = False
