@@ -112,3 +112,108 @@ def test_mjcf_bad_input():
         to_mjcf(rob, friction="stick")
     with pytest.raises(ValueError, match="pi has 3 values"):
         to_mjcf(rob, [1.0, 2.0, 3.0])
+
+
+# ------------------------------------------------------------------ prismatic joints
+# Descriptions whose links carry ``joint`` (and, spatial, ``theta``) fields, as the
+# robot descriptions define them: a planar prismatic link keeps the previous link's
+# direction and slides along it; a spatial one has d = q + offset and the angle theta.
+from dataclasses import dataclass
+
+from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
+
+
+@dataclass(frozen=True)
+class _PLink(PlanarLink):
+    joint: str = "revolute"
+
+
+@dataclass(frozen=True)
+class _SLink(SpatialLink):
+    joint: str = "revolute"
+    theta: float = 0.0
+
+
+def _u(a):
+    return np.array([np.cos(a), np.sin(a), 0.0])
+
+
+def _num_H(com_fns, masses, inertias_z, q, h=1e-6):
+    """H = sum m Jv^T Jv + Izz Jw^T Jw from finite-difference Jacobians (planar)."""
+    n = q.size
+    H = np.zeros((n, n))
+    for f, m, (Izz, jw) in zip(com_fns, masses, inertias_z):
+        J = np.column_stack([(f(q + h * e) - f(q - h * e)) / (2 * h) for e in np.eye(n)])
+        H += m * J.T @ J + Izz * np.outer(jw, jw)
+    return H
+
+
+def test_mjcf_planar_prismatic_joint():
+    l1, l2 = 0.3, 0.25
+    rob = PlanarArm("rp", (
+        _PLink(length=l1, m=1.3, cx=0.12, cy=0.01, Izz=0.02, fv=0.1),
+        _PLink(length=l2, m=0.8, cx=0.1, cy=-0.02, Izz=0.01, fv=0.2, joint="prismatic")),
+        gravity=True)
+    m, xml = compile_model(rob)
+    assert 'type="slide" axis="1.0 0.0 0.0"' in xml
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(4)
+    com1 = lambda q: 0.12 * _u(q[0]) + 0.01 * _u(q[0] + np.pi / 2)
+    com2 = lambda q: (l1 + q[1] + 0.1) * _u(q[0]) - 0.02 * _u(q[0] + np.pi / 2)
+    for _ in range(5):
+        q = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-0.1, 0.2)])
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.site_xpos[0], (l1 + q[1] + l2) * _u(q[0]), atol=1e-12)
+        Hm = np.zeros((2, 2))
+        mujoco.mj_fullM(m, d, Hm)
+        H = _num_H([com1, com2], [1.3, 0.8], [(0.02, [1, 0]), (0.01, [1, 0])], q)
+        np.testing.assert_allclose(Hm, H, atol=1e-8)
+        # gravity (0, -g0): g = dV/dq, V = g0 sum m y_com
+        V = lambda qq: 9.81 * (1.3 * com1(qq)[1] + 0.8 * com2(qq)[1])
+        g = np.array([(V(q + 1e-6 * e) - V(q - 1e-6 * e)) / 2e-6 for e in np.eye(2)])
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.qfrc_bias, g, atol=1e-7)
+
+
+@pytest.mark.parametrize("convention", ["standard", "modified"])
+def test_mjcf_spatial_prismatic_kinematics(convention):
+    links = (
+        _SLink(a=0.1, alpha=np.pi / 2, d=0.2, offset=0.3, m=1.0, Ixx=0.01, Iyy=0.01, Izz=0.01),
+        _SLink(a=0.05, alpha=-0.4, d=0.0, offset=0.15, theta=0.7, m=0.5, Ixx=0.005,
+               Iyy=0.005, Izz=0.005, joint="prismatic"),
+        _SLink(a=0.2, alpha=0.0, d=0.03, offset=-0.2, m=0.3, Ixx=0.002, Iyy=0.002, Izz=0.002),
+    )
+    rob = SpatialArm("rpr", links, convention=convention, target=(0.05, 0.0, 0.02))
+    m, xml = compile_model(rob)
+    assert xml.count('type="slide"') == 1
+    d = mujoco.MjData(m)
+
+    def rz(t):
+        c, s = np.cos(t), np.sin(t)
+        return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+    def rx(t):
+        c, s = np.cos(t), np.sin(t)
+        return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+    def tr(x, z):
+        T = np.eye(4)
+        T[0, 3], T[2, 3] = x, z
+        return T
+
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        q = rng.uniform(-1.0, 1.0, 3)
+        T = np.eye(4)
+        for L, qi in zip(links, q):
+            th, dd = (L.theta, qi + L.offset) if L.joint == "prismatic" else (qi + L.offset, L.d)
+            if convention == "standard":
+                T = T @ rz(th) @ tr(0, dd) @ tr(L.a, 0) @ rx(L.alpha)
+            else:
+                T = T @ rx(L.alpha) @ tr(L.a, 0) @ rz(th) @ tr(0, dd)
+        x = T @ np.array([0.05, 0.0, 0.02, 1.0])
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.site_xpos[0], x[:3], atol=1e-12)

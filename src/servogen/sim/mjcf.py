@@ -119,43 +119,53 @@ def _joint_kind(link):
     return "slide" if kind == "prismatic" else "hinge"
 
 
-def _link(L, c, I, *, link_p=None, link_R=None, child=None, body=None, seg=None):
+def _link(L, c, I, *, link_p=None, link_R=None, child=None, body=None, seg=None,
+          axis=(0, 0, 1)):
     """One link's MJCF data: joint kind, COM ``c`` and tensor ``I`` about it in the link
     frame, the link frame's pose in the body frame, the next body's pose in this body
     (``child``) or this body's pose in its parent (``body``), a segment to draw."""
-    return {"kind": _joint_kind(L), "c": np.asarray(c, float), "I": I, "m": L.m, "fv": L.fv,
+    return {"kind": _joint_kind(L), "axis": axis, "c": np.asarray(c, float), "I": I, "m": L.m, "fv": L.fv,
             "fc": L.fc, "link_p": np.zeros(3) if link_p is None else link_p,
             "link_R": np.eye(3) if link_R is None else link_R, "child": child, "body": body,
             "seg": seg}
 
 
 def _links(robot):
-    """Per link, :func:`_link` for ``q = 0``. A prismatic joint's variable adds to ``d``
-    (along the joint's ``z``), so the same fixed transforms serve both joint kinds."""
+    """Per link, :func:`_link` for ``q = 0``.
+
+    Prismatic joints (links with ``joint = "prismatic"``): a planar link keeps the
+    previous link's direction and slides along it (``x`` of its body); a spatial link's
+    DH distance is ``d = q + offset`` and its angle the constant ``theta``, so its body
+    slides along ``z`` and the fixed transforms are those of a revolute link with
+    ``offset -> theta`` and ``d -> d + offset``.
+    """
     out = []
     if robot.kind == "planar":
         for L in robot.links:
-            if getattr(L, "joint", "revolute") != "revolute":
-                raise ValueError(f"robot {robot.name!r}: planar MJCF export has revolute joints only")
             tip = np.array([L.length, 0.0, 0.0])
             I = np.diag([L.Izz, L.Izz, L.Izz])  # only Izz acts in the plane; a valid tensor
+            axis = (1, 0, 0) if _joint_kind(L) == "slide" else (0, 0, 1)
             out.append(_link(L, [L.cx, L.cy, 0.0], I, child=(tip, np.eye(3)),
-                             seg=(np.zeros(3), tip)))
+                             seg=(np.zeros(3), tip), axis=axis))
         return out
     from servogen.robots.description import inertia_matrix
 
     for L in robot.links:
         c = [L.cx, L.cy, L.cz]
+        if _joint_kind(L) == "slide":
+            th, d = float(getattr(L, "theta", 0.0)), L.d + L.offset
+        else:
+            th, d = L.offset, L.d
         if robot.convention == "standard":
-            # body = F_{i-1} Rz(q); link frame F_i = body Rz(off) Tz(d) Tx(a) Rx(alpha)
-            R = _rz(L.offset) @ _rx(L.alpha)
-            p = _rz(L.offset) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, L.d])
+            # body = F_{i-1} Rz(q); link frame F_i = body Rz(th) Tz(d) Tx(a) Rx(alpha)
+            R = _rz(th) @ _rx(L.alpha)
+            p = _rz(th) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, d])
             out.append(_link(L, c, inertia_matrix(L), link_p=p, link_R=R, child=(p, R),
                              seg=(np.zeros(3), p)))
         else:
-            # modified (Craig): body = F_i = F_{i-1} Rx(alpha) Tx(a) Rz(q + off) Tz(d)
-            R = _rx(L.alpha) @ _rz(L.offset)
-            p = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, L.d])
+            # modified (Craig): body = F_i = F_{i-1} Rx(alpha) Tx(a) Rz(q + th) Tz(d)
+            R = _rx(L.alpha) @ _rz(th)
+            p = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, d])
             out.append(_link(L, c, inertia_matrix(L), body=(p, R)))
     if robot.kind == "spatial" and robot.convention == "modified":
         for a, b in itertools.pairwise(out):  # draw each link towards the next joint
@@ -290,7 +300,7 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         ind = indent + "  "
         jt = lk["kind"]
         fl = f' frictionloss="{_num(lk["fc"])}"' if friction == "frictionloss" and lk["fc"] > 0 else ""
-        lines.append(f'{ind}<joint name="q{i}" type="{jt}" axis="0 0 1" pos="0 0 0" '
+        lines.append(f'{ind}<joint name="q{i}" type="{jt}" axis="{_vec(lk["axis"])}" pos="0 0 0" '
                      f'damping="{_num(lk["fv"])}"{fl} armature="0"/>')
         # inertial: COM and tensor given in the link frame, which sits at (link_p, link_R)
         lp, lR = lk["link_p"], lk["link_R"]
