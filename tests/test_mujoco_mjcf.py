@@ -217,3 +217,27 @@ def test_mjcf_spatial_prismatic_kinematics(convention):
         d.qpos[:] = q
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(d.site_xpos[0], x[:3], atol=1e-12)
+
+
+@pytest.mark.parametrize("preset", ["a465_planar", "pelican", "puma560"])
+def test_mjcf_of_a_chain_matches_model(preset):
+    """The kinematic-chain form (what URDF files become) exports the same physics."""
+    chain_mod = pytest.importorskip("servogen.robots.chain",
+                                    reason="servogen.robots.chain (URDF chains) not present")
+    M = servogen.load(preset, backend="casadi")
+    chain = chain_mod.chain_from_description(from_dict(M.manifest["description"]))
+    rng = np.random.default_rng(8)
+    pi = np.array(M.pi_nominal, float) * rng.uniform(0.8, 1.2)
+    m, _ = compile_model(chain, pi)
+    d = mujoco.MjData(m)
+    Hm = np.zeros((M.n, M.n))
+    for _ in range(5):
+        q, qd = rng.uniform(-np.pi, np.pi, M.n), rng.uniform(-3.0, 3.0, M.n)
+        d.qpos[:], d.qvel[:] = q, qd
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, Hm)
+        np.testing.assert_allclose(Hm, np.asarray(M.inertia(q, pi)), rtol=0, atol=1e-9)
+        bias = np.asarray(M.coriolis(q, qd, pi)) @ qd + np.asarray(M.gravity(q, pi)).ravel()
+        np.testing.assert_allclose(d.qfrc_bias, bias, rtol=0, atol=1e-9 * max(1, abs(bias).max()))
+        x = np.asarray(M.fk(q)).ravel()
+        np.testing.assert_allclose(d.site_xpos[0][: x.size], x, rtol=0, atol=1e-12)

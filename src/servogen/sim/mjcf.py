@@ -97,80 +97,182 @@ def _vec(v):
 
 
 # ----------------------------------------------------------------------- descriptions
+def is_chain(robot):
+    """True for a kinematic-chain description (``joints``: URDF conversions)."""
+    return hasattr(robot, "joints") and not hasattr(robot, "links")
+
+
+def is_planar(robot):
+    """True for an arm moving in the ``x, y`` plane (a planar description or chain)."""
+    return bool(robot.planar) if is_chain(robot) else robot.kind == "planar"
+
+
+def field_names(robot):
+    """The per-link (per-joint) layout of the physical vector ``pi``."""
+    return tuple(robot.fields) if is_chain(robot) else tuple(robot.field_names)
+
+
+def physical_vector(robot):
+    """``pi`` of a description or chain."""
+    return np.asarray(robot.physical_vector(), float)
+
+
 def with_physical(robot, pi):
     """The description with its physical fields replaced by the vector ``pi`` (the layout
-    of ``robot.physical_vector()``: per link the fields of ``robot.field_names``)."""
+    of ``physical_vector(robot)``: per link the fields of ``field_names(robot)``)."""
     if pi is None:
         return robot
     pi = np.asarray(pi, float).ravel()
-    names = robot.field_names
+    names = field_names(robot)
     if pi.size != len(names) * robot.n:
         raise ValueError(f"pi has {pi.size} values; robot {robot.name!r} needs "
                          f"{len(names) * robot.n} ({len(names)} per link)")
-    links = [replace(L, **{k: float(pi[i * len(names) + j]) for j, k in enumerate(names)})
-             for i, L in enumerate(robot.links)]
-    return replace(robot, links=tuple(links))
+    vals = [dict(zip(names, map(float, pi[i * len(names):(i + 1) * len(names)])))
+            for i in range(robot.n)]
+    if is_chain(robot):
+        return replace(robot, joints=tuple(_joint_with(j, v) for j, v in zip(robot.joints, vals)))
+    return replace(robot, links=tuple(replace(L, **v) for L, v in zip(robot.links, vals)))
 
 
-def _joint_kind(link):
-    kind = getattr(link, "joint", "revolute")
+def _joint_with(j, v):
+    """A chain joint with the physical values ``v`` (any subset of the spatial fields)."""
+    inert = j.inertial
+    com = tuple(v.get(k, c) for k, c in zip(("cx", "cy", "cz"), inert.com))
+    names = ("Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
+    tensor = tuple(v.get(k, c) for k, c in zip(names, inert.inertia))
+    inert = replace(inert, m=v.get("m", inert.m), com=com, inertia=tensor)
+    return replace(j, inertial=inert, fv=v.get("fv", j.fv), fc=v.get("fc", j.fc))
+
+
+def _joint_kind(kind):
+    kind = kind or "revolute"
     if kind not in ("revolute", "prismatic"):
-        raise ValueError(f"link joint = {kind!r}: MJCF export knows 'revolute' and 'prismatic'")
+        raise ValueError(f"joint type {kind!r}: MJCF export knows 'revolute' and 'prismatic'")
     return "slide" if kind == "prismatic" else "hinge"
 
 
-def _link(L, c, I, *, link_p=None, link_R=None, child=None, body=None, seg=None,
-          axis=(0, 0, 1)):
-    """One link's MJCF data: joint kind, COM ``c`` and tensor ``I`` about it in the link
-    frame, the link frame's pose in the body frame, the next body's pose in this body
-    (``child``) or this body's pose in its parent (``body``), a segment to draw."""
-    return {"kind": _joint_kind(L), "axis": axis, "c": np.asarray(c, float), "I": I, "m": L.m, "fv": L.fv,
-            "fc": L.fc, "link_p": np.zeros(3) if link_p is None else link_p,
-            "link_R": np.eye(3) if link_R is None else link_R, "child": child, "body": body,
-            "seg": seg}
+def _body(kind, body, com, I, m, fv, fc, seg=None, axis=(0, 0, 1)):
+    """One moving body of the MJCF: joint kind and axis, its pose ``(p, R)`` in the parent
+    body at ``q = 0``, mass, COM and the inertia tensor about it (body frame), friction,
+    and a segment to draw."""
+    return {"kind": _joint_kind(kind), "axis": tuple(axis), "body": body,
+            "com": np.asarray(com, float), "I": np.asarray(I, float), "m": float(m),
+            "fv": float(fv), "fc": float(fc), "seg": seg}
 
 
-def _links(robot):
-    """Per link, :func:`_link` for ``q = 0``.
+def _bodies(robot):
+    """``(bodies, tip)``: :func:`_body` per joint, and the target's position in the last
+    body frame.
 
     Prismatic joints (links with ``joint = "prismatic"``): a planar link keeps the
-    previous link's direction and slides along it (``x`` of its body); a spatial link's
-    DH distance is ``d = q + offset`` and its angle the constant ``theta``, so its body
-    slides along ``z`` and the fixed transforms are those of a revolute link with
-    ``offset -> theta`` and ``d -> d + offset``.
+    previous link's direction and slides along it (``x`` of its body); a DH link's
+    distance is ``d = q + offset`` and its angle the constant ``theta``, so its body slides
+    along ``z`` and the fixed transforms are those of a revolute link with ``offset ->
+    theta`` and ``d -> d + offset``.
     """
+    if is_chain(robot):
+        return _chain_bodies(robot)
     out = []
+    eye = np.eye(3)
     if robot.kind == "planar":
+        prev = np.zeros(3)
         for L in robot.links:
             tip = np.array([L.length, 0.0, 0.0])
+            kind = getattr(L, "joint", "revolute")
             I = np.diag([L.Izz, L.Izz, L.Izz])  # only Izz acts in the plane; a valid tensor
-            axis = (1, 0, 0) if _joint_kind(L) == "slide" else (0, 0, 1)
-            out.append(_link(L, [L.cx, L.cy, 0.0], I, child=(tip, np.eye(3)),
-                             seg=(np.zeros(3), tip), axis=axis))
-        return out
+            out.append(_body(kind, (prev, eye), [L.cx, L.cy, 0.0], I, L.m, L.fv, L.fc,
+                             seg=(np.zeros(3), tip),
+                             axis=(1, 0, 0) if kind == "prismatic" else (0, 0, 1)))
+            prev = tip
+        L = robot.links[-1]
+        return out, np.array([L.length + robot.target[0], robot.target[1], 0.0])
     from servogen.robots.description import inertia_matrix
 
+    prev = (np.zeros(3), eye)
     for L in robot.links:
-        c = [L.cx, L.cy, L.cz]
-        if _joint_kind(L) == "slide":
+        kind = getattr(L, "joint", "revolute")
+        if kind == "prismatic":
             th, d = float(getattr(L, "theta", 0.0)), L.d + L.offset
         else:
             th, d = L.offset, L.d
+        c, I = np.array([L.cx, L.cy, L.cz]), inertia_matrix(L)
         if robot.convention == "standard":
             # body = F_{i-1} Rz(q); link frame F_i = body Rz(th) Tz(d) Tx(a) Rx(alpha)
             R = _rz(th) @ _rx(L.alpha)
             p = _rz(th) @ np.array([L.a, 0.0, 0.0]) + np.array([0.0, 0.0, d])
-            out.append(_link(L, c, inertia_matrix(L), link_p=p, link_R=R, child=(p, R),
+            out.append(_body(kind, prev, p + R @ c, R @ I @ R.T, L.m, L.fv, L.fc,
                              seg=(np.zeros(3), p)))
+            prev = (p, R)
         else:
             # modified (Craig): body = F_i = F_{i-1} Rx(alpha) Tx(a) Rz(q + th) Tz(d)
             R = _rx(L.alpha) @ _rz(th)
             p = np.array([L.a, 0.0, 0.0]) + _rx(L.alpha) @ np.array([0.0, 0.0, d])
-            out.append(_link(L, c, inertia_matrix(L), body=(p, R)))
-    if robot.kind == "spatial" and robot.convention == "modified":
+            out.append(_body(kind, (p, R), c, I, L.m, L.fv, L.fc))
+    tgt = np.asarray(robot.target, float)
+    if robot.convention == "standard":
+        tip = prev[0] + prev[1] @ tgt
+    else:
+        tip = tgt
         for a, b in itertools.pairwise(out):  # draw each link towards the next joint
             a["seg"] = (np.zeros(3), b["body"][0])
-    return out
+    return out, tip
+
+
+def _ry(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _origin(o):
+    """``(p, R)`` of one URDF-style origin ``Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll)``."""
+    roll, pitch, yaw = o.rpy
+    return np.array(o.xyz, float), _rz(yaw) @ _ry(pitch) @ _rx(roll)
+
+
+def _compose(origins):
+    p, R = np.zeros(3), np.eye(3)
+    for o in origins:
+        po, Ro = _origin(o)
+        p, R = p + R @ po, R @ Ro
+    return p, R
+
+
+def _axis_rotation(axis, angle):
+    k = np.asarray(axis, float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+
+
+def _chain_bodies(chain):
+    """:func:`_bodies` of a kinematic chain: a body per joint at its composed origin (the
+    joint offset folded into the pose), the inertial frame composed into COM and tensor."""
+    out = []
+    for j in chain.joints:
+        p, R = _compose(j.origin)
+        if j.type == "prismatic":
+            p = p + R @ (np.asarray(j.axis, float) * j.offset)
+        else:
+            R = R @ _axis_rotation(j.axis, j.offset)
+        fp, fR = _compose(j.inertial.frame)
+        ixx, ixy, ixz, iyy, iyz, izz = j.inertial.inertia
+        if chain.planar:  # only Izz acts in the plane; a valid tensor
+            ixx = iyy = izz
+            ixy = ixz = iyz = 0.0
+        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        out.append(_body(j.type, (p, R), fp + fR @ np.asarray(j.inertial.com, float),
+                         fR @ I @ fR.T, j.inertial.m, j.fv, j.fc, axis=j.axis))
+    for a, b in itertools.pairwise(out):
+        a["seg"] = (np.zeros(3), b["body"][0])
+    tip, _ = _compose(chain.tip)
+    out[-1]["seg"] = (np.zeros(3), tip)
+    return out, tip
+
+
+def _gravity(robot):
+    if is_chain(robot):
+        return tuple(robot.gravity)
+    g0 = robot.g0 if robot.gravity else 0.0
+    return (0.0, -g0, 0.0) if robot.kind == "planar" else (0.0, 0.0, -g0)
 
 
 # ----------------------------------------------------------------------- camera
@@ -238,10 +340,9 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     if not timestep > 0:
         raise ValueError(f"timestep = {timestep!r} must be > 0")
     robot = with_physical(robot, pi)
-    planar = robot.kind == "planar"
-    g0 = robot.g0 if robot.gravity else 0.0
-    gravity = (0.0, -g0, 0.0) if planar else (0.0, 0.0, -g0)
-    links = _links(robot)
+    planar = is_planar(robot)
+    gravity = _gravity(robot)
+    links, tip = _bodies(robot)
     unphysical = [i for i, lk in enumerate(links, 1) if not _physical(lk["I"])]
     # link geometry sits below the plane z = 0 (planar) so that the camera above sees the
     # marker, whose top face is the plane itself
@@ -293,19 +394,15 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
             f'focal="{_vec(cp["focal"])}" principal="{_vec(cp["principal"])}"/>')
     indent = "    "
     closers = []
-    prev_child = (np.zeros(3), np.eye(3))  # pose of the next body in the current body
     for i, lk in enumerate(links, 1):
-        bp, bR = lk["body"] if lk["body"] is not None else prev_child
+        bp, bR = lk["body"]
         lines.append(f'{indent}<body name="link{i}" pos="{_vec(bp)}" quat="{_vec(_quat(bR))}">')
         ind = indent + "  "
         jt = lk["kind"]
         fl = f' frictionloss="{_num(lk["fc"])}"' if friction == "frictionloss" and lk["fc"] > 0 else ""
         lines.append(f'{ind}<joint name="q{i}" type="{jt}" axis="{_vec(lk["axis"])}" pos="0 0 0" '
                      f'damping="{_num(lk["fv"])}"{fl} armature="0"/>')
-        # inertial: COM and tensor given in the link frame, which sits at (link_p, link_R)
-        lp, lR = lk["link_p"], lk["link_R"]
-        com = lp + lR @ lk["c"]
-        I = lR @ lk["I"] @ lR.T
+        com, I = lk["com"], lk["I"]  # in the body frame
         lines.append(f'{ind}<inertial pos="{_vec(com)}" mass="{_num(lk["m"])}" fullinertia="'
                      f'{_vec((I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}"/>')
         # a capsule along the link (visual only)
@@ -318,9 +415,7 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         lines.append(f'{ind}<geom type="cylinder" pos="0 0 {_num(zlink)}" size="{_num(1.3 * rlink)} '
                      f'{_num(1.2 * rlink)}" material="link" contype="0" conaffinity="0"/>')
         if i == len(links):
-            _target_site(lines, ind, robot, lk, marker_radius, planar)
-        if lk["child"] is not None:
-            prev_child = lk["child"]
+            _target_site(lines, ind, tip, marker_radius, planar)
         closers.append(f"{indent}</body>")
         indent = ind
     lines += reversed(closers)
@@ -333,20 +428,17 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     return "\n".join(lines) + "\n"
 
 
-def _target_site(lines, ind, robot, lk, r, planar):
-    """The target as a site (its position is the plant's ``x``) carrying the marker geom."""
+def _target_site(lines, ind, t, r, planar):
+    """The target as a site at ``t`` (its position is the plant's ``x``) carrying the
+    marker geom."""
+    lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}" group="5"/>')
     if planar:
-        L = robot.links[-1]
-        t = np.array([L.length + robot.target[0], robot.target[1], 0.0])
-        lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}" group="5"/>')
         # a flat disc whose top face is the robot plane: its image is a disc centred on the
         # image of the target point (a sphere's perspective image is not centred)
         h = 1e-5  # thin: a taller disc shows its side wall, whose image is off-centre
         lines.append(f'{ind}<geom name="marker" type="cylinder" pos="{_vec(t - [0, 0, h])}" '
                      f'size="{_num(r)} {_num(h)}" material="marker" contype="0" conaffinity="0"/>')
         return
-    t = lk["link_p"] + lk["link_R"] @ np.asarray(robot.target, float)
-    lines.append(f'{ind}<site name="target" pos="{_vec(t)}" size="{_num(r / 4)}" group="5"/>')
     lines.append(f'{ind}<geom name="marker" type="sphere" pos="{_vec(t)}" size="{_num(r)}" '
                  'material="marker" contype="0" conaffinity="0"/>')
 
@@ -371,7 +463,7 @@ def compile_model(robot, pi=None, **kw):
     mujoco = import_mujoco()
     xml = to_mjcf(robot, pi, **kw)
     m = mujoco.MjModel.from_xml_string(xml)
-    links = _links(with_physical(robot, pi))
+    links, _ = _bodies(with_physical(robot, pi))
     fixed = False
     for i, lk in enumerate(links, 1):
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link{i}")
@@ -380,8 +472,7 @@ def compile_model(robot, pi=None, **kw):
             fixed = True
         if _physical(lk["I"]):
             continue
-        I = lk["link_R"] @ lk["I"] @ lk["link_R"].T
-        w, V = np.linalg.eigh(I)
+        w, V = np.linalg.eigh(lk["I"])
         if np.linalg.det(V) < 0:
             V[:, 0] = -V[:, 0]
         m.body_inertia[b] = w

@@ -28,7 +28,13 @@ import math
 
 import numpy as np
 
-from servogen.sim.mjcf import compile_model, import_mujoco
+from servogen.sim.mjcf import (
+    compile_model,
+    field_names,
+    import_mujoco,
+    is_planar,
+    physical_vector,
+)
 
 FRICTION = ("frictionloss", "tanh", "tanh-held", "none")
 
@@ -84,18 +90,17 @@ class MujocoPlant:
         self._t0 = 0.0
         self.v_s = float(v_s)
         self.disturbance = disturbance
-        self.pi = np.asarray(self.robot.physical_vector() if pi_true is None else pi_true,
+        self.pi = np.asarray(physical_vector(self.robot) if pi_true is None else pi_true,
                              float).ravel()
         self.mj_model, self.xml = compile_model(
-            self.robot, self.pi, camera=camera if self.robot.kind == "planar" else None,
+            self.robot, self.pi, camera=camera if is_planar(self.robot) else None,
             friction="frictionloss" if friction == "frictionloss" else "none", timestep=self.T / self.substeps, integrator=integrator,
             marker_radius=marker_radius,
             comment=f"servogen.sim.mjcf: robot {self.robot.name!r}, friction {friction!r}, "
                     f"integrator {integrator}, timestep {self.T / self.substeps:g} s")
         self.mj_data = mujoco.MjData(self.mj_model)
-        nf = len(self.robot.field_names)
-        self.fc = np.array([self.pi[i * nf + self.robot.field_names.index("fc")]
-                            for i in range(self.n)])
+        names = field_names(self.robot)
+        self.fc = np.array([self.pi[i * len(names) + names.index("fc")] for i in range(self.n)])
         self._fc_list = [float(v) for v in self.fc]
         self._site = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_SITE, "target")
         self.x = np.zeros(2 * self.n)
