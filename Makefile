@@ -34,9 +34,9 @@ demo: $(STAMP)
 	$(PY) -m servogen.cli simulate paper-circle --plant mujoco --camera rendered --video \
 		--no-progress --out results/paper-circle-mujoco-rendered
 
-## Rebuild every preset's generated model into generated/.
+## Rebuild every preset's generated model into src/servogen/presets_generated/ (package data).
 generate: $(STAMP)
-	$(PY) -m servogen.cli generate --all --out generated
+	$(PY) -m servogen.cli generate --all --out src/servogen/presets_generated
 
 ## Execute the notebooks and render them to HTML.
 notebooks: $(STAMP)

@@ -39,7 +39,8 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
 
 def _generate(args) -> int:
     from servogen.export.generate import generate
-    from servogen.robots import load_robot, preset_names
+    from servogen.robots import preset_names
+    from servogen.robots.targets import robot_from_target
 
     targets = list(args.robots)
     if args.all:
@@ -49,7 +50,7 @@ def _generate(args) -> int:
         return 2
     out = Path(args.out)
     for t in targets:
-        robot = load_robot(t)
+        robot = robot_from_target(t, args)
         rep = generate(robot, out / robot.name, force=args.force)
         print(rep.line(), flush=True)
     return 0
@@ -57,11 +58,14 @@ def _generate(args) -> int:
 
 def add_generate_parser(sub):
     g = sub.add_parser("generate", help="derive and export robot models into generated/")
-    g.add_argument("robots", nargs="*", help="preset names or TOML robot descriptions")
+    g.add_argument("robots", nargs="*", help="preset names, TOML robot descriptions or URDF files")
     g.add_argument("--all", action="store_true", help="every preset")
     g.add_argument("--out", default="generated",
                    help="output root (default: generated); one folder per robot")
     g.add_argument("--force", action="store_true", help="regenerate even if the input is unchanged")
+    from servogen.robots.targets import add_generate_arguments
+
+    add_generate_arguments(g)
     g.set_defaults(func=_generate)
 
 
