@@ -1,0 +1,151 @@
+"""MJCF export of the other input forms, against their generated models: prismatic joints
+in TOML descriptions (planar slider, standard and modified DH) and a URDF chain with a
+prismatic joint along a skew axis, each rebuilt from its generated manifest as the MuJoCo
+plant does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import servogen
+from servogen.export.generate import generate
+from servogen.robots import from_toml_text
+from servogen.sim.mjcf import compile_model
+from servogen.sim.mujoco_plant import MujocoPlant, description_of
+
+PLANAR = """\
+name = "slider2"
+kind = "planar"
+target = [0.03, -0.01]
+[[links]]
+length = 0.4
+m = 3.0
+cx = 0.2
+Izz = 0.05
+fv = 0.3
+[[links]]
+joint = "prismatic"
+length = 0.3
+m = 1.2
+cx = 0.1
+cy = 0.02
+Izz = 0.01
+fv = 2.0
+"""
+
+SPATIAL = """\
+name = "{name}"
+kind = "spatial"
+convention = "{convention}"
+target = [0.02, 0.0, 0.05]
+[[links]]
+a = 0.1
+alpha = -1.5707963267948966
+d = 0.4
+offset = 0.3
+m = 5.0
+cx = 0.01
+cy = -0.05
+cz = 0.02
+Ixx = 0.1
+Ixy = 0.004
+Iyy = 0.12
+Izz = 0.05
+fv = 0.4
+[[links]]
+joint = "prismatic"
+a = 0.05
+alpha = 1.5707963267948966
+theta = 0.5
+offset = 0.2
+m = 2.0
+cx = 0.02
+cz = -0.1
+Ixx = 0.05
+Iyy = 0.06
+Iyz = -0.002
+Izz = 0.01
+fv = 1.5
+[[links]]
+a = 0.3
+alpha = 0.7
+d = 0.05
+m = 1.0
+cx = -0.1
+Ixx = 0.003
+Iyy = 0.02
+Izz = 0.02
+"""
+
+
+def _urdf_chain(tmp):
+    from test_urdf import PRISMATIC_URDF
+
+    from servogen.robots.urdf import load_urdf
+
+    p = tmp / "slider.urdf"
+    p.write_text(PRISMATIC_URDF)
+    return load_urdf(p, base="base", tip="tool", name="slider_arm")
+
+
+CASES = ("planar", "standard", "modified", "urdf")
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mj_inputs")
+    cache = {}
+
+    def get(case):
+        if case not in cache:
+            if case == "planar":
+                desc = from_toml_text(PLANAR)
+            elif case == "urdf":
+                desc = _urdf_chain(root)
+            else:
+                desc = from_toml_text(SPATIAL.format(name=f"rpr_{case}", convention=case))
+            generate(desc, root / case)
+            cache[case] = servogen.load(root / case, backend="casadi")
+        return cache[case]
+
+    return get
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_mjcf_matches_generated_model(models, case):
+    M = models(case)
+    rob = description_of(M)  # rebuilt from the manifest, as the MuJoCo plant does
+    m, xml = compile_model(rob, M.pi_nominal)
+    assert 'type="slide"' in xml
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(11)
+    Hm = np.zeros((M.n, M.n))
+    pi = np.asarray(M.pi_nominal, float)
+    for _ in range(6):
+        q, qd = rng.uniform(-1.0, 1.0, M.n), rng.uniform(-2.0, 2.0, M.n)
+        d.qpos[:], d.qvel[:] = q, qd
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, Hm)
+        np.testing.assert_allclose(Hm, np.asarray(M.inertia(q, pi)), rtol=0, atol=1e-9)
+        bias = np.asarray(M.coriolis(q, qd, pi)) @ qd + np.asarray(M.gravity(q, pi)).ravel()
+        np.testing.assert_allclose(d.qfrc_bias, bias, rtol=0, atol=1e-9 * max(1, abs(bias).max()))
+        x = np.asarray(M.fk(q)).ravel()
+        np.testing.assert_allclose(d.site_xpos[0][: x.size], x, rtol=0, atol=1e-12)
+
+
+def test_mujoco_plant_of_a_urdf_chain_runs(models):
+    """The plant builds from a URDF model's manifest and follows its forward dynamics."""
+    from servogen.sim.camera import Camera
+
+    M = models("urdf")
+    mp = MujocoPlant(M, Camera(), friction="none", T=1e-3, substeps=10)
+    q0 = np.array([0.2, 0.05, -0.3])
+    mp.reset(q0)
+    tau = np.array([0.5, 2.0, 0.1])
+    mp.step(0.0, tau)
+    # one 1 ms sample from rest: q ~ q0 + qdd T^2 / 2 with qdd from the generated model
+    qdd = np.asarray(M.forward_dynamics(q0, np.zeros(3), tau, M.pi_nominal)).ravel()
+    np.testing.assert_allclose(mp.q, q0 + 0.5e-6 * qdd, rtol=0, atol=1e-6 * abs(qdd).max() * 1e-2)
