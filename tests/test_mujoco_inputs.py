@@ -13,7 +13,7 @@ mujoco = pytest.importorskip("mujoco")
 import servogen
 from servogen.export.generate import generate
 from servogen.robots import from_toml_text
-from servogen.sim.mjcf import compile_model
+from servogen.sim.mjcf import compile_model, mass_matrix
 from servogen.sim.mujoco_plant import MujocoPlant, description_of
 
 PLANAR = """\
@@ -122,13 +122,12 @@ def test_mjcf_matches_generated_model(models, case):
     assert 'type="slide"' in xml
     d = mujoco.MjData(m)
     rng = np.random.default_rng(11)
-    Hm = np.zeros((M.n, M.n))
     pi = np.asarray(M.pi_nominal, float)
     for _ in range(6):
         q, qd = rng.uniform(-1.0, 1.0, M.n), rng.uniform(-2.0, 2.0, M.n)
         d.qpos[:], d.qvel[:] = q, qd
         mujoco.mj_forward(m, d)
-        mujoco.mj_fullM(m, d, Hm)
+        Hm = mass_matrix(m, d)
         np.testing.assert_allclose(Hm, np.asarray(M.inertia(q, pi)), rtol=0, atol=1e-9)
         bias = np.asarray(M.coriolis(q, qd, pi)) @ qd + np.asarray(M.gravity(q, pi)).ravel()
         np.testing.assert_allclose(d.qfrc_bias, bias, rtol=0, atol=1e-9 * max(1, abs(bias).max()))

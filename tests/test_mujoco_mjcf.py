@@ -12,7 +12,7 @@ mujoco = pytest.importorskip("mujoco")
 
 import servogen
 from servogen.robots import from_dict
-from servogen.sim.mjcf import compile_model, to_mjcf, write_mjcf
+from servogen.sim.mjcf import compile_model, mass_matrix, to_mjcf, write_mjcf
 
 MDH3 = {
     "name": "mdh3", "kind": "spatial", "convention": "modified", "gravity": True, "g0": 9.81,
@@ -45,14 +45,13 @@ def _compare(M, pi, seed=0, n_states=8):
     m, _ = compile_model(rob, pi)
     d = mujoco.MjData(m)
     rng = np.random.default_rng(seed)
-    Hm = np.zeros((M.n, M.n))
     for _ in range(n_states):
         q = rng.uniform(-np.pi, np.pi, M.n)
         qd = rng.uniform(-3.0, 3.0, M.n)
         d.qpos[:] = q
         d.qvel[:] = qd
         mujoco.mj_forward(m, d)
-        mujoco.mj_fullM(m, d, Hm)
+        Hm = mass_matrix(m, d)
         H = np.asarray(M.inertia(q, pi))
         C = np.asarray(M.coriolis(q, qd, pi))
         g = np.asarray(M.gravity(q, pi)).ravel()
@@ -165,8 +164,7 @@ def test_mjcf_planar_prismatic_joint():
         d.qpos[:] = q
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(d.site_xpos[0], (l1 + q[1] + l2) * _u(q[0]), atol=1e-12)
-        Hm = np.zeros((2, 2))
-        mujoco.mj_fullM(m, d, Hm)
+        Hm = mass_matrix(m, d)
         H = _num_H([com1, com2], [1.3, 0.8], [(0.02, [1, 0]), (0.01, [1, 0])], q)
         np.testing.assert_allclose(Hm, H, atol=1e-8)
         # gravity (0, -g0): g = dV/dq, V = g0 sum m y_com
@@ -230,12 +228,11 @@ def test_mjcf_of_a_chain_matches_model(preset):
     pi = np.array(M.pi_nominal, float) * rng.uniform(0.8, 1.2)
     m, _ = compile_model(chain, pi)
     d = mujoco.MjData(m)
-    Hm = np.zeros((M.n, M.n))
     for _ in range(5):
         q, qd = rng.uniform(-np.pi, np.pi, M.n), rng.uniform(-3.0, 3.0, M.n)
         d.qpos[:], d.qvel[:] = q, qd
         mujoco.mj_forward(m, d)
-        mujoco.mj_fullM(m, d, Hm)
+        Hm = mass_matrix(m, d)
         np.testing.assert_allclose(Hm, np.asarray(M.inertia(q, pi)), rtol=0, atol=1e-9)
         bias = np.asarray(M.coriolis(q, qd, pi)) @ qd + np.asarray(M.gravity(q, pi)).ravel()
         np.testing.assert_allclose(d.qfrc_bias, bias, rtol=0, atol=1e-9 * max(1, abs(bias).max()))

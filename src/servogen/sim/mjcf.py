@@ -490,3 +490,15 @@ def write_mjcf(path, robot, pi=None, **kw):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(to_mjcf(robot, pi, **kw))
     return path
+
+
+def mass_matrix(m, d):
+    """MuJoCo's dense joint-space mass matrix at ``d`` (``mj_fullM``; after
+    ``mj_forward``), whichever of its two signatures this MuJoCo has."""
+    mujoco = import_mujoco()
+    H = np.zeros((m.nv, m.nv))
+    try:
+        mujoco.mj_fullM(m, d, H)        # MuJoCo >= 3.3: (model, data, dst)
+    except TypeError:
+        mujoco.mj_fullM(m, H, d.qM)     # older: (model, dst, qM)
+    return H
