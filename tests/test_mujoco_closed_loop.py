@@ -146,3 +146,10 @@ def test_marker_leaving_the_frame_ends_the_run_lost():
     t_end = r.signals["t"][-1]
     assert 2.0 < t_end < 5.0  # the samples before the loss are kept
     assert r.signals["y"][-1, 0] > 290.0  # the target has left the image
+
+
+def test_mujoco_keys_refused_by_the_servogen_engine():
+    from servogen.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="only for engine = 'mujoco'"):
+        simulate(scenario(engine="servogen", friction="tanh"))

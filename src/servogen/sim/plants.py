@@ -59,6 +59,10 @@ class PlantSpec:
 def _servogen_plant(spec):
     from servogen.sim.plant import Plant
 
+    if spec.options:
+        raise ScenarioError(f"[plant] {', '.join(sorted(spec.options))}: only for engine = "
+                            f"'mujoco' (this scenario's engine is 'servogen')")
+
     return Plant(spec.model, spec.camera, pi_true=spec.pi_true, v_s=spec.v_s,
                  disturbance=spec.disturbance, T=spec.T, substeps=spec.substeps,
                  integrator=spec.integrator, compile=spec.compile,
