@@ -59,13 +59,23 @@ class PlantSpec:
 def _servogen_plant(spec):
     from servogen.sim.plant import Plant
 
+    if spec.options:
+        raise ScenarioError(f"[plant] {', '.join(sorted(spec.options))}: only for engine = "
+                            f"'mujoco' (this scenario's engine is 'servogen')")
+
     return Plant(spec.model, spec.camera, pi_true=spec.pi_true, v_s=spec.v_s,
                  disturbance=spec.disturbance, T=spec.T, substeps=spec.substeps,
                  integrator=spec.integrator, compile=spec.compile,
                  build_dir=str(Path(spec.build_dir) / "plant"))
 
 
-PLANT_ENGINES = {"servogen": _servogen_plant}
+def _mujoco_plant(spec):
+    from servogen.sim.mujoco_plant import plant_from_spec
+
+    return plant_from_spec(spec)
+
+
+PLANT_ENGINES = {"servogen": _servogen_plant, "mujoco": _mujoco_plant}
 """``[plant] engine`` -> factory ``f(PlantSpec) -> plant``."""
 
 
@@ -99,7 +109,13 @@ def _model_measurement(spec):
     return Measurement(**spec.options)
 
 
-MEASUREMENT_CAMERAS = {"model": _model_measurement}
+def _rendered_measurement(spec):
+    from servogen.sim.rendered_camera import measurement_from_spec
+
+    return measurement_from_spec(spec)
+
+
+MEASUREMENT_CAMERAS = {"model": _model_measurement, "rendered": _rendered_measurement}
 """``[measurement] camera`` -> factory ``f(MeasurementSpec) -> measurement``."""
 
 
