@@ -31,7 +31,7 @@ test-fast: $(STAMP)
 ## The paper's experiment (paper-circle at 0, 45 degrees, misaligned camera), and paper-circle on MuJoCo + rendered camera with video.
 demo: $(STAMP)
 	$(PY) -m servogen.cli demo --out results
-	$(PY) -m servogen.cli simulate paper-circle --plant mujoco --camera rendered --video \
+	$(PY) -m servogen.cli simulate paper-circle-rendered --video \
 		--no-progress --out results/paper-circle-mujoco-rendered
 
 ## Rebuild every preset's generated model into src/servogen/presets_generated/ (package data).

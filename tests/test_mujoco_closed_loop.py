@@ -25,6 +25,8 @@ def scenario(engine="mujoco", camera="model", duration=2.0, **plant):
     data["duration"] = duration
     data.setdefault("plant", {}).update({"engine": engine, **plant})
     data.setdefault("measurement", {})["camera"] = camera
+    if camera == "rendered":  # 60 Hz frames: Gamma = 100 I diverges (paper-circle-rendered)
+        data.setdefault("gains", {})["Gamma"] = 1000.0
     return data
 
 
@@ -117,8 +119,8 @@ def test_cli_mujoco_writes_model_and_video(tmp_path):
     if why:
         pytest.skip(f"offscreen rendering impossible here: {why}")
     out = tmp_path / "out"
-    p = _cli(["simulate", "paper-circle", "--duration", "0.4", "--plant", "mujoco", "--camera",
-              "rendered", "--video", "--out", str(out), "--no-figures"], cwd=tmp_path)
+    p = _cli(["simulate", "paper-circle-rendered", "--duration", "0.4", "--plant", "mujoco",
+              "--camera", "rendered", "--video", "--out", str(out), "--no-figures"], cwd=tmp_path)
     assert p.returncode == 0, (p.stdout, p.stderr)
     import mujoco
 
