@@ -65,12 +65,13 @@ def _sweep(name, out, extra=(), env=None):
             "totals": doc.get("totals"), "load": load}
 
 
-def cluster(tmp, n_workers=2):
+def cluster(tmp, n_workers=2, env=None):
     """A scheduler and ``n_workers`` workers as separate processes; returns (address, procs)."""
     sfile = Path(tmp) / "scheduler.json"
     procs = [subprocess.Popen([PY, "-m", "distributed.cli.dask_scheduler", "--host",
                                "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
-                               str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                               str(sfile)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env=env)]
     while not sfile.exists():
         time.sleep(0.1)
     time.sleep(0.3)
@@ -79,7 +80,7 @@ def cluster(tmp, n_workers=2):
         procs.append(subprocess.Popen([PY, "-m", "distributed.cli.dask_worker", addr,
                                        "--nthreads", "1", "--host", "127.0.0.1",
                                        "--no-dashboard"], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
+                                      stderr=subprocess.DEVNULL, env=env))
     time.sleep(3.0)
     return addr, procs
 
@@ -95,7 +96,7 @@ def main(argv=None):
         cold = dict(os.environ, SERVOGEN_BUILD_DIR=str(Path(tmp) / "cold-build"))
         res["gamma_local_cold"] = _sweep("paper-gamma", Path(tmp) / "g1", env=cold)
         res["gamma_local_warm"] = _sweep("paper-gamma", Path(tmp) / "g2", env=cold)
-        addr, procs = cluster(tmp)
+        addr, procs = cluster(tmp, env=cold)  # the workers find the libraries built
         try:
             res["gamma_scheduler_warm"] = _sweep("paper-gamma", Path(tmp) / "g3",
                                                  ["--scheduler", addr], env=cold)
