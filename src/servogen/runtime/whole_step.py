@@ -26,7 +26,8 @@ from servogen.runtime.controller import Controller, ControllerState
 
 
 def _diag(v):
-    return ca.DM(np.asarray(v, float))
+    """A numeric configuration value as a DM; a symbolic one (SX/MX) as it is."""
+    return v if isinstance(v, (ca.SX, ca.MX)) else ca.DM(np.asarray(v, float))
 
 
 def adaptive_graph(ctrl, q, yhat_d, yr_d, yr_dd, s_o, F_f, P_f, N_f, Z, b, th):
@@ -35,7 +36,7 @@ def adaptive_graph(ctrl, q, yhat_d, yr_d, yr_dd, s_o, F_f, P_f, N_f, Z, b, th):
     Returns ``F_c, zeta_1, (F_f+, P_f+, N_f+, Z+, b+, theta_hat+)``.
     """
     m, g, p, T = ctrl.model, ctrl.gains, ctrl.p, ctrl.T
-    cam = ca.DM(ctrl.cam)
+    cam = _diag(ctrl.cam)
     Kp = _diag(ctrl.Kp)
     Y_a = m.casadi("regressor_y")(q, yr_d, yr_dd, cam)  # (33)
     Y_P = m.casadi("momentum_regressor_y")(q, yhat_d, cam)
@@ -103,8 +104,12 @@ def adaptive_core_function(ctrl):
                        [ca.densify(ca.vertcat(F_c, zeta_1)), ca.densify(xa_n)])
 
 
-def build_whole_step(ctrl, sym=ca.SX):
-    """Build ``whole_step`` for the configuration of a (numeric) :class:`Controller`."""
+def build_whole_step(ctrl, sym=ca.SX, extra_inputs=()):
+    """Build ``whole_step`` for the configuration of a :class:`Controller`.
+
+    The configuration's values may be symbols (SX) listed in ``extra_inputs``: they become
+    further inputs after ``x`` (the exported C controller takes its parameters this way).
+    """
     m, g, p, T = ctrl.model, ctrl.gains, ctrl.p, ctrl.T
     traj = ctrl.trajectory
     nx = sum(ControllerState.sizes(p).values())
@@ -126,7 +131,7 @@ def build_whole_step(ctrl, sym=ca.SX):
     b, th, s0, t0 = parts["b"], parts["theta_hat"], parts["s0"], parts["t0"]
     Lz, Ly = _diag(ctrl.Lz), _diag(ctrl.Ly)
     Kb, Kg, Kp = _diag(ctrl.Kb), _diag(ctrl.Kg), _diag(ctrl.Kp)
-    cam = ca.DM(ctrl.cam)
+    cam = _diag(ctrl.cam)
     yd, yd_d, yd_dd, xs_next = traj.symbolic(t, xs, T)
     s_d = s0 * ca.exp(-g.k * (t - t0))  # (26)
     z = y - y_hat  # (17)
@@ -139,7 +144,7 @@ def build_whole_step(ctrl, sym=ca.SX):
     yr_dd = yd_dd - Ly * (yhat_d - yd_d) - g.k * s_d - Kg * sigma_d  # (23)
     s_o = yo_d - yr_d  # (31)
     J = m.casadi("jacobian")(q)
-    R = ca.DM(ctrl.R_nom)
+    R = _diag(ctrl.R_nom)
     if ctrl.adaptive:
         F_c, zeta_1, (F_f_n, P_f_n, N_f_n, Z_n, b_n, th_next) = adaptive_graph(
             ctrl, q, yhat_d, yr_d, yr_dd, s_o, F_f, P_f, N_f, Z, b, th)
@@ -151,9 +156,11 @@ def build_whole_step(ctrl, sym=ca.SX):
     x_next = ca.vertcat(y_hat + T * yhat_d, w + T * z, sigma + T * sigma_d, F_f_n,
                         ca.vec(P_f_n), ca.vec(N_f_n), ca.vec(Z_n), b_n, th_next, s0, t0, xs_next)
     aux = ca.vertcat(yd, zeta_1)
-    return ca.Function("whole_step", [t, q, y, x],
+    extra = list(extra_inputs)
+    return ca.Function("whole_step", [t, q, y, x, *extra],
                        [ca.densify(tau), ca.densify(x_next), ca.densify(aux)],
-                       ["t", "q", "y", "x"], ["tau", "x_next", "aux"])
+                       ["t", "q", "y", "x", *(e.name() for e in extra)],
+                       ["tau", "x_next", "aux"])
 
 
 def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
