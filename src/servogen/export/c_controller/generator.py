@@ -1,0 +1,413 @@
+"""Write a scenario's controller as standalone, allocation-free C99 (and its plant, for a
+closed-loop harness).
+
+``export_controller(scenario, out)`` writes ``<name>_controller.{h,c}`` (the controller:
+explicit state, runtime parameters, ``init``/``step`` returning a status),
+``<name>_plant.{h,c}`` (the simulated robot: RK4 substeps and the camera), ``harness.c``,
+``bench.c``, a ``Makefile``, a ``CMakeLists.txt`` and a ``README.md``. The CasADi-generated
+kernels are embedded in the ``.c`` files, ``static``, their helpers prefixed, sized
+work vectors in the state: no heap, no mutable globals.
+
+The law itself is not written here: :func:`step_graph` is the one place that asks the
+runtime for the graph of observer + controller + adaptive law, with the configuration
+values as symbols, so that they become the C ``params``. This module knows nothing about
+the CLI, SymPy or ``derive``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import tempfile
+import types
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from string import Template
+
+import casadi as ca
+import numpy as np
+
+from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
+
+TEMPLATE_FILES = {
+    "controller.h.in": "{name}_controller.h",
+    "controller.c.in": "{name}_controller.c",
+    "plant.h.in": "{name}_plant.h",
+    "plant.c.in": "{name}_plant.c",
+    "harness.c.in": "harness.c",
+    "bench.c.in": "bench.c",
+    "Makefile.in": "Makefile",
+    "CMakeLists.txt.in": "CMakeLists.txt",
+    "README.md.in": "README.md",
+}
+
+
+class CTemplate(Template):
+    """``{{name}}`` placeholders only: C, Make and CMake syntax (``$(X)``, ``${X}``) pass."""
+
+    pattern = (r"\{\{(?:(?P<braced>[A-Za-z_][A-Za-z0-9_]*)|(?P<escaped>(?!))|"
+               r"(?P<named>(?!))|(?P<invalid>(?!)))\}\}")
+
+
+def render(template_name: str, values: dict) -> str:
+    """The packaged template ``templates/<template_name>`` with ``values`` substituted."""
+    text = (resources.files(__package__) / "templates" / template_name).read_text()
+    return CTemplate(text).substitute(values)
+
+
+# ------------------------------------------------------------------------------ layouts
+@dataclass(frozen=True)
+class Field:
+    """One member of a C struct of doubles: ``double name[size]`` (``size == 1``: scalar)."""
+
+    name: str
+    size: int
+    doc: str
+    value: tuple = ()
+
+    def c_decl(self):
+        return f"double {self.name};" if self.size == 1 else f"double {self.name}[{self.size}];"
+
+
+def _offsets(fields):
+    out, i = {}, 0
+    for f in fields:
+        out[f.name] = slice(i, i + f.size)
+        i += f.size
+    return out, i
+
+
+def _vals(v):
+    return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
+
+
+def param_fields(ctrl):
+    """Layout and default values of ``<name>_params`` for a configured controller."""
+    g, p, b, tr = ctrl.gains, ctrl.p, ctrl.bounds, ctrl.trajectory
+    return [
+        Field("T", 1, "sample time (s)", (ctrl.T,)),
+        Field("singular_tol", 1, "|sin q_2| below this is a singular configuration",
+              (ctrl.singular_tol,)),
+        Field("Lambda_z", 2, "observer gain (18), (20)", _vals(ctrl.Lz)),
+        Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(ctrl.Ly)),
+        Field("k_d", 1, "observer gain (19)", (g.k_d,)),
+        Field("K_beta", 2, "integral sliding gain (29)", _vals(ctrl.Kb)),
+        Field("K_gamma", 2, "integral sliding gain (22)", _vals(ctrl.Kg)),
+        Field("K_p", 2, "feedback gain (30), (33)", _vals(ctrl.Kp)),
+        Field("k", 1, "decay rate of s_d (26) (1/s)", (g.k,)),
+        Field("lambda_f", 1, "filter pole of W(s) (1/s)", (g.lambda_f,)),
+        Field("lam", 1, "forgetting rate of Z, b (46) (1/s)", (g.lam,)),
+        Field("zeta_0", 1, "prediction-error weight (45)-(48)", (g.zeta_0,)),
+        Field("zeta_2", 1, "prediction-error weight (46)", (g.zeta_2,)),
+        Field("alpha_1", 1, "zeta_1 rule (48)", (g.alpha_1,)),
+        Field("alpha_2", 1, "zeta_1 rule (48)", (g.alpha_2,)),
+        Field("eps_1", 1, "zeta_1 rule (48)", (g.eps_1,)),
+        Field("eps_2", 1, "zeta_1 rule (48)", (g.eps_2,)),
+        Field("Gamma", p, "adaptation gain (44), diagonal", _vals(ctrl.Gamma)),
+        Field("rho", p, "bounding-term gain (49)", _vals(ctrl.rho)),
+        Field("theta_L", p, "outer lower bound L of theta_hat", _vals(b.L)),
+        Field("theta_l", p, "inner lower bound l (49)", _vals(b.l)),
+        Field("theta_u", p, "inner upper bound u (49)", _vals(b.u)),
+        Field("theta_U", p, "outer upper bound U of theta_hat", _vals(b.U)),
+        Field("theta_hat0", p, "theta_hat at init", _vals(ctrl.theta_hat0)),
+        Field("cam", 8, "nominal camera [alpha, lambda, o3, phi', o1, o2, u0, v0]",
+              _vals(ctrl.cam)),
+        Field("traj_center", 2, "circle (52) centre (px)", _vals(tr.center)),
+        Field("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
+        Field("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
+    ]
+
+
+def law_state_fields(p):
+    """Layout of ``<name>_law_state`` (docs/runtime.md, table "State"; the whole-step
+    ``x``: matrices column-major)."""
+    from servogen.runtime.controller import ControllerState
+
+    docs = {"y_hat": "observer estimate of y", "w": "integral of z = y - y_hat",
+            "sigma": "integral sliding state (22)", "F_f": "W(s) F_c",
+            "P_f": "W(s) Y_P, 2 x p column-major", "N_f": "W(s) Y_N, 2 x p column-major",
+            "Z": "memory matrix, p x p column-major", "b": "memory vector",
+            "theta_hat": "parameter estimate", "s0": "s_d at t0 (26)", "t0": "time of init"}
+    return [Field(n, k, docs[n]) for n, k in ControllerState.sizes(p).items()]
+
+
+# ------------------------------------------------------------------------------ graphs
+def _symbols(fields, name):
+    """An SX vector for ``fields`` and a dict of its slices by field name."""
+    off, n = _offsets(fields)
+    v = ca.SX.sym(name, n)
+    return v, {f.name: v[off[f.name]] for f in fields}
+
+
+def derived_graph(P):
+    """Coefficients of the parameters that cost transcendental calls, computed at ``init``
+    (and again when ``T``, ``lambda_f``, ``lam`` or ``phi'`` change): ``[a_f, a, c, R_phi'
+    column-major]`` (the exact discretisation of docs/runtime.md and (3))."""
+    a_f = ca.exp(-P["lambda_f"] * P["T"])
+    a = ca.exp(-P["lam"] * P["T"])
+    c, s = ca.cos(P["cam"][3]), ca.sin(P["cam"][3])
+    return ca.vertcat(a_f, a, (1.0 - a) / P["lam"], c, s, s, -c)
+
+
+N_DERIVED = 7
+
+NOT_MEASURED = ("Not measured at export: run `make bench` (or export with "
+                "`servogen export-controller --measure`).")
+
+
+def _symbolic_configuration(ctrl, P, dc):
+    """A stand-in for the controller configuration whose values are the symbols ``P``."""
+    from servogen.runtime.trajectories import Circle
+
+    gains = types.SimpleNamespace(**{k: P[k] for k in (
+        "k", "k_d", "lambda_f", "lam", "zeta_0", "zeta_2", "alpha_1", "alpha_2", "eps_1",
+        "eps_2")})
+    bounds = types.SimpleNamespace(L=P["theta_L"], l=P["theta_l"], u=P["theta_u"],
+                                   U=P["theta_U"])
+    c = P["traj_center"]
+    traj = Circle(center=(c[0], c[1]), radius=P["traj_radius"], omega=P["traj_omega"])
+    return types.SimpleNamespace(
+        model=ctrl.model, gains=gains, p=ctrl.p, T=P["T"], trajectory=traj,
+        Lz=P["Lambda_z"], Ly=P["Lambda_y"], Kb=P["K_beta"], Kg=P["K_gamma"], Kp=P["K_p"],
+        cam=P["cam"], R_nom=ca.reshape(dc[3:7], 2, 2), adaptive=ctrl.adaptive,
+        bounds=bounds, rho=P["rho"], Gamma=P["Gamma"], theta_update=ctrl.theta_update,
+        a_f=dc[0], a_m=dc[1], c_m=dc[2])
+
+
+def step_graph(ctrl, prefix):
+    """``<prefix>k_step(t, q, y, x, prm, dc) -> (tau, x_next, aux)``: the runtime's law
+    graph with the configuration as inputs. The only coupling to the law's definition."""
+    from servogen.runtime.whole_step import build_whole_step
+
+    fields = param_fields(ctrl)
+    prm, P = _symbols(fields, "prm")
+    dc = ca.SX.sym("dc", N_DERIVED)
+    f = build_whole_step(_symbolic_configuration(ctrl, P, dc), extra_inputs={"prm": prm, "dc": dc})
+    return _cse(f, f"{prefix}k_step")
+
+
+def init_graph(ctrl, prefix):
+    """``<prefix>k_init(t0, y0, prm) -> x0``: the state at ``reset(t0, q0, y0)``
+    (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
+    with the robot at rest, everything else 0."""
+    fields = param_fields(ctrl)
+    prm, P = _symbols(fields, "prm")
+    dc = ca.SX(N_DERIVED, 1)
+    cfg = _symbolic_configuration(ctrl, P, dc)
+    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
+    yd, yd_d, _, _ = cfg.trajectory.symbolic(t0, ca.SX(0, 1), P["T"])
+    s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest
+    parts = {"y_hat": y0, "theta_hat": P["theta_hat0"], "s0": s0, "t0": t0}
+    x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(ctrl.p)))
+    return ca.Function(f"{prefix}k_init", [t0, y0, prm], [ca.densify(x0)],
+                       ["t0", "y0", "prm"], ["x0"])
+
+
+def derive_graph(ctrl, prefix):
+    """``<prefix>k_derive(prm) -> dc`` (:func:`derived_graph`)."""
+    prm, P = _symbols(param_fields(ctrl), "prm")
+    return ca.Function(f"{prefix}k_derive", [prm], [derived_graph(P)], ["prm"], ["dc"])
+
+
+def plant_graphs(plant, prefix):
+    """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's RK4 substeps) and
+    ``<prefix>k_image(q, cam) -> y`` (the true image)."""
+    from servogen.sim.plant import make_plant_step
+
+    f = make_plant_step(plant.model, plant.T, plant.substeps, plant.v_s)
+    img = plant.model.casadi("image")
+    return [_cse(f, f"{prefix}k_step"), _rename(img, f"{prefix}k_image")]
+
+
+def _rename(f, name):
+    ins = f.sx_in()
+    return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
+
+
+def _cse(f, name):
+    """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
+    share their trigonometry)."""
+    ins = f.sx_in()
+    outs = ca.cse([ca.densify(o) for o in f.call(ins)])
+    return ca.Function(name, ins, outs, f.name_in(), f.name_out())
+
+
+def kernels_c(funcs, prefix):
+    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``)."""
+    cg = ca.CodeGenerator("kernels.c", {"with_header": False, "prefix": prefix,
+                                        "casadi_real": "double",
+                                        "casadi_int": "long long int"})
+    for f in funcs:
+        cg.add(f)
+    tmp = Path(tempfile.mkdtemp(prefix="servogen-ccontroller-"))
+    try:
+        cg.generate(str(tmp) + os.sep)
+        text = (tmp / "kernels.c").read_text()
+    finally:
+        shutil.rmtree(tmp)
+    return text.strip() + "\n"
+
+
+def work_sizes(funcs):
+    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1)."""
+    return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
+                 for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
+
+
+# ------------------------------------------------------------------------------ text
+def _c_double(x):
+    x = float(x)
+    if not math.isfinite(x):
+        raise ScenarioError(f"export-controller: parameter value {x!r} is not finite")
+    return repr(x)
+
+
+def _initializer(fields):
+    lines = []
+    for f in fields:
+        v = ", ".join(_c_double(x) for x in f.value)
+        lines.append(f"    p.{f.name} = {v};" if f.size == 1 else
+                     "\n".join(f"    p.{f.name}[{i}] = {_c_double(x)};"
+                               for i, x in enumerate(f.value)))
+    return "\n".join(lines)
+
+
+def _struct_body(fields):
+    w = max(len(f.c_decl()) for f in fields)
+    return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
+
+
+def _md_table(fields, values=True):
+    off, _ = _offsets(fields)
+    head = "| field | doubles | offset | meaning |" + (" default |" if values else "")
+    rule = "|---|---|---|---|" + ("---|" if values else "")
+    rows = [head, rule]
+    for f in fields:
+        row = f"| `{f.name}` | {f.size} | {off[f.name].start} | {f.doc} |"
+        if values:
+            v = ", ".join(f"{x:.6g}" for x in f.value)
+            row += f" {v} |"
+        rows.append(row)
+    return "\n".join(rows)
+
+
+def _ident(name):
+    from servogen.export.c_code import c_identifier
+
+    return c_identifier(name)
+
+
+def _setup(scenario, overrides):
+    """The configured controller and plant of a scenario (the simulator's own set-up)."""
+    from servogen.sim.runner import build
+
+    b = build(scenario, backend="casadi", **overrides)
+    return b
+
+
+@dataclass
+class ExportReport:
+    """What :func:`export_controller` wrote."""
+
+    out: Path
+    name: str
+    files: list
+    p: int
+    n: int
+
+    def line(self):
+        return f"{self.name}: {len(self.files)} files in {self.out}"
+
+
+def export_controller(scenario, out, name=None, **overrides):
+    """Write the standalone C controller of ``scenario`` into the folder ``out``.
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        As for :func:`servogen.sim.simulate`; its trajectory must be a circle.
+    out : path, the folder to write (created; existing files of the same names replaced)
+    name : str, optional
+        C prefix of every symbol (default: the robot's name); two controllers with
+        different names link into one program.
+    **overrides : as for :func:`servogen.sim.simulate` (``law``, ``phi``, ``gains``...)
+
+    Returns
+    -------
+    ExportReport
+    """
+    b = _setup(scenario, overrides)
+    ctrl, plant = b["controller"], b["plant"]
+    from servogen.runtime.trajectories import Circle
+
+    if type(ctrl.trajectory) is not Circle:
+        raise ScenarioError(
+            f"export-controller: scenario {b['meta']['scenario']['name']!r} has a "
+            f"{type(ctrl.trajectory).__name__} trajectory; only the circle (52) is exported "
+            "with its parameters in C so far")
+    if plant.plant_step is None:
+        raise ScenarioError("export-controller: the plant must use RK4 without a disturbance "
+                            "function (integrator = 'rk4')")
+    model = ctrl.model
+    if model.n != 2:
+        raise UnsupportedRobotError(f"export-controller: robot {model.name!r} has {model.n} "
+                                    "joints; the image-space law exists for two-joint arms")
+    name = _ident(name or model.name)
+    pfx, ppfx = f"{name}_", f"{name}_plant_"
+    kc = [step_graph(ctrl, pfx), init_graph(ctrl, pfx), derive_graph(ctrl, pfx)]
+    kp = plant_graphs(plant, ppfx)
+    pfields = param_fields(ctrl)
+    sfields = law_state_fields(ctrl.p)
+    _, n_prm = _offsets(pfields)
+    _, n_x = _offsets(sfields)
+    p, n = ctrl.p, model.n
+    sz = work_sizes(kc)
+    psz = work_sizes(kp)
+    meta = b["meta"]
+    from servogen import __version__ as sg_version
+
+    plant_fields = [
+        Field("pi", model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, fc)",
+              _vals(plant.pi)),
+        Field("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", _vals(plant.fc)),
+        Field("cam", 8, "true camera [alpha, lambda, o3, phi, o1, o2, u0, v0]",
+              _vals(plant.cam)),
+        Field("q0", n, "initial joint angles (rad), at rest", _vals(b["q0"])),
+    ]
+    _, n_pp = _offsets(plant_fields)
+    values = {
+        "name": name, "NAME": name.upper(), "p": p, "n": n,
+        "scenario": meta["scenario"]["name"], "robot": model.name, "law": meta["law"],
+        "servogen_version": sg_version, "casadi_version": ca.__version__,
+        "n_params": n_prm, "n_x": n_x, "n_derived": N_DERIVED,
+        "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
+        "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
+        "params_struct": _struct_body(pfields), "law_state_struct": _struct_body(sfields),
+        "params_default": _initializer(pfields),
+        "plant_params_struct": _struct_body(plant_fields), "n_plant_params": n_pp,
+        "plant_params_default": _initializer(plant_fields),
+        "kernels": kernels_c(kc, pfx), "plant_kernels": kernels_c(kp, ppfx),
+        "params_table": _md_table(pfields), "state_table": _md_table(sfields, values=False),
+        "plant_params_table": _md_table(plant_fields),
+        "plant_T": _c_double(plant.T), "plant_substeps": plant.substeps,
+        "plant_v_s": _c_double(plant.v_s), "duration": _c_double(b["duration"]),
+        "theta_names": ", ".join(f"`{s}`" for s in model.theta_names),
+        "csv_header": ",".join(
+            ["t"] + [f"q_{i + 1}" for i in range(n)] + ["y_1", "y_2", "y_d_1", "y_d_2"]
+            + [f"tau_{i + 1}" for i in range(n)] + [f"theta_hat_{i + 1}" for i in range(p)]),
+        "measured": NOT_MEASURED,
+    }
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"export-controller: cannot create {out}: {e}") from None
+    files = []
+    for tpl, fname in TEMPLATE_FILES.items():
+        dst = out / fname.format(name=name)
+        dst.write_text(render(tpl, values))
+        files.append(dst)
+    return ExportReport(out, name, files, p, n)
