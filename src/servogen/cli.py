@@ -65,9 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--force", action="store_true", help="regenerate even if the input is unchanged")
     g.set_defaults(func=_generate)
 
+    from servogen.export.c_controller.cli import add_export_controller_parser
     from servogen.sim.cli_simulate import add_simulate_parser
 
     add_simulate_parser(sub)
+    add_export_controller_parser(sub)
     d = sub.add_parser("demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
     d.add_argument("--out", default="results", help="output folder (default: results)")
     d.add_argument("--duration", type=float, default=None, metavar="S", help="override the 40 s runs")

@@ -22,7 +22,7 @@ import re
 import shutil
 import tempfile
 import types
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from string import Template
@@ -231,7 +231,10 @@ def _cse(f, name):
     """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
     share their trigonometry)."""
     ins = f.sx_in()
-    outs = ca.cse([ca.densify(o) for o in f.call(ins)])
+    outs = [ca.densify(o) for o in f.call(ins)]
+    merged = ca.cse(ca.vertcat(*(ca.vec(o) for o in outs)))  # one expression: merged across outputs
+    parts = ca.vertsplit(merged, [0, *np.cumsum([o.numel() for o in outs]).tolist()])
+    outs = [ca.reshape(v, o.size1(), o.size2()) for v, o in zip(parts, outs)]
     return ca.Function(name, ins, outs, f.name_in(), f.name_out())
 
 
@@ -317,6 +320,7 @@ class ExportReport:
     files: list
     p: int
     n: int
+    values: dict = field(default_factory=dict, repr=False)
 
     def line(self):
         return f"{self.name}: {len(self.files)} files in {self.out}"
@@ -410,4 +414,10 @@ def export_controller(scenario, out, name=None, **overrides):
         dst = out / fname.format(name=name)
         dst.write_text(render(tpl, values))
         files.append(dst)
-    return ExportReport(out, name, files, p, n)
+    return ExportReport(out, name, files, p, n, values)
+
+
+def write_measured(report, text):
+    """Write ``README.md`` again with ``text`` as its "Cost per step" section."""
+    values = dict(report.values, measured=text.strip())
+    (report.out / "README.md").write_text(render("README.md.in", values))

@@ -1,0 +1,92 @@
+"""Build and run an exported controller folder with its own Makefile: the harness, the
+benchmark, the sanitizer build.
+
+Used by ``servogen export-controller --measure``, the tests and the benchmarks; knows the
+folder only through its Makefile targets and the programs' output formats.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+from servogen.errors import CompilerError
+
+#: Flags the exported Makefile uses by default (``CFLAGS ?= -std=c99 $(OPT) $(WARN)``).
+DEFAULT_CFLAGS = "-std=c99 -O2 -Wall -Wextra -pedantic"
+#: The warning-free check: the default flags with warnings as errors.
+STRICT_CFLAGS = DEFAULT_CFLAGS + " -Werror"
+
+
+def _run(cmd, cwd, what):
+    try:
+        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    except OSError as e:
+        raise CompilerError(f"{what}: could not run {cmd[0]!r}: {e}") from None
+    if proc.returncode != 0:
+        raise CompilerError(f"{what} failed (exit {proc.returncode}) in {cwd}.\ncommand: "
+                            f"{' '.join(cmd)}\n--- output ---\n{proc.stdout}{proc.stderr}")
+    return proc
+
+
+def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
+    """``make TARGETS CFLAGS=... [CC=...]`` in ``folder``; returns the completed process."""
+    if shutil.which("make") is None:
+        raise CompilerError("export-controller: `make` not found; install it (e.g. "
+                            "`apt-get install make`) or build with CMake")
+    cmd = ["make", "--no-print-directory", *targets, f"CFLAGS={cflags}"]
+    if cc:
+        cmd.append(f"CC={cc}")
+    return _run(cmd, Path(folder), f"make {' '.join(targets)}")
+
+
+def run_harness(folder, duration):
+    """Run ``./harness DURATION`` in ``folder``; returns its CSV text."""
+    return _run(["./harness", repr(float(duration))], Path(folder), "harness").stdout
+
+
+def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
+    """Build ``bench_prog`` with ``cflags`` and run it; returns a dict of medians and
+    minima in ns (``controller_step_ns``, ``plant_step_ns``, each ``(median, min)``), the
+    flags, the compiler's first version line, the CPU and the load average."""
+    make(folder, "bench_prog", cflags=cflags)
+    out = _run(["./bench_prog", str(samples), str(repeats)], Path(folder), "bench").stdout
+    res = {"cflags": cflags, "samples": samples, "repeats": repeats}
+    for key in ("controller_step_ns", "plant_step_ns"):
+        m = re.search(rf"{key} median ([0-9.]+) min ([0-9.]+)", out)
+        res[key] = (float(m.group(1)), float(m.group(2)))
+    cc = os.environ.get("CC", "cc")
+    try:
+        res["compiler"] = subprocess.run([cc, "--version"], capture_output=True,
+                                         text=True).stdout.splitlines()[0]
+    except (OSError, IndexError):
+        res["compiler"] = cc
+    res["cpu"] = _cpu()
+    res["load"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return res
+
+
+def _cpu():
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def measured_text(res):
+    """The README's "Cost per step" paragraph for a :func:`run_bench` result."""
+    c, p = res["controller_step_ns"], res["plant_step_ns"]
+    return (
+        f"Measured at export with `make bench` ({res['samples']} samples of a closed loop "
+        f"replayed {res['repeats']} times), `{res['compiler']}`, `CFLAGS={res['cflags']}`, "
+        f"{res['cpu']}, load average {res['load']:.2f}:\n\n"
+        "| call | median | min |\n|---|---|---|\n"
+        f"| `_step` (controller) | {c[0]:.0f} ns | {c[1]:.0f} ns |\n"
+        f"| `_plant_step` (RK4 substeps of one sample) | {p[0]:.0f} ns | {p[1]:.0f} ns |\n")
