@@ -104,11 +104,12 @@ def adaptive_core_function(ctrl):
                        [ca.densify(ca.vertcat(F_c, zeta_1)), ca.densify(xa_n)])
 
 
-def build_whole_step(ctrl, sym=ca.SX, extra_inputs=()):
+def build_whole_step(ctrl, sym=ca.SX, extra_inputs=None):
     """Build ``whole_step`` for the configuration of a :class:`Controller`.
 
-    The configuration's values may be symbols (SX) listed in ``extra_inputs``: they become
-    further inputs after ``x`` (the exported C controller takes its parameters this way).
+    The configuration's values may be symbols (SX), given in ``extra_inputs`` (a dict
+    name -> symbol): they become further inputs after ``x`` (the exported C controller
+    takes its parameters this way).
     """
     m, g, p, T = ctrl.model, ctrl.gains, ctrl.p, ctrl.T
     traj = ctrl.trajectory
@@ -156,11 +157,10 @@ def build_whole_step(ctrl, sym=ca.SX, extra_inputs=()):
     x_next = ca.vertcat(y_hat + T * yhat_d, w + T * z, sigma + T * sigma_d, F_f_n,
                         ca.vec(P_f_n), ca.vec(N_f_n), ca.vec(Z_n), b_n, th_next, s0, t0, xs_next)
     aux = ca.vertcat(yd, zeta_1)
-    extra = list(extra_inputs)
-    return ca.Function("whole_step", [t, q, y, x, *extra],
+    extra = dict(extra_inputs or {})
+    return ca.Function("whole_step", [t, q, y, x, *extra.values()],
                        [ca.densify(tau), ca.densify(x_next), ca.densify(aux)],
-                       ["t", "q", "y", "x", *(e.name() for e in extra)],
-                       ["tau", "x_next", "aux"])
+                       ["t", "q", "y", "x", *extra], ["tau", "x_next", "aux"])
 
 
 def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):

@@ -24,7 +24,7 @@ STRICT_CFLAGS = DEFAULT_CFLAGS + " -Werror"
 
 def _run(cmd, cwd, what):
     try:
-        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
     except OSError as e:
         raise CompilerError(f"{what}: could not run {cmd[0]!r}: {e}") from None
     if proc.returncode != 0:
@@ -61,7 +61,7 @@ def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
         res[key] = (float(m.group(1)), float(m.group(2)))
     cc = os.environ.get("CC", "cc")
     try:
-        res["compiler"] = subprocess.run([cc, "--version"], capture_output=True,
+        res["compiler"] = subprocess.run([cc, "--version"], capture_output=True, check=False,
                                          text=True).stdout.splitlines()[0]
     except (OSError, IndexError):
         res["compiler"] = cc
