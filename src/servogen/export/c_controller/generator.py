@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import tempfile
 import types
@@ -250,7 +251,13 @@ def kernels_c(funcs, prefix):
         text = (tmp / "kernels.c").read_text()
     finally:
         shutil.rmtree(tmp)
+    # CasADi defines its math helpers (casadi_sq, casadi_sign, ...) with external linkage:
+    # make them static like everything else (prefixed already; the tests check `nm`)
+    text = _HELPER_DEF.sub(r"static \1 \2", text)
     return text.strip() + "\n"
+
+
+_HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.M)
 
 
 def work_sizes(funcs):
