@@ -8,7 +8,6 @@ import ctypes
 import math
 import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,7 +117,7 @@ def recorded():
     ctrl.reset(0.0, plant.q.copy(), y)
     rec = {k: [] for k in ("t", "q", "y", "x", "x_next", "tau", "aux")}
     x0 = ctrl.x.copy()
-    for k in range(int(round(1.0 / T)) + 1):
+    for k in range(round(1.0 / T) + 1):
         t = k * T
         y = plant.image()
         rec["t"].append(t)
@@ -268,12 +267,12 @@ def test_harness_runs_clean_under_address_and_undefined_sanitizers(exported, tmp
     shutil.copytree(exported.out, tmp_path / "c", ignore=shutil.ignore_patterns("*.o", "*.a",
                                                                                "harness"))
     proc = subprocess.run(["make", "--no-print-directory", "harness_sanitize", "CC=gcc"],
-                          cwd=tmp_path / "c", capture_output=True, text=True)
+                          cwd=tmp_path / "c", capture_output=True, text=True, check=False)
     if proc.returncode != 0 and "asan" in (proc.stdout + proc.stderr).lower():
         pytest.skip("the compiler cannot link the sanitizers here")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     run = subprocess.run(["./harness_sanitize", "2"], cwd=tmp_path / "c", capture_output=True,
-                         text=True)
+                         text=True, check=False)
     assert run.returncode == 0, run.stderr
     assert "runtime error" not in run.stderr and "AddressSanitizer" not in run.stderr
     assert len(run.stdout.splitlines()) == 1 + 2001

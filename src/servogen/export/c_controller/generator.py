@@ -257,7 +257,7 @@ def kernels_c(funcs, prefix):
     return text.strip() + "\n"
 
 
-_HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.M)
+_HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.MULTILINE)
 
 
 def work_sizes(funcs):
