@@ -168,10 +168,11 @@ def main(argv=None):
             rows.append({"flags": flags, "exported": {k: ex[k] for k in base}, "baseline": base,
                          "compiler": ex["compiler"], "cpu": ex["cpu"],
                          "load": os.getloadavg()[0]})
-    L = [f"Scenario `{a.scenario}`, {a.samples} samples x {a.repeats} repeats, "
-         f"{rows[0]['compiler']}, {rows[0]['cpu']}; ns per call, median (min).", "",
-         "| flags | controller step: exported | baseline | plant step (10 RK4): exported | "
-         "baseline | load |", "|---|---|---|---|---|---|"]
+    head = (f"Scenario `{a.scenario}`, {a.samples} samples x {a.repeats} repeats, "
+            f"{rows[0]['compiler']}, {rows[0]['cpu']}; ns per call, median (min).")
+    cols = ("| flags | controller step: exported | baseline | plant step (10 RK4): exported | "
+            "baseline | load |")
+    L = [head, "", cols, "|---|---|---|---|---|---|"]
     for r in rows:
         e, b = r["exported"], r["baseline"]
         L.append(f"| `{r['flags']}` | {e['controller_step_ns'][0]:.0f} "
