@@ -42,8 +42,6 @@ class Lib:
         class State(ctypes.Structure):
             _fields_ = [("x", law), ("x_next", law), ("y_d", ctypes.c_double * 2),
                         ("zeta_1", ctypes.c_double), ("k", ctypes.c_long),
-                        ("derived", ctypes.c_double * v["n_derived"]),
-                        ("derived_key", ctypes.c_double * 4),
                         ("arg", ctypes.c_void_p * v["sz_arg"]),
                         ("res", ctypes.c_void_p * v["sz_res"]),
                         ("iw", ctypes.c_longlong * v["sz_iw"]),
@@ -215,29 +213,30 @@ def test_free_running_c_step_tracks_python(lib, recorded):
 
 
 def test_parameters_are_read_at_run_time(lib, recorded):
-    """Changing K_p in the params struct changes tau (the kernels take the parameters)."""
+    """Changed parameters change the step as the Python controller built with them does."""
     from servogen.export.c_controller.generator import _offsets, param_fields
     from servogen.sim.runner import build
 
-    b = build(SCENARIO, backend="casadi", duration=1.0)
-    off, _ = _offsets(param_fields(b["controller"]))
-    q, y, t = recorded["q"][50], recorded["y"][50], recorded["t"][50]
+    k = 50
+    q, y, t, x = recorded["q"][k], recorded["y"][k], recorded["t"][k], recorded["x"][k]
     base = lib.params.copy()
+    changes = {"K_p": [0.2, 0.1], "T": 2e-3, "lambda_f": 35.0, "Gamma": 700.0}
+    gains = {key: v for key, v in changes.items() if key != "T"}
+    b = build(SCENARIO, backend="casadi", whole_step=True, duration=1.0, T=changes["T"],
+              gains=gains)
+    ctrl = b["controller"]
+    off, _ = _offsets(param_fields(ctrl.ref))
     try:
-        lib.init(0.0, recorded["q"][0], recorded["y"][0])
-        lib.x[:] = recorded["x"][50]
-        lib.step(t, q, y)
-        tau0 = lib.tau.copy()
-        lib.params[off["K_p"]] *= 3.0
-        lib.x[:] = recorded["x"][50]
-        lib.step(t, q, y)
-        assert not np.allclose(lib.tau, tau0, rtol=1e-6)
-        # T changed: the cached exp(-lambda_f T) ... follow
-        lib.params[:] = base
-        lib.params[off["T"]] = 2e-3
-        lib.x[:] = recorded["x"][50]
-        lib.step(t, q, y)
-        assert abs(lib.s.derived[0] - math.exp(-20.0 * 2e-3)) < 1e-15
+        assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
+        for key, v in changes.items():
+            lib.params[off[key]] = v
+        lib.x[:] = x
+        assert lib.step(t, q, y) == OK
+        ctrl.reset(0.0, recorded["q"][0], recorded["y"][0])
+        ctrl.x[:] = x
+        want = ctrl.step(t, q, y)
+        assert _close(lib.tau, want, 1e-12) and _close(lib.x, ctrl.x, 1e-12)
+        assert not _close(lib.tau, recorded["tau"][k], 1e-6)
     finally:
         lib.params[:] = base
 

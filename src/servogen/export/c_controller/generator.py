@@ -142,23 +142,11 @@ def _symbols(fields, name):
     return v, {f.name: v[off[f.name]] for f in fields}
 
 
-def derived_graph(P):
-    """Coefficients of the parameters that cost transcendental calls, computed at ``init``
-    (and again when ``T``, ``lambda_f``, ``lam`` or ``phi'`` change): ``[a_f, a, c, R_phi'
-    column-major]`` (the exact discretisation of docs/runtime.md and (3))."""
-    a_f = ca.exp(-P["lambda_f"] * P["T"])
-    a = ca.exp(-P["lam"] * P["T"])
-    c, s = ca.cos(P["cam"][3]), ca.sin(P["cam"][3])
-    return ca.vertcat(a_f, a, (1.0 - a) / P["lam"], c, s, s, -c)
-
-
-N_DERIVED = 7
-
 NOT_MEASURED = ("Not measured at export: run `make bench` (or export with "
                 "`servogen export-controller --measure`).")
 
 
-def _symbolic_configuration(ctrl, P, dc):
+def _symbolic_configuration(ctrl, P):
     """A stand-in for the controller configuration whose values are the symbols ``P``."""
     from servogen.runtime.trajectories import Circle
 
@@ -169,23 +157,23 @@ def _symbolic_configuration(ctrl, P, dc):
                                    U=P["theta_U"])
     c = P["traj_center"]
     traj = Circle(center=(c[0], c[1]), radius=P["traj_radius"], omega=P["traj_omega"])
+    a_f, a_m = ca.exp(-P["lambda_f"] * P["T"]), ca.exp(-P["lam"] * P["T"])  # exact filters
+    c_phi, s_phi = ca.cos(P["cam"][3]), ca.sin(P["cam"][3])  # R_phi' (3)
     return types.SimpleNamespace(
         model=ctrl.model, gains=gains, p=ctrl.p, T=P["T"], trajectory=traj,
         Lz=P["Lambda_z"], Ly=P["Lambda_y"], Kb=P["K_beta"], Kg=P["K_gamma"], Kp=P["K_p"],
-        cam=P["cam"], R_nom=ca.reshape(dc[3:7], 2, 2), adaptive=ctrl.adaptive,
-        bounds=bounds, rho=P["rho"], Gamma=P["Gamma"], theta_update=ctrl.theta_update,
-        a_f=dc[0], a_m=dc[1], c_m=dc[2])
+        cam=P["cam"], R_nom=ca.blockcat([[c_phi, s_phi], [s_phi, -c_phi]]),
+        adaptive=ctrl.adaptive, bounds=bounds, rho=P["rho"], Gamma=P["Gamma"],
+        theta_update=ctrl.theta_update, a_f=a_f, a_m=a_m, c_m=(1.0 - a_m) / P["lam"])
 
 
 def step_graph(ctrl, prefix):
-    """``<prefix>k_step(t, q, y, x, prm, dc) -> (tau, x_next, aux)``: the runtime's law
-    graph with the configuration as inputs. The only coupling to the law's definition."""
+    """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
+    with the configuration as inputs. The only coupling to the law's definition."""
     from servogen.runtime.whole_step import build_whole_step
 
-    fields = param_fields(ctrl)
-    prm, P = _symbols(fields, "prm")
-    dc = ca.SX.sym("dc", N_DERIVED)
-    f = build_whole_step(_symbolic_configuration(ctrl, P, dc), extra_inputs={"prm": prm, "dc": dc})
+    prm, P = _symbols(param_fields(ctrl), "prm")
+    f = build_whole_step(_symbolic_configuration(ctrl, P), extra_inputs={"prm": prm})
     return _cse(f, f"{prefix}k_step")
 
 
@@ -193,10 +181,8 @@ def init_graph(ctrl, prefix):
     """``<prefix>k_init(t0, y0, prm) -> x0``: the state at ``reset(t0, q0, y0)``
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0."""
-    fields = param_fields(ctrl)
-    prm, P = _symbols(fields, "prm")
-    dc = ca.SX(N_DERIVED, 1)
-    cfg = _symbolic_configuration(ctrl, P, dc)
+    prm, P = _symbols(param_fields(ctrl), "prm")
+    cfg = _symbolic_configuration(ctrl, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = cfg.trajectory.symbolic(t0, ca.SX(0, 1), P["T"])
     s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest
@@ -204,12 +190,6 @@ def init_graph(ctrl, prefix):
     x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(ctrl.p)))
     return ca.Function(f"{prefix}k_init", [t0, y0, prm], [ca.densify(x0)],
                        ["t0", "y0", "prm"], ["x0"])
-
-
-def derive_graph(ctrl, prefix):
-    """``<prefix>k_derive(prm) -> dc`` (:func:`derived_graph`)."""
-    prm, P = _symbols(param_fields(ctrl), "prm")
-    return ca.Function(f"{prefix}k_derive", [prm], [derived_graph(P)], ["prm"], ["dc"])
 
 
 def plant_graphs(plant, prefix):
@@ -367,7 +347,7 @@ def export_controller(scenario, out, name=None, **overrides):
                                     "joints; the image-space law exists for two-joint arms")
     name = _ident(name or model.name)
     pfx, ppfx = f"{name}_", f"{name}_plant_"
-    kc = [step_graph(ctrl, pfx), init_graph(ctrl, pfx), derive_graph(ctrl, pfx)]
+    kc = [step_graph(ctrl, pfx), init_graph(ctrl, pfx)]
     kp = plant_graphs(plant, ppfx)
     pfields = param_fields(ctrl)
     sfields = law_state_fields(ctrl.p)
@@ -392,7 +372,7 @@ def export_controller(scenario, out, name=None, **overrides):
         "name": name, "NAME": name.upper(), "p": p, "n": n,
         "scenario": meta["scenario"]["name"], "robot": model.name, "law": meta["law"],
         "servogen_version": sg_version, "casadi_version": ca.__version__,
-        "n_params": n_prm, "n_x": n_x, "n_derived": N_DERIVED,
+        "n_params": n_prm, "n_x": n_x,
         "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
         "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
         "params_struct": _struct_body(pfields), "law_state_struct": _struct_body(sfields),
