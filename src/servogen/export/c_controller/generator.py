@@ -89,7 +89,7 @@ def param_fields(ctrl):
     g, p, b, tr = ctrl.gains, ctrl.p, ctrl.bounds, ctrl.trajectory
     return [
         Field("T", 1, "sample time (s)", (ctrl.T,)),
-        Field("singular_tol", 1, "|sin q_2| below this is a singular configuration",
+        Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
               (ctrl.singular_tol,)),
         Field("Lambda_z", 2, "observer gain (18), (20)", _vals(ctrl.Lz)),
         Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(ctrl.Ly)),
