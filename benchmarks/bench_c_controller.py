@@ -33,9 +33,9 @@ BASELINE_MAIN = r"""
 #include <stdlib.h>
 #include <time.h>
 typedef long long int casadi_int;
-int whole_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
-int plant_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
-int image(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int base_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int base_plant(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int base_image(const double **arg, double **res, casadi_int *iw, double *w, int mem);
 static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
   return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec; }
 static int cmp(const void *a, const void *b) { double x = *(const double *)a,
@@ -54,14 +54,14 @@ int main(int argc, char **argv) {
   xp[0] = Q0[0]; xp[1] = Q0[1]; xp[2] = xp[3] = 0;
   for (k = 0; k < n; ++k) {
     double t = (double)k * T_, *row = rec + 7 * k;
-    arg[0] = xp; arg[1] = CAM; res[0] = y; image(arg, res, iw, w, 0);
+    arg[0] = xp; arg[1] = CAM; res[0] = y; base_image(arg, res, iw, w, 0);
     row[0] = t; row[1] = xp[0]; row[2] = xp[1]; row[3] = y[0]; row[4] = y[1];
     arg[0] = &row[0]; arg[1] = xp; arg[2] = y; arg[3] = x; res[0] = tau; res[1] = xn;
-    res[2] = aux; whole_step(arg, res, iw, w, 0);
+    res[2] = aux; base_step(arg, res, iw, w, 0);
     for (i = 0; i < NX; ++i) x[i] = xn[i];
     row[5] = tau[0]; row[6] = tau[1];
     arg[0] = xp; arg[1] = tau; arg[2] = PI_; arg[3] = FC; res[0] = xpn;
-    plant_step(arg, res, iw, w, 0);
+    base_plant(arg, res, iw, w, 0);
     for (i = 0; i < 4; ++i) xp[i] = xpn[i];
   }
   for (r = 0; r < reps; ++r) {
@@ -70,7 +70,7 @@ int main(int argc, char **argv) {
     for (k = 0; k < n; ++k) {
       const double *row = rec + 7 * k;
       arg[0] = &row[0]; arg[1] = row + 1; arg[2] = row + 3; arg[3] = x; res[0] = tau;
-      res[1] = xn; res[2] = aux; whole_step(arg, res, iw, w, 0);
+      res[1] = xn; res[2] = aux; base_step(arg, res, iw, w, 0);
       for (i = 0; i < NX; ++i) x[i] = xn[i];
       sink += tau[0];
     }
@@ -79,7 +79,7 @@ int main(int argc, char **argv) {
     t0 = now();
     for (k = 0; k < n; ++k) {
       arg[0] = xp; arg[1] = rec + 7 * k + 5; arg[2] = PI_; arg[3] = FC; res[0] = xpn;
-      plant_step(arg, res, iw, w, 0);
+      base_plant(arg, res, iw, w, 0);
       for (i = 0; i < 4; ++i) xp[i] = xpn[i];
     }
     tp[r] = (now() - t0) / (double)n;
@@ -117,8 +117,10 @@ def baseline(scenario, work, flags, samples, repeats):
     plant.reset(b["q0"])
     ctrl.reset(0.0, plant.q.copy(), plant.image())
     ws, ps = ctrl.sx_function, plant.plant_step_sx
-    img = ca.Function("image", plant.model.casadi("image").sx_in(),
-                      plant.model.casadi("image").call(plant.model.casadi("image").sx_in()))
+    img = plant.model.casadi("image")
+    # the same graphs under fixed C names
+    ws, ps, img = (ca.Function(nm, f.sx_in(), f.call(f.sx_in()))
+                   for nm, f in (("base_step", ws), ("base_plant", ps), ("base_image", img)))
     work = Path(work)
     cg = ca.CodeGenerator("baseline_kernels.c", {"with_header": False})
     for f in (ws, ps, img):
