@@ -8,10 +8,10 @@ in a native C loop, beside the baseline in the same run.
 For each set of flags (default: the exported Makefile's, and ``-O3 -march=native``) the
 exported folder's ``bench`` program records a closed loop of ``--samples`` samples and
 replays the controller on the recorded ``(t, q, y)`` and the plant on the recorded
-torques, ``--repeats`` times (median and minimum per call). The baseline is the
-whole-step function and ``plant_step`` as ``WholeStepController`` and ``Plant`` generate
-them (constants baked in, no common-subexpression pass, CasADi's default code generation),
-timed the same way with the same flags. Prints a Markdown table; measurements, not tests.
+torques, ``--repeats`` times (median and minimum per call). The baseline is the law
+graph and ``plant_step`` as ``Controller`` and ``Plant`` generate them (constants baked
+in, no common-subexpression pass, CasADi's default code generation), timed the same way
+with the same flags. Prints a Markdown table; measurements, not tests.
 """
 
 from __future__ import annotations
@@ -109,14 +109,14 @@ def _fmt(v):
 
 
 def baseline(scenario, work, flags, samples, repeats):
-    """The whole-step function and plant_step as the runtime generates them, timed in C."""
-    from servogen.sim.runner import build
+    """The law graph and plant_step as the runtime generates them, timed in C."""
+    from servogen.sim.run import make_run
 
-    b = build(scenario, backend="casadi", whole_step=True, duration=1.0)
-    ctrl, plant = b["controller"], b["plant"]
-    plant.reset(b["q0"])
+    run = make_run(scenario, backend="casadi", compile=False, path="runtime", duration=1.0)
+    ctrl, plant = run.controller, run.plant
+    plant.reset(run.q0)
     ctrl.reset(0.0, plant.q.copy(), plant.image())
-    ws, ps = ctrl.sx_function, plant.plant_step_sx
+    ws, ps = ctrl.function, plant.plant_step_sx
     img = plant.model.casadi("image")
     # the same graphs under fixed C names
     ws, ps, img = (ca.Function(nm, f.sx_in(), f.call(f.sx_in()))
@@ -134,9 +134,9 @@ def baseline(scenario, work, flags, samples, repeats):
     fs = (ws, ps, img)
     src = (BASELINE_MAIN.replace("NX]", f"{ws.nnz_in(3)}]").replace("NX;", f"{ws.nnz_in(3)};")
            .replace("NPI", str(plant.model.n_pi)).replace("X0_INIT", _fmt(ctrl.x))
-           .replace("Q0_INIT", _fmt(b["q0"])).replace("PI_INIT", _fmt(plant.pi))
+           .replace("Q0_INIT", _fmt(run.q0)).replace("PI_INIT", _fmt(plant.pi))
            .replace("FC_INIT", _fmt(plant.fc)).replace("CAM_INIT", _fmt(plant.cam))
-           .replace("T_", repr(float(b["T"])))
+           .replace("T_", repr(float(run.T)))
            .replace("SZW", str(max(1, max(f.sz_w() for f in fs))))
            .replace("SZIW", str(max(1, max(f.sz_iw() for f in fs)))))
     (work / "baseline_main.c").write_text(src)

@@ -1,7 +1,8 @@
 """servogen benchmark suite (``make bench``): writes BENCHMARKS.md and
 benchmarks/generation_scaling.png.
 
-    python benchmarks/run.py [--sections 1 2 3 4 5] [--with-puma | --no-puma]
+    python benchmarks/run.py [--sections 1 2 3 4 5 6] [--with-puma | --no-puma]
+                             [--peer-python PY --peer-path DIR]
                              [--out BENCHMARKS.md] [--json results.json]
 
 Sections:
@@ -9,11 +10,16 @@ Sections:
 1. per-call cost of the two-link functions from Python, per backend and call path,
    beside Pinocchio's ``rnea``;
 2. native cost of the generated C (a C harness, -O3, varying inputs, volatile sink);
-3. controller step: runtime ``Controller`` (numpy / generated core), the whole-step
-   function (interpreted, compiled) from Python, and the whole-step C from a C loop;
+3. controller step: the runtime ``Controller`` evaluating the law graph (interpreted,
+   compiled) from Python, and the law's C from a C loop;
 4. simulation throughput of the 40 s ``paper-circle`` run per path;
 5. generation scaling: derive / convert / compile times and operation counts for planar
-   arms of 2-6 joints (and puma560).
+   arms of 2-6 joints (and puma560);
+6. generated code against its peer: PUMA 560 inverse dynamics and regressor beside
+   SymPyBotics' generated C in the same C loop (when ``--peer-python`` / ``--peer-path``
+   or ``$SERVOGEN_PEER_PYTHON`` / ``$SERVOGEN_PEER_PATH`` give a Python with numpy < 2 and
+   a SymPyBotics checkout; skipped with a note otherwise), ``a465_planar``'s inverse
+   dynamics beside four libm trig calls, forward dynamics beside Pinocchio's ABA.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -41,6 +47,7 @@ REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from measure_export import CAM, sample_inputs  # noqa: E402  (the export timings' inputs)
+from peer import section_peer  # noqa: E402
 
 ROBOT = "a465_planar"
 FUNCS = ("inverse_dynamics", "inertia", "coriolis", "gravity", "regressor", "regressor_y")
@@ -290,7 +297,7 @@ def record_run(duration=2.0):
     """A closed-loop record (t, q, y_meas) of paper-circle to feed the controllers."""
     from servogen.sim.runner import simulate
 
-    r = simulate("paper-circle", duration=duration, progress=False, whole_step=True)
+    r = simulate("paper-circle", duration=duration, progress=False, compile=False)
     return r.signals["t"], r.signals["q"], r.signals["y_meas"]
 
 
@@ -314,27 +321,24 @@ def time_steps(ctrl, rec, batch=100, passes=4):
 def section_controller(work):
     import casadi as ca
 
-    from servogen.sim.runner import build
+    from servogen.sim.run import make_run
 
     rec = record_run()
     rows = []
-    for label, kw in (("runtime `Controller`, core=\"numpy\"", dict(core="numpy")),
-                      ("runtime `Controller`, core=\"generated\" (SX interpreter)", dict(core="generated")),
-                      ("runtime `Controller`, core=\"generated\", backend=\"compiled\" (C core)",
-                       dict(core="generated", backend="compiled")),
-                      ("`WholeStepController` (SX interpreter)", dict(whole_step=True)),
-                      ("`WholeStepController`, compile=True", dict(whole_step=True, compile=True))):
-        b = build("paper-circle", duration=2.0, build_dir=str(Path(work) / "ws"), **kw)
-        ctrl = b["controller"]
+    for label, kw in (("runtime `Controller` (law in the SX interpreter)", dict(compile=False)),
+                      ("runtime `Controller`, compile=True (law compiled to C)",
+                       dict(compile=True))):
+        ctrl = make_run("paper-circle", duration=2.0, path="runtime",
+                        build_dir=str(Path(work) / "ws"), **kw).controller
         rows.append({"path": label, "step": time_steps(ctrl, rec)})
-        if kw.get("whole_step"):
-            ctrl.reset(rec[0][0], rec[1][0], rec[2][0])
-            rows.append({"path": label.replace("`WholeStepController`", "whole-step buffer `trigger()` only"),
-                         "step": spread(ctrl._trig)})
         log(f"  {label}: {rows[-1]['step'][0] * 1e6:.2f} us")
-    # native: the whole-step C and plant_step C in a C loop, on recorded inputs
-    b = build("paper-circle", duration=2.0, whole_step=True)
-    ctrl, plant = b["controller"], b["plant"]
+        ctrl.reset(rec[0][0], rec[1][0], rec[2][0])
+        rows.append({"path": "law buffer `trigger()` only" + (", compile=True" if kw["compile"]
+                                                               else " (SX interpreter)"),
+                     "step": spread(ctrl._trig)})
+    # native: the law's C and plant_step C in a C loop, on recorded inputs
+    b = make_run("paper-circle", duration=2.0, path="runtime", compile=False)
+    ctrl, plant = b.controller, b.plant
     t, q, y = rec
     ctrl.reset(t[0], q[0], y[0])
     xs, taus = [], []
@@ -342,7 +346,7 @@ def section_controller(work):
         xs.append(ctrl.x.copy())
         taus.append(ctrl.step(t[k], q[k], y[k]).copy())
     samples = np.column_stack([t[:-1], q[:-1], y[:-1], np.array(xs)])
-    f = ctrl.sx_function
+    f = ctrl.function
     cg_dir = Path(work) / "cg"
     cg_dir.mkdir(exist_ok=True)
     cg = ca.CodeGenerator("bench_native.c", {"with_header": False})
@@ -355,8 +359,8 @@ def section_controller(work):
     finally:
         os.chdir(cwd)
     obj = compile_object(cg_dir / "bench_native.c", work)
-    native = [{"path": "whole_step C from a C loop", "step": c_harness(
-        obj, "whole_step", [1, 2, 2, f.nnz_in(3)], [2, f.nnz_out(1), 3], samples, work)}]
+    native = [{"path": "law C from a C loop", "step": c_harness(
+        obj, "law", [1, 2, 2, f.nnz_in(3)], [2, f.nnz_out(1), 3], samples, work)}]
     xp = np.column_stack([q[:-1], np.zeros_like(q[:-1])])
     ps = plant.plant_step_sx
     psamp = np.column_stack([xp, np.array(taus), np.tile(plant.pi, (len(xp), 1)),
@@ -376,13 +380,11 @@ def section_simulation(work):
     ref = None
     bd = Path(work) / "sim"
     for label, kw in (
-            ("runtime, core=\"numpy\"", dict(core="numpy")),
-            ("runtime, core=\"generated\" (default)", dict()),
-            ("runtime, core=\"generated\", backend=\"compiled\"", dict(backend="compiled")),
-            ("whole-step, sample by sample", dict(whole_step=True, fused=False)),
-            ("whole-step + compiled, sample by sample", dict(whole_step=True, compile=True, fused=False)),
-            ("whole-step, fused (1000 periods per call, SX interpreter)", dict(whole_step=True)),
-            ("whole-step + compiled, fused (1000 periods per call, C)", dict(whole_step=True, compile=True))):
+            ("runtime (per sample), SX interpreter", dict(path="runtime", compile=False)),
+            ("runtime (per sample), law and plant compiled", dict(path="runtime", compile=True)),
+            ("fused (1000 periods per call, SX interpreter)", dict(path="fused", compile=False)),
+            ("fused + compiled (1000 periods per call, C; the default)",
+             dict(path="fused", compile=True))):
         t0 = time.perf_counter()
         r = simulate("paper-circle", progress=False, build_dir=str(bd), **kw)
         total = time.perf_counter() - t0
@@ -399,8 +401,8 @@ def section_simulation(work):
         log(f"  {label}: {wall:.2f} s loop, {total:.2f} s total, {row['rate']:.0f}x real time")
     # a second compiled fused run: library cached
     t0 = time.perf_counter()
-    r = simulate("paper-circle", progress=False, build_dir=str(bd), whole_step=True, compile=True)
-    rows.append({"path": "whole-step + compiled, fused, library cached (second run)",
+    r = simulate("paper-circle", progress=False, build_dir=str(bd), path="fused", compile=True)
+    rows.append({"path": "fused + compiled, library cached (second run)",
                  "status": r.status, "wall": r.meta["wall_time_s"],
                  "total": time.perf_counter() - t0, "rate": 40.0 / r.meta["wall_time_s"],
                  "samples": len(r.t),
@@ -520,10 +522,11 @@ def targets_table(res):
     if "controller" in res:
         rows = res["controller"]["rows"]
         rt = min((r for r in rows if r["path"].startswith("runtime")), key=lambda r: r["step"][0])
-        ws = min((r for r in rows if "WholeStepController" in r["path"]), key=lambda r: r["step"][0])
+        ws = min((r for r in rows if r["path"].startswith("runtime") and "compile=True" in r["path"]),
+                 key=lambda r: r["step"][0])
         row("adaptive controller step from Python, runtime", "≤ 20 µs",
             f"{rt['step'][0] * 1e6:.1f} µs ({rt['path']})", rt["step"][0] <= 20e-6)
-        row("adaptive controller step from Python, whole-step function", "≤ 5 µs",
+        row("adaptive controller step from Python, compiled law", "≤ 5 µs",
             f"{ws['step'][0] * 1e6:.2f} µs ({ws['path']})", ws["step"][0] <= 5e-6)
     if "simulation" in res:
         rows = [r for r in res["simulation"]["rows"] if r["status"] == "ok"]
@@ -532,9 +535,35 @@ def targets_table(res):
             f"{best['wall']:.2f} s, {best['rate']:.0f}× ({best['path']})", best["wall"] <= 1.0)
     if "generation" in res:
         r = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
-        row("six-joint planar arm derived, exported, compiled", "≤ 30 s",
+        row("six-joint planar arm derived, exported, compiled", "≤ 3 s",
             f"{r['total']:.1f} s (derive {r['derive']:.1f}, convert {r['convert']:.1f}, "
-            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 30)
+            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 3)
+        p = next((r for r in res["generation"]["rows"] if r["robot"] == "puma560"), None)
+        if p:
+            row("puma560 derived, exported, compiled", "≤ 10 s",
+                f"{p['total']:.1f} s (derive {p['derive']:.1f}, convert {p['convert']:.1f}, "
+                f"write {p['write']:.1f}, compile {p['compile']:.1f})", p["total"] <= 10)
+    if "codegen" in res:
+        cg = res["codegen"]
+        nat = {r["case"]: r["t"][0] for r in cg["native"]}
+        sg = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics ("))
+        th = next(v for k, v in nat.items() if k.startswith("servogen inverse_dynamics_theta"))
+        peer = next((v for k, v in nat.items() if k.startswith("SymPyBotics tau")), None)
+        if peer:
+            row("puma560 `inverse_dynamics` native vs SymPyBotics' C, same loop", "≤ 0.8×",
+                f"{sg / peer:.2f}× ({sg * 1e9:.0f} vs {peer * 1e9:.0f} ns; `_theta`: {th / peer:.2f}×)",
+                sg / peer <= 0.8)
+        else:
+            row("puma560 `inverse_dynamics` native vs SymPyBotics' C", "≤ 0.8×",
+                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg * 1e9:.0f} ns", False)
+        ops = cg["ops"]["regressor"]
+        row("puma560 base regressor (6×42), SX operations", "≤ 1,200",
+            f"{ops:,}" + (f" (SymPyBotics, same count: {cg['peer_ops']['regressor']:,})" if "peer_ops" in cg else ""),
+            ops <= 1200)
+        a = cg["a465"]
+        row("a465_planar `inverse_dynamics` native vs four libm trig calls, same loop", "≤ 1×",
+            f"{a['inverse_dynamics'][0] / a['trig4'][0]:.2f}× ({a['inverse_dynamics'][0] * 1e9:.1f} vs "
+            f"{a['trig4'][0] * 1e9:.1f} ns)", a["inverse_dynamics"][0] <= a["trig4"][0])
     return out
 
 
@@ -545,14 +574,24 @@ NOTES = [
     "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
     "`f.inputs` (write into them, call `f()`), or evaluate many samples per call "
     "(`casadi.Function.map`), as the fused simulation does.",
-    "- *native `inverse_dynamics`*: four libm trig calls (cos q1, cos q2, sin q2, "
-    "cos(q1+q2)) are most of the cost (~31 ns idle, PERF-NOTES); gcc does not merge CasADi's "
-    "separate `sin`/`cos` of `q2` into one `sincos`. Below 50 ns on an idle machine; lower "
-    "needs fewer trig calls (`sincos`, or `cos(q1+q2)` from the angle-sum identity).",
-    "- *runtime step*: with `backend=\"casadi\"` (the scenarios' default) the generated "
-    "adaptive core runs in CasADi's SX interpreter (~10 µs); with `backend=\"compiled\"` "
-    "it is compiled C (~1 µs) and the step is the Python-float algebra of (17)-(31) plus "
-    "three buffer calls.",
+    "- *native `inverse_dynamics`*: the recursive form computes `sin q_i, cos q_i` once per "
+    "joint (gcc pairs them into one `sincos` call each) and nothing else transcendental; for "
+    "the two-link arm the two `sincos` calls are most of the cost, so it sits at about the "
+    "cost of four separate libm calls, not below. Lower needs a cheaper `sincos` than libm's.",
+    "- *PUMA 560 `inverse_dynamics` against SymPyBotics*: the recursion has about 20 % fewer "
+    "arithmetic operations than the peer's code (the Newton–Euler wrench about the centre of "
+    "mass takes `pi` directly; its cost per link equals the standard-parameter form's, so "
+    "there is no map to pay), and both evaluate the same five `sincos`; the time ratio "
+    "follows the operation ratio plus that shared trigonometric floor. Reaching 0.8× needs "
+    "fewer operations per link than the textbook recursion (e.g. the base-parameter form "
+    "`inverse_dynamics_theta`, or a cheaper `sincos`).",
+    "- *regressor operations*: servogen counts `n_instructions` of one SX function with dense "
+    "outputs (252 output assignments, inputs and constants included); SymPyBotics' code "
+    "converted and counted the same way is in section 6.",
+    "- *runtime step*: the `Controller` evaluates the one law graph through one buffer "
+    "call; interpreted (`compile=False`) that call is ~13 µs of CasADi's SX interpreter, "
+    "compiled (`compile=True`, the default when a C compiler is found) ~1 µs of C, and the "
+    "rest is the Python checks and the state copy.",
     "",
 ]
 
@@ -651,19 +690,73 @@ def markdown(res, mach, elapsed, with_puma):
                      f"{r['Y_ops']} | {r['fd_ops'] if r['fd_ops'] is not None else '— (linear-solve node)'} | "
                      f"{r['c_kB']:.0f} kB |")
         L += ["", "![generation scaling](benchmarks/generation_scaling.png)", ""]
+    if "codegen" in res:
+        L += section_codegen_markdown(res["codegen"])
     return "\n".join(L) + "\n"
+
+
+def section_codegen_markdown(cg):
+    peer = cg["peer"]
+    L = ["## 6. Generated code against its peer (PUMA 560), and the trig floor", "",
+         "servogen's `generated/puma560/puma560.c` and SymPyBotics' generated C for the same "
+         "arm (standard DH, same inertial values, viscous friction), each compiled `gcc -O3` "
+         "into its own object, called in one C loop over the same 256 random states, cases "
+         "interleaved, 41 runs of ≥ 5 ms each. SymPyBotics' `tau` takes its barycentric parameters "
+         "(the standard parameters); servogen's `inverse_dynamics` takes the physical `pi`, "
+         "`inverse_dynamics_theta` the 42 base parameters.", ""]
+    if "skipped" in peer:
+        L += [f"*Peer not run:* {peer['skipped']}.", ""]
+    else:
+        sec = peer["seconds"]
+        L += [f"SymPyBotics (sympy {peer['versions']['sympy']}, numpy {peer['versions']['numpy']}): "
+              f"{peer['n_base']} base parameters; derivation {sec['derive']:.1f} s, base parameters "
+              f"{sec['base_parameters']:.1f} s, with C text {sec['total']:.1f} s (this run).", ""]
+    L += ["| function (C loop) | ns per call |", "|---|---:|"]
+    for r in cg["native"]:
+        L.append(f"| {r['case']} | {fmt_t(r['t'], 'ns')} |")
+    L += ["", "SX operations (`n_instructions`, dense outputs; the peer's code converted node by "
+          "node and counted the same way):", "",
+          "| function | servogen | SymPyBotics |", "|---|---:|---:|"]
+    po = cg.get("peer_ops", {})
+    L.append(f"| inverse dynamics | {cg['ops']['inverse_dynamics']} (`_theta`: {cg['ops']['inverse_dynamics_theta']}) "
+             f"| {po.get('tau', '—')} |")
+    L.append(f"| base regressor 6×42 | {cg['ops']['regressor']} | {po.get('regressor', '—')} |")
+    L.append(f"| forward dynamics | {cg['ops']['forward_dynamics']} (`_theta`: {cg['ops']['forward_dynamics_theta']}) | — |")
+    L += ["", f"servogen's whole `puma560.c` (every function): {cg['c_kB']:.0f} kB.", ""]
+    a = cg["a465"]
+    L += [f"`a465_planar` `inverse_dynamics` ({a['ops']} operations: two `sincos`) "
+          f"{fmt_t(a['inverse_dynamics'], 'ns')} ns beside four separate libm calls "
+          f"(`cos q1 + cos q2 + sin q2 + cos(q1+q2)`, its own object) {fmt_t(a['trig4'], 'ns')} ns, "
+          "same loop.", ""]
+    fd = cg["fd_python"]
+    L += ["Forward dynamics of the PUMA 560 from Python, µs per call (compiled loader): "
+          f"`fast()` {fmt_t(fd['servogen_fast'])}, `forward_dynamics_theta` `fast()` "
+          f"{fmt_t(fd['servogen_theta_fast'])}, `fast(*args)` {fmt_t(fd['servogen_fast_args'])}; "
+          f"Pinocchio `pin.aba` {fmt_t(fd['pinocchio_aba'])} (agree to {fd['agree']:.1e}).", ""]
+    return L
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5])
+    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--peer-python", default=os.environ.get("SERVOGEN_PEER_PYTHON"),
+                    help="a Python with numpy<2 and sympy for SymPyBotics (section 6)")
+    ap.add_argument("--peer-path", default=os.environ.get("SERVOGEN_PEER_PATH"),
+                    help="a SymPyBotics checkout (github cdsousa/SymPyBotics)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--with-puma", dest="puma", action="store_true", default=PUMA_DEFAULT)
     g.add_argument("--no-puma", dest="puma", action="store_false")
     ap.add_argument("--out", type=Path, default=REPO / "BENCHMARKS.md")
     ap.add_argument("--plot", type=Path, default=HERE / "generation_scaling.png")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--from-json", type=Path, default=None,
+                    help="rewrite the report from a --json file of an earlier run (no measuring)")
     a = ap.parse_args(argv)
+    if a.from_json:
+        saved = json.loads(a.from_json.read_text())
+        res, mach = saved["results"], saved["machine"]
+        a.out.write_text(markdown(res, mach, saved.get("elapsed", 0.0), a.puma))
+        return 0
     t_start = time.perf_counter()
     mach = machine()
     res = {}
@@ -672,7 +765,8 @@ def main(argv=None):
         steps = {1: ("calls", section_calls), 2: ("native", lambda: section_native(work)),
                  3: ("controller", lambda: section_controller(work)),
                  4: ("simulation", lambda: section_simulation(work)),
-                 5: ("generation", lambda: section_generation(work, a.puma))}
+                 5: ("generation", lambda: section_generation(work, a.puma)),
+                 6: ("codegen", lambda: section_peer(work, a.peer_python, a.peer_path))}
         for s in a.sections:
             key, fn = steps[s]
             t0 = time.perf_counter()
@@ -686,7 +780,7 @@ def main(argv=None):
     a.out.write_text(markdown(res, mach, elapsed, a.puma))
     log(f"wrote {a.out} in {elapsed:.0f} s")
     if a.json:
-        a.json.write_text(json.dumps({"machine": mach, "results": res}, indent=1))
+        a.json.write_text(json.dumps({"machine": mach, "results": res, "elapsed": elapsed}, indent=1))
     return 0
 
 

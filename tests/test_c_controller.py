@@ -1,5 +1,5 @@
 """The exported C controller (servogen export-controller): compiles warning-free, equals
-the Python whole-step controller sample by sample, the harness reproduces the Python
+the Python controller (the same law graph) sample by sample, the harness reproduces the Python
 closed loop, status codes, sanitizers, two controllers in one program, the CLI."""
 
 from __future__ import annotations
@@ -20,6 +20,14 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("mak
 
 SCENARIO = "paper-circle"
 OK, SINGULAR, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2, 3
+
+
+def _run(**overrides):
+    """The scenario's set-up with the per-sample Python controller (the law graph,
+    interpreted)."""
+    from servogen.sim.run import make_run
+
+    return make_run(SCENARIO, backend="casadi", compile=False, path="runtime", **overrides)
 
 
 @pytest.fixture(scope="module")
@@ -104,13 +112,11 @@ def lib(exported, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def recorded():
-    """A 1 s closed loop of the Python whole-step controller: per sample the inputs, the
-    state before and after, tau, y_d and zeta_1."""
-    from servogen.sim.runner import build
-
-    b = build(SCENARIO, backend="casadi", whole_step=True, duration=1.0)
-    ctrl, plant, T = b["controller"], b["plant"], b["T"]
-    plant.reset(b["q0"])
+    """A 1 s closed loop of the Python controller: per sample the inputs, the state before
+    and after, tau, y_d and zeta_1."""
+    run = _run(duration=1.0)
+    ctrl, plant, T = run.controller, run.plant, run.T
+    plant.reset(run.q0)
     y = plant.image()
     ctrl.reset(0.0, plant.q.copy(), y)
     rec = {k: [] for k in ("t", "q", "y", "x", "x_next", "tau", "aux")}
@@ -187,7 +193,7 @@ def test_init_equals_python_reset(lib, recorded):
     assert _close(lib.x, recorded["x0"], 1e-15)
 
 
-def test_step_equals_whole_step_controller_sample_by_sample(lib, recorded):
+def test_step_equals_python_controller_sample_by_sample(lib, recorded):
     assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
     n = len(recorded["t"])
     worst = 0.0
@@ -215,17 +221,16 @@ def test_free_running_c_step_tracks_python(lib, recorded):
 def test_parameters_are_read_at_run_time(lib, recorded):
     """Changed parameters change the step as the Python controller built with them does."""
     from servogen.export.c_controller.generator import _offsets, param_fields
-    from servogen.sim.runner import build
 
     k = 50
     q, y, t, x = recorded["q"][k], recorded["y"][k], recorded["t"][k], recorded["x"][k]
     base = lib.params.copy()
-    changes = {"K_p": [0.2, 0.1], "T": 2e-3, "lambda_f": 35.0, "Gamma": 700.0}
+    changes = {"K_p": [0.2, 0.1], "T": 2e-3, "lambda_f": 35.0, "forgetting": 3.0,
+               "Gamma": 700.0}
     gains = {key: v for key, v in changes.items() if key != "T"}
-    b = build(SCENARIO, backend="casadi", whole_step=True, duration=1.0, T=changes["T"],
-              gains=gains)
-    ctrl = b["controller"]
-    off, _ = _offsets(param_fields(ctrl.ref))
+    run = _run(duration=1.0, T=changes["T"], gains=gains)
+    ctrl = run.controller
+    off, _ = _offsets(param_fields(ctrl.config, run.trajectory))
     try:
         assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
         for key, v in changes.items():
@@ -250,8 +255,8 @@ def test_harness_equals_python_run_over_5s(exported):
     assert header == (["t", "q_1", "q_2", "y_1", "y_2", "y_d_1", "y_d_2", "tau_1", "tau_2"]
                       + [f"theta_hat_{i + 1}" for i in range(exported.p)])
     d = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
-    for whole_step in (False, True):
-        r = simulate(SCENARIO, duration=5.0, whole_step=whole_step, progress=False)
+    for path in ("runtime", "fused"):
+        r = simulate(SCENARIO, duration=5.0, path=path, progress=False)
         s = r.signals
         assert r.status == "ok"
         assert d.shape[0] == s["t"].size == 5001
@@ -324,9 +329,9 @@ def test_step_status_when_theta_hat_leaves_outer_bounds(lib, recorded):
 
 def _param_offset(lib, name):
     from servogen.export.c_controller.generator import _offsets, param_fields
-    from servogen.sim.runner import build
 
-    off, _ = _offsets(param_fields(build(SCENARIO, backend="casadi", duration=1.0)["controller"]))
+    run = _run(duration=1.0)
+    off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
     return off[name]
 
 

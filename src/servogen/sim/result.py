@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.errors import OutputError
+
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
 
 
@@ -56,7 +58,7 @@ class Result:
         ts = settle_time(duration, settle)
         sel = t >= ts - 1e-12
         m = {"settle_time": ts, "status": self.status, "message": self.message,
-             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": int(len(t))}
+             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": len(t)}
         for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
             e = self.signals["y"][sel] - self.signals[ref][sel]
             if e.size:
@@ -87,11 +89,15 @@ class Result:
     def save(self, out_dir):
         """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into ``out_dir``."""
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / "result.npz", **self.signals)
-        doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
-               "meta": self.meta}
-        (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(out / "result.npz", **self.signals)
+            doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
+                   "meta": self.meta}
+            (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable)
+                                              + "\n")
+        except OSError as e:
+            raise OutputError(f"cannot write the result into {out}: {e.strerror or e}") from None
         return out
 
     @classmethod

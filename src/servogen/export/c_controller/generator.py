@@ -30,6 +30,7 @@ from string import Template
 import casadi as ca
 import numpy as np
 
+from servogen.camera_layout import CAMERA_NAMES
 from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
 
 TEMPLATE_FILES = {
@@ -84,37 +85,38 @@ def _vals(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
-def param_fields(ctrl):
-    """Layout and default values of ``<name>_params`` for a configured controller."""
-    g, p, b, tr = ctrl.gains, ctrl.p, ctrl.bounds, ctrl.trajectory
+def param_fields(config, trajectory):
+    """Layout and default values of ``<name>_params`` for a controller configuration
+    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory."""
+    g, p, b, tr = config.gains, config.p, config.bounds, trajectory
     return [
-        Field("T", 1, "sample time (s)", (ctrl.T,)),
+        Field("T", 1, "sample time (s)", (config.T,)),
         Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
-              (ctrl.singular_tol,)),
-        Field("Lambda_z", 2, "observer gain (18), (20)", _vals(ctrl.Lz)),
-        Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(ctrl.Ly)),
+              (config.singular_tol,)),
+        Field("Lambda_z", 2, "observer gain (18), (20)", _vals(g.diag("Lambda_z"))),
+        Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(g.diag("Lambda_y"))),
         Field("k_d", 1, "observer gain (19)", (g.k_d,)),
-        Field("K_beta", 2, "integral sliding gain (29)", _vals(ctrl.Kb)),
-        Field("K_gamma", 2, "integral sliding gain (22)", _vals(ctrl.Kg)),
-        Field("K_p", 2, "feedback gain (30), (33)", _vals(ctrl.Kp)),
+        Field("K_beta", 2, "integral sliding gain (29)", _vals(g.diag("K_beta"))),
+        Field("K_gamma", 2, "integral sliding gain (22)", _vals(g.diag("K_gamma"))),
+        Field("K_p", 2, "feedback gain (30), (33)", _vals(g.diag("K_p"))),
         Field("k", 1, "decay rate of s_d (26) (1/s)", (g.k,)),
         Field("lambda_f", 1, "filter pole of W(s) (1/s)", (g.lambda_f,)),
-        Field("lam", 1, "forgetting rate of Z, b (46) (1/s)", (g.lam,)),
+        Field("forgetting", 1, "forgetting rate of Z, b (46) (1/s)", (g.forgetting,)),
         Field("zeta_0", 1, "prediction-error weight (45)-(48)", (g.zeta_0,)),
         Field("zeta_2", 1, "prediction-error weight (46)", (g.zeta_2,)),
         Field("alpha_1", 1, "zeta_1 rule (48)", (g.alpha_1,)),
         Field("alpha_2", 1, "zeta_1 rule (48)", (g.alpha_2,)),
         Field("eps_1", 1, "zeta_1 rule (48)", (g.eps_1,)),
         Field("eps_2", 1, "zeta_1 rule (48)", (g.eps_2,)),
-        Field("Gamma", p, "adaptation gain (44), diagonal", _vals(ctrl.Gamma)),
-        Field("rho", p, "bounding-term gain (49)", _vals(ctrl.rho)),
+        Field("Gamma", p, "adaptation gain (44), diagonal", _vals(g.diag("Gamma", p))),
+        Field("rho", p, "bounding-term gain (49)", _vals(g.diag("rho", p))),
         Field("theta_L", p, "outer lower bound L of theta_hat", _vals(b.L)),
         Field("theta_l", p, "inner lower bound l (49)", _vals(b.l)),
         Field("theta_u", p, "inner upper bound u (49)", _vals(b.u)),
         Field("theta_U", p, "outer upper bound U of theta_hat", _vals(b.U)),
-        Field("theta_hat0", p, "theta_hat at init", _vals(ctrl.theta_hat0)),
-        Field("cam", 8, "nominal camera [alpha, lambda, o3, phi', o1, o2, u0, v0]",
-              _vals(ctrl.cam)),
+        Field("theta_hat0", p, "theta_hat at init", _vals(config.theta_hat0)),
+        Field("cam", 8, f"nominal camera [{', '.join(CAMERA_NAMES)}] (phi = phi')",
+              _vals(config.camera)),
         Field("traj_center", 2, "circle (52) centre (px)", _vals(tr.center)),
         Field("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
         Field("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
@@ -122,16 +124,16 @@ def param_fields(ctrl):
 
 
 def law_state_fields(p):
-    """Layout of ``<name>_law_state`` (docs/runtime.md, table "State"; the whole-step
-    ``x``: matrices column-major)."""
-    from servogen.runtime.controller import ControllerState
+    """Layout of ``<name>_law_state`` (docs/runtime.md, table "State"; the law's ``x``,
+    matrices column-major)."""
+    from servogen.runtime.state import state_sizes
 
     docs = {"y_hat": "observer estimate of y", "w": "integral of z = y - y_hat",
             "sigma": "integral sliding state (22)", "F_f": "W(s) F_c",
             "P_f": "W(s) Y_P, 2 x p column-major", "N_f": "W(s) Y_N, 2 x p column-major",
             "Z": "memory matrix, p x p column-major", "b": "memory vector",
             "theta_hat": "parameter estimate", "s0": "s_d at t0 (26)", "t0": "time of init"}
-    return [Field(n, k, docs[n]) for n, k in ControllerState.sizes(p).items()]
+    return [Field(n, k, docs[n]) for n, k in state_sizes(p).items()]
 
 
 # ------------------------------------------------------------------------------ graphs
@@ -146,48 +148,63 @@ NOT_MEASURED = ("Not measured at export: run `make bench` (or export with "
                 "`servogen export-controller --measure`).")
 
 
-def _symbolic_configuration(ctrl, P):
-    """A stand-in for the controller configuration whose values are the symbols ``P``."""
+_SCALAR_GAINS = ("k", "k_d", "lambda_f", "forgetting", "zeta_0", "zeta_2", "alpha_1",
+                 "alpha_2", "eps_1", "eps_2")
+
+
+class _SymbolicGains:
+    """:class:`~servogen.runtime.gains.Gains` whose values are the symbols ``P``."""
+
+    def __init__(self, P):
+        self._P = P
+        for key in _SCALAR_GAINS:
+            setattr(self, key, P[key])
+
+    def diag(self, name, n=2):
+        return self._P[name]
+
+
+def _symbolic_configuration(config, P):
+    """A stand-in for ``config`` (a ControllerConfig) whose values are the symbols ``P``,
+    and the circle trajectory with symbolic parameters."""
     from servogen.runtime.trajectories import Circle
 
-    gains = types.SimpleNamespace(**{k: P[k] for k in (
-        "k", "k_d", "lambda_f", "lam", "zeta_0", "zeta_2", "alpha_1", "alpha_2", "eps_1",
-        "eps_2")})
-    bounds = types.SimpleNamespace(L=P["theta_L"], l=P["theta_l"], u=P["theta_u"],
-                                   U=P["theta_U"])
+    bounds = types.SimpleNamespace(n=config.p, L=P["theta_L"], l=P["theta_l"],
+                                   u=P["theta_u"], U=P["theta_U"])
+    cfg = types.SimpleNamespace(
+        camera=P["cam"], gains=_SymbolicGains(P), bounds=bounds, T=P["T"], p=config.p,
+        theta_hat0=P["theta_hat0"], adaptive=config.adaptive,
+        theta_update=config.theta_update, singular_tol=P["singular_tol"])
     c = P["traj_center"]
     traj = Circle(center=(c[0], c[1]), radius=P["traj_radius"], omega=P["traj_omega"])
-    a_f, a_m = ca.exp(-P["lambda_f"] * P["T"]), ca.exp(-P["lam"] * P["T"])  # exact filters
-    c_phi, s_phi = ca.cos(P["cam"][3]), ca.sin(P["cam"][3])  # R_phi' (3)
-    return types.SimpleNamespace(
-        model=ctrl.model, gains=gains, p=ctrl.p, T=P["T"], trajectory=traj,
-        Lz=P["Lambda_z"], Ly=P["Lambda_y"], Kb=P["K_beta"], Kg=P["K_gamma"], Kp=P["K_p"],
-        cam=P["cam"], R_nom=ca.blockcat([[c_phi, s_phi], [s_phi, -c_phi]]),
-        adaptive=ctrl.adaptive, bounds=bounds, rho=P["rho"], Gamma=P["Gamma"],
-        theta_update=ctrl.theta_update, a_f=a_f, a_m=a_m, c_m=(1.0 - a_m) / P["lam"])
+    return cfg, traj
 
 
-def step_graph(ctrl, prefix):
+def step_graph(run, prefix):
     """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
-    with the configuration as inputs. The only coupling to the law's definition."""
-    from servogen.runtime.whole_step import build_whole_step
+    (:func:`servogen.runtime.law.law_function`) with the configuration's values as the
+    input ``prm``. The only coupling to the law's definition."""
+    from servogen.runtime.law import law_function
 
-    prm, P = _symbols(param_fields(ctrl), "prm")
-    f = build_whole_step(_symbolic_configuration(ctrl, P), extra_inputs={"prm": prm})
+    config = run.controller.config
+    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    cfg, traj = _symbolic_configuration(config, P)
+    f = law_function(run.model, cfg, traj, parameters={"prm": prm})
     return _cse(f, f"{prefix}k_step")
 
 
-def init_graph(ctrl, prefix):
-    """``<prefix>k_init(t0, y0, prm) -> x0``: the state at ``reset(t0, q0, y0)``
+def init_graph(run, prefix):
+    """``<prefix>k_init(t0, y0, prm) -> x0``: the state of ``Controller.reset(t0, q0, y0)``
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0."""
-    prm, P = _symbols(param_fields(ctrl), "prm")
-    cfg = _symbolic_configuration(ctrl, P)
+    config = run.controller.config
+    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    _, traj = _symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
-    yd, yd_d, _, _ = cfg.trajectory.symbolic(t0, ca.SX(0, 1), P["T"])
+    yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
     s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest
     parts = {"y_hat": y0, "theta_hat": P["theta_hat0"], "s0": s0, "t0": t0}
-    x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(ctrl.p)))
+    x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(config.p)))
     return ca.Function(f"{prefix}k_init", [t0, y0, prm], [ca.densify(x0)],
                        ["t0", "y0", "prm"], ["x0"])
 
@@ -290,11 +307,11 @@ def _ident(name):
 
 
 def _setup(scenario, overrides):
-    """The configured controller and plant of a scenario (the simulator's own set-up)."""
-    from servogen.sim.runner import build
+    """The scenario's run set-up (the simulator's own): controller, trajectory, plant."""
+    from servogen.sim.run import make_run
 
-    b = build(scenario, backend="casadi", **overrides)
-    return b
+    return make_run(scenario, **dict(overrides, backend="casadi", compile=False,
+                                     path="runtime"))
 
 
 @dataclass
@@ -310,6 +327,70 @@ class ExportReport:
 
     def line(self):
         return f"{self.name}: {len(self.files)} files in {self.out}"
+
+
+def plant_fields(plant, q0):
+    """Layout and default values of ``<name>_plant_params``."""
+    n = plant.n
+    return [
+        Field("pi", plant.model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, "
+              "fc)", _vals(plant.pi)),
+        Field("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", _vals(plant.fc)),
+        Field("cam", 8, f"true camera [{', '.join(CAMERA_NAMES)}]", _vals(plant.cam)),
+        Field("q0", n, "initial joint angles (rad), at rest", _vals(q0)),
+    ]
+
+
+def _check_exportable(run):
+    from servogen.runtime.trajectories import Circle
+
+    if type(run.trajectory) is not Circle:
+        raise ScenarioError(
+            f"export-controller: scenario {run.meta['scenario']['name']!r} has a "
+            f"{type(run.trajectory).__name__} trajectory; only the circle (52) is exported "
+            "with its parameters in C so far")
+    if getattr(run.plant, "plant_step_sx", None) is None:
+        raise ScenarioError("export-controller: the plant must be the model's RK4 plant "
+                            "without a disturbance function (integrator = 'rk4')")
+    if run.model.n != 2:
+        raise UnsupportedRobotError(
+            f"export-controller: robot {run.model.name!r} has {run.model.n} joints; the "
+            "image-space law exists for two-joint arms")
+
+
+def template_values(run, name):
+    """Everything the templates need, for a run set-up and a C prefix ``name``."""
+    from servogen import __version__ as sg_version
+
+    config, plant, model = run.controller.config, run.plant, run.model
+    p, n = config.p, model.n
+    kc = [step_graph(run, f"{name}_"), init_graph(run, f"{name}_")]
+    kp = plant_graphs(plant, f"{name}_plant_")
+    pf, sf = param_fields(config, run.trajectory), law_state_fields(p)
+    plf = plant_fields(plant, run.q0)
+    sz, psz = work_sizes(kc), work_sizes(kp)
+    return {
+        "name": name, "NAME": name.upper(), "p": p, "n": n,
+        "scenario": run.meta["scenario"]["name"], "robot": model.name, "law": run.meta["law"],
+        "servogen_version": sg_version, "casadi_version": ca.__version__,
+        "n_params": _offsets(pf)[1], "n_x": _offsets(sf)[1],
+        "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
+        "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
+        "params_struct": _struct_body(pf), "law_state_struct": _struct_body(sf),
+        "params_default": _initializer(pf),
+        "plant_params_struct": _struct_body(plf), "n_plant_params": _offsets(plf)[1],
+        "plant_params_default": _initializer(plf),
+        "kernels": kernels_c(kc, f"{name}_"), "plant_kernels": kernels_c(kp, f"{name}_plant_"),
+        "params_table": _md_table(pf), "state_table": _md_table(sf, values=False),
+        "plant_params_table": _md_table(plf),
+        "plant_T": _c_double(plant.T), "plant_substeps": plant.substeps,
+        "plant_v_s": _c_double(plant.v_s), "duration": _c_double(run.duration),
+        "theta_names": ", ".join(f"`{s}`" for s in model.theta_names),
+        "csv_header": ",".join(
+            ["t"] + [f"q_{i + 1}" for i in range(n)] + ["y_1", "y_2", "y_d_1", "y_d_2"]
+            + [f"tau_{i + 1}" for i in range(n)] + [f"theta_hat_{i + 1}" for i in range(p)]),
+        "measured": NOT_MEASURED,
+    }
 
 
 def export_controller(scenario, out, name=None, **overrides):
@@ -329,67 +410,10 @@ def export_controller(scenario, out, name=None, **overrides):
     -------
     ExportReport
     """
-    b = _setup(scenario, overrides)
-    ctrl, plant = b["controller"], b["plant"]
-    from servogen.runtime.trajectories import Circle
-
-    if type(ctrl.trajectory) is not Circle:
-        raise ScenarioError(
-            f"export-controller: scenario {b['meta']['scenario']['name']!r} has a "
-            f"{type(ctrl.trajectory).__name__} trajectory; only the circle (52) is exported "
-            "with its parameters in C so far")
-    if plant.plant_step is None:
-        raise ScenarioError("export-controller: the plant must use RK4 without a disturbance "
-                            "function (integrator = 'rk4')")
-    model = ctrl.model
-    if model.n != 2:
-        raise UnsupportedRobotError(f"export-controller: robot {model.name!r} has {model.n} "
-                                    "joints; the image-space law exists for two-joint arms")
-    name = _ident(name or model.name)
-    pfx, ppfx = f"{name}_", f"{name}_plant_"
-    kc = [step_graph(ctrl, pfx), init_graph(ctrl, pfx)]
-    kp = plant_graphs(plant, ppfx)
-    pfields = param_fields(ctrl)
-    sfields = law_state_fields(ctrl.p)
-    _, n_prm = _offsets(pfields)
-    _, n_x = _offsets(sfields)
-    p, n = ctrl.p, model.n
-    sz = work_sizes(kc)
-    psz = work_sizes(kp)
-    meta = b["meta"]
-    from servogen import __version__ as sg_version
-
-    plant_fields = [
-        Field("pi", model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, fc)",
-              _vals(plant.pi)),
-        Field("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", _vals(plant.fc)),
-        Field("cam", 8, "true camera [alpha, lambda, o3, phi, o1, o2, u0, v0]",
-              _vals(plant.cam)),
-        Field("q0", n, "initial joint angles (rad), at rest", _vals(b["q0"])),
-    ]
-    _, n_pp = _offsets(plant_fields)
-    values = {
-        "name": name, "NAME": name.upper(), "p": p, "n": n,
-        "scenario": meta["scenario"]["name"], "robot": model.name, "law": meta["law"],
-        "servogen_version": sg_version, "casadi_version": ca.__version__,
-        "n_params": n_prm, "n_x": n_x,
-        "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
-        "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
-        "params_struct": _struct_body(pfields), "law_state_struct": _struct_body(sfields),
-        "params_default": _initializer(pfields),
-        "plant_params_struct": _struct_body(plant_fields), "n_plant_params": n_pp,
-        "plant_params_default": _initializer(plant_fields),
-        "kernels": kernels_c(kc, pfx), "plant_kernels": kernels_c(kp, ppfx),
-        "params_table": _md_table(pfields), "state_table": _md_table(sfields, values=False),
-        "plant_params_table": _md_table(plant_fields),
-        "plant_T": _c_double(plant.T), "plant_substeps": plant.substeps,
-        "plant_v_s": _c_double(plant.v_s), "duration": _c_double(b["duration"]),
-        "theta_names": ", ".join(f"`{s}`" for s in model.theta_names),
-        "csv_header": ",".join(
-            ["t"] + [f"q_{i + 1}" for i in range(n)] + ["y_1", "y_2", "y_d_1", "y_d_2"]
-            + [f"tau_{i + 1}" for i in range(n)] + [f"theta_hat_{i + 1}" for i in range(p)]),
-        "measured": NOT_MEASURED,
-    }
+    run = _setup(scenario, overrides)
+    _check_exportable(run)
+    name = _ident(name or run.model.name)
+    values = template_values(run, name)
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -400,7 +424,7 @@ def export_controller(scenario, out, name=None, **overrides):
         dst = out / fname.format(name=name)
         dst.write_text(render(tpl, values))
         files.append(dst)
-    return ExportReport(out, name, files, p, n, values)
+    return ExportReport(out, name, files, values["p"], values["n"], values)
 
 
 def write_measured(report, text):
