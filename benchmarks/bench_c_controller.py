@@ -2,16 +2,17 @@
 in a native C loop, beside the baseline in the same run.
 
     python benchmarks/bench_c_controller.py [--scenario paper-circle] [--samples 10000]
-                                            [--repeats 15] [--flags "-std=c99 -O2" ...]
+                                            [--repeats 9] [--rounds 5]
+                                            [--flags "-std=c99 -O2" ...]
                                             [--json FILE]
 
 For each set of flags (default: the exported Makefile's, and ``-O3 -march=native``) the
 exported folder's ``bench`` program records a closed loop of ``--samples`` samples and
 replays the controller on the recorded ``(t, q, y)`` and the plant on the recorded
-torques, ``--repeats`` times (median and minimum per call). The baseline is the law
-graph and ``plant_step`` as ``Controller`` and ``Plant`` generate them (constants baked
-in, no common-subexpression pass, CasADi's default code generation), timed the same way
-with the same flags. Prints a Markdown table; measurements, not tests.
+torques, ``--repeats`` times (median and minimum per call); it and the baseline run in
+turn ``--rounds`` times. The baseline is the law graph and ``plant_step`` as
+``Controller`` and ``Plant`` generate them (constants baked in, no common-subexpression
+pass, CasADi's default code generation), timed the same way with the same flags. Prints a Markdown table; measurements, not tests.
 """
 
 from __future__ import annotations
@@ -108,8 +109,9 @@ def _fmt(v):
     return ", ".join(repr(float(x)) for x in np.ravel(v))
 
 
-def baseline(scenario, work, flags, samples, repeats):
-    """The law graph and plant_step as the runtime generates them, timed in C."""
+def build_baseline(scenario, work, flags):
+    """A C program timing the law graph and plant_step as the runtime generates them
+    (same output format as the exported ``bench``); returns its path."""
     from servogen.sim.run import make_run
 
     run = make_run(scenario, backend="casadi", compile=False, path="runtime", duration=1.0)
@@ -143,9 +145,22 @@ def baseline(scenario, work, flags, samples, repeats):
     exe = work / "baseline"
     subprocess.run(["gcc", *flags.split(), "-o", str(exe), str(work / "baseline_main.c"),
                     str(work / "baseline_kernels.c"), "-lm"], check=True, capture_output=True)
-    out = subprocess.run([str(exe), str(samples), str(repeats)], check=True,
-                         capture_output=True, text=True).stdout
-    return _parse(out)
+    return exe
+
+
+def timed(exes, samples, repeats, rounds):
+    """Run the programs ``exes`` (name -> path) in turn, ``rounds`` times (interleaved, so
+    that a change of machine load hits all alike); per program and call, the median of
+    the rounds' medians and the smallest minimum (ns)."""
+    got = {k: {"controller_step_ns": [], "plant_step_ns": []} for k in exes}
+    for _ in range(rounds):
+        for k, exe in exes.items():
+            out = subprocess.run([str(exe), str(samples), str(repeats)], check=True,
+                                 capture_output=True, text=True).stdout
+            for key, v in _parse(out).items():
+                got[k][key].append(v)
+    return {k: {key: (float(np.median([m for m, _ in v])), min(mn for _, mn in v))
+                for key, v in d.items()} for k, d in got.items()}
 
 
 def main(argv=None):
@@ -155,7 +170,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="paper-circle")
     ap.add_argument("--samples", type=int, default=10000)
-    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved runs of each program")
     ap.add_argument("--flags", nargs="*",
                     default=[DEFAULT_CFLAGS, "-std=c99 -O3 -march=native -Wall -Wextra -pedantic"])
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
@@ -163,15 +179,19 @@ def main(argv=None):
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-c-controller-") as work:
         rep = export_controller(a.scenario, Path(work) / "exported")
-        make(rep.out, "all")
+        info = run_bench(rep.out, 10, 1)  # compiler and CPU names
         for flags in a.flags:
-            base = baseline(a.scenario, work, flags, a.samples, a.repeats)
-            ex = run_bench(rep.out, a.samples, a.repeats, cflags=flags)
-            rows.append({"flags": flags, "exported": {k: ex[k] for k in base}, "baseline": base,
-                         "compiler": ex["compiler"], "cpu": ex["cpu"],
-                         "load": os.getloadavg()[0]})
-    head = (f"Scenario `{a.scenario}`, {a.samples} samples x {a.repeats} repeats, "
-            f"{rows[0]['compiler']}, {rows[0]['cpu']}; ns per call, median (min).")
+            make(rep.out, "clean")
+            make(rep.out, "bench_prog", cflags=flags)
+            exes = {"exported": rep.out / "bench_prog",
+                    "baseline": build_baseline(a.scenario, work, flags)}
+            load0 = os.getloadavg()[0]
+            res = timed(exes, a.samples, a.repeats, a.rounds)
+            rows.append({"flags": flags, **res, "compiler": info["compiler"], "cpu": info["cpu"],
+                         "load": (load0 + os.getloadavg()[0]) / 2})
+    head = (f"Scenario `{a.scenario}`, {a.samples} samples x {a.repeats} repeats x "
+            f"{a.rounds} interleaved rounds, {rows[0]['compiler']}, {rows[0]['cpu']}; ns per "
+            "call, median of the rounds' medians (smallest minimum).")
     cols = ("| flags | controller step: exported | baseline | plant step (10 RK4): exported | "
             "baseline | load |")
     L = [head, "", cols, "|---|---|---|---|---|---|"]
