@@ -127,12 +127,7 @@ def build_baseline(scenario, work, flags):
     cg = ca.CodeGenerator("baseline_kernels.c", {"with_header": False})
     for f in (ws, ps, img):
         cg.add(f)
-    cwd = os.getcwd()
-    os.chdir(work)
-    try:
-        cg.generate()
-    finally:
-        os.chdir(cwd)
+    cg.generate(str(work) + os.sep)
     fs = (ws, ps, img)
     src = (BASELINE_MAIN.replace("NX]", f"{ws.nnz_in(3)}]").replace("NX;", f"{ws.nnz_in(3)};")
            .replace("NPI", str(plant.model.n_pi)).replace("X0_INIT", _fmt(ctrl.x))
