@@ -405,3 +405,20 @@ def test_only_circle_trajectories_are_exported(tmp_path):
                           "y_start": [265.0, 125.0]}
     with pytest.raises(ScenarioError, match="Quintic"):
         export_controller(data, tmp_path / "q")
+
+
+def test_measure_writes_the_cost_into_the_readme(exported, tmp_path):
+    from servogen.export.c_controller.build import measured_text, run_bench
+    from servogen.export.c_controller.generator import NOT_MEASURED, write_measured
+
+    assert NOT_MEASURED in (exported.out / "README.md").read_text()
+    shutil.copytree(exported.out, tmp_path / "c", ignore=shutil.ignore_patterns("*.o", "*.a",
+                                                                               "harness"))
+    res = run_bench(tmp_path / "c", samples=200, repeats=1)
+    assert res["controller_step_ns"][0] > 0 and res["plant_step_ns"][0] > 0
+    rep = type(exported)(tmp_path / "c", exported.name, exported.files, exported.p,
+                         exported.n, exported.values)
+    write_measured(rep, measured_text(res))
+    text = (tmp_path / "c" / "README.md").read_text()
+    assert NOT_MEASURED not in text and "| `_step` (controller) |" in text
+    assert res["cflags"] in text
