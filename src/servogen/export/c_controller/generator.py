@@ -46,6 +46,10 @@ TEMPLATE_FILES = {
 }
 
 
+NOT_MEASURED = ("Not measured at export: run `make bench` (or export with "
+                "`servogen export-controller --measure`).")
+
+
 class CTemplate(Template):
     """``{{name}}`` placeholders only: C, Make and CMake syntax (``$(X)``, ``${X}``) pass."""
 
@@ -144,10 +148,6 @@ def _symbols(fields, name):
     return v, {f.name: v[off[f.name]] for f in fields}
 
 
-NOT_MEASURED = ("Not measured at export: run `make bench` (or export with "
-                "`servogen export-controller --measure`).")
-
-
 _SCALAR_GAINS = ("k", "k_d", "lambda_f", "forgetting", "zeta_0", "zeta_2", "alpha_1",
                  "alpha_2", "eps_1", "eps_2")
 
@@ -202,7 +202,7 @@ def init_graph(run, prefix):
     _, traj = _symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
-    s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest
+    s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest (law.s0_at_rest, in SX)
     parts = {"y_hat": y0, "theta_hat": P["theta_hat0"], "s0": s0, "t0": t0}
     x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(config.p)))
     return ca.Function(f"{prefix}k_init", [t0, y0, prm], [ca.densify(x0)],
@@ -210,13 +210,10 @@ def init_graph(run, prefix):
 
 
 def plant_graphs(plant, prefix):
-    """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's RK4 substeps) and
-    ``<prefix>k_image(q, cam) -> y`` (the true image)."""
-    from servogen.sim.plant import make_plant_step
-
-    f = make_plant_step(plant.model, plant.T, plant.substeps, plant.v_s)
+    """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
+    ``plant.plant_step_sx``) and ``<prefix>k_image(q, cam) -> y`` (the true image)."""
     img = plant.model.casadi("image")
-    return [_cse(f, f"{prefix}k_step"), _rename(img, f"{prefix}k_image")]
+    return [_cse(plant.plant_step_sx, f"{prefix}k_step"), _rename(img, f"{prefix}k_image")]
 
 
 def _rename(f, name):
