@@ -36,7 +36,7 @@ def _run(cmd, cwd, what):
 def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
     """``make TARGETS CFLAGS=... [CC=...]`` in ``folder``; returns the completed process."""
     if shutil.which("make") is None:
-        raise CompilerError("export-controller: `make` not found; install it (e.g. "
+        raise CompilerError("`make` not found; install it (e.g. "
                             "`apt-get install make`) or build with CMake")
     cmd = ["make", "--no-print-directory", *targets, f"CFLAGS={cflags}"]
     if cc:

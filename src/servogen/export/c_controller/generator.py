@@ -270,7 +270,7 @@ def work_sizes(funcs):
 def _c_double(x):
     x = float(x)
     if not math.isfinite(x):
-        raise ScenarioError(f"export-controller: parameter value {x!r} is not finite")
+        raise ScenarioError(f"parameter value {x!r} is not finite")
     return repr(x)
 
 
@@ -349,16 +349,16 @@ def _check_exportable(run):
 
     if type(run.trajectory) is not Circle:
         raise ScenarioError(
-            f"export-controller: scenario {run.meta['scenario']['name']!r} has a "
-            f"{type(run.trajectory).__name__} trajectory; only the circle (52) is exported "
-            "with its parameters in C so far")
+            f"scenario {run.meta['scenario']['name']!r} has a {type(run.trajectory).__name__}"
+            " trajectory; only the circle (52) can be exported to C so far (its parameters "
+            "are in the C params): use kind = \"circle\"")
     if getattr(run.plant, "plant_step_sx", None) is None:
-        raise ScenarioError("export-controller: the plant must be the model's RK4 plant "
+        raise ScenarioError("the exported plant must be the model's RK4 plant "
                             "without a disturbance function (integrator = 'rk4')")
     if run.model.n != 2:
         raise UnsupportedRobotError(
-            f"export-controller: robot {run.model.name!r} has {run.model.n} joints; the "
-            "image-space law exists for two-joint arms")
+            f"robot {run.model.name!r} has {run.model.n} joints; the image-space law "
+            "exists for two-joint arms only")
 
 
 def template_values(run, name):
@@ -421,7 +421,7 @@ def export_controller(scenario, out, name=None, **overrides):
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise OutputError(f"export-controller: cannot create {out}: {e}") from None
+        raise OutputError(f"cannot create the output folder {out}: {e.strerror or e}; choose another --out") from None
     files = []
     for tpl, fname in TEMPLATE_FILES.items():
         dst = out / fname.format(name=name)
