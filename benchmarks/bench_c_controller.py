@@ -4,7 +4,7 @@ in a native C loop, beside the baseline in the same run.
     python benchmarks/bench_c_controller.py [--scenario paper-circle] [--samples 10000]
                                             [--repeats 9] [--rounds 5]
                                             [--flags "-std=c99 -O2" ...]
-                                            [--json FILE]
+                                            [--instructions] [--json FILE]
 
 For each set of flags (default: the exported Makefile's, and ``-O3 -march=native``) the
 exported folder's ``bench`` program records a closed loop of ``--samples`` samples and
@@ -12,7 +12,9 @@ replays the controller on the recorded ``(t, q, y)`` and the plant on the record
 torques, ``--repeats`` times (median and minimum per call); it and the baseline run in
 turn ``--rounds`` times. The baseline is the law graph and ``plant_step`` as
 ``Controller`` and ``Plant`` generate them (constants baked in, no common-subexpression
-pass, CasADi's default code generation), timed the same way with the same flags. Prints a Markdown table; measurements, not tests.
+pass, CasADi's default code generation), timed the same way with the same flags. ``--instructions`` adds instructions per call counted by valgrind's
+callgrind (libm included), which the load of a shared machine does not change. Prints
+Markdown tables; measurements, not tests.
 """
 
 from __future__ import annotations
@@ -158,6 +160,32 @@ def timed(exes, samples, repeats, rounds):
                 for key, v in d.items()} for k, d in got.items()}
 
 
+CALLS = {"exported": ("{name}_step", "{name}_plant_step"), "baseline": ("base_step", "base_plant")}
+
+
+def instructions(exes, name, samples, work):
+    """Instructions per call (callgrind, inclusive of libm) of the controller and the plant
+    step of each program: a count that a shared machine's load does not change. Each
+    program makes ``2 samples`` calls of each (the recording and one replay)."""
+    out = {}
+    for k, exe in exes.items():
+        cg = Path(work) / f"callgrind.{k}"
+        out[k] = {"controller_step_ins": float("nan"), "plant_step_ins": float("nan")}
+        proc = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={cg}",
+                               str(exe), str(samples), "1"], capture_output=True, check=False)
+        if proc.returncode != 0:  # e.g. -march=native instructions valgrind cannot run
+            continue
+        text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(cg)], check=True,
+                              capture_output=True, text=True).stdout
+        for key, fn in zip(("controller_step_ins", "plant_step_ins"), CALLS[k]):
+            fn = fn.format(name=name)
+            for line in text.splitlines():
+                f = line.split()
+                if len(f) >= 3 and f[2].endswith(f":{fn}"):
+                    out[k][key] = int(f[0].replace(",", "")) / (2 * samples)
+    return out
+
+
 def main(argv=None):
     from servogen.export.c_controller.build import DEFAULT_CFLAGS, make, run_bench
     from servogen.export.c_controller.generator import export_controller
@@ -170,6 +198,8 @@ def main(argv=None):
     ap.add_argument("--flags", nargs="*",
                     default=[DEFAULT_CFLAGS, "-std=c99 -O3 -march=native -Wall -Wextra -pedantic"])
     ap.add_argument("--json", default=None, help="also write the numbers to this file")
+    ap.add_argument("--instructions", action="store_true",
+                    help="also count instructions per call with valgrind's callgrind")
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-c-controller-") as work:
@@ -182,6 +212,9 @@ def main(argv=None):
                     "baseline": build_baseline(a.scenario, work, flags)}
             load0 = os.getloadavg()[0]
             res = timed(exes, a.samples, a.repeats, a.rounds)
+            if a.instructions:
+                for k, v in instructions(exes, rep.name, 300, work).items():
+                    res[k].update(v)
             rows.append({"flags": flags, **res, "compiler": info["compiler"], "cpu": info["cpu"],
                          "load": (load0 + os.getloadavg()[0]) / 2})
     head = (f"Scenario `{a.scenario}`, {a.samples} samples x {a.repeats} repeats x "
@@ -197,6 +230,15 @@ def main(argv=None):
                  f"({b['controller_step_ns'][1]:.0f}) | {e['plant_step_ns'][0]:.0f} "
                  f"({e['plant_step_ns'][1]:.0f}) | {b['plant_step_ns'][0]:.0f} "
                  f"({b['plant_step_ns'][1]:.0f}) | {r['load']:.2f} |")
+    if a.instructions:
+        cols = "| flags | controller step: exported | baseline | plant step: exported | baseline |"
+        L += ["", "Instructions per call (callgrind, libm included):", "", cols,
+              "|---|---|---|---|---|"]
+        for r in rows:
+            e, b = r["exported"], r["baseline"]
+            L.append(f"| `{r['flags']}` | {e['controller_step_ins']:.0f} | "
+                     f"{b['controller_step_ins']:.0f} | {e['plant_step_ins']:.0f} | "
+                     f"{b['plant_step_ins']:.0f} |")
     L += ["", "Targets: controller step <= 500 ns, plant step <= 2000 ns."]
     print("\n".join(L))
     if a.json:
