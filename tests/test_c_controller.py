@@ -422,3 +422,23 @@ def test_measure_writes_the_cost_into_the_readme(exported, tmp_path):
     text = (tmp_path / "c" / "README.md").read_text()
     assert NOT_MEASURED not in text and "| `_step` (controller) |" in text
     assert res["cflags"] in text
+
+
+@pytest.mark.parametrize("scenario, overrides", [
+    ("paper-circle-misaligned", {}),  # phi = 45 deg, phi' = phi - 0.5 rad: R_phi' and cam
+    ("paper-circle", {"law": "nonadaptive"}),
+])
+def test_harness_equals_python_run_for_other_cameras_and_laws(tmp_path, scenario, overrides):
+    from servogen.sim.runner import simulate
+
+    rep = export_controller(scenario, tmp_path / "c", **overrides)
+    make(rep.out, "harness", cflags=STRICT_CFLAGS, cc="gcc")
+    d = np.array([[float(v) for v in ln.split(",")]
+                  for ln in run_harness(rep.out, 2.0).splitlines()[1:]])
+    r = simulate(scenario, duration=2.0, path="runtime", progress=False, **overrides)
+    s = r.signals
+    assert r.status == "ok" and d.shape[0] == s["t"].size == 2001
+    assert np.max(np.abs(d[:, 7:9] - s["tau"])) <= 1e-9
+    assert np.max(np.abs(d[:, 3:5] - s["y"])) <= 1e-9
+    assert np.max(np.abs(d[:, 9:] - s["theta_hat"])) <= 1e-9
+    assert np.max(np.abs(d[:, 7:9])) > 0.1  # a loop that does something
