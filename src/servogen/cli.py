@@ -102,6 +102,7 @@ def add_bench_parser(sub):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from servogen.export.c_controller.cli import add_export_controller_parser
     from servogen.sim.cli_list import add_list_parser
     from servogen.sim.cli_simulate import add_demo_parser, add_simulate_parser
 
@@ -113,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_list_parser(sub)
     add_generate_parser(sub)
     add_simulate_parser(sub)
+    add_export_controller_parser(sub)
     add_demo_parser(sub)
     add_notebooks_parser(sub)
     add_bench_parser(sub)

@@ -30,7 +30,9 @@ from servogen.runtime.state import state_sizes
 
 
 def rotation_phi(phi):
-    """``R_phi = [[cos, sin], [sin, -cos]]`` (3); its own inverse."""
+    """``R_phi = [[cos, sin], [sin, -cos]]`` (3); its own inverse (SX for a symbolic ``phi``)."""
+    if isinstance(phi, ca.SX):
+        return ca.blockcat([[ca.cos(phi), ca.sin(phi)], [ca.sin(phi), -ca.cos(phi)]])
     c, s = math.cos(phi), math.sin(phi)
     return np.array([[c, s], [s, -c]])
 
@@ -42,8 +44,8 @@ def filter_coefficients(lambda_f, forgetting, T):
     ``x' = -forgetting x + u`` -> ``x+ = a x + c u``, ``a = exp(-forgetting T)``,
     ``c = (1 - a) / forgetting`` (46).
     """
-    a_f = math.exp(-lambda_f * T)
-    a = math.exp(-forgetting * T)
+    a_f = ca.exp(-lambda_f * T)  # = math.exp for floats; symbols stay symbolic
+    a = ca.exp(-forgetting * T)
     return a_f, a, (1.0 - a) / forgetting
 
 
@@ -101,7 +103,7 @@ def inspect_slices(p):
     return out
 
 
-def law_function(model, config, trajectory, inspect=False, name="law"):
+def law_function(model, config, trajectory, inspect=False, name="law", parameters=None):
     """The law of one sample as ``casadi.Function`` (SX) ``law(t, q, y, x)``.
 
     Parameters
@@ -111,6 +113,8 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
     config : ControllerConfig
     trajectory : Trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``)
     inspect : bool, add the output ``info`` (layout :func:`inspect_slices`)
+    parameters : dict name -> SX, optional; when the configuration's values are symbols
+        (the exported C controller's parameters), the symbols, as inputs after ``x``
 
     Returns
     -------
@@ -134,10 +138,10 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
     N_f = ca.reshape(parts["N_f"], 2, p)
     Z = ca.reshape(parts["Z"], p, p)
     b, th, s0, t0 = parts["b"], parts["theta_hat"], parts["s0"], parts["t0"]
-    dm = lambda v: ca.DM(np.asarray(v, float))
+    dm = lambda v: v if isinstance(v, ca.SX) else ca.DM(np.asarray(v, float))
     Lz, Ly = dm(g.diag("Lambda_z")), dm(g.diag("Lambda_y"))
     Kb, Kg, Kp = dm(g.diag("K_beta")), dm(g.diag("K_gamma")), dm(g.diag("K_p"))
-    cam = ca.DM(config.camera)
+    cam = dm(config.camera)
 
     # ---- observer and controller, (17)-(31)
     yd, yd_d, yd_dd, xs_next = trajectory.symbolic(t, xs, T)
@@ -152,7 +156,7 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
     yr_dd = yd_dd - Ly * (yhat_d - yd_d) - g.k * s_d - Kg * sigma_d  # (23), with y_hat'
     s_o = yo_d - yr_d  # (31)
     J = model.casadi("jacobian")(q)
-    R = ca.DM(rotation_phi(config.camera[CAMERA_INDEX["phi"]]))  # the nominal phi'
+    R = dm(rotation_phi(config.camera[CAMERA_INDEX["phi"]]))  # the nominal phi'
 
     # ---- adaptive law, (33), (44)-(49)
     info = {}
@@ -205,4 +209,6 @@ def law_function(model, config, trajectory, inspect=False, name="law"):
             vals.append(ca.vec(info[key]) if key in info else ca.SX.zeros(n))
         outs.append(ca.densify(ca.vertcat(*vals)))
         names_out.append("info")
-    return ca.Function(name, [t, q, y, x], outs, ["t", "q", "y", "x"], names_out)
+    extra = dict(parameters or {})
+    return ca.Function(name, [t, q, y, x, *extra.values()], outs, ["t", "q", "y", "x", *extra],
+                       names_out)
