@@ -15,8 +15,10 @@ from servogen.sim.runner import simulate
                                            ("runtime", True), ("fused", True)])
 def test_runtime_matches_reference_ivs(path, compile_, tmp_path):
     ref = R.simulate_reference(1.0, np.radians(45.0), gains={"Gamma": 1000.0})
+    # the reference starts elbow-up (q2 < 0) with Gamma = 1000 I: run the scenario there
     r = simulate("paper-circle-45", model=get_model(), duration=1.0, path=path,
-                 compile=compile_, build_dir=str(tmp_path), progress=False)
+                 compile=compile_, build_dir=str(tmp_path), progress=False, elbow="up",
+                 gains={"Gamma": 1000.0})
     assert r.meta["path"] == path
     n = len(ref["t"])
     for key in ("tau", "theta_hat", "y_hat", "y", "y_d"):

@@ -105,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     from servogen.export.c_controller.cli import add_export_controller_parser
     from servogen.sim.cli_list import add_list_parser
     from servogen.sim.cli_simulate import add_demo_parser, add_simulate_parser
+    from servogen.sweep.cli import add_sweep_parser
 
     p = argparse.ArgumentParser(prog="servogen", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -114,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_list_parser(sub)
     add_generate_parser(sub)
     add_simulate_parser(sub)
+    add_sweep_parser(sub)
     add_export_controller_parser(sub)
     add_demo_parser(sub)
     add_notebooks_parser(sub)

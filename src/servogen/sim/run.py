@@ -101,14 +101,13 @@ def resolve_robot(robot, source):
 
 def load_model(robot, backend):
     """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
-    import servogen
-    from servogen.export.loader import resolve
+    from servogen.export.loader import load, resolve
 
     folder = resolve(robot)
     man = folder / "manifest.json"
     key = (str(folder.resolve()), backend, man.stat().st_mtime_ns)
     if key not in _MODEL_CACHE:
-        _MODEL_CACHE[key] = servogen.load(folder, backend=backend)
+        _MODEL_CACHE[key] = load(folder, backend=backend)
     return _MODEL_CACHE[key]
 
 
