@@ -60,7 +60,7 @@ def show(lhs, expr, rhs_note=""):
 # %% [markdown]
 # ## 1. The description
 #
-# A robot is data: the preset `a465_planar` (SCENARIOS.md) gives per link the length
+# A robot is data: the preset `a465_planar` (docs/scenarios.md) gives per link the length
 # $l_i$, mass $m_i$, centre of mass $(c_{x,i}, c_{y,i})$ in link frame $i$, inertia
 # $I_{zz,i}$ about the centre of mass, and viscous / Coulomb friction $f_{v,i}, f_{c,i}$.
 # The links are symmetric about their axes, so $c_y = 0$ is declared a *structural zero*
@@ -250,7 +250,7 @@ assert tuple(model.base.names) == ("ZZ1R", "MX1R", "FV1", "ZZ2", "MX2", "FV2")
 display(Markdown(
     "Standard parameters that do **not** appear on their own: $M_1$ (the shoulder does not move, "
     "so link 1's mass never enters), $M_2$ (regrouped into `ZZ1R` and `MX1R`), and $MY_1, MY_2$ "
-    "(structural zeros). Six base parameters, as SCENARIOS.md states."))
+    "(structural zeros). Six base parameters, as docs/scenarios.md states."))
 
 # %% [markdown]
 # ### With $c_y$ free: 8 base parameters

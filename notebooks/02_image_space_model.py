@@ -77,7 +77,7 @@ show("R_\\phi", im.R)
 assert (im.R * im.R).applyfunc(sp.simplify) == sp.eye(2) and im.R == im.R.T
 assert sp.simplify(im.R.det()) == -1
 show("y(q)", im.y)
-cam_paper = Camera()  # SCENARIOS.md: alpha 72727 px/m, lambda 8 mm, o3 1.2 m, ...
+cam_paper = Camera()  # docs/scenarios.md: alpha 72727 px/m, lambda 8 mm, o3 1.2 m, ...
 print(f"paper camera: alpha_l = {cam_paper.alpha_l:.1f} px/m, cam = {cam_paper.vector().tolist()}")
 
 # %% [markdown]

@@ -451,7 +451,7 @@ def test_a465_base_parameters(derived_a465):
     assert [sp.expand(_parse(m, d) - w) for d, w in zip(m.base.descriptions, want)] == [0] * 6
     assert [sp.expand(t - w) for t, w in zip(m.theta, want)] == [0] * 6
     assert m.base.names == ("ZZ1R", "MX1R", "FV1", "ZZ2", "MX2", "FV2")
-    # beta at the description's numbers, by hand (SCENARIOS.md table)
+    # beta at the description's numbers, by hand (docs/scenarios.md table)
     l1 = 0.305
     m1, cx1, I1, m2, cx2, I2 = 2.0, 0.15, 0.020, 1.5, 0.16, 0.015
     hand = [I1 + m1 * cx1**2 + m2 * l1**2, m1 * cx1 + m2 * l1, 0.5, I2 + m2 * cx2**2, m2 * cx2, 0.3]

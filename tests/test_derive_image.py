@@ -206,7 +206,7 @@ def test_camera_projection_by_hand(num):
         cam = PAPER_CAM.copy()
         cam[3] = phi
         al = 72727.0 * 0.008 / (1.2 - 0.008)
-        assert abs(al - 488.1) < 0.05  # SCENARIOS.md
+        assert abs(al - 488.1) < 0.05  # docs/scenarios.md
         for q in ([0.5, 1.0], [-0.3, -2.0], [2.0, 0.7]):
             q = np.array(q)
             x = np.array([l1 * np.cos(q[0]) + l2 * np.cos(q[0] + q[1]),
@@ -224,7 +224,7 @@ def test_camera_projection_by_hand(num):
 
 
 def test_paper_scenario_circle_centre_is_reachable(num):
-    """SCENARIOS.md: with phi = 0 the image point (265, 185) px is about (0.30, 0.25) m."""
+    """docs/scenarios.md: with phi = 0 the image point (265, 185) px is about (0.30, 0.25) m."""
     al = alpha_l(PAPER_CAM)
     x = np.array([(265 - 320) / al + 0.413, -(185 - 240) / al + 0.137])
     np.testing.assert_allclose(x, [0.30, 0.25], atol=0.01)

@@ -492,7 +492,7 @@ def test_observer_velocity_at_rest_start():
 
 
 def test_closed_loop_short_run_defaults():
-    """ALGORITHM §10 defaults (Gamma = 100): bounded (a 20 Hz adaptive oscillation is
+    """docs/algorithm.md §10 defaults (Gamma = 100): bounded (an adaptive oscillation is
     present with these gains in this reference; see the measurement report)."""
     r = ref.simulate_reference(2.0, 0.0)
     assert np.all(np.isfinite(r["tau"])) and len(r["t"]) == 2000
