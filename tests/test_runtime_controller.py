@@ -128,7 +128,7 @@ def test_literal_JT_F_diverges(model):
     bad = _loop(b2)
     e_bad = np.max(np.abs(bad.y - bad.y_d))
     assert np.max(np.abs(good.y - good.y_d)) < 10.0
-    assert bad.status == "diverged" or e_bad > 50.0
+    assert bad.status in ("diverged", "non-finite", "singular") or e_bad > 50.0
 
 
 def test_explicit_theta_update_unstable_implicit_not(model):
@@ -139,7 +139,7 @@ def test_explicit_theta_update_unstable_implicit_not(model):
         b = make_run("paper-circle", model=model, duration=0.5, gains=gains, theta_update=upd,
                      path="runtime", compile=False)
         out[upd] = _loop(b)
-    assert out["explicit"].status == "diverged"
+    assert out["explicit"].status in ("diverged", "non-finite")
     assert out["explicit"].t[-1] < 0.2
     assert out["implicit"].status == "ok"
     assert np.max(np.abs(out["implicit"].y - out["implicit"].y_d)) < 20.0
@@ -181,16 +181,28 @@ def test_nonfinite_measurement_in_run_keeps_results(model):
             return out
 
     b = make_run("paper-circle", model=model, duration=0.05, compile=False)
-    with pytest.raises(NonFiniteMeasurementError, match="sample 7") as e:
+    r = _loop(b, measurement=Broken())  # mid-run: the run stops, its samples kept
+    assert r.status == "non-finite" and "sample 7" in r.message and len(r.t) == 7
+    assert np.all(np.isfinite(r.tau))
+
+
+def test_nonfinite_first_measurement_is_an_error(model):
+    class Broken(Measurement):
+        def measure(self, k, y_true):
+            out = super().measure(k, y_true)
+            out[1] = np.inf
+            return out
+
+    b = make_run("paper-circle", model=model, duration=0.05, compile=False)
+    with pytest.raises(NonFiniteMeasurementError, match="sample 0"):
         _loop(b, measurement=Broken())
-    assert e.value.result.status == "error" and len(e.value.result.t) == 7
 
 
 def test_diverging_run_stops_and_keeps_results(model):
     b = make_run("paper-circle", model=model, duration=1.0, theta_update="explicit",
                  compile=False, gains=dict(alpha_2=500.0, zeta_0=10.0, zeta_2=10.0, Gamma=1000.0))
     r = _loop(b)
-    assert r.status == "diverged" and "diverged at sample" in r.message
+    assert r.status in ("diverged", "non-finite") and f"{r.status} at sample" in r.message
     assert 10 < len(r.t) < 1000 and np.all(np.isfinite(r.tau))
 
 

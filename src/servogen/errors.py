@@ -82,7 +82,12 @@ class NotImagePlanar(UnsupportedRobotError):
 # -- workspace and closed loop ----------------------------------------------------------
 
 class SingularConfigurationError(ServogenError, ValueError):
-    """A configuration at or near the singularity ``sin q2 = 0`` (``det J = 0``)."""
+    """A configuration at or near the singularity ``det J = 0`` (``index``, ``t``, ``q``:
+    where it was met, when known)."""
+
+    def __init__(self, message, index=None, t=None, q=None):
+        super().__init__(message)
+        self.index, self.t, self.q = index, t, q
 
 
 class UnreachableError(ServogenError, ValueError):
@@ -106,7 +111,11 @@ class NonFiniteMeasurementError(ServogenError, ValueError):
 
 
 class DivergenceError(ServogenError, RuntimeError):
-    """The closed loop diverged (image beyond its bound, or a non-finite torque)."""
+    """The closed loop diverged (the image beyond its bound)."""
+
+
+class NonFiniteError(DivergenceError):
+    """A torque or the plant state became NaN or infinite during a run."""
 
 
 class RenderingError(ServogenError, RuntimeError):

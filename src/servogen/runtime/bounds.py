@@ -2,7 +2,12 @@
 
 The default is built from a nominal ``theta`` with factors ``L=0.05, l=0.1, m=0.2, M=3,
 u=4, U=5``; for a negative nominal value the interval is mirrored (``L = -5|theta|`` ...
-``U = -0.05|theta|``); a zero nominal value has no default and is an error.
+``U = -0.05|theta|``). A zero nominal value (a parameter the nominal robot does not
+have, e.g. ``MY1`` of an arm whose centres of mass lie on the links) has no relative
+interval: give an absolute scale ``zero_scale = S`` (a scenario's ``[bounds]
+zero_scale``), and it gets the symmetric interval ``L, l, m, M, u, U = -U_f S, -u_f S,
+-M_f S, M_f S, u_f S, U_f S`` (the factors ``U_f = 5, u_f = 4, M_f = 3`` by default, so
+``[-5 S, 5 S]``); without it, an error saying so.
 """
 
 from __future__ import annotations
@@ -68,8 +73,9 @@ class Bounds:
         return self.L.size
 
     @classmethod
-    def from_nominal(cls, theta, factors=None, names=()):
-        """Bounds from a nominal ``theta`` (factors default to the paper's section 10)."""
+    def from_nominal(cls, theta, factors=None, names=(), zero_scale=None):
+        """Bounds from a nominal ``theta`` (factors default to the paper's section 10;
+        ``zero_scale``: the absolute scale of the parameters whose nominal value is 0)."""
         f = dict(DEFAULT_FACTORS)
         if factors:
             unknown = set(factors) - set(f)
@@ -78,17 +84,22 @@ class Bounds:
             f.update(factors)
         theta = np.asarray(theta, float).ravel()
         names = tuple(names) or tuple(f"theta[{i}]" for i in range(theta.size))
-        zero = np.flatnonzero(theta == 0)
-        if zero.size:
+        zero = theta == 0
+        if zero.any() and zero_scale is None:
             raise BoundsError(
-                f"nominal value of {names[zero[0]]} is 0: no default bounds; give Bounds(...)"
-                " explicitly for that parameter")
+                f"nominal value of {names[int(np.argmax(zero))]} is 0: bounds relative to it "
+                "are undefined; set [bounds] zero_scale = S in the scenario (its bounds are "
+                "then [-5 S, 5 S], S in its units), or use the non-adaptive law")
         a = np.abs(theta)
         pos = theta > 0
         out = {}
         mirror = {"L": "U", "l": "u", "m": "M", "M": "m", "u": "l", "U": "L"}
+        sym = {"L": -f["U"], "l": -f["u"], "m": -f["M"], "M": f["M"], "u": f["u"], "U": f["U"]}
         for k in "LlmMuU":
-            out[k] = np.where(pos, f[k] * a, -f[mirror[k]] * a)
+            v = np.where(pos, f[k] * a, -f[mirror[k]] * a)
+            if zero.any():
+                v = np.where(zero, sym[k] * float(zero_scale), v)
+            out[k] = v
         return cls(names=names, **out)
 
     def contains(self, theta, strict_outer=True):

@@ -19,14 +19,11 @@ import math
 
 import numpy as np
 
-from servogen.errors import (
-    BoundsError,
-    NonFiniteMeasurementError,
-    SingularConfigurationError,
-)
+from servogen.errors import BoundsError, NonFiniteMeasurementError
 from servogen.runtime.bounds import Bounds
 from servogen.runtime.gains import Gains
 from servogen.runtime.law import inspect_slices, law_function, s0_at_rest
+from servogen.runtime.singularity import arm_geometry, check_configuration
 from servogen.runtime.state import (
     ControllerConfig,
     ControllerState,
@@ -44,16 +41,6 @@ def check_finite(v, name, sample, t):
                 f"{sample} (t = {t:.6g} s)", index=sample, t=t, signal=name)
 
 
-def check_configuration(q, sample, t, singular_tol):
-    """Raise :class:`SingularConfigurationError` when ``|sin q2| < singular_tol``."""
-    s2 = math.sin(q[1])
-    if abs(s2) < singular_tol:
-        raise SingularConfigurationError(
-            f"configuration q = {np.asarray(q).tolist()} at sample {sample} (t = {t:.6g} s) is "
-            f"at or near the singularity: |sin q2| = {abs(s2):.3g} < {singular_tol:g}"
-            " (det J ~ 0); start away from a stretched or folded arm")
-
-
 class Controller:
     """Adaptive (or non-adaptive) IBVS controller with velocity observer.
 
@@ -66,13 +53,15 @@ class Controller:
         The *nominal* camera (layout ``servogen.camera_layout.CAMERA_NAMES``).
     trajectory : servogen.runtime.trajectories.Trajectory
     gains : Gains, optional (the paper's defaults)
-    bounds : Bounds, optional (default from ``model.theta_nominal``)
+    bounds : Bounds, optional (default from ``model.theta_nominal``; the non-adaptive
+        law needs none)
     T : float, sample time (s)
     theta_hat0 : array_like, optional; default ``theta_hat0_factor * model.theta_nominal``
     theta_hat0_factor : float, default 0.5
     adaptive : bool, False for the non-adaptive law (30)
     theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
-    singular_tol : float, a configuration with ``|sin q2| < singular_tol`` is an error
+    singular_tol : float, a configuration with ``|det J| / (l1 r) = |sin(q2 + delta)| <
+        singular_tol`` is an error (:mod:`servogen.runtime.singularity`)
     compile : bool, generate C for the law and compile it (cached by its source's hash;
         not with ``inspect``, which evaluates the graph with its extra output interpreted)
     build_dir : folder for the compiled law (default: the model's build folder)
@@ -91,7 +80,7 @@ class Controller:
                  theta_update="implicit", singular_tol=0.02, compile=False, build_dir=None,
                  inspect=False):
         p = int(model.n_theta)
-        if bounds is None:
+        if bounds is None and adaptive:
             bounds = Bounds.from_nominal(model.theta_nominal, names=tuple(model.theta_names))
         if theta_hat0 is None:
             theta_hat0 = theta_hat0_factor * np.asarray(model.theta_nominal, float)
@@ -103,6 +92,7 @@ class Controller:
             raise BoundsError(f"bounds and theta_hat0 have {self.config.p} parameters, the "
                               f"model {model.name} has {p}")
         self.model, self.trajectory, self.p = model, trajectory, p
+        self.singular_offset = arm_geometry(model)[2]  # delta of det J = l1 r sin(q2 + delta)
         self.function = law_function(model, self.config, trajectory)
         self.compile = bool(compile)
         if build_dir is None:
@@ -167,7 +157,7 @@ class Controller:
         y0 = np.asarray(y0, float)
         check_finite(q0, "q", 0, t0)
         check_finite(y0, "y", 0, t0)
-        check_configuration(q0, 0, t0, self.config.singular_tol)
+        check_configuration(q0, 0, t0, self.config.singular_tol, self.singular_offset)
         traj = self.trajectory
         traj.reset(t0, y0)
         yd = traj(t0)
@@ -196,8 +186,8 @@ class Controller:
             check_finite(q, "q", k, t)
         if not (math.isfinite(y[0]) and math.isfinite(y[1])):
             check_finite(y, "y", k, t)
-        if abs(math.sin(q1_)) < self.config.singular_tol:
-            check_configuration(q, k, t, self.config.singular_tol)
+        if abs(math.sin(q1_ + self.singular_offset)) < self.config.singular_tol:
+            check_configuration(q, k, t, self.config.singular_tol, self.singular_offset)
         self._t[0] = t
         self._q[0], self._q[1] = q0_, q1_
         self._y[:] = y

@@ -22,6 +22,7 @@ from servogen.validation import describe
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 AboveOne = Annotated[float, Field(gt=1, allow_inf_nan=False)]
+AboveTwo = Annotated[float, Field(gt=2, allow_inf_nan=False)]
 _Diag = Positive | tuple[Positive, Positive]  # scalar or one value per image coordinate
 _PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base parameter
 
@@ -45,7 +46,7 @@ class GainsModel(BaseModel):
     forgetting: Positive = Field(1.0, validation_alias=AliasChoices("forgetting", "lam"))
     zeta_0: Positive = 1.0
     zeta_2: Positive = 1.0
-    alpha_1: NonNegative = 2.5
+    alpha_1: AboveTwo = 2.5  # (48): the stability proof needs alpha_1 > 2
     alpha_2: Positive = 1.0
     eps_1: Positive = 1000.0
     eps_2: Positive = 1.0
@@ -74,7 +75,7 @@ class Gains:
     lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
     forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``)
     zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
-    alpha_1 (>= 0), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
+    alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
     Gamma : adaptation "mass" (44), scalar or per parameter; > 0
     rho : bounding-term gain (49), scalar or per parameter; > 1
     """

@@ -95,17 +95,17 @@ class ControllerConfig:
     ----------
     camera : tuple of 8 floats, the *nominal* camera (layout ``CAMERA_NAMES``)
     gains : Gains
-    bounds : Bounds, one entry per base parameter
+    bounds : Bounds, one entry per base parameter (None for the non-adaptive law)
     T : float, sample time (s)
     theta_hat0 : tuple of floats, ``theta_hat(t0)``
     adaptive : bool, False for the non-adaptive law (30)
     theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
-    singular_tol : float, ``|sin q2| < singular_tol`` is a singular configuration
+    singular_tol : float, ``|det J| / (l1 r) < singular_tol`` is a singular configuration
     """
 
     camera: tuple
     gains: Gains
-    bounds: Bounds
+    bounds: Bounds | None
     T: float
     theta_hat0: tuple
     adaptive: bool = True
@@ -119,7 +119,9 @@ class ControllerConfig:
             raise GainsError(f"gains must be a Gains instance, got {type(self.gains).__name__}")
         object.__setattr__(self, "T", check_sample_time(self.T))
         th = np.array(self.theta_hat0, float).ravel()
-        if not isinstance(self.bounds, Bounds) or self.bounds.n != th.size:
+        if self.bounds is None and not self.adaptive:
+            pass  # the non-adaptive law (30) has no bounding term
+        elif not isinstance(self.bounds, Bounds) or self.bounds.n != th.size:
             raise BoundsError(f"bounds must be Bounds for {th.size} parameters, got {self.bounds!r}")
         if not np.all(np.isfinite(th)):
             raise GainsError(f"theta_hat0 must be {th.size} finite values, got {th.tolist()}")

@@ -110,27 +110,50 @@ class Measurement:
 
     @property
     def ideal(self):
-        return self.noise_px == 0 and not self.quantize and self.frame_rate is None \
-            and self.latency == 0
+        return self.noise_px == 0 and self.additive
+
+    @property
+    def additive(self):
+        """True when the measurement is the true image plus noise (no frame rate, latency
+        or rounding): the fused loop runs it, drawing the noise with :meth:`noise`."""
+        return not self.quantize and self.frame_rate is None and self.latency == 0
 
     def reset(self, T, n_samples):
-        """Prepare for ``n_samples`` control samples of period ``T``."""
+        """Prepare for ``n_samples`` control samples of period ``T`` (memory independent
+        of ``n_samples``: only the frames the latency still needs are kept)."""
         self._rng = np.random.default_rng(self.seed)
         self._every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
         self._delay = round(self.latency / T)
-        self._frames = np.zeros((n_samples + 1, 2))
+        self._ring = self._delay // self._every + 2  # frames alive at once, at most
+        self._frames = np.zeros((self._ring, 2))
         self._out = np.zeros(2)
 
     def measure(self, k, y_true):
         """The image available at sample ``k`` given the true image ``y_true`` at ``k``."""
         if k % self._every == 0:  # a frame is captured now
-            f = self._frames[k]
+            f = self._frames[(k // self._every) % self._ring]
             f[:] = y_true
             if self.noise_px > 0:
-                f += self._rng.normal(0.0, self.noise_px, 2)
+                self._last_noise = self._rng.normal(0.0, self.noise_px, 2)
+                f += self._last_noise
             if self.quantize:
                 np.round(f, out=f)
         c = k - self._delay
-        c = 0 if c < 0 else (c // self._every) * self._every
-        self._out[:] = self._frames[c]
+        c = 0 if c < 0 else c // self._every
+        self._out[:] = self._frames[c % self._ring]
         return self._out
+
+    def noise(self, k0, m, out):
+        """The noise of samples ``k0 .. k0 + m - 1`` into ``out`` (``(m, 2)``), the same
+        numbers :meth:`measure` adds (an :attr:`additive` measurement, from sample 1:
+        sample 0 was measured by :meth:`measure`)."""
+        if self.noise_px == 0:
+            out[:] = 0.0
+            return out
+        if k0 == 0:  # sample 0's noise was drawn by measure(0, ...) at reset
+            out[0] = self._last_noise
+            if m > 1:
+                out[1:] = self._rng.normal(0.0, self.noise_px, (m - 1, 2))
+            return out
+        out[:] = self._rng.normal(0.0, self.noise_px, (m, 2))
+        return out

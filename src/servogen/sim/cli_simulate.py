@@ -1,8 +1,10 @@
 """The ``servogen simulate`` and ``servogen demo`` commands (called by ``servogen.cli``).
 
 ``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` checks
-them (finite numbers in range, a writable ``--out``), runs the scenario, writes
-``result.npz``, ``summary.json`` and the figures, and prints the metrics.
+them (finite numbers in range, a writable ``--out``), runs the scenario under
+:func:`servogen.interrupt.interruptible` (SIGINT/SIGTERM end the run with status
+``interrupted``, its partial result written, exit code 130/143), writes ``result.npz``,
+``summary.json`` and the figures (atomically), and prints the metrics.
 ``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
 """
 
@@ -13,7 +15,9 @@ import json
 import sys
 from pathlib import Path
 
+from servogen.atomic import write_text
 from servogen.errors import OutputError
+from servogen.interrupt import interruptible
 
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
@@ -32,6 +36,9 @@ def add_simulate_parser(subparsers):
                    help="nominal camera angle phi' used by the controller")
     p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds, > 0")
+    p.add_argument("--record-every", type=int, default=None, metavar="N",
+                   help="keep every N-th sample in result.npz (metrics still use every "
+                        "sample); for long runs")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/<scenario>)")
     p.add_argument("--path", choices=("fused", "runtime"), default=None,
@@ -98,16 +105,22 @@ def run_simulate(args, stream=None):
     path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
     over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
                 duration=args.duration, path=path, compile=getattr(args, "compile", None),
-                backend=getattr(args, "backend", None))
+                backend=getattr(args, "backend", None),
+                record_every=getattr(args, "record_every", None))
     check_overrides({k: v for k, v in over.items() if v is not None}, where="command line",
                     option_names=True)
     name = Path(args.scenario).stem
     out = prepare_out(Path(args.out) if args.out else Path("results") / name)
-    result = simulate(args.scenario, progress=False if getattr(args, "no_progress", False)
-                      else None, build_dir=str(out / "build"), **over)
-    result.save(out)
-    if not getattr(args, "no_figures", False):
-        result.plot(out / "figures")
+    with interruptible() as stop:
+        result = simulate(args.scenario, progress=False if getattr(args, "no_progress", False)
+                          else None, build_dir=str(out / "build"), stop=stop, **over)
+        result.save(out)
+        if result.status == "interrupted":  # partial results saved: stop now, no figures
+            print(f"servogen simulate: {result.message}; partial results in {out}",
+                  file=sys.stderr)
+            return stop.exit_code or 130
+        if not getattr(args, "no_figures", False):
+            result.plot(out / "figures")
     _print_metrics(name, result, out, stream)
     return 0 if result.status == "ok" else 1
 
@@ -126,7 +139,7 @@ def run_demo(out_dir="results", stream=None, **overrides):
         r.plot(d / "figures")
         _print_metrics(name, r, d, stream)
         summary[name] = r.metrics()
-    (out_dir / "demo-summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
     print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
           file=stream)
     return summary

@@ -3,12 +3,14 @@ drawing them never changes the process's matplotlib backend or global state).
 
 The paper's Figures 2–5 — ``y, y_d, y_hat`` per coordinate; tracking error ``y - y_d``;
 observation error ``y - y_hat``; the image-plane path — plus torques and ``theta_hat``.
-Each is written as PNG and PDF.
+Each is written as PNG and PDF, atomically (:mod:`servogen.atomic`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+from servogen.atomic import atomic_path
 
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
 
@@ -153,7 +155,8 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf")):
         paths = []
         for fmt in formats:
             p = d / f"{name}.{fmt}"
-            fig.savefig(p, dpi=120)
+            with atomic_path(p) as tmp:  # never a truncated figure
+                fig.savefig(tmp, dpi=120, format=fmt)
             paths.append(p)
         plt.close(fig)
         out[name] = paths

@@ -3,7 +3,8 @@
 :func:`fused_function` composes one period — the true image of the plant state, the law
 (:attr:`Controller.function <servogen.runtime.controller.Controller.function>`, the same
 graph the per-sample loop evaluates) and the plant's RK4 substeps under the held torque —
-and chains ``chunk`` of them with ``casadi.Function.mapaccum``; :func:`run_fused` runs it,
+and chains ``chunk`` of them with ``casadi.Function.mapaccum``; :func:`run_fused` runs it
+chunk by chunk (holding one chunk's outputs, recording every ``record_every``-th sample),
 compiled to C when asked. Same samples, checks, messages and :class:`Result` as the
 per-sample loop (:mod:`servogen.sim.loop`), to rounding. Knows nothing of scenarios.
 """
@@ -14,13 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from servogen.errors import DivergenceError, ServogenError
-from servogen.runtime.controller import check_configuration
+from servogen.errors import NonFiniteError, ServogenError
+from servogen.runtime.singularity import check_configuration, singularity_measure
 from servogen.sim.loop import (
     begin,
     diverged_image,
     end_of_run,
-    new_signals,
+    interrupted,
+    new_recorder,
     progress_bar,
     result_maker,
 )
@@ -28,9 +30,10 @@ from servogen.sim.loop import (
 
 def fused_eligible(plant, measurement):
     """True when the loop can run fused: the generated RK4 ``plant_step`` (no
-    disturbance function) and an ideal measurement."""
+    disturbance function) and a measurement that is the true image plus noise
+    (``measurement.additive``: no frame rate, latency or rounding)."""
     return (getattr(plant, "plant_step_sx", None) is not None
-            and getattr(measurement, "ideal", False))
+            and bool(getattr(measurement, "additive", False)))
 
 
 def record_slices(p, n):
@@ -45,10 +48,12 @@ def record_slices(p, n):
 
 
 def fused_function(controller, plant, chunk=1000):
-    """``periods(xc, xp, t[1 x chunk]) -> (XC, XP, REC)``: ``chunk`` control periods.
+    """``periods(xc, xp, t[1 x chunk], noise[2 x chunk]) -> (XC, XP, REC)``: ``chunk``
+    control periods.
 
-    ``XC``, ``XP`` are the controller and plant states after each period, ``REC`` the
-    recorded signals at each sample (layout :func:`record_slices`).
+    The law reads the true image of the plant state plus ``noise`` (the measurement's
+    pixel noise of each sample). ``XC``, ``XP`` are the controller and plant states after
+    each period, ``REC`` the recorded signals at each sample (layout :func:`record_slices`).
     """
     import casadi as ca
 
@@ -57,24 +62,28 @@ def fused_function(controller, plant, chunk=1000):
     xc = ca.SX.sym("xc", law.nnz_in(3))
     xp = ca.SX.sym("xp", 2 * n)
     t = ca.SX.sym("t")
+    nz = ca.SX.sym("noise", 2)
     q = xp[:n]
     y = plant.model.casadi("image")(q, ca.DM(plant.cam))
-    tau, xc_n, aux = law(t, q, y, xc)
+    tau, xc_n, aux = law(t, q, y + nz, xc)
     xp_n = ps(xp, tau, ca.DM(plant.pi), ca.DM(plant.fc))
     sl = controller.slices
     rec = ca.vertcat(xp, y, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]], tau, aux)
-    period = ca.Function("period", [xc, xp, t], [xc_n, xp_n, rec])
+    period = ca.Function("period", [xc, xp, t, nz], [xc_n, xp_n, rec])
     return period.mapaccum(f"periods_{chunk}", chunk, 2)
 
 
 def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
               y_bound=1e4, meta=None, desc="simulate", chunk=1000, compile=False,
-              build_dir="build"):
+              build_dir="build", record_every=1, settle=None, stop=None):
     """:func:`servogen.sim.loop.run_closed_loop` evaluating ``chunk`` samples per call of
     :func:`fused_function` (compiled to C into ``build_dir/fused`` with ``compile``).
 
-    The divergence checks run on each chunk afterwards, in sample order, and the run is
-    cut at the first failing sample.
+    Only one chunk of states and records is held at a time: the
+    :class:`~servogen.sim.record.Recorder` keeps every ``record_every``-th sample and
+    checks every one. The divergence checks run on each chunk afterwards, in sample
+    order, and the run is cut at the first failing sample; ``stop`` is checked between
+    chunks.
     """
     N = int(round(duration / T))
     n, p = plant.n, controller.p
@@ -87,22 +96,25 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
         F = compile_function(F, Path(build_dir) / "fused", name=name)
     nxc = controller.x.size
     xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
+    noise = np.zeros((chunk, 2))  # column-major 2 x chunk: row j is sample j's noise
     XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
     buf, trig = F.buffer()
-    for i, a in enumerate((xc_in, xp_in, tt)):
-        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate((xc_in, xp_in, tt, noise)):
+        buf.set_arg(i, memoryview(a.reshape(-1)))
     for j, a in enumerate((XC, XP, REC)):
         buf.set_res(j, memoryview(a.reshape(-1)))
-    sig = new_signals(N + 1, n, p)
+    rec = new_recorder(N, n, controller, record_every, settle, duration, chunk)
     center = plant.cam[6:8]
-    tol = controller.singular_tol
-    status, message = "ok", ""
+    tol, delta = controller.singular_tol, controller.singular_offset
+    status, message, error = "ok", "", None
     bar = progress_bar(progress, N + 1, desc)
-    finish = result_maker(sig, meta, duration, T, controller.bounds)
+    finish = result_maker(rec, meta, duration, T, controller.bounds)
     k = -1
     ks = np.arange(chunk, dtype=float)
+    draw = getattr(measurement, "noise", None)
+    y_meas = np.zeros((chunk, 2))
 
-    def settle(xc, xp, last, steps):
+    def settle_state(xc, xp, last, steps):
         plant.x[:] = xp
         if last is None:
             controller.set_state(xc, steps)
@@ -114,24 +126,27 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
         xc_in[:] = controller.x
         xp_in[:] = plant.x
         k0 = 0
+        m = 0
         while k0 <= N:
+            if k0 and stop is not None and stop.requested:
+                break
             m = min(chunk, N + 1 - k0)
             np.multiply(ks + k0, T, out=tt)
             tt += t0
+            if draw is not None:
+                draw(k0, m, noise[:m])
             trig()
-            rec = REC[:m]
-            seg = slice(k0, k0 + m)
-            sig["t"][seg] = tt[:m]
-            for key in ("q", "qd", "y", "y_hat", "theta_hat", "sigma", "tau", "y_d"):
-                sig[key][seg] = rec[:, sl[key]]
-            sig["y_meas"][seg] = sig["y"][seg]
-            sig["zeta_1"][seg] = rec[:, sl["zeta_1"]][:, 0]
+            r = REC[:m]
+            y = r[:, sl["y"]]
+            np.add(y, noise[:m], out=y_meas[:m])
+            rows = {key: r[:, sl[key]] for key in ("q", "qd", "y", "y_hat", "theta_hat",
+                                                    "sigma", "tau", "y_d")}
+            rows.update(t=tt[:m], y_meas=y_meas[:m], zeta_1=r[:, sl["zeta_1"]][:, 0])
             # the per-sample loop's checks, in its order
-            y = rec[:, sl["y"]]
             dy0, dy1 = y[:, 0] - center[0], y[:, 1] - center[1]
             bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
-            bad_s = np.abs(np.sin(rec[:, sl["q"]][:, 1])) < tol
-            bad_tau = ~np.all(np.isfinite(rec[:, sl["tau"]]), axis=1)
+            bad_s = singularity_measure(r[:, sl["q"]][:, 1], delta) < tol
+            bad_tau = ~np.all(np.isfinite(r[:, sl["tau"]]), axis=1)
             bad_x = ~np.all(np.isfinite(XP[:m]), axis=1)
             if k0 + m - 1 == N:
                 bad_x[m - 1] = False  # no plant step after the last sample
@@ -140,31 +155,36 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
                 j = int(np.argmax(bad))
                 k = k0 + j
                 t = float(tt[j])
+                rec.add(rows, j)
                 prev_c = XC[j - 1] if j else xc_in
                 prev_p = XP[j - 1] if j else xp_in
                 if bad_y[j]:
-                    settle(prev_c, prev_p, None, k)
+                    settle_state(prev_c, prev_p, None, k)
                     raise diverged_image(k, t, y[j].tolist(), y_bound)
                 if bad_s[j]:
-                    settle(prev_c, prev_p, None, k)
-                    check_configuration(sig["q"][k], k, t, tol)
-                settle(XC[j], prev_p if bad_tau[j] else XP[j], rec[j], k + 1)
+                    settle_state(prev_c, prev_p, None, k)
+                    check_configuration(r[j, sl["q"]], k, t, tol, delta)
+                settle_state(XC[j], prev_p if bad_tau[j] else XP[j], r[j], k + 1)
                 if bad_tau[j]:
-                    raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): torque "
-                                          f"{rec[j, sl['tau']].tolist()} is not finite")
-                raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): plant state "
-                                      f"{XP[j].tolist()} is not finite")
+                    raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): torque "
+                                         f"{r[j, sl['tau']].tolist()} is not finite")
+                raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): plant "
+                                     f"state {XP[j].tolist()} is not finite")
+            rec.add(rows, m)
             xc_in[:] = XC[m - 1]
             xp_in[:] = XP[m - 1]
             k0 += m
             if bar is not None:
                 bar.update(m)
         last = REC[m - 1]
-        settle(xc_in, last[: 2 * n], last, N + 1)
-        k = N + 1
+        settle_state(xc_in, last[: 2 * n], last, k0)
+        k = k0
+        if k < N + 1:
+            status, message = interrupted(stop, k, T, t0)
     except ServogenError as e:
-        status, message = end_of_run(e, k, finish)
+        error = e
+        status, message = end_of_run(e, k, lambda kk, st, msg, err=e: finish(kk, st, msg, err))
     finally:
         if bar is not None:
             bar.close()
-    return finish(k, status, message)
+    return finish(k, status, message, error)

@@ -1,7 +1,9 @@
 """Inverse kinematics of an image point for a two-link planar arm, and workspace checks.
 
-The link lengths are read off the generated model (``|J[:, 1]| = l2``, ``|fk(0)| = l1 +
-l2``); a Newton polish on ``fk`` makes the result exact for any target offset.
+The arm's geometry is read off the generated model
+(:func:`servogen.runtime.singularity.arm_geometry`: ``l1``, the elbow-to-target distance
+``r`` and its angle ``delta``, so that ``det J = l1 r sin(q2 + delta)`` for any target
+offset); a Newton polish on ``fk`` makes the result exact.
 """
 
 from __future__ import annotations
@@ -10,16 +12,20 @@ import math
 
 import numpy as np
 
-from servogen.errors import (ScenarioError, SingularConfigurationError, UnreachableError,
-                             WorkspaceError)
+from servogen.errors import (
+    ScenarioError,
+    SingularConfigurationError,
+    UnreachableError,
+    WorkspaceError,
+)
+from servogen.runtime.singularity import arm_geometry
 
 
 def link_lengths(model):
-    """``(l1, l2)`` of a two-link planar model from its ``fk`` and ``jacobian``."""
-    J = np.asarray(model.jacobian(np.array([0.3, 0.7])))
-    l2 = float(np.hypot(J[0, 1], J[1, 1]))
-    l12 = float(np.hypot(*np.asarray(model.fk(np.zeros(2)))))
-    return l12 - l2, l2
+    """``(l1, r)`` of a two-link planar model: the first link and the elbow-to-target
+    distance (``l2`` when the target is on the tip)."""
+    l1, r, _ = arm_geometry(model)
+    return l1, r
 
 
 def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
@@ -28,11 +34,11 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
     Parameters
     ----------
     elbow : {"up", "down"}; "up" is the solution whose elbow is higher (larger y)
-    singular_tol : ``|sin q2|`` below this is an error (det J ~ 0)
+    singular_tol : ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error
     """
     if elbow not in ("up", "down"):
         raise ScenarioError(f"elbow must be 'up' or 'down', got {elbow!r}")
-    l1, l2 = link_lengths(model)
+    l1, l2, delta = arm_geometry(model)  # l2: the elbow-to-target distance r
     x = np.asarray(x, float)
     r2 = float(x @ x)
     c2 = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
@@ -42,9 +48,9 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
             f"outside the reach [{abs(l1 - l2):.4f}, {l1 + l2:.4f}] m of the arm")
     best = None
     for sgn in (1.0, -1.0):
-        q2 = sgn * math.acos(c2)
-        q1 = math.atan2(x[1], x[0]) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
-        q = np.array([q1, q2])
+        q2e = sgn * math.acos(c2)  # the angle of the elbow-to-target line, q2 + delta
+        q1 = math.atan2(x[1], x[0]) - math.atan2(l2 * math.sin(q2e), l1 + l2 * math.cos(q2e))
+        q = np.array([q1, q2e - delta])
         # Newton polish on the generated fk (exact for any target offset)
         for _ in range(20):
             e = x - np.asarray(model.fk(q))
@@ -59,11 +65,12 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
             best = (elbow_y, q)
     q = best[1]
     q = np.array([math.remainder(q[0], 2 * math.pi), math.remainder(q[1], 2 * math.pi)])
-    if abs(math.sin(q[1])) < singular_tol:
+    if abs(math.sin(q[1] + delta)) < singular_tol:
         raise SingularConfigurationError(
             f"{where} at plane point {x.round(4).tolist()} m needs q2 = {q[1]:.4f} rad: "
-            f"|sin q2| = {abs(math.sin(q[1])):.3g} < {singular_tol:g}, at or near the singularity "
-            "(det J ~ 0); move the start away from a stretched or folded arm")
+            f"|det J| / (l1 r) = {abs(math.sin(q[1] + delta)):.3g} < {singular_tol:g}, at or "
+            "near the singularity; move the start away from a stretched or folded arm",
+            q=q.tolist())
     return q
 
 

@@ -3,9 +3,10 @@
 :func:`run_closed_loop` calls the controller once per sample (``reset(t0, q0, y0)``,
 ``step(t, q, y) -> tau`` and the read-only views ``y_hat``, ``theta_hat``, ``sigma``,
 ``zeta_1``, ``y_d``), the plant (``reset``, ``step``, ``image``) and the measurement.
-The helpers that allocate the signals and end a run (:func:`new_signals`,
-:func:`end_of_run`, :func:`make_result`) are shared with the fused loop
-(:mod:`servogen.sim.fused`). Knows nothing of scenarios or of how the parts were built.
+Samples are kept by a :class:`~servogen.sim.record.Recorder` (every ``record_every``-th,
+with running checks over all). The helpers that start and end a run (:func:`begin`,
+:func:`new_recorder`, :func:`end_of_run`, :func:`interrupted`, :func:`result_maker`) are
+shared with the fused loop (:mod:`servogen.sim.fused`). Knows nothing of scenarios or of how the parts were built.
 """
 
 from __future__ import annotations
@@ -16,8 +17,15 @@ import time
 
 import numpy as np
 
-from servogen.errors import DivergenceError, ServogenError, SingularConfigurationError
-from servogen.sim.result import Result
+from servogen.errors import (
+    DivergenceError,
+    NonFiniteError,
+    NonFiniteMeasurementError,
+    ServogenError,
+    SingularConfigurationError,
+)
+from servogen.sim.record import Recorder
+from servogen.sim.result import Result, settle_time
 
 
 def progress_bar(enabled, total, desc):
@@ -29,15 +37,6 @@ def progress_bar(enabled, total, desc):
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, unit="sample", unit_scale=True, leave=False)
-
-
-def new_signals(n_samples, n, p):
-    """Zeroed signal arrays for ``n_samples`` samples, ``n`` joints, ``p`` parameters."""
-    N = n_samples
-    return {"t": np.zeros(N), "q": np.zeros((N, n)), "qd": np.zeros((N, n)),
-            "y": np.zeros((N, 2)), "y_meas": np.zeros((N, 2)), "y_d": np.zeros((N, 2)),
-            "y_hat": np.zeros((N, 2)), "tau": np.zeros((N, n)),
-            "theta_hat": np.zeros((N, p)), "sigma": np.zeros((N, 2)), "zeta_1": np.zeros(N)}
 
 
 def begin(controller, plant, measurement, q0, T, N, t0):
@@ -52,33 +51,62 @@ def begin(controller, plant, measurement, q0, T, N, t0):
     return y_true, y_meas
 
 
+def new_recorder(N, n, controller, record_every, settle, duration, block):
+    """The :class:`~servogen.sim.record.Recorder` of a run of ``N + 1`` samples."""
+    ts = settle_time(duration, settle)
+    return Recorder(N + 1, n, controller.p, record_every=record_every, block=block,
+                    bounds=controller.bounds, settle=ts)
+
+
 def end_of_run(e, k, finish):
-    """How a run that raised ``e`` at sample ``k`` ends: a divergence stops it (its
-    samples kept); bad input (NaN measurement, singular start...) is raised again with
-    the samples so far attached as ``e.result``. Returns ``(status, message)``."""
+    """How a run that raised ``e`` at sample ``k`` ends; returns ``(status, message)``.
+
+    The image beyond its bound is ``diverged``; a non-finite torque, plant state or
+    measurement during the run ``non-finite``; a near-singular configuration during the
+    run ``singular`` (the message gives the time and ``q``); each keeps the samples before
+    ``k``. Bad input (a NaN or singular start...) is raised again with the samples so far
+    attached as ``e.result``.
+    """
+    if isinstance(e, NonFiniteError):
+        return "non-finite", str(e)
     if isinstance(e, DivergenceError):
         return "diverged", str(e)
-    if isinstance(e, SingularConfigurationError):
-        if k <= 0:
-            raise e
-        return "diverged", f"diverged into the singularity: {e}"
+    if k > 0 and isinstance(e, SingularConfigurationError):
+        return "singular", str(e)
+    if k > 0 and isinstance(e, NonFiniteMeasurementError):
+        return "non-finite", str(e)
     e.result = finish(k, "error", f"{type(e).__name__}: {e}")
     raise e
 
 
-def result_maker(sig, meta, duration, T, bounds):
-    """``finish(k, status, message) -> Result`` of the samples before ``k`` (wall time
-    counted from this call)."""
+def interrupted(stop, k, T, t0):
+    """``(status, message)`` of a run stopped by ``stop`` after ``k`` samples."""
+    return "interrupted", (f"interrupted by {stop.signame or 'a stop request'} at t = "
+                           f"{t0 + (k - 1) * T:.4f} s (after {k} samples)")
+
+
+def result_maker(recorder, meta, duration, T, bounds):
+    """``finish(k, status, message, error=None) -> Result`` of the ``k`` samples the
+    recorder holds (wall time counted from this call; ``error`` the exception that ended
+    the run, whose ``t``, ``q`` are kept in ``meta["stop"]``)."""
     wall0 = time.perf_counter()
 
-    def finish(k, status, message):
-        signals = {key: v[:max(k, 0)] for key, v in sig.items()}
+    def finish(k, status, message, error=None):
         m = dict(meta or {})
         m.setdefault("duration", duration)
         m["T"] = T
         m["wall_time_s"] = time.perf_counter() - wall0
-        m["bounds"] = {k2: getattr(bounds, k2).tolist() for k2 in "LlmMuU"}
-        return Result(signals, m, status, message)
+        if bounds is not None:
+            m["bounds"] = {k2: getattr(bounds, k2).tolist() for k2 in "LlmMuU"}
+        m["running"] = recorder.running()
+        if status != "ok":
+            stop = {"sample": int(k)}
+            for key in ("t", "q"):
+                v = getattr(error, key, None)
+                if v is not None:
+                    stop[key] = np.asarray(v, float).tolist()
+            m["stop"] = stop
+        return Result(recorder.signals(), m, status, message)
 
     return finish
 
@@ -89,7 +117,8 @@ def diverged_image(k, t, y, y_bound):
 
 
 def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
-                    y_bound=1e4, meta=None, desc="simulate"):
+                    y_bound=1e4, meta=None, desc="simulate", record_every=1, settle=None,
+                    stop=None, block=1000):
     """Run the closed loop sample by sample from rest at ``q0`` for ``duration`` seconds.
 
     Parameters
@@ -100,23 +129,30 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     q0 : (n,) initial joint angles (at rest)
     duration, T : s
     progress : bool or None; None shows a tqdm bar on a terminal for long runs
-    y_bound : px; ``|y - (u0, v0)|`` beyond this (or a non-finite torque) stops the run
-        as diverged, keeping the samples so far
+    y_bound : px; ``|y - (u0, v0)|`` beyond this stops the run as diverged, a non-finite
+        torque or plant state as non-finite, a near-singular configuration as singular,
+        each keeping the samples so far
+    record_every : int, keep every n-th sample (:class:`~servogen.sim.record.Recorder`)
+    settle : float or None, s, settling time of the running metrics
+    stop : object with ``requested`` (:class:`servogen.interrupt.StopRequest`) or None;
+        checked every ``block`` samples: the run ends there with status ``interrupted``
 
     Returns
     -------
     Result
     """
     N = int(round(duration / T))
-    n, p = plant.n, controller.p
-    sig = new_signals(N + 1, n, p)
-    t_, q_, qd_, y_, ym_, yd_, yh_, tau_, th_, sg_, z1_ = (sig[k] for k in (
+    n = plant.n
+    rec = new_recorder(N, n, controller, record_every, settle, duration, block)
+    B = rec.buffer
+    t_, q_, qd_, y_, ym_, yd_, yh_, tau_, th_, sg_, z1_ = (B[k] for k in (
         "t", "q", "qd", "y", "y_meas", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1"))
     center = plant.cam[6:8]
-    status, message = "ok", ""
+    status, message, error = "ok", "", None
     bar = progress_bar(progress, N + 1, desc)
-    finish = result_maker(sig, meta, duration, T, controller.bounds)
+    finish = result_maker(rec, meta, duration, T, controller.bounds)
     k = -1
+    i = 0  # row of sample k in the block buffer
     try:
         y_true, y_meas = begin(controller, plant, measurement, q0, T, N, t0)
         for k in range(N + 1):
@@ -124,35 +160,46 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
             if k:
                 plant.image(y_true)
                 y_meas = measurement.measure(k, y_true)
-            t_[k] = t
-            q_[k] = plant.q
-            qd_[k] = plant.qd
-            y_[k] = y_true
-            ym_[k] = y_meas
-            yh_[k] = controller.y_hat
-            th_[k] = controller.theta_hat
-            sg_[k] = controller.sigma
+            t_[i] = t
+            q_[i] = plant.q
+            qd_[i] = plant.qd
+            y_[i] = y_true
+            ym_[i] = y_meas
+            yh_[i] = controller.y_hat
+            th_[i] = controller.theta_hat
+            sg_[i] = controller.sigma
             dy0, dy1 = y_true[0] - center[0], y_true[1] - center[1]
             if not (dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound):
                 raise diverged_image(k, t, y_true.tolist(), y_bound)
-            tau = controller.step(t, q_[k], y_meas)
+            tau = controller.step(t, q_[i], y_meas)
             if not (math.isfinite(tau[0]) and math.isfinite(tau[-1]) and np.all(np.isfinite(tau))):
-                raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): torque "
-                                      f"{tau.tolist()} is not finite")
-            tau_[k] = tau
-            yd_[k] = controller.y_d
-            z1_[k] = controller.zeta_1
+                raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): torque "
+                                     f"{tau.tolist()} is not finite")
+            tau_[i] = tau
+            yd_[i] = controller.y_d
+            z1_[i] = controller.zeta_1
             if k < N:
                 plant.step(t, tau)
                 if not np.all(np.isfinite(plant.x)):
-                    raise DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): plant state "
-                                          f"{plant.x.tolist()} is not finite")
-            if bar is not None and k % 1000 == 0:
-                bar.update(min(1000, N + 1 - k))
-        k = N + 1
+                    raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): plant "
+                                         f"state {plant.x.tolist()} is not finite")
+            i += 1
+            if i == block:
+                rec.add(B, i)
+                i = 0
+                if bar is not None:
+                    bar.update(block)
+                if stop is not None and stop.requested and k < N:
+                    break
+        rec.add(B, i)
+        k = rec.k
+        if k < N + 1:
+            status, message = interrupted(stop, k, T, t0)
     except ServogenError as e:
-        status, message = end_of_run(e, k, finish)
+        rec.add(B, k - rec.k)
+        error = e
+        status, message = end_of_run(e, k, lambda kk, st, msg, err=e: finish(kk, st, msg, err))
     finally:
         if bar is not None:
             bar.close()
-    return finish(k, status, message)
+    return finish(k, status, message, error)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.atomic import atomic_write, write_text
 from servogen.errors import OutputError
 
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
@@ -28,8 +29,12 @@ class Result:
     ----------
     signals : dict of name -> ndarray, first axis time (at least :data:`REQUIRED`)
     meta : dict, JSON-serialisable description of the run (scenario, bounds, wall time...)
-    status : {"ok", "diverged", "error"}
+    status : {"ok", "interrupted", "diverged", "non-finite", "singular", "error"}
     message : str, why the run stopped early (empty when ``status == "ok"``)
+
+    With ``record_every > 1`` the signals hold every n-th sample (and the last);
+    :meth:`metrics` then takes the errors, peak torque and ``theta_hat`` check from
+    ``meta["running"]``, accumulated over every sample.
     """
 
     def __init__(self, signals, meta=None, status="ok", message=""):
@@ -52,28 +57,44 @@ class Result:
 
     # -------------------------------------------------------------- metrics
     def metrics(self, settle=None):
-        """Error and torque metrics after the settling time (see :func:`settle_time`)."""
+        """Error and torque metrics after the settling time (``settle``; default the
+        scenario's ``settle``, else :func:`settle_time`), over every sample when the run
+        accumulated them (``meta["running"]``), else over the recorded ones."""
         t = self.signals["t"]
         duration = float(self.meta.get("duration", t[-1] if len(t) else 0.0))
-        ts = settle_time(duration, settle)
-        sel = t >= ts - 1e-12
+        ts = settle_time(duration, self.meta.get("settle") if settle is None else settle)
+        running = self.meta.get("running")
+        if running and abs(running.get("settle_time", -1.0) - ts) > 1e-12:
+            running = None  # another settling time: only the recorded samples know
         m = {"settle_time": ts, "status": self.status, "message": self.message,
-             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": len(t)}
-        for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
-            e = self.signals["y"][sel] - self.signals[ref][sel]
-            if e.size:
-                m[f"{name}_max_px"] = np.max(np.abs(e), axis=0).tolist()
-                m[f"{name}_rms_px"] = np.sqrt(np.mean(e * e, axis=0)).tolist()
-            else:
-                m[f"{name}_max_px"] = m[f"{name}_rms_px"] = None
-        tau = self.signals["tau"]
-        m["peak_torque_Nm"] = np.max(np.abs(tau), axis=0).tolist() if len(tau) else None
+             "t_end": float(t[-1]) if len(t) else 0.0,
+             "n_samples": running["n_samples"] if running else len(t), "n_recorded": len(t)}
+        keys = ("tracking_max_px", "tracking_rms_px", "observation_max_px",
+                "observation_rms_px", "peak_torque_Nm")
+        if running:
+            m.update({k: running[k] for k in keys})
+        else:
+            sel = t >= ts - 1e-12
+            for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
+                e = self.signals["y"][sel] - self.signals[ref][sel]
+                if e.size:
+                    m[f"{name}_max_px"] = np.max(np.abs(e), axis=0).tolist()
+                    m[f"{name}_rms_px"] = np.sqrt(np.mean(e * e, axis=0)).tolist()
+                else:
+                    m[f"{name}_max_px"] = m[f"{name}_rms_px"] = None
+            tau = self.signals["tau"]
+            m["peak_torque_Nm"] = np.max(np.abs(tau), axis=0).tolist() if len(tau) else None
         b = self.meta.get("bounds")
         th = self.signals["theta_hat"]
-        if b and len(th):
+        if running and "theta_hat_in_bounds" in running:
+            m["theta_hat_in_bounds"] = running["theta_hat_in_bounds"]
+            m["theta_hat_margin"] = running["theta_hat_margin"]
+        elif b and len(th):
             L, U = np.asarray(b["L"]), np.asarray(b["U"])
             m["theta_hat_in_bounds"] = bool(np.all((th >= L) & (th <= U)))
         m["theta_hat_final"] = th[-1].tolist() if len(th) else None
+        if "stop" in self.meta:
+            m["stop"] = self.meta["stop"]
         for k in ("wall_time_s", "law", "path"):
             if k in self.meta:
                 m[k] = self.meta[k]
@@ -87,15 +108,20 @@ class Result:
 
     # -------------------------------------------------------------- save/load
     def save(self, out_dir):
-        """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into ``out_dir``."""
+        """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into
+        ``out_dir``, each atomically (:mod:`servogen.atomic`): a killed process leaves
+        the old file or the new one."""
         out = Path(out_dir)
         try:
             out.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(out / "result.npz", **self.signals)
             doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
                    "meta": self.meta}
-            (out / "summary.json").write_text(json.dumps(doc, indent=2, default=_jsonable)
-                                              + "\n")
+            text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
+            with atomic_write(out / "result.npz") as f:
+                np.savez_compressed(f, **self.signals)
+            write_text(out / "summary.json", text)
+        except OutputError:
+            raise
         except OSError as e:
             raise OutputError(f"cannot write the result into {out}: {e.strerror or e}") from None
         return out

@@ -19,14 +19,19 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import ScenarioError
+from servogen.sim.result import settle_time
 from servogen.sim.scenarios import Finite, Positive
 from servogen.validation import describe
 
 OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
              "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
              "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
-             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect")
+             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
+             "record_every", "settle")
 """Keyword overrides :func:`make_run` (and ``simulate``) accept."""
+
+MAX_SAMPLES = 10**9
+"""Most samples a run may have (11.6 days at ``T = 1 ms``)."""
 
 _MODEL_CACHE = {}
 
@@ -47,6 +52,8 @@ class Run:
     q0 : ndarray, the start configuration (at rest)
     duration, T : float, s
     y_bound : float, px from the image centre that ends the run as diverged
+    record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
+    settle : float, s, the settling time of the metrics
     path : {"fused", "runtime"}, the loop that will run (fused only when eligible)
     compile : bool, generated code compiled to C
     build_dir : Path, where compiled code goes
@@ -66,6 +73,8 @@ class Run:
     duration: float
     T: float
     y_bound: float
+    record_every: int
+    settle: float
     path: str
     compile: bool
     build_dir: Path
@@ -156,6 +165,8 @@ class OverridesModel(BaseModel):
     integrator: Literal["rk4", "solve_ivp"] | None = None
     elbow: Literal["up", "down"] | None = None
     theta_update: Literal["implicit", "explicit"] | None = None
+    record_every: Annotated[int, Field(strict=True, ge=1)] | None = None
+    settle: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] | None = None
 
 
 def check_overrides(ov, where="simulate", option_names=False):
@@ -169,6 +180,24 @@ def check_overrides(ov, where="simulate", option_names=False):
         if option_names:
             msg = msg.replace(f": {key} =", f": --{key.replace('_', '-')} =", 1)
         raise ScenarioError(msg) from None
+
+
+def check_run_size(duration, T, n, p, record_every, where):
+    """A :class:`ScenarioError` when a run would have more than :data:`MAX_SAMPLES`
+    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`."""
+    from servogen.sim.record import MAX_RECORD_BYTES, record_bytes
+
+    n_samples = duration / T
+    if not n_samples <= MAX_SAMPLES:
+        raise ScenarioError(f"{where}: duration / T = {duration:g} / {T:g} = {n_samples:.3g} "
+                            f"samples, more than {MAX_SAMPLES:.0e}; shorten the run")
+    size = record_bytes(int(round(n_samples)) + 1, n, p, record_every)
+    if size > MAX_RECORD_BYTES:
+        need = math.ceil(record_every * size / MAX_RECORD_BYTES)
+        raise ScenarioError(f"{where}: recording {n_samples:.3g} samples every {record_every} "
+                            f"would take {size / 2**30:.1f} GiB (more than "
+                            f"{MAX_RECORD_BYTES / 2**30:g}); set record_every >= {need} "
+                            "(--record-every)")
 
 
 def make_run(scenario, **overrides):
@@ -221,11 +250,19 @@ def make_run(scenario, **overrides):
     gains = Gains().replace(**sc.section("gains", given_only=True))
     if ov.get("gains"):
         gains = gains.replace(**ov["gains"])
-    bounds = Bounds.from_nominal(model.theta_nominal,
-                                 factors=sc.section("bounds", given_only=True) or None,
-                                 names=tuple(model.theta_names))
+    law = get("law")
+    bounds = None  # the non-adaptive law (30) has no bounding term
+    if law == "adaptive":
+        factors = sc.section("bounds", given_only=True)
+        zero_scale = factors.pop("zero_scale", None)
+        bounds = Bounds.from_nominal(model.theta_nominal, factors=factors or None,
+                                     names=tuple(model.theta_names), zero_scale=zero_scale)
     T = float(get("T"))
     duration = float(get("duration"))
+    record_every = int(get("record_every"))
+    check_run_size(duration, T, model.n, model.n_theta, record_every,
+                   sc.source if "duration" not in ov else "simulate")
+    settle = settle_time(duration, get("settle"))
     singular_tol = float(sc.get("singular_tol"))
     y0 = sc.get("y0")
     y_start = traj.initial(0.0) if y0 is None else np.asarray(y0, float)
@@ -255,7 +292,6 @@ def make_run(scenario, **overrides):
     path = _choose_path(sc, ov)
     if path == "fused" and not fused_eligible(plant, meas):
         path = "runtime"  # a disturbance function, solve_ivp or a non-ideal camera
-    law = get("law")
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
@@ -264,7 +300,7 @@ def make_run(scenario, **overrides):
                       inspect=bool(ov.get("inspect", False)))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,
-            "duration": duration, "camera": cam_true.vector().tolist(),
+            "duration": duration, "settle": settle, "record_every": record_every, "camera": cam_true.vector().tolist(),
             "camera_nominal": cam_nom.vector().tolist(), "phi_deg": math.degrees(cam_true.phi),
             "phi_nominal_deg": math.degrees(cam_nom.phi), "gains": gains.__dict__,
             "theta_names": list(model.theta_names),
@@ -272,5 +308,6 @@ def make_run(scenario, **overrides):
             "robot": model.name}
     return Run(scenario=sc, model=model, camera=cam_true, camera_nominal=cam_nom,
                trajectory=traj, controller=ctrl, plant=plant, measurement=meas, q0=q0,
-               duration=duration, T=T, y_bound=float(get("y_bound")), path=path,
+               duration=duration, T=T, y_bound=float(get("y_bound")),
+               record_every=record_every, settle=settle, path=path,
                compile=compile_, build_dir=build_dir, progress=ov.get("progress"), meta=meta)

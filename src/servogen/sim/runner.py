@@ -17,10 +17,16 @@ from servogen.sim.loop import run_closed_loop
 from servogen.sim.run import make_run
 
 
-def execute(run):
-    """Run a :class:`~servogen.sim.run.Run` with its loop; returns the Result."""
+def execute(run, stop=None):
+    """Run a :class:`~servogen.sim.run.Run` with its loop; returns the Result.
+
+    ``stop``: a :class:`servogen.interrupt.StopRequest` (or any object with
+    ``requested``), checked between chunks of samples; the run then ends with status
+    ``interrupted`` and the samples so far.
+    """
     kw = dict(progress=run.progress, y_bound=run.y_bound, meta=run.meta,
-              desc=run.meta["scenario"]["name"])
+              desc=run.meta["scenario"]["name"], record_every=run.record_every,
+              settle=run.settle, stop=stop)
     if run.path == "fused":
         return run_fused(run.controller, run.plant, run.measurement, run.q0, run.duration,
                          run.T, compile=run.compile, build_dir=run.build_dir, **kw)
@@ -28,7 +34,7 @@ def execute(run):
                            run.T, **kw)
 
 
-def simulate(scenario, **overrides):
+def simulate(scenario, stop=None, **overrides):
     """Run a scenario and return its :class:`~servogen.sim.result.Result`.
 
     Parameters
@@ -43,11 +49,17 @@ def simulate(scenario, **overrides):
         ``progress``, ``backend``, ``gains`` (dict), ``measurement`` (dict), ``elbow``,
         ``theta_hat0_factor``, ``disturbance`` (callable ``d(t, q, qd)``), ``pi_true``,
         ``model`` (a loaded model), ``trajectory``, ``check_workspace``, ``y_bound``,
-        ``theta_update`` ("implicit"|"explicit"), ``inspect``. An unknown override is a
+        ``theta_update`` ("implicit"|"explicit"), ``inspect``, ``record_every`` (keep
+        every n-th sample; the metrics use all), ``settle`` (s). An unknown override is a
         ``TypeError``; a bad value a :class:`~servogen.errors.ScenarioError`.
         Overriding ``phi`` alone keeps the scenario's ``phi' - phi`` offset.
+    stop : StopRequest or None, see :func:`execute`
+
+    Returns
+    -------
+    Result, with ``status`` "ok", "interrupted", "diverged", "non-finite" or "singular"
     """
-    return execute(make_run(scenario, **overrides))
+    return execute(make_run(scenario, **overrides), stop=stop)
 
 
 def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):

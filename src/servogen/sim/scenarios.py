@@ -134,6 +134,9 @@ class BoundsTable(_Table):
     M: Positive | None = None
     u: Positive | None = None
     U: Positive | None = None
+    zero_scale: Positive | None = Field(
+        None, description="absolute scale S of parameters whose nominal value is 0: their "
+                          "bounds are [-5 S, 5 S] (needed by the adaptive law for such robots)")
 
 
 class PlantTable(_Table):
@@ -177,7 +180,11 @@ class ScenarioModel(_Table):
     compile: Annotated[bool, Field(strict=True)] | None = Field(
         None, description="compile to C (default: when a C compiler is found)")
     y_bound: Positive = Field(1e4, description="px from the image centre that ends a run")
-    settle: NonNegative | None = None
+    settle: NonNegative | None = Field(
+        None, description="settling time (s) after which the metrics are taken (default: 15 s, "
+                          "or half of runs shorter than 30 s)")
+    record_every: Annotated[int, Field(strict=True, ge=1)] = Field(
+        1, description="keep every n-th sample in result.npz (metrics use every sample), >= 1")
     singular_tol: Annotated[float, Field(strict=True, ge=0, lt=1, allow_inf_nan=False)] = 0.02
     y0: Pair | None = None
     camera: CameraTable = CameraTable()

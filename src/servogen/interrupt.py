@@ -1,0 +1,81 @@
+"""Stopping long work cleanly on SIGINT or SIGTERM: :func:`interruptible`.
+
+``with interruptible() as stop:`` replaces the SIGINT and SIGTERM handlers by one that
+only records the signal; the work checks ``stop.requested`` (or ``bool(stop)``) at
+points where it can stop with consistent partial results (between chunks of a
+simulation, between runs of a sweep), finishes them with status ``interrupted`` and the
+caller exits with :attr:`StopRequest.exit_code` (128 + the signal number: 130 for
+SIGINT, 143 for SIGTERM). A *second* signal while the first is being honoured raises
+:class:`KeyboardInterrupt` at once (the user insists). The previous handlers come back
+when the block ends. Outside the main thread signals cannot be caught: the block then
+installs nothing and ``stop.requested`` stays False unless :meth:`StopRequest.request`
+is called.
+
+Knows nothing of what is being interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopRequest:
+    """A stop asked for by a signal (or by :meth:`request`).
+
+    Attributes
+    ----------
+    signum : int or None, the first signal received
+    """
+
+    def __init__(self):
+        self.signum = None
+
+    @property
+    def requested(self):
+        """True once a stop was asked for."""
+        return self.signum is not None
+
+    def __bool__(self):
+        return self.requested
+
+    def request(self, signum=signal.SIGTERM):
+        """Ask for a stop (as if ``signum`` had been received); a second request raises
+        :class:`KeyboardInterrupt`."""
+        if self.signum is not None:
+            raise KeyboardInterrupt(f"second stop request ({signal.Signals(signum).name})")
+        self.signum = int(signum)
+
+    @property
+    def signame(self):
+        """``"SIGINT"``, ``"SIGTERM"`` or ``""``."""
+        return signal.Signals(self.signum).name if self.signum is not None else ""
+
+    @property
+    def exit_code(self):
+        """128 + the signal number (the shell's convention), or 0 with no stop."""
+        return 128 + self.signum if self.signum is not None else 0
+
+
+@contextlib.contextmanager
+def interruptible(signals=SIGNALS):
+    """Record SIGINT/SIGTERM in a :class:`StopRequest` for the duration of the block."""
+    stop = StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = {}
+
+    def handler(signum, frame):
+        stop.request(signum)
+
+    try:
+        for s in signals:
+            previous[s] = signal.signal(s, handler)
+        yield stop
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
