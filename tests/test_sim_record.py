@@ -174,7 +174,7 @@ _RSS = """
 import resource, sys
 from servogen.sim.runner import simulate
 r = simulate({{"name": "m", "gains": {{"Gamma": 1000.0}}, "measurement": {{"noise_px": 0.5}}}},
-             duration={duration}, record_every=100, compile=False, progress=False)
+             duration={duration}, record_every=100, progress=False)
 assert r.status == "ok", r.message
 assert r.metrics()["theta_hat_in_bounds"] and min(r.metrics()["theta_hat_margin"]) > 0
 print(len(r.t), r.metrics()["n_samples"], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
