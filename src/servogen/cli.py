@@ -14,7 +14,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from servogen.errors import ServogenError
+from servogen.errors import InputFileError, ServogenError
 
 DESCRIPTION = """\
 servogen turns the mathematics of robot-control papers into fast, checked numeric code:
@@ -49,7 +49,11 @@ def _generate(args) -> int:
         return 2
     out = Path(args.out)
     for t in targets:
-        robot = load_robot(t)
+        try:
+            robot = load_robot(t)
+        except UnicodeDecodeError as e:  # a binary file given as a description
+            raise InputFileError(f"{t}: not a UTF-8 text file (byte {e.start}); a robot "
+                                 "description is a TOML file") from None
         rep = generate(robot, out / robot.name, force=args.force)
         print(rep.line(), flush=True)
     return 0
