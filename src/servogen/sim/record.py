@@ -108,12 +108,13 @@ class Recorder:
             np.minimum(acc["margin_U"], np.min(self.bounds.U - th, axis=0), out=acc["margin_U"])
 
     def signals(self):
-        """The kept samples (the last sample included), as new arrays."""
+        """The kept samples, the last sample included (views of the record: no copy)."""
         rows = self.rows
-        out = {k: v[:rows].copy() for k, v in self.store.items()}
-        if self.k and (self.k - 1) % self.r:  # the last sample is not on the grid
-            out = {k: np.concatenate((v, self._last[k])) for k, v in out.items()}
-        return out
+        if self.k and (self.k - 1) % self.r:  # the last sample is not on the grid: the
+            for k, v in self.store.items():  # record's spare row holds it
+                v[rows] = self._last[k][0]
+            rows += 1
+        return {k: v[:rows] for k, v in self.store.items()}
 
     def running(self):
         """The checks over every sample so far (JSON-serialisable; saved in ``meta``)."""
