@@ -86,7 +86,7 @@ def _start(tmp_path, *args):
 def test_signal_during_simulate_writes_the_partial_result(tmp_path, sig, path, code):
     proc, out = _start(tmp_path, "--path", path)
     proc.send_signal(sig)
-    stdout, stderr = proc.communicate(timeout=60)
+    _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in stderr

@@ -9,10 +9,19 @@ import pytest
 from runtime_model import get_model
 
 from servogen.cli import main
-from servogen.errors import BoundsError, GainsError, ScenarioError, SingularConfigurationError
+from servogen.errors import (
+    BoundsError,
+    GainsError,
+    ScenarioError,
+    SingularConfigurationError,
+)
 from servogen.runtime.bounds import Bounds
 from servogen.runtime.gains import Gains
-from servogen.runtime.singularity import arm_geometry, check_configuration, singularity_measure
+from servogen.runtime.singularity import (
+    arm_geometry,
+    check_configuration,
+    singularity_measure,
+)
 from servogen.sim.camera import Camera
 from servogen.sim.ik import ik_plane
 from servogen.sim.runner import simulate
