@@ -118,6 +118,11 @@ class NonFiniteError(DivergenceError):
     """A torque or the plant state became NaN or infinite during a run."""
 
 
+class MarkerLostError(DivergenceError):
+    """The rendered camera's frame shows no marker: the run ends with status ``lost``,
+    keeping its samples."""
+
+
 class RenderingError(ServogenError, RuntimeError):
     """Offscreen rendering is unavailable (the message names the packages to install)."""
 

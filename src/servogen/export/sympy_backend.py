@@ -12,6 +12,7 @@ import sympy as sp
 
 from servogen.derive.image import ImageModel
 from servogen.derive.model import derive
+from servogen.errors import InputError
 from servogen.robots import from_dict
 
 
@@ -21,8 +22,18 @@ def _lam(args, expr):
 
 
 def lambdified(manifest: dict) -> dict:
+    if "chain" in manifest["description"]:
+        raise InputError(
+            f"robot {manifest['robot']!r} was generated from a chain (e.g. URDF): the sympy backend "
+            "re-derives DH and planar descriptions only; use backend='compiled' or 'casadi'")
     robot = from_dict(manifest["description"], origin=f"manifest of {manifest['robot']!r}")
+    if any(getattr(L, "joint", "revolute") != "revolute" for L in robot.links):
+        raise InputError(
+            f"robot {manifest['robot']!r} has a prismatic joint: the sympy backend's Lagrangian "
+            "derivation covers revolute arms only; use backend='compiled' or 'casadi'")
     m = derive(robot)
+    if tuple(m.base.names) != tuple(manifest["layouts"]["theta"]):
+        raise RuntimeError(f"sympy backend: base parameters {m.base.names} differ from the manifest's")
     s = m.sym
     q, qd, qdd, pi = s.q, s.qd, s.qdd, s.pi
     H = _lam([q, pi], m.in_pi(m.H))
@@ -41,6 +52,17 @@ def lambdified(manifest: dict) -> dict:
         "regressor": _lam([q, qd, qdd], m.numeric(m.Y)),
         "base_parameters": _lam([pi], m.beta),
     }
+    # the *_theta variants: the model at the standard parameters that put theta on the
+    # base columns and zero elsewhere (Y_std std' = Y theta = tau)
+    th = sp.Matrix(sp.symbols(f"_theta1:{len(m.base.names) + 1}", real=True))
+    emb = {p: 0 for p in s.std}
+    for j, k in enumerate(m.base.pivots):
+        emb[s.std[k]] = th[j]
+    H_th = _lam([q, th], m.numeric(m.H).xreplace(emb))
+    bias_th = _lam([q, qd, th], m.numeric(m.C * qd + m.D * qd + m.g).xreplace(emb))
+    out["inverse_dynamics_theta"] = _lam([q, qd, qdd, th], m.numeric(m.Y) * th)
+    out["forward_dynamics_theta"] = lambda q_, qd_, tau_, th_: np.linalg.solve(
+        H_th(q_, th_), np.ravel(tau_) - bias_th(q_, qd_, th_).ravel())
     if "image" in manifest["functions"]:
         im = ImageModel(m)
         cam, v, a = im.cam, im.v, im.a

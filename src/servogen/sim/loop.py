@@ -19,6 +19,7 @@ import numpy as np
 
 from servogen.errors import (
     DivergenceError,
+    MarkerLostError,
     NonFiniteError,
     NonFiniteMeasurementError,
     ServogenError,
@@ -63,10 +64,12 @@ def end_of_run(e, k, finish):
 
     The image beyond its bound is ``diverged``; a non-finite torque, plant state or
     measurement during the run ``non-finite``; a near-singular configuration during the
-    run ``singular`` (the message gives the time and ``q``); each keeps the samples before
-    ``k``. Bad input (a NaN or singular start...) is raised again with the samples so far
-    attached as ``e.result``.
+    run ``singular`` (the message gives the time and ``q``); the marker lost by a rendered
+    camera ``lost``; each keeps the samples before ``k``. Bad input (a NaN or singular
+    start...) is raised again with the samples so far attached as ``e.result``.
     """
+    if isinstance(e, MarkerLostError):
+        return "lost", str(e)
     if isinstance(e, NonFiniteError):
         return "non-finite", str(e)
     if isinstance(e, DivergenceError):
