@@ -23,7 +23,8 @@ WORDS = st.text(alphabet=st.characters(codec="utf-8", exclude_characters="\x00")
 def _option(draw, tmp):
     name = draw(st.sampled_from(["--phi", "--phi-nominal", "--duration", "--law", "--path",
                                  "--backend", "--record-every", "--out", "--whole-step",
-                                 "--no-progress", "--bogus", "--debug"]))
+                                 "--no-progress", "--bogus", "--debug", "--plant",
+                                 "--camera"]))
     if name in ("--phi", "--phi-nominal"):
         return [name, draw(NUMBERS)]
     if name == "--duration":
@@ -34,6 +35,10 @@ def _option(draw, tmp):
         return [name, draw(st.sampled_from(["fused", "runtime", "gpu"]))]
     if name == "--backend":
         return [name, draw(st.sampled_from(["compiled", "casadi", "fortran"]))]
+    if name == "--plant":
+        return [name, draw(st.sampled_from(["servogen", "mujoco", "bullet"]))]
+    if name == "--camera":  # not "rendered": rendering is slow and may be unavailable
+        return [name, draw(st.sampled_from(["model", "pinhole"]))]
     if name == "--record-every":
         return [name, draw(INTS)]
     if name == "--out":

@@ -66,6 +66,19 @@ def test_a_stop_mid_run_keeps_the_samples_so_far(model, path):
     assert np.all(np.isfinite(r.tau)) and r.metrics()["n_samples"] == 3000
 
 
+def test_a_stop_during_the_demo_saves_that_run_and_skips_the_rest(model, tmp_path):
+    import io
+
+    from servogen.sim.cli_simulate import run_demo
+
+    summary = run_demo(tmp_path, stream=io.StringIO(), stop=_StopAfter(1), model=model,
+                       duration=5.0, compile=False)
+    assert list(summary) == ["paper-circle"] and summary["paper-circle"]["status"] == "interrupted"
+    assert Result.load(tmp_path / "paper-circle").status == "interrupted"
+    assert not (tmp_path / "paper-circle" / "figures").exists()
+    assert not (tmp_path / "paper-circle-45").exists()
+
+
 # ------------------------------------------------------------------ servogen simulate, killed
 def _start(tmp_path, *args):
     out = tmp_path / "out"
@@ -102,6 +115,34 @@ def test_signal_during_simulate_writes_the_partial_result(tmp_path, sig, path, c
 
 
 # ------------------------------------------------------------------ atomic writes
+_WRITER = r"""
+import sys
+from servogen.atomic import write_bytes
+path, i = sys.argv[1], 0
+while True:
+    i += 1
+    write_bytes(path, bytes([i % 251]) * 4_000_000)
+"""
+
+
+def test_a_killed_writer_leaves_a_complete_file(tmp_path):
+    """SIGKILL at random moments of a process rewriting a 4 MB file: the file is always
+    one complete version (4 MB of one byte value), never a truncated one."""
+    f = tmp_path / "result.npz"
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(f)])
+        while not f.exists():
+            time.sleep(0.01)
+        time.sleep(float(rng.uniform(0.05, 0.4)))
+        proc.kill()
+        proc.wait()
+        data = f.read_bytes()
+        assert len(data) == 4_000_000 and data.count(data[:1]) == len(data)
+    for tmp in tmp_path.glob(".*.tmp"):  # what a SIGKILL leaves: a temporary, not the file
+        tmp.unlink()
+
+
 def test_atomic_write_failure_keeps_the_old_file(tmp_path):
     f = tmp_path / "x.json"
     write_text(f, "old")

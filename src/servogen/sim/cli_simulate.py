@@ -165,23 +165,32 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, **overrides):
-    """Run the three paper scenarios; write results and figures under ``out_dir``."""
+def run_demo(out_dir="results", stream=None, stop=None, **overrides):
+    """Run the three paper scenarios; write results and figures under ``out_dir``.
+
+    ``stop`` (a :class:`servogen.interrupt.StopRequest`): a stop ends the current run as
+    ``interrupted`` (saved, no figures) and skips the others.
+    """
     from servogen.sim.runner import simulate
 
     stream = stream or sys.stdout
     out_dir = prepare_out(out_dir)
     summary = {}
     for name in PAPER_SCENARIOS:
-        r = simulate(name, **overrides)
+        r = simulate(name, stop=stop, **overrides)
         d = out_dir / name
         r.save(d)
+        summary[name] = r.metrics()
+        if r.status == "interrupted":
+            print(f"servogen demo: {name}: {r.message}; partial results in {d}",
+                  file=sys.stderr)
+            break
         r.plot(d / "figures")
         _print_metrics(name, r, d, stream)
-        summary[name] = r.metrics()
     write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
-    print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
-          file=stream)
+    if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
+        print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
+              file=stream)
     return summary
 
 
@@ -191,5 +200,8 @@ def run_demo_command(args):
 
     over = {"duration": args.duration} if args.duration is not None else {}
     check_overrides(over, where="command line", option_names=True)
-    summary = run_demo(args.out, **over)
+    with interruptible() as stop:
+        summary = run_demo(args.out, stop=stop, **over)
+    if any(m.get("status") == "interrupted" for m in summary.values()):
+        return stop.exit_code or 130
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1
