@@ -3,11 +3,12 @@
     .venv/bin/python benchmarks/bench_long_run.py            # the 40 s and 1 h cases
     .venv/bin/python benchmarks/bench_long_run.py --quick    # 40 s and 10 min only
 
-Each case runs ``servogen.sim.simulate`` in its own subprocess (the default fused,
-compiled loop; the compiled code is built once beforehand so no case pays for gcc) and
-reports the loop's wall time (``meta["wall_time_s"]``), the process's wall time, and its
-peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` at the end) next to
-the bytes the record holds. Prints a Markdown table; writes nothing.
+Each case runs ``servogen.sim.simulate`` in its own subprocess (compiled; the fused loop
+unless the case says "per-sample loop"; the compiled code is built once beforehand so no
+case pays for gcc) and reports the loop's wall time (``meta["wall_time_s"]``), the
+process's wall time, and its peak resident memory (``resource.getrusage(RUSAGE_SELF)
+.ru_maxrss`` at the end) next to the bytes the record holds. Prints a Markdown table;
+writes nothing.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ CASES = [
      "noise_px": 0.5},
     {"label": "10 min, noise 0.5 px, record_every 100", "duration": 600.0,
      "record_every": 100, "noise_px": 0.5},
+    {"label": "10 min, noise 0.5 px, record_every 100, per-sample loop", "duration": 600.0,
+     "record_every": 100, "noise_px": 0.5, "path": "runtime"},
     {"label": "1 h, noise 0.5 px, record_every 100", "duration": 3600.0, "record_every": 100,
      "noise_px": 0.5},
     {"label": "1 h, noise 0.5 px, record_every 10", "duration": 3600.0, "record_every": 10,
@@ -64,7 +67,7 @@ def main(argv=None):
     cases = [c for c in CASES if not (args.quick and c["duration"] > 600)]
     run_case(dict(CASES[0], duration=0.01))  # build the compiled code once
     load = os.getloadavg()[0]
-    print(f"# long runs (T = 1 ms, fused compiled loop; load average {load:.1f} at start, "
+    print(f"# long runs (T = 1 ms, compiled; load average {load:.1f} at start, "
           f"{os.cpu_count()} cores)\n")
     print("| case | samples | rows kept | record (MB) | peak RSS (MB) | loop wall (s) | "
           "process wall (s) | status | theta_hat in [L, U] |")
