@@ -242,7 +242,7 @@ for label, r in results.items():
     m = r.metrics()
     assert max(m["tracking_max_px"]) < 2.0, (label, m["tracking_max_px"])
     assert max(m["observation_max_px"]) < 0.2, (label, m["observation_max_px"])
-    assert m["theta_hat_in_bounds"], label
+    assert m["theta_hat_in_bounds"] is not False, label  # None: the non-adaptive law has no bounds
 # the adaptive law tracks better than the non-adaptive one
 assert max(results["0°"].metrics()["tracking_rms_px"]) < max(results["non-adaptive 0°"].metrics()["tracking_rms_px"])
 

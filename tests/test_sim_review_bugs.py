@@ -46,6 +46,7 @@ def test_pelican_nonadaptive_needs_no_bounds(pelican):
     r = simulate({"robot": "pelican", "law": "nonadaptive", "trajectory": {"radius": 20.0}},
                  model=pelican, duration=0.2, compile=False)
     assert r.status == "ok" and "bounds" not in r.meta
+    assert r.metrics()["theta_hat_in_bounds"] is None  # nothing adapts, nothing to bound
 
 
 def test_pelican_adaptive_says_what_to_set_and_runs_with_zero_scale(pelican):

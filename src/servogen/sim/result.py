@@ -92,6 +92,8 @@ class Result:
         elif b and len(th):
             L, U = np.asarray(b["L"]), np.asarray(b["U"])
             m["theta_hat_in_bounds"] = bool(np.all((th >= L) & (th <= U)))
+        else:  # the non-adaptive law has no bounds (theta_hat does not move)
+            m["theta_hat_in_bounds"] = None
         m["theta_hat_final"] = th[-1].tolist() if len(th) else None
         if "stop" in self.meta:
             m["stop"] = self.meta["stop"]
