@@ -1,8 +1,10 @@
 """The ``servogen simulate`` and ``servogen demo`` commands (called by ``servogen.cli``).
 
 ``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` checks
-them (finite numbers in range, a writable ``--out``), runs the scenario, writes
-``result.npz``, ``summary.json`` and the figures, and prints the metrics.
+them (finite numbers in range, a writable ``--out``), runs the scenario under
+:func:`servogen.interrupt.interruptible` (SIGINT/SIGTERM end the run with status
+``interrupted``, its partial result written, exit code 130/143), writes ``result.npz``,
+``summary.json`` and the figures (atomically), and prints the metrics.
 ``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
 """
 
@@ -13,7 +15,9 @@ import json
 import sys
 from pathlib import Path
 
-from servogen.errors import OutputError
+from servogen.atomic import write_text
+from servogen.errors import OutputError, ServogenError
+from servogen.interrupt import interruptible
 
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
@@ -32,6 +36,9 @@ def add_simulate_parser(subparsers):
                    help="nominal camera angle phi' used by the controller")
     p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds, > 0")
+    p.add_argument("--record-every", type=int, default=None, metavar="N",
+                   help="keep every N-th sample in result.npz (metrics still use every "
+                        "sample); for long runs")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/<scenario>)")
     p.add_argument("--path", choices=("fused", "runtime"), default=None,
@@ -104,25 +111,39 @@ def run_simulate(args, stream=None):
     path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
     over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
                 duration=args.duration, path=path, compile=getattr(args, "compile", None),
-                backend=getattr(args, "backend", None))
+                backend=getattr(args, "backend", None),
+                record_every=getattr(args, "record_every", None))
     check_overrides({k: v for k, v in over.items() if v is not None}, where="command line",
                     option_names=True)
     name = Path(args.scenario).stem
     out = prepare_out(Path(args.out) if args.out else Path("results") / name)
-    run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress", False)
-                   else None, build_dir=str(out / "build"), **over)
-    result = execute(run)
-    result.save(out)
-    if hasattr(run.plant, "write_model"):  # the MuJoCo plant: its MJCF next to the results
-        run.plant.write_model(out / "model.xml")
-    if not getattr(args, "no_figures", False):
-        result.plot(out / "figures")
-    if getattr(args, "video", False):
-        from servogen.sim.video import write_video
+    with interruptible() as stop:
+        try:
+            run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress",
+                                                                         False) else None,
+                           build_dir=str(out / "build"), **over)
+            result = execute(run, stop=stop)
+        except ServogenError:
+            if stop.requested:  # e.g. Ctrl-C also stopped the C compiler during set-up
+                print(f"servogen simulate: interrupted by {stop.signame} during set-up; "
+                      "nothing written", file=sys.stderr)
+                return stop.exit_code
+            raise
+        result.save(out)
+        if hasattr(run.plant, "write_model"):  # the MuJoCo plant: its MJCF next to the results
+            run.plant.write_model(out / "model.xml")
+        if result.status == "interrupted":  # partial results saved: stop now, no figures
+            print(f"servogen simulate: {result.message}; partial results in {out}",
+                  file=sys.stderr)
+            return stop.exit_code or 130
+        if not getattr(args, "no_figures", False):
+            result.plot(out / "figures")
+        if getattr(args, "video", False):
+            from servogen.sim.video import write_video
 
-        video = write_video(result, run.model, run.camera, out,
-                            pi_true=getattr(run.plant, "pi", None))
-        print(f"  video: {video}", file=stream)
+            video = write_video(result, run.model, run.camera, out,
+                                pi_true=getattr(run.plant, "pi", None))
+            print(f"  video: {video}", file=stream)
     _print_metrics(name, result, out, stream)
     return 0 if result.status == "ok" else 1
 
@@ -144,23 +165,32 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, **overrides):
-    """Run the three paper scenarios; write results and figures under ``out_dir``."""
+def run_demo(out_dir="results", stream=None, stop=None, **overrides):
+    """Run the three paper scenarios; write results and figures under ``out_dir``.
+
+    ``stop`` (a :class:`servogen.interrupt.StopRequest`): a stop ends the current run as
+    ``interrupted`` (saved, no figures) and skips the others.
+    """
     from servogen.sim.runner import simulate
 
     stream = stream or sys.stdout
     out_dir = prepare_out(out_dir)
     summary = {}
     for name in PAPER_SCENARIOS:
-        r = simulate(name, **overrides)
+        r = simulate(name, stop=stop, **overrides)
         d = out_dir / name
         r.save(d)
+        summary[name] = r.metrics()
+        if r.status == "interrupted":
+            print(f"servogen demo: {name}: {r.message}; partial results in {d}",
+                  file=sys.stderr)
+            break
         r.plot(d / "figures")
         _print_metrics(name, r, d, stream)
-        summary[name] = r.metrics()
-    (out_dir / "demo-summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
-          file=stream)
+    write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
+    if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
+        print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
+              file=stream)
     return summary
 
 
@@ -170,5 +200,8 @@ def run_demo_command(args):
 
     over = {"duration": args.duration} if args.duration is not None else {}
     check_overrides(over, where="command line", option_names=True)
-    summary = run_demo(args.out, **over)
+    with interruptible() as stop:
+        summary = run_demo(args.out, stop=stop, **over)
+    if any(m.get("status") == "interrupted" for m in summary.values()):
+        return stop.exit_code or 130
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1
