@@ -18,7 +18,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from servogen.errors import ScenarioError
+from servogen.errors import BoundsError, ScenarioError
 from servogen.sim.result import settle_time
 from servogen.sim.scenarios import Finite, Positive
 from servogen.validation import describe
@@ -251,12 +251,15 @@ def make_run(scenario, **overrides):
     if ov.get("gains"):
         gains = gains.replace(**ov["gains"])
     law = get("law")
-    bounds = None  # the non-adaptive law (30) has no bounding term
-    if law == "adaptive":
-        factors = sc.section("bounds", given_only=True)
-        zero_scale = factors.pop("zero_scale", None)
+    factors = sc.section("bounds", given_only=True)
+    zero_scale = factors.pop("zero_scale", None)
+    try:
         bounds = Bounds.from_nominal(model.theta_nominal, factors=factors or None,
                                      names=tuple(model.theta_names), zero_scale=zero_scale)
+    except BoundsError:
+        if law == "adaptive":
+            raise
+        bounds = None  # the non-adaptive law (30) has no bounding term: it runs without
     T = float(get("T"))
     duration = float(get("duration"))
     record_every = int(get("record_every"))
