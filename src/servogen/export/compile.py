@@ -41,6 +41,15 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
         No C compiler, the compiler failed (its output is in the message), or the build
         folder cannot be written.
     """
+    lib = compile_library(f, build_dir, name=name, flags=flags, functions=functions)
+    ext = ca.external(f.name(), lib)
+    if functions:
+        return (ext,) + tuple(ca.external(g.name(), lib) for g in functions)
+    return ext
+
+
+def compile_library(f, build_dir, name=None, flags=("-O3",), functions=()):
+    """:func:`compile_function` without loading: the absolute path of the library."""
     name = name or f.name()
     if not have_compiler():
         raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "
@@ -65,8 +74,4 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     except OSError as e:
         raise CompilerError(f"compiling {name} into {build_dir}: {e.strerror or e}; choose a "
                             "writable build folder") from None
-    lib = str(Path(lib).resolve())
-    ext = ca.external(f.name(), lib)
-    if functions:
-        return (ext,) + tuple(ca.external(g.name(), lib) for g in functions)
-    return ext
+    return str(Path(lib).resolve())
