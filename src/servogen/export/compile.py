@@ -48,6 +48,46 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     return ext
 
 
+_LOADED = {}
+"""(key, build folder) -> the loaded library's function, once per process."""
+
+
+def cached_function(key, build, build_dir, name, flags=("-O3",)):
+    """The compiled function of structure ``key``, loaded once per process.
+
+    ``build()`` returns the ``casadi.Function``; it is called (and its C generated and
+    compiled, by :func:`compile_library`) only when no process has built the library
+    for ``key`` before: ``build_dir/index-<key>.txt`` names the library of each key, so
+    a later process loads it without building the graph or generating C. ``key`` must
+    change whenever the generated code would (the caller hashes what the graph depends
+    on).
+    """
+    build_dir = Path(build_dir)
+    hit = _LOADED.get((key, str(build_dir)))
+    if hit is not None:
+        return hit
+    index = build_dir / f"index-{key}.txt"
+    F = None
+    if index.is_file():
+        fname, _, lib = index.read_text().partition("\n")
+        lib = lib.strip()
+        if fname and Path(lib).is_file():
+            F = ca.external(fname, lib)
+    if F is None:
+        f = build()
+        lib = compile_library(f, build_dir, name=name, flags=flags)
+        F = ca.external(f.name(), lib)
+        tmp = index.with_suffix(f".tmp{os.getpid()}")
+        try:
+            tmp.write_text(f"{f.name()}\n{lib}\n")
+            os.replace(tmp, index)
+        except OSError as e:
+            raise CompilerError(f"writing {index}: {e.strerror or e}; choose a writable "
+                                "build folder") from None
+    _LOADED[(key, str(build_dir))] = F
+    return F
+
+
 def compile_library(f, build_dir, name=None, flags=("-O3",), functions=()):
     """:func:`compile_function` without loading: the absolute path of the library."""
     name = name or f.name()

@@ -62,8 +62,10 @@ class Controller:
     theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
     singular_tol : float, a configuration with ``|det J| / (l1 r) = |sin(q2 + delta)| <
         singular_tol`` is an error (:mod:`servogen.runtime.singularity`)
-    compile : bool, generate C for the law and compile it (cached by its source's hash;
-        not with ``inspect``, which evaluates the graph with its extra output interpreted)
+    compile : bool, generate C for the law and compile it (the parametric law of
+        :mod:`servogen.runtime.parametric`: one library, loaded once per process, for
+        every configuration of a model and law; not with ``inspect``, which evaluates the
+        graph with its extra output interpreted)
     build_dir : folder for the compiled law (default: the model's build folder)
     inspect : bool, evaluate the law with its inspection output (see :attr:`last`)
 
@@ -105,10 +107,15 @@ class Controller:
         if self.inspect:  # the graph with its inspection output (interpreted)
             f = law_function(model, self.config, trajectory, inspect=True, name="law_inspect")
             self._info_slices = inspect_slices(p)
-        elif self.compile:
-            from servogen.export.compile import compile_function
+        elif self.compile:  # the parametric law: one library for every configuration
+            from servogen.export.compile import cached_function
+            from servogen.runtime import parametric
 
-            f = compile_function(f, build_dir, name=f"law_{model.name}")
+            key = parametric.digest(parametric.law_key(model, self.config, trajectory))
+            f = cached_function(key, lambda: parametric.parametric_law(
+                model, self.config, trajectory, name="law_p")[0], build_dir,
+                name=f"law_{model.name}")
+            self._prm = parametric.law_parameters(self.config, trajectory)
         self.evaluated = f
         self._nxc = sum(state_sizes(p).values())
         self._sl = state_slices(p)
@@ -122,7 +129,10 @@ class Controller:
             self._info = np.zeros(f.nnz_out(3))
             outs.append(self._info)
         self._buf, self._trig = f.buffer()
-        for i, a in enumerate((self._t, self._q, self._y, self.x)):
+        ins = (self._t, self._q, self._y, self.x)
+        if f.n_in() > 4:
+            ins += (self._prm,)
+        for i, a in enumerate(ins):
             self._buf.set_arg(i, memoryview(a))
         for j, a in enumerate(outs):
             self._buf.set_res(j, memoryview(a))

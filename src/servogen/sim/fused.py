@@ -47,92 +47,30 @@ def record_slices(p, n):
     return out, i
 
 
-def _config_view(controller):
-    """The controller's configuration with stand-in bounds when it has none (the
-    non-adaptive law: the bounds are parameters it never reads)."""
-    import types
-
-    cfg = controller.config
-    if cfg.bounds is not None:
-        return cfg
-    z = np.zeros(cfg.p)
-    return types.SimpleNamespace(
-        camera=cfg.camera, gains=cfg.gains, T=cfg.T, p=cfg.p, theta_hat0=cfg.theta_hat0,
-        adaptive=cfg.adaptive, theta_update=cfg.theta_update, singular_tol=cfg.singular_tol,
-        bounds=types.SimpleNamespace(n=cfg.p, L=z, l=z, u=z, U=z))
-
-
-def _is_circle(trajectory):
-    from servogen.runtime.trajectories import Circle
-
-    return type(trajectory) is Circle
-
-
-def _law_fields(controller):
-    """The law's parameter layout (the exported C controller's ``params``: gains, bounds,
-    nominal camera, ``T``, the circle's centre, radius and rate)."""
-    from servogen.export.c_controller.generator import param_fields
-    from servogen.runtime.trajectories import Circle
-
-    traj = controller.trajectory
-    return param_fields(_config_view(controller), traj if _is_circle(traj) else Circle())
-
-
 def fused_parameters(controller, plant):
-    """``(prm, pp)``: the values of the fused function's parameter inputs for this
-    controller and plant: the law's (:func:`_law_fields`) and the plant's ``[pi, fc,
+    """``(prm, pp)``: the values of the fused function's parameter inputs: the law's
+    (:func:`servogen.runtime.parametric.law_parameters`) and the plant's ``[pi, fc,
     camera]`` (true parameters, Coulomb coefficients, true camera)."""
-    prm = np.array([v for f in _law_fields(controller) for v in f.value], float)
+    from servogen.runtime.parametric import law_parameters
+
+    prm = law_parameters(controller.config, controller.trajectory)
     pp = np.concatenate([plant.pi, plant.fc, plant.cam]).astype(float)
     return prm, pp
 
 
-_SOURCES = ("servogen.runtime.law", "servogen.runtime.state", "servogen.runtime.trajectories",
-            "servogen.sim.fused", "servogen.sim.plant", "servogen.camera_layout",
-            "servogen.export.c_controller.generator", "servogen.export.c_code",
-            "servogen.export.compile")
-_SOURCE_HASH = []
-
-
-def _source_hash():
-    """Hash of the modules whose code shapes the fused function's C (computed once)."""
-    if not _SOURCE_HASH:
-        import hashlib
-        import importlib.util
-
-        h = hashlib.sha256()
-        for mod in _SOURCES:
-            h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
-        _SOURCE_HASH.append(h.hexdigest())
-    return _SOURCE_HASH[0]
-
-
 def structure_key(controller, plant, chunk):
     """What the fused function's code depends on once every per-run value is an input:
-    the robot's generated model, the law (adaptive, theta update), the trajectory's kind
-    (a non-circle trajectory's values are constants of the code), the plant's
-    integration (``T``, substeps, ``v_s``), the chunk size and the code that builds it.
-    Runs with equal keys share one graph and one compiled library."""
-    import hashlib
-    import json
+    the law's (:func:`servogen.runtime.parametric.law_key`: model, adaptive, theta
+    update, trajectory kind), the plant's integration (``T``, substeps, ``v_s``), the
+    chunk size, the flags and this module's code. Runs with equal keys share one graph
+    and one compiled library."""
+    from servogen.runtime.parametric import digest, law_key, source_hash
 
-    import casadi as ca
-
-    model = plant.model
-    folder = Path(getattr(model, "path", "") or ".")
-    man = folder / "manifest.json"
-    man_hash = hashlib.sha256(man.read_bytes()).hexdigest() if man.is_file() else str(folder)
-    traj = controller.trajectory
-    cfg = controller.config
-    d = {"robot": getattr(model, "name", "robot"), "manifest": man_hash,
-         "n": plant.n, "p": controller.p, "nx": int(controller.x.size),
-         "adaptive": bool(cfg.adaptive), "theta_update": cfg.theta_update,
-         "trajectory": "circle" if _is_circle(traj) else repr(traj),
-         "T": repr(float(plant.T)), "substeps": int(plant.substeps),
-         "v_s": repr(float(plant.v_s)), "chunk": int(chunk), "casadi": ca.__version__,
-         "flags": list(FLAGS),
-         "source": _source_hash()}
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+    d = law_key(plant.model, controller.config, controller.trajectory)
+    d.update(n=plant.n, nx=int(controller.x.size), T=repr(float(plant.T)),
+             substeps=int(plant.substeps), v_s=repr(float(plant.v_s)), chunk=int(chunk),
+             flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.plant")))
+    return digest(d)
 
 
 FLAGS = ("-O3",)
@@ -140,8 +78,6 @@ FLAGS = ("-O3",)
 
 _GRAPHS = {}
 """structure key -> the fused graph (built once per process)."""
-_LIBS = {}
-"""(structure key, build folder) -> the loaded compiled fused function (once per process)."""
 
 
 def fused_function(controller, plant, chunk=1000):
@@ -164,14 +100,10 @@ def fused_function(controller, plant, chunk=1000):
 def _build_fused(controller, plant, chunk):
     import casadi as ca
 
-    from servogen.export.c_controller.generator import _symbolic_configuration, _symbols
-    from servogen.runtime.law import law_function
+    from servogen.runtime.parametric import parametric_law
 
-    fields = _law_fields(controller)
-    prm, P = _symbols(fields, "prm")
-    cfg, circle = _symbolic_configuration(_config_view(controller), P)
-    traj = circle if _is_circle(controller.trajectory) else controller.trajectory
-    law = law_function(controller.model, cfg, traj, parameters={"prm": prm})
+    law, n_prm = parametric_law(controller.model, controller.config, controller.trajectory)
+    prm = ca.SX.sym("prm", n_prm)
     ps = plant.plant_step_sx
     n, n_pi = plant.n, plant.model.n_pi
     pp = ca.SX.sym("pp", n_pi + n + 8)
@@ -189,7 +121,7 @@ def _build_fused(controller, plant, chunk):
     period = ca.Function("period", [xc, xp, t, nz, prm, pp], [xc_n, xp_n, rec])
     acc = period.mapaccum(f"periods_{chunk}", chunk, 2)
     ins = [ca.MX.sym("xc", law.nnz_in(3)), ca.MX.sym("xp", 2 * n), ca.MX.sym("t", 1, chunk),
-           ca.MX.sym("noise", 2, chunk), ca.MX.sym("prm", prm.numel()),
+           ca.MX.sym("noise", 2, chunk), ca.MX.sym("prm", n_prm),
            ca.MX.sym("pp", pp.numel())]
     outs = acc(ins[0], ins[1], ins[2], ins[3], ca.repmat(ins[4], 1, chunk),
                ca.repmat(ins[5], 1, chunk))
@@ -198,40 +130,15 @@ def _build_fused(controller, plant, chunk):
 
 
 def compiled_fused(controller, plant, chunk, build_dir):
-    """The fused function compiled to C in ``build_dir/fused``, loaded once per process.
+    """The fused function compiled to C in ``build_dir/fused``, loaded once per process
+    (:func:`servogen.export.compile.cached_function` keyed by :func:`structure_key`: a
+    library built before, by any process, loads without building the graph or C)."""
+    from servogen.export.compile import cached_function
 
-    A library built before (by any process) for the same :func:`structure_key` is found
-    through ``build_dir/fused/index-<key>.txt`` and loaded without building the graph or
-    generating C; otherwise it is generated and compiled (cached by its source's hash).
-    """
-    import casadi as ca
-
-    folder = Path(build_dir) / "fused"
-    key = structure_key(controller, plant, chunk)
-    hit = _LIBS.get((key, str(folder)))
-    if hit is not None:
-        return hit
-    index = folder / f"index-{key}.txt"
-    F = None
-    if index.is_file():
-        name, _, lib = index.read_text().partition("\n")
-        lib = lib.strip()
-        if Path(lib).is_file():
-            F = ca.external(name, lib)
-    if F is None:
-        import os
-
-        from servogen.export.compile import compile_library
-
-        name = f"fused_{getattr(plant.model, 'name', 'robot')}"
-        f = fused_function(controller, plant, chunk)
-        lib = compile_library(f, folder, name=name, flags=FLAGS)
-        F = ca.external(f.name(), lib)
-        tmp = index.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(f"{f.name()}\n{lib}\n")
-        os.replace(tmp, index)
-    _LIBS[(key, str(folder))] = F
-    return F
+    return cached_function(structure_key(controller, plant, chunk),
+                           lambda: fused_function(controller, plant, chunk),
+                           Path(build_dir) / "fused",
+                           name=f"fused_{getattr(plant.model, 'name', 'robot')}", flags=FLAGS)
 
 
 def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,

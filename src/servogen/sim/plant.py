@@ -24,6 +24,17 @@ def coulomb_indices(model):
     return np.array([per * i + per - 1 for i in range(model.n)])
 
 
+_STEPS = {}
+
+
+def _plant_step(model, T, substeps, v_s):
+    """:func:`make_plant_step`, built once per process for a model and integration."""
+    key = (id(model), getattr(model, "path", None), T, substeps, v_s)
+    if key not in _STEPS:
+        _STEPS[key] = (model, make_plant_step(model, T, substeps, v_s))
+    return _STEPS[key][1]
+
+
 def make_plant_step(model, T, substeps, v_s):
     """CasADi ``plant_step(x, tau, pi, fc) -> x+``: ``substeps`` RK4 steps over ``T``.
 
@@ -102,13 +113,18 @@ class Plant:
         self._img.inputs[1][:] = self.cam
         self.x = np.zeros(2 * self.n)
         if integrator == "rk4" and disturbance is None:
-            self.plant_step = self.plant_step_sx = make_plant_step(model, self.T, self.substeps,
-                                                                   self.v_s)
-            if compile:
-                from servogen.export.compile import compile_function
+            self.plant_step = self.plant_step_sx = _plant_step(model, self.T, self.substeps,
+                                                               self.v_s)
+            if compile:  # pi and fc are inputs: one library per model and integration
+                from servogen.export.compile import cached_function
+                from servogen.runtime.parametric import digest, model_hash, source_hash
 
-                self.plant_step = compile_function(
-                    self.plant_step, build_dir, name=f"plant_step_{model.name}")
+                key = digest({"model": model_hash(model), "T": repr(self.T),
+                              "substeps": self.substeps, "v_s": repr(self.v_s),
+                              "source": source_hash(("servogen.sim.plant",
+                                                     "servogen.export.compile"))})
+                self.plant_step = cached_function(key, lambda: self.plant_step_sx, build_dir,
+                                                  name=f"plant_step_{model.name}")
             self._x_in = np.zeros(2 * self.n)
             self._tau_in = np.zeros(self.n)
             self._x_out = np.zeros(2 * self.n)
