@@ -81,6 +81,14 @@ def law_parameters(config, trajectory):
     return np.array([v for f in law_fields(config, trajectory) for v in f.value], float)
 
 
+def _trajectory_text(trajectory):
+    """A non-circle trajectory's type and every attribute (its values are constants of
+    the code)."""
+    items = sorted((k, np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
+                   for k, v in vars(trajectory).items())
+    return f"{type(trajectory).__module__}.{type(trajectory).__qualname__}{items!r}"
+
+
 def law_key(model, config, trajectory):
     """A dict of what the parametric law's code depends on (JSON-serialisable)."""
     import casadi as ca
@@ -88,7 +96,7 @@ def law_key(model, config, trajectory):
     return {"robot": getattr(model, "name", "robot"), "manifest": model_hash(model),
             "p": int(config.p), "adaptive": bool(config.adaptive),
             "theta_update": config.theta_update,
-            "trajectory": "circle" if is_circle(trajectory) else repr(trajectory),
+            "trajectory": "circle" if is_circle(trajectory) else _trajectory_text(trajectory),
             "casadi": ca.__version__, "source": source_hash()}
 
 

@@ -32,10 +32,13 @@ from pathlib import Path
 
 from servogen.errors import SchedulerError, ServogenError, SweepSpecError
 
-# scenario keys that only change a run's start, length or measurement, never the C code
-# of its compiled libraries (a key missing here only costs a compile during the runs)
+# scenario keys that only change a run's start, length, measurement or the values of its
+# compiled libraries' inputs (gains, cameras, bounds, true parameters, the circle's values:
+# see servogen.runtime.parametric), never their C code (a key missing here only costs a
+# compile during the runs)
 RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "settle",
-            "y_bound", "singular_tol", "y0", "measurement")
+            "y_bound", "singular_tol", "y0", "measurement", "gains", "camera",
+            "camera_nominal", "bounds")
 OUTCOMES = {"SingularConfigurationError": "singular", "UnreachableError": "singular",
             "WorkspaceError": "singular"}
 
@@ -115,15 +118,17 @@ def run_point(point, build_dir=None, checked=False):
 
 
 def library_key(point):
-    """Runs with the same key use the same compiled libraries (see :data:`RUN_ONLY`)."""
+    """Runs with the same key use the same compiled libraries (see :data:`RUN_ONLY`):
+    one per robot, law, trajectory kind, plant integration and loop (fused or not)."""
     d = {k: v for k, v in point.scenario.items() if k not in RUN_ONLY}
     m = point.scenario.get("measurement", {})
-    ideal = not (m.get("noise_px", 0) or m.get("quantize", False) or m.get("latency", 0)
+    fused = not (m.get("quantize", False) or m.get("latency", 0)
                  or m.get("frame_rate") is not None)
-    if not ideal:  # the per-sample loop: the true parameters are an input of plant_step
-        d["plant"] = {k: v for k, v in d.get("plant", {}).items()
-                      if k not in ("pi_scale", "pi_true")}
-    return json.dumps([d, ideal, point.source], sort_keys=True, default=str)
+    d["plant"] = {k: v for k, v in d.get("plant", {}).items() if k not in ("pi_scale", "pi_true")}
+    traj = dict(d.get("trajectory", {}))
+    if traj.get("kind", "circle") == "circle":  # the circle's values are inputs
+        d["trajectory"] = {"kind": "circle"}
+    return json.dumps([d, fused, point.source], sort_keys=True, default=str)
 
 
 def prepare_point(point, build_dir=None):
