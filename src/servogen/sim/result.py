@@ -120,7 +120,7 @@ class Result:
                    "meta": self.meta}
             text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
             with atomic_write(out / "result.npz") as f:
-                np.savez_compressed(f, **self.signals)
+                np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run
             write_text(out / "summary.json", text)
         except OutputError:
             raise
