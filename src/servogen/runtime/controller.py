@@ -68,6 +68,8 @@ class Controller:
         graph with its extra output interpreted)
     build_dir : folder for the compiled law (default: the model's build folder)
     inspect : bool, evaluate the law with its inspection output (see :attr:`last`)
+    lazy : bool, build the interpreted law graph only when first needed (a loop that
+        evaluates the law elsewhere, the fused loop, never needs it)
 
     Attributes
     ----------
@@ -80,7 +82,7 @@ class Controller:
     def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,
                  theta_hat0=None, theta_hat0_factor=0.5, adaptive=True,
                  theta_update="implicit", singular_tol=0.02, compile=False, build_dir=None,
-                 inspect=False):
+                 inspect=False, lazy=False):
         p = int(model.n_theta)
         if bounds is None and adaptive:
             bounds = Bounds.from_nominal(model.theta_nominal, names=tuple(model.theta_names))
@@ -95,15 +97,38 @@ class Controller:
                               f"model {model.name} has {p}")
         self.model, self.trajectory, self.p = model, trajectory, p
         self.singular_offset = arm_geometry(model)[2]  # delta of det J = l1 r sin(q2 + delta)
-        self.function = law_function(model, self.config, trajectory)
+        self._function = None
         self.compile = bool(compile)
         if build_dir is None:
             from servogen.export.loader import build_root
 
             build_dir = build_root(model.path) / "law"
         self.build_dir = build_dir
-        f = self.function
         self.inspect = bool(inspect)
+        self._nxc = sum(state_sizes(p).values())
+        self._sl = state_slices(p)
+        self._t, self._q, self._y = np.zeros(1), np.zeros(2), np.zeros(2)
+        self.x = np.zeros(self._nxc + trajectory.n_state)
+        self._xn = np.zeros(self.x.size)
+        self.tau = np.zeros(2)
+        self._aux = np.zeros(3)
+        self.evaluated = None
+        self.sample = 0
+        self._reset_done = False
+        if not lazy or self.inspect or self.compile:
+            self._prepare()  # compile errors at construction
+
+    @property
+    def function(self):
+        """The law graph (SX) :func:`~servogen.runtime.law.law_function`, built on first use."""
+        if self._function is None:
+            self._function = law_function(self.model, self.config, self.trajectory)
+        return self._function
+
+    def _prepare(self):
+        """Build what :meth:`step` evaluates (a loop that evaluates the law elsewhere, the
+        fused loop, never needs it)."""
+        model, trajectory, p = self.model, self.trajectory, self.p
         if self.inspect:  # the graph with its inspection output (interpreted)
             f = law_function(model, self.config, trajectory, inspect=True, name="law_inspect")
             self._info_slices = inspect_slices(p)
@@ -113,17 +138,12 @@ class Controller:
 
             key = parametric.digest(parametric.law_key(model, self.config, trajectory))
             f = cached_function(key, lambda: parametric.parametric_law(
-                model, self.config, trajectory, name="law_p")[0], build_dir,
+                model, self.config, trajectory, name="law_p")[0], self.build_dir,
                 name=f"law_{model.name}")
             self._prm = parametric.law_parameters(self.config, trajectory)
+        else:
+            f = self.function
         self.evaluated = f
-        self._nxc = sum(state_sizes(p).values())
-        self._sl = state_slices(p)
-        self._t, self._q, self._y = np.zeros(1), np.zeros(2), np.zeros(2)
-        self.x = np.zeros(f.nnz_in(3))
-        self._xn = np.zeros(f.nnz_out(1))
-        self.tau = np.zeros(2)
-        self._aux = np.zeros(3)
         outs = [self.tau, self._xn, self._aux]
         if self.inspect:
             self._info = np.zeros(f.nnz_out(3))
@@ -136,8 +156,6 @@ class Controller:
             self._buf.set_arg(i, memoryview(a))
         for j, a in enumerate(outs):
             self._buf.set_res(j, memoryview(a))
-        self.sample = 0
-        self._reset_done = False
 
     # ------------------------------------------------------------------ configuration views
     @property
@@ -201,6 +219,8 @@ class Controller:
         self._t[0] = t
         self._q[0], self._q[1] = q0_, q1_
         self._y[:] = y
+        if self.evaluated is None:
+            self._prepare()
         self._trig()
         self.x[:] = self._xn
         self.sample = k + 1

@@ -299,7 +299,7 @@ def make_run(scenario, **overrides):
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
                       theta_update=ov.get("theta_update", "implicit"),
                       compile=compile_ and path == "runtime", build_dir=build_dir / "law",
-                      inspect=bool(ov.get("inspect", False)))
+                      inspect=bool(ov.get("inspect", False)), lazy=(path == "fused"))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,
             "duration": duration, "settle": settle, "record_every": record_every, "camera": cam_true.vector().tolist(),
