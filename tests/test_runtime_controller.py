@@ -120,11 +120,12 @@ def test_nonadaptive_torque_is_JT_R_nominal(model):
 @pytest.mark.slow
 def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
-    _, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False)
+    # from the elbow-up start (the non-adaptive transient from elbow down peaks at ~33 px)
+    _, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False, elbow="up")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(law, "rotation_phi", lambda phi: np.eye(2))  # literal tau = J^T F_c
         b2 = make_run("paper-circle", model=model, duration=4.0, law="nonadaptive",
-                      path="runtime", compile=False)
+                      path="runtime", compile=False, elbow="up")
     bad = _loop(b2)
     e_bad = np.max(np.abs(bad.y - bad.y_d))
     assert np.max(np.abs(good.y - good.y_d)) < 10.0

@@ -6,7 +6,7 @@ Data flows one way: description (:mod:`servogen.robots`) → derivation
 Importing this package does not import SymPy.
 """
 
-__version__ = "0.1.0"
+from servogen._version import __version__
 
 
 def load(robot, backend="compiled", **kwargs):
@@ -16,4 +16,11 @@ def load(robot, backend="compiled", **kwargs):
     return _load(robot, backend=backend, **kwargs)
 
 
-__all__ = ["__version__", "load"]
+def sweep(spec, client=None, **kwargs):
+    """Run a sweep, one row per run; see :func:`servogen.sweep.run.sweep`."""
+    from servogen.sweep.run import sweep as _sweep
+
+    return _sweep(spec, client=client, **kwargs)
+
+
+__all__ = ["__version__", "load", "sweep"]

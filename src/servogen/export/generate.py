@@ -18,7 +18,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-import servogen
+from servogen._version import __version__ as servogen_version
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
@@ -43,7 +43,7 @@ class GenerationReport:
 def _versions() -> dict:
     import sympy
 
-    return {"servogen": servogen.__version__, "sympy": sympy.__version__, "casadi": ca.__version__,
+    return {"servogen": servogen_version, "sympy": sympy.__version__, "casadi": ca.__version__,
             "generator": GENERATOR_VERSION}
 
 
@@ -155,12 +155,12 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     tmp.chmod(0o755)
     for name, f in funcs.items():
         f.save(str(tmp / f"{name}.casadi"))
-    info = {"version": servogen.__version__, "casadi": ca.__version__, "digest": robot.digest()}
+    info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest()}
     generate_c(funcs, robot.name, tmp, info)
     manifest = _manifest(robot, model, funcs, key)
     (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     (tmp / "README.md").write_text(
-        f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen.__version__} "
+        f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
         f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
         "`manifest.json`. Do not edit by hand; regenerate with "
         f"`servogen generate {robot.name}` or `make generate`.\n\n"
