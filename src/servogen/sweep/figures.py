@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 METRIC = "tracking_worst_px"
-MARK = {"diverged": "x", "singular": "s", "error": "!"}
+MARK = {"diverged": "x", "non-finite": "x", "singular": "s", "error": "!"}
 
 
 def _fmt(v):
