@@ -171,7 +171,7 @@ def test_result_and_figures_failing_mid_write_keep_the_old_files(tmp_path, monke
         f.write(b"PK\x03\x04 half an archive")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(np, "savez_compressed", half_savez)
+    monkeypatch.setattr(np, "savez", half_savez)  # result.npz is written uncompressed
     r2 = simulate("paper-circle", model=model, duration=0.3, compile=False)
     with pytest.raises(Exception, match="No space left"):
         r2.save(tmp_path)

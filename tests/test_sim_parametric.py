@@ -19,8 +19,8 @@ from servogen.sim.runner import simulate
 
 needs_cc = pytest.mark.skipif(not have_compiler(), reason="no C compiler")
 
-POINTS = [dict(gains={"Gamma": 300.0}, phi=0.0, phi_nominal=10.0),
-          dict(gains={"Gamma": 1000.0, "K_p": 0.1}, phi=45.0, phi_nominal=50.0)]
+POINTS = [{"gains": {"Gamma": 300.0}, "phi": 0.0, "phi_nominal": 10.0},
+          {"gains": {"Gamma": 1000.0, "K_p": 0.1}, "phi": 45.0, "phi_nominal": 50.0}]
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,8 @@
 configuration's values (gains incl. ``Gamma``, bounds, nominal camera, ``T``, the
 circle's centre, radius and rate) as one input ``prm`` after ``x`` — the layout and the
 symbolic configuration of the exported C controller's ``params``
-(:func:`servogen.export.c_controller.generator.param_fields`), so the law is written
-once. :func:`law_parameters` gives the values of ``prm`` for a configuration and
+(:func:`param_fields`, which :mod:`servogen.export.c_controller` uses), so the law is
+written once. :func:`law_parameters` gives the values of ``prm`` for a configuration and
 :func:`law_key` what the generated code still depends on (the model, adaptive or not, the
 theta update, the trajectory's kind: a non-circle trajectory's values stay constants).
 
@@ -18,13 +18,123 @@ import hashlib
 import importlib.util
 import json
 import types
+from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
+from servogen.camera_layout import CAMERA_NAMES
+
+
+# ------------------------------------------------------------------ the layout of prm
+@dataclass(frozen=True)
+class Field:
+    """One member of a C struct of doubles: ``double name[size]`` (``size == 1``: scalar)."""
+
+    name: str
+    size: int
+    doc: str
+    value: tuple = ()
+
+    def c_decl(self):
+        return f"double {self.name};" if self.size == 1 else f"double {self.name}[{self.size}];"
+
+
+def _offsets(fields):
+    out, i = {}, 0
+    for f in fields:
+        out[f.name] = slice(i, i + f.size)
+        i += f.size
+    return out, i
+
+
+def _vals(v):
+    return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
+
+
+def param_fields(config, trajectory):
+    """Layout and default values of ``<name>_params`` for a controller configuration
+    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory."""
+    g, p, b, tr = config.gains, config.p, config.bounds, trajectory
+    return [
+        Field("T", 1, "sample time (s)", (config.T,)),
+        Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
+              (config.singular_tol,)),
+        Field("Lambda_z", 2, "observer gain (18), (20)", _vals(g.diag("Lambda_z"))),
+        Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(g.diag("Lambda_y"))),
+        Field("k_d", 1, "observer gain (19)", (g.k_d,)),
+        Field("K_beta", 2, "integral sliding gain (29)", _vals(g.diag("K_beta"))),
+        Field("K_gamma", 2, "integral sliding gain (22)", _vals(g.diag("K_gamma"))),
+        Field("K_p", 2, "feedback gain (30), (33)", _vals(g.diag("K_p"))),
+        Field("k", 1, "decay rate of s_d (26) (1/s)", (g.k,)),
+        Field("lambda_f", 1, "filter pole of W(s) (1/s)", (g.lambda_f,)),
+        Field("forgetting", 1, "forgetting rate of Z, b (46) (1/s)", (g.forgetting,)),
+        Field("zeta_0", 1, "prediction-error weight (45)-(48)", (g.zeta_0,)),
+        Field("zeta_2", 1, "prediction-error weight (46)", (g.zeta_2,)),
+        Field("alpha_1", 1, "zeta_1 rule (48)", (g.alpha_1,)),
+        Field("alpha_2", 1, "zeta_1 rule (48)", (g.alpha_2,)),
+        Field("eps_1", 1, "zeta_1 rule (48)", (g.eps_1,)),
+        Field("eps_2", 1, "zeta_1 rule (48)", (g.eps_2,)),
+        Field("Gamma", p, "adaptation gain (44), diagonal", _vals(g.diag("Gamma", p))),
+        Field("rho", p, "bounding-term gain (49)", _vals(g.diag("rho", p))),
+        Field("theta_L", p, "outer lower bound L of theta_hat", _vals(b.L)),
+        Field("theta_l", p, "inner lower bound l (49)", _vals(b.l)),
+        Field("theta_u", p, "inner upper bound u (49)", _vals(b.u)),
+        Field("theta_U", p, "outer upper bound U of theta_hat", _vals(b.U)),
+        Field("theta_hat0", p, "theta_hat at init", _vals(config.theta_hat0)),
+        Field("cam", 8, f"nominal camera [{', '.join(CAMERA_NAMES)}] (phi = phi')",
+              _vals(config.camera)),
+        Field("traj_center", 2, "circle (52) centre (px)", _vals(tr.center)),
+        Field("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
+        Field("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
+    ]
+
+
+
+def _symbols(fields, name):
+    """An SX vector for ``fields`` and a dict of its slices by field name."""
+    off, n = _offsets(fields)
+    v = ca.SX.sym(name, n)
+    return v, {f.name: v[off[f.name]] for f in fields}
+
+
+_SCALAR_GAINS = ("k", "k_d", "lambda_f", "forgetting", "zeta_0", "zeta_2", "alpha_1",
+                 "alpha_2", "eps_1", "eps_2")
+
+
+class _SymbolicGains:
+    """:class:`~servogen.runtime.gains.Gains` whose values are the symbols ``P``."""
+
+    def __init__(self, P):
+        self._P = P
+        for key in _SCALAR_GAINS:
+            setattr(self, key, P[key])
+
+    def diag(self, name, n=2):
+        return self._P[name]
+
+
+def _symbolic_configuration(config, P):
+    """A stand-in for ``config`` (a ControllerConfig) whose values are the symbols ``P``,
+    and the circle trajectory with symbolic parameters."""
+    from servogen.runtime.trajectories import Circle
+
+    bounds = types.SimpleNamespace(n=config.p, L=P["theta_L"], l=P["theta_l"],
+                                   u=P["theta_u"], U=P["theta_U"])
+    cfg = types.SimpleNamespace(
+        camera=P["cam"], gains=_SymbolicGains(P), bounds=bounds, T=P["T"], p=config.p,
+        theta_hat0=P["theta_hat0"], adaptive=config.adaptive,
+        theta_update=config.theta_update, singular_tol=P["singular_tol"])
+    c = P["traj_center"]
+    traj = Circle(center=(c[0], c[1]), radius=P["traj_radius"], omega=P["traj_omega"])
+    return cfg, traj
+
+
+
+# ------------------------------------------------------------------ keys
 SOURCES = ("servogen.runtime.law", "servogen.runtime.state", "servogen.runtime.trajectories",
-           "servogen.runtime.parametric", "servogen.camera_layout",
-           "servogen.export.c_controller.generator", "servogen.export.c_code",
+           "servogen.runtime.parametric", "servogen.camera_layout", "servogen.export.c_code",
            "servogen.export.compile")
 """Modules whose code shapes the parametric law's C (their text is part of the key)."""
 
@@ -70,7 +180,6 @@ def is_circle(trajectory):
 
 def law_fields(config, trajectory):
     """The layout (and values) of ``prm``: a list of fields ``name, size, doc, value``."""
-    from servogen.export.c_controller.generator import param_fields
     from servogen.runtime.trajectories import Circle
 
     return param_fields(_config_view(config), trajectory if is_circle(trajectory) else Circle())
@@ -111,7 +220,6 @@ def parametric_law(model, config, trajectory, name="law"):
 
     Returns ``(function, n_prm)``.
     """
-    from servogen.export.c_controller.generator import _symbolic_configuration, _symbols
     from servogen.runtime.law import law_function
 
     prm, P = _symbols(law_fields(config, trajectory), "prm")
