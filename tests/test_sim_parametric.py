@@ -139,3 +139,36 @@ def test_fused_parameters_follow_the_run(model):
     assert 300.0 in pa and 30.0 in pb and 300.0 not in pb
     np.testing.assert_allclose(qb[:model.n_pi], 2.0 * np.asarray(model.pi_nominal))
     assert qa[-8:].tolist() == a.camera.vector().tolist() != qb[-8:].tolist()
+
+
+@pytest.mark.parametrize("meas", [
+    {"frame_rate": 500.0, "latency": 0.002, "noise_px": 0.5, "seed": 3},
+    {"latency": 0.003},
+    {"frame_rate": 250.0, "noise_px": 0.2},
+    {"frame_rate": 30.0}])  # diverges: both loops end at the same sample
+def test_frame_rate_and_latency_run_fused_with_the_per_sample_numbers(model, meas):
+    """A held (frame rate) and delayed (latency) camera runs in the fused loop and gives
+    the per-sample loop's samples, status and message."""
+    ref = simulate("paper-circle", model=model, duration=1.5, path="runtime", compile=False,
+                   progress=False, measurement=meas)
+    got = simulate("paper-circle", model=model, duration=1.5, path="fused", compile=False,
+                   progress=False, measurement=meas)
+    assert got.meta["path"] == "fused" and ref.meta["path"] == "runtime"
+    assert (got.status, got.message) == (ref.status, ref.message)
+    assert len(got.t) == len(ref.t)
+    for key in ("tau", "y_meas", "theta_hat", "y_hat", "q", "y"):
+        np.testing.assert_allclose(got.signals[key], ref.signals[key], rtol=0, atol=1e-10,
+                                   err_msg=key)
+    if "frame_rate" in meas:  # the measurement is held between frames
+        assert np.any(np.all(np.diff(got.y_meas[:50], axis=0) == 0, axis=1))
+
+
+def test_rounded_measurement_stays_on_the_per_sample_loop(model):
+    r = make_run("paper-circle", model=model, duration=0.1, compile=False,
+                 measurement={"quantize": True, "frame_rate": 100.0})
+    assert r.path == "runtime"
+
+
+def test_ring_sizes_are_shared():
+    assert [fused.ring_size(e, d) for e, d in ((1, 0), (1, 1), (1, 2), (2, 7), (33, 20))] == \
+        [2, 4, 4, 8, 2]

@@ -122,8 +122,7 @@ class Measurement:
         """Prepare for ``n_samples`` control samples of period ``T`` (memory independent
         of ``n_samples``: only the frames the latency still needs are kept)."""
         self._rng = np.random.default_rng(self.seed)
-        self._every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
-        self._delay = round(self.latency / T)
+        self._every, self._delay = self.frame_samples(T)
         self._ring = self._delay // self._every + 2  # frames alive at once, at most
         self._frames = np.zeros((self._ring, 2))
         self._out = np.zeros(2)
@@ -142,6 +141,31 @@ class Measurement:
         c = 0 if c < 0 else c // self._every
         self._out[:] = self._frames[c % self._ring]
         return self._out
+
+    def frame_samples(self, T):
+        """``(every, delay)``: samples per frame and the latency in samples at period ``T``."""
+        every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
+        return every, round(self.latency / T)
+
+    def schedule(self, k0, m, noise, sched, ring):
+        """What the fused loop's camera does at samples ``k0 .. k0 + m - 1``, the same as
+        :meth:`measure` (after :meth:`reset`; sample 0's noise drawn there): ``noise[j]``
+        the noise added to a frame captured at sample ``k0 + j`` (0 between frames),
+        ``sched[j] = (captured, its slot, the slot read)`` in a ring of ``ring`` frames."""
+        k = np.arange(k0, k0 + m)
+        cap = k % self._every == 0
+        sched[:m, 0] = cap
+        sched[:m, 1] = (k // self._every) % ring
+        sched[:m, 2] = (np.maximum(k - self._delay, 0) // self._every) % ring
+        noise[:m] = 0.0
+        if self.noise_px > 0:
+            idx = np.flatnonzero(cap)
+            if k0 == 0 and idx.size:  # sample 0's noise was drawn by measure(0, ...)
+                noise[0] = self._last_noise
+                idx = idx[1:]
+            if idx.size:
+                noise[idx] = self._rng.normal(0.0, self.noise_px, (idx.size, 2))
+        return noise, sched
 
     def noise(self, k0, m, out):
         """The noise of samples ``k0 .. k0 + m - 1`` into ``out`` (``(m, 2)``), the same

@@ -31,14 +31,34 @@ from servogen.sim.loop import (
 def fused_eligible(plant, measurement):
     """True when the loop can run fused: the generated RK4 ``plant_step`` (no
     disturbance function) and a measurement that is the true image plus noise
-    (``measurement.additive``: no frame rate, latency or rounding)."""
+    (``measurement.additive``), possibly held between frames and delayed
+    (:func:`held_frames`: a frame rate, a latency; not rounded)."""
     return (getattr(plant, "plant_step_sx", None) is not None
-            and bool(getattr(measurement, "additive", False)))
+            and (bool(getattr(measurement, "additive", False))
+                 or held_frames(measurement) is not None))
+
+
+def held_frames(measurement):
+    """``(every, delay)`` in samples when ``measurement`` is a :class:`~servogen.sim.camera.
+    Measurement` with a frame rate or a latency and no rounding (after ``reset``: its
+    own values), None otherwise."""
+    if not hasattr(measurement, "frame_rate") or getattr(measurement, "quantize", True):
+        return None
+    if measurement.frame_rate is None and not measurement.latency:
+        return None
+    return measurement
+
+
+def ring_size(every, delay):
+    """Frames the fused loop keeps: a power of two >= ``delay // every + 2`` (the frames
+    alive at once), so that runs with similar frame rates and latencies share a library."""
+    need = delay // every + 2
+    return 1 << (need - 1).bit_length()
 
 
 def record_slices(p, n):
     """Row layout of the fused function's per-sample record; returns (slices, width)."""
-    sizes = (("q", n), ("qd", n), ("y", 2), ("y_hat", 2), ("theta_hat", p), ("sigma", 2),
+    sizes = (("q", n), ("qd", n), ("y", 2), ("y_meas", 2), ("y_hat", 2), ("theta_hat", p), ("sigma", 2),
              ("tau", n), ("y_d", 2), ("zeta_1", 1))
     out, i = {}, 0
     for name, k in sizes:
@@ -58,7 +78,7 @@ def fused_parameters(controller, plant):
     return prm, pp
 
 
-def structure_key(controller, plant, chunk):
+def structure_key(controller, plant, chunk, ring=0):
     """What the fused function's code depends on once every per-run value is an input:
     the law's (:func:`servogen.runtime.parametric.law_key`: model, adaptive, theta
     update, trajectory kind), the plant's integration (``T``, substeps, ``v_s``), the
@@ -69,7 +89,7 @@ def structure_key(controller, plant, chunk):
     d = law_key(plant.model, controller.config, controller.trajectory)
     d.update(n=plant.n, nx=int(controller.x.size), T=repr(float(plant.T)),
              substeps=int(plant.substeps), v_s=repr(float(plant.v_s)), chunk=int(chunk),
-             flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.plant")))
+             ring=int(ring), flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.plant")))
     return digest(d)
 
 
@@ -80,7 +100,7 @@ _GRAPHS = {}
 """structure key -> the fused graph (built once per process)."""
 
 
-def fused_function(controller, plant, chunk=1000):
+def fused_function(controller, plant, chunk=1000, ring=0):
     """``periods(xc, xp, t[1 x chunk], noise[2 x chunk], prm, pp) -> (XC, XP, REC)``:
     ``chunk`` control periods.
 
@@ -90,14 +110,21 @@ def fused_function(controller, plant, chunk=1000):
     Every per-run value is an input (values: :func:`fused_parameters`): ``prm`` the law's
     (gains incl. ``Gamma``, bounds, nominal camera, trajectory), ``pp`` the plant's true
     parameters and camera; the graph is built once per :func:`structure_key` and cached.
+
+    With ``ring > 0`` (a frame rate or a latency, :func:`ring_size`) the function is
+    ``periods(xc, xp, frames, t, noise, sched, prm, pp) -> (XC, XP, FRAMES, REC)``:
+    ``frames`` (``2 x ring``) holds the last frames, ``sched`` (``3 x chunk``) says per
+    sample whether a frame is captured (1/0), its slot and the slot the law reads (the
+    frame of ``(k - delay) // every``), ``noise`` is added at capture: the camera of
+    :class:`~servogen.sim.camera.Measurement`, sample for sample.
     """
-    key = structure_key(controller, plant, chunk)
+    key = structure_key(controller, plant, chunk, ring)
     if key not in _GRAPHS:
-        _GRAPHS[key] = _build_fused(controller, plant, chunk)
+        _GRAPHS[key] = _build_fused(controller, plant, chunk, ring)
     return _GRAPHS[key]
 
 
-def _build_fused(controller, plant, chunk):
+def _build_fused(controller, plant, chunk, ring=0):
     import casadi as ca
 
     from servogen.runtime.parametric import parametric_law
@@ -114,13 +141,35 @@ def _build_fused(controller, plant, chunk):
     nz = ca.SX.sym("noise", 2)
     q = xp[:n]
     y = plant.model.casadi("image")(q, cam)
-    tau, xc_n, aux = law(t, q, y + nz, xc, prm)
+    if ring:  # capture into a slot, read the (delayed, held) frame of another
+        fr = ca.SX.sym("frames", 2, ring)
+        sched = ca.SX.sym("sched", 3)
+        new = y + nz
+        cols = [ca.if_else(sched[0] * (sched[1] == i), new, fr[:, i]) for i in range(ring)]
+        fr_n = ca.horzcat(*cols)
+        y_meas = sum(ca.if_else(sched[2] == i, cols[i], ca.SX.zeros(2)) for i in range(ring))
+    else:
+        y_meas = y + nz
+    tau, xc_n, aux = law(t, q, y_meas, xc, prm)
     xp_n = ps(xp, tau, pi, fc)
     sl = controller.slices
-    rec = ca.vertcat(xp, y, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]], tau, aux)
+    rec = ca.vertcat(xp, y, y_meas, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]],
+                     tau, aux)
+    nxc = law.nnz_in(3)
+    if ring:
+        period = ca.Function("period", [xc, xp, ca.vec(fr), t, nz, sched, prm, pp],
+                             [xc_n, xp_n, ca.vec(fr_n), rec])
+        acc = period.mapaccum(f"periods_{chunk}", chunk, 3)
+        ins = [ca.MX.sym("xc", nxc), ca.MX.sym("xp", 2 * n), ca.MX.sym("frames", 2 * ring),
+               ca.MX.sym("t", 1, chunk), ca.MX.sym("noise", 2, chunk),
+               ca.MX.sym("sched", 3, chunk), ca.MX.sym("prm", n_prm), ca.MX.sym("pp", pp.numel())]
+        outs = acc(*ins[:6], ca.repmat(ins[6], 1, chunk), ca.repmat(ins[7], 1, chunk))
+        return ca.Function(f"periods_{chunk}_ring{ring}", ins, outs,
+                           ["xc", "xp", "frames", "t", "noise", "sched", "prm", "pp"],
+                           ["XC", "XP", "FRAMES", "REC"])
     period = ca.Function("period", [xc, xp, t, nz, prm, pp], [xc_n, xp_n, rec])
     acc = period.mapaccum(f"periods_{chunk}", chunk, 2)
-    ins = [ca.MX.sym("xc", law.nnz_in(3)), ca.MX.sym("xp", 2 * n), ca.MX.sym("t", 1, chunk),
+    ins = [ca.MX.sym("xc", nxc), ca.MX.sym("xp", 2 * n), ca.MX.sym("t", 1, chunk),
            ca.MX.sym("noise", 2, chunk), ca.MX.sym("prm", n_prm),
            ca.MX.sym("pp", pp.numel())]
     outs = acc(ins[0], ins[1], ins[2], ins[3], ca.repmat(ins[4], 1, chunk),
@@ -129,14 +178,14 @@ def _build_fused(controller, plant, chunk):
                        ["XC", "XP", "REC"])
 
 
-def compiled_fused(controller, plant, chunk, build_dir):
+def compiled_fused(controller, plant, chunk, build_dir, ring=0):
     """The fused function compiled to C in ``build_dir/fused``, loaded once per process
     (:func:`servogen.export.compile.cached_function` keyed by :func:`structure_key`: a
     library built before, by any process, loads without building the graph or C)."""
     from servogen.export.compile import cached_function
 
-    return cached_function(structure_key(controller, plant, chunk),
-                           lambda: fused_function(controller, plant, chunk),
+    return cached_function(structure_key(controller, plant, chunk, ring),
+                           lambda: fused_function(controller, plant, chunk, ring),
                            Path(build_dir) / "fused",
                            name=f"fused_{getattr(plant.model, 'name', 'robot')}", flags=FLAGS)
 
@@ -156,19 +205,25 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     N = int(round(duration / T))
     n, p = plant.n, controller.p
     sl, nr = record_slices(p, n)
+    held = None if getattr(measurement, "additive", False) else held_frames(measurement)
+    ring = ring_size(*held.frame_samples(T)) if held is not None else 0
     if compile:
-        F = compiled_fused(controller, plant, chunk, build_dir)
+        F = compiled_fused(controller, plant, chunk, build_dir, ring)
     else:
-        F = fused_function(controller, plant, chunk)
+        F = fused_function(controller, plant, chunk, ring)
     prm, pp = fused_parameters(controller, plant)
     nxc = controller.x.size
     xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
     noise = np.zeros((chunk, 2))  # column-major 2 x chunk: row j is sample j's noise
     XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
+    fr_in, FR = np.zeros(2 * ring), np.zeros((chunk, 2 * ring))
+    sched = np.zeros((chunk, 3))
     buf, trig = F.buffer()
-    for i, a in enumerate((xc_in, xp_in, tt, noise, prm, pp)):
+    args = (xc_in, xp_in, fr_in, tt, noise, sched, prm, pp) if ring else \
+        (xc_in, xp_in, tt, noise, prm, pp)
+    for i, a in enumerate(args):
         buf.set_arg(i, memoryview(a.reshape(-1)))
-    for j, a in enumerate((XC, XP, REC)):
+    for j, a in enumerate((XC, XP, FR, REC) if ring else (XC, XP, REC)):
         buf.set_res(j, memoryview(a.reshape(-1)))
     rec = new_recorder(N, n, controller, record_every, settle, duration, chunk)
     center = plant.cam[6:8]
@@ -179,7 +234,6 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     k = -1
     ks = np.arange(chunk, dtype=float)
     draw = getattr(measurement, "noise", None)
-    y_meas = np.zeros((chunk, 2))
 
     def settle_state(xc, xp, last, steps):
         plant.x[:] = xp
@@ -200,15 +254,16 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             m = min(chunk, N + 1 - k0)
             np.multiply(ks + k0, T, out=tt)
             tt += t0
-            if draw is not None:
+            if ring:
+                held.schedule(k0, m, noise, sched, ring)
+            elif draw is not None:
                 draw(k0, m, noise[:m])
             trig()
             r = REC[:m]
             y = r[:, sl["y"]]
-            np.add(y, noise[:m], out=y_meas[:m])
-            rows = {key: r[:, sl[key]] for key in ("q", "qd", "y", "y_hat", "theta_hat",
-                                                    "sigma", "tau", "y_d")}
-            rows.update(t=tt[:m], y_meas=y_meas[:m], zeta_1=r[:, sl["zeta_1"]][:, 0])
+            rows = {key: r[:, sl[key]] for key in ("q", "qd", "y", "y_meas", "y_hat",
+                                                    "theta_hat", "sigma", "tau", "y_d")}
+            rows.update(t=tt[:m], zeta_1=r[:, sl["zeta_1"]][:, 0])
             # the per-sample loop's checks, in its order
             dy0, dy1 = y[:, 0] - center[0], y[:, 1] - center[1]
             bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
@@ -240,6 +295,8 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             rec.add(rows, m)
             xc_in[:] = XC[m - 1]
             xp_in[:] = XP[m - 1]
+            if ring:
+                fr_in[:] = FR[m - 1]
             k0 += m
             if bar is not None:
                 bar.update(m)
