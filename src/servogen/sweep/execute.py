@@ -11,7 +11,7 @@ RunPoint` objects (nothing but data crosses to the workers):
    hash of its C source, in the worker's build folder (shared by the worker processes of
    one machine); the runs then find it built;
 3. **run** (:func:`run_point`): each run through :func:`servogen.sim.simulate` on the
-   fused loop, compiled (the per-sample loop when the measurement is not ideal). A run
+   fused loop, compiled (the per-sample loop when the measurement is rounded). A run
    that diverges, meets a singular configuration or raises becomes a row with its status
    and message; the sweep goes on.
 
@@ -63,8 +63,8 @@ def _scenario(point):
 
 def _simulate(point, build_dir=None, duration=None, checked=False):
     """The one call that runs a point: its scenario on the fused loop, compiled (the
-    simulator falls back to the per-sample loop, compiled, when the measurement is not
-    ideal). ``checked``: :func:`check_point` passed, workspace included, so the simulator
+    simulator falls back to the per-sample loop, compiled, when the measurement is
+    rounded). ``checked``: :func:`check_point` passed, workspace included, so the simulator
     does not check the trajectory's workspace a second time."""
     from servogen.sim.runner import simulate
 
@@ -119,11 +119,20 @@ def run_point(point, build_dir=None, checked=False):
 
 def library_key(point):
     """Runs with the same key use the same compiled libraries (see :data:`RUN_ONLY`):
-    one per robot, law, trajectory kind, plant integration and loop (fused or not)."""
+    one per robot, law, trajectory kind, plant integration and loop (fused or not, and
+    the fused loop's frame ring for a frame rate or latency)."""
+    from servogen.sim.camera import Measurement
+    from servogen.sim.fused import ring_size
+
     d = {k: v for k, v in point.scenario.items() if k not in RUN_ONLY}
     m = point.scenario.get("measurement", {})
-    fused = not (m.get("quantize", False) or m.get("latency", 0)
-                 or m.get("frame_rate") is not None)
+    if m.get("quantize", False):
+        fused = False  # the per-sample loop
+    elif m.get("latency", 0) or m.get("frame_rate") is not None:  # held frames: a ring size
+        meas = Measurement(frame_rate=m.get("frame_rate"), latency=m.get("latency", 0.0))
+        fused = ring_size(*meas.frame_samples(float(point.scenario.get("T", 1e-3))))
+    else:
+        fused = True
     d["plant"] = {k: v for k, v in d.get("plant", {}).items() if k not in ("pi_scale", "pi_true")}
     traj = dict(d.get("trajectory", {}))
     if traj.get("kind", "circle") == "circle":  # the circle's values are inputs
