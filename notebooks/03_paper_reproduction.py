@@ -14,7 +14,7 @@
 # %% [markdown]
 # # 03 — Reproducing the paper's experiment
 #
-# The scenario `paper-circle` (SCENARIOS.md): the A465 arm in its vertical plane, seen by
+# The scenario `paper-circle` (docs/scenarios.md): the A465 arm in its vertical plane, seen by
 # a fixed camera, tracks the image circle (52)
 #
 # $$y_d(t) = \begin{bmatrix}60\sin(0.2t) + 265\\ -60\cos(0.2t) + 185\end{bmatrix}\ \text{px}$$
@@ -244,7 +244,7 @@ for label, r in results.items():
     assert max(m["tracking_max_px"]) < 2.0, (label, m["tracking_max_px"])
     # over 10-20 s the misaligned camera's observer is still settling (0.25 px; 0.12 px over 15-40 s)
     assert max(m["observation_max_px"]) < 0.3, (label, m["observation_max_px"])
-    assert m["theta_hat_in_bounds"], label
+    assert m["theta_hat_in_bounds"] is not False, label  # None: the non-adaptive law has no bounds
 # the adaptive law tracks better than the non-adaptive one
 assert max(results["0°"].metrics()["tracking_rms_px"]) < max(results["non-adaptive 0°"].metrics()["tracking_rms_px"])
 
