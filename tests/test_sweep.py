@@ -236,8 +236,10 @@ values = ["up"]
     from servogen.sweep.run import sweep
 
     df = sweep(_write(tmp_path, text), client=client, out=out, figures=True)
-    assert list(df["status"]) == ["diverged", "ok"]
-    assert df["message"][0].startswith("diverged at sample") and df["message"][1] == ""
+    # Gamma = 10 at 45 deg blows up within one sample: the plant state turns NaN before the
+    # image leaves y_bound, which the simulator reports as "non-finite" (docs/runtime.md)
+    assert list(df["status"]) == ["non-finite", "ok"]
+    assert df["message"][0].startswith("non-finite at sample") and df["message"][1] == ""
     assert np.isnan(df["tracking_worst_px"][0]) and df["tracking_worst_px"][1] > 0
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["state"] == "finished" and doc["totals"]["diverged"] == 1

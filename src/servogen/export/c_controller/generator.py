@@ -85,6 +85,9 @@ def _offsets(fields):
     return out, i
 
 
+_UNBOUNDED = 1e300  # |theta_hat| never reaches it; finite, so it prints as a C literal
+
+
 def _vals(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
@@ -93,6 +96,9 @@ def param_fields(config, trajectory):
     """Layout and default values of ``<name>_params`` for a controller configuration
     (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory."""
     g, p, b, tr = config.gains, config.p, config.bounds, trajectory
+    if b is None:  # the non-adaptive law has no estimate to bound: bounds that never bite
+        wide = np.full(p, _UNBOUNDED)
+        b = types.SimpleNamespace(L=-wide, l=-wide, u=wide, U=wide)
     return [
         Field("T", 1, "sample time (s)", (config.T,)),
         Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
