@@ -242,7 +242,7 @@ values = ["up"]
     assert df["message"][0].startswith("non-finite at sample") and df["message"][1] == ""
     assert np.isnan(df["tracking_worst_px"][0]) and df["tracking_worst_px"][1] > 0
     doc = json.loads((out / "sweep.json").read_text())
-    assert doc["state"] == "finished" and doc["totals"]["diverged"] == 1
+    assert doc["state"] == "finished" and doc["totals"]["non-finite"] == 1
     assert doc["totals"]["ok"] == 1 and doc["versions"]["casadi"]
     assert doc["spec"]["axis"][0]["values"] == [10.0, 100.0]
     assert (out / "figures" / "line.png").stat().st_size > 1000

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 METRIC = "tracking_worst_px"
-MARK = {"diverged": "x", "singular": "s", "error": "!"}
+MARK = {"diverged": "x", "non-finite": "+", "singular": "s", "lost": "v", "interrupted": "o",
+        "error": "!"}
 
 
 def _fmt(v):

@@ -27,7 +27,7 @@ RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
 PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observation_rms_px")
 TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a row's identity
-STATUSES = ("ok", "diverged", "singular", "error")
+STATUSES = ("ok", "diverged", "non-finite", "singular", "lost", "interrupted", "error")
 
 
 def metric_columns(n_joints, theta_names):
