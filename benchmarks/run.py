@@ -1,9 +1,10 @@
 """servogen benchmark suite (``make bench``): writes BENCHMARKS.md and
 benchmarks/generation_scaling.png.
 
-    python benchmarks/run.py [--sections 1 2 3 4 5 6] [--with-puma | --no-puma]
+    python benchmarks/run.py [--sections 1 2 ... 11] [--quick] [--with-puma | --no-puma]
                              [--peer-python PY --peer-path DIR]
                              [--out BENCHMARKS.md] [--json results.json]
+    python benchmarks/run.py --from-json results.json [--out FILE]   # report only
 
 Sections:
 
@@ -20,6 +21,19 @@ Sections:
    or ``$SERVOGEN_PEER_PYTHON`` / ``$SERVOGEN_PEER_PATH`` give a Python with numpy < 2 and
    a SymPyBotics checkout; skipped with a note otherwise), ``a465_planar``'s inverse
    dynamics beside four libm trig calls, forward dynamics beside Pinocchio's ABA.
+
+Sections 7-11 run the standalone scripts as subprocesses of this Python and put their
+Markdown tables (and, through their ``--json``, the targets' numbers) in the report; a
+script that fails shows its last stderr lines there instead of stopping the suite.
+``--quick`` runs their quick variants (a smoke run, not for BENCHMARKS.md):
+
+7. ``bench_sweep.py --robustness`` (quick: without ``--robustness``): whole-process
+   ``servogen simulate``, sweeps on a LocalCluster and on a scheduler;
+8. ``bench_c_controller.py --instructions`` (quick: fewer samples, no callgrind): the
+   exported C controller and plant step;
+9. ``measure_mujoco.py`` (quick: ``--skip-rendered``): MuJoCo plant, rendered camera;
+10. ``bench_long_run.py`` (quick: ``--quick``): memory and wall time of long runs;
+11. ``bench_urdf.py`` (quick: the UR5 only): UR5 and Panda from URDF against Pinocchio.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -377,48 +391,113 @@ def plot(gen, path):
     plt.close(fig)
 
 
+# ------------------------------------------------------------------------------ sections 7-11
+# The standalone scripts, each run as a subprocess of this Python: (result key, script,
+# full arguments, --quick arguments, takes --json, heading, what it measures).
+SCRIPTS = {
+    7: ("sweep", "bench_sweep.py", ["--robustness"], [], True,
+        "Sweeps and the whole process (issue 11)",
+        "`servogen simulate paper-circle` as a whole process and its loop alone; "
+        "`servogen sweep paper-gamma` on a LocalCluster (cold, warm) and on a scheduler with "
+        "two workers, and `paper-robustness`: wall time, runs/s, per-run overhead beyond the loop."),
+    8: ("c_controller", "bench_c_controller.py", ["--instructions"],
+        ["--samples", "2000", "--repeats", "3", "--rounds", "2"], True,
+        "Exported C controller and plant (issue 13)",
+        "`servogen export-controller paper-circle`'s controller step and plant step (10 RK4 "
+        "substeps) in the exported `bench` program's C loop, beside the runtime's own "
+        "generated code with the same flags; ns per call (and callgrind instructions per call)."),
+    9: ("mujoco", "measure_mujoco.py", [], ["--skip-rendered"], True,
+        "MuJoCo plant and rendered camera (issue 12)",
+        "the MuJoCo plant against servogen's plant in open loop (2 s) and in the closed "
+        "`paper-circle` loop, the rendered camera's centroid against the projected target and "
+        "its closed loop at 60 Hz, and the render/extraction time per frame."),
+    10: ("long_run", "bench_long_run.py", [], ["--quick"], False,
+         "Long runs: memory and wall time (issue 15)",
+         "40 s, 10 min and 1 h closed loops, each in a fresh process: samples, rows kept, "
+         "record size, peak resident memory, loop and process wall time."),
+    11: ("urdf", "bench_urdf.py", [], ["--robots", "ur5"], True,
+         "Robots from URDF: UR5 and Franka Panda (issue 14)",
+         "generation from the example-robot-data URDFs (parse, derive, convert, write, compile) "
+         "and `inverse_dynamics` per call from Python (compiled loader) and natively, beside "
+         "Pinocchio's `rnea` on the same URDF."),
+}
+
+
+SECTION_KEYS = {1: "calls", 2: "native", 3: "controller", 4: "simulation", 5: "generation",
+                6: "codegen", **{n: spec[0] for n, spec in SCRIPTS.items()}}
+
+
+def section_script(number, work, quick=False, tail=15):
+    """Run section ``number``'s script (``SCRIPTS``) as a subprocess of this Python and
+    return its Markdown (stdout), its ``--json`` numbers, the command, the wall time and,
+    when it fails, its last ``tail`` stderr lines (stderr is echoed as it comes)."""
+    import collections
+
+    key, script, full, quick_args, has_json, _, _ = SCRIPTS[number]
+    args = list(quick_args if quick else full)
+    shown = " ".join(["python", f"benchmarks/{script}", *args])
+    jpath = Path(work) / f"{key}.json"
+    cmd = [sys.executable, str(HERE / script), *args] + (["--json", str(jpath)] if has_json else [])
+    last = collections.deque(maxlen=tail)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile("w+") as out:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.PIPE, text=True, cwd=REPO)
+        for line in proc.stderr:
+            last.append(line.rstrip("\n"))
+            log(f"  [{key}] {line.rstrip()}")
+        rc = proc.wait()
+        out.seek(0)
+        md = out.read()
+    r = {"script": script, "command": shown, "quick": quick, "returncode": rc,
+         "seconds": time.perf_counter() - t0, "markdown": md}
+    if rc != 0:
+        r["stderr_tail"] = list(last)
+    if has_json and rc == 0 and jpath.exists():
+        r["data"] = json.loads(jpath.read_text())
+    return r
+
+
+def section_script_markdown(number, r):
+    key, script, _, _, _, heading, what = SCRIPTS[number]
+    L = [f"## {number}. {heading}", "",
+         f"Measures {what} Command: `{r['command']}`"
+         + (" (the quick variant, `run.py --quick`)" if r.get("quick") else "")
+         + f"; {r['seconds']:.0f} s in this run.", ""]
+    if r["returncode"] != 0:
+        L += [f"**Failed** (exit code {r['returncode']}); its last stderr lines:", "", "```"]
+        L += r.get("stderr_tail", []) + ["```", ""]
+        return L
+    for line in r["markdown"].strip().splitlines():  # the script's headings sit below ours
+        L.append("##" + line if line.startswith("#") else line)
+    return L + [""]
+
+
 # ------------------------------------------------------------------------------ report
+def _ok(res, key):
+    """Section ``key``'s result when it ran (and, for a script section, succeeded)."""
+    r = res.get(key)
+    if r is None or ("returncode" in r and r["returncode"] != 0):
+        return None
+    return r
+
+
 def targets_table(res):
-    out = ["| target | goal | measured | met |", "|---|---|---|---|"]
+    out = ["| issue | target | goal | measured | met |", "|---|---|---|---|---|"]
+    issue = [""]
 
     def row(what, goal, val, ok, note=""):
-        out.append(f"| {what} | {goal} | {val}{note} | {'yes' if ok else '**no**'} |")
+        met = "—" if ok is None else "yes" if ok else "**no**"
+        out.append(f"| {issue[0]} | {what} | {goal} | {val}{note} | {met} |")
 
-    if "calls" in res:
-        rows = [r for r in res["calls"]["rows"] if r["backend"] == "compiled"]
-        worst = max(rows, key=lambda r: r["fast_args"][0])
-        best = max(r["fast"][0] for r in rows)
-        row("two-link functions from Python, compiled loader", "≤ 2 µs per call",
-            f"`fast()` ≤ {best * 1e6:.2f} µs, `fast(*args)` ≤ {worst['fast_args'][0] * 1e6:.2f} µs "
-            f"(slowest: {worst['function']})", worst["fast_args"][0] <= 2e-6)
-    if "native" in res:
-        r = next(r for r in res["native"]["rows"] if r["function"] == "inverse_dynamics")
-        row("native generated `inverse_dynamics`", "≤ 50 ns", f"{r['native'][0] * 1e9:.1f} ns",
-            r["native"][0] <= 50e-9)
-    if "controller" in res:
-        rows = res["controller"]["rows"]
-        rt = min((r for r in rows if r["path"].startswith("runtime")), key=lambda r: r["step"][0])
-        ws = min((r for r in rows if r["path"].startswith("runtime") and "compile=True" in r["path"]),
-                 key=lambda r: r["step"][0])
-        row("adaptive controller step from Python, runtime", "≤ 20 µs",
-            f"{rt['step'][0] * 1e6:.1f} µs ({rt['path']})", rt["step"][0] <= 20e-6)
-        row("adaptive controller step from Python, compiled law", "≤ 5 µs",
-            f"{ws['step'][0] * 1e6:.2f} µs ({ws['path']})", ws["step"][0] <= 5e-6)
-    if "simulation" in res:
-        rows = [r for r in res["simulation"]["rows"] if r["status"] == "ok"]
-        best = min(rows, key=lambda r: r["wall"])
-        row("40 s paper-circle run", "≤ 1 s wall (≥ 40× real time)",
-            f"{best['wall']:.2f} s, {best['rate']:.0f}× ({best['path']})", best["wall"] <= 1.0)
-    if "generation" in res:
-        r = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
-        row("six-joint planar arm derived, exported, compiled", "≤ 3 s",
-            f"{r['total']:.1f} s (derive {r['derive']:.1f}, convert {r['convert']:.1f}, "
-            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 3)
-        p = next((r for r in res["generation"]["rows"] if r["robot"] == "puma560"), None)
-        if p:
-            row("puma560 derived, exported, compiled", "≤ 10 s",
-                f"{p['total']:.1f} s (derive {p['derive']:.1f}, convert {p['convert']:.1f}, "
-                f"write {p['write']:.1f}, compile {p['compile']:.1f})", p["total"] <= 10)
+    def missing(key, what, goal, why=None):
+        r = res.get(key)
+        if why is None:
+            why = ("not run" if r is None else
+                   f"failed (section {key}, exit code {r['returncode']})")
+        row(what, goal, why, None)
+
+    # ---- issue 10: generated code against its peer, generation time
+    issue[0] = "10"
     if "codegen" in res:
         cg = res["codegen"]
         # ratios of the fastest decile (p10) of interleaved runs: interference on a shared
@@ -433,7 +512,7 @@ def targets_table(res):
                 f"{sg[0] / peer[0]:.2f}×; `_theta`: {th[1] / peer[1]:.2f}×)", sg[1] / peer[1] <= 0.8)
         else:
             row("puma560 `inverse_dynamics` native vs SymPyBotics' C", "≤ 0.8×",
-                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg[0] * 1e9:.0f} ns", False)
+                f"peer not run ({cg['peer'].get('skipped', '')}); servogen {sg[0] * 1e9:.0f} ns", None)
         po = cg.get("peer_ops", {})
         ar = cg["arith"]["regressor"]
         row("puma560 base regressor (6×42), arithmetic SX operations", "≤ 1,200",
@@ -444,6 +523,133 @@ def targets_table(res):
         row("a465_planar `inverse_dynamics` native vs four libm trig calls, same loop (p10)", "≤ 1×",
             f"{a['inverse_dynamics'][1] / a['trig4'][1]:.2f}× ({a['inverse_dynamics'][1] * 1e9:.1f} vs "
             f"{a['trig4'][1] * 1e9:.1f} ns)", a["inverse_dynamics"][1] <= a["trig4"][1])
+    else:
+        missing("codegen", "puma560 `inverse_dynamics` native vs SymPyBotics' C", "≤ 0.8×")
+        missing("codegen", "puma560 base regressor (6×42), arithmetic SX operations", "≤ 1,200")
+        missing("codegen", "a465_planar `inverse_dynamics` native vs four libm trig calls", "≤ 1×")
+    p = None
+    if "generation" in res:
+        p = next((r for r in res["generation"]["rows"] if r["robot"] == "puma560"), None)
+    if p:
+        row("puma560 derived, exported, compiled", "≤ 10 s",
+            f"{p['total']:.1f} s (derive {p['derive']:.1f}, convert {p['convert']:.1f}, "
+            f"write {p['write']:.1f}, compile {p['compile']:.1f})", p["total"] <= 10)
+    else:
+        missing("generation", "puma560 derived, exported, compiled", "≤ 10 s",
+                "not run (`--no-puma`)" if "generation" in res else None)
+    if "generation" in res:
+        r = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
+        row("six-joint planar arm derived, exported, compiled", "≤ 3 s",
+            f"{r['total']:.1f} s (derive {r['derive']:.1f}, convert {r['convert']:.1f}, "
+            f"write {r['write']:.1f}, compile {r['compile']:.1f})", r["total"] <= 3)
+    else:
+        missing("generation", "six-joint planar arm derived, exported, compiled", "≤ 3 s")
+
+    # ---- issue 11: whole process, loop, sweeps
+    issue[0] = "11"
+    sw = _ok(res, "sweep")
+    if sw and "data" in sw:
+        s = sw["data"]["simulate"]
+        row("`servogen simulate paper-circle` whole process (cached library)", "≥ 40× real time",
+            f"{s['process_x_real']:.0f}× ({s['process_s']:.2f} s)", s["process_x_real"] >= 40)
+        row("the 40 s run's loop alone (fused, compiled)", "≥ 400× real time",
+            f"{s['loop_x_real']:.0f}× ({s['loop_s'] * 1e3:.0f} ms)", s["loop_x_real"] >= 400)
+        ov = {k: v["overhead_per_run_s"] for k, v in sw["data"].items()
+              if k != "simulate" and "cold" not in k and v.get("overhead_per_run_s") is not None}
+        if ov:
+            worst = max(ov.values())
+            row("sweep per-run overhead beyond the loop (warm)", "≤ 50 ms",
+                ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in ov.items()), worst <= 0.05)
+        else:
+            missing("sweep", "sweep per-run overhead beyond the loop (warm)", "≤ 50 ms",
+                    "not reported")
+    else:
+        missing("sweep", "`servogen simulate paper-circle` whole process", "≥ 40× real time")
+        sim = res.get("simulation")
+        if sim:
+            best = max((r for r in sim["rows"] if r["status"] == "ok"), key=lambda r: r["rate"])
+            row("the 40 s run's loop alone (section 4)", "≥ 400× real time",
+                f"{best['rate']:.0f}× ({best['path']})", best["rate"] >= 400)
+        else:
+            missing("sweep", "the 40 s run's loop alone (fused, compiled)", "≥ 400× real time")
+        missing("sweep", "sweep per-run overhead beyond the loop (warm)", "≤ 50 ms")
+
+    # ---- issue 12: MuJoCo plant and rendered camera
+    issue[0] = "12"
+    mj = _ok(res, "mujoco")
+    if mj and "data" in mj:
+        cl = mj["data"]["closed_loop"]
+        ren = cl.get("MuJoCo plant + rendered camera 60 Hz")
+        if ren:
+            row("rendered centroid vs projected target, max over the run (640×480)", "≤ 0.5 px",
+                f"{ren['centroid_max_px']:.3f} px (mean {ren['centroid_mean_px']:.3f})",
+                ren["centroid_max_px"] <= 0.5)
+            tr = max(ren["tracking_max_px"])
+            row("rendered camera closed loop, max tracking error after 15 s (60 Hz)", "≤ 2 px",
+                f"{tr:.3f} px ({ren['status']})", tr <= 2 and ren["status"] == "ok")
+        else:
+            for what, goal in (("rendered centroid vs projected target, max", "≤ 0.5 px"),
+                               ("rendered camera closed loop, max tracking error after 15 s",
+                                "≤ 2 px")):
+                missing("mujoco", what, goal, "not run (`--skip-rendered`)")
+        sv, mp = cl.get("servogen plant"), cl.get("MuJoCo plant, frictionloss")
+        if sv and mp:
+            d = max(abs(a - b) for k in ("tracking_max_px", "observation_max_px")
+                    for a, b in zip(mp[k], sv[k]))
+            row("MuJoCo plant + model camera: paper-circle metrics vs servogen's plant", "≤ 0.05 px",
+                f"{d:.4f} px (largest difference of the max tracking / observation errors "
+                "after 15 s)", d <= 0.05)
+    else:
+        missing("mujoco", "rendered centroid vs projected target, max", "≤ 0.5 px")
+        missing("mujoco", "rendered camera closed loop, max tracking error after 15 s", "≤ 2 px")
+        missing("mujoco", "MuJoCo plant + model camera: metrics vs servogen's plant", "≤ 0.05 px")
+
+    # ---- issue 13: exported C controller, with the exported build's flags (first row)
+    issue[0] = "13"
+    cc = _ok(res, "c_controller")
+    if cc and "data" in cc and cc["data"]:
+        r0 = cc["data"][0]
+        e = r0["exported"]
+        c_ns, p_ns = e["controller_step_ns"][0], e["plant_step_ns"][0]
+        row(f"exported controller step (C loop, `{r0['flags']}`)", "≤ 0.5 µs",
+            f"{c_ns:.0f} ns (min {e['controller_step_ns'][1]:.0f})", c_ns <= 500)
+        row(f"exported plant step, 10 RK4 substeps (`{r0['flags']}`)", "≤ 2 µs",
+            f"{p_ns:.0f} ns (min {e['plant_step_ns'][1]:.0f})", p_ns <= 2000)
+    else:
+        missing("c_controller", "exported controller step (C loop)", "≤ 0.5 µs")
+        missing("c_controller", "exported plant step, 10 RK4 substeps", "≤ 2 µs")
+
+    # ---- first round (issues 1-8): kept for comparison, labelled
+    issue[0] = "1st round"
+    if "calls" in res:
+        rows = [r for r in res["calls"]["rows"] if r["backend"] == "compiled"]
+        worst = max(rows, key=lambda r: r["fast_args"][0])
+        best = max(r["fast"][0] for r in rows)
+        row("two-link functions from Python, compiled loader", "≤ 2 µs per call",
+            f"`fast()` ≤ {best * 1e6:.2f} µs, `fast(*args)` ≤ {worst['fast_args'][0] * 1e6:.2f} µs "
+            f"(slowest: {worst['function']})", worst["fast_args"][0] <= 2e-6)
+    else:
+        missing("calls", "two-link functions from Python, compiled loader", "≤ 2 µs per call")
+    if "native" in res:
+        r = next(r for r in res["native"]["rows"] if r["function"] == "inverse_dynamics")
+        row("native generated `inverse_dynamics`", "≤ 50 ns", f"{r['native'][0] * 1e9:.1f} ns",
+            r["native"][0] <= 50e-9)
+    else:
+        missing("native", "native generated `inverse_dynamics`", "≤ 50 ns")
+    if "controller" in res:
+        rows = res["controller"]["rows"]
+        rt = min((r for r in rows if r["path"].startswith("runtime")), key=lambda r: r["step"][0])
+        ws = min((r for r in rows if r["path"].startswith("runtime") and "compile=True" in r["path"]),
+                 key=lambda r: r["step"][0])
+        row("adaptive controller step from Python, runtime", "≤ 20 µs",
+            f"{rt['step'][0] * 1e6:.1f} µs ({rt['path']})", rt["step"][0] <= 20e-6)
+        row("adaptive controller step from Python, compiled law", "≤ 5 µs",
+            f"{ws['step'][0] * 1e6:.2f} µs ({ws['path']})", ws["step"][0] <= 5e-6)
+    else:
+        missing("controller", "adaptive controller step from Python", "≤ 20 µs / ≤ 5 µs compiled")
+    out += ["", "Issue 14 (URDF robots) and issue 15 (long runs) set no timing targets; their "
+            "numbers are in sections 11 and 10. The first-round targets are kept for "
+            "comparison; the 40 s run's \"≤ 1 s wall\" is superseded by issue 11's ≥ 400×."]
     return out
 
 
@@ -572,6 +778,12 @@ def markdown(res, mach, elapsed, with_puma):
         L += ["", "![generation scaling](benchmarks/generation_scaling.png)", ""]
     if "codegen" in res:
         L += section_codegen_markdown(res["codegen"])
+    for number, spec in SCRIPTS.items():
+        if spec[0] in res:
+            L += section_script_markdown(number, res[spec[0]])
+    absent = [f"{n} ({k})" for n, k in SECTION_KEYS.items() if k not in res]
+    if absent:
+        L += ["Sections not run in this report: " + ", ".join(absent) + ".", ""]
     return "\n".join(L) + "\n"
 
 
@@ -625,7 +837,10 @@ def section_codegen_markdown(cg):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sections", nargs="*", type=int, default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--sections", nargs="*", type=int, default=list(SECTION_KEYS),
+                    choices=list(SECTION_KEYS))
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run: sections 7-11 run their scripts' quick variants")
     ap.add_argument("--peer-python", default=os.environ.get("SERVOGEN_PEER_PYTHON"),
                     help="a Python with numpy<2 and sympy for SymPyBotics (section 6)")
     ap.add_argument("--peer-path", default=os.environ.get("SERVOGEN_PEER_PATH"),
@@ -646,7 +861,7 @@ def main(argv=None):
         return 0
     t_start = time.perf_counter()
     mach = machine()
-    res = {}
+    res, timings = {}, {}
     with tempfile.TemporaryDirectory(prefix="servogen-bench-") as work:
         os.environ.setdefault("SERVOGEN_BUILD_DIR", str(Path(work) / "build"))
         steps = {1: ("calls", section_calls), 2: ("native", lambda: section_native(work)),
@@ -654,20 +869,25 @@ def main(argv=None):
                  4: ("simulation", lambda: section_simulation(work)),
                  5: ("generation", lambda: section_generation(work, a.puma)),
                  6: ("codegen", lambda: section_peer(work, a.peer_python, a.peer_path))}
+        for n in SCRIPTS:
+            steps[n] = (SCRIPTS[n][0], lambda n=n: section_script(n, work, a.quick))
         for s in a.sections:
             key, fn = steps[s]
             t0 = time.perf_counter()
             log(f"section {s} ({key}) ...")
             res[key] = fn()
             log(f"section {s} done in {time.perf_counter() - t0:.0f} s")
+            timings[s] = time.perf_counter() - t0
     if "generation" in res:
         plot(res["generation"], a.plot)
     elapsed = time.perf_counter() - t_start
     mach["loadavg_end"] = os.getloadavg()[0]
     a.out.write_text(markdown(res, mach, elapsed, a.puma))
-    log(f"wrote {a.out} in {elapsed:.0f} s")
+    log(f"wrote {a.out} in {elapsed:.0f} s; per section: "
+        + ", ".join(f"{k} {v:.0f} s" for k, v in timings.items()))
     if a.json:
-        a.json.write_text(json.dumps({"machine": mach, "results": res, "elapsed": elapsed}, indent=1))
+        a.json.write_text(json.dumps({"machine": mach, "results": res, "elapsed": elapsed,
+                                      "section_seconds": timings}, indent=1))
     return 0
 
 
