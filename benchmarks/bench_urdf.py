@@ -37,7 +37,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _harness import c_harness, compile_object, fmt_t, spread  # noqa: E402
+from _harness import c_harness, compile_object, fmt_t, spread
 
 # name: (file in example-robot-data, base link, tip link, joints held at zero)
 ROBOTS = {
@@ -76,13 +76,12 @@ def pin_q(model, q):
 
 def bench_robot(name, work: Path, log=lambda *a: None):
     import pinocchio as pin
+    import yourdfpy  # noqa: F401  (imported before the clock: parse times the parsing)
 
     import servogen
     from servogen.export.c_code import c_identifier, compile_shared
     from servogen.export.generate import generate
     from servogen.robots.urdf import load_urdf
-
-    import yourdfpy  # noqa: F401  (imported before the clock: parse times the parsing)
 
     rel, base, tip, held = ROBOTS[name]
     urdf = erd_file(rel)
@@ -140,19 +139,19 @@ def bench_robot(name, work: Path, log=lambda *a: None):
 
 
 def markdown(rows, load):
-    L = [f"Load average {load[0]:.2f} at the start, {load[1]:.2f} at the end, "
-         f"{os.cpu_count()} cores. Generation in seconds; per call: median (10th–90th "
-         "percentile).", "",
-         "| robot (URDF, base → tip) | joints | base params | parse | derive | convert | write "
-         "| compile | total |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    L = [(f"Load average {load[0]:.2f} at the start, {load[1]:.2f} at the end, "
+          f"{os.cpu_count()} cores. Generation in seconds; per call: median (10th–90th "
+          "percentile)."), "",
+         ("| robot (URDF, base → tip) | joints | base params | parse | derive | convert | write "
+          "| compile | total |"), "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         g = r["generation"]
         held = f", {', '.join(r['held'])} held" if r["held"] else ""
         L.append(f"| {r['robot']} (`{Path(r['urdf']).name}`, {r['base']} → {r['tip']}{held}) | "
                  f"{r['n']} | {r['n_theta']} | {g['parse']:.2f} | {g['derive']:.2f} | "
                  f"{g['convert']:.2f} | {g['write']:.2f} | {g['compile']:.2f} | {g['total']:.1f} |")
-    L += ["", "| robot | `inverse_dynamics` ops | `fast()`, µs | `fast(*args)`, µs | native, ns | "
-          "Pinocchio `rnea`, µs | agree (N m) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    L += ["", ("| robot | `inverse_dynamics` ops | `fast()`, µs | `fast(*args)`, µs | native, ns | "
+               "Pinocchio `rnea`, µs | agree (N m) |"), "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         L.append(f"| {r['robot']} | {r['tau_instructions']} | {fmt_t(r['python']['fast'])} | "
                  f"{fmt_t(r['python']['fast_args'])} | {fmt_t(r['native'], 'ns')} | "
