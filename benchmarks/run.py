@@ -592,13 +592,20 @@ def targets_table(res):
                                ("rendered camera closed loop, max tracking error after 15 s",
                                 "≤ 2 px")):
                 missing("mujoco", what, goal, "not run (`--skip-rendered`)")
-        sv, mp = cl.get("servogen plant"), cl.get("MuJoCo plant, frictionloss")
+        sv = cl.get("servogen plant")
+
+        def diff(mp):  # largest difference of the max tracking / observation errors after 15 s
+            return max(abs(a - b) for k in ("tracking_max_px", "observation_max_px")
+                       for a, b in zip(mp[k], sv[k]))
+
+        mp, mt = cl.get("MuJoCo plant, frictionloss"), cl.get("MuJoCo plant, tanh")
         if sv and mp:
-            d = max(abs(a - b) for k in ("tracking_max_px", "observation_max_px")
-                    for a, b in zip(mp[k], sv[k]))
-            row("MuJoCo plant + model camera: paper-circle metrics vs servogen's plant", "≤ 0.05 px",
+            d = diff(mp)
+            row("MuJoCo plant (default `frictionloss`) + model camera: paper-circle metrics vs "
+                "servogen's plant", "≤ 0.05 px",
                 f"{d:.4f} px (largest difference of the max tracking / observation errors "
-                "after 15 s)", d <= 0.05)
+                "after 15 s)" + (f"; `friction = \"tanh\"` (servogen's friction law): "
+                                 f"{diff(mt):.4f} px" if mt else ""), d <= 0.05)
     else:
         missing("mujoco", "rendered centroid vs projected target, max", "≤ 0.5 px")
         missing("mujoco", "rendered camera closed loop, max tracking error after 15 s", "≤ 2 px")

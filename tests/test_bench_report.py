@@ -1,0 +1,108 @@
+"""benchmarks/run.py assembles BENCHMARKS.md from a saved results file (``--from-json``):
+the script sections 7-11 carry their scripts' tables under their headings with the command,
+the targets table takes its numbers from the scripts' JSON, a failed script shows its last
+stderr lines, and a section that was not run says so. The saved file is a real
+``run.py --quick --json`` run (tests/data/bench_results_quick.json); no timing is asserted."""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+run = pytest.importorskip("run")  # benchmarks/run.py
+
+SAVED = Path(__file__).parent / "data" / "bench_results_quick.json"
+
+
+def report(tmp_path, saved) -> str:
+    f = tmp_path / "results.json"
+    f.write_text(json.dumps(saved))
+    out = tmp_path / "BENCHMARKS.md"
+    assert run.main(["--from-json", str(f), "--out", str(out)]) == 0
+    return out.read_text()
+
+
+def targets(md: str) -> dict[str, list[str]]:
+    """Targets-table rows by issue column."""
+    block = md.split("## Targets", 1)[1].split("\n## ", 1)[0]
+    rows: dict[str, list[str]] = {}
+    for line in block.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if line.startswith("| ") and len(cells) == 5 and cells[0] not in ("issue", "---"):
+            rows.setdefault(cells[0], []).append(line)
+    return rows
+
+
+@pytest.fixture
+def saved():
+    return json.loads(SAVED.read_text())
+
+
+def test_every_script_section_is_assembled_with_its_table_and_command(tmp_path, saved):
+    md = report(tmp_path, saved)
+    res = saved["results"]
+    for n, (key, script, *_rest) in run.SCRIPTS.items():
+        heading = f"## {n}. {run.SCRIPTS[n][5]}"
+        assert heading in md, heading
+        sec = md.split(heading, 1)[1].split("\n## ", 1)[0]
+        assert f"`python benchmarks/{script}" in sec
+        assert res[key]["returncode"] == 0
+        table = [ln for ln in res[key]["markdown"].splitlines() if ln.startswith("|")]
+        assert table and all(ln in sec for ln in table), key
+    # a script's own top-level heading sits below the section's
+    assert "\n# " not in md.split("## Targets", 1)[1]
+    assert "Sections not run in this report:" in md and "1 (calls)" in md and "2 (native)" not in md
+
+
+def test_targets_take_the_scripts_numbers(tmp_path, saved):
+    rows = targets(report(tmp_path, saved))
+    res = saved["results"]
+    s = res["sweep"]["data"]["simulate"]
+    assert any(f"{s['process_x_real']:.0f}×" in r and "≥ 40× real time" in r for r in rows["11"])
+    assert any(f"{s['loop_x_real']:.0f}×" in r and "≥ 400×" in r for r in rows["11"])
+    assert any("overhead" in r and "ms" in r and "not run" not in r for r in rows["11"])
+    e = res["c_controller"]["data"][0]["exported"]
+    assert any(f"{e['controller_step_ns'][0]:.0f} ns" in r and "≤ 0.5 µs" in r for r in rows["13"])
+    assert any(f"{e['plant_step_ns'][0]:.0f} ns" in r and "≤ 2 µs" in r for r in rows["13"])
+    # the quick run skipped the rendered camera; the model-camera comparison is there
+    assert sum("not run (`--skip-rendered`)" in r for r in rows["12"]) == 2
+    assert any("≤ 0.05 px" in r and "px (largest" in r for r in rows["12"])
+    # sections 1, 3-6 were not run: their targets say so, with no verdict
+    assert all(r.endswith("| not run | — |") for r in rows["10"])
+    assert any("native generated `inverse_dynamics`" in r and "not run" not in r
+               for r in rows["1st round"])
+
+
+def test_a_failed_script_shows_its_stderr_and_a_missing_one_says_not_run(tmp_path, saved):
+    broken = copy.deepcopy(saved)
+    broken["results"]["mujoco"] = {**broken["results"]["mujoco"], "returncode": 1,
+                                   "markdown": "", "stderr_tail": ["Traceback (most recent call last):",
+                                                                   "RuntimeError: no OpenGL"]}
+    broken["results"]["mujoco"].pop("data", None)
+    del broken["results"]["c_controller"]
+    md = report(tmp_path, broken)
+    sec = md.split("## 9. ", 1)[1].split("\n## ", 1)[0]
+    assert "**Failed** (exit code 1)" in sec and "RuntimeError: no OpenGL" in sec
+    assert "## 8. " not in md and "8 (c_controller)" in md
+    rows = targets(md)
+    assert rows["12"] and all("failed" in r and r.endswith("| — |") for r in rows["12"])
+    assert rows["13"] and all("| not run | — |" in r for r in rows["13"])
+    assert "## 7. " in md and "## 11. " in md
+
+
+def test_rendered_camera_targets_when_the_full_mujoco_script_ran(tmp_path, saved):
+    full = copy.deepcopy(saved)
+    cl = full["results"]["mujoco"]["data"]["closed_loop"]
+    cl["MuJoCo plant + rendered camera 60 Hz"] = {
+        **cl["servogen plant"], "tracking_max_px": [0.61, 2.4], "frames": 2401,
+        "centroid_mean_px": 0.123, "centroid_max_px": 0.456}
+    rows = targets(report(tmp_path, full))["12"]
+    assert any("0.456 px (mean 0.123)" in r and r.endswith("| yes |") for r in rows)
+    assert any("2.400 px" in r and r.endswith("| **no** |") for r in rows)
+    assert not any("not run" in r for r in rows)
