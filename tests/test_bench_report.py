@@ -1,8 +1,9 @@
 """benchmarks/run.py assembles BENCHMARKS.md from a saved results file (``--from-json``):
 the script sections 7-11 carry their scripts' tables under their headings with the command,
 the targets table takes its numbers from the scripts' JSON, a failed script shows its last
-stderr lines, and a section that was not run says so. The saved file is a real
-``run.py --quick --json`` run (tests/data/bench_results_quick.json); no timing is asserted."""
+stderr lines, and a section that was not run says so. The saved file joins two real runs,
+``run.py --sections 2 7 8 9 10 11 --quick --json`` and ``run.py --sections 1 3 4 5 --no-puma
+--json`` (tests/data/bench_results_quick.json); no timing is asserted."""
 
 from __future__ import annotations
 
@@ -57,7 +58,10 @@ def test_every_script_section_is_assembled_with_its_table_and_command(tmp_path, 
         assert table and all(ln in sec for ln in table), key
     # a script's own top-level heading sits below the section's
     assert "\n# " not in md.split("## Targets", 1)[1]
-    assert "Sections not run in this report:" in md and "1 (calls)" in md and "2 (native)" not in md
+    for heading in ("## 1. ", "## 2. ", "## 3. ", "## 4. ", "## 5. "):
+        assert heading in md
+    assert "## 6. " not in md
+    assert "Sections not run in this report: 6 (codegen)." in md
 
 
 def test_targets_take_the_scripts_numbers(tmp_path, saved):
@@ -73,10 +77,13 @@ def test_targets_take_the_scripts_numbers(tmp_path, saved):
     # the quick run skipped the rendered camera; the model-camera comparison is there
     assert sum("not run (`--skip-rendered`)" in r for r in rows["12"]) == 2
     assert any("≤ 0.05 px" in r and "px (largest" in r for r in rows["12"])
-    # sections 1, 3-6 were not run: their targets say so, with no verdict
-    assert all(r.endswith("| not run | — |") for r in rows["10"])
-    assert any("native generated `inverse_dynamics`" in r and "not run" not in r
-               for r in rows["1st round"])
+    # section 6 was not run, nor puma560 in section 5: their targets say so, with no verdict
+    assert sum(r.endswith("| not run | — |") for r in rows["10"]) == 3
+    assert any("puma560 derived" in r and r.endswith("| not run (`--no-puma`) | — |")
+               for r in rows["10"])
+    p6 = next(r for r in res["generation"]["rows"] if r["robot"] == "planar6")
+    assert any("six-joint planar arm" in r and f"{p6['total']:.1f} s" in r for r in rows["10"])
+    assert len(rows["1st round"]) == 4 and not any("not run" in r for r in rows["1st round"])
 
 
 def test_a_failed_script_shows_its_stderr_and_a_missing_one_says_not_run(tmp_path, saved):
