@@ -113,3 +113,14 @@ def test_rendered_camera_targets_when_the_full_mujoco_script_ran(tmp_path, saved
     assert any("0.456 px (mean 0.123)" in r and r.endswith("| yes |") for r in rows)
     assert any("2.400 px" in r and r.endswith("| **no** |") for r in rows)
     assert not any("not run" in r for r in rows)
+
+
+def test_a_script_that_fails_is_captured_not_raised(tmp_path, monkeypatch):
+    spec = list(run.SCRIPTS[11])
+    spec[1], spec[2] = "no_such_script.py", []
+    monkeypatch.setitem(run.SCRIPTS, 11, tuple(spec))
+    r = run.section_script(11, tmp_path)
+    assert r["returncode"] != 0 and "data" not in r
+    assert any("no_such_script.py" in ln for ln in r["stderr_tail"])
+    md = "\n".join(run.section_script_markdown(11, r))
+    assert "**Failed**" in md and "no_such_script.py" in md
