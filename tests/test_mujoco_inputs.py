@@ -10,6 +10,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from arms import DH_PRISMATIC
+
 import servogen
 from servogen.export.generate import generate
 from servogen.robots import from_toml_text
@@ -36,49 +38,8 @@ Izz = 0.01
 fv = 2.0
 """
 
-SPATIAL = """\
-name = "{name}"
-kind = "spatial"
-convention = "{convention}"
-target = [0.02, 0.0, 0.05]
-[[links]]
-a = 0.1
-alpha = -1.5707963267948966
-d = 0.4
-offset = 0.3
-m = 5.0
-cx = 0.01
-cy = -0.05
-cz = 0.02
-Ixx = 0.1
-Ixy = 0.004
-Iyy = 0.12
-Izz = 0.05
-fv = 0.4
-[[links]]
-joint = "prismatic"
-a = 0.05
-alpha = 1.5707963267948966
-theta = 0.5
-offset = 0.2
-m = 2.0
-cx = 0.02
-cz = -0.1
-Ixx = 0.05
-Iyy = 0.06
-Iyz = -0.002
-Izz = 0.01
-fv = 1.5
-[[links]]
-a = 0.3
-alpha = 0.7
-d = 0.05
-m = 1.0
-cx = -0.1
-Ixx = 0.003
-Iyy = 0.02
-Izz = 0.02
-"""
+SPATIAL = DH_PRISMATIC.replace('convention = "{convention}"\n',
+                               'convention = "{convention}"\ntarget = [0.02, 0.0, 0.05]\n')
 
 
 def _urdf_chain(tmp):

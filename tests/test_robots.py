@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from arms import PLANAR_2
 
 from servogen.robots import (
     DescriptionError,
@@ -21,20 +22,7 @@ from servogen.robots import (
     preset_names,
 )
 
-PLANAR = """
-name = "arm"
-kind = "planar"
-[[links]]
-length = 0.3
-m = 1.0
-cx = 0.1
-Izz = 0.01
-[[links]]
-length = 0.2
-m = 0.5
-cx = 0.05
-Izz = 0.005
-"""
+PLANAR = "\n" + PLANAR_2
 
 SPATIAL = """
 name = "sarm"

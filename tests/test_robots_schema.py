@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import pytest
+from arms import PLANAR_2
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -27,20 +28,7 @@ from servogen.robots.schema import json_schema, json_schema_text
 
 REPO = Path(__file__).resolve().parents[1]
 
-PLANAR = """\
-name = "arm"
-kind = "planar"
-[[links]]
-length = 0.3
-m = 1.0
-cx = 0.1
-Izz = 0.01
-[[links]]
-length = 0.2
-m = 0.5
-cx = 0.05
-Izz = 0.005
-"""
+PLANAR = PLANAR_2
 
 SPATIAL_PRISMATIC = """\
 name = "stanford_like"
