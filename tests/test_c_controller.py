@@ -294,6 +294,24 @@ def test_init_status_for_bad_inputs(lib, recorded):
     assert lib.init(0.0, q0, y0) == OK
 
 
+def test_singular_status_follows_the_target_offset(lib, recorded):
+    """det J = l1 r sin(q2 + delta): with the target off the link's axis the singular
+    configuration moves to q2 = -delta, as in runtime/singularity.py."""
+    from servogen.export.c_controller.generator import _offsets, param_fields
+
+    run = _run(duration=0.1)
+    off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
+    q0, y0 = recorded["q"][0], recorded["y"][0]
+    assert lib.params[off["singular_offset"]] == pytest.approx(run.controller.singular_offset)
+    saved = lib.params[off["singular_offset"]].copy()
+    try:
+        lib.params[off["singular_offset"]] = 0.3
+        assert lib.init(0.0, [q0[0], -0.3], y0) == SINGULAR  # sin(q2 + delta) = 0
+        assert lib.init(0.0, [q0[0], 0.0], y0) == OK  # |sin(0.3)| well above singular_tol
+    finally:
+        lib.params[off["singular_offset"]] = saved
+
+
 def test_step_status_for_bad_inputs_leaves_state(lib, recorded):
     q, y, t = recorded["q"][10], recorded["y"][10], recorded["t"][10]
     assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK

@@ -92,17 +92,21 @@ def _vals(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
-def param_fields(config, trajectory):
+def param_fields(config, trajectory, singular_offset=0.0):
     """Layout and default values of ``<name>_params`` for a controller configuration
-    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory."""
+    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory;
+    ``singular_offset`` is ``delta`` of ``det J = l1 r sin(q2 + delta)``
+    (:func:`servogen.runtime.singularity.arm_geometry`: the target's offset angle)."""
     g, p, b, tr = config.gains, config.p, config.bounds, trajectory
     if b is None:  # the non-adaptive law has no estimate to bound: bounds that never bite
         wide = np.full(p, _UNBOUNDED)
         b = types.SimpleNamespace(L=-wide, l=-wide, u=wide, U=wide)
     return [
         Field("T", 1, "sample time (s)", (config.T,)),
-        Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
-              (config.singular_tol,)),
+        Field("singular_tol", 1, "fabs(sin(q_2 + singular_offset)) = |det J| / (l1 r) below "
+              "this: singular configuration", (config.singular_tol,)),
+        Field("singular_offset", 1, "delta of det J = l1 r sin(q_2 + delta) (rad)",
+              (float(singular_offset),)),
         Field("Lambda_z", 2, "observer gain (18), (20)", _vals(g.diag("Lambda_z"))),
         Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(g.diag("Lambda_y"))),
         Field("k_d", 1, "observer gain (19)", (g.k_d,)),
@@ -193,7 +197,7 @@ def step_graph(run, prefix):
     from servogen.runtime.law import law_function
 
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     cfg, traj = _symbolic_configuration(config, P)
     f = law_function(run.model, cfg, traj, parameters={"prm": prm})
     return _cse(f, f"{prefix}k_step")
@@ -204,7 +208,7 @@ def init_graph(run, prefix):
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0."""
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     _, traj = _symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
@@ -375,7 +379,7 @@ def template_values(run, name):
     p, n = config.p, model.n
     kc = [step_graph(run, f"{name}_"), init_graph(run, f"{name}_")]
     kp = plant_graphs(plant, f"{name}_plant_")
-    pf, sf = param_fields(config, run.trajectory), law_state_fields(p)
+    pf, sf = param_fields(config, run.trajectory, run.controller.singular_offset), law_state_fields(p)
     plf = plant_fields(plant, run.q0)
     sz, psz = work_sizes(kc), work_sizes(kp)
     return {
