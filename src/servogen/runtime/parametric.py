@@ -49,18 +49,28 @@ def _offsets(fields):
     return out, i
 
 
+_UNBOUNDED = 1e300  # |theta_hat| never reaches it; finite, so it prints as a C literal
+
+
 def _vals(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
-def param_fields(config, trajectory):
+def param_fields(config, trajectory, singular_offset=0.0):
     """Layout and default values of ``<name>_params`` for a controller configuration
-    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory."""
+    (:class:`~servogen.runtime.state.ControllerConfig`) and its circle trajectory;
+    ``singular_offset`` is ``delta`` of ``det J = l1 r sin(q2 + delta)``
+    (:func:`servogen.runtime.singularity.arm_geometry`: the target's offset angle)."""
     g, p, b, tr = config.gains, config.p, config.bounds, trajectory
+    if b is None:  # the non-adaptive law has no estimate to bound: bounds that never bite
+        wide = np.full(p, _UNBOUNDED)
+        b = types.SimpleNamespace(L=-wide, l=-wide, u=wide, U=wide)
     return [
         Field("T", 1, "sample time (s)", (config.T,)),
-        Field("singular_tol", 1, "fabs(sin(q_2)) below this: singular configuration",
-              (config.singular_tol,)),
+        Field("singular_tol", 1, "fabs(sin(q_2 + singular_offset)) = |det J| / (l1 r) below "
+              "this: singular configuration", (config.singular_tol,)),
+        Field("singular_offset", 1, "delta of det J = l1 r sin(q_2 + delta) (rad)",
+              (float(singular_offset),)),
         Field("Lambda_z", 2, "observer gain (18), (20)", _vals(g.diag("Lambda_z"))),
         Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(g.diag("Lambda_y"))),
         Field("k_d", 1, "observer gain (19)", (g.k_d,)),
@@ -89,7 +99,6 @@ def param_fields(config, trajectory):
         Field("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
         Field("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
     ]
-
 
 
 def _symbols(fields, name):

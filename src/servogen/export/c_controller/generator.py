@@ -92,7 +92,7 @@ def step_graph(run, prefix):
     from servogen.runtime.law import law_function
 
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     cfg, traj = _symbolic_configuration(config, P)
     f = law_function(run.model, cfg, traj, parameters={"prm": prm})
     return _cse(f, f"{prefix}k_step")
@@ -103,7 +103,7 @@ def init_graph(run, prefix):
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0."""
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory), "prm")
+    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     _, traj = _symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
@@ -274,7 +274,7 @@ def template_values(run, name):
     p, n = config.p, model.n
     kc = [step_graph(run, f"{name}_"), init_graph(run, f"{name}_")]
     kp = plant_graphs(plant, f"{name}_plant_")
-    pf, sf = param_fields(config, run.trajectory), law_state_fields(p)
+    pf, sf = param_fields(config, run.trajectory, run.controller.singular_offset), law_state_fields(p)
     plf = plant_fields(plant, run.q0)
     sz, psz = work_sizes(kc), work_sizes(kp)
     return {
