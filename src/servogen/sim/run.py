@@ -293,7 +293,7 @@ def make_run(scenario, **overrides):
                                             camera_model=cam_true, plant=plant))
     path = _choose_path(sc, ov)
     if path == "fused" and not fused_eligible(plant, meas):
-        path = "runtime"  # a disturbance function, solve_ivp or a non-ideal camera
+        path = "runtime"  # a disturbance function, solve_ivp or a rounded or rendered camera
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
