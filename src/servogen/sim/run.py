@@ -293,13 +293,13 @@ def make_run(scenario, **overrides):
                                             camera_model=cam_true, plant=plant))
     path = _choose_path(sc, ov)
     if path == "fused" and not fused_eligible(plant, meas):
-        path = "runtime"  # a disturbance function, solve_ivp or a non-ideal camera
+        path = "runtime"  # a disturbance function, solve_ivp or a rounded or rendered camera
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
                       theta_update=ov.get("theta_update", "implicit"),
                       compile=compile_ and path == "runtime", build_dir=build_dir / "law",
-                      inspect=bool(ov.get("inspect", False)))
+                      inspect=bool(ov.get("inspect", False)), lazy=(path == "fused"))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,
             "duration": duration, "settle": settle, "record_every": record_every, "camera": cam_true.vector().tolist(),
