@@ -66,10 +66,10 @@ def open_loop():
     return rows
 
 
-def _scenario(engine, camera="model", **plant):
+def _scenario(engine, camera="model", base="paper-circle", **plant):
     from servogen.sim.scenarios import load_scenario
 
-    data = load_scenario("paper-circle").data
+    data = load_scenario(base).data
     data.setdefault("plant", {}).update({"engine": engine, **plant})
     data.setdefault("measurement", {})["camera"] = camera
     return data
@@ -83,7 +83,9 @@ def closed_loop(rendered=True):
              ("MuJoCo plant, frictionloss", _scenario("mujoco")),
              ("MuJoCo plant, tanh", _scenario("mujoco", friction="tanh"))]
     if rendered:
-        cases.append(("MuJoCo plant + rendered camera 60 Hz", _scenario("mujoco", "rendered")))
+        # at 60 Hz the default Gamma = 100 I diverges; paper-circle-rendered uses 1000 I
+        cases.append(("MuJoCo plant + rendered camera 60 Hz",
+                      _scenario("mujoco", "rendered", base="paper-circle-rendered")))
     for name, sc in cases:
         t0 = time.perf_counter()
         r = simulate(sc, path="runtime", progress=False)
@@ -145,9 +147,9 @@ def main(argv=None):
     for k, r in res["closed_loop"].items():
         extra = (f" centroid mean {r['centroid_mean_px']:.3f}, max {r['centroid_max_px']:.3f} px"
                  f" over {r['frames']} frames" if "frames" in r else "")
-        print(f"| {k} | {r['status']} | {r['tracking_max_px'][0]:.4f}, "
-              f"{r['tracking_max_px'][1]:.4f} | {r['observation_max_px'][0]:.4f}, "
-              f"{r['observation_max_px'][1]:.4f} | {r['wall_s']:.1f} |{extra}")
+        pair = (lambda v: "n/a" if v is None else f"{v[0]:.4f}, {v[1]:.4f}")
+        print(f"| {k} | {r['status']} | {pair(r['tracking_max_px'])} | "
+              f"{pair(r['observation_max_px'])} | {r['wall_s']:.1f} |{extra}")
     if "frame" in res:
         f = res["frame"]
         print(f"\nper 640x480 frame ({f['backend']}): render {f['render_ms']:.1f} ms, "

@@ -599,13 +599,16 @@ def targets_table(res):
                        for a, b in zip(mp[k], sv[k]))
 
         mp, mt = cl.get("MuJoCo plant, frictionloss"), cl.get("MuJoCo plant, tanh")
-        if sv and mp:
-            d = diff(mp)
-            row("MuJoCo plant (default `frictionloss`) + model camera: paper-circle metrics vs "
-                "servogen's plant", "≤ 0.05 px",
+        if sv and mt:
+            # the plants compared with the same friction law (MuJoCo applies servogen's tanh
+            # Coulomb torque); MuJoCo's own frictionloss model is shown beside it
+            d = diff(mt)
+            row("MuJoCo plant + model camera, same friction (`friction = \"tanh\"`): "
+                "paper-circle metrics vs servogen's plant", "≤ 0.05 px",
                 f"{d:.4f} px (largest difference of the max tracking / observation errors "
-                "after 15 s)" + (f"; `friction = \"tanh\"` (servogen's friction law): "
-                                 f"{diff(mt):.4f} px" if mt else ""), d <= 0.05)
+                "after 15 s)" + (f"; with MuJoCo's `frictionloss` instead: {diff(mp):.4f} px "
+                                 "(a different friction model, docs/mujoco.md)" if mp else ""),
+                d <= 0.05)
     else:
         missing("mujoco", "rendered centroid vs projected target, max", "≤ 0.5 px")
         missing("mujoco", "rendered camera closed loop, max tracking error after 15 s", "≤ 2 px")
