@@ -22,6 +22,17 @@ from servogen.interrupt import interruptible
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
 
+def add_scenario_arguments(p):
+    """The scenario and the overrides every scenario command takes: ``SCENARIO|FILE``,
+    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up)."""
+    p.add_argument("scenario", metavar="SCENARIO|FILE",
+                   help="packaged scenario name (see `servogen list`) or a TOML file")
+    p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
+    p.add_argument("--phi-nominal", type=float, default=None, metavar="DEG",
+                   help="nominal camera angle phi' used by the controller")
+    p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
+
+
 def add_simulate_parser(subparsers):
     """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object."""
     p = subparsers.add_parser(
@@ -29,12 +40,7 @@ def add_simulate_parser(subparsers):
         description="Run a scenario (packaged name or TOML file); write result.npz, "
                     "summary.json and figures into --out. By default the fused loop runs, "
                     "compiled to C when a C compiler is found.")
-    p.add_argument("scenario", metavar="SCENARIO|FILE",
-                   help="packaged scenario name (see `servogen list`) or a TOML file")
-    p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
-    p.add_argument("--phi-nominal", type=float, default=None, metavar="DEG",
-                   help="nominal camera angle phi' used by the controller")
-    p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
+    add_scenario_arguments(p)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds, > 0")
     p.add_argument("--record-every", type=int, default=None, metavar="N",
                    help="keep every N-th sample in result.npz (metrics still use every "

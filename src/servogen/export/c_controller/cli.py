@@ -12,20 +12,17 @@ import sys
 
 def add_export_controller_parser(subparsers):
     """Add the ``export-controller`` sub-command to an ``argparse`` sub-parsers object."""
+    from servogen.sim.cli_simulate import add_scenario_arguments
+
     p = subparsers.add_parser(
         "export-controller", help="write a scenario's controller as standalone C99",
         description="Write a scenario's controller (observer, controller, adaptive law) as "
                     "standalone, allocation-free C99 with a closed-loop harness, a Makefile, "
                     "a CMakeLists.txt and a README (docs/c-controller.md).")
-    p.add_argument("scenario", metavar="SCENARIO|FILE",
-                   help="packaged scenario name (e.g. paper-circle) or a TOML file")
+    add_scenario_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--name", default=None,
                    help="C prefix of every symbol (default: the robot's name)")
-    p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
-    p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
-    p.add_argument("--phi-nominal", type=float, default=None, metavar="DEG",
-                   help="nominal camera angle phi' of the controller")
     p.add_argument("--measure", action="store_true",
                    help="build with make, run the benchmark and write the measured cost per "
                         "step into README.md (the README is then not reproducible)")
