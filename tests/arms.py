@@ -60,3 +60,23 @@ Ixx = 0.003
 Iyy = 0.02
 Izz = 0.02
 """
+
+# Two-link planar arm whose second joint is a slider along the first link's direction.
+PLANAR_SLIDER = """\
+name = "slider2"
+kind = "planar"
+[[links]]
+length = 0.4
+m = 3.0
+cx = 0.2
+Izz = 0.05
+fv = 0.3
+[[links]]
+joint = "prismatic"
+length = 0.3
+m = 1.2
+cx = 0.1
+cy = 0.02
+Izz = 0.01
+fv = 2.0
+"""

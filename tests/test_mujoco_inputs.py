@@ -10,7 +10,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from arms import DH_PRISMATIC
+from arms import DH_PRISMATIC, PLANAR_SLIDER
 
 import servogen
 from servogen.export.generate import generate
@@ -18,25 +18,7 @@ from servogen.robots import from_toml_text
 from servogen.sim.mjcf import compile_model, mass_matrix
 from servogen.sim.mujoco_plant import MujocoPlant, description_of
 
-PLANAR = """\
-name = "slider2"
-kind = "planar"
-target = [0.03, -0.01]
-[[links]]
-length = 0.4
-m = 3.0
-cx = 0.2
-Izz = 0.05
-fv = 0.3
-[[links]]
-joint = "prismatic"
-length = 0.3
-m = 1.2
-cx = 0.1
-cy = 0.02
-Izz = 0.01
-fv = 2.0
-"""
+PLANAR = PLANAR_SLIDER.replace('kind = "planar"\n', 'kind = "planar"\ntarget = [0.03, -0.01]\n')
 
 SPATIAL = DH_PRISMATIC.replace('convention = "{convention}"\n',
                                'convention = "{convention}"\ntarget = [0.02, 0.0, 0.05]\n')

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from arms import DH_PRISMATIC
+from arms import DH_PRISMATIC, PLANAR_SLIDER
 from robots_reference import planar_chain, rnea
 
 import servogen
@@ -17,24 +17,7 @@ from servogen.robots import from_toml_text
 
 SPATIAL = DH_PRISMATIC
 
-PLANAR = """\
-name = "slider2"
-kind = "planar"
-[[links]]
-length = 0.4
-m = 3.0
-cx = 0.2
-Izz = 0.05
-fv = 0.3
-[[links]]
-joint = "prismatic"
-length = 0.3
-m = 1.2
-cx = 0.1
-cy = 0.02
-Izz = 0.01
-fv = 2.0
-"""
+PLANAR = PLANAR_SLIDER
 
 
 def _se3(R=None, p=(0, 0, 0)) -> pin.SE3:
