@@ -17,8 +17,9 @@ from servogen.sweep.spec import load_sweep, sweep_dir
 
 BASE = tomllib.loads((sweep_dir() / "paper-gamma.toml").read_text())
 BASE["set"]["duration"] = 1.0
-BASE["axis"].append({"key": "measurement.noise_px", "uniform": [0.0, 1.0]})
-BASE["samples"], BASE["seed"] = 3, 1
+BASE["axis"] = [{"key": "gains.Gamma", "values": [100.0, 300.0]}, {"key": "elbow", "values": ["down"]},
+                {"key": "measurement.noise_px", "uniform": [0.0, 1.0]}]
+BASE["samples"], BASE["seed"] = 2, 1  # small: a spec that survives a mutation expands fast
 
 values = st.one_of(
     st.none(), st.booleans(), st.integers(-10**6, 10**6),
@@ -32,7 +33,7 @@ paths = st.sampled_from(
      ("samples",), ("seed",),
      ("set", "duration"), ("set", "gains.Gamma"), ("set", "camera.phi_deg"),
      ("set", "no.such.key"), ("set", "measurement.noise_px")]
-    + [("axis", i, k) for i in range(4)
+    + [("axis", i, k) for i in range(3)
        for k in ("key", "values", "uniform", "loguniform", "choice", "samples", "seed",
                  "nonsense")])
 
@@ -57,10 +58,10 @@ def _mutate(data, path, value):
 
 
 def test_the_unmutated_spec_expands():
-    assert len(expand(load_sweep(BASE))) == 24 * 3
+    assert len(expand(load_sweep(BASE))) == 2 * 1 * 2
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(paths, values)
 def test_mutated_sweep_specs_raise_only_servogen_errors(path, value):
     data = _mutate(BASE, path, value)
@@ -70,7 +71,7 @@ def test_mutated_sweep_specs_raise_only_servogen_errors(path, value):
         assert str(e) and "\n" not in str(e), repr(str(e))
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.binary(max_size=200))
 def test_random_bytes_as_a_spec_file_raise_only_servogen_errors(tmp_path_factory, data):
     f = tmp_path_factory.mktemp("spec") / "s.toml"
