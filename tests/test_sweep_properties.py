@@ -57,6 +57,15 @@ def _mutate(data, path, value):
     return d
 
 
+def test_a_negative_seed_is_a_spec_error():
+    # found by the mutation test below (a ValueError from the sampler before the fix)
+    import pytest
+    from servogen.errors import SweepSpecError
+
+    with pytest.raises(SweepSpecError, match="seed"):
+        expand(load_sweep({**BASE, "seed": -346}))
+
+
 def test_the_unmutated_spec_expands():
     assert len(expand(load_sweep(BASE))) == 2 * 1 * 2
 

@@ -93,8 +93,9 @@ class SweepSpec(BaseModel):
                                                 "(relative to the spec file)")
     set: dict[str, Any] = Field(default_factory=dict, description="overrides for every run")
     axis: list[Axis] = Field(min_length=1, description="the axes: grid and random")
-    samples: int | None = Field(None, ge=1, description="draws of the random axes")
-    seed: int = Field(0, description="seed of the Latin hypercube")
+    samples: int | None = Field(None, ge=1, le=1_000_000,
+                                description="draws of the random axes (at most a million)")
+    seed: int = Field(0, ge=0, description="seed of the Latin hypercube (a non-negative integer)")
     source: str = Field("<dict>", exclude=True, description="where the spec came from")
 
     @model_validator(mode="after")
