@@ -69,3 +69,11 @@ def test_mutated_scenarios_set_up_or_fail_cleanly(model, path, value):
         run_setup.make_run(data, model=model, compile=False, duration=0.01)
     except ServogenError:
         pass
+
+
+def test_a_line_break_inside_a_value_stays_one_line():
+    # found by the mutation test above: pydantic quotes the bad tag with a raw line break
+    data = _mutate(BASE, ("trajectory", "kind"), "\n")
+    with pytest.raises(ServogenError) as e:
+        load_scenario(data)
+    assert "\n" not in str(e.value) and "\\n" in str(e.value)

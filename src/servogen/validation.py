@@ -35,7 +35,8 @@ def _key(loc, tags=()):
 
 
 def describe(exc, where, tables=(), tags=()):
-    """One line for the pydantic ``ValidationError`` ``exc``.
+    """One line for the pydantic ``ValidationError`` ``exc`` (line breaks inside a quoted
+    value are written as ``\\n``, so the message stays one line).
 
     Parameters
     ----------
@@ -44,6 +45,11 @@ def describe(exc, where, tables=(), tags=()):
     tables : names of the sub-models that are TOML tables (written ``[name] key``)
     tags : discriminator values of tagged unions (left out of the key's name)
     """
+    text = _describe(exc, where, tables, tags)
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def _describe(exc, where, tables, tags):
     errs = sorted(exc.errors(include_url=False), key=_rank)
     e = errs[0]
     parts = _key(e.get("loc", ()), tags)
