@@ -89,3 +89,16 @@ def derived_pelican(tmp_path_factory):
 @pytest.fixture(scope="session")
 def derived_puma(tmp_path_factory):
     return _derive("puma560", tmp_path_factory)
+
+
+# Property-based tests: in CI (CI=true) the examples are derived from each test's name
+# (derandomized), so a submission's CI run is repeatable; locally they stay random and
+# keep hunting for new bad inputs.
+try:
+    import hypothesis as _hypothesis
+
+    _hypothesis.settings.register_profile("ci", derandomize=True, database=None)
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        _hypothesis.settings.load_profile("ci")
+except ImportError:  # hypothesis is a test extra
+    pass
