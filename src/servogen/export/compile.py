@@ -9,6 +9,8 @@ source's hash), and loaded with ``casadi.external``. Every failure is a
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import os
 import shutil
 import tempfile
@@ -17,7 +19,8 @@ from pathlib import Path
 import casadi as ca
 
 from servogen.errors import CompilerError
-from servogen.export.c_code import compile_shared
+from servogen.export.c_code import compile_shared, polish, zeros_size
+from servogen.export.c_math import libm_flags
 
 
 def have_compiler():
@@ -48,11 +51,29 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     return ext
 
 
+_HASHES = {}
+
+
+def source_hash(modules):
+    """SHA-256 of the text of ``modules`` (module names; computed once per process)."""
+    modules = tuple(modules)
+    if modules not in _HASHES:
+        h = hashlib.sha256()
+        for mod in modules:
+            h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
+        _HASHES[modules] = h.hexdigest()
+    return _HASHES[modules]
+
+
+C_SOURCES = ("servogen.export.c_math", "servogen.export.c_code", "servogen.export.compile")
+"""Modules whose code shapes every compiled library's C: part of each cache key."""
+
+
 _LOADED = {}
 """(key, build folder) -> the loaded library's function, once per process."""
 
 
-def cached_function(key, build, build_dir, name, flags=("-O3",)):
+def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
     """The compiled function of structure ``key``, loaded once per process.
 
     ``build()`` returns the ``casadi.Function``; it is called (and its C generated and
@@ -61,29 +82,39 @@ def cached_function(key, build, build_dir, name, flags=("-O3",)):
     a later process loads it without building the graph or generating C. ``key`` must
     change whenever the generated code would (the caller hashes what the graph depends
     on).
+
+    ``also()``, when given, returns more functions compiled into the same library (the same
+    C math, so their results agree bit for bit with ``F``'s); the result is then the tuple
+    ``(F, *others)``.
     """
     build_dir = Path(build_dir)
+    key = hashlib.sha256(" ".join((key, source_hash(C_SOURCES), *flags, *libm_flags()))
+                         .encode()).hexdigest()[:16]
     hit = _LOADED.get((key, str(build_dir)))
     if hit is not None:
         return hit
     index = build_dir / f"index-{key}.txt"
     F = None
     if index.is_file():
-        fname, _, lib = index.read_text().partition("\n")
+        names, _, lib = index.read_text().partition("\n")
         lib = lib.strip()
-        if fname and Path(lib).is_file():
-            F = ca.external(fname, lib)
+        if names and Path(lib).is_file():
+            F = tuple(ca.external(nm, lib) for nm in names.split())
+            if also is not None and len(F) < 2:   # an index written without ``also``
+                F = None
     if F is None:
         f = build()
-        lib = compile_library(f, build_dir, name=name, flags=flags)
-        F = ca.external(f.name(), lib)
+        others = tuple(also()) if also is not None else ()
+        lib = compile_library(f, build_dir, name=name, flags=flags, functions=others)
+        F = tuple(ca.external(g.name(), lib) for g in (f, *others))
         tmp = index.with_suffix(f".tmp{os.getpid()}")
         try:
-            tmp.write_text(f"{f.name()}\n{lib}\n")
+            tmp.write_text(" ".join(g.name() for g in (f, *others)) + f"\n{lib}\n")
             os.replace(tmp, index)
         except OSError as e:
             raise CompilerError(f"writing {index}: {e.strerror or e}; choose a writable "
                                 "build folder") from None
+    F = F if also is not None else F[0]
     _LOADED[(key, str(build_dir))] = F
     return F
 
@@ -105,6 +136,7 @@ def compile_library(f, build_dir, name=None, flags=("-O3",), functions=()):
         with tempfile.TemporaryDirectory(dir=build_dir, prefix=f".{name}-") as tmpd:
             cg.generate(str(Path(tmpd)) + os.sep)
             src_tmp = Path(tmpd) / f"{name}.c"
+            src_tmp.write_text(polish(src_tmp.read_text(), f"{name}_input_zeros", zeros_size([f, *functions])))
             lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
             os.replace(src_tmp, build_dir / f"{name}.c")
         plain = build_dir / f"lib{name}.so"

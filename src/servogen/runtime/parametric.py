@@ -15,7 +15,6 @@ Knows nothing of plants, simulation or compiling.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import types
 from dataclasses import dataclass
@@ -25,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES
+from servogen.export.compile import source_hash as _source_hash
 
 
 # ------------------------------------------------------------------ the layout of prm
@@ -147,18 +147,11 @@ SOURCES = ("servogen.runtime.law", "servogen.runtime.state", "servogen.runtime.t
            "servogen.export.compile")
 """Modules whose code shapes the parametric law's C (their text is part of the key)."""
 
-_HASHES = {}
 
 
 def source_hash(modules=SOURCES):
-    """SHA-256 of the text of ``modules`` (computed once per process)."""
-    modules = tuple(modules)
-    if modules not in _HASHES:
-        h = hashlib.sha256()
-        for mod in modules:
-            h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
-        _HASHES[modules] = h.hexdigest()
-    return _HASHES[modules]
+    """SHA-256 of the text of ``modules`` (:func:`servogen.export.compile.source_hash`)."""
+    return _source_hash(modules)
 
 
 def model_hash(model):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from servogen.errors import NonFiniteError, ServogenError
@@ -178,16 +179,27 @@ def _build_fused(controller, plant, chunk, ring=0):
                        ["XC", "XP", "REC"])
 
 
+def image_function(plant, name="image"):
+    """The true-image function ``(q, cam) -> y`` of the fused graph, named ``name``."""
+    f = plant.model.casadi("image")
+    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
 def compiled_fused(controller, plant, chunk, build_dir, ring=0):
     """The fused function compiled to C in ``build_dir/fused``, loaded once per process
     (:func:`servogen.export.compile.cached_function` keyed by :func:`structure_key`: a
-    library built before, by any process, loads without building the graph or C)."""
+    library built before, by any process, loads without building the graph or C), and
+    the true image compiled beside it: ``(F, image)``. The start's image comes from that
+    ``image``, so that it equals, bit for bit, the loop's image of the same state (the
+    observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25))."""
     from servogen.export.compile import cached_function
 
+    name = f"fused_{getattr(plant.model, 'name', 'robot')}"
     return cached_function(structure_key(controller, plant, chunk, ring),
                            lambda: fused_function(controller, plant, chunk, ring),
-                           Path(build_dir) / "fused",
-                           name=f"fused_{getattr(plant.model, 'name', 'robot')}", flags=FLAGS)
+                           Path(build_dir) / "fused", name=name, flags=FLAGS,
+                           also=lambda: [image_function(plant, f"{name}_image")])
 
 
 def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
@@ -208,9 +220,9 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     held = None if getattr(measurement, "additive", False) else held_frames(measurement)
     ring = ring_size(*held.frame_samples(T)) if held is not None else 0
     if compile:
-        F = compiled_fused(controller, plant, chunk, build_dir, ring)
+        F, image = compiled_fused(controller, plant, chunk, build_dir, ring)
     else:
-        F = fused_function(controller, plant, chunk, ring)
+        F, image = fused_function(controller, plant, chunk, ring), image_function(plant)
     prm, pp = fused_parameters(controller, plant)
     nxc = controller.x.size
     xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
@@ -243,7 +255,9 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             controller.set_state(xc, steps, tau=last[sl["tau"]], aux=last[nr - 3:])
 
     try:
-        begin(controller, plant, measurement, q0, T, N, t0)
+        # the start's image as the loop computes it (its C math or the SX interpreter's)
+        begin(controller, plant, measurement, q0, T, N, t0,
+              image=lambda q: np.asarray(image(q, plant.cam), float).ravel())
         xc_in[:] = controller.x
         xp_in[:] = plant.x
         k0 = 0

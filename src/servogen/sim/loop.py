@@ -40,13 +40,17 @@ def progress_bar(enabled, total, desc):
     return tqdm(total=total, desc=desc, unit="sample", unit_scale=True, leave=False)
 
 
-def begin(controller, plant, measurement, q0, T, N, t0):
+def begin(controller, plant, measurement, q0, T, N, t0, image=None):
     """Reset plant, measurement and controller for ``N + 1`` samples from rest at ``q0``;
-    returns the true and the measured image at ``t0``."""
+    returns the true and the measured image at ``t0`` (``image(q)``, when given, computes
+    the true image instead of ``plant.image``)."""
     plant.reset(q0)
     measurement.reset(T, N)
     y_true = np.zeros(2)
-    plant.image(y_true)
+    if image is None:
+        plant.image(y_true)
+    else:
+        y_true[:] = image(plant.q.copy())
     y_meas = measurement.measure(0, y_true)
     controller.reset(t0, plant.q.copy(), y_meas.copy())
     return y_true, y_meas

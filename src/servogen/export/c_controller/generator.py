@@ -151,11 +151,10 @@ def kernels_c(funcs, prefix):
     finally:
         shutil.rmtree(tmp)
     # the model's C gets the same treatment (export/c_code.py): each input pointer checked
-    # once per function, every parameter marked used (-Wextra)
-    from servogen.export.c_code import _hoist_input_checks, _mark_parameters_used
+    # once per function, every parameter marked used (-Wextra), the inline math kernels
+    from servogen.export.c_code import polish, zeros_size
 
-    n_zeros = max(f.nnz_in(i) for f in funcs for i in range(f.n_in()))
-    text = _mark_parameters_used(_hoist_input_checks(text, f"{prefix}zeros", n_zeros))
+    text = polish(text, f"{prefix}zeros", zeros_size(funcs))
     # CasADi defines its math helpers (casadi_sq, casadi_sign, ...) with external linkage:
     # make them static like everything else (prefixed already; the tests check `nm`)
     text = _HELPER_DEF.sub(r"static \1 \2", text)

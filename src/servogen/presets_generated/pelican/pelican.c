@@ -46,6 +46,104 @@ extern "C" {
 
 #include <math.h>
 
+/* ---- servogen's inline math (servogen.export.c_math): sin, cos, tanh -------------------
+ * sin/cos: Cody-Waite reduction by pi/2 (three 33-bit parts and a tail, |x| <= 2^19 pi/2),
+ * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
+ * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
+ * freely granted, provided that this notice is preserved), quadrant by bit operations;
+ * larger |x|, inf and NaN call libm. tanh: (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
+ * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
+#ifdef SERVOGEN_LIBM
+#define servogen_sin(x) sin(x)
+#define servogen_cos(x) cos(x)
+#else
+#ifndef SERVOGEN_MATH_INLINE
+#define SERVOGEN_MATH_INLINE
+#if defined(__GNUC__) || defined(__clang__)
+#define SERVOGEN_INLINE static inline __attribute__((always_inline))
+#else
+#define SERVOGEN_INLINE static inline
+#endif
+#endif
+#ifndef SERVOGEN_MATH_SINCOS
+#define SERVOGEN_MATH_SINCOS
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define SERVOGEN_SSE2 1
+#endif
+/* x = n pi/2 + r, |r| <= pi/4 (a hair more at the rounding edge): sin r and cos r by
+ * fdlibm's polynomials, both in one pass (sin r = r + r z P_s(z), cos r = 1 - z/2 + z^2
+ * P_c(z), z = r^2, each P as lo(z) + z^3 hi(z): the two evaluated side by side in one SSE2
+ * register where there is one), n, and whether |x| is in the exact range */
+SERVOGEN_INLINE int servogen_sincos_kernels(double x, double* s, double* c, int* n) {
+  const double invpio2 = 6.36619772367581382433e-01;
+  const double pio2_1 = 1.57079632673412561417e+00;   /* first 33 bits of pi/2 */
+  const double pio2_2 = 6.07710050630396597660e-11;   /* next 33 bits */
+  const double pio2_3 = 2.02226624871116645580e-21;   /* next 33 bits */
+  const double pio2_3t = 8.47842766036889956997e-32;  /* the rest */
+#ifdef __FAST_MATH__
+  int k = (int)(x * invpio2 + copysign(0.5, x));      /* the rounding trick below needs IEEE order */
+  double fn = (double)k;
+#else
+  double fn = (x * invpio2 + 6755399441055744.0) - 6755399441055744.0;   /* nearest integer, 1.5 2^52 */
+  int k = (int)fn;
+#endif
+  double r = (((x - fn * pio2_1) - fn * pio2_2) - fn * pio2_3) - fn * pio2_3t;
+  double z = r * r, w = z * z, zw = z * w, ts, tc;
+  double hz = 0.5 * z, one_hz = 1.0 - hz;
+#ifdef SERVOGEN_SSE2
+  __m128d zz = _mm_set1_pd(z), lo, hi, t;
+  lo = _mm_add_pd(_mm_setr_pd(-1.66666666666666324348e-01, 4.16666666666666019037e-02),
+       _mm_mul_pd(zz, _mm_add_pd(_mm_setr_pd(8.33333333332248946124e-03, -1.38888888888741095749e-03),
+                                 _mm_mul_pd(zz, _mm_setr_pd(-1.98412698298579493134e-04, 2.48015872894767294178e-05)))));
+  hi = _mm_add_pd(_mm_setr_pd(2.75573137070700676789e-06, -2.75573143513906633035e-07),
+       _mm_mul_pd(zz, _mm_add_pd(_mm_setr_pd(-2.50507602534068634195e-08, 2.08757232129817482790e-09),
+                                 _mm_mul_pd(zz, _mm_setr_pd(1.58969099521155010221e-10, -1.13596475577881948265e-11)))));
+  t = _mm_mul_pd(_mm_setr_pd(r * z, w), _mm_add_pd(lo, _mm_mul_pd(_mm_set1_pd(zw), hi)));
+  ts = _mm_cvtsd_f64(t);
+  tc = _mm_cvtsd_f64(_mm_unpackhi_pd(t, t));
+#else
+  ts = (r * z) * ((-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * -1.98412698298579493134e-04))
+                  + zw * (2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+  tc = w * ((4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+            + zw * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)));
+#endif
+  *s = x == 0.0 ? x : r + ts;   /* keeps the sign of a zero */
+  *c = one_hz + (((1.0 - one_hz) - hz) + tc);
+  *n = k;
+  return fabs(x) <= 823549.6;
+}
+/* a if n is even, else b; negated if bit 1 of m is set */
+SERVOGEN_INLINE double servogen_quadrant(double a, double b, int n, int m) {
+  static const double sign[4] = {1.0, 1.0, -1.0, -1.0};
+  double v[2];
+  v[0] = a;
+  v[1] = b;
+  return v[n & 1] * sign[m & 3];
+}
+#endif
+#ifndef SERVOGEN_MATH_SIN
+#define SERVOGEN_MATH_SIN
+SERVOGEN_INLINE double servogen_sin(double x) {
+  double s, c;
+  int n;
+  if (!servogen_sincos_kernels(x, &s, &c, &n)) return sin(x);
+  return servogen_quadrant(s, c, n, n);
+}
+#endif
+#ifndef SERVOGEN_MATH_COS
+#define SERVOGEN_MATH_COS
+SERVOGEN_INLINE double servogen_cos(double x) {
+  double s, c;
+  int n;
+  if (!servogen_sincos_kernels(x, &s, &c, &n)) return cos(x);
+  return servogen_quadrant(c, s, n, n + 1);
+}
+#endif
+#endif
+/* ---- end of servogen's inline math ------------------------------------------------------ */
+
 #ifndef casadi_real
 #define casadi_real double
 #endif
@@ -124,17 +222,17 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=in0[0];
-  a1=cos(a0);
+  a1=servogen_cos(a0);
   a2=2.6000000000000001e-01;
   a3=in0[1];
-  a4=cos(a3);
+  a4=servogen_cos(a3);
   a4=(a2*a4);
   a4=(a2+a4);
   a5=(a1*a4);
   a6=-2.6000000000000001e-01;
-  a0=sin(a0);
+  a0=servogen_sin(a0);
   a6=(a6*a0);
-  a3=sin(a3);
+  a3=servogen_sin(a3);
   a6=(a6*a3);
   a5=(a5+a6);
   if (res[0]!=0) res[0][0]=a5;
@@ -232,17 +330,17 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=in0[1];
-  a1=sin(a0);
+  a1=servogen_sin(a0);
   a2=-2.6000000000000001e-01;
   a3=in0[0];
-  a4=cos(a3);
+  a4=servogen_cos(a3);
   a5=(a2*a4);
   a5=(a1*a5);
   a6=2.6000000000000001e-01;
-  a0=cos(a0);
+  a0=servogen_cos(a0);
   a7=(a6*a0);
   a7=(a6+a7);
-  a3=sin(a3);
+  a3=servogen_sin(a3);
   a8=(a7*a3);
   a5=(a5-a8);
   if (res[0]!=0) res[0][0]=a5;
@@ -354,15 +452,15 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a12, a13, a14;
   a00=-2.6000000000000001e-01;
   a01=in0[0];
-  a02=cos(a01);
+  a02=servogen_cos(a01);
   a03=(a00*a02);
   a04=in0[1];
-  a05=cos(a04);
+  a05=servogen_cos(a04);
   a06=in1[1];
   a07=(a05*a06);
   a03=(a03*a07);
-  a04=sin(a04);
-  a01=sin(a01);
+  a04=servogen_sin(a04);
+  a01=servogen_sin(a01);
   a08=in1[0];
   a09=(a01*a08);
   a10=(a00*a09);
@@ -527,10 +625,10 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a5=5.2000000000000002e-01;
   a4=(a4*a0);
   a6=in0[1];
-  a7=cos(a6);
+  a7=servogen_cos(a6);
   a4=(a4*a7);
   a2=(a2*a0);
-  a6=sin(a6);
+  a6=servogen_sin(a6);
   a2=(a2*a6);
   a4=(a4-a2);
   a5=(a5*a4);
@@ -644,11 +742,11 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a3=in2[6];
   a2=(a2*a3);
   a4=in0[1];
-  a5=sin(a4);
+  a5=servogen_sin(a4);
   a2=(a2*a5);
   a5=in2[8];
   a5=(a5*a3);
-  a4=cos(a4);
+  a4=servogen_cos(a4);
   a5=(a5*a4);
   a2=(a2+a5);
   a1=(a1*a2);
@@ -764,12 +862,12 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a1=in1[0];
   a2=9.8100000000000005e+00;
   a3=in0[0];
-  a4=cos(a3);
+  a4=servogen_cos(a3);
   a4=(a2*a4);
   a5=(a1*a4);
   a0=(a0*a5);
   a5=in1[2];
-  a3=sin(a3);
+  a3=servogen_sin(a3);
   a2=(a2*a3);
   a1=(a1*a2);
   a5=(a5*a1);
@@ -777,9 +875,9 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a5=in1[7];
   a1=in1[6];
   a3=in0[1];
-  a6=cos(a3);
+  a6=servogen_cos(a3);
   a7=(a6*a4);
-  a3=sin(a3);
+  a3=servogen_sin(a3);
   a8=(a3*a2);
   a7=(a7-a8);
   a7=(a1*a7);
@@ -901,7 +999,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a03=in3[0];
   a04=9.8100000000000005e+00;
   a05=in0[0];
-  a06=cos(a05);
+  a06=servogen_cos(a05);
   a06=(a04*a06);
   a07=(a02*a01);
   a07=(a06+a07);
@@ -913,7 +1011,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=(a03*a07);
   a07=(a02*a07);
   a00=(a00+a07);
-  a05=sin(a05);
+  a05=servogen_sin(a05);
   a04=(a04*a05);
   a05=(a09*a01);
   a05=(a04-a05);
@@ -930,12 +1028,12 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=in3[7];
   a02=in3[6];
   a07=in0[1];
-  a10=cos(a07);
+  a10=servogen_cos(a07);
   a11=2.6000000000000001e-01;
   a01=(a11*a01);
   a01=(a01+a06);
   a06=(a10*a01);
-  a07=sin(a07);
+  a07=servogen_sin(a07);
   a12=-2.6000000000000001e-01;
   a13=casadi_sq(a08);
   a12=(a12*a13);
@@ -1081,7 +1179,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a02=in3[0];
   a03=9.8100000000000005e+00;
   a04=in0[0];
-  a05=cos(a04);
+  a05=servogen_cos(a04);
   a05=(a03*a05);
   a06=in1[0];
   a07=in3[2];
@@ -1090,7 +1188,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=(a05-a08);
   a08=(a02*a08);
   a08=(a01*a08);
-  a04=sin(a04);
+  a04=servogen_sin(a04);
   a03=(a03*a04);
   a04=(a01*a06);
   a04=(a06*a04);
@@ -1101,9 +1199,9 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=in3[7];
   a09=in3[6];
   a10=in0[1];
-  a11=cos(a10);
+  a11=servogen_cos(a10);
   a12=(a11*a05);
-  a10=sin(a10);
+  a10=servogen_sin(a10);
   a13=-2.6000000000000001e-01;
   a14=casadi_sq(a06);
   a13=(a13*a14);
@@ -1284,12 +1382,12 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a01;
   a02=9.8100000000000005e+00;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a04=(a02*a04);
   if (res[0]!=0) res[0][2]=a04;
   if (res[0]!=0) res[0][3]=a01;
   a05=-9.8100000000000005e+00;
-  a03=sin(a03);
+  a03=servogen_sin(a03);
   a05=(a05*a03);
   if (res[0]!=0) res[0][4]=a05;
   if (res[0]!=0) res[0][5]=a01;
@@ -1301,12 +1399,12 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][8]=a06;
   if (res[0]!=0) res[0][9]=a06;
   a07=in0[1];
-  a08=cos(a07);
+  a08=servogen_cos(a07);
   a09=2.6000000000000001e-01;
   a00=(a09*a00);
   a00=(a00+a04);
   a04=(a08*a00);
-  a07=sin(a07);
+  a07=servogen_sin(a07);
   a10=-2.6000000000000001e-01;
   a11=casadi_sq(a05);
   a10=(a10*a11);
@@ -1569,24 +1667,24 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a03=in3[2];
   a02=(a02*a03);
   a03=in0[0];
-  a04=sin(a03);
+  a04=servogen_sin(a03);
   a02=(a02*a04);
   a00=(a00+a02);
   a02=9.8100000000000005e+00;
   a05=in3[1];
   a05=(a02*a05);
-  a03=cos(a03);
+  a03=servogen_cos(a03);
   a05=(a05*a03);
   a00=(a00+a05);
   a05=in3[5];
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a08=2.6000000000000001e-01;
   a09=(a08*a01);
   a03=(a02*a03);
   a09=(a09+a03);
   a03=(a07*a09);
-  a06=sin(a06);
+  a06=servogen_sin(a06);
   a10=-2.6000000000000001e-01;
   a11=in1[0];
   a12=casadi_sq(a11);
@@ -1734,20 +1832,20 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a02=in3[2];
   a01=(a01*a02);
   a02=in0[0];
-  a03=sin(a02);
+  a03=servogen_sin(a02);
   a01=(a01*a03);
   a04=9.8100000000000005e+00;
   a05=in3[1];
   a05=(a04*a05);
-  a02=cos(a02);
+  a02=servogen_cos(a02);
   a05=(a05*a02);
   a01=(a01+a05);
   a05=in3[5];
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a02=(a04*a02);
   a08=(a07*a02);
-  a06=sin(a06);
+  a06=servogen_sin(a06);
   a09=-2.6000000000000001e-01;
   a10=in1[0];
   a11=casadi_sq(a10);
@@ -1909,26 +2007,26 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a2=(a2-a1);
   a0=(a0/a2);
   a2=in1[3];
-  a1=cos(a2);
+  a1=servogen_cos(a2);
   a1=(a0*a1);
   a3=in0[0];
-  a4=cos(a3);
+  a4=servogen_cos(a3);
   a5=2.6000000000000001e-01;
   a6=in0[1];
-  a7=cos(a6);
+  a7=servogen_cos(a6);
   a7=(a5*a7);
   a7=(a5+a7);
   a8=(a4*a7);
   a9=-2.6000000000000001e-01;
-  a3=sin(a3);
+  a3=servogen_sin(a3);
   a9=(a9*a3);
-  a6=sin(a6);
+  a6=servogen_sin(a6);
   a9=(a9*a6);
   a8=(a8+a9);
   a9=in1[4];
   a8=(a8-a9);
   a9=(a1*a8);
-  a2=sin(a2);
+  a2=servogen_sin(a2);
   a0=(a0*a2);
   a3=(a3*a7);
   a5=(a5*a4);
@@ -2045,24 +2143,24 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a02=(a02-a01);
   a00=(a00/a02);
   a02=in1[3];
-  a01=cos(a02);
+  a01=servogen_cos(a02);
   a01=(a00*a01);
   a03=in0[1];
-  a04=sin(a03);
+  a04=servogen_sin(a03);
   a05=-2.6000000000000001e-01;
   a06=in0[0];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a08=(a05*a07);
   a08=(a04*a08);
   a09=2.6000000000000001e-01;
-  a03=cos(a03);
+  a03=servogen_cos(a03);
   a10=(a09*a03);
   a10=(a09+a10);
-  a06=sin(a06);
+  a06=servogen_sin(a06);
   a11=(a10*a06);
   a08=(a08-a11);
   a11=(a01*a08);
-  a02=sin(a02);
+  a02=servogen_sin(a02);
   a00=(a00*a02);
   a10=(a10*a07);
   a02=(a09*a06);
@@ -2186,16 +2284,16 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16;
   a00=in2[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a05=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a08=(a02*a06);
   a09=(a03*a08);
   a05=(a05-a09);
@@ -2219,7 +2317,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a12=(a12-a03);
   a05=(a05/a12);
   a03=(a01*a05);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a09=(a09/a12);
   a04=(a00*a09);
   a03=(a03-a04);
@@ -2416,16 +2514,16 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   a00=in3[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a08=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a09=(a02*a06);
   a10=(a03*a09);
   a08=(a08-a10);
@@ -2449,7 +2547,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a14=(a14-a19);
   a08=(a08/a14);
   a19=(a01*a08);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a16=(a16/a14);
   a20=(a00*a16);
   a19=(a19-a20);
@@ -2753,16 +2851,16 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=in2[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a05=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a08=(a02*a06);
   a09=(a03*a08);
   a05=(a05-a09);
@@ -2786,7 +2884,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a12=(a12-a06);
   a05=(a05/a12);
   a06=(a01*a05);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a09=(a09/a12);
   a02=(a00*a09);
   a06=(a06-a02);
@@ -2941,16 +3039,16 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17;
   a00=in2[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a05=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a08=(a02*a06);
   a09=(a03*a08);
   a05=(a05-a09);
@@ -2974,7 +3072,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a12=(a12-a08);
   a05=(a05/a12);
   a08=(a01*a05);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a09=(a09/a12);
   a13=(a00*a09);
   a08=(a08-a13);
@@ -3126,16 +3224,16 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   a00=in3[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a08=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a09=(a02*a06);
   a10=(a03*a09);
   a08=(a08-a10);
@@ -3159,7 +3257,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a14=(a14-a19);
   a08=(a08/a14);
   a19=(a01*a08);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a16=(a16/a14);
   a20=(a00*a16);
   a19=(a19-a20);
@@ -3467,16 +3565,16 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18;
   a00=in2[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a05=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a08=(a02*a06);
   a09=(a03*a08);
   a05=(a05-a09);
@@ -3500,7 +3598,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a12=(a12-a08);
   a05=(a05/a12);
   a08=(a01*a05);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a09=(a09/a12);
   a13=(a00*a09);
   a08=(a08-a13);
@@ -3704,16 +3802,16 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36;
   a00=in2[3];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=2.6000000000000001e-01;
   a03=in0[0];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=(a02*a04);
   a06=in0[1];
-  a07=cos(a06);
+  a07=servogen_cos(a06);
   a08=(a05*a07);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=servogen_sin(a03);
+  a06=servogen_sin(a06);
   a09=(a02*a06);
   a10=(a03*a09);
   a08=(a08-a10);
@@ -3737,7 +3835,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a14=(a14-a19);
   a19=(a08/a14);
   a20=(a01*a19);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a21=(a16/a14);
   a22=(a00*a21);
   a20=(a20-a22);

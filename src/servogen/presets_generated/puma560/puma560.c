@@ -37,6 +37,104 @@ extern "C" {
 
 #include <math.h>
 
+/* ---- servogen's inline math (servogen.export.c_math): sin, cos, tanh -------------------
+ * sin/cos: Cody-Waite reduction by pi/2 (three 33-bit parts and a tail, |x| <= 2^19 pi/2),
+ * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
+ * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
+ * freely granted, provided that this notice is preserved), quadrant by bit operations;
+ * larger |x|, inf and NaN call libm. tanh: (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
+ * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
+#ifdef SERVOGEN_LIBM
+#define servogen_sin(x) sin(x)
+#define servogen_cos(x) cos(x)
+#else
+#ifndef SERVOGEN_MATH_INLINE
+#define SERVOGEN_MATH_INLINE
+#if defined(__GNUC__) || defined(__clang__)
+#define SERVOGEN_INLINE static inline __attribute__((always_inline))
+#else
+#define SERVOGEN_INLINE static inline
+#endif
+#endif
+#ifndef SERVOGEN_MATH_SINCOS
+#define SERVOGEN_MATH_SINCOS
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define SERVOGEN_SSE2 1
+#endif
+/* x = n pi/2 + r, |r| <= pi/4 (a hair more at the rounding edge): sin r and cos r by
+ * fdlibm's polynomials, both in one pass (sin r = r + r z P_s(z), cos r = 1 - z/2 + z^2
+ * P_c(z), z = r^2, each P as lo(z) + z^3 hi(z): the two evaluated side by side in one SSE2
+ * register where there is one), n, and whether |x| is in the exact range */
+SERVOGEN_INLINE int servogen_sincos_kernels(double x, double* s, double* c, int* n) {
+  const double invpio2 = 6.36619772367581382433e-01;
+  const double pio2_1 = 1.57079632673412561417e+00;   /* first 33 bits of pi/2 */
+  const double pio2_2 = 6.07710050630396597660e-11;   /* next 33 bits */
+  const double pio2_3 = 2.02226624871116645580e-21;   /* next 33 bits */
+  const double pio2_3t = 8.47842766036889956997e-32;  /* the rest */
+#ifdef __FAST_MATH__
+  int k = (int)(x * invpio2 + copysign(0.5, x));      /* the rounding trick below needs IEEE order */
+  double fn = (double)k;
+#else
+  double fn = (x * invpio2 + 6755399441055744.0) - 6755399441055744.0;   /* nearest integer, 1.5 2^52 */
+  int k = (int)fn;
+#endif
+  double r = (((x - fn * pio2_1) - fn * pio2_2) - fn * pio2_3) - fn * pio2_3t;
+  double z = r * r, w = z * z, zw = z * w, ts, tc;
+  double hz = 0.5 * z, one_hz = 1.0 - hz;
+#ifdef SERVOGEN_SSE2
+  __m128d zz = _mm_set1_pd(z), lo, hi, t;
+  lo = _mm_add_pd(_mm_setr_pd(-1.66666666666666324348e-01, 4.16666666666666019037e-02),
+       _mm_mul_pd(zz, _mm_add_pd(_mm_setr_pd(8.33333333332248946124e-03, -1.38888888888741095749e-03),
+                                 _mm_mul_pd(zz, _mm_setr_pd(-1.98412698298579493134e-04, 2.48015872894767294178e-05)))));
+  hi = _mm_add_pd(_mm_setr_pd(2.75573137070700676789e-06, -2.75573143513906633035e-07),
+       _mm_mul_pd(zz, _mm_add_pd(_mm_setr_pd(-2.50507602534068634195e-08, 2.08757232129817482790e-09),
+                                 _mm_mul_pd(zz, _mm_setr_pd(1.58969099521155010221e-10, -1.13596475577881948265e-11)))));
+  t = _mm_mul_pd(_mm_setr_pd(r * z, w), _mm_add_pd(lo, _mm_mul_pd(_mm_set1_pd(zw), hi)));
+  ts = _mm_cvtsd_f64(t);
+  tc = _mm_cvtsd_f64(_mm_unpackhi_pd(t, t));
+#else
+  ts = (r * z) * ((-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * -1.98412698298579493134e-04))
+                  + zw * (2.75573137070700676789e-06 + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)));
+  tc = w * ((4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+            + zw * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)));
+#endif
+  *s = x == 0.0 ? x : r + ts;   /* keeps the sign of a zero */
+  *c = one_hz + (((1.0 - one_hz) - hz) + tc);
+  *n = k;
+  return fabs(x) <= 823549.6;
+}
+/* a if n is even, else b; negated if bit 1 of m is set */
+SERVOGEN_INLINE double servogen_quadrant(double a, double b, int n, int m) {
+  static const double sign[4] = {1.0, 1.0, -1.0, -1.0};
+  double v[2];
+  v[0] = a;
+  v[1] = b;
+  return v[n & 1] * sign[m & 3];
+}
+#endif
+#ifndef SERVOGEN_MATH_SIN
+#define SERVOGEN_MATH_SIN
+SERVOGEN_INLINE double servogen_sin(double x) {
+  double s, c;
+  int n;
+  if (!servogen_sincos_kernels(x, &s, &c, &n)) return sin(x);
+  return servogen_quadrant(s, c, n, n);
+}
+#endif
+#ifndef SERVOGEN_MATH_COS
+#define SERVOGEN_MATH_COS
+SERVOGEN_INLINE double servogen_cos(double x) {
+  double s, c;
+  int n;
+  if (!servogen_sincos_kernels(x, &s, &c, &n)) return cos(x);
+  return servogen_quadrant(c, s, n, n + 1);
+}
+#endif
+#endif
+/* ---- end of servogen's inline math ------------------------------------------------------ */
+
 #ifndef casadi_real
 #define casadi_real double
 #endif
@@ -111,23 +209,23 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=1.5004999999999999e-01;
   a01=in0[0];
-  a02=sin(a01);
+  a02=servogen_sin(a01);
   a00=(a00*a02);
-  a01=cos(a01);
+  a01=servogen_cos(a01);
   a03=in0[1];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=4.3180000000000002e-01;
   a06=-4.3180000000000002e-01;
   a07=in0[2];
-  a08=sin(a07);
+  a08=servogen_sin(a07);
   a06=(a06*a08);
   a09=2.0299999999999999e-02;
-  a07=cos(a07);
+  a07=servogen_cos(a07);
   a10=(a09*a07);
   a06=(a06+a10);
   a06=(a05+a06);
   a10=(a04*a06);
-  a03=sin(a03);
+  a03=servogen_sin(a03);
   a09=(a09*a08);
   a05=(a05*a07);
   a09=(a09+a05);
@@ -236,28 +334,28 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a12, a13, a14;
   a00=1.5004999999999999e-01;
   a01=in0[0];
-  a02=cos(a01);
+  a02=servogen_cos(a01);
   a00=(a00*a02);
   a03=in0[1];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=4.3180000000000002e-01;
   a06=-4.3180000000000002e-01;
   a07=in0[2];
-  a08=sin(a07);
+  a08=servogen_sin(a07);
   a09=(a06*a08);
   a10=2.0299999999999999e-02;
-  a07=cos(a07);
+  a07=servogen_cos(a07);
   a11=(a10*a07);
   a09=(a09+a11);
   a09=(a05+a09);
   a12=(a04*a09);
-  a03=sin(a03);
+  a03=servogen_sin(a03);
   a10=(a10*a08);
   a13=(a05*a07);
   a13=(a10+a13);
   a14=(a03*a13);
   a12=(a12-a14);
-  a01=sin(a01);
+  a01=servogen_sin(a01);
   a14=(a12*a01);
   a00=(a00-a14);
   if (res[0]!=0) res[0][0]=a00;
@@ -398,20 +496,20 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a24, a25, a26, a27, a28, a29;
   a00=1.5004999999999999e-01;
   a01=in0[0];
-  a02=sin(a01);
+  a02=servogen_sin(a01);
   a03=in1[0];
   a04=(a02*a03);
   a00=(a00*a04);
   a05=in0[1];
-  a06=cos(a05);
+  a06=servogen_cos(a05);
   a07=-4.3180000000000002e-01;
   a08=in0[2];
-  a09=cos(a08);
+  a09=servogen_cos(a08);
   a10=in1[2];
   a11=(a09*a10);
   a12=(a07*a11);
   a13=2.0299999999999999e-02;
-  a08=sin(a08);
+  a08=servogen_sin(a08);
   a10=(a08*a10);
   a14=(a13*a10);
   a12=(a12-a14);
@@ -421,7 +519,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=(a13*a09);
   a17=(a17+a18);
   a17=(a16+a17);
-  a05=sin(a05);
+  a05=servogen_sin(a05);
   a19=in1[1];
   a20=(a05*a19);
   a21=(a17*a20);
@@ -441,7 +539,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a28=(a06*a17);
   a29=(a05*a22);
   a28=(a28-a29);
-  a01=cos(a01);
+  a01=servogen_cos(a01);
   a03=(a01*a03);
   a29=(a28*a03);
   a27=(a27+a29);
@@ -633,7 +731,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a00=in1[7];
   a01=(a01+a00);
   a00=in0[1];
-  a02=cos(a00);
+  a02=servogen_cos(a00);
   a03=in1[12];
   a04=in1[15];
   a05=casadi_sq(a04);
@@ -652,7 +750,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=(a11*a03);
   a08=(a08+a12);
   a13=in0[2];
-  a14=cos(a13);
+  a14=servogen_cos(a13);
   a15=in1[24];
   a16=in1[26];
   a17=casadi_sq(a16);
@@ -686,7 +784,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a32=in1[43];
   a31=(a31+a32);
   a32=in0[4];
-  a33=cos(a32);
+  a33=servogen_cos(a32);
   a34=in1[48];
   a35=in1[50];
   a36=casadi_sq(a35);
@@ -709,7 +807,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a45=(a45+a46);
   a39=(a39+a45);
   a46=(a33*a39);
-  a32=sin(a32);
+  a32=servogen_sin(a32);
   a47=in1[54];
   a37=(a37*a34);
   a48=in1[51];
@@ -721,13 +819,13 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a51=(a43*a50);
   a49=(a49-a51);
   a51=in0[5];
-  a52=cos(a51);
+  a52=servogen_cos(a51);
   a53=(a49*a52);
   a54=in1[68];
   a55=(a41*a40);
   a56=(a55*a50);
   a54=(a54-a56);
-  a51=sin(a51);
+  a51=servogen_sin(a51);
   a56=(a54*a51);
   a53=(a53-a56);
   a47=(a47+a53);
@@ -767,7 +865,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a57=(a57+a63);
   a31=(a31+a57);
   a57=in0[3];
-  a63=cos(a57);
+  a63=servogen_cos(a57);
   a64=(a35*a34);
   a65=(a43*a51);
   a66=(a55*a52);
@@ -776,7 +874,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a67=(a27*a26);
   a68=(a66-a67);
   a69=(a63*a68);
-  a57=sin(a57);
+  a57=servogen_sin(a57);
   a29=(a29*a26);
   a43=(a43*a52);
   a55=(a55*a51);
@@ -805,7 +903,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a73=(a73+a25);
   a20=(a20+a73);
   a73=(a14*a20);
-  a13=sin(a13);
+  a13=servogen_sin(a13);
   a25=in1[30];
   a74=in1[27];
   a75=(a18*a74);
@@ -987,7 +1085,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a55=(a55+a11);
   a08=(a08+a55);
   a08=(a02*a08);
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a55=in1[17];
   a47=in1[14];
   a34=(a06*a47);
@@ -1393,7 +1491,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a132, a133, a134, a135, a136, a137, a138, a139;
   a000=5.0000000000000000e-01;
   a001=in0[1];
-  a002=cos(a001);
+  a002=servogen_cos(a001);
   a003=in2[17];
   a004=in2[13];
   a005=in2[12];
@@ -1406,7 +1504,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a010=(a008*a009);
   a003=(a003+a010);
   a010=in0[2];
-  a011=cos(a010);
+  a011=servogen_cos(a010);
   a012=in2[30];
   a013=in2[25];
   a014=in2[24];
@@ -1419,7 +1517,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a019=(a017*a018);
   a012=(a012+a019);
   a019=in0[3];
-  a020=cos(a019);
+  a020=servogen_cos(a019);
   a021=in2[41];
   a022=in2[37];
   a023=in2[36];
@@ -1430,7 +1528,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a026=(a008*a024);
   a021=(a021+a026);
   a026=in0[4];
-  a027=cos(a026);
+  a027=servogen_cos(a026);
   a028=in2[54];
   a029=in2[49];
   a030=in2[48];
@@ -1446,19 +1544,19 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a038=(a036*a037);
   a033=(a033-a038);
   a038=in0[5];
-  a039=cos(a038);
+  a039=servogen_cos(a038);
   a040=(a033*a039);
   a041=in2[68];
   a042=in2[62];
   a043=(a042*a035);
   a044=(a043*a037);
   a041=(a041-a044);
-  a038=sin(a038);
+  a038=servogen_sin(a038);
   a044=(a041*a038);
   a040=(a040-a044);
   a028=(a028+a040);
   a044=(a027*a028);
-  a026=sin(a026);
+  a026=servogen_sin(a026);
   a045=in2[50];
   a046=casadi_sq(a045);
   a046=(a030*a046);
@@ -1523,7 +1621,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a058=(a058+a037);
   a058=(a021+a058);
   a064=(a020*a058);
-  a019=sin(a019);
+  a019=servogen_sin(a019);
   a065=4.3180000000000002e-01;
   a066=in2[39];
   a067=(a066*a023);
@@ -1577,7 +1675,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a075=(a064+a035);
   a075=(a012+a075);
   a076=(a011*a075);
-  a010=sin(a010);
+  a010=servogen_sin(a010);
   a077=in2[26];
   a078=casadi_sq(a077);
   a078=(a014*a078);
@@ -1763,7 +1861,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a089=(a089*a085);
   a013=(a013+a089);
   a004=(a004+a013);
-  a001=sin(a001);
+  a001=servogen_sin(a001);
   a013=(a004*a001);
   a043=(a043-a013);
   a043=(a002*a043);
@@ -3403,20 +3501,20 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45;
   a00=in0[1];
-  a01=cos(a00);
+  a01=servogen_cos(a00);
   a02=in1[15];
   a03=in1[12];
   a04=9.8100000000000005e+00;
-  a00=sin(a00);
+  a00=servogen_sin(a00);
   a05=(a04*a00);
   a06=(a03*a05);
   a07=(a02*a06);
   a08=in0[2];
-  a09=cos(a08);
+  a09=servogen_cos(a08);
   a10=1.5004999999999999e-01;
   a11=in1[24];
   a12=(a09*a05);
-  a08=sin(a08);
+  a08=servogen_sin(a08);
   a04=(a04*a01);
   a13=(a08*a04);
   a12=(a12+a13);
@@ -3428,21 +3526,21 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a16=in1[39];
   a17=in1[36];
   a18=in0[3];
-  a19=cos(a18);
+  a19=servogen_cos(a18);
   a20=(a19*a12);
   a21=(a17*a20);
   a22=(a16*a21);
   a23=in1[37];
-  a18=sin(a18);
+  a18=servogen_sin(a18);
   a12=(a18*a12);
   a24=(a17*a12);
   a25=(a23*a24);
   a22=(a22-a25);
   a25=in0[4];
-  a26=sin(a25);
+  a26=servogen_sin(a25);
   a27=in1[50];
   a28=in1[48];
-  a25=cos(a25);
+  a25=servogen_cos(a25);
   a29=(a09*a04);
   a05=(a08*a05);
   a29=(a29-a05);
@@ -3456,14 +3554,14 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a34=(a32*a33);
   a31=(a31+a34);
   a34=in0[5];
-  a35=cos(a34);
+  a35=servogen_cos(a34);
   a36=in1[62];
   a37=in1[60];
   a05=(a37*a05);
   a38=(a36*a05);
   a39=in1[63];
   a40=(a35*a12);
-  a34=sin(a34);
+  a34=servogen_sin(a34);
   a20=(a25*a20);
   a41=(a26*a29);
   a20=(a20+a41);
@@ -3745,9 +3843,9 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a006=(a006*a003);
   a000=(a000+a006);
   a006=in0[1];
-  a003=cos(a006);
+  a003=servogen_cos(a006);
   a004=in3[17];
-  a006=sin(a006);
+  a006=servogen_sin(a006);
   a002=(a006*a001);
   a007=in1[1];
   a008=(a003*a005);
@@ -3834,10 +3932,10 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a032=(a016*a029);
   a009=(a009+a032);
   a032=in0[2];
-  a033=cos(a032);
+  a033=servogen_cos(a032);
   a034=in3[30];
   a035=(a033*a002);
-  a032=sin(a032);
+  a032=servogen_sin(a032);
   a036=(a032*a001);
   a035=(a035+a036);
   a036=in1[2];
@@ -3951,9 +4049,9 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a038=(a038+a054);
   a054=in3[41];
   a063=in0[3];
-  a064=cos(a063);
+  a064=servogen_cos(a063);
   a065=(a064*a035);
-  a063=sin(a063);
+  a063=servogen_sin(a063);
   a066=(a063*a061);
   a065=(a065-a066);
   a066=in1[3];
@@ -4049,12 +4147,12 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a088=(a067*a087);
   a068=(a068+a088);
   a088=in0[4];
-  a089=cos(a088);
+  a089=servogen_cos(a088);
   a090=in3[66];
   a091=in0[5];
-  a092=cos(a091);
+  a092=servogen_cos(a091);
   a093=(a089*a065);
-  a088=sin(a088);
+  a088=servogen_sin(a088);
   a094=(a088*a070);
   a093=(a093+a094);
   a094=in1[4];
@@ -4064,7 +4162,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a096=(a094*a095);
   a093=(a093+a096);
   a096=(a092*a093);
-  a091=sin(a091);
+  a091=servogen_sin(a091);
   a097=in2[4];
   a097=(a097+a074);
   a098=(a091*a097);
@@ -4688,14 +4786,14 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a006=(a004*a006);
   a005=(a005-a006);
   a006=in0[1];
-  a007=cos(a006);
+  a007=servogen_cos(a006);
   a008=in3[17];
   a009=in1[1];
   a010=(a007*a003);
   a011=(a009*a010);
   a012=(a008*a011);
   a013=in3[19];
-  a006=sin(a006);
+  a006=servogen_sin(a006);
   a014=(a006*a003);
   a015=(a009*a014);
   a016=(a013*a015);
@@ -4768,10 +4866,10 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a035=(a018*a031);
   a012=(a012+a035);
   a035=in0[2];
-  a036=cos(a035);
+  a036=servogen_cos(a035);
   a037=in3[30];
   a038=(a036*a011);
-  a035=sin(a035);
+  a035=servogen_sin(a035);
   a039=(a035*a015);
   a038=(a038-a039);
   a039=in1[2];
@@ -4877,11 +4975,11 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a041=(a041+a057);
   a057=in3[41];
   a066=in0[3];
-  a067=cos(a066);
+  a067=servogen_cos(a066);
   a068=(a067*a038);
   a069=in1[3];
   a070=(a067*a052);
-  a066=sin(a066);
+  a066=servogen_sin(a066);
   a071=(a066*a044);
   a070=(a070+a071);
   a071=(a069*a070);
@@ -4969,12 +5067,12 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a090=(a070*a089);
   a071=(a071+a090);
   a090=in0[4];
-  a091=cos(a090);
+  a091=servogen_cos(a090);
   a092=in3[66];
   a093=in0[5];
-  a094=cos(a093);
+  a094=servogen_cos(a093);
   a095=(a091*a068);
-  a090=sin(a090);
+  a090=servogen_sin(a090);
   a096=(a090*a043);
   a095=(a095-a096);
   a096=in1[4];
@@ -4984,7 +5082,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a098=(a096*a097);
   a095=(a095+a098);
   a098=(a094*a095);
-  a093=sin(a093);
+  a093=servogen_sin(a093);
   a099=(a093*a076);
   a098=(a098-a099);
   a099=in1[5];
@@ -6295,9 +6393,9 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][10]=a01;
   if (res[0]!=0) res[0][11]=a01;
   a03=in0[1];
-  a04=cos(a03);
+  a04=servogen_cos(a03);
   a05=in1[1];
-  a03=sin(a03);
+  a03=servogen_sin(a03);
   a06=(a03*a02);
   a07=(a05*a06);
   a08=(a04*a07);
@@ -6414,11 +6512,11 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][58]=a01;
   if (res[0]!=0) res[0][59]=a01;
   a17=in0[2];
-  a14=cos(a17);
+  a14=servogen_cos(a17);
   a07=in1[2];
   a05=(a05+a07);
   a16=(a14*a06);
-  a17=sin(a17);
+  a17=servogen_sin(a17);
   a09=(a17*a02);
   a16=(a16+a09);
   a09=(a05*a16);
@@ -6630,9 +6728,9 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][106]=a01;
   if (res[0]!=0) res[0][107]=a01;
   a07=in0[3];
-  a23=cos(a07);
+  a23=servogen_cos(a07);
   a22=(a23*a16);
-  a07=sin(a07);
+  a07=servogen_sin(a07);
   a30=(a07*a05);
   a22=(a22-a30);
   a05=(a23*a05);
@@ -6894,9 +6992,9 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][154]=a01;
   if (res[0]!=0) res[0][155]=a01;
   a28=in0[4];
-  a08=cos(a28);
+  a08=servogen_cos(a28);
   a30=(a08*a22);
-  a28=sin(a28);
+  a28=servogen_sin(a28);
   a15=(a28*a02);
   a30=(a30+a15);
   a15=in1[4];
@@ -7192,9 +7290,9 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][202]=a15;
   if (res[0]!=0) res[0][203]=a01;
   a15=in0[5];
-  a16=cos(a15);
+  a16=servogen_cos(a15);
   a21=(a16*a30);
-  a15=sin(a15);
+  a15=servogen_sin(a15);
   a35=(a15*a05);
   a21=(a21-a35);
   a05=(a16*a05);
@@ -8093,9 +8191,9 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a001=in2[0];
   a000=(a000*a001);
   a002=in0[1];
-  a003=cos(a002);
+  a003=servogen_cos(a002);
   a004=in3[3];
-  a002=sin(a002);
+  a002=servogen_sin(a002);
   a005=(a002*a001);
   a006=in1[1];
   a007=in1[0];
@@ -8150,10 +8248,10 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a023=(a017*a023);
   a009=(a009+a023);
   a023=in0[2];
-  a025=cos(a023);
+  a025=servogen_cos(a023);
   a026=in3[12];
   a027=(a025*a005);
-  a023=sin(a023);
+  a023=servogen_sin(a023);
   a028=(a023*a001);
   a027=(a027+a028);
   a028=in1[2];
@@ -8235,9 +8333,9 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a030=(a030-a051);
   a051=in3[23];
   a055=in0[3];
-  a056=cos(a055);
+  a056=servogen_cos(a055);
   a057=(a056*a027);
-  a055=sin(a055);
+  a055=servogen_sin(a055);
   a058=(a055*a047);
   a057=(a057-a058);
   a058=in1[3];
@@ -8324,14 +8422,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a075=(a059*a074);
   a061=(a061+a075);
   a075=in0[4];
-  a076=cos(a075);
+  a076=servogen_cos(a075);
   a077=in3[39];
   a078=in0[5];
-  a079=cos(a078);
+  a079=servogen_cos(a078);
   a080=(a079*a060);
-  a078=sin(a078);
+  a078=servogen_sin(a078);
   a081=(a076*a041);
-  a075=sin(a075);
+  a075=servogen_sin(a075);
   a082=(a025*a063);
   a083=(a023*a062);
   a082=(a082-a083);
@@ -8892,7 +8990,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
   a000=in2[0];
   a001=in0[1];
-  a002=cos(a001);
+  a002=servogen_cos(a001);
   a003=in3[3];
   a004=in1[1];
   a005=in1[0];
@@ -8900,7 +8998,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a007=(a004*a006);
   a008=(a003*a007);
   a009=in3[2];
-  a001=sin(a001);
+  a001=servogen_sin(a001);
   a010=(a001*a005);
   a011=(a009*a010);
   a012=(a003*a006);
@@ -8942,10 +9040,10 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a022=(a016*a022);
   a008=(a008+a022);
   a022=in0[2];
-  a024=cos(a022);
+  a024=servogen_cos(a022);
   a025=in3[12];
   a026=(a024*a007);
-  a022=sin(a022);
+  a022=servogen_sin(a022);
   a027=(a022*a017);
   a026=(a026-a027);
   a027=in1[2];
@@ -9021,11 +9119,11 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a029=(a029-a049);
   a049=in3[23];
   a053=in0[3];
-  a054=cos(a053);
+  a054=servogen_cos(a053);
   a055=(a054*a026);
   a056=in1[3];
   a057=(a054*a034);
-  a053=sin(a053);
+  a053=servogen_sin(a053);
   a058=(a053*a031);
   a057=(a057+a058);
   a058=(a056*a057);
@@ -9102,14 +9200,14 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a073=(a057*a072);
   a059=(a059+a073);
   a073=in0[4];
-  a074=cos(a073);
+  a074=servogen_cos(a073);
   a075=in3[39];
   a076=in0[5];
-  a077=cos(a076);
+  a077=servogen_cos(a076);
   a078=(a077*a058);
-  a076=sin(a076);
+  a076=servogen_sin(a076);
   a079=(a074*a063);
-  a073=sin(a073);
+  a073=servogen_sin(a073);
   a080=(a024*a061);
   a081=(a022*a060);
   a080=(a080-a081);
