@@ -12,7 +12,8 @@ replays the controller on the recorded ``(t, q, y)`` and the plant on the record
 torques, ``--repeats`` times (median and minimum per call); it and the baseline run in
 turn ``--rounds`` times. The baseline is the law graph and ``plant_step`` as
 ``Controller`` and ``Plant`` generate them (constants baked in, no common-subexpression
-pass, CasADi's default code generation), timed the same way with the same flags. ``--instructions`` adds instructions per call counted by valgrind's
+pass, CasADi's code generation through servogen's polish as ``compile_library`` does it),
+timed the same way with the same flags. ``--instructions`` adds instructions per call counted by valgrind's
 callgrind (libm included), which the load of a shared machine does not change. Prints
 Markdown tables; measurements, not tests.
 """
@@ -131,6 +132,12 @@ def build_baseline(scenario, work, flags):
         cg.add(f)
     cg.generate(str(work) + os.sep)
     fs = (ws, ps, img)
+    # the runtime's compile_library passes CasADi's C through servogen's polish (the inline
+    # math kernels, input pointers checked once): so does the baseline
+    from servogen.export.c_code import polish, zeros_size
+
+    kc = work / "baseline_kernels.c"
+    kc.write_text(polish(kc.read_text(), "base_input_zeros", zeros_size(fs)))
     src = (BASELINE_MAIN.replace("NX]", f"{ws.nnz_in(3)}]").replace("NX;", f"{ws.nnz_in(3)};")
            .replace("NPI", str(plant.model.n_pi)).replace("X0_INIT", _fmt(ctrl.x))
            .replace("Q0_INIT", _fmt(run.q0)).replace("PI_INIT", _fmt(plant.pi))

@@ -33,10 +33,14 @@ def _libraries(folder, prefix):
 
 
 @needs_cc
-def test_runs_with_different_values_share_one_library(model, tmp_path):
+def test_runs_with_different_values_share_one_library(model, tmp_path, monkeypatch):
     """Two fused, compiled runs with different Gamma, K_p, phi, phi' and true parameters:
     one fused library in the build folder, and each run equals the per-sample runtime
-    (interpreted, values baked in) at the agreement tests' 1e-10."""
+    (interpreted, values baked in) at the agreement tests' 1e-10. The C calls libm here,
+    as the interpreter does (``SERVOGEN_C_MATH=libm``): what is tested is that every value
+    reaches the library, not the inline math (``tests/test_c_math.py``), whose ulps the
+    closed loop's switching term amplifies past 1e-10 within a second."""
+    monkeypatch.setenv("SERVOGEN_C_MATH", "libm")
     pi2 = [1.3 * v for v in model.pi_nominal]
     points = [dict(POINTS[0]), dict(POINTS[1], pi_true=pi2)]
     fused._GRAPHS.clear()

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
+from servogen.export.reciprocals import shared_reciprocals
 from servogen.export.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
 
 
@@ -188,7 +189,9 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         o = [ca.densify(e) for e in o]
         if cse:
             o = [ca.cse(e) for e in o]
-        funcs[s.name] = ca.Function(s.name, i, o, list(s.inputs), list(s.outputs))
+        # a denominator shared by several divisions (the LDL^T pivots, the image model's
+        # alpha_l and det J) inverted once (export/reciprocals.py)
+        funcs[s.name] = shared_reciprocals(ca.Function(s.name, i, o, list(s.inputs), list(s.outputs)))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 

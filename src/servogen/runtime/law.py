@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_INDEX
+from servogen.export.reciprocals import shared_reciprocals
 from servogen.runtime.state import state_sizes
 
 
@@ -210,5 +211,7 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
         outs.append(ca.densify(ca.vertcat(*vals)))
         names_out.append("info")
     extra = dict(parameters or {})
-    return ca.Function(name, [t, q, y, x, *extra.values()], outs, ["t", "q", "y", "x", *extra],
-                       names_out)
+    # each shared denominator inverted once (export/reciprocals.py): every path that
+    # evaluates or compiles the law runs this graph
+    return shared_reciprocals(ca.Function(name, [t, q, y, x, *extra.values()], outs,
+                                          ["t", "q", "y", "x", *extra], names_out))

@@ -158,7 +158,7 @@ class MujocoPlant:
         """The perturbation torque applied by this plant (``"tanh"`` friction and the
         disturbance); MuJoCo's own ``frictionloss`` is not included."""
         tanh = self.friction in ("tanh", "tanh-held")
-        tp = self.fc * np.tanh(qd / self.v_s) if tanh else np.zeros(self.n)
+        tp = self.fc * np.tanh(qd * (1.0 / self.v_s)) if tanh else np.zeros(self.n)
         if self.disturbance is not None:
             tp = tp + np.asarray(self.disturbance(t, q, qd), float)
         return tp
@@ -170,7 +170,7 @@ class MujocoPlant:
             return
         f, qv, fc, vs = d.qfrc_passive, d.qvel, self._fc_list, self.v_s
         for i in range(len(fc)):  # plain floats: cheaper than NumPy for a few joints
-            f[i] -= fc[i] * math.tanh(qv[i] / vs)
+            f[i] -= fc[i] * math.tanh(qv[i] * (1.0 / vs))
 
     def step(self, t, tau):
         """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``."""

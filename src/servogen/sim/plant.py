@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import ScenarioError
+from servogen.export.reciprocals import shared_reciprocals
 
 
 def coulomb_indices(model):
@@ -38,8 +39,11 @@ def _plant_step(model, T, substeps, v_s):
 def make_plant_step(model, T, substeps, v_s):
     """CasADi ``plant_step(x, tau, pi, fc) -> x+``: ``substeps`` RK4 steps over ``T``.
 
-    ``x = [q, q']``; ``q'' = forward_dynamics(q, q', tau - fc tanh(q'/v_s), pi)``.
+    ``x = [q, q']``; ``q'' = forward_dynamics(q, q', tau - fc tanh(q'/v_s), pi)``, with
+    ``q'/v_s`` as ``q' (1/v_s)``: a multiplication, not a division, in each of the
+    ``4 substeps`` stages (every servogen plant computes it so).
     """
+    inv_v_s = 1.0 / v_s
     n = model.n
     fd = model.casadi("forward_dynamics")
     x = ca.SX.sym("x", 2 * n)
@@ -49,13 +53,13 @@ def make_plant_step(model, T, substeps, v_s):
     xs = ca.SX.sym("xs", 2 * n)
     q, qd = xs[:n], xs[n:]
     try:
-        qdd = fd(q, qd, tau - fc * ca.tanh(qd / v_s), pi)
+        qdd = fd(q, qd, tau - fc * ca.tanh(qd * inv_v_s), pi)
         sym = ca.SX
     except Exception:  # an external (compiled) function only takes MX
         sym = ca.MX
         x, tau, pi, fc, xs = (sym.sym(s.name(), s.size1()) for s in (x, tau, pi, fc, xs))
         q, qd = xs[:n], xs[n:]
-        qdd = fd(q, qd, tau - fc * ca.tanh(qd / v_s), pi)
+        qdd = fd(q, qd, tau - fc * ca.tanh(qd * inv_v_s), pi)
     f = ca.Function("plant_rhs", [xs, tau, pi, fc], [ca.vertcat(qd, qdd)])
     h = T / substeps
     xk = x
@@ -65,7 +69,8 @@ def make_plant_step(model, T, substeps, v_s):
         k3 = f(xk + h / 2 * k2, tau, pi, fc)
         k4 = f(xk + h * k3, tau, pi, fc)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
+    step = ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
+    return shared_reciprocals(step)   # a model generated before its functions had them
 
 
 class Plant:
@@ -160,7 +165,7 @@ class Plant:
 
     def tau_p(self, t, q, qd):
         """Perturbation torque: Coulomb friction plus the disturbance."""
-        tp = self.fc * np.tanh(qd / self.v_s)
+        tp = self.fc * np.tanh(qd * (1.0 / self.v_s))
         if self.disturbance is not None:
             tp = tp + np.asarray(self.disturbance(t, q, qd), float)
         return tp
