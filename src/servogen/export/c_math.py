@@ -16,8 +16,8 @@ exported controller) therefore calls ``servogen_sin``, ``servogen_cos`` and
   where there is one, the quadrant picked by index (no branch). ``sin`` and ``cos`` of
   one argument share all of it once inlined, so a joint's pair costs less than one libm
   call. Larger ``|x|``, infinities and NaN go to libm.
-- ``tanh``: ``(1 - e)/(1 + e)``, ``e = exp(-2|x|)``, for ``|x| > 0.625``, Cephes'
-  rational approximation below (S. L. Moshier, the form SciPy ships under BSD terms).
+- ``tanh``: ``±1`` above 19.1 (where ``1 - 2 exp(-2|x|)`` rounds to 1),
+  ``(1 - e)/(1 + e)``, ``e = exp(-2|x|)``, above 0.625, Cephes' rational approximation below (S. L. Moshier, the form SciPy ships under BSD terms).
 
 Accuracy against glibc, measured by ``tests/test_c_math.py`` (200 000 random arguments
 per range, and every double next to ``k pi/2`` for ``|k| <= 4000``): within 2 ulp, and
@@ -47,7 +47,7 @@ _PREAMBLE = r"""
  * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
  * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
  * freely granted, provided that this notice is preserved), quadrant by bit operations;
- * larger |x|, inf and NaN call libm. tanh: (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * larger |x|, inf and NaN call libm. tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
  * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
  * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
 """
@@ -132,6 +132,7 @@ _DEFS = {
 """,
     "tanh": r"""SERVOGEN_INLINE double servogen_tanh(double x) {
   double ax = fabs(x), z, p, q, e;
+  if (ax > 19.1) return copysign(1.0, x);      /* 1 - 2 exp(-2|x|) rounds to 1 */
   if (ax > 0.625) {
     e = exp(-2.0 * ax);
     return copysign((1.0 - e) / (1.0 + e), x);

@@ -87,6 +87,21 @@ def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
     C math, so their results agree bit for bit with ``F``'s); the result is then the tuple
     ``(F, *others)``.
     """
+    def load(lib, names):
+        F = tuple(ca.external(nm, lib) for nm in names)
+        return F if also is not None else F[0]
+
+    return cached_library(key, build, build_dir, name, load, flags=flags, also=also)
+
+
+def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None, extra_c=None):
+    """``load(library path, function names)`` of the library of structure ``key``, once
+    per process; :func:`cached_function` without the choice of how to load it.
+
+    The library is built (``build()``, ``also()``, :func:`compile_library`) only when no
+    index names one for ``key``; ``extra_c(f)``, when given, returns C appended to the
+    generated source of ``f = build()`` (a driver calling it, say).
+    """
     build_dir = Path(build_dir)
     key = hashlib.sha256(" ".join((key, source_hash(C_SOURCES), *flags, *libm_flags()))
                          .encode()).hexdigest()[:16]
@@ -94,33 +109,33 @@ def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
     if hit is not None:
         return hit
     index = build_dir / f"index-{key}.txt"
-    F = None
+    out = None
     if index.is_file():
         names, _, lib = index.read_text().partition("\n")
-        lib = lib.strip()
-        if names and Path(lib).is_file():
-            F = tuple(ca.external(nm, lib) for nm in names.split())
-            if also is not None and len(F) < 2:   # an index written without ``also``
-                F = None
-    if F is None:
+        names, lib = names.split(), lib.strip()
+        if names and Path(lib).is_file() and (also is None or len(names) > 1):
+            out = load(lib, names)
+    if out is None:
         f = build()
         others = tuple(also()) if also is not None else ()
-        lib = compile_library(f, build_dir, name=name, flags=flags, functions=others)
-        F = tuple(ca.external(g.name(), lib) for g in (f, *others))
+        lib = compile_library(f, build_dir, name=name, flags=flags, functions=others,
+                              extra_c=extra_c(f) if extra_c is not None else "")
+        names = [g.name() for g in (f, *others)]
+        out = load(lib, names)
         tmp = index.with_suffix(f".tmp{os.getpid()}")
         try:
-            tmp.write_text(" ".join(g.name() for g in (f, *others)) + f"\n{lib}\n")
+            tmp.write_text(" ".join(names) + f"\n{lib}\n")
             os.replace(tmp, index)
         except OSError as e:
             raise CompilerError(f"writing {index}: {e.strerror or e}; choose a writable "
                                 "build folder") from None
-    F = F if also is not None else F[0]
-    _LOADED[(key, str(build_dir))] = F
-    return F
+    _LOADED[(key, str(build_dir))] = out
+    return out
 
 
-def compile_library(f, build_dir, name=None, flags=("-O3",), functions=()):
-    """:func:`compile_function` without loading: the absolute path of the library."""
+def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra_c=""):
+    """:func:`compile_function` without loading: the absolute path of the library
+    (``extra_c``: C appended to the generated source)."""
     name = name or f.name()
     if not have_compiler():
         raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "
@@ -136,7 +151,8 @@ def compile_library(f, build_dir, name=None, flags=("-O3",), functions=()):
         with tempfile.TemporaryDirectory(dir=build_dir, prefix=f".{name}-") as tmpd:
             cg.generate(str(Path(tmpd)) + os.sep)
             src_tmp = Path(tmpd) / f"{name}.c"
-            src_tmp.write_text(polish(src_tmp.read_text(), f"{name}_input_zeros", zeros_size([f, *functions])))
+            src_tmp.write_text(polish(src_tmp.read_text(), f"{name}_input_zeros", zeros_size([f, *functions]))
+                               + extra_c)
             lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
             os.replace(src_tmp, build_dir / f"{name}.c")
         plain = build_dir / f"lib{name}.so"

@@ -22,7 +22,7 @@ from servogen._version import __version__ as servogen_version
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 5  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 6  # bump when the generated output changes for the same input
 CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
 
 

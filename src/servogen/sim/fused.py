@@ -119,6 +119,17 @@ def fused_function(controller, plant, chunk=1000, ring=0):
     frame of ``(k - delay) // every``), ``noise`` is added at capture: the camera of
     :class:`~servogen.sim.camera.Measurement`, sample for sample.
     """
+    return _graphs(controller, plant, chunk, ring)[0]
+
+
+def period_function(controller, plant, ring=0):
+    """One control period, ``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)`` (with
+    ``ring``: ``frames`` after ``xp`` and ``sched`` after ``noise``, ``frames+`` after
+    ``xp+``): what :func:`fused_function` repeats, and what the compiled loop calls."""
+    return _graphs(controller, plant, 1, ring)[1]
+
+
+def _graphs(controller, plant, chunk, ring):
     key = structure_key(controller, plant, chunk, ring)
     if key not in _GRAPHS:
         _GRAPHS[key] = _build_fused(controller, plant, chunk, ring)
@@ -167,7 +178,7 @@ def _build_fused(controller, plant, chunk, ring=0):
         outs = acc(*ins[:6], ca.repmat(ins[6], 1, chunk), ca.repmat(ins[7], 1, chunk))
         return ca.Function(f"periods_{chunk}_ring{ring}", ins, outs,
                            ["xc", "xp", "frames", "t", "noise", "sched", "prm", "pp"],
-                           ["XC", "XP", "FRAMES", "REC"])
+                           ["XC", "XP", "FRAMES", "REC"]), period
     period = ca.Function("period", [xc, xp, t, nz, prm, pp], [xc_n, xp_n, rec])
     acc = period.mapaccum(f"periods_{chunk}", chunk, 2)
     ins = [ca.MX.sym("xc", nxc), ca.MX.sym("xp", 2 * n), ca.MX.sym("t", 1, chunk),
@@ -176,7 +187,7 @@ def _build_fused(controller, plant, chunk, ring=0):
     outs = acc(ins[0], ins[1], ins[2], ins[3], ca.repmat(ins[4], 1, chunk),
                ca.repmat(ins[5], 1, chunk))
     return ca.Function(f"periods_{chunk}", ins, outs, ["xc", "xp", "t", "noise", "prm", "pp"],
-                       ["XC", "XP", "REC"])
+                       ["XC", "XP", "REC"]), period
 
 
 def image_function(plant, name="image"):
@@ -186,20 +197,108 @@ def image_function(plant, name="image"):
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
+def driver_c(period, name):
+    """C of ``int NAME_run(const double** in, double** out, long m)``: ``period`` over ``m``
+    samples, in a plain loop. ``in``/``out`` point at the arrays of :func:`run_fused`
+    (accumulated states first, then per-sample inputs, then ``prm`` and ``pp``; one row
+    of each output per sample). The states feed back by pointer (sample ``k`` reads the
+    row ``k - 1`` it wrote), per-run values are read in place: no copies, unlike CasADi's
+    ``mapaccum`` (nested loops of copies, ``prm`` repeated per sample)."""
+    n_acc = period.n_out() - 1
+    lines = []
+    for i in range(period.n_in()):
+        nz = period.nnz_in(i)
+        if i < n_acc:
+            lines.append(f"    arg[{i}] = k ? out[{i}] + {nz} * (k - 1) : in[{i}];")
+        elif i < period.n_in() - 2:
+            lines.append(f"    arg[{i}] = in[{i}] + {nz} * k;")
+        else:
+            lines.append(f"    arg[{i}] = in[{i}];")
+    for j in range(period.n_out()):
+        lines.append(f"    res[{j}] = out[{j}] + {period.nnz_out(j)} * k;")
+    sz = [max(1, int(v)) for v in (period.sz_arg(), period.sz_res(), period.sz_iw(), period.sz_w())]
+    body = "\n".join(lines)
+    return f"""
+/* servogen's fused loop (servogen.sim.fused.driver_c): {period.name()} over m samples */
+CASADI_SYMBOL_EXPORT int {name}_run(const casadi_real** in, casadi_real** out, long m) {{
+  const casadi_real* arg[{sz[0]}];
+  casadi_real* res[{sz[1]}];
+  casadi_int iw[{sz[2]}];
+  casadi_real w[{sz[3]}];
+  long k;
+  for (k = 0; k < m; k++) {{
+{body}
+    if ({period.name()}(arg, res, iw, w, 0)) return 1;
+  }}
+  return 0;
+}}
+"""
+
+
+class CompiledLoop:
+    """The compiled fused loop: :func:`driver_c`'s ``NAME_run`` loaded with ``ctypes``."""
+
+    def __init__(self, lib, name, n_in, n_out):
+        import ctypes
+
+        self._ct = ctypes
+        self._run = getattr(ctypes.CDLL(lib), f"{name}_run")
+        self._run.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
+                              ctypes.c_long]
+        self._run.restype = ctypes.c_int
+        self.n_in, self.n_out = n_in, n_out
+
+    def bind(self, args, outs, m):
+        """A call running ``m`` samples on the (C-contiguous float64) arrays ``args`` and
+        ``outs``, which must outlive it."""
+        ct = self._ct
+        ins = (ct.c_void_p * self.n_in)(*(a.ctypes.data for a in args))
+        res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))
+        run, mm = self._run, ct.c_long(m)
+
+        def call():
+            if run(ins, res, mm):
+                raise NonFiniteError("the compiled fused loop failed")
+        return call
+
+
+def _bind_casadi(F, args, outs):
+    """``F``'s buffer bound to ``args`` and ``outs``; returns its trigger."""
+    buf, trig = F.buffer()
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    for j, a in enumerate(outs):
+        buf.set_res(j, memoryview(a.reshape(-1)))
+
+    def call(buf=buf):  # holds the buffer, which the trigger alone does not keep alive
+        trig()
+    return call
+
+
 def compiled_fused(controller, plant, chunk, build_dir, ring=0):
-    """The fused function compiled to C in ``build_dir/fused``, loaded once per process
-    (:func:`servogen.export.compile.cached_function` keyed by :func:`structure_key`: a
+    """The fused loop compiled to C in ``build_dir/fused`` (:func:`period_function` and
+    :func:`driver_c`), loaded once per process
+    (:func:`servogen.export.compile.cached_library` keyed by :func:`structure_key`: a
     library built before, by any process, loads without building the graph or C), and
-    the true image compiled beside it: ``(F, image)``. The start's image comes from that
-    ``image``, so that it equals, bit for bit, the loop's image of the same state (the
-    observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25))."""
-    from servogen.export.compile import cached_function
+    the true image compiled beside it: ``(loop, image)``. The start's image comes from
+    that ``image``, so that it equals, bit for bit, the loop's image of the same state
+    (the observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25))."""
+    from servogen.export.compile import cached_library
 
     name = f"fused_{getattr(plant.model, 'name', 'robot')}"
-    return cached_function(structure_key(controller, plant, chunk, ring),
-                           lambda: fused_function(controller, plant, chunk, ring),
-                           Path(build_dir) / "fused", name=name, flags=FLAGS,
-                           also=lambda: [image_function(plant, f"{name}_image")])
+    n_in, n_out = (8, 4) if ring else (6, 3)
+
+    def build():
+        p = period_function(controller, plant, ring)
+        return ca.Function(f"{name}_period", p.sx_in(), p.call(p.sx_in()), p.name_in(), p.name_out())
+
+    def load(lib, names):
+        return CompiledLoop(lib, name, n_in, n_out), ca.external(names[1], lib)
+
+    return cached_library(structure_key(controller, plant, chunk, ring), build,
+                          Path(build_dir) / "fused", name, load, flags=FLAGS,
+                          also=lambda: [image_function(plant, f"{name}_image")],
+                          extra_c=lambda f: driver_c(f, name))
 
 
 def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
@@ -230,13 +329,10 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
     fr_in, FR = np.zeros(2 * ring), np.zeros((chunk, 2 * ring))
     sched = np.zeros((chunk, 3))
-    buf, trig = F.buffer()
     args = (xc_in, xp_in, fr_in, tt, noise, sched, prm, pp) if ring else \
         (xc_in, xp_in, tt, noise, prm, pp)
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a.reshape(-1)))
-    for j, a in enumerate((XC, XP, FR, REC) if ring else (XC, XP, REC)):
-        buf.set_res(j, memoryview(a.reshape(-1)))
+    outs = (XC, XP, FR, REC) if ring else (XC, XP, REC)
+    trig = F.bind(args, outs, chunk) if compile else _bind_casadi(F, args, outs)
     rec = new_recorder(N, n, controller, record_every, settle, duration, chunk)
     center = plant.cam[6:8]
     tol, delta = controller.singular_tol, controller.singular_offset

@@ -42,7 +42,7 @@ extern "C" {
  * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
  * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
  * freely granted, provided that this notice is preserved), quadrant by bit operations;
- * larger |x|, inf and NaN call libm. tanh: (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * larger |x|, inf and NaN call libm. tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
  * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
  * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
 #ifdef SERVOGEN_LIBM
