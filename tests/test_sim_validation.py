@@ -208,3 +208,15 @@ def test_ok_run_through_cli(capsys, tmp_path, standin_loader):
     assert rc == 0
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["meta"]["path"] == "fused" and doc["meta"]["compile"] is False
+
+
+def test_substeps_are_bounded(tmp_path):
+    """The plant step is one unrolled graph of 4 x substeps stages: a huge value would
+    build for minutes (found by the mutation test), so it is refused up front."""
+    from servogen.errors import ScenarioError
+    from servogen.sim.run import make_run
+
+    with pytest.raises(ScenarioError, match="substeps = 10001"):
+        make_run("paper-circle", substeps=10001, compile=False, duration=0.01)
+    with pytest.raises(ScenarioError, match="substeps.*10000000.*10000"):
+        load_scenario(_edit(tmp_path, None, "substeps", 10**7))

@@ -12,7 +12,6 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import ScenarioError
-from servogen.export.reciprocals import shared_reciprocals
 
 
 def coulomb_indices(model):
@@ -69,8 +68,7 @@ def make_plant_step(model, T, substeps, v_s):
         k3 = f(xk + h / 2 * k2, tau, pi, fc)
         k4 = f(xk + h * k3, tau, pi, fc)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
-    return shared_reciprocals(step)   # a model generated before its functions had them
+    return ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
 
 
 class Plant:

@@ -155,7 +155,7 @@ class OverridesModel(BaseModel):
     phi_nominal: Finite | None = None
     duration: Positive | None = None
     T: Positive | None = None
-    substeps: Annotated[int, Field(strict=True, ge=1)] | None = None
+    substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] | None = None
     y_bound: Positive | None = None
     theta_hat0_factor: Finite | None = None
     law: Literal["adaptive", "nonadaptive"] | None = None

@@ -179,7 +179,8 @@ class ScenarioModel(_Table):
         "fused", description="fused: many samples per generated call; runtime: per sample")
     duration: Positive = Field(40.0, description="s, > 0")
     T: Positive = Field(1e-3, description="sample time (s), > 0")
-    substeps: Annotated[int, Field(strict=True, ge=1)] = Field(10, description="RK4 substeps, >= 1")
+    substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = Field(
+        10, description="RK4 substeps per sample, 1 to 10000 (the step is one unrolled graph)")
     integrator: Literal["rk4", "solve_ivp"] = "rk4"
     elbow: Literal["up", "down"] = "up"
     theta_hat0_factor: Finite = 0.5
