@@ -670,17 +670,26 @@ NOTES = [
     "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
     "`f.inputs` (write into them, call `f()`), or evaluate many samples per call "
     "(`casadi.Function.map`), as the fused simulation does.",
-    "- *native `inverse_dynamics`*: the recursive form computes `sin q_i, cos q_i` once per "
-    "joint (gcc pairs them into one `sincos` call each) and nothing else transcendental; for "
-    "the two-link arm the two `sincos` calls are most of the cost, so it sits at about the "
-    "cost of four separate libm calls, not below. Lower needs a cheaper `sincos` than libm's.",
-    "- *PUMA 560 `inverse_dynamics` against SymPyBotics*: the recursion has about 20 % fewer "
-    "arithmetic operations than the peer's code (the Newton–Euler wrench about the centre of "
-    "mass takes `pi` directly; its cost per link equals the standard-parameter form's, so "
-    "there is no map to pay), and both evaluate the same five `sincos`; the time ratio "
-    "follows the operation ratio plus that shared trigonometric floor. Reaching 0.8× needs "
-    "fewer operations per link than the textbook recursion (e.g. the base-parameter form "
-    "`inverse_dynamics_theta`, or a cheaper `sincos`).",
+    "- *native `inverse_dynamics`* (a465 against four libm calls, PUMA 560 against "
+    "SymPyBotics): the recursion computes `sin q_i, cos q_i` once per joint, and every C file "
+    "servogen writes evaluates them with its inline kernels (`servogen/export/c_math.py`: "
+    "fdlibm's polynomials after an exact reduction, the sine's and cosine's side by side in "
+    "one SSE2 register, within 2 ulp of glibc): a joint's pair costs less than one libm call. "
+    "Shared denominators are inverted once (`export/reciprocals.py`: the LDLᵀ pivots, the "
+    "image model's `alpha_l`, the law's projections). `SERVOGEN_C_MATH=libm` (or "
+    "`-DSERVOGEN_LIBM`) compiles the same C against libm.",
+    "- *the 40 s run's loop alone* (issue 11): about 2.3–2.5 µs per 1 ms sample is the "
+    "compiled period (a C loop over it, no copies) and ~0.5 µs the per-chunk Python "
+    "(recording, running metrics, divergence checks). Of the period, the plant's 10 RK4 "
+    "substeps are ~1.55 µs (section 8): 40 stages in sequence, each a dependency chain "
+    "through the joints' `sincos`, `H(q)`, two pivot divisions and the friction's `exp`, "
+    "so the step is bound by latency, not by operation count (its instructions fell 28 % "
+    "this round, 19 490 to 14 080). 400× (2.5 µs per sample in all) needs a shorter "
+    "chain per stage or fewer stages — a cheaper friction law or integrator, which "
+    "changes the plant model.",
+    "- *exported plant step* (issue 13): 1.56 µs at load 0.5; on a loaded machine (load "
+    "1.7 after the sweeps of section 7) the median of the same build rose to ~2.1 µs "
+    "(minimum 1.7 µs, instructions unchanged): compare the minima across loads.",
     "- *operation counts*: the arithmetic instructions of one SX function (input, output and "
     "constant loads left out — on that count SymPyBotics' `tau` has about the 921 operations "
     "the target was set against); the full `n_instructions` with dense outputs is in section 6.",
