@@ -13,10 +13,13 @@ from functools import cached_property
 
 import sympy as sp
 
+from servogen.camera_layout import CAMERA_NAMES
 from servogen.derive.model import JointModel
 from servogen.errors import NotImagePlanar
 
-CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
+CAM_NAMES = tuple("lambda" if c == "focal" else c for c in CAMERA_NAMES)
+"""The camera vector's entries (``servogen.camera_layout``) as the derivation names them:
+the paper's ``lambda`` for the focal length."""
 
 
 

@@ -19,11 +19,11 @@ import casadi as ca
 import numpy as np
 
 from servogen._version import __version__ as servogen_version
+from servogen.camera_layout import CAMERA_NAMES
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 6  # bump when the generated output changes for the same input
-CAM_NAMES = ("alpha", "lambda", "o3", "phi", "o1", "o2", "u0", "v0")
+GENERATOR_VERSION = 7  # bump when the generated output changes for the same input
 
 
 @dataclass
@@ -116,7 +116,7 @@ def _manifest(robot, model, funcs, key) -> dict:
             "theta": list(model.base.names),
             "theta_of_standard": list(model.base.descriptions),
             "theta_of_pi": theta_in_pi,
-            "cam": list(CAM_NAMES) if "image" in funcs else [],
+            "cam": list(CAMERA_NAMES) if "image" in funcs else [],
         },
         "pi_nominal": [_fmt(v) for v in pi_nom],
         "theta_nominal": [_fmt(v) for v in theta_nom],
