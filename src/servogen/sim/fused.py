@@ -248,30 +248,32 @@ class CompiledLoop:
         self._run.restype = ctypes.c_int
         self.n_in, self.n_out = n_in, n_out
 
-    def bind(self, args, outs, m):
-        """A call running ``m`` samples on the (C-contiguous float64) arrays ``args`` and
-        ``outs``, which must outlive it."""
+    def bind(self, args, outs, chunk):
+        """``call(m)``: run ``m <= chunk`` samples on the (C-contiguous float64) arrays
+        ``args`` and ``outs`` (sized for ``chunk`` samples), which must outlive it."""
         ct = self._ct
         ins = (ct.c_void_p * self.n_in)(*(a.ctypes.data for a in args))
         res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))
-        run, mm = self._run, ct.c_long(m)
+        run = self._run
 
-        def call():
-            if run(ins, res, mm):
+        def call(m):
+            if not 0 < m <= chunk:
+                raise ValueError(f"{m} samples: the loop is bound for 1 to {chunk}")
+            if run(ins, res, m):
                 raise NonFiniteError("the compiled fused loop failed")
         return call
 
 
 def _bind_casadi(F, args, outs):
-    """``F``'s buffer bound to ``args`` and ``outs``; returns its trigger."""
+    """``F``'s buffer bound to ``args`` and ``outs``; returns ``call(m)``, which runs the whole chunk."""
     buf, trig = F.buffer()
     for i, a in enumerate(args):
         buf.set_arg(i, memoryview(a.reshape(-1)))
     for j, a in enumerate(outs):
         buf.set_res(j, memoryview(a.reshape(-1)))
 
-    def call(buf=buf):  # holds the buffer, which the trigger alone does not keep alive
-        trig()
+    def call(m, buf=buf):  # holds the buffer, which the trigger alone does not keep alive
+        trig()                # (always the whole chunk: the graph's size is fixed)
     return call
 
 
@@ -368,7 +370,7 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
                 held.schedule(k0, m, noise, sched, ring)
             elif draw is not None:
                 draw(k0, m, noise[:m])
-            trig()
+            trig(m)
             r = REC[:m]
             y = r[:, sl["y"]]
             rows = {key: r[:, sl[key]] for key in ("q", "qd", "y", "y_meas", "y_hat",
