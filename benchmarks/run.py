@@ -664,7 +664,7 @@ def targets_table(res):
 
 
 NOTES = [
-    "Where a target is missed, why, and what would reach it:", "",
+    "Notes on the targets: how they are reached, why one is missed, and what would reach it:", "",
     "- *compiled loader, `fast(*args)`*: the evaluation through the buffer (`fast()`) is "
     "well under 2 µs; the rest is numpy copying each argument into its bound buffer "
     "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
