@@ -137,8 +137,6 @@ def _graphs(controller, plant, chunk, ring):
 
 
 def _build_fused(controller, plant, chunk, ring=0):
-    import casadi as ca
-
     from servogen.runtime.parametric import parametric_law
 
     law, n_prm = parametric_law(controller.model, controller.config, controller.trajectory)
