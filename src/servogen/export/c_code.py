@@ -117,6 +117,12 @@ def zeros_size(funcs) -> int:
     return max([1] + [f.nnz_in(i) for f in funcs for i in range(f.n_in())])
 
 
+def renamed(f: ca.Function, name: str) -> ca.Function:
+    """``f`` under another name (its C symbol), same inputs, outputs and their names."""
+    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
 def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict) -> list[Path]:
     """Write ``<robot>.c`` and ``<robot>.h`` into ``out_dir``; returns the paths."""
     base = c_identifier(robot)
@@ -124,9 +130,7 @@ def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_
     lines = []
     for name, f in funcs.items():
         sym = c_symbol(robot, name)
-        args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
-        g = ca.Function(sym, args, f.call(args), f.name_in(), f.name_out())
-        cg.add(g)
+        cg.add(renamed(f, sym))
         ins = ", ".join(f"{f.name_in(i)}[{f.size1_in(i)}x{f.size2_in(i)}]" for i in range(f.n_in()))
         outs = ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}x{f.size2_out(i)}]" for i in range(f.n_out()))
         lines.append(f" *   {sym}: {ins} -> {outs}")

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import NonFiniteError, ServogenError
+from servogen.export.c_code import renamed
 from servogen.runtime.singularity import check_configuration, singularity_measure
 from servogen.sim.loop import (
     begin,
@@ -119,24 +120,26 @@ def fused_function(controller, plant, chunk=1000, ring=0):
     frame of ``(k - delay) // every``), ``noise`` is added at capture: the camera of
     :class:`~servogen.sim.camera.Measurement`, sample for sample.
     """
-    return _graphs(controller, plant, chunk, ring)[0]
+    key = structure_key(controller, plant, chunk, ring)
+    if key not in _GRAPHS:
+        _GRAPHS[key] = _repeat(period_function(controller, plant, ring), chunk, ring)
+    return _GRAPHS[key]
 
 
 def period_function(controller, plant, ring=0):
     """One control period, ``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)`` (with
     ``ring``: ``frames`` after ``xp`` and ``sched`` after ``noise``, ``frames+`` after
-    ``xp+``): what :func:`fused_function` repeats, and what the compiled loop calls."""
-    return _graphs(controller, plant, 1, ring)[1]
-
-
-def _graphs(controller, plant, chunk, ring):
-    key = structure_key(controller, plant, chunk, ring)
+    ``xp+``): what :func:`fused_function` repeats, and what the compiled loop calls.
+    Built once per process and structure (the key of a chunk of 0)."""
+    key = structure_key(controller, plant, 0, ring)
     if key not in _GRAPHS:
-        _GRAPHS[key] = _build_fused(controller, plant, chunk, ring)
+        _GRAPHS[key] = _build_fused(controller, plant, ring)
     return _GRAPHS[key]
 
 
-def _build_fused(controller, plant, chunk, ring=0):
+def _build_fused(controller, plant, ring=0):
+    """The fused period's SX graph: the true image, the measurement, the parametric law
+    and the plant's RK4 step (see :func:`period_function`)."""
     from servogen.runtime.parametric import parametric_law
 
     law, n_prm = parametric_law(controller.model, controller.config, controller.trajectory)
@@ -165,34 +168,32 @@ def _build_fused(controller, plant, chunk, ring=0):
     sl = controller.slices
     rec = ca.vertcat(xp, y, y_meas, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]],
                      tau, aux)
-    nxc = law.nnz_in(3)
     if ring:
-        period = ca.Function("period", [xc, xp, ca.vec(fr), t, nz, sched, prm, pp],
-                             [xc_n, xp_n, ca.vec(fr_n), rec])
-        acc = period.mapaccum(f"periods_{chunk}", chunk, 3)
-        ins = [ca.MX.sym("xc", nxc), ca.MX.sym("xp", 2 * n), ca.MX.sym("frames", 2 * ring),
-               ca.MX.sym("t", 1, chunk), ca.MX.sym("noise", 2, chunk),
-               ca.MX.sym("sched", 3, chunk), ca.MX.sym("prm", n_prm), ca.MX.sym("pp", pp.numel())]
-        outs = acc(*ins[:6], ca.repmat(ins[6], 1, chunk), ca.repmat(ins[7], 1, chunk))
-        return ca.Function(f"periods_{chunk}_ring{ring}", ins, outs,
-                           ["xc", "xp", "frames", "t", "noise", "sched", "prm", "pp"],
-                           ["XC", "XP", "FRAMES", "REC"]), period
-    period = ca.Function("period", [xc, xp, t, nz, prm, pp], [xc_n, xp_n, rec])
-    acc = period.mapaccum(f"periods_{chunk}", chunk, 2)
-    ins = [ca.MX.sym("xc", nxc), ca.MX.sym("xp", 2 * n), ca.MX.sym("t", 1, chunk),
-           ca.MX.sym("noise", 2, chunk), ca.MX.sym("prm", n_prm),
-           ca.MX.sym("pp", pp.numel())]
-    outs = acc(ins[0], ins[1], ins[2], ins[3], ca.repmat(ins[4], 1, chunk),
-               ca.repmat(ins[5], 1, chunk))
-    return ca.Function(f"periods_{chunk}", ins, outs, ["xc", "xp", "t", "noise", "prm", "pp"],
-                       ["XC", "XP", "REC"]), period
+        return ca.Function("period", [xc, xp, ca.vec(fr), t, nz, sched, prm, pp],
+                           [xc_n, xp_n, ca.vec(fr_n), rec])
+    return ca.Function("period", [xc, xp, t, nz, prm, pp], [xc_n, xp_n, rec])
+
+
+def _repeat(period, chunk, ring):
+    """CasADi's ``mapaccum`` of ``period`` over ``chunk`` periods, the per-run values
+    repeated per period: the interpreted fused loop."""
+    n_acc = 3 if ring else 2
+    acc = period.mapaccum(f"periods_{chunk}", chunk, n_acc)
+    ins = [ca.MX.sym(period.name_in(i), period.nnz_in(i), 1 if i < n_acc else chunk)
+           for i in range(period.n_in() - 2)]
+    ins += [ca.MX.sym(nm, period.nnz_in(i)) for i, nm in
+            ((period.n_in() - 2, "prm"), (period.n_in() - 1, "pp"))]
+    outs = acc(*ins[:-2], ca.repmat(ins[-2], 1, chunk), ca.repmat(ins[-1], 1, chunk))
+    names_in = ["xc", "xp", "frames", "t", "noise", "sched", "prm", "pp"] if ring else \
+        ["xc", "xp", "t", "noise", "prm", "pp"]
+    names_out = ["XC", "XP", "FRAMES", "REC"] if ring else ["XC", "XP", "REC"]
+    return ca.Function(f"periods_{chunk}_ring{ring}" if ring else f"periods_{chunk}", ins, outs,
+                       names_in, names_out)
 
 
 def image_function(plant, name="image"):
     """The true-image function ``(q, cam) -> y`` of the fused graph, named ``name``."""
-    f = plant.model.casadi("image")
-    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
-    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+    return renamed(plant.model.casadi("image"), name)
 
 
 def driver_c(period, name):
@@ -289,8 +290,7 @@ def compiled_fused(controller, plant, chunk, build_dir, ring=0):
     n_in, n_out = (8, 4) if ring else (6, 3)
 
     def build():
-        p = period_function(controller, plant, ring)
-        return ca.Function(f"{name}_period", p.sx_in(), p.call(p.sx_in()), p.name_in(), p.name_out())
+        return renamed(period_function(controller, plant, ring), f"{name}_period")
 
     def load(lib, names):
         return CompiledLoop(lib, name, n_in, n_out), ca.external(names[1], lib)

@@ -31,6 +31,7 @@ import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
+from servogen.export.c_code import renamed
 from servogen.runtime.parametric import (  # the law's parameters: one definition
     Field,
     _offsets,
@@ -118,12 +119,7 @@ def plant_graphs(plant, prefix):
     """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
     ``plant.plant_step_sx``) and ``<prefix>k_image(q, cam) -> y`` (the true image)."""
     img = plant.model.casadi("image")
-    return [_cse(plant.plant_step_sx, f"{prefix}k_step"), _rename(img, f"{prefix}k_image")]
-
-
-def _rename(f, name):
-    ins = f.sx_in()
-    return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
+    return [_cse(plant.plant_step_sx, f"{prefix}k_step"), renamed(img, f"{prefix}k_image")]
 
 
 def _cse(f, name):
