@@ -7,6 +7,7 @@ from runtime_model import get_model
 
 from servogen.export.compile import have_compiler
 from servogen.sim import fused
+from servogen.sim.record import record_layout
 from servogen.sim.run import make_run
 
 pytestmark = pytest.mark.skipif(not have_compiler(), reason="no C compiler")
@@ -17,7 +18,7 @@ def _inputs(run, chunk):
     plant.reset(run.q0)
     ctrl.reset(0.0, run.q0, plant.image())
     prm, pp = fused.fused_parameters(ctrl, plant)
-    nr = fused.record_slices(ctrl.p, plant.n)[1]
+    nr = record_layout(plant.n, ctrl.p)[1]
     args = (ctrl.x.copy(), plant.x.copy(), np.arange(chunk) * run.T, np.zeros((chunk, 2)), prm, pp)
     outs = (np.full((chunk, ctrl.x.size), np.nan), np.full((chunk, 2 * plant.n), np.nan),
             np.full((chunk, nr), np.nan))

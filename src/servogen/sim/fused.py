@@ -28,6 +28,7 @@ from servogen.sim.loop import (
     progress_bar,
     result_maker,
 )
+from servogen.sim.record import record_layout
 
 
 def fused_eligible(plant, measurement):
@@ -56,17 +57,6 @@ def ring_size(every, delay):
     alive at once), so that runs with similar frame rates and latencies share a library."""
     need = delay // every + 2
     return 1 << (need - 1).bit_length()
-
-
-def record_slices(p, n):
-    """Row layout of the fused function's per-sample record; returns (slices, width)."""
-    sizes = (("q", n), ("qd", n), ("y", 2), ("y_meas", 2), ("y_hat", 2), ("theta_hat", p), ("sigma", 2),
-             ("tau", n), ("y_d", 2), ("zeta_1", 1))
-    out, i = {}, 0
-    for name, k in sizes:
-        out[name] = slice(i, i + k)
-        i += k
-    return out, i
 
 
 def fused_parameters(controller, plant):
@@ -108,7 +98,8 @@ def fused_function(controller, plant, chunk=1000, ring=0):
 
     The law reads the true image of the plant state plus ``noise`` (the measurement's
     pixel noise of each sample). ``XC``, ``XP`` are the controller and plant states after
-    each period, ``REC`` the recorded signals at each sample (layout :func:`record_slices`).
+    each period, ``REC`` the recorded signals at each sample (in the recorder's layout,
+    :func:`servogen.sim.record.record_layout`).
     Every per-run value is an input (values: :func:`fused_parameters`): ``prm`` the law's
     (gains incl. ``Gamma``, bounds, nominal camera, trajectory), ``pp`` the plant's true
     parameters and camera; the graph is built once per :func:`structure_key` and cached.
@@ -166,8 +157,8 @@ def _build_fused(controller, plant, ring=0):
     tau, xc_n, aux = law(t, q, y_meas, xc, prm)
     xp_n = ps(xp, tau, pi, fc)
     sl = controller.slices
-    rec = ca.vertcat(xp, y, y_meas, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]],
-                     tau, aux)
+    rec = ca.vertcat(t, xp, y, y_meas, xc[sl["y_hat"]], xc[sl["theta_hat"]], xc[sl["sigma"]],
+                     tau, aux)  # record_layout's order: aux is (y_d, zeta_1)
     if ring:
         return ca.Function("period", [xc, xp, ca.vec(fr), t, nz, sched, prm, pp],
                            [xc_n, xp_n, ca.vec(fr_n), rec])
@@ -315,7 +306,8 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     """
     N = int(round(duration / T))
     n, p = plant.n, controller.p
-    sl, nr = record_slices(p, n)
+    sl, nr = record_layout(n, p)
+    x_sl = slice(sl["q"].start, sl["qd"].stop)  # the plant state, [q, qd]
     held = None if getattr(measurement, "additive", False) else held_frames(measurement)
     ring = ring_size(*held.frame_samples(T)) if held is not None else 0
     if compile:
@@ -327,6 +319,8 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
     noise = np.zeros((chunk, 2))  # column-major 2 x chunk: row j is sample j's noise
     XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
+    RT = np.zeros((nr, chunk))  # REC signal-major (the recorder's blocks)
+    iy, iq = sl["y"].start, sl["q"].start
     fr_in, FR = np.zeros(2 * ring), np.zeros((chunk, 2 * ring))
     sched = np.zeros((chunk, 3))
     args = (xc_in, xp_in, fr_in, tt, noise, sched, prm, pp) if ring else \
@@ -369,40 +363,41 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             elif draw is not None:
                 draw(k0, m, noise[:m])
             trig(m)
-            r = REC[:m]
-            y = r[:, sl["y"]]
-            rows = {key: r[:, sl[key]] for key in ("q", "qd", "y", "y_meas", "y_hat",
-                                                    "theta_hat", "sigma", "tau", "y_d")}
-            rows.update(t=tt[:m], zeta_1=r[:, sl["zeta_1"]][:, 0])
-            # the per-sample loop's checks, in its order
-            dy0, dy1 = y[:, 0] - center[0], y[:, 1] - center[1]
+            r = RT[:, :m]
+            np.copyto(r, REC[:m].T)  # signal-major: the checks and the record reduce rows
+            # the per-sample loop's checks, in its order (the finiteness ones on the whole
+            # chunk first: a sum is finite when every term is)
+            dy0, dy1 = r[iy] - center[0], r[iy + 1] - center[1]
             bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
-            bad_s = singularity_measure(r[:, sl["q"]][:, 1], delta) < tol
-            bad_tau = ~np.all(np.isfinite(r[:, sl["tau"]]), axis=1)
-            bad_x = ~np.all(np.isfinite(XP[:m]), axis=1)
-            if k0 + m - 1 == N:
-                bad_x[m - 1] = False  # no plant step after the last sample
-            bad = bad_y | bad_s | bad_tau | bad_x
+            bad_s = singularity_measure(r[iq + 1], delta) < tol
+            bad = bad_y | bad_s
+            last_x = m - 1 if k0 + m - 1 == N else m  # no plant step after the last sample
+            if bad.any() or not (np.isfinite(r[sl["tau"]].sum())
+                                 and np.isfinite(XP[:last_x].sum())):
+                bad_tau = ~np.all(np.isfinite(r[sl["tau"]]), axis=0)
+                bad_x = ~np.all(np.isfinite(XP[:m]), axis=1)
+                bad_x[last_x:] = False
+                bad |= bad_tau | bad_x
             if bad.any():
                 j = int(np.argmax(bad))
                 k = k0 + j
                 t = float(tt[j])
-                rec.add(rows, j)
+                rec.add_block(r, j)
                 prev_c = XC[j - 1] if j else xc_in
                 prev_p = XP[j - 1] if j else xp_in
                 if bad_y[j]:
                     settle_state(prev_c, prev_p, None, k)
-                    raise diverged_image(k, t, y[j].tolist(), y_bound)
+                    raise diverged_image(k, t, REC[j, sl["y"]].tolist(), y_bound)
                 if bad_s[j]:
                     settle_state(prev_c, prev_p, None, k)
-                    check_configuration(r[j, sl["q"]], k, t, tol, delta)
-                settle_state(XC[j], prev_p if bad_tau[j] else XP[j], r[j], k + 1)
+                    check_configuration(REC[j, sl["q"]], k, t, tol, delta)
+                settle_state(XC[j], prev_p if bad_tau[j] else XP[j], REC[j], k + 1)
                 if bad_tau[j]:
                     raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): torque "
-                                         f"{r[j, sl['tau']].tolist()} is not finite")
+                                         f"{REC[j, sl['tau']].tolist()} is not finite")
                 raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): plant "
                                      f"state {XP[j].tolist()} is not finite")
-            rec.add(rows, m)
+            rec.add_block(r, m)
             xc_in[:] = XC[m - 1]
             xp_in[:] = XP[m - 1]
             if ring:
@@ -411,7 +406,7 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             if bar is not None:
                 bar.update(m)
         last = REC[m - 1]
-        settle_state(xc_in, last[: 2 * n], last, k0)
+        settle_state(xc_in, last[x_sl], last, k0)
         k = k0
         if k < N + 1:
             status, message = interrupted(stop, k, T, t0)

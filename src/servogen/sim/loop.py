@@ -192,18 +192,18 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
                                          f"state {plant.x.tolist()} is not finite")
             i += 1
             if i == block:
-                rec.add(B, i)
+                rec.add_block(rec.block, i)
                 i = 0
                 if bar is not None:
                     bar.update(block)
                 if stop is not None and stop.requested and k < N:
                     break
-        rec.add(B, i)
+        rec.add_block(rec.block, i)
         k = rec.k
         if k < N + 1:
             status, message = interrupted(stop, k, T, t0)
     except ServogenError as e:
-        rec.add(B, k - rec.k)
+        rec.add_block(rec.block, k - rec.k)
         error = e
         status, message = end_of_run(e, k, lambda kk, st, msg, err=e: finish(kk, st, msg, err))
     finally:

@@ -18,9 +18,23 @@ MAX_RECORD_BYTES = 4 * 2**30
 
 
 def signal_widths(n, p):
-    """Name -> values per sample of each recorded signal (0: a scalar per sample)."""
-    return {"t": 0, "q": n, "qd": n, "y": 2, "y_meas": 2, "y_d": 2, "y_hat": 2, "tau": n,
-            "theta_hat": p, "sigma": 2, "zeta_1": 0}
+    """Name -> values per sample of each recorded signal (0: a scalar per sample), in the
+    order of :func:`record_layout`."""
+    return {"t": 0, "q": n, "qd": n, "y": 2, "y_meas": 2, "y_hat": 2, "theta_hat": p,
+            "sigma": 2, "tau": n, "y_d": 2, "zeta_1": 0}
+
+
+def record_layout(n, p):
+    """The columns of one recorded sample: ``(layout, width)``, ``layout`` name -> slice
+    (a column index for a scalar signal). Every loop writes its samples in this layout
+    (the fused loop's generated code too), so that a block of samples is recorded with
+    one copy; ``q, qd`` are adjacent (the plant state) and ``y_d, zeta_1`` last (the
+    law's auxiliary outputs)."""
+    out, i = {}, 0
+    for name, w in signal_widths(n, p).items():
+        out[name] = i if w == 0 else slice(i, i + w)
+        i += max(w, 1)
+    return out, i
 
 
 def n_recorded(n_samples, record_every):
@@ -30,91 +44,99 @@ def n_recorded(n_samples, record_every):
 
 def record_bytes(n_samples, n, p, record_every=1):
     """Bytes of the record of a run (float64)."""
-    width = sum(max(w, 1) for w in signal_widths(n, p).values())
-    return 8 * width * n_recorded(n_samples, record_every)
-
-
-def _zeros(rows, width):
-    return np.zeros(rows) if width == 0 else np.zeros((rows, width))
+    return 8 * record_layout(n, p)[1] * n_recorded(n_samples, record_every)
 
 
 class Recorder:
     """The record of one run of ``n_samples`` samples.
+
+    Samples arrive in blocks, in increasing time: a block is an array ``(width, m)``,
+    one column per sample, its rows the signals of :func:`record_layout` (signal-major,
+    so that each signal's values are contiguous: the running checks reduce rows).
 
     Parameters
     ----------
     n_samples : int, samples the run will have at most
     n, p : joints, base parameters
     record_every : int >= 1, keep every ``record_every``-th sample (and the last)
-    block : int, the largest block :meth:`add` receives
+    block : int, the largest block :meth:`add_block` receives
     bounds : Bounds or None, the running check of ``theta_hat`` (None: no check)
     settle : float, s, errors are accumulated from this time on
 
     Attributes
     ----------
-    buffer : dict name -> array of ``block`` rows, for loops that fill a block sample by
-        sample (then :meth:`add` ``(buffer, m)``)
+    layout, width : :func:`record_layout`
+    block : array ``(width, block)``, for loops that fill a block sample by sample (then
+        :meth:`add_block` ``(block, m)``); ``buffer``: its signals by name (views, time
+        first, like :meth:`signals`)
     k : int, samples recorded so far
     """
 
     def __init__(self, n_samples, n, p, record_every=1, block=1000, bounds=None, settle=0.0):
         self.r = int(record_every)
-        self.widths = signal_widths(n, p)
-        rows = n_recorded(n_samples, self.r)
-        self.store = {k: _zeros(rows, w) for k, w in self.widths.items()}
-        self.buffer = {k: _zeros(block, w) for k, w in self.widths.items()}
+        self.layout, self.width = record_layout(n, p)
+        self.store = np.zeros((self.width, n_recorded(n_samples, self.r)))
+        self.block = np.zeros((self.width, block))
+        self.buffer = self.views(self.block)
         self.rows = 0
         self.k = 0
         self.bounds = bounds
         self.settle = float(settle)
-        self._last = {k: _zeros(1, w) for k, w in self.widths.items()}
+        self._last = np.zeros(self.width)
         self._acc = {"tracking_max": np.zeros(2), "tracking_ss": np.zeros(2),
                      "observation_max": np.zeros(2), "observation_ss": np.zeros(2),
                      "n_settled": 0, "peak_tau": np.zeros(n),
                      "margin_L": np.full(p, np.inf), "margin_U": np.full(p, np.inf)}
 
+    def views(self, a):
+        """The signals of the signal-major array ``a`` by name, time first (``(samples,)``
+        or ``(samples, width)``): views, no copies."""
+        return {name: a[c] if isinstance(c, int) else a[c].T for name, c in self.layout.items()}
+
     def add(self, rows, m):
-        """Record the next ``m`` samples, ``rows[name][:m]`` (the ``k``-th to ``k+m-1``-th)."""
+        """Record the next ``m <= block`` samples given by name, time first,
+        ``rows[name][:m]`` (the ``k``-th to ``k+m-1``-th): :meth:`add_block` of them."""
+        for name, v in self.buffer.items():
+            v[:m] = rows[name][:m]
+        self.add_block(self.block, m)
+
+    def add_block(self, block, m):
+        """Record the next ``m`` samples, the columns ``block[:, :m]``."""
         if m <= 0:
             return
         k0 = self.k
-        first = (-k0) % self.r  # the first row on the grid k = 0, r, 2r...
+        first = (-k0) % self.r  # the first sample on the grid k = 0, r, 2r...
         if first < m:
-            idx = slice(first, m, self.r)
             cnt = len(range(first, m, self.r))
-            for name, a in rows.items():
-                self.store[name][self.rows:self.rows + cnt] = a[idx]
+            self.store[:, self.rows:self.rows + cnt] = block[:, first:m:self.r]
             self.rows += cnt
-        for name, a in rows.items():
-            self._last[name][0] = a[m - 1]
-        self._accumulate(rows, m)
+        self._last[:] = block[:, m - 1]
+        self._accumulate(block, m)
         self.k = k0 + m
 
-    def _accumulate(self, rows, m):
-        acc = self._acc
-        t = rows["t"][:m]
-        sel = t >= self.settle - 1e-12
-        if sel.any():
-            y = rows["y"][:m][sel]
+    def _accumulate(self, block, m):
+        acc, c = self._acc, self.layout
+        s = int(np.searchsorted(block[c["t"], :m], self.settle - 1e-12))  # first settled sample
+        if s < m:
+            y = block[c["y"], s:m]
             for name, ref in (("tracking", "y_d"), ("observation", "y_hat")):
-                e = y - rows[ref][:m][sel]
-                np.maximum(acc[f"{name}_max"], np.max(np.abs(e), axis=0), out=acc[f"{name}_max"])
-                acc[f"{name}_ss"] += np.sum(e * e, axis=0)
-            acc["n_settled"] += int(np.count_nonzero(sel))
-        np.maximum(acc["peak_tau"], np.max(np.abs(rows["tau"][:m]), axis=0), out=acc["peak_tau"])
-        if self.bounds is not None:
-            th = rows["theta_hat"][:m]
-            np.minimum(acc["margin_L"], np.min(th - self.bounds.L, axis=0), out=acc["margin_L"])
-            np.minimum(acc["margin_U"], np.min(self.bounds.U - th, axis=0), out=acc["margin_U"])
+                e = y - block[c[ref], s:m]
+                np.maximum(acc[f"{name}_max"], np.abs(e).max(axis=1), out=acc[f"{name}_max"])
+                acc[f"{name}_ss"] += np.einsum("ij,ij->i", e, e)
+            acc["n_settled"] += m - s
+        np.maximum(acc["peak_tau"], np.abs(block[c["tau"], :m]).max(axis=1), out=acc["peak_tau"])
+        if self.bounds is not None:  # min_k (th_k - L) = min_k th_k - L: rounding is monotone
+            th = block[c["theta_hat"], :m]
+            np.minimum(acc["margin_L"], th.min(axis=1) - self.bounds.L, out=acc["margin_L"])
+            np.minimum(acc["margin_U"], self.bounds.U - th.max(axis=1), out=acc["margin_U"])
 
     def signals(self):
         """The kept samples, the last sample included (views of the record: no copy)."""
         rows = self.rows
         if self.k and (self.k - 1) % self.r:  # the last sample is not on the grid: the
-            for k, v in self.store.items():  # record's spare row holds it
-                v[rows] = self._last[k][0]
+            self.store[:, rows] = self._last  # record's spare column holds it
             rows += 1
-        return {k: v[:rows] for k, v in self.store.items()}
+        return self.views(self.store[:, :rows])
 
     def running(self):
         """The checks over every sample so far (JSON-serialisable; saved in ``meta``)."""
