@@ -161,18 +161,44 @@ def find_compiler() -> str:
     return cc
 
 
+_SHARED_FLAGS = {}
+"""compiler -> the flags of :func:`shared_flags` it accepts (probed once per process)."""
+
+
+def shared_flags(cc: str) -> tuple[str, ...]:
+    """``("-fno-semantic-interposition",)`` when ``cc`` accepts it (gcc >= 5, clang), else
+    ``()``. In a shared library a call to an exported function goes through the PLT and is
+    never inlined unless the compiler may assume the symbol is not interposed: the fused
+    loop's driver calls the exported period 40 000 times in a 40 s run, and the flag makes
+    that loop as fast as in an executable (about 8 % of the run on the paper's arm)."""
+    if cc not in _SHARED_FLAGS:
+        flag = "-fno-semantic-interposition"
+        try:
+            ok = subprocess.run([cc, flag, "-Werror", "-x", "c", "-fsyntax-only", "-"], input="",
+                                capture_output=True, text=True).returncode == 0
+        except OSError:
+            ok = False
+        _SHARED_FLAGS[cc] = (flag,) if ok else ()
+    return _SHARED_FLAGS[cc]
+
+
 def compile_shared(c_file: Path, build_root: Path, flags: tuple[str, ...] = ("-O3",)) -> Path:
     """Compile ``c_file`` into a shared library under ``build_root``, keyed by the source's
-    hash (rebuilt only when the source changes). Returns the library path."""
-    flags = tuple(flags) + libm_flags()
+    hash and the flags (rebuilt only when either changes). Returns the library path."""
+    try:
+        cc = find_compiler()
+    except CompilerError:  # a library built before still loads
+        cc = None
+    flags = tuple(flags) + libm_flags() + (shared_flags(cc) if cc else ())
     src = Path(c_file).read_bytes()
     key = hashlib.sha256(src + " ".join(flags).encode()).hexdigest()[:16]
     out_dir = Path(build_root) / f"{Path(c_file).stem}-{key}"
     lib = out_dir / f"lib{Path(c_file).stem}.so"
     if lib.exists():
         return lib
+    if cc is None:
+        find_compiler()  # raises: no compiler
     out_dir.mkdir(parents=True, exist_ok=True)
-    cc = find_compiler()
     tmp = lib.with_suffix(f".so.tmp{os.getpid()}")
     cmd = [cc, *flags, "-shared", "-fPIC", "-o", str(tmp), str(c_file), "-lm"]
     try:

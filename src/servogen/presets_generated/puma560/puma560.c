@@ -41,7 +41,7 @@ extern "C" {
  * sin/cos: Cody-Waite reduction by pi/2 (three 33-bit parts and a tail, |x| <= 2^19 pi/2),
  * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
  * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
- * freely granted, provided that this notice is preserved), quadrant by bit operations;
+ * freely granted, provided that this notice is preserved), quadrant by selects;
  * larger |x|, inf and NaN call libm. tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
  * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
  * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
@@ -105,13 +105,11 @@ SERVOGEN_INLINE int servogen_sincos_kernels(double x, double* s, double* c, int*
   *n = k;
   return fabs(x) <= 823549.6;
 }
-/* a if n is even, else b; negated if bit 1 of m is set */
+/* a if n is even, else b; negated if bit 1 of m is set (selects, not a table: a lookup
+ * through memory puts a store and a load on the chain of every sincos) */
 SERVOGEN_INLINE double servogen_quadrant(double a, double b, int n, int m) {
-  static const double sign[4] = {1.0, 1.0, -1.0, -1.0};
-  double v[2];
-  v[0] = a;
-  v[1] = b;
-  return v[n & 1] * sign[m & 3];
+  double v = (n & 1) ? b : a;
+  return (m & 2) ? -v : v;
 }
 #endif
 #ifndef SERVOGEN_MATH_SIN
