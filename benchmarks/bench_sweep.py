@@ -4,7 +4,8 @@
 
 1. ``servogen simulate paper-circle --no-figures`` (the fused loop, compiled): the whole process
    (start-up, load, cached library, 40 s run, writing results) against the 40 s simulated,
-   and the loop alone (``wall_time_s`` of summary.json); the library cache is warmed first.
+   and the loop alone (``wall_time_s`` of summary.json); the library cache is warmed first,
+   then the median of :data:`REPEATS` processes is reported, with their range.
 2. ``servogen sweep paper-gamma`` (24 runs x 40 s) on a LocalCluster (one worker per core):
    cold (an empty build folder: every library compiled in the prepare phase) and warm;
    wall time of the process, runs/s of the run phase, per-run overhead beyond the loop
@@ -12,7 +13,7 @@
 3. The same on a ``dask scheduler`` and two ``dask worker`` processes started separately.
 4. With ``--robustness``: ``servogen sweep paper-robustness`` wall time.
 
-Each number is from one run; the machine's load average is printed beside it.
+Each sweep number is from one run; the machine's load average is printed beside it.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -40,16 +42,25 @@ def _run(args, env=None, cwd=None):
     return time.perf_counter() - t0
 
 
-def simulate(tmp):
+REPEATS = 7
+"""Processes timed for section 1 (after one that warms the library cache): the median is
+reported, and the range beside it."""
+
+
+def simulate(tmp, repeats=REPEATS):
     out = Path(tmp) / "sim"
     args = ["simulate", "paper-circle", "--no-figures",
             "--no-progress", "--out", str(out)]
     _run(args)  # warm the library cache
     load = _load()
-    wall = _run(args)
-    m = json.loads((out / "summary.json").read_text())["metrics"]
-    return {"process_s": wall, "loop_s": m["wall_time_s"], "process_x_real": 40.0 / wall,
-            "loop_x_real": 40.0 / m["wall_time_s"], "load": load}
+    walls, loops = [], []
+    for _ in range(repeats):
+        walls.append(_run(args))
+        loops.append(json.loads((out / "summary.json").read_text())["metrics"]["wall_time_s"])
+    wall, loop = statistics.median(walls), statistics.median(loops)
+    return {"process_s": wall, "loop_s": loop, "process_x_real": 40.0 / wall,
+            "loop_x_real": 40.0 / loop, "load": load, "repeats": repeats,
+            "process_range_s": [min(walls), max(walls)], "loop_range_s": [min(loops), max(loops)]}
 
 
 def _sweep(name, out, extra=(), env=None):
@@ -108,9 +119,13 @@ def main(argv=None):
             res["robustness_local"] = _sweep("paper-robustness", Path(tmp) / "r", env=cold)
     s = res["simulate"]
     print("| what | measured | load |\n|---|---|---|")
-    print(f"| `servogen simulate paper-circle --no-figures` (whole process, cached library) | "
-          f"{s['process_s']:.2f} s = {s['process_x_real']:.0f}x real time | {s['load']:.2f} |")
-    print(f"| the same, loop alone | {s['loop_s']:.3f} s = {s['loop_x_real']:.0f}x real time | |")
+    lo, hi = s["process_range_s"]
+    print(f"| `servogen simulate paper-circle --no-figures` (whole process, cached library; median "
+          f"of {s['repeats']}, {lo:.2f}–{hi:.2f} s) | {s['process_s']:.2f} s = "
+          f"{s['process_x_real']:.0f}x real time | {s['load']:.2f} |")
+    lo, hi = s["loop_range_s"]
+    print(f"| the same, loop alone (median of {s['repeats']}, {lo * 1e3:.0f}–{hi * 1e3:.0f} ms) | "
+          f"{s['loop_s']:.3f} s = {s['loop_x_real']:.0f}x real time | |")
     for k, v in res.items():
         if k == "simulate":
             continue

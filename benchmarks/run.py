@@ -550,10 +550,11 @@ def targets_table(res):
     sw = _ok(res, "sweep")
     if sw and "data" in sw:
         s = sw["data"]["simulate"]
+        med = f", median of {s['repeats']}" if s.get("repeats") else ""
         row("`servogen simulate paper-circle` whole process (cached library)", "≥ 40× real time",
-            f"{s['process_x_real']:.0f}× ({s['process_s']:.2f} s)", s["process_x_real"] >= 40)
+            f"{s['process_x_real']:.0f}× ({s['process_s']:.2f} s{med})", s["process_x_real"] >= 40)
         row("the 40 s run's loop alone (fused, compiled)", "≥ 400× real time",
-            f"{s['loop_x_real']:.0f}× ({s['loop_s'] * 1e3:.0f} ms)", s["loop_x_real"] >= 400)
+            f"{s['loop_x_real']:.0f}× ({s['loop_s'] * 1e3:.0f} ms{med})", s["loop_x_real"] >= 400)
         ov = {k: v["overhead_per_run_s"] for k, v in sw["data"].items()
               if k != "simulate" and "cold" not in k and v.get("overhead_per_run_s") is not None}
         if ov:

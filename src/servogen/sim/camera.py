@@ -121,7 +121,8 @@ class Measurement:
     def reset(self, T, n_samples):
         """Prepare for ``n_samples`` control samples of period ``T`` (memory independent
         of ``n_samples``: only the frames the latency still needs are kept)."""
-        self._rng = np.random.default_rng(self.seed)
+        # the generator only when there is noise (numpy.random is imported on first use)
+        self._rng = np.random.default_rng(self.seed) if self.noise_px > 0 else None
         self._every, self._delay = self.frame_samples(T)
         self._ring = self._delay // self._every + 2  # frames alive at once, at most
         self._frames = np.zeros((self._ring, 2))

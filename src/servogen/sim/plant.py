@@ -35,38 +35,50 @@ def _plant_step(model, T, substeps, v_s):
     return _STEPS[key][1]
 
 
+def plant_qdd(model, q, qd, tau, theta, fc, v_s):
+    """The plant's ``q''`` under the torque ``tau``: ``forward_dynamics_theta(q, q', tau -
+    fc tanh(q' (1/v_s)), theta)``, ``theta = base_parameters(pi)`` of the true parameters.
+
+    The base-parameter form is the same dynamics as ``forward_dynamics(..., pi)`` (the
+    dynamics depend on ``pi`` only through ``theta``, ``Y theta = H q'' + C q' + D q' +
+    g``) in fewer operations: on the paper's arm 56 per RK4 stage instead of 65, with
+    ``theta`` computed once per step. ``q'/v_s`` is ``q' (1/v_s)``: a multiplication, not
+    a division, in every stage (every servogen plant computes it so).
+    """
+    fd = model.casadi("forward_dynamics_theta")
+    return fd(q, qd, tau - fc * ca.tanh(qd * (1.0 / v_s)), theta)
+
+
 def make_plant_step(model, T, substeps, v_s):
     """CasADi ``plant_step(x, tau, pi, fc) -> x+``: ``substeps`` RK4 steps over ``T``.
 
-    ``x = [q, q']``; ``q'' = forward_dynamics(q, q', tau - fc tanh(q'/v_s), pi)``, with
-    ``q'/v_s`` as ``q' (1/v_s)``: a multiplication, not a division, in each of the
-    ``4 substeps`` stages (every servogen plant computes it so).
+    ``x = [q, q']``; ``q'' = forward_dynamics_theta(q, q', tau - fc tanh(q'/v_s), theta)``
+    with ``theta = base_parameters(pi)`` (:func:`plant_qdd`), computed once per step.
     """
-    inv_v_s = 1.0 / v_s
     n = model.n
-    fd = model.casadi("forward_dynamics")
     x = ca.SX.sym("x", 2 * n)
     tau = ca.SX.sym("tau", n)
     pi = ca.SX.sym("pi", model.n_pi)
     fc = ca.SX.sym("fc", n)
     xs = ca.SX.sym("xs", 2 * n)
-    q, qd = xs[:n], xs[n:]
+    th = ca.SX.sym("theta", model.casadi("base_parameters").nnz_out(0))
     try:
-        qdd = fd(q, qd, tau - fc * ca.tanh(qd * inv_v_s), pi)
+        theta = model.casadi("base_parameters")(pi)
+        qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
         sym = ca.SX
     except Exception:  # an external (compiled) function only takes MX
         sym = ca.MX
-        x, tau, pi, fc, xs = (sym.sym(s.name(), s.size1()) for s in (x, tau, pi, fc, xs))
-        q, qd = xs[:n], xs[n:]
-        qdd = fd(q, qd, tau - fc * ca.tanh(qd * inv_v_s), pi)
-    f = ca.Function("plant_rhs", [xs, tau, pi, fc], [ca.vertcat(qd, qdd)])
+        x, tau, pi, fc, xs, th = (sym.sym(s.name(), s.size1()) for s in (x, tau, pi, fc, xs, th))
+        theta = model.casadi("base_parameters")(pi)
+        qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
+    f = ca.Function("plant_rhs", [xs, tau, th, fc], [ca.vertcat(xs[n:], qdd)])
     h = T / substeps
     xk = x
     for _ in range(substeps):
-        k1 = f(xk, tau, pi, fc)
-        k2 = f(xk + h / 2 * k1, tau, pi, fc)
-        k3 = f(xk + h / 2 * k2, tau, pi, fc)
-        k4 = f(xk + h * k3, tau, pi, fc)
+        k1 = f(xk, tau, theta, fc)
+        k2 = f(xk + h / 2 * k1, tau, theta, fc)
+        k3 = f(xk + h / 2 * k2, tau, theta, fc)
+        k4 = f(xk + h * k3, tau, theta, fc)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
 
@@ -76,7 +88,7 @@ class Plant:
 
     Parameters
     ----------
-    model : servogen model (``forward_dynamics``, ``image``)
+    model : servogen model (``base_parameters``, ``forward_dynamics_theta``, ``image``)
     camera : Camera, the *true* camera
     pi_true : array_like, optional, true physical vector (default ``model.pi_nominal``)
     v_s : float, Coulomb smoothing velocity (rad/s)
@@ -110,8 +122,9 @@ class Plant:
         self.rtol, self.atol = rtol, atol
         self.cam = np.ascontiguousarray(camera.vector() if hasattr(camera, "vector") else camera,
                                         dtype=float)
-        self._fd = model.fast("forward_dynamics")
-        self._fd.inputs[3][:] = self.pi
+        self.theta = np.asarray(model.casadi("base_parameters")(self.pi), float).ravel()
+        self._fd = model.fast("forward_dynamics_theta")  # plant_qdd's dynamics
+        self._fd.inputs[3][:] = self.theta
         self._img = model.fast("image")
         self._img.inputs[1][:] = self.cam
         self.x = np.zeros(2 * self.n)
