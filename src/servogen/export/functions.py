@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
+from servogen.export.linalg import ldl_solve
 from servogen.export.reciprocals import shared_reciprocals
 from servogen.export.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
 
@@ -71,27 +72,6 @@ def R_phi(phi):
 def _inv2(M):
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
-
-
-def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
-    """``H^-1 b`` by an unrolled LDL^T factorisation of the symmetric positive definite
-    ``H`` (no square roots, one division per joint)."""
-    n = H.shape[0]
-    L = [[None] * n for _ in range(n)]
-    d, dinv = [None] * n, [None] * n
-    for j in range(n):
-        v = [L[j][k] * d[k] for k in range(j)]                  # L_jk d_k
-        d[j] = H[j, j] - sum((L[j][k] * v[k] for k in range(j)), ca.SX(0))
-        dinv[j] = 1 / d[j]
-        for i in range(j + 1, n):
-            L[i][j] = (H[i, j] - sum((L[i][k] * v[k] for k in range(j)), ca.SX(0))) * dinv[j]
-    y = [None] * n
-    for i in range(n):
-        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = y[i] * dinv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
-    return ca.vertcat(*x)
 
 
 def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:

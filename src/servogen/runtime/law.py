@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_INDEX
+from servogen.export.linalg import ldl_solve
 from servogen.export.reciprocals import shared_reciprocals
 from servogen.runtime.state import state_sizes
 
@@ -79,10 +80,14 @@ def bounding_term(theta_hat, G, bounds, rho):
 
 def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_0, f_b):
     """Linearly implicit step of (44) (§8): solves ``(Gamma + T zeta_1 P) theta_hat+ =
-    Gamma theta_hat - T (Y_a^T s_o - zeta_1 (b + zeta_0 Y_f^T F_f) - f_b)``."""
+    Gamma theta_hat - T (Y_a^T s_o - zeta_1 (b + zeta_0 Y_f^T F_f) - f_b)``.
+
+    The matrix is symmetric positive definite (``Gamma > 0`` diagonal, ``zeta_1 > 0``,
+    ``P = Z + zeta_0 Y_f^T Y_f`` a sum of Gram matrices, (46), (48)), so the solve is an
+    LDLᵀ one (:func:`~servogen.export.linalg.ldl_solve`, its lower triangle)."""
     A = ca.diag(Gamma) + T * zeta_1 * P
     rhs = Gamma * theta_hat - T * (YaTso - zeta_1 * (b + zeta_0 * YfTFf) - f_b)
-    return ca.solve(A, rhs)
+    return ldl_solve(A, rhs)
 
 
 def inspect_sizes(p):

@@ -144,7 +144,7 @@ def _symbolic_configuration(config, P):
 # ------------------------------------------------------------------ keys
 SOURCES = ("servogen.runtime.law", "servogen.runtime.state", "servogen.runtime.trajectories",
            "servogen.runtime.parametric", "servogen.camera_layout", "servogen.export.c_code",
-           "servogen.export.compile")
+           "servogen.export.compile", "servogen.export.linalg", "servogen.export.reciprocals")
 """Modules whose code shapes the parametric law's C (their text is part of the key)."""
 
 
