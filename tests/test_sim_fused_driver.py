@@ -21,7 +21,7 @@ def _inputs(run, chunk):
     nr = record_layout(plant.n, ctrl.p)[1]
     args = (ctrl.x.copy(), plant.x.copy(), np.arange(chunk) * run.T, np.zeros((chunk, 2)), prm, pp)
     outs = (np.full((chunk, ctrl.x.size), np.nan), np.full((chunk, 2 * plant.n), np.nan),
-            np.full((chunk, nr), np.nan))
+            np.full((nr, chunk), np.nan))  # the record signal-major
     return args, outs
 
 
@@ -33,10 +33,11 @@ def test_driver_equals_mapaccum_and_runs_only_m_samples(tmp_path, monkeypatch):
     args, outs = _inputs(run, chunk)
     call = loop.bind(args, outs, chunk)
     call(5)
-    assert np.all(np.isfinite(outs[2][:5])) and np.all(np.isnan(outs[2][5:]))
+    assert np.all(np.isfinite(outs[2][:, :5])) and np.all(np.isnan(outs[2][:, 5:]))
     F = fused.fused_function(run.controller, run.plant, chunk)
     ref = F(*[a.T if a.ndim == 2 else a for a in args])
-    for got, want in zip(outs, ref):
+    for got, want in zip(outs[:2], ref[:2]):
         np.testing.assert_array_equal(got[:5], np.asarray(want).T[:5])
+    np.testing.assert_array_equal(outs[2][:, :5], np.asarray(ref[2])[:, :5])
     with pytest.raises(ValueError, match="bound for 1 to 8"):
         call(9)

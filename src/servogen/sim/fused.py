@@ -188,13 +188,16 @@ def image_function(plant, name="image"):
 
 
 def driver_c(period, name):
-    """C of ``int NAME_run(const double** in, double** out, long m)``: ``period`` over ``m``
-    samples, in a plain loop. ``in``/``out`` point at the arrays of :func:`run_fused`
-    (accumulated states first, then per-sample inputs, then ``prm`` and ``pp``; one row
-    of each output per sample). The states feed back by pointer (sample ``k`` reads the
-    row ``k - 1`` it wrote), per-run values are read in place: no copies, unlike CasADi's
-    ``mapaccum`` (nested loops of copies, ``prm`` repeated per sample)."""
+    """C of ``int NAME_run(const double** in, double** out, long m, long ld)``: ``period``
+    over ``m`` samples, in a plain loop. ``in``/``out`` point at the arrays of
+    :func:`run_fused` (accumulated states first, then per-sample inputs, then ``prm`` and
+    ``pp``; one row of each state output per sample, the record signal-major: sample
+    ``k``'s value ``i`` at ``i * ld + k``, the recorder's layout). The states feed back by
+    pointer (sample ``k`` reads the row ``k - 1`` it wrote), per-run values are read in
+    place: no copies, unlike CasADi's ``mapaccum`` (nested loops of copies, ``prm``
+    repeated per sample)."""
     n_acc = period.n_out() - 1
+    nrec = period.nnz_out(n_acc)
     lines = []
     for i in range(period.n_in()):
         nz = period.nnz_in(i)
@@ -204,21 +207,24 @@ def driver_c(period, name):
             lines.append(f"    arg[{i}] = in[{i}] + {nz} * k;")
         else:
             lines.append(f"    arg[{i}] = in[{i}];")
-    for j in range(period.n_out()):
+    for j in range(n_acc):
         lines.append(f"    res[{j}] = out[{j}] + {period.nnz_out(j)} * k;")
+    lines.append(f"    res[{n_acc}] = rec;")
     sz = [max(1, int(v)) for v in (period.sz_arg(), period.sz_res(), period.sz_iw(), period.sz_w())]
     body = "\n".join(lines)
     return f"""
 /* servogen's fused loop (servogen.sim.fused.driver_c): {period.name()} over m samples */
-CASADI_SYMBOL_EXPORT int {name}_run(const casadi_real** in, casadi_real** out, long m) {{
+CASADI_SYMBOL_EXPORT int {name}_run(const casadi_real** in, casadi_real** out, long m, long ld) {{
   const casadi_real* arg[{sz[0]}];
   casadi_real* res[{sz[1]}];
   casadi_int iw[{sz[2]}];
   casadi_real w[{sz[3]}];
-  long k;
+  casadi_real rec[{nrec}];
+  long k, i;
   for (k = 0; k < m; k++) {{
 {body}
     if ({period.name()}(arg, res, iw, w, 0)) return 1;
+    for (i = 0; i < {nrec}; i++) out[{n_acc}][i * ld + k] = rec[i];
   }}
   return 0;
 }}
@@ -234,13 +240,14 @@ class CompiledLoop:
         self._ct = ctypes
         self._run = getattr(ctypes.CDLL(lib), f"{name}_run")
         self._run.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
-                              ctypes.c_long]
+                              ctypes.c_long, ctypes.c_long]
         self._run.restype = ctypes.c_int
         self.n_in, self.n_out = n_in, n_out
 
     def bind(self, args, outs, chunk):
         """``call(m)``: run ``m <= chunk`` samples on the (C-contiguous float64) arrays
-        ``args`` and ``outs`` (sized for ``chunk`` samples), which must outlive it."""
+        ``args`` and ``outs`` (sized for ``chunk`` samples, the last, the record,
+        ``(width, chunk)``), which must outlive it."""
         ct = self._ct
         ins = (ct.c_void_p * self.n_in)(*(a.ctypes.data for a in args))
         res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))
@@ -249,7 +256,7 @@ class CompiledLoop:
         def call(m):
             if not 0 < m <= chunk:
                 raise ValueError(f"{m} samples: the loop is bound for 1 to {chunk}")
-            if run(ins, res, m):
+            if run(ins, res, m, chunk):
                 raise NonFiniteError("the compiled fused loop failed")
         return call
 
@@ -318,8 +325,11 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     nxc = controller.x.size
     xc_in, xp_in, tt = np.zeros(nxc), np.zeros(2 * n), np.zeros(chunk)
     noise = np.zeros((chunk, 2))  # column-major 2 x chunk: row j is sample j's noise
-    XC, XP, REC = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n)), np.zeros((chunk, nr))
-    RT = np.zeros((nr, chunk))  # REC signal-major (the recorder's blocks)
+    XC, XP = np.zeros((chunk, nxc)), np.zeros((chunk, 2 * n))
+    # the record signal-major (the recorder's blocks): the compiled loop writes it so,
+    # CasADi's mapaccum sample-major (REC), copied over after each chunk
+    RT = np.zeros((nr, chunk))
+    REC = RT if compile else np.zeros((chunk, nr))
     iy, iq = sl["y"].start, sl["q"].start
     fr_in, FR = np.zeros(2 * ring), np.zeros((chunk, 2 * ring))
     sched = np.zeros((chunk, 3))
@@ -364,7 +374,8 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
                 draw(k0, m, noise[:m])
             trig(m)
             r = RT[:, :m]
-            np.copyto(r, REC[:m].T)  # signal-major: the checks and the record reduce rows
+            if REC is not RT:
+                np.copyto(r, REC[:m].T)  # signal-major: the checks and the record reduce rows
             # the per-sample loop's checks, in its order (the finiteness ones on the whole
             # chunk first: a sum is finite when every term is)
             dy0, dy1 = r[iy] - center[0], r[iy + 1] - center[1]
@@ -387,14 +398,14 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
                 prev_p = XP[j - 1] if j else xp_in
                 if bad_y[j]:
                     settle_state(prev_c, prev_p, None, k)
-                    raise diverged_image(k, t, REC[j, sl["y"]].tolist(), y_bound)
+                    raise diverged_image(k, t, r[sl["y"], j].tolist(), y_bound)
                 if bad_s[j]:
                     settle_state(prev_c, prev_p, None, k)
-                    check_configuration(REC[j, sl["q"]], k, t, tol, delta)
-                settle_state(XC[j], prev_p if bad_tau[j] else XP[j], REC[j], k + 1)
+                    check_configuration(r[sl["q"], j], k, t, tol, delta)
+                settle_state(XC[j], prev_p if bad_tau[j] else XP[j], r[:, j], k + 1)
                 if bad_tau[j]:
                     raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): torque "
-                                         f"{REC[j, sl['tau']].tolist()} is not finite")
+                                         f"{r[sl['tau'], j].tolist()} is not finite")
                 raise NonFiniteError(f"non-finite at sample {k} (t = {t:.4f} s): plant "
                                      f"state {XP[j].tolist()} is not finite")
             rec.add_block(r, m)
@@ -405,7 +416,7 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             k0 += m
             if bar is not None:
                 bar.update(m)
-        last = REC[m - 1]
+        last = RT[:, m - 1]
         settle_state(xc_in, last[x_sl], last, k0)
         k = k0
         if k < N + 1:
