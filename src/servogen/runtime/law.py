@@ -216,7 +216,9 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
         outs.append(ca.densify(ca.vertcat(*vals)))
         names_out.append("info")
     extra = dict(parameters or {})
-    # each shared denominator inverted once (export/reciprocals.py): every path that
-    # evaluates or compiles the law runs this graph
-    return shared_reciprocals(ca.Function(name, [t, q, y, x, *extra.values()], outs,
+    # repeated subexpressions merged (the regressors' calls each build their own sin q,
+    # J(q)...: the same values, computed once), then each shared denominator inverted
+    # once (export/reciprocals.py): every path that evaluates or compiles the law runs
+    # this graph
+    return shared_reciprocals(ca.Function(name, [t, q, y, x, *extra.values()], ca.cse(outs),
                                           ["t", "q", "y", "x", *extra], names_out))
