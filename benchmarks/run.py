@@ -665,7 +665,7 @@ def targets_table(res):
 
 
 NOTES = [
-    "Notes on the targets: how they are reached, why one is missed, and what would reach it:", "",
+    "Notes on the targets: how they are reached, and what limits them:", "",
     "- *compiled loader, `fast(*args)`*: the evaluation through the buffer (`fast()`) is "
     "well under 2 µs; the rest is numpy copying each argument into its bound buffer "
     "(~0.2 µs per argument, four arguments). Reaching 2 µs with margin: keep the inputs in "
@@ -679,18 +679,23 @@ NOTES = [
     "Shared denominators are inverted once (`export/reciprocals.py`: the LDLᵀ pivots, the "
     "image model's `alpha_l`, the law's projections). `SERVOGEN_C_MATH=libm` (or "
     "`-DSERVOGEN_LIBM`) compiles the same C against libm.",
-    "- *the 40 s run's loop alone* (issue 11): about 2.3–2.5 µs per 1 ms sample is the "
-    "compiled period (a C loop over it, no copies) and ~0.5 µs the per-chunk Python "
-    "(recording, running metrics, divergence checks). Of the period, the plant's 10 RK4 "
-    "substeps are ~1.55 µs (section 8): 40 stages in sequence, each a dependency chain "
-    "through the joints' `sincos`, `H(q)`, two pivot divisions and the friction's `exp`, "
-    "so the step is bound by latency, not by operation count (its instructions fell 28 % "
-    "this round, 19 490 to 14 080). 400× (2.5 µs per sample in all) needs a shorter "
-    "chain per stage or fewer stages — a cheaper friction law or integrator, which "
-    "changes the plant model.",
-    "- *exported plant step* (issue 13): 1.56 µs at load 0.5; on a loaded machine (load "
-    "1.7 after the sweeps of section 7) the median of the same build rose to ~2.1 µs "
-    "(minimum 1.7 µs, instructions unchanged): compare the minima across loads.",
+    "- *the 40 s run's loop alone* (issue 11): section 7 times 7 processes of `servogen "
+    "simulate` and reports the median, with the range: on this shared machine the same "
+    "process varies by up to 2× (a process runs fast or slow throughout; the minimum is "
+    "the machine idle). In a warm process the loop is ~2.0 µs per 1 ms sample of C (the "
+    "period in a plain C loop) and ~0.15 µs of per-chunk Python (one copy of a "
+    "signal-major block into the record, running metrics and divergence checks over "
+    "contiguous rows); a fresh process also touches the record's 7.7 MB for the first "
+    "time (~5 ms, at times 20 ms, on this VM). What made it: the sincos quadrant by selects, not a table lookup through "
+    "memory; `-fno-semantic-interposition` (the driver's call of the exported period was "
+    "a PLT call, never inlined); the plant's `q''` in the base parameters (56 instead of "
+    "65 operations per RK4 stage); the law's implicit `theta_hat` step by LDLᵀ instead of "
+    "CasADi's symbolic QR, and its repeated subexpressions merged (2123 to 1507 "
+    "operations per sample); the signal-major record (the Python per run 17 to ~6 ms).",
+    "- *exported plant step* (issue 13): bound by its 40 RK4 stages in sequence and the "
+    "friction's 80 `exp` calls (18 % of the fused loop's samples, `perf`); on a loaded "
+    "machine its median rises (~2.1 µs at load 1.7, minimum 1.7 µs, instructions "
+    "unchanged): compare the minima across loads.",
     "- *operation counts*: the arithmetic instructions of one SX function (input, output and "
     "constant loads left out — on that count SymPyBotics' `tau` has about the 921 operations "
     "the target was set against); the full `n_instructions` with dense outputs is in section 6.",
