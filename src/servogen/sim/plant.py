@@ -55,22 +55,17 @@ def make_plant_step(model, T, substeps, v_s):
     ``x = [q, q']``; ``q'' = forward_dynamics_theta(q, q', tau - fc tanh(q'/v_s), theta)``
     with ``theta = base_parameters(pi)`` (:func:`plant_qdd`), computed once per step.
     """
-    n = model.n
-    x = ca.SX.sym("x", 2 * n)
-    tau = ca.SX.sym("tau", n)
-    pi = ca.SX.sym("pi", model.n_pi)
-    fc = ca.SX.sym("fc", n)
-    xs = ca.SX.sym("xs", 2 * n)
-    th = ca.SX.sym("theta", model.casadi("base_parameters").nnz_out(0))
-    try:
-        theta = model.casadi("base_parameters")(pi)
-        qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
-        sym = ca.SX
-    except Exception:  # an external (compiled) function only takes MX
-        sym = ca.MX
-        x, tau, pi, fc, xs, th = (sym.sym(s.name(), s.size1()) for s in (x, tau, pi, fc, xs, th))
-        theta = model.casadi("base_parameters")(pi)
-        qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
+    n, n_th = model.n, model.casadi("base_parameters").nnz_out(0)
+    for sym in (ca.SX, ca.MX):  # an external (compiled) function only takes MX
+        x, xs, tau, fc = sym.sym("x", 2 * n), sym.sym("xs", 2 * n), sym.sym("tau", n), sym.sym("fc", n)
+        pi, th = sym.sym("pi", model.n_pi), sym.sym("theta", n_th)
+        try:
+            theta = model.casadi("base_parameters")(pi)
+            qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
+            break
+        except Exception:
+            if sym is ca.MX:
+                raise
     f = ca.Function("plant_rhs", [xs, tau, th, fc], [ca.vertcat(xs[n:], qdd)])
     h = T / substeps
     xk = x
