@@ -85,6 +85,11 @@ def gl_context(width, height):
             else:
                 from mujoco.glfw import GLContext
             ctx = GLContext(int(width), int(height))
+            if backend == "glfw" and not ctx._context:
+                # mujoco.glfw warns and keeps no window when GLFW cannot start (no
+                # display); a GL call on that would fail inside MuJoCo's one-time
+                # initialisation and abort the next context the process makes
+                raise RuntimeError("GLFW made no window (no display?)")
             ctx.make_current()
             return ctx, backend
         except Exception as e:  # noqa: BLE001 - ImportError, OSError, GL errors of any kind
