@@ -34,13 +34,13 @@ demo: $(STAMP)
 	$(PY) -m servogen.cli simulate paper-circle-rendered --video \
 		--no-progress --out results/paper-circle-mujoco-rendered
 
-## Rebuild every preset's generated model into src/servogen/presets_generated/ (package data).
+## Rebuild every preset's generated model into generated/ (shipped as package data).
 generate: $(STAMP)
-	$(PY) -m servogen.cli generate --all --out src/servogen/presets_generated
+	$(PY) -m servogen.cli generate --all --force --out generated
 
 ## Execute the notebooks and render them to HTML.
 notebooks: $(STAMP)
-	$(PY) -m servogen.cli notebooks
+	$(PY) tools/notebooks.py
 
 ## Benchmarks (not part of make test): writes BENCHMARKS.md.
 bench: $(STAMP)

@@ -134,7 +134,7 @@ def build_baseline(scenario, work, flags):
     fs = (ws, ps, img)
     # the runtime's compile_library passes CasADi's C through servogen's polish (the inline
     # math kernels, input pointers checked once): so does the baseline
-    from servogen.export.c_code import polish, zeros_size
+    from servogen.codegen.c_code import polish, zeros_size
 
     kc = work / "baseline_kernels.c"
     kc.write_text(polish(kc.read_text(), "base_input_zeros", zeros_size(fs)))
@@ -194,8 +194,8 @@ def instructions(exes, name, samples, work):
 
 
 def main(argv=None):
-    from servogen.export.c_controller.build import DEFAULT_CFLAGS, make, run_bench
-    from servogen.export.c_controller.generator import export_controller
+    from servogen.deploy.build import DEFAULT_CFLAGS, make, run_bench
+    from servogen.deploy.generator import export_controller
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="paper-circle")

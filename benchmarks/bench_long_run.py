@@ -23,7 +23,7 @@ import time
 CHILD = r"""
 import json, resource, sys, time
 t0 = time.perf_counter()
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 case = json.loads(sys.argv[1])
 sc = {"name": "long", "gains": {"Gamma": 1000.0},
       "measurement": {"noise_px": case["noise_px"]}}

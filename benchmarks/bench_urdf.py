@@ -7,7 +7,7 @@ For each robot of example-robot-data (the UR5 ``base_link`` to ``ee_link``; the 
 ``panda_link0`` to ``panda_hand``, fingers held):
 
 - generation: parse (``load_urdf``; yourdfpy imported beforehand), derive, convert, write (the timings
-  ``servogen.export.generate.generate`` reports) and compile (``compile_shared``, gcc -O3,
+  ``servogen.model.generate.generate`` reports) and compile (``compile_shared``, gcc -O3,
   fresh folder), all in a temporary folder with a temporary build and cache folder
   (nothing in the repository changes);
 - from Python, compiled loader: ``f = m.fast("inverse_dynamics")``, ``f()`` (inputs already
@@ -79,8 +79,8 @@ def bench_robot(name, work: Path, log=lambda *a: None):
     import yourdfpy  # noqa: F401  (imported before the clock: parse times the parsing)
 
     import servogen
-    from servogen.export.c_code import c_identifier, compile_shared
-    from servogen.export.generate import generate
+    from servogen.codegen.c_code import c_identifier, compile_shared
+    from servogen.model.generate import generate
     from servogen.robots.urdf import load_urdf
 
     rel, base, tip, held = ROBOTS[name]

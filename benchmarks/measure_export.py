@@ -13,7 +13,7 @@ Call paths, per backend and function (median per call over ``repeat`` timeit run
   (sympy).
 
 Generation (``--gen``): derive, convert, write (serialise + C + manifest) as reported by
-``servogen.export.generate.generate``, and compile (``compile_shared`` into a fresh
+``servogen.model.generate.generate``, and compile (``compile_shared`` into a fresh
 folder, i.e. without the build cache). Nothing here writes into the repository.
 """
 
@@ -97,8 +97,8 @@ def measure_calls(robot, backends, functions, repeat=7):
 
 
 def measure_generation(names):
-    from servogen.export.c_code import compile_shared
-    from servogen.export.generate import generate
+    from servogen.codegen.c_code import compile_shared
+    from servogen.model.generate import generate
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

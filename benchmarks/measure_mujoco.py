@@ -33,7 +33,7 @@ def open_loop():
     import servogen
     from servogen.sim.camera import Camera
     from servogen.sim.mujoco_plant import MujocoPlant, run_open_loop
-    from servogen.sim.plant import Plant
+    from servogen.sim.rk4_plant import Plant
 
     M = servogen.load("a465_planar", backend="casadi")
     cam, T, N = Camera(), 1e-3, 2000

@@ -66,7 +66,7 @@ def peer_ops(code: dict, names: dict) -> tuple[int, int]:
     import casadi as ca
     import sympy as sp
 
-    from servogen.export.sympy_to_casadi import Converter
+    from servogen.codegen.sympy_to_casadi import Converter
 
     steps = [(sp.sympify(eval(s, vars(sp))), eval(e, vars(sp))) for s, e in code["steps"]]
     outs = [eval(e, vars(sp)) for e in code["outputs"]]

@@ -185,7 +185,7 @@ def section_native(work):
 # ------------------------------------------------------------------------------ section 3
 def record_run(duration=2.0):
     """A closed-loop record (t, q, y_meas) of paper-circle to feed the controllers."""
-    from servogen.sim.runner import simulate
+    from servogen.sim.simulation import simulate
 
     r = simulate("paper-circle", duration=duration, progress=False, compile=False)
     return r.signals["t"], r.signals["q"], r.signals["y_meas"]
@@ -264,7 +264,7 @@ def section_controller(work):
 
 # ------------------------------------------------------------------------------ section 4
 def section_simulation(work):
-    from servogen.sim.runner import simulate
+    from servogen.sim.simulation import simulate
 
     rows = []
     ref = None
@@ -323,8 +323,8 @@ def sx_ops(folder, name):
 
 
 def section_generation(work, with_puma):
-    from servogen.export.c_code import compile_shared
-    from servogen.export.generate import generate
+    from servogen.codegen.c_code import compile_shared
+    from servogen.model.generate import generate
 
     rows = []
     robots = [(n, planar(n)) for n in range(2, 7)]
@@ -673,10 +673,10 @@ NOTES = [
     "(`casadi.Function.map`), as the fused simulation does.",
     "- *native `inverse_dynamics`* (a465 against four libm calls, PUMA 560 against "
     "SymPyBotics): the recursion computes `sin q_i, cos q_i` once per joint, and every C file "
-    "servogen writes evaluates them with its inline kernels (`servogen/export/c_math.py`: "
+    "servogen writes evaluates them with its inline kernels (`servogen/codegen/c_math.py`: "
     "fdlibm's polynomials after an exact reduction, the sine's and cosine's side by side in "
     "one SSE2 register, within 2 ulp of glibc): a joint's pair costs less than one libm call. "
-    "Shared denominators are inverted once (`export/reciprocals.py`: the LDLᵀ pivots, the "
+    "Shared denominators are inverted once (`codegen/reciprocals.py`: the LDLᵀ pivots, the "
     "image model's `alpha_l`, the law's projections). `SERVOGEN_C_MATH=libm` (or "
     "`-DSERVOGEN_LIBM`) compiles the same C against libm.",
     "- *the 40 s run's loop alone* (issue 11): section 7 times 7 processes of `servogen "
@@ -784,7 +784,7 @@ def markdown(res, mach, elapsed, with_puma):
         L.append("")
     if "generation" in res:
         L += ["## 5. Generation scaling", "",
-              "`servogen.export.generate.generate(robot, tmp, force=True)` (derive: SymPy; "
+              "`servogen.model.generate.generate(robot, tmp, force=True)` (derive: SymPy; "
               "convert: SymPy → CasADi; write: serialise, C, manifest) and "
               "`compile_shared` (gcc -O3, fresh folder) for planar arms of n identical links "
               "(l = 0.3, m = 1, cx = 0.1, cy = 0.01, Izz = 0.01, fv = 0.1)"

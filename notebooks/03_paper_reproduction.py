@@ -52,7 +52,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, Markdown, display
 
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 T_START = time.perf_counter()
 DURATION = 20.0  # s; the scenarios (and `make demo`) use 40 s

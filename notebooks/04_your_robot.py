@@ -18,7 +18,7 @@
 # a TOML description written here, and goes through the whole chain:
 #
 # 1. **describe** it (`servogen.robots.load_robot` validates the file);
-# 2. **generate** its model (`servogen.export.generate.generate`, or the CLI
+# 2. **generate** its model (`servogen.model.generate.generate`, or the CLI
 #    `servogen generate my_arm.toml --out DIR`): SymPy derivation, CasADi functions, C code;
 # 3. **load** it (`servogen.load(DIR/my_arm)`) and check it;
 # 4. **simulate** the adaptive visual servoing loop on it, from a scenario TOML that points
@@ -42,9 +42,9 @@ from IPython.display import Markdown, Math, display
 
 import servogen
 from servogen.derive.model import derive
-from servogen.export.generate import generate
+from servogen.model.generate import generate
 from servogen.robots import DescriptionError, from_toml_text, load_robot
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 T_START = time.perf_counter()
 work = Path(tempfile.mkdtemp(prefix="servogen-nb04-"))
@@ -299,7 +299,7 @@ display(Markdown(
 #
 # ```python
 # import servogen
-# from servogen.sim.runner import simulate
+# from servogen.sim.simulation import simulate
 # m = servogen.load("generated/my_arm")             # contract: docs/model-api.md
 # r = simulate("my_arm_circle.toml", duration=20)  # Result: r.metrics(), r.plot(out_dir), r.save(out_dir)
 # ```

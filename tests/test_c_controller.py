@@ -12,8 +12,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from servogen.export.c_controller.build import STRICT_CFLAGS, make, run_harness
-from servogen.export.c_controller.generator import export_controller
+from servogen.deploy.build import STRICT_CFLAGS, make, run_harness
+from servogen.deploy.generator import export_controller
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
                                 reason="needs gcc and make")
@@ -220,7 +220,7 @@ def test_free_running_c_step_tracks_python(lib, recorded):
 
 def test_parameters_are_read_at_run_time(lib, recorded):
     """Changed parameters change the step as the Python controller built with them does."""
-    from servogen.export.c_controller.generator import _offsets, param_fields
+    from servogen.deploy.generator import _offsets, param_fields
 
     k = 50
     q, y, t, x = recorded["q"][k], recorded["y"][k], recorded["t"][k], recorded["x"][k]
@@ -247,7 +247,7 @@ def test_parameters_are_read_at_run_time(lib, recorded):
 
 
 def test_harness_equals_python_run_over_5s(exported):
-    from servogen.sim.runner import simulate
+    from servogen.sim.simulation import simulate
 
     csv = run_harness(exported.out, 5.0)
     lines = csv.splitlines()
@@ -297,7 +297,7 @@ def test_init_status_for_bad_inputs(lib, recorded):
 def test_singular_status_follows_the_target_offset(lib, recorded):
     """det J = l1 r sin(q2 + delta): with the target off the link's axis the singular
     configuration moves to q2 = -delta, as in runtime/singularity.py."""
-    from servogen.export.c_controller.generator import _offsets, param_fields
+    from servogen.deploy.generator import _offsets, param_fields
 
     run = _run(duration=0.1)
     off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
@@ -330,7 +330,7 @@ def test_step_status_for_bad_inputs_leaves_state(lib, recorded):
 
 
 def test_step_status_when_theta_hat_leaves_outer_bounds(lib, recorded):
-    from servogen.export.c_controller.generator import _offsets, law_state_fields
+    from servogen.deploy.generator import _offsets, law_state_fields
 
     off, _ = _offsets(law_state_fields(lib.p))
     q, y, t = recorded["q"][10], recorded["y"][10], recorded["t"][10]
@@ -346,7 +346,7 @@ def test_step_status_when_theta_hat_leaves_outer_bounds(lib, recorded):
 
 
 def _param_offset(lib, name):
-    from servogen.export.c_controller.generator import _offsets, param_fields
+    from servogen.deploy.generator import _offsets, param_fields
 
     run = _run(duration=1.0)
     off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
@@ -426,8 +426,8 @@ def test_only_circle_trajectories_are_exported(tmp_path):
 
 
 def test_measure_writes_the_cost_into_the_readme(exported, tmp_path):
-    from servogen.export.c_controller.build import measured_text, run_bench
-    from servogen.export.c_controller.generator import NOT_MEASURED, write_measured
+    from servogen.deploy.build import measured_text, run_bench
+    from servogen.deploy.generator import NOT_MEASURED, write_measured
 
     assert NOT_MEASURED in (exported.out / "README.md").read_text()
     shutil.copytree(exported.out, tmp_path / "c", ignore=shutil.ignore_patterns("*.o", "*.a",
@@ -447,7 +447,7 @@ def test_measure_writes_the_cost_into_the_readme(exported, tmp_path):
     ("paper-circle", {"law": "nonadaptive"}),
 ])
 def test_harness_equals_python_run_for_other_cameras_and_laws(tmp_path, scenario, overrides):
-    from servogen.sim.runner import simulate
+    from servogen.sim.simulation import simulate
 
     rep = export_controller(scenario, tmp_path / "c", **overrides)
     make(rep.out, "harness", cflags=STRICT_CFLAGS, cc="gcc")

@@ -1,4 +1,4 @@
-"""servogen's inline C math (export/c_math.py) against libm, in ulps, on random arguments.
+"""servogen's inline C math (codegen/c_math.py) against libm, in ulps, on random arguments.
 
 The kernels are compiled with the flags servogen uses (-O3) into a test library beside
 libm's own functions; agreement is measured in units of libm's last place."""
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from servogen.errors import CompilerError
-from servogen.export import c_math
-from servogen.export.compile import have_compiler
+from servogen.codegen import c_math
+from servogen.codegen.compile import have_compiler
 
 pytestmark = pytest.mark.skipif(not have_compiler(), reason="needs a C compiler")
 
@@ -30,7 +30,7 @@ void m_tanh(const double* x, double* y, long n) {{ for (long i = 0; i < n; i++) 
 
 
 def _build(tmp_path, defines=()):
-    from servogen.export.c_code import find_compiler
+    from servogen.codegen.c_code import find_compiler
 
     src = tmp_path / "kernels.c"
     src.write_text(SOURCE.format(kernels=c_math.kernels({"sin", "cos", "tanh"})))

@@ -16,7 +16,7 @@ import sympy as sp
 from test_derive_identities import horizontal2, modified_dh3, random_planar3
 
 from servogen.derive.recursive import derive_recursive
-from servogen.export.functions import build_functions
+from servogen.model.functions import build_functions
 from servogen.robots import SpatialArm, SpatialLink, preset
 from servogen.robots.chain import (
     SPATIAL_FIELDS,
@@ -341,7 +341,7 @@ def _gcc():
 
 @pytest.mark.parametrize("name", ["a465_planar", "pelican", "puma560"])
 def test_generated_c_compiles_warning_free(name, tmp_path):
-    c = REPO / "src" / "servogen" / "presets_generated" / name / f"{name}.c"
+    c = REPO / "generated" / name / f"{name}.c"
     cmd = [_gcc(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-c", str(c), "-o",
            str(tmp_path / "x.o")]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -350,7 +350,7 @@ def test_generated_c_compiles_warning_free(name, tmp_path):
 
 def test_generated_c_pairs_sin_and_cos(tmp_path):
     """gcc merges the sin and cos of one joint angle into one sincos call."""
-    c = REPO / "src" / "servogen" / "presets_generated" / "a465_planar" / "a465_planar.c"
+    c = REPO / "generated" / "a465_planar" / "a465_planar.c"
     asm = tmp_path / "x.s"
     subprocess.run([_gcc(), "-std=c99", "-O2", "-S", str(c), "-o", str(asm)], check=True)
     text = asm.read_text()
@@ -361,7 +361,7 @@ def test_a_chain_generates_and_loads(tmp_path, built):
     """A Chain given directly (as a URDF conversion gives it) generates, caches and loads;
     the loaded functions are the ones checked against Pinocchio above."""
     import servogen
-    from servogen.export.generate import generate
+    from servogen.model.generate import generate
 
     rep = generate(prismatic_chain(), tmp_path / "prism3")
     assert rep.regenerated and not generate(prismatic_chain(), tmp_path / "prism3").regenerated

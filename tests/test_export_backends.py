@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 import servogen
-from servogen.export.loader import generated_root
+from servogen.model.loader import generated_root
 
 REPO = Path(__file__).resolve().parents[1]
-GENERATED = REPO / "src" / "servogen" / "presets_generated"  # the packaged presets
+GENERATED = REPO / "generated"  # the packaged presets
 TWO_LINK = ("a465_planar", "pelican")
 CAM = (72727.0, 0.008, 1.2, 0.0, 0.413, 0.137, 320.0, 240.0)
 RTOL = 1e-12
@@ -230,7 +230,7 @@ def test_puma_compiled_and_casadi_agree_on_every_function():
 @pytest.mark.slow
 def test_puma_sympy_subset_agrees():
     from servogen.derive.model import derive
-    from servogen.export.sympy_backend import _lam
+    from servogen.model.sympy_backend import _lam
 
     e = derive("puma560")
     s = e.sym

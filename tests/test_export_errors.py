@@ -12,10 +12,10 @@ import pytest
 import sympy as sp
 
 import servogen
-from servogen.export import c_code
-from servogen.export.c_code import CompilerError, compile_shared, find_compiler
-from servogen.export.loader import BACKENDS, InputError, ModelNotFound
-from servogen.export.sympy_to_casadi import ConversionError, Converter, matrix_to_sx, symbol_inputs
+from servogen.codegen import c_code
+from servogen.codegen.c_code import CompilerError, compile_shared, find_compiler
+from servogen.model.loader import BACKENDS, InputError, ModelNotFound
+from servogen.codegen.sympy_to_casadi import ConversionError, Converter, matrix_to_sx, symbol_inputs
 
 
 @pytest.fixture(scope="module")
@@ -304,8 +304,8 @@ def test_conversion_is_independent_of_the_inputs_order():
 def test_module_does_not_import_sympy_at_load_time():
     # the loader and c_code modules must stay free of SymPy (checked in a fresh process in
     # test_export_backends; here only the static import lines)
-    import servogen.export.c_code as cc
-    import servogen.export.loader as ld
+    import servogen.codegen.c_code as cc
+    import servogen.model.loader as ld
 
     for mod in (cc, ld):
         src = open(mod.__file__).read()

@@ -15,10 +15,10 @@ import pytest
 
 import servogen
 from servogen.cli import main as cli_main
-from servogen.export.generate import generate, input_key
+from servogen.model.generate import generate, input_key
 
 REPO = Path(__file__).resolve().parents[1]
-GENERATED = REPO / "src" / "servogen" / "presets_generated"  # the packaged presets
+GENERATED = REPO / "generated"  # the packaged presets
 
 
 def tree(d: Path) -> dict[str, bytes]:

@@ -1,12 +1,12 @@
-"""export/linalg.py: the unrolled LDLᵀ solve of forward_dynamics and the law's implicit
+"""codegen/linalg.py: the unrolled LDLᵀ solve of forward_dynamics and the law's implicit
 theta_hat step, against NumPy's LU solve on random symmetric positive definite systems."""
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from servogen.export.linalg import ldl_solve
-from servogen.export.reciprocals import shared_reciprocals
+from servogen.codegen.linalg import ldl_solve
+from servogen.codegen.reciprocals import shared_reciprocals
 
 
 def _solver(n):

@@ -1,11 +1,11 @@
-"""export/reciprocals.py: shared denominators inverted once, the values kept to a rounding."""
+"""codegen/reciprocals.py: shared denominators inverted once, the values kept to a rounding."""
 
 import casadi as ca
 import numpy as np
 import pytest
 
 import servogen
-from servogen.export.reciprocals import division_count, shared_reciprocals
+from servogen.codegen.reciprocals import division_count, shared_reciprocals
 
 
 def _random_function(rng, n_in=4, n_ops=300):

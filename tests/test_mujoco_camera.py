@@ -129,7 +129,7 @@ def test_needs_a_plant_with_a_model():
 
 def test_rendered_camera_on_servogen_plant(model, can_render):
     """Watching servogen's plant: a MuJoCo model is posed at its state for each frame."""
-    from servogen.sim.plant import Plant
+    from servogen.sim.rk4_plant import Plant
 
     cam = CAMERAS[1]
     plant = Plant(model, cam)

@@ -13,7 +13,7 @@ mujoco = pytest.importorskip("mujoco")
 from arms import DH_PRISMATIC, PLANAR_SLIDER
 
 import servogen
-from servogen.export.generate import generate
+from servogen.model.generate import generate
 from servogen.robots import from_toml_text
 from servogen.sim.mjcf import compile_model, mass_matrix
 from servogen.sim.mujoco_plant import MujocoPlant, description_of

@@ -33,7 +33,7 @@ MDH3 = {
 
 @pytest.fixture(scope="module")
 def mdh3_model(tmp_path_factory):
-    from servogen.export.generate import generate
+    from servogen.model.generate import generate
 
     out = tmp_path_factory.mktemp("gen") / "mdh3"
     generate(from_dict(MDH3), out)

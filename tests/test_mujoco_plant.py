@@ -16,7 +16,7 @@ import servogen
 from servogen.robots import preset
 from servogen.sim.camera import Camera
 from servogen.sim.mujoco_plant import MujocoPlant, run_open_loop
-from servogen.sim.plant import Plant
+from servogen.sim.rk4_plant import Plant
 
 T, N = 1e-3, 2000
 Q0 = np.array([0.14, 1.436])

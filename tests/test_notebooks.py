@@ -12,7 +12,11 @@ pytest.importorskip("jupytext")
 pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
-from servogen.notebooks import _select, execute_notebook, list_notebooks, notebook_dir  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))  # a developer tool, not in the wheel
+from notebooks import _select, execute_notebook, list_notebooks, notebook_dir  # noqa: E402
 
 NOTEBOOKS = list_notebooks()
 

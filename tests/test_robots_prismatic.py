@@ -12,7 +12,7 @@ from arms import DH_PRISMATIC, PLANAR_SLIDER
 from robots_reference import planar_chain, rnea
 
 import servogen
-from servogen.export.generate import generate
+from servogen.model.generate import generate
 from servogen.robots import from_toml_text
 
 SPATIAL = DH_PRISMATIC

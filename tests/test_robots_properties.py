@@ -15,7 +15,7 @@ from robots_reference import planar_chain, rnea
 
 import servogen
 from servogen.derive.model import derive
-from servogen.export.generate import generate
+from servogen.model.generate import generate
 from servogen.robots import PlanarArm, PlanarLink
 
 pos = st.floats(0.05, 1.0)

@@ -120,7 +120,7 @@ def test_prismatic_links_parse_and_keep_revolute_identity():
     # revolute links keep the layout they had before prismatic joints (that the generated
     # manifests recorded): no 'joint' or 'theta' keys
     for name in ("a465_planar", "pelican", "puma560"):
-        man = json.loads((REPO / "src" / "servogen" / "presets_generated" / name / "manifest.json").read_text())
+        man = json.loads((REPO / "generated" / name / "manifest.json").read_text())
         assert preset(name).to_dict()["links"] == man["description"]["links"]
 
 
@@ -143,10 +143,10 @@ def test_files_that_are_not_utf8_toml(tmp_path):
 
 def test_committed_json_schema_is_current():
     committed = REPO / "docs" / "schemas" / "robot.schema.json"
-    assert committed.is_file(), "docs/schemas/robot.schema.json is missing: run servogen.robots.schema.write_json_schema"
+    assert committed.is_file(), "docs/schemas/robot.schema.json is missing: run python tools/write_schemas.py"
     assert committed.read_text() == json_schema_text(), (
         "docs/schemas/robot.schema.json is stale: run "
-        "`python -c \"from servogen.robots.schema import write_json_schema as w; w('docs/schemas/robot.schema.json')\"`"
+        "`python tools/write_schemas.py`"
     )
     s = json_schema()
     link = s["$defs"]["PlanarLinkSpec"]

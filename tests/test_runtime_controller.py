@@ -13,15 +13,15 @@ from servogen.errors import (
     NonFiniteMeasurementError,
     SingularConfigurationError,
 )
-from servogen.runtime import law
-from servogen.runtime.controller import Controller
-from servogen.runtime.gains import Gains
-from servogen.runtime.law import rotation_phi
-from servogen.runtime.trajectories import Circle
+from servogen.control import law
+from servogen.control.controller import Controller
+from servogen.control.gains import Gains
+from servogen.control.law import rotation_phi
+from servogen.control.trajectories import Circle
 from servogen.sim.camera import Camera, Measurement
 from servogen.sim.loop import run_closed_loop
 from servogen.sim.run import make_run
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -244,7 +244,7 @@ def test_compiled_law_agrees_with_interpreted(model, tmp_path):
     {"kind": "velocity_field", "y_f": [300.0, 160.0], "k0": 5.0, "k1": 0.5, "eps": 5.0},
     {"kind": "quintic", "y_f": [300.0, 160.0], "t_f": 1.5}])
 def test_fused_agrees_with_stateful_and_quintic_trajectories(model, traj):
-    from servogen.runtime.trajectories import make_trajectory
+    from servogen.control.trajectories import make_trajectory
     res = {}
     for ws in (False, True):
         t = make_trajectory(traj)
@@ -259,7 +259,7 @@ def test_fused_agrees_with_stateful_and_quintic_trajectories(model, traj):
 
 
 def test_scaled_gamma_follows_column_sizes(model):
-    from servogen.runtime.gains import scaled_gamma
+    from servogen.control.gains import scaled_gamma
     from servogen.sim.ik import ik_image
     cam = Camera()
     traj = Circle()

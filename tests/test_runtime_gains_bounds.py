@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from servogen.runtime.bounds import Bounds
+from servogen.control.bounds import Bounds
 from servogen.errors import BoundsError, CameraMisalignmentError, GainsError
-from servogen.runtime.gains import Gains, check_camera_alignment, check_sample_time
+from servogen.control.gains import Gains, check_camera_alignment, check_sample_time
 
 
 def test_defaults_are_section_10():

@@ -1,4 +1,4 @@
-"""Pieces of the law graph (servogen.runtime.law), evaluated on numbers: bounding term
+"""Pieces of the law graph (servogen.control.law), evaluated on numbers: bounding term
 (49), filters' exact discretisation, Gershgorin, the linearly implicit theta_hat update
 (§8)."""
 
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from servogen.runtime.bounds import Bounds
-from servogen.runtime.law import bounding_term as _bounding_term
-from servogen.runtime.law import filter_coefficients
-from servogen.runtime.law import gershgorin_lower as _gershgorin
-from servogen.runtime.law import implicit_theta_update as _implicit
+from servogen.control.bounds import Bounds
+from servogen.control.law import bounding_term as _bounding_term
+from servogen.control.law import filter_coefficients
+from servogen.control.law import gershgorin_lower as _gershgorin
+from servogen.control.law import implicit_theta_update as _implicit
 
 B = Bounds.from_nominal([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 

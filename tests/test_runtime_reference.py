@@ -8,7 +8,7 @@ import pytest
 import reference_ivs as R
 from runtime_model import get_model
 
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 
 @pytest.mark.parametrize("path,compile_", [("runtime", False), ("fused", False),

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from servogen.runtime.trajectories import (
+from servogen.control.trajectories import (
     Circle, Quintic, VelocityField, make_trajectory, velocity_field_rates)
 
 

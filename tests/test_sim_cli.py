@@ -8,7 +8,7 @@ import pytest
 from runtime_model import get_model
 
 import servogen.sim.run as run_setup
-from servogen.sim.cli_simulate import add_simulate_parser, run_demo, run_simulate
+from servogen.cli.simulate import add_simulate_parser, run_demo, run_simulate
 
 
 def _parse(argv):

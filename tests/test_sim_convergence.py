@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 DURATION = 30.0  # > 15 s settling + one half-period; 40 s runs are the demo's
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.export.compile import have_compiler
+from servogen.codegen.compile import have_compiler
 from servogen.sim import fused
 from servogen.sim.record import record_layout
 from servogen.sim.run import make_run

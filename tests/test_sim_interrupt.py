@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.atomic import atomic_path, atomic_write, write_text
-from servogen.interrupt import StopRequest, interruptible
+from servogen.util.atomic import atomic_path, atomic_write, write_text
+from servogen.util.interrupt import StopRequest, interruptible
 from servogen.sim.result import Result
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 SERVOGEN = Path(sys.executable).with_name("servogen")
 
@@ -69,7 +69,7 @@ def test_a_stop_mid_run_keeps_the_samples_so_far(model, path):
 def test_a_stop_during_the_demo_saves_that_run_and_skips_the_rest(model, tmp_path):
     import io
 
-    from servogen.sim.cli_simulate import run_demo
+    from servogen.cli.simulate import run_demo
 
     summary = run_demo(tmp_path, stream=io.StringIO(), stop=_StopAfter(1), model=model,
                        duration=5.0, compile=False)
@@ -117,7 +117,7 @@ def test_signal_during_simulate_writes_the_partial_result(tmp_path, sig, path, c
 # ------------------------------------------------------------------ atomic writes
 _WRITER = r"""
 import sys
-from servogen.atomic import write_bytes
+from servogen.util.atomic import write_bytes
 path, i = sys.argv[1], 0
 while True:
     i += 1

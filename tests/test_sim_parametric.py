@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 from runtime_model import get_model
 
-from servogen.export.compile import have_compiler
-from servogen.runtime import parametric
-from servogen.runtime.controller import Controller
-from servogen.runtime.gains import Gains
-from servogen.runtime.trajectories import Circle
+from servogen.codegen.compile import have_compiler
+from servogen.control import parametric
+from servogen.control.controller import Controller
+from servogen.control.gains import Gains
+from servogen.control.trajectories import Circle
 from servogen.sim import fused
 from servogen.sim.camera import Camera
 from servogen.sim.run import make_run
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 needs_cc = pytest.mark.skipif(not have_compiler(), reason="no C compiler")
 
@@ -82,7 +82,7 @@ def test_a_library_is_found_again_without_building_the_graph(model, tmp_path, mo
     through its index, without building the graph or generating C."""
     if not have_compiler():
         pytest.skip("no C compiler")
-    from servogen.export import compile as comp
+    from servogen.codegen import compile as comp
 
     simulate("paper-circle", model=model, duration=0.05, path="fused", compile=True,
              build_dir=tmp_path, progress=False)

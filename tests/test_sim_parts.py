@@ -10,13 +10,13 @@ from runtime_model import get_model
 
 from servogen.errors import ScenarioError, SingularConfigurationError, UnreachableError
 from servogen.errors import WorkspaceError
-from servogen.runtime.trajectories import Circle
+from servogen.control.trajectories import Circle
 from servogen.sim.camera import Camera, Measurement
 from servogen.sim.ik import check_trajectory_workspace, ik_image, ik_plane, link_lengths
-from servogen.sim.plant import Plant
+from servogen.sim.rk4_plant import Plant
 from servogen.sim.result import Result, settle_time
 from servogen.sim.scenarios import list_scenarios, load_scenario
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -198,9 +198,9 @@ def test_runtime_imports_neither_sympy_nor_derive():
     import subprocess
     import sys
 
-    code = ("import sys; import servogen.runtime.controller, servogen.runtime.law, "
-            "servogen.runtime.state, servogen.runtime.trajectories, servogen.runtime.gains, "
-            "servogen.runtime.bounds, servogen.errors, servogen.export.compile; "
+    code = ("import sys; import servogen.control.controller, servogen.control.law, "
+            "servogen.control.state, servogen.control.trajectories, servogen.control.gains, "
+            "servogen.control.bounds, servogen.errors, servogen.codegen.compile; "
             "bad = [m for m in sys.modules if m == 'sympy' or m.startswith('servogen.derive')]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -11,10 +11,10 @@ import pytest
 from runtime_model import get_model
 
 from servogen.errors import ScenarioError
-from servogen.runtime.bounds import Bounds
+from servogen.control.bounds import Bounds
 from servogen.sim.camera import Measurement
 from servogen.sim.record import Recorder, n_recorded, signal_widths
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 NOISY = {"name": "noisy", "gains": {"Gamma": 1000.0}, "measurement": {"noise_px": 0.5}}
 
@@ -172,7 +172,7 @@ def test_diverging_run_keeps_finite_samples(model, path):
 
 _RSS = """
 import resource, sys
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 r = simulate({{"name": "m", "gains": {{"Gamma": 1000.0}}, "measurement": {{"noise_px": 0.5}}}},
              duration={duration}, record_every=100, progress=False)
 assert r.status == "ok", r.message

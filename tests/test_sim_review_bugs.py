@@ -15,16 +15,16 @@ from servogen.errors import (
     ScenarioError,
     SingularConfigurationError,
 )
-from servogen.runtime.bounds import Bounds
-from servogen.runtime.gains import Gains
-from servogen.runtime.singularity import (
+from servogen.control.bounds import Bounds
+from servogen.control.gains import Gains
+from servogen.control.singularity import (
     arm_geometry,
     check_configuration,
     singularity_measure,
 )
 from servogen.sim.camera import Camera
 from servogen.sim.ik import ik_plane
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 from servogen.sim.scenarios import load_scenario
 
 
@@ -106,7 +106,7 @@ def offset_arm(tmp_path_factory):
 
     import servogen
     import servogen.robots
-    from servogen.export.generate import generate
+    from servogen.model.generate import generate
     from servogen.robots import load_robot
 
     base = (Path(servogen.robots.__file__).parent / "presets" / "a465_planar.toml").read_text()
@@ -142,8 +142,8 @@ def test_singularity_check_uses_the_offset(offset_arm):
     with pytest.raises(SingularConfigurationError, match="sin\\(q2 \\+"):
         check_configuration(q_sing, 3, 0.003, 0.02, delta)
     check_configuration(np.array([0.4, 0.0]), 3, 0.003, 0.02, delta)  # |det J| = l1 ty: fine
-    from servogen.runtime.controller import Controller
-    from servogen.runtime.trajectories import Circle
+    from servogen.control.controller import Controller
+    from servogen.control.trajectories import Circle
 
     c = Controller(m, Camera(), Circle(), T=1e-3)
     assert c.singular_offset == pytest.approx(delta)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from servogen.errors import ScenarioError
-from servogen.sim.runner import simulate
+from servogen.sim.simulation import simulate
 
 ROBOT = """
 name = "my_arm"

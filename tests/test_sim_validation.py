@@ -62,7 +62,7 @@ def test_committed_json_schema_is_current():
     committed = (REPO / "docs" / "schemas" / "scenario.schema.json").read_text()
     assert committed == scenario_json_schema_text(), (
         "docs/schemas/scenario.schema.json is stale: run "
-        "`python -c 'from servogen.sim.scenarios import write_scenario_schema as w; w()'`")
+        "`python tools/write_schemas.py`")
     schema = scenario_json_schema()
     assert schema["additionalProperties"] is False
     assert {"camera", "gains", "trajectory", "plant", "measurement"} <= set(schema["properties"])
@@ -166,7 +166,7 @@ def test_cli_binary_scenario_and_unwritable_out(capsys, tmp_path):
 
 
 def test_cli_unexpected_exception_is_a_bug_with_debug_traceback(monkeypatch, capsys):
-    import servogen.sim.cli_list as cl
+    import servogen.cli.listing as cl
 
     def boom(args=None, stream=None):
         raise KeyError("oops")

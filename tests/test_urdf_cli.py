@@ -17,7 +17,7 @@ from test_urdf import PRISMATIC_URDF
 import servogen
 from servogen.cli import main as cli_main
 from servogen.errors import ModelNotFound
-from servogen.export.loader import build_root, cache_root, presets_root
+from servogen.model.loader import build_root, cache_root, presets_root
 from servogen.robots import from_dict, load_urdf
 
 TOML = """\
@@ -97,7 +97,7 @@ def test_generate_toml_writes_dot_generated_and_load_finds_it(tmp_path, monkeypa
     assert str(tmp_path / "generated" / "not_an_arm") in msg and str(presets_root() / "not_an_arm") in msg
     assert "servogen generate not_an_arm.toml" in msg
     with pytest.raises(ModelNotFound, match="servogen generate puma560`"):
-        monkeypatch.setattr("servogen.export.loader.presets_root", lambda: tmp_path / "nothing")
+        monkeypatch.setattr("servogen.model.loader.presets_root", lambda: tmp_path / "nothing")
         servogen.load("puma560", backend="casadi")
 
 

@@ -13,7 +13,7 @@ import pytest
 from test_urdf import PANDA, PRISMATIC_URDF, UR5, _erd, pin_model, pin_q
 
 import servogen
-from servogen.export.generate import generate
+from servogen.model.generate import generate
 from servogen.robots.urdf import load_urdf
 
 CASES = {

@@ -108,7 +108,7 @@ def test_wheel_in_a_fresh_venv_from_an_empty_folder(tmp_path):
                      tmp_path, os.environ).strip())
     (site / "_servogen_test_deps.pth").write_text("\n".join(_dep_dirs()) + "\n")
     installed = _files(site / "servogen")
-    assert "presets_generated/a465_planar/manifest.json" in installed
+    assert "generated/a465_planar/manifest.json" in installed
 
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -118,7 +118,7 @@ def test_wheel_in_a_fresh_venv_from_an_empty_folder(tmp_path):
     env.update(SERVOGEN_CACHE=str(cache), MPLBACKEND="Agg", PATH=f"{venv / 'bin'}:{env.get('PATH', '')}")
 
     out = _run([str(py), "-c", CHECK_PRESET], empty, env).splitlines()
-    assert Path(out[0]) == site / "servogen" / "presets_generated" / "a465_planar"
+    assert Path(out[0]) == site / "servogen" / "generated" / "a465_planar"
     assert Path(out[1]).is_file() and cache in Path(out[1]).parents
     assert out[3] == "False"                      # loading a preset does not import SymPy
 

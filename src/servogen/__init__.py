@@ -1,8 +1,8 @@
 """servogen — robot-control mathematics turned into fast, trustworthy numeric code.
 
 Data flows one way: description (:mod:`servogen.robots`) → derivation
-(:mod:`servogen.derive`, SymPy) → export (:mod:`servogen.export`, CasADi and C) →
-``generated/`` → runtime (:mod:`servogen.runtime`) → simulation (:mod:`servogen.sim`).
+(:mod:`servogen.derive`, SymPy) → export (:mod:`servogen.model`, CasADi and C) →
+``generated/`` → runtime (:mod:`servogen.control`) → simulation (:mod:`servogen.sim`).
 Importing this package does not import SymPy.
 """
 
@@ -10,8 +10,8 @@ from servogen._version import __version__
 
 
 def load(robot, backend="compiled", **kwargs):
-    """Load a generated robot model; see :func:`servogen.export.loader.load`."""
-    from servogen.export.loader import load as _load
+    """Load a generated robot model; see :func:`servogen.model.loader.load`."""
+    from servogen.model.loader import load as _load
 
     return _load(robot, backend=backend, **kwargs)
 

@@ -166,7 +166,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     Returns
     -------
     Chain
-        Give it to :func:`servogen.export.generate.generate` like a description.
+        Give it to :func:`servogen.model.generate.generate` like a description.
 
     Raises
     ------

@@ -8,7 +8,7 @@ results and figures.
 from servogen.sim.loop import run_closed_loop
 from servogen.sim.result import Result
 from servogen.sim.run import Run, make_run
-from servogen.sim.runner import reference_gamma, simulate
+from servogen.sim.simulation import reference_gamma, simulate
 from servogen.sim.scenarios import list_scenarios, load_scenario
 
 __all__ = ["Result", "Run", "list_scenarios", "load_scenario", "make_run", "reference_gamma",

@@ -3,14 +3,14 @@ drawing them never changes the process's matplotlib backend or global state).
 
 The paper's Figures 2–5 — ``y, y_d, y_hat`` per coordinate; tracking error ``y - y_d``;
 observation error ``y - y_hat``; the image-plane path — plus torques and ``theta_hat``.
-Each is written as PNG and PDF, atomically (:mod:`servogen.atomic`).
+Each is written as PNG and PDF, atomically (:mod:`servogen.util.atomic`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from servogen.atomic import atomic_path
+from servogen.util.atomic import atomic_path
 
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
 

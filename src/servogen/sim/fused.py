@@ -1,7 +1,7 @@
 """The fused closed loop: ``chunk`` control periods per call of one generated function.
 
 :func:`fused_function` composes one period — the true image of the plant state, the law
-(:attr:`Controller.function <servogen.runtime.controller.Controller.function>`, the same
+(:attr:`Controller.function <servogen.control.controller.Controller.function>`, the same
 graph the per-sample loop evaluates) and the plant's RK4 substeps under the held torque —
 and chains ``chunk`` of them with ``casadi.Function.mapaccum``; :func:`run_fused` runs it
 chunk by chunk (holding one chunk's outputs, recording every ``record_every``-th sample),
@@ -17,8 +17,9 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import NonFiniteError, ServogenError
-from servogen.export.c_code import renamed
-from servogen.runtime.singularity import check_configuration, singularity_measure
+from servogen.codegen.c_code import renamed
+from servogen.codegen.driver import CompiledLoop, driver_c
+from servogen.control.singularity import check_configuration, singularity_measure
 from servogen.sim.loop import (
     begin,
     diverged_image,
@@ -61,9 +62,9 @@ def ring_size(every, delay):
 
 def fused_parameters(controller, plant):
     """``(prm, pp)``: the values of the fused function's parameter inputs: the law's
-    (:func:`servogen.runtime.parametric.law_parameters`) and the plant's ``[pi, fc,
+    (:func:`servogen.control.parametric.law_parameters`) and the plant's ``[pi, fc,
     camera]`` (true parameters, Coulomb coefficients, true camera)."""
-    from servogen.runtime.parametric import law_parameters
+    from servogen.control.parametric import law_parameters
 
     prm = law_parameters(controller.config, controller.trajectory)
     pp = np.concatenate([plant.pi, plant.fc, plant.cam]).astype(float)
@@ -72,16 +73,16 @@ def fused_parameters(controller, plant):
 
 def structure_key(controller, plant, chunk, ring=0):
     """What the fused function's code depends on once every per-run value is an input:
-    the law's (:func:`servogen.runtime.parametric.law_key`: model, adaptive, theta
+    the law's (:func:`servogen.control.parametric.law_key`: model, adaptive, theta
     update, trajectory kind), the plant's integration (``T``, substeps, ``v_s``), the
     chunk size, the flags and this module's code. Runs with equal keys share one graph
     and one compiled library."""
-    from servogen.runtime.parametric import digest, law_key, source_hash
+    from servogen.control.parametric import digest, law_key, source_hash
 
     d = law_key(plant.model, controller.config, controller.trajectory)
     d.update(n=plant.n, nx=int(controller.x.size), T=repr(float(plant.T)),
              substeps=int(plant.substeps), v_s=repr(float(plant.v_s)), chunk=int(chunk),
-             ring=int(ring), flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.plant")))
+             ring=int(ring), flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.rk4_plant")))
     return digest(d)
 
 
@@ -131,7 +132,7 @@ def period_function(controller, plant, ring=0):
 def _build_fused(controller, plant, ring=0):
     """The fused period's SX graph: the true image, the measurement, the parametric law
     and the plant's RK4 step (see :func:`period_function`)."""
-    from servogen.runtime.parametric import parametric_law
+    from servogen.control.parametric import parametric_law
 
     law, n_prm = parametric_law(controller.model, controller.config, controller.trajectory)
     prm = ca.SX.sym("prm", n_prm)
@@ -187,80 +188,6 @@ def image_function(plant, name="image"):
     return renamed(plant.model.casadi("image"), name)
 
 
-def driver_c(period, name):
-    """C of ``int NAME_run(const double** in, double** out, long m, long ld)``: ``period``
-    over ``m`` samples, in a plain loop. ``in``/``out`` point at the arrays of
-    :func:`run_fused` (accumulated states first, then per-sample inputs, then ``prm`` and
-    ``pp``; one row of each state output per sample, the record signal-major: sample
-    ``k``'s value ``i`` at ``i * ld + k``, the recorder's layout). The states feed back by
-    pointer (sample ``k`` reads the row ``k - 1`` it wrote), per-run values are read in
-    place: no copies, unlike CasADi's ``mapaccum`` (nested loops of copies, ``prm``
-    repeated per sample)."""
-    n_acc = period.n_out() - 1
-    nrec = period.nnz_out(n_acc)
-    lines = []
-    for i in range(period.n_in()):
-        nz = period.nnz_in(i)
-        if i < n_acc:
-            lines.append(f"    arg[{i}] = k ? out[{i}] + {nz} * (k - 1) : in[{i}];")
-        elif i < period.n_in() - 2:
-            lines.append(f"    arg[{i}] = in[{i}] + {nz} * k;")
-        else:
-            lines.append(f"    arg[{i}] = in[{i}];")
-    for j in range(n_acc):
-        lines.append(f"    res[{j}] = out[{j}] + {period.nnz_out(j)} * k;")
-    lines.append(f"    res[{n_acc}] = rec;")
-    sz = [max(1, int(v)) for v in (period.sz_arg(), period.sz_res(), period.sz_iw(), period.sz_w())]
-    body = "\n".join(lines)
-    return f"""
-/* servogen's fused loop (servogen.sim.fused.driver_c): {period.name()} over m samples */
-CASADI_SYMBOL_EXPORT int {name}_run(const casadi_real** in, casadi_real** out, long m, long ld) {{
-  const casadi_real* arg[{sz[0]}];
-  casadi_real* res[{sz[1]}];
-  casadi_int iw[{sz[2]}];
-  casadi_real w[{sz[3]}];
-  casadi_real rec[{nrec}];
-  long k, i;
-  for (k = 0; k < m; k++) {{
-{body}
-    if ({period.name()}(arg, res, iw, w, 0)) return 1;
-    for (i = 0; i < {nrec}; i++) out[{n_acc}][i * ld + k] = rec[i];
-  }}
-  return 0;
-}}
-"""
-
-
-class CompiledLoop:
-    """The compiled fused loop: :func:`driver_c`'s ``NAME_run`` loaded with ``ctypes``."""
-
-    def __init__(self, lib, name, n_in, n_out):
-        import ctypes
-
-        self._ct = ctypes
-        self._run = getattr(ctypes.CDLL(lib), f"{name}_run")
-        self._run.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
-                              ctypes.c_long, ctypes.c_long]
-        self._run.restype = ctypes.c_int
-        self.n_in, self.n_out = n_in, n_out
-
-    def bind(self, args, outs, chunk):
-        """``call(m)``: run ``m <= chunk`` samples on the (C-contiguous float64) arrays
-        ``args`` and ``outs`` (sized for ``chunk`` samples, the last, the record,
-        ``(width, chunk)``), which must outlive it."""
-        ct = self._ct
-        ins = (ct.c_void_p * self.n_in)(*(a.ctypes.data for a in args))
-        res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))
-        run = self._run
-
-        def call(m):
-            if not 0 < m <= chunk:
-                raise ValueError(f"{m} samples: the loop is bound for 1 to {chunk}")
-            if run(ins, res, m, chunk):
-                raise NonFiniteError("the compiled fused loop failed")
-        return call
-
-
 def _bind_casadi(F, args, outs):
     """``F``'s buffer bound to ``args`` and ``outs``; returns ``call(m)``, which runs the whole chunk."""
     buf, trig = F.buffer()
@@ -277,12 +204,12 @@ def _bind_casadi(F, args, outs):
 def compiled_fused(controller, plant, chunk, build_dir, ring=0):
     """The fused loop compiled to C in ``build_dir/fused`` (:func:`period_function` and
     :func:`driver_c`), loaded once per process
-    (:func:`servogen.export.compile.cached_library` keyed by :func:`structure_key`: a
+    (:func:`servogen.codegen.compile.cached_library` keyed by :func:`structure_key`: a
     library built before, by any process, loads without building the graph or C), and
     the true image compiled beside it: ``(loop, image)``. The start's image comes from
     that ``image``, so that it equals, bit for bit, the loop's image of the same state
     (the observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25))."""
-    from servogen.export.compile import cached_library
+    from servogen.codegen.compile import cached_library
 
     name = f"fused_{getattr(plant.model, 'name', 'robot')}"
     n_in, n_out = (8, 4) if ring else (6, 3)

@@ -1,7 +1,7 @@
 """Inverse kinematics of an image point for a two-link planar arm, and workspace checks.
 
 The arm's geometry is read off the generated model
-(:func:`servogen.runtime.singularity.arm_geometry`: ``l1``, the elbow-to-target distance
+(:func:`servogen.control.singularity.arm_geometry`: ``l1``, the elbow-to-target distance
 ``r`` and its angle ``delta``, so that ``det J = l1 r sin(q2 + delta)`` for any target
 offset); a Newton polish on ``fk`` makes the result exact.
 """
@@ -18,7 +18,7 @@ from servogen.errors import (
     UnreachableError,
     WorkspaceError,
 )
-from servogen.runtime.singularity import arm_geometry
+from servogen.control.singularity import arm_geometry
 
 
 def link_lengths(model):

@@ -130,9 +130,9 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
 
     Parameters
     ----------
-    controller : servogen.runtime.controller.Controller
-    plant : plant interface (see :mod:`servogen.sim.plants`)
-    measurement : measurement interface (see :mod:`servogen.sim.plants`)
+    controller : servogen.control.controller.Controller
+    plant : plant interface (see :mod:`servogen.sim.engines`)
+    measurement : measurement interface (see :mod:`servogen.sim.engines`)
     q0 : (n,) initial joint angles (at rest)
     duration, T : s
     progress : bool or None; None shows a tqdm bar on a terminal for long runs
@@ -141,7 +141,7 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
         each keeping the samples so far
     record_every : int, keep every n-th sample (:class:`~servogen.sim.record.Recorder`)
     settle : float or None, s, settling time of the running metrics
-    stop : object with ``requested`` (:class:`servogen.interrupt.StopRequest`) or None;
+    stop : object with ``requested`` (:class:`servogen.util.interrupt.StopRequest`) or None;
         checked every ``block`` samples: the run ends there with status ``interrupted``
 
     Returns

@@ -1,6 +1,6 @@
 """The true robot as a MuJoCo model: an independent plant for the closed loop.
 
-:class:`MujocoPlant` has the interface of :class:`servogen.sim.plant.Plant` (``reset``,
+:class:`MujocoPlant` has the interface of :class:`servogen.sim.rk4_plant.Plant` (``reset``,
 ``step``, ``q``, ``qd``, ``x``, ``image``) but its dynamics are MuJoCo's, compiled from the
 robot *description* by :mod:`servogen.sim.mjcf`; no servogen-generated function is called.
 Each control sample the torque is held in ``ctrl`` and MuJoCo takes ``substeps`` steps of

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from servogen.atomic import atomic_write, write_text
+from servogen.util.atomic import atomic_write, write_text
 from servogen.errors import OutputError
 
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
@@ -111,7 +111,7 @@ class Result:
     # -------------------------------------------------------------- save/load
     def save(self, out_dir):
         """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into
-        ``out_dir``, each atomically (:mod:`servogen.atomic`): a killed process leaves
+        ``out_dir``, each atomically (:mod:`servogen.util.atomic`): a killed process leaves
         the old file or the new one."""
         out = Path(out_dir)
         try:

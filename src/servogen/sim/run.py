@@ -2,8 +2,8 @@
 
 :func:`make_run` validates the scenario (:mod:`servogen.sim.scenarios`), loads the model,
 builds the true and the nominal camera, the trajectory, the gains and bounds, the
-controller (:class:`~servogen.runtime.controller.Controller`), the plant and the
-measurement (through :mod:`servogen.sim.plants`), and checks the start and the
+controller (:class:`~servogen.control.controller.Controller`), the plant and the
+measurement (through :mod:`servogen.sim.engines`), and checks the start and the
 workspace. Knows nothing of how the loop runs (:mod:`servogen.sim.loop`,
 :mod:`servogen.sim.fused`).
 """
@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from servogen.errors import BoundsError, ScenarioError
 from servogen.sim.result import settle_time
 from servogen.sim.scenarios import Finite, Positive
-from servogen.validation import describe
+from servogen.util.validation import describe
 
 OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
              "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
@@ -47,8 +47,8 @@ class Run:
     camera, camera_nominal : Camera, the true camera (plant) and the controller's
     trajectory : Trajectory
     controller : Controller
-    plant : plant (see :mod:`servogen.sim.plants`)
-    measurement : measurement (see :mod:`servogen.sim.plants`)
+    plant : plant (see :mod:`servogen.sim.engines`)
+    measurement : measurement (see :mod:`servogen.sim.engines`)
     q0 : ndarray, the start configuration (at rest)
     duration, T : float, s
     y_bound : float, px from the image centre that ends the run as diverged
@@ -95,10 +95,10 @@ def resolve_robot(robot, source):
     if p.suffix == ".toml":
         if not p.is_file():
             raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
-        from servogen.export.generate import (
+        from servogen.model.generate import (
             generate,  # needs SymPy: only for descriptions
         )
-        from servogen.export.loader import build_root
+        from servogen.model.loader import build_root
         from servogen.robots import load_robot
 
         desc = load_robot(p)
@@ -110,7 +110,7 @@ def resolve_robot(robot, source):
 
 def load_model(robot, backend):
     """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
-    from servogen.export.loader import load, resolve
+    from servogen.model.loader import load, resolve
 
     folder = resolve(robot)
     man = folder / "manifest.json"
@@ -206,15 +206,15 @@ def make_run(scenario, **overrides):
     -------
     Run
     """
-    from servogen.export.compile import have_compiler
-    from servogen.export.loader import build_root
-    from servogen.runtime.bounds import Bounds
-    from servogen.runtime.controller import Controller
-    from servogen.runtime.gains import Gains, check_camera_alignment
-    from servogen.runtime.trajectories import make_trajectory
+    from servogen.codegen.compile import have_compiler
+    from servogen.model.loader import build_root
+    from servogen.control.bounds import Bounds
+    from servogen.control.controller import Controller
+    from servogen.control.gains import Gains, check_camera_alignment
+    from servogen.control.trajectories import make_trajectory
     from servogen.sim.fused import fused_eligible
     from servogen.sim.ik import check_trajectory_workspace, ik_image
-    from servogen.sim.plants import (
+    from servogen.sim.engines import (
         MeasurementSpec,
         PlantSpec,
         make_measurement,

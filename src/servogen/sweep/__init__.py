@@ -4,7 +4,7 @@
 runs :func:`servogen.sweep.run.sweep`). Modules: :mod:`~servogen.sweep.spec` (the TOML
 format), :mod:`~servogen.sweep.expand` (spec to runs), :mod:`~servogen.sweep.execute`
 (Dask), :mod:`~servogen.sweep.results` (parquet, sweep.json), :mod:`~servogen.sweep.
-figures`, :mod:`~servogen.sweep.cli` (``servogen sweep``). Needs the ``sweep`` extra
+figures`, :mod:`~servogen.cli.sweep` (``servogen sweep``). Needs the ``sweep`` extra
 (dask[distributed], pandas, pyarrow, scipy).
 """
 

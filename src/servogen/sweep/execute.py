@@ -34,7 +34,7 @@ from servogen.errors import SchedulerError, ServogenError, SweepSpecError
 
 # scenario keys that only change a run's start, length, measurement or the values of its
 # compiled libraries' inputs (gains, cameras, bounds, true parameters, the circle's values:
-# see servogen.runtime.parametric), never their C code (a key missing here only costs a
+# see servogen.control.parametric), never their C code (a key missing here only costs a
 # compile during the runs)
 RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "settle",
             "y_bound", "singular_tol", "y0", "measurement", "gains", "camera",
@@ -66,7 +66,7 @@ def _simulate(point, build_dir=None, duration=None, checked=False):
     simulator falls back to the per-sample loop, compiled, when the measurement is
     rounded). ``checked``: :func:`check_point` passed, workspace included, so the simulator
     does not check the trajectory's workspace a second time."""
-    from servogen.sim.runner import simulate
+    from servogen.sim.simulation import simulate
 
     return simulate(_scenario(point), path="fused", compile=True, progress=False,
                     duration=duration, check_workspace=not checked,

@@ -1,0 +1,96 @@
+"""servogen's command line: ``servogen list | generate | simulate | sweep | export-controller | demo``.
+
+Each sub-command is declared by its module (``add_<cmd>_parser(subparsers)`` plus a run
+function) and wired here in one line. Every error servogen raises on purpose
+(:class:`~servogen.errors.ServogenError`) ends in one line on stderr and exit code 2;
+anything else is a bug: one line saying so and how to report it, exit code 70, and the
+traceback with ``--debug``. Nothing imports this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from pathlib import Path
+
+from servogen.errors import InputFileError, ServogenError
+
+DESCRIPTION = """\
+servogen turns the mathematics of robot-control papers into fast, checked numeric code:
+it derives a robot's model with SymPy, exports it as CasADi functions and compiled C,
+and runs the adaptive image-based visual servoing controller (observer, controller and
+adaptive law) in closed-loop simulations."""
+
+EPILOG = """\
+common commands:
+  servogen list                          robot presets, scenarios and sweeps
+  servogen generate a465_planar          derive and export a preset into generated/
+  servogen simulate paper-circle         run a scenario; results in results/paper-circle/
+  servogen simulate my.toml --duration 5 --path runtime
+  servogen demo                          the paper's experiment (three scenarios)
+
+`servogen COMMAND --help` shows a command's options; --debug shows tracebacks."""
+
+BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (the command "
+              "line and the output of the same command with --debug) to the servogen issue "
+              "tracker")
+
+
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from servogen.cli.export_controller import add_export_controller_parser
+    from servogen.cli.generate import add_generate_parser
+    from servogen.cli.listing import add_list_parser
+    from servogen.cli.simulate import add_demo_parser, add_simulate_parser
+    from servogen.cli.sweep import add_sweep_parser
+
+    p = argparse.ArgumentParser(prog="servogen", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback of any error")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_list_parser(sub)
+    add_generate_parser(sub)
+    add_simulate_parser(sub)
+    add_sweep_parser(sub)
+    add_export_controller_parser(sub)
+    add_demo_parser(sub)
+    return p
+
+
+def _one_line(text):
+    lines = [ln for ln in str(text).splitlines() if ln.strip()]
+    if not lines:
+        return ""
+    return lines[0] + (" (more with --debug)" if len(lines) > 1 else "")
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv  # accepted anywhere on the line
+    args = build_parser().parse_args([a for a in argv if a != "--debug"])
+    cmd = f"servogen {args.command}"
+    try:
+        return int(args.func(args) or 0)
+    except ServogenError as e:
+        if debug:
+            traceback.print_exc()
+            print(f"{cmd}: {type(e).__name__}: {e}", file=sys.stderr)
+        else:
+            print(f"{cmd}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{cmd}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 -- a bug: say so, and how to report it
+        if debug:
+            traceback.print_exc()
+        print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",
+              file=sys.stderr)
+        return 70
+
+
+if __name__ == "__main__":
+    sys.exit(main())

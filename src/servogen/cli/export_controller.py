@@ -1,0 +1,51 @@
+"""The ``servogen export-controller`` command (wired into ``servogen.cli``).
+
+``add_export_controller_parser(subparsers)`` declares the arguments;
+``run_export_controller(args)`` writes the folder and, with ``--measure``, builds and
+times it.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def add_export_controller_parser(subparsers):
+    """Add the ``export-controller`` sub-command to an ``argparse`` sub-parsers object."""
+    from servogen.cli.simulate import add_scenario_arguments
+
+    p = subparsers.add_parser(
+        "export-controller", help="write a scenario's controller as standalone C99",
+        description="Write a scenario's controller (observer, controller, adaptive law) as "
+                    "standalone, allocation-free C99 with a closed-loop harness, a Makefile, "
+                    "a CMakeLists.txt and a README (docs/c-controller.md).")
+    add_scenario_arguments(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="folder to write")
+    p.add_argument("--name", default=None,
+                   help="C prefix of every symbol (default: the robot's name)")
+    p.add_argument("--measure", action="store_true",
+                   help="build with make, run the benchmark and write the measured cost per "
+                        "step into README.md (the README is then not reproducible)")
+    p.set_defaults(func=run_export_controller)
+    return p
+
+
+def run_export_controller(args, stream=None):
+    """Run ``servogen export-controller`` from parsed arguments; returns the exit code."""
+    from servogen.deploy.generator import export_controller, write_measured
+
+    stream = stream or sys.stdout
+    over = {"law": args.law, "phi": args.phi, "phi_nominal": args.phi_nominal}
+    rep = export_controller(args.scenario, args.out, name=args.name,
+                            **{k: v for k, v in over.items() if v is not None})
+    print(rep.line(), file=stream)
+    if args.measure:
+        from servogen.deploy.build import make, measured_text, run_bench
+
+        make(rep.out, "all")
+        res = run_bench(rep.out)
+        write_measured(rep, measured_text(res))
+        c, pl = res["controller_step_ns"], res["plant_step_ns"]
+        print(f"  controller step {c[0]:.0f} ns, plant step {pl[0]:.0f} ns (medians; "
+              f"CFLAGS={res['cflags']})", file=stream)
+    return 0

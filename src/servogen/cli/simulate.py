@@ -1,0 +1,213 @@
+"""The ``servogen simulate`` and ``servogen demo`` commands (called by ``servogen.cli``).
+
+``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` checks
+them (finite numbers in range, a writable ``--out``), runs the scenario under
+:func:`servogen.util.interrupt.interruptible` (SIGINT/SIGTERM end the run with status
+``interrupted``, its partial result written, exit code 130/143), writes ``result.npz``,
+``summary.json`` and the figures (atomically), and prints the metrics.
+``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from servogen.util.atomic import write_text
+from servogen.errors import OutputError, ServogenError
+from servogen.util.interrupt import interruptible
+
+PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
+
+
+def add_scenario_arguments(p):
+    """The scenario and the overrides every scenario command takes: ``SCENARIO|FILE``,
+    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up)."""
+    p.add_argument("scenario", metavar="SCENARIO|FILE",
+                   help="packaged scenario name (see `servogen list`) or a TOML file")
+    p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
+    p.add_argument("--phi-nominal", type=float, default=None, metavar="DEG",
+                   help="nominal camera angle phi' used by the controller")
+    p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
+
+
+def add_simulate_parser(subparsers):
+    """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object."""
+    p = subparsers.add_parser(
+        "simulate", help="run a closed-loop scenario and write results and figures",
+        description="Run a scenario (packaged name or TOML file); write result.npz, "
+                    "summary.json and figures into --out. By default the fused loop runs, "
+                    "compiled to C when a C compiler is found.")
+    add_scenario_arguments(p)
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="seconds, > 0")
+    p.add_argument("--record-every", type=int, default=None, metavar="N",
+                   help="keep every N-th sample in result.npz (metrics still use every "
+                        "sample); for long runs")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default results/<scenario>)")
+    p.add_argument("--path", choices=("fused", "runtime"), default=None,
+                   help="fused (default): many samples per generated call; runtime: the "
+                        "per-sample Controller")
+    p.add_argument("--whole-step", action="store_true", help=argparse.SUPPRESS)  # old: --path fused
+    c = p.add_mutually_exclusive_group()
+    c.add_argument("--compile", dest="compile", action="store_true", default=None,
+                   help="compile the generated code to C (default: when a compiler is found)")
+    c.add_argument("--no-compile", dest="compile", action="store_false",
+                   help="evaluate in CasADi's interpreter")
+    p.add_argument("--backend", choices=("compiled", "casadi", "sympy"), default=None,
+                   help="model backend for servogen.load (default: compiled)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="write results only")
+    p.add_argument("--plant", choices=("servogen", "mujoco"), default=None,
+                   help="plant engine ([plant] engine; mujoco also writes model.xml)")
+    p.add_argument("--camera", choices=("model", "rendered"), default=None,
+                   help="measurement ([measurement] camera; rendered: MuJoCo frames, OpenCV)")
+    p.add_argument("--video", action="store_true",
+                   help="write video.mp4 (or video.gif) of the rendered view")
+    p.set_defaults(func=run_simulate)
+    return p
+
+
+def add_demo_parser(subparsers):
+    """Add the ``demo`` sub-command."""
+    d = subparsers.add_parser(
+        "demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
+    d.add_argument("--out", default="results", help="output folder (default: results)")
+    d.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="override the 40 s runs")
+    d.set_defaults(func=run_demo_command)
+    return d
+
+
+def prepare_out(out):
+    """Create the output folder; an :class:`OutputError` naming it if that fails."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".servogen-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
+                          "another --out") from None
+    return out
+
+
+def _print_metrics(name, result, out, stream):
+    m = result.metrics()
+    fmt = lambda v: "n/a" if v is None else ", ".join(f"{x:.3f}" for x in v)
+    print(f"{name}: status {result.status}" + (f" ({result.message})" if result.message else ""),
+          file=stream)
+    print(f"  after {m['settle_time']:g} s: max |y - y_d| = [{fmt(m['tracking_max_px'])}] px, "
+          f"max |y - y_hat| = [{fmt(m['observation_max_px'])}] px", file=stream)
+    print(f"  peak |tau| = [{fmt(m['peak_torque_Nm'])}] N m; theta_hat in bounds: "
+          f"{m.get('theta_hat_in_bounds')}; wall time {m.get('wall_time_s', 0):.2f} s "
+          f"({m.get('path', '?')} path)", file=stream)
+    print(f"  results in {out}", file=stream)
+
+
+def run_simulate(args, stream=None):
+    """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
+    from servogen.sim.run import check_overrides, make_run
+    from servogen.sim.simulation import execute
+
+    stream = stream or sys.stdout
+    path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
+    over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
+                duration=args.duration, path=path, compile=getattr(args, "compile", None),
+                backend=getattr(args, "backend", None),
+                record_every=getattr(args, "record_every", None))
+    check_overrides({k: v for k, v in over.items() if v is not None}, where="command line",
+                    option_names=True)
+    name = Path(args.scenario).stem
+    out = prepare_out(Path(args.out) if args.out else Path("results") / name)
+    with interruptible() as stop:
+        try:
+            run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress",
+                                                                         False) else None,
+                           build_dir=str(out / "build"), **over)
+            result = execute(run, stop=stop)
+        except ServogenError:
+            if stop.requested:  # e.g. Ctrl-C also stopped the C compiler during set-up
+                print(f"servogen simulate: interrupted by {stop.signame} during set-up; "
+                      "nothing written", file=sys.stderr)
+                return stop.exit_code
+            raise
+        result.save(out)
+        if hasattr(run.plant, "write_model"):  # the MuJoCo plant: its MJCF next to the results
+            run.plant.write_model(out / "model.xml")
+        if result.status == "interrupted":  # partial results saved: stop now, no figures
+            print(f"servogen simulate: {result.message}; partial results in {out}",
+                  file=sys.stderr)
+            return stop.exit_code or 130
+        if not getattr(args, "no_figures", False):
+            result.plot(out / "figures")
+        if getattr(args, "video", False):
+            from servogen.sim.video import write_video
+
+            video = write_video(result, run.model, run.camera, out,
+                                pi_true=getattr(run.plant, "pi", None))
+            print(f"  video: {video}", file=stream)
+    _print_metrics(name, result, out, stream)
+    return 0 if result.status == "ok" else 1
+
+
+def _with_engines(args):
+    """The scenario, with ``--plant`` / ``--camera`` put into ``[plant] engine`` and
+    ``[measurement] camera`` when given."""
+    plant, camera = getattr(args, "plant", None), getattr(args, "camera", None)
+    if plant is None and camera is None:
+        return args.scenario
+    from servogen.sim.scenarios import Scenario, load_scenario
+
+    sc = load_scenario(args.scenario)
+    data = sc.copy().data
+    if plant is not None:
+        data.setdefault("plant", {})["engine"] = plant
+    if camera is not None:
+        data.setdefault("measurement", {})["camera"] = camera
+    return Scenario(data, sc.source)
+
+
+def run_demo(out_dir="results", stream=None, stop=None, **overrides):
+    """Run the three paper scenarios; write results and figures under ``out_dir``.
+
+    ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
+    ``interrupted`` (saved, no figures) and skips the others.
+    """
+    from servogen.sim.simulation import simulate
+
+    stream = stream or sys.stdout
+    out_dir = prepare_out(out_dir)
+    summary = {}
+    for name in PAPER_SCENARIOS:
+        r = simulate(name, stop=stop, **overrides)
+        d = out_dir / name
+        r.save(d)
+        summary[name] = r.metrics()
+        if r.status == "interrupted":
+            print(f"servogen demo: {name}: {r.message}; partial results in {d}",
+                  file=sys.stderr)
+            break
+        r.plot(d / "figures")
+        _print_metrics(name, r, d, stream)
+    write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
+    if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
+        print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
+              file=stream)
+    return summary
+
+
+def run_demo_command(args):
+    """``servogen demo`` from parsed arguments; returns the exit code."""
+    from servogen.sim.run import check_overrides
+
+    over = {"duration": args.duration} if args.duration is not None else {}
+    check_overrides(over, where="command line", option_names=True)
+    with interruptible() as stop:
+        summary = run_demo(args.out, stop=stop, **over)
+    if any(m.get("status") == "interrupted" for m in summary.values()):
+        return stop.exit_code or 130
+    return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1

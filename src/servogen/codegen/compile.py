@@ -1,0 +1,165 @@
+"""Compiling a ``casadi.Function`` to C and loading it back: ``compile_function``.
+
+Used for the law of :mod:`servogen.control.law`, the plant step and the fused loop. The
+C source is generated in a private folder (concurrent processes never compile each
+other's source), compiled by :func:`servogen.codegen.c_code.compile_shared` (cached by the
+source's hash), and loaded with ``casadi.external``. Every failure is a
+:class:`~servogen.errors.CompilerError`. Knows nothing of what the function computes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from servogen.errors import CompilerError
+from servogen.codegen.c_code import compile_shared, polish, zeros_size
+from servogen.codegen.c_math import libm_flags
+
+
+def have_compiler():
+    """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``."""
+    cc = os.environ.get("CC")
+    return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc")
+                or shutil.which("clang"))
+
+
+def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
+    """Generate C for ``f`` (and ``functions``), compile it into ``build_dir`` and return
+    ``casadi.external`` of ``f`` (with ``functions``: a tuple, ``f``'s first).
+
+    The library is cached by the hash of its C source and flags
+    (``build_dir/<name>-<hash>/lib<name>.so``, copied to ``build_dir/lib<name>.so``): the
+    same function is compiled once, and a changed one never loads a stale library.
+
+    Raises
+    ------
+    CompilerError
+        No C compiler, the compiler failed (its output is in the message), or the build
+        folder cannot be written.
+    """
+    lib = compile_library(f, build_dir, name=name, flags=flags, functions=functions)
+    ext = ca.external(f.name(), lib)
+    if functions:
+        return (ext,) + tuple(ca.external(g.name(), lib) for g in functions)
+    return ext
+
+
+_HASHES = {}
+
+
+def source_hash(modules):
+    """SHA-256 of the text of ``modules`` (module names; computed once per process)."""
+    modules = tuple(modules)
+    if modules not in _HASHES:
+        h = hashlib.sha256()
+        for mod in modules:
+            h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
+        _HASHES[modules] = h.hexdigest()
+    return _HASHES[modules]
+
+
+C_SOURCES = ("servogen.codegen.c_math", "servogen.codegen.c_code", "servogen.codegen.compile")
+"""Modules whose code shapes every compiled library's C: part of each cache key."""
+
+
+_LOADED = {}
+"""(key, build folder) -> the loaded library's function, once per process."""
+
+
+def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
+    """The compiled function of structure ``key``, loaded once per process.
+
+    ``build()`` returns the ``casadi.Function``; it is called (and its C generated and
+    compiled, by :func:`compile_library`) only when no process has built the library
+    for ``key`` before: ``build_dir/index-<key>.txt`` names the library of each key, so
+    a later process loads it without building the graph or generating C. ``key`` must
+    change whenever the generated code would (the caller hashes what the graph depends
+    on).
+
+    ``also()``, when given, returns more functions compiled into the same library (the same
+    C math, so their results agree bit for bit with ``F``'s); the result is then the tuple
+    ``(F, *others)``.
+    """
+    def load(lib, names):
+        F = tuple(ca.external(nm, lib) for nm in names)
+        return F if also is not None else F[0]
+
+    return cached_library(key, build, build_dir, name, load, flags=flags, also=also)
+
+
+def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None, extra_c=None):
+    """``load(library path, function names)`` of the library of structure ``key``, once
+    per process; :func:`cached_function` without the choice of how to load it.
+
+    The library is built (``build()``, ``also()``, :func:`compile_library`) only when no
+    index names one for ``key``; ``extra_c(f)``, when given, returns C appended to the
+    generated source of ``f = build()`` (a driver calling it, say).
+    """
+    build_dir = Path(build_dir)
+    key = hashlib.sha256(" ".join((key, source_hash(C_SOURCES), *flags, *libm_flags()))
+                         .encode()).hexdigest()[:16]
+    hit = _LOADED.get((key, str(build_dir)))
+    if hit is not None:
+        return hit
+    index = build_dir / f"index-{key}.txt"
+    out = None
+    if index.is_file():
+        names, _, lib = index.read_text().partition("\n")
+        names, lib = names.split(), lib.strip()
+        if names and Path(lib).is_file() and (also is None or len(names) > 1):
+            out = load(lib, names)
+    if out is None:
+        f = build()
+        others = tuple(also()) if also is not None else ()
+        lib = compile_library(f, build_dir, name=name, flags=flags, functions=others,
+                              extra_c=extra_c(f) if extra_c is not None else "")
+        names = [g.name() for g in (f, *others)]
+        out = load(lib, names)
+        tmp = index.with_suffix(f".tmp{os.getpid()}")
+        try:
+            tmp.write_text(" ".join(names) + f"\n{lib}\n")
+            os.replace(tmp, index)
+        except OSError as e:
+            raise CompilerError(f"writing {index}: {e.strerror or e}; choose a writable "
+                                "build folder") from None
+    _LOADED[(key, str(build_dir))] = out
+    return out
+
+
+def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra_c=""):
+    """:func:`compile_function` without loading: the absolute path of the library
+    (``extra_c``: C appended to the generated source)."""
+    name = name or f.name()
+    if not have_compiler():
+        raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "
+                            "clang); install one (e.g. `apt-get install gcc`) or run "
+                            "without compiling (compile=False, --no-compile)")
+    build_dir = Path(build_dir)
+    try:
+        build_dir.mkdir(parents=True, exist_ok=True)
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(f)
+        for g in functions:
+            cg.add(g)
+        with tempfile.TemporaryDirectory(dir=build_dir, prefix=f".{name}-") as tmpd:
+            cg.generate(str(Path(tmpd)) + os.sep)
+            src_tmp = Path(tmpd) / f"{name}.c"
+            src_tmp.write_text(polish(src_tmp.read_text(), f"{name}_input_zeros", zeros_size([f, *functions]))
+                               + extra_c)
+            lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
+            os.replace(src_tmp, build_dir / f"{name}.c")
+        plain = build_dir / f"lib{name}.so"
+        tmp = plain.with_suffix(f".so.tmp{os.getpid()}")
+        shutil.copyfile(lib, tmp)
+        os.replace(tmp, plain)
+    except OSError as e:
+        raise CompilerError(f"compiling {name} into {build_dir}: {e.strerror or e}; choose a "
+                            "writable build folder") from None
+    return str(Path(lib).resolve())

@@ -1,0 +1,35 @@
+"""Unrolled linear algebra on CasADi SX for generated code.
+
+:func:`ldl_solve` solves a symmetric positive definite system by an LDLᵀ factorisation
+written out entry by entry: no square roots, one division per pivot once
+:mod:`servogen.codegen.reciprocals` has shared the pivots' inverses (CasADi itself folds
+``x * (1/d)`` back into ``x / d``), about ``n³/6`` multiplications. CasADi's own
+``solve`` of an SX matrix is a symbolic QR (``n`` square roots, about three times the
+operations at ``n = 6``). Used by ``forward_dynamics`` (``H``) and the law's implicit
+``theta_hat`` step (``Gamma + T zeta_1 P``, (44)).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+
+def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
+    """``H^-1 b`` by an unrolled LDL^T factorisation of the symmetric positive definite
+    ``H`` (no square roots, one division per joint)."""
+    n = H.shape[0]
+    L = [[None] * n for _ in range(n)]
+    d, dinv = [None] * n, [None] * n
+    for j in range(n):
+        v = [L[j][k] * d[k] for k in range(j)]                  # L_jk d_k
+        d[j] = H[j, j] - sum((L[j][k] * v[k] for k in range(j)), ca.SX(0))
+        dinv[j] = 1 / d[j]
+        for i in range(j + 1, n):
+            L[i][j] = (H[i, j] - sum((L[i][k] * v[k] for k in range(j)), ca.SX(0))) * dinv[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] * dinv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)

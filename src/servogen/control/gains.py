@@ -1,0 +1,178 @@
+"""Controller gains (the paper's section-10 defaults), their schema, and Gamma scaling.
+
+:class:`Gains` is a frozen dataclass checked at construction by the pydantic model
+:class:`GainsModel` (the same model validates a scenario's ``[gains]`` table); a bad
+value raises :class:`~servogen.errors.GainsError` naming the gain, the value and the range.
+Diagonal gains accept a scalar or one value per image coordinate; ``Gamma`` and ``rho``
+accept a scalar or one value per base parameter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Annotated
+
+import numpy as np
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
+
+from servogen.errors import CameraMisalignmentError, GainsError
+from servogen.util.validation import describe
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+AboveOne = Annotated[float, Field(gt=1, allow_inf_nan=False)]
+AboveTwo = Annotated[float, Field(gt=2, allow_inf_nan=False)]
+_Diag = Positive | tuple[Positive, Positive]  # scalar or one value per image coordinate
+_PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base parameter
+
+
+class GainsModel(BaseModel):
+    """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`).
+
+    ``lam`` (the old spelling) is accepted for ``forgetting``.
+    """
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, strict=False)
+
+    Lambda_z: _Diag = 20.0
+    Lambda_y: _Diag = 5.0
+    k_d: NonNegative = 30.0
+    K_beta: _Diag = 5.0
+    K_gamma: _Diag = 2.0
+    K_p: _Diag = 0.05
+    k: Positive = 5.0
+    lambda_f: Positive = 20.0
+    forgetting: Positive = Field(1.0, validation_alias=AliasChoices("forgetting", "lam"))
+    zeta_0: Positive = 1.0
+    zeta_2: Positive = 1.0
+    alpha_1: AboveTwo = 2.5  # (48): the stability proof needs alpha_1 > 2
+    alpha_2: Positive = 1.0
+    eps_1: Positive = 1000.0
+    eps_2: Positive = 1.0
+    Gamma: _PerParam = 100.0
+    rho: Annotated[float, Field(gt=1, allow_inf_nan=False)] | tuple[AboveOne, ...] = 2.0
+
+
+ALIASES = {"lam": "forgetting"}
+"""Old spellings accepted for a gain (in scenario files and :meth:`Gains.replace`)."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of the observer (17)–(20), controller (21)–(36) and adaptive law (44)–(49).
+
+    Every value is checked by :class:`GainsModel` at construction; a bad one raises
+    :class:`~servogen.errors.GainsError` naming the gain, the value and the allowed range.
+
+    Parameters
+    ----------
+    Lambda_z, Lambda_y : observer and sliding-surface gains (20), (24); > 0
+    k_d : observer gain (19); >= 0
+    K_beta, K_gamma : integral sliding gains (29), (22); > 0
+    K_p : feedback gain (30), (33); > 0
+    k : decay rate of ``s_d`` (26); > 0
+    lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
+    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``)
+    zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
+    alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
+    Gamma : adaptation "mass" (44), scalar or per parameter; > 0
+    rho : bounding-term gain (49), scalar or per parameter; > 1
+    """
+
+    Lambda_z: float | tuple = 20.0
+    Lambda_y: float | tuple = 5.0
+    k_d: float = 30.0
+    K_beta: float | tuple = 5.0
+    K_gamma: float | tuple = 2.0
+    K_p: float | tuple = 0.05
+    k: float = 5.0
+    lambda_f: float = 20.0
+    forgetting: float = 1.0
+    zeta_0: float = 1.0
+    zeta_2: float = 1.0
+    alpha_1: float = 2.5
+    alpha_2: float = 1.0
+    eps_1: float = 1000.0
+    eps_2: float = 1.0
+    Gamma: float | tuple = 100.0
+    rho: float | tuple = 2.0
+
+    def __post_init__(self):
+        raw = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            if isinstance(v, list):
+                v = tuple(v)
+            raw[f.name] = v
+        try:
+            checked = GainsModel.model_validate(raw)
+        except ValidationError as e:
+            raise GainsError(describe(e, "gains").replace("gains: ", "gain ", 1)) from None
+        for f in fields(self):
+            v = getattr(checked, f.name)
+            object.__setattr__(self, f.name, tuple(float(x) for x in v)
+                               if isinstance(v, tuple) else float(v))
+
+    def replace(self, **changes):
+        """A copy with some gains changed (validated again); old spellings accepted."""
+        changes = {ALIASES.get(k, k): v for k, v in changes.items()}
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: "
+                             f"{[f.name for f in fields(self)]}")
+        return replace(self, **changes)
+
+    def diag(self, name, n=2):
+        """Gain ``name`` as a length-``n`` vector (the diagonal)."""
+        v = np.asarray(getattr(self, name), float)
+        if v.ndim == 0:
+            return np.full(n, float(v))
+        if v.size != n:
+            raise GainsError(f"gain {name} has {v.size} values, need 1 or {n}")
+        return v.copy()
+
+
+def check_sample_time(T):
+    """Validate the sample time ``T`` (s)."""
+    T = float(T) if isinstance(T, (int, float, np.floating)) else T
+    if not isinstance(T, float) or not math.isfinite(T) or T <= 0:
+        raise GainsError(f"sample time T = {T!r} is invalid: need a finite value > 0")
+    return T
+
+
+def check_camera_alignment(phi, phi_nominal):
+    """Raise unless ``|phi - phi'| < pi/2`` (``R_phi' R_phi`` positive definite, (35))."""
+    d = math.remainder(float(phi) - float(phi_nominal), 2 * math.pi)
+    if abs(d) >= math.pi / 2:
+        raise CameraMisalignmentError(
+            f"|phi - phi'| = {abs(d):.4g} rad >= pi/2 (phi = {phi:.4g}, phi' = {phi_nominal:.4g}):"
+            " R_phi' R_phi is not positive definite and the adaptive law has no guarantee;"
+            " correct the nominal camera angle phi'")
+    return d
+
+
+def scaled_gamma(model, cam, q_samples, v_samples, a_samples, gamma=100.0):
+    """Per-parameter ``Gamma`` scaled to the regressor's column sizes along a path.
+
+    ``Gamma_i = gamma * (c_i / median(c))^2`` with ``c_i`` the RMS of column ``i`` of
+    ``Y_y(q, v, a)`` over the samples (``v, a``: ``y_r'``, ``y_r''`` or ``y_d'``, ``y_d''``
+    along the reference). Parameters whose columns are large (gravity, about ``g0`` times
+    the others) thus get a proportionally stiffer estimate.
+
+    Returns
+    -------
+    tuple of float, one per base parameter.
+    """
+    f = model.fast("regressor_y")
+    cam = np.asarray(cam, float)
+    acc = np.zeros(model.n_theta)
+    for q, v, a in zip(q_samples, v_samples, a_samples):
+        Y = f(q, v, a, cam)
+        acc += np.sum(Y * Y, axis=0)
+    c = np.sqrt(acc / max(1, len(q_samples)))
+    c = np.where(c > 0, c, np.max(c) if np.max(c) > 0 else 1.0)
+    ref = float(np.median(c))
+    return tuple(float(gamma * (ci / ref) ** 2) for ci in c)

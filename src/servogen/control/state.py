@@ -1,0 +1,158 @@
+"""The controller's explicit state and its configuration (docs/runtime.md, "State").
+
+:class:`ControllerState` is the state table of docs/runtime.md with its packed layout
+(matrices column-major), the layout every evaluation path of the law uses.
+:class:`ControllerConfig` is everything fixed at construction: the nominal camera, gains,
+bounds, sample time, initial estimate and options. Pure data: no CasADi, no model, no
+evaluation (that is :mod:`servogen.control.law` and :mod:`servogen.control.controller`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from servogen.camera_layout import CAMERA_NAMES, camera_problem
+from servogen.errors import BoundsError, CameraError, GainsError
+from servogen.control.bounds import Bounds
+from servogen.control.gains import Gains, check_sample_time
+
+_MATRICES = ("P_f", "N_f", "Z")
+
+
+def state_sizes(p):
+    """Name -> number of values of each state, in packed order (``p`` base parameters)."""
+    return {"y_hat": 2, "w": 2, "sigma": 2, "F_f": 2, "P_f": 2 * p, "N_f": 2 * p,
+            "Z": p * p, "b": p, "theta_hat": p, "s0": 2, "t0": 1}
+
+
+def state_shapes(p):
+    """Name -> shape of each state (matrices are packed column-major)."""
+    sizes = state_sizes(p)
+    shapes = {name: (n,) for name, n in sizes.items()}
+    shapes.update({"P_f": (2, p), "N_f": (2, p), "Z": (p, p), "t0": ()})
+    return shapes
+
+
+def state_slices(p):
+    """Name -> ``slice`` of each state in the packed vector."""
+    out, i = {}, 0
+    for name, n in state_sizes(p).items():
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
+@dataclass
+class ControllerState:
+    """Explicit controller state (docs/runtime.md, table "State").
+
+    ``y_hat, w, sigma`` observer and sliding states; ``F_f, P_f, N_f`` the filters
+    ``W(s) F_c, W(s) Y_P, W(s) Y_N``; ``Z, b`` the memory terms (46); ``theta_hat`` the
+    estimate; ``s0`` and ``t0`` fixed at reset (26).
+    """
+
+    y_hat: np.ndarray
+    w: np.ndarray
+    sigma: np.ndarray
+    F_f: np.ndarray
+    P_f: np.ndarray
+    N_f: np.ndarray
+    Z: np.ndarray
+    b: np.ndarray
+    theta_hat: np.ndarray
+    s0: np.ndarray
+    t0: float = 0.0
+
+    def pack(self):
+        """All states in one vector (matrices column-major): the law's ``x`` layout."""
+        return np.concatenate([np.ravel(np.asarray(getattr(self, f.name), float), order="F")
+                               for f in fields(self)])
+
+    @classmethod
+    def unpack(cls, x, p):
+        """The state held in the packed vector ``x`` (copies)."""
+        shapes = state_shapes(p)
+        out = {}
+        for name, sl in state_slices(p).items():
+            v = np.asarray(x[sl], float)
+            out[name] = float(v[0]) if name == "t0" else v.reshape(shapes[name], order="F").copy()
+        return cls(**out)
+
+    @classmethod
+    def zeros(cls, p):
+        """An all-zero state."""
+        return cls.unpack(np.zeros(sum(state_sizes(p).values())), p)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What the law is built from, fixed at construction (validated).
+
+    Parameters
+    ----------
+    camera : tuple of 8 floats, the *nominal* camera (layout ``CAMERA_NAMES``)
+    gains : Gains
+    bounds : Bounds, one entry per base parameter (None for the non-adaptive law)
+    T : float, sample time (s)
+    theta_hat0 : tuple of floats, ``theta_hat(t0)``
+    adaptive : bool, False for the non-adaptive law (30)
+    theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
+    singular_tol : float, ``|det J| / (l1 r) < singular_tol`` is a singular configuration
+    """
+
+    camera: tuple
+    gains: Gains
+    bounds: Bounds | None
+    T: float
+    theta_hat0: tuple
+    adaptive: bool = True
+    theta_update: str = "implicit"
+    singular_tol: float = 0.02
+
+    def __post_init__(self):
+        cam = camera_vector(self.camera)
+        object.__setattr__(self, "camera", tuple(cam.tolist()))
+        if not isinstance(self.gains, Gains):
+            raise GainsError(f"gains must be a Gains instance, got {type(self.gains).__name__}")
+        object.__setattr__(self, "T", check_sample_time(self.T))
+        th = np.array(self.theta_hat0, float).ravel()
+        if self.bounds is None and not self.adaptive:
+            pass  # the non-adaptive law (30) has no bounding term
+        elif not isinstance(self.bounds, Bounds) or self.bounds.n != th.size:
+            raise BoundsError(f"bounds must be Bounds for {th.size} parameters, got {self.bounds!r}")
+        if not np.all(np.isfinite(th)):
+            raise GainsError(f"theta_hat0 must be {th.size} finite values, got {th.tolist()}")
+        object.__setattr__(self, "theta_hat0", tuple(th.tolist()))
+        if self.theta_update not in ("implicit", "explicit"):
+            raise GainsError(f"theta_update must be 'implicit' or 'explicit', got "
+                             f"{self.theta_update!r}")
+        object.__setattr__(self, "adaptive", bool(self.adaptive))
+        tol = float(self.singular_tol)
+        if not (math.isfinite(tol) and 0 <= tol < 1):
+            raise GainsError(f"singular_tol = {self.singular_tol!r} must be in [0, 1)")
+        object.__setattr__(self, "singular_tol", tol)
+
+    @property
+    def p(self):
+        """Number of base parameters."""
+        return len(self.theta_hat0)
+
+
+def camera_vector(camera):
+    """The 8-vector ``cam`` (layout :data:`~servogen.camera_layout.CAMERA_NAMES`) from a
+    camera object (with ``vector()``) or a sequence; raises :class:`CameraError`."""
+    if hasattr(camera, "vector"):
+        camera = camera.vector()
+    try:
+        cam = np.array(camera, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise CameraError(f"camera must be 8 numbers {CAMERA_NAMES}, got {camera!r}") from None
+    if cam.size != len(CAMERA_NAMES):
+        raise CameraError(f"camera must be 8 numbers {CAMERA_NAMES}, got {cam.tolist()}")
+    problem = camera_problem(dict(zip(CAMERA_NAMES, cam.tolist())))
+    if problem:
+        raise CameraError(problem)
+    return cam

@@ -1,1 +1,0 @@
-"""servogen.export."""

@@ -1,0 +1,229 @@
+"""The public contract: one named ``casadi.Function`` per model quantity.
+
+Joint-space quantities are converted step by step from the recursive programs of
+:mod:`servogen.derive.recursive` (numbers exact, ``sin q_i, cos q_i`` once per joint);
+the image-space quantities (two-joint planar arms) are composed in
+CasADi from them by (6)–(16), so the SymPy image-space expressions of
+:mod:`servogen.derive.image` stay an independent second derivation that the tests compare
+against.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import sympy as sp
+
+from servogen.codegen.linalg import ldl_solve
+from servogen.codegen.reciprocals import shared_reciprocals
+from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
+
+
+@dataclass(frozen=True)
+class Signature:
+    name: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    doc: str
+    image: bool = False
+
+
+SIGNATURES: tuple[Signature, ...] = (
+    Signature("fk", ("q",), ("x",), "target position x(q) in the robot frame"),
+    Signature("jacobian", ("q",), ("J",), "J = dx/dq"),
+    Signature("jacobian_dot", ("q", "qd"), ("Jd",), "J' = sum_i dJ/dq_i qd_i"),
+    Signature("inertia", ("q", "pi"), ("H",), "inertia matrix H(q)"),
+    Signature("coriolis", ("q", "qd", "pi"), ("C",), "Coriolis matrix C(q, qd) (Christoffel)"),
+    Signature("gravity", ("q", "pi"), ("g",), "gravity vector g(q)"),
+    Signature("inverse_dynamics", ("q", "qd", "qdd", "pi"), ("tau",), "tau = H qdd + C qd + D qd + g"),
+    Signature("forward_dynamics", ("q", "qd", "tau", "pi"), ("qdd",), "qdd = H^-1 (tau - C qd - D qd - g)"),
+    Signature("regressor", ("q", "qd", "qdd"), ("Y",), "Y(q, qd, qdd) theta = H qdd + C qd + D qd + g"),
+    Signature("base_parameters", ("pi",), ("theta",), "theta = beta(pi)"),
+    Signature("inverse_dynamics_theta", ("q", "qd", "qdd", "theta"), ("tau",),
+              "tau = Y(q, qd, qdd) theta, by the recursion in the base parameters"),
+    Signature("forward_dynamics_theta", ("q", "qd", "tau", "theta"), ("qdd",),
+              "qdd = H(theta)^-1 (tau - bias(theta)), in the base parameters"),
+    Signature("image", ("q", "cam"), ("y",), "(3) y = alpha_l R_phi (x - o) + [u0, v0]", True),
+    Signature("image_jacobian", ("q", "cam"), ("J_img",), "(6) alpha_l R_phi J", True),
+    Signature("inertia_y", ("q", "pi", "cam"), ("H_y",), "(12) H_y", True),
+    Signature("coriolis_y", ("q", "yd", "pi", "cam"), ("C_y",), "(13) C_y(q, y')", True),
+    Signature("damping_y", ("q", "pi", "cam"), ("D_y",), "(14) D_y", True),
+    Signature("gravity_y", ("q", "pi", "cam"), ("g_y",), "(15) g_y", True),
+    Signature("regressor_y", ("q", "v", "a", "cam"), ("Y_y",), "Y_y(q,v,a) theta = H_y a + C_y(q,v) v + D_y v + g_y", True),
+    Signature("momentum_regressor_y", ("q", "v", "cam"), ("Y_P",), "Y_P(q,v) theta = H_y v", True),
+    Signature("regressor_n_y", ("q", "v", "cam"), ("Y_N",), "Y_N theta = (C_y - H_y') v + D_y v + g_y", True),
+)
+SIGNATURE = {s.name: s for s in SIGNATURES}
+
+
+def signatures_for(model) -> list[Signature]:
+    """The functions a robot has: image-space ones only for two-joint planar arms."""
+    image = model.chain.planar and model.n == 2
+    return [s for s in SIGNATURES if image or not s.image]
+
+
+def R_phi(phi):
+    c, s = ca.cos(phi), ca.sin(phi)
+    return ca.vertcat(ca.horzcat(c, s), ca.horzcat(s, -c))
+
+
+def _inv2(M):
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
+
+
+def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
+    """``C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i`` (so ``H' - 2C`` is
+    skew), by differentiating the recursive ``H``."""
+    n = q.numel()
+    dH = [ca.jacobian(H[:, j], q) for j in range(n)]        # dH[j][k, i] = dH_kj / dq_i
+    C = ca.SX(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = 0.5 * sum(((dH[j][k, i] + dH[i][k, j] - dH[j][i, k]) * qd[i] for i in range(n)), ca.SX(0))
+    return C
+
+
+def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
+    """All contract functions of a :class:`~servogen.derive.recursive.RecursiveModel`.
+
+    Every function starts from ``sin q_i``, ``cos q_i`` computed once per joint; the
+    recursive programs are converted step by step. ``inverse_dynamics`` is the
+    Newton–Euler recursion, ``gravity`` the recursion at rest, ``inertia`` the
+    composite-rigid-body recursion, ``coriolis`` its Christoffel form,
+    ``forward_dynamics`` an LDL^T solve with the recursion's bias at ``qdd = 0``; the
+    ``*_theta`` variants take the base parameters instead of ``pi`` (no per-call map).
+
+    Returns the functions by name and the conversion timings.
+    """
+    t0 = time.perf_counter()
+    n, sym = model.n, model.sym
+    npi, nth = len(sym.pi), len(model.base.names)
+    q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
+    pi = ca.SX.sym("pi", npi)
+    theta = ca.SX.sym("theta", nth)
+    trig = {}
+    for i in range(n):
+        trig[sym.s[i]] = ca.sin(q[i])   # once per joint
+        trig[sym.c[i]] = ca.cos(q[i])
+        trig[sym.q[i]] = q[i]
+    zero = {s: ca.SX(0) for s in (*sym.qd, *sym.qdd)}
+    rates = {**symbol_inputs(sym.qd, qd), **symbol_inputs(sym.qdd, qdd)}
+    std_pi = dict(zip(sym.std, Converter(symbol_inputs(sym.pi, pi)).convert(list(sym.std_of_pi))))
+    std_th = {s: ca.SX(0) for s in sym.std}
+    for j, k in enumerate(model.base.pivots):
+        std_th[sym.std[k]] = theta[j]
+    P = model.program
+
+    def sx(outputs, *maps, shape=None):
+        env = {**trig}
+        for m in maps:
+            env.update(m)
+        flat = program_to_sx(P, list(outputs), env)
+        if shape is None:
+            return ca.vertcat(*flat) if flat else ca.SX(0, 1)
+        r, c = shape
+        return ca.reshape(ca.vertcat(*flat), c, r).T if flat else ca.SX(r, c)
+
+    Hs = list(model.H)
+    x = sx(model.x)
+    J = ca.jacobian(x, q)
+    Jd = ca.jtimes(J, q, qd)
+    H = sx(Hs, std_pi, shape=(n, n))
+    pis = symbol_inputs(sym.pi, pi)
+    g = sx(model.tau_pi, pis, zero)
+    tau_pi = sx(model.tau_pi, pis, rates)
+    bias = sx(model.tau_pi, pis, rates, {s: ca.SX(0) for s in sym.qdd})
+    C = christoffel(H, q, qd)
+    fv = [std_pi.get(s, ca.SX(0)) for s in (sp.Symbol(f"FV{i}", real=True) for i in range(1, n + 1))]
+    D = ca.diag(ca.vertcat(*fv))
+    Y = sx(list(model.Y), rates, shape=model.Y.shape)
+    beta = sx(list(model.beta), pis)
+    H_th = sx(Hs, std_th, shape=(n, n))
+    tau_th = sx(model.tau, std_th, rates)
+    bias_th = sx(model.tau, std_th, rates, {s: ca.SX(0) for s in sym.qdd})
+    t_convert = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    exprs = {
+        "fk": ([q], [x]),
+        "jacobian": ([q], [J]),
+        "jacobian_dot": ([q, qd], [Jd]),
+        "inertia": ([q, pi], [H]),
+        "coriolis": ([q, qd, pi], [C]),
+        "gravity": ([q, pi], [g]),
+        "inverse_dynamics": ([q, qd, qdd, pi], [tau_pi]),
+        "forward_dynamics": ([q, qd, tau, pi], [ldl_solve(H, tau - bias)]),
+        "regressor": ([q, qd, qdd], [Y]),
+        "base_parameters": ([pi], [beta]),
+        "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
+        "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
+    }
+    if n == 2 and model.chain.planar:
+        exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
+    funcs = {}
+    for s in signatures_for(model):
+        i, o = exprs[s.name]
+        o = [ca.densify(e) for e in o]
+        if cse:
+            o = [ca.cse(e) for e in o]
+        # a denominator shared by several divisions (the LDL^T pivots, the image model's
+        # alpha_l and det J) inverted once (codegen/reciprocals.py)
+        funcs[s.name] = shared_reciprocals(ca.Function(s.name, i, o, list(s.inputs), list(s.outputs)))
+    return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
+
+
+def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):
+    """(3)–(16) composed from the joint-space SX graphs."""
+    cam = ca.SX.sym("cam", 8)
+    v, a, yd = ca.SX.sym("v", 2), ca.SX.sym("a", 2), ca.SX.sym("yd", 2)
+    alpha, lam, o3, phi = cam[0], cam[1], cam[2], cam[3]
+    al = alpha * lam / (o3 - lam)                                   # alpha_l
+    R = R_phi(phi)
+    Ji = _inv2(J)
+    left = R @ Ji.T                                                 # R_phi J^-T
+
+    def at(expr, qd_val=None, qdd_val=None):
+        old, new = [], []
+        if qd_val is not None:
+            old.append(qd), new.append(qd_val)
+        if qdd_val is not None:
+            old.append(qdd), new.append(qdd_val)
+        return ca.substitute([expr], old, new)[0] if old else expr
+
+    def rate(w):                                                    # (64)
+        return Ji @ R @ w / al
+
+    def Ji_dot(qd_val):                                             # d/dt J^-1
+        return -Ji @ at(Jd, qd_val) @ Ji
+
+    def accel(w, acc):
+        qdv = rate(w)
+        return (Ji @ R @ acc + Ji_dot(qdv) @ R @ w) / al
+
+    y = al * R @ (x - cam[4:6]) + cam[6:8]                          # (3)
+    H_y = left @ H @ Ji @ R / al                                    # (12)
+    qd_y = rate(yd)
+    C_y = left @ (at(C, qd_y) @ Ji + H @ Ji_dot(qd_y)) @ R / al     # (13), §9 sign
+    D_y = left @ D @ Ji @ R / al                                    # (14)
+    g_y = left @ g                                                  # (15)
+    qdv = rate(v)
+    Y_y = left @ at(Y, qdv, accel(v, a))
+    zero = ca.SX.zeros(2, 1)
+    Y_P = left @ (at(Y, zero, rate(v)) - at(Y, zero, zero))         # H_y v
+    Y_y0 = left @ at(Y, qdv, accel(v, zero))                        # C_y v + D_y v + g_y
+    dYP = ca.reshape(ca.jtimes(ca.vec(Y_P), q, qdv), 2, nth)        # H_y' v, v held
+    Y_N = Y_y0 - dYP
+    return {
+        "image": ([q, cam], [y]),
+        "image_jacobian": ([q, cam], [al * R @ J]),
+        "inertia_y": ([q, pi, cam], [H_y]),
+        "coriolis_y": ([q, yd, pi, cam], [C_y]),
+        "damping_y": ([q, pi, cam], [D_y]),
+        "gravity_y": ([q, pi, cam], [g_y]),
+        "regressor_y": ([q, v, a, cam], [Y_y]),
+        "momentum_regressor_y": ([q, v, cam], [Y_P]),
+        "regressor_n_y": ([q, v, cam], [Y_N]),
+    }

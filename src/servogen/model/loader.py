@@ -1,0 +1,348 @@
+"""Loading a generated model: ``servogen.load(robot, backend=...)``.
+
+Three interchangeable backends behind one object:
+
+- ``"compiled"``: the generated C compiled on demand (``-O3``) into an ignored build folder
+  and loaded with ``casadi.external``;
+- ``"casadi"``: the serialised ``casadi.Function`` files (SX interpreter);
+- ``"sympy"``: ``lambdify`` of a fresh SymPy derivation (slow to load; for cross-checks).
+
+``model.<function>(...)`` is the convenient, shape-checked numpy call;
+``model.fast(name)`` gives preallocated, bound buffers for the per-sample path
+(CasADi's buffer interface: well under a microsecond of overhead per call).
+This module does not import SymPy unless the ``"sympy"`` backend is asked for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from servogen.errors import InputError, ModelNotFound
+from servogen.codegen.c_code import c_identifier, compile_shared
+
+BACKENDS = ("compiled", "casadi", "sympy")
+PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the sources: package data
+
+
+def presets_root() -> Path:
+    """The presets' generated models shipped with the package (``servogen.generated``: the
+    sources' top-level ``generated/``, which ``make generate`` writes)."""
+    from importlib import resources
+
+    return Path(str(resources.files(PRESETS_PACKAGE)))
+
+
+def generated_root() -> Path:
+    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the packaged presets."""
+    env = os.environ.get("SERVOGEN_GENERATED")
+    return Path(env) if env else presets_root()
+
+
+def cache_root() -> Path:
+    """The per-user cache: ``$SERVOGEN_CACHE`` or the platform's user cache folder
+    (``~/.cache/servogen`` on Linux). Never inside the installed package or the sources."""
+    env = os.environ.get("SERVOGEN_CACHE")
+    if env:
+        return Path(env)
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("servogen", appauthor=False))
+
+
+def build_root(model_dir: Path | None = None) -> Path:
+    """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR``, else ``build/`` in the per-user
+    cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
+    cache serves every model folder (``model_dir`` is accepted for compatibility)."""
+    env = os.environ.get("SERVOGEN_BUILD_DIR")
+    return Path(env) if env else cache_root() / "build"
+
+
+def search_path(robot) -> list[Path]:
+    """The folders :func:`load` tries for ``robot``, in order: the path itself, then
+    ``./generated/<robot>`` (what ``servogen generate`` writes), then
+    ``$SERVOGEN_GENERATED/<robot>`` if set, then the packaged presets."""
+    p = Path(str(robot))
+    out = [p, Path.cwd() / "generated" / str(robot)]
+    env = os.environ.get("SERVOGEN_GENERATED")
+    if env:
+        out.append(Path(env) / str(robot))
+    out.append(presets_root() / str(robot))
+    seen, uniq = set(), []
+    for c in out:
+        if c not in seen:
+            seen.add(c)
+            uniq.append(c)
+    return uniq
+
+
+def resolve(robot) -> Path:
+    tried = search_path(robot)
+    for cand in tried:
+        if (cand / "manifest.json").is_file():
+            return cand
+    name = Path(str(robot)).name
+    hint = (f"`servogen generate {name}`" if name in _preset_names()
+            else f"`servogen generate {name}.toml` (your description; writes ./generated/<name>)")
+    raise ModelNotFound(
+        f"no generated model for {str(robot)!r} (looked in {', '.join(str(c) for c in tried)}); "
+        f"run {hint} first, or give the folder that holds manifest.json"
+    )
+
+
+def _preset_names() -> list[str]:
+    try:
+        from servogen.robots import preset_names
+
+        return preset_names()
+    except Exception:  # noqa: BLE001 - only for the hint in an error message
+        return []
+
+
+class FastFunction:
+    """Preallocated, bound buffers of one function: ``f.inputs``, ``f.outputs``, ``f()``.
+
+    Inputs are contiguous float64 arrays (vectors 1-D, matrices 2-D Fortran-ordered);
+    outputs are views in the same layout. Nothing is allocated per call.
+    """
+
+    def __init__(self, name, shapes_in, shapes_out, evaluate=None, buffer_of=None):
+        self.name = name
+        self._flat_in = [np.zeros(r * c) for r, c in shapes_in]
+        self._flat_out = [np.zeros(r * c) for r, c in shapes_out]
+        self.inputs = tuple(_view(a, s) for a, s in zip(self._flat_in, shapes_in))
+        self.outputs = tuple(_view(a, s) for a, s in zip(self._flat_out, shapes_out))
+        if buffer_of is not None:
+            self._buf, trigger = buffer_of.buffer()
+            for i, a in enumerate(self._flat_in):
+                self._buf.set_arg(i, memoryview(a))
+            for j, a in enumerate(self._flat_out):
+                self._buf.set_res(j, memoryview(a))
+            self._eval = trigger
+        else:
+            self._eval = lambda: evaluate(self._flat_in, self._flat_out)
+        # the copying call, unrolled for this number of inputs (see _arity_class)
+        for k, a in enumerate(self._flat_in):
+            setattr(self, f"_mv{k}", memoryview(a))
+        self._out0 = self.outputs[0] if self.outputs else None
+        self.__class__ = _arity_class(len(shapes_in))
+
+    def __call__(self, *args):  # replaced per number of inputs by _arity_class
+        raise NotImplementedError
+
+    def _copy_in(self, args):
+        """The general copy (lists, other dtypes, matrices): numpy assignment."""
+        for dst, a in zip(self.inputs, args):
+            dst[...] = a
+
+    def _wrong_count(self, got):
+        return TypeError(f"FastFunction {self.name} takes {len(self.inputs)} inputs (or none), got {got}")
+
+    def __repr__(self):
+        return f"<FastFunction {self.name}>"
+
+
+_ARITY_CLASSES: dict[int, type] = {}
+_CALL_TEMPLATE = """
+def __call__(self, *args):
+    if not args:
+        self._eval()
+        return None
+    if len(args) != {n}:
+        raise self._wrong_count(len(args))
+    try:  # memoryview slice assignment: a plain memcpy for same-length float64 vectors
+{copies}
+    except (TypeError, ValueError):
+        self._copy_in(args)
+    self._eval()
+    return self._out0
+"""
+
+
+def _arity_class(n: int) -> type:
+    """A ``FastFunction`` subclass whose ``__call__`` copies ``n`` arguments unrolled.
+
+    ``dst[...] = a`` in a ``zip`` loop costs about as much per input as the evaluation of
+    a two-link function; assigning into prebuilt memoryviews of the flat buffers, one
+    statement per input, is about a third cheaper. Anything a memoryview refuses
+    (lists, other dtypes, matrices, wrong lengths) falls back to numpy assignment, which
+    broadcasts or raises exactly as before.
+    """
+    cls = _ARITY_CLASSES.get(n)
+    if cls is None:
+        copies = "\n".join(f"        self._mv{k}[:] = args[{k}]" for k in range(n)) or "        pass"
+        ns: dict = {}
+        exec(_CALL_TEMPLATE.format(n=n, copies=copies), ns)  # noqa: S102 - fixed template
+        cls = type(f"FastFunction{n}", (FastFunction,), {"__call__": ns["__call__"], "__slots__": ()})
+        cls.__qualname__ = cls.__name__ = "FastFunction"
+        _ARITY_CLASSES[n] = cls
+    return cls
+
+
+def _view(flat, shape):
+    r, c = shape
+    return flat if c == 1 else flat.reshape((r, c), order="F")
+
+
+class Model:
+    """A generated robot model: contract functions, layouts and nominal parameters."""
+
+    def __init__(self, path: Path, backend: str):
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+        self.path = Path(path)
+        self.backend = backend
+        self.manifest = json.loads((self.path / "manifest.json").read_text())
+        man = self.manifest
+        self.name = man["robot"]
+        self.n = int(man["n"])
+        self.planar = man["kind"] == "planar"
+        lay = man["layouts"]
+        self.pi_names = tuple(lay["pi"])
+        self.theta_names = tuple(lay["theta"])
+        self.theta_expressions = tuple(lay["theta_of_standard"])
+        self.cam_names = tuple(lay["cam"])
+        self.n_pi, self.n_theta = len(self.pi_names), len(self.theta_names)
+        self.pi_nominal = np.array(man["pi_nominal"], float)
+        self.theta_nominal = np.array(man["theta_nominal"], float)
+        self.function_names = tuple(man["functions"])
+        self._sig = man["functions"]
+        self._serialised: dict[str, ca.Function] = {}
+        self._impl: dict[str, object] = {}
+        if backend == "compiled":
+            c_file = self.path / f"{c_identifier(self.name)}.c"
+            self.library = compile_shared(c_file, build_root(self.path))
+        elif backend == "sympy":
+            from servogen.model.sympy_backend import lambdified
+
+            self._lambdified = lambdified(self.manifest)
+
+    # ---- functions ----------------------------------------------------------------------
+    def casadi(self, name: str) -> ca.Function:
+        """The serialised ``casadi.Function`` (any backend): for composing new graphs."""
+        self._check_name(name)
+        if name not in self._serialised:
+            self._serialised[name] = ca.Function.load(str(self.path / f"{name}.casadi"))
+        return self._serialised[name]
+
+    def _backend_function(self, name):
+        if name not in self._impl:
+            if self.backend == "compiled":
+                self._impl[name] = ca.external(self._sig[name]["c_symbol"], str(self.library))
+            elif self.backend == "casadi":
+                self._impl[name] = self.casadi(name)
+            else:
+                self._impl[name] = self._lambdified[name]
+        return self._impl[name]
+
+    def _shapes(self, name, key):
+        return [tuple(d["shape"]) for d in self._sig[name][key]]
+
+    def fast(self, name: str) -> FastFunction:
+        """Bound buffers for ``name`` (see :class:`FastFunction`)."""
+        self._check_name(name)
+        f = self._backend_function(name)
+        shapes_in, shapes_out = self._shapes(name, "inputs"), self._shapes(name, "outputs")
+        if isinstance(f, ca.Function):
+            return FastFunction(name, shapes_in, shapes_out, buffer_of=f)
+
+        def evaluate(ins, outs, f=f):
+            args = [a if s[1] == 1 else a.reshape(s, order="F") for a, s in zip(ins, shapes_in)]
+            res = f(*args)
+            outs[0][:] = np.asarray(res, float).reshape(-1, order="F")
+
+        return FastFunction(name, shapes_in, shapes_out, evaluate=evaluate)
+
+    def call(self, name: str, *args):
+        """Shape-checked call: numpy in, numpy out (vectors 1-D, matrices 2-D)."""
+        self._check_name(name)
+        sig = self._sig[name]
+        if len(args) != len(sig["inputs"]):
+            names = ", ".join(d["name"] for d in sig["inputs"])
+            raise InputError(f"{self.name}.{name} takes {len(sig['inputs'])} inputs ({names}), got {len(args)}")
+        fast = self._fast_cache(name)
+        for a, d, dst in zip(args, sig["inputs"], fast.inputs):
+            dst[...] = _checked(a, d, f"{self.name}.{name}")
+        fast()
+        return tuple(o.copy() for o in fast.outputs) if len(fast.outputs) > 1 else fast.outputs[0].copy()
+
+    def _fast_cache(self, name):
+        key = ("_call", name)
+        if key not in self._impl:
+            self._impl[key] = self.fast(name)
+        return self._impl[key]
+
+    def _check_name(self, name):
+        if name not in self._sig:
+            raise AttributeError(
+                f"robot {self.name!r} has no function {name!r}; it has: {', '.join(self.function_names)}"
+            )
+
+    def __getattr__(self, name):
+        sig = self.__dict__.get("_sig")
+        if name.startswith("_") or sig is None:
+            raise AttributeError(name)
+        if name not in sig:
+            self._check_name(name)  # AttributeError listing the functions
+        fn = lambda *args: self.call(name, *args)
+        fn.__name__ = name
+        fn.__doc__ = self._doc(name)
+        return fn
+
+    def _doc(self, name):
+        s = self._sig[name]
+        ins = ", ".join(f"{d['name']}{tuple(d['shape'])}" for d in s["inputs"])
+        outs = ", ".join(f"{d['name']}{tuple(d['shape'])}" for d in s["outputs"])
+        return f"{name}({ins}) -> {outs}: {s['doc']}"
+
+    def __dir__(self):
+        return sorted(set(super().__dir__()) | set(self.function_names))
+
+    def __repr__(self):
+        return f"<servogen.Model {self.name!r} n={self.n} backend={self.backend!r} from {self.path}>"
+
+
+def _checked(a, d, where) -> np.ndarray:
+    r, c = d["shape"]
+    kind = None
+    try:
+        arr = np.asarray(a)
+        kind = arr.dtype.kind
+        # strings, None (which float conversion would turn into nan), dates: not numbers;
+        # complex: float conversion would drop the imaginary part with only a warning
+        if kind not in "biuf" and (kind != "O" or any(v is None for v in arr.flat)):
+            raise TypeError
+        arr = arr.astype(float, copy=False)
+    except (TypeError, ValueError):
+        what = "real, got complex values" if kind == "c" else f"numeric, got {type(a).__name__}"
+        raise InputError(f"{where}: input {d['name']!r} must be {what} {a!r:.60}") from None
+    ok = arr.shape == (r, c) or (c == 1 and arr.shape in ((r,), (r, 1))) or (r * c == 1 and arr.size == 1)
+    if not ok:
+        want = f"({r},)" if c == 1 else f"({r}, {c})"
+        raise InputError(f"{where}: input {d['name']!r} must have shape {want}, got {arr.shape}")
+    if c == 1:
+        return arr.reshape(-1)
+    return arr.reshape(r, c)
+
+
+def load(robot, backend: str = "compiled") -> Model:
+    """Load a generated model by name or by the path of a ``generated/<robot>`` folder.
+
+    A name is looked up in ``./generated/<name>`` (what ``servogen generate`` writes),
+    ``$SERVOGEN_GENERATED/<name>`` if set, then the presets shipped in the package
+    (:func:`search_path`); compiled libraries are built in the per-user cache
+    (:func:`build_root`).
+
+    Parameters
+    ----------
+    robot : str or path
+        A name (``"a465_planar"``, ``"pelican"``, ``"puma560"``, ``"my_arm"``) or a folder
+        holding ``manifest.json``.
+    backend : {"compiled", "casadi", "sympy"}
+        Which implementation evaluates the functions (see the module docstring).
+    """
+    return Model(resolve(robot), backend)

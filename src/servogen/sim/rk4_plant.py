@@ -1,0 +1,216 @@
+"""The true robot between control samples: its physical parameters, Coulomb friction
+``tau_p = fc tanh(q'/v_s)``, an optional bounded disturbance, integrated with RK4
+substeps (a generated CasADi ``plant_step``, or plain Python when a disturbance function
+is given) or with ``scipy.integrate.solve_ivp``.
+
+The plant knows the true parameters and the true camera; the controller never sees them.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from servogen.errors import ScenarioError
+
+
+def coulomb_indices(model):
+    """Indices of the Coulomb coefficients ``fc_i`` in the physical vector ``pi``."""
+    names = [str(s).lower() for s in getattr(model, "pi_names", ())]
+    idx = [i for i, s in enumerate(names) if s.startswith("fc")]
+    if len(idx) == model.n:
+        return np.array(idx)
+    per = model.n_pi // model.n  # planar (m, cx, cy, Izz, fv, fc), spatial 12 with fc last
+    return np.array([per * i + per - 1 for i in range(model.n)])
+
+
+_STEPS = {}
+
+
+def _plant_step(model, T, substeps, v_s):
+    """:func:`make_plant_step`, built once per process for a model and integration."""
+    key = (id(model), getattr(model, "path", None), T, substeps, v_s)
+    if key not in _STEPS:
+        _STEPS[key] = (model, make_plant_step(model, T, substeps, v_s))
+    return _STEPS[key][1]
+
+
+def plant_qdd(model, q, qd, tau, theta, fc, v_s):
+    """The plant's ``q''`` under the torque ``tau``: ``forward_dynamics_theta(q, q', tau -
+    fc tanh(q' (1/v_s)), theta)``, ``theta = base_parameters(pi)`` of the true parameters.
+
+    The base-parameter form is the same dynamics as ``forward_dynamics(..., pi)`` (the
+    dynamics depend on ``pi`` only through ``theta``, ``Y theta = H q'' + C q' + D q' +
+    g``) in fewer operations: on the paper's arm 56 per RK4 stage instead of 65, with
+    ``theta`` computed once per step. ``q'/v_s`` is ``q' (1/v_s)``: a multiplication, not
+    a division, in every stage (every servogen plant computes it so).
+    """
+    fd = model.casadi("forward_dynamics_theta")
+    return fd(q, qd, tau - fc * ca.tanh(qd * (1.0 / v_s)), theta)
+
+
+def make_plant_step(model, T, substeps, v_s):
+    """CasADi ``plant_step(x, tau, pi, fc) -> x+``: ``substeps`` RK4 steps over ``T``.
+
+    ``x = [q, q']``; ``q'' = forward_dynamics_theta(q, q', tau - fc tanh(q'/v_s), theta)``
+    with ``theta = base_parameters(pi)`` (:func:`plant_qdd`), computed once per step.
+    """
+    n, n_th = model.n, model.casadi("base_parameters").nnz_out(0)
+    for sym in (ca.SX, ca.MX):  # an external (compiled) function only takes MX
+        x, xs, tau, fc = sym.sym("x", 2 * n), sym.sym("xs", 2 * n), sym.sym("tau", n), sym.sym("fc", n)
+        pi, th = sym.sym("pi", model.n_pi), sym.sym("theta", n_th)
+        try:
+            theta = model.casadi("base_parameters")(pi)
+            qdd = plant_qdd(model, xs[:n], xs[n:], tau, th, fc, v_s)
+            break
+        except Exception:
+            if sym is ca.MX:
+                raise
+    f = ca.Function("plant_rhs", [xs, tau, th, fc], [ca.vertcat(xs[n:], qdd)])
+    h = T / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = f(xk, tau, theta, fc)
+        k2 = f(xk + h / 2 * k1, tau, theta, fc)
+        k3 = f(xk + h / 2 * k2, tau, theta, fc)
+        k4 = f(xk + h * k3, tau, theta, fc)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("plant_step", [x, tau, pi, fc], [ca.densify(xk)], ["x", "tau", "pi", "fc"], ["x_next"])
+
+
+class Plant:
+    """The true arm with Coulomb friction, advanced over one control sample at a time.
+
+    Parameters
+    ----------
+    model : servogen model (``base_parameters``, ``forward_dynamics_theta``, ``image``)
+    camera : Camera, the *true* camera
+    pi_true : array_like, optional, true physical vector (default ``model.pi_nominal``)
+    v_s : float, Coulomb smoothing velocity (rad/s)
+    disturbance : callable ``d(t, q, qd) -> (n,)`` or None, a bounded extra torque added
+        to ``tau_p`` (forces the Python RK4 path)
+    T : float, control sample time; substeps : RK4 substeps per sample
+    integrator : {"rk4", "solve_ivp"}; ``solve_ivp`` uses RK45 with ``rtol``/``atol``
+    compile : bool, generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``
+    """
+
+    def __init__(self, model, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
+                 substeps=10, integrator="rk4", rtol=1e-9, atol=1e-11, compile=False,
+                 build_dir="build/plant_step"):
+        self.model = model
+        self.camera = camera
+        self.n = model.n
+        self.pi = np.array(model.pi_nominal if pi_true is None else pi_true, float).ravel()
+        if self.pi.size != model.n_pi:
+            raise ScenarioError(f"[plant] pi_true has {self.pi.size} values, the model "
+                                f"{model.name} needs {model.n_pi} ({', '.join(model.pi_names)})")
+        self.fc = np.ascontiguousarray(self.pi[coulomb_indices(model)])
+        self.v_s = float(v_s)
+        self.disturbance = disturbance
+        self.T = float(T)
+        self.substeps = int(substeps)
+        if self.substeps < 1:
+            raise ScenarioError(f"substeps = {substeps!r} must be >= 1")
+        if integrator not in ("rk4", "solve_ivp"):
+            raise ScenarioError(f"integrator must be 'rk4' or 'solve_ivp', got {integrator!r}")
+        self.integrator = integrator
+        self.rtol, self.atol = rtol, atol
+        self.cam = np.ascontiguousarray(camera.vector() if hasattr(camera, "vector") else camera,
+                                        dtype=float)
+        self.theta = np.asarray(model.casadi("base_parameters")(self.pi), float).ravel()
+        self._fd = model.fast("forward_dynamics_theta")  # plant_qdd's dynamics
+        self._fd.inputs[3][:] = self.theta
+        self._img = model.fast("image")
+        self._img.inputs[1][:] = self.cam
+        self.x = np.zeros(2 * self.n)
+        if integrator == "rk4" and disturbance is None:
+            self.plant_step = self.plant_step_sx = _plant_step(model, self.T, self.substeps,
+                                                               self.v_s)
+            if compile:  # pi and fc are inputs: one library per model and integration
+                from servogen.codegen.compile import cached_function
+                from servogen.control.parametric import digest, model_hash, source_hash
+
+                key = digest({"model": model_hash(model), "T": repr(self.T),
+                              "substeps": self.substeps, "v_s": repr(self.v_s),
+                              "source": source_hash(("servogen.sim.rk4_plant",
+                                                     "servogen.codegen.compile"))})
+                self.plant_step = cached_function(key, lambda: self.plant_step_sx, build_dir,
+                                                  name=f"plant_step_{model.name}")
+            self._x_in = np.zeros(2 * self.n)
+            self._tau_in = np.zeros(self.n)
+            self._x_out = np.zeros(2 * self.n)
+            self._buf, self._trig = self.plant_step.buffer()
+            for i, a in enumerate((self._x_in, self._tau_in, self.pi, self.fc)):
+                self._buf.set_arg(i, memoryview(a))
+            self._buf.set_res(0, memoryview(self._x_out))
+        else:
+            self.plant_step = self.plant_step_sx = None
+
+    def reset(self, q0, qd0=None):
+        """Set the state ``x = [q, q']`` (at rest by default)."""
+        self.x[: self.n] = q0
+        self.x[self.n:] = 0.0 if qd0 is None else qd0
+
+    @property
+    def q(self):
+        return self.x[: self.n]
+
+    @property
+    def qd(self):
+        return self.x[self.n:]
+
+    def image(self, out=None):
+        """True image of the target at the current state."""
+        self._img.inputs[0][:] = self.x[: self.n]
+        self._img()
+        y = self._img.outputs[0]
+        if out is not None:
+            out[:] = y
+            return out
+        return y.copy()
+
+    def tau_p(self, t, q, qd):
+        """Perturbation torque: Coulomb friction plus the disturbance."""
+        tp = self.fc * np.tanh(qd * (1.0 / self.v_s))
+        if self.disturbance is not None:
+            tp = tp + np.asarray(self.disturbance(t, q, qd), float)
+        return tp
+
+    def rhs(self, t, x, tau):
+        """``x' = [q', q'']`` under the held torque ``tau``."""
+        n = self.n
+        q, qd = x[:n], x[n:]
+        fd = self._fd
+        fd.inputs[0][:] = q
+        fd.inputs[1][:] = qd
+        fd.inputs[2][:] = tau - self.tau_p(t, q, qd)
+        fd()
+        return np.concatenate((qd, fd.outputs[0]))
+
+    def step(self, t, tau):
+        """Advance the state from ``t`` to ``t + T`` under the zero-order-held ``tau``."""
+        if self.plant_step is not None:
+            self._x_in[:] = self.x
+            self._tau_in[:] = tau
+            self._trig()
+            self.x[:] = self._x_out
+            return self.x
+        if self.integrator == "solve_ivp":
+            from scipy.integrate import solve_ivp
+
+            tau = np.array(tau, float)
+            sol = solve_ivp(lambda tt, xx: self.rhs(tt, xx, tau), (t, t + self.T), self.x,
+                            method="RK45", rtol=self.rtol, atol=self.atol)
+            self.x[:] = sol.y[:, -1]
+            return self.x
+        h = self.T / self.substeps
+        x = self.x.copy()
+        for i in range(self.substeps):
+            ti = t + i * h
+            k1 = self.rhs(ti, x, tau)
+            k2 = self.rhs(ti + h / 2, x + h / 2 * k1, tau)
+            k3 = self.rhs(ti + h / 2, x + h / 2 * k2, tau)
+            k4 = self.rhs(ti + h, x + h * k3, tau)
+            x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.x[:] = x
+        return self.x
