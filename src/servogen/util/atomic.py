@@ -104,3 +104,123 @@ def write_bytes(path, data):
 def write_text(path, text):
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
     return write_bytes(path, text.encode("utf-8"))
+
+
+# ------------------------------------------------------------------ a set of files
+SET_LIST = ".servogen-files"  # the names of the set last committed into a folder
+
+
+class FileSet:
+    """Files that appear in ``folder`` as one set (:func:`file_set`).
+
+    Writers write into a staging folder ``folder/.partial-<pid>-<token>/`` (by name:
+    :meth:`path`); :meth:`commit` removes the previous set's ``manifest`` first, moves
+    the staged files in (each rename atomic), removes what the previous set had and this
+    one has not, and renames the ``manifest`` last. A process killed at any moment leaves
+    either the old set with its manifest, or files without a manifest (an incomplete set
+    that readers refuse), never a manifest beside another run's files; the staging folder
+    it leaves is removed by the next :func:`file_set` in that folder.
+    """
+
+    def __init__(self, folder, manifest):
+        self.folder = Path(folder)
+        self.manifest = str(manifest)
+        self.staging = self.folder / f".partial-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            self.staging.mkdir()
+        except OSError as e:
+            raise OutputError(f"cannot write into {self.folder}: {e.strerror or e}") from None
+        self.names = []
+
+    def path(self, name) -> Path:
+        """Where the writer of ``name`` (a plain file name) writes it before the commit."""
+        name = str(name)
+        if not name or "/" in name or name in (".", "..") or name.startswith(".partial-"):
+            raise ValueError(f"FileSet: {name!r} is not a plain file name")
+        if name not in self.names:
+            self.names.append(name)
+        return self.staging / name
+
+    def _previous(self):
+        with contextlib.suppress(OSError, UnicodeDecodeError):
+            return [n for n in (self.folder / SET_LIST).read_text().splitlines()
+                    if n and "/" not in n and n not in (".", "..")]
+        return []
+
+    def commit(self):
+        """Move the staged files into the folder, the manifest last."""
+        written = [n for n in self.names if (self.staging / n).is_file()]
+        if self.manifest not in written:
+            self.discard()
+            raise OutputError(f"cannot write {self.folder / self.manifest}: the set has no "
+                              "manifest")
+        previous = self._previous()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.folder / self.manifest)  # the old set is no longer complete
+        for n in written:
+            if n != self.manifest:
+                _commit(self.staging / n, self.folder / n)
+        for n in previous:
+            if n not in written:
+                with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                    os.unlink(self.folder / n)
+        write_text(self.folder / SET_LIST, "".join(n + "\n" for n in written))
+        _commit(self.staging / self.manifest, self.folder / self.manifest)
+        self.discard()
+
+    def discard(self):
+        """Remove the staging folder and what is in it."""
+        import shutil
+
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(folder) -> list[Path]:
+    """Remove what killed writers left in ``folder``: staging folders ``.partial-<pid>-*``
+    and temporary files ``.<name>.<pid>.<token>.tmp`` whose process is gone. Returns them."""
+    import re
+    import shutil
+
+    folder = Path(folder)
+    gone = []
+    pat = re.compile(r"^(?:\.partial-(\d+)-[0-9a-f]+|\..+\.(\d+)\.[0-9a-f]+\.tmp)$")
+    with contextlib.suppress(OSError):
+        for p in folder.iterdir():
+            m = pat.match(p.name)
+            if not m or p.is_symlink():
+                continue
+            pid = int(m.group(1) or m.group(2))
+            if pid != os.getpid() and not _alive(pid):
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    _discard(p)
+                gone.append(p)
+    return gone
+
+
+@contextlib.contextmanager
+def file_set(folder, manifest):
+    """``with file_set(out, "summary.json") as fs: np.savez(fs.path("result.npz"), ...)``:
+    the files written through ``fs.path(name)`` appear in ``folder`` as one set when the
+    block ends without an exception (:class:`FileSet`); an exception leaves the previous
+    set as it was. Stale staging and temporary files of killed writers are removed first
+    (:func:`clean_stale`)."""
+    clean_stale(folder)
+    fs = FileSet(folder, manifest)
+    try:
+        yield fs
+    except BaseException:
+        fs.discard()
+        raise
+    fs.commit()
