@@ -220,7 +220,7 @@ def test_free_running_c_step_tracks_python(lib, recorded):
 
 def test_parameters_are_read_at_run_time(lib, recorded):
     """Changed parameters change the step as the Python controller built with them does."""
-    from servogen.deploy.generator import _offsets, param_fields
+    from servogen.deploy.generator import offsets, param_fields
 
     k = 50
     q, y, t, x = recorded["q"][k], recorded["y"][k], recorded["t"][k], recorded["x"][k]
@@ -230,7 +230,7 @@ def test_parameters_are_read_at_run_time(lib, recorded):
     gains = {key: v for key, v in changes.items() if key != "T"}
     run = _run(duration=1.0, T=changes["T"], gains=gains)
     ctrl = run.controller
-    off, _ = _offsets(param_fields(ctrl.config, run.trajectory))
+    off, _ = offsets(param_fields(ctrl.config, run.trajectory))
     try:
         assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
         for key, v in changes.items():
@@ -297,10 +297,10 @@ def test_init_status_for_bad_inputs(lib, recorded):
 def test_singular_status_follows_the_target_offset(lib, recorded):
     """det J = l1 r sin(q2 + delta): with the target off the link's axis the singular
     configuration moves to q2 = -delta, as in runtime/singularity.py."""
-    from servogen.deploy.generator import _offsets, param_fields
+    from servogen.deploy.generator import offsets, param_fields
 
     run = _run(duration=0.1)
-    off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
+    off, _ = offsets(param_fields(run.controller.config, run.trajectory))
     q0, y0 = recorded["q"][0], recorded["y"][0]
     assert lib.params[off["singular_offset"]] == pytest.approx(run.controller.singular_offset)
     saved = lib.params[off["singular_offset"]].copy()
@@ -330,9 +330,9 @@ def test_step_status_for_bad_inputs_leaves_state(lib, recorded):
 
 
 def test_step_status_when_theta_hat_leaves_outer_bounds(lib, recorded):
-    from servogen.deploy.generator import _offsets, law_state_fields
+    from servogen.deploy.generator import law_state_fields, offsets
 
-    off, _ = _offsets(law_state_fields(lib.p))
+    off, _ = offsets(law_state_fields(lib.p))
     q, y, t = recorded["q"][10], recorded["y"][10], recorded["t"][10]
     assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
     lib.x[:] = recorded["x"][10]
@@ -346,10 +346,10 @@ def test_step_status_when_theta_hat_leaves_outer_bounds(lib, recorded):
 
 
 def _param_offset(lib, name):
-    from servogen.deploy.generator import _offsets, param_fields
+    from servogen.deploy.generator import offsets, param_fields
 
     run = _run(duration=1.0)
-    off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
+    off, _ = offsets(param_fields(run.controller.config, run.trajectory))
     return off[name]
 
 

@@ -27,8 +27,7 @@ from servogen.control.singularity import arm_geometry, check_configuration
 from servogen.control.state import (
     ControllerConfig,
     ControllerState,
-    state_sizes,
-    state_slices,
+    state_layout,
 )
 
 
@@ -105,8 +104,8 @@ class Controller:
             build_dir = build_root(model.path) / "law"
         self.build_dir = build_dir
         self.inspect = bool(inspect)
-        self._nxc = sum(state_sizes(p).values())
-        self._sl = state_slices(p)
+        self._nxc = state_layout(p).size
+        self._sl = state_layout(p).slices
         self._t, self._q, self._y = np.zeros(1), np.zeros(2), np.zeros(2)
         self.x = np.zeros(self._nxc + trajectory.n_state)
         self._xn = np.zeros(self.x.size)

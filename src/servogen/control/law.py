@@ -3,7 +3,7 @@
 :func:`law_function` returns ``law(t, q, y, x) -> (tau, x_next, aux)``: the observer
 (17)–(20), the controller (21)–(36) and the adaptive law (44)–(49) of docs/runtime.md at
 the sample ``(t_k, q_k, y_k)``. ``x`` packs :class:`~servogen.control.state.ControllerState`
-(layout :func:`~servogen.control.state.state_slices`) followed by the trajectory's own
+(:func:`~servogen.control.state.state_layout`) followed by the trajectory's own
 state; ``aux = [y_d, zeta_1]``. With ``inspect=True`` a fourth output ``info`` holds the
 intermediates users look at (layout :func:`inspect_slices`: ``z, s_d, yhat_d, ..., P,
 Y_f, G, f_b, lmin, zeta_1``); it is built only on request, never on the fast path.
@@ -28,7 +28,8 @@ import numpy as np
 from servogen.camera_layout import CAMERA_INDEX
 from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.reciprocals import shared_reciprocals
-from servogen.control.state import state_sizes
+from servogen.control.state import state_layout
+from servogen.layout import Layout
 
 
 def rotation_phi(phi):
@@ -90,23 +91,21 @@ def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_
     return ldl_solve(A, rhs)
 
 
-def inspect_sizes(p):
-    """Name -> shape of the inspection output's entries (matrices column-major)."""
+def inspect_layout(p):
+    """The inspection output's entries (a :class:`~servogen.layout.Layout`, matrices
+    column-major)."""
     two = (2,)
-    return {"z": two, "s_d": two, "yhat_d": two, "yo_d": two, "s": two, "s1": two,
-            "sigma_d": two, "yr_d": two, "yr_dd": two, "s_o": two, "F_c": two,
-            "Y_a": (2, p), "Y_f": (2, p), "P": (p, p), "YaTso": (p,), "G": (p,),
-            "f_b": (p,), "lmin": (), "zeta_1": ()}
+    return Layout.of(("z", two), ("s_d", two), ("yhat_d", two), ("yo_d", two), ("s", two),
+                     ("s1", two), ("sigma_d", two), ("yr_d", two), ("yr_dd", two),
+                     ("s_o", two), ("F_c", two), ("Y_a", (2, p)), ("Y_f", (2, p)),
+                     ("P", (p, p)), ("YaTso", (p,)), ("G", (p,)), ("f_b", (p,)), ("lmin", ()),
+                     ("zeta_1", ()))
 
 
 def inspect_slices(p):
     """Name -> (slice, shape) of each entry of the inspection output."""
-    out, i = {}, 0
-    for name, shape in inspect_sizes(p).items():
-        n = int(np.prod(shape)) if shape else 1
-        out[name] = (slice(i, i + n), shape)
-        i += n
-    return out
+    lay = inspect_layout(p)
+    return {name: (sl, lay.shapes[name]) for name, sl in lay.slices.items()}
 
 
 def law_function(model, config, trajectory, inspect=False, name="law", parameters=None):
@@ -128,21 +127,16 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
     ``inspect``, ``info``.
     """
     g, p, T = config.gains, config.p, config.T
-    sizes = state_sizes(p)
-    nx, ns = sum(sizes.values()), trajectory.n_state
+    layout = state_layout(p)
+    nx, ns = layout.size, trajectory.n_state
     t = ca.SX.sym("t")
     q = ca.SX.sym("q", 2)
     y = ca.SX.sym("y", 2)
     x = ca.SX.sym("x", nx + ns)
-    parts, i = {}, 0
-    for key, n in sizes.items():
-        parts[key] = x[i:i + n]
-        i += n
+    parts = layout.split(x)
     xs = x[nx:nx + ns] if ns else ca.SX(0, 1)
     y_hat, w, sigma, F_f = parts["y_hat"], parts["w"], parts["sigma"], parts["F_f"]
-    P_f = ca.reshape(parts["P_f"], 2, p)
-    N_f = ca.reshape(parts["N_f"], 2, p)
-    Z = ca.reshape(parts["Z"], p, p)
+    P_f, N_f, Z = parts["P_f"], parts["N_f"], parts["Z"]
     b, th, s0, t0 = parts["b"], parts["theta_hat"], parts["s0"], parts["t0"]
     dm = lambda v: v if isinstance(v, ca.SX) else ca.DM(np.asarray(v, float))
     Lz, Ly = dm(g.diag("Lambda_z")), dm(g.diag("Lambda_y"))
@@ -200,20 +194,18 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
     tau = ca.mtimes(J.T, ca.mtimes(R, F_c))  # (36): tau = J^T R_phi' F_c
 
     # ---- the state at t_{k+1}: explicit Euler for observer and sliding states
-    x_next = ca.vertcat(y_hat + T * yhat_d, w + T * z, sigma + T * sigma_d, F_f_n,
-                        ca.vec(P_f_n), ca.vec(N_f_n), ca.vec(Z_n), b_n, th_next, s0, t0,
-                        xs_next)
+    x_next = ca.vertcat(layout.join(dict(
+        y_hat=y_hat + T * yhat_d, w=w + T * z, sigma=sigma + T * sigma_d, F_f=F_f_n,
+        P_f=P_f_n, N_f=N_f_n, Z=Z_n, b=b_n, theta_hat=th_next, s0=s0, t0=t0)), xs_next)
     aux = ca.vertcat(yd, zeta_1)
     outs = [ca.densify(tau), ca.densify(x_next), ca.densify(aux)]
     names_out = ["tau", "x_next", "aux"]
     if inspect:
         info.update(z=z, s_d=s_d, yhat_d=yhat_d, yo_d=yo_d, s=s, s1=s1, sigma_d=sigma_d,
                     yr_d=yr_d, yr_dd=yr_dd, s_o=s_o, F_c=F_c, zeta_1=zeta_1)
-        vals = []
-        for key, shape in inspect_sizes(p).items():
-            n = int(np.prod(shape)) if shape else 1
-            vals.append(ca.vec(info[key]) if key in info else ca.SX.zeros(n))
-        outs.append(ca.densify(ca.vertcat(*vals)))
+        lay = inspect_layout(p)
+        outs.append(ca.densify(lay.join(
+            {b.name: info.get(b.name, ca.SX.zeros(b.size)) for b in lay})))
         names_out.append("info")
     extra = dict(parameters or {})
     # repeated subexpressions merged (the regressors' calls each build their own sin q,

@@ -17,42 +17,33 @@ from __future__ import annotations
 import hashlib
 import json
 import types
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES
+from servogen.layout import Block, Layout
 from servogen.codegen.compile import source_hash as _source_hash
 
 
 # ------------------------------------------------------------------ the layout of prm
-@dataclass(frozen=True)
-class Field:
-    """One member of a C struct of doubles: ``double name[size]`` (``size == 1``: scalar)."""
-
-    name: str
-    size: int
-    doc: str
-    value: tuple = ()
-
-    def c_decl(self):
-        return f"double {self.name};" if self.size == 1 else f"double {self.name}[{self.size}];"
+def param_block(name, size, doc, value=()):
+    """One member of a C struct of doubles, ``double name[size]`` (``size == 1``: a scalar),
+    as a :class:`~servogen.layout.Block`."""
+    return Block(name, () if size == 1 else (int(size),), doc, tuple(value))
 
 
-def _offsets(fields):
-    out, i = {}, 0
-    for f in fields:
-        out[f.name] = slice(i, i + f.size)
-        i += f.size
-    return out, i
+def offsets(blocks):
+    """``(slices, size)`` of a list of blocks packed in order (:class:`~servogen.layout.Layout`)."""
+    lay = Layout(tuple(blocks))
+    return lay.slices, lay.size
 
 
 _UNBOUNDED = 1e300  # |theta_hat| never reaches it; finite, so it prints as a C literal
 
 
-def _vals(v):
+def values_of(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
@@ -66,46 +57,44 @@ def param_fields(config, trajectory, singular_offset=0.0):
         wide = np.full(p, _UNBOUNDED)
         b = types.SimpleNamespace(L=-wide, l=-wide, u=wide, U=wide)
     return [
-        Field("T", 1, "sample time (s)", (config.T,)),
-        Field("singular_tol", 1, "fabs(sin(q_2 + singular_offset)) = |det J| / (l1 r) below "
+        param_block("T", 1, "sample time (s)", (config.T,)),
+        param_block("singular_tol", 1, "fabs(sin(q_2 + singular_offset)) = |det J| / (l1 r) below "
               "this: singular configuration", (config.singular_tol,)),
-        Field("singular_offset", 1, "delta of det J = l1 r sin(q_2 + delta) (rad)",
+        param_block("singular_offset", 1, "delta of det J = l1 r sin(q_2 + delta) (rad)",
               (float(singular_offset),)),
-        Field("Lambda_z", 2, "observer gain (18), (20)", _vals(g.diag("Lambda_z"))),
-        Field("Lambda_y", 2, "sliding-surface gain (24)", _vals(g.diag("Lambda_y"))),
-        Field("k_d", 1, "observer gain (19)", (g.k_d,)),
-        Field("K_beta", 2, "integral sliding gain (29)", _vals(g.diag("K_beta"))),
-        Field("K_gamma", 2, "integral sliding gain (22)", _vals(g.diag("K_gamma"))),
-        Field("K_p", 2, "feedback gain (30), (33)", _vals(g.diag("K_p"))),
-        Field("k", 1, "decay rate of s_d (26) (1/s)", (g.k,)),
-        Field("lambda_f", 1, "filter pole of W(s) (1/s)", (g.lambda_f,)),
-        Field("forgetting", 1, "forgetting rate of Z, b (46) (1/s)", (g.forgetting,)),
-        Field("zeta_0", 1, "prediction-error weight (45)-(48)", (g.zeta_0,)),
-        Field("zeta_2", 1, "prediction-error weight (46)", (g.zeta_2,)),
-        Field("alpha_1", 1, "zeta_1 rule (48)", (g.alpha_1,)),
-        Field("alpha_2", 1, "zeta_1 rule (48)", (g.alpha_2,)),
-        Field("eps_1", 1, "zeta_1 rule (48)", (g.eps_1,)),
-        Field("eps_2", 1, "zeta_1 rule (48)", (g.eps_2,)),
-        Field("Gamma", p, "adaptation gain (44), diagonal", _vals(g.diag("Gamma", p))),
-        Field("rho", p, "bounding-term gain (49)", _vals(g.diag("rho", p))),
-        Field("theta_L", p, "outer lower bound L of theta_hat", _vals(b.L)),
-        Field("theta_l", p, "inner lower bound l (49)", _vals(b.l)),
-        Field("theta_u", p, "inner upper bound u (49)", _vals(b.u)),
-        Field("theta_U", p, "outer upper bound U of theta_hat", _vals(b.U)),
-        Field("theta_hat0", p, "theta_hat at init", _vals(config.theta_hat0)),
-        Field("cam", 8, f"nominal camera [{', '.join(CAMERA_NAMES)}] (phi = phi')",
-              _vals(config.camera)),
-        Field("traj_center", 2, "circle (52) centre (px)", _vals(tr.center)),
-        Field("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
-        Field("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
+        param_block("Lambda_z", 2, "observer gain (18), (20)", values_of(g.diag("Lambda_z"))),
+        param_block("Lambda_y", 2, "sliding-surface gain (24)", values_of(g.diag("Lambda_y"))),
+        param_block("k_d", 1, "observer gain (19)", (g.k_d,)),
+        param_block("K_beta", 2, "integral sliding gain (29)", values_of(g.diag("K_beta"))),
+        param_block("K_gamma", 2, "integral sliding gain (22)", values_of(g.diag("K_gamma"))),
+        param_block("K_p", 2, "feedback gain (30), (33)", values_of(g.diag("K_p"))),
+        param_block("k", 1, "decay rate of s_d (26) (1/s)", (g.k,)),
+        param_block("lambda_f", 1, "filter pole of W(s) (1/s)", (g.lambda_f,)),
+        param_block("forgetting", 1, "forgetting rate of Z, b (46) (1/s)", (g.forgetting,)),
+        param_block("zeta_0", 1, "prediction-error weight (45)-(48)", (g.zeta_0,)),
+        param_block("zeta_2", 1, "prediction-error weight (46)", (g.zeta_2,)),
+        param_block("alpha_1", 1, "zeta_1 rule (48)", (g.alpha_1,)),
+        param_block("alpha_2", 1, "zeta_1 rule (48)", (g.alpha_2,)),
+        param_block("eps_1", 1, "zeta_1 rule (48)", (g.eps_1,)),
+        param_block("eps_2", 1, "zeta_1 rule (48)", (g.eps_2,)),
+        param_block("Gamma", p, "adaptation gain (44), diagonal", values_of(g.diag("Gamma", p))),
+        param_block("rho", p, "bounding-term gain (49)", values_of(g.diag("rho", p))),
+        param_block("theta_L", p, "outer lower bound L of theta_hat", values_of(b.L)),
+        param_block("theta_l", p, "inner lower bound l (49)", values_of(b.l)),
+        param_block("theta_u", p, "inner upper bound u (49)", values_of(b.u)),
+        param_block("theta_U", p, "outer upper bound U of theta_hat", values_of(b.U)),
+        param_block("theta_hat0", p, "theta_hat at init", values_of(config.theta_hat0)),
+        param_block("cam", 8, f"nominal camera [{', '.join(CAMERA_NAMES)}] (phi = phi')",
+              values_of(config.camera)),
+        param_block("traj_center", 2, "circle (52) centre (px)", values_of(tr.center)),
+        param_block("traj_radius", 1, "circle (52) radius (px)", (float(tr.radius),)),
+        param_block("traj_omega", 1, "circle (52) angular rate (rad/s)", (float(tr.omega),)),
     ]
 
 
-def _symbols(fields, name):
+def symbols(fields, name):
     """An SX vector for ``fields`` and a dict of its slices by field name."""
-    off, n = _offsets(fields)
-    v = ca.SX.sym(name, n)
-    return v, {f.name: v[off[f.name]] for f in fields}
+    return Layout(tuple(fields)).symbol(name)
 
 
 _SCALAR_GAINS = ("k", "k_d", "lambda_f", "forgetting", "zeta_0", "zeta_2", "alpha_1",
@@ -124,7 +113,7 @@ class _SymbolicGains:
         return self._P[name]
 
 
-def _symbolic_configuration(config, P):
+def symbolic_configuration(config, P):
     """A stand-in for ``config`` (a ControllerConfig) whose values are the symbols ``P``,
     and the circle trajectory with symbolic parameters."""
     from servogen.control.trajectories import Circle
@@ -224,7 +213,7 @@ def parametric_law(model, config, trajectory, name="law"):
     """
     from servogen.control.law import law_function
 
-    prm, P = _symbols(law_fields(config, trajectory), "prm")
-    cfg, circle = _symbolic_configuration(_config_view(config), P)
+    prm, P = symbols(law_fields(config, trajectory), "prm")
+    cfg, circle = symbolic_configuration(_config_view(config), P)
     traj = circle if is_circle(trajectory) else trajectory
     return law_function(model, cfg, traj, name=name, parameters={"prm": prm}), prm.numel()

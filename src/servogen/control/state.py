@@ -16,33 +16,25 @@ import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES, camera_problem
 from servogen.errors import BoundsError, CameraError, GainsError
+from servogen.layout import Layout
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains, check_sample_time
 
-_MATRICES = ("P_f", "N_f", "Z")
-
-
-def state_sizes(p):
-    """Name -> number of values of each state, in packed order (``p`` base parameters)."""
-    return {"y_hat": 2, "w": 2, "sigma": 2, "F_f": 2, "P_f": 2 * p, "N_f": 2 * p,
-            "Z": p * p, "b": p, "theta_hat": p, "s0": 2, "t0": 1}
-
-
-def state_shapes(p):
-    """Name -> shape of each state (matrices are packed column-major)."""
-    sizes = state_sizes(p)
-    shapes = {name: (n,) for name, n in sizes.items()}
-    shapes.update({"P_f": (2, p), "N_f": (2, p), "Z": (p, p), "t0": ()})
-    return shapes
-
-
-def state_slices(p):
-    """Name -> ``slice`` of each state in the packed vector."""
-    out, i = {}, 0
-    for name, n in state_sizes(p).items():
-        out[name] = slice(i, i + n)
-        i += n
-    return out
+def state_layout(p):
+    """The law's packed state (docs/runtime.md, "State"): one :class:`~servogen.layout.Layout`
+    for ``p`` base parameters (matrices column-major)."""
+    return Layout.of(
+        ("y_hat", (2,), "observer estimate of y"),
+        ("w", (2,), "integral of z = y - y_hat"),
+        ("sigma", (2,), "integral sliding state (22)"),
+        ("F_f", (2,), "W(s) F_c"),
+        ("P_f", (2, p), "W(s) Y_P, 2 x p column-major"),
+        ("N_f", (2, p), "W(s) Y_N, 2 x p column-major"),
+        ("Z", (p, p), "memory matrix, p x p column-major"),
+        ("b", (p,), "memory vector"),
+        ("theta_hat", (p,), "parameter estimate"),
+        ("s0", (2,), "s_d at t0 (26)"),
+        ("t0", (), "time of init"))
 
 
 @dataclass
@@ -67,24 +59,19 @@ class ControllerState:
     t0: float = 0.0
 
     def pack(self):
-        """All states in one vector (matrices column-major): the law's ``x`` layout."""
-        return np.concatenate([np.ravel(np.asarray(getattr(self, f.name), float), order="F")
-                               for f in fields(self)])
+        """All states in one vector (:func:`state_layout`): the law's ``x``."""
+        return state_layout(self.theta_hat.size).pack(
+            {f.name: getattr(self, f.name) for f in fields(self)})
 
     @classmethod
     def unpack(cls, x, p):
         """The state held in the packed vector ``x`` (copies)."""
-        shapes = state_shapes(p)
-        out = {}
-        for name, sl in state_slices(p).items():
-            v = np.asarray(x[sl], float)
-            out[name] = float(v[0]) if name == "t0" else v.reshape(shapes[name], order="F").copy()
-        return cls(**out)
+        return cls(**state_layout(p).unpack(x))
 
     @classmethod
     def zeros(cls, p):
         """An all-zero state."""
-        return cls.unpack(np.zeros(sum(state_sizes(p).values())), p)
+        return cls.unpack(np.zeros(state_layout(p).size), p)
 
 
 @dataclass(frozen=True)

@@ -33,12 +33,12 @@ from servogen.camera_layout import CAMERA_NAMES
 from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
 from servogen.codegen.c_code import renamed
 from servogen.control.parametric import (  # the law's parameters: one definition
-    Field,
-    _offsets,
-    _symbolic_configuration,
-    _symbols,
-    _vals,
+    offsets,
+    param_block,
     param_fields,
+    symbolic_configuration,
+    symbols,
+    values_of,
 )
 
 TEMPLATE_FILES = {
@@ -73,16 +73,11 @@ def render(template_name: str, values: dict) -> str:
 
 # ------------------------------------------------------------------------------ layouts
 def law_state_fields(p):
-    """Layout of ``<name>_law_state`` (docs/runtime.md, table "State"; the law's ``x``,
-    matrices column-major)."""
-    from servogen.control.state import state_sizes
+    """Layout of ``<name>_law_state``: the law's ``x``
+    (:func:`servogen.control.state.state_layout`, matrices column-major)."""
+    from servogen.control.state import state_layout
 
-    docs = {"y_hat": "observer estimate of y", "w": "integral of z = y - y_hat",
-            "sigma": "integral sliding state (22)", "F_f": "W(s) F_c",
-            "P_f": "W(s) Y_P, 2 x p column-major", "N_f": "W(s) Y_N, 2 x p column-major",
-            "Z": "memory matrix, p x p column-major", "b": "memory vector",
-            "theta_hat": "parameter estimate", "s0": "s_d at t0 (26)", "t0": "time of init"}
-    return [Field(n, k, docs[n]) for n, k in state_sizes(p).items()]
+    return list(state_layout(p).blocks)
 
 
 # ------------------------------------------------------------------------------ graphs
@@ -93,8 +88,8 @@ def step_graph(run, prefix):
     from servogen.control.law import law_function
 
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
-    cfg, traj = _symbolic_configuration(config, P)
+    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
+    cfg, traj = symbolic_configuration(config, P)
     f = law_function(run.model, cfg, traj, parameters={"prm": prm})
     return _cse(f, f"{prefix}k_step")
 
@@ -104,8 +99,8 @@ def init_graph(run, prefix):
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0."""
     config = run.controller.config
-    prm, P = _symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
-    _, traj = _symbolic_configuration(config, P)
+    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
+    _, traj = symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
     s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest (law.s0_at_rest, in SX)
@@ -190,7 +185,7 @@ def _struct_body(fields):
 
 
 def _md_table(fields, values=True):
-    off, _ = _offsets(fields)
+    off, _ = offsets(fields)
     head = "| field | doubles | offset | meaning |" + (" default |" if values else "")
     rule = "|---|---|---|---|" + ("---|" if values else "")
     rows = [head, rule]
@@ -236,11 +231,11 @@ def plant_fields(plant, q0):
     """Layout and default values of ``<name>_plant_params``."""
     n = plant.n
     return [
-        Field("pi", plant.model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, "
-              "fc)", _vals(plant.pi)),
-        Field("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", _vals(plant.fc)),
-        Field("cam", 8, f"true camera [{', '.join(CAMERA_NAMES)}]", _vals(plant.cam)),
-        Field("q0", n, "initial joint angles (rad), at rest", _vals(q0)),
+        param_block("pi", plant.model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, "
+              "fc)", values_of(plant.pi)),
+        param_block("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", values_of(plant.fc)),
+        param_block("cam", 8, f"true camera [{', '.join(CAMERA_NAMES)}]", values_of(plant.cam)),
+        param_block("q0", n, "initial joint angles (rad), at rest", values_of(q0)),
     ]
 
 
@@ -276,12 +271,12 @@ def template_values(run, name):
         "name": name, "NAME": name.upper(), "p": p, "n": n,
         "scenario": run.meta["scenario"]["name"], "robot": model.name, "law": run.meta["law"],
         "servogen_version": sg_version, "casadi_version": ca.__version__,
-        "n_params": _offsets(pf)[1], "n_x": _offsets(sf)[1],
+        "n_params": offsets(pf)[1], "n_x": offsets(sf)[1],
         "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
         "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
         "params_struct": _struct_body(pf), "law_state_struct": _struct_body(sf),
         "params_default": _initializer(pf),
-        "plant_params_struct": _struct_body(plf), "n_plant_params": _offsets(plf)[1],
+        "plant_params_struct": _struct_body(plf), "n_plant_params": offsets(plf)[1],
         "plant_params_default": _initializer(plf),
         "kernels": kernels_c(kc, f"{name}_"), "plant_kernels": kernels_c(kp, f"{name}_plant_"),
         "params_table": _md_table(pf), "state_table": _md_table(sf, values=False),
