@@ -22,7 +22,7 @@ import numpy as np
 from servogen.errors import BoundsError, NonFiniteMeasurementError
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains
-from servogen.control.law import inspect_slices, law_function, s0_at_rest
+from servogen.control.law import initial_state, inspect_slices, law_function
 from servogen.control.singularity import arm_geometry, check_configuration
 from servogen.control.state import (
     ControllerConfig,
@@ -186,17 +186,8 @@ class Controller:
         check_finite(y0, "y", 0, t0)
         check_configuration(q0, 0, t0, self.config.singular_tol, self.singular_offset)
         traj = self.trajectory
-        traj.reset(t0, y0)
-        yd = traj(t0)
-        st = ControllerState.zeros(self.p)
-        st.y_hat[:] = y0
-        st.theta_hat[:] = self.config.theta_hat0
-        st.s0[:] = s0_at_rest(yd[0], yd[1], self.config.gains.diag("Lambda_y"), y0)  # (26)
-        st.t0 = float(t0)
-        self.x[: self._nxc] = st.pack()
-        if traj.n_state:
-            self.x[self._nxc:] = traj.state()
-        self._aux[:] = (*yd[0], 0.0)
+        self.x[:] = initial_state(self.config, traj, t0, y0)
+        self._aux[:] = (*traj(t0)[0], 0.0)
         self.sample = 0
         self._reset_done = True
 

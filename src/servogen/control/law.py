@@ -57,6 +57,23 @@ def s0_at_rest(y_d, yd_d, Lambda_y, y0):
     return -np.asarray(yd_d) + np.asarray(Lambda_y) * (np.asarray(y0) - np.asarray(y_d))
 
 
+def initial_state(config, trajectory, t0, y0):
+    """The packed state ``x`` at ``t0`` from the measured image ``y0``, the robot at rest:
+    ``y_hat = y0``, ``theta_hat = theta_hat0``, ``s0`` by (26), the filters and memory
+    terms zero, then the trajectory's own state (it is reset at ``(t0, y0)``)."""
+    from servogen.control.state import ControllerState
+
+    y0 = np.asarray(y0, float)
+    trajectory.reset(t0, y0)
+    yd = trajectory(t0)
+    st = ControllerState.zeros(config.p)
+    st.y_hat[:] = y0
+    st.theta_hat[:] = config.theta_hat0
+    st.s0[:] = s0_at_rest(yd[0], yd[1], config.gains.diag("Lambda_y"), y0)  # (26)
+    st.t0 = float(t0)
+    return np.concatenate([st.pack(), trajectory.state()])
+
+
 def gershgorin_lower(P):
     """Gershgorin lower bound of ``lambda_min(P)``, clipped at 0 (allowed by (48))."""
     p = P.shape[0]

@@ -219,6 +219,43 @@ class VelocityField(Trajectory):
         return xs, yd_d, yd_dd, xs + T * yd_d
 
 
+@dataclass
+class JointSines(Trajectory):
+    """A smooth joint reference, one sine per joint:
+    ``q_d = offset + amplitude sin(2 pi frequency t)`` (rad, or m for a prismatic joint).
+
+    Parameters
+    ----------
+    offset, amplitude, frequency : float or sequence (one per joint; Hz for ``frequency``)
+
+    ``evaluate(t, out)`` writes ``[q_d, q_d', q_d'']`` into the ``(3, n)`` array ``out``;
+    the joint-space laws take the same values from their ``prm``
+    (:func:`servogen.control.laws.joint.joint_reference`).
+    """
+
+    offset: object = 0.0
+    amplitude: object = 0.2
+    frequency: object = 0.2
+    space = "joint"
+
+    def _arrays(self, n=None):
+        vals = [np.atleast_1d(np.asarray(v, float)).ravel()
+                for v in (self.offset, self.amplitude, self.frequency)]
+        n = n or max(v.size for v in vals)
+        return [np.full(n, v[0]) if v.size == 1 else v for v in vals]
+
+    def evaluate(self, t, out):
+        q0, A, f = self._arrays(out.shape[1])
+        w = 2 * math.pi * f
+        s, c = np.sin(w * t), np.cos(w * t)
+        out[0], out[1], out[2] = q0 + A * s, A * w * c, -A * w * w * s
+        return out
+
+    def initial(self, t0=0.0):
+        q0, A, f = self._arrays()
+        return q0 + A * np.sin(2 * math.pi * f * t0)
+
+
 def make_trajectory(spec):
     """Build a trajectory from a mapping ``{"kind": "circle"|"quintic"|"velocity_field", ...}``."""
     spec = dict(spec)

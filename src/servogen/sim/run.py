@@ -18,6 +18,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from servogen.control.laws import get_law
 from servogen.errors import BoundsError, ScenarioError
 from servogen.sim.result import settle_time
 from servogen.sim.scenarios import Finite, Positive
@@ -29,6 +30,9 @@ OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fus
              "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
              "record_every", "settle")
 """Keyword overrides :func:`make_run` (and ``simulate``) accept."""
+
+PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptive"}
+"""A scenario's ``law`` (the paper's two) -> the registered law (:mod:`servogen.control.laws`)."""
 
 MAX_SAMPLES = 10**9
 """Most samples a run may have (11.6 days at ``T = 1 ms``)."""
@@ -233,6 +237,8 @@ def make_run(scenario, **overrides):
     if "backend" not in ov and "backend" not in sc.data and not have_compiler():
         backend = "casadi"  # the default "compiled" needs a C compiler
     model = ov.get("model") or load_model(resolve_robot(get("robot"), sc.source), backend)
+    law = get("law")
+    get_law(PAPER_LAWS.get(law, law)).check_robot(model)  # before anything is built
     cam_sec = sc.section("camera")
     if "phi" in ov:
         cam_sec.pop("phi", None)
@@ -249,7 +255,6 @@ def make_run(scenario, **overrides):
     gains = Gains().replace(**sc.section("gains", given_only=True))
     if ov.get("gains"):
         gains = gains.replace(**ov["gains"])
-    law = get("law")
     factors = sc.section("bounds", given_only=True)
     zero_scale = factors.pop("zero_scale", None)
     try:

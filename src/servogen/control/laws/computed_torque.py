@@ -1,0 +1,55 @@
+"""``computed-torque``: inverse-dynamics (computed-torque) tracking with the nominal model,
+any arm.
+
+``tau = H(q) a + C(q, q') q' + D q' + g(q)``, ``a = q_d'' - K_d (q' - q_d') - K_p (q - q_d)``,
+all from the generated ``inverse_dynamics_theta(q, q', a, theta)`` (one call: the
+recursive Newton–Euler in the base parameters). With an exact model the error obeys
+``e'' + K_d e' + K_p e = 0`` (Spong, Hutchinson, Vidyasagar, *Robot Modeling and Control*,
+2006, section 8.3). ``theta`` is a ``prm`` block. Stateless.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from servogen.control.laws import joint
+from servogen.control.laws.base import Law
+from servogen.layout import Layout
+
+
+class Params(BaseModel):
+    """Gains of ``computed-torque`` (1/s^2 and 1/s: they shape the error dynamics)."""
+
+    model_config = ConfigDict(extra="forbid")
+    K_p: joint.Gain = 400.0
+    K_d: joint.Gain = 40.0
+
+
+def param_layout(model, params, reference):
+    n = int(model.n)
+    return Layout((joint.gain_block("K_p", params.K_p, n, "error stiffness (1/s^2)"),
+                   joint.gain_block("K_d", params.K_d, n, "error damping (1/s)"),
+                   joint.theta_block(model), *joint.reference_blocks(reference, n)))
+
+
+def build(model, params, reference):
+    n = int(model.n)
+    prm, P = param_layout(model, params, reference).symbol("prm")
+    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", 0)
+    q, qd = joint.split_measurement(m, n)
+    q_d, qd_d, qdd_d = joint.joint_reference(t, P)
+    a = qdd_d - P["K_d"] * (qd - qd_d) - P["K_p"] * (q - q_d)
+    tau = model.casadi("inverse_dynamics_theta")(q, qd, a, P["theta"])
+    return joint.step("computed_torque", t, m, x, prm, tau, ca.SX(0, 1), q_d)
+
+
+LAW = Law(
+    name="computed-torque",
+    reference="M. W. Spong, S. Hutchinson, M. Vidyasagar, Robot Modeling and Control, "
+              "Wiley 2006, section 8.3: inverse dynamics control",
+    description="inverse-dynamics tracking with the nominal model (error e''+K_d e'+K_p e=0)",
+    measures=("q", "qd"), reference_kind="joint", robots=joint.ANY_ARM, params=Params,
+    param_layout=param_layout, state_layout=lambda model, params: Layout(()),
+    build=build, init_state=lambda model, params, reference, t0, m0: np.zeros(0))

@@ -1,0 +1,55 @@
+"""``pd-gravity``: PD control with gravity compensation from the nominal model, any arm.
+
+``tau = -K_p (q - q_d) - K_d (q' - q_d') + g(q, theta)`` (Takegaki and Arimoto 1981; for a
+constant ``q_d`` the closed loop is globally asymptotically stable for any ``K_p, K_d > 0``
+when ``g`` is exact). ``g(q, theta)`` is ``inverse_dynamics_theta(q, 0, 0, theta)`` of the
+generated model, ``theta`` a ``prm`` block (the nominal base parameters by default, or an
+identified set). Stateless.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from servogen.control.laws import joint
+from servogen.control.laws.base import Law
+from servogen.layout import Layout
+
+
+class Params(BaseModel):
+    """Gains of ``pd-gravity``."""
+
+    model_config = ConfigDict(extra="forbid")
+    K_p: joint.Gain = 100.0  # N m/rad (N/m), per joint or one for all
+    K_d: joint.Gain = 20.0   # N m s/rad
+
+
+def param_layout(model, params, reference):
+    n = int(model.n)
+    return Layout((joint.gain_block("K_p", params.K_p, n, "position gain"),
+                   joint.gain_block("K_d", params.K_d, n, "velocity gain"),
+                   joint.theta_block(model), *joint.reference_blocks(reference, n)))
+
+
+def build(model, params, reference):
+    n = int(model.n)
+    lay = param_layout(model, params, reference)
+    prm, P = lay.symbol("prm")
+    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", 0)
+    q, qd = joint.split_measurement(m, n)
+    q_d, qd_d, _ = joint.joint_reference(t, P)
+    g = model.casadi("inverse_dynamics_theta")(q, ca.DM.zeros(n), ca.DM.zeros(n), P["theta"])
+    tau = -P["K_p"] * (q - q_d) - P["K_d"] * (qd - qd_d) + g
+    return joint.step("pd_gravity", t, m, x, prm, tau, ca.SX(0, 1), q_d)
+
+
+LAW = Law(
+    name="pd-gravity",
+    reference="M. Takegaki and S. Arimoto, 'A new feedback method for dynamic control of "
+              "manipulators', ASME J. Dyn. Syst. Meas. Control 103(2), 1981: PD + gravity",
+    description="PD on the joint error plus the nominal model's gravity; any arm",
+    measures=("q", "qd"), reference_kind="joint", robots=joint.ANY_ARM, params=Params,
+    param_layout=param_layout, state_layout=lambda model, params: Layout(()),
+    build=build, init_state=lambda model, params, reference, t0, m0: np.zeros(0))

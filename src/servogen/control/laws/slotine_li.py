@@ -1,0 +1,116 @@
+"""``slotine-li``: adaptive joint-space tracking for any serial arm (Slotine and Li 1988).
+
+With ``q~ = q - q_d``:
+
+- ``s = q~' + Lambda q~`` and ``q_r' = q_d' - Lambda q~``, ``q_r'' = q_d'' - Lambda q~'``;
+- ``tau = Y(q, q', q_r', q_r'') theta_hat - K_D s``;
+- ``theta_hat' = -Gamma Y(q, q', q_r', q_r'')^T s``, optionally kept inside ``[L, U]``
+  (a projection: each component clipped, which keeps ``theta_hat~^T Gamma^-1 theta_hat~``
+  from growing, Slotine and Li 1991, section 9.3).
+
+``Y(q, q', v, a)`` is the Slotine–Li regressor: ``Y theta = H(q) a + C(q, q') v + D v +
+g(q)`` with ``C`` the Christoffel matrix (so that ``H' - 2C`` is skew and the Lyapunov
+argument holds). It is made from the generated base regressor ``Y(q, q', q'')`` by
+polarisation (:func:`slotine_li_regressor`). Discretisation: the adaptation by explicit
+Euler over the sample (``theta_hat_{k+1} = theta_hat_k - T Gamma Y^T s``, then clipped),
+the torque held over the sample.
+"""
+
+from __future__ import annotations
+
+from typing import Union
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from servogen.control.laws import joint
+from servogen.control.laws.base import Law
+from servogen.layout import Block, Layout
+
+_UNBOUNDED = 1e300  # finite, so it prints as a C literal
+
+
+def slotine_li_regressor(model, name="regressor_sl"):
+    """``Y(q, q', v, a)`` with ``Y theta = H(q) a + C(q, q') v + D v + g(q)``.
+
+    The base regressor ``Y(q, x, z) theta = H z + h(q, x) + D x + g`` is linear in ``z`` and
+    ``h(q, x) = C(q, x) x`` is the quadratic form of the symmetric bilinear
+    ``C(q, x) v`` (Christoffel symbols are symmetric in their velocity slots), so
+
+        Y(q, 0, a) + (Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + (Y(q, v, 0) - Y(q, -v, 0)) / 4
+
+    is ``H a + g + (C(q, q') v + D v / 2) + D v / 2``. Exact, five calls of the generated
+    recursion (their common terms merged by CSE); ``Y(q, q', q', q'') = Y(q, q', q'')``.
+    """
+    n = int(model.n)
+    Y = model.casadi("regressor")
+    q, qd, v, a = (ca.SX.sym(s, n) for s in ("q", "qd", "v", "a"))
+    z = ca.DM.zeros(n)
+    out = (Y(q, z, a) + (Y(q, qd + v, z) - Y(q, qd - v, z)) / 4
+           + (Y(q, v, z) - Y(q, -v, z)) / 4)
+    return ca.Function(name, [q, qd, v, a], ca.cse([out]), ["q", "qd", "v", "a"], ["Y"])
+
+
+class Params(BaseModel):
+    """Gains of ``slotine-li``."""
+
+    model_config = ConfigDict(extra="forbid")
+    Lambda: joint.Gain = 10.0   # 1/s, the sliding surface s = q~' + Lambda q~
+    K_D: joint.Gain = 50.0      # N m s/rad
+    Gamma: joint.Gain = 1.0     # adaptation gain, one per base parameter (or one for all)
+    theta_hat0_factor: float = Field(default=0.5, allow_inf_nan=False)
+    T: float = Field(default=1e-3, gt=0, allow_inf_nan=False)
+    theta_L: Union[float, list[float], None] = None  # lower bounds of theta_hat (None: none)
+    theta_U: Union[float, list[float], None] = None  # upper bounds
+
+
+def param_layout(model, params, reference):
+    n, p = int(model.n), int(model.n_theta)
+    th0 = params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
+    L = -_UNBOUNDED if params.theta_L is None else params.theta_L
+    U = _UNBOUNDED if params.theta_U is None else params.theta_U
+    return Layout((Block("T", (), "sample time (s)", (params.T,)),
+                   joint.gain_block("Lambda", params.Lambda, n, "sliding-surface gain (1/s)"),
+                   joint.gain_block("K_D", params.K_D, n, "feedback on s"),
+                   joint.gain_block("Gamma", params.Gamma, p, "adaptation gain, diagonal"),
+                   Block("theta_hat0", (p,), "theta_hat at the first sample", tuple(th0)),
+                   joint.gain_block("theta_L", L, p, "lower bound of theta_hat"),
+                   joint.gain_block("theta_U", U, p, "upper bound of theta_hat"),
+                   *joint.reference_blocks(reference, n)))
+
+
+def state_layout(model, params):
+    return Layout.of(("theta_hat", (int(model.n_theta),), "parameter estimate"))
+
+
+def build(model, params, reference):
+    n, p = int(model.n), int(model.n_theta)
+    prm, P = param_layout(model, params, reference).symbol("prm")
+    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", p)
+    q, qd = joint.split_measurement(m, n)
+    q_d, qd_d, qdd_d = joint.joint_reference(t, P)
+    e, ed = q - q_d, qd - qd_d
+    s = ed + P["Lambda"] * e
+    qr_d = qd_d - P["Lambda"] * e
+    qr_dd = qdd_d - P["Lambda"] * ed
+    Y = slotine_li_regressor(model)(q, qd, qr_d, qr_dd)
+    th = state_layout(model, params).split(x)["theta_hat"]
+    tau = ca.mtimes(Y, th) - P["K_D"] * s
+    th_next = ca.fmin(ca.fmax(th - P["T"] * P["Gamma"] * ca.mtimes(Y.T, s), P["theta_L"]),
+                      P["theta_U"])
+    return joint.step("slotine_li", t, m, x, prm, tau, th_next, q_d)
+
+
+def init_state(model, params, reference, t0, m0):
+    return params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
+
+
+LAW = Law(
+    name="slotine-li",
+    reference="J.-J. E. Slotine and W. Li, 'Adaptive manipulator control: a case study', "
+              "IEEE Trans. Automatic Control 33(11), 1988, eqs. (7)-(10)",
+    description="adaptive joint-space tracking, any serial arm (base parameters)",
+    measures=("q", "qd"), reference_kind="joint", robots=joint.ANY_ARM, params=Params,
+    param_layout=param_layout, state_layout=state_layout, build=build,
+    init_state=init_state)
