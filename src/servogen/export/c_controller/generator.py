@@ -184,6 +184,54 @@ def _initializer(fields):
     return "\n".join(lines)
 
 
+#: What ``init`` and ``step`` require of each ``params`` field besides being finite (the
+#: Python side's rules: runtime/gains.py, bounds.py, state.py, camera_layout.py, the
+#: scenario schema's circle): a C condition on one element ``{v}``, or ``None`` (finite only).
+#: The bounds' order and the camera are checked across fields (:func:`param_checks`).
+PARAM_RULES = {
+    "T": ("{v} > 0.0", "> 0"), "singular_tol": ("{v} >= 0.0 && {v} < 1.0", "in [0, 1)"),
+    "singular_offset": None,
+    **{g: ("{v} > 0.0", "> 0") for g in ("Lambda_z", "Lambda_y", "K_beta", "K_gamma", "K_p", "k",
+                                       "lambda_f", "forgetting", "zeta_0", "zeta_2",
+                                       "alpha_2", "eps_1", "eps_2", "Gamma")},
+    "k_d": ("{v} >= 0.0", ">= 0"), "alpha_1": ("{v} > 2.0", "> 2"), "rho": ("{v} > 1.0", "> 1"),
+    "theta_L": None, "theta_l": None, "theta_u": None, "theta_U": None, "theta_hat0": None,
+    "cam": None, "traj_center": None, "traj_radius": ("{v} > 0.0", "> 0"), "traj_omega": None,
+}
+
+
+def param_checks(fields, adaptive):
+    """The body of the controller's ``params_ok(p)``: C statements ``ok &= ...;`` (``ok``
+    starts as "every double is finite"), and the same rules as a Markdown list."""
+    from servogen.camera_layout import CAMERA_INDEX
+
+    missing = [f.name for f in fields if f.name not in PARAM_RULES]
+    if missing:
+        raise ValueError(f"params field(s) {missing} have no rule in PARAM_RULES")
+    size = {f.name: f.size for f in fields}
+    c, md = [], ["- every field finite (no NaN or infinity);"]
+    for f in fields:
+        rule = PARAM_RULES[f.name]
+        if rule is None:
+            continue
+        for i in range(f.size):
+            v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
+            c.append(f"    ok &= {rule[0].format(v=v)};")
+        md.append(f"- `{f.name}` {rule[1]};")
+    # the bounds of (49): the law needs L < l < u < U; the non-adaptive law reads only
+    # L and U (the THETA_OUT_OF_BOUNDS check), its stand-in bounds are -1e300, 1e300
+    lt = "<" if adaptive else "<="
+    for i in range(size["theta_L"]):
+        c.append(f"    ok &= p->theta_L[{i}] {lt} p->theta_l[{i}] && p->theta_l[{i}] < "
+                 f"p->theta_u[{i}] && p->theta_u[{i}] {lt} p->theta_U[{i}];")
+    md.append(f"- `theta_L {lt} theta_l < theta_u {lt} theta_U` element-wise;")
+    a, fo, o3 = (CAMERA_INDEX[k] for k in ("alpha", "focal", "o3"))
+    c.append(f"    ok &= p->cam[{a}] > 0.0 && p->cam[{fo}] > 0.0 && p->cam[{o3}] > p->cam[{fo}];"
+             "  /* alpha > 0, o3 > focal > 0 */")
+    md.append("- the nominal camera: `alpha > 0`, `o3 > focal > 0` (`cam[0]`, `cam[2] > cam[1] > 0`).")
+    return "\n".join(c), "\n".join(md)
+
+
 def _struct_body(fields):
     w = max(len(f.c_decl()) for f in fields)
     return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
@@ -271,6 +319,7 @@ def template_values(run, name):
     kp = plant_graphs(plant, f"{name}_plant_")
     pf, sf = param_fields(config, run.trajectory, run.controller.singular_offset), law_state_fields(p)
     plf = plant_fields(plant, run.q0)
+    checks, checks_md = param_checks(pf, config.adaptive)
     sz, psz = work_sizes(kc), work_sizes(kp)
     return {
         "name": name, "NAME": name.upper(), "p": p, "n": n,
@@ -280,7 +329,8 @@ def template_values(run, name):
         "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
         "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
         "params_struct": _struct_body(pf), "law_state_struct": _struct_body(sf),
-        "params_default": _initializer(pf),
+        "params_default": _initializer(pf), "params_checks": checks,
+        "params_checks_md": checks_md,
         "plant_params_struct": _struct_body(plf), "n_plant_params": _offsets(plf)[1],
         "plant_params_default": _initializer(plf),
         "kernels": kernels_c(kc, f"{name}_"), "plant_kernels": kernels_c(kp, f"{name}_plant_"),
