@@ -19,7 +19,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("mak
                                 reason="needs gcc and make")
 
 SCENARIO = "paper-circle"
-OK, SINGULAR, NONFINITE, OUT_OF_BOUNDS = 0, 1, 2, 3
+OK, SINGULAR, NONFINITE, OUT_OF_BOUNDS, WORKSPACE = 0, 1, 2, 3, 4
+BAD_PARAMS, NONFINITE_RESULT, CLOCK, NOT_READY = 5, 6, 7, 8
+MAX_CLOCK_GAP = 1000.0  # samples: the header's default
 
 
 def _run(**overrides):
@@ -49,7 +51,8 @@ class Lib:
 
         class State(ctypes.Structure):
             _fields_ = [("x", law), ("x_next", law), ("y_d", ctypes.c_double * 2),
-                        ("zeta_1", ctypes.c_double), ("k", ctypes.c_long),
+                        ("zeta_1", ctypes.c_double), ("t_last", ctypes.c_double),
+                        ("k", ctypes.c_long), ("ready", ctypes.c_ulong),
                         ("arg", ctypes.c_void_p * v["sz_arg"]),
                         ("res", ctypes.c_void_p * v["sz_res"]),
                         ("iw", ctypes.c_longlong * v["sz_iw"]),
@@ -68,6 +71,10 @@ class Lib:
                            dp] + ([dp] if fn == "step" else []))
         default = getattr(self.lib, f"{self.name}_params_default")
         default.restype = Params
+        self.status_string = getattr(self.lib, f"{self.name}_status_string")
+        self.status_string.restype = ctypes.c_char_p
+        self.status_string.argtypes = [ctypes.c_int]
+        self.default = default
         self.prm = default()
         self.s = State()
         self.tau = np.zeros(2)
@@ -90,6 +97,14 @@ class Lib:
     @property
     def params(self):
         return np.ctypeslib.as_array(self.prm.v)
+
+    def committed(self):
+        """The bytes of what init and step may change on success (x, y_d, zeta_1, t_last,
+        k, ready); x_next and the work vectors are scratch."""
+        S, a = self.State, ctypes.addressof(self.s)
+        end = S.ready.offset + S.ready.size
+        return (ctypes.string_at(a + S.x.offset, S.x.size)
+                + ctypes.string_at(a + S.y_d.offset, end - S.y_d.offset))
 
 
 def _arr(a):
@@ -267,19 +282,89 @@ def test_harness_equals_python_run_over_5s(exported):
         assert np.max(np.abs(d[:, 9:] - s["theta_hat"])) <= 1e-9
 
 
+FAULTS = r"""
+#include <math.h>
+#include <stdio.h>
+#include "NAME_controller.h"
+#include "NAME_plant.h"
+/* the controller under the faults of issue 28, built with the sanitizers: prints statuses */
+int main(void) {
+    NAME_params prm = NAME_params_default();
+    NAME_plant_params pp = NAME_plant_params_default();
+    NAME_plant_state ps;
+    NAME_state s = {0};
+    double y[2], yb[2], q[2], tau[2];
+    const double huge[] = {1e300, -1e300, 1e19, 4e9, -2147483648.0 * 1.6, 823549.7, 1e308};
+    unsigned i;
+    NAME_plant_reset(&ps, pp.q0, NULL);
+    NAME_plant_image(&ps, &pp, y);
+    printf("%d\n", NAME_step(&s, &prm, 0.0, ps.x, y, tau));
+    if (NAME_init(&s, &prm, 0.0, ps.x, y) != UNAME_OK) return 1;
+    for (i = 0; i < sizeof huge / sizeof huge[0]; ++i) {
+        int st;
+        q[0] = huge[i]; q[1] = ps.x[1];
+        st = NAME_step(&s, &prm, 0.0, q, y, tau);      /* huge q_1: the kernels' sincos */
+        printf("%d %d\n", st, isfinite(tau[0]) && isfinite(tau[1]));
+        q[0] = ps.x[0]; q[1] = huge[i];
+        st = NAME_step(&s, &prm, 0.0, q, y, tau);      /* huge q_2: the singularity test too */
+        printf("%d %d\n", st, isfinite(tau[0]) && isfinite(tau[1]));
+        NAME_init(&s, &prm, 0.0, ps.x, y);
+    }
+    yb[0] = 1e308; yb[1] = y[1];
+    printf("%d\n", NAME_step(&s, &prm, 0.0, ps.x, yb, tau));
+    printf("%d\n", NAME_init(&s, &prm, 0.0, ps.x, yb));
+    printf("%d\n", NAME_step(&s, &prm, -1000.0, ps.x, y, tau));
+    printf("%d\n", NAME_step(&s, &prm, 1e308, ps.x, y, tau));
+    prm.K_p[0] = INFINITY;
+    printf("%d\n", NAME_step(&s, &prm, 0.0, ps.x, y, tau));
+    return 0;
+}
+"""
+
+
+def _sanitize_flags(folder):
+    """The Makefile's SANITIZE flags."""
+    for line in (folder / "Makefile").read_text().splitlines():
+        if line.startswith("SANITIZE ="):
+            return line.split("=", 1)[1].split()
+    raise AssertionError("no SANITIZE in the Makefile")
+
+
 def test_harness_runs_clean_under_address_and_undefined_sanitizers(exported, tmp_path):
-    shutil.copytree(exported.out, tmp_path / "c", ignore=shutil.ignore_patterns("*.o", "*.a",
-                                                                               "harness"))
+    """address, undefined and float-cast-overflow (not part of gcc's "undefined"): the
+    closed loop, a huge DURATION, and the controller at huge q, y and t."""
+    c = tmp_path / "c"
+    shutil.copytree(exported.out, c, ignore=shutil.ignore_patterns("*.o", "*.a", "harness"))
+    flags = _sanitize_flags(c)
+    assert any("float-cast-overflow" in f and "address" in f and "undefined" in f for f in flags)
     proc = subprocess.run(["make", "--no-print-directory", "harness_sanitize", "CC=gcc"],
-                          cwd=tmp_path / "c", capture_output=True, text=True, check=False)
+                          cwd=c, capture_output=True, text=True, check=False)
     if proc.returncode != 0 and "asan" in (proc.stdout + proc.stderr).lower():
         pytest.skip("the compiler cannot link the sanitizers here")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    run = subprocess.run(["./harness_sanitize", "2"], cwd=tmp_path / "c", capture_output=True,
+    run = subprocess.run(["./harness_sanitize", "2"], cwd=c, capture_output=True,
                          text=True, check=False)
     assert run.returncode == 0, run.stderr
     assert "runtime error" not in run.stderr and "AddressSanitizer" not in run.stderr
     assert len(run.stdout.splitlines()) == 1 + 2001
+    for arg in ("1e19", "1e300", "", "-1e19"):  # (long)(1e19 / T) was undefined
+        code, out, err = _harness(c, arg, exe="./harness_sanitize")
+        assert code == 2 and out == "" and "runtime error" not in err, (arg, err)
+    # the controller at huge inputs: the sincos kernel's reduction casted x 2/pi to int
+    (c / "faults.c").write_text(FAULTS.replace("UNAME", exported.name.upper())
+                            .replace("NAME", exported.name))
+    subprocess.run(["gcc", *flags, "-Wall", "-Wextra", "-o", "faults", "faults.c",
+                    f"{exported.name}_controller.c", f"{exported.name}_plant.c", "-lm"],
+                   cwd=c, check=True)
+    run = subprocess.run(["./faults"], cwd=c, capture_output=True, text=True, check=False)
+    assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
+    rows = run.stdout.splitlines()
+    assert int(rows[0]) == NOT_READY and len(rows) == 20
+    pairs = [tuple(int(v) for v in r.split()) for r in rows[1:15]]
+    assert all(fin == 1 for _, fin in pairs), pairs  # tau finite whatever the status
+    assert all(st in (OK, OUT_OF_BOUNDS, SINGULAR, NONFINITE_RESULT) for st, _ in pairs), pairs
+    assert [int(v) for v in rows[15:20]] == [NONFINITE_RESULT, NONFINITE_RESULT, CLOCK, CLOCK,
+                                            BAD_PARAMS]
 
 
 # ------------------------------------------------------------------------------ status
@@ -351,6 +436,213 @@ def _param_offset(lib, name):
     run = _run(duration=1.0)
     off, _ = _offsets(param_fields(run.controller.config, run.trajectory))
     return off[name]
+
+
+# ------------------------------------------------------------------------------ faults
+def _gains_reject(name, value):
+    from servogen.errors import GainsError
+    from servogen.runtime.gains import Gains
+
+    def check():
+        with pytest.raises(GainsError):
+            Gains(**{name: value})
+    return check
+
+
+def _T_rejects(value):
+    from servogen.errors import GainsError
+    from servogen.runtime.gains import check_sample_time
+
+    def check():
+        with pytest.raises(GainsError):
+            check_sample_time(value)
+    return check
+
+
+def _bounds_reject(field, value):
+    """Bounds with ``field`` set to ``value`` (the exported params' bounds otherwise)."""
+    from servogen.errors import BoundsError
+    from servogen.runtime.bounds import Bounds
+
+    def check(lib):
+        b = {k: lib.params[_param_offset(lib, f"theta_{k}")].copy() for k in "LluU"}
+        b[field[-1]][0] = value
+        mid = 0.5 * (b["l"] + b["u"])
+        with pytest.raises(BoundsError):
+            Bounds(L=b["L"], l=b["l"], m=mid, M=mid, u=b["u"], U=b["U"])
+    return check
+
+
+def _camera_rejects(index, value):
+    from servogen.camera_layout import CAMERA_NAMES, camera_problem
+
+    def check(lib):
+        cam = lib.params[_param_offset(lib, "cam")].tolist()
+        cam[index] = value
+        assert camera_problem(dict(zip(CAMERA_NAMES, cam)))
+    return check
+
+
+BAD = [  # field, index, value, the Python side's check that refuses it too (or None)
+    ("T", 0, 0.0, _T_rejects(0.0)), ("T", 0, -1e-3, _T_rejects(-1e-3)),
+    ("T", 0, math.nan, _T_rejects(math.nan)), ("T", 0, math.inf, _T_rejects(math.inf)),
+    ("singular_tol", 0, 1.0, None), ("singular_tol", 0, -0.01, None),
+    ("singular_offset", 0, math.inf, None),
+    ("K_p", 0, math.inf, _gains_reject("K_p", math.inf)), ("K_p", 1, 0.0, _gains_reject("K_p", 0.0)),
+    ("Lambda_z", 1, -1.0, _gains_reject("Lambda_z", -1.0)),
+    ("Lambda_y", 0, math.nan, _gains_reject("Lambda_y", math.nan)),
+    ("K_beta", 0, 0.0, _gains_reject("K_beta", 0.0)), ("K_gamma", 1, -2.0, _gains_reject("K_gamma", -2.0)),
+    ("k_d", 0, -1.0, _gains_reject("k_d", -1.0)), ("k", 0, 0.0, _gains_reject("k", 0.0)),
+    ("lambda_f", 0, -20.0, _gains_reject("lambda_f", -20.0)),
+    ("forgetting", 0, 0.0, _gains_reject("forgetting", 0.0)),
+    ("zeta_0", 0, 0.0, _gains_reject("zeta_0", 0.0)), ("zeta_2", 0, -1.0, _gains_reject("zeta_2", -1.0)),
+    ("alpha_1", 0, 2.0, _gains_reject("alpha_1", 2.0)), ("alpha_2", 0, 0.0, _gains_reject("alpha_2", 0.0)),
+    ("eps_1", 0, 0.0, _gains_reject("eps_1", 0.0)), ("eps_2", 0, -1.0, _gains_reject("eps_2", -1.0)),
+    ("Gamma", 3, 0.0, _gains_reject("Gamma", 0.0)), ("rho", 2, 1.0, _gains_reject("rho", 1.0)),
+    ("theta_l", 0, -1e9, _bounds_reject("theta_l", -1e9)),  # below L
+    ("theta_u", 0, 1e9, _bounds_reject("theta_u", 1e9)),  # above U
+    ("theta_L", 0, math.nan, _bounds_reject("theta_L", math.nan)),
+    ("theta_hat0", 1, math.inf, None),
+    ("cam", 0, 0.0, _camera_rejects(0, 0.0)), ("cam", 1, -0.008, _camera_rejects(1, -0.008)),
+    ("cam", 2, 0.008, _camera_rejects(2, 0.008)), ("cam", 3, math.nan, _camera_rejects(3, math.nan)),
+    ("traj_center", 1, math.inf, None), ("traj_radius", 0, 0.0, None),
+    ("traj_omega", 0, math.nan, None),
+]
+
+
+@pytest.mark.parametrize("field, index, value, python", BAD,
+                         ids=[f"{f}[{i}]={v}" for f, i, v, _ in BAD])
+def test_bad_params_are_refused_by_init_and_step(lib, recorded, field, index, value, python):
+    """Every params field is checked (finite, and the range the Python side requires):
+    init and step refuse with BAD_PARAMS, tau = 0 and the state unchanged; a fresh state
+    that init refused stays unusable."""
+    if python is not None:  # the C rule is the Python rule
+        python(lib) if python.__code__.co_argcount else python()
+    q0, y0 = recorded["q"][0], recorded["y"][0]
+    sl = _param_offset(lib, field)
+    try:
+        ctypes.memset(ctypes.byref(lib.s), 0, ctypes.sizeof(lib.s))  # a fresh (static) state
+        lib.params[sl.start + index] = value
+        assert lib.init(0.0, q0, y0) == BAD_PARAMS
+        assert lib.s.ready == 0 and not lib.x.any()
+        lib.tau[:] = 7.0
+        assert lib.step(0.0, q0, y0) == NOT_READY and np.array_equal(lib.tau, [0.0, 0.0])
+        lib.prm = lib.default()
+        assert lib.init(0.0, q0, y0) == OK
+        before = lib.committed()
+        lib.params[sl.start + index] = value  # changed between steps
+        lib.tau[:] = 7.0
+        assert lib.step(0.0, q0, y0) == BAD_PARAMS
+        assert np.array_equal(lib.tau, [0.0, 0.0]) and lib.committed() == before
+        assert lib.init(0.0, recorded["q"][5], recorded["y"][5]) == BAD_PARAMS
+        assert lib.committed() == before
+    finally:
+        lib.prm = lib.default()
+
+
+def test_params_on_the_edge_of_their_range_are_accepted(lib, recorded):
+    q0, y0 = recorded["q"][0], recorded["y"][0]
+    try:
+        for field, v in (("k_d", 0.0), ("singular_tol", 0.0), ("traj_omega", 0.0),
+                         ("alpha_1", 2.0000001), ("singular_offset", -0.3)):
+            lib.prm = lib.default()
+            lib.params[_param_offset(lib, field)] = v
+            assert lib.init(0.0, q0, y0) == OK, field
+            assert lib.step(0.0, q0, y0) == OK, field
+    finally:
+        lib.prm = lib.default()
+
+
+def test_nonadaptive_stand_in_bounds_are_accepted(tmp_path):
+    """The non-adaptive law's bounds (-1e300, -1e300, 1e300, 1e300: never read by the law)
+    pass its checks; an adaptive law needs them strictly ordered."""
+    from servogen.export.c_controller.generator import param_checks, param_fields
+
+    run = _run(duration=0.1, law="nonadaptive")
+    c, md = param_checks(param_fields(run.controller.config, run.trajectory), False)
+    assert "p->theta_L[0] <= p->theta_l[0]" in c and "<=" in md
+    run = _run(duration=0.1)
+    c, _ = param_checks(param_fields(run.controller.config, run.trajectory), True)
+    assert "p->theta_L[0] < p->theta_l[0]" in c and "<=" not in c.split("theta_L[0]")[1].split(";")[0]
+
+
+def test_step_before_init_is_refused(lib, recorded):
+    ctypes.memset(ctypes.byref(lib.s), 0, ctypes.sizeof(lib.s))
+    lib.tau[:] = 7.0
+    assert lib.step(0.0, recorded["q"][0], recorded["y"][0]) == NOT_READY
+    assert np.array_equal(lib.tau, [0.0, 0.0]) and not lib.x.any() and lib.s.k == 0
+    codes = {lib.status_string(c).decode() for c in range(9)}
+    assert len(codes) == 9 and "unknown status" not in codes
+    assert lib.status_string(9).decode() == "unknown status"
+
+
+def test_extreme_finite_inputs_leave_tau_zero_and_the_state(lib, recorded):
+    """The issue's cases: y = 1e308 gave status 3 with a NaN torque and a NaN state;
+    init(y0 = 1e308) gave OK with a NaN state."""
+    q, y, t = recorded["q"][10], recorded["y"][10], recorded["t"][10]
+    assert lib.init(0.0, recorded["q"][0], recorded["y"][0]) == OK
+    lib.x[:] = recorded["x"][10]
+    before = lib.committed()
+    for bad in ([1e308, y[1]], [y[0], -1e308]):
+        lib.tau[:] = 7.0
+        assert lib.step(t, q, bad) == NONFINITE_RESULT
+        assert np.array_equal(lib.tau, [0.0, 0.0]) and lib.committed() == before
+    # the state really is the one before: the next step is the Python controller's
+    assert lib.step(t, q, y) == OK
+    assert np.all(np.abs(lib.tau - recorded["tau"][10]) <= 1e-12 * np.maximum(1, np.abs(recorded["tau"][10])))
+    before = lib.committed()
+    assert lib.init(0.0, recorded["q"][0], [1e308, recorded["y"][0][1]]) == NONFINITE_RESULT
+    assert lib.committed() == before
+    # a huge joint angle: sin/cos of it through libm, a finite torque (or a refusal), no UB
+    st = lib.step(t + 1e-3, [q[0], 1e300], y)
+    assert st in (OK, OUT_OF_BOUNDS, SINGULAR, NONFINITE_RESULT) and np.all(np.isfinite(lib.tau))
+
+
+def test_clock_going_back_or_jumping_is_refused(lib, recorded):
+    q, y, T = recorded["q"][0], recorded["y"][0], lib.params[_param_offset(lib, "T")][0]
+    assert lib.init(0.0, q, y) == OK
+    before = lib.committed()
+    for t in (-1000.0, -1e-12, MAX_CLOCK_GAP * T * 1.5, 1e308):
+        lib.tau[:] = 7.0
+        assert lib.step(t, q, y) == CLOCK, t
+        assert np.array_equal(lib.tau, [0.0, 0.0]) and lib.committed() == before
+    assert lib.step(0.0, q, y) == OK and lib.s.t_last == 0.0
+    assert lib.step(0.0, q, y) == OK  # the same t again: not backwards
+    assert lib.step(0.5 * MAX_CLOCK_GAP * T, q, y) == OK  # samples skipped, within the gap
+    assert lib.s.t_last == 0.5 * MAX_CLOCK_GAP * T
+    assert lib.step(0.5 * MAX_CLOCK_GAP * T - T, q, y) == CLOCK
+    # after a refused step the next sample is fine
+    assert lib.step(0.5 * MAX_CLOCK_GAP * T + T, q, y) == OK and lib.s.k == 4
+
+
+@pytest.mark.parametrize("args", [[""], ["abc"], ["5s"], [" "], ["inf"], ["nan"], ["-1"],
+                                  ["0"], ["-0"], ["1e19"], ["1e400"], ["1", "2"]])
+def test_harness_rejects_bad_arguments(exported, args):
+    code, out, err = _harness(exported.out, *args)
+    assert code == 2, (args, code, out[:200])
+    assert out == ""
+    assert len(err.splitlines()) == 1 and err.startswith("harness: ")
+
+
+def test_harness_duration_cap_is_checked_before_the_cast(exported):
+    """1e8 samples is the cap: just above it is refused, with no run."""
+    T = float(exported.values["plant_T"])
+    code, out, err = _harness(exported.out, repr(1.0000001e8 * T))
+    assert code == 2 and out == "" and "HARNESS_MAX_SAMPLES" in err
+    code, out, err = _harness(exported.out, repr(2.5 * T))
+    assert code == 0 and len(out.splitlines()) == 1 + 3 and err == ""  # round(2.5) = 2
+
+
+def _harness(folder, *args, exe="./harness"):
+    """``./harness ARGS``: exit code, stdout (its first 64 kB: a harness that accepts a huge
+    DURATION is killed there, not left to run for hours) and stderr."""
+    proc = subprocess.Popen([exe, *args], cwd=folder, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    out = proc.stdout.read(65536)
+    if len(out) == 65536:
+        proc.kill()
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, out.decode(), err.decode()
 
 
 # ------------------------------------------------------------------------------ linking
