@@ -98,6 +98,50 @@ def test_sin_cos_beyond_the_reduction_are_libm(lib):
         np.testing.assert_array_equal(_call(lib, f"k_{fn}", x), _call(lib, f"m_{fn}", x))
 
 
+HUGE = r"""#include <math.h>
+#include <stdio.h>
+{kernels}
+/* every double class beyond the exact reduction: libm's result, and no undefined
+ * behaviour (x 2/pi was cast to int before the range check) */
+int main(void) {{
+  static const double x[] = {{1e300, -1e300, 1e19, -1e19, 4e9, 2147483648.0 * 1.5707963267948966,
+                             823549.7, -823549.7, 1e308, 1.7976931348623157e308, 1e22, 3e6
+#ifndef __FAST_MATH__
+                             , INFINITY, -INFINITY, NAN
+#endif
+  }};
+  unsigned i, bad = 0;
+  for (i = 0; i < sizeof x / sizeof x[0]; ++i) {{
+    double s = servogen_sin(x[i]), c = servogen_cos(x[i]);
+    if (!(s == sin(x[i]) || (isnan(s) && isnan(sin(x[i]))))) bad++;
+    if (!(c == cos(x[i]) || (isnan(c) && isnan(cos(x[i]))))) bad++;
+  }}
+  printf("%u\n", bad);
+  return bad != 0;
+}}
+"""
+
+
+@pytest.mark.parametrize("flags", [("-O2",), ("-O2", "-ffast-math")])
+def test_huge_arguments_are_defined_behaviour(tmp_path, flags):
+    """Built with -fsanitize=float-cast-overflow (which gcc's -fsanitize=undefined leaves
+    out): huge, infinite and NaN arguments go to libm without a cast out of int's range."""
+    from servogen.export.c_code import find_compiler
+
+    src, exe = tmp_path / "huge.c", tmp_path / "huge"
+    src.write_text(HUGE.format(kernels=c_math.kernels({"sin", "cos"})))
+    cmd = [find_compiler(), "-std=c99", *flags, "-Wall", "-Wextra", "-Werror", "-pedantic",
+           "-fsanitize=undefined,float-cast-overflow", "-fno-sanitize-recover=all", "-o",
+           str(exe), str(src), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0 and "ubsan" in proc.stderr.lower():
+        pytest.skip("the compiler cannot link the undefined-behaviour sanitizer here")
+    assert proc.returncode == 0, proc.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
+    assert "runtime error" not in run.stderr, run.stderr
+    assert run.returncode == 0 and run.stdout.strip() == "0", (run.stdout, run.stderr)
+
+
 def test_sin_and_cos_of_one_argument_inline_together(lib):
     """sin and cos of the same argument in one expression (the kernels merged by the
     compiler) give the same doubles as each alone."""

@@ -15,7 +15,9 @@ exported controller) therefore calls ``servogen_sin``, ``servogen_cos`` and
   preserved."), the sine's and the cosine's evaluated side by side in one SSE2 register
   where there is one, the quadrant picked by two selects (no table lookup). ``sin`` and ``cos`` of
   one argument share all of it once inlined, so a joint's pair costs less than one libm
-  call. Larger ``|x|``, infinities and NaN go to libm.
+  call. Larger ``|x|``, infinities and NaN go to libm: ``|x|`` is checked first, before
+  ``x 2/pi`` is converted to ``int``, so every double is defined behaviour (the tests
+  build with ``-fsanitize=float-cast-overflow``), and the results are libm's there.
 - ``tanh``: ``±1`` above 19.1 (where ``1 - 2 exp(-2|x|)`` rounds to 1),
   ``(1 - e)/(1 + e)``, ``e = exp(-2|x|)``, above 0.625, Cephes' rational approximation below (S. L. Moshier, the form SciPy ships under BSD terms).
 
@@ -47,7 +49,7 @@ _PREAMBLE = r"""
  * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
  * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
  * freely granted, provided that this notice is preserved), quadrant by selects;
- * larger |x|, inf and NaN call libm. tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * larger |x|, inf and NaN call libm (checked before any cast to int). tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
  * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
  * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
 """
