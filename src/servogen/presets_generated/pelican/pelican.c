@@ -51,7 +51,7 @@ extern "C" {
  * fdlibm's kernels on [-pi/4, pi/4] (FreeBSD k_sin.c, k_cos.c: Copyright (C) 1993 by Sun
  * Microsystems, Inc. Permission to use, copy, modify, and distribute this software is
  * freely granted, provided that this notice is preserved), quadrant by selects;
- * larger |x|, inf and NaN call libm. tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
+ * larger |x|, inf and NaN call libm (checked before any cast to int). tanh: +-1 above 19.1, (1-e)/(1+e), e = exp(-2|x|), above 0.625,
  * Cephes' rational form below (S. L. Moshier). Within 2 ulp of glibc.
  * Define SERVOGEN_LIBM to call libm's sin, cos and tanh instead. */
 #ifdef SERVOGEN_LIBM
@@ -75,13 +75,19 @@ extern "C" {
 /* x = n pi/2 + r, |r| <= pi/4 (a hair more at the rounding edge): sin r and cos r by
  * fdlibm's polynomials, both in one pass (sin r = r + r z P_s(z), cos r = 1 - z/2 + z^2
  * P_c(z), z = r^2, each P as lo(z) + z^3 hi(z): the two evaluated side by side in one SSE2
- * register where there is one), n, and whether |x| is in the exact range */
+ * register where there is one), n, and 1; 0 (and nothing computed) when |x| is beyond the
+ * exact range */
 SERVOGEN_INLINE int servogen_sincos_kernels(double x, double* s, double* c, int* n) {
   const double invpio2 = 6.36619772367581382433e-01;
   const double pio2_1 = 1.57079632673412561417e+00;   /* first 33 bits of pi/2 */
   const double pio2_2 = 6.07710050630396597660e-11;   /* next 33 bits */
   const double pio2_3 = 2.02226624871116645580e-21;   /* next 33 bits */
   const double pio2_3t = 8.47842766036889956997e-32;  /* the rest */
+  if (!(fabs(x) <= 823549.6)) {   /* beyond the exact reduction, inf, NaN: the caller calls */
+    *s = *c = x;                   /* libm. Checked before x 2/pi is cast to int (undefined */
+    *n = 0;                        /* behaviour for a huge x) */
+    return 0;
+  }
 #ifdef __FAST_MATH__
   int k = (int)(x * invpio2 + copysign(0.5, x));      /* the rounding trick below needs IEEE order */
   double fn = (double)k;
@@ -112,7 +118,7 @@ SERVOGEN_INLINE int servogen_sincos_kernels(double x, double* s, double* c, int*
   *s = x == 0.0 ? x : r + ts;   /* keeps the sign of a zero */
   *c = one_hz + (((1.0 - one_hz) - hz) + tc);
   *n = k;
-  return fabs(x) <= 823549.6;
+  return 1;
 }
 /* a if n is even, else b; negated if bit 1 of m is set (selects, not a table: a lookup
  * through memory puts a store and a load on the chain of every sincos) */
