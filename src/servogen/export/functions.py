@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
+from servogen.export.derivatives import forward_dynamics_derivatives, inverse_dynamics_derivatives
 from servogen.export.linalg import ldl_solve
 from servogen.export.reciprocals import shared_reciprocals
 from servogen.export.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
@@ -45,6 +46,14 @@ SIGNATURES: tuple[Signature, ...] = (
               "tau = Y(q, qd, qdd) theta, by the recursion in the base parameters"),
     Signature("forward_dynamics_theta", ("q", "qd", "tau", "theta"), ("qdd",),
               "qdd = H(theta)^-1 (tau - bias(theta)), in the base parameters"),
+    Signature("inverse_dynamics_derivatives", ("q", "qd", "qdd", "pi"), ("dtau_dq", "dtau_dqd"),
+              "partial derivatives of inverse_dynamics (d tau/d qdd = H is inertia)"),
+    Signature("inverse_dynamics_derivatives_theta", ("q", "qd", "qdd", "theta"), ("dtau_dq", "dtau_dqd"),
+              "partial derivatives of inverse_dynamics_theta (d tau/d qdd = H(theta))"),
+    Signature("forward_dynamics_derivatives", ("q", "qd", "tau", "pi"), ("dqdd_dq", "dqdd_dqd", "dqdd_dtau"),
+              "partial derivatives of forward_dynamics: -H^-1 d tau/d q, -H^-1 d tau/d qd, H^-1"),
+    Signature("forward_dynamics_derivatives_theta", ("q", "qd", "tau", "theta"), ("dqdd_dq", "dqdd_dqd", "dqdd_dtau"),
+              "partial derivatives of forward_dynamics_theta, in the base parameters"),
     Signature("image", ("q", "cam"), ("y",), "(3) y = alpha_l R_phi (x - o) + [u0, v0]", True),
     Signature("image_jacobian", ("q", "cam"), ("J_img",), "(6) alpha_l R_phi J", True),
     Signature("inertia_y", ("q", "pi", "cam"), ("H_y",), "(12) H_y", True),
@@ -160,6 +169,13 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "base_parameters": ([pi], [beta]),
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
+        # issue 25: AD of the recursion; FD's from it and the LDL^T factor (export/derivatives.py)
+        "inverse_dynamics_derivatives": ([q, qd, qdd, pi], list(inverse_dynamics_derivatives(tau_pi, q, qd))),
+        "inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(inverse_dynamics_derivatives(tau_th, q, qd))),
+        "forward_dynamics_derivatives": ([q, qd, tau, pi], list(
+            forward_dynamics_derivatives(tau_pi, H, bias, q, qd, qdd, tau))),
+        "forward_dynamics_derivatives_theta": ([q, qd, tau, theta], list(
+            forward_dynamics_derivatives(tau_th, H_th, bias_th, q, qd, qdd, tau))),
     }
     if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))

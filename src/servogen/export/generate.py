@@ -23,7 +23,7 @@ from servogen.camera_layout import CAMERA_NAMES
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
 from servogen.export.functions import SIGNATURE, build_functions
 
-GENERATOR_VERSION = 8  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
 
 
 @dataclass

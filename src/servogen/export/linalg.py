@@ -17,6 +17,13 @@ import casadi as ca
 def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
     """``H^-1 b`` by an unrolled LDL^T factorisation of the symmetric positive definite
     ``H`` (no square roots, one division per joint)."""
+    return ldl_substitute(*ldl_factor(H), b)
+
+
+def ldl_factor(H: ca.SX) -> tuple[list, list]:
+    """The unrolled factorisation ``H = L D L^T`` of a symmetric positive definite ``H``:
+    ``L`` as rows of SX entries below the unit diagonal (``L[i][j]``, ``j < i``) and the
+    pivots' inverses ``1/d_j`` (the only divisions)."""
     n = H.shape[0]
     L = [[None] * n for _ in range(n)]
     d, dinv = [None] * n, [None] * n
@@ -26,6 +33,16 @@ def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
         dinv[j] = 1 / d[j]
         for i in range(j + 1, n):
             L[i][j] = (H[i, j] - sum((L[i][k] * v[k] for k in range(j)), ca.SX(0))) * dinv[j]
+    return L, dinv
+
+
+def ldl_substitute(L: list, dinv: list, b: ca.SX) -> ca.SX:
+    """``H^-1 b`` from the factors of :func:`ldl_factor`: forward substitution by ``L``,
+    scaling by ``D^-1``, back substitution by ``L^T``. ``b`` is a vector or a matrix
+    (solved column by column against the one factorisation)."""
+    n = len(dinv)
+    if b.shape[1] != 1:
+        return ca.horzcat(*(ldl_substitute(L, dinv, b[:, k]) for k in range(b.shape[1])))
     y = [None] * n
     for i in range(n):
         y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))

@@ -252,7 +252,8 @@ class Model:
         def evaluate(ins, outs, f=f):
             args = [a if s[1] == 1 else a.reshape(s, order="F") for a, s in zip(ins, shapes_in)]
             res = f(*args)
-            outs[0][:] = np.asarray(res, float).reshape(-1, order="F")
+            for o, r in zip(outs, res if len(outs) > 1 else (res,)):  # several outputs: a tuple
+                o[:] = np.asarray(r, float).reshape(-1, order="F")
 
         return FastFunction(name, shapes_in, shapes_out, evaluate=evaluate)
 

@@ -63,6 +63,7 @@ def lambdified(manifest: dict) -> dict:
     out["inverse_dynamics_theta"] = _lam([q, qd, qdd, th], m.numeric(m.Y) * th)
     out["forward_dynamics_theta"] = lambda q_, qd_, tau_, th_: np.linalg.solve(
         H_th(q_, th_), np.ravel(tau_) - bias_th(q_, qd_, th_).ravel())
+    out.update(_derivatives(m, th, out, H_th))
     if "image" in manifest["functions"]:
         im = ImageModel(m)
         cam, v, a = im.cam, im.v, im.a
@@ -81,3 +82,47 @@ def lambdified(manifest: dict) -> dict:
     if missing:
         raise RuntimeError(f"sympy backend lacks {sorted(missing)}")
     return out
+
+
+def _lazy(build):
+    """A callable that builds its function on the first call."""
+    f = None
+
+    def call(*x):
+        nonlocal f
+        if f is None:
+            f = build()
+        return f(*x)
+
+    return call
+
+
+def _derivatives(m, th, out, H_th) -> dict:
+    """``*_derivatives`` and their ``_theta`` forms: ``d tau/d q``, ``d tau/d q'`` by SymPy
+    differentiation of the Lagrangian ``tau``; the forward dynamics' from them,
+    ``-H^-1 d tau/d x`` at ``q'' = FD(q, q', tau)`` and ``H^-1``, by NumPy (``out`` holds
+    the lambdified ``forward_dynamics``, ``forward_dynamics_theta`` and ``inertia``)."""
+    s = m.sym
+    q, qd, qdd = s.q, s.qd, s.qdd
+
+    def id_derivatives(tau, p):
+        def build():
+            dq = _lam([q, qd, qdd, p], tau.jacobian(q))
+            dqd = _lam([q, qd, qdd, p], tau.jacobian(qd))
+            return lambda *x: (dq(*x), dqd(*x))
+        return _lazy(build)
+
+    def fd_derivatives(did, fd, H):
+        def f(q_, qd_, tau_, p_):
+            dq, dqd = did(q_, qd_, fd(q_, qd_, tau_, p_), p_)
+            Hi = np.linalg.inv(H(q_, p_))
+            return -Hi @ dq, -Hi @ dqd, Hi
+        return f
+
+    d = {"inverse_dynamics_derivatives": id_derivatives(m.in_pi(m.tau), s.pi),
+         "inverse_dynamics_derivatives_theta": id_derivatives(m.numeric(m.Y) * th, th)}
+    d["forward_dynamics_derivatives"] = fd_derivatives(
+        d["inverse_dynamics_derivatives"], out["forward_dynamics"], out["inertia"])
+    d["forward_dynamics_derivatives_theta"] = fd_derivatives(
+        d["inverse_dynamics_derivatives_theta"], out["forward_dynamics_theta"], H_th)
+    return d

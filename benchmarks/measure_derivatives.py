@@ -1,0 +1,120 @@
+"""Operation counts of the ways to generate the dynamics derivatives (issue 25).
+
+    python benchmarks/measure_derivatives.py [--robots puma560 ur5 panda] [--json FILE]
+
+For each robot the contract's own functions are built (``build_functions``) and each
+formulation of the derivatives is written from their SX graphs, then passed through the
+same ``ca.cse`` and shared-reciprocal pass as the generated functions; the table gives
+``n_instructions`` (``n_nodes`` in parentheses):
+
+- inverse dynamics ``(d tau/d q, d tau/d q')``: ``ca.jacobian`` (forward mode over the
+  SX graph, what servogen generates) and reverse mode (``ca.jtimes(..., True)`` with
+  identity seeds);
+- forward dynamics ``(d q''/d q, d q''/d q', d q''/d tau)``: ``ca.jacobian`` of the
+  forward-dynamics graph (AD through the LDLᵀ solve), against ``-H^-1 d ID/d x`` reusing
+  the LDLᵀ factor with ``H^-1`` assembled symmetric and multiplied (what servogen
+  generates, :mod:`servogen.export.derivatives`), or with the factor's substitutions
+  applied column by column to ``-d ID/d x``.
+
+Prints a Markdown table; counts, not tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import casadi as ca
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+
+def finished(name, ins, outs):
+    """``outs`` as a generated function is: dense, ``ca.cse``, shared reciprocals."""
+    from servogen.export.reciprocals import shared_reciprocals
+
+    outs = [ca.cse(ca.densify(e)) for e in outs]
+    return shared_reciprocals(ca.Function(name, ins, outs))
+
+
+def counts(funcs, n):
+    """{formulation: (n_instructions, n_nodes)} from a robot's contract functions."""
+    from servogen.export.derivatives import forward_dynamics_derivatives, ldl_inverse
+    from servogen.export.linalg import ldl_factor, ldl_substitute
+
+    ID, FD, M = funcs["inverse_dynamics"], funcs["forward_dynamics"], funcs["inertia"]
+    q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
+    pi = ca.SX.sym("pi", ID.size1_in(3))
+    t = ID(q, qd, qdd, pi)
+    H = M(q, pi)
+    bias = ID(q, qd, ca.SX.zeros(n), pi)
+    a = FD(q, qd, tau, pi)
+    eye = ca.SX.eye(n)
+    rows = {}
+
+    def put(key, f):
+        rows[key] = (int(f.n_instructions()), int(f.n_nodes()))
+
+    for key, name in (("inverse_dynamics", "inverse_dynamics"), ("forward_dynamics", "forward_dynamics"),
+                      ("inertia", "inertia")):
+        put(key, funcs[name])
+    put("ID: forward mode (ca.jacobian)", finished("d", [q, qd, qdd, pi], [ca.jacobian(t, q), ca.jacobian(t, qd)]))
+    put("ID: reverse mode", finished("d", [q, qd, qdd, pi], [ca.jtimes(t, q, eye, True).T,
+                                                             ca.jtimes(t, qd, eye, True).T]))
+    put("FD: AD of the FD graph", finished("d", [q, qd, tau, pi],
+                                          [ca.jacobian(a, q), ca.jacobian(a, qd), ca.jacobian(a, tau)]))
+    put("FD: -H^-1 dID, symmetric H^-1 (generated)", finished(
+        "d", [q, qd, tau, pi], list(forward_dynamics_derivatives(t, H, bias, q, qd, qdd, tau))))
+    L, dinv = ldl_factor(H)
+    acc = ldl_substitute(L, dinv, tau - bias)
+    dq, dqd = ca.substitute([ca.jacobian(t, q), ca.jacobian(t, qd)], [qdd], [acc])
+    X = ldl_substitute(L, dinv, ca.horzcat(-dq, -dqd, eye))
+    put("FD: -H^-1 dID, substitutions per column", finished(
+        "d", [q, qd, tau, pi], [X[:, :n], X[:, n:2 * n], X[:, 2 * n:]]))
+    Hi = ldl_inverse(L, dinv)
+    put("H^-1 alone (symmetric, from the factor)", finished("d", [q, pi], [Hi]))
+    return rows
+
+
+def robot_functions(name, work):
+    from servogen.derive.recursive import derive_recursive
+    from servogen.export.functions import build_functions
+
+    if name in ("ur5", "panda"):
+        from bench_urdf import ROBOTS, erd_file
+
+        from servogen.robots.urdf import load_urdf
+
+        rel, base, tip, _ = ROBOTS[name]
+        robot = load_urdf(erd_file(rel), base=base, tip=tip, name=name)
+    else:
+        robot = name
+    model = derive_recursive(robot)
+    return build_functions(model)[0], model.n
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="*", default=["puma560", "ur5", "panda"])
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    res = {}
+    for name in a.robots:
+        funcs, n = robot_functions(name, None)
+        res[name] = counts(funcs, n)
+        print(f"  {name}: done", file=sys.stderr, flush=True)
+    keys = list(next(iter(res.values())))
+    print("| function / formulation | " + " | ".join(res) + " |")
+    print("|---|" + "---:|" * len(res))
+    for k in keys:
+        print(f"| {k} | " + " | ".join(f"{res[r][k][0]} ({res[r][k][1]})" for r in res) + " |")
+    if a.json:
+        Path(a.json).write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
