@@ -89,8 +89,11 @@ def test_every_function_agrees_across_backends(models, robot):
                 assert_close(got, ref, f"{robot}.{name} {b} vs casadi (trial {trial})")
             # and the serialised function itself (the m.casadi escape hatch)
             f = ref_model.casadi(name)
-            plain = np.asarray(f(*args)).reshape(ref.shape if ref.ndim == 2 else (-1,), order="F")
-            assert_close(plain.reshape(ref.shape), ref, f"{robot}.{name} casadi.Function vs Model.call")
+            outs = f(*args) if f.n_out() > 1 else (f(*args),)
+            refs = ref if f.n_out() > 1 else (ref,)
+            for o, r in zip(outs, refs):
+                plain = np.asarray(o).reshape(r.shape if r.ndim == 2 else (-1,), order="F")
+                assert_close(plain.reshape(r.shape), r, f"{robot}.{name} casadi.Function vs Model.call")
 
 
 @pytest.mark.parametrize("robot", TWO_LINK)
@@ -103,14 +106,17 @@ def test_fast_path_matches_convenient_call(models, robot):
             f = m.fast(name)
             out = f(*args)
             assert out is f.outputs[0]
-            assert_close(out, m.call(name, *args), f"{robot}.{name} {b}: fast(*args)")
+            want = m.call(name, *args)
+            first = want[0] if len(f.outputs) > 1 else want   # f(*args) returns the first output
+            assert_close(out, first, f"{robot}.{name} {b}: fast(*args)")
             for dst, a in zip(f.inputs, args):
                 dst[:] = a
-            f.outputs[0][...] = np.nan
+            for o in f.outputs:
+                o[...] = np.nan
             assert f() is None
-            assert_close(f.outputs[0], m.call(name, *args), f"{robot}.{name} {b}: f()")
+            assert_close(f.outputs if len(f.outputs) > 1 else f.outputs[0], want, f"{robot}.{name} {b}: f()")
             # lists go through the general copy
-            assert_close(f(*[list(a) for a in args]), m.call(name, *args), f"{robot}.{name} {b}: lists")
+            assert_close(f(*[list(a) for a in args]), first, f"{robot}.{name} {b}: lists")
 
 
 @pytest.mark.parametrize("robot", TWO_LINK)

@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -140,9 +141,9 @@ def test_cli_generates_a_loadable_user_robot(tmp_path, monkeypatch, capsys):
     ref = models["casadi"]
     assert ref.name == "my_arm" and ref.path == folder
     assert Path(models["compiled"].library).is_relative_to(tmp_path / "build")
-    rng = np.random.default_rng(1)
     for name in ref.function_names:
-        for _ in range(2):
+        rng = np.random.default_rng([1, zlib.crc32(name.encode())])  # per function: the draws
+        for _ in range(2):                                           # don't shift as functions are added
             args = []
             for d in man["functions"][name]["inputs"]:
                 r = d["shape"][0]
@@ -155,10 +156,10 @@ def test_cli_generates_a_loadable_user_robot(tmp_path, monkeypatch, capsys):
                 else:
                     v = rng.uniform(-1, 1, r)
                 args.append(v)
-            want = ref.call(name, *args)
+            want = np.asarray(ref.call(name, *args))  # several outputs: stacked
             scale = max(np.max(np.abs(want)), 1e-300)
             for b in ("compiled", "sympy"):
-                got = models[b].call(name, *args)
+                got = np.asarray(models[b].call(name, *args))
                 assert np.max(np.abs(got - want)) <= 1e-12 * scale, f"my_arm.{name} {b} vs casadi"
     # the TOML's cy1 is kept: theta has the MY1 combination
     assert any(t.startswith("MY1") for t in ref.theta_names)
