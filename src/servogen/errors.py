@@ -71,6 +71,12 @@ class CompilerError(ServogenError, RuntimeError):
     """No C compiler, or the compiler failed (the message holds its full output)."""
 
 
+class IdentificationError(ServogenError, ValueError):
+    """Parameter identification or excitation design cannot proceed: bad data (missing
+    columns, mismatched lengths, non-finite values, too few samples), a rank-deficient
+    regressor (the message names the unexcited parameters) or a solver that failed."""
+
+
 class UnsupportedRobotError(ServogenError, ValueError):
     """The robot has no such model (e.g. the image-space model needs a two-joint planar arm)."""
 

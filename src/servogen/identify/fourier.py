@@ -1,0 +1,194 @@
+"""Finite Fourier series joint trajectories (Swevers, Ganseman, Tukel, De Schutter and
+Van Brussel 1997): the excitation reference ``[reference] kind = "fourier"``.
+
+Per joint ``j`` with base (angular) frequency ``w = 2 pi f`` and ``K`` harmonics::
+
+    q_j(t)   = q0_j + sum_k ( a_jk / (w k) sin(w k t) - b_jk / (w k) cos(w k t) )
+    q'_j(t)  =        sum_k ( a_jk cos(w k t) + b_jk sin(w k t) )
+    q''_j(t) =        sum_k ( -a_jk w k sin(w k t) + b_jk w k cos(w k t) )
+
+so the motion is periodic with period ``1/f``, its mean over a period is ``q0`` and the
+coefficients ``a, b`` are velocity amplitudes (rad/s, or m/s for prismatic joints). It
+starts (and, after whole periods, ends) at rest when ``sum_k a_jk = 0`` and
+``sum_k k b_jk = 0`` for every joint.
+
+The trajectory file (TOML)::
+
+    [reference]
+    kind = "fourier"
+    base_frequency = 0.1          # f, Hz
+    duration = 10.0               # s, a whole number of periods 1/f
+    q0 = [0.0, -0.3, ...]         # offsets, one per joint
+    a = [[...K values...], ...]   # one row of K coefficients per joint
+    b = [[...K values...], ...]
+
+    [excitation]                  # optional provenance written by `servogen excite`
+    robot = "puma560"
+    ...
+
+:func:`fourier_reference` is a pure NumPy function of ``t`` and the coefficients; this
+module imports nothing else of servogen but its error class.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from servogen.errors import IdentificationError
+
+KIND = "fourier"
+
+
+def fourier_reference(t, base_frequency, q0, a, b):
+    """Positions, velocities and accelerations of a finite Fourier series.
+
+    Parameters
+    ----------
+    t : float or array_like, shape (N,)
+        Times, s.
+    base_frequency : float
+        ``f`` in Hz (``w = 2 pi f``).
+    q0 : array_like, shape (n,)
+        Offsets (the mean position over one period).
+    a, b : array_like, shape (n, K)
+        Coefficients of ``cos`` and ``sin`` in ``q'`` (velocity amplitudes).
+
+    Returns
+    -------
+    q, qd, qdd : ndarray
+        Shape ``(n,)`` for a scalar ``t``, else ``(N, n)``.
+    """
+    t_arr = np.asarray(t, float)
+    scalar = t_arr.ndim == 0
+    tt = t_arr.reshape(-1)
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    q0 = np.asarray(q0, float).reshape(-1)
+    K = a.shape[1]
+    w = 2.0 * math.pi * float(base_frequency)
+    wk = w * np.arange(1, K + 1)                      # (K,)
+    phase = tt[:, None] * wk[None, :]                 # (N, K)
+    s, c = np.sin(phase), np.cos(phase)
+    q = q0[None, :] + (s / wk) @ a.T - (c / wk) @ b.T
+    qd = c @ a.T + s @ b.T
+    qdd = -(s * wk) @ a.T + (c * wk) @ b.T
+    if scalar:
+        return q[0], qd[0], qdd[0]
+    return q, qd, qdd
+
+
+def fourier_basis(t, base_frequency, K):
+    """The linear maps of :func:`fourier_reference`: ``q = q0 + Pq [a; b]`` per joint.
+
+    Returns ``(Pq, Pv, Pa)``, each of shape ``(N, 2K)``: ``q_j(t) = q0_j + Pq @ [a_j, b_j]``,
+    ``q'_j = Pv @ [a_j, b_j]``, ``q''_j = Pa @ [a_j, b_j]``.
+    """
+    tt = np.asarray(t, float).reshape(-1)
+    wk = 2.0 * math.pi * float(base_frequency) * np.arange(1, K + 1)
+    phase = tt[:, None] * wk[None, :]
+    s, c = np.sin(phase), np.cos(phase)
+    Pq = np.hstack([s / wk, -c / wk])
+    Pv = np.hstack([c, s])
+    Pa = np.hstack([-s * wk, c * wk])
+    return Pq, Pv, Pa
+
+
+@dataclass(frozen=True)
+class FourierReference:
+    """A Fourier-series reference: coefficients, and a call ``q, qd, qdd = ref(t)``."""
+
+    base_frequency: float
+    q0: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    duration: float
+
+    def __post_init__(self):
+        q0 = np.asarray(self.q0, float).reshape(-1)
+        a, b = (np.atleast_2d(np.asarray(x, float)) for x in (self.a, self.b))
+        f, dur = float(self.base_frequency), float(self.duration)
+        if not (math.isfinite(f) and f > 0):
+            raise IdentificationError(f"fourier reference: base_frequency = {f!r} must be a positive number (Hz)")
+        if not (math.isfinite(dur) and dur > 0):
+            raise IdentificationError(f"fourier reference: duration = {dur!r} must be a positive number (s)")
+        if a.shape != b.shape or a.shape[0] != q0.size or a.shape[1] < 1:
+            raise IdentificationError(
+                f"fourier reference: a {a.shape}, b {b.shape} and q0 ({q0.size},) must be "
+                "(n, K), (n, K) and (n,) with K >= 1")
+        if not (np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(q0).all()):
+            raise IdentificationError("fourier reference: a, b and q0 must be finite numbers")
+        object.__setattr__(self, "q0", q0)
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "base_frequency", f)
+        object.__setattr__(self, "duration", dur)
+
+    @property
+    def n(self) -> int:
+        return self.q0.size
+
+    @property
+    def harmonics(self) -> int:
+        return self.a.shape[1]
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.base_frequency
+
+    def __call__(self, t):
+        """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`)."""
+        return fourier_reference(t, self.base_frequency, self.q0, self.a, self.b)
+
+    def sample(self, rate):
+        """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second."""
+        N = int(round(self.duration * float(rate))) + 1
+        t = np.linspace(0.0, self.duration, N)
+        return (t, *self(t))
+
+    def to_dict(self) -> dict:
+        """The ``[reference]`` table."""
+        return {"kind": KIND, "base_frequency": self.base_frequency, "duration": self.duration,
+                "q0": self.q0.tolist(), "a": self.a.tolist(), "b": self.b.tolist()}
+
+
+def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
+    """A :class:`FourierReference` from a ``[reference]`` table."""
+    if not isinstance(d, dict):
+        raise IdentificationError(f"{origin}: [reference] must be a table")
+    kind = d.get("kind")
+    if kind != KIND:
+        raise IdentificationError(f"{origin}: [reference] kind = {kind!r}; expected {KIND!r}")
+    unknown = sorted(set(d) - {"kind", "base_frequency", "duration", "q0", "a", "b"})
+    if unknown:
+        raise IdentificationError(f"{origin}: [reference] unknown key {unknown[0]!r}; allowed: "
+                                  "kind, base_frequency, duration, q0, a, b")
+    missing = [k for k in ("base_frequency", "q0", "a", "b") if k not in d]
+    if missing:
+        raise IdentificationError(f"{origin}: [reference] missing key {missing[0]!r}")
+    try:
+        f = float(d["base_frequency"])
+        return FourierReference(f, np.asarray(d["q0"], float), np.asarray(d["a"], float),
+                                np.asarray(d["b"], float), float(d.get("duration", 1.0 / f)))
+    except IdentificationError as e:
+        raise IdentificationError(f"{origin}: {e}") from None
+    except (TypeError, ValueError) as e:
+        raise IdentificationError(f"{origin}: [reference] values must be numbers and lists of numbers ({e})") from None
+
+
+def read_reference(path) -> FourierReference:
+    """Read a trajectory file written by ``servogen excite``."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise IdentificationError(f"trajectory file {str(p)!r} cannot be read: {e.strerror or e}") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise IdentificationError(f"trajectory file {str(p)!r} is not valid TOML: {e}") from None
+    if "reference" not in data:
+        raise IdentificationError(f"trajectory file {str(p)!r} has no [reference] table")
+    return reference_from_dict(data["reference"], origin=str(p))
