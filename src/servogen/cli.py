@@ -107,6 +107,7 @@ def add_bench_parser(sub):
 
 def build_parser() -> argparse.ArgumentParser:
     from servogen.export.c_controller.cli import add_export_controller_parser
+    from servogen.identify.cli import add_parsers as add_identify_parsers
     from servogen.sim.cli_list import add_list_parser
     from servogen.sim.cli_simulate import add_demo_parser, add_simulate_parser
     from servogen.sweep.cli import add_sweep_parser
@@ -124,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_demo_parser(sub)
     add_notebooks_parser(sub)
     add_bench_parser(sub)
+    add_identify_parsers(sub)
     return p
 
 

@@ -12,16 +12,18 @@ Formats (chosen by the file name):
 
 Units: SI (rad, m, N m, N, s). Samples must be in increasing time.
 
-Missing rates are estimated (**parallel filtering**): when ``qd`` or ``qdd`` is not
-given, every signal that enters the regression (``q``, a given ``qd``, and ``tau``) is
-low-pass filtered with the same zero-phase Butterworth filter (order
+Missing rates are estimated: when ``qd`` or ``qdd`` is not given, ``q`` (and a given
+``qd``) is low-pass filtered with a zero-phase Butterworth filter (order
 :data:`FILTER_ORDER` = 4, forward and backward: ``scipy.signal.sosfiltfilt``, the
 second-order-sections form of ``filtfilt``; cut-off ``cutoff`` Hz, default
 :data:`DEFAULT_CUTOFF`), the rates are central differences of the filtered signals
 (``numpy.gradient``, second order), and ``ceil(fs / (2 cutoff))`` samples are dropped
-at each end (the filter's edge transient). The default 2 Hz suits the default
-excitation (harmonics up to 0.5 Hz): choose 3-5 times the highest frequency of the
-motion. Given ``qd`` and ``qdd`` are used as they are, unfiltered.
+at each end (the filter's edge transient). The torques are kept as measured; the
+regression then applies the same filter to them and to every regressor column
+(*parallel filtering*, :func:`servogen.identify.regressor.build_regression`), which
+removes the noise above the cut-off without biasing the fit. The default 2 Hz suits the
+default excitation (harmonics up to 0.5 Hz): choose 3-5 times the highest frequency of
+the motion. Given ``qd`` and ``qdd`` are used as they are, and nothing is filtered.
 """
 
 from __future__ import annotations
@@ -62,6 +64,13 @@ class JointData:
     @property
     def n(self) -> int:
         return self.q.shape[1]
+
+    def lowpass(self):
+        """The filter applied to the signals (``x -> filtered x`` along axis 0), or None."""
+        if not self.filter:
+            return None
+        fs, fc, order = self.filter["sample_rate_hz"], self.filter["cutoff_hz"], self.filter["order"]
+        return lambda x: zero_phase_lowpass(x, fs, fc, order)
 
     @property
     def sample_rate(self) -> float:
@@ -270,11 +279,12 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
         qdf = zero_phase_lowpass(qd, fs, cutoff, order)
     qddf = np.gradient(qdf, h, axis=0, edge_order=2)
     estimated.append("qdd")
-    tauf = zero_phase_lowpass(tau, fs, cutoff, order)
     s = slice(trim, t.size - trim)
     filt = {"kind": "butterworth zero-phase (sosfiltfilt)", "order": order, "cutoff_hz": cutoff,
-            "sample_rate_hz": fs, "trimmed_samples_per_end": trim, "filtered": ["q", "qd", "tau"]}
-    return JointData(t[s], qf[s], qdf[s], qddf[s], tauf[s], source, tuple(estimated), filt)
+            "sample_rate_hz": fs, "trimmed_samples_per_end": trim,
+            "filtered": ["q", "qd (given)" if "qd" not in estimated else "q before differentiation",
+                         "tau and every regressor column (parallel filtering)"]}
+    return JointData(t[s], qf[s], qdf[s], qddf[s], tau[s], source, tuple(estimated), filt)
 
 
 def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:

@@ -282,7 +282,7 @@ class Regression:
 
 
 def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_V_S,
-                     batched: Batched | None = None) -> Regression:
+                     batched: Batched | None = None, lowpass=None) -> Regression:
     """Stack the base regressor over every sample (one batched call) with the friction
     columns of ``friction``.
 
@@ -293,9 +293,18 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
     friction : sequence of {"viscous", "coulomb", "offset"}
     v_s : float
         Coulomb smoothing velocity (the plant's ``v_s``).
+    lowpass : callable, optional
+        Parallel filtering (``x -> filtered x`` along axis 0, linear): applied to the
+        torques and to every column of ``W`` alike, so ``lowpass(tau) = lowpass(W) x``
+        holds exactly for the true ``x`` whatever the filter does (at the edges, to the
+        sign-like ``tanh(q'/v_s)``, near the cut-off); only the noise is filtered out.
     """
     friction = parse_friction(friction)
     Y = stack_regressor(model, q, qd, qdd, batched)
+    tau = np.asarray(tau, float)
+    if lowpass is not None:
+        Y = np.ascontiguousarray(lowpass(Y))
+        tau = lowpass(tau)
     fv = viscous_theta(model)
     fixed = np.array([] if "viscous" in friction else sorted(fv.values()), int)
     keep = np.array([k for k in range(model.n_theta) if k not in set(fixed.tolist())], int)
@@ -304,5 +313,7 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
         if not (np.isfinite(v_s) and v_s > 0):
             raise IdentificationError(f"v_s = {v_s!r}: the Coulomb smoothing velocity must be a positive number")
         coulomb = np.tanh(np.asarray(qd, float) * (1.0 / v_s))
-    return Regression(Y, np.asarray(tau, float), keep, fixed, friction, float(v_s),
+        if lowpass is not None:
+            coulomb = lowpass(coulomb)
+    return Regression(Y, tau, keep, fixed, friction, float(v_s),
                       tuple(model.theta_names), coulomb)

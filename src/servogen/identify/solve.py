@@ -34,6 +34,7 @@ refined by one step on the residual of the full data.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -259,7 +260,7 @@ def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
 
 
 def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weight=0.0,
-        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, fc0=None, tol=1e-10,
+        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, fc0=None, tol=1e-8,
         max_iter=500, verbose=False) -> Solution:
     """The physically consistent fit (see the module docstring).
 
@@ -372,8 +373,10 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
         cons.append(phi[mi] <= np.broadcast_to(np.asarray(mass_max, float), (layout.n,)))
     prob = cp.Problem(cp.Minimize(obj), cons)
     try:
-        prob.solve(solver=cp.CLARABEL, verbose=verbose, max_iter=max_iter, tol_gap_abs=tol,
-                   tol_gap_rel=tol, tol_feas=tol, tol_ktratio=1e-8)
+        with warnings.catch_warnings():      # "optimal_inaccurate" is reported in the status
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=cp.CLARABEL, verbose=verbose, max_iter=max_iter, tol_gap_abs=tol,
+                       tol_gap_rel=tol, tol_feas=tol, tol_ktratio=1e-8)
     except cp.error.SolverError as e:
         raise IdentificationError(f"the SDP solver (Clarabel) failed: {e}") from None
     status = prob.status

@@ -1,0 +1,59 @@
+"""Synthetic measurements for tests, benchmarks and examples: the torques a robot needs
+to follow a reference, with optional sensor noise.
+
+``tau = inverse_dynamics_theta(q, q', q'', theta) + fc tanh(q'/v_s)`` along the
+reference (the plant's law, :mod:`servogen.sim.plant`), evaluated in one batched call;
+noise: Gaussian, ``noise_q`` rad (or m) on ``q`` and ``noise_tau`` times each joint's
+RMS torque on ``tau``, from a fixed seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from servogen.identify.regressor import DEFAULT_V_S, Batched
+
+
+def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0, noise_tau=0.0,
+            seed=0, duration=None, t0=0.0) -> dict:
+    """Samples of ``reference`` (a callable ``t -> q, qd, qdd``) at ``rate`` Hz.
+
+    Parameters
+    ----------
+    model : servogen model
+    reference : FourierReference or callable
+    rate : float
+        Samples per second.
+    pi : array_like, optional
+        True physical parameters (default ``model.pi_nominal``); their ``fc`` drive the
+        Coulomb term.
+    noise_q : float
+        Standard deviation of the position noise.
+    noise_tau : float
+        Standard deviation of the torque noise relative to each joint's RMS torque.
+    duration : float, optional
+        Default ``reference.duration``.
+
+    Returns
+    -------
+    dict
+        ``t, q, qd, qdd, tau`` (noisy ``q`` and ``tau``; ``qd, qdd`` exact), and
+        ``tau_true``, ``q_true``, ``sigma_tau`` (per joint).
+    """
+    dur = float(getattr(reference, "duration", 0.0) if duration is None else duration)
+    N = int(round(dur * float(rate))) + 1
+    t = t0 + np.arange(N) / float(rate)
+    q, qd, qdd = reference(t)
+    pi = np.asarray(model.pi_nominal if pi is None else pi, float)
+    theta = model.base_parameters(pi)
+    per = model.n_pi // model.n
+    fields = [nm[:-1] for nm in model.pi_names[:per]]
+    fc = pi.reshape(model.n, per)[:, fields.index("fc")] if "fc" in fields else np.zeros(model.n)
+    f = Batched(model, "inverse_dynamics_theta")
+    tau = f(q, qd, qdd, np.broadcast_to(theta, (N, theta.size))) + fc * np.tanh(qd * (1.0 / v_s))
+    rng = np.random.default_rng(seed)
+    sigma_tau = noise_tau * np.sqrt((tau * tau).mean(axis=0))
+    qn = q + noise_q * rng.standard_normal(q.shape) if noise_q else q.copy()
+    taun = tau + sigma_tau * rng.standard_normal(tau.shape) if noise_tau else tau.copy()
+    return {"t": t, "q": qn, "qd": qd, "qdd": qdd, "tau": taun, "tau_true": tau, "q_true": q,
+            "sigma_tau": sigma_tau}
