@@ -37,8 +37,6 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
               "tracker")
 
 
-
-
 def build_parser() -> argparse.ArgumentParser:
     from servogen.cli.export_controller import add_export_controller_parser
     from servogen.cli.generate import add_generate_parser
