@@ -40,6 +40,7 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
 def build_parser() -> argparse.ArgumentParser:
     from servogen.cli.export_controller import add_export_controller_parser
     from servogen.cli.generate import add_generate_parser
+    from servogen.cli.identify import add_parsers as add_identify_parsers
     from servogen.cli.listing import add_list_parser
     from servogen.cli.simulate import add_demo_parser, add_simulate_parser
     from servogen.cli.sweep import add_sweep_parser
@@ -55,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_export_controller_parser(sub)
     add_demo_parser(sub)
+    add_identify_parsers(sub)
     return p
 
 

@@ -15,11 +15,11 @@ from servogen.errors import IdentificationError
 
 
 def _excite(args) -> int:
-    import servogen
+    from servogen.model.loader import load
     from servogen.identify.excitation import design_excitation, write_excitation
     from servogen.identify.limits import resolve_limits
 
-    model = servogen.load(args.robot)
+    model = load(args.robot)
     limits = resolve_limits(model, urdf=args.urdf, q_min=args.q_min, q_max=args.q_max,
                             qd_max=args.qd_max, qdd_max=args.qdd_max, tau_max=args.tau_max)
     t0 = time.perf_counter()
@@ -80,10 +80,10 @@ def _floats(text, what):
 
 
 def _identify(args) -> int:
-    import servogen
+    from servogen.model.loader import load
     from servogen.identify.pipeline import format_summary, identify, write_outputs
 
-    model = servogen.load(args.robot)
+    model = load(args.robot)
     res = identify(model, args.data, method=args.method, friction=args.friction, v_s=args.v_s,
                    cutoff=args.cutoff, validate=args.validate, prior_weight=args.prior_weight,
                    mass_min=_floats(args.mass_min, "--mass-min"), mass_max=_floats(args.mass_max, "--mass-max"),
