@@ -5,14 +5,48 @@
 ``FileNotFoundError`` or ``RuntimeError`` where that helps callers who catch the builtin.
 Every message says what was wrong, with the value and where it came from, and what to do.
 
+A run's outcome is a :class:`Status` (``"ok"``, ``"interrupted"``, ``"diverged"``...):
+each error class that ends a run carries its status (the class attribute ``status``) and
+:func:`status_of` reads it off any exception — the one place that decides a status.
+
 This module imports nothing from servogen (everything else may import it).
 """
 
 from __future__ import annotations
 
+import enum
+
+
+class Status(enum.StrEnum):
+    """How a run ended (a ``str``: ``Status.OK == "ok"``; the value is what results record).
+
+    ``ok`` ran to the end; ``interrupted`` stopped by a stop request (SIGINT, SIGTERM),
+    its samples kept; ``diverged`` the image beyond its bound; ``non-finite`` a NaN or
+    infinite torque, plant state or measurement; ``singular`` a configuration at or near
+    the singularity (or a start outside the reach, or a trajectory leaving the workspace);
+    ``lost`` the rendered camera lost the marker; ``error`` anything else.
+    """
+
+    OK = "ok"
+    INTERRUPTED = "interrupted"
+    DIVERGED = "diverged"
+    NON_FINITE = "non-finite"
+    SINGULAR = "singular"
+    LOST = "lost"
+    ERROR = "error"
+
 
 class ServogenError(Exception):
     """Root of every error servogen raises on purpose."""
+
+    status = Status.ERROR  # the status of a run this error ends
+
+
+def status_of(exc) -> Status:
+    """The :class:`Status` of a run ended by ``exc`` (any exception: ``error`` unless its
+    class carries another ``status``)."""
+    st = getattr(type(exc), "status", None)
+    return st if isinstance(st, Status) else Status.ERROR
 
 
 # -- inputs: files, descriptions, scenarios, gains --------------------------------------
@@ -85,6 +119,8 @@ class SingularConfigurationError(ServogenError, ValueError):
     """A configuration at or near the singularity ``det J = 0`` (``index``, ``t``, ``q``:
     where it was met, when known)."""
 
+    status = Status.SINGULAR
+
     def __init__(self, message, index=None, t=None, q=None):
         super().__init__(message)
         self.index, self.t, self.q = index, t, q
@@ -93,9 +129,13 @@ class SingularConfigurationError(ServogenError, ValueError):
 class UnreachableError(ServogenError, ValueError):
     """An image point whose robot-plane point lies outside the arm's reach."""
 
+    status = Status.SINGULAR
+
 
 class WorkspaceError(ServogenError, ValueError):
     """The desired trajectory leaves the reachable, non-singular image region."""
+
+    status = Status.SINGULAR
 
     def __init__(self, message, t=None):
         super().__init__(message)
@@ -105,6 +145,8 @@ class WorkspaceError(ServogenError, ValueError):
 class NonFiniteMeasurementError(ServogenError, ValueError):
     """A measurement (``q`` or ``y``) is NaN or infinite."""
 
+    status = Status.NON_FINITE
+
     def __init__(self, message, index=None, t=None, signal=None):
         super().__init__(message)
         self.index, self.t, self.signal = index, t, signal
@@ -113,14 +155,27 @@ class NonFiniteMeasurementError(ServogenError, ValueError):
 class DivergenceError(ServogenError, RuntimeError):
     """The closed loop diverged (the image beyond its bound)."""
 
+    status = Status.DIVERGED
+
 
 class NonFiniteError(DivergenceError):
     """A torque or the plant state became NaN or infinite during a run."""
+
+    status = Status.NON_FINITE
 
 
 class MarkerLostError(DivergenceError):
     """The rendered camera's frame shows no marker: the run ends with status ``lost``,
     keeping its samples."""
+
+    status = Status.LOST
+
+
+class StopRequested(ServogenError):
+    """A stop request (SIGINT, SIGTERM) ended work before it had anything to keep (a run's
+    set-up, a sweep's check); work that has results ends with status ``interrupted``."""
+
+    status = Status.INTERRUPTED
 
 
 class RenderingError(ServogenError, RuntimeError):

@@ -19,11 +19,10 @@ import numpy as np
 
 from servogen.errors import (
     DivergenceError,
-    MarkerLostError,
     NonFiniteError,
-    NonFiniteMeasurementError,
     ServogenError,
-    SingularConfigurationError,
+    Status,
+    status_of,
 )
 from servogen.sim.record import Recorder
 from servogen.sim.result import Result, settle_time
@@ -66,29 +65,24 @@ def new_recorder(N, n, controller, record_every, settle, duration, block):
 def end_of_run(e, k, finish):
     """How a run that raised ``e`` at sample ``k`` ends; returns ``(status, message)``.
 
-    The image beyond its bound is ``diverged``; a non-finite torque, plant state or
-    measurement during the run ``non-finite``; a near-singular configuration during the
-    run ``singular`` (the message gives the time and ``q``); the marker lost by a rendered
-    camera ``lost``; each keeps the samples before ``k``. Bad input (a NaN or singular
-    start...) is raised again with the samples so far attached as ``e.result``.
+    The status is the error's (:func:`servogen.errors.status_of`): the image beyond its
+    bound is ``diverged``, a non-finite torque or plant state ``non-finite``, the marker
+    lost by a rendered camera ``lost`` (a :class:`~servogen.errors.DivergenceError`: at
+    any sample); a near-singular configuration (``singular``: the message gives the time
+    and ``q``) or a non-finite measurement (``non-finite``) during the run, ``k > 0``.
+    Each keeps the samples before ``k``. Bad input (a NaN or singular start...) is raised
+    again with the samples so far attached as ``e.result``.
     """
-    if isinstance(e, MarkerLostError):
-        return "lost", str(e)
-    if isinstance(e, NonFiniteError):
-        return "non-finite", str(e)
-    if isinstance(e, DivergenceError):
-        return "diverged", str(e)
-    if k > 0 and isinstance(e, SingularConfigurationError):
-        return "singular", str(e)
-    if k > 0 and isinstance(e, NonFiniteMeasurementError):
-        return "non-finite", str(e)
-    e.result = finish(k, "error", f"{type(e).__name__}: {e}")
+    status = status_of(e)
+    if status is not Status.ERROR and (isinstance(e, DivergenceError) or k > 0):
+        return status, str(e)
+    e.result = finish(k, Status.ERROR, f"{type(e).__name__}: {e}")
     raise e
 
 
 def interrupted(stop, k, T, t0):
     """``(status, message)`` of a run stopped by ``stop`` after ``k`` samples."""
-    return "interrupted", (f"interrupted by {stop.signame or 'a stop request'} at t = "
+    return Status.INTERRUPTED, (f"interrupted by {stop.signame or 'a stop request'} at t = "
                            f"{t0 + (k - 1) * T:.4f} s (after {k} samples)")
 
 
@@ -155,7 +149,7 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     t_, q_, qd_, y_, ym_, yd_, yh_, tau_, th_, sg_, z1_ = (B[k] for k in (
         "t", "q", "qd", "y", "y_meas", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1"))
     center = plant.cam[6:8]
-    status, message, error = "ok", "", None
+    status, message, error = Status.OK, "", None
     bar = progress_bar(progress, N + 1, desc)
     finish = result_maker(rec, meta, duration, T, controller.bounds)
     k = -1

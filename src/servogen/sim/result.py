@@ -29,7 +29,8 @@ class Result:
     ----------
     signals : dict of name -> ndarray, first axis time (at least :data:`REQUIRED`)
     meta : dict, JSON-serialisable description of the run (scenario, bounds, wall time...)
-    status : {"ok", "interrupted", "diverged", "non-finite", "singular", "error"}
+    status : servogen.errors.Status or its value: {"ok", "interrupted", "diverged",
+        "non-finite", "singular", "lost", "error"}
     message : str, why the run stopped early (empty when ``status == "ok"``)
 
     With ``record_every > 1`` the signals hold every n-th sample (and the last);

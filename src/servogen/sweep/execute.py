@@ -30,7 +30,7 @@ import os
 import time
 from pathlib import Path
 
-from servogen.errors import SchedulerError, ServogenError, SweepSpecError
+from servogen.errors import SchedulerError, ServogenError, Status, SweepSpecError, status_of
 
 # scenario keys that only change a run's start, length, measurement or the values of its
 # compiled libraries' inputs (gains, cameras, bounds, true parameters, the circle's values:
@@ -39,8 +39,6 @@ from servogen.errors import SchedulerError, ServogenError, SweepSpecError
 RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "settle",
             "y_bound", "singular_tol", "y0", "measurement", "gains", "camera",
             "camera_nominal", "bounds")
-OUTCOMES = {"SingularConfigurationError": "singular", "UnreachableError": "singular",
-            "WorkspaceError": "singular"}
 
 
 def default_build_dir():
@@ -88,7 +86,7 @@ def check_point(point, build_dir=None):
         run = make_run(_scenario(point), path="runtime", compile=False, progress=False)
         return point.run, None, (int(run.model.n), list(run.meta["theta_names"]))
     except ServogenError as e:
-        if type(e).__name__ in OUTCOMES:
+        if status_of(e) is Status.SINGULAR:  # a run outcome, recorded by the run
             return point.run, None, None
         return point.run, f"{type(e).__name__}: {e}", None
     except (ValueError, TypeError) as e:
@@ -100,7 +98,8 @@ def run_point(point, build_dir=None, checked=False):
 
     Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
     and its metrics so far; a start at the singularity or outside the workspace is
-    ``"singular"``; any other exception is ``"error"`` with ``Type: message``.
+    ``"singular"``; any other exception has its status (:func:`servogen.errors.status_of`,
+    ``"error"`` for most) with ``Type: message``.
     """
     from servogen.sweep.results import metrics_row
 
@@ -109,9 +108,9 @@ def run_point(point, build_dir=None, checked=False):
     try:
         r = _simulate(point, build_dir, checked=checked)
         row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
-        row["status"], row["message"] = r.status, r.message
+        row["status"], row["message"] = str(r.status), r.message
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
-        row["status"] = OUTCOMES.get(type(e).__name__, "error")
+        row["status"] = str(status_of(e))
         row["message"] = f"{type(e).__name__}: {e}"
     row["run_time_s"] = time.perf_counter() - t0
     return row

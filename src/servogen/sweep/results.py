@@ -23,11 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.errors import Status
+
 RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
 PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observation_rms_px")
 TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a row's identity
-STATUSES = ("ok", "diverged", "non-finite", "singular", "lost", "interrupted", "error")
 
 
 def metric_columns(n_joints, theta_names):
@@ -181,7 +182,7 @@ def versions():
 
 def totals(df):
     """Counts of runs by status."""
-    counts = {s: 0 for s in STATUSES}
+    counts = {str(s): 0 for s in Status}
     if len(df):
         for s, n in df["status"].value_counts().items():
             counts[str(s)] = int(n)
