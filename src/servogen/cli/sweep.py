@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from servogen.util.interrupt import interruptible
+
 
 def add_sweep_parser(subparsers):
     """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object."""
@@ -36,9 +38,15 @@ def run_sweep(args, stream=None):
     stream = stream or sys.stdout
     spec = load_sweep(args.spec)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
-    df = sweep(spec, out=out, resume=args.resume, workers=args.workers,
-               scheduler=args.scheduler, progress=False if args.no_progress else None,
-               figures=not args.no_figures)
+    with interruptible() as stop:  # Ctrl-C, SIGTERM: the rows so far kept, one line
+        df = sweep(spec, out=out, resume=args.resume, workers=args.workers,
+                   scheduler=args.scheduler, progress=False if args.no_progress else None,
+                   figures=not args.no_figures, stop=stop)
+    if df.attrs.get("state") == "interrupted":
+        print(f"servogen sweep: interrupted by {stop.signame or 'a stop request'}: "
+              f"{len(df)} of {df.attrs.get('runs', '?')} runs kept in {out}; run the same "
+              "command with --resume to complete it", file=sys.stderr)
+        return stop.exit_code or 130
     doc = read_sweep_json(out) or {}
     tot = doc.get("totals", {})
     tim = doc.get("timings", {})

@@ -12,7 +12,6 @@ shared with the fused loop (:mod:`servogen.sim.fused`). Knows nothing of scenari
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
@@ -26,17 +25,13 @@ from servogen.errors import (
 )
 from servogen.sim.record import Recorder
 from servogen.sim.result import Result, settle_time
+from servogen.util.progress import progress_bar as _progress_bar
 
 
 def progress_bar(enabled, total, desc):
-    """A tqdm bar (``enabled`` None: on a terminal, for runs over 5000 samples), or None."""
-    if enabled is None:
-        enabled = sys.stderr.isatty() and total > 5000
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="sample", unit_scale=True, leave=False)
+    """The samples' bar (:func:`servogen.util.progress.progress_bar`; ``enabled`` None: on a
+    terminal, for runs over 5000 samples), or None."""
+    return _progress_bar(enabled, total, desc, unit="sample", auto_above=5000, leave=False)
 
 
 def begin(controller, plant, measurement, q0, T, N, t0, image=None):

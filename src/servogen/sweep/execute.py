@@ -30,7 +30,14 @@ import os
 import time
 from pathlib import Path
 
-from servogen.errors import SchedulerError, ServogenError, Status, SweepSpecError, status_of
+from servogen.errors import (
+    SchedulerError,
+    ServogenError,
+    Status,
+    StopRequested,
+    SweepSpecError,
+    status_of,
+)
 
 # scenario keys that only change a run's start, length, measurement or the values of its
 # compiled libraries' inputs (gains, cameras, bounds, true parameters, the circle's values:
@@ -42,14 +49,12 @@ RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "se
 
 
 def default_build_dir():
-    """Where a worker keeps compiled libraries: ``$SERVOGEN_BUILD_DIR/sweep`` or the
-    per-user cache (``platformdirs.user_cache_dir("servogen")/sweep``)."""
-    env = os.environ.get("SERVOGEN_BUILD_DIR")
-    if env:
-        return str(Path(env) / "sweep")
-    import platformdirs
+    """Where a worker keeps compiled libraries: ``sweep/`` in the one build folder of
+    :func:`servogen.model.loader.build_root` (``$SERVOGEN_BUILD_DIR``, else the per-user
+    cache's ``build/``)."""
+    from servogen.model.loader import build_root
 
-    return str(Path(platformdirs.user_cache_dir("servogen")) / "sweep")
+    return str(build_root() / "sweep")
 
 
 # ------------------------------------------------------------------ the coupling
@@ -148,6 +153,37 @@ def prepare_point(point, build_dir=None):
 
 
 # ------------------------------------------------------------------ the cluster
+# run in each LocalCluster worker process as it starts (Dask's preload of a script's text):
+# a terminal's Ctrl-C goes to the whole process group, and only the sweep's process is to
+# act on it (it cancels the runs and closes the cluster), not every worker with a traceback
+WORKER_IGNORES_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+POLL_S = 0.1  # how often a wait for the workers looks at the stop request
+
+
+def _honour(stop, what):
+    """Raise :class:`~servogen.errors.StopRequested` when ``stop`` was asked for."""
+    if stop is not None and stop.requested:
+        raise StopRequested(f"interrupted by {stop.signame or 'a stop request'} {what}")
+
+
+def _wait(futures, stop, what):
+    """Wait for every future, looking at ``stop`` every :data:`POLL_S` seconds.
+
+    Raises
+    ------
+    StopRequested
+        the stop was asked for (the futures are cancelled).
+    """
+    pending = list(futures)
+    while pending:
+        if stop is not None and stop.requested:
+            for f in futures:
+                f.cancel()
+            _honour(stop, f"during the sweep's {what}")
+        time.sleep(min(POLL_S, 0.01 * len(pending)))
+        pending = [f for f in pending if not f.done()]
+
+
 @contextlib.contextmanager
 def connect(scheduler=None, workers=None, timeout=5.0):
     """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``), or on a new
@@ -177,7 +213,8 @@ def connect(scheduler=None, workers=None, timeout=5.0):
     if n < 1:
         raise SweepSpecError(f"--workers {workers!r}: need at least one worker")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                           preload=[WORKER_IGNORES_SIGINT])
     client = Client(cluster, set_as_default=False)
     try:
         yield client
@@ -186,9 +223,11 @@ def connect(scheduler=None, workers=None, timeout=5.0):
         cluster.close()
 
 
-def _wait_workers(client, timeout=30.0):
+def _wait_workers(client, timeout=30.0, stop=None):
     t_end = time.monotonic() + timeout
+    _honour(stop, "before the sweep's check")
     while not client.scheduler_info().get("workers"):
+        _honour(stop, "while waiting for a worker")
         if time.monotonic() > t_end:
             raise SchedulerError(f"the Dask scheduler at {client.scheduler.address} has no "
                                  f"worker after {timeout:g} s; start one with `dask worker "
@@ -196,7 +235,7 @@ def _wait_workers(client, timeout=30.0):
         time.sleep(0.2)
 
 
-def check(client, points, build_dir=None):
+def check(client, points, build_dir=None, stop=None):
     """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model
     and the set of runs whose set-up passed whole.
 
@@ -204,10 +243,13 @@ def check(client, points, build_dir=None):
     ------
     SweepSpecError
         naming the first bad run's axis values and the problem.
+    StopRequested
+        ``stop`` was asked for.
     """
-    _wait_workers(client)
+    _wait_workers(client, stop=stop)
     info, passed = None, set()
     futures = client.map(check_point, points, build_dir=build_dir, pure=False)
+    _wait(futures, stop, "check")
     results = client.gather(futures)
     by_run = {p.run: p for p in points}
     for run, problem, inf in sorted(results, key=lambda r: r[0]):
@@ -219,27 +261,43 @@ def check(client, points, build_dir=None):
     return info, passed
 
 
-def prepare(client, points, build_dir=None):
-    """Phase 2: compile each distinct library configuration once; returns its count."""
+def prepare(client, points, build_dir=None, stop=None):
+    """Phase 2: compile each distinct library configuration once; returns its count.
+    A ``stop`` raises :class:`~servogen.errors.StopRequested`."""
     first = {}
     for p in points:
         first.setdefault(library_key(p), p)
-    client.gather(client.map(prepare_point, list(first.values()), build_dir=build_dir,
-                             pure=False))
+    futures = client.map(prepare_point, list(first.values()), build_dir=build_dir, pure=False)
+    _wait(futures, stop, "compile")
+    client.gather(futures)
     return len(first)
 
 
-def run_all(client, points, on_row, build_dir=None, checked=()):
+def run_all(client, points, on_row, build_dir=None, checked=(), stop=None):
     """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
-    ``checked``: the runs whose set-up :func:`check` passed whole."""
+    ``checked``: the runs whose set-up :func:`check` passed whole. A ``stop`` (looked at
+    every :data:`POLL_S` s) cancels the runs not finished and returns: the rows given to
+    ``on_row`` are the ones kept. Returns the number of rows."""
     from distributed import as_completed
 
     checked = set(checked)
     futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in checked,
                              pure=False) for p in points]
+    n = 0
     try:
-        for fut in as_completed(futures, loop=client.loop):
-            on_row(fut.result())
+        done = as_completed(futures, loop=client.loop)
+        while not done.is_empty():
+            if stop is not None and stop.requested:
+                client.cancel(futures)
+                break
+            batch = done.next_batch(block=False)
+            if not batch:
+                time.sleep(min(POLL_S, 0.02))
+                continue
+            for fut in batch:
+                on_row(fut.result())
+                n += 1
     finally:
         for f in futures:
             f.release()
+    return n

@@ -9,45 +9,18 @@ runs the points on Dask (:mod:`~servogen.sweep.execute`), appends rows to
 from __future__ import annotations
 
 import contextlib
-import signal
 import sys
-import threading
 import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from servogen.errors import SweepSpecError
-
-
-@contextlib.contextmanager
-def _sigterm_exits():
-    """SIGTERM ends the sweep like Ctrl-C: finished rows are written, the cluster closed."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise SystemExit(128 + signum)
-
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
-def _bar(enabled, total, initial):
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep")
+from servogen.errors import StopRequested, SweepSpecError
+from servogen.util.interrupt import interruptible
+from servogen.util.progress import progress_bar
 
 
 def sweep(spec, client=None, out=None, resume=False, progress=False, workers=None,
-          scheduler=None, figures=False, build_dir=None):
+          scheduler=None, figures=False, build_dir=None, stop=None):
     """Run a sweep and return one row per run (a ``pandas.DataFrame`` sorted by ``run``).
 
     Parameters
@@ -68,6 +41,17 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         With ``out``: draw the figures into ``out/figures/``.
     build_dir : folder for the compiled libraries on the workers (default: each worker's
         user cache, see :func:`servogen.sweep.execute.default_build_dir`)
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked while the sweep waits for its workers (about every 0.1 s); a stop ends it
+        with the rows finished so far written and kept, ``sweep.json``'s state
+        ``interrupted``, no figures, and the rows so far returned (``df.attrs["state"] ==
+        "interrupted"``). Default: the sweep records SIGINT and SIGTERM itself
+        (:func:`servogen.util.interrupt.interruptible`) while it runs.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per run; ``df.attrs["state"]`` is ``"finished"`` or ``"interrupted"``.
 
     Raises
     ------
@@ -120,7 +104,8 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     timings = {"expand_s": t_expand}
     writer = None
     bar = None
-    with _sigterm_exits():
+    own = interruptible() if stop is None else contextlib.nullcontext(stop)
+    with own as stop:
         try:
             if client is None:
                 cm = connect(scheduler, workers)
@@ -131,7 +116,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info, checked = check(cl, todo or points[:1], build_dir)
+                info, checked = check(cl, todo or points[:1], build_dir, stop=stop)
                 timings["check_s"] = time.perf_counter() - t
                 n_joints, theta_names = info or (2, [])
                 sch = schema(axis_values, n_joints, theta_names)
@@ -139,9 +124,10 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                     writer = RunsWriter(out, sch, total=len(points))
                     write_sweep_json(out, doc)
                 t = time.perf_counter()
-                doc["libraries"] = prepare(cl, todo, build_dir) if todo else 0
+                doc["libraries"] = prepare(cl, todo, build_dir, stop=stop) if todo else 0
                 timings["prepare_s"] = time.perf_counter() - t
-                bar = _bar(progress, len(points), len(done))
+                bar = progress_bar(progress, len(points), "sweep", unit="run",
+                                   initial=len(done))
 
                 def on_row(row):
                     nonlocal failures
@@ -154,11 +140,16 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                         bar.update(1)
 
                 t = time.perf_counter()
-                run_all(cl, todo, on_row, build_dir, checked)
+                run_all(cl, todo, on_row, build_dir, checked, stop=stop)
                 timings["runs_s"] = time.perf_counter() - t
-            doc["state"] = "finished"
-        except BaseException:
+            doc["state"] = "interrupted" if stop.requested else "finished"
+        except StopRequested:  # during the check or the prepare: no row yet
             doc["state"] = "interrupted"
+        except (KeyboardInterrupt, SystemExit):  # a second stop request: at once
+            doc["state"] = "interrupted"
+            raise
+        except BaseException:
+            doc["state"] = "failed"
             raise
         finally:
             if bar is not None:
@@ -167,20 +158,29 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                 writer.flush()
             if out is not None and "engine" in doc:
                 timings["total_s"] = time.perf_counter() - t_start
+                if stop.requested:
+                    doc["stopped_by"] = stop.signame or "a stop request"
                 _finish_doc(doc, timings, rows, out)
                 write_sweep_json(out, doc)
+    interrupted = doc["state"] == "interrupted"
     if out is not None:
         df = read_runs(out)
-        if figures:
+        if figures and not interrupted:
             from servogen.sweep.figures import plot_sweep
 
             plot_sweep(df, spec, out / "figures")
+    elif not rows:
+        import pandas as pd
+
+        df = pd.DataFrame()
     else:
         import pyarrow as pa
 
         df = pa.Table.from_pylist([{k: r.get(k) for k in sch.names} for r in rows],
                                   schema=sch).to_pandas()
         df = df.sort_values("run", kind="stable").reset_index(drop=True)
+    df.attrs["state"] = doc["state"]
+    df.attrs["runs"] = len(points)
     return df
 
 
