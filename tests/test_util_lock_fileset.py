@@ -113,3 +113,37 @@ def test_file_names_are_plain(tmp_path):
     with pytest.raises(ValueError):
         with file_set(tmp_path, "summary.json") as fs:
             fs.path("../escape.txt")
+
+
+def test_file_set_with_a_sub_folder(tmp_path):
+    with file_set(tmp_path, "summary.json") as fs:
+        fs.path("figures/image.png").write_text("1")
+        fs.path("figures/old.png").write_text("x")
+        fs.path("summary.json").write_text("{}")
+    assert (tmp_path / "figures" / "image.png").read_text() == "1"
+    with file_set(tmp_path, "summary.json") as fs:
+        fs.path("figures/image.png").write_text("2")
+        fs.path("summary.json").write_text("{}")
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["image.png"]
+    assert (tmp_path / "figures" / "image.png").read_text() == "2"
+    with file_set(tmp_path, "summary.json") as fs:  # a set without figures: none left
+        fs.path("summary.json").write_text("{}")
+    assert not (tmp_path / "figures").exists()
+
+
+def test_file_set_sub_folder_is_never_a_symlink(tmp_path):
+    victim = tmp_path / "elsewhere"
+    victim.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "figures").symlink_to(victim)
+    with pytest.raises(OutputError, match="symbolic link"):
+        with file_set(out, "summary.json") as fs:
+            fs.path("figures/image.png").write_text("1")
+            fs.path("summary.json").write_text("{}")
+    assert list(victim.iterdir()) == []
+    assert not list(out.glob(".partial-*"))
+    for bad in ("a/b/c.png", "../x.png", "figures/..", "/abs.png"):
+        with pytest.raises(ValueError):
+            with file_set(out, "summary.json") as fs:
+                fs.path(bad)

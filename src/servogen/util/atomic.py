@@ -116,7 +116,9 @@ class FileSet:
     Writers write into a staging folder ``folder/.partial-<pid>-<token>/`` (by name:
     :meth:`path`); :meth:`commit` removes the previous set's ``manifest`` first, moves
     the staged files in (each rename atomic), removes what the previous set had and this
-    one has not, and renames the ``manifest`` last. A process killed at any moment leaves
+    one has not, and renames the ``manifest`` last. A name is a plain file name or
+    ``sub/name`` (one sub-folder, e.g. ``figures/image.png``; never through a symbolic
+    link). A process killed at any moment leaves
     either the old set with its manifest, or files without a manifest (an incomplete set
     that readers refuse), never a manifest beside another run's files; the staging folder
     it leaves is removed by the next :func:`file_set` in that folder.
@@ -133,19 +135,36 @@ class FileSet:
         self.names = []
 
     def path(self, name) -> Path:
-        """Where the writer of ``name`` (a plain file name) writes it before the commit."""
+        """Where the writer of ``name`` writes it before the commit: a plain file name, or
+        ``sub/name`` (one plain sub-folder, such as ``figures/image.png``)."""
         name = str(name)
-        if not name or "/" in name or name in (".", "..") or name.startswith(".partial-"):
-            raise ValueError(f"FileSet: {name!r} is not a plain file name")
+        if not _set_name(name):
+            raise ValueError(f"FileSet: {name!r} is not a plain file name (or sub/name)")
         if name not in self.names:
             self.names.append(name)
-        return self.staging / name
+        p = self.staging / name
+        if "/" in name:
+            p.parent.mkdir(exist_ok=True)
+        return p
 
     def _previous(self):
         with contextlib.suppress(OSError, UnicodeDecodeError):
             return [n for n in (self.folder / SET_LIST).read_text().splitlines()
-                    if n and "/" not in n and n not in (".", "..")]
+                    if _set_name(n)]
         return []
+
+    def _subfolder(self, name):
+        """Create ``folder/sub`` for ``sub/name`` (never through a symbolic link)."""
+        if "/" not in name:
+            return
+        sub = self.folder / name.split("/")[0]
+        if sub.is_symlink():
+            raise OutputError(f"{sub} is a symbolic link: servogen does not write through it; "
+                              "remove it")
+        try:
+            sub.mkdir(exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"cannot write into {sub}: {e.strerror or e}") from None
 
     def commit(self):
         """Move the staged files into the folder, the manifest last."""
@@ -159,11 +178,17 @@ class FileSet:
             os.unlink(self.folder / self.manifest)  # the old set is no longer complete
         for n in written:
             if n != self.manifest:
+                self._subfolder(n)
                 _commit(self.staging / n, self.folder / n)
         for n in previous:
-            if n not in written:
-                with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+            if n not in written and not (self.folder / n.split("/")[0]).is_symlink():
+                with contextlib.suppress(FileNotFoundError, IsADirectoryError,
+                                         NotADirectoryError):
                     os.unlink(self.folder / n)
+        now = {n.split("/")[0] for n in written if "/" in n}
+        for sub in {n.split("/")[0] for n in previous if "/" in n} - now:
+            with contextlib.suppress(OSError):  # the previous set's sub-folder, if empty
+                (self.folder / sub).rmdir()
         write_text(self.folder / SET_LIST, "".join(n + "\n" for n in written))
         _commit(self.staging / self.manifest, self.folder / self.manifest)
         self.discard()
@@ -173,6 +198,17 @@ class FileSet:
         import shutil
 
         shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def _plain(part: str) -> bool:
+    return bool(part) and "/" not in part and "\\" not in part and part not in (".", "..") \
+        and not part.startswith(".partial-")
+
+
+def _set_name(name: str) -> bool:
+    """A name a :class:`FileSet` takes: ``name`` or ``sub/name``, each part plain."""
+    parts = name.split("/")
+    return len(parts) <= 2 and all(_plain(p) for p in parts) and parts[0] != SET_LIST
 
 
 def _alive(pid: int) -> bool:
@@ -223,4 +259,7 @@ def file_set(folder, manifest):
     except BaseException:
         fs.discard()
         raise
-    fs.commit()
+    try:
+        fs.commit()
+    finally:
+        fs.discard()  # after a failed commit too (a commit discards it itself)
