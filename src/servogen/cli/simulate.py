@@ -127,7 +127,7 @@ def run_simulate(args, stream=None):
         try:
             run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress",
                                                                          False) else None,
-                           build_dir=str(out / "build"), **over)
+                           **over)
             result = execute(run, stop=stop)
         except ServogenError:
             if stop.requested:  # e.g. Ctrl-C also stopped the C compiler during set-up

@@ -36,7 +36,7 @@ class PlantSpec:
     pi_true : tuple or None, the true physical parameters (None: nominal)
     disturbance : callable ``d(t, q, qd)`` or None
     compile : bool, compile generated functions to C
-    build_dir : Path, where compiled code goes
+    build_dir : Path or None, where compiled code goes (None: the per-user cache)
     robot : str, the scenario's robot (preset, generated folder or description file)
     options : dict, the other keys of ``[plant]`` (engine-specific)
     """
@@ -51,9 +51,19 @@ class PlantSpec:
     pi_true: tuple | None = None
     disturbance: object = None
     compile: bool = False
-    build_dir: Path = Path("build")
+    build_dir: Path | None = None  # None: the per-user cache (servogen.model.loader.build_root)
     robot: str = ""
     options: dict = field(default_factory=dict)
+
+
+def _build_dir(build_dir):
+    """``build_dir``, or the per-user cache's ``sim`` folder when None: compiled code never
+    goes into the working folder or a results folder."""
+    if build_dir is not None:
+        return Path(build_dir)
+    from servogen.model.loader import build_root
+
+    return build_root() / "sim"
 
 
 def _servogen_plant(spec):
@@ -66,7 +76,7 @@ def _servogen_plant(spec):
     return Plant(spec.model, spec.camera, pi_true=spec.pi_true, v_s=spec.v_s,
                  disturbance=spec.disturbance, T=spec.T, substeps=spec.substeps,
                  integrator=spec.integrator, compile=spec.compile,
-                 build_dir=str(Path(spec.build_dir) / "plant"))
+                 build_dir=str(_build_dir(spec.build_dir) / "plant"))
 
 
 def _mujoco_plant(spec):

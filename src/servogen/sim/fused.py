@@ -228,9 +228,10 @@ def compiled_fused(controller, plant, chunk, build_dir, ring=0):
 
 def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
               y_bound=1e4, meta=None, desc="simulate", chunk=1000, compile=False,
-              build_dir="build", record_every=1, settle=None, stop=None):
+              build_dir=None, record_every=1, settle=None, stop=None):
     """:func:`servogen.sim.loop.run_closed_loop` evaluating ``chunk`` samples per call of
-    :func:`fused_function` (compiled to C into ``build_dir/fused`` with ``compile``).
+    :func:`fused_function` (compiled to C into ``build_dir/fused`` with ``compile``;
+    ``build_dir`` None: ``sim`` in the per-user cache).
 
     Only one chunk of states and records is held at a time: the
     :class:`~servogen.sim.record.Recorder` keeps every ``record_every``-th sample and
@@ -245,6 +246,10 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     held = None if getattr(measurement, "additive", False) else held_frames(measurement)
     ring = ring_size(*held.frame_samples(T)) if held is not None else 0
     if compile:
+        if build_dir is None:
+            from servogen.model.loader import build_root
+
+            build_dir = build_root() / "sim"
         F, image = compiled_fused(controller, plant, chunk, build_dir, ring)
     else:
         F, image = fused_function(controller, plant, chunk, ring), image_function(plant)

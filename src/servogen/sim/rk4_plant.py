@@ -92,11 +92,12 @@ class Plant:
     T : float, control sample time; substeps : RK4 substeps per sample
     integrator : {"rk4", "solve_ivp"}; ``solve_ivp`` uses RK45 with ``rtol``/``atol``
     compile : bool, generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``
+        (None: ``sim/plant`` in the per-user cache, :func:`servogen.model.loader.build_root`)
     """
 
     def __init__(self, model, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
                  substeps=10, integrator="rk4", rtol=1e-9, atol=1e-11, compile=False,
-                 build_dir="build/plant_step"):
+                 build_dir=None):
         self.model = model
         self.camera = camera
         self.n = model.n
@@ -134,6 +135,10 @@ class Plant:
                               "substeps": self.substeps, "v_s": repr(self.v_s),
                               "source": source_hash(("servogen.sim.rk4_plant",
                                                      "servogen.codegen.compile"))})
+                if build_dir is None:
+                    from servogen.model.loader import build_root
+
+                    build_dir = build_root() / "sim" / "plant"
                 self.plant_step = cached_function(key, lambda: self.plant_step_sx, build_dir,
                                                   name=f"plant_step_{model.name}")
             self._x_in = np.zeros(2 * self.n)

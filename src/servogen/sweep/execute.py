@@ -28,7 +28,6 @@ import json
 import logging
 import os
 import time
-from pathlib import Path
 
 from servogen.errors import SchedulerError, ServogenError, SweepSpecError
 
@@ -44,14 +43,12 @@ OUTCOMES = {"SingularConfigurationError": "singular", "UnreachableError": "singu
 
 
 def default_build_dir():
-    """Where a worker keeps compiled libraries: ``$SERVOGEN_BUILD_DIR/sweep`` or the
-    per-user cache (``platformdirs.user_cache_dir("servogen")/sweep``)."""
-    env = os.environ.get("SERVOGEN_BUILD_DIR")
-    if env:
-        return str(Path(env) / "sweep")
-    import platformdirs
+    """Where a worker keeps compiled libraries: ``sweep`` in the build folder of the
+    per-user cache (:func:`servogen.model.loader.build_root`: ``$SERVOGEN_BUILD_DIR``, else
+    ``build/`` under ``$SERVOGEN_CACHE`` or ``platformdirs.user_cache_dir("servogen")``)."""
+    from servogen.model.loader import build_root
 
-    return str(Path(platformdirs.user_cache_dir("servogen")) / "sweep")
+    return str(build_root() / "sweep")
 
 
 # ------------------------------------------------------------------ the coupling
