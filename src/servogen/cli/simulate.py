@@ -1,23 +1,28 @@
 """The ``servogen simulate`` and ``servogen demo`` commands (called by ``servogen.cli``).
 
 ``add_simulate_parser(subparsers)`` declares the arguments; ``run_simulate(args)`` checks
-them (finite numbers in range, a writable ``--out``), runs the scenario under
-:func:`servogen.util.interrupt.interruptible` (SIGINT/SIGTERM end the run with status
-``interrupted``, its partial result written, exit code 130/143), writes ``result.npz``,
-``summary.json`` and the figures (atomically), and prints the metrics.
-``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
+them (finite numbers in range, the scenario) before it creates anything, holds the
+output folder's lock (:func:`output_folder`: a second writer gets one line and exit
+code 2), runs the scenario under :func:`servogen.util.interrupt.interruptible`
+(SIGINT/SIGTERM end the run with status ``interrupted``, its partial result written, exit
+code 130/143), writes ``result.npz``, the figures, ``model.xml``, the video and
+``summary.json`` as one set (:func:`servogen.util.atomic.file_set`, ``summary.json``
+last), and prints the metrics. Compiled code goes to the per-user cache, never into the
+output folder. ``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper scenarios.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
 
-from servogen.util.atomic import write_text
 from servogen.errors import OutputError, ServogenError
+from servogen.util.atomic import file_set, write_text
 from servogen.util.interrupt import interruptible
+from servogen.util.lock import LOCK_NAME, folder_lock
 
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
@@ -81,18 +86,47 @@ def add_demo_parser(subparsers):
     return d
 
 
-def prepare_out(out):
-    """Create the output folder; an :class:`OutputError` naming it if that fails."""
+@contextlib.contextmanager
+def output_folder(out, what):
+    """Create the output folder ``out`` (and its missing parents) and hold its lock
+    (:func:`servogen.util.lock.folder_lock`, the owner ``what``) for the block.
+
+    The folders it created are removed again when the block leaves nothing in them but
+    the lock file (a failed or interrupted set-up leaves no empty ``results/<name>/``).
+
+    Raises
+    ------
+    OutputError
+        When the folder cannot be created or written (the message names it), or another
+        process holds its lock.
+    """
     out = Path(out)
+    created, p = [], out
+    while not p.exists() and p != p.parent:
+        created.append(p)
+        p = p.parent
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".servogen-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
-                          "another --out") from None
-    return out
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
+                              "another --out") from None
+        with folder_lock(out, what):
+            yield out
+    finally:
+        if created:
+            _remove_if_empty(out, created)
+
+
+def _remove_if_empty(out, created):
+    """Remove the folders ``created`` (innermost first) if ``out`` holds nothing but its
+    lock file."""
+    with contextlib.suppress(OSError):
+        if any(q.name != LOCK_NAME for q in out.iterdir()):
+            return
+        (out / LOCK_NAME).unlink(missing_ok=True)
+        for q in created:
+            q.rmdir()
 
 
 def _print_metrics(name, result, out, stream):
@@ -121,13 +155,13 @@ def run_simulate(args, stream=None):
                 record_every=getattr(args, "record_every", None))
     check_overrides({k: v for k, v in over.items() if v is not None}, where="command line",
                     option_names=True)
+    scenario = _with_engines(args)  # a typo ends here, before any folder is made
     name = Path(args.scenario).stem
-    out = prepare_out(Path(args.out) if args.out else Path("results") / name)
-    with interruptible() as stop:
+    out = Path(args.out) if args.out else Path("results") / name
+    with output_folder(out, f"servogen simulate {args.scenario}"), interruptible() as stop:
         try:
-            run = make_run(_with_engines(args), progress=False if getattr(args, "no_progress",
-                                                                         False) else None,
-                           **over)
+            run = make_run(scenario, progress=False if getattr(args, "no_progress",
+                                                              False) else None, **over)
             result = execute(run, stop=stop)
         except ServogenError:
             if stop.requested:  # e.g. Ctrl-C also stopped the C compiler during set-up
@@ -135,34 +169,51 @@ def run_simulate(args, stream=None):
                       "nothing written", file=sys.stderr)
                 return stop.exit_code
             raise
-        result.save(out)
-        if hasattr(run.plant, "write_model"):  # the MuJoCo plant: its MJCF next to the results
-            run.plant.write_model(out / "model.xml")
-        if result.status == "interrupted":  # partial results saved: stop now, no figures
+        video = _write_run(result, run, out, figures=not getattr(args, "no_figures", False),
+                           video=getattr(args, "video", False))
+        if result.status == "interrupted":  # partial results saved: no figures
             print(f"servogen simulate: {result.message}; partial results in {out}",
                   file=sys.stderr)
             return stop.exit_code or 130
-        if not getattr(args, "no_figures", False):
-            result.plot(out / "figures")
-        if getattr(args, "video", False):
-            from servogen.sim.video import write_video
-
-            video = write_video(result, run.model, run.camera, out,
-                                pi_true=getattr(run.plant, "pi", None))
+        if video:
             print(f"  video: {video}", file=stream)
     _print_metrics(name, result, out, stream)
     return 0 if result.status == "ok" else 1
 
 
+def _write_run(result, run, out, figures=True, video=False):
+    """Write a run's files into ``out`` as one set, ``summary.json`` last: ``result.npz``,
+    ``model.xml`` (the MuJoCo plant's MJCF), and unless the run was interrupted the
+    figures and the video. Returns the video's path (or None)."""
+    from servogen.sim.result import MANIFEST
+
+    done = result.status != "interrupted"
+    path = None
+    with file_set(out, MANIFEST) as files:
+        result.write(files)
+        if hasattr(run.plant, "write_model"):
+            run.plant.write_model(files.path("model.xml"))
+        if figures and done:
+            result.plot(files=files)
+        if video and done:
+            from servogen.sim.video import write_video
+
+            staged = write_video(result, run.model, run.camera, files.path(MANIFEST).parent,
+                                 pi_true=getattr(run.plant, "pi", None))
+            files.path(staged.name)
+            path = out / staged.name
+    return path
+
+
 def _with_engines(args):
-    """The scenario, with ``--plant`` / ``--camera`` put into ``[plant] engine`` and
-    ``[measurement] camera`` when given."""
-    plant, camera = getattr(args, "plant", None), getattr(args, "camera", None)
-    if plant is None and camera is None:
-        return args.scenario
+    """The scenario (loaded and validated), with ``--plant`` / ``--camera`` put into
+    ``[plant] engine`` and ``[measurement] camera`` when given."""
     from servogen.sim.scenarios import Scenario, load_scenario
 
     sc = load_scenario(args.scenario)
+    plant, camera = getattr(args, "plant", None), getattr(args, "camera", None)
+    if plant is None and camera is None:
+        return sc
     data = sc.copy().data
     if plant is not None:
         data.setdefault("plant", {})["engine"] = plant
@@ -175,25 +226,32 @@ def run_demo(out_dir="results", stream=None, stop=None, **overrides):
     """Run the three paper scenarios; write results and figures under ``out_dir``.
 
     ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
-    ``interrupted`` (saved, no figures) and skips the others.
+    ``interrupted`` (saved, no figures) and skips the others. ``out_dir`` and each run's
+    folder are locked for the whole demo (:func:`output_folder`); each run's files are
+    written as one set (:func:`_write_run`).
     """
-    from servogen.sim.simulation import simulate
+    from servogen.sim.run import make_run
+    from servogen.sim.simulation import execute
 
     stream = stream or sys.stdout
-    out_dir = prepare_out(out_dir)
+    out_dir = Path(out_dir)
     summary = {}
-    for name in PAPER_SCENARIOS:
-        r = simulate(name, stop=stop, **overrides)
-        d = out_dir / name
-        r.save(d)
-        summary[name] = r.metrics()
-        if r.status == "interrupted":
-            print(f"servogen demo: {name}: {r.message}; partial results in {d}",
-                  file=sys.stderr)
-            break
-        r.plot(d / "figures")
-        _print_metrics(name, r, d, stream)
-    write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
+    with contextlib.ExitStack() as held:
+        held.enter_context(output_folder(out_dir, "servogen demo"))
+        for name in PAPER_SCENARIOS:
+            held.enter_context(output_folder(out_dir / name, "servogen demo"))
+        for name in PAPER_SCENARIOS:
+            run = make_run(name, **overrides)
+            r = execute(run, stop=stop)
+            d = out_dir / name
+            _write_run(r, run, d)
+            summary[name] = r.metrics()
+            if r.status == "interrupted":
+                print(f"servogen demo: {name}: {r.message}; partial results in {d}",
+                      file=sys.stderr)
+                break
+            _print_metrics(name, r, d, stream)
+        write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
     if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
         print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
               file=stream)

@@ -12,6 +12,8 @@ from pathlib import Path
 
 from servogen.util.atomic import atomic_path
 
+DPI = 120
+
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
 
 
@@ -125,17 +127,20 @@ _DRAW = {"image": fig_image, "tracking": fig_tracking, "observation": fig_observ
          "path": fig_path, "torques": fig_torques, "theta_hat": fig_theta_hat}
 
 
-def plot_result(result, out_dir=None, which=None, formats=("png", "pdf")):
+def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=None):
     """Draw figures of ``result``; save them into ``out_dir`` when given.
 
     Parameters
     ----------
     which : iterable of names from :data:`FIGURES` (default all)
     formats : file formats to write
+    files : FileSet, optional
+        Write ``figures/<name>.<fmt>`` into this set (:func:`servogen.util.atomic.file_set`)
+        instead of ``out_dir``: the figures appear with the result they show.
 
     Returns
     -------
-    dict name -> list of written paths (``out_dir`` given) or name -> Figure.
+    dict name -> list of written paths (``out_dir`` or ``files`` given) or name -> Figure.
     """
     plt = _plt()
     which = FIGURES if which is None else tuple(which)
@@ -147,16 +152,22 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf")):
         fig = _DRAW[name](result, plt)
         fig.suptitle(_title(result), fontsize="medium")
         fig.tight_layout()
-        if out_dir is None:
+        if out_dir is None and files is None:
             out[name] = fig
             continue
-        d = Path(out_dir)
-        d.mkdir(parents=True, exist_ok=True)
+        if files is None:
+            d = Path(out_dir)
+            d.mkdir(parents=True, exist_ok=True)
         paths = []
         for fmt in formats:
+            if files is not None:
+                p = files.path(f"figures/{name}.{fmt}")
+                fig.savefig(p, dpi=DPI, format=fmt)
+                paths.append(files.folder / "figures" / p.name)
+                continue
             p = d / f"{name}.{fmt}"
             with atomic_path(p) as tmp:  # never a truncated figure
-                fig.savefig(tmp, dpi=120, format=fmt)
+                fig.savefig(tmp, dpi=DPI, format=fmt)
             paths.append(p)
         plt.close(fig)
         out[name] = paths

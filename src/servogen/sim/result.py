@@ -9,8 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from servogen.util.atomic import atomic_write, write_text
-from servogen.errors import OutputError
+from servogen.errors import InputFileError, OutputError
+from servogen.util.atomic import file_set
+
+MANIFEST = "summary.json"
+"""The file a result folder's set is complete with (written last)."""
 
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
 
@@ -109,39 +112,66 @@ class Result:
         return self._summary
 
     # -------------------------------------------------------------- save/load
+    def write(self, files):
+        """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta, the set's
+        manifest) into ``files``, a :class:`servogen.util.atomic.FileSet` whose manifest is
+        ``summary.json`` (the command line adds the figures and the MJCF to the same set)."""
+        doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
+               "meta": self.meta}
+        text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
+        try:
+            with open(files.path("result.npz"), "wb") as f:
+                np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run
+            files.path(MANIFEST).write_text(text, encoding="utf-8")
+        except OSError as e:
+            raise OutputError(f"cannot write the result into {files.folder}: "
+                              f"{e.strerror or e}") from None
+
     def save(self, out_dir):
-        """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta) into
-        ``out_dir``, each atomically (:mod:`servogen.util.atomic`): a killed process leaves
-        the old file or the new one."""
+        """Write ``result.npz`` and ``summary.json`` into ``out_dir`` as one set
+        (:func:`servogen.util.atomic.file_set`, ``summary.json`` last): a killed process
+        leaves the old pair or the new one, or ``result.npz`` without ``summary.json``,
+        which :meth:`load` refuses."""
         out = Path(out_dir)
         try:
             out.mkdir(parents=True, exist_ok=True)
-            doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
-                   "meta": self.meta}
-            text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
-            with atomic_write(out / "result.npz") as f:
-                np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run
-            write_text(out / "summary.json", text)
-        except OutputError:
-            raise
         except OSError as e:
             raise OutputError(f"cannot write the result into {out}: {e.strerror or e}") from None
+        with file_set(out, MANIFEST) as files:
+            self.write(files)
         return out
 
     @classmethod
     def load(cls, out_dir):
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save` (or ``servogen simulate``).
+
+        Raises
+        ------
+        InputFileError
+            When ``out_dir`` holds no complete result: ``summary.json`` (written last) is
+            missing, or a file cannot be read.
+        """
         out = Path(out_dir)
-        with np.load(out / "result.npz") as f:
-            signals = {k: f[k] for k in f.files}
-        doc = json.loads((out / "summary.json").read_text())
+        if not (out / MANIFEST).is_file():
+            if (out / "result.npz").exists():
+                raise InputFileError(
+                    f"{out}: result.npz without summary.json, an incomplete result (its run "
+                    "was stopped while writing, or is writing now); run it again")
+            raise InputFileError(f"{out}: no result here (no summary.json); give the folder "
+                                 "a run wrote (servogen simulate --out)")
+        try:
+            doc = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+            with np.load(out / "result.npz") as f:
+                signals = {k: f[k] for k in f.files}
+        except (OSError, ValueError) as e:
+            raise InputFileError(f"{out}: cannot read the result: {e}") from None
         return cls(signals, doc.get("meta"), doc.get("status", "ok"), doc.get("message", ""))
 
-    def plot(self, out_dir=None, which=None, formats=("png", "pdf")):
+    def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None):
         """Draw the figures (see :func:`servogen.sim.figures.plot_result`)."""
         from servogen.sim.figures import plot_result
 
-        return plot_result(self, out_dir=out_dir, which=which, formats=formats)
+        return plot_result(self, out_dir=out_dir, which=which, formats=formats, files=files)
 
 
 def _jsonable(o):
