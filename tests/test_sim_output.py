@@ -128,3 +128,48 @@ def test_the_demo_writes_each_run_as_a_set(tmp_path, standin_loader):
         assert (tmp_path / name / "figures" / "tracking.png").is_file()
     assert not list(tmp_path.rglob("*.so")) and not (tmp_path / "build").exists()
     assert (tmp_path / "demo-summary.json").is_file()
+
+
+# ------------------------------------------------------------------ misuse (item 4)
+def test_a_robot_description_given_as_the_scenario(tmp_path, monkeypatch, capsys):
+    from importlib import resources
+
+    monkeypatch.chdir(tmp_path)
+    arm = tmp_path / "arm.toml"
+    arm.write_text((resources.files("servogen.robots") / "presets" / "a465_planar.toml")
+                   .read_text())
+    assert main(["simulate", "arm.toml"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "arm.toml is a robot description" in err[0], err
+    assert 'robot = "arm.toml"' in err[0] and "unknown key" not in err[0]
+    (tmp_path / "arm.urdf").write_text("<robot name='a'/>")
+    assert main(["simulate", "arm.urdf"]) == 2
+    assert "servogen generate arm.urdf" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.toml", "arm.urdf"]
+    # the scenario line the message shows works
+    (tmp_path / "s.toml").write_text('robot = "arm.toml"\nduration = 0.05\n')
+    from servogen.sim.scenarios import load_scenario
+
+    assert load_scenario(tmp_path / "s.toml").get("robot") == "arm.toml"
+
+
+def test_the_epilog_does_not_invite_a_robot_file_as_scenario():
+    from servogen.cli import EPILOG
+
+    line = next(ln for ln in EPILOG.splitlines() if "simulate my" in ln)
+    assert "scenario" in line
+
+
+def test_the_law_needs_a_two_joint_planar_arm(tmp_path, capsys):
+    """puma560 under the paper's law: one line naming the law, the robot and what the law
+    needs, before the bounds (which used to fail first, misleadingly)."""
+    sc = tmp_path / "puma.toml"
+    sc.write_text('robot = "puma560"\n')
+    for law in ("adaptive", "nonadaptive"):
+        assert main(["simulate", str(sc), "--law", law, "--no-compile",
+                     "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "UnsupportedRobotError" in err[0], err
+        assert f"the {law} law" in err[0] and "'puma560' is a 6-joint spatial arm" in err[0]
+        assert "two-joint planar arm" in err[0]
+    assert not (tmp_path / "out").exists()

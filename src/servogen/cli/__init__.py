@@ -27,7 +27,9 @@ common commands:
   servogen list                          robot presets, scenarios and sweeps
   servogen generate a465_planar          derive and export a preset into generated/
   servogen simulate paper-circle         run a scenario; results in results/paper-circle/
-  servogen simulate my.toml --duration 5 --path runtime
+  servogen generate my-arm.toml          derive your robot description into generated/
+  servogen simulate my-scenario.toml     a scenario file (its line robot = "my-arm.toml"
+                                         names your robot; docs/scenarios.md)
   servogen demo                          the paper's experiment (three scenarios)
 
 `servogen COMMAND --help` shows a command's options; --debug shows tracebacks."""

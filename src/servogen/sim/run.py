@@ -18,7 +18,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from servogen.errors import BoundsError, ScenarioError
+from servogen.errors import BoundsError, ScenarioError, UnsupportedRobotError
 from servogen.sim.result import settle_time
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
@@ -106,6 +106,27 @@ def resolve_robot(robot, source):
         generate(desc, out)
         return str(out)
     return str(p) if p.exists() else robot
+
+
+def check_law_robot(model, law):
+    """What the paper's image-space law needs of the robot, checked before anything is
+    built: a two-joint planar arm (the image of its target is 2-D and ``J(q)`` square).
+
+    Raises
+    ------
+    UnsupportedRobotError
+        Naming the law, the robot and what the law needs (instead of a shape error, or a
+        :class:`BoundsError` of the robot's parameters, from inside the set-up).
+    """
+    planar, n = getattr(model, "planar", None), getattr(model, "n", None)
+    if planar is None or n is None or (planar and n == 2):
+        return
+    kind = "planar" if planar else "spatial"
+    raise UnsupportedRobotError(
+        f"the {law} law (the paper's, in image space) needs a two-joint planar arm; robot "
+        f"{getattr(model, 'name', '?')!r} is a {n}-joint {kind} arm: choose a two-joint "
+        "planar robot (a465_planar, pelican, or a description with kind = \"planar\" and "
+        "two [[links]])")
 
 
 def load_model(robot, backend):
@@ -233,6 +254,7 @@ def make_run(scenario, **overrides):
     if "backend" not in ov and "backend" not in sc.data and not have_compiler():
         backend = "casadi"  # the default "compiled" needs a C compiler
     model = ov.get("model") or load_model(resolve_robot(get("robot"), sc.source), backend)
+    check_law_robot(model, get("law"))
     cam_sec = sc.section("camera")
     if "phi" in ov:
         cam_sec.pop("phi", None)

@@ -329,4 +329,22 @@ def load_scenario(name_or_path):
         if not path.exists():
             raise ScenarioError(f"no scenario {s!r}: not a file, and not one of the packaged "
                                 f"scenarios {list_scenarios()} (`servogen list` shows them)")
-    return Scenario(read_toml(path), str(path))
+    if path.suffix.lower() in (".urdf", ".xacro"):
+        raise ScenarioError(
+            f"{s} is a URDF robot description, not a scenario: run `servogen generate {s}`, "
+            "then name the model it writes in a scenario's line robot = \"NAME\" "
+            "(docs/scenarios.md)")
+    data = read_toml(path)
+    check_not_robot(data, s)
+    return Scenario(data, str(path))
+
+
+def check_not_robot(data, given):
+    """A :class:`ScenarioError` when the tables ``data`` (of the file ``given``) are a robot
+    description (``[[links]]``, ``kind``) rather than a scenario: the message shows the
+    scenario line that uses the description."""
+    if "links" in data or data.get("kind") in ("planar", "spatial"):
+        raise ScenarioError(
+            f"{given} is a robot description (it has {'[[links]]' if 'links' in data else 'kind'}"
+            f"), not a scenario: a scenario uses it with the line robot = \"{given}\" (every "
+            "other key has a default; docs/scenarios.md)")
