@@ -173,3 +173,28 @@ def test_the_law_needs_a_two_joint_planar_arm(tmp_path, capsys):
         assert f"the {law} law" in err[0] and "'puma560' is a 6-joint spatial arm" in err[0]
         assert "two-joint planar arm" in err[0]
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------ servogen list (item 5)
+def test_list_wraps_whole_descriptions_and_each_scenario_says_what_differs():
+    import io
+
+    from servogen.cli.listing import catalog, run_list
+
+    cat = catalog()
+    scen = dict(cat["scenarios"])
+    assert list(scen)[0] == "paper-circle"
+    assert len(set(scen.values())) == len(scen)  # each its own description
+    assert "45 deg" in scen["paper-circle-45"] and "0.5 rad" in scen["paper-circle-misaligned"]
+    assert "elbow up" in scen["paper-circle-elbow-up"]
+    assert "MuJoCo" in scen["paper-circle-rendered"]
+    pres = dict(cat["presets"])
+    assert pres["pelican"].endswith("Table 5.1 as reimplemented.")  # not cut at a line end
+    out = io.StringIO()
+    run_list(stream=out, width=70)
+    text = out.getvalue()
+    assert all(len(line) <= 70 for line in text.splitlines()), text
+    flat = " ".join(text.split())
+    for rows in cat.values():
+        for name, desc in rows:
+            assert f"{name} {desc}" in flat  # whole, in order, after its name

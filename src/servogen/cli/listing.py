@@ -1,5 +1,5 @@
 """The ``servogen list`` command: the presets, scenarios and sweeps shipped with servogen,
-a line each (called by ``servogen.cli``).
+each with its whole description, wrapped to the terminal (called by ``servogen.cli``).
 
 ``add_list_parser(subparsers)`` declares it; ``run_list(args)`` prints. Reads the
 packaged TOML files only (no model is loaded, nothing is generated).
@@ -7,25 +7,31 @@ packaged TOML files only (no model is loaded, nothing is generated).
 
 from __future__ import annotations
 
+import shutil
 import sys
+import textwrap
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 
 def _summary(path):
-    """A file's one-line description: its ``description`` key, else its first comment."""
+    """A file's description: its ``description`` key, else its first comment paragraph
+    (the leading ``#`` lines up to the first other line), as one line of text."""
     text = Path(path).read_text(encoding="utf-8")
     try:
         desc = tomllib.loads(text).get("description")
     except tomllib.TOMLDecodeError:
         desc = None
     if isinstance(desc, str) and desc.strip():
-        return desc.strip().splitlines()[0]
+        return " ".join(desc.split())
+    para = []
     for line in text.splitlines():
         if line.startswith("#"):
-            return line.lstrip("# ").strip()
-    return ""
+            para.append(line.lstrip("#").strip())
+        elif para or line.strip():
+            break
+    return " ".join(" ".join(para).split())
 
 
 def catalog():
@@ -36,8 +42,9 @@ def catalog():
         d = Path(str(resources.files(pkg) / sub))
         return sorted(d.glob("*.toml")) if d.is_dir() else []
 
+    by_name = lambda paths: sorted(paths, key=lambda p: p.stem)  # paper-circle first
     return {"presets": [(p.stem, _summary(p)) for p in folder("servogen.robots", "presets")],
-            "scenarios": [(p.stem, _summary(p)) for p in sorted(scenario_dir().glob("*.toml"))],
+            "scenarios": [(p.stem, _summary(p)) for p in by_name(scenario_dir().glob("*.toml"))],
             "sweeps": [(p.stem, _summary(p)) for p in folder("servogen.sim", "sweeps")]}
 
 
@@ -51,15 +58,22 @@ def add_list_parser(subparsers):
     return p
 
 
-def run_list(args=None, stream=None):
-    """Print the catalog; returns the exit code 0."""
+def run_list(args=None, stream=None, width=None):
+    """Print the catalog, each description wrapped to ``width`` columns (default the
+    terminal's, at least 60) under its name's column; returns the exit code 0."""
     stream = stream or sys.stdout
+    width = width or max(60, min(shutil.get_terminal_size((100, 24)).columns, 120))
     cat = catalog()
     for kind, use in (("presets", "servogen generate NAME"),
                       ("scenarios", "servogen simulate NAME"), ("sweeps", "servogen sweep NAME")):
         rows = cat[kind]
         print(f"{kind} ({use}):" if rows else f"{kind}: none", file=stream)
-        width = max((len(n) for n, _ in rows), default=0)
-        for name, line in rows:
-            print(f"  {name:<{width}}  {line}", file=stream)
+        col = max((len(n) for n, _ in rows), default=0)
+        indent = " " * (col + 4)
+        for name, text in rows:
+            lines = textwrap.wrap(text, width=max(width - len(indent), 20),
+                                  break_on_hyphens=False, break_long_words=False) or [""]
+            print(f"  {name:<{col}}  {lines[0]}", file=stream)
+            for line in lines[1:]:
+                print(indent + line, file=stream)
     return 0
