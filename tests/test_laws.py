@@ -46,7 +46,7 @@ def test_law_robot_mismatch_is_one_line_before_anything_is_built():
             get_law(name).step_function(puma, None, None)  # fails before using params
         msg = str(e.value)
         assert "\n" not in msg and name in msg and "puma560" in msg
-        assert "2-joint planar arm" in msg and "has 6 joints" in msg
+        assert "two-joint planar arm" in msg and "is a 6-joint spatial arm" in msg
 
 
 def test_slotine_li_regressor_is_H_a_plus_C_v_plus_D_v_plus_g(model):
@@ -213,4 +213,4 @@ def test_a_scenario_on_a_robot_its_law_cannot_drive_is_one_line_exit_2(tmp_path,
                  "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert "law 'arteaga-adaptive' needs a 2-joint planar arm" in err and "puma560" in err
+    assert "law 'arteaga-adaptive' needs a two-joint planar arm" in err and "puma560" in err

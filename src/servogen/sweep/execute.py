@@ -28,7 +28,6 @@ import json
 import logging
 import os
 import time
-from pathlib import Path
 
 from servogen.errors import (
     SchedulerError,

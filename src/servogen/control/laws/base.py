@@ -50,11 +50,12 @@ class RobotNeeds:
 
     def text(self) -> str:
         """What the need is, in words (for messages and ``servogen list``)."""
+        words = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven"}
         parts = []
         if self.n_joints is not None:
-            parts.append(" or ".join(str(n) for n in self.n_joints) + "-joint")
+            parts.append(" or ".join(words.get(n, str(n)) for n in self.n_joints) + "-joint")
         else:
-            parts.append("any")
+            parts.append("serial")
         if self.planar is True:
             parts.append("planar")
         elif self.planar is False:
@@ -65,17 +66,14 @@ class RobotNeeds:
         return " ".join(parts)
 
     def problem(self, model) -> str:
-        """Why ``model`` is not accepted, or ``""``."""
+        """What ``model`` is, when the law does not accept it (else ``""``)."""
         n = int(model.n)
-        if self.n_joints is not None and n not in self.n_joints:
-            return f"has {n} joints"
         planar = bool(getattr(model, "planar", False))
-        if self.planar is True and not planar:
-            return "is spatial"
-        if self.planar is False and planar:
-            return "is planar"
         types = tuple(getattr(model, "joint_types", ()) or ("revolute",) * n)
         bad = sorted(set(types) - set(self.joint_types))
+        if ((self.n_joints is not None and n not in self.n_joints)
+                or (self.planar is True and not planar) or (self.planar is False and planar)):
+            return f"is a {n}-joint {'planar' if planar else 'spatial'} arm"
         if bad:
             return f"has {'/'.join(bad)} joints"
         return ""
