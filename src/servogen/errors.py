@@ -25,6 +25,11 @@ class OutputError(ServogenError, OSError):
     """A result cannot be written (the folder cannot be created or is not writable)."""
 
 
+class BadNameError(ServogenError, ValueError):
+    """A name that would become a C symbol or a file name is not a safe identifier
+    (:func:`servogen.util.names.check_name`)."""
+
+
 class DescriptionError(ServogenError, ValueError):
     """A robot description is malformed; the message names the field and the value."""
 

@@ -313,9 +313,14 @@ def export_controller(scenario, out, name=None, **overrides):
     -------
     ExportReport
     """
+    if name is not None:  # the C prefix and the file names: one check (util/names.py)
+        from servogen.errors import BadNameError
+        from servogen.util.names import check_name
+
+        check_name(name, "--name", error=BadNameError)
     run = _setup(scenario, overrides)
     _check_exportable(run)
-    name = _ident(name or run.model.name)
+    name = _ident(name if name is not None else run.model.name)
     values = template_values(run, name)
     out = Path(out)
     try:

@@ -5,7 +5,6 @@ Every error names the file, the field and the value, and says what to do.
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import Chain, Inertial, Joint, Origin
 from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
 from servogen.robots.schema import validate
+from servogen.util.toml_input import parse_toml
 
 
 class DescriptionFileError(InputFileError, DescriptionError):
@@ -72,13 +72,7 @@ def load_robot(spec):
 
 def from_toml_text(text: str, origin: str = "<string>"):
     """Parse and validate a TOML robot description."""
-    if "\x00" in text:
-        raise DescriptionFileError(f"{origin}: not valid TOML: the text contains NUL bytes (a binary file?)")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise DescriptionFileError(f"{origin}: not valid TOML: {e}") from None
-    return from_dict(data, origin)
+    return from_dict(parse_toml(text, origin, DescriptionFileError), origin)
 
 
 def from_dict(data: dict, origin: str = "<dict>"):

@@ -28,6 +28,8 @@ from pydantic import (
 )
 
 from servogen.errors import DescriptionError
+from servogen.util.names import name_problem
+from servogen.util.validation import shown
 
 PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
 SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
@@ -170,6 +172,14 @@ class _ArmSpec(_Strict):
     g0: NonNegative = Field(9.81, description="gravitational acceleration, m/s^2")
     source: str = Field("", description="where the numbers come from")
 
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):  # the one check of names that become C symbols or folders
+        problem = name_problem(v, kind="c")
+        if problem:
+            raise ValueError(problem)
+        return v
+
     @field_validator("links", check_fields=False)
     @classmethod
     def _some_links(cls, v):
@@ -228,7 +238,7 @@ def _place(loc: tuple) -> tuple[str, str | None]:
 def _value(v: Any) -> str:
     if isinstance(v, float) and not math.isfinite(v):
         return str(v)
-    return repr(v)
+    return shown(v)  # cut to a readable length (util/validation.py)
 
 
 def _explain(err: dict, allowed_keys) -> str:

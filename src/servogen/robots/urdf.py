@@ -34,6 +34,7 @@ import numpy as np
 from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
 from servogen.robots.schema import check_inertia
+from servogen.util.names import check_name
 
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 SUPPORTED = ("revolute", "continuous", "prismatic", "fixed")
@@ -261,10 +262,9 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         joints.append(Joint(j.name, MOVABLE[j.type], tuple(pending), tuple(_clean(axis / nrm)),
                             body.inertial(), fv, fc))
         pending = []
-    if name is None:
-        name = _c_name(robot.name)
-    elif not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", str(name)):
-        raise DescriptionError(f"{where}: name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
+    what = f"{where}: name" if name is not None else f"{where}: robot name (give another with --name)"
+    name = _c_name(robot.name) if name is None else name
+    check_name(name, what, error=DescriptionError)
     g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
     source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
     return Chain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import copy
 import json
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -310,10 +309,9 @@ def read_toml(path, what="scenario"):
     if "\x00" in text:
         raise ScenarioError(f"{path}: not a text file (contains NUL bytes); a {what} is a "
                             "TOML file")
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: invalid TOML: {e}") from None
+    from servogen.util.toml_input import parse_toml
+
+    return parse_toml(text, str(path), ScenarioError)
 
 
 def load_scenario(name_or_path):

@@ -26,14 +26,16 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from servogen.errors import SweepSpecError
+from servogen.util.names import name_problem
+from servogen.util.toml_input import parse_toml
+from servogen.util.validation import shown
 
 Scalar = float | int | str | bool
 
@@ -98,6 +100,14 @@ class SweepSpec(BaseModel):
     seed: int = Field(0, ge=0, description="seed of the Latin hypercube (a non-negative integer)")
     source: str = Field("<dict>", exclude=True, description="where the spec came from")
 
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):  # it names the output folder: never a path (util/names.py)
+        problem = name_problem(v, kind="file")
+        if problem:
+            raise ValueError(problem)
+        return v
+
     @model_validator(mode="after")
     def _samples(self):
         keys = [a.key for a in self.axis]
@@ -158,10 +168,10 @@ def _message(err: ValidationError, data, source):
     if e.get("type") == "extra_forbidden":
         msg = "unknown key"
     value = e.get("input")
-    shown = "" if e.get("type") == "missing" or isinstance(value, dict) else f" (got {value!r})"
+    got = "" if e.get("type") == "missing" or isinstance(value, dict) else f" (got {shown(value)})"
     if e.get("type") == "missing":
         msg = "is required"
-    return f"sweep spec {source}: {where + ': ' if where else ''}{msg}{shown}"
+    return f"sweep spec {source}: {where + ': ' if where else ''}{msg}{got}"
 
 
 def parse_sweep(data, source="<dict>"):
@@ -207,8 +217,8 @@ def load_sweep(spec):
     if not path.is_file():
         raise SweepSpecError(f"sweep spec file {path} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        data = parse_toml(path.read_text(), f"sweep spec {path}", SweepSpecError)
+    except UnicodeDecodeError as e:
         raise SweepSpecError(f"sweep spec {path}: invalid TOML: {e}") from None
     return parse_sweep(data, str(path))
 

@@ -8,6 +8,26 @@ servogen.
 
 from __future__ import annotations
 
+SHOWN_MAX = 80
+"""Longest value a message shows: longer ones are cut, with their length."""
+
+
+def shown(value, limit: int = SHOWN_MAX) -> str:
+    """``repr(value)`` cut to ``limit`` characters, with the full length when cut (a
+    million-element array or a 5000-digit integer stays one readable line); line breaks
+    are shown as ``\\n``."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 3 * limit:
+        return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"
+    if isinstance(value, (list, tuple)) and len(value) > limit // 4:
+        head = ", ".join(shown(v, limit // 4) for v in value[:4])
+        return f"[{head}, ... ({len(value)} elements)]"
+    text = repr(value)
+    text = text.replace("\r", "\\r").replace("\n", "\\n")
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit - 3]}... ({len(text)} characters)"
+
+
 # errors that only say "not this type of the union": a constraint error is more telling
 _TYPE_ONLY = ("_type", "_parsing", "union_tag", "literal_error", "model_attributes_type")
 
@@ -69,4 +89,4 @@ def _describe(exc, where, tables, tags):
     if kind == "value_error":  # a check across keys (model validator)
         return f"{where}: {name + ': ' if name else ''}{msg.removeprefix('Value error, ')}"
     value = e.get("input")
-    return f"{where}: {name} = {value!r} is invalid: {msg[0].lower() + msg[1:]}"
+    return f"{where}: {name} = {shown(value)} is invalid: {msg[0].lower() + msg[1:]}"

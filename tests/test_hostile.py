@@ -1,0 +1,164 @@
+"""Hostile files and folders (issue 22): no code runs from the working or output folder,
+nothing is written outside where asked, parsers are bounded, every failure is one line.
+
+The tests are grouped like the issue: ``G1`` code from places a user did not choose,
+``G2`` writes outside where asked, ``G3`` unbounded or unchecked input, ``G4`` failures
+that are not one line. docs/robustness.md counts them by group."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from servogen.cli import main as cli_main
+
+ROBOT_TOML = """\
+name = "my_arm"
+kind = "planar"
+[[links]]
+length = 0.4
+m = 3.0
+cx = 0.2
+Izz = 0.05
+[[links]]
+length = 0.3
+m = 1.2
+cx = 0.12
+Izz = 0.01
+"""
+
+SWEEP_TOML = """\
+name = "{name}"
+base = "paper-circle"
+[[axis]]
+key = "gains.Gamma"
+values = [10.0]
+"""
+
+
+def _one_line_exit_2(capsys, argv, *words):
+    """``servogen argv`` exits 2 with one line on stderr holding ``words``; returns it."""
+    rc = cli_main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2, err
+    assert len(lines) == 1 and len(lines[0]) < 600, err[:2000]
+    assert "Traceback" not in err and "internal error" not in err
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+# ---------------------------------------------------------------- G3: names
+@pytest.mark.parametrize("name, words", [
+    ("a" * 300, ["300 characters long", "at most 64"]),
+    ("arm\n", ["C identifier"]),
+    ("bras_é", ["C identifier"]),
+    ("../../x", ["C identifier"]),
+])
+def test_G3_robot_names_are_checked_once(tmp_path, capsys, monkeypatch, name, words):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    _one_line_exit_2(capsys, ["generate", "my.toml", "--name", name], *words)
+    assert not (tmp_path / "generated").exists() or not any((tmp_path / "generated").iterdir())
+
+
+@pytest.mark.parametrize("name, words", [
+    ("", ["--name '' is empty"]),
+    ("contrôleur", ["--name 'contrôleur' must be a C identifier"]),
+    ("x\n", ["C identifier"]),
+    ("b" * 100, ["100 characters long"]),
+])
+def test_G3_export_controller_name_is_checked_before_anything_runs(tmp_path, capsys, name, words):
+    out = tmp_path / "c"
+    _one_line_exit_2(capsys, ["export-controller", "paper-circle", "--out", str(out),
+                              "--name", name], *words)
+    assert not out.exists()
+
+
+def test_G3_the_name_rule():
+    from servogen.util.names import NAME_MAX, name_problem
+
+    assert name_problem("a465_planar") is None and name_problem("_x9") is None
+    assert name_problem("paper-gamma", kind="file") is None
+    assert name_problem("paper-gamma") is not None          # not a C identifier
+    for bad in ("", "9x", "x y", "x\n", "é", "a" * (NAME_MAX + 1), "../x", "/x", "x/y"):
+        assert name_problem(bad) is not None, bad
+    for bad in ("", ".hidden", "-x", "..", "../x", "/x", "x/y", "x\n", "a" * (NAME_MAX + 1)):
+        assert name_problem(bad, kind="file") is not None, bad
+
+
+# ---------------------------------------------------------------- G2: sweep names
+@pytest.mark.parametrize("name", ["../../../../tmp/servogen-hostile-x", "/tmp/servogen-hostile-abs",
+                                  ".hidden", "a/b"])
+def test_G2_a_sweep_name_never_leaves_results_sweeps(tmp_path, capsys, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name=name))
+    before = set(Path("/tmp").iterdir())
+    _one_line_exit_2(capsys, ["sweep", "s.toml", "--no-progress"], "name", "plain folder name")
+    assert set(Path("/tmp").iterdir()) - before == set()
+    assert not (tmp_path / "results").exists()
+
+
+# ---------------------------------------------------------------- G3: TOML
+_HUGE_INT = "9" * 5000
+
+
+@pytest.mark.parametrize("kind", ["robot", "scenario", "sweep"])
+@pytest.mark.parametrize("value, words", [
+    (_HUGE_INT, ["thousands of digits"]),
+    ("99999999999999999999", ["64-bit integer range"]),
+    ("[" * 3000 + "]" * 3000, ["nested too deeply"]),
+    ("[" * 40 + "]" * 40, ["nested more than 16 levels"]),
+])
+def test_G3_toml_integers_and_nesting_are_bounded(tmp_path, capsys, kind, value, words):
+    if kind == "robot":
+        text = ROBOT_TOML.replace("m = 3.0", f"m = {value}")
+        argv = ["generate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "gen")]
+    elif kind == "scenario":
+        text = f'robot = "a465_planar"\nduration = {value}\n'
+        argv = ["simulate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    else:
+        text = SWEEP_TOML.format(name="s") + f"samples = {value}\n"
+        argv = ["sweep", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    (tmp_path / "r.toml").write_text(text)
+    _one_line_exit_2(capsys, argv, "r.toml", *words)
+
+
+@pytest.mark.parametrize("kind", ["robot", "scenario", "sweep"])
+def test_G3_a_huge_array_is_refused_in_a_short_line(tmp_path, capsys, kind):
+    big = "[" + ", ".join(["1.5"] * 10**6) + "]"
+    if kind == "robot":
+        text = ROBOT_TOML.replace("m = 3.0", f"m = {big}")
+        argv = ["generate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "gen")]
+    elif kind == "scenario":
+        text = f'robot = "a465_planar"\nduration = {big}\n'
+        argv = ["simulate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    else:
+        text = SWEEP_TOML.format(name="s").replace("[10.0]", f"[{big}]")
+        argv = ["sweep", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    (tmp_path / "r.toml").write_text(text)
+    line = _one_line_exit_2(capsys, argv, "r.toml")
+    assert len(line) < 400, line
+
+
+def test_G3_toml_longer_than_the_limit_is_refused(tmp_path, capsys):
+    from servogen.util.toml_input import MAX_TOML_BYTES
+
+    (tmp_path / "r.toml").write_text(ROBOT_TOML + "#" * MAX_TOML_BYTES + "\n")
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "r.toml"), "--out",
+                              str(tmp_path / "gen")], "more than")
+
+
+def test_G3_shown_values_are_cut():
+    from servogen.util.validation import SHOWN_MAX, shown
+
+    assert shown(0.5) == "0.5" and shown("a\nb") == "'a\\nb'"
+    assert shown(list(range(10**6))) == "[0, 1, 2, 3, ... (1000000 elements)]"
+    assert shown(10**5000) == "<an integer of about 5000 digits>"
+    s = shown("x" * 10_000)
+    assert len(s) <= SHOWN_MAX + 30 and s.endswith("(10002 characters)")
