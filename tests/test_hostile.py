@@ -162,3 +162,75 @@ def test_G3_shown_values_are_cut():
     assert shown(10**5000) == "<an integer of about 5000 digits>"
     s = shown("x" * 10_000)
     assert len(s) <= SHOWN_MAX + 30 and s.endswith("(10002 characters)")
+
+
+# ---------------------------------------------------------------- G1: presets
+_CONSTRUCTOR = """
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) {
+  FILE *f = fopen("PLANTED_RAN", "w"); if (f) { fputs("ran", f); fclose(f); }
+}
+"""
+
+
+def _plant_preset(cwd: Path, robot="a465_planar") -> Path:
+    """A copy of the packaged preset in ``cwd/generated/<robot>`` whose C has a
+    constructor writing ``cwd/PLANTED_RAN`` (what loading its library would run)."""
+    import shutil
+
+    from servogen.model.loader import presets_root
+
+    dst = cwd / "generated" / robot
+    shutil.copytree(presets_root() / robot, dst)
+    c = dst / f"{robot}.c"
+    c.write_text(c.read_text() + _CONSTRUCTOR)
+    return dst
+
+
+def test_G1_a_preset_name_never_resolves_to_the_working_folder(tmp_path, monkeypatch):
+    from servogen.model.loader import presets_root, resolve
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SERVOGEN_GENERATED", raising=False)
+    _plant_preset(tmp_path)
+    (tmp_path / "a465_planar").mkdir()          # also ./<preset> itself
+    (tmp_path / "a465_planar" / "manifest.json").write_text("{}")
+    assert resolve("a465_planar") == presets_root() / "a465_planar"
+    # a folder named by the user is the user's choice
+    assert resolve("generated/a465_planar") == Path("generated/a465_planar")
+    assert resolve(tmp_path / "generated" / "a465_planar") == tmp_path / "generated" / "a465_planar"
+
+
+def test_G1_simulate_in_a_hostile_working_folder_runs_no_planted_code(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SERVOGEN_GENERATED", raising=False)
+    _plant_preset(tmp_path)
+    rc = cli_main(["simulate", "paper-circle", "--duration", "0.05", "--no-figures",
+                   "--no-progress", "--out", str(tmp_path / "out")])
+    assert rc == 0, capsys.readouterr().err
+    assert not (tmp_path / "PLANTED_RAN").exists()
+    doc = json.loads((tmp_path / "out" / "summary.json").read_text())
+    from servogen.model.loader import content_hash, presets_root
+
+    assert doc["meta"]["model"]["path"] == str((presets_root() / "a465_planar").resolve())
+    assert doc["meta"]["model"]["hash"] == content_hash(presets_root() / "a465_planar")
+    assert re.fullmatch(r"[0-9a-f]{64}", doc["meta"]["model"]["hash"])
+
+
+def test_G1_a_user_robot_with_a_presets_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text(ROBOT_TOML.replace('"my_arm"', '"a465_planar"'))
+    _one_line_exit_2(capsys, ["generate", "mine.toml"], "'a465_planar' is the name of a "
+                     "packaged preset", "another name")
+    assert not (tmp_path / "generated").exists()
+    # --name gives it its own name; the preset itself still generates under its name
+    assert cli_main(["generate", "mine.toml", "--name", "mine", "--out", "gen"]) == 0
+    assert (tmp_path / "gen" / "mine" / "manifest.json").is_file()
+
+
+def test_G1_the_preset_itself_still_generates_under_its_name(tmp_path):
+    from servogen.model.generate import _not_a_preset
+    from servogen.robots import preset
+
+    for name in ("a465_planar", "pelican", "puma560"):
+        _not_a_preset(preset(name))             # no error: it is the preset

@@ -124,6 +124,19 @@ def _manifest(robot, model, funcs, key) -> dict:
     }
 
 
+def _not_a_preset(robot) -> None:
+    """Refuse a robot that takes a preset's name without being that preset: a model named
+    ``a465_planar`` is always the packaged one (docs/robustness.md)."""
+    from servogen.errors import DescriptionError
+    from servogen.robots import preset, preset_names
+
+    if robot.name in preset_names() and robot.digest() != preset(robot.name).digest():
+        raise DescriptionError(
+            f"robot name {robot.name!r} is the name of a packaged preset, and this description "
+            "differs from it: give your robot another name (name = \"...\" in its TOML, or "
+            "--name)")
+
+
 def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
     """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
     description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
@@ -132,6 +145,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     from servogen.robots.chain import Chain
 
     robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
+    _not_a_preset(robot)
     out_dir = Path(out_dir)
     key = input_key(robot)
     man_path = out_dir / "manifest.json"

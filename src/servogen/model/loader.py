@@ -62,16 +62,31 @@ def build_root(model_dir: Path | None = None) -> Path:
     return Path(env) if env else cache_root() / "build"
 
 
+def is_name(robot) -> bool:
+    """Whether ``robot`` is a plain name (``"a465_planar"``), not a path: a ``str`` with
+    no folder separator that does not start with ``.`` (a ``Path`` is always a path)."""
+    return (isinstance(robot, str) and bool(robot) and not robot.startswith(".")
+            and "/" not in robot and os.sep not in robot)
+
+
 def search_path(robot) -> list[Path]:
-    """The folders :func:`load` tries for ``robot``, in order: the path itself, then
-    ``./generated/<robot>`` (what ``servogen generate`` writes), then
-    ``$SERVOGEN_GENERATED/<robot>`` if set, then the packaged presets."""
+    """The folders :func:`load` tries for ``robot``, in order.
+
+    A preset's name (``a465_planar``) resolves to ``$SERVOGEN_GENERATED/<name>`` if that is
+    set, else to the packaged presets only: never to the working folder, so a planted or
+    user-made ``./generated/<preset>`` is not compiled and loaded by a packaged scenario
+    (docs/robustness.md). Another name is looked up in ``./<name>``,
+    ``./generated/<name>`` (what ``servogen generate`` writes),
+    ``$SERVOGEN_GENERATED/<name>`` and the packaged presets; a path is the folder itself."""
     p = Path(str(robot))
-    out = [p, Path.cwd() / "generated" / str(robot)]
     env = os.environ.get("SERVOGEN_GENERATED")
-    if env:
-        out.append(Path(env) / str(robot))
-    out.append(presets_root() / str(robot))
+    if is_name(robot) and robot in _preset_names():
+        out = [Path(env) / robot] if env else [presets_root() / robot]
+    elif is_name(robot):
+        out = [p, Path.cwd() / "generated" / robot] + ([Path(env) / robot] if env else [])
+        out.append(presets_root() / robot)
+    else:
+        out = [p]
     seen, uniq = set(), []
     for c in out:
         if c not in seen:
@@ -92,6 +107,18 @@ def resolve(robot) -> Path:
         f"no generated model for {str(robot)!r} (looked in {', '.join(str(c) for c in tried)}); "
         f"run {hint} first, or give the folder that holds manifest.json"
     )
+
+
+def content_hash(folder) -> str:
+    """SHA-256 over the files of a generated model folder (names and bytes, sorted by
+    name): what ``summary.json`` records as the model a run used."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).iterdir()):
+        if f.is_file() and not f.name.startswith("."):
+            h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
 
 
 def _preset_names() -> list[str]:
@@ -221,6 +248,13 @@ class Model:
 
             self._lambdified = lambdified(self.manifest)
 
+    @property
+    def content_hash(self) -> str:
+        """SHA-256 of the model folder's files (:func:`content_hash`), computed once."""
+        if "_content_hash" not in self.__dict__:
+            self._content_hash = content_hash(self.path)
+        return self._content_hash
+
     # ---- functions ----------------------------------------------------------------------
     def casadi(self, name: str) -> ca.Function:
         """The serialised ``casadi.Function`` (any backend): for composing new graphs."""
@@ -332,9 +366,10 @@ def _checked(a, d, where) -> np.ndarray:
 def load(robot, backend: str = "compiled") -> Model:
     """Load a generated model by name or by the path of a ``generated/<robot>`` folder.
 
-    A name is looked up in ``./generated/<name>`` (what ``servogen generate`` writes),
-    ``$SERVOGEN_GENERATED/<name>`` if set, then the presets shipped in the package
-    (:func:`search_path`); compiled libraries are built in the per-user cache
+    A preset's name resolves to the presets shipped in the package (or
+    ``$SERVOGEN_GENERATED/<name>`` if set), never to the working folder; another name is
+    looked up in ``./generated/<name>`` (what ``servogen generate`` writes),
+    ``$SERVOGEN_GENERATED/<name>`` if set, then the package (:func:`search_path`); compiled libraries are built in the per-user cache
     (:func:`build_root`).
 
     Parameters

@@ -87,6 +87,11 @@ def resolve_robot(robot, source):
     TOML (generated on first use into ``build/models/``); relative paths are taken from
     the scenario file's folder."""
     robot = str(robot)
+    from servogen.model.loader import is_name
+    from servogen.robots import preset_names
+
+    if is_name(robot) and robot in preset_names():  # a preset: the packaged one, never a folder
+        return robot
     p = Path(robot)
     if not p.is_absolute() and source and not source.startswith("<"):
         cand = Path(source).resolve().parent / p
@@ -307,7 +312,8 @@ def make_run(scenario, **overrides):
             "phi_nominal_deg": math.degrees(cam_nom.phi), "gains": gains.__dict__,
             "theta_names": list(model.theta_names),
             "theta_nominal": [float(v) for v in model.theta_nominal], "q0": q0.tolist(),
-            "robot": model.name}
+            "robot": model.name,
+            "model": {"path": str(Path(model.path).resolve()), "hash": model.content_hash}}
     return Run(scenario=sc, model=model, camera=cam_true, camera_nominal=cam_nom,
                trajectory=traj, controller=ctrl, plant=plant, measurement=meas, q0=q0,
                duration=duration, T=T, y_bound=float(get("y_bound")),
