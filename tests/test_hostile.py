@@ -234,3 +234,104 @@ def test_G1_the_preset_itself_still_generates_under_its_name(tmp_path):
 
     for name in ("a465_planar", "pelican", "puma560"):
         _not_a_preset(preset(name))             # no error: it is the preset
+
+
+# ---------------------------------------------------------------- G1: cache and build folders
+def _planted_library(tmp_path: Path, marker: Path) -> bytes:
+    """The bytes of a shared library whose constructor writes ``marker``."""
+    import subprocess
+
+    src = tmp_path / "planted.c"
+    src.write_text(_CONSTRUCTOR.replace("PLANTED_RAN", str(marker)))
+    lib = tmp_path / "libplanted.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+    return lib.read_bytes()
+
+
+def test_G1_the_cache_is_created_0700(tmp_path, monkeypatch):
+    import stat
+
+    import servogen
+
+    monkeypatch.setenv("SERVOGEN_CACHE", str(tmp_path / "a" / "cache"))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    m = servogen.load("a465_planar")
+    for d in (tmp_path / "a", tmp_path / "a" / "cache", tmp_path / "a" / "cache" / "build"):
+        assert stat.S_IMODE(d.stat().st_mode) == 0o700, d
+    key = tmp_path / "a" / "cache" / "key"
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600 and len(key.read_bytes()) == 32
+    assert Path(str(m.library) + ".seal").is_file()
+
+
+def test_G1_a_cache_writable_by_others_is_refused(tmp_path, capsys, monkeypatch):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache.chmod(0o777)
+    monkeypatch.setenv("SERVOGEN_CACHE", str(cache))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    _one_line_exit_2(capsys, ["simulate", "paper-circle", "--backend", "compiled",
+                              "--path", "runtime", "--duration", "0.01", "--no-figures",
+                              "--out", str(tmp_path / "out")],
+                     "writable by others", "chmod go-w")
+
+
+def test_G1_a_cache_owned_by_someone_else_is_refused(tmp_path, monkeypatch):
+    from servogen.codegen import cache as cache_mod
+    from servogen.errors import CompilerError
+
+    monkeypatch.setattr(cache_mod.os, "getuid", lambda: os.stat(tmp_path).st_uid + 1)
+    with pytest.raises(CompilerError, match="belongs to user id .* not to you"):
+        cache_mod.trusted_folder(tmp_path)
+
+
+def test_G1_a_swapped_library_in_the_cache_is_compiled_again_not_loaded(tmp_path, monkeypatch):
+    import servogen
+    from servogen.model import loader
+
+    marker = tmp_path / "RAN"
+    monkeypatch.setenv("SERVOGEN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    lib = Path(servogen.load("a465_planar").library)
+    good = lib.read_bytes()
+    lib.unlink()
+    lib.write_bytes(_planted_library(tmp_path, marker))        # same path, other code
+    m = loader.Model(loader.resolve("a465_planar"), "compiled")
+    import numpy as np
+
+    m.gravity(np.zeros(2), m.pi_nominal)                      # dlopen happens here
+    assert not marker.exists()
+    assert Path(m.library).read_bytes() == good
+
+
+def test_G1_a_library_planted_in_OUT_build_is_never_loaded(tmp_path, capsys, monkeypatch):
+    # simulate compiles into OUT/build today (branch firstc moves that into the per-user
+    # cache, and then nothing at all is loaded from OUT): either way, a library planted
+    # there, with an index naming it and a seal forged without the user's key, must not
+    # be loaded.
+    import hashlib
+
+    from servogen.codegen import compile as compile_mod
+
+    out = tmp_path / "out"
+    argv = ["simulate", "paper-circle", "--duration", "0.05", "--no-figures",
+            "--no-progress", "--out", str(out)]
+    assert cli_main(argv) == 0, capsys.readouterr().err
+    marker = tmp_path / "RAN"
+    planted = _planted_library(tmp_path, marker)
+    n = 0
+    for index in out.rglob("index-*.txt"):
+        lib = Path(index.read_text().splitlines()[1])
+        if lib.is_file():
+            lib.unlink()                                      # (it is mapped: a new file)
+            lib.write_bytes(planted)
+            Path(str(lib) + ".seal").write_text(hashlib.sha256(planted).hexdigest() + "\n")
+            n += 1
+    d = out / "build" / "fused" / "planted"
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "libx.so").write_bytes(planted)
+    for index in out.rglob("index-*.txt"):                    # and indexes naming it
+        names = index.read_text().splitlines()[0]
+        index.write_text(f"{names}\n{d / 'libx.so'}\n")
+    monkeypatch.setattr(compile_mod, "_LOADED", {})           # as a new process
+    assert cli_main(argv) == 0, capsys.readouterr().err
+    assert not marker.exists()

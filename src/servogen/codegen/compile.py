@@ -19,6 +19,7 @@ from pathlib import Path
 import casadi as ca
 
 from servogen.errors import CompilerError
+from servogen.codegen.cache import trusted_folder, verified
 from servogen.codegen.c_code import compile_shared, polish, zeros_size
 from servogen.codegen.c_math import libm_flags
 
@@ -108,13 +109,13 @@ def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None,
     hit = _LOADED.get((key, str(build_dir)))
     if hit is not None:
         return hit
-    index = build_dir / f"index-{key}.txt"
+    index = trusted_folder(build_dir) / f"index-{key}.txt"
     out = None
-    if index.is_file():
-        names, _, lib = index.read_text().partition("\n")
-        names, lib = names.split(), lib.strip()
-        if names and Path(lib).is_file() and (also is None or len(names) > 1):
-            out = load(lib, names)
+    lib = _indexed(index, build_dir)
+    if lib is not None:
+        names = lib[0]
+        if also is None or len(names) > 1:
+            out = load(lib[1], names)
     if out is None:
         f = build()
         others = tuple(also()) if also is not None else ()
@@ -131,6 +132,26 @@ def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None,
                                 "build folder") from None
     _LOADED[(key, str(build_dir))] = out
     return out
+
+
+def _indexed(index, build_dir):
+    """``(function names, library)`` an index file names, when the library lies in
+    ``build_dir`` and matches its seal (:func:`~servogen.codegen.cache.verified`: a
+    planted or changed library is never loaded); else ``None``."""
+    try:
+        if index.is_symlink() or not index.is_file():
+            return None
+        names, _, lib = index.read_text().partition("\n")
+    except (OSError, UnicodeDecodeError):
+        return None
+    names, lib = names.split(), Path(lib.strip())
+    try:
+        inside = lib.resolve().parent.parent == build_dir.resolve()
+    except OSError:
+        return None
+    if not names or not inside or not verified(lib):
+        return None
+    return names, str(lib)
 
 
 def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra_c=""):

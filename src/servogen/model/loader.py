@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import InputError, ModelNotFound
+from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
 from servogen.codegen.c_code import c_identifier, compile_shared
 
 BACKENDS = ("compiled", "casadi", "sympy")
@@ -41,17 +42,6 @@ def generated_root() -> Path:
     """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the packaged presets."""
     env = os.environ.get("SERVOGEN_GENERATED")
     return Path(env) if env else presets_root()
-
-
-def cache_root() -> Path:
-    """The per-user cache: ``$SERVOGEN_CACHE`` or the platform's user cache folder
-    (``~/.cache/servogen`` on Linux). Never inside the installed package or the sources."""
-    env = os.environ.get("SERVOGEN_CACHE")
-    if env:
-        return Path(env)
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("servogen", appauthor=False))
 
 
 def build_root(model_dir: Path | None = None) -> Path:
