@@ -1,0 +1,337 @@
+"""Hostile files and folders (issue 22): no code runs from the working or output folder,
+nothing is written outside where asked, parsers are bounded, every failure is one line.
+
+The tests are grouped like the issue: ``G1`` code from places a user did not choose,
+``G2`` writes outside where asked, ``G3`` unbounded or unchecked input, ``G4`` failures
+that are not one line. docs/robustness.md counts them by group."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from servogen.cli import main as cli_main
+
+ROBOT_TOML = """\
+name = "my_arm"
+kind = "planar"
+[[links]]
+length = 0.4
+m = 3.0
+cx = 0.2
+Izz = 0.05
+[[links]]
+length = 0.3
+m = 1.2
+cx = 0.12
+Izz = 0.01
+"""
+
+SWEEP_TOML = """\
+name = "{name}"
+base = "paper-circle"
+[[axis]]
+key = "gains.Gamma"
+values = [10.0]
+"""
+
+
+def _one_line_exit_2(capsys, argv, *words):
+    """``servogen argv`` exits 2 with one line on stderr holding ``words``; returns it."""
+    rc = cli_main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2, err
+    assert len(lines) == 1 and len(lines[0]) < 600, err[:2000]
+    assert "Traceback" not in err and "internal error" not in err
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+# ---------------------------------------------------------------- G3: names
+@pytest.mark.parametrize("name, words", [
+    ("a" * 300, ["300 characters long", "at most 64"]),
+    ("arm\n", ["C identifier"]),
+    ("bras_é", ["C identifier"]),
+    ("../../x", ["C identifier"]),
+])
+def test_G3_robot_names_are_checked_once(tmp_path, capsys, monkeypatch, name, words):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    _one_line_exit_2(capsys, ["generate", "my.toml", "--name", name], *words)
+    assert not (tmp_path / "generated").exists() or not any((tmp_path / "generated").iterdir())
+
+
+@pytest.mark.parametrize("name, words", [
+    ("", ["--name '' is empty"]),
+    ("contrôleur", ["--name 'contrôleur' must be a C identifier"]),
+    ("x\n", ["C identifier"]),
+    ("b" * 100, ["100 characters long"]),
+])
+def test_G3_export_controller_name_is_checked_before_anything_runs(tmp_path, capsys, name, words):
+    out = tmp_path / "c"
+    _one_line_exit_2(capsys, ["export-controller", "paper-circle", "--out", str(out),
+                              "--name", name], *words)
+    assert not out.exists()
+
+
+def test_G3_the_name_rule():
+    from servogen.util.names import NAME_MAX, name_problem
+
+    assert name_problem("a465_planar") is None and name_problem("_x9") is None
+    assert name_problem("paper-gamma", kind="file") is None
+    assert name_problem("paper-gamma") is not None          # not a C identifier
+    for bad in ("", "9x", "x y", "x\n", "é", "a" * (NAME_MAX + 1), "../x", "/x", "x/y"):
+        assert name_problem(bad) is not None, bad
+    for bad in ("", ".hidden", "-x", "..", "../x", "/x", "x/y", "x\n", "a" * (NAME_MAX + 1)):
+        assert name_problem(bad, kind="file") is not None, bad
+
+
+# ---------------------------------------------------------------- G2: sweep names
+@pytest.mark.parametrize("name", ["../../../../tmp/servogen-hostile-x", "/tmp/servogen-hostile-abs",
+                                  ".hidden", "a/b"])
+def test_G2_a_sweep_name_never_leaves_results_sweeps(tmp_path, capsys, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name=name))
+    before = set(Path("/tmp").iterdir())
+    _one_line_exit_2(capsys, ["sweep", "s.toml", "--no-progress"], "name", "plain folder name")
+    assert set(Path("/tmp").iterdir()) - before == set()
+    assert not (tmp_path / "results").exists()
+
+
+# ---------------------------------------------------------------- G3: TOML
+_HUGE_INT = "9" * 5000
+
+
+@pytest.mark.parametrize("kind", ["robot", "scenario", "sweep"])
+@pytest.mark.parametrize("value, words", [
+    (_HUGE_INT, ["thousands of digits"]),
+    ("99999999999999999999", ["64-bit integer range"]),
+    ("[" * 3000 + "]" * 3000, ["nested too deeply"]),
+    ("[" * 40 + "]" * 40, ["nested more than 16 levels"]),
+])
+def test_G3_toml_integers_and_nesting_are_bounded(tmp_path, capsys, kind, value, words):
+    if kind == "robot":
+        text = ROBOT_TOML.replace("m = 3.0", f"m = {value}")
+        argv = ["generate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "gen")]
+    elif kind == "scenario":
+        text = f'robot = "a465_planar"\nduration = {value}\n'
+        argv = ["simulate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    else:
+        text = SWEEP_TOML.format(name="s") + f"samples = {value}\n"
+        argv = ["sweep", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    (tmp_path / "r.toml").write_text(text)
+    _one_line_exit_2(capsys, argv, "r.toml", *words)
+
+
+@pytest.mark.parametrize("kind", ["robot", "scenario", "sweep"])
+def test_G3_a_huge_array_is_refused_in_a_short_line(tmp_path, capsys, kind):
+    big = "[" + ", ".join(["1.5"] * 10**6) + "]"
+    if kind == "robot":
+        text = ROBOT_TOML.replace("m = 3.0", f"m = {big}")
+        argv = ["generate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "gen")]
+    elif kind == "scenario":
+        text = f'robot = "a465_planar"\nduration = {big}\n'
+        argv = ["simulate", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    else:
+        text = SWEEP_TOML.format(name="s").replace("[10.0]", f"[{big}]")
+        argv = ["sweep", str(tmp_path / "r.toml"), "--out", str(tmp_path / "out")]
+    (tmp_path / "r.toml").write_text(text)
+    line = _one_line_exit_2(capsys, argv, "r.toml")
+    assert len(line) < 400, line
+
+
+def test_G3_toml_longer_than_the_limit_is_refused(tmp_path, capsys):
+    from servogen.util.toml_input import MAX_TOML_BYTES
+
+    (tmp_path / "r.toml").write_text(ROBOT_TOML + "#" * MAX_TOML_BYTES + "\n")
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "r.toml"), "--out",
+                              str(tmp_path / "gen")], "more than")
+
+
+def test_G3_shown_values_are_cut():
+    from servogen.util.validation import SHOWN_MAX, shown
+
+    assert shown(0.5) == "0.5" and shown("a\nb") == "'a\\nb'"
+    assert shown(list(range(10**6))) == "[0, 1, 2, 3, ... (1000000 elements)]"
+    assert shown(10**5000) == "<an integer of about 5000 digits>"
+    s = shown("x" * 10_000)
+    assert len(s) <= SHOWN_MAX + 30 and s.endswith("(10002 characters)")
+
+
+# ---------------------------------------------------------------- G1: presets
+_CONSTRUCTOR = """
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) {
+  FILE *f = fopen("PLANTED_RAN", "w"); if (f) { fputs("ran", f); fclose(f); }
+}
+"""
+
+
+def _plant_preset(cwd: Path, robot="a465_planar") -> Path:
+    """A copy of the packaged preset in ``cwd/generated/<robot>`` whose C has a
+    constructor writing ``cwd/PLANTED_RAN`` (what loading its library would run)."""
+    import shutil
+
+    from servogen.model.loader import presets_root
+
+    dst = cwd / "generated" / robot
+    shutil.copytree(presets_root() / robot, dst)
+    c = dst / f"{robot}.c"
+    c.write_text(c.read_text() + _CONSTRUCTOR)
+    return dst
+
+
+def test_G1_a_preset_name_never_resolves_to_the_working_folder(tmp_path, monkeypatch):
+    from servogen.model.loader import presets_root, resolve
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SERVOGEN_GENERATED", raising=False)
+    _plant_preset(tmp_path)
+    (tmp_path / "a465_planar").mkdir()          # also ./<preset> itself
+    (tmp_path / "a465_planar" / "manifest.json").write_text("{}")
+    assert resolve("a465_planar") == presets_root() / "a465_planar"
+    # a folder named by the user is the user's choice
+    assert resolve("generated/a465_planar") == Path("generated/a465_planar")
+    assert resolve(tmp_path / "generated" / "a465_planar") == tmp_path / "generated" / "a465_planar"
+
+
+def test_G1_simulate_in_a_hostile_working_folder_runs_no_planted_code(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SERVOGEN_GENERATED", raising=False)
+    _plant_preset(tmp_path)
+    rc = cli_main(["simulate", "paper-circle", "--duration", "0.05", "--no-figures",
+                   "--no-progress", "--out", str(tmp_path / "out")])
+    assert rc == 0, capsys.readouterr().err
+    assert not (tmp_path / "PLANTED_RAN").exists()
+    doc = json.loads((tmp_path / "out" / "summary.json").read_text())
+    from servogen.model.loader import content_hash, presets_root
+
+    assert doc["meta"]["model"]["path"] == str((presets_root() / "a465_planar").resolve())
+    assert doc["meta"]["model"]["hash"] == content_hash(presets_root() / "a465_planar")
+    assert re.fullmatch(r"[0-9a-f]{64}", doc["meta"]["model"]["hash"])
+
+
+def test_G1_a_user_robot_with_a_presets_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text(ROBOT_TOML.replace('"my_arm"', '"a465_planar"'))
+    _one_line_exit_2(capsys, ["generate", "mine.toml"], "'a465_planar' is the name of a "
+                     "packaged preset", "another name")
+    assert not (tmp_path / "generated").exists()
+    # --name gives it its own name; the preset itself still generates under its name
+    assert cli_main(["generate", "mine.toml", "--name", "mine", "--out", "gen"]) == 0
+    assert (tmp_path / "gen" / "mine" / "manifest.json").is_file()
+
+
+def test_G1_the_preset_itself_still_generates_under_its_name(tmp_path):
+    from servogen.model.generate import _not_a_preset
+    from servogen.robots import preset
+
+    for name in ("a465_planar", "pelican", "puma560"):
+        _not_a_preset(preset(name))             # no error: it is the preset
+
+
+# ---------------------------------------------------------------- G1: cache and build folders
+def _planted_library(tmp_path: Path, marker: Path) -> bytes:
+    """The bytes of a shared library whose constructor writes ``marker``."""
+    import subprocess
+
+    src = tmp_path / "planted.c"
+    src.write_text(_CONSTRUCTOR.replace("PLANTED_RAN", str(marker)))
+    lib = tmp_path / "libplanted.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+    return lib.read_bytes()
+
+
+def test_G1_the_cache_is_created_0700(tmp_path, monkeypatch):
+    import stat
+
+    import servogen
+
+    monkeypatch.setenv("SERVOGEN_CACHE", str(tmp_path / "a" / "cache"))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    m = servogen.load("a465_planar")
+    for d in (tmp_path / "a", tmp_path / "a" / "cache", tmp_path / "a" / "cache" / "build"):
+        assert stat.S_IMODE(d.stat().st_mode) == 0o700, d
+    key = tmp_path / "a" / "cache" / "key"
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600 and len(key.read_bytes()) == 32
+    assert Path(str(m.library) + ".seal").is_file()
+
+
+def test_G1_a_cache_writable_by_others_is_refused(tmp_path, capsys, monkeypatch):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache.chmod(0o777)
+    monkeypatch.setenv("SERVOGEN_CACHE", str(cache))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    _one_line_exit_2(capsys, ["simulate", "paper-circle", "--backend", "compiled",
+                              "--path", "runtime", "--duration", "0.01", "--no-figures",
+                              "--out", str(tmp_path / "out")],
+                     "writable by others", "chmod go-w")
+
+
+def test_G1_a_cache_owned_by_someone_else_is_refused(tmp_path, monkeypatch):
+    from servogen.codegen import cache as cache_mod
+    from servogen.errors import CompilerError
+
+    monkeypatch.setattr(cache_mod.os, "getuid", lambda: os.stat(tmp_path).st_uid + 1)
+    with pytest.raises(CompilerError, match="belongs to user id .* not to you"):
+        cache_mod.trusted_folder(tmp_path)
+
+
+def test_G1_a_swapped_library_in_the_cache_is_compiled_again_not_loaded(tmp_path, monkeypatch):
+    import servogen
+    from servogen.model import loader
+
+    marker = tmp_path / "RAN"
+    monkeypatch.setenv("SERVOGEN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
+    lib = Path(servogen.load("a465_planar").library)
+    good = lib.read_bytes()
+    lib.unlink()
+    lib.write_bytes(_planted_library(tmp_path, marker))        # same path, other code
+    m = loader.Model(loader.resolve("a465_planar"), "compiled")
+    import numpy as np
+
+    m.gravity(np.zeros(2), m.pi_nominal)                      # dlopen happens here
+    assert not marker.exists()
+    assert Path(m.library).read_bytes() == good
+
+
+def test_G1_a_library_planted_in_OUT_build_is_never_loaded(tmp_path, capsys, monkeypatch):
+    # simulate compiles into OUT/build today (branch firstc moves that into the per-user
+    # cache, and then nothing at all is loaded from OUT): either way, a library planted
+    # there, with an index naming it and a seal forged without the user's key, must not
+    # be loaded.
+    import hashlib
+
+    from servogen.codegen import compile as compile_mod
+
+    out = tmp_path / "out"
+    argv = ["simulate", "paper-circle", "--duration", "0.05", "--no-figures",
+            "--no-progress", "--out", str(out)]
+    assert cli_main(argv) == 0, capsys.readouterr().err
+    marker = tmp_path / "RAN"
+    planted = _planted_library(tmp_path, marker)
+    n = 0
+    for index in out.rglob("index-*.txt"):
+        lib = Path(index.read_text().splitlines()[1])
+        if lib.is_file():
+            lib.unlink()                                      # (it is mapped: a new file)
+            lib.write_bytes(planted)
+            Path(str(lib) + ".seal").write_text(hashlib.sha256(planted).hexdigest() + "\n")
+            n += 1
+    d = out / "build" / "fused" / "planted"
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "libx.so").write_bytes(planted)
+    for index in out.rglob("index-*.txt"):                    # and indexes naming it
+        names = index.read_text().splitlines()[0]
+        index.write_text(f"{names}\n{d / 'libx.so'}\n")
+    monkeypatch.setattr(compile_mod, "_LOADED", {})           # as a new process
+    assert cli_main(argv) == 0, capsys.readouterr().err
+    assert not marker.exists()
