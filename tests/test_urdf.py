@@ -343,7 +343,23 @@ def test_random_urdf_trees_match_pinocchio(case, seed, tmp_path_factory):
     text, chain_joints, held = case
     p = tmp_path_factory.mktemp("rand") / "rand.urdf"
     p.write_text(text)
-    chain = load_urdf(p, base="base", tip="tip")
-    assert [j.name for j in chain.joints] == chain_joints
+    # as written (snapping off): Pinocchio on the same file
+    chain = load_urdf(p, base="base", tip="tip", snap=0)
+    assert [j.name for j in chain.joints] == chain_joints and chain.snapped == ()
     model, data = pin_model(text, held, xml=True)
     compare(chain, model, data, seed=seed, samples=2)
+    # snapped (the default): Pinocchio on the file with its angles near k pi/2 replaced,
+    # so every origin (chain, fixed, held branch, inertial) used the snapped angles
+    chain = load_urdf(p, base="base", tip="tip")
+    model, data = pin_model(snapped_text(text), held, xml=True)
+    compare(chain, model, data, seed=seed, samples=2)
+
+
+def snapped_text(text: str, tol: float = 1e-4) -> str:
+    """The URDF text with every ``rpy`` angle within ``tol`` of ``k pi/2`` written as
+    ``k pi/2`` to 17 digits (what the snapping rule means, independently of its code)."""
+    def one(a):
+        k = round(float(a) / (np.pi / 2))
+        return repr(k * (np.pi / 2)) if abs(float(a) - k * np.pi / 2) <= tol else a
+
+    return re.sub(r'rpy="([^"]*)"', lambda m: 'rpy="' + " ".join(one(a) for a in m.group(1).split()) + '"', text)

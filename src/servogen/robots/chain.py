@@ -26,9 +26,10 @@ derivation makes them exact).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from servogen.errors import DescriptionError
+from servogen.robots.angles import SNAP_TOLERANCE, Snapper
 
 SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
 PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
@@ -126,6 +127,9 @@ class Chain:
     target's transform from the last body frame (origins composed left to right).
     ``fields``: the physical vector layout per joint (``SPATIAL_FIELDS`` or
     ``PLANAR_FIELDS``). ``planar``: motion in the base x-y plane (target is 2-D).
+    ``snap_tolerance``, ``snapped``: the angle snapping applied when the chain was built
+    (:mod:`servogen.robots.angles`; 0 and none for a chain built by hand). ``command``: the
+    ``servogen generate`` line that rebuilds it (for the generated files; not compared).
     """
 
     name: str
@@ -135,6 +139,9 @@ class Chain:
     fields: tuple[str, ...] = SPATIAL_FIELDS
     planar: bool = False
     source: str = ""
+    snap_tolerance: float = 0.0
+    snapped: tuple[str, ...] = ()
+    command: str = field(default="", compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "joints", tuple(self.joints))
@@ -143,6 +150,8 @@ class Chain:
         object.__setattr__(self, "gravity", _vec3(self.gravity, "gravity"))
         object.__setattr__(self, "tip", _origins(self.tip))
         object.__setattr__(self, "fields", tuple(self.fields))
+        object.__setattr__(self, "snap_tolerance", float(self.snap_tolerance))
+        object.__setattr__(self, "snapped", tuple(self.snapped))
         for j in self.joints:
             bad = [z for z in j.zeros if z not in self.fields]
             if bad:
@@ -178,6 +187,15 @@ def _origins(o) -> tuple[Origin, ...]:
 
 # ---- descriptions -> chains -------------------------------------------------------------
 
+def _snapped_link(link, snap: Snapper, where: str, typ: str):
+    """A DH link with its angles snapped: ``alpha``, and ``offset`` (revolute) or the
+    constant ``theta`` (prismatic; its ``offset`` is a length)."""
+    if typ == "prismatic":
+        return replace(link, alpha=snap(link.alpha, f"{where} alpha"),
+                       theta=snap(getattr(link, "theta", 0.0), f"{where} theta"))
+    return replace(link, alpha=snap(link.alpha, f"{where} alpha"), offset=snap(link.offset, f"{where} offset"))
+
+
 _Z = (0.0, 0.0, 1.0)
 _X = (1.0, 0.0, 0.0)
 
@@ -186,7 +204,7 @@ def _joint_type(link) -> str:
     return getattr(link, "joint", "revolute") or "revolute"
 
 
-def chain_from_description(desc) -> Chain:
+def chain_from_description(desc, snap: float = SNAP_TOLERANCE) -> Chain:
     """The chain of a planar or spatial (standard / modified DH) arm description.
 
     Planar arm: joint ``i`` turns about ``z`` at the tip of link ``i - 1`` (a prismatic
@@ -196,16 +214,20 @@ def chain_from_description(desc) -> Chain:
     DH link frame ``i``). Modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``): the body frame is
     the DH link frame. A prismatic DH joint moves ``d = q + offset`` (the description's
     ``d`` is 0) and turns by its constant ``theta``.
+
+    The DH angles (``alpha``, ``theta``, ``offset``) within ``snap`` rad of a multiple of
+    pi/2 become that multiple (:mod:`servogen.robots.angles`; 0: as written); the chain
+    records what moved.
     """
     kind = getattr(desc, "kind", None)
     if kind == "planar":
-        return _planar_chain(desc)
+        return _planar_chain(desc, Snapper(snap))
     if kind == "spatial":
-        return _dh_chain(desc)
+        return _dh_chain(desc, Snapper(snap))
     raise DescriptionError(f"cannot make a chain of {type(desc).__name__} (kind {kind!r})")
 
 
-def _planar_chain(desc) -> Chain:
+def _planar_chain(desc, snap: Snapper) -> Chain:
     joints = []
     prev = 0.0
     for i, L in enumerate(desc.links, 1):
@@ -217,15 +239,16 @@ def _planar_chain(desc) -> Chain:
     tx, ty = desc.target
     g = (0.0, -desc.g0 if desc.gravity else 0.0, 0.0)
     tip = (Origin((desc.links[-1].length, 0.0, 0.0)), Origin((tx, ty, 0.0)))
-    return Chain(desc.name, tuple(joints), g, tip, PLANAR_FIELDS, True, desc.source)
+    return Chain(desc.name, tuple(joints), g, tip, PLANAR_FIELDS, True, desc.source, snap.tolerance)
 
 
-def _dh_chain(desc) -> Chain:
+def _dh_chain(desc, snap: Snapper) -> Chain:
     joints = []
     std = desc.convention == "standard"
     after: tuple[Origin, ...] = ()           # standard DH: X_{i-1} = Tz(d) Tx(a) Rx(alpha)
-    for i, L in enumerate(desc.links, 1):
-        typ = _joint_type(L)
+    for i, L0 in enumerate(desc.links, 1):
+        typ = _joint_type(L0)
+        L = _snapped_link(L0, snap, f"links[{i}]", typ)
         inert = Inertial(L.m, (L.cx, L.cy, L.cz), (L.Ixx, L.Ixy, L.Ixz, L.Iyy, L.Iyz, L.Izz))
         if std:
             if typ == "revolute":
@@ -246,7 +269,8 @@ def _dh_chain(desc) -> Chain:
         joints.append(Joint(f"joint{i}", typ, origin, _Z, inert, L.fv, L.fc, offset, tuple(L.zeros)))
     g = (0.0, 0.0, -desc.g0 if desc.gravity else 0.0)
     tip = (after if std else ()) + (Origin(tuple(desc.target)),)
-    return Chain(desc.name, tuple(joints), g, tip, SPATIAL_FIELDS, False, desc.source)
+    return Chain(desc.name, tuple(joints), g, tip, SPATIAL_FIELDS, False, desc.source,
+                 snap.tolerance, tuple(snap.snapped))
 
 
 __all__ = [

@@ -122,6 +122,7 @@ def chain_from_dict(d: dict, origin: str = "<dict>") -> Chain:
                   j["fv"], j["fc"], j["offset"], tuple(j["zeros"]))
             for j in d["joints"])
         return Chain(d["name"], joints, tuple(d["gravity"]), origins(d["tip"]), tuple(d["fields"]),
-                     bool(d["planar"]), d["source"])
+                     bool(d["planar"]), d["source"], float(d.get("snap_tolerance", 0.0)),
+                     tuple(d.get("snapped", ())))
     except (KeyError, TypeError, ValueError) as e:
         raise DescriptionError(f"{origin}: not a chain description ({type(e).__name__}: {e})") from None

@@ -1,7 +1,13 @@
 """URDF input: the serial chain from a base link to a tip link of a URDF file.
 
 Parsed with yourdfpy (no hand-written XML handling); the chain is built from the joint
-origins (``xyz``, ``rpy``) and axes directly, without any DH conversion:
+origins and axes directly, without any DH conversion:
+
+- every ``<origin xyz rpy>`` is taken as written (the numbers of the file, not recovered
+  from a matrix), composed as the URDF specification says: ``Trans(xyz) Rz(y) Ry(p) Rx(r)``;
+  its angles within the snapping tolerance of a multiple of pi/2 become that multiple
+  (:mod:`servogen.robots.angles`; the chain records which), before anything is built
+  from them, so the chain's frames and the merged inertias use the same angles;
 
 - revolute and continuous joints become revolute joints, prismatic ones prismatic;
 - fixed joints on the path compose into the next joint's origin (or the tip);
@@ -26,12 +32,14 @@ from __future__ import annotations
 import io
 import math
 import re
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from servogen.errors import DescriptionError, InputFileError
+from servogen.robots.angles import SNAP_TOLERANCE, Snapper, snap_option
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
 from servogen.robots.schema import check_inertia
 
@@ -52,14 +60,15 @@ class _Body:
         self.mc = np.zeros(3) if self.mc is None else self.mc
         self.I_o = np.zeros((3, 3)) if self.I_o is None else self.I_o
 
-    def add(self, T: np.ndarray, inertial, where: str) -> None:
-        """Add a link's ``<inertial>`` whose link frame is at ``T`` in the body frame."""
+    def add(self, T: np.ndarray, inertial, T_origin: np.ndarray, where: str) -> None:
+        """Add a link's ``<inertial>`` (its ``<origin>`` ``T_origin``) whose link frame is at
+        ``T`` in the body frame."""
         if inertial is None:
             return
         m = _float(inertial.mass if inertial.mass is not None else 0.0, f"{where}: <mass value>")
         if m < 0:
             raise DescriptionError(f"{where}: <mass value> = {m!r} is negative; allowed: >= 0")
-        T_i = T @ _matrix(inertial.origin, f"{where}: <inertial><origin>")
+        T_i = T @ T_origin
         R, c = T_i[:3, :3], T_i[:3, 3]
         I_c = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), float)
         if I_c.shape != (3, 3) or not np.all(np.isfinite(I_c)):
@@ -86,17 +95,31 @@ def _clean(v, digits: int = 15):
     return [float(f"{x:.{digits}g}") if x != 0 else 0.0 for x in np.asarray(v, float).ravel()]
 
 
-def _origin(T: np.ndarray) -> Origin:
-    """URDF ``<origin xyz rpy>`` of a homogeneous transform (``R = Rz(y) Ry(p) Rx(r)``)."""
-    R = T[:3, :3]
-    p = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    if abs(R[2, 0]) < 1 - 1e-12:
-        r = math.atan2(R[2, 1], R[2, 2])
-        y = math.atan2(R[1, 0], R[0, 0])
-    else:  # gimbal lock: put everything in yaw
-        r = 0.0
-        y = math.atan2(-R[0, 1], R[1, 1])
-    return Origin(tuple(_clean(T[:3, 3])), tuple(_clean([r, p, y])))
+def _written(element, what: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``(xyz, rpy)`` of the ``<origin>`` child of ``element`` as the file writes them
+    (absent: zeros, as in the URDF specification)."""
+    o = None if element is None else element.find("origin")
+    if o is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    out = []
+    for key in ("xyz", "rpy"):
+        parts = (o.get(key) or "0 0 0").split()
+        if len(parts) != 3:
+            raise DescriptionError(f"{what} {key}={o.get(key)!r}: expected three numbers")
+        out.append(tuple(_float(x, f"{what} {key}") for x in parts))
+    return out[0], out[1]
+
+
+def _matrix_of(o: Origin) -> np.ndarray:
+    """The homogeneous transform of one origin: ``Trans(xyz) Rz(y) Ry(p) Rx(r)``."""
+    (r, p, y), T = o.rpy, np.eye(4)
+    cr, sr, cp, sp_, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    Ry = np.array([[cp, 0.0, sp_], [0.0, 1.0, 0.0], [-sp_, 0.0, cp]])
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    T[:3, :3] = Rz @ Ry @ Rx
+    T[:3, 3] = o.xyz
+    return T
 
 
 def _c_name(name: str) -> str:
@@ -135,7 +158,7 @@ def _parse(origin: str, text: str):
                                   build_collision_scene_graph=False, load_collision_meshes=False)
     except (ValueError, TypeError, AttributeError, KeyError, IndexError) as e:
         raise DescriptionError(f"URDF {origin!r} cannot be parsed: {type(e).__name__}: {e}") from None
-    return urdf.robot
+    return urdf.robot, root
 
 
 def _float(x, what) -> float:
@@ -149,7 +172,7 @@ def _float(x, what) -> float:
 
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
-              g0: float = 9.81) -> Chain:
+              g0: float = 9.81, snap: float = SNAP_TOLERANCE) -> Chain:
     """The chain from ``base`` to ``tip`` of a URDF file.
 
     Parameters
@@ -162,6 +185,10 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         The model name (a C identifier); default: the URDF's robot name made one.
     gravity : sequence of 3 floats, optional
         Gravity acceleration in the base frame; default ``(0, 0, -g0)``.
+    snap : float, optional
+        Angles of ``<origin rpy>`` within ``snap`` rad of a multiple of pi/2 become that
+        multiple (default :data:`~servogen.robots.angles.SNAP_TOLERANCE`, 1e-4; 0: as
+        written). The chain lists them in ``snapped``.
 
     Returns
     -------
@@ -176,8 +203,9 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         A missing link, a closed loop, a mimic or unsupported joint on the chain, no chain
         from ``base`` to ``tip``, a bad number.
     """
+    snapper = Snapper(snap)
     origin, text = _read(path)
-    robot = _parse(origin, text)
+    robot, root = _parse(origin, text)
     where = f"URDF {origin!r}"
     links = {L.name: L for L in robot.links}
     if not links:
@@ -231,20 +259,38 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     if not movable:
         raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
     chain_joints = {j.name for j in movable}
+    joint_xml = {id(j): e for j, e in zip(robot.joints, root.findall("joint"))}
+    link_xml = {L.name: e for L, e in zip(robot.links, root.findall("link"))}
+    frames: dict[int, Origin] = {}
+
+    def frame(j) -> Origin:
+        """Joint ``j``'s ``<origin>`` as written, its angles snapped (once per joint)."""
+        if id(j) not in frames:
+            xyz, rpy = _written(joint_xml.get(id(j)), f"{where}: joint {j.name!r} <origin>")
+            frames[id(j)] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
+        return frames[id(j)]
+
+    def inertial_origin(link_name: str) -> np.ndarray:
+        el = link_xml.get(link_name)
+        xyz, rpy = _written(None if el is None else el.find("inertial"),
+                            f"{where}: link {link_name!r} <inertial><origin>")
+        return _matrix_of(Origin(xyz, snapper.rpy(rpy, f"link {link_name!r} inertial origin")))
 
     def attached(link_name: str, T: np.ndarray, body: _Body) -> None:
         """Merge ``link_name`` (at ``T`` in the body frame) and everything rigidly hung on
         it into ``body``: fixed joints, and movable joints off the chain held at zero (their
         origin only); the chain's own movable joints start the next body."""
-        body.add(T, links[link_name].inertial, f"{where}: link {link_name!r}")
+        inertial = links[link_name].inertial
+        if inertial is not None:
+            body.add(T, inertial, inertial_origin(link_name), f"{where}: link {link_name!r}")
         for j in children.get(link_name, []):
             if j.name not in chain_joints:
-                attached(j.child, T @ _T(j, where), body)
+                attached(j.child, T @ _matrix_of(frame(j)), body)
 
     joints = []
     pending: list[Origin] = []       # fixed origins since the last movable joint
     for j in path_joints:
-        pending.append(_origin(_T(j, where)))
+        pending.append(frame(j))
         if j.type == "fixed":
             continue
         axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
@@ -267,15 +313,7 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         raise DescriptionError(f"{where}: name {name!r}: must be a C identifier (letters, digits and '_', not starting with a digit)")
     g = (0.0, 0.0, -float(g0)) if gravity is None else tuple(float(x) for x in gravity)
     source = f"URDF {Path(origin).name}, robot {robot.name!r}, chain {base} -> {tip}"
-    return Chain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source)
-
-
-def _matrix(T, what: str) -> np.ndarray:
-    T = np.eye(4) if T is None else np.asarray(T, float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise DescriptionError(f"{what}: xyz and rpy must be finite numbers")
-    return T
-
-
-def _T(j, where: str) -> np.ndarray:
-    return _matrix(j.origin, f"{where}: joint {j.name!r} <origin>")
+    command = " ".join(["servogen generate", *map(shlex.quote, (str(path), "--base", base, "--tip", tip,
+                                                                 "--name", name)), *snap_option(snapper.tolerance)])
+    return Chain(name, tuple(joints), g, tuple(pending), SPATIAL_FIELDS, False, source,
+                 snapper.tolerance, tuple(snapper.snapped), command)
