@@ -12,7 +12,14 @@ the columns kept before it; every other column is regrouped onto the kept ones.
   reduced row echelon form over the field ``QQ(l, g0)``.
 - Spatial arms have numeric geometry; the columns are sampled at random states (fixed
   seed) and reduced by Gram–Schmidt with a relative tolerance; the regrouping
-  coefficients are least-squares solutions, rounded to 12 decimals and checked.
+  coefficients are least-squares solutions, checked; one within :data:`DECIMAL_ATOL` of
+  a 12-decimal number is that number (products of lengths written in decimals), any
+  other keeps its floating-point value. A
+  coefficient below :data:`COEFF_RTOL` times the largest of its row (at least the kept
+  column's own 1) is rounding residue — of the least squares, or of an angle written a
+  hair off a right angle with snapping turned off — and becomes 0: it changes the
+  regressed torque by less than the model's stated agreement, and would otherwise
+  become a term ``2.4e-23*YY3`` of a base parameter.
 
 Both results are checked against a numerical rank of the sampled regressor.
 """
@@ -26,6 +33,11 @@ import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
 RANK_RTOL = 1e-8
+COEFF_RTOL = 1e-9
+DECIMAL_ATOL = 1e-13
+"""A least-squares coefficient this close (relative, at least absolute) to a 12-decimal
+number is that number."""
+"""Regrouping coefficients smaller than this, relative to the largest of their row, are 0."""
 
 
 @dataclass(frozen=True)
@@ -103,12 +115,14 @@ def _greedy_independent(W: np.ndarray) -> list[int]:
 def _numeric_reduction(W: np.ndarray) -> tuple[list[int], sp.Matrix]:
     piv = _greedy_independent(W)
     K, *_ = np.linalg.lstsq(W[:, piv], W, rcond=None)
-    K = np.round(K, 12)
+    K_dec = np.round(K, 12)
+    K = np.where(np.abs(K - K_dec) <= DECIMAL_ATOL * np.maximum(1.0, np.abs(K)), K_dec, K)
+    K[np.abs(K) < COEFF_RTOL * np.abs(K).max(axis=1, initial=1.0)[:, None]] = 0.0
     resid = np.linalg.norm(W[:, piv] @ K - W) / max(np.linalg.norm(W), 1.0)
     if resid > 1e-9:
         raise RuntimeError(f"base-parameter regrouping does not reproduce the regressor (residual {resid:.2e})")
     def num(x):
-        return sp.Integer(int(round(x))) if x == round(x) else sp.Float(x, 12)
+        return sp.Integer(int(round(x))) if x == round(x) else sp.Float(float(x))
 
     R = sp.Matrix(len(piv), W.shape[1], lambda i, j: num(K[i, j]))
     for i, p in enumerate(piv):

@@ -9,7 +9,8 @@ keeps atoms, numbers and ``number * atom`` inline; SymPy's own evaluation remove
 zeros and ones, so structural zeros of a robot vanish while the program is built.
 
 :func:`exact_evaluator` turns a program into a Python function over ``fractions``
-(exact rational evaluation, used for exact base parameters).
+(exact rational evaluation, used for exact base parameters); :func:`float_evaluator` the
+same in floating point (a program that holds floating-point numbers).
 
 SymPy only; knows nothing of CasADi.
 """
@@ -86,12 +87,18 @@ class _FractionPrinter(StrPrinter):
         raise ValueError("program holds a floating-point number: no exact evaluation")
 
 
-def exact_evaluator(program: Program, inputs, outputs):
-    """``f(*input_values) -> list`` evaluating ``outputs`` exactly over ``Fraction``.
+class _FloatPrinter(StrPrinter):
+    def _print_Rational(self, e):
+        return repr(float(e))
 
-    Raises ``ValueError`` when the program holds a non-rational number.
-    """
-    pr = _FractionPrinter()
+    def _print_Integer(self, e):
+        return repr(float(e))
+
+    def _print_Float(self, e):
+        return repr(float(e))
+
+
+def _evaluator(program: Program, inputs, outputs, pr, ns):
     names = {s: f"x{i}" for i, s in enumerate(inputs)}
     steps = program.used_by(outputs)
     for k, (s, _) in enumerate(steps):
@@ -104,6 +111,21 @@ def exact_evaluator(program: Program, inputs, outputs):
         lines.append(f"    {names[s]} = {pr.doprint(e.xreplace(ren))}")
     outs = ", ".join(pr.doprint(sp.sympify(o).xreplace(ren)) for o in outputs)
     lines.append(f"    return [{outs}]")
-    ns = {"_F": Fraction}
     exec("\n".join(lines), ns)  # noqa: S102 - source generated from our own expressions
     return ns["_f"]
+
+
+def exact_evaluator(program: Program, inputs, outputs):
+    """``f(*input_values) -> list`` evaluating ``outputs`` exactly over ``Fraction``.
+
+    Raises ``ValueError`` when the program holds a non-rational number.
+    """
+    return _evaluator(program, inputs, outputs, _FractionPrinter(), {"_F": Fraction})
+
+
+def float_evaluator(program: Program, inputs, outputs):
+    """``f(*input_values) -> list`` evaluating ``outputs`` in floating point (inputs are
+    converted to ``float``): :func:`exact_evaluator` for a program holding floating-point
+    numbers."""
+    f = _evaluator(program, inputs, outputs, _FloatPrinter(), {})
+    return lambda *args: f(*(float(a) for a in args))

@@ -13,15 +13,21 @@ standard parameters:
 - ``H`` by the composite-rigid-body recursion;
 - the target position by the chain of transforms.
 
-Numbers of the chain (lengths, twists, gravity) enter as exact rationals of their decimal
-digits (``Rational(repr(x))``); angles that are multiples of ``pi/2`` give exact 0 and +-1,
-so structural zeros stay zero. The Euler–Lagrange derivation (:mod:`.model`) stays the
-reviewed model and the source of the Christoffel ``C``; the tests check both agree.
+Numbers of the chain (lengths, gravity) enter as exact rationals of their decimal digits
+(``Rational(repr(x))``); fixed angles that are multiples of ``pi/2`` (the chain has snapped
+the ones written within a tolerance of one: :mod:`servogen.robots.angles`) give exact 0
+and +-1, so structural zeros stay zero. Any other fixed angle is a number: its cosine and
+sine enter as floating-point values (no rational approximation of a transcendental
+value). The Euler–Lagrange derivation (:mod:`.model`) stays the reviewed model and the
+source of the Christoffel ``C``; the tests check both agree.
 
-Exact base parameters: the standard regressor program is evaluated exactly (rational
-arithmetic) at rational points of the joint torus (``s, c`` from Pythagorean triples);
-the reduced row echelon form over QQ of those samples gives the base columns and exact
-regrouping coefficients (checked on fresh samples).
+Exact base parameters: when the regressor program is all rational, it is evaluated exactly
+(rational arithmetic) at rational points of the joint torus (``s, c`` from Pythagorean
+triples); the reduced row echelon form over QQ of those samples gives the base columns and
+exact regrouping coefficients (checked on fresh samples). A program holding a
+floating-point number is evaluated in floating point at the same points, and the
+regrouping is found numerically (:func:`~servogen.derive.base_parameters.base_from_samples`:
+rounding noise never becomes a coefficient).
 
 SymPy only; knows nothing of CasADi.
 """
@@ -38,7 +44,8 @@ import sympy as sp
 
 from servogen.derive.base_parameters import BaseParameters, base_from_samples
 from servogen.derive.parameters import SPATIAL_STD
-from servogen.derive.program import Program, exact_evaluator
+from servogen.derive.program import Program, exact_evaluator, float_evaluator
+from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
 from servogen.robots.chain import Chain, chain_from_description
 
 Vec = list  # three SymPy expressions
@@ -53,18 +60,15 @@ def num(x: float) -> sp.Rational:
 
 
 def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
-    """``(cos, sin, exact)`` of a fixed angle: exact for multiples of ``pi/2``; otherwise
-    the point of the unit circle at ``t = tan(angle/2)`` rounded to a rational, so that
-    ``cos^2 + sin^2 = 1`` holds exactly (rotations stay orthogonal over QQ) and both are
-    within rounding of the true values."""
+    """``(cos, sin, exact)`` of a fixed angle: exact 0 and +-1 for a multiple of ``pi/2``
+    (its floating-point value: the chain has snapped the angles near one); otherwise the
+    floating-point cosine and sine (``exact`` False)."""
     a = float(angle)
-    k = round(a / (math.pi / 2))
-    if abs(a - k * math.pi / 2) < 1e-12:
+    k = quarter_turns(a)
+    if k is not None:
         return ((sp.Integer(1), sp.Integer(0)), (sp.Integer(0), sp.Integer(1)),
                 (sp.Integer(-1), sp.Integer(0)), (sp.Integer(0), sp.Integer(-1)))[k % 4] + (True,)
-    r = a - 2 * math.pi * round(a / (2 * math.pi))       # in [-pi, pi]: tan(r/2) is finite
-    t = sp.Rational(repr(math.tan(r / 2)))
-    return (1 - t**2) / (1 + t**2), 2 * t / (1 + t**2), True
+    return sp.Float(math.cos(a)), sp.Float(math.sin(a)), False
 
 
 def _rpy(rpy) -> tuple[sp.Matrix, bool]:
@@ -406,9 +410,9 @@ class ChainPrograms:
         return H
 
     def target(self) -> list:
-        """Target position in the base frame (the chain of transforms and the tip)."""
-        _, pt, e = fixed_transform(self.chain.tip)
-        self.exact = self.exact and e
+        """Target position in the base frame (the chain of transforms and the tip; the
+        tip's numbers do not enter the regressor, so they leave :attr:`exact` alone)."""
+        _, pt, _ = fixed_transform(self.chain.tip)
         x = list(pt)
         for i in reversed(range(len(self.links))):   # x_parent = E_i x + P_i
             x = self.P.vec([u + v for u, v in zip(self.rot(i, x), self.P_of(i))])
@@ -464,9 +468,11 @@ def _torus_point(rng, n, nq):
     return s, c, [r() for _ in range(nq)], [r() for _ in range(n)], [r() for _ in range(n)]
 
 
-def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
+def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERANCE) -> RecursiveModel:
     """Programs and exact base parameters of a description (or preset name / TOML path)
-    or a :class:`~servogen.robots.chain.Chain`."""
+    or a :class:`~servogen.robots.chain.Chain` (taken as it is: ``snap``, the angle
+    snapping tolerance of :func:`~servogen.robots.chain.chain_from_description`, applies
+    to descriptions)."""
     from servogen.robots import load_robot
 
     t0 = time.perf_counter()
@@ -474,7 +480,7 @@ def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
         chain = robot
     else:
         robot = load_robot(robot)
-        chain = chain_from_description(robot)
+        chain = chain_from_description(robot, snap=snap)
     sym = chain_symbols(chain)
     cp = ChainPrograms(chain, sym)
     std = dict(zip(sym.std_names, sym.std))
@@ -491,20 +497,20 @@ def derive_recursive(robot, *, verbose: bool = False) -> RecursiveModel:
     prism = [i for i, j in enumerate(chain.joints) if j.type == "prismatic"]
     flat = [cols[nm][k] for k in range(chain.n) for nm in sym.std_names]
     inputs = [*sym.s, *sym.c, *[sym.q[i] for i in prism], *sym.qd, *sym.qdd]
-    exact = cp.exact
     rng = np.random.default_rng(0)
     p, n = len(sym.std_names), chain.n
+    try:      # rational numbers only: exact samples
+        f_eval, exact, n_samples = exact_evaluator(cp.P, inputs, flat), cp.exact, -(-p // n) + 3
+    except ValueError:      # a floating-point cosine or sine: samples in floating point, more of them
+        f_eval, exact, n_samples = float_evaluator(cp.P, inputs, flat), False, 3 * -(-p // n) + 3
 
     def rows(k):
         out = []
         for _ in range(k):
-            s, c, qp, qd, qdd = _torus_point(rng, n, len(prism))
-            v = f_exact(*s, *c, *qp, *qd, *qdd)
+            v = f_eval(*(x for part in _torus_point(rng, n, len(prism)) for x in part))
             out.extend(v[r * p:(r + 1) * p] for r in range(n))
         return out
 
-    f_exact = exact_evaluator(cp.P, inputs, flat)
-    n_samples = -(-p // n) + 3
     base = base_from_samples(rows(n_samples), rows(3), sym.std_names, sym.std, exact=exact)
     t["base_parameters"] = time.perf_counter() - t0
     Y = sp.Matrix(n, len(base.pivots), lambda k, j: cols[sym.std_names[base.pivots[j]]][k])
