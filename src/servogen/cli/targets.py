@@ -39,9 +39,10 @@ def robot_from_target(target, args=None):
     if is_urdf(target):
         if not base or not tip:
             raise DescriptionError(f"{target}: a URDF needs --base LINK and --tip LINK (the chain to model)")
+        from servogen.robots.angles import SNAP_TOLERANCE
         from servogen.robots.urdf import load_urdf
 
-        return load_urdf(target, base=base, tip=tip, name=name)
+        return load_urdf(target, base=base, tip=tip, name=name, snap=getattr(args, "snap", SNAP_TOLERANCE))
     if base or tip:
         raise DescriptionError(f"{target}: --base and --tip apply to URDF files only")
     robot = load_robot(target)

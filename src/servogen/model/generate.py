@@ -3,12 +3,20 @@
 Generation is deterministic (same description and versions → same bytes: no
 timestamps, sorted keys) and cached: a folder whose manifest records the same input key
 is left alone unless ``force`` is set.
+
+The README, C source and header say how to regenerate the model: the ``servogen
+generate`` line that made it (a preset's name; a URDF's file, ``--base``, ``--tip``,
+``--name``). With ``compile=True`` (what ``servogen generate`` does unless
+``--no-compile``) the C is compiled into the per-user cache at generation, so the first
+``servogen.load`` finds the library and compiles nothing. A step that takes more than a
+second prints a progress line (``progress``).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import shlex
 import shutil
 import tempfile
 import time
@@ -20,8 +28,11 @@ import numpy as np
 
 from servogen._version import __version__ as servogen_version
 from servogen.camera_layout import CAMERA_NAMES
-from servogen.codegen.c_code import c_identifier, c_symbol, generate_c
+from servogen.errors import CompilerError
+from servogen.codegen.c_code import c_identifier, c_symbol, compile_shared, generate_c
 from servogen.model.functions import SIGNATURE, build_functions
+from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
+from servogen.util.progress import step
 
 GENERATOR_VERSION = 8  # bump when the generated output changes for the same input
 
@@ -32,12 +43,25 @@ class GenerationReport:
     out_dir: Path
     regenerated: bool
     timings: dict = field(default_factory=dict)
+    library: Path | None = None          # the compiled C in the per-user cache (None: not compiled)
+    snap_tolerance: float | None = None  # the angle snapping applied (regenerated models)
+    snapped: tuple[str, ...] = ()
 
     def line(self) -> str:
+        lib = (f"; C compiled into {self.library.parent}" if self.library is not None
+               else "; C not compiled (the first servogen.load compiles it)")
         if not self.regenerated:
-            return f"{self.robot}: up to date in {self.out_dir} (use --force to regenerate)"
+            return f"{self.robot}: up to date in {self.out_dir} (use --force to regenerate){lib}"
         t = ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())
-        return f"{self.robot}: generated {self.out_dir} ({t})"
+        return f"{self.robot}: generated {self.out_dir} ({t}){lib}"
+
+    def snap_line(self) -> str | None:
+        """What the angle snapping did, in one line (``None``: nothing snapped)."""
+        if not self.snapped:
+            return None
+        what = "; ".join(self.snapped[:3]) + ("; ..." if len(self.snapped) > 3 else "")
+        return (f"{self.robot}: {len(self.snapped)} angle(s) within {self.snap_tolerance:g} rad of a multiple "
+                f"of pi/2 taken as that multiple ({what}; all in manifest.json; --no-snap keeps them as written)")
 
 
 def _versions() -> dict:
@@ -49,7 +73,8 @@ def _versions() -> dict:
 
 class _ChainSource:
     """A :class:`~servogen.robots.chain.Chain` given directly (e.g. converted from URDF),
-    with the few description methods generation needs."""
+    with the few description methods generation needs (its ``command`` is not part of
+    the description)."""
 
     def __init__(self, chain):
         from dataclasses import asdict
@@ -57,7 +82,9 @@ class _ChainSource:
         self.chain, self.name, self.n = chain, chain.name, chain.n
         self.kind = "planar" if chain.planar else "spatial"
         self.field_names = chain.fields
-        self._dict = {"chain": asdict(chain)}
+        d = asdict(chain)
+        d.pop("command", None)
+        self._dict = {"chain": d}
 
     def physical_vector(self):
         return np.array(self.chain.physical_vector(), float)
@@ -70,17 +97,45 @@ class _ChainSource:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def input_key(robot) -> str:
-    """What the generated files depend on: the description and the tool versions."""
-    text = json.dumps({"description": robot.to_dict(), "versions": _versions()}, sort_keys=True)
+def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
+    """What the generated files depend on: the description, the angle snapping tolerance
+    (of a description; a chain has applied its own) and the tool versions."""
+    if isinstance(robot, _ChainSource):
+        snap = robot.chain.snap_tolerance
+    text = json.dumps({"description": robot.to_dict(), "snap_tolerance": float(snap), "versions": _versions()},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _is_preset(robot) -> bool:
+    from servogen.robots import preset, preset_names
+
+    return not isinstance(robot, _ChainSource) and robot.name in preset_names() and robot == preset(robot.name)
+
+
+def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
+    """The ``servogen generate`` command that makes ``robot`` again (``spec``: what
+    :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
+    recorded command (file, ``--base``, ``--tip``, ``--name``)."""
+    if isinstance(robot, _ChainSource):
+        if robot.chain.command:
+            return robot.chain.command
+        return f"servogen generate {shlex.quote(robot.name)}.urdf --base LINK --tip LINK --name {shlex.quote(robot.name)}"
+    opts = snap_option(snap)
+    if _is_preset(robot):
+        target = [robot.name]
+    elif isinstance(spec, (str, Path)) and Path(spec).suffix.lower() == ".toml":
+        target = [str(spec)]
+    else:
+        target = [f"{robot.name}.toml"]
+    return " ".join(["servogen generate", *map(shlex.quote, target), *opts])
 
 
 def _fmt(x: float) -> float:
     return float(np.format_float_positional(x, precision=15, unique=True, trim="-")) if np.isfinite(x) else x
 
 
-def _manifest(robot, model, funcs, key) -> dict:
+def _manifest(robot, model, funcs, key, command) -> dict:
     import sympy as sp
 
     n = robot.n
@@ -101,6 +156,8 @@ def _manifest(robot, model, funcs, key) -> dict:
         }
     return {
         "what": "servogen generated model; do not edit by hand — regenerate with `servogen generate`",
+        "regenerate": command,
+        "angles": {"snap_tolerance": model.chain.snap_tolerance, "snapped": list(model.chain.snapped)},
         "robot": robot.name,
         "kind": robot.kind,
         "n": n,
@@ -124,56 +181,116 @@ def _manifest(robot, model, funcs, key) -> dict:
     }
 
 
-def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
+def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False,
+             snap: float = SNAP_TOLERANCE, compile: bool = False, command: str | None = None,
+             progress=None) -> GenerationReport:
     """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
-    description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
+    description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``.
+
+    Parameters
+    ----------
+    robot : str, Path, description or Chain
+        What to generate; a chain is taken as it is (it has snapped its angles already).
+    out_dir : Path or str
+        The model's folder (replaced as a whole).
+    force : bool
+        Regenerate even when the folder's manifest records the same input.
+    verbose : bool
+        Print the report line.
+    snap : float
+        Angle snapping tolerance (rad) for a description's DH angles
+        (:mod:`servogen.robots.angles`; 0: as written).
+    compile : bool
+        Compile the C into the per-user cache (:func:`servogen.model.loader.build_root`),
+        also when the folder is up to date, so the first ``servogen.load`` compiles nothing
+        (``servogen generate`` does, unless ``--no-compile``).
+    command : str, optional
+        The regenerate line written into the README, C source and header; default
+        :func:`regenerate_line`.
+    progress : file, optional
+        Where a step that runs longer than a second says so (``None``: nowhere).
+
+    Raises
+    ------
+    CompilerError
+        The C could not be compiled (no compiler, or it failed); the model's folder is
+        written and loads with ``backend="casadi"``; ``compile=False`` skips this step.
+    """
     from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
     from servogen.robots.chain import Chain
 
+    spec, snap = robot, check_tolerance(snap)
     robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
     out_dir = Path(out_dir)
-    key = input_key(robot)
+    key = input_key(robot, snap)
     man_path = out_dir / "manifest.json"
     if not force and man_path.exists():
         try:
             if json.loads(man_path.read_text()).get("input_key") == key:
-                return GenerationReport(robot.name, out_dir, False)
+                return GenerationReport(robot.name, out_dir, False,
+                                        library=_compile(robot, out_dir, progress) if compile else None)
         except json.JSONDecodeError:
             pass
+    if command is None:
+        command = regenerate_line(robot, spec, snap)
     timings = {}
     t0 = time.perf_counter()
-    model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot)
+    with step(f"{robot.name}: deriving the model ({robot.n} joints)", progress):
+        model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot, snap=snap)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    funcs, _ = build_functions(model)
+    with step(f"{robot.name}: building the CasADi functions", progress):
+        funcs, _ = build_functions(model)
     timings["convert"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    tmp.chmod(0o755)
-    for name, f in funcs.items():
-        f.save(str(tmp / f"{name}.casadi"))
-    info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest()}
-    generate_c(funcs, robot.name, tmp, info)
-    manifest = _manifest(robot, model, funcs, key)
-    (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    (tmp / "README.md").write_text(
-        f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
-        f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
-        "`manifest.json`. Do not edit by hand; regenerate with "
-        f"`servogen generate {robot.name}` or `make generate`.\n\n"
-        "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
-        f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
-        f"`{c_identifier(robot.name)}_<function>`\n"
-        "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
-    )
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    tmp.rename(out_dir)
+    preset = _is_preset(robot)
+    with step(f"{robot.name}: writing {out_dir}", progress):
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
+        tmp.chmod(0o755)
+        for name, f in funcs.items():
+            f.save(str(tmp / f"{name}.casadi"))
+        info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest(),
+                "regenerate": f"`{command}`" + (" (or `make generate`)" if preset else "")}
+        generate_c(funcs, robot.name, tmp, info)
+        manifest = _manifest(robot, model, funcs, key, command)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        (tmp / "README.md").write_text(
+            f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
+            f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
+            f"`manifest.json`. Do not edit by hand; regenerate with `{command}`"
+            + (" or `make generate`" if preset else "") + ".\n\n"
+            "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
+            f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
+            f"`{c_identifier(robot.name)}_<function>`\n"
+            "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
+        )
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
     timings["write"] = time.perf_counter() - t0
-    rep = GenerationReport(robot.name, out_dir, True, timings)
+    library = None
+    if compile:
+        t0 = time.perf_counter()
+        library = _compile(robot, out_dir, progress)
+        timings["compile"] = time.perf_counter() - t0
+    rep = GenerationReport(robot.name, out_dir, True, timings, library, model.chain.snap_tolerance,
+                           model.chain.snapped)
     if verbose:
         print(rep.line())
     return rep
+
+
+def _compile(robot, out_dir: Path, progress) -> Path:
+    """The model's C compiled into the per-user cache (where ``servogen.load`` looks)."""
+    from servogen.model.loader import build_root
+
+    with step(f"{robot.name}: compiling the C into the per-user cache", progress):
+        try:
+            return compile_shared(out_dir / f"{c_identifier(robot.name)}.c", build_root(out_dir))
+        except CompilerError as e:
+            raise CompilerError(f"{robot.name}: the model is written to {out_dir} (it loads with "
+                                f"backend='casadi'), but its C did not compile: {e} — give --no-compile "
+                                "(compile=False) to skip compiling") from None
