@@ -1,15 +1,25 @@
-"""Progress lines on a terminal: :func:`progress_bar`, one definition for the simulator's
-samples and the sweep's runs.
+"""Progress on a terminal, one definition for every long piece of work.
 
-A `tqdm <https://tqdm.github.io>`_ bar on standard error, or None (callers write
-``if bar is not None: bar.update(n)``). ``enabled=None`` decides by itself: on a terminal,
-and only for work above ``auto_above`` units (a short run shows nothing). Knows nothing
-of what progresses.
+- :func:`progress_bar`: a `tqdm <https://tqdm.github.io>`_ bar on standard error for
+  counted work (the simulator's samples, the sweep's runs), or None (callers write
+  ``if bar is not None: bar.update(n)``). ``enabled=None`` decides by itself: on a
+  terminal, and only for work above ``auto_above`` units (a short run shows nothing).
+- :func:`step`: ``with step("panda: deriving", out):`` prints ``panda: deriving ...`` to
+  ``out`` once the step has run for :data:`AFTER` seconds (from a timer thread; the step
+  itself is not interrupted), so quick steps stay silent and a long one says what it is
+  doing while it runs. ``out=None`` prints nothing.
+
+Knows nothing of what progresses.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
+
+AFTER = 1.0
+"""Seconds a step runs before its progress line appears."""
 
 
 def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave=True,
@@ -28,6 +38,10 @@ def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave
     auto_above : int, see ``enabled``
     leave : bool, keep the finished bar on the screen
     postfix : str or None, text after the counts (e.g. ``"failed 0"``)
+
+    Returns
+    -------
+    tqdm.tqdm or None
     """
     if enabled is None:
         enabled = sys.stderr.isatty() and total > auto_above
@@ -40,3 +54,37 @@ def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave
     if postfix:
         bar.set_postfix_str(postfix, refresh=False)
     return bar
+
+
+@contextlib.contextmanager
+def step(what: str, out=None, after: float = AFTER):
+    """Print ``"<what> ..."`` to ``out`` if the block is still running after ``after`` s.
+
+    Parameters
+    ----------
+    what : str, the step's name
+    out : file object or None (None: silent)
+    after : float, seconds before the line appears
+    """
+    if out is None:
+        yield
+        return
+    lock, done = threading.Lock(), [False]
+
+    def say():
+        with lock:
+            if not done[0]:
+                print(f"{what} ...", file=out, flush=True)
+
+    timer = threading.Timer(after, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        with lock:
+            done[0] = True
+        timer.cancel()
+
+
+__all__ = ["AFTER", "progress_bar", "step"]
