@@ -158,6 +158,10 @@ def run_simulate(args, stream=None):
     scenario = _with_engines(args)  # a typo ends here, before any folder is made
     name = Path(args.scenario).stem
     out = Path(args.out) if args.out else Path("results") / name
+    from servogen.sim.law_scenario import LawScenario
+
+    if isinstance(scenario, LawScenario):
+        return _run_law_scenario(args, scenario, name, out, stream)
     with output_folder(out, f"servogen simulate {args.scenario}"), interruptible() as stop:
         try:
             run = make_run(scenario, progress=False if getattr(args, "no_progress",
@@ -178,6 +182,38 @@ def run_simulate(args, stream=None):
         if video:
             print(f"  video: {video}", file=stream)
     _print_metrics(name, result, out, stream)
+    return 0 if result.status == "ok" else 1
+
+
+def _run_law_scenario(args, scenario, name, out, stream):
+    """``servogen simulate`` of a declared law's scenario (:mod:`servogen.sim.law_scenario`):
+    the fused compiled loop of :mod:`servogen.sim.law_loop`, the result and its joint-space
+    figures written as one set."""
+    from servogen.sim.law_loop import run_law
+    from servogen.sim.law_scenario import make_law_run
+    from servogen.sim.result import MANIFEST
+
+    with output_folder(out, f"servogen simulate {args.scenario}"), interruptible() as stop:
+        run = make_law_run(scenario, duration=args.duration)
+        result = run_law(run, compile=getattr(args, "compile", None) is not False, stop=stop)
+        with file_set(out, MANIFEST) as files:
+            result.write(files)
+            if not getattr(args, "no_figures", False) and result.status != "interrupted":
+                result.plot(files=files)
+        if result.status == "interrupted":
+            print(f"servogen simulate: {result.message}; partial results in {out}",
+                  file=sys.stderr)
+            return stop.exit_code or 130
+    m = result.metrics()
+    fmt = lambda v: "n/a" if v is None else ", ".join(f"{x:.3g}" for x in v)
+    print(f"{name}: status {result.status}" + (f" ({result.message})" if result.message else ""),
+          f"(law {run.law.name}, robot {run.model.name})", file=stream)
+    print(f"  after {m['settle_time']:g} s: max |q - q_d| = [{fmt(m.get('joint_error_max'))}]",
+          file=stream)
+    print(f"  peak |tau| = [{fmt(m['peak_torque'])}]; saturated {100 * m['saturated_fraction']:.2f} "
+          f"% of samples; wall time {m.get('wall_time_s', 0):.2f} s ({m.get('path')} path)",
+          file=stream)
+    print(f"  results in {out}", file=stream)
     return 0 if result.status == "ok" else 1
 
 
@@ -212,7 +248,7 @@ def _with_engines(args):
 
     sc = load_scenario(args.scenario)
     plant, camera = getattr(args, "plant", None), getattr(args, "camera", None)
-    if plant is None and camera is None:
+    if (plant is None and camera is None) or not isinstance(sc, Scenario):
         return sc
     data = sc.copy().data
     if plant is not None:

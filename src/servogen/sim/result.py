@@ -67,6 +67,8 @@ class Result:
         t = self.signals["t"]
         duration = float(self.meta.get("duration", t[-1] if len(t) else 0.0))
         ts = settle_time(duration, self.meta.get("settle") if settle is None else settle)
+        if self.meta.get("space") == "joint":
+            return self._joint_metrics(ts)
         running = self.meta.get("running")
         if running and abs(running.get("settle_time", -1.0) - ts) > 1e-12:
             running = None  # another settling time: only the recorded samples know
@@ -101,6 +103,27 @@ class Result:
         m["theta_hat_final"] = th[-1].tolist() if len(th) else None
         if "stop" in self.meta:
             m["stop"] = self.meta["stop"]
+        for k in ("wall_time_s", "law", "path"):
+            if k in self.meta:
+                m[k] = self.meta[k]
+        return m
+
+    def _joint_metrics(self, ts):
+        """A joint-space law's run (:mod:`servogen.sim.law_loop`): the joint errors
+        ``q - q_d`` after ``ts`` per joint (rad, or m for a prismatic joint), the peak
+        torque, the share of samples with a saturated torque, the law's final state."""
+        s, t = self.signals, self.signals["t"]
+        m = {"settle_time": ts, "status": self.status, "message": self.message,
+             "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": len(t)}
+        sel = t >= ts - 1e-12
+        ref = s.get("ref")
+        if ref is not None and ref.shape[1:] == s["q"].shape[1:]:
+            e = s["q"][sel] - ref[sel]
+            m["joint_error_max"] = np.max(np.abs(e), axis=0).tolist() if e.size else None
+            m["joint_error_rms"] = np.sqrt(np.mean(e * e, axis=0)).tolist() if e.size else None
+        m["peak_torque"] = np.max(np.abs(s["tau"]), axis=0).tolist() if len(t) else None
+        m["saturated_fraction"] = float(np.mean(s["sat"])) if len(t) else 0.0
+        m["state_final"] = s["x"][-1].tolist() if len(t) and s["x"].size else []
         for k in ("wall_time_s", "law", "path"):
             if k in self.meta:
                 m[k] = self.meta[k]
@@ -169,8 +192,12 @@ class Result:
         return cls(signals, doc.get("meta"), doc.get("status", "ok"), doc.get("message", ""))
 
     def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None):
-        """Draw the figures (see :func:`servogen.sim.figures.plot_result`)."""
-        from servogen.sim.figures import plot_result
+        """Draw the figures (see :func:`servogen.sim.figures.plot_result`; a declared
+        law's joint-space run: :func:`servogen.sim.joint_figures.plot_joint_result`)."""
+        if self.meta.get("space") == "joint":
+            from servogen.sim.joint_figures import plot_joint_result as plot_result
+        else:
+            from servogen.sim.figures import plot_result
 
         return plot_result(self, out_dir=out_dir, which=which, formats=formats, files=files)
 

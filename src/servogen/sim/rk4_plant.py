@@ -121,8 +121,10 @@ class Plant:
         self.theta = np.asarray(model.casadi("base_parameters")(self.pi), float).ravel()
         self._fd = model.fast("forward_dynamics_theta")  # plant_qdd's dynamics
         self._fd.inputs[3][:] = self.theta
-        self._img = model.fast("image")
-        self._img.inputs[1][:] = self.cam
+        self._img = None  # spatial arms have no image-space model: joint-space laws only
+        if "image" in model.function_names:
+            self._img = model.fast("image")
+            self._img.inputs[1][:] = self.cam
         self.x = np.zeros(2 * self.n)
         if integrator == "rk4" and disturbance is None:
             self.plant_step = self.plant_step_sx = _plant_step(model, self.T, self.substeps,
@@ -166,6 +168,11 @@ class Plant:
 
     def image(self, out=None):
         """True image of the target at the current state."""
+        if self._img is None:
+            from servogen.errors import UnsupportedRobotError
+
+            raise UnsupportedRobotError(f"robot {self.model.name!r} has no camera model (the "
+                                        "image exists for two-joint planar arms)")
         self._img.inputs[0][:] = self.x[: self.n]
         self._img()
         y = self._img.outputs[0]

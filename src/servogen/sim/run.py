@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from servogen.control.laws import get_law
 from servogen.errors import BoundsError, ScenarioError
 from servogen.sim.result import settle_time
+from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
 
@@ -36,9 +37,6 @@ PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptiv
 
 MAX_SAMPLES = 10**9
 """Most samples a run may have (11.6 days at ``T = 1 ms``)."""
-
-_MODEL_CACHE = {}
-
 
 @dataclass(frozen=True)
 class Run:
@@ -84,49 +82,6 @@ class Run:
     build_dir: Path
     progress: object
     meta: dict
-
-
-def resolve_robot(robot, source):
-    """A scenario's ``robot``: a preset name, a generated folder, or a robot description
-    TOML (generated on first use into ``build/models/``); relative paths are taken from
-    the scenario file's folder."""
-    robot = str(robot)
-    from servogen.model.loader import is_name
-    from servogen.robots import preset_names
-
-    if is_name(robot) and robot in preset_names():  # a preset: the packaged one, never a folder
-        return robot
-    p = Path(robot)
-    if not p.is_absolute() and source and not source.startswith("<"):
-        cand = Path(source).resolve().parent / p
-        if cand.exists():
-            p = cand
-    if p.suffix == ".toml":
-        if not p.is_file():
-            raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
-        from servogen.model.generate import (
-            generate,  # needs SymPy: only for descriptions
-        )
-        from servogen.model.loader import build_root
-        from servogen.robots import load_robot
-
-        desc = load_robot(p)
-        out = build_root(p.parent / "generated" / desc.name) / "models" / desc.name
-        generate(desc, out)
-        return str(out)
-    return str(p) if p.exists() else robot
-
-
-def load_model(robot, backend):
-    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
-    from servogen.model.loader import load, resolve
-
-    folder = resolve(robot)
-    man = folder / "manifest.json"
-    key = (str(folder.resolve()), backend, man.stat().st_mtime_ns)
-    if key not in _MODEL_CACHE:
-        _MODEL_CACHE[key] = load(folder, backend=backend)
-    return _MODEL_CACHE[key]
 
 
 def _camera(section, base=None):

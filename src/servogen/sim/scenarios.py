@@ -334,6 +334,10 @@ def load_scenario(name_or_path):
             "(docs/scenarios.md)")
     data = read_toml(path)
     check_not_robot(data, s)
+    from servogen.sim.law_scenario import LawScenario, is_law_scenario
+
+    if is_law_scenario(data):  # a declared law's scenario (joint-space laws, kelly-1996)
+        return LawScenario(data, str(path))
     return Scenario(data, str(path))
 
 

@@ -1,0 +1,266 @@
+"""Running any declared law (:mod:`servogen.control.laws`) against a plant, fused.
+
+:func:`run_law` composes one control period — the law's graph
+``step(t, m, x, prm) -> (tau, x_next, aux)`` on the measurement of the plant state, the
+torque saturated at the actuator limits, and the plant's RK4 substeps under the held torque
+(:func:`servogen.sim.rk4_plant.make_plant_step`) — and runs it chunk by chunk, compiled to
+C with servogen's loop driver (:mod:`servogen.codegen.driver`, one library per law, robot
+and integration, every gain, bound, reference and true parameter a run-time input), or
+interpreted with CasADi's ``mapaccum``. A plant without a generated step (MuJoCo) runs
+the same law graph once per sample (:func:`run_law_per_sample`). Both return a
+:class:`~servogen.sim.result.Result` whose signals are the law-independent ones
+(:func:`signal_layout`: ``t, q, qd, tau, ref, x, sat``) and whose metrics are the joint
+errors (:meth:`Result.metrics <servogen.sim.result.Result.metrics>`, ``space = "joint"``).
+
+Knows nothing of scenario files; knows the law only through its declaration.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from servogen.errors import NonFiniteError
+from servogen.layout import Layout
+from servogen.sim.result import Result, settle_time
+
+FLAGS = ("-O3",)
+
+
+def signal_layout(n, n_aux, nx):
+    """One recorded sample of a law run: ``t, q, qd`` (the plant state at ``t``), ``tau``
+    (the torque applied over the sample, after saturation), ``ref`` (the law's ``aux``:
+    its reference at ``t``), ``x`` (the law's state at ``t``), ``sat`` (1 when a torque
+    was clipped at its limit)."""
+    return Layout.of(("t", ()), ("q", (n,)), ("qd", (n,)), ("tau", (n,)), ("ref", (n_aux,)),
+                     ("x", (nx,)), ("sat", ()))
+
+
+def measurement(law, model, q, qd, image=None):
+    """The law's measurement vector ``m`` (``q``, ``q'``, ``y`` as it declares)."""
+    parts = {"q": q, "qd": qd}
+    if "y" in law.measures:
+        parts["y"] = image(q)
+    return ca.vertcat(*(parts[k] for k in law.measures))
+
+
+def period_function(law, step, model, plant_step, n_x):
+    """``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)``: one control period.
+
+    ``xp = [q, q']`` the plant state, ``noise`` added to the measured ``q`` (``n``
+    values), ``pp = [pi, fc, cam, tau_max]`` the plant's true parameters, Coulomb
+    coefficients, true camera and actuator limits (``inf``: none), ``rec`` one sample of
+    :func:`signal_layout`."""
+    n, n_pi = int(model.n), int(model.n_pi)
+    xc, xp = ca.SX.sym("xc", n_x), ca.SX.sym("xp", 2 * n)
+    t, noise = ca.SX.sym("t"), ca.SX.sym("noise", n)
+    prm = ca.SX.sym("prm", step.nnz_in(3))
+    pp = ca.SX.sym("pp", n_pi + n + 8 + n)
+    pi, fc, cam, tmax = pp[:n_pi], pp[n_pi:n_pi + n], pp[n_pi + n:n_pi + n + 8], pp[-n:]
+    q, qd = xp[:n], xp[n:]
+    image = (lambda qq: model.casadi("image")(qq, cam)) if "y" in law.measures else None
+    m = measurement(law, model, q + noise, qd, image)
+    tau_c, xc_n, aux = step(t, m, xc, prm)
+    tau = ca.fmin(ca.fmax(tau_c, -tmax), tmax)  # the actuators' limits
+    sat = ca.sum1(ca.if_else(ca.fabs(tau_c) > tmax, 1, 0)) > 0
+    xp_n = plant_step(xp, tau, pi, fc)
+    rec = ca.vertcat(t, q, qd, tau, aux, xc, sat)
+    return ca.Function("period", [xc, xp, t, noise, prm, pp], [xc_n, xp_n, rec],
+                       ["xc", "xp", "t", "noise", "prm", "pp"], ["xc_next", "xp_next", "rec"])
+
+
+def _key(law, model, plant, reference, n_x):
+    from servogen.control.parametric import digest, model_hash, source_hash
+
+    return digest({"law": law.name, "law_module": law.build.__module__,
+                   "law_source": source_hash((law.build.__module__,)),
+                   "model": model_hash(model), "reference": type(reference).__name__,
+                   "n_x": int(n_x), "T": repr(float(plant.T)), "substeps": int(plant.substeps),
+                   "v_s": repr(float(plant.v_s)), "flags": list(FLAGS), "casadi": ca.__version__,
+                   "source": source_hash()})
+
+
+class LawRun:
+    """A declared law on a plant, ready to run: the law, its parameters and reference, the
+    model, the plant, the start, the limits and the record's layout."""
+
+    def __init__(self, law, params, reference, model, plant, q0, duration, T,
+                 torque_limits=None, noise_q=0.0, seed=0, meta=None):
+        law.check_robot(model)
+        self.law, self.params, self.reference = law, params, reference
+        self.model, self.plant = model, plant
+        self.n = int(model.n)
+        self.q0 = np.asarray(q0, float).ravel()
+        self.duration, self.T = float(duration), float(T)
+        lim = np.full(self.n, np.inf) if torque_limits is None else np.asarray(torque_limits, float)
+        self.torque_limits = np.broadcast_to(lim, (self.n,)).astype(float).copy()
+        self.noise_q, self.seed = float(noise_q), int(seed)
+        self.step = law.step_function(model, params, reference)
+        self.prm = law.prm(model, params, reference)
+        self.n_x = int(self.step.nnz_in(2))
+        self.n_aux = int(self.step.nnz_out(2))
+        self.layout = signal_layout(self.n, self.n_aux, self.n_x)
+        self.meta = dict(meta or {})
+
+    def initial(self):
+        """``(xc0, xp0)``: the law's state at the first sample and the plant's (at rest)."""
+        qd0 = np.zeros(self.n)
+        parts = {"q": self.q0, "qd": qd0}
+        if "y" in self.law.measures:
+            parts["y"] = np.asarray(self.model.image(self.q0, self.plant.cam), float)
+        m0 = np.concatenate([parts[s] for s in self.law.measures])
+        xc0 = np.asarray(self.law.init_state(self.model, self.params, self.reference, 0.0, m0),
+                         float).ravel()
+        return xc0, np.concatenate([self.q0, qd0])
+
+    def plant_parameters(self):
+        p = self.plant
+        return np.concatenate([p.pi, p.fc, p.cam, self.torque_limits]).astype(float)
+
+
+def compiled_period(run, build_dir=None):
+    """The compiled loop (:class:`~servogen.codegen.driver.CompiledLoop`) of ``run``'s
+    period, built once per key into the per-user cache."""
+    from servogen.codegen.c_code import renamed
+    from servogen.codegen.compile import cached_library
+    from servogen.codegen.driver import CompiledLoop, driver_c
+    from servogen.model.loader import build_root
+
+    name = f"law_{run.law.name.replace('-', '_')}_{run.model.name}"
+
+    def build():
+        return renamed(period_function(run.law, run.step, run.model, run.plant.plant_step_sx,
+                                       run.n_x), f"{name}_period")
+
+    def load(lib, names):
+        return CompiledLoop(lib, name, 6, 3)
+
+    folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
+    return cached_library(_key(run.law, run.model, run.plant, run.reference, run.n_x), build,
+                          folder, name, load, flags=FLAGS, extra_c=lambda f: driver_c(f, name))
+
+
+def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
+    """Run ``run`` (a :class:`LawRun` on a plant with a generated step) to its duration.
+
+    Returns
+    -------
+    Result
+        Signals of :func:`signal_layout` at every sample; status ``"ok"``, or
+        ``"non-finite"`` (the samples before the first non-finite torque or state are
+        kept) or ``"interrupted"`` (``stop.requested``).
+    """
+    if getattr(run.plant, "plant_step_sx", None) is None:
+        return run_law_per_sample(run, stop=stop)
+    t_wall = time.perf_counter()
+    N = int(round(run.duration / run.T))
+    lay = run.layout
+    width = lay.size
+    xc, xp = run.initial()
+    pp = run.plant_parameters()
+    rng = np.random.default_rng(run.seed) if run.noise_q else None
+    chunk = max(1, min(chunk, N))
+    rec = np.zeros((width, N))
+    status, message, done = "ok", "", 0
+    if compile:
+        loop = compiled_period(run, build_dir)
+        xcs, xps = np.zeros((chunk, xc.size)), np.zeros((chunk, xp.size))
+        ts, noise = np.zeros(chunk), np.zeros((chunk, run.n))
+        block = np.zeros((width, chunk))
+        ins = [np.ascontiguousarray(xc), np.ascontiguousarray(xp), ts, noise, run.prm, pp]
+        call = loop.bind(ins, [xcs, xps, block], chunk)
+    else:
+        period = period_function(run.law, run.step, run.model, run.plant.plant_step_sx,
+                                 run.n_x)
+        F = period.mapaccum("periods", chunk, 2)
+    while done < N:
+        if stop is not None and stop.requested:
+            status, message = "interrupted", f"stopped at t = {done * run.T:.3f} s"
+            break
+        m = min(chunk, N - done)
+        t_chunk = (done + np.arange(chunk)) * run.T
+        nz = (rng.normal(scale=run.noise_q, size=(chunk, run.n)) if rng is not None
+              else np.zeros((chunk, run.n)))
+        if compile:
+            ins[0][:], ins[1][:] = xc, xp
+            ts[:], noise[:] = t_chunk, nz
+            call(m)
+            out_rec, x_c, x_p = block[:, :m], xcs[m - 1], xps[m - 1]
+        else:
+            XC, XP, REC = F(xc, xp, t_chunk[None, :], nz.T, ca.repmat(run.prm, 1, chunk),
+                            ca.repmat(pp, 1, chunk))
+            out_rec = np.asarray(REC)[:, :m]
+            x_c, x_p = np.asarray(XC)[:, m - 1], np.asarray(XP)[:, m - 1]
+        bad = ~np.all(np.isfinite(out_rec), axis=0)
+        if bad.any() or not (np.all(np.isfinite(x_c)) and np.all(np.isfinite(x_p))):
+            k = int(np.argmax(bad)) if bad.any() else m
+            rec[:, done:done + k] = out_rec[:, :k]
+            done += k
+            status = "non-finite"
+            message = f"non-finite torque or state at t = {done * run.T:.4f} s"
+            break
+        rec[:, done:done + m] = out_rec
+        xc, xp = np.array(x_c, float), np.array(x_p, float)
+        done += m
+    meta = dict(run.meta, space="joint", law=run.law.name, path="fused" if compile else "casadi",
+                duration=run.duration, T=run.T, n_samples=done,
+                torque_limits=[None if not math.isfinite(v) else float(v)
+                               for v in run.torque_limits],
+                wall_time_s=time.perf_counter() - t_wall)
+    return _result(run, rec[:, :done], status, message, meta)
+
+
+def run_law_per_sample(run, stop=None):
+    """The same law, one sample at a time, on any plant (``reset``, ``step``, ``q``,
+    ``qd``, ``image``): the MuJoCo plant's path."""
+    t_wall = time.perf_counter()
+    N = int(round(run.duration / run.T))
+    f = run.step
+    xc, xp = run.initial()
+    plant = run.plant
+    plant.reset(run.q0)
+    rng = np.random.default_rng(run.seed) if run.noise_q else None
+    rec = np.zeros((run.layout.size, N))
+    lim = run.torque_limits
+    status, message, done = "ok", "", 0
+    for k in range(N):
+        if stop is not None and stop.requested:
+            status, message = "interrupted", f"stopped at t = {k * run.T:.3f} s"
+            break
+        t = k * run.T
+        q, qd = np.array(plant.q, float), np.array(plant.qd, float)
+        qm = q + rng.normal(scale=run.noise_q, size=run.n) if rng is not None else q
+        parts = {"q": qm, "qd": qd}
+        if "y" in run.law.measures:
+            parts["y"] = np.asarray(plant.image(), float)
+        m = np.concatenate([parts[s] for s in run.law.measures])
+        tau_c, xn, aux = (np.asarray(v, float).ravel() for v in f(t, m, xc, run.prm))
+        tau = np.clip(tau_c, -lim, lim)
+        sample = np.concatenate([[t], q, qd, tau, aux, xc, [float(np.any(np.abs(tau_c) > lim))]])
+        if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
+            status, message = "non-finite", f"non-finite torque or state at t = {t:.4f} s"
+            break
+        rec[:, k] = sample
+        plant.step(t, tau)
+        xc = xn
+        done = k + 1
+    meta = dict(run.meta, space="joint", law=run.law.name, path="per-sample",
+                duration=run.duration, T=run.T, n_samples=done,
+                torque_limits=[None if not math.isfinite(v) else float(v) for v in lim],
+                wall_time_s=time.perf_counter() - t_wall)
+    del xp
+    return _result(run, rec[:, :done], status, message, meta)
+
+
+def _result(run, rec, status, message, meta):
+    sig = {}
+    for name, sl in run.layout.slices.items():
+        block = rec[sl]
+        sig[name] = block[0] if run.layout[name].shape == () else block.T.copy()
+    meta.setdefault("settle", settle_time(run.duration, meta.get("settle")))
+    meta["signals"] = {"ref": "law aux (reference)", "x": "law state"}
+    meta["state_names"] = list(run.law.state_layout(run.model, run.params).names)
+    return Result(sig, meta, status, message)

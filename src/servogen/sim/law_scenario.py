@@ -1,0 +1,183 @@
+"""Scenarios of the declared laws that the paper's set-up does not cover (joint-space laws
+and the fixed-camera ``kelly-1996``): :class:`LawScenario` and :func:`make_law_run`.
+
+A scenario names its law (``law = "slotine-li"``); its ``[params]`` table is the law's own
+parameter model (validated by it), its ``[reference]`` the reference the law follows, its
+``[plant]`` the true arm::
+
+    name = "puma560-slotine-li"
+    robot = "puma560_motors"
+    law = "slotine-li"
+    duration = 20.0
+    T = 0.001
+    settle = 10.0
+    [params]
+    Lambda = 20.0
+    K_D = [200, 200, 100, 30, 30, 30]
+    [reference]
+    kind = "joint_sines"
+    offset = [0.0, -0.5, 0.5, 0.0, 0.3, 0.0]
+    amplitude = 0.3
+    frequency = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45]
+    [plant]
+    substeps = 2
+    pi_scale = 1.0
+    torque_limits = [...]      # N m per joint (default: none)
+
+The paper's two laws keep their own scenario format (:mod:`servogen.sim.scenarios`).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from servogen.errors import ScenarioError
+from servogen.util.validation import describe
+
+PAPER_LAW_NAMES = ("adaptive", "nonadaptive", "arteaga-adaptive", "arteaga-nonadaptive")
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+PerJoint = Union[Finite, list[Finite]]
+
+
+class ReferenceModel(BaseModel):
+    """``[reference]``: a joint reference (``joint_sines``) or an image point (``point``)."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["joint_sines", "point"] = "joint_sines"
+    offset: PerJoint = 0.0       # joint_sines: rad (m)
+    amplitude: PerJoint = 0.2    # joint_sines: rad (m)
+    frequency: PerJoint = 0.2    # joint_sines: Hz
+    y_d: tuple[Finite, Finite] | None = None  # point: px (the law's target)
+
+
+class PlantModel(BaseModel):
+    """``[plant]``: the true arm (the servogen RK4 plant)."""
+
+    model_config = ConfigDict(extra="forbid")
+    engine: Literal["servogen"] = "servogen"
+    substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = 2
+    v_s: Positive = 0.01
+    pi_scale: Positive = 1.0          # true parameters = pi_scale * nominal
+    torque_limits: PerJoint | None = None   # N m (N) per joint; none by default
+    noise_q: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0  # rad, on measured q
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+
+
+class CameraModel(BaseModel):
+    """``[camera]``: the true camera of an image-space law (the paper's by default)."""
+
+    model_config = ConfigDict(extra="allow")
+
+
+class LawScenarioModel(BaseModel):
+    """A declared law's scenario file."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str | None = None
+    description: str = ""
+    robot: str
+    law: str
+    duration: Positive = 10.0
+    T: Positive = 1e-3
+    settle: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
+    q0: list[Finite] | None = None     # start (rest); default the reference at t = 0
+    record_every: Annotated[int, Field(strict=True, ge=1)] = 1
+    params: dict = Field(default_factory=dict)
+    reference: ReferenceModel = Field(default_factory=ReferenceModel)
+    plant: PlantModel = Field(default_factory=PlantModel)
+    camera: CameraModel = Field(default_factory=CameraModel)
+
+
+def is_law_scenario(data) -> bool:
+    """True when the tables ``data`` name a declared law other than the paper's two."""
+    law = data.get("law") if isinstance(data, dict) else None
+    return isinstance(law, str) and law not in PAPER_LAW_NAMES
+
+
+class LawScenario:
+    """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``."""
+
+    def __init__(self, data, source="<dict>"):
+        self.data, self.source = data, source
+        try:
+            self.model = LawScenarioModel.model_validate(data)
+        except ValidationError as e:
+            raise ScenarioError(describe(e, source)) from None
+        self.name = self.model.name or Path(source).stem
+
+    def copy(self):
+        return LawScenario(copy.deepcopy(self.data), self.source)
+
+
+def _reference(ref, law):
+    from servogen.control.trajectories import JointSines
+
+    if law.reference_kind == "joint":
+        if ref.kind != "joint_sines":
+            raise ScenarioError(f"law {law.name!r} follows a joint reference; [reference] kind "
+                                f"= {ref.kind!r}: use kind = \"joint_sines\"")
+        return JointSines(offset=ref.offset, amplitude=ref.amplitude, frequency=ref.frequency)
+    if ref.kind != "point":
+        raise ScenarioError(f"law {law.name!r} regulates to an image point; [reference] kind = "
+                            f"{ref.kind!r}: use kind = \"point\" with y_d = [u, v]")
+    return None
+
+
+def make_law_run(scenario, **overrides):
+    """A :class:`~servogen.sim.law_loop.LawRun` of a declared-law scenario.
+
+    The law is checked against the robot before anything is built; the law's ``[params]``
+    are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``.
+    """
+    from servogen.control.laws import get_law
+    from servogen.sim.camera import Camera
+    from servogen.sim.law_loop import LawRun
+    from servogen.sim.rk4_plant import Plant
+    from servogen.sim.robot_model import load_model, resolve_robot
+
+    sc = scenario if isinstance(scenario, LawScenario) else LawScenario(scenario)
+    m = sc.model
+    law = get_law(m.law)
+    model = load_model(resolve_robot(m.robot, sc.source), "compiled")
+    law.check_robot(model)
+    duration = float(overrides.get("duration") or m.duration)
+    T = float(overrides.get("T") or m.T)
+    reference = _reference(m.reference, law)
+    values = dict(m.params)
+    if "T" in law.params.model_fields:
+        values.setdefault("T", T)
+    if law.reference_kind == "image" and m.reference.y_d is not None:
+        values.setdefault("y_d", tuple(m.reference.y_d))
+    try:
+        params = law.parameters(model, **values)
+    except ValidationError as e:
+        raise ScenarioError(describe(e, f"{sc.source} [params] of law {law.name!r}")) from None
+    camera = Camera().replace(**m.camera.model_dump()) if m.camera.model_dump() else Camera()
+    pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
+    plant = Plant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
+                  substeps=m.plant.substeps)
+    if m.q0 is not None:
+        q0 = np.asarray(m.q0, float)
+    elif reference is not None:
+        q0 = np.asarray(reference.initial(0.0), float)
+    else:
+        raise ScenarioError(f"{sc.source}: law {law.name!r} needs a start: give q0 = [...]")
+    if q0.size != model.n:
+        raise ScenarioError(f"{sc.source}: q0 has {q0.size} values, robot {model.name!r} has "
+                            f"{model.n} joints")
+    lim = m.plant.torque_limits
+    meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
+            "robot": model.name, "settle": m.settle, "q0": q0.tolist(),
+            "params": params.model_dump(mode="json"), "pi_scale": m.plant.pi_scale,
+            "substeps": m.plant.substeps, "record_every": m.record_every}
+    return LawRun(law, params, reference, model, plant, q0, duration, T,
+                  torque_limits=None if lim is None else np.broadcast_to(
+                      np.asarray(lim, float), (model.n,)),
+                  noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta)
