@@ -553,17 +553,26 @@ def test_params_on_the_edge_of_their_range_are_accepted(lib, recorded):
         lib.prm = lib.default()
 
 
-def test_nonadaptive_stand_in_bounds_are_accepted(tmp_path):
+def test_bounds_must_be_strictly_ordered_for_the_adaptive_law_only(lib, recorded):
     """The non-adaptive law's bounds (-1e300, -1e300, 1e300, 1e300: never read by the law)
-    pass its checks; an adaptive law needs them strictly ordered."""
+    pass its checks (its harness runs: test_harness_equals_python_run_for_other_cameras_and_laws);
+    the adaptive law needs L < l < u < U, as runtime/bounds.py."""
     from servogen.export.c_controller.generator import param_checks, param_fields
 
     run = _run(duration=0.1, law="nonadaptive")
     c, md = param_checks(param_fields(run.controller.config, run.trajectory), False)
-    assert "p->theta_L[0] <= p->theta_l[0]" in c and "<=" in md
-    run = _run(duration=0.1)
-    c, _ = param_checks(param_fields(run.controller.config, run.trajectory), True)
-    assert "p->theta_L[0] < p->theta_l[0]" in c and "<=" not in c.split("theta_L[0]")[1].split(";")[0]
+    assert "nonneg = min2(nonneg, p->theta_l[0] - p->theta_L[0]);" in c
+    assert "pos = min2(pos, p->theta_u[0] - p->theta_l[0]);" in c and "theta_L <= theta_l" in md
+    q0, y0 = recorded["q"][0], recorded["y"][0]
+    for lo, hi in (("theta_L", "theta_l"), ("theta_l", "theta_u"), ("theta_u", "theta_U")):
+        try:
+            lib.params[_param_offset(lib, hi).start + 4] = lib.params[_param_offset(lib, lo).start + 4]
+            assert lib.init(0.0, q0, y0) == BAD_PARAMS, (lo, hi)
+            lib.params[_param_offset(lib, hi).start + 4] = np.nextafter(
+                lib.params[_param_offset(lib, lo).start + 4], np.inf)  # one ulp above: ordered
+            assert lib.init(0.0, q0, y0) == OK, (lo, hi)
+        finally:
+            lib.prm = lib.default()
 
 
 def test_step_before_init_is_refused(lib, recorded):

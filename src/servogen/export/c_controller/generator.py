@@ -186,49 +186,66 @@ def _initializer(fields):
 
 #: What ``init`` and ``step`` require of each ``params`` field besides being finite (the
 #: Python side's rules: runtime/gains.py, bounds.py, state.py, camera_layout.py, the
-#: scenario schema's circle): a C condition on one element ``{v}``, or ``None`` (finite only).
-#: The bounds' order and the camera are checked across fields (:func:`param_checks`).
+#: scenario schema's circle), as ``(text, [(C difference of one element {v}, ">" or ">="),
+#: ...])`` against 0; ``None``: finite only. The bounds' order and the camera are checked
+#: across fields (:func:`param_checks`).
+_POS = ("> 0", [("{v}", ">")])
 PARAM_RULES = {
-    "T": ("{v} > 0.0", "> 0"), "singular_tol": ("{v} >= 0.0 && {v} < 1.0", "in [0, 1)"),
+    "T": _POS, "singular_tol": ("in [0, 1)", [("{v}", ">="), ("1.0 - {v}", ">")]),
     "singular_offset": None,
-    **{g: ("{v} > 0.0", "> 0") for g in ("Lambda_z", "Lambda_y", "K_beta", "K_gamma", "K_p", "k",
-                                       "lambda_f", "forgetting", "zeta_0", "zeta_2",
-                                       "alpha_2", "eps_1", "eps_2", "Gamma")},
-    "k_d": ("{v} >= 0.0", ">= 0"), "alpha_1": ("{v} > 2.0", "> 2"), "rho": ("{v} > 1.0", "> 1"),
+    **{g: _POS for g in ("Lambda_z", "Lambda_y", "K_beta", "K_gamma", "K_p", "k", "lambda_f",
+                         "forgetting", "zeta_0", "zeta_2", "alpha_2", "eps_1", "eps_2",
+                         "Gamma")},
+    "k_d": (">= 0", [("{v}", ">=")]), "alpha_1": ("> 2", [("{v} - 2.0", ">")]),
+    "rho": ("> 1", [("{v} - 1.0", ">")]),
     "theta_L": None, "theta_l": None, "theta_u": None, "theta_U": None, "theta_hat0": None,
-    "cam": None, "traj_center": None, "traj_radius": ("{v} > 0.0", "> 0"), "traj_omega": None,
+    "cam": None, "traj_center": None, "traj_radius": _POS, "traj_omega": None,
 }
 
 
 def param_checks(fields, adaptive):
-    """The body of the controller's ``params_ok(p)``: C statements ``ok &= ...;`` (``ok``
-    starts as "every double is finite"), and the same rules as a Markdown list."""
+    """The body of the controller's ``params_ok(p)`` and the same rules as a Markdown list.
+
+    Each rule is a difference that must be > 0 (or >= 0): for finite doubles ``a - b > 0``
+    exactly when ``a > b`` (gradual underflow; an overflow keeps the sign), so the C
+    keeps the smallest of each kind (``pos``, ``nonneg``: one ``minsd`` per value, no
+    branch) and compares those two once; every double is checked finite first."""
     from servogen.camera_layout import CAMERA_INDEX
 
     missing = [f.name for f in fields if f.name not in PARAM_RULES]
     if missing:
         raise ValueError(f"params field(s) {missing} have no rule in PARAM_RULES")
-    size = {f.name: f.size for f in fields}
+    acc = {">": "pos", ">=": "nonneg"}
     c, md = [], ["- every field finite (no NaN or infinity);"]
+
+    def rule(expr, op, why):
+        c.append(f"    {acc[op]} = min2({acc[op]}, {expr});  /* {why} */")
+
+    size = {f.name: f.size for f in fields}
     for f in fields:
-        rule = PARAM_RULES[f.name]
-        if rule is None:
+        if PARAM_RULES[f.name] is None:
             continue
+        text, parts = PARAM_RULES[f.name]
         for i in range(f.size):
             v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
-            c.append(f"    ok &= {rule[0].format(v=v)};")
-        md.append(f"- `{f.name}` {rule[1]};")
+            for expr, op in parts:
+                rule(expr.format(v=v), op, f"{f.name} {text}")
+        md.append(f"- `{f.name}` {text};")
     # the bounds of (49): the law needs L < l < u < U; the non-adaptive law reads only
     # L and U (the THETA_OUT_OF_BOUNDS check), its stand-in bounds are -1e300, 1e300
     lt = "<" if adaptive else "<="
+    outer = ">" if adaptive else ">="
     for i in range(size["theta_L"]):
-        c.append(f"    ok &= p->theta_L[{i}] {lt} p->theta_l[{i}] && p->theta_l[{i}] < "
-                 f"p->theta_u[{i}] && p->theta_u[{i}] {lt} p->theta_U[{i}];")
+        rule(f"p->theta_l[{i}] - p->theta_L[{i}]", outer, f"theta_L {lt} theta_l")
+        rule(f"p->theta_u[{i}] - p->theta_l[{i}]", ">", "theta_l < theta_u")
+        rule(f"p->theta_U[{i}] - p->theta_u[{i}]", outer, f"theta_u {lt} theta_U")
     md.append(f"- `theta_L {lt} theta_l < theta_u {lt} theta_U` element-wise;")
     a, fo, o3 = (CAMERA_INDEX[k] for k in ("alpha", "focal", "o3"))
-    c.append(f"    ok &= p->cam[{a}] > 0.0 && p->cam[{fo}] > 0.0 && p->cam[{o3}] > p->cam[{fo}];"
-             "  /* alpha > 0, o3 > focal > 0 */")
-    md.append("- the nominal camera: `alpha > 0`, `o3 > focal > 0` (`cam[0]`, `cam[2] > cam[1] > 0`).")
+    rule(f"p->cam[{a}]", ">", "camera alpha > 0")
+    rule(f"p->cam[{fo}]", ">", "camera focal > 0")
+    rule(f"p->cam[{o3}] - p->cam[{fo}]", ">", "camera o3 > focal")
+    md.append(f"- the nominal camera: `alpha > 0`, `o3 > focal > 0` (`cam[{a}]`, "
+              f"`cam[{o3}] > cam[{fo}] > 0`).")
     return "\n".join(c), "\n".join(md)
 
 
