@@ -351,11 +351,25 @@ def test_harness_runs_clean_under_address_and_undefined_sanitizers(exported, tmp
         code, out, err = _harness(c, arg, exe="./harness_sanitize")
         assert code == 2 and out == "" and "runtime error" not in err, (arg, err)
     # the controller at huge inputs: the sincos kernel's reduction casted x 2/pi to int
-    (c / "faults.c").write_text(FAULTS.replace("UNAME", exported.name.upper())
-                            .replace("NAME", exported.name))
-    subprocess.run(["gcc", *flags, "-Wall", "-Wextra", "-o", "faults", "faults.c",
+    _check_faults(c, exported.name, [*flags, "-Wall", "-Wextra"])
+
+
+def test_checks_without_sse2(exported, tmp_path):
+    """The portable C path of the checks (and of the math kernels): same statuses, and the
+    harness the same numbers."""
+    c = tmp_path / "c"
+    shutil.copytree(exported.out, c, ignore=shutil.ignore_patterns("*.o", "*.a", "harness"))
+    _check_faults(c, exported.name, [*STRICT_CFLAGS.split(), "-U__SSE2__"])
+    subprocess.run(["gcc", *STRICT_CFLAGS.split(), "-U__SSE2__", "-o", "harness", "harness.c",
                     f"{exported.name}_controller.c", f"{exported.name}_plant.c", "-lm"],
                    cwd=c, check=True)
+    assert run_harness(c, 0.5) == run_harness(exported.out, 0.5)
+
+
+def _check_faults(c, name, flags):
+    (c / "faults.c").write_text(FAULTS.replace("UNAME", name.upper()).replace("NAME", name))
+    subprocess.run(["gcc", *flags, "-o", "faults", "faults.c", f"{name}_controller.c",
+                    f"{name}_plant.c", "-lm"], cwd=c, check=True)
     run = subprocess.run(["./faults"], cwd=c, capture_output=True, text=True, check=False)
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
     rows = run.stdout.splitlines()
