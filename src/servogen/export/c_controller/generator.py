@@ -221,7 +221,7 @@ def param_checks(fields, adaptive):
     def rule(expr, op, why):
         c.append(f"    {acc[op]} = min2({acc[op]}, {expr});  /* {why} */")
 
-    size = {f.name: f.size for f in fields}
+    size, groups = {f.name: f.size for f in fields}, {}
     for f in fields:
         if PARAM_RULES[f.name] is None:
             continue
@@ -230,7 +230,8 @@ def param_checks(fields, adaptive):
             v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
             for expr, op in parts:
                 rule(expr.format(v=v), op, f"{f.name} {text}")
-        md.append(f"- `{f.name}` {text};")
+        groups.setdefault(text, []).append(f"`{f.name}`")
+    md += [f"- {', '.join(names)} {text};" for text, names in groups.items()]
     # the bounds of (49): the law needs L < l < u < U; the non-adaptive law reads only
     # L and U (the THETA_OUT_OF_BOUNDS check), its stand-in bounds are -1e300, 1e300
     lt = "<" if adaptive else "<="
