@@ -576,7 +576,7 @@ def test_bounds_must_be_strictly_ordered_for_the_adaptive_law_only(lib, recorded
     run = _run(duration=0.1, law="nonadaptive")
     c, md = param_checks(param_fields(run.controller.config, run.trajectory), False)
     assert "nonneg = min2(nonneg, p->theta_l[0] - p->theta_L[0]);" in c
-    assert "pos = min2(pos, p->theta_u[0] - p->theta_l[0]);" in c and "theta_L <= theta_l" in md
+    assert "min2(pos" in c and "p->theta_u[0] - p->theta_l[0]);" in c and "theta_L <= theta_l" in md
     q0, y0 = recorded["q"][0], recorded["y"][0]
     for lo, hi in (("theta_L", "theta_l"), ("theta_l", "theta_u"), ("theta_u", "theta_U")):
         try:

@@ -208,18 +208,18 @@ def param_checks(fields, adaptive):
 
     Each rule is a difference that must be > 0 (or >= 0): for finite doubles ``a - b > 0``
     exactly when ``a > b`` (gradual underflow; an overflow keeps the sign), so the C
-    keeps the smallest of each kind (``pos``, ``nonneg``: one ``minsd`` per value, no
-    branch) and compares those two once; every double is checked finite first."""
+    keeps the smallest of each kind (``pos0..3``, ``nonneg``: one ``minsd`` per value, no
+    branch) and compares those once; every double is checked finite first."""
     from servogen.camera_layout import CAMERA_INDEX
 
     missing = [f.name for f in fields if f.name not in PARAM_RULES]
     if missing:
         raise ValueError(f"params field(s) {missing} have no rule in PARAM_RULES")
-    acc = {">": "pos", ">=": "nonneg"}
     c, md = [], ["- every field finite (no NaN or infinity);"]
 
-    def rule(expr, op, why):
-        c.append(f"    {acc[op]} = min2({acc[op]}, {expr});  /* {why} */")
+    def rule(expr, op, why):  # "> 0" rules into four minima in turn: four short chains
+        a = f"pos{sum(ln.lstrip().startswith('pos') for ln in c) % 4}" if op == ">" else "nonneg"
+        c.append(f"    {a} = min2({a}, {expr});  /* {why} */")
 
     size, groups = {f.name: f.size for f in fields}, {}
     for f in fields:
