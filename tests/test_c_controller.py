@@ -351,11 +351,25 @@ def test_harness_runs_clean_under_address_and_undefined_sanitizers(exported, tmp
         code, out, err = _harness(c, arg, exe="./harness_sanitize")
         assert code == 2 and out == "" and "runtime error" not in err, (arg, err)
     # the controller at huge inputs: the sincos kernel's reduction casted x 2/pi to int
-    (c / "faults.c").write_text(FAULTS.replace("UNAME", exported.name.upper())
-                            .replace("NAME", exported.name))
-    subprocess.run(["gcc", *flags, "-Wall", "-Wextra", "-o", "faults", "faults.c",
+    _check_faults(c, exported.name, [*flags, "-Wall", "-Wextra"])
+
+
+def test_checks_without_sse2(exported, tmp_path):
+    """The portable C path of the checks (and of the math kernels): same statuses, and the
+    harness the same numbers."""
+    c = tmp_path / "c"
+    shutil.copytree(exported.out, c, ignore=shutil.ignore_patterns("*.o", "*.a", "harness"))
+    _check_faults(c, exported.name, [*STRICT_CFLAGS.split(), "-U__SSE2__"])
+    subprocess.run(["gcc", *STRICT_CFLAGS.split(), "-U__SSE2__", "-o", "harness", "harness.c",
                     f"{exported.name}_controller.c", f"{exported.name}_plant.c", "-lm"],
                    cwd=c, check=True)
+    assert run_harness(c, 0.5) == run_harness(exported.out, 0.5)
+
+
+def _check_faults(c, name, flags):
+    (c / "faults.c").write_text(FAULTS.replace("UNAME", name.upper()).replace("NAME", name))
+    subprocess.run(["gcc", *flags, "-o", "faults", "faults.c", f"{name}_controller.c",
+                    f"{name}_plant.c", "-lm"], cwd=c, check=True)
     run = subprocess.run(["./faults"], cwd=c, capture_output=True, text=True, check=False)
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
     rows = run.stdout.splitlines()
@@ -553,17 +567,26 @@ def test_params_on_the_edge_of_their_range_are_accepted(lib, recorded):
         lib.prm = lib.default()
 
 
-def test_nonadaptive_stand_in_bounds_are_accepted(tmp_path):
+def test_bounds_must_be_strictly_ordered_for_the_adaptive_law_only(lib, recorded):
     """The non-adaptive law's bounds (-1e300, -1e300, 1e300, 1e300: never read by the law)
-    pass its checks; an adaptive law needs them strictly ordered."""
+    pass its checks (its harness runs: test_harness_equals_python_run_for_other_cameras_and_laws);
+    the adaptive law needs L < l < u < U, as runtime/bounds.py."""
     from servogen.deploy.generator import param_checks, param_fields
 
     run = _run(duration=0.1, law="nonadaptive")
     c, md = param_checks(param_fields(run.controller.config, run.trajectory), False)
-    assert "p->theta_L[0] <= p->theta_l[0]" in c and "<=" in md
-    run = _run(duration=0.1)
-    c, _ = param_checks(param_fields(run.controller.config, run.trajectory), True)
-    assert "p->theta_L[0] < p->theta_l[0]" in c and "<=" not in c.split("theta_L[0]")[1].split(";")[0]
+    assert "nonneg = min2(nonneg, p->theta_l[0] - p->theta_L[0]);" in c
+    assert "min2(pos" in c and "p->theta_u[0] - p->theta_l[0]);" in c and "theta_L <= theta_l" in md
+    q0, y0 = recorded["q"][0], recorded["y"][0]
+    for lo, hi in (("theta_L", "theta_l"), ("theta_l", "theta_u"), ("theta_u", "theta_U")):
+        try:
+            lib.params[_param_offset(lib, hi).start + 4] = lib.params[_param_offset(lib, lo).start + 4]
+            assert lib.init(0.0, q0, y0) == BAD_PARAMS, (lo, hi)
+            lib.params[_param_offset(lib, hi).start + 4] = np.nextafter(
+                lib.params[_param_offset(lib, lo).start + 4], np.inf)  # one ulp above: ordered
+            assert lib.init(0.0, q0, y0) == OK, (lo, hi)
+        finally:
+            lib.prm = lib.default()
 
 
 def test_step_before_init_is_refused(lib, recorded):
