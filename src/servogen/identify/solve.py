@@ -260,7 +260,7 @@ def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
 
 
 def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weight=0.0,
-        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, fc0=None, tol=1e-8,
+        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, tol=1e-8,
         max_iter=500, verbose=False) -> Solution:
     """The physically consistent fit (see the module docstring).
 
@@ -280,9 +280,8 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
         curvature.
     mass_min, mass_max : array_like (n,), optional
         Bounds on the link masses.
-    fc0 : array_like (n,), optional
-        Not used in the fit; returned as the Coulomb coefficients when ``coulomb`` is not
-        identified.
+    tol : float
+        Clarabel's gap and feasibility tolerances.
     """
     try:
         import cvxpy as cp
@@ -385,12 +384,12 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
             f"the SDP solver (Clarabel) failed: status {status!r}; check the mass bounds (--mass-min/--mass-max) "
             "and the data")
     phi_val = project_consistent(layout, S * np.asarray(psi.value).ravel())
-    x = [Bk @ phi_val]
-    if fc is not None:
-        x.append(np.maximum(np.asarray(fc.value).ravel(), 0.0))
-    if off is not None:
-        x.append(np.asarray(off.value).ravel())
-    x = np.concatenate(x)
+    fc_val = np.maximum(np.asarray(fc.value).ravel(), 0.0) if fc is not None else None
+    off_val = np.asarray(off.value).ravel() if off is not None else None
+    x = _assemble(Bk @ phi_val, fc_val, off_val)
+    polished = False
+    if prior_weight <= 0 and not deficient:
+        x, phi_val, polished = _polish(x, phi_val, G, h, layout, Bk, S, free, reg)
     r = reg.tau - reg.predict(x)
     try:
         Ginv = np.linalg.inv(G)
@@ -402,7 +401,38 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
                     np.sqrt((r * r).mean(axis=0)), cond, conds, phi=phi_val,
                     solver={"name": "cvxpy + Clarabel", "status": status, "time_s": time.perf_counter() - t0,
                             "objective": float(prob.value), "iterations": prob.solver_stats.num_iters,
-                            "deficient": deficient})
+                            "polished": polished, "deficient": deficient})
+
+
+def _assemble(theta_free, fc, off):
+    return np.concatenate([theta_free] + [v for v in (fc, off) if v is not None])
+
+
+def _polish(x, phi, G, h, layout, Bk, S, free, reg):
+    """If the unconstrained (weighted least-squares) optimum is physically consistent it
+    is the exact solution: move the SDP's standard parameters by the smallest scaled
+    correction that reproduces it (the null-space part unchanged) and keep the result if
+    it is consistent and fits at least as well. Removes the interior-point method's
+    tolerance-level error when the constraints are not active."""
+    try:
+        z, _, _ = _solve_normal(G, h)
+    except IdentificationError:
+        return x, phi, False
+    nb = reg.n_base
+    BS = Bk[:, free] * S[free]
+    d = np.linalg.lstsq(BS, z[:nb] - Bk @ phi, rcond=None)[0]
+    cand = phi.copy()
+    cand[free] += S[free] * d
+    cand = project_consistent(layout, cand)
+    _, fc, off = reg.split(z)
+    xc = _assemble(Bk @ cand, None if fc is None else np.maximum(fc, 0.0), off)
+
+    def J(v):
+        return float(v @ G @ v - 2.0 * h @ v)
+
+    if J(xc) <= J(x) + 1e-14 * abs(J(x)):
+        return xc, cand, True
+    return x, phi, False
 
 
 def solve(reg: Regression, method: str, layout: StandardLayout | None = None, phi0=None, **sdp_options) -> Solution:
