@@ -22,7 +22,8 @@ q'', pi_nominal)`` where a torque limit is finite; and rest at ``t = 0`` (hence 
 every whole period): ``sum_k a_jk = 0``, ``sum_k k b_jk = 0``. The position, speed and
 acceleration constraints are linear in the coefficients.
 
-Several random starts (fixed seed); the best is checked on a fine grid (``n_check``
+Several random starts (fixed seed; the first around the centre of the position range,
+the others around random points of its middle half); the best is checked on a fine grid (``n_check``
 points per period) and, if a limit is exceeded between the constraint points, its
 coefficients are scaled down until it holds (the rest conditions are homogeneous and
 survive the scaling). The condition number reported is that of the fine grid.
@@ -166,8 +167,9 @@ def peak_fractions(model, ref: FourierReference, limits: JointLimits, M, batched
     return out
 
 
-def _initial(rng, n, K, f, limits, Pq, Pv, Pa):
-    """Random coefficients at rest, scaled to use about 40 % of every limit."""
+def _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=True):
+    """Random coefficients at rest, scaled to use about 40 % of every limit, around the
+    centre of the position range (``centred``) or a random point of its middle half."""
     k = np.arange(1, K + 1)
     a = rng.normal(size=(n, K)) / k
     b = rng.normal(size=(n, K)) / k
@@ -175,6 +177,8 @@ def _initial(rng, n, K, f, limits, Pq, Pv, Pa):
     b -= (b @ k / (k @ k))[:, None] * k
     C = np.hstack([a, b])
     mid, half = 0.5 * (limits.q_max + limits.q_min), 0.5 * (limits.q_max - limits.q_min)
+    if not centred:
+        mid = mid + rng.uniform(-0.5, 0.5, n) * half
     s = np.min(np.stack([0.4 * half / np.abs(Pq @ C.T).max(axis=0),
                          0.4 * limits.qd_max / np.abs(Pv @ C.T).max(axis=0),
                          0.4 * limits.qdd_max / np.abs(Pa @ C.T).max(axis=0)]), axis=0)
@@ -313,7 +317,7 @@ def _design(model, duration, harmonics, base_frequency, criterion, limits, n_obj
     best = None
     runs = []
     for s in range(max(int(starts), 1)):
-        x0 = _initial(rng, n, K, f, limits, Pq, Pv, Pa)
+        x0 = _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=(s == 0))
         sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
         st = solver.stats()
         xv = np.array(sol["x"]).ravel()

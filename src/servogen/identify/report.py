@@ -42,7 +42,7 @@ def write_json(path, doc) -> Path:
     return Path(path)
 
 
-def plot_fit(path, t, tau, pred, names, values, stds, title, max_points=4000) -> Path:
+def plot_fit(path, t, tau, pred, names, values, stds, title, max_points=2000) -> Path:
     """Measured vs predicted torque and residuals per joint, and parameter bars.
 
     Parameters
@@ -58,8 +58,10 @@ def plot_fit(path, t, tau, pred, names, values, stds, title, max_points=4000) ->
     n = tau.shape[1]
     step = max(1, len(t) // max_points)
     s = slice(None, None, step)
-    fig = plt.figure(figsize=(12, 2.1 * n + 3.2), constrained_layout=True)
-    gs = fig.add_gridspec(n + 1, 2, height_ratios=[1.0] * n + [1.4])
+    height = 2.1 * n + 3.2
+    fig = plt.figure(figsize=(12, height))
+    gs = fig.add_gridspec(n + 1, 2, height_ratios=[1.0] * n + [1.4], left=0.07, right=0.98,
+                          top=1 - 0.8 / height, bottom=1.0 / height, hspace=0.45, wspace=0.18)
     for i in range(n):
         ax = fig.add_subplot(gs[i, 0])
         ax.plot(t[s], tau[s, i], lw=1.0, label="measured")
