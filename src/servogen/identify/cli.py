@@ -15,6 +15,13 @@ from servogen.errors import IdentificationError
 
 
 def _excite(args) -> int:
+    from servogen.identify.threads import single_threaded_blas
+
+    with single_threaded_blas():
+        return _run_excite(args)
+
+
+def _run_excite(args) -> int:
     import servogen
     from servogen.identify.excitation import design_excitation, write_excitation
     from servogen.identify.limits import resolve_limits
@@ -80,6 +87,13 @@ def _floats(text, what):
 
 
 def _identify(args) -> int:
+    from servogen.identify.threads import single_threaded_blas
+
+    with single_threaded_blas():
+        return _run_identify(args)
+
+
+def _run_identify(args) -> int:
     import servogen
     from servogen.identify.pipeline import format_summary, identify, write_outputs
 

@@ -42,6 +42,7 @@ from servogen.errors import IdentificationError
 from servogen.identify.fourier import FourierReference, fourier_basis
 from servogen.identify.limits import JointLimits, resolve_limits
 from servogen.identify.regressor import Batched
+from servogen.identify.threads import single_threaded_blas
 
 CRITERIA = ("cond", "dopt")
 MARGIN = 0.98
@@ -184,19 +185,6 @@ def _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=True):
                          0.4 * limits.qdd_max / np.abs(Pa @ C.T).max(axis=0)]), axis=0)
     C = C * s[:, None]
     return np.concatenate([mid, C.reshape(-1)])
-
-
-def single_threaded_blas():
-    """A context limiting BLAS/LAPACK to one thread (``threadpoolctl``; a no-op without
-    it): the optimisation makes thousands of small LAPACK calls, which a threaded BLAS
-    slows down many times over on a busy machine."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        import contextlib
-
-        return contextlib.nullcontext()
-    return threadpool_limits(1)
 
 
 def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, criterion="cond",

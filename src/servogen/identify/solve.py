@@ -283,6 +283,15 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
     tol : float
         Clarabel's gap and feasibility tolerances.
     """
+    from servogen.identify.threads import single_threaded_blas
+
+    with single_threaded_blas():
+        return _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, tol,
+                    max_iter, verbose)
+
+
+def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, tol, max_iter,
+         verbose) -> Solution:
     try:
         import cvxpy as cp
     except ImportError:
