@@ -282,3 +282,57 @@ def test_puma_round_trip_through_generate(tmp_path, capsys):
         q, qd, qdd = rng.normal(size=(3, 6))
         np.testing.assert_allclose(m2.regressor(q, qd, qdd) @ m2.theta_nominal, m.regressor(q, qd, qdd) @ theta,
                                    rtol=0, atol=1e-8)
+
+
+def test_parquet_input(planar_data, tmp_path, capsys):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    m, pi, train, _ = planar_data
+    cols = np.genfromtxt(train, delimiter=",", names=True)
+    table = pa.table({k: cols[k] for k in cols.dtype.names})
+    pq.write_table(table, tmp_path / "d.parquet")
+    assert main(["identify", "a465_planar", str(tmp_path / "d.parquet"), "--method", "ols", "--no-figures",
+                 "--out", str(tmp_path / "o")]) == 0
+    got = json.loads((tmp_path / "o" / "theta.json").read_text())["parameters"]
+    assert got[0]["value"] == pytest.approx(m.base_parameters(pi)[0], rel=1e-9)
+
+
+def test_chain_description_round_trips_through_the_toml_writer():
+    """identified.toml of a URDF model holds a [chain] table: the writer's nested tables
+    read back into the same chain."""
+    from dataclasses import asdict
+
+    from servogen.identify.tomlwrite import dumps
+    from servogen.robots import from_dict, preset
+    from servogen.robots.chain import chain_from_description
+
+    chain = chain_from_description(preset("puma560"))
+    d = json.loads(json.dumps({"chain": asdict(chain)}))
+    back = tomllib.loads(dumps(d, "a header\nline 2"))
+    assert back == d
+    assert from_dict(back) == chain
+
+
+def test_chain_model_identified_description_generates(tmp_path, capsys):
+    """A model generated from a chain (as from a URDF): identified.toml is a [chain]
+    description, and generating it reproduces the identified base parameters."""
+    from arms import PLANAR_2
+
+    from servogen.export.generate import generate
+    from servogen.robots import from_toml_text
+    from servogen.robots.chain import chain_from_description
+
+    chain = chain_from_description(from_toml_text(PLANAR_2))
+    generate(chain, tmp_path / "arm")
+    m = servogen.load(tmp_path / "arm", backend="casadi")
+    pi = random_consistent_pi(m, np.random.default_rng(4))
+    cols = noise_free_columns(m, random_reference(2, np.random.default_rng(5)), 100.0, pi)
+    data = _write_columns(tmp_path / "d.csv", cols)
+    assert main(["identify", str(tmp_path / "arm"), str(data), "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    desc = tomllib.loads((tmp_path / "o" / "identified.toml").read_text())
+    assert set(desc) == {"chain"} and desc["chain"]["name"] == "arm_identified"
+    assert main(["generate", str(tmp_path / "o" / "identified.toml"), "--out", str(tmp_path / "gen")]) == 0
+    capsys.readouterr()
+    m2 = servogen.load(tmp_path / "gen" / "arm_identified", backend="casadi")
+    np.testing.assert_allclose(m2.theta_nominal, m.base_parameters(pi), rtol=1e-6, atol=1e-12)
