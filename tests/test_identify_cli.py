@@ -229,6 +229,8 @@ def test_bad_options(tmp_path, capsys):
     p = _write_columns(tmp_path / "d.csv", _cols())
     rc = main(["identify", "pelican", str(p), "--friction", "viscous,stiction", "--out", str(tmp_path / "o")])
     _one_line_error(capsys, rc, "unknown kind 'stiction'")
+    rc = main(["identify", "pelican", str(p), "--mass-min", "1,2,3", "--no-figures", "--out", str(tmp_path / "o")])
+    _one_line_error(capsys, rc, "--mass-min", "one per link (2)")
     rc = main(["identify", "pelican", str(tmp_path / "nope.csv"), "--out", str(tmp_path / "o")])
     _one_line_error(capsys, rc, "does not exist")
     rc = main(["excite", "pelican", "--duration", "10", "--base-frequency", "0.15", "--out", str(tmp_path / "t.toml")])

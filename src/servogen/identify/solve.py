@@ -375,10 +375,14 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
     if fc is not None:
         cons.append(fc >= 0)
     mi = layout.indices("M")
-    if mass_min is not None:
-        cons.append(phi[mi] >= np.broadcast_to(np.asarray(mass_min, float), (layout.n,)))
-    if mass_max is not None:
-        cons.append(phi[mi] <= np.broadcast_to(np.asarray(mass_max, float), (layout.n,)))
+    for bound, what, le in ((mass_min, "--mass-min", False), (mass_max, "--mass-max", True)):
+        if bound is None:
+            continue
+        try:
+            b = np.broadcast_to(np.asarray(bound, float), (layout.n,))
+        except ValueError:
+            raise IdentificationError(f"{what} {bound!r}: give one value or one per link ({layout.n})") from None
+        cons.append(phi[mi] <= b if le else phi[mi] >= b)
     prob = cp.Problem(cp.Minimize(obj), cons)
     try:
         with warnings.catch_warnings():      # "optimal_inaccurate" is reported in the status
