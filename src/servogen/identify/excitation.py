@@ -22,7 +22,8 @@ q'', pi_nominal)`` where a torque limit is finite; and rest at ``t = 0`` (hence 
 every whole period): ``sum_k a_jk = 0``, ``sum_k k b_jk = 0``. The position, speed and
 acceleration constraints are linear in the coefficients.
 
-Several random starts (fixed seed); the best is checked on a fine grid (``n_check``
+Several random starts (fixed seed; the first around the centre of the position range,
+the others around random points of its middle half); the best is checked on a fine grid (``n_check``
 points per period) and, if a limit is exceeded between the constraint points, its
 coefficients are scaled down until it holds (the rest conditions are homogeneous and
 survive the scaling). The condition number reported is that of the fine grid.
@@ -41,6 +42,7 @@ from servogen.errors import IdentificationError
 from servogen.identify.fourier import FourierReference, fourier_basis
 from servogen.identify.limits import JointLimits, resolve_limits
 from servogen.identify.regressor import Batched
+from servogen.identify.threads import single_threaded_blas
 
 CRITERIA = ("cond", "dopt")
 MARGIN = 0.98
@@ -166,8 +168,9 @@ def peak_fractions(model, ref: FourierReference, limits: JointLimits, M, batched
     return out
 
 
-def _initial(rng, n, K, f, limits, Pq, Pv, Pa):
-    """Random coefficients at rest, scaled to use about 40 % of every limit."""
+def _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=True):
+    """Random coefficients at rest, scaled to use about 40 % of every limit, around the
+    centre of the position range (``centred``) or a random point of its middle half."""
     k = np.arange(1, K + 1)
     a = rng.normal(size=(n, K)) / k
     b = rng.normal(size=(n, K)) / k
@@ -175,24 +178,13 @@ def _initial(rng, n, K, f, limits, Pq, Pv, Pa):
     b -= (b @ k / (k @ k))[:, None] * k
     C = np.hstack([a, b])
     mid, half = 0.5 * (limits.q_max + limits.q_min), 0.5 * (limits.q_max - limits.q_min)
+    if not centred:
+        mid = mid + rng.uniform(-0.5, 0.5, n) * half
     s = np.min(np.stack([0.4 * half / np.abs(Pq @ C.T).max(axis=0),
                          0.4 * limits.qd_max / np.abs(Pv @ C.T).max(axis=0),
                          0.4 * limits.qdd_max / np.abs(Pa @ C.T).max(axis=0)]), axis=0)
     C = C * s[:, None]
     return np.concatenate([mid, C.reshape(-1)])
-
-
-def single_threaded_blas():
-    """A context limiting BLAS/LAPACK to one thread (``threadpoolctl``; a no-op without
-    it): the optimisation makes thousands of small LAPACK calls, which a threaded BLAS
-    slows down many times over on a busy machine."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        import contextlib
-
-        return contextlib.nullcontext()
-    return threadpool_limits(1)
 
 
 def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, criterion="cond",
@@ -313,7 +305,7 @@ def _design(model, duration, harmonics, base_frequency, criterion, limits, n_obj
     best = None
     runs = []
     for s in range(max(int(starts), 1)):
-        x0 = _initial(rng, n, K, f, limits, Pq, Pv, Pa)
+        x0 = _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=(s == 0))
         sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
         st = solver.stats()
         xv = np.array(sol["x"]).ravel()
