@@ -21,8 +21,10 @@ forward-dynamics graph itself, whose divisions and substitutions AD would have t
 through (``benchmarks/measure_derivatives.py`` counts both). ``H^-1`` is assembled
 symmetric from the factors (its lower triangle, mirrored).
 
-The expressions go through the same ``ca.cse`` and shared-reciprocal pass as every other
-contract function (:func:`servogen.export.functions.build_functions`).
+Both are written from the finished ``inverse_dynamics`` and ``inertia`` functions (their
+graphs after ``ca.cse`` and the shared reciprocals: about a tenth fewer operations for the
+forward-dynamics derivatives than from the raw recursion), and go through the same pass
+again (:func:`servogen.export.functions.build_functions`).
 """
 
 from __future__ import annotations
@@ -101,3 +103,39 @@ def forward_dynamics_derivatives(tau: ca.SX, H: ca.SX, bias: ca.SX, q: ca.SX, qd
     dq, dqd = ca.substitute([dq, dqd], [qdd], [a])               # at q'' = FD (dqd: free of q'')
     Hi = ldl_inverse(L, dinv)
     return -(Hi @ dq), -(Hi @ dqd), Hi
+
+
+def derivative_exprs(name: str, funcs: dict, inertia_theta: ca.Function) -> tuple[list, list]:
+    """Inputs and outputs of the contract function ``name`` (``inverse_dynamics_derivatives``,
+    ``forward_dynamics_derivatives`` or their ``_theta`` forms) from the finished functions
+    ``funcs`` (``inverse_dynamics``, ``inertia``, ``inverse_dynamics_theta``) and
+    ``inertia_theta`` (``H(q, theta)``, finished the same way).
+
+    Parameters
+    ----------
+    name : str
+        The derivative function to write.
+    funcs : dict of casadi.Function
+        The contract functions built so far.
+    inertia_theta : casadi.Function
+        ``H`` in the base parameters (not a contract function of its own).
+
+    Returns
+    -------
+    inputs, outputs : list of casadi.SX
+        Symbols ``q, qd, qdd`` (or ``tau``), ``pi`` (or ``theta``) and the derivative
+        matrices.
+    """
+    theta = name.endswith("_theta")
+    ID = funcs["inverse_dynamics_theta" if theta else "inverse_dynamics"]
+    M = inertia_theta if theta else funcs["inertia"]
+    n = ID.size1_in(0)
+    q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
+    p = ca.SX.sym("theta" if theta else "pi", ID.size1_in(3))
+    t = ID(q, qd, qdd, p)
+    if name.startswith("inverse_dynamics_derivatives"):
+        return [q, qd, qdd, p], list(inverse_dynamics_derivatives(t, q, qd))
+    if name.startswith("forward_dynamics_derivatives"):
+        bias = ID(q, qd, ca.SX.zeros(n), p)
+        return [q, qd, tau, p], list(forward_dynamics_derivatives(t, M(q, p), bias, q, qd, qdd, tau))
+    raise KeyError(f"no derivative function {name!r}")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from servogen.export.derivatives import forward_dynamics_derivatives, inverse_dynamics_derivatives
+from servogen.export.derivatives import derivative_exprs
 from servogen.export.linalg import ldl_solve
 from servogen.export.reciprocals import shared_reciprocals
 from servogen.export.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
@@ -169,25 +169,23 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "base_parameters": ([pi], [beta]),
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
-        # issue 25: AD of the recursion; FD's from it and the LDL^T factor (export/derivatives.py)
-        "inverse_dynamics_derivatives": ([q, qd, qdd, pi], list(inverse_dynamics_derivatives(tau_pi, q, qd))),
-        "inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(inverse_dynamics_derivatives(tau_th, q, qd))),
-        "forward_dynamics_derivatives": ([q, qd, tau, pi], list(
-            forward_dynamics_derivatives(tau_pi, H, bias, q, qd, qdd, tau))),
-        "forward_dynamics_derivatives_theta": ([q, qd, tau, theta], list(
-            forward_dynamics_derivatives(tau_th, H_th, bias_th, q, qd, qdd, tau))),
     }
     if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
-    funcs = {}
-    for s in signatures_for(model):
-        i, o = exprs[s.name]
+    def finish(name, i, o, names_in, names_out):
         o = [ca.densify(e) for e in o]
         if cse:
             o = [ca.cse(e) for e in o]
         # a denominator shared by several divisions (the LDL^T pivots, the image model's
         # alpha_l and det J) inverted once (export/reciprocals.py)
-        funcs[s.name] = shared_reciprocals(ca.Function(s.name, i, o, list(s.inputs), list(s.outputs)))
+        return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
+
+    funcs = {}
+    H_theta = finish("inertia_theta", [q, theta], [H_th], ["q", "theta"], ["H"])
+    for s in signatures_for(model):
+        # the derivatives (issue 25) from the finished functions above them (export/derivatives.py)
+        i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
+        funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 
