@@ -518,7 +518,8 @@ def summarise(rows):
         a, b = np.asarray(r["servogen"]), np.asarray(r["pinocchio"])
         pa, pb = np.percentile(a, 10), np.percentile(b, 10)
         ma, mb = np.median(a), np.median(b)
-        out.append({"robot": r["robot"], "function": r["function"], "agree": r["agree"],
+        out.append({"robot": r["robot"], "function": r["function"],
+                    "pinocchio": PINOCCHIO[r["function"]], "agree": r["agree"],
                     "servogen_p10": pa, "servogen_median": ma, "pinocchio_p10": pb,
                     "pinocchio_median": mb, "ratio_p10": pa / pb, "ratio_median": ma / mb})
     return out

@@ -7,14 +7,16 @@ formulation of the derivatives is written from their SX graphs, then passed thro
 same ``ca.cse`` and shared-reciprocal pass as the generated functions; the table gives
 ``n_instructions`` (``n_nodes`` in parentheses):
 
-- inverse dynamics ``(d tau/d q, d tau/d q')``: ``ca.jacobian`` (forward mode over the
-  SX graph, what servogen generates) and reverse mode (``ca.jtimes(..., True)`` with
-  identity seeds);
+- inverse dynamics ``(d tau/d q, d tau/d q')``: ``ca.jacobian`` (forward mode) and
+  reverse mode (``ca.jtimes(..., True)`` with identity seeds) of the ``inverse_dynamics``
+  graph in ``pi``, and forward mode of ``inverse_dynamics_theta`` at
+  ``theta = base_parameters(pi)`` (what servogen generates);
 - forward dynamics ``(d q''/d q, d q''/d q', d q''/d tau)``: ``ca.jacobian`` of the
-  forward-dynamics graph (AD through the LDLᵀ solve), against ``-H^-1 d ID/d x`` reusing
-  the LDLᵀ factor with ``H^-1`` assembled symmetric and multiplied (what servogen
-  generates, :mod:`servogen.export.derivatives`), or with the factor's substitutions
-  applied column by column to ``-d ID/d x``.
+  ``forward_dynamics`` graph (AD through the LDLᵀ solve), against ``-H^-1 d ID/d x``
+  reusing the LDLᵀ factor of ``H(pi)`` with ``H^-1`` assembled symmetric and multiplied,
+  or with the factor's substitutions applied column by column to ``-d ID/d x``, and the
+  first in the base parameters at ``theta = base_parameters(pi)`` (what servogen
+  generates, :mod:`servogen.export.derivatives`).
 
 Prints a Markdown table; counts, not tests.
 """
@@ -66,7 +68,7 @@ def counts(funcs, n):
                                                              ca.jtimes(t, qd, eye, True).T]))
     put("FD: AD of the FD graph", finished("d", [q, qd, tau, pi],
                                           [ca.jacobian(a, q), ca.jacobian(a, qd), ca.jacobian(a, tau)]))
-    put("FD: -H^-1 dID, symmetric H^-1 (generated)", finished(
+    put("FD: -H^-1 dID, symmetric H^-1", finished(
         "d", [q, qd, tau, pi], list(forward_dynamics_derivatives(t, H, bias, q, qd, qdd, tau))))
     L, dinv = ldl_factor(H)
     acc = ldl_substitute(L, dinv, tau - bias)
@@ -74,8 +76,11 @@ def counts(funcs, n):
     X = ldl_substitute(L, dinv, ca.horzcat(-dq, -dqd, eye))
     put("FD: -H^-1 dID, substitutions per column", finished(
         "d", [q, qd, tau, pi], [X[:, :n], X[:, n:2 * n], X[:, 2 * n:]]))
+    put("ID: forward mode in theta = beta(pi) (generated)", funcs["inverse_dynamics_derivatives"])
+    put("FD: -H^-1 dID in theta = beta(pi) (generated)", funcs["forward_dynamics_derivatives"])
     Hi = ldl_inverse(L, dinv)
     put("H^-1 alone (symmetric, from the factor)", finished("d", [q, pi], [Hi]))
+    put("base_parameters (the map beta)", funcs["base_parameters"])
     return rows
 
 

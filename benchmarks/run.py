@@ -1,7 +1,7 @@
 """servogen benchmark suite (``make bench``): writes BENCHMARKS.md and
 benchmarks/generation_scaling.png.
 
-    python benchmarks/run.py [--sections 1 2 ... 11] [--quick] [--with-puma | --no-puma]
+    python benchmarks/run.py [--sections 1 2 ... 12] [--quick] [--with-puma | --no-puma]
                              [--peer-python PY --peer-path DIR]
                              [--out BENCHMARKS.md] [--json results.json]
     python benchmarks/run.py --from-json results.json [--out FILE]   # report only
@@ -22,7 +22,7 @@ Sections:
    a SymPyBotics checkout; skipped with a note otherwise), ``a465_planar``'s inverse
    dynamics beside four libm trig calls, forward dynamics beside Pinocchio's ABA.
 
-Sections 7-11 run the standalone scripts as subprocesses of this Python and put their
+Sections 7-12 run the standalone scripts as subprocesses of this Python and put their
 Markdown tables (and, through their ``--json``, the targets' numbers) in the report; a
 script that fails shows its last stderr lines there instead of stopping the suite.
 ``--quick`` runs their quick variants (a smoke run, not for BENCHMARKS.md):
@@ -33,7 +33,10 @@ script that fails shows its last stderr lines there instead of stopping the suit
    exported C controller and plant step;
 9. ``measure_mujoco.py`` (quick: ``--skip-rendered``): MuJoCo plant, rendered camera;
 10. ``bench_long_run.py`` (quick: ``--quick``): memory and wall time of long runs;
-11. ``bench_urdf.py`` (quick: the UR5 only): UR5 and Panda from URDF against Pinocchio.
+11. ``bench_urdf.py`` (quick: the UR5 only): UR5 and Panda from URDF against Pinocchio;
+12. ``bench_native.py`` (quick: the UR5 only, 11 rounds): servogen's generated C against
+    Pinocchio's C++ in one native program (KUKA iiwa, UR5, Panda): dynamics, regressor,
+    Coriolis and the derivatives.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -391,7 +394,7 @@ def plot(gen, path):
     plt.close(fig)
 
 
-# ------------------------------------------------------------------------------ sections 7-11
+# ------------------------------------------------------------------------------ sections 7-12
 # The standalone scripts, each run as a subprocess of this Python: (result key, script,
 # full arguments, --quick arguments, takes --json, heading, what it measures).
 SCRIPTS = {
@@ -420,6 +423,14 @@ SCRIPTS = {
          "generation from the example-robot-data URDFs (parse, derive, convert, write, compile) "
          "and `inverse_dynamics` per call from Python (compiled loader) and natively, beside "
          "Pinocchio's `rnea` on the same URDF."),
+    12: ("native_pinocchio", "bench_native.py", [], ["--robots", "ur5", "--rounds", "11"], True,
+         "servogen's C against Pinocchio's C++, natively (issue 25)",
+         "one C++ program (`g++ -O3 -DNDEBUG` against the `pin` wheel) linking each arm's "
+         "generated C, agreement with Pinocchio checked at 1e-9 first, then interleaved rounds "
+         "on the same states: ID, M, FD, regressor, gravity, Coriolis and both derivatives "
+         "against `rnea`, `crba`, `aba`, `computeJointTorqueRegressor`, "
+         "`computeGeneralizedGravity`, `computeCoriolisMatrix`, `computeRNEADerivatives`, "
+         "`computeABADerivatives`."),
 }
 
 
@@ -629,6 +640,21 @@ def targets_table(res):
     else:
         missing("c_controller", "exported controller step (C loop)", "≤ 0.5 µs")
         missing("c_controller", "exported plant step, 10 RK4 substeps", "≤ 2 µs")
+
+    # ---- issue 25: every function at most 0.3x Pinocchio's time, natively, on the arms
+    issue[0] = "25"
+    nat = _ok(res, "native_pinocchio")
+    if nat and "data" in nat:
+        by_fn = {}
+        for r in nat["data"]["summary"]:
+            by_fn.setdefault(r["function"], []).append(r)
+        for fn, rs in by_fn.items():
+            worst = max(r["ratio_p10"] for r in rs)
+            row(f"`{fn}` native vs Pinocchio's `{rs[0]['pinocchio']}` (p10)", "≤ 0.3×",
+                ", ".join(f"{r['robot']} {r['ratio_p10']:.2f}× ({r['servogen_p10']:.0f} vs "
+                          f"{r['pinocchio_p10']:.0f} ns)" for r in rs), worst <= 0.3)
+    else:
+        missing("native_pinocchio", "every function native vs Pinocchio (p10)", "≤ 0.3×")
 
     # ---- first round (issues 1-8): kept for comparison, labelled
     issue[0] = "1st round"
@@ -865,7 +891,7 @@ def main(argv=None):
     ap.add_argument("--sections", nargs="*", type=int, default=list(SECTION_KEYS),
                     choices=list(SECTION_KEYS))
     ap.add_argument("--quick", action="store_true",
-                    help="a smoke run: sections 7-11 run their scripts' quick variants")
+                    help="a smoke run: sections 7-12 run their scripts' quick variants")
     ap.add_argument("--peer-python", default=os.environ.get("SERVOGEN_PEER_PYTHON"),
                     help="a Python with numpy<2 and sympy for SymPyBotics (section 6)")
     ap.add_argument("--peer-path", default=os.environ.get("SERVOGEN_PEER_PATH"),

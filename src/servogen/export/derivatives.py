@@ -21,10 +21,13 @@ forward-dynamics graph itself, whose divisions and substitutions AD would have t
 through (``benchmarks/measure_derivatives.py`` counts both). ``H^-1`` is assembled
 symmetric from the factors (its lower triangle, mirrored).
 
-Both are written from the finished ``inverse_dynamics`` and ``inertia`` functions (their
-graphs after ``ca.cse`` and the shared reciprocals: about a tenth fewer operations for the
-forward-dynamics derivatives than from the raw recursion), and go through the same pass
-again (:func:`servogen.export.functions.build_functions`).
+Both are written in the base parameters, from the finished ``inverse_dynamics_theta`` and
+``H(q, theta)`` (their graphs after ``ca.cse`` and the shared reciprocals); the ``pi``
+forms are the same graphs at ``theta = base_parameters(pi)``, computed once per call: the
+regrouped parameters spare the derivative recursion more operations than the map costs
+(UR5: 4637 instead of 5531 for the inverse-dynamics derivatives differentiated in ``pi``,
+6570 instead of 7698 for the forward-dynamics ones). The functions go through the same
+pass again (:func:`servogen.export.functions.build_functions`).
 """
 
 from __future__ import annotations
@@ -108,8 +111,9 @@ def forward_dynamics_derivatives(tau: ca.SX, H: ca.SX, bias: ca.SX, q: ca.SX, qd
 def derivative_exprs(name: str, funcs: dict, inertia_theta: ca.Function) -> tuple[list, list]:
     """Inputs and outputs of the contract function ``name`` (``inverse_dynamics_derivatives``,
     ``forward_dynamics_derivatives`` or their ``_theta`` forms) from the finished functions
-    ``funcs`` (``inverse_dynamics``, ``inertia``, ``inverse_dynamics_theta``) and
-    ``inertia_theta`` (``H(q, theta)``, finished the same way).
+    ``funcs`` (``inverse_dynamics_theta``, ``base_parameters``) and ``inertia_theta``
+    (``H(q, theta)``, finished the same way); the ``pi`` forms evaluate the ``theta`` ones at
+    ``theta = base_parameters(pi)``.
 
     Parameters
     ----------
@@ -126,16 +130,19 @@ def derivative_exprs(name: str, funcs: dict, inertia_theta: ca.Function) -> tupl
         Symbols ``q, qd, qdd`` (or ``tau``), ``pi`` (or ``theta``) and the derivative
         matrices.
     """
-    theta = name.endswith("_theta")
-    ID = funcs["inverse_dynamics_theta" if theta else "inverse_dynamics"]
-    M = inertia_theta if theta else funcs["inertia"]
+    ID, M = funcs["inverse_dynamics_theta"], inertia_theta
     n = ID.size1_in(0)
     q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
-    p = ca.SX.sym("theta" if theta else "pi", ID.size1_in(3))
-    t = ID(q, qd, qdd, p)
+    if name.endswith("_theta"):
+        p = th = ca.SX.sym("theta", ID.size1_in(3))
+    else:  # the pi form: the theta form at theta = beta(pi), once per call
+        p = ca.SX.sym("pi", funcs["base_parameters"].size1_in(0))
+        th = funcs["base_parameters"](p)
+    t = ID(q, qd, qdd, th)
     if name.startswith("inverse_dynamics_derivatives"):
         return [q, qd, qdd, p], list(inverse_dynamics_derivatives(t, q, qd))
     if name.startswith("forward_dynamics_derivatives"):
-        bias = ID(q, qd, ca.SX.zeros(n), p)
-        return [q, qd, tau, p], list(forward_dynamics_derivatives(t, M(q, p), bias, q, qd, qdd, tau))
+        bias = ID(q, qd, ca.SX.zeros(n), th)
+        H = M(q, th)
+        return [q, qd, tau, p], list(forward_dynamics_derivatives(t, H, bias, q, qd, qdd, tau))
     raise KeyError(f"no derivative function {name!r}")
