@@ -26,7 +26,7 @@ Both are written in the base parameters, from the finished ``inverse_dynamics_th
 forms are the same graphs at ``theta = base_parameters(pi)``, computed once per call: the
 regrouped parameters spare the derivative recursion more operations than the map costs
 (UR5: 4637 instead of 5531 for the inverse-dynamics derivatives differentiated in ``pi``,
-6570 instead of 7698 for the forward-dynamics ones). The functions go through the same
+6516 instead of 7698 for the forward-dynamics ones). The functions go through the same
 pass again (:func:`servogen.export.functions.build_functions`).
 """
 
@@ -105,7 +105,8 @@ def forward_dynamics_derivatives(tau: ca.SX, H: ca.SX, bias: ca.SX, q: ca.SX, qd
     dq, dqd = inverse_dynamics_derivatives(tau, q, qd)
     dq, dqd = ca.substitute([dq, dqd], [qdd], [a])               # at q'' = FD (dqd: free of q'')
     Hi = ldl_inverse(L, dinv)
-    return -(Hi @ dq), -(Hi @ dqd), Hi
+    nHi = -Hi                                                    # 21 negations, not 2 n^2
+    return nHi @ dq, nHi @ dqd, Hi
 
 
 def derivative_exprs(name: str, funcs: dict, inertia_theta: ca.Function) -> tuple[list, list]:
