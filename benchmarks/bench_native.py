@@ -80,8 +80,12 @@ PINOCCHIO = {"inverse_dynamics": "rnea", "inertia": "crba", "forward_dynamics": 
              "inverse_dynamics_derivatives": "computeRNEADerivatives",
              "forward_dynamics_derivatives": "computeABADerivatives"}
 N_STATES = 64
-# what Pinocchio's CMake targets give their users (pinocchio_headers): its joint variant
-# needs Boost.MPL lists longer than the preprocessed 20
+# what Pinocchio's CMake target pinocchio_headers gives its users: its joint variant needs
+# Boost.MPL lists longer than the preprocessed 20. The algorithms are instantiated in this
+# program, -O3 -DNDEBUG, for its Eigen::Map arguments: with
+# PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION they are the library's Eigen::Ref instantiations
+# instead, which measured slower here (computeJointTorqueRegressor several times), so the
+# comparison takes Pinocchio at its faster; the price is a long compile (minutes)
 PINOCCHIO_DEFINES = ("-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
                      "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12")
 
