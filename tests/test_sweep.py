@@ -135,7 +135,7 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path, capsys)
     assert time.monotonic() - t0 < 15
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "SchedulerError" in err and "127.0.0.1:9" in err
-    from servogen.sweep.execute import connect
+    from servogen.sweep.cluster import connect
 
     with pytest.raises(SchedulerError), connect("tcp://127.0.0.1:9", timeout=1.0):
         pass

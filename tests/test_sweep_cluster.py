@@ -127,3 +127,84 @@ def test_killed_sweep_resumes_with_every_row_once(tmp_path):
     assert read_sweep_json(out)["resumed_with"] == len(before)
     files = list(Path(parts).iterdir())
     assert all(f.name.startswith("part-") and f.suffix == ".parquet" for f in files)
+
+
+# ---------------------------------------------------------------- TLS
+def _certificates(d):
+    """A throw-away CA and a certificate for 127.0.0.1 it signed (openssl)."""
+    import shutil
+
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+
+    def ssl(*args):
+        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
+        "-days", "2", "-subj", "/CN=servogen-test-ca")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "node.key", "-out", "node.csr",
+        "-subj", "/CN=127.0.0.1")
+    (d / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1\n")
+    ssl("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+        "-CAcreateserial", "-out", "node.pem", "-days", "2", "-extfile", "ext.cnf")
+    tls = ["--tls-ca-file", "ca.pem", "--tls-cert", "node.pem", "--tls-key", "node.key"]
+    return [a if not a.endswith((".pem", ".key")) else str(d / a) for a in tls]
+
+
+@pytest.fixture
+def tls_scheduler(tmp_path):
+    """A TLS ``dask scheduler`` and worker on 127.0.0.1 with a self-signed CA."""
+    d = tmp_path / "certs"
+    d.mkdir()
+    tls = _certificates(d)
+    sfile = tmp_path / "scheduler.json"
+    log = open(tmp_path / "cluster.log", "w")
+    procs = [_popen(["-m", "distributed.cli.dask_scheduler", "--protocol", "tls", "--host",
+                     "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                     str(sfile), *tls], log)]
+    try:
+        t_end = time.monotonic() + 60
+        while not sfile.exists():
+            assert procs[0].poll() is None, (tmp_path / "cluster.log").read_text()
+            assert time.monotonic() < t_end, "scheduler did not start within 60 s"
+            time.sleep(0.1)
+        time.sleep(0.2)
+        import json
+
+        address = json.loads(sfile.read_text())["address"]
+        assert address.startswith("tls://127.0.0.1:")
+        procs.append(_popen(["-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                             "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard", *tls],
+                            log))
+        yield address, d
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        log.close()
+
+
+@pytest.mark.slow
+def test_a_tls_scheduler_with_a_security_file(tmp_path, tls_scheduler, capsys):
+    from servogen.cli import main
+
+    address, certs = tls_scheduler
+    sec = tmp_path / "security.toml"
+    sec.write_text(f'[tls]\nca_file = "{certs}/ca.pem"\nclient_cert = "certs/node.pem"\n'
+                   'client_key = "certs/node.key"\n')  # absolute, and relative to the file
+    spec = _spec(tmp_path, SPEC.replace('values = ["down", "up"]', 'values = ["up"]'))
+    assert main(["sweep", str(spec), "--scheduler", address, "--security", str(sec), "--out",
+                 str(tmp_path / "o"), "--no-progress", "--no-figures"]) == 0
+    df = read_runs(tmp_path / "o")
+    assert len(df) == 2 and (df["status"] == "ok").all(), df["message"].tolist()
+    assert read_sweep_json(tmp_path / "o")["engine"]["scheduler"] == address
+    capsys.readouterr()
+    # without certificates, and over plain tcp:// to the TLS port: one line each, exit 2
+    t0 = time.monotonic()
+    assert main(["sweep", str(spec), "--scheduler", address, "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tls:// needs certificates" in err[0]
+    plain = address.replace("tls://", "tcp://")
+    assert main(["sweep", str(spec), "--scheduler", plain, "--out", str(tmp_path / "q")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "SchedulerError" in err[0] and plain in err[0]
+    assert time.monotonic() - t0 < 20

@@ -2,9 +2,11 @@
 
 ``servogen.sweep(spec, client=None) -> pandas.DataFrame`` (this package is callable: it
 runs :func:`servogen.sweep.run.sweep`). Modules: :mod:`~servogen.sweep.spec` (the TOML
-format), :mod:`~servogen.sweep.expand` (spec to runs), :mod:`~servogen.sweep.execute`
-(Dask), :mod:`~servogen.sweep.results` (parquet, sweep.json), :mod:`~servogen.sweep.
-figures`, :mod:`~servogen.cli.sweep` (``servogen sweep``). Needs the ``sweep`` extra
+format), :mod:`~servogen.sweep.expand` (spec to runs), :mod:`~servogen.sweep.cluster`
+(the Dask client: LocalCluster or scheduler, TLS), :mod:`~servogen.sweep.execute` (the
+phases on Dask), :mod:`~servogen.sweep.results` (parquet, sweep.json),
+:mod:`~servogen.sweep.digest` (what a resume must match), :mod:`~servogen.sweep.figures`,
+:mod:`~servogen.cli.sweep` (``servogen sweep``). Needs the ``sweep`` extra
 (dask[distributed], pandas, pyarrow, scipy).
 """
 

@@ -1,4 +1,4 @@
-"""Running a sweep's runs on Dask: a LocalCluster, or a running scheduler.
+"""Running a sweep's runs on a Dask client (made by :mod:`servogen.sweep.cluster`).
 
 Three phases, each a ``client.map`` of plain functions on :class:`~servogen.sweep.expand.
 RunPoint` objects (nothing but data crosses to the workers):
@@ -25,10 +25,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
-import logging
-import os
 import time
-from pathlib import Path
 
 from servogen.errors import (
     SchedulerError,
@@ -153,10 +150,6 @@ def prepare_point(point, build_dir=None):
 
 
 # ------------------------------------------------------------------ the cluster
-# run in each LocalCluster worker process as it starts (Dask's preload of a script's text):
-# a terminal's Ctrl-C goes to the whole process group, and only the sweep's process is to
-# act on it (it cancels the runs and closes the cluster), not every worker with a traceback
-WORKER_IGNORES_SIGINT = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
 POLL_S = 0.1  # how often a wait for the workers looks at the stop request
 
 
@@ -182,45 +175,6 @@ def _wait(futures, stop, what):
             _honour(stop, f"during the sweep's {what}")
         time.sleep(min(POLL_S, 0.01 * len(pending)))
         pending = [f for f in pending if not f.done()]
-
-
-@contextlib.contextmanager
-def connect(scheduler=None, workers=None, timeout=5.0):
-    """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``), or on a new
-    LocalCluster of ``workers`` single-threaded processes (default: one per core).
-
-    Raises
-    ------
-    SchedulerError
-        the scheduler does not answer within ``timeout`` seconds.
-    """
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SchedulerError(
-                f"cannot reach the Dask scheduler at {scheduler!r} within {timeout:g} s "
-                f"({type(e).__name__}: {e}); start one with `dask scheduler` and workers with "
-                "`dask worker ADDRESS`, or leave out --scheduler to use this machine") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    n = int(workers or os.cpu_count() or 1)
-    if n < 1:
-        raise SweepSpecError(f"--workers {workers!r}: need at least one worker")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-                           preload=[WORKER_IGNORES_SIGINT])
-    client = Client(cluster, set_as_default=False)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
 
 
 def _wait_workers(client, timeout=30.0, stop=None):
