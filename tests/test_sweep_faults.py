@@ -121,3 +121,174 @@ def test_the_workers_build_folder_is_in_the_one_cache(monkeypatch, tmp_path):
     assert Path(default_build_dir()) == build_root() / "sweep" == tmp_path / "cache/build/sweep"
     monkeypatch.setenv("SERVOGEN_BUILD_DIR", str(tmp_path / "b"))
     assert Path(default_build_dir()) == tmp_path / "b" / "sweep"
+
+
+# ---------------------------------------------------------------- the cluster's address
+SMALL = """
+name = "small"
+base = "paper-circle"
+[set]
+duration = 1.0
+[[axis]]
+key = "gains.Gamma"
+values = [100.0, 1000.0]
+"""
+
+
+@pytest.mark.parametrize("address,match", [
+    ("foo://x:1", "scheme foo:// is not supported"),
+    ("tcp://", "is not a scheduler address"),
+    (":notaport", "is not a scheduler address"),
+    ("inproc://x", "is not a scheduler address"),
+    ("http://", "is not a scheduler address"),
+    ("ucx://127.0.0.1:1", "scheme ucx:// is not supported"),
+    ("tcp://127.0.0.1:70000", "port 70000 is outside"),
+    ("tls://127.0.0.1:1", "tls:// needs certificates"),
+])
+def test_bad_scheduler_addresses_are_one_line_at_once(tmp_path, capsys, address, match):
+    from servogen.cli import main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL)
+    t0 = time.monotonic()
+    assert main(["sweep", str(spec), "--scheduler", address, "--out", str(tmp_path / "o")]) == 2
+    assert time.monotonic() - t0 < 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "SchedulerError" in err[0] and match in err[0], err
+
+
+def test_check_address_normalises():
+    from servogen.sweep.cluster import check_address
+
+    assert check_address("127.0.0.1:8786") == "tcp://127.0.0.1:8786"
+    assert check_address(" TLS://host-1.example:1 ") == "tls://host-1.example:1"
+    assert check_address("tcp://[::1]:8786") == "tcp://[::1]:8786"
+
+
+def _server(kind):
+    """A loopback server that is not a Dask scheduler: an HTTP server, or one that accepts
+    and never says anything; returns (process, port)."""
+    code = {
+        "http": "import http.server as h, sys; s = h.HTTPServer(('127.0.0.1', 0), "
+                "h.BaseHTTPRequestHandler); print(s.server_port, flush=True); "
+                "s.timeout = 30; [s.handle_request() for _ in range(20)]",
+        "silent": "import socket, time; s = socket.socket(); s.bind(('127.0.0.1', 0)); "
+                  "s.listen(8); print(s.getsockname()[1], flush=True); c = []; "
+                  "s.settimeout(30); c.append(s.accept()); time.sleep(30)",
+    }[kind]
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    return proc, int(proc.stdout.readline())
+
+
+@pytest.mark.parametrize("kind", ["http", "silent"])
+def test_a_server_that_is_not_a_scheduler_is_an_error_within_the_limit(kind):
+    from servogen.errors import SchedulerError
+    from servogen.sweep.cluster import connect
+
+    proc, port = _server(kind)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(SchedulerError, match=f"127.0.0.1:{port}"), connect(
+                f"tcp://127.0.0.1:{port}", timeout=2.0):
+            pass
+        assert time.monotonic() - t0 < 4  # the limit covers every step, with margin
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize("text,match", [
+    ("", "needs exactly one table"),
+    ("[tls]\nca_file = 'ca.pem'\n", "needs ca_file and client_cert"),
+    ("[tls]\nca_file = 'nope.pem'\nclient_cert = 'c.pem'\n", "ca_file = 'nope.pem' is not a file"),
+    ("[tls]\nca_file = 'ca.pem'\nclient_cert = 'c.pem'\nbogus = 1\n", "unknown key"),
+    ("[tls]\nca_file = 'ca.pem'\nclient_cert = 'c.pem'\nrequire_encryption = 'yes'\n",
+     "require_encryption"),
+    ("[tls\n", "not a TOML file"),
+])
+def test_bad_security_files_are_one_line(tmp_path, text, match):
+    from servogen.errors import SchedulerError
+    from servogen.sweep.cluster import load_security
+
+    (tmp_path / "ca.pem").write_text("x")
+    (tmp_path / "c.pem").write_text("x")
+    f = tmp_path / "sec.toml"
+    f.write_text(text)
+    with pytest.raises(SchedulerError, match=match) as info:
+        load_security(f)
+    assert "\n" not in str(info.value)
+    with pytest.raises(SchedulerError, match="cannot be read"):
+        load_security(tmp_path / "missing.toml")
+
+
+def test_a_security_file_builds_dasks_security(tmp_path):
+    from servogen.sweep.cluster import load_security
+
+    for n in ("ca.pem", "c.pem", "c.key"):
+        (tmp_path / n).write_text("x")
+    f = tmp_path / "sec.toml"
+    f.write_text("[tls]\nca_file = 'ca.pem'\nclient_cert = 'c.pem'\nclient_key = 'c.key'\n")
+    sec = load_security(f)
+    assert sec.tls_ca_file == str(tmp_path / "ca.pem") and sec.require_encryption
+    assert sec.tls_client_cert == str(tmp_path / "c.pem")
+    assert sec.tls_client_key == str(tmp_path / "c.key")
+
+
+# ---------------------------------------------------------------- caps
+@pytest.mark.parametrize("workers", [0, -1, 10**3])
+def test_workers_out_of_range_are_refused_before_anything(tmp_path, capsys, workers):
+    from servogen.cli import main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL)
+    t0 = time.monotonic()
+    assert main(["sweep", str(spec), "--workers", str(workers), "--out",
+                 str(tmp_path / "o")]) == 2
+    assert time.monotonic() - t0 < 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--workers {workers}" in err[0] and "1 to" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_check_workers():
+    from servogen.sweep.cluster import check_workers, max_workers
+
+    assert check_workers(None) == (os.cpu_count() or 1)
+    assert check_workers(1) == 1 and check_workers(max_workers()) == max_workers()
+    with pytest.raises(Exception, match="--workers"):
+        check_workers(max_workers() + 1)
+
+
+def _grid(n_axes, n_values):
+    axes = "".join(f'[[axis]]\nkey = "{k}"\nvalues = {[0.3 + 0.01 * i for i in range(n_values)]}\n'
+                   for k in ["theta_hat0_factor", "gains.Gamma", "gains.K_p", "gains.K_v",
+                             "gains.L_p", "gains.L_v", "camera.phi_deg"][:n_axes])
+    return f'name = "big"\nbase = "paper-circle"\n{axes}'
+
+
+def test_too_many_runs_are_refused_before_expanding(tmp_path, capsys, monkeypatch):
+    from servogen.cli import main
+    from servogen.sweep import expand as E
+
+    monkeypatch.setattr(E, "expand", lambda spec: pytest.fail("expanded"))
+    spec = tmp_path / "big.toml"
+    spec.write_text(_grid(7, 10))  # 10^7 runs
+    t0 = time.monotonic()
+    assert main(["sweep", str(spec), "--yes", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "10,000,000 runs" in err[0] and "limit of 1,000,000" in err[0]
+    spec.write_text(_grid(6, 10))  # 10^6: needs --yes
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "1,000,000 runs (10 x 10 x 10 x 10 x 10 x 10)" in err[0]
+    assert "--yes" in err[0]
+    assert time.monotonic() - t0 < 5
+
+
+def test_run_count_is_the_expansions_length():
+    from servogen.sweep.expand import expand
+    from servogen.sweep.spec import load_sweep
+
+    for name in ("paper-gamma", "paper-robustness"):
+        spec = load_sweep(name)
+        assert spec.n_runs == len(expand(spec))

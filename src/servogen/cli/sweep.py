@@ -17,9 +17,16 @@ def add_sweep_parser(subparsers):
     p.add_argument("spec", metavar="SWEEP|FILE",
                    help="packaged sweep name (e.g. paper-gamma) or a sweep TOML file")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="a running Dask scheduler, tcp://HOST:PORT (default: a LocalCluster)")
+                   help="a running Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT "
+                        "(default: a LocalCluster on 127.0.0.1)")
+    p.add_argument("--security", default=None, metavar="FILE",
+                   help="TLS certificates for tls:// (a TOML file, see docs/sweeps.md; "
+                        "default: Dask's distributed.comm.tls configuration)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="LocalCluster worker processes (default: one per core)")
+                   help="LocalCluster worker processes, 1 to 4 per core (default: one per "
+                        "core)")
+    p.add_argument("--yes", action="store_true",
+                   help="run a sweep of more than 100,000 runs (never more than 1,000,000)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/sweeps/<name>)")
     p.add_argument("--resume", action="store_true", help="run only the runs missing from DIR")
@@ -41,7 +48,8 @@ def run_sweep(args, stream=None):
     with interruptible() as stop:  # Ctrl-C, SIGTERM: the rows so far kept, one line
         df = sweep(spec, out=out, resume=args.resume, workers=args.workers,
                    scheduler=args.scheduler, progress=False if args.no_progress else None,
-                   figures=not args.no_figures, stop=stop)
+                   figures=not args.no_figures, stop=stop, yes=args.yes,
+                   security=args.security)
     if df.attrs.get("state") == "interrupted":
         print(f"servogen sweep: interrupted by {stop.signame or 'a stop request'}: "
               f"{len(df)} of {df.attrs.get('runs', '?')} runs kept in {out}; run the same "

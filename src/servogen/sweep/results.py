@@ -2,9 +2,11 @@
 
 ``runs.parquet`` is a folder of parquet part files (a pyarrow dataset; ``pandas.
 read_parquet(DIR / "runs.parquet")`` reads it whole). Each batch of finished runs is
-written as one part, atomically (written aside, then renamed), so a killed sweep keeps
-every batch it finished and never a half-written one; ``--resume`` reads the run indices
-already there and runs only the others.
+written as one part, atomically (:mod:`servogen.util.atomic`: written aside, then
+renamed), so a killed sweep keeps every batch it finished and never a half-written one;
+``--resume`` checks the parts (:func:`scan_parts`: a part that cannot be read, that is not
+named ``part-NNNNN.parquet``, whose columns or runs are not this sweep's, or that repeats
+runs of an earlier part is moved to ``DIR/set-aside/``) and runs only the runs missing.
 
 Columns: ``run``; one per axis, named by its key; ``status``, ``message``; the metrics of
 ``Result.metrics()`` with vectors split per component (``tracking_max_px_u``,
@@ -16,17 +18,20 @@ set-up included). This module knows nothing of Dask or of how runs are made.
 from __future__ import annotations
 
 import json
-import os
 import platform
+import re
 import time
 from pathlib import Path
 
 import numpy as np
 
-from servogen.errors import Status
+from servogen.errors import Status, SweepSpecError
+from servogen.util.atomic import atomic_path, write_text
 
 RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
+SET_ASIDE = "set-aside"  # parts --resume does not trust, moved out of runs.parquet/
+PART = re.compile(r"^part-(\d{5,})\.parquet$")  # what RunsWriter writes, and nothing else
 PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observation_rms_px")
 TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a row's identity
 
@@ -109,8 +114,8 @@ class RunsWriter:
         self.schema = schema
         self.batch, self.every_s = int(batch), float(every_s)
         self.rows, self._last = [], time.monotonic()
-        self._next = 1 + max((int(p.stem.split("-")[1]) for p in self.dir.glob("part-*.parquet")),
-                             default=-1)
+        self._next = 1 + max((int(m.group(1)) for p in self.dir.iterdir()
+                              if (m := PART.match(p.name))), default=-1)
 
     def add(self, row):
         self.rows.append(row)
@@ -129,12 +134,17 @@ class RunsWriter:
         table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in self.rows],
                                      schema=self.schema)
         path = self.dir / f"part-{self._next:05d}.parquet"
-        tmp = self.dir / f".{path.name}.tmp{os.getpid()}"
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            pq.write_table(table, tmp)
         self._next += 1
         self.rows = []
         return path
+
+
+def part_files(out):
+    """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them)."""
+    d = Path(out) / RUNS
+    return sorted(p for p in d.iterdir() if PART.match(p.name)) if d.is_dir() else []
 
 
 def read_runs(out):
@@ -142,8 +152,7 @@ def read_runs(out):
     import pandas as pd
     import pyarrow.dataset as ds
 
-    d = Path(out) / RUNS
-    parts = sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+    parts = part_files(out)
     if not parts:
         return pd.DataFrame()
     table = ds.dataset([str(p) for p in parts], format="parquet").to_table()
@@ -154,12 +163,75 @@ def done_runs(out):
     """The run indices already in ``out/runs.parquet``."""
     import pyarrow.dataset as ds
 
-    d = Path(out) / RUNS
-    parts = sorted(d.glob("part-*.parquet")) if d.is_dir() else []
+    parts = part_files(out)
     if not parts:
         return set()
     col = ds.dataset([str(p) for p in parts], format="parquet").to_table(columns=["run"])
     return set(col.column("run").to_pylist())
+
+
+def has_rows(out):
+    """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not)."""
+    d = Path(out) / RUNS
+    return d.is_dir() and any(not p.name.startswith((".", "_")) for p in d.iterdir())
+
+
+def scan_parts(out, n_runs, axis_keys, notice=None):
+    """Check every file of ``out/runs.parquet`` before a resume; returns the runs done.
+
+    A file is kept when it is named ``part-NNNNN.parquet``, reads whole as parquet, has the
+    columns ``run``, ``status``, ``message`` and every axis key, and holds runs in
+    ``[0, n_runs)`` that no earlier part holds (parts in name order). Any other file is
+    moved into ``out/set-aside/`` (a later one of the same name gets a numbered suffix),
+    and ``notice(line)`` is called with one line saying which and why. The folder then
+    holds only parts whose rows are read once each by ``pandas.read_parquet``.
+    """
+    import pyarrow.parquet as pq
+
+    d = Path(out) / RUNS
+    if not d.is_dir():
+        return set()
+    need = {"run", "status", "message", *axis_keys}
+    done = set()
+    for p in sorted(d.iterdir()):
+        if p.name.startswith((".", "_")):
+            continue  # hidden: pyarrow and pandas skip them (stale temporary files)
+        why = None
+        if not PART.match(p.name) or not p.is_file() or p.is_symlink():
+            why = "not a part this sweep writes"
+        else:
+            try:
+                table = pq.read_table(p)
+                missing = sorted(need - set(table.column_names))
+                runs = table.column("run").to_pylist() if "run" in table.column_names else []
+            except Exception as e:  # noqa: BLE001 - any unreadable file is set aside
+                why = f"unreadable ({type(e).__name__}: {str(e).splitlines()[0][:100]})"
+            else:
+                if missing:
+                    why = f"not this sweep's columns (no {', '.join(missing)})"
+                elif any(not isinstance(r, int) or not 0 <= r < n_runs for r in runs):
+                    why = f"runs outside this sweep's 0..{n_runs - 1}"
+                elif len(set(runs)) != len(runs) or done & set(runs):
+                    why = "repeats runs of an earlier part"
+        if why is None:
+            done |= set(runs)
+            continue
+        dest = _set_aside(out, p)
+        if notice is not None:
+            notice(f"set aside {RUNS}/{p.name}: {why}; moved to {dest}")
+    return done
+
+
+def _set_aside(out, p):
+    import os
+
+    dest_dir = Path(out) / SET_ASIDE
+    dest_dir.mkdir(exist_ok=True)
+    dest, i = dest_dir / p.name, 1
+    while dest.exists() or dest.is_symlink():
+        dest, i = dest_dir / f"{p.name}.{i}", i + 1
+    os.replace(p, dest)
+    return dest
 
 
 def versions():
@@ -192,16 +264,30 @@ def totals(df):
 
 def write_sweep_json(out, doc):
     """Write ``out/sweep.json`` atomically."""
-    path = Path(out) / SWEEP_JSON
-    tmp = path.with_suffix(f".json.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_text(Path(out) / SWEEP_JSON, json.dumps(doc, indent=2, default=_jsonable) + "\n")
 
 
 def read_sweep_json(out):
+    """``out/sweep.json`` as a dict, or None when there is none.
+
+    Raises
+    ------
+    SweepSpecError
+        the file is not a sweep's record (not UTF-8 JSON, not an object with a digest).
+    """
     path = Path(out) / SWEEP_JSON
-    return json.loads(path.read_text()) if path.exists() else None
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise SweepSpecError(f"{path} is not a sweep record ({type(e).__name__}: "
+                             f"{str(e).splitlines()[0][:100]}); the runs beside it cannot be "
+                             "checked to be this sweep's: choose another --out") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("digest"), str):
+        raise SweepSpecError(f"{path} is not a sweep record (no digest); the runs beside it "
+                             "cannot be checked to be this sweep's: choose another --out")
+    return doc
 
 
 def _jsonable(o):

@@ -14,13 +14,16 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from servogen.errors import StopRequested, SweepSpecError
+from servogen.errors import OutputError, StopRequested, SweepSpecError
+from servogen.util.atomic import clean_stale
 from servogen.util.interrupt import interruptible
+from servogen.util.lock import folder_lock
 from servogen.util.progress import progress_bar
 
 
 def sweep(spec, client=None, out=None, resume=False, progress=False, workers=None,
-          scheduler=None, figures=False, build_dir=None, stop=None):
+          scheduler=None, figures=False, build_dir=None, stop=None, yes=False,
+          security=None, notice=None):
     """Run a sweep and return one row per run (a ``pandas.DataFrame`` sorted by ``run``).
 
     Parameters
@@ -34,7 +37,19 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         Write ``runs.parquet`` (appended in batches as runs finish) and ``sweep.json``
         there; without it nothing is written.
     resume : bool
-        With ``out``: run only the runs missing from ``out/runs.parquet``.
+        With ``out``: run only the runs missing from ``out/runs.parquet``. Refused when
+        the folder's ``sweep.json`` is missing (beside rows), unreadable, or of another
+        experiment (:mod:`servogen.sweep.digest`: the spec, the base scenario file and the
+        files it names, the servogen version); parts that cannot be trusted are set aside
+        (:func:`servogen.sweep.results.scan_parts`).
+    yes : bool
+        Run more than :data:`servogen.sweep.spec.ASK_RUNS` runs (never more than
+        :data:`servogen.sweep.spec.MAX_RUNS`).
+    security : str, path or distributed.Security, optional
+        TLS for ``scheduler = "tls://..."`` (see :func:`servogen.sweep.execute.security`).
+    notice : callable, optional
+        Called with one line for each thing the user should know (a part set aside);
+        default: printed on standard error.
     progress : bool or None
         A progress bar (None: on a terminal).
     figures : bool
@@ -59,56 +74,56 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         a bad spec, key or value (naming the axis and the value), or an ``out`` that
         holds another sweep.
     SchedulerError
-        ``scheduler`` cannot be reached.
+        ``scheduler`` is not a valid address or cannot be reached.
+    OutputError
+        ``out`` is in use by another sweep (:func:`servogen.util.lock.folder_lock`) or
+        cannot be written.
     """
-    from servogen.sweep.execute import check, connect, prepare, run_all
+    from servogen.sweep.digest import digest, experiment, what_changed
+    from servogen.sweep.cluster import check_workers, connect
+    from servogen.sweep.execute import check, prepare, run_all
     from servogen.sweep.expand import expand
-    from servogen.sweep.results import (
-        RunsWriter,
-        done_runs,
-        read_runs,
-        read_sweep_json,
-        schema,
-        versions,
-        write_sweep_json,
-    )
-    from servogen.sweep.spec import load_sweep
+    from servogen.sweep.results import RunsWriter, read_runs, schema, versions, write_sweep_json
+    from servogen.sweep.spec import check_run_count, load_sweep
 
     if progress is None:  # decided now: starting a cluster may replace sys.stderr
         progress = sys.stderr.isatty()
     t_start = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")
     spec = load_sweep(spec)
+    check_run_count(spec, yes)  # counted before anything is expanded
+    if client is None and not scheduler:
+        workers = check_workers(workers)
     points = expand(spec)
     t_expand = time.perf_counter() - t_start
+    parts = experiment(spec, points)
     done = set()
-    if out is not None:
-        out = Path(out)
-        done = done_runs(out)
-        prev = read_sweep_json(out)
-        if done and not resume:
-            raise SweepSpecError(f"{out} already holds {len(done)} runs of a sweep; pass "
-                                 "--resume to complete it, or choose another --out")
-        if resume and prev and prev.get("digest") != spec.digest():
-            raise SweepSpecError(f"--resume: {out} holds sweep {prev.get('name')!r} with a "
-                                 f"different spec (digest {prev.get('digest')} != "
-                                 f"{spec.digest()}); choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
-    todo = [p for p in points if p.run not in done]
     axis_values = {a.key: [p.values[a.key] for p in points] for a in spec.axis}
     rows, failures = [], 0
-    doc = {"name": spec.name, "description": spec.description, "digest": spec.digest(),
-           "spec": spec.document(), "spec_source": spec.source, "versions": versions(),
-           "started": started, "state": "running", "runs": len(points),
-           "resumed_with": len(done)}
+    doc = {"name": spec.name, "description": spec.description, "digest": digest(parts),
+           "digest_parts": parts, "spec": spec.document(), "spec_source": spec.source,
+           "versions": versions(), "started": started, "state": "running",
+           "runs": len(points)}
     timings = {"expand_s": t_expand}
     writer = None
     bar = None
     own = interruptible() if stop is None else contextlib.nullcontext(stop)
-    with own as stop:
+    if out is not None:
+        out = Path(out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"cannot create the sweep folder {out}: {e.strerror or e}") from None
+    lock = folder_lock(out, "servogen sweep") if out is not None else contextlib.nullcontext()
+    with own as stop, lock:
+        if out is not None:
+            done = _resumable(out, resume, doc, spec, len(points), what_changed,
+                              notice or _stderr)
+        doc["resumed_with"] = len(done)
+        todo = [p for p in points if p.run not in done]
         try:
             if client is None:
-                cm = connect(scheduler, workers)
+                cm = connect(scheduler, workers, security=security)
             else:
                 cm = contextlib.nullcontext(client)
             with cm as cl:
@@ -182,6 +197,42 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     df.attrs["state"] = doc["state"]
     df.attrs["runs"] = len(points)
     return df
+
+
+def _stderr(line):
+    print(f"servogen sweep: {line}", file=sys.stderr)
+
+
+def _resumable(out, resume, doc, spec, n_runs, what_changed, notice):
+    """With ``out`` locked: the runs already done there, after the checks of a resume.
+
+    Removes what killed writers left (:func:`servogen.util.atomic.clean_stale`); refuses
+    a folder with rows unless ``resume``, and a resume without a readable ``sweep.json``
+    of the same experiment; sets aside the parts it cannot trust.
+    """
+    from servogen.sweep.results import RUNS, has_rows, read_sweep_json, scan_parts
+
+    for d in (out, out / RUNS):
+        clean_stale(d)
+    rows = has_rows(out)
+    if rows and not resume:
+        raise SweepSpecError(f"{out} already holds runs of a sweep; pass --resume to complete "
+                             "it, or choose another --out")
+    if not resume:
+        return set()
+    prev = read_sweep_json(out)  # a file that is not a sweep record: refused
+    if prev is None:
+        if rows:
+            raise SweepSpecError(f"--resume: {out} holds runs but no sweep.json: they cannot "
+                                 "be checked to be this sweep's; choose another --out")
+        return set()
+    if prev.get("digest") != doc["digest"]:
+        raise SweepSpecError(
+            f"--resume: {out} holds sweep {prev.get('name')!r} of another experiment "
+            f"(digest {prev.get('digest')} != {doc['digest']}: "
+            f"{what_changed(prev.get('digest_parts'), doc['digest_parts'])} changed); "
+            "choose another --out")
+    return scan_parts(out, n_runs, [a.key for a in spec.axis], notice)
 
 
 def _finish_doc(doc, timings, rows, out):

@@ -36,6 +36,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from servogen.errors import SweepSpecError
 
 Scalar = float | int | str | bool
+ASK_RUNS = 100_000  # more runs than this need yes=True (--yes)
+MAX_RUNS = 1_000_000  # never more: split the sweep (each run's scenario is held in memory)
 
 
 class Axis(BaseModel):
@@ -120,6 +122,15 @@ class SweepSpec(BaseModel):
     def random_axes(self):
         return [a for a in self.axis if not a.is_grid]
 
+    @property
+    def n_runs(self):
+        """How many runs the spec makes (counted, not expanded): the grid's product times
+        ``samples``."""
+        n = self.samples or 1
+        for a in self.grid_axes:
+            n *= len(a.values)
+        return n
+
     def base_path(self):
         """The base scenario as ``load_scenario`` takes it: a packaged name or a path."""
         b = Path(self.base)
@@ -138,6 +149,28 @@ class SweepSpec(BaseModel):
         import hashlib
 
         return hashlib.sha256(json.dumps(self.document(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def check_run_count(spec, yes=False):
+    """Refuse a spec of more than :data:`MAX_RUNS` runs, or more than :data:`ASK_RUNS`
+    without ``yes``, before anything is expanded.
+
+    Raises
+    ------
+    SweepSpecError
+        naming the count, how it comes about, and what to do.
+    """
+    n = spec.n_runs
+    if n <= ASK_RUNS or (yes and n <= MAX_RUNS):
+        return n
+    how = " x ".join([str(len(a.values)) for a in spec.grid_axes]
+                     + ([f"{spec.samples} samples"] if spec.samples else []))
+    if n > MAX_RUNS:
+        raise SweepSpecError(f"sweep spec {spec.source}: {n:,} runs ({how}), more than the "
+                             f"limit of {MAX_RUNS:,}; split the sweep or use fewer values")
+    raise SweepSpecError(f"sweep spec {spec.source}: {n:,} runs ({how}), more than "
+                         f"{ASK_RUNS:,}; pass --yes (yes=True) to run them all, or use fewer "
+                         "values")
 
 
 def _message(err: ValidationError, data, source):

@@ -1,0 +1,90 @@
+"""What a sweep's rows depend on, as one hash: ``--resume`` refuses a folder of another
+experiment.
+
+:func:`experiment` hashes, each on its own (so a refusal can say what changed): the spec's
+content, the base scenario file's bytes, the files the runs' scenarios name (a robot
+description or URDF file: its bytes; a generated model folder or a preset: its
+``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
+Knows nothing of Dask or of running.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def _file_sha(path) -> str:
+    try:
+        return _sha(Path(path).read_bytes())
+    except OSError as e:
+        return f"unreadable: {e.strerror or e}"
+
+
+def _robot_file(robot, source):
+    """The file a scenario's ``robot`` names, or None (the run reports a bad name)."""
+    p = Path(str(robot))
+    if not p.is_absolute() and source and not str(source).startswith("<"):
+        cand = Path(source).resolve().parent / p
+        if cand.exists():
+            p = cand
+    if p.is_file():
+        return p
+    if p.is_dir():
+        return p / "manifest.json"
+    try:
+        from servogen.model.loader import resolve
+
+        return Path(resolve(str(robot))) / "manifest.json"
+    except Exception:  # noqa: BLE001 - an unknown robot: the check phase names it
+        return None
+
+
+def experiment(spec, points):
+    """The parts of the digest: ``{"spec", "base", "files", "servogen"}``.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    points : the expanded runs (:func:`servogen.sweep.expand.expand`)
+    """
+    from servogen._version import __version__
+
+    source = points[0].source if points else "<dict>"
+    base = _file_sha(source) if not str(source).startswith("<") else "<dict>"
+    files = {}
+    for robot in sorted({str(p.scenario.get("robot", "")) for p in points}):
+        f = _robot_file(robot, source)
+        if f is not None:
+            files[str(f)] = _file_sha(f)
+    return {"spec": spec.digest(), "base": {str(source): base}, "files": files,
+            "servogen": __version__}
+
+
+def digest(parts) -> str:
+    """One hash of :func:`experiment`'s parts."""
+    return _sha(json.dumps(parts, sort_keys=True).encode())
+
+
+def what_changed(old, new) -> str:
+    """The parts that differ, in words (for the refusal's message)."""
+    if not isinstance(old, dict):
+        return "the record has no digest parts (written by an older servogen)"
+    said = []
+    if old.get("spec") != new["spec"]:
+        said.append("the spec")
+    if old.get("base") != new["base"]:
+        said.append(f"the base scenario file {', '.join(new['base'])}")
+    if old.get("files") != new["files"]:
+        changed = sorted(set(old.get("files") or {}) ^ set(new["files"])
+                         | {k for k in new["files"] if (old.get("files") or {}).get(k)
+                            not in (None, new["files"][k])})
+        said.append(f"the files it names ({', '.join(changed) or '?'})")
+    if old.get("servogen") != new["servogen"]:
+        said.append(f"the servogen version ({old.get('servogen')} -> {new['servogen']})")
+    return ", ".join(said) or "nothing that can be named"
