@@ -292,3 +292,213 @@ def test_run_count_is_the_expansions_length():
     for name in ("paper-gamma", "paper-robustness"):
         spec = load_sweep(name)
         assert spec.n_runs == len(expand(spec))
+
+
+# ---------------------------------------------------------------- folder, resume, parts
+BASE = """
+name = "my-base"
+duration = 1.0
+"""
+
+ON_FILE = """
+name = "on-file"
+base = "base.toml"
+[[axis]]
+key = "gains.Gamma"
+values = [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0]
+"""
+
+
+@pytest.fixture
+def fake_dask(monkeypatch):
+    """The sweep's Dask phases replaced by in-process ones: rows without running anything
+    (``status ok``, the axis values); ``fake_dask.stop_after = k`` raises
+    KeyboardInterrupt after k rows (a sweep killed part-way)."""
+    import contextlib
+
+    from servogen.sweep import cluster, execute
+
+    class Client:
+        class scheduler:
+            address = "tcp://fake:1"
+
+        def scheduler_info(self):
+            return {"workers": {"w": {}}}
+
+    class Ctl:
+        stop_after = None
+        ran = []
+
+    def run_all(cl, points, on_row, build_dir=None, checked=(), stop=None):
+        for i, p in enumerate(points):
+            if Ctl.stop_after is not None and i == Ctl.stop_after:
+                raise KeyboardInterrupt
+            Ctl.ran.append(p.run)
+            on_row({"run": p.run, **p.values, "status": "ok", "message": "",
+                    "tracking_worst_px": float(p.run)})
+        return len(points)
+
+    monkeypatch.setattr(cluster, "connect", lambda *a, **k: contextlib.nullcontext(Client()))
+    monkeypatch.setattr(execute, "check", lambda cl, pts, bd=None, stop=None: ((2, ["a"]), set()))
+    monkeypatch.setattr(execute, "prepare", lambda cl, pts, bd=None, stop=None: 1)
+    monkeypatch.setattr(execute, "run_all", run_all)
+    return Ctl
+
+
+def _on_file(tmp_path):
+    (tmp_path / "base.toml").write_text(BASE)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(ON_FILE)
+    return spec
+
+
+def _killed(spec, out, fake_dask, after=3):
+    from servogen.sweep.run import sweep
+
+    fake_dask.stop_after = after
+    with pytest.raises(KeyboardInterrupt):
+        sweep(spec, out=out, workers=1)
+    fake_dask.stop_after = None
+    fake_dask.ran.clear()
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused_while_the_first_runs(tmp_path,
+                                                                              fake_dask):
+    from servogen.errors import OutputError
+    from servogen.sweep.run import sweep
+    from servogen.util.lock import folder_lock
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    out.mkdir()
+    with folder_lock(out, "servogen sweep"), pytest.raises(OutputError, match="in use by "
+                                                            "servogen sweep"):
+        sweep(spec, out=out)
+    assert fake_dask.ran == [] and not (out / "runs.parquet").exists()
+    df = sweep(spec, out=out)  # once the first is gone
+    assert sorted(df["run"]) == list(range(6))
+
+
+@pytest.mark.slow
+def test_two_sweep_processes_started_together_never_duplicate_runs(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL.replace("values = [100.0, 1000.0]", "values = [100.0, 300.0, 1000.0]"))
+    out = tmp_path / "o"
+    logs = [tmp_path / f"{i}.log" for i in (1, 2)]
+    procs = []
+    for i, logfile in enumerate(logs):
+        with open(logfile, "w") as log:
+            procs.append(_sweep_proc(spec, out, log, "--workers", "1"))
+        if not i:
+            time.sleep(0.5)
+    rcs = [p.wait(300) for p in procs]
+    texts = [f.read_text() for f in logs]
+    assert sorted(rcs) == [0, 2], texts
+    loser = texts[rcs.index(2)].strip().splitlines()
+    assert len(loser) == 1 and "in use by servogen sweep" in loser[0]
+    import pandas as pd
+
+    df = pd.read_parquet(out / "runs.parquet")
+    assert sorted(df["run"]) == [0, 1, 2]
+
+
+def test_resume_refuses_an_edited_base_scenario(tmp_path, fake_dask, capsys):
+    from servogen.cli import main
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    _killed(spec, out, fake_dask)
+    (tmp_path / "base.toml").write_text(BASE.replace("duration = 1.0", "duration = 2.0"))
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another experiment" in err[0]
+    assert f"the base scenario file {tmp_path / 'base.toml'}" in err[0]
+    assert fake_dask.ran == []
+
+
+def test_resume_refuses_another_servogen_version(tmp_path, fake_dask, monkeypatch):
+    from servogen import _version
+    from servogen.errors import SweepSpecError
+    from servogen.sweep.run import sweep
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    _killed(spec, out, fake_dask)
+    monkeypatch.setattr(_version, "__version__", "99.0.0")
+    with pytest.raises(SweepSpecError, match=r"servogen version \(.* -> 99.0.0\)"):
+        sweep(spec, out=out, resume=True)
+
+
+def test_resume_refuses_a_changed_spec_with_sweep_json_deleted(tmp_path, fake_dask):
+    from servogen.errors import SweepSpecError
+    from servogen.sweep.run import sweep
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    _killed(spec, out, fake_dask)
+    (out / "sweep.json").unlink()
+    spec.write_text(ON_FILE.replace("10.0, 30.0", "11.0, 30.0"))
+    with pytest.raises(SweepSpecError, match="holds runs but no sweep.json"):
+        sweep(spec, out=out, resume=True)
+    assert fake_dask.ran == []
+
+
+@pytest.mark.parametrize("content", [b"{not json", b"\xff\xfe", b"[1, 2]", b'{"name": 1}'])
+def test_resume_refuses_garbage_in_sweep_json_in_one_line(tmp_path, fake_dask, capsys,
+                                                          content):
+    from servogen.cli import main
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    _killed(spec, out, fake_dask)
+    (out / "sweep.json").write_bytes(content)
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a sweep record" in err[0], err
+
+
+def test_resume_sets_aside_parts_it_cannot_trust_and_reads_each_run_once(tmp_path,
+                                                                        fake_dask):
+    import shutil
+
+    import pandas as pd
+
+    from servogen.sweep.results import SET_ASIDE
+    from servogen.sweep.run import sweep
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    _killed(spec, out, fake_dask, after=4)
+    parts = out / "runs.parquet"
+    names = sorted(p.name for p in parts.iterdir())
+    assert len(names) >= 2, names  # 6 runs: one row per part
+    first, second = parts / names[0], parts / names[1]
+    kept = set().union(*(pd.read_parquet(parts / n)["run"] for n in names if n != second.name))
+    shutil.copy(first, parts / f"{first.stem} (copy).parquet")  # a stray copy
+    shutil.copy(first, parts / "part-00090.parquet")  # the same runs again
+    second.write_bytes(second.read_bytes()[:40])  # truncated
+    (parts / ".part-00007.parquet.999999.deadbeef.tmp").write_bytes(b"x")  # a killed writer's
+    other = pd.DataFrame({"run": [5], "x": [1.0]})
+    other.to_parquet(parts / "part-00091.parquet")  # another table
+    lines = []
+    df = sweep(spec, out=out, resume=True, notice=lines.append)
+    assert sorted(df["run"]) == list(range(6))  # every run once
+    # the truncated part's run ran again; the kept ones did not
+    assert sorted(fake_dask.ran) == sorted(set(range(6)) - kept)
+    assert len(lines) == 4, lines
+    said = "\n".join(lines)
+    assert f"{first.stem} (copy).parquet: not a part this sweep writes" in said
+    assert "part-00090.parquet: repeats runs of an earlier part" in said
+    assert f"{second.name}: unreadable" in said
+    assert "part-00091.parquet: not this sweep's columns" in said
+    assert sorted(p.name for p in (out / SET_ASIDE).iterdir()) == sorted(
+        [f"{first.stem} (copy).parquet", "part-00090.parquet", second.name,
+         "part-00091.parquet"])
+    assert not list(parts.glob(".*.tmp"))
+    whole = pd.read_parquet(out / "runs.parquet")  # what a user reads
+    assert sorted(whole["run"]) == list(range(6))
+
+
+def test_without_resume_a_folder_with_any_part_is_refused(tmp_path, fake_dask):
+    from servogen.errors import SweepSpecError
+    from servogen.sweep.run import sweep
+
+    spec, out = _on_file(tmp_path), tmp_path / "o"
+    (out / "runs.parquet").mkdir(parents=True)
+    (out / "runs.parquet" / "part-00001 (copy).parquet").write_bytes(b"junk")
+    with pytest.raises(SweepSpecError, match="already holds runs"):
+        sweep(spec, out=out)
