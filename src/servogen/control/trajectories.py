@@ -48,6 +48,12 @@ class Trajectory:
         """``y_d(t0)`` (before any reset: for inverse kinematics of the start)."""
         raise NotImplementedError
 
+    def horizon(self):
+        """Seconds after the start past which ``y_d`` takes no value it has not taken
+        already (a period, or the end of a motion), or None (the whole run). A check of
+        ``y_d`` over a run needs only ``[t0, t0 + horizon]``."""
+        return None
+
 
 @dataclass
 class Circle(Trajectory):
@@ -64,6 +70,10 @@ class Circle(Trajectory):
     radius: float = 60.0
     omega: float = 0.2
     t0: float = field(default=0.0, repr=False)
+
+    def horizon(self):
+        """One period, ``2 pi / |omega|`` (0 for a still circle)."""
+        return 2 * math.pi / abs(self.omega) if self.omega else 0.0
 
     def initial(self, t0=0.0):
         return np.array([self.center[0] + self.radius * math.sin(self.omega * t0),
@@ -111,6 +121,10 @@ class Quintic(Trajectory):
         self.t0 = 0.0
         self._y0 = None if self.y_start is None else np.asarray(self.y_start, float).copy()
         self._yf = np.asarray(self.y_f, float).copy()
+
+    def horizon(self):
+        """``t_f``: held at ``y_f`` afterwards."""
+        return self.t_f
 
     def initial(self, t0=0.0):
         if self._y0 is None:

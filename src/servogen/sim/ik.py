@@ -84,19 +84,33 @@ def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0
                                singular_tol=0.02):
     """Check that ``y_d`` stays in the reachable, non-singular image region over the run.
 
-    Raises :class:`WorkspaceError` naming the first time where it leaves. Stateful
-    trajectories are rolled forward on a copy.
+    Every ``dt`` over ``[t0, t0 + duration]``, or only up to the trajectory's
+    :meth:`~servogen.control.trajectories.Trajectory.horizon` (a circle's period, a
+    quintic's ``t_f``: the rest repeats values already checked), so a long run's check
+    costs no more than one period. Honours a stop request
+    (:func:`servogen.util.interrupt.honour_stop`) every 2000 points.
+
+    Raises :class:`WorkspaceError` naming the first time where it leaves, or
+    :class:`~servogen.errors.StopRequested`. Stateful trajectories are rolled forward on
+    a copy.
     """
     import copy
 
+    from servogen.util.interrupt import honour_stop
+
     traj = copy.deepcopy(trajectory)
     traj.reset(t0, y0)
+    h = traj.horizon()
+    if h is not None:
+        duration = min(duration, h + dt)
     l1, l2 = link_lengths(model)
     rmin2 = l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(math.pi - math.asin(singular_tol))
     rmax2 = l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(math.asin(singular_tol))
     out = np.zeros((3, 2))
     n = int(math.ceil(duration / dt))
     for i in range(n + 1):
+        if i % 2000 == 1999:
+            honour_stop("the trajectory's workspace check")
         t = t0 + min(i * dt, duration)
         traj.evaluate(t, out)
         x = camera.to_plane(out[0])

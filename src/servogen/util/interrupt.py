@@ -11,6 +11,10 @@ when the block ends. Outside the main thread signals cannot be caught: the block
 installs nothing and ``stop.requested`` stays False unless :meth:`StopRequest.request`
 is called.
 
+Work that has nothing to keep yet (a run's set-up, a long check) need not be handed the
+request: :func:`honour_stop` raises :class:`~servogen.errors.StopRequested` when the
+innermost active block's stop was asked for (:func:`current_stop`).
+
 Knows nothing of what is being interrupted.
 """
 
@@ -20,7 +24,10 @@ import contextlib
 import signal
 import threading
 
+from servogen.errors import StopRequested
+
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_ACTIVE = []  # the StopRequests of the interruptible() blocks now open, innermost last
 
 
 class StopRequest:
@@ -72,6 +79,7 @@ def interruptible(signals=SIGNALS):
     def handler(signum, frame):
         stop.request(signum)
 
+    _ACTIVE.append(stop)
     try:
         for s in signals:
             previous[s] = signal.signal(s, handler)
@@ -79,3 +87,21 @@ def interruptible(signals=SIGNALS):
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        _ACTIVE.remove(stop)
+
+
+def current_stop():
+    """The :class:`StopRequest` of the innermost open :func:`interruptible` block (in the
+    main thread), or None."""
+    return _ACTIVE[-1] if _ACTIVE else None
+
+
+def honour_stop(what="the work"):
+    """Raise :class:`~servogen.errors.StopRequested` if the current stop was asked for.
+
+    Cheap (a list look-up): call it every few thousand iterations of a long loop that
+    keeps nothing (``what`` names it in the message).
+    """
+    stop = current_stop()
+    if stop is not None and stop.requested:
+        raise StopRequested(f"interrupted by {stop.signame or 'a stop request'} during {what}")
