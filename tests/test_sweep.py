@@ -255,7 +255,7 @@ values = ["up"]
     df2 = sweep(_write(tmp_path, text), client=client, out=out, resume=True)
     pd.testing.assert_frame_equal(df.drop(columns=list(TIMING)),
                                   df2.drop(columns=list(TIMING)))
-    with pytest.raises(SweepSpecError, match="different spec"):
+    with pytest.raises(SweepSpecError, match="another experiment.*the spec changed"):
         sweep(_write(tmp_path, text.replace("10.0, 100.0", "10.0, 300.0")), client=client,
               out=out, resume=True)
 

@@ -95,9 +95,12 @@ def test_local_cluster_and_separate_scheduler_give_identical_rows(tmp_path, sche
 @pytest.mark.slow
 def test_killed_sweep_resumes_with_every_row_once(tmp_path):
     n = 24
+    # runs long enough (10 s each) that the stop comes while most are still to run: the
+    # rows already computed when it comes are kept (written), the others cancelled
     spec = _spec(tmp_path, SPEC.replace('values = ["down", "up"]', 'values = ["down", "up"]\n'
                                         '[[axis]]\nkey = "theta_hat0_factor"\n'
-                                        f"values = {[0.3 + 0.1 * i for i in range(n // 4)]}"))
+                                        f"values = {[0.3 + 0.1 * i for i in range(n // 4)]}")
+                 .replace("duration = 1.0", "duration = 10.0"))
     out = tmp_path / "o"
     parts = out / "runs.parquet"
     with open(tmp_path / "sweep.log", "w") as log:

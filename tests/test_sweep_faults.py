@@ -500,5 +500,5 @@ def test_without_resume_a_folder_with_any_part_is_refused(tmp_path, fake_dask):
     spec, out = _on_file(tmp_path), tmp_path / "o"
     (out / "runs.parquet").mkdir(parents=True)
     (out / "runs.parquet" / "part-00001 (copy).parquet").write_bytes(b"junk")
-    with pytest.raises(SweepSpecError, match="already holds runs"):
+    with pytest.raises(SweepSpecError, match="already holds files in runs.parquet/ .*--resume"):
         sweep(spec, out=out)

@@ -210,14 +210,19 @@ def _resumable(out, resume, doc, spec, n_runs, what_changed, notice):
     a folder with rows unless ``resume``, and a resume without a readable ``sweep.json``
     of the same experiment; sets aside the parts it cannot trust.
     """
-    from servogen.sweep.results import RUNS, has_rows, read_sweep_json, scan_parts
+    from servogen.sweep.results import RUNS, done_runs, has_rows, read_sweep_json, scan_parts
 
     for d in (out, out / RUNS):
         clean_stale(d)
     rows = has_rows(out)
     if rows and not resume:
-        raise SweepSpecError(f"{out} already holds runs of a sweep; pass --resume to complete "
-                             "it, or choose another --out")
+        try:
+            n = len(done_runs(out))
+        except Exception:  # noqa: BLE001 - unreadable parts: --resume sets them aside
+            n = 0
+        held = f"{n} runs" if n else "files in runs.parquet/"
+        raise SweepSpecError(f"{out} already holds {held} of a sweep; pass --resume to "
+                             "complete it, or choose another --out")
     if not resume:
         return set()
     prev = read_sweep_json(out)  # a file that is not a sweep record: refused
