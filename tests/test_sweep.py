@@ -135,7 +135,7 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path, capsys)
     assert time.monotonic() - t0 < 15
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "SchedulerError" in err and "127.0.0.1:9" in err
-    from servogen.sweep.execute import connect
+    from servogen.sweep.cluster import connect
 
     with pytest.raises(SchedulerError), connect("tcp://127.0.0.1:9", timeout=1.0):
         pass
@@ -255,7 +255,7 @@ values = ["up"]
     df2 = sweep(_write(tmp_path, text), client=client, out=out, resume=True)
     pd.testing.assert_frame_equal(df.drop(columns=list(TIMING)),
                                   df2.drop(columns=list(TIMING)))
-    with pytest.raises(SweepSpecError, match="different spec"):
+    with pytest.raises(SweepSpecError, match="another experiment.*the spec changed"):
         sweep(_write(tmp_path, text.replace("10.0, 100.0", "10.0, 300.0")), client=client,
               out=out, resume=True)
 
