@@ -35,7 +35,7 @@ def standin_loader(monkeypatch):
 
 def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):
     a = _parse(["paper-circle", "--phi", "45", "--duration", "0.5", "--out", str(tmp_path),
-                "--whole-step", "--no-progress"])
+                "--whole-step", "--no-progress", "--pdf"])
     out = io.StringIO()
     assert run_simulate(a, stream=out) == 0
     assert "max |y - y_d|" in out.getvalue()

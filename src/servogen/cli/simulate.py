@@ -65,6 +65,8 @@ def add_simulate_parser(subparsers):
                    help="model backend for servogen.load (default: compiled)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="write results only")
+    p.add_argument("--pdf", action="store_true",
+                   help="also write each figure as PDF (vector, for reports; PNG always)")
     p.add_argument("--plant", choices=("servogen", "mujoco"), default=None,
                    help="plant engine ([plant] engine; mujoco also writes model.xml)")
     p.add_argument("--camera", choices=("model", "rendered"), default=None,
@@ -82,6 +84,7 @@ def add_demo_parser(subparsers):
     d.add_argument("--out", default="results", help="output folder (default: results)")
     d.add_argument("--duration", type=float, default=None, metavar="S",
                    help="override the 40 s runs")
+    d.add_argument("--pdf", action="store_true", help="also write the figures as PDF")
     d.set_defaults(func=run_demo_command)
     return d
 
@@ -170,7 +173,8 @@ def run_simulate(args, stream=None):
                 return stop.exit_code
             raise
         video = _write_run(result, run, out, figures=not getattr(args, "no_figures", False),
-                           video=getattr(args, "video", False))
+                           video=getattr(args, "video", False),
+                           pdf=getattr(args, "pdf", False))
         if result.status == "interrupted":  # partial results saved: no figures
             print(f"servogen simulate: {result.message}; partial results in {out}",
                   file=sys.stderr)
@@ -181,10 +185,10 @@ def run_simulate(args, stream=None):
     return 0 if result.status == "ok" else 1
 
 
-def _write_run(result, run, out, figures=True, video=False):
+def _write_run(result, run, out, figures=True, video=False, pdf=False):
     """Write a run's files into ``out`` as one set, ``summary.json`` last: ``result.npz``,
     ``model.xml`` (the MuJoCo plant's MJCF), and unless the run was interrupted the
-    figures and the video. Returns the video's path (or None)."""
+    figures (PNG, and PDF with ``pdf``) and the video. Returns the video's path (or None)."""
     from servogen.sim.result import MANIFEST
 
     done = result.status != "interrupted"
@@ -194,7 +198,7 @@ def _write_run(result, run, out, figures=True, video=False):
         if hasattr(run.plant, "write_model"):
             run.plant.write_model(files.path("model.xml"))
         if figures and done:
-            result.plot(files=files)
+            result.plot(files=files, formats=("png", "pdf") if pdf else ("png",))
         if video and done:
             from servogen.sim.video import write_video
 
@@ -222,7 +226,7 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, stop=None, **overrides):
+def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
     """Run the three paper scenarios; write results and figures under ``out_dir``.
 
     ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
@@ -244,7 +248,7 @@ def run_demo(out_dir="results", stream=None, stop=None, **overrides):
             run = make_run(name, **overrides)
             r = execute(run, stop=stop)
             d = out_dir / name
-            _write_run(r, run, d)
+            _write_run(r, run, d, pdf=pdf)
             summary[name] = r.metrics()
             if r.status == "interrupted":
                 print(f"servogen demo: {name}: {r.message}; partial results in {d}",
@@ -265,7 +269,7 @@ def run_demo_command(args):
     over = {"duration": args.duration} if args.duration is not None else {}
     check_overrides(over, where="command line", option_names=True)
     with interruptible() as stop:
-        summary = run_demo(args.out, stop=stop, **over)
+        summary = run_demo(args.out, stop=stop, pdf=getattr(args, "pdf", False), **over)
     if any(m.get("status") == "interrupted" for m in summary.values()):
         return stop.exit_code or 130
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1

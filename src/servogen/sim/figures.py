@@ -1,14 +1,28 @@
 """Figures of a Result, apart from the simulation (matplotlib ``Figure`` objects, no pyplot:
 drawing them never changes the process's matplotlib backend or global state).
 
-The paper's Figures 2–5 — ``y, y_d, y_hat`` per coordinate; tracking error ``y - y_d``;
-observation error ``y - y_hat``; the image-plane path — plus torques and ``theta_hat``.
-Each is written as PNG and PDF, atomically (:mod:`servogen.util.atomic`).
+The paper's Figures 2–5 and two more, each for a report:
+
+- ``image``: ``y`` against ``y_d`` per coordinate, and the sizes ``|y - y_d|`` and
+  ``|y - y_hat|`` on a log scale (the start-up transient and the steady state at once);
+- ``tracking`` (``y - y_d``) and ``observation`` (``y - y_hat``): the whole run with the
+  settling line labelled (where the metrics start), and beside it the samples after it,
+  zoomed, titled with the largest value the metrics report;
+- ``path``: the image-plane path against the reference, start and end marked;
+- ``torques``; ``theta_hat``: each over ``|nominal|``, with the bounds ``[L, U]``.
+
+Legends sit beside the axes, off the data; titles give ``phi'`` when it differs from
+``phi``. Lines are decimated for drawing (:func:`decimate`: each bucket's extremes, so
+peaks stay) and margins are fixed (no layout engine), which keeps six figures of a 40 s
+run to about a second. Written as PNG (and PDF on request), atomically
+(:mod:`servogen.util.atomic`) or into a file set with the result.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from servogen.util.atomic import atomic_path
 
@@ -36,91 +50,226 @@ def _plt():
     return _Figures
 
 
+MAX_POINTS = 2000
+"""Points per drawn line at most (twice this, as the minimum and maximum of each bucket):
+a 40 s run has 40 001 samples per signal, more than a figure shows."""
+
+
+def decimate(t, y, n=MAX_POINTS):
+    """``(t, y)`` reduced for drawing: the smallest and the largest sample of each of ``n``
+    equal buckets, in time order, and the last sample (so that peaks, a transient's
+    overshoot and the end stay visible). Shorter signals are returned as they are."""
+    t, y = np.asarray(t), np.asarray(y)
+    N = len(t)
+    if N <= 2 * n:
+        return t, y
+    m = -(-N // n)                     # samples per bucket; the last one padded with
+    k = -(-N // m)                     # the last sample (whose index then stands for it)
+    body = np.concatenate([y, np.full(k * m - N, y[-1])]).reshape(k, m)
+    base = np.arange(k) * m
+    lo, hi = base + body.argmin(axis=1), base + body.argmax(axis=1)
+    idx = np.unique(np.minimum(np.concatenate([[0], lo, hi, [N - 1]]), N - 1))
+    return t[idx], y[idx]
+
+
+def _margins(fig, left=0.85, right=0.25, bottom=0.55, top=0.5, wspace=None, hspace=None):
+    """Fixed margins, in inches (a layout engine costs a second full text layout per
+    figure, a third of the figure's time): ``right`` holds a legend beside the axes."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        wspace=wspace, hspace=hspace)
+    return fig
+
+
+LEGEND_BESIDE = 1.9
+"""Inches right of the axes for a legend placed beside them (off the data)."""
+
+
+def _legend_beside(ax):
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False,
+              borderaxespad=0.0)
+
+
+def _line(ax, t, y, *args, **kwargs):
+    return ax.plot(*decimate(t, y), *args, **kwargs)
+
+
 def _title(result):
+    """``scenario (law, phi = ... deg[, phi' = ... deg])[ [status]]``: ``phi'`` (the
+    controller's camera angle) when it differs from the true ``phi``."""
     sc = result.meta.get("scenario", {}).get("name", "")
     law = result.meta.get("law", "")
-    phi = result.meta.get("phi_deg")
-    s = f"{sc} ({law}" + (f", phi = {phi:.0f} deg" if phi is not None else "") + ")"
+    phi, phi_n = result.meta.get("phi_deg"), result.meta.get("phi_nominal_deg")
+    s = f"{sc} ({law}"
+    if phi is not None:
+        s += f", phi = {phi:.3g} deg"
+        if phi_n is not None and abs(phi_n - phi) > 1e-9:
+            s += f", phi' = {phi_n:.3g} deg"
+    s += ")"
     if result.status != "ok":
         s += f" [{result.status}]"
     return s
 
 
+def _settle(result):
+    """The settling time (when the metrics start), or None when the run ended before."""
+    ts = result.metrics()["settle_time"]
+    t = result.t
+    return ts if len(t) and t[-1] > ts else None
+
+
+def _mark_settle(ax, ts, label=True):
+    ax.axvline(ts, color="0.3", lw=0.8, ls="--", zorder=1,
+               label=f"metrics from t = {ts:g} s" if label else None)
+
+
 def fig_image(result, plt):
+    """The image coordinates and their references over time, and the size of the tracking
+    and observation errors (log scale: the start-up transient and the steady state)."""
     t, y, yd, yh = result.t, result.y, result.y_d, result.y_hat
-    fig, axs = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    for i, ax in enumerate(axs):
-        ax.plot(t, y[:, i], label="y")
-        ax.plot(t, yd[:, i], "--", label="y_d")
-        ax.plot(t, yh[:, i], ":", label="y_hat")
-        ax.set_ylabel(f"y{i + 1} (px)")
+    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8.5, 6.5),
+                            gridspec_kw={"height_ratios": [1, 1, 1.2]})
+    for i, ax in enumerate(axs[:2]):
+        _line(ax, t, yd[:, i], color="0.55", lw=2.5, label=f"$y_{{d,{i + 1}}}$ (reference)")
+        _line(ax, t, y[:, i], color="C0", lw=1.0, label=f"$y_{i + 1}$ (measured)")
+        ax.set_ylabel(f"$y_{i + 1}$ (px)")
         ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="best")
-    axs[-1].set_xlabel("t (s)")
-    return fig
+        _legend_beside(ax)
+    ax = axs[2]
+    floor = 1e-6
+    _line(ax, t, np.maximum(np.linalg.norm(y - yd, axis=1), floor), color="C3",
+          label=r"$|y - y_d|$ (tracking)")
+    _line(ax, t, np.maximum(np.linalg.norm(y - yh, axis=1), floor), color="C2",
+          label=r"$|y - \hat y|$ (observation)")
+    ax.set_yscale("log")
+    from matplotlib.ticker import LogFormatter
+
+    ax.yaxis.set_major_formatter(LogFormatter())  # 0.01, 1: plain text, no mathtext to parse
+    ax.set_ylabel("error (px)")
+    ts = _settle(result)
+    if ts is not None:
+        _mark_settle(ax, ts)
+        for a in axs[:2]:
+            _mark_settle(a, ts, label=False)
+    ax.grid(True, which="both", alpha=0.3)
+    _legend_beside(ax)
+    ax.set_xlabel("t (s)")
+    return _margins(fig, right=LEGEND_BESIDE + 0.1, hspace=0.12)
 
 
-def _error_fig(t, e, name, plt, settle=None):
-    fig, axs = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    for i, ax in enumerate(axs):
-        ax.plot(t, e[:, i])
-        ax.set_ylabel(f"{name}{i + 1} (px)")
+def _error_fig(result, e, label, plt):
+    """An error per image coordinate: the whole run (left) and, zoomed, the samples after
+    the settling time (right, with the largest value the metrics report)."""
+    t = result.t
+    ts = _settle(result)
+    cols = 2 if ts is not None else 1
+    fig, axs = plt.subplots(2, cols, figsize=(9 if cols == 2 else 7, 5), squeeze=False,
+                            gridspec_kw={"width_ratios": [1.3, 1]} if cols == 2 else None)
+    for i in range(2):
+        ax = axs[i, 0]
+        _line(ax, t, e[:, i], color="C0", lw=0.9)
+        ax.set_ylabel(f"{label(i + 1)} (px)")
         ax.grid(True, alpha=0.3)
-        if settle is not None:
-            ax.axvline(settle, color="k", lw=0.5, ls="--")
-    axs[-1].set_xlabel("t (s)")
-    return fig
+        if ts is not None:
+            _mark_settle(ax, ts, label=(i == 0))
+            z = axs[i, 1]
+            sel = t >= ts - 1e-12
+            _line(z, t[sel], e[sel, i], color="C0", lw=0.9)
+            peak = float(np.max(np.abs(e[sel, i]))) if sel.any() else 0.0
+            z.axhline(peak, color="C3", lw=0.6, ls=":")
+            z.axhline(-peak, color="C3", lw=0.6, ls=":")
+            z.set_title(f"zoomed, t >= {ts:g} s: max |{label(i + 1)}| = {peak:.3g} px",
+                        fontsize="small", color="C3")
+            z.set_xlim(ts, t[-1])
+            z.grid(True, alpha=0.3)
+    if ts is not None:
+        axs[0, 0].legend(loc="upper right", fontsize="small")
+        axs[-1, 1].set_xlabel("t (s)")
+    axs[-1, 0].set_xlabel("t (s)")
+    return _margins(fig, top=0.65, wspace=0.25, hspace=0.35)
 
 
 def fig_tracking(result, plt):
-    return _error_fig(result.t, result.y - result.y_d, "y - y_d ", plt,
-                      result.metrics()["settle_time"])
+    return _error_fig(result, result.y - result.y_d, lambda i: f"$y_{i} - y_{{d,{i}}}$", plt)
 
 
 def fig_observation(result, plt):
-    return _error_fig(result.t, result.y - result.y_hat, "z ", plt,
-                      result.metrics()["settle_time"])
+    return _error_fig(result, result.y - result.y_hat, lambda i: f"$y_{i} - \\hat y_{i}$",
+                      plt)
 
 
 def fig_path(result, plt):
-    fig, ax = plt.subplots(figsize=(6, 5))
-    ax.plot(result.y[:, 0], result.y[:, 1], label="y")
-    ax.plot(result.y_d[:, 0], result.y_d[:, 1], "--", label="y_d")
-    if len(result.y):
-        ax.plot(*result.y[0], "o", label="start")
+    """The image-plane path of the target against the reference, start and end marked."""
+    y, yd = result.y, result.y_d
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    k = max(1, len(y) // (2 * MAX_POINTS))  # every k-th sample (and the last)
+    sel = np.r_[np.arange(0, len(y), k), len(y) - 1] if len(y) else slice(None)
+    ax.plot(yd[sel, 0], yd[sel, 1], color="0.55", lw=2.5, label="$y_d$ (reference)")
+    ax.plot(y[sel, 0], y[sel, 1], color="C0", lw=1.0, label="$y$ (measured)")
+    if len(y):
+        ax.plot(*y[0], "o", color="C2", ms=7, label=f"start, t = {result.t[0]:g} s")
+        ax.plot(*y[-1], "s", color="C3", ms=6, label=f"end, t = {result.t[-1]:g} s")
+        ax.plot(*yd[0], "x", color="0.3", ms=7, label="reference at the start")
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.invert_yaxis()
+    ax.invert_yaxis()  # image v grows downwards
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
-    return fig
+    _legend_beside(ax)
+    return _margins(fig, right=LEGEND_BESIDE + 0.1)
 
 
 def fig_torques(result, plt):
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(8.5, 4))
     for i in range(result.tau.shape[1]):
-        ax.plot(result.t, result.tau[:, i], label=f"tau{i + 1}")
+        _line(ax, result.t, result.tau[:, i], lw=0.9, label=f"$\\tau_{i + 1}$ (joint {i + 1})")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("torque (N m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best")
-    return fig
+    _legend_beside(ax)
+    return _margins(fig, right=LEGEND_BESIDE)
+
+
+def _theta_scales(nom, bounds, p):
+    """Each parameter's scale: ``|nominal|``, or for a nominal 0 a fifth of its bound."""
+    out = []
+    for i in range(p):
+        s = abs(nom[i]) if nom else 1.0
+        if s == 0.0 and bounds:
+            s = max(abs(bounds["L"][i]), abs(bounds["U"][i])) / 5.0
+        out.append(s or 1.0)
+    return np.asarray(out)
 
 
 def fig_theta_hat(result, plt):
+    """Each ``theta_hat`` over its scale (``|nominal|``), with the bounds ``[L, U]`` of the
+    adaptive law's bounding term on the same scale; the legend beside the axes."""
     th = result.theta_hat
-    names = result.meta.get("theta_names") or [f"theta{i + 1}" for i in range(th.shape[1])]
+    p = th.shape[1]
+    names = result.meta.get("theta_names") or [f"theta{i + 1}" for i in range(p)]
     nom = result.meta.get("theta_nominal")
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i in range(th.shape[1]):
-        scale = abs(nom[i]) if nom else 1.0
-        ax.plot(result.t, th[:, i] / scale, label=names[i])
+    b = result.meta.get("bounds")
+    scale = _theta_scales(nom, b, p)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for i in range(p):
+        _line(ax, result.t, th[:, i] / scale[i], lw=1.0, color=f"C{i % 10}", label=names[i])
+    if b:
+        L, U = np.asarray(b["L"]) / scale, np.asarray(b["U"]) / scale
+        if np.allclose(L, L[0]) and np.allclose(U, U[0]):
+            for v, lab in ((L[0], f"bounds [L, U] = [{L[0]:.3g}, {U[0]:.3g}]"), (U[0], None)):
+                ax.axhline(v, color="k", lw=1.0, ls="--", label=lab)
+        else:
+            for i in range(p):
+                for v in (L[i], U[i]):
+                    ax.axhline(v, color=f"C{i % 10}", lw=0.8, ls="--")
+            ax.plot([], [], "k--", lw=0.8, label="[L, U] (its colour)")
+    if nom:
+        ax.axhline(1.0, color="0.5", lw=0.6, ls=":", label="|nominal|")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("theta_hat / |theta_nominal|" if nom else "theta_hat")
+    ax.set_ylabel(r"$\hat\theta_i$ / |nominal $\theta_i$|" if nom else r"$\hat\theta$")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small", ncol=2)
-    return fig
+    _legend_beside(ax)
+    return _margins(fig, right=LEGEND_BESIDE)
 
 
 _DRAW = {"image": fig_image, "tracking": fig_tracking, "observation": fig_observation,
@@ -151,7 +300,6 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=
     for name in which:
         fig = _DRAW[name](result, plt)
         fig.suptitle(_title(result), fontsize="medium")
-        fig.tight_layout()
         if out_dir is None and files is None:
             out[name] = fig
             continue
