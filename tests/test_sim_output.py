@@ -198,3 +198,13 @@ def test_list_wraps_whole_descriptions_and_each_scenario_says_what_differs():
     for rows in cat.values():
         for name, desc in rows:
             assert f"{name} {desc}" in flat  # whole, in order, after its name
+
+
+def test_the_command_line_imports_no_robot_schema_until_generate():
+    """Building the parser (every command does) stays light: ``servogen simulate`` of a
+    generated model never imports the robot-description schema (0.2 s of pydantic)."""
+    code = ("import sys; from servogen.cli import build_parser; build_parser(); "
+            "print('servogen.robots.schema' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert out.stdout.strip() == "False", out.stderr

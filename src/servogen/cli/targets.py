@@ -12,7 +12,6 @@ from dataclasses import replace
 from pathlib import Path
 
 from servogen.errors import DescriptionError
-from servogen.robots.loading import load_robot
 
 
 def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,5 +43,7 @@ def robot_from_target(target, args=None):
         return load_urdf(target, base=base, tip=tip, name=name)
     if base or tip:
         raise DescriptionError(f"{target}: --base and --tip apply to URDF files only")
+    from servogen.robots.loading import load_robot  # here: `servogen simulate` never needs it
+
     robot = load_robot(target)
     return replace(robot, name=name) if name else robot
