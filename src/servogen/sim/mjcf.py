@@ -55,7 +55,32 @@ def import_mujoco():
     except ImportError as e:  # pragma: no cover - the extra is part of dev installs
         raise ImportError(f"the MuJoCo plant needs the 'mujoco' package: pip install "
                           f"'servogen[mujoco]' ({e})") from None
+    if mujoco.get_mju_user_warning() is None:  # a handler of the caller's own stays
+        mujoco.set_mju_user_warning(mujoco_warning)
     return mujoco
+
+
+MAX_MUJOCO_WARNINGS = 5
+"""MuJoCo warnings shown per process (one line each); later ones are counted only."""
+
+_mujoco_warnings = []
+
+
+def mujoco_warning(message):
+    """MuJoCo's warning handler while servogen uses it: one line on stderr through the
+    ``servogen.mujoco`` logger (``MuJoCo warning: ...``), the first
+    :data:`MAX_MUJOCO_WARNINGS` of the process; without it MuJoCo appends every warning to
+    ``MUJOCO_LOG.TXT`` in the working folder and prints it on stdout."""
+    import logging
+
+    text = " ".join(str(message).split())
+    _mujoco_warnings.append(text)
+    log = logging.getLogger("servogen.mujoco")
+    n = len(_mujoco_warnings)
+    if n <= MAX_MUJOCO_WARNINGS:
+        log.warning("MuJoCo warning: %s", text)
+    elif n == MAX_MUJOCO_WARNINGS + 1:
+        log.warning("MuJoCo warning: more warnings follow, not shown")
 
 
 # ----------------------------------------------------------------------- geometry
