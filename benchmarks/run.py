@@ -551,7 +551,7 @@ def targets_table(res):
     if sw and "data" in sw:
         s = sw["data"]["simulate"]
         med = f", median of {s['repeats']}" if s.get("repeats") else ""
-        row("`servogen simulate paper-circle` whole process (cached library)", "≥ 40× real time",
+        row("`servogen simulate paper-circle --no-figures` whole process (cached library)", "≥ 40× real time",
             f"{s['process_x_real']:.0f}× ({s['process_s']:.2f} s{med})", s["process_x_real"] >= 40)
         row("the 40 s run's loop alone (fused, compiled)", "≥ 400× real time",
             f"{s['loop_x_real']:.0f}× ({s['loop_s'] * 1e3:.0f} ms{med})", s["loop_x_real"] >= 400)
