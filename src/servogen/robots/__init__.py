@@ -1,19 +1,24 @@
-"""Robot descriptions: dataclasses, TOML and URDF loading, validation (pydantic), the chain form, presets."""
+"""Robot descriptions: dataclasses, TOML and URDF loading, validation (pydantic), the chain form, presets.
 
-from servogen.robots.description import (
-    DescriptionError,
-    PlanarArm,
-    PlanarLink,
-    SpatialArm,
-    SpatialLink,
-)
-from servogen.robots.loading import (
-    from_dict,
-    from_toml_text,
-    load_robot,
-    preset,
-    preset_names,
-)
+The names below load on first use (PEP 562), so that importing a light submodule
+(``servogen.robots.angles``, for a command-line default) does not import the pydantic
+schema of every description.
+"""
+
+from importlib import import_module
+
+_EXPORTS = {
+    "DescriptionError": "servogen.robots.description",
+    "PlanarArm": "servogen.robots.description",
+    "PlanarLink": "servogen.robots.description",
+    "SpatialArm": "servogen.robots.description",
+    "SpatialLink": "servogen.robots.description",
+    "from_dict": "servogen.robots.loading",
+    "from_toml_text": "servogen.robots.loading",
+    "load_robot": "servogen.robots.loading",
+    "preset": "servogen.robots.loading",
+    "preset_names": "servogen.robots.loading",
+}
 
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, **kwargs):
@@ -22,6 +27,18 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, **kwargs):
     from servogen.robots.urdf import load_urdf as _load_urdf
 
     return _load_urdf(path, base=base, tip=tip, name=name, **kwargs)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'servogen.robots' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_EXPORTS])
 
 
 __all__ = [
