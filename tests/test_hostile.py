@@ -335,3 +335,122 @@ def test_G1_a_library_planted_in_OUT_build_is_never_loaded(tmp_path, capsys, mon
     monkeypatch.setattr(compile_mod, "_LOADED", {})           # as a new process
     assert cli_main(argv) == 0, capsys.readouterr().err
     assert not marker.exists()
+
+
+# ---------------------------------------------------------------- G1: the write probe
+def test_G1_the_write_probe_follows_no_symlink(tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".servogen-write-test").symlink_to(victim)
+    from servogen.util.atomic import writable_folder
+
+    writable_folder(out)
+    assert victim.read_text() == "precious"
+    assert (out / ".servogen-write-test").is_symlink()
+    assert [p.name for p in out.iterdir()] == [".servogen-write-test"]   # no probe left
+
+
+# ---------------------------------------------------------------- G2: generate's folder
+def _gen(tmp_path, *extra):
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    return ["generate", str(tmp_path / "my.toml"), "--out", str(tmp_path / "gen"), *extra]
+
+
+def test_G2_generate_never_replaces_a_symlink_a_file_or_a_foreign_folder(tmp_path, capsys):
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    (target / "keep.txt").write_text("keep")
+    (tmp_path / "gen").mkdir()
+    (tmp_path / "gen" / "my_arm").symlink_to(target)
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "symbolic link", "does not replace")
+    assert (target / "keep.txt").read_text() == "keep"
+    (tmp_path / "gen" / "my_arm").unlink()
+    (tmp_path / "gen" / "my_arm").write_text("a file")
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "is a file")
+    (tmp_path / "gen" / "my_arm").unlink()
+    (tmp_path / "gen" / "my_arm").mkdir()
+    (tmp_path / "gen" / "my_arm" / "thesis.tex").write_text("years of work")
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "no manifest.json")
+    assert (tmp_path / "gen" / "my_arm" / "thesis.tex").is_file()
+
+
+def test_G2_generate_force_replaces_the_folder_atomically(tmp_path, capsys, monkeypatch):
+    from servogen.model import generate as gen_mod
+
+    assert cli_main(_gen(tmp_path)) == 0
+    model = tmp_path / "gen" / "my_arm"
+    old = (model / "manifest.json").read_text()
+    (model / "stale.txt").write_text("from the old model")
+    # killed between "old aside" and "new in": the old model is kept aside ...
+    real_rename, calls = os.rename, []
+
+    def killed(src, dst):
+        calls.append((src, dst))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(gen_mod.os, "rename", killed)
+    with pytest.raises(KeyboardInterrupt):
+        gen_mod.generate(tmp_path / "my.toml", model, force=True)
+    monkeypatch.setattr(gen_mod.os, "rename", real_rename)
+    assert not model.exists()
+    aside = list((tmp_path / "gen").glob(".my_arm-old-*"))
+    assert len(aside) == 1 and (aside[0] / "manifest.json").read_text() == old
+    # ... and the next generate (its pid dead: here, made to look so) puts it back first
+    pid = aside[0].name.split("-")[2]
+    dead = aside[0].with_name(aside[0].name.replace(f"-{pid}-", "-999999999-"))
+    aside[0].rename(dead)
+    for p in (tmp_path / "gen").glob(".my_arm-new-*"):
+        p.rename(p.with_name(p.name.replace(f"-{pid}-", "-999999999-")))
+    assert gen_mod.generate(tmp_path / "my.toml", model).regenerated is False  # old is back
+    assert (model / "stale.txt").is_file()
+    assert sorted(p.name for p in (tmp_path / "gen").iterdir()) == ["my_arm"]
+    # a normal --force: the new model in, nothing of the old one left
+    assert cli_main(_gen(tmp_path, "--force")) == 0
+    assert not (model / "stale.txt").exists()
+    assert sorted(p.name for p in (tmp_path / "gen").iterdir()) == ["my_arm"]
+
+
+# ---------------------------------------------------------------- G4: --out
+@pytest.mark.parametrize("cmd", ["generate", "sweep", "simulate"])
+def test_G4_out_that_is_a_file_is_one_line(tmp_path, capsys, cmd):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name="s"))
+    argv = {"generate": ["generate", str(tmp_path / "my.toml")],
+            "sweep": ["sweep", str(tmp_path / "s.toml"), "--no-progress"],
+            "simulate": ["simulate", "paper-circle"]}[cmd]
+    _one_line_exit_2(capsys, argv + ["--out", str(tmp_path / "afile")], "afile",
+                     "choose another --out")
+
+
+@pytest.mark.parametrize("cmd", ["generate", "sweep", "simulate"])
+def test_G4_a_read_only_out_is_one_line(tmp_path, capsys, monkeypatch, cmd):
+    import errno
+    import tempfile
+
+    def read_only(*a, **k):  # what a read-only file system answers (root or not)
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name="s"))
+    argv = {"generate": ["generate", str(tmp_path / "my.toml")],
+            "sweep": ["sweep", str(tmp_path / "s.toml"), "--no-progress"],
+            "simulate": ["simulate", "paper-circle"]}[cmd]
+    _one_line_exit_2(capsys, argv + ["--out", str(tmp_path / "ro")], "Read-only file system",
+                     "choose another --out")
+
+
+# ---------------------------------------------------------------- G3: absurd numbers
+def test_G3_absurd_inertias_are_refused_not_written_as_infinity(tmp_path, capsys):
+    # each number finite; m2 * l1^2 (in the first base parameter) is not
+    (tmp_path / "big.toml").write_text(ROBOT_TOML.replace("length = 0.4", "length = 40.0")
+                                       .replace("m = 1.2", "m = 1e308"))
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "big.toml"), "--out",
+                              str(tmp_path / "gen")], "not finite")
+    assert not (tmp_path / "gen" / "my_arm").exists()
+    assert [p.name for p in (tmp_path / "gen").iterdir()] == []

@@ -12,6 +12,7 @@ def _generate(args) -> int:
     from servogen.cli.targets import robot_from_target
     from servogen.model.generate import generate
     from servogen.robots import preset_names
+    from servogen.util.atomic import writable_folder
 
     targets = list(args.robots)
     if args.all:
@@ -26,6 +27,7 @@ def _generate(args) -> int:
         except UnicodeDecodeError as e:  # a binary file given as a description
             raise InputFileError(f"{t}: not a UTF-8 text file (byte {e.start}); a robot "
                                  "description is a TOML or URDF file") from None
+        writable_folder(out)
         rep = generate(robot, out / robot.name, force=args.force)
         print(rep.line(), flush=True)
     return 0

@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from servogen.util.atomic import write_text
-from servogen.errors import OutputError, ServogenError
+from servogen.util.atomic import writable_folder, write_text
+from servogen.errors import ServogenError
 from servogen.util.interrupt import interruptible
 
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
@@ -83,16 +83,7 @@ def add_demo_parser(subparsers):
 
 def prepare_out(out):
     """Create the output folder; an :class:`OutputError` naming it if that fails."""
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".servogen-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
-                          "another --out") from None
-    return out
+    return writable_folder(out)  # a temporary probe file: no planted symlink followed
 
 
 def _print_metrics(name, result, out, stream):

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import secrets
 import shutil
 import tempfile
 import time
@@ -21,6 +23,7 @@ import numpy as np
 from servogen._version import __version__ as servogen_version
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.codegen.c_code import c_identifier, c_symbol, generate_c
+from servogen.errors import OutputError
 from servogen.model.functions import SIGNATURE, build_functions
 
 GENERATOR_VERSION = 8  # bump when the generated output changes for the same input
@@ -137,6 +140,98 @@ def _not_a_preset(robot) -> None:
             "--name)")
 
 
+def _json_text(manifest: dict, robot: str) -> str:
+    """The manifest as standard JSON; a non-finite number anywhere (absurd inputs such as
+    ``1e308`` inertias overflow when derived) is a :class:`DescriptionError` naming it."""
+    from servogen.errors import DescriptionError
+
+    for key in ("pi_nominal", "theta_nominal"):
+        vals = manifest[key]
+        bad = [i for i, v in enumerate(vals) if not np.isfinite(v)]
+        if bad:
+            names = manifest["layouts"]["pi" if key == "pi_nominal" else "theta"]
+            raise DescriptionError(
+                f"robot {robot!r}: derived parameter {names[bad[0]]} = {vals[bad[0]]} is not "
+                "finite (the description's numbers are too large to compute with); use SI "
+                "values of a real robot")
+    try:
+        return json.dumps(manifest, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    except ValueError as e:
+        raise DescriptionError(f"robot {robot!r}: a derived value is not finite ({e}); "
+                               "use SI values of a real robot") from None
+
+
+def _check_target(out_dir: Path) -> None:
+    """Refuse to replace what is not a generated model: a symbolic link (never followed
+    nor removed), a file, or a folder with files but no ``manifest.json``."""
+    if out_dir.is_symlink():
+        raise OutputError(f"{out_dir} is a symbolic link: servogen does not replace it; "
+                          "remove the link or choose another --out")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir} is a file, not a model folder: servogen does not "
+                          "replace it; remove it or choose another --out")
+    if out_dir.is_dir() and not (out_dir / "manifest.json").is_file() and any(out_dir.iterdir()):
+        raise OutputError(f"{out_dir} is a folder of other files (no manifest.json): servogen "
+                          "does not replace it; choose another --out")
+
+
+def _aside(out_dir: Path, kind: str) -> list[tuple[int, Path]]:
+    """The ``.<robot>-<kind>-<pid>-*`` folders next to ``out_dir``, with their pids."""
+    found = []
+    for p in out_dir.parent.glob(f".{out_dir.name}-{kind}-*"):
+        pid = p.name[len(out_dir.name) + len(kind) + 3:].split("-")[0]
+        if pid.isdigit() and p.is_dir() and not p.is_symlink():
+            found.append((int(pid), p))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _recover(out_dir: Path) -> None:
+    """What a killed :func:`generate` left: the old model moved aside but the new one not
+    yet in (put back), and its unfinished or replaced folders (removed)."""
+    if not out_dir.parent.is_dir():
+        return
+    for pid, p in _aside(out_dir, "old"):
+        if pid != os.getpid() and not _alive(pid):
+            if not os.path.lexists(out_dir) and (p / "manifest.json").is_file():
+                os.rename(p, out_dir)
+            else:
+                shutil.rmtree(p, ignore_errors=True)
+    for pid, p in _aside(out_dir, "new"):
+        if pid != os.getpid() and not _alive(pid):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _replace(new: Path, out_dir: Path) -> None:
+    """Put the folder ``new`` at ``out_dir``: the old model renamed aside, the new one
+    renamed in, then the old one deleted. A process killed at any moment leaves the old
+    model or the new one at ``out_dir`` (or, between the two renames, the old one aside,
+    which the next :func:`generate` puts back: :func:`_recover`)."""
+    old = None
+    try:
+        if os.path.lexists(out_dir):
+            old = out_dir.parent / f".{out_dir.name}-old-{os.getpid()}-{secrets.token_hex(4)}"
+            os.rename(out_dir, old)
+        os.rename(new, out_dir)
+    except OSError as e:
+        if old is not None and not os.path.lexists(out_dir):
+            os.rename(old, out_dir)
+        shutil.rmtree(new, ignore_errors=True)
+        raise OutputError(f"cannot replace {out_dir}: {e.strerror or e}; choose another "
+                          "--out") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False) -> GenerationReport:
     """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
     description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``."""
@@ -147,6 +242,8 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
     _not_a_preset(robot)
     out_dir = Path(out_dir)
+    _recover(out_dir)
+    _check_target(out_dir)
     key = input_key(robot)
     man_path = out_dir / "manifest.json"
     if not force and man_path.exists():
@@ -164,28 +261,38 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     timings["convert"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    tmp.chmod(0o755)
-    for name, f in funcs.items():
-        f.save(str(tmp / f"{name}.casadi"))
-    info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest()}
-    generate_c(funcs, robot.name, tmp, info)
-    manifest = _manifest(robot, model, funcs, key)
-    (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    (tmp / "README.md").write_text(
-        f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
-        f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
-        "`manifest.json`. Do not edit by hand; regenerate with "
-        f"`servogen generate {robot.name}` or `make generate`.\n\n"
-        "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
-        f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
-        f"`{c_identifier(robot.name)}_<function>`\n"
-        "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
-    )
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    tmp.rename(out_dir)
+    manifest_text = _json_text(_manifest(robot, model, funcs, key), robot.name)
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-new-{os.getpid()}-",
+                                    dir=out_dir.parent))
+    except OSError as e:
+        raise OutputError(f"cannot write into {out_dir.parent}: {e.strerror or e}; choose "
+                          "another --out") from None
+    try:
+        tmp.chmod(0o755)
+        for name, f in funcs.items():
+            f.save(str(tmp / f"{name}.casadi"))
+        info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest()}
+        generate_c(funcs, robot.name, tmp, info)
+        (tmp / "manifest.json").write_text(manifest_text)
+        (tmp / "README.md").write_text(
+            f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
+            f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
+            "`manifest.json`. Do not edit by hand; regenerate with "
+            f"`servogen generate {robot.name}` or `make generate`.\n\n"
+            "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
+            f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
+            f"`{c_identifier(robot.name)}_<function>`\n"
+            "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
+        )
+    except BaseException as e:  # a full disk, Ctrl-C: nothing half-written is left
+        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(e, OSError):
+            raise OutputError(f"cannot write the model into {out_dir.parent}: "
+                              f"{e.strerror or e}; choose another --out") from None
+        raise
+    _replace(tmp, out_dir)
     timings["write"] = time.perf_counter() - t0
     rep = GenerationReport(robot.name, out_dir, True, timings)
     if verbose:

@@ -94,6 +94,29 @@ def atomic_path(path):
     _commit(tmp, path)
 
 
+def writable_folder(folder, option="--out"):
+    """Create ``folder`` if needed and check that files can be created in it; else an
+    :class:`OutputError` naming it and ``option`` (a file in the way, a read-only file
+    system, no permission). The probe is a fresh temporary file (``O_EXCL``, no symlink
+    followed, removed at once): a planted ``.servogen-write-test`` symlink is never
+    written through."""
+    import tempfile
+
+    folder = Path(folder)
+    try:
+        if folder.exists() and not folder.is_dir():
+            raise OutputError(f"cannot write into {folder}: it is a file, not a folder; "
+                              f"choose another {option}")
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".servogen-write-test-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputError(f"cannot write into {folder}: {e.strerror or e}; choose another "
+                          f"{option}") from None
+    return folder
+
+
 def write_bytes(path, data):
     """Write ``data`` to ``path`` atomically; returns the path."""
     with atomic_write(path, "wb") as f:
