@@ -454,3 +454,89 @@ def test_G3_absurd_inertias_are_refused_not_written_as_infinity(tmp_path, capsys
                               str(tmp_path / "gen")], "not finite")
     assert not (tmp_path / "gen" / "my_arm").exists()
     assert [p.name for p in (tmp_path / "gen").iterdir()] == []
+
+
+# ---------------------------------------------------------------- G3: URDF limits
+def _urdf_cli(tmp_path, text, tip="c2", name="big"):
+    (tmp_path / "r.urdf").write_text(text)
+    return ["generate", str(tmp_path / "r.urdf"), "--base", "base", "--tip", tip, "--name",
+            name, "--out", str(tmp_path / "gen")]
+
+
+def test_G3_urdf_size_links_and_chain_length_are_bounded(tmp_path, capsys):
+    from urdf_big import big_urdf
+
+    from servogen.robots import urdf
+
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(10, 2, urdf.MAX_URDF_BYTES + 1000)),
+                     "bytes, more than the")
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(urdf.MAX_ELEMENTS + 1, 2)),
+                     f"{urdf.MAX_ELEMENTS + 1} <link> elements")
+    m = urdf.MAX_CHAIN_JOINTS + 1
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(m + 1, m), tip=f"c{m}"),
+                     f"{m} movable joints, more than the {urdf.MAX_CHAIN_JOINTS}")
+
+
+def test_G3_a_deep_tree_of_fixed_links_merges_without_recursion(tmp_path):
+    import sys
+
+    from urdf_big import big_urdf
+
+    from servogen.robots.urdf import MAX_ELEMENTS, load_urdf
+
+    n = MAX_ELEMENTS                      # 1997 fixed links deep below c2
+    assert n > sys.getrecursionlimit()
+    (tmp_path / "deep.urdf").write_text(big_urdf(n, 2))
+    chain = load_urdf(tmp_path / "deep.urdf", base="base", tip="c2")
+    assert chain.n == 2
+    assert chain.joints[1].inertial.m == pytest.approx(n - 2)   # 1 kg per link, merged
+
+
+XXE = """<?xml version="1.0"?>
+<!DOCTYPE robot [<!ENTITY secret SYSTEM "file:///etc/hostname">]>
+<robot name="x"><link name="base">&secret;</link>
+<joint name="j" type="revolute"><parent link="base"/><child link="tip"/><axis xyz="0 0 1"/></joint>
+<link name="tip"/></robot>
+"""
+
+
+def test_G3_a_urdf_that_does_not_parse_strictly_is_refused_with_the_parsers_message(tmp_path, capsys):
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, XXE, tip="tip"), "declares a DTD",
+                     "expands no XML entities")
+    undeclared = XXE.replace(XXE.splitlines()[1] + "\n", "")
+    line = _one_line_exit_2(capsys, _urdf_cli(tmp_path, undeclared, tip="tip"), "is not XML",
+                            "Entity 'secret' not defined")
+    assert "tip is not below" not in line and "not below" not in line
+
+
+@pytest.mark.parametrize("edit, words", [
+    (('ixx="0.05" ixy="0.001" ixz="-0.002" iyy="0.04" iyz="0.003" izz="0.02"',
+      'ixx="1e308" ixy="0" ixz="0" iyy="1e308" iyz="0" izz="1e308"'), ["not finite"]),
+    (('<origin xyz="0 0.04 -0.2" rpy="0.3 0 0"/>', '<origin xyz="1e308 1e308 -0.2" rpy="0.3 0 0"/>'),
+     ["not finite"]),
+])
+def test_G3_absurd_urdf_numbers_are_one_line_and_no_numpy_warning(tmp_path, capsys, edit, words):
+    import warnings
+
+    from test_urdf import PRISMATIC_URDF
+
+    text = PRISMATIC_URDF.replace(*edit)
+    assert text != PRISMATIC_URDF
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")               # a RuntimeWarning would fail here
+        _one_line_exit_2(capsys, _urdf_cli(tmp_path, text, tip="tool", name="s"), *words)
+
+
+def test_G3_a_huge_but_finite_axis_is_a_direction(tmp_path):
+    import warnings
+
+    from test_urdf import PRISMATIC_URDF
+
+    from servogen.robots.urdf import load_urdf
+
+    (tmp_path / "a.urdf").write_text(PRISMATIC_URDF.replace('<axis xyz="0 0 1"/>',
+                                                            '<axis xyz="0 1e308 1e308"/>'))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        chain = load_urdf(tmp_path / "a.urdf", base="base", tip="tool")
+    assert chain.joints[0].axis == pytest.approx((0.0, 2**-0.5, 2**-0.5))

@@ -23,7 +23,6 @@ link or joint.
 
 from __future__ import annotations
 
-import io
 import math
 import re
 from dataclasses import dataclass
@@ -105,10 +104,25 @@ def _c_name(name: str) -> str:
     return out if not out[0].isdigit() else "_" + out
 
 
+MAX_URDF_BYTES = 8 * 2**20
+"""Largest URDF file read (8 MiB: a robot's URDF without meshes is kilobytes)."""
+MAX_ELEMENTS = 2000
+"""Most ``<link>`` and most ``<joint>`` elements a URDF may have."""
+MAX_CHAIN_JOINTS = 12
+"""Most movable joints on the chain from base to tip (derivation grows fast with it)."""
+MAX_DEPTH = 2000
+"""Deepest path of links from a root (fixed links included)."""
+
+
 def _read(path) -> tuple[str, str]:
     path = Path(path)
     origin = str(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_URDF_BYTES and path.is_file():
+            raise InputFileError(f"URDF {origin!r} has {size} bytes, more than the "
+                                 f"{MAX_URDF_BYTES} servogen reads; give the URDF of one robot "
+                                 "(meshes stay in their own files)")
         data = path.read_bytes()
     except IsADirectoryError:
         raise InputFileError(f"URDF {origin!r} is a folder, not a file") from None
@@ -125,18 +139,29 @@ def _parse(origin: str, text: str):
     import yourdfpy
     from lxml import etree
 
-    try:  # yourdfpy's parser recovers from broken XML: check well-formedness first
-        root = etree.fromstring(text.encode(), etree.XMLParser(resolve_entities=False, no_network=True))
+    # one strict parse, no entity expanded, nothing fetched; yourdfpy's own loader would
+    # re-parse a failing file with a recovering parser and report something else
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
+                             remove_blank_text=True, huge_tree=False)
+    try:
+        root = etree.fromstring(text.encode(), parser)
     except etree.XMLSyntaxError as e:
         raise InputFileError(f"URDF {origin!r} is not XML: {e}") from None
+    if root.getroottree().docinfo.internalDTD is not None:
+        raise InputFileError(f"URDF {origin!r} declares a DTD (<!DOCTYPE ... [...]>): servogen "
+                             "expands no XML entities; remove the DOCTYPE")
     if root.tag != "robot":
         raise InputFileError(f"URDF {origin!r} is not a URDF file: its root element is <{root.tag}>, not <robot>")
+    for tag in ("link", "joint"):
+        n = sum(1 for _ in root.iterchildren(tag))
+        if n > MAX_ELEMENTS:
+            raise DescriptionError(f"URDF {origin!r} has {n} <{tag}> elements, more than the "
+                                   f"{MAX_ELEMENTS} servogen accepts")
+    etree.strip_tags(root, etree.Comment)
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), build_scene_graph=False, load_meshes=False,
-                                  build_collision_scene_graph=False, load_collision_meshes=False)
+        return yourdfpy.URDF._parse_robot(xml_element=root)
     except (ValueError, TypeError, AttributeError, KeyError, IndexError) as e:
         raise DescriptionError(f"URDF {origin!r} cannot be parsed: {type(e).__name__}: {e}") from None
-    return urdf.robot
 
 
 def _float(x, what) -> float:
@@ -169,6 +194,10 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     Chain
         Give it to :func:`servogen.model.generate.generate` like a description.
 
+    NumPy's overflow warnings are kept from the terminal; every number of the chain is
+    checked finite instead (absurd ``1e308`` values overflow when frames and inertias are
+    combined).
+
     Raises
     ------
     InputFileError
@@ -177,6 +206,29 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         A missing link, a closed loop, a mimic or unsupported joint on the chain, no chain
         from ``base`` to ``tip``, a bad number.
     """
+    with np.errstate(all="ignore"):
+        chain = _load_urdf(path, base, tip, name, gravity, g0)
+    _check_finite(chain, f"URDF {str(path)!r}")
+    return chain
+
+
+def _check_finite(chain: Chain, where: str) -> None:
+    for j in chain.joints:
+        parts = {"origin": [v for o in j.origin for v in (*o.xyz, *o.rpy)], "axis": j.axis,
+                 "inertial": [j.inertial.m, *j.inertial.com, *j.inertial.inertia]}
+        for what, vals in parts.items():
+            if not all(math.isfinite(v) for v in vals):
+                raise DescriptionError(
+                    f"{where}: joint {j.name!r}: its {what} is not finite once the frames and "
+                    "inertias are combined (numbers too large to compute with); use SI values")
+    if not all(math.isfinite(v) for o in chain.tip for v in (*o.xyz, *o.rpy)):
+        raise DescriptionError(f"{where}: the tip frame is not finite once the frames are "
+                               "combined (numbers too large to compute with); use SI values")
+
+
+def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
+               g0: float = 9.81) -> Chain:
+    """The body of :func:`load_urdf`."""
     origin, text = _read(path)
     robot = _parse(origin, text)
     where = f"URDF {origin!r}"
@@ -233,14 +285,26 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
     chain_joints = {j.name for j in movable}
 
+    if len(movable) > MAX_CHAIN_JOINTS:
+        raise DescriptionError(
+            f"{where}: the chain from {base!r} to {tip!r} has {len(movable)} movable joints, "
+            f"more than the {MAX_CHAIN_JOINTS} servogen derives; choose a nearer tip")
+
     def attached(link_name: str, T: np.ndarray, body: _Body) -> None:
         """Merge ``link_name`` (at ``T`` in the body frame) and everything rigidly hung on
         it into ``body``: fixed joints, and movable joints off the chain held at zero (their
-        origin only); the chain's own movable joints start the next body."""
-        body.add(T, links[link_name].inertial, f"{where}: link {link_name!r}")
-        for j in children.get(link_name, []):
-            if j.name not in chain_joints:
-                attached(j.child, T @ _T(j, where), body)
+        origin only); the chain's own movable joints start the next body. Walked with a
+        stack, not recursion: a deep tree of fixed links is fine."""
+        stack = [(link_name, T, 0)]
+        while stack:
+            ln, T_l, depth = stack.pop()
+            if depth > MAX_DEPTH:
+                raise DescriptionError(f"{where}: links hang more than {MAX_DEPTH} deep below "
+                                       f"{link_name!r}")
+            body.add(T_l, links[ln].inertial, f"{where}: link {ln!r}")
+            for j in reversed(children.get(ln, [])):
+                if j.name not in chain_joints:
+                    stack.append((j.child, T_l @ _T(j, where), depth + 1))
 
     joints = []
     pending: list[Origin] = []       # fixed origins since the last movable joint
@@ -249,9 +313,10 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         if j.type == "fixed":
             continue
         axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
-        nrm = np.linalg.norm(axis)
-        if not nrm > 0 or not np.all(np.isfinite(axis)):
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or not np.abs(axis).max() > 0:
             raise DescriptionError(f"{where}: joint {j.name!r} has axis {axis.tolist()!r}; give a non-zero vector")
+        axis = axis / np.abs(axis).max()  # scaled first: the norm of 1e308s does not overflow
+        nrm = np.linalg.norm(axis)
         body = _Body()
         attached(j.child, np.eye(4), body)
         dyn = j.dynamics
