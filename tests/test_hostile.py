@@ -540,3 +540,71 @@ def test_G3_a_huge_but_finite_axis_is_a_direction(tmp_path):
         warnings.simplefilter("error")
         chain = load_urdf(tmp_path / "a.urdf", base="base", tip="tool")
     assert chain.joints[0].axis == pytest.approx((0.0, 2**-0.5, 2**-0.5))
+
+
+# ---------------------------------------------------------------- G4: Ctrl-C, full disks
+def test_G4_ctrl_c_while_the_parser_is_built_is_one_line(capsys, monkeypatch):
+    import servogen.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["list"]) == 130
+    err = capsys.readouterr().err
+    assert err == "servogen: interrupted\n"
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
+def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, delay):
+    # SIGINT ``delay`` s after servogen.cli is imported (what the console script and
+    # ``python -m servogen.cli`` import first, before main()): while the parser is built,
+    # the sub-commands' heavy imports run, or the run is set up. (Before that, Python's own
+    # start-up is not servogen's.)
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import os, signal, sys, threading\n"
+            "import servogen.cli\n"
+            f"threading.Timer({delay}, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
+            "sys.exit(servogen.cli.main(sys.argv[1:]))\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    p = subprocess.run([sys.executable, "-c", code, "simulate", "paper-circle", "--duration",
+                        "1", "--no-figures", "--out", str(tmp_path / "o")],
+                       capture_output=True, env=env, text=True, timeout=300)
+    assert "Traceback" not in p.stderr, p.stderr
+    assert p.returncode == 130, (p.returncode, p.stderr)
+    assert len([ln for ln in p.stderr.splitlines() if ln.strip()]) == 1, p.stderr
+
+
+def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):
+    import errno
+
+    import servogen.cli.listing as listing
+
+    def full(args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), "/results/x.parquet")
+
+    monkeypatch.setattr(listing, "run_list", full)  # the parser is built in main()
+    line = _one_line_exit_2(capsys, ["list"], "/results/x.parquet", "No space left on device")
+    assert line.startswith("servogen list: OSError")
+
+
+def test_G4_results_are_standard_json(tmp_path):
+    import numpy as np
+
+    from servogen.sim.result import REQUIRED, Result
+
+    n = 5
+    sig = {k: np.zeros((n, 2)) for k in REQUIRED}
+    sig["t"] = np.linspace(0, 1, n)
+    sig["theta_hat"] = np.zeros((n, 3))
+    sig["y"][:, 0] = np.nan                        # a diverged run: NaN metrics
+    Result(sig, {"duration": 1.0, "x": float("inf")}, status="non-finite").save(tmp_path)
+
+    def refuse(c):
+        raise ValueError(f"non-standard JSON constant {c}")
+
+    doc = json.loads((tmp_path / "summary.json").read_text(), parse_constant=refuse)
+    assert doc["meta"]["x"] is None and doc["metrics"]["tracking_max_px"][0] is None

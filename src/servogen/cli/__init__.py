@@ -10,6 +10,7 @@ traceback with ``--debug``. Nothing imports this module.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 import traceback
 from pathlib import Path
@@ -67,10 +68,20 @@ def _one_line(text):
     return lines[0] + (" (more with --debug)" if len(lines) > 1 else "")
 
 
+OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT,
+                 errno.ENAMETOOLONG, errno.ENOTDIR, errno.EISDIR}
+"""An ``OSError`` with one of these is the machine's answer to a write (a full disk, a
+read-only file system, no permission), not a bug: one line and exit code 2."""
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv  # accepted anywhere on the line
-    args = build_parser().parse_args([a for a in argv if a != "--debug"])
+    try:  # Ctrl-C while the parser is built (the sub-commands' imports): one line, 130
+        args = build_parser().parse_args([a for a in argv if a != "--debug"])
+    except KeyboardInterrupt:
+        print("servogen: interrupted", file=sys.stderr)
+        return 130
     cmd = f"servogen {args.command}"
     try:
         return int(args.func(args) or 0)
@@ -84,12 +95,26 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{cmd}: interrupted", file=sys.stderr)
         return 130
-    except Exception as e:  # noqa: BLE001 -- a bug: say so, and how to report it
+    except OSError as e:
+        if e.errno not in OUTPUT_ERRNOS:
+            return _internal(cmd, e, debug)
         if debug:
             traceback.print_exc()
-        print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",
-              file=sys.stderr)
-        return 70
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{cmd}: {type(e).__name__}: {where}{e.strerror or e}; check the disk and the "
+              "permissions, or choose another --out", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 -- a bug: say so, and how to report it
+        return _internal(cmd, e, debug)
+
+
+def _internal(cmd, e, debug) -> int:
+    """A bug: one line saying so and how to report it (the traceback with ``--debug``)."""
+    if debug:
+        traceback.print_exc()
+    print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",
+          file=sys.stderr)
+    return 70
 
 
 if __name__ == "__main__":

@@ -11,10 +11,10 @@ them (finite numbers in range, a writable ``--out``), runs the scenario under
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from servogen.util.json_text import dumps
 from servogen.util.atomic import writable_folder, write_text
 from servogen.errors import ServogenError
 from servogen.util.interrupt import interruptible
@@ -184,7 +184,7 @@ def run_demo(out_dir="results", stream=None, stop=None, **overrides):
             break
         r.plot(d / "figures")
         _print_metrics(name, r, d, stream)
-    write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
+    write_text(out_dir / "demo-summary.json", dumps(summary, indent=2) + "\n")
     if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
         print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
               file=stream)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.util.json_text import dumps
 from servogen.util.atomic import atomic_write, write_text
 from servogen.errors import OutputError
 
@@ -118,7 +119,7 @@ class Result:
             out.mkdir(parents=True, exist_ok=True)
             doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
                    "meta": self.meta}
-            text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
+            text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
             with atomic_write(out / "result.npz") as f:
                 np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run
             write_text(out / "summary.json", text)

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.util.json_text import dumps
+
 RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
 PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observation_rms_px")
@@ -193,7 +195,7 @@ def write_sweep_json(out, doc):
     """Write ``out/sweep.json`` atomically."""
     path = Path(out) / SWEEP_JSON
     tmp = path.with_suffix(f".json.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    tmp.write_text(dumps(doc, indent=2, default=_jsonable) + "\n")  # standard JSON
     os.replace(tmp, path)
     return path
 

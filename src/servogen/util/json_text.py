@@ -1,0 +1,32 @@
+"""Standard JSON only: :func:`dumps`.
+
+Python's ``json`` writes ``NaN`` and ``Infinity``, which are not JSON (other readers
+refuse them). Every JSON file servogen writes goes through :func:`dumps`: non-finite
+numbers become ``null`` (a diverged run's metrics), and ``allow_nan=False`` makes any
+that slip through an error instead of a file other tools cannot read. Imports nothing
+from servogen.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+
+def finite_or_none(obj):
+    """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None``."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    return obj
+
+
+def dumps(obj, default=None, **kw) -> str:
+    """``json.dumps`` of ``obj`` as standard JSON (non-finite numbers as ``null``);
+    ``default`` converts other objects first (NumPy arrays...), as in ``json.dumps``."""
+    if default is not None:  # convert first, so converted arrays are cleaned too
+        obj = json.loads(json.dumps(obj, default=default))
+    return json.dumps(finite_or_none(obj), allow_nan=False, **kw)
