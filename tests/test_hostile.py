@@ -98,9 +98,10 @@ def test_G3_the_name_rule():
 def test_G2_a_sweep_name_never_leaves_results_sweeps(tmp_path, capsys, monkeypatch, name):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name=name))
-    before = set(Path("/tmp").iterdir())
+    planted = [Path("/tmp/servogen-hostile-x"), Path("/tmp/servogen-hostile-abs")]
+    assert not any(p.exists() for p in planted)
     _one_line_exit_2(capsys, ["sweep", "s.toml", "--no-progress"], "name", "plain folder name")
-    assert set(Path("/tmp").iterdir()) - before == set()
+    assert not any(p.exists() for p in planted)  # (other processes may write to /tmp)
     assert not (tmp_path / "results").exists()
 
 
@@ -229,11 +230,11 @@ def test_G1_a_user_robot_with_a_presets_name_is_refused(tmp_path, capsys, monkey
 
 
 def test_G1_the_preset_itself_still_generates_under_its_name(tmp_path):
-    from servogen.model.generate import _not_a_preset
+    from servogen.model.generate import check_not_a_preset
     from servogen.robots import preset
 
     for name in ("a465_planar", "pelican", "puma560"):
-        _not_a_preset(preset(name))             # no error: it is the preset
+        check_not_a_preset(preset(name))             # no error: it is the preset
 
 
 # ---------------------------------------------------------------- G1: cache and build folders
@@ -335,3 +336,276 @@ def test_G1_a_library_planted_in_OUT_build_is_never_loaded(tmp_path, capsys, mon
     monkeypatch.setattr(compile_mod, "_LOADED", {})           # as a new process
     assert cli_main(argv) == 0, capsys.readouterr().err
     assert not marker.exists()
+
+
+# ---------------------------------------------------------------- G1: the write probe
+def test_G1_the_write_probe_follows_no_symlink(tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".servogen-write-test").symlink_to(victim)
+    from servogen.util.atomic import writable_folder
+
+    writable_folder(out)
+    assert victim.read_text() == "precious"
+    assert (out / ".servogen-write-test").is_symlink()
+    assert [p.name for p in out.iterdir()] == [".servogen-write-test"]   # no probe left
+
+
+# ---------------------------------------------------------------- G2: generate's folder
+def _gen(tmp_path, *extra):
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    return ["generate", str(tmp_path / "my.toml"), "--out", str(tmp_path / "gen"), *extra]
+
+
+def test_G2_generate_never_replaces_a_symlink_a_file_or_a_foreign_folder(tmp_path, capsys):
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    (target / "keep.txt").write_text("keep")
+    (tmp_path / "gen").mkdir()
+    (tmp_path / "gen" / "my_arm").symlink_to(target)
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "symbolic link", "does not replace")
+    assert (target / "keep.txt").read_text() == "keep"
+    (tmp_path / "gen" / "my_arm").unlink()
+    (tmp_path / "gen" / "my_arm").write_text("a file")
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "is a file")
+    (tmp_path / "gen" / "my_arm").unlink()
+    (tmp_path / "gen" / "my_arm").mkdir()
+    (tmp_path / "gen" / "my_arm" / "thesis.tex").write_text("years of work")
+    _one_line_exit_2(capsys, _gen(tmp_path, "--force"), "no manifest.json")
+    assert (tmp_path / "gen" / "my_arm" / "thesis.tex").is_file()
+
+
+def test_G2_generate_force_replaces_the_folder_atomically(tmp_path, capsys, monkeypatch):
+    from servogen.model import generate as gen_mod
+
+    assert cli_main(_gen(tmp_path)) == 0
+    model = tmp_path / "gen" / "my_arm"
+    old = (model / "manifest.json").read_text()
+    (model / "stale.txt").write_text("from the old model")
+    # killed between "old aside" and "new in": the old model is kept aside ...
+    real_rename, calls = os.rename, []
+
+    def killed(src, dst):
+        calls.append((src, dst))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(gen_mod.os, "rename", killed)
+    with pytest.raises(KeyboardInterrupt):
+        gen_mod.generate(tmp_path / "my.toml", model, force=True)
+    monkeypatch.setattr(gen_mod.os, "rename", real_rename)
+    assert not model.exists()
+    aside = list((tmp_path / "gen").glob(".my_arm-old-*"))
+    assert len(aside) == 1 and (aside[0] / "manifest.json").read_text() == old
+    # ... and the next generate (its pid dead: here, made to look so) puts it back first
+    pid = aside[0].name.split("-")[2]
+    dead = aside[0].with_name(aside[0].name.replace(f"-{pid}-", "-999999999-"))
+    aside[0].rename(dead)
+    for p in (tmp_path / "gen").glob(".my_arm-new-*"):
+        p.rename(p.with_name(p.name.replace(f"-{pid}-", "-999999999-")))
+    assert gen_mod.generate(tmp_path / "my.toml", model).regenerated is False  # old is back
+    assert (model / "stale.txt").is_file()
+    assert sorted(p.name for p in (tmp_path / "gen").iterdir()) == ["my_arm"]
+    # a normal --force: the new model in, nothing of the old one left
+    assert cli_main(_gen(tmp_path, "--force")) == 0
+    assert not (model / "stale.txt").exists()
+    assert sorted(p.name for p in (tmp_path / "gen").iterdir()) == ["my_arm"]
+
+
+# ---------------------------------------------------------------- G4: --out
+@pytest.mark.parametrize("cmd", ["generate", "sweep", "simulate"])
+def test_G4_out_that_is_a_file_is_one_line(tmp_path, capsys, cmd):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name="s"))
+    argv = {"generate": ["generate", str(tmp_path / "my.toml")],
+            "sweep": ["sweep", str(tmp_path / "s.toml"), "--no-progress"],
+            "simulate": ["simulate", "paper-circle"]}[cmd]
+    _one_line_exit_2(capsys, argv + ["--out", str(tmp_path / "afile")], "afile",
+                     "choose another --out")
+
+
+@pytest.mark.parametrize("cmd", ["generate", "sweep", "simulate"])
+def test_G4_a_read_only_out_is_one_line(tmp_path, capsys, monkeypatch, cmd):
+    import errno
+    import tempfile
+
+    def read_only(*a, **k):  # what a read-only file system answers (root or not)
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    (tmp_path / "my.toml").write_text(ROBOT_TOML)
+    (tmp_path / "s.toml").write_text(SWEEP_TOML.format(name="s"))
+    argv = {"generate": ["generate", str(tmp_path / "my.toml")],
+            "sweep": ["sweep", str(tmp_path / "s.toml"), "--no-progress"],
+            "simulate": ["simulate", "paper-circle"]}[cmd]
+    _one_line_exit_2(capsys, argv + ["--out", str(tmp_path / "ro")], "Read-only file system",
+                     "choose another --out")
+
+
+# ---------------------------------------------------------------- G3: absurd numbers
+def test_G3_absurd_inertias_are_refused_not_written_as_infinity(tmp_path, capsys):
+    # each number finite; m2 * l1^2 (in the first base parameter) is not
+    (tmp_path / "big.toml").write_text(ROBOT_TOML.replace("length = 0.4", "length = 40.0")
+                                       .replace("m = 1.2", "m = 1e308"))
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "big.toml"), "--out",
+                              str(tmp_path / "gen")], "not finite")
+    assert not (tmp_path / "gen" / "my_arm").exists()
+    assert [p.name for p in (tmp_path / "gen").iterdir()] == []
+
+
+# ---------------------------------------------------------------- G3: URDF limits
+def _urdf_cli(tmp_path, text, tip="c2", name="big"):
+    (tmp_path / "r.urdf").write_text(text)
+    return ["generate", str(tmp_path / "r.urdf"), "--base", "base", "--tip", tip, "--name",
+            name, "--out", str(tmp_path / "gen")]
+
+
+def test_G3_urdf_size_links_and_chain_length_are_bounded(tmp_path, capsys):
+    from urdf_big import big_urdf
+
+    from servogen.robots import urdf
+
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(10, 2, urdf.MAX_URDF_BYTES + 1000)),
+                     "bytes, more than the")
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(urdf.MAX_ELEMENTS + 1, 2)),
+                     f"{urdf.MAX_ELEMENTS + 1} <link> elements")
+    m = urdf.MAX_CHAIN_JOINTS + 1
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, big_urdf(m + 1, m), tip=f"c{m}"),
+                     f"{m} movable joints, more than the {urdf.MAX_CHAIN_JOINTS}")
+
+
+def test_G3_a_deep_tree_of_fixed_links_merges_without_recursion(tmp_path):
+    import sys
+
+    from urdf_big import big_urdf
+
+    from servogen.robots.urdf import MAX_ELEMENTS, load_urdf
+
+    n = MAX_ELEMENTS                      # 1997 fixed links deep below c2
+    assert n > sys.getrecursionlimit()
+    (tmp_path / "deep.urdf").write_text(big_urdf(n, 2))
+    chain = load_urdf(tmp_path / "deep.urdf", base="base", tip="c2")
+    assert chain.n == 2
+    assert chain.joints[1].inertial.m == pytest.approx(n - 2)   # 1 kg per link, merged
+
+
+XXE = """<?xml version="1.0"?>
+<!DOCTYPE robot [<!ENTITY secret SYSTEM "file:///etc/hostname">]>
+<robot name="x"><link name="base">&secret;</link>
+<joint name="j" type="revolute"><parent link="base"/><child link="tip"/><axis xyz="0 0 1"/></joint>
+<link name="tip"/></robot>
+"""
+
+
+def test_G3_a_urdf_that_does_not_parse_strictly_is_refused_with_the_parsers_message(tmp_path, capsys):
+    _one_line_exit_2(capsys, _urdf_cli(tmp_path, XXE, tip="tip"), "declares a DTD",
+                     "expands no XML entities")
+    undeclared = XXE.replace(XXE.splitlines()[1] + "\n", "")
+    line = _one_line_exit_2(capsys, _urdf_cli(tmp_path, undeclared, tip="tip"), "is not XML",
+                            "Entity 'secret' not defined")
+    assert "tip is not below" not in line and "not below" not in line
+
+
+@pytest.mark.parametrize("edit, words", [
+    (('ixx="0.05" ixy="0.001" ixz="-0.002" iyy="0.04" iyz="0.003" izz="0.02"',
+      'ixx="1e308" ixy="0" ixz="0" iyy="1e308" iyz="0" izz="1e308"'), ["not finite"]),
+    (('<origin xyz="0 0.04 -0.2" rpy="0.3 0 0"/>', '<origin xyz="1e308 1e308 -0.2" rpy="0.3 0 0"/>'),
+     ["not finite"]),
+])
+def test_G3_absurd_urdf_numbers_are_one_line_and_no_numpy_warning(tmp_path, capsys, edit, words):
+    import warnings
+
+    from test_urdf import PRISMATIC_URDF
+
+    text = PRISMATIC_URDF.replace(*edit)
+    assert text != PRISMATIC_URDF
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")               # a RuntimeWarning would fail here
+        _one_line_exit_2(capsys, _urdf_cli(tmp_path, text, tip="tool", name="s"), *words)
+
+
+def test_G3_a_huge_but_finite_axis_is_a_direction(tmp_path):
+    import warnings
+
+    from test_urdf import PRISMATIC_URDF
+
+    from servogen.robots.urdf import load_urdf
+
+    (tmp_path / "a.urdf").write_text(PRISMATIC_URDF.replace('<axis xyz="0 0 1"/>',
+                                                            '<axis xyz="0 1e308 1e308"/>'))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        chain = load_urdf(tmp_path / "a.urdf", base="base", tip="tool")
+    assert chain.joints[0].axis == pytest.approx((0.0, 2**-0.5, 2**-0.5))
+
+
+# ---------------------------------------------------------------- G4: Ctrl-C, full disks
+def test_G4_ctrl_c_while_the_parser_is_built_is_one_line(capsys, monkeypatch):
+    import servogen.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["list"]) == 130
+    err = capsys.readouterr().err
+    assert err == "servogen: interrupted\n"
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
+def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, delay):
+    # SIGINT ``delay`` s after servogen.cli is imported (what the console script and
+    # ``python -m servogen.cli`` import first, before main()): while the parser is built,
+    # the sub-commands' heavy imports run, or the run is set up. (Before that, Python's own
+    # start-up is not servogen's.)
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import os, signal, sys, threading\n"
+            "import servogen.cli\n"
+            f"threading.Timer({delay}, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
+            "sys.exit(servogen.cli.main(sys.argv[1:]))\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    p = subprocess.run([sys.executable, "-c", code, "simulate", "paper-circle", "--duration",
+                        "1", "--no-figures", "--out", str(tmp_path / "o")],
+                       capture_output=True, env=env, text=True, timeout=300)
+    assert "Traceback" not in p.stderr, p.stderr
+    assert p.returncode == 130, (p.returncode, p.stderr)
+    assert len([ln for ln in p.stderr.splitlines() if ln.strip()]) == 1, p.stderr
+
+
+def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):
+    import errno
+
+    import servogen.cli.listing as listing
+
+    def full(args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), "/results/x.parquet")
+
+    monkeypatch.setattr(listing, "run_list", full)  # the parser is built in main()
+    line = _one_line_exit_2(capsys, ["list"], "/results/x.parquet", "No space left on device")
+    assert line.startswith("servogen list: OSError")
+
+
+def test_G4_results_are_standard_json(tmp_path):
+    import numpy as np
+
+    from servogen.sim.result import REQUIRED, Result
+
+    n = 5
+    sig = {k: np.zeros((n, 2)) for k in REQUIRED}
+    sig["t"] = np.linspace(0, 1, n)
+    sig["theta_hat"] = np.zeros((n, 3))
+    sig["y"][:, 0] = np.nan                        # a diverged run: NaN metrics
+    Result(sig, {"duration": 1.0, "x": float("inf")}, status="non-finite").save(tmp_path)
+
+    def refuse(c):
+        raise ValueError(f"non-standard JSON constant {c}")
+
+    doc = json.loads((tmp_path / "summary.json").read_text(), parse_constant=refuse)
+    assert doc["meta"]["x"] is None and doc["metrics"]["tracking_max_px"][0] is None

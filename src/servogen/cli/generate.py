@@ -23,8 +23,10 @@ def _command(target, args, robot) -> str:
 
 def _generate(args) -> int:
     from servogen.cli.targets import robot_from_target
-    from servogen.model.generate import generate
+    from servogen.model.generate import check_not_a_preset, generate
+    from servogen.robots.chain import Chain
     from servogen.robots import preset_names
+    from servogen.util.atomic import writable_folder
 
     targets = list(args.robots)
     if args.all:
@@ -39,6 +41,9 @@ def _generate(args) -> int:
         except UnicodeDecodeError as e:  # a binary file given as a description
             raise InputFileError(f"{t}: not a UTF-8 text file (byte {e.start}); a robot "
                                  "description is a TOML or URDF file") from None
+        if not isinstance(robot, Chain):
+            check_not_a_preset(robot)  # before any folder is made
+        writable_folder(out)
         rep = generate(robot, out / robot.name, force=args.force, snap=args.snap,
                        compile=not args.no_compile, command=_command(t, args, robot), progress=sys.stdout)
         print(rep.line(), flush=True)

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import sys
 from pathlib import Path
 
 from servogen.errors import OutputError, ServogenError
-from servogen.util.atomic import file_set, write_text
+from servogen.util.atomic import file_set, writable_folder, write_text
+from servogen.util.json_text import dumps
 from servogen.util.interrupt import interruptible
 from servogen.util.lock import LOCK_NAME, folder_lock
 
@@ -109,11 +109,7 @@ def output_folder(out, what):
         created.append(p)
         p = p.parent
     try:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise OutputError(f"cannot write results into {out}: {e.strerror or e}; choose "
-                              "another --out") from None
+        writable_folder(out)  # a file in the way, a read-only file system: one line
         with folder_lock(out, what):
             yield out
     finally:
@@ -291,7 +287,7 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
                       file=sys.stderr)
                 break
             _print_metrics(name, r, d, stream)
-        write_text(out_dir / "demo-summary.json", json.dumps(summary, indent=2) + "\n")
+        write_text(out_dir / "demo-summary.json", dumps(summary, indent=2) + "\n")
     if len(summary) == len(PAPER_SCENARIOS) and not (stop and stop.requested):
         print(f"figures: {', '.join(str(out_dir / n / 'figures') for n in PAPER_SCENARIOS)}",
               file=stream)

@@ -11,6 +11,7 @@ import numpy as np
 
 from servogen.errors import InputFileError, OutputError
 from servogen.util.atomic import file_set
+from servogen.util.json_text import dumps
 
 MANIFEST = "summary.json"
 """The file a result folder's set is complete with (written last)."""
@@ -142,7 +143,7 @@ class Result:
         ``summary.json`` (the command line adds the figures and the MJCF to the same set)."""
         doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
                "meta": self.meta}
-        text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
+        text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
         try:
             with open(files.path("result.npz"), "wb") as f:
                 np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run

@@ -27,6 +27,7 @@ import numpy as np
 
 from servogen.errors import Status, SweepSpecError
 from servogen.util.atomic import atomic_path, write_text
+from servogen.util.json_text import dumps
 
 RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
@@ -264,7 +265,8 @@ def totals(df):
 
 def write_sweep_json(out, doc):
     """Write ``out/sweep.json`` atomically."""
-    return write_text(Path(out) / SWEEP_JSON, json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
+    return write_text(Path(out) / SWEEP_JSON, text)
 
 
 def read_sweep_json(out):
