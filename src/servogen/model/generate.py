@@ -113,21 +113,25 @@ def _is_preset(robot) -> bool:
     return not isinstance(robot, _ChainSource) and robot.name in preset_names() and robot == preset(robot.name)
 
 
+_PYTHON_LINE = "generate(from_dict(<manifest.json's description>), <this folder>"
+
+
 def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
     """The ``servogen generate`` command that makes ``robot`` again (``spec``: what
     :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
-    recorded command (file, ``--base``, ``--tip``, ``--name``)."""
+    recorded command (file, ``--base``, ``--tip``, ``--name``); for a chain or
+    description built in Python, the Python call that rebuilds it from the manifest."""
     if isinstance(robot, _ChainSource):
         if robot.chain.command:
             return robot.chain.command
-        return f"servogen generate {shlex.quote(robot.name)}.urdf --base LINK --tip LINK --name {shlex.quote(robot.name)}"
+        return _PYTHON_LINE + ")"                      # a chain built in Python
     opts = snap_option(snap)
     if _is_preset(robot):
         target = [robot.name]
     elif isinstance(spec, (str, Path)) and Path(spec).suffix.lower() == ".toml":
         target = [str(spec)]
     else:
-        target = [f"{robot.name}.toml"]
+        return _PYTHON_LINE + (f", snap={snap!r})" if opts else ")")
     return " ".join(["servogen generate", *map(shlex.quote, target), *opts])
 
 
