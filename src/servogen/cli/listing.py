@@ -44,8 +44,27 @@ def catalog():
 
     by_name = lambda paths: sorted(paths, key=lambda p: p.stem)  # paper-circle first
     return {"presets": [(p.stem, _summary(p)) for p in folder("servogen.robots", "presets")],
+            "laws": _laws(),
             "scenarios": [(p.stem, _summary(p)) for p in by_name(scenario_dir().glob("*.toml"))],
             "sweeps": [(p.stem, _summary(p)) for p in folder("servogen.sim", "sweeps")]}
+
+
+def _laws():
+    """``(name, line)`` of every installed law (servogen's and plugins'): its description,
+    the robots it accepts and its source; a plugin that does not load says so."""
+    from servogen.control.laws import available_laws, get_law
+    from servogen.errors import ScenarioError
+
+    rows = []
+    for name in available_laws():
+        try:
+            law = get_law(name)
+        except ScenarioError as e:
+            rows.append((name, f"(cannot be loaded: {e})"))
+            continue
+        rows.append((name, f"{law.description}; {law.robots.text()}, measures "
+                           f"{', '.join(law.measures)}. {law.reference}"))
+    return rows
 
 
 def add_list_parser(subparsers):
@@ -65,6 +84,7 @@ def run_list(args=None, stream=None, width=None):
     width = width or max(60, min(shutil.get_terminal_size((100, 24)).columns, 120))
     cat = catalog()
     for kind, use in (("presets", "servogen generate NAME"),
+                      ("laws", 'law = "NAME" in a scenario'),
                       ("scenarios", "servogen simulate NAME"), ("sweeps", "servogen sweep NAME")):
         rows = cat[kind]
         print(f"{kind} ({use}):" if rows else f"{kind}: none", file=stream)

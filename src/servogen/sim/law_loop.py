@@ -213,18 +213,51 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
     return _result(run, rec[:, :done], status, message, meta)
 
 
-def run_law_per_sample(run, stop=None):
+def compiled_step(run, build_dir=None):
+    """The law's step compiled to C (one library per law and robot, in the per-user
+    cache), as a ``casadi.Function``."""
+    from servogen.codegen.compile import cached_function
+    from servogen.control.parametric import digest, model_hash, source_hash
+    from servogen.model.loader import build_root
+
+    key = digest({"law": run.law.name, "law_source": source_hash((run.law.build.__module__,)),
+                  "model": model_hash(run.model), "reference": type(run.reference).__name__,
+                  "casadi": ca.__version__, "source": source_hash()})
+    folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
+    return cached_function(key, lambda: run.step, folder,
+                           name=f"step_{run.law.name.replace('-', '_')}_{run.model.name}")
+
+
+def _bound(f, args, outs):
+    """``call()``: ``f`` evaluated on the arrays ``args`` into ``outs`` (CasADi's buffer)."""
+    buf, trig = f.buffer()
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for j, a in enumerate(outs):
+        buf.set_res(j, memoryview(a))
+
+    def call(buf=buf):  # holds the buffer, which the trigger alone does not keep alive
+        trig()
+    return call
+
+
+def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
     """The same law, one sample at a time, on any plant (``reset``, ``step``, ``q``,
-    ``qd``, ``image``): the MuJoCo plant's path."""
+    ``qd``, ``image``): the MuJoCo plant's path. The law's step is compiled (or, with
+    ``compile=False``, interpreted) and evaluated in place through CasADi's buffers."""
     t_wall = time.perf_counter()
     N = int(round(run.duration / run.T))
-    f = run.step
+    f = compiled_step(run, build_dir) if compile else run.step
     xc, xp = run.initial()
     plant = run.plant
     plant.reset(run.q0)
     rng = np.random.default_rng(run.seed) if run.noise_q else None
     rec = np.zeros((run.layout.size, N))
     lim = run.torque_limits
+    t_in, m_in = np.zeros(1), np.zeros(f.nnz_in(1))
+    x_in, prm = np.array(xc, float), np.ascontiguousarray(run.prm, float)
+    tau_c, xn, aux = np.zeros(f.nnz_out(0)), np.zeros(f.nnz_out(1)), np.zeros(f.nnz_out(2))
+    call = _bound(f, (t_in, m_in, x_in, prm), (tau_c, xn, aux))
     status, message, done = "ok", "", 0
     for k in range(N):
         if stop is not None and stop.requested:
@@ -236,8 +269,9 @@ def run_law_per_sample(run, stop=None):
         parts = {"q": qm, "qd": qd}
         if "y" in run.law.measures:
             parts["y"] = np.asarray(plant.image(), float)
-        m = np.concatenate([parts[s] for s in run.law.measures])
-        tau_c, xn, aux = (np.asarray(v, float).ravel() for v in f(t, m, xc, run.prm))
+        t_in[0], m_in[:] = t, np.concatenate([parts[s] for s in run.law.measures])
+        x_in[:] = xc
+        call()
         tau = np.clip(tau_c, -lim, lim)
         sample = np.concatenate([[t], q, qd, tau, aux, xc, [float(np.any(np.abs(tau_c) > lim))]])
         if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
@@ -245,7 +279,7 @@ def run_law_per_sample(run, stop=None):
             break
         rec[:, k] = sample
         plant.step(t, tau)
-        xc = xn
+        xc = xn.copy()
         done = k + 1
     meta = dict(run.meta, space="joint", law=run.law.name, path="per-sample",
                 duration=run.duration, T=run.T, n_samples=done,

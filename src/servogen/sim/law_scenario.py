@@ -58,10 +58,11 @@ class ReferenceModel(BaseModel):
 
 
 class PlantModel(BaseModel):
-    """``[plant]``: the true arm (the servogen RK4 plant)."""
+    """``[plant]``: the true arm: the generated model integrated by RK4 (``"servogen"``,
+    fused with the law) or MuJoCo (``"mujoco"``, the law evaluated once per sample)."""
 
     model_config = ConfigDict(extra="forbid")
-    engine: Literal["servogen"] = "servogen"
+    engine: Literal["servogen", "mujoco"] = "servogen"
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = 2
     v_s: Positive = 0.01
     pi_scale: Positive = 1.0          # true parameters = pi_scale * nominal
@@ -161,8 +162,14 @@ def make_law_run(scenario, **overrides):
         raise ScenarioError(describe(e, f"{sc.source} [params] of law {law.name!r}")) from None
     camera = Camera().replace(**m.camera.model_dump()) if m.camera.model_dump() else Camera()
     pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
-    plant = Plant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
-                  substeps=m.plant.substeps)
+    if m.plant.engine == "mujoco":
+        from servogen.sim.mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
+                            substeps=m.plant.substeps)
+    else:
+        plant = Plant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
+                      substeps=m.plant.substeps)
     if m.q0 is not None:
         q0 = np.asarray(m.q0, float)
     elif reference is not None:
@@ -176,7 +183,8 @@ def make_law_run(scenario, **overrides):
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "robot": model.name, "settle": m.settle, "q0": q0.tolist(),
             "params": params.model_dump(mode="json"), "pi_scale": m.plant.pi_scale,
-            "substeps": m.plant.substeps, "record_every": m.record_every}
+            "substeps": m.plant.substeps, "engine": m.plant.engine,
+            "record_every": m.record_every}
     return LawRun(law, params, reference, model, plant, q0, duration, T,
                   torque_limits=None if lim is None else np.broadcast_to(
                       np.asarray(lim, float), (model.n,)),
