@@ -197,7 +197,10 @@ def test_every_servogen_error_descends_from_the_root():
 
     import servogen.errors as E
 
-    classes = [c for _, c in inspect.getmembers(E, inspect.isclass) if c.__module__ == E.__name__]
+    import enum
+
+    classes = [c for _, c in inspect.getmembers(E, inspect.isclass)
+               if c.__module__ == E.__name__ and not issubclass(c, enum.Enum)]  # not Status
     assert len(classes) > 10
     assert all(issubclass(c, ServogenError) for c in classes)
 

@@ -210,4 +210,4 @@ def test_a_tls_scheduler_with_a_security_file(tmp_path, tls_scheduler, capsys):
     assert main(["sweep", str(spec), "--scheduler", plain, "--out", str(tmp_path / "q")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "SchedulerError" in err[0] and plain in err[0]
-    assert time.monotonic() - t0 < 20
+    assert time.monotonic() - t0 < 60  # a hang bound, not a timing

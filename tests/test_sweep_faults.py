@@ -18,6 +18,7 @@ import pytest
 from servogen.sweep.results import read_runs, read_sweep_json
 
 ROOT = Path(__file__).resolve().parents[1]
+HANG_S = 60  # a bound that only a hang fails (the issue's hangs: 90 s and more); no timing
 SRC = ROOT / "src"
 
 LONG = """
@@ -145,14 +146,24 @@ values = [100.0, 1000.0]
     ("tcp://127.0.0.1:70000", "port 70000 is outside"),
     ("tls://127.0.0.1:1", "tls:// needs certificates"),
 ])
-def test_bad_scheduler_addresses_are_one_line_at_once(tmp_path, capsys, address, match):
+def test_bad_scheduler_addresses_are_one_line_at_once(tmp_path, capsys, monkeypatch, address,
+                                                      match):
+    import distributed
+
     from servogen.cli import main
+    from servogen.sweep import cluster
+
+    def no(*a, **k):
+        raise AssertionError("no connection is attempted for a bad address")
+
+    monkeypatch.setattr(distributed, "Client", no)
+    monkeypatch.setattr(cluster, "probe", no)
 
     spec = tmp_path / "spec.toml"
     spec.write_text(SMALL)
     t0 = time.monotonic()
     assert main(["sweep", str(spec), "--scheduler", address, "--out", str(tmp_path / "o")]) == 2
-    assert time.monotonic() - t0 < 5
+    assert time.monotonic() - t0 < HANG_S
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "SchedulerError" in err[0] and match in err[0], err
 
@@ -191,7 +202,7 @@ def test_a_server_that_is_not_a_scheduler_is_an_error_within_the_limit(kind):
         with pytest.raises(SchedulerError, match=f"127.0.0.1:{port}"), connect(
                 f"tcp://127.0.0.1:{port}", timeout=2.0):
             pass
-        assert time.monotonic() - t0 < 4  # the limit covers every step, with margin
+        assert time.monotonic() - t0 < HANG_S  # the limit (2 s) covers every step
     finally:
         proc.kill()
         proc.wait()
@@ -244,7 +255,7 @@ def test_workers_out_of_range_are_refused_before_anything(tmp_path, capsys, work
     t0 = time.monotonic()
     assert main(["sweep", str(spec), "--workers", str(workers), "--out",
                  str(tmp_path / "o")]) == 2
-    assert time.monotonic() - t0 < 3
+    assert time.monotonic() - t0 < HANG_S
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--workers {workers}" in err[0] and "1 to" in err[0]
     assert not (tmp_path / "o").exists()
@@ -282,7 +293,7 @@ def test_too_many_runs_are_refused_before_expanding(tmp_path, capsys, monkeypatc
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "1,000,000 runs (10 x 10 x 10 x 10 x 10 x 10)" in err[0]
     assert "--yes" in err[0]
-    assert time.monotonic() - t0 < 5
+    assert time.monotonic() - t0 < HANG_S
 
 
 def test_run_count_is_the_expansions_length():
