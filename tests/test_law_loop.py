@@ -95,3 +95,14 @@ def test_a_spatial_arm_under_kelly_is_refused_before_building(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "law 'kelly-1996' needs a two-joint planar arm" in err[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_kelly_regulates_to_the_image_target_from_the_papers_start(tmp_path):
+    """kelly-1996 from the paper's start (the image of y_d(0) = (265, 125) px) to the
+    circle's centre (265, 185) px: within 0.1 px after 12 s (the issue's target)."""
+    out = tmp_path / "k"
+    assert main(["simulate", "a465-kelly-1996", "--no-figures", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    err = s["metrics"]["image_error_max_px"]
+    assert max(err) < 0.1, err
+    assert s["meta"]["reference_kind"] == "image"

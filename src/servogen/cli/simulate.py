@@ -208,8 +208,9 @@ def _run_law_scenario(args, scenario, name, out, stream):
     fmt = lambda v: "n/a" if v is None else ", ".join(f"{x:.3g}" for x in v)
     print(f"{name}: status {result.status}" + (f" ({result.message})" if result.message else ""),
           f"(law {run.law.name}, robot {run.model.name})", file=stream)
-    print(f"  after {m['settle_time']:g} s: max |q - q_d| = [{fmt(m.get('joint_error_max'))}]",
-          file=stream)
+    err = (f"max |y - y_d| = [{fmt(m['image_error_max_px'])}] px" if "image_error_max_px" in m
+           else f"max |q - q_d| = [{fmt(m.get('joint_error_max'))}]")
+    print(f"  after {m['settle_time']:g} s: {err}", file=stream)
     print(f"  peak |tau| = [{fmt(m['peak_torque'])}]; saturated {100 * m['saturated_fraction']:.2f} "
           f"% of samples; wall time {m.get('wall_time_s', 0):.2f} s ({m.get('path')} path)",
           file=stream)

@@ -55,19 +55,24 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
 _HASHES = {}
 
 
-def source_hash(modules):
-    """SHA-256 of the text of ``modules`` (module names; computed once per process)."""
-    modules = tuple(modules)
+def source_hash(modules=None):
+    """SHA-256 of servogen's code, computed once per process: with ``modules=None`` every
+    ``.py`` and template file of the installed package (what every compiled library's
+    cache key holds: a module that shapes a graph can never be left off a list), else the
+    text of the given modules (a plugin's own, outside the package)."""
+    modules = None if modules is None else tuple(modules)
     if modules not in _HASHES:
         h = hashlib.sha256()
-        for mod in modules:
-            h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
+        if modules is None:
+            root = Path(__file__).resolve().parents[1]  # the servogen package
+            for f in sorted(root.rglob("*")):
+                if f.suffix in (".py", ".in") and "__pycache__" not in f.parts:
+                    h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+        else:
+            for mod in modules:
+                h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
         _HASHES[modules] = h.hexdigest()
     return _HASHES[modules]
-
-
-C_SOURCES = ("servogen.codegen.c_math", "servogen.codegen.c_code", "servogen.codegen.compile")
-"""Modules whose code shapes every compiled library's C: part of each cache key."""
 
 
 _LOADED = {}
@@ -104,7 +109,7 @@ def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None,
     generated source of ``f = build()`` (a driver calling it, say).
     """
     build_dir = Path(build_dir)
-    key = hashlib.sha256(" ".join((key, source_hash(C_SOURCES), *flags, *libm_flags()))
+    key = hashlib.sha256(" ".join((key, source_hash(), *flags, *libm_flags()))
                          .encode()).hexdigest()[:16]
     hit = _LOADED.get((key, str(build_dir)))
     if hit is not None:

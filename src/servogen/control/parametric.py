@@ -131,15 +131,9 @@ def symbolic_configuration(config, P):
 
 
 # ------------------------------------------------------------------ keys
-SOURCES = ("servogen.control.law", "servogen.control.state", "servogen.control.trajectories",
-           "servogen.control.parametric", "servogen.camera_layout", "servogen.codegen.c_code",
-           "servogen.codegen.compile", "servogen.codegen.linalg", "servogen.codegen.reciprocals")
-"""Modules whose code shapes the parametric law's C (their text is part of the key)."""
-
-
-
-def source_hash(modules=SOURCES):
-    """SHA-256 of the text of ``modules`` (:func:`servogen.codegen.compile.source_hash`)."""
+def source_hash(modules=None):
+    """servogen's code hash (:func:`servogen.codegen.compile.source_hash`: the whole
+    package by default)."""
     return _source_hash(modules)
 
 

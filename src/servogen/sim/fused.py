@@ -82,7 +82,7 @@ def structure_key(controller, plant, chunk, ring=0):
     d = law_key(plant.model, controller.config, controller.trajectory)
     d.update(n=plant.n, nx=int(controller.x.size), T=repr(float(plant.T)),
              substeps=int(plant.substeps), v_s=repr(float(plant.v_s)), chunk=int(chunk),
-             ring=int(ring), flags=list(FLAGS), fused=source_hash(("servogen.sim.fused", "servogen.sim.rk4_plant")))
+             ring=int(ring), flags=list(FLAGS), fused=source_hash())
     return digest(d)
 
 

@@ -30,13 +30,15 @@ from servogen.sim.result import Result, settle_time
 FLAGS = ("-O3",)
 
 
-def signal_layout(n, n_aux, nx):
+def signal_layout(n, n_aux, nx, image=False):
     """One recorded sample of a law run: ``t, q, qd`` (the plant state at ``t``), ``tau``
     (the torque applied over the sample, after saturation), ``ref`` (the law's ``aux``:
     its reference at ``t``), ``x`` (the law's state at ``t``), ``sat`` (1 when a torque
-    was clipped at its limit)."""
-    return Layout.of(("t", ()), ("q", (n,)), ("qd", (n,)), ("tau", (n,)), ("ref", (n_aux,)),
-                     ("x", (nx,)), ("sat", ()))
+    was clipped at its limit) and, for a law that measures the image, ``y`` (the true
+    image at ``t``, px)."""
+    lay = Layout.of(("t", ()), ("q", (n,)), ("qd", (n,)), ("tau", (n,)), ("ref", (n_aux,)),
+                    ("x", (nx,)), ("sat", ()))
+    return lay + Layout.of(("y", (2,))) if image else lay
 
 
 def measurement(law, model, q, qd, image=None):
@@ -63,11 +65,12 @@ def period_function(law, step, model, plant_step, n_x):
     q, qd = xp[:n], xp[n:]
     image = (lambda qq: model.casadi("image")(qq, cam)) if "y" in law.measures else None
     m = measurement(law, model, q + noise, qd, image)
+    y_true = [image(q)] if image is not None else []
     tau_c, xc_n, aux = step(t, m, xc, prm)
     tau = ca.fmin(ca.fmax(tau_c, -tmax), tmax)  # the actuators' limits
     sat = ca.sum1(ca.if_else(ca.fabs(tau_c) > tmax, 1, 0)) > 0
     xp_n = plant_step(xp, tau, pi, fc)
-    rec = ca.vertcat(t, q, qd, tau, aux, xc, sat)
+    rec = ca.vertcat(t, q, qd, tau, aux, xc, sat, *y_true)
     return ca.Function("period", [xc, xp, t, noise, prm, pp], [xc_n, xp_n, rec],
                        ["xc", "xp", "t", "noise", "prm", "pp"], ["xc_next", "xp_next", "rec"])
 
@@ -102,7 +105,7 @@ class LawRun:
         self.prm = law.prm(model, params, reference)
         self.n_x = int(self.step.nnz_in(2))
         self.n_aux = int(self.step.nnz_out(2))
-        self.layout = signal_layout(self.n, self.n_aux, self.n_x)
+        self.layout = signal_layout(self.n, self.n_aux, self.n_x, "y" in law.measures)
         self.meta = dict(meta or {})
 
     def initial(self):
@@ -205,7 +208,8 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
         rec[:, done:done + m] = out_rec
         xc, xp = np.array(x_c, float), np.array(x_p, float)
         done += m
-    meta = dict(run.meta, space="joint", law=run.law.name, path="fused" if compile else "casadi",
+    meta = dict(run.meta, space="joint", reference_kind=run.law.reference_kind, law=run.law.name,
+                path="fused" if compile else "casadi",
                 duration=run.duration, T=run.T, n_samples=done,
                 torque_limits=[None if not math.isfinite(v) else float(v)
                                for v in run.torque_limits],
@@ -267,13 +271,16 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
         q, qd = np.array(plant.q, float), np.array(plant.qd, float)
         qm = q + rng.normal(scale=run.noise_q, size=run.n) if rng is not None else q
         parts = {"q": qm, "qd": qd}
+        y_true = []
         if "y" in run.law.measures:
-            parts["y"] = np.asarray(plant.image(), float)
+            y_true = np.asarray(plant.image(), float)
+            parts["y"] = y_true  # (a rendered camera would measure it instead)
         t_in[0], m_in[:] = t, np.concatenate([parts[s] for s in run.law.measures])
         x_in[:] = xc
         call()
         tau = np.clip(tau_c, -lim, lim)
-        sample = np.concatenate([[t], q, qd, tau, aux, xc, [float(np.any(np.abs(tau_c) > lim))]])
+        sample = np.concatenate([[t], q, qd, tau, aux, xc, [float(np.any(np.abs(tau_c) > lim))],
+                                 y_true])
         if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
             status, message = "non-finite", f"non-finite torque or state at t = {t:.4f} s"
             break
@@ -281,7 +288,8 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
         plant.step(t, tau)
         xc = xn.copy()
         done = k + 1
-    meta = dict(run.meta, space="joint", law=run.law.name, path="per-sample",
+    meta = dict(run.meta, space="joint", reference_kind=run.law.reference_kind, law=run.law.name,
+                path="per-sample",
                 duration=run.duration, T=run.T, n_samples=done,
                 torque_limits=[None if not math.isfinite(v) else float(v) for v in lim],
                 wall_time_s=time.perf_counter() - t_wall)

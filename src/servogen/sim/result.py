@@ -110,15 +110,20 @@ class Result:
         return m
 
     def _joint_metrics(self, ts):
-        """A joint-space law's run (:mod:`servogen.sim.law_loop`): the joint errors
-        ``q - q_d`` after ``ts`` per joint (rad, or m for a prismatic joint), the peak
-        torque, the share of samples with a saturated torque, the law's final state."""
+        """A declared law's run (:mod:`servogen.sim.law_loop`): the joint errors ``q - q_d``
+        after ``ts`` per joint (rad, or m for a prismatic joint) or, for an image law, the
+        image errors ``y - y_d`` (px), the peak torque, the share of samples with a
+        saturated torque, the law's final state."""
         s, t = self.signals, self.signals["t"]
         m = {"settle_time": ts, "status": self.status, "message": self.message,
              "t_end": float(t[-1]) if len(t) else 0.0, "n_samples": len(t)}
         sel = t >= ts - 1e-12
         ref = s.get("ref")
-        if ref is not None and ref.shape[1:] == s["q"].shape[1:]:
+        if self.meta.get("reference_kind") == "image" and "y" in s:
+            e = s["y"][sel] - ref[sel]  # an image law's error, px
+            m["image_error_max_px"] = np.max(np.abs(e), axis=0).tolist() if e.size else None
+            m["image_error_rms_px"] = np.sqrt(np.mean(e * e, axis=0)).tolist() if e.size else None
+        elif ref is not None and ref.shape[1:] == s["q"].shape[1:]:
             e = s["q"][sel] - ref[sel]
             m["joint_error_max"] = np.max(np.abs(e), axis=0).tolist() if e.size else None
             m["joint_error_rms"] = np.sqrt(np.mean(e * e, axis=0)).tolist() if e.size else None

@@ -135,8 +135,7 @@ class Plant:
 
                 key = digest({"model": model_hash(model), "T": repr(self.T),
                               "substeps": self.substeps, "v_s": repr(self.v_s),
-                              "source": source_hash(("servogen.sim.rk4_plant",
-                                                     "servogen.codegen.compile"))})
+                              "source": source_hash()})
                 if build_dir is None:
                     from servogen.model.loader import build_root
 
