@@ -36,7 +36,9 @@ script that fails shows its last stderr lines there instead of stopping the suit
 11. ``bench_urdf.py`` (quick: the UR5 only): UR5 and Panda from URDF against Pinocchio;
 12. ``bench_native.py`` (quick: the UR5 only, 11 rounds): servogen's generated C against
     Pinocchio's C++ in one native program (KUKA iiwa, UR5, Panda): dynamics, regressor,
-    Coriolis and the derivatives.
+    Coriolis and the derivatives;
+13. ``bench_identify.py`` (quick: without the 7-joint Panda): identification of the PUMA 560
+    (OLS, SDP, held-out validation, excitation, stacking and SDP time).
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -431,6 +433,13 @@ SCRIPTS = {
          "against `rnea`, `crba`, `aba`, `computeJointTorqueRegressor`, "
          "`computeGeneralizedGravity`, `computeCoriolisMatrix`, `computeRNEADerivatives`, "
          "`computeABADerivatives`."),
+    13: ("identify", "bench_identify.py", [], ["--no-panda"], True,
+         "Identification (issue 24)",
+         "the PUMA 560's base parameters from noise-free and noisy (0.001 rad, 1 % torque) "
+         "simulated data by OLS and the semidefinite fit, validated on a held-out "
+         "trajectory; the mass matrix's positive-definite share over 10,000 configurations; "
+         "the excitation's condition number (PUMA, and the 7-joint Panda); the time to stack "
+         "100,000 regressor samples and of the SDP."),
 }
 
 

@@ -395,7 +395,7 @@ def test_init_status_for_bad_inputs(lib, recorded):
 
 def test_singular_status_follows_the_target_offset(lib, recorded):
     """det J = l1 r sin(q2 + delta): with the target off the link's axis the singular
-    configuration moves to q2 = -delta, as in runtime/singularity.py."""
+    configuration moves to q2 = -delta, as in control/singularity.py."""
     from servogen.deploy.generator import offsets, param_fields
 
     run = _run(duration=0.1)
@@ -570,7 +570,7 @@ def test_params_on_the_edge_of_their_range_are_accepted(lib, recorded):
 def test_bounds_must_be_strictly_ordered_for_the_adaptive_law_only(lib, recorded):
     """The non-adaptive law's bounds (-1e300, -1e300, 1e300, 1e300: never read by the law)
     pass its checks (its harness runs: test_harness_equals_python_run_for_other_cameras_and_laws);
-    the adaptive law needs L < l < u < U, as runtime/bounds.py."""
+    the adaptive law needs L < l < u < U, as control/bounds.py."""
     from servogen.deploy.generator import param_checks, param_fields
 
     run = _run(duration=0.1, law="nonadaptive")

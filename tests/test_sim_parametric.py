@@ -1,4 +1,4 @@
-"""One compiled library serves every run of a configuration (runtime/parametric.py): runs
+"""One compiled library serves every run of a configuration (control/parametric.py): runs
 with different Gamma, phi, phi' and pi_scale share the fused, the law and the plant-step
 libraries, and give the per-sample runtime's numbers; the parametric law equals the
 Controller's on a short run with non-default gains."""

@@ -180,7 +180,7 @@ def _initializer(fields):
 
 
 #: What ``init`` and ``step`` require of each ``params`` field besides being finite (the
-#: Python side's rules: runtime/gains.py, bounds.py, state.py, camera_layout.py, the
+#: Python side's rules: control/gains.py, bounds.py, state.py, camera_layout.py, the
 #: scenario schema's circle), as ``(text, [(C difference of one element {v}, ">" or ">="),
 #: ...])`` against 0; ``None``: finite only. The bounds' order and the camera are checked
 #: across fields (:func:`param_checks`).

@@ -1,6 +1,6 @@
 """Turning a pydantic ``ValidationError`` into servogen's one-line messages.
 
-The schemas themselves live next to what they validate (``runtime/gains.py``,
+The schemas themselves live next to what they validate (``control/gains.py``,
 ``sim/scenarios.py``); this module only knows how to name the file, the table, the key,
 the value and the allowed range of the most telling error. It imports nothing from
 servogen.
