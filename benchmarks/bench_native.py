@@ -84,7 +84,8 @@ N_STATES = 64
 # Boost.MPL lists longer than the preprocessed 20. The algorithms are instantiated in this
 # program, -O3 -DNDEBUG, for its Eigen::Map arguments: with
 # PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION they are the library's Eigen::Ref instantiations
-# instead, which measured slower here (computeJointTorqueRegressor several times), so the
+# instead, which measured slower here against the servogen functions of the same run
+# (computeJointTorqueRegressor about 3x slower, under load), so the
 # comparison takes Pinocchio at its faster; the price is a long compile (minutes)
 PINOCCHIO_DEFINES = ("-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
                      "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12")
@@ -455,7 +456,6 @@ def prepare(name, work, iiwa):
     """Generate the servogen model, write the Pinocchio model and the states; returns the
     arm's record (or None with a reason)."""
     import servogen
-    from servogen.export.c_code import c_identifier
     from servogen.export.c_math import libm_flags
     from servogen.export.generate import generate
     from servogen.robots.urdf import load_urdf
@@ -471,9 +471,12 @@ def prepare(name, work, iiwa):
     generate(chain, out, force=True)
     gen_s = time.perf_counter() - t0
     m = servogen.load(out, backend="casadi")
-    c_file = out / f"{c_identifier(name)}.c"
-    obj = work / f"{name}.o"
-    subprocess.run(["gcc", "-O3", "-fPIC", *libm_flags(), "-c", "-o", str(obj), str(c_file)], check=True)
+    man = m.manifest["functions"]
+    objs = {}
+    for c_name in sorted({man[f]["c_file"] for f in FUNCTIONS}):  # <robot>.c, <robot>_derivatives.c
+        objs[c_name] = work / f"{Path(c_name).stem}.o"
+        subprocess.run(["gcc", "-O3", "-fPIC", *libm_flags(), "-c", "-o", str(objs[c_name]),
+                        str(out / c_name)], check=True)
     model, data = pin_model(urdf, held)
     rng = np.random.default_rng(25)
     st, pi, theta, pistd = states(m, model, data, rng)
@@ -481,15 +484,15 @@ def prepare(name, work, iiwa):
     np.savetxt(work / f"{name}_states.txt", st, fmt="%.17g")
     for key, v in (("pi", pi), ("theta", theta), ("pistd", pistd)):
         np.savetxt(work / f"{name}_{key}.txt", v, fmt="%.17g")
-    man = m.manifest["functions"]
     funcs = {}
     for f in FUNCTIONS:
-        sym = man[f]["c_symbol"]
+        sym, c_name = man[f]["c_symbol"], man[f]["c_file"]
         funcs[f] = {"symbol": sym, "n_instructions": man[f]["n_instructions"],
-                    "code_bytes": code_size(obj, c_file, sym),
+                    "code_bytes": code_size(objs[c_name], out / c_name, sym),
                     "sz_out": [d["shape"][0] * d["shape"][1] for d in man[f]["outputs"]]}
     return {"name": name, "n": m.n, "nq": model.nq, "npi": m.n_pi, "nth": m.n_theta,
-            "obj": obj, "generate_s": gen_s, "functions": funcs, "urdf": str(urdf)}, None
+            "objs": list(objs.values()), "generate_s": gen_s, "functions": funcs,
+            "urdf": str(urdf)}, None
 
 
 def build_program(arms, work, prefix):
@@ -509,7 +512,7 @@ def build_program(arms, work, prefix):
     cpp.write_text(src)
     exe = work / "bench_native"
     cmd = ["g++", "-O3", "-DNDEBUG", "-std=c++17", "-w", *PINOCCHIO_DEFINES, f"-I{prefix / 'include'}",
-           f"-I{eigen_include(prefix)}", "-o", str(exe), str(cpp), *[str(a["obj"]) for a in arms],
+           f"-I{eigen_include(prefix)}", "-o", str(exe), str(cpp), *[str(o) for a in arms for o in a["objs"]],
            f"-L{prefix / 'lib'}", "-lpinocchio_default", f"-Wl,-rpath,{prefix / 'lib'}", "-lm"]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True)

@@ -124,3 +124,21 @@ def test_a_script_that_fails_is_captured_not_raised(tmp_path, monkeypatch):
     assert any("no_such_script.py" in ln for ln in r["stderr_tail"])
     md = "\n".join(run.section_script_markdown(11, r))
     assert "**Failed**" in md and "no_such_script.py" in md
+
+
+def test_native_targets_take_every_function_and_arm(tmp_path, saved):
+    """Issue 25: one target row per function, each arm's p10 ratio in it, met only when
+    every arm is at most 0.3x Pinocchio's time."""
+    rows = targets(report(tmp_path, saved))["25"]
+    summary = saved["results"]["native_pinocchio"]["data"]["summary"]
+    functions = sorted({r["function"] for r in summary})
+    assert len(rows) == len(functions) == 8
+    for fn in functions:
+        arms = [r for r in summary if r["function"] == fn]
+        row = next(x for x in rows if f"`{fn}` native" in x)
+        assert all(f"{r['robot']} {r['ratio_p10']:.2f}×" in row for r in arms)
+        assert row.endswith("| yes |") == all(r["ratio_p10"] <= 0.3 for r in arms)
+    broken = copy.deepcopy(saved)
+    del broken["results"]["native_pinocchio"]
+    assert targets(report(tmp_path, broken))["25"] == [
+        "| 25 | every function native vs Pinocchio (p10) | ≤ 0.3× | not run | — |"]

@@ -123,9 +123,12 @@ def renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict) -> list[Path]:
-    """Write ``<robot>.c`` and ``<robot>.h`` into ``out_dir``; returns the paths."""
-    base = c_identifier(robot)
+def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict,
+               stem: str | None = None) -> list[Path]:
+    """Write ``<stem>.c`` and ``<stem>.h`` into ``out_dir`` (``stem``: the robot's C
+    identifier unless given; it also prefixes CasADi's helpers, so the files of one robot
+    link into one program); returns the paths."""
+    base = stem or c_identifier(robot)
     cg = ca.CodeGenerator(f"{base}.c", {"with_header": True, "prefix": f"{base}_"})
     lines = []
     for name, f in funcs.items():

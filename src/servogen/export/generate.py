@@ -21,9 +21,15 @@ import numpy as np
 from servogen._version import __version__ as servogen_version
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.export.c_code import c_identifier, c_symbol, generate_c
-from servogen.export.functions import SIGNATURE, build_functions
+from servogen.export.functions import SIGNATURE, SIGNATURES, build_functions
 
 GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
+DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
+
+
+def derivatives_stem(robot: str) -> str:
+    """The C file (and helper prefix) of a robot's derivative functions."""
+    return f"{c_identifier(robot)}_derivatives"
 
 
 @dataclass
@@ -96,6 +102,8 @@ def _manifest(robot, model, funcs, key) -> dict:
             "c_symbol": c_symbol(robot.name, name),
             "inputs": [{"name": f.name_in(i), "shape": [f.size1_in(i), f.size2_in(i)]} for i in range(f.n_in())],
             "outputs": [{"name": f.name_out(i), "shape": [f.size1_out(i), f.size2_out(i)]} for i in range(f.n_out())],
+            "c_file": (derivatives_stem(robot.name) if name in DERIVATIVE_FUNCTIONS
+                       else c_identifier(robot.name)) + ".c",
             "n_instructions": int(f.n_instructions()),
             "n_nodes": int(f.n_nodes()),
         }
@@ -156,7 +164,12 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     for name, f in funcs.items():
         f.save(str(tmp / f"{name}.casadi"))
     info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest()}
-    generate_c(funcs, robot.name, tmp, info)
+    # the derivatives (issue 25) in a C file of their own, compiled when first used: they
+    # are most of the code, and the other functions should not wait for them
+    deriv = {k: f for k, f in funcs.items() if k in DERIVATIVE_FUNCTIONS}
+    generate_c({k: f for k, f in funcs.items() if k not in deriv}, robot.name, tmp, info)
+    if deriv:
+        generate_c(deriv, robot.name, tmp, info, stem=derivatives_stem(robot.name))
     manifest = _manifest(robot, model, funcs, key)
     (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     (tmp / "README.md").write_text(
@@ -167,6 +180,8 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
         "- `<function>.casadi`: serialised `casadi.Function` (load with `casadi.Function.load`)\n"
         f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, symbols "
         f"`{c_identifier(robot.name)}_<function>`\n"
+        f"- `{derivatives_stem(robot.name)}.c`, `{derivatives_stem(robot.name)}.h`: the "
+        "derivative functions' C (same symbol names; compiled when first used)\n"
         "- `manifest.json`: signatures, operation counts, parameter layouts, base parameters\n"
     )
     if out_dir.exists():

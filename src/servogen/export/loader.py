@@ -231,12 +231,24 @@ class Model:
     def _backend_function(self, name):
         if name not in self._impl:
             if self.backend == "compiled":
-                self._impl[name] = ca.external(self._sig[name]["c_symbol"], str(self.library))
+                self._impl[name] = ca.external(self._sig[name]["c_symbol"], str(self._library_of(name)))
             elif self.backend == "casadi":
                 self._impl[name] = self.casadi(name)
             else:
                 self._impl[name] = self._lambdified[name]
         return self._impl[name]
+
+    def _library_of(self, name):
+        """The compiled library holding ``name``: ``self.library`` (``<robot>.c``), or the
+        library of the C file the manifest names for it (the derivatives'
+        ``<robot>_derivatives.c``), compiled on first use."""
+        c_name = self._sig[name].get("c_file")
+        if c_name is None or c_name == f"{c_identifier(self.name)}.c":
+            return self.library
+        key = ("_library", c_name)
+        if key not in self._impl:
+            self._impl[key] = compile_shared(self.path / c_name, build_root(self.path))
+        return self._impl[key]
 
     def _shapes(self, name, key):
         return [tuple(d["shape"]) for d in self._sig[name][key]]

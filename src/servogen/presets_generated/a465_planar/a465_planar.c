@@ -14,10 +14,6 @@
  *   a465_planar_base_parameters: pi[12x1] -> theta[6x1]
  *   a465_planar_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> tau[2x1]
  *   a465_planar_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> qdd[2x1]
- *   a465_planar_inverse_dynamics_derivatives: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   a465_planar_inverse_dynamics_derivatives_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   a465_planar_forward_dynamics_derivatives: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
- *   a465_planar_forward_dynamics_derivatives_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
  *   a465_planar_image: q[2x1], cam[8x1] -> y[2x1]
  *   a465_planar_image_jacobian: q[2x1], cam[8x1] -> J_img[2x2]
  *   a465_planar_inertia_y: q[2x1], pi[12x1], cam[8x1] -> H_y[2x2]
@@ -169,10 +165,6 @@ SERVOGEN_INLINE double servogen_cos(double x) {
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f20 CASADI_PREFIX(f20)
-#define casadi_f21 CASADI_PREFIX(f21)
-#define casadi_f22 CASADI_PREFIX(f22)
-#define casadi_f23 CASADI_PREFIX(f23)
-#define casadi_f24 CASADI_PREFIX(f24)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -1878,843 +1870,8 @@ CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_work_bytes(casadi_in
   return 0;
 }
 
-/* a465_planar_inverse_dynamics_derivatives:(q[2],qd[2],qdd[2],pi[12])->(dtau_dq[2x2],dtau_dqd[2x2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : a465_planar_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : a465_planar_zeros;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
-  a0=9.8100000000000005e+00;
-  a1=3.0499999999999999e-01;
-  a2=in3[6];
-  a3=(a1*a2);
-  a4=in3[1];
-  a5=in3[0];
-  a4=(a4*a5);
-  a3=(a3+a4);
-  a3=(a0*a3);
-  a4=in0[0];
-  a5=servogen_sin(a4);
-  a3=(a3*a5);
-  a6=in3[7];
-  a6=(a6*a2);
-  a2=in0[1];
-  a7=servogen_cos(a2);
-  a5=(a0*a5);
-  a8=(a7*a5);
-  a2=servogen_sin(a2);
-  a4=servogen_cos(a4);
-  a0=(a0*a4);
-  a4=(a2*a0);
-  a8=(a8+a4);
-  a8=(a6*a8);
-  a3=(a3+a8);
-  a3=(-a3);
-  if (res[0]!=0) res[0][0]=a3;
-  a8=(-a8);
-  if (res[0]!=0) res[0][1]=a8;
-  a8=in2[0];
-  a3=(a1*a8);
-  a3=(a3+a0);
-  a3=(a3*a2);
-  a0=-3.0499999999999999e-01;
-  a4=in1[0];
-  a9=casadi_sq(a4);
-  a0=(a0*a9);
-  a0=(a0+a5);
-  a0=(a0*a7);
-  a3=(a3+a0);
-  a3=(a6*a3);
-  a0=in2[1];
-  a8=(a8+a0);
-  a8=(a6*a8);
-  a8=(a8*a2);
-  a0=in1[1];
-  a0=(a4+a0);
-  a5=(a6*a0);
-  a0=(a0*a5);
-  a0=(a0*a7);
-  a8=(a8+a0);
-  a8=(a1*a8);
-  a8=(a3+a8);
-  a8=(-a8);
-  if (res[0]!=0) res[0][2]=a8;
-  a3=(-a3);
-  if (res[0]!=0) res[0][3]=a3;
-  a3=in3[4];
-  a8=-6.0999999999999999e-01;
-  a8=(a8*a4);
-  a8=(a2*a8);
-  a6=(a6*a8);
-  a5=(2.*a5);
-  a2=(a2*a5);
-  a1=(a1*a2);
-  a2=(a6+a1);
-  a3=(a3-a2);
-  if (res[1]!=0) res[1][0]=a3;
-  a6=(-a6);
-  if (res[1]!=0) res[1][1]=a6;
-  a1=(-a1);
-  if (res[1]!=0) res[1][2]=a1;
-  a1=in3[10];
-  if (res[1]!=0) res[1][3]=a1;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_derivatives_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_derivatives_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real a465_planar_inverse_dynamics_derivatives_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_derivatives_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "qdd";
-    case 3: return "pi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_derivatives_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dtau_dq";
-    case 1: return "dtau_dqd";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_derivatives_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_derivatives_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* a465_planar_inverse_dynamics_derivatives_theta:(q[2],qd[2],qdd[2],theta[6])->(dtau_dq[2x2],dtau_dqd[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : a465_planar_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : a465_planar_zeros;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
-  a0=9.8100000000000005e+00;
-  a1=in3[1];
-  a1=(a0*a1);
-  a2=in0[0];
-  a3=servogen_sin(a2);
-  a1=(a1*a3);
-  a4=in3[4];
-  a5=in0[1];
-  a6=servogen_cos(a5);
-  a3=(a0*a3);
-  a7=(a6*a3);
-  a5=servogen_sin(a5);
-  a2=servogen_cos(a2);
-  a0=(a0*a2);
-  a2=(a5*a0);
-  a7=(a7+a2);
-  a7=(a4*a7);
-  a1=(a1+a7);
-  a1=(-a1);
-  if (res[0]!=0) res[0][0]=a1;
-  a7=(-a7);
-  if (res[0]!=0) res[0][1]=a7;
-  a7=3.0499999999999999e-01;
-  a1=in2[0];
-  a2=(a7*a1);
-  a2=(a2+a0);
-  a2=(a2*a5);
-  a0=-3.0499999999999999e-01;
-  a8=in1[0];
-  a9=casadi_sq(a8);
-  a0=(a0*a9);
-  a0=(a0+a3);
-  a0=(a0*a6);
-  a2=(a2+a0);
-  a2=(a4*a2);
-  a0=in2[1];
-  a1=(a1+a0);
-  a1=(a4*a1);
-  a1=(a1*a5);
-  a0=in1[1];
-  a0=(a8+a0);
-  a3=(a4*a0);
-  a0=(a0*a3);
-  a0=(a0*a6);
-  a1=(a1+a0);
-  a1=(a7*a1);
-  a1=(a2+a1);
-  a1=(-a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a2=(-a2);
-  if (res[0]!=0) res[0][3]=a2;
-  a2=in3[2];
-  a1=-6.0999999999999999e-01;
-  a1=(a1*a8);
-  a1=(a5*a1);
-  a4=(a4*a1);
-  a3=(2.*a3);
-  a5=(a5*a3);
-  a7=(a7*a5);
-  a5=(a4+a7);
-  a2=(a2-a5);
-  if (res[1]!=0) res[1][0]=a2;
-  a4=(-a4);
-  if (res[1]!=0) res[1][1]=a4;
-  a7=(-a7);
-  if (res[1]!=0) res[1][2]=a7;
-  a7=in3[5];
-  if (res[1]!=0) res[1][3]=a7;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f13(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_theta_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_theta_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_theta_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_inverse_dynamics_derivatives_theta_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_derivatives_theta_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_inverse_dynamics_derivatives_theta_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real a465_planar_inverse_dynamics_derivatives_theta_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_derivatives_theta_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "qdd";
-    case 3: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_inverse_dynamics_derivatives_theta_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dtau_dq";
-    case 1: return "dtau_dqd";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_derivatives_theta_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_inverse_dynamics_derivatives_theta_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* a465_planar_forward_dynamics_derivatives:(q[2],qd[2],tau[2],pi[12])->(dqdd_dq[2x2],dqdd_dqd[2x2],dqdd_dtau[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : a465_planar_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : a465_planar_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
-  a00=in3[3];
-  a01=9.3024999999999997e-02;
-  a02=in3[6];
-  a01=(a01*a02);
-  a00=(a00+a01);
-  a01=in3[0];
-  a03=in3[1];
-  a04=casadi_sq(a03);
-  a04=(a01*a04);
-  a00=(a00+a04);
-  a04=in3[9];
-  a05=in3[7];
-  a06=casadi_sq(a05);
-  a06=(a02*a06);
-  a04=(a04+a06);
-  a06=6.0999999999999999e-01;
-  a05=(a05*a02);
-  a07=in0[1];
-  a08=servogen_cos(a07);
-  a09=(a05*a08);
-  a06=(a06*a09);
-  a06=(a04+a06);
-  a00=(a00+a06);
-  a06=(1./a00);
-  a10=3.0499999999999999e-01;
-  a09=(a10*a09);
-  a09=(a04+a09);
-  a11=-1.;
-  a00=(a11/a00);
-  a12=(a09*a00);
-  a09=(a12*a09);
-  a04=(a04+a09);
-  a11=(a11/a04);
-  a09=(a12*a11);
-  a13=(a12*a09);
-  a06=(a06-a13);
-  a13=9.8100000000000005e+00;
-  a02=(a10*a02);
-  a03=(a03*a01);
-  a02=(a02+a03);
-  a02=(a13*a02);
-  a03=in0[0];
-  a01=servogen_sin(a03);
-  a14=(a02*a01);
-  a01=(a13*a01);
-  a15=(a08*a01);
-  a07=servogen_sin(a07);
-  a03=servogen_cos(a03);
-  a13=(a13*a03);
-  a16=(a07*a13);
-  a15=(a15+a16);
-  a15=(a05*a15);
-  a14=(a14+a15);
-  a16=(a06*a14);
-  a17=(a09*a15);
-  a16=(a16-a17);
-  if (res[0]!=0) res[0][0]=a16;
-  a15=(a15*a11);
-  a14=(a09*a14);
-  a15=(a15+a14);
-  a15=(-a15);
-  if (res[0]!=0) res[0][1]=a15;
-  a15=in2[0];
-  a02=(a02*a03);
-  a03=(a08*a13);
-  a14=-3.0499999999999999e-01;
-  a16=in1[0];
-  a17=casadi_sq(a16);
-  a14=(a14*a17);
-  a14=(a14+a01);
-  a01=(a07*a14);
-  a03=(a03-a01);
-  a03=(a05*a03);
-  a01=in1[1];
-  a17=(a16+a01);
-  a18=(a05*a17);
-  a17=(a17*a18);
-  a18=(a07*a17);
-  a18=(a10*a18);
-  a18=(a03-a18);
-  a02=(a02+a18);
-  a18=in3[4];
-  a19=(a18*a16);
-  a02=(a02+a19);
-  a15=(a15-a02);
-  a00=(a15*a00);
-  a02=in2[1];
-  a19=in3[10];
-  a20=(a19*a01);
-  a03=(a03+a20);
-  a02=(a02-a03);
-  a15=(a12*a15);
-  a02=(a02+a15);
-  a02=(a02*a11);
-  a12=(a12*a02);
-  a00=(a00+a12);
-  a12=(a10*a00);
-  a13=(a13-a12);
-  a13=(a13*a07);
-  a14=(a14*a08);
-  a13=(a13+a14);
-  a13=(a05*a13);
-  a17=(a17*a08);
-  a00=(a00+a02);
-  a00=(a05*a00);
-  a00=(a00*a07);
-  a17=(a17-a00);
-  a17=(a10*a17);
-  a17=(a13+a17);
-  a00=(a06*a17);
-  a02=(a09*a13);
-  a00=(a00-a02);
-  if (res[0]!=0) res[0][2]=a00;
-  a13=(a13*a11);
-  a17=(a09*a17);
-  a13=(a13+a17);
-  a13=(-a13);
-  if (res[0]!=0) res[0][3]=a13;
-  a13=-6.0999999999999999e-01;
-  a13=(a13*a16);
-  a13=(a07*a13);
-  a13=(a05*a13);
-  a16=(a16+a01);
-  a05=(a05*a16);
-  a05=(2.*a05);
-  a07=(a07*a05);
-  a10=(a10*a07);
-  a07=(a13+a10);
-  a18=(a18-a07);
-  a07=(a06*a18);
-  a05=(a09*a13);
-  a07=(a07+a05);
-  a07=(-a07);
-  if (res[1]!=0) res[1][0]=a07;
-  a18=(a09*a18);
-  a13=(a13*a11);
-  a18=(a18-a13);
-  if (res[1]!=0) res[1][1]=a18;
-  a18=(a06*a10);
-  a13=(a09*a19);
-  a18=(a18+a13);
-  if (res[1]!=0) res[1][2]=a18;
-  a10=(a09*a10);
-  a19=(a19*a11);
-  a10=(a10-a19);
-  a10=(-a10);
-  if (res[1]!=0) res[1][3]=a10;
-  if (res[2]!=0) res[2][0]=a06;
-  a09=(-a09);
-  if (res[2]!=0) res[2][1]=a09;
-  if (res[2]!=0) res[2][2]=a09;
-  a04=(1./a04);
-  if (res[2]!=0) res[2][3]=a04;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f14(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_derivatives_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_derivatives_n_out(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_real a465_planar_forward_dynamics_derivatives_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_derivatives_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "tau";
-    case 3: return "pi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_derivatives_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dqdd_dq";
-    case 1: return "dqdd_dqd";
-    case 2: return "dqdd_dtau";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_derivatives_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_derivatives_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* a465_planar_forward_dynamics_derivatives_theta:(q[2],qd[2],tau[2],theta[6])->(dqdd_dq[2x2],dqdd_dqd[2x2],dqdd_dtau[2x2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : a465_planar_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : a465_planar_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
-  a00=in3[0];
-  a01=in3[3];
-  a02=6.0999999999999999e-01;
-  a03=in3[4];
-  a04=in0[1];
-  a05=servogen_cos(a04);
-  a06=(a03*a05);
-  a02=(a02*a06);
-  a02=(a01+a02);
-  a00=(a00+a02);
-  a02=(1./a00);
-  a07=3.0499999999999999e-01;
-  a06=(a07*a06);
-  a06=(a01+a06);
-  a08=-1.;
-  a00=(a08/a00);
-  a09=(a06*a00);
-  a06=(a09*a06);
-  a01=(a01+a06);
-  a08=(a08/a01);
-  a06=(a09*a08);
-  a10=(a09*a06);
-  a02=(a02-a10);
-  a10=9.8100000000000005e+00;
-  a11=in3[1];
-  a11=(a10*a11);
-  a12=in0[0];
-  a13=servogen_sin(a12);
-  a14=(a11*a13);
-  a13=(a10*a13);
-  a15=(a05*a13);
-  a04=servogen_sin(a04);
-  a12=servogen_cos(a12);
-  a10=(a10*a12);
-  a16=(a04*a10);
-  a15=(a15+a16);
-  a15=(a03*a15);
-  a14=(a14+a15);
-  a16=(a02*a14);
-  a17=(a06*a15);
-  a16=(a16-a17);
-  if (res[0]!=0) res[0][0]=a16;
-  a15=(a15*a08);
-  a14=(a06*a14);
-  a15=(a15+a14);
-  a15=(-a15);
-  if (res[0]!=0) res[0][1]=a15;
-  a15=in2[0];
-  a11=(a11*a12);
-  a12=(a05*a10);
-  a14=-3.0499999999999999e-01;
-  a16=in1[0];
-  a17=casadi_sq(a16);
-  a14=(a14*a17);
-  a14=(a14+a13);
-  a13=(a04*a14);
-  a12=(a12-a13);
-  a12=(a03*a12);
-  a13=in1[1];
-  a17=(a16+a13);
-  a18=(a03*a17);
-  a17=(a17*a18);
-  a18=(a04*a17);
-  a18=(a07*a18);
-  a18=(a12-a18);
-  a11=(a11+a18);
-  a18=in3[2];
-  a19=(a18*a16);
-  a11=(a11+a19);
-  a15=(a15-a11);
-  a00=(a15*a00);
-  a11=in2[1];
-  a19=in3[5];
-  a20=(a19*a13);
-  a12=(a12+a20);
-  a11=(a11-a12);
-  a15=(a09*a15);
-  a11=(a11+a15);
-  a11=(a11*a08);
-  a09=(a09*a11);
-  a00=(a00+a09);
-  a09=(a07*a00);
-  a10=(a10-a09);
-  a10=(a10*a04);
-  a14=(a14*a05);
-  a10=(a10+a14);
-  a10=(a03*a10);
-  a17=(a17*a05);
-  a00=(a00+a11);
-  a00=(a03*a00);
-  a00=(a00*a04);
-  a17=(a17-a00);
-  a17=(a07*a17);
-  a17=(a10+a17);
-  a00=(a02*a17);
-  a11=(a06*a10);
-  a00=(a00-a11);
-  if (res[0]!=0) res[0][2]=a00;
-  a10=(a10*a08);
-  a17=(a06*a17);
-  a10=(a10+a17);
-  a10=(-a10);
-  if (res[0]!=0) res[0][3]=a10;
-  a10=-6.0999999999999999e-01;
-  a10=(a10*a16);
-  a10=(a04*a10);
-  a10=(a03*a10);
-  a16=(a16+a13);
-  a03=(a03*a16);
-  a03=(2.*a03);
-  a04=(a04*a03);
-  a07=(a07*a04);
-  a04=(a10+a07);
-  a18=(a18-a04);
-  a04=(a02*a18);
-  a03=(a06*a10);
-  a04=(a04+a03);
-  a04=(-a04);
-  if (res[1]!=0) res[1][0]=a04;
-  a18=(a06*a18);
-  a10=(a10*a08);
-  a18=(a18-a10);
-  if (res[1]!=0) res[1][1]=a18;
-  a18=(a02*a07);
-  a10=(a06*a19);
-  a18=(a18+a10);
-  if (res[1]!=0) res[1][2]=a18;
-  a07=(a06*a07);
-  a19=(a19*a08);
-  a07=(a07-a19);
-  a07=(-a07);
-  if (res[1]!=0) res[1][3]=a07;
-  if (res[2]!=0) res[2][0]=a02;
-  a06=(-a06);
-  if (res[2]!=0) res[2][1]=a06;
-  if (res[2]!=0) res[2][2]=a06;
-  a01=(1./a01);
-  if (res[2]!=0) res[2][3]=a01;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f15(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_theta_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_theta_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_theta_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void a465_planar_forward_dynamics_derivatives_theta_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_derivatives_theta_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int a465_planar_forward_dynamics_derivatives_theta_n_out(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_real a465_planar_forward_dynamics_derivatives_theta_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_derivatives_theta_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "tau";
-    case 3: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* a465_planar_forward_dynamics_derivatives_theta_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dqdd_dq";
-    case 1: return "dqdd_dqd";
-    case 2: return "dqdd_dtau";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_derivatives_theta_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_forward_dynamics_derivatives_theta_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* a465_planar_image:(q[2],cam[8])->(y[2]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2770,7 +1927,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_checkout(void) {
@@ -2851,7 +2008,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* a465_planar_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2916,7 +2073,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_checkout(void) {
@@ -2997,7 +2154,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work_bytes(casadi_int *sz_ar
 }
 
 /* a465_planar_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3139,7 +2296,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_checkout(void) {
@@ -3222,7 +2379,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3471,7 +2628,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_checkout(void) {
@@ -3556,7 +2713,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work_bytes(casadi_int *sz_arg, c
 }
 
 /* a465_planar_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3669,7 +2826,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y_checkout(void) {
@@ -3752,7 +2909,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3848,7 +3005,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_checkout(void) {
@@ -3931,7 +3088,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x6]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -4177,7 +3334,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_checkout(void) {
@@ -4262,7 +3419,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work_bytes(casadi_int *sz_arg, 
 }
 
 /* a465_planar_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x6]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -4400,7 +3557,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_checkout(void) {
@@ -4483,7 +3640,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work_bytes(casadi_int 
 }
 
 /* a465_planar_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x6]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -4836,7 +3993,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_checkout(void) {

@@ -14,10 +14,6 @@
  *   a465_planar_base_parameters: pi[12x1] -> theta[6x1]
  *   a465_planar_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> tau[2x1]
  *   a465_planar_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> qdd[2x1]
- *   a465_planar_inverse_dynamics_derivatives: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   a465_planar_inverse_dynamics_derivatives_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   a465_planar_forward_dynamics_derivatives: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
- *   a465_planar_forward_dynamics_derivatives_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
  *   a465_planar_image: q[2x1], cam[8x1] -> y[2x1]
  *   a465_planar_image_jacobian: q[2x1], cam[8x1] -> J_img[2x2]
  *   a465_planar_inertia_y: q[2x1], pi[12x1], cam[8x1] -> H_y[2x2]
@@ -263,78 +259,6 @@ int a465_planar_forward_dynamics_theta_work_bytes(casadi_int *sz_arg, casadi_int
 #define a465_planar_forward_dynamics_theta_SZ_RES 1
 #define a465_planar_forward_dynamics_theta_SZ_IW 0
 #define a465_planar_forward_dynamics_theta_SZ_W 0
-int a465_planar_inverse_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int a465_planar_inverse_dynamics_derivatives_checkout(void);
-void a465_planar_inverse_dynamics_derivatives_release(int mem);
-void a465_planar_inverse_dynamics_derivatives_incref(void);
-void a465_planar_inverse_dynamics_derivatives_decref(void);
-casadi_int a465_planar_inverse_dynamics_derivatives_n_in(void);
-casadi_int a465_planar_inverse_dynamics_derivatives_n_out(void);
-casadi_real a465_planar_inverse_dynamics_derivatives_default_in(casadi_int i);
-const char* a465_planar_inverse_dynamics_derivatives_name_in(casadi_int i);
-const char* a465_planar_inverse_dynamics_derivatives_name_out(casadi_int i);
-const casadi_int* a465_planar_inverse_dynamics_derivatives_sparsity_in(casadi_int i);
-const casadi_int* a465_planar_inverse_dynamics_derivatives_sparsity_out(casadi_int i);
-int a465_planar_inverse_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int a465_planar_inverse_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define a465_planar_inverse_dynamics_derivatives_SZ_ARG 4
-#define a465_planar_inverse_dynamics_derivatives_SZ_RES 2
-#define a465_planar_inverse_dynamics_derivatives_SZ_IW 0
-#define a465_planar_inverse_dynamics_derivatives_SZ_W 0
-int a465_planar_inverse_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int a465_planar_inverse_dynamics_derivatives_theta_checkout(void);
-void a465_planar_inverse_dynamics_derivatives_theta_release(int mem);
-void a465_planar_inverse_dynamics_derivatives_theta_incref(void);
-void a465_planar_inverse_dynamics_derivatives_theta_decref(void);
-casadi_int a465_planar_inverse_dynamics_derivatives_theta_n_in(void);
-casadi_int a465_planar_inverse_dynamics_derivatives_theta_n_out(void);
-casadi_real a465_planar_inverse_dynamics_derivatives_theta_default_in(casadi_int i);
-const char* a465_planar_inverse_dynamics_derivatives_theta_name_in(casadi_int i);
-const char* a465_planar_inverse_dynamics_derivatives_theta_name_out(casadi_int i);
-const casadi_int* a465_planar_inverse_dynamics_derivatives_theta_sparsity_in(casadi_int i);
-const casadi_int* a465_planar_inverse_dynamics_derivatives_theta_sparsity_out(casadi_int i);
-int a465_planar_inverse_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int a465_planar_inverse_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define a465_planar_inverse_dynamics_derivatives_theta_SZ_ARG 4
-#define a465_planar_inverse_dynamics_derivatives_theta_SZ_RES 2
-#define a465_planar_inverse_dynamics_derivatives_theta_SZ_IW 0
-#define a465_planar_inverse_dynamics_derivatives_theta_SZ_W 0
-int a465_planar_forward_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int a465_planar_forward_dynamics_derivatives_checkout(void);
-void a465_planar_forward_dynamics_derivatives_release(int mem);
-void a465_planar_forward_dynamics_derivatives_incref(void);
-void a465_planar_forward_dynamics_derivatives_decref(void);
-casadi_int a465_planar_forward_dynamics_derivatives_n_in(void);
-casadi_int a465_planar_forward_dynamics_derivatives_n_out(void);
-casadi_real a465_planar_forward_dynamics_derivatives_default_in(casadi_int i);
-const char* a465_planar_forward_dynamics_derivatives_name_in(casadi_int i);
-const char* a465_planar_forward_dynamics_derivatives_name_out(casadi_int i);
-const casadi_int* a465_planar_forward_dynamics_derivatives_sparsity_in(casadi_int i);
-const casadi_int* a465_planar_forward_dynamics_derivatives_sparsity_out(casadi_int i);
-int a465_planar_forward_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int a465_planar_forward_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define a465_planar_forward_dynamics_derivatives_SZ_ARG 4
-#define a465_planar_forward_dynamics_derivatives_SZ_RES 3
-#define a465_planar_forward_dynamics_derivatives_SZ_IW 0
-#define a465_planar_forward_dynamics_derivatives_SZ_W 0
-int a465_planar_forward_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int a465_planar_forward_dynamics_derivatives_theta_checkout(void);
-void a465_planar_forward_dynamics_derivatives_theta_release(int mem);
-void a465_planar_forward_dynamics_derivatives_theta_incref(void);
-void a465_planar_forward_dynamics_derivatives_theta_decref(void);
-casadi_int a465_planar_forward_dynamics_derivatives_theta_n_in(void);
-casadi_int a465_planar_forward_dynamics_derivatives_theta_n_out(void);
-casadi_real a465_planar_forward_dynamics_derivatives_theta_default_in(casadi_int i);
-const char* a465_planar_forward_dynamics_derivatives_theta_name_in(casadi_int i);
-const char* a465_planar_forward_dynamics_derivatives_theta_name_out(casadi_int i);
-const casadi_int* a465_planar_forward_dynamics_derivatives_theta_sparsity_in(casadi_int i);
-const casadi_int* a465_planar_forward_dynamics_derivatives_theta_sparsity_out(casadi_int i);
-int a465_planar_forward_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int a465_planar_forward_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define a465_planar_forward_dynamics_derivatives_theta_SZ_ARG 4
-#define a465_planar_forward_dynamics_derivatives_theta_SZ_RES 3
-#define a465_planar_forward_dynamics_derivatives_theta_SZ_IW 0
-#define a465_planar_forward_dynamics_derivatives_theta_SZ_W 0
 int a465_planar_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int a465_planar_image_checkout(void);
 void a465_planar_image_release(int mem);

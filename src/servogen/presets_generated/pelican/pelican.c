@@ -14,10 +14,6 @@
  *   pelican_base_parameters: pi[12x1] -> theta[8x1]
  *   pelican_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[8x1] -> tau[2x1]
  *   pelican_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[8x1] -> qdd[2x1]
- *   pelican_inverse_dynamics_derivatives: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   pelican_inverse_dynamics_derivatives_theta: q[2x1], qd[2x1], qdd[2x1], theta[8x1] -> dtau_dq[2x2], dtau_dqd[2x2]
- *   pelican_forward_dynamics_derivatives: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
- *   pelican_forward_dynamics_derivatives_theta: q[2x1], qd[2x1], tau[2x1], theta[8x1] -> dqdd_dq[2x2], dqdd_dqd[2x2], dqdd_dtau[2x2]
  *   pelican_image: q[2x1], cam[8x1] -> y[2x1]
  *   pelican_image_jacobian: q[2x1], cam[8x1] -> J_img[2x2]
  *   pelican_inertia_y: q[2x1], pi[12x1], cam[8x1] -> H_y[2x2]
@@ -169,10 +165,6 @@ SERVOGEN_INLINE double servogen_cos(double x) {
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f20 CASADI_PREFIX(f20)
-#define casadi_f21 CASADI_PREFIX(f21)
-#define casadi_f22 CASADI_PREFIX(f22)
-#define casadi_f23 CASADI_PREFIX(f23)
-#define casadi_f24 CASADI_PREFIX(f24)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -2004,979 +1996,8 @@ CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_work_bytes(casadi_int *s
   return 0;
 }
 
-/* pelican_inverse_dynamics_derivatives:(q[2],qd[2],qdd[2],pi[12])->(dtau_dq[2x2],dtau_dqd[2x2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : pelican_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : pelican_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  a00=-9.8100000000000005e+00;
-  a01=in3[2];
-  a02=in3[0];
-  a01=(a01*a02);
-  a00=(a00*a01);
-  a01=in0[0];
-  a03=servogen_cos(a01);
-  a00=(a00*a03);
-  a04=9.8100000000000005e+00;
-  a05=2.6000000000000001e-01;
-  a06=in3[6];
-  a07=(a05*a06);
-  a08=in3[1];
-  a08=(a08*a02);
-  a07=(a07+a08);
-  a07=(a04*a07);
-  a01=servogen_sin(a01);
-  a07=(a07*a01);
-  a00=(a00-a07);
-  a07=in3[7];
-  a07=(a07*a06);
-  a08=in0[1];
-  a02=servogen_cos(a08);
-  a01=(a04*a01);
-  a09=(a02*a01);
-  a08=servogen_sin(a08);
-  a04=(a04*a03);
-  a03=(a08*a04);
-  a09=(a09+a03);
-  a09=(a07*a09);
-  a03=in3[8];
-  a03=(a03*a06);
-  a06=(a02*a04);
-  a10=(a08*a01);
-  a06=(a06-a10);
-  a06=(a03*a06);
-  a09=(a09+a06);
-  a00=(a00-a09);
-  if (res[0]!=0) res[0][0]=a00;
-  a09=(-a09);
-  if (res[0]!=0) res[0][1]=a09;
-  a09=in2[0];
-  a00=(a05*a09);
-  a00=(a00+a04);
-  a04=(a00*a08);
-  a06=-2.6000000000000001e-01;
-  a10=in1[0];
-  a11=casadi_sq(a10);
-  a06=(a06*a11);
-  a06=(a06+a01);
-  a01=(a06*a02);
-  a04=(a04+a01);
-  a04=(a07*a04);
-  a00=(a00*a02);
-  a06=(a06*a08);
-  a00=(a00-a06);
-  a00=(a03*a00);
-  a04=(a04+a00);
-  a00=in2[1];
-  a09=(a09+a00);
-  a00=(a07*a09);
-  a06=in1[1];
-  a06=(a10+a06);
-  a01=(a03*a06);
-  a11=(a06*a01);
-  a00=(a00-a11);
-  a00=(a00*a08);
-  a09=(a03*a09);
-  a11=(a07*a06);
-  a06=(a06*a11);
-  a09=(a09+a06);
-  a09=(a09*a02);
-  a00=(a00+a09);
-  a00=(a05*a00);
-  a00=(a04+a00);
-  a00=(-a00);
-  if (res[0]!=0) res[0][2]=a00;
-  a04=(-a04);
-  if (res[0]!=0) res[0][3]=a04;
-  a04=in3[4];
-  a00=-5.2000000000000002e-01;
-  a00=(a00*a10);
-  a10=(a08*a00);
-  a07=(a07*a10);
-  a00=(a02*a00);
-  a03=(a03*a00);
-  a07=(a07+a03);
-  a01=(2.*a01);
-  a02=(a02*a01);
-  a11=(2.*a11);
-  a08=(a08*a11);
-  a02=(a02+a08);
-  a05=(a05*a02);
-  a02=(a07+a05);
-  a04=(a04-a02);
-  if (res[1]!=0) res[1][0]=a04;
-  a07=(-a07);
-  if (res[1]!=0) res[1][1]=a07;
-  a05=(-a05);
-  if (res[1]!=0) res[1][2]=a05;
-  a05=in3[10];
-  if (res[1]!=0) res[1][3]=a05;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_derivatives_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_derivatives_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real pelican_inverse_dynamics_derivatives_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_derivatives_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "qdd";
-    case 3: return "pi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_derivatives_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dtau_dq";
-    case 1: return "dtau_dqd";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_derivatives_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_derivatives_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pelican_inverse_dynamics_derivatives_theta:(q[2],qd[2],qdd[2],theta[8])->(dtau_dq[2x2],dtau_dqd[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : pelican_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : pelican_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  a00=-9.8100000000000005e+00;
-  a01=in3[2];
-  a00=(a00*a01);
-  a01=in0[0];
-  a02=servogen_cos(a01);
-  a00=(a00*a02);
-  a03=9.8100000000000005e+00;
-  a04=in3[1];
-  a04=(a03*a04);
-  a01=servogen_sin(a01);
-  a04=(a04*a01);
-  a00=(a00-a04);
-  a04=in3[5];
-  a05=in0[1];
-  a06=servogen_cos(a05);
-  a01=(a03*a01);
-  a07=(a06*a01);
-  a05=servogen_sin(a05);
-  a03=(a03*a02);
-  a02=(a05*a03);
-  a07=(a07+a02);
-  a07=(a04*a07);
-  a02=in3[6];
-  a08=(a06*a03);
-  a09=(a05*a01);
-  a08=(a08-a09);
-  a08=(a02*a08);
-  a07=(a07+a08);
-  a00=(a00-a07);
-  if (res[0]!=0) res[0][0]=a00;
-  a07=(-a07);
-  if (res[0]!=0) res[0][1]=a07;
-  a07=2.6000000000000001e-01;
-  a00=in2[0];
-  a08=(a07*a00);
-  a08=(a08+a03);
-  a03=(a08*a05);
-  a09=-2.6000000000000001e-01;
-  a10=in1[0];
-  a11=casadi_sq(a10);
-  a09=(a09*a11);
-  a09=(a09+a01);
-  a01=(a09*a06);
-  a03=(a03+a01);
-  a03=(a04*a03);
-  a08=(a08*a06);
-  a09=(a09*a05);
-  a08=(a08-a09);
-  a08=(a02*a08);
-  a03=(a03+a08);
-  a08=in2[1];
-  a00=(a00+a08);
-  a08=(a04*a00);
-  a09=in1[1];
-  a09=(a10+a09);
-  a01=(a02*a09);
-  a11=(a09*a01);
-  a08=(a08-a11);
-  a08=(a08*a05);
-  a00=(a02*a00);
-  a11=(a04*a09);
-  a09=(a09*a11);
-  a00=(a00+a09);
-  a00=(a00*a06);
-  a08=(a08+a00);
-  a08=(a07*a08);
-  a08=(a03+a08);
-  a08=(-a08);
-  if (res[0]!=0) res[0][2]=a08;
-  a03=(-a03);
-  if (res[0]!=0) res[0][3]=a03;
-  a03=in3[3];
-  a08=-5.2000000000000002e-01;
-  a08=(a08*a10);
-  a10=(a05*a08);
-  a04=(a04*a10);
-  a08=(a06*a08);
-  a02=(a02*a08);
-  a04=(a04+a02);
-  a01=(2.*a01);
-  a06=(a06*a01);
-  a11=(2.*a11);
-  a05=(a05*a11);
-  a06=(a06+a05);
-  a07=(a07*a06);
-  a06=(a04+a07);
-  a03=(a03-a06);
-  if (res[1]!=0) res[1][0]=a03;
-  a04=(-a04);
-  if (res[1]!=0) res[1][1]=a04;
-  a07=(-a07);
-  if (res[1]!=0) res[1][2]=a07;
-  a07=in3[7];
-  if (res[1]!=0) res[1][3]=a07;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f13(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_theta_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_theta_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_theta_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pelican_inverse_dynamics_derivatives_theta_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_derivatives_theta_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_inverse_dynamics_derivatives_theta_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real pelican_inverse_dynamics_derivatives_theta_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_derivatives_theta_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "qdd";
-    case 3: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_inverse_dynamics_derivatives_theta_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dtau_dq";
-    case 1: return "dtau_dqd";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_derivatives_theta_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_inverse_dynamics_derivatives_theta_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pelican_forward_dynamics_derivatives:(q[2],qd[2],tau[2],pi[12])->(dqdd_dq[2x2],dqdd_dqd[2x2],dqdd_dtau[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : pelican_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : pelican_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
-  a00=in3[3];
-  a01=6.7599999999999993e-02;
-  a02=in3[6];
-  a01=(a01*a02);
-  a00=(a00+a01);
-  a01=in3[0];
-  a03=in3[1];
-  a04=casadi_sq(a03);
-  a04=(a01*a04);
-  a00=(a00+a04);
-  a04=in3[2];
-  a05=casadi_sq(a04);
-  a05=(a01*a05);
-  a00=(a00+a05);
-  a05=in3[9];
-  a06=in3[7];
-  a07=casadi_sq(a06);
-  a07=(a02*a07);
-  a05=(a05+a07);
-  a07=in3[8];
-  a08=casadi_sq(a07);
-  a08=(a02*a08);
-  a05=(a05+a08);
-  a08=5.2000000000000002e-01;
-  a06=(a06*a02);
-  a09=in0[1];
-  a10=servogen_cos(a09);
-  a11=(a06*a10);
-  a07=(a07*a02);
-  a09=servogen_sin(a09);
-  a12=(a07*a09);
-  a11=(a11-a12);
-  a08=(a08*a11);
-  a08=(a05+a08);
-  a00=(a00+a08);
-  a08=(1./a00);
-  a12=2.6000000000000001e-01;
-  a11=(a12*a11);
-  a11=(a05+a11);
-  a13=-1.;
-  a00=(a13/a00);
-  a14=(a11*a00);
-  a11=(a14*a11);
-  a05=(a05+a11);
-  a13=(a13/a05);
-  a11=(a14*a13);
-  a15=(a14*a11);
-  a08=(a08-a15);
-  a15=-9.8100000000000005e+00;
-  a04=(a04*a01);
-  a15=(a15*a04);
-  a04=in0[0];
-  a16=servogen_cos(a04);
-  a17=(a15*a16);
-  a18=9.8100000000000005e+00;
-  a02=(a12*a02);
-  a03=(a03*a01);
-  a02=(a02+a03);
-  a02=(a18*a02);
-  a04=servogen_sin(a04);
-  a03=(a02*a04);
-  a17=(a17-a03);
-  a03=(a18*a04);
-  a01=(a10*a03);
-  a18=(a18*a16);
-  a19=(a09*a18);
-  a01=(a01+a19);
-  a01=(a06*a01);
-  a20=(a10*a18);
-  a21=(a09*a03);
-  a21=(a20-a21);
-  a21=(a07*a21);
-  a01=(a01+a21);
-  a17=(a17-a01);
-  a21=(a08*a17);
-  a22=(a11*a01);
-  a21=(a21+a22);
-  a21=(-a21);
-  if (res[0]!=0) res[0][0]=a21;
-  a17=(a11*a17);
-  a01=(a01*a13);
-  a17=(a17-a01);
-  if (res[0]!=0) res[0][1]=a17;
-  a17=in2[0];
-  a15=(a15*a04);
-  a02=(a02*a16);
-  a15=(a15+a02);
-  a02=-2.6000000000000001e-01;
-  a16=in1[0];
-  a04=casadi_sq(a16);
-  a02=(a02*a04);
-  a02=(a02+a03);
-  a03=(a09*a02);
-  a20=(a20-a03);
-  a20=(a06*a20);
-  a03=(a10*a02);
-  a03=(a03+a19);
-  a03=(a07*a03);
-  a20=(a20-a03);
-  a03=in1[1];
-  a19=(a16+a03);
-  a04=(a07*a19);
-  a04=(a19*a04);
-  a01=(a10*a04);
-  a21=(a06*a19);
-  a19=(a19*a21);
-  a21=(a09*a19);
-  a01=(a01+a21);
-  a01=(a12*a01);
-  a01=(a20-a01);
-  a15=(a15+a01);
-  a01=in3[4];
-  a21=(a01*a16);
-  a15=(a15+a21);
-  a17=(a17-a15);
-  a00=(a17*a00);
-  a15=in2[1];
-  a21=in3[10];
-  a22=(a21*a03);
-  a20=(a20+a22);
-  a15=(a15-a20);
-  a17=(a14*a17);
-  a15=(a15+a17);
-  a15=(a15*a13);
-  a14=(a14*a15);
-  a00=(a00+a14);
-  a14=(a12*a00);
-  a18=(a18-a14);
-  a14=(a18*a09);
-  a17=(a02*a10);
-  a14=(a14+a17);
-  a14=(a06*a14);
-  a18=(a18*a10);
-  a02=(a02*a09);
-  a18=(a18-a02);
-  a18=(a07*a18);
-  a14=(a14+a18);
-  a00=(a00+a15);
-  a15=(a07*a00);
-  a19=(a19-a15);
-  a19=(a19*a10);
-  a00=(a06*a00);
-  a00=(a00+a04);
-  a00=(a00*a09);
-  a19=(a19-a00);
-  a19=(a12*a19);
-  a19=(a14+a19);
-  a00=(a08*a19);
-  a04=(a11*a14);
-  a00=(a00-a04);
-  if (res[0]!=0) res[0][2]=a00;
-  a14=(a14*a13);
-  a19=(a11*a19);
-  a14=(a14+a19);
-  a14=(-a14);
-  if (res[0]!=0) res[0][3]=a14;
-  a14=-5.2000000000000002e-01;
-  a14=(a14*a16);
-  a19=(a09*a14);
-  a19=(a06*a19);
-  a14=(a10*a14);
-  a14=(a07*a14);
-  a19=(a19+a14);
-  a16=(a16+a03);
-  a07=(a07*a16);
-  a07=(2.*a07);
-  a10=(a10*a07);
-  a06=(a06*a16);
-  a06=(2.*a06);
-  a09=(a09*a06);
-  a10=(a10+a09);
-  a12=(a12*a10);
-  a10=(a19+a12);
-  a01=(a01-a10);
-  a10=(a08*a01);
-  a09=(a11*a19);
-  a10=(a10+a09);
-  a10=(-a10);
-  if (res[1]!=0) res[1][0]=a10;
-  a01=(a11*a01);
-  a19=(a19*a13);
-  a01=(a01-a19);
-  if (res[1]!=0) res[1][1]=a01;
-  a01=(a08*a12);
-  a19=(a11*a21);
-  a01=(a01+a19);
-  if (res[1]!=0) res[1][2]=a01;
-  a12=(a11*a12);
-  a21=(a21*a13);
-  a12=(a12-a21);
-  a12=(-a12);
-  if (res[1]!=0) res[1][3]=a12;
-  if (res[2]!=0) res[2][0]=a08;
-  a11=(-a11);
-  if (res[2]!=0) res[2][1]=a11;
-  if (res[2]!=0) res[2][2]=a11;
-  a05=(1./a05);
-  if (res[2]!=0) res[2][3]=a05;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f14(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_derivatives_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_derivatives_n_out(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_real pelican_forward_dynamics_derivatives_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_derivatives_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "tau";
-    case 3: return "pi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_derivatives_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dqdd_dq";
-    case 1: return "dqdd_dqd";
-    case 2: return "dqdd_dtau";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_derivatives_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_derivatives_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* pelican_forward_dynamics_derivatives_theta:(q[2],qd[2],tau[2],theta[8])->(dqdd_dq[2x2],dqdd_dqd[2x2],dqdd_dtau[2x2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
-  const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
-  const casadi_real* in2 = arg[2] ? arg[2] : pelican_zeros;
-  const casadi_real* in3 = arg[3] ? arg[3] : pelican_zeros;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
-  a00=in3[0];
-  a01=in3[4];
-  a02=5.2000000000000002e-01;
-  a03=in3[5];
-  a04=in0[1];
-  a05=servogen_cos(a04);
-  a06=(a03*a05);
-  a07=in3[6];
-  a04=servogen_sin(a04);
-  a08=(a07*a04);
-  a06=(a06-a08);
-  a02=(a02*a06);
-  a02=(a01+a02);
-  a00=(a00+a02);
-  a02=(1./a00);
-  a08=2.6000000000000001e-01;
-  a06=(a08*a06);
-  a06=(a01+a06);
-  a09=-1.;
-  a00=(a09/a00);
-  a10=(a06*a00);
-  a06=(a10*a06);
-  a01=(a01+a06);
-  a09=(a09/a01);
-  a06=(a10*a09);
-  a11=(a10*a06);
-  a02=(a02-a11);
-  a11=-9.8100000000000005e+00;
-  a12=in3[2];
-  a11=(a11*a12);
-  a12=in0[0];
-  a13=servogen_cos(a12);
-  a14=(a11*a13);
-  a15=9.8100000000000005e+00;
-  a16=in3[1];
-  a16=(a15*a16);
-  a12=servogen_sin(a12);
-  a17=(a16*a12);
-  a14=(a14-a17);
-  a17=(a15*a12);
-  a18=(a05*a17);
-  a15=(a15*a13);
-  a19=(a04*a15);
-  a18=(a18+a19);
-  a18=(a03*a18);
-  a20=(a05*a15);
-  a21=(a04*a17);
-  a21=(a20-a21);
-  a21=(a07*a21);
-  a18=(a18+a21);
-  a14=(a14-a18);
-  a21=(a02*a14);
-  a22=(a06*a18);
-  a21=(a21+a22);
-  a21=(-a21);
-  if (res[0]!=0) res[0][0]=a21;
-  a14=(a06*a14);
-  a18=(a18*a09);
-  a14=(a14-a18);
-  if (res[0]!=0) res[0][1]=a14;
-  a14=in2[0];
-  a11=(a11*a12);
-  a16=(a16*a13);
-  a11=(a11+a16);
-  a16=-2.6000000000000001e-01;
-  a13=in1[0];
-  a12=casadi_sq(a13);
-  a16=(a16*a12);
-  a16=(a16+a17);
-  a17=(a04*a16);
-  a20=(a20-a17);
-  a20=(a03*a20);
-  a17=(a05*a16);
-  a17=(a17+a19);
-  a17=(a07*a17);
-  a20=(a20-a17);
-  a17=in1[1];
-  a19=(a13+a17);
-  a12=(a07*a19);
-  a12=(a19*a12);
-  a18=(a05*a12);
-  a21=(a03*a19);
-  a19=(a19*a21);
-  a21=(a04*a19);
-  a18=(a18+a21);
-  a18=(a08*a18);
-  a18=(a20-a18);
-  a11=(a11+a18);
-  a18=in3[3];
-  a21=(a18*a13);
-  a11=(a11+a21);
-  a14=(a14-a11);
-  a00=(a14*a00);
-  a11=in2[1];
-  a21=in3[7];
-  a22=(a21*a17);
-  a20=(a20+a22);
-  a11=(a11-a20);
-  a14=(a10*a14);
-  a11=(a11+a14);
-  a11=(a11*a09);
-  a10=(a10*a11);
-  a00=(a00+a10);
-  a10=(a08*a00);
-  a15=(a15-a10);
-  a10=(a15*a04);
-  a14=(a16*a05);
-  a10=(a10+a14);
-  a10=(a03*a10);
-  a15=(a15*a05);
-  a16=(a16*a04);
-  a15=(a15-a16);
-  a15=(a07*a15);
-  a10=(a10+a15);
-  a00=(a00+a11);
-  a11=(a07*a00);
-  a19=(a19-a11);
-  a19=(a19*a05);
-  a00=(a03*a00);
-  a00=(a00+a12);
-  a00=(a00*a04);
-  a19=(a19-a00);
-  a19=(a08*a19);
-  a19=(a10+a19);
-  a00=(a02*a19);
-  a12=(a06*a10);
-  a00=(a00-a12);
-  if (res[0]!=0) res[0][2]=a00;
-  a10=(a10*a09);
-  a19=(a06*a19);
-  a10=(a10+a19);
-  a10=(-a10);
-  if (res[0]!=0) res[0][3]=a10;
-  a10=-5.2000000000000002e-01;
-  a10=(a10*a13);
-  a19=(a04*a10);
-  a19=(a03*a19);
-  a10=(a05*a10);
-  a10=(a07*a10);
-  a19=(a19+a10);
-  a13=(a13+a17);
-  a07=(a07*a13);
-  a07=(2.*a07);
-  a05=(a05*a07);
-  a03=(a03*a13);
-  a03=(2.*a03);
-  a04=(a04*a03);
-  a05=(a05+a04);
-  a08=(a08*a05);
-  a05=(a19+a08);
-  a18=(a18-a05);
-  a05=(a02*a18);
-  a04=(a06*a19);
-  a05=(a05+a04);
-  a05=(-a05);
-  if (res[1]!=0) res[1][0]=a05;
-  a18=(a06*a18);
-  a19=(a19*a09);
-  a18=(a18-a19);
-  if (res[1]!=0) res[1][1]=a18;
-  a18=(a02*a08);
-  a19=(a06*a21);
-  a18=(a18+a19);
-  if (res[1]!=0) res[1][2]=a18;
-  a08=(a06*a08);
-  a21=(a21*a09);
-  a08=(a08-a21);
-  a08=(-a08);
-  if (res[1]!=0) res[1][3]=a08;
-  if (res[2]!=0) res[2][0]=a02;
-  a06=(-a06);
-  if (res[2]!=0) res[2][1]=a06;
-  if (res[2]!=0) res[2][2]=a06;
-  a01=(1./a01);
-  if (res[2]!=0) res[2][3]=a01;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f15(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_theta_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_theta_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_theta_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void pelican_forward_dynamics_derivatives_theta_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_derivatives_theta_n_in(void) { return 4;}
-
-CASADI_SYMBOL_EXPORT casadi_int pelican_forward_dynamics_derivatives_theta_n_out(void) { return 3;}
-
-CASADI_SYMBOL_EXPORT casadi_real pelican_forward_dynamics_derivatives_theta_default_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_derivatives_theta_name_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "q";
-    case 1: return "qd";
-    case 2: return "tau";
-    case 3: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* pelican_forward_dynamics_derivatives_theta_name_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return "dqdd_dq";
-    case 1: return "dqdd_dqd";
-    case 2: return "dqdd_dtau";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_derivatives_theta_sparsity_in(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* pelican_forward_dynamics_derivatives_theta_sparsity_out(casadi_int i) {
-  (void)i;
-  switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_theta_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_derivatives_theta_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* pelican_image:(q[2],cam[8])->(y[2]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3031,7 +2052,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_checkout(void) {
@@ -3112,7 +2133,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* pelican_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3176,7 +2197,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian_checkout(void) {
@@ -3257,7 +2278,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work_bytes(casadi_int *sz_arg, c
 }
 
 /* pelican_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3409,7 +2430,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y_checkout(void) {
@@ -3492,7 +2513,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3753,7 +2774,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y_checkout(void) {
@@ -3838,7 +2859,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* pelican_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3950,7 +2971,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y_checkout(void) {
@@ -4033,7 +3054,7 @@ CASADI_SYMBOL_EXPORT int pelican_damping_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -4135,7 +3156,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y_checkout(void) {
@@ -4218,7 +3239,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x8]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -4485,7 +3506,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y_checkout(void) {
@@ -4570,7 +3591,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_y_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* pelican_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x8]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -4727,7 +3748,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_checkout(void) {
@@ -4810,7 +3831,7 @@ CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work_bytes(casadi_int *sz_
 }
 
 /* pelican_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x8]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -5229,7 +4250,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_checkout(void) {
