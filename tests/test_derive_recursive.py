@@ -340,8 +340,9 @@ def _gcc():
 
 
 @pytest.mark.parametrize("name", ["a465_planar", "pelican", "puma560"])
-def test_generated_c_compiles_warning_free(name, tmp_path):
-    c = REPO / "src" / "servogen" / "presets_generated" / name / f"{name}.c"
+@pytest.mark.parametrize("part", ["", "_derivatives"])
+def test_generated_c_compiles_warning_free(name, part, tmp_path):
+    c = REPO / "src" / "servogen" / "presets_generated" / name / f"{name}{part}.c"
     cmd = [_gcc(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-c", str(c), "-o",
            str(tmp_path / "x.o")]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
