@@ -725,6 +725,17 @@ NOTES = [
     "- *operation counts*: the arithmetic instructions of one SX function (input, output and "
     "constant loads left out — on that count SymPyBotics' `tau` has about the 921 operations "
     "the target was set against); the full `n_instructions` with dense outputs is in section 6.",
+    "- *native against Pinocchio* (issue 25, section 12): one program, the same states, "
+    "rounds interleaved, ratios of the fastest deciles. servogen's functions are the "
+    "unrolled recursions with the arm's numbers folded in; Pinocchio's are its generic "
+    "algorithms over the joint variant. The derivatives are forward-mode AD of the "
+    "recursion in the base parameters (`export/derivatives.py`), whose cost grows with "
+    "the joints and with dense fixed rotations: the UR5's axes are exact multiples of "
+    "pi/2 (4,637 operations, 5.3x its `inverse_dynamics`), the iiwa's URDF angles are "
+    "not (9,148, 8.2x), against Pinocchio's analytical world-frame algorithms at about "
+    "3.5x its `rnea`. `computeRNEADerivatives` also fills `M`; servogen's `inertia` is a "
+    "call of its own. The program compiles for minutes: Pinocchio's algorithms are "
+    "instantiated in it, -O3 (its faster variant here).",
     "- *runtime step*: the `Controller` evaluates the one law graph through one buffer "
     "call; interpreted (`compile=False`) that call is ~13 µs of CasADi's SX interpreter, "
     "compiled (`compile=True`, the default when a C compiler is found) ~1 µs of C, and the "

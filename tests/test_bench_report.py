@@ -3,7 +3,8 @@ the script sections 7-11 carry their scripts' tables under their headings with t
 the targets table takes its numbers from the scripts' JSON, a failed script shows its last
 stderr lines, and a section that was not run says so. The saved file joins two real runs,
 ``run.py --sections 2 7 8 9 10 11 --quick --json`` and ``run.py --sections 1 3 4 5 --no-puma
---json`` (tests/data/bench_results_quick.json); no timing is asserted."""
+--json`` (tests/data/bench_results_quick.json), and section 12 from ``run.py --sections 12
+--json`` (the iiwa's URDF from ``$SERVOGEN_IIWA_URDF``); no timing is asserted."""
 
 from __future__ import annotations
 
