@@ -3,7 +3,8 @@ the script sections 7-11 carry their scripts' tables under their headings with t
 the targets table takes its numbers from the scripts' JSON, a failed script shows its last
 stderr lines, and a section that was not run says so. The saved file joins two real runs,
 ``run.py --sections 2 7 8 9 10 11 --quick --json`` and ``run.py --sections 1 3 4 5 --no-puma
---json`` (tests/data/bench_results_quick.json); no timing is asserted."""
+--json`` (tests/data/bench_results_quick.json), and section 12 from ``run.py --sections 12
+--json`` (the iiwa's URDF from ``$SERVOGEN_IIWA_URDF``); no timing is asserted."""
 
 from __future__ import annotations
 
@@ -124,3 +125,21 @@ def test_a_script_that_fails_is_captured_not_raised(tmp_path, monkeypatch):
     assert any("no_such_script.py" in ln for ln in r["stderr_tail"])
     md = "\n".join(run.section_script_markdown(11, r))
     assert "**Failed**" in md and "no_such_script.py" in md
+
+
+def test_native_targets_take_every_function_and_arm(tmp_path, saved):
+    """Issue 25: one target row per function, each arm's p10 ratio in it, met only when
+    every arm is at most 0.3x Pinocchio's time."""
+    rows = targets(report(tmp_path, saved))["25"]
+    summary = saved["results"]["native_pinocchio"]["data"]["summary"]
+    functions = sorted({r["function"] for r in summary})
+    assert len(rows) == len(functions) == 8
+    for fn in functions:
+        arms = [r for r in summary if r["function"] == fn]
+        row = next(x for x in rows if f"`{fn}` native" in x)
+        assert all(f"{r['robot']} {r['ratio_p10']:.2f}×" in row for r in arms)
+        assert row.endswith("| yes |") == all(r["ratio_p10"] <= 0.3 for r in arms)
+    broken = copy.deepcopy(saved)
+    del broken["results"]["native_pinocchio"]
+    assert targets(report(tmp_path, broken))["25"] == [
+        "| 25 | every function native vs Pinocchio (p10) | ≤ 0.3× | not run | — |"]

@@ -32,12 +32,18 @@ from servogen._version import __version__ as servogen_version
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.codegen.c_code import c_identifier, c_symbol, compile_shared, generate_c
 from servogen.errors import CompilerError, OutputError
-from servogen.model.functions import SIGNATURE, build_functions
+from servogen.model.functions import SIGNATURE, SIGNATURES, build_functions
 from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
 GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
+DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
+
+
+def derivatives_stem(robot: str) -> str:
+    """The C file (and helper prefix) of a robot's derivative functions."""
+    return f"{c_identifier(robot)}_derivatives"
 
 
 @dataclass
@@ -158,6 +164,8 @@ def _manifest(robot, model, funcs, key, command) -> dict:
             "c_symbol": c_symbol(robot.name, name),
             "inputs": [{"name": f.name_in(i), "shape": [f.size1_in(i), f.size2_in(i)]} for i in range(f.n_in())],
             "outputs": [{"name": f.name_out(i), "shape": [f.size1_out(i), f.size2_out(i)]} for i in range(f.n_out())],
+            "c_file": (derivatives_stem(robot.name) if name in DERIVATIVE_FUNCTIONS
+                       else c_identifier(robot.name)) + ".c",
             "n_instructions": int(f.n_instructions()),
             "n_nodes": int(f.n_nodes()),
         }
@@ -366,7 +374,12 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
                 f.save(str(tmp / f"{name}.casadi"))
             info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest(),
                     "regenerate": f"`{command}`" + (" (or `make generate`)" if preset else "")}
-            generate_c(funcs, robot.name, tmp, info)
+            # the derivatives (issue 25) in a C file of their own, compiled when first used:
+            # they are most of the code, and the other functions should not wait for them
+            deriv = {k: f for k, f in funcs.items() if k in DERIVATIVE_FUNCTIONS}
+            generate_c({k: f for k, f in funcs.items() if k not in deriv}, robot.name, tmp, info)
+            if deriv:
+                generate_c(deriv, robot.name, tmp, info, stem=derivatives_stem(robot.name))
             (tmp / "manifest.json").write_text(manifest_text)
             (tmp / "README.md").write_text(
                 f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
@@ -377,6 +390,8 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
                 "`casadi.Function.load`)\n"
                 f"- `{c_identifier(robot.name)}.c`, `{c_identifier(robot.name)}.h`: C code, "
                 f"symbols `{c_identifier(robot.name)}_<function>`\n"
+                f"- `{derivatives_stem(robot.name)}.c`, `{derivatives_stem(robot.name)}.h`: the "
+                "derivative functions' C (same symbol names; compiled when first used)\n"
                 "- `manifest.json`: signatures, operation counts, parameter layouts, base "
                 "parameters\n"
             )
