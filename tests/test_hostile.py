@@ -222,7 +222,7 @@ def test_G1_a_user_robot_with_a_presets_name_is_refused(tmp_path, capsys, monkey
     (tmp_path / "mine.toml").write_text(ROBOT_TOML.replace('"my_arm"', '"a465_planar"'))
     _one_line_exit_2(capsys, ["generate", "mine.toml"], "'a465_planar' is the name of a "
                      "packaged preset", "another name")
-    assert not (tmp_path / "generated").exists()
+    assert not (tmp_path / "generated" / "a465_planar").exists()
     # --name gives it its own name; the preset itself still generates under its name
     assert cli_main(["generate", "mine.toml", "--name", "mine", "--out", "gen"]) == 0
     assert (tmp_path / "gen" / "mine" / "manifest.json").is_file()

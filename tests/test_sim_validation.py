@@ -119,7 +119,7 @@ def test_binary_and_malformed_files(tmp_path):
     with pytest.raises(ScenarioError, match="not a UTF-8 text file"):
         load_scenario(f)
     f.write_text("duration = = 3\n")
-    with pytest.raises(ScenarioError, match="invalid TOML"):
+    with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario(f)
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "none.toml")
