@@ -89,6 +89,7 @@ def _files(d: Path) -> set[str]:
 def test_wheel_in_a_fresh_venv_from_an_empty_folder(tmp_path):
     src = tmp_path / "src_copy"
     shutil.copytree(REPO / "src", src / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copytree(REPO / "generated", src / "generated", ignore=shutil.ignore_patterns("__pycache__"))
     for f in ("pyproject.toml", "README.md"):
         shutil.copy(REPO / f, src / f)
     dist = tmp_path / "dist"

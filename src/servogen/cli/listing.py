@@ -42,7 +42,8 @@ def catalog():
         d = Path(str(resources.files(pkg) / sub))
         return sorted(d.glob("*.toml")) if d.is_dir() else []
 
-    by_name = lambda paths: sorted(paths, key=lambda p: p.stem)  # paper-circle first
+    # the paper's scenarios first (paper-circle leading), then the other laws' by name
+    by_name = lambda paths: sorted(paths, key=lambda p: (not p.stem.startswith("paper-"), p.stem))
     return {"presets": [(p.stem, _summary(p)) for p in folder("servogen.robots", "presets")],
             "laws": _laws(),
             "scenarios": [(p.stem, _summary(p)) for p in by_name(scenario_dir().glob("*.toml"))],

@@ -41,12 +41,10 @@ def run_sweep(args, stream=None):
     from servogen.sweep.results import read_sweep_json
     from servogen.sweep.run import sweep
     from servogen.sweep.spec import load_sweep
-    from servogen.util.atomic import writable_folder
 
     stream = stream or sys.stdout
     spec = load_sweep(args.spec)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
-    writable_folder(out)
     with interruptible() as stop:  # Ctrl-C, SIGTERM: the rows so far kept, one line
         df = sweep(spec, out=out, resume=args.resume, workers=args.workers,
                    scheduler=args.scheduler, progress=False if args.no_progress else None,

@@ -174,8 +174,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
     def finish(name, i, o, names_in, names_out):
         o = [ca.densify(e) for e in o]
-        if cse:
-            o = [ca.cse(e) for e in o]
+        if cse:  # across the outputs: a multi-output function computes sin q once
+            o = ca.cse(o)
         # a denominator shared by several divisions (the LDL^T pivots, the image model's
         # alpha_l and det J) inverted once (codegen/reciprocals.py)
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))

@@ -106,7 +106,13 @@ class LawScenario:
     """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``."""
 
     def __init__(self, data, source="<dict>"):
+        from servogen.control.laws import get_law
+
         self.data, self.source = data, source
+        try:
+            get_law(data.get("law"))  # an unknown law first: the likeliest mistake
+        except ScenarioError as e:
+            raise ScenarioError(f"{source}: {e}") from None
         try:
             self.model = LawScenarioModel.model_validate(data)
         except ValidationError as e:

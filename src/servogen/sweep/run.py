@@ -14,9 +14,10 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from servogen.errors import OutputError, StopRequested, SweepSpecError
+from servogen.errors import StopRequested, SweepSpecError
 from servogen.util.atomic import clean_stale
 from servogen.util.interrupt import interruptible
+from servogen.util.atomic import writable_folder
 from servogen.util.lock import folder_lock
 from servogen.util.progress import progress_bar
 
@@ -109,11 +110,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     bar = None
     own = interruptible() if stop is None else contextlib.nullcontext(stop)
     if out is not None:
-        out = Path(out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise OutputError(f"cannot create the sweep folder {out}: {e.strerror or e}") from None
+        out = writable_folder(Path(out))  # a file in the way, a read-only disk: one line
     lock = folder_lock(out, "servogen sweep") if out is not None else contextlib.nullcontext()
     with own as stop, lock:
         if out is not None:
