@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: help setup test test-fast demo generate notebooks bench clean
+.PHONY: help setup test test-fast lint demo generate notebooks bench clean
 .DEFAULT_GOAL := help
 
 ## List the targets (this message).
@@ -23,6 +23,10 @@ setup: $(STAMP)
 ## Run the whole test suite (slow closed-loop runs included), on both cores.
 test: $(STAMP)
 	$(PY) -m pytest -n 2 --durations=15
+
+## Lint the package (ruff: pyflakes, bugbear, import order; the rules in pyproject.toml).
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src
 
 ## The quick subset for development.
 test-fast: $(STAMP)

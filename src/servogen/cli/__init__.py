@@ -13,9 +13,8 @@ import argparse
 import errno
 import sys
 import traceback
-from pathlib import Path
 
-from servogen.errors import InputFileError, ServogenError
+from servogen.errors import ServogenError
 
 DESCRIPTION = """\
 servogen turns the mathematics of robot-control papers into fast, checked numeric code:

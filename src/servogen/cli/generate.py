@@ -24,8 +24,8 @@ def _command(target, args, robot) -> str:
 def _generate(args) -> int:
     from servogen.cli.targets import robot_from_target
     from servogen.model.generate import check_not_a_preset, generate
-    from servogen.robots.chain import Chain
     from servogen.robots import preset_names
+    from servogen.robots.chain import Chain
     from servogen.util.atomic import writable_folder
 
     targets = list(args.robots)

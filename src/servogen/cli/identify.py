@@ -22,9 +22,9 @@ def _excite(args) -> int:
 
 
 def _run_excite(args) -> int:
-    from servogen.model.loader import load
     from servogen.identify.excitation import design_excitation, write_excitation
     from servogen.identify.limits import resolve_limits
+    from servogen.model.loader import load
 
     model = load(args.robot)
     limits = resolve_limits(model, urdf=args.urdf, q_min=args.q_min, q_max=args.q_max,
@@ -94,8 +94,8 @@ def _identify(args) -> int:
 
 
 def _run_identify(args) -> int:
-    from servogen.model.loader import load
     from servogen.identify.pipeline import format_summary, identify, write_outputs
+    from servogen.model.loader import load
 
     model = load(args.robot)
     res = identify(model, args.data, method=args.method, friction=args.friction, v_s=args.v_s,

@@ -18,10 +18,10 @@ import contextlib
 import sys
 from pathlib import Path
 
-from servogen.errors import OutputError, ServogenError
+from servogen.errors import ServogenError
 from servogen.util.atomic import file_set, writable_folder, write_text
-from servogen.util.json_text import dumps
 from servogen.util.interrupt import interruptible
+from servogen.util.json_text import dumps
 from servogen.util.lock import LOCK_NAME, folder_lock
 
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import casadi as ca
 
-from servogen.errors import CompilerError
-from servogen.codegen.cache import trusted_folder, verified
 from servogen.codegen.c_code import compile_shared, polish, zeros_size
 from servogen.codegen.c_math import libm_flags
+from servogen.codegen.cache import trusted_folder, verified
+from servogen.errors import CompilerError
 
 
 def have_compiler():

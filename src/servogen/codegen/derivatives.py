@@ -99,7 +99,6 @@ def forward_dynamics_derivatives(tau: ca.SX, H: ca.SX, bias: ca.SX, q: ca.SX, qd
     dqdd_dq, dqdd_dqd, dqdd_dtau : casadi.SX
         ``n x n`` each; ``dqdd_dtau = H^-1``.
     """
-    n = q.numel()
     L, dinv = ldl_factor(H)
     a = ldl_substitute(L, dinv, tau_in - bias)                   # q'' = FD(q, q', tau)
     dq, dqd = inverse_dynamics_derivatives(tau, q, qd)

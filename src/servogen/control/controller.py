@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 
-from servogen.errors import BoundsError, NonFiniteMeasurementError
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains
 from servogen.control.law import initial_state, inspect_slices, law_function
@@ -29,6 +28,7 @@ from servogen.control.state import (
     ControllerState,
     state_layout,
 )
+from servogen.errors import BoundsError, NonFiniteMeasurementError
 
 
 def check_finite(v, name, sample, t):

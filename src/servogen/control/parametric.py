@@ -23,8 +23,8 @@ import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES
-from servogen.layout import Block, Layout
 from servogen.codegen.compile import source_hash as _source_hash
+from servogen.layout import Block, Layout
 
 
 # ------------------------------------------------------------------ the layout of prm
@@ -185,7 +185,6 @@ def _trajectory_text(trajectory):
 
 def law_key(model, config, trajectory):
     """A dict of what the parametric law's code depends on (JSON-serialisable)."""
-    import casadi as ca
 
     return {"robot": getattr(model, "name", "robot"), "manifest": model_hash(model),
             "p": int(config.p), "adaptive": bool(config.adaptive),

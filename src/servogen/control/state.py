@@ -15,10 +15,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES, camera_problem
-from servogen.errors import BoundsError, CameraError, GainsError
-from servogen.layout import Layout
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains, check_sample_time
+from servogen.errors import BoundsError, CameraError, GainsError
+from servogen.layout import Layout
+
 
 def state_layout(p):
     """The law's packed state (docs/runtime.md, "State"): one :class:`~servogen.layout.Layout`

@@ -30,7 +30,6 @@ import casadi as ca
 import numpy as np
 
 from servogen.camera_layout import CAMERA_NAMES
-from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
 from servogen.codegen.c_code import renamed
 from servogen.control.parametric import (  # the law's parameters: one definition
     offsets,
@@ -40,6 +39,7 @@ from servogen.control.parametric import (  # the law's parameters: one definitio
     symbols,
     values_of,
 )
+from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
 
 TEMPLATE_FILES = {
     "controller.h.in": "{name}_controller.h",

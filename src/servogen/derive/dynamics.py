@@ -58,7 +58,7 @@ def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
     half = sp.Rational(1, 2)
     K, V = sp.Integer(0), sp.Integer(0)
     for i in range(robot.n):
-        S = lambda k: std_symbol(sym, f"{k}{i + 1}")
+        S = lambda k: std_symbol(sym, f"{k}{i + 1}")  # noqa: B023 -- used in this iteration
         vo = [(ls[k] * thd[k], th[k] + sp.pi / 2) for k in range(i)]
         w_ms = [(S("MX") * thd[i], th[i] + sp.pi / 2), (S("MY") * thd[i], th[i] + sp.pi)]
         K += half * S("M") * phasor_dot(vo, vo) + phasor_dot(vo, w_ms) + half * S("ZZ") * thd[i] ** 2

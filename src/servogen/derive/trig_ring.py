@@ -117,7 +117,7 @@ def spatial_model(robot, sym: Symbols):
         p = col(Ts[i], 3)
         Jo = [[tr.d(p[r], j) for j in range(n)] for r in range(3)]
         Jw = [[axes[j][r] if j <= i else R0 for j in range(n)] for r in range(3)]
-        S = lambda k: tr.std(f"{k}{i + 1}")
+        S = lambda k: tr.std(f"{k}{i + 1}")  # noqa: B023 -- used in this iteration
         MS = [S("MX"), S("MY"), S("MZ")]
         ms = [tr.red(sum((Ri[r][k] * MS[k] for k in range(3)), R0)) for r in range(3)]
         Io = [[S("XX"), S("XY"), S("XZ")], [S("XY"), S("YY"), S("YZ")], [S("XZ"), S("YZ"), S("ZZ")]]

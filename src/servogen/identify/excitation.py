@@ -352,8 +352,8 @@ def _design(model, duration, harmonics, base_frequency, criterion, limits, n_obj
 
 def write_excitation(exc: Excitation, path, robot: str) -> None:
     """Write the trajectory file (``[reference]`` and ``[excitation]``)."""
-    from servogen.util.atomic import write_text
     from servogen.identify.tomlwrite import dumps
+    from servogen.util.atomic import write_text
 
     doc = {"reference": exc.reference.to_dict(), "excitation": {"robot": robot, **exc.to_dict()}}
     header = (f"Excitation trajectory for {robot}: a Fourier series per joint (servogen excite).\n"

@@ -200,9 +200,9 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
 def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path]:
     """Write ``identified.toml`` (when valid), ``theta.json``, ``report.png`` and, with
     validation data, ``validation.png`` into ``out_dir``."""
-    from servogen.util.atomic import write_text
     from servogen.identify.report import plot_fit, write_json
     from servogen.identify.tomlwrite import dumps
+    from servogen.util.atomic import write_text
 
     out = Path(out_dir)
     try:

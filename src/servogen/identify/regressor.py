@@ -262,7 +262,7 @@ class Regression:
             G = [row]
             for a, Ba in enumerate(blocks):
                 r = [cross[a].T]
-                for b, Bb in enumerate(blocks):
+                for _b, Bb in enumerate(blocks):
                     r.append(np.diag(np.einsum("ki,ki->i", Ba, Bb)))
                 G.append(r)
                 h.append(np.einsum("ki,ki->i", Ba, tw))

@@ -364,7 +364,7 @@ def description_with_pi(model, pi, name: str, source: str = "") -> dict:
             ch["source"] = source
         for i, j in enumerate(ch["joints"]):
             zeros = set(j.get("zeros", ()))
-            z = lambda k: 0.0 if k in zeros else val(i, k)   # noqa: E731
+            z = lambda k: 0.0 if k in zeros else val(i, k)   # noqa: E731, B023 -- used here
             j["inertial"]["m"] = val(i, "m")
             j["inertial"]["com"] = [z("cx"), z("cy"), z("cz")]
             j["inertial"]["inertia"] = [z(k) for k in ("Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")]

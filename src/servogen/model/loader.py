@@ -22,9 +22,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from servogen.errors import InputError, ModelNotFound
-from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
 from servogen.codegen.c_code import c_identifier, compile_shared
+from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
+from servogen.errors import InputError, ModelNotFound
 
 BACKENDS = ("compiled", "casadi", "sympy")
 PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the sources: package data

@@ -16,10 +16,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from servogen.errors import NonFiniteError, ServogenError
 from servogen.codegen.c_code import renamed
 from servogen.codegen.driver import CompiledLoop, driver_c
 from servogen.control.singularity import check_configuration, singularity_measure
+from servogen.errors import NonFiniteError, ServogenError
 from servogen.sim.loop import (
     begin,
     diverged_image,

@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 
+from servogen.control.singularity import arm_geometry
 from servogen.errors import (
     ScenarioError,
     SingularConfigurationError,
     UnreachableError,
     WorkspaceError,
 )
-from servogen.control.singularity import arm_geometry
 
 
 def link_lengths(model):

@@ -23,7 +23,6 @@ import time
 import casadi as ca
 import numpy as np
 
-from servogen.errors import NonFiniteError
 from servogen.layout import Layout
 from servogen.sim.result import Result, settle_time
 

@@ -171,19 +171,19 @@ def make_run(scenario, **overrides):
     Run
     """
     from servogen.codegen.compile import have_compiler
-    from servogen.model.loader import build_root
     from servogen.control.bounds import Bounds
     from servogen.control.controller import Controller
     from servogen.control.gains import Gains, check_camera_alignment
     from servogen.control.trajectories import make_trajectory
-    from servogen.sim.fused import fused_eligible
-    from servogen.sim.ik import check_trajectory_workspace, ik_image
+    from servogen.model.loader import build_root
     from servogen.sim.engines import (
         MeasurementSpec,
         PlantSpec,
         make_measurement,
         make_plant,
     )
+    from servogen.sim.fused import fused_eligible
+    from servogen.sim.ik import check_trajectory_workspace, ik_image
     from servogen.sim.scenarios import load_scenario
 
     bad = set(overrides) - set(OVERRIDES)

@@ -34,8 +34,8 @@ from pydantic import (
     model_validator,
 )
 
-from servogen.errors import CameraError, ScenarioError
 from servogen.control.gains import GainsModel
+from servogen.errors import CameraError, ScenarioError
 from servogen.util.validation import describe
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]

@@ -15,9 +15,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from servogen.errors import StopRequested, SweepSpecError
-from servogen.util.atomic import clean_stale
+from servogen.util.atomic import clean_stale, writable_folder
 from servogen.util.interrupt import interruptible
-from servogen.util.atomic import writable_folder
 from servogen.util.lock import folder_lock
 from servogen.util.progress import progress_bar
 
@@ -80,8 +79,8 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         ``out`` is in use by another sweep (:func:`servogen.util.lock.folder_lock`) or
         cannot be written.
     """
-    from servogen.sweep.digest import digest, experiment, what_changed
     from servogen.sweep.cluster import check_workers, connect
+    from servogen.sweep.digest import digest, experiment, what_changed
     from servogen.sweep.execute import check, prepare, run_all
     from servogen.sweep.expand import expand
     from servogen.sweep.results import RunsWriter, read_runs, schema, versions, write_sweep_json
