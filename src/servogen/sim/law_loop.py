@@ -167,6 +167,7 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
     chunk = max(1, min(chunk, N))
     rec = np.zeros((width, N))
     status, message, done = "ok", "", 0
+    steps, quiet = np.arange(chunk), np.zeros((chunk, run.n))  # made once, not per chunk
     if compile:
         loop = compiled_period(run, build_dir)
         xcs, xps = np.zeros((chunk, xc.size)), np.zeros((chunk, xp.size))
@@ -183,9 +184,8 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
             status, message = "interrupted", f"stopped at t = {done * run.T:.3f} s"
             break
         m = min(chunk, N - done)
-        t_chunk = (done + np.arange(chunk)) * run.T
-        nz = (rng.normal(scale=run.noise_q, size=(chunk, run.n)) if rng is not None
-              else np.zeros((chunk, run.n)))
+        t_chunk = (done + steps) * run.T
+        nz = rng.normal(scale=run.noise_q, size=(chunk, run.n)) if rng is not None else quiet
         if compile:
             ins[0][:], ins[1][:] = xc, xp
             ts[:], noise[:] = t_chunk, nz

@@ -11,12 +11,10 @@ recursive Newton–Euler in the base parameters). With an exact model the error 
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
-from servogen.layout import Layout
 
 
 class Params(BaseModel):
@@ -28,16 +26,13 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
-    n = int(model.n)
-    return Layout((joint.gain_block("K_p", params.K_p, n, "error stiffness (1/s^2)"),
-                   joint.gain_block("K_d", params.K_d, n, "error damping (1/s)"),
-                   joint.theta_block(model), *joint.reference_blocks(reference, n)))
+    return joint.pd_param_layout(model, params, reference, "error stiffness (1/s^2)", "error damping (1/s)")
 
 
 def build(model, params, reference):
     n = int(model.n)
     prm, P = param_layout(model, params, reference).symbol("prm")
-    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", 0)
+    t, m, x = joint.step_symbols(2 * n)
     q, qd = joint.split_measurement(m, n)
     q_d, qd_d, qdd_d = joint.joint_reference(t, P)
     a = qdd_d - P["K_d"] * (qd - qd_d) - P["K_p"] * (q - q_d)
@@ -51,5 +46,5 @@ LAW = Law(
               "Wiley 2006, section 8.3: inverse dynamics control",
     description="inverse-dynamics tracking with the nominal model (error e''+K_d e'+K_p e=0)",
     measures=("q", "qd"), reference_kind="joint", robots=joint.ANY_ARM, params=Params,
-    param_layout=param_layout, state_layout=lambda model, params: Layout(()),
-    build=build, init_state=lambda model, params, reference, t0, m0: np.zeros(0))
+    param_layout=param_layout, state_layout=joint.no_state, build=build,
+    init_state=joint.no_initial_state)

@@ -12,10 +12,11 @@ from __future__ import annotations
 from typing import Annotated, Union
 
 import casadi as ca
+import numpy as np
 from pydantic import Field
 
 from servogen.control.laws.base import RobotNeeds, per_joint
-from servogen.layout import Block
+from servogen.layout import Block, Layout
 
 PositiveGain = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Gain = Union[PositiveGain, list[PositiveGain]]
@@ -44,6 +45,29 @@ def theta_block(model, theta=None, name="theta", doc="nominal base parameters"):
 
     th = model.theta_nominal if theta is None else theta
     return Block(name, (int(model.n_theta),), doc, tuple(float(v) for v in np.ravel(th)))
+
+
+def pd_param_layout(model, params, reference, doc_p, doc_d):
+    """``prm`` of a PD-type joint law: ``K_p``, ``K_d`` per joint, the base parameters
+    ``theta`` and the joint reference."""
+    n = int(model.n)
+    return Layout((gain_block("K_p", params.K_p, n, doc_p), gain_block("K_d", params.K_d, n, doc_d),
+                   theta_block(model), *reference_blocks(reference, n)))
+
+
+def no_state(model, params):
+    """The state layout of a stateless law (empty)."""
+    return Layout(())
+
+
+def no_initial_state(model, params, reference, t0, m0):
+    """The (empty) state of a stateless law at its first sample."""
+    return np.zeros(0)
+
+
+def step_symbols(n_m, n_x=0):
+    """``(t, m, x)``: the symbols of a law's step (time, measurement, state)."""
+    return ca.SX.sym("t"), ca.SX.sym("m", n_m), ca.SX.sym("x", n_x)
 
 
 def split_measurement(m, n):

@@ -11,7 +11,6 @@ error ``|phi - phi'| < pi/2`` — the same window the paper's adaptive law needs
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from servogen.control.laws import joint
@@ -42,7 +41,7 @@ def param_layout(model, params, reference=None):
 def build(model, params, reference=None):
     n = int(model.n)
     prm, P = param_layout(model, params, reference).symbol("prm")
-    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n + 2), ca.SX.sym("x", 0)
+    t, m, x = joint.step_symbols(2 * n + 2)
     q, qd, y = m[:n], m[n:2 * n], m[2 * n:]
     phi = P["phi_nominal"]
     R = ca.blockcat([[ca.cos(phi), ca.sin(phi)], [ca.sin(phi), -ca.cos(phi)]])  # (3)
@@ -60,5 +59,5 @@ LAW = Law(
     description="fixed-camera image regulation of a planar arm, transpose Jacobian + damping",
     measures=("q", "qd", "y"), reference_kind="image",
     robots=RobotNeeds(n_joints=(2,), planar=True, joint_types=("revolute",)),
-    params=Params, param_layout=param_layout, state_layout=lambda model, params: Layout(()),
-    build=build, init_state=lambda model, params, reference, t0, m0: np.zeros(0))
+    params=Params, param_layout=param_layout, state_layout=joint.no_state,
+    build=build, init_state=joint.no_initial_state)

@@ -10,12 +10,10 @@ identified set). Stateless.
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
-from servogen.layout import Layout
 
 
 class Params(BaseModel):
@@ -27,17 +25,14 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
-    n = int(model.n)
-    return Layout((joint.gain_block("K_p", params.K_p, n, "position gain"),
-                   joint.gain_block("K_d", params.K_d, n, "velocity gain"),
-                   joint.theta_block(model), *joint.reference_blocks(reference, n)))
+    return joint.pd_param_layout(model, params, reference, "position gain", "velocity gain")
 
 
 def build(model, params, reference):
     n = int(model.n)
     lay = param_layout(model, params, reference)
     prm, P = lay.symbol("prm")
-    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", 0)
+    t, m, x = joint.step_symbols(2 * n)
     q, qd = joint.split_measurement(m, n)
     q_d, qd_d, _ = joint.joint_reference(t, P)
     g = model.casadi("inverse_dynamics_theta")(q, ca.DM.zeros(n), ca.DM.zeros(n), P["theta"])
@@ -51,5 +46,5 @@ LAW = Law(
               "manipulators', ASME J. Dyn. Syst. Meas. Control 103(2), 1981: PD + gravity",
     description="PD on the joint error plus the nominal model's gravity; any arm",
     measures=("q", "qd"), reference_kind="joint", robots=joint.ANY_ARM, params=Params,
-    param_layout=param_layout, state_layout=lambda model, params: Layout(()),
-    build=build, init_state=lambda model, params, reference, t0, m0: np.zeros(0))
+    param_layout=param_layout, state_layout=joint.no_state, build=build,
+    init_state=joint.no_initial_state)

@@ -87,7 +87,7 @@ def state_layout(model, params):
 def build(model, params, reference):
     n, p = int(model.n), int(model.n_theta)
     prm, P = param_layout(model, params, reference).symbol("prm")
-    t, m, x = ca.SX.sym("t"), ca.SX.sym("m", 2 * n), ca.SX.sym("x", p)
+    t, m, x = joint.step_symbols(2 * n, p)
     q, qd = joint.split_measurement(m, n)
     q_d, qd_d, qdd_d = joint.joint_reference(t, P)
     e, ed = q - q_d, qd - qd_d
