@@ -38,7 +38,7 @@ def add_sweep_parser(subparsers):
 
 def run_sweep(args, stream=None):
     """Run ``servogen sweep`` from parsed arguments; returns the process exit code."""
-    from servogen.sweep.results import read_sweep_json
+    from servogen.sweep.results import WORST, read_sweep_json, worst_column
     from servogen.sweep.run import sweep
     from servogen.sweep.spec import load_sweep
 
@@ -65,8 +65,11 @@ def run_sweep(args, stream=None):
               f"({tim.get('runs_per_s', 0):.2f} runs/s), total {tim.get('total_s', 0):.1f} s",
               file=stream)
     ok = df[df["status"] == "ok"] if len(df) else df
-    if len(ok):
-        print(f"  worst tracking error after settling: median {ok['tracking_worst_px'].median():.3g}"
-              f" px, max {ok['tracking_worst_px'].max():.3g} px (runs with status ok)", file=stream)
+    col = worst_column(df.columns)
+    if len(ok) and col in ok:
+        what = WORST[col]  # "worst |y - y_d| after settling (px)"
+        name, unit = what[:what.rfind(" (")], what[what.rfind("(") + 1:-1]
+        print(f"  {name}: median {ok[col].median():.3g} {unit}, max {ok[col].max():.3g} {unit} "
+              "(runs with status ok)", file=stream)
     print(f"  results in {out}", file=stream)
     return 0

@@ -11,6 +11,8 @@ the same law graph once per sample (:func:`run_law_per_sample`). Both return a
 :class:`~servogen.sim.result.Result` whose signals are the law-independent ones
 (:func:`signal_layout`: ``t, q, qd, tau, ref, x, sat``) and whose metrics are the joint
 errors (:meth:`Result.metrics <servogen.sim.result.Result.metrics>`, ``space = "joint"``).
+A run whose joint error or image leaves its bound ends as ``diverged`` (:func:`divergence`),
+one with a non-finite torque or state as ``non-finite``, each keeping the samples before.
 
 Knows nothing of scenario files; knows the law only through its declaration.
 """
@@ -24,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.layout import Layout
+from servogen.sim.loop import diverged_image
 from servogen.sim.result import Result, settle_time
 
 FLAGS = ("-O3",)
@@ -90,7 +93,8 @@ class LawRun:
     model, the plant, the start, the limits and the record's layout."""
 
     def __init__(self, law, params, reference, model, plant, q0, duration, T,
-                 torque_limits=None, noise_q=0.0, seed=0, meta=None):
+                 torque_limits=None, noise_q=0.0, seed=0, meta=None, y_bound=1e4,
+                 q_error_bound=math.inf):
         law.check_robot(model)
         self.law, self.params, self.reference = law, params, reference
         self.model, self.plant = model, plant
@@ -100,6 +104,7 @@ class LawRun:
         lim = np.full(self.n, np.inf) if torque_limits is None else np.asarray(torque_limits, float)
         self.torque_limits = np.broadcast_to(lim, (self.n,)).astype(float).copy()
         self.noise_q, self.seed = float(noise_q), int(seed)
+        self.y_bound, self.q_error_bound = float(y_bound), float(q_error_bound)
         self.step = law.step_function(model, params, reference)
         self.prm = law.prm(model, params, reference)
         self.n_x = int(self.step.nnz_in(2))
@@ -121,6 +126,33 @@ class LawRun:
     def plant_parameters(self):
         p = self.plant
         return np.concatenate([p.pi, p.fc, p.cam, self.torque_limits]).astype(float)
+
+
+def divergence(run, rec, k0):
+    """The first diverged sample of the record block ``rec`` (signal-major, its first
+    column sample ``k0``) and why: ``(j, message)``, or ``(None, "")``.
+
+    An image law's run diverges when the true image is more than ``run.y_bound`` px from
+    the image centre (as the paper's, :func:`servogen.sim.loop.diverged_image`), a joint
+    law's when a joint's error ``|q - q_d|`` (``q_d`` the law's ``aux``) exceeds
+    ``run.q_error_bound``. Non-finite samples are not divergence (``non-finite``)."""
+    sl = run.layout.slices
+    if "y" in sl:
+        dy = rec[sl["y"]] - np.asarray(run.plant.cam[6:8], float)[:, None]
+        bad = np.sum(dy * dy, axis=0) > run.y_bound * run.y_bound
+    elif run.n_aux == run.n and math.isfinite(run.q_error_bound):
+        bad = np.any(np.abs(rec[sl["q"]] - rec[sl["ref"]]) > run.q_error_bound, axis=0)
+    else:
+        return None, ""
+    if not bad.any():
+        return None, ""
+    j = int(np.argmax(bad))
+    t = float(rec[sl["t"]][0, j])
+    if "y" in sl:
+        return j, str(diverged_image(k0 + j, t, rec[sl["y"], j].tolist(), run.y_bound))
+    e = (rec[sl["q"], j] - rec[sl["ref"], j]).tolist()
+    return j, (f"diverged at sample {k0 + j} (t = {t:.4f} s): joint error q - q_d = {e} is "
+               f"more than {run.q_error_bound:g} (rad or m)")
 
 
 def compiled_period(run, build_dir=None):
@@ -197,6 +229,12 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
             out_rec = np.asarray(REC)[:, :m]
             x_c, x_p = np.asarray(XC)[:, m - 1], np.asarray(XP)[:, m - 1]
         bad = ~np.all(np.isfinite(out_rec), axis=0)
+        j, why = divergence(run, out_rec, done)
+        if j is not None and not bad[:j + 1].any():  # beyond its bound before any NaN
+            rec[:, done:done + j] = out_rec[:, :j]
+            done += j
+            status, message = "diverged", why
+            break
         if bad.any() or not (np.all(np.isfinite(x_c)) and np.all(np.isfinite(x_p))):
             k = int(np.argmax(bad)) if bad.any() else m
             rec[:, done:done + k] = out_rec[:, :k]
@@ -283,6 +321,10 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
         if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
             status, message = "non-finite", f"non-finite torque or state at t = {t:.4f} s"
             break
+        j, why = divergence(run, sample[:, None], k)
+        if j is not None:
+            status, message = "diverged", why
+            break
         rec[:, k] = sample
         plant.step(t, tau)
         xc = xn.copy()
@@ -303,5 +345,8 @@ def _result(run, rec, status, message, meta):
         sig[name] = block[0] if run.layout[name].shape == () else block.T.copy()
     meta.setdefault("settle", settle_time(run.duration, meta.get("settle")))
     meta["signals"] = {"ref": "law aux (reference)", "x": "law state"}
-    meta["state_names"] = list(run.law.state_layout(run.model, run.params).names)
+    state = run.law.state_layout(run.model, run.params)
+    meta["state_names"] = list(state.names)
+    meta["state_blocks"] = [[b.name, b.size] for b in state.blocks]
+    meta["theta_names"] = list(run.model.theta_names)
     return Result(sig, meta, status, message)

@@ -24,6 +24,10 @@ parameter model (validated by it), its ``[reference]`` the reference the law fol
     pi_scale = 1.0
     torque_limits = [...]      # N m per joint (default: none)
 
+A run ends as ``diverged`` when a joint's error ``|q - q_d|`` exceeds ``q_error_bound``
+(rad or m; a joint law's) or the image leaves ``y_bound`` px around the image centre (an
+image law's), as the paper's runs do.
+
 The paper's two laws keep their own scenario format (:mod:`servogen.sim.scenarios`).
 """
 
@@ -90,6 +94,8 @@ class LawScenarioModel(BaseModel):
     settle: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
     q0: list[Finite] | None = None     # start (rest); default the reference at t = 0
     record_every: Annotated[int, Field(strict=True, ge=1)] = 1
+    y_bound: Positive = 1e4            # px from the image centre that ends a run (image laws)
+    q_error_bound: Positive = 100.0    # rad (m) of |q - q_d| that ends a run (joint laws)
     params: dict = Field(default_factory=dict)
     reference: ReferenceModel = Field(default_factory=ReferenceModel)
     plant: PlantModel = Field(default_factory=PlantModel)
@@ -118,6 +124,58 @@ class LawScenario:
         except ValidationError as e:
             raise ScenarioError(describe(e, source)) from None
         self.name = self.model.name or Path(source).stem
+        self.law = get_law(self.model.law)
+        self.parameters()  # the law's own parameter model (per-joint lengths: with the robot)
+        self.camera()
+
+    def parameter_values(self, T=None):
+        """The ``[params]`` values, with the scenario's ``T`` and image target where the
+        law's parameters have them and ``[params]`` does not."""
+        law, m = self.law, self.model
+        values = dict(m.params)
+        if "T" in law.params.model_fields:
+            values.setdefault("T", float(T or m.T))
+        if law.reference_kind == "image" and m.reference.y_d is not None:
+            values.setdefault("y_d", tuple(m.reference.y_d))
+        return values
+
+    def parameters(self, model=None, T=None):
+        """The law's validated parameters (:meth:`Law.parameters`).
+
+        Raises
+        ------
+        ScenarioError
+            naming the scenario, the law and the key (an unknown gain, a bad value).
+        """
+        try:
+            return self.law.parameters(model, **self.parameter_values(T))
+        except ValidationError as e:
+            raise ScenarioError(describe(e, f"{self.source} [params] of law "
+                                            f"{self.law.name!r}")) from None
+
+    def camera(self):
+        """The true camera: the paper's, with the ``[camera]`` keys replaced.
+
+        Raises
+        ------
+        ScenarioError
+            an unknown key (naming the known ones) or a bad value.
+        """
+        from dataclasses import fields
+
+        from servogen.errors import CameraError
+        from servogen.sim.camera import Camera
+
+        given = self.model.camera.model_dump()
+        known = [f.name for f in fields(Camera)]
+        bad = sorted(set(given) - set(known))
+        if bad:
+            raise ScenarioError(f"{self.source}: unknown key {bad[0]!r} in [camera]; the "
+                                f"camera's keys are {', '.join(known)}")
+        try:
+            return Camera().replace(**given)
+        except CameraError as e:
+            raise ScenarioError(f"{self.source}: [camera] {e}") from None
 
     def copy(self):
         return LawScenario(copy.deepcopy(self.data), self.source)
@@ -143,30 +201,20 @@ def make_law_run(scenario, **overrides):
     The law is checked against the robot before anything is built; the law's ``[params]``
     are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``.
     """
-    from servogen.control.laws import get_law
-    from servogen.sim.camera import Camera
     from servogen.sim.law_loop import LawRun
     from servogen.sim.rk4_plant import Plant
     from servogen.sim.robot_model import load_model, resolve_robot
 
     sc = scenario if isinstance(scenario, LawScenario) else LawScenario(scenario)
     m = sc.model
-    law = get_law(m.law)
+    law = sc.law
     model = load_model(resolve_robot(m.robot, sc.source), "compiled")
     law.check_robot(model)
     duration = float(overrides.get("duration") or m.duration)
     T = float(overrides.get("T") or m.T)
     reference = _reference(m.reference, law)
-    values = dict(m.params)
-    if "T" in law.params.model_fields:
-        values.setdefault("T", T)
-    if law.reference_kind == "image" and m.reference.y_d is not None:
-        values.setdefault("y_d", tuple(m.reference.y_d))
-    try:
-        params = law.parameters(model, **values)
-    except ValidationError as e:
-        raise ScenarioError(describe(e, f"{sc.source} [params] of law {law.name!r}")) from None
-    camera = Camera().replace(**m.camera.model_dump()) if m.camera.model_dump() else Camera()
+    params = sc.parameters(model, T)
+    camera = sc.camera()
     pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
     if m.plant.engine == "mujoco":
         from servogen.sim.mujoco_plant import MujocoPlant
@@ -194,4 +242,5 @@ def make_law_run(scenario, **overrides):
     return LawRun(law, params, reference, model, plant, q0, duration, T,
                   torque_limits=None if lim is None else np.broadcast_to(
                       np.asarray(lim, float), (model.n,)),
-                  noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta)
+                  noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta,
+                  y_bound=m.y_bound, q_error_bound=m.q_error_bound)

@@ -3,46 +3,38 @@
 Three phases, each a ``client.map`` of plain functions on :class:`~servogen.sweep.expand.
 RunPoint` objects (nothing but data crosses to the workers):
 
-1. **check** every run's set-up (:func:`check_point`: ``make_run`` — gains, camera,
-   bounds, measurement, start, the trajectory's workspace; nothing compiled, nothing run)
-   — a bad value stops the sweep before any run, naming the run's axis values;
+1. **check** every run's set-up (:func:`check_point`: the paper's ``make_run`` — gains,
+   camera, bounds, measurement, start, the trajectory's workspace — or a declared law's
+   ``make_law_run`` — the law against the robot, its gains per joint, the start; nothing
+   compiled, nothing run) — a bad value stops the sweep before any run, naming the run's
+   axis values;
 2. **prepare** the compiled libraries: one short run per distinct library configuration
    (:func:`library_key`), so each library is generated and compiled once, keyed by the
    hash of its C source, in the worker's build folder (shared by the worker processes of
    one machine); the runs then find it built;
-3. **run** (:func:`run_point`): each run through :func:`servogen.sim.simulate` on the
-   fused loop, compiled (the per-sample loop when the measurement is rounded). A run
-   that diverges, meets a singular configuration or raises becomes a row with its status
-   and message; the sweep goes on.
+3. **run** (:func:`run_point`): each run on its fused loop, compiled (the paper's
+   ``simulate``; a declared law's ``run_law``). A run that diverges, meets a singular
+   configuration or raises becomes a row with its status and message; the sweep goes on.
 
-:func:`_simulate` and :func:`check_point` are the only places that know how a run is
-made. This module knows
-nothing of files: finished rows go to a callback (see :mod:`servogen.sweep.results`).
+How a point is set up, run and turned into a row is its runner's (:mod:`servogen.sweep.
+runners`: the paper's scenarios or a declared law's); :func:`_simulate` and
+:func:`check_point` are the only places here that call it. This module knows nothing of
+files: finished rows go to a callback (see :mod:`servogen.sweep.results`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
-import json
 import time
 
 from servogen.errors import (
     SchedulerError,
     ServogenError,
-    Status,
     StopRequested,
     SweepSpecError,
     status_of,
 )
-
-# scenario keys that only change a run's start, length, measurement or the values of its
-# compiled libraries' inputs (gains, cameras, bounds, true parameters, the circle's values:
-# see servogen.control.parametric), never their C code (a key missing here only costs a
-# compile during the runs)
-RUN_ONLY = ("name", "description", "elbow", "theta_hat0_factor", "duration", "settle",
-            "y_bound", "singular_tol", "y0", "measurement", "gains", "camera",
-            "camera_nominal", "bounds")
+from servogen.sweep.runners import RUN_ONLY, runner_for  # noqa: F401 - RUN_ONLY: the paper's
 
 
 def default_build_dir():
@@ -55,43 +47,25 @@ def default_build_dir():
 
 
 # ------------------------------------------------------------------ the coupling
-def _scenario(point):
-    from servogen.sim.scenarios import Scenario
-
-    return Scenario(copy.deepcopy(point.scenario), point.source)
-
-
 def _simulate(point, build_dir=None, duration=None, checked=False):
-    """The one call that runs a point: its scenario on the fused loop, compiled (the
-    simulator falls back to the per-sample loop, compiled, when the measurement is
-    rounded). ``checked``: :func:`check_point` passed, workspace included, so the simulator
+    """The one call that runs a point: its runner's ``simulate`` (the fused loop,
+    compiled). ``checked``: :func:`check_point` passed whole, so the paper's simulator
     does not check the trajectory's workspace a second time."""
-    from servogen.sim.simulation import simulate
-
-    return simulate(_scenario(point), path="fused", compile=True, progress=False,
-                    duration=duration, check_workspace=not checked,
-                    build_dir=build_dir or default_build_dir())
+    return runner_for(point.scenario).simulate(point, build_dir or default_build_dir(),
+                                               duration=duration, checked=checked)
 
 
 def check_point(point, build_dir=None):
-    """Set a run up without running it (``make_run``, nothing compiled): ``(run,
-    problem, info)``.
+    """Set a run up without running it (nothing compiled): ``(run, problem, columns)``.
 
-    ``problem`` is None or the error's message; ``info`` is ``(n_joints, theta_names)``
-    when the set-up passed whole, None otherwise. Starts at the singularity, outside the
-    reach or trajectories leaving the workspace are run outcomes (the run records them as
-    ``singular``), not problems.
+    ``problem`` is None or the error's message; ``columns`` the metric columns of the
+    run's row (:mod:`servogen.sweep.results`) when the set-up passed whole, None
+    otherwise. Starts at the singularity, outside the reach or trajectories leaving the
+    workspace are run outcomes (the run records them as ``singular``), not problems.
     """
-    from servogen.sim.run import make_run
-
     try:
-        run = make_run(_scenario(point), path="runtime", compile=False, progress=False)
-        return point.run, None, (int(run.model.n), list(run.meta["theta_names"]))
-    except ServogenError as e:
-        if status_of(e) is Status.SINGULAR:  # a run outcome, recorded by the run
-            return point.run, None, None
-        return point.run, f"{type(e).__name__}: {e}", None
-    except (ValueError, TypeError) as e:
+        return point.run, None, runner_for(point.scenario).check(point)
+    except (ServogenError, ValueError, TypeError) as e:
         return point.run, f"{type(e).__name__}: {e}", None
 
 
@@ -103,13 +77,11 @@ def run_point(point, build_dir=None, checked=False):
     ``"singular"``; any other exception has its status (:func:`servogen.errors.status_of`,
     ``"error"`` for most) with ``Type: message``.
     """
-    from servogen.sweep.results import metrics_row
-
     t0 = time.perf_counter()
     row = {"run": point.run, **point.values}
     try:
         r = _simulate(point, build_dir, checked=checked)
-        row.update(metrics_row(r.metrics(), r.meta.get("theta_names", ())))
+        row.update(runner_for(point.scenario).row(r))
         row["status"], row["message"] = str(r.status), r.message
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the sweep goes on
         row["status"] = str(status_of(e))
@@ -119,26 +91,12 @@ def run_point(point, build_dir=None, checked=False):
 
 
 def library_key(point):
-    """Runs with the same key use the same compiled libraries (see :data:`RUN_ONLY`):
-    one per robot, law, trajectory kind, plant integration and loop (fused or not, and
-    the fused loop's frame ring for a frame rate or latency)."""
-    from servogen.sim.camera import Measurement
-    from servogen.sim.fused import ring_size
-
-    d = {k: v for k, v in point.scenario.items() if k not in RUN_ONLY}
-    m = point.scenario.get("measurement", {})
-    if m.get("quantize", False):
-        fused = False  # the per-sample loop
-    elif m.get("latency", 0) or m.get("frame_rate") is not None:  # held frames: a ring size
-        meas = Measurement(frame_rate=m.get("frame_rate"), latency=m.get("latency", 0.0))
-        fused = ring_size(*meas.frame_samples(float(point.scenario.get("T", 1e-3))))
-    else:
-        fused = True
-    d["plant"] = {k: v for k, v in d.get("plant", {}).items() if k not in ("pi_scale", "pi_true")}
-    traj = dict(d.get("trajectory", {}))
-    if traj.get("kind", "circle") == "circle":  # the circle's values are inputs
-        d["trajectory"] = {"kind": "circle"}
-    return json.dumps([d, fused, point.source], sort_keys=True, default=str)
+    """Runs with the same key use the same compiled libraries (its runner's
+    ``library_key``: for the paper's scenarios one per robot, law, trajectory kind, plant
+    integration and loop; for a declared law one per law, robot, reference kind and plant
+    integration)."""
+    r = runner_for(point.scenario)
+    return f"{r.kind}:{r.library_key(point)}"
 
 
 def prepare_point(point, build_dir=None):
@@ -190,8 +148,8 @@ def _wait_workers(client, timeout=30.0, stop=None):
 
 
 def check(client, points, build_dir=None, stop=None):
-    """Phase 1: every run's set-up; returns ``(n_joints, theta_names)`` of the model
-    and the set of runs whose set-up passed whole.
+    """Phase 1: every run's set-up; returns the metric columns of the rows (None when no
+    run's set-up passed whole) and the set of runs whose set-up passed whole.
 
     Raises
     ------

@@ -5,8 +5,10 @@ Grid axes (``values``) give every combination; random axes (``uniform``, ``logun
 (``scipy.stats.qmc.LatinHypercube``, seeded: the same spec gives the same runs), and
 every draw is crossed with every grid point. Each run's scenario is the base scenario with
 ``[set]`` and the run's axis values applied (dotted keys reach into tables) and validated
-by the scenario loader; :func:`expand` raises :class:`~servogen.errors.SweepSpecError`
-naming the axis and the value on the first bad one, before anything runs.
+as the base's kind of scenario (the paper's, or a declared law's with its ``[params]``
+checked by the law's own parameter model: :mod:`servogen.sweep.runners`); :func:`expand`
+raises :class:`~servogen.errors.SweepSpecError` naming the axis and the value on the first
+bad one, before anything runs.
 
 This module knows scenarios as data only; it does not run, build or import Dask.
 """
@@ -21,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servogen.errors import ServogenError, SweepSpecError
+from servogen.sweep.runners import runner_for
 from servogen.sweep.spec import SweepSpec
 
 
@@ -114,7 +117,7 @@ def _base(spec):
     data = copy.deepcopy(sc.data)
     for key, value in _flatten(spec.set).items():
         set_dotted(data, key, value, f"sweep spec {spec.source}: [set]")
-    return data, sc.source
+    return data, sc.source, runner_for(sc.data)
 
 
 def expand(spec: SweepSpec):
@@ -126,9 +129,8 @@ def expand(spec: SweepSpec):
         a ``[set]`` key or an axis value the scenario rejects: the message names the axis
         (or ``[set]``), the value and the scenario's complaint.
     """
-    from servogen.sim.scenarios import Scenario
-
-    base, source = _base(spec)
+    base, source, runner = _base(spec)
+    Scenario = runner.validate  # the base's kind of scenario, for every point
     try:
         Scenario(copy.deepcopy(base), source)
     except ServogenError as e:
@@ -141,6 +143,11 @@ def expand(spec: SweepSpec):
         for v in seen:
             data = copy.deepcopy(base)
             set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
+            if runner_for(data) is not runner:
+                raise SweepSpecError(
+                    f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: makes a "
+                    f"{runner_for(data).kind} scenario of a {runner.kind} base; the runs of one "
+                    "sweep are all the paper's scenarios or all declared laws' (split the sweep)")
             try:
                 Scenario(data, source)
             except ServogenError as e:
@@ -162,4 +169,7 @@ def expand(spec: SweepSpec):
 def _strip(e, source):
     """The scenario's message without its (base file) prefix."""
     s = str(e)
-    return s[len(source) + 2:] if s.startswith(f"{source}: ") else s
+    for prefix in (f"{source}: ", f"{source} "):  # "FILE: ..." or "FILE [params] of law ..."
+        if s.startswith(prefix):
+            return s[len(prefix):]
+    return s

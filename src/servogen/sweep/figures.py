@@ -1,14 +1,16 @@
 """Figures of a sweep (PNG + PDF), drawn from its rows.
 
-- Two or more grid axes: a **stability map** of the first two (cells: the worst tracking
-  error after settling, ``tracking_worst_px``, on a log colour scale, its value written in
-  the cell; failed runs hatched and labelled by status), one panel per value of each
-  further grid axis.
+- Two or more grid axes: a **stability map** of the first two (cells: the worst error
+  after settling on a log colour scale, its value written in the cell; failed runs hatched
+  and labelled by status), one panel per value of each further grid axis.
 - One grid axis: the worst tracking error against it.
 - Random axes: the **distribution** of the error (histogram of ``log10``), and its
   **scatter** against each random axis (failed runs marked at the top, by status).
 
-Knows the row columns of :mod:`servogen.sweep.results` and nothing of running.
+The error is the row's kind's (:data:`servogen.sweep.results.WORST`): the paper's
+``tracking_worst_px``, an image-space law's ``image_error_worst_px`` (px), a joint-space
+law's ``joint_error_worst`` (rad or m). Knows the row columns of
+:mod:`servogen.sweep.results` and nothing of running.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-METRIC = "tracking_worst_px"
+from servogen.sweep.results import WORST, worst_column
+
+METRIC = "tracking_worst_px"  # the paper's rows' (the default of the functions below)
 MARK = {"diverged": "x", "non-finite": "+", "singular": "s", "lost": "v", "interrupted": "o",
         "error": "!"}
 
@@ -27,6 +31,8 @@ MARK = {"diverged": "x", "non-finite": "+", "singular": "s", "lost": "v", "inter
 def _fmt(v):
     if isinstance(v, float):
         return f"{v:g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
 
 
@@ -42,12 +48,13 @@ def _save(fig, out, name, formats):
 
 def _label(key):
     return {"gains.Gamma": "Gamma (x I)", "camera.phi_deg": "phi (deg)",
-            "camera_nominal.phi_offset": "phi' - phi (rad)",
-            "elbow": "start (elbow)"}.get(key, key)
+            "camera_nominal.phi_offset": "phi' - phi (rad)", "camera.phi": "phi (rad)",
+            "params.phi_nominal": "phi' (rad)", "elbow": "start (elbow)"}.get(key, key)
 
 
-def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png", "pdf")):
-    """Stability map of ``METRIC`` over two grid axes; one panel per value of ``panels``.
+def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png", "pdf"),
+                  metric=METRIC):
+    """Stability map of ``metric`` over two grid axes; one panel per value of ``panels``.
 
     Parameters
     ----------
@@ -64,8 +71,8 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
     xs = list(dict.fromkeys(df[x_key].tolist()))
     ys = list(dict.fromkeys(df[y_key].tolist()))
     combos = list(itertools.product(*[list(dict.fromkeys(df[k].tolist())) for k in panels]))
-    ok = df[(df["status"] == "ok") & np.isfinite(df[METRIC].astype(float))]
-    vals = ok[METRIC].astype(float)
+    ok = df[(df["status"] == "ok") & np.isfinite(df[metric].astype(float))]
+    vals = ok[metric].astype(float)
     vmin = max(float(vals.min()) if len(vals) else 0.1, 1e-3)
     vmax = max(float(vals.max()) if len(vals) else 10.0, vmin * 10)
     norm = LogNorm(vmin=vmin, vmax=vmax)
@@ -80,10 +87,10 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
         Z = np.full((len(ys), len(xs)), np.nan)
         for _, r in sel.iterrows():
             i, j = ys.index(r[y_key]), xs.index(r[x_key])
-            if r["status"] == "ok" and np.isfinite(r[METRIC]):
-                Z[i, j] = r[METRIC]
-                ax.text(j, i, f"{r[METRIC]:.2g}", ha="center", va="center", fontsize=8,
-                        color="white" if norm(r[METRIC]) < 0.5 else "black")
+            if r["status"] == "ok" and np.isfinite(r[metric]):
+                Z[i, j] = r[metric]
+                ax.text(j, i, f"{r[metric]:.2g}", ha="center", va="center", fontsize=8,
+                        color="white" if norm(r[metric]) < 0.5 else "black")
             else:
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
                                            edgecolor="0.4", lw=0))
@@ -96,7 +103,7 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
         ax.set_title(", ".join(f"{_label(k)} = {_fmt(v)}" for k, v in zip(panels, combo)),
                      fontsize=9)
     cb = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
-    cb.set_label("worst |y - y_d| after settling (px)")
+    cb.set_label(WORST.get(metric, metric))
     if title:
         fig.suptitle(title, fontsize=10)
     if out is None:
@@ -114,8 +121,8 @@ def _failed_marks(ax, df, x_key, top):
                        label=f"{status} ({len(f)})", clip_on=False)
 
 
-def line_plot(df, x_key, title="", out=None, formats=("png", "pdf")):
-    """``METRIC`` against one grid axis (log scale); failed runs marked at the top."""
+def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METRIC):
+    """``metric`` against one grid axis (log scale); failed runs marked at the top."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,12 +130,12 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf")):
 
     fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
     ok = df[df["status"] == "ok"]
-    ax.plot(ok[x_key], ok[METRIC], "o-")
+    ax.plot(ok[x_key], ok[metric], "o-")
     ax.set_yscale("log")
     top = ax.get_ylim()[1]
     _failed_marks(ax, df, x_key, top)
     ax.set_xlabel(_label(x_key))
-    ax.set_ylabel("worst |y - y_d| after settling (px)")
+    ax.set_ylabel(WORST.get(metric, metric))
     ax.set_title(title, fontsize=10)
     if out is None:
         return fig
@@ -137,8 +144,9 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf")):
     return paths
 
 
-def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=()):
-    """Histogram of ``METRIC`` (ok runs, log bins) and its scatter against each random axis
+def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=(),
+                 metric=METRIC):
+    """Histogram of ``metric`` (ok runs, log bins) and its scatter against each random axis
     (axes in ``log_keys`` on a log scale), with the fraction of failed runs per decile of
     the axis (right-hand scale)."""
     import matplotlib
@@ -146,18 +154,20 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = df[(df["status"] == "ok") & np.isfinite(df[METRIC].astype(float))]
+    ok = df[(df["status"] == "ok") & np.isfinite(df[metric].astype(float))]
     failed = len(df) - len(ok)
+    what = WORST.get(metric, metric)
+    unit = what[what.rfind("(") + 1:-1] if what.endswith(")") else ""
     fig, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
-    v = ok[METRIC].astype(float).clip(lower=1e-6)
+    v = ok[metric].astype(float).clip(lower=1e-6)
     if len(v):
         lo, hi = math.floor(np.log10(v.min()) * 4) / 4, math.ceil(np.log10(v.max()) * 4) / 4
         ax.hist(v, bins=np.logspace(lo, max(hi, lo + 0.25), 40), color="C0")
         ax.axvline(float(v.median()), color="k", lw=1, ls="--",
-                   label=f"median {float(v.median()):.3g} px")
+                   label=f"median {float(v.median()):.3g} {unit}")
         ax.legend(fontsize=8)
     ax.set_xscale("log")
-    ax.set_xlabel("worst |y - y_d| after settling (px)")
+    ax.set_xlabel(what)
     ax.set_ylabel("runs")
     ax.set_title(f"{title} — {len(ok)} ok, {failed} failed", fontsize=10)
     paths = [] if out is None else _save(fig, Path(out), "distribution", formats)
@@ -167,12 +177,12 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.2 * nrow), squeeze=False,
                              constrained_layout=True)
     for ax, k in zip(axes.flat, keys):
-        ax.scatter(ok[k], ok[METRIC], s=6, alpha=0.6)
+        ax.scatter(ok[k], ok[metric], s=6, alpha=0.6)
         ax.set_yscale("log")
         top = ax.get_ylim()[1] if len(ok) else 10.0
         _failed_marks(ax, df, k, top)
         ax.set_xlabel(_label(k))
-        ax.set_ylabel("worst |y - y_d| (px)")
+        ax.set_ylabel(what.replace(" after settling", ""))
         if k in log_keys:
             ax.set_xscale("log")
         if failed:
@@ -197,18 +207,24 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
 
 
 def plot_sweep(df, spec, out, formats=("png", "pdf")):
-    """Every figure that fits the spec's axes into ``out``; returns the written paths."""
+    """Every figure that fits the spec's axes into ``out``, of the rows' kind of error
+    (:func:`servogen.sweep.results.worst_column`); returns the written paths."""
     if not len(df):
         return []
     grid = [a.key for a in spec.grid_axes if len(set(map(repr, a.values))) > 1]  # varying
     rand = [a.key for a in spec.random_axes]
+    df = df.copy()
+    for k in grid + rand:  # a per-joint list value (params.K_D = [...]): one label each
+        if len(df) and not np.isscalar(df[k].iloc[0]):
+            df[k] = [_fmt(list(np.asarray(v, float).tolist())) for v in df[k]]
     paths = []
     title = spec.name
+    metric = worst_column(df.columns)
     if len(grid) >= 2 and not rand:
-        paths += stability_map(df, grid[0], grid[1], grid[2:], title, out, formats)
+        paths += stability_map(df, grid[0], grid[1], grid[2:], title, out, formats, metric)
     elif len(grid) == 1 and not rand:
-        paths += line_plot(df, grid[0], title, out, formats)
+        paths += line_plot(df, grid[0], title, out, formats, metric)
     if rand:
         logs = [a.key for a in spec.random_axes if a.kind == "loguniform"]
-        paths += distribution(df, rand, title, out, formats, log_keys=logs)
+        paths += distribution(df, rand, title, out, formats, log_keys=logs, metric=metric)
     return paths

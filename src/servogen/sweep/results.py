@@ -9,10 +9,23 @@ named ``part-NNNNN.parquet``, whose columns or runs are not this sweep's, or tha
 runs of an earlier part is moved to ``DIR/set-aside/``) and runs only the runs missing.
 
 Columns: ``run``; one per axis, named by its key; ``status``, ``message``; the metrics of
-``Result.metrics()`` with vectors split per component (``tracking_max_px_u``,
-``peak_torque_Nm_1``, ``theta_hat_final_<name>``...), ``tracking_worst_px`` (the larger
-image coordinate of ``tracking_max_px``), and ``run_time_s`` (the whole run in its worker,
-set-up included). This module knows nothing of Dask or of how runs are made.
+``Result.metrics()`` with vectors split per component, and ``run_time_s`` (the whole run in
+its worker, set-up included). The metrics by the kind of run (:func:`metric_columns`,
+:func:`law_metric_columns`):
+
+- the paper's scenarios: ``tracking_max_px_u``, ``peak_torque_Nm_1``,
+  ``theta_hat_final_<name>``..., ``tracking_worst_px`` (the larger image coordinate of
+  ``tracking_max_px``);
+- a declared joint-space law: ``joint_error_max_<i>``, ``joint_error_rms_<i>`` (rad, or m
+  for a prismatic joint), ``joint_error_worst`` (the largest), ``peak_torque_<i>`` (N m or
+  N), ``saturated_fraction``, the law's final state (``theta_hat_final_<name>`` for an
+  adaptive law's ``theta_hat``);
+- a declared image-space law (``kelly-1996``): ``image_error_max_px_u/_v``,
+  ``image_error_rms_px_u/_v``, ``image_error_worst_px``, and the same torque and state
+  columns.
+
+:data:`WORST` names the one number per run the figures and the summary show. This module
+knows nothing of Dask or of how runs are made.
 """
 
 from __future__ import annotations
@@ -67,6 +80,79 @@ def metrics_row(m, theta_names):
     return row
 
 
+WORST = {"tracking_worst_px": "worst |y - y_d| after settling (px)",
+         "image_error_worst_px": "worst |y - y_d| after settling (px)",
+         "joint_error_worst": "worst |q - q_d| after settling (rad or m)"}
+"""The worst-error column of each kind of row, and what it is."""
+
+
+def worst_column(columns):
+    """The :data:`WORST` column among ``columns`` (``tracking_worst_px`` if none)."""
+    return next((c for c in WORST if c in columns), "tracking_worst_px")
+
+
+def _state_columns(blocks, theta_names):
+    """A law's final state as columns: a ``theta_hat`` block of the base parameters' size
+    by their names, others ``<block>_final`` (one value) or ``<block>_final_<i>``."""
+    cols = []
+    for name, size in blocks:
+        if size == len(theta_names) and name.startswith("theta_hat"):
+            cols += [f"{name}_final_{t}" for t in theta_names]
+        elif size == 1:
+            cols.append(f"{name}_final")
+        else:
+            cols += [f"{name}_final_{i + 1}" for i in range(size)]
+    return cols
+
+
+def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
+    """The metric columns of a declared law's run: the errors by its reference kind
+    (``"joint"``: per joint; ``"image"``: per image coordinate, px), the torques, the
+    saturated fraction, the law's final state (``state_blocks``: ``(name, size)`` of its
+    state layout)."""
+    if reference_kind == "image":
+        cols = ["image_error_worst_px"]
+        for m in ("image_error_max_px", "image_error_rms_px"):
+            cols += [f"{m}_u", f"{m}_v"]
+    else:
+        cols = ["joint_error_worst"]
+        for m in ("joint_error_max", "joint_error_rms"):
+            cols += [f"{m}_{i + 1}" for i in range(n_joints)]
+    cols += [f"peak_torque_{i + 1}" for i in range(n_joints)]
+    cols += ["saturated_fraction", *_state_columns(state_blocks, theta_names)]
+    cols += ["settle_time", "t_end", "n_samples", "wall_time_s", "run_time_s"]
+    return cols
+
+
+def law_metrics_row(m, meta):
+    """Flatten a declared law's ``Result.metrics()`` into the columns of
+    :func:`law_metric_columns` (``meta``: the result's, for the state's names)."""
+    row = {}
+    image = "image_error_max_px" in m
+    keys = ("image_error_max_px", "image_error_rms_px") if image else ("joint_error_max",
+                                                                      "joint_error_rms")
+    for key in keys:
+        v = m.get(key)
+        if image:
+            row[f"{key}_u"], row[f"{key}_v"] = (None, None) if v is None else (v[0], v[1])
+        else:
+            for i, x in enumerate(v or ()):
+                row[f"{key}_{i + 1}"] = x
+    worst = m.get(keys[0])
+    row["image_error_worst_px" if image else "joint_error_worst"] = (
+        None if worst is None else float(max(worst)))
+    for i, v in enumerate(m.get("peak_torque") or ()):
+        row[f"peak_torque_{i + 1}"] = v
+    row["saturated_fraction"] = m.get("saturated_fraction")
+    blocks = meta.get("state_blocks") or ()
+    for c, v in zip(_state_columns(blocks, meta.get("theta_names", ())),
+                    m.get("state_final") or ()):
+        row[c] = v
+    for key in ("settle_time", "t_end", "n_samples", "wall_time_s"):
+        row[key] = m.get(key)
+    return row
+
+
 def _axis_type(values):
     import pyarrow as pa
 
@@ -82,18 +168,33 @@ def _axis_type(values):
     return pa.string()
 
 
-def schema(axis_values, n_joints, theta_names):
-    """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes."""
+def schema(axis_values, columns):
+    """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes;
+    ``columns``: the metric columns (:func:`metric_columns`, :func:`law_metric_columns`)."""
     import pyarrow as pa
 
     fields = [pa.field("run", pa.int64())]
     fields += [pa.field(k, _axis_type(v)) for k, v in axis_values.items()]
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string())]
-    for c in metric_columns(n_joints, theta_names):
+    for c in columns:
         typ = pa.bool_() if c == "theta_hat_in_bounds" else (
             pa.int64() if c == "n_samples" else pa.float64())
         fields.append(pa.field(c, typ))
     return pa.schema(fields)
+
+
+def rows_table(rows, schema):
+    """The rows as a ``pyarrow.Table`` of ``schema``; an axis of mixed values (a scalar
+    and a per-joint list: a string column) holds each value as JSON text."""
+    import pyarrow as pa
+
+    text = {f.name for f in schema if f.type == pa.string()} - {"status", "message"}
+
+    def cell(k, v):
+        return json.dumps(v) if k in text and v is not None and not isinstance(v, str) else v
+
+    return pa.Table.from_pylist([{k: cell(k, r.get(k)) for k in schema.names} for r in rows],
+                                schema=schema)
 
 
 class RunsWriter:
@@ -131,9 +232,7 @@ class RunsWriter:
         self._last = time.monotonic()
         if not self.rows:
             return None
-        names = self.schema.names
-        table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in self.rows],
-                                     schema=self.schema)
+        table = rows_table(self.rows, self.schema)
         path = self.dir / f"part-{self._next:05d}.parquet"
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)

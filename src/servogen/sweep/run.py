@@ -84,6 +84,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     from servogen.sweep.execute import check, prepare, run_all
     from servogen.sweep.expand import expand
     from servogen.sweep.results import RunsWriter, read_runs, schema, versions, write_sweep_json
+    from servogen.sweep.runners import runner_for
     from servogen.sweep.spec import check_run_count, load_sweep
 
     if progress is None:  # decided now: starting a cluster may replace sys.stderr
@@ -127,10 +128,10 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
                                  else "LocalCluster", "workers": len(cl.scheduler_info().get(
                                      "workers", {})) or workers}
                 t = time.perf_counter()
-                info, checked = check(cl, todo or points[:1], build_dir, stop=stop)
+                columns, checked = check(cl, todo or points[:1], build_dir, stop=stop)
                 timings["check_s"] = time.perf_counter() - t
-                n_joints, theta_names = info or (2, [])
-                sch = schema(axis_values, n_joints, theta_names)
+                sch = schema(axis_values, columns or runner_for(
+                    points[0].scenario).default_columns())
                 if out is not None:
                     writer = RunsWriter(out, sch, total=len(points))
                     write_sweep_json(out, doc)
@@ -185,10 +186,9 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
 
         df = pd.DataFrame()
     else:
-        import pyarrow as pa
+        from servogen.sweep.results import rows_table
 
-        df = pa.Table.from_pylist([{k: r.get(k) for k in sch.names} for r in rows],
-                                  schema=sch).to_pandas()
+        df = rows_table(rows, sch).to_pandas()
         df = df.sort_values("run", kind="stable").reset_index(drop=True)
     df.attrs["state"] = doc["state"]
     df.attrs["runs"] = len(points)
