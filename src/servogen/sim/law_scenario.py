@@ -199,7 +199,9 @@ def make_law_run(scenario, **overrides):
     """A :class:`~servogen.sim.law_loop.LawRun` of a declared-law scenario.
 
     The law is checked against the robot before anything is built; the law's ``[params]``
-    are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``.
+    are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``,
+    ``backend`` (of the model, default ``"compiled"``; ``"casadi"`` compiles nothing: a set-up
+    to check, as a sweep's check phase does).
     """
     from servogen.sim.law_loop import LawRun
     from servogen.sim.rk4_plant import Plant
@@ -208,7 +210,7 @@ def make_law_run(scenario, **overrides):
     sc = scenario if isinstance(scenario, LawScenario) else LawScenario(scenario)
     m = sc.model
     law = sc.law
-    model = load_model(resolve_robot(m.robot, sc.source), "compiled")
+    model = load_model(resolve_robot(m.robot, sc.source), overrides.get("backend") or "compiled")
     law.check_robot(model)
     duration = float(overrides.get("duration") or m.duration)
     T = float(overrides.get("T") or m.T)

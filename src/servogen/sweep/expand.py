@@ -27,6 +27,9 @@ from servogen.sweep.runners import runner_for
 from servogen.sweep.spec import SweepSpec
 
 
+KINDS = {"paper": "a scenario of the paper's laws", "law": "a declared law's scenario"}
+
+
 @dataclass(frozen=True)
 class RunPoint:
     """One run of a sweep: its index, its axis values and its scenario (a plain dict)."""
@@ -143,16 +146,16 @@ def expand(spec: SweepSpec):
         for v in seen:
             data = copy.deepcopy(base)
             set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
-            if runner_for(data) is not runner:
-                raise SweepSpecError(
-                    f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: makes a "
-                    f"{runner_for(data).kind} scenario of a {runner.kind} base; the runs of one "
-                    "sweep are all the paper's scenarios or all declared laws' (split the sweep)")
             try:
                 Scenario(data, source)
             except ServogenError as e:
                 raise SweepSpecError(f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: "
                                      f"{_strip(e, source)}") from None
+            if runner_for(data) is not runner:
+                raise SweepSpecError(
+                    f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: turns the base "
+                    f"{KINDS[runner.kind]} into {KINDS[runner_for(data).kind]}; the runs of one "
+                    "sweep are all the paper's scenarios or all declared laws' (split the sweep)")
     runs = []
     for g in grid_values(spec):
         for d in draws:

@@ -125,16 +125,16 @@ class LawRunner:
 
         return LawScenario(data, source)
 
-    def make_run(self, point, duration=None):
+    def make_run(self, point, duration=None, backend=None):
         from servogen.sim.law_scenario import make_law_run
 
         return make_law_run(self.validate(copy.deepcopy(point.scenario), point.source),
-                            duration=duration)
+                            duration=duration, backend=backend)
 
     def check(self, point):
         from servogen.sweep.results import law_metric_columns
 
-        run = self.make_run(point)  # the law's graph built, nothing compiled
+        run = self.make_run(point, backend="casadi")  # the law's graph built, nothing compiled
         blocks = [(b.name, b.size) for b in run.law.state_layout(run.model, run.params).blocks]
         return law_metric_columns(run.law.reference_kind, run.n, blocks,
                                   list(run.model.theta_names))
