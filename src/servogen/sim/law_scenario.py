@@ -122,7 +122,7 @@ class LawScenario:
         try:
             self.model = LawScenarioModel.model_validate(data)
         except ValidationError as e:
-            raise ScenarioError(describe(e, source)) from None
+            raise ScenarioError(describe(e, source, tables=("reference", "plant"))) from None
         self.name = self.model.name or Path(source).stem
         self.law = get_law(self.model.law)
         self.parameters()  # the law's own parameter model (per-joint lengths: with the robot)
