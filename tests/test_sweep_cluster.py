@@ -92,6 +92,36 @@ def test_local_cluster_and_separate_scheduler_give_identical_rows(tmp_path, sche
     assert doc["engine"]["scheduler"] == scheduler and doc["state"] == "finished"
 
 
+LAW_SPEC = """
+name = "law-cluster"
+base = "a465-kelly-1996"
+[set]
+duration = 2.0
+settle = 1.0
+[[axis]]
+key = "params.phi_nominal"
+values = [0.0, 0.5]
+[[axis]]
+key = "params.K_v"
+values = [2.0, [5.0, 3.0]]
+"""
+
+
+@pytest.mark.slow
+def test_a_law_sweep_on_a_separate_scheduler_gives_the_local_rows(tmp_path, scheduler):
+    """A declared law's sweep (kelly-1996) on ``dask scheduler`` + ``dask worker``
+    processes: the rows of a LocalCluster, and one compiled library for the four runs."""
+    spec = _spec(tmp_path, LAW_SPEC)
+    local = sweep(spec, workers=1, out=tmp_path / "local")
+    remote = sweep(spec, scheduler=scheduler, out=tmp_path / "remote")
+    assert len(local) == 4 and (local["status"] == "ok").all(), local["message"]
+    assert "image_error_worst_px" in local
+    pd.testing.assert_frame_equal(local.drop(columns=list(TIMING)),
+                                  remote.drop(columns=list(TIMING)))
+    doc = read_sweep_json(tmp_path / "remote")
+    assert doc["engine"]["scheduler"] == scheduler and doc["libraries"] == 1
+
+
 @pytest.mark.slow
 def test_killed_sweep_resumes_with_every_row_once(tmp_path):
     n = 24
