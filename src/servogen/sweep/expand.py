@@ -26,7 +26,6 @@ from servogen.errors import ServogenError, SweepSpecError
 from servogen.sweep.runners import runner_for
 from servogen.sweep.spec import SweepSpec
 
-
 KINDS = {"paper": "a scenario of the paper's laws", "law": "a declared law's scenario"}
 
 

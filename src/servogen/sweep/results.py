@@ -226,7 +226,6 @@ class RunsWriter:
 
     def flush(self):
         """Write the pending rows as one part (nothing if none)."""
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         self._last = time.monotonic()
