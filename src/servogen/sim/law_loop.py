@@ -19,6 +19,7 @@ Knows nothing of scenario files; knows the law only through its declaration.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -88,6 +89,38 @@ def _key(law, model, plant, reference, n_x):
                    "source": source_hash()})
 
 
+_GRAPHS = {}  # (law, robot, reference kind, structure of the parameters) -> step graph
+
+
+def _structure(value):
+    """What of a parameter value may shape a law's graph: its floats replaced by ``"#"``
+    (they enter ``prm``), lists by their lengths and elements, the rest kept."""
+    if isinstance(value, dict):
+        return {k: _structure(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [len(value), *(_structure(v) for v in value)]
+    return "#" if isinstance(value, float) else value
+
+
+def step_graph(law, model, params, reference):
+    """``law.step_function(model, params, reference)``, built once per process for a law,
+    robot, reference kind and structure of the parameters (:func:`_structure`: ``prm`` is
+    symbolic, so one graph serves every value of the gains, as one compiled library does);
+    parameters that do not dump to JSON are built every time."""
+    from servogen.control.parametric import model_hash
+
+    law.check_robot(model)
+    try:
+        shape = json.dumps(_structure(params.model_dump(mode="json")), sort_keys=True)
+    except Exception:  # noqa: BLE001 - an arbitrary object among the parameters: no memo
+        return law.step_function(model, params, reference)
+    key = (law.name, law.build.__module__, law.build.__qualname__, model_hash(model),
+           str(getattr(model, "path", "")), type(reference).__name__, shape)
+    if key not in _GRAPHS:
+        _GRAPHS[key] = law.step_function(model, params, reference)
+    return _GRAPHS[key]
+
+
 class LawRun:
     """A declared law on a plant, ready to run: the law, its parameters and reference, the
     model, the plant, the start, the limits and the record's layout."""
@@ -105,7 +138,7 @@ class LawRun:
         self.torque_limits = np.broadcast_to(lim, (self.n,)).astype(float).copy()
         self.noise_q, self.seed = float(noise_q), int(seed)
         self.y_bound, self.q_error_bound = float(y_bound), float(q_error_bound)
-        self.step = law.step_function(model, params, reference)
+        self.step = step_graph(law, model, params, reference)
         self.prm = law.prm(model, params, reference)
         self.n_x = int(self.step.nnz_in(2))
         self.n_aux = int(self.step.nnz_out(2))
