@@ -313,3 +313,21 @@ def _theta_nominal():
     import servogen
 
     return servogen.load("puma560_motors", backend="casadi").theta_nominal
+
+
+def test_a_laws_graph_is_built_once_for_every_value_of_its_gains():
+    import servogen
+    from servogen.control.laws import get_law
+    from servogen.control.trajectories import JointSines
+    from servogen.sim.law_loop import step_graph
+
+    model = servogen.load("pelican")
+    law = get_law("slotine-li")
+    ref = JointSines(offset=[0.3, 1.2], amplitude=0.1, frequency=0.5)
+    a = step_graph(law, model, law.parameters(model, Lambda=10.0, Gamma=5.0), ref)
+    b = step_graph(law, model, law.parameters(model, Lambda=20.0, Gamma=1.0), ref)
+    assert a is b  # the gains are prm
+    c = step_graph(law, model, law.parameters(model, Lambda=10.0, theta_L=-100.0), ref)
+    assert c is not a  # another structure of the parameters: its own graph
+    other = get_law("pd-gravity")
+    assert step_graph(other, model, other.parameters(model), ref) is not a
