@@ -50,6 +50,8 @@ name = "sl-two"
 base = "pelican-sl.toml"
 [set]
 "reference.amplitude" = [0.25, 0.1]
+"plant.noise_q" = 1e-4
+"plant.torque_limits" = [15.0, 15.0]
 [[axis]]
 key = "params.Lambda"
 values = [10.0, [20.0, 5.0]]
@@ -136,6 +138,7 @@ def test_joint_law_sweep_rows_equal_simulate(tmp_path, client):
         assert [row[c] for c in theta] == m["state_final"]  # theta_hat at the end, by name
         assert [c.removeprefix("theta_hat_final_") for c in theta] == s["meta"]["theta_names"]
     assert df["joint_error_worst"].nunique() == 2
+    assert (df["saturated_fraction"] > 0).all() and df["peak_torque_1"].max() == 15.0
     assert (tmp_path / "o" / "figures" / "line.png").stat().st_size > 1000
 
 
