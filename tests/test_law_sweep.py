@@ -23,6 +23,7 @@ from servogen.sweep import expand as E
 from servogen.sweep import spec as S
 from servogen.sweep.execute import library_key
 from servogen.sweep.results import TIMING
+from test_law_plugin import user_law  # noqa: F401 - the fixture: a law in a temporary package
 
 PELICAN_SL = """
 name = "pelican-sl"
@@ -334,3 +335,28 @@ def test_a_laws_graph_is_built_once_for_every_value_of_its_gains():
     assert c is not a  # another structure of the parameters: its own graph
     other = get_law("pd-gravity")
     assert step_graph(other, model, other.parameters(model), ref) is not a
+
+
+def test_a_plugin_law_sweeps_without_changing_servogen(user_law, tmp_path):
+    """The user's law of tests/test_law_plugin.py (an entry point in a temporary package)
+    in a two-run sweep over its own gain, on an in-process Dask worker (the temporary
+    package is on this process's path only)."""
+    from distributed import Client, LocalCluster
+
+    from servogen.sweep.run import sweep
+
+    (tmp_path / "mine.toml").write_text(
+        'robot = "pelican"\nlaw = "my-pd"\nduration = 2.0\nsettle = 1.5\nq0 = [0.0, 0.0]\n'
+        '[params]\nK_p = 30.0\nK_d = [7.0, 3.0]\n'
+        '[reference]\nkind = "joint_sines"\noffset = [0.5, 1.0]\namplitude = 0.0\n')
+    spec = _write(tmp_path, 'name = "mine"\nbase = "mine.toml"\n[[axis]]\nkey = "params.K_p"\n'
+                            "values = [30.0, 60.0]\n")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as c:
+        df = sweep(spec, client=c)
+    assert (df["status"] == "ok").all(), df["message"]
+    assert df["joint_error_worst"].max() < 1e-2 and df["joint_error_worst"].nunique() == 2
+    with pytest.raises(SweepSpecError, match=r"axis 'params.K_i', value 1.0: \[params\] of law "
+                                             r"'my-pd': unknown key 'K_i'"):
+        E.expand(S.load_sweep(_write(tmp_path, 'name = "m"\nbase = "mine.toml"\n[[axis]]\n'
+                                               'key = "params.K_i"\nvalues = [1.0]\n', "b.toml")))
