@@ -13,6 +13,7 @@ import tomllib
 import numpy as np
 import pandas as pd
 import pytest
+import test_law_plugin
 
 from servogen.cli import main
 from servogen.errors import SweepSpecError
@@ -23,7 +24,8 @@ from servogen.sweep import expand as E
 from servogen.sweep import spec as S
 from servogen.sweep.execute import library_key
 from servogen.sweep.results import TIMING
-from test_law_plugin import user_law  # noqa: F401 - the fixture: a law in a temporary package
+
+plugin_law = test_law_plugin.user_law  # the fixture: a law in a temporary package
 
 PELICAN_SL = """
 name = "pelican-sl"
@@ -337,7 +339,7 @@ def test_a_laws_graph_is_built_once_for_every_value_of_its_gains():
     assert step_graph(other, model, other.parameters(model), ref) is not a
 
 
-def test_a_plugin_law_sweeps_without_changing_servogen(user_law, tmp_path):
+def test_a_plugin_law_sweeps_without_changing_servogen(plugin_law, tmp_path):
     """The user's law of tests/test_law_plugin.py (an entry point in a temporary package)
     in a two-run sweep over its own gain, on an in-process Dask worker (the temporary
     package is on this process's path only)."""
