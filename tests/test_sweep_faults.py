@@ -350,7 +350,10 @@ def fake_dask(monkeypatch):
         return len(points)
 
     monkeypatch.setattr(cluster, "connect", lambda *a, **k: contextlib.nullcontext(Client()))
-    monkeypatch.setattr(execute, "check", lambda cl, pts, bd=None, stop=None: ((2, ["a"]), set()))
+    from servogen.sweep.results import metric_columns
+
+    columns = metric_columns(2, ["a"])  # the rows of a two-joint paper scenario
+    monkeypatch.setattr(execute, "check", lambda cl, pts, bd=None, stop=None: (columns, set()))
     monkeypatch.setattr(execute, "prepare", lambda cl, pts, bd=None, stop=None: 1)
     monkeypatch.setattr(execute, "run_all", run_all)
     return Ctl
