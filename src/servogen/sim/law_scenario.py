@@ -116,7 +116,7 @@ class LawScenario:
 
         self.data, self.source = data, source
         try:
-            get_law(data.get("law"))  # an unknown law first: the likeliest mistake
+            self.law = get_law(data.get("law"))  # an unknown law first: the likeliest mistake
         except ScenarioError as e:
             raise ScenarioError(f"{source}: {e}") from None
         try:
@@ -124,7 +124,6 @@ class LawScenario:
         except ValidationError as e:
             raise ScenarioError(describe(e, source, tables=("reference", "plant"))) from None
         self.name = self.model.name or Path(source).stem
-        self.law = get_law(self.model.law)
         self.parameters()  # the law's own parameter model (per-joint lengths: with the robot)
         self.camera()
 

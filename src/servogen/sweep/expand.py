@@ -132,9 +132,9 @@ def expand(spec: SweepSpec):
         (or ``[set]``), the value and the scenario's complaint.
     """
     base, source, runner = _base(spec)
-    Scenario = runner.validate  # the base's kind of scenario, for every point
+    validate = runner.validate  # the base's kind of scenario, for every point
     try:
-        Scenario(copy.deepcopy(base), source)
+        validate(copy.deepcopy(base), source)
     except ServogenError as e:
         raise SweepSpecError(f"sweep spec {spec.source}: [set] makes an invalid scenario: "
                              f"{e}") from None
@@ -146,7 +146,7 @@ def expand(spec: SweepSpec):
             data = copy.deepcopy(base)
             set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
             try:
-                Scenario(data, source)
+                validate(data, source)
             except ServogenError as e:
                 raise SweepSpecError(f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: "
                                      f"{_strip(e, source)}") from None
@@ -163,7 +163,7 @@ def expand(spec: SweepSpec):
             for k, v in values.items():
                 set_dotted(data, k, v, f"sweep spec {spec.source}: axis {k!r}")
             data["name"] = f"{spec.name}-{len(runs)}"
-            Scenario(data, source)  # combinations too
+            validate(data, source)  # combinations too
             runs.append(RunPoint(len(runs), values, data, source))
     return runs
 
