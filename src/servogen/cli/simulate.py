@@ -214,6 +214,9 @@ def _run_law_scenario(args, scenario, name, out, stream):
     print(f"  peak |tau| = [{fmt(m['peak_torque'])}]; saturated {100 * m['saturated_fraction']:.2f} "
           f"% of samples; wall time {m.get('wall_time_s', 0):.2f} s ({m.get('path')} path)",
           file=stream)
+    if "theta_hat_error_end" in m:
+        print(f"  |theta_hat - theta| / |theta| = {m['theta_hat_error_start']:.3g} at the start, "
+              f"{m['theta_hat_error_end']:.3g} at the end", file=stream)
     print(f"  results in {out}", file=stream)
     return 0 if result.status == "ok" else 1
 

@@ -240,6 +240,55 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     return chain
 
 
+@dataclass(frozen=True)
+class JointLimit:
+    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written)."""
+
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+
+def urdf_limits(path) -> dict[str, JointLimit]:
+    """The ``<limit>`` of every joint of a URDF file that writes one, by joint name.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file, read and parsed as :func:`load_urdf` does (bounded, no entities).
+
+    Returns
+    -------
+    dict of str to JointLimit
+        Joints without ``<limit>`` are absent; a continuous joint's ``lower``/``upper``
+        are ``None`` (it has no position range).
+
+    Raises
+    ------
+    InputFileError, DescriptionError
+        As :func:`load_urdf`; a limit that is not a finite number is a
+        :class:`DescriptionError` naming the joint.
+    """
+    origin, text = _read(path)
+    _, root = _parse(origin, text)
+    out = {}
+    for j in root.iterchildren("joint"):
+        lim = j.find("limit")
+        if lim is None:
+            continue
+        name = j.get("name")
+        vals = {}
+        for attr in ("lower", "upper", "velocity", "effort"):
+            v = lim.get(attr)
+            if v is None or (attr in ("lower", "upper") and j.get("type") == "continuous"):
+                vals[attr] = None
+            else:
+                vals[attr] = _float(v, f"URDF {origin!r}: joint {name!r} <limit {attr}>")
+        out[name] = JointLimit(**vals)
+    return out
+
+
 def _check_finite(chain: Chain, where: str) -> None:
     for j in chain.joints:
         parts = {"origin": [v for o in j.origin for v in (*o.xyz, *o.rpy)], "axis": j.axis,

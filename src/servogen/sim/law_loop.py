@@ -303,5 +303,11 @@ def _result(run, rec, status, message, meta):
         sig[name] = block[0] if run.layout[name].shape == () else block.T.copy()
     meta.setdefault("settle", settle_time(run.duration, meta.get("settle")))
     meta["signals"] = {"ref": "law aux (reference)", "x": "law state"}
-    meta["state_names"] = list(run.law.state_layout(run.model, run.params).names)
+    state = run.law.state_layout(run.model, run.params)
+    meta["state_names"] = list(state.names)
+    if "theta_hat" in state:  # an adaptive law: how far its estimate is from the truth
+        sl = state.slices["theta_hat"]
+        meta["theta_hat_slice"] = [sl.start, sl.stop]
+        meta["theta_true"] = (np.asarray(run.model.theta_nominal, float)
+                              * float(meta.get("pi_scale", 1.0))).tolist()
     return Result(sig, meta, status, message)

@@ -66,7 +66,7 @@ class PlantModel(BaseModel):
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = 2
     v_s: Positive = 0.01
     pi_scale: Positive = 1.0          # true parameters = pi_scale * nominal
-    torque_limits: PerJoint | None = None   # N m (N) per joint; none by default
+    torque_limits: PerJoint | None = None   # N m (N) per joint; default a URDF's effort, else none
     noise_q: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0  # rad, on measured q
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
 
@@ -83,7 +83,7 @@ class LawScenarioModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str | None = None
     description: str = ""
-    robot: str
+    robot: str | dict   # a preset, folder or TOML; or a URDF table (sim/robot_model.py)
     law: str
     duration: Positive = 10.0
     T: Positive = 1e-3
@@ -147,7 +147,7 @@ def make_law_run(scenario, **overrides):
     from servogen.sim.camera import Camera
     from servogen.sim.law_loop import LawRun
     from servogen.sim.rk4_plant import Plant
-    from servogen.sim.robot_model import load_model, resolve_robot
+    from servogen.sim.robot_model import load_model, resolve_robot, torque_limits
 
     sc = scenario if isinstance(scenario, LawScenario) else LawScenario(scenario)
     m = sc.model
@@ -168,11 +168,22 @@ def make_law_run(scenario, **overrides):
         raise ScenarioError(describe(e, f"{sc.source} [params] of law {law.name!r}")) from None
     camera = Camera().replace(**m.camera.model_dump()) if m.camera.model_dump() else Camera()
     pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
+    lim, lim_from = m.plant.torque_limits, "scenario"
+    if lim is None:
+        lim, lim_from = torque_limits(m.robot, sc.source, model), "urdf"
+    if lim is not None:
+        lim = np.asarray(lim, float)
+        if lim.ndim and lim.size != model.n:
+            raise ScenarioError(f"{sc.source}: [plant] torque_limits has {lim.size} values, robot "
+                                f"{model.name!r} has {model.n} joints; give one per joint")
+        if np.any(lim <= 0):
+            raise ScenarioError(f"{sc.source}: [plant] torque_limits = {lim.tolist()} must be > 0")
+        lim = np.broadcast_to(lim, (model.n,))
     if m.plant.engine == "mujoco":
         from servogen.sim.mujoco_plant import MujocoPlant
 
         plant = MujocoPlant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
-                            substeps=m.plant.substeps)
+                            substeps=m.plant.substeps, torque_limits=lim)
     else:
         plant = Plant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
                       substeps=m.plant.substeps)
@@ -185,13 +196,12 @@ def make_law_run(scenario, **overrides):
     if q0.size != model.n:
         raise ScenarioError(f"{sc.source}: q0 has {q0.size} values, robot {model.name!r} has "
                             f"{model.n} joints")
-    lim = m.plant.torque_limits
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "robot": model.name, "settle": m.settle, "q0": q0.tolist(),
             "params": params.model_dump(mode="json"), "pi_scale": m.plant.pi_scale,
             "substeps": m.plant.substeps, "engine": m.plant.engine,
-            "record_every": m.record_every}
+            "record_every": m.record_every,
+            "torque_limits_from": None if lim is None else lim_from}
     return LawRun(law, params, reference, model, plant, q0, duration, T,
-                  torque_limits=None if lim is None else np.broadcast_to(
-                      np.asarray(lim, float), (model.n,)),
+                  torque_limits=lim,
                   noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta)

@@ -334,7 +334,7 @@ def camera_pose(camera):
 
 # ----------------------------------------------------------------------- MJCF
 def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e-4,
-            integrator="RK4", marker_radius=0.012, comment=None):
+            integrator="RK4", marker_radius=0.012, comment=None, torque_limits=None):
     """The MJCF document of a robot.
 
     Parameters
@@ -353,6 +353,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     marker_radius : float, m, radius of the emissive disc (planar) or sphere (spatial)
         carried by the target site
     comment : str or None, an XML comment at the top (what made the file)
+    torque_limits : sequence of float or None, N m (N) per joint: each motor's
+        ``ctrlrange`` (MuJoCo saturates the control); ``inf`` or ``None``: unlimited
 
     Returns
     -------
@@ -446,8 +448,11 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
     lines += reversed(closers)
     lines.append("  </worldbody>")
     lines.append("  <actuator>")
+    lim = [math.inf] * len(links) if torque_limits is None else list(torque_limits)
     for i in range(1, len(links) + 1):
-        lines.append(f'    <motor name="tau{i}" joint="q{i}" gear="1"/>')
+        rng = (f' ctrllimited="true" ctrlrange="{_num(-lim[i - 1])} {_num(lim[i - 1])}"'
+               if math.isfinite(lim[i - 1]) else "")
+        lines.append(f'    <motor name="tau{i}" joint="q{i}" gear="1"{rng}/>')
     lines.append("  </actuator>")
     lines.append("</mujoco>")
     return "\n".join(lines) + "\n"

@@ -72,7 +72,8 @@ class MujocoPlant:
     engine = "mujoco"
 
     def __init__(self, robot, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
-                 substeps=10, friction="frictionloss", integrator="RK4", marker_radius=0.012):
+                 substeps=10, friction="frictionloss", integrator="RK4", marker_radius=0.012,
+                 torque_limits=None):
         mujoco = import_mujoco()
         self._mj = mujoco
         self.model = robot if hasattr(robot, "manifest") else None
@@ -95,7 +96,7 @@ class MujocoPlant:
         self.mj_model, self.xml = compile_model(
             self.robot, self.pi, camera=camera if is_planar(self.robot) else None,
             friction="frictionloss" if friction == "frictionloss" else "none", timestep=self.T / self.substeps, integrator=integrator,
-            marker_radius=marker_radius,
+            marker_radius=marker_radius, torque_limits=torque_limits,
             comment=f"servogen.sim.mjcf: robot {self.robot.name!r}, friction {friction!r}, "
                     f"integrator {integrator}, timestep {self.T / self.substeps:g} s")
         self.mj_data = mujoco.MjData(self.mj_model)

@@ -130,6 +130,11 @@ class Result:
         m["peak_torque"] = np.max(np.abs(s["tau"]), axis=0).tolist() if len(t) else None
         m["saturated_fraction"] = float(np.mean(s["sat"])) if len(t) else 0.0
         m["state_final"] = s["x"][-1].tolist() if len(t) and s["x"].size else []
+        if "theta_true" in self.meta and len(t):  # |theta_hat - theta| / |theta|, first and last
+            a, b = self.meta["theta_hat_slice"]
+            th, th_true = s["x"][:, a:b], np.asarray(self.meta["theta_true"], float)
+            rel = np.linalg.norm(th[[0, -1]] - th_true, axis=1) / np.linalg.norm(th_true)
+            m["theta_hat_error_start"], m["theta_hat_error_end"] = float(rel[0]), float(rel[1])
         for k in ("wall_time_s", "law", "path"):
             if k in self.meta:
                 m[k] = self.meta[k]

@@ -1,31 +1,97 @@
-"""A scenario's robot: the name, generated folder or description it gives, resolved and
-loaded once per process (every scenario format calls these: :mod:`servogen.sim.run`,
-:mod:`servogen.sim.law_scenario`)."""
+"""A scenario's robot: the name, generated folder, description or URDF chain it gives,
+resolved and loaded once per process (every scenario format calls these:
+:mod:`servogen.sim.run`, :mod:`servogen.sim.law_scenario`).
+
+A URDF robot is a table naming the file and the chain's two links::
+
+    [robot]
+    urdf = "ur5.urdf"        # relative to the scenario file
+    base = "base_link"
+    tip = "ee_link"
+    # name = "ur5"           # default: the URDF's robot name
+    # snap = 1e-4            # angle snapping tolerance (rad; 0: as written)
+
+It is generated on first use into the per-user cache (``models/<name>-<hash>``, the hash
+of the file's bytes and the table), like a description TOML.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import ScenarioError
+from servogen.robots.angles import SNAP_TOLERANCE
+from servogen.util.validation import describe
+
+
+class UrdfRobot(BaseModel):
+    """A scenario's ``[robot]`` table: the chain from ``base`` to ``tip`` of a URDF file."""
+
+    model_config = ConfigDict(extra="forbid")
+    urdf: str = Field(min_length=1)
+    base: str = Field(min_length=1)
+    tip: str = Field(min_length=1)
+    name: str | None = None
+    snap: Annotated[float, Field(ge=0, le=0.1, allow_inf_nan=False)] = SNAP_TOLERANCE
+
+
+def _relative(path, source) -> Path:
+    """``path`` taken from the scenario file's folder when relative and found there."""
+    p = Path(path)
+    if not p.is_absolute() and source and not source.startswith("<"):
+        cand = Path(source).resolve().parent / p
+        if cand.exists():
+            p = cand
+    return p
+
+
+def urdf_robot(table, source) -> UrdfRobot:
+    """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute)."""
+    try:
+        r = UrdfRobot.model_validate(table)
+    except ValidationError as e:
+        raise ScenarioError(describe(e, f"{source} [robot]")) from None
+    p = _relative(r.urdf, source)
+    if not p.is_file():
+        raise ScenarioError(f"scenario {source}: [robot] urdf = {r.urdf!r} is not a file; give "
+                            "the URDF's path, relative to the scenario file")
+    return r.model_copy(update={"urdf": str(p.resolve())})
+
+
+def _generate_urdf(r: UrdfRobot) -> str:
+    from servogen.model.generate import generate  # needs SymPy: only for descriptions
+    from servogen.model.loader import build_root
+    from servogen.robots.urdf import load_urdf
+
+    chain = load_urdf(r.urdf, base=r.base, tip=r.tip, name=r.name, snap=r.snap)
+    h = hashlib.sha256(Path(r.urdf).read_bytes())
+    h.update(json.dumps(r.model_dump(exclude={"urdf"}), sort_keys=True).encode())
+    out = build_root() / "models" / f"{chain.name}-{h.hexdigest()[:12]}"
+    generate(chain, out)
+    return str(out)
 
 _MODEL_CACHE = {}
 
 
 def resolve_robot(robot, source):
-    """A scenario's ``robot``: a preset name, a generated folder, or a robot description
-    TOML (generated on first use into ``build/models/``); relative paths are taken from
-    the scenario file's folder."""
+    """A scenario's ``robot``: a preset name, a generated folder, a robot description
+    TOML (generated on first use into ``build/models/``) or a URDF table
+    (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder."""
+    if isinstance(robot, dict):
+        return _generate_urdf(urdf_robot(robot, source))
     robot = str(robot)
     from servogen.model.loader import is_name
     from servogen.robots import preset_names
 
     if is_name(robot) and robot in preset_names():  # a preset: the packaged one, never a folder
         return robot
-    p = Path(robot)
-    if not p.is_absolute() and source and not source.startswith("<"):
-        cand = Path(source).resolve().parent / p
-        if cand.exists():
-            p = cand
+    p = _relative(robot, source)
     if p.suffix == ".toml":
         if not p.is_file():
             raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
@@ -36,7 +102,7 @@ def resolve_robot(robot, source):
         from servogen.robots import load_robot
 
         desc = load_robot(p)
-        out = build_root(p.parent / "generated" / desc.name) / "models" / desc.name
+        out = build_root() / "models" / desc.name
         generate(desc, out)
         return str(out)
     return str(p) if p.exists() else robot
@@ -52,3 +118,20 @@ def load_model(robot, backend):
     if key not in _MODEL_CACHE:
         _MODEL_CACHE[key] = load(folder, backend=backend)
     return _MODEL_CACHE[key]
+
+
+def torque_limits(robot, source, model) -> np.ndarray | None:
+    """Per-joint torque (force) limits from a URDF robot's ``<limit effort>``: an array of
+    ``model.n`` values (``inf`` where a chain joint writes none), or ``None`` when the robot
+    is not a URDF table or no chain joint writes an effort."""
+    if not isinstance(robot, dict):
+        return None
+    from servogen.robots.urdf import urdf_limits
+
+    r = urdf_robot(robot, source)
+    limits = urdf_limits(r.urdf)
+    names = [j["name"] for j in model.manifest["description"]["chain"]["joints"]]
+    effort = [getattr(limits.get(nm), "effort", None) for nm in names]
+    if all(e is None for e in effort):
+        return None
+    return np.array([np.inf if e is None or e <= 0 else e for e in effort], float)
