@@ -11,6 +11,7 @@
  *   a465_planar_inverse_dynamics: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> tau[2x1]
  *   a465_planar_forward_dynamics: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> qdd[2x1]
  *   a465_planar_regressor: q[2x1], qd[2x1], qdd[2x1] -> Y[2x6]
+ *   a465_planar_regressor_sl: q[2x1], qd[2x1], v[2x1], a[2x1] -> Y[2x6]
  *   a465_planar_base_parameters: pi[12x1] -> theta[6x1]
  *   a465_planar_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[6x1] -> tau[2x1]
  *   a465_planar_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[6x1] -> qdd[2x1]
@@ -171,6 +172,7 @@ SERVOGEN_INLINE double servogen_cos(double x) {
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -1449,8 +1451,160 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_work_bytes(casadi_int *sz_arg, ca
   return 0;
 }
 
-/* a465_planar_base_parameters:(pi[12])->(theta[6]) */
+/* a465_planar_regressor_sl:(q[2],qd[2],v[2],a[2])->(Y[2x6]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
+  const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
+  const casadi_real* in2 = arg[2] ? arg[2] : a465_planar_zeros;
+  const casadi_real* in3 = arg[3] ? arg[3] : a465_planar_zeros;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
+  a0=in3[0];
+  if (res[0]!=0) res[0][0]=a0;
+  a1=0.;
+  if (res[0]!=0) res[0][1]=a1;
+  a2=9.8100000000000005e+00;
+  a3=in0[0];
+  a4=servogen_cos(a3);
+  a4=(a2*a4);
+  if (res[0]!=0) res[0][2]=a4;
+  if (res[0]!=0) res[0][3]=a1;
+  a5=in2[0];
+  if (res[0]!=0) res[0][4]=a5;
+  if (res[0]!=0) res[0][5]=a1;
+  a6=in3[1];
+  a6=(a0+a6);
+  if (res[0]!=0) res[0][6]=a6;
+  if (res[0]!=0) res[0][7]=a6;
+  a7=in0[1];
+  a8=servogen_cos(a7);
+  a9=3.0499999999999999e-01;
+  a0=(a9*a0);
+  a0=(a0+a4);
+  a0=(a8*a0);
+  a7=servogen_sin(a7);
+  a3=servogen_sin(a3);
+  a2=(a2*a3);
+  a2=(a7*a2);
+  a0=(a0-a2);
+  a8=(a8*a6);
+  a8=(a9*a8);
+  a8=(a0+a8);
+  a6=5.0000000000000000e-01;
+  a2=-3.0499999999999999e-01;
+  a3=in1[0];
+  a4=(2.*a3);
+  a4=(a4*a5);
+  a2=(a2*a4);
+  a2=(a7*a2);
+  a4=in1[1];
+  a3=(a3+a4);
+  a3=(2.*a3);
+  a4=in2[1];
+  a5=(a5+a4);
+  a3=(a3*a5);
+  a7=(a7*a3);
+  a9=(a9*a7);
+  a9=(a2+a9);
+  a9=(a6*a9);
+  a8=(a8-a9);
+  if (res[0]!=0) res[0][8]=a8;
+  a6=(a6*a2);
+  a0=(a0-a6);
+  if (res[0]!=0) res[0][9]=a0;
+  if (res[0]!=0) res[0][10]=a1;
+  if (res[0]!=0) res[0][11]=a4;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_regressor_sl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_regressor_sl_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_regressor_sl_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_regressor_sl_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void a465_planar_regressor_sl_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_sl_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int a465_planar_regressor_sl_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real a465_planar_regressor_sl_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_sl_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "v";
+    case 3: return "a";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* a465_planar_regressor_sl_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "Y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sl_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* a465_planar_regressor_sl_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_regressor_sl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int a465_planar_regressor_sl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* a465_planar_base_parameters:(pi[12])->(theta[6]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   casadi_real a0, a1, a2, a3, a4;
@@ -1487,7 +1641,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int a465_planar_base_parameters(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_checkout(void) {
@@ -1566,7 +1720,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_base_parameters_work_bytes(casadi_int *sz_a
 }
 
 /* a465_planar_inverse_dynamics_theta:(q[2],qd[2],qdd[2],theta[6])->(tau[2]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -1631,7 +1785,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta_checkout(void) {
@@ -1716,7 +1870,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inverse_dynamics_theta_work_bytes(casadi_in
 }
 
 /* a465_planar_forward_dynamics_theta:(q[2],qd[2],tau[2],theta[6])->(qdd[2]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -1792,7 +1946,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_checkout(void) {
@@ -1877,7 +2031,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_forward_dynamics_theta_work_bytes(casadi_in
 }
 
 /* a465_planar_image:(q[2],cam[8])->(y[2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -1933,7 +2087,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_checkout(void) {
@@ -2014,7 +2168,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* a465_planar_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2079,7 +2233,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_checkout(void) {
@@ -2160,7 +2314,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_image_jacobian_work_bytes(casadi_int *sz_ar
 }
 
 /* a465_planar_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2302,7 +2456,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_checkout(void) {
@@ -2385,7 +2539,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_inertia_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2634,7 +2788,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_checkout(void) {
@@ -2719,7 +2873,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_coriolis_y_work_bytes(casadi_int *sz_arg, c
 }
 
 /* a465_planar_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -2832,7 +2986,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_damping_y_checkout(void) {
@@ -2915,7 +3069,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_damping_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3011,7 +3165,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_checkout(void) {
@@ -3094,7 +3248,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_gravity_y_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* a465_planar_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x6]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3340,7 +3494,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_checkout(void) {
@@ -3425,7 +3579,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_regressor_y_work_bytes(casadi_int *sz_arg, 
 }
 
 /* a465_planar_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x6]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3563,7 +3717,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_checkout(void) {
@@ -3646,7 +3800,7 @@ CASADI_SYMBOL_EXPORT int a465_planar_momentum_regressor_y_work_bytes(casadi_int 
 }
 
 /* a465_planar_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x6]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : a465_planar_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : a465_planar_zeros;
@@ -3999,7 +4153,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int a465_planar_regressor_n_y_checkout(void) {

@@ -11,6 +11,7 @@
  *   pelican_inverse_dynamics: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> tau[2x1]
  *   pelican_forward_dynamics: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> qdd[2x1]
  *   pelican_regressor: q[2x1], qd[2x1], qdd[2x1] -> Y[2x8]
+ *   pelican_regressor_sl: q[2x1], qd[2x1], v[2x1], a[2x1] -> Y[2x8]
  *   pelican_base_parameters: pi[12x1] -> theta[8x1]
  *   pelican_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[8x1] -> tau[2x1]
  *   pelican_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[8x1] -> qdd[2x1]
@@ -171,6 +172,7 @@ SERVOGEN_INLINE double servogen_cos(double x) {
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -1529,8 +1531,183 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_work_bytes(casadi_int *sz_arg, casadi
   return 0;
 }
 
-/* pelican_base_parameters:(pi[12])->(theta[8]) */
+/* pelican_regressor_sl:(q[2],qd[2],v[2],a[2])->(Y[2x8]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
+  const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
+  const casadi_real* in2 = arg[2] ? arg[2] : pelican_zeros;
+  const casadi_real* in3 = arg[3] ? arg[3] : pelican_zeros;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14;
+  a00=in3[0];
+  if (res[0]!=0) res[0][0]=a00;
+  a01=0.;
+  if (res[0]!=0) res[0][1]=a01;
+  a02=9.8100000000000005e+00;
+  a03=in0[0];
+  a04=servogen_cos(a03);
+  a04=(a02*a04);
+  if (res[0]!=0) res[0][2]=a04;
+  if (res[0]!=0) res[0][3]=a01;
+  a05=-9.8100000000000005e+00;
+  a03=servogen_sin(a03);
+  a05=(a05*a03);
+  if (res[0]!=0) res[0][4]=a05;
+  if (res[0]!=0) res[0][5]=a01;
+  a05=in2[0];
+  if (res[0]!=0) res[0][6]=a05;
+  if (res[0]!=0) res[0][7]=a01;
+  a06=in3[1];
+  a06=(a00+a06);
+  if (res[0]!=0) res[0][8]=a06;
+  if (res[0]!=0) res[0][9]=a06;
+  a07=in0[1];
+  a08=servogen_cos(a07);
+  a09=2.6000000000000001e-01;
+  a00=(a09*a00);
+  a00=(a00+a04);
+  a04=(a08*a00);
+  a07=servogen_sin(a07);
+  a02=(a02*a03);
+  a03=(a07*a02);
+  a04=(a04-a03);
+  a03=(a08*a06);
+  a03=(a09*a03);
+  a03=(a04+a03);
+  a10=5.0000000000000000e-01;
+  a11=-2.6000000000000001e-01;
+  a12=in1[0];
+  a13=(2.*a12);
+  a13=(a13*a05);
+  a11=(a11*a13);
+  a13=(a07*a11);
+  a14=in1[1];
+  a12=(a12+a14);
+  a12=(2.*a12);
+  a14=in2[1];
+  a05=(a05+a14);
+  a12=(a12*a05);
+  a05=(a07*a12);
+  a05=(a09*a05);
+  a05=(a13+a05);
+  a05=(a10*a05);
+  a03=(a03-a05);
+  if (res[0]!=0) res[0][10]=a03;
+  a13=(a10*a13);
+  a04=(a04-a13);
+  if (res[0]!=0) res[0][11]=a04;
+  a02=(a08*a02);
+  a00=(a07*a00);
+  a02=(a02+a00);
+  a07=(a07*a06);
+  a07=(a09*a07);
+  a07=(a02+a07);
+  a11=(a08*a11);
+  a08=(a08*a12);
+  a09=(a09*a08);
+  a09=(a11+a09);
+  a09=(a10*a09);
+  a07=(a07+a09);
+  a07=(-a07);
+  if (res[0]!=0) res[0][12]=a07;
+  a10=(a10*a11);
+  a02=(a02+a10);
+  a02=(-a02);
+  if (res[0]!=0) res[0][13]=a02;
+  if (res[0]!=0) res[0][14]=a01;
+  if (res[0]!=0) res[0][15]=a14;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_regressor_sl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pelican_regressor_sl_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_regressor_sl_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void pelican_regressor_sl_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pelican_regressor_sl_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_sl_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int pelican_regressor_sl_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real pelican_regressor_sl_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_regressor_sl_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "v";
+    case 3: return "a";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pelican_regressor_sl_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "Y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sl_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pelican_regressor_sl_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pelican_regressor_sl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pelican_regressor_sl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pelican_base_parameters:(pi[12])->(theta[8]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   casadi_real a0, a1, a2, a3, a4, a5;
@@ -1579,7 +1756,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 
 CASADI_SYMBOL_EXPORT int pelican_base_parameters(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_base_parameters_checkout(void) {
@@ -1658,7 +1835,7 @@ CASADI_SYMBOL_EXPORT int pelican_base_parameters_work_bytes(casadi_int *sz_arg, 
 }
 
 /* pelican_inverse_dynamics_theta:(q[2],qd[2],qdd[2],theta[8])->(tau[2]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -1740,7 +1917,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta_checkout(void) {
@@ -1825,7 +2002,7 @@ CASADI_SYMBOL_EXPORT int pelican_inverse_dynamics_theta_work_bytes(casadi_int *s
 }
 
 /* pelican_forward_dynamics_theta:(q[2],qd[2],tau[2],theta[8])->(qdd[2]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -1918,7 +2095,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_checkout(void) {
@@ -2003,7 +2180,7 @@ CASADI_SYMBOL_EXPORT int pelican_forward_dynamics_theta_work_bytes(casadi_int *s
 }
 
 /* pelican_image:(q[2],cam[8])->(y[2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -2058,7 +2235,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_image(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_checkout(void) {
@@ -2139,7 +2316,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* pelican_image_jacobian:(q[2],cam[8])->(J_img[2x2]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -2203,7 +2380,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_image_jacobian_checkout(void) {
@@ -2284,7 +2461,7 @@ CASADI_SYMBOL_EXPORT int pelican_image_jacobian_work_bytes(casadi_int *sz_arg, c
 }
 
 /* pelican_inertia_y:(q[2],pi[12],cam[8])->(H_y[2x2]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -2436,7 +2613,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_inertia_y_checkout(void) {
@@ -2519,7 +2696,7 @@ CASADI_SYMBOL_EXPORT int pelican_inertia_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_coriolis_y:(q[2],yd[2],pi[12],cam[8])->(C_y[2x2]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -2780,7 +2957,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_coriolis_y_checkout(void) {
@@ -2865,7 +3042,7 @@ CASADI_SYMBOL_EXPORT int pelican_coriolis_y_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* pelican_damping_y:(q[2],pi[12],cam[8])->(D_y[2x2]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -2977,7 +3154,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_damping_y_checkout(void) {
@@ -3060,7 +3237,7 @@ CASADI_SYMBOL_EXPORT int pelican_damping_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_gravity_y:(q[2],pi[12],cam[8])->(g_y[2]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3162,7 +3339,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_gravity_y_checkout(void) {
@@ -3245,7 +3422,7 @@ CASADI_SYMBOL_EXPORT int pelican_gravity_y_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pelican_regressor_y:(q[2],v[2],a[2],cam[8])->(Y_y[2x8]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3512,7 +3689,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_y_checkout(void) {
@@ -3597,7 +3774,7 @@ CASADI_SYMBOL_EXPORT int pelican_regressor_y_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* pelican_momentum_regressor_y:(q[2],v[2],cam[8])->(Y_P[2x8]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -3754,7 +3931,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_checkout(void) {
@@ -3837,7 +4014,7 @@ CASADI_SYMBOL_EXPORT int pelican_momentum_regressor_y_work_bytes(casadi_int *sz_
 }
 
 /* pelican_regressor_n_y:(q[2],v[2],cam[8])->(Y_N[2x8]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real* in0 = arg[0] ? arg[0] : pelican_zeros;
   const casadi_real* in1 = arg[1] ? arg[1] : pelican_zeros;
@@ -4256,7 +4433,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pelican_regressor_n_y_checkout(void) {

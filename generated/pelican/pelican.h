@@ -11,6 +11,7 @@
  *   pelican_inverse_dynamics: q[2x1], qd[2x1], qdd[2x1], pi[12x1] -> tau[2x1]
  *   pelican_forward_dynamics: q[2x1], qd[2x1], tau[2x1], pi[12x1] -> qdd[2x1]
  *   pelican_regressor: q[2x1], qd[2x1], qdd[2x1] -> Y[2x8]
+ *   pelican_regressor_sl: q[2x1], qd[2x1], v[2x1], a[2x1] -> Y[2x8]
  *   pelican_base_parameters: pi[12x1] -> theta[8x1]
  *   pelican_inverse_dynamics_theta: q[2x1], qd[2x1], qdd[2x1], theta[8x1] -> tau[2x1]
  *   pelican_forward_dynamics_theta: q[2x1], qd[2x1], tau[2x1], theta[8x1] -> qdd[2x1]
@@ -205,6 +206,24 @@ int pelican_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define pelican_regressor_SZ_RES 1
 #define pelican_regressor_SZ_IW 0
 #define pelican_regressor_SZ_W 0
+int pelican_regressor_sl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pelican_regressor_sl_checkout(void);
+void pelican_regressor_sl_release(int mem);
+void pelican_regressor_sl_incref(void);
+void pelican_regressor_sl_decref(void);
+casadi_int pelican_regressor_sl_n_in(void);
+casadi_int pelican_regressor_sl_n_out(void);
+casadi_real pelican_regressor_sl_default_in(casadi_int i);
+const char* pelican_regressor_sl_name_in(casadi_int i);
+const char* pelican_regressor_sl_name_out(casadi_int i);
+const casadi_int* pelican_regressor_sl_sparsity_in(casadi_int i);
+const casadi_int* pelican_regressor_sl_sparsity_out(casadi_int i);
+int pelican_regressor_sl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pelican_regressor_sl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pelican_regressor_sl_SZ_ARG 4
+#define pelican_regressor_sl_SZ_RES 1
+#define pelican_regressor_sl_SZ_IW 0
+#define pelican_regressor_sl_SZ_W 0
 int pelican_base_parameters(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pelican_base_parameters_checkout(void);
 void pelican_base_parameters_release(int mem);

@@ -41,6 +41,8 @@ SIGNATURES: tuple[Signature, ...] = (
     Signature("inverse_dynamics", ("q", "qd", "qdd", "pi"), ("tau",), "tau = H qdd + C qd + D qd + g"),
     Signature("forward_dynamics", ("q", "qd", "tau", "pi"), ("qdd",), "qdd = H^-1 (tau - C qd - D qd - g)"),
     Signature("regressor", ("q", "qd", "qdd"), ("Y",), "Y(q, qd, qdd) theta = H qdd + C qd + D qd + g"),
+    Signature("regressor_sl", ("q", "qd", "v", "a"), ("Y",),
+              "Slotine-Li regressor: Y(q, qd, v, a) theta = H a + C(q, qd) v + D v + g (C Christoffel)"),
     Signature("base_parameters", ("pi",), ("theta",), "theta = beta(pi)"),
     Signature("inverse_dynamics_theta", ("q", "qd", "qdd", "theta"), ("tau",),
               "tau = Y(q, qd, qdd) theta, by the recursion in the base parameters"),
@@ -149,6 +151,9 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     fv = [std_pi.get(s, ca.SX(0)) for s in (sp.Symbol(f"FV{i}", real=True) for i in range(1, n + 1))]
     D = ca.diag(ca.vertcat(*fv))
     Y = sx(list(model.Y), rates, shape=model.Y.shape)
+    Y_sl = _slotine_li_regressor(lambda x, z: sx(list(model.Y), symbol_inputs(sym.qd, x),
+                                                 symbol_inputs(sym.qdd, z), shape=model.Y.shape),
+                                 qd, n)
     beta = sx(list(model.beta), pis)
     H_th = sx(Hs, std_th, shape=(n, n))
     tau_th = sx(model.tau, std_th, rates)
@@ -166,6 +171,7 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "inverse_dynamics": ([q, qd, qdd, pi], [tau_pi]),
         "forward_dynamics": ([q, qd, tau, pi], [ldl_solve(H, tau - bias)]),
         "regressor": ([q, qd, qdd], [Y]),
+        "regressor_sl": ([q, qd, Y_sl.v, Y_sl.a], [Y_sl.Y]),
         "base_parameters": ([pi], [beta]),
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
@@ -187,6 +193,35 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
         funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
+
+
+@dataclass(frozen=True)
+class _SlotineLi:
+    v: ca.SX
+    a: ca.SX
+    Y: ca.SX
+
+
+def _slotine_li_regressor(Y_of, qd: ca.SX, n: int) -> _SlotineLi:
+    """``Y(q, q', v, a)`` with ``Y theta = H a + C(q, q') v + D v + g``, from the base
+    regressor's recursion ``Y_of(x, z) = Y(q, x, z)``.
+
+    ``Y(q, x, 0) theta = h(x) + D x + g`` with ``h(x) = C(q, x) x`` a quadratic form whose
+    symmetric bilinear form is ``C(q, x) v`` (Christoffel symbols are symmetric in their two
+    velocity slots), so its directional derivative is ``dY(q, x, 0)/dx . v = 2 C(q, x) v + D v``
+    and
+
+        Y_sl = Y(q, 0, a) + (dY(q, x, 0)/dx . v at x = q' + the same at x = 0) / 2
+
+    (the first half gives ``C(q, q') v + D v / 2``, the second ``D v / 2``). Forward mode
+    through the recursion: about 1.7 regressors' operations on the PUMA 560 (2,132 against
+    5,050 for the polarisation ``(Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + ...``).
+    """
+    x, v, a = (ca.SX.sym(k, n) for k in ("x", "v", "a"))
+    zero = ca.SX.zeros(n)
+    dY = ca.jtimes(Y_of(x, zero), x, v)
+    Y = (Y_of(zero, a) + (ca.substitute(dY, x, qd) + ca.substitute(dY, x, zero)) / 2)
+    return _SlotineLi(v, a, Y)
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):

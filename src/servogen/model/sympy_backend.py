@@ -50,6 +50,7 @@ def lambdified(manifest: dict) -> dict:
             H(q_, pi_), np.ravel(tau_) - bias(q_, qd_, pi_).ravel()
         ),
         "regressor": _lam([q, qd, qdd], m.numeric(m.Y)),
+        "regressor_sl": _lazy(lambda: _slotine_li(m)),
         "base_parameters": _lam([pi], m.beta),
     }
     # the *_theta variants: the model at the standard parameters that put theta on the
@@ -95,6 +96,21 @@ def _lazy(build):
         return f(*x)
 
     return call
+
+
+def _slotine_li(m):
+    """``Y(q, q', v, a)`` of the Euler-Lagrange model: ``Y(q, 0, a)`` plus half the
+    directional derivative in ``q'`` of ``Y(q, q', 0)`` along ``v``, at ``q'`` and at 0
+    (model/functions.py gives the reasoning)."""
+    s, n = m.sym, len(m.sym.q)
+    v = sp.Matrix(sp.symbols(f"_v1:{n + 1}", real=True))
+    a = sp.Matrix(sp.symbols(f"_a1:{n + 1}", real=True))
+    Y = m.numeric(m.Y)
+    Y0 = Y.xreplace(dict.fromkeys(s.qdd, 0))
+    dY = sum((Y0.diff(s.qd[i]) * v[i] for i in range(n)), sp.zeros(*Y.shape))
+    at_rest = dY.xreplace(dict.fromkeys(s.qd, 0))
+    Ya = Y.xreplace({**dict.fromkeys(s.qd, 0), **dict(zip(s.qdd, a))})
+    return _lam([s.q, s.qd, v, a], Ya + (dY + at_rest) / 2)
 
 
 def _derivatives(m, th, out, H_th) -> dict:

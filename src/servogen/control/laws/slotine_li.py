@@ -10,8 +10,7 @@ With ``q~ = q - q_d``:
 
 ``Y(q, q', v, a)`` is the Slotine–Li regressor: ``Y theta = H(q) a + C(q, q') v + D v +
 g(q)`` with ``C`` the Christoffel matrix (so that ``H' - 2C`` is skew and the Lyapunov
-argument holds). It is made from the generated base regressor ``Y(q, q', q'')`` by
-polarisation (:func:`slotine_li_regressor`). Discretisation: the adaptation by explicit
+argument holds): the model's generated ``regressor_sl`` (:func:`slotine_li_regressor`). Discretisation: the adaptation by explicit
 Euler over the sample (``theta_hat_{k+1} = theta_hat_k - T Gamma Y^T s``, then clipped),
 the torque held over the sample.
 """
@@ -26,30 +25,23 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
+from servogen.errors import UnsupportedRobotError
 from servogen.layout import Block, Layout
 
 _UNBOUNDED = 1e300  # finite, so it prints as a C literal
 
 
-def slotine_li_regressor(model, name="regressor_sl"):
-    """``Y(q, q', v, a)`` with ``Y theta = H(q) a + C(q, q') v + D v + g(q)``.
-
-    The base regressor ``Y(q, x, z) theta = H z + h(q, x) + D x + g`` is linear in ``z`` and
-    ``h(q, x) = C(q, x) x`` is the quadratic form of the symmetric bilinear
-    ``C(q, x) v`` (Christoffel symbols are symmetric in their velocity slots), so
-
-        Y(q, 0, a) + (Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + (Y(q, v, 0) - Y(q, -v, 0)) / 4
-
-    is ``H a + g + (C(q, q') v + D v / 2) + D v / 2``. Exact, five calls of the generated
-    recursion (their common terms merged by CSE); ``Y(q, q', q', q'') = Y(q, q', q'')``.
-    """
-    n = int(model.n)
-    Y = model.casadi("regressor")
-    q, qd, v, a = (ca.SX.sym(s, n) for s in ("q", "qd", "v", "a"))
-    z = ca.DM.zeros(n)
-    out = (Y(q, z, a) + (Y(q, qd + v, z) - Y(q, qd - v, z)) / 4
-           + (Y(q, v, z) - Y(q, -v, z)) / 4)
-    return ca.Function(name, [q, qd, v, a], ca.cse([out]), ["q", "qd", "v", "a"], ["Y"])
+def slotine_li_regressor(model):
+    """The model's generated ``regressor_sl(q, qd, v, a)``: ``Y theta = H(q) a + C(q, q') v
+    + D v + g(q)`` with ``C`` the Christoffel matrix (forward mode through the base
+    regressor's recursion, :mod:`servogen.model.functions`); ``Y(q, q', q', q'') = Y(q, q',
+    q'')``."""
+    if "regressor_sl" not in model.function_names:
+        raise UnsupportedRobotError(
+            f"law 'slotine-li' needs the model function regressor_sl, which robot {model.name!r}'s "
+            "generated folder lacks (made by an older servogen): regenerate it with "
+            "`servogen generate ... --force`")
+    return model.casadi("regressor_sl")
 
 
 class Params(BaseModel):
