@@ -1,45 +1,43 @@
 """Write a scenario's controller as standalone, allocation-free C99 (and its plant, for a
-closed-loop harness).
+closed-loop harness): any law — the paper's two and every declared law.
 
 ``export_controller(scenario, out)`` writes ``<name>_controller.{h,c}`` (the controller:
 explicit state, runtime parameters, ``init``/``step`` returning a status),
-``<name>_plant.{h,c}`` (the simulated robot: RK4 substeps and the camera), ``harness.c``,
-``bench.c``, a ``Makefile``, a ``CMakeLists.txt`` and a ``README.md``. The CasADi-generated
-kernels are embedded in the ``.c`` files, ``static``, their helpers prefixed, sized
-work vectors in the state: no heap, no mutable globals.
+``<name>_plant.{h,c}`` (the simulated robot: RK4 substeps, the camera of an image-space
+law, the actuators' limits), ``harness.c``, ``bench.c``, a ``Makefile``, a
+``CMakeLists.txt`` and a ``README.md``. The CasADi-generated kernels are embedded in the
+``.c`` files, ``static``, their helpers prefixed, sized work vectors in the state: no heap,
+no mutable globals.
 
-The law itself is not written here: :func:`step_graph` is the one place that asks the
-runtime for the graph of observer + controller + adaptive law, with the configuration
-values as symbols, so that they become the C ``params``. This module knows nothing about
-the CLI, SymPy or ``derive``.
+One writer for every law: what a law's export consists of is an
+:class:`~servogen.deploy.spec.ExportSpec`, made by :mod:`servogen.deploy.paper_law` for a
+paper-format scenario and by :mod:`servogen.deploy.declared_law` for a declared law's
+scenario (the law's step graph, its parameter and state layouts, its reference as
+``params`` blocks); the templates are filled from it here. This module knows nothing
+about the CLI, SymPy or ``derive``.
 """
 
 from __future__ import annotations
 
-import math
-import os
-import re
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from string import Template
 
 import casadi as ca
-import numpy as np
 
-from servogen.camera_layout import CAMERA_NAMES
-from servogen.codegen.c_code import renamed
-from servogen.control.parametric import (  # the law's parameters: one definition
-    offsets,
-    param_block,
-    param_fields,
-    symbolic_configuration,
-    symbols,
-    values_of,
+from servogen.control.parametric import offsets, param_fields  # noqa: F401  (re-exported)
+from servogen.deploy.c_text import c_double, initializer, md_table, struct_body
+from servogen.deploy.kernels import kernels_c, plant_graphs, work_sizes  # noqa: F401
+from servogen.deploy.paper_law import (  # noqa: F401  (re-exported: the paper law's pieces)
+    PARAM_RULES,
+    init_graph,
+    law_state_fields,
+    param_checks,
+    step_graph,
 )
-from servogen.errors import OutputError, ScenarioError, UnsupportedRobotError
+from servogen.deploy.spec import law_pieces, plant_fields  # noqa: F401
+from servogen.errors import OutputError
 
 TEMPLATE_FILES = {
     "controller.h.in": "{name}_controller.h",
@@ -71,213 +69,6 @@ def render(template_name: str, values: dict) -> str:
     return CTemplate(text).substitute(values)
 
 
-# ------------------------------------------------------------------------------ layouts
-def law_state_fields(p):
-    """Layout of ``<name>_law_state``: the law's ``x``
-    (:func:`servogen.control.state.state_layout`, matrices column-major)."""
-    from servogen.control.state import state_layout
-
-    return list(state_layout(p).blocks)
-
-
-# ------------------------------------------------------------------------------ graphs
-def step_graph(run, prefix):
-    """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
-    (:func:`servogen.control.law.law_function`) with the configuration's values as the
-    input ``prm``. The only coupling to the law's definition."""
-    from servogen.control.law import law_function
-
-    config = run.controller.config
-    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
-    cfg, traj = symbolic_configuration(config, P)
-    f = law_function(run.model, cfg, traj, parameters={"prm": prm})
-    return _cse(f, f"{prefix}k_step")
-
-
-def init_graph(run, prefix):
-    """``<prefix>k_init(t0, y0, prm) -> x0``: the state of ``Controller.reset(t0, q0, y0)``
-    (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
-    with the robot at rest, everything else 0."""
-    config = run.controller.config
-    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
-    _, traj = symbolic_configuration(config, P)
-    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
-    yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
-    s0 = -yd_d + P["Lambda_y"] * (y0 - yd)  # (26), robot at rest (law.s0_at_rest, in SX)
-    parts = {"y_hat": y0, "theta_hat": P["theta_hat0"], "s0": s0, "t0": t0}
-    x0 = ca.vertcat(*(parts.get(f.name, ca.SX(f.size, 1)) for f in law_state_fields(config.p)))
-    return ca.Function(f"{prefix}k_init", [t0, y0, prm], [ca.densify(x0)],
-                       ["t0", "y0", "prm"], ["x0"])
-
-
-def plant_graphs(plant, prefix):
-    """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
-    ``plant.plant_step_sx``) and ``<prefix>k_image(q, cam) -> y`` (the true image)."""
-    img = plant.model.casadi("image")
-    return [_cse(plant.plant_step_sx, f"{prefix}k_step"), renamed(img, f"{prefix}k_image")]
-
-
-def _cse(f, name):
-    """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
-    share their trigonometry)."""
-    ins = f.sx_in()
-    outs = [ca.densify(o) for o in f.call(ins)]
-    merged = ca.cse(ca.vertcat(*(ca.vec(o) for o in outs)))  # one expression: merged across outputs
-    parts = ca.vertsplit(merged, [0, *np.cumsum([o.numel() for o in outs]).tolist()])
-    outs = [ca.reshape(v, o.size1(), o.size2()) for v, o in zip(parts, outs)]
-    return ca.Function(name, ins, outs, f.name_in(), f.name_out())
-
-
-def kernels_c(funcs, prefix):
-    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``)."""
-    cg = ca.CodeGenerator("kernels.c", {"with_header": False, "prefix": prefix,
-                                        "casadi_real": "double",
-                                        "casadi_int": "long long int"})
-    for f in funcs:
-        cg.add(f)
-    tmp = Path(tempfile.mkdtemp(prefix="servogen-ccontroller-"))
-    try:
-        cg.generate(str(tmp) + os.sep)
-        text = (tmp / "kernels.c").read_text()
-    finally:
-        shutil.rmtree(tmp)
-    # the model's C gets the same treatment (codegen/c_code.py): each input pointer checked
-    # once per function, every parameter marked used (-Wextra), the inline math kernels
-    from servogen.codegen.c_code import polish, zeros_size
-
-    text = polish(text, f"{prefix}zeros", zeros_size(funcs))
-    # CasADi defines its math helpers (casadi_sq, casadi_sign, ...) with external linkage:
-    # make them static like everything else (prefixed already; the tests check `nm`)
-    text = _HELPER_DEF.sub(r"static \1 \2", text)
-    return text.strip() + "\n"
-
-
-_HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.MULTILINE)
-
-
-def work_sizes(funcs):
-    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1)."""
-    return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
-                 for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
-
-
-# ------------------------------------------------------------------------------ text
-def _c_double(x):
-    x = float(x)
-    if not math.isfinite(x):
-        raise ScenarioError(f"parameter value {x!r} is not finite")
-    return repr(x)
-
-
-def _initializer(fields):
-    lines = []
-    for f in fields:
-        v = ", ".join(_c_double(x) for x in f.value)
-        lines.append(f"    p.{f.name} = {v};" if f.size == 1 else
-                     "\n".join(f"    p.{f.name}[{i}] = {_c_double(x)};"
-                               for i, x in enumerate(f.value)))
-    return "\n".join(lines)
-
-
-#: What ``init`` and ``step`` require of each ``params`` field besides being finite (the
-#: Python side's rules: control/gains.py, bounds.py, state.py, camera_layout.py, the
-#: scenario schema's circle), as ``(text, [(C difference of one element {v}, ">" or ">="),
-#: ...])`` against 0; ``None``: finite only. The bounds' order and the camera are checked
-#: across fields (:func:`param_checks`).
-_POS = ("> 0", [("{v}", ">")])
-PARAM_RULES = {
-    "T": _POS, "singular_tol": ("in [0, 1)", [("{v}", ">="), ("1.0 - {v}", ">")]),
-    "singular_offset": None,
-    **{g: _POS for g in ("Lambda_z", "Lambda_y", "K_beta", "K_gamma", "K_p", "k", "lambda_f",
-                         "forgetting", "zeta_0", "zeta_2", "alpha_2", "eps_1", "eps_2",
-                         "Gamma")},
-    "k_d": (">= 0", [("{v}", ">=")]), "alpha_1": ("> 2", [("{v} - 2.0", ">")]),
-    "rho": ("> 1", [("{v} - 1.0", ">")]),
-    "theta_L": None, "theta_l": None, "theta_u": None, "theta_U": None, "theta_hat0": None,
-    "cam": None, "traj_center": None, "traj_radius": _POS, "traj_omega": None,
-}
-
-
-def param_checks(fields, adaptive):
-    """The body of the controller's ``params_ok(p)`` and the same rules as a Markdown list.
-
-    Each rule is a difference that must be > 0 (or >= 0): for finite doubles ``a - b > 0``
-    exactly when ``a > b`` (gradual underflow; an overflow keeps the sign), so the C
-    keeps the smallest of each kind (``pos0..3``, ``nonneg``: one ``minsd`` per value, no
-    branch) and compares those once; every double is checked finite first."""
-    from servogen.camera_layout import CAMERA_INDEX
-
-    missing = [f.name for f in fields if f.name not in PARAM_RULES]
-    if missing:
-        raise ValueError(f"params field(s) {missing} have no rule in PARAM_RULES")
-    c, md = [], ["- every field finite (no NaN or infinity);"]
-
-    def rule(expr, op, why):  # "> 0" rules into four minima in turn: four short chains
-        a = f"pos{sum(ln.lstrip().startswith('pos') for ln in c) % 4}" if op == ">" else "nonneg"
-        c.append(f"    {a} = min2({a}, {expr});  /* {why} */")
-
-    size, groups = {f.name: f.size for f in fields}, {}
-    for f in fields:
-        if PARAM_RULES[f.name] is None:
-            continue
-        text, parts = PARAM_RULES[f.name]
-        for i in range(f.size):
-            v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
-            for expr, op in parts:
-                rule(expr.format(v=v), op, f"{f.name} {text}")
-        groups.setdefault(text, []).append(f"`{f.name}`")
-    md += [f"- {', '.join(names)} {text};" for text, names in groups.items()]
-    # the bounds of (49): the law needs L < l < u < U; the non-adaptive law reads only
-    # L and U (the THETA_OUT_OF_BOUNDS check), its stand-in bounds are -1e300, 1e300
-    lt = "<" if adaptive else "<="
-    outer = ">" if adaptive else ">="
-    for i in range(size["theta_L"]):
-        rule(f"p->theta_l[{i}] - p->theta_L[{i}]", outer, f"theta_L {lt} theta_l")
-        rule(f"p->theta_u[{i}] - p->theta_l[{i}]", ">", "theta_l < theta_u")
-        rule(f"p->theta_U[{i}] - p->theta_u[{i}]", outer, f"theta_u {lt} theta_U")
-    md.append(f"- `theta_L {lt} theta_l < theta_u {lt} theta_U` element-wise;")
-    a, fo, o3 = (CAMERA_INDEX[k] for k in ("alpha", "focal", "o3"))
-    rule(f"p->cam[{a}]", ">", "camera alpha > 0")
-    rule(f"p->cam[{fo}]", ">", "camera focal > 0")
-    rule(f"p->cam[{o3}] - p->cam[{fo}]", ">", "camera o3 > focal")
-    md.append(f"- the nominal camera: `alpha > 0`, `o3 > focal > 0` (`cam[{a}]`, "
-              f"`cam[{o3}] > cam[{fo}] > 0`).")
-    return "\n".join(c), "\n".join(md)
-
-
-def _struct_body(fields):
-    w = max(len(f.c_decl()) for f in fields)
-    return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
-
-
-def _md_table(fields, values=True):
-    off, _ = offsets(fields)
-    head = "| field | doubles | offset | meaning |" + (" default |" if values else "")
-    rule = "|---|---|---|---|" + ("---|" if values else "")
-    rows = [head, rule]
-    for f in fields:
-        row = f"| `{f.name}` | {f.size} | {off[f.name].start} | {f.doc} |"
-        if values:
-            v = ", ".join(f"{x:.6g}" for x in f.value)
-            row += f" {v} |"
-        rows.append(row)
-    return "\n".join(rows)
-
-
-def _ident(name):
-    from servogen.codegen.c_code import c_identifier
-
-    return c_identifier(name)
-
-
-def _setup(scenario, overrides):
-    """The scenario's run set-up (the simulator's own): controller, trajectory, plant."""
-    from servogen.sim.run import make_run
-
-    return make_run(scenario, **dict(overrides, backend="casadi", compile=False,
-                                     path="runtime"))
-
-
 @dataclass
 class ExportReport:
     """What :func:`export_controller` wrote."""
@@ -288,73 +79,102 @@ class ExportReport:
     p: int
     n: int
     values: dict = field(default_factory=dict, repr=False)
+    notes: list = field(default_factory=list)
 
     def line(self):
         return f"{self.name}: {len(self.files)} files in {self.out}"
 
 
-def plant_fields(plant, q0):
-    """Layout and default values of ``<name>_plant_params``."""
-    n = plant.n
-    return [
-        param_block("pi", plant.model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, "
-              "fc)", values_of(plant.pi)),
-        param_block("fc", n, "Coulomb coefficients tau_p = fc tanh(q'/v_s)", values_of(plant.fc)),
-        param_block("cam", 8, f"true camera [{', '.join(CAMERA_NAMES)}]", values_of(plant.cam)),
-        param_block("q0", n, "initial joint angles (rad), at rest", values_of(q0)),
-    ]
+_TEXTS = ("h_title", "p_doc", "params_what", "readme_what", "plant_files_doc", "plant_tail",
+          "readme_call", "harness_doc", "harness_columns_doc", "checks_source")
 
 
-def _check_exportable(run):
-    from servogen.control.trajectories import Circle
+def _plant_pieces(spec):
+    """The plant's optional functions: the true image (an image-space law) and the
+    actuators' limits (a declared law's plant)."""
+    decl, defs, doc = "", "", ""
+    if spec.image:
+        doc = " ; {{name}}_plant_k_image(q, cam) -> y"
+        decl += """
+/* The true image y (px) of the target at the current state. */
+void {{name}}_plant_image({{name}}_plant_state *s, const {{name}}_plant_params *prm,
+                          double y[2]);
+"""
+        defs += """
+void {{name}}_plant_image({{name}}_plant_state *s, const {{name}}_plant_params *prm,
+                          double y[2])
+{
+    s->arg[0] = s->x;
+    s->arg[1] = prm->cam;
+    s->res[0] = y;
+    {{name}}_plant_k_image(s->arg, s->res, s->iw, s->w, 0);
+}
+"""
+    if spec.saturate:
+        decl += """
+/* The actuators: tau clipped to [-tau_max, tau_max] in place (as both of servogen's plants
+ * do); returns how many elements were clipped. */
+int {{name}}_plant_saturate(const {{name}}_plant_params *prm, double tau[{{NAME}}_PLANT_N]);
+"""
+        defs += """
+int {{name}}_plant_saturate(const {{name}}_plant_params *prm, double tau[{{NAME}}_PLANT_N])
+{
+    int i, clipped = 0;
+    for (i = 0; i < {{NAME}}_PLANT_N; ++i) {
+        if (tau[i] > prm->tau_max[i]) {
+            tau[i] = prm->tau_max[i];
+            clipped += 1;
+        } else if (tau[i] < -prm->tau_max[i]) {
+            tau[i] = -prm->tau_max[i];
+            clipped += 1;
+        }
+    }
+    return clipped;
+}
+"""
+    return {"plant_extra_decl": decl, "plant_extra_def": defs, "plant_kernel_doc": doc}
 
-    if type(run.trajectory) is not Circle:
-        raise ScenarioError(
-            f"scenario {run.meta['scenario']['name']!r} has a {type(run.trajectory).__name__}"
-            " trajectory; only the circle (52) can be exported to C so far (its parameters "
-            "are in the C params): use kind = \"circle\"")
-    if getattr(run.plant, "plant_step_sx", None) is None:
-        raise ScenarioError("the exported plant must be the model's RK4 plant "
-                            "without a disturbance function (integrator = 'rk4')")
-    if run.model.n != 2:
-        raise UnsupportedRobotError(
-            f"robot {run.model.name!r} has {run.model.n} joints; the image-space law "
-            "exists for two-joint arms only")
 
-
-def template_values(run, name):
-    """Everything the templates need, for a run set-up and a C prefix ``name``."""
+def template_values(spec, name=None):
+    """Everything the templates need, for an :class:`~servogen.deploy.spec.ExportSpec`
+    (C prefix ``spec.name``)."""
     from servogen._version import __version__ as sg_version
 
-    config, plant, model = run.controller.config, run.plant, run.model
-    p, n = config.p, model.n
-    kc = [step_graph(run, f"{name}_"), init_graph(run, f"{name}_")]
-    kp = plant_graphs(plant, f"{name}_plant_")
-    pf, sf = param_fields(config, run.trajectory, run.controller.singular_offset), law_state_fields(p)
-    plf = plant_fields(plant, run.q0)
-    checks, checks_md = param_checks(pf, config.adaptive)
+    name = spec.name if name is None else name
+    NAME = name.upper()
+    kc, kp = spec.kernels, spec.plant_funcs
+    pf, sf, plf = spec.params, spec.state, spec.plant_params
+    plant = spec.plant
     sz, psz = work_sizes(kc), work_sizes(kp)
+    names = {"name": name, "NAME": NAME, "robot": spec.robot, "scenario": spec.scenario,
+             "law": spec.law}
+
+    def fill(text):
+        return CTemplate(text).substitute(names)
+
+    pieces = {k: getattr(spec, k) for k in _TEXTS}
+    pieces.update(law_pieces(spec))
+    pieces.update(_plant_pieces(spec))
+    checks, checks_md = spec.checks
     return {
-        "name": name, "NAME": name.upper(), "p": p, "n": n,
-        "scenario": run.meta["scenario"]["name"], "robot": model.name, "law": run.meta["law"],
+        **names, "p": spec.p, "n": spec.n,
+        **{k: fill(v) if isinstance(v, str) else v for k, v in pieces.items()},
         "servogen_version": sg_version, "casadi_version": ca.__version__,
         "n_params": offsets(pf)[1], "n_x": offsets(sf)[1],
         "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
         "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
-        "params_struct": _struct_body(pf), "law_state_struct": _struct_body(sf),
-        "params_default": _initializer(pf), "params_checks": checks,
+        "params_struct": struct_body(pf), "law_state_struct": struct_body(sf),
+        "params_default": initializer(pf), "params_checks": checks,
         "params_checks_md": checks_md,
-        "plant_params_struct": _struct_body(plf), "n_plant_params": offsets(plf)[1],
-        "plant_params_default": _initializer(plf),
+        "plant_params_struct": struct_body(plf), "n_plant_params": offsets(plf)[1],
+        "plant_params_default": initializer(plf),
         "kernels": kernels_c(kc, f"{name}_"), "plant_kernels": kernels_c(kp, f"{name}_plant_"),
-        "params_table": _md_table(pf), "state_table": _md_table(sf, values=False),
-        "plant_params_table": _md_table(plf),
-        "plant_T": _c_double(plant.T), "plant_substeps": plant.substeps,
-        "plant_v_s": _c_double(plant.v_s), "duration": _c_double(run.duration),
-        "theta_names": ", ".join(f"`{s}`" for s in model.theta_names),
-        "csv_header": ",".join(
-            ["t"] + [f"q_{i + 1}" for i in range(n)] + ["y_1", "y_2", "y_d_1", "y_d_2"]
-            + [f"tau_{i + 1}" for i in range(n)] + [f"theta_hat_{i + 1}" for i in range(p)]),
+        "params_table": md_table(pf), "state_table": md_table(sf, values=False),
+        "plant_params_table": md_table(plf),
+        "plant_T": c_double(plant.T), "plant_substeps": plant.substeps,
+        "plant_v_s": c_double(plant.v_s), "duration": c_double(spec.duration),
+        "theta_names": ", ".join(f"`{s}`" for s in spec.theta_names),
+        "csv_header": ",".join(spec.csv_header),
         "measured": NOT_MEASURED,
     }
 
@@ -364,27 +184,29 @@ def export_controller(scenario, out, name=None, **overrides):
 
     Parameters
     ----------
-    scenario : str, path, dict or Scenario
-        As for :func:`servogen.sim.simulate`; its trajectory must be a circle.
+    scenario : str, path, dict, Scenario or LawScenario
+        As for :func:`servogen.sim.simulate`: a paper-format scenario (its trajectory must
+        be the circle) or a declared law's scenario (any reference kind its law accepts).
     out : path, the folder to write (created; existing files of the same names replaced)
     name : str, optional
         C prefix of every symbol (default: the robot's name); two controllers with
         different names link into one program.
-    **overrides : as for :func:`servogen.sim.simulate` (``law``, ``phi``, ``gains``...)
+    **overrides : as for :func:`servogen.sim.simulate` (``law``, ``phi``, ``gains``...;
+        a declared law's scenario takes ``duration`` and ``T`` only)
 
     Returns
     -------
     ExportReport
+        ``notes``: what the export changed of the scenario (a MuJoCo plant exported as
+        servogen's RK4 plant), one line each.
     """
     if name is not None:  # the C prefix and the file names: one check (util/names.py)
         from servogen.errors import BadNameError
         from servogen.util.names import check_name
 
         check_name(name, "--name", error=BadNameError)
-    run = _setup(scenario, overrides)
-    _check_exportable(run)
-    name = _ident(name if name is not None else run.model.name)
-    values = template_values(run, name)
+    spec = make_spec(scenario, name, overrides)
+    values = template_values(spec)
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -392,10 +214,35 @@ def export_controller(scenario, out, name=None, **overrides):
         raise OutputError(f"cannot create the output folder {out}: {e.strerror or e}; choose another --out") from None
     files = []
     for tpl, fname in TEMPLATE_FILES.items():
-        dst = out / fname.format(name=name)
+        dst = out / fname.format(name=spec.name)
         dst.write_text(render(tpl, values))
         files.append(dst)
-    return ExportReport(out, name, files, values["p"], values["n"], values)
+    return ExportReport(out, spec.name, files, values["p"], values["n"], values,
+                        notes=list(spec.notes))
+
+
+def make_spec(scenario, name=None, overrides=None):
+    """The :class:`~servogen.deploy.spec.ExportSpec` of ``scenario``: a declared law's
+    scenario through :mod:`servogen.deploy.declared_law`, a paper-format one through
+    :mod:`servogen.deploy.paper_law`. Everything is checked before any kernel is built."""
+    from servogen.sim.law_scenario import LawScenario, is_law_scenario
+
+    overrides = dict(overrides or {})
+    sc = scenario
+    if not isinstance(sc, LawScenario):
+        if isinstance(sc, dict):
+            sc = LawScenario(sc) if is_law_scenario(sc) else sc
+        elif isinstance(sc, (str, Path)):
+            from servogen.sim.scenarios import load_scenario
+
+            sc = load_scenario(sc)
+    if isinstance(sc, LawScenario):
+        from servogen.deploy.declared_law import declared_spec
+
+        return declared_spec(sc, overrides, name)
+    from servogen.deploy.paper_law import paper_spec
+
+    return paper_spec(sc, overrides, name)
 
 
 def write_measured(report, text):

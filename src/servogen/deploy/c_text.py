@@ -1,0 +1,146 @@
+"""C and Markdown text made from layouts: struct members, default initialisers, the
+parameter checks, tables, ``printf`` columns and row offsets.
+
+Pure text functions of :class:`~servogen.layout.Block` lists and names; they know nothing
+of laws, CasADi or files (the exporter, :mod:`servogen.deploy.generator`, puts them in
+its templates).
+"""
+
+from __future__ import annotations
+
+import math
+
+from servogen.control.parametric import offsets
+from servogen.errors import ScenarioError
+
+
+def c_double(x):
+    """``x`` as a C double literal (``repr``: round-trips exactly); a non-finite value is a
+    :class:`~servogen.errors.ScenarioError`."""
+    x = float(x)
+    if not math.isfinite(x):
+        raise ScenarioError(f"parameter value {x!r} is not finite")
+    return repr(x)
+
+
+def initializer(fields):
+    """The body of ``<name>_params_default()``: ``p.<field> = <value>;`` per double."""
+    lines = []
+    for f in fields:
+        v = ", ".join(c_double(x) for x in f.value)
+        lines.append(f"    p.{f.name} = {v};" if f.size == 1 else
+                     "\n".join(f"    p.{f.name}[{i}] = {c_double(x)};"
+                               for i, x in enumerate(f.value)))
+    return "\n".join(lines)
+
+
+def struct_body(fields):
+    """The members of a C struct of doubles, aligned, each with its doc as a comment."""
+    w = max(len(f.c_decl()) for f in fields)
+    return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
+
+
+def md_table(fields, values=True):
+    """A Markdown table of ``fields``: name, doubles, offset, meaning (and default)."""
+    off, _ = offsets(fields)
+    head = "| field | doubles | offset | meaning |" + (" default |" if values else "")
+    rule = "|---|---|---|---|" + ("---|" if values else "")
+    rows = [head, rule]
+    for f in fields:
+        row = f"| `{f.name}` | {f.size} | {off[f.name].start} | {f.doc} |"
+        if values:
+            v = ", ".join(f"{x:.6g}" for x in f.value)
+            row += f" {v} |"
+        rows.append(row)
+    return "\n".join(rows)
+
+
+class Checks:
+    """The body of the controller's ``params_ok(p)`` and the same rules as Markdown.
+
+    Each rule is a difference that must be > 0 (or >= 0): for finite doubles ``a - b > 0``
+    exactly when ``a > b`` (gradual underflow; an overflow keeps the sign), so the C keeps
+    the smallest of each kind (``pos0..3``, ``nonneg``: one ``minsd`` per value, no branch)
+    and compares those once; every double is checked finite first (the template)."""
+
+    def __init__(self):
+        self.c = []
+        self.md = ["- every field finite (no NaN or infinity);"]
+
+    def rule(self, expr, op, why):
+        """One rule ``expr op 0`` (``op`` ``">"`` or ``">="``), ``why`` its comment;
+        "> 0" rules go into four minima in turn (four short chains)."""
+        if op == ">":
+            a = f"pos{sum(ln.lstrip().startswith('pos') for ln in self.c) % 4}"
+        else:
+            a = "nonneg"
+        self.c.append(f"    {a} = min2({a}, {expr});  /* {why} */")
+
+    def fields(self, fields, rules, where="PARAM_RULES"):
+        """The per-field rules: ``rules[name]`` is ``(text, [(C difference of one element
+        {v}, ">" or ">="), ...])`` or ``None`` (finite only); every field needs an entry."""
+        missing = [f.name for f in fields if f.name not in rules]
+        if missing:
+            raise ValueError(f"params field(s) {missing} have no rule in {where}")
+        groups = {}
+        for f in fields:
+            if rules[f.name] is None:
+                continue
+            text, parts = rules[f.name]
+            for i in range(f.size):
+                v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
+                for expr, op in parts:
+                    self.rule(expr.format(v=v), op, f"{f.name} {text}")
+            groups.setdefault(text, []).append(f"`{f.name}`")
+        self.md += [f"- {', '.join(names)} {text};" for text, names in groups.items()]
+
+    def text(self):
+        """``(C body, Markdown list)``."""
+        return "\n".join(self.c), "\n".join(self.md)
+
+
+def bound_rule(kind, c):
+    """The rule of a pydantic bound ``kind`` (``gt``, ``ge``, ``lt``, ``le``) at ``c``:
+    ``(text, [(difference, op)])`` in :class:`Checks`'s form."""
+    lit = c_double(c)
+    text = {"gt": f"> {c:g}", "ge": f">= {c:g}", "lt": f"< {c:g}", "le": f"<= {c:g}"}[kind]
+    op = ">" if kind in ("gt", "lt") else ">="
+    if kind in ("gt", "ge"):
+        expr = "{v}" if c == 0 else f"{{v}} - {lit}"
+    else:
+        expr = "-{v}" if c == 0 else f"{lit} - {{v}}"
+    return text, [(expr, op)]
+
+
+# ------------------------------------------------------------------------------ rows
+def offset_text(const, n_multiple, NAME):
+    """``const + k NAME_N`` as C (``1``, ``1 + NAME_N``, ``1 + 2 * NAME_N``)."""
+    if n_multiple == 0:
+        return f"{const}"
+    return f"{const} + {NAME}_N" if n_multiple == 1 else f"{const} + {n_multiple} * {NAME}_N"
+
+
+def printf_columns(columns, NAME, indent="        "):
+    """C that prints ``columns`` as ``,%.17g`` fields after ``t``: each column is ``(element
+    of index {i}, count)`` with ``count`` ``"N"`` (a loop over ``NAME_N``), ``"P"`` or a
+    number; consecutive fixed columns of at most three doubles share one ``printf``."""
+    out = [f'{indent}printf("%.17g", t);']
+    fixed = []
+
+    def flush():
+        if fixed:
+            out.append(f'{indent}printf("{",%.17g" * len(fixed)}", {", ".join(fixed)});')
+            fixed.clear()
+
+    for expr, count in columns:
+        if isinstance(count, int) and count <= 3:
+            fixed.extend(expr.format(i=j) for j in range(count))
+            continue
+        flush()
+        if count == 0:
+            continue
+        bound = f"{NAME}_{count}" if isinstance(count, str) else str(count)
+        out.append(f"{indent}for (i = 0; i < {bound}; ++i)")
+        out.append(f'{indent}    printf(",%.17g", {expr.format(i="i")});')
+    flush()
+    return "\n".join(out) + "\n"

@@ -1,0 +1,75 @@
+"""The exported files' CasADi kernels as C: :func:`kernels_c` (one ``CodeGenerator`` per
+file, helpers prefixed and ``static``), :func:`cse` (subexpressions merged across a
+function's outputs), :func:`work_sizes`, and the harness plant's graphs
+(:func:`plant_graphs`).
+
+Knows CasADi and servogen's C clean-up (:mod:`servogen.codegen.c_code`); nothing of laws,
+templates or files.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from servogen.codegen.c_code import renamed
+
+
+def cse(f, name):
+    """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
+    share their trigonometry)."""
+    ins = f.sx_in()
+    outs = [ca.densify(o) for o in f.call(ins)]
+    merged = ca.cse(ca.vertcat(*(ca.vec(o) for o in outs)))  # one expression: merged across outputs
+    parts = ca.vertsplit(merged, [0, *np.cumsum([o.numel() for o in outs]).tolist()])
+    outs = [ca.reshape(v, o.size1(), o.size2()) for v, o in zip(parts, outs)]
+    return ca.Function(name, ins, outs, f.name_in(), f.name_out())
+
+
+def plant_graphs(plant, prefix, image=True):
+    """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
+    ``plant.plant_step_sx``) and, with ``image``, ``<prefix>k_image(q, cam) -> y`` (the
+    true image)."""
+    funcs = [cse(plant.plant_step_sx, f"{prefix}k_step")]
+    if image:
+        funcs.append(renamed(plant.model.casadi("image"), f"{prefix}k_image"))
+    return funcs
+
+
+def kernels_c(funcs, prefix):
+    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``)."""
+    cg = ca.CodeGenerator("kernels.c", {"with_header": False, "prefix": prefix,
+                                        "casadi_real": "double",
+                                        "casadi_int": "long long int"})
+    for f in funcs:
+        cg.add(f)
+    tmp = Path(tempfile.mkdtemp(prefix="servogen-ccontroller-"))
+    try:
+        cg.generate(str(tmp) + os.sep)
+        text = (tmp / "kernels.c").read_text()
+    finally:
+        shutil.rmtree(tmp)
+    # the model's C gets the same treatment (codegen/c_code.py): each input pointer checked
+    # once per function, every parameter marked used (-Wextra), the inline math kernels
+    from servogen.codegen.c_code import polish, zeros_size
+
+    text = polish(text, f"{prefix}zeros", zeros_size(funcs))
+    # CasADi defines its math helpers (casadi_sq, casadi_sign, ...) with external linkage:
+    # make them static like everything else (prefixed already; the tests check `nm`)
+    text = _HELPER_DEF.sub(r"static \1 \2", text)
+    return text.strip() + "\n"
+
+
+_HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.MULTILINE)
+
+
+def work_sizes(funcs):
+    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1)."""
+    return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
+                 for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
