@@ -134,13 +134,13 @@ def printf_columns(columns, NAME, indent="        "):
 
     for expr, count in columns:
         if isinstance(count, int) and count <= 3:
-            fixed.extend(expr.format(i=j) for j in range(count))
+            fixed.extend(expr.replace("{i}", str(j)) for j in range(count))
             continue
         flush()
         if count == 0:
             continue
         bound = f"{NAME}_{count}" if isinstance(count, str) else str(count)
         out.append(f"{indent}for (i = 0; i < {bound}; ++i)")
-        out.append(f'{indent}    printf(",%.17g", {expr.format(i="i")});')
+        out.append(f'{indent}    printf(",%.17g", {expr.replace("{i}", "i")});')
     flush()
     return "\n".join(out) + "\n"

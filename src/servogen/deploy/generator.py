@@ -86,7 +86,8 @@ class ExportReport:
 
 
 _TEXTS = ("h_title", "p_doc", "params_what", "readme_what", "plant_files_doc", "plant_tail",
-          "readme_call", "harness_doc", "harness_columns_doc", "checks_source")
+          "readme_call", "harness_doc", "harness_columns_doc", "checks_source",
+          "readme_reference")
 
 
 def _plant_pieces(spec):

@@ -171,7 +171,8 @@ at the sample. The camera is ideal (no noise, no latency).""",
 )
 
 _OVERRIDES = {
-    "aux_wrapped": "y_d,\n * zeta_1",
+    "state_names": ("x, y_d,\n * zeta_1, t_last, k, ready; x_next and the work vectors are "
+                    "scratch"),
     "aux_state_md": "`y_d`,\n`zeta_1`",
     "singular_doc": "|sin(q_2 + singular_offset)| < singular_tol: tau = 0, state unchanged",
     "singular_string": "singular configuration (|sin(q_2 + singular_offset)| < singular_tol)",

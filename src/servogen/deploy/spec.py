@@ -93,6 +93,7 @@ class ExportSpec:
     csv_header: list
     harness_vars: str
     bench_vars: str
+    readme_reference: str = ""
     singular: bool = False
     overrides: dict = field(default_factory=dict)
     bounds: bool = False
@@ -175,14 +176,15 @@ def law_pieces(spec: ExportSpec) -> dict:
         if m.count == "N":
             bench_record.append(f"        for (i = 0; i < {{{{NAME}}}}_N; ++i)\n"
                                 f"            row[{offset_text(c, k, '{{NAME}}')} + i] = "
-                                f"{m.elem.format(i='i')};\n")
+                                f"{m.elem.replace('{i}', 'i')};\n")
         else:
             bench_record += [f"        row[{offset_text(c + j, k, '{{NAME}}')}] = "
-                             f"{m.elem.format(i=j)};\n" for j in range(m.count)]
+                             f"{m.elem.replace('{i}', str(j))};\n" for j in range(m.count)]
     sizes = ["1"] + ["{{NAME}}_N" if m.count == "N" else str(m.count) for m in ms] + ["{{NAME}}_N"]
     harness_m = ", ".join(m.ptr for m in ms)
     pieces = {
-        "aux_wrapped": ", ".join(aux_names),
+        "state_names": (f"x, {', '.join(aux_names)}, t_last, k,\n * ready; x_next and the work "
+                        "vectors are scratch"),
         "singular_doc": "not returned by this law (it has no singularity test)",
         "singular_string": "singular configuration (not returned by this law)",
         "singular_row": "not returned by this law (no singularity test) | — | —",
