@@ -16,9 +16,10 @@ def add_export_controller_parser(subparsers):
 
     p = subparsers.add_parser(
         "export-controller", help="write a scenario's controller as standalone C99",
-        description="Write a scenario's controller (observer, controller, adaptive law) as "
-                    "standalone, allocation-free C99 with a closed-loop harness, a Makefile, "
-                    "a CMakeLists.txt and a README (docs/c-controller.md).")
+        description="Write a scenario's controller (any law: the paper's observer, controller "
+                    "and adaptive law, or a declared law's step) as standalone, "
+                    "allocation-free C99 with a closed-loop harness, a Makefile, a "
+                    "CMakeLists.txt and a README (docs/c-controller.md).")
     add_scenario_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--name", default=None,
@@ -39,6 +40,8 @@ def run_export_controller(args, stream=None):
     rep = export_controller(args.scenario, args.out, name=args.name,
                             **{k: v for k, v in over.items() if v is not None})
     print(rep.line(), file=stream)
+    for note in rep.notes:
+        print(f"  note: {note}", file=stream)
     if args.measure:
         from servogen.deploy.build import make, measured_text, run_bench
 

@@ -160,6 +160,11 @@ def _comment(text, first="/* "):
     return "\n".join([first + lines[0]] + [" * " + ln for ln in lines[1:]])
 
 
+def _para(text):
+    """A Markdown paragraph, wrapped at 90 columns."""
+    return "\n".join(textwrap.wrap(text, 90, break_on_hyphens=False))
+
+
 def _names(prefix, n):
     return [prefix] if n == 1 else [f"{prefix}_{i + 1}" for i in range(n)]
 
@@ -183,16 +188,16 @@ def _texts(law, run, measures, image, saturate, notes):
         p_doc="base parameters theta of the model",
         params_what=("the law's gains and its reference (the law's parameter layout), "
                      "the sample time"),
-        readme_what=(f"The controller of law `{{{{law}}}}` ({law.description}; "
+        readme_what=_para(f"The controller of law `{{{{law}}}}` ({law.description}; "
                      f"{law.reference}) for scenario `{{{{scenario}}}}` (robot "
                      f"`{{{{robot}}}}`): one sample per call"),
-        readme_reference=(
+        readme_reference=_para(
             f"`{{{{name}}}}_params` is the law's parameter layout with the scenario's values; "
             f"its reference ({law.reference_kind}-space) is data there too"
             + (f" ({', '.join(f'`{r}`' for r in ref_blocks)})" if ref_blocks else "")
             + ", read at every step like the gains. The step's `aux` output, kept in "
-            f"`s.ref`, is the law's reference at the sample ({unit}).\n\n"
-            + "".join(f"Note: {t}\n\n" for t in notes)),
+            f"`s.ref`, is the law's reference at the sample ({unit}).") + "\n\n"
+            + "".join(_para(f"Note: {t}") + "\n\n" for t in notes),
         plant_files_doc=("the simulated robot (servogen's RK4 plant" + (" and camera" if image
                          else "") + (", the actuators' limits" if saturate else "")
                          + "), for the harness"),
@@ -218,10 +223,11 @@ def _texts(law, run, measures, image, saturate, notes):
             "0..round(DURATION / T) (the sample grid of `servogen simulate`): t, "
             f"{args}, ref, tau (after the actuators' limits), the law's state (at the start "
             "of the sample)."),
-        harness_columns_doc=(
-            "The state columns are the law's state at the start of the sample, `ref` (the "
-            "law's reference, its `aux`) and `tau` those computed at the sample, `tau` after "
-            "the plant's actuator limits `tau_max`, as servogen's plants apply them."
+        harness_columns_doc=_para(
+            ("The state columns are the law's state at the start of the sample; " if run.n_x
+             else "") + "`ref` (the law's reference, its `aux`) and `tau` are those computed "
+            "at the sample" + (", `tau` after the plant's actuator limits `tau_max` (as "
+                               "servogen's plants apply them)" if saturate else "") + "."
             + (" The camera is ideal (no noise, no latency)." if image else "")),
         checks_source=(f"the ranges of law `{law.name}`'s parameter model "
                        f"`{law.params.__module__}.{law.params.__qualname__}`"),
@@ -237,8 +243,9 @@ def _run(sc, overrides):
     bad = sorted(k for k, v in overrides.items() if v is not None and k not in ("duration", "T"))
     if bad:
         opt = "--" + bad[0].replace("_", "-")
-        raise ScenarioError(f"{sc.source}: {opt} applies to the paper's scenarios; law "
-                            f"{sc.model.law!r}'s scenario gives its own [params] and [camera]")
+        raise ScenarioError(f"{sc.source}: {opt} applies to the paper's scenarios only; the "
+                            f"scenario of law {sc.model.law!r} gives its own [params] and "
+                            "[camera]: edit those")
     notes, data = [], sc.data
     plant = dict(data.get("plant") or {})
     if plant.get("engine", "servogen") != "servogen":
