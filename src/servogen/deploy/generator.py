@@ -176,7 +176,7 @@ def template_values(spec, name=None):
         "plant_v_s": c_double(plant.v_s), "duration": c_double(spec.duration),
         "theta_names": ", ".join(f"`{s}`" for s in spec.theta_names),
         "csv_header": ",".join(spec.csv_header),
-        "measured": NOT_MEASURED,
+        "measured": NOT_MEASURED, "param_blocks": list(pf),
     }
 
 
