@@ -39,6 +39,8 @@ script that fails shows its last stderr lines there instead of stopping the suit
     Coriolis and the derivatives;
 13. ``bench_identify.py`` (quick: without the 7-joint Panda): identification of the PUMA 560
     (OLS, SDP, held-out validation, excitation, stacking and SDP time).
+14. ``bench_law_export.py --instructions`` (quick: ``puma560-slotine-li`` only, fewer
+    samples, no callgrind): the exported C step of every packaged declared-law scenario.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -440,6 +442,13 @@ SCRIPTS = {
          "trajectory; the mass matrix's positive-definite share over 10,000 configurations; "
          "the excitation's condition number (PUMA, and the 7-joint Panda); the time to stack "
          "100,000 regressor samples and of the SDP."),
+    14: ("law_export", "bench_law_export.py", ["--instructions"],
+         ["--scenarios", "puma560-slotine-li", "--samples", "2000", "--repeats", "3",
+          "--rounds", "1"], True,
+         "Exported C controllers of the declared laws (issue 23)",
+         "`servogen export-controller` of each packaged declared-law scenario: the step in the "
+         "exported `bench` program's C loop on a recorded closed loop, ns per call (and "
+         "callgrind instructions per call)."),
 }
 
 
@@ -649,6 +658,21 @@ def targets_table(res):
     else:
         missing("c_controller", "exported controller step (C loop)", "≤ 0.5 µs")
         missing("c_controller", "exported plant step, 10 RK4 substeps", "≤ 2 µs")
+
+    # ---- issue 23: the exported puma560-slotine-li step, with the exported build's flags
+    issue[0] = "23"
+    le = _ok(res, "law_export")
+    rows = [r for r in ((le or {}).get("data") or {}).get("rows", [])
+            if r["scenario"] == "puma560-slotine-li"]
+    if rows:
+        r0 = rows[0]
+        c = r0["controller_step_ns"]
+        ins = r0.get("controller_step_ins")
+        row(f"exported `puma560-slotine-li` step (C loop, `{r0['flags']}`)", "≤ 1 µs",
+            f"{c[0]:.0f} ns (min {c[1]:.0f})" + (f", {ins:.0f} instructions" if ins else ""),
+            c[0] <= 1000)
+    else:
+        missing("law_export", "exported `puma560-slotine-li` step (C loop)", "≤ 1 µs")
 
     # ---- issue 25: every function at most 0.3x Pinocchio's time, natively, on the arms
     issue[0] = "25"
