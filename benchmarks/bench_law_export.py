@@ -50,11 +50,11 @@ def instructions(exe, name, samples=300):
                                str(exe), str(samples), "1"], capture_output=True, check=False)
         if proc.returncode != 0:  # e.g. -march=native instructions valgrind cannot run
             return float("nan")
-        text = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(cg)], check=True,
-                              capture_output=True, text=True).stdout
-    for line in text.splitlines():
+        text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100",
+                               str(cg)], check=True, capture_output=True, text=True).stdout
+    for line in text.splitlines():  # "333,000 ( 4.52%)  ???:NAME_step [exe]"
         f = line.split()
-        if len(f) >= 3 and f[2].endswith(f":{name}_step"):
+        if any(w.endswith(f":{name}_step") for w in f[1:4]):
             return int(f[0].replace(",", "")) / (2 * samples)
     return float("nan")
 

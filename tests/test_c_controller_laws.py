@@ -396,13 +396,14 @@ y_d = [265.0, 185.0]
 def test_a_law_robot_mismatch_is_one_line_and_exit_2_before_any_kernel(tmp_path, capsys,
                                                                         monkeypatch):
     from servogen.cli import main
-    from servogen.deploy import kernels
+    from servogen.deploy import declared_law, generator
 
     def no_kernels(*a, **k):
         raise AssertionError("kernels built")
 
-    monkeypatch.setattr(kernels, "cse", no_kernels)
-    monkeypatch.setattr(kernels, "kernels_c", no_kernels)
+    for mod, fn in ((declared_law, "cse"), (declared_law, "plant_graphs"),
+                    (generator, "kernels_c")):
+        monkeypatch.setattr(mod, fn, no_kernels)
     f = tmp_path / "mismatch.toml"
     f.write_text(MISMATCH)
     assert main(["export-controller", str(f), "--out", str(tmp_path / "o")]) == 2
