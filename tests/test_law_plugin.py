@@ -112,3 +112,31 @@ def test_a_broken_plugin_is_one_line(tmp_path, monkeypatch):
     with pytest.raises(ScenarioError, match=r"law 'broken' \(nowhere.at_all:LAW\) cannot be "
                                             r"loaded: ModuleNotFoundError"):
         get_law("broken")
+
+
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc and make")
+def test_the_plugin_is_exported_to_c_and_its_harness_equals_the_simulation(user_law, tmp_path):
+    """export-controller takes the user's law as it is (nothing of servogen changed): its
+    harness gives the fused loop's torques and joint angles."""
+    import numpy as np
+
+    from servogen.deploy.build import STRICT_CFLAGS, make, run_harness
+    from servogen.sim.law_loop import run_law
+    from servogen.sim.law_scenario import make_law_run
+    from servogen.sim.scenarios import load_scenario
+
+    sc = tmp_path / "mine.toml"
+    sc.write_text('robot = "pelican"\nlaw = "my-pd"\nduration = 0.5\nq0 = [0.0, 0.0]\n'
+                  '[params]\nK_p = 30.0\nK_d = [7.0, 3.0]\n'
+                  '[reference]\nkind = "joint_sines"\noffset = [0.5, 1.0]\namplitude = 0.1\n')
+    assert main(["export-controller", str(sc), "--out", str(tmp_path / "c"), "--name",
+                 "my_pd"]) == 0
+    make(tmp_path / "c", "harness", cflags=STRICT_CFLAGS, cc="gcc")
+    lines = run_harness(tmp_path / "c", 0.5).splitlines()
+    head = lines[0].split(",")
+    d = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    s = run_law(make_law_run(load_scenario(str(sc)))).signals
+    n = s["t"].size
+    for col, sig in (("tau", "tau"), ("q", "q"), ("q_d", "ref")):
+        got = d[:n, [head.index(f"{col}_{i + 1}") for i in range(2)]]
+        assert np.max(np.abs(got - s[sig])) <= 1e-9, col
