@@ -4,7 +4,8 @@ the targets table takes its numbers from the scripts' JSON, a failed script show
 stderr lines, and a section that was not run says so. The saved file joins two real runs,
 ``run.py --sections 2 7 8 9 10 11 --quick --json`` and ``run.py --sections 1 3 4 5 --no-puma
 --json`` (tests/data/bench_results_quick.json), and section 12 from ``run.py --sections 12
---json`` (the iiwa's URDF from ``$SERVOGEN_IIWA_URDF``); no timing is asserted."""
+--json`` (the iiwa's URDF from ``$SERVOGEN_IIWA_URDF``), and section 14 from ``run.py
+--sections 14 --quick --json``; no timing is asserted."""
 
 from __future__ import annotations
 
@@ -75,6 +76,9 @@ def test_targets_take_the_scripts_numbers(tmp_path, saved):
     e = res["c_controller"]["data"][0]["exported"]
     assert any(f"{e['controller_step_ns'][0]:.0f} ns" in r and "≤ 0.5 µs" in r for r in rows["13"])
     assert any(f"{e['plant_step_ns'][0]:.0f} ns" in r and "≤ 2 µs" in r for r in rows["13"])
+    le = res["law_export"]["data"]["rows"][0]
+    assert any(f"{le['controller_step_ns'][0]:.0f} ns" in r and "≤ 1 µs" in r
+               and "puma560-slotine-li" in r for r in rows["23"])
     # the quick run skipped the rendered camera; the model-camera comparison is there
     assert sum("not run (`--skip-rendered`)" in r for r in rows["12"]) == 2
     assert any("≤ 0.05 px" in r and "px (largest" in r for r in rows["12"])
