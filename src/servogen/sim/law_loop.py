@@ -382,4 +382,9 @@ def _result(run, rec, status, message, meta):
     meta["state_names"] = list(state.names)
     meta["state_blocks"] = [[b.name, b.size] for b in state.blocks]
     meta["theta_names"] = list(run.model.theta_names)
+    if "theta_hat" in state:  # an adaptive law: how far its estimate is from the truth
+        sl = state.slices["theta_hat"]
+        meta["theta_hat_slice"] = [sl.start, sl.stop]
+        meta["theta_true"] = (np.asarray(run.model.theta_nominal, float)
+                              * float(meta.get("pi_scale", 1.0))).tolist()
     return Result(sig, meta, status, message)

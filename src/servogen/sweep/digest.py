@@ -3,7 +3,7 @@ experiment.
 
 :func:`experiment` hashes, each on its own (so a refusal can say what changed): the spec's
 content, the base scenario file's bytes, the files the runs' scenarios name (a robot
-description or URDF file: its bytes; a generated model folder or a preset: its
+description or URDF file, a declared law's ``[robot] urdf``: its bytes; a generated model folder or a preset: its
 ``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
 Knows nothing of Dask or of running.
 """
@@ -58,7 +58,12 @@ def experiment(spec, points):
     source = points[0].source if points else "<dict>"
     base = _file_sha(source) if not str(source).startswith("<") else "<dict>"
     files = {}
-    for robot in sorted({str(p.scenario.get("robot", "")) for p in points}):
+    robots = set()
+    for p in points:
+        robot = p.scenario.get("robot", "")
+        # a declared law's [robot] table names a URDF file (its chain: in the spec's digest)
+        robots.add(str(robot.get("urdf", "")) if isinstance(robot, dict) else str(robot))
+    for robot in sorted(robots):
         f = _robot_file(robot, source)
         if f is not None:
             files[str(f)] = _file_sha(f)
