@@ -3,8 +3,8 @@ experiment.
 
 :func:`experiment` hashes, each on its own (so a refusal can say what changed): the spec's
 content, the base scenario file's bytes, the files the runs' scenarios name (a robot
-description or URDF file, a declared law's ``[robot] urdf``: its bytes; a generated model folder or a preset: its
-``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
+description or URDF file, a declared law's ``[robot] urdf``: its bytes; a generated model
+folder or a preset: its ``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
 Knows nothing of Dask or of running.
 """
 
