@@ -556,27 +556,60 @@ def test_G4_ctrl_c_while_the_parser_is_built_is_one_line(capsys, monkeypatch):
     assert err == "servogen: interrupted\n"
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
-def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, delay):
-    # SIGINT ``delay`` s after servogen.cli is imported (what the console script and
-    # ``python -m servogen.cli`` import first, before main()): while the parser is built,
-    # the sub-commands' heavy imports run, or the run is set up. (Before that, Python's own
-    # start-up is not servogen's.)
-    import signal
+def _processes_naming(text):
+    """The pids of the processes whose command line holds ``text`` (Linux's /proc)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode("utf-8", "replace"):
+                    found.append(int(d.name))
+            except OSError:
+                pass
+    return found
+
+
+EARLY_COMMANDS = {"list": ["list"],
+                  "simulate": ["simulate", "paper-circle", "--duration", "2", "--out", "{tmp}/o"],
+                  "generate": ["generate", "a465_planar", "--out", "{tmp}/gen", "--force"]}
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("delay", [0.001, 0.05, 0.15, 0.3])
+@pytest.mark.parametrize("command", sorted(EARLY_COMMANDS))
+def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, command, delay):
+    # SIGINT ``delay`` s after servogen.cli's first line runs, in a process that then does
+    # what the console script does (``from servogen.cli import main; sys.exit(main())``);
+    # servogen.cli's code is found and read before the timer is set. Before that moment
+    # Python's own start-up runs (its site module, the search for servogen), which no code
+    # of servogen's can answer (docs/robustness.md), nor can the module's first statements
+    # before its first ``try`` (some microseconds). It lands while servogen.cli loads or
+    # argparse imports (1 ms), the parser is built, the sub-command's heavy imports run, the
+    # run is set up, or (simulate) the figure helper is forked and warms up.
     import subprocess
     import sys
 
-    code = ("import os, signal, sys, threading\n"
-            "import servogen.cli\n"
-            f"threading.Timer({delay}, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
-            "sys.exit(servogen.cli.main(sys.argv[1:]))\n")
+    code = ("import importlib.util, os, signal, sys\n"
+            "spec = importlib.util.find_spec('servogen.cli')\n"
+            "cli = importlib.util.module_from_spec(spec)\n"
+            "sys.modules['servogen.cli'] = cli\n"
+            "code = spec.loader.get_code('servogen.cli')\n"
+            "signal.signal(signal.SIGALRM, lambda *a: os.kill(os.getpid(), signal.SIGINT))\n"
+            f"signal.setitimer(signal.ITIMER_REAL, {delay})\n"
+            "exec(code, cli.__dict__)\n"
+            "sys.exit(cli.main())\n")
+    argv = [a.format(tmp=tmp_path) for a in EARLY_COMMANDS[command]]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
-    p = subprocess.run([sys.executable, "-c", code, "simulate", "paper-circle", "--duration",
-                        "1", "--no-figures", "--out", str(tmp_path / "o")],
-                       capture_output=True, env=env, text=True, timeout=300)
-    assert "Traceback" not in p.stderr, p.stderr
-    assert p.returncode == 130, (p.returncode, p.stderr)
-    assert len([ln for ln in p.stderr.splitlines() if ln.strip()]) == 1, p.stderr
+    p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, env=env,
+                       text=True, timeout=300, cwd=tmp_path)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert "Traceback" not in p.stderr and "Fatal" not in p.stderr, p.stderr
+    if p.returncode == 0:  # done before the signal (a quick ``list``): nothing said
+        assert command == "list" and not lines, p.stderr
+    else:
+        assert p.returncode == 130, (p.returncode, p.stderr)
+        assert len(lines) == 1 and "interrupted" in lines[0], p.stderr
+    assert not _processes_naming(str(tmp_path)), "a helper process was left behind"
 
 
 def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):

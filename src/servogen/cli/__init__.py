@@ -5,16 +5,24 @@ function) and wired here in one line. Every error servogen raises on purpose
 (:class:`~servogen.errors.ServogenError`) ends in one line on stderr and exit code 2;
 anything else is a bug: one line saying so and how to report it, exit code 70, and the
 traceback with ``--debug``. Nothing imports this module.
+
+Ctrl-C (SIGINT) from the first line of servogen's code on is one line and exit code 130,
+never a traceback: importing this module imports nothing that takes time (argparse, the
+sub-commands and everything they use are imported inside :func:`main`'s handler), and
+once the command is done, ``main()`` run as the process's command (no ``argv``: the
+console script, ``python -m servogen.cli``) ignores SIGINT while Python exits.
 """
 
 from __future__ import annotations
 
-import argparse
 import errno
 import sys
-import traceback
 
-from servogen.errors import ServogenError
+try:
+    import signal
+except KeyboardInterrupt:  # Ctrl-C while this module loads (the one import that takes time)
+    print("servogen: interrupted", file=sys.stderr)
+    raise SystemExit(130) from None
 
 DESCRIPTION = """\
 servogen turns the mathematics of robot-control papers into fast, checked numeric code:
@@ -39,7 +47,10 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
               "tracker")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
+    """The ``argparse`` parser of every sub-command (their modules imported here)."""
+    import argparse
+
     from servogen.cli.export_controller import add_export_controller_parser
     from servogen.cli.generate import add_generate_parser
     from servogen.cli.identify import add_parsers as add_identify_parsers
@@ -76,43 +87,65 @@ read-only file system, no permission), not a bug: one line and exit code 2."""
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    debug = "--debug" in argv  # accepted anywhere on the line
-    try:  # Ctrl-C while the parser is built (the sub-commands' imports): one line, 130
-        args = build_parser().parse_args([a for a in argv if a != "--debug"])
-    except KeyboardInterrupt:
-        print("servogen: interrupted", file=sys.stderr)
-        return 130
-    cmd = f"servogen {args.command}"
+    """Run the servogen command line ``argv`` (default ``sys.argv[1:]``, and then this is
+    the process's command); returns the exit code."""
+    as_process = argv is None
     try:
+        try:
+            return _run(sys.argv[1:] if argv is None else list(argv))
+        except KeyboardInterrupt:  # while an error was being reported
+            print("servogen: interrupted", file=sys.stderr)
+            return 130
+    finally:
+        if as_process:  # done: a Ctrl-C while Python exits changes nothing
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run(argv) -> int:
+    debug = "--debug" in argv  # accepted anywhere on the line
+    cmd = "servogen"
+    try:  # Ctrl-C at any moment, the parser and the sub-commands' imports included
+        args = build_parser().parse_args([a for a in argv if a != "--debug"])
+        cmd = f"servogen {args.command}"
         return int(args.func(args) or 0)
-    except ServogenError as e:
+    except KeyboardInterrupt:
+        print(f"{cmd}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 -- each kind reported in one line (_failed)
+        return _failed(cmd, e, debug)
+
+
+def _failed(cmd, e, debug) -> int:
+    """The exit code and one line for the exception ``e`` that ended ``cmd``."""
+    from servogen.errors import ServogenError
+
+    if isinstance(e, ServogenError):
         if debug:
-            traceback.print_exc()
+            _print_traceback()
             print(f"{cmd}: {type(e).__name__}: {e}", file=sys.stderr)
         else:
             print(f"{cmd}: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{cmd}: interrupted", file=sys.stderr)
-        return 130
-    except OSError as e:
-        if e.errno not in OUTPUT_ERRNOS:
-            return _internal(cmd, e, debug)
+    if isinstance(e, OSError) and e.errno in OUTPUT_ERRNOS:
         if debug:
-            traceback.print_exc()
+            _print_traceback()
         where = f"{e.filename}: " if e.filename else ""
         print(f"{cmd}: {type(e).__name__}: {where}{e.strerror or e}; check the disk and the "
               "permissions, or choose another --out", file=sys.stderr)
         return 2
-    except Exception as e:  # noqa: BLE001 -- a bug: say so, and how to report it
-        return _internal(cmd, e, debug)
+    return _internal(cmd, e, debug)
+
+
+def _print_traceback():
+    import traceback
+
+    traceback.print_exc()
 
 
 def _internal(cmd, e, debug) -> int:
     """A bug: one line saying so and how to report it (the traceback with ``--debug``)."""
     if debug:
-        traceback.print_exc()
+        _print_traceback()
     print(f"{cmd}: internal error {type(e).__name__}: {_one_line(e)} — {BUG_REPORT}",
           file=sys.stderr)
     return 70
