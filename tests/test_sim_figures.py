@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from servogen.sim.figures import MAX_POINTS, decimate, plot_result
+from servogen.sim.figures import COST, FIGURES, MAX_POINTS, decimate, plot_result, share_out
 from servogen.sim.result import Result
 
 
@@ -145,3 +145,28 @@ def test_files_png_by_default_in_the_cli(tmp_path, monkeypatch):
     assert main(["simulate", "paper-circle", "--duration", "0.2", "--out", str(out),
                  "--no-compile", "--no-progress", "--pdf"]) == 0
     assert len(list((out / "figures").glob("*.pdf"))) == 6
+
+
+def test_figures_drawn_by_helper_processes_are_the_same_files(tmp_path):
+    import sys
+
+    from servogen.util import prefork
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the helper forks on Linux")
+    r = _result(n=4001, T=0.01)
+    with prefork.start("servogen.sim.figures:warm_up", fork=True) as helper:
+        shared = plot_result(r, out_dir=tmp_path / "shared", formats=("png",), helper=helper)
+    alone = plot_result(r, out_dir=tmp_path / "alone", formats=("png",))
+    assert sorted(shared) == sorted(alone) == sorted(FIGURES)
+    for name in FIGURES:
+        assert shared[name][0].read_bytes() == alone[name][0].read_bytes(), name
+    assert not list((tmp_path / "shared").glob(".*"))  # no temporary file left
+
+
+def test_the_figures_are_shared_out_by_cost():
+    groups = share_out(list(FIGURES), 2)
+    assert sorted(sum(groups, [])) == sorted(FIGURES)
+    cost = [sum(COST[n] for n in g) for g in groups]
+    assert len(groups) == 2 and abs(cost[0] - cost[1]) <= 1
+    assert share_out(["path"], 2) == [["path"]]

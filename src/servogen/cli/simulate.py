@@ -141,8 +141,25 @@ def _print_metrics(name, result, out, stream):
     print(f"  results in {out}", file=stream)
 
 
+FIGURES_WARM_UP = "servogen.sim.figures:warm_up"
+
+
+def figure_helper(wanted=True):
+    """A helper process forked now that imports matplotlib while the run is set up and
+    simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
+    it cannot help, or without figures, everything stays in this process)."""
+    from servogen.util import prefork
+
+    return prefork.start(FIGURES_WARM_UP, fork=None if wanted else False)
+
+
 def run_simulate(args, stream=None):
     """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
+    with figure_helper(not getattr(args, "no_figures", False)) as helper:
+        return _simulate(args, stream, helper)
+
+
+def _simulate(args, stream, helper):
     from servogen.sim.run import check_overrides, make_run
     from servogen.sim.simulation import execute
 
@@ -174,7 +191,7 @@ def run_simulate(args, stream=None):
             raise
         video = _write_run(result, run, out, figures=not getattr(args, "no_figures", False),
                            video=getattr(args, "video", False),
-                           pdf=getattr(args, "pdf", False))
+                           pdf=getattr(args, "pdf", False), helper=helper)
         if result.status == "interrupted":  # partial results saved: no figures
             print(f"servogen simulate: {result.message}; partial results in {out}",
                   file=sys.stderr)
@@ -218,10 +235,11 @@ def _run_law_scenario(args, scenario, name, out, stream):
     return 0 if result.status == "ok" else 1
 
 
-def _write_run(result, run, out, figures=True, video=False, pdf=False):
+def _write_run(result, run, out, figures=True, video=False, pdf=False, helper=None):
     """Write a run's files into ``out`` as one set, ``summary.json`` last: ``result.npz``,
     ``model.xml`` (the MuJoCo plant's MJCF), and unless the run was interrupted the
-    figures (PNG, and PDF with ``pdf``) and the video. Returns the video's path (or None)."""
+    figures (PNG, and PDF with ``pdf``; drawn by ``helper``, :func:`figure_helper`, when
+    given) and the video. Returns the video's path (or None)."""
     from servogen.sim.result import MANIFEST
 
     done = result.status != "interrupted"
@@ -231,7 +249,8 @@ def _write_run(result, run, out, figures=True, video=False, pdf=False):
         if hasattr(run.plant, "write_model"):
             run.plant.write_model(files.path("model.xml"))
         if figures and done:
-            result.plot(files=files, formats=("png", "pdf") if pdf else ("png",))
+            result.plot(files=files, formats=("png", "pdf") if pdf else ("png",),
+                        helper=helper)
         if video and done:
             from servogen.sim.video import write_video
 
@@ -259,13 +278,13 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
+def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, **overrides):
     """Run the three paper scenarios; write results and figures under ``out_dir``.
 
     ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
     ``interrupted`` (saved, no figures) and skips the others. ``out_dir`` and each run's
     folder are locked for the whole demo (:func:`output_folder`); each run's files are
-    written as one set (:func:`_write_run`).
+    written as one set (:func:`_write_run`; the figures drawn by ``helper`` when given).
     """
     from servogen.sim.run import make_run
     from servogen.sim.simulation import execute
@@ -281,7 +300,7 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
             run = make_run(name, **overrides)
             r = execute(run, stop=stop)
             d = out_dir / name
-            _write_run(r, run, d, pdf=pdf)
+            _write_run(r, run, d, pdf=pdf, helper=helper)
             summary[name] = r.metrics()
             if r.status == "interrupted":
                 print(f"servogen demo: {name}: {r.message}; partial results in {d}",
@@ -301,8 +320,9 @@ def run_demo_command(args):
 
     over = {"duration": args.duration} if args.duration is not None else {}
     check_overrides(over, where="command line", option_names=True)
-    with interruptible() as stop:
-        summary = run_demo(args.out, stop=stop, pdf=getattr(args, "pdf", False), **over)
+    with figure_helper() as helper, interruptible() as stop:
+        summary = run_demo(args.out, stop=stop, pdf=getattr(args, "pdf", False),
+                           helper=helper, **over)
     if any(m.get("status") == "interrupted" for m in summary.values()):
         return stop.exit_code or 130
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1

@@ -13,9 +13,12 @@ The paper's Figures 2–5 and two more, each for a report:
 
 Legends sit beside the axes, off the data; titles give ``phi'`` when it differs from
 ``phi``. Lines are decimated for drawing (:func:`decimate`: each bucket's extremes, so
-peaks stay) and margins are fixed (no layout engine), which keeps six figures of a 40 s
-run to about a second. Written as PNG (and PDF on request), atomically
-(:mod:`servogen.util.atomic`) or into a file set with the result.
+peaks stay), margins are fixed (no layout engine) and PNGs are compressed at zlib level
+1, which keeps six figures of a 40 s run to under a second of one core. Written as PNG
+(and PDF on request), atomically (:mod:`servogen.util.atomic`) or into a file set with
+the result; with a helper (:mod:`servogen.util.prefork`, forked by the command line when
+the run starts, matplotlib imported there meanwhile by :func:`warm_up`) in two processes
+at once, shared out by :data:`COST` — the same files.
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ class _Figures:
 
     @staticmethod
     def close(fig):
-        fig.clear()
+        """Nothing to do: a free-standing Figure is freed with its last reference
+        (clearing it first costs a tenth of its drawing time)."""
 
 
 def _plt():
@@ -275,8 +279,64 @@ def fig_theta_hat(result, plt):
 _DRAW = {"image": fig_image, "tracking": fig_tracking, "observation": fig_observation,
          "path": fig_path, "torques": fig_torques, "theta_hat": fig_theta_hat}
 
+COST = {"image": 3, "tracking": 3, "observation": 3, "path": 1, "torques": 1, "theta_hat": 1}
+"""Each figure's drawing time, relative (about its number of axes): for sharing the
+figures out between processes."""
 
-def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=None):
+PNG_OPTIONS = {"compress_level": 1}
+"""PIL's PNG options: zlib level 1 encodes the six figures in 60 % of the default level's
+time, for files about 10 % larger (the same pixels)."""
+
+
+def warm_up():
+    """Import matplotlib's ``Figure`` and Agg canvas, load the font and build the
+    mathtext parser: what drawing the first figure would pay (half a second), done ahead
+    by a helper process (:func:`servogen.util.prefork.start`)."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401 -- the import
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1))
+    fig.subplots().set_title(r"$y_1 - \hat y_1$ (px)")
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+
+
+def _save(fig, path, fmt):
+    fig.savefig(path, dpi=DPI, format=fmt, **({"pil_kwargs": PNG_OPTIONS} if fmt == "png" else {}))
+
+
+def _draw_and_save(result, jobs):
+    """Draw each figure of ``jobs`` (``[(name, [(path, fmt, atomic), ...]), ...]``) and
+    write it to its paths (through a temporary file when ``atomic``); run by
+    :func:`plot_result` in this process or in helper processes."""
+    for name, targets in jobs:
+        fig = _DRAW[name](result, _Figures)
+        fig.suptitle(_title(result), fontsize="medium")
+        for path, fmt, atomic in targets:
+            if atomic:
+                with atomic_path(path) as tmp:  # never a truncated figure
+                    _save(fig, tmp, fmt)
+            else:
+                _save(fig, path, fmt)
+    return len(jobs)
+
+
+def share_out(names, n, cost=COST):
+    """``names`` in at most ``n`` groups of about equal total ``cost`` (the costliest
+    first into the cheapest group), each group in :data:`FIGURES` order."""
+    groups = [[] for _ in range(max(1, min(n, len(names))))]
+    load = [0.0] * len(groups)
+    for name in sorted(names, key=lambda k: -cost.get(k, 1)):
+        i = load.index(min(load))
+        groups[i].append(name)
+        load[i] += cost.get(name, 1)
+    order = {k: i for i, k in enumerate(names)}
+    return [sorted(g, key=order.get) for g in groups if g]
+
+
+def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=None,
+                helper=None):
     """Draw figures of ``result``; save them into ``out_dir`` when given.
 
     Parameters
@@ -286,37 +346,38 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=
     files : FileSet, optional
         Write ``figures/<name>.<fmt>`` into this set (:func:`servogen.util.atomic.file_set`)
         instead of ``out_dir``: the figures appear with the result they show.
+    helper : servogen.util.prefork.Prefork, optional
+        Draw the figures to be written in the helper's processes, shared out by
+        :data:`COST` (the same files; matplotlib already imported there).
 
     Returns
     -------
     dict name -> list of written paths (``out_dir`` or ``files`` given) or name -> Figure.
     """
-    plt = _plt()
     which = FIGURES if which is None else tuple(which)
     unknown = set(which) - set(FIGURES)
     if unknown:
         raise ValueError(f"unknown figure(s) {sorted(unknown)}; known: {list(FIGURES)}")
-    out = {}
+    if out_dir is None and files is None:
+        out = {}
+        for name in which:
+            out[name] = _DRAW[name](result, _Figures)
+            out[name].suptitle(_title(result), fontsize="medium")
+        return out
+    if files is None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    out, jobs = {}, {}
     for name in which:
-        fig = _DRAW[name](result, plt)
-        fig.suptitle(_title(result), fontsize="medium")
-        if out_dir is None and files is None:
-            out[name] = fig
-            continue
-        if files is None:
-            d = Path(out_dir)
-            d.mkdir(parents=True, exist_ok=True)
-        paths = []
-        for fmt in formats:
-            if files is not None:
-                p = files.path(f"figures/{name}.{fmt}")
-                fig.savefig(p, dpi=DPI, format=fmt)
-                paths.append(files.folder / "figures" / p.name)
-                continue
-            p = d / f"{name}.{fmt}"
-            with atomic_path(p) as tmp:  # never a truncated figure
-                fig.savefig(tmp, dpi=DPI, format=fmt)
-            paths.append(p)
-        plt.close(fig)
-        out[name] = paths
+        if files is not None:
+            targets = [(files.path(f"figures/{name}.{fmt}"), fmt, False) for fmt in formats]
+            out[name] = [files.folder / "figures" / f"{name}.{fmt}" for fmt in formats]
+        else:
+            targets = [(Path(out_dir) / f"{name}.{fmt}", fmt, True) for fmt in formats]
+            out[name] = [p for p, _, _ in targets]
+        jobs[name] = (name, targets)
+    if helper is None or helper.pid is None:
+        _draw_and_save(result, list(jobs.values()))
+    else:
+        groups = share_out(list(which), 2)
+        helper.map(_draw_and_save, result, [[jobs[k] for k in g] for g in groups])
     return out

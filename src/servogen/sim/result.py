@@ -197,15 +197,19 @@ class Result:
             raise InputFileError(f"{out}: cannot read the result: {e}") from None
         return cls(signals, doc.get("meta"), doc.get("status", "ok"), doc.get("message", ""))
 
-    def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None):
-        """Draw the figures (see :func:`servogen.sim.figures.plot_result`; a declared
-        law's joint-space run: :func:`servogen.sim.joint_figures.plot_joint_result`)."""
+    def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None, helper=None):
+        """Draw the figures (see :func:`servogen.sim.figures.plot_result`, which draws
+        them in ``helper``'s processes when given; a declared law's joint-space run:
+        :func:`servogen.sim.joint_figures.plot_joint_result`)."""
         if self.meta.get("space") == "joint":
-            from servogen.sim.joint_figures import plot_joint_result as plot_result
-        else:
-            from servogen.sim.figures import plot_result
+            from servogen.sim.joint_figures import plot_joint_result
 
-        return plot_result(self, out_dir=out_dir, which=which, formats=formats, files=files)
+            return plot_joint_result(self, out_dir=out_dir, which=which, formats=formats,
+                                     files=files)
+        from servogen.sim.figures import plot_result
+
+        return plot_result(self, out_dir=out_dir, which=which, formats=formats, files=files,
+                           helper=helper)
 
 
 def _jsonable(o):
