@@ -625,6 +625,94 @@ def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):
     assert line.startswith("servogen list: OSError")
 
 
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real full disk: a 64 KiB tmpfs mounted at ``tmp_path/disk`` (mounting needs root;
+    skipped where it is not permitted), unmounted afterwards."""
+    import shutil
+    import subprocess
+
+    d = tmp_path / "disk"
+    d.mkdir()
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root")
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)],
+                       capture_output=True, text=True)
+    if p.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {p.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def _leave_free(disk, kib):
+    """Fill ``disk`` until ``kib`` KiB are left."""
+    st = os.statvfs(disk)
+    (disk / "filler").write_bytes(b"\0" * max(0, st.f_bavail * st.f_frsize - kib * 1024))
+
+
+def test_G4_a_write_on_a_full_disk_names_the_file_and_keeps_the_old_one(tiny_disk):
+    import errno
+
+    from servogen.util.atomic import write_text
+
+    target = tiny_disk / "sweep.json"
+    write_text(target, "old\n")
+    _leave_free(tiny_disk, 4)
+    with pytest.raises(OSError) as e:
+        write_text(target, "x" * 100_000)
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(target)
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler", "sweep.json"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("free_kib", [5, 14])  # the first part, or a later one, does not fit
+def test_G4_a_sweep_on_a_full_disk_is_one_line_and_leaves_no_process(tmp_path, tiny_disk,
+                                                                     free_kib):
+    # A LocalCluster of two workers; the disk fills while runs are still going. The
+    # processes the sweep started carry a mark in their environment: none may be left once
+    # the command has returned (half a second for the kernel to finish them).
+    import subprocess
+    import sys
+    import time
+    import uuid
+
+    spec = tmp_path / "sw.toml"
+    spec.write_text(SWEEP_TOML.format(name="s").replace(
+        "values = [10.0]", "values = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0]\n"
+        "[[axis]]\nkey = \"duration\"\nvalues = [0.5]"))
+    _leave_free(tiny_disk, free_kib)
+    mark = uuid.uuid4().hex
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src"),
+           "SERVOGEN_TEST_MARK": mark}
+    p = subprocess.run([sys.executable, "-m", "servogen.cli", "sweep", str(spec), "--workers",
+                        "2", "--out", str(tiny_disk / "s"), "--no-progress"],
+                       capture_output=True, text=True, env=env, timeout=600)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2, p.stderr
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "No space left on device" in lines[0] and str(tiny_disk / "s") in lines[0], lines[0]
+    end = time.monotonic() + 0.5
+    while (left := _environ_marked(mark)) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not left, f"processes left behind: {left}"
+
+
+def _environ_marked(mark):
+    """The pids of live processes whose environment holds ``mark`` (Linux's /proc)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if mark.encode() in (d / "environ").read_bytes():
+                    found.append(int(d.name))
+            except OSError:
+                pass
+    return found
+
+
 def test_G4_results_are_standard_json(tmp_path):
     import numpy as np
 

@@ -6,7 +6,8 @@ guarantees). :func:`atomic_write` gives a file object, :func:`atomic_path` a tem
 path for libraries that write by name (matplotlib's ``savefig``, pandas'
 ``to_parquet``); :func:`write_text` and :func:`write_bytes` are the one-call forms. A
 failure while writing (an exception, a full disk) removes the temporary file and keeps
-the old one. A folder that cannot be written is an :class:`~servogen.errors.OutputError`.
+the old one; an ``OSError`` of the system then names the file being written. A folder
+that cannot be written is an :class:`~servogen.errors.OutputError`.
 
 Knows nothing of what is written (results, figures, sweep tables).
 """
@@ -43,6 +44,16 @@ def _commit(tmp, path):
         raise OutputError(f"cannot write {path}: {e.strerror or e}") from None
 
 
+def _naming(e, path, tmp):
+    """``e``, or for an ``OSError`` of the system (a full disk) that names no file or the
+    temporary one, the same error naming ``path``: the one line a user sees says which
+    file could not be written, whatever library wrote it."""
+    other = e.filename and Path(str(e.filename)).name not in (path.name, tmp.name)
+    if e.errno is None or other:
+        return e
+    return OSError(e.errno, os.strerror(e.errno), str(path))
+
+
 def _discard(tmp):
     with contextlib.suppress(OSError):
         os.unlink(tmp)
@@ -70,6 +81,9 @@ def atomic_write(path, mode="wb", fsync=True):
             f.flush()
             if fsync:
                 os.fsync(f.fileno())
+    except OSError as e:
+        _discard(tmp)
+        raise _naming(e, path, tmp) from e
     except BaseException:
         _discard(tmp)
         raise
@@ -86,6 +100,9 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield tmp
+    except OSError as e:
+        _discard(tmp)
+        raise _naming(e, path, tmp) from e
     except BaseException:
         _discard(tmp)
         raise
