@@ -457,6 +457,15 @@ def test_G3_absurd_inertias_are_refused_not_written_as_infinity(tmp_path, capsys
     assert [p.name for p in (tmp_path / "gen").iterdir()] == []
 
 
+def test_G3_an_absurd_link_length_is_one_line(tmp_path, capsys):
+    # each derived parameter would be finite-looking input squared: the regressor overflows
+    # (was an OverflowError, exit 70)
+    (tmp_path / "long.toml").write_text(ROBOT_TOML.replace("length = 0.4", "length = 1e308"))
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "long.toml"), "--out",
+                              str(tmp_path / "gen")], "regressor is not finite", "SI values")
+    assert [p.name for p in (tmp_path / "gen").iterdir()] == []
+
+
 # ---------------------------------------------------------------- G3: URDF limits
 def _urdf_cli(tmp_path, text, tip="c2", name="big"):
     (tmp_path / "r.urdf").write_text(text)
@@ -515,7 +524,13 @@ def test_G3_a_urdf_that_does_not_parse_strictly_is_refused_with_the_parsers_mess
       'ixx="1e308" ixy="0" ixz="0" iyy="1e308" iyz="0" izz="1e308"'), ["not finite"]),
     (('<origin xyz="0 0.04 -0.2" rpy="0.3 0 0"/>', '<origin xyz="1e308 1e308 -0.2" rpy="0.3 0 0"/>'),
      ["not finite"]),
-])
+    # a movable joint's origin: finite frames, a regressor that overflows (was exit 70)
+    (('<origin xyz="0.05 0 0.3" rpy="1.5707963267948966 0 0.4"/>',
+      '<origin xyz="1e308 0 0.3" rpy="1.5707963267948966 0 0.4"/>'),
+     ["regressor is not finite", "use SI values"]),
+    (('<origin xyz="0.01 0.02 0.15" rpy="0.1 -0.2 0.3"/>',
+      '<origin xyz="1e308 0.02 0.15" rpy="0.1 -0.2 0.3"/>'), ["com", "finite"]),
+], ids=["inertia", "fixed-joint-origin", "joint-origin", "com"])
 def test_G3_absurd_urdf_numbers_are_one_line_and_no_numpy_warning(tmp_path, capsys, edit, words):
     import warnings
 

@@ -183,6 +183,29 @@ def _coef(c) -> sp.Expr:
     return c
 
 
+def _finite_samples(rows, p) -> np.ndarray:
+    """The regressor samples ``rows`` as a float array of ``p`` columns.
+
+    Raises
+    ------
+    DescriptionError
+        When a sample is not finite in floating point: finite but absurd numbers (a
+        length or an offset of 1e308 m, squared in the regressor).
+    """
+    from servogen.errors import DescriptionError
+
+    try:
+        W = np.array([[float(x) for x in r] for r in rows], float).reshape(-1, p)
+    except OverflowError:
+        W = None
+    if W is None or not np.isfinite(W).all():
+        raise DescriptionError(
+            "the robot's regressor is not finite in floating point (its lengths, offsets or "
+            "masses are too large to compute with, e.g. 1e308 m squared); use SI values of a "
+            "real robot")
+    return W
+
+
 def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BaseParameters:
     """Base parameters from exact samples of the standard regressor (rows of Fractions,
     columns in ``std_names`` order).
@@ -196,7 +219,7 @@ def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BasePara
     from sympy.polys.domains import QQ
 
     p = len(std_names)
-    W = np.array([[float(x) for x in r] for r in rows], float).reshape(-1, p)
+    W = _finite_samples(rows, p)
     piv_num = _greedy_independent(W)
     R = None
     if exact:
