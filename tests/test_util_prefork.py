@@ -78,3 +78,6 @@ def test_a_helper_ignores_ctrl_c_and_a_dead_helper_means_work_in_the_caller():
 def test_no_fork_where_it_cannot_help(monkeypatch):
     monkeypatch.setattr(prefork, "usable_cpus", lambda: 1)
     assert not prefork.can_fork() and prefork.start().pid is None
+    monkeypatch.setattr(prefork, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.5, 1.0, 1.0))  # no idle core
+    assert prefork.spare_cpus() == 0.5 and not prefork.can_fork()

@@ -148,6 +148,8 @@ def figure_helper(wanted=True):
     """A helper process forked now that imports matplotlib while the run is set up and
     simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
     it cannot help, or without figures, everything stays in this process)."""
+    import numpy  # noqa: F401 -- imported once, before the fork: the helper shares it
+
     from servogen.util import prefork
 
     return prefork.start(FIGURES_WARM_UP, fork=None if wanted else False)

@@ -11,9 +11,9 @@ process per group, and returns their results in order.
 
 Rules that keep it safe:
 
-- :func:`start` forks only on Linux, with two or more usable CPUs and one Python thread
-  (forking a multi-threaded process is unsafe); otherwise it returns a helper that runs
-  everything in the calling process. A helper that dies or cannot be reached also falls
+- :func:`start` forks only on Linux, with one Python thread (forking a multi-threaded
+  process is unsafe) and two or more usable CPUs of which one is idle (:func:`spare_cpus`);
+  otherwise it returns a helper that runs everything in the calling process. A helper that dies or cannot be reached also falls
   back to running in the caller: ``map`` always returns the results (or raises the
   exception a job raised: an ``OSError`` keeps its ``errno``).
 - The helper and its workers ignore SIGINT (Ctrl-C is the caller's to honour; they have
@@ -47,10 +47,22 @@ def usable_cpus() -> int:
         return os.cpu_count() or 1
 
 
+def spare_cpus() -> float:
+    """Usable CPUs less the machine's load (the one-minute average of runnable processes):
+    about how many cores are idle."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return usable_cpus() - load
+
+
 def can_fork() -> bool:
-    """True where :func:`start` forks: Linux, two or more usable CPUs, one Python thread."""
-    return (sys.platform.startswith("linux") and hasattr(os, "fork") and usable_cpus() >= 2
-            and threading.active_count() == 1)
+    """True where :func:`start` forks: Linux, one Python thread, two or more usable CPUs of
+    which one is idle (on a machine already busy a second process only adds its own
+    imports to the work)."""
+    return (sys.platform.startswith("linux") and hasattr(os, "fork")
+            and threading.active_count() == 1 and usable_cpus() >= 2 and spare_cpus() >= 1.0)
 
 
 def _resolve(ref):
