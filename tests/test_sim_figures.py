@@ -170,3 +170,35 @@ def test_the_figures_are_shared_out_by_cost():
     cost = [sum(COST[n] for n in g) for g in groups]
     assert len(groups) == 2 and abs(cost[0] - cost[1]) <= 1
     assert share_out(["path"], 2) == [["path"]]
+
+
+def test_the_cli_draws_the_same_figures_with_and_without_its_helper(tmp_path, monkeypatch):
+    import sys
+
+    from runtime_model import get_model
+
+    import servogen.sim.run as run_setup
+    from servogen.cli import main
+    from servogen.util import prefork
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the helper forks on Linux")
+    m = get_model()
+    monkeypatch.setattr(run_setup, "load_model", lambda robot, backend: m)
+    argv = ["simulate", "paper-circle", "--duration", "0.3", "--no-compile", "--no-progress"]
+    used = []
+    start = prefork.start
+
+    def forced(warm=None, fork=None):
+        helper = start(warm, fork=fork if fork is False else True)
+        used.append(helper.pid)
+        return helper
+
+    monkeypatch.setattr(prefork, "start", forced)
+    assert main([*argv, "--out", str(tmp_path / "helped")]) == 0
+    assert used and used[0]  # the figures were drawn by the helper's processes
+    monkeypatch.setattr(prefork, "start", lambda warm=None, fork=None: start(warm, fork=False))
+    assert main([*argv, "--out", str(tmp_path / "alone")]) == 0
+    for name in FIGURES:
+        png = f"figures/{name}.png"
+        assert (tmp_path / "helped" / png).read_bytes() == (tmp_path / "alone" / png).read_bytes()
