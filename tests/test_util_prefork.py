@@ -75,6 +75,17 @@ def test_a_helper_ignores_ctrl_c_and_a_dead_helper_means_work_in_the_caller():
         assert helper.pid is None
 
 
+def test_data_that_does_not_pickle_is_worked_on_in_the_caller():
+    with prefork.start(fork=True) as helper:
+        unpicklable = (lambda: 0,)
+        assert helper.map(_first, unpicklable, [[1]]) == [unpicklable[0]]
+        assert helper.pid is not None  # still there for the next request
+
+
+def _first(common, group):
+    return common[0]
+
+
 def test_no_fork_where_it_cannot_help(monkeypatch):
     monkeypatch.setattr(prefork, "usable_cpus", lambda: 1)
     assert not prefork.can_fork() and prefork.start().pid is None

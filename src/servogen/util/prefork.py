@@ -178,10 +178,15 @@ class Prefork:
         helper is there (``fn`` a module-level function, ``common`` and the groups
         picklable); the first exception a job raised is raised here."""
         groups = list(groups)
-        outcomes = None
+        outcomes = request = None
         if self.pid is not None:
             try:
-                pickle.dump((fn, common, groups), self._w, protocol=pickle.HIGHEST_PROTOCOL)
+                request = pickle.dumps((fn, common, groups), protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001 -- data that does not pickle: done here
+                request = None
+        if request is not None:
+            try:
+                self._w.write(request)
                 self._w.flush()
                 outcomes = pickle.load(self._r)
             except (OSError, EOFError, pickle.UnpicklingError):  # the helper is gone
