@@ -147,12 +147,14 @@ FIGURES_WARM_UP = "servogen.sim.figures:warm_up"
 def figure_helper(wanted=True):
     """A helper process forked now that imports matplotlib while the run is set up and
     simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
-    it cannot help, or without figures, everything stays in this process)."""
+    it cannot help, everything stays in this process). Without figures: no helper (None)."""
+    if not wanted:
+        return contextlib.nullcontext()
     import numpy  # noqa: F401 -- imported once, before the fork: the helper shares it
 
     from servogen.util import prefork
 
-    return prefork.start(FIGURES_WARM_UP, fork=None if wanted else False)
+    return prefork.start(FIGURES_WARM_UP)
 
 
 def run_simulate(args, stream=None):
