@@ -457,6 +457,15 @@ def test_G3_absurd_inertias_are_refused_not_written_as_infinity(tmp_path, capsys
     assert [p.name for p in (tmp_path / "gen").iterdir()] == []
 
 
+def test_G3_an_absurd_link_length_is_one_line(tmp_path, capsys):
+    # each derived parameter would be finite-looking input squared: the regressor overflows
+    # (was an OverflowError, exit 70)
+    (tmp_path / "long.toml").write_text(ROBOT_TOML.replace("length = 0.4", "length = 1e308"))
+    _one_line_exit_2(capsys, ["generate", str(tmp_path / "long.toml"), "--out",
+                              str(tmp_path / "gen")], "regressor is not finite", "SI values")
+    assert [p.name for p in (tmp_path / "gen").iterdir()] == []
+
+
 # ---------------------------------------------------------------- G3: URDF limits
 def _urdf_cli(tmp_path, text, tip="c2", name="big"):
     (tmp_path / "r.urdf").write_text(text)
@@ -515,7 +524,13 @@ def test_G3_a_urdf_that_does_not_parse_strictly_is_refused_with_the_parsers_mess
       'ixx="1e308" ixy="0" ixz="0" iyy="1e308" iyz="0" izz="1e308"'), ["not finite"]),
     (('<origin xyz="0 0.04 -0.2" rpy="0.3 0 0"/>', '<origin xyz="1e308 1e308 -0.2" rpy="0.3 0 0"/>'),
      ["not finite"]),
-])
+    # a movable joint's origin: finite frames, a regressor that overflows (was exit 70)
+    (('<origin xyz="0.05 0 0.3" rpy="1.5707963267948966 0 0.4"/>',
+      '<origin xyz="1e308 0 0.3" rpy="1.5707963267948966 0 0.4"/>'),
+     ["regressor is not finite", "use SI values"]),
+    (('<origin xyz="0.01 0.02 0.15" rpy="0.1 -0.2 0.3"/>',
+      '<origin xyz="1e308 0.02 0.15" rpy="0.1 -0.2 0.3"/>'), ["com", "finite"]),
+], ids=["inertia", "fixed-joint-origin", "joint-origin", "com"])
 def test_G3_absurd_urdf_numbers_are_one_line_and_no_numpy_warning(tmp_path, capsys, edit, words):
     import warnings
 
@@ -556,27 +571,60 @@ def test_G4_ctrl_c_while_the_parser_is_built_is_one_line(capsys, monkeypatch):
     assert err == "servogen: interrupted\n"
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3])
-def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, delay):
-    # SIGINT ``delay`` s after servogen.cli is imported (what the console script and
-    # ``python -m servogen.cli`` import first, before main()): while the parser is built,
-    # the sub-commands' heavy imports run, or the run is set up. (Before that, Python's own
-    # start-up is not servogen's.)
-    import signal
+def _processes_naming(text):
+    """The pids of the processes whose command line holds ``text`` (Linux's /proc)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode("utf-8", "replace"):
+                    found.append(int(d.name))
+            except OSError:
+                pass
+    return found
+
+
+EARLY_COMMANDS = {"list": ["list"],
+                  "simulate": ["simulate", "paper-circle", "--duration", "2", "--out", "{tmp}/o"],
+                  "generate": ["generate", "a465_planar", "--out", "{tmp}/gen", "--force"]}
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("delay", [0.001, 0.05, 0.15, 0.3])
+@pytest.mark.parametrize("command", sorted(EARLY_COMMANDS))
+def test_G4_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, command, delay):
+    # SIGINT ``delay`` s after servogen.cli's first line runs, in a process that then does
+    # what the console script does (``from servogen.cli import main; sys.exit(main())``);
+    # servogen.cli's code is found and read before the timer is set. Before that moment
+    # Python's own start-up runs (its site module, the search for servogen), which no code
+    # of servogen's can answer (docs/robustness.md), nor can the module's first statements
+    # before its first ``try`` (some microseconds). It lands while servogen.cli loads or
+    # argparse imports (1 ms), the parser is built, the sub-command's heavy imports run, the
+    # run is set up, or (simulate) the figure helper is forked and warms up.
     import subprocess
     import sys
 
-    code = ("import os, signal, sys, threading\n"
-            "import servogen.cli\n"
-            f"threading.Timer({delay}, os.kill, (os.getpid(), signal.SIGINT)).start()\n"
-            "sys.exit(servogen.cli.main(sys.argv[1:]))\n")
+    code = ("import importlib.util, os, signal, sys\n"
+            "spec = importlib.util.find_spec('servogen.cli')\n"
+            "cli = importlib.util.module_from_spec(spec)\n"
+            "sys.modules['servogen.cli'] = cli\n"
+            "code = spec.loader.get_code('servogen.cli')\n"
+            "signal.signal(signal.SIGALRM, lambda *a: os.kill(os.getpid(), signal.SIGINT))\n"
+            f"signal.setitimer(signal.ITIMER_REAL, {delay})\n"
+            "exec(code, cli.__dict__)\n"
+            "sys.exit(cli.main())\n")
+    argv = [a.format(tmp=tmp_path) for a in EARLY_COMMANDS[command]]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
-    p = subprocess.run([sys.executable, "-c", code, "simulate", "paper-circle", "--duration",
-                        "1", "--no-figures", "--out", str(tmp_path / "o")],
-                       capture_output=True, env=env, text=True, timeout=300)
-    assert "Traceback" not in p.stderr, p.stderr
-    assert p.returncode == 130, (p.returncode, p.stderr)
-    assert len([ln for ln in p.stderr.splitlines() if ln.strip()]) == 1, p.stderr
+    p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, env=env,
+                       text=True, timeout=300, cwd=tmp_path)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert "Traceback" not in p.stderr and "Fatal" not in p.stderr, p.stderr
+    if p.returncode == 0:  # done before the signal (a quick ``list``): nothing said
+        assert command == "list" and not lines, p.stderr
+    else:
+        assert p.returncode == 130, (p.returncode, p.stderr)
+        assert len(lines) == 1 and "interrupted" in lines[0], p.stderr
+    assert not _processes_naming(str(tmp_path)), "a helper process was left behind"
 
 
 def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):
@@ -590,6 +638,94 @@ def test_G4_a_full_disk_is_one_line_exit_2(capsys, monkeypatch):
     monkeypatch.setattr(listing, "run_list", full)  # the parser is built in main()
     line = _one_line_exit_2(capsys, ["list"], "/results/x.parquet", "No space left on device")
     assert line.startswith("servogen list: OSError")
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real full disk: a 64 KiB tmpfs mounted at ``tmp_path/disk`` (mounting needs root;
+    skipped where it is not permitted), unmounted afterwards."""
+    import shutil
+    import subprocess
+
+    d = tmp_path / "disk"
+    d.mkdir()
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root")
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)],
+                       capture_output=True, text=True)
+    if p.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {p.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def _leave_free(disk, kib):
+    """Fill ``disk`` until ``kib`` KiB are left."""
+    st = os.statvfs(disk)
+    (disk / "filler").write_bytes(b"\0" * max(0, st.f_bavail * st.f_frsize - kib * 1024))
+
+
+def test_G4_a_write_on_a_full_disk_names_the_file_and_keeps_the_old_one(tiny_disk):
+    import errno
+
+    from servogen.util.atomic import write_text
+
+    target = tiny_disk / "sweep.json"
+    write_text(target, "old\n")
+    _leave_free(tiny_disk, 4)
+    with pytest.raises(OSError) as e:
+        write_text(target, "x" * 100_000)
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(target)
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler", "sweep.json"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("free_kib", [5, 14])  # the first part, or a later one, does not fit
+def test_G4_a_sweep_on_a_full_disk_is_one_line_and_leaves_no_process(tmp_path, tiny_disk,
+                                                                     free_kib):
+    # A LocalCluster of two workers; the disk fills while runs are still going. The
+    # processes the sweep started carry a mark in their environment: none may be left once
+    # the command has returned (half a second for the kernel to finish them).
+    import subprocess
+    import sys
+    import time
+    import uuid
+
+    spec = tmp_path / "sw.toml"
+    spec.write_text(SWEEP_TOML.format(name="s").replace(
+        "values = [10.0]", "values = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0]\n"
+        "[[axis]]\nkey = \"duration\"\nvalues = [0.5]"))
+    _leave_free(tiny_disk, free_kib)
+    mark = uuid.uuid4().hex
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src"),
+           "SERVOGEN_TEST_MARK": mark}
+    p = subprocess.run([sys.executable, "-m", "servogen.cli", "sweep", str(spec), "--workers",
+                        "2", "--out", str(tiny_disk / "s"), "--no-progress"],
+                       capture_output=True, text=True, env=env, timeout=600)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2, p.stderr
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "No space left on device" in lines[0] and str(tiny_disk / "s") in lines[0], lines[0]
+    end = time.monotonic() + 0.5
+    while (left := _environ_marked(mark)) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not left, f"processes left behind: {left}"
+
+
+def _environ_marked(mark):
+    """The pids of live processes whose environment holds ``mark`` (Linux's /proc)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if mark.encode() in (d / "environ").read_bytes():
+                    found.append(int(d.name))
+            except OSError:
+                pass
+    return found
 
 
 def test_G4_results_are_standard_json(tmp_path):
