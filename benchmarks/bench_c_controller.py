@@ -117,7 +117,7 @@ def build_baseline(scenario, work, flags):
     (same output format as the exported ``bench``); returns its path."""
     from servogen.sim.run import make_run
 
-    run = make_run(scenario, backend="casadi", compile=False, path="runtime", duration=1.0)
+    run = make_run(scenario, backend="casadi", compile=False, path="per-sample", duration=1.0)
     ctrl, plant = run.controller, run.plant
     plant.reset(run.q0)
     ctrl.reset(0.0, plant.q.copy(), plant.image())

@@ -46,7 +46,7 @@ CASES = [
     {"label": "10 min, noise 0.5 px, record_every 100", "duration": 600.0,
      "record_every": 100, "noise_px": 0.5},
     {"label": "10 min, noise 0.5 px, record_every 100, per-sample loop", "duration": 600.0,
-     "record_every": 100, "noise_px": 0.5, "path": "runtime"},
+     "record_every": 100, "noise_px": 0.5, "path": "per-sample"},
     {"label": "1 h, noise 0.5 px, record_every 100", "duration": 3600.0, "record_every": 100,
      "noise_px": 0.5},
     {"label": "1 h, noise 0.5 px, record_every 10", "duration": 3600.0, "record_every": 10,

@@ -88,7 +88,7 @@ def closed_loop(rendered=True):
                       _scenario("mujoco", "rendered", base="paper-circle-rendered")))
     for name, sc in cases:
         t0 = time.perf_counter()
-        r = simulate(sc, path="runtime", progress=False)
+        r = simulate(sc, path="per-sample", progress=False)
         wall = time.perf_counter() - t0
         m = r.metrics(settle=15.0)
         row = {"status": r.status, "tracking_max_px": m["tracking_max_px"],

@@ -223,7 +223,7 @@ def section_controller(work):
     for label, kw in (("runtime `Controller` (law in the SX interpreter)", dict(compile=False)),
                       ("runtime `Controller`, compile=True (law compiled to C)",
                        dict(compile=True))):
-        ctrl = make_run("paper-circle", duration=2.0, path="runtime",
+        ctrl = make_run("paper-circle", duration=2.0, path="per-sample",
                         build_dir=str(Path(work) / "ws"), **kw).controller
         rows.append({"path": label, "step": time_steps(ctrl, rec)})
         log(f"  {label}: {rows[-1]['step'][0] * 1e6:.2f} us")
@@ -232,7 +232,7 @@ def section_controller(work):
                                                                else " (SX interpreter)"),
                      "step": spread(ctrl._trig)})
     # native: the law's C and plant_step C in a C loop, on recorded inputs
-    b = make_run("paper-circle", duration=2.0, path="runtime", compile=False)
+    b = make_run("paper-circle", duration=2.0, path="per-sample", compile=False)
     ctrl, plant = b.controller, b.plant
     t, q, y = rec
     ctrl.reset(t[0], q[0], y[0])
@@ -275,8 +275,8 @@ def section_simulation(work):
     ref = None
     bd = Path(work) / "sim"
     for label, kw in (
-            ("runtime (per sample), SX interpreter", dict(path="runtime", compile=False)),
-            ("runtime (per sample), law and plant compiled", dict(path="runtime", compile=True)),
+            ("runtime (per sample), SX interpreter", dict(path="per-sample", compile=False)),
+            ("runtime (per sample), law and plant compiled", dict(path="per-sample", compile=True)),
             ("fused (1000 periods per call, SX interpreter)", dict(path="fused", compile=False)),
             ("fused + compiled (1000 periods per call, C; the default)",
              dict(path="fused", compile=True))):

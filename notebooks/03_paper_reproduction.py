@@ -37,7 +37,7 @@
 #
 # **Duration.** To keep this notebook under a minute, every run lasts `DURATION = 20` s
 # (the metrics are then taken over the second half, 10–20 s) and uses the fastest path,
-# `whole_step=True` (the whole controller update as one CasADi function per sample). The
+# `path="fused"` (1000 control periods, law and plant, per call of one generated function). The
 # scenarios' full 40 s — more than one period of the circle (31.4 s) — is what
 # **`make demo`** runs (`servogen demo --out results`: results, figures and a summary for
 # the three paper scenarios). Set `DURATION = 40.0` below to reproduce it here.
@@ -76,7 +76,7 @@ RUNS = {
 results = {}
 for label, (scenario, kw) in RUNS.items():
     t0 = time.perf_counter()
-    r = simulate(scenario, duration=DURATION, progress=False, whole_step=True, **kw)
+    r = simulate(scenario, duration=DURATION, progress=False, path="fused", **kw)
     results[label] = r
     print(f"{label:16s} {scenario:24s} {r.status:8s} {len(r.t)} samples in {time.perf_counter() - t0:.1f} s")
     assert r.status == "ok", (label, r.message)

@@ -224,7 +224,7 @@ print(f"circle at {dist.min():.3f}-{dist.max():.3f} m from the shoulder; reach {
 assert 0.10 < dist.min() and dist.max() < 0.70
 
 t0 = time.perf_counter()
-r = simulate(scenario_toml, whole_step=True, progress=False)
+r = simulate(scenario_toml, path="fused", progress=False)
 print(r, f"in {time.perf_counter() - t0:.1f} s")
 assert r.status == "ok", r.message
 assert r.meta["robot"] == "my_arm"
@@ -252,7 +252,7 @@ print("true / nominal base parameters:",
       {k: round(float(v), 3) for k, v in zip(m.theta_names, theta_true / m.theta_nominal)})
 
 t0 = time.perf_counter()
-r_payload = simulate(scenario_toml, whole_step=True, progress=False, pi_true=pi_true.tolist())
+r_payload = simulate(scenario_toml, path="fused", progress=False, pi_true=pi_true.tolist())
 print(r_payload, f"in {time.perf_counter() - t0:.1f} s")
 assert r_payload.status == "ok", r_payload.message
 
@@ -311,7 +311,7 @@ display(Markdown(
 # %%
 # the `model=` override: same run, model passed in instead of named in the scenario
 r_model = simulate(scenario_toml, model=servogen.load(gen_root / robot.name, backend="casadi"),
-                   whole_step=True, progress=False, duration=2.0)
+                   path="fused", progress=False, duration=2.0)
 assert r_model.status == "ok"
 assert np.allclose(r_model.y, r.y[: len(r_model.y)])
 print(f"notebook executed in {time.perf_counter() - T_START:.1f} s")

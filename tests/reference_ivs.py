@@ -73,7 +73,7 @@ DEFAULT_GAINS = dict(
     K_p=0.05,
     k=5.0,
     lambda_f=20.0,
-    lam=1.0,
+    forgetting=1.0,
     zeta_0=1.0,
     zeta_2=1.0,
     alpha_1=2.5,
@@ -283,8 +283,8 @@ def regressor(q, v, a, lengths=LENGTHS, g0=G0):
 
 
 def alpha_l(cam):
-    alpha, lam, o3 = cam[0], cam[1], cam[2]
-    return alpha * lam / (o3 - lam)
+    alpha, focal, o3 = cam[0], cam[1], cam[2]
+    return alpha * focal / (o3 - focal)
 
 
 def R_phi(phi):
@@ -493,8 +493,8 @@ class ReferenceController:
     cam : nominal camera vector ``[alpha, lambda, o3, phi', o1, o2, u0, v0]``.
     theta_nominal : nominal base parameters (used for the bounds, and ``theta_hat0``
         defaults to ``0.5 * theta_nominal``).
-    gains : dict overriding :data:`DEFAULT_GAINS` (``lam`` or ``lambda`` for the memory
-        rate; matrix gains scalar, vector or matrix; ``Gamma`` scalar, vector or matrix;
+    gains : dict overriding :data:`DEFAULT_GAINS` (``forgetting`` or ``lambda`` for the
+        memory rate; matrix gains scalar, vector or matrix; ``Gamma`` scalar, vector or matrix;
         ``rho`` scalar or vector).
     bounds : dict of arrays ``L, l, m, M, u, U``; default :func:`parameter_bounds`.
     law : ``"adaptive"`` or ``"nonadaptive"``.
@@ -527,7 +527,7 @@ class ReferenceController:
         if gains:
             gains = dict(gains)
             if "lambda" in gains:
-                gains["lam"] = gains.pop("lambda")
+                gains["forgetting"] = gains.pop("lambda")
             gg.update(gains)
         self.gains = gg
         self.cam = np.asarray(cam, float)
@@ -552,7 +552,7 @@ class ReferenceController:
         self.kd = float(gg["k_d"])
         self.k = float(gg["k"])
         self.lf = float(gg["lambda_f"])
-        self.lam = float(gg["lam"])
+        self.forgetting = float(gg["forgetting"])
         self.zeta_0 = float(gg["zeta_0"])
         self.zeta_2 = float(gg["zeta_2"])
         self.alpha_1 = float(gg["alpha_1"])
@@ -563,8 +563,8 @@ class ReferenceController:
         self.rho = np.broadcast_to(np.asarray(gg["rho"], float), (p,)).copy()
         self.R = R_phi(self.cam[3])
         self.a_f = math.exp(-self.lf * self.T)
-        self.a_m = math.exp(-self.lam * self.T)
-        self.c_m = (1.0 - self.a_m) / self.lam
+        self.a_m = math.exp(-self.forgetting * self.T)
+        self.c_m = (1.0 - self.a_m) / self.forgetting
 
     # -- state ---------------------------------------------------------------------
     def reset(self, t0, q0, y0):

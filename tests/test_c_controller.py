@@ -29,7 +29,7 @@ def _run(**overrides):
     interpreted)."""
     from servogen.sim.run import make_run
 
-    return make_run(SCENARIO, backend="casadi", compile=False, path="runtime", **overrides)
+    return make_run(SCENARIO, backend="casadi", compile=False, path="per-sample", **overrides)
 
 
 @pytest.fixture(scope="module")
@@ -270,7 +270,7 @@ def test_harness_equals_python_run_over_5s(exported):
     assert header == (["t", "q_1", "q_2", "y_1", "y_2", "y_d_1", "y_d_2", "tau_1", "tau_2"]
                       + [f"theta_hat_{i + 1}" for i in range(exported.p)])
     d = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
-    for path in ("runtime", "fused"):
+    for path in ("per-sample", "fused"):
         r = simulate(SCENARIO, duration=5.0, path=path, progress=False)
         s = r.signals
         assert r.status == "ok"
@@ -768,7 +768,7 @@ def test_harness_equals_python_run_for_other_cameras_and_laws(tmp_path, scenario
     make(rep.out, "harness", cflags=STRICT_CFLAGS, cc="gcc")
     d = np.array([[float(v) for v in ln.split(",")]
                   for ln in run_harness(rep.out, 2.0).splitlines()[1:]])
-    r = simulate(scenario, duration=2.0, path="runtime", progress=False, **overrides)
+    r = simulate(scenario, duration=2.0, path="per-sample", progress=False, **overrides)
     s = r.signals
     assert r.status == "ok" and d.shape[0] == s["t"].size == 2001
     assert np.max(np.abs(d[:, 7:9] - s["tau"])) <= 1e-9

@@ -175,33 +175,33 @@ class Num:
     evaluated separately, and ``H'`` is a 4th-order central difference along ``qd``.
     """
 
-    def __init__(self, m, lam):
+    def __init__(self, m, lambdify):
         s = m.sym
         self.m, self.robot = m, m.robot
         if m.robot.kind == "spatial":
-            lam = functools.partial(lam, cse=False)
-        self.std = lam([s.pi], s.std_of_pi)
-        self.beta = lam([s.pi], m.beta)
-        self.Y = lam([s.q, s.qd, s.qdd], m.numeric(m.Y))
+            lambdify = functools.partial(lambdify, cse=False)
+        self.std = lambdify([s.pi], s.std_of_pi)
+        self.beta = lambdify([s.pi], m.beta)
+        self.Y = lambdify([s.q, s.qd, s.qdd], m.numeric(m.Y))
         # (the PUMA's 6 x 66 standard regressor is not converted: its Y is checked against
         # Pinocchio in test_derive_pinocchio.py)
-        self.Y_std = lam([s.q, s.qd, s.qdd], m.numeric(m.Y_std)) if m.n < 6 else None
-        self.x = lam([s.q], m.numeric(m.x))
-        self.J = lam([s.q], m.numeric(m.J))
-        self.Jd = lam([s.q, s.qd], m.numeric(m.Jd))
+        self.Y_std = lambdify([s.q, s.qd, s.qdd], m.numeric(m.Y_std)) if m.n < 6 else None
+        self.x = lambdify([s.q], m.numeric(m.x))
+        self.J = lambdify([s.q], m.numeric(m.J))
+        self.Jd = lambdify([s.q, s.qd], m.numeric(m.Jd))
         if m.robot.kind == "planar":
-            self._H = lam([s.q, s.pi], m.in_pi(m.H))
-            self._C = lam([s.q, s.qd, s.pi], m.in_pi(m.C))
-            self._g = lam([s.q, s.pi], m.in_pi(m.g))
-            self._D = lam([s.pi], m.in_pi(m.D))
+            self._H = lambdify([s.q, s.pi], m.in_pi(m.H))
+            self._C = lambdify([s.q, s.qd, s.pi], m.in_pi(m.C))
+            self._g = lambdify([s.q, s.pi], m.in_pi(m.g))
+            self._D = lambdify([s.pi], m.in_pi(m.D))
             Hdot = sum((m.H.diff(qi) * qdi for qi, qdi in zip(s.q, s.qd)), sp.zeros(m.n, m.n))
-            self._Hdot = lam([s.q, s.qd, s.pi], m.in_pi(Hdot))
+            self._Hdot = lambdify([s.q, s.qd, s.pi], m.in_pi(Hdot))
         else:
             st = lambda f: (lambda *a: f(*a[:-1], self.std(a[-1])))  # noqa: E731
-            self._H = st(lam([s.q, s.std], m.numeric(m.H)))
-            self._C = st(lam([s.q, s.qd, s.std], m.numeric(m.C)))
-            self._g = st(lam([s.q, s.std], m.numeric(m.g)))
-            self._D = st(lam([s.std], m.numeric(m.D)))
+            self._H = st(lambdify([s.q, s.std], m.numeric(m.H)))
+            self._C = st(lambdify([s.q, s.qd, s.std], m.numeric(m.C)))
+            self._g = st(lambdify([s.q, s.std], m.numeric(m.g)))
+            self._D = st(lambdify([s.std], m.numeric(m.D)))
             self._Hdot = None
 
     def H(self, q, pi):

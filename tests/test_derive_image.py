@@ -31,33 +31,33 @@ def alpha_l(cam):
 
 
 class Num:
-    def __init__(self, m, lam):
+    def __init__(self, m, lambdify):
         im = ImageModel(m)
         s = m.sym
         q, qd, pi, cam, v, a = s.q, s.qd, s.pi, im.cam, im.v, im.a
         self.m, self.im = m, im
         # joint space
-        self.H = lam([q, pi], m.in_pi(m.H))
-        self.C = lam([q, qd, pi], m.in_pi(m.C))
-        self.D = lam([pi], m.in_pi(m.D))
-        self.g = lam([q, pi], m.in_pi(m.g))
-        self.J = lam([q], m.numeric(m.J))
-        self.Jd = lam([q, qd], m.numeric(m.Jd))
-        self.x = lam([q], m.numeric(m.x))
-        self.beta = lam([pi], m.beta)
+        self.H = lambdify([q, pi], m.in_pi(m.H))
+        self.C = lambdify([q, qd, pi], m.in_pi(m.C))
+        self.D = lambdify([pi], m.in_pi(m.D))
+        self.g = lambdify([q, pi], m.in_pi(m.g))
+        self.J = lambdify([q], m.numeric(m.J))
+        self.Jd = lambdify([q, qd], m.numeric(m.Jd))
+        self.x = lambdify([q], m.numeric(m.x))
+        self.beta = lambdify([pi], m.beta)
         # image space
-        self.y = lam([q, cam], m.numeric(im.y))
-        self.Jimg = lam([q, cam], m.numeric(im.image_jacobian))
-        self.H_y = lam([q, cam, pi], m.in_pi(im.H_y))
-        self.C_y = lam([q, v, cam, pi], m.in_pi(im.C_y))
-        self.D_y = lam([q, cam, pi], m.in_pi(im.D_y))
-        self.g_y = lam([q, cam, pi], m.in_pi(im.g_y))
-        self.Y_y = lam([q, v, a, cam], m.numeric(im.Y_y))
-        self.Y_P = lam([q, v, cam], m.numeric(im.Y_P))
-        self.Y_N = lam([q, v, cam], m.numeric(im.Y_N))
+        self.y = lambdify([q, cam], m.numeric(im.y))
+        self.Jimg = lambdify([q, cam], m.numeric(im.image_jacobian))
+        self.H_y = lambdify([q, cam, pi], m.in_pi(im.H_y))
+        self.C_y = lambdify([q, v, cam, pi], m.in_pi(im.C_y))
+        self.D_y = lambdify([q, cam, pi], m.in_pi(im.D_y))
+        self.g_y = lambdify([q, cam, pi], m.in_pi(im.g_y))
+        self.Y_y = lambdify([q, v, a, cam], m.numeric(im.Y_y))
+        self.Y_P = lambdify([q, v, cam], m.numeric(im.Y_P))
+        self.Y_N = lambdify([q, v, cam], m.numeric(im.Y_N))
         qd_v = im.joint_rate(v)
         Hy_dot = sum((im.H_y.diff(qi) * qdi for qi, qdi in zip(q, qd_v)), sp.zeros(2, 2))
-        self.H_y_dot = lam([q, v, cam, pi], m.in_pi(Hy_dot))
+        self.H_y_dot = lambdify([q, v, cam, pi], m.in_pi(Hy_dot))
 
     # (64), by hand
     def joint_rates(self, q, v, a, cam):

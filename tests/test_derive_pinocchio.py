@@ -72,20 +72,20 @@ class Derived:
     """The derived model at the description's parameters, as NumPy functions (lambdified in
     the standard parameters, evaluated at std(pi) of the description)."""
 
-    def __init__(self, m, lam):
+    def __init__(self, m, lambdify):
         s = m.sym
         if m.robot.kind == "spatial":  # large matrices: no cse, much faster to build
-            lam = functools.partial(lam, cse=False)
-        std = lam([s.pi], s.std_of_pi)(m.robot.physical_vector()).ravel()
-        H = lam([s.q, s.std], m.numeric(m.H))
-        C = lam([s.q, s.qd, s.std], m.numeric(m.C))
-        g = lam([s.q, s.std], m.numeric(m.g))
+            lambdify = functools.partial(lambdify, cse=False)
+        std = lambdify([s.pi], s.std_of_pi)(m.robot.physical_vector()).ravel()
+        H = lambdify([s.q, s.std], m.numeric(m.H))
+        C = lambdify([s.q, s.qd, s.std], m.numeric(m.C))
+        g = lambdify([s.q, s.std], m.numeric(m.g))
         self.H = lambda q: H(q, std)
         self.C = lambda q, qd: C(q, qd, std)
         self.g = lambda q: g(q, std)
-        self.D = lam([s.std], m.numeric(m.D))(std)
-        self.Y = lam([s.q, s.qd, s.qdd], m.numeric(m.Y))
-        self.theta = lam([s.pi], m.beta)(m.robot.physical_vector()).ravel()
+        self.D = lambdify([s.std], m.numeric(m.D))(std)
+        self.Y = lambdify([s.q, s.qd, s.qdd], m.numeric(m.Y))
+        self.theta = lambdify([s.pi], m.beta)(m.robot.physical_vector()).ravel()
 
 
 @pytest.fixture(scope="module", params=["pelican", "puma560"])

@@ -228,11 +228,11 @@ def test_target_position_matches_pinocchio(built, name):
 
 def _el_functions(m):
     s = m.sym
-    lam = lambda args, M: sp.lambdify([list(a) for a in args], sp.Matrix(M), modules="numpy", cse=False)
-    return {"inertia": lam([s.q, s.pi], m.in_pi(m.H)), "coriolis": lam([s.q, s.qd, s.pi], m.in_pi(m.C)),
-            "gravity": lam([s.q, s.pi], m.in_pi(m.g)), "inverse_dynamics": lam([s.q, s.qd, s.qdd, s.pi], m.in_pi(m.tau)),
-            "fk": lam([s.q], m.numeric(m.x)), "jacobian": lam([s.q], m.numeric(m.J)),
-            "jacobian_dot": lam([s.q, s.qd], m.numeric(m.Jd)), "regressor": lam([s.q, s.qd, s.qdd], m.numeric(m.Y))}
+    lambdify = lambda args, M: sp.lambdify([list(a) for a in args], sp.Matrix(M), modules="numpy", cse=False)
+    return {"inertia": lambdify([s.q, s.pi], m.in_pi(m.H)), "coriolis": lambdify([s.q, s.qd, s.pi], m.in_pi(m.C)),
+            "gravity": lambdify([s.q, s.pi], m.in_pi(m.g)), "inverse_dynamics": lambdify([s.q, s.qd, s.qdd, s.pi], m.in_pi(m.tau)),
+            "fk": lambdify([s.q], m.numeric(m.x)), "jacobian": lambdify([s.q], m.numeric(m.J)),
+            "jacobian_dot": lambdify([s.q, s.qd], m.numeric(m.Jd)), "regressor": lambdify([s.q, s.qd, s.qdd], m.numeric(m.Y))}
 
 
 def _compare_el(built, name, m):

@@ -240,7 +240,7 @@ def test_puma_sympy_subset_agrees():
 
     e = derive("puma560")
     s = e.sym
-    lam = {
+    lambdified = {
         "fk": _lam([s.q], e.numeric(e.x)),
         "jacobian": _lam([s.q], e.numeric(e.J)),
         "jacobian_dot": _lam([s.q, s.qd], e.numeric(e.Jd)),
@@ -248,10 +248,10 @@ def test_puma_sympy_subset_agrees():
         "base_parameters": _lam([s.pi], e.beta),
         "inertia": _lam([s.q, s.pi], e.in_pi(e.H)),
     }
-    assert set(lam) == set(PUMA_SYMPY_SUBSET)
+    assert set(lambdified) == set(PUMA_SYMPY_SUBSET)
     k = servogen.load("puma560", backend="casadi")
     rng = np.random.default_rng(561)
-    for name, f in lam.items():
+    for name, f in lambdified.items():
         for trial in range(3):
             args = sample(k, name, rng)
             ref = k.call(name, *args)

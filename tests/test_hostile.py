@@ -271,7 +271,7 @@ def test_G1_a_cache_writable_by_others_is_refused(tmp_path, capsys, monkeypatch)
     monkeypatch.setenv("SERVOGEN_CACHE", str(cache))
     monkeypatch.delenv("SERVOGEN_BUILD_DIR", raising=False)
     _one_line_exit_2(capsys, ["simulate", "paper-circle", "--backend", "compiled",
-                              "--path", "runtime", "--duration", "0.01", "--no-figures",
+                              "--path", "per-sample", "--duration", "0.01", "--no-figures",
                               "--out", str(tmp_path / "out")],
                      "writable by others", "chmod go-w")
 

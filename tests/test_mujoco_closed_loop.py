@@ -44,8 +44,8 @@ def _rendering_available():
 
 def test_mujoco_plant_tanh_matches_servogen_plant():
     """Same friction law, same integrator: the closed loops agree to rounding."""
-    ref = simulate(scenario(engine="servogen"), path="runtime")
-    mj = simulate(scenario(friction="tanh"), path="runtime")
+    ref = simulate(scenario(engine="servogen"), path="per-sample")
+    mj = simulate(scenario(friction="tanh"), path="per-sample")
     assert mj.status == "ok" and ref.status == "ok"
     np.testing.assert_allclose(mj.signals["y"], ref.signals["y"], rtol=0, atol=1e-8)
     np.testing.assert_allclose(mj.signals["q"], ref.signals["q"], rtol=0, atol=1e-10)
@@ -53,8 +53,8 @@ def test_mujoco_plant_tanh_matches_servogen_plant():
 
 
 def test_mujoco_plant_frictionloss_close_to_servogen_plant():
-    ref = simulate(scenario(engine="servogen"), path="runtime")
-    mj = simulate(scenario(), path="runtime")
+    ref = simulate(scenario(engine="servogen"), path="per-sample")
+    mj = simulate(scenario(), path="per-sample")
     d = np.abs(mj.signals["y"] - ref.signals["y"]).max()
     assert 1e-6 < d < 0.5  # a different friction model, same dynamics
 
@@ -63,7 +63,7 @@ def test_rendered_short_run_centroid():
     why = _rendering_available()
     if why:
         pytest.skip(f"offscreen rendering impossible here: {why}")
-    r = simulate(scenario(camera="rendered", duration=0.5), path="runtime")
+    r = simulate(scenario(camera="rendered", duration=0.5), path="per-sample")
     assert r.status == "ok"
     every = round(1 / (60.0 * 1e-3))
     k = np.arange(0, len(r.signals["t"]), every)
@@ -77,7 +77,7 @@ def test_rendered_closed_loop_converges():
     why = _rendering_available()
     if why:
         pytest.skip(f"offscreen rendering impossible here: {why}")
-    r = simulate(scenario(camera="rendered", duration=20.0), path="runtime")
+    r = simulate(scenario(camera="rendered", duration=20.0), path="per-sample")
     assert r.status == "ok", r.message
     m = r.metrics(settle=15.0)
     assert max(m["tracking_max_px"]) <= 2.0, m
@@ -142,7 +142,7 @@ def test_marker_leaving_the_frame_ends_the_run_lost():
         pytest.skip(f"offscreen rendering impossible here: {why}")
     sc = scenario(camera="rendered", duration=5.0)
     sc["camera"]["width"] = 290.0
-    r = simulate(sc, path="runtime")
+    r = simulate(sc, path="per-sample")
     assert r.status == "lost", (r.status, r.message)
     assert "marker lost at sample" in r.message
     t_end = r.signals["t"][-1]

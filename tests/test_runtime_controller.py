@@ -121,11 +121,11 @@ def test_nonadaptive_torque_is_JT_R_nominal(model):
 def test_literal_JT_F_diverges(model):
     """(36) printed as tau = J^T F (no R_phi'): the loop does not track (§9)."""
     # from the elbow-up start (the non-adaptive transient from elbow down peaks at ~33 px)
-    _, good = _run(model, 4.0, law="nonadaptive", path="runtime", compile=False, elbow="up")
+    _, good = _run(model, 4.0, law="nonadaptive", path="per-sample", compile=False, elbow="up")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(law, "rotation_phi", lambda phi: np.eye(2))  # literal tau = J^T F_c
         b2 = make_run("paper-circle", model=model, duration=4.0, law="nonadaptive",
-                      path="runtime", compile=False, elbow="up")
+                      path="per-sample", compile=False, elbow="up")
     bad = _loop(b2)
     e_bad = np.max(np.abs(bad.y - bad.y_d))
     assert np.max(np.abs(good.y - good.y_d)) < 10.0
@@ -138,7 +138,7 @@ def test_explicit_theta_update_unstable_implicit_not(model):
     out = {}
     for upd in ("explicit", "implicit"):
         b = make_run("paper-circle", model=model, duration=0.5, gains=gains, theta_update=upd,
-                     path="runtime", compile=False)
+                     path="per-sample", compile=False)
         out[upd] = _loop(b)
     assert out["explicit"].status in ("diverged", "non-finite")
     assert out["explicit"].t[-1] < 0.2
@@ -216,12 +216,12 @@ def test_bad_gains_in_scenario_override(model):
 def test_fused_agrees_with_runtime(model, law_):
     """The fused loop and the per-sample loop agree to 1e-10 over a run."""
     res = {}
-    for path in ("runtime", "fused"):
+    for path in ("per-sample", "fused"):
         res[path] = simulate("paper-circle", model=model, duration=5.0, law=law_,
                              path=path, progress=False, compile=False)
         assert res[path].status == "ok" and res[path].meta["path"] == path
     for key in ("tau", "theta_hat", "y_hat", "y", "sigma", "zeta_1", "y_d", "q"):
-        np.testing.assert_allclose(res["fused"].signals[key], res["runtime"].signals[key],
+        np.testing.assert_allclose(res["fused"].signals[key], res["per-sample"].signals[key],
                                    rtol=0, atol=1e-10, err_msg=key)
 
 
@@ -249,7 +249,7 @@ def test_fused_agrees_with_stateful_and_quintic_trajectories(model, traj):
     for ws in (False, True):
         t = make_trajectory(traj)
         sc = {"name": "p2p", "y0": [265.0, 125.0], "gains": {"Gamma": 1000.0}}
-        res[ws] = simulate(sc, model=model, duration=2.0, path="fused" if ws else "runtime",
+        res[ws] = simulate(sc, model=model, duration=2.0, path="fused" if ws else "per-sample",
                            trajectory=t, progress=False, compile=False)
         assert res[ws].status == "ok"
     for key in ("tau", "theta_hat", "y_hat", "y_d"):

@@ -80,12 +80,12 @@ def test_bounding_term_uses_theta_hat_and_pushes_back():
 
 
 def test_filters_exact_discretisation():
-    lf, lam, T = 20.0, 1.0, 1e-3
-    a_f, a, c = filter_coefficients(lf, lam, T)
+    lf, forgetting, T = 20.0, 1.0, 1e-3
+    a_f, a, c = filter_coefficients(lf, forgetting, T)
     # x' = lf (u - x): [x, u]' = [[-lf, lf], [0, 0]] [x, u]
     E = expm(np.array([[-lf, lf], [0, 0]]) * T)
     assert a_f == pytest.approx(E[0, 0]) and 1 - a_f == pytest.approx(E[0, 1])
-    E = expm(np.array([[-lam, 1.0], [0, 0]]) * T)
+    E = expm(np.array([[-forgetting, 1.0], [0, 0]]) * T)
     assert a == pytest.approx(E[0, 0]) and c == pytest.approx(E[0, 1])
 
 

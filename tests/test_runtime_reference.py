@@ -11,8 +11,8 @@ from runtime_model import get_model
 from servogen.sim.simulation import simulate
 
 
-@pytest.mark.parametrize("path,compile_", [("runtime", False), ("fused", False),
-                                           ("runtime", True), ("fused", True)])
+@pytest.mark.parametrize("path,compile_", [("per-sample", False), ("fused", False),
+                                           ("per-sample", True), ("fused", True)])
 def test_runtime_matches_reference_ivs(path, compile_, tmp_path):
     ref = R.simulate_reference(1.0, np.radians(45.0), gains={"Gamma": 1000.0})
     # the reference starts elbow-up (q2 < 0) with Gamma = 1000 I: run the scenario there

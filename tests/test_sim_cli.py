@@ -20,9 +20,9 @@ def _parse(argv):
 
 def test_parser_options():
     a = _parse(["paper-circle", "--phi", "45", "--phi-nominal", "20", "--law", "nonadaptive",
-                "--duration", "2", "--out", "x", "--whole-step"])
-    assert (a.scenario, a.phi, a.phi_nominal, a.law, a.duration, a.out, a.whole_step) == (
-        "paper-circle", 45.0, 20.0, "nonadaptive", 2.0, "x", True)
+                "--duration", "2", "--out", "x", "--path", "fused"])
+    assert (a.scenario, a.phi, a.phi_nominal, a.law, a.duration, a.out, a.path) == (
+        "paper-circle", 45.0, 20.0, "nonadaptive", 2.0, "x", "fused")
     with pytest.raises(SystemExit):
         _parse(["paper-circle", "--law", "pid"])
 
@@ -35,7 +35,7 @@ def standin_loader(monkeypatch):
 
 def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):
     a = _parse(["paper-circle", "--phi", "45", "--duration", "0.5", "--out", str(tmp_path),
-                "--whole-step", "--no-progress", "--pdf"])
+                "--path", "fused", "--no-progress", "--pdf"])
     out = io.StringIO()
     assert run_simulate(a, stream=out) == 0
     assert "max |y - y_d|" in out.getvalue()
@@ -47,10 +47,18 @@ def test_run_simulate_writes_results_and_figures(tmp_path, standin_loader):
     assert (tmp_path / "figures" / "tracking.png").exists()
 
 
+def test_path_runtime_is_the_former_name_of_per_sample(tmp_path, standin_loader):
+    """``--path runtime`` (documented before ``per-sample``) still runs the per-sample loop."""
+    a = _parse(["paper-circle", "--duration", "0.05", "--out", str(tmp_path), "--path",
+                "runtime", "--no-progress", "--no-figures"])
+    assert run_simulate(a, stream=io.StringIO()) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["meta"]["path"] == "per-sample"
+
+
 @pytest.mark.slow
 def test_run_demo(tmp_path, standin_loader):
     out = io.StringIO()
-    summary = run_demo(tmp_path, stream=out, duration=0.3, whole_step=True, progress=False)
+    summary = run_demo(tmp_path, stream=out, duration=0.3, path="fused", progress=False)
     assert set(summary) == {"paper-circle", "paper-circle-45", "paper-circle-misaligned"}
     assert "figures:" in out.getvalue()
     assert (tmp_path / "paper-circle-misaligned" / "figures" / "image.png").exists()

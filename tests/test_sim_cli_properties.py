@@ -32,7 +32,7 @@ def _option(draw, tmp):
     if name == "--law":
         return [name, draw(st.sampled_from(["adaptive", "nonadaptive", "pid", ""]))]
     if name == "--path":
-        return [name, draw(st.sampled_from(["fused", "runtime", "gpu"]))]
+        return [name, draw(st.sampled_from(["fused", "per-sample", "runtime", "gpu"]))]
     if name == "--backend":
         return [name, draw(st.sampled_from(["compiled", "casadi", "fortran"]))]
     if name == "--plant":

@@ -18,7 +18,7 @@ def model():
 
 def _run(model, scenario, **kw):
     t0 = time.perf_counter()
-    r = simulate(scenario, model=model, duration=DURATION, whole_step=True, progress=False, **kw)
+    r = simulate(scenario, model=model, duration=DURATION, path="fused", progress=False, **kw)
     m = r.metrics(settle=15.0)
     print(f"{scenario} {kw}: {r.status} track {np.round(m['tracking_max_px'], 3)} px, "
           f"obs {np.round(m['observation_max_px'], 3)} px, wall {time.perf_counter() - t0:.1f} s")
@@ -54,6 +54,6 @@ def test_nonadaptive_law(model):
 def test_runtime_path_converges_too(model):
     """The per-sample runtime path, not only the fused loop."""
     r = simulate("paper-circle-45", model=model, duration=DURATION, progress=False,
-                 path="runtime")
+                 path="per-sample")
     m = r.metrics(settle=15.0)
     assert max(m["tracking_max_px"]) < 1.0 and max(m["observation_max_px"]) < 0.1

@@ -56,7 +56,7 @@ class _StopAfter(StopRequest):
         return self.signum is not None
 
 
-@pytest.mark.parametrize("path", ["fused", "runtime"])
+@pytest.mark.parametrize("path", ["fused", "per-sample"])
 def test_a_stop_mid_run_keeps_the_samples_so_far(model, path):
     r = simulate("paper-circle", model=model, duration=20.0, path=path, compile=False,
                  stop=_StopAfter(2))
@@ -95,7 +95,7 @@ def _start(tmp_path, *args):
 
 
 @pytest.mark.parametrize(("sig", "path", "code"), [(signal.SIGTERM, "fused", 143),
-                                                    (signal.SIGINT, "runtime", 130)])
+                                                    (signal.SIGINT, "per-sample", 130)])
 def test_signal_during_simulate_writes_the_partial_result(tmp_path, sig, path, code):
     proc, out = _start(tmp_path, "--path", path)
     proc.send_signal(sig)

@@ -45,7 +45,7 @@ def test_runs_with_different_values_share_one_library(model, tmp_path, monkeypat
     points = [dict(POINTS[0]), dict(POINTS[1], pi_true=pi2)]
     fused._GRAPHS.clear()
     for pt in points:
-        ref = simulate("paper-circle", model=model, duration=1.0, path="runtime",
+        ref = simulate("paper-circle", model=model, duration=1.0, path="per-sample",
                        compile=False, progress=False, **pt)
         got = simulate("paper-circle", model=model, duration=1.0, path="fused", compile=True,
                        build_dir=tmp_path, progress=False, **pt)
@@ -66,9 +66,9 @@ def test_compiled_runtime_path_shares_one_law_and_plant_library(model, tmp_path)
     """The per-sample loop, compiled: one law and one plant-step library for two
     configurations, and the interpreted loop's numbers."""
     for pt in POINTS:
-        got = simulate("paper-circle", model=model, duration=0.5, path="runtime",
+        got = simulate("paper-circle", model=model, duration=0.5, path="per-sample",
                        compile=True, build_dir=tmp_path, progress=False, **pt)
-        ref = simulate("paper-circle", model=model, duration=0.5, path="runtime",
+        ref = simulate("paper-circle", model=model, duration=0.5, path="per-sample",
                        compile=False, progress=False, **pt)
         for key in ("tau", "theta_hat", "y_hat", "q"):
             np.testing.assert_allclose(got.signals[key], ref.signals[key], rtol=0,
@@ -153,11 +153,11 @@ def test_fused_parameters_follow_the_run(model):
 def test_frame_rate_and_latency_run_fused_with_the_per_sample_numbers(model, meas):
     """A held (frame rate) and delayed (latency) camera runs in the fused loop and gives
     the per-sample loop's samples, status and message."""
-    ref = simulate("paper-circle", model=model, duration=1.5, path="runtime", compile=False,
+    ref = simulate("paper-circle", model=model, duration=1.5, path="per-sample", compile=False,
                    progress=False, measurement=meas)
     got = simulate("paper-circle", model=model, duration=1.5, path="fused", compile=False,
                    progress=False, measurement=meas)
-    assert got.meta["path"] == "fused" and ref.meta["path"] == "runtime"
+    assert got.meta["path"] == "fused" and ref.meta["path"] == "per-sample"
     assert (got.status, got.message) == (ref.status, ref.message)
     assert len(got.t) == len(ref.t)
     for key in ("tau", "y_meas", "theta_hat", "y_hat", "q", "y"):
@@ -170,7 +170,7 @@ def test_frame_rate_and_latency_run_fused_with_the_per_sample_numbers(model, mea
 def test_rounded_measurement_stays_on_the_per_sample_loop(model):
     r = make_run("paper-circle", model=model, duration=0.1, compile=False,
                  measurement={"quantize": True, "frame_rate": 100.0})
-    assert r.path == "runtime"
+    assert r.path == "per-sample"
 
 
 def test_ring_sizes_are_shared():

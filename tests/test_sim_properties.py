@@ -25,7 +25,7 @@ values = st.one_of(
 paths = st.sampled_from(
     [(k,) for k in BASE if not isinstance(BASE[k], dict)]
     + [(t, k) for t in BASE if isinstance(BASE[t], dict) for k in BASE[t]]
-    + [("camera", "focal"), ("gains", "lam"), ("gains", "K_p"), ("plant", "engine"),
+    + [("camera", "focal"), ("gains", "forgetting"), ("gains", "K_p"), ("plant", "engine"),
        ("measurement", "camera"), ("measurement", "frame_rate"), ("bounds", "u"),
        ("trajectory", "kind"), ("nonsense",), ("gains", "nonsense")])
 

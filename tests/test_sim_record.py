@@ -56,7 +56,7 @@ def test_recorder_keeps_every_nth_and_checks_every_sample():
     assert run["n_samples"] == N
 
 
-@pytest.mark.parametrize("path", ["fused", "runtime"])
+@pytest.mark.parametrize("path", ["fused", "per-sample"])
 def test_record_every_decimates_and_metrics_use_every_sample(model, path):
     full = simulate(NOISY, model=model, duration=2.0, path=path, compile=False)
     dec = simulate(NOISY, model=model, duration=2.0, path=path, compile=False, record_every=7)
@@ -78,12 +78,12 @@ def test_record_every_decimates_and_metrics_use_every_sample(model, path):
 
 def test_noise_runs_fused_and_agrees_with_the_per_sample_loop(model):
     res = {p: simulate(NOISY, model=model, duration=1.5, path=p, compile=False)
-           for p in ("fused", "runtime")}
+           for p in ("fused", "per-sample")}
     assert res["fused"].meta["path"] == "fused"
-    noise = res["runtime"].y_meas - res["runtime"].y
+    noise = res["per-sample"].y_meas - res["per-sample"].y
     assert 0.4 < noise.std() < 0.6  # the noise is there
     for key in ("tau", "theta_hat", "y_hat", "y", "y_meas", "q"):
-        np.testing.assert_allclose(res["fused"].signals[key], res["runtime"].signals[key],
+        np.testing.assert_allclose(res["fused"].signals[key], res["per-sample"].signals[key],
                                    rtol=0, atol=1e-9, err_msg=key)
 
 
@@ -137,7 +137,7 @@ def get_model_named(name):
     return servogen.load(name, backend="casadi")
 
 
-@pytest.mark.parametrize("path", ["fused", "runtime"])
+@pytest.mark.parametrize("path", ["fused", "per-sample"])
 def test_reaching_the_singularity_ends_as_singular_with_time_and_q(pelican, path):
     """pelican, non-adaptive (was a BoundsError: its nominal MY1 is 0): the arm falls to
     stretched; the run ends as ``singular`` with the time and q, no NaN torque."""
@@ -156,11 +156,11 @@ def test_reaching_the_singularity_ends_as_singular_with_time_and_q(pelican, path
 def test_singular_stop_is_the_same_sample_in_both_loops(pelican):
     sc = {"robot": "pelican", "law": "nonadaptive", "trajectory": {"radius": 20.0}}
     ends = [simulate(sc, model=pelican, duration=3.0, path=p, compile=False).meta["stop"]
-            for p in ("fused", "runtime")]
+            for p in ("fused", "per-sample")]
     assert ends[0]["sample"] == ends[1]["sample"]
 
 
-@pytest.mark.parametrize("path", ["fused", "runtime"])
+@pytest.mark.parametrize("path", ["fused", "per-sample"])
 def test_diverging_run_keeps_finite_samples(model, path):
     r = simulate("paper-circle", model=model, duration=1.0, theta_update="explicit",
                  compile=False, path=path,

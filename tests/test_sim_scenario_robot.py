@@ -34,7 +34,7 @@ robot = "{robot}"
 duration = 1.0
 [camera]
 alpha = 72727.0
-lam = 0.008
+focal = 0.008
 o3 = 1.2
 phi_deg = 0.0
 o1 = 0.413

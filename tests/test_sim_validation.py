@@ -82,11 +82,16 @@ def test_default_backend_agrees_with_load():
         "backend"].default == "compiled"
 
 
-def test_old_spellings_are_accepted(tmp_path):
-    f = _edit(tmp_path, "gains", "lam", "2.0")
-    s = load_scenario(f)
+def test_removed_spellings_are_unknown_keys(tmp_path):
+    """``lam`` (once either the focal length or the forgetting rate) and ``whole_step``
+    are no longer keys: each is refused, naming the key."""
+    for table, key, value in (("gains", "lam", "2.0"), ("camera", "lam", "0.009"),
+                              (None, "whole_step", "true")):
+        with pytest.raises((ScenarioError, CameraError), match=f"unknown key '{key}'"):
+            load_scenario(_edit(tmp_path, table, key, value))
+    s = load_scenario(_edit(tmp_path, "gains", "forgetting", "2.0"))
     assert s.section("gains", given_only=True)["forgetting"] == 2.0
-    s = load_scenario(_edit(tmp_path, "camera", "lam", "0.009"))
+    s = load_scenario(_edit(tmp_path, "camera", "focal", "0.009"))
     assert s.section("camera")["focal"] == 0.009
 
 
@@ -96,7 +101,7 @@ def test_old_spellings_are_accepted(tmp_path):
     (None, "T", "0.0", r"T = 0.0 .*greater than 0", ScenarioError),
     ("trajectory", "omega", '"x"', r"\[trajectory\] omega = 'x' .*valid number", ScenarioError),
     ("camera", "alpha", "0.0", r"\[camera\] alpha = 0.0 .*greater than 0", CameraError),
-    ("camera", "lam", "-1.0", r"\[camera\] lam = -1.0 .*greater than 0", CameraError),
+    ("camera", "focal", "-1.0", r"\[camera\] focal = -1.0 .*greater than 0", CameraError),
     ("camera", "o3", "0.001", r"o3 = 0.001 must be > focal", CameraError),
     ("measurement", "noise_px", "-1.0", (r"\[measurement\] noise_px = -1.0 .*greater than or "
                                          "equal to 0"), ScenarioError),

@@ -13,7 +13,6 @@ output folder. ``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper s
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import sys
 from pathlib import Path
@@ -52,10 +51,9 @@ def add_simulate_parser(subparsers):
                         "sample); for long runs")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/<scenario>)")
-    p.add_argument("--path", choices=("fused", "runtime"), default=None,
-                   help="fused (default): many samples per generated call; runtime: the "
-                        "per-sample Controller")
-    p.add_argument("--whole-step", action="store_true", help=argparse.SUPPRESS)  # old: --path fused
+    p.add_argument("--path", choices=("fused", "per-sample", "runtime"), default=None,
+                   help="fused (default): many samples per generated call; per-sample: the "
+                        "Controller, one sample per call (runtime: its former name)")
     c = p.add_mutually_exclusive_group()
     c.add_argument("--compile", dest="compile", action="store_true", default=None,
                    help="compile the generated code to C (default: when a compiler is found)")
@@ -147,7 +145,8 @@ def run_simulate(args, stream=None):
     from servogen.sim.simulation import execute
 
     stream = stream or sys.stdout
-    path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
+    path = getattr(args, "path", None)
+    path = "per-sample" if path == "runtime" else path  # the documented former name
     over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
                 duration=args.duration, path=path, compile=getattr(args, "compile", None),
                 backend=getattr(args, "backend", None),

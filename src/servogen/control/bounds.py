@@ -102,7 +102,7 @@ class Bounds:
             out[k] = v
         return cls(names=names, **out)
 
-    def contains(self, theta, strict_outer=True):
+    def contains(self, theta):
         """Whether ``theta`` lies inside ``[L, U]`` element-wise."""
         theta = np.asarray(theta)
         return bool(np.all((theta >= self.L) & (theta <= self.U)))

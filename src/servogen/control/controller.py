@@ -101,7 +101,7 @@ class Controller:
         if build_dir is None:
             from servogen.model.loader import build_root
 
-            build_dir = build_root(model.path) / "law"
+            build_dir = build_root() / "law"
         self.build_dir = build_dir
         self.inspect = bool(inspect)
         self._nxc = state_layout(p).size

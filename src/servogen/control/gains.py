@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Annotated
 
 import numpy as np
-from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import CameraMisalignmentError, GainsError
 from servogen.util.validation import describe
@@ -28,12 +28,9 @@ _PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base para
 
 
 class GainsModel(BaseModel):
-    """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`).
+    """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`)."""
 
-    ``lam`` (the old spelling) is accepted for ``forgetting``.
-    """
-
-    model_config = ConfigDict(extra="forbid", populate_by_name=True, strict=False)
+    model_config = ConfigDict(extra="forbid", strict=False)
 
     Lambda_z: _Diag = 20.0
     Lambda_y: _Diag = 5.0
@@ -43,7 +40,7 @@ class GainsModel(BaseModel):
     K_p: _Diag = 0.05
     k: Positive = 5.0
     lambda_f: Positive = 20.0
-    forgetting: Positive = Field(1.0, validation_alias=AliasChoices("forgetting", "lam"))
+    forgetting: Positive = 1.0
     zeta_0: Positive = 1.0
     zeta_2: Positive = 1.0
     alpha_1: AboveTwo = 2.5  # (48): the stability proof needs alpha_1 > 2
@@ -52,10 +49,6 @@ class GainsModel(BaseModel):
     eps_2: Positive = 1.0
     Gamma: _PerParam = 100.0
     rho: Annotated[float, Field(gt=1, allow_inf_nan=False)] | tuple[AboveOne, ...] = 2.0
-
-
-ALIASES = {"lam": "forgetting"}
-"""Old spellings accepted for a gain (in scenario files and :meth:`Gains.replace`)."""
 
 
 @dataclass(frozen=True)
@@ -73,7 +66,7 @@ class Gains:
     K_p : feedback gain (30), (33); > 0
     k : decay rate of ``s_d`` (26); > 0
     lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
-    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``)
+    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0
     zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
     alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
     Gamma : adaptation "mass" (44), scalar or per parameter; > 0
@@ -117,8 +110,7 @@ class Gains:
                                if isinstance(v, tuple) else float(v))
 
     def replace(self, **changes):
-        """A copy with some gains changed (validated again); old spellings accepted."""
-        changes = {ALIASES.get(k, k): v for k, v in changes.items()}
+        """A copy with some gains changed (validated again)."""
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: "

@@ -5,7 +5,7 @@ Every trajectory has the same contract:
 - ``reset(t0, y0)`` fixes the start (``y0`` is the measured image at ``t0``);
 - ``evaluate(t, out)`` writes ``[y_d, y_d', y_d'']`` into the ``(3, 2)`` array ``out``;
 - ``advance(t, T)`` moves its own state (if any) to ``t + T``;
-- ``symbolic(t, xs, T)`` gives the same in CasADi (for the whole-step function):
+- ``symbolic(t, xs, T)`` gives the same in CasADi (for the law graph):
   ``(y_d, y_d', y_d'', xs_next)`` with ``xs`` the trajectory state (``n_state`` values).
 
 Pure numerics: this module knows nothing about robots or cameras.

@@ -275,7 +275,7 @@ def _setup(scenario, overrides):
     from servogen.sim.run import make_run
 
     return make_run(scenario, **dict(overrides, backend="casadi", compile=False,
-                                     path="runtime"))
+                                     path="per-sample"))
 
 
 @dataclass

@@ -64,8 +64,8 @@ class ImageModel:
 
     @property
     def alpha_l(self) -> sp.Expr:
-        al, lam, o3 = self.cam[0], self.cam[1], self.cam[2]
-        return al * lam / (o3 - lam)
+        al, focal, o3 = self.cam[0], self.cam[1], self.cam[2]
+        return al * focal / (o3 - focal)
 
     @property
     def R(self) -> sp.Matrix:

@@ -311,10 +311,10 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
     c = max(c, 1e-300)
     # data term |W_w x - tau_w|^2 / c = |R D x - v|^2 + const, from the eigen-decomposition of the scaled G
     Gs, _, safe = _scaled(G)
-    lam, V = np.linalg.eigh(Gs)
-    good = lam > 1e-14 * lam[-1]
-    Rm = (np.sqrt(lam[good])[:, None] * V[:, good].T) * safe[None, :]     # R^T R = G
-    v = (V[:, good].T @ (h / safe)) / np.sqrt(lam[good])
+    eigenvalues, V = np.linalg.eigh(Gs)
+    good = eigenvalues > 1e-14 * eigenvalues[-1]
+    Rm = (np.sqrt(eigenvalues[good])[:, None] * V[:, good].T) * safe[None, :]     # R^T R = G
+    v = (V[:, good].T @ (h / safe)) / np.sqrt(eigenvalues[good])
     Rm, v = Rm / np.sqrt(c), v / np.sqrt(c)
 
     phi0 = np.asarray(phi0, float).copy()

@@ -193,8 +193,8 @@ def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):
     """(3)–(16) composed from the joint-space SX graphs."""
     cam = ca.SX.sym("cam", 8)
     v, a, yd = ca.SX.sym("v", 2), ca.SX.sym("a", 2), ca.SX.sym("yd", 2)
-    alpha, lam, o3, phi = cam[0], cam[1], cam[2], cam[3]
-    al = alpha * lam / (o3 - lam)                                   # alpha_l
+    alpha, focal, o3, phi = cam[0], cam[1], cam[2], cam[3]
+    al = alpha * focal / (o3 - focal)                                   # alpha_l
     R = R_phi(phi)
     Ji = _inv2(J)
     left = R @ Ji.T                                                 # R_phi J^-T

@@ -421,7 +421,7 @@ def _compile(robot, out_dir: Path, progress) -> Path:
 
     with step(f"{robot.name}: compiling the C into the per-user cache", progress):
         try:
-            return compile_shared(out_dir / f"{c_identifier(robot.name)}.c", build_root(out_dir))
+            return compile_shared(out_dir / f"{c_identifier(robot.name)}.c", build_root())
         except CompilerError as e:
             raise CompilerError(f"{robot.name}: the model is written to {out_dir} (it loads with "
                                 f"backend='casadi'), but its C did not compile: {e} — give --no-compile "

@@ -44,10 +44,10 @@ def generated_root() -> Path:
     return Path(env) if env else presets_root()
 
 
-def build_root(model_dir: Path | None = None) -> Path:
+def build_root() -> Path:
     """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR``, else ``build/`` in the per-user
     cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
-    cache serves every model folder (``model_dir`` is accepted for compatibility)."""
+    cache serves every model folder."""
     env = os.environ.get("SERVOGEN_BUILD_DIR")
     return Path(env) if env else cache_root() / "build"
 
@@ -232,7 +232,7 @@ class Model:
         self._impl: dict[str, object] = {}
         if backend == "compiled":
             c_file = self.path / f"{c_identifier(self.name)}.c"
-            self.library = compile_shared(c_file, build_root(self.path))
+            self.library = compile_shared(c_file, build_root())
         elif backend == "sympy":
             from servogen.model.sympy_backend import lambdified
 
@@ -272,7 +272,7 @@ class Model:
             return self.library
         key = ("_library", c_name)
         if key not in self._impl:
-            self._impl[key] = compile_shared(self.path / c_name, build_root(self.path))
+            self._impl[key] = compile_shared(self.path / c_name, build_root())
         return self._impl[key]
 
     def _shapes(self, name, key):

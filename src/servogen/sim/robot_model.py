@@ -36,7 +36,7 @@ def resolve_robot(robot, source):
         from servogen.robots import load_robot
 
         desc = load_robot(p)
-        out = build_root(p.parent / "generated" / desc.name) / "models" / desc.name
+        out = build_root() / "models" / desc.name
         generate(desc, out)
         return str(out)
     return str(p) if p.exists() else robot

@@ -25,8 +25,8 @@ from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
 
-OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
-             "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
+OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "compile", "build_dir",
+             "progress", "backend", "T", "substeps", "integrator",
              "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
              "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
              "record_every", "settle")
@@ -56,7 +56,7 @@ class Run:
     y_bound : float, px from the image centre that ends the run as diverged
     record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
     settle : float, s, the settling time of the metrics
-    path : {"fused", "runtime"}, the loop that will run (fused only when eligible)
+    path : {"fused", "per-sample"}, the loop that will run (fused only when eligible)
     compile : bool, generated code compiled to C
     build_dir : Path, where compiled code goes
     progress : bool or None, progress bar (None: on a terminal, for long runs)
@@ -97,19 +97,6 @@ def _camera(section, base=None):
     return cam
 
 
-def _choose_path(sc, ov):
-    """The loop asked for: the override ``path`` (or the old spellings ``whole_step`` and
-    ``fused``), else the scenario's ``path`` (or its old ``whole_step``)."""
-    if "path" in ov:
-        return ov["path"]
-    for old in ("whole_step", "fused"):
-        if old in ov:
-            return "fused" if ov[old] else "runtime"
-    if "path" not in sc.data and sc.get("whole_step") is not None:
-        return "fused" if sc.get("whole_step") else "runtime"
-    return sc.get("path")
-
-
 class OverridesModel(BaseModel):
     """The numbers and choices of :func:`make_run`'s overrides (and the CLI's options)."""
 
@@ -123,7 +110,7 @@ class OverridesModel(BaseModel):
     y_bound: Positive | None = None
     theta_hat0_factor: Finite | None = None
     law: Literal["adaptive", "nonadaptive"] | None = None
-    path: Literal["fused", "runtime"] | None = None
+    path: Literal["fused", "per-sample"] | None = None
     backend: Literal["compiled", "casadi", "sympy"] | None = None
     integrator: Literal["rk4", "solve_ivp"] | None = None
     elbow: Literal["up", "down"] | None = None
@@ -241,7 +228,7 @@ def make_run(scenario, **overrides):
     if compile_ is None:
         compile_ = have_compiler()
     compile_ = bool(compile_)
-    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root(model.path) / "sim"
+    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root() / "sim"
     psec = sc.section("plant")
     pi_true = ov.get("pi_true", psec.pop("pi_true", None))
     scale = psec.pop("pi_scale", None)
@@ -256,14 +243,14 @@ def make_run(scenario, **overrides):
     msec.update(ov.get("measurement", {}) or {})
     meas = make_measurement(MeasurementSpec(camera=msec.pop("camera", "model"), options=msec,
                                             camera_model=cam_true, plant=plant))
-    path = _choose_path(sc, ov)
+    path = get("path")
     if path == "fused" and not fused_eligible(plant, meas):
-        path = "runtime"  # a disturbance function, solve_ivp or a rounded or rendered camera
+        path = "per-sample"  # a disturbance function, solve_ivp or a rounded or rendered camera
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
                       theta_update=ov.get("theta_update", "implicit"),
-                      compile=compile_ and path == "runtime", build_dir=build_dir / "law",
+                      compile=compile_ and path == "per-sample", build_dir=build_dir / "law",
                       inspect=bool(ov.get("inspect", False)), lazy=(path == "fused"))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,

@@ -12,7 +12,6 @@ the allowed range (:class:`~servogen.errors.CameraError` for the camera tables; 
 :func:`scenario_json_schema` gives the JSON Schema (committed as
 ``docs/schemas/scenario.schema.json`` for editors).
 
-Old spellings accepted: ``[camera] lam`` for ``focal``, ``[gains] lam`` for ``forgetting``.
 Knows nothing of how a run is set up or executed (that is :mod:`servogen.sim.run`).
 """
 
@@ -26,7 +25,6 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import (
-    AliasChoices,
     BaseModel,
     ConfigDict,
     Field,
@@ -45,15 +43,14 @@ Pair = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 
 
 class _Table(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid")
 
 
 class CameraTable(_Table):
     """``[camera]``: the true camera (defaults: the paper's camera)."""
 
     alpha: Positive = Field(72727.0, description="pixels per metre, > 0")
-    focal: Positive = Field(0.008, validation_alias=AliasChoices("focal", "lam"),
-                            description="focal length lambda (m), > 0; `lam` accepted")
+    focal: Positive = Field(0.008, description="focal length lambda (m), > 0")
     o3: Positive = Field(1.2, description="distance from the camera to the plane (m), > focal")
     phi: Finite | None = Field(None, description="rotation (rad); or phi_deg")
     phi_deg: Finite | None = Field(None, description="rotation (degrees); or phi")
@@ -79,7 +76,7 @@ class CameraNominalTable(_Table):
     given here. ``phi' = phi + phi_offset``."""
 
     alpha: Positive | None = None
-    focal: Positive | None = Field(None, validation_alias=AliasChoices("focal", "lam"))
+    focal: Positive | None = None
     o3: Positive | None = None
     phi: Finite | None = None
     phi_deg: Finite | None = None
@@ -174,8 +171,9 @@ class ScenarioModel(_Table):
     robot: str = Field("a465_planar", description="preset, generated folder or description TOML")
     backend: Literal["compiled", "casadi", "sympy"] = "compiled"
     law: Literal["adaptive", "nonadaptive"] = "adaptive"
-    path: Literal["fused", "runtime"] = Field(
-        "fused", description="fused: many samples per generated call; runtime: per sample")
+    path: Literal["fused", "per-sample"] = Field(
+        "fused", description="fused: many samples per generated call; per-sample: the "
+                             "Controller, one sample per call")
     duration: Positive = Field(40.0, description="s, > 0")
     T: Positive = Field(1e-3, description="sample time (s), > 0")
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = Field(
@@ -183,8 +181,6 @@ class ScenarioModel(_Table):
     integrator: Literal["rk4", "solve_ivp"] = "rk4"
     elbow: Literal["up", "down"] = "up"
     theta_hat0_factor: Finite = 0.5
-    whole_step: Annotated[bool, Field(strict=True)] | None = Field(
-        None, description="old spelling: true = path fused, false = path runtime")
     compile: Annotated[bool, Field(strict=True)] | None = Field(
         None, description="compile to C (default: when a C compiler is found)")
     y_bound: Positive = Field(1e4, description="px from the image centre that ends a run")

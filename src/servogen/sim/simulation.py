@@ -2,7 +2,7 @@
 
 :func:`simulate` sets the run up (:func:`servogen.sim.run.make_run`) and executes it
 with the loop the run chose (:func:`execute`): the fused loop (:mod:`servogen.sim.fused`,
-the default) or the per-sample loop (:mod:`servogen.sim.loop`, ``path="runtime"``).
+the default) or the per-sample loop (:mod:`servogen.sim.loop`, ``path="per-sample"``).
 :func:`reference_gamma` is a tuning aid built on the same set-up.
 """
 
@@ -44,8 +44,8 @@ def simulate(scenario, stop=None, **overrides):
     **overrides
         ``phi``, ``phi_nominal`` (degrees), ``law`` ("adaptive"|"nonadaptive"),
         ``duration``, ``T``, ``substeps``, ``integrator``, ``path`` ("fused", the default,
-        or "runtime": the per-sample controller; old spellings ``whole_step=True/False``,
-        ``fused=False``), ``compile`` (default: when a C compiler is found), ``build_dir``,
+        or "per-sample": the :class:`~servogen.control.controller.Controller`, one sample
+        per call), ``compile`` (default: when a C compiler is found), ``build_dir``,
         ``progress``, ``backend``, ``gains`` (dict), ``measurement`` (dict), ``elbow``,
         ``theta_hat0_factor``, ``disturbance`` (callable ``d(t, q, qd)``), ``pi_true``,
         ``model`` (a loaded model), ``trajectory``, ``check_workspace``, ``y_bound``,
@@ -78,7 +78,7 @@ def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
     from servogen.control.gains import scaled_gamma
     from servogen.sim.ik import ik_image
 
-    r = make_run(scenario, **dict(overrides, compile=False, path="runtime"))
+    r = make_run(scenario, **dict(overrides, compile=False, path="per-sample"))
     traj = copy.deepcopy(r.trajectory)
     cam = r.camera_nominal
     traj.reset(0.0, r.model.image(r.q0, r.camera.vector()))

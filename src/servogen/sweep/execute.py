@@ -85,7 +85,7 @@ def check_point(point, build_dir=None):
     from servogen.sim.run import make_run
 
     try:
-        run = make_run(_scenario(point), path="runtime", compile=False, progress=False)
+        run = make_run(_scenario(point), path="per-sample", compile=False, progress=False)
         return point.run, None, (int(run.model.n), list(run.meta["theta_names"]))
     except ServogenError as e:
         if status_of(e) is Status.SINGULAR:  # a run outcome, recorded by the run
