@@ -1,8 +1,8 @@
 """Controller gains (the paper's section-10 defaults), their schema, and Gamma scaling.
 
-:class:`Gains` is a frozen dataclass checked at construction by the pydantic model
-:class:`GainsModel` (the same model validates a scenario's ``[gains]`` table); a bad
-value raises :class:`~servogen.errors.GainsError` naming the gain, the value and the range.
+:class:`Gains` is a frozen pydantic model, the one declaration of the gains: it checks
+its values at construction and validates a scenario's ``[gains]`` table; a bad value
+raises :class:`~servogen.errors.GainsError` naming the gain, the value and the range.
 Diagonal gains accept a scalar or one value per image coordinate; ``Gamma`` and ``rho``
 accept a scalar or one value per base parameter.
 """
@@ -10,11 +10,10 @@ accept a scalar or one value per base parameter.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
 from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from servogen.errors import CameraMisalignmentError, GainsError
 from servogen.util.validation import describe
@@ -27,10 +26,30 @@ _Diag = Positive | tuple[Positive, Positive]  # scalar or one value per image co
 _PerParam = Positive | tuple[Positive, ...]  # scalar or one value per base parameter
 
 
-class GainsModel(BaseModel):
-    """The schema of the gains (a scenario's ``[gains]`` table, :class:`Gains`)."""
+class Gains(BaseModel):
+    """Gains of the observer (17)–(20), controller (21)–(36) and adaptive law (44)–(49).
 
-    model_config = ConfigDict(extra="forbid", strict=False)
+    Every value is checked at construction; a bad one raises
+    :class:`~servogen.errors.GainsError` naming the gain, the value and the allowed range.
+
+    Parameters
+    ----------
+    Lambda_z, Lambda_y : observer and sliding-surface gains (20), (24); > 0
+    k_d : observer gain (19); >= 0
+    K_beta, K_gamma : integral sliding gains (29), (22); > 0
+    K_p : feedback gain (30), (33); > 0
+    k : decay rate of ``s_d`` (26); > 0
+    lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
+    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0
+    zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
+    alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
+    Gamma : adaptation "mass" (44), scalar or per parameter; > 0
+    rho : bounding-term gain (49), scalar or per parameter; > 1
+    """
+
+    model_config = ConfigDict(extra="forbid", strict=False, frozen=True, json_schema_extra={
+        "description": "The controller gains (a scenario's [gains] table; "
+                       "servogen.control.gains.Gains)."})
 
     Lambda_z: _Diag = 20.0
     Lambda_y: _Diag = 5.0
@@ -50,72 +69,28 @@ class GainsModel(BaseModel):
     Gamma: _PerParam = 100.0
     rho: Annotated[float, Field(gt=1, allow_inf_nan=False)] | tuple[AboveOne, ...] = 2.0
 
-
-@dataclass(frozen=True)
-class Gains:
-    """Gains of the observer (17)–(20), controller (21)–(36) and adaptive law (44)–(49).
-
-    Every value is checked by :class:`GainsModel` at construction; a bad one raises
-    :class:`~servogen.errors.GainsError` naming the gain, the value and the allowed range.
-
-    Parameters
-    ----------
-    Lambda_z, Lambda_y : observer and sliding-surface gains (20), (24); > 0
-    k_d : observer gain (19); >= 0
-    K_beta, K_gamma : integral sliding gains (29), (22); > 0
-    K_p : feedback gain (30), (33); > 0
-    k : decay rate of ``s_d`` (26); > 0
-    lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
-    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0
-    zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
-    alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
-    Gamma : adaptation "mass" (44), scalar or per parameter; > 0
-    rho : bounding-term gain (49), scalar or per parameter; > 1
-    """
-
-    Lambda_z: float | tuple = 20.0
-    Lambda_y: float | tuple = 5.0
-    k_d: float = 30.0
-    K_beta: float | tuple = 5.0
-    K_gamma: float | tuple = 2.0
-    K_p: float | tuple = 0.05
-    k: float = 5.0
-    lambda_f: float = 20.0
-    forgetting: float = 1.0
-    zeta_0: float = 1.0
-    zeta_2: float = 1.0
-    alpha_1: float = 2.5
-    alpha_2: float = 1.0
-    eps_1: float = 1000.0
-    eps_2: float = 1.0
-    Gamma: float | tuple = 100.0
-    rho: float | tuple = 2.0
-
-    def __post_init__(self):
-        raw = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, np.ndarray):
-                v = v.tolist()
-            if isinstance(v, list):
-                v = tuple(v)
-            raw[f.name] = v
+    def __init__(self, **gains):
+        _check_names(gains)
         try:
-            checked = GainsModel.model_validate(raw)
+            super().__init__(**gains)
         except ValidationError as e:
             raise GainsError(describe(e, "gains").replace("gains: ", "gain ", 1)) from None
-        for f in fields(self):
-            v = getattr(checked, f.name)
-            object.__setattr__(self, f.name, tuple(float(x) for x in v)
-                               if isinstance(v, tuple) else float(v))
+
+    # validation as a scenario's table skips __init__ (its errors name the file and table;
+    # pydantic-settings marks its __init__ the same way)
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _sequences_as_tuples(cls, v):
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        return tuple(v) if isinstance(v, list) else v
 
     def replace(self, **changes):
         """A copy with some gains changed (validated again)."""
-        unknown = set(changes) - {f.name for f in fields(self)}
-        if unknown:
-            raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: "
-                             f"{[f.name for f in fields(self)]}")
-        return replace(self, **changes)
+        _check_names(changes)
+        return type(self)(**{**self.model_dump(), **changes})
 
     def diag(self, name, n=2):
         """Gain ``name`` as a length-``n`` vector (the diagonal)."""
@@ -125,6 +100,12 @@ class Gains:
         if v.size != n:
             raise GainsError(f"gain {name} has {v.size} values, need 1 or {n}")
         return v.copy()
+
+
+def _check_names(gains):
+    unknown = set(gains) - set(Gains.model_fields)
+    if unknown:
+        raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: {list(Gains.model_fields)}")
 
 
 def check_sample_time(T):

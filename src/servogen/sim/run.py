@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -24,13 +24,6 @@ from servogen.sim.result import settle_time
 from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
-
-OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "compile", "build_dir",
-             "progress", "backend", "T", "substeps", "integrator",
-             "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
-             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
-             "record_every", "settle")
-"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptive"}
 """A scenario's ``law`` (the paper's two) -> the registered law (:mod:`servogen.control.laws`)."""
@@ -98,25 +91,41 @@ def _camera(section, base=None):
 
 
 class OverridesModel(BaseModel):
-    """The numbers and choices of :func:`make_run`'s overrides (and the CLI's options)."""
+    """Every override :func:`make_run` (and ``simulate``) accepts: the numbers and choices
+    checked here (and the CLI's options); the objects (``Any``) where they are used."""
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="forbid")
 
     phi: Finite | None = None
     phi_nominal: Finite | None = None
+    law: Literal["adaptive", "nonadaptive"] | None = None
     duration: Positive | None = None
+    path: Literal["fused", "per-sample"] | None = None
+    compile: Any = None
+    build_dir: Any = None
+    progress: Any = None
+    backend: Literal["compiled", "casadi", "sympy"] | None = None
     T: Positive | None = None
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] | None = None
-    y_bound: Positive | None = None
-    theta_hat0_factor: Finite | None = None
-    law: Literal["adaptive", "nonadaptive"] | None = None
-    path: Literal["fused", "per-sample"] | None = None
-    backend: Literal["compiled", "casadi", "sympy"] | None = None
     integrator: Literal["rk4", "solve_ivp"] | None = None
+    gains: Any = None
+    measurement: Any = None
     elbow: Literal["up", "down"] | None = None
+    theta_hat0_factor: Finite | None = None
+    disturbance: Any = None
+    pi_true: Any = None
+    model: Any = None
+    trajectory: Any = None
+    check_workspace: Any = None
+    y_bound: Positive | None = None
     theta_update: Literal["implicit", "explicit"] | None = None
+    inspect: Any = None
     record_every: Annotated[int, Field(strict=True, ge=1)] | None = None
     settle: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] | None = None
+
+
+OVERRIDES = tuple(OverridesModel.model_fields)
+"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 
 def check_overrides(ov, where="simulate", option_names=False):

@@ -3,7 +3,7 @@
 A scenario names the robot, the true and the nominal camera, the trajectory, the law,
 gain overrides, duration, sample time, the plant and the measurement. One pydantic model,
 :class:`ScenarioModel` (tables :class:`CameraTable`, ``[camera_nominal]``,
-``[trajectory]``, ``[gains]`` (:class:`~servogen.control.gains.GainsModel`), ``[bounds]``,
+``[trajectory]``, ``[gains]`` (:class:`~servogen.control.gains.Gains`), ``[bounds]``,
 ``[plant]``, ``[measurement]``), checks every key and value where the file is read: an
 unknown key, a wrong type, a non-finite number or a value out of range raises
 :class:`~servogen.errors.ScenarioError` naming the file, the table, the key, the value and
@@ -32,7 +32,7 @@ from pydantic import (
     model_validator,
 )
 
-from servogen.control.gains import GainsModel
+from servogen.control.gains import Gains
 from servogen.errors import CameraError, ScenarioError
 from servogen.util.validation import describe
 
@@ -194,7 +194,7 @@ class ScenarioModel(_Table):
     camera: CameraTable = CameraTable()
     camera_nominal: CameraNominalTable = CameraNominalTable()
     trajectory: Trajectory = CircleTable()
-    gains: GainsModel = GainsModel()
+    gains: Gains = Gains()
     bounds: BoundsTable = BoundsTable()
     plant: PlantTable = PlantTable()
     measurement: MeasurementTable = MeasurementTable()
