@@ -15,7 +15,7 @@ import sympy as sp
 
 from servogen.derive import dynamics, kinematics
 from servogen.derive.base_parameters import BaseParameters, find_base_parameters
-from servogen.derive.parameters import Symbols, make_symbols
+from servogen.derive.parameters import Symbols, make_symbols, rational
 from servogen.derive.trig_ring import spatial_model
 from servogen.robots import load_robot
 
@@ -69,7 +69,7 @@ class JointModel:
         """Numbers of every non-input symbol: geometry (exact) and ``g0``."""
         c = dict(self.sym.geometry)
         if self.sym.g0 != 0:
-            c[self.sym.g0] = sp.Rational(repr(self.sym.g0_value))
+            c[self.sym.g0] = rational(self.sym.g0_value)
         return c
 
     @cached_property
@@ -121,7 +121,7 @@ def derive(robot, *, verbose: bool = False) -> JointModel:
     t0 = time.perf_counter()
     consts = dict(sym.geometry)
     if sym.g0 != 0:
-        consts[sym.g0] = sp.Rational(repr(sym.g0_value))
+        consts[sym.g0] = rational(sym.g0_value)
     base = find_base_parameters(Y_std, sym, exact=(robot.kind == "planar"), subs=consts)
     t["base_parameters"] = time.perf_counter() - t0
     if verbose:

@@ -23,16 +23,23 @@ PLANAR_STD = ("ZZ", "MX", "MY", "M", "FV")
 SPATIAL_STD = ("XX", "XY", "XZ", "YY", "YZ", "ZZ", "MX", "MY", "MZ", "M", "FV")
 
 
+def rational(value: float) -> sp.Rational:
+    """The exact rational with the decimal digits of ``value`` (``Rational(repr(x))``, 0
+    the integer 0): how a description's numbers enter every derivation."""
+    x = float(value)
+    return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
+
+
 def exact(value: float) -> sp.Expr:
     """An exact SymPy number for a description value: a simple multiple of pi when it is
-    one (DH twists such as pi/2), else the rational with the value's decimal digits."""
+    one (DH twists such as pi/2), else :func:`rational`."""
     v = float(value)
     if v == 0.0:
         return sp.Integer(0)
     ratio = sp.nsimplify(v / float(sp.pi), rational=True, tolerance=1e-12)
     if ratio.q <= 12 and abs(float(ratio) * float(sp.pi) - v) < 1e-12:
         return ratio * sp.pi
-    return sp.Rational(repr(v))
+    return rational(v)
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ import numpy as np
 import sympy as sp
 
 from servogen.derive.base_parameters import BaseParameters, base_from_samples
-from servogen.derive.parameters import SPATIAL_STD
+from servogen.derive.parameters import SPATIAL_STD, rational
 from servogen.derive.program import Program, exact_evaluator, float_evaluator
 from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
 from servogen.robots.chain import Chain, chain_from_description
@@ -52,12 +52,6 @@ Vec = list  # three SymPy expressions
 
 
 # ---- exact numbers and fixed transforms --------------------------------------------------
-
-def num(x: float) -> sp.Rational:
-    """The exact rational with the decimal digits of ``x``."""
-    x = float(x)
-    return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
-
 
 def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
     """``(cos, sin, exact)`` of a fixed angle: exact 0 and +-1 for a multiple of ``pi/2``
@@ -84,7 +78,7 @@ def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
     R, p, exact = sp.eye(3), sp.zeros(3, 1), True
     for o in origins:
         Ro, e = _rpy(o.rpy)
-        p = p + R * sp.Matrix([num(v) for v in o.xyz])
+        p = p + R * sp.Matrix([rational(v) for v in o.xyz])
         R = R * Ro
         exact = exact and e
     return R, p, exact
@@ -193,7 +187,7 @@ class ChainPrograms:
         for i, jt in enumerate(chain.joints):
             R_o, p_o, e1 = fixed_transform(jt.origin)
             R_F, p_F, e2 = fixed_transform(jt.inertial.frame)
-            ax = [num(a) for a in jt.axis]
+            ax = [rational(a) for a in jt.axis]
             if sum(a * a for a in ax) != 1:
                 self.exact = False
             self.exact = self.exact and e1 and e2
@@ -204,9 +198,9 @@ class ChainPrograms:
                 L.cth = self.P.let(sym.c[i] * co - sym.s[i] * so)
                 L.sth = self.P.let(sym.s[i] * co + sym.c[i] * so)
             else:
-                L.disp = sym.q[i] + num(jt.offset)
+                L.disp = sym.q[i] + rational(jt.offset)
             self.links.append(L)
-        self.gravity = [num(g) for g in chain.gravity]
+        self.gravity = [rational(g) for g in chain.gravity]
 
     # rotation of the joint motion and of the whole joint transform
     def _Rm(self, L: _Link) -> sp.Matrix:

@@ -15,14 +15,14 @@ import sympy as sp
 from sympy.polys.domains import QQ
 from sympy.polys.rings import ring
 
-from servogen.derive.parameters import Symbols, exact
+from servogen.derive.parameters import Symbols, exact, rational
 
 
 def _rational(value: sp.Expr):
     v = sp.nsimplify(value) if value.is_number else value
     if v.is_Rational:
         return QQ(int(v.p), int(v.q))
-    return QQ.from_sympy(sp.Rational(repr(float(v))))
+    return QQ.from_sympy(rational(float(v)))
 
 
 class TrigRing:

@@ -34,6 +34,7 @@ from servogen.codegen.c_code import c_identifier, c_symbol, compile_shared, gene
 from servogen.errors import CompilerError, OutputError
 from servogen.model.functions import SIGNATURE, SIGNATURES, build_functions
 from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
+from servogen.robots.chain import Chain
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
@@ -80,37 +81,11 @@ def _versions() -> dict:
             "generator": GENERATOR_VERSION}
 
 
-class _ChainSource:
-    """A :class:`~servogen.robots.chain.Chain` given directly (e.g. converted from URDF),
-    with the few description methods generation needs (its ``command`` is not part of
-    the description)."""
-
-    def __init__(self, chain):
-        from dataclasses import asdict
-
-        self.chain, self.name, self.n = chain, chain.name, chain.n
-        self.kind = "planar" if chain.planar else "spatial"
-        self.field_names = chain.fields
-        d = asdict(chain)
-        d.pop("command", None)
-        self._dict = {"chain": d}
-
-    def physical_vector(self):
-        return np.array(self.chain.physical_vector(), float)
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(self._dict))
-
-    def digest(self) -> str:
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
-
-
 def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
     """What the generated files depend on: the description, the angle snapping tolerance
     (of a description; a chain has applied its own) and the tool versions."""
-    if isinstance(robot, _ChainSource):
-        snap = robot.chain.snap_tolerance
+    if isinstance(robot, Chain):
+        snap = robot.snap_tolerance
     text = json.dumps({"description": robot.to_dict(), "snap_tolerance": float(snap), "versions": _versions()},
                       sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -119,7 +94,7 @@ def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
 def _is_preset(robot) -> bool:
     from servogen.robots import preset, preset_names
 
-    return not isinstance(robot, _ChainSource) and robot.name in preset_names() and robot == preset(robot.name)
+    return not isinstance(robot, Chain) and robot.name in preset_names() and robot == preset(robot.name)
 
 
 _PYTHON_LINE = "generate(from_dict(<manifest.json's description>), <this folder>"
@@ -130,9 +105,9 @@ def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
     :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
     recorded command (file, ``--base``, ``--tip``, ``--name``); for a chain or
     description built in Python, the Python call that rebuilds it from the manifest."""
-    if isinstance(robot, _ChainSource):
-        if robot.chain.command:
-            return robot.chain.command
+    if isinstance(robot, Chain):
+        if robot.command:
+            return robot.command
         return _PYTHON_LINE + ")"                      # a chain built in Python
     opts = snap_option(snap)
     if _is_preset(robot):
@@ -152,7 +127,7 @@ def _manifest(robot, model, funcs, key, command) -> dict:
     import sympy as sp
 
     n = robot.n
-    pi_nom = robot.physical_vector()
+    pi_nom = np.asarray(robot.physical_vector(), float)
     beta = funcs["base_parameters"]
     theta_nom = np.asarray(beta(pi_nom)).ravel()
     theta_in_pi = [sp.sstr(e, order="lex") for e in model.beta]
@@ -328,10 +303,9 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     """
     from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
-    from servogen.robots.chain import Chain
 
     spec, snap = robot, check_tolerance(snap)
-    robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
+    robot = load_robot(robot)  # a chain as it is
     check_not_a_preset(robot)
     out_dir = Path(out_dir)
     _recover(out_dir)
@@ -350,7 +324,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     timings = {}
     t0 = time.perf_counter()
     with step(f"{robot.name}: deriving the model ({robot.n} joints)", progress):
-        model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot, snap=snap)
+        model = derive_recursive(robot, snap=snap)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     with step(f"{robot.name}: building the CasADi functions", progress):

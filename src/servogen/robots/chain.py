@@ -25,8 +25,10 @@ derivation makes them exact).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 from servogen.errors import DescriptionError
 from servogen.robots.angles import SNAP_TOLERANCE, Snapper
@@ -161,9 +163,36 @@ class Chain:
     def n(self) -> int:
         return len(self.joints)
 
+    @property
+    def kind(self) -> str:
+        """``"planar"`` or ``"spatial"`` (the description kinds' word)."""
+        return "planar" if self.planar else "spatial"
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        """The physical fields per joint (as a description's ``field_names``)."""
+        return self.fields
+
     def physical_vector(self) -> list[float]:
         """``pi``: per joint the values of :attr:`fields`, joints concatenated."""
         return [j.values()[k] for j in self.joints for k in self.fields]
+
+    def to_dict(self) -> dict:
+        """``{"chain": ...}``: the chain as JSON data, without its ``command`` (what a
+        generated manifest records as its description; :func:`description_hash`)."""
+        d = asdict(self)
+        d.pop("command", None)
+        return json.loads(json.dumps({"chain": d}))
+
+    def digest(self) -> str:
+        return description_hash(self)
+
+
+def description_hash(robot) -> str:
+    """SHA-256 of the canonical JSON of a description's or a chain's ``to_dict()`` (its
+    identity for caching)."""
+    text = json.dumps(robot.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _vec3(v, what) -> tuple[float, float, float]:
@@ -282,4 +311,5 @@ __all__ = [
     "Joint",
     "Origin",
     "chain_from_description",
+    "description_hash",
 ]

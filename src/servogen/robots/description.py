@@ -8,13 +8,12 @@ format); constructing a dataclass runs them on the dataclass's own dictionary.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from servogen.errors import DescriptionError
+from servogen.robots.chain import description_hash
 from servogen.robots.schema import (
     PLANAR_FIELDS,
     PLANAR_ZEROABLE,
@@ -187,12 +186,6 @@ class SpatialArm(_Arm):
 def inertia_matrix(L: SpatialLink) -> np.ndarray:
     """The 3×3 inertia tensor about the COM of a spatial link."""
     return np.array([[L.Ixx, L.Ixy, L.Ixz], [L.Ixy, L.Iyy, L.Iyz], [L.Ixz, L.Iyz, L.Izz]], float)
-
-
-def description_hash(robot) -> str:
-    """SHA-256 of the canonical JSON of a description (its identity for caching)."""
-    text = json.dumps(robot.to_dict(), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 Robot = PlanarArm | SpatialArm
