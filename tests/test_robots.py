@@ -56,42 +56,42 @@ def test_valid_descriptions_load():
 
 
 def test_negative_mass():
-    _raises(["link 2", "'m'", "-0.5", "negative"], from_toml_text, PLANAR.replace("m = 0.5", "m = -0.5"))
-    _raises(["link 1", "'m'", "-2.0"], PlanarArm,
+    _raises(["link 2", "m = -0.5", "greater than or equal to 0"], from_toml_text, PLANAR.replace("m = 0.5", "m = -0.5"))
+    _raises(["link 1", "m = -2.0"], PlanarArm,
             name="x", links=(PlanarLink(length=0.3, m=-2.0, Izz=0.01),))
-    _raises(["'m'", "-1.0"], from_toml_text, SPATIAL.replace("m = 1.0", "m = -1.0"))
+    _raises(["m = -1.0"], from_toml_text, SPATIAL.replace("m = 1.0", "m = -1.0"))
 
 
 def test_inertia_not_positive_definite():
     msg = _raises(["link 1", "not positive definite", "Ixx"], from_toml_text,
                   SPATIAL.replace("Iyy = 0.01", "Iyy = 0.01\nIxy = 0.05"))
     assert re.search(r"eigenvalues \[.*-", msg), msg
-    _raises(["link 1", "'Izz'", "0.0", "> 0"], from_toml_text, PLANAR.replace("Izz = 0.01", "Izz = 0.0"))
-    _raises(["'Izz'", "-0.01"], from_toml_text, PLANAR.replace("Izz = 0.01", "Izz = -0.01"))
+    _raises(["link 1", "Izz = 0.0", "greater than 0"], from_toml_text, PLANAR.replace("Izz = 0.01", "Izz = 0.0"))
+    _raises(["Izz = -0.01"], from_toml_text, PLANAR.replace("Izz = 0.01", "Izz = -0.01"))
 
 
 def test_unknown_and_wrong_fields():
-    _raises(["unknown field", "mass", "link 1"], from_toml_text, PLANAR.replace("m = 1.0", "mass = 1.0", 1))
-    _raises(["unknown field", "color"], from_toml_text, 'color = "red"\n' + PLANAR)
-    _raises(["missing field", "length"], from_toml_text, PLANAR.replace("length = 0.3\n", "", 1))
-    _raises(["'m'", "expected a number", "heavy"], from_toml_text, PLANAR.replace("m = 1.0", 'm = "heavy"', 1))
-    _raises(["'gravity'", "yes"], from_toml_text, 'gravity = "yes"\n' + PLANAR)
-    _raises(["'zeros'", "'Izz'", "cannot be a structural zero"], from_toml_text,
+    _raises(["unknown key", "mass", "link 1"], from_toml_text, PLANAR.replace("m = 1.0", "mass = 1.0", 1))
+    _raises(["unknown key", "color"], from_toml_text, 'color = "red"\n' + PLANAR)
+    _raises(["missing required key", "length"], from_toml_text, PLANAR.replace("length = 0.3\n", "", 1))
+    _raises(["m = 'heavy'", "valid number"], from_toml_text, PLANAR.replace("m = 1.0", 'm = "heavy"', 1))
+    _raises(["gravity = 'yes'"], from_toml_text, 'gravity = "yes"\n' + PLANAR)
+    _raises(["zeros = ['Izz']", "cannot be a structural zero"], from_toml_text,
             PLANAR.replace("Izz = 0.01", 'Izz = 0.01\nzeros = ["Izz"]', 1))
-    _raises(["'convention'", "'craig'"], from_toml_text, SPATIAL.replace('"standard"', '"craig"'))
-    _raises(["missing field 'name'"], from_dict, {"kind": "planar", "links": [{"length": 1.0, "m": 1.0, "Izz": 1.0}]})
-    _raises(["'links'", "non-empty"], from_dict, {"name": "x", "kind": "planar", "links": []})
+    _raises(["convention = 'craig'"], from_toml_text, SPATIAL.replace('"standard"', '"craig"'))
+    _raises(["missing required key name"], from_dict, {"kind": "planar", "links": [{"length": 1.0, "m": 1.0, "Izz": 1.0}]})
+    _raises(["links = []", "non-empty"], from_dict, {"name": "x", "kind": "planar", "links": []})
 
 
 @pytest.mark.parametrize("length", ["0.0", "-0.3"])
 def test_bad_link_length(length):
-    _raises(["link 1", "'length'", str(float(length)), "> 0"], from_toml_text,
+    _raises(["link 1", f"length = {float(length)}", "greater than 0"], from_toml_text,
             PLANAR.replace("length = 0.3", f"length = {length}"))
 
 
 def test_target_with_wrong_number_of_entries():
-    _raises(["'target'", "0.1, 0.2, 0.3", "[tx, ty]"], from_toml_text, "target = [0.1, 0.2, 0.3]\n" + PLANAR)
-    _raises(["'target'", "0.1", "[tx, ty, tz]"], from_toml_text, "target = [0.1]\n" + SPATIAL)
+    _raises(["target = [0.1, 0.2, 0.3]", "[tx, ty]"], from_toml_text, "target = [0.1, 0.2, 0.3]\n" + PLANAR)
+    _raises(["target = [0.1]", "[tx, ty, tz]"], from_toml_text, "target = [0.1]\n" + SPATIAL)
 
 
 def test_unknown_preset():
@@ -118,14 +118,14 @@ def test_kind_must_be_planar_or_spatial():
 
 
 def test_non_finite_values():
-    _raises(["'cx'", "nan"], from_toml_text, PLANAR.replace("cx = 0.1", "cx = nan", 1))
-    _raises(["'g0'", "-9.81"], from_toml_text, "g0 = -9.81\n" + PLANAR)
+    _raises(["cx = nan"], from_toml_text, PLANAR.replace("cx = 0.1", "cx = nan", 1))
+    _raises(["g0 = -9.81"], from_toml_text, "g0 = -9.81\n" + PLANAR)
 
 
 def test_errors_from_a_file_name_the_file(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text(PLANAR.replace("m = 0.5", "m = -0.5"))
-    _raises([str(p), "link 2", "'m'", "-0.5"], load_robot, str(p))
+    _raises([str(p), "link 2", "m = -0.5"], load_robot, str(p))
 
 
 @pytest.mark.parametrize("name", ["a465_planar", "pelican", "puma560"])

@@ -66,22 +66,22 @@ def test_message_names_file_table_key_value_and_range(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text(PLANAR.replace("m = 0.5", "m = -0.5"))
     msg = _msg(DescriptionError, load_robot, str(p))
-    assert msg == f"{p}: links[2] (link 2), key 'm' = -0.5 is negative; allowed: >= 0"
+    assert msg == f"{p}: links[2] (link 2), m = -0.5 is invalid: input should be greater than or equal to 0"
     p.write_text(PLANAR.replace("length = 0.2", "length = 0"))
-    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: links[2] (link 2), key 'length' = 0: must be > 0"
+    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: links[2] (link 2), length = 0 is invalid: input should be greater than 0"
     p.write_text(PLANAR.replace("cx = 0.05", "cx = inf"))
-    assert "links[2] (link 2), key 'cx' = inf: expected a finite number" in _msg(DescriptionError, load_robot, str(p))
+    assert "links[2] (link 2), cx = inf is invalid: input should be a finite number" in _msg(DescriptionError, load_robot, str(p))
     p.write_text("g0 = -1\n" + PLANAR)
-    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: key 'g0' = -1 is negative; allowed: >= 0"
+    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: g0 = -1 is invalid: input should be greater than or equal to 0"
     p.write_text('name = "9 bad-name"\n' + PLANAR.replace('name = "arm"\n', ""))
-    assert "key 'name' = '9 bad-name': must be a C identifier" in _msg(DescriptionError, load_robot, str(p))
+    assert "name = '9 bad-name': must be a C identifier" in _msg(DescriptionError, load_robot, str(p))
     p.write_text(PLANAR.replace("m = 0.5", "m = true"))
-    assert "links[2] (link 2), key 'm' = True: expected a number" in _msg(DescriptionError, load_robot, str(p))
+    assert "links[2] (link 2), m = True is invalid: input should be a valid number" in _msg(DescriptionError, load_robot, str(p))
     p.write_text(PLANAR.replace("m = 0.5", "m = 0.5\nvolume = 3"))
     msg = _msg(DescriptionError, load_robot, str(p))
-    assert msg == f"{p}: links[2] (link 2), unknown field 'volume' = 3; allowed: Izz, cx, cy, fc, fv, joint, length, m, zeros"
+    assert msg == f"{p}: links[2] (link 2), unknown key 'volume' = 3; allowed: Izz, cx, cy, fc, fv, joint, length, m, zeros"
     p.write_text(PLANAR.replace("Izz = 0.005\n", ""))
-    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: links[2] (link 2), missing field 'Izz'"
+    assert _msg(DescriptionError, load_robot, str(p)) == f"{p}: links[2] (link 2), missing required key Izz"
 
 
 def test_spatial_ranges():
@@ -93,7 +93,7 @@ def test_spatial_ranges():
     assert r.links[1].Ixx == 0.0
     msg = _msg(DescriptionError, from_toml_text, SPATIAL_PRISMATIC.replace('"standard"', '"x"').replace(
         'kind = "spatial"', 'kind = "spatial"\nconvention = "dh"'))
-    assert "key 'convention' = 'dh': allowed: 'standard' or 'modified'" in msg
+    assert "convention = 'dh' is invalid: input should be 'standard' or 'modified'" in msg
 
 
 def test_prismatic_links_parse_and_keep_revolute_identity():
@@ -112,7 +112,7 @@ def test_prismatic_links_parse_and_keep_revolute_identity():
     msg = _msg(DescriptionError, from_toml_text, SPATIAL_PRISMATIC.replace("d = 0.4\n", ""))
     assert "links[1] (link 1)" in msg and "missing field 'd'" in msg
     msg = _msg(DescriptionError, from_toml_text, SPATIAL_PRISMATIC.replace('"prismatic"', '"helical"'))
-    assert "key 'joint' = 'helical': allowed: 'revolute' or 'prismatic'" in msg
+    assert "joint = 'helical' is invalid: input should be 'revolute' or 'prismatic'" in msg
     # planar sliders
     p = from_toml_text(PLANAR.replace("length = 0.2", 'joint = "prismatic"\nlength = 0.2'))
     assert isinstance(p, PlanarArm) and p.joint_types == ("revolute", "prismatic")

@@ -68,6 +68,11 @@ class DescriptionError(ServogenError, ValueError):
     """A robot description is malformed; the message names the field and the value."""
 
 
+class DescriptionFileError(InputFileError, DescriptionError):
+    """A robot description that is not UTF-8 text or not TOML: both a bad input file and a
+    bad description (callers may catch either)."""
+
+
 class ScenarioError(ServogenError, ValueError):
     """A scenario file is invalid (unknown key, wrong type, bad value)."""
 
@@ -96,6 +101,15 @@ class CameraMisalignmentError(CameraError):
 
 class ModelNotFound(ServogenError, FileNotFoundError):
     """No generated artifacts for the requested robot."""
+
+
+class UnknownBackendError(ServogenError, ValueError):
+    """A model backend servogen does not have (``compiled``, ``casadi``, ``sympy``)."""
+
+
+class BackendMismatchError(ServogenError, RuntimeError):
+    """A backend's own derivation disagrees with the generated model it serves (the
+    manifest's layouts or functions): the model folder is stale or edited by hand."""
 
 
 class InputError(ServogenError, ValueError):

@@ -24,7 +24,7 @@ import numpy as np
 
 from servogen.codegen.c_code import c_identifier, compile_shared
 from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
-from servogen.errors import InputError, ModelNotFound
+from servogen.errors import InputError, ModelNotFound, UnknownBackendError
 
 BACKENDS = ("compiled", "casadi", "sympy")
 PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the sources: package data
@@ -210,7 +210,8 @@ class Model:
 
     def __init__(self, path: Path, backend: str):
         if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+            raise UnknownBackendError(
+                f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         self.path = Path(path)
         self.backend = backend
         self.manifest = json.loads((self.path / "manifest.json").read_text())

@@ -12,7 +12,7 @@ import sympy as sp
 
 from servogen.derive.image import ImageModel
 from servogen.derive.model import derive
-from servogen.errors import InputError
+from servogen.errors import BackendMismatchError, InputError
 from servogen.robots import from_dict
 
 
@@ -33,7 +33,9 @@ def lambdified(manifest: dict) -> dict:
             "derivation covers revolute arms only; use backend='compiled' or 'casadi'")
     m = derive(robot)
     if tuple(m.base.names) != tuple(manifest["layouts"]["theta"]):
-        raise RuntimeError(f"sympy backend: base parameters {m.base.names} differ from the manifest's")
+        raise BackendMismatchError(
+            f"sympy backend: base parameters {m.base.names} differ from the manifest's "
+            f"{manifest['layouts']['theta']}: regenerate the model (servogen generate)")
     s = m.sym
     q, qd, qdd, pi = s.q, s.qd, s.qdd, s.pi
     H = _lam([q, pi], m.in_pi(m.H))
@@ -80,7 +82,9 @@ def lambdified(manifest: dict) -> dict:
         })
     missing = set(manifest["functions"]) - set(out)
     if missing:
-        raise RuntimeError(f"sympy backend lacks {sorted(missing)}")
+        raise BackendMismatchError(
+            f"sympy backend lacks {sorted(missing)} of the manifest: use backend='compiled' "
+            "or 'casadi'")
     return out
 
 

@@ -8,16 +8,12 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from servogen.errors import DescriptionError, InputFileError
+from servogen.errors import DescriptionError, DescriptionFileError
 from servogen.robots.chain import Chain, Inertial, Joint, Origin
 from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
 from servogen.robots.schema import validate
 from servogen.util.toml_input import parse_toml
 
-
-class DescriptionFileError(InputFileError, DescriptionError):
-    """A robot description that is not UTF-8 text or not TOML: both a bad input file and a
-    bad description (callers may catch either)."""
 
 def preset_names() -> list[str]:
     """Names of the presets shipped with servogen."""

@@ -13,7 +13,6 @@ This module knows nothing of the dataclasses, SymPy or CasADi.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -29,7 +28,7 @@ from pydantic import (
 
 from servogen.errors import DescriptionError
 from servogen.util.names import name_problem
-from servogen.util.validation import shown
+from servogen.util.validation import describe
 
 PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
 SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
@@ -167,7 +166,8 @@ def check_inertia(I: np.ndarray) -> None:
 
 
 class _ArmSpec(_Strict):
-    name: str = Field(pattern=NAME_PATTERN, description="a C identifier: prefixes the generated C symbols")
+    name: str = Field(description="a C identifier: prefixes the generated C symbols",
+                      json_schema_extra={"pattern": NAME_PATTERN})  # checked by _name
     gravity: bool = Field(True, description="false: no gravity")
     g0: NonNegative = Field(9.81, description="gravitational acceleration, m/s^2")
     source: str = Field("", description="where the numbers come from")
@@ -224,73 +224,6 @@ class SpatialSpec(_ArmSpec):
 SPECS = {"planar": PlanarSpec, "spatial": SpatialSpec}
 
 
-# ---- errors -----------------------------------------------------------------------------
-
-def _place(loc: tuple) -> tuple[str, str | None]:
-    """(table, key) of a pydantic location such as ('links', 1, 'm')."""
-    if len(loc) >= 2 and loc[0] == "links" and isinstance(loc[1], int):
-        table = f"links[{loc[1] + 1}] (link {loc[1] + 1})"
-        key = str(loc[2]) if len(loc) > 2 else None
-        return table, key
-    return "", ".".join(str(p) for p in loc) if loc else None
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return shown(v)  # cut to a readable length (util/validation.py)
-
-
-def _explain(err: dict, allowed_keys) -> str:
-    t, ctx, v = err["type"], err.get("ctx") or {}, err.get("input")
-    if t == "greater_than_equal":
-        neg = " is negative;" if ctx.get("ge") == 0 and isinstance(v, (int, float)) and v < 0 else ""
-        return f"= {_value(v)}{neg} allowed: >= {ctx['ge']:g}"
-    if t == "greater_than":
-        return f"= {_value(v)}: must be > {ctx['gt']:g}"
-    if t == "finite_number":
-        return f"= {_value(v)}: expected a finite number"
-    if t in ("float_type", "float_parsing"):
-        return f"= {_value(v)}: expected a number"
-    if t == "bool_type":
-        return f"= {_value(v)}: must be true or false"
-    if t == "string_type":
-        return f"= {_value(v)}: expected a string"
-    if t == "string_pattern_mismatch":
-        return (f"= {_value(v)}: must be a C identifier (letters, digits and '_', not starting "
-                "with a digit), e.g. 'my_arm'")
-    if t == "literal_error":
-        return f"= {_value(v)}: allowed: {ctx.get('expected')}"
-    if t == "list_type":
-        return f"= {_value(v)}: expected a list"
-    if t in ("model_type", "model_attributes_type", "dict_type"):
-        return f"= {_value(v)}: must be a table"
-    if t == "too_short":
-        return "must be a non-empty list"
-    msg = err["msg"]
-    return msg.removeprefix("Value error, ")
-
-
-def _message(err: dict, spec: type[BaseModel], origin: str) -> str:
-    table, key = _place(err["loc"])
-    link_model = spec.model_fields["links"].annotation.__args__[0]
-    allowed = sorted((link_model if table else spec).model_fields)
-    where = origin + ": " + (table + ", " if table else "")
-    if err["type"] == "missing":
-        return f"{where}missing field {key!r}"
-    if err["type"] == "extra_forbidden":
-        return f"{where}unknown field {key!r} = {_value(err.get('input'))}; allowed: {', '.join(allowed)}"
-    if key is None:  # a whole table or a whole-model check
-        return f"{where.rstrip(', ')}: {_explain(err, allowed)}"
-    if key == "links" and err["type"] in ("too_short", "value_error", "list_type"):
-        return f"{where}key 'links' must be a non-empty list of [[links]] tables, got {_value(err.get('input'))}"
-    if key.startswith(("target", "zeros")):
-        key = key.split(".")[0]
-    if err["type"] == "value_error":
-        return f"{where}key {key!r} = {_value(err.get('input'))}: {_explain(err, allowed)}"
-    return f"{where}key {key!r} {_explain(err, allowed)}"
-
-
 def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
     """Check a description in the TOML layout (a dictionary); return its validated spec.
 
@@ -306,13 +239,12 @@ def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
     if not isinstance(kind, str) or kind not in SPECS:
         raise DescriptionError(f"{origin}: key 'kind' = {kind!r}; use 'planar' or 'spatial'")
     spec = SPECS[kind]
+    link = spec.model_fields["links"].annotation.__args__[0]
     try:
         return spec.model_validate(data)
     except ValidationError as e:
-        errs = e.errors(include_url=False)
-        # unknown keys first (a misspelt key also shows as missing), then missing ones
-        errs.sort(key=lambda x: {"extra_forbidden": 0, "missing": 1}.get(x["type"], 2))
-        raise DescriptionError(_message(errs[0], spec, origin)) from None
+        raise DescriptionError(describe(e, origin, counted={"links": "link"}, known=lambda t: sorted(
+            (link if t == "links" else spec).model_fields))) from None
 
 
 # ---- JSON Schema ------------------------------------------------------------------------

@@ -34,7 +34,9 @@ _TYPE_ONLY = ("_type", "_parsing", "union_tag", "literal_error", "model_attribut
 
 def _rank(err):
     kind = err.get("type", "")
-    return (kind.endswith(_TYPE_ONLY) or kind in ("literal_error",), -len(err.get("loc", ())))
+    # a misspelt key also shows as a missing one: the unknown key first
+    return (kind.endswith(_TYPE_ONLY) or kind in ("literal_error",), kind == "missing",
+            -len(err.get("loc", ())))
 
 
 def _key(loc, tags=()):
@@ -54,7 +56,7 @@ def _key(loc, tags=()):
     return parts
 
 
-def describe(exc, where, tables=(), tags=()):
+def describe(exc, where, tables=(), tags=(), counted=None, known=None):
     """One line for the pydantic ``ValidationError`` ``exc`` (line breaks inside a quoted
     value are written as ``\\n``, so the message stays one line).
 
@@ -64,29 +66,52 @@ def describe(exc, where, tables=(), tags=()):
     where : str, where the values came from (a file name, ``"gains"``...)
     tables : names of the sub-models that are TOML tables (written ``[name] key``)
     tags : discriminator values of tagged unions (left out of the key's name)
+    counted : dict, lists of TOML tables (``[[links]]``) -> the word for one item: their
+        items are counted from 1 as in the file (``links[2] (link 2), key``)
+    known : callable, optional: the table's name (``None`` at the top level) -> the keys
+        it allows, listed after an unknown key (default: a pointer to the schema)
     """
-    text = _describe(exc, where, tables, tags)
+    text = _describe(exc, where, tables, tags, counted or {}, known)
     return text.replace("\r", "\\r").replace("\n", "\\n")
 
 
-def _describe(exc, where, tables, tags):
+def _describe(exc, where, tables, tags, counted, known):
     errs = sorted(exc.errors(include_url=False), key=_rank)
     e = errs[0]
-    parts = _key(e.get("loc", ()), tags)
-    if parts and parts[0] in tables:
+    loc = tuple(e.get("loc", ()))
+    item = None
+    if len(loc) >= 2 and loc[0] in counted and isinstance(loc[1], int):
+        item = f"{loc[0]}[{loc[1] + 1}] ({counted[loc[0]]} {loc[1] + 1})"
+        table, loc = str(loc[0]), loc[2:]
+    parts = _key(loc, tags)
+    if item is not None:
+        table = table if parts else None
+        name = f"{item}, {'.'.join(parts)}" if parts else item
+    elif parts and parts[0] in tables:
+        table = parts[0]
         name = f"[{parts[0]}] " + ".".join(parts[1:]) if len(parts) > 1 else f"[{parts[0]}]"
     else:
+        table = None
         name = ".".join(parts)
     msg = e.get("msg", "invalid")
     kind = e.get("type", "")
     if kind == "extra_forbidden":
+        hint = (f"allowed: {', '.join(known(table))}" if known is not None
+                else "check its spelling against the schema")
+        if item is not None:
+            return f"{where}: {item}, unknown key {parts[-1]!r} = {shown(e.get('input'))}; {hint}"
         if parts and parts[0] in tables and len(parts) > 1:
-            return (f"{where}: unknown key {parts[-1]!r} in [{parts[0]}]; check its spelling "
-                    "against the schema (docs/schemas/)")
-        return f"{where}: unknown key {name!r}; check its spelling against the schema"
+            return (f"{where}: unknown key {parts[-1]!r} in [{parts[0]}]; "
+                    + (hint if known is not None else f"{hint} (docs/schemas/)"))
+        return f"{where}: unknown key {name!r}; {hint}"
     if kind == "missing":
+        if item is not None:
+            return f"{where}: {item}, missing required key {'.'.join(parts)}"
         return f"{where}: missing required key {name}"
-    if kind == "value_error":  # a check across keys (model validator)
-        return f"{where}: {name + ': ' if name else ''}{msg.removeprefix('Value error, ')}"
+    if kind == "value_error":  # a check of one key (its value shown) or across keys
+        value = e.get("input")
+        shown_value = f" = {shown(value)}" if parts and not isinstance(value, dict) else ""
+        return (f"{where}: {name + shown_value + ': ' if name else ''}"
+                f"{msg.removeprefix('Value error, ')}")
     value = e.get("input")
     return f"{where}: {name} = {shown(value)} is invalid: {msg[0].lower() + msg[1:]}"
