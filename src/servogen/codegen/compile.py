@@ -22,6 +22,7 @@ from servogen.codegen.c_code import compile_shared, polish, zeros_size
 from servogen.codegen.c_math import libm_flags
 from servogen.codegen.cache import trusted_folder, verified
 from servogen.errors import CompilerError
+from servogen.util.process_caches import process_cache
 
 
 def have_compiler():
@@ -52,7 +53,8 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     return ext
 
 
-_HASHES = {}
+_HASHES = process_cache("codegen.compile.source_hashes")
+"""modules (None: the whole package) -> their SHA-256."""
 
 
 def source_hash(modules=None):
@@ -75,7 +77,7 @@ def source_hash(modules=None):
     return _HASHES[modules]
 
 
-_LOADED = {}
+_LOADED = process_cache("codegen.compile.loaded")
 """(key, build folder) -> the loaded library's function, once per process."""
 
 

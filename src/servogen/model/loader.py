@@ -25,6 +25,7 @@ import numpy as np
 from servogen.codegen.c_code import c_identifier, compile_shared
 from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
 from servogen.errors import InputError, ModelNotFound, UnknownBackendError
+from servogen.util.process_caches import process_cache
 
 BACKENDS = ("compiled", "casadi", "sympy")
 PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the sources: package data
@@ -163,7 +164,8 @@ class FastFunction:
         return f"<FastFunction {self.name}>"
 
 
-_ARITY_CLASSES: dict[int, type] = {}
+_ARITY_CLASSES = process_cache("model.loader.arity_classes")
+"""number of inputs -> the FastFunction subclass with a ``__call__`` of that arity."""
 _CALL_TEMPLATE = """
 def __call__(self, *args):
     if not args:

@@ -30,6 +30,7 @@ from servogen.sim.loop import (
     result_maker,
 )
 from servogen.sim.record import record_layout
+from servogen.util.process_caches import process_cache
 
 
 def fused_eligible(plant, measurement):
@@ -89,7 +90,7 @@ def structure_key(controller, plant, chunk, ring=0):
 FLAGS = ("-O3",)
 """C compiler flags of the fused library (portable: no ``-march=native``, no fast-math)."""
 
-_GRAPHS = {}
+_GRAPHS = process_cache("sim.fused.graphs")
 """structure key -> the fused graph (built once per process)."""
 
 

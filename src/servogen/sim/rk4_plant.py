@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.errors import ScenarioError
+from servogen.util.process_caches import process_cache
 
 
 def coulomb_indices(model):
@@ -24,15 +25,20 @@ def coulomb_indices(model):
     return np.array([per * i + per - 1 for i in range(model.n)])
 
 
-_STEPS = {}
+_STEPS = process_cache("sim.rk4_plant.steps", weak=True)
+"""model -> {(T, substeps, v_s): plant step} (the entry goes with the model object)."""
 
 
 def _plant_step(model, T, substeps, v_s):
     """:func:`make_plant_step`, built once per process for a model and integration."""
-    key = (id(model), getattr(model, "path", None), T, substeps, v_s)
-    if key not in _STEPS:
-        _STEPS[key] = (model, make_plant_step(model, T, substeps, v_s))
-    return _STEPS[key][1]
+    try:
+        steps = _STEPS.setdefault(model, {})
+    except TypeError:  # a model object that cannot be referenced weakly: not cached
+        return make_plant_step(model, T, substeps, v_s)
+    key = (T, substeps, v_s)
+    if key not in steps:
+        steps[key] = make_plant_step(model, T, substeps, v_s)
+    return steps[key]
 
 
 def plant_qdd(model, q, qd, tau, theta, fc, v_s):

@@ -7,8 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from servogen.errors import ScenarioError
+from servogen.util.process_caches import process_cache
 
-_MODEL_CACHE = {}
+_MODEL_CACHE = process_cache("sim.robot_model.models")
+"""(model folder, backend, manifest mtime) -> the loaded model."""
 
 
 def resolve_robot(robot, source):

@@ -19,10 +19,12 @@ from importlib.metadata import entry_points
 
 from servogen.control.laws.base import Law, RobotNeeds
 from servogen.errors import ScenarioError
+from servogen.util.process_caches import process_cache
 
 ENTRY_POINT_GROUP = "servogen.laws"
 
-_LOADED: dict = {}
+_LOADED = process_cache("control.laws.loaded")
+"""law name -> the loaded :class:`Law`."""
 
 
 def _entry_points():
