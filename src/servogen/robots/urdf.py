@@ -313,16 +313,16 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     if not movable:
         raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
     chain_joints = {j.name for j in movable}
-    joint_xml = {id(j): e for j, e in zip(robot.joints, root.findall("joint"))}
+    joint_xml = {j.name: e for j, e in zip(robot.joints, root.findall("joint"))}  # names are unique
     link_xml = {L.name: e for L, e in zip(robot.links, root.findall("link"))}
-    frames: dict[int, Origin] = {}
+    frames: dict[str, Origin] = {}
 
     def frame(j) -> Origin:
         """Joint ``j``'s ``<origin>`` as written, its angles snapped (once per joint)."""
-        if id(j) not in frames:
-            xyz, rpy = _written(joint_xml.get(id(j)), f"{where}: joint {j.name!r} <origin>")
-            frames[id(j)] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
-        return frames[id(j)]
+        if j.name not in frames:
+            xyz, rpy = _written(joint_xml.get(j.name), f"{where}: joint {j.name!r} <origin>")
+            frames[j.name] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
+        return frames[j.name]
 
     def inertial_origin(link_name: str) -> np.ndarray:
         el = link_xml.get(link_name)
