@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: help setup test test-fast lint demo generate notebooks bench clean
+.PHONY: help setup test test-fast lint typecheck demo generate notebooks bench clean
 .DEFAULT_GOAL := help
 
 ## List the targets (this message).
@@ -27,6 +27,10 @@ test: $(STAMP)
 ## Lint the package (ruff: pyflakes, bugbear, import order; the rules in pyproject.toml).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src
+
+## Type-check the package (mypy; the settings in pyproject.toml).
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 ## The quick subset for development.
 test-fast: $(STAMP)

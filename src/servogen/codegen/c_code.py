@@ -66,13 +66,21 @@ def _mark_parameters_used(text: str) -> str:
 _INPUT_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
 
 
+
+def _plain_read(m, used: set[int]) -> str:
+    """``in<k>[<i>]`` for a guarded input read ``m``; the input ``k`` noted in ``used``."""
+    used.add(int(m.group(1)))
+    return f"in{m.group(1)}[{m.group(2)}]"
+
 def _hoist_input_checks(text: str, zeros: str, n_zeros: int) -> str:
     """CasADi reads each input element as ``arg[i]? arg[i][k] : 0`` (a missing input is
     zeros). Check each input pointer once per function instead — ``in_i = arg[i] ? arg[i]
     : zeros`` — so the reads are plain loads: the same semantics, no branch per element,
     and gcc then pairs the ``sin`` and ``cos`` of one joint into one ``sincos`` call
     (a per-element branch hides that they share their argument)."""
-    out, body, used = [], [], set()
+    out: list[str] = []
+    body: list[str] = []
+    used: set[int] = set()
 
     def flush():
         if used:
@@ -95,7 +103,7 @@ def _hoist_input_checks(text: str, zeros: str, n_zeros: int) -> str:
                 out.append(line)
                 inside = False
                 continue
-            new = _INPUT_READ.sub(lambda m: (used.add(int(m.group(1))), f"in{m.group(1)}[{m.group(2)}]")[1], line)
+            new = _INPUT_READ.sub(lambda m: _plain_read(m, used), line)
             body.append(new)
         else:
             out.append(line)
@@ -121,7 +129,7 @@ def zeros_size(funcs) -> int:
 
 def renamed(f: ca.Function, name: str) -> ca.Function:
     """``f`` under another name (its C symbol), same inputs, outputs and their names."""
-    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    args: list = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
@@ -203,7 +211,7 @@ def compile_shared(c_file: Path, build_root: Path, flags: tuple[str, ...] = ("-O
     try:
         cc = find_compiler()
     except CompilerError:  # a library built before still loads
-        cc = None
+        cc = ""
     flags = tuple(flags) + libm_flags() + (shared_flags(cc) if cc else ())
     src = Path(c_file).read_bytes()
     key = hashlib.sha256(src + " ".join(flags).encode()).hexdigest()[:16]
@@ -211,7 +219,7 @@ def compile_shared(c_file: Path, build_root: Path, flags: tuple[str, ...] = ("-O
     lib = out_dir / f"lib{Path(c_file).stem}.so"
     if verified(lib):  # only a library this user compiled, unchanged (codegen/cache.py)
         return lib
-    if cc is None:
+    if not cc:
         find_compiler()  # raises: no compiler
     out_dir.mkdir(parents=True, exist_ok=True)
     tmp = lib.with_suffix(f".so.tmp{os.getpid()}")

@@ -25,8 +25,9 @@ def ldl_factor(H: ca.SX) -> tuple[list, list]:
     ``L`` as rows of SX entries below the unit diagonal (``L[i][j]``, ``j < i``) and the
     pivots' inverses ``1/d_j`` (the only divisions)."""
     n = H.shape[0]
-    L = [[None] * n for _ in range(n)]
-    d, dinv = [None] * n, [None] * n
+    L: list[list] = [[None] * n for _ in range(n)]
+    d: list = [None] * n
+    dinv: list = [None] * n
     for j in range(n):
         v = [L[j][k] * d[k] for k in range(j)]                  # L_jk d_k
         d[j] = H[j, j] - sum((L[j][k] * v[k] for k in range(j)), ca.SX(0))
@@ -43,10 +44,10 @@ def ldl_substitute(L: list, dinv: list, b: ca.SX) -> ca.SX:
     n = len(dinv)
     if b.shape[1] != 1:
         return ca.horzcat(*(ldl_substitute(L, dinv, b[:, k]) for k in range(b.shape[1])))
-    y = [None] * n
+    y: list = [None] * n
     for i in range(n):
         y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
-    x = [None] * n
+    x: list = [None] * n
     for i in reversed(range(n)):
         x[i] = y[i] * dinv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
     return ca.vertcat(*x)

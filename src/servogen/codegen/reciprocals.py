@@ -40,7 +40,8 @@ def shared_reciprocals(f: ca.Function, min_uses: int = 2) -> ca.Function:
     args = [f.instruction_input(k) for k in range(n)]
     res = [f.instruction_output(k) for k in range(n)]
     # a value is named by the instruction that wrote it (work registers are reused)
-    writer, uses = {}, Counter()
+    writer: dict = {}
+    uses: Counter = Counter()
     for k in range(n):
         if ops[k] == ca.OP_DIV:
             uses[writer[args[k][1]]] += 1
@@ -50,8 +51,10 @@ def shared_reciprocals(f: ca.Function, min_uses: int = 2) -> ca.Function:
     if not shared:
         return f
     ins = f.sx_in()
-    reg, writer, inverse = {}, {}, {}
-    outs = [[None] * f.nnz_out(i) for i in range(f.n_out())]
+    reg: dict = {}
+    writer = {}
+    inverse: dict = {}
+    outs: list[list] = [[None] * f.nnz_out(i) for i in range(f.n_out())]
     for k in range(n):
         op, a = ops[k], args[k]
         if op == ca.OP_OUTPUT:

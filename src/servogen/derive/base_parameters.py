@@ -58,10 +58,11 @@ def _coefficient_matrix(Y: sp.Matrix, sym) -> sp.Matrix:
             for term in sp.Add.make_args(sp.expand(Y[k, j])):
                 if term == 0:
                     continue
-                coeff, key = [], []
+                coeff: list = []
+                factors: list = []
                 for f in sp.Mul.make_args(term):
-                    (key if f.free_symbols & state else coeff).append(f)
-                row = rows.setdefault((k, sp.Mul(*key)), {})
+                    (factors if f.free_symbols & state else coeff).append(f)
+                row = rows.setdefault((k, sp.Mul(*factors)), {})
                 row[j] = row.get(j, 0) + sp.Mul(*coeff)
     keys = sorted(rows, key=lambda r: (r[0], sp.default_sort_key(r[1])))
     M = sp.zeros(len(keys), Y.shape[1])
@@ -118,7 +119,7 @@ def _numeric_reduction(W: np.ndarray) -> tuple[list[int], sp.Matrix]:
     K_dec = np.round(K, 12)
     K = np.where(np.abs(K - K_dec) <= DECIMAL_ATOL * np.maximum(1.0, np.abs(K)), K_dec, K)
     K[np.abs(K) < COEFF_RTOL * np.abs(K).max(axis=1, initial=1.0)[:, None]] = 0.0
-    resid = np.linalg.norm(W[:, piv] @ K - W) / max(np.linalg.norm(W), 1.0)
+    resid = np.linalg.norm(W[:, piv] @ K - W) / max(float(np.linalg.norm(W)), 1.0)
     if resid > 1e-9:
         raise RuntimeError(f"base-parameter regrouping does not reproduce the regressor (residual {resid:.2e})")
     def num(x):

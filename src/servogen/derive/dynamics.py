@@ -34,7 +34,7 @@ def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
     of each (expanded) entry — no product ``tau`` is ever expanded."""
     n = H.shape[0]
     col = {p: j for j, p in enumerate(sym.std)}
-    acc = [[[] for _ in sym.std] for _ in range(n)]
+    acc: list[list[list]] = [[[] for _ in sym.std] for _ in range(n)]
     for k in range(n):
         for M, rate in ((H, sym.qdd), (C, sym.qd), (D, sym.qd)):
             for j in range(n):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import sympy as sp
 
@@ -31,7 +32,7 @@ class JointModel:
     parameters as combinations of the standard ones).
     """
 
-    robot: object
+    robot: Any
     sym: Symbols
     x: sp.Matrix
     J: sp.Matrix

@@ -180,12 +180,12 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         # alpha_l and det J) inverted once (codegen/reciprocals.py)
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
 
-    funcs = {}
+    funcs: dict[str, ca.Function] = {}
     H_theta = finish("inertia_theta", [q, theta], [H_th], ["q", "theta"], ["H"])
     for s in signatures_for(model):
         # the derivatives (issue 25) from the finished functions above them (codegen/derivatives.py)
-        i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
-        funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
+        ins, outs = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
+        funcs[s.name] = finish(s.name, ins, outs, list(s.inputs), list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 

@@ -39,6 +39,7 @@ from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
 GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
+CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
 
@@ -77,7 +78,7 @@ class GenerationReport:
 def _versions() -> dict:
     import sympy
 
-    return {"servogen": servogen_version, "sympy": sympy.__version__, "casadi": ca.__version__,
+    return {"servogen": servogen_version, "sympy": sympy.__version__, "casadi": CASADI_VERSION,
             "generator": GENERATOR_VERSION}
 
 
@@ -346,7 +347,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             tmp.chmod(0o755)
             for name, f in funcs.items():
                 f.save(str(tmp / f"{name}.casadi"))
-            info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest(),
+            info = {"version": servogen_version, "casadi": CASADI_VERSION, "digest": robot.digest(),
                     "regenerate": f"`{command}`" + (" (or `make generate`)" if preset else "")}
             # the derivatives (issue 25) in a C file of their own, compiled when first used:
             # they are most of the code, and the other functions should not wait for them
@@ -357,7 +358,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             (tmp / "manifest.json").write_text(manifest_text)
             (tmp / "README.md").write_text(
                 f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
-                f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
+                f"(SymPy derivation, CasADi {CASADI_VERSION} export) from the description recorded in "
                 f"`manifest.json`. Do not edit by hand; regenerate with `{command}`"
                 + (" or `make generate`" if preset else "") + ".\n\n"
                 "- `<function>.casadi`: serialised `casadi.Function` (load with "

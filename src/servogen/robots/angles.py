@@ -98,7 +98,8 @@ class Snapper:
 
     def rpy(self, rpy, where: str) -> tuple[float, float, float]:
         """The three angles of an ``rpy`` triple, each snapped."""
-        return tuple(self(a, f"{where} rpy[{i}]") for i, a in enumerate(rpy))
+        r, p, y = (self(a, f"{where} rpy[{i}]") for i, a in enumerate(rpy))
+        return r, p, y
 
 
 __all__ = ["SNAP_TOLERANCE", "ULPS", "Snapper", "check_tolerance", "quarter_turn_name", "quarter_turns",

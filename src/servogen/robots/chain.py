@@ -42,8 +42,8 @@ JOINT_TYPES = ("revolute", "prismatic")
 class Origin:
     """``Trans(xyz) Rz(rpy[2]) Ry(rpy[1]) Rx(rpy[0])`` (URDF ``<origin>``)."""
 
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    xyz: tuple[float, ...] = (0.0, 0.0, 0.0)   # three numbers (checked)
+    rpy: tuple[float, ...] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         object.__setattr__(self, "xyz", _vec3(self.xyz, "origin xyz"))
@@ -136,7 +136,7 @@ class Chain:
 
     name: str
     joints: tuple[Joint, ...]
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    gravity: tuple[float, ...] = (0.0, 0.0, -9.81)   # three numbers (checked)
     tip: tuple[Origin, ...] = ()
     fields: tuple[str, ...] = SPATIAL_FIELDS
     planar: bool = False

@@ -78,6 +78,11 @@ class _Arm:
     """What planar and spatial arms share: layout of ``pi``, identity, common checks."""
 
     FIELDS: tuple[str, ...] = ()
+    # declared by the dataclasses below (annotations only: not fields of this mixin)
+    name: str
+    links: tuple
+    kind: str
+    target: tuple
 
     def _check(self, link_type) -> None:
         """Validate with the file-format schema (the same checks as a TOML file) and
@@ -121,7 +126,7 @@ class _Arm:
     def to_dict(self) -> dict:
         """The TOML layout. Revolute links omit ``joint`` (and spatial ones ``theta``), so
         descriptions of revolute arms keep the identity they had before prismatic joints."""
-        d = asdict(self)
+        d = asdict(self)  # type: ignore[call-overload]  # (a dataclass subclass)
         links = []
         for ld in d["links"]:
             ld = {**ld, "zeros": list(ld["zeros"])}

@@ -56,7 +56,7 @@ def _check_zeros(zeros: list[str], allowed: tuple[str, ...]) -> list[str]:
     return zeros
 
 
-def _zeros_are_zero(link: BaseModel) -> None:
+def _zeros_are_zero(link: PlanarLinkSpec | SpatialLinkSpec) -> None:
     for z in link.zeros:
         v = getattr(link, z)
         if v != 0.0:
@@ -221,7 +221,7 @@ class SpatialSpec(_ArmSpec):
         return v
 
 
-SPECS = {"planar": PlanarSpec, "spatial": SpatialSpec}
+SPECS: dict[str, type[PlanarSpec] | type[SpatialSpec]] = {"planar": PlanarSpec, "spatial": SpatialSpec}
 
 
 def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
@@ -239,7 +239,7 @@ def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
     if not isinstance(kind, str) or kind not in SPECS:
         raise DescriptionError(f"{origin}: key 'kind' = {kind!r}; use 'planar' or 'spatial'")
     spec = SPECS[kind]
-    link = spec.model_fields["links"].annotation.__args__[0]
+    link = PlanarLinkSpec if spec is PlanarSpec else SpatialLinkSpec
     try:
         return spec.model_validate(data)
     except ValidationError as e:

@@ -34,6 +34,7 @@ import re
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,8 @@ class _Body:
     all in the body frame."""
 
     m: float = 0.0
-    mc: np.ndarray = None        # m * com
-    I_o: np.ndarray = None       # inertia about the body frame's origin
+    mc: np.ndarray | Any = None      # m * com (zeros when not given)
+    I_o: np.ndarray | Any = None     # inertia about the body frame's origin
 
     def __post_init__(self):
         self.mc = np.zeros(3) if self.mc is None else self.mc
@@ -269,7 +270,7 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
             ln = getattr(j, role)
             if ln not in links:
                 raise DescriptionError(f"{where}: joint {j.name!r} names {role} link {ln!r}, which is not defined")
-    parent_joint: dict[str, object] = {}
+    parent_joint: dict[str, Any] = {}
     for j in robot.joints:
         if j.child in parent_joint:
             raise DescriptionError(

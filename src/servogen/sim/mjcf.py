@@ -63,7 +63,7 @@ def import_mujoco():
 MAX_MUJOCO_WARNINGS = 5
 """MuJoCo warnings shown per process (one line each); later ones are counted only."""
 
-_mujoco_warnings = []
+_mujoco_warnings: list[str] = []
 
 
 def mujoco_warning(message):

@@ -27,7 +27,7 @@ import threading
 from servogen.errors import StopRequested
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_ACTIVE = []  # the StopRequests of the interruptible() blocks now open, innermost last
+_ACTIVE: list = []  # the StopRequests of the interruptible() blocks now open, innermost last
 
 
 class StopRequest:
