@@ -131,7 +131,7 @@ def setup(scenario, overrides):
     from servogen.sim.run import make_run
 
     return make_run(scenario, **dict(overrides, backend="casadi", compile=False,
-                                     path="runtime"))
+                                     path="per-sample"))
 
 
 _TEXTS = dict(

@@ -186,12 +186,12 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         # alpha_l and det J) inverted once (codegen/reciprocals.py)
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
 
-    funcs = {}
+    funcs: dict[str, ca.Function] = {}
     H_theta = finish("inertia_theta", [q, theta], [H_th], ["q", "theta"], ["H"])
     for s in signatures_for(model):
         # the derivatives (issue 25) from the finished functions above them (codegen/derivatives.py)
-        i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
-        funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
+        ins, outs = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
+        funcs[s.name] = finish(s.name, ins, outs, list(s.inputs), list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 
@@ -228,8 +228,8 @@ def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):
     """(3)–(16) composed from the joint-space SX graphs."""
     cam = ca.SX.sym("cam", 8)
     v, a, yd = ca.SX.sym("v", 2), ca.SX.sym("a", 2), ca.SX.sym("yd", 2)
-    alpha, lam, o3, phi = cam[0], cam[1], cam[2], cam[3]
-    al = alpha * lam / (o3 - lam)                                   # alpha_l
+    alpha, focal, o3, phi = cam[0], cam[1], cam[2], cam[3]
+    al = alpha * focal / (o3 - focal)                                   # alpha_l
     R = R_phi(phi)
     Ji = _inv2(J)
     left = R @ Ji.T                                                 # R_phi J^-T

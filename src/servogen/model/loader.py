@@ -24,7 +24,8 @@ import numpy as np
 
 from servogen.codegen.c_code import c_identifier, compile_shared
 from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
-from servogen.errors import InputError, ModelNotFound
+from servogen.errors import InputError, ModelNotFound, UnknownBackendError
+from servogen.util.process_caches import process_cache
 
 BACKENDS = ("compiled", "casadi", "sympy")
 PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the sources: package data
@@ -44,10 +45,10 @@ def generated_root() -> Path:
     return Path(env) if env else presets_root()
 
 
-def build_root(model_dir: Path | None = None) -> Path:
+def build_root() -> Path:
     """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR``, else ``build/`` in the per-user
     cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
-    cache serves every model folder (``model_dir`` is accepted for compatibility)."""
+    cache serves every model folder."""
     env = os.environ.get("SERVOGEN_BUILD_DIR")
     return Path(env) if env else cache_root() / "build"
 
@@ -163,7 +164,8 @@ class FastFunction:
         return f"<FastFunction {self.name}>"
 
 
-_ARITY_CLASSES: dict[int, type] = {}
+_ARITY_CLASSES = process_cache("model.loader.arity_classes")
+"""number of inputs -> the FastFunction subclass with a ``__call__`` of that arity."""
 _CALL_TEMPLATE = """
 def __call__(self, *args):
     if not args:
@@ -210,7 +212,8 @@ class Model:
 
     def __init__(self, path: Path, backend: str):
         if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+            raise UnknownBackendError(
+                f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         self.path = Path(path)
         self.backend = backend
         self.manifest = json.loads((self.path / "manifest.json").read_text())
@@ -232,7 +235,7 @@ class Model:
         self._impl: dict[str, object] = {}
         if backend == "compiled":
             c_file = self.path / f"{c_identifier(self.name)}.c"
-            self.library = compile_shared(c_file, build_root(self.path))
+            self.library = compile_shared(c_file, build_root())
         elif backend == "sympy":
             from servogen.model.sympy_backend import lambdified
 
@@ -272,7 +275,7 @@ class Model:
             return self.library
         key = ("_library", c_name)
         if key not in self._impl:
-            self._impl[key] = compile_shared(self.path / c_name, build_root(self.path))
+            self._impl[key] = compile_shared(self.path / c_name, build_root())
         return self._impl[key]
 
     def _shapes(self, name, key):

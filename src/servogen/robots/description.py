@@ -8,13 +8,12 @@ format); constructing a dataclass runs them on the dataclass's own dictionary.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from servogen.errors import DescriptionError
+from servogen.robots.chain import description_hash
 from servogen.robots.schema import (
     PLANAR_FIELDS,
     PLANAR_ZEROABLE,
@@ -79,6 +78,11 @@ class _Arm:
     """What planar and spatial arms share: layout of ``pi``, identity, common checks."""
 
     FIELDS: tuple[str, ...] = ()
+    # declared by the dataclasses below (annotations only: not fields of this mixin)
+    name: str
+    links: tuple
+    kind: str
+    target: tuple
 
     def _check(self, link_type) -> None:
         """Validate with the file-format schema (the same checks as a TOML file) and
@@ -122,7 +126,7 @@ class _Arm:
     def to_dict(self) -> dict:
         """The TOML layout. Revolute links omit ``joint`` (and spatial ones ``theta``), so
         descriptions of revolute arms keep the identity they had before prismatic joints."""
-        d = asdict(self)
+        d = asdict(self)  # type: ignore[call-overload]  # (a dataclass subclass)
         links = []
         for ld in d["links"]:
             ld = {**ld, "zeros": list(ld["zeros"])}
@@ -187,12 +191,6 @@ class SpatialArm(_Arm):
 def inertia_matrix(L: SpatialLink) -> np.ndarray:
     """The 3×3 inertia tensor about the COM of a spatial link."""
     return np.array([[L.Ixx, L.Ixy, L.Ixz], [L.Ixy, L.Iyy, L.Iyz], [L.Ixz, L.Iyz, L.Izz]], float)
-
-
-def description_hash(robot) -> str:
-    """SHA-256 of the canonical JSON of a description (its identity for caching)."""
-    text = json.dumps(robot.to_dict(), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 Robot = PlanarArm | SpatialArm

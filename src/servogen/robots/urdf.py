@@ -34,6 +34,7 @@ import re
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,8 @@ class _Body:
     all in the body frame."""
 
     m: float = 0.0
-    mc: np.ndarray = None        # m * com
-    I_o: np.ndarray = None       # inertia about the body frame's origin
+    mc: np.ndarray | Any = None      # m * com (zeros when not given)
+    I_o: np.ndarray | Any = None     # inertia about the body frame's origin
 
     def __post_init__(self):
         self.mc = np.zeros(3) if self.mc is None else self.mc
@@ -318,7 +319,7 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
             ln = getattr(j, role)
             if ln not in links:
                 raise DescriptionError(f"{where}: joint {j.name!r} names {role} link {ln!r}, which is not defined")
-    parent_joint: dict[str, object] = {}
+    parent_joint: dict[str, Any] = {}
     for j in robot.joints:
         if j.child in parent_joint:
             raise DescriptionError(
@@ -362,16 +363,16 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     if not movable:
         raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
     chain_joints = {j.name for j in movable}
-    joint_xml = {id(j): e for j, e in zip(robot.joints, root.findall("joint"))}
+    joint_xml = {j.name: e for j, e in zip(robot.joints, root.findall("joint"))}  # names are unique
     link_xml = {L.name: e for L, e in zip(robot.links, root.findall("link"))}
-    frames: dict[int, Origin] = {}
+    frames: dict[str, Origin] = {}
 
     def frame(j) -> Origin:
         """Joint ``j``'s ``<origin>`` as written, its angles snapped (once per joint)."""
-        if id(j) not in frames:
-            xyz, rpy = _written(joint_xml.get(id(j)), f"{where}: joint {j.name!r} <origin>")
-            frames[id(j)] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
-        return frames[id(j)]
+        if j.name not in frames:
+            xyz, rpy = _written(joint_xml.get(j.name), f"{where}: joint {j.name!r} <origin>")
+            frames[j.name] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
+        return frames[j.name]
 
     def inertial_origin(link_name: str) -> np.ndarray:
         el = link_xml.get(link_name)

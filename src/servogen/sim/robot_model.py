@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import ScenarioError
 from servogen.robots.angles import SNAP_TOLERANCE
+from servogen.util.process_caches import process_cache
 from servogen.util.validation import describe
 
 
@@ -76,7 +77,8 @@ def _generate_urdf(r: UrdfRobot) -> str:
     generate(chain, out)
     return str(out)
 
-_MODEL_CACHE = {}
+_MODEL_CACHE = process_cache("sim.robot_model.models")
+"""(model folder, backend, manifest mtime) -> the loaded model."""
 
 
 def resolve_robot(robot, source):

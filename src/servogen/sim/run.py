@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -24,13 +24,6 @@ from servogen.sim.result import settle_time
 from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
-
-OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
-             "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
-             "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
-             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
-             "record_every", "settle")
-"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptive"}
 """A scenario's ``law`` (the paper's two) -> the registered law (:mod:`servogen.control.laws`)."""
@@ -56,7 +49,7 @@ class Run:
     y_bound : float, px from the image centre that ends the run as diverged
     record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
     settle : float, s, the settling time of the metrics
-    path : {"fused", "runtime"}, the loop that will run (fused only when eligible)
+    path : {"fused", "per-sample"}, the loop that will run (fused only when eligible)
     compile : bool, generated code compiled to C
     build_dir : Path, where compiled code goes
     progress : bool or None, progress bar (None: on a terminal, for long runs)
@@ -97,39 +90,42 @@ def _camera(section, base=None):
     return cam
 
 
-def _choose_path(sc, ov):
-    """The loop asked for: the override ``path`` (or the old spellings ``whole_step`` and
-    ``fused``), else the scenario's ``path`` (or its old ``whole_step``)."""
-    if "path" in ov:
-        return ov["path"]
-    for old in ("whole_step", "fused"):
-        if old in ov:
-            return "fused" if ov[old] else "runtime"
-    if "path" not in sc.data and sc.get("whole_step") is not None:
-        return "fused" if sc.get("whole_step") else "runtime"
-    return sc.get("path")
-
-
 class OverridesModel(BaseModel):
-    """The numbers and choices of :func:`make_run`'s overrides (and the CLI's options)."""
+    """Every override :func:`make_run` (and ``simulate``) accepts: the numbers and choices
+    checked here (and the CLI's options); the objects (``Any``) where they are used."""
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="forbid")
 
     phi: Finite | None = None
     phi_nominal: Finite | None = None
+    law: Literal["adaptive", "nonadaptive"] | None = None
     duration: Positive | None = None
+    path: Literal["fused", "per-sample"] | None = None
+    compile: Any = None
+    build_dir: Any = None
+    progress: Any = None
+    backend: Literal["compiled", "casadi", "sympy"] | None = None
     T: Positive | None = None
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] | None = None
-    y_bound: Positive | None = None
-    theta_hat0_factor: Finite | None = None
-    law: Literal["adaptive", "nonadaptive"] | None = None
-    path: Literal["fused", "runtime"] | None = None
-    backend: Literal["compiled", "casadi", "sympy"] | None = None
     integrator: Literal["rk4", "solve_ivp"] | None = None
+    gains: Any = None
+    measurement: Any = None
     elbow: Literal["up", "down"] | None = None
+    theta_hat0_factor: Finite | None = None
+    disturbance: Any = None
+    pi_true: Any = None
+    model: Any = None
+    trajectory: Any = None
+    check_workspace: Any = None
+    y_bound: Positive | None = None
     theta_update: Literal["implicit", "explicit"] | None = None
+    inspect: Any = None
     record_every: Annotated[int, Field(strict=True, ge=1)] | None = None
     settle: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] | None = None
+
+
+OVERRIDES = tuple(OverridesModel.model_fields)
+"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 
 def check_overrides(ov, where="simulate", option_names=False):
@@ -241,7 +237,7 @@ def make_run(scenario, **overrides):
     if compile_ is None:
         compile_ = have_compiler()
     compile_ = bool(compile_)
-    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root(model.path) / "sim"
+    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root() / "sim"
     psec = sc.section("plant")
     pi_true = ov.get("pi_true", psec.pop("pi_true", None))
     scale = psec.pop("pi_scale", None)
@@ -256,14 +252,14 @@ def make_run(scenario, **overrides):
     msec.update(ov.get("measurement", {}) or {})
     meas = make_measurement(MeasurementSpec(camera=msec.pop("camera", "model"), options=msec,
                                             camera_model=cam_true, plant=plant))
-    path = _choose_path(sc, ov)
+    path = get("path")
     if path == "fused" and not fused_eligible(plant, meas):
-        path = "runtime"  # a disturbance function, solve_ivp or a rounded or rendered camera
+        path = "per-sample"  # a disturbance function, solve_ivp or a rounded or rendered camera
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
                       theta_update=ov.get("theta_update", "implicit"),
-                      compile=compile_ and path == "runtime", build_dir=build_dir / "law",
+                      compile=compile_ and path == "per-sample", build_dir=build_dir / "law",
                       inspect=bool(ov.get("inspect", False)), lazy=(path == "fused"))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,

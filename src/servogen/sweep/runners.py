@@ -60,7 +60,7 @@ class PaperRunner:
         from servogen.sweep.results import metric_columns
 
         try:
-            run = make_run(self.scenario(point), path="runtime", compile=False, progress=False)
+            run = make_run(self.scenario(point), path="per-sample", compile=False, progress=False)
         except ServogenError as e:
             if status_of(e) is Status.SINGULAR:  # a run outcome, recorded by the run
                 return None
