@@ -7,10 +7,13 @@ into a temporary folder (``load_urdf`` + ``generate``, as ``bench_urdf.py`` does
 Pinocchio model is built from the same URDF (``buildModelFromUrdf``, reduced where joints
 are held) and written out joint by joint (joint type, parent, placement, inertia), so
 the C++ program rebuilds exactly that model with ``Model::addJoint`` /
-``appendBodyToJoint`` (the wheel ships no urdfdom headers). One C++ program, compiled
-``g++ -O3 -DNDEBUG`` against the Pinocchio headers and libraries of the ``pin`` wheel
-(Eigen from CasADi's headers if the wheel has none), links every arm's generated C
-(compiled ``gcc -O3`` like the loader's libraries, -fno-semantic-interposition aside) and:
+``appendBodyToJoint`` (the wheel ships no urdfdom headers). One C++ program links
+every arm's generated C (compiled ``gcc -O3`` like the loader's libraries,
+-fno-semantic-interposition aside) with its Pinocchio side: Pinocchio's algorithms, the
+agreement checks and the timing loop, compiled ``g++ -O3 -DNDEBUG`` against the headers
+and libraries of the ``pin`` wheel (Eigen from CasADi's headers if the wheel has none)
+once into an object kept in the user's cache (``--cache``; it takes many minutes and
+does not depend on the arms), so a run compiles only the arms' C and a small main. It:
 
 1. checks agreement on random states (the viscous friction set to zero in servogen's
    ``pi``: Pinocchio's algorithms have none): largest difference relative to
@@ -49,6 +52,7 @@ Prints a Markdown table; measurements, not tests.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -147,7 +151,12 @@ def model_text(model) -> str:
         axis = np.asarray(j.extract().axis, float) if kind >= 9 else np.zeros(3)
         M, Y = model.jointPlacements[k], model.inertias[k]
         I = Y.inertia
-        vals = [kind, model.parents[k], *axis, *np.asarray(M.rotation).ravel(),
+        # the same model as servogen's: its angle snapping takes an origin angle within
+        # 1e-4 rad of a multiple of pi/2 as that multiple (the iiwa's URDF writes pi/2 as
+        # 1.57079632679), so a rotation entry within 1e-9 of 0 or +-1 is taken exactly
+        R = np.asarray(M.rotation, float)
+        R = np.where(np.abs(R - np.round(R)) < 1e-9, np.round(R), R)
+        vals = [kind, model.parents[k], *axis, *R.ravel(),
                 *np.asarray(M.translation), Y.mass, *np.asarray(Y.lever),
                 I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
         lines.append(" ".join(repr(float(v)) if i > 1 else str(int(v)) for i, v in enumerate(vals)))
@@ -173,7 +182,7 @@ def states(m, model, data, rng):
 
 
 # ------------------------------------------------------------------------------ the program
-CPP = r"""
+PIN_CPP = r"""
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/algorithm/crba.hpp>
@@ -189,13 +198,7 @@ CPP = r"""
 #include <vector>
 #include <algorithm>
 
-typedef long long int casadi_int;
-typedef int (*sg_eval)(const double**, double**, casadi_int*, double*, int);
-typedef int (*sg_work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
-extern "C" {
-DECLARATIONS
-}
-
+API
 using namespace pinocchio;
 using Eigen::VectorXd;
 using Eigen::MatrixXd;
@@ -390,6 +393,46 @@ static int run(Arm& A, const std::vector<Sg*>& F, int rounds, double tol) {
   return 0;
 }
 
+int bench_arm(const char* name, int n, int nq, int npi, int nth, const char* dir,
+              const SgSpec* specs, int rounds, double tol) {
+  Arm A; A.name = name; A.n = n; A.nq = nq; A.npi = npi; A.nth = nth;
+  std::string base = std::string(dir) + "/" + name;
+  A.model = read_model((base + "_model.txt").c_str());
+  Data data(A.model); A.data = &data;
+  A.st = read_doubles((base + "_states.txt").c_str());
+  A.pi = read_doubles((base + "_pi.txt").c_str());
+  A.theta = read_doubles((base + "_theta.txt").c_str());
+  A.pistd = read_doubles((base + "_pistd.txt").c_str());
+  std::vector<Sg*> F;
+  for (int k = 0; k < 8; k++)
+    F.push_back(new Sg(specs[k].f, specs[k].w,
+                       std::vector<int>(specs[k].sz_out, specs[k].sz_out + specs[k].n_out)));
+  int rc = run(A, F, rounds, tol);
+  for (Sg* f : F) delete f;
+  return rc;
+}
+"""
+
+# what both translation units share: the generated functions' C signatures and the one
+# entry point of the Pinocchio side
+API = r"""
+typedef long long int casadi_int;
+typedef int (*sg_eval)(const double**, double**, casadi_int*, double*, int);
+typedef int (*sg_work)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
+struct SgSpec { sg_eval f; sg_work w; int n_out; int sz_out[3]; };
+int bench_arm(const char* name, int n, int nq, int npi, int nth, const char* dir,
+              const SgSpec* specs, int rounds, double tol);
+"""
+
+# the program: the arms' generated functions (declared; their objects are linked) handed
+# to the Pinocchio side, arm by arm -- compiles in a second
+MAIN_CPP = r"""
+#include <cstdlib>
+API
+extern "C" {
+DECLARATIONS
+}
+
 int main(int argc, char** argv) {
   int rounds = std::atoi(argv[1]); double tol = std::atof(argv[2]);
   const char* dir = argv[3];
@@ -401,17 +444,10 @@ ARMS
 
 ARM = r"""
   {
-    Arm A; A.name = "{name}"; A.n = {n}; A.nq = {nq}; A.npi = {npi}; A.nth = {nth};
-    A.model = read_model((std::string(dir) + "/{name}_model.txt").c_str());
-    Data data(A.model); A.data = &data;
-    A.st = read_doubles((std::string(dir) + "/{name}_states.txt").c_str());
-    A.pi = read_doubles((std::string(dir) + "/{name}_pi.txt").c_str());
-    A.theta = read_doubles((std::string(dir) + "/{name}_theta.txt").c_str());
-    A.pistd = read_doubles((std::string(dir) + "/{name}_pistd.txt").c_str());
-    std::vector<Sg*> F;
+    const SgSpec specs[8] = {
 {sgs}
-    rc |= run(A, F, rounds, tol);
-    for (Sg* f : F) delete f;
+    };
+    rc |= bench_arm("{name}", {n}, {nq}, {npi}, {nth}, dir, specs, rounds, tol);
   }
 """
 
@@ -495,28 +531,67 @@ def prepare(name, work, iiwa):
             "urdf": str(urdf)}, None
 
 
-def build_program(arms, work, prefix):
+def pinocchio_cache(given=None) -> Path:
+    """Where the compiled Pinocchio side is kept between runs: ``given``,
+    ``$SERVOGEN_BENCH_CACHE`` or ``bench-native`` in the user's cache folder."""
+    import platformdirs
+
+    return Path(given or os.environ.get("SERVOGEN_BENCH_CACHE")
+                or Path(platformdirs.user_cache_dir("servogen", appauthor=False)) / "bench-native")
+
+
+def pinocchio_object(prefix: Path, cache: Path) -> tuple[Path, list, float]:
+    """The Pinocchio side (``PIN_CPP``: its algorithms instantiated ``-O3 -DNDEBUG``, the
+    agreement checks and the timing loop) compiled once into an object kept in ``cache``
+    under the hash of its source, command, compiler and Pinocchio version: it takes many
+    minutes to compile and does not depend on the arms. Returns the object, the command
+    and the compile time (0 when it was cached)."""
+    import pinocchio
+
+    src = PIN_CPP.replace("API", API)
+    cmd = ["g++", "-O3", "-DNDEBUG", "-std=c++17", "-w", *PINOCCHIO_DEFINES, f"-I{prefix / 'include'}",
+           f"-I{eigen_include(prefix)}", "-c"]
+    gxx = subprocess.run(["g++", "--version"], capture_output=True, text=True).stdout.split("\n")[0]
+    key = hashlib.sha256(json.dumps([src, cmd, gxx, pinocchio.__version__]).encode()).hexdigest()[:16]
+    obj = cache / f"bench_pinocchio-{key}.o"
+    if obj.is_file():
+        return obj, cmd, 0.0
+    cache.mkdir(parents=True, exist_ok=True)
+    cpp = cache / f"bench_pinocchio-{key}.cpp"
+    cpp.write_text(src)
+    tmp = cache / f".bench_pinocchio-{key}-{os.getpid()}.o"
+    log(f"  compiling the Pinocchio side once (many minutes) into {obj}")
+    t0 = time.perf_counter()
+    subprocess.run([*cmd, "-o", str(tmp), str(cpp)], check=True)
+    os.replace(tmp, obj)
+    return obj, cmd, time.perf_counter() - t0
+
+
+def build_program(arms, work, prefix, pin_obj):
+    """The program: ``MAIN_CPP`` with the arms' functions, linked with the generated C's
+    objects and the Pinocchio side ``pin_obj``."""
     decl, blocks = [], []
     for a in arms:
         sgs = []
         for f in FUNCTIONS:
             s = a["functions"][f]
             decl.append(sg_declarations(s["symbol"]))
-            sgs.append(f"    F.push_back(new Sg({s['symbol']}, {s['symbol']}_work, "
-                       f"{{{', '.join(map(str, s['sz_out']))}}}));")
+            sz = list(s["sz_out"]) + [0] * (3 - len(s["sz_out"]))
+            sgs.append(f"      {{{s['symbol']}, {s['symbol']}_work, {len(s['sz_out'])}, "
+                       f"{{{', '.join(map(str, sz))}}}}},")
         blocks.append(ARM.replace("{name}", a["name"]).replace("{n}", str(a["n"]))
                       .replace("{nq}", str(a["nq"])).replace("{npi}", str(a["npi"]))
                       .replace("{nth}", str(a["nth"])).replace("{sgs}", "\n".join(sgs)))
-    src = CPP.replace("DECLARATIONS", "\n".join(decl)).replace("ARMS", "".join(blocks))
+    src = (MAIN_CPP.replace("API", API).replace("DECLARATIONS", "\n".join(decl))
+           .replace("ARMS", "".join(blocks)))
     cpp = work / "bench_native.cpp"
     cpp.write_text(src)
     exe = work / "bench_native"
-    cmd = ["g++", "-O3", "-DNDEBUG", "-std=c++17", "-w", *PINOCCHIO_DEFINES, f"-I{prefix / 'include'}",
-           f"-I{eigen_include(prefix)}", "-o", str(exe), str(cpp), *[str(o) for a in arms for o in a["objs"]],
+    cmd = ["g++", "-O3", "-DNDEBUG", "-std=c++17", "-w", "-o", str(exe), str(cpp), str(pin_obj),
+           *[str(o) for a in arms for o in a["objs"]],
            f"-L{prefix / 'lib'}", "-lpinocchio_default", f"-Wl,-rpath,{prefix / 'lib'}", "-lm"]
-    t0 = time.perf_counter()
     subprocess.run(cmd, check=True)
-    return exe, cmd, time.perf_counter() - t0
+    return exe
 
 
 def summarise(rows):
@@ -535,7 +610,9 @@ def summarise(rows):
 def markdown(res):
     L = [f"CPU: {res['cpu']} ({os.cpu_count()} cores); load average {res['load'][0]:.2f} at the "
          f"start, {res['load'][1]:.2f} at the end. Pinocchio {res['pinocchio']}; one program, "
-         f"`g++ -O3 -DNDEBUG` (built in {res['compile_s']:.0f} s), servogen's C `gcc -O3`; "
+         "its Pinocchio side `g++ -O3 -DNDEBUG` ("
+         + (f"compiled in {res['compile_s']:.0f} s" if res["compile_s"] else "compiled once, cached")
+         + "), servogen's C `gcc -O3`; "
          f"{N_STATES} random states, {res['rounds']} interleaved rounds; ns per call, fastest "
          "decile (p10) and median over the rounds; agreement: largest difference relative to "
          "1 + max |Pinocchio| over the states (friction zero).", ""]
@@ -565,10 +642,14 @@ def main(argv=None):
     ap.add_argument("--robots", nargs="*", default=list(ROBOTS), choices=list(ROBOTS))
     ap.add_argument("--rounds", type=int, default=31)
     ap.add_argument("--iiwa-urdf", default=None)
+    ap.add_argument("--cache", default=None,
+                    help="folder of the compiled Pinocchio side (default $SERVOGEN_BENCH_CACHE "
+                         "or the user cache's servogen/bench-native)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     import pinocchio
 
+    cache = pinocchio_cache(a.cache)
     load0 = os.getloadavg()[0]
     notes, arms = [], []
     with tempfile.TemporaryDirectory(prefix="bench-native-") as tmp:
@@ -585,19 +666,24 @@ def main(argv=None):
             log(f"  {name}: generated in {arm['generate_s']:.1f} s")
             arms.append(arm)
         prefix = pinocchio_prefix()
-        exe, cmd, compile_s = build_program(arms, work, prefix)
-        log(f"  program built in {compile_s:.0f} s")
+        pin_obj, cmd, compile_s = pinocchio_object(prefix, cache)
+        log(f"  Pinocchio side: {pin_obj}" + (f" (compiled in {compile_s:.0f} s)" if compile_s else " (cached)"))
+        exe = build_program(arms, work, prefix, pin_obj)
         proc = subprocess.run([str(exe), str(a.rounds), "1e-9", str(work)], capture_output=True,
                               text=True)
         lines = [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
         if proc.returncode != 0:
+            for x in lines:
+                if "agreement" in x:
+                    log(f"  {x['robot']} agreement: {x['agreement']}")
             log(proc.stderr)
             raise SystemExit(f"bench_native: the program failed ({proc.returncode}): {proc.stderr.strip()}")
     timed = [x for x in lines if "function" in x]
     res = {"cpu": lscpu_model(), "load": (load0, os.getloadavg()[0]), "rounds": a.rounds,
            "pinocchio": pinocchio.__version__, "compile_s": compile_s, "notes": notes,
            "command": " ".join(Path(c).name if c.startswith("/") else c for c in cmd),
-           "arms": [{k: (str(v) if isinstance(v, Path) else v) for k, v in arm.items()} for arm in arms],
+           "arms": [{k: (str(v) if isinstance(v, Path) else [str(o) for o in v] if k == "objs" else v)
+                     for k, v in arm.items()} for arm in arms],
            "agreement": [x for x in lines if "agreement" in x], "rows": timed,
            "summary": summarise(timed)}
     print(markdown(res))
