@@ -9,14 +9,16 @@ same ``ca.cse`` and shared-reciprocal pass as the generated functions; the table
 
 - inverse dynamics ``(d tau/d q, d tau/d q')``: ``ca.jacobian`` (forward mode) and
   reverse mode (``ca.jtimes(..., True)`` with identity seeds) of the ``inverse_dynamics``
-  graph in ``pi``, and forward mode of ``inverse_dynamics_theta`` at
-  ``theta = base_parameters(pi)`` (what servogen generates);
+  graph in ``pi``, forward mode of ``inverse_dynamics_theta`` at ``theta =
+  base_parameters(pi)``, and the derivative recursion (Carpentier and Mansard's algorithm
+  as a program, :mod:`servogen.derive.rnea_derivatives`) in ``theta = beta(pi)`` (what
+  servogen generates);
 - forward dynamics ``(d q''/d q, d q''/d q', d q''/d tau)``: ``ca.jacobian`` of the
   ``forward_dynamics`` graph (AD through the LDLᵀ solve), against ``-H^-1 d ID/d x``
-  reusing the LDLᵀ factor of ``H(pi)`` with ``H^-1`` assembled symmetric and multiplied,
-  or with the factor's substitutions applied column by column to ``-d ID/d x``, and the
-  first in the base parameters at ``theta = base_parameters(pi)`` (what servogen
-  generates, :mod:`servogen.codegen.derivatives`).
+  with forward-mode ``d ID/d x``, reusing the LDLᵀ factor of ``H(pi)`` with ``H^-1``
+  assembled symmetric and multiplied, or with the factor's substitutions applied column
+  by column to ``-d ID/d x``, and the derivative recursion's ``d ID/d x``, ``H`` and bias
+  in ``theta = beta(pi)`` (what servogen generates, :mod:`servogen.codegen.derivatives`).
 
 Prints a Markdown table; counts, not tests.
 """
@@ -48,6 +50,7 @@ def counts(funcs, n):
     from servogen.codegen.linalg import ldl_factor, ldl_substitute
 
     ID, FD, M = funcs["inverse_dynamics"], funcs["forward_dynamics"], funcs["inertia"]
+    IDth, beta = funcs["inverse_dynamics_theta"], funcs["base_parameters"]
     q, qd, qdd, tau = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd", "tau"))
     pi = ca.SX.sym("pi", ID.size1_in(3))
     t = ID(q, qd, qdd, pi)
@@ -60,24 +63,32 @@ def counts(funcs, n):
     def put(key, f):
         rows[key] = (int(f.n_instructions()), int(f.n_nodes()))
 
+    def forward_mode(x):                     # d ID/d q, d ID/d q' at q'' = x
+        tx = ID(q, qd, x, pi)
+        return ca.jacobian(tx, q), ca.jacobian(tx, qd)
+
     for key, name in (("inverse_dynamics", "inverse_dynamics"), ("forward_dynamics", "forward_dynamics"),
                       ("inertia", "inertia")):
         put(key, funcs[name])
     put("ID: forward mode (ca.jacobian)", finished("d", [q, qd, qdd, pi], [ca.jacobian(t, q), ca.jacobian(t, qd)]))
     put("ID: reverse mode", finished("d", [q, qd, qdd, pi], [ca.jtimes(t, q, eye, True).T,
                                                              ca.jtimes(t, qd, eye, True).T]))
+    tth = IDth(q, qd, qdd, beta(pi))
+    put("ID: forward mode in theta = beta(pi)", finished("d", [q, qd, qdd, pi],
+                                                         [ca.jacobian(tth, q), ca.jacobian(tth, qd)]))
+    put("ID: derivative recursion in theta = beta(pi) (generated)", funcs["inverse_dynamics_derivatives"])
     put("FD: AD of the FD graph", finished("d", [q, qd, tau, pi],
                                           [ca.jacobian(a, q), ca.jacobian(a, qd), ca.jacobian(a, tau)]))
-    put("FD: -H^-1 dID, symmetric H^-1", finished(
-        "d", [q, qd, tau, pi], list(forward_dynamics_derivatives(t, H, bias, q, qd, qdd, tau))))
+    put("FD: -H^-1 dID (forward mode), symmetric H^-1", finished(
+        "d", [q, qd, tau, pi], list(forward_dynamics_derivatives(H, bias, tau, forward_mode))))
     L, dinv = ldl_factor(H)
     acc = ldl_substitute(L, dinv, tau - bias)
-    dq, dqd = ca.substitute([ca.jacobian(t, q), ca.jacobian(t, qd)], [qdd], [acc])
+    dq, dqd = forward_mode(acc)
     X = ldl_substitute(L, dinv, ca.horzcat(-dq, -dqd, eye))
-    put("FD: -H^-1 dID, substitutions per column", finished(
+    put("FD: -H^-1 dID (forward mode), substitutions per column", finished(
         "d", [q, qd, tau, pi], [X[:, :n], X[:, n:2 * n], X[:, 2 * n:]]))
-    put("ID: forward mode in theta = beta(pi) (generated)", funcs["inverse_dynamics_derivatives"])
-    put("FD: -H^-1 dID in theta = beta(pi) (generated)", funcs["forward_dynamics_derivatives"])
+    put("FD: -H^-1 dID, the derivative recursion in theta = beta(pi) (generated)",
+        funcs["forward_dynamics_derivatives"])
     Hi = ldl_inverse(L, dinv)
     put("H^-1 alone (symmetric, from the factor)", finished("d", [q, pi], [Hi]))
     put("base_parameters (the map beta)", funcs["base_parameters"])

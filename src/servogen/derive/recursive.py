@@ -45,6 +45,8 @@ import sympy as sp
 from servogen.derive.base_parameters import BaseParameters, base_from_samples
 from servogen.derive.parameters import SPATIAL_STD
 from servogen.derive.program import Program, exact_evaluator, float_evaluator
+from servogen.derive.rnea_derivatives import rnea_derivatives
+from servogen.derive.spatial import cross, dot, matTvec, matvec
 from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
 from servogen.robots.chain import Chain, chain_from_description
 
@@ -88,22 +90,6 @@ def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
         R = R * Ro
         exact = exact and e
     return R, p, exact
-
-
-def cross(a, b) -> list:
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def dot(a, b):
-    return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
-
-
-def matvec(R, v) -> list:
-    return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
-
-
-def matTvec(R, v) -> list:
-    return [sum((R[k, r] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
 
 
 # ---- symbols ------------------------------------------------------------------------------
@@ -362,15 +348,42 @@ class ChainPrograms:
             cols[name] = col
         return cols
 
-    def _shift(self, M, h, I, rotate, p):
+    def conjugate_joint(self, i: int, I: sp.Matrix) -> sp.Matrix:
+        """``E_i I E_i^T`` of a symmetric ``I`` (body ``i``'s rotation, its joint's motion
+        and fixed rotation). About ``z``, the joint's part by the double angle
+        (``cos 2q = c^2 - s^2``, ``sin 2q = 2 s c``, once per joint): ``I'_xx + I'_yy =
+        I_xx + I_yy``, ``I'_xx - I'_yy = (I_xx - I_yy) cos 2q - 2 I_xy sin 2q``, ``I'_xy =
+        (I_xx - I_yy)/2 sin 2q + I_xy cos 2q`` — 18 operations instead of 33."""
+        P, L = self.P, self.links[i]
+        if L.revolute and L.axis == [0, 0, 1]:
+            c, s = L.cth, L.sth
+            c2, s2 = P.let(c * c - s * s), P.let(2 * s * c)
+            t, u = P.let(I[0, 0] + I[1, 1]), P.let((I[0, 0] - I[1, 1]) / 2)
+            xx = P.let(t / 2 + u * c2 - I[0, 1] * s2)
+            xy, yy = P.let(u * s2 + I[0, 1] * c2), P.let(t - xx)
+            xz, yz = P.let(c * I[0, 2] - s * I[1, 2]), P.let(s * I[0, 2] + c * I[1, 2])
+            J = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, I[2, 2]]])
+        elif L.revolute:
+            R = self._Rm(L)
+            J = R * I * R.T
+        else:
+            J = I
+        J = L.R_o * J * L.R_o.T
+        return sp.Matrix(3, 3, lambda r, k: P.let(J[max(r, k), min(r, k)]))
+
+    def _shift(self, M, h, I, rotate, p, conjugate=None):
         """Body parameters (mass, first moment and inertia about its frame origin) in a
         frame where the body frame sits at ``rotate`` (``v -> R v``) and position ``p``:
-        ``h' = R h + M p``, ``I' = R I R^T + M(|p|^2 E - p p^T) + 2(p.Rh)E - p Rh^T - Rh p^T``."""
+        ``h' = R h + M p``, ``I' = R I R^T + M(|p|^2 E - p p^T) + 2(p.Rh)E - p Rh^T - Rh p^T``
+        (``conjugate``: ``I -> R I R^T`` when there is a cheaper one than two rotations)."""
         P = self.P
         Rh = rotate(h)
-        A = [rotate([I[0, k], I[1, k], I[2, k]]) for k in range(3)]        # columns of R I
-        B = [rotate([A[0][r], A[1][r], A[2][r]]) for r in range(3)]        # R (R I)^T = R I R^T
-        RI = sp.Matrix(3, 3, lambda r, k: B[k][r])
+        if conjugate is not None:
+            RI = conjugate(I)
+        else:
+            A = [rotate([I[0, k], I[1, k], I[2, k]]) for k in range(3)]        # columns of R I
+            B = [rotate([A[0][r], A[1][r], A[2][r]]) for r in range(3)]        # R (R I)^T = R I R^T
+            RI = sp.Matrix(3, 3, lambda r, k: B[max(r, k)][min(r, k)])   # symmetric: the lower triangle
         if all(x == 0 for x in p):
             return M, Rh, RI
         E3 = sp.eye(3)
@@ -390,7 +403,8 @@ class ChainPrograms:
                 M, MS, I = self._shift(M, MS, I, lambda v, R=L.R_F: P.vec(matvec(R, v)), list(L.p_F))
             if i + 1 < n:
                 Mc, hc, Ic = comp[i + 1]
-                Mc, hc, Ic = self._shift(Mc, hc, Ic, lambda v, j=i + 1: self.rot(j, v), self.P_of(i + 1))
+                Mc, hc, Ic = self._shift(Mc, hc, Ic, lambda v, j=i + 1: self.rot(j, v), self.P_of(i + 1),
+                                         lambda I, j=i + 1: self.conjugate_joint(j, I))
                 M, MS, I = P.let(M + Mc), P.vec([x + y for x, y in zip(MS, hc)]), I + Ic
                 I = sp.Matrix(3, 3, lambda r, k, I=I: P.let(I[r, k]))
             comp[i] = (M, MS, I)
@@ -442,6 +456,7 @@ class RecursiveModel:
     base: BaseParameters
     exact: bool
     timings: dict = field(default_factory=dict)
+    derivatives: object = None   # DerivativePrograms in the base parameters (rnea_derivatives.py)
 
     @property
     def n(self) -> int:
@@ -514,6 +529,18 @@ def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERAN
     base = base_from_samples(rows(n_samples), rows(3), sym.std_names, sym.std, exact=exact)
     t["base_parameters"] = time.perf_counter() - t0
     Y = sp.Matrix(n, len(base.pivots), lambda k, j: cols[sym.std_names[base.pivots[j]]][k])
+    t0 = time.perf_counter()
+    deriv = rnea_derivatives(lambda: ChainPrograms(chain, sym), theta_standard(sym, base))
+    t["derivatives"] = time.perf_counter() - t0
     if verbose:
         print(f"derived {chain.name} (recursive): {len(cp.P)} steps, " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-    return RecursiveModel(robot, chain, sym, cp.P, tau, tau_pi, H, Y, x, base, exact, t)
+    return RecursiveModel(robot, chain, sym, cp.P, tau, tau_pi, H, Y, x, base, exact, t, deriv)
+
+
+def theta_standard(sym: ChainSymbols, base: BaseParameters) -> dict:
+    """{standard name: value} of the base-parameter form: each base parameter's own
+    standard symbol (it stands for ``theta_j``), the other standard parameters zero."""
+    std = {nm: sp.Integer(0) for nm in sym.std_names}
+    for k in base.pivots:
+        std[sym.std_names[k]] = sym.std[k]
+    return std

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from servogen.codegen.derivatives import derivative_exprs
+from servogen.codegen.derivatives import at_base_parameters, forward_dynamics_derivatives
 from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
@@ -170,6 +170,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
     }
+    if model.derivatives is not None:
+        exprs.update(_derivative_exprs(model.derivatives, q, qd, tau, theta, {**trig, **std_th}, sym))
     if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
     def finish(name, i, o, names_in, names_out):
@@ -181,12 +183,41 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
 
     funcs = {}
-    H_theta = finish("inertia_theta", [q, theta], [H_th], ["q", "theta"], ["H"])
+    theta_forms = {}
     for s in signatures_for(model):
-        # the derivatives (issue 25) from the finished functions above them (codegen/derivatives.py)
-        i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
-        funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
+        if s.name in exprs:
+            funcs[s.name] = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs),
+                                                                   list(s.outputs))
+            continue
+        # a derivative's pi form (issue 25): its finished theta form at theta = beta(pi)
+        th = SIGNATURE[s.name + "_theta"]
+        theta_forms[th.name] = f = finish(th.name, *exprs[th.name], list(th.inputs), list(th.outputs))
+        funcs[s.name] = finish(s.name, *at_base_parameters(f, funcs["base_parameters"]), list(s.inputs),
+                               list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
+
+
+def _derivative_exprs(d, q, qd, tau, theta, env, sym) -> dict:
+    """The ``_theta`` forms of the derivatives (issue 25) from the derivative recursion
+    ``d`` (:class:`~servogen.derive.rnea_derivatives.DerivativePrograms`, in the base
+    parameters), converted step by step; the forward dynamics' from its ``H``, bias and
+    the inverse-dynamics derivatives at ``q'' = FD`` (:mod:`servogen.codegen.derivatives`)."""
+    n = q.numel()
+    env = {**env, **symbol_inputs(sym.qd, qd)}
+
+    def mat(outs):
+        return ca.reshape(ca.vertcat(*outs), n, n).T
+
+    def at(qdd):
+        outs = program_to_sx(d.program, [*d.dtau_dq, *d.dtau_dqd], {**env, **symbol_inputs(sym.qdd, qdd)})
+        return mat(outs[:n * n]), mat(outs[n * n:])
+
+    outs = program_to_sx(d.program, [*d.H, *d.bias], env)
+    H, bias = mat(outs[:n * n]), ca.vertcat(*outs[n * n:])
+    qdd = ca.SX.sym("qdd", n)
+    return {"inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(at(qdd))),
+            "forward_dynamics_derivatives_theta": ([q, qd, tau, theta],
+                                                   list(forward_dynamics_derivatives(H, bias, tau, at)))}
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):

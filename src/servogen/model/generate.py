@@ -37,7 +37,7 @@ from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
-GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 10  # bump when the generated output changes for the same input
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
 

@@ -1,0 +1,95 @@
+"""Vectors and spatial vectors as lists of SymPy expressions, for the recursive programs.
+
+Three-vectors are lists of three expressions (``cross``, ``dot``, ``matvec``,
+``matTvec``); :class:`Spatial` adds the spatial algebra of the derivative recursion
+(:mod:`servogen.derive.rnea_derivatives`) on a :class:`~servogen.derive.program.Program`:
+motions ``(v, w)`` (the linear velocity of the point at the frame's origin, the angular
+velocity) and forces ``(f, n)`` (the force, the moment about that origin), each result
+one program step per entry.
+
+SymPy only; knows nothing of CasADi.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from servogen.derive.program import Program
+
+Z = sp.Integer(0)
+
+
+def cross(a, b) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def dot(a, b):
+    return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
+
+
+def matvec(R, v) -> list:
+    return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
+
+
+def matTvec(R, v) -> list:
+    return [sum((R[k, r] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
+
+
+class Spatial:
+    """Spatial algebra on a program: motions and forces as ``(linear, angular)`` pairs of
+    three expressions, each result one step per entry."""
+
+    def __init__(self, P: Program):
+        self.P = P
+
+    def vec(self, x) -> list:
+        return self.P.vec(x)
+
+    def add(self, a, b):
+        return (self.vec([x + y for x, y in zip(a[0], b[0])]), self.vec([x + y for x, y in zip(a[1], b[1])]))
+
+    def sub(self, a, b):
+        return (self.vec([x - y for x, y in zip(a[0], b[0])]), self.vec([x - y for x, y in zip(a[1], b[1])]))
+
+    def scale(self, a, s):
+        return (self.vec([x * s for x in a[0]]), self.vec([x * s for x in a[1]]))
+
+    def cross_motion(self, m1, m2):
+        """``m1 x m2`` of two motions."""
+        (v1, w1), (v2, w2) = m1, m2
+        return (self.vec([x + y for x, y in zip(cross(w1, v2), cross(v1, w2))]), self.vec(cross(w1, w2)))
+
+    def cross_force(self, m, f):
+        """``m x* f``, a motion acting on a force."""
+        (v, w), (fl, n) = m, f
+        return (self.vec(cross(w, fl)), self.vec([x + y for x, y in zip(cross(w, n), cross(v, fl))]))
+
+    def inertia_times(self, Y, m):
+        """``Y m`` of a spatial inertia ``Y = (M, h, I)`` (mass, first moment, rotational
+        inertia about the origin): ``(M v + w x h, h x v + I w)``."""
+        (M, h, I), (v, w) = Y, m
+        return (self.vec([M * v[r] + x for r, x in enumerate(cross(w, h))]),
+                self.vec([x + y for x, y in zip(cross(h, v), matvec(I, w))]))
+
+    def dot(self, m, f):
+        return self.P.let(dot(m[0], f[0]) + dot(m[1], f[1]))
+
+    def rate_of_inertia(self, Y, m):
+        """``m x* Y - Y m x``: the rate of ``Y`` carried by the motion ``m``, the spatial
+        inertia of mass rate 0, first moment rate ``M v + w x h`` and rotational inertia
+        rate ``[w] I - I [w] + 2 (h . v) E - v h^T - h v^T``."""
+        (M, h, I), (v, w) = Y, m
+        hd = self.vec([M * v[r] + x for r, x in enumerate(cross(w, h))])
+        W = sp.Matrix([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) * I
+        hv = self.P.let(dot(h, v))
+        E = sp.eye(3)
+        Id = sp.Matrix(3, 3, lambda r, k: W[r, k] + W[k, r] + 2 * hv * E[r, k] - v[r] * h[k] - h[r] * v[k])
+        Id = sp.Matrix(3, 3, lambda r, k: Id[max(r, k), min(r, k)])
+        return Z, hd, sp.Matrix(3, 3, lambda r, k: self.P.let(Id[r, k]))
+
+    def add_inertia(self, Y1, Y2):
+        if Y1 is None:
+            return Y2
+        (M1, h1, I1), (M2, h2, I2) = Y1, Y2
+        I = sp.Matrix(3, 3, lambda r, k: self.P.let(I1[max(r, k), min(r, k)] + I2[max(r, k), min(r, k)]))
+        return self.P.let(M1 + M2), self.vec([x + y for x, y in zip(h1, h2)]), I
