@@ -63,9 +63,8 @@ def counts(funcs, n):
     def put(key, f):
         rows[key] = (int(f.n_instructions()), int(f.n_nodes()))
 
-    def forward_mode(x):                     # d ID/d q, d ID/d q' at q'' = x
-        tx = ID(q, qd, x, pi)
-        return ca.jacobian(tx, q), ca.jacobian(tx, qd)
+    def forward_mode(x):                     # d ID/d q, d ID/d q' at q'' = x (partials, then x)
+        return tuple(ca.substitute([ca.jacobian(t, q), ca.jacobian(t, qd)], [qdd], [x]))
 
     for key, name in (("inverse_dynamics", "inverse_dynamics"), ("forward_dynamics", "forward_dynamics"),
                       ("inertia", "inertia")):
