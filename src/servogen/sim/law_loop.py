@@ -29,6 +29,7 @@ import numpy as np
 from servogen.layout import Layout
 from servogen.sim.loop import diverged_image
 from servogen.sim.result import Result, settle_time
+from servogen.util.process_caches import process_cache
 
 FLAGS = ("-O3",)
 
@@ -89,7 +90,8 @@ def _key(law, model, plant, reference, n_x):
                    "source": source_hash()})
 
 
-_GRAPHS = {}  # (law, robot, reference kind, structure of the parameters) -> step graph
+# (law, robot, reference kind, structure of the parameters) -> step graph
+_GRAPHS = process_cache("sim.law_loop.graphs")
 
 
 def _structure(value):
