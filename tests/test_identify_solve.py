@@ -92,9 +92,34 @@ def test_pseudo_inertia_sees_the_puma_preset_violation():
     assert np.linalg.eigvalsh(Sigma_c)[0] == pytest.approx((0.0125 + 0.066 - 0.086) / 2, rel=1e-9)
 
 
+@pytest.fixture(scope="module")
+def ur5(tmp_path_factory):
+    """The UR5 generated from example-robot-data's URDF (base_link to ee_link)."""
+    from test_urdf import UR5, _erd
+
+    from servogen.model.generate import generate
+    from servogen.robots.urdf import load_urdf
+
+    chain = load_urdf(_erd(UR5), base="base_link", tip="ee_link", name="ur5")
+    out = tmp_path_factory.mktemp("identify_ur5") / "ur5"
+    generate(chain, out)
+    return servogen.load(out)
+
+
 @pytest.mark.parametrize("name", ["a465_planar", "slider2", "puma560"])
 def test_noise_free_ols_and_sdp_recover_every_base_parameter(name, slider):
-    m = _models(slider)[name]
+    _check_noise_free_recovery(_models(slider)[name])
+
+
+@pytest.mark.slow  # generating the UR5 takes 5-12 s
+def test_noise_free_ols_and_sdp_recover_every_base_parameter_of_a_urdf_arm(ur5):
+    """The same on an arm read from a URDF (a chain: joint frames from <origin>, inertials
+    rotated into the link frames): every base parameter within 1e-6 relative."""
+    assert ur5.manifest["description"].get("chain") is not None and ur5.n == 6
+    _check_noise_free_recovery(ur5)
+
+
+def _check_noise_free_recovery(m):
     reg, pi, x_true, _ = _problem(m, seed=11)
     s = ols(reg)
     assert _max_rel(s.x, x_true) < 1e-9
