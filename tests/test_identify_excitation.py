@@ -51,7 +51,9 @@ def test_fourier_file_round_trip(tmp_path):
 def test_excitation_meets_its_limits_on_a_fine_grid():
     m = servogen.load("pelican")
     lim = resolve_limits(m, q_min="-1.5,-2", q_max="1,2.5", qd_max="1.5", qdd_max="6,8", tau_max="9,0.4")
-    exc = design_excitation(m, duration=8.0, harmonics=4, limits=lim, starts=3)
+    # four starts: from the first three IPOPT ends "Infeasible_Problem_Detected" (the torque
+    # limit of joint 2 is below its largest holding torque, 0.46 N m)
+    exc = design_excitation(m, duration=8.0, harmonics=4, limits=lim, starts=4)
     ref = exc.reference
     t = np.linspace(0.0, ref.duration, 40001)                # 20x the check grid
     q, qd, qdd = ref(t)
