@@ -1,4 +1,6 @@
-"""Desired image trajectories (the paper's section 4): ``y_d, y_d', y_d''`` at each sample.
+"""Desired image trajectories (the paper's section 4): ``y_d, y_d', y_d''`` at each sample;
+and the joint references of the joint-space laws (:class:`JointSines`, and
+:class:`FourierSeries` with its pure function :func:`fourier_series`, NumPy or CasADi).
 
 Every trajectory has the same contract:
 
@@ -268,6 +270,152 @@ class JointSines(Trajectory):
     def initial(self, t0=0.0):
         q0, A, f = self._arrays()
         return q0 + A * np.sin(2 * math.pi * f * t0)
+
+
+def fourier_basis(t, base_frequency, K, lib=np):
+    """The linear maps of a finite Fourier series: ``q = q0 + Pq [a, b]^T`` per joint.
+
+    Parameters
+    ----------
+    t : float or array_like, shape (N,); or a CasADi scalar (``lib=casadi``)
+        Times, s.
+    base_frequency : float (or a CasADi scalar)
+        ``f`` in Hz (``w = 2 pi f``).
+    K : int
+        Number of harmonics.
+    lib : module
+        ``numpy`` (default) or ``casadi``.
+
+    Returns
+    -------
+    Pq, Pv, Pa
+        Each ``(N, 2K)`` (one row for CasADi): ``q_j(t) = q0_j + Pq @ [a_j, b_j]``,
+        ``q'_j = Pv @ [a_j, b_j]``, ``q''_j = Pa @ [a_j, b_j]``.
+    """
+    if lib is np:
+        tt, k = np.asarray(t, float).reshape(-1, 1), np.arange(1, K + 1)[None, :]
+        cat = np.hstack
+    else:
+        tt, k = t, ca.DM(np.arange(1, K + 1)).T
+        cat = lambda parts: ca.horzcat(*parts)  # noqa: E731
+    wk = 2.0 * math.pi * base_frequency * k
+    s, c = lib.sin(tt * wk), lib.cos(tt * wk)
+    return cat([s / wk, -c / wk]), cat([c, s]), cat([-s * wk, c * wk])
+
+
+def fourier_series(t, base_frequency, q0, a, b, lib=np):
+    """Positions, velocities and accelerations of a finite Fourier series per joint
+    (Swevers, Ganseman, Tukel, De Schutter and Van Brussel 1997), ``w = 2 pi f``::
+
+        q_j(t)   = q0_j + sum_k ( a_jk/(w k) sin(w k t) - b_jk/(w k) cos(w k t) )
+        q'_j(t)  =        sum_k ( a_jk cos(w k t) + b_jk sin(w k t) )
+        q''_j(t) =        sum_k ( -a_jk w k sin(w k t) + b_jk w k cos(w k t) )
+
+    periodic with period ``1/f``, mean ``q0`` over a period; at rest at ``t = 0`` when
+    ``sum_k a_jk = 0`` and ``sum_k k b_jk = 0``.
+
+    Parameters
+    ----------
+    t : float or array_like, shape (N,); or a CasADi scalar (``lib=casadi``)
+    base_frequency : float (or a CasADi scalar), Hz
+    q0 : array_like, shape (n,) (CasADi: a column)
+    a, b : array_like, shape (n, K) (CasADi: matrices)
+        Coefficients of ``cos`` and ``sin`` in ``q'`` (velocity amplitudes).
+    lib : module
+        ``numpy`` (default) or ``casadi`` (the same expression as a graph).
+
+    Returns
+    -------
+    q, qd, qdd
+        NumPy: shape ``(n,)`` for a scalar ``t``, else ``(N, n)``. CasADi: columns ``(n, 1)``.
+    """
+    if lib is not np:
+        ab = ca.horzcat(a, b)                           # (n, 2K)
+        Pq, Pv, Pa = fourier_basis(t, base_frequency, a.shape[1], lib)
+        return q0 + ca.mtimes(ab, Pq.T), ca.mtimes(ab, Pv.T), ca.mtimes(ab, Pa.T)
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    q0 = np.asarray(q0, float).reshape(1, -1)
+    ab = np.hstack([a, b]).T                            # (2K, n)
+    Pq, Pv, Pa = fourier_basis(t, base_frequency, a.shape[1])
+    q, qd, qdd = q0 + Pq @ ab, Pv @ ab, Pa @ ab
+    if np.ndim(t) == 0:
+        return q[0], qd[0], qdd[0]
+    return q, qd, qdd
+
+
+def fourier_coefficients(base_frequency, q0, a, b):
+    """``(f, q0, a, b)`` as a float and arrays ``(n,)``, ``(n, K)``, ``(n, K)``, checked:
+    a ``ValueError`` naming the value otherwise."""
+    for name, x in (("a", a), ("b", b)):
+        if isinstance(x, (list, tuple)) and len({len(r) if isinstance(r, (list, tuple)) else -1
+                                                 for r in x}) > 1:
+            lengths = [len(r) if isinstance(r, (list, tuple)) else 1 for r in x]
+            raise ValueError(f"{name} has rows of {lengths} values: give one row of K coefficients "
+                             "per joint, every row the same length")
+    try:
+        f = float(base_frequency)
+        q0 = np.asarray(q0, float).reshape(-1)
+        a, b = (np.atleast_2d(np.asarray(x, float)) for x in (a, b))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"base_frequency, q0, a and b must be numbers and lists of numbers ({e})") from None
+    if not (math.isfinite(f) and f > 0):
+        raise ValueError(f"base_frequency = {f!r} must be a positive number (Hz)")
+    if a.ndim != 2 or a.shape != b.shape or a.shape[0] != q0.size or a.shape[1] < 1:
+        raise ValueError(f"a {a.shape}, b {b.shape} and q0 ({q0.size},) must be (n, K), (n, K) "
+                         "and (n,) with K >= 1")
+    if not (np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(q0).all()):
+        raise ValueError("a, b and q0 must be finite numbers")
+    return f, q0, a, b
+
+
+@dataclass
+class FourierSeries(Trajectory):
+    """A joint reference that is a finite Fourier series per joint
+    (:func:`fourier_series`; the excitation trajectories of ``servogen excite``).
+
+    Parameters
+    ----------
+    base_frequency : float, Hz
+    q0 : sequence, one offset per joint (rad or m)
+    a, b : n rows of K coefficients (rad/s or m/s)
+
+    ``evaluate(t, out)`` writes ``[q_d, q_d', q_d'']`` into the ``(3, n)`` array ``out``;
+    the joint-space laws take the same values from their ``prm``
+    (:func:`servogen.control.laws.joint.joint_reference`, with ``lib=casadi``).
+    """
+
+    base_frequency: float
+    q0: object
+    a: object
+    b: object
+    space = "joint"
+
+    def __post_init__(self):
+        try:
+            self.base_frequency, self.q0, self.a, self.b = fourier_coefficients(
+                self.base_frequency, self.q0, self.a, self.b)
+        except ValueError as e:
+            raise ScenarioError(f"fourier reference: {e}") from None
+
+    @property
+    def n(self) -> int:
+        return int(self.q0.size)
+
+    @property
+    def harmonics(self) -> int:
+        return int(self.a.shape[1])
+
+    def horizon(self):
+        """One period, ``1 / base_frequency``."""
+        return 1.0 / self.base_frequency
+
+    def evaluate(self, t, out):
+        out[0], out[1], out[2] = fourier_series(float(t), self.base_frequency, self.q0, self.a, self.b)
+        return out
+
+    def initial(self, t0=0.0):
+        return fourier_series(float(t0), self.base_frequency, self.q0, self.a, self.b)[0]
 
 
 def make_trajectory(spec):

@@ -26,8 +26,11 @@ The trajectory file (TOML)::
     robot = "puma560"
     ...
 
-:func:`fourier_reference` is a pure NumPy function of ``t`` and the coefficients; this
-module imports nothing else of servogen but its error class.
+:func:`fourier_reference` is a pure NumPy function of ``t`` and the coefficients: the
+series of the joint-space laws' ``[reference] kind = "fourier"``
+(:func:`servogen.control.trajectories.fourier_series`, written once there, with its
+:func:`~servogen.control.trajectories.fourier_basis`); this module adds the trajectory
+file and its checks.
 """
 
 from __future__ import annotations
@@ -39,63 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.control.trajectories import fourier_basis, fourier_coefficients
+from servogen.control.trajectories import fourier_series as fourier_reference
 from servogen.errors import IdentificationError
 
+__all__ = ["KIND", "FourierReference", "fourier_basis", "fourier_reference", "read_reference",
+           "reference_from_dict"]
+
 KIND = "fourier"
-
-
-def fourier_reference(t, base_frequency, q0, a, b):
-    """Positions, velocities and accelerations of a finite Fourier series.
-
-    Parameters
-    ----------
-    t : float or array_like, shape (N,)
-        Times, s.
-    base_frequency : float
-        ``f`` in Hz (``w = 2 pi f``).
-    q0 : array_like, shape (n,)
-        Offsets (the mean position over one period).
-    a, b : array_like, shape (n, K)
-        Coefficients of ``cos`` and ``sin`` in ``q'`` (velocity amplitudes).
-
-    Returns
-    -------
-    q, qd, qdd : ndarray
-        Shape ``(n,)`` for a scalar ``t``, else ``(N, n)``.
-    """
-    t_arr = np.asarray(t, float)
-    scalar = t_arr.ndim == 0
-    tt = t_arr.reshape(-1)
-    a = np.atleast_2d(np.asarray(a, float))
-    b = np.atleast_2d(np.asarray(b, float))
-    q0 = np.asarray(q0, float).reshape(-1)
-    K = a.shape[1]
-    w = 2.0 * math.pi * float(base_frequency)
-    wk = w * np.arange(1, K + 1)                      # (K,)
-    phase = tt[:, None] * wk[None, :]                 # (N, K)
-    s, c = np.sin(phase), np.cos(phase)
-    q = q0[None, :] + (s / wk) @ a.T - (c / wk) @ b.T
-    qd = c @ a.T + s @ b.T
-    qdd = -(s * wk) @ a.T + (c * wk) @ b.T
-    if scalar:
-        return q[0], qd[0], qdd[0]
-    return q, qd, qdd
-
-
-def fourier_basis(t, base_frequency, K):
-    """The linear maps of :func:`fourier_reference`: ``q = q0 + Pq [a; b]`` per joint.
-
-    Returns ``(Pq, Pv, Pa)``, each of shape ``(N, 2K)``: ``q_j(t) = q0_j + Pq @ [a_j, b_j]``,
-    ``q'_j = Pv @ [a_j, b_j]``, ``q''_j = Pa @ [a_j, b_j]``.
-    """
-    tt = np.asarray(t, float).reshape(-1)
-    wk = 2.0 * math.pi * float(base_frequency) * np.arange(1, K + 1)
-    phase = tt[:, None] * wk[None, :]
-    s, c = np.sin(phase), np.cos(phase)
-    Pq = np.hstack([s / wk, -c / wk])
-    Pv = np.hstack([c, s])
-    Pa = np.hstack([-s * wk, c * wk])
-    return Pq, Pv, Pa
 
 
 @dataclass(frozen=True)
@@ -109,19 +63,13 @@ class FourierReference:
     duration: float
 
     def __post_init__(self):
-        q0 = np.asarray(self.q0, float).reshape(-1)
-        a, b = (np.atleast_2d(np.asarray(x, float)) for x in (self.a, self.b))
-        f, dur = float(self.base_frequency), float(self.duration)
-        if not (math.isfinite(f) and f > 0):
-            raise IdentificationError(f"fourier reference: base_frequency = {f!r} must be a positive number (Hz)")
+        try:
+            f, q0, a, b = fourier_coefficients(self.base_frequency, self.q0, self.a, self.b)
+            dur = float(self.duration)
+        except (TypeError, ValueError) as e:
+            raise IdentificationError(f"fourier reference: {e}") from None
         if not (math.isfinite(dur) and dur > 0):
             raise IdentificationError(f"fourier reference: duration = {dur!r} must be a positive number (s)")
-        if a.shape != b.shape or a.shape[0] != q0.size or a.shape[1] < 1:
-            raise IdentificationError(
-                f"fourier reference: a {a.shape}, b {b.shape} and q0 ({q0.size},) must be "
-                "(n, K), (n, K) and (n,) with K >= 1")
-        if not (np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(q0).all()):
-            raise IdentificationError("fourier reference: a, b and q0 must be finite numbers")
         object.__setattr__(self, "q0", q0)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)

@@ -74,13 +74,13 @@ def period_function(law, step, model, plant_step, n_x):
                        ["xc", "xp", "t", "noise", "prm", "pp"], ["xc_next", "xp_next", "rec"])
 
 
-def _key(law, model, plant, reference, n_x):
+def _key(law, model, plant, reference, n_x, n_prm):
     from servogen.control.parametric import digest, model_hash, source_hash
 
     return digest({"law": law.name, "law_module": law.build.__module__,
                    "law_source": source_hash((law.build.__module__,)),
                    "model": model_hash(model), "reference": type(reference).__name__,
-                   "n_x": int(n_x), "T": repr(float(plant.T)), "substeps": int(plant.substeps),
+                   "n_x": int(n_x), "n_prm": int(n_prm), "T": repr(float(plant.T)), "substeps": int(plant.substeps),
                    "v_s": repr(float(plant.v_s)), "flags": list(FLAGS), "casadi": ca.__version__,
                    "source": source_hash()})
 
@@ -141,7 +141,7 @@ def compiled_period(run, build_dir=None):
         return CompiledLoop(lib, name, 6, 3)
 
     folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
-    return cached_library(_key(run.law, run.model, run.plant, run.reference, run.n_x), build,
+    return cached_library(_key(run.law, run.model, run.plant, run.reference, run.n_x, run.prm.size), build,
                           folder, name, load, flags=FLAGS, extra_c=lambda f: driver_c(f, name))
 
 
@@ -225,7 +225,7 @@ def compiled_step(run, build_dir=None):
 
     key = digest({"law": run.law.name, "law_source": source_hash((run.law.build.__module__,)),
                   "model": model_hash(run.model), "reference": type(run.reference).__name__,
-                  "casadi": ca.__version__, "source": source_hash()})
+                  "n_prm": int(run.prm.size), "casadi": ca.__version__, "source": source_hash()})
     folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
     return cached_function(key, lambda: run.step, folder,
                            name=f"step_{run.law.name.replace('-', '_')}_{run.model.name}")

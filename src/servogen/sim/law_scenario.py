@@ -24,6 +24,10 @@ parameter model (validated by it), its ``[reference]`` the reference the law fol
     pi_scale = 1.0
     torque_limits = [...]      # N m per joint (default: none)
 
+A joint law's ``[reference]`` may instead be ``kind = "fourier"``: a trajectory file of
+``servogen excite`` (``file = "traj.toml"``, relative to the scenario) or the same
+coefficients inline (:class:`~servogen.control.trajectories.FourierSeries`).
+
 The paper's two laws keep their own scenario format (:mod:`servogen.sim.scenarios`).
 """
 
@@ -34,7 +38,7 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from servogen.errors import ScenarioError
 from servogen.util.validation import describe
@@ -47,14 +51,41 @@ PerJoint = Union[Finite, list[Finite]]
 
 
 class ReferenceModel(BaseModel):
-    """``[reference]``: a joint reference (``joint_sines``) or an image point (``point``)."""
+    """``[reference]``: a joint reference (``joint_sines``, ``fourier``) or an image point
+    (``point``). A ``fourier`` reference is a trajectory file of ``servogen excite``
+    (``file``, relative to the scenario) or its coefficients inline."""
 
     model_config = ConfigDict(extra="forbid")
-    kind: Literal["joint_sines", "point"] = "joint_sines"
+    kind: Literal["joint_sines", "fourier", "point"] = "joint_sines"
     offset: PerJoint = 0.0       # joint_sines: rad (m)
     amplitude: PerJoint = 0.2    # joint_sines: rad (m)
     frequency: PerJoint = 0.2    # joint_sines: Hz
     y_d: tuple[Finite, Finite] | None = None  # point: px (the law's target)
+    file: str | None = None      # fourier: a trajectory file (its [reference] table)
+    base_frequency: Positive | None = None    # fourier: Hz
+    duration: Positive | None = None          # fourier: the file's length (not used by the run)
+    q0: list[Finite] | None = None            # fourier: offsets, one per joint
+    a: list[list[Finite]] | None = None       # fourier: n rows of K coefficients
+    b: list[list[Finite]] | None = None
+
+    @model_validator(mode="after")
+    def _fourier(self):
+        given = [k for k in FOURIER_KEYS if getattr(self, k) is not None]
+        if self.kind != "fourier":
+            if given or self.file is not None:
+                raise ValueError(f"{(given or ['file'])[0]} is a key of kind = \"fourier\", not of "
+                                 f"kind = {self.kind!r}")
+        elif self.file is not None and given:
+            raise ValueError(f"give file or the coefficients, not both ({given[0]} with file)")
+        elif self.file is None:
+            missing = [k for k in FOURIER_KEYS[:4] if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"kind = \"fourier\" needs file = \"traj.toml\" (servogen excite) or "
+                                 f"base_frequency, q0, a and b; {missing[0]} is missing")
+        return self
+
+
+FOURIER_KEYS = ("base_frequency", "q0", "a", "b", "duration")
 
 
 class PlantModel(BaseModel):
@@ -123,13 +154,48 @@ class LawScenario:
         return LawScenario(copy.deepcopy(self.data), self.source)
 
 
-def _reference(ref, law):
-    from servogen.control.trajectories import JointSines
+def _fourier_file(ref, source):
+    """The ``[reference]`` of the trajectory file ``ref.file`` (relative to the scenario)."""
+    from servogen.util.toml_input import parse_toml
+
+    path = Path(ref.file)
+    if not path.is_absolute() and source != "<dict>":
+        path = Path(source).parent / path
+    if not path.is_file():
+        raise ScenarioError(f"{source}: [reference] file = {ref.file!r}: no such file ({path}); "
+                            "write one with `servogen excite ROBOT --out FILE`")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{source}: [reference] file {path} cannot be read as text: {e}") from None
+    table = parse_toml(text, str(path), ScenarioError).get("reference")
+    try:
+        got = ReferenceModel.model_validate(table if isinstance(table, dict) else {})
+    except ValidationError as e:
+        raise ScenarioError(describe(e, f"{path} [reference]")) from None
+    if got.kind != "fourier" or got.file is not None:
+        raise ScenarioError(f"{path}: [reference] must be a kind = \"fourier\" table with its "
+                            "coefficients (as servogen excite writes)")
+    return got
+
+
+def _reference(ref, law, source="<dict>", n=None):
+    from servogen.control.trajectories import FourierSeries, JointSines
 
     if law.reference_kind == "joint":
+        if ref.kind == "fourier":
+            c = _fourier_file(ref, source) if ref.file is not None else ref
+            try:
+                fs = FourierSeries(c.base_frequency, c.q0, c.a, c.b)
+            except ScenarioError as e:
+                raise ScenarioError(f"{source}: [reference] {e}") from None
+            if n is not None and fs.n != n:
+                raise ScenarioError(f"{source}: [reference] kind = \"fourier\" has {fs.n} joints "
+                                    f"(q0, a, b), the robot {n}")
+            return fs
         if ref.kind != "joint_sines":
             raise ScenarioError(f"law {law.name!r} follows a joint reference; [reference] kind "
-                                f"= {ref.kind!r}: use kind = \"joint_sines\"")
+                                f"= {ref.kind!r}: use kind = \"joint_sines\" or \"fourier\"")
         return JointSines(offset=ref.offset, amplitude=ref.amplitude, frequency=ref.frequency)
     if ref.kind != "point":
         raise ScenarioError(f"law {law.name!r} regulates to an image point; [reference] kind = "
@@ -156,7 +222,7 @@ def make_law_run(scenario, **overrides):
     law.check_robot(model)
     duration = float(overrides.get("duration") or m.duration)
     T = float(overrides.get("T") or m.T)
-    reference = _reference(m.reference, law)
+    reference = _reference(m.reference, law, sc.source, int(model.n))
     values = dict(m.params)
     if "T" in law.params.model_fields:
         values.setdefault("T", T)

@@ -3,8 +3,10 @@
 types of per-joint gains.
 
 The reference is :class:`~servogen.control.trajectories.JointSines`, whose offsets,
-amplitudes and frequencies are ``prm`` blocks (``qd0``, ``qd_amp``, ``qd_freq``): one
-compiled law serves every reference of that kind.
+amplitudes and frequencies are ``prm`` blocks (``qd0``, ``qd_amp``, ``qd_freq``), or
+:class:`~servogen.control.trajectories.FourierSeries`, whose base frequency, offsets and
+coefficients are (``qd_f``, ``qd_q0``, ``qd_a``, ``qd_b``): one compiled law serves every
+reference of that kind (and, for a Fourier series, that number of harmonics).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ import numpy as np
 from pydantic import Field
 
 from servogen.control.laws.base import RobotNeeds, per_joint
+from servogen.control.trajectories import FourierSeries, fourier_series
+from servogen.errors import ScenarioError
 from servogen.layout import Block, Layout
 
 PositiveGain = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -32,6 +36,16 @@ def gain_block(name, value, n, doc):
 
 def reference_blocks(reference, n):
     """The joint reference's parameters as ``prm`` blocks."""
+    if isinstance(reference, FourierSeries):
+        K = reference.harmonics
+        if reference.n != n:
+            raise ScenarioError(f"fourier reference: {reference.n} joints (q0, a, b), the robot has {n}")
+        return [Block("qd_f", (), "reference base frequency (Hz)", (reference.base_frequency,)),
+                Block("qd_q0", (n,), "reference offsets (rad or m)", tuple(reference.q0.tolist())),
+                Block("qd_a", (n, K), "reference cosine coefficients of q_d' (rad/s or m/s)",
+                      tuple(np.ravel(reference.a, order="F").tolist())),
+                Block("qd_b", (n, K), "reference sine coefficients of q_d' (rad/s or m/s)",
+                      tuple(np.ravel(reference.b, order="F").tolist()))]
     return [Block("qd0", (n,), "reference offsets q_d0 (rad or m)", per_joint(reference.offset, n, "offset")),
             Block("qd_amp", (n,), "reference amplitudes (rad or m)",
                   per_joint(reference.amplitude, n, "amplitude")),
@@ -77,7 +91,10 @@ def split_measurement(m, n):
 
 def joint_reference(t, P):
     """``q_d, q_d', q_d''`` at ``t`` from the ``prm`` blocks of :func:`reference_blocks`:
-    ``q_d = q_d0 + A sin(2 pi f t)``."""
+    ``q_d = q_d0 + A sin(2 pi f t)``, or the Fourier series
+    (:func:`~servogen.control.trajectories.fourier_series`)."""
+    if "qd_a" in P:
+        return fourier_series(t, P["qd_f"], P["qd_q0"], P["qd_a"], P["qd_b"], lib=ca)
     w = 2 * ca.pi * P["qd_freq"]
     s, c = ca.sin(w * t), ca.cos(w * t)
     return P["qd0"] + P["qd_amp"] * s, P["qd_amp"] * w * c, -P["qd_amp"] * w * w * s
