@@ -161,3 +161,20 @@ def test_fourier_is_refused_by_an_image_law():
     with pytest.raises(ScenarioError, match="image point"):
         make_law_run(LawScenario(data))
 
+
+def test_slotine_li_starts_from_given_parameters():
+    """``theta_hat0`` (e.g. identified parameters) is the adaptive law's first estimate, in
+    its state and its ``prm``; a wrong count is one line naming the base parameters."""
+    from servogen.errors import GainsError
+
+    data = {"robot": ROBOT, "law": "slotine-li", "duration": 0.01,
+            "reference": {"kind": "joint_sines", "offset": [0.1, 0.2]}}
+    run0 = make_law_run(LawScenario(data))
+    th = np.asarray(run0.model.theta_nominal) * 0.9 + 0.01
+    run = make_law_run(LawScenario(dict(data, params={"theta_hat0": th.tolist()})))
+    np.testing.assert_array_equal(run.initial()[0], th)
+    lay = get_law("slotine-li").param_layout(run.model, run.params, run.reference)
+    np.testing.assert_array_equal(lay.unpack(run.prm)["theta_hat0"], th)
+    np.testing.assert_allclose(run0.initial()[0], 0.5 * np.asarray(run0.model.theta_nominal))
+    with pytest.raises(GainsError, match="theta_hat0 has 2 values; give one per base parameter"):
+        make_law_run(LawScenario(dict(data, params={"theta_hat0": [1.0, 2.0]})))

@@ -18,7 +18,7 @@ the torque held over the sample.
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Annotated, Union
 
 import casadi as ca
 import numpy as np
@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
+from servogen.errors import GainsError
 from servogen.layout import Block, Layout
 
 _UNBOUNDED = 1e300  # finite, so it prints as a C literal
@@ -60,14 +61,28 @@ class Params(BaseModel):
     K_D: joint.Gain = 50.0      # N m s/rad
     Gamma: joint.Gain = 1.0     # adaptation gain, one per base parameter (or one for all)
     theta_hat0_factor: float = Field(default=0.5, allow_inf_nan=False)
+    theta_hat0: list[Annotated[float, Field(allow_inf_nan=False)]] | None = None  # theta_hat(0),
+    # one per base parameter (e.g. identified ones); given, theta_hat0_factor is not used
     T: float = Field(default=1e-3, gt=0, allow_inf_nan=False)
     theta_L: Union[float, list[float], None] = None  # lower bounds of theta_hat (None: none)
     theta_U: Union[float, list[float], None] = None  # upper bounds
 
 
+def theta_hat_start(model, params):
+    """``theta_hat(0)``: ``params.theta_hat0`` if given, else ``theta_hat0_factor *
+    theta_nominal``."""
+    p = int(model.n_theta)
+    if params.theta_hat0 is None:
+        return params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
+    if len(params.theta_hat0) != p:
+        raise GainsError(f"theta_hat0 has {len(params.theta_hat0)} values; give one per base "
+                         f"parameter of {model.name} ({p}: {', '.join(model.theta_names)})")
+    return np.asarray(params.theta_hat0, float)
+
+
 def param_layout(model, params, reference):
     n, p = int(model.n), int(model.n_theta)
-    th0 = params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
+    th0 = theta_hat_start(model, params)
     L = -_UNBOUNDED if params.theta_L is None else params.theta_L
     U = _UNBOUNDED if params.theta_U is None else params.theta_U
     return Layout((Block("T", (), "sample time (s)", (params.T,)),
@@ -103,7 +118,7 @@ def build(model, params, reference):
 
 
 def init_state(model, params, reference, t0, m0):
-    return params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
+    return theta_hat_start(model, params)
 
 
 LAW = Law(
