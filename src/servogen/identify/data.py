@@ -18,7 +18,10 @@ Missing rates are estimated: when ``qd`` or ``qdd`` is not given, ``q`` (and a g
 second-order-sections form of ``filtfilt``; cut-off ``cutoff`` Hz, default
 :data:`DEFAULT_CUTOFF`), the rates are central differences of the filtered signals
 (``numpy.gradient``, second order), and ``ceil(fs / (2 cutoff))`` samples are dropped
-at each end (the filter's edge transient). The torques are kept as measured; the
+at each end (the filter's edge transient). The filter extends the signal at each end by
+its odd reflection over ``3 fs / cutoff`` samples (three cut-off periods; scipy's
+default pad of 15 samples left an edge transient of 8e-4 rad in ``q`` and 0.03 rad/s in
+``q'`` on a 5 s closed-loop record filtered at 3.2 Hz, 20 times the interior error). The torques are kept as measured; the
 regression then applies the same filter to them and to every regressor column
 (*parallel filtering*, :func:`servogen.identify.regressor.build_regression`), which
 removes the noise above the cut-off without biasing the fit. The default 2 Hz suits the
@@ -40,6 +43,8 @@ from servogen.errors import IdentificationError
 DEFAULT_CUTOFF = 2.0   # Hz
 FILTER_ORDER = 4
 UNIFORM_RTOL = 1e-3    # sample-time deviation allowed for filtering, relative to the median
+EDGE_PERIODS = 0.5     # samples dropped at each end after filtering: this many cut-off periods
+PAD_PERIODS = 3.0      # the filter's odd extension at each end: this many cut-off periods
 
 
 @dataclass
@@ -229,13 +234,21 @@ def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarra
 
 # ---- filtering and differentiation --------------------------------------------------------------
 
+def edge_samples(fs, cutoff) -> int:
+    """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``."""
+    return int(math.ceil(EDGE_PERIODS * fs / cutoff))
+
+
 def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
     """Butterworth low-pass of order ``order`` applied forward and backward (zero phase)
-    along the first axis of ``x``."""
+    along the first axis of ``x``, the signal extended at each end by its odd reflection
+    over ``PAD_PERIODS fs / cutoff`` samples (scipy's default, ``3 (2 sections + 1)``
+    samples, is far shorter than the filter's memory)."""
     from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff, btype="low", fs=fs, output="sos")
-    return sosfiltfilt(sos, x, axis=0)
+    pad = min(int(x.shape[0]) - 1, int(math.ceil(PAD_PERIODS * fs / cutoff)))
+    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=pad)
 
 
 def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointData:
@@ -264,7 +277,7 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     if not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * fs):
         raise IdentificationError(f"--cutoff {cutoff:g} Hz must be positive and below the Nyquist "
                                   f"frequency {0.5 * fs:g} Hz of the data")
-    trim = int(math.ceil(fs / (2.0 * cutoff)))
+    trim = edge_samples(fs, cutoff)
     pad = 3 * (2 * (order // 2 + order % 2) + 1)
     if t.size <= max(pad, 2 * trim + 3):
         raise IdentificationError(
