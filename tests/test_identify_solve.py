@@ -227,3 +227,31 @@ def test_solve_dispatch_gives_a_standard_realisation():
     L = standard_layout(m)
     s = solve(reg, "wls", L, phi_of_pi(L, m.pi_nominal))
     np.testing.assert_allclose(L.B[reg.keep] @ s.phi, s.x[: reg.n_base], rtol=0, atol=1e-10)
+
+
+def test_rotor_inertias_let_the_sdp_fit_a_geared_arm():
+    """``puma560_motors`` carries each motor's ``Jm G^2`` on its link about the joint axis,
+    an inertia no rigid body has: the plain SDP cannot fit its noise-free torques; with a
+    rotor inertia ``Ir_i >= 0`` per joint on top of consistent rigid links it recovers
+    every base parameter, and the rotor map reproduces the preset's construction."""
+    from servogen.identify.standard import rotor_map
+
+    m = servogen.load("puma560_motors")
+    L = standard_layout(m)
+    U = rotor_map(m, L)
+    bare = servogen.load("puma560")
+    Jm_G2 = np.array([200e-6] * 3 + [33e-6] * 3) * np.array([-62.61, 107.8, -53.71, 76.04, 71.92, 76.69]) ** 2
+    added = phi_of_pi(L, m.pi_nominal) - phi_of_pi(L, bare.pi_nominal)
+    np.testing.assert_allclose(added, U @ Jm_G2, rtol=0, atol=1e-3)      # the preset rounds to 1e-3
+    d = measure(m, random_reference(6, np.random.default_rng(2)), 100.0)
+    reg = build_regression(m, d["q"], d["qd"], d["qdd"], d["tau"], ("viscous",))
+    prior = phi_of_pi(L, m.pi_nominal)
+    plain = sdp(reg, L, prior)
+    rel = plain.residual_rms / np.sqrt((reg.tau ** 2).mean(axis=0))
+    assert rel.max() > 1e-3                                  # no rigid links fit it
+    t = sdp(reg, L, prior, rotor=U)
+    nz = np.abs(m.theta_nominal) > 1e-12
+    assert _max_rel(t.x[nz], m.theta_nominal[nz]) < REL
+    assert (t.rotor >= 0).all() and t.rotor.shape == (6,)
+    assert pseudo_inertia_eigenvalues(L, t.phi - U @ t.rotor).min() >= -1e-9
+    np.testing.assert_allclose(L.B[reg.keep] @ t.phi, t.x[: reg.n_base], rtol=0, atol=1e-12)

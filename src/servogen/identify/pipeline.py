@@ -25,6 +25,7 @@ from servogen.identify.standard import (
     description_with_pi,
     phi_of_pi,
     pi_of_phi,
+    rotor_map,
     standard_layout,
 )
 
@@ -83,6 +84,7 @@ class IdentificationResult:
             "noise_sigma": sol.sigma.tolist(), "weights": sol.weights.tolist(),
             "theta": dict(zip(m.theta_names, self.theta.tolist())),
             "fc": self.fc.tolist(), "offset": None if self.offset is None else self.offset.tolist(),
+            "rotor_inertia": None if sol.rotor is None else sol.rotor.tolist(),
             "consistency": self.consistency,
             "description": {"file": "identified.toml" if self.description else None,
                             "note": self.description_note},
@@ -108,8 +110,8 @@ def _v_s(v_s, data: JointData) -> float:
 
 
 def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=None, cutoff=None,
-             validate=None, prior_weight=0.0, mass_min=None, mass_max=None, configurations=10_000,
-             seed=0) -> IdentificationResult:
+             validate=None, prior_weight=0.0, mass_min=None, mass_max=None, rotor=False,
+             configurations=10_000, seed=0) -> IdentificationResult:
     """Identify ``model``'s parameters from recorded data.
 
     Parameters
@@ -128,6 +130,10 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         Held-out data: prediction error with the identified parameters.
     prior_weight, mass_min, mass_max :
         SDP options (:func:`servogen.identify.solve.sdp`).
+    rotor : bool
+        SDP: each link may carry a rotor inertia ``Ir_i >= 0`` about its joint's axis on
+        top of a consistent rigid body (:func:`~servogen.identify.standard.rotor_map`; a
+        geared arm's motors, as ``puma560_motors`` models them).
     configurations : int
         Random configurations of the mass-matrix check.
     """
@@ -139,7 +145,8 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     reg = build_regression(model, d.q, d.qd, d.qdd, d.tau, friction, vs, lowpass=d.lowpass())
     layout = standard_layout(model)
     phi0 = phi_of_pi(layout, model.pi_nominal)
-    opts = {"prior_weight": prior_weight, "mass_min": mass_min, "mass_max": mass_max} if method == "sdp" else {}
+    opts = {"prior_weight": prior_weight, "mass_min": mass_min, "mass_max": mass_max,
+            "rotor": rotor_map(model, layout) if rotor else None} if method == "sdp" else {}
     sol = solve(reg, method, layout, phi0, **opts)
     theta = reg.full_theta(sol.x)
     _, fc, off = reg.split(sol.x)
@@ -150,10 +157,12 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     prange = (d.q.min(axis=0), d.q.max(axis=0)) if "prismatic" in types else None
     cons = {"mass_matrix": mass_matrix_check(model, theta, count=configurations, prismatic_range=prange, seed=seed)}
     if sol.phi is not None:
-        pic = pseudo_inertia_check(layout, sol.phi, PSD_TOL)
+        rigid = sol.phi if sol.rotor is None else sol.phi - opts["rotor"] @ sol.rotor
+        pic = pseudo_inertia_check(layout, rigid, PSD_TOL)
         pic["of"] = ("the identified standard parameters" if method == "sdp" else
                      "the standard parameters nearest the CAD values that reproduce theta (OLS/WLS give "
-                     "base parameters only)")
+                     "base parameters only)") + ("" if sol.rotor is None else
+                                                 ", less the rotor inertias (the rigid links)")
         cons["pseudo_inertia"] = pic
 
     # the description
@@ -245,7 +254,9 @@ def format_summary(res: IdentificationResult) -> list[str]:
         bad = pic["non_psd_links"]
         lines.append("  pseudo-inertia: " + (f"not PSD for links {', '.join(map(str, bad))}" if bad else
                                              "PSD for every link") +
-                     ("" if res.method == "sdp" else " (of the realisation nearest the CAD values)"))
+                     ("" if res.method == "sdp" else " (of the realisation nearest the CAD values)") +
+                     ("" if sol.rotor is None else " (rigid links; rotor inertias " +
+                      ", ".join(f"{v:.4g}" for v in sol.rotor) + ")"))
     if res.validation is not None:
         lines.append("  validation residual rms per joint: " +
                      ", ".join(f"{v:.4g}" for v in res.validation["residual_rms"]))

@@ -77,6 +77,9 @@ class Solution:
     phi : ndarray or None
         Standard parameters (SDP: the solution; OLS/WLS: the realisation nearest the CAD
         values, :func:`realise_standard`).
+    rotor : ndarray or None
+        SDP with rotors: the rotor inertia ``Ir_i >= 0`` about each joint's axis included
+        in ``phi`` (``phi - U Ir`` is the rigid links', each consistent).
     solver : dict
         Status, time and objective of the solver.
     """
@@ -93,6 +96,7 @@ class Solution:
     cond_scaled: float
     phi: np.ndarray | None = None
     solver: dict = field(default_factory=dict)
+    rotor: np.ndarray | None = None
 
 
 # ---- checks ------------------------------------------------------------------------------------
@@ -260,7 +264,7 @@ def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
 
 
 def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weight=0.0,
-        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, tol=1e-8,
+        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, rotor=None, tol=1e-8,
         max_iter=500, verbose=False) -> Solution:
     """The physically consistent fit (see the module docstring).
 
@@ -280,18 +284,23 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
         curvature.
     mass_min, mass_max : array_like (n,), optional
         Bounds on the link masses.
+    rotor : array_like (n_phi, n), optional
+        The rotor map ``U`` (:func:`~servogen.identify.standard.rotor_map`): each link's
+        standard parameters are then a consistent rigid body's plus a rotor inertia
+        ``Ir_i >= 0`` about its joint's axis, ``phi = phi_rigid + U Ir`` (a geared arm's
+        reflected motor inertia, which no rigid body has).
     tol : float
         Clarabel's gap and feasibility tolerances.
     """
     from servogen.identify.threads import single_threaded_blas
 
     with single_threaded_blas():
-        return _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, tol,
-                    max_iter, verbose)
+        return _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, rotor,
+                    tol, max_iter, verbose)
 
 
-def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, tol, max_iter,
-         verbose) -> Solution:
+def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_max, rotor, tol,
+         max_iter, verbose) -> Solution:
     try:
         import cvxpy as cp
     except ImportError:
@@ -368,9 +377,15 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
     L = np.sqrt(iscale / mscale[0]) if mscale[0] > 0 else 1.0
     T = np.diag([1.0 / L] * (d - 1) + [1.0]) / np.sqrt(mscale[0])
     TT = np.kron(T, T)                          # vec(T J T) = (T kron T) vec(J), row-major vec
+    rigid, ir, U = phi, None, None
+    if rotor is not None:                       # phi = phi_rigid + U Ir, Ir >= 0
+        U = np.asarray(rotor, float)
+        ir = cp.Variable(U.shape[1])            # Ir / iscale
+        rigid = phi - (U * iscale) @ ir
+        cons.append(ir >= 0)
     for i in range(layout.n):
         Z = cp.Variable((d, d), PSD=True)
-        cons.append(cp.vec(Z, order="C") == (TT @ P[i] * S[None, :]) @ psi)
+        cons.append(cp.vec(Z, order="C") == (TT @ P[i]) @ rigid)
     cons.append(psi[layout.indices("FV")] >= 0)
     if fc is not None:
         cons.append(fc >= 0)
@@ -396,13 +411,15 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
         raise IdentificationError(
             f"the SDP solver (Clarabel) failed: status {status!r}; check the mass bounds (--mass-min/--mass-max) "
             "and the data")
-    phi_val = project_consistent(layout, S * np.asarray(psi.value).ravel())
+    ir_val = None if ir is None else iscale * np.maximum(np.asarray(ir.value).ravel(), 0.0)
+    rotor_phi = np.zeros(n_phi) if ir is None else U @ ir_val
+    phi_val = project_consistent(layout, S * np.asarray(psi.value).ravel() - rotor_phi) + rotor_phi
     fc_val = np.maximum(np.asarray(fc.value).ravel(), 0.0) if fc is not None else None
     off_val = np.asarray(off.value).ravel() if off is not None else None
     x = _assemble(Bk @ phi_val, fc_val, off_val)
     polished = False
     if prior_weight <= 0 and not deficient:
-        x, phi_val, polished = _polish(x, phi_val, G, h, layout, Bk, S, free, reg)
+        x, phi_val, polished = _polish(x, phi_val, G, h, layout, Bk, S, free, reg, rotor_phi)
     r = reg.tau - reg.predict(x)
     try:
         Ginv = np.linalg.inv(G)
@@ -411,7 +428,7 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
     sigma = noise_levels(r, reg.p) if base is None else base.sigma
     cond, conds = condition(G0)
     return Solution("sdp", reg.names, x, Ginv, np.sqrt(np.clip(np.diag(Ginv), 0, None)), weights, sigma,
-                    np.sqrt((r * r).mean(axis=0)), cond, conds, phi=phi_val,
+                    np.sqrt((r * r).mean(axis=0)), cond, conds, phi=phi_val, rotor=ir_val,
                     solver={"name": "cvxpy + Clarabel", "status": status, "time_s": time.perf_counter() - t0,
                             "objective": float(prob.value), "iterations": prob.solver_stats.num_iters,
                             "polished": polished, "deficient": deficient})
@@ -421,12 +438,13 @@ def _assemble(theta_free, fc, off):
     return np.concatenate([theta_free] + [v for v in (fc, off) if v is not None])
 
 
-def _polish(x, phi, G, h, layout, Bk, S, free, reg):
+def _polish(x, phi, G, h, layout, Bk, S, free, reg, rotor_phi):
     """If the unconstrained (weighted least-squares) optimum is physically consistent it
     is the exact solution: move the SDP's standard parameters by the smallest scaled
     correction that reproduces it (the null-space part unchanged) and keep the result if
-    it is consistent and fits at least as well. Removes the interior-point method's
-    tolerance-level error when the constraints are not active."""
+    it is consistent (its rigid part ``phi - rotor_phi``) and fits at least as well.
+    Removes the interior-point method's tolerance-level error when the constraints are
+    not active."""
     try:
         z, _, _ = _solve_normal(G, h)
     except IdentificationError:
@@ -436,7 +454,7 @@ def _polish(x, phi, G, h, layout, Bk, S, free, reg):
     d = np.linalg.lstsq(BS, z[:nb] - Bk @ phi, rcond=None)[0]
     cand = phi.copy()
     cand[free] += S[free] * d
-    cand = project_consistent(layout, cand)
+    cand = project_consistent(layout, cand - rotor_phi) + rotor_phi
     _, fc, off = reg.split(z)
     xc = _assemble(Bk @ cand, None if fc is None else np.maximum(fc, 0.0), off)
 

@@ -248,6 +248,59 @@ def project_consistent(layout: StandardLayout, phi) -> np.ndarray:
     return out
 
 
+# ---- rotors ------------------------------------------------------------------------------------
+
+def _rpy_matrix(rpy) -> np.ndarray:
+    """URDF's ``Rz(yaw) Ry(pitch) Rx(roll)``."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp_, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp_, 0, sp], [0, 1, 0], [-sp, 0, cp_]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def joint_axes(model) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Each joint's axis in its link's inertial frame (the frame of ``pi``), shape ``(n, 3)``
+    (unit vectors), and the joint types: from the model's description, through its chain."""
+    from servogen.robots import from_dict
+    from servogen.robots.chain import Chain, chain_from_description
+
+    desc = from_dict(model.manifest["description"], origin=f"{getattr(model, 'path', model.name)}/manifest.json")
+    chain = desc if isinstance(desc, Chain) else chain_from_description(desc)
+    out = np.zeros((model.n, 3))
+    for i, j in enumerate(chain.joints):
+        R = np.eye(3)
+        for o in j.inertial.frame:
+            R = R @ _rpy_matrix(o.rpy)
+        a = R.T @ np.asarray(j.axis, float)
+        out[i] = a / np.linalg.norm(a)
+    return out, tuple(j.type for j in chain.joints)
+
+
+def rotor_map(model, layout: StandardLayout) -> np.ndarray:
+    """``U``, shape ``(n_phi, n)``: column ``i`` the standard parameters of a rotor of unit
+    inertia turning about revolute joint ``i``'s axis ``a`` with its link: ``I_O += a a^T``
+    (kinetic energy ``Ir (a . omega)^2 / 2``; how a description carries a motor's reflected
+    inertia ``Jm G^2``, e.g. ``puma560_motors``). Zero for a prismatic joint. No rigid
+    body has such an inertia (it breaks the triangle inequality); the SDP's
+    ``rotor=True`` allows ``Ir_i >= 0`` on top of each consistent link."""
+    U = np.zeros((layout.n_phi, model.n))
+    axes, types = joint_axes(model)
+    for i, typ in enumerate(types):
+        if typ != "revolute":
+            continue
+        a = axes[i]
+        if layout.planar:
+            U[layout.index("ZZ", i), i] = 1.0
+            continue
+        for (r, c), k in {(0, 0): "XX", (0, 1): "XY", (0, 2): "XZ", (1, 1): "YY", (1, 2): "YZ",
+                          (2, 2): "ZZ"}.items():
+            U[layout.index(k, i), i] = a[r] * a[c]
+    U[layout.fixed] = 0.0
+    return U
+
+
 # ---- the layout and B --------------------------------------------------------------------------
 
 def _fixed_mask(model, planar, kinds) -> np.ndarray:
