@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: help setup test test-fast lint demo generate notebooks bench clean
+.PHONY: help setup test test-fast lint demo identify-demo generate notebooks bench clean
 .DEFAULT_GOAL := help
 
 ## List the targets (this message).
@@ -37,6 +37,10 @@ demo: $(STAMP)
 	$(PY) -m servogen.cli demo --out results
 	$(PY) -m servogen.cli simulate paper-circle-rendered --video \
 		--no-progress --out results/paper-circle-mujoco-rendered
+
+## Identification end to end on the PUMA 560 (excite, MuJoCo runs, OLS/WLS/SDP, Slotine-Li from them) into results/identify-demo.
+identify-demo: $(STAMP)
+	$(PY) -m servogen.cli identify-demo --out results/identify-demo
 
 ## Rebuild every preset's generated model into generated/ (shipped as package data).
 generate: $(STAMP)

@@ -1,5 +1,5 @@
-"""``servogen excite`` and ``servogen identify``: the command-line front of
-:mod:`servogen.identify` (docs/identification.md).
+"""``servogen excite``, ``servogen identify`` and ``servogen identify-demo``: the
+command-line front of :mod:`servogen.identify` (docs/identification.md).
 
 Wired into servogen's CLI by :func:`add_parsers` (``add_excite_parser`` and
 ``add_identify_parser``); every error is a :class:`~servogen.errors.ServogenError`,
@@ -101,7 +101,7 @@ def _run_identify(args) -> int:
     res = identify(model, args.data, method=args.method, friction=args.friction, v_s=args.v_s,
                    cutoff=args.cutoff, validate=args.validate, prior_weight=args.prior_weight,
                    mass_min=_floats(args.mass_min, "--mass-min"), mass_max=_floats(args.mass_max, "--mass-max"),
-                   configurations=args.configurations)
+                   rotor=args.rotor_inertia, configurations=args.configurations)
     files = write_outputs(res, args.out, figures=not args.no_figures)
     for line in format_summary(res):
         print(line)
@@ -131,6 +131,9 @@ def add_identify_parser(sub):
                    help="SDP: weight of the CAD values (the model's description) as a prior (default 0)")
     i.add_argument("--mass-min", default=None, metavar="KG", help="SDP: lower mass bounds (one or per link)")
     i.add_argument("--mass-max", default=None, metavar="KG", help="SDP: upper mass bounds (one or per link)")
+    i.add_argument("--rotor-inertia", action="store_true",
+                   help="SDP: each link may also carry a rotor inertia >= 0 about its joint's axis (a geared "
+                        "motor's Jm G^2, which no rigid body has)")
     i.add_argument("--configurations", type=int, default=10_000,
                    help="random configurations of the mass-matrix check (default 10000)")
     i.add_argument("--no-figures", action="store_true", help="skip the report figures")
@@ -138,7 +141,34 @@ def add_identify_parser(sub):
     i.set_defaults(func=_identify)
 
 
+def _identify_demo(args) -> int:
+    from servogen.identify.demo import FULL, QUICK, format_summary, run_demo
+
+    t0 = time.perf_counter()
+    summary = run_demo(args.out, QUICK if args.quick else FULL, log=print)
+    print()
+    for line in format_summary(summary):
+        print(line)
+    print(f"\n{time.perf_counter() - t0:.1f} s; wrote {args.out}/ (summary.json, summary.md, timing.json, "
+          "tracking.png, the trajectories, records, scenarios and identified_<method>/)")
+    return 0
+
+
+def add_identify_demo_parser(sub):
+    """``servogen identify-demo --out DIR``."""
+    d = sub.add_parser("identify-demo", help="the end-to-end identification example on the PUMA 560",
+                       description="Design two excitations for the PUMA 560, run them on the MuJoCo plant "
+                                   "tracked by computed-torque, record q and tau with noise (0.001 rad, 1 %), "
+                                   "identify (OLS, WLS, SDP), validate on the held-out record and start "
+                                   "puma560-slotine-li from the identified parameters (docs/identification.md).")
+    d.add_argument("--out", required=True, help="output folder (everything is written there)")
+    d.add_argument("--quick", action="store_true",
+                   help="shorter trajectories and adaptive runs (5 s and 6 s; the tests' size)")
+    d.set_defaults(func=_identify_demo)
+
+
 def add_parsers(sub):
-    """Register ``excite`` and ``identify``."""
+    """Register ``excite``, ``identify`` and ``identify-demo``."""
     add_excite_parser(sub)
     add_identify_parser(sub)
+    add_identify_demo_parser(sub)

@@ -1,5 +1,6 @@
 """Synthetic measurements for tests, benchmarks and examples: the torques a robot needs
-to follow a reference, with optional sensor noise.
+to follow a reference, with optional sensor noise (:func:`sensor_noise`, also applied to
+closed-loop records by :mod:`servogen.identify.demo`).
 
 ``tau = inverse_dynamics_theta(q, q', q'', theta) + fc tanh(q'/v_s)`` along the
 reference (the plant's law, :mod:`servogen.sim.rk4_plant`), evaluated in one batched call;
@@ -51,9 +52,24 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
     fc = pi.reshape(model.n, per)[:, fields.index("fc")] if "fc" in fields else np.zeros(model.n)
     f = Batched(model, "inverse_dynamics_theta")
     tau = f(q, qd, qdd, np.broadcast_to(theta, (N, theta.size))) + fc * np.tanh(qd * (1.0 / v_s))
+    qn, taun, sigma_tau = sensor_noise(q, tau, noise_q, noise_tau, seed)
+    return {"t": t, "q": qn, "qd": qd, "qdd": qdd, "tau": taun, "tau_true": tau, "q_true": q,
+            "sigma_tau": sigma_tau}
+
+
+def sensor_noise(q, tau, noise_q=0.0, noise_tau=0.0, seed=0):
+    """``q`` and ``tau`` as sensors would record them: Gaussian noise of standard deviation
+    ``noise_q`` on ``q`` and ``noise_tau`` times each joint's RMS torque on ``tau`` (one
+    generator seeded ``seed``: ``q``'s noise drawn first).
+
+    Returns
+    -------
+    q_noisy, tau_noisy, sigma_tau
+        ``sigma_tau`` the torque noise's standard deviation per joint.
+    """
+    q, tau = np.asarray(q, float), np.asarray(tau, float)
     rng = np.random.default_rng(seed)
     sigma_tau = noise_tau * np.sqrt((tau * tau).mean(axis=0))
     qn = q + noise_q * rng.standard_normal(q.shape) if noise_q else q.copy()
     taun = tau + sigma_tau * rng.standard_normal(tau.shape) if noise_tau else tau.copy()
-    return {"t": t, "q": qn, "qd": qd, "qdd": qdd, "tau": taun, "tau_true": tau, "q_true": q,
-            "sigma_tau": sigma_tau}
+    return qn, taun, sigma_tau
