@@ -255,3 +255,34 @@ def test_rotor_inertias_let_the_sdp_fit_a_geared_arm():
     assert (t.rotor >= 0).all() and t.rotor.shape == (6,)
     assert pseudo_inertia_eigenvalues(L, t.phi - U @ t.rotor).min() >= -1e-9
     np.testing.assert_allclose(L.B[reg.keep] @ t.phi, t.x[: reg.n_base], rtol=0, atol=1e-12)
+
+
+def test_filtered_data_give_the_measurement_noise_and_honest_deviations():
+    """Rates estimated by the zero-phase filter and the fit filtered in parallel: the
+    residuals are coloured noise of ``rho sigma^2`` (the filter's ends, where it
+    multiplies the noise, dropped); the noise levels reported are the measurement noise
+    ``sigma`` and the standard deviations describe the estimates' spread over repeated
+    noise (without ``rho`` they were ``1/sqrt(rho)``, 14 times here, too small)."""
+    from servogen.identify.data import prepare, raw_signals
+    from servogen.identify.regressor import noise_gain
+
+    m = servogen.load("pelican")
+    rng = np.random.default_rng(7)
+    pi = random_consistent_pi(m, rng)
+    ref = random_reference(2, rng, f=0.2, duration=10.0)
+    d = measure(m, ref, 1000.0, pi)
+    sig = 0.01 * np.sqrt((d["tau"] ** 2).mean(axis=0))
+    z2, sigmas = [], []
+    for rep in range(12):
+        tau = d["tau"] + sig * rng.standard_normal(d["tau"].shape)
+        jd = prepare(raw_signals({"t": d["t"], "q": d["q"], "tau": tau}, 2), cutoff=3.0)
+        reg = build_regression(m, jd.q, jd.qd, jd.qdd, jd.tau, ("viscous", "coulomb"), lowpass=jd.lowpass())
+        if rep == 0:
+            assert reg.noise_gain == pytest.approx(noise_gain(jd.lowpass(), reg.N))
+            assert 1.7 < reg.noise_gain * 1000.0 / 3.0 < 1.9
+        w = wls(reg)
+        x_true = np.concatenate([m.base_parameters(pi)[reg.keep], pi.reshape(2, -1)[:, -1]])
+        z2.append(((w.x - x_true) / w.std) ** 2)
+        sigmas.append(w.sigma)
+    np.testing.assert_allclose(np.mean(sigmas, axis=0), sig, rtol=0.1)    # 1.03, 1.04 measured
+    assert 0.5 < np.mean(z2) < 1.6                                          # 0.90 measured

@@ -45,6 +45,7 @@ FILTER_ORDER = 4
 UNIFORM_RTOL = 1e-3    # sample-time deviation allowed for filtering, relative to the median
 EDGE_PERIODS = 0.5     # samples dropped at each end after filtering: this many cut-off periods
 PAD_PERIODS = 3.0      # the filter's odd extension at each end: this many cut-off periods
+PARALLEL_EDGE_PERIODS = 1.0   # rows dropped at each end of the filtered regression
 
 
 @dataclass
@@ -71,15 +72,36 @@ class JointData:
         return self.q.shape[1]
 
     def lowpass(self):
-        """The filter applied to the signals (``x -> filtered x`` along axis 0), or None."""
+        """The filter applied to the signals, for parallel filtering (a
+        :class:`ParallelFilter`), or None."""
         if not self.filter:
             return None
         fs, fc, order = self.filter["sample_rate_hz"], self.filter["cutoff_hz"], self.filter["order"]
-        return lambda x: zero_phase_lowpass(x, fs, fc, order)
+        return ParallelFilter(fs, fc, order)
 
     @property
     def sample_rate(self) -> float:
         return float(1.0 / np.median(np.diff(self.t))) if self.N > 1 else float("nan")
+
+
+@dataclass(frozen=True)
+class ParallelFilter:
+    """``x -> zero_phase_lowpass(x, fs, cutoff, order)`` along axis 0, and ``edge``: the rows
+    to drop at each end of the filtered regression (``ceil(PARALLEL_EDGE_PERIODS fs /
+    cutoff)``). Next to the ends the padded filter multiplies the noise: its variance
+    within 0.1 s of an end of a 3 Hz filter at 1 kHz is 54 times that in the interior,
+    doubling the residual's power over a 10 s record; one cut-off period in, it is 1.01."""
+
+    fs: float
+    cutoff: float
+    order: int = FILTER_ORDER
+
+    @property
+    def edge(self) -> int:
+        return int(math.ceil(PARALLEL_EDGE_PERIODS * self.fs / self.cutoff))
+
+    def __call__(self, x):
+        return zero_phase_lowpass(x, self.fs, self.cutoff, self.order)
 
 
 # ---- reading ---------------------------------------------------------------------------------

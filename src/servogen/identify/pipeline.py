@@ -202,7 +202,7 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         res.validation = {"source": dv.source, "samples": dv.N, "residual_rms": rms.tolist(),
                           "residual_rms_relative": (rms / np.maximum(ref, 1e-300)).tolist(),
                           "torque_rms": ref.tolist()}
-        res.validation_data = (dv.t, regv.tau, pred)
+        res.validation_data = (dv.t[regv.rows], regv.tau, pred)
     return res
 
 
@@ -230,8 +230,8 @@ def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path
         pred = res.regression.predict(sol.x)
         title = (f"{res.model.name}: {res.method.upper()} fit, cond {sol.cond:.3g}, "
                  f"{res.data.N} samples ({res.data.source})")
-        written.append(plot_fit(out / "report.png", res.data.t, res.regression.tau, pred, sol.names, sol.x,
-                                sol.std, title))
+        written.append(plot_fit(out / "report.png", res.data.t[res.regression.rows], res.regression.tau, pred,
+                                sol.names, sol.x, sol.std, title))
         if res.validation_data is not None:
             t, tau, p = res.validation_data
             title = f"{res.model.name}: validation of the {res.method.upper()} fit on {res.validation['source']}"

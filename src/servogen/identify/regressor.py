@@ -20,7 +20,7 @@ Friction columns per joint ``i`` (``--friction``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -161,6 +161,8 @@ class Regression:
     v_s: float
     theta_names: tuple[str, ...]
     coulomb: np.ndarray | None = None  # (N, n) tanh(q'/v_s)
+    noise_gain: float = 1.0            # white-noise power kept by the parallel filter (1: none)
+    rows: slice = field(default_factory=lambda: slice(None))  # the input samples kept (filter ends dropped)
 
     @property
     def N(self) -> int:
@@ -298,13 +300,20 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
         torques and to every column of ``W`` alike, so ``lowpass(tau) = lowpass(W) x``
         holds exactly for the true ``x`` whatever the filter does (at the edges, to the
         sign-like ``tanh(q'/v_s)``, near the cut-off); only the noise is filtered out.
+        The share of a white noise's power it keeps (:func:`noise_gain`) is recorded, for
+        the noise levels and covariances of the fit; its ``edge`` rows (an attribute,
+        :class:`servogen.identify.data.ParallelFilter`) are dropped at each end after
+        filtering, where the padded filter multiplies the noise (``rows`` the kept ones).
     """
     friction = parse_friction(friction)
     Y = stack_regressor(model, q, qd, qdd, batched)
     tau = np.asarray(tau, float)
+    N = Y.shape[0]
+    edge = int(getattr(lowpass, "edge", 0) or 0) if lowpass is not None else 0
+    rows = slice(edge, N - edge) if N > 4 * edge else slice(None)
     if lowpass is not None:
-        Y = np.ascontiguousarray(lowpass(Y))
-        tau = lowpass(tau)
+        Y = np.ascontiguousarray(lowpass(Y)[rows])
+        tau = lowpass(tau)[rows]
     fv = viscous_theta(model)
     fixed = np.array([] if "viscous" in friction else sorted(fv.values()), int)
     keep = np.array([k for k in range(model.n_theta) if k not in set(fixed.tolist())], int)
@@ -314,6 +323,19 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
             raise IdentificationError(f"v_s = {v_s!r}: the Coulomb smoothing velocity must be a positive number")
         coulomb = np.tanh(np.asarray(qd, float) * (1.0 / v_s))
         if lowpass is not None:
-            coulomb = lowpass(coulomb)
+            coulomb = lowpass(coulomb)[rows]
     return Regression(Y, tau, keep, fixed, friction, float(v_s),
-                      tuple(model.theta_names), coulomb)
+                      tuple(model.theta_names), coulomb,
+                      1.0 if lowpass is None else noise_gain(lowpass, N), rows)
+
+
+def noise_gain(lowpass, N) -> float:
+    """``rho = sum_k h_k^2``: the share of a white noise's power that the linear filter
+    ``lowpass`` keeps (its impulse response at the middle of ``N`` samples). A residual
+    filtered in parallel is coloured noise of variance ``rho sigma^2``; the fit's noise
+    level is ``sigma`` and its covariance ``sigma^2 (W_f^T W_f)^-1`` (the filtered columns
+    lie in the pass band, where the filter is the identity)."""
+    e = np.zeros(max(int(N), 1))
+    e[e.size // 2] = 1.0
+    h = np.asarray(lowpass(e), float)
+    return float(min(max(h @ h, 1e-12), 1.0))

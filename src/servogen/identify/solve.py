@@ -4,10 +4,16 @@ With the stacked regressor ``W`` (``N n`` rows, ``p`` columns: free base paramet
 then Coulomb and offset columns) and the measured torques ``tau``:
 
 - **OLS**: ``x = argmin |W x - tau|^2``; covariance ``sigma^2 (W^T W)^{-1}`` with
-  ``sigma^2 = |r|^2 / (N n - p)``.
+  ``sigma^2 = |r|^2 / (rho N n - p)``.
 - **WLS** (Gautier 1997): per-joint noise levels from the OLS residuals,
-  ``sigma_i^2 = |r_i|^2 / (N - p/n)``; rows of joint ``i`` weighted by ``1/sigma_i``;
+  ``sigma_i^2 = |r_i|^2 / (rho N - p/n)``; rows of joint ``i`` weighted by ``1/sigma_i``;
   covariance ``(W^T Sigma^{-1} W)^{-1}``.
+
+  ``rho`` is 1, or for data filtered in parallel the share of a white noise's power the
+  filter keeps (:func:`servogen.identify.regressor.noise_gain`, ``1.80 cutoff / fs``
+  for the order-4 zero-phase Butterworth): the filtered residuals are coloured, with
+  ``rho`` times the variance of the measurement noise ``sigma`` that the levels and
+  covariances are about (the filtered columns lie in the pass band).
 - **SDP** (Wensing, Kim, Slotine 2017): over the *standard* parameters ``phi`` of every
   link (:mod:`.standard`), ``x = [B phi, fc, offset]``, minimise the WLS-weighted residual
   subject to every link's pseudo-inertia ``J_i(phi) >= 0`` (PSD), ``fv >= 0``, ``fc >= 0``
@@ -188,11 +194,13 @@ def _least_squares(reg: Regression, weights=None):
     return x, r, G, 0.5 * (Ginv + Ginv.T)
 
 
-def noise_levels(r, p) -> np.ndarray:
-    """Per-joint noise ``sigma_i = sqrt(|r_i|^2 / (N - p/n))`` from residuals ``r`` (N, n),
-    floored at ``1e-12`` of the largest (noise-free data)."""
+def noise_levels(r, p, gain=1.0) -> np.ndarray:
+    """Per-joint noise ``sigma_i = sqrt(|r_i|^2 / (gain N - p/n))`` from residuals ``r``
+    (N, n) of a fit whose data were filtered with noise power gain ``gain``
+    (:func:`servogen.identify.regressor.noise_gain`; 1: not filtered), floored at
+    ``1e-12`` of the largest (noise-free data)."""
     N, n = r.shape
-    s = np.sqrt((r * r).sum(axis=0) / max(N - p / n, 1.0))
+    s = np.sqrt((r * r).sum(axis=0) / max(gain * N - p / n, 1.0))
     floor = max(1e-12 * s.max(), 1e-300)
     return np.maximum(s, floor)
 
@@ -203,12 +211,12 @@ def ols(reg: Regression) -> Solution:
     G = reg.gram()[0]
     check_problem(reg, G)
     x, r, G, Ginv = _least_squares(reg)
-    dof = max(reg.N * reg.n - reg.p, 1)
+    dof = max(reg.noise_gain * reg.N * reg.n - reg.p, 1.0)    # filtered: coloured residuals
     s2 = float((r * r).sum() / dof)
     cov = s2 * Ginv
     cond, conds = condition(G)
     return Solution("ols", reg.names, x, cov, np.sqrt(np.clip(np.diag(cov), 0, None)), np.ones(reg.n),
-                    noise_levels(r, reg.p), np.sqrt((r * r).mean(axis=0)), cond, conds,
+                    noise_levels(r, reg.p, reg.noise_gain), np.sqrt((r * r).mean(axis=0)), cond, conds,
                     solver={"name": "normal equations (Cholesky, 1 refinement)", "status": "optimal",
                             "time_s": time.perf_counter() - t0})
 
@@ -425,7 +433,7 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
         Ginv = np.linalg.inv(G)
     except np.linalg.LinAlgError:
         Ginv = np.linalg.pinv(G)
-    sigma = noise_levels(r, reg.p) if base is None else base.sigma
+    sigma = noise_levels(r, reg.p, reg.noise_gain) if base is None else base.sigma
     cond, conds = condition(G0)
     return Solution("sdp", reg.names, x, Ginv, np.sqrt(np.clip(np.diag(Ginv), 0, None)), weights, sigma,
                     np.sqrt((r * r).mean(axis=0)), cond, conds, phi=phi_val, rotor=ir_val,
