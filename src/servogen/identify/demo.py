@@ -256,12 +256,12 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
     log : callable or None
         Receives one line per step.
     """
-    import servogen
     from servogen.identify.data import load_data
     from servogen.identify.excitation import design_excitation, write_excitation
     from servogen.identify.pipeline import identify, write_outputs
     from servogen.identify.report import write_json
     from servogen.identify.threads import single_threaded_blas
+    from servogen.model.loader import load
 
     s = settings
     out = Path(out)
@@ -273,7 +273,7 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
 
     # 1. design
     t0 = time.perf_counter()
-    m_exc = servogen.load(EXCITE_ROBOT)
+    m_exc = load(EXCITE_ROBOT)
     excitations = {}
     for name, seed in zip(("excitation", "held_out"), s.excitation_seeds):
         exc = design_excitation(m_exc, duration=s.duration, harmonics=s.harmonics, starts=s.starts, seed=seed)
@@ -291,7 +291,7 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
 
     # 4-5. identify, validate, check
     t0 = time.perf_counter()
-    model = servogen.load(PLANT_ROBOT)
+    model = load(PLANT_ROBOT)
     theta_true = np.asarray(model.theta_nominal, float)   # the plant: pi_scale 1
     with single_threaded_blas():
         data = load_data(out / "excitation.csv", model.n, s.cutoff)
