@@ -121,7 +121,8 @@ class Excitation:
                 "logdet_information": self.logdet, "scaled_after_check": self.scaled,
                 "limits": self.limits.to_dict(),
                 "peak_fraction_of_limit": {k: list(map(float, v)) for k, v in self.peak.items()},
-                **{k: v for k, v in self.solver.items() if isinstance(v, (int, float, str))}}
+                **{k: v for k, v in self.solver.items()
+                   if isinstance(v, (int, float, str)) and k != "time_s"}}  # deterministic file
 
 
 def _coefficient_layout(n, K):
