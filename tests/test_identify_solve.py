@@ -92,9 +92,34 @@ def test_pseudo_inertia_sees_the_puma_preset_violation():
     assert np.linalg.eigvalsh(Sigma_c)[0] == pytest.approx((0.0125 + 0.066 - 0.086) / 2, rel=1e-9)
 
 
+@pytest.fixture(scope="module")
+def ur5(tmp_path_factory):
+    """The UR5 generated from example-robot-data's URDF (base_link to ee_link)."""
+    from test_urdf import UR5, _erd
+
+    from servogen.model.generate import generate
+    from servogen.robots.urdf import load_urdf
+
+    chain = load_urdf(_erd(UR5), base="base_link", tip="ee_link", name="ur5")
+    out = tmp_path_factory.mktemp("identify_ur5") / "ur5"
+    generate(chain, out)
+    return servogen.load(out)
+
+
 @pytest.mark.parametrize("name", ["a465_planar", "slider2", "puma560"])
 def test_noise_free_ols_and_sdp_recover_every_base_parameter(name, slider):
-    m = _models(slider)[name]
+    _check_noise_free_recovery(_models(slider)[name])
+
+
+@pytest.mark.slow  # generating the UR5 takes 5-12 s
+def test_noise_free_ols_and_sdp_recover_every_base_parameter_of_a_urdf_arm(ur5):
+    """The same on an arm read from a URDF (a chain: joint frames from <origin>, inertials
+    rotated into the link frames): every base parameter within 1e-6 relative."""
+    assert ur5.manifest["description"].get("chain") is not None and ur5.n == 6
+    _check_noise_free_recovery(ur5)
+
+
+def _check_noise_free_recovery(m):
     reg, pi, x_true, _ = _problem(m, seed=11)
     s = ols(reg)
     assert _max_rel(s.x, x_true) < 1e-9
@@ -202,3 +227,62 @@ def test_solve_dispatch_gives_a_standard_realisation():
     L = standard_layout(m)
     s = solve(reg, "wls", L, phi_of_pi(L, m.pi_nominal))
     np.testing.assert_allclose(L.B[reg.keep] @ s.phi, s.x[: reg.n_base], rtol=0, atol=1e-10)
+
+
+def test_rotor_inertias_let_the_sdp_fit_a_geared_arm():
+    """``puma560_motors`` carries each motor's ``Jm G^2`` on its link about the joint axis,
+    an inertia no rigid body has: the plain SDP cannot fit its noise-free torques; with a
+    rotor inertia ``Ir_i >= 0`` per joint on top of consistent rigid links it recovers
+    every base parameter, and the rotor map reproduces the preset's construction."""
+    from servogen.identify.standard import rotor_map
+
+    m = servogen.load("puma560_motors")
+    L = standard_layout(m)
+    U = rotor_map(m, L)
+    bare = servogen.load("puma560")
+    Jm_G2 = np.array([200e-6] * 3 + [33e-6] * 3) * np.array([-62.61, 107.8, -53.71, 76.04, 71.92, 76.69]) ** 2
+    added = phi_of_pi(L, m.pi_nominal) - phi_of_pi(L, bare.pi_nominal)
+    np.testing.assert_allclose(added, U @ Jm_G2, rtol=0, atol=1e-3)      # the preset rounds to 1e-3
+    d = measure(m, random_reference(6, np.random.default_rng(2)), 100.0)
+    reg = build_regression(m, d["q"], d["qd"], d["qdd"], d["tau"], ("viscous",))
+    prior = phi_of_pi(L, m.pi_nominal)
+    plain = sdp(reg, L, prior)
+    rel = plain.residual_rms / np.sqrt((reg.tau ** 2).mean(axis=0))
+    assert rel.max() > 1e-3                                  # no rigid links fit it
+    t = sdp(reg, L, prior, rotor=U)
+    nz = np.abs(m.theta_nominal) > 1e-12
+    assert _max_rel(t.x[nz], m.theta_nominal[nz]) < REL
+    assert (t.rotor >= 0).all() and t.rotor.shape == (6,)
+    assert pseudo_inertia_eigenvalues(L, t.phi - U @ t.rotor).min() >= -1e-9
+    np.testing.assert_allclose(L.B[reg.keep] @ t.phi, t.x[: reg.n_base], rtol=0, atol=1e-12)
+
+
+def test_filtered_data_give_the_measurement_noise_and_honest_deviations():
+    """Rates estimated by the zero-phase filter and the fit filtered in parallel: the
+    residuals are coloured noise of ``rho sigma^2`` (the filter's ends, where it
+    multiplies the noise, dropped); the noise levels reported are the measurement noise
+    ``sigma`` and the standard deviations describe the estimates' spread over repeated
+    noise (without ``rho`` they were ``1/sqrt(rho)``, 14 times here, too small)."""
+    from servogen.identify.data import prepare, raw_signals
+    from servogen.identify.regressor import noise_gain
+
+    m = servogen.load("pelican")
+    rng = np.random.default_rng(7)
+    pi = random_consistent_pi(m, rng)
+    ref = random_reference(2, rng, f=0.2, duration=10.0)
+    d = measure(m, ref, 1000.0, pi)
+    sig = 0.01 * np.sqrt((d["tau"] ** 2).mean(axis=0))
+    z2, sigmas = [], []
+    for rep in range(12):
+        tau = d["tau"] + sig * rng.standard_normal(d["tau"].shape)
+        jd = prepare(raw_signals({"t": d["t"], "q": d["q"], "tau": tau}, 2), cutoff=3.0)
+        reg = build_regression(m, jd.q, jd.qd, jd.qdd, jd.tau, ("viscous", "coulomb"), lowpass=jd.lowpass())
+        if rep == 0:
+            assert reg.noise_gain == pytest.approx(noise_gain(jd.lowpass(), reg.N))
+            assert 1.7 < reg.noise_gain * 1000.0 / 3.0 < 1.9
+        w = wls(reg)
+        x_true = np.concatenate([m.base_parameters(pi)[reg.keep], pi.reshape(2, -1)[:, -1]])
+        z2.append(((w.x - x_true) / w.std) ** 2)
+        sigmas.append(w.sigma)
+    np.testing.assert_allclose(np.mean(sigmas, axis=0), sig, rtol=0.1)    # 1.03, 1.04 measured
+    assert 0.5 < np.mean(z2) < 1.6                                          # 0.90 measured

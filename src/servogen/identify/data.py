@@ -18,7 +18,10 @@ Missing rates are estimated: when ``qd`` or ``qdd`` is not given, ``q`` (and a g
 second-order-sections form of ``filtfilt``; cut-off ``cutoff`` Hz, default
 :data:`DEFAULT_CUTOFF`), the rates are central differences of the filtered signals
 (``numpy.gradient``, second order), and ``ceil(fs / (2 cutoff))`` samples are dropped
-at each end (the filter's edge transient). The torques are kept as measured; the
+at each end (the filter's edge transient). The filter extends the signal at each end by
+its odd reflection over ``3 fs / cutoff`` samples (three cut-off periods; scipy's
+default pad of 15 samples left an edge transient of 8e-4 rad in ``q`` and 0.03 rad/s in
+``q'`` on a 5 s closed-loop record filtered at 3.2 Hz, 20 times the interior error). The torques are kept as measured; the
 regression then applies the same filter to them and to every regressor column
 (*parallel filtering*, :func:`servogen.identify.regressor.build_regression`), which
 removes the noise above the cut-off without biasing the fit. The default 2 Hz suits the
@@ -40,6 +43,9 @@ from servogen.errors import IdentificationError
 DEFAULT_CUTOFF = 2.0   # Hz
 FILTER_ORDER = 4
 UNIFORM_RTOL = 1e-3    # sample-time deviation allowed for filtering, relative to the median
+EDGE_PERIODS = 0.5     # samples dropped at each end after filtering: this many cut-off periods
+PAD_PERIODS = 3.0      # the filter's odd extension at each end: this many cut-off periods
+PARALLEL_EDGE_PERIODS = 1.0   # rows dropped at each end of the filtered regression
 
 
 @dataclass
@@ -66,15 +72,36 @@ class JointData:
         return self.q.shape[1]
 
     def lowpass(self):
-        """The filter applied to the signals (``x -> filtered x`` along axis 0), or None."""
+        """The filter applied to the signals, for parallel filtering (a
+        :class:`ParallelFilter`), or None."""
         if not self.filter:
             return None
         fs, fc, order = self.filter["sample_rate_hz"], self.filter["cutoff_hz"], self.filter["order"]
-        return lambda x: zero_phase_lowpass(x, fs, fc, order)
+        return ParallelFilter(fs, fc, order)
 
     @property
     def sample_rate(self) -> float:
         return float(1.0 / np.median(np.diff(self.t))) if self.N > 1 else float("nan")
+
+
+@dataclass(frozen=True)
+class ParallelFilter:
+    """``x -> zero_phase_lowpass(x, fs, cutoff, order)`` along axis 0, and ``edge``: the rows
+    to drop at each end of the filtered regression (``ceil(PARALLEL_EDGE_PERIODS fs /
+    cutoff)``). Next to the ends the padded filter multiplies the noise: its variance
+    within 0.1 s of an end of a 3 Hz filter at 1 kHz is 54 times that in the interior,
+    doubling the residual's power over a 10 s record; one cut-off period in, it is 1.01."""
+
+    fs: float
+    cutoff: float
+    order: int = FILTER_ORDER
+
+    @property
+    def edge(self) -> int:
+        return int(math.ceil(PARALLEL_EDGE_PERIODS * self.fs / self.cutoff))
+
+    def __call__(self, x):
+        return zero_phase_lowpass(x, self.fs, self.cutoff, self.order)
 
 
 # ---- reading ---------------------------------------------------------------------------------
@@ -229,13 +256,21 @@ def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarra
 
 # ---- filtering and differentiation --------------------------------------------------------------
 
+def edge_samples(fs, cutoff) -> int:
+    """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``."""
+    return int(math.ceil(EDGE_PERIODS * fs / cutoff))
+
+
 def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
     """Butterworth low-pass of order ``order`` applied forward and backward (zero phase)
-    along the first axis of ``x``."""
+    along the first axis of ``x``, the signal extended at each end by its odd reflection
+    over ``PAD_PERIODS fs / cutoff`` samples (scipy's default, ``3 (2 sections + 1)``
+    samples, is far shorter than the filter's memory)."""
     from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff, btype="low", fs=fs, output="sos")
-    return sosfiltfilt(sos, x, axis=0)
+    pad = min(int(x.shape[0]) - 1, int(math.ceil(PAD_PERIODS * fs / cutoff)))
+    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=pad)
 
 
 def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointData:
@@ -264,7 +299,7 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     if not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * fs):
         raise IdentificationError(f"--cutoff {cutoff:g} Hz must be positive and below the Nyquist "
                                   f"frequency {0.5 * fs:g} Hz of the data")
-    trim = int(math.ceil(fs / (2.0 * cutoff)))
+    trim = edge_samples(fs, cutoff)
     pad = 3 * (2 * (order // 2 + order % 2) + 1)
     if t.size <= max(pad, 2 * trim + 3):
         raise IdentificationError(
