@@ -134,3 +134,16 @@ def test_simulate_prints_and_records_the_estimate_error(tmp_path, capsys):
     assert m["theta_hat_error_end"] == pytest.approx(
         np.linalg.norm(x[-1] - theta) / np.linalg.norm(theta), rel=1e-12)
     assert m["theta_hat_error_end"] != pytest.approx(0.5, rel=1e-3)  # it moved
+
+
+def test_identification_reads_the_same_urdf_limits():
+    """``servogen excite --urdf`` takes its limits from the one URDF reader."""
+    from servogen.identify.limits import resolve_limits
+    from servogen.sim.robot_model import load_model, resolve_robot
+
+    table = {"urdf": str(UR5), "base": "base_link", "tip": "ee_link"}
+    model = load_model(resolve_robot(table, "<test>"), "casadi")
+    lim = resolve_limits(model, urdf=UR5)
+    assert lim.tau_max.tolist() == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
+    assert lim.qd_max.tolist() == [3.15, 3.15, 3.15, 3.2, 3.2, 3.2]
+    assert lim.q_min[2] == -3.14159265359 and lim.q_max[0] == 6.28318530718

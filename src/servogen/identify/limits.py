@@ -18,9 +18,7 @@ and no torque limit. The joint types come from the generated model's manifest.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -111,31 +109,27 @@ def per_joint(text, n: int, what: str) -> np.ndarray:
 
 
 def urdf_limits(path, names, base: JointLimits) -> JointLimits:
-    """``base`` with the ``<limit>`` values of the URDF joints called ``names``."""
-    p = Path(path)
-    try:
-        root = ET.parse(p).getroot()
-    except (OSError, ET.ParseError) as e:
-        raise IdentificationError(f"URDF {str(p)!r} cannot be read for joint limits: {e}") from None
-    found = {j.get("name"): j for j in root.iter("joint")}
+    """``base`` with the ``<limit>`` values of the URDF joints called ``names``, read by
+    :func:`servogen.robots.urdf.urdf_limits` (the URDF reader's bounded, entity-free parse;
+    a limit that is not a finite number is refused naming its joint)."""
+    from servogen.robots.urdf import urdf_limits as read_limits
+
+    found = read_limits(path)
     vals = {k: getattr(base, k).copy() for k in ("q_min", "q_max", "qd_max", "qdd_max", "tau_max")}
     hits = 0
     for i, nm in enumerate(names):
-        j = found.get(nm)
-        lim = j.find("limit") if j is not None else None
+        lim = found.get(nm)
         if lim is None:
             continue
         hits += 1
-        if j.get("type") != "continuous":
-            for attr, key in (("lower", "q_min"), ("upper", "q_max")):
-                if lim.get(attr) is not None:
-                    vals[key][i] = float(lim.get(attr))
-        for attr, key in (("velocity", "qd_max"), ("effort", "tau_max")):
-            v = lim.get(attr)
-            if v is not None and float(v) > 0:
-                vals[key][i] = float(v)
+        for v, key in ((lim.lower, "q_min"), (lim.upper, "q_max")):  # None: continuous
+            if v is not None:
+                vals[key][i] = v
+        for v, key in ((lim.velocity, "qd_max"), (lim.effort, "tau_max")):
+            if v is not None and v > 0:
+                vals[key][i] = v
     if hits == 0:
-        raise IdentificationError(f"URDF {str(p)!r} has no <limit> for any of the joints {', '.join(names)}")
+        raise IdentificationError(f"URDF {str(path)!r} has no <limit> for any of the joints {', '.join(names)}")
     return JointLimits(**vals)
 
 

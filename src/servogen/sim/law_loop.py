@@ -106,8 +106,9 @@ def _structure(value):
 
 def step_graph(law, model, params, reference):
     """``law.step_function(model, params, reference)``, built once per process for a law,
-    robot, reference kind and structure of the parameters (:func:`_structure`: ``prm`` is
-    symbolic, so one graph serves every value of the gains, as one compiled library does);
+    robot, reference kind, structure of the parameters (:func:`_structure`: ``prm`` is
+    symbolic, so one graph serves every value of the gains, as one compiled library does)
+    and layout of ``prm`` (its blocks' names and shapes: a Fourier reference's harmonics);
     parameters that do not dump to JSON are built every time."""
     from servogen.control.parametric import model_hash
 
@@ -116,8 +117,9 @@ def step_graph(law, model, params, reference):
         shape = json.dumps(_structure(params.model_dump(mode="json")), sort_keys=True)
     except Exception:  # noqa: BLE001 - an arbitrary object among the parameters: no memo
         return law.step_function(model, params, reference)
+    prm = tuple((b.name, b.shape) for b in law.param_layout(model, params, reference))
     key = (law.name, law.build.__module__, law.build.__qualname__, model_hash(model),
-           str(getattr(model, "path", "")), type(reference).__name__, shape)
+           str(getattr(model, "path", "")), type(reference).__name__, shape, prm)
     if key not in _GRAPHS:
         _GRAPHS[key] = law.step_function(model, params, reference)
     return _GRAPHS[key]
