@@ -4,6 +4,8 @@
 nbclient in a ``python3`` kernel running **the current interpreter** (working directory
 ``notebooks/``, 300 s per cell) and, if asked, renders ``notebooks/<name>.html`` with
 nbconvert. ``make notebooks`` runs it (``python tools/notebooks.py [NAMES] [--no-html]``).
+Every executed notebook is also kept, with its outputs, in ``build/notebooks/<name>.ipynb``
+(the cache the documentation site renders: :func:`executed_notebook`).
 
 A developer tool of the source repository (not in the wheel): the notebooks are located
 relative to this file (``<repo>/notebooks``).
@@ -20,6 +22,7 @@ from pathlib import Path
 
 CELL_TIMEOUT = 300  # s per cell
 KERNEL_NAME = "python3"
+CACHE_KEY = "servogen_source_sha256"  # notebook metadata: the hash of the script it ran
 
 
 def notebook_dir() -> Path:
@@ -136,6 +139,61 @@ def execute_notebook(path: Path, *, timeout: int = CELL_TIMEOUT, spec_dir: Path 
     return nb, time.perf_counter() - t0, error
 
 
+def cache_dir() -> Path:
+    """``<repo>/build/notebooks``: the executed notebooks, with their outputs (ignored by git)."""
+    return Path(__file__).resolve().parents[1] / "build" / "notebooks"
+
+
+def source_hash(path: Path) -> str:
+    """SHA-256 of a notebook script's bytes: the key of its cached run."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def write_cache(nb, path: Path, directory: Path | None = None) -> Path:
+    """Keep an executed notebook as ``<cache>/<stem>.ipynb``, keyed by its script's hash."""
+    import nbformat
+
+    d = Path(directory) if directory is not None else cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    nb.metadata[CACHE_KEY] = source_hash(path)
+    out = d / (Path(path).stem + ".ipynb")
+    tmp = out.with_suffix(".ipynb.tmp")
+    nbformat.write(nb, str(tmp))
+    tmp.replace(out)
+    return out
+
+
+def executed_notebook(path: Path, directory: Path | None = None):
+    """The executed notebook of ``path`` with its outputs: from the cache when the script is
+    unchanged since that run, else executed now (and cached).
+
+    Returns
+    -------
+    nbformat.NotebookNode
+        The notebook with outputs.
+
+    Raises
+    ------
+    RuntimeError
+        If the notebook fails (the message names the notebook and the cell).
+    """
+    import nbformat
+
+    d = Path(directory) if directory is not None else cache_dir()
+    cached = d / (Path(path).stem + ".ipynb")
+    if cached.is_file():
+        nb = nbformat.read(str(cached), as_version=4)
+        if nb.metadata.get(CACHE_KEY) == source_hash(path):
+            return nb
+    nb, _seconds, error = execute_notebook(path)
+    if error:
+        raise RuntimeError(error)
+    write_cache(nb, path, d)
+    return nb
+
+
 def write_html(nb, out: Path) -> Path:
     from nbconvert import HTMLExporter
 
@@ -179,6 +237,8 @@ def run_notebooks(html: bool = True, names=None, out_dir=None) -> int:
         for p in paths:
             print(f"{p.stem}: executing ...", flush=True)
             nb, dt, err = execute_notebook(p, spec_dir=Path(spec_dir))
+            if not err:
+                write_cache(nb, p)
             where = ""
             if html:
                 where = f" -> {write_html(nb, out / (p.stem + '.html'))}"

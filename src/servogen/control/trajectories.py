@@ -240,8 +240,11 @@ class JointSines(Trajectory):
 
     Parameters
     ----------
-    offset, amplitude, frequency : float or sequence (one per joint; Hz for ``frequency``)
+    offset, amplitude, frequency : float or sequence
+        One value per joint, or one for all (rad or m; Hz for ``frequency``).
 
+    Notes
+    -----
     ``evaluate(t, out)`` writes ``[q_d, q_d', q_d'']`` into the ``(3, n)`` array ``out``;
     the joint-space laws take the same values from their ``prm``
     (:func:`servogen.control.laws.joint.joint_reference`).

@@ -37,6 +37,8 @@ class Result:
         "non-finite", "singular", "lost", "error"}
     message : str, why the run stopped early (empty when ``status == "ok"``)
 
+    Notes
+    -----
     With ``record_every > 1`` the signals hold every n-th sample (and the last);
     :meth:`metrics` then takes the errors, peak torque and ``theta_hat`` check from
     ``meta["running"]``, accumulated over every sample.

@@ -46,7 +46,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         Run more than :data:`servogen.sweep.spec.ASK_RUNS` runs (never more than
         :data:`servogen.sweep.spec.MAX_RUNS`).
     security : str, path or distributed.Security, optional
-        TLS for ``scheduler = "tls://..."`` (see :func:`servogen.sweep.execute.security`).
+        TLS for ``scheduler = "tls://..."`` (see :func:`servogen.sweep.cluster.security`).
     notice : callable, optional
         Called with one line for each thing the user should know (a part set aside);
         default: printed on standard error.
