@@ -71,10 +71,10 @@ nav:
       - Benchmarks: benchmarks.md
       - Robustness: robustness.md
   - Notebooks:
-      - notebooks/01_joint_space_model.ipynb
-      - notebooks/02_image_space_model.ipynb
-      - notebooks/03_paper_reproduction.ipynb
-      - notebooks/04_your_robot.ipynb
+      - 01 The joint-space model: notebooks/01_joint_space_model.ipynb
+      - 02 The image-space model: notebooks/02_image_space_model.ipynb
+      - 03 Reproducing the paper: notebooks/03_paper_reproduction.ipynb
+      - 04 Your own robot: notebooks/04_your_robot.ipynb
   - Gallery: gallery.md
   - Specification:
       - The algorithm and departures D1-D19: algorithm.md
@@ -107,6 +107,7 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            docstring_section_style: list
             docstring_options:
               warn_missing_types: false       # types come from the annotations
               warn_unknown_params: true
