@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: help setup test test-fast lint demo generate notebooks bench clean
+.PHONY: help setup test test-fast lint demo generate notebooks docs docs-serve bench clean
 .DEFAULT_GOAL := help
 
 ## List the targets (this message).
@@ -46,10 +46,18 @@ generate: $(STAMP)
 notebooks: $(STAMP)
 	$(PY) tools/notebooks.py
 
+## Build the documentation site into site/, strictly (a broken link, reference or docstring fails it).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
+
+## Serve the documentation site on http://127.0.0.1:8000, rebuilt when a page changes.
+docs-serve: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs serve -a 127.0.0.1:8000
+
 ## Benchmarks (not part of make test): writes BENCHMARKS.md.
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
 
-## Remove build/, results/ and caches.
+## Remove build/, results/, site/ and caches.
 clean:
-	rm -rf build results .pytest_cache
+	rm -rf build results site .cache .pytest_cache

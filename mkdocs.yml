@@ -1,6 +1,7 @@
 # The documentation site: `make docs` builds it strictly into site/, `make docs-serve` serves it.
 # Pages are docs/*.md; the API reference (docs/api/, one page per public module), the rendered
-# notebooks and the benchmark report's figure are made at build time by tools/docs_pages.py.
+# notebooks and the benchmark report's figure are made at build time by tools/docs_pages.py;
+# formulas become MathML at build time (tools/docs_hooks.py).
 site_name: servogen
 site_description: Robot-control papers turned into fast, trustworthy numeric code
 repo_name: servogen
@@ -94,10 +95,10 @@ plugins:
       include: ["notebooks/*.ipynb"]
       execute: false          # executed by tools/docs_pages.py (cached in build/notebooks/)
       include_source: true
-      ignore_h1_titles: false
+      ignore_h1_titles: true    # the nav titles above (a heading with a formula makes a poor title)
       allow_errors: false
-      # MathJax from the site itself (tools/docs_pages.py copies it): no network needed
-      custom_mathjax_url: ../../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full
+      # formulas are MathML (tools/docs_hooks.py), which removes this script again
+      custom_mathjax_url: servogen-no-mathjax.js
   - autorefs:
       resolve_closest: true
   - mkdocstrings:
@@ -141,8 +142,8 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
-  - pymdownx.arithmatex:      # $...$ and $$...$$ as <script type="math/tex">, for MathJax 2
-      generic: false
+  - pymdownx.arithmatex:      # marks $...$ and $$...$$; tools/docs_hooks.py makes them MathML
+      generic: true
   - pymdownx.details
   - pymdownx.highlight:
       anchor_linenums: true
@@ -152,6 +153,8 @@ markdown_extensions:
       check_paths: true
   - pymdownx.superfences
 
-extra_javascript:
-  - javascripts/mathjax.js
-  - mathjax/MathJax.js
+extra_css:
+  - stylesheets/extra.css
+
+hooks:
+  - tools/docs_hooks.py        # formulas to MathML at build time: no MathJax, no network

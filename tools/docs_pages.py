@@ -8,8 +8,6 @@
   ``tools/notebooks.py``), rendered by mkdocs-jupyter.
 - ``benchmarks/generation_scaling.png``: the figure the benchmark report (``BENCHMARKS.md``,
   included by ``docs/benchmarks.md``) shows.
-- ``mathjax/``: MathJax 2.7 from the installed ``jupyter-server-mathjax`` package, so the
-  formulas render without any network access.
 
 A developer tool of the source repository, not part of the wheel.
 """
@@ -85,22 +83,6 @@ def copy_file(source: Path, dest: str) -> None:
         f.write(Path(source).read_bytes())
 
 
-def copy_mathjax() -> None:
-    """MathJax 2.7 (the version the notebooks' HTML expects) from ``jupyter-server-mathjax``."""
-    try:
-        import jupyter_server_mathjax
-    except ImportError as e:
-        raise SystemExit("docs: jupyter-server-mathjax is missing; install the docs extra: "
-                         "pip install -e '.[docs]'") from e
-    static = Path(jupyter_server_mathjax.__file__).parent / "static"
-    for path in static.rglob("*"):
-        rel = path.relative_to(static)
-        if path.is_dir() or (rel.parts[0] == "localization" and rel.parts[1] != "en"):
-            continue
-        copy_file(path, f"mathjax/{rel.as_posix()}")
-
-
 write_api_pages()
 write_notebooks()
 copy_file(REPO / "benchmarks" / "generation_scaling.png", "benchmarks/generation_scaling.png")
-copy_mathjax()
