@@ -10,7 +10,23 @@ from servogen._version import __version__
 
 
 def load(robot, backend="compiled", **kwargs):
-    """Load a generated robot model; see :func:`servogen.model.loader.load`."""
+    """Load a generated robot model; see :func:`servogen.model.loader.load`.
+
+    Parameters
+    ----------
+    robot : str or path
+        A preset or generated model's name (``"a465_planar"``), or a folder holding
+        ``manifest.json``.
+    backend : {"compiled", "casadi", "sympy"}
+        Which implementation evaluates the functions.
+    **kwargs
+        Passed on to :func:`servogen.model.loader.load`.
+
+    Returns
+    -------
+    servogen.model.loader.Model
+        The loaded model.
+    """
     from servogen.model.loader import load as _load
 
     return _load(robot, backend=backend, **kwargs)

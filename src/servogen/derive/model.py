@@ -29,6 +29,25 @@ class JointModel:
     ``Jd``, kinetic-energy inertia ``H``, Christoffel ``C``, ``g``, ``D``, potential
     ``V``, standard regressor ``Y_std``, base regressor ``Y`` and ``theta`` (base
     parameters as combinations of the standard ones).
+
+    Attributes
+    ----------
+    robot : description or Chain
+        The robot derived.
+    sym : Symbols
+        Its symbols (``q``, ``qd``, ``qdd``, geometry, standard parameters).
+    x, J, Jd : sympy.Matrix
+        Target position, its Jacobian and the Jacobian's time derivative.
+    H, C, g, D : sympy.Matrix
+        Inertia, Christoffel Coriolis matrix, gravity, viscous damping.
+    V : sympy.Expr
+        Potential energy.
+    Y_std : sympy.Matrix
+        The regressor in the standard parameters.
+    base : BaseParameters
+        The base parameters: ``theta``, the base regressor, their descriptions.
+    timings : dict
+        Seconds per derivation step.
     """
 
     robot: object
@@ -78,11 +97,33 @@ class JointModel:
         return dict(zip(self.sym.std, self.sym.std_of_pi))
 
     def in_pi(self, M):
-        """A standard-parameter expression in terms of ``pi`` with numbers substituted."""
+        """A standard-parameter expression in terms of ``pi`` with numbers substituted.
+
+        Parameters
+        ----------
+        M : sympy.Expr or sympy.Matrix
+            An expression in the standard parameters.
+
+        Returns
+        -------
+        sympy.Expr or sympy.Matrix
+            The same in the physical vector ``pi``'s symbols.
+        """
         return M.xreplace(self.std_to_pi).xreplace(self.constants)
 
     def numeric(self, M):
-        """Substitute the geometry and gravity numbers (parameters stay symbolic)."""
+        """Substitute the geometry and gravity numbers (parameters stay symbolic).
+
+        Parameters
+        ----------
+        M : sympy.Expr or sympy.Matrix
+            An expression of the model.
+
+        Returns
+        -------
+        sympy.Expr or sympy.Matrix
+            The same with the numbers of the description in place of the geometry and ``g0``.
+        """
         return M.xreplace(self.constants)
 
     @cached_property
@@ -92,7 +133,20 @@ class JointModel:
 
 
 def derive(robot, *, verbose: bool = False) -> JointModel:
-    """Derive the joint-space model of a robot description (or preset name / TOML path)."""
+    """Derive the joint-space model of a robot description (or preset name / TOML path).
+
+    Parameters
+    ----------
+    robot : str, path, description or Chain
+        A preset's name, a TOML file or a robot already loaded.
+    verbose : bool
+        Print the time of each step.
+
+    Returns
+    -------
+    JointModel
+        The symbolic model.
+    """
     robot = load_robot(robot)
     t = {}
     t0 = time.perf_counter()

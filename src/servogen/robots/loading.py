@@ -20,13 +20,30 @@ class DescriptionFileError(InputFileError, DescriptionError):
     bad description (callers may catch either)."""
 
 def preset_names() -> list[str]:
-    """Names of the presets shipped with servogen."""
+    """Names of the presets shipped with servogen.
+
+    Returns
+    -------
+    list of str
+        The names, sorted.
+    """
     d = resources.files("servogen.robots") / "presets"
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
 def preset(name: str):
-    """Load a named preset (``a465_planar``, ``pelican``, ``puma560``)."""
+    """Load a named preset (``a465_planar``, ``pelican``, ``puma560``).
+
+    Parameters
+    ----------
+    name : str
+        The preset's name.
+
+    Returns
+    -------
+    PlanarArm or SpatialArm
+        The validated description.
+    """
     names = preset_names()
     if name not in names:
         raise DescriptionError(f"unknown preset {name!r}; available presets: {', '.join(names)}")
@@ -35,7 +52,20 @@ def preset(name: str):
 
 
 def read_text_file(path: Path, what: str = "robot description") -> str:
-    """The UTF-8 text of ``path``, or one :class:`InputFileError` line saying why not."""
+    """The UTF-8 text of ``path``, or one :class:`InputFileError` line saying why not.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    what : str
+        What the file is, for the message.
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
     try:
         data = Path(path).read_bytes()
     except IsADirectoryError:
@@ -53,7 +83,18 @@ def read_text_file(path: Path, what: str = "robot description") -> str:
 
 def load_robot(spec):
     """A description from a preset name, a TOML path, or a description or
-    :class:`~servogen.robots.chain.Chain` (returned as is)."""
+    :class:`~servogen.robots.chain.Chain` (returned as is).
+
+    Parameters
+    ----------
+    spec : str, path, description or Chain
+        A preset's name, a TOML file, or a robot already loaded.
+
+    Returns
+    -------
+    PlanarArm, SpatialArm or Chain
+        The robot.
+    """
     if isinstance(spec, (PlanarArm, SpatialArm, Chain)):
         return spec
     p = Path(spec)
@@ -71,12 +112,38 @@ def load_robot(spec):
 
 
 def from_toml_text(text: str, origin: str = "<string>"):
-    """Parse and validate a TOML robot description."""
+    """Parse and validate a TOML robot description.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    origin : str
+        Where it came from, for the messages.
+
+    Returns
+    -------
+    PlanarArm, SpatialArm or Chain
+        The validated description.
+    """
     return from_dict(parse_toml(text, origin, DescriptionFileError), origin)
 
 
 def from_dict(data: dict, origin: str = "<dict>"):
     """Build a validated description from a plain dictionary (the TOML layout).
+
+    Parameters
+    ----------
+    data : dict
+        The description's tables (the TOML layout; ``{"chain": ...}`` for a manifest's
+        chain).
+    origin : str
+        Where it came from, for the messages.
+
+    Returns
+    -------
+    PlanarArm, SpatialArm or Chain
+        The validated description.
 
     Raises
     ------
@@ -104,7 +171,20 @@ def from_dict(data: dict, origin: str = "<dict>"):
 
 def chain_from_dict(d: dict, origin: str = "<dict>") -> Chain:
     """The :class:`Chain` of ``dataclasses.asdict(chain)`` in JSON form (what a generated
-    manifest records as ``description["chain"]`` for a chain given directly, e.g. a URDF's)."""
+    manifest records as ``description["chain"]`` for a chain given directly, e.g. a URDF's).
+
+    Parameters
+    ----------
+    d : dict
+        The chain's fields, as JSON.
+    origin : str
+        Where it came from, for the messages.
+
+    Returns
+    -------
+    Chain
+        The chain.
+    """
     def origins(seq):
         return tuple(Origin(tuple(o["xyz"]), tuple(o["rpy"])) for o in seq)
 

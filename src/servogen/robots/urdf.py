@@ -212,6 +212,8 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         The model name (a C identifier); default: the URDF's robot name made one.
     gravity : sequence of 3 floats, optional
         Gravity acceleration in the base frame; default ``(0, 0, -g0)``.
+    g0 : float
+        The gravity acceleration used for the default ``gravity`` (m/s²).
     snap : float, optional
         Angles of ``<origin rpy>`` within ``snap`` rad of a multiple of pi/2 become that
         multiple (default :data:`~servogen.robots.angles.SNAP_TOLERANCE`, 1e-4; 0: as

@@ -25,9 +25,20 @@ class Camera:
 
     Parameters
     ----------
-    alpha : px/m; focal : focal length lambda (m); o3 : distance to the plane (m)
-    phi : rotation (rad); o1, o2 : camera origin in the robot plane (m)
-    u0, v0 : principal point (px); width, height : image size (px)
+    alpha : float
+        Pixels per metre on the sensor (px/m).
+    focal : float
+        Focal length ``lambda`` (m).
+    o3 : float
+        Distance from the camera to the robot plane (m).
+    phi : float
+        Rotation of the camera about its optical axis (rad).
+    o1, o2 : float
+        The camera's origin in the robot plane (m).
+    u0, v0 : float
+        Principal point (px).
+    width, height : int
+        Image size (px).
     """
 
     alpha: float = 72727.0
@@ -54,7 +65,13 @@ class Camera:
             raise CameraError(f"camera image size {self.width} x {self.height} must be > 0")
 
     def vector(self):
-        """The camera vector ``cam`` (layout ``CAMERA_NAMES``, the generated functions')."""
+        """The camera vector ``cam`` (layout ``CAMERA_NAMES``, the generated functions').
+
+        Returns
+        -------
+        numpy.ndarray
+            ``[alpha, lambda, o3, phi, o1, o2, u0, v0]``.
+        """
         return np.array([getattr(self, k) for k in CAMERA_NAMES])
 
     @property
@@ -63,16 +80,50 @@ class Camera:
         return self.alpha * self.focal / (self.o3 - self.focal)
 
     def replace(self, **kw):
+        """A copy with the fields ``kw`` changed (the camera is frozen).
+
+        Parameters
+        ----------
+        **kw
+            Field name -> new value.
+
+        Returns
+        -------
+        Camera
+            The new camera.
+        """
         return replace(self, **kw)
 
     def to_plane(self, y):
-        """Robot-plane point whose image is ``y`` (inverse of (3))."""
+        """Robot-plane point whose image is ``y`` (inverse of (3)).
+
+        Parameters
+        ----------
+        y : array_like
+            An image point (px).
+
+        Returns
+        -------
+        numpy.ndarray
+            The robot-plane point (m).
+        """
         c, s = math.cos(self.phi), math.sin(self.phi)
         R = np.array([[c, s], [s, -c]])
         return R @ (np.asarray(y, float) - [self.u0, self.v0]) / self.alpha_l + [self.o1, self.o2]
 
     def to_image(self, x):
-        """Image of the robot-plane point ``x`` (3)."""
+        """Image of the robot-plane point ``x`` (3).
+
+        Parameters
+        ----------
+        x : array_like
+            A robot-plane point (m).
+
+        Returns
+        -------
+        numpy.ndarray
+            Its image (px).
+        """
         c, s = math.cos(self.phi), math.sin(self.phi)
         R = np.array([[c, s], [s, -c]])
         return self.alpha_l * R @ (np.asarray(x, float) - [self.o1, self.o2]) + [self.u0, self.v0]
@@ -120,7 +171,15 @@ class Measurement:
 
     def reset(self, T, n_samples):
         """Prepare for ``n_samples`` control samples of period ``T`` (memory independent
-        of ``n_samples``: only the frames the latency still needs are kept)."""
+        of ``n_samples``: only the frames the latency still needs are kept).
+
+        Parameters
+        ----------
+        T : float
+            The control period (s).
+        n_samples : int
+            The number of samples of the run.
+        """
         # the generator only when there is noise (numpy.random is imported on first use)
         self._rng = np.random.default_rng(self.seed) if self.noise_px > 0 else None
         self._every, self._delay = self.frame_samples(T)
@@ -129,7 +188,20 @@ class Measurement:
         self._out = np.zeros(2)
 
     def measure(self, k, y_true):
-        """The image available at sample ``k`` given the true image ``y_true`` at ``k``."""
+        """The image available at sample ``k`` given the true image ``y_true`` at ``k``.
+
+        Parameters
+        ----------
+        k : int
+            The sample index.
+        y_true : numpy.ndarray
+            The true image at sample ``k`` (px).
+
+        Returns
+        -------
+        numpy.ndarray
+            The measured image (px): a buffer, overwritten by the next call.
+        """
         if k % self._every == 0:  # a frame is captured now
             f = self._frames[(k // self._every) % self._ring]
             f[:] = y_true
@@ -144,7 +216,18 @@ class Measurement:
         return self._out
 
     def frame_samples(self, T):
-        """``(every, delay)``: samples per frame and the latency in samples at period ``T``."""
+        """``(every, delay)``: samples per frame and the latency in samples at period ``T``.
+
+        Parameters
+        ----------
+        T : float
+            The control period (s).
+
+        Returns
+        -------
+        tuple of int
+            ``(every, delay)``.
+        """
         every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
         return every, round(self.latency / T)
 
@@ -152,7 +235,26 @@ class Measurement:
         """What the fused loop's camera does at samples ``k0 .. k0 + m - 1``, the same as
         :meth:`measure` (after :meth:`reset`; sample 0's noise drawn there): ``noise[j]``
         the noise added to a frame captured at sample ``k0 + j`` (0 between frames),
-        ``sched[j] = (captured, its slot, the slot read)`` in a ring of ``ring`` frames."""
+        ``sched[j] = (captured, its slot, the slot read)`` in a ring of ``ring`` frames.
+
+        Parameters
+        ----------
+        k0 : int
+            The first sample.
+        m : int
+            The number of samples.
+        noise : numpy.ndarray
+            ``(m, 2)``, filled.
+        sched : numpy.ndarray
+            ``(m, 3)``, filled.
+        ring : int
+            The number of frame slots of the fused loop's ring.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(noise, sched)``.
+        """
         k = np.arange(k0, k0 + m)
         cap = k % self._every == 0
         sched[:m, 0] = cap
@@ -171,7 +273,22 @@ class Measurement:
     def noise(self, k0, m, out):
         """The noise of samples ``k0 .. k0 + m - 1`` into ``out`` (``(m, 2)``), the same
         numbers :meth:`measure` adds (an :attr:`additive` measurement, from sample 1:
-        sample 0 was measured by :meth:`measure`)."""
+        sample 0 was measured by :meth:`measure`).
+
+        Parameters
+        ----------
+        k0 : int
+            The first sample.
+        m : int
+            The number of samples.
+        out : numpy.ndarray
+            ``(m, 2)``, filled.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         if self.noise_px == 0:
             out[:] = 0.0
             return out

@@ -97,7 +97,18 @@ def _dispatch(registry, key, where, spec):
 
 
 def make_plant(spec):
-    """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine)."""
+    """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine).
+
+    Parameters
+    ----------
+    spec : PlantSpec
+        The plant's engine and what it is built from.
+
+    Returns
+    -------
+    object
+        The plant (``RK4Plant``, ``MujocoPlant``...).
+    """
     return _dispatch(PLANT_ENGINES, spec.engine, "[plant] engine", spec)
 
 
@@ -105,7 +116,19 @@ def make_plant(spec):
 class MeasurementSpec:
     """What a measurement is built from: ``camera`` (the registry key, ``[measurement]
     camera``), ``options`` (the other keys of ``[measurement]``), the true ``camera_model``
-    (Camera) and the ``plant``."""
+    (Camera) and the ``plant``.
+
+    Parameters
+    ----------
+    camera : str
+        The registry key (``"model"``, ``"rendered"``).
+    options : dict
+        The other keys of ``[measurement]``.
+    camera_model : servogen.sim.camera.Camera
+        The true camera.
+    plant : object
+        The plant (a rendered camera draws its state).
+    """
 
     camera: str
     options: dict = field(default_factory=dict)
@@ -130,5 +153,16 @@ MEASUREMENT_CAMERAS = {"model": _model_measurement, "rendered": _rendered_measur
 
 
 def make_measurement(spec):
-    """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one)."""
+    """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one).
+
+    Parameters
+    ----------
+    spec : MeasurementSpec
+        What the measurement is built from.
+
+    Returns
+    -------
+    object
+        The measurement (``Measurement``, a rendered camera...).
+    """
     return _dispatch(MEASUREMENT_CAMERAS, spec.camera, "[measurement] camera", spec)

@@ -58,7 +58,22 @@ a 40 s run has 40 001 samples per signal, more than a figure shows."""
 def decimate(t, y, n=MAX_POINTS):
     """``(t, y)`` reduced for drawing: the smallest and the largest sample of each of ``n``
     equal buckets, in time order, and the last sample (so that peaks, a transient's
-    overshoot and the end stay visible). Shorter signals are returned as they are."""
+    overshoot and the end stay visible). Shorter signals are returned as they are.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times, shape ``(N,)``.
+    y : numpy.ndarray
+        Samples, first axis time.
+    n : int
+        The number of buckets.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(t, y)`` at the kept samples.
+    """
     t, y = np.asarray(t), np.asarray(y)
     N = len(t)
     if N <= 2 * n:
@@ -125,7 +140,20 @@ def _mark_settle(ax, ts, label=True):
 
 def fig_image(result, plt):
     """The image coordinates and their references over time, and the size of the tracking
-    and observation errors (log scale: the start-up transient and the steady state)."""
+    and observation errors (log scale: the start-up transient and the steady state).
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot`` (or an object with its ``figure``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     t, y, yd, yh = result.t, result.y, result.y_d, result.y_hat
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8.5, 6.5),
                             gridspec_kw={"height_ratios": [1, 1, 1.2]})
@@ -190,16 +218,58 @@ def _error_fig(result, e, label, plt):
 
 
 def fig_tracking(result, plt):
+    """The tracking error ``y - y_d`` per coordinate: the whole run with the settling line,
+    and the samples after it zoomed, titled with the largest value.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     return _error_fig(result, result.y - result.y_d, lambda i: f"$y_{i} - y_{{d,{i}}}$", plt)
 
 
 def fig_observation(result, plt):
+    """The observation error ``y - y_hat`` per coordinate, drawn as :func:`fig_tracking`.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     return _error_fig(result, result.y - result.y_hat, lambda i: f"$y_{i} - \\hat y_{i}$",
                       plt)
 
 
 def fig_path(result, plt):
-    """The image-plane path of the target against the reference, start and end marked."""
+    """The image-plane path of the target against the reference, start and end marked.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     y, yd = result.y, result.y_d
     fig, ax = plt.subplots(figsize=(7.5, 5))
     k = max(1, len(y) // (2 * MAX_POINTS))  # every k-th sample (and the last)
@@ -220,6 +290,20 @@ def fig_path(result, plt):
 
 
 def fig_torques(result, plt):
+    """The joint torques over time, one line per joint.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     fig, ax = plt.subplots(figsize=(8.5, 4))
     for i in range(result.tau.shape[1]):
         _line(ax, result.t, result.tau[:, i], lw=0.9, label=f"$\\tau_{i + 1}$ (joint {i + 1})")
@@ -243,7 +327,20 @@ def _theta_scales(nom, bounds, p):
 
 def fig_theta_hat(result, plt):
     """Each ``theta_hat`` over its scale (``|nominal|``), with the bounds ``[L, U]`` of the
-    adaptive law's bounding term on the same scale; the legend beside the axes."""
+    adaptive law's bounding term on the same scale; the legend beside the axes.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        The run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     th = result.theta_hat
     p = th.shape[1]
     names = result.meta.get("theta_names") or [f"theta{i + 1}" for i in range(p)]
@@ -281,6 +378,10 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=
 
     Parameters
     ----------
+    result : servogen.sim.result.Result
+        The run.
+    out_dir : path, optional
+        The folder to write ``<name>.<format>`` into.
     which : iterable of names from :data:`FIGURES` (default all)
     formats : file formats to write
     files : FileSet, optional

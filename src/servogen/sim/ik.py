@@ -23,7 +23,18 @@ from servogen.errors import (
 
 def link_lengths(model):
     """``(l1, r)`` of a two-link planar model: the first link and the elbow-to-target
-    distance (``l2`` when the target is on the tip)."""
+    distance (``l2`` when the target is on the tip).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        A two-link planar model.
+
+    Returns
+    -------
+    tuple of float
+        ``(l1, r)`` in m.
+    """
     l1, r, _ = arm_geometry(model)
     return l1, r
 
@@ -35,6 +46,24 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
     ----------
     elbow : {"up", "down"}; "up" is the solution whose elbow is higher (larger y)
     singular_tol : ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error
+    model : servogen.model.loader.Model
+        A two-link planar model.
+    x : array_like
+        The plane point (m), in the robot frame.
+    where : str
+        What the point is, for the message (``"y_d(0)"``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``q`` (rad).
+
+    Raises
+    ------
+    UnreachableError
+        The point is out of reach.
+    SingularConfigurationError
+        The solution is within ``singular_tol`` of a singular configuration.
     """
     if elbow not in ("up", "down"):
         raise ScenarioError(f"elbow must be 'up' or 'down', got {elbow!r}")
@@ -75,7 +104,26 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
 
 
 def ik_image(model, camera, y, elbow="up", singular_tol=0.02):
-    """Joint angles whose image through ``camera`` is ``y`` (px)."""
+    """Joint angles whose image through ``camera`` is ``y`` (px).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        A two-link planar model.
+    camera : servogen.sim.camera.Camera
+        The camera.
+    y : array_like
+        The image point (px).
+    elbow : {"up", "down"}
+        Which solution.
+    singular_tol : float
+        As for :func:`ik_plane`.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``q`` (rad).
+    """
     return ik_plane(model, camera.to_plane(y), elbow=elbow, singular_tol=singular_tol,
                     where=f"image point {np.asarray(y, float).round(3).tolist()} px")
 
@@ -93,6 +141,23 @@ def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0
     Raises :class:`WorkspaceError` naming the first time where it leaves, or
     :class:`~servogen.errors.StopRequested`. Stateful trajectories are rolled forward on
     a copy.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        A two-link planar model.
+    camera : servogen.sim.camera.Camera
+        The camera the controller assumes.
+    trajectory : servogen.control.trajectories.Trajectory
+        The desired image trajectory.
+    t0, duration : float
+        The run's start and length (s).
+    y0 : array_like
+        The image at the start (px).
+    dt : float
+        The checking step (s).
+    singular_tol : float
+        As for :func:`ik_plane`.
     """
     import copy
 

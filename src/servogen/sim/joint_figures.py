@@ -21,6 +21,20 @@ def _title(result):
 
 
 def fig_joint_error(result, plt):
+    """The joint tracking error ``q - q_d`` over time, one line per joint.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        A declared law's joint-space run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     t, q, ref = result.signals["t"], result.signals["q"], result.signals["ref"]
     ts = float(result.meta.get("settle") or 0.0)
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=False)
@@ -41,6 +55,20 @@ def fig_joint_error(result, plt):
 
 
 def fig_torques(result, plt):
+    """The joint torques over time.
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        A declared law's joint-space run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     t, tau = result.signals["t"], result.signals["tau"]
     fig, ax = plt.subplots(figsize=(7, 4))
     for i in range(tau.shape[1]):
@@ -57,6 +85,20 @@ def fig_torques(result, plt):
 
 
 def fig_law_state(result, plt):
+    """The law's own state over time (its recorded ``x``: an adaptive law's estimates).
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        A declared law's joint-space run.
+    plt : module
+        ``matplotlib.pyplot``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     t, x = result.signals["t"], result.signals["x"]
     fig, ax = plt.subplots(figsize=(7, 4))
     if x.size and x.shape[1]:
@@ -76,7 +118,26 @@ _DRAW = {"joint_error": fig_joint_error, "torques": fig_torques, "law_state": fi
 
 def plot_joint_result(result, out_dir=None, which=None, formats=("png",), files=None):
     """Draw the joint-space figures (:data:`JOINT_FIGURES`); into ``files`` (a file set) or
-    ``out_dir`` when given, else return them (name -> Figure)."""
+    ``out_dir`` when given, else return them (name -> Figure).
+
+    Parameters
+    ----------
+    result : servogen.sim.result.Result
+        A declared law's joint-space run.
+    out_dir : path, optional
+        The folder to write ``<name>.<format>`` into.
+    which : iterable of str, optional
+        Names from :data:`JOINT_FIGURES` (default all).
+    formats : sequence of str
+        The file formats written.
+    files : servogen.util.atomic.FileSet, optional
+        Write into this file set instead.
+
+    Returns
+    -------
+    dict
+        Name -> list of written paths, or name -> Figure when nothing is written.
+    """
     from pathlib import Path
 
     from servogen.util.atomic import atomic_path

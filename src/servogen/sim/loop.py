@@ -30,14 +30,54 @@ from servogen.util.progress import progress_bar as _progress_bar
 
 def progress_bar(enabled, total, desc):
     """The samples' bar (:func:`servogen.util.progress.progress_bar`; ``enabled`` None: on a
-    terminal, for runs over 5000 samples), or None."""
+    terminal, for runs over 5000 samples), or None.
+
+    Parameters
+    ----------
+    enabled : bool or None
+        Show it (None: on a terminal, for long runs).
+    total : int
+        The number of samples.
+    desc : str
+        Its label.
+
+    Returns
+    -------
+    object or None
+        The bar (``update(n)``, ``close()``), or None.
+    """
     return _progress_bar(enabled, total, desc, unit="sample", auto_above=5000, leave=False)
 
 
 def begin(controller, plant, measurement, q0, T, N, t0, image=None):
     """Reset plant, measurement and controller for ``N + 1`` samples from rest at ``q0``;
     returns the true and the measured image at ``t0`` (``image(q)``, when given, computes
-    the true image instead of ``plant.image``)."""
+    the true image instead of ``plant.image``).
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : object
+        The plant.
+    measurement : object
+        The measurement.
+    q0 : array_like
+        The start (rad), at rest.
+    T : float
+        The control period (s).
+    N : int
+        The number of control periods.
+    t0 : float
+        The start time (s).
+    image : callable, optional
+        ``image(q)``: the true image.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(y_true, y_meas)`` at ``t0`` (px).
+    """
     plant.reset(q0)
     measurement.reset(T, N)
     y_true = np.zeros(2)
@@ -51,7 +91,30 @@ def begin(controller, plant, measurement, q0, T, N, t0, image=None):
 
 
 def new_recorder(N, n, controller, record_every, settle, duration, block):
-    """The :class:`~servogen.sim.record.Recorder` of a run of ``N + 1`` samples."""
+    """The :class:`~servogen.sim.record.Recorder` of a run of ``N + 1`` samples.
+
+    Parameters
+    ----------
+    N : int
+        The number of control periods.
+    n : int
+        The number of joints.
+    controller : servogen.control.controller.Controller
+        The controller (its ``p`` and bounds).
+    record_every : int
+        Every how many samples one is kept.
+    settle : float or None
+        The settling time of the running metrics (s).
+    duration : float
+        The run's length (s), for the default settling time.
+    block : int
+        Samples per recorded block.
+
+    Returns
+    -------
+    servogen.sim.record.Recorder
+        The recorder.
+    """
     ts = settle_time(duration, settle)
     return Recorder(N + 1, n, controller.p, record_every=record_every, block=block,
                     bounds=controller.bounds, settle=ts)
@@ -67,6 +130,20 @@ def end_of_run(e, k, finish):
     and ``q``) or a non-finite measurement (``non-finite``) during the run, ``k > 0``.
     Each keeps the samples before ``k``. Bad input (a NaN or singular start...) is raised
     again with the samples so far attached as ``e.result``.
+
+    Parameters
+    ----------
+    e : Exception
+        What the run raised.
+    k : int
+        The sample at which it did.
+    finish : callable
+        The run's :func:`result_maker` (for the samples so far).
+
+    Returns
+    -------
+    tuple
+        ``(status, message)``.
     """
     status = status_of(e)
     if status is not Status.ERROR and (isinstance(e, DivergenceError) or k > 0):
@@ -76,7 +153,22 @@ def end_of_run(e, k, finish):
 
 
 def interrupted(stop, k, T, t0):
-    """``(status, message)`` of a run stopped by ``stop`` after ``k`` samples."""
+    """``(status, message)`` of a run stopped by ``stop`` after ``k`` samples.
+
+    Parameters
+    ----------
+    stop : servogen.util.interrupt.StopRequest
+        The stop request.
+    k : int
+        The samples done.
+    T, t0 : float
+        The control period and the start time (s).
+
+    Returns
+    -------
+    tuple
+        ``(Status.INTERRUPTED, message)``.
+    """
     return Status.INTERRUPTED, (f"interrupted by {stop.signame or 'a stop request'} at t = "
                            f"{t0 + (k - 1) * T:.4f} s (after {k} samples)")
 
@@ -84,7 +176,24 @@ def interrupted(stop, k, T, t0):
 def result_maker(recorder, meta, duration, T, bounds):
     """``finish(k, status, message, error=None) -> Result`` of the ``k`` samples the
     recorder holds (wall time counted from this call; ``error`` the exception that ended
-    the run, whose ``t``, ``q`` are kept in ``meta["stop"]``)."""
+    the run, whose ``t``, ``q`` are kept in ``meta["stop"]``).
+
+    Parameters
+    ----------
+    recorder : servogen.sim.record.Recorder
+        The run's recorder.
+    meta : dict
+        The run's description.
+    duration, T : float
+        The run's length and period (s).
+    bounds : servogen.control.bounds.Bounds or None
+        The parameter bounds, recorded in ``meta``.
+
+    Returns
+    -------
+    callable
+        ``finish``.
+    """
     wall0 = time.perf_counter()
 
     def finish(k, status, message, error=None):
@@ -108,6 +217,24 @@ def result_maker(recorder, meta, duration, T, bounds):
 
 
 def diverged_image(k, t, y, y_bound):
+    """The error of an image ``y`` beyond ``y_bound`` px from the principal point.
+
+    Parameters
+    ----------
+    k : int
+        The sample.
+    t : float
+        Its time (s).
+    y : array_like
+        The image (px).
+    y_bound : float
+        The bound (px).
+
+    Returns
+    -------
+    servogen.errors.DivergenceError
+        The error, naming the sample, time and image.
+    """
     return DivergenceError(f"diverged at sample {k} (t = {t:.4f} s): image y = {list(y)} px is "
                            f"more than {y_bound:g} px from the image centre")
 
@@ -124,6 +251,14 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     measurement : measurement interface (see :mod:`servogen.sim.engines`)
     q0 : (n,) initial joint angles (at rest)
     duration, T : s
+    t0 : float
+        The start time (s).
+    meta : dict, optional
+        The run's description, kept in the result.
+    desc : str
+        The progress bar's label.
+    block : int
+        Samples between stop checks and recorded blocks.
     progress : bool or None; None shows a tqdm bar on a terminal for long runs
     y_bound : px; ``|y - (u0, v0)|`` beyond this stops the run as diverged, a non-finite
         torque or plant state as non-finite, a near-singular configuration as singular,

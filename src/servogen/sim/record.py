@@ -19,7 +19,20 @@ MAX_RECORD_BYTES = 4 * 2**30
 
 def signal_widths(n, p):
     """Name -> values per sample of each recorded signal (0: a scalar per sample), in the
-    order of :func:`record_layout`."""
+    order of :func:`record_layout`.
+
+    Parameters
+    ----------
+    n : int
+        The number of joints.
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    dict
+        Signal name -> width.
+    """
     return {"t": 0, "q": n, "qd": n, "y": 2, "y_meas": 2, "y_hat": 2, "theta_hat": p,
             "sigma": 2, "tau": n, "y_d": 2, "zeta_1": 0}
 
@@ -29,7 +42,20 @@ def record_layout(n, p):
     (a column index for a scalar signal). Every loop writes its samples in this layout
     (the fused loop's generated code too), so that a block of samples is recorded with
     one copy; ``q, qd`` are adjacent (the plant state) and ``y_d, zeta_1`` last (the
-    law's auxiliary outputs)."""
+    law's auxiliary outputs).
+
+    Parameters
+    ----------
+    n : int
+        The number of joints.
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    tuple
+        ``(layout, width)``: name -> slice or column, and the number of columns.
+    """
     out, i = {}, 0
     for name, w in signal_widths(n, p).items():
         out[name] = i if w == 0 else slice(i, i + w)
@@ -38,12 +64,40 @@ def record_layout(n, p):
 
 
 def n_recorded(n_samples, record_every):
-    """Rows kept of a run of ``n_samples`` samples: every ``record_every``-th and the last."""
+    """Rows kept of a run of ``n_samples`` samples: every ``record_every``-th and the last.
+
+    Parameters
+    ----------
+    n_samples : int
+        The run's samples.
+    record_every : int
+        Every how many samples one is kept.
+
+    Returns
+    -------
+    int
+        The number of rows.
+    """
     return (n_samples - 1) // record_every + 2 if n_samples else 0
 
 
 def record_bytes(n_samples, n, p, record_every=1):
-    """Bytes of the record of a run (float64)."""
+    """Bytes of the record of a run (float64).
+
+    Parameters
+    ----------
+    n_samples : int
+        The run's samples.
+    n, p : int
+        The number of joints and of base parameters.
+    record_every : int
+        Every how many samples one is kept.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     return 8 * record_layout(n, p)[1] * n_recorded(n_samples, record_every)
 
 
@@ -90,18 +144,45 @@ class Recorder:
 
     def views(self, a):
         """The signals of the signal-major array ``a`` by name, time first (``(samples,)``
-        or ``(samples, width)``): views, no copies."""
+        or ``(samples, width)``): views, no copies.
+
+        Parameters
+        ----------
+        a : numpy.ndarray
+            ``(width, samples)``, in :attr:`layout`.
+
+        Returns
+        -------
+        dict
+            Name -> view.
+        """
         return {name: a[c] if isinstance(c, int) else a[c].T for name, c in self.layout.items()}
 
     def add(self, rows, m):
         """Record the next ``m <= block`` samples given by name, time first,
-        ``rows[name][:m]`` (the ``k``-th to ``k+m-1``-th): :meth:`add_block` of them."""
+        ``rows[name][:m]`` (the ``k``-th to ``k+m-1``-th): :meth:`add_block` of them.
+
+        Parameters
+        ----------
+        rows : dict
+            Name -> array of at least ``m`` samples, time first.
+        m : int
+            The number of samples.
+        """
         for name, v in self.buffer.items():
             v[:m] = rows[name][:m]
         self.add_block(self.block, m)
 
     def add_block(self, block, m):
-        """Record the next ``m`` samples, the columns ``block[:, :m]``."""
+        """Record the next ``m`` samples, the columns ``block[:, :m]``.
+
+        Parameters
+        ----------
+        block : numpy.ndarray
+            ``(width, >= m)``, in :attr:`layout`.
+        m : int
+            The number of samples.
+        """
         if m <= 0:
             return
         k0 = self.k
@@ -131,7 +212,13 @@ class Recorder:
             np.minimum(acc["margin_U"], self.bounds.U - th.max(axis=1), out=acc["margin_U"])
 
     def signals(self):
-        """The kept samples, the last sample included (views of the record: no copy)."""
+        """The kept samples, the last sample included (views of the record: no copy).
+
+        Returns
+        -------
+        dict
+            Name -> array, time first.
+        """
         rows = self.rows
         if self.k and (self.k - 1) % self.r:  # the last sample is not on the grid: the
             self.store[:, rows] = self._last  # record's spare column holds it
@@ -139,7 +226,13 @@ class Recorder:
         return self.views(self.store[:, :rows])
 
     def running(self):
-        """The checks over every sample so far (JSON-serialisable; saved in ``meta``)."""
+        """The checks over every sample so far (JSON-serialisable; saved in ``meta``).
+
+        Returns
+        -------
+        dict
+            The accumulated maxima, margins and counts.
+        """
         acc = self._acc
         ns = acc["n_settled"]
         out = {"n_samples": self.k, "record_every": self.r, "settle_time": self.settle,

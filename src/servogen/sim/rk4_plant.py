@@ -15,7 +15,18 @@ from servogen.errors import ScenarioError
 
 
 def coulomb_indices(model):
-    """Indices of the Coulomb coefficients ``fc_i`` in the physical vector ``pi``."""
+    """Indices of the Coulomb coefficients ``fc_i`` in the physical vector ``pi``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+
+    Returns
+    -------
+    numpy.ndarray
+        One index per joint.
+    """
     names = [str(s).lower() for s in getattr(model, "pi_names", ())]
     idx = [i for i, s in enumerate(names) if s.startswith("fc")]
     if len(idx) == model.n:
@@ -44,6 +55,24 @@ def plant_qdd(model, q, qd, tau, theta, fc, v_s):
     g``) in fewer operations: on the paper's arm 56 per RK4 stage instead of 65, with
     ``theta`` computed once per step. ``q'/v_s`` is ``q' (1/v_s)``: a multiplication, not
     a division, in every stage (every servogen plant computes it so).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model (its CasADi functions are used).
+    q, qd, tau : casadi.SX or casadi.MX
+        Joint angles, velocities and the applied torque.
+    theta : casadi.SX or casadi.MX
+        The true base parameters.
+    fc : casadi.SX or casadi.MX
+        The Coulomb coefficients.
+    v_s : float
+        The smoothing velocity (rad/s).
+
+    Returns
+    -------
+    casadi.SX or casadi.MX
+        ``q''``.
     """
     fd = model.casadi("forward_dynamics_theta")
     return fd(q, qd, tau - fc * ca.tanh(qd * (1.0 / v_s)), theta)
@@ -54,6 +83,22 @@ def make_plant_step(model, T, substeps, v_s):
 
     ``x = [q, q']``; ``q'' = forward_dynamics_theta(q, q', tau - fc tanh(q'/v_s), theta)``
     with ``theta = base_parameters(pi)`` (:func:`plant_qdd`), computed once per step.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    T : float
+        The control period (s).
+    substeps : int
+        RK4 steps per period.
+    v_s : float
+        The Coulomb smoothing velocity (rad/s).
+
+    Returns
+    -------
+    casadi.Function
+        ``plant_step``.
     """
     n, n_th = model.n, model.casadi("base_parameters").nnz_out(0)
     for sym in (ca.SX, ca.MX):  # an external (compiled) function only takes MX
@@ -83,16 +128,30 @@ class Plant:
 
     Parameters
     ----------
-    model : servogen model (``base_parameters``, ``forward_dynamics_theta``, ``image``)
-    camera : Camera, the *true* camera
-    pi_true : array_like, optional, true physical vector (default ``model.pi_nominal``)
-    v_s : float, Coulomb smoothing velocity (rad/s)
-    disturbance : callable ``d(t, q, qd) -> (n,)`` or None, a bounded extra torque added
-        to ``tau_p`` (forces the Python RK4 path)
-    T : float, control sample time; substeps : RK4 substeps per sample
-    integrator : {"rk4", "solve_ivp"}; ``solve_ivp`` uses RK45 with ``rtol``/``atol``
-    compile : bool, generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``
-        (None: ``sim/plant`` in the per-user cache, :func:`servogen.model.loader.build_root`)
+    model : servogen.model.loader.Model
+        The robot's model (``base_parameters``, ``forward_dynamics_theta``, ``image``).
+    camera : servogen.sim.camera.Camera
+        The *true* camera.
+    pi_true : array_like, optional
+        The true physical vector (default ``model.pi_nominal``).
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    disturbance : callable, optional
+        ``d(t, q, qd) -> (n,)``: a bounded extra torque added to ``tau_p`` (forces the
+        Python RK4 path).
+    T : float
+        Control sample time (s).
+    substeps : int
+        RK4 substeps per sample.
+    integrator : {"rk4", "solve_ivp"}
+        ``solve_ivp`` uses RK45 with ``rtol`` and ``atol``.
+    rtol, atol : float
+        The tolerances of ``solve_ivp``.
+    compile : bool
+        Generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``.
+    build_dir : path, optional
+        Where (default ``sim/plant`` in the per-user cache,
+        :func:`servogen.model.loader.build_root`).
     """
 
     def __init__(self, model, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
@@ -153,7 +212,15 @@ class Plant:
             self.plant_step = self.plant_step_sx = None
 
     def reset(self, q0, qd0=None):
-        """Set the state ``x = [q, q']`` (at rest by default)."""
+        """Set the state ``x = [q, q']`` (at rest by default).
+
+        Parameters
+        ----------
+        q0 : array_like
+            Joint angles (rad).
+        qd0 : array_like, optional
+            Joint velocities (default zero).
+        """
         self.x[: self.n] = q0
         self.x[self.n:] = 0.0 if qd0 is None else qd0
 
@@ -166,7 +233,18 @@ class Plant:
         return self.x[self.n:]
 
     def image(self, out=None):
-        """True image of the target at the current state."""
+        """True image of the target at the current state.
+
+        Parameters
+        ----------
+        out : numpy.ndarray, optional
+            Write the image here.
+
+        Returns
+        -------
+        numpy.ndarray
+            The image (px): ``out``, or a new array.
+        """
         if self._img is None:
             from servogen.errors import UnsupportedRobotError
 
@@ -181,14 +259,42 @@ class Plant:
         return y.copy()
 
     def tau_p(self, t, q, qd):
-        """Perturbation torque: Coulomb friction plus the disturbance."""
+        """Perturbation torque: Coulomb friction plus the disturbance.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        q, qd : numpy.ndarray
+            Joint angles and velocities.
+
+        Returns
+        -------
+        numpy.ndarray
+            The torque ``tau_p`` (N m).
+        """
         tp = self.fc * np.tanh(qd * (1.0 / self.v_s))
         if self.disturbance is not None:
             tp = tp + np.asarray(self.disturbance(t, q, qd), float)
         return tp
 
     def rhs(self, t, x, tau):
-        """``x' = [q', q'']`` under the held torque ``tau``."""
+        """``x' = [q', q'']`` under the held torque ``tau``.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        x : numpy.ndarray
+            The state ``[q, q']``.
+        tau : numpy.ndarray
+            The held torque.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``x'``.
+        """
         n = self.n
         q, qd = x[:n], x[n:]
         fd = self._fd
@@ -199,7 +305,20 @@ class Plant:
         return np.concatenate((qd, fd.outputs[0]))
 
     def step(self, t, tau):
-        """Advance the state from ``t`` to ``t + T`` under the zero-order-held ``tau``."""
+        """Advance the state from ``t`` to ``t + T`` under the zero-order-held ``tau``.
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s).
+        tau : array_like
+            The torque held over the period.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state ``x`` at ``t + T``.
+        """
         if self.plant_step is not None:
             self._x_in[:] = self.x
             self._tau_in[:] = tau

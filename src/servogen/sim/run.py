@@ -134,7 +134,22 @@ class OverridesModel(BaseModel):
 
 def check_overrides(ov, where="simulate", option_names=False):
     """Validate the overrides ``ov`` (finite numbers, ranges, choices); a bad one is a
-    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``)."""
+    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``).
+
+    Parameters
+    ----------
+    ov : dict
+        The overrides, name -> value.
+    where : str
+        What the message names as the source (``"simulate"``, a file).
+    option_names : bool
+        Name each override as its command-line option (``--phi-nominal``).
+
+    Raises
+    ------
+    ScenarioError
+        A bad override, named with its value and the allowed range.
+    """
     try:
         OverridesModel.model_validate(ov)
     except ValidationError as e:
@@ -147,7 +162,26 @@ def check_overrides(ov, where="simulate", option_names=False):
 
 def check_run_size(duration, T, n, p, record_every, where):
     """A :class:`ScenarioError` when a run would have more than :data:`MAX_SAMPLES`
-    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`."""
+    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`.
+
+    Parameters
+    ----------
+    duration, T : float
+        The run's length and sampling period (s).
+    n : int
+        The number of joints.
+    p : int
+        The number of image coordinates (the measured output).
+    record_every : int
+        Every how many samples one is recorded.
+    where : str
+        What the message names as the source.
+
+    Raises
+    ------
+    ScenarioError
+        When the run or its record would be too large (the message says what to change).
+    """
     from servogen.sim.record import MAX_RECORD_BYTES, record_bytes
 
     n_samples = duration / T
@@ -165,6 +199,13 @@ def check_run_size(duration, T, n, p, record_every, where):
 
 def make_run(scenario, **overrides):
     """Set up a run from a scenario and overrides (see :func:`servogen.sim.simulate`).
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        A packaged scenario name, a TOML file, or its content.
+    **overrides
+        As for :func:`servogen.sim.simulation.simulate`.
 
     Returns
     -------

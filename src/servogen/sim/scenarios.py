@@ -217,7 +217,13 @@ _TAGS = ("circle", "quintic", "velocity_field")
 
 
 def scenario_json_schema():
-    """The JSON Schema of a scenario file (``docs/schemas/scenario.schema.json``)."""
+    """The JSON Schema of a scenario file (``docs/schemas/scenario.schema.json``).
+
+    Returns
+    -------
+    dict
+        The schema (JSON Schema draft 2020-12, from :class:`ScenarioModel`).
+    """
     schema = ScenarioModel.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "servogen scenario"
@@ -227,14 +233,31 @@ def scenario_json_schema():
 
 
 def scenario_json_schema_text():
-    """:func:`scenario_json_schema` as the committed file's text."""
+    """:func:`scenario_json_schema` as the committed file's text.
+
+    Returns
+    -------
+    str
+        Indented, sorted JSON with a final newline.
+    """
     return json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
 
 
 def write_scenario_schema(path):
     """Write :func:`scenario_json_schema` to ``path`` (the repository keeps it in
     ``docs/schemas/scenario.schema.json``: ``python tools/write_schemas.py``); returns the
-    path."""
+    path.
+
+    Parameters
+    ----------
+    path : path
+        The file to write.
+
+    Returns
+    -------
+    path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(scenario_json_schema_text())
@@ -242,7 +265,25 @@ def write_scenario_schema(path):
 
 
 def validate(data, source="<dict>"):
-    """Validate scenario ``data`` (the TOML tables); returns the :class:`ScenarioModel`."""
+    """Validate scenario ``data`` (the TOML tables); returns the :class:`ScenarioModel`.
+
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables, as read from TOML.
+    source : str
+        Where they came from, for the messages.
+
+    Returns
+    -------
+    ScenarioModel
+        The validated scenario, defaults filled in.
+
+    Raises
+    ------
+    ScenarioError
+        A bad key or value, named with the file, table, key, value and range.
+    """
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a TOML table, got {type(data).__name__}")
     try:
@@ -256,7 +297,22 @@ def validate(data, source="<dict>"):
 @dataclass
 class Scenario:
     """A validated scenario: ``data`` (the TOML tables as given), ``model`` (validated,
-    defaults filled in) and where it came from."""
+    defaults filled in) and where it came from.
+
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables.
+    source : str
+        Where they came from (a file, a packaged name, ``"<dict>"``).
+
+    Attributes
+    ----------
+    name : str
+        The scenario's name (its ``name`` key, else the file's stem).
+    model : ScenarioModel
+        The validated tables, defaults filled in.
+    """
 
     data: dict
     source: str = "<dict>"
@@ -268,32 +324,90 @@ class Scenario:
         self.name = self.model.name or Path(self.source).stem
 
     def get(self, key, default=None):
-        """A top-level value (the default when the file does not give it)."""
+        """A top-level value (the default when the file does not give it).
+
+        Parameters
+        ----------
+        key : str
+            A top-level key (``duration``, ``robot``...).
+        default : object, optional
+            What to return when the key is not set.
+
+        Returns
+        -------
+        object
+            The value.
+        """
         v = getattr(self.model, key, None)
         return default if v is None else v
 
     def section(self, name, given_only=False):
-        """A table as a dict (``given_only``: only the keys the file gives)."""
+        """A table as a dict (``given_only``: only the keys the file gives).
+
+        Parameters
+        ----------
+        name : str
+            The table's name (``camera``, ``gains``...).
+        given_only : bool
+            Only the keys the file gives (no defaults).
+
+        Returns
+        -------
+        dict
+            The table.
+        """
         table = getattr(self.model, name)
         return table.model_dump(exclude_unset=given_only, exclude_none=True)
 
     def copy(self):
+        """A deep copy (changing it leaves this scenario as it is).
+
+        Returns
+        -------
+        Scenario
+            The copy, validated again.
+        """
         return Scenario(copy.deepcopy(self.data), self.source)
 
 
 def scenario_dir():
-    """The folder of the packaged scenarios."""
+    """The folder of the packaged scenarios.
+
+    Returns
+    -------
+    pathlib.Path
+        ``servogen/sim/scenarios/`` in the installed package.
+    """
     return Path(str(resources.files("servogen.sim") / "scenarios"))
 
 
 def list_scenarios():
-    """Names of the packaged scenarios."""
+    """Names of the packaged scenarios.
+
+    Returns
+    -------
+    list of str
+        The names, sorted.
+    """
     return sorted(p.stem for p in scenario_dir().glob("*.toml"))
 
 
 def read_toml(path, what="scenario"):
     """The tables of a TOML file; a missing, unreadable, binary or malformed file is a
-    :class:`ScenarioError` naming it."""
+    :class:`ScenarioError` naming it.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    what : str
+        What the file is, for the messages.
+
+    Returns
+    -------
+    dict
+        The file's tables.
+    """
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -315,7 +429,19 @@ def read_toml(path, what="scenario"):
 
 
 def load_scenario(name_or_path):
-    """Load a packaged scenario by name, or a TOML file by path (or pass a Scenario/dict)."""
+    """Load a packaged scenario by name, or a TOML file by path (or pass a Scenario/dict).
+
+    Parameters
+    ----------
+    name_or_path : str, path, dict or Scenario
+        A packaged name (``"paper-circle"``), a TOML file, its tables, or a scenario
+        (copied).
+
+    Returns
+    -------
+    Scenario or servogen.sim.law_scenario.LawScenario
+        The validated scenario (a declared-law scenario when it names a ``law``).
+    """
     if isinstance(name_or_path, Scenario):
         return name_or_path.copy()
     if isinstance(name_or_path, dict):
@@ -344,7 +470,20 @@ def load_scenario(name_or_path):
 def check_not_robot(data, given):
     """A :class:`ScenarioError` when the tables ``data`` (of the file ``given``) are a robot
     description (``[[links]]``, ``kind``) rather than a scenario: the message shows the
-    scenario line that uses the description."""
+    scenario line that uses the description.
+
+    Parameters
+    ----------
+    data : dict
+        The tables read.
+    given : str
+        The file they were read from.
+
+    Raises
+    ------
+    ScenarioError
+        When the tables are a robot description.
+    """
     if "links" in data or data.get("kind") in ("planar", "spatial"):
         raise ScenarioError(
             f"{given} is a robot description (it has {'[[links]]' if 'links' in data else 'kind'}"

@@ -23,6 +23,18 @@ def execute(run, stop=None):
     ``stop``: a :class:`servogen.util.interrupt.StopRequest` (or any object with
     ``requested``), checked between chunks of samples; the run then ends with status
     ``interrupted`` and the samples so far.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The run, as :func:`servogen.sim.run.make_run` sets it up.
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked between chunks of samples (see above).
+
+    Returns
+    -------
+    servogen.sim.result.Result
+        The recorded run, with its status.
     """
     kw = dict(progress=run.progress, y_bound=run.y_bound, meta=run.meta,
               desc=run.meta["scenario"]["name"], record_every=run.record_every,
@@ -74,6 +86,22 @@ def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
     scaling with ``gamma=100`` gives the smallest columns ``Gamma`` below 1 and the loop
     diverges within 0.1 s; renormalised so that its smallest entry is 100 it is stable,
     but the gravity parameters then get ``Gamma`` ~1e6–1e7 and barely adapt.
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        The scenario whose reference is sampled (as for :func:`simulate`).
+    gamma : float
+        The median ``Gamma`` the scaling is normalised to.
+    n_samples : int
+        The number of points sampled along the reference.
+    **overrides
+        Scenario overrides, as for :func:`simulate`.
+
+    Returns
+    -------
+    numpy.ndarray
+        One ``Gamma`` per base parameter.
     """
     from servogen.control.gains import scaled_gamma
     from servogen.sim.ik import ik_image

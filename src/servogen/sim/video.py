@@ -31,7 +31,26 @@ def _pts(y, shift=4):
 
 def annotate(bgr, t, y_d_path, y_d, y_hat, y_d_all=None):
     """Draw the overlays on a BGR frame in place (sub-pixel positions, 4 fractional bits):
-    the whole desired path ``y_d_all`` dim, the part travelled ``y_d_path`` bright."""
+    the whole desired path ``y_d_all`` dim, the part travelled ``y_d_path`` bright.
+
+    Parameters
+    ----------
+    bgr : numpy.ndarray
+        The frame, ``(height, width, 3)`` uint8, drawn on in place.
+    t : float
+        The frame's time (s), written in a corner.
+    y_d_path : numpy.ndarray
+        The desired image points travelled so far, ``(k, 2)`` px.
+    y_d, y_hat : numpy.ndarray
+        The desired point and the observer's estimate now (px).
+    y_d_all : numpy.ndarray, optional
+        The whole desired path, ``(m, 2)`` px.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``bgr``.
+    """
     import cv2
 
     if y_d_all is not None and len(y_d_all) > 1:
@@ -65,6 +84,16 @@ def write_video(result, robot, camera, out_dir, fps=25.0, gif_fps=10.0, pi_true=
     camera : servogen.sim.camera.Camera, the true camera
     fps : frames per second of the MP4 (one frame per ``1/fps`` s of the run)
     gif_fps : frames per second of the GIF fallback (at half resolution)
+
+    out_dir : path
+        The folder the video is written to.
+    pi_true : array_like, optional
+        The true physical parameters of the rendered arm (default the nominal ones).
+
+    Returns
+    -------
+    pathlib.Path
+        The video written.
     """
     import cv2
 

@@ -33,6 +33,11 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     client : distributed.Client, optional
         Run on this client; otherwise on ``scheduler`` (``"tcp://HOST:PORT"``) or on a new
         LocalCluster of ``workers`` single-threaded processes (default: one per core).
+    workers : int, optional
+        The number of single-threaded worker processes of the LocalCluster (default: one
+        per core); not with ``client`` or ``scheduler``.
+    scheduler : str, optional
+        The address of a running Dask scheduler (``"tcp://HOST:PORT"``, ``"tls://..."``).
     out : folder, optional
         Write ``runs.parquet`` (appended in batches as runs finish) and ``sweep.json``
         there; without it nothing is written.
