@@ -36,7 +36,20 @@ def fused_eligible(plant, measurement):
     """True when the loop can run fused: the generated RK4 ``plant_step`` (no
     disturbance function) and a measurement that is the true image plus noise
     (``measurement.additive``), possibly held between frames and delayed
-    (:func:`held_frames`: a frame rate, a latency; not rounded)."""
+    (:func:`held_frames`: a frame rate, a latency; not rounded).
+
+    Parameters
+    ----------
+    plant : object
+        The plant.
+    measurement : object
+        The measurement.
+
+    Returns
+    -------
+    bool
+        Whether :func:`run_fused` can run them.
+    """
     return (getattr(plant, "plant_step_sx", None) is not None
             and (bool(getattr(measurement, "additive", False))
                  or held_frames(measurement) is not None))
@@ -45,7 +58,18 @@ def fused_eligible(plant, measurement):
 def held_frames(measurement):
     """``(every, delay)`` in samples when ``measurement`` is a :class:`~servogen.sim.camera.
     Measurement` with a frame rate or a latency and no rounding (after ``reset``: its
-    own values), None otherwise."""
+    own values), None otherwise.
+
+    Parameters
+    ----------
+    measurement : object
+        The measurement.
+
+    Returns
+    -------
+    tuple of int or None
+        ``(every, delay)``, or None.
+    """
     if not hasattr(measurement, "frame_rate") or getattr(measurement, "quantize", True):
         return None
     if measurement.frame_rate is None and not measurement.latency:
@@ -55,7 +79,20 @@ def held_frames(measurement):
 
 def ring_size(every, delay):
     """Frames the fused loop keeps: a power of two >= ``delay // every + 2`` (the frames
-    alive at once), so that runs with similar frame rates and latencies share a library."""
+    alive at once), so that runs with similar frame rates and latencies share a library.
+
+    Parameters
+    ----------
+    every : int
+        Samples per frame.
+    delay : int
+        The latency in samples.
+
+    Returns
+    -------
+    int
+        The ring's size.
+    """
     need = delay // every + 2
     return 1 << (need - 1).bit_length()
 
@@ -63,7 +100,20 @@ def ring_size(every, delay):
 def fused_parameters(controller, plant):
     """``(prm, pp)``: the values of the fused function's parameter inputs: the law's
     (:func:`servogen.control.parametric.law_parameters`) and the plant's ``[pi, fc,
-    camera]`` (true parameters, Coulomb coefficients, true camera)."""
+    camera]`` (true parameters, Coulomb coefficients, true camera).
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(prm, pp)``.
+    """
     from servogen.control.parametric import law_parameters
 
     prm = law_parameters(controller.config, controller.trajectory)
@@ -76,7 +126,24 @@ def structure_key(controller, plant, chunk, ring=0):
     the law's (:func:`servogen.control.parametric.law_key`: model, adaptive, theta
     update, trajectory kind), the plant's integration (``T``, substeps, ``v_s``), the
     chunk size, the flags and this module's code. Runs with equal keys share one graph
-    and one compiled library."""
+    and one compiled library.
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant.
+    chunk : int
+        Periods per call.
+    ring : int
+        Frame slots (0: no frame rate or latency).
+
+    Returns
+    -------
+    str
+        A digest.
+    """
     from servogen.control.parametric import digest, law_key, source_hash
 
     d = law_key(plant.model, controller.config, controller.trajectory)
@@ -111,6 +178,22 @@ def fused_function(controller, plant, chunk=1000, ring=0):
     sample whether a frame is captured (1/0), its slot and the slot the law reads (the
     frame of ``(k - delay) // every``), ``noise`` is added at capture: the camera of
     :class:`~servogen.sim.camera.Measurement`, sample for sample.
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant.
+    chunk : int
+        Periods per call.
+    ring : int
+        Frame slots (0: no frame rate or latency).
+
+    Returns
+    -------
+    casadi.Function
+        ``periods``.
     """
     key = structure_key(controller, plant, chunk, ring)
     if key not in _GRAPHS:
@@ -122,7 +205,22 @@ def period_function(controller, plant, ring=0):
     """One control period, ``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)`` (with
     ``ring``: ``frames`` after ``xp`` and ``sched`` after ``noise``, ``frames+`` after
     ``xp+``): what :func:`fused_function` repeats, and what the compiled loop calls.
-    Built once per process and structure (the key of a chunk of 0)."""
+    Built once per process and structure (the key of a chunk of 0).
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant.
+    ring : int
+        Frame slots (0: no frame rate or latency).
+
+    Returns
+    -------
+    casadi.Function
+        ``period``.
+    """
     key = structure_key(controller, plant, 0, ring)
     if key not in _GRAPHS:
         _GRAPHS[key] = _build_fused(controller, plant, ring)
@@ -184,7 +282,20 @@ def _repeat(period, chunk, ring):
 
 
 def image_function(plant, name="image"):
-    """The true-image function ``(q, cam) -> y`` of the fused graph, named ``name``."""
+    """The true-image function ``(q, cam) -> y`` of the fused graph, named ``name``.
+
+    Parameters
+    ----------
+    plant : servogen.sim.rk4_plant.Plant
+        The plant (its model).
+    name : str
+        The function's name.
+
+    Returns
+    -------
+    casadi.Function
+        ``image``, renamed.
+    """
     return renamed(plant.model.casadi("image"), name)
 
 
@@ -208,7 +319,27 @@ def compiled_fused(controller, plant, chunk, build_dir, ring=0):
     library built before, by any process, loads without building the graph or C), and
     the true image compiled beside it: ``(loop, image)``. The start's image comes from
     that ``image``, so that it equals, bit for bit, the loop's image of the same state
-    (the observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25))."""
+    (the observer starts with ``z = 0`` and ``s_1 = 0`` exactly, (17), (25)).
+
+    Parameters
+    ----------
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant.
+    chunk : int
+        Periods per call.
+    build_dir : path
+        Where to build.
+    ring : int
+        Frame slots (0: no frame rate or latency).
+
+    Returns
+    -------
+    tuple
+        ``(loop, image)``: a :class:`~servogen.codegen.driver.CompiledLoop` and a
+        ``casadi.Function``.
+    """
     from servogen.codegen.compile import cached_library
 
     name = f"fused_{getattr(plant.model, 'name', 'robot')}"
@@ -238,6 +369,24 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     checks every one. The divergence checks run on each chunk afterwards, in sample
     order, and the run is cut at the first failing sample; ``stop`` is checked between
     chunks.
+
+    Parameters
+    ----------
+    controller, plant, measurement, q0, duration, T, t0, progress, y_bound, meta, desc
+        As for :func:`servogen.sim.loop.run_closed_loop`.
+    chunk : int
+        Control periods per call.
+    compile : bool
+        Compile the loop to C.
+    build_dir : path, optional
+        Where to build.
+    record_every, settle, stop
+        As for :func:`servogen.sim.loop.run_closed_loop`.
+
+    Returns
+    -------
+    servogen.sim.result.Result
+        The run.
     """
     N = int(round(duration / T))
     n, p = plant.n, controller.p

@@ -34,14 +34,48 @@ def signal_layout(n, n_aux, nx, image=False):
     (the torque applied over the sample, after saturation), ``ref`` (the law's ``aux``:
     its reference at ``t``), ``x`` (the law's state at ``t``), ``sat`` (1 when a torque
     was clipped at its limit) and, for a law that measures the image, ``y`` (the true
-    image at ``t``, px)."""
+    image at ``t``, px).
+
+    Parameters
+    ----------
+    n : int
+        The number of joints.
+    n_aux : int
+        The size of the law's ``aux`` output.
+    nx : int
+        The size of the law's state.
+    image : bool
+        Record the image ``y`` too.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The record's layout.
+    """
     lay = Layout.of(("t", ()), ("q", (n,)), ("qd", (n,)), ("tau", (n,)), ("ref", (n_aux,)),
                     ("x", (nx,)), ("sat", ()))
     return lay + Layout.of(("y", (2,))) if image else lay
 
 
 def measurement(law, model, q, qd, image=None):
-    """The law's measurement vector ``m`` (``q``, ``q'``, ``y`` as it declares)."""
+    """The law's measurement vector ``m`` (``q``, ``q'``, ``y`` as it declares).
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The law (its ``measures``).
+    model : servogen.model.loader.Model
+        The robot's model (its ``image`` function).
+    q, qd : casadi.SX or casadi.MX
+        Joint angles and velocities.
+    image : casadi.SX or casadi.MX, optional
+        The image, when the law measures it.
+
+    Returns
+    -------
+    casadi.SX or casadi.MX
+        ``m``.
+    """
     parts = {"q": q, "qd": qd}
     if "y" in law.measures:
         parts["y"] = image(q)
@@ -54,7 +88,26 @@ def period_function(law, step, model, plant_step, n_x):
     ``xp = [q, q']`` the plant state, ``noise`` added to the measured ``q`` (``n``
     values), ``pp = [pi, fc, cam, tau_max]`` the plant's true parameters, Coulomb
     coefficients, true camera and actuator limits (``inf``: none), ``rec`` one sample of
-    :func:`signal_layout`."""
+    :func:`signal_layout`.
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The law.
+    step : casadi.Function
+        Its step graph for this model, parameters and reference.
+    model : servogen.model.loader.Model
+        The robot's model.
+    plant_step : casadi.Function
+        The plant's RK4 step.
+    n_x : int
+        The size of the law's state.
+
+    Returns
+    -------
+    casadi.Function
+        ``period``.
+    """
     n, n_pi = int(model.n), int(model.n_pi)
     xc, xp = ca.SX.sym("xc", n_x), ca.SX.sym("xp", 2 * n)
     t, noise = ca.SX.sym("t"), ca.SX.sym("noise", n)
@@ -87,7 +140,33 @@ def _key(law, model, plant, reference, n_x):
 
 class LawRun:
     """A declared law on a plant, ready to run: the law, its parameters and reference, the
-    model, the plant, the start, the limits and the record's layout."""
+    model, the plant, the start, the limits and the record's layout.
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The declared law (checked against the robot).
+    params : pydantic.BaseModel
+        Its validated parameters.
+    reference : object
+        The reference (``joint_sines``, an image point...).
+    model : servogen.model.loader.Model
+        The robot's model.
+    plant : object
+        The plant.
+    q0 : array_like
+        The start (rad), at rest.
+    duration, T : float
+        The run's length and control period (s).
+    torque_limits : array_like, optional
+        Actuator limits (N m); None: none.
+    noise_q : float
+        Standard deviation of the noise on the measured ``q`` (rad).
+    seed : int
+        The noise's seed.
+    meta : dict, optional
+        The run's description, kept in the result.
+    """
 
     def __init__(self, law, params, reference, model, plant, q0, duration, T,
                  torque_limits=None, noise_q=0.0, seed=0, meta=None):
@@ -108,7 +187,13 @@ class LawRun:
         self.meta = dict(meta or {})
 
     def initial(self):
-        """``(xc0, xp0)``: the law's state at the first sample and the plant's (at rest)."""
+        """``(xc0, xp0)``: the law's state at the first sample and the plant's (at rest).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(xc0, xp0)``.
+        """
         qd0 = np.zeros(self.n)
         parts = {"q": self.q0, "qd": qd0}
         if "y" in self.law.measures:
@@ -119,13 +204,33 @@ class LawRun:
         return xc0, np.concatenate([self.q0, qd0])
 
     def plant_parameters(self):
+        """The plant's inputs of the period function: ``[pi, fc, cam, tau_max]``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The vector.
+        """
         p = self.plant
         return np.concatenate([p.pi, p.fc, p.cam, self.torque_limits]).astype(float)
 
 
 def compiled_period(run, build_dir=None):
     """The compiled loop (:class:`~servogen.codegen.driver.CompiledLoop`) of ``run``'s
-    period, built once per key into the per-user cache."""
+    period, built once per key into the per-user cache.
+
+    Parameters
+    ----------
+    run : LawRun
+        The run.
+    build_dir : path, optional
+        Where to build (default the per-user cache).
+
+    Returns
+    -------
+    servogen.codegen.driver.CompiledLoop
+        The loop.
+    """
     from servogen.codegen.c_code import renamed
     from servogen.codegen.compile import cached_library
     from servogen.codegen.driver import CompiledLoop, driver_c
@@ -147,6 +252,19 @@ def compiled_period(run, build_dir=None):
 
 def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
     """Run ``run`` (a :class:`LawRun` on a plant with a generated step) to its duration.
+
+    Parameters
+    ----------
+    run : LawRun
+        The run.
+    chunk : int
+        Control periods per call of the compiled loop.
+    compile : bool
+        Compile the loop to C (False: the per-sample path, interpreted).
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked between chunks.
+    build_dir : path, optional
+        Where to build (default the per-user cache).
 
     Returns
     -------
@@ -218,7 +336,20 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
 
 def compiled_step(run, build_dir=None):
     """The law's step compiled to C (one library per law and robot, in the per-user
-    cache), as a ``casadi.Function``."""
+    cache), as a ``casadi.Function``.
+
+    Parameters
+    ----------
+    run : LawRun
+        The run.
+    build_dir : path, optional
+        Where to build (default the per-user cache).
+
+    Returns
+    -------
+    casadi.Function
+        The compiled step.
+    """
     from servogen.codegen.compile import cached_function
     from servogen.control.parametric import digest, model_hash, source_hash
     from servogen.model.loader import build_root
@@ -247,7 +378,24 @@ def _bound(f, args, outs):
 def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
     """The same law, one sample at a time, on any plant (``reset``, ``step``, ``q``,
     ``qd``, ``image``): the MuJoCo plant's path. The law's step is compiled (or, with
-    ``compile=False``, interpreted) and evaluated in place through CasADi's buffers."""
+    ``compile=False``, interpreted) and evaluated in place through CasADi's buffers.
+
+    Parameters
+    ----------
+    run : LawRun
+        The run.
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked every sample.
+    compile : bool
+        Compile the step to C.
+    build_dir : path, optional
+        Where to build (default the per-user cache).
+
+    Returns
+    -------
+    servogen.sim.result.Result
+        As for :func:`run_law`.
+    """
     t_wall = time.perf_counter()
     N = int(round(run.duration / run.T))
     f = compiled_step(run, build_dir) if compile else run.step

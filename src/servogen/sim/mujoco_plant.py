@@ -41,7 +41,18 @@ FRICTION = ("frictionloss", "tanh", "tanh-held", "none")
 
 def description_of(model_or_robot):
     """The robot description of a loaded servogen model (its manifest), or the
-    description itself."""
+    description itself.
+
+    Parameters
+    ----------
+    model_or_robot : servogen.model.loader.Model or description
+        A loaded model or a robot description.
+
+    Returns
+    -------
+    description or Chain
+        The robot.
+    """
     man = getattr(model_or_robot, "manifest", None)
     if man is None:
         return model_or_robot
@@ -64,6 +75,8 @@ class MujocoPlant:
     disturbance : callable ``d(t, q, qd) -> (n,)`` or None, extra perturbation torque
         (subtracted like ``tau_p``), evaluated at each MuJoCo step
     T : float, control sample time; substeps : MuJoCo steps per sample
+    substeps : int
+        MuJoCo steps per control sample.
     friction : {"frictionloss", "tanh", "tanh-held", "none"}
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}, MuJoCo's integrator
     marker_radius : float, m, radius of the target marker
@@ -109,7 +122,15 @@ class MujocoPlant:
 
     # ------------------------------------------------------------------ state
     def reset(self, q0, qd0=None):
-        """Set the state ``x = [q, q']`` (at rest by default)."""
+        """Set the state ``x = [q, q']`` (at rest by default).
+
+        Parameters
+        ----------
+        q0 : array_like
+            Joint angles (rad).
+        qd0 : array_like, optional
+            Joint velocities (default zero).
+        """
         mj, d = self._mj, self.mj_data
         mj.mj_resetData(self.mj_model, d)
         d.qpos[:] = q0
@@ -136,7 +157,18 @@ class MujocoPlant:
         return self.mj_data.site_xpos[self._site]
 
     def write_model(self, path):
-        """Write the MJCF of this plant (e.g. ``model.xml`` next to the results)."""
+        """Write the MJCF of this plant (e.g. ``model.xml`` next to the results).
+
+        Parameters
+        ----------
+        path : path
+            The file.
+
+        Returns
+        -------
+        path
+            ``path``.
+        """
         from pathlib import Path
 
         path = Path(path)
@@ -146,7 +178,18 @@ class MujocoPlant:
 
     # ------------------------------------------------------------------ measurement
     def image(self, out=None):
-        """The model camera (3) applied to the target site: true image at the state."""
+        """The model camera (3) applied to the target site: true image at the state.
+
+        Parameters
+        ----------
+        out : numpy.ndarray, optional
+            Write the image here.
+
+        Returns
+        -------
+        numpy.ndarray
+            The image (px).
+        """
         y = self.camera.to_image(self.target[:2])
         if out is not None:
             out[:] = y
@@ -156,7 +199,20 @@ class MujocoPlant:
     # ------------------------------------------------------------------ dynamics
     def tau_p(self, t, q, qd):
         """The perturbation torque applied by this plant (``"tanh"`` friction and the
-        disturbance); MuJoCo's own ``frictionloss`` is not included."""
+        disturbance); MuJoCo's own ``frictionloss`` is not included.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        q, qd : numpy.ndarray
+            Joint angles and velocities.
+
+        Returns
+        -------
+        numpy.ndarray
+            The torque (N m).
+        """
         tanh = self.friction in ("tanh", "tanh-held")
         tp = self.fc * np.tanh(qd * (1.0 / self.v_s)) if tanh else np.zeros(self.n)
         if self.disturbance is not None:
@@ -173,7 +229,20 @@ class MujocoPlant:
             f[i] -= fc[i] * math.tanh(qv[i] * (1.0 / vs))
 
     def step(self, t, tau):
-        """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``."""
+        """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``.
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s).
+        tau : array_like
+            The torque held over the period.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state ``x`` at ``t + T``.
+        """
         mj, m, d = self._mj, self.mj_model, self.mj_data
         d.ctrl[:] = tau
         if self.friction == "tanh-held":
@@ -198,7 +267,22 @@ class MujocoPlant:
 
 def run_open_loop(plant, q0, taus):
     """States of ``plant`` from rest at ``q0`` under the torque samples ``taus``
-    (``(N, n)``, each held for one sample): ``(N + 1, 2n)``."""
+    (``(N, n)``, each held for one sample): ``(N + 1, 2n)``.
+
+    Parameters
+    ----------
+    plant : MujocoPlant or servogen.sim.rk4_plant.Plant
+        The plant.
+    q0 : array_like
+        The start (rad).
+    taus : array_like
+        ``(N, n)`` torques.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N + 1, 2n)`` states.
+    """
     taus = np.asarray(taus, float)
     plant.reset(np.asarray(q0, float))
     X = np.zeros((len(taus) + 1, 2 * plant.n))
@@ -219,6 +303,16 @@ def plant_from_spec(spec):
     ``[plant]`` options: ``friction`` (default ``"frictionloss"``), ``mujoco_integrator``
     (default ``"RK4"``), ``marker_radius`` (m). The scenario's ``integrator`` must stay
     ``"rk4"`` (MuJoCo's own integrators are chosen with ``mujoco_integrator``).
+
+    Parameters
+    ----------
+    spec : servogen.sim.engines.PlantSpec
+        The plant spec.
+
+    Returns
+    -------
+    MujocoPlant
+        The plant.
     """
     from servogen.errors import ScenarioError
 

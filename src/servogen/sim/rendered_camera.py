@@ -47,6 +47,20 @@ def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
     excess ``R - max(G, B)`` (which weights the anti-aliased rim by its coverage) over
     the thresholded pixels' bounding box grown by two pixels. Pixel centres are at
     integer coordinates, ``u`` to the right and ``v`` down.
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray
+        ``(height, width, 3)`` uint8.
+    lo, hi : tuple of int
+        The marker's colour range (RGB).
+    min_pixels : int
+        Fewer marker pixels than this: no marker.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        ``(u, v)`` (px), or None when there is no marker.
     """
     import cv2
 
@@ -71,6 +85,16 @@ def gl_context(width, height):
 
     Chosen here rather than through ``mujoco.Renderer`` because MuJoCo fixes that one's
     backend when first imported, which may have happened before ``MUJOCO_GL`` was set.
+
+    Parameters
+    ----------
+    width, height : int
+        The framebuffer's size (px).
+
+    Returns
+    -------
+    tuple
+        ``(context, backend)``.
     """
     import_mujoco()
     gl = os.environ.get("MUJOCO_GL", "").lower().strip()
@@ -103,6 +127,15 @@ class Renderer:
     """Offscreen RGB frames of a MuJoCo model through its camera ``camera``.
 
     Raises :class:`~servogen.errors.RenderingError` when no headless OpenGL is available.
+
+    Parameters
+    ----------
+    mj_model : mujoco.MjModel
+        The model.
+    width, height : int
+        The frame's size (px).
+    camera : str
+        The MJCF camera's name.
     """
 
     def __init__(self, mj_model, width, height, camera="camera"):
@@ -138,7 +171,18 @@ class Renderer:
         atexit.register(lambda: ref() is not None and ref().close())  # free GL before exit
 
     def render(self, mj_data):
-        """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``."""
+        """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``.
+
+        Parameters
+        ----------
+        mj_data : mujoco.MjData
+            The state to draw.
+
+        Returns
+        -------
+        numpy.ndarray
+            The frame (a buffer, overwritten by the next call).
+        """
         mj = self._mj
         self._ctx.make_current()
         mj.mjv_updateScene(self._model, mj_data, self._opt, self._pert, self._cam,
@@ -204,6 +248,16 @@ class RenderedMeasurement(Measurement):
         return self._renderer
 
     def reset(self, T, n_samples):
+        """Prepare for ``n_samples`` samples of period ``T``, clear the frame log and open the
+        renderer (a missing OpenGL fails here, before the run).
+
+        Parameters
+        ----------
+        T : float
+            The control period (s).
+        n_samples : int
+            The number of samples of the run.
+        """
         super().reset(T, n_samples)
         self.frames_rendered = 0
         self.render_time_s = 0.0
@@ -211,7 +265,18 @@ class RenderedMeasurement(Measurement):
         _ = self.renderer  # fail now, before the run, if rendering is unavailable
 
     def capture(self, k):
-        """Render the plant now and extract the marker: ``(u, v)`` (raises if lost)."""
+        """Render the plant now and extract the marker: ``(u, v)`` (raises if lost).
+
+        Parameters
+        ----------
+        k : int
+            The sample.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(u, v)`` (px).
+        """
         import time
 
         t0 = time.perf_counter()
@@ -241,15 +306,35 @@ class RenderedMeasurement(Measurement):
 
     def centroid_errors(self):
         """Per rendered frame: ``(k, u, v, u_model, v_model)``, the extracted centroid and
-        the image model's projection of the target at that state (``(n, 5)``)."""
+        the image model's projection of the target at that state (``(n, 5)``).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(frames, 5)``.
+        """
         return np.array(self.frame_log, float).reshape(-1, 5)
 
     def measure(self, k, y_true):
-        """The rendered image available at sample ``k`` (``y_true`` is not used for it)."""
+        """The rendered image available at sample ``k`` (``y_true`` is not used for it).
+
+        Parameters
+        ----------
+        k : int
+            The sample.
+        y_true : numpy.ndarray
+            The true image (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            The measured image (px).
+        """
         y = self.capture(k) if k % self._every == 0 else y_true
         return super().measure(k, y)
 
     def close(self):
+        """Close the renderer and free its OpenGL context."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -258,7 +343,18 @@ class RenderedMeasurement(Measurement):
 def measurement_from_spec(spec):
     """The ``[measurement] camera = "rendered"`` factory: a :class:`RenderedMeasurement`
     of ``spec.plant`` with ``spec.options`` (``noise_px, seed, quantize, frame_rate,
-    latency``; ``frame_rate`` defaults to 60 Hz)."""
+    latency``; ``frame_rate`` defaults to 60 Hz).
+
+    Parameters
+    ----------
+    spec : servogen.sim.engines.MeasurementSpec
+        The measurement spec.
+
+    Returns
+    -------
+    RenderedMeasurement
+        The measurement.
+    """
     opts = dict(getattr(spec, "options", {}) or {})
     if opts.get("frame_rate") is None:
         opts["frame_rate"] = 60.0
