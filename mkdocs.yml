@@ -113,6 +113,7 @@ plugins:
               warn_missing_types: false       # types come from the annotations
               warn_unknown_params: true
             extensions:
+              - griffe_inherited_docstrings     # an override without a docstring shows its base's
               - tools/docs_griffe.py:SphinxRoles
             filters: public
             show_submodules: false

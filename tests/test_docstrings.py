@@ -7,7 +7,8 @@ documentation site's API reference shows. Griffe (the parser behind mkdocstrings
 sources statically, so nothing is imported.
 
 For each public function and method (properties and special methods aside, ``__init__``
-included with its class):
+included with its class; a method without a docstring that overrides a documented one
+inherits it, as the site shows it):
 
 - it has a docstring, and the numpydoc parser reads it without a warning;
 - if it takes arguments (``self``/``cls`` aside), a Parameters section names every one
@@ -171,11 +172,30 @@ def _documented_params(sections):
     return names
 
 
+def _inherited(obj):
+    """The documented method a method without a docstring overrides (the site shows that
+    docstring: mkdocs.yml's griffe-inherited-docstrings), or None."""
+    cls = obj.parent
+    if obj.is_function and cls is not None and cls.is_class:
+        try:
+            bases = cls.mro()
+        except Exception:  # noqa: BLE001 - a base outside servogen
+            return None
+        for base in bases:
+            m = base.members.get(obj.name)
+            if m is not None and not m.is_alias and m.docstring is not None:
+                return m
+    return None
+
+
 def problems(obj):
     """The problems of one object's docstring: a list of short strings (empty: fine)."""
     if obj.docstring is None or not obj.docstring.value.strip():
         if obj.name == "__init__":
             return []  # documented by its class (checked there)
+        base = _inherited(obj)
+        if base is not None:
+            return [f"inherits {base.path}: {p}" for p in problems(base)]
         return ["no docstring"]
     sections, warnings = _parse(obj)
     out = [f"does not parse: {w.split(': ', 1)[-1]}" for w in warnings]

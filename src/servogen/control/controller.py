@@ -32,7 +32,24 @@ from servogen.errors import BoundsError, NonFiniteMeasurementError
 
 
 def check_finite(v, name, sample, t):
-    """Raise :class:`NonFiniteMeasurementError` unless every value of ``v`` is finite."""
+    """Raise :class:`NonFiniteMeasurementError` unless every value of ``v`` is finite.
+
+    Parameters
+    ----------
+    v : array_like
+        The values.
+    name : str
+        What they are (``"q"``, ``"y"``).
+    sample : int
+        The sample, for the message.
+    t : float
+        Its time (s).
+
+    Raises
+    ------
+    NonFiniteMeasurementError
+        A NaN or an infinity.
+    """
     for x in v:
         if not math.isfinite(x):
             raise NonFiniteMeasurementError(
@@ -179,7 +196,17 @@ class Controller:
 
     # ------------------------------------------------------------------ reset, step
     def reset(self, t0, q0, y0):
-        """Initialise the state at ``t0`` from the measured ``q0`` (robot at rest) and ``y0``."""
+        """Initialise the state at ``t0`` from the measured ``q0`` (robot at rest) and ``y0``.
+
+        Parameters
+        ----------
+        t0 : float
+            The start time (s).
+        q0 : array_like
+            The measured joint angles (rad).
+        y0 : array_like
+            The measured image (px).
+        """
         q0 = np.asarray(q0, float)
         y0 = np.asarray(y0, float)
         check_finite(q0, "q", 0, t0)
@@ -195,6 +222,20 @@ class Controller:
         """Controller output ``tau_k`` for the sample ``(t_k, q_k, y_k)``; advances the state.
 
         Returns the internal ``tau`` array (copy it to keep it).
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s).
+        q : array_like
+            The measured joint angles (rad).
+        y : array_like
+            The measured image (px).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``tau_k`` (N m).
         """
         if not self._reset_done:
             raise RuntimeError("Controller.step called before reset(t0, q0, y0)")
@@ -219,7 +260,19 @@ class Controller:
     def set_state(self, x, sample, tau=None, aux=None):
         """Put the packed state ``x`` (and the last ``tau``, ``aux = [y_d, zeta_1]``) back,
         as after ``sample`` steps: how a loop that evaluated the law elsewhere (the fused
-        loop) hands the controller its state."""
+        loop) hands the controller its state.
+
+        Parameters
+        ----------
+        x : array_like
+            The packed state.
+        sample : int
+            The number of samples done.
+        tau : array_like, optional
+            The last torque.
+        aux : array_like, optional
+            The last ``[y_d, zeta_1]``.
+        """
         self.x[:] = x
         self.sample = int(sample)
         if tau is not None:

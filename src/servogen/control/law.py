@@ -33,7 +33,18 @@ from servogen.layout import Layout
 
 
 def rotation_phi(phi):
-    """``R_phi = [[cos, sin], [sin, -cos]]`` (3); its own inverse (SX for a symbolic ``phi``)."""
+    """``R_phi = [[cos, sin], [sin, -cos]]`` (3); its own inverse (SX for a symbolic ``phi``).
+
+    Parameters
+    ----------
+    phi : float or casadi.SX
+        The rotation (rad).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX
+        ``R_phi``, 2 x 2.
+    """
     if isinstance(phi, ca.SX):
         return ca.blockcat([[ca.cos(phi), ca.sin(phi)], [ca.sin(phi), -ca.cos(phi)]])
     c, s = math.cos(phi), math.sin(phi)
@@ -46,6 +57,20 @@ def filter_coefficients(lambda_f, forgetting, T):
     Returns ``(a_f, a, c)``: ``x' = lambda_f (u - x)`` -> ``x+ = a_f x + (1 - a_f) u``;
     ``x' = -forgetting x + u`` -> ``x+ = a x + c u``, ``a = exp(-forgetting T)``,
     ``c = (1 - a) / forgetting`` (46).
+
+    Parameters
+    ----------
+    lambda_f : float
+        The filter pole (1/s).
+    forgetting : float
+        The forgetting rate (1/s).
+    T : float
+        The sample time (s).
+
+    Returns
+    -------
+    tuple of float
+        ``(a_f, a, c)``.
     """
     a_f = ca.exp(-lambda_f * T)  # = math.exp for floats; symbols stay symbolic
     a = ca.exp(-forgetting * T)
@@ -53,14 +78,46 @@ def filter_coefficients(lambda_f, forgetting, T):
 
 
 def s0_at_rest(y_d, yd_d, Lambda_y, y0):
-    """(26) with the robot at rest: ``s0 = -y_d'(t0) + Lambda_y (y0 - y_d(t0))``."""
+    """(26) with the robot at rest: ``s0 = -y_d'(t0) + Lambda_y (y0 - y_d(t0))``.
+
+    Parameters
+    ----------
+    y_d, yd_d : array_like
+        The desired image and its rate at ``t0``.
+    Lambda_y : array_like
+        The sliding-surface gain (diagonal).
+    y0 : array_like
+        The measured image at ``t0``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``s0``.
+    """
     return -np.asarray(yd_d) + np.asarray(Lambda_y) * (np.asarray(y0) - np.asarray(y_d))
 
 
 def initial_state(config, trajectory, t0, y0):
     """The packed state ``x`` at ``t0`` from the measured image ``y0``, the robot at rest:
     ``y_hat = y0``, ``theta_hat = theta_hat0``, ``s0`` by (26), the filters and memory
-    terms zero, then the trajectory's own state (it is reset at ``(t0, y0)``)."""
+    terms zero, then the trajectory's own state (it is reset at ``(t0, y0)``).
+
+    Parameters
+    ----------
+    config : servogen.control.state.ControllerConfig
+        The controller's configuration.
+    trajectory : servogen.control.trajectories.Trajectory
+        The desired trajectory (reset here).
+    t0 : float
+        The start time (s).
+    y0 : array_like
+        The measured image (px).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``x``.
+    """
     from servogen.control.state import ControllerState
 
     y0 = np.asarray(y0, float)
@@ -75,7 +132,18 @@ def initial_state(config, trajectory, t0, y0):
 
 
 def gershgorin_lower(P):
-    """Gershgorin lower bound of ``lambda_min(P)``, clipped at 0 (allowed by (48))."""
+    """Gershgorin lower bound of ``lambda_min(P)``, clipped at 0 (allowed by (48)).
+
+    Parameters
+    ----------
+    P : casadi.SX
+        A symmetric matrix.
+
+    Returns
+    -------
+    casadi.SX
+        The bound.
+    """
     p = P.shape[0]
     rows = [P[i, i] - sum(ca.fabs(P[i, j]) for j in range(p) if j != i) for i in range(p)]
     return ca.fmax(0, ca.mmin(ca.vertcat(*rows)))
@@ -86,6 +154,22 @@ def bounding_term(theta_hat, G, bounds, rho):
 
     ``f_b,i = -rho_i (theta_hat_i - u_i)/(U_i - u_i) |G_i|`` at or above ``u_i``,
     ``rho_i (l_i - theta_hat_i)/(l_i - L_i) |G_i|`` at or below ``l_i``, else 0.
+
+    Parameters
+    ----------
+    theta_hat : casadi.SX
+        The estimate.
+    G : casadi.SX
+        The adaptation's driving term, per parameter.
+    bounds : servogen.control.bounds.Bounds
+        ``L <= l < u <= U``.
+    rho : casadi.SX or float
+        The gain (> 1).
+
+    Returns
+    -------
+    casadi.SX
+        ``f_b``.
     """
     fb = []
     for i in range(bounds.n):
@@ -102,7 +186,36 @@ def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_
 
     The matrix is symmetric positive definite (``Gamma > 0`` diagonal, ``zeta_1 > 0``,
     ``P = Z + zeta_0 Y_f^T Y_f`` a sum of Gram matrices, (46), (48)), so the solve is an
-    LDLᵀ one (:func:`~servogen.codegen.linalg.ldl_solve`, its lower triangle)."""
+    LDLᵀ one (:func:`~servogen.codegen.linalg.ldl_solve`, its lower triangle).
+
+    Parameters
+    ----------
+    Gamma : casadi.SX
+        The adaptation gain (diagonal).
+    T : float or casadi.SX
+        The sample time (s).
+    zeta_1 : casadi.SX
+        The prediction-error weight (48).
+    P : casadi.SX
+        ``Z + zeta_0 Y_f^T Y_f``.
+    theta_hat : casadi.SX
+        The estimate now.
+    YaTso : casadi.SX
+        ``Y_a^T s_o``.
+    b : casadi.SX
+        The memory term ``b`` (46).
+    YfTFf : casadi.SX
+        ``Y_f^T F_f``.
+    zeta_0 : casadi.SX or float
+        The prediction-error weight (45).
+    f_b : casadi.SX
+        The bounding term (49).
+
+    Returns
+    -------
+    casadi.SX
+        ``theta_hat`` at the next sample.
+    """
     A = ca.diag(Gamma) + T * zeta_1 * P
     rhs = Gamma * theta_hat - T * (YaTso - zeta_1 * (b + zeta_0 * YfTFf) - f_b)
     return ldl_solve(A, rhs)
@@ -110,7 +223,18 @@ def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_
 
 def inspect_layout(p):
     """The inspection output's entries (a :class:`~servogen.layout.Layout`, matrices
-    column-major)."""
+    column-major).
+
+    Parameters
+    ----------
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The layout.
+    """
     two = (2,)
     return Layout.of(("z", two), ("s_d", two), ("yhat_d", two), ("yo_d", two), ("s", two),
                      ("s1", two), ("sigma_d", two), ("yr_d", two), ("yr_dd", two),
@@ -120,7 +244,18 @@ def inspect_layout(p):
 
 
 def inspect_slices(p):
-    """Name -> (slice, shape) of each entry of the inspection output."""
+    """Name -> (slice, shape) of each entry of the inspection output.
+
+    Parameters
+    ----------
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    dict
+        Name -> ``(slice, shape)``.
+    """
     lay = inspect_layout(p)
     return {name: (sl, lay.shapes[name]) for name, sl in lay.slices.items()}
 
@@ -135,6 +270,8 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
     config : ControllerConfig
     trajectory : Trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``)
     inspect : bool, add the output ``info`` (layout :func:`inspect_slices`)
+    name : str
+        The function's name.
     parameters : dict name -> SX, optional; when the configuration's values are symbols
         (the exported C controller's parameters), the symbols, as inputs after ``x``
 

@@ -30,12 +30,40 @@ from servogen.layout import Block, Layout
 # ------------------------------------------------------------------ the layout of prm
 def param_block(name, size, doc, value=()):
     """One member of a C struct of doubles, ``double name[size]`` (``size == 1``: a scalar),
-    as a :class:`~servogen.layout.Block`."""
+    as a :class:`~servogen.layout.Block`.
+
+    Parameters
+    ----------
+    name : str
+        The member's name.
+    size : int
+        Its number of doubles.
+    doc : str
+        What it is.
+    value : sequence of float
+        Its default value.
+
+    Returns
+    -------
+    servogen.layout.Block
+        The block.
+    """
     return Block(name, () if size == 1 else (int(size),), doc, tuple(value))
 
 
 def offsets(blocks):
-    """``(slices, size)`` of a list of blocks packed in order (:class:`~servogen.layout.Layout`)."""
+    """``(slices, size)`` of a list of blocks packed in order (:class:`~servogen.layout.Layout`).
+
+    Parameters
+    ----------
+    blocks : sequence of servogen.layout.Block
+        The blocks.
+
+    Returns
+    -------
+    tuple
+        ``(slices, size)``.
+    """
     lay = Layout(tuple(blocks))
     return lay.slices, lay.size
 
@@ -44,6 +72,18 @@ _UNBOUNDED = 1e300  # |theta_hat| never reaches it; finite, so it prints as a C 
 
 
 def values_of(v):
+    """The floats of a number or an array, flattened.
+
+    Parameters
+    ----------
+    v : float or array_like
+        The value.
+
+    Returns
+    -------
+    tuple of float
+        The values.
+    """
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
@@ -51,7 +91,22 @@ def param_fields(config, trajectory, singular_offset=0.0):
     """Layout and default values of ``<name>_params`` for a controller configuration
     (:class:`~servogen.control.state.ControllerConfig`) and its circle trajectory;
     ``singular_offset`` is ``delta`` of ``det J = l1 r sin(q2 + delta)``
-    (:func:`servogen.control.singularity.arm_geometry`: the target's offset angle)."""
+    (:func:`servogen.control.singularity.arm_geometry`: the target's offset angle).
+
+    Parameters
+    ----------
+    config : servogen.control.state.ControllerConfig
+        The configuration.
+    trajectory : servogen.control.trajectories.Circle
+        The circle.
+    singular_offset : float
+        ``delta`` (rad).
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields, in order.
+    """
     g, p, b, tr = config.gains, config.p, config.bounds, trajectory
     if b is None:  # the non-adaptive law has no estimate to bound: bounds that never bite
         wide = np.full(p, _UNBOUNDED)
@@ -93,7 +148,20 @@ def param_fields(config, trajectory, singular_offset=0.0):
 
 
 def symbols(fields, name):
-    """An SX vector for ``fields`` and a dict of its slices by field name."""
+    """An SX vector for ``fields`` and a dict of its slices by field name.
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The fields.
+    name : str
+        The symbol's name.
+
+    Returns
+    -------
+    tuple
+        ``(casadi.SX, dict)``.
+    """
     return Layout(tuple(fields)).symbol(name)
 
 
@@ -115,7 +183,20 @@ class _SymbolicGains:
 
 def symbolic_configuration(config, P):
     """A stand-in for ``config`` (a ControllerConfig) whose values are the symbols ``P``,
-    and the circle trajectory with symbolic parameters."""
+    and the circle trajectory with symbolic parameters.
+
+    Parameters
+    ----------
+    config : servogen.control.state.ControllerConfig
+        The configuration.
+    P : dict
+        Field name -> its symbols.
+
+    Returns
+    -------
+    tuple
+        ``(config, trajectory)``.
+    """
     from servogen.control.trajectories import Circle
 
     bounds = types.SimpleNamespace(n=config.p, L=P["theta_L"], l=P["theta_l"],
@@ -133,12 +214,34 @@ def symbolic_configuration(config, P):
 # ------------------------------------------------------------------ keys
 def source_hash(modules=None):
     """servogen's code hash (:func:`servogen.codegen.compile.source_hash`: the whole
-    package by default)."""
+    package by default).
+
+    Parameters
+    ----------
+    modules : sequence of str, optional
+        The modules to hash (default the whole package).
+
+    Returns
+    -------
+    str
+        The hash.
+    """
     return _source_hash(modules)
 
 
 def model_hash(model):
-    """Hash of the generated model's manifest (its folder when it has none)."""
+    """Hash of the generated model's manifest (its folder when it has none).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    str
+        The hash (or the folder's path).
+    """
     folder = Path(getattr(model, "path", "") or ".")
     man = folder / "manifest.json"
     return hashlib.sha256(man.read_bytes()).hexdigest() if man.is_file() else str(folder)
@@ -158,20 +261,58 @@ def _config_view(config):
 
 
 def is_circle(trajectory):
+    """Whether ``trajectory`` is exactly a :class:`~servogen.control.trajectories.Circle`.
+
+    Parameters
+    ----------
+    trajectory : servogen.control.trajectories.Trajectory
+        The trajectory.
+
+    Returns
+    -------
+    bool
+        True for a circle.
+    """
     from servogen.control.trajectories import Circle
 
     return type(trajectory) is Circle
 
 
 def law_fields(config, trajectory):
-    """The layout (and values) of ``prm``: a list of fields ``name, size, doc, value``."""
+    """The layout (and values) of ``prm``: a list of fields ``name, size, doc, value``.
+
+    Parameters
+    ----------
+    config : servogen.control.state.ControllerConfig
+        The configuration.
+    trajectory : servogen.control.trajectories.Trajectory
+        The trajectory (a circle's parameters are fields; any other: the default circle's).
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields.
+    """
     from servogen.control.trajectories import Circle
 
     return param_fields(_config_view(config), trajectory if is_circle(trajectory) else Circle())
 
 
 def law_parameters(config, trajectory):
-    """The values of ``prm`` for ``config`` (a ControllerConfig) and ``trajectory``."""
+    """The values of ``prm`` for ``config`` (a ControllerConfig) and ``trajectory``.
+
+    Parameters
+    ----------
+    config : servogen.control.state.ControllerConfig
+        The configuration.
+    trajectory : servogen.control.trajectories.Trajectory
+        The trajectory.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``prm``.
+    """
     return np.array([v for f in law_fields(config, trajectory) for v in f.value], float)
 
 
@@ -184,7 +325,22 @@ def _trajectory_text(trajectory):
 
 
 def law_key(model, config, trajectory):
-    """A dict of what the parametric law's code depends on (JSON-serialisable)."""
+    """A dict of what the parametric law's code depends on (JSON-serialisable).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    config : servogen.control.state.ControllerConfig
+        The configuration.
+    trajectory : servogen.control.trajectories.Trajectory
+        The trajectory.
+
+    Returns
+    -------
+    dict
+        The key.
+    """
 
     return {"robot": getattr(model, "name", "robot"), "manifest": model_hash(model),
             "p": int(config.p), "adaptive": bool(config.adaptive),
@@ -194,7 +350,18 @@ def law_key(model, config, trajectory):
 
 
 def digest(d):
-    """A short hash of the JSON of ``d``."""
+    """A short hash of the JSON of ``d``.
+
+    Parameters
+    ----------
+    d : dict
+        JSON-serialisable.
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits.
+    """
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -203,6 +370,22 @@ def parametric_law(model, config, trajectory, name="law"):
     ``prm`` (:func:`law_parameters`) as its configuration.
 
     Returns ``(function, n_prm)``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    config : servogen.control.state.ControllerConfig
+        The configuration (its values: the defaults of ``prm``).
+    trajectory : servogen.control.trajectories.Trajectory
+        The trajectory.
+    name : str
+        The function's name.
+
+    Returns
+    -------
+    tuple
+        ``(casadi.Function, int)``.
     """
     from servogen.control.law import law_function
 

@@ -24,6 +24,16 @@ def arm_geometry(model):
     ``J[:, 0] - J[:, 1]`` is the elbow position turned by 90 degrees (length ``l1``),
     ``J[:, 1]`` the elbow-to-target vector turned (length ``r``); ``delta`` follows from
     ``det J`` at ``q2 = 0`` (``l1 r sin delta``) and ``q2 = pi/2`` (``l1 r cos delta``).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        A two-link planar model (its ``jacobian``).
+
+    Returns
+    -------
+    tuple of float
+        ``(l1, r, delta)``: m, m, rad.
     """
     J = np.asarray(model.jacobian(np.array([0.3, 0.7])), float)
     l1 = float(np.hypot(*(J[:, 0] - J[:, 1])))
@@ -34,12 +44,44 @@ def arm_geometry(model):
 
 
 def singularity_measure(q2, delta=0.0):
-    """``|det J| / (l1 r) = |sin(q2 + delta)|`` (NumPy arrays accepted)."""
+    """``|det J| / (l1 r) = |sin(q2 + delta)|`` (NumPy arrays accepted).
+
+    Parameters
+    ----------
+    q2 : float or numpy.ndarray
+        The elbow angle (rad).
+    delta : float
+        The target's offset angle (rad).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The measure, in ``[0, 1]``.
+    """
     return np.abs(np.sin(np.asarray(q2) + delta))
 
 
 def check_configuration(q, sample, t, singular_tol, delta=0.0):
-    """Raise :class:`SingularConfigurationError` when ``|sin(q2 + delta)| < singular_tol``."""
+    """Raise :class:`SingularConfigurationError` when ``|sin(q2 + delta)| < singular_tol``.
+
+    Parameters
+    ----------
+    q : array_like
+        Joint angles (rad).
+    sample : int
+        The sample, for the message.
+    t : float
+        Its time (s), for the message.
+    singular_tol : float
+        The smallest measure allowed.
+    delta : float
+        The target's offset angle (rad).
+
+    Raises
+    ------
+    SingularConfigurationError
+        Below the tolerance (the message gives the sample, time and ``q``).
+    """
     m = abs(math.sin(q[1] + delta))
     if m < singular_tol:
         what = "sin q2" if delta == 0 else f"sin(q2 + {delta:.4g})"

@@ -23,7 +23,18 @@ from servogen.layout import Layout
 
 def state_layout(p):
     """The law's packed state (docs/runtime.md, "State"): one :class:`~servogen.layout.Layout`
-    for ``p`` base parameters (matrices column-major)."""
+    for ``p`` base parameters (matrices column-major).
+
+    Parameters
+    ----------
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The layout.
+    """
     return Layout.of(
         ("y_hat", (2,), "observer estimate of y"),
         ("w", (2,), "integral of z = y - y_hat"),
@@ -45,6 +56,21 @@ class ControllerState:
     ``y_hat, w, sigma`` observer and sliding states; ``F_f, P_f, N_f`` the filters
     ``W(s) F_c, W(s) Y_P, W(s) Y_N``; ``Z, b`` the memory terms (46); ``theta_hat`` the
     estimate; ``s0`` and ``t0`` fixed at reset (26).
+
+    Attributes
+    ----------
+    y_hat, w, sigma : numpy.ndarray
+        The observer's and the sliding states.
+    F_f, P_f, N_f : numpy.ndarray
+        The filtered ``F_c``, ``Y_P``, ``Y_N``.
+    Z, b : numpy.ndarray
+        The memory terms (46).
+    theta_hat : numpy.ndarray
+        The parameter estimate.
+    s0 : numpy.ndarray
+        ``s(0)``, fixed at reset (26).
+    t0 : float
+        The start time (s).
     """
 
     y_hat: np.ndarray
@@ -60,18 +86,48 @@ class ControllerState:
     t0: float = 0.0
 
     def pack(self):
-        """All states in one vector (:func:`state_layout`): the law's ``x``."""
+        """All states in one vector (:func:`state_layout`): the law's ``x``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``x``.
+        """
         return state_layout(self.theta_hat.size).pack(
             {f.name: getattr(self, f.name) for f in fields(self)})
 
     @classmethod
     def unpack(cls, x, p):
-        """The state held in the packed vector ``x`` (copies)."""
+        """The state held in the packed vector ``x`` (copies).
+
+        Parameters
+        ----------
+        x : array_like
+            The packed state.
+        p : int
+            The number of base parameters.
+
+        Returns
+        -------
+        ControllerState
+            The state.
+        """
         return cls(**state_layout(p).unpack(x))
 
     @classmethod
     def zeros(cls, p):
-        """An all-zero state."""
+        """An all-zero state.
+
+        Parameters
+        ----------
+        p : int
+            The number of base parameters.
+
+        Returns
+        -------
+        ControllerState
+            The state.
+        """
         return cls.unpack(np.zeros(state_layout(p).size), p)
 
 
@@ -131,7 +187,18 @@ class ControllerConfig:
 
 def camera_vector(camera):
     """The 8-vector ``cam`` (layout :data:`~servogen.camera_layout.CAMERA_NAMES`) from a
-    camera object (with ``vector()``) or a sequence; raises :class:`CameraError`."""
+    camera object (with ``vector()``) or a sequence; raises :class:`CameraError`.
+
+    Parameters
+    ----------
+    camera : servogen.sim.camera.Camera or sequence of float
+        The camera.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``cam``.
+    """
     if hasattr(camera, "vector"):
         camera = camera.vector()
     try:

@@ -28,24 +28,68 @@ class Trajectory:
     n_state = 0
 
     def reset(self, t0, y0):
-        """Start the trajectory at time ``t0`` from the image ``y0``."""
+        """Start the trajectory at time ``t0`` from the image ``y0``.
+
+        Parameters
+        ----------
+        t0 : float
+            The start time (s).
+        y0 : array_like
+            The image at the start (px).
+        """
         self.t0 = float(t0)
 
     def advance(self, t, T):
-        """Advance the trajectory's own state from ``t`` to ``t + T`` (stateless: no-op)."""
+        """Advance the trajectory's own state from ``t`` to ``t + T`` (stateless: no-op).
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s).
+        T : float
+            The control period (s).
+        """
 
     def state(self):
-        """The trajectory state vector (empty for stateless trajectories)."""
+        """The trajectory state vector (empty for stateless trajectories).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``n_state`` values.
+        """
         return np.zeros(self.n_state)
 
     def __call__(self, t):
-        """Convenience: ``(y_d, y_d', y_d'')`` at ``t`` as a new ``(3, 2)`` array."""
+        """Convenience: ``(y_d, y_d', y_d'')`` at ``t`` as a new ``(3, 2)`` array.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(3, 2)``: ``y_d``, ``y_d'``, ``y_d''``.
+        """
         out = np.empty((3, 2))
         self.evaluate(t, out)
         return out
 
     def initial(self, t0=0.0):
-        """``y_d(t0)`` (before any reset: for inverse kinematics of the start)."""
+        """``y_d(t0)`` (before any reset: for inverse kinematics of the start).
+
+        Parameters
+        ----------
+        t0 : float
+            The start time (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``y_d(t0)`` (px).
+        """
         raise NotImplementedError
 
     def horizon(self):
@@ -64,6 +108,8 @@ class Circle(Trajectory):
     center : (2,) px, default (265, 185)
     radius : px, default 60
     omega : rad/s, default 0.2
+    t0 : float
+        The start time (s), set by ``reset``.
     """
 
     center: tuple = (265.0, 185.0)
@@ -72,7 +118,13 @@ class Circle(Trajectory):
     t0: float = field(default=0.0, repr=False)
 
     def horizon(self):
-        """One period, ``2 pi / |omega|`` (0 for a still circle)."""
+        """One period, ``2 pi / |omega|`` (0 for a still circle).
+
+        Returns
+        -------
+        float
+            Seconds.
+        """
         return 2 * math.pi / abs(self.omega) if self.omega else 0.0
 
     def initial(self, t0=0.0):
@@ -80,6 +132,20 @@ class Circle(Trajectory):
                          self.center[1] - self.radius * math.cos(self.omega * t0)])
 
     def evaluate(self, t, out):
+        """Write ``[y_d, y_d', y_d'']`` at ``t`` into ``out``.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        out : numpy.ndarray
+            ``(3, 2)``, overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         w, r = self.omega, self.radius
         s, c = math.sin(w * t), math.cos(w * t)
         out[0, 0] = self.center[0] + r * s  # (52)
@@ -91,6 +157,22 @@ class Circle(Trajectory):
         return out
 
     def symbolic(self, t, xs, T):
+        """The same in CasADi: ``(y_d, y_d', y_d'', xs_next)`` at the symbol ``t``.
+
+        Parameters
+        ----------
+        t : casadi.SX
+            The time.
+        xs : casadi.SX
+            The trajectory's state (empty for a circle).
+        T : float
+            The control period (s).
+
+        Returns
+        -------
+        tuple of casadi.SX
+            ``(y_d, y_d', y_d'', xs_next)``.
+        """
         w, r = self.omega, self.radius
         s, c = ca.sin(w * t), ca.cos(w * t)
         yd = ca.vertcat(self.center[0] + r * s, self.center[1] - r * c)
@@ -123,7 +205,13 @@ class Quintic(Trajectory):
         self._yf = np.asarray(self.y_f, float).copy()
 
     def horizon(self):
-        """``t_f``: held at ``y_f`` afterwards."""
+        """``t_f``: held at ``y_f`` afterwards.
+
+        Returns
+        -------
+        float
+            Seconds.
+        """
         return self.t_f
 
     def initial(self, t0=0.0):
@@ -141,6 +229,20 @@ class Quintic(Trajectory):
         return self._y0.copy()
 
     def evaluate(self, t, out):
+        """Write ``[y_d, y_d', y_d'']`` at ``t`` into ``out`` (after :meth:`reset`).
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        out : numpy.ndarray
+            ``(3, 2)``, overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         tf = self.t_f
         tau = min(max((t - self.t0) / tf, 0.0), 1.0)
         p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
@@ -154,6 +256,22 @@ class Quintic(Trajectory):
         return out
 
     def symbolic(self, t, xs, T):
+        """The same in CasADi, the start image ``xs`` as the state.
+
+        Parameters
+        ----------
+        t : casadi.SX
+            The time.
+        xs : casadi.SX
+            The start image ``y(t0)`` (px).
+        T : float
+            The control period (s).
+
+        Returns
+        -------
+        tuple of casadi.SX
+            ``(y_d, y_d', y_d'', xs_next)``.
+        """
         tf = self.t_f
         tau = ca.fmin(ca.fmax((t - self.t0) / tf, 0), 1)
         p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
@@ -168,6 +286,22 @@ def velocity_field_rates(yd, y_f, k0, k1, eps, lib=np):
 
     ``y_d' = k1 (y_f - y_d) - k0 e/(|e| + eps)``, ``e = y_d - y_f`` (§9: ``y_d``, not
     ``y``), and ``y_d'' = -k1 y_d' - k0 [e'/(|e|+eps) - e (e.e')/(|e| (|e|+eps)^2)]``.
+
+    Parameters
+    ----------
+    yd : array_like or casadi.SX
+        The desired image ``y_d`` (px).
+    y_f : array_like or casadi.DM
+        The goal (px).
+    k0, k1, eps : float
+        The field's gains and smoothing (63).
+    lib : module
+        ``numpy`` or ``casadi`` (the functions used).
+
+    Returns
+    -------
+    tuple
+        ``(y_d', y_d'')``.
     """
     e = yd - y_f
     ne = lib.sqrt(e[0] * e[0] + e[1] * e[1])
@@ -218,6 +352,20 @@ class VelocityField(Trajectory):
         return self._yd.copy()
 
     def evaluate(self, t, out):
+        """Write ``[y_d, y_d', y_d'']`` of the current state into ``out``.
+
+        Parameters
+        ----------
+        t : float
+            The time (s; the field is autonomous).
+        out : numpy.ndarray
+            ``(3, 2)``, overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         yd_d, yd_dd = velocity_field_rates(self._yd, self._yf, self.k0, self.k1, self.eps)
         out[0] = self._yd
         out[1] = yd_d
@@ -229,6 +377,22 @@ class VelocityField(Trajectory):
         self._yd += T * yd_d
 
     def symbolic(self, t, xs, T):
+        """The same in CasADi, the state ``y_d`` advanced by one Euler step of ``T``.
+
+        Parameters
+        ----------
+        t : casadi.SX
+            The time.
+        xs : casadi.SX
+            The state ``y_d`` (px).
+        T : float
+            The control period (s).
+
+        Returns
+        -------
+        tuple of casadi.SX
+            ``(y_d, y_d', y_d'', xs_next)``.
+        """
         yd_d, yd_dd = velocity_field_rates(xs, ca.DM(self._yf), self.k0, self.k1, self.eps, lib=ca)
         return xs, yd_d, yd_dd, xs + T * yd_d
 
@@ -262,6 +426,20 @@ class JointSines(Trajectory):
         return [np.full(n, v[0]) if v.size == 1 else v for v in vals]
 
     def evaluate(self, t, out):
+        """Write ``[q_d, q_d', q_d'']`` at ``t`` into ``out``.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        out : numpy.ndarray
+            ``(3, n)``, overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         q0, A, f = self._arrays(out.shape[1])
         w = 2 * math.pi * f
         s, c = np.sin(w * t), np.cos(w * t)
@@ -269,12 +447,35 @@ class JointSines(Trajectory):
         return out
 
     def initial(self, t0=0.0):
+        """``q_d(t0)``.
+
+        Parameters
+        ----------
+        t0 : float
+            The time (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``q_d(t0)``.
+        """
         q0, A, f = self._arrays()
         return q0 + A * np.sin(2 * math.pi * f * t0)
 
 
 def make_trajectory(spec):
-    """Build a trajectory from a mapping ``{"kind": "circle"|"quintic"|"velocity_field", ...}``."""
+    """Build a trajectory from a mapping ``{"kind": "circle"|"quintic"|"velocity_field", ...}``.
+
+    Parameters
+    ----------
+    spec : dict
+        ``kind`` and the trajectory's parameters.
+
+    Returns
+    -------
+    Trajectory
+        The trajectory.
+    """
     spec = dict(spec)
     kind = spec.pop("kind", "circle")
     kinds = {"circle": Circle, "quintic": Quintic, "velocity_field": VelocityField}

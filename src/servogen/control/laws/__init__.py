@@ -30,12 +30,28 @@ def _entry_points():
 
 
 def available_laws() -> list[str]:
-    """The names of every installed law, sorted."""
+    """The names of every installed law, sorted.
+
+    Returns
+    -------
+    list of str
+        The entry-point names of group ``servogen.laws``.
+    """
     return sorted(_entry_points())
 
 
 def get_law(name: str) -> Law:
     """The law registered as ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The law's name (``"slotine-li"``).
+
+    Returns
+    -------
+    Law
+        The law.
 
     Raises
     ------

@@ -30,6 +30,24 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
+    """The layout of ``prm``, the run-time parameter vector of the step: the fields of the paper's parametric law
+    (:func:`servogen.control.parametric.law_fields`: gains, bounds, nominal camera,
+    trajectory).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The blocks, with their defaults.
+    """
     from servogen.control.parametric import law_fields
 
     return Layout(tuple(law_fields(params.config, reference)))

@@ -49,7 +49,13 @@ class RobotNeeds:
     joint_types: tuple = ("revolute", "prismatic")
 
     def text(self) -> str:
-        """What the need is, in words (for messages and ``servogen list``)."""
+        """What the need is, in words (for messages and ``servogen list``).
+
+        Returns
+        -------
+        str
+            E.g. ``"a two-joint planar arm with revolute joints"``.
+        """
         words = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven"}
         parts = []
         if self.n_joints is not None:
@@ -66,7 +72,18 @@ class RobotNeeds:
         return " ".join(parts)
 
     def problem(self, model) -> str:
-        """What ``model`` is, when the law does not accept it (else ``""``)."""
+        """What ``model`` is, when the law does not accept it (else ``""``).
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+
+        Returns
+        -------
+        str
+            What does not fit, or ``""``.
+        """
         n = int(model.n)
         planar = bool(getattr(model, "planar", False))
         types = tuple(getattr(model, "joint_types", ()) or ("revolute",) * n)
@@ -135,7 +152,13 @@ class Law:
 
     def check_robot(self, model) -> None:
         """Raise :class:`~servogen.errors.UnsupportedRobotError` (one line: the law, the
-        robot, what the law needs) unless the law accepts ``model``."""
+        robot, what the law needs) unless the law accepts ``model``.
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+        """
         problem = self.robots.problem(model)
         if problem:
             raise UnsupportedRobotError(
@@ -143,27 +166,96 @@ class Law:
                 f"{getattr(model, 'name', '?')!r} {problem}: choose another law or robot")
 
     def measurement_layout(self, model) -> Layout:
-        """The measurement vector ``m``: ``q`` (n), ``qd`` (n), ``y`` (2), as measured."""
+        """The measurement vector ``m``: ``q`` (n), ``qd`` (n), ``y`` (2), as measured.
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+
+        Returns
+        -------
+        servogen.layout.Layout
+            The blocks of ``m``, in the order the law declares.
+        """
         n = int(model.n)
         widths = {"q": (n,), "qd": (n,), "y": (2,)}
         return Layout.of(*((k, widths[k]) for k in self.measures))
 
     def parameters(self, model, **values):
-        """The validated parameter model (``values`` override the defaults)."""
+        """The validated parameter model (``values`` override the defaults).
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+        **values
+            Parameter name -> value.
+
+        Returns
+        -------
+        pydantic.BaseModel
+            The validated parameters.
+        """
         return self.params.model_validate(values)
 
     def prm(self, model, params, reference) -> np.ndarray:
-        """The values of ``prm`` for ``params`` and ``reference``."""
+        """The values of ``prm`` for ``params`` and ``reference``.
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+        params : pydantic.BaseModel
+            The validated parameters.
+        reference : object
+            The reference.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``prm``.
+        """
         return self.param_layout(model, params, reference).defaults()
 
     def step_function(self, model, params, reference):
-        """The law's graph for ``model`` (checked first: :meth:`check_robot`)."""
+        """The law's graph for ``model`` (checked first: :meth:`check_robot`).
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model
+            The robot's model.
+        params : pydantic.BaseModel
+            The validated parameters.
+        reference : object
+            The reference.
+
+        Returns
+        -------
+        casadi.Function
+            ``step(t, m, x, prm) -> (tau, x_next, aux)``.
+        """
         self.check_robot(model)
         return self.build(model, params, reference)
 
 
 def per_joint(value, n, name) -> tuple:
-    """A gain given as a scalar (every joint) or as ``n`` values, as ``n`` floats."""
+    """A gain given as a scalar (every joint) or as ``n`` values, as ``n`` floats.
+
+    Parameters
+    ----------
+    value : float or sequence of float
+        One value, or one per joint.
+    n : int
+        The number of joints.
+    name : str
+        The gain's name, for the message.
+
+    Returns
+    -------
+    tuple of float
+        ``n`` values.
+    """
     v = np.atleast_1d(np.asarray(value, float)).ravel()
     if v.size == 1:
         v = np.full(n, v[0])

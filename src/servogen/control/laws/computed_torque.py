@@ -26,10 +26,44 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
+    """The layout of ``prm``, the run-time parameter vector of the step: ``K_p``, ``K_d`` per joint (error stiffness and damping),
+    the base parameters ``theta`` and the joint reference.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The blocks, with their defaults.
+    """
     return joint.pd_param_layout(model, params, reference, "error stiffness (1/s^2)", "error damping (1/s)")
 
 
 def build(model, params, reference):
+    """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: ``tau = H(q) (q_d'' + K_d e' + K_p e) + C q' + D q' + g``
+    with the nominal model, stateless; ``aux`` the reference ``q_d``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    casadi.Function
+        The step (its repeated subexpressions merged).
+    """
     n = int(model.n)
     prm, P = param_layout(model, params, reference).symbol("prm")
     t, m, x = joint.step_symbols(2 * n)

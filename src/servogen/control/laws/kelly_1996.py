@@ -29,6 +29,24 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference=None):
+    """The layout of ``prm``, the run-time parameter vector of the step: the image-error gain ``K_p``, the joint damping ``K_v``, the
+    nominal camera rotation ``phi'``, the image target ``y_d`` and the nominal base
+    parameters.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The blocks, with their defaults.
+    """
     n = int(model.n)
     return Layout((joint.gain_block("K_p", params.K_p, 2, "image-error gain (N/px)"),
                    joint.gain_block("K_v", params.K_v, n, "joint damping"),
@@ -39,6 +57,24 @@ def param_layout(model, params, reference=None):
 
 
 def build(model, params, reference=None):
+    """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``:
+    ``tau = J^T R_phi'^T K_p (y_d - y) - K_v q' + g(q, theta)``, stateless; ``aux`` the
+    image target.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    casadi.Function
+        The step (its repeated subexpressions merged).
+    """
     n = int(model.n)
     prm, P = param_layout(model, params, reference).symbol("prm")
     t, m, x = joint.step_symbols(2 * n + 2)

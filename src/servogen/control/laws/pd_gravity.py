@@ -25,10 +25,44 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
+    """The layout of ``prm``, the run-time parameter vector of the step: ``K_p``, ``K_d`` per joint, the base parameters ``theta`` and the
+    joint reference (:func:`servogen.control.laws.joint.pd_param_layout`).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The blocks, with their defaults.
+    """
     return joint.pd_param_layout(model, params, reference, "position gain", "velocity gain")
 
 
 def build(model, params, reference):
+    """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: ``tau = g(q) + K_p (q_d - q) + K_d (q_d' - q')``, stateless;
+    ``aux`` the reference ``q_d``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    casadi.Function
+        The step (its repeated subexpressions merged).
+    """
     n = int(model.n)
     lay = param_layout(model, params, reference)
     prm, P = lay.symbol("prm")
