@@ -41,13 +41,29 @@ START = ("start one with `dask scheduler --host HOST` and workers with `dask wor
 
 
 def max_workers():
-    """The most LocalCluster workers: 4 per core (each a single-threaded process)."""
+    """The most LocalCluster workers: 4 per core (each a single-threaded process).
+
+    Returns
+    -------
+    int
+        The count.
+    """
     return 4 * (os.cpu_count() or 1)
 
 
 def check_workers(workers):
     """The LocalCluster's worker count: ``None`` is one per core; 1 to :func:`max_workers`
     is taken as given.
+
+    Parameters
+    ----------
+    workers : int or None
+        The count asked for.
+
+    Returns
+    -------
+    int
+        The count to start.
 
     Raises
     ------
@@ -67,6 +83,16 @@ def check_workers(workers):
 
 def check_address(address):
     """``address`` as ``scheme://host:port`` (a bare ``host:port`` is ``tcp://``).
+
+    Parameters
+    ----------
+    address : str
+        The scheduler's address.
+
+    Returns
+    -------
+    str
+        ``scheme://host:port``.
 
     Raises
     ------
@@ -100,6 +126,16 @@ def load_security(path):
         require_encryption = true   # refuse tcp:// (default true)
 
     Relative paths are taken from the file's folder; every file must exist.
+
+    Parameters
+    ----------
+    path : path
+        The security file.
+
+    Returns
+    -------
+    distributed.security.Security
+        The TLS settings.
 
     Raises
     ------
@@ -147,7 +183,20 @@ def load_security(path):
 
 def security(value, address):
     """The ``Security`` for ``address``: ``value`` (a Security, a security file or None:
-    Dask's configuration)."""
+    Dask's configuration).
+
+    Parameters
+    ----------
+    value : distributed.security.Security, path or None
+        What the user gave.
+    address : str
+        The scheduler's address (``tls://`` needs TLS settings).
+
+    Returns
+    -------
+    distributed.security.Security or None
+        The settings (None: Dask's configuration).
+    """
     from distributed.security import Security
 
     if value is None:
@@ -182,6 +231,20 @@ def probe(address, sec, timeout=CONNECT_TIMEOUT_S):
     """Ask the server at ``address`` who it is: the TCP connection, the TLS and Dask
     handshakes and the reply all within ``timeout`` s; returns its identity (a dict).
 
+    Parameters
+    ----------
+    address : str
+        The scheduler's address.
+    sec : distributed.security.Security or None
+        The TLS settings.
+    timeout : float
+        Seconds for the whole exchange.
+
+    Returns
+    -------
+    dict
+        The scheduler's identity.
+
     Raises
     ------
     SchedulerError
@@ -213,6 +276,22 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT_S, security=No
     """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``, ``tls://HOST:PORT``
     with ``security``), or on a new LocalCluster of ``workers`` single-threaded processes
     (default: one per core; see :func:`check_workers`).
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        A running scheduler's address.
+    workers : int, optional
+        The LocalCluster's worker count.
+    timeout : float
+        Seconds to connect.
+    security : distributed.security.Security or path, optional
+        TLS settings for a ``tls://`` scheduler.
+
+    Yields
+    ------
+    distributed.Client
+        The client (closed, with its cluster, on exit).
 
     Raises
     ------

@@ -52,6 +52,11 @@ def experiment(spec, points):
     ----------
     spec : SweepSpec
     points : the expanded runs (:func:`servogen.sweep.expand.expand`)
+
+    Returns
+    -------
+    dict
+        The parts.
     """
     from servogen._version import __version__
 
@@ -67,12 +72,34 @@ def experiment(spec, points):
 
 
 def digest(parts) -> str:
-    """One hash of :func:`experiment`'s parts."""
+    """One hash of :func:`experiment`'s parts.
+
+    Parameters
+    ----------
+    parts : dict
+        :func:`experiment`'s parts.
+
+    Returns
+    -------
+    str
+        The hash.
+    """
     return _sha(json.dumps(parts, sort_keys=True).encode())
 
 
 def what_changed(old, new) -> str:
-    """The parts that differ, in words (for the refusal's message)."""
+    """The parts that differ, in words (for the refusal's message).
+
+    Parameters
+    ----------
+    old, new : dict
+        The recorded and the current parts.
+
+    Returns
+    -------
+    str
+        E.g. ``"the spec, the base scenario"``.
+    """
     if not isinstance(old, dict):
         return "the record has no digest parts (written by an older servogen)"
     said = []

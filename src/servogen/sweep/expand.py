@@ -26,7 +26,19 @@ from servogen.sweep.spec import SweepSpec
 
 @dataclass(frozen=True)
 class RunPoint:
-    """One run of a sweep: its index, its axis values and its scenario (a plain dict)."""
+    """One run of a sweep: its index, its axis values and its scenario (a plain dict).
+
+    Attributes
+    ----------
+    run : int
+        The run's index in the sweep.
+    values : dict
+        Axis key -> this run's value.
+    scenario : dict
+        The run's scenario tables.
+    source : str
+        The base scenario's file (relative robot paths resolve from it).
+    """
 
     run: int
     values: dict
@@ -34,12 +46,30 @@ class RunPoint:
     source: str = "<dict>"  # the base scenario's file: relative robot paths resolve from it
 
     def label(self):
-        """``key = value, ...`` for messages."""
+        """``key = value, ...`` for messages.
+
+        Returns
+        -------
+        str
+            The axis values.
+        """
         return ", ".join(f"{k} = {v!r}" for k, v in self.values.items())
 
 
 def set_dotted(data, key, value, where):
-    """Set ``data[a][b] = value`` for ``key = "a.b"`` (creating the table if missing)."""
+    """Set ``data[a][b] = value`` for ``key = "a.b"`` (creating the table if missing).
+
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables, changed in place.
+    key : str
+        A dotted key (``"gains.Gamma"``).
+    value : object
+        The value.
+    where : str
+        What sets it (an axis, ``[set]``), for the message.
+    """
     parts = key.split(".")
     node = data
     for i, p in enumerate(parts[:-1]):
@@ -74,6 +104,16 @@ def random_values(spec: SweepSpec):
     One Latin hypercube of dimension ``len(random_axes)``, seeded by ``spec.seed``; column
     ``j`` maps to axis ``j``: ``uniform`` linearly, ``loguniform`` linearly in log,
     ``choice`` by equal bins.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    list of dict
+        One dict per draw (``[{}]`` without random axes).
     """
     axes = spec.random_axes
     if not axes:
@@ -98,7 +138,18 @@ def random_values(spec: SweepSpec):
 
 
 def grid_values(spec: SweepSpec):
-    """Every combination of the grid axes, first axis slowest: a list of dicts."""
+    """Every combination of the grid axes, first axis slowest: a list of dicts.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    list of dict
+        One dict per grid point.
+    """
     axes = spec.grid_axes
     return [dict(zip([a.key for a in axes], combo))
             for combo in itertools.product(*[a.values for a in axes])]
@@ -119,6 +170,16 @@ def _base(spec):
 
 def expand(spec: SweepSpec):
     """The runs of ``spec``, each with a validated scenario; grid outer, draws inner.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    list of RunPoint
+        The runs, in order.
 
     Raises
     ------

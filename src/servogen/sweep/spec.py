@@ -142,7 +142,13 @@ class SweepSpec(BaseModel):
         return n
 
     def base_path(self):
-        """The base scenario as ``load_scenario`` takes it: a packaged name or a path."""
+        """The base scenario as ``load_scenario`` takes it: a packaged name or a path.
+
+        Returns
+        -------
+        str
+            The name or path.
+        """
         b = Path(self.base)
         if not b.is_absolute() and not self.source.startswith("<"):
             cand = Path(self.source).resolve().parent / b
@@ -151,11 +157,23 @@ class SweepSpec(BaseModel):
         return self.base
 
     def document(self):
-        """The spec as a JSON-serialisable dict (what ``sweep.json`` records)."""
+        """The spec as a JSON-serialisable dict (what ``sweep.json`` records).
+
+        Returns
+        -------
+        dict
+            The spec.
+        """
         return self.model_dump(mode="json")
 
     def digest(self):
-        """A hash of the spec's content: ``--resume`` refuses a folder of another sweep."""
+        """A hash of the spec's content: ``--resume`` refuses a folder of another sweep.
+
+        Returns
+        -------
+        str
+            16 hexadecimal digits.
+        """
         import hashlib
 
         return hashlib.sha256(json.dumps(self.document(), sort_keys=True).encode()).hexdigest()[:16]
@@ -164,6 +182,18 @@ class SweepSpec(BaseModel):
 def check_run_count(spec, yes=False):
     """Refuse a spec of more than :data:`MAX_RUNS` runs, or more than :data:`ASK_RUNS`
     without ``yes``, before anything is expanded.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    yes : bool
+        The user agreed to a large sweep.
+
+    Returns
+    -------
+    int
+        The number of runs.
 
     Raises
     ------
@@ -208,7 +238,20 @@ def _message(err: ValidationError, data, source):
 
 
 def parse_sweep(data, source="<dict>"):
-    """Validate a sweep spec given as a dict (the TOML's tables); see :func:`load_sweep`."""
+    """Validate a sweep spec given as a dict (the TOML's tables); see :func:`load_sweep`.
+
+    Parameters
+    ----------
+    data : dict
+        The spec's tables.
+    source : str
+        Where they came from.
+
+    Returns
+    -------
+    SweepSpec
+        The spec.
+    """
     if not isinstance(data, dict):
         raise SweepSpecError(f"sweep spec {source}: expected a table, got {data!r}")
     try:
@@ -218,17 +261,39 @@ def parse_sweep(data, source="<dict>"):
 
 
 def sweep_dir():
-    """The folder of the packaged sweeps."""
+    """The folder of the packaged sweeps.
+
+    Returns
+    -------
+    pathlib.Path
+        ``servogen/sim/sweeps/`` in the installed package.
+    """
     return Path(str(resources.files("servogen.sim") / "sweeps"))
 
 
 def list_sweeps():
-    """Names of the packaged sweeps."""
+    """Names of the packaged sweeps.
+
+    Returns
+    -------
+    list of str
+        The names, sorted.
+    """
     return sorted(p.stem for p in sweep_dir().glob("*.toml"))
 
 
 def load_sweep(spec):
     """A :class:`SweepSpec` from a packaged name, a TOML path, a dict or a SweepSpec.
+
+    Parameters
+    ----------
+    spec : str, path, dict or SweepSpec
+        The sweep.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec.
 
     Raises
     ------
@@ -257,7 +322,13 @@ def load_sweep(spec):
 
 
 def json_schema():
-    """The JSON Schema of the sweep TOML (``docs/schemas/sweep.schema.json``)."""
+    """The JSON Schema of the sweep TOML (``docs/schemas/sweep.schema.json``).
+
+    Returns
+    -------
+    dict
+        The schema.
+    """
     schema = SweepSpec.model_json_schema()
     schema.get("properties", {}).pop("source", None)
     schema["title"] = "servogen sweep specification"
@@ -266,7 +337,18 @@ def json_schema():
 
 
 def write_json_schema(path):
-    """Write :func:`json_schema` to ``path`` (deterministic: sorted keys, 2-space indent)."""
+    """Write :func:`json_schema` to ``path`` (deterministic: sorted keys, 2-space indent).
+
+    Parameters
+    ----------
+    path : path
+        The file.
+
+    Returns
+    -------
+    str
+        The text written.
+    """
     text = json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
     Path(path).write_text(text)
     return text
