@@ -40,6 +40,13 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``servogen`` argument parser, with every sub-command.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     from servogen.cli.export_controller import add_export_controller_parser
     from servogen.cli.generate import add_generate_parser
     from servogen.cli.identify import add_parsers as add_identify_parsers
@@ -76,6 +83,20 @@ read-only file system, no permission), not a bug: one line and exit code 2."""
 
 
 def main(argv=None) -> int:
+    """The ``servogen`` command: parse ``argv``, run the sub-command, turn its errors into
+    one line on stderr.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``); ``--debug`` anywhere shows tracebacks.
+
+    Returns
+    -------
+    int
+        The exit code: 0 done, 1 a run that did not end ``ok``, 2 bad input, 130/143
+        interrupted, 70 a bug.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv  # accepted anywhere on the line
     try:  # Ctrl-C while the parser is built (the sub-commands' imports): one line, 130

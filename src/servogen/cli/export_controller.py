@@ -11,7 +11,18 @@ import sys
 
 
 def add_export_controller_parser(subparsers):
-    """Add the ``export-controller`` sub-command to an ``argparse`` sub-parsers object."""
+    """Add the ``export-controller`` sub-command to an ``argparse`` sub-parsers object.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The sub-parsers.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser.
+    """
     from servogen.cli.simulate import add_scenario_arguments
 
     p = subparsers.add_parser(
@@ -31,7 +42,20 @@ def add_export_controller_parser(subparsers):
 
 
 def run_export_controller(args, stream=None):
-    """Run ``servogen export-controller`` from parsed arguments; returns the exit code."""
+    """Run ``servogen export-controller`` from parsed arguments; returns the exit code.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+    stream : file, optional
+        Where the report goes.
+
+    Returns
+    -------
+    int
+        0.
+    """
     from servogen.deploy.generator import export_controller, write_measured
 
     stream = stream or sys.stdout

@@ -53,6 +53,13 @@ def _generate(args) -> int:
 
 
 def add_generate_parser(sub):
+    """Add the ``generate`` sub-command.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The sub-parsers.
+    """
     from servogen.robots.angles import SNAP_TOLERANCE
 
     g = sub.add_parser("generate", help="derive and export robot models into generated/")

@@ -35,7 +35,13 @@ def _summary(path):
 
 
 def catalog():
-    """``{"presets": [(name, line)], "scenarios": [...], "sweeps": [...]}``."""
+    """``{"presets": [(name, line)], "scenarios": [...], "sweeps": [...]}``.
+
+    Returns
+    -------
+    dict
+        Kind -> list of ``(name, line)``.
+    """
     from servogen.sim.scenarios import scenario_dir
 
     def folder(pkg, sub):
@@ -69,7 +75,18 @@ def _laws():
 
 
 def add_list_parser(subparsers):
-    """Add the ``list`` sub-command to an ``argparse`` sub-parsers object."""
+    """Add the ``list`` sub-command to an ``argparse`` sub-parsers object.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The sub-parsers.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser.
+    """
     p = subparsers.add_parser("list", help="list the robot presets, scenarios and sweeps",
                               description="List what ships with servogen: robot presets "
                                           "(servogen generate NAME), scenarios (servogen "
@@ -80,7 +97,22 @@ def add_list_parser(subparsers):
 
 def run_list(args=None, stream=None, width=None):
     """Print the catalog, each description wrapped to ``width`` columns (default the
-    terminal's, at least 60) under its name's column; returns the exit code 0."""
+    terminal's, at least 60) under its name's column; returns the exit code 0.
+
+    Parameters
+    ----------
+    args : argparse.Namespace, optional
+        The parsed arguments (unused).
+    stream : file, optional
+        Where to print (default stdout).
+    width : int, optional
+        Columns.
+
+    Returns
+    -------
+    int
+        0.
+    """
     stream = stream or sys.stdout
     width = width or max(60, min(shutil.get_terminal_size((100, 24)).columns, 120))
     cat = catalog()

@@ -15,7 +15,13 @@ from servogen.errors import DescriptionError
 
 
 def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
-    """The URDF options of ``servogen generate``."""
+    """The URDF options of ``servogen generate``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The ``generate`` parser.
+    """
     u = parser.add_argument_group("URDF input", "for a robot.urdf: the chain from --base to --tip")
     u.add_argument("--base", metavar="LINK", help="URDF: the fixed base link")
     u.add_argument("--tip", metavar="LINK", help="URDF: the last link (its frame is the target)")
@@ -23,11 +29,35 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def is_urdf(target) -> bool:
+    """Whether a command-line target is a URDF file (``.urdf`` or ``.xml``).
+
+    Parameters
+    ----------
+    target : str or path
+        The target.
+
+    Returns
+    -------
+    bool
+        True for a URDF.
+    """
     return Path(str(target)).suffix.lower() in (".urdf", ".xml")
 
 
 def robot_from_target(target, args=None):
     """The description (or URDF chain) to generate for one command-line ``target``.
+
+    Parameters
+    ----------
+    target : str
+        A preset, a TOML file or a URDF file.
+    args : argparse.Namespace, optional
+        The parsed options (``--base``, ``--tip``, ``--name``, ``--snap``).
+
+    Returns
+    -------
+    description or Chain
+        The robot.
 
     Raises
     ------

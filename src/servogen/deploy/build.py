@@ -34,7 +34,24 @@ def _run(cmd, cwd, what):
 
 
 def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
-    """``make TARGETS CFLAGS=... [CC=...]`` in ``folder``; returns the completed process."""
+    """``make TARGETS CFLAGS=... [CC=...]`` in ``folder``; returns the completed process.
+
+    Parameters
+    ----------
+    folder : path
+        The exported folder.
+    *targets : str
+        The make targets.
+    cflags : str
+        The compiler flags.
+    cc : str, optional
+        The compiler.
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+        The process.
+    """
     if shutil.which("make") is None:
         raise CompilerError("`make` not found; install it (e.g. "
                             "`apt-get install make`) or build with CMake")
@@ -45,14 +62,44 @@ def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
 
 
 def run_harness(folder, duration):
-    """Run ``./harness DURATION`` in ``folder``; returns its CSV text."""
+    """Run ``./harness DURATION`` in ``folder``; returns its CSV text.
+
+    Parameters
+    ----------
+    folder : path
+        The exported folder (built).
+    duration : float
+        Seconds of closed loop.
+
+    Returns
+    -------
+    str
+        The CSV.
+    """
     return _run(["./harness", repr(float(duration))], Path(folder), "harness").stdout
 
 
 def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
     """Build ``bench_prog`` with ``cflags`` and run it; returns a dict of medians and
     minima in ns (``controller_step_ns``, ``plant_step_ns``, each ``(median, min)``), the
-    flags, the compiler's first version line, the CPU and the load average."""
+    flags, the compiler's first version line, the CPU and the load average.
+
+    Parameters
+    ----------
+    folder : path
+        The exported folder.
+    samples : int
+        Steps per timing.
+    repeats : int
+        Timings.
+    cflags : str
+        The compiler flags.
+
+    Returns
+    -------
+    dict
+        The measurements.
+    """
     make(folder, "bench_prog", cflags=cflags)
     out = _run(["./bench_prog", str(samples), str(repeats)], Path(folder), "bench").stdout
     res = {"cflags": cflags, "samples": samples, "repeats": repeats}
@@ -81,7 +128,18 @@ def _cpu():
 
 
 def measured_text(res):
-    """The README's "Cost per step" paragraph for a :func:`run_bench` result."""
+    """The README's "Cost per step" paragraph for a :func:`run_bench` result.
+
+    Parameters
+    ----------
+    res : dict
+        A :func:`run_bench` result.
+
+    Returns
+    -------
+    str
+        The paragraph.
+    """
     c, p = res["controller_step_ns"], res["plant_step_ns"]
     return (
         f"Measured at export with `make bench` ({res['samples']} samples of a closed loop "

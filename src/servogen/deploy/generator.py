@@ -66,7 +66,20 @@ class CTemplate(Template):
 
 
 def render(template_name: str, values: dict) -> str:
-    """The packaged template ``templates/<template_name>`` with ``values`` substituted."""
+    """The packaged template ``templates/<template_name>`` with ``values`` substituted.
+
+    Parameters
+    ----------
+    template_name : str
+        The template's file name in ``servogen/deploy/templates/``.
+    values : dict
+        Placeholder -> text.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     text = (resources.files(__package__) / "templates" / template_name).read_text()
     return CTemplate(text).substitute(values)
 
@@ -74,7 +87,18 @@ def render(template_name: str, values: dict) -> str:
 # ------------------------------------------------------------------------------ layouts
 def law_state_fields(p):
     """Layout of ``<name>_law_state``: the law's ``x``
-    (:func:`servogen.control.state.state_layout`, matrices column-major)."""
+    (:func:`servogen.control.state.state_layout`, matrices column-major).
+
+    Parameters
+    ----------
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields.
+    """
     from servogen.control.state import state_layout
 
     return list(state_layout(p).blocks)
@@ -84,7 +108,20 @@ def law_state_fields(p):
 def step_graph(run, prefix):
     """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
     (:func:`servogen.control.law.law_function`) with the configuration's values as the
-    input ``prm``. The only coupling to the law's definition."""
+    input ``prm``. The only coupling to the law's definition.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        The step.
+    """
     from servogen.control.law import law_function
 
     config = run.controller.config
@@ -97,7 +134,20 @@ def step_graph(run, prefix):
 def init_graph(run, prefix):
     """``<prefix>k_init(t0, y0, prm) -> x0``: the state of ``Controller.reset(t0, q0, y0)``
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
-    with the robot at rest, everything else 0."""
+    with the robot at rest, everything else 0.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        The initialiser.
+    """
     config = run.controller.config
     prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     _, traj = symbolic_configuration(config, P)
@@ -112,7 +162,20 @@ def init_graph(run, prefix):
 
 def plant_graphs(plant, prefix):
     """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
-    ``plant.plant_step_sx``) and ``<prefix>k_image(q, cam) -> y`` (the true image)."""
+    ``plant.plant_step_sx``) and ``<prefix>k_image(q, cam) -> y`` (the true image).
+
+    Parameters
+    ----------
+    plant : servogen.sim.rk4_plant.Plant
+        The scenario's plant.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    list of casadi.Function
+        The plant's step and the true image.
+    """
     img = plant.model.casadi("image")
     return [_cse(plant.plant_step_sx, f"{prefix}k_step"), renamed(img, f"{prefix}k_image")]
 
@@ -129,7 +192,20 @@ def _cse(f, name):
 
 
 def kernels_c(funcs, prefix):
-    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``)."""
+    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``).
+
+    Parameters
+    ----------
+    funcs : sequence of casadi.Function
+        The kernels.
+    prefix : str
+        The prefix of CasADi's helpers.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     cg = ca.CodeGenerator("kernels.c", {"with_header": False, "prefix": prefix,
                                         "casadi_real": "double",
                                         "casadi_int": "long long int"})
@@ -156,7 +232,18 @@ _HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", r
 
 
 def work_sizes(funcs):
-    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1)."""
+    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1).
+
+    Parameters
+    ----------
+    funcs : sequence of casadi.Function
+        The kernels.
+
+    Returns
+    -------
+    tuple of int
+        ``(sz_arg, sz_res, sz_iw, sz_w)``.
+    """
     return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
                  for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
 
@@ -204,7 +291,20 @@ def param_checks(fields, adaptive):
     Each rule is a difference that must be > 0 (or >= 0): for finite doubles ``a - b > 0``
     exactly when ``a > b`` (gradual underflow; an overflow keeps the sign), so the C
     keeps the smallest of each kind (``pos0..3``, ``nonneg``: one ``minsd`` per value, no
-    branch) and compares those once; every double is checked finite first."""
+    branch) and compares those once; every double is checked finite first.
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The parameters' fields.
+    adaptive : bool
+        The adaptive law (its bounds are checked too).
+
+    Returns
+    -------
+    tuple of str
+        ``(c_body, markdown)``.
+    """
     from servogen.camera_layout import CAMERA_INDEX
 
     missing = [f.name for f in fields if f.name not in PARAM_RULES]
@@ -280,7 +380,21 @@ def _setup(scenario, overrides):
 
 @dataclass
 class ExportReport:
-    """What :func:`export_controller` wrote."""
+    """What :func:`export_controller` wrote.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The folder written.
+    name : str
+        The C prefix.
+    files : list
+        The files written.
+    p, n : int
+        The number of base parameters and of joints.
+    values : dict
+        The templates' values.
+    """
 
     out: Path
     name: str
@@ -290,11 +404,31 @@ class ExportReport:
     values: dict = field(default_factory=dict, repr=False)
 
     def line(self):
+        """The report in one line.
+
+        Returns
+        -------
+        str
+            ``<name>: <k> files in <out>``.
+        """
         return f"{self.name}: {len(self.files)} files in {self.out}"
 
 
 def plant_fields(plant, q0):
-    """Layout and default values of ``<name>_plant_params``."""
+    """Layout and default values of ``<name>_plant_params``.
+
+    Parameters
+    ----------
+    plant : servogen.sim.rk4_plant.Plant
+        The scenario's plant.
+    q0 : array_like
+        The start (rad).
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields.
+    """
     n = plant.n
     return [
         param_block("pi", plant.model.n_pi, "true physical parameters (per link m, cx, cy, Izz, fv, "
@@ -323,7 +457,20 @@ def _check_exportable(run):
 
 
 def template_values(run, name):
-    """Everything the templates need, for a run set-up and a C prefix ``name``."""
+    """Everything the templates need, for a run set-up and a C prefix ``name``.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    name : str
+        The C prefix.
+
+    Returns
+    -------
+    dict
+        Placeholder -> text.
+    """
     from servogen._version import __version__ as sg_version
 
     config, plant, model = run.controller.config, run.plant, run.model
@@ -399,6 +546,14 @@ def export_controller(scenario, out, name=None, **overrides):
 
 
 def write_measured(report, text):
-    """Write ``README.md`` again with ``text`` as its "Cost per step" section."""
+    """Write ``README.md`` again with ``text`` as its "Cost per step" section.
+
+    Parameters
+    ----------
+    report : ExportReport
+        The export.
+    text : str
+        The section's text (:func:`servogen.deploy.build.measured_text`).
+    """
     values = dict(report.values, measured=text.strip())
     (report.out / "README.md").write_text(render("README.md.in", values))
