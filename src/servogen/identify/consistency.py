@@ -26,7 +26,24 @@ N_CONFIGURATIONS = 10_000
 
 
 def random_configurations(model, count=N_CONFIGURATIONS, prismatic_range=None, seed=0) -> np.ndarray:
-    """``count`` configurations, shape ``(count, n)`` (see the module docstring)."""
+    """``count`` configurations, shape ``(count, n)`` (see the module docstring).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    count : int
+        The number of configurations.
+    prismatic_range : tuple of float, optional
+        The range of prismatic joints (m).
+    seed : int
+        The random seed.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(count, n)``.
+    """
     rng = np.random.default_rng(seed)
     n = model.n
     types = joint_types(model)
@@ -40,7 +57,24 @@ def random_configurations(model, count=N_CONFIGURATIONS, prismatic_range=None, s
 
 
 def mass_matrices(model, theta, q, batched: Batched | None = None) -> np.ndarray:
-    """``H(q_k; theta)`` for every row of ``q``: shape ``(N, n, n)``."""
+    """``H(q_k; theta)`` for every row of ``q``: shape ``(N, n, n)``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    theta : array_like
+        Base parameters.
+    q : array_like
+        ``(N, n)`` configurations.
+    batched : servogen.identify.regressor.Batched, optional
+        A batched ``inertia`` in the base parameters (made if not given).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, n, n)``.
+    """
     f = batched or Batched(model, "inverse_dynamics_theta")
     q = np.asarray(q, float)
     N, n = q.shape
@@ -55,7 +89,28 @@ def mass_matrices(model, theta, q, batched: Batched | None = None) -> np.ndarray
 
 def mass_matrix_check(model, theta, q=None, count=N_CONFIGURATIONS, prismatic_range=None, seed=0) -> dict:
     """Share of configurations where ``H(q; theta)`` is positive definite, and the
-    smallest eigenvalue met (relative to the largest at that configuration)."""
+    smallest eigenvalue met (relative to the largest at that configuration).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    theta : array_like
+        Base parameters.
+    q : array_like, optional
+        Configurations (default :func:`random_configurations`).
+    count : int
+        The number of random configurations.
+    prismatic_range : tuple of float, optional
+        The range of prismatic joints (m).
+    seed : int
+        The random seed.
+
+    Returns
+    -------
+    dict
+        ``configurations``, ``positive_definite_share``, the smallest relative eigenvalue.
+    """
     if q is None:
         q = random_configurations(model, count, prismatic_range, seed)
     H = mass_matrices(model, theta, q)
@@ -68,7 +123,22 @@ def mass_matrix_check(model, theta, q=None, count=N_CONFIGURATIONS, prismatic_ra
 
 def pseudo_inertia_check(layout: StandardLayout, phi, tol=0.0) -> dict:
     """Per link the smallest pseudo-inertia eigenvalue, and the links (1-based) below
-    ``-tol``."""
+    ``-tol``.
+
+    Parameters
+    ----------
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    phi : array_like
+        Standard parameters.
+    tol : float
+        The tolerance.
+
+    Returns
+    -------
+    dict
+        ``min_eigenvalues`` and the links that fail.
+    """
     w = pseudo_inertia_eigenvalues(layout, phi)
     mins = w[:, 0]
     return {"min_eigenvalues": mins.tolist(),

@@ -102,7 +102,29 @@ class _Spectral(ca.Callback):
 
 @dataclass
 class Excitation:
-    """A designed excitation: the reference, the criterion values and the checks."""
+    """A designed excitation: the reference, the criterion values and the checks.
+
+    Attributes
+    ----------
+    reference : servogen.identify.fourier.FourierReference
+        The trajectory.
+    criterion : str
+        ``"cond"`` or ``"dopt"``.
+    condition_number : float
+        The regressor's condition number on the fine grid.
+    condition_number_objective : float
+        The same on the objective's grid.
+    logdet : float
+        ``log det`` of the Gram matrix.
+    limits : servogen.identify.limits.JointLimits
+        The limits respected.
+    peak : dict
+        The fraction of each limit used, per joint (fine grid).
+    scaled : float
+        The factor applied after the fine-grid check (1: none).
+    solver : dict
+        The optimiser's statistics.
+    """
 
     reference: FourierReference
     criterion: str
@@ -115,7 +137,13 @@ class Excitation:
     solver: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        """The ``[excitation]`` provenance table of the trajectory file."""
+        """The ``[excitation]`` provenance table of the trajectory file.
+
+        Returns
+        -------
+        dict
+            The table.
+        """
         return {"criterion": self.criterion, "condition_number": self.condition_number,
                 "condition_number_objective_grid": self.condition_number_objective,
                 "logdet_information": self.logdet, "scaled_after_check": self.scaled,
@@ -142,7 +170,24 @@ def _grid(f, M):
 
 def stacked_gram(model, ref: FourierReference, M, batched=None):
     """``W^T W / (M n)`` of the base regressor on ``M`` points of one period, and ``W``'s
-    condition number."""
+    condition number.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    ref : servogen.identify.fourier.FourierReference
+        The trajectory.
+    M : int
+        Points per period.
+    batched : servogen.identify.regressor.Batched, optional
+        A batched regressor (made if not given).
+
+    Returns
+    -------
+    tuple
+        ``(G, cond)``.
+    """
     t = _grid(ref.base_frequency, M)
     q, qd, qdd = ref(t)
     Y = (batched or Batched(model, "regressor"))(q, qd, qdd)
@@ -155,7 +200,26 @@ def stacked_gram(model, ref: FourierReference, M, batched=None):
 
 def peak_fractions(model, ref: FourierReference, limits: JointLimits, M, batched_id=None) -> dict:
     """Per joint the largest fraction of each limit used on ``M`` points per period
-    (position: of the distance from the range's centre to its ends)."""
+    (position: of the distance from the range's centre to its ends).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    ref : servogen.identify.fourier.FourierReference
+        The trajectory.
+    limits : servogen.identify.limits.JointLimits
+        The limits.
+    M : int
+        Points per period.
+    batched_id : servogen.identify.regressor.Batched, optional
+        A batched inverse dynamics (made if not given).
+
+    Returns
+    -------
+    dict
+        Limit -> fraction per joint.
+    """
     t = _grid(ref.base_frequency, M)
     q, qd, qdd = ref(t)
     mid, half = 0.5 * (limits.q_max + limits.q_min), 0.5 * (limits.q_max - limits.q_min)
@@ -216,6 +280,15 @@ def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, cr
         IPOPT iterations per start.
     torque : bool
         Constrain ``|tau| <= tau_max`` (where finite) at the nominal parameters.
+    seed : int
+        The random starts' seed.
+    verbose : bool
+        IPOPT's log.
+
+    Returns
+    -------
+    Excitation
+        The design.
     """
     with single_threaded_blas():
         return _design(model, duration, harmonics, base_frequency, criterion, limits, n_objective,
@@ -351,7 +424,17 @@ def _design(model, duration, harmonics, base_frequency, criterion, limits, n_obj
 
 
 def write_excitation(exc: Excitation, path, robot: str) -> None:
-    """Write the trajectory file (``[reference]`` and ``[excitation]``)."""
+    """Write the trajectory file (``[reference]`` and ``[excitation]``).
+
+    Parameters
+    ----------
+    exc : Excitation
+        The design.
+    path : path
+        The TOML file.
+    robot : str
+        The robot it is for.
+    """
     from servogen.identify.tomlwrite import dumps
     from servogen.util.atomic import write_text
 

@@ -33,7 +33,18 @@ DEFAULTS = {
 
 
 def joint_types(model) -> tuple[str, ...]:
-    """``"revolute"`` or ``"prismatic"`` per joint, from the model's manifest description."""
+    """``"revolute"`` or ``"prismatic"`` per joint, from the model's manifest description.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    tuple of str
+        One type per joint.
+    """
     desc = model.manifest.get("description", {})
     if "chain" in desc:
         return tuple(j["type"] for j in desc["chain"]["joints"])
@@ -41,7 +52,18 @@ def joint_types(model) -> tuple[str, ...]:
 
 
 def joint_names(model) -> tuple[str, ...]:
-    """Joint names (a URDF chain's, else ``joint1..n``)."""
+    """Joint names (a URDF chain's, else ``joint1..n``).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    tuple of str
+        One name per joint.
+    """
     desc = model.manifest.get("description", {})
     if "chain" in desc:
         return tuple(j["name"] for j in desc["chain"]["joints"])
@@ -50,7 +72,19 @@ def joint_names(model) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Per-joint limits (arrays of shape ``(n,)``; ``tau_max`` may be ``inf``)."""
+    """Per-joint limits (arrays of shape ``(n,)``; ``tau_max`` may be ``inf``).
+
+    Attributes
+    ----------
+    q_min, q_max : numpy.ndarray
+        Position range (rad or m).
+    qd_max : numpy.ndarray
+        Speed limit.
+    qdd_max : numpy.ndarray
+        Acceleration limit.
+    tau_max : numpy.ndarray
+        Torque limit (N m or N; ``inf``: none).
+    """
 
     q_min: np.ndarray
     q_max: np.ndarray
@@ -84,6 +118,13 @@ class JointLimits:
         return self.q_min.size
 
     def to_dict(self) -> dict:
+        """The limits as lists (the ``[excitation]`` table's ``limits``).
+
+        Returns
+        -------
+        dict
+            Name -> list of float.
+        """
         d = {k: getattr(self, k).tolist() for k in ("q_min", "q_max", "qd_max", "qdd_max")}
         if np.isfinite(self.tau_max).any():
             d["tau_max"] = [float(x) if np.isfinite(x) else 1e300 for x in self.tau_max]
@@ -91,14 +132,40 @@ class JointLimits:
 
 
 def default_limits(types) -> JointLimits:
-    """The defaults of the module docstring for these joint types."""
+    """The defaults of the module docstring for these joint types.
+
+    Parameters
+    ----------
+    types : sequence of str
+        ``"revolute"`` or ``"prismatic"`` per joint.
+
+    Returns
+    -------
+    JointLimits
+        The limits.
+    """
     rows = [DEFAULTS[t] for t in types]
     return JointLimits(*(np.array([r[k] for r in rows]) for k in ("q_min", "q_max", "qd_max", "qdd_max")),
                        np.full(len(rows), np.inf))
 
 
 def per_joint(text, n: int, what: str) -> np.ndarray:
-    """``"2"`` (every joint) or ``"2,2,3"`` (one per joint) as an array of ``n`` floats."""
+    """``"2"`` (every joint) or ``"2,2,3"`` (one per joint) as an array of ``n`` floats.
+
+    Parameters
+    ----------
+    text : str, float or sequence
+        The value(s).
+    n : int
+        The number of joints.
+    what : str
+        What they are, for the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` floats.
+    """
     try:
         vals = [float(x) for x in str(text).split(",") if x.strip()]
     except ValueError:
@@ -111,7 +178,22 @@ def per_joint(text, n: int, what: str) -> np.ndarray:
 
 
 def urdf_limits(path, names, base: JointLimits) -> JointLimits:
-    """``base`` with the ``<limit>`` values of the URDF joints called ``names``."""
+    """``base`` with the ``<limit>`` values of the URDF joints called ``names``.
+
+    Parameters
+    ----------
+    path : path
+        The URDF file.
+    names : sequence of str
+        The chain's joint names.
+    base : JointLimits
+        The limits to start from.
+
+    Returns
+    -------
+    JointLimits
+        The limits.
+    """
     p = Path(path)
     try:
         root = ET.parse(p).getroot()
@@ -141,7 +223,22 @@ def urdf_limits(path, names, base: JointLimits) -> JointLimits:
 
 def resolve_limits(model, urdf=None, **overrides) -> JointLimits:
     """The limits of :func:`default_limits`, then the URDF's, then ``overrides``
-    (``q_min=..., qd_max=...``: a number, a per-joint sequence or a CLI string)."""
+    (``q_min=..., qd_max=...``: a number, a per-joint sequence or a CLI string).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    urdf : path, optional
+        A URDF file with ``<limit>`` elements.
+    **overrides
+        Limit name -> value(s).
+
+    Returns
+    -------
+    JointLimits
+        The limits.
+    """
     lim = default_limits(joint_types(model))
     if urdf:
         lim = urdf_limits(urdf, joint_names(model), lim)

@@ -34,7 +34,43 @@ DESCRIPTION_RTOL = 1e-8   # identified.toml must reproduce theta to this (relati
 
 @dataclass
 class IdentificationResult:
-    """Everything :func:`identify` found (see :mod:`servogen.identify.report` for the files)."""
+    """Everything :func:`identify` found (see :mod:`servogen.identify.report` for the files).
+
+    Attributes
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    method : str
+        ``"ols"``, ``"wls"`` or ``"sdp"``.
+    data : servogen.identify.data.JointData
+        The identification data.
+    regression : servogen.identify.regressor.Regression
+        The problem.
+    solution : servogen.identify.solve.Solution
+        The fit.
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    theta : numpy.ndarray
+        The base parameters (fixed ones 0).
+    fc : numpy.ndarray
+        Coulomb coefficients (identified, else CAD).
+    offset : numpy.ndarray or None
+        Torque offsets.
+    pi : numpy.ndarray or None
+        The physical vector of the description.
+    description : dict or None
+        The identified robot's description.
+    description_note : str
+        Why there is none, or how it was made.
+    consistency : dict
+        The checks (mass matrices, pseudo-inertias).
+    validation : dict or None
+        The prediction errors on held-out data.
+    validation_data : tuple or None
+        ``(t, tau, predicted)``.
+    extras : dict
+        Anything else recorded.
+    """
 
     model: object
     method: str
@@ -54,7 +90,13 @@ class IdentificationResult:
     extras: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        """The content of ``theta.json``."""
+        """The content of ``theta.json``.
+
+        Returns
+        -------
+        dict
+            The document.
+        """
         sol, reg, m = self.solution, self.regression, self.model
         cad_theta = m.theta_nominal
         cad = {nm: float(cad_theta[k]) for k, nm in enumerate(m.theta_names)}
@@ -130,6 +172,13 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         SDP options (:func:`servogen.identify.solve.sdp`).
     configurations : int
         Random configurations of the mass-matrix check.
+    seed : int
+        The seed of the random configurations.
+
+    Returns
+    -------
+    IdentificationResult
+        What was found.
     """
     friction = parse_friction(friction)
     d = data if isinstance(data, JointData) else load_data(data, model.n, cutoff)
@@ -199,7 +248,22 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
 
 def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path]:
     """Write ``identified.toml`` (when valid), ``theta.json``, ``report.png`` and, with
-    validation data, ``validation.png`` into ``out_dir``."""
+    validation data, ``validation.png`` into ``out_dir``.
+
+    Parameters
+    ----------
+    res : IdentificationResult
+        The result.
+    out_dir : path
+        The folder.
+    figures : bool
+        Draw the PNG figures.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     from servogen.identify.report import plot_fit, write_json
     from servogen.identify.tomlwrite import dumps
     from servogen.util.atomic import write_text
@@ -231,7 +295,18 @@ def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path
 
 
 def format_summary(res: IdentificationResult) -> list[str]:
-    """The lines ``servogen identify`` prints."""
+    """The lines ``servogen identify`` prints.
+
+    Parameters
+    ----------
+    res : IdentificationResult
+        The result.
+
+    Returns
+    -------
+    list of str
+        The lines.
+    """
     sol = res.solution
     mm = res.consistency["mass_matrix"]
     lines = [f"{res.model.name}: {res.method.upper()} over {res.data.N} samples, {sol.x.size} parameters, "

@@ -38,6 +38,20 @@ def _jsonable(o):
 
 
 def write_json(path, doc) -> Path:
+    """Write ``doc`` as standard, indented JSON to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    doc : dict
+        JSON-serialisable.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     write_text(path, json.dumps(doc, indent=2, default=_jsonable, allow_nan=True) + "\n")
     return Path(path)
 
@@ -47,8 +61,23 @@ def plot_fit(path, t, tau, pred, names, values, stds, title, max_points=2000) ->
 
     Parameters
     ----------
-    t : (N,) ; tau, pred : (N, n)
-    names, values, stds : the parameters (bars with +- 2 std)
+    path : path
+        The PNG to write.
+    t : numpy.ndarray
+        ``(N,)`` times (s).
+    tau, pred : numpy.ndarray
+        ``(N, n)`` measured and predicted torques.
+    names, values, stds : sequence
+        The parameters, drawn as bars with +- 2 std.
+    title : str
+        The figure's title.
+    max_points : int
+        Samples drawn at most per line.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
     """
     import matplotlib
 

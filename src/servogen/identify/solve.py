@@ -104,7 +104,18 @@ def _scaled(G):
 
 
 def condition(G) -> tuple[float, float]:
-    """``(cond(W), cond(W D^{-1}))`` from ``G = W^T W`` (``D``: column norms)."""
+    """``(cond(W), cond(W D^{-1}))`` from ``G = W^T W`` (``D``: column norms).
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The Gram matrix.
+
+    Returns
+    -------
+    tuple of float
+        The two condition numbers.
+    """
     w = np.linalg.eigvalsh(G)
     cond = float(np.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")
     Gs, d, _ = _scaled(G)
@@ -115,7 +126,22 @@ def condition(G) -> tuple[float, float]:
 
 def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
     """Parameters in the numerical null space of the column-scaled ``G`` (zero columns,
-    or a share above :data:`SHARE_NAMED` of a singular direction)."""
+    or a share above :data:`SHARE_NAMED` of a singular direction).
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The Gram matrix.
+    names : sequence of str
+        The columns' names.
+    rtol : float
+        The rank tolerance.
+
+    Returns
+    -------
+    list of str
+        The names.
+    """
     Gs, d, _ = _scaled(G)
     out = [names[k] for k in np.flatnonzero(d == 0)]
     keep = np.flatnonzero(d > 0)
@@ -130,7 +156,27 @@ def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
 
 def check_problem(reg: Regression, G=None, allow_deficient=False):
     """Raise :class:`IdentificationError` if there are too few equations or the regressor
-    is rank-deficient (naming the unexcited parameters)."""
+    is rank-deficient (naming the unexcited parameters).
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    G : numpy.ndarray, optional
+        Its Gram matrix (computed if not given).
+    allow_deficient : bool
+        Return the unexcited parameters instead of raising.
+
+    Returns
+    -------
+    list of str
+        The unexcited parameters (empty for a full rank).
+
+    Raises
+    ------
+    IdentificationError
+        Too few equations, or a rank deficiency (without ``allow_deficient``).
+    """
     rows, p = reg.N * reg.n, reg.p
     if rows < p:
         raise IdentificationError(
@@ -186,7 +232,20 @@ def _least_squares(reg: Regression, weights=None):
 
 def noise_levels(r, p) -> np.ndarray:
     """Per-joint noise ``sigma_i = sqrt(|r_i|^2 / (N - p/n))`` from residuals ``r`` (N, n),
-    floored at ``1e-12`` of the largest (noise-free data)."""
+    floored at ``1e-12`` of the largest (noise-free data).
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        ``(N, n)`` residuals.
+    p : int
+        The number of unknowns.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)``.
+    """
     N, n = r.shape
     s = np.sqrt((r * r).sum(axis=0) / max(N - p / n, 1.0))
     floor = max(1e-12 * s.max(), 1e-300)
@@ -194,7 +253,18 @@ def noise_levels(r, p) -> np.ndarray:
 
 
 def ols(reg: Regression) -> Solution:
-    """Ordinary least squares (see the module docstring)."""
+    """Ordinary least squares (see the module docstring).
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+
+    Returns
+    -------
+    Solution
+        The fit, its covariance and standard deviations.
+    """
     t0 = time.perf_counter()
     G = reg.gram()[0]
     check_problem(reg, G)
@@ -210,7 +280,20 @@ def ols(reg: Regression) -> Solution:
 
 
 def wls(reg: Regression, base: Solution | None = None) -> Solution:
-    """Weighted least squares with per-joint weights from the OLS residuals."""
+    """Weighted least squares with per-joint weights from the OLS residuals.
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    base : Solution, optional
+        The OLS fit whose residuals give the weights (computed if not given).
+
+    Returns
+    -------
+    Solution
+        The fit.
+    """
     t0 = time.perf_counter()
     base = base or ols(reg)
     w = 1.0 / base.sigma
@@ -226,7 +309,20 @@ def wls(reg: Regression, base: Solution | None = None) -> Solution:
 def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
     """``S``: per standard parameter the RMS magnitude of its kind (mass, first moment,
     inertia, viscous friction) in the CAD values ``phi0`` (fallbacks 1 kg, 0.1 kg m,
-    0.01 kg m^2, 1 N m s when the CAD values of a kind are all zero)."""
+    0.01 kg m^2, 1 N m s when the CAD values of a kind are all zero).
+
+    Parameters
+    ----------
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    phi0 : array_like
+        The CAD standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``S``, one scale per standard parameter.
+    """
     P = np.asarray(phi0, float).reshape(layout.n, layout.per)
     groups = {"M": ("M",), "h": ("MX", "MY", "MZ"), "I": ("XX", "XY", "XZ", "YY", "YZ", "ZZ"), "FV": ("FV",)}
     rms = {}
@@ -248,7 +344,22 @@ def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
 def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
     """Standard parameters reproducing ``theta`` exactly, nearest the CAD values ``phi0``
     in the scaled norm ``|S^{-1} (phi - phi0)|`` (minimum-norm correction; not
-    necessarily physically consistent)."""
+    necessarily physically consistent).
+
+    Parameters
+    ----------
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    theta : array_like
+        Base parameters.
+    phi0 : array_like
+        The CAD standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``phi``.
+    """
     S = parameter_scales(layout, phi0)
     free = ~layout.fixed
     BS = layout.B[:, free] * S[free]
@@ -282,6 +393,15 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
         Bounds on the link masses.
     tol : float
         Clarabel's gap and feasibility tolerances.
+    max_iter : int
+        Clarabel's iteration limit.
+    verbose : bool
+        Clarabel's log on stdout.
+
+    Returns
+    -------
+    Solution
+        The physically consistent fit.
     """
     from servogen.identify.threads import single_threaded_blas
 
@@ -450,7 +570,26 @@ def _polish(x, phi, G, h, layout, Bk, S, free, reg):
 
 def solve(reg: Regression, method: str, layout: StandardLayout | None = None, phi0=None, **sdp_options) -> Solution:
     """Dispatch to :func:`ols`, :func:`wls` or :func:`sdp`; OLS/WLS get the standard-
-    parameter realisation of :func:`realise_standard` when ``layout`` is given."""
+    parameter realisation of :func:`realise_standard` when ``layout`` is given.
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    method : {"ols", "wls", "sdp"}
+        The method.
+    layout : servogen.identify.standard.StandardLayout, optional
+        The standard-parameter layout (needed by ``sdp``).
+    phi0 : array_like, optional
+        The CAD standard parameters.
+    **sdp_options
+        The options of :func:`sdp`.
+
+    Returns
+    -------
+    Solution
+        The fit.
+    """
     if method not in METHODS:
         raise IdentificationError(f"--method {method!r}: use one of {', '.join(METHODS)}")
     if method == "sdp":

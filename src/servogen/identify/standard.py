@@ -59,7 +59,18 @@ def _link_zeros(model) -> list[tuple[str, ...]]:
 
 
 def pi_fields(model) -> tuple[str, ...]:
-    """The per-link field names of ``pi`` (``("m", "cx", ..., "fc")``)."""
+    """The per-link field names of ``pi`` (``("m", "cx", ..., "fc")``).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    tuple of str
+        The fields.
+    """
     per = model.n_pi // model.n
     names = model.pi_names[:per]
     return tuple(nm[:-1] if nm.endswith("1") else nm for nm in names)
@@ -103,10 +114,35 @@ class StandardLayout:
         return self.n * self.per
 
     def index(self, kind: str, link: int) -> int:
-        """Index in ``phi`` of parameter ``kind`` (``"M"``, ``"XX"``...) of ``link`` (0-based)."""
+        """Index in ``phi`` of parameter ``kind`` (``"M"``, ``"XX"``...) of ``link`` (0-based).
+
+        Parameters
+        ----------
+        kind : str
+            The parameter's kind.
+        link : int
+            The link (0-based).
+
+        Returns
+        -------
+        int
+            The index.
+        """
         return link * self.per + self.kinds.index(kind)
 
     def indices(self, kind: str) -> np.ndarray:
+        """The indices in ``phi`` of parameter ``kind`` of every link.
+
+        Parameters
+        ----------
+        kind : str
+            The parameter's kind (``"M"``, ``"XX"``...).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``n`` indices.
+        """
         return np.array([self.index(kind, i) for i in range(self.n)])
 
 
@@ -120,7 +156,20 @@ def _inertia_O(kinds, p) -> np.ndarray:
 
 
 def phi_of_pi(layout: StandardLayout, pi) -> np.ndarray:
-    """Standard parameters of a physical vector ``pi`` (the model's layout)."""
+    """Standard parameters of a physical vector ``pi`` (the model's layout).
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    pi : array_like
+        The physical vector.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``phi``.
+    """
     pi = np.asarray(pi, float).reshape(layout.n, -1)
     out = np.zeros((layout.n, layout.per))
     for i in range(layout.n):
@@ -147,6 +196,22 @@ def pi_of_phi(layout: StandardLayout, phi, fc=None, tiny_mass: float = TINY_MASS
     A link whose mass is below ``tiny_mass`` times the largest is massless: ``c = 0`` and
     ``I_c = I_O`` (its first moments vanish with its mass in a consistent solution).
     ``fc`` gives the Coulomb coefficients (default 0).
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    phi : array_like
+        Standard parameters.
+    fc : array_like, optional
+        Coulomb coefficients.
+    tiny_mass : float
+        The relative mass below which a link is massless.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``pi``.
     """
     P = np.asarray(phi, float).reshape(layout.n, layout.per)
     mmax = max(float(np.max(np.abs(P[:, 0]))), 1e-300)
@@ -173,7 +238,18 @@ def pi_of_phi(layout: StandardLayout, phi, fc=None, tiny_mass: float = TINY_MASS
 
 def pseudo_inertia_map(layout: StandardLayout) -> np.ndarray:
     """The constant linear map ``vec(J_i) = P[i] @ phi``: shape ``(n, d*d, n_phi)``,
-    ``d = 4`` (spatial) or ``3`` (planar), ``vec`` row-major."""
+    ``d = 4`` (spatial) or ``3`` (planar), ``vec`` row-major.
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``P``.
+    """
     d = 3 if layout.planar else 4
     P = np.zeros((layout.n, d * d, layout.n_phi))
 
@@ -207,21 +283,60 @@ def pseudo_inertia_map(layout: StandardLayout) -> np.ndarray:
 
 
 def pseudo_inertias(layout: StandardLayout, phi) -> np.ndarray:
-    """Every link's pseudo-inertia: shape ``(n, d, d)``."""
+    """Every link's pseudo-inertia: shape ``(n, d, d)``.
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    phi : array_like
+        Standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, d, d)``.
+    """
     P = pseudo_inertia_map(layout)
     d = 3 if layout.planar else 4
     return (P @ np.asarray(phi, float)).reshape(layout.n, d, d)
 
 
 def pseudo_inertia_eigenvalues(layout: StandardLayout, phi) -> np.ndarray:
-    """Eigenvalues of every link's pseudo-inertia, ascending: shape ``(n, d)``."""
+    """Eigenvalues of every link's pseudo-inertia, ascending: shape ``(n, d)``.
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    phi : array_like
+        Standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, d)``.
+    """
     return np.linalg.eigvalsh(pseudo_inertias(layout, phi))
 
 
 def project_consistent(layout: StandardLayout, phi) -> np.ndarray:
     """The nearest standard parameters whose pseudo-inertias are positive semidefinite
     (eigenvalues clipped at 0; planar links: ``m >= 0``, ``m ZZ >= |h|^2``), friction
-    ``FV >= 0``. Used to remove a solver's tolerance-level violations."""
+    ``FV >= 0``. Used to remove a solver's tolerance-level violations.
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    phi : array_like
+        Standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        The projected ``phi``.
+    """
     P = np.asarray(phi, float).reshape(layout.n, layout.per).copy()
     for i in range(layout.n):
         g = dict(zip(layout.kinds, P[i]))
@@ -276,6 +391,16 @@ def standard_layout(model) -> StandardLayout:
     ``B`` is the Jacobian of ``base_parameters(pi_of_phi(phi))`` (CasADi SX), evaluated at
     two generic points; they must agree (the map is linear) or an
     :class:`~servogen.errors.IdentificationError` says why.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    StandardLayout
+        The layout, with ``B``.
     """
     fields = pi_fields(model)
     planar = "cz" not in fields
@@ -324,7 +449,20 @@ def standard_layout(model) -> StandardLayout:
 def clean_for_description(layout: StandardLayout, pi) -> np.ndarray:
     """``pi`` with tolerance-level violations of the description's ranges removed:
     masses, ``fv`` and ``fc`` clipped at 0, the inertia about the COM made positive
-    semidefinite (eigenvalues clipped at 0; planar ``Izz`` at a tiny positive value)."""
+    semidefinite (eigenvalues clipped at 0; planar ``Izz`` at a tiny positive value).
+
+    Parameters
+    ----------
+    layout : StandardLayout
+        The standard-parameter layout.
+    pi : array_like
+        The physical vector.
+
+    Returns
+    -------
+    numpy.ndarray
+        The cleaned ``pi``.
+    """
     P = np.asarray(pi, float).reshape(layout.n, -1).copy()
     F = {k: j for j, k in enumerate(layout.fields)}
     for i in range(layout.n):
@@ -348,7 +486,24 @@ def clean_for_description(layout: StandardLayout, pi) -> np.ndarray:
 
 def description_with_pi(model, pi, name: str, source: str = "") -> dict:
     """The model's robot description (its manifest's, the TOML layout) with the inertial
-    parameters and friction of ``pi``, renamed ``name``. Structural zeros stay zeros."""
+    parameters and friction of ``pi``, renamed ``name``. Structural zeros stay zeros.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model (its manifest's description).
+    pi : array_like
+        The physical vector.
+    name : str
+        The new robot's name.
+    source : str
+        Where the parameters came from (a comment of the description).
+
+    Returns
+    -------
+    dict
+        The description's tables.
+    """
     desc = copy.deepcopy(model.manifest["description"])
     P = np.asarray(pi, float).reshape(model.n, -1)
     fields = pi_fields(model)

@@ -31,6 +31,12 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
         Standard deviation of the position noise.
     noise_tau : float
         Standard deviation of the torque noise relative to each joint's RMS torque.
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    seed : int
+        The noise's seed.
+    t0 : float
+        The time of the first sample (s).
     duration : float, optional
         Default ``reference.duration``.
 

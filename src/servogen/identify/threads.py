@@ -13,7 +13,13 @@ import contextlib
 
 
 def single_threaded_blas():
-    """A context manager limiting BLAS/LAPACK to one thread."""
+    """A context manager limiting BLAS/LAPACK to one thread.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        ``threadpoolctl.threadpool_limits(1)``, or a no-op without threadpoolctl.
+    """
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:

@@ -84,7 +84,20 @@ def _emit(table: dict, path: list[str], lines: list[str]) -> None:
 
 
 def dumps(data: dict, header: str = "") -> str:
-    """The TOML text of ``data`` (a dictionary), after the comment lines of ``header``."""
+    """The TOML text of ``data`` (a dictionary), after the comment lines of ``header``.
+
+    Parameters
+    ----------
+    data : dict
+        Tables and values (numbers, strings, booleans, lists, numpy arrays).
+    header : str
+        Comment lines.
+
+    Returns
+    -------
+    str
+        The TOML.
+    """
     lines = [f"# {ln}".rstrip() for ln in header.splitlines()] if header else []
     _emit(data, [], lines)
     return "\n".join(lines).lstrip("\n") + "\n"
