@@ -23,6 +23,16 @@ def camera_problem(values):
 
     A camera needs finite values, ``alpha > 0`` and ``o3 > focal > 0`` (the plane lies
     beyond the focal point).
+
+    Parameters
+    ----------
+    values : mapping
+        Camera name -> value (``alpha``, ``focal``, ``o3``...).
+
+    Returns
+    -------
+    str or None
+        The problem, in one line.
     """
     for name in CAMERA_NAMES:
         v = values[name]

@@ -44,7 +44,18 @@ class ServogenError(Exception):
 
 def status_of(exc) -> Status:
     """The :class:`Status` of a run ended by ``exc`` (any exception: ``error`` unless its
-    class carries another ``status``)."""
+    class carries another ``status``).
+
+    Parameters
+    ----------
+    exc : BaseException
+        What ended the run.
+
+    Returns
+    -------
+    Status
+        The run's status.
+    """
     st = getattr(type(exc), "status", None)
     return st if isinstance(st, Status) else Status.ERROR
 
@@ -128,7 +139,19 @@ class NotImagePlanar(UnsupportedRobotError):
 
 class SingularConfigurationError(ServogenError, ValueError):
     """A configuration at or near the singularity ``det J = 0`` (``index``, ``t``, ``q``:
-    where it was met, when known)."""
+    where it was met, when known).
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    index : int, optional
+        The sample.
+    t : float, optional
+        Its time (s).
+    q : array_like, optional
+        The joint angles.
+    """
 
     status = Status.SINGULAR
 
@@ -144,7 +167,15 @@ class UnreachableError(ServogenError, ValueError):
 
 
 class WorkspaceError(ServogenError, ValueError):
-    """The desired trajectory leaves the reachable, non-singular image region."""
+    """The desired trajectory leaves the reachable, non-singular image region.
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    t : float, optional
+        The first time (s) where the trajectory leaves.
+    """
 
     status = Status.SINGULAR
 
@@ -154,7 +185,19 @@ class WorkspaceError(ServogenError, ValueError):
 
 
 class NonFiniteMeasurementError(ServogenError, ValueError):
-    """A measurement (``q`` or ``y``) is NaN or infinite."""
+    """A measurement (``q`` or ``y``) is NaN or infinite.
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    index : int, optional
+        The sample.
+    t : float, optional
+        Its time (s).
+    signal : str, optional
+        Which measurement (``"q"``, ``"y"``).
+    """
 
     status = Status.NON_FINITE
 

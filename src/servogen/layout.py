@@ -47,7 +47,13 @@ class Block:
         return int(prod(self.shape)) if self.shape else 1
 
     def c_decl(self) -> str:
-        """``double name;`` or ``double name[size];``."""
+        """``double name;`` or ``double name[size];``.
+
+        Returns
+        -------
+        str
+            The declaration.
+        """
         return f"double {self.name};" if not self.shape else f"double {self.name}[{self.size}];"
 
 
@@ -78,7 +84,18 @@ class Layout:
 
     @classmethod
     def of(cls, *items) -> Layout:
-        """A layout from ``(name, shape)`` or ``(name, shape, doc)`` tuples, or Blocks."""
+        """A layout from ``(name, shape)`` or ``(name, shape, doc)`` tuples, or Blocks.
+
+        Parameters
+        ----------
+        *items : tuple or Block
+            The blocks, in order.
+
+        Returns
+        -------
+        Layout
+            The layout.
+        """
         return cls(tuple(b if isinstance(b, Block) else Block(*b) for b in items))
 
     def __add__(self, other: Layout) -> Layout:
@@ -129,7 +146,13 @@ class Layout:
         return sum(b.size for b in self.blocks)
 
     def defaults(self) -> np.ndarray:
-        """The packed default values (every block must have them)."""
+        """The packed default values (every block must have them).
+
+        Returns
+        -------
+        numpy.ndarray
+            The vector.
+        """
         missing = [b.name for b in self.blocks if len(b.value) != b.size]
         if missing:
             raise ValueError(f"Layout: no default values for {missing}")
@@ -138,7 +161,18 @@ class Layout:
     # ------------------------------------------------------------------ NumPy
     def pack(self, values: dict) -> np.ndarray:
         """The packed vector of ``values`` (name -> array of the block's shape; matrices
-        column-major). Every block must be given."""
+        column-major). Every block must be given.
+
+        Parameters
+        ----------
+        values : dict
+            Name -> value.
+
+        Returns
+        -------
+        numpy.ndarray
+            The packed vector.
+        """
         missing = [n for n in self.names if n not in values]
         if missing:
             raise KeyError(f"Layout.pack: missing {missing}")
@@ -153,7 +187,18 @@ class Layout:
 
     def unpack(self, x) -> dict:
         """Name -> a copy of the block's values in ``x`` (a float for a scalar block,
-        arrays of the block's shape otherwise)."""
+        arrays of the block's shape otherwise).
+
+        Parameters
+        ----------
+        x : array_like
+            A packed vector.
+
+        Returns
+        -------
+        dict
+            Name -> value.
+        """
         x = np.asarray(x, float)
         if x.shape[0] < self.size:
             raise ValueError(f"Layout.unpack: {x.shape[0]} values, the layout needs {self.size}")
@@ -165,7 +210,18 @@ class Layout:
 
     # ------------------------------------------------------------------ CasADi
     def symbol(self, name: str):
-        """A CasADi SX vector of the layout's size, and :meth:`split` of it."""
+        """A CasADi SX vector of the layout's size, and :meth:`split` of it.
+
+        Parameters
+        ----------
+        name : str
+            The symbol's name.
+
+        Returns
+        -------
+        tuple
+            ``(casadi.SX, dict)``: the vector and its blocks by name.
+        """
         import casadi as ca
 
         v = ca.SX.sym(name, self.size)
@@ -173,7 +229,18 @@ class Layout:
 
     def split(self, x) -> dict:
         """Name -> the block of the CasADi vector ``x`` (matrices reshaped column-major,
-        as CasADi stores them)."""
+        as CasADi stores them).
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX
+            A vector of the layout's size.
+
+        Returns
+        -------
+        dict
+            Name -> block.
+        """
         import casadi as ca
 
         out = {}
@@ -184,7 +251,18 @@ class Layout:
 
     def join(self, values: dict):
         """The CasADi column of ``values`` (name -> CasADi value), in the layout's order;
-        a missing or wrong-sized block is an error here, not a silent shift."""
+        a missing or wrong-sized block is an error here, not a silent shift.
+
+        Parameters
+        ----------
+        values : dict
+            Name -> CasADi value.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX
+            The column.
+        """
         import casadi as ca
 
         parts = []
@@ -200,5 +278,11 @@ class Layout:
 
     # ------------------------------------------------------------------ C
     def c_rows(self) -> list[str]:
-        """The members of a C struct of doubles, one per block, with the doc as a comment."""
+        """The members of a C struct of doubles, one per block, with the doc as a comment.
+
+        Returns
+        -------
+        list of str
+            The members.
+        """
         return [f"{b.c_decl()}{f'  /* {b.doc} */' if b.doc else ''}" for b in self.blocks]

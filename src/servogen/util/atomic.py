@@ -58,6 +58,11 @@ def atomic_write(path, mode="wb", fsync=True):
     path : str or Path
     mode : "wb" or "w" (text, UTF-8)
     fsync : flush the data to disk before the rename
+
+    Yields
+    ------
+    file object
+        The temporary file to write.
     """
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_write: mode {mode!r}; use 'wb' or 'w'")
@@ -80,7 +85,18 @@ def atomic_write(path, mode="wb", fsync=True):
 def atomic_path(path):
     """``with atomic_path(path) as tmp: writer(tmp)``: a temporary path next to ``path``
     (same folder; its suffix is ``.tmp``, so tell the writer the format), renamed to
-    ``path`` when the block ends without an exception."""
+    ``path`` when the block ends without an exception.
+
+    Parameters
+    ----------
+    path : path
+        The final path.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary path.
+    """
     path = Path(path)
     tmp, fd = _open_temp(path)
     os.close(fd)
@@ -99,7 +115,20 @@ def writable_folder(folder, option="--out"):
     :class:`OutputError` naming it and ``option`` (a file in the way, a read-only file
     system, no permission). The probe is a fresh temporary file (``O_EXCL``, no symlink
     followed, removed at once): a planted ``.servogen-write-test`` symlink is never
-    written through."""
+    written through.
+
+    Parameters
+    ----------
+    folder : path
+        The folder.
+    option : str
+        The option that named it, for the message.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder.
+    """
     import tempfile
 
     folder = Path(folder)
@@ -118,14 +147,40 @@ def writable_folder(folder, option="--out"):
 
 
 def write_bytes(path, data):
-    """Write ``data`` to ``path`` atomically; returns the path."""
+    """Write ``data`` to ``path`` atomically; returns the path.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    data : bytes
+        Its content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     with atomic_write(path, "wb") as f:
         f.write(data)
     return Path(path)
 
 
 def write_text(path, text):
-    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    text : str
+        Its content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     return write_bytes(path, text.encode("utf-8"))
 
 
@@ -145,6 +200,13 @@ class FileSet:
     either the old set with its manifest, or files without a manifest (an incomplete set
     that readers refuse), never a manifest beside another run's files; the staging folder
     it leaves is removed by the next :func:`file_set` in that folder.
+
+    Parameters
+    ----------
+    folder : path
+        The folder.
+    manifest : str
+        The file renamed last (``summary.json``).
     """
 
     def __init__(self, folder, manifest):
@@ -159,7 +221,18 @@ class FileSet:
 
     def path(self, name) -> Path:
         """Where the writer of ``name`` writes it before the commit: a plain file name, or
-        ``sub/name`` (one plain sub-folder, such as ``figures/image.png``)."""
+        ``sub/name`` (one plain sub-folder, such as ``figures/image.png``).
+
+        Parameters
+        ----------
+        name : str
+            The file's name in the set.
+
+        Returns
+        -------
+        pathlib.Path
+            The staging path.
+        """
         name = str(name)
         if not _set_name(name):
             raise ValueError(f"FileSet: {name!r} is not a plain file name (or sub/name)")
@@ -235,7 +308,18 @@ def _set_name(name: str) -> bool:
 
 
 def pid_alive(pid: int) -> bool:
-    """True while the process ``pid`` exists (someone else's counts)."""
+    """True while the process ``pid`` exists (someone else's counts).
+
+    Parameters
+    ----------
+    pid : int
+        A process id.
+
+    Returns
+    -------
+    bool
+        Whether it exists.
+    """
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -247,7 +331,18 @@ def pid_alive(pid: int) -> bool:
 
 def clean_stale(folder) -> list[Path]:
     """Remove what killed writers left in ``folder``: staging folders ``.partial-<pid>-*``
-    and temporary files ``.<name>.<pid>.<token>.tmp`` whose process is gone. Returns them."""
+    and temporary files ``.<name>.<pid>.<token>.tmp`` whose process is gone. Returns them.
+
+    Parameters
+    ----------
+    folder : path
+        The folder.
+
+    Returns
+    -------
+    list of pathlib.Path
+        What was removed.
+    """
     import re
     import shutil
 
@@ -275,7 +370,20 @@ def file_set(folder, manifest):
     the files written through ``fs.path(name)`` appear in ``folder`` as one set when the
     block ends without an exception (:class:`FileSet`); an exception leaves the previous
     set as it was. Stale staging and temporary files of killed writers are removed first
-    (:func:`clean_stale`)."""
+    (:func:`clean_stale`).
+
+    Parameters
+    ----------
+    folder : path
+        The folder.
+    manifest : str
+        The file renamed last.
+
+    Yields
+    ------
+    FileSet
+        The set to write.
+    """
     clean_stale(folder)
     fs = FileSet(folder, manifest)
     try:

@@ -51,7 +51,13 @@ class StopRequest:
 
     def request(self, signum=signal.SIGTERM):
         """Ask for a stop (as if ``signum`` had been received); a second request raises
-        :class:`KeyboardInterrupt`."""
+        :class:`KeyboardInterrupt`.
+
+        Parameters
+        ----------
+        signum : int
+            The signal it stands for.
+        """
         if self.signum is not None:
             raise KeyboardInterrupt(f"second stop request ({signal.Signals(signum).name})")
         self.signum = int(signum)
@@ -69,7 +75,18 @@ class StopRequest:
 
 @contextlib.contextmanager
 def interruptible(signals=SIGNALS):
-    """Record SIGINT/SIGTERM in a :class:`StopRequest` for the duration of the block."""
+    """Record SIGINT/SIGTERM in a :class:`StopRequest` for the duration of the block.
+
+    Parameters
+    ----------
+    signals : sequence of int
+        The signals recorded.
+
+    Yields
+    ------
+    StopRequest
+        The block's stop request.
+    """
     stop = StopRequest()
     if threading.current_thread() is not threading.main_thread():
         yield stop
@@ -92,7 +109,13 @@ def interruptible(signals=SIGNALS):
 
 def current_stop():
     """The :class:`StopRequest` of the innermost open :func:`interruptible` block (in the
-    main thread), or None."""
+    main thread), or None.
+
+    Returns
+    -------
+    StopRequest or None
+        The request.
+    """
     return _ACTIVE[-1] if _ACTIVE else None
 
 
@@ -101,6 +124,16 @@ def honour_stop(what="the work"):
 
     Cheap (a list look-up): call it every few thousand iterations of a long loop that
     keeps nothing (``what`` names it in the message).
+
+    Parameters
+    ----------
+    what : str
+        What is stopped, for the message.
+
+    Raises
+    ------
+    StopRequested
+        A stop was asked for.
     """
     stop = current_stop()
     if stop is not None and stop.requested:

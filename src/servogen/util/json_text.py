@@ -14,7 +14,18 @@ import math
 
 
 def finite_or_none(obj):
-    """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None``."""
+    """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None``.
+
+    Parameters
+    ----------
+    obj : object
+        A JSON-like value (dicts, lists, numbers...).
+
+    Returns
+    -------
+    object
+        The same structure.
+    """
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
@@ -26,7 +37,22 @@ def finite_or_none(obj):
 
 def dumps(obj, default=None, **kw) -> str:
     """``json.dumps`` of ``obj`` as standard JSON (non-finite numbers as ``null``);
-    ``default`` converts other objects first (NumPy arrays...), as in ``json.dumps``."""
+    ``default`` converts other objects first (NumPy arrays...), as in ``json.dumps``.
+
+    Parameters
+    ----------
+    obj : object
+        The value.
+    default : callable, optional
+        Converts objects JSON does not know.
+    **kw
+        ``json.dumps``'s other options (``indent``, ``sort_keys``...).
+
+    Returns
+    -------
+    str
+        The JSON.
+    """
     if default is not None:  # convert first, so converted arrays are cleaned too
         obj = json.loads(json.dumps(obj, default=default))
     return json.dumps(finite_or_none(obj), allow_nan=False, **kw)

@@ -31,7 +31,20 @@ _PATTERNS = {
 
 def name_problem(name, kind: str = "c") -> str | None:
     """Why ``name`` is not a valid name of ``kind`` (``"c"``: a C identifier, ``"file"``:
-    a plain folder name), or ``None`` when it is."""
+    a plain folder name), or ``None`` when it is.
+
+    Parameters
+    ----------
+    name : object
+        The name.
+    kind : {"c", "file"}
+        The kind of name.
+
+    Returns
+    -------
+    str or None
+        The problem.
+    """
     pattern, rule = _PATTERNS[kind]
     if not isinstance(name, str):
         return f"must be a string, {rule}"
@@ -56,6 +69,11 @@ def check_name(name, what: str, *, kind: str = "c", error=ValueError) -> str:
         ``"c"``: a C identifier (robot names, C prefixes); ``"file"``: a plain folder name
         (sweep names; ``-`` and ``.`` allowed).
     error : exception class raised
+
+    Returns
+    -------
+    str
+        ``name``.
     """
     problem = name_problem(name, kind)
     if problem is not None:

@@ -65,6 +65,11 @@ def step(what: str, out=None, after: float = AFTER):
     what : str, the step's name
     out : file object or None (None: silent)
     after : float, seconds before the line appears
+
+    Yields
+    ------
+    None
+        The block runs while the timer waits.
     """
     if out is None:
         yield

@@ -32,6 +32,11 @@ def parse_toml(text: str, where: str, error=ValueError) -> dict:
     text : str, the file's text
     where : str, the file (or what the text is), starting the message
     error : exception class raised
+
+    Returns
+    -------
+    dict
+        The tables.
     """
     if len(text) > MAX_TOML_BYTES:
         raise error(f"{where}: {len(text)} characters is more than the {MAX_TOML_BYTES} a "

@@ -15,7 +15,20 @@ SHOWN_MAX = 80
 def shown(value, limit: int = SHOWN_MAX) -> str:
     """``repr(value)`` cut to ``limit`` characters, with the full length when cut (a
     million-element array or a 5000-digit integer stays one readable line); line breaks
-    are shown as ``\\n``."""
+    are shown as ``\\n``.
+
+    Parameters
+    ----------
+    value : object
+        The value.
+    limit : int
+        The most characters.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 3 * limit:
         return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"
     if isinstance(value, (list, tuple)) and len(value) > limit // 4:
@@ -64,6 +77,11 @@ def describe(exc, where, tables=(), tags=()):
     where : str, where the values came from (a file name, ``"gains"``...)
     tables : names of the sub-models that are TOML tables (written ``[name] key``)
     tags : discriminator values of tagged unions (left out of the key's name)
+
+    Returns
+    -------
+    str
+        The line.
     """
     text = _describe(exc, where, tables, tags)
     return text.replace("\r", "\\r").replace("\n", "\\n")
