@@ -158,7 +158,18 @@ _END = "/* ---- end of servogen's inline math ----------------------------------
 def kernels(used) -> str:
     """The C block defining the kernels of ``used`` (names among ``sin``, ``cos``, ``tanh``):
     only those, so that no unused static function is left (clang warns of one). Each piece
-    has its own include guard: two servogen files may share a translation unit."""
+    has its own include guard: two servogen files may share a translation unit.
+
+    Parameters
+    ----------
+    used : collection of str
+        The functions used.
+
+    Returns
+    -------
+    str
+        The C block.
+    """
     used = [k for k in _DEFS if k in set(used)]
     if not used:
         return ""
@@ -182,7 +193,18 @@ LIBM_FLAG = "-DSERVOGEN_LIBM"
 
 def use_kernels(text: str) -> str:
     """CasADi's C ``text`` with its ``sin``, ``cos`` and ``tanh`` calls going to the inline
-    kernels, which are defined right after its ``#include <math.h>``."""
+    kernels, which are defined right after its ``#include <math.h>``.
+
+    Parameters
+    ----------
+    text : str
+        CasADi's C.
+
+    Returns
+    -------
+    str
+        The C.
+    """
     i = text.find(_INCLUDE)
     if i < 0:
         raise ValueError("no '#include <math.h>' in the generated C: cannot place the math kernels")
@@ -194,7 +216,13 @@ def use_kernels(text: str) -> str:
 
 def libm_flags() -> tuple[str, ...]:
     """``("-DSERVOGEN_LIBM",)`` when ``$SERVOGEN_C_MATH`` is ``libm``, else ``()``: the flag
-    servogen adds wherever it compiles generated C."""
+    servogen adds wherever it compiles generated C.
+
+    Returns
+    -------
+    tuple of str
+        The flags.
+    """
     mode = os.environ.get("SERVOGEN_C_MATH", "").strip().lower()
     if mode in ("", "servogen", "inline"):
         return ()

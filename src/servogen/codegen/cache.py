@@ -29,7 +29,13 @@ KEY_NAME = "key"
 
 def cache_root() -> Path:
     """The per-user cache: ``$SERVOGEN_CACHE`` or the platform's user cache folder
-    (``~/.cache/servogen`` on Linux). Never inside the installed package or the sources."""
+    (``~/.cache/servogen`` on Linux). Never inside the installed package or the sources.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder.
+    """
     env = os.environ.get("SERVOGEN_CACHE")
     if env:
         return Path(env)
@@ -41,6 +47,18 @@ def cache_root() -> Path:
 def trusted_folder(folder, create: bool = True) -> Path:
     """``folder`` (created with mode 0700 when missing, like each missing parent), checked to be a folder owned by the
     user and writable by nobody else; else a :class:`CompilerError` saying what to fix.
+
+    Parameters
+    ----------
+    folder : path
+        The folder.
+    create : bool
+        Create it when missing.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder.
 
     Raises
     ------
@@ -109,7 +127,13 @@ def _mac(lib: Path) -> str:
 
 
 def seal(lib) -> None:
-    """Write ``<lib>.seal``: the HMAC of the library's bytes (after it is compiled)."""
+    """Write ``<lib>.seal``: the HMAC of the library's bytes (after it is compiled).
+
+    Parameters
+    ----------
+    lib : path
+        The library.
+    """
     lib = Path(lib)
     sig = lib.with_name(lib.name + SEAL_SUFFIX)
     tmp = sig.with_name(f".{sig.name}.{os.getpid()}.{secrets.token_hex(4)}")
@@ -120,7 +144,18 @@ def seal(lib) -> None:
 
 
 def verified(lib) -> bool:
-    """Whether ``lib`` exists, is a regular file (not a link) and matches its seal."""
+    """Whether ``lib`` exists, is a regular file (not a link) and matches its seal.
+
+    Parameters
+    ----------
+    lib : path
+        The library.
+
+    Returns
+    -------
+    bool
+        Whether it can be loaded.
+    """
     lib = Path(lib)
     sig = lib.with_name(lib.name + SEAL_SUFFIX)
     try:

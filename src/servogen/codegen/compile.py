@@ -25,7 +25,13 @@ from servogen.errors import CompilerError
 
 
 def have_compiler():
-    """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``."""
+    """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``.
+
+    Returns
+    -------
+    bool
+        Whether one is found.
+    """
     cc = os.environ.get("CC")
     return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc")
                 or shutil.which("clang"))
@@ -38,6 +44,24 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     The library is cached by the hash of its C source and flags
     (``build_dir/<name>-<hash>/lib<name>.so``, copied to ``build_dir/lib<name>.so``): the
     same function is compiled once, and a changed one never loads a stale library.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+    build_dir : path
+        The build folder.
+    name : str, optional
+        The library's name (default ``f``'s).
+    flags : tuple of str
+        The compiler flags.
+    functions : sequence of casadi.Function
+        More functions in the same library.
+
+    Returns
+    -------
+    casadi.Function or tuple of casadi.Function
+        The compiled function(s).
 
     Raises
     ------
@@ -59,7 +83,18 @@ def source_hash(modules=None):
     """SHA-256 of servogen's code, computed once per process: with ``modules=None`` every
     ``.py`` and template file of the installed package (what every compiled library's
     cache key holds: a module that shapes a graph can never be left off a list), else the
-    text of the given modules (a plugin's own, outside the package)."""
+    text of the given modules (a plugin's own, outside the package).
+
+    Parameters
+    ----------
+    modules : sequence of str, optional
+        Module names (default the whole package).
+
+    Returns
+    -------
+    str
+        The hash.
+    """
     modules = None if modules is None else tuple(modules)
     if modules not in _HASHES:
         h = hashlib.sha256()
@@ -92,6 +127,26 @@ def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
     ``also()``, when given, returns more functions compiled into the same library (the same
     C math, so their results agree bit for bit with ``F``'s); the result is then the tuple
     ``(F, *others)``.
+
+    Parameters
+    ----------
+    key : str
+        The structure's key.
+    build : callable
+        Returns the function.
+    build_dir : path
+        The build folder.
+    name : str
+        The library's name.
+    flags : tuple of str
+        The compiler flags.
+    also : callable, optional
+        Returns more functions for the same library.
+
+    Returns
+    -------
+    casadi.Function or tuple of casadi.Function
+        ``F``, or ``(F, *others)``.
     """
     def load(lib, names):
         F = tuple(ca.external(nm, lib) for nm in names)
@@ -107,6 +162,30 @@ def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None,
     The library is built (``build()``, ``also()``, :func:`compile_library`) only when no
     index names one for ``key``; ``extra_c(f)``, when given, returns C appended to the
     generated source of ``f = build()`` (a driver calling it, say).
+
+    Parameters
+    ----------
+    key : str
+        The structure's key.
+    build : callable
+        Returns the function.
+    build_dir : path
+        The build folder.
+    name : str
+        The library's name.
+    load : callable
+        ``load(path, names)``.
+    flags : tuple of str
+        The compiler flags.
+    also : callable, optional
+        Returns more functions for the same library.
+    extra_c : callable, optional
+        ``extra_c(f)``: C appended to the source.
+
+    Returns
+    -------
+    object
+        What ``load`` returns.
     """
     build_dir = Path(build_dir)
     key = hashlib.sha256(" ".join((key, source_hash(), *flags, *libm_flags()))
@@ -161,7 +240,28 @@ def _indexed(index, build_dir):
 
 def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra_c=""):
     """:func:`compile_function` without loading: the absolute path of the library
-    (``extra_c``: C appended to the generated source)."""
+    (``extra_c``: C appended to the generated source).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+    build_dir : path
+        The build folder.
+    name : str, optional
+        The library's name.
+    flags : tuple of str
+        The compiler flags.
+    functions : sequence of casadi.Function
+        More functions in the same library.
+    extra_c : str
+        C appended to the source.
+
+    Returns
+    -------
+    str
+        The library's path.
+    """
     name = name or f.name()
     if not have_compiler():
         raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "

@@ -60,7 +60,20 @@ def ldl_inverse(L: list, dinv: list) -> ca.SX:
     """``H^-1 = L^-T D^-1 L^-1`` from the factors of
     :func:`~servogen.codegen.linalg.ldl_factor`, symmetric by construction: ``W = L^-1``
     by forward substitution (unit lower triangular), then the lower triangle
-    ``(H^-1)_ij = sum_{k >= i} W_ki W_kj / d_k`` (``i >= j``), mirrored."""
+    ``(H^-1)_ij = sum_{k >= i} W_ki W_kj / d_k`` (``i >= j``), mirrored.
+
+    Parameters
+    ----------
+    L : list
+        The factor's rows.
+    dinv : list
+        The pivots' inverses.
+
+    Returns
+    -------
+    casadi.SX
+        ``H^-1``.
+    """
     n = len(dinv)
     W = [[ca.SX(0)] * n for _ in range(n)]           # W[k][j], lower triangular, unit diagonal
     for j in range(n):

@@ -21,7 +21,20 @@ def driver_c(period, name):
     ``k``'s value ``i`` at ``i * ld + k``, the recorder's layout). The states feed back by
     pointer (sample ``k`` reads the row ``k - 1`` it wrote), per-run values are read in
     place: no copies, unlike CasADi's ``mapaccum`` (nested loops of copies, ``prm``
-    repeated per sample)."""
+    repeated per sample).
+
+    Parameters
+    ----------
+    period : casadi.Function
+        The period function.
+    name : str
+        The driver's C prefix.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     n_acc = period.n_out() - 1
     nrec = period.nnz_out(n_acc)
     lines = []
@@ -58,7 +71,17 @@ CASADI_SYMBOL_EXPORT int {name}_run(const casadi_real** in, casadi_real** out, l
 
 
 class CompiledLoop:
-    """The compiled fused loop: :func:`driver_c`'s ``NAME_run`` loaded with ``ctypes``."""
+    """The compiled fused loop: :func:`driver_c`'s ``NAME_run`` loaded with ``ctypes``.
+
+    Parameters
+    ----------
+    lib : path
+        The shared library.
+    name : str
+        The driver's C prefix.
+    n_in, n_out : int
+        The numbers of inputs and outputs.
+    """
 
     def __init__(self, lib, name, n_in, n_out):
         import ctypes
@@ -73,7 +96,20 @@ class CompiledLoop:
     def bind(self, args, outs, chunk):
         """``call(m)``: run ``m <= chunk`` samples on the (C-contiguous float64) arrays
         ``args`` and ``outs`` (sized for ``chunk`` samples, the last, the record,
-        ``(width, chunk)``), which must outlive it."""
+        ``(width, chunk)``), which must outlive it.
+
+        Parameters
+        ----------
+        args, outs : sequence of numpy.ndarray
+            The input and output arrays.
+        chunk : int
+            The most samples per call.
+
+        Returns
+        -------
+        callable
+            ``call(m)``.
+        """
         ct = self._ct
         ins = (ct.c_void_p * self.n_in)(*(a.ctypes.data for a in args))
         res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))

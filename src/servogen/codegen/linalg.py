@@ -16,14 +16,38 @@ import casadi as ca
 
 def ldl_solve(H: ca.SX, b: ca.SX) -> ca.SX:
     """``H^-1 b`` by an unrolled LDL^T factorisation of the symmetric positive definite
-    ``H`` (no square roots, one division per joint)."""
+    ``H`` (no square roots, one division per joint).
+
+    Parameters
+    ----------
+    H : casadi.SX
+        Symmetric positive definite.
+    b : casadi.SX
+        A vector or a matrix.
+
+    Returns
+    -------
+    casadi.SX
+        ``H^-1 b``.
+    """
     return ldl_substitute(*ldl_factor(H), b)
 
 
 def ldl_factor(H: ca.SX) -> tuple[list, list]:
     """The unrolled factorisation ``H = L D L^T`` of a symmetric positive definite ``H``:
     ``L`` as rows of SX entries below the unit diagonal (``L[i][j]``, ``j < i``) and the
-    pivots' inverses ``1/d_j`` (the only divisions)."""
+    pivots' inverses ``1/d_j`` (the only divisions).
+
+    Parameters
+    ----------
+    H : casadi.SX
+        Symmetric positive definite.
+
+    Returns
+    -------
+    tuple of list
+        ``(L, dinv)``.
+    """
     n = H.shape[0]
     L = [[None] * n for _ in range(n)]
     d, dinv = [None] * n, [None] * n
@@ -39,7 +63,22 @@ def ldl_factor(H: ca.SX) -> tuple[list, list]:
 def ldl_substitute(L: list, dinv: list, b: ca.SX) -> ca.SX:
     """``H^-1 b`` from the factors of :func:`ldl_factor`: forward substitution by ``L``,
     scaling by ``D^-1``, back substitution by ``L^T``. ``b`` is a vector or a matrix
-    (solved column by column against the one factorisation)."""
+    (solved column by column against the one factorisation).
+
+    Parameters
+    ----------
+    L : list
+        The factor's rows.
+    dinv : list
+        The pivots' inverses.
+    b : casadi.SX
+        A vector or a matrix.
+
+    Returns
+    -------
+    casadi.SX
+        ``H^-1 b``.
+    """
     n = len(dinv)
     if b.shape[1] != 1:
         return ca.horzcat(*(ldl_substitute(L, dinv, b[:, k]) for k in range(b.shape[1])))

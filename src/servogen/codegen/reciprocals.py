@@ -25,14 +25,38 @@ _SPECIAL = (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST)
 
 
 def division_count(f) -> int:
-    """The number of divisions in the SX function ``f``."""
+    """The number of divisions in the SX function ``f``.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX function.
+
+    Returns
+    -------
+    int
+        The count.
+    """
     return sum(f.instruction_id(k) == ca.OP_DIV for k in range(f.n_instructions()))
 
 
 def shared_reciprocals(f: ca.Function, min_uses: int = 2) -> ca.Function:
     """``f`` (an SX function) with every denominator that divides at least ``min_uses``
     times inverted once; same name, inputs, outputs and sparsity. Functions that are not
-    SX functions, or have no shared denominator, are returned as they are."""
+    SX functions, or have no shared denominator, are returned as they are.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+    min_uses : int
+        Divisions by one denominator from which it is inverted once.
+
+    Returns
+    -------
+    casadi.Function
+        The function, rewritten (or ``f``).
+    """
     if not f.is_a("SXFunction"):
         return f
     n = f.n_instructions()

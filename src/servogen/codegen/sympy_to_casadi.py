@@ -67,7 +67,13 @@ def _pow(base, e: sp.Expr):
 
 
 class Converter:
-    """Converts SymPy expressions over the given input symbols to CasADi SX."""
+    """Converts SymPy expressions over the given input symbols to CasADi SX.
+
+    Parameters
+    ----------
+    inputs : dict
+        SymPy symbol -> SX.
+    """
 
     def __init__(self, inputs: dict[sp.Symbol, ca.SX]):
         self.memo: dict[sp.Basic, ca.SX] = dict(inputs)
@@ -133,16 +139,51 @@ class Converter:
 
     def define(self, symbol: sp.Symbol, expr: sp.Expr) -> ca.SX:
         """Bind ``symbol`` to the conversion of ``expr`` (a program step): later
-        expressions use the same SX node, so shared steps stay shared."""
+        expressions use the same SX node, so shared steps stay shared.
+
+        Parameters
+        ----------
+        symbol : sympy.Symbol
+            The step's symbol.
+        expr : sympy.Expr
+            Its expression.
+
+        Returns
+        -------
+        casadi.SX
+            The node.
+        """
         self.memo[symbol] = out = self._node(sp.sympify(expr))
         return out
 
     def node(self, expr: sp.Expr) -> ca.SX:
-        """Convert one expression node by node (no ``sympy.cse``: program steps are small)."""
+        """Convert one expression node by node (no ``sympy.cse``: program steps are small).
+
+        Parameters
+        ----------
+        expr : sympy.Expr
+            The expression.
+
+        Returns
+        -------
+        casadi.SX
+            The node.
+        """
         return self._node(sp.sympify(expr))
 
     def convert(self, exprs: Iterable[sp.Expr]) -> list[ca.SX]:
-        """Convert a list of scalar expressions, sharing common subexpressions."""
+        """Convert a list of scalar expressions, sharing common subexpressions.
+
+        Parameters
+        ----------
+        exprs : iterable of sympy.Expr
+            The expressions.
+
+        Returns
+        -------
+        list of casadi.SX
+            The nodes.
+        """
         exprs = list(exprs)
         self._calls += 1  # fresh CSE symbols per call: they are memo keys
         tmp = sp.numbered_symbols(f"_cse{self._calls}_")
@@ -160,7 +201,22 @@ class Converter:
 def program_to_sx(program, outputs, inputs: dict) -> list[ca.SX]:
     """Convert the outputs of a :class:`~servogen.derive.program.Program`, step by step,
     without re-expanding: each step becomes one SX node (CasADi simplifies the steps that
-    ``inputs`` make zero). ``inputs`` maps the program's free symbols to SX."""
+    ``inputs`` make zero). ``inputs`` maps the program's free symbols to SX.
+
+    Parameters
+    ----------
+    program : servogen.derive.program.Program
+        The program.
+    outputs : sequence of sympy.Expr
+        The outputs to convert.
+    inputs : dict
+        Free symbol -> SX.
+
+    Returns
+    -------
+    list of casadi.SX
+        The outputs.
+    """
     conv = Converter(inputs)
     for s, e in program.used_by(outputs):
         conv.define(s, e)
@@ -175,7 +231,20 @@ def _short(node) -> str:
 
 
 def matrix_to_sx(M: sp.Matrix, inputs: dict[sp.Symbol, ca.SX]) -> ca.SX:
-    """Convert a SymPy matrix into an SX matrix of the same shape."""
+    """Convert a SymPy matrix into an SX matrix of the same shape.
+
+    Parameters
+    ----------
+    M : sympy.Matrix
+        The matrix.
+    inputs : dict
+        Symbol -> SX.
+
+    Returns
+    -------
+    casadi.SX
+        The matrix.
+    """
     M = sp.Matrix(M)
     flat = Converter(inputs).convert(list(M))  # row-major
     out = ca.SX(M.shape[0], M.shape[1])
@@ -185,7 +254,20 @@ def matrix_to_sx(M: sp.Matrix, inputs: dict[sp.Symbol, ca.SX]) -> ca.SX:
 
 
 def symbol_inputs(symbols: Iterable[sp.Symbol], sx: ca.SX) -> dict[sp.Symbol, ca.SX]:
-    """Pair SymPy symbols with the entries of an SX vector."""
+    """Pair SymPy symbols with the entries of an SX vector.
+
+    Parameters
+    ----------
+    symbols : iterable of sympy.Symbol
+        The symbols.
+    sx : casadi.SX
+        The vector.
+
+    Returns
+    -------
+    dict
+        Symbol -> entry.
+    """
     symbols = list(symbols)
     if len(symbols) != sx.numel():
         raise ValueError(f"{len(symbols)} symbols for an SX of {sx.numel()} entries")
