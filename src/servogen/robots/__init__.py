@@ -23,7 +23,24 @@ _EXPORTS = {
 
 def load_urdf(path, base: str, tip: str, name: str | None = None, **kwargs):
     """The chain from ``base`` to ``tip`` of a URDF file; see :func:`servogen.robots.urdf.load_urdf`
-    (needs the ``urdf`` extra: yourdfpy)."""
+    (needs the ``urdf`` extra: yourdfpy).
+
+    Parameters
+    ----------
+    path : path
+        The URDF file.
+    base, tip : str
+        The chain's first and last links.
+    name : str, optional
+        The model's name.
+    **kwargs
+        The other options of :func:`servogen.robots.urdf.load_urdf`.
+
+    Returns
+    -------
+    servogen.robots.chain.Chain
+        The chain.
+    """
     from servogen.robots.urdf import load_urdf as _load_urdf
 
     return _load_urdf(path, base=base, tip=tip, name=name, **kwargs)

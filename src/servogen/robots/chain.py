@@ -38,7 +38,15 @@ JOINT_TYPES = ("revolute", "prismatic")
 
 @dataclass(frozen=True)
 class Origin:
-    """``Trans(xyz) Rz(rpy[2]) Ry(rpy[1]) Rx(rpy[0])`` (URDF ``<origin>``)."""
+    """``Trans(xyz) Rz(rpy[2]) Ry(rpy[1]) Rx(rpy[0])`` (URDF ``<origin>``).
+
+    Attributes
+    ----------
+    xyz : tuple of float
+        Translation (m).
+    rpy : tuple of float
+        Roll, pitch, yaw (rad).
+    """
 
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -61,6 +69,17 @@ class Inertial:
     tensor about the centre of mass, both in the inertial frame. From URDF: ``frame = ()``,
     ``com`` the ``<inertial><origin xyz>`` and the tensor turned into the body axes (or
     ``frame = (Origin(rpy=...),)`` and ``com`` in that rotated frame).
+
+    Attributes
+    ----------
+    m : float
+        Mass (kg).
+    com : tuple of float
+        Centre of mass (m).
+    inertia : tuple of float
+        ``(ixx, ixy, ixz, iyy, iyz, izz)`` about the centre of mass (kg m²).
+    frame : tuple of Origin
+        The inertial frame.
     """
 
     m: float
@@ -77,7 +96,13 @@ class Inertial:
         object.__setattr__(self, "frame", _origins(self.frame))
 
     def values(self) -> dict[str, float]:
-        """The physical fields by name (``m, cx, cy, cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz``)."""
+        """The physical fields by name (``m, cx, cy, cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz``).
+
+        Returns
+        -------
+        dict
+            Field -> value.
+        """
         ixx, ixy, ixz, iyy, iyz, izz = self.inertia
         return {"m": float(self.m), "cx": self.com[0], "cy": self.com[1], "cz": self.com[2],
                 "Ixx": ixx, "Ixy": ixy, "Ixz": ixz, "Iyy": iyy, "Iyz": iyz, "Izz": izz}
@@ -91,6 +116,25 @@ class Joint:
     :class:`Origin` or a sequence composed left to right). ``axis``: unit vector in the
     joint frame. ``offset``: added to the joint variable (DH ``theta`` / ``d`` offsets).
     ``zeros``: physical fields of this joint that are structural zeros.
+
+    Attributes
+    ----------
+    name : str
+        The joint's name.
+    type : {"revolute", "prismatic"}
+        Its type.
+    origin : tuple of Origin
+        The fixed transform from the parent body frame.
+    axis : tuple of float
+        The unit axis in the joint frame.
+    inertial : Inertial
+        The moving body's inertial parameters.
+    fv, fc : float
+        Viscous and Coulomb friction.
+    offset : float
+        Added to the joint variable.
+    zeros : tuple of str
+        Structural zeros.
     """
 
     name: str
@@ -115,7 +159,13 @@ class Joint:
         object.__setattr__(self, "zeros", tuple(self.zeros))
 
     def values(self) -> dict[str, float]:
-        """Every physical field of this joint by name (spatial layout)."""
+        """Every physical field of this joint by name (spatial layout).
+
+        Returns
+        -------
+        dict
+            Field -> value.
+        """
         return {**self.inertial.values(), "fv": float(self.fv), "fc": float(self.fc)}
 
 
@@ -130,6 +180,29 @@ class Chain:
     ``snap_tolerance``, ``snapped``: the angle snapping applied when the chain was built
     (:mod:`servogen.robots.angles`; 0 and none for a chain built by hand). ``command``: the
     ``servogen generate`` line that rebuilds it (for the generated files; not compared).
+
+    Attributes
+    ----------
+    name : str
+        The robot's name.
+    joints : tuple of Joint
+        Base to tip.
+    gravity : tuple of float
+        Gravity in the base frame (m/s²).
+    tip : tuple of Origin
+        The target's transform from the last body frame.
+    fields : tuple of str
+        The physical vector's layout per joint.
+    planar : bool
+        Motion in the base x-y plane.
+    source : str
+        Where the chain came from.
+    snap_tolerance : float
+        The angle snapping applied (rad).
+    snapped : tuple of str
+        The angles it changed.
+    command : str
+        The ``servogen generate`` line that rebuilds it.
     """
 
     name: str
@@ -162,7 +235,13 @@ class Chain:
         return len(self.joints)
 
     def physical_vector(self) -> list[float]:
-        """``pi``: per joint the values of :attr:`fields`, joints concatenated."""
+        """``pi``: per joint the values of :attr:`fields`, joints concatenated.
+
+        Returns
+        -------
+        list of float
+            ``pi``.
+        """
         return [j.values()[k] for j in self.joints for k in self.fields]
 
 
@@ -218,6 +297,18 @@ def chain_from_description(desc, snap: float = SNAP_TOLERANCE) -> Chain:
     The DH angles (``alpha``, ``theta``, ``offset``) within ``snap`` rad of a multiple of
     pi/2 become that multiple (:mod:`servogen.robots.angles`; 0: as written); the chain
     records what moved.
+
+    Parameters
+    ----------
+    desc : PlanarArm or SpatialArm
+        The description.
+    snap : float
+        The angle snapping tolerance (rad).
+
+    Returns
+    -------
+    Chain
+        The chain.
     """
     kind = getattr(desc, "kind", None)
     if kind == "planar":

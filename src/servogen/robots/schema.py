@@ -153,7 +153,18 @@ def check_inertia(I: np.ndarray) -> None:
 
     The triangle inequality of a rigid body's principal moments is not required: published
     data sets violate it (the PUMA 560 preset's link 3: 0.0125 + 0.066 < 0.086), and the
-    model is well defined without it."""
+    model is well defined without it.
+
+    Parameters
+    ----------
+    I : numpy.ndarray
+        3 x 3.
+
+    Raises
+    ------
+    ValueError
+        Not symmetric, or not positive semidefinite.
+    """
     scale = float(np.abs(I).max())
     if scale == 0.0:
         return
@@ -294,6 +305,18 @@ def _message(err: dict, spec: type[BaseModel], origin: str) -> str:
 def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
     """Check a description in the TOML layout (a dictionary); return its validated spec.
 
+    Parameters
+    ----------
+    data : dict
+        The description's tables.
+    origin : str
+        Where they came from.
+
+    Returns
+    -------
+    PlanarSpec or SpatialSpec
+        The validated spec.
+
     Raises
     ------
     DescriptionError
@@ -318,7 +341,13 @@ def validate(data: Any, origin: str = "<dict>") -> PlanarSpec | SpatialSpec:
 # ---- JSON Schema ------------------------------------------------------------------------
 
 def json_schema() -> dict:
-    """The JSON Schema of a robot-description file (either kind), for editors."""
+    """The JSON Schema of a robot-description file (either kind), for editors.
+
+    Returns
+    -------
+    dict
+        The schema.
+    """
     planar = PlanarSpec.model_json_schema(mode="validation")
     spatial = SpatialSpec.model_json_schema(mode="validation")
     defs = {**planar.pop("$defs", {}), **spatial.pop("$defs", {})}
@@ -335,12 +364,29 @@ def json_schema() -> dict:
 
 
 def json_schema_text() -> str:
-    """:func:`json_schema` as the bytes committed to ``docs/schemas/robot.schema.json``."""
+    """:func:`json_schema` as the bytes committed to ``docs/schemas/robot.schema.json``.
+
+    Returns
+    -------
+    str
+        Indented, sorted JSON with a final newline.
+    """
     return json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
 
 
 def write_json_schema(path: str | Path) -> Path:
-    """Write :func:`json_schema_text` to ``path`` (``docs/schemas/robot.schema.json``)."""
+    """Write :func:`json_schema_text` to ``path`` (``docs/schemas/robot.schema.json``).
+
+    Parameters
+    ----------
+    path : path
+        The file.
+
+    Returns
+    -------
+    path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json_schema_text())
