@@ -17,9 +17,8 @@ inherits it, as the site shows it):
   body), a Returns section (Yields for a generator).
 
 A public class has a docstring; if its own ``__init__`` takes arguments, the class's or the
-``__init__``'s docstring documents them. ``tests/docstring_baseline.txt`` lists the
-objects still to be fixed (one ``path: problem`` line each): a problem not listed fails, and
-so does a listed one that is fixed (delete its line).
+``__init__``'s docstring documents them (a dataclass may list its fields as Attributes).
+``python tests/test_docstrings.py`` prints every problem, one line per object.
 """
 
 from __future__ import annotations
@@ -34,7 +33,6 @@ import pytest
 griffe = pytest.importorskip("griffe")
 
 REPO = Path(__file__).resolve().parents[1]
-BASELINE = REPO / "tests" / "docstring_baseline.txt"
 SPECIAL_OK = {"__init__", "__call__"}
 
 
@@ -235,27 +233,12 @@ def all_problems():
     return found
 
 
-def _baseline():
-    if not BASELINE.is_file():
-        return set()
-    lines = BASELINE.read_text(encoding="utf-8").splitlines()
-    return {ln.split(":", 1)[0].strip() for ln in lines if ln.strip() and not ln.startswith("#")}
-
-
 def test_public_api_docstrings():
     found = all_problems()
-    known = _baseline()
-    new = {k: v for k, v in found.items() if k not in known}
-    fixed = sorted(known - set(found))
-    msg = []
-    if new:
-        msg.append(f"{len(new)} public objects with docstring problems (numpydoc: a Parameters "
-                   "section naming every argument, Returns for a value):")
-        msg += [f"  {k}: {'; '.join(v)}" for k, v in sorted(new.items())]
-    if fixed:
-        msg.append(f"{len(fixed)} objects listed in {BASELINE.name} are fixed; delete their lines:")
-        msg += [f"  {k}" for k in fixed]
-    assert not msg, "\n".join(msg)
+    assert not found, (
+        f"{len(found)} public objects with docstring problems (numpydoc: a Parameters section "
+        "naming every argument, Returns for a value):\n"
+        + "\n".join(f"  {k}: {'; '.join(v)}" for k, v in sorted(found.items())))
 
 
 def test_the_check_finds_what_it_should(tmp_path):
@@ -316,15 +299,8 @@ def test_the_check_finds_what_it_should(tmp_path):
     assert got["gen"] == ["no Yields section"]
 
 
-def write_baseline():
-    """``python tests/test_docstrings.py``: rewrite the baseline from the current problems."""
-    found = all_problems()
-    lines = ["# Public objects whose docstrings still lack a section (tests/test_docstrings.py);",
-             "# fix one and delete its line. New code is not added here.", ""]
-    lines += [f"{k}: {'; '.join(v)}" for k, v in sorted(found.items())]
-    BASELINE.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    print(f"{len(found)} objects written to {BASELINE}")
-
-
 if __name__ == "__main__":
-    write_baseline()
+    problems_found = all_problems()
+    for path, found in sorted(problems_found.items()):
+        print(f"{path}: {'; '.join(found)}")
+    print(f"{len(problems_found)} public objects with docstring problems")

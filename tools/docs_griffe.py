@@ -78,7 +78,6 @@ class SphinxRoles(griffe.Extension):
         return first not in self._pkg.members and first != ROOT
 
     def _resolve(self, obj: griffe.Object, target: str) -> str | None:
-        pkg = self._pkg
         candidates: list[str] = []
         if target.startswith("."):
             name = target.lstrip(".")
@@ -94,7 +93,7 @@ class SphinxRoles(griffe.Extension):
             while scope is not None:
                 try:
                     full = scope.resolve(first)
-                except (griffe.NameResolutionError, Exception):  # noqa: BLE001
+                except Exception:  # noqa: BLE001 - a name Griffe cannot resolve
                     full = None
                 if full:
                     candidates.append(full + ("." + rest if rest else ""))

@@ -42,6 +42,20 @@ number is that number."""
 
 @dataclass(frozen=True)
 class BaseParameters:
+    """The base parameters of a regressor: which standard columns are kept and what each
+    kept one stands for.
+
+    Attributes
+    ----------
+    pivots : tuple of int
+        Indices (into the standard list) of the kept columns.
+    names : tuple of str
+        The base parameters' names (``"ZZ1R"``, ``"MX1R"``...).
+    theta_of_std : sympy.Matrix
+        ``theta`` as linear combinations of the standard symbols.
+    descriptions : tuple of str
+        The same in words (``"ZZ1 + l1**2*M2"``).
+    """
     pivots: tuple[int, ...]        # indices (into the standard list) of the kept columns
     names: tuple[str, ...]         # e.g. ("ZZ1R", "MX1R", "FV1", ...)
     theta_of_std: sp.Matrix        # theta as linear combinations of the standard symbols
@@ -82,7 +96,26 @@ def _exact_reduction(Y: sp.Matrix, sym) -> tuple[list[int], sp.Matrix]:
 
 
 def sample_regressor(Y: sp.Matrix, sym, subs: dict, n_samples: int, seed: int = 0) -> np.ndarray:
-    """Stack ``Y`` evaluated at random states (fixed seed) into a tall numeric matrix."""
+    """Stack ``Y`` evaluated at random states (fixed seed) into a tall numeric matrix.
+
+    Parameters
+    ----------
+    Y : sympy.Matrix
+        The regressor.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+    subs : dict
+        Numbers for every non-state symbol.
+    n_samples : int
+        The number of random states.
+    seed : int
+        The random seed.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n_samples n, columns)``.
+    """
     args = list(sym.q) + list(sym.qd) + list(sym.qdd)
     f = sp.lambdify(args, Y.xreplace(subs), modules="numpy", cse=False)  # cse costs more than it saves here
     rng = np.random.default_rng(seed)
@@ -145,6 +178,22 @@ def find_base_parameters(Y_std: sp.Matrix, sym, exact: bool, subs: dict) -> Base
 
     ``subs`` gives numbers for every non-state symbol (geometry, g0) for the numerical
     rank check.
+
+    Parameters
+    ----------
+    Y_std : sympy.Matrix
+        The standard regressor.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+    exact : bool
+        Every number of the robot is exact.
+    subs : dict
+        Numbers for every non-state symbol.
+
+    Returns
+    -------
+    BaseParameters
+        The base parameters.
     """
     p = Y_std.shape[1]
     n = Y_std.shape[0]
@@ -192,6 +241,24 @@ def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BasePara
     must reproduce ``check_rows`` (fresh samples) exactly and agree with the numerical
     rank. Otherwise (a twist or offset that is not a multiple of pi/2: its sine and cosine
     are rounded) the regrouping is found numerically, as for spatial arms before.
+
+    Parameters
+    ----------
+    rows : sequence of sequence of Fraction
+        Samples of the standard regressor.
+    check_rows : sequence of sequence of Fraction
+        Fresh samples, for the check.
+    std_names : sequence of str
+        The columns' names.
+    std : sympy.Matrix
+        The standard symbols.
+    exact : bool
+        Every number of the robot is exact.
+
+    Returns
+    -------
+    BaseParameters
+        The base parameters.
     """
     from sympy.polys.domains import QQ
 

@@ -15,7 +15,20 @@ from servogen.derive.parameters import Symbols, std_symbol
 
 def linear_coefficients(e: sp.Expr, params) -> dict:
     """{parameter: coefficient} of an expanded expression linear in ``params``, in one
-    pass over its terms (much faster than differentiating or ``collect``)."""
+    pass over its terms (much faster than differentiating or ``collect``).
+
+    Parameters
+    ----------
+    e : sympy.Expr
+        The expression, expanded.
+    params : collection of sympy.Symbol
+        The parameters.
+
+    Returns
+    -------
+    dict
+        Parameter -> coefficient.
+    """
     params = set(params)
     out: dict = {}
     for term in sp.Add.make_args(e):
@@ -31,7 +44,20 @@ def linear_coefficients(e: sp.Expr, params) -> dict:
 
 def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
     """Y_std with ``H qdd + C qd + D qd + g = Y_std std``, from the parameter coefficients
-    of each (expanded) entry — no product ``tau`` is ever expanded."""
+    of each (expanded) entry — no product ``tau`` is ever expanded.
+
+    Parameters
+    ----------
+    H, C, D, g : sympy.Matrix
+        The model's matrices.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    sympy.Matrix
+        ``Y_std``.
+    """
     n = H.shape[0]
     col = {p: j for j, p in enumerate(sym.std)}
     acc = [[[] for _ in sym.std] for _ in range(n)]
@@ -51,6 +77,18 @@ def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
     Per link, with ``v_o`` the link-origin velocity and ``ms = MX u(theta) + MY u(theta+pi/2)``:
     ``K_i = 1/2 M |v_o|^2 + v_o . (omega x ms) + 1/2 ZZ omega^2`` and
     ``V_i = g0 (M y_o + ms_y)``.
+
+    Parameters
+    ----------
+    robot : servogen.robots.description.PlanarArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    tuple of sympy.Expr
+        ``(K, V)``.
     """
     th = absolute_angles(sym.q)
     thd = absolute_angles(sym.qd)  # theta_i' = qd_1 + ... + qd_i
@@ -69,7 +107,20 @@ def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
 
 def inertia_matrix(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
     """``H(q)`` (symmetric, entries expanded) and the potential energy ``V(q)`` of a
-    planar arm (spatial arms: :func:`servogen.derive.trig_ring.spatial_model`)."""
+    planar arm (spatial arms: :func:`servogen.derive.trig_ring.spatial_model`).
+
+    Parameters
+    ----------
+    robot : servogen.robots.description.PlanarArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    tuple
+        ``(H, V)``.
+    """
     if robot.kind != "planar":
         raise TypeError(f"robot {robot.name!r} is spatial: use servogen.derive.trig_ring.spatial_model")
     K, V = planar_energies(robot, sym)
@@ -78,7 +129,20 @@ def inertia_matrix(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
 
 
 def coriolis_matrix(H: sp.Matrix, sym: Symbols) -> sp.Matrix:
-    """C_kj = sum_i c_ijk qd_i, c_ijk = 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k)."""
+    """C_kj = sum_i c_ijk qd_i, c_ijk = 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k).
+
+    Parameters
+    ----------
+    H : sympy.Matrix
+        The inertia matrix.
+    sym : servogen.derive.parameters.Symbols
+        The symbols (``q``, ``qd``).
+
+    Returns
+    -------
+    sympy.Matrix
+        ``C``.
+    """
     n = H.shape[0]
     dH = [H.diff(qi) for qi in sym.q]
     C = sp.zeros(n, n)
@@ -92,10 +156,36 @@ def coriolis_matrix(H: sp.Matrix, sym: Symbols) -> sp.Matrix:
 
 
 def gravity_vector(V: sp.Expr, sym: Symbols) -> sp.Matrix:
-    """g = dV/dq."""
+    """g = dV/dq.
+
+    Parameters
+    ----------
+    V : sympy.Expr
+        The potential energy.
+    sym : servogen.derive.parameters.Symbols
+        The symbols (``q``).
+
+    Returns
+    -------
+    sympy.Matrix
+        ``g``.
+    """
     return sp.Matrix([sp.expand(V.diff(qi)) for qi in sym.q])
 
 
 def damping_matrix(robot, sym: Symbols) -> sp.Matrix:
-    """D = diag(FV) (viscous friction; Coulomb friction is not in the model)."""
+    """D = diag(FV) (viscous friction; Coulomb friction is not in the model).
+
+    Parameters
+    ----------
+    robot : PlanarArm or SpatialArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    sympy.Matrix
+        ``D``.
+    """
     return sp.diag(*[std_symbol(sym, f"FV{i}") for i in range(1, robot.n + 1)])

@@ -24,6 +24,18 @@ the paper's ``lambda`` for the focal length."""
 
 
 def require_image_model(model: JointModel) -> None:
+    """Refuse a robot that is not a two-joint planar arm.
+
+    Parameters
+    ----------
+    model : servogen.derive.model.JointModel
+        The joint-space model.
+
+    Raises
+    ------
+    NotImagePlanar
+        Another arm.
+    """
     r = model.robot
     if r.kind != "planar" or r.n != 2:
         raise NotImagePlanar(
@@ -33,6 +45,18 @@ def require_image_model(model: JointModel) -> None:
 
 
 def R_phi(phi) -> sp.Matrix:
+    """The camera rotation ``R_phi`` (3) in SymPy.
+
+    Parameters
+    ----------
+    phi : sympy.Expr
+        The rotation.
+
+    Returns
+    -------
+    sympy.Matrix
+        2 x 2.
+    """
     return sp.Matrix([[sp.cos(phi), sp.sin(phi)], [sp.sin(phi), -sp.cos(phi)]])
 
 
@@ -43,6 +67,11 @@ class ImageModel:
     Symbols: ``cam`` (8), image rates ``v`` (plays ``y'``) and ``a`` (plays ``y''``).
     Matrices are in the *standard* parameters like :class:`JointModel`; use
     ``model.in_pi`` / ``model.numeric`` to export them.
+
+    Parameters
+    ----------
+    model : servogen.derive.model.JointModel
+        The joint-space model of a two-joint planar arm.
     """
 
     model: JointModel
@@ -90,17 +119,50 @@ class ImageModel:
         return adj / det
 
     def joint_rate(self, v: sp.Matrix) -> sp.Matrix:
-        """(64) q' = (1/alpha_l) J^-1 R_phi y'."""
+        """(64) q' = (1/alpha_l) J^-1 R_phi y'.
+
+        Parameters
+        ----------
+        v : sympy.Matrix
+            An image rate.
+
+        Returns
+        -------
+        sympy.Matrix
+            ``q'``.
+        """
         return self.Jinv * self.R * v / self.alpha_l
 
     def Jinv_dot(self, qd: sp.Matrix) -> sp.Matrix:
-        """d/dt J^-1 = -J^-1 J' J^-1 along q'."""
+        """d/dt J^-1 = -J^-1 J' J^-1 along q'.
+
+        Parameters
+        ----------
+        qd : sympy.Matrix
+            Joint velocities.
+
+        Returns
+        -------
+        sympy.Matrix
+            ``d/dt J^-1``.
+        """
         m = self.model
         Jd = m.Jd.xreplace(dict(zip(m.sym.qd, qd)))
         return -self.Jinv * Jd * self.Jinv
 
     def joint_accel(self, v: sp.Matrix, a: sp.Matrix) -> sp.Matrix:
-        """q'' = (1/alpha_l) [J^-1 R y'' + (d/dt J^-1) R y']."""
+        """q'' = (1/alpha_l) [J^-1 R y'' + (d/dt J^-1) R y'].
+
+        Parameters
+        ----------
+        v, a : sympy.Matrix
+            Image rate and acceleration.
+
+        Returns
+        -------
+        sympy.Matrix
+            ``q''``.
+        """
         qd = self.joint_rate(v)
         return (self.Jinv * self.R * a + self.Jinv_dot(qd) * self.R * v) / self.alpha_l
 

@@ -17,7 +17,18 @@ Phasor = list[tuple[sp.Expr, sp.Expr]]  # [(coefficient, angle)]: sum of c * u(a
 
 
 def absolute_angles(q: sp.Matrix) -> list[sp.Expr]:
-    """theta_i = q_1 + ... + q_i (angle of link i from the robot x-axis)."""
+    """theta_i = q_1 + ... + q_i (angle of link i from the robot x-axis).
+
+    Parameters
+    ----------
+    q : sympy.Matrix
+        Joint angles.
+
+    Returns
+    -------
+    list of sympy.Expr
+        ``theta_i``.
+    """
     out, acc = [], sp.Integer(0)
     for qi in q:
         acc = acc + qi
@@ -26,17 +37,53 @@ def absolute_angles(q: sp.Matrix) -> list[sp.Expr]:
 
 
 def phasor_xy(p: Phasor) -> sp.Matrix:
+    """The ``(x, y)`` coordinates of a phasor sum ``sum_k c_k u(a_k)``.
+
+    Parameters
+    ----------
+    p : list of tuple
+        ``(coefficient, angle)`` pairs.
+
+    Returns
+    -------
+    sympy.Matrix
+        2 x 1.
+    """
     return sp.Matrix([sum((c * sp.cos(a) for c, a in p), sp.Integer(0)),
                       sum((c * sp.sin(a) for c, a in p), sp.Integer(0))])
 
 
 def phasor_dot(p1: Phasor, p2: Phasor) -> sp.Expr:
-    """u(a) . u(b) = cos(a - b)."""
+    """u(a) . u(b) = cos(a - b).
+
+    Parameters
+    ----------
+    p1, p2 : list of tuple
+        Phasor sums.
+
+    Returns
+    -------
+    sympy.Expr
+        The dot product.
+    """
     return sp.Add(*[c1 * c2 * sp.cos(a1 - a2) for c1, a1 in p1 for c2, a2 in p2])
 
 
 def planar_target_phasor(robot, sym: Symbols) -> Phasor:
-    """Target position: sum_k l_k u(theta_k) + tx u(theta_n) + ty u(theta_n + pi/2)."""
+    """Target position: sum_k l_k u(theta_k) + tx u(theta_n) + ty u(theta_n + pi/2).
+
+    Parameters
+    ----------
+    robot : servogen.robots.description.PlanarArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    list of tuple
+        The phasor sum.
+    """
     th = absolute_angles(sym.q)
     ls = list(sym.geometry)
     p: Phasor = [(ls[k], th[k]) for k in range(robot.n)]
@@ -50,12 +97,38 @@ def planar_target_phasor(robot, sym: Symbols) -> Phasor:
 
 def target_position(robot, sym: Symbols) -> sp.Matrix:
     """x(q): the target of a planar arm in the robot frame (spatial arms:
-    :func:`servogen.derive.trig_ring.spatial_model`)."""
+    :func:`servogen.derive.trig_ring.spatial_model`).
+
+    Parameters
+    ----------
+    robot : servogen.robots.description.PlanarArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    sympy.Matrix
+        ``x``.
+    """
     if robot.kind != "planar":
         raise TypeError(f"robot {robot.name!r} is spatial: use servogen.derive.trig_ring.spatial_model")
     return phasor_xy(planar_target_phasor(robot, sym))
 
 
 def jacobian_dot(J: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
-    """J' = sum_i dJ/dq_i qd_i (a directional derivative along the motion)."""
+    """J' = sum_i dJ/dq_i qd_i (a directional derivative along the motion).
+
+    Parameters
+    ----------
+    J : sympy.Matrix
+        The Jacobian.
+    q, qd : sympy.Matrix
+        Joint angles and velocities.
+
+    Returns
+    -------
+    sympy.Matrix
+        ``J'``.
+    """
     return sum((J.diff(qi) * qdi for qi, qdi in zip(q, qd)), sp.zeros(*J.shape))

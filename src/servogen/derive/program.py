@@ -30,7 +30,13 @@ def _inline(e: sp.Expr) -> bool:
 
 
 class Program:
-    """Assignments ``(symbol, expression)`` in evaluation order."""
+    """Assignments ``(symbol, expression)`` in evaluation order.
+
+    Parameters
+    ----------
+    prefix : str
+        The steps' symbols' prefix.
+    """
 
     def __init__(self, prefix: str = "w"):
         self.steps: list[tuple[sp.Symbol, sp.Expr]] = []
@@ -38,7 +44,18 @@ class Program:
         self._memo: dict[sp.Expr, sp.Symbol] = {}
 
     def let(self, e) -> sp.Expr:
-        """A symbol for ``e`` (or ``e`` itself when it is an atom or ``number * atom``)."""
+        """A symbol for ``e`` (or ``e`` itself when it is an atom or ``number * atom``).
+
+        Parameters
+        ----------
+        e : sympy.Expr
+            The expression.
+
+        Returns
+        -------
+        sympy.Expr
+            Its symbol (the same for an equal expression).
+        """
         e = sp.sympify(e)
         if _inline(e):
             return e
@@ -51,13 +68,36 @@ class Program:
         return s
 
     def vec(self, v) -> list[sp.Expr]:
+        """:meth:`let` of each entry of ``v``.
+
+        Parameters
+        ----------
+        v : sequence of sympy.Expr
+            The expressions.
+
+        Returns
+        -------
+        list of sympy.Expr
+            Their symbols.
+        """
         return [self.let(x) for x in v]
 
     def __len__(self) -> int:
         return len(self.steps)
 
     def used_by(self, outputs) -> list[tuple[sp.Symbol, sp.Expr]]:
-        """The steps the outputs depend on, in order (dead steps dropped)."""
+        """The steps the outputs depend on, in order (dead steps dropped).
+
+        Parameters
+        ----------
+        outputs : sequence of sympy.Expr
+            The outputs.
+
+        Returns
+        -------
+        list of tuple
+            ``(symbol, expression)`` steps.
+        """
         need = set()
         for o in outputs:
             need |= sp.sympify(o).free_symbols
@@ -69,7 +109,18 @@ class Program:
         return out[::-1]
 
     def expand(self, outputs) -> list[sp.Expr]:
-        """The outputs as plain expressions (steps substituted) — for review and tests only."""
+        """The outputs as plain expressions (steps substituted) — for review and tests only.
+
+        Parameters
+        ----------
+        outputs : sequence of sympy.Expr
+            The outputs.
+
+        Returns
+        -------
+        list of sympy.Expr
+            The expressions.
+        """
         sub: dict = {}
         for s, e in self.used_by(outputs):
             sub[s] = e.xreplace(sub)
@@ -119,6 +170,20 @@ def exact_evaluator(program: Program, inputs, outputs):
     """``f(*input_values) -> list`` evaluating ``outputs`` exactly over ``Fraction``.
 
     Raises ``ValueError`` when the program holds a non-rational number.
+
+    Parameters
+    ----------
+    program : Program
+        The program.
+    inputs : sequence of sympy.Symbol
+        Its inputs.
+    outputs : sequence of sympy.Expr
+        What to evaluate.
+
+    Returns
+    -------
+    callable
+        ``f(*input_values)``.
     """
     return _evaluator(program, inputs, outputs, _FractionPrinter(), {"_F": Fraction})
 
@@ -126,6 +191,21 @@ def exact_evaluator(program: Program, inputs, outputs):
 def float_evaluator(program: Program, inputs, outputs):
     """``f(*input_values) -> list`` evaluating ``outputs`` in floating point (inputs are
     converted to ``float``): :func:`exact_evaluator` for a program holding floating-point
-    numbers."""
+    numbers.
+
+    Parameters
+    ----------
+    program : Program
+        The program.
+    inputs : sequence of sympy.Symbol
+        Its inputs.
+    outputs : sequence of sympy.Expr
+        What to evaluate.
+
+    Returns
+    -------
+    callable
+        ``f(*input_values)``.
+    """
     f = _evaluator(program, inputs, outputs, _FloatPrinter(), {})
     return lambda *args: f(*(float(a) for a in args))

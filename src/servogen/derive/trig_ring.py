@@ -26,6 +26,14 @@ def _rational(value: sp.Expr):
 
 
 class TrigRing:
+    """The polynomial ring over QQ in ``sin q_i, cos q_i``, the rates, the standard parameters
+    and ``g0``, with the ideal ``sin^2 + cos^2 - 1`` that reduces its elements.
+
+    Parameters
+    ----------
+    sym : servogen.derive.parameters.Symbols
+        The model's symbols.
+    """
     def __init__(self, sym: Symbols):
         n = len(sym.q)
         self.sym = sym
@@ -43,29 +51,114 @@ class TrigRing:
         self.n = n
 
     def std(self, name):
+        """The ring element of a standard parameter (0 when it vanishes structurally).
+
+        Parameters
+        ----------
+        name : str
+            The parameter's name.
+
+        Returns
+        -------
+        PolyElement
+            The element.
+        """
         return self.STD.get(name, self.R(0))
 
     def const(self, value):
+        """An exact constant of the ring.
+
+        Parameters
+        ----------
+        value : float or sympy.Expr
+            The value (made rational).
+
+        Returns
+        -------
+        PolyElement
+            The element.
+        """
         return self.R(_rational(value))
 
     def red(self, p):
+        """``p`` reduced by ``sin^2 + cos^2 = 1``.
+
+        Parameters
+        ----------
+        p : PolyElement
+            An element.
+
+        Returns
+        -------
+        PolyElement
+            The remainder.
+        """
         return p.rem(self.ideal)
 
     def d(self, p, i):
-        """d p / d q_i."""
+        """d p / d q_i.
+
+        Parameters
+        ----------
+        p : PolyElement
+            An element.
+        i : int
+            The joint (0-based).
+
+        Returns
+        -------
+        PolyElement
+            The derivative, reduced.
+        """
         return self.red(self.C[i] * p.diff(self.S[i]) - self.S[i] * p.diff(self.C[i]))
 
     def mat_mul(self, A, B):
+        """The product of two matrices of ring elements (lists of rows), reduced.
+
+        Parameters
+        ----------
+        A, B : list of list
+            The matrices.
+
+        Returns
+        -------
+        list of list
+            ``A B``.
+        """
         return [[self.red(sum((A[i][k] * B[k][j] for k in range(len(B))), self.R(0)))
                  for j in range(len(B[0]))] for i in range(len(A))]
 
     def to_expr(self, p) -> sp.Expr:
+        """A ring element as a SymPy expression in ``sin q_i``, ``cos q_i``.
+
+        Parameters
+        ----------
+        p : PolyElement
+            The element.
+
+        Returns
+        -------
+        sympy.Expr
+            The expression.
+        """
         e = p.as_expr()
         rep = {**{s: sp.sin(q) for s, q in zip(self.s, self.sym.q)},
                **{c: sp.cos(q) for c, q in zip(self.c, self.sym.q)}}
         return e.xreplace(rep)
 
     def to_matrix(self, M) -> sp.Matrix:
+        """A matrix of ring elements as a SymPy matrix.
+
+        Parameters
+        ----------
+        M : list of list
+            The matrix.
+
+        Returns
+        -------
+        sympy.Matrix
+            The matrix.
+        """
         return sp.Matrix([[self.to_expr(p) for p in row] for row in M])
 
 
@@ -94,7 +187,20 @@ def _dh(tr: TrigRing, i: int, L, convention: str):
 
 def spatial_model(robot, sym: Symbols):
     """x, J, Jd, H, C, g, V and the standard regressor Y_std of a spatial arm (SymPy,
-    standard parameters). ``D = diag(FV)`` is added to the regressor here."""
+    standard parameters). ``D = diag(FV)`` is added to the regressor here.
+
+    Parameters
+    ----------
+    robot : servogen.robots.description.SpatialArm
+        The description.
+    sym : servogen.derive.parameters.Symbols
+        Its symbols.
+
+    Returns
+    -------
+    tuple
+        ``(x, J, Jd, H, C, g, V, Y_std)``.
+    """
     tr = TrigRing(sym)
     n = tr.n
     R0 = tr.R(0)

@@ -24,6 +24,20 @@ from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_in
 
 @dataclass(frozen=True)
 class Signature:
+    """One contract function: its name, its inputs' and outputs' names, what it computes, and
+    whether it exists only for two-joint planar arms (the image-space functions).
+
+    Attributes
+    ----------
+    name : str
+        The function's name (its C symbol after the robot's prefix).
+    inputs, outputs : tuple of str
+        Their names, in order.
+    doc : str
+        What it computes.
+    image : bool
+        An image-space function.
+    """
     name: str
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
@@ -68,12 +82,35 @@ SIGNATURE = {s.name: s for s in SIGNATURES}
 
 
 def signatures_for(model) -> list[Signature]:
-    """The functions a robot has: image-space ones only for two-joint planar arms."""
+    """The functions a robot has: image-space ones only for two-joint planar arms.
+
+    Parameters
+    ----------
+    model : servogen.derive.recursive.RecursiveModel or description
+        The robot.
+
+    Returns
+    -------
+    list of Signature
+        Its functions.
+    """
     image = model.chain.planar and model.n == 2
     return [s for s in SIGNATURES if image or not s.image]
 
 
 def R_phi(phi):
+    """The camera rotation ``R_phi`` (3) in CasADi.
+
+    Parameters
+    ----------
+    phi : casadi.SX
+        The rotation (rad).
+
+    Returns
+    -------
+    casadi.SX
+        2 x 2.
+    """
     c, s = ca.cos(phi), ca.sin(phi)
     return ca.vertcat(ca.horzcat(c, s), ca.horzcat(s, -c))
 
@@ -85,7 +122,20 @@ def _inv2(M):
 
 def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
     """``C_kj = sum_i 1/2 (dH_kj/dq_i + dH_ki/dq_j - dH_ij/dq_k) qd_i`` (so ``H' - 2C`` is
-    skew), by differentiating the recursive ``H``."""
+    skew), by differentiating the recursive ``H``.
+
+    Parameters
+    ----------
+    H : casadi.SX
+        The inertia matrix.
+    q, qd : casadi.SX
+        Joint angles and velocities.
+
+    Returns
+    -------
+    casadi.SX
+        ``C``.
+    """
     n = q.numel()
     dH = [ca.jacobian(H[:, j], q) for j in range(n)]        # dH[j][k, i] = dH_kj / dq_i
     C = ca.SX(n, n)
@@ -106,6 +156,18 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     ``*_theta`` variants take the base parameters instead of ``pi`` (no per-call map).
 
     Returns the functions by name and the conversion timings.
+
+    Parameters
+    ----------
+    model : servogen.derive.recursive.RecursiveModel
+        The programs.
+    cse : bool
+        Merge repeated subexpressions.
+
+    Returns
+    -------
+    tuple
+        ``(functions, timings)``.
     """
     t0 = time.perf_counter()
     n, sym = model.n, model.sym

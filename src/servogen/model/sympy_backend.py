@@ -22,6 +22,24 @@ def _lam(args, expr):
 
 
 def lambdified(manifest: dict) -> dict:
+    """The ``"sympy"`` backend's functions: the model derived again from the manifest's
+    description and ``lambdify``-ed.
+
+    Parameters
+    ----------
+    manifest : dict
+        A generated model's manifest.
+
+    Returns
+    -------
+    dict
+        Function name -> callable.
+
+    Raises
+    ------
+    InputError
+        A chain-built (URDF) or prismatic robot, which the Lagrangian derivation does not cover.
+    """
     if "chain" in manifest["description"]:
         raise InputError(
             f"robot {manifest['robot']!r} was generated from a chain (e.g. URDF): the sympy backend "
