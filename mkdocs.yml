@@ -97,6 +97,7 @@ plugins:
       include_source: true
       ignore_h1_titles: true    # the nav titles above (a heading with a formula makes a poor title)
       allow_errors: false
+      cache_dir: build/mkdocs-jupyter   # its HTML cache, beside the executed notebooks
       # formulas are MathML (tools/docs_hooks.py), which removes this script again
       custom_mathjax_url: servogen-no-mathjax.js
   - autorefs:
