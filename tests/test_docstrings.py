@@ -12,7 +12,8 @@ inherits it, as the site shows it):
 
 - it has a docstring, and the numpydoc parser reads it without a warning;
 - if it takes arguments (``self``/``cls`` aside), a Parameters section names every one
-  (``*args``/``**kwargs`` as ``*args``/``**kwargs``), and names nothing else;
+  (``*args``/``**kwargs`` as ``*args``/``**kwargs``), and names nothing else; every entry
+  (of Attributes too) has a description under its ``name : type`` line;
 - if it returns a value (an annotation other than ``None``, or a ``return <value>`` in its
   body), a Returns section (Yields for a generator).
 
@@ -160,6 +161,11 @@ def _param_names(obj):
     return out
 
 
+_ENTRY_SECTIONS = (griffe.DocstringSectionKind.parameters,
+                   griffe.DocstringSectionKind.other_parameters,
+                   griffe.DocstringSectionKind.attributes)
+
+
 def _documented_params(sections):
     names = set()
     for s in sections:
@@ -198,6 +204,10 @@ def problems(obj):
     sections, warnings = _parse(obj)
     out = [f"does not parse: {w.split(': ', 1)[-1]}" for w in warnings]
     kinds = {s.kind for s in sections}
+    bare = [p.name for s in sections if s.kind in _ENTRY_SECTIONS for p in s.value
+            if not (p.description or "").strip()]
+    if bare:
+        out.append("no description under: " + ", ".join(bare))
     if obj.is_class:
         init = obj.members.get("__init__")
         if init is not None and not init.is_alias and init.is_function and _param_names(init):
@@ -289,6 +299,14 @@ def test_the_check_finds_what_it_should(tmp_path):
 
         def nothing() -> None:
             """No arguments, no value."""
+
+        def compact(a, b):
+            """The compact style: a name and a type, no description.
+
+            Parameters
+            ----------
+            a : int, the first; b : int
+            """
     '''))
     pkg = griffe.load("demo", search_paths=[str(tmp_path)], docstring_parser="numpy")
     got = {o.name: problems(o) for o in pkg.functions.values()}
@@ -297,6 +315,7 @@ def test_the_check_finds_what_it_should(tmp_path):
     assert any("does not appear" in p for p in got["wrong_name"])
     assert "Parameters missing: a" in got["wrong_name"]
     assert got["gen"] == ["no Yields section"]
+    assert "no description under: a" in got["compact"] and "Parameters missing: b" in got["compact"]
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ class Block:
     name : str
         A C identifier (it names a struct member).
     shape : tuple of int
+        The block's shape (``()``: a scalar).
     doc : str
         What the block holds, with its equation number (a comment in C).
     value : tuple of float

@@ -68,31 +68,44 @@ class Controller:
     camera : Camera or sequence of 8
         The *nominal* camera (layout ``servogen.camera_layout.CAMERA_NAMES``).
     trajectory : servogen.control.trajectories.Trajectory
-    gains : Gains, optional (the paper's defaults)
+        The desired image trajectory.
+    gains : Gains
+        Optional (the paper's defaults).
     bounds : Bounds, optional (default from ``model.theta_nominal``; the non-adaptive
         law needs none)
-    T : float, sample time (s)
-    theta_hat0 : array_like, optional; default ``theta_hat0_factor * model.theta_nominal``
-    theta_hat0_factor : float, default 0.5
-    adaptive : bool, False for the non-adaptive law (30)
-    theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
+    T : float
+        Sample time (s).
+    theta_hat0 : array_like
+        Optional; default ``theta_hat0_factor * model.theta_nominal``.
+    theta_hat0_factor : float
+        Default 0.5.
+    adaptive : bool
+        False for the non-adaptive law (30).
+    theta_update
+        {"implicit", "explicit"}; "explicit" only to show why §8 is needed.
     singular_tol : float, a configuration with ``|det J| / (l1 r) = |sin(q2 + delta)| <
         singular_tol`` is an error (:mod:`servogen.control.singularity`)
     compile : bool, generate C for the law and compile it (the parametric law of
         :mod:`servogen.control.parametric`: one library, loaded once per process, for
         every configuration of a model and law; not with ``inspect``, which evaluates the
         graph with its extra output interpreted)
-    build_dir : folder for the compiled law (default: the model's build folder)
-    inspect : bool, evaluate the law with its inspection output (see :attr:`last`)
+    build_dir
+        Folder for the compiled law (default: the model's build folder).
+    inspect : bool
+        Evaluate the law with its inspection output (see :attr:`last`).
     lazy : bool, build the interpreted law graph only when first needed (a loop that
         evaluates the law elsewhere, the fused loop, never needs it)
 
     Attributes
     ----------
-    function : casadi.Function, the law graph (SX), for composing larger graphs
-    x : ndarray, the packed state (controller state, then the trajectory's)
-    tau : ndarray, the last torque (the evaluation writes into it)
-    sample : int, index of the next sample
+    function : casadi.Function
+        The law graph (SX), for composing larger graphs.
+    x : ndarray
+        The packed state (controller state, then the trajectory's).
+    tau : ndarray
+        The last torque (the evaluation writes into it).
+    sample : int
+        Index of the next sample.
     """
 
     def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,

@@ -67,17 +67,28 @@ class Gains:
 
     Parameters
     ----------
-    Lambda_z, Lambda_y : observer and sliding-surface gains (20), (24); > 0
-    k_d : observer gain (19); >= 0
-    K_beta, K_gamma : integral sliding gains (29), (22); > 0
-    K_p : feedback gain (30), (33); > 0
-    k : decay rate of ``s_d`` (26); > 0
-    lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
-    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``)
-    zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
-    alpha_1, alpha_2, eps_1, eps_2 : the ``zeta_1`` rule (48); ``alpha_1 > 2``, the others > 0
-    Gamma : adaptation "mass" (44), scalar or per parameter; > 0
-    rho : bounding-term gain (49), scalar or per parameter; > 1
+    Lambda_z, Lambda_y
+        Observer and sliding-surface gains (20), (24); > 0.
+    k_d
+        Observer gain (19); >= 0.
+    K_beta, K_gamma
+        Integral sliding gains (29), (22); > 0.
+    K_p
+        Feedback gain (30), (33); > 0.
+    k
+        Decay rate of ``s_d`` (26); > 0.
+    lambda_f
+        Filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0.
+    forgetting
+        Forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0 (was ``lam``).
+    zeta_0, zeta_2
+        Prediction-error weights (45)–(48); > 0.
+    alpha_1, alpha_2, eps_1, eps_2
+        The ``zeta_1`` rule (48); ``alpha_1 > 2``, the others > 0.
+    Gamma
+        Adaptation "mass" (44), scalar or per parameter; > 0.
+    rho
+        Bounding-term gain (49), scalar or per parameter; > 1.
     """
 
     Lambda_z: float | tuple = 20.0

@@ -268,8 +268,11 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
     model : servogen model; uses ``jacobian``, ``regressor_y``, ``momentum_regressor_y``,
         ``regressor_n_y`` through ``model.casadi(name)``
     config : ControllerConfig
-    trajectory : Trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``)
-    inspect : bool, add the output ``info`` (layout :func:`inspect_slices`)
+        The controller's configuration.
+    trajectory
+        Trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
+    inspect : bool
+        Add the output ``info`` (layout :func:`inspect_slices`).
     name : str
         The function's name.
     parameters : dict name -> SX, optional; when the configuration's values are symbols

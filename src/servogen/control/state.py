@@ -137,14 +137,22 @@ class ControllerConfig:
 
     Parameters
     ----------
-    camera : tuple of 8 floats, the *nominal* camera (layout ``CAMERA_NAMES``)
+    camera
+        Tuple of 8 floats, the *nominal* camera (layout ``CAMERA_NAMES``).
     gains : Gains
-    bounds : Bounds, one entry per base parameter (None for the non-adaptive law)
-    T : float, sample time (s)
-    theta_hat0 : tuple of floats, ``theta_hat(t0)``
-    adaptive : bool, False for the non-adaptive law (30)
-    theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
-    singular_tol : float, ``|det J| / (l1 r) < singular_tol`` is a singular configuration
+        The gains.
+    bounds : Bounds
+        One entry per base parameter (None for the non-adaptive law).
+    T : float
+        Sample time (s).
+    theta_hat0
+        Tuple of floats, ``theta_hat(t0)``.
+    adaptive : bool
+        False for the non-adaptive law (30).
+    theta_update
+        {"implicit", "explicit"}; "explicit" only to show why §8 is needed.
+    singular_tol : float
+        ``|det J| / (l1 r) < singular_tol`` is a singular configuration.
     """
 
     camera: tuple

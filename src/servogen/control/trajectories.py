@@ -105,9 +105,12 @@ class Circle(Trajectory):
 
     Parameters
     ----------
-    center : (2,) px, default (265, 185)
-    radius : px, default 60
-    omega : rad/s, default 0.2
+    center
+        (2,) px, default (265, 185).
+    radius
+        px, default 60.
+    omega
+        rad/s, default 0.2.
     t0 : float
         The start time (s), set by ``reset``.
     """
@@ -185,9 +188,12 @@ class Quintic(Trajectory):
 
     Parameters
     ----------
-    y_f : (2,) px, target image
-    t_f : s, duration of the motion (held at ``y_f`` afterwards)
-    y_start : (2,) px or None; default the image at ``reset``
+    y_f
+        (2,) px, target image.
+    t_f
+        s, duration of the motion (held at ``y_f`` afterwards).
+    y_start
+        (2,) px or None; default the image at ``reset``.
     """
 
     y_f: tuple = (300.0, 200.0)
@@ -322,10 +328,14 @@ class VelocityField(Trajectory):
 
     Parameters
     ----------
-    y_f : (2,) px, goal
-    k0 : px/s, constant-speed part
-    k1 : 1/s, linear part
-    eps : px, smoothing of ``e/|e|``
+    y_f
+        (2,) px, goal.
+    k0
+        px/s, constant-speed part.
+    k1
+        1/s, linear part.
+    eps
+        px, smoothing of ``e/|e|``.
     """
 
     y_f: tuple = (300.0, 200.0)

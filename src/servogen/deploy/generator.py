@@ -513,11 +513,13 @@ def export_controller(scenario, out, name=None, **overrides):
     ----------
     scenario : str, path, dict or Scenario
         As for :func:`servogen.sim.simulate`; its trajectory must be a circle.
-    out : path, the folder to write (created; existing files of the same names replaced)
+    out : path
+        The folder to write (created; existing files of the same names replaced).
     name : str, optional
         C prefix of every symbol (default: the robot's name); two controllers with
         different names link into one program.
-    **overrides : as for :func:`servogen.sim.simulate` (``law``, ``phi``, ``gains``...)
+    **overrides
+        As for :func:`servogen.sim.simulate` (``law``, ``phi``, ``gains``...).
 
     Returns
     -------

@@ -260,6 +260,7 @@ def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, cr
     Parameters
     ----------
     model : servogen model
+        The robot's model (``servogen.load``).
     duration : float
         Trajectory length, s; a whole number of periods ``1/f``.
     harmonics : int
@@ -267,6 +268,7 @@ def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, cr
     base_frequency : float, optional
         ``f`` in Hz (default ``1/duration``: one period).
     criterion : {"cond", "dopt"}
+        Minimise the regressor's condition number, or maximise ``log det`` (D-optimal).
     limits : JointLimits, optional
         Default :func:`~servogen.identify.limits.resolve_limits`.
     n_objective, n_constraint : int, optional

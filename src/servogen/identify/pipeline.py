@@ -157,9 +157,11 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     Parameters
     ----------
     model : servogen model (``servogen.load``)
+        The robot's model.
     data : path or JointData
         The identification data (:mod:`.data`).
     method : {"ols", "wls", "sdp"}
+        The fitting method: ordinary or weighted least squares, or the physically consistent semidefinite fit.
     friction : sequence or str
         Of ``viscous``, ``coulomb``, ``offset`` (:mod:`.regressor`).
     v_s : float, optional

@@ -66,6 +66,7 @@ class Batched:
     Parameters
     ----------
     model : servogen model
+        The robot's model (``servogen.load``).
     name : str
         A generated function with vector inputs (``"regressor"``,
         ``"inverse_dynamics_theta"``, ...).
@@ -409,8 +410,11 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
     Parameters
     ----------
     model : servogen model
-    q, qd, qdd, tau : ndarray, shape (N, n)
-    friction : sequence of {"viscous", "coulomb", "offset"}
+        The robot's model (``servogen.load``).
+    q, qd, qdd, tau : ndarray
+        Joint samples and torques, shape ``(N, n)``.
+    friction
+        Sequence of {"viscous", "coulomb", "offset"}.
     v_s : float
         Coulomb smoothing velocity (the plant's ``v_s``).
     lowpass : callable, optional

@@ -60,6 +60,7 @@ class Solution:
     Attributes
     ----------
     method : {"ols", "wls", "sdp"}
+        The fitting method: ordinary or weighted least squares, or the physically consistent semidefinite fit.
     names : list of str
         Regression columns (free base parameters, ``FC_i``, ``OFF_i``).
     x : ndarray, shape (p,)
@@ -378,7 +379,9 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
     Parameters
     ----------
     reg : Regression
+        The stacked problem (:func:`servogen.identify.regressor.build_regression`).
     layout : StandardLayout
+        The standard-parameter layout (:func:`servogen.identify.standard.standard_layout`).
     phi0 : array_like
         CAD standard parameters (prior and scales).
     weights : array_like (n,), optional

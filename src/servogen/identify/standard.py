@@ -83,6 +83,7 @@ class StandardLayout:
     Attributes
     ----------
     planar : bool
+        A planar arm's layout (else spatial).
     n : int
         Number of links.
     kinds : tuple of str

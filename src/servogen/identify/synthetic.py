@@ -21,7 +21,9 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
     Parameters
     ----------
     model : servogen model
+        The robot's model (``servogen.load``).
     reference : FourierReference or callable
+        The joint reference, ``t -> (q, qd, qdd)``.
     rate : float
         Samples per second.
     pi : array_like, optional

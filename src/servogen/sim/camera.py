@@ -135,12 +135,16 @@ class Measurement:
 
     Parameters
     ----------
-    noise_px : float, standard deviation of additive Gaussian pixel noise (0: none)
-    seed : int, seed of the noise generator (runs are reproducible)
-    quantize : bool, round to whole pixels
+    noise_px : float
+        Standard deviation of additive Gaussian pixel noise (0: none).
+    seed : int
+        Seed of the noise generator (runs are reproducible).
+    quantize : bool
+        Round to whole pixels.
     frame_rate : float or None, camera frames per second (None: one frame per sample);
         between frames the last frame is held
-    latency : float, s, delay between capture and availability (rounded to samples)
+    latency : float
+        Delay between capture and availability (rounded to samples) (s).
     """
 
     noise_px: float = 0.0

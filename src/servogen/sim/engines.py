@@ -27,18 +27,32 @@ class PlantSpec:
 
     Attributes
     ----------
-    engine : str, the registry key (``[plant] engine``)
-    model : the loaded servogen model (nominal parameters, generated functions)
-    camera : Camera, the *true* camera
-    T : float, control sample time (s); substeps : int, integration substeps per sample
+    engine : str
+        The registry key (``[plant] engine``).
+    model
+        The loaded servogen model (nominal parameters, generated functions).
+    camera : Camera
+        The *true* camera.
+    T : float
+        Control sample time (s).
+    substeps : int
+        Integration substeps per sample.
     integrator : {"rk4", "solve_ivp"}
-    v_s : float, Coulomb smoothing velocity (rad/s)
-    pi_true : tuple or None, the true physical parameters (None: nominal)
-    disturbance : callable ``d(t, q, qd)`` or None
-    compile : bool, compile generated functions to C
-    build_dir : Path or None, where compiled code goes (None: the per-user cache)
-    robot : str, the scenario's robot (preset, generated folder or description file)
-    options : dict, the other keys of ``[plant]`` (engine-specific)
+        How the plant is integrated over a sample (``solve_ivp``: RK45 with ``rtol``, ``atol``).
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    pi_true : tuple or None
+        The true physical parameters (None: nominal).
+    disturbance
+        Callable ``d(t, q, qd)`` or None.
+    compile : bool
+        Compile generated functions to C.
+    build_dir : Path or None
+        Where compiled code goes (None: the per-user cache).
+    robot : str
+        The scenario's robot (preset, generated folder or description file).
+    options : dict
+        The other keys of ``[plant]`` (engine-specific).
     """
 
     engine: str

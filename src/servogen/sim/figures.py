@@ -382,8 +382,10 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=
         The run.
     out_dir : path, optional
         The folder to write ``<name>.<format>`` into.
-    which : iterable of names from :data:`FIGURES` (default all)
-    formats : file formats to write
+    which
+        Iterable of names from :data:`FIGURES` (default all).
+    formats
+        File formats to write.
     files : FileSet, optional
         Write ``figures/<name>.<fmt>`` into this set (:func:`servogen.util.atomic.file_set`)
         instead of ``out_dir``: the figures appear with the result they show.

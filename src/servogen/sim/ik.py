@@ -44,8 +44,10 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
 
     Parameters
     ----------
-    elbow : {"up", "down"}; "up" is the solution whose elbow is higher (larger y)
-    singular_tol : ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error
+    elbow
+        {"up", "down"}; "up" is the solution whose elbow is higher (larger y).
+    singular_tol
+        ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error.
     model : servogen.model.loader.Model
         A two-link planar model.
     x : array_like

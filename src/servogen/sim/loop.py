@@ -247,10 +247,15 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
     Parameters
     ----------
     controller : servogen.control.controller.Controller
-    plant : plant interface (see :mod:`servogen.sim.engines`)
-    measurement : measurement interface (see :mod:`servogen.sim.engines`)
-    q0 : (n,) initial joint angles (at rest)
-    duration, T : s
+        The controller.
+    plant
+        Plant interface (see :mod:`servogen.sim.engines`).
+    measurement
+        Measurement interface (see :mod:`servogen.sim.engines`).
+    q0
+        (n,) initial joint angles (at rest).
+    duration, T : float
+        The run's length and the control period (s).
     t0 : float
         The start time (s).
     meta : dict, optional
@@ -259,12 +264,15 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
         The progress bar's label.
     block : int
         Samples between stop checks and recorded blocks.
-    progress : bool or None; None shows a tqdm bar on a terminal for long runs
+    progress : bool or None
+        None shows a tqdm bar on a terminal for long runs.
     y_bound : px; ``|y - (u0, v0)|`` beyond this stops the run as diverged, a non-finite
         torque or plant state as non-finite, a near-singular configuration as singular,
         each keeping the samples so far
-    record_every : int, keep every n-th sample (:class:`~servogen.sim.record.Recorder`)
-    settle : float or None, s, settling time of the running metrics
+    record_every : int
+        Keep every n-th sample (:class:`~servogen.sim.record.Recorder`).
+    settle : float or None
+        Settling time of the running metrics (s).
     stop : object with ``requested`` (:class:`servogen.util.interrupt.StopRequest`) or None;
         checked every ``block`` samples: the run ends there with status ``interrupted``
 

@@ -417,7 +417,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
 
     Parameters
     ----------
-    robot : PlanarArm or SpatialArm (:mod:`servogen.robots`)
+    robot
+        PlanarArm or SpatialArm (:mod:`servogen.robots`).
     pi : array_like or None, the physical vector to use instead of the description's (the
         plant's *true* parameters)
     camera : servogen.sim.camera.Camera or None, adds ``<camera name="camera">`` placed by
@@ -426,11 +427,14 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         ``"frictionloss"``: Coulomb ``fc`` as MuJoCo's joint ``frictionloss`` (a soft
         constraint solved with the dynamics, no smoothing velocity); ``"tanh"`` and
         ``"none"`` leave it out (``"tanh"``: the plant applies ``fc tanh(q'/v_s)``)
-    timestep : float, s, MuJoCo's step (the plant's sub-step)
+    timestep : float
+        MuJoCo's step (the plant's sub-step) (s).
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo's integrator.
     marker_radius : float, m, radius of the emissive disc (planar) or sphere (spatial)
         carried by the target site
-    comment : str or None, an XML comment at the top (what made the file)
+    comment : str or None
+        An XML comment at the top (what made the file).
 
     Returns
     -------

@@ -70,16 +70,24 @@ class MujocoPlant:
         functions) or a robot description
     camera : servogen.sim.camera.Camera, the *true* camera (for :meth:`image`; also put
         in the MJCF as ``camera``, for the rendered camera and the viewer)
-    pi_true : array_like, optional, true physical vector (default: the description's)
-    v_s : float, smoothing velocity of the ``"tanh"`` friction (rad/s)
+    pi_true : array_like
+        Optional, true physical vector (default: the description's).
+    v_s : float
+        Smoothing velocity of the ``"tanh"`` friction (rad/s).
     disturbance : callable ``d(t, q, qd) -> (n,)`` or None, extra perturbation torque
         (subtracted like ``tau_p``), evaluated at each MuJoCo step
-    T : float, control sample time; substeps : MuJoCo steps per sample
+    T : float
+        Control sample time.
+    substeps
+        MuJoCo steps per sample.
     substeps : int
         MuJoCo steps per control sample.
     friction : {"frictionloss", "tanh", "tanh-held", "none"}
-    integrator : {"RK4", "Euler", "implicit", "implicitfast"}, MuJoCo's integrator
-    marker_radius : float, m, radius of the target marker
+        The Coulomb friction model (MuJoCo's own, servogen's ``tanh`` per step or held, none).
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo's integrator.
+    marker_radius : float
+        Radius of the target marker (m).
     """
 
     engine = "mujoco"

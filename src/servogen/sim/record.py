@@ -110,20 +110,28 @@ class Recorder:
 
     Parameters
     ----------
-    n_samples : int, samples the run will have at most
-    n, p : joints, base parameters
-    record_every : int >= 1, keep every ``record_every``-th sample (and the last)
-    block : int, the largest block :meth:`add_block` receives
-    bounds : Bounds or None, the running check of ``theta_hat`` (None: no check)
-    settle : float, s, errors are accumulated from this time on
+    n_samples : int
+        Samples the run will have at most.
+    n, p
+        Joints, base parameters.
+    record_every : int >= 1
+        Keep every ``record_every``-th sample (and the last).
+    block : int
+        The largest block :meth:`add_block` receives.
+    bounds : Bounds or None
+        The running check of ``theta_hat`` (None: no check).
+    settle : float
+        Errors are accumulated from this time on (s).
 
     Attributes
     ----------
-    layout, width : :func:`record_layout`
+    layout, width
+        :func:`record_layout`.
     block : array ``(width, block)``, for loops that fill a block sample by sample (then
         :meth:`add_block` ``(block, m)``); ``buffer``: its signals by name (views, time
         first, like :meth:`signals`)
-    k : int, samples recorded so far
+    k : int
+        Samples recorded so far.
     """
 
     def __init__(self, n_samples, n, p, record_every=1, block=1000, bounds=None, settle=0.0):

@@ -208,9 +208,12 @@ class RenderedMeasurement(Measurement):
     ----------
     plant : the plant watched: a :class:`~servogen.sim.mujoco_plant.MujocoPlant`, or any
         plant with ``model`` (a loaded servogen model), ``camera`` and ``q``
-    frame_rate : float, frames per second (default 60; rounded to whole samples)
-    latency, noise_px, seed, quantize : as :class:`Measurement`
-    on_frame : callable ``f(k, rgb, y)`` or None, called with each rendered frame
+    frame_rate : float
+        Frames per second (default 60; rounded to whole samples).
+    latency, noise_px, seed, quantize
+        As :class:`Measurement`.
+    on_frame
+        Callable ``f(k, rgb, y)`` or None, called with each rendered frame.
     """
 
     plant: object = None

@@ -44,11 +44,14 @@ class Result:
 
     Parameters
     ----------
-    signals : dict of name -> ndarray, first axis time (at least :data:`REQUIRED`)
-    meta : dict, JSON-serialisable description of the run (scenario, bounds, wall time...)
+    signals
+        Dict of name -> ndarray, first axis time (at least :data:`REQUIRED`).
+    meta : dict
+        JSON-serialisable description of the run (scenario, bounds, wall time...).
     status : servogen.errors.Status or its value: {"ok", "interrupted", "diverged",
         "non-finite", "singular", "lost", "error"}
-    message : str, why the run stopped early (empty when ``status == "ok"``)
+    message : str
+        Why the run stopped early (empty when ``status == "ok"``).
 
     Notes
     -----

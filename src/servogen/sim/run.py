@@ -44,23 +44,40 @@ class Run:
 
     Attributes
     ----------
-    scenario : Scenario, the validated scenario
-    model : the loaded servogen model
-    camera, camera_nominal : Camera, the true camera (plant) and the controller's
+    scenario : Scenario
+        The validated scenario.
+    model
+        The loaded servogen model.
+    camera, camera_nominal : Camera
+        The true camera (plant) and the controller's.
     trajectory : Trajectory
+        The desired image trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
     controller : Controller
-    plant : plant (see :mod:`servogen.sim.engines`)
-    measurement : measurement (see :mod:`servogen.sim.engines`)
-    q0 : ndarray, the start configuration (at rest)
-    duration, T : float, s
-    y_bound : float, px from the image centre that ends the run as diverged
-    record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
-    settle : float, s, the settling time of the metrics
-    path : {"fused", "runtime"}, the loop that will run (fused only when eligible)
-    compile : bool, generated code compiled to C
-    build_dir : Path, where compiled code goes
-    progress : bool or None, progress bar (None: on a terminal, for long runs)
-    meta : dict, JSON-serialisable description of the run (saved with the result)
+        The controller.
+    plant
+        Plant (see :mod:`servogen.sim.engines`).
+    measurement
+        Measurement (see :mod:`servogen.sim.engines`).
+    q0 : ndarray
+        The start configuration (at rest).
+    duration, T : float
+        Seconds.
+    y_bound : float
+        px from the image centre that ends the run as diverged.
+    record_every : int
+        Keep every n-th sample (:mod:`servogen.sim.record`).
+    settle : float
+        The settling time of the metrics (s).
+    path
+        {"fused", "runtime"}, the loop that will run (fused only when eligible).
+    compile : bool
+        Generated code compiled to C.
+    build_dir : Path
+        Where compiled code goes.
+    progress : bool or None
+        Progress bar (None: on a terminal, for long runs).
+    meta : dict
+        JSON-serialisable description of the run (saved with the result).
     """
 
     scenario: object

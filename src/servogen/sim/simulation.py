@@ -65,7 +65,8 @@ def simulate(scenario, stop=None, **overrides):
         every n-th sample; the metrics use all), ``settle`` (s). An unknown override is a
         ``TypeError``; a bad value a :class:`~servogen.errors.ScenarioError`.
         Overriding ``phi`` alone keeps the scenario's ``phi' - phi`` offset.
-    stop : StopRequest or None, see :func:`execute`
+    stop : StopRequest or None
+        See :func:`execute`.
 
     Returns
     -------

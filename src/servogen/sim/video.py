@@ -79,11 +79,16 @@ def write_video(result, robot, camera, out_dir, fps=25.0, gif_fps=10.0, pi_true=
 
     Parameters
     ----------
-    result : Result with signals ``t, q, y_d, y_hat``
-    robot : a loaded servogen model or a robot description (its geometry is drawn)
-    camera : servogen.sim.camera.Camera, the true camera
-    fps : frames per second of the MP4 (one frame per ``1/fps`` s of the run)
-    gif_fps : frames per second of the GIF fallback (at half resolution)
+    result
+        Result with signals ``t, q, y_d, y_hat``.
+    robot
+        a loaded servogen model or a robot description (its geometry is drawn).
+    camera : servogen.sim.camera.Camera
+        The true camera.
+    fps
+        Frames per second of the MP4 (one frame per ``1/fps`` s of the run).
+    gif_fps
+        Frames per second of the GIF fallback (at half resolution).
 
     out_dir : path
         The folder the video is written to.

@@ -51,7 +51,9 @@ def experiment(spec, points):
     Parameters
     ----------
     spec : SweepSpec
-    points : the expanded runs (:func:`servogen.sweep.expand.expand`)
+        The sweep.
+    points
+        The expanded runs (:func:`servogen.sweep.expand.expand`).
 
     Returns
     -------

@@ -142,8 +142,10 @@ class RunsWriter:
 
     Parameters
     ----------
-    out : folder of the sweep
-    schema : pyarrow.Schema of the rows (:func:`schema`)
+    out
+        Folder of the sweep.
+    schema : pyarrow.Schema
+        The rows' schema (:func:`schema`).
     total : int, optional
         The sweep's number of runs (for the default ``batch``).
     every_s : float

@@ -56,8 +56,11 @@ def atomic_write(path, mode="wb", fsync=True):
     Parameters
     ----------
     path : str or Path
-    mode : "wb" or "w" (text, UTF-8)
-    fsync : flush the data to disk before the rename
+        The file.
+    mode
+        "wb" or "w" (text, UTF-8).
+    fsync
+        Flush the data to disk before the rename.
 
     Yields
     ------

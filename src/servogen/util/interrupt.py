@@ -35,7 +35,8 @@ class StopRequest:
 
     Attributes
     ----------
-    signum : int or None, the first signal received
+    signum : int or None
+        The first signal received.
     """
 
     def __init__(self):

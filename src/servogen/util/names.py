@@ -64,11 +64,14 @@ def check_name(name, what: str, *, kind: str = "c", error=ValueError) -> str:
     Parameters
     ----------
     name : str
-    what : str, what the name is, for the message (``"robot name"``, ``"sweep name"``)
+        The name.
+    what : str
+        What the name is, for the message (``"robot name"``, ``"sweep name"``).
     kind : {"c", "file"}
         ``"c"``: a C identifier (robot names, C prefixes); ``"file"``: a plain folder name
         (sweep names; ``-`` and ``.`` allowed).
-    error : exception class raised
+    error
+        Exception class raised.
 
     Returns
     -------

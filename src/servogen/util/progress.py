@@ -31,13 +31,20 @@ def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave
     enabled : bool or None
         True: always; False: never; None: when standard error is a terminal and ``total >
         auto_above``.
-    total : int, units of the whole work
-    desc : str, the bar's label
-    unit : str, what a unit is (``"sample"``, ``"run"``)
-    initial : int, units already done (a resumed sweep)
-    auto_above : int, see ``enabled``
-    leave : bool, keep the finished bar on the screen
-    postfix : str or None, text after the counts (e.g. ``"failed 0"``)
+    total : int
+        Units of the whole work.
+    desc : str
+        The bar's label.
+    unit : str
+        What a unit is (``"sample"``, ``"run"``).
+    initial : int
+        Units already done (a resumed sweep).
+    auto_above : int
+        See ``enabled``.
+    leave : bool
+        Keep the finished bar on the screen.
+    postfix : str or None
+        Text after the counts (e.g. ``"failed 0"``).
 
     Returns
     -------
@@ -62,9 +69,12 @@ def step(what: str, out=None, after: float = AFTER):
 
     Parameters
     ----------
-    what : str, the step's name
-    out : file object or None (None: silent)
-    after : float, seconds before the line appears
+    what : str
+        The step's name.
+    out : file object or None
+        Where the line goes (None: silent).
+    after : float
+        Seconds before the line appears.
 
     Yields
     ------

@@ -29,9 +29,12 @@ def parse_toml(text: str, where: str, error=ValueError) -> dict:
 
     Parameters
     ----------
-    text : str, the file's text
-    where : str, the file (or what the text is), starting the message
-    error : exception class raised
+    text : str
+        The file's text.
+    where : str
+        The file (or what the text is), starting the message.
+    error
+        Exception class raised.
 
     Returns
     -------

@@ -74,9 +74,13 @@ def describe(exc, where, tables=(), tags=()):
     Parameters
     ----------
     exc : pydantic.ValidationError
-    where : str, where the values came from (a file name, ``"gains"``...)
-    tables : names of the sub-models that are TOML tables (written ``[name] key``)
-    tags : discriminator values of tagged unions (left out of the key's name)
+        The error.
+    where : str
+        Where the values came from (a file name, ``"gains"``...).
+    tables
+        Names of the sub-models that are TOML tables (written ``[name] key``).
+    tags
+        Discriminator values of tagged unions (left out of the key's name).
 
     Returns
     -------

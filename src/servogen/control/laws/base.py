@@ -113,6 +113,7 @@ class Law:
     reference_kind : str
         ``"joint"`` (``q_d, q_d', q_d''``) or ``"image"`` (``y_d, y_d', y_d''``).
     robots : RobotNeeds
+        The robots the law accepts.
     params : type
         A pydantic model of the law's parameters (gains with ranges); its fields
         may be scalars (broadcast) or per-joint lists.
