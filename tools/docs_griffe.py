@@ -73,8 +73,14 @@ class SphinxRoles(griffe.Extension):
         return f"[`{title}`][{path}]"
 
     def _external(self, target: str) -> bool:
-        """A target outside servogen (numpy, casadi...): its first name is not ours."""
+        """A target outside servogen: a dotted name whose first part is not ours
+        (``numpy.ndarray``, ``casadi.Function``) or a builtin (``ValueError``). A bare name
+        that resolves to nothing is a mistake, not an outside object."""
+        import builtins
+
         first = target.split(".")[0]
+        if "." not in target:
+            return hasattr(builtins, target)
         return first not in self._pkg.members and first != ROOT
 
     def _resolve(self, obj: griffe.Object, target: str) -> str | None:
