@@ -39,6 +39,8 @@ script that fails shows its last stderr lines there instead of stopping the suit
     Coriolis and the derivatives;
 13. ``bench_identify.py`` (quick: without the 7-joint Panda): identification of the PUMA 560
     (OLS, SDP, held-out validation, excitation, stacking and SDP time).
+14. ``bench_law_export.py --instructions`` (quick: ``puma560-slotine-li`` only, fewer
+    samples, no callgrind): the exported C step of every packaged declared-law scenario.
 
 Nothing here writes into generated/ (compilation goes to temporary folders). Timings are
 medians over many batches with the 10th-90th percentile spread; they are measurements,
@@ -223,7 +225,7 @@ def section_controller(work):
     for label, kw in (("runtime `Controller` (law in the SX interpreter)", dict(compile=False)),
                       ("runtime `Controller`, compile=True (law compiled to C)",
                        dict(compile=True))):
-        ctrl = make_run("paper-circle", duration=2.0, path="runtime",
+        ctrl = make_run("paper-circle", duration=2.0, path="per-sample",
                         build_dir=str(Path(work) / "ws"), **kw).controller
         rows.append({"path": label, "step": time_steps(ctrl, rec)})
         log(f"  {label}: {rows[-1]['step'][0] * 1e6:.2f} us")
@@ -232,7 +234,7 @@ def section_controller(work):
                                                                else " (SX interpreter)"),
                      "step": spread(ctrl._trig)})
     # native: the law's C and plant_step C in a C loop, on recorded inputs
-    b = make_run("paper-circle", duration=2.0, path="runtime", compile=False)
+    b = make_run("paper-circle", duration=2.0, path="per-sample", compile=False)
     ctrl, plant = b.controller, b.plant
     t, q, y = rec
     ctrl.reset(t[0], q[0], y[0])
@@ -275,8 +277,8 @@ def section_simulation(work):
     ref = None
     bd = Path(work) / "sim"
     for label, kw in (
-            ("runtime (per sample), SX interpreter", dict(path="runtime", compile=False)),
-            ("runtime (per sample), law and plant compiled", dict(path="runtime", compile=True)),
+            ("runtime (per sample), SX interpreter", dict(path="per-sample", compile=False)),
+            ("runtime (per sample), law and plant compiled", dict(path="per-sample", compile=True)),
             ("fused (1000 periods per call, SX interpreter)", dict(path="fused", compile=False)),
             ("fused + compiled (1000 periods per call, C; the default)",
              dict(path="fused", compile=True))):
@@ -440,6 +442,13 @@ SCRIPTS = {
          "trajectory; the mass matrix's positive-definite share over 10,000 configurations; "
          "the excitation's condition number (PUMA, and the 7-joint Panda); the time to stack "
          "100,000 regressor samples and of the SDP."),
+    14: ("law_export", "bench_law_export.py", ["--instructions"],
+         ["--scenarios", "puma560-slotine-li", "--samples", "2000", "--repeats", "3",
+          "--rounds", "1"], True,
+         "Exported C controllers of the declared laws (issue 23)",
+         "`servogen export-controller` of each packaged declared-law scenario: the step in the "
+         "exported `bench` program's C loop on a recorded closed loop, ns per call (and "
+         "callgrind instructions per call)."),
 }
 
 
@@ -650,6 +659,21 @@ def targets_table(res):
         missing("c_controller", "exported controller step (C loop)", "≤ 0.5 µs")
         missing("c_controller", "exported plant step, 10 RK4 substeps", "≤ 2 µs")
 
+    # ---- issue 23: the exported puma560-slotine-li step, with the exported build's flags
+    issue[0] = "23"
+    le = _ok(res, "law_export")
+    rows = [r for r in ((le or {}).get("data") or {}).get("rows", [])
+            if r["scenario"] == "puma560-slotine-li"]
+    if rows:
+        r0 = rows[0]
+        c = r0["controller_step_ns"]
+        ins = r0.get("controller_step_ins")
+        row(f"exported `puma560-slotine-li` step (C loop, `{r0['flags']}`)", "≤ 1 µs",
+            f"{c[0]:.0f} ns (min {c[1]:.0f})" + (f", {ins:.0f} instructions" if ins else ""),
+            c[0] <= 1000)
+    else:
+        missing("law_export", "exported `puma560-slotine-li` step (C loop)", "≤ 1 µs")
+
     # ---- issue 25: every function at most 0.3x Pinocchio's time, natively, on the arms
     issue[0] = "25"
     nat = _ok(res, "native_pinocchio")
@@ -737,14 +761,17 @@ NOTES = [
     "- *native against Pinocchio* (issue 25, section 12): one program, the same states, "
     "rounds interleaved, ratios of the fastest deciles. servogen's functions are the "
     "unrolled recursions with the arm's numbers folded in; Pinocchio's are its generic "
-    "algorithms over the joint variant. The derivatives are forward-mode AD of the "
-    "recursion in the base parameters (`export/derivatives.py`), whose cost grows with "
-    "the joints and with dense fixed rotations: the UR5's axes are exact multiples of "
-    "pi/2 (4,637 operations, 5.3x its `inverse_dynamics`), the iiwa's URDF angles are "
-    "not (9,148, 8.2x), against Pinocchio's analytical world-frame algorithms at about "
-    "3.5x its `rnea`. `computeRNEADerivatives` also fills `M`; servogen's `inertia` is a "
-    "call of its own. The program compiles for minutes: Pinocchio's algorithms are "
-    "instantiated in it, -O3 (its faster variant here).",
+    "algorithms over the joint variant. The derivatives are Carpentier and Mansard's "
+    "recursive algorithm (the one `computeRNEADerivatives` runs) derived as a program in "
+    "the base parameters (`derive/rnea_derivatives.py`), its spatial vectors written in "
+    "the frame of body 1 or 2 (whichever has fewer steps), where the proximal rotations "
+    "keep the zeros of the fixed rotations: iiwa 4,074 operations (4.1x its "
+    "`inverse_dynamics`; 7,251 by the forward-mode AD generated before), UR5 2,674, Panda"
+    " 4,331; the forward-dynamics ones take `H` and the bias from the same composites and"
+    " one LDLᵀ (iiwa 6,209, of which 1,274 are the two n x n products with `H^-1`). "
+    "`computeRNEADerivatives` also fills `M`; servogen's `inertia` is a call of its own. "
+    "Pinocchio's side compiles for about 20 minutes (its algorithms instantiated -O3, its"
+    " faster variant here) and is cached.",
     "- *runtime step*: the `Controller` evaluates the one law graph through one buffer "
     "call; interpreted (`compile=False`) that call is ~13 µs of CasADi's SX interpreter, "
     "compiled (`compile=True`, the default when a C compiler is found) ~1 µs of C, and the "

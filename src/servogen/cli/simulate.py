@@ -13,7 +13,6 @@ output folder. ``add_demo_parser`` / ``run_demo(out_dir)`` run the three paper s
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import sys
 from pathlib import Path
@@ -29,13 +28,7 @@ PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
 def add_scenario_arguments(p):
     """The scenario and the overrides every scenario command takes: ``SCENARIO|FILE``,
-    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up).
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The sub-command's parser.
-    """
+    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up)."""
     p.add_argument("scenario", metavar="SCENARIO|FILE",
                    help="packaged scenario name (see `servogen list`) or a TOML file")
     p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
@@ -45,18 +38,7 @@ def add_scenario_arguments(p):
 
 
 def add_simulate_parser(subparsers):
-    """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        The sub-parsers.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The sub-command's parser.
-    """
+    """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object."""
     p = subparsers.add_parser(
         "simulate", help="run a closed-loop scenario and write results and figures",
         description="Run a scenario (packaged name or TOML file); write result.npz, "
@@ -69,10 +51,9 @@ def add_simulate_parser(subparsers):
                         "sample); for long runs")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default results/<scenario>)")
-    p.add_argument("--path", choices=("fused", "runtime"), default=None,
-                   help="fused (default): many samples per generated call; runtime: the "
-                        "per-sample Controller")
-    p.add_argument("--whole-step", action="store_true", help=argparse.SUPPRESS)  # old: --path fused
+    p.add_argument("--path", choices=("fused", "per-sample", "runtime"), default=None,
+                   help="fused (default): many samples per generated call; per-sample: the "
+                        "Controller, one sample per call (runtime: its former name)")
     c = p.add_mutually_exclusive_group()
     c.add_argument("--compile", dest="compile", action="store_true", default=None,
                    help="compile the generated code to C (default: when a compiler is found)")
@@ -95,18 +76,7 @@ def add_simulate_parser(subparsers):
 
 
 def add_demo_parser(subparsers):
-    """Add the ``demo`` sub-command.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        The sub-parsers.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The sub-command's parser.
-    """
+    """Add the ``demo`` sub-command."""
     d = subparsers.add_parser(
         "demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
     d.add_argument("--out", default="results", help="output folder (default: results)")
@@ -124,18 +94,6 @@ def output_folder(out, what):
 
     The folders it created are removed again when the block leaves nothing in them but
     the lock file (a failed or interrupted set-up leaves no empty ``results/<name>/``).
-
-    Parameters
-    ----------
-    out : path
-        The folder.
-    what : str
-        Who holds the lock (for another process's message).
-
-    Yields
-    ------
-    pathlib.Path
-        The folder.
 
     Raises
     ------
@@ -181,26 +139,35 @@ def _print_metrics(name, result, out, stream):
     print(f"  results in {out}", file=stream)
 
 
+FIGURES_WARM_UP = "servogen.sim.figures:warm_up"
+
+
+def figure_helper(wanted=True):
+    """A helper process forked now that imports matplotlib while the run is set up and
+    simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
+    it cannot help, everything stays in this process). Without figures: no helper (None)."""
+    if not wanted:
+        return contextlib.nullcontext()
+    import numpy  # noqa: F401 -- imported once, before the fork: the helper shares it
+
+    from servogen.util import prefork
+
+    return prefork.start(FIGURES_WARM_UP)
+
+
 def run_simulate(args, stream=None):
-    """Run ``servogen simulate`` from parsed arguments; returns the process exit code.
+    """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
+    with figure_helper(not getattr(args, "no_figures", False)) as helper:
+        return _simulate(args, stream, helper)
 
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed arguments.
-    stream : file, optional
-        Where the report goes (default stdout).
 
-    Returns
-    -------
-    int
-        0 for a run that ended ``ok``, 1 otherwise, 130/143 interrupted.
-    """
+def _simulate(args, stream, helper):
     from servogen.sim.run import check_overrides, make_run
     from servogen.sim.simulation import execute
 
     stream = stream or sys.stdout
-    path = getattr(args, "path", None) or ("fused" if getattr(args, "whole_step", False) else None)
+    path = getattr(args, "path", None)
+    path = "per-sample" if path == "runtime" else path  # the documented former name
     over = dict(phi=args.phi, phi_nominal=args.phi_nominal, law=args.law,
                 duration=args.duration, path=path, compile=getattr(args, "compile", None),
                 backend=getattr(args, "backend", None),
@@ -227,7 +194,7 @@ def run_simulate(args, stream=None):
             raise
         video = _write_run(result, run, out, figures=not getattr(args, "no_figures", False),
                            video=getattr(args, "video", False),
-                           pdf=getattr(args, "pdf", False))
+                           pdf=getattr(args, "pdf", False), helper=helper)
         if result.status == "interrupted":  # partial results saved: no figures
             print(f"servogen simulate: {result.message}; partial results in {out}",
                   file=sys.stderr)
@@ -267,14 +234,18 @@ def _run_law_scenario(args, scenario, name, out, stream):
     print(f"  peak |tau| = [{fmt(m['peak_torque'])}]; saturated {100 * m['saturated_fraction']:.2f} "
           f"% of samples; wall time {m.get('wall_time_s', 0):.2f} s ({m.get('path')} path)",
           file=stream)
+    if "theta_hat_error_end" in m:
+        print(f"  |theta_hat - theta| / |theta| = {m['theta_hat_error_start']:.3g} at the start, "
+              f"{m['theta_hat_error_end']:.3g} at the end", file=stream)
     print(f"  results in {out}", file=stream)
     return 0 if result.status == "ok" else 1
 
 
-def _write_run(result, run, out, figures=True, video=False, pdf=False):
+def _write_run(result, run, out, figures=True, video=False, pdf=False, helper=None):
     """Write a run's files into ``out`` as one set, ``summary.json`` last: ``result.npz``,
     ``model.xml`` (the MuJoCo plant's MJCF), and unless the run was interrupted the
-    figures (PNG, and PDF with ``pdf``) and the video. Returns the video's path (or None)."""
+    figures (PNG, and PDF with ``pdf``; drawn by ``helper``, :func:`figure_helper`, when
+    given) and the video. Returns the video's path (or None)."""
     from servogen.sim.result import MANIFEST
 
     done = result.status != "interrupted"
@@ -284,7 +255,8 @@ def _write_run(result, run, out, figures=True, video=False, pdf=False):
         if hasattr(run.plant, "write_model"):
             run.plant.write_model(files.path("model.xml"))
         if figures and done:
-            result.plot(files=files, formats=("png", "pdf") if pdf else ("png",))
+            result.plot(files=files, formats=("png", "pdf") if pdf else ("png",),
+                        helper=helper)
         if video and done:
             from servogen.sim.video import write_video
 
@@ -312,31 +284,13 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
+def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, **overrides):
     """Run the three paper scenarios; write results and figures under ``out_dir``.
 
     ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
     ``interrupted`` (saved, no figures) and skips the others. ``out_dir`` and each run's
     folder are locked for the whole demo (:func:`output_folder`); each run's files are
-    written as one set (:func:`_write_run`).
-
-    Parameters
-    ----------
-    out_dir : path
-        The results' root.
-    stream : file, optional
-        Where the report goes.
-    stop : servogen.util.interrupt.StopRequest, optional
-        A stop request.
-    pdf : bool
-        Write PDF figures too.
-    **overrides
-        Scenario overrides for every run.
-
-    Returns
-    -------
-    dict
-        Scenario -> its metrics.
+    written as one set (:func:`_write_run`; the figures drawn by ``helper`` when given).
     """
     from servogen.sim.run import make_run
     from servogen.sim.simulation import execute
@@ -352,7 +306,7 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
             run = make_run(name, **overrides)
             r = execute(run, stop=stop)
             d = out_dir / name
-            _write_run(r, run, d, pdf=pdf)
+            _write_run(r, run, d, pdf=pdf, helper=helper)
             summary[name] = r.metrics()
             if r.status == "interrupted":
                 print(f"servogen demo: {name}: {r.message}; partial results in {d}",
@@ -367,24 +321,14 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, **overrides):
 
 
 def run_demo_command(args):
-    """``servogen demo`` from parsed arguments; returns the exit code.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed arguments.
-
-    Returns
-    -------
-    int
-        0 when every run ended ``ok``, 1 otherwise, 130/143 interrupted.
-    """
+    """``servogen demo`` from parsed arguments; returns the exit code."""
     from servogen.sim.run import check_overrides
 
     over = {"duration": args.duration} if args.duration is not None else {}
     check_overrides(over, where="command line", option_names=True)
-    with interruptible() as stop:
-        summary = run_demo(args.out, stop=stop, pdf=getattr(args, "pdf", False), **over)
+    with figure_helper() as helper, interruptible() as stop:
+        summary = run_demo(args.out, stop=stop, pdf=getattr(args, "pdf", False),
+                           helper=helper, **over)
     if any(m.get("status") == "interrupted" for m in summary.values()):
         return stop.exit_code or 130
     return 0 if all(m.get("status", "ok") == "ok" for m in summary.values()) else 1

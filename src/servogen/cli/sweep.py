@@ -9,18 +9,7 @@ from servogen.util.interrupt import interruptible
 
 
 def add_sweep_parser(subparsers):
-    """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        The sub-parsers.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The sub-command's parser.
-    """
+    """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object."""
     p = subparsers.add_parser(
         "sweep", help="run a sweep of scenarios on Dask (this machine or a cluster)",
         description="Run every point of a sweep spec (packaged name or TOML file) and write "
@@ -48,21 +37,8 @@ def add_sweep_parser(subparsers):
 
 
 def run_sweep(args, stream=None):
-    """Run ``servogen sweep`` from parsed arguments; returns the process exit code.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed arguments.
-    stream : file, optional
-        Where the report goes.
-
-    Returns
-    -------
-    int
-        0, or 130/143 interrupted.
-    """
-    from servogen.sweep.results import read_sweep_json
+    """Run ``servogen sweep`` from parsed arguments; returns the process exit code."""
+    from servogen.sweep.results import WORST, read_sweep_json, worst_column
     from servogen.sweep.run import sweep
     from servogen.sweep.spec import load_sweep
 
@@ -89,8 +65,11 @@ def run_sweep(args, stream=None):
               f"({tim.get('runs_per_s', 0):.2f} runs/s), total {tim.get('total_s', 0):.1f} s",
               file=stream)
     ok = df[df["status"] == "ok"] if len(df) else df
-    if len(ok):
-        print(f"  worst tracking error after settling: median {ok['tracking_worst_px'].median():.3g}"
-              f" px, max {ok['tracking_worst_px'].max():.3g} px (runs with status ok)", file=stream)
+    col = worst_column(df.columns)
+    if len(ok) and col in ok:
+        what = WORST[col]  # "worst |y - y_d| after settling (px)"
+        name, unit = what[:what.rfind(" (")], what[what.rfind("(") + 1:-1]
+        print(f"  {name}: median {ok[col].median():.3g} {unit}, max {ok[col].max():.3g} {unit} "
+              "(runs with status ok)", file=stream)
     print(f"  results in {out}", file=stream)
     return 0

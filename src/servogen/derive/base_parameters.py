@@ -72,10 +72,11 @@ def _coefficient_matrix(Y: sp.Matrix, sym) -> sp.Matrix:
             for term in sp.Add.make_args(sp.expand(Y[k, j])):
                 if term == 0:
                     continue
-                coeff, key = [], []
+                coeff: list = []
+                factors: list = []
                 for f in sp.Mul.make_args(term):
-                    (key if f.free_symbols & state else coeff).append(f)
-                row = rows.setdefault((k, sp.Mul(*key)), {})
+                    (factors if f.free_symbols & state else coeff).append(f)
+                row = rows.setdefault((k, sp.Mul(*factors)), {})
                 row[j] = row.get(j, 0) + sp.Mul(*coeff)
     keys = sorted(rows, key=lambda r: (r[0], sp.default_sort_key(r[1])))
     M = sp.zeros(len(keys), Y.shape[1])
@@ -151,7 +152,7 @@ def _numeric_reduction(W: np.ndarray) -> tuple[list[int], sp.Matrix]:
     K_dec = np.round(K, 12)
     K = np.where(np.abs(K - K_dec) <= DECIMAL_ATOL * np.maximum(1.0, np.abs(K)), K_dec, K)
     K[np.abs(K) < COEFF_RTOL * np.abs(K).max(axis=1, initial=1.0)[:, None]] = 0.0
-    resid = np.linalg.norm(W[:, piv] @ K - W) / max(np.linalg.norm(W), 1.0)
+    resid = np.linalg.norm(W[:, piv] @ K - W) / max(float(np.linalg.norm(W)), 1.0)
     if resid > 1e-9:
         raise RuntimeError(f"base-parameter regrouping does not reproduce the regressor (residual {resid:.2e})")
     def num(x):
@@ -232,6 +233,29 @@ def _coef(c) -> sp.Expr:
     return c
 
 
+def _finite_samples(rows, p) -> np.ndarray:
+    """The regressor samples ``rows`` as a float array of ``p`` columns.
+
+    Raises
+    ------
+    DescriptionError
+        When a sample is not finite in floating point: finite but absurd numbers (a
+        length or an offset of 1e308 m, squared in the regressor).
+    """
+    from servogen.errors import DescriptionError
+
+    try:
+        W = np.array([[float(x) for x in r] for r in rows], float).reshape(-1, p)
+    except OverflowError:
+        W = None
+    if W is None or not np.isfinite(W).all():
+        raise DescriptionError(
+            "the robot's regressor is not finite in floating point (its lengths, offsets or "
+            "masses are too large to compute with, e.g. 1e308 m squared); use SI values of a "
+            "real robot")
+    return W
+
+
 def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BaseParameters:
     """Base parameters from exact samples of the standard regressor (rows of Fractions,
     columns in ``std_names`` order).
@@ -263,7 +287,7 @@ def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BasePara
     from sympy.polys.domains import QQ
 
     p = len(std_names)
-    W = np.array([[float(x) for x in r] for r in rows], float).reshape(-1, p)
+    W = _finite_samples(rows, p)
     piv_num = _greedy_independent(W)
     R = None
     if exact:

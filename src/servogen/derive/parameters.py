@@ -23,58 +23,28 @@ PLANAR_STD = ("ZZ", "MX", "MY", "M", "FV")
 SPATIAL_STD = ("XX", "XY", "XZ", "YY", "YZ", "ZZ", "MX", "MY", "MZ", "M", "FV")
 
 
+def rational(value: float) -> sp.Rational:
+    """The exact rational with the decimal digits of ``value`` (``Rational(repr(x))``, 0
+    the integer 0): how a description's numbers enter every derivation."""
+    x = float(value)
+    return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
+
+
 def exact(value: float) -> sp.Expr:
     """An exact SymPy number for a description value: a simple multiple of pi when it is
-    one (DH twists such as pi/2), else the rational with the value's decimal digits.
-
-    Parameters
-    ----------
-    value : float
-        A description's value.
-
-    Returns
-    -------
-    sympy.Expr
-        The exact number.
-    """
+    one (DH twists such as pi/2), else :func:`rational`."""
     v = float(value)
     if v == 0.0:
         return sp.Integer(0)
     ratio = sp.nsimplify(v / float(sp.pi), rational=True, tolerance=1e-12)
     if ratio.q <= 12 and abs(float(ratio) * float(sp.pi) - v) < 1e-12:
         return ratio * sp.pi
-    return sp.Rational(repr(v))
+    return rational(v)
 
 
 @dataclass(frozen=True)
 class Symbols:
-    """Every symbol a model depends on, and the maps between parameter sets.
-
-    Attributes
-    ----------
-    q, qd, qdd : sympy.Matrix
-        Joint angles, velocities and accelerations.
-    pi : sympy.Matrix
-        The physical vector, structural zeros included as symbols.
-    pi_names : tuple of str
-        Its names.
-    std : sympy.Matrix
-        The standard parameters, structurally-zero ones removed.
-    std_names : tuple of str
-        Their names.
-    std_of_pi : sympy.Matrix
-        ``std`` as functions of ``pi``.
-    zero_pi : dict
-        ``{pi symbol: 0}`` for the structural zeros.
-    geometry : dict
-        ``{geometry symbol: exact value}``.
-    g0 : sympy.Expr
-        The gravity symbol, or 0 when gravity is off.
-    g0_value : float
-        Its value.
-    dropped_std : tuple of str
-        The standard parameters that vanish structurally.
-    """
+    """Every symbol a model depends on, and the maps between parameter sets."""
 
     q: sp.Matrix
     qd: sp.Matrix
@@ -92,18 +62,6 @@ class Symbols:
 
 
 def make_symbols(robot) -> Symbols:
-    """The symbols of a planar or spatial description.
-
-    Parameters
-    ----------
-    robot : PlanarArm or SpatialArm
-        The description.
-
-    Returns
-    -------
-    Symbols
-        Its symbols.
-    """
     n = robot.n
     q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
     qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
@@ -174,20 +132,7 @@ def make_symbols(robot) -> Symbols:
 
 
 def std_symbol(sym: Symbols, name: str) -> sp.Expr:
-    """The symbol of a standard parameter, or exact 0 if it vanishes structurally.
-
-    Parameters
-    ----------
-    sym : Symbols
-        The symbols.
-    name : str
-        The standard parameter's name.
-
-    Returns
-    -------
-    sympy.Expr
-        The symbol, or 0.
-    """
+    """The symbol of a standard parameter, or exact 0 if it vanishes structurally."""
     if name in sym.std_names:
         return sym.std[sym.std_names.index(name)]
     return sp.Integer(0)

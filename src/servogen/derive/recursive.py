@@ -43,8 +43,10 @@ import numpy as np
 import sympy as sp
 
 from servogen.derive.base_parameters import BaseParameters, base_from_samples
-from servogen.derive.parameters import SPATIAL_STD
+from servogen.derive.parameters import SPATIAL_STD, rational
 from servogen.derive.program import Program, exact_evaluator, float_evaluator
+from servogen.derive.rnea_derivatives import rnea_derivatives
+from servogen.derive.spatial import cross, dot, matTvec, matvec
 from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
 from servogen.robots.chain import Chain, chain_from_description
 
@@ -53,38 +55,10 @@ Vec = list  # three SymPy expressions
 
 # ---- exact numbers and fixed transforms --------------------------------------------------
 
-def num(x: float) -> sp.Rational:
-    """The exact rational with the decimal digits of ``x``.
-
-    Parameters
-    ----------
-    x : float
-        The number.
-
-    Returns
-    -------
-    sympy.Rational
-        The rational.
-    """
-    x = float(x)
-    return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
-
-
 def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
     """``(cos, sin, exact)`` of a fixed angle: exact 0 and +-1 for a multiple of ``pi/2``
     (its floating-point value: the chain has snapped the angles near one); otherwise the
-    floating-point cosine and sine (``exact`` False).
-
-    Parameters
-    ----------
-    angle : float
-        The angle (rad).
-
-    Returns
-    -------
-    tuple
-        ``(cos, sin, exact)``.
-    """
+    floating-point cosine and sine (``exact`` False)."""
     a = float(angle)
     k = quarter_turns(a)
     if k is not None:
@@ -102,124 +76,21 @@ def _rpy(rpy) -> tuple[sp.Matrix, bool]:
 
 
 def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
-    """``(R, p, exact)`` of origins composed left to right.
-
-    Parameters
-    ----------
-    origins : sequence of servogen.robots.chain.Origin
-        The origins.
-
-    Returns
-    -------
-    tuple
-        ``(R, p, exact)``.
-    """
+    """``(R, p, exact)`` of origins composed left to right."""
     R, p, exact = sp.eye(3), sp.zeros(3, 1), True
     for o in origins:
         Ro, e = _rpy(o.rpy)
-        p = p + R * sp.Matrix([num(v) for v in o.xyz])
+        p = p + R * sp.Matrix([rational(v) for v in o.xyz])
         R = R * Ro
         exact = exact and e
     return R, p, exact
-
-
-def cross(a, b) -> list:
-    """The cross product of two 3-vectors (lists of expressions).
-
-    Parameters
-    ----------
-    a, b : sequence
-        The vectors.
-
-    Returns
-    -------
-    list
-        ``a x b``.
-    """
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def dot(a, b):
-    """The dot product of two vectors (lists of expressions).
-
-    Parameters
-    ----------
-    a, b : sequence
-        The vectors.
-
-    Returns
-    -------
-    sympy.Expr
-        ``a . b``.
-    """
-    return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
-
-
-def matvec(R, v) -> list:
-    """``R v`` for a 3 x 3 matrix and a 3-vector.
-
-    Parameters
-    ----------
-    R : sympy.Matrix
-        The matrix.
-    v : sequence
-        The vector.
-
-    Returns
-    -------
-    list
-        ``R v``.
-    """
-    return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
-
-
-def matTvec(R, v) -> list:
-    """``R^T v`` for a 3 x 3 matrix and a 3-vector.
-
-    Parameters
-    ----------
-    R : sympy.Matrix
-        The matrix.
-    v : sequence
-        The vector.
-
-    Returns
-    -------
-    list
-        ``R^T v``.
-    """
-    return [sum((R[k, r] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
 
 
 # ---- symbols ------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class ChainSymbols:
-    """Inputs and parameters of a chain's programs (names as in :mod:`.parameters`).
-
-    Attributes
-    ----------
-    q, qd, qdd : sympy.Matrix
-        Joint angles, velocities and accelerations.
-    s, c : tuple
-        ``sin q_i``, ``cos q_i`` (program inputs).
-    pi : sympy.Matrix
-        The physical vector.
-    pi_names : tuple of str
-        Its names.
-    zero_pi : dict
-        ``{pi symbol: 0}`` for the structural zeros.
-    std : sympy.Matrix
-        The standard parameters.
-    std_names : tuple of str
-        Their names.
-    std_of_pi : sympy.Matrix
-        ``std`` as functions of ``pi``.
-    dropped_std : tuple of str
-        The standard parameters that vanish structurally.
-    links : tuple
-        Per joint ``{"m", "c", "I", "fv"}`` in ``pi``.
-    """
+    """Inputs and parameters of a chain's programs (names as in :mod:`.parameters`)."""
 
     q: sp.Matrix
     qd: sp.Matrix
@@ -237,18 +108,6 @@ class ChainSymbols:
 
 
 def chain_symbols(chain: Chain) -> ChainSymbols:
-    """The symbols of a chain's programs.
-
-    Parameters
-    ----------
-    chain : servogen.robots.chain.Chain
-        The chain.
-
-    Returns
-    -------
-    ChainSymbols
-        Its symbols.
-    """
     n = chain.n
     q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
     qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
@@ -304,15 +163,7 @@ class _Link:
 
 
 class ChainPrograms:
-    """Builds the programs of one chain (shared kinematics, one :class:`Program`).
-
-    Parameters
-    ----------
-    chain : servogen.robots.chain.Chain
-        The chain.
-    sym : ChainSymbols
-        Its symbols.
-    """
+    """Builds the programs of one chain (shared kinematics, one :class:`Program`)."""
 
     def __init__(self, chain: Chain, sym: ChainSymbols):
         self.chain, self.sym = chain, sym
@@ -322,7 +173,7 @@ class ChainPrograms:
         for i, jt in enumerate(chain.joints):
             R_o, p_o, e1 = fixed_transform(jt.origin)
             R_F, p_F, e2 = fixed_transform(jt.inertial.frame)
-            ax = [num(a) for a in jt.axis]
+            ax = [rational(a) for a in jt.axis]
             if sum(a * a for a in ax) != 1:
                 self.exact = False
             self.exact = self.exact and e1 and e2
@@ -333,9 +184,9 @@ class ChainPrograms:
                 L.cth = self.P.let(sym.c[i] * co - sym.s[i] * so)
                 L.sth = self.P.let(sym.s[i] * co + sym.c[i] * so)
             else:
-                L.disp = sym.q[i] + num(jt.offset)
+                L.disp = sym.q[i] + rational(jt.offset)
             self.links.append(L)
-        self.gravity = [num(g) for g in chain.gravity]
+        self.gravity = [rational(g) for g in chain.gravity]
 
     # rotation of the joint motion and of the whole joint transform
     def _Rm(self, L: _Link) -> sp.Matrix:
@@ -349,57 +200,20 @@ class ChainPrograms:
         return sp.eye(3) + s * K + (1 - c) * K * K   # Rodrigues
 
     def rotT(self, i: int, v) -> list:
-        """``E_i^T v``: a parent-frame vector in body ``i``'s frame.
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        v : sequence
-            A parent-frame vector.
-
-        Returns
-        -------
-        list
-            The vector in body ``i``'s frame.
-        """
+        """``E_i^T v``: a parent-frame vector in body ``i``'s frame."""
         L = self.links[i]
         v = self.P.vec(matTvec(L.R_o, v))
         return self.P.vec(matTvec(self._Rm(L), v)) if L.revolute else v
 
     def rot(self, i: int, v) -> list:
-        """``E_i v``: a body-``i`` vector in the parent frame.
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        v : sequence
-            A body-frame vector.
-
-        Returns
-        -------
-        list
-            The vector in the parent frame.
-        """
+        """``E_i v``: a body-``i`` vector in the parent frame."""
         L = self.links[i]
         if L.revolute:
             v = self.P.vec(matvec(self._Rm(L), v))
         return self.P.vec(matvec(L.R_o, v))
 
     def P_of(self, i: int) -> list:
-        """Position of body ``i``'s origin in the parent frame.
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-
-        Returns
-        -------
-        list
-            The position.
-        """
+        """Position of body ``i``'s origin in the parent frame."""
         L = self.links[i]
         p = list(L.p_o)
         if not L.revolute:
@@ -416,20 +230,7 @@ class ChainPrograms:
 
     def kinematics(self, qd, qdd, gravity=True):
         """Forward recursion: per body (w, wd, a) in its frame, ``a`` of its origin with the
-        base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors.
-
-        Parameters
-        ----------
-        qd, qdd : sequence
-            Joint velocities and accelerations (symbols or zeros).
-        gravity : bool
-            Accelerate the base by ``-g``.
-
-        Returns
-        -------
-        list
-            Per body ``(w, wd, a)``.
-        """
+        base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors."""
         P, z0 = self.P, sp.Integer(0)
         w, wd = [z0] * 3, [z0] * 3
         a = [-g for g in self.gravity] if gravity else [z0] * 3
@@ -450,22 +251,7 @@ class ChainPrograms:
 
     def link_wrench(self, i: int, kin, M, MS, I) -> tuple[list, list]:
         """Newton–Euler wrench (force, moment about the body origin, body frame) of link
-        ``i`` with standard parameters ``M, MS, I`` (about its inertial frame).
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        kin : list
-            :meth:`kinematics`'s output.
-        M, MS, I : sympy.Expr
-            Mass, first moments and inertia about the inertial frame's origin.
-
-        Returns
-        -------
-        tuple of list
-            ``(F, N)``.
-        """
+        ``i`` with standard parameters ``M, MS, I`` (about its inertial frame)."""
         P, L = self.P, self.links[i]
         w, wd, a = kin
         if not L.F_identity:
@@ -483,22 +269,7 @@ class ChainPrograms:
     def link_wrench_com(self, i: int, kin, m, c, Ic) -> tuple[list, list]:
         """The same wrench from the physical parameters (mass, COM, inertia about the COM,
         in the inertial frame): ``F = m a_c``, ``N = I_c wd + w x (I_c w) + c x F`` —
-        no per-call map to the standard parameters.
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        kin : list
-            :meth:`kinematics`'s output.
-        m, c, Ic : sympy.Expr
-            Mass, centre of mass and inertia about it.
-
-        Returns
-        -------
-        tuple of list
-            ``(F, N)``.
-        """
+        no per-call map to the standard parameters."""
         P, L = self.P, self.links[i]
         w, wd, a = kin
         if not L.F_identity:
@@ -514,57 +285,16 @@ class ChainPrograms:
         return F, N
 
     def project(self, i: int, f, n):
-        """The joint torque (or force) of body ``i``'s wrench: its moment (or force) along the axis.
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        f, n : list
-            Force and moment in the body frame.
-
-        Returns
-        -------
-        sympy.Expr
-            The program's symbol of the torque.
-        """
         L = self.links[i]
         return self.P.let(dot(L.axis, n if L.revolute else f))
 
     def to_parent(self, i: int, f, n) -> tuple[list, list]:
-        """Body ``i``'s wrench in its parent's frame (moment about the parent's origin).
-
-        Parameters
-        ----------
-        i : int
-            The body (0-based).
-        f, n : list
-            Force and moment in the body frame.
-
-        Returns
-        -------
-        tuple of list
-            ``(f, n)`` in the parent frame.
-        """
         f2 = self.rot(i, f)
         n2 = self.P.vec([x + y for x, y in zip(self.rot(i, n), cross(self.P_of(i), f2))])
         return f2, n2
 
     def std_of_link(self, i: int, std: dict):
-        """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0).
-
-        Parameters
-        ----------
-        i : int
-            The link (0-based).
-        std : dict
-            Standard name -> value.
-
-        Returns
-        -------
-        tuple
-            ``(M, MS, I)``.
-        """
+        """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0)."""
         g = lambda k: std.get(f"{k}{i + 1}", sp.Integer(0))
         I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
         return g("M"), [g("MX"), g("MY"), g("MZ")], I
@@ -572,24 +302,7 @@ class ChainPrograms:
     def inverse_dynamics(self, qd, qdd, std: dict | None = None, gravity=True, links=None) -> list:
         """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler, in the standard
         parameters ``std`` ({name: value}) or in the physical ones (``links``: per joint
-        ``{"m", "c", "I", "fv"}``).
-
-        Parameters
-        ----------
-        qd, qdd : sequence
-            Joint velocities and accelerations.
-        std : dict, optional
-            Standard name -> value.
-        gravity : bool
-            Include gravity.
-        links : sequence of dict, optional
-            Per joint physical parameters (instead of ``std``).
-
-        Returns
-        -------
-        list
-            ``tau``.
-        """
+        ``{"m", "c", "I", "fv"}``)."""
         kin = self.kinematics(qd, qdd, gravity)
         n = len(self.links)
         tau = [None] * n
@@ -609,20 +322,7 @@ class ChainPrograms:
         return tau
 
     def regressor_columns(self, qd, qdd, names) -> dict[str, list]:
-        """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``).
-
-        Parameters
-        ----------
-        qd, qdd : sequence
-            Joint velocities and accelerations.
-        names : sequence of str
-            Standard parameter names.
-
-        Returns
-        -------
-        dict
-            Name -> column.
-        """
+        """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``)."""
         kin = self.kinematics(qd, qdd, True)
         n, z = len(self.links), sp.Integer(0)
         cols = {}
@@ -642,15 +342,42 @@ class ChainPrograms:
             cols[name] = col
         return cols
 
-    def _shift(self, M, h, I, rotate, p):
+    def conjugate_joint(self, i: int, I: sp.Matrix) -> sp.Matrix:
+        """``E_i I E_i^T`` of a symmetric ``I`` (body ``i``'s rotation, its joint's motion
+        and fixed rotation). About ``z``, the joint's part by the double angle
+        (``cos 2q = c^2 - s^2``, ``sin 2q = 2 s c``, once per joint): ``I'_xx + I'_yy =
+        I_xx + I_yy``, ``I'_xx - I'_yy = (I_xx - I_yy) cos 2q - 2 I_xy sin 2q``, ``I'_xy =
+        (I_xx - I_yy)/2 sin 2q + I_xy cos 2q`` — 18 operations instead of 33."""
+        P, L = self.P, self.links[i]
+        if L.revolute and L.axis == [0, 0, 1]:
+            c, s = L.cth, L.sth
+            c2, s2 = P.let(c * c - s * s), P.let(2 * s * c)
+            t, u = P.let(I[0, 0] + I[1, 1]), P.let((I[0, 0] - I[1, 1]) / 2)
+            xx = P.let(t / 2 + u * c2 - I[0, 1] * s2)
+            xy, yy = P.let(u * s2 + I[0, 1] * c2), P.let(t - xx)
+            xz, yz = P.let(c * I[0, 2] - s * I[1, 2]), P.let(s * I[0, 2] + c * I[1, 2])
+            J = sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, I[2, 2]]])
+        elif L.revolute:
+            R = self._Rm(L)
+            J = R * I * R.T
+        else:
+            J = I
+        J = L.R_o * J * L.R_o.T
+        return sp.Matrix(3, 3, lambda r, k: P.let(J[max(r, k), min(r, k)]))
+
+    def _shift(self, M, h, I, rotate, p, conjugate=None):
         """Body parameters (mass, first moment and inertia about its frame origin) in a
         frame where the body frame sits at ``rotate`` (``v -> R v``) and position ``p``:
-        ``h' = R h + M p``, ``I' = R I R^T + M(|p|^2 E - p p^T) + 2(p.Rh)E - p Rh^T - Rh p^T``."""
+        ``h' = R h + M p``, ``I' = R I R^T + M(|p|^2 E - p p^T) + 2(p.Rh)E - p Rh^T - Rh p^T``
+        (``conjugate``: ``I -> R I R^T`` when there is a cheaper one than two rotations)."""
         P = self.P
         Rh = rotate(h)
-        A = [rotate([I[0, k], I[1, k], I[2, k]]) for k in range(3)]        # columns of R I
-        B = [rotate([A[0][r], A[1][r], A[2][r]]) for r in range(3)]        # R (R I)^T = R I R^T
-        RI = sp.Matrix(3, 3, lambda r, k: B[k][r])
+        if conjugate is not None:
+            RI = conjugate(I)
+        else:
+            A = [rotate([I[0, k], I[1, k], I[2, k]]) for k in range(3)]        # columns of R I
+            B = [rotate([A[0][r], A[1][r], A[2][r]]) for r in range(3)]        # R (R I)^T = R I R^T
+            RI = sp.Matrix(3, 3, lambda r, k: B[max(r, k)][min(r, k)])   # symmetric: the lower triangle
         if all(x == 0 for x in p):
             return M, Rh, RI
         E3 = sp.eye(3)
@@ -660,18 +387,7 @@ class ChainPrograms:
         return M, P.vec([Rh[r] + M * p[r] for r in range(3)]), I2
 
     def inertia(self, std: dict) -> sp.Matrix:
-        """``H(q)`` by the composite-rigid-body recursion.
-
-        Parameters
-        ----------
-        std : dict
-            Standard name -> value.
-
-        Returns
-        -------
-        sympy.Matrix
-            ``H``.
-        """
+        """``H(q)`` by the composite-rigid-body recursion."""
         P, n = self.P, len(self.links)
         comp = [None] * n
         for i in reversed(range(n)):
@@ -681,7 +397,8 @@ class ChainPrograms:
                 M, MS, I = self._shift(M, MS, I, lambda v, R=L.R_F: P.vec(matvec(R, v)), list(L.p_F))
             if i + 1 < n:
                 Mc, hc, Ic = comp[i + 1]
-                Mc, hc, Ic = self._shift(Mc, hc, Ic, lambda v, j=i + 1: self.rot(j, v), self.P_of(i + 1))
+                Mc, hc, Ic = self._shift(Mc, hc, Ic, lambda v, j=i + 1: self.rot(j, v), self.P_of(i + 1),
+                                         lambda I, j=i + 1: self.conjugate_joint(j, I))
                 M, MS, I = P.let(M + Mc), P.vec([x + y for x, y in zip(MS, hc)]), I + Ic
                 I = sp.Matrix(3, 3, lambda r, k, I=I: P.let(I[r, k]))
             comp[i] = (M, MS, I)
@@ -702,13 +419,7 @@ class ChainPrograms:
 
     def target(self) -> list:
         """Target position in the base frame (the chain of transforms and the tip; the
-        tip's numbers do not enter the regressor, so they leave :attr:`exact` alone).
-
-        Returns
-        -------
-        list
-            ``x``.
-        """
+        tip's numbers do not enter the regressor, so they leave :attr:`exact` alone)."""
         _, pt, _ = fixed_transform(self.chain.tip)
         x = list(pt)
         for i in reversed(range(len(self.links))):   # x_parent = E_i x + P_i
@@ -725,33 +436,6 @@ class RecursiveModel:
     ``program`` holds every step; ``tau``, ``H``, ``Y`` (base columns), ``x`` are its
     outputs. ``std_symbols`` are the program's parameter inputs (``sym.std``);
     ``theta = base.theta_of_std`` (exact).
-
-    Attributes
-    ----------
-    robot : object
-        The robot derived.
-    chain : servogen.robots.chain.Chain
-        Its chain.
-    sym : ChainSymbols
-        The symbols.
-    program : servogen.derive.program.Program
-        Every step.
-    tau : list
-        Inverse dynamics in the standard parameters.
-    tau_pi : list
-        The same in the physical parameters.
-    H : sympy.Matrix
-        The inertia matrix.
-    Y : sympy.Matrix
-        The base regressor's columns.
-    x : list
-        The target position.
-    base : servogen.derive.base_parameters.BaseParameters
-        The base parameters.
-    exact : bool
-        Every number of the chain is exact.
-    timings : dict
-        Seconds per step.
     """
 
     robot: object
@@ -766,6 +450,7 @@ class RecursiveModel:
     base: BaseParameters
     exact: bool
     timings: dict = field(default_factory=dict)
+    derivatives: object = None   # DerivativePrograms in the base parameters (rnea_derivatives.py)
 
     @property
     def n(self) -> int:
@@ -796,22 +481,7 @@ def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERAN
     """Programs and exact base parameters of a description (or preset name / TOML path)
     or a :class:`~servogen.robots.chain.Chain` (taken as it is: ``snap``, the angle
     snapping tolerance of :func:`~servogen.robots.chain.chain_from_description`, applies
-    to descriptions).
-
-    Parameters
-    ----------
-    robot : str, path, description or Chain
-        The robot.
-    verbose : bool
-        Print the time of each step.
-    snap : float
-        The angle snapping tolerance (rad).
-
-    Returns
-    -------
-    RecursiveModel
-        The programs.
-    """
+    to descriptions)."""
     from servogen.robots import load_robot
 
     t0 = time.perf_counter()
@@ -853,6 +523,18 @@ def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERAN
     base = base_from_samples(rows(n_samples), rows(3), sym.std_names, sym.std, exact=exact)
     t["base_parameters"] = time.perf_counter() - t0
     Y = sp.Matrix(n, len(base.pivots), lambda k, j: cols[sym.std_names[base.pivots[j]]][k])
+    t0 = time.perf_counter()
+    deriv = rnea_derivatives(lambda: ChainPrograms(chain, sym), theta_standard(sym, base))
+    t["derivatives"] = time.perf_counter() - t0
     if verbose:
         print(f"derived {chain.name} (recursive): {len(cp.P)} steps, " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
-    return RecursiveModel(robot, chain, sym, cp.P, tau, tau_pi, H, Y, x, base, exact, t)
+    return RecursiveModel(robot, chain, sym, cp.P, tau, tau_pi, H, Y, x, base, exact, t, deriv)
+
+
+def theta_standard(sym: ChainSymbols, base: BaseParameters) -> dict:
+    """{standard name: value} of the base-parameter form: each base parameter's own
+    standard symbol (it stands for ``theta_j``), the other standard parameters zero."""
+    std = {nm: sp.Integer(0) for nm in sym.std_names}
+    for k in base.pivots:
+        std[sym.std_names[k]] = sym.std[k]
+    return std

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from servogen.codegen.derivatives import derivative_exprs
+from servogen.codegen.derivatives import at_base_parameters, forward_dynamics_derivatives
 from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
@@ -55,6 +55,8 @@ SIGNATURES: tuple[Signature, ...] = (
     Signature("inverse_dynamics", ("q", "qd", "qdd", "pi"), ("tau",), "tau = H qdd + C qd + D qd + g"),
     Signature("forward_dynamics", ("q", "qd", "tau", "pi"), ("qdd",), "qdd = H^-1 (tau - C qd - D qd - g)"),
     Signature("regressor", ("q", "qd", "qdd"), ("Y",), "Y(q, qd, qdd) theta = H qdd + C qd + D qd + g"),
+    Signature("regressor_sl", ("q", "qd", "v", "a"), ("Y",),
+              "Slotine-Li regressor: Y(q, qd, v, a) theta = H a + C(q, qd) v + D v + g (C Christoffel)"),
     Signature("base_parameters", ("pi",), ("theta",), "theta = beta(pi)"),
     Signature("inverse_dynamics_theta", ("q", "qd", "qdd", "theta"), ("tau",),
               "tau = Y(q, qd, qdd) theta, by the recursion in the base parameters"),
@@ -211,6 +213,9 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     fv = [std_pi.get(s, ca.SX(0)) for s in (sp.Symbol(f"FV{i}", real=True) for i in range(1, n + 1))]
     D = ca.diag(ca.vertcat(*fv))
     Y = sx(list(model.Y), rates, shape=model.Y.shape)
+    Y_sl = _slotine_li_regressor(lambda x, z: sx(list(model.Y), symbol_inputs(sym.qd, x),
+                                                 symbol_inputs(sym.qdd, z), shape=model.Y.shape),
+                                 qd, n)
     beta = sx(list(model.beta), pis)
     H_th = sx(Hs, std_th, shape=(n, n))
     tau_th = sx(model.tau, std_th, rates)
@@ -228,10 +233,13 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "inverse_dynamics": ([q, qd, qdd, pi], [tau_pi]),
         "forward_dynamics": ([q, qd, tau, pi], [ldl_solve(H, tau - bias)]),
         "regressor": ([q, qd, qdd], [Y]),
+        "regressor_sl": ([q, qd, Y_sl.v, Y_sl.a], [Y_sl.Y]),
         "base_parameters": ([pi], [beta]),
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
     }
+    if model.derivatives is not None:
+        exprs.update(_derivative_exprs(model.derivatives, q, qd, tau, theta, {**trig, **std_th}, sym))
     if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
     def finish(name, i, o, names_in, names_out):
@@ -242,21 +250,79 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         # alpha_l and det J) inverted once (codegen/reciprocals.py)
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
 
-    funcs = {}
-    H_theta = finish("inertia_theta", [q, theta], [H_th], ["q", "theta"], ["H"])
+    funcs: dict[str, ca.Function] = {}
+    theta_forms = {}
     for s in signatures_for(model):
-        # the derivatives (issue 25) from the finished functions above them (codegen/derivatives.py)
-        i, o = exprs[s.name] if s.name in exprs else derivative_exprs(s.name, funcs, H_theta)
-        funcs[s.name] = finish(s.name, i, o, list(s.inputs), list(s.outputs))
+        if s.name in exprs:
+            funcs[s.name] = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs),
+                                                                   list(s.outputs))
+            continue
+        # a derivative's pi form (issue 25): its finished theta form at theta = beta(pi)
+        th = SIGNATURE[s.name + "_theta"]
+        theta_forms[th.name] = f = finish(th.name, *exprs[th.name], list(th.inputs), list(th.outputs))
+        funcs[s.name] = finish(s.name, *at_base_parameters(f, funcs["base_parameters"]), list(s.inputs),
+                               list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
+
+
+@dataclass(frozen=True)
+class _SlotineLi:
+    v: ca.SX
+    a: ca.SX
+    Y: ca.SX
+
+
+def _slotine_li_regressor(Y_of, qd: ca.SX, n: int) -> _SlotineLi:
+    """``Y(q, q', v, a)`` with ``Y theta = H a + C(q, q') v + D v + g``, from the base
+    regressor's recursion ``Y_of(x, z) = Y(q, x, z)``.
+
+    ``Y(q, x, 0) theta = h(x) + D x + g`` with ``h(x) = C(q, x) x`` a quadratic form whose
+    symmetric bilinear form is ``C(q, x) v`` (Christoffel symbols are symmetric in their two
+    velocity slots), so its directional derivative is ``dY(q, x, 0)/dx . v = 2 C(q, x) v + D v``
+    and
+
+        Y_sl = Y(q, 0, a) + (dY(q, x, 0)/dx . v at x = q' + the same at x = 0) / 2
+
+    (the first half gives ``C(q, q') v + D v / 2``, the second ``D v / 2``). Forward mode
+    through the recursion: about 1.7 regressors' operations on the PUMA 560 (2,132 against
+    5,050 for the polarisation ``(Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + ...``).
+    """
+    x, v, a = (ca.SX.sym(k, n) for k in ("x", "v", "a"))
+    zero = ca.SX.zeros(n)
+    dY = ca.jtimes(Y_of(x, zero), x, v)
+    Y = (Y_of(zero, a) + (ca.substitute(dY, x, qd) + ca.substitute(dY, x, zero)) / 2)
+    return _SlotineLi(v, a, Y)
+
+
+def _derivative_exprs(d, q, qd, tau, theta, env, sym) -> dict:
+    """The ``_theta`` forms of the derivatives (issue 25) from the derivative recursion
+    ``d`` (:class:`~servogen.derive.rnea_derivatives.DerivativePrograms`, in the base
+    parameters), converted step by step; the forward dynamics' from its ``H``, bias and
+    the inverse-dynamics derivatives at ``q'' = FD`` (:mod:`servogen.codegen.derivatives`)."""
+    n = q.numel()
+    env = {**env, **symbol_inputs(sym.qd, qd)}
+
+    def mat(outs):
+        return ca.reshape(ca.vertcat(*outs), n, n).T
+
+    def at(qdd):
+        outs = program_to_sx(d.program, [*d.dtau_dq, *d.dtau_dqd], {**env, **symbol_inputs(sym.qdd, qdd)})
+        return mat(outs[:n * n]), mat(outs[n * n:])
+
+    outs = program_to_sx(d.program, [*d.H, *d.bias], env)
+    H, bias = mat(outs[:n * n]), ca.vertcat(*outs[n * n:])
+    qdd = ca.SX.sym("qdd", n)
+    return {"inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(at(qdd))),
+            "forward_dynamics_derivatives_theta": ([q, qd, tau, theta],
+                                                   list(forward_dynamics_derivatives(H, bias, tau, at)))}
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):
     """(3)–(16) composed from the joint-space SX graphs."""
     cam = ca.SX.sym("cam", 8)
     v, a, yd = ca.SX.sym("v", 2), ca.SX.sym("a", 2), ca.SX.sym("yd", 2)
-    alpha, lam, o3, phi = cam[0], cam[1], cam[2], cam[3]
-    al = alpha * lam / (o3 - lam)                                   # alpha_l
+    alpha, focal, o3, phi = cam[0], cam[1], cam[2], cam[3]
+    al = alpha * focal / (o3 - focal)                                   # alpha_l
     R = R_phi(phi)
     Ji = _inv2(J)
     left = R @ Ji.T                                                 # R_phi J^-T

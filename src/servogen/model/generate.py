@@ -34,50 +34,22 @@ from servogen.codegen.c_code import c_identifier, c_symbol, compile_shared, gene
 from servogen.errors import CompilerError, OutputError
 from servogen.model.functions import SIGNATURE, SIGNATURES, build_functions
 from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
+from servogen.robots.chain import Chain
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
-GENERATOR_VERSION = 9  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 11  # bump when the generated output changes for the same input
+CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
 
 def derivatives_stem(robot: str) -> str:
-    """The C file (and helper prefix) of a robot's derivative functions.
-
-    Parameters
-    ----------
-    robot : str
-        The robot's name.
-
-    Returns
-    -------
-    str
-        ``<robot>_derivatives`` (a C identifier).
-    """
+    """The C file (and helper prefix) of a robot's derivative functions."""
     return f"{c_identifier(robot)}_derivatives"
 
 
 @dataclass
 class GenerationReport:
-    """What :func:`generate` did, for the command line's report.
-
-    Attributes
-    ----------
-    robot : str
-        The robot's name.
-    out_dir : pathlib.Path
-        The model's folder.
-    regenerated : bool
-        Whether the files were written (False: the folder was up to date).
-    timings : dict
-        Seconds per step (derive, export, write, compile).
-    library : pathlib.Path or None
-        The compiled C in the per-user cache (None: not compiled).
-    snap_tolerance : float or None
-        The angle snapping applied (regenerated models).
-    snapped : tuple of str
-        The angles the snapping changed.
-    """
     robot: str
     out_dir: Path
     regenerated: bool
@@ -87,14 +59,6 @@ class GenerationReport:
     snapped: tuple[str, ...] = ()
 
     def line(self) -> str:
-        """The report in one line: generated (with the time of each step) or up to date, and
-        where the C was compiled.
-
-        Returns
-        -------
-        str
-            The line ``servogen generate`` prints.
-        """
         lib = (f"; C compiled into {self.library.parent}" if self.library is not None
                else "; C not compiled (the first servogen.load compiles it)")
         if not self.regenerated:
@@ -103,13 +67,7 @@ class GenerationReport:
         return f"{self.robot}: generated {self.out_dir} ({t}){lib}"
 
     def snap_line(self) -> str | None:
-        """What the angle snapping did, in one line (``None``: nothing snapped).
-
-        Returns
-        -------
-        str or None
-            The line, or None.
-        """
+        """What the angle snapping did, in one line (``None``: nothing snapped)."""
         if not self.snapped:
             return None
         what = "; ".join(self.snapped[:3]) + ("; ..." if len(self.snapped) > 3 else "")
@@ -120,54 +78,15 @@ class GenerationReport:
 def _versions() -> dict:
     import sympy
 
-    return {"servogen": servogen_version, "sympy": sympy.__version__, "casadi": ca.__version__,
+    return {"servogen": servogen_version, "sympy": sympy.__version__, "casadi": CASADI_VERSION,
             "generator": GENERATOR_VERSION}
-
-
-class _ChainSource:
-    """A :class:`~servogen.robots.chain.Chain` given directly (e.g. converted from URDF),
-    with the few description methods generation needs (its ``command`` is not part of
-    the description)."""
-
-    def __init__(self, chain):
-        from dataclasses import asdict
-
-        self.chain, self.name, self.n = chain, chain.name, chain.n
-        self.kind = "planar" if chain.planar else "spatial"
-        self.field_names = chain.fields
-        d = asdict(chain)
-        d.pop("command", None)
-        self._dict = {"chain": d}
-
-    def physical_vector(self):
-        return np.array(self.chain.physical_vector(), float)
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(self._dict))
-
-    def digest(self) -> str:
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
 
 
 def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
     """What the generated files depend on: the description, the angle snapping tolerance
-    (of a description; a chain has applied its own) and the tool versions.
-
-    Parameters
-    ----------
-    robot : description or Chain
-        The robot, loaded.
-    snap : float
-        The angle snapping tolerance (rad).
-
-    Returns
-    -------
-    str
-        A SHA-256 hexadecimal digest (the manifest's ``input_key``).
-    """
-    if isinstance(robot, _ChainSource):
-        snap = robot.chain.snap_tolerance
+    (of a description; a chain has applied its own) and the tool versions."""
+    if isinstance(robot, Chain):
+        snap = robot.snap_tolerance
     text = json.dumps({"description": robot.to_dict(), "snap_tolerance": float(snap), "versions": _versions()},
                       sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -176,7 +95,7 @@ def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
 def _is_preset(robot) -> bool:
     from servogen.robots import preset, preset_names
 
-    return not isinstance(robot, _ChainSource) and robot.name in preset_names() and robot == preset(robot.name)
+    return not isinstance(robot, Chain) and robot.name in preset_names() and robot == preset(robot.name)
 
 
 _PYTHON_LINE = "generate(from_dict(<manifest.json's description>), <this folder>"
@@ -186,25 +105,10 @@ def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
     """The ``servogen generate`` command that makes ``robot`` again (``spec``: what
     :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
     recorded command (file, ``--base``, ``--tip``, ``--name``); for a chain or
-    description built in Python, the Python call that rebuilds it from the manifest.
-
-    Parameters
-    ----------
-    robot : description or Chain
-        The robot, loaded.
-    spec : str, path, description or Chain
-        What :func:`generate` was given.
-    snap : float
-        The angle snapping tolerance (rad): an option when it is not the default.
-
-    Returns
-    -------
-    str
-        The command (or Python call).
-    """
-    if isinstance(robot, _ChainSource):
-        if robot.chain.command:
-            return robot.chain.command
+    description built in Python, the Python call that rebuilds it from the manifest."""
+    if isinstance(robot, Chain):
+        if robot.command:
+            return robot.command
         return _PYTHON_LINE + ")"                      # a chain built in Python
     opts = snap_option(snap)
     if _is_preset(robot):
@@ -224,7 +128,7 @@ def _manifest(robot, model, funcs, key, command) -> dict:
     import sympy as sp
 
     n = robot.n
-    pi_nom = robot.physical_vector()
+    pi_nom = np.asarray(robot.physical_vector(), float)
     beta = funcs["base_parameters"]
     theta_nom = np.asarray(beta(pi_nom)).ravel()
     theta_in_pi = [sp.sstr(e, order="lex") for e in model.beta]
@@ -270,18 +174,7 @@ def _manifest(robot, model, funcs, key, command) -> dict:
 
 def check_not_a_preset(robot) -> None:
     """Refuse a robot that takes a preset's name without being that preset: a model named
-    ``a465_planar`` is always the packaged one (docs/robustness.md).
-
-    Parameters
-    ----------
-    robot : description or Chain
-        The robot, loaded.
-
-    Raises
-    ------
-    DescriptionError
-        When its name is a preset's and it differs from that preset.
-    """
+    ``a465_planar`` is always the packaged one (docs/robustness.md)."""
     from servogen.errors import DescriptionError
     from servogen.robots import preset, preset_names
 
@@ -403,11 +296,6 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     progress : file, optional
         Where a step that runs longer than a second says so (``None``: nowhere).
 
-    Returns
-    -------
-    GenerationReport
-        What was done (``regenerated`` False: the folder was up to date).
-
     Raises
     ------
     CompilerError
@@ -416,10 +304,9 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     """
     from servogen.derive.recursive import derive_recursive
     from servogen.robots import load_robot
-    from servogen.robots.chain import Chain
 
     spec, snap = robot, check_tolerance(snap)
-    robot = _ChainSource(robot) if isinstance(robot, Chain) else load_robot(robot)
+    robot = load_robot(robot)  # a chain as it is
     check_not_a_preset(robot)
     out_dir = Path(out_dir)
     _recover(out_dir)
@@ -438,7 +325,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
     timings = {}
     t0 = time.perf_counter()
     with step(f"{robot.name}: deriving the model ({robot.n} joints)", progress):
-        model = derive_recursive(robot.chain if isinstance(robot, _ChainSource) else robot, snap=snap)
+        model = derive_recursive(robot, snap=snap)
     timings["derive"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     with step(f"{robot.name}: building the CasADi functions", progress):
@@ -460,7 +347,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             tmp.chmod(0o755)
             for name, f in funcs.items():
                 f.save(str(tmp / f"{name}.casadi"))
-            info = {"version": servogen_version, "casadi": ca.__version__, "digest": robot.digest(),
+            info = {"version": servogen_version, "casadi": CASADI_VERSION, "digest": robot.digest(),
                     "regenerate": f"`{command}`" + (" (or `make generate`)" if preset else "")}
             # the derivatives (issue 25) in a C file of their own, compiled when first used:
             # they are most of the code, and the other functions should not wait for them
@@ -471,7 +358,7 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
             (tmp / "manifest.json").write_text(manifest_text)
             (tmp / "README.md").write_text(
                 f"# Generated model of `{robot.name}`\n\nMade by servogen {servogen_version} "
-                f"(SymPy derivation, CasADi {ca.__version__} export) from the description recorded in "
+                f"(SymPy derivation, CasADi {CASADI_VERSION} export) from the description recorded in "
                 f"`manifest.json`. Do not edit by hand; regenerate with `{command}`"
                 + (" or `make generate`" if preset else "") + ".\n\n"
                 "- `<function>.casadi`: serialised `casadi.Function` (load with "
@@ -509,7 +396,7 @@ def _compile(robot, out_dir: Path, progress) -> Path:
 
     with step(f"{robot.name}: compiling the C into the per-user cache", progress):
         try:
-            return compile_shared(out_dir / f"{c_identifier(robot.name)}.c", build_root(out_dir))
+            return compile_shared(out_dir / f"{c_identifier(robot.name)}.c", build_root())
         except CompilerError as e:
             raise CompilerError(f"{robot.name}: the model is written to {out_dir} (it loads with "
                                 f"backend='casadi'), but its C did not compile: {e} — give --no-compile "

@@ -8,13 +8,12 @@ format); constructing a dataclass runs them on the dataclass's own dictionary.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from servogen.errors import DescriptionError
+from servogen.robots.chain import description_hash
 from servogen.robots.schema import (
     PLANAR_FIELDS,
     PLANAR_ZEROABLE,
@@ -32,25 +31,7 @@ class PlanarLink:
 
     ``joint = "revolute"``: ``q_i`` is the angle of the link to the previous one;
     ``"prismatic"``: the link keeps the previous link's direction and ``q_i`` slides it
-    along that direction (its frame's origin is ``q_i`` beyond the previous tip).
-
-    Attributes
-    ----------
-    length : float
-        The link's length (m).
-    m : float
-        Mass (kg).
-    cx, cy : float
-        Centre of mass in the link frame (m).
-    Izz : float
-        Inertia about the centre of mass (kg m²).
-    fv, fc : float
-        Viscous and Coulomb friction.
-    zeros : tuple of str
-        Structural zeros.
-    joint : {"revolute", "prismatic"}
-        The joint's type.
-    """
+    along that direction (its frame's origin is ``q_i`` beyond the previous tip)."""
 
     length: float
     m: float
@@ -70,29 +51,7 @@ class SpatialLink:
     and friction.
 
     ``joint = "prismatic"``: the DH distance is the joint variable, ``d = q_i + offset``
-    (the field ``d`` stays 0) and ``theta`` is the constant DH angle.
-
-    Attributes
-    ----------
-    a, alpha, d : float
-        DH parameters (m, rad, m).
-    m : float
-        Mass (kg).
-    offset : float
-        Joint variable offset (rad, or m for a prismatic joint).
-    cx, cy, cz : float
-        Centre of mass in the link frame (m).
-    Ixx, Ixy, Ixz, Iyy, Iyz, Izz : float
-        The inertia tensor about the centre of mass (kg m²).
-    fv, fc : float
-        Viscous and Coulomb friction.
-    zeros : tuple of str
-        Structural zeros.
-    joint : {"revolute", "prismatic"}
-        The joint's type.
-    theta : float
-        The constant DH angle of a prismatic joint (rad).
-    """
+    (the field ``d`` stays 0) and ``theta`` is the constant DH angle."""
 
     a: float
     alpha: float
@@ -119,6 +78,11 @@ class _Arm:
     """What planar and spatial arms share: layout of ``pi``, identity, common checks."""
 
     FIELDS: tuple[str, ...] = ()
+    # declared by the dataclasses below (annotations only: not fields of this mixin)
+    name: str
+    links: tuple
+    kind: str
+    target: tuple
 
     def _check(self, link_type) -> None:
         """Validate with the file-format schema (the same checks as a TOML file) and
@@ -162,7 +126,7 @@ class _Arm:
     def to_dict(self) -> dict:
         """The TOML layout. Revolute links omit ``joint`` (and spatial ones ``theta``), so
         descriptions of revolute arms keep the identity they had before prismatic joints."""
-        d = asdict(self)
+        d = asdict(self)  # type: ignore[call-overload]  # (a dataclass subclass)
         links = []
         for ld in d["links"]:
             ld = {**ld, "zeros": list(ld["zeros"])}
@@ -185,21 +149,6 @@ class PlanarArm(_Arm):
 
     ``gravity`` True means a vertical plane with gravity ``(0, -g0)``; ``target`` is the
     offset ``(tx, ty)`` of the target from the tip of the last link, in its frame.
-
-    Attributes
-    ----------
-    name : str
-        The robot's name (a C identifier).
-    links : tuple of PlanarLink
-        Base to tip.
-    gravity : bool
-        A vertical plane with gravity.
-    g0 : float
-        Gravity's magnitude (m/s²).
-    target : tuple of float
-        The target's offset from the last tip (m).
-    source : str
-        Where the description came from.
     """
 
     name: str
@@ -222,23 +171,6 @@ class SpatialArm(_Arm):
 
     Gravity acts along ``-z`` of the base frame with magnitude ``g0`` (0 or
     ``gravity=False`` turns it off). ``target`` is the target offset in the last link frame.
-
-    Attributes
-    ----------
-    name : str
-        The robot's name (a C identifier).
-    links : tuple of SpatialLink
-        Base to tip.
-    convention : {"standard", "modified"}
-        The DH convention.
-    gravity : bool
-        Gravity on.
-    g0 : float
-        Gravity's magnitude (m/s²).
-    target : tuple of float
-        The target's offset in the last link frame (m).
-    source : str
-        Where the description came from.
     """
 
     name: str
@@ -257,36 +189,8 @@ class SpatialArm(_Arm):
 
 
 def inertia_matrix(L: SpatialLink) -> np.ndarray:
-    """The 3×3 inertia tensor about the COM of a spatial link.
-
-    Parameters
-    ----------
-    L : SpatialLink
-        The link.
-
-    Returns
-    -------
-    numpy.ndarray
-        3 x 3.
-    """
+    """The 3×3 inertia tensor about the COM of a spatial link."""
     return np.array([[L.Ixx, L.Ixy, L.Ixz], [L.Ixy, L.Iyy, L.Iyz], [L.Ixz, L.Iyz, L.Izz]], float)
-
-
-def description_hash(robot) -> str:
-    """SHA-256 of the canonical JSON of a description (its identity for caching).
-
-    Parameters
-    ----------
-    robot : PlanarArm or SpatialArm
-        The description.
-
-    Returns
-    -------
-    str
-        The hexadecimal digest.
-    """
-    text = json.dumps(robot.to_dict(), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 Robot = PlanarArm | SpatialArm

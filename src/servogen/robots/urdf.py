@@ -34,6 +34,7 @@ import re
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,8 @@ class _Body:
     all in the body frame."""
 
     m: float = 0.0
-    mc: np.ndarray = None        # m * com
-    I_o: np.ndarray = None       # inertia about the body frame's origin
+    mc: np.ndarray | Any = None      # m * com (zeros when not given)
+    I_o: np.ndarray | Any = None     # inertia about the body frame's origin
 
     def __post_init__(self):
         self.mc = np.zeros(3) if self.mc is None else self.mc
@@ -242,6 +243,55 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     return chain
 
 
+@dataclass(frozen=True)
+class JointLimit:
+    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written)."""
+
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+
+def urdf_limits(path) -> dict[str, JointLimit]:
+    """The ``<limit>`` of every joint of a URDF file that writes one, by joint name.
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file, read and parsed as :func:`load_urdf` does (bounded, no entities).
+
+    Returns
+    -------
+    dict of str to JointLimit
+        Joints without ``<limit>`` are absent; a continuous joint's ``lower``/``upper``
+        are ``None`` (it has no position range).
+
+    Raises
+    ------
+    InputFileError, DescriptionError
+        As :func:`load_urdf`; a limit that is not a finite number is a
+        :class:`DescriptionError` naming the joint.
+    """
+    origin, text = _read(path)
+    _, root = _parse(origin, text)
+    out = {}
+    for j in root.iterchildren("joint"):
+        lim = j.find("limit")
+        if lim is None:
+            continue
+        name = j.get("name")
+        vals = {}
+        for attr in ("lower", "upper", "velocity", "effort"):
+            v = lim.get(attr)
+            if v is None or (attr in ("lower", "upper") and j.get("type") == "continuous"):
+                vals[attr] = None
+            else:
+                vals[attr] = _float(v, f"URDF {origin!r}: joint {name!r} <limit {attr}>")
+        out[name] = JointLimit(**vals)
+    return out
+
+
 def _check_finite(chain: Chain, where: str) -> None:
     for j in chain.joints:
         parts = {"origin": [v for o in j.origin for v in (*o.xyz, *o.rpy)], "axis": j.axis,
@@ -271,7 +321,7 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
             ln = getattr(j, role)
             if ln not in links:
                 raise DescriptionError(f"{where}: joint {j.name!r} names {role} link {ln!r}, which is not defined")
-    parent_joint: dict[str, object] = {}
+    parent_joint: dict[str, Any] = {}
     for j in robot.joints:
         if j.child in parent_joint:
             raise DescriptionError(
@@ -315,16 +365,16 @@ def _load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
     if not movable:
         raise DescriptionError(f"{where}: the chain from {base!r} to {tip!r} has no movable joint")
     chain_joints = {j.name for j in movable}
-    joint_xml = {id(j): e for j, e in zip(robot.joints, root.findall("joint"))}
+    joint_xml = {j.name: e for j, e in zip(robot.joints, root.findall("joint"))}  # names are unique
     link_xml = {L.name: e for L, e in zip(robot.links, root.findall("link"))}
-    frames: dict[int, Origin] = {}
+    frames: dict[str, Origin] = {}
 
     def frame(j) -> Origin:
         """Joint ``j``'s ``<origin>`` as written, its angles snapped (once per joint)."""
-        if id(j) not in frames:
-            xyz, rpy = _written(joint_xml.get(id(j)), f"{where}: joint {j.name!r} <origin>")
-            frames[id(j)] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
-        return frames[id(j)]
+        if j.name not in frames:
+            xyz, rpy = _written(joint_xml.get(j.name), f"{where}: joint {j.name!r} <origin>")
+            frames[j.name] = Origin(xyz, snapper.rpy(rpy, f"joint {j.name!r} origin"))
+        return frames[j.name]
 
     def inertial_origin(link_name: str) -> np.ndarray:
         el = link_xml.get(link_name)

@@ -11,12 +11,15 @@ the same law graph once per sample (:func:`run_law_per_sample`). Both return a
 :class:`~servogen.sim.result.Result` whose signals are the law-independent ones
 (:func:`signal_layout`: ``t, q, qd, tau, ref, x, sat``) and whose metrics are the joint
 errors (:meth:`Result.metrics <servogen.sim.result.Result.metrics>`, ``space = "joint"``).
+A run whose joint error or image leaves its bound ends as ``diverged`` (:func:`divergence`),
+one with a non-finite torque or state as ``non-finite``, each keeping the samples before.
 
 Knows nothing of scenario files; knows the law only through its declaration.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -24,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from servogen.layout import Layout
+from servogen.sim.loop import diverged_image
 from servogen.sim.result import Result, settle_time
 
 FLAGS = ("-O3",)
@@ -138,6 +142,38 @@ def _key(law, model, plant, reference, n_x):
                    "source": source_hash()})
 
 
+_GRAPHS = {}  # (law, robot, reference kind, structure of the parameters) -> step graph
+
+
+def _structure(value):
+    """What of a parameter value may shape a law's graph: its floats replaced by ``"#"``
+    (they enter ``prm``), lists by their lengths and elements, the rest kept."""
+    if isinstance(value, dict):
+        return {k: _structure(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [len(value), *(_structure(v) for v in value)]
+    return "#" if isinstance(value, float) else value
+
+
+def step_graph(law, model, params, reference):
+    """``law.step_function(model, params, reference)``, built once per process for a law,
+    robot, reference kind and structure of the parameters (:func:`_structure`: ``prm`` is
+    symbolic, so one graph serves every value of the gains, as one compiled library does);
+    parameters that do not dump to JSON are built every time."""
+    from servogen.control.parametric import model_hash
+
+    law.check_robot(model)
+    try:
+        shape = json.dumps(_structure(params.model_dump(mode="json")), sort_keys=True)
+    except Exception:  # noqa: BLE001 - an arbitrary object among the parameters: no memo
+        return law.step_function(model, params, reference)
+    key = (law.name, law.build.__module__, law.build.__qualname__, model_hash(model),
+           str(getattr(model, "path", "")), type(reference).__name__, shape)
+    if key not in _GRAPHS:
+        _GRAPHS[key] = law.step_function(model, params, reference)
+    return _GRAPHS[key]
+
+
 class LawRun:
     """A declared law on a plant, ready to run: the law, its parameters and reference, the
     model, the plant, the start, the limits and the record's layout.
@@ -169,7 +205,8 @@ class LawRun:
     """
 
     def __init__(self, law, params, reference, model, plant, q0, duration, T,
-                 torque_limits=None, noise_q=0.0, seed=0, meta=None):
+                 torque_limits=None, noise_q=0.0, seed=0, meta=None, y_bound=1e4,
+                 q_error_bound=math.inf):
         law.check_robot(model)
         self.law, self.params, self.reference = law, params, reference
         self.model, self.plant = model, plant
@@ -179,7 +216,8 @@ class LawRun:
         lim = np.full(self.n, np.inf) if torque_limits is None else np.asarray(torque_limits, float)
         self.torque_limits = np.broadcast_to(lim, (self.n,)).astype(float).copy()
         self.noise_q, self.seed = float(noise_q), int(seed)
-        self.step = law.step_function(model, params, reference)
+        self.y_bound, self.q_error_bound = float(y_bound), float(q_error_bound)
+        self.step = step_graph(law, model, params, reference)
         self.prm = law.prm(model, params, reference)
         self.n_x = int(self.step.nnz_in(2))
         self.n_aux = int(self.step.nnz_out(2))
@@ -213,6 +251,33 @@ class LawRun:
         """
         p = self.plant
         return np.concatenate([p.pi, p.fc, p.cam, self.torque_limits]).astype(float)
+
+
+def divergence(run, rec, k0):
+    """The first diverged sample of the record block ``rec`` (signal-major, its first
+    column sample ``k0``) and why: ``(j, message)``, or ``(None, "")``.
+
+    An image law's run diverges when the true image is more than ``run.y_bound`` px from
+    the image centre (as the paper's, :func:`servogen.sim.loop.diverged_image`), a joint
+    law's when a joint's error ``|q - q_d|`` (``q_d`` the law's ``aux``) exceeds
+    ``run.q_error_bound``. Non-finite samples are not divergence (``non-finite``)."""
+    sl = run.layout.slices
+    if "y" in sl:
+        dy = rec[sl["y"]] - np.asarray(run.plant.cam[6:8], float)[:, None]
+        bad = np.sum(dy * dy, axis=0) > run.y_bound * run.y_bound
+    elif run.n_aux == run.n and math.isfinite(run.q_error_bound):
+        bad = np.any(np.abs(rec[sl["q"]] - rec[sl["ref"]]) > run.q_error_bound, axis=0)
+    else:
+        return None, ""
+    if not bad.any():
+        return None, ""
+    j = int(np.argmax(bad))
+    t = float(rec[sl["t"]][0, j])
+    if "y" in sl:
+        return j, str(diverged_image(k0 + j, t, rec[sl["y"], j].tolist(), run.y_bound))
+    e = (rec[sl["q"], j] - rec[sl["ref"], j]).tolist()
+    return j, (f"diverged at sample {k0 + j} (t = {t:.4f} s): joint error q - q_d = {e} is "
+               f"more than {run.q_error_bound:g} (rad or m)")
 
 
 def compiled_period(run, build_dir=None):
@@ -315,6 +380,12 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
             out_rec = np.asarray(REC)[:, :m]
             x_c, x_p = np.asarray(XC)[:, m - 1], np.asarray(XP)[:, m - 1]
         bad = ~np.all(np.isfinite(out_rec), axis=0)
+        j, why = divergence(run, out_rec, done)
+        if j is not None and not bad[:j + 1].any():  # beyond its bound before any NaN
+            rec[:, done:done + j] = out_rec[:, :j]
+            done += j
+            status, message = "diverged", why
+            break
         if bad.any() or not (np.all(np.isfinite(x_c)) and np.all(np.isfinite(x_p))):
             k = int(np.argmax(bad)) if bad.any() else m
             rec[:, done:done + k] = out_rec[:, :k]
@@ -431,6 +502,10 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
         if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
             status, message = "non-finite", f"non-finite torque or state at t = {t:.4f} s"
             break
+        j, why = divergence(run, sample[:, None], k)
+        if j is not None:
+            status, message = "diverged", why
+            break
         rec[:, k] = sample
         plant.step(t, tau)
         xc = xn.copy()
@@ -451,5 +526,13 @@ def _result(run, rec, status, message, meta):
         sig[name] = block[0] if run.layout[name].shape == () else block.T.copy()
     meta.setdefault("settle", settle_time(run.duration, meta.get("settle")))
     meta["signals"] = {"ref": "law aux (reference)", "x": "law state"}
-    meta["state_names"] = list(run.law.state_layout(run.model, run.params).names)
+    state = run.law.state_layout(run.model, run.params)
+    meta["state_names"] = list(state.names)
+    meta["state_blocks"] = [[b.name, b.size] for b in state.blocks]
+    meta["theta_names"] = list(run.model.theta_names)
+    if "theta_hat" in state:  # an adaptive law: how far its estimate is from the truth
+        sl = state.slices["theta_hat"]
+        meta["theta_hat_slice"] = [sl.start, sl.stop]
+        meta["theta_true"] = (np.asarray(run.model.theta_nominal, float)
+                              * float(meta.get("pi_scale", 1.0))).tolist()
     return Result(sig, meta, status, message)

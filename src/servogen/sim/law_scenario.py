@@ -24,6 +24,10 @@ parameter model (validated by it), its ``[reference]`` the reference the law fol
     pi_scale = 1.0
     torque_limits = [...]      # N m per joint (default: none)
 
+A run ends as ``diverged`` when a joint's error ``|q - q_d|`` exceeds ``q_error_bound``
+(rad or m; a joint law's) or the image leaves ``y_bound`` px around the image centre (an
+image law's), as the paper's runs do.
+
 The paper's two laws keep their own scenario format (:mod:`servogen.sim.scenarios`).
 """
 
@@ -66,7 +70,7 @@ class PlantModel(BaseModel):
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] = 2
     v_s: Positive = 0.01
     pi_scale: Positive = 1.0          # true parameters = pi_scale * nominal
-    torque_limits: PerJoint | None = None   # N m (N) per joint; none by default
+    torque_limits: PerJoint | None = None   # N m (N) per joint; default a URDF's effort, else none
     noise_q: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0  # rad, on measured q
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
 
@@ -83,13 +87,15 @@ class LawScenarioModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str | None = None
     description: str = ""
-    robot: str
+    robot: str | dict   # a preset, folder or TOML; or a URDF table (sim/robot_model.py)
     law: str
     duration: Positive = 10.0
     T: Positive = 1e-3
     settle: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
     q0: list[Finite] | None = None     # start (rest); default the reference at t = 0
     record_every: Annotated[int, Field(strict=True, ge=1)] = 1
+    y_bound: Positive = 1e4            # px from the image centre that ends a run (image laws)
+    q_error_bound: Positive = 100.0    # rad (m) of |q - q_d| that ends a run (joint laws)
     params: dict = Field(default_factory=dict)
     reference: ReferenceModel = Field(default_factory=ReferenceModel)
     plant: PlantModel = Field(default_factory=PlantModel)
@@ -97,55 +103,80 @@ class LawScenarioModel(BaseModel):
 
 
 def is_law_scenario(data) -> bool:
-    """True when the tables ``data`` name a declared law other than the paper's two.
-
-    Parameters
-    ----------
-    data : dict
-        A scenario's tables.
-
-    Returns
-    -------
-    bool
-        Whether its ``law`` is a declared law's name.
-    """
+    """True when the tables ``data`` name a declared law other than the paper's two."""
     law = data.get("law") if isinstance(data, dict) else None
     return isinstance(law, str) and law not in PAPER_LAW_NAMES
 
 
 class LawScenario:
-    """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``.
-
-    Parameters
-    ----------
-    data : dict
-        The scenario's tables.
-    source : str
-        Where they came from.
-    """
+    """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``."""
 
     def __init__(self, data, source="<dict>"):
         from servogen.control.laws import get_law
 
         self.data, self.source = data, source
         try:
-            get_law(data.get("law"))  # an unknown law first: the likeliest mistake
+            self.law = get_law(data.get("law"))  # an unknown law first: the likeliest mistake
         except ScenarioError as e:
             raise ScenarioError(f"{source}: {e}") from None
         try:
             self.model = LawScenarioModel.model_validate(data)
         except ValidationError as e:
-            raise ScenarioError(describe(e, source)) from None
+            raise ScenarioError(describe(e, source, tables=("reference", "plant"))) from None
         self.name = self.model.name or Path(source).stem
+        self.parameters()  # the law's own parameter model (per-joint lengths: with the robot)
+        self.camera()
+
+    def parameter_values(self, T=None):
+        """The ``[params]`` values, with the scenario's ``T`` and image target where the
+        law's parameters have them and ``[params]`` does not."""
+        law, m = self.law, self.model
+        values = dict(m.params)
+        if "T" in law.params.model_fields:
+            values.setdefault("T", float(T or m.T))
+        if law.reference_kind == "image" and m.reference.y_d is not None:
+            values.setdefault("y_d", tuple(m.reference.y_d))
+        return values
+
+    def parameters(self, model=None, T=None):
+        """The law's validated parameters (:meth:`Law.parameters`).
+
+        Raises
+        ------
+        ScenarioError
+            naming the scenario, the law and the key (an unknown gain, a bad value).
+        """
+        try:
+            return self.law.parameters(model, **self.parameter_values(T))
+        except ValidationError as e:
+            raise ScenarioError(describe(e, f"{self.source} [params] of law "
+                                            f"{self.law.name!r}")) from None
+
+    def camera(self):
+        """The true camera: the paper's, with the ``[camera]`` keys replaced.
+
+        Raises
+        ------
+        ScenarioError
+            an unknown key (naming the known ones) or a bad value.
+        """
+        from dataclasses import fields
+
+        from servogen.errors import CameraError
+        from servogen.sim.camera import Camera
+
+        given = self.model.camera.model_dump()
+        known = [f.name for f in fields(Camera)]
+        bad = sorted(set(given) - set(known))
+        if bad:
+            raise ScenarioError(f"{self.source}: unknown key {bad[0]!r} in [camera]; the "
+                                f"camera's keys are {', '.join(known)}")
+        try:
+            return Camera().replace(**given)
+        except CameraError as e:
+            raise ScenarioError(f"{self.source}: [camera] {e}") from None
 
     def copy(self):
-        """A deep copy, validated again.
-
-        Returns
-        -------
-        LawScenario
-            The copy.
-        """
         return LawScenario(copy.deepcopy(self.data), self.source)
 
 
@@ -167,50 +198,41 @@ def make_law_run(scenario, **overrides):
     """A :class:`~servogen.sim.law_loop.LawRun` of a declared-law scenario.
 
     The law is checked against the robot before anything is built; the law's ``[params]``
-    are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``.
-
-    Parameters
-    ----------
-    scenario : str, path, dict or LawScenario
-        The scenario.
-    **overrides
-        ``duration``, ``T``.
-
-    Returns
-    -------
-    servogen.sim.law_loop.LawRun
-        The run's parts, ready to execute.
+    are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``,
+    ``backend`` (of the model, default ``"compiled"``; ``"casadi"`` compiles nothing: a set-up
+    to check, as a sweep's check phase does).
     """
-    from servogen.control.laws import get_law
-    from servogen.sim.camera import Camera
     from servogen.sim.law_loop import LawRun
     from servogen.sim.rk4_plant import Plant
-    from servogen.sim.robot_model import load_model, resolve_robot
+    from servogen.sim.robot_model import load_model, resolve_robot, torque_limits
 
     sc = scenario if isinstance(scenario, LawScenario) else LawScenario(scenario)
     m = sc.model
-    law = get_law(m.law)
-    model = load_model(resolve_robot(m.robot, sc.source), "compiled")
+    law = sc.law
+    model = load_model(resolve_robot(m.robot, sc.source), overrides.get("backend") or "compiled")
     law.check_robot(model)
     duration = float(overrides.get("duration") or m.duration)
     T = float(overrides.get("T") or m.T)
     reference = _reference(m.reference, law)
-    values = dict(m.params)
-    if "T" in law.params.model_fields:
-        values.setdefault("T", T)
-    if law.reference_kind == "image" and m.reference.y_d is not None:
-        values.setdefault("y_d", tuple(m.reference.y_d))
-    try:
-        params = law.parameters(model, **values)
-    except ValidationError as e:
-        raise ScenarioError(describe(e, f"{sc.source} [params] of law {law.name!r}")) from None
-    camera = Camera().replace(**m.camera.model_dump()) if m.camera.model_dump() else Camera()
+    params = sc.parameters(model, T)
+    camera = sc.camera()
     pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
+    lim, lim_from = m.plant.torque_limits, "scenario"
+    if lim is None:
+        lim, lim_from = torque_limits(m.robot, sc.source, model), "urdf"
+    if lim is not None:
+        lim = np.asarray(lim, float)
+        if lim.ndim and lim.size != model.n:
+            raise ScenarioError(f"{sc.source}: [plant] torque_limits has {lim.size} values, robot "
+                                f"{model.name!r} has {model.n} joints; give one per joint")
+        if np.any(lim <= 0):
+            raise ScenarioError(f"{sc.source}: [plant] torque_limits = {lim.tolist()} must be > 0")
+        lim = np.broadcast_to(lim, (model.n,))
     if m.plant.engine == "mujoco":
         from servogen.sim.mujoco_plant import MujocoPlant
 
         plant = MujocoPlant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
-                            substeps=m.plant.substeps)
+                            substeps=m.plant.substeps, torque_limits=lim)
     else:
         plant = Plant(model, camera, pi_true=pi_true, v_s=m.plant.v_s, T=T,
                       substeps=m.plant.substeps)
@@ -223,13 +245,13 @@ def make_law_run(scenario, **overrides):
     if q0.size != model.n:
         raise ScenarioError(f"{sc.source}: q0 has {q0.size} values, robot {model.name!r} has "
                             f"{model.n} joints")
-    lim = m.plant.torque_limits
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "robot": model.name, "settle": m.settle, "q0": q0.tolist(),
             "params": params.model_dump(mode="json"), "pi_scale": m.plant.pi_scale,
             "substeps": m.plant.substeps, "engine": m.plant.engine,
-            "record_every": m.record_every}
+            "record_every": m.record_every,
+            "torque_limits_from": None if lim is None else lim_from}
     return LawRun(law, params, reference, model, plant, q0, duration, T,
-                  torque_limits=None if lim is None else np.broadcast_to(
-                      np.asarray(lim, float), (model.n,)),
-                  noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta)
+                  torque_limits=lim,
+                  noise_q=m.plant.noise_q, seed=m.plant.seed, meta=meta,
+                  y_bound=m.y_bound, q_error_bound=m.q_error_bound)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -24,13 +24,6 @@ from servogen.sim.result import settle_time
 from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
-
-OVERRIDES = ("phi", "phi_nominal", "law", "duration", "path", "whole_step", "fused",
-             "compile", "build_dir", "progress", "backend", "T", "substeps", "integrator",
-             "gains", "measurement", "elbow", "theta_hat0_factor", "disturbance", "pi_true",
-             "model", "trajectory", "check_workspace", "y_bound", "theta_update", "inspect",
-             "record_every", "settle")
-"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptive"}
 """A scenario's ``law`` (the paper's two) -> the registered law (:mod:`servogen.control.laws`)."""
@@ -44,40 +37,23 @@ class Run:
 
     Attributes
     ----------
-    scenario : Scenario
-        The validated scenario.
-    model
-        The loaded servogen model.
-    camera, camera_nominal : Camera
-        The true camera (plant) and the controller's.
+    scenario : Scenario, the validated scenario
+    model : the loaded servogen model
+    camera, camera_nominal : Camera, the true camera (plant) and the controller's
     trajectory : Trajectory
-        The desired image trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
     controller : Controller
-        The controller.
-    plant
-        Plant (see :mod:`servogen.sim.engines`).
-    measurement
-        Measurement (see :mod:`servogen.sim.engines`).
-    q0 : ndarray
-        The start configuration (at rest).
-    duration, T : float
-        Seconds.
-    y_bound : float
-        px from the image centre that ends the run as diverged.
-    record_every : int
-        Keep every n-th sample (:mod:`servogen.sim.record`).
-    settle : float
-        The settling time of the metrics (s).
-    path
-        {"fused", "runtime"}, the loop that will run (fused only when eligible).
-    compile : bool
-        Generated code compiled to C.
-    build_dir : Path
-        Where compiled code goes.
-    progress : bool or None
-        Progress bar (None: on a terminal, for long runs).
-    meta : dict
-        JSON-serialisable description of the run (saved with the result).
+    plant : plant (see :mod:`servogen.sim.engines`)
+    measurement : measurement (see :mod:`servogen.sim.engines`)
+    q0 : ndarray, the start configuration (at rest)
+    duration, T : float, s
+    y_bound : float, px from the image centre that ends the run as diverged
+    record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
+    settle : float, s, the settling time of the metrics
+    path : {"fused", "per-sample"}, the loop that will run (fused only when eligible)
+    compile : bool, generated code compiled to C
+    build_dir : Path, where compiled code goes
+    progress : bool or None, progress bar (None: on a terminal, for long runs)
+    meta : dict, JSON-serialisable description of the run (saved with the result)
     """
 
     scenario: object
@@ -114,59 +90,47 @@ def _camera(section, base=None):
     return cam
 
 
-def _choose_path(sc, ov):
-    """The loop asked for: the override ``path`` (or the old spellings ``whole_step`` and
-    ``fused``), else the scenario's ``path`` (or its old ``whole_step``)."""
-    if "path" in ov:
-        return ov["path"]
-    for old in ("whole_step", "fused"):
-        if old in ov:
-            return "fused" if ov[old] else "runtime"
-    if "path" not in sc.data and sc.get("whole_step") is not None:
-        return "fused" if sc.get("whole_step") else "runtime"
-    return sc.get("path")
-
-
 class OverridesModel(BaseModel):
-    """The numbers and choices of :func:`make_run`'s overrides (and the CLI's options)."""
+    """Every override :func:`make_run` (and ``simulate``) accepts: the numbers and choices
+    checked here (and the CLI's options); the objects (``Any``) where they are used."""
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="forbid")
 
     phi: Finite | None = None
     phi_nominal: Finite | None = None
+    law: Literal["adaptive", "nonadaptive"] | None = None
     duration: Positive | None = None
+    path: Literal["fused", "per-sample"] | None = None
+    compile: Any = None
+    build_dir: Any = None
+    progress: Any = None
+    backend: Literal["compiled", "casadi", "sympy"] | None = None
     T: Positive | None = None
     substeps: Annotated[int, Field(strict=True, ge=1, le=10000)] | None = None
-    y_bound: Positive | None = None
-    theta_hat0_factor: Finite | None = None
-    law: Literal["adaptive", "nonadaptive"] | None = None
-    path: Literal["fused", "runtime"] | None = None
-    backend: Literal["compiled", "casadi", "sympy"] | None = None
     integrator: Literal["rk4", "solve_ivp"] | None = None
+    gains: Any = None
+    measurement: Any = None
     elbow: Literal["up", "down"] | None = None
+    theta_hat0_factor: Finite | None = None
+    disturbance: Any = None
+    pi_true: Any = None
+    model: Any = None
+    trajectory: Any = None
+    check_workspace: Any = None
+    y_bound: Positive | None = None
     theta_update: Literal["implicit", "explicit"] | None = None
+    inspect: Any = None
     record_every: Annotated[int, Field(strict=True, ge=1)] | None = None
     settle: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] | None = None
 
 
+OVERRIDES = tuple(OverridesModel.model_fields)
+"""Keyword overrides :func:`make_run` (and ``simulate``) accept."""
+
+
 def check_overrides(ov, where="simulate", option_names=False):
     """Validate the overrides ``ov`` (finite numbers, ranges, choices); a bad one is a
-    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``).
-
-    Parameters
-    ----------
-    ov : dict
-        The overrides, name -> value.
-    where : str
-        What the message names as the source (``"simulate"``, a file).
-    option_names : bool
-        Name each override as its command-line option (``--phi-nominal``).
-
-    Raises
-    ------
-    ScenarioError
-        A bad override, named with its value and the allowed range.
-    """
+    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``)."""
     try:
         OverridesModel.model_validate(ov)
     except ValidationError as e:
@@ -179,26 +143,7 @@ def check_overrides(ov, where="simulate", option_names=False):
 
 def check_run_size(duration, T, n, p, record_every, where):
     """A :class:`ScenarioError` when a run would have more than :data:`MAX_SAMPLES`
-    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`.
-
-    Parameters
-    ----------
-    duration, T : float
-        The run's length and sampling period (s).
-    n : int
-        The number of joints.
-    p : int
-        The number of image coordinates (the measured output).
-    record_every : int
-        Every how many samples one is recorded.
-    where : str
-        What the message names as the source.
-
-    Raises
-    ------
-    ScenarioError
-        When the run or its record would be too large (the message says what to change).
-    """
+    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`."""
     from servogen.sim.record import MAX_RECORD_BYTES, record_bytes
 
     n_samples = duration / T
@@ -216,13 +161,6 @@ def check_run_size(duration, T, n, p, record_every, where):
 
 def make_run(scenario, **overrides):
     """Set up a run from a scenario and overrides (see :func:`servogen.sim.simulate`).
-
-    Parameters
-    ----------
-    scenario : str, path, dict or Scenario
-        A packaged scenario name, a TOML file, or its content.
-    **overrides
-        As for :func:`servogen.sim.simulation.simulate`.
 
     Returns
     -------
@@ -299,7 +237,7 @@ def make_run(scenario, **overrides):
     if compile_ is None:
         compile_ = have_compiler()
     compile_ = bool(compile_)
-    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root(model.path) / "sim"
+    build_dir = Path(ov["build_dir"]) if "build_dir" in ov else build_root() / "sim"
     psec = sc.section("plant")
     pi_true = ov.get("pi_true", psec.pop("pi_true", None))
     scale = psec.pop("pi_scale", None)
@@ -314,14 +252,14 @@ def make_run(scenario, **overrides):
     msec.update(ov.get("measurement", {}) or {})
     meas = make_measurement(MeasurementSpec(camera=msec.pop("camera", "model"), options=msec,
                                             camera_model=cam_true, plant=plant))
-    path = _choose_path(sc, ov)
+    path = get("path")
     if path == "fused" and not fused_eligible(plant, meas):
-        path = "runtime"  # a disturbance function, solve_ivp or a rounded or rendered camera
+        path = "per-sample"  # a disturbance function, solve_ivp or a rounded or rendered camera
     ctrl = Controller(model, cam_nom, traj, gains=gains, bounds=bounds, T=T,
                       theta_hat0_factor=float(get("theta_hat0_factor")),
                       adaptive=(law == "adaptive"), singular_tol=singular_tol,
                       theta_update=ov.get("theta_update", "implicit"),
-                      compile=compile_ and path == "runtime", build_dir=build_dir / "law",
+                      compile=compile_ and path == "per-sample", build_dir=build_dir / "law",
                       inspect=bool(ov.get("inspect", False)), lazy=(path == "fused"))
     meta = {"scenario": {"name": sc.name, "source": sc.source, "data": sc.data},
             "law": law, "path": path, "compile": compile_, "backend": model.backend,

@@ -9,10 +9,23 @@ named ``part-NNNNN.parquet``, whose columns or runs are not this sweep's, or tha
 runs of an earlier part is moved to ``DIR/set-aside/``) and runs only the runs missing.
 
 Columns: ``run``; one per axis, named by its key; ``status``, ``message``; the metrics of
-``Result.metrics()`` with vectors split per component (``tracking_max_px_u``,
-``peak_torque_Nm_1``, ``theta_hat_final_<name>``...), ``tracking_worst_px`` (the larger
-image coordinate of ``tracking_max_px``), and ``run_time_s`` (the whole run in its worker,
-set-up included). This module knows nothing of Dask or of how runs are made.
+``Result.metrics()`` with vectors split per component, and ``run_time_s`` (the whole run in
+its worker, set-up included). The metrics by the kind of run (:func:`metric_columns`,
+:func:`law_metric_columns`):
+
+- the paper's scenarios: ``tracking_max_px_u``, ``peak_torque_Nm_1``,
+  ``theta_hat_final_<name>``..., ``tracking_worst_px`` (the larger image coordinate of
+  ``tracking_max_px``);
+- a declared joint-space law: ``joint_error_max_<i>``, ``joint_error_rms_<i>`` (rad, or m
+  for a prismatic joint), ``joint_error_worst`` (the largest), ``peak_torque_<i>`` (N m or
+  N), ``saturated_fraction``, the law's final state (``theta_hat_final_<name>`` for an
+  adaptive law's ``theta_hat``);
+- a declared image-space law (``kelly-1996``): ``image_error_max_px_u/_v``,
+  ``image_error_rms_px_u/_v``, ``image_error_worst_px``, and the same torque and state
+  columns.
+
+:data:`WORST` names the one number per run the figures and the summary show. This module
+knows nothing of Dask or of how runs are made.
 """
 
 from __future__ import annotations
@@ -38,20 +51,7 @@ TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a 
 
 
 def metric_columns(n_joints, theta_names):
-    """The metric columns (after ``run``, the axes, ``status`` and ``message``).
-
-    Parameters
-    ----------
-    n_joints : int
-        The robot's joints.
-    theta_names : sequence of str
-        Its base parameters.
-
-    Returns
-    -------
-    list of str
-        The columns.
-    """
+    """The metric columns (after ``run``, the axes, ``status`` and ``message``)."""
     cols = ["tracking_worst_px"]
     for m in PER_COORD:
         cols += [f"{m}_u", f"{m}_v"]
@@ -63,20 +63,7 @@ def metric_columns(n_joints, theta_names):
 
 
 def metrics_row(m, theta_names):
-    """Flatten ``Result.metrics()`` into row columns (vectors split per component).
-
-    Parameters
-    ----------
-    m : dict
-        A run's metrics.
-    theta_names : sequence of str
-        The base parameters' names.
-
-    Returns
-    -------
-    dict
-        Column -> value.
-    """
+    """Flatten ``Result.metrics()`` into row columns (vectors split per component)."""
     row = {}
     for key in PER_COORD:
         v = m.get(key)
@@ -88,6 +75,79 @@ def metrics_row(m, theta_names):
     row["theta_hat_in_bounds"] = m.get("theta_hat_in_bounds")
     for name, v in zip(theta_names, m.get("theta_hat_final") or ()):
         row[f"theta_hat_final_{name}"] = v
+    for key in ("settle_time", "t_end", "n_samples", "wall_time_s"):
+        row[key] = m.get(key)
+    return row
+
+
+WORST = {"tracking_worst_px": "worst |y - y_d| after settling (px)",
+         "image_error_worst_px": "worst |y - y_d| after settling (px)",
+         "joint_error_worst": "worst |q - q_d| after settling (rad or m)"}
+"""The worst-error column of each kind of row, and what it is."""
+
+
+def worst_column(columns):
+    """The :data:`WORST` column among ``columns`` (``tracking_worst_px`` if none)."""
+    return next((c for c in WORST if c in columns), "tracking_worst_px")
+
+
+def _state_columns(blocks, theta_names):
+    """A law's final state as columns: a ``theta_hat`` block of the base parameters' size
+    by their names, others ``<block>_final`` (one value) or ``<block>_final_<i>``."""
+    cols = []
+    for name, size in blocks:
+        if size == len(theta_names) and name.startswith("theta_hat"):
+            cols += [f"{name}_final_{t}" for t in theta_names]
+        elif size == 1:
+            cols.append(f"{name}_final")
+        else:
+            cols += [f"{name}_final_{i + 1}" for i in range(size)]
+    return cols
+
+
+def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
+    """The metric columns of a declared law's run: the errors by its reference kind
+    (``"joint"``: per joint; ``"image"``: per image coordinate, px), the torques, the
+    saturated fraction, the law's final state (``state_blocks``: ``(name, size)`` of its
+    state layout)."""
+    if reference_kind == "image":
+        cols = ["image_error_worst_px"]
+        for m in ("image_error_max_px", "image_error_rms_px"):
+            cols += [f"{m}_u", f"{m}_v"]
+    else:
+        cols = ["joint_error_worst"]
+        for m in ("joint_error_max", "joint_error_rms"):
+            cols += [f"{m}_{i + 1}" for i in range(n_joints)]
+    cols += [f"peak_torque_{i + 1}" for i in range(n_joints)]
+    cols += ["saturated_fraction", *_state_columns(state_blocks, theta_names)]
+    cols += ["settle_time", "t_end", "n_samples", "wall_time_s", "run_time_s"]
+    return cols
+
+
+def law_metrics_row(m, meta):
+    """Flatten a declared law's ``Result.metrics()`` into the columns of
+    :func:`law_metric_columns` (``meta``: the result's, for the state's names)."""
+    row = {}
+    image = "image_error_max_px" in m
+    keys = ("image_error_max_px", "image_error_rms_px") if image else ("joint_error_max",
+                                                                      "joint_error_rms")
+    for key in keys:
+        v = m.get(key)
+        if image:
+            row[f"{key}_u"], row[f"{key}_v"] = (None, None) if v is None else (v[0], v[1])
+        else:
+            for i, x in enumerate(v or ()):
+                row[f"{key}_{i + 1}"] = x
+    worst = m.get(keys[0])
+    row["image_error_worst_px" if image else "joint_error_worst"] = (
+        None if worst is None else float(max(worst)))
+    for i, v in enumerate(m.get("peak_torque") or ()):
+        row[f"peak_torque_{i + 1}"] = v
+    row["saturated_fraction"] = m.get("saturated_fraction")
+    blocks = meta.get("state_blocks") or ()
+    for c, v in zip(_state_columns(blocks, meta.get("theta_names", ())),
+                    m.get("state_final") or ()):
+        row[c] = v
     for key in ("settle_time", "t_end", "n_samples", "wall_time_s"):
         row[key] = m.get(key)
     return row
@@ -108,33 +168,33 @@ def _axis_type(values):
     return pa.string()
 
 
-def schema(axis_values, n_joints, theta_names):
-    """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes.
-
-    Parameters
-    ----------
-    axis_values : dict
-        Axis key -> the values it takes (their types make the columns').
-    n_joints : int
-        The robot's joints.
-    theta_names : sequence of str
-        Its base parameters.
-
-    Returns
-    -------
-    pyarrow.Schema
-        The schema.
-    """
+def schema(axis_values, columns):
+    """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes;
+    ``columns``: the metric columns (:func:`metric_columns`, :func:`law_metric_columns`)."""
     import pyarrow as pa
 
     fields = [pa.field("run", pa.int64())]
     fields += [pa.field(k, _axis_type(v)) for k, v in axis_values.items()]
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string())]
-    for c in metric_columns(n_joints, theta_names):
+    for c in columns:
         typ = pa.bool_() if c == "theta_hat_in_bounds" else (
             pa.int64() if c == "n_samples" else pa.float64())
         fields.append(pa.field(c, typ))
     return pa.schema(fields)
+
+
+def rows_table(rows, schema):
+    """The rows as a ``pyarrow.Table`` of ``schema``; an axis of mixed values (a scalar
+    and a per-joint list: a string column) holds each value as JSON text."""
+    import pyarrow as pa
+
+    text = {f.name for f in schema if f.type == pa.string()} - {"status", "message"}
+
+    def cell(k, v):
+        return json.dumps(v) if k in text and v is not None and not isinstance(v, str) else v
+
+    return pa.Table.from_pylist([{k: cell(k, r.get(k)) for k in schema.names} for r in rows],
+                                schema=schema)
 
 
 class RunsWriter:
@@ -142,14 +202,8 @@ class RunsWriter:
 
     Parameters
     ----------
-    out
-        Folder of the sweep.
-    schema : pyarrow.Schema
-        The rows' schema (:func:`schema`).
-    total : int, optional
-        The sweep's number of runs (for the default ``batch``).
-    every_s : float
-        Also write a part when this many seconds have passed.
+    out : folder of the sweep
+    schema : pyarrow.Schema of the rows (:func:`schema`)
     batch : rows per part (default: about a twentieth of ``total``, 1 to 32); ``every_s``:
         also write when this many seconds have passed
     """
@@ -166,34 +220,18 @@ class RunsWriter:
                               if (m := PART.match(p.name))), default=-1)
 
     def add(self, row):
-        """Add one row; write a part when the batch is full or ``every_s`` has passed.
-
-        Parameters
-        ----------
-        row : dict
-            The row.
-        """
         self.rows.append(row)
         if len(self.rows) >= self.batch or time.monotonic() - self._last >= self.every_s:
             self.flush()
 
     def flush(self):
-        """Write the pending rows as one part (nothing if none).
-
-        Returns
-        -------
-        pathlib.Path or None
-            The part written.
-        """
-        import pyarrow as pa
+        """Write the pending rows as one part (nothing if none)."""
         import pyarrow.parquet as pq
 
         self._last = time.monotonic()
         if not self.rows:
             return None
-        names = self.schema.names
-        table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in self.rows],
-                                     schema=self.schema)
+        table = rows_table(self.rows, self.schema)
         path = self.dir / f"part-{self._next:05d}.parquet"
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
@@ -203,35 +241,13 @@ class RunsWriter:
 
 
 def part_files(out):
-    """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them).
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The parts, by name.
-    """
+    """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them)."""
     d = Path(out) / RUNS
     return sorted(p for p in d.iterdir() if PART.match(p.name)) if d.is_dir() else []
 
 
 def read_runs(out):
-    """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none).
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-
-    Returns
-    -------
-    pandas.DataFrame
-        The rows.
-    """
+    """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none)."""
     import pandas as pd
     import pyarrow.dataset as ds
 
@@ -243,18 +259,7 @@ def read_runs(out):
 
 
 def done_runs(out):
-    """The run indices already in ``out/runs.parquet``.
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-
-    Returns
-    -------
-    set of int
-        The runs.
-    """
+    """The run indices already in ``out/runs.parquet``."""
     import pyarrow.dataset as ds
 
     parts = part_files(out)
@@ -265,18 +270,7 @@ def done_runs(out):
 
 
 def has_rows(out):
-    """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not).
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-
-    Returns
-    -------
-    bool
-        Whether there is anything.
-    """
+    """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not)."""
     d = Path(out) / RUNS
     return d.is_dir() and any(not p.name.startswith((".", "_")) for p in d.iterdir())
 
@@ -290,22 +284,6 @@ def scan_parts(out, n_runs, axis_keys, notice=None):
     moved into ``out/set-aside/`` (a later one of the same name gets a numbered suffix),
     and ``notice(line)`` is called with one line saying which and why. The folder then
     holds only parts whose rows are read once each by ``pandas.read_parquet``.
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-    n_runs : int
-        The sweep's number of runs.
-    axis_keys : sequence of str
-        Its axes' keys.
-    notice : callable, optional
-        ``notice(line)``, per file set aside.
-
-    Returns
-    -------
-    set of int
-        The runs done.
     """
     import pyarrow.parquet as pq
 
@@ -356,13 +334,7 @@ def _set_aside(out, p):
 
 
 def versions():
-    """Versions of the tools a sweep's numbers depend on.
-
-    Returns
-    -------
-    dict
-        Tool -> version.
-    """
+    """Versions of the tools a sweep's numbers depend on."""
     from importlib import metadata
 
     out = {"python": platform.python_version(), "platform": platform.platform()}
@@ -380,18 +352,7 @@ def versions():
 
 
 def totals(df):
-    """Counts of runs by status.
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        The rows.
-
-    Returns
-    -------
-    dict
-        Status -> count.
-    """
+    """Counts of runs by status."""
     counts = {str(s): 0 for s in Status}
     if len(df):
         for s, n in df["status"].value_counts().items():
@@ -401,36 +362,13 @@ def totals(df):
 
 
 def write_sweep_json(out, doc):
-    """Write ``out/sweep.json`` atomically.
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-    doc : dict
-        The record.
-
-    Returns
-    -------
-    pathlib.Path
-        The file.
-    """
+    """Write ``out/sweep.json`` atomically."""
     text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
     return write_text(Path(out) / SWEEP_JSON, text)
 
 
 def read_sweep_json(out):
     """``out/sweep.json`` as a dict, or None when there is none.
-
-    Parameters
-    ----------
-    out : path
-        The sweep's folder.
-
-    Returns
-    -------
-    dict or None
-        The record.
 
     Raises
     ------

@@ -10,8 +10,7 @@ With ``q~ = q - q_d``:
 
 ``Y(q, q', v, a)`` is the Slotine–Li regressor: ``Y theta = H(q) a + C(q, q') v + D v +
 g(q)`` with ``C`` the Christoffel matrix (so that ``H' - 2C`` is skew and the Lyapunov
-argument holds). It is made from the generated base regressor ``Y(q, q', q'')`` by
-polarisation (:func:`slotine_li_regressor`). Discretisation: the adaptation by explicit
+argument holds): the model's generated ``regressor_sl`` (:func:`slotine_li_regressor`). Discretisation: the adaptation by explicit
 Euler over the sample (``theta_hat_{k+1} = theta_hat_k - T Gamma Y^T s``, then clipped),
 the torque held over the sample.
 """
@@ -26,42 +25,23 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
+from servogen.errors import UnsupportedRobotError
 from servogen.layout import Block, Layout
 
 _UNBOUNDED = 1e300  # finite, so it prints as a C literal
 
 
-def slotine_li_regressor(model, name="regressor_sl"):
-    """``Y(q, q', v, a)`` with ``Y theta = H(q) a + C(q, q') v + D v + g(q)``.
-
-    The base regressor ``Y(q, x, z) theta = H z + h(q, x) + D x + g`` is linear in ``z`` and
-    ``h(q, x) = C(q, x) x`` is the quadratic form of the symmetric bilinear
-    ``C(q, x) v`` (Christoffel symbols are symmetric in their velocity slots), so
-
-        Y(q, 0, a) + (Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + (Y(q, v, 0) - Y(q, -v, 0)) / 4
-
-    is ``H a + g + (C(q, q') v + D v / 2) + D v / 2``. Exact, five calls of the generated
-    recursion (their common terms merged by CSE); ``Y(q, q', q', q'') = Y(q, q', q'')``.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The robot's model (its ``regressor``).
-    name : str
-        The function's name.
-
-    Returns
-    -------
-    casadi.Function
-        ``Y(q, qd, v, a)``.
-    """
-    n = int(model.n)
-    Y = model.casadi("regressor")
-    q, qd, v, a = (ca.SX.sym(s, n) for s in ("q", "qd", "v", "a"))
-    z = ca.DM.zeros(n)
-    out = (Y(q, z, a) + (Y(q, qd + v, z) - Y(q, qd - v, z)) / 4
-           + (Y(q, v, z) - Y(q, -v, z)) / 4)
-    return ca.Function(name, [q, qd, v, a], ca.cse([out]), ["q", "qd", "v", "a"], ["Y"])
+def slotine_li_regressor(model):
+    """The model's generated ``regressor_sl(q, qd, v, a)``: ``Y theta = H(q) a + C(q, q') v
+    + D v + g(q)`` with ``C`` the Christoffel matrix (forward mode through the base
+    regressor's recursion, :mod:`servogen.model.functions`); ``Y(q, q', q', q'') = Y(q, q',
+    q'')``."""
+    if "regressor_sl" not in model.function_names:
+        raise UnsupportedRobotError(
+            f"law 'slotine-li' needs the model function regressor_sl, which robot {model.name!r}'s "
+            "generated folder lacks (made by an older servogen): regenerate it with "
+            "`servogen generate ... --force`")
+    return model.casadi("regressor_sl")
 
 
 class Params(BaseModel):
@@ -78,23 +58,6 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
-    """The layout of ``prm``, the run-time parameter vector of the step: the sample time, ``Lambda`` and ``K_D`` per joint, ``Gamma``,
-    ``theta_hat(0)``, the bounds of ``theta_hat`` and the joint reference.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The robot's model.
-    params : pydantic.BaseModel
-        The law's validated parameters.
-    reference : object
-        The law's reference.
-
-    Returns
-    -------
-    servogen.layout.Layout
-        The blocks, with their defaults.
-    """
     n, p = int(model.n), int(model.n_theta)
     th0 = params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
     L = -_UNBOUNDED if params.theta_L is None else params.theta_L
@@ -110,41 +73,10 @@ def param_layout(model, params, reference):
 
 
 def state_layout(model, params):
-    """The law's state: the parameter estimate ``theta_hat``.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The robot's model.
-    params : pydantic.BaseModel
-        The law's validated parameters.
-
-    Returns
-    -------
-    servogen.layout.Layout
-        One block, ``theta_hat`` (``n_theta`` values).
-    """
     return Layout.of(("theta_hat", (int(model.n_theta),), "parameter estimate"))
 
 
 def build(model, params, reference):
-    """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: the Slotine–Li torque and the adaptation of ``theta_hat``
-    (its state), one sample; ``aux`` the reference ``q_d``.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The robot's model.
-    params : pydantic.BaseModel
-        The law's validated parameters.
-    reference : object
-        The law's reference.
-
-    Returns
-    -------
-    casadi.Function
-        The step (its repeated subexpressions merged).
-    """
     n, p = int(model.n), int(model.n_theta)
     prm, P = param_layout(model, params, reference).symbol("prm")
     t, m, x = joint.step_symbols(2 * n, p)
@@ -163,26 +95,6 @@ def build(model, params, reference):
 
 
 def init_state(model, params, reference, t0, m0):
-    """The state at the first sample: ``theta_hat(0) = theta_hat0_factor * theta_nominal``.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The robot's model.
-    params : pydantic.BaseModel
-        The law's validated parameters.
-    reference : object
-        The law's reference (unused).
-    t0 : float
-        The start time (s).
-    m0 : numpy.ndarray
-        The first measurement (unused).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``theta_hat(0)``.
-    """
     return params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
 
 
