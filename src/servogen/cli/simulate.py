@@ -28,7 +28,13 @@ PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
 def add_scenario_arguments(p):
     """The scenario and the overrides every scenario command takes: ``SCENARIO|FILE``,
-    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up)."""
+    ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The sub-command's parser.
+    """
     p.add_argument("scenario", metavar="SCENARIO|FILE",
                    help="packaged scenario name (see `servogen list`) or a TOML file")
     p.add_argument("--phi", type=float, default=None, metavar="DEG", help="true camera angle")
@@ -38,7 +44,18 @@ def add_scenario_arguments(p):
 
 
 def add_simulate_parser(subparsers):
-    """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object."""
+    """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The sub-parsers.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser.
+    """
     p = subparsers.add_parser(
         "simulate", help="run a closed-loop scenario and write results and figures",
         description="Run a scenario (packaged name or TOML file); write result.npz, "
@@ -76,7 +93,18 @@ def add_simulate_parser(subparsers):
 
 
 def add_demo_parser(subparsers):
-    """Add the ``demo`` sub-command."""
+    """Add the ``demo`` sub-command.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The sub-parsers.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser.
+    """
     d = subparsers.add_parser(
         "demo", help="the paper's experiment: paper-circle at 0 and 45 degrees, misaligned camera")
     d.add_argument("--out", default="results", help="output folder (default: results)")
@@ -94,6 +122,18 @@ def output_folder(out, what):
 
     The folders it created are removed again when the block leaves nothing in them but
     the lock file (a failed or interrupted set-up leaves no empty ``results/<name>/``).
+
+    Parameters
+    ----------
+    out : path
+        The folder.
+    what : str
+        Who holds the lock (for another process's message).
+
+    Yields
+    ------
+    pathlib.Path
+        The folder.
 
     Raises
     ------
@@ -156,7 +196,20 @@ def figure_helper(wanted=True):
 
 
 def run_simulate(args, stream=None):
-    """Run ``servogen simulate`` from parsed arguments; returns the process exit code."""
+    """Run ``servogen simulate`` from parsed arguments; returns the process exit code.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+    stream : file, optional
+        Where the report goes (default stdout).
+
+    Returns
+    -------
+    int
+        0 for a run that ended ``ok``, 1 otherwise, 130/143 interrupted.
+    """
     with figure_helper(not getattr(args, "no_figures", False)) as helper:
         return _simulate(args, stream, helper)
 
@@ -291,6 +344,24 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, 
     ``interrupted`` (saved, no figures) and skips the others. ``out_dir`` and each run's
     folder are locked for the whole demo (:func:`output_folder`); each run's files are
     written as one set (:func:`_write_run`; the figures drawn by ``helper`` when given).
+
+    Parameters
+    ----------
+    out_dir : path
+        The results' root.
+    stream : file, optional
+        Where the report goes.
+    stop : servogen.util.interrupt.StopRequest, optional
+        A stop request.
+    pdf : bool
+        Write PDF figures too.
+    **overrides
+        Scenario overrides for every run.
+
+    Returns
+    -------
+    dict
+        Scenario -> its metrics.
     """
     from servogen.sim.run import make_run
     from servogen.sim.simulation import execute
@@ -321,7 +392,18 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, 
 
 
 def run_demo_command(args):
-    """``servogen demo`` from parsed arguments; returns the exit code."""
+    """``servogen demo`` from parsed arguments; returns the exit code.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        0 when every run ended ``ok``, 1 otherwise, 130/143 interrupted.
+    """
     from servogen.sim.run import check_overrides
 
     over = {"duration": args.duration} if args.duration is not None else {}

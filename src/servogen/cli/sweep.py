@@ -9,7 +9,18 @@ from servogen.util.interrupt import interruptible
 
 
 def add_sweep_parser(subparsers):
-    """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object."""
+    """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The sub-parsers.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The sub-command's parser.
+    """
     p = subparsers.add_parser(
         "sweep", help="run a sweep of scenarios on Dask (this machine or a cluster)",
         description="Run every point of a sweep spec (packaged name or TOML file) and write "
@@ -37,7 +48,20 @@ def add_sweep_parser(subparsers):
 
 
 def run_sweep(args, stream=None):
-    """Run ``servogen sweep`` from parsed arguments; returns the process exit code."""
+    """Run ``servogen sweep`` from parsed arguments; returns the process exit code.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+    stream : file, optional
+        Where the report goes.
+
+    Returns
+    -------
+    int
+        0, or 130/143 interrupted.
+    """
     from servogen.sweep.results import WORST, read_sweep_json, worst_column
     from servogen.sweep.run import sweep
     from servogen.sweep.spec import load_sweep

@@ -75,7 +75,24 @@ class Bounds:
     @classmethod
     def from_nominal(cls, theta, factors=None, names=(), zero_scale=None):
         """Bounds from a nominal ``theta`` (factors default to the paper's section 10;
-        ``zero_scale``: the absolute scale of the parameters whose nominal value is 0)."""
+        ``zero_scale``: the absolute scale of the parameters whose nominal value is 0).
+
+        Parameters
+        ----------
+        theta : array_like
+            The nominal base parameters.
+        factors : dict, optional
+            ``L, l, u, U`` as factors of ``|theta|`` (default the paper's).
+        names : sequence of str
+            The parameters' names.
+        zero_scale : float, optional
+            The scale of the parameters whose nominal value is 0.
+
+        Returns
+        -------
+        Bounds
+            The bounds.
+        """
         f = dict(DEFAULT_FACTORS)
         if factors:
             unknown = set(factors) - set(f)
@@ -103,6 +120,19 @@ class Bounds:
         return cls(names=names, **out)
 
     def contains(self, theta):
-        """Whether ``theta`` lies inside ``[L, U]`` element-wise."""
+        """Whether ``theta`` lies inside ``[L, U]`` element-wise.
+
+        Parameters
+        ----------
+        theta : array_like
+            The parameters.
+        strict_outer : bool
+            Accepted for compatibility (the check is ``L <= theta <= U``).
+
+        Returns
+        -------
+        bool
+            Whether every one is inside.
+        """
         theta = np.asarray(theta)
         return bool(np.all((theta >= self.L) & (theta <= self.U)))

@@ -34,17 +34,27 @@ class Gains(BaseModel):
 
     Parameters
     ----------
-    Lambda_z, Lambda_y : observer and sliding-surface gains (20), (24); > 0
-    k_d : observer gain (19); >= 0
-    K_beta, K_gamma : integral sliding gains (29), (22); > 0
-    K_p : feedback gain (30), (33); > 0
-    k : decay rate of ``s_d`` (26); > 0
-    lambda_f : filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0
-    forgetting : forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0
-    zeta_0, zeta_2 : prediction-error weights (45)–(48); > 0
+    Lambda_z, Lambda_y
+        Observer and sliding-surface gains (20), (24); > 0.
+    k_d
+        Observer gain (19); >= 0.
+    K_beta, K_gamma
+        Integral sliding gains (29), (22); > 0.
+    K_p
+        Feedback gain (30), (33); > 0.
+    k
+        Decay rate of ``s_d`` (26); > 0.
+    lambda_f
+        Filter pole of ``W(s) = lambda_f/(s + lambda_f)``; > 0.
+    forgetting
+        Forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0.
+    zeta_0, zeta_2
+        Prediction-error weights (45)–(48); > 0.
     alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
-    Gamma : adaptation "mass" (44), scalar or per parameter; > 0
-    rho : bounding-term gain (49), scalar or per parameter; > 1
+    Gamma
+        Adaptation "mass" (44), scalar or per parameter; > 0.
+    rho
+        Bounding-term gain (49), scalar or per parameter; > 1.
     """
 
     model_config = ConfigDict(extra="forbid", strict=False, frozen=True, json_schema_extra={
@@ -88,12 +98,36 @@ class Gains(BaseModel):
         return tuple(v) if isinstance(v, list) else v
 
     def replace(self, **changes):
-        """A copy with some gains changed (validated again)."""
+        """A copy with some gains changed (validated again).
+
+        Parameters
+        ----------
+        **changes
+            Gain name -> new value.
+
+        Returns
+        -------
+        Gains
+            The new gains.
+        """
         _check_names(changes)
         return type(self)(**{**self.model_dump(), **changes})
 
     def diag(self, name, n=2):
-        """Gain ``name`` as a length-``n`` vector (the diagonal)."""
+        """Gain ``name`` as a length-``n`` vector (the diagonal).
+
+        Parameters
+        ----------
+        name : str
+            The gain's name.
+        n : int
+            The length.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``n`` values.
+        """
         v = np.asarray(getattr(self, name), float)
         if v.ndim == 0:
             return np.full(n, float(v))
@@ -109,7 +143,23 @@ def _check_names(gains):
 
 
 def check_sample_time(T):
-    """Validate the sample time ``T`` (s)."""
+    """Validate the sample time ``T`` (s).
+
+    Parameters
+    ----------
+    T : float
+        The sample time.
+
+    Returns
+    -------
+    float
+        ``T``.
+
+    Raises
+    ------
+    GainsError
+        ``T`` is not a finite number > 0.
+    """
     T = float(T) if isinstance(T, (int, float, np.floating)) else T
     if not isinstance(T, float) or not math.isfinite(T) or T <= 0:
         raise GainsError(f"sample time T = {T!r} is invalid: need a finite value > 0")
@@ -117,7 +167,23 @@ def check_sample_time(T):
 
 
 def check_camera_alignment(phi, phi_nominal):
-    """Raise unless ``|phi - phi'| < pi/2`` (``R_phi' R_phi`` positive definite, (35))."""
+    """Raise unless ``|phi - phi'| < pi/2`` (``R_phi' R_phi`` positive definite, (35)).
+
+    Parameters
+    ----------
+    phi, phi_nominal : float
+        The true and the controller's camera rotation (rad).
+
+    Returns
+    -------
+    float
+        ``phi - phi'`` (rad).
+
+    Raises
+    ------
+    CameraError
+        ``|phi - phi'| >= pi/2``.
+    """
     d = math.remainder(float(phi) - float(phi_nominal), 2 * math.pi)
     if abs(d) >= math.pi / 2:
         raise CameraMisalignmentError(
@@ -134,6 +200,17 @@ def scaled_gamma(model, cam, q_samples, v_samples, a_samples, gamma=100.0):
     ``Y_y(q, v, a)`` over the samples (``v, a``: ``y_r'``, ``y_r''`` or ``y_d'``, ``y_d''``
     along the reference). Parameters whose columns are large (gravity, about ``g0`` times
     the others) thus get a proportionally stiffer estimate.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        A two-link planar model (its ``regressor_y``).
+    cam : array_like
+        The camera vector.
+    q_samples, v_samples, a_samples : array_like
+        ``(N, 2)`` each: the joint angles and the image rates along the path.
+    gamma : float
+        The median ``Gamma``.
 
     Returns
     -------

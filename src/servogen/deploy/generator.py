@@ -64,14 +64,41 @@ class CTemplate(Template):
 
 
 def render(template_name: str, values: dict) -> str:
-    """The packaged template ``templates/<template_name>`` with ``values`` substituted."""
+    """The packaged template ``templates/<template_name>`` with ``values`` substituted.
+
+    Parameters
+    ----------
+    template_name : str
+        The template's file name in ``servogen/deploy/templates/``.
+    values : dict
+        Placeholder -> text.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     text = (resources.files(__package__) / "templates" / template_name).read_text()
     return CTemplate(text).substitute(values)
 
 
 @dataclass
 class ExportReport:
-    """What :func:`export_controller` wrote."""
+    """What :func:`export_controller` wrote.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The folder written.
+    name : str
+        The C prefix.
+    files : list
+        The files written.
+    p, n : int
+        The number of base parameters and of joints.
+    values : dict
+        The templates' values.
+    """
 
     out: Path
     name: str
@@ -82,6 +109,13 @@ class ExportReport:
     notes: list = field(default_factory=list)
 
     def line(self):
+        """The report in one line.
+
+        Returns
+        -------
+        str
+            ``<name>: <k> files in <out>``.
+        """
         return f"{self.name}: {len(self.files)} files in {self.out}"
 
 
@@ -138,7 +172,20 @@ int {{name}}_plant_saturate(const {{name}}_plant_params *prm, double tau[{{NAME}
 
 def template_values(spec, name=None):
     """Everything the templates need, for an :class:`~servogen.deploy.spec.ExportSpec`
-    (C prefix ``spec.name``)."""
+    (C prefix ``spec.name``).
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    name : str
+        The C prefix.
+
+    Returns
+    -------
+    dict
+        Placeholder -> text.
+    """
     from servogen._version import __version__ as sg_version
 
     name = spec.name if name is None else name
@@ -188,7 +235,8 @@ def export_controller(scenario, out, name=None, **overrides):
     scenario : str, path, dict, Scenario or LawScenario
         As for :func:`servogen.sim.simulate`: a paper-format scenario (its trajectory must
         be the circle) or a declared law's scenario (any reference kind its law accepts).
-    out : path, the folder to write (created; existing files of the same names replaced)
+    out : path
+        The folder to write (created; existing files of the same names replaced).
     name : str, optional
         C prefix of every symbol (default: the robot's name); two controllers with
         different names link into one program.
@@ -247,6 +295,14 @@ def make_spec(scenario, name=None, overrides=None):
 
 
 def write_measured(report, text):
-    """Write ``README.md`` again with ``text`` as its "Cost per step" section."""
+    """Write ``README.md`` again with ``text`` as its "Cost per step" section.
+
+    Parameters
+    ----------
+    report : ExportReport
+        The export.
+    text : str
+        The section's text (:func:`servogen.deploy.build.measured_text`).
+    """
     values = dict(report.values, measured=text.strip())
     (report.out / "README.md").write_text(render("README.md.in", values))

@@ -35,7 +35,20 @@ def cse(f, name):
 def plant_graphs(plant, prefix, image=True):
     """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
     ``plant.plant_step_sx``) and, with ``image``, ``<prefix>k_image(q, cam) -> y`` (the
-    true image)."""
+    true image).
+
+    Parameters
+    ----------
+    plant : servogen.sim.rk4_plant.Plant
+        The scenario's plant.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    list of casadi.Function
+        The plant's step and the true image.
+    """
     funcs = [cse(plant.plant_step_sx, f"{prefix}k_step")]
     if image:
         funcs.append(renamed(plant.model.casadi("image"), f"{prefix}k_image"))
@@ -43,7 +56,20 @@ def plant_graphs(plant, prefix, image=True):
 
 
 def kernels_c(funcs, prefix):
-    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``)."""
+    """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``).
+
+    Parameters
+    ----------
+    funcs : sequence of casadi.Function
+        The kernels.
+    prefix : str
+        The prefix of CasADi's helpers.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     cg = ca.CodeGenerator("kernels.c", {"with_header": False, "prefix": prefix,
                                         "casadi_real": "double",
                                         "casadi_int": "long long int"})
@@ -70,6 +96,17 @@ _HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", r
 
 
 def work_sizes(funcs):
-    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1)."""
+    """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1).
+
+    Parameters
+    ----------
+    funcs : sequence of casadi.Function
+        The kernels.
+
+    Returns
+    -------
+    tuple of int
+        ``(sz_arg, sz_res, sz_iw, sz_w)``.
+    """
     return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
                  for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))

@@ -26,7 +26,18 @@ from servogen.errors import ScenarioError, UnsupportedRobotError
 
 def law_state_fields(p):
     """Layout of ``<name>_law_state``: the law's ``x``
-    (:func:`servogen.control.state.state_layout`, matrices column-major)."""
+    (:func:`servogen.control.state.state_layout`, matrices column-major).
+
+    Parameters
+    ----------
+    p : int
+        The number of base parameters.
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields.
+    """
     from servogen.control.state import state_layout
 
     return list(state_layout(p).blocks)
@@ -35,7 +46,20 @@ def law_state_fields(p):
 def step_graph(run, prefix):
     """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
     (:func:`servogen.control.law.law_function`) with the configuration's values as the
-    input ``prm``. The only coupling to the law's definition."""
+    input ``prm``. The only coupling to the law's definition.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        The step.
+    """
     from servogen.control.law import law_function
 
     config = run.controller.config
@@ -48,7 +72,20 @@ def step_graph(run, prefix):
 def init_graph(run, prefix):
     """``<prefix>k_init(t0, y0, prm) -> x0``: the state of ``Controller.reset(t0, q0, y0)``
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
-    with the robot at rest, everything else 0."""
+    with the robot at rest, everything else 0.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        The initialiser.
+    """
     config = run.controller.config
     prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
     _, traj = symbolic_configuration(config, P)
@@ -83,7 +120,20 @@ PARAM_RULES = {
 def param_checks(fields, adaptive):
     """The body of the controller's ``params_ok(p)`` and the same rules as a Markdown list
     (:class:`~servogen.deploy.c_text.Checks`): :data:`PARAM_RULES`, then the order of the
-    bounds of (49) and the nominal camera."""
+    bounds of (49) and the nominal camera.
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The parameters' fields.
+    adaptive : bool
+        The adaptive law (its bounds are checked too).
+
+    Returns
+    -------
+    tuple of str
+        ``(c_body, markdown)``.
+    """
     from servogen.camera_layout import CAMERA_INDEX
 
     ch = Checks()

@@ -254,7 +254,20 @@ PI_DOC = "true physical parameters (per link m, cx, cy, Izz, fv, fc)"
 def plant_fields(plant, q0, image=True, tau_max=None, pi_doc=PI_DOC):
     """Layout and default values of ``<name>_plant_params``: the true parameters, the
     Coulomb coefficients, the true camera (``image``), the start and, when given, the
-    actuators' limits (``inf``: none, written :data:`NO_LIMIT`)."""
+    actuators' limits (``inf``: none, written :data:`NO_LIMIT`).
+
+    Parameters
+    ----------
+    plant : servogen.sim.rk4_plant.Plant
+        The scenario's plant.
+    q0 : array_like
+        The start (rad).
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        The fields.
+    """
     n = plant.n
     fields = [
         param_block("pi", plant.model.n_pi, pi_doc, values_of(plant.pi)),

@@ -32,7 +32,18 @@ def rational(value: float) -> sp.Rational:
 
 def exact(value: float) -> sp.Expr:
     """An exact SymPy number for a description value: a simple multiple of pi when it is
-    one (DH twists such as pi/2), else :func:`rational`."""
+    one (DH twists such as pi/2), else :func:`rational`.
+
+    Parameters
+    ----------
+    value : float
+        A description's value.
+
+    Returns
+    -------
+    sympy.Expr
+        The exact number.
+    """
     v = float(value)
     if v == 0.0:
         return sp.Integer(0)
@@ -44,7 +55,33 @@ def exact(value: float) -> sp.Expr:
 
 @dataclass(frozen=True)
 class Symbols:
-    """Every symbol a model depends on, and the maps between parameter sets."""
+    """Every symbol a model depends on, and the maps between parameter sets.
+
+    Attributes
+    ----------
+    q, qd, qdd : sympy.Matrix
+        Joint angles, velocities and accelerations.
+    pi : sympy.Matrix
+        The physical vector, structural zeros included as symbols.
+    pi_names : tuple of str
+        Its names.
+    std : sympy.Matrix
+        The standard parameters, structurally-zero ones removed.
+    std_names : tuple of str
+        Their names.
+    std_of_pi : sympy.Matrix
+        ``std`` as functions of ``pi``.
+    zero_pi : dict
+        ``{pi symbol: 0}`` for the structural zeros.
+    geometry : dict
+        ``{geometry symbol: exact value}``.
+    g0 : sympy.Expr
+        The gravity symbol, or 0 when gravity is off.
+    g0_value : float
+        Its value.
+    dropped_std : tuple of str
+        The standard parameters that vanish structurally.
+    """
 
     q: sp.Matrix
     qd: sp.Matrix
@@ -62,6 +99,18 @@ class Symbols:
 
 
 def make_symbols(robot) -> Symbols:
+    """The symbols of a planar or spatial description.
+
+    Parameters
+    ----------
+    robot : PlanarArm or SpatialArm
+        The description.
+
+    Returns
+    -------
+    Symbols
+        Its symbols.
+    """
     n = robot.n
     q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
     qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
@@ -132,7 +181,20 @@ def make_symbols(robot) -> Symbols:
 
 
 def std_symbol(sym: Symbols, name: str) -> sp.Expr:
-    """The symbol of a standard parameter, or exact 0 if it vanishes structurally."""
+    """The symbol of a standard parameter, or exact 0 if it vanishes structurally.
+
+    Parameters
+    ----------
+    sym : Symbols
+        The symbols.
+    name : str
+        The standard parameter's name.
+
+    Returns
+    -------
+    sympy.Expr
+        The symbol, or 0.
+    """
     if name in sym.std_names:
         return sym.std[sym.std_names.index(name)]
     return sp.Integer(0)

@@ -58,7 +58,18 @@ Vec = list  # three SymPy expressions
 def cos_sin(angle: float) -> tuple[sp.Expr, sp.Expr, bool]:
     """``(cos, sin, exact)`` of a fixed angle: exact 0 and +-1 for a multiple of ``pi/2``
     (its floating-point value: the chain has snapped the angles near one); otherwise the
-    floating-point cosine and sine (``exact`` False)."""
+    floating-point cosine and sine (``exact`` False).
+
+    Parameters
+    ----------
+    angle : float
+        The angle (rad).
+
+    Returns
+    -------
+    tuple
+        ``(cos, sin, exact)``.
+    """
     a = float(angle)
     k = quarter_turns(a)
     if k is not None:
@@ -76,7 +87,18 @@ def _rpy(rpy) -> tuple[sp.Matrix, bool]:
 
 
 def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
-    """``(R, p, exact)`` of origins composed left to right."""
+    """``(R, p, exact)`` of origins composed left to right.
+
+    Parameters
+    ----------
+    origins : sequence of servogen.robots.chain.Origin
+        The origins.
+
+    Returns
+    -------
+    tuple
+        ``(R, p, exact)``.
+    """
     R, p, exact = sp.eye(3), sp.zeros(3, 1), True
     for o in origins:
         Ro, e = _rpy(o.rpy)
@@ -90,7 +112,31 @@ def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
 
 @dataclass(frozen=True)
 class ChainSymbols:
-    """Inputs and parameters of a chain's programs (names as in :mod:`.parameters`)."""
+    """Inputs and parameters of a chain's programs (names as in :mod:`.parameters`).
+
+    Attributes
+    ----------
+    q, qd, qdd : sympy.Matrix
+        Joint angles, velocities and accelerations.
+    s, c : tuple
+        ``sin q_i``, ``cos q_i`` (program inputs).
+    pi : sympy.Matrix
+        The physical vector.
+    pi_names : tuple of str
+        Its names.
+    zero_pi : dict
+        ``{pi symbol: 0}`` for the structural zeros.
+    std : sympy.Matrix
+        The standard parameters.
+    std_names : tuple of str
+        Their names.
+    std_of_pi : sympy.Matrix
+        ``std`` as functions of ``pi``.
+    dropped_std : tuple of str
+        The standard parameters that vanish structurally.
+    links : tuple
+        Per joint ``{"m", "c", "I", "fv"}`` in ``pi``.
+    """
 
     q: sp.Matrix
     qd: sp.Matrix
@@ -108,6 +154,18 @@ class ChainSymbols:
 
 
 def chain_symbols(chain: Chain) -> ChainSymbols:
+    """The symbols of a chain's programs.
+
+    Parameters
+    ----------
+    chain : servogen.robots.chain.Chain
+        The chain.
+
+    Returns
+    -------
+    ChainSymbols
+        Its symbols.
+    """
     n = chain.n
     q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
     qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
@@ -163,7 +221,15 @@ class _Link:
 
 
 class ChainPrograms:
-    """Builds the programs of one chain (shared kinematics, one :class:`Program`)."""
+    """Builds the programs of one chain (shared kinematics, one :class:`Program`).
+
+    Parameters
+    ----------
+    chain : servogen.robots.chain.Chain
+        The chain.
+    sym : ChainSymbols
+        Its symbols.
+    """
 
     def __init__(self, chain: Chain, sym: ChainSymbols):
         self.chain, self.sym = chain, sym
@@ -200,20 +266,57 @@ class ChainPrograms:
         return sp.eye(3) + s * K + (1 - c) * K * K   # Rodrigues
 
     def rotT(self, i: int, v) -> list:
-        """``E_i^T v``: a parent-frame vector in body ``i``'s frame."""
+        """``E_i^T v``: a parent-frame vector in body ``i``'s frame.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        v : sequence
+            A parent-frame vector.
+
+        Returns
+        -------
+        list
+            The vector in body ``i``'s frame.
+        """
         L = self.links[i]
         v = self.P.vec(matTvec(L.R_o, v))
         return self.P.vec(matTvec(self._Rm(L), v)) if L.revolute else v
 
     def rot(self, i: int, v) -> list:
-        """``E_i v``: a body-``i`` vector in the parent frame."""
+        """``E_i v``: a body-``i`` vector in the parent frame.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        v : sequence
+            A body-frame vector.
+
+        Returns
+        -------
+        list
+            The vector in the parent frame.
+        """
         L = self.links[i]
         if L.revolute:
             v = self.P.vec(matvec(self._Rm(L), v))
         return self.P.vec(matvec(L.R_o, v))
 
     def P_of(self, i: int) -> list:
-        """Position of body ``i``'s origin in the parent frame."""
+        """Position of body ``i``'s origin in the parent frame.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+
+        Returns
+        -------
+        list
+            The position.
+        """
         L = self.links[i]
         p = list(L.p_o)
         if not L.revolute:
@@ -230,7 +333,20 @@ class ChainPrograms:
 
     def kinematics(self, qd, qdd, gravity=True):
         """Forward recursion: per body (w, wd, a) in its frame, ``a`` of its origin with the
-        base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors."""
+        base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors.
+
+        Parameters
+        ----------
+        qd, qdd : sequence
+            Joint velocities and accelerations (symbols or zeros).
+        gravity : bool
+            Accelerate the base by ``-g``.
+
+        Returns
+        -------
+        list
+            Per body ``(w, wd, a)``.
+        """
         P, z0 = self.P, sp.Integer(0)
         w, wd = [z0] * 3, [z0] * 3
         a = [-g for g in self.gravity] if gravity else [z0] * 3
@@ -251,7 +367,22 @@ class ChainPrograms:
 
     def link_wrench(self, i: int, kin, M, MS, I) -> tuple[list, list]:
         """Newton–Euler wrench (force, moment about the body origin, body frame) of link
-        ``i`` with standard parameters ``M, MS, I`` (about its inertial frame)."""
+        ``i`` with standard parameters ``M, MS, I`` (about its inertial frame).
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        kin : list
+            :meth:`kinematics`'s output.
+        M, MS, I : sympy.Expr
+            Mass, first moments and inertia about the inertial frame's origin.
+
+        Returns
+        -------
+        tuple of list
+            ``(F, N)``.
+        """
         P, L = self.P, self.links[i]
         w, wd, a = kin
         if not L.F_identity:
@@ -269,7 +400,22 @@ class ChainPrograms:
     def link_wrench_com(self, i: int, kin, m, c, Ic) -> tuple[list, list]:
         """The same wrench from the physical parameters (mass, COM, inertia about the COM,
         in the inertial frame): ``F = m a_c``, ``N = I_c wd + w x (I_c w) + c x F`` —
-        no per-call map to the standard parameters."""
+        no per-call map to the standard parameters.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        kin : list
+            :meth:`kinematics`'s output.
+        m, c, Ic : sympy.Expr
+            Mass, centre of mass and inertia about it.
+
+        Returns
+        -------
+        tuple of list
+            ``(F, N)``.
+        """
         P, L = self.P, self.links[i]
         w, wd, a = kin
         if not L.F_identity:
@@ -285,16 +431,57 @@ class ChainPrograms:
         return F, N
 
     def project(self, i: int, f, n):
+        """The joint torque (or force) of body ``i``'s wrench: its moment (or force) along the axis.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        f, n : list
+            Force and moment in the body frame.
+
+        Returns
+        -------
+        sympy.Expr
+            The program's symbol of the torque.
+        """
         L = self.links[i]
         return self.P.let(dot(L.axis, n if L.revolute else f))
 
     def to_parent(self, i: int, f, n) -> tuple[list, list]:
+        """Body ``i``'s wrench in its parent's frame (moment about the parent's origin).
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        f, n : list
+            Force and moment in the body frame.
+
+        Returns
+        -------
+        tuple of list
+            ``(f, n)`` in the parent frame.
+        """
         f2 = self.rot(i, f)
         n2 = self.P.vec([x + y for x, y in zip(self.rot(i, n), cross(self.P_of(i), f2))])
         return f2, n2
 
     def std_of_link(self, i: int, std: dict):
-        """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0)."""
+        """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0).
+
+        Parameters
+        ----------
+        i : int
+            The link (0-based).
+        std : dict
+            Standard name -> value.
+
+        Returns
+        -------
+        tuple
+            ``(M, MS, I)``.
+        """
         g = lambda k: std.get(f"{k}{i + 1}", sp.Integer(0))
         I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
         return g("M"), [g("MX"), g("MY"), g("MZ")], I
@@ -302,7 +489,24 @@ class ChainPrograms:
     def inverse_dynamics(self, qd, qdd, std: dict | None = None, gravity=True, links=None) -> list:
         """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler, in the standard
         parameters ``std`` ({name: value}) or in the physical ones (``links``: per joint
-        ``{"m", "c", "I", "fv"}``)."""
+        ``{"m", "c", "I", "fv"}``).
+
+        Parameters
+        ----------
+        qd, qdd : sequence
+            Joint velocities and accelerations.
+        std : dict, optional
+            Standard name -> value.
+        gravity : bool
+            Include gravity.
+        links : sequence of dict, optional
+            Per joint physical parameters (instead of ``std``).
+
+        Returns
+        -------
+        list
+            ``tau``.
+        """
         kin = self.kinematics(qd, qdd, gravity)
         n = len(self.links)
         tau = [None] * n
@@ -322,7 +526,20 @@ class ChainPrograms:
         return tau
 
     def regressor_columns(self, qd, qdd, names) -> dict[str, list]:
-        """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``)."""
+        """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``).
+
+        Parameters
+        ----------
+        qd, qdd : sequence
+            Joint velocities and accelerations.
+        names : sequence of str
+            Standard parameter names.
+
+        Returns
+        -------
+        dict
+            Name -> column.
+        """
         kin = self.kinematics(qd, qdd, True)
         n, z = len(self.links), sp.Integer(0)
         cols = {}
@@ -387,7 +604,18 @@ class ChainPrograms:
         return M, P.vec([Rh[r] + M * p[r] for r in range(3)]), I2
 
     def inertia(self, std: dict) -> sp.Matrix:
-        """``H(q)`` by the composite-rigid-body recursion."""
+        """``H(q)`` by the composite-rigid-body recursion.
+
+        Parameters
+        ----------
+        std : dict
+            Standard name -> value.
+
+        Returns
+        -------
+        sympy.Matrix
+            ``H``.
+        """
         P, n = self.P, len(self.links)
         comp = [None] * n
         for i in reversed(range(n)):
@@ -419,7 +647,13 @@ class ChainPrograms:
 
     def target(self) -> list:
         """Target position in the base frame (the chain of transforms and the tip; the
-        tip's numbers do not enter the regressor, so they leave :attr:`exact` alone)."""
+        tip's numbers do not enter the regressor, so they leave :attr:`exact` alone).
+
+        Returns
+        -------
+        list
+            ``x``.
+        """
         _, pt, _ = fixed_transform(self.chain.tip)
         x = list(pt)
         for i in reversed(range(len(self.links))):   # x_parent = E_i x + P_i
@@ -436,6 +670,33 @@ class RecursiveModel:
     ``program`` holds every step; ``tau``, ``H``, ``Y`` (base columns), ``x`` are its
     outputs. ``std_symbols`` are the program's parameter inputs (``sym.std``);
     ``theta = base.theta_of_std`` (exact).
+
+    Attributes
+    ----------
+    robot : object
+        The robot derived.
+    chain : servogen.robots.chain.Chain
+        Its chain.
+    sym : ChainSymbols
+        The symbols.
+    program : servogen.derive.program.Program
+        Every step.
+    tau : list
+        Inverse dynamics in the standard parameters.
+    tau_pi : list
+        The same in the physical parameters.
+    H : sympy.Matrix
+        The inertia matrix.
+    Y : sympy.Matrix
+        The base regressor's columns.
+    x : list
+        The target position.
+    base : servogen.derive.base_parameters.BaseParameters
+        The base parameters.
+    exact : bool
+        Every number of the chain is exact.
+    timings : dict
+        Seconds per step.
     """
 
     robot: object
@@ -481,7 +742,22 @@ def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERAN
     """Programs and exact base parameters of a description (or preset name / TOML path)
     or a :class:`~servogen.robots.chain.Chain` (taken as it is: ``snap``, the angle
     snapping tolerance of :func:`~servogen.robots.chain.chain_from_description`, applies
-    to descriptions)."""
+    to descriptions).
+
+    Parameters
+    ----------
+    robot : str, path, description or Chain
+        The robot.
+    verbose : bool
+        Print the time of each step.
+    snap : float
+        The angle snapping tolerance (rad).
+
+    Returns
+    -------
+    RecursiveModel
+        The programs.
+    """
     from servogen.robots import load_robot
 
     t0 = time.perf_counter()

@@ -20,18 +20,70 @@ Z = sp.Integer(0)
 
 
 def cross(a, b) -> list:
+    """The cross product of two 3-vectors (lists of expressions).
+
+    Parameters
+    ----------
+    a, b : sequence
+        The vectors.
+
+    Returns
+    -------
+    list
+        ``a x b``.
+    """
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def dot(a, b):
+    """The dot product of two vectors (lists of expressions).
+
+    Parameters
+    ----------
+    a, b : sequence
+        The vectors.
+
+    Returns
+    -------
+    sympy.Expr
+        ``a . b``.
+    """
     return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
 
 
 def matvec(R, v) -> list:
+    """``R v`` for a 3 x 3 matrix and a 3-vector.
+
+    Parameters
+    ----------
+    R : sympy.Matrix
+        The matrix.
+    v : sequence
+        The vector.
+
+    Returns
+    -------
+    list
+        ``R v``.
+    """
     return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
 
 
 def matTvec(R, v) -> list:
+    """``R^T v`` for a 3 x 3 matrix and a 3-vector.
+
+    Parameters
+    ----------
+    R : sympy.Matrix
+        The matrix.
+    v : sequence
+        The vector.
+
+    Returns
+    -------
+    list
+        ``R^T v``.
+    """
     return [sum((R[k, r] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
 
 

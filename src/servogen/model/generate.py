@@ -44,12 +44,42 @@ DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.n
 
 
 def derivatives_stem(robot: str) -> str:
-    """The C file (and helper prefix) of a robot's derivative functions."""
+    """The C file (and helper prefix) of a robot's derivative functions.
+
+    Parameters
+    ----------
+    robot : str
+        The robot's name.
+
+    Returns
+    -------
+    str
+        ``<robot>_derivatives`` (a C identifier).
+    """
     return f"{c_identifier(robot)}_derivatives"
 
 
 @dataclass
 class GenerationReport:
+    """What :func:`generate` did, for the command line's report.
+
+    Attributes
+    ----------
+    robot : str
+        The robot's name.
+    out_dir : pathlib.Path
+        The model's folder.
+    regenerated : bool
+        Whether the files were written (False: the folder was up to date).
+    timings : dict
+        Seconds per step (derive, export, write, compile).
+    library : pathlib.Path or None
+        The compiled C in the per-user cache (None: not compiled).
+    snap_tolerance : float or None
+        The angle snapping applied (regenerated models).
+    snapped : tuple of str
+        The angles the snapping changed.
+    """
     robot: str
     out_dir: Path
     regenerated: bool
@@ -59,6 +89,14 @@ class GenerationReport:
     snapped: tuple[str, ...] = ()
 
     def line(self) -> str:
+        """The report in one line: generated (with the time of each step) or up to date, and
+        where the C was compiled.
+
+        Returns
+        -------
+        str
+            The line ``servogen generate`` prints.
+        """
         lib = (f"; C compiled into {self.library.parent}" if self.library is not None
                else "; C not compiled (the first servogen.load compiles it)")
         if not self.regenerated:
@@ -67,7 +105,13 @@ class GenerationReport:
         return f"{self.robot}: generated {self.out_dir} ({t}){lib}"
 
     def snap_line(self) -> str | None:
-        """What the angle snapping did, in one line (``None``: nothing snapped)."""
+        """What the angle snapping did, in one line (``None``: nothing snapped).
+
+        Returns
+        -------
+        str or None
+            The line, or None.
+        """
         if not self.snapped:
             return None
         what = "; ".join(self.snapped[:3]) + ("; ..." if len(self.snapped) > 3 else "")
@@ -84,7 +128,20 @@ def _versions() -> dict:
 
 def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
     """What the generated files depend on: the description, the angle snapping tolerance
-    (of a description; a chain has applied its own) and the tool versions."""
+    (of a description; a chain has applied its own) and the tool versions.
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot, loaded.
+    snap : float
+        The angle snapping tolerance (rad).
+
+    Returns
+    -------
+    str
+        A SHA-256 hexadecimal digest (the manifest's ``input_key``).
+    """
     if isinstance(robot, Chain):
         snap = robot.snap_tolerance
     text = json.dumps({"description": robot.to_dict(), "snap_tolerance": float(snap), "versions": _versions()},
@@ -105,7 +162,22 @@ def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
     """The ``servogen generate`` command that makes ``robot`` again (``spec``: what
     :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
     recorded command (file, ``--base``, ``--tip``, ``--name``); for a chain or
-    description built in Python, the Python call that rebuilds it from the manifest."""
+    description built in Python, the Python call that rebuilds it from the manifest.
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot, loaded.
+    spec : str, path, description or Chain
+        What :func:`generate` was given.
+    snap : float
+        The angle snapping tolerance (rad): an option when it is not the default.
+
+    Returns
+    -------
+    str
+        The command (or Python call).
+    """
     if isinstance(robot, Chain):
         if robot.command:
             return robot.command
@@ -174,7 +246,18 @@ def _manifest(robot, model, funcs, key, command) -> dict:
 
 def check_not_a_preset(robot) -> None:
     """Refuse a robot that takes a preset's name without being that preset: a model named
-    ``a465_planar`` is always the packaged one (docs/robustness.md)."""
+    ``a465_planar`` is always the packaged one (docs/robustness.md).
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot, loaded.
+
+    Raises
+    ------
+    DescriptionError
+        When its name is a preset's and it differs from that preset.
+    """
     from servogen.errors import DescriptionError
     from servogen.robots import preset, preset_names
 
@@ -295,6 +378,11 @@ def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool =
         :func:`regenerate_line`.
     progress : file, optional
         Where a step that runs longer than a second says so (``None``: nowhere).
+
+    Returns
+    -------
+    GenerationReport
+        What was done (``regenerated`` False: the folder was up to date).
 
     Raises
     ------

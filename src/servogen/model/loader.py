@@ -33,14 +33,26 @@ PRESETS_PACKAGE = "servogen.generated"  # the top-level generated/ of the source
 
 def presets_root() -> Path:
     """The presets' generated models shipped with the package (``servogen.generated``: the
-    sources' top-level ``generated/``, which ``make generate`` writes)."""
+    sources' top-level ``generated/``, which ``make generate`` writes).
+
+    Returns
+    -------
+    pathlib.Path
+        The folder of the package ``servogen.generated``.
+    """
     from importlib import resources
 
     return Path(str(resources.files(PRESETS_PACKAGE)))
 
 
 def generated_root() -> Path:
-    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the packaged presets."""
+    """Where preset artifacts live: ``$SERVOGEN_GENERATED`` or the packaged presets.
+
+    Returns
+    -------
+    pathlib.Path
+        ``$SERVOGEN_GENERATED`` if set, else :func:`presets_root`.
+    """
     env = os.environ.get("SERVOGEN_GENERATED")
     return Path(env) if env else presets_root()
 
@@ -48,14 +60,36 @@ def generated_root() -> Path:
 def build_root() -> Path:
     """Where compiled libraries go: ``$SERVOGEN_BUILD_DIR``, else ``build/`` in the per-user
     cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
-    cache serves every model folder."""
+    cache serves every model folder.
+
+    Parameters
+    ----------
+    model_dir : path, optional
+        Ignored (the libraries of every model folder share the cache).
+
+    Returns
+    -------
+    pathlib.Path
+        The build folder.
+    """
     env = os.environ.get("SERVOGEN_BUILD_DIR")
     return Path(env) if env else cache_root() / "build"
 
 
 def is_name(robot) -> bool:
     """Whether ``robot`` is a plain name (``"a465_planar"``), not a path: a ``str`` with
-    no folder separator that does not start with ``.`` (a ``Path`` is always a path)."""
+    no folder separator that does not start with ``.`` (a ``Path`` is always a path).
+
+    Parameters
+    ----------
+    robot : str or path
+        What the user gave.
+
+    Returns
+    -------
+    bool
+        True for a plain name.
+    """
     return (isinstance(robot, str) and bool(robot) and not robot.startswith(".")
             and "/" not in robot and os.sep not in robot)
 
@@ -68,7 +102,18 @@ def search_path(robot) -> list[Path]:
     user-made ``./generated/<preset>`` is not compiled and loaded by a packaged scenario
     (docs/robustness.md). Another name is looked up in ``./<name>``,
     ``./generated/<name>`` (what ``servogen generate`` writes),
-    ``$SERVOGEN_GENERATED/<name>`` and the packaged presets; a path is the folder itself."""
+    ``$SERVOGEN_GENERATED/<name>`` and the packaged presets; a path is the folder itself.
+
+    Parameters
+    ----------
+    robot : str or path
+        A name or a folder.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The candidate folders, without repeats.
+    """
     p = Path(str(robot))
     env = os.environ.get("SERVOGEN_GENERATED")
     if is_name(robot) and robot in _preset_names():
@@ -87,6 +132,24 @@ def search_path(robot) -> list[Path]:
 
 
 def resolve(robot) -> Path:
+    """The folder of the generated model ``robot``: the first of :func:`search_path` that holds
+    ``manifest.json``.
+
+    Parameters
+    ----------
+    robot : str or path
+        A name or a folder.
+
+    Returns
+    -------
+    pathlib.Path
+        The model's folder.
+
+    Raises
+    ------
+    ModelNotFound
+        No candidate holds a model (the message lists where it looked and what to run).
+    """
     tried = search_path(robot)
     for cand in tried:
         if (cand / "manifest.json").is_file():
@@ -102,7 +165,18 @@ def resolve(robot) -> Path:
 
 def content_hash(folder) -> str:
     """SHA-256 over the files of a generated model folder (names and bytes, sorted by
-    name): what ``summary.json`` records as the model a run used."""
+    name): what ``summary.json`` records as the model a run used.
+
+    Parameters
+    ----------
+    folder : path
+        A generated model's folder.
+
+    Returns
+    -------
+    str
+        The hexadecimal digest.
+    """
     import hashlib
 
     h = hashlib.sha256()
@@ -126,6 +200,18 @@ class FastFunction:
 
     Inputs are contiguous float64 arrays (vectors 1-D, matrices 2-D Fortran-ordered);
     outputs are views in the same layout. Nothing is allocated per call.
+
+    Parameters
+    ----------
+    name : str
+        The function's name (for messages).
+    shapes_in, shapes_out : sequence of (int, int)
+        The shape of each input and output.
+    evaluate : callable, optional
+        ``evaluate(flat_inputs, flat_outputs)``: computes the outputs in place (the
+        interpreted backends).
+    buffer_of : casadi.Function, optional
+        A function whose CasADi buffer is bound to the arrays (the compiled backend).
     """
 
     def __init__(self, name, shapes_in, shapes_out, evaluate=None, buffer_of=None):
@@ -150,6 +236,19 @@ class FastFunction:
         self.__class__ = _arity_class(len(shapes_in))
 
     def __call__(self, *args):  # replaced per number of inputs by _arity_class
+        """Evaluate: copy ``args`` into ``inputs`` (none: use them as they are) and compute.
+
+        Parameters
+        ----------
+        *args : array_like
+            One value per input, or none.
+
+        Returns
+        -------
+        numpy.ndarray
+            The first output (a view of ``outputs``, overwritten by the next call); ``None``
+            when called without arguments.
+        """
         raise NotImplementedError
 
     def _copy_in(self, args):
@@ -208,7 +307,15 @@ def _view(flat, shape):
 
 
 class Model:
-    """A generated robot model: contract functions, layouts and nominal parameters."""
+    """A generated robot model: contract functions, layouts and nominal parameters.
+
+    Parameters
+    ----------
+    path : path
+        The generated model's folder (holding ``manifest.json``).
+    backend : {"compiled", "casadi", "sympy"}
+        Which implementation evaluates the functions.
+    """
 
     def __init__(self, path: Path, backend: str):
         if backend not in BACKENDS:
@@ -250,7 +357,18 @@ class Model:
 
     # ---- functions ----------------------------------------------------------------------
     def casadi(self, name: str) -> ca.Function:
-        """The serialised ``casadi.Function`` (any backend): for composing new graphs."""
+        """The serialised ``casadi.Function`` (any backend): for composing new graphs.
+
+        Parameters
+        ----------
+        name : str
+            A contract function's name.
+
+        Returns
+        -------
+        casadi.Function
+            The function, as serialised in the model's folder.
+        """
         self._check_name(name)
         if name not in self._serialised:
             self._serialised[name] = ca.Function.load(str(self.path / f"{name}.casadi"))
@@ -282,7 +400,18 @@ class Model:
         return [tuple(d["shape"]) for d in self._sig[name][key]]
 
     def fast(self, name: str) -> FastFunction:
-        """Bound buffers for ``name`` (see :class:`FastFunction`)."""
+        """Bound buffers for ``name`` (see :class:`FastFunction`).
+
+        Parameters
+        ----------
+        name : str
+            A contract function's name.
+
+        Returns
+        -------
+        FastFunction
+            A new set of bound buffers for it.
+        """
         self._check_name(name)
         f = self._backend_function(name)
         shapes_in, shapes_out = self._shapes(name, "inputs"), self._shapes(name, "outputs")
@@ -298,7 +427,20 @@ class Model:
         return FastFunction(name, shapes_in, shapes_out, evaluate=evaluate)
 
     def call(self, name: str, *args):
-        """Shape-checked call: numpy in, numpy out (vectors 1-D, matrices 2-D)."""
+        """Shape-checked call: numpy in, numpy out (vectors 1-D, matrices 2-D).
+
+        Parameters
+        ----------
+        name : str
+            A contract function's name.
+        *args : array_like
+            Its inputs, in the contract's order.
+
+        Returns
+        -------
+        numpy.ndarray or tuple of numpy.ndarray
+            The output, or a tuple of them (copies).
+        """
         self._check_name(name)
         sig = self._sig[name]
         if len(args) != len(sig["inputs"]):
@@ -385,5 +527,10 @@ def load(robot, backend: str = "compiled") -> Model:
         holding ``manifest.json``.
     backend : {"compiled", "casadi", "sympy"}
         Which implementation evaluates the functions (see the module docstring).
+
+    Returns
+    -------
+    Model
+        The model, its functions ready to call.
     """
     return Model(resolve(robot), backend)

@@ -35,6 +35,18 @@ def quarter_turns(angle: float, tolerance: float = 0.0) -> int | None:
 
     With ``tolerance = 0`` only the floating-point value of ``k pi/2`` itself (within
     :data:`ULPS` units in the last place; for ``k = 0``, 0 itself) counts.
+
+    Parameters
+    ----------
+    angle : float
+        An angle (rad).
+    tolerance : float
+        The tolerance (rad).
+
+    Returns
+    -------
+    int or None
+        ``k``.
     """
     a = float(angle)
     if not math.isfinite(a):
@@ -47,7 +59,18 @@ def quarter_turns(angle: float, tolerance: float = 0.0) -> int | None:
 
 
 def quarter_turn_name(k: int) -> str:
-    """``k pi/2`` written out: ``0``, ``pi/2``, ``-pi``, ``3*pi/2``."""
+    """``k pi/2`` written out: ``0``, ``pi/2``, ``-pi``, ``3*pi/2``.
+
+    Parameters
+    ----------
+    k : int
+        The number of quarter turns.
+
+    Returns
+    -------
+    str
+        The angle in words.
+    """
     if k == 0:
         return "0"
     num, den = (k // 2, "") if k % 2 == 0 else (k, "/2")
@@ -56,7 +79,18 @@ def quarter_turn_name(k: int) -> str:
 
 
 def check_tolerance(tolerance) -> float:
-    """``tolerance`` as a float in ``[0, pi/4)``, or a :class:`DescriptionError` saying what to give."""
+    """``tolerance`` as a float in ``[0, pi/4)``, or a :class:`DescriptionError` saying what to give.
+
+    Parameters
+    ----------
+    tolerance : float
+        The snapping tolerance (rad).
+
+    Returns
+    -------
+    float
+        The tolerance.
+    """
     try:
         t = float(tolerance)
     except (TypeError, ValueError):
@@ -67,7 +101,18 @@ def check_tolerance(tolerance) -> float:
 
 
 def snap_option(tolerance: float) -> tuple[str, ...]:
-    """The ``servogen generate`` options that ask for ``tolerance`` (none for the default)."""
+    """The ``servogen generate`` options that ask for ``tolerance`` (none for the default).
+
+    Parameters
+    ----------
+    tolerance : float
+        The snapping tolerance (rad).
+
+    Returns
+    -------
+    tuple of str
+        The options.
+    """
     t = float(tolerance)
     if t == SNAP_TOLERANCE:
         return ()
@@ -80,6 +125,11 @@ class Snapper:
     ``snapper(angle, where)`` returns ``k pi/2`` when ``angle`` is within the tolerance
     of it (else ``angle`` unchanged); every angle that changed is listed in
     :attr:`snapped` as ``"<where>: <written> -> <k pi/2>"``.
+
+    Parameters
+    ----------
+    tolerance : float
+        The snapping tolerance (rad; 0: only exact multiples).
     """
 
     def __init__(self, tolerance: float = SNAP_TOLERANCE):
@@ -87,6 +137,21 @@ class Snapper:
         self.snapped: list[str] = []
 
     def __call__(self, angle: float, where: str) -> float:
+        """``k pi/2`` when ``angle`` is within the tolerance of it, else ``angle``; a change is
+        recorded in ``snapped``.
+
+        Parameters
+        ----------
+        angle : float
+            The angle (rad).
+        where : str
+            Where it is written, for the record (``"links[2] alpha"``).
+
+        Returns
+        -------
+        float
+            The angle to use.
+        """
         a = float(angle)
         k = quarter_turns(a, self.tolerance)
         if k is None:
@@ -97,7 +162,20 @@ class Snapper:
         return out
 
     def rpy(self, rpy, where: str) -> tuple[float, float, float]:
-        """The three angles of an ``rpy`` triple, each snapped."""
+        """The three angles of an ``rpy`` triple, each snapped.
+
+        Parameters
+        ----------
+        rpy : sequence of float
+            Roll, pitch, yaw (rad).
+        where : str
+            Where they are written.
+
+        Returns
+        -------
+        tuple of float
+            The angles to use.
+        """
         r, p, y = (self(a, f"{where} rpy[{i}]") for i, a in enumerate(rpy))
         return r, p, y
 

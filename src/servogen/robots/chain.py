@@ -269,7 +269,18 @@ class Chain:
 
 def description_hash(robot) -> str:
     """SHA-256 of the canonical JSON of a description's or a chain's ``to_dict()`` (its
-    identity for caching)."""
+    identity for caching).
+
+    Parameters
+    ----------
+    robot : PlanarArm or SpatialArm
+        The description.
+
+    Returns
+    -------
+    str
+        The hexadecimal digest.
+    """
     text = json.dumps(robot.to_dict(), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 

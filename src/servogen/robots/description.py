@@ -31,7 +31,25 @@ class PlanarLink:
 
     ``joint = "revolute"``: ``q_i`` is the angle of the link to the previous one;
     ``"prismatic"``: the link keeps the previous link's direction and ``q_i`` slides it
-    along that direction (its frame's origin is ``q_i`` beyond the previous tip)."""
+    along that direction (its frame's origin is ``q_i`` beyond the previous tip).
+
+    Attributes
+    ----------
+    length : float
+        The link's length (m).
+    m : float
+        Mass (kg).
+    cx, cy : float
+        Centre of mass in the link frame (m).
+    Izz : float
+        Inertia about the centre of mass (kg m²).
+    fv, fc : float
+        Viscous and Coulomb friction.
+    zeros : tuple of str
+        Structural zeros.
+    joint : {"revolute", "prismatic"}
+        The joint's type.
+    """
 
     length: float
     m: float
@@ -51,7 +69,29 @@ class SpatialLink:
     and friction.
 
     ``joint = "prismatic"``: the DH distance is the joint variable, ``d = q_i + offset``
-    (the field ``d`` stays 0) and ``theta`` is the constant DH angle."""
+    (the field ``d`` stays 0) and ``theta`` is the constant DH angle.
+
+    Attributes
+    ----------
+    a, alpha, d : float
+        DH parameters (m, rad, m).
+    m : float
+        Mass (kg).
+    offset : float
+        Joint variable offset (rad, or m for a prismatic joint).
+    cx, cy, cz : float
+        Centre of mass in the link frame (m).
+    Ixx, Ixy, Ixz, Iyy, Iyz, Izz : float
+        The inertia tensor about the centre of mass (kg m²).
+    fv, fc : float
+        Viscous and Coulomb friction.
+    zeros : tuple of str
+        Structural zeros.
+    joint : {"revolute", "prismatic"}
+        The joint's type.
+    theta : float
+        The constant DH angle of a prismatic joint (rad).
+    """
 
     a: float
     alpha: float
@@ -149,6 +189,21 @@ class PlanarArm(_Arm):
 
     ``gravity`` True means a vertical plane with gravity ``(0, -g0)``; ``target`` is the
     offset ``(tx, ty)`` of the target from the tip of the last link, in its frame.
+
+    Attributes
+    ----------
+    name : str
+        The robot's name (a C identifier).
+    links : tuple of PlanarLink
+        Base to tip.
+    gravity : bool
+        A vertical plane with gravity.
+    g0 : float
+        Gravity's magnitude (m/s²).
+    target : tuple of float
+        The target's offset from the last tip (m).
+    source : str
+        Where the description came from.
     """
 
     name: str
@@ -171,6 +226,23 @@ class SpatialArm(_Arm):
 
     Gravity acts along ``-z`` of the base frame with magnitude ``g0`` (0 or
     ``gravity=False`` turns it off). ``target`` is the target offset in the last link frame.
+
+    Attributes
+    ----------
+    name : str
+        The robot's name (a C identifier).
+    links : tuple of SpatialLink
+        Base to tip.
+    convention : {"standard", "modified"}
+        The DH convention.
+    gravity : bool
+        Gravity on.
+    g0 : float
+        Gravity's magnitude (m/s²).
+    target : tuple of float
+        The target's offset in the last link frame (m).
+    source : str
+        Where the description came from.
     """
 
     name: str
@@ -189,7 +261,18 @@ class SpatialArm(_Arm):
 
 
 def inertia_matrix(L: SpatialLink) -> np.ndarray:
-    """The 3×3 inertia tensor about the COM of a spatial link."""
+    """The 3×3 inertia tensor about the COM of a spatial link.
+
+    Parameters
+    ----------
+    L : SpatialLink
+        The link.
+
+    Returns
+    -------
+    numpy.ndarray
+        3 x 3.
+    """
     return np.array([[L.Ixx, L.Ixy, L.Ixz], [L.Ixy, L.Iyy, L.Iyz], [L.Ixz, L.Iyz, L.Izz]], float)
 
 

@@ -202,6 +202,31 @@ class LawRun:
         The noise's seed.
     meta : dict, optional
         The run's description, kept in the result.
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The declared law (checked against the robot).
+    params : pydantic.BaseModel
+        Its validated parameters.
+    reference : object
+        The reference (``joint_sines``, an image point...).
+    model : servogen.model.loader.Model
+        The robot's model.
+    plant : object
+        The plant.
+    q0 : array_like
+        The start (rad), at rest.
+    duration, T : float
+        The run's length and control period (s).
+    torque_limits : array_like, optional
+        Actuator limits (N m); None: none.
+    noise_q : float
+        Standard deviation of the noise on the measured ``q`` (rad).
+    seed : int
+        The noise's seed.
+    meta : dict, optional
+        The run's description, kept in the result.
     """
 
     def __init__(self, law, params, reference, model, plant, q0, duration, T,

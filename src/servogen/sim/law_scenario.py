@@ -103,13 +103,32 @@ class LawScenarioModel(BaseModel):
 
 
 def is_law_scenario(data) -> bool:
-    """True when the tables ``data`` name a declared law other than the paper's two."""
+    """True when the tables ``data`` name a declared law other than the paper's two.
+
+    Parameters
+    ----------
+    data : dict
+        A scenario's tables.
+
+    Returns
+    -------
+    bool
+        Whether its ``law`` is a declared law's name.
+    """
     law = data.get("law") if isinstance(data, dict) else None
     return isinstance(law, str) and law not in PAPER_LAW_NAMES
 
 
 class LawScenario:
-    """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``."""
+    """A validated declared-law scenario: ``data`` (as given), ``model``, ``source``.
+
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables.
+    source : str
+        Where they came from.
+    """
 
     def __init__(self, data, source="<dict>"):
         from servogen.control.laws import get_law
@@ -177,6 +196,13 @@ class LawScenario:
             raise ScenarioError(f"{self.source}: [camera] {e}") from None
 
     def copy(self):
+        """A deep copy, validated again.
+
+        Returns
+        -------
+        LawScenario
+            The copy.
+        """
         return LawScenario(copy.deepcopy(self.data), self.source)
 
 
@@ -201,6 +227,18 @@ def make_law_run(scenario, **overrides):
     are validated by the law's own parameter model. ``overrides``: ``duration``, ``T``,
     ``backend`` (of the model, default ``"compiled"``; ``"casadi"`` compiles nothing: a set-up
     to check, as a sweep's check phase does).
+
+    Parameters
+    ----------
+    scenario : str, path, dict or LawScenario
+        The scenario.
+    **overrides
+        ``duration``, ``T``.
+
+    Returns
+    -------
+    servogen.sim.law_loop.LawRun
+        The run's parts, ready to execute.
     """
     from servogen.sim.law_loop import LawRun
     from servogen.sim.rk4_plant import Plant

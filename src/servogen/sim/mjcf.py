@@ -44,6 +44,11 @@ def import_mujoco():
     MuJoCo picks its OpenGL backend when first imported, so every servogen module that
     needs it imports it through here; a missing package raises ``ImportError`` naming the
     extra to install.
+
+    Returns
+    -------
+    module
+        ``mujoco``.
     """
     import os
     import platform
@@ -70,7 +75,13 @@ def mujoco_warning(message):
     """MuJoCo's warning handler while servogen uses it: one line on stderr through the
     ``servogen.mujoco`` logger (``MuJoCo warning: ...``), the first
     :data:`MAX_MUJOCO_WARNINGS` of the process; without it MuJoCo appends every warning to
-    ``MUJOCO_LOG.TXT`` in the working folder and prints it on stdout."""
+    ``MUJOCO_LOG.TXT`` in the working folder and prints it on stdout.
+
+    Parameters
+    ----------
+    message : bytes or str
+        MuJoCo's warning.
+    """
     import logging
 
     text = " ".join(str(message).split())
@@ -123,28 +134,85 @@ def _vec(v):
 
 # ----------------------------------------------------------------------- descriptions
 def is_chain(robot):
-    """True for a kinematic-chain description (``joints``: URDF conversions)."""
+    """True for a kinematic-chain description (``joints``: URDF conversions).
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+
+    Returns
+    -------
+    bool
+        Whether it is a chain.
+    """
     return hasattr(robot, "joints") and not hasattr(robot, "links")
 
 
 def is_planar(robot):
-    """True for an arm moving in the ``x, y`` plane (a planar description or chain)."""
+    """True for an arm moving in the ``x, y`` plane (a planar description or chain).
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+
+    Returns
+    -------
+    bool
+        Whether it is planar.
+    """
     return bool(robot.planar) if is_chain(robot) else robot.kind == "planar"
 
 
 def field_names(robot):
-    """The per-link (per-joint) layout of the physical vector ``pi``."""
+    """The per-link (per-joint) layout of the physical vector ``pi``.
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+
+    Returns
+    -------
+    tuple of str
+        The field names of one link.
+    """
     return tuple(robot.fields) if is_chain(robot) else tuple(robot.field_names)
 
 
 def physical_vector(robot):
-    """``pi`` of a description or chain."""
+    """``pi`` of a description or chain.
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``pi``.
+    """
     return np.asarray(robot.physical_vector(), float)
 
 
 def with_physical(robot, pi):
     """The description with its physical fields replaced by the vector ``pi`` (the layout
-    of ``physical_vector(robot)``: per link the fields of ``field_names(robot)``)."""
+    of ``physical_vector(robot)``: per link the fields of ``field_names(robot)``).
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+    pi : array_like
+        The physical vector (None: the robot as it is).
+
+    Returns
+    -------
+    description or Chain
+        The robot with those parameters.
+    """
     if pi is None:
         return robot
     pi = np.asarray(pi, float).ravel()
@@ -318,6 +386,16 @@ def camera_pose(camera):
     unshifted MuJoCo camera has its axis at ``((W - 1)/2, (H - 1)/2)`` in that convention,
     and MuJoCo's ``principal`` moves the image by minus its value (measured), hence
     ``principal = ((W - 1)/2 - u0, (H - 1)/2 - v0) / alpha``.
+
+    Parameters
+    ----------
+    camera : servogen.sim.camera.Camera
+        The camera.
+
+    Returns
+    -------
+    dict
+        The MJCF attributes.
     """
     c, s = math.cos(camera.phi), math.sin(camera.phi)
     W, H = round(camera.width), round(camera.height)
@@ -339,7 +417,8 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
 
     Parameters
     ----------
-    robot : PlanarArm or SpatialArm (:mod:`servogen.robots`)
+    robot
+        PlanarArm or SpatialArm (:mod:`servogen.robots`).
     pi : array_like or None, the physical vector to use instead of the description's (the
         plant's *true* parameters)
     camera : servogen.sim.camera.Camera or None, adds ``<camera name="camera">`` placed by
@@ -348,11 +427,14 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         ``"frictionloss"``: Coulomb ``fc`` as MuJoCo's joint ``frictionloss`` (a soft
         constraint solved with the dynamics, no smoothing velocity); ``"tanh"`` and
         ``"none"`` leave it out (``"tanh"``: the plant applies ``fc tanh(q'/v_s)``)
-    timestep : float, s, MuJoCo's step (the plant's sub-step)
+    timestep : float
+        MuJoCo's step (the plant's sub-step) (s).
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo's integrator.
     marker_radius : float, m, radius of the emissive disc (planar) or sphere (spatial)
         carried by the target site
-    comment : str or None, an XML comment at the top (what made the file)
+    comment : str or None
+        An XML comment at the top (what made the file).
     torque_limits : sequence of float or None, N m (N) per joint: each motor's
         ``ctrlrange`` (MuJoCo saturates the control); ``inf`` or ``None``: unlimited
 
@@ -489,6 +571,20 @@ def compile_model(robot, pi=None, **kw):
     compiles with ``balanceinertia``, which alters it, and a massless moving body only with
     ``boundmass``. Here each such body's mass, principal moments and axes are set back to those of the exact tensor after compiling, and
     ``mj_setConst`` recomputes what depends on them. Returns ``(model, xml)``.
+
+    Parameters
+    ----------
+    robot : description or Chain
+        The robot.
+    pi : array_like, optional
+        The physical vector (default the robot's).
+    **kw
+        The options of :func:`to_mjcf`.
+
+    Returns
+    -------
+    tuple
+        ``(mujoco.MjModel, str)``: the model and its MJCF.
     """
     mujoco = import_mujoco()
     xml = to_mjcf(robot, pi, **kw)
@@ -515,7 +611,24 @@ def compile_model(robot, pi=None, **kw):
 
 
 def write_mjcf(path, robot, pi=None, **kw):
-    """Write :func:`to_mjcf` to ``path`` (e.g. ``results/<run>/model.xml``); returns the path."""
+    """Write :func:`to_mjcf` to ``path`` (e.g. ``results/<run>/model.xml``); returns the path.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    robot : description or Chain
+        The robot.
+    pi : array_like, optional
+        The physical vector (default the robot's).
+    **kw
+        The options of :func:`to_mjcf`.
+
+    Returns
+    -------
+    path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(to_mjcf(robot, pi, **kw))
@@ -524,7 +637,20 @@ def write_mjcf(path, robot, pi=None, **kw):
 
 def mass_matrix(m, d):
     """MuJoCo's dense joint-space mass matrix at ``d`` (``mj_fullM``; after
-    ``mj_forward``), whichever of its two signatures this MuJoCo has."""
+    ``mj_forward``), whichever of its two signatures this MuJoCo has.
+
+    Parameters
+    ----------
+    m : mujoco.MjModel
+        The model.
+    d : mujoco.MjData
+        The state.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(nv, nv)``.
+    """
     mujoco = import_mujoco()
     H = np.zeros((m.nv, m.nv))
     try:

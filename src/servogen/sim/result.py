@@ -20,7 +20,20 @@ REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "z
 
 
 def settle_time(duration, settle=None):
-    """Default settling time: 15 s, or the second half of runs shorter than 30 s."""
+    """Default settling time: 15 s, or the second half of runs shorter than 30 s.
+
+    Parameters
+    ----------
+    duration : float
+        The run's length (s).
+    settle : float, optional
+        An explicit settling time (s): returned as it is.
+
+    Returns
+    -------
+    float
+        The time (s) from which the metrics are taken.
+    """
     if settle is not None:
         return float(settle)
     return 15.0 if duration >= 30.0 else duration / 2.0
@@ -31,11 +44,14 @@ class Result:
 
     Parameters
     ----------
-    signals : dict of name -> ndarray, first axis time (at least :data:`REQUIRED`)
-    meta : dict, JSON-serialisable description of the run (scenario, bounds, wall time...)
+    signals
+        Dict of name -> ndarray, first axis time (at least :data:`REQUIRED`).
+    meta : dict
+        JSON-serialisable description of the run (scenario, bounds, wall time...).
     status : servogen.errors.Status or its value: {"ok", "interrupted", "diverged",
         "non-finite", "singular", "lost", "error"}
-    message : str, why the run stopped early (empty when ``status == "ok"``)
+    message : str
+        Why the run stopped early (empty when ``status == "ok"``).
 
     With ``record_every > 1`` the signals hold every n-th sample (and the last);
     :meth:`metrics` then takes the errors, peak torque and ``theta_hat`` check from
@@ -64,7 +80,20 @@ class Result:
     def metrics(self, settle=None):
         """Error and torque metrics after the settling time (``settle``; default the
         scenario's ``settle``, else :func:`settle_time`), over every sample when the run
-        accumulated them (``meta["running"]``), else over the recorded ones."""
+        accumulated them (``meta["running"]``), else over the recorded ones.
+
+        Parameters
+        ----------
+        settle : float, optional
+            The settling time (s); default the scenario's, else :func:`settle_time`.
+
+        Returns
+        -------
+        dict
+            The metrics ``summary.json`` records: the settling time, status and message, the
+            largest tracking and observation errors per coordinate, the peak torque, whether
+            ``theta_hat`` stayed in its bounds, the sample counts.
+        """
         t = self.signals["t"]
         duration = float(self.meta.get("duration", t[-1] if len(t) else 0.0))
         ts = settle_time(duration, self.meta.get("settle") if settle is None else settle)
@@ -150,7 +179,13 @@ class Result:
     def write(self, files):
         """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta, the set's
         manifest) into ``files``, a :class:`servogen.util.atomic.FileSet` whose manifest is
-        ``summary.json`` (the command line adds the figures and the MJCF to the same set)."""
+        ``summary.json`` (the command line adds the figures and the MJCF to the same set).
+
+        Parameters
+        ----------
+        files : servogen.util.atomic.FileSet
+            The open file set to write into.
+        """
         doc = {"status": self.status, "message": self.message, "metrics": self.metrics(),
                "meta": self.meta}
         text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
@@ -166,7 +201,18 @@ class Result:
         """Write ``result.npz`` and ``summary.json`` into ``out_dir`` as one set
         (:func:`servogen.util.atomic.file_set`, ``summary.json`` last): a killed process
         leaves the old pair or the new one, or ``result.npz`` without ``summary.json``,
-        which :meth:`load` refuses."""
+        which :meth:`load` refuses.
+
+        Parameters
+        ----------
+        out_dir : path
+            The folder (created if missing).
+
+        Returns
+        -------
+        pathlib.Path
+            The folder written.
+        """
         out = Path(out_dir)
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -185,6 +231,16 @@ class Result:
         InputFileError
             When ``out_dir`` holds no complete result: ``summary.json`` (written last) is
             missing, or a file cannot be read.
+
+        Parameters
+        ----------
+        out_dir : path
+            The folder holding ``result.npz`` and ``summary.json``.
+
+        Returns
+        -------
+        Result
+            The result as it was saved.
         """
         out = Path(out_dir)
         if not (out / MANIFEST).is_file():
@@ -205,7 +261,25 @@ class Result:
     def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None, helper=None):
         """Draw the figures (see :func:`servogen.sim.figures.plot_result`, which draws
         them in ``helper``'s processes when given; a declared law's joint-space run:
-        :func:`servogen.sim.joint_figures.plot_joint_result`)."""
+        :func:`servogen.sim.joint_figures.plot_joint_result`).
+
+        Parameters
+        ----------
+        out_dir : path, optional
+            Where to write the figures (``<name>.<format>``); ``None``: only drawn.
+        which : iterable of str, optional
+            The figures to draw (default all).
+        formats : sequence of str
+            The file formats written.
+        files : servogen.util.atomic.FileSet, optional
+            Write into this file set instead of ``out_dir``.
+
+        Returns
+        -------
+        dict
+            Each figure's name -> its ``matplotlib`` figure, or -> the paths written (with
+            ``out_dir`` or ``files``).
+        """
         if self.meta.get("space") == "joint":
             from servogen.sim.joint_figures import plot_joint_result
 

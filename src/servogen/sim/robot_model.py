@@ -84,7 +84,20 @@ _MODEL_CACHE = process_cache("sim.robot_model.models")
 def resolve_robot(robot, source):
     """A scenario's ``robot``: a preset name, a generated folder, a robot description
     TOML (generated on first use into ``build/models/``) or a URDF table
-    (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder."""
+    (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder.
+
+    Parameters
+    ----------
+    robot : str
+        The scenario's ``robot`` value.
+    source : str
+        The scenario file (relative paths are taken from its folder).
+
+    Returns
+    -------
+    str
+        What :func:`load_model` loads: a name or a folder.
+    """
     if isinstance(robot, dict):
         return _generate_urdf(urdf_robot(robot, source))
     robot = str(robot)
@@ -111,7 +124,20 @@ def resolve_robot(robot, source):
 
 
 def load_model(robot, backend):
-    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
+    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads).
+
+    Parameters
+    ----------
+    robot : str or path
+        A name or a generated folder.
+    backend : str
+        The loader's backend.
+
+    Returns
+    -------
+    servogen.model.loader.Model
+        The model (the same object for the same folder, backend and files).
+    """
     from servogen.model.loader import load, resolve
 
     folder = resolve(robot)

@@ -37,23 +37,40 @@ class Run:
 
     Attributes
     ----------
-    scenario : Scenario, the validated scenario
-    model : the loaded servogen model
-    camera, camera_nominal : Camera, the true camera (plant) and the controller's
+    scenario : Scenario
+        The validated scenario.
+    model
+        The loaded servogen model.
+    camera, camera_nominal : Camera
+        The true camera (plant) and the controller's.
     trajectory : Trajectory
+        The desired image trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
     controller : Controller
-    plant : plant (see :mod:`servogen.sim.engines`)
-    measurement : measurement (see :mod:`servogen.sim.engines`)
-    q0 : ndarray, the start configuration (at rest)
-    duration, T : float, s
-    y_bound : float, px from the image centre that ends the run as diverged
-    record_every : int, keep every n-th sample (:mod:`servogen.sim.record`)
-    settle : float, s, the settling time of the metrics
-    path : {"fused", "per-sample"}, the loop that will run (fused only when eligible)
-    compile : bool, generated code compiled to C
-    build_dir : Path, where compiled code goes
-    progress : bool or None, progress bar (None: on a terminal, for long runs)
-    meta : dict, JSON-serialisable description of the run (saved with the result)
+        The controller.
+    plant
+        Plant (see :mod:`servogen.sim.engines`).
+    measurement
+        Measurement (see :mod:`servogen.sim.engines`).
+    q0 : ndarray
+        The start configuration (at rest).
+    duration, T : float
+        Seconds.
+    y_bound : float
+        px from the image centre that ends the run as diverged.
+    record_every : int
+        Keep every n-th sample (:mod:`servogen.sim.record`).
+    settle : float
+        The settling time of the metrics (s).
+    path
+        {"fused", "per-sample"}, the loop that will run (fused only when eligible).
+    compile : bool
+        Generated code compiled to C.
+    build_dir : Path
+        Where compiled code goes.
+    progress : bool or None
+        Progress bar (None: on a terminal, for long runs).
+    meta : dict
+        JSON-serialisable description of the run (saved with the result).
     """
 
     scenario: object
@@ -130,7 +147,22 @@ OVERRIDES = tuple(OverridesModel.model_fields)
 
 def check_overrides(ov, where="simulate", option_names=False):
     """Validate the overrides ``ov`` (finite numbers, ranges, choices); a bad one is a
-    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``)."""
+    :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``).
+
+    Parameters
+    ----------
+    ov : dict
+        The overrides, name -> value.
+    where : str
+        What the message names as the source (``"simulate"``, a file).
+    option_names : bool
+        Name each override as its command-line option (``--phi-nominal``).
+
+    Raises
+    ------
+    ScenarioError
+        A bad override, named with its value and the allowed range.
+    """
     try:
         OverridesModel.model_validate(ov)
     except ValidationError as e:
@@ -143,7 +175,26 @@ def check_overrides(ov, where="simulate", option_names=False):
 
 def check_run_size(duration, T, n, p, record_every, where):
     """A :class:`ScenarioError` when a run would have more than :data:`MAX_SAMPLES`
-    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`."""
+    samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`.
+
+    Parameters
+    ----------
+    duration, T : float
+        The run's length and sampling period (s).
+    n : int
+        The number of joints.
+    p : int
+        The number of image coordinates (the measured output).
+    record_every : int
+        Every how many samples one is recorded.
+    where : str
+        What the message names as the source.
+
+    Raises
+    ------
+    ScenarioError
+        When the run or its record would be too large (the message says what to change).
+    """
     from servogen.sim.record import MAX_RECORD_BYTES, record_bytes
 
     n_samples = duration / T
@@ -161,6 +212,13 @@ def check_run_size(duration, T, n, p, record_every, where):
 
 def make_run(scenario, **overrides):
     """Set up a run from a scenario and overrides (see :func:`servogen.sim.simulate`).
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        A packaged scenario name, a TOML file, or its content.
+    **overrides
+        As for :func:`servogen.sim.simulation.simulate`.
 
     Returns
     -------

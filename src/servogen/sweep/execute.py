@@ -40,7 +40,13 @@ from servogen.sweep.runners import RUN_ONLY, runner_for  # noqa: F401 - RUN_ONLY
 def default_build_dir():
     """Where a worker keeps compiled libraries: ``sweep/`` in the one build folder of
     :func:`servogen.model.loader.build_root` (``$SERVOGEN_BUILD_DIR``, else the per-user
-    cache's ``build/``)."""
+    cache's ``build/``).
+
+    Returns
+    -------
+    str
+        The folder.
+    """
     from servogen.model.loader import build_root
 
     return str(build_root() / "sweep")
@@ -62,6 +68,18 @@ def check_point(point, build_dir=None):
     run's row (:mod:`servogen.sweep.results`) when the set-up passed whole, None
     otherwise. Starts at the singularity, outside the reach or trajectories leaving the
     workspace are run outcomes (the run records them as ``singular``), not problems.
+
+    Parameters
+    ----------
+    point : servogen.sweep.expand.RunPoint
+        The run.
+    build_dir : path, optional
+        Where libraries are built.
+
+    Returns
+    -------
+    tuple
+        ``(run, problem, info)``.
     """
     try:
         return point.run, None, runner_for(point.scenario).check(point)
@@ -76,6 +94,20 @@ def run_point(point, build_dir=None, checked=False):
     and its metrics so far; a start at the singularity or outside the workspace is
     ``"singular"``; any other exception has its status (:func:`servogen.errors.status_of`,
     ``"error"`` for most) with ``Type: message``.
+
+    Parameters
+    ----------
+    point : servogen.sweep.expand.RunPoint
+        The run.
+    build_dir : path, optional
+        Where libraries are built.
+    checked : bool
+        Its set-up passed :func:`check` (not checked again).
+
+    Returns
+    -------
+    dict
+        The row.
     """
     t0 = time.perf_counter()
     row = {"run": point.run, **point.values}
@@ -94,13 +126,37 @@ def library_key(point):
     """Runs with the same key use the same compiled libraries (its runner's
     ``library_key``: for the paper's scenarios one per robot, law, trajectory kind, plant
     integration and loop; for a declared law one per law, robot, reference kind and plant
-    integration)."""
+    integration).
+
+    Parameters
+    ----------
+    point : servogen.sweep.expand.RunPoint
+        The run.
+
+    Returns
+    -------
+    str
+        The key (JSON).
+    """
     r = runner_for(point.scenario)
     return f"{r.kind}:{r.library_key(point)}"
 
 
 def prepare_point(point, build_dir=None):
-    """Generate and compile the libraries of ``point``'s configuration (a 10-sample run)."""
+    """Generate and compile the libraries of ``point``'s configuration (a 10-sample run).
+
+    Parameters
+    ----------
+    point : servogen.sweep.expand.RunPoint
+        A run of the configuration.
+    build_dir : path, optional
+        Where libraries are built.
+
+    Returns
+    -------
+    float
+        Seconds taken.
+    """
     t0 = time.perf_counter()
     with contextlib.suppress(Exception):  # the real run records what went wrong
         _simulate(point, build_dir, duration=10 * float(point.scenario.get("T", 1e-3)))
@@ -151,6 +207,22 @@ def check(client, points, build_dir=None, stop=None):
     """Phase 1: every run's set-up; returns the metric columns of the rows (None when no
     run's set-up passed whole) and the set of runs whose set-up passed whole.
 
+    Parameters
+    ----------
+    client : distributed.Client
+        The Dask client.
+    points : list of servogen.sweep.expand.RunPoint
+        The runs.
+    build_dir : path, optional
+        Where libraries are built.
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked while waiting.
+
+    Returns
+    -------
+    tuple
+        ``(info, passed)``.
+
     Raises
     ------
     SweepSpecError
@@ -175,7 +247,24 @@ def check(client, points, build_dir=None, stop=None):
 
 def prepare(client, points, build_dir=None, stop=None):
     """Phase 2: compile each distinct library configuration once; returns its count.
-    A ``stop`` raises :class:`~servogen.errors.StopRequested`."""
+    A ``stop`` raises :class:`~servogen.errors.StopRequested`.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The Dask client.
+    points : list of servogen.sweep.expand.RunPoint
+        The runs.
+    build_dir : path, optional
+        Where libraries are built.
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked while waiting.
+
+    Returns
+    -------
+    int
+        The number of library configurations.
+    """
     first = {}
     for p in points:
         first.setdefault(library_key(p), p)
@@ -189,7 +278,28 @@ def run_all(client, points, on_row, build_dir=None, checked=(), stop=None):
     """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
     ``checked``: the runs whose set-up :func:`check` passed whole. A ``stop`` (looked at
     every :data:`POLL_S` s) cancels the runs not finished and returns: the rows given to
-    ``on_row`` are the ones kept. Returns the number of rows."""
+    ``on_row`` are the ones kept. Returns the number of rows.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The Dask client.
+    points : list of servogen.sweep.expand.RunPoint
+        The runs.
+    on_row : callable
+        ``on_row(row)``, per finished run.
+    build_dir : path, optional
+        Where libraries are built.
+    checked : collection of int
+        The runs whose set-up passed.
+    stop : servogen.util.interrupt.StopRequest, optional
+        Checked while waiting.
+
+    Returns
+    -------
+    int
+        The number of rows.
+    """
     from distributed import as_completed
 
     checked = set(checked)

@@ -122,7 +122,26 @@ def _failed_marks(ax, df, x_key, top):
 
 
 def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METRIC):
-    """``metric`` against one grid axis (log scale); failed runs marked at the top."""
+    """``metric`` against one grid axis (log scale); failed runs marked at the top.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The sweep's rows.
+    x_key : str
+        The grid axis.
+    title : str
+        The figure's title.
+    out : path, optional
+        The folder to write ``line.<format>`` into.
+    formats : sequence of str
+        The formats.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or list of pathlib.Path
+        The figure, or the written paths.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -148,7 +167,28 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
                  metric=METRIC):
     """Histogram of ``metric`` (ok runs, log bins) and its scatter against each random axis
     (axes in ``log_keys`` on a log scale), with the fraction of failed runs per decile of
-    the axis (right-hand scale)."""
+    the axis (right-hand scale).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The sweep's rows.
+    keys : sequence of str
+        The random axes.
+    title : str
+        The figure's title.
+    out : path
+        The folder to write into.
+    formats : sequence of str
+        The formats.
+    log_keys : collection of str
+        The axes drawn on a log scale.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The written paths.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -208,7 +248,24 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
 
 def plot_sweep(df, spec, out, formats=("png", "pdf")):
     """Every figure that fits the spec's axes into ``out``, of the rows' kind of error
-    (:func:`servogen.sweep.results.worst_column`); returns the written paths."""
+    (:func:`servogen.sweep.results.worst_column`); returns the written paths.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The sweep's rows.
+    spec : servogen.sweep.spec.SweepSpec
+        The sweep.
+    out : path
+        The folder to write into.
+    formats : sequence of str
+        The formats.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The written paths.
+    """
     if not len(df):
         return []
     grid = [a.key for a in spec.grid_axes if len(set(map(repr, a.values))) > 1]  # varying

@@ -51,7 +51,20 @@ TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a 
 
 
 def metric_columns(n_joints, theta_names):
-    """The metric columns (after ``run``, the axes, ``status`` and ``message``)."""
+    """The metric columns (after ``run``, the axes, ``status`` and ``message``).
+
+    Parameters
+    ----------
+    n_joints : int
+        The robot's joints.
+    theta_names : sequence of str
+        Its base parameters.
+
+    Returns
+    -------
+    list of str
+        The columns.
+    """
     cols = ["tracking_worst_px"]
     for m in PER_COORD:
         cols += [f"{m}_u", f"{m}_v"]
@@ -63,7 +76,20 @@ def metric_columns(n_joints, theta_names):
 
 
 def metrics_row(m, theta_names):
-    """Flatten ``Result.metrics()`` into row columns (vectors split per component)."""
+    """Flatten ``Result.metrics()`` into row columns (vectors split per component).
+
+    Parameters
+    ----------
+    m : dict
+        A run's metrics.
+    theta_names : sequence of str
+        The base parameters' names.
+
+    Returns
+    -------
+    dict
+        Column -> value.
+    """
     row = {}
     for key in PER_COORD:
         v = m.get(key)
@@ -170,7 +196,22 @@ def _axis_type(values):
 
 def schema(axis_values, columns):
     """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes;
-    ``columns``: the metric columns (:func:`metric_columns`, :func:`law_metric_columns`)."""
+    ``columns``: the metric columns (:func:`metric_columns`, :func:`law_metric_columns`).
+
+    Parameters
+    ----------
+    axis_values : dict
+        Axis key -> the values it takes (their types make the columns').
+    n_joints : int
+        The robot's joints.
+    theta_names : sequence of str
+        Its base parameters.
+
+    Returns
+    -------
+    pyarrow.Schema
+        The schema.
+    """
     import pyarrow as pa
 
     fields = [pa.field("run", pa.int64())]
@@ -202,8 +243,14 @@ class RunsWriter:
 
     Parameters
     ----------
-    out : folder of the sweep
-    schema : pyarrow.Schema of the rows (:func:`schema`)
+    out
+        Folder of the sweep.
+    schema
+        Pyarrow.Schema of the rows (:func:`schema`).
+    total : int, optional
+        The sweep's number of runs (for the default ``batch``).
+    every_s : float
+        Also write a part when this many seconds have passed.
     batch : rows per part (default: about a twentieth of ``total``, 1 to 32); ``every_s``:
         also write when this many seconds have passed
     """
@@ -220,12 +267,25 @@ class RunsWriter:
                               if (m := PART.match(p.name))), default=-1)
 
     def add(self, row):
+        """Add one row; write a part when the batch is full or ``every_s`` has passed.
+
+        Parameters
+        ----------
+        row : dict
+            The row.
+        """
         self.rows.append(row)
         if len(self.rows) >= self.batch or time.monotonic() - self._last >= self.every_s:
             self.flush()
 
     def flush(self):
-        """Write the pending rows as one part (nothing if none)."""
+        """Write the pending rows as one part (nothing if none).
+
+        Returns
+        -------
+        pathlib.Path or None
+            The part written.
+        """
         import pyarrow.parquet as pq
 
         self._last = time.monotonic()
@@ -241,13 +301,35 @@ class RunsWriter:
 
 
 def part_files(out):
-    """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them)."""
+    """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them).
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The parts, by name.
+    """
     d = Path(out) / RUNS
     return sorted(p for p in d.iterdir() if PART.match(p.name)) if d.is_dir() else []
 
 
 def read_runs(out):
-    """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none)."""
+    """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none).
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The rows.
+    """
     import pandas as pd
     import pyarrow.dataset as ds
 
@@ -259,7 +341,18 @@ def read_runs(out):
 
 
 def done_runs(out):
-    """The run indices already in ``out/runs.parquet``."""
+    """The run indices already in ``out/runs.parquet``.
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    set of int
+        The runs.
+    """
     import pyarrow.dataset as ds
 
     parts = part_files(out)
@@ -270,7 +363,18 @@ def done_runs(out):
 
 
 def has_rows(out):
-    """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not)."""
+    """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not).
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    bool
+        Whether there is anything.
+    """
     d = Path(out) / RUNS
     return d.is_dir() and any(not p.name.startswith((".", "_")) for p in d.iterdir())
 
@@ -284,6 +388,22 @@ def scan_parts(out, n_runs, axis_keys, notice=None):
     moved into ``out/set-aside/`` (a later one of the same name gets a numbered suffix),
     and ``notice(line)`` is called with one line saying which and why. The folder then
     holds only parts whose rows are read once each by ``pandas.read_parquet``.
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+    n_runs : int
+        The sweep's number of runs.
+    axis_keys : sequence of str
+        Its axes' keys.
+    notice : callable, optional
+        ``notice(line)``, per file set aside.
+
+    Returns
+    -------
+    set of int
+        The runs done.
     """
     import pyarrow.parquet as pq
 
@@ -334,7 +454,13 @@ def _set_aside(out, p):
 
 
 def versions():
-    """Versions of the tools a sweep's numbers depend on."""
+    """Versions of the tools a sweep's numbers depend on.
+
+    Returns
+    -------
+    dict
+        Tool -> version.
+    """
     from importlib import metadata
 
     out = {"python": platform.python_version(), "platform": platform.platform()}
@@ -352,7 +478,18 @@ def versions():
 
 
 def totals(df):
-    """Counts of runs by status."""
+    """Counts of runs by status.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The rows.
+
+    Returns
+    -------
+    dict
+        Status -> count.
+    """
     counts = {str(s): 0 for s in Status}
     if len(df):
         for s, n in df["status"].value_counts().items():
@@ -362,13 +499,36 @@ def totals(df):
 
 
 def write_sweep_json(out, doc):
-    """Write ``out/sweep.json`` atomically."""
+    """Write ``out/sweep.json`` atomically.
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+    doc : dict
+        The record.
+
+    Returns
+    -------
+    pathlib.Path
+        The file.
+    """
     text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
     return write_text(Path(out) / SWEEP_JSON, text)
 
 
 def read_sweep_json(out):
     """``out/sweep.json`` as a dict, or None when there is none.
+
+    Parameters
+    ----------
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    dict or None
+        The record.
 
     Raises
     ------

@@ -133,7 +133,8 @@ class Prefork:
 
     Attributes
     ----------
-    pid : int or None, the helper's process id (None: everything runs in the caller)
+    pid : int or None
+        The helper's process id (None: everything runs in the caller).
     """
 
     def __init__(self, warm=None, fork=None):

@@ -15,7 +15,20 @@ SHOWN_MAX = 80
 def shown(value, limit: int = SHOWN_MAX) -> str:
     """``repr(value)`` cut to ``limit`` characters, with the full length when cut (a
     million-element array or a 5000-digit integer stays one readable line); line breaks
-    are shown as ``\\n``."""
+    are shown as ``\\n``.
+
+    Parameters
+    ----------
+    value : object
+        The value.
+    limit : int
+        The most characters.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 3 * limit:
         return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"
     if isinstance(value, (list, tuple)) and len(value) > limit // 4:
@@ -63,13 +76,22 @@ def describe(exc, where, tables=(), tags=(), counted=None, known=None):
     Parameters
     ----------
     exc : pydantic.ValidationError
-    where : str, where the values came from (a file name, ``"gains"``...)
-    tables : names of the sub-models that are TOML tables (written ``[name] key``)
-    tags : discriminator values of tagged unions (left out of the key's name)
+        The error.
+    where : str
+        Where the values came from (a file name, ``"gains"``...).
+    tables
+        Names of the sub-models that are TOML tables (written ``[name] key``).
+    tags
+        Discriminator values of tagged unions (left out of the key's name).
     counted : dict, lists of TOML tables (``[[links]]``) -> the word for one item: their
         items are counted from 1 as in the file (``links[2] (link 2), key``)
     known : callable, optional: the table's name (``None`` at the top level) -> the keys
         it allows, listed after an unknown key (default: a pointer to the schema)
+
+    Returns
+    -------
+    str
+        The line.
     """
     text = _describe(exc, where, tables, tags, counted or {}, known)
     return text.replace("\r", "\\r").replace("\n", "\\n")

@@ -35,7 +35,20 @@ def slotine_li_regressor(model):
     """The model's generated ``regressor_sl(q, qd, v, a)``: ``Y theta = H(q) a + C(q, q') v
     + D v + g(q)`` with ``C`` the Christoffel matrix (forward mode through the base
     regressor's recursion, :mod:`servogen.model.functions`); ``Y(q, q', q', q'') = Y(q, q',
-    q'')``."""
+    q'')``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model (its ``regressor``).
+    name : str
+        The function's name.
+
+    Returns
+    -------
+    casadi.Function
+        ``Y(q, qd, v, a)``.
+    """
     if "regressor_sl" not in model.function_names:
         raise UnsupportedRobotError(
             f"law 'slotine-li' needs the model function regressor_sl, which robot {model.name!r}'s "
@@ -58,6 +71,23 @@ class Params(BaseModel):
 
 
 def param_layout(model, params, reference):
+    """The layout of ``prm``, the run-time parameter vector of the step: the sample time, ``Lambda`` and ``K_D`` per joint, ``Gamma``,
+    ``theta_hat(0)``, the bounds of ``theta_hat`` and the joint reference.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The blocks, with their defaults.
+    """
     n, p = int(model.n), int(model.n_theta)
     th0 = params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
     L = -_UNBOUNDED if params.theta_L is None else params.theta_L
@@ -73,10 +103,41 @@ def param_layout(model, params, reference):
 
 
 def state_layout(model, params):
+    """The law's state: the parameter estimate ``theta_hat``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        One block, ``theta_hat`` (``n_theta`` values).
+    """
     return Layout.of(("theta_hat", (int(model.n_theta),), "parameter estimate"))
 
 
 def build(model, params, reference):
+    """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: the Slotine–Li torque and the adaptation of ``theta_hat``
+    (its state), one sample; ``aux`` the reference ``q_d``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference.
+
+    Returns
+    -------
+    casadi.Function
+        The step (its repeated subexpressions merged).
+    """
     n, p = int(model.n), int(model.n_theta)
     prm, P = param_layout(model, params, reference).symbol("prm")
     t, m, x = joint.step_symbols(2 * n, p)
@@ -95,6 +156,26 @@ def build(model, params, reference):
 
 
 def init_state(model, params, reference, t0, m0):
+    """The state at the first sample: ``theta_hat(0) = theta_hat0_factor * theta_nominal``.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's validated parameters.
+    reference : object
+        The law's reference (unused).
+    t0 : float
+        The start time (s).
+    m0 : numpy.ndarray
+        The first measurement (unused).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``theta_hat(0)``.
+    """
     return params.theta_hat0_factor * np.asarray(model.theta_nominal, float)
 
 
