@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import re
+import sys
 
 import griffe
 
@@ -75,12 +76,13 @@ class SphinxRoles(griffe.Extension):
     def _external(self, target: str) -> bool:
         """A target outside servogen: a dotted name whose first part is not ours
         (``numpy.ndarray``, ``casadi.Function``) or a builtin (``ValueError``). A bare name
-        that resolves to nothing is a mistake, not an outside object."""
+        that resolves to nothing is a mistake, not an outside object (standard-library
+        modules aside: ``pickle``)."""
         import builtins
 
         first = target.split(".")[0]
         if "." not in target:
-            return hasattr(builtins, target)
+            return hasattr(builtins, target) or target in sys.stdlib_module_names
         return first not in self._pkg.members and first != ROOT
 
     def _resolve(self, obj: griffe.Object, target: str) -> str | None:

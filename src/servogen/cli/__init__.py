@@ -48,7 +48,13 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
 
 
 def build_parser():
-    """The ``argparse`` parser of every sub-command (their modules imported here)."""
+    """The ``argparse`` parser of every sub-command (their modules imported here).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     import argparse
 
     from servogen.cli.export_controller import add_export_controller_parser
@@ -88,7 +94,19 @@ read-only file system, no permission), not a bug: one line and exit code 2."""
 
 def main(argv=None) -> int:
     """Run the servogen command line ``argv`` (default ``sys.argv[1:]``, and then this is
-    the process's command); returns the exit code."""
+    the process's command); returns the exit code.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``); ``--debug`` anywhere shows tracebacks.
+
+    Returns
+    -------
+    int
+        The exit code: 0 done, 1 a run that did not end ``ok``, 2 bad input, 130/143
+        interrupted, 70 a bug.
+    """
     as_process = argv is None
     try:
         try:

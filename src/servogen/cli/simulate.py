@@ -185,7 +185,18 @@ FIGURES_WARM_UP = "servogen.sim.figures:warm_up"
 def figure_helper(wanted=True):
     """A helper process forked now that imports matplotlib while the run is set up and
     simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
-    it cannot help, everything stays in this process). Without figures: no helper (None)."""
+    it cannot help, everything stays in this process). Without figures: no helper (None).
+
+    Parameters
+    ----------
+    wanted : bool
+        Whether figures will be drawn.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A :class:`~servogen.util.prefork.Prefork` (a context manager), or a null context.
+    """
     if not wanted:
         return contextlib.nullcontext()
     import numpy  # noqa: F401 -- imported once, before the fork: the helper shares it
@@ -355,6 +366,8 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, 
         A stop request.
     pdf : bool
         Write PDF figures too.
+    helper : servogen.util.prefork.Prefork, optional
+        The process that draws the figures.
     **overrides
         Scenario overrides for every run.
 

@@ -100,7 +100,20 @@ def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX, id_deriva
 def at_base_parameters(f: ca.Function, beta: ca.Function) -> tuple[list, list]:
     """Inputs and outputs of ``f``'s ``pi`` form: ``f``'s inputs with the last one (the
     base parameters ``theta``) replaced by ``pi``, and ``f`` at ``theta = beta(pi)``
-    (the map computed once per call)."""
+    (the map computed once per call).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        A function whose last input is ``theta``.
+    beta : casadi.Function
+        ``theta = beta(pi)``.
+
+    Returns
+    -------
+    tuple of list
+        ``(inputs, outputs)``.
+    """
     ins = [ca.SX.sym(f.name_in(k), f.size1_in(k)) for k in range(f.n_in() - 1)]
     pi = ca.SX.sym("pi", beta.size1_in(0))
     return [*ins, pi], list(f(*ins, beta(pi)))

@@ -126,8 +126,6 @@ class Bounds:
         ----------
         theta : array_like
             The parameters.
-        strict_outer : bool
-            Accepted for compatibility (the check is ``L <= theta <= U``).
 
         Returns
         -------

@@ -32,7 +32,7 @@ class Gains(BaseModel):
     Every value is checked at construction; a bad one raises
     :class:`~servogen.errors.GainsError` naming the gain, the value and the allowed range.
 
-    Parameters
+    Attributes
     ----------
     Lambda_z, Lambda_y
         Observer and sliding-surface gains (20), (24); > 0.
@@ -50,7 +50,8 @@ class Gains(BaseModel):
         Forgetting rate ``lambda`` of ``Z`` and ``b`` (46); > 0.
     zeta_0, zeta_2
         Prediction-error weights (45)–(48); > 0.
-    alpha_1 (> 2), alpha_2 (> 0), eps_1, eps_2 (> 0) : the ``zeta_1`` rule (48)
+    alpha_1, alpha_2, eps_1, eps_2
+        The ``zeta_1`` rule (48); ``alpha_1 > 2``, the others > 0.
     Gamma
         Adaptation "mass" (44), scalar or per parameter; > 0.
     rho

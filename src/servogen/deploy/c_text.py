@@ -16,7 +16,18 @@ from servogen.errors import ScenarioError
 
 def c_double(x):
     """``x`` as a C double literal (``repr``: round-trips exactly); a non-finite value is a
-    :class:`~servogen.errors.ScenarioError`."""
+    :class:`~servogen.errors.ScenarioError`.
+
+    Parameters
+    ----------
+    x : float
+        The value.
+
+    Returns
+    -------
+    str
+        The literal.
+    """
     x = float(x)
     if not math.isfinite(x):
         raise ScenarioError(f"parameter value {x!r} is not finite")
@@ -24,7 +35,18 @@ def c_double(x):
 
 
 def initializer(fields):
-    """The body of ``<name>_params_default()``: ``p.<field> = <value>;`` per double."""
+    """The body of ``<name>_params_default()``: ``p.<field> = <value>;`` per double.
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The fields, with their defaults.
+
+    Returns
+    -------
+    str
+        The C statements.
+    """
     lines = []
     for f in fields:
         v = ", ".join(c_double(x) for x in f.value)
@@ -35,13 +57,37 @@ def initializer(fields):
 
 
 def struct_body(fields):
-    """The members of a C struct of doubles, aligned, each with its doc as a comment."""
+    """The members of a C struct of doubles, aligned, each with its doc as a comment.
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The fields.
+
+    Returns
+    -------
+    str
+        The C members.
+    """
     w = max(len(f.c_decl()) for f in fields)
     return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
 
 
 def md_table(fields, values=True):
-    """A Markdown table of ``fields``: name, doubles, offset, meaning (and default)."""
+    """A Markdown table of ``fields``: name, doubles, offset, meaning (and default).
+
+    Parameters
+    ----------
+    fields : sequence of servogen.layout.Block
+        The fields.
+    values : bool
+        Add a column of the defaults.
+
+    Returns
+    -------
+    str
+        The Markdown table.
+    """
     off, _ = offsets(fields)
     head = "| field | doubles | offset | meaning |" + (" default |" if values else "")
     rule = "|---|---|---|---|" + ("---|" if values else "")
@@ -69,7 +115,17 @@ class Checks:
 
     def rule(self, expr, op, why):
         """One rule ``expr op 0`` (``op`` ``">"`` or ``">="``), ``why`` its comment;
-        "> 0" rules go into four minima in turn (four short chains)."""
+        "> 0" rules go into four minima in turn (four short chains).
+
+        Parameters
+        ----------
+        expr : str
+            The C difference.
+        op : {">", ">="}
+            The comparison with 0.
+        why : str
+            The comment.
+        """
         if op == ">":
             a = f"pos{sum(ln.lstrip().startswith('pos') for ln in self.c) % 4}"
         else:
@@ -78,7 +134,22 @@ class Checks:
 
     def fields(self, fields, rules, where="PARAM_RULES"):
         """The per-field rules: ``rules[name]`` is ``(text, [(C difference of one element
-        {v}, ">" or ">="), ...])`` or ``None`` (finite only); every field needs an entry."""
+        {v}, ">" or ">="), ...])`` or ``None`` (finite only); every field needs an entry.
+
+        Parameters
+        ----------
+        fields : sequence of servogen.layout.Block
+            The parameters' fields.
+        rules : dict
+            Field name -> its rules, or None.
+        where : str
+            The rules' name, for the message.
+
+        Raises
+        ------
+        ValueError
+            A field without an entry.
+        """
         missing = [f.name for f in fields if f.name not in rules]
         if missing:
             raise ValueError(f"params field(s) {missing} have no rule in {where}")
@@ -95,13 +166,32 @@ class Checks:
         self.md += [f"- {', '.join(names)} {text};" for text, names in groups.items()]
 
     def text(self):
-        """``(C body, Markdown list)``."""
+        """``(C body, Markdown list)``.
+
+        Returns
+        -------
+        tuple of str
+            ``(c_body, markdown)``.
+        """
         return "\n".join(self.c), "\n".join(self.md)
 
 
 def bound_rule(kind, c):
     """The rule of a pydantic bound ``kind`` (``gt``, ``ge``, ``lt``, ``le``) at ``c``:
-    ``(text, [(difference, op)])`` in :class:`Checks`'s form."""
+    ``(text, [(difference, op)])`` in :class:`Checks`'s form.
+
+    Parameters
+    ----------
+    kind : {"gt", "ge", "lt", "le"}
+        The bound.
+    c : float
+        Its value.
+
+    Returns
+    -------
+    tuple
+        ``(text, [(difference, op)])``.
+    """
     lit = c_double(c)
     text = {"gt": f"> {c:g}", "ge": f">= {c:g}", "lt": f"< {c:g}", "le": f"<= {c:g}"}[kind]
     op = ">" if kind in ("gt", "lt") else ">="
@@ -114,7 +204,22 @@ def bound_rule(kind, c):
 
 # ------------------------------------------------------------------------------ rows
 def offset_text(const, n_multiple, NAME):
-    """``const + k NAME_N`` as C (``1``, ``1 + NAME_N``, ``1 + 2 * NAME_N``)."""
+    """``const + k NAME_N`` as C (``1``, ``1 + NAME_N``, ``1 + 2 * NAME_N``).
+
+    Parameters
+    ----------
+    const : int
+        The constant part.
+    n_multiple : int
+        The multiple of ``NAME_N``.
+    NAME : str
+        The upper-case C prefix.
+
+    Returns
+    -------
+    str
+        The C expression.
+    """
     if n_multiple == 0:
         return f"{const}"
     return f"{const} + {NAME}_N" if n_multiple == 1 else f"{const} + {n_multiple} * {NAME}_N"
@@ -123,7 +228,22 @@ def offset_text(const, n_multiple, NAME):
 def printf_columns(columns, NAME, indent="        "):
     """C that prints ``columns`` as ``,%.17g`` fields after ``t``: each column is ``(element
     of index {i}, count)`` with ``count`` ``"N"`` (a loop over ``NAME_N``), ``"P"`` or a
-    number; consecutive fixed columns of at most three doubles share one ``printf``."""
+    number; consecutive fixed columns of at most three doubles share one ``printf``.
+
+    Parameters
+    ----------
+    columns : sequence of tuple
+        ``(element, count)`` per column.
+    NAME : str
+        The upper-case C prefix.
+    indent : str
+        The statements' indentation.
+
+    Returns
+    -------
+    str
+        The C statements.
+    """
     out = [f'{indent}printf("%.17g", t);']
     fixed = []
 

@@ -71,7 +71,20 @@ def _leaf_bounds(ann, meta=()):
 def param_rules(law, blocks):
     """``PARAM_RULES`` of a declared law: per ``params`` block, the bounds every value of
     the pydantic field of the same name must keep (those common to all its forms), in
-    :class:`~servogen.deploy.c_text.Checks`'s form; ``None``: finite only."""
+    :class:`~servogen.deploy.c_text.Checks`'s form; ``None``: finite only.
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The law.
+    blocks : sequence of servogen.layout.Block
+        Its ``prm`` blocks.
+
+    Returns
+    -------
+    dict
+        Block name -> rules, or None.
+    """
     fields = law.params.model_fields
     rules = {}
     for b in blocks:
@@ -97,7 +110,28 @@ def _symbols(measures, n, suffix=""):
 def step_graph(run, measures, n_c, t_extra, state_c, prefix):
     """``<prefix>k_step(t, <measures>, x, prm) -> (tau, x_next, aux)``: the law's step
     (``run.step``) with its measurement vector split into the C arguments, ``x`` and
-    ``prm`` the C structs (a stateless law's unused member, a ``T`` in front)."""
+    ``prm`` the C structs (a stateless law's unused member, a ``T`` in front).
+
+    Parameters
+    ----------
+    run : servogen.sim.law_loop.LawRun
+        The scenario's run.
+    measures : sequence of servogen.deploy.spec.Measure
+        The step's measured inputs.
+    n_c : int
+        The C parameters' size.
+    t_extra : bool
+        The C parameters start with ``T``.
+    state_c : int
+        The C state's size.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        ``<prefix>k_step``.
+    """
     n, nx = run.n, run.n_x
     t, parts = ca.SX.sym("t"), _symbols(measures, n)
     x, prm = ca.SX.sym("x", state_c), ca.SX.sym("prm", n_c)
@@ -109,7 +143,18 @@ def step_graph(run, measures, n_c, t_extra, state_c, prefix):
 
 
 def first_measurement(run):
-    """The measurement at the scenario's first sample (plant at rest at ``q0``)."""
+    """The measurement at the scenario's first sample (plant at rest at ``q0``).
+
+    Parameters
+    ----------
+    run : servogen.sim.law_loop.LawRun
+        The scenario's run.
+
+    Returns
+    -------
+    numpy.ndarray
+        The measurement vector ``m``.
+    """
     parts = {"q": run.q0, "qd": np.zeros(run.n)}
     if "y" in run.law.measures:
         parts["y"] = np.asarray(run.model.image(run.q0, run.plant.cam), float)
@@ -121,7 +166,28 @@ def init_graph(run, measures, layout_c, t_extra, state_c, prefix):
     block ``b`` from the ``params`` block ``b0`` when there is one (``theta_hat0``), else
     the constant the law's ``init_state`` gives — refused (a
     :class:`~servogen.errors.ScenarioError`) when that block changes with the first time
-    or measurement, or when a ``b0`` block's default differs from ``init_state``."""
+    or measurement, or when a ``b0`` block's default differs from ``init_state``.
+
+    Parameters
+    ----------
+    run : servogen.sim.law_loop.LawRun
+        The scenario's run.
+    measures : sequence of servogen.deploy.spec.Measure
+        The initialiser's measured inputs.
+    layout_c : servogen.layout.Layout
+        The C state's layout.
+    t_extra : bool
+        The C parameters start with ``T``.
+    state_c : int
+        The C state's size.
+    prefix : str
+        The C prefix.
+
+    Returns
+    -------
+    casadi.Function
+        ``<prefix>k_init``.
+    """
     law, model = run.law, run.model
     slay = law.state_layout(model, run.params)
     t0, parts = ca.SX.sym("t0"), _symbols(measures, run.n, "0")
@@ -264,7 +330,22 @@ def _run(sc, overrides):
 def declared_spec(sc, overrides, name=None):
     """The :class:`~servogen.deploy.spec.ExportSpec` of a declared law's scenario ``sc``
     (a :class:`~servogen.sim.law_scenario.LawScenario`; ``overrides``: ``duration``,
-    ``T``), C prefix ``name`` (default: the robot's name)."""
+    ``T``), C prefix ``name`` (default: the robot's name).
+
+    Parameters
+    ----------
+    sc : servogen.sim.law_scenario.LawScenario
+        The scenario.
+    overrides : dict
+        ``duration``, ``T``.
+    name : str, optional
+        The C prefix.
+
+    Returns
+    -------
+    servogen.deploy.spec.ExportSpec
+        The controller to export.
+    """
     from servogen.codegen.c_code import c_identifier
 
     run, notes = _run(sc, overrides)

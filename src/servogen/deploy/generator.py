@@ -176,10 +176,10 @@ def template_values(spec, name=None):
 
     Parameters
     ----------
-    run : servogen.sim.run.Run
-        The scenario's run set-up.
-    name : str
-        The C prefix.
+    spec : servogen.deploy.spec.ExportSpec
+        The controller to export.
+    name : str, optional
+        The C prefix (default ``spec.name``).
 
     Returns
     -------
@@ -273,7 +273,22 @@ def export_controller(scenario, out, name=None, **overrides):
 def make_spec(scenario, name=None, overrides=None):
     """The :class:`~servogen.deploy.spec.ExportSpec` of ``scenario``: a declared law's
     scenario through :mod:`servogen.deploy.declared_law`, a paper-format one through
-    :mod:`servogen.deploy.paper_law`. Everything is checked before any kernel is built."""
+    :mod:`servogen.deploy.paper_law`. Everything is checked before any kernel is built.
+
+    Parameters
+    ----------
+    scenario : str, path, dict or scenario
+        The scenario.
+    name : str, optional
+        The C prefix.
+    overrides : dict, optional
+        Scenario overrides.
+
+    Returns
+    -------
+    servogen.deploy.spec.ExportSpec
+        The controller to export.
+    """
     from servogen.sim.law_scenario import LawScenario, is_law_scenario
 
     overrides = dict(overrides or {})

@@ -23,7 +23,20 @@ from servogen.codegen.c_code import renamed
 
 def cse(f, name):
     """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
-    share their trigonometry)."""
+    share their trigonometry).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+    name : str
+        The new name.
+
+    Returns
+    -------
+    casadi.Function
+        The function.
+    """
     ins = f.sx_in()
     outs = [ca.densify(o) for o in f.call(ins)]
     merged = ca.cse(ca.vertcat(*(ca.vec(o) for o in outs)))  # one expression: merged across outputs
@@ -43,6 +56,8 @@ def plant_graphs(plant, prefix, image=True):
         The scenario's plant.
     prefix : str
         The C prefix.
+    image : bool
+        Add the true image.
 
     Returns
     -------

@@ -159,7 +159,13 @@ def param_checks(fields, adaptive):
 
 def check_exportable(run):
     """A :class:`~servogen.errors.ScenarioError` (or ``UnsupportedRobotError``) unless the
-    paper-format run can be exported: the circle trajectory, the RK4 plant, two joints."""
+    paper-format run can be exported: the circle trajectory, the RK4 plant, two joints.
+
+    Parameters
+    ----------
+    run : servogen.sim.run.Run
+        The scenario's run set-up.
+    """
     from servogen.control.trajectories import Circle
 
     if type(run.trajectory) is not Circle:
@@ -177,7 +183,20 @@ def check_exportable(run):
 
 
 def setup(scenario, overrides):
-    """The scenario's run set-up (the simulator's own): controller, trajectory, plant."""
+    """The scenario's run set-up (the simulator's own): controller, trajectory, plant.
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        The scenario.
+    overrides : dict
+        Scenario overrides.
+
+    Returns
+    -------
+    servogen.sim.run.Run
+        The run set-up.
+    """
     from servogen.sim.run import make_run
 
     return make_run(scenario, **dict(overrides, backend="casadi", compile=False,
@@ -238,7 +257,22 @@ _OVERRIDES = {
 def paper_spec(scenario, overrides, name=None):
     """The :class:`~servogen.deploy.spec.ExportSpec` of a paper-format scenario (its law
     ``adaptive`` or ``nonadaptive``, ``overrides`` as for :func:`servogen.sim.simulate`),
-    C prefix ``name`` (default: the robot's name); checked exportable first."""
+    C prefix ``name`` (default: the robot's name); checked exportable first.
+
+    Parameters
+    ----------
+    scenario : str, path, dict or Scenario
+        The scenario.
+    overrides : dict
+        As for :func:`servogen.sim.simulation.simulate`.
+    name : str, optional
+        The C prefix.
+
+    Returns
+    -------
+    servogen.deploy.spec.ExportSpec
+        The controller to export.
+    """
     from servogen.codegen.c_code import c_identifier
 
     run = setup(scenario, overrides)

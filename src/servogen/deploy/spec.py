@@ -28,7 +28,21 @@ NO_LIMIT = 1e300
 class Measure:
     """One measured input of ``step`` (``q``, ``qd`` or ``y``): its C name, its length
     (``"N"``: one per joint, or a number), what it is (``joint angles q (rad)``), and the
-    harness's C for it: a pointer (``ps.x``) and element ``{i}`` (``ps.x[{i}]``)."""
+    harness's C for it: a pointer (``ps.x``) and element ``{i}`` (``ps.x[{i}]``).
+
+    Attributes
+    ----------
+    name : str
+        The C argument's name.
+    count : int or str
+        Its length (``"N"``: one per joint).
+    doc : str
+        What it is.
+    ptr : str
+        The harness's C pointer to it.
+    elem : str
+        The harness's C element ``{i}``.
+    """
 
     name: str
     count: object
@@ -39,7 +53,17 @@ class Measure:
 
 @dataclass(frozen=True)
 class Aux:
-    """One member of the state that keeps the last step's ``aux`` output."""
+    """One member of the state that keeps the last step's ``aux`` output.
+
+    Attributes
+    ----------
+    name : str
+        The member's name.
+    size : int
+        Its number of doubles.
+    doc : str
+        What it is.
+    """
 
     name: str
     size: int
@@ -55,6 +79,71 @@ class ExportSpec:
     blocks of ``<name>_params`` and ``<name>_law_state``; ``plant_funcs`` and
     ``plant_params`` the harness's plant. Text fields hold ``{{name}}``/``{{NAME}}``
     placeholders (filled by the generator).
+
+    Attributes
+    ----------
+    name : str
+        The C prefix.
+    scenario, robot, law : str
+        What is exported.
+    n, p : int
+        The number of joints and of the law's parameters (``<name>_P``).
+    p_doc : str
+        What the ``p`` values are.
+    kernels : list of casadi.Function
+        ``k_step`` and ``k_init``.
+    params, state : list of servogen.layout.Block
+        The blocks of ``<name>_params`` and ``<name>_law_state``.
+    checks : tuple of str
+        The parameter checks: C body and Markdown list.
+    checks_source : str
+        Where the checks' rules come from.
+    measures, init_measures : list of Measure
+        The measured inputs of ``step`` and of ``init``.
+    aux : list of Aux
+        The members keeping the last ``aux`` output.
+    aux_doc : str
+        What ``aux`` is.
+    plant : object
+        The scenario's plant.
+    plant_funcs : list of casadi.Function
+        The harness's plant kernels.
+    plant_params : list of servogen.layout.Block
+        The blocks of ``<name>_plant_params``.
+    duration : float
+        The harness's default run length (s).
+    theta_names : list of str
+        The base parameters' names.
+    h_title, params_what, readme_what, plant_files_doc, plant_tail : str
+        Texts of the header and the README.
+    init_doc, step_doc : str
+        The comments of ``init`` and ``step``.
+    readme_call, readme_reference : str
+        The README's example call and its reference paragraph.
+    harness_doc, harness_columns_doc : str
+        The harness's comment and the README's description of its CSV columns.
+    keep : list of str
+        C that keeps the recorded state in the harness.
+    csv_columns : list of tuple
+        The harness's CSV columns (:func:`servogen.deploy.c_text.printf_columns`).
+    csv_header : list of str
+        Their names.
+    harness_vars, bench_vars : str
+        C declarations of the harness's and the benchmark's variables.
+    singular : bool
+        The law reports singular configurations.
+    overrides : dict
+        Template values that replace the derived ones.
+    bounds : bool
+        The law checks its estimate's bounds.
+    image : bool
+        The law measures the image.
+    saturate : bool
+        The torques are clipped at the actuators' limits.
+    notes : list of str
+        Remarks for the README.
+    extreme_input : str
+        The input the extreme-value test feeds.
     """
 
     name: str
@@ -152,7 +241,18 @@ def _rows(measures, NAME="{{NAME}}"):
 
 def law_pieces(spec: ExportSpec) -> dict:
     """The template values that follow from the spec's measures, aux, state and checks
-    (``{{name}}``/``{{NAME}}`` left in: the generator fills them)."""
+    (``{{name}}``/``{{NAME}}`` left in: the generator fills them).
+
+    Parameters
+    ----------
+    spec : ExportSpec
+        The controller to export.
+
+    Returns
+    -------
+    dict
+        Placeholder -> text.
+    """
     ms, aux = spec.measures, spec.aux
     n_aux = sum(a.size for a in aux)
     names = [m.name for m in ms]
@@ -262,6 +362,12 @@ def plant_fields(plant, q0, image=True, tau_max=None, pi_doc=PI_DOC):
         The scenario's plant.
     q0 : array_like
         The start (rad).
+    image : bool
+        Include the true camera.
+    tau_max : array_like, optional
+        The actuators' limits.
+    pi_doc : str
+        What the true parameters are.
 
     Returns
     -------

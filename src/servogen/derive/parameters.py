@@ -25,7 +25,18 @@ SPATIAL_STD = ("XX", "XY", "XZ", "YY", "YZ", "ZZ", "MX", "MY", "MZ", "M", "FV")
 
 def rational(value: float) -> sp.Rational:
     """The exact rational with the decimal digits of ``value`` (``Rational(repr(x))``, 0
-    the integer 0): how a description's numbers enter every derivation."""
+    the integer 0): how a description's numbers enter every derivation.
+
+    Parameters
+    ----------
+    value : float
+        The number.
+
+    Returns
+    -------
+    sympy.Rational
+        The rational.
+    """
     x = float(value)
     return sp.Integer(0) if x == 0.0 else sp.Rational(repr(x))
 

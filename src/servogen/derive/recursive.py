@@ -564,7 +564,20 @@ class ChainPrograms:
         and fixed rotation). About ``z``, the joint's part by the double angle
         (``cos 2q = c^2 - s^2``, ``sin 2q = 2 s c``, once per joint): ``I'_xx + I'_yy =
         I_xx + I_yy``, ``I'_xx - I'_yy = (I_xx - I_yy) cos 2q - 2 I_xy sin 2q``, ``I'_xy =
-        (I_xx - I_yy)/2 sin 2q + I_xy cos 2q`` — 18 operations instead of 33."""
+        (I_xx - I_yy)/2 sin 2q + I_xy cos 2q`` — 18 operations instead of 33.
+
+        Parameters
+        ----------
+        i : int
+            The body (0-based).
+        I : sympy.Matrix
+            A symmetric 3 x 3 matrix in body ``i``'s frame.
+
+        Returns
+        -------
+        sympy.Matrix
+            ``E_i I E_i^T``.
+        """
         P, L = self.P, self.links[i]
         if L.revolute and L.axis == [0, 0, 1]:
             c, s = L.cth, L.sth
@@ -809,7 +822,20 @@ def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERAN
 
 def theta_standard(sym: ChainSymbols, base: BaseParameters) -> dict:
     """{standard name: value} of the base-parameter form: each base parameter's own
-    standard symbol (it stands for ``theta_j``), the other standard parameters zero."""
+    standard symbol (it stands for ``theta_j``), the other standard parameters zero.
+
+    Parameters
+    ----------
+    sym : ChainSymbols
+        The chain's symbols.
+    base : servogen.derive.base_parameters.BaseParameters
+        The base parameters.
+
+    Returns
+    -------
+    dict
+        Standard name -> value.
+    """
     std = {nm: sp.Integer(0) for nm in sym.std_names}
     for k in base.pivots:
         std[sym.std_names[k]] = sym.std[k]

@@ -57,7 +57,21 @@ Z = sp.Integer(0)
 @dataclass
 class DerivativePrograms:
     """The derivative program of a chain in one frame and its outputs (SymPy matrices of
-    program symbols, in the standard parameters given to :func:`derivative_program`)."""
+    program symbols, in the standard parameters given to :func:`derivative_program`).
+
+    Attributes
+    ----------
+    program : servogen.derive.program.Program
+        The program.
+    frame : int
+        The body whose frame the spatial vectors are written in (0: the base).
+    dtau_dq, dtau_dqd : sympy.Matrix
+        The derivatives of ``tau``, at the program's ``q''``.
+    H : sympy.Matrix
+        The inertia matrix, from the same composite inertias.
+    bias : list
+        ``tau`` at ``q'' = 0``: ``C q' + D q' + g``.
+    """
 
     program: Program
     frame: int            # the body whose frame the spatial vectors are written in (0: the base)
@@ -95,7 +109,22 @@ def derivative_program(cp, std: dict, frame: int) -> DerivativePrograms:
     """The derivatives of ``tau(q, q', q'')`` (the program's symbols, standard parameters
     ``std``: {name: value}, missing ones zero) written in body ``frame``'s frame, built
     into the program of ``cp`` (a :class:`~servogen.derive.recursive.ChainPrograms`: the
-    chain's fixed transforms, joint rotations and parameters)."""
+    chain's fixed transforms, joint rotations and parameters).
+
+    Parameters
+    ----------
+    cp : servogen.derive.recursive.ChainPrograms
+        The chain's programs.
+    std : dict
+        Standard name -> value.
+    frame : int
+        The body whose frame is used.
+
+    Returns
+    -------
+    DerivativePrograms
+        The derivatives.
+    """
     P, X, sym = cp.P, Spatial(cp.P), cp.sym
     n = len(cp.links)
     R, p = _poses(cp, frame)
@@ -184,7 +213,22 @@ def rnea_derivatives(new_programs, std: dict, frames=FRAMES) -> DerivativeProgra
     """:func:`derivative_program` in the frame (of the bodies ``frames`` the chain has)
     whose program has the fewest steps (the step count ranked the frames as the operation
     count did on the four arms of :data:`FRAMES`), each candidate in a program of its
-    own (``new_programs()``: a fresh :class:`~servogen.derive.recursive.ChainPrograms`)."""
+    own (``new_programs()``: a fresh :class:`~servogen.derive.recursive.ChainPrograms`).
+
+    Parameters
+    ----------
+    new_programs : callable
+        Returns a fresh :class:`~servogen.derive.recursive.ChainPrograms`.
+    std : dict
+        Standard name -> value.
+    frames : sequence of int
+        The candidate frames.
+
+    Returns
+    -------
+    DerivativePrograms
+        The cheapest.
+    """
     best = None
     for m in frames:
         cp = new_programs()

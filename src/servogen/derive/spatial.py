@@ -89,47 +89,167 @@ def matTvec(R, v) -> list:
 
 class Spatial:
     """Spatial algebra on a program: motions and forces as ``(linear, angular)`` pairs of
-    three expressions, each result one step per entry."""
+    three expressions, each result one step per entry.
+
+    Parameters
+    ----------
+    P : servogen.derive.program.Program
+        The program the steps go into.
+    """
 
     def __init__(self, P: Program):
         self.P = P
 
     def vec(self, x) -> list:
+        """Each entry of ``x`` as a step of the program.
+
+        Parameters
+        ----------
+        x : sequence of sympy.Expr
+            The expressions.
+
+        Returns
+        -------
+        list
+            Their symbols.
+        """
         return self.P.vec(x)
 
     def add(self, a, b):
+        """``a + b`` of two spatial vectors.
+
+        Parameters
+        ----------
+        a, b : tuple
+            ``(linear, angular)`` pairs.
+
+        Returns
+        -------
+        tuple
+            The sum.
+        """
         return (self.vec([x + y for x, y in zip(a[0], b[0])]), self.vec([x + y for x, y in zip(a[1], b[1])]))
 
     def sub(self, a, b):
+        """``a - b`` of two spatial vectors.
+
+        Parameters
+        ----------
+        a, b : tuple
+            ``(linear, angular)`` pairs.
+
+        Returns
+        -------
+        tuple
+            The difference.
+        """
         return (self.vec([x - y for x, y in zip(a[0], b[0])]), self.vec([x - y for x, y in zip(a[1], b[1])]))
 
     def scale(self, a, s):
+        """``a s`` of a spatial vector and a scalar.
+
+        Parameters
+        ----------
+        a : tuple
+            A ``(linear, angular)`` pair.
+        s : sympy.Expr
+            The scalar.
+
+        Returns
+        -------
+        tuple
+            The product.
+        """
         return (self.vec([x * s for x in a[0]]), self.vec([x * s for x in a[1]]))
 
     def cross_motion(self, m1, m2):
-        """``m1 x m2`` of two motions."""
+        """``m1 x m2`` of two motions.
+
+        Parameters
+        ----------
+        m1, m2 : tuple
+            Motions ``(v, w)``.
+
+        Returns
+        -------
+        tuple
+            The motion.
+        """
         (v1, w1), (v2, w2) = m1, m2
         return (self.vec([x + y for x, y in zip(cross(w1, v2), cross(v1, w2))]), self.vec(cross(w1, w2)))
 
     def cross_force(self, m, f):
-        """``m x* f``, a motion acting on a force."""
+        """``m x* f``, a motion acting on a force.
+
+        Parameters
+        ----------
+        m : tuple
+            A motion ``(v, w)``.
+        f : tuple
+            A force ``(f, n)``.
+
+        Returns
+        -------
+        tuple
+            The force.
+        """
         (v, w), (fl, n) = m, f
         return (self.vec(cross(w, fl)), self.vec([x + y for x, y in zip(cross(w, n), cross(v, fl))]))
 
     def inertia_times(self, Y, m):
         """``Y m`` of a spatial inertia ``Y = (M, h, I)`` (mass, first moment, rotational
-        inertia about the origin): ``(M v + w x h, h x v + I w)``."""
+        inertia about the origin): ``(M v + w x h, h x v + I w)``.
+
+        Parameters
+        ----------
+        Y : tuple
+            ``(M, h, I)``.
+        m : tuple
+            A motion ``(v, w)``.
+
+        Returns
+        -------
+        tuple
+            The force.
+        """
         (M, h, I), (v, w) = Y, m
         return (self.vec([M * v[r] + x for r, x in enumerate(cross(w, h))]),
                 self.vec([x + y for x, y in zip(cross(h, v), matvec(I, w))]))
 
     def dot(self, m, f):
+        """The scalar product of a motion and a force (power), as one step.
+
+        Parameters
+        ----------
+        m : tuple
+            A motion ``(v, w)``.
+        f : tuple
+            A force ``(f, n)``.
+
+        Returns
+        -------
+        sympy.Expr
+            Its symbol.
+        """
         return self.P.let(dot(m[0], f[0]) + dot(m[1], f[1]))
 
     def rate_of_inertia(self, Y, m):
         """``m x* Y - Y m x``: the rate of ``Y`` carried by the motion ``m``, the spatial
         inertia of mass rate 0, first moment rate ``M v + w x h`` and rotational inertia
-        rate ``[w] I - I [w] + 2 (h . v) E - v h^T - h v^T``."""
+        rate ``[w] I - I [w] + 2 (h . v) E - v h^T - h v^T``.
+
+        Parameters
+        ----------
+        Y : tuple
+            ``(M, h, I)``.
+        m : tuple
+            A motion ``(v, w)``.
+
+        Returns
+        -------
+        tuple
+            ``(0, h', I')``.
+        """
         (M, h, I), (v, w) = Y, m
         hd = self.vec([M * v[r] + x for r, x in enumerate(cross(w, h))])
         W = sp.Matrix([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) * I
@@ -140,6 +260,20 @@ class Spatial:
         return Z, hd, sp.Matrix(3, 3, lambda r, k: self.P.let(Id[r, k]))
 
     def add_inertia(self, Y1, Y2):
+        """The sum of two spatial inertias ``(M, h, I)`` (``Y1`` None: ``Y2``).
+
+        Parameters
+        ----------
+        Y1 : tuple or None
+            A spatial inertia.
+        Y2 : tuple
+            A spatial inertia.
+
+        Returns
+        -------
+        tuple
+            The sum.
+        """
         if Y1 is None:
             return Y2
         (M1, h1, I1), (M2, h2, I2) = Y1, Y2

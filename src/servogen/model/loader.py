@@ -62,11 +62,6 @@ def build_root() -> Path:
     cache (:func:`cache_root`). Libraries are keyed by the hash of their C source, so one
     cache serves every model folder.
 
-    Parameters
-    ----------
-    model_dir : path, optional
-        Ignored (the libraries of every model folder share the cache).
-
     Returns
     -------
     pathlib.Path

@@ -258,12 +258,25 @@ class Chain:
 
     def to_dict(self) -> dict:
         """``{"chain": ...}``: the chain as JSON data, without its ``command`` (what a
-        generated manifest records as its description; :func:`description_hash`)."""
+        generated manifest records as its description; :func:`description_hash`).
+
+        Returns
+        -------
+        dict
+            ``{"chain": ...}``.
+        """
         d = asdict(self)
         d.pop("command", None)
         return json.loads(json.dumps({"chain": d}))
 
     def digest(self) -> str:
+        """The chain's identity for caching: :func:`description_hash`.
+
+        Returns
+        -------
+        str
+            A SHA-256 hexadecimal digest.
+        """
         return description_hash(self)
 
 

@@ -245,7 +245,17 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
 
 @dataclass(frozen=True)
 class JointLimit:
-    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written)."""
+    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written).
+
+    Attributes
+    ----------
+    lower, upper : float or None
+        The position range.
+    velocity : float or None
+        The speed limit.
+    effort : float or None
+        The torque (force) limit.
+    """
 
     lower: float | None = None
     upper: float | None = None

@@ -421,7 +421,22 @@ def _draw_and_save(result, jobs):
 
 def share_out(names, n, cost=COST):
     """``names`` in at most ``n`` groups of about equal total ``cost`` (the costliest
-    first into the cheapest group), each group in :data:`FIGURES` order."""
+    first into the cheapest group), each group in :data:`FIGURES` order.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Figure names.
+    n : int
+        The most groups.
+    cost : dict
+        Name -> relative cost.
+
+    Returns
+    -------
+    list of list of str
+        The groups.
+    """
     groups = [[] for _ in range(max(1, min(n, len(names))))]
     load = [0.0] * len(groups)
     for name in sorted(names, key=lambda k: -cost.get(k, 1)):

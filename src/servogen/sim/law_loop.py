@@ -159,7 +159,24 @@ def step_graph(law, model, params, reference):
     """``law.step_function(model, params, reference)``, built once per process for a law,
     robot, reference kind and structure of the parameters (:func:`_structure`: ``prm`` is
     symbolic, so one graph serves every value of the gains, as one compiled library does);
-    parameters that do not dump to JSON are built every time."""
+    parameters that do not dump to JSON are built every time.
+
+    Parameters
+    ----------
+    law : servogen.control.laws.base.Law
+        The law.
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's parameters.
+    reference : object
+        The reference.
+
+    Returns
+    -------
+    casadi.Function
+        The step.
+    """
     from servogen.control.parametric import model_hash
 
     law.check_robot(model)
@@ -202,31 +219,10 @@ class LawRun:
         The noise's seed.
     meta : dict, optional
         The run's description, kept in the result.
-
-    Parameters
-    ----------
-    law : servogen.control.laws.base.Law
-        The declared law (checked against the robot).
-    params : pydantic.BaseModel
-        Its validated parameters.
-    reference : object
-        The reference (``joint_sines``, an image point...).
-    model : servogen.model.loader.Model
-        The robot's model.
-    plant : object
-        The plant.
-    q0 : array_like
-        The start (rad), at rest.
-    duration, T : float
-        The run's length and control period (s).
-    torque_limits : array_like, optional
-        Actuator limits (N m); None: none.
-    noise_q : float
-        Standard deviation of the noise on the measured ``q`` (rad).
-    seed : int
-        The noise's seed.
-    meta : dict, optional
-        The run's description, kept in the result.
+    y_bound : float
+        Pixels from the image centre beyond which an image law's run has diverged.
+    q_error_bound : float
+        The joint error ``|q - q_d|`` beyond which a joint law's run has diverged.
     """
 
     def __init__(self, law, params, reference, model, plant, q0, duration, T,
@@ -285,7 +281,22 @@ def divergence(run, rec, k0):
     An image law's run diverges when the true image is more than ``run.y_bound`` px from
     the image centre (as the paper's, :func:`servogen.sim.loop.diverged_image`), a joint
     law's when a joint's error ``|q - q_d|`` (``q_d`` the law's ``aux``) exceeds
-    ``run.q_error_bound``. Non-finite samples are not divergence (``non-finite``)."""
+    ``run.q_error_bound``. Non-finite samples are not divergence (``non-finite``).
+
+    Parameters
+    ----------
+    run : LawRun
+        The run.
+    rec : numpy.ndarray
+        A record block, signal-major.
+    k0 : int
+        The block's first sample.
+
+    Returns
+    -------
+    tuple
+        ``(j, message)`` or ``(None, "")``.
+    """
     sl = run.layout.slices
     if "y" in sl:
         dy = rec[sl["y"]] - np.asarray(run.plant.cam[6:8], float)[:, None]

@@ -148,7 +148,18 @@ class LawScenario:
 
     def parameter_values(self, T=None):
         """The ``[params]`` values, with the scenario's ``T`` and image target where the
-        law's parameters have them and ``[params]`` does not."""
+        law's parameters have them and ``[params]`` does not.
+
+        Parameters
+        ----------
+        T : float, optional
+            The sample time (default the scenario's).
+
+        Returns
+        -------
+        dict
+            Parameter name -> value.
+        """
         law, m = self.law, self.model
         values = dict(m.params)
         if "T" in law.params.model_fields:
@@ -159,6 +170,18 @@ class LawScenario:
 
     def parameters(self, model=None, T=None):
         """The law's validated parameters (:meth:`Law.parameters`).
+
+        Parameters
+        ----------
+        model : servogen.model.loader.Model, optional
+            The robot's model.
+        T : float, optional
+            The sample time (default the scenario's).
+
+        Returns
+        -------
+        pydantic.BaseModel
+            The parameters.
 
         Raises
         ------
@@ -173,6 +196,11 @@ class LawScenario:
 
     def camera(self):
         """The true camera: the paper's, with the ``[camera]`` keys replaced.
+
+        Returns
+        -------
+        servogen.sim.camera.Camera
+            The camera.
 
         Raises
         ------

@@ -78,8 +78,6 @@ class MujocoPlant:
         (subtracted like ``tau_p``), evaluated at each MuJoCo step
     T : float
         Control sample time.
-    substeps
-        MuJoCo steps per sample.
     substeps : int
         MuJoCo steps per control sample.
     friction : {"frictionloss", "tanh", "tanh-held", "none"}
@@ -88,6 +86,8 @@ class MujocoPlant:
         MuJoCo's integrator.
     marker_radius : float
         Radius of the target marker (m).
+    torque_limits : array_like, optional
+        Actuator limits (N m); None: none.
     """
 
     engine = "mujoco"

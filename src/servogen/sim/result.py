@@ -48,11 +48,14 @@ class Result:
         Dict of name -> ndarray, first axis time (at least :data:`REQUIRED`).
     meta : dict
         JSON-serialisable description of the run (scenario, bounds, wall time...).
-    status : servogen.errors.Status or its value: {"ok", "interrupted", "diverged",
-        "non-finite", "singular", "lost", "error"}
+    status : servogen.errors.Status or str
+        How the run ended: ``"ok"``, ``"interrupted"``, ``"diverged"``, ``"non-finite"``,
+        ``"singular"``, ``"lost"`` or ``"error"``.
     message : str
         Why the run stopped early (empty when ``status == "ok"``).
 
+    Notes
+    -----
     With ``record_every > 1`` the signals hold every n-th sample (and the last);
     :meth:`metrics` then takes the errors, peak torque and ``theta_hat`` check from
     ``meta["running"]``, accumulated over every sample.
@@ -273,6 +276,8 @@ class Result:
             The file formats written.
         files : servogen.util.atomic.FileSet, optional
             Write into this file set instead of ``out_dir``.
+        helper : servogen.util.prefork.Prefork, optional
+            Draw the figures in its processes.
 
         Returns
         -------

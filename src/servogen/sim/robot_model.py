@@ -53,7 +53,20 @@ def _relative(path, source) -> Path:
 
 
 def urdf_robot(table, source) -> UrdfRobot:
-    """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute)."""
+    """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute).
+
+    Parameters
+    ----------
+    table : dict
+        The ``[robot]`` table.
+    source : str
+        The scenario file (relative paths are taken from its folder).
+
+    Returns
+    -------
+    UrdfRobot
+        The validated table.
+    """
     try:
         r = UrdfRobot.model_validate(table)
     except ValidationError as e:
@@ -151,7 +164,22 @@ def load_model(robot, backend):
 def torque_limits(robot, source, model) -> np.ndarray | None:
     """Per-joint torque (force) limits from a URDF robot's ``<limit effort>``: an array of
     ``model.n`` values (``inf`` where a chain joint writes none), or ``None`` when the robot
-    is not a URDF table or no chain joint writes an effort."""
+    is not a URDF table or no chain joint writes an effort.
+
+    Parameters
+    ----------
+    robot : str or dict
+        The scenario's ``robot`` value.
+    source : str
+        The scenario file.
+    model : servogen.model.loader.Model
+        The loaded model.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The limits.
+    """
     if not isinstance(robot, dict):
         return None
     from servogen.robots.urdf import urdf_limits

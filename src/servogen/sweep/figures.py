@@ -58,9 +58,25 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
 
     Parameters
     ----------
-    df : the sweep's rows; x_key, y_key : the two axes (columns); panels : further grid
-        axes, one panel per combination of their values
-    Returns the figure, or the written paths if ``out`` is given.
+    df : pandas.DataFrame
+        The sweep's rows.
+    x_key, y_key : str
+        The two grid axes (columns of ``df``).
+    panels : sequence of str
+        Further grid axes: one panel per combination of their values.
+    title : str
+        The figure's title.
+    out : path, optional
+        The folder to write ``map.<format>`` into; ``None``: return the figure.
+    formats : sequence of str
+        The file formats written when ``out`` is given.
+    metric : str
+        The column mapped.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or list of Path
+        The figure, or the written paths if ``out`` is given.
     """
     import matplotlib
 
@@ -136,6 +152,8 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METR
         The folder to write ``line.<format>`` into.
     formats : sequence of str
         The formats.
+    metric : str
+        The column drawn.
 
     Returns
     -------
@@ -183,6 +201,8 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
         The formats.
     log_keys : collection of str
         The axes drawn on a log scale.
+    metric : str
+        The column drawn.
 
     Returns
     -------

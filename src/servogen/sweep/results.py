@@ -113,7 +113,18 @@ WORST = {"tracking_worst_px": "worst |y - y_d| after settling (px)",
 
 
 def worst_column(columns):
-    """The :data:`WORST` column among ``columns`` (``tracking_worst_px`` if none)."""
+    """The :data:`WORST` column among ``columns`` (``tracking_worst_px`` if none).
+
+    Parameters
+    ----------
+    columns : collection of str
+        The columns of the rows.
+
+    Returns
+    -------
+    str
+        The column.
+    """
     return next((c for c in WORST if c in columns), "tracking_worst_px")
 
 
@@ -135,7 +146,24 @@ def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
     """The metric columns of a declared law's run: the errors by its reference kind
     (``"joint"``: per joint; ``"image"``: per image coordinate, px), the torques, the
     saturated fraction, the law's final state (``state_blocks``: ``(name, size)`` of its
-    state layout)."""
+    state layout).
+
+    Parameters
+    ----------
+    reference_kind : {"joint", "image"}
+        The law's reference kind.
+    n_joints : int
+        The robot's joints.
+    state_blocks : sequence of tuple
+        ``(name, size)`` of the law's state.
+    theta_names : sequence of str
+        The base parameters' names.
+
+    Returns
+    -------
+    list of str
+        The columns.
+    """
     if reference_kind == "image":
         cols = ["image_error_worst_px"]
         for m in ("image_error_max_px", "image_error_rms_px"):
@@ -152,7 +180,20 @@ def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
 
 def law_metrics_row(m, meta):
     """Flatten a declared law's ``Result.metrics()`` into the columns of
-    :func:`law_metric_columns` (``meta``: the result's, for the state's names)."""
+    :func:`law_metric_columns` (``meta``: the result's, for the state's names).
+
+    Parameters
+    ----------
+    m : dict
+        The run's metrics.
+    meta : dict
+        The result's description.
+
+    Returns
+    -------
+    dict
+        Column -> value.
+    """
     row = {}
     image = "image_error_max_px" in m
     keys = ("image_error_max_px", "image_error_rms_px") if image else ("joint_error_max",
@@ -202,10 +243,8 @@ def schema(axis_values, columns):
     ----------
     axis_values : dict
         Axis key -> the values it takes (their types make the columns').
-    n_joints : int
-        The robot's joints.
-    theta_names : sequence of str
-        Its base parameters.
+    columns : sequence of str
+        The metric columns.
 
     Returns
     -------
@@ -226,7 +265,20 @@ def schema(axis_values, columns):
 
 def rows_table(rows, schema):
     """The rows as a ``pyarrow.Table`` of ``schema``; an axis of mixed values (a scalar
-    and a per-joint list: a string column) holds each value as JSON text."""
+    and a per-joint list: a string column) holds each value as JSON text.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        The rows.
+    schema : pyarrow.Schema
+        Their schema.
+
+    Returns
+    -------
+    pyarrow.Table
+        The table.
+    """
     import pyarrow as pa
 
     text = {f.name for f in schema if f.type == pa.string()} - {"status", "message"}

@@ -47,14 +47,52 @@ class PaperRunner:
 
     @staticmethod
     def validate(data, source):
+        """The point's scenario, validated.
+
+        Parameters
+        ----------
+        data : dict
+            The scenario's tables.
+        source : str
+            Where they came from.
+
+        Returns
+        -------
+        servogen.sim.scenarios.Scenario
+            The scenario.
+        """
         from servogen.sim.scenarios import Scenario
 
         return Scenario(data, source)
 
     def scenario(self, point):
+        """The point's scenario (a copy), validated.
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+
+        Returns
+        -------
+        servogen.sim.scenarios.Scenario
+            The scenario.
+        """
         return self.validate(copy.deepcopy(point.scenario), point.source)
 
     def check(self, point):
+        """Set the point's run up without running it (nothing compiled).
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+
+        Returns
+        -------
+        list of str or None
+            The metric columns, or None for a start that is a run outcome (``singular``).
+        """
         from servogen.errors import ServogenError, Status, status_of
         from servogen.sim.run import make_run
         from servogen.sweep.results import metric_columns
@@ -69,7 +107,24 @@ class PaperRunner:
 
     def simulate(self, point, build_dir, duration=None, checked=False):
         """``checked``: :meth:`check` passed, workspace included, so the simulator does not
-        check the trajectory's workspace a second time."""
+        check the trajectory's workspace a second time.
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+        build_dir : path
+            Where libraries are built.
+        duration : float, optional
+            The run's length (default the scenario's).
+        checked : bool
+            :meth:`check` passed.
+
+        Returns
+        -------
+        servogen.sim.result.Result
+            The run.
+        """
         from servogen.sim.simulation import simulate
 
         return simulate(self.scenario(point), path="fused", compile=True, progress=False,
@@ -77,12 +132,31 @@ class PaperRunner:
 
     @staticmethod
     def row(result):
+        """A run's metrics as row columns.
+
+        Parameters
+        ----------
+        result : servogen.sim.result.Result
+            The run.
+
+        Returns
+        -------
+        dict
+            Column -> value.
+        """
         from servogen.sweep.results import metrics_row
 
         return metrics_row(result.metrics(), result.meta.get("theta_names", ()))
 
     @staticmethod
     def default_columns():
+        """The metric columns of a two-joint arm, for rows of runs whose set-up failed.
+
+        Returns
+        -------
+        list of str
+            The columns.
+        """
         from servogen.sweep.results import metric_columns
 
         return metric_columns(2, [])
@@ -90,7 +164,18 @@ class PaperRunner:
     @staticmethod
     def library_key(point):
         """One per robot, law, trajectory kind, plant integration and loop (fused or not,
-        and the fused loop's frame ring for a frame rate or latency)."""
+        and the fused loop's frame ring for a frame rate or latency).
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+
+        Returns
+        -------
+        str
+            The key (JSON).
+        """
         from servogen.sim.camera import Measurement
         from servogen.sim.fused import ring_size
 
@@ -121,17 +206,59 @@ class LawRunner:
 
     @staticmethod
     def validate(data, source):
+        """The point's scenario, validated.
+
+        Parameters
+        ----------
+        data : dict
+            The scenario's tables.
+        source : str
+            Where they came from.
+
+        Returns
+        -------
+        servogen.sim.law_scenario.LawScenario
+            The scenario.
+        """
         from servogen.sim.law_scenario import LawScenario
 
         return LawScenario(data, source)
 
     def make_run(self, point, duration=None, backend=None):
+        """The point's run set up.
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+        duration : float, optional
+            The run's length (default the scenario's).
+        backend : str, optional
+            The model's backend.
+
+        Returns
+        -------
+        servogen.sim.law_loop.LawRun
+            The run.
+        """
         from servogen.sim.law_scenario import make_law_run
 
         return make_law_run(self.validate(copy.deepcopy(point.scenario), point.source),
                             duration=duration, backend=backend)
 
     def check(self, point):
+        """Set the point's run up without running it (the law's graph built, nothing compiled).
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+
+        Returns
+        -------
+        list of str
+            The metric columns.
+        """
         from servogen.sweep.results import law_metric_columns
 
         run = self.make_run(point, backend="casadi")  # the law's graph built, nothing compiled
@@ -140,6 +267,24 @@ class LawRunner:
                                   list(run.model.theta_names))
 
     def simulate(self, point, build_dir, duration=None, checked=False):
+        """Run the point (compiled law loop, or per sample on a plant without a generated step).
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+        build_dir : path
+            Where libraries are built.
+        duration : float, optional
+            The run's length (default the scenario's).
+        checked : bool
+            :meth:`check` passed (unused).
+
+        Returns
+        -------
+        servogen.sim.result.Result
+            The run.
+        """
         from pathlib import Path
 
         from servogen.sim.law_loop import run_law, run_law_per_sample
@@ -152,12 +297,31 @@ class LawRunner:
 
     @staticmethod
     def row(result):
+        """A run's metrics as row columns.
+
+        Parameters
+        ----------
+        result : servogen.sim.result.Result
+            The run.
+
+        Returns
+        -------
+        dict
+            Column -> value.
+        """
         from servogen.sweep.results import law_metrics_row
 
         return law_metrics_row(result.metrics(), result.meta)
 
     @staticmethod
     def default_columns():
+        """The metric columns of a joint law on no joints, for rows of runs whose set-up failed.
+
+        Returns
+        -------
+        list of str
+            The columns.
+        """
         from servogen.sweep.results import law_metric_columns
 
         return law_metric_columns("joint", 0, [], [])
@@ -166,7 +330,18 @@ class LawRunner:
     def library_key(point):
         """One per law, robot, reference kind, plant engine and integration (``T``,
         substeps, ``v_s``): gains, reference values, true parameters, camera, torque
-        limits and noise are run-time inputs."""
+        limits and noise are run-time inputs.
+
+        Parameters
+        ----------
+        point : servogen.sweep.expand.RunPoint
+            The point.
+
+        Returns
+        -------
+        str
+            The key (JSON).
+        """
         d = {k: v for k, v in point.scenario.items() if k not in LAW_RUN_ONLY}
         d["plant"] = {k: v for k, v in d.get("plant", {}).items() if k not in LAW_PLANT_RUN_ONLY}
         d["reference"] = {"kind": d.get("reference", {}).get("kind", "joint_sines")}
@@ -177,9 +352,20 @@ PAPER, LAW = PaperRunner(), LawRunner()
 
 
 def runner_for(data):
-    """The runner of a scenario given as its tables: :data:`LAW` for a declared law other
+    """The runner of a scenario given as its tables: ``LAW`` for a declared law other
     than the paper's two (:func:`servogen.sim.law_scenario.is_law_scenario`), else
-    :data:`PAPER`."""
+    ``PAPER``.
+
+    Parameters
+    ----------
+    data : dict
+        A scenario's tables.
+
+    Returns
+    -------
+    PaperRunner or LawRunner
+        The runner.
+    """
     from servogen.sim.law_scenario import is_law_scenario
 
     return LAW if is_law_scenario(data) else PAPER

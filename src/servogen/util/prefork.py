@@ -40,7 +40,13 @@ _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
 def usable_cpus() -> int:
-    """The number of CPUs this process may run on."""
+    """The number of CPUs this process may run on.
+
+    Returns
+    -------
+    int
+        The count.
+    """
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -49,7 +55,13 @@ def usable_cpus() -> int:
 
 def spare_cpus() -> float:
     """Usable CPUs less the machine's load (the one-minute average of runnable processes):
-    about how many cores are idle."""
+    about how many cores are idle.
+
+    Returns
+    -------
+    float
+        Idle cores (may be negative).
+    """
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):
@@ -60,7 +72,13 @@ def spare_cpus() -> float:
 def can_fork() -> bool:
     """True where :func:`start` forks: Linux, one Python thread, two or more usable CPUs of
     which one is idle (on a machine already busy a second process only adds its own
-    imports to the work)."""
+    imports to the work).
+
+    Returns
+    -------
+    bool
+        Whether to fork.
+    """
     return (sys.platform.startswith("linux") and hasattr(os, "fork")
             and threading.active_count() == 1 and usable_cpus() >= 2 and spare_cpus() >= 1.0)
 
@@ -177,7 +195,22 @@ class Prefork:
     def map(self, fn, common, groups):
         """``[fn(common, g) for g in groups]``, each group in its own process when the
         helper is there (``fn`` a module-level function, ``common`` and the groups
-        picklable); the first exception a job raised is raised here."""
+        picklable); the first exception a job raised is raised here.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function ``fn(common, group)``.
+        common : object
+            What every job gets.
+        groups : sequence
+            One job each.
+
+        Returns
+        -------
+        list
+            The jobs' values, in order.
+        """
         groups = list(groups)
         outcomes = request = None
         if self.pid is not None:
@@ -226,5 +259,18 @@ class Prefork:
 def start(warm=None, fork=None) -> Prefork:
     """Fork a helper now (where :func:`can_fork`; ``fork`` True/False forces the choice)
     that runs ``warm`` (a callable or ``"pkg.mod:name"``, e.g. heavy imports) and then
-    waits for :meth:`Prefork.map`."""
+    waits for :meth:`Prefork.map`.
+
+    Parameters
+    ----------
+    warm : callable or str, optional
+        What the helper runs first.
+    fork : bool, optional
+        Force forking (True) or not (False).
+
+    Returns
+    -------
+    Prefork
+        The helper (a context manager).
+    """
     return Prefork(warm=warm, fork=fork)

@@ -23,6 +23,18 @@ def process_cache(name: str, weak: bool = False) -> MutableMapping[Any, Any]:
     """A new empty cache registered as ``name`` (``"module.what"``): a ``dict``, or with
     ``weak`` a ``weakref.WeakKeyDictionary`` (the entry goes with its key object).
 
+    Parameters
+    ----------
+    name : str
+        The cache's name.
+    weak : bool
+        Weak keys.
+
+    Returns
+    -------
+    collections.abc.MutableMapping
+        The cache.
+
     Raises
     ------
     ValueError
@@ -36,7 +48,13 @@ def process_cache(name: str, weak: bool = False) -> MutableMapping[Any, Any]:
 
 
 def registered() -> dict[str, int]:
-    """Every registered cache's name and its number of entries."""
+    """Every registered cache's name and its number of entries.
+
+    Returns
+    -------
+    dict
+        Name -> number of entries.
+    """
     return {name: len(c) for name, c in sorted(_REGISTRY.items())}
 
 
