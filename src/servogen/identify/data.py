@@ -18,7 +18,10 @@ Missing rates are estimated: when ``qd`` or ``qdd`` is not given, ``q`` (and a g
 second-order-sections form of ``filtfilt``; cut-off ``cutoff`` Hz, default
 :data:`DEFAULT_CUTOFF`), the rates are central differences of the filtered signals
 (``numpy.gradient``, second order), and ``ceil(fs / (2 cutoff))`` samples are dropped
-at each end (the filter's edge transient). The torques are kept as measured; the
+at each end (the filter's edge transient). The filter extends the signal at each end by
+its odd reflection over ``3 fs / cutoff`` samples (three cut-off periods; scipy's
+default pad of 15 samples left an edge transient of 8e-4 rad in ``q`` and 0.03 rad/s in
+``q'`` on a 5 s closed-loop record filtered at 3.2 Hz, 20 times the interior error). The torques are kept as measured; the
 regression then applies the same filter to them and to every regressor column
 (*parallel filtering*, :func:`servogen.identify.regressor.build_regression`), which
 removes the noise above the cut-off without biasing the fit. The default 2 Hz suits the
@@ -40,29 +43,14 @@ from servogen.errors import IdentificationError
 DEFAULT_CUTOFF = 2.0   # Hz
 FILTER_ORDER = 4
 UNIFORM_RTOL = 1e-3    # sample-time deviation allowed for filtering, relative to the median
+EDGE_PERIODS = 0.5     # samples dropped at each end after filtering: this many cut-off periods
+PAD_PERIODS = 3.0      # the filter's odd extension at each end: this many cut-off periods
+PARALLEL_EDGE_PERIODS = 1.0   # rows dropped at each end of the filtered regression
 
 
 @dataclass
 class JointData:
-    """Samples ready for the regressor: ``t`` (N,), ``q, qd, qdd, tau`` (N, n).
-
-    Attributes
-    ----------
-    t : numpy.ndarray
-        ``(N,)`` times (s).
-    q, qd, qdd, tau : numpy.ndarray
-        ``(N, n)`` each.
-    source : str
-        The file they came from.
-    estimated : tuple of str
-        The rates estimated by differentiation (``"qd"``, ``"qdd"``).
-    filter : dict
-        The filter applied (cut-off, order), if any.
-    v_s : float or None
-        A result's Coulomb smoothing velocity.
-    robot : str or None
-        A result's robot.
-    """
+    """Samples ready for the regressor: ``t`` (N,), ``q, qd, qdd, tau`` (N, n)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -84,21 +72,36 @@ class JointData:
         return self.q.shape[1]
 
     def lowpass(self):
-        """The filter applied to the signals (``x -> filtered x`` along axis 0), or None.
-
-        Returns
-        -------
-        callable or None
-            The filter.
-        """
+        """The filter applied to the signals, for parallel filtering (a
+        :class:`ParallelFilter`), or None."""
         if not self.filter:
             return None
         fs, fc, order = self.filter["sample_rate_hz"], self.filter["cutoff_hz"], self.filter["order"]
-        return lambda x: zero_phase_lowpass(x, fs, fc, order)
+        return ParallelFilter(fs, fc, order)
 
     @property
     def sample_rate(self) -> float:
         return float(1.0 / np.median(np.diff(self.t))) if self.N > 1 else float("nan")
+
+
+@dataclass(frozen=True)
+class ParallelFilter:
+    """``x -> zero_phase_lowpass(x, fs, cutoff, order)`` along axis 0, and ``edge``: the rows
+    to drop at each end of the filtered regression (``ceil(PARALLEL_EDGE_PERIODS fs /
+    cutoff)``). Next to the ends the padded filter multiplies the noise: its variance
+    within 0.1 s of an end of a 3 Hz filter at 1 kHz is 54 times that in the interior,
+    doubling the residual's power over a 10 s record; one cut-off period in, it is 1.01."""
+
+    fs: float
+    cutoff: float
+    order: int = FILTER_ORDER
+
+    @property
+    def edge(self) -> int:
+        return int(math.ceil(PARALLEL_EDGE_PERIODS * self.fs / self.cutoff))
+
+    def __call__(self, x):
+        return zero_phase_lowpass(x, self.fs, self.cutoff, self.order)
 
 
 # ---- reading ---------------------------------------------------------------------------------
@@ -158,18 +161,7 @@ def _read_parquet(p: Path) -> dict[str, np.ndarray]:
 
 
 def read_columns(path) -> tuple[dict[str, np.ndarray], dict]:
-    """The named arrays of a data file, and metadata (``v_s``, ``robot``) of a result.
-
-    Parameters
-    ----------
-    path : path
-        A CSV, Parquet or ``result.npz`` file (or a result's folder).
-
-    Returns
-    -------
-    tuple
-        ``(columns, metadata)``.
-    """
+    """The named arrays of a data file, and metadata (``v_s``, ``robot``) of a result."""
     p = Path(path)
     if p.is_dir():
         if (p / "result.npz").is_file():
@@ -223,22 +215,7 @@ def _signal(cols, name, n, N, source, required) -> np.ndarray | None:
 
 def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarray]:
     """``t, q, tau`` and, if present, ``qd, qdd`` as float arrays, checked: present,
-    numeric, of one length, finite, ``t`` strictly increasing.
-
-    Parameters
-    ----------
-    cols : dict
-        The file's columns.
-    n : int
-        The robot's joints.
-    source : str
-        The file, for the messages.
-
-    Returns
-    -------
-    dict
-        Name -> array.
-    """
+    numeric, of one length, finite, ``t`` strictly increasing."""
     if "t" not in cols:
         raise IdentificationError(f"{source}: missing column 't' (time, s)")
     out = {"t": cols["t"]}
@@ -279,30 +256,21 @@ def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarra
 
 # ---- filtering and differentiation --------------------------------------------------------------
 
+def edge_samples(fs, cutoff) -> int:
+    """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``."""
+    return int(math.ceil(EDGE_PERIODS * fs / cutoff))
+
+
 def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
     """Butterworth low-pass of order ``order`` applied forward and backward (zero phase)
-    along the first axis of ``x``.
-
-    Parameters
-    ----------
-    x : array_like
-        The signal(s), time first.
-    fs : float
-        The sampling rate (Hz).
-    cutoff : float
-        The cut-off (Hz).
-    order : int
-        The filter's order.
-
-    Returns
-    -------
-    numpy.ndarray
-        The filtered signal.
-    """
+    along the first axis of ``x``, the signal extended at each end by its odd reflection
+    over ``PAD_PERIODS fs / cutoff`` samples (scipy's default, ``3 (2 sections + 1)``
+    samples, is far shorter than the filter's memory)."""
     from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff, btype="low", fs=fs, output="sos")
-    return sosfiltfilt(sos, x, axis=0)
+    pad = min(int(x.shape[0]) - 1, int(math.ceil(PAD_PERIODS * fs / cutoff)))
+    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=pad)
 
 
 def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointData:
@@ -315,15 +283,6 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     cutoff : float, optional
         Filter cut-off in Hz (default :data:`DEFAULT_CUTOFF`); used only when a rate is
         estimated.
-    order : int
-        The filter's order.
-    source : str
-        The file, for the messages.
-
-    Returns
-    -------
-    JointData
-        The samples.
     """
     t, q, tau = sig["t"], sig["q"], sig["tau"]
     qd, qdd = sig.get("qd"), sig.get("qdd")
@@ -340,7 +299,7 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     if not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * fs):
         raise IdentificationError(f"--cutoff {cutoff:g} Hz must be positive and below the Nyquist "
                                   f"frequency {0.5 * fs:g} Hz of the data")
-    trim = int(math.ceil(fs / (2.0 * cutoff)))
+    trim = edge_samples(fs, cutoff)
     pad = 3 * (2 * (order // 2 + order % 2) + 1)
     if t.size <= max(pad, 2 * trim + 3):
         raise IdentificationError(
@@ -364,24 +323,7 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
 
 
 def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
-    """Read, check and prepare a data file for an ``n``-joint robot.
-
-    Parameters
-    ----------
-    path : path
-        The data file.
-    n : int
-        The robot's joints.
-    cutoff : float, optional
-        The filter's cut-off (Hz).
-    order : int
-        The filter's order.
-
-    Returns
-    -------
-    JointData
-        The samples.
-    """
+    """Read, check and prepare a data file for an ``n``-joint robot."""
     cols, meta = read_columns(path)
     src = str(path)
     data = prepare(raw_signals(cols, n, src), cutoff, order, src)
@@ -391,24 +333,7 @@ def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
 
 
 def write_csv(path, t, q, tau, qd=None, qdd=None) -> Path:
-    """Write samples in the CSV layout of the module docstring (full precision).
-
-    Parameters
-    ----------
-    path : path
-        The file.
-    t : array_like
-        ``(N,)`` times (s).
-    q, tau : array_like
-        ``(N, n)`` each.
-    qd, qdd : array_like, optional
-        ``(N, n)`` each.
-
-    Returns
-    -------
-    pathlib.Path
-        The file.
-    """
+    """Write samples in the CSV layout of the module docstring (full precision)."""
     p = Path(path)
     n = q.shape[1]
     cols, names = [np.asarray(t)[:, None], q], ["t"] + [f"q_{i}" for i in range(1, n + 1)]

@@ -26,8 +26,11 @@ The trajectory file (TOML)::
     robot = "puma560"
     ...
 
-:func:`fourier_reference` is a pure NumPy function of ``t`` and the coefficients; this
-module imports nothing else of servogen but its error class.
+:func:`fourier_reference` is a pure NumPy function of ``t`` and the coefficients: the
+series of the joint-space laws' ``[reference] kind = "fourier"``
+(:func:`servogen.control.trajectories.fourier_series`, written once there, with its
+:func:`~servogen.control.trajectories.fourier_basis`); this module adds the trajectory
+file and its checks.
 """
 
 from __future__ import annotations
@@ -39,94 +42,19 @@ from pathlib import Path
 
 import numpy as np
 
+from servogen.control.trajectories import fourier_basis, fourier_coefficients
+from servogen.control.trajectories import fourier_series as fourier_reference
 from servogen.errors import IdentificationError
+
+__all__ = ["KIND", "FourierReference", "fourier_basis", "fourier_reference", "read_reference",
+           "reference_from_dict"]
 
 KIND = "fourier"
 
 
-def fourier_reference(t, base_frequency, q0, a, b):
-    """Positions, velocities and accelerations of a finite Fourier series.
-
-    Parameters
-    ----------
-    t : float or array_like, shape (N,)
-        Times, s.
-    base_frequency : float
-        ``f`` in Hz (``w = 2 pi f``).
-    q0 : array_like, shape (n,)
-        Offsets (the mean position over one period).
-    a, b : array_like, shape (n, K)
-        Coefficients of ``cos`` and ``sin`` in ``q'`` (velocity amplitudes).
-
-    Returns
-    -------
-    q, qd, qdd : ndarray
-        Shape ``(n,)`` for a scalar ``t``, else ``(N, n)``.
-    """
-    t_arr = np.asarray(t, float)
-    scalar = t_arr.ndim == 0
-    tt = t_arr.reshape(-1)
-    a = np.atleast_2d(np.asarray(a, float))
-    b = np.atleast_2d(np.asarray(b, float))
-    q0 = np.asarray(q0, float).reshape(-1)
-    K = a.shape[1]
-    w = 2.0 * math.pi * float(base_frequency)
-    wk = w * np.arange(1, K + 1)                      # (K,)
-    phase = tt[:, None] * wk[None, :]                 # (N, K)
-    s, c = np.sin(phase), np.cos(phase)
-    q = q0[None, :] + (s / wk) @ a.T - (c / wk) @ b.T
-    qd = c @ a.T + s @ b.T
-    qdd = -(s * wk) @ a.T + (c * wk) @ b.T
-    if scalar:
-        return q[0], qd[0], qdd[0]
-    return q, qd, qdd
-
-
-def fourier_basis(t, base_frequency, K):
-    """The linear maps of :func:`fourier_reference`: ``q = q0 + Pq [a; b]`` per joint.
-
-    Returns ``(Pq, Pv, Pa)``, each of shape ``(N, 2K)``: ``q_j(t) = q0_j + Pq @ [a_j, b_j]``,
-    ``q'_j = Pv @ [a_j, b_j]``, ``q''_j = Pa @ [a_j, b_j]``.
-
-    Parameters
-    ----------
-    t : array_like
-        ``(N,)`` times (s).
-    base_frequency : float
-        ``f`` (Hz).
-    K : int
-        The number of harmonics.
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        ``(Pq, Pv, Pa)``.
-    """
-    tt = np.asarray(t, float).reshape(-1)
-    wk = 2.0 * math.pi * float(base_frequency) * np.arange(1, K + 1)
-    phase = tt[:, None] * wk[None, :]
-    s, c = np.sin(phase), np.cos(phase)
-    Pq = np.hstack([s / wk, -c / wk])
-    Pv = np.hstack([c, s])
-    Pa = np.hstack([-s * wk, c * wk])
-    return Pq, Pv, Pa
-
-
 @dataclass(frozen=True)
 class FourierReference:
-    """A Fourier-series reference: coefficients, and a call ``q, qd, qdd = ref(t)``.
-
-    Attributes
-    ----------
-    base_frequency : float
-        ``f`` (Hz).
-    q0 : numpy.ndarray
-        ``(n,)`` offsets.
-    a, b : numpy.ndarray
-        ``(n, K)`` sine and cosine coefficients.
-    duration : float
-        The trajectory's length (s).
-    """
+    """A Fourier-series reference: coefficients, and a call ``q, qd, qdd = ref(t)``."""
 
     base_frequency: float
     q0: np.ndarray
@@ -135,19 +63,13 @@ class FourierReference:
     duration: float
 
     def __post_init__(self):
-        q0 = np.asarray(self.q0, float).reshape(-1)
-        a, b = (np.atleast_2d(np.asarray(x, float)) for x in (self.a, self.b))
-        f, dur = float(self.base_frequency), float(self.duration)
-        if not (math.isfinite(f) and f > 0):
-            raise IdentificationError(f"fourier reference: base_frequency = {f!r} must be a positive number (Hz)")
+        try:
+            f, q0, a, b = fourier_coefficients(self.base_frequency, self.q0, self.a, self.b)
+            dur = float(self.duration)
+        except (TypeError, ValueError) as e:
+            raise IdentificationError(f"fourier reference: {e}") from None
         if not (math.isfinite(dur) and dur > 0):
             raise IdentificationError(f"fourier reference: duration = {dur!r} must be a positive number (s)")
-        if a.shape != b.shape or a.shape[0] != q0.size or a.shape[1] < 1:
-            raise IdentificationError(
-                f"fourier reference: a {a.shape}, b {b.shape} and q0 ({q0.size},) must be "
-                "(n, K), (n, K) and (n,) with K >= 1")
-        if not (np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(q0).all()):
-            raise IdentificationError("fourier reference: a, b and q0 must be finite numbers")
         object.__setattr__(self, "q0", q0)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
@@ -167,64 +89,23 @@ class FourierReference:
         return 1.0 / self.base_frequency
 
     def __call__(self, t):
-        """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`).
-
-        Parameters
-        ----------
-        t : float or array_like
-            Time(s) (s).
-
-        Returns
-        -------
-        tuple of numpy.ndarray
-            ``(q, qd, qdd)``.
-        """
+        """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`)."""
         return fourier_reference(t, self.base_frequency, self.q0, self.a, self.b)
 
     def sample(self, rate):
-        """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second.
-
-        Parameters
-        ----------
-        rate : float
-            Samples per second.
-
-        Returns
-        -------
-        tuple of numpy.ndarray
-            ``(t, q, qd, qdd)``.
-        """
+        """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second."""
         N = int(round(self.duration * float(rate))) + 1
         t = np.linspace(0.0, self.duration, N)
         return (t, *self(t))
 
     def to_dict(self) -> dict:
-        """The ``[reference]`` table.
-
-        Returns
-        -------
-        dict
-            The table.
-        """
+        """The ``[reference]`` table."""
         return {"kind": KIND, "base_frequency": self.base_frequency, "duration": self.duration,
                 "q0": self.q0.tolist(), "a": self.a.tolist(), "b": self.b.tolist()}
 
 
 def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
-    """A :class:`FourierReference` from a ``[reference]`` table.
-
-    Parameters
-    ----------
-    d : dict
-        The ``[reference]`` table.
-    origin : str
-        Where it came from, for the messages.
-
-    Returns
-    -------
-    FourierReference
-        The reference.
-    """
+    """A :class:`FourierReference` from a ``[reference]`` table."""
     if not isinstance(d, dict):
         raise IdentificationError(f"{origin}: [reference] must be a table")
     kind = d.get("kind")
@@ -248,18 +129,7 @@ def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
 
 
 def read_reference(path) -> FourierReference:
-    """Read a trajectory file written by ``servogen excite``.
-
-    Parameters
-    ----------
-    path : path
-        The trajectory file.
-
-    Returns
-    -------
-    FourierReference
-        The reference.
-    """
+    """Read a trajectory file written by ``servogen excite``."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))

@@ -25,6 +25,7 @@ from servogen.identify.standard import (
     description_with_pi,
     phi_of_pi,
     pi_of_phi,
+    rotor_map,
     standard_layout,
 )
 
@@ -125,6 +126,7 @@ class IdentificationResult:
             "noise_sigma": sol.sigma.tolist(), "weights": sol.weights.tolist(),
             "theta": dict(zip(m.theta_names, self.theta.tolist())),
             "fc": self.fc.tolist(), "offset": None if self.offset is None else self.offset.tolist(),
+            "rotor_inertia": None if sol.rotor is None else sol.rotor.tolist(),
             "consistency": self.consistency,
             "description": {"file": "identified.toml" if self.description else None,
                             "note": self.description_note},
@@ -150,8 +152,8 @@ def _v_s(v_s, data: JointData) -> float:
 
 
 def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=None, cutoff=None,
-             validate=None, prior_weight=0.0, mass_min=None, mass_max=None, configurations=10_000,
-             seed=0) -> IdentificationResult:
+             validate=None, prior_weight=0.0, mass_min=None, mass_max=None, rotor=False,
+             configurations=10_000, seed=0) -> IdentificationResult:
     """Identify ``model``'s parameters from recorded data.
 
     Parameters
@@ -172,6 +174,10 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         Held-out data: prediction error with the identified parameters.
     prior_weight, mass_min, mass_max :
         SDP options (:func:`servogen.identify.solve.sdp`).
+    rotor : bool
+        SDP: each link may carry a rotor inertia ``Ir_i >= 0`` about its joint's axis on
+        top of a consistent rigid body (:func:`~servogen.identify.standard.rotor_map`; a
+        geared arm's motors, as ``puma560_motors`` models them).
     configurations : int
         Random configurations of the mass-matrix check.
     seed : int
@@ -190,7 +196,8 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     reg = build_regression(model, d.q, d.qd, d.qdd, d.tau, friction, vs, lowpass=d.lowpass())
     layout = standard_layout(model)
     phi0 = phi_of_pi(layout, model.pi_nominal)
-    opts = {"prior_weight": prior_weight, "mass_min": mass_min, "mass_max": mass_max} if method == "sdp" else {}
+    opts = {"prior_weight": prior_weight, "mass_min": mass_min, "mass_max": mass_max,
+            "rotor": rotor_map(model, layout) if rotor else None} if method == "sdp" else {}
     sol = solve(reg, method, layout, phi0, **opts)
     theta = reg.full_theta(sol.x)
     _, fc, off = reg.split(sol.x)
@@ -201,10 +208,12 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     prange = (d.q.min(axis=0), d.q.max(axis=0)) if "prismatic" in types else None
     cons = {"mass_matrix": mass_matrix_check(model, theta, count=configurations, prismatic_range=prange, seed=seed)}
     if sol.phi is not None:
-        pic = pseudo_inertia_check(layout, sol.phi, PSD_TOL)
+        rigid = sol.phi if sol.rotor is None else sol.phi - opts["rotor"] @ sol.rotor
+        pic = pseudo_inertia_check(layout, rigid, PSD_TOL)
         pic["of"] = ("the identified standard parameters" if method == "sdp" else
                      "the standard parameters nearest the CAD values that reproduce theta (OLS/WLS give "
-                     "base parameters only)")
+                     "base parameters only)") + ("" if sol.rotor is None else
+                                                 ", less the rotor inertias (the rigid links)")
         cons["pseudo_inertia"] = pic
 
     # the description
@@ -244,7 +253,7 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         res.validation = {"source": dv.source, "samples": dv.N, "residual_rms": rms.tolist(),
                           "residual_rms_relative": (rms / np.maximum(ref, 1e-300)).tolist(),
                           "torque_rms": ref.tolist()}
-        res.validation_data = (dv.t, regv.tau, pred)
+        res.validation_data = (dv.t[regv.rows], regv.tau, pred)
     return res
 
 
@@ -287,8 +296,8 @@ def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path
         pred = res.regression.predict(sol.x)
         title = (f"{res.model.name}: {res.method.upper()} fit, cond {sol.cond:.3g}, "
                  f"{res.data.N} samples ({res.data.source})")
-        written.append(plot_fit(out / "report.png", res.data.t, res.regression.tau, pred, sol.names, sol.x,
-                                sol.std, title))
+        written.append(plot_fit(out / "report.png", res.data.t[res.regression.rows], res.regression.tau, pred,
+                                sol.names, sol.x, sol.std, title))
         if res.validation_data is not None:
             t, tau, p = res.validation_data
             title = f"{res.model.name}: validation of the {res.method.upper()} fit on {res.validation['source']}"
@@ -322,7 +331,9 @@ def format_summary(res: IdentificationResult) -> list[str]:
         bad = pic["non_psd_links"]
         lines.append("  pseudo-inertia: " + (f"not PSD for links {', '.join(map(str, bad))}" if bad else
                                              "PSD for every link") +
-                     ("" if res.method == "sdp" else " (of the realisation nearest the CAD values)"))
+                     ("" if res.method == "sdp" else " (of the realisation nearest the CAD values)") +
+                     ("" if sol.rotor is None else " (rigid links; rotor inertias " +
+                      ", ".join(f"{v:.4g}" for v in sol.rotor) + ")"))
     if res.validation is not None:
         lines.append("  validation residual rms per joint: " +
                      ", ".join(f"{v:.4g}" for v in res.validation["residual_rms"]))

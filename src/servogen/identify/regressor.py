@@ -20,7 +20,7 @@ Friction columns per joint ``i`` (``--friction``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -35,20 +35,7 @@ DEFAULT_V_S = 0.01  # the plant's default Coulomb smoothing velocity (rad/s)
 def model_function(model, name) -> ca.Function:
     """The numeric ``casadi.Function`` of a generated function for batched calls: the
     compiled library's symbol for the ``"compiled"`` backend, else the serialised SX
-    function (the ``"sympy"`` backend has no batched form; its SX twin is used).
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The model.
-    name : str
-        A contract function's name.
-
-    Returns
-    -------
-    casadi.Function
-        The function.
-    """
+    function (the ``"sympy"`` backend has no batched form; its SX twin is used)."""
     if getattr(model, "backend", None) == "compiled" and getattr(model, "library", None):
         sym = model.manifest["functions"][name]["c_symbol"]
         return ca.external(sym, str(model.library))
@@ -66,7 +53,6 @@ class Batched:
     Parameters
     ----------
     model : servogen model
-        The robot's model (``servogen.load``).
     name : str
         A generated function with vector inputs (``"regressor"``,
         ``"inverse_dynamics_theta"``, ...).
@@ -95,18 +81,6 @@ class Batched:
         return self._maps[m]
 
     def __call__(self, *args):
-        """Evaluate at every row of the arguments.
-
-        Parameters
-        ----------
-        *args : array_like
-            One ``(N, size)`` array per input.
-
-        Returns
-        -------
-        numpy.ndarray or tuple of numpy.ndarray
-            ``(N, ...)`` per output.
-        """
         if len(args) != len(self.shapes_in):
             raise IdentificationError(f"{self.name} takes {len(self.shapes_in)} batched inputs, got {len(args)}")
         X, N = [], None
@@ -138,39 +112,13 @@ class Batched:
 
 def stack_regressor(model, q, qd, qdd, batched: Batched | None = None) -> np.ndarray:
     """The base regressor at every sample: shape ``(N, n, n_theta)``, C-ordered (its
-    reshape to ``(N n, n_theta)`` is the stacked regressor, rows sample by sample).
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The model.
-    q, qd, qdd : array_like
-        ``(N, n)`` each.
-    batched : Batched, optional
-        A batched regressor (made if not given).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(N, n, n_theta)``.
-    """
+    reshape to ``(N n, n_theta)`` is the stacked regressor, rows sample by sample)."""
     f = batched or Batched(model, "regressor")
     return f(q, qd, qdd)
 
 
 def parse_friction(text) -> tuple[str, ...]:
-    """``"viscous,coulomb"`` -> ``("viscous", "coulomb")`` (``""``/``"none"``: none).
-
-    Parameters
-    ----------
-    text : str or sequence of str
-        The friction kinds.
-
-    Returns
-    -------
-    tuple of str
-        The kinds, in a fixed order.
-    """
+    """``"viscous,coulomb"`` -> ``("viscous", "coulomb")`` (``""``/``"none"``: none)."""
     if text is None:
         return ("viscous",)
     if isinstance(text, (list, tuple)):
@@ -186,18 +134,7 @@ def parse_friction(text) -> tuple[str, ...]:
 
 
 def viscous_theta(model) -> dict[int, int]:
-    """``{joint (0-based): theta index}`` of the ``FV_i`` base parameters.
-
-    Parameters
-    ----------
-    model : servogen.model.loader.Model
-        The model.
-
-    Returns
-    -------
-    dict
-        Joint -> index.
-    """
+    """``{joint (0-based): theta index}`` of the ``FV_i`` base parameters."""
     out = {}
     for k, nm in enumerate(model.theta_names):
         if nm.startswith("FV") and nm[2:].isdigit():
@@ -214,25 +151,6 @@ class Regression:
     on the diagonal) and the offset columns ``O`` (the identity) when asked for. The
     friction blocks are diagonal in the joints and never stored densely; :meth:`gram`,
     :meth:`predict` and :meth:`dense` work from ``Y`` and ``tanh(q'/v_s)``.
-
-    Attributes
-    ----------
-    Y : numpy.ndarray
-        ``(N, n, n_theta)`` base regressor.
-    tau : numpy.ndarray
-        ``(N, n)`` torques.
-    keep : numpy.ndarray
-        The free ``theta`` indices.
-    fixed : numpy.ndarray
-        The ``theta`` indices fixed at 0 (``FV`` without viscous friction).
-    friction : tuple of str
-        The friction kinds.
-    v_s : float
-        Coulomb smoothing velocity (rad/s).
-    theta_names : tuple of str
-        The base parameters' names.
-    coulomb : numpy.ndarray or None
-        ``(N, n)`` ``tanh(q'/v_s)``.
     """
 
     Y: np.ndarray                      # (N, n, n_theta)
@@ -243,6 +161,8 @@ class Regression:
     v_s: float
     theta_names: tuple[str, ...]
     coulomb: np.ndarray | None = None  # (N, n) tanh(q'/v_s)
+    noise_gain: float = 1.0            # white-noise power kept by the parallel filter (1: none)
+    rows: slice = field(default_factory=lambda: slice(None))  # the input samples kept (filter ends dropped)
 
     @property
     def N(self) -> int:
@@ -282,18 +202,7 @@ class Regression:
         return self.n_base + len(self.extra_names)
 
     def split(self, x):
-        """``(theta_free, fc, offset)`` of a solution vector (``None`` where absent).
-
-        Parameters
-        ----------
-        x : array_like
-            A solution.
-
-        Returns
-        -------
-        tuple
-            ``(theta_free, fc, offset)``.
-        """
+        """``(theta_free, fc, offset)`` of a solution vector (``None`` where absent)."""
         x = np.asarray(x, float)
         k, n = self.n_base, self.n
         fc = x[k:k + n] if self.has_coulomb else None
@@ -302,35 +211,13 @@ class Regression:
         return x[: self.n_base], fc, off
 
     def full_theta(self, x) -> np.ndarray:
-        """The model's ``theta`` of a solution (fixed entries 0).
-
-        Parameters
-        ----------
-        x : array_like
-            A solution.
-
-        Returns
-        -------
-        numpy.ndarray
-            ``theta``.
-        """
+        """The model's ``theta`` of a solution (fixed entries 0)."""
         th = np.zeros(len(self.theta_names))
         th[self.keep] = self.split(x)[0]
         return th
 
     def predict(self, x) -> np.ndarray:
-        """``W x``, shape ``(N, n)``.
-
-        Parameters
-        ----------
-        x : array_like
-            A solution.
-
-        Returns
-        -------
-        numpy.ndarray
-            ``(N, n)`` torques.
-        """
+        """``W x``, shape ``(N, n)``."""
         th, fc, off = self.split(x)
         tau = self.Y[:, :, self.keep] @ th if self.fixed.size else self.Y @ self.full_theta(x)
         if fc is not None:
@@ -385,13 +272,7 @@ class Regression:
         return G, np.concatenate(h), float(tw.reshape(-1) @ tw.reshape(-1))
 
     def dense(self) -> np.ndarray:
-        """``W`` as a dense ``(N n, p)`` matrix (small problems, tests).
-
-        Returns
-        -------
-        numpy.ndarray
-            ``W``.
-        """
+        """``W`` as a dense ``(N n, p)`` matrix (small problems, tests)."""
         N, n = self.N, self.n
         cols = [self.Y[:, :, self.keep]]
         eye = np.eye(n)
@@ -410,11 +291,8 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
     Parameters
     ----------
     model : servogen model
-        The robot's model (``servogen.load``).
-    q, qd, qdd, tau : ndarray
-        Joint samples and torques, shape ``(N, n)``.
-    friction
-        Sequence of {"viscous", "coulomb", "offset"}.
+    q, qd, qdd, tau : ndarray, shape (N, n)
+    friction : sequence of {"viscous", "coulomb", "offset"}
     v_s : float
         Coulomb smoothing velocity (the plant's ``v_s``).
     lowpass : callable, optional
@@ -422,20 +300,20 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
         torques and to every column of ``W`` alike, so ``lowpass(tau) = lowpass(W) x``
         holds exactly for the true ``x`` whatever the filter does (at the edges, to the
         sign-like ``tanh(q'/v_s)``, near the cut-off); only the noise is filtered out.
-    batched : Batched, optional
-        A batched regressor (made if not given).
-
-    Returns
-    -------
-    Regression
-        The problem.
+        The share of a white noise's power it keeps (:func:`noise_gain`) is recorded, for
+        the noise levels and covariances of the fit; its ``edge`` rows (an attribute,
+        :class:`servogen.identify.data.ParallelFilter`) are dropped at each end after
+        filtering, where the padded filter multiplies the noise (``rows`` the kept ones).
     """
     friction = parse_friction(friction)
     Y = stack_regressor(model, q, qd, qdd, batched)
     tau = np.asarray(tau, float)
+    N = Y.shape[0]
+    edge = int(getattr(lowpass, "edge", 0) or 0) if lowpass is not None else 0
+    rows = slice(edge, N - edge) if N > 4 * edge else slice(None)
     if lowpass is not None:
-        Y = np.ascontiguousarray(lowpass(Y))
-        tau = lowpass(tau)
+        Y = np.ascontiguousarray(lowpass(Y)[rows])
+        tau = lowpass(tau)[rows]
     fv = viscous_theta(model)
     fixed = np.array([] if "viscous" in friction else sorted(fv.values()), int)
     keep = np.array([k for k in range(model.n_theta) if k not in set(fixed.tolist())], int)
@@ -445,6 +323,19 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
             raise IdentificationError(f"v_s = {v_s!r}: the Coulomb smoothing velocity must be a positive number")
         coulomb = np.tanh(np.asarray(qd, float) * (1.0 / v_s))
         if lowpass is not None:
-            coulomb = lowpass(coulomb)
+            coulomb = lowpass(coulomb)[rows]
     return Regression(Y, tau, keep, fixed, friction, float(v_s),
-                      tuple(model.theta_names), coulomb)
+                      tuple(model.theta_names), coulomb,
+                      1.0 if lowpass is None else noise_gain(lowpass, N), rows)
+
+
+def noise_gain(lowpass, N) -> float:
+    """``rho = sum_k h_k^2``: the share of a white noise's power that the linear filter
+    ``lowpass`` keeps (its impulse response at the middle of ``N`` samples). A residual
+    filtered in parallel is coloured noise of variance ``rho sigma^2``; the fit's noise
+    level is ``sigma`` and its covariance ``sigma^2 (W_f^T W_f)^-1`` (the filtered columns
+    lie in the pass band, where the filter is the identity)."""
+    e = np.zeros(max(int(N), 1))
+    e[e.size // 2] = 1.0
+    h = np.asarray(lowpass(e), float)
+    return float(min(max(h @ h, 1e-12), 1.0))
