@@ -48,7 +48,13 @@ def _run_excite(args) -> int:
 
 
 def add_excite_parser(sub):
-    """``servogen excite ROBOT --out traj.toml``."""
+    """``servogen excite ROBOT --out traj.toml``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The sub-parsers.
+    """
     e = sub.add_parser("excite", help="design an excitation trajectory for identification",
                        description="Optimise a Fourier-series joint trajectory (Swevers et al. 1997) for the "
                                    "condition number (or D-optimality) of the base regressor, within joint "
@@ -110,7 +116,13 @@ def _run_identify(args) -> int:
 
 
 def add_identify_parser(sub):
-    """``servogen identify ROBOT DATA --out DIR``."""
+    """``servogen identify ROBOT DATA --out DIR``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The sub-parsers.
+    """
     i = sub.add_parser("identify", help="identify dynamic parameters from recorded joint data",
                        description="Fit the base parameters and friction of a generated model to recorded "
                                    "torques (least squares, or a physically consistent SDP), check the result "
@@ -155,7 +167,13 @@ def _identify_demo(args) -> int:
 
 
 def add_identify_demo_parser(sub):
-    """``servogen identify-demo --out DIR``."""
+    """``servogen identify-demo --out DIR``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The sub-parsers.
+    """
     d = sub.add_parser("identify-demo", help="the end-to-end identification example on the PUMA 560",
                        description="Design two excitations for the PUMA 560, run them on the MuJoCo plant "
                                    "tracked by computed-torque, record q and tau with noise (0.001 rad, 1 %), "
@@ -168,7 +186,13 @@ def add_identify_demo_parser(sub):
 
 
 def add_parsers(sub):
-    """Register ``excite``, ``identify`` and ``identify-demo``."""
+    """Register ``excite``, ``identify`` and ``identify-demo``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The sub-parsers.
+    """
     add_excite_parser(sub)
     add_identify_parser(sub)
     add_identify_demo_parser(sub)

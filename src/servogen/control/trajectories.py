@@ -519,9 +519,12 @@ def fourier_series(t, base_frequency, q0, a, b, lib=np):
 
     Parameters
     ----------
-    t : float or array_like, shape (N,); or a CasADi scalar (``lib=casadi``)
-    base_frequency : float (or a CasADi scalar), Hz
-    q0 : array_like, shape (n,) (CasADi: a column)
+    t : float or array_like
+        Shape (N,); or a CasADi scalar (``lib=casadi``).
+    base_frequency : float
+        (or a CasADi scalar), Hz.
+    q0 : array_like
+        Shape (n,) (CasADi: a column).
     a, b : array_like, shape (n, K) (CasADi: matrices)
         Coefficients of ``cos`` and ``sin`` in ``q'`` (velocity amplitudes).
     lib : module
@@ -549,7 +552,22 @@ def fourier_series(t, base_frequency, q0, a, b, lib=np):
 
 def fourier_coefficients(base_frequency, q0, a, b):
     """``(f, q0, a, b)`` as a float and arrays ``(n,)``, ``(n, K)``, ``(n, K)``, checked:
-    a ``ValueError`` naming the value otherwise."""
+    a ``ValueError`` naming the value otherwise.
+
+    Parameters
+    ----------
+    base_frequency : float
+        ``f`` (Hz).
+    q0 : array_like
+        One offset per joint.
+    a, b : array_like
+        ``(n, K)`` coefficients.
+
+    Returns
+    -------
+    tuple
+        ``(f, q0, a, b)``.
+    """
     for name, x in (("a", a), ("b", b)):
         if isinstance(x, (list, tuple)) and len({len(r) if isinstance(r, (list, tuple)) else -1
                                                  for r in x}) > 1:
@@ -579,10 +597,15 @@ class FourierSeries(Trajectory):
 
     Parameters
     ----------
-    base_frequency : float, Hz
-    q0 : sequence, one offset per joint (rad or m)
-    a, b : n rows of K coefficients (rad/s or m/s)
+    base_frequency : float
+        The series' base frequency ``f`` (Hz).
+    q0 : sequence
+        One offset per joint (rad or m).
+    a, b
+        n rows of K coefficients (rad/s or m/s).
 
+    Notes
+    -----
     ``evaluate(t, out)`` writes ``[q_d, q_d', q_d'']`` into the ``(3, n)`` array ``out``;
     the joint-space laws take the same values from their ``prm``
     (:func:`servogen.control.laws.joint.joint_reference`, with ``lib=casadi``).
@@ -610,10 +633,30 @@ class FourierSeries(Trajectory):
         return int(self.a.shape[1])
 
     def horizon(self):
-        """One period, ``1 / base_frequency``."""
+        """One period, ``1 / base_frequency``.
+
+        Returns
+        -------
+        float
+            Seconds.
+        """
         return 1.0 / self.base_frequency
 
     def evaluate(self, t, out):
+        """Write ``[q_d, q_d', q_d'']`` at ``t`` into ``out``.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        out : numpy.ndarray
+            ``(3, n)``, overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         out[0], out[1], out[2] = fourier_series(float(t), self.base_frequency, self.q0, self.a, self.b)
         return out
 

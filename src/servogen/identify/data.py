@@ -50,7 +50,25 @@ PARALLEL_EDGE_PERIODS = 1.0   # rows dropped at each end of the filtered regress
 
 @dataclass
 class JointData:
-    """Samples ready for the regressor: ``t`` (N,), ``q, qd, qdd, tau`` (N, n)."""
+    """Samples ready for the regressor: ``t`` (N,), ``q, qd, qdd, tau`` (N, n).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        ``(N,)`` times (s).
+    q, qd, qdd, tau : numpy.ndarray
+        ``(N, n)`` each.
+    source : str
+        The file they came from.
+    estimated : tuple of str
+        The rates estimated by differentiation (``"qd"``, ``"qdd"``).
+    filter : dict
+        The filter applied (cut-off, order), if any.
+    v_s : float or None
+        A result's Coulomb smoothing velocity.
+    robot : str or None
+        A result's robot.
+    """
 
     t: np.ndarray
     q: np.ndarray
@@ -73,7 +91,13 @@ class JointData:
 
     def lowpass(self):
         """The filter applied to the signals, for parallel filtering (a
-        :class:`ParallelFilter`), or None."""
+        :class:`ParallelFilter`), or None.
+
+        Returns
+        -------
+        callable or None
+            The filter.
+        """
         if not self.filter:
             return None
         fs, fc, order = self.filter["sample_rate_hz"], self.filter["cutoff_hz"], self.filter["order"]
@@ -90,7 +114,17 @@ class ParallelFilter:
     to drop at each end of the filtered regression (``ceil(PARALLEL_EDGE_PERIODS fs /
     cutoff)``). Next to the ends the padded filter multiplies the noise: its variance
     within 0.1 s of an end of a 3 Hz filter at 1 kHz is 54 times that in the interior,
-    doubling the residual's power over a 10 s record; one cut-off period in, it is 1.01."""
+    doubling the residual's power over a 10 s record; one cut-off period in, it is 1.01.
+
+    Attributes
+    ----------
+    fs : float
+        The sampling rate (Hz).
+    cutoff : float
+        The cut-off (Hz).
+    order : int
+        The Butterworth filter's order.
+    """
 
     fs: float
     cutoff: float
@@ -101,6 +135,18 @@ class ParallelFilter:
         return int(math.ceil(PARALLEL_EDGE_PERIODS * self.fs / self.cutoff))
 
     def __call__(self, x):
+        """``x`` filtered along its first axis (:func:`zero_phase_lowpass`).
+
+        Parameters
+        ----------
+        x : array_like
+            The signal(s), time first.
+
+        Returns
+        -------
+        numpy.ndarray
+            The filtered signal.
+        """
         return zero_phase_lowpass(x, self.fs, self.cutoff, self.order)
 
 
@@ -161,7 +207,18 @@ def _read_parquet(p: Path) -> dict[str, np.ndarray]:
 
 
 def read_columns(path) -> tuple[dict[str, np.ndarray], dict]:
-    """The named arrays of a data file, and metadata (``v_s``, ``robot``) of a result."""
+    """The named arrays of a data file, and metadata (``v_s``, ``robot``) of a result.
+
+    Parameters
+    ----------
+    path : path
+        A CSV, Parquet or ``result.npz`` file (or a result's folder).
+
+    Returns
+    -------
+    tuple
+        ``(columns, metadata)``.
+    """
     p = Path(path)
     if p.is_dir():
         if (p / "result.npz").is_file():
@@ -215,7 +272,22 @@ def _signal(cols, name, n, N, source, required) -> np.ndarray | None:
 
 def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarray]:
     """``t, q, tau`` and, if present, ``qd, qdd`` as float arrays, checked: present,
-    numeric, of one length, finite, ``t`` strictly increasing."""
+    numeric, of one length, finite, ``t`` strictly increasing.
+
+    Parameters
+    ----------
+    cols : dict
+        The file's columns.
+    n : int
+        The robot's joints.
+    source : str
+        The file, for the messages.
+
+    Returns
+    -------
+    dict
+        Name -> array.
+    """
     if "t" not in cols:
         raise IdentificationError(f"{source}: missing column 't' (time, s)")
     out = {"t": cols["t"]}
@@ -257,7 +329,20 @@ def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarra
 # ---- filtering and differentiation --------------------------------------------------------------
 
 def edge_samples(fs, cutoff) -> int:
-    """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``."""
+    """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``.
+
+    Parameters
+    ----------
+    fs : float
+        The sampling rate (Hz).
+    cutoff : float
+        The cut-off (Hz).
+
+    Returns
+    -------
+    int
+        The number of samples.
+    """
     return int(math.ceil(EDGE_PERIODS * fs / cutoff))
 
 
@@ -265,7 +350,24 @@ def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
     """Butterworth low-pass of order ``order`` applied forward and backward (zero phase)
     along the first axis of ``x``, the signal extended at each end by its odd reflection
     over ``PAD_PERIODS fs / cutoff`` samples (scipy's default, ``3 (2 sections + 1)``
-    samples, is far shorter than the filter's memory)."""
+    samples, is far shorter than the filter's memory).
+
+    Parameters
+    ----------
+    x : array_like
+        The signal(s), time first.
+    fs : float
+        The sampling rate (Hz).
+    cutoff : float
+        The cut-off (Hz).
+    order : int
+        The filter's order.
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered signal.
+    """
     from scipy.signal import butter, sosfiltfilt
 
     sos = butter(order, cutoff, btype="low", fs=fs, output="sos")
@@ -283,6 +385,15 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     cutoff : float, optional
         Filter cut-off in Hz (default :data:`DEFAULT_CUTOFF`); used only when a rate is
         estimated.
+    order : int
+        The filter's order.
+    source : str
+        The file, for the messages.
+
+    Returns
+    -------
+    JointData
+        The samples.
     """
     t, q, tau = sig["t"], sig["q"], sig["tau"]
     qd, qdd = sig.get("qd"), sig.get("qdd")
@@ -323,7 +434,24 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
 
 
 def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
-    """Read, check and prepare a data file for an ``n``-joint robot."""
+    """Read, check and prepare a data file for an ``n``-joint robot.
+
+    Parameters
+    ----------
+    path : path
+        The data file.
+    n : int
+        The robot's joints.
+    cutoff : float, optional
+        The filter's cut-off (Hz).
+    order : int
+        The filter's order.
+
+    Returns
+    -------
+    JointData
+        The samples.
+    """
     cols, meta = read_columns(path)
     src = str(path)
     data = prepare(raw_signals(cols, n, src), cutoff, order, src)
@@ -333,7 +461,24 @@ def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
 
 
 def write_csv(path, t, q, tau, qd=None, qdd=None) -> Path:
-    """Write samples in the CSV layout of the module docstring (full precision)."""
+    """Write samples in the CSV layout of the module docstring (full precision).
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    t : array_like
+        ``(N,)`` times (s).
+    q, tau : array_like
+        ``(N, n)`` each.
+    qd, qdd : array_like, optional
+        ``(N, n)`` each.
+
+    Returns
+    -------
+    pathlib.Path
+        The file.
+    """
     p = Path(path)
     n = q.shape[1]
     cols, names = [np.asarray(t)[:, None], q], ["t"] + [f"q_{i}" for i in range(1, n + 1)]

@@ -55,6 +55,29 @@ class DemoSettings:
     ``duration`` and ``harmonics`` are the excitations' (one period each); the filter's
     cut-off is 4 times their highest frequency; ``slotine_duration`` / ``slotine_settle``
     (None: the packaged scenario's 20 s / 10 s) the adaptive runs'.
+
+    Attributes
+    ----------
+    duration : float
+        The excitations' length (s).
+    harmonics : int
+        Their number of harmonics.
+    starts : int
+        Random starts of the excitation design.
+    T : float
+        The control period of the recorded runs (s).
+    noise_q : float
+        Standard deviation of the position noise (rad).
+    noise_tau : float
+        The torque noise relative to each joint's RMS torque.
+    noise_seeds, excitation_seeds : tuple of int
+        The seeds of the two records.
+    K_p, K_d : float
+        The computed-torque gains of the recorded runs.
+    configurations : int
+        Random configurations of the mass-matrix check.
+    slotine_duration, slotine_settle : float or None
+        The adaptive runs' length and settling time (None: the packaged scenario's).
     """
 
     duration: float = 10.0
@@ -135,7 +158,18 @@ def sample_instant_torque(tau_held):
     ``[t_k, t_k + T)``: the mean of the two held values around ``t_k`` (the first sample
     as it is). A held torque acts, smoothed, half a sample late; paired with the states at
     ``t_k`` it leaves a model error of 0.07-0.22 times the 1 % noise on the PUMA's records,
-    centred 0.003-0.019 times."""
+    centred 0.003-0.019 times.
+
+    Parameters
+    ----------
+    tau_held : array_like
+        ``(N, n)`` held torques.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, n)`` torques at the sample instants.
+    """
     tau = np.array(tau_held, float)
     tau[1:] = 0.5 * (tau[1:] + tau[:-1])
     return tau
@@ -145,7 +179,30 @@ def held_out_errors(model, solution, data, tau_true, sigma_tau, friction=FRICTIO
     """Per joint, the RMS of measured minus predicted torque on held-out ``data`` (a
     :class:`~servogen.identify.data.JointData`: filtered states, torque *not* filtered)
     over the injected noise ``sigma_tau``, and the same against the noise-free torque
-    ``tau_true`` (all samples; the filter's trimmed ends dropped)."""
+    ``tau_true`` (all samples; the filter's trimmed ends dropped).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    solution : servogen.identify.solve.Solution
+        The fit.
+    data : servogen.identify.data.JointData
+        The held-out samples.
+    tau_true : numpy.ndarray
+        The noise-free torques.
+    sigma_tau : numpy.ndarray
+        The injected noise's standard deviation per joint.
+    friction : sequence of str
+        The friction kinds of the fit.
+    v_s : float, optional
+        Coulomb smoothing velocity.
+
+    Returns
+    -------
+    dict
+        Per joint, the two RMS ratios.
+    """
     from servogen.identify.regressor import DEFAULT_V_S, build_regression
 
     reg = build_regression(model, data.q, data.qd, data.qdd, data.tau, friction,
@@ -255,6 +312,11 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
         :data:`FULL` (the documented numbers) or :data:`QUICK`.
     log : callable or None
         Receives one line per step.
+
+    Returns
+    -------
+    dict
+        The summary.
     """
     from servogen.identify.data import load_data
     from servogen.identify.excitation import design_excitation, write_excitation
@@ -350,7 +412,18 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
 
 
 def format_summary(summary) -> list[str]:
-    """The summary as a Markdown table (what ``servogen identify-demo`` prints)."""
+    """The summary as a Markdown table (what ``servogen identify-demo`` prints).
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`run_demo`'s summary.
+
+    Returns
+    -------
+    list of str
+        The table's lines.
+    """
     f2 = lambda v: ", ".join(f"{x:.2f}" for x in v)
     g2 = lambda v: ", ".join(f"{x:.2g}" for x in v)
     me, sl, st = summary["methods"], summary["slotine_li"], summary["settings"]

@@ -54,7 +54,19 @@ KIND = "fourier"
 
 @dataclass(frozen=True)
 class FourierReference:
-    """A Fourier-series reference: coefficients, and a call ``q, qd, qdd = ref(t)``."""
+    """A Fourier-series reference: coefficients, and a call ``q, qd, qdd = ref(t)``.
+
+    Attributes
+    ----------
+    base_frequency : float
+        ``f`` (Hz).
+    q0 : numpy.ndarray
+        ``(n,)`` offsets.
+    a, b : numpy.ndarray
+        ``(n, K)`` sine and cosine coefficients.
+    duration : float
+        The trajectory's length (s).
+    """
 
     base_frequency: float
     q0: np.ndarray
@@ -89,23 +101,64 @@ class FourierReference:
         return 1.0 / self.base_frequency
 
     def __call__(self, t):
-        """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`)."""
+        """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) (s).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(q, qd, qdd)``.
+        """
         return fourier_reference(t, self.base_frequency, self.q0, self.a, self.b)
 
     def sample(self, rate):
-        """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second."""
+        """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second.
+
+        Parameters
+        ----------
+        rate : float
+            Samples per second.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(t, q, qd, qdd)``.
+        """
         N = int(round(self.duration * float(rate))) + 1
         t = np.linspace(0.0, self.duration, N)
         return (t, *self(t))
 
     def to_dict(self) -> dict:
-        """The ``[reference]`` table."""
+        """The ``[reference]`` table.
+
+        Returns
+        -------
+        dict
+            The table.
+        """
         return {"kind": KIND, "base_frequency": self.base_frequency, "duration": self.duration,
                 "q0": self.q0.tolist(), "a": self.a.tolist(), "b": self.b.tolist()}
 
 
 def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
-    """A :class:`FourierReference` from a ``[reference]`` table."""
+    """A :class:`FourierReference` from a ``[reference]`` table.
+
+    Parameters
+    ----------
+    d : dict
+        The ``[reference]`` table.
+    origin : str
+        Where it came from, for the messages.
+
+    Returns
+    -------
+    FourierReference
+        The reference.
+    """
     if not isinstance(d, dict):
         raise IdentificationError(f"{origin}: [reference] must be a table")
     kind = d.get("kind")
@@ -129,7 +182,18 @@ def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
 
 
 def read_reference(path) -> FourierReference:
-    """Read a trajectory file written by ``servogen excite``."""
+    """Read a trajectory file written by ``servogen excite``.
+
+    Parameters
+    ----------
+    path : path
+        The trajectory file.
+
+    Returns
+    -------
+    FourierReference
+        The reference.
+    """
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))

@@ -35,7 +35,20 @@ DEFAULT_V_S = 0.01  # the plant's default Coulomb smoothing velocity (rad/s)
 def model_function(model, name) -> ca.Function:
     """The numeric ``casadi.Function`` of a generated function for batched calls: the
     compiled library's symbol for the ``"compiled"`` backend, else the serialised SX
-    function (the ``"sympy"`` backend has no batched form; its SX twin is used)."""
+    function (the ``"sympy"`` backend has no batched form; its SX twin is used).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    name : str
+        A contract function's name.
+
+    Returns
+    -------
+    casadi.Function
+        The function.
+    """
     if getattr(model, "backend", None) == "compiled" and getattr(model, "library", None):
         sym = model.manifest["functions"][name]["c_symbol"]
         return ca.external(sym, str(model.library))
@@ -53,6 +66,7 @@ class Batched:
     Parameters
     ----------
     model : servogen model
+        The robot's model (``servogen.load``).
     name : str
         A generated function with vector inputs (``"regressor"``,
         ``"inverse_dynamics_theta"``, ...).
@@ -81,6 +95,18 @@ class Batched:
         return self._maps[m]
 
     def __call__(self, *args):
+        """Evaluate at every row of the arguments.
+
+        Parameters
+        ----------
+        *args : array_like
+            One ``(N, size)`` array per input.
+
+        Returns
+        -------
+        numpy.ndarray or tuple of numpy.ndarray
+            ``(N, ...)`` per output.
+        """
         if len(args) != len(self.shapes_in):
             raise IdentificationError(f"{self.name} takes {len(self.shapes_in)} batched inputs, got {len(args)}")
         X, N = [], None
@@ -112,13 +138,39 @@ class Batched:
 
 def stack_regressor(model, q, qd, qdd, batched: Batched | None = None) -> np.ndarray:
     """The base regressor at every sample: shape ``(N, n, n_theta)``, C-ordered (its
-    reshape to ``(N n, n_theta)`` is the stacked regressor, rows sample by sample)."""
+    reshape to ``(N n, n_theta)`` is the stacked regressor, rows sample by sample).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+    q, qd, qdd : array_like
+        ``(N, n)`` each.
+    batched : Batched, optional
+        A batched regressor (made if not given).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, n, n_theta)``.
+    """
     f = batched or Batched(model, "regressor")
     return f(q, qd, qdd)
 
 
 def parse_friction(text) -> tuple[str, ...]:
-    """``"viscous,coulomb"`` -> ``("viscous", "coulomb")`` (``""``/``"none"``: none)."""
+    """``"viscous,coulomb"`` -> ``("viscous", "coulomb")`` (``""``/``"none"``: none).
+
+    Parameters
+    ----------
+    text : str or sequence of str
+        The friction kinds.
+
+    Returns
+    -------
+    tuple of str
+        The kinds, in a fixed order.
+    """
     if text is None:
         return ("viscous",)
     if isinstance(text, (list, tuple)):
@@ -134,7 +186,18 @@ def parse_friction(text) -> tuple[str, ...]:
 
 
 def viscous_theta(model) -> dict[int, int]:
-    """``{joint (0-based): theta index}`` of the ``FV_i`` base parameters."""
+    """``{joint (0-based): theta index}`` of the ``FV_i`` base parameters.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The model.
+
+    Returns
+    -------
+    dict
+        Joint -> index.
+    """
     out = {}
     for k, nm in enumerate(model.theta_names):
         if nm.startswith("FV") and nm[2:].isdigit():
@@ -151,6 +214,25 @@ class Regression:
     on the diagonal) and the offset columns ``O`` (the identity) when asked for. The
     friction blocks are diagonal in the joints and never stored densely; :meth:`gram`,
     :meth:`predict` and :meth:`dense` work from ``Y`` and ``tanh(q'/v_s)``.
+
+    Attributes
+    ----------
+    Y : numpy.ndarray
+        ``(N, n, n_theta)`` base regressor.
+    tau : numpy.ndarray
+        ``(N, n)`` torques.
+    keep : numpy.ndarray
+        The free ``theta`` indices.
+    fixed : numpy.ndarray
+        The ``theta`` indices fixed at 0 (``FV`` without viscous friction).
+    friction : tuple of str
+        The friction kinds.
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    theta_names : tuple of str
+        The base parameters' names.
+    coulomb : numpy.ndarray or None
+        ``(N, n)`` ``tanh(q'/v_s)``.
     """
 
     Y: np.ndarray                      # (N, n, n_theta)
@@ -202,7 +284,18 @@ class Regression:
         return self.n_base + len(self.extra_names)
 
     def split(self, x):
-        """``(theta_free, fc, offset)`` of a solution vector (``None`` where absent)."""
+        """``(theta_free, fc, offset)`` of a solution vector (``None`` where absent).
+
+        Parameters
+        ----------
+        x : array_like
+            A solution.
+
+        Returns
+        -------
+        tuple
+            ``(theta_free, fc, offset)``.
+        """
         x = np.asarray(x, float)
         k, n = self.n_base, self.n
         fc = x[k:k + n] if self.has_coulomb else None
@@ -211,13 +304,35 @@ class Regression:
         return x[: self.n_base], fc, off
 
     def full_theta(self, x) -> np.ndarray:
-        """The model's ``theta`` of a solution (fixed entries 0)."""
+        """The model's ``theta`` of a solution (fixed entries 0).
+
+        Parameters
+        ----------
+        x : array_like
+            A solution.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``theta``.
+        """
         th = np.zeros(len(self.theta_names))
         th[self.keep] = self.split(x)[0]
         return th
 
     def predict(self, x) -> np.ndarray:
-        """``W x``, shape ``(N, n)``."""
+        """``W x``, shape ``(N, n)``.
+
+        Parameters
+        ----------
+        x : array_like
+            A solution.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(N, n)`` torques.
+        """
         th, fc, off = self.split(x)
         tau = self.Y[:, :, self.keep] @ th if self.fixed.size else self.Y @ self.full_theta(x)
         if fc is not None:
@@ -272,7 +387,13 @@ class Regression:
         return G, np.concatenate(h), float(tw.reshape(-1) @ tw.reshape(-1))
 
     def dense(self) -> np.ndarray:
-        """``W`` as a dense ``(N n, p)`` matrix (small problems, tests)."""
+        """``W`` as a dense ``(N n, p)`` matrix (small problems, tests).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``W``.
+        """
         N, n = self.N, self.n
         cols = [self.Y[:, :, self.keep]]
         eye = np.eye(n)
@@ -291,8 +412,11 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
     Parameters
     ----------
     model : servogen model
-    q, qd, qdd, tau : ndarray, shape (N, n)
-    friction : sequence of {"viscous", "coulomb", "offset"}
+        The robot's model (``servogen.load``).
+    q, qd, qdd, tau : ndarray
+        Shape (N, n).
+    friction
+        Sequence of {"viscous", "coulomb", "offset"}.
     v_s : float
         Coulomb smoothing velocity (the plant's ``v_s``).
     lowpass : callable, optional
@@ -304,6 +428,13 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
         the noise levels and covariances of the fit; its ``edge`` rows (an attribute,
         :class:`servogen.identify.data.ParallelFilter`) are dropped at each end after
         filtering, where the padded filter multiplies the noise (``rows`` the kept ones).
+    batched : Batched, optional
+        A batched regressor (made if not given).
+
+    Returns
+    -------
+    Regression
+        The problem.
     """
     friction = parse_friction(friction)
     Y = stack_regressor(model, q, qd, qdd, batched)
@@ -334,7 +465,20 @@ def noise_gain(lowpass, N) -> float:
     ``lowpass`` keeps (its impulse response at the middle of ``N`` samples). A residual
     filtered in parallel is coloured noise of variance ``rho sigma^2``; the fit's noise
     level is ``sigma`` and its covariance ``sigma^2 (W_f^T W_f)^-1`` (the filtered columns
-    lie in the pass band, where the filter is the identity)."""
+    lie in the pass band, where the filter is the identity).
+
+    Parameters
+    ----------
+    lowpass : callable
+        The linear filter (``x -> filtered x``).
+    N : int
+        The number of samples.
+
+    Returns
+    -------
+    float
+        ``rho``.
+    """
     e = np.zeros(max(int(N), 1))
     e[e.size // 2] = 1.0
     h = np.asarray(lowpass(e), float)

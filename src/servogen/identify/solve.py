@@ -66,6 +66,7 @@ class Solution:
     Attributes
     ----------
     method : {"ols", "wls", "sdp"}
+        The fitting method: ordinary or weighted least squares, or the physically consistent semidefinite fit.
     names : list of str
         Regression columns (free base parameters, ``FC_i``, ``OFF_i``).
     x : ndarray, shape (p,)
@@ -114,7 +115,18 @@ def _scaled(G):
 
 
 def condition(G) -> tuple[float, float]:
-    """``(cond(W), cond(W D^{-1}))`` from ``G = W^T W`` (``D``: column norms)."""
+    """``(cond(W), cond(W D^{-1}))`` from ``G = W^T W`` (``D``: column norms).
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The Gram matrix.
+
+    Returns
+    -------
+    tuple of float
+        The two condition numbers.
+    """
     w = np.linalg.eigvalsh(G)
     cond = float(np.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")
     Gs, d, _ = _scaled(G)
@@ -125,7 +137,22 @@ def condition(G) -> tuple[float, float]:
 
 def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
     """Parameters in the numerical null space of the column-scaled ``G`` (zero columns,
-    or a share above :data:`SHARE_NAMED` of a singular direction)."""
+    or a share above :data:`SHARE_NAMED` of a singular direction).
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        The Gram matrix.
+    names : sequence of str
+        The columns' names.
+    rtol : float
+        The rank tolerance.
+
+    Returns
+    -------
+    list of str
+        The names.
+    """
     Gs, d, _ = _scaled(G)
     out = [names[k] for k in np.flatnonzero(d == 0)]
     keep = np.flatnonzero(d > 0)
@@ -140,7 +167,27 @@ def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
 
 def check_problem(reg: Regression, G=None, allow_deficient=False):
     """Raise :class:`IdentificationError` if there are too few equations or the regressor
-    is rank-deficient (naming the unexcited parameters)."""
+    is rank-deficient (naming the unexcited parameters).
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    G : numpy.ndarray, optional
+        Its Gram matrix (computed if not given).
+    allow_deficient : bool
+        Return the unexcited parameters instead of raising.
+
+    Returns
+    -------
+    list of str
+        The unexcited parameters (empty for a full rank).
+
+    Raises
+    ------
+    IdentificationError
+        Too few equations, or a rank deficiency (without ``allow_deficient``).
+    """
     rows, p = reg.N * reg.n, reg.p
     if rows < p:
         raise IdentificationError(
@@ -198,7 +245,22 @@ def noise_levels(r, p, gain=1.0) -> np.ndarray:
     """Per-joint noise ``sigma_i = sqrt(|r_i|^2 / (gain N - p/n))`` from residuals ``r``
     (N, n) of a fit whose data were filtered with noise power gain ``gain``
     (:func:`servogen.identify.regressor.noise_gain`; 1: not filtered), floored at
-    ``1e-12`` of the largest (noise-free data)."""
+    ``1e-12`` of the largest (noise-free data).
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        ``(N, n)`` residuals.
+    p : int
+        The number of unknowns.
+    gain : float
+        The filter's noise power gain (1: not filtered).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)``.
+    """
     N, n = r.shape
     s = np.sqrt((r * r).sum(axis=0) / max(gain * N - p / n, 1.0))
     floor = max(1e-12 * s.max(), 1e-300)
@@ -206,7 +268,18 @@ def noise_levels(r, p, gain=1.0) -> np.ndarray:
 
 
 def ols(reg: Regression) -> Solution:
-    """Ordinary least squares (see the module docstring)."""
+    """Ordinary least squares (see the module docstring).
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+
+    Returns
+    -------
+    Solution
+        The fit, its covariance and standard deviations.
+    """
     t0 = time.perf_counter()
     G = reg.gram()[0]
     check_problem(reg, G)
@@ -222,7 +295,20 @@ def ols(reg: Regression) -> Solution:
 
 
 def wls(reg: Regression, base: Solution | None = None) -> Solution:
-    """Weighted least squares with per-joint weights from the OLS residuals."""
+    """Weighted least squares with per-joint weights from the OLS residuals.
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    base : Solution, optional
+        The OLS fit whose residuals give the weights (computed if not given).
+
+    Returns
+    -------
+    Solution
+        The fit.
+    """
     t0 = time.perf_counter()
     base = base or ols(reg)
     w = 1.0 / base.sigma
@@ -238,7 +324,20 @@ def wls(reg: Regression, base: Solution | None = None) -> Solution:
 def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
     """``S``: per standard parameter the RMS magnitude of its kind (mass, first moment,
     inertia, viscous friction) in the CAD values ``phi0`` (fallbacks 1 kg, 0.1 kg m,
-    0.01 kg m^2, 1 N m s when the CAD values of a kind are all zero)."""
+    0.01 kg m^2, 1 N m s when the CAD values of a kind are all zero).
+
+    Parameters
+    ----------
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    phi0 : array_like
+        The CAD standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``S``, one scale per standard parameter.
+    """
     P = np.asarray(phi0, float).reshape(layout.n, layout.per)
     groups = {"M": ("M",), "h": ("MX", "MY", "MZ"), "I": ("XX", "XY", "XZ", "YY", "YZ", "ZZ"), "FV": ("FV",)}
     rms = {}
@@ -260,7 +359,22 @@ def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
 def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
     """Standard parameters reproducing ``theta`` exactly, nearest the CAD values ``phi0``
     in the scaled norm ``|S^{-1} (phi - phi0)|`` (minimum-norm correction; not
-    necessarily physically consistent)."""
+    necessarily physically consistent).
+
+    Parameters
+    ----------
+    layout : servogen.identify.standard.StandardLayout
+        The standard-parameter layout.
+    theta : array_like
+        Base parameters.
+    phi0 : array_like
+        The CAD standard parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``phi``.
+    """
     S = parameter_scales(layout, phi0)
     free = ~layout.fixed
     BS = layout.B[:, free] * S[free]
@@ -279,7 +393,9 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
     Parameters
     ----------
     reg : Regression
+        The stacked problem (:func:`servogen.identify.regressor.build_regression`).
     layout : StandardLayout
+        The standard-parameter layout (:func:`servogen.identify.standard.standard_layout`).
     phi0 : array_like
         CAD standard parameters (prior and scales).
     weights : array_like (n,), optional
@@ -299,6 +415,15 @@ def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weigh
         reflected motor inertia, which no rigid body has).
     tol : float
         Clarabel's gap and feasibility tolerances.
+    max_iter : int
+        Clarabel's iteration limit.
+    verbose : bool
+        Clarabel's log on stdout.
+
+    Returns
+    -------
+    Solution
+        The physically consistent fit.
     """
     from servogen.identify.threads import single_threaded_blas
 
@@ -476,7 +601,26 @@ def _polish(x, phi, G, h, layout, Bk, S, free, reg, rotor_phi):
 
 def solve(reg: Regression, method: str, layout: StandardLayout | None = None, phi0=None, **sdp_options) -> Solution:
     """Dispatch to :func:`ols`, :func:`wls` or :func:`sdp`; OLS/WLS get the standard-
-    parameter realisation of :func:`realise_standard` when ``layout`` is given."""
+    parameter realisation of :func:`realise_standard` when ``layout`` is given.
+
+    Parameters
+    ----------
+    reg : servogen.identify.regressor.Regression
+        The problem.
+    method : {"ols", "wls", "sdp"}
+        The method.
+    layout : servogen.identify.standard.StandardLayout, optional
+        The standard-parameter layout (needed by ``sdp``).
+    phi0 : array_like, optional
+        The CAD standard parameters.
+    **sdp_options
+        The options of :func:`sdp`.
+
+    Returns
+    -------
+    Solution
+        The fit.
+    """
     if method not in METHODS:
         raise IdentificationError(f"--method {method!r}: use one of {', '.join(METHODS)}")
     if method == "sdp":

@@ -378,7 +378,18 @@ def _rpy_matrix(rpy) -> np.ndarray:
 
 def joint_axes(model) -> tuple[np.ndarray, tuple[str, ...]]:
     """Each joint's axis in its link's inertial frame (the frame of ``pi``), shape ``(n, 3)``
-    (unit vectors), and the joint types: from the model's description, through its chain."""
+    (unit vectors), and the joint types: from the model's description, through its chain.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+
+    Returns
+    -------
+    tuple
+        ``(axes, types)``.
+    """
     from servogen.robots import from_dict
     from servogen.robots.chain import Chain, chain_from_description
 
@@ -400,7 +411,20 @@ def rotor_map(model, layout: StandardLayout) -> np.ndarray:
     (kinetic energy ``Ir (a . omega)^2 / 2``; how a description carries a motor's reflected
     inertia ``Jm G^2``, e.g. ``puma560_motors``). Zero for a prismatic joint. No rigid
     body has such an inertia (it breaks the triangle inequality); the SDP's
-    ``rotor=True`` allows ``Ir_i >= 0`` on top of each consistent link."""
+    ``rotor=True`` allows ``Ir_i >= 0`` on top of each consistent link.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    layout : StandardLayout
+        The standard-parameter layout.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``U``.
+    """
     U = np.zeros((layout.n_phi, model.n))
     axes, types = joint_axes(model)
     for i, typ in enumerate(types):

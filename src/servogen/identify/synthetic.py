@@ -70,6 +70,17 @@ def sensor_noise(q, tau, noise_q=0.0, noise_tau=0.0, seed=0):
     ``noise_q`` on ``q`` and ``noise_tau`` times each joint's RMS torque on ``tau`` (one
     generator seeded ``seed``: ``q``'s noise drawn first).
 
+    Parameters
+    ----------
+    q, tau : array_like
+        ``(N, n)`` joint samples and torques.
+    noise_q : float
+        Standard deviation of the position noise.
+    noise_tau : float
+        Standard deviation of the torque noise relative to each joint's RMS torque.
+    seed : int
+        The generator's seed.
+
     Returns
     -------
     q_noisy, tau_noisy, sigma_tau

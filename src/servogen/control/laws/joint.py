@@ -30,12 +30,42 @@ ANY_ARM = RobotNeeds()
 
 
 def gain_block(name, value, n, doc):
-    """A per-joint gain as a ``prm`` block of ``n`` values."""
+    """A per-joint gain as a ``prm`` block of ``n`` values.
+
+    Parameters
+    ----------
+    name : str
+        The block's name.
+    value : float or sequence of float
+        One value, or one per joint.
+    n : int
+        The number of values.
+    doc : str
+        What the gain is.
+
+    Returns
+    -------
+    servogen.layout.Block
+        The block.
+    """
     return Block(name, (n,), doc, per_joint(value, n, name))
 
 
 def reference_blocks(reference, n):
-    """The joint reference's parameters as ``prm`` blocks."""
+    """The joint reference's parameters as ``prm`` blocks.
+
+    Parameters
+    ----------
+    reference : servogen.control.trajectories.JointSines
+        The joint reference.
+    n : int
+        The number of joints.
+
+    Returns
+    -------
+    list of servogen.layout.Block
+        ``qd0``, ``qd_amp``, ``qd_freq``.
+    """
     if isinstance(reference, FourierSeries):
         K = reference.harmonics
         if reference.n != n:
@@ -54,7 +84,24 @@ def reference_blocks(reference, n):
 
 
 def theta_block(model, theta=None, name="theta", doc="nominal base parameters"):
-    """The base parameters as a ``prm`` block (default the model's nominal ones)."""
+    """The base parameters as a ``prm`` block (default the model's nominal ones).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    theta : array_like, optional
+        The values (default ``model.theta_nominal``).
+    name : str
+        The block's name.
+    doc : str
+        What it is.
+
+    Returns
+    -------
+    servogen.layout.Block
+        The block.
+    """
     import numpy as np
 
     th = model.theta_nominal if theta is None else theta
@@ -63,36 +110,116 @@ def theta_block(model, theta=None, name="theta", doc="nominal base parameters"):
 
 def pd_param_layout(model, params, reference, doc_p, doc_d):
     """``prm`` of a PD-type joint law: ``K_p``, ``K_d`` per joint, the base parameters
-    ``theta`` and the joint reference."""
+    ``theta`` and the joint reference.
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model.
+    params : pydantic.BaseModel
+        The law's parameters (``K_p``, ``K_d``).
+    reference : servogen.control.trajectories.JointSines
+        The joint reference.
+    doc_p, doc_d : str
+        What ``K_p`` and ``K_d`` are.
+
+    Returns
+    -------
+    servogen.layout.Layout
+        The layout.
+    """
     n = int(model.n)
     return Layout((gain_block("K_p", params.K_p, n, doc_p), gain_block("K_d", params.K_d, n, doc_d),
                    theta_block(model), *reference_blocks(reference, n)))
 
 
 def no_state(model, params):
-    """The state layout of a stateless law (empty)."""
+    """The state layout of a stateless law (empty).
+
+    Parameters
+    ----------
+    model : servogen.model.loader.Model
+        The robot's model (unused).
+    params : pydantic.BaseModel
+        The law's parameters (unused).
+
+    Returns
+    -------
+    servogen.layout.Layout
+        An empty layout.
+    """
     return Layout(())
 
 
 def no_initial_state(model, params, reference, t0, m0):
-    """The (empty) state of a stateless law at its first sample."""
+    """The (empty) state of a stateless law at its first sample.
+
+    Parameters
+    ----------
+    model, params, reference, t0, m0
+        As a law's ``init_state`` takes them (unused).
+
+    Returns
+    -------
+    numpy.ndarray
+        An empty array.
+    """
     return np.zeros(0)
 
 
 def step_symbols(n_m, n_x=0):
-    """``(t, m, x)``: the symbols of a law's step (time, measurement, state)."""
+    """``(t, m, x)``: the symbols of a law's step (time, measurement, state).
+
+    Parameters
+    ----------
+    n_m : int
+        The size of the measurement.
+    n_x : int
+        The size of the state.
+
+    Returns
+    -------
+    tuple of casadi.SX
+        ``(t, m, x)``.
+    """
     return ca.SX.sym("t"), ca.SX.sym("m", n_m), ca.SX.sym("x", n_x)
 
 
 def split_measurement(m, n):
-    """``(q, q')`` of the measurement vector ``[q, q']``."""
+    """``(q, q')`` of the measurement vector ``[q, q']``.
+
+    Parameters
+    ----------
+    m : casadi.SX
+        The measurement.
+    n : int
+        The number of joints.
+
+    Returns
+    -------
+    tuple of casadi.SX
+        ``(q, q')``.
+    """
     return m[:n], m[n:2 * n]
 
 
 def joint_reference(t, P):
     """``q_d, q_d', q_d''`` at ``t`` from the ``prm`` blocks of :func:`reference_blocks`:
     ``q_d = q_d0 + A sin(2 pi f t)``, or the Fourier series
-    (:func:`~servogen.control.trajectories.fourier_series`)."""
+    (:func:`~servogen.control.trajectories.fourier_series`).
+
+    Parameters
+    ----------
+    t : casadi.SX
+        The time.
+    P : dict
+        The ``prm`` blocks by name (``Layout.split``).
+
+    Returns
+    -------
+    tuple of casadi.SX
+        ``(q_d, q_d', q_d'')``.
+    """
     if "qd_a" in P:
         return fourier_series(t, P["qd_f"], P["qd_q0"], P["qd_a"], P["qd_b"], lib=ca)
     w = 2 * ca.pi * P["qd_freq"]
@@ -102,7 +229,22 @@ def joint_reference(t, P):
 
 def step(name, t, m, x, prm, tau, x_next, aux):
     """The law's ``casadi.Function`` ``step(t, m, x, prm) -> (tau, x_next, aux)``, its
-    repeated subexpressions merged."""
+    repeated subexpressions merged.
+
+    Parameters
+    ----------
+    name : str
+        The function's name.
+    t, m, x, prm : casadi.SX
+        The step's symbols.
+    tau, x_next, aux : casadi.SX
+        Its outputs.
+
+    Returns
+    -------
+    casadi.Function
+        The step.
+    """
     outs = [ca.densify(tau), ca.densify(x_next), ca.densify(aux)]
     return ca.Function(name, [t, m, x, prm], ca.cse(outs), ["t", "m", "x", "prm"],
                        ["tau", "x_next", "aux"])
