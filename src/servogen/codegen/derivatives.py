@@ -40,7 +40,20 @@ def ldl_inverse(L: list, dinv: list) -> ca.SX:
     """``H^-1 = L^-T D^-1 L^-1`` from the factors of
     :func:`~servogen.codegen.linalg.ldl_factor`, symmetric by construction: ``W = L^-1``
     by forward substitution (unit lower triangular), then the lower triangle
-    ``(H^-1)_ij = sum_{k >= i} W_ki W_kj / d_k`` (``i >= j``), mirrored."""
+    ``(H^-1)_ij = sum_{k >= i} W_ki W_kj / d_k`` (``i >= j``), mirrored.
+
+    Parameters
+    ----------
+    L : list
+        The factor's rows.
+    dinv : list
+        The pivots' inverses.
+
+    Returns
+    -------
+    casadi.SX
+        ``H^-1``.
+    """
     n = len(dinv)
     W = [[ca.SX(0)] * n for _ in range(n)]           # W[k][j], lower triangular, unit diagonal
     for j in range(n):
@@ -87,7 +100,20 @@ def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX, id_deriva
 def at_base_parameters(f: ca.Function, beta: ca.Function) -> tuple[list, list]:
     """Inputs and outputs of ``f``'s ``pi`` form: ``f``'s inputs with the last one (the
     base parameters ``theta``) replaced by ``pi``, and ``f`` at ``theta = beta(pi)``
-    (the map computed once per call)."""
+    (the map computed once per call).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        A function whose last input is ``theta``.
+    beta : casadi.Function
+        ``theta = beta(pi)``.
+
+    Returns
+    -------
+    tuple of list
+        ``(inputs, outputs)``.
+    """
     ins = [ca.SX.sym(f.name_in(k), f.size1_in(k)) for k in range(f.n_in() - 1)]
     pi = ca.SX.sym("pi", beta.size1_in(0))
     return [*ins, pi], list(f(*ins, beta(pi)))

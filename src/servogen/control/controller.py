@@ -32,7 +32,24 @@ from servogen.errors import BoundsError, NonFiniteMeasurementError
 
 
 def check_finite(v, name, sample, t):
-    """Raise :class:`NonFiniteMeasurementError` unless every value of ``v`` is finite."""
+    """Raise :class:`NonFiniteMeasurementError` unless every value of ``v`` is finite.
+
+    Parameters
+    ----------
+    v : array_like
+        The values.
+    name : str
+        What they are (``"q"``, ``"y"``).
+    sample : int
+        The sample, for the message.
+    t : float
+        Its time (s).
+
+    Raises
+    ------
+    NonFiniteMeasurementError
+        A NaN or an infinity.
+    """
     for x in v:
         if not math.isfinite(x):
             raise NonFiniteMeasurementError(
@@ -51,31 +68,44 @@ class Controller:
     camera : Camera or sequence of 8
         The *nominal* camera (layout ``servogen.camera_layout.CAMERA_NAMES``).
     trajectory : servogen.control.trajectories.Trajectory
-    gains : Gains, optional (the paper's defaults)
+        The desired image trajectory.
+    gains : Gains
+        Optional (the paper's defaults).
     bounds : Bounds, optional (default from ``model.theta_nominal``; the non-adaptive
         law needs none)
-    T : float, sample time (s)
-    theta_hat0 : array_like, optional; default ``theta_hat0_factor * model.theta_nominal``
-    theta_hat0_factor : float, default 0.5
-    adaptive : bool, False for the non-adaptive law (30)
-    theta_update : {"implicit", "explicit"}; "explicit" only to show why §8 is needed
+    T : float
+        Sample time (s).
+    theta_hat0 : array_like
+        Optional; default ``theta_hat0_factor * model.theta_nominal``.
+    theta_hat0_factor : float
+        Default 0.5.
+    adaptive : bool
+        False for the non-adaptive law (30).
+    theta_update
+        {"implicit", "explicit"}; "explicit" only to show why §8 is needed.
     singular_tol : float, a configuration with ``|det J| / (l1 r) = |sin(q2 + delta)| <
         singular_tol`` is an error (:mod:`servogen.control.singularity`)
     compile : bool, generate C for the law and compile it (the parametric law of
         :mod:`servogen.control.parametric`: one library, loaded once per process, for
         every configuration of a model and law; not with ``inspect``, which evaluates the
         graph with its extra output interpreted)
-    build_dir : folder for the compiled law (default: the model's build folder)
-    inspect : bool, evaluate the law with its inspection output (see :attr:`last`)
+    build_dir
+        Folder for the compiled law (default: the model's build folder).
+    inspect : bool
+        Evaluate the law with its inspection output (see :attr:`last`).
     lazy : bool, build the interpreted law graph only when first needed (a loop that
         evaluates the law elsewhere, the fused loop, never needs it)
 
     Attributes
     ----------
-    function : casadi.Function, the law graph (SX), for composing larger graphs
-    x : ndarray, the packed state (controller state, then the trajectory's)
-    tau : ndarray, the last torque (the evaluation writes into it)
-    sample : int, index of the next sample
+    function : casadi.Function
+        The law graph (SX), for composing larger graphs.
+    x : ndarray
+        The packed state (controller state, then the trajectory's).
+    tau : ndarray
+        The last torque (the evaluation writes into it).
+    sample : int
+        Index of the next sample.
     """
 
     def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,
@@ -179,7 +209,17 @@ class Controller:
 
     # ------------------------------------------------------------------ reset, step
     def reset(self, t0, q0, y0):
-        """Initialise the state at ``t0`` from the measured ``q0`` (robot at rest) and ``y0``."""
+        """Initialise the state at ``t0`` from the measured ``q0`` (robot at rest) and ``y0``.
+
+        Parameters
+        ----------
+        t0 : float
+            The start time (s).
+        q0 : array_like
+            The measured joint angles (rad).
+        y0 : array_like
+            The measured image (px).
+        """
         q0 = np.asarray(q0, float)
         y0 = np.asarray(y0, float)
         check_finite(q0, "q", 0, t0)
@@ -195,6 +235,20 @@ class Controller:
         """Controller output ``tau_k`` for the sample ``(t_k, q_k, y_k)``; advances the state.
 
         Returns the internal ``tau`` array (copy it to keep it).
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s).
+        q : array_like
+            The measured joint angles (rad).
+        y : array_like
+            The measured image (px).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``tau_k`` (N m).
         """
         if not self._reset_done:
             raise RuntimeError("Controller.step called before reset(t0, q0, y0)")
@@ -219,7 +273,19 @@ class Controller:
     def set_state(self, x, sample, tau=None, aux=None):
         """Put the packed state ``x`` (and the last ``tau``, ``aux = [y_d, zeta_1]``) back,
         as after ``sample`` steps: how a loop that evaluated the law elsewhere (the fused
-        loop) hands the controller its state."""
+        loop) hands the controller its state.
+
+        Parameters
+        ----------
+        x : array_like
+            The packed state.
+        sample : int
+            The number of samples done.
+        tau : array_like, optional
+            The last torque.
+        aux : array_like, optional
+            The last ``[y_d, zeta_1]``.
+        """
         self.x[:] = x
         self.sample = int(sample)
         if tau is not None:

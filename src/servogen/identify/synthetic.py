@@ -22,7 +22,9 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
     Parameters
     ----------
     model : servogen model
+        The robot's model (``servogen.load``).
     reference : FourierReference or callable
+        The joint reference, ``t -> (q, qd, qdd)``.
     rate : float
         Samples per second.
     pi : array_like, optional
@@ -32,6 +34,12 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
         Standard deviation of the position noise.
     noise_tau : float
         Standard deviation of the torque noise relative to each joint's RMS torque.
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    seed : int
+        The noise's seed.
+    t0 : float
+        The time of the first sample (s).
     duration : float, optional
         Default ``reference.duration``.
 
@@ -61,6 +69,17 @@ def sensor_noise(q, tau, noise_q=0.0, noise_tau=0.0, seed=0):
     """``q`` and ``tau`` as sensors would record them: Gaussian noise of standard deviation
     ``noise_q`` on ``q`` and ``noise_tau`` times each joint's RMS torque on ``tau`` (one
     generator seeded ``seed``: ``q``'s noise drawn first).
+
+    Parameters
+    ----------
+    q, tau : array_like
+        ``(N, n)`` joint samples and torques.
+    noise_q : float
+        Standard deviation of the position noise.
+    noise_tau : float
+        Standard deviation of the torque noise relative to each joint's RMS torque.
+    seed : int
+        The generator's seed.
 
     Returns
     -------

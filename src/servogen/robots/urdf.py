@@ -213,6 +213,8 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
         The model name (a C identifier); default: the URDF's robot name made one.
     gravity : sequence of 3 floats, optional
         Gravity acceleration in the base frame; default ``(0, 0, -g0)``.
+    g0 : float
+        The gravity acceleration used for the default ``gravity`` (m/s²).
     snap : float, optional
         Angles of ``<origin rpy>`` within ``snap`` rad of a multiple of pi/2 become that
         multiple (default :data:`~servogen.robots.angles.SNAP_TOLERANCE`, 1e-4; 0: as
@@ -243,7 +245,17 @@ def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
 
 @dataclass(frozen=True)
 class JointLimit:
-    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written)."""
+    """A URDF joint's ``<limit lower upper velocity effort>`` (``None``: not written).
+
+    Attributes
+    ----------
+    lower, upper : float or None
+        The position range.
+    velocity : float or None
+        The speed limit.
+    effort : float or None
+        The torque (force) limit.
+    """
 
     lower: float | None = None
     upper: float | None = None

@@ -27,18 +27,32 @@ class PlantSpec:
 
     Attributes
     ----------
-    engine : str, the registry key (``[plant] engine``)
-    model : the loaded servogen model (nominal parameters, generated functions)
-    camera : Camera, the *true* camera
-    T : float, control sample time (s); substeps : int, integration substeps per sample
+    engine : str
+        The registry key (``[plant] engine``).
+    model
+        The loaded servogen model (nominal parameters, generated functions).
+    camera : Camera
+        The *true* camera.
+    T : float
+        Control sample time (s).
+    substeps : int
+        Integration substeps per sample.
     integrator : {"rk4", "solve_ivp"}
-    v_s : float, Coulomb smoothing velocity (rad/s)
-    pi_true : tuple or None, the true physical parameters (None: nominal)
-    disturbance : callable ``d(t, q, qd)`` or None
-    compile : bool, compile generated functions to C
-    build_dir : Path or None, where compiled code goes (None: the per-user cache)
-    robot : str, the scenario's robot (preset, generated folder or description file)
-    options : dict, the other keys of ``[plant]`` (engine-specific)
+        How the plant is integrated over a sample (``solve_ivp``: RK45 with ``rtol``, ``atol``).
+    v_s : float
+        Coulomb smoothing velocity (rad/s).
+    pi_true : tuple or None
+        The true physical parameters (None: nominal).
+    disturbance
+        Callable ``d(t, q, qd)`` or None.
+    compile : bool
+        Compile generated functions to C.
+    build_dir : Path or None
+        Where compiled code goes (None: the per-user cache).
+    robot : str
+        The scenario's robot (preset, generated folder or description file).
+    options : dict
+        The other keys of ``[plant]`` (engine-specific).
     """
 
     engine: str
@@ -97,7 +111,18 @@ def _dispatch(registry, key, where, spec):
 
 
 def make_plant(spec):
-    """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine)."""
+    """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine).
+
+    Parameters
+    ----------
+    spec : PlantSpec
+        The plant's engine and what it is built from.
+
+    Returns
+    -------
+    object
+        The plant (``RK4Plant``, ``MujocoPlant``...).
+    """
     return _dispatch(PLANT_ENGINES, spec.engine, "[plant] engine", spec)
 
 
@@ -105,7 +130,19 @@ def make_plant(spec):
 class MeasurementSpec:
     """What a measurement is built from: ``camera`` (the registry key, ``[measurement]
     camera``), ``options`` (the other keys of ``[measurement]``), the true ``camera_model``
-    (Camera) and the ``plant``."""
+    (Camera) and the ``plant``.
+
+    Parameters
+    ----------
+    camera : str
+        The registry key (``"model"``, ``"rendered"``).
+    options : dict
+        The other keys of ``[measurement]``.
+    camera_model : servogen.sim.camera.Camera
+        The true camera.
+    plant : object
+        The plant (a rendered camera draws its state).
+    """
 
     camera: str
     options: dict = field(default_factory=dict)
@@ -130,5 +167,16 @@ MEASUREMENT_CAMERAS = {"model": _model_measurement, "rendered": _rendered_measur
 
 
 def make_measurement(spec):
-    """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one)."""
+    """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one).
+
+    Parameters
+    ----------
+    spec : MeasurementSpec
+        What the measurement is built from.
+
+    Returns
+    -------
+    object
+        The measurement (``Measurement``, a rendered camera...).
+    """
     return _dispatch(MEASUREMENT_CAMERAS, spec.camera, "[measurement] camera", spec)

@@ -53,7 +53,20 @@ def _relative(path, source) -> Path:
 
 
 def urdf_robot(table, source) -> UrdfRobot:
-    """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute)."""
+    """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute).
+
+    Parameters
+    ----------
+    table : dict
+        The ``[robot]`` table.
+    source : str
+        The scenario file (relative paths are taken from its folder).
+
+    Returns
+    -------
+    UrdfRobot
+        The validated table.
+    """
     try:
         r = UrdfRobot.model_validate(table)
     except ValidationError as e:
@@ -84,7 +97,20 @@ _MODEL_CACHE = process_cache("sim.robot_model.models")
 def resolve_robot(robot, source):
     """A scenario's ``robot``: a preset name, a generated folder, a robot description
     TOML (generated on first use into ``build/models/``) or a URDF table
-    (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder."""
+    (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder.
+
+    Parameters
+    ----------
+    robot : str
+        The scenario's ``robot`` value.
+    source : str
+        The scenario file (relative paths are taken from its folder).
+
+    Returns
+    -------
+    str
+        What :func:`load_model` loads: a name or a folder.
+    """
     if isinstance(robot, dict):
         return _generate_urdf(urdf_robot(robot, source))
     robot = str(robot)
@@ -111,7 +137,20 @@ def resolve_robot(robot, source):
 
 
 def load_model(robot, backend):
-    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads)."""
+    """``servogen.load(robot, backend)``, cached (a regenerated folder reloads).
+
+    Parameters
+    ----------
+    robot : str or path
+        A name or a generated folder.
+    backend : str
+        The loader's backend.
+
+    Returns
+    -------
+    servogen.model.loader.Model
+        The model (the same object for the same folder, backend and files).
+    """
     from servogen.model.loader import load, resolve
 
     folder = resolve(robot)
@@ -125,7 +164,22 @@ def load_model(robot, backend):
 def torque_limits(robot, source, model) -> np.ndarray | None:
     """Per-joint torque (force) limits from a URDF robot's ``<limit effort>``: an array of
     ``model.n`` values (``inf`` where a chain joint writes none), or ``None`` when the robot
-    is not a URDF table or no chain joint writes an effort."""
+    is not a URDF table or no chain joint writes an effort.
+
+    Parameters
+    ----------
+    robot : str or dict
+        The scenario's ``robot`` value.
+    source : str
+        The scenario file.
+    model : servogen.model.loader.Model
+        The loaded model.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The limits.
+    """
     if not isinstance(robot, dict):
         return None
     from servogen.robots.urdf import urdf_limits
