@@ -612,9 +612,9 @@ class FourierSeries(Trajectory):
     """
 
     base_frequency: float
-    q0: object
-    a: object
-    b: object
+    q0: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
     space = "joint"
 
     def __post_init__(self):

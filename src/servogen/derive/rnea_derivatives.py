@@ -238,4 +238,5 @@ def rnea_derivatives(new_programs, std: dict, frames=FRAMES) -> DerivativeProgra
         steps = len(d.program.used_by([*d.dtau_dq, *d.dtau_dqd, *d.H, *d.bias]))
         if best is None or steps < best[0]:
             best = (steps, d)
+    assert best is not None  # there is at least one link
     return best[1]

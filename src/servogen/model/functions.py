@@ -251,7 +251,7 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
 
     funcs: dict[str, ca.Function] = {}
-    theta_forms = {}
+    theta_forms: dict[str, ca.Function | None] = {}
     for s in signatures_for(model):
         if s.name in exprs:
             funcs[s.name] = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs),

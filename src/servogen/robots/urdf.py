@@ -291,7 +291,7 @@ def urdf_limits(path) -> dict[str, JointLimit]:
         if lim is None:
             continue
         name = j.get("name")
-        vals = {}
+        vals: dict[str, float | None] = {}
         for attr in ("lower", "upper", "velocity", "effort"):
             v = lim.get(attr)
             if v is None or (attr in ("lower", "upper") and j.get("type") == "continuous"):
