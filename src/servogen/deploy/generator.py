@@ -60,7 +60,7 @@ class CTemplate(Template):
     """``{{name}}`` placeholders only: C, Make and CMake syntax (``$(X)``, ``${X}``) pass."""
 
     pattern = (r"\{\{(?:(?P<braced>[A-Za-z_][A-Za-z0-9_]*)|(?P<escaped>(?!))|"
-               r"(?P<named>(?!))|(?P<invalid>(?!)))\}\}")
+               r"(?P<named>(?!))|(?P<invalid>(?!)))\}\}")  # type: ignore[assignment]  # a str, as string.Template documents
 
 
 def render(template_name: str, values: dict) -> str:

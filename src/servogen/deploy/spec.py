@@ -341,8 +341,8 @@ def law_pieces(spec: ExportSpec) -> dict:
         "bench_row": ", ".join(["t", *names, "tau"]),
         "bench_record": "".join(bench_record),
         "bench_tau": tau_off,
-        "bench_m0": ", ".join(f"rec + {offset_text(*off[n], '{{NAME}}')}" for n in names),
-        "bench_m": ", ".join(f"row + {offset_text(*off[n], '{{NAME}}')}" for n in names),
+        "bench_m0": ", ".join(f"rec + {offset_text(off[n][0], off[n][1], '{{NAME}}')}" for n in names),
+        "bench_m": ", ".join(f"row + {offset_text(off[n][0], off[n][1], '{{NAME}}')}" for n in names),
         "extreme_input": spec.extreme_input,
     }
     return {**pieces, **spec.overrides}

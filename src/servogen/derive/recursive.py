@@ -38,6 +38,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -193,9 +194,13 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
         Io = Ic + m * ((cc.T * cc)[0] * sp.eye(3) - cc * cc.T)     # parallel axes
         ex = {"XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2], "YY": Io[1, 1], "YZ": Io[1, 2],
               "ZZ": Io[2, 2], "MX": m * cc[0], "MY": m * cc[1], "MZ": m * cc[2], "M": m, "FV": g("fv")}
-        for k in SPATIAL_STD:
-            e = sp.expand(ex[k])
-            (dropped.append(f"{k}{i}") if e == 0 else (names.append(f"{k}{i}"), exprs.append(e)))
+        for kind in SPATIAL_STD:
+            e = sp.expand(ex[kind])
+            if e == 0:
+                dropped.append(f"{kind}{i}")
+            else:
+                names.append(f"{kind}{i}")
+                exprs.append(e)
     return ChainSymbols(q, qd, qdd, s, c, pi, pi_names, zero_pi,
                         sp.Matrix(sp.symbols(names, real=True)) if names else sp.zeros(0, 1),
                         tuple(names), sp.Matrix(exprs) if exprs else sp.zeros(0, 1), tuple(dropped),
@@ -516,6 +521,7 @@ class ChainPrograms:
                 F, N = self.link_wrench_com(i, kin[i], links[i]["m"], links[i]["c"], links[i]["I"])
                 fv = links[i]["fv"]
             else:
+                assert std is not None  # the standard parameters when no links are given
                 F, N = self.link_wrench(i, kin[i], *self.std_of_link(i, std))
                 fv = std.get(f"FV{i + 1}", 0)
             if f is not None:
@@ -630,7 +636,7 @@ class ChainPrograms:
             ``H``.
         """
         P, n = self.P, len(self.links)
-        comp = [None] * n
+        comp: list[Any] = [None] * n
         for i in reversed(range(n)):
             L = self.links[i]
             M, MS, I = self.std_of_link(i, std)

@@ -143,8 +143,9 @@ def default_limits(types) -> JointLimits:
         The limits.
     """
     rows = [DEFAULTS[t] for t in types]
-    return JointLimits(*(np.array([r[k] for r in rows]) for k in ("q_min", "q_max", "qd_max", "qdd_max")),
-                       np.full(len(rows), np.inf))
+    q_min, q_max, qd_max, qdd_max = (np.array([r[k] for r in rows])
+                                     for k in ("q_min", "q_max", "qd_max", "qdd_max"))
+    return JointLimits(q_min, q_max, qd_max, qdd_max, np.full(len(rows), np.inf))
 
 
 def per_joint(text, n: int, what: str) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,7 @@ class IdentificationResult:
         Anything else recorded.
     """
 
-    model: object
+    model: Any                # servogen.model.loader.Model
     method: str
     data: JointData
     regression: Regression
@@ -300,6 +301,7 @@ def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path
                                 sol.names, sol.x, sol.std, title))
         if res.validation_data is not None:
             t, tau, p = res.validation_data
+            assert res.validation is not None  # set with validation_data
             title = f"{res.model.name}: validation of the {res.method.upper()} fit on {res.validation['source']}"
             written.append(plot_fit(out / "validation.png", t, tau, p, sol.names, sol.x, sol.std, title))
     return written

@@ -398,6 +398,7 @@ class Regression:
         cols = [self.Y[:, :, self.keep]]
         eye = np.eye(n)
         if self.has_coulomb:
+            assert self.coulomb is not None  # has_coulomb: the columns were made
             cols.append(self.coulomb[:, :, None] * eye[None])
         if self.has_offset:
             cols.append(np.broadcast_to(eye, (N, n, n)))

@@ -212,6 +212,7 @@ def _rmatvec(reg: Regression, r, weights):
     rw = r * w * w
     g = [np.einsum("kip,ki->p", reg.Y, rw)[reg.keep]]
     if reg.has_coulomb:
+        assert reg.coulomb is not None  # has_coulomb: the columns were made
         g.append(np.einsum("ki,ki->i", reg.coulomb, rw))
     if reg.has_offset:
         g.append(rw.sum(axis=0))
@@ -545,7 +546,7 @@ def _sdp(reg, layout, phi0, weights, prior_weight, null_weight, mass_min, mass_m
             f"the SDP solver (Clarabel) failed: status {status!r}; check the mass bounds (--mass-min/--mass-max) "
             "and the data")
     ir_val = None if ir is None else iscale * np.maximum(np.asarray(ir.value).ravel(), 0.0)
-    rotor_phi = np.zeros(n_phi) if ir is None else U @ ir_val
+    rotor_phi = np.zeros(n_phi) if ir_val is None else U @ ir_val
     phi_val = project_consistent(layout, S * np.asarray(psi.value).ravel() - rotor_phi) + rotor_phi
     fc_val = np.maximum(np.asarray(fc.value).ravel(), 0.0) if fc is not None else None
     off_val = np.asarray(off.value).ravel() if off is not None else None

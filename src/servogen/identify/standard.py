@@ -149,7 +149,7 @@ class StandardLayout:
 
 # ---- pi <-> phi (NumPy) ---------------------------------------------------------------------
 
-def _inertia_O(kinds, p) -> np.ndarray:
+def _inertia_O(kinds, p) -> np.ndarray | None:
     g = dict(zip(kinds, p))
     if "XX" not in g:
         return None
@@ -229,6 +229,7 @@ def pi_of_phi(layout: StandardLayout, phi, fc=None, tiny_mass: float = TINY_MASS
             vals["Izz"] = g["ZZ"] - (0.0 if massless else (h[0] ** 2 + h[1] ** 2) / m)
         else:
             IO = _inertia_O(layout.kinds, P[i])
+            assert IO is not None  # a spatial layout has the inertia kinds
             Ic = IO - (0.0 if massless else ((h @ h) * np.eye(3) - np.outer(h, h)) / m)
             vals.update(Ixx=Ic[0, 0], Ixy=Ic[0, 1], Ixz=Ic[0, 2], Iyy=Ic[1, 1], Iyz=Ic[1, 2], Izz=Ic[2, 2])
         rows.append([vals.get(k, 0.0) for k in layout.fields])

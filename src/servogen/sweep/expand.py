@@ -202,7 +202,7 @@ def expand(spec: SweepSpec):
     # each axis value alone first: the error then names exactly one axis and one value
     draws = random_values(spec)
     for a in spec.axis:
-        seen = a.values if a.is_grid else list(dict.fromkeys(d[a.key] for d in draws))
+        seen = (a.values or []) if a.is_grid else list(dict.fromkeys(d[a.key] for d in draws))
         for v in seen:
             data = copy.deepcopy(base)
             set_dotted(data, a.key, v, f"sweep spec {spec.source}: axis {a.key!r}")
@@ -216,7 +216,7 @@ def expand(spec: SweepSpec):
                     f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: turns the base "
                     f"{KINDS[runner.kind]} into {KINDS[runner_for(data).kind]}; the runs of one "
                     "sweep are all the paper's scenarios or all declared laws' (split the sweep)")
-    runs = []
+    runs: list = []
     for g in grid_values(spec):
         for d in draws:
             values = {a.key: (g if a.is_grid else d)[a.key] for a in spec.axis}
