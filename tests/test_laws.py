@@ -9,7 +9,6 @@ import pytest
 
 import servogen
 from servogen.control.laws import available_laws, get_law
-from servogen.control.laws.slotine_li import slotine_li_regressor
 from servogen.control.trajectories import JointSines
 from servogen.errors import ScenarioError, UnsupportedRobotError
 
@@ -51,7 +50,7 @@ def test_law_robot_mismatch_is_one_line_before_anything_is_built():
 
 def test_slotine_li_regressor_is_H_a_plus_C_v_plus_D_v_plus_g(model):
     rng = np.random.default_rng(7)
-    Ysl = slotine_li_regressor(model)
+    Ysl = model.casadi("regressor_sl")
     pi = np.asarray(model.pi_nominal, float)
     theta = np.asarray(model.base_parameters(pi), float)
     for _ in range(5):

@@ -19,6 +19,7 @@ import sympy as sp
 from servogen.codegen.derivatives import at_base_parameters, forward_dynamics_derivatives
 from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.reciprocals import shared_reciprocals
+from servogen.codegen.slotine_li import slotine_li_form
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
 
 
@@ -213,9 +214,10 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     fv = [std_pi.get(s, ca.SX(0)) for s in (sp.Symbol(f"FV{i}", real=True) for i in range(1, n + 1))]
     D = ca.diag(ca.vertcat(*fv))
     Y = sx(list(model.Y), rates, shape=model.Y.shape)
-    Y_sl = _slotine_li_regressor(lambda x, z: sx(list(model.Y), symbol_inputs(sym.qd, x),
-                                                 symbol_inputs(sym.qdd, z), shape=model.Y.shape),
-                                 qd, n)
+    v_sl, a_sl = ca.SX.sym("v", n), ca.SX.sym("a", n)
+    Y_sl = slotine_li_form(lambda x, z: sx(list(model.Y), symbol_inputs(sym.qd, x),
+                                           symbol_inputs(sym.qdd, z), shape=model.Y.shape),
+                           qd, v_sl, a_sl)
     beta = sx(list(model.beta), pis)
     H_th = sx(Hs, std_th, shape=(n, n))
     tau_th = sx(model.tau, std_th, rates)
@@ -233,7 +235,7 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "inverse_dynamics": ([q, qd, qdd, pi], [tau_pi]),
         "forward_dynamics": ([q, qd, tau, pi], [ldl_solve(H, tau - bias)]),
         "regressor": ([q, qd, qdd], [Y]),
-        "regressor_sl": ([q, qd, Y_sl.v, Y_sl.a], [Y_sl.Y]),
+        "regressor_sl": ([q, qd, v_sl, a_sl], [Y_sl]),
         "base_parameters": ([pi], [beta]),
         "inverse_dynamics_theta": ([q, qd, qdd, theta], [tau_th]),
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
@@ -263,35 +265,6 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         funcs[s.name] = finish(s.name, *at_base_parameters(f, funcs["base_parameters"]), list(s.inputs),
                                list(s.outputs))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
-
-
-@dataclass(frozen=True)
-class _SlotineLi:
-    v: ca.SX
-    a: ca.SX
-    Y: ca.SX
-
-
-def _slotine_li_regressor(Y_of, qd: ca.SX, n: int) -> _SlotineLi:
-    """``Y(q, q', v, a)`` with ``Y theta = H a + C(q, q') v + D v + g``, from the base
-    regressor's recursion ``Y_of(x, z) = Y(q, x, z)``.
-
-    ``Y(q, x, 0) theta = h(x) + D x + g`` with ``h(x) = C(q, x) x`` a quadratic form whose
-    symmetric bilinear form is ``C(q, x) v`` (Christoffel symbols are symmetric in their two
-    velocity slots), so its directional derivative is ``dY(q, x, 0)/dx . v = 2 C(q, x) v + D v``
-    and
-
-        Y_sl = Y(q, 0, a) + (dY(q, x, 0)/dx . v at x = q' + the same at x = 0) / 2
-
-    (the first half gives ``C(q, q') v + D v / 2``, the second ``D v / 2``). Forward mode
-    through the recursion: about 1.7 regressors' operations on the PUMA 560 (2,132 against
-    5,050 for the polarisation ``(Y(q, q'+v, 0) - Y(q, q'-v, 0)) / 4 + ...``).
-    """
-    x, v, a = (ca.SX.sym(k, n) for k in ("x", "v", "a"))
-    zero = ca.SX.zeros(n)
-    dY = ca.jtimes(Y_of(x, zero), x, v)
-    Y = (Y_of(zero, a) + (ca.substitute(dY, x, qd) + ca.substitute(dY, x, zero)) / 2)
-    return _SlotineLi(v, a, Y)
 
 
 def _derivative_exprs(d, q, qd, tau, theta, env, sym) -> dict:
