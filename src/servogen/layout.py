@@ -16,6 +16,7 @@ Imports only NumPy (CasADi only inside :meth:`~Layout.split`, :meth:`~Layout.joi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from math import prod
 
 import numpy as np
@@ -132,7 +133,7 @@ class Layout:
         """Name -> shape."""
         return {b.name: b.shape for b in self.blocks}
 
-    @property
+    @cached_property  # the blocks are frozen: computed once per layout
     def slices(self) -> dict:
         """Name -> ``slice`` in the packed vector."""
         out, i = {}, 0
@@ -141,7 +142,7 @@ class Layout:
             i += b.size
         return out
 
-    @property
+    @cached_property
     def size(self) -> int:
         """Length of the packed vector."""
         return sum(b.size for b in self.blocks)

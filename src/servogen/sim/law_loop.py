@@ -520,33 +520,39 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
     x_in, prm = np.array(xc, float), np.ascontiguousarray(run.prm, float)
     tau_c, xn, aux = np.zeros(f.nnz_out(0)), np.zeros(f.nnz_out(1)), np.zeros(f.nnz_out(2))
     call = _bound(f, (t_in, m_in, x_in, prm), (tau_c, xn, aux))
+    sl, tau = run.layout.slices, np.zeros(run.n)
+    sizes = {"q": run.n, "qd": run.n, "y": 2}  # the measurement's parts, in the law's order
+    ends = np.cumsum([sizes[s] for s in run.law.measures]).tolist()
+    m_sl = {s: slice(e - sizes[s], e) for s, e in zip(run.law.measures, ends)}
+    image = "y" in run.law.measures
     status, message, done = "ok", "", 0
     for k in range(N):
         if stop is not None and stop.requested:
             status, message = "interrupted", f"stopped at t = {k * run.T:.3f} s"
             break
         t = k * run.T
-        q, qd = np.array(plant.q, float), np.array(plant.qd, float)
-        qm = q + rng.normal(scale=run.noise_q, size=run.n) if rng is not None else q
-        parts = {"q": qm, "qd": qd}
-        y_true = []
-        if "y" in run.law.measures:
-            y_true = np.asarray(plant.image(), float)
-            parts["y"] = y_true  # (a rendered camera would measure it instead)
-        t_in[0], m_in[:] = t, np.concatenate([parts[s] for s in run.law.measures])
-        x_in[:] = xc
+        col = rec[:, k]  # the sample is written in place, kept only once it checks
+        col[sl["t"]], col[sl["q"]], col[sl["qd"]] = t, plant.q, plant.qd
+        if "q" in m_sl:
+            m_in[m_sl["q"]] = col[sl["q"]]
+            if rng is not None:
+                m_in[m_sl["q"]] += rng.normal(scale=run.noise_q, size=run.n)
+        if "qd" in m_sl:
+            m_in[m_sl["qd"]] = col[sl["qd"]]
+        if image:  # the true image (a rendered camera would measure it instead)
+            col[sl["y"]] = m_in[m_sl["y"]] = plant.image()
+        t_in[0], x_in[:] = t, xc
         call()
-        tau = np.clip(tau_c, -lim, lim)
-        sample = np.concatenate([[t], q, qd, tau, aux, xc, [float(np.any(np.abs(tau_c) > lim))],
-                                 y_true])
-        if not (np.all(np.isfinite(sample)) and np.all(np.isfinite(xn))):
+        np.clip(tau_c, -lim, lim, out=tau)
+        col[sl["tau"]], col[sl["ref"]], col[sl["x"]] = tau, aux, xc
+        col[sl["sat"]] = float(np.any(np.abs(tau_c) > lim))
+        if not (np.isfinite(col).all() and np.isfinite(xn).all()):
             status, message = "non-finite", f"non-finite torque or state at t = {t:.4f} s"
             break
-        j, why = divergence(run, sample[:, None], k)
+        j, why = divergence(run, rec[:, k:k + 1], k)
         if j is not None:
             status, message = "diverged", why
             break
-        rec[:, k] = sample
         plant.step(t, tau)
         xc = xn.copy()
         done = k + 1
