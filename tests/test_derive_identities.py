@@ -9,7 +9,6 @@ for the Coriolis/centrifugal torque).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
@@ -64,8 +63,7 @@ def modified_dh3() -> SpatialArm:
 
 def a465_cy_free() -> PlanarArm:
     r = preset("a465_planar")
-    return dataclasses.replace(r, name="a465_cy_free",
-                               links=tuple(dataclasses.replace(L, zeros=()) for L in r.links))
+    return r.replace(name="a465_cy_free", links=tuple(L.replace(zeros=()) for L in r.links))
 
 
 # --------------------------------------------------------------------------------------

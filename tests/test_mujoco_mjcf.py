@@ -117,20 +117,9 @@ def test_mjcf_bad_input():
 # Descriptions whose links carry ``joint`` (and, spatial, ``theta``) fields, as the
 # robot descriptions define them: a planar prismatic link keeps the previous link's
 # direction and slides along it; a spatial one has d = q + offset and the angle theta.
-from dataclasses import dataclass
-
-from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
-
-
-@dataclass(frozen=True)
-class _PLink(PlanarLink):
-    joint: str = "revolute"
-
-
-@dataclass(frozen=True)
-class _SLink(SpatialLink):
-    joint: str = "revolute"
-    theta: float = 0.0
+from servogen.robots.description import PlanarArm, SpatialArm
+from servogen.robots.description import PlanarLink as _PLink
+from servogen.robots.description import SpatialLink as _SLink
 
 
 def _u(a):

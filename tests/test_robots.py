@@ -57,8 +57,9 @@ def test_valid_descriptions_load():
 
 def test_negative_mass():
     _raises(["link 2", "m = -0.5", "greater than or equal to 0"], from_toml_text, PLANAR.replace("m = 0.5", "m = -0.5"))
-    _raises(["link 1", "m = -2.0"], PlanarArm,
-            name="x", links=(PlanarLink(length=0.3, m=-2.0, Izz=0.01),))
+    _raises(["robot 'x'", "link 1", "m = -2.0"], PlanarArm,
+            name="x", links=({"length": 0.3, "m": -2.0, "Izz": 0.01},))
+    _raises(["PlanarLink", "m = -2.0", "greater than or equal to 0"], PlanarLink, length=0.3, m=-2.0, Izz=0.01)
     _raises(["m = -1.0"], from_toml_text, SPATIAL.replace("m = 1.0", "m = -1.0"))
 
 

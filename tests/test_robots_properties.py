@@ -5,7 +5,6 @@ the generated functions do the same."""
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import sympy as sp
@@ -71,7 +70,7 @@ def test_random_planar_arms_satisfy_the_model_identity(robot, seed):
 @st.composite
 def mixed_planar_arms(draw):
     n = draw(st.integers(1, 3))
-    links = tuple(dataclasses.replace(draw(planar_links()), joint=draw(st.sampled_from(["revolute", "prismatic"])))
+    links = tuple(draw(planar_links()).replace(joint=draw(st.sampled_from(["revolute", "prismatic"])))
                   for _ in range(n))
     return PlanarArm(name="rand_mixed", links=links, gravity=draw(st.booleans()), g0=9.81)
 

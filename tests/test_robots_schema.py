@@ -149,11 +149,11 @@ def test_committed_json_schema_is_current():
         "`python tools/write_schemas.py`"
     )
     s = json_schema()
-    link = s["$defs"]["PlanarLinkSpec"]
+    link = s["$defs"]["PlanarLink"]
     assert link["additionalProperties"] is False
     assert link["properties"]["m"]["minimum"] == 0 and link["properties"]["length"]["exclusiveMinimum"] == 0
     assert set(link["required"]) == {"length", "m", "Izz"}
-    assert s["$defs"]["SpatialSpec"]["properties"]["convention"]["enum"] == ["standard", "modified"]
+    assert s["$defs"]["SpatialArm"]["properties"]["convention"]["enum"] == ["standard", "modified"]
 
 
 # ---- property-based: random mutations raise only servogen errors ------------------------

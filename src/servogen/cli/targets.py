@@ -8,7 +8,6 @@ its ``generate`` subcommand; this module knows nothing else of the CLI.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 from servogen.errors import DescriptionError
@@ -77,4 +76,4 @@ def robot_from_target(target, args=None):
     from servogen.robots.loading import load_robot  # here: `servogen simulate` never needs it
 
     robot = load_robot(target)
-    return replace(robot, name=name) if name else robot
+    return robot.replace(name=name) if name else robot

@@ -109,8 +109,113 @@ class Symbols:
     dropped_std: tuple[str, ...]  # standard parameters that vanish structurally
 
 
+def joint_symbols(n: int) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix]:
+    """The joint variables ``q``, ``q'``, ``q''`` of an ``n``-joint arm (``q1..qn``,
+    ``qd1..qdn``, ``qdd1..qddn``, real).
+
+    Parameters
+    ----------
+    n : int
+        The number of joints.
+
+    Returns
+    -------
+    tuple of sympy.Matrix
+        ``(q, qd, qdd)``, each n x 1.
+    """
+    return (sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True)), sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True)),
+            sp.Matrix(sp.symbols(f"qdd1:{n + 1}", real=True)))
+
+
+def physical_symbols(fields: tuple[str, ...], zeros: list[tuple[str, ...]]
+                     ) -> tuple[tuple[str, ...], sp.Matrix, dict, list[dict[str, sp.Expr]]]:
+    """The physical vector ``pi`` of an arm whose joints have ``fields`` each, with the
+    structural ``zeros`` of each joint.
+
+    Parameters
+    ----------
+    fields : tuple of str
+        The physical fields per joint (``PLANAR_FIELDS`` or ``SPATIAL_FIELDS``).
+    zeros : list of tuple of str
+        Per joint, its structural zeros.
+
+    Returns
+    -------
+    tuple
+        ``(pi_names, pi, zero_pi, per_joint)``: ``pi`` with its names (``m1, cx1, ...``),
+        ``{pi symbol: 0}`` for the structural zeros, and per joint ``{field: symbol}``
+        with the structural zeros as exact 0.
+    """
+    n = len(zeros)
+    pi_names = tuple(f"{k}{i}" for i in range(1, n + 1) for k in fields)
+    pi = sp.Matrix(sp.symbols(pi_names, real=True))
+    zero_pi: dict = {}
+    per_joint = []
+    for i, zs in enumerate(zeros):
+        P: dict[str, sp.Expr] = {}
+        for k, f in enumerate(fields):
+            sym = pi[i * len(fields) + k]
+            if f in zs:
+                zero_pi[sym] = sp.Integer(0)
+                P[f] = sp.Integer(0)
+            else:
+                P[f] = sym
+        per_joint.append(P)
+    return pi_names, pi, zero_pi, per_joint
+
+
+def body_inertials(P: dict[str, sp.Expr]) -> tuple[sp.Expr, sp.Matrix, sp.Matrix]:
+    """One body's mass, centre of mass and inertia tensor about it from its physical
+    fields ``P`` (fields a layout lacks, such as a planar link's ``cz``, are 0).
+
+    Parameters
+    ----------
+    P : dict
+        ``{field: expression}`` of the body (``m, cx, ..., Izz``).
+
+    Returns
+    -------
+    tuple
+        ``(m, c, I_c)``: an expression, 3 x 1 and 3 x 3 matrices.
+    """
+    g = lambda k: P.get(k, sp.Integer(0))
+    c = sp.Matrix([g("cx"), g("cy"), g("cz")])
+    Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
+    return g("m"), c, Ic
+
+
+def standard_parameters(P: dict[str, sp.Expr]) -> dict[str, sp.Expr]:
+    """One body's standard parameters (docs/algorithm.md §2) from its physical ones ``P``
+    (fields a layout lacks, such as a planar link's ``cz``, are 0): the inertias about the
+    frame origin by the parallel-axis theorem, ``I_o = I_c + m (c^T c 1 - c c^T)``, the
+    first moments ``m c``, the mass and the viscous friction.
+
+    Parameters
+    ----------
+    P : dict
+        ``{field: expression}`` of the body (``m, cx, ..., Izz, fv``).
+
+    Returns
+    -------
+    dict
+        ``{"XX", "XY", "XZ", "YY", "YZ", "ZZ", "MX", "MY", "MZ", "M", "FV": expression}``,
+        expanded.
+    """
+    m, c, Ic = body_inertials(P)
+    Io = Ic + m * ((c.T * c)[0] * sp.eye(3) - c * c.T)  # parallel axes
+    ex = {"XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2], "YY": Io[1, 1], "YZ": Io[1, 2], "ZZ": Io[2, 2],
+          "MX": m * c[0], "MY": m * c[1], "MZ": m * c[2], "M": m, "FV": P.get("fv", sp.Integer(0))}
+    return {k: sp.expand(v) for k, v in ex.items()}
+
+
 def make_symbols(robot) -> Symbols:
-    """The symbols of a planar or spatial description.
+    """The symbols of a planar or spatial description (the Euler–Lagrange reference's;
+    the recursive derivation's, :func:`servogen.derive.recursive.chain_symbols`, are built
+    from the same :func:`joint_symbols`, :func:`physical_symbols` and
+    :func:`standard_parameters`).
+
+    A planar arm's standard parameters are ``ZZ, MX, MY, M, FV`` per link (what its
+    planar equations are linear in); a spatial arm's all eleven.
 
     Parameters
     ----------
@@ -122,66 +227,21 @@ def make_symbols(robot) -> Symbols:
     Symbols
         Its symbols.
     """
-    n = robot.n
-    q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
-    qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
-    qdd = sp.Matrix(sp.symbols(f"qdd1:{n + 1}", real=True))
-    fields = robot.field_names
-    pi_names = tuple(f"{k}{i}" for i in range(1, n + 1) for k in fields)
-    pi = sp.Matrix(sp.symbols(pi_names, real=True))
-    zero_pi = {}
-    for i, link in enumerate(robot.links):
-        for z in link.zeros:
-            zero_pi[pi[i * len(fields) + fields.index(z)]] = sp.Integer(0)
-    P = lambda k, i: pi[(i - 1) * len(fields) + fields.index(k)]
-
-    std_all, std_expr = [], []
-    if isinstance(robot, PlanarArm):
-        for i in range(1, n + 1):
-            m, cx, cy = P("m", i), P("cx", i), P("cy", i)
-            exprs = {
-                "ZZ": P("Izz", i) + m * (cx**2 + cy**2),
-                "MX": m * cx,
-                "MY": m * cy,
-                "M": m,
-                "FV": P("fv", i),
-            }
-            for k in PLANAR_STD:
-                std_all.append(f"{k}{i}")
-                std_expr.append(exprs[k])
-        geometry = {sp.Symbol(f"l{i}", positive=True): exact(L.length) for i, L in enumerate(robot.links, 1)}
-    elif isinstance(robot, SpatialArm):
-        for i in range(1, n + 1):
-            m = P("m", i)
-            c = sp.Matrix([P("cx", i), P("cy", i), P("cz", i)])
-            Ic = sp.Matrix(
-                [
-                    [P("Ixx", i), P("Ixy", i), P("Ixz", i)],
-                    [P("Ixy", i), P("Iyy", i), P("Iyz", i)],
-                    [P("Ixz", i), P("Iyz", i), P("Izz", i)],
-                ]
-            )
-            Io = Ic + m * ((c.T * c)[0] * sp.eye(3) - c * c.T)  # parallel axes
-            exprs = {
-                "XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2],
-                "YY": Io[1, 1], "YZ": Io[1, 2], "ZZ": Io[2, 2],
-                "MX": m * c[0], "MY": m * c[1], "MZ": m * c[2], "M": m, "FV": P("fv", i),
-            }
-            for k in SPATIAL_STD:
-                std_all.append(f"{k}{i}")
-                std_expr.append(sp.expand(exprs[k]))
-        geometry = {}
-    else:
+    if not isinstance(robot, (PlanarArm, SpatialArm)):
         raise TypeError(f"not a robot description: {type(robot).__name__}")
-
-    keep, names, dropped = [], [], []
-    for name, e in zip(std_all, std_expr):
-        e0 = sp.expand(e.xreplace(zero_pi))
-        if e0 == 0:
-            dropped.append(name)
-        else:
-            keep.append(e0)
-            names.append(name)
+    planar = isinstance(robot, PlanarArm)
+    q, qd, qdd = joint_symbols(robot.n)
+    pi_names, pi, zero_pi, per_joint = physical_symbols(robot.field_names, [L.zeros for L in robot.links])
+    kinds = PLANAR_STD if planar else SPATIAL_STD
+    names, keep, dropped = [], [], []
+    for i, P in enumerate(per_joint, 1):
+        ex = standard_parameters(P)
+        for k in kinds:
+            (dropped if ex[k] == 0 else names).append(f"{k}{i}")
+            if ex[k] != 0:
+                keep.append(ex[k])
+    geometry = ({sp.Symbol(f"l{i}", positive=True): exact(L.length) for i, L in enumerate(robot.links, 1)}
+                if planar else {})
     g0 = sp.Symbol("g0", positive=True) if (robot.gravity and robot.g0 > 0) else sp.Integer(0)
     return Symbols(
         q=q, qd=qd, qdd=qdd, pi=pi, pi_names=pi_names,

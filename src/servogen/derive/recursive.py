@@ -44,7 +44,14 @@ import numpy as np
 import sympy as sp
 
 from servogen.derive.base_parameters import BaseParameters, base_from_samples
-from servogen.derive.parameters import SPATIAL_STD, rational
+from servogen.derive.parameters import (
+    SPATIAL_STD,
+    body_inertials,
+    joint_symbols,
+    physical_symbols,
+    rational,
+    standard_parameters,
+)
 from servogen.derive.program import Program, exact_evaluator, float_evaluator
 from servogen.derive.rnea_derivatives import rnea_derivatives
 from servogen.derive.spatial import cross, dot, matTvec, matvec
@@ -168,39 +175,21 @@ def chain_symbols(chain: Chain) -> ChainSymbols:
         Its symbols.
     """
     n = chain.n
-    q = sp.Matrix(sp.symbols(f"q1:{n + 1}", real=True))
-    qd = sp.Matrix(sp.symbols(f"qd1:{n + 1}", real=True))
-    qdd = sp.Matrix(sp.symbols(f"qdd1:{n + 1}", real=True))
+    q, qd, qdd = joint_symbols(n)
     s = sp.symbols(f"_s1:{n + 1}", real=True)
     c = sp.symbols(f"_c1:{n + 1}", real=True)
-    pi_names = tuple(f"{k}{i}" for i in range(1, n + 1) for k in chain.fields)
-    pi = sp.Matrix(sp.symbols(pi_names, real=True))
-    zero_pi = {}
+    pi_names, pi, zero_pi, per_joint = physical_symbols(chain.fields, [jt.zeros for jt in chain.joints])
     names, exprs, dropped, links = [], [], [], []
-    for i, jt in enumerate(chain.joints, 1):
-        P = {}
-        for k, f in enumerate(chain.fields):
-            sym = pi[(i - 1) * len(chain.fields) + k]
-            if f in jt.zeros:
-                zero_pi[sym] = sp.Integer(0)
-                P[f] = sp.Integer(0)
-            else:
-                P[f] = sym
-        g = lambda k, P=P: P.get(k, sp.Integer(0))
-        m = g("m")
-        cc = sp.Matrix([g("cx"), g("cy"), g("cz")])
-        Ic = sp.Matrix([[g("Ixx"), g("Ixy"), g("Ixz")], [g("Ixy"), g("Iyy"), g("Iyz")], [g("Ixz"), g("Iyz"), g("Izz")]])
-        links.append({"m": m, "c": list(cc), "I": Ic, "fv": g("fv")})
-        Io = Ic + m * ((cc.T * cc)[0] * sp.eye(3) - cc * cc.T)     # parallel axes
-        ex = {"XX": Io[0, 0], "XY": Io[0, 1], "XZ": Io[0, 2], "YY": Io[1, 1], "YZ": Io[1, 2],
-              "ZZ": Io[2, 2], "MX": m * cc[0], "MY": m * cc[1], "MZ": m * cc[2], "M": m, "FV": g("fv")}
+    for i, P in enumerate(per_joint, 1):
+        m, cc, Ic = body_inertials(P)
+        links.append({"m": m, "c": list(cc), "I": Ic, "fv": P.get("fv", sp.Integer(0))})
+        ex = standard_parameters(P)
         for kind in SPATIAL_STD:
-            e = sp.expand(ex[kind])
-            if e == 0:
+            if ex[kind] == 0:
                 dropped.append(f"{kind}{i}")
             else:
                 names.append(f"{kind}{i}")
-                exprs.append(e)
+                exprs.append(ex[kind])
     return ChainSymbols(q, qd, qdd, s, c, pi, pi_names, zero_pi,
                         sp.Matrix(sp.symbols(names, real=True)) if names else sp.zeros(0, 1),
                         tuple(names), sp.Matrix(exprs) if exprs else sp.zeros(0, 1), tuple(dropped),

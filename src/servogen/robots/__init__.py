@@ -1,4 +1,4 @@
-"""Robot descriptions: dataclasses, TOML and URDF loading, validation (pydantic), the chain form, presets.
+"""Robots: descriptions (the TOML file format, pydantic), the chain every robot becomes, URDF loading, presets.
 
 The names below load on first use (PEP 562), so that importing a light submodule
 (``servogen.robots.angles``, for a command-line default) does not import the pydantic
@@ -8,7 +8,8 @@ schema of every description.
 from importlib import import_module
 
 _EXPORTS = {
-    "DescriptionError": "servogen.robots.description",
+    "DescriptionError": "servogen.errors",
+    "Chain": "servogen.robots.chain",
     "PlanarArm": "servogen.robots.description",
     "PlanarLink": "servogen.robots.description",
     "SpatialArm": "servogen.robots.description",
@@ -59,6 +60,6 @@ def __dir__():
 
 
 __all__ = [
-    "DescriptionError", "PlanarArm", "PlanarLink", "SpatialArm", "SpatialLink",
+    "Chain", "DescriptionError", "PlanarArm", "PlanarLink", "SpatialArm", "SpatialLink",
     "from_dict", "from_toml_text", "load_robot", "load_urdf", "preset", "preset_names",
 ]

@@ -29,6 +29,7 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 from servogen.errors import DescriptionError
 from servogen.robots.angles import SNAP_TOLERANCE, Snapper
@@ -234,7 +235,24 @@ class Chain:
 
     @property
     def n(self) -> int:
+        """The number of joints."""
         return len(self.joints)
+
+    def replace(self, **changes: Any) -> Chain:
+        """A copy with ``changes`` (:func:`dataclasses.replace`; a description's
+        ``replace`` does the same).
+
+        Parameters
+        ----------
+        **changes
+            New values of fields.
+
+        Returns
+        -------
+        Chain
+            The copy.
+        """
+        return replace(self, **changes)
 
     @property
     def kind(self) -> str:
@@ -319,13 +337,13 @@ def _origins(o) -> tuple[Origin, ...]:
 
 # ---- descriptions -> chains -------------------------------------------------------------
 
-def _snapped_link(link, snap: Snapper, where: str, typ: str):
-    """A DH link with its angles snapped: ``alpha``, and ``offset`` (revolute) or the
-    constant ``theta`` (prismatic; its ``offset`` is a length)."""
+def _snapped_angles(link, snap: Snapper, where: str, typ: str) -> tuple[float, float, float]:
+    """A DH link's ``(alpha, offset, theta)`` with its angles snapped: ``alpha``, and
+    ``offset`` (revolute) or the constant ``theta`` (prismatic; its ``offset`` is a length)."""
+    alpha = snap(link.alpha, f"{where} alpha")
     if typ == "prismatic":
-        return replace(link, alpha=snap(link.alpha, f"{where} alpha"),
-                       theta=snap(getattr(link, "theta", 0.0), f"{where} theta"))
-    return replace(link, alpha=snap(link.alpha, f"{where} alpha"), offset=snap(link.offset, f"{where} offset"))
+        return alpha, link.offset, snap(getattr(link, "theta", 0.0), f"{where} theta")
+    return alpha, snap(link.offset, f"{where} offset"), getattr(link, "theta", 0.0)
 
 
 _Z = (0.0, 0.0, 1.0)
@@ -390,26 +408,26 @@ def _dh_chain(desc, snap: Snapper) -> Chain:
     joints = []
     std = desc.convention == "standard"
     after: tuple[Origin, ...] = ()           # standard DH: X_{i-1} = Tz(d) Tx(a) Rx(alpha)
-    for i, L0 in enumerate(desc.links, 1):
-        typ = _joint_type(L0)
-        L = _snapped_link(L0, snap, f"links[{i}]", typ)
+    for i, L in enumerate(desc.links, 1):
+        typ = _joint_type(L)
+        alpha, off, theta = _snapped_angles(L, snap, f"links[{i}]", typ)
         inert = Inertial(L.m, (L.cx, L.cy, L.cz), (L.Ixx, L.Ixy, L.Ixz, L.Iyy, L.Iyz, L.Izz))
         if std:
             if typ == "revolute":
-                origin, offset = after, L.offset
-                frame = (Origin((L.a, 0.0, L.d), (L.alpha, 0.0, 0.0)),)
+                origin, offset = after, off
+                frame = (Origin((L.a, 0.0, L.d), (alpha, 0.0, 0.0)),)
             else:                            # Rz(theta) then Tz(q + d), then Tx(a) Rx(alpha)
-                origin, offset = after + (Origin(rpy=(0.0, 0.0, L.theta)),), L.offset + L.d
-                frame = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)),)
+                origin, offset = after + (Origin(rpy=(0.0, 0.0, theta)),), off + L.d
+                frame = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)),)
             inert = Inertial(inert.m, inert.com, inert.inertia, frame)
             after = frame
         else:                                # Rx(alpha) Tx(a) then Rz(q + theta) Tz(d)
             if typ == "revolute":
-                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin((0.0, 0.0, L.d)))
-                offset = L.offset
+                origin = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)), Origin((0.0, 0.0, L.d)))
+                offset = off
             else:
-                origin = (Origin((L.a, 0.0, 0.0), (L.alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, L.theta)))
-                offset = L.offset + L.d
+                origin = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, theta)))
+                offset = off + L.d
         joints.append(Joint(f"joint{i}", typ, origin, _Z, inert, L.fv, L.fc, offset, tuple(L.zeros)))
     g = (0.0, 0.0, -desc.g0 if desc.gravity else 0.0)
     tip = (after if std else ()) + (Origin(tuple(desc.target)),)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from servogen.errors import DescriptionError, DescriptionFileError
 from servogen.robots.chain import Chain, Inertial, Joint, Origin
-from servogen.robots.description import PlanarArm, PlanarLink, SpatialArm, SpatialLink
+from servogen.robots.description import PlanarArm, SpatialArm
 from servogen.robots.schema import validate
 from servogen.util.toml_input import parse_toml
 
@@ -148,21 +148,7 @@ def from_dict(data: dict, origin: str = "<dict>"):
     """
     if isinstance(data, dict) and set(data) == {"chain"}:   # a chain given directly (URDF)
         return chain_from_dict(data["chain"], origin)
-    spec = validate(data, origin)
-    top = {k: v for k, v in data.items() if k not in ("kind", "links")}
-    top["target"] = tuple(spec.target)
-    links = []
-    for ld in data["links"]:
-        ld = dict(ld)
-        if "zeros" in ld:
-            ld["zeros"] = tuple(ld["zeros"])
-        links.append(ld)
-    try:
-        if spec.kind == "planar":
-            return PlanarArm(links=tuple(PlanarLink(**ld) for ld in links), **top)
-        return SpatialArm(links=tuple(SpatialLink(**{"d": 0.0, **ld}) for ld in links), **top)
-    except DescriptionError as e:  # only what the file format cannot see
-        raise DescriptionError(f"{origin}: {e}") from None
+    return validate(data, origin)
 
 
 def chain_from_dict(d: dict, origin: str = "<dict>") -> Chain:

@@ -41,7 +41,7 @@ import numpy as np
 from servogen.errors import DescriptionError, InputFileError
 from servogen.robots.angles import SNAP_TOLERANCE, Snapper, snap_option
 from servogen.robots.chain import SPATIAL_FIELDS, Chain, Inertial, Joint, Origin
-from servogen.robots.schema import check_inertia
+from servogen.robots.description import check_inertia
 from servogen.util.names import check_name
 
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}

@@ -223,8 +223,8 @@ def with_physical(robot, pi):
     vals = [dict(zip(names, map(float, pi[i * len(names):(i + 1) * len(names)])))
             for i in range(robot.n)]
     if is_chain(robot):
-        return replace(robot, joints=tuple(_joint_with(j, v) for j, v in zip(robot.joints, vals)))
-    return replace(robot, links=tuple(replace(L, **v) for L, v in zip(robot.links, vals)))
+        return robot.replace(joints=tuple(_joint_with(j, v) for j, v in zip(robot.joints, vals)))
+    return robot.replace(links=tuple(L.replace(**v) for L, v in zip(robot.links, vals)))
 
 
 def _joint_with(j, v):
