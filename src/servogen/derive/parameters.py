@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from servogen.robots.description import PlanarArm, SpatialArm
+from servogen.robots.description import PlanarArm, Robot, SpatialArm
 
 PLANAR_STD = ("ZZ", "MX", "MY", "M", "FV")
 SPATIAL_STD = ("XX", "XY", "XZ", "YY", "YZ", "ZZ", "MX", "MY", "MZ", "M", "FV")
@@ -208,7 +208,7 @@ def standard_parameters(P: dict[str, sp.Expr]) -> dict[str, sp.Expr]:
     return {k: sp.expand(v) for k, v in ex.items()}
 
 
-def make_symbols(robot) -> Symbols:
+def make_symbols(robot: Robot) -> Symbols:
     """The symbols of a planar or spatial description (the Euler–Lagrange reference's;
     the recursive derivation's, :func:`servogen.derive.recursive.chain_symbols`, are built
     from the same :func:`joint_symbols`, :func:`physical_symbols` and
@@ -233,7 +233,9 @@ def make_symbols(robot) -> Symbols:
     q, qd, qdd = joint_symbols(robot.n)
     pi_names, pi, zero_pi, per_joint = physical_symbols(robot.field_names, [L.zeros for L in robot.links])
     kinds = PLANAR_STD if planar else SPATIAL_STD
-    names, keep, dropped = [], [], []
+    names: list[str] = []
+    keep: list[sp.Expr] = []
+    dropped: list[str] = []
     for i, P in enumerate(per_joint, 1):
         ex = standard_parameters(P)
         for k in kinds:
@@ -241,7 +243,7 @@ def make_symbols(robot) -> Symbols:
             if ex[k] != 0:
                 keep.append(ex[k])
     geometry = ({sp.Symbol(f"l{i}", positive=True): exact(L.length) for i, L in enumerate(robot.links, 1)}
-                if planar else {})
+                if isinstance(robot, PlanarArm) else {})
     g0 = sp.Symbol("g0", positive=True) if (robot.gravity and robot.g0 > 0) else sp.Integer(0)
     return Symbols(
         q=q, qd=qd, qdd=qdd, pi=pi, pi_names=pi_names,

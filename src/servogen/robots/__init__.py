@@ -5,7 +5,14 @@ The names below load on first use (PEP 562), so that importing a light submodule
 schema of every description.
 """
 
+from __future__ import annotations
+
 from importlib import import_module
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from servogen.robots.chain import Chain
 
 _EXPORTS = {
     "DescriptionError": "servogen.errors",
@@ -22,7 +29,7 @@ _EXPORTS = {
 }
 
 
-def load_urdf(path, base: str, tip: str, name: str | None = None, **kwargs):
+def load_urdf(path: str | Path, base: str, tip: str, name: str | None = None, **kwargs: Any) -> Chain:
     """The chain from ``base`` to ``tip`` of a URDF file; see :func:`servogen.robots.urdf.load_urdf`
     (needs the ``urdf`` extra: yourdfpy).
 

@@ -17,6 +17,7 @@ This module knows nothing of chains, files or SymPy.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from servogen.errors import DescriptionError
 
@@ -78,7 +79,7 @@ def quarter_turn_name(k: int) -> str:
     return f"{coef}pi{den}"
 
 
-def check_tolerance(tolerance) -> float:
+def check_tolerance(tolerance: float | str) -> float:
     """``tolerance`` as a float in ``[0, pi/4)``, or a :class:`DescriptionError` saying what to give.
 
     Parameters
@@ -161,7 +162,7 @@ class Snapper:
             self.snapped.append(f"{where}: {a!r} -> {quarter_turn_name(k)}")
         return out
 
-    def rpy(self, rpy, where: str) -> tuple[float, float, float]:
+    def rpy(self, rpy: Sequence[float], where: str) -> tuple[float, float, float]:
         """The three angles of an ``rpy`` triple, each snapped.
 
         Parameters

@@ -29,10 +29,17 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from servogen.errors import DescriptionError
 from servogen.robots.angles import SNAP_TOLERANCE, Snapper
+
+if TYPE_CHECKING:  # descriptions are made into chains here; description.py imports this module
+    from servogen.robots.description import Robot
+
+
+class _HasDict(Protocol):
+    def to_dict(self) -> dict: ...
 
 SPATIAL_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz", "fv", "fc")
 PLANAR_FIELDS = ("m", "cx", "cy", "Izz", "fv", "fc")
@@ -298,14 +305,14 @@ class Chain:
         return description_hash(self)
 
 
-def description_hash(robot) -> str:
+def description_hash(robot: Chain | Robot | _HasDict) -> str:
     """SHA-256 of the canonical JSON of a description's or a chain's ``to_dict()`` (its
     identity for caching).
 
     Parameters
     ----------
-    robot : PlanarArm or SpatialArm
-        The description.
+    robot : Chain, PlanarArm or SpatialArm
+        The chain or description.
 
     Returns
     -------
@@ -354,7 +361,7 @@ def _joint_type(link) -> str:
     return getattr(link, "joint", "revolute") or "revolute"
 
 
-def chain_from_description(desc, snap: float = SNAP_TOLERANCE) -> Chain:
+def chain_from_description(desc: Robot, snap: float = SNAP_TOLERANCE) -> Chain:
     """The chain of a planar or spatial (standard / modified DH) arm description.
 
     Planar arm: joint ``i`` turns about ``z`` at the tip of link ``i - 1`` (a prismatic

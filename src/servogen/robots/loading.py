@@ -10,7 +10,7 @@ from pathlib import Path
 
 from servogen.errors import DescriptionError, DescriptionFileError
 from servogen.robots.chain import Chain, Inertial, Joint, Origin
-from servogen.robots.description import PlanarArm, SpatialArm
+from servogen.robots.description import PlanarArm, Robot, SpatialArm
 from servogen.robots.schema import validate
 from servogen.util.toml_input import parse_toml
 
@@ -27,7 +27,7 @@ def preset_names() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
-def preset(name: str):
+def preset(name: str) -> Robot:
     """Load a named preset (``a465_planar``, ``pelican``, ``puma560``).
 
     Parameters
@@ -44,7 +44,8 @@ def preset(name: str):
     if name not in names:
         raise DescriptionError(f"unknown preset {name!r}; available presets: {', '.join(names)}")
     path = resources.files("servogen.robots") / "presets" / f"{name}.toml"
-    return from_toml_text(path.read_text(), origin=f"preset {name!r}")
+    origin = f"preset {name!r}"
+    return validate(parse_toml(path.read_text(), origin, DescriptionFileError), origin)
 
 
 def read_text_file(path: Path, what: str = "robot description") -> str:
@@ -77,7 +78,7 @@ def read_text_file(path: Path, what: str = "robot description") -> str:
         ) from None
 
 
-def load_robot(spec):
+def load_robot(spec: str | Path | Robot | Chain) -> Robot | Chain:
     """A description from a preset name, a TOML path, or a description or
     :class:`~servogen.robots.chain.Chain` (returned as is).
 
@@ -107,7 +108,7 @@ def load_robot(spec):
     return preset(str(spec))
 
 
-def from_toml_text(text: str, origin: str = "<string>"):
+def from_toml_text(text: str, origin: str = "<string>") -> Robot | Chain:
     """Parse and validate a TOML robot description.
 
     Parameters
@@ -125,7 +126,7 @@ def from_toml_text(text: str, origin: str = "<string>"):
     return from_dict(parse_toml(text, origin, DescriptionFileError), origin)
 
 
-def from_dict(data: dict, origin: str = "<dict>"):
+def from_dict(data: dict, origin: str = "<dict>") -> Robot | Chain:
     """Build a validated description from a plain dictionary (the TOML layout).
 
     Parameters

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import re
 import shlex
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -199,7 +200,8 @@ def _float(x, what) -> float:
     return v
 
 
-def load_urdf(path, base: str, tip: str, name: str | None = None, gravity=None,
+def load_urdf(path: str | Path, base: str, tip: str, name: str | None = None,
+              gravity: Sequence[float] | None = None,
               g0: float = 9.81, snap: float = SNAP_TOLERANCE) -> Chain:
     """The chain from ``base`` to ``tip`` of a URDF file.
 
@@ -263,7 +265,7 @@ class JointLimit:
     effort: float | None = None
 
 
-def urdf_limits(path) -> dict[str, JointLimit]:
+def urdf_limits(path: str | Path) -> dict[str, JointLimit]:
     """The ``<limit>`` of every joint of a URDF file that writes one, by joint name.
 
     Parameters
