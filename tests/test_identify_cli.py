@@ -307,7 +307,7 @@ def test_chain_description_round_trips_through_the_toml_writer():
 
     from servogen.identify.tomlwrite import dumps
     from servogen.robots import from_dict, preset
-    from servogen.robots.chain import chain_from_description
+    from servogen.robots.description import chain_from_description
 
     chain = chain_from_description(preset("puma560"))
     d = json.loads(json.dumps({"chain": asdict(chain)}))
@@ -323,7 +323,7 @@ def test_chain_model_identified_description_generates(tmp_path, capsys):
 
     from servogen.model.generate import generate
     from servogen.robots import from_toml_text
-    from servogen.robots.chain import chain_from_description
+    from servogen.robots.description import chain_from_description
 
     chain = chain_from_description(from_toml_text(PLANAR_2))
     generate(chain, tmp_path / "arm")

@@ -27,7 +27,7 @@ from servogen.errors import DescriptionError
 from servogen.model.functions import build_functions
 from servogen.robots import from_dict
 from servogen.robots.angles import SNAP_TOLERANCE, Snapper, check_tolerance, quarter_turn_name, quarter_turns
-from servogen.robots.chain import chain_from_description
+from servogen.robots.description import chain_from_description
 from servogen.robots.urdf import load_urdf
 
 HALF_PI = repr(math.pi / 2)

@@ -56,7 +56,8 @@ from servogen.derive.program import Program, exact_evaluator, float_evaluator
 from servogen.derive.rnea_derivatives import rnea_derivatives
 from servogen.derive.spatial import cross, dot, matTvec, matvec
 from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
-from servogen.robots.chain import Chain, chain_from_description
+from servogen.robots.chain import Chain
+from servogen.robots.description import chain_from_description
 
 Vec = list  # three SymPy expressions
 
@@ -749,7 +750,7 @@ def _torus_point(rng, n, nq):
 def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERANCE) -> RecursiveModel:
     """Programs and exact base parameters of a description (or preset name / TOML path)
     or a :class:`~servogen.robots.chain.Chain` (taken as it is: ``snap``, the angle
-    snapping tolerance of :func:`~servogen.robots.chain.chain_from_description`, applies
+    snapping tolerance of :func:`~servogen.robots.description.chain_from_description`, applies
     to descriptions).
 
     Parameters

@@ -392,7 +392,8 @@ def joint_axes(model) -> tuple[np.ndarray, tuple[str, ...]]:
         ``(axes, types)``.
     """
     from servogen.robots import from_dict
-    from servogen.robots.chain import Chain, chain_from_description
+    from servogen.robots.chain import Chain
+    from servogen.robots.description import chain_from_description
 
     desc = from_dict(model.manifest["description"], origin=f"{getattr(model, 'path', model.name)}/manifest.json")
     chain = desc if isinstance(desc, Chain) else chain_from_description(desc)

@@ -3,7 +3,7 @@
 Robot files write a right angle as ``1.5708``, ``1.57079632679`` or
 ``1.5707963267948966``; all three mean pi/2. An angle within ``tolerance`` (default
 :data:`SNAP_TOLERANCE`, 1e-4 rad) of ``k pi/2`` is replaced by ``k pi/2`` when a chain is
-built (:func:`~servogen.robots.urdf.load_urdf`, :func:`~servogen.robots.chain.chain_from_description`),
+built (:func:`~servogen.robots.urdf.load_urdf`, :func:`~servogen.robots.description.chain_from_description`),
 and the chain records the tolerance and every angle that moved
 (``Chain.snap_tolerance``, ``Chain.snapped``; the generated manifest's ``angles``). Then
 the derivation sees exact right angles (cosines and sines 0 and +-1, structural zeros

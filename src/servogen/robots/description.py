@@ -9,7 +9,7 @@ Python runs the same checks as loading a file, and a failure is one
 
 Every description becomes a :class:`~servogen.robots.chain.Chain` (the one in-memory robot
 the recursive derivation works on; URDF files load straight into it) through
-:func:`~servogen.robots.chain.chain_from_description`. The Euler–Lagrange reference
+:func:`~servogen.robots.description.chain_from_description`. The Euler–Lagrange reference
 derivation reads the description's DH or planar parameters directly.
 
 This module knows nothing of SymPy or CasADi.
@@ -32,7 +32,17 @@ from pydantic import (
 )
 
 from servogen.errors import DescriptionError
-from servogen.robots.chain import JOINT_TYPES, PLANAR_FIELDS, SPATIAL_FIELDS, description_hash
+from servogen.robots.angles import SNAP_TOLERANCE, Snapper
+from servogen.robots.chain import (
+    JOINT_TYPES,
+    PLANAR_FIELDS,
+    SPATIAL_FIELDS,
+    Chain,
+    Inertial,
+    Joint,
+    Origin,
+    description_hash,
+)
 from servogen.util.names import name_problem
 from servogen.util.validation import describe
 
@@ -484,6 +494,106 @@ def inertia_matrix(L: SpatialLink) -> np.ndarray:
 Robot = PlanarArm | SpatialArm
 """A robot description: a planar or a spatial arm."""
 
+
+# ---- descriptions -> chains -------------------------------------------------------------
+
+def _snapped_angles(link, snap: Snapper, where: str, typ: str) -> tuple[float, float, float]:
+    """A DH link's ``(alpha, offset, theta)`` with its angles snapped: ``alpha``, and
+    ``offset`` (revolute) or the constant ``theta`` (prismatic; its ``offset`` is a length)."""
+    alpha = snap(link.alpha, f"{where} alpha")
+    if typ == "prismatic":
+        return alpha, link.offset, snap(getattr(link, "theta", 0.0), f"{where} theta")
+    return alpha, snap(link.offset, f"{where} offset"), getattr(link, "theta", 0.0)
+
+
+_Z = (0.0, 0.0, 1.0)
+_X = (1.0, 0.0, 0.0)
+
+
+def _joint_type(link) -> str:
+    return getattr(link, "joint", "revolute") or "revolute"
+
+
+def chain_from_description(desc: PlanarArm | SpatialArm, snap: float = SNAP_TOLERANCE) -> Chain:
+    """The chain of a planar or spatial (standard / modified DH) arm description.
+
+    Planar arm: joint ``i`` turns about ``z`` at the tip of link ``i - 1`` (a prismatic
+    joint slides along the link's ``x``); the body frame is the link frame. Standard DH
+    (``Rz(theta) Tz(d) Tx(a) Rx(alpha)``): body ``i``'s frame is link frame ``i - 1`` turned
+    by ``theta_i``; its inertial frame is ``Tz(d_i) Tx(a_i) Rx(alpha_i)`` from there (the
+    DH link frame ``i``). Modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``): the body frame is
+    the DH link frame. A prismatic DH joint moves ``d = q + offset`` (the description's
+    ``d`` is 0) and turns by its constant ``theta``.
+
+    The DH angles (``alpha``, ``theta``, ``offset``) within ``snap`` rad of a multiple of
+    pi/2 become that multiple (:mod:`servogen.robots.angles`; 0: as written); the chain
+    records what moved.
+
+    Parameters
+    ----------
+    desc : PlanarArm or SpatialArm
+        The description.
+    snap : float
+        The angle snapping tolerance (rad).
+
+    Returns
+    -------
+    Chain
+        The chain.
+    """
+    kind = getattr(desc, "kind", None)
+    if kind == "planar":
+        return _planar_chain(desc, Snapper(snap))
+    if kind == "spatial":
+        return _dh_chain(desc, Snapper(snap))
+    raise DescriptionError(f"cannot make a chain of {type(desc).__name__} (kind {kind!r})")
+
+
+def _planar_chain(desc, snap: Snapper) -> Chain:
+    joints = []
+    prev = 0.0
+    for i, L in enumerate(desc.links, 1):
+        typ = _joint_type(L)
+        inert = Inertial(L.m, (L.cx, L.cy, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, L.Izz))
+        joints.append(Joint(f"joint{i}", typ, (Origin((prev, 0.0, 0.0)),), _Z if typ == "revolute" else _X,
+                            inert, L.fv, L.fc, 0.0, tuple(L.zeros)))
+        prev = L.length
+    tx, ty = desc.target
+    g = (0.0, -desc.g0 if desc.gravity else 0.0, 0.0)
+    tip = (Origin((desc.links[-1].length, 0.0, 0.0)), Origin((tx, ty, 0.0)))
+    return Chain(desc.name, tuple(joints), g, tip, PLANAR_FIELDS, True, desc.source, snap.tolerance)
+
+
+def _dh_chain(desc, snap: Snapper) -> Chain:
+    joints = []
+    std = desc.convention == "standard"
+    after: tuple[Origin, ...] = ()           # standard DH: X_{i-1} = Tz(d) Tx(a) Rx(alpha)
+    for i, L in enumerate(desc.links, 1):
+        typ = _joint_type(L)
+        alpha, off, theta = _snapped_angles(L, snap, f"links[{i}]", typ)
+        inert = Inertial(L.m, (L.cx, L.cy, L.cz), (L.Ixx, L.Ixy, L.Ixz, L.Iyy, L.Iyz, L.Izz))
+        if std:
+            if typ == "revolute":
+                origin, offset = after, off
+                frame = (Origin((L.a, 0.0, L.d), (alpha, 0.0, 0.0)),)
+            else:                            # Rz(theta) then Tz(q + d), then Tx(a) Rx(alpha)
+                origin, offset = after + (Origin(rpy=(0.0, 0.0, theta)),), off + L.d
+                frame = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)),)
+            inert = Inertial(inert.m, inert.com, inert.inertia, frame)
+            after = frame
+        else:                                # Rx(alpha) Tx(a) then Rz(q + theta) Tz(d)
+            if typ == "revolute":
+                origin = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)), Origin((0.0, 0.0, L.d)))
+                offset = off
+            else:
+                origin = (Origin((L.a, 0.0, 0.0), (alpha, 0.0, 0.0)), Origin(rpy=(0.0, 0.0, theta)))
+                offset = off + L.d
+        joints.append(Joint(f"joint{i}", typ, origin, _Z, inert, L.fv, L.fc, offset, tuple(L.zeros)))
+    g = (0.0, 0.0, -desc.g0 if desc.gravity else 0.0)
+    tip = (after if std else ()) + (Origin(tuple(desc.target)),)
+    return Chain(desc.name, tuple(joints), g, tip, SPATIAL_FIELDS, False, desc.source,
+                 snap.tolerance, tuple(snap.snapped))
+
 __all__ = [
     "PLANAR_ZEROABLE",
     "SPATIAL_ZEROABLE",
@@ -492,6 +602,7 @@ __all__ = [
     "Robot",
     "SpatialArm",
     "SpatialLink",
+    "chain_from_description",
     "check_inertia",
     "inertia_matrix",
 ]
