@@ -24,8 +24,8 @@ from servogen.robots.chain import (
     Inertial,
     Joint,
     Origin,
-    chain_from_description,
 )
+from servogen.robots.description import chain_from_description
 
 pin = pytest.importorskip("pinocchio")
 

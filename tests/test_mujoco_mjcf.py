@@ -209,10 +209,10 @@ def test_mjcf_spatial_prismatic_kinematics(convention):
 @pytest.mark.parametrize("preset", ["a465_planar", "pelican", "puma560"])
 def test_mjcf_of_a_chain_matches_model(preset):
     """The kinematic-chain form (what URDF files become) exports the same physics."""
-    chain_mod = pytest.importorskip("servogen.robots.chain",
-                                    reason="servogen.robots.chain (URDF chains) not present")
+    from servogen.robots.description import chain_from_description
+
     M = servogen.load(preset, backend="casadi")
-    chain = chain_mod.chain_from_description(from_dict(M.manifest["description"]))
+    chain = chain_from_description(from_dict(M.manifest["description"]))
     rng = np.random.default_rng(8)
     pi = np.array(M.pi_nominal, float) * rng.uniform(0.8, 1.2)
     m, _ = compile_model(chain, pi)

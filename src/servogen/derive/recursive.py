@@ -36,8 +36,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,10 +58,10 @@ from servogen.derive.program import Program, exact_evaluator, float_evaluator
 from servogen.derive.rnea_derivatives import rnea_derivatives
 from servogen.derive.spatial import cross, dot, matTvec, matvec
 from servogen.robots.angles import SNAP_TOLERANCE, quarter_turns
-from servogen.robots.chain import Chain
-from servogen.robots.description import chain_from_description
+from servogen.robots.chain import Chain, Origin
+from servogen.robots.description import Robot, chain_from_description
 
-Vec = list  # three SymPy expressions
+Vec = list[Any]  # three SymPy expressions
 
 
 # ---- exact numbers and fixed transforms --------------------------------------------------
@@ -95,7 +97,7 @@ def _rpy(rpy) -> tuple[sp.Matrix, bool]:
     return Rz * Ry * Rx, e1 and e2 and e3
 
 
-def fixed_transform(origins) -> tuple[sp.Matrix, sp.Matrix, bool]:
+def fixed_transform(origins: Sequence[Origin]) -> tuple[sp.Matrix, sp.Matrix, bool]:
     """``(R, p, exact)`` of origins composed left to right.
 
     Parameters
@@ -260,7 +262,7 @@ class ChainPrograms:
         K = sp.Matrix([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
         return sp.eye(3) + s * K + (1 - c) * K * K   # Rodrigues
 
-    def rotT(self, i: int, v) -> list:
+    def rotT(self, i: int, v: Sequence[Any]) -> Vec:
         """``E_i^T v``: a parent-frame vector in body ``i``'s frame.
 
         Parameters
@@ -279,7 +281,7 @@ class ChainPrograms:
         v = self.P.vec(matTvec(L.R_o, v))
         return self.P.vec(matTvec(self._Rm(L), v)) if L.revolute else v
 
-    def rot(self, i: int, v) -> list:
+    def rot(self, i: int, v: Sequence[Any]) -> Vec:
         """``E_i v``: a body-``i`` vector in the parent frame.
 
         Parameters
@@ -326,7 +328,7 @@ class ChainPrograms:
         wxp = P.vec(cross(w, p))
         return P.vec([a[r] + x + y for r, (x, y) in enumerate(zip(cross(wd, p), cross(w, wxp)))])
 
-    def kinematics(self, qd, qdd, gravity=True):
+    def kinematics(self, qd: Sequence[Any], qdd: Sequence[Any], gravity: bool = True) -> list[tuple[Vec, Vec, Vec]]:
         """Forward recursion: per body (w, wd, a) in its frame, ``a`` of its origin with the
         base accelerated by ``-g``. ``qd``/``qdd`` may be zero vectors.
 
@@ -360,7 +362,8 @@ class ChainPrograms:
             out.append((w, wd, a))
         return out
 
-    def link_wrench(self, i: int, kin, M, MS, I) -> tuple[list, list]:
+    def link_wrench(self, i: int, kin: tuple[Vec, Vec, Vec], M: Any, MS: Sequence[Any],
+                    I: sp.Matrix) -> tuple[Vec, Vec]:
         """Newton–Euler wrench (force, moment about the body origin, body frame) of link
         ``i`` with standard parameters ``M, MS, I`` (about its inertial frame).
 
@@ -392,7 +395,8 @@ class ChainPrograms:
             N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
         return F, N
 
-    def link_wrench_com(self, i: int, kin, m, c, Ic) -> tuple[list, list]:
+    def link_wrench_com(self, i: int, kin: tuple[Vec, Vec, Vec], m: Any, c: Sequence[Any],
+                        Ic: sp.Matrix) -> tuple[Vec, Vec]:
         """The same wrench from the physical parameters (mass, COM, inertia about the COM,
         in the inertial frame): ``F = m a_c``, ``N = I_c wd + w x (I_c w) + c x F`` —
         no per-call map to the standard parameters.
@@ -425,7 +429,7 @@ class ChainPrograms:
             N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
         return F, N
 
-    def project(self, i: int, f, n):
+    def project(self, i: int, f: Sequence[Any], n: Sequence[Any]) -> Any:
         """The joint torque (or force) of body ``i``'s wrench: its moment (or force) along the axis.
 
         Parameters
@@ -443,7 +447,7 @@ class ChainPrograms:
         L = self.links[i]
         return self.P.let(dot(L.axis, n if L.revolute else f))
 
-    def to_parent(self, i: int, f, n) -> tuple[list, list]:
+    def to_parent(self, i: int, f: Sequence[Any], n: Sequence[Any]) -> tuple[Vec, Vec]:
         """Body ``i``'s wrench in its parent's frame (moment about the parent's origin).
 
         Parameters
@@ -462,7 +466,7 @@ class ChainPrograms:
         n2 = self.P.vec([x + y for x, y in zip(self.rot(i, n), cross(self.P_of(i), f2))])
         return f2, n2
 
-    def std_of_link(self, i: int, std: dict):
+    def std_of_link(self, i: int, std: dict) -> tuple[Any, Vec, sp.Matrix]:
         """``M, MS, I`` of link ``i`` from {standard name: value} (missing: 0).
 
         Parameters
@@ -481,7 +485,8 @@ class ChainPrograms:
         I = sp.Matrix([[g("XX"), g("XY"), g("XZ")], [g("XY"), g("YY"), g("YZ")], [g("XZ"), g("YZ"), g("ZZ")]])
         return g("M"), [g("MX"), g("MY"), g("MZ")], I
 
-    def inverse_dynamics(self, qd, qdd, std: dict | None = None, gravity=True, links=None) -> list:
+    def inverse_dynamics(self, qd: Sequence[Any], qdd: Sequence[Any], std: dict | None = None,
+                         gravity: bool = True, links: Sequence[dict] | None = None) -> list:
         """``tau = H qdd + C qd + D qd + g`` by recursive Newton–Euler, in the standard
         parameters ``std`` ({name: value}) or in the physical ones (``links``: per joint
         ``{"m", "c", "I", "fv"}``).
@@ -504,8 +509,9 @@ class ChainPrograms:
         """
         kin = self.kinematics(qd, qdd, gravity)
         n = len(self.links)
-        tau = [None] * n
-        f = nn = None
+        tau: list[Any] = [None] * n
+        f: Vec | None = None
+        nn: Vec = []
         for i in reversed(range(n)):
             if links is not None:
                 F, N = self.link_wrench_com(i, kin[i], links[i]["m"], links[i]["c"], links[i]["I"])
@@ -521,7 +527,7 @@ class ChainPrograms:
             tau[i] = self.P.let(self.project(i, f, nn) + fv * qd[i])
         return tau
 
-    def regressor_columns(self, qd, qdd, names) -> dict[str, list]:
+    def regressor_columns(self, qd: Sequence[Any], qdd: Sequence[Any], names: Sequence[str]) -> dict[str, list]:
         """Column ``d tau / d p`` for each standard parameter name ``p`` (e.g. ``"MX3"``).
 
         Parameters
@@ -747,7 +753,8 @@ def _torus_point(rng, n, nq):
     return s, c, [r() for _ in range(nq)], [r() for _ in range(n)], [r() for _ in range(n)]
 
 
-def derive_recursive(robot, *, verbose: bool = False, snap: float = SNAP_TOLERANCE) -> RecursiveModel:
+def derive_recursive(robot: str | Path | Robot | Chain, *, verbose: bool = False,
+                     snap: float = SNAP_TOLERANCE) -> RecursiveModel:
     """Programs and exact base parameters of a description (or preset name / TOML path)
     or a :class:`~servogen.robots.chain.Chain` (taken as it is: ``snap``, the angle
     snapping tolerance of :func:`~servogen.robots.description.chain_from_description`, applies

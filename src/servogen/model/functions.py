@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import sympy as sp
@@ -21,6 +22,9 @@ from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.slotine_li import slotine_li_form
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
+
+if TYPE_CHECKING:
+    from servogen.derive.recursive import RecursiveModel
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,7 @@ SIGNATURES: tuple[Signature, ...] = (
 SIGNATURE = {s.name: s for s in SIGNATURES}
 
 
-def signatures_for(model) -> list[Signature]:
+def signatures_for(model: RecursiveModel) -> list[Signature]:
     """The functions a robot has: image-space ones only for two-joint planar arms.
 
     Parameters
@@ -101,7 +105,7 @@ def signatures_for(model) -> list[Signature]:
     return [s for s in SIGNATURES if image or not s.image]
 
 
-def R_phi(phi):
+def R_phi(phi: Any) -> Any:
     """The camera rotation ``R_phi`` (3) in CasADi.
 
     Parameters
@@ -148,7 +152,7 @@ def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
     return C
 
 
-def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
+def build_functions(model: RecursiveModel, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
     """All contract functions of a :class:`~servogen.derive.recursive.RecursiveModel`.
 
     Every function starts from ``sin q_i``, ``cos q_i`` computed once per joint; the
