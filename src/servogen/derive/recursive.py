@@ -362,6 +362,26 @@ class ChainPrograms:
             out.append((w, wd, a))
         return out
 
+    def _in_inertial_frame(self, i: int, kin: tuple[Vec, Vec, Vec]) -> tuple[Vec, Vec, Vec]:
+        """Body ``i``'s ``(w, wd, a)`` in its inertial frame (``a`` of that frame's origin)."""
+        w, wd, a = kin
+        L = self.links[i]
+        if L.F_identity:
+            return w, wd, a
+        aF = self._shift_acc(a, w, wd, list(L.p_F))
+        w2, wd2, a2 = (self.P.vec(matTvec(L.R_F, v)) for v in (w, wd, aF))
+        return w2, wd2, a2
+
+    def _in_body_frame(self, i: int, F: Vec, N: Vec) -> tuple[Vec, Vec]:
+        """A wrench about the inertial frame's origin, in its axes, as one about body ``i``'s
+        origin in the body frame."""
+        L = self.links[i]
+        if L.F_identity:
+            return F, N
+        F = self.P.vec(matvec(L.R_F, F))
+        N = self.P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
+        return F, N
+
     def link_wrench(self, i: int, kin: tuple[Vec, Vec, Vec], M: Any, MS: Sequence[Any],
                     I: sp.Matrix) -> tuple[Vec, Vec]:
         """Newton–Euler wrench (force, moment about the body origin, body frame) of link
@@ -381,19 +401,13 @@ class ChainPrograms:
         tuple of list
             ``(F, N)``.
         """
-        P, L = self.P, self.links[i]
-        w, wd, a = kin
-        if not L.F_identity:
-            aF = self._shift_acc(a, w, wd, list(L.p_F))
-            w, wd, a = (P.vec(matTvec(L.R_F, v)) for v in (w, wd, aF))
+        P = self.P
+        w, wd, a = self._in_inertial_frame(i, kin)
         wxms = P.vec(cross(w, MS))
         F = P.vec([M * a[r] + x + y for r, (x, y) in enumerate(zip(cross(wd, MS), cross(w, wxms)))])
         Iw = P.vec(matvec(I, w))
         N = P.vec([x + y + z for x, y, z in zip(matvec(I, wd), cross(w, Iw), cross(MS, a))])
-        if not L.F_identity:
-            F = P.vec(matvec(L.R_F, F))
-            N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
-        return F, N
+        return self._in_body_frame(i, F, N)
 
     def link_wrench_com(self, i: int, kin: tuple[Vec, Vec, Vec], m: Any, c: Sequence[Any],
                         Ic: sp.Matrix) -> tuple[Vec, Vec]:
@@ -415,19 +429,13 @@ class ChainPrograms:
         tuple of list
             ``(F, N)``.
         """
-        P, L = self.P, self.links[i]
-        w, wd, a = kin
-        if not L.F_identity:
-            aF = self._shift_acc(a, w, wd, list(L.p_F))
-            w, wd, a = (P.vec(matTvec(L.R_F, v)) for v in (w, wd, aF))
+        P = self.P
+        w, wd, a = self._in_inertial_frame(i, kin)
         ac = self._shift_acc(a, w, wd, c)
         F = P.vec([m * x for x in ac])
         Iw = P.vec(matvec(Ic, w))
         N = P.vec([x + y + z for x, y, z in zip(matvec(Ic, wd), cross(w, Iw), cross(c, F))])
-        if not L.F_identity:
-            F = P.vec(matvec(L.R_F, F))
-            N = P.vec([x + y for x, y in zip(matvec(L.R_F, N), cross(list(L.p_F), F))])
-        return F, N
+        return self._in_body_frame(i, F, N)
 
     def project(self, i: int, f: Sequence[Any], n: Sequence[Any]) -> Any:
         """The joint torque (or force) of body ``i``'s wrench: its moment (or force) along the axis.
