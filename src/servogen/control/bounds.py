@@ -12,9 +12,11 @@ zero_scale``), and it gets the symmetric interval ``L, l, m, M, u, U = -U_f S, -
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import BoundsError
 
@@ -40,9 +42,9 @@ class Bounds:
     M: np.ndarray
     u: np.ndarray
     U: np.ndarray
-    names: tuple = ()
+    names: tuple[str, ...] = ()
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         arrs = {}
         for k in "LlmMuU":
             a = np.array(getattr(self, k), dtype=float).ravel()
@@ -60,20 +62,22 @@ class Bounds:
         object.__setattr__(self, "names", tuple(names))
         chain = [("L", "l", np.less), ("l", "m", np.less), ("m", "M", np.less_equal),
                  ("M", "u", np.less), ("u", "U", np.less)]
-        for a, b, op in chain:
-            bad = ~op(arrs[a], arrs[b])
+        for lo, hi, op in chain:
+            bad = ~op(arrs[lo], arrs[hi])
             if np.any(bad):
                 i = int(np.argmax(bad))
                 raise BoundsError(
-                    f"bounds of {names[i]}: need {a} {'<' if op is np.less else '<='} {b}, got "
-                    f"{a} = {arrs[a][i]:.6g}, {b} = {arrs[b][i]:.6g}")
+                    f"bounds of {names[i]}: need {lo} {'<' if op is np.less else '<='} {hi}, "
+                    f"got {lo} = {arrs[lo][i]:.6g}, {hi} = {arrs[hi][i]:.6g}")
 
     @property
-    def n(self):
+    def n(self) -> int:
+        """Number of parameters."""
         return self.L.size
 
     @classmethod
-    def from_nominal(cls, theta, factors=None, names=(), zero_scale=None):
+    def from_nominal(cls, theta: ArrayLike, factors: Mapping[str, float] | None = None,
+                     names: Sequence[str] = (), zero_scale: float | None = None) -> Bounds:
         """Bounds from a nominal ``theta`` (factors default to the paper's section 10;
         ``zero_scale``: the absolute scale of the parameters whose nominal value is 0).
 
@@ -114,12 +118,12 @@ class Bounds:
         sym = {"L": -f["U"], "l": -f["u"], "m": -f["M"], "M": f["M"], "u": f["u"], "U": f["U"]}
         for k in "LlmMuU":
             v = np.where(pos, f[k] * a, -f[mirror[k]] * a)
-            if zero.any():
+            if zero.any() and zero_scale is not None:  # (None with a zero raised above)
                 v = np.where(zero, sym[k] * float(zero_scale), v)
             out[k] = v
         return cls(names=names, **out)
 
-    def contains(self, theta):
+    def contains(self, theta: ArrayLike) -> bool:
         """Whether ``theta`` lies inside ``[L, U]`` element-wise.
 
         Parameters

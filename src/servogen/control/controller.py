@@ -16,8 +16,12 @@ simulation; never imports SymPy or ``servogen.derive``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains
@@ -26,12 +30,18 @@ from servogen.control.singularity import arm_geometry, check_configuration
 from servogen.control.state import (
     ControllerConfig,
     ControllerState,
+    camera_vector,
     state_layout,
 )
 from servogen.errors import BoundsError, NonFiniteMeasurementError
 
+if TYPE_CHECKING:
+    from servogen.control.state import _HasVector
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
 
-def check_finite(v, name, sample, t):
+
+def check_finite(v: Sequence[float] | np.ndarray, name: str, sample: int, t: float) -> None:
     """Raise :class:`NonFiniteMeasurementError` unless every value of ``v`` is finite.
 
     Parameters
@@ -108,17 +118,21 @@ class Controller:
         Index of the next sample.
     """
 
-    def __init__(self, model, camera, trajectory, gains=None, bounds=None, T=1e-3,
-                 theta_hat0=None, theta_hat0_factor=0.5, adaptive=True,
-                 theta_update="implicit", singular_tol=0.02, compile=False, build_dir=None,
-                 inspect=False, lazy=False):
+    def __init__(self, model: Model, camera: _HasVector | ArrayLike, trajectory: Trajectory,
+                 gains: Gains | None = None, bounds: Bounds | None = None, T: float = 1e-3,
+                 theta_hat0: ArrayLike | None = None, theta_hat0_factor: float = 0.5,
+                 adaptive: bool = True, theta_update: str = "implicit",
+                 singular_tol: float = 0.02, compile: bool = False,
+                 build_dir: Path | str | None = None, inspect: bool = False,
+                 lazy: bool = False) -> None:
         p = int(model.n_theta)
         if bounds is None and adaptive:
             bounds = Bounds.from_nominal(model.theta_nominal, names=tuple(model.theta_names))
         if theta_hat0 is None:
             theta_hat0 = theta_hat0_factor * np.asarray(model.theta_nominal, float)
         self.config = ControllerConfig(
-            camera=camera, gains=Gains() if gains is None else gains, bounds=bounds, T=T,
+            camera=tuple(camera_vector(camera).tolist()),  # the config takes 8 floats
+            gains=Gains() if gains is None else gains, bounds=bounds, T=T,
             theta_hat0=tuple(np.ravel(theta_hat0)), adaptive=adaptive,
             theta_update=theta_update, singular_tol=singular_tol)
         if self.config.p != p:
@@ -148,13 +162,13 @@ class Controller:
             self._prepare()  # compile errors at construction
 
     @property
-    def function(self):
+    def function(self) -> Any:
         """The law graph (SX) :func:`~servogen.control.law.law_function`, built on first use."""
         if self._function is None:
             self._function = law_function(self.model, self.config, self.trajectory)
         return self._function
 
-    def _prepare(self):
+    def _prepare(self) -> None:
         """Build what :meth:`step` evaluates (a loop that evaluates the law elsewhere, the
         fused loop, never needs it)."""
         model, trajectory, p = self.model, self.trajectory, self.p
@@ -178,37 +192,43 @@ class Controller:
             self._info = np.zeros(f.nnz_out(3))
             outs.append(self._info)
         self._buf, self._trig = f.buffer()
-        ins = (self._t, self._q, self._y, self.x)
+        ins: tuple[np.ndarray, ...] = (self._t, self._q, self._y, self.x)
         if f.n_in() > 4:
             ins += (self._prm,)
+        # ndarray is a buffer; numpy's stubs declare __buffer__ only for Python >= 3.12
         for i, a in enumerate(ins):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
         for j, a in enumerate(outs):
-            self._buf.set_res(j, memoryview(a))
+            self._buf.set_res(j, memoryview(a))  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ configuration views
     @property
-    def T(self):
+    def T(self) -> float:
+        """Sample time (s)."""
         return self.config.T
 
     @property
-    def gains(self):
+    def gains(self) -> Gains:
+        """The gains."""
         return self.config.gains
 
     @property
-    def bounds(self):
+    def bounds(self) -> Bounds | None:
+        """The bounds (None: the non-adaptive law)."""
         return self.config.bounds
 
     @property
-    def singular_tol(self):
+    def singular_tol(self) -> float:
+        """The smallest ``|det J| / (l1 r)`` allowed."""
         return self.config.singular_tol
 
     @property
-    def adaptive(self):
+    def adaptive(self) -> bool:
+        """False for the non-adaptive law (30)."""
         return self.config.adaptive
 
     # ------------------------------------------------------------------ reset, step
-    def reset(self, t0, q0, y0):
+    def reset(self, t0: float, q0: ArrayLike, y0: ArrayLike) -> None:
         """Initialise the state at ``t0`` from the measured ``q0`` (robot at rest) and ``y0``.
 
         Parameters
@@ -231,7 +251,8 @@ class Controller:
         self.sample = 0
         self._reset_done = True
 
-    def step(self, t, q, y):
+    def step(self, t: float, q: Sequence[float] | np.ndarray,
+             y: Sequence[float] | np.ndarray) -> np.ndarray:
         """Controller output ``tau_k`` for the sample ``(t_k, q_k, y_k)``; advances the state.
 
         Returns the internal ``tau`` array (copy it to keep it).
@@ -270,7 +291,8 @@ class Controller:
         self.sample = k + 1
         return self.tau
 
-    def set_state(self, x, sample, tau=None, aux=None):
+    def set_state(self, x: ArrayLike, sample: int, tau: ArrayLike | None = None,
+                  aux: ArrayLike | None = None) -> None:
         """Put the packed state ``x`` (and the last ``tau``, ``aux = [y_d, zeta_1]``) back,
         as after ``sample`` steps: how a loop that evaluated the law elsewhere (the fused
         loop) hands the controller its state.
@@ -295,40 +317,42 @@ class Controller:
 
     # ------------------------------------------------------------------ views
     @property
-    def slices(self):
+    def slices(self) -> dict[str, slice]:
         """Name -> slice of each controller state in :attr:`x`."""
         return dict(self._sl)
 
     @property
-    def state(self):
+    def state(self) -> ControllerState:
         """The current state as a :class:`ControllerState` (a copy)."""
         return ControllerState.unpack(self.x[: self._nxc], self.p)
 
     @property
-    def y_hat(self):
+    def y_hat(self) -> np.ndarray:
         """Observer estimate ``y_hat`` at the next sample (the current state)."""
         return self.x[self._sl["y_hat"]]
 
     @property
-    def theta_hat(self):
+    def theta_hat(self) -> np.ndarray:
+        """The parameter estimate at the next sample (a view of :attr:`x`)."""
         return self.x[self._sl["theta_hat"]]
 
     @property
-    def sigma(self):
+    def sigma(self) -> np.ndarray:
+        """The integral sliding state (22) at the next sample (a view of :attr:`x`)."""
         return self.x[self._sl["sigma"]]
 
     @property
-    def y_d(self):
+    def y_d(self) -> np.ndarray:
         """``y_d`` of the last step."""
         return self._aux[:2]
 
     @property
-    def zeta_1(self):
+    def zeta_1(self) -> float:
         """``zeta_1`` (48) of the last step."""
         return float(self._aux[2])
 
     @property
-    def last(self):
+    def last(self) -> dict[str, Any]:
         """The intermediates of the last step (``inspect=True`` only): a dict of new arrays
         ``z, s_d, yhat_d, yo_d, s, s1, sigma_d, yr_d, yr_dd, s_o, F_c, Y_a, Y_f, P, YaTso,
         G, f_b, lmin, zeta_1`` (docs/runtime.md)."""

@@ -10,13 +10,18 @@ accept a scalar or one value per base parameter.
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from servogen.errors import CameraMisalignmentError, GainsError
 from servogen.util.validation import describe
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -80,7 +85,7 @@ class Gains(BaseModel):
     Gamma: _PerParam = 100.0
     rho: Annotated[float, Field(gt=1, allow_inf_nan=False)] | tuple[AboveOne, ...] = 2.0
 
-    def __init__(self, **gains):
+    def __init__(self, **gains: Any) -> None:
         _check_names(gains)
         try:
             super().__init__(**gains)
@@ -93,12 +98,12 @@ class Gains(BaseModel):
 
     @field_validator("*", mode="before")
     @classmethod
-    def _sequences_as_tuples(cls, v):
+    def _sequences_as_tuples(cls, v: Any) -> Any:
         if isinstance(v, np.ndarray):
             v = v.tolist()
         return tuple(v) if isinstance(v, list) else v
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> Gains:
         """A copy with some gains changed (validated again).
 
         Parameters
@@ -114,7 +119,7 @@ class Gains(BaseModel):
         _check_names(changes)
         return type(self)(**{**self.model_dump(), **changes})
 
-    def diag(self, name, n=2):
+    def diag(self, name: str, n: int = 2) -> np.ndarray:
         """Gain ``name`` as a length-``n`` vector (the diagonal).
 
         Parameters
@@ -137,13 +142,13 @@ class Gains(BaseModel):
         return v.copy()
 
 
-def _check_names(gains):
+def _check_names(gains: Mapping[str, Any]) -> None:
     unknown = set(gains) - set(Gains.model_fields)
     if unknown:
         raise GainsError(f"unknown gain(s) {sorted(unknown)}; known: {list(Gains.model_fields)}")
 
 
-def check_sample_time(T):
+def check_sample_time(T: object) -> float:
     """Validate the sample time ``T`` (s).
 
     Parameters
@@ -167,7 +172,7 @@ def check_sample_time(T):
     return T
 
 
-def check_camera_alignment(phi, phi_nominal):
+def check_camera_alignment(phi: float, phi_nominal: float) -> float:
     """Raise unless ``|phi - phi'| < pi/2`` (``R_phi' R_phi`` positive definite, (35)).
 
     Parameters
@@ -194,7 +199,10 @@ def check_camera_alignment(phi, phi_nominal):
     return d
 
 
-def scaled_gamma(model, cam, q_samples, v_samples, a_samples, gamma=100.0):
+def scaled_gamma(model: Model, cam: ArrayLike, q_samples: Sequence[ArrayLike] | np.ndarray,
+                 v_samples: Sequence[ArrayLike] | np.ndarray,
+                 a_samples: Sequence[ArrayLike] | np.ndarray,
+                 gamma: float = 100.0) -> tuple[float, ...]:
     """Per-parameter ``Gamma`` scaled to the regressor's column sizes along a path.
 
     ``Gamma_i = gamma * (c_i / median(c))^2`` with ``c_i`` the RMS of column ``i`` of

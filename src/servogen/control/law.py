@@ -21,9 +21,12 @@ knows nothing of plants, measurements, simulation, compiling or evaluation buffe
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, Protocol
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.camera_layout import CAMERA_INDEX
 from servogen.codegen.linalg import ldl_solve
@@ -31,8 +34,139 @@ from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.control.state import state_layout
 from servogen.layout import Layout
 
+if TYPE_CHECKING:
+    from servogen.control.state import ControllerConfig
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
 
-def rotation_phi(phi):
+
+class LawGains(Protocol):
+    """What the law reads of its gains: :class:`~servogen.control.gains.Gains`, or a
+    stand-in whose values are CasADi symbols (:mod:`servogen.control.parametric`)."""
+
+    # the scalar gains (floats, or symbols)
+    @property
+    def k(self) -> Any: ...
+    @property
+    def k_d(self) -> Any: ...
+    @property
+    def lambda_f(self) -> Any: ...
+    @property
+    def forgetting(self) -> Any: ...
+    @property
+    def zeta_0(self) -> Any: ...
+    @property
+    def zeta_2(self) -> Any: ...
+    @property
+    def alpha_1(self) -> Any: ...
+    @property
+    def alpha_2(self) -> Any: ...
+    @property
+    def eps_1(self) -> Any: ...
+    @property
+    def eps_2(self) -> Any: ...
+
+    def diag(self, name: str, n: int = 2) -> Any:
+        """Gain ``name`` as a length-``n`` vector.
+
+        Parameters
+        ----------
+        name : str
+            The gain's name.
+        n : int
+            The length.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX
+            ``n`` values.
+        """
+        ...
+
+
+class LawBounds(Protocol):
+    """What the bounding term (49) reads: :class:`~servogen.control.bounds.Bounds`, or a
+    stand-in whose values are CasADi symbols."""
+
+    @property
+    def n(self) -> int:
+        """Number of parameters."""
+        ...
+
+    @property
+    def L(self) -> Any:
+        """Outer lower bounds."""
+        ...
+
+    @property
+    def l(self) -> Any:  # noqa: E743 (the paper's name, as in Bounds)
+        """Inner lower bounds."""
+        ...
+
+    @property
+    def u(self) -> Any:
+        """Inner upper bounds."""
+        ...
+
+    @property
+    def U(self) -> Any:
+        """Outer upper bounds."""
+        ...
+
+
+class LawConfig(Protocol):
+    """What :func:`law_function` reads of its configuration:
+    :class:`~servogen.control.state.ControllerConfig`, or a stand-in whose values are CasADi
+    symbols (:func:`servogen.control.parametric.symbolic_configuration`)."""
+
+    @property
+    def camera(self) -> Any:
+        """The nominal camera (8 values)."""
+        ...
+
+    @property
+    def gains(self) -> LawGains:
+        """The gains."""
+        ...
+
+    @property
+    def bounds(self) -> LawBounds | None:
+        """The bounds (None: the non-adaptive law)."""
+        ...
+
+    @property
+    def T(self) -> Any:
+        """The sample time (s)."""
+        ...
+
+    @property
+    def p(self) -> int:
+        """Number of base parameters."""
+        ...
+
+    @property
+    def adaptive(self) -> bool:
+        """False for the non-adaptive law (30)."""
+        ...
+
+    @property
+    def theta_update(self) -> str:
+        """``"implicit"`` or ``"explicit"``."""
+        ...
+
+    @property
+    def theta_hat0(self) -> Any:
+        """``theta_hat(t0)`` (the law's state at reset; a field of the C parameters)."""
+        ...
+
+    @property
+    def singular_tol(self) -> Any:
+        """The singularity tolerance (a field of the C parameters)."""
+        ...
+
+
+
+def rotation_phi(phi: Any) -> Any:
     """``R_phi = [[cos, sin], [sin, -cos]]`` (3); its own inverse (SX for a symbolic ``phi``).
 
     Parameters
@@ -51,7 +185,7 @@ def rotation_phi(phi):
     return np.array([[c, s], [s, -c]])
 
 
-def filter_coefficients(lambda_f, forgetting, T):
+def filter_coefficients(lambda_f: Any, forgetting: Any, T: Any) -> tuple[Any, Any, Any]:
     """Exact discretisation with the input held over a sample.
 
     Returns ``(a_f, a, c)``: ``x' = lambda_f (u - x)`` -> ``x+ = a_f x + (1 - a_f) u``;
@@ -77,7 +211,8 @@ def filter_coefficients(lambda_f, forgetting, T):
     return a_f, a, (1.0 - a) / forgetting
 
 
-def s0_at_rest(y_d, yd_d, Lambda_y, y0):
+def s0_at_rest(y_d: ArrayLike, yd_d: ArrayLike, Lambda_y: ArrayLike, y0: ArrayLike
+               ) -> np.ndarray:
     """(26) with the robot at rest: ``s0 = -y_d'(t0) + Lambda_y (y0 - y_d(t0))``.
 
     Parameters
@@ -97,7 +232,8 @@ def s0_at_rest(y_d, yd_d, Lambda_y, y0):
     return -np.asarray(yd_d) + np.asarray(Lambda_y) * (np.asarray(y0) - np.asarray(y_d))
 
 
-def initial_state(config, trajectory, t0, y0):
+def initial_state(config: ControllerConfig, trajectory: Trajectory, t0: float,
+                  y0: ArrayLike) -> np.ndarray:
     """The packed state ``x`` at ``t0`` from the measured image ``y0``, the robot at rest:
     ``y_hat = y0``, ``theta_hat = theta_hat0``, ``s0`` by (26), the filters and memory
     terms zero, then the trajectory's own state (it is reset at ``(t0, y0)``).
@@ -131,7 +267,7 @@ def initial_state(config, trajectory, t0, y0):
     return np.concatenate([st.pack(), trajectory.state()])
 
 
-def gershgorin_lower(P):
+def gershgorin_lower(P: Any) -> Any:
     """Gershgorin lower bound of ``lambda_min(P)``, clipped at 0 (allowed by (48)).
 
     Parameters
@@ -149,7 +285,7 @@ def gershgorin_lower(P):
     return ca.fmax(0, ca.mmin(ca.vertcat(*rows)))
 
 
-def bounding_term(theta_hat, G, bounds, rho):
+def bounding_term(theta_hat: Any, G: Any, bounds: LawBounds, rho: Any) -> Any:
     """Bounding term (49) at ``theta_hat`` (§9), per parameter.
 
     ``f_b,i = -rho_i (theta_hat_i - u_i)/(U_i - u_i) |G_i|`` at or above ``u_i``,
@@ -180,7 +316,8 @@ def bounding_term(theta_hat, G, bounds, rho):
     return ca.vertcat(*fb)
 
 
-def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_0, f_b):
+def implicit_theta_update(Gamma: Any, T: Any, zeta_1: Any, P: Any, theta_hat: Any, YaTso: Any,
+                          b: Any, YfTFf: Any, zeta_0: Any, f_b: Any) -> Any:
     """Linearly implicit step of (44) (§8): solves ``(Gamma + T zeta_1 P) theta_hat+ =
     Gamma theta_hat - T (Y_a^T s_o - zeta_1 (b + zeta_0 Y_f^T F_f) - f_b)``.
 
@@ -221,7 +358,7 @@ def implicit_theta_update(Gamma, T, zeta_1, P, theta_hat, YaTso, b, YfTFf, zeta_
     return ldl_solve(A, rhs)
 
 
-def inspect_layout(p):
+def inspect_layout(p: int) -> Layout:
     """The inspection output's entries (a :class:`~servogen.layout.Layout`, matrices
     column-major).
 
@@ -243,7 +380,7 @@ def inspect_layout(p):
                      ("zeta_1", ()))
 
 
-def inspect_slices(p):
+def inspect_slices(p: int) -> dict[str, tuple[slice, tuple[int, ...]]]:
     """Name -> (slice, shape) of each entry of the inspection output.
 
     Parameters
@@ -260,14 +397,15 @@ def inspect_slices(p):
     return {name: (sl, lay.shapes[name]) for name, sl in lay.slices.items()}
 
 
-def law_function(model, config, trajectory, inspect=False, name="law", parameters=None):
+def law_function(model: Model, config: LawConfig, trajectory: Trajectory, inspect: bool = False,
+                 name: str = "law", parameters: Mapping[str, Any] | None = None) -> Any:
     """The law of one sample as ``casadi.Function`` (SX) ``law(t, q, y, x)``.
 
     Parameters
     ----------
     model : servogen model; uses ``jacobian``, ``regressor_y``, ``momentum_regressor_y``,
         ``regressor_n_y`` through ``model.casadi(name)``
-    config : ControllerConfig
+    config : ControllerConfig or LawConfig
         The controller's configuration.
     trajectory
         Trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
@@ -316,7 +454,7 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
     R = dm(rotation_phi(config.camera[CAMERA_INDEX["phi"]]))  # the nominal phi'
 
     # ---- adaptive law, (33), (44)-(49)
-    info = {}
+    info: dict[str, Any] = {}
     if config.adaptive:
         Y_a = model.casadi("regressor_y")(q, yr_d, yr_dd, cam)  # (33)
         Y_P = model.casadi("momentum_regressor_y")(q, yhat_d, cam)
@@ -329,7 +467,9 @@ def law_function(model, config, trajectory, inspect=False, name="law", parameter
         zeta_1 = g.alpha_1 * ca.norm_2(YaTso) / ((lmin + g.eps_2) * g.eps_1) + g.alpha_2  # (48)
         YfTFf = ca.mtimes(Y_f.T, F_f)
         G = YaTso + zeta_1 * (ca.mtimes(P, th) - b - g.zeta_0 * YfTFf)
-        f_b = bounding_term(th, G, config.bounds, g.diag("rho", p))  # (49)
+        bounds = config.bounds
+        assert bounds is not None  # ControllerConfig: the adaptive law has bounds
+        f_b = bounding_term(th, G, bounds, g.diag("rho", p))  # (49)
         F_c = ca.mtimes(Y_a, th) - Kp * s_o  # (33)
         Gamma = dm(g.diag("Gamma", p))
         if config.theta_update == "implicit":

@@ -17,18 +17,26 @@ from __future__ import annotations
 import hashlib
 import json
 import types
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.codegen.compile import source_hash as _source_hash
 from servogen.layout import Block, Layout
 
+if TYPE_CHECKING:
+    from servogen.control.law import LawConfig
+    from servogen.control.trajectories import Circle, Trajectory
+    from servogen.model.loader import Model
+
 
 # ------------------------------------------------------------------ the layout of prm
-def param_block(name, size, doc, value=()):
+def param_block(name: str, size: int, doc: str, value: Sequence[float] = ()) -> Block:
     """One member of a C struct of doubles, ``double name[size]`` (``size == 1``: a scalar),
     as a :class:`~servogen.layout.Block`.
 
@@ -51,7 +59,7 @@ def param_block(name, size, doc, value=()):
     return Block(name, () if size == 1 else (int(size),), doc, tuple(value))
 
 
-def offsets(blocks):
+def offsets(blocks: Sequence[Block]) -> tuple[dict[str, slice], int]:
     """``(slices, size)`` of a list of blocks packed in order (:class:`~servogen.layout.Layout`).
 
     Parameters
@@ -71,7 +79,7 @@ def offsets(blocks):
 _UNBOUNDED = 1e300  # |theta_hat| never reaches it; finite, so it prints as a C literal
 
 
-def values_of(v):
+def values_of(v: ArrayLike) -> tuple[float, ...]:
     """The floats of a number or an array, flattened.
 
     Parameters
@@ -87,7 +95,8 @@ def values_of(v):
     return tuple(float(x) for x in np.ravel(np.asarray(v, float)))
 
 
-def param_fields(config, trajectory, singular_offset=0.0):
+def param_fields(config: LawConfig, trajectory: Circle, singular_offset: float = 0.0
+                 ) -> list[Block]:
     """Layout and default values of ``<name>_params`` for a controller configuration
     (:class:`~servogen.control.state.ControllerConfig`) and its circle trajectory;
     ``singular_offset`` is ``delta`` of ``det J = l1 r sin(q2 + delta)``
@@ -147,7 +156,7 @@ def param_fields(config, trajectory, singular_offset=0.0):
     ]
 
 
-def symbols(fields, name):
+def symbols(fields: Sequence[Block], name: str) -> tuple[Any, dict[str, Any]]:
     """An SX vector for ``fields`` and a dict of its slices by field name.
 
     Parameters
@@ -172,16 +181,17 @@ _SCALAR_GAINS = ("k", "k_d", "lambda_f", "forgetting", "zeta_0", "zeta_2", "alph
 class _SymbolicGains:
     """:class:`~servogen.control.gains.Gains` whose values are the symbols ``P``."""
 
-    def __init__(self, P):
+    def __init__(self, P: Mapping[str, Any]) -> None:
         self._P = P
         for key in _SCALAR_GAINS:
             setattr(self, key, P[key])
 
-    def diag(self, name, n=2):
+    def diag(self, name: str, n: int = 2) -> Any:
         return self._P[name]
 
 
-def symbolic_configuration(config, P):
+def symbolic_configuration(config: LawConfig, P: Mapping[str, Any]
+                           ) -> tuple[LawConfig, Circle]:
     """A stand-in for ``config`` (a ControllerConfig) whose values are the symbols ``P``,
     and the circle trajectory with symbolic parameters.
 
@@ -212,7 +222,7 @@ def symbolic_configuration(config, P):
 
 
 # ------------------------------------------------------------------ keys
-def source_hash(modules=None):
+def source_hash(modules: Sequence[str] | None = None) -> str:
     """servogen's code hash (:func:`servogen.codegen.compile.source_hash`: the whole
     package by default).
 
@@ -229,7 +239,7 @@ def source_hash(modules=None):
     return _source_hash(modules)
 
 
-def model_hash(model):
+def model_hash(model: Model) -> str:
     """Hash of the generated model's manifest (its folder when it has none).
 
     Parameters
@@ -247,7 +257,7 @@ def model_hash(model):
     return hashlib.sha256(man.read_bytes()).hexdigest() if man.is_file() else str(folder)
 
 
-def _config_view(config):
+def _config_view(config: LawConfig) -> LawConfig:
     """``config`` with stand-in bounds when it has none (the non-adaptive law never
     reads them)."""
     if config.bounds is not None:
@@ -260,7 +270,7 @@ def _config_view(config):
         bounds=types.SimpleNamespace(n=config.p, L=z, l=z, u=z, U=z))
 
 
-def is_circle(trajectory):
+def is_circle(trajectory: Trajectory) -> TypeGuard[Circle]:
     """Whether ``trajectory`` is exactly a :class:`~servogen.control.trajectories.Circle`.
 
     Parameters
@@ -278,7 +288,7 @@ def is_circle(trajectory):
     return type(trajectory) is Circle
 
 
-def law_fields(config, trajectory):
+def law_fields(config: LawConfig, trajectory: Trajectory) -> list[Block]:
     """The layout (and values) of ``prm``: a list of fields ``name, size, doc, value``.
 
     Parameters
@@ -298,7 +308,7 @@ def law_fields(config, trajectory):
     return param_fields(_config_view(config), trajectory if is_circle(trajectory) else Circle())
 
 
-def law_parameters(config, trajectory):
+def law_parameters(config: LawConfig, trajectory: Trajectory) -> np.ndarray:
     """The values of ``prm`` for ``config`` (a ControllerConfig) and ``trajectory``.
 
     Parameters
@@ -316,7 +326,7 @@ def law_parameters(config, trajectory):
     return np.array([v for f in law_fields(config, trajectory) for v in f.value], float)
 
 
-def _trajectory_text(trajectory):
+def _trajectory_text(trajectory: Trajectory) -> str:
     """A non-circle trajectory's type and every attribute (its values are constants of
     the code)."""
     items = sorted((k, np.asarray(v).tolist() if isinstance(v, np.ndarray) else v)
@@ -324,7 +334,7 @@ def _trajectory_text(trajectory):
     return f"{type(trajectory).__module__}.{type(trajectory).__qualname__}{items!r}"
 
 
-def law_key(model, config, trajectory):
+def law_key(model: Model, config: LawConfig, trajectory: Trajectory) -> dict[str, Any]:
     """A dict of what the parametric law's code depends on (JSON-serialisable).
 
     Parameters
@@ -346,10 +356,12 @@ def law_key(model, config, trajectory):
             "p": int(config.p), "adaptive": bool(config.adaptive),
             "theta_update": config.theta_update,
             "trajectory": "circle" if is_circle(trajectory) else _trajectory_text(trajectory),
-            "casadi": ca.__version__, "source": source_hash()}
+            # casadi's __init__.pyi does not declare the __version__ its __init__.py sets
+            "casadi": ca.__version__,  # type: ignore[attr-defined]
+            "source": source_hash()}
 
 
-def digest(d):
+def digest(d: Mapping[str, Any]) -> str:
     """A short hash of the JSON of ``d``.
 
     Parameters
@@ -365,7 +377,8 @@ def digest(d):
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def parametric_law(model, config, trajectory, name="law"):
+def parametric_law(model: Model, config: LawConfig, trajectory: Trajectory,
+                   name: str = "law") -> tuple[Any, int]:
     """``law(t, q, y, x, prm) -> (tau, x_next, aux)``: the law of one sample with
     ``prm`` (:func:`law_parameters`) as its configuration.
 

@@ -12,13 +12,18 @@ the model's ``jacobian``; knows nothing of controllers or simulation.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from servogen.errors import SingularConfigurationError
 
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
-def arm_geometry(model):
+
+def arm_geometry(model: Model) -> tuple[float, float, float]:
     """``(l1, r, delta)`` of a two-link planar model (see the module docstring).
 
     ``J[:, 0] - J[:, 1]`` is the elbow position turned by 90 degrees (length ``l1``),
@@ -43,7 +48,7 @@ def arm_geometry(model):
     return l1, r, math.atan2(d0, d90)
 
 
-def singularity_measure(q2, delta=0.0):
+def singularity_measure(q2: float | np.ndarray, delta: float = 0.0) -> float | np.ndarray:
     """``|det J| / (l1 r) = |sin(q2 + delta)|`` (NumPy arrays accepted).
 
     Parameters
@@ -61,7 +66,8 @@ def singularity_measure(q2, delta=0.0):
     return np.abs(np.sin(np.asarray(q2) + delta))
 
 
-def check_configuration(q, sample, t, singular_tol, delta=0.0):
+def check_configuration(q: Sequence[float] | np.ndarray, sample: int, t: float, singular_tol: float,
+                        delta: float = 0.0) -> None:
     """Raise :class:`SingularConfigurationError` when ``|sin(q2 + delta)| < singular_tol``.
 
     Parameters

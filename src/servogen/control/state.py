@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.camera_layout import CAMERA_NAMES, camera_problem
 from servogen.control.bounds import Bounds
@@ -21,7 +23,7 @@ from servogen.errors import BoundsError, CameraError, GainsError
 from servogen.layout import Layout
 
 
-def state_layout(p):
+def state_layout(p: int) -> Layout:
     """The law's packed state (docs/runtime.md, "State"): one :class:`~servogen.layout.Layout`
     for ``p`` base parameters (matrices column-major).
 
@@ -85,7 +87,7 @@ class ControllerState:
     s0: np.ndarray
     t0: float = 0.0
 
-    def pack(self):
+    def pack(self) -> np.ndarray:
         """All states in one vector (:func:`state_layout`): the law's ``x``.
 
         Returns
@@ -97,7 +99,7 @@ class ControllerState:
             {f.name: getattr(self, f.name) for f in fields(self)})
 
     @classmethod
-    def unpack(cls, x, p):
+    def unpack(cls, x: ArrayLike, p: int) -> ControllerState:
         """The state held in the packed vector ``x`` (copies).
 
         Parameters
@@ -115,7 +117,7 @@ class ControllerState:
         return cls(**state_layout(p).unpack(x))
 
     @classmethod
-    def zeros(cls, p):
+    def zeros(cls, p: int) -> ControllerState:
         """An all-zero state.
 
         Parameters
@@ -155,16 +157,16 @@ class ControllerConfig:
         ``|det J| / (l1 r) < singular_tol`` is a singular configuration.
     """
 
-    camera: tuple
+    camera: tuple[float, ...]
     gains: Gains
     bounds: Bounds | None
     T: float
-    theta_hat0: tuple
+    theta_hat0: tuple[float, ...]
     adaptive: bool = True
     theta_update: str = "implicit"
     singular_tol: float = 0.02
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         cam = camera_vector(self.camera)
         object.__setattr__(self, "camera", tuple(cam.tolist()))
         if not isinstance(self.gains, Gains):
@@ -188,12 +190,18 @@ class ControllerConfig:
         object.__setattr__(self, "singular_tol", tol)
 
     @property
-    def p(self):
+    def p(self) -> int:
         """Number of base parameters."""
         return len(self.theta_hat0)
 
 
-def camera_vector(camera):
+class _HasVector(Protocol):
+    """A camera object (:class:`servogen.sim.camera.Camera`): ``vector()`` gives ``cam``."""
+
+    def vector(self) -> np.ndarray: ...
+
+
+def camera_vector(camera: _HasVector | ArrayLike) -> np.ndarray:
     """The 8-vector ``cam`` (layout :data:`~servogen.camera_layout.CAMERA_NAMES`) from a
     camera object (with ``vector()``) or a sequence; raises :class:`CameraError`.
 

@@ -16,10 +16,14 @@ Pure numerics: this module knows nothing about robots or cameras.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from types import ModuleType
+from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import ScenarioError
 
@@ -29,7 +33,7 @@ class Trajectory:
 
     n_state = 0
 
-    def reset(self, t0, y0):
+    def reset(self, t0: float, y0: ArrayLike) -> None:
         """Start the trajectory at time ``t0`` from the image ``y0``.
 
         Parameters
@@ -41,7 +45,7 @@ class Trajectory:
         """
         self.t0 = float(t0)
 
-    def advance(self, t, T):
+    def advance(self, t: float, T: float) -> None:
         """Advance the trajectory's own state from ``t`` to ``t + T`` (stateless: no-op).
 
         Parameters
@@ -52,7 +56,7 @@ class Trajectory:
             The control period (s).
         """
 
-    def state(self):
+    def state(self) -> np.ndarray:
         """The trajectory state vector (empty for stateless trajectories).
 
         Returns
@@ -62,7 +66,7 @@ class Trajectory:
         """
         return np.zeros(self.n_state)
 
-    def __call__(self, t):
+    def __call__(self, t: float) -> np.ndarray:
         """Convenience: ``(y_d, y_d', y_d'')`` at ``t`` as a new ``(3, 2)`` array.
 
         Parameters
@@ -79,7 +83,44 @@ class Trajectory:
         self.evaluate(t, out)
         return out
 
-    def initial(self, t0=0.0):
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
+        """Write ``[y_d, y_d', y_d'']`` at ``t`` into the ``(3, 2)`` array ``out`` (a joint
+        reference: ``[q_d, q_d', q_d'']``, ``(3, n)``).
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+        out : numpy.ndarray
+            Overwritten.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
+        raise NotImplementedError
+
+    def symbolic(self, t: Any, xs: Any, T: Any) -> tuple[Any, Any, Any, Any]:
+        """The same in CasADi: ``(y_d, y_d', y_d'', xs_next)`` at the symbol ``t``.
+
+        Parameters
+        ----------
+        t : casadi.SX
+            The time.
+        xs : casadi.SX
+            The trajectory's state (``n_state`` values).
+        T : float or casadi.SX
+            The control period (s).
+
+        Returns
+        -------
+        tuple of casadi.SX
+            ``(y_d, y_d', y_d'', xs_next)``.
+        """
+        raise NotImplementedError
+
+    def initial(self, t0: float = 0.0) -> np.ndarray:
         """``y_d(t0)`` (before any reset: for inverse kinematics of the start).
 
         Parameters
@@ -94,7 +135,7 @@ class Trajectory:
         """
         raise NotImplementedError
 
-    def horizon(self):
+    def horizon(self) -> float | None:
         """Seconds after the start past which ``y_d`` takes no value it has not taken
         already (a period, or the end of a motion), or None (the whole run). A check of
         ``y_d`` over a run needs only ``[t0, t0 + horizon]``."""
@@ -117,12 +158,12 @@ class Circle(Trajectory):
         The start time (s), set by ``reset``.
     """
 
-    center: tuple = (265.0, 185.0)
+    center: tuple[float, float] = (265.0, 185.0)
     radius: float = 60.0
     omega: float = 0.2
     t0: float = field(default=0.0, repr=False)
 
-    def horizon(self):
+    def horizon(self) -> float:
         """One period, ``2 pi / |omega|`` (0 for a still circle).
 
         Returns
@@ -132,11 +173,11 @@ class Circle(Trajectory):
         """
         return 2 * math.pi / abs(self.omega) if self.omega else 0.0
 
-    def initial(self, t0=0.0):
+    def initial(self, t0: float = 0.0) -> np.ndarray:
         return np.array([self.center[0] + self.radius * math.sin(self.omega * t0),
                          self.center[1] - self.radius * math.cos(self.omega * t0)])
 
-    def evaluate(self, t, out):
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write ``[y_d, y_d', y_d'']`` at ``t`` into ``out``.
 
         Parameters
@@ -161,7 +202,7 @@ class Circle(Trajectory):
         out[2, 1] = r * w * w * c
         return out
 
-    def symbolic(self, t, xs, T):
+    def symbolic(self, t: Any, xs: Any, T: Any) -> tuple[Any, Any, Any, Any]:
         """The same in CasADi: ``(y_d, y_d', y_d'', xs_next)`` at the symbol ``t``.
 
         Parameters
@@ -198,21 +239,22 @@ class Quintic(Trajectory):
         (2,) px or None; default the image at ``reset``.
     """
 
-    y_f: tuple = (300.0, 200.0)
+    y_f: tuple[float, float] = (300.0, 200.0)
     t_f: float = 5.0
-    y_start: tuple | None = None
+    y_start: tuple[float, float] | None = None
 
     n_state = 2  # the start image y(t0), fixed at reset
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.t_f > 0 and math.isfinite(self.t_f)):
             raise ScenarioError(f"trajectory quintic: t_f = {self.t_f!r} must be a finite "
                                 "number > 0 (s)")
         self.t0 = 0.0
-        self._y0 = None if self.y_start is None else np.asarray(self.y_start, float).copy()
+        self._y0: np.ndarray | None = (None if self.y_start is None
+                                       else np.asarray(self.y_start, float).copy())
         self._yf = np.asarray(self.y_f, float).copy()
 
-    def horizon(self):
+    def horizon(self) -> float:
         """``t_f``: held at ``y_f`` afterwards.
 
         Returns
@@ -222,21 +264,24 @@ class Quintic(Trajectory):
         """
         return self.t_f
 
-    def initial(self, t0=0.0):
+    def _start(self) -> np.ndarray:
         if self._y0 is None:
             raise ScenarioError("trajectory quintic: the start image is unknown before the run "
                                 "starts; give y_start (or the scenario's y0)")
-        return self._y0.copy()
+        return self._y0
 
-    def reset(self, t0, y0):
+    def initial(self, t0: float = 0.0) -> np.ndarray:
+        return self._start().copy()
+
+    def reset(self, t0: float, y0: ArrayLike) -> None:
         self.t0 = float(t0)
         if self.y_start is None:
             self._y0 = np.asarray(y0, float).copy()
 
-    def state(self):
-        return self._y0.copy()
+    def state(self) -> np.ndarray:
+        return self._start().copy()
 
-    def evaluate(self, t, out):
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write ``[y_d, y_d', y_d'']`` at ``t`` into ``out`` (after :meth:`reset`).
 
         Parameters
@@ -256,14 +301,15 @@ class Quintic(Trajectory):
         p = tau**3 * (10 - 15 * tau + 6 * tau * tau)
         pd = 30 * tau * tau * (1 - tau) ** 2 / tf
         pdd = 60 * tau * (1 - tau) * (1 - 2 * tau) / (tf * tf)
+        y0 = self._start()
         for i in range(2):
-            d = self._yf[i] - self._y0[i]
-            out[0, i] = self._y0[i] + d * p
+            d = self._yf[i] - y0[i]
+            out[0, i] = y0[i] + d * p
             out[1, i] = d * pd
             out[2, i] = d * pdd
         return out
 
-    def symbolic(self, t, xs, T):
+    def symbolic(self, t: Any, xs: Any, T: Any) -> tuple[Any, Any, Any, Any]:
         """The same in CasADi, the start image ``xs`` as the state.
 
         Parameters
@@ -289,7 +335,8 @@ class Quintic(Trajectory):
         return xs + d * p, d * pd, d * pdd, xs
 
 
-def velocity_field_rates(yd, y_f, k0, k1, eps, lib=np):
+def velocity_field_rates(yd: Any, y_f: Any, k0: float, k1: float, eps: float,
+                         lib: ModuleType = np) -> tuple[Any, Any]:
     """Velocity field (63) and its analytic derivative.
 
     ``y_d' = k1 (y_f - y_d) - k0 e/(|e| + eps)``, ``e = y_d - y_f`` (§9: ``y_d``, not
@@ -340,30 +387,36 @@ class VelocityField(Trajectory):
         px, smoothing of ``e/|e|``.
     """
 
-    y_f: tuple = (300.0, 200.0)
+    y_f: tuple[float, float] = (300.0, 200.0)
     k0: float = 10.0
     k1: float = 0.5
     eps: float = 5.0
 
     n_state = 2
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self._yf = np.asarray(self.y_f, float).copy()
-        self._yd = None
+        self._yd: np.ndarray | None = None  # y_d, set by reset
         self.t0 = 0.0
 
-    def initial(self, t0=0.0):
+    def initial(self, t0: float = 0.0) -> np.ndarray:
         raise ScenarioError("trajectory velocity_field starts at the measured image: give the "
                             "scenario's y0")
 
-    def reset(self, t0, y0):
+    def reset(self, t0: float, y0: ArrayLike) -> None:
         self.t0 = float(t0)
         self._yd = np.asarray(y0, float).copy()
 
-    def state(self):
-        return self._yd.copy()
+    def _state(self) -> np.ndarray:
+        if self._yd is None:
+            raise ScenarioError("trajectory velocity_field: its state y_d is set by "
+                                "reset(t0, y0), the measured image")
+        return self._yd
 
-    def evaluate(self, t, out):
+    def state(self) -> np.ndarray:
+        return self._state().copy()
+
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write ``[y_d, y_d', y_d'']`` of the current state into ``out``.
 
         Parameters
@@ -378,17 +431,19 @@ class VelocityField(Trajectory):
         numpy.ndarray
             ``out``.
         """
-        yd_d, yd_dd = velocity_field_rates(self._yd, self._yf, self.k0, self.k1, self.eps)
-        out[0] = self._yd
+        yd = self._state()
+        yd_d, yd_dd = velocity_field_rates(yd, self._yf, self.k0, self.k1, self.eps)
+        out[0] = yd
         out[1] = yd_d
         out[2] = yd_dd
         return out
 
-    def advance(self, t, T):
-        yd_d, _ = velocity_field_rates(self._yd, self._yf, self.k0, self.k1, self.eps)
-        self._yd += T * yd_d
+    def advance(self, t: float, T: float) -> None:
+        yd = self._state()
+        yd_d, _ = velocity_field_rates(yd, self._yf, self.k0, self.k1, self.eps)
+        yd += T * yd_d  # in place: the state
 
-    def symbolic(self, t, xs, T):
+    def symbolic(self, t: Any, xs: Any, T: Any) -> tuple[Any, Any, Any, Any]:
         """The same in CasADi, the state ``y_d`` advanced by one Euler step of ``T``.
 
         Parameters
@@ -426,18 +481,18 @@ class JointSines(Trajectory):
     (:func:`servogen.control.laws.joint.joint_reference`).
     """
 
-    offset: object = 0.0
-    amplitude: object = 0.2
-    frequency: object = 0.2
+    offset: float | tuple[float, ...] = 0.0
+    amplitude: float | tuple[float, ...] = 0.2
+    frequency: float | tuple[float, ...] = 0.2
     space = "joint"
 
-    def _arrays(self, n=None):
+    def _arrays(self, n: int | None = None) -> list[np.ndarray]:
         vals = [np.atleast_1d(np.asarray(v, float)).ravel()
                 for v in (self.offset, self.amplitude, self.frequency)]
         n = n or max(v.size for v in vals)
         return [np.full(n, v[0]) if v.size == 1 else v for v in vals]
 
-    def evaluate(self, t, out):
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write ``[q_d, q_d', q_d'']`` at ``t`` into ``out``.
 
         Parameters
@@ -458,7 +513,7 @@ class JointSines(Trajectory):
         out[0], out[1], out[2] = q0 + A * s, A * w * c, -A * w * w * s
         return out
 
-    def initial(self, t0=0.0):
+    def initial(self, t0: float = 0.0) -> np.ndarray:
         """``q_d(t0)``.
 
         Parameters
@@ -475,7 +530,8 @@ class JointSines(Trajectory):
         return q0 + A * np.sin(2 * math.pi * f * t0)
 
 
-def fourier_basis(t, base_frequency, K, lib=np):
+def fourier_basis(t: Any, base_frequency: Any, K: int,
+                  lib: ModuleType = np) -> tuple[Any, Any, Any]:
     """The linear maps of a finite Fourier series: ``q = q0 + Pq [a, b]^T`` per joint.
 
     Parameters
@@ -495,6 +551,9 @@ def fourier_basis(t, base_frequency, K, lib=np):
         Each ``(N, 2K)`` (one row for CasADi): ``q_j(t) = q0_j + Pq @ [a_j, b_j]``,
         ``q'_j = Pv @ [a_j, b_j]``, ``q''_j = Pa @ [a_j, b_j]``.
     """
+    tt: Any
+    k: Any
+    cat: Callable[[list[Any]], Any]
     if lib is np:
         tt, k = np.asarray(t, float).reshape(-1, 1), np.arange(1, K + 1)[None, :]
         cat = np.hstack
@@ -506,7 +565,8 @@ def fourier_basis(t, base_frequency, K, lib=np):
     return cat([s / wk, -c / wk]), cat([c, s]), cat([-s * wk, c * wk])
 
 
-def fourier_series(t, base_frequency, q0, a, b, lib=np):
+def fourier_series(t: Any, base_frequency: Any, q0: Any, a: Any, b: Any,
+                   lib: ModuleType = np) -> tuple[Any, Any, Any]:
     """Positions, velocities and accelerations of a finite Fourier series per joint
     (Swevers, Ganseman, Tukel, De Schutter and Van Brussel 1997), ``w = 2 pi f``::
 
@@ -550,7 +610,8 @@ def fourier_series(t, base_frequency, q0, a, b, lib=np):
     return q, qd, qdd
 
 
-def fourier_coefficients(base_frequency, q0, a, b):
+def fourier_coefficients(base_frequency: float, q0: ArrayLike, a: ArrayLike, b: ArrayLike
+                         ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """``(f, q0, a, b)`` as a float and arrays ``(n,)``, ``(n, K)``, ``(n, K)``, checked:
     a ``ValueError`` naming the value otherwise.
 
@@ -617,7 +678,7 @@ class FourierSeries(Trajectory):
     b: np.ndarray
     space = "joint"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         try:
             self.base_frequency, self.q0, self.a, self.b = fourier_coefficients(
                 self.base_frequency, self.q0, self.a, self.b)
@@ -632,7 +693,7 @@ class FourierSeries(Trajectory):
     def harmonics(self) -> int:
         return int(self.a.shape[1])
 
-    def horizon(self):
+    def horizon(self) -> float:
         """One period, ``1 / base_frequency``.
 
         Returns
@@ -642,7 +703,7 @@ class FourierSeries(Trajectory):
         """
         return 1.0 / self.base_frequency
 
-    def evaluate(self, t, out):
+    def evaluate(self, t: float, out: np.ndarray) -> np.ndarray:
         """Write ``[q_d, q_d', q_d'']`` at ``t`` into ``out``.
 
         Parameters
@@ -660,11 +721,11 @@ class FourierSeries(Trajectory):
         out[0], out[1], out[2] = fourier_series(float(t), self.base_frequency, self.q0, self.a, self.b)
         return out
 
-    def initial(self, t0=0.0):
+    def initial(self, t0: float = 0.0) -> np.ndarray:
         return fourier_series(float(t0), self.base_frequency, self.q0, self.a, self.b)[0]
 
 
-def make_trajectory(spec):
+def make_trajectory(spec: Mapping[str, Any]) -> Trajectory:
     """Build a trajectory from a mapping ``{"kind": "circle"|"quintic"|"velocity_field", ...}``.
 
     Parameters
@@ -679,11 +740,12 @@ def make_trajectory(spec):
     """
     spec = dict(spec)
     kind = spec.pop("kind", "circle")
-    kinds = {"circle": Circle, "quintic": Quintic, "velocity_field": VelocityField}
+    kinds: dict[str, type[Circle] | type[Quintic] | type[VelocityField]] = {
+        "circle": Circle, "quintic": Quintic, "velocity_field": VelocityField}
     if kind not in kinds:
         raise ScenarioError(f"unknown trajectory kind {kind!r}; expected one of {sorted(kinds)}")
     cls = kinds[kind]
-    names = set(cls.__dataclass_fields__) - {"t0"}
+    names = {f.name for f in fields(cls)} - {"t0"}
     for k in spec:
         if k not in names:
             raise ScenarioError(f"trajectory {kind!r}: unknown parameter {k!r}; expected "

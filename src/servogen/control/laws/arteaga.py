@@ -13,11 +13,18 @@ exists only for those).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, cast
+
 import casadi as ca
 from pydantic import BaseModel, ConfigDict
 
 from servogen.control.laws.base import Law, RobotNeeds
 from servogen.layout import Layout
+
+if TYPE_CHECKING:
+    from servogen.control.state import ControllerConfig
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
 
 PLANAR_2R = RobotNeeds(n_joints=(2,), planar=True, joint_types=("revolute",))
 
@@ -29,7 +36,7 @@ class Params(BaseModel):
     config: object  # ControllerConfig (gains, bounds, nominal camera, T, theta_hat0, ...)
 
 
-def param_layout(model, params, reference):
+def param_layout(model: Model, params: Params, reference: Trajectory) -> Layout:
     """The layout of ``prm``, the run-time parameter vector of the step: the fields of the paper's parametric law
     (:func:`servogen.control.parametric.law_fields`: gains, bounds, nominal camera,
     trajectory).
@@ -38,9 +45,9 @@ def param_layout(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
+    reference : servogen.control.trajectories.Trajectory
         The law's reference.
 
     Returns
@@ -50,7 +57,9 @@ def param_layout(model, params, reference):
     """
     from servogen.control.parametric import law_fields
 
-    return Layout(tuple(law_fields(params.config, reference)))
+    # the field is typed object so that pydantic does not validate it; it holds a ControllerConfig
+    config = cast("ControllerConfig", params.config)
+    return Layout(tuple(law_fields(config, reference)))
 
 
 def _build(model, params, reference):

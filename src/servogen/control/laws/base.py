@@ -21,13 +21,19 @@ Knows nothing of plants, simulation, sweeps or C files.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Any
 
+import casadi as ca
 import numpy as np
+from pydantic import BaseModel
 
 from servogen.errors import UnsupportedRobotError
 from servogen.layout import Layout
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 
 @dataclass(frozen=True)
@@ -44,9 +50,9 @@ class RobotNeeds:
         The joint types accepted (``"revolute"``, ``"prismatic"``).
     """
 
-    n_joints: tuple | None = None
+    n_joints: tuple[int, ...] | None = None
     planar: bool | None = None
-    joint_types: tuple = ("revolute", "prismatic")
+    joint_types: tuple[str, ...] = ("revolute", "prismatic")
 
     def text(self) -> str:
         """What the need is, in words (for messages and ``servogen list``).
@@ -71,7 +77,7 @@ class RobotNeeds:
             parts.append(f"({'/'.join(self.joint_types)} joints)")
         return " ".join(parts)
 
-    def problem(self, model) -> str:
+    def problem(self, model: Model) -> str:
         """What ``model`` is, when the law does not accept it (else ``""``).
 
         Parameters
@@ -132,17 +138,17 @@ class Law:
     name: str
     reference: str
     description: str
-    measures: tuple
+    measures: tuple[str, ...]
     reference_kind: str
     robots: RobotNeeds
-    params: type
+    params: type[BaseModel]
     param_layout: Callable
     state_layout: Callable
     build: Callable
     init_state: Callable
     uses_velocity: bool = field(init=False, default=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         bad = sorted(set(self.measures) - {"q", "qd", "y"})
         if bad or not self.measures:
             raise ValueError(f"law {self.name!r}: measures {self.measures!r}; use q, qd, y")
@@ -151,7 +157,7 @@ class Law:
                              "use 'joint' or 'image'")
         object.__setattr__(self, "uses_velocity", "qd" in self.measures)
 
-    def check_robot(self, model) -> None:
+    def check_robot(self, model: Model) -> None:
         """Raise :class:`~servogen.errors.UnsupportedRobotError` (one line: the law, the
         robot, what the law needs) unless the law accepts ``model``.
 
@@ -166,7 +172,7 @@ class Law:
                 f"law {self.name!r} needs a {self.robots.text()}; robot "
                 f"{getattr(model, 'name', '?')!r} {problem}: choose another law or robot")
 
-    def measurement_layout(self, model) -> Layout:
+    def measurement_layout(self, model: Model) -> Layout:
         """The measurement vector ``m``: ``q`` (n), ``qd`` (n), ``y`` (2), as measured.
 
         Parameters
@@ -183,7 +189,7 @@ class Law:
         widths = {"q": (n,), "qd": (n,), "y": (2,)}
         return Layout.of(*((k, widths[k]) for k in self.measures))
 
-    def parameters(self, model, **values):
+    def parameters(self, model: Model, **values: Any) -> BaseModel:
         """The validated parameter model (``values`` override the defaults).
 
         Parameters
@@ -200,7 +206,7 @@ class Law:
         """
         return self.params.model_validate(values)
 
-    def prm(self, model, params, reference) -> np.ndarray:
+    def prm(self, model: Model, params: BaseModel, reference: object) -> np.ndarray:
         """The values of ``prm`` for ``params`` and ``reference``.
 
         Parameters
@@ -219,7 +225,7 @@ class Law:
         """
         return self.param_layout(model, params, reference).defaults()
 
-    def step_function(self, model, params, reference):
+    def step_function(self, model: Model, params: BaseModel, reference: object) -> ca.Function:
         """The law's graph for ``model`` (checked first: :meth:`check_robot`).
 
         Parameters
@@ -240,7 +246,7 @@ class Law:
         return self.build(model, params, reference)
 
 
-def per_joint(value, n, name) -> tuple:
+def per_joint(value: float | Sequence[float], n: int, name: str) -> tuple[float, ...]:
     """A gain given as a scalar (every joint) or as ``n`` values, as ``n`` floats.
 
     Parameters

@@ -10,11 +10,18 @@ recursive Newton–Euler in the base parameters). With an exact model the error 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 from pydantic import BaseModel, ConfigDict
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
+from servogen.layout import Layout
+
+if TYPE_CHECKING:
+    from servogen.control.trajectories import FourierSeries, JointSines
+    from servogen.model.loader import Model
 
 
 class Params(BaseModel):
@@ -25,7 +32,7 @@ class Params(BaseModel):
     K_d: joint.Gain = 40.0
 
 
-def param_layout(model, params, reference):
+def param_layout(model: Model, params: Params, reference: JointSines | FourierSeries) -> Layout:
     """The layout of ``prm``, the run-time parameter vector of the step: ``K_p``, ``K_d`` per joint (error stiffness and damping),
     the base parameters ``theta`` and the joint reference.
 
@@ -33,10 +40,10 @@ def param_layout(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------
@@ -46,7 +53,7 @@ def param_layout(model, params, reference):
     return joint.pd_param_layout(model, params, reference, "error stiffness (1/s^2)", "error damping (1/s)")
 
 
-def build(model, params, reference):
+def build(model: Model, params: Params, reference: JointSines | FourierSeries) -> ca.Function:
     """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: ``tau = H(q) (q_d'' + K_d e' + K_p e) + C q' + D q' + g``
     with the nominal model, stateless; ``aux`` the reference ``q_d``.
 
@@ -54,10 +61,10 @@ def build(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------

@@ -11,16 +11,21 @@ reference of that kind (and, for a Fourier series, that number of harmonics).
 
 from __future__ import annotations
 
-from typing import Annotated, Union
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Annotated, Any, Protocol, Union
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
+from numpy.typing import ArrayLike
+from pydantic import BaseModel, Field
 
 from servogen.control.laws.base import RobotNeeds, per_joint
-from servogen.control.trajectories import FourierSeries, fourier_series
+from servogen.control.trajectories import FourierSeries, JointSines, fourier_series
 from servogen.errors import ScenarioError
 from servogen.layout import Block, Layout
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 PositiveGain = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Gain = Union[PositiveGain, list[PositiveGain]]
@@ -29,7 +34,17 @@ Gain = Union[PositiveGain, list[PositiveGain]]
 ANY_ARM = RobotNeeds()
 
 
-def gain_block(name, value, n, doc):
+class _PDGains(Protocol):
+    """The parameters of a PD-type joint law: ``K_p`` and ``K_d``."""
+
+    @property
+    def K_p(self) -> float | Sequence[float]: ...
+
+    @property
+    def K_d(self) -> float | Sequence[float]: ...
+
+
+def gain_block(name: str, value: float | Sequence[float], n: int, doc: str) -> Block:
     """A per-joint gain as a ``prm`` block of ``n`` values.
 
     Parameters
@@ -51,12 +66,12 @@ def gain_block(name, value, n, doc):
     return Block(name, (n,), doc, per_joint(value, n, name))
 
 
-def reference_blocks(reference, n):
+def reference_blocks(reference: JointSines | FourierSeries, n: int) -> list[Block]:
     """The joint reference's parameters as ``prm`` blocks.
 
     Parameters
     ----------
-    reference : servogen.control.trajectories.JointSines
+    reference : servogen.control.trajectories.JointSines or FourierSeries
         The joint reference.
     n : int
         The number of joints.
@@ -83,7 +98,8 @@ def reference_blocks(reference, n):
                   per_joint(reference.frequency, n, "frequency"))]
 
 
-def theta_block(model, theta=None, name="theta", doc="nominal base parameters"):
+def theta_block(model: Model, theta: ArrayLike | None = None, name: str = "theta",
+                doc: str = "nominal base parameters") -> Block:
     """The base parameters as a ``prm`` block (default the model's nominal ones).
 
     Parameters
@@ -108,7 +124,8 @@ def theta_block(model, theta=None, name="theta", doc="nominal base parameters"):
     return Block(name, (int(model.n_theta),), doc, tuple(float(v) for v in np.ravel(th)))
 
 
-def pd_param_layout(model, params, reference, doc_p, doc_d):
+def pd_param_layout(model: Model, params: _PDGains, reference: JointSines | FourierSeries,
+                    doc_p: str, doc_d: str) -> Layout:
     """``prm`` of a PD-type joint law: ``K_p``, ``K_d`` per joint, the base parameters
     ``theta`` and the joint reference.
 
@@ -118,7 +135,7 @@ def pd_param_layout(model, params, reference, doc_p, doc_d):
         The robot's model.
     params : pydantic.BaseModel
         The law's parameters (``K_p``, ``K_d``).
-    reference : servogen.control.trajectories.JointSines
+    reference : servogen.control.trajectories.JointSines or FourierSeries
         The joint reference.
     doc_p, doc_d : str
         What ``K_p`` and ``K_d`` are.
@@ -133,7 +150,7 @@ def pd_param_layout(model, params, reference, doc_p, doc_d):
                    theta_block(model), *reference_blocks(reference, n)))
 
 
-def no_state(model, params):
+def no_state(model: Model, params: BaseModel) -> Layout:
     """The state layout of a stateless law (empty).
 
     Parameters
@@ -151,7 +168,8 @@ def no_state(model, params):
     return Layout(())
 
 
-def no_initial_state(model, params, reference, t0, m0):
+def no_initial_state(model: Model, params: BaseModel, reference: object, t0: float,
+                     m0: np.ndarray) -> np.ndarray:
     """The (empty) state of a stateless law at its first sample.
 
     Parameters
@@ -167,7 +185,7 @@ def no_initial_state(model, params, reference, t0, m0):
     return np.zeros(0)
 
 
-def step_symbols(n_m, n_x=0):
+def step_symbols(n_m: int, n_x: int = 0) -> tuple[ca.SX, ca.SX, ca.SX]:
     """``(t, m, x)``: the symbols of a law's step (time, measurement, state).
 
     Parameters
@@ -185,7 +203,7 @@ def step_symbols(n_m, n_x=0):
     return ca.SX.sym("t"), ca.SX.sym("m", n_m), ca.SX.sym("x", n_x)
 
 
-def split_measurement(m, n):
+def split_measurement(m: ca.SX, n: int) -> tuple[ca.SX, ca.SX]:
     """``(q, q')`` of the measurement vector ``[q, q']``.
 
     Parameters
@@ -203,7 +221,7 @@ def split_measurement(m, n):
     return m[:n], m[n:2 * n]
 
 
-def joint_reference(t, P):
+def joint_reference(t: ca.SX, P: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     """``q_d, q_d', q_d''`` at ``t`` from the ``prm`` blocks of :func:`reference_blocks`:
     ``q_d = q_d0 + A sin(2 pi f t)``, or the Fourier series
     (:func:`~servogen.control.trajectories.fourier_series`).
@@ -227,7 +245,8 @@ def joint_reference(t, P):
     return P["qd0"] + P["qd_amp"] * s, P["qd_amp"] * w * c, -P["qd_amp"] * w * w * s
 
 
-def step(name, t, m, x, prm, tau, x_next, aux):
+def step(name: str, t: ca.SX, m: ca.SX, x: ca.SX, prm: ca.SX, tau: Any, x_next: Any,
+         aux: Any) -> ca.Function:
     """The law's ``casadi.Function`` ``step(t, m, x, prm) -> (tau, x_next, aux)``, its
     repeated subexpressions merged.
 

@@ -10,12 +10,17 @@ error ``|phi - phi'| < pi/2`` — the same window the paper's adaptive law needs
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 from pydantic import BaseModel, ConfigDict, Field
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law, RobotNeeds
 from servogen.layout import Block, Layout
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 
 class Params(BaseModel):
@@ -28,7 +33,7 @@ class Params(BaseModel):
     y_d: tuple[float, float] = (265.0, 185.0)                      # px, the target
 
 
-def param_layout(model, params, reference=None):
+def param_layout(model: Model, params: Params, reference: object = None) -> Layout:
     """The layout of ``prm``, the run-time parameter vector of the step: the image-error gain ``K_p``, the joint damping ``K_v``, the
     nominal camera rotation ``phi'``, the image target ``y_d`` and the nominal base
     parameters.
@@ -37,9 +42,9 @@ def param_layout(model, params, reference=None):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
+    reference : object, optional
         The law's reference.
 
     Returns
@@ -56,7 +61,7 @@ def param_layout(model, params, reference=None):
                    joint.theta_block(model)))
 
 
-def build(model, params, reference=None):
+def build(model: Model, params: Params, reference: object = None) -> ca.Function:
     """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``:
     ``tau = J^T R_phi'^T K_p (y_d - y) - K_v q' + g(q, theta)``, stateless; ``aux`` the
     image target.
@@ -65,9 +70,9 @@ def build(model, params, reference=None):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
+    reference : object, optional
         The law's reference.
 
     Returns

@@ -9,11 +9,18 @@ identified set). Stateless.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 from pydantic import BaseModel, ConfigDict
 
 from servogen.control.laws import joint
 from servogen.control.laws.base import Law
+from servogen.layout import Layout
+
+if TYPE_CHECKING:
+    from servogen.control.trajectories import FourierSeries, JointSines
+    from servogen.model.loader import Model
 
 
 class Params(BaseModel):
@@ -24,7 +31,7 @@ class Params(BaseModel):
     K_d: joint.Gain = 20.0   # N m s/rad
 
 
-def param_layout(model, params, reference):
+def param_layout(model: Model, params: Params, reference: JointSines | FourierSeries) -> Layout:
     """The layout of ``prm``, the run-time parameter vector of the step: ``K_p``, ``K_d`` per joint, the base parameters ``theta`` and the
     joint reference (:func:`servogen.control.laws.joint.pd_param_layout`).
 
@@ -32,10 +39,10 @@ def param_layout(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------
@@ -45,7 +52,7 @@ def param_layout(model, params, reference):
     return joint.pd_param_layout(model, params, reference, "position gain", "velocity gain")
 
 
-def build(model, params, reference):
+def build(model: Model, params: Params, reference: JointSines | FourierSeries) -> ca.Function:
     """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: ``tau = g(q) + K_p (q_d - q) + K_d (q_d' - q')``, stateless;
     ``aux`` the reference ``q_d``.
 
@@ -53,10 +60,10 @@ def build(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------

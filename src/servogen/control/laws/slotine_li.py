@@ -19,7 +19,7 @@ the torque held over the sample.
 
 from __future__ import annotations
 
-from typing import Annotated, Union
+from typing import TYPE_CHECKING, Annotated, Union
 
 import casadi as ca
 import numpy as np
@@ -30,6 +30,10 @@ from servogen.control.laws import joint
 from servogen.control.laws.base import Law
 from servogen.errors import GainsError
 from servogen.layout import Block, Layout
+
+if TYPE_CHECKING:
+    from servogen.control.trajectories import FourierSeries, JointSines
+    from servogen.model.loader import Model
 
 _UNBOUNDED = 1e300  # finite, so it prints as a C literal
 
@@ -49,7 +53,7 @@ class Params(BaseModel):
     theta_U: Union[float, list[float], None] = None  # upper bounds
 
 
-def theta_hat_start(model, params):
+def theta_hat_start(model: Model, params: Params) -> np.ndarray:
     """``theta_hat(0)``: ``params.theta_hat0`` if given, else ``theta_hat0_factor *
     theta_nominal``.
 
@@ -57,7 +61,7 @@ def theta_hat_start(model, params):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's parameters.
 
     Returns
@@ -74,7 +78,8 @@ def theta_hat_start(model, params):
     return np.asarray(params.theta_hat0, float)
 
 
-def param_layout(model, params, reference):
+def param_layout(model: Model, params: Params, reference: JointSines | FourierSeries
+                 ) -> Layout:
     """The layout of ``prm``, the run-time parameter vector of the step: the sample time, ``Lambda`` and ``K_D`` per joint, ``Gamma``,
     ``theta_hat(0)``, the bounds of ``theta_hat`` and the joint reference.
 
@@ -82,10 +87,10 @@ def param_layout(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------
@@ -106,14 +111,14 @@ def param_layout(model, params, reference):
                    *joint.reference_blocks(reference, n)))
 
 
-def state_layout(model, params):
+def state_layout(model: Model, params: Params) -> Layout:
     """The law's state: the parameter estimate ``theta_hat``.
 
     Parameters
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
 
     Returns
@@ -124,7 +129,7 @@ def state_layout(model, params):
     return Layout.of(("theta_hat", (int(model.n_theta),), "parameter estimate"))
 
 
-def build(model, params, reference):
+def build(model: Model, params: Params, reference: JointSines | FourierSeries) -> ca.Function:
     """The law's step ``step(t, m, x, prm) -> (tau, x_next, aux)`` for ``model``: the Slotine–Li torque and the adaptation of ``theta_hat``
     (its state), one sample; ``aux`` the reference ``q_d``.
 
@@ -132,10 +137,10 @@ def build(model, params, reference):
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
-    reference : object
-        The law's reference.
+    reference : servogen.control.trajectories.JointSines or FourierSeries
+        The law's joint reference.
 
     Returns
     -------
@@ -163,14 +168,15 @@ def build(model, params, reference):
     return joint.step("slotine_li", t, m, x, prm, tau, th_next, q_d)
 
 
-def init_state(model, params, reference, t0, m0):
+def init_state(model: Model, params: Params, reference: object, t0: float,
+               m0: np.ndarray) -> np.ndarray:
     """The state at the first sample: ``theta_hat(0) = theta_hat0_factor * theta_nominal``.
 
     Parameters
     ----------
     model : servogen.model.loader.Model
         The robot's model.
-    params : pydantic.BaseModel
+    params : Params
         The law's validated parameters.
     reference : object
         The law's reference (unused).
