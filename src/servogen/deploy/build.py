@@ -12,7 +12,9 @@ import platform
 import re
 import shutil
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from servogen.errors import CompilerError
 
@@ -22,7 +24,7 @@ DEFAULT_CFLAGS = "-std=c99 -O2 -Wall -Wextra -pedantic"
 STRICT_CFLAGS = DEFAULT_CFLAGS + " -Werror"
 
 
-def _run(cmd, cwd, what):
+def _run(cmd: list[str], cwd: Path, what: str) -> subprocess.CompletedProcess[str]:
     try:
         proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
     except OSError as e:
@@ -33,7 +35,8 @@ def _run(cmd, cwd, what):
     return proc
 
 
-def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
+def make(folder: Path | str, *targets: str, cflags: str = STRICT_CFLAGS,
+         cc: str | None = None) -> subprocess.CompletedProcess[str]:
     """``make TARGETS CFLAGS=... [CC=...]`` in ``folder``; returns the completed process.
 
     Parameters
@@ -61,7 +64,7 @@ def make(folder, *targets, cflags=STRICT_CFLAGS, cc=None):
     return _run(cmd, Path(folder), f"make {' '.join(targets)}")
 
 
-def run_harness(folder, duration):
+def run_harness(folder: Path | str, duration: float) -> str:
     """Run ``./harness DURATION`` in ``folder``; returns its CSV text.
 
     Parameters
@@ -79,7 +82,8 @@ def run_harness(folder, duration):
     return _run(["./harness", repr(float(duration))], Path(folder), "harness").stdout
 
 
-def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
+def run_bench(folder: Path | str, samples: int = 10000, repeats: int = 15,
+              cflags: str = DEFAULT_CFLAGS) -> dict[str, Any]:
     """Build ``bench_prog`` with ``cflags`` and run it; returns a dict of medians and
     minima in ns (``controller_step_ns``, ``plant_step_ns``, each ``(median, min)``), the
     flags, the compiler's first version line, the CPU and the load average.
@@ -105,6 +109,8 @@ def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
     res = {"cflags": cflags, "samples": samples, "repeats": repeats}
     for key in ("controller_step_ns", "plant_step_ns"):
         m = re.search(rf"{key} median ([0-9.]+) min ([0-9.]+)", out)
+        if m is None:  # (was an AttributeError on None)
+            raise CompilerError(f"bench: no '{key} median ... min ...' line in its output:\n{out}")
         res[key] = (float(m.group(1)), float(m.group(2)))
     cc = os.environ.get("CC", "cc")
     try:
@@ -117,7 +123,7 @@ def run_bench(folder, samples=10000, repeats=15, cflags=DEFAULT_CFLAGS):
     return res
 
 
-def _cpu():
+def _cpu() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -127,7 +133,7 @@ def _cpu():
     return platform.processor() or platform.machine()
 
 
-def measured_text(res):
+def measured_text(res: Mapping[str, Any]) -> str:
     """The README's "Cost per step" paragraph for a :func:`run_bench` result.
 
     Parameters

@@ -9,12 +9,17 @@ its templates).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
 from servogen.control.parametric import offsets
 from servogen.errors import ScenarioError
+from servogen.layout import Block
+
+#: A field's rules (:meth:`Checks.fields`): ``(text, [(C difference of {v}, op), ...])``.
+Rule = tuple[str, list[tuple[str, str]]]
 
 
-def c_double(x):
+def c_double(x: float) -> str:
     """``x`` as a C double literal (``repr``: round-trips exactly); a non-finite value is a
     :class:`~servogen.errors.ScenarioError`.
 
@@ -34,7 +39,7 @@ def c_double(x):
     return repr(x)
 
 
-def initializer(fields):
+def initializer(fields: Sequence[Block]) -> str:
     """The body of ``<name>_params_default()``: ``p.<field> = <value>;`` per double.
 
     Parameters
@@ -56,7 +61,7 @@ def initializer(fields):
     return "\n".join(lines)
 
 
-def struct_body(fields):
+def struct_body(fields: Sequence[Block]) -> str:
     """The members of a C struct of doubles, aligned, each with its doc as a comment.
 
     Parameters
@@ -73,7 +78,7 @@ def struct_body(fields):
     return "\n".join(f"    {f.c_decl():<{w}}  /* {f.doc} */" for f in fields)
 
 
-def md_table(fields, values=True):
+def md_table(fields: Sequence[Block], values: bool = True) -> str:
     """A Markdown table of ``fields``: name, doubles, offset, meaning (and default).
 
     Parameters
@@ -109,11 +114,11 @@ class Checks:
     the smallest of each kind (``pos0..3``, ``nonneg``: one ``minsd`` per value, no branch)
     and compares those once; every double is checked finite first (the template)."""
 
-    def __init__(self):
-        self.c = []
+    def __init__(self) -> None:
+        self.c: list[str] = []
         self.md = ["- every field finite (no NaN or infinity);"]
 
-    def rule(self, expr, op, why):
+    def rule(self, expr: str, op: str, why: str) -> None:
         """One rule ``expr op 0`` (``op`` ``">"`` or ``">="``), ``why`` its comment;
         "> 0" rules go into four minima in turn (four short chains).
 
@@ -132,7 +137,8 @@ class Checks:
             a = "nonneg"
         self.c.append(f"    {a} = min2({a}, {expr});  /* {why} */")
 
-    def fields(self, fields, rules, where="PARAM_RULES"):
+    def fields(self, fields: Sequence[Block], rules: Mapping[str, Rule | None],
+               where: str = "PARAM_RULES") -> None:
         """The per-field rules: ``rules[name]`` is ``(text, [(C difference of one element
         {v}, ">" or ">="), ...])`` or ``None`` (finite only); every field needs an entry.
 
@@ -153,11 +159,12 @@ class Checks:
         missing = [f.name for f in fields if f.name not in rules]
         if missing:
             raise ValueError(f"params field(s) {missing} have no rule in {where}")
-        groups = {}
+        groups: dict[str, list[str]] = {}
         for f in fields:
-            if rules[f.name] is None:
+            rule = rules[f.name]
+            if rule is None:
                 continue
-            text, parts = rules[f.name]
+            text, parts = rule
             for i in range(f.size):
                 v = f"p->{f.name}" + (f"[{i}]" if f.size > 1 else "")
                 for expr, op in parts:
@@ -165,7 +172,7 @@ class Checks:
             groups.setdefault(text, []).append(f"`{f.name}`")
         self.md += [f"- {', '.join(names)} {text};" for text, names in groups.items()]
 
-    def text(self):
+    def text(self) -> tuple[str, str]:
         """``(C body, Markdown list)``.
 
         Returns
@@ -176,7 +183,7 @@ class Checks:
         return "\n".join(self.c), "\n".join(self.md)
 
 
-def bound_rule(kind, c):
+def bound_rule(kind: str, c: float) -> Rule:
     """The rule of a pydantic bound ``kind`` (``gt``, ``ge``, ``lt``, ``le``) at ``c``:
     ``(text, [(difference, op)])`` in :class:`Checks`'s form.
 
@@ -203,7 +210,7 @@ def bound_rule(kind, c):
 
 
 # ------------------------------------------------------------------------------ rows
-def offset_text(const, n_multiple, NAME):
+def offset_text(const: int, n_multiple: int, NAME: str) -> str:
     """``const + k NAME_N`` as C (``1``, ``1 + NAME_N``, ``1 + 2 * NAME_N``).
 
     Parameters
@@ -225,7 +232,8 @@ def offset_text(const, n_multiple, NAME):
     return f"{const} + {NAME}_N" if n_multiple == 1 else f"{const} + {n_multiple} * {NAME}_N"
 
 
-def printf_columns(columns, NAME, indent="        "):
+def printf_columns(columns: Sequence[tuple[str, int | str]], NAME: str,
+                   indent: str = "        ") -> str:
     """C that prints ``columns`` as ``,%.17g`` fields after ``t``: each column is ``(element
     of index {i}, count)`` with ``count`` ``"N"`` (a loop over ``NAME_N``), ``"P"`` or a
     number; consecutive fixed columns of at most three doubles share one ``printf``.
@@ -245,9 +253,9 @@ def printf_columns(columns, NAME, indent="        "):
         The C statements.
     """
     out = [f'{indent}printf("%.17g", t);']
-    fixed = []
+    fixed: list[str] = []
 
-    def flush():
+    def flush() -> None:
         if fixed:
             out.append(f'{indent}printf("{",%.17g" * len(fixed)}", {", ".join(fixed)});')
             fixed.clear()

@@ -27,15 +27,22 @@ import copy
 import textwrap
 import types
 import typing
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
-from servogen.deploy.c_text import Checks, bound_rule
+from servogen.deploy.c_text import Checks, Rule, bound_rule
 from servogen.deploy.kernels import cse, plant_graphs
 from servogen.deploy.spec import Aux, ExportSpec, Measure, plant_fields
 from servogen.errors import ScenarioError
-from servogen.layout import Block
+from servogen.layout import Block, Layout
+
+if TYPE_CHECKING:
+    from servogen.control.laws.base import Law
+    from servogen.sim.law_loop import LawRun
+    from servogen.sim.law_scenario import LawScenario
 
 _MEASURES = {
     "q": lambda: Measure("q", "N", "joint positions q (rad or m)", "ps.x", "ps.x[{i}]"),
@@ -68,7 +75,7 @@ def _leaf_bounds(ann, meta=()):
     return []
 
 
-def param_rules(law, blocks):
+def param_rules(law: Law, blocks: Sequence[Block]) -> dict[str, Rule | None]:
     """``PARAM_RULES`` of a declared law: per ``params`` block, the bounds every value of
     the pydantic field of the same name must keep (those common to all its forms), in
     :class:`~servogen.deploy.c_text.Checks`'s form; ``None``: finite only.
@@ -86,7 +93,7 @@ def param_rules(law, blocks):
         Block name -> rules, or None.
     """
     fields = law.params.model_fields
-    rules = {}
+    rules: dict[str, Rule | None] = {}
     for b in blocks:
         if b.name == "T" and b.doc == T_DOC:
             rules[b.name] = bound_rule("gt", 0.0)
@@ -107,7 +114,8 @@ def _symbols(measures, n, suffix=""):
     return [ca.SX.sym(m.name + suffix, n if m.count == "N" else m.count) for m in measures]
 
 
-def step_graph(run, measures, n_c, t_extra, state_c, prefix):
+def step_graph(run: LawRun, measures: Sequence[Measure], n_c: int, t_extra: bool, state_c: int,
+               prefix: str) -> ca.Function:
     """``<prefix>k_step(t, <measures>, x, prm) -> (tau, x_next, aux)``: the law's step
     (``run.step``) with its measurement vector split into the C arguments, ``x`` and
     ``prm`` the C structs (a stateless law's unused member, a ``T`` in front).
@@ -142,7 +150,7 @@ def step_graph(run, measures, n_c, t_extra, state_c, prefix):
     return cse(f, f"{prefix}k_step")
 
 
-def first_measurement(run):
+def first_measurement(run: LawRun) -> np.ndarray:
     """The measurement at the scenario's first sample (plant at rest at ``q0``).
 
     Parameters
@@ -161,7 +169,8 @@ def first_measurement(run):
     return np.concatenate([parts[s] for s in run.law.measures])
 
 
-def init_graph(run, measures, layout_c, t_extra, state_c, prefix):
+def init_graph(run: LawRun, measures: Sequence[Measure], layout_c: Layout, t_extra: bool,
+               state_c: int, prefix: str) -> ca.Function:
     """``<prefix>k_init(t0, <measures>0, prm) -> x0``: the law's initial state, each state
     block ``b`` from the ``params`` block ``b0`` when there is one (``theta_hat0``), else
     the constant the law's ``init_state`` gives — refused (a
@@ -327,7 +336,8 @@ def _run(sc, overrides):
     return make_law_run(sc, **{k: v for k, v in overrides.items() if v is not None}), notes
 
 
-def declared_spec(sc, overrides, name=None):
+def declared_spec(sc: LawScenario, overrides: Mapping[str, Any], name: str | None = None
+                  ) -> ExportSpec:
     """The :class:`~servogen.deploy.spec.ExportSpec` of a declared law's scenario ``sc``
     (a :class:`~servogen.sim.law_scenario.LawScenario`; ``overrides``: ``duration``,
     ``T``), C prefix ``name`` (default: the robot's name).
@@ -355,8 +365,6 @@ def declared_spec(sc, overrides, name=None):
     lay = law.param_layout(model, run.params, run.reference)
     t_extra = "T" not in lay
     blocks = ([Block("T", (), T_DOC, (run.T,))] if t_extra else []) + list(lay.blocks)
-    from servogen.layout import Layout
-
     layout_c = Layout(tuple(blocks))
     slay = law.state_layout(model, run.params)
     state = list(slay.blocks) or [UNUSED]

@@ -19,10 +19,12 @@ about the CLI, SymPy or ``derive``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from string import Template
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 
@@ -36,8 +38,12 @@ from servogen.deploy.paper_law import (  # noqa: F401  (re-exported: the paper l
     param_checks,
     step_graph,
 )
-from servogen.deploy.spec import law_pieces, plant_fields  # noqa: F401
+from servogen.deploy.spec import ExportSpec, law_pieces, plant_fields  # noqa: F401
 from servogen.errors import OutputError
+
+if TYPE_CHECKING:
+    from servogen.sim.law_scenario import LawScenario
+    from servogen.sim.scenarios import Scenario
 
 TEMPLATE_FILES = {
     "controller.h.in": "{name}_controller.h",
@@ -102,13 +108,13 @@ class ExportReport:
 
     out: Path
     name: str
-    files: list
+    files: list[Path]
     p: int
     n: int
-    values: dict = field(default_factory=dict, repr=False)
-    notes: list = field(default_factory=list)
+    values: dict[str, Any] = field(default_factory=dict, repr=False)
+    notes: list[str] = field(default_factory=list)
 
-    def line(self):
+    def line(self) -> str:
         """The report in one line.
 
         Returns
@@ -170,7 +176,7 @@ int {{name}}_plant_saturate(const {{name}}_plant_params *prm, double tau[{{NAME}
     return {"plant_extra_decl": decl, "plant_extra_def": defs, "plant_kernel_doc": doc}
 
 
-def template_values(spec, name=None):
+def template_values(spec: ExportSpec, name: str | None = None) -> dict[str, Any]:
     """Everything the templates need, for an :class:`~servogen.deploy.spec.ExportSpec`
     (C prefix ``spec.name``).
 
@@ -207,7 +213,8 @@ def template_values(spec, name=None):
     return {
         **names, "p": spec.p, "n": spec.n,
         **{k: fill(v) if isinstance(v, str) else v for k, v in pieces.items()},
-        "servogen_version": sg_version, "casadi_version": ca.__version__,
+        # casadi's __init__.pyi does not declare the __version__ its __init__.py sets
+        "servogen_version": sg_version, "casadi_version": ca.__version__,  # type: ignore[attr-defined]
         "n_params": offsets(pf)[1], "n_x": offsets(sf)[1],
         "sz_arg": sz[0], "sz_res": sz[1], "sz_iw": sz[2], "sz_w": sz[3],
         "psz_arg": psz[0], "psz_res": psz[1], "psz_iw": psz[2], "psz_w": psz[3],
@@ -227,7 +234,9 @@ def template_values(spec, name=None):
     }
 
 
-def export_controller(scenario, out, name=None, **overrides):
+def export_controller(scenario: str | Path | Mapping[str, Any] | Scenario | LawScenario,
+                      out: Path | str, name: str | None = None,
+                      **overrides: Any) -> ExportReport:
     """Write the standalone C controller of ``scenario`` into the folder ``out``.
 
     Parameters
@@ -270,7 +279,9 @@ def export_controller(scenario, out, name=None, **overrides):
                         notes=list(spec.notes))
 
 
-def make_spec(scenario, name=None, overrides=None):
+def make_spec(scenario: str | Path | Mapping[str, Any] | Scenario | LawScenario,
+              name: str | None = None, overrides: Mapping[str, Any] | None = None
+              ) -> ExportSpec:
     """The :class:`~servogen.deploy.spec.ExportSpec` of ``scenario``: a declared law's
     scenario through :mod:`servogen.deploy.declared_law`, a paper-format one through
     :mod:`servogen.deploy.paper_law`. Everything is checked before any kernel is built.
@@ -309,7 +320,7 @@ def make_spec(scenario, name=None, overrides=None):
     return paper_spec(sc, overrides, name)
 
 
-def write_measured(report, text):
+def write_measured(report: ExportReport, text: str) -> None:
     """Write ``README.md`` again with ``text`` as its "Cost per step" section.
 
     Parameters

@@ -13,15 +13,20 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from servogen.codegen.c_code import renamed
 
+if TYPE_CHECKING:
+    from servogen.sim.rk4_plant import Plant
 
-def cse(f, name):
+
+def cse(f: ca.Function, name: str) -> ca.Function:
     """``f`` renamed, common subexpressions merged (``ca.cse``: inlined model functions
     share their trigonometry).
 
@@ -45,7 +50,7 @@ def cse(f, name):
     return ca.Function(name, ins, outs, f.name_in(), f.name_out())
 
 
-def plant_graphs(plant, prefix, image=True):
+def plant_graphs(plant: Plant, prefix: str, image: bool = True) -> list[ca.Function]:
     """``<prefix>k_step(x, tau, pi, fc) -> x+`` (the plant's own RK4 substeps,
     ``plant.plant_step_sx``) and, with ``image``, ``<prefix>k_image(q, cam) -> y`` (the
     true image).
@@ -70,7 +75,7 @@ def plant_graphs(plant, prefix, image=True):
     return funcs
 
 
-def kernels_c(funcs, prefix):
+def kernels_c(funcs: Sequence[ca.Function], prefix: str) -> str:
     """CasADi's C for ``funcs`` (one ``CodeGenerator``, helpers prefixed ``prefix``).
 
     Parameters
@@ -110,7 +115,7 @@ def kernels_c(funcs, prefix):
 _HELPER_DEF = re.compile(r"^(casadi_real|casadi_int|int|void) (casadi_\w+\()", re.MULTILINE)
 
 
-def work_sizes(funcs):
+def work_sizes(funcs: Sequence[ca.Function]) -> tuple[int, int, int, int]:
     """The largest ``sz_arg, sz_res, sz_iw, sz_w`` over ``funcs`` (each at least 1).
 
     Parameters
@@ -123,5 +128,6 @@ def work_sizes(funcs):
     tuple of int
         ``(sz_arg, sz_res, sz_iw, sz_w)``.
     """
-    return tuple(max(1, max(int(getattr(f, a)()) for f in funcs))
-                 for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
+    sz_arg, sz_res, sz_iw, sz_w = (max(1, max(int(getattr(f, a)()) for f in funcs))
+                                   for a in ("sz_arg", "sz_res", "sz_iw", "sz_w"))
+    return sz_arg, sz_res, sz_iw, sz_w

@@ -11,9 +11,15 @@ values as symbols, so that they become the C ``params``; :func:`init_graph` is
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
 import casadi as ca
+import numpy as np
 
 from servogen.control.parametric import (  # the law's parameters: one definition
+    is_circle,
     param_fields,
     symbolic_configuration,
     symbols,
@@ -22,9 +28,42 @@ from servogen.deploy.c_text import Checks
 from servogen.deploy.kernels import cse, plant_graphs
 from servogen.deploy.spec import Aux, ExportSpec, Measure, plant_fields
 from servogen.errors import ScenarioError, UnsupportedRobotError
+from servogen.layout import Block
+
+if TYPE_CHECKING:
+    from servogen.control.controller import Controller
+    from servogen.control.trajectories import Circle, Trajectory
+    from servogen.model.loader import Model
+    from servogen.sim.rk4_plant import Plant
+    from servogen.sim.scenarios import Scenario
 
 
-def law_state_fields(p):
+class PaperRun(Protocol):
+    """What the export reads of a paper-format run (:class:`servogen.sim.run.Run`)."""
+
+    @property
+    def model(self) -> Model: ...
+
+    @property
+    def controller(self) -> Controller: ...
+
+    @property
+    def trajectory(self) -> Trajectory: ...
+
+    @property
+    def plant(self) -> Plant: ...
+
+    @property
+    def q0(self) -> np.ndarray: ...
+
+    @property
+    def duration(self) -> float: ...
+
+    @property
+    def meta(self) -> dict[str, Any]: ...
+
+
+def law_state_fields(p: int) -> list[Block]:
     """Layout of ``<name>_law_state``: the law's ``x``
     (:func:`servogen.control.state.state_layout`, matrices column-major).
 
@@ -43,7 +82,7 @@ def law_state_fields(p):
     return list(state_layout(p).blocks)
 
 
-def step_graph(run, prefix):
+def step_graph(run: PaperRun, prefix: str) -> ca.Function:
     """``<prefix>k_step(t, q, y, x, prm) -> (tau, x_next, aux)``: the runtime's law graph
     (:func:`servogen.control.law.law_function`) with the configuration's values as the
     input ``prm``. The only coupling to the law's definition.
@@ -63,13 +102,13 @@ def step_graph(run, prefix):
     from servogen.control.law import law_function
 
     config = run.controller.config
-    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
+    prm, P = symbols(param_fields(config, _circle(run), run.controller.singular_offset), "prm")
     cfg, traj = symbolic_configuration(config, P)
     f = law_function(run.model, cfg, traj, parameters={"prm": prm})
     return cse(f, f"{prefix}k_step")
 
 
-def init_graph(run, prefix):
+def init_graph(run: PaperRun, prefix: str) -> ca.Function:
     """``<prefix>k_init(t0, y0, prm) -> x0``: the state of ``Controller.reset(t0, q0, y0)``
     (docs/runtime.md): ``y_hat = y0``, ``theta_hat = theta_hat0``, ``t0``, ``s0`` of (26)
     with the robot at rest, everything else 0.
@@ -87,7 +126,7 @@ def init_graph(run, prefix):
         The initialiser.
     """
     config = run.controller.config
-    prm, P = symbols(param_fields(config, run.trajectory, run.controller.singular_offset), "prm")
+    prm, P = symbols(param_fields(config, _circle(run), run.controller.singular_offset), "prm")
     _, traj = symbolic_configuration(config, P)
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 2)
     yd, yd_d, _, _ = traj.symbolic(t0, ca.SX(0, 1), P["T"])
@@ -117,7 +156,7 @@ PARAM_RULES = {
 }
 
 
-def param_checks(fields, adaptive):
+def param_checks(fields: Sequence[Block], adaptive: bool) -> tuple[str, str]:
     """The body of the controller's ``params_ok(p)`` and the same rules as a Markdown list
     (:class:`~servogen.deploy.c_text.Checks`): :data:`PARAM_RULES`, then the order of the
     bounds of (49) and the nominal camera.
@@ -157,7 +196,19 @@ def param_checks(fields, adaptive):
     return ch.text()
 
 
-def check_exportable(run):
+def _circle(run: PaperRun) -> Circle:
+    """The run's trajectory: a :class:`~servogen.control.trajectories.Circle`, else a
+    :class:`~servogen.errors.ScenarioError`."""
+    tr = run.trajectory
+    if not is_circle(tr):
+        raise ScenarioError(
+            f"scenario {run.meta['scenario']['name']!r} has a {type(tr).__name__}"
+            " trajectory; only the circle (52) can be exported to C so far (its parameters "
+            "are in the C params): use kind = \"circle\"")
+    return tr
+
+
+def check_exportable(run: PaperRun) -> None:
     """A :class:`~servogen.errors.ScenarioError` (or ``UnsupportedRobotError``) unless the
     paper-format run can be exported: the circle trajectory, the RK4 plant, two joints.
 
@@ -166,13 +217,7 @@ def check_exportable(run):
     run : servogen.sim.run.Run
         The scenario's run set-up.
     """
-    from servogen.control.trajectories import Circle
-
-    if type(run.trajectory) is not Circle:
-        raise ScenarioError(
-            f"scenario {run.meta['scenario']['name']!r} has a {type(run.trajectory).__name__}"
-            " trajectory; only the circle (52) can be exported to C so far (its parameters "
-            "are in the C params): use kind = \"circle\"")
+    _circle(run)
     if getattr(run.plant, "plant_step_sx", None) is None:
         raise ScenarioError("the exported plant must be the model's RK4 plant "
                             "without a disturbance function (integrator = 'rk4')")
@@ -182,7 +227,8 @@ def check_exportable(run):
             "exists for two-joint arms only")
 
 
-def setup(scenario, overrides):
+def setup(scenario: str | Path | Mapping[str, Any] | Scenario,
+          overrides: Mapping[str, Any]) -> PaperRun:
     """The scenario's run set-up (the simulator's own): controller, trajectory, plant.
 
     Parameters
@@ -203,7 +249,7 @@ def setup(scenario, overrides):
                                      path="per-sample"))
 
 
-_TEXTS = dict(
+_TEXTS: dict[str, Any] = dict(
     h_title="""/* {{name}}_controller.h: adaptive image-based visual servoing controller (observer,
  * controller and adaptive law, one sample per call) for robot '{{robot}}', scenario
  * '{{scenario}}', law '{{law}}'.""",
@@ -254,7 +300,8 @@ _OVERRIDES = {
 }
 
 
-def paper_spec(scenario, overrides, name=None):
+def paper_spec(scenario: str | Path | Mapping[str, Any] | Scenario,
+               overrides: Mapping[str, Any], name: str | None = None) -> ExportSpec:
     """The :class:`~servogen.deploy.spec.ExportSpec` of a paper-format scenario (its law
     ``adaptive`` or ``nonadaptive``, ``overrides`` as for :func:`servogen.sim.simulate`),
     C prefix ``name`` (default: the robot's name); checked exportable first.
@@ -281,7 +328,7 @@ def paper_spec(scenario, overrides, name=None):
     name = c_identifier(name if name is not None else model.name)
     name_prefix = f"{name}_"
     p, n = config.p, model.n
-    pf = param_fields(config, run.trajectory, run.controller.singular_offset)
+    pf = param_fields(config, _circle(run), run.controller.singular_offset)
     return ExportSpec(
         name=name, scenario=run.meta["scenario"]["name"], robot=model.name, law=run.meta["law"], n=n,
         p=p, kernels=[step_graph(run, name_prefix), init_graph(run, name_prefix)],

@@ -13,12 +13,18 @@ way for every law.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.control.parametric import param_block, values_of
 from servogen.deploy.c_text import offset_text, printf_columns
+from servogen.layout import Block
+
+if TYPE_CHECKING:
+    from servogen.sim.rk4_plant import Plant
 
 NO_LIMIT = 1e300
 """``tau_max`` of a joint without an actuator limit (finite: it prints as a C literal)."""
@@ -162,7 +168,7 @@ class ExportSpec:
     init_measures: list
     aux: list
     aux_doc: str
-    plant: object
+    plant: Plant
     plant_funcs: list
     plant_params: list
     duration: float
@@ -351,7 +357,8 @@ def law_pieces(spec: ExportSpec) -> dict:
 PI_DOC = "true physical parameters (per link m, cx, cy, Izz, fv, fc)"
 
 
-def plant_fields(plant, q0, image=True, tau_max=None, pi_doc=PI_DOC):
+def plant_fields(plant: Plant, q0: ArrayLike, image: bool = True, tau_max: ArrayLike | None = None,
+                 pi_doc: str = PI_DOC) -> list[Block]:
     """Layout and default values of ``<name>_plant_params``: the true parameters, the
     Coulomb coefficients, the true camera (``image``), the start and, when given, the
     actuators' limits (``inf``: none, written :data:`NO_LIMIT`).
