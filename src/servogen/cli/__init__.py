@@ -18,6 +18,13 @@ from __future__ import annotations
 import errno
 import sys
 
+# for the type checker only (mypy takes `if MYPY:` as `if TYPE_CHECKING:`): importing typing
+# here would cost this module's load the milliseconds the paragraph above keeps out of it
+MYPY = False
+if MYPY:
+    import argparse
+    from collections.abc import Sequence
+
 try:
     import signal
 except KeyboardInterrupt:  # Ctrl-C while this module loads (the one import that takes time)
@@ -47,7 +54,7 @@ BUG_REPORT = ("this is a bug in servogen, not in your input: please report it (t
               "tracker")
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """The ``argparse`` parser of every sub-command (their modules imported here).
 
     Returns
@@ -92,7 +99,7 @@ OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQ
 read-only file system, no permission), not a bug: one line and exit code 2."""
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Run the servogen command line ``argv`` (default ``sys.argv[1:]``, and then this is
     the process's command); returns the exit code.
 

@@ -8,9 +8,14 @@ times it.
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    import argparse
 
 
-def add_export_controller_parser(subparsers):
+def add_export_controller_parser(
+        subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse.ArgumentParser:
     """Add the ``export-controller`` sub-command to an ``argparse`` sub-parsers object.
 
     Parameters
@@ -42,7 +47,7 @@ def add_export_controller_parser(subparsers):
     return p
 
 
-def run_export_controller(args, stream=None):
+def run_export_controller(args: argparse.Namespace, stream: TextIO | None = None) -> int:
     """Run ``servogen export-controller`` from parsed arguments; returns the exit code.
 
     Parameters

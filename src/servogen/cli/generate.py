@@ -5,8 +5,12 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from servogen.errors import InputFileError
+
+if TYPE_CHECKING:
+    import argparse
 
 
 def _command(target, args, robot) -> str:
@@ -52,7 +56,7 @@ def _generate(args) -> int:
     return 0
 
 
-def add_generate_parser(sub):
+def add_generate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``generate`` sub-command.
 
     Parameters

@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from servogen.errors import IdentificationError
+
+if TYPE_CHECKING:
+    import argparse
 
 
 def _excite(args) -> int:
@@ -47,7 +51,7 @@ def _run_excite(args) -> int:
     return 0
 
 
-def add_excite_parser(sub):
+def add_excite_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """``servogen excite ROBOT --out traj.toml``.
 
     Parameters
@@ -115,7 +119,7 @@ def _run_identify(args) -> int:
     return 0
 
 
-def add_identify_parser(sub):
+def add_identify_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """``servogen identify ROBOT DATA --out DIR``.
 
     Parameters
@@ -166,7 +170,8 @@ def _identify_demo(args) -> int:
     return 0
 
 
-def add_identify_demo_parser(sub):
+def add_identify_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
+                             ) -> None:
     """``servogen identify-demo --out DIR``.
 
     Parameters
@@ -185,7 +190,7 @@ def add_identify_demo_parser(sub):
     d.set_defaults(func=_identify_demo)
 
 
-def add_parsers(sub):
+def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``excite``, ``identify`` and ``identify-demo``.
 
     Parameters

@@ -13,6 +13,10 @@ import textwrap
 import tomllib
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    import argparse
 
 
 def _summary(path):
@@ -34,7 +38,7 @@ def _summary(path):
     return " ".join(" ".join(para).split())
 
 
-def catalog():
+def catalog() -> dict[str, list[tuple[str, str]]]:
     """``{"presets": [(name, line)], "scenarios": [...], "sweeps": [...]}``.
 
     Returns
@@ -74,7 +78,8 @@ def _laws():
     return rows
 
 
-def add_list_parser(subparsers):
+def add_list_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]
+                    ) -> argparse.ArgumentParser:
     """Add the ``list`` sub-command to an ``argparse`` sub-parsers object.
 
     Parameters
@@ -95,7 +100,8 @@ def add_list_parser(subparsers):
     return p
 
 
-def run_list(args=None, stream=None, width=None):
+def run_list(args: argparse.Namespace | None = None, stream: TextIO | None = None,
+             width: int | None = None) -> int:
     """Print the catalog, each description wrapped to ``width`` columns (default the
     terminal's, at least 60) under its name's column; returns the exit code 0.
 

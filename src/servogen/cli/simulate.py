@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TextIO
 
 from servogen.errors import ServogenError
 from servogen.util.atomic import file_set, writable_folder, write_text
@@ -23,10 +25,16 @@ from servogen.util.interrupt import interruptible
 from servogen.util.json_text import dumps
 from servogen.util.lock import LOCK_NAME, folder_lock
 
+if TYPE_CHECKING:
+    import argparse
+
+    from servogen.util.interrupt import StopRequest
+    from servogen.util.prefork import Prefork
+
 PAPER_SCENARIOS = ("paper-circle", "paper-circle-45", "paper-circle-misaligned")
 
 
-def add_scenario_arguments(p):
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """The scenario and the overrides every scenario command takes: ``SCENARIO|FILE``,
     ``--phi``, ``--phi-nominal``, ``--law`` (checked later by the run set-up).
 
@@ -43,7 +51,8 @@ def add_scenario_arguments(p):
     p.add_argument("--law", choices=("adaptive", "nonadaptive"), default=None)
 
 
-def add_simulate_parser(subparsers):
+def add_simulate_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]
+                        ) -> argparse.ArgumentParser:
     """Add the ``simulate`` sub-command to an ``argparse`` sub-parsers object.
 
     Parameters
@@ -92,7 +101,8 @@ def add_simulate_parser(subparsers):
     return p
 
 
-def add_demo_parser(subparsers):
+def add_demo_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]
+                    ) -> argparse.ArgumentParser:
     """Add the ``demo`` sub-command.
 
     Parameters
@@ -116,7 +126,7 @@ def add_demo_parser(subparsers):
 
 
 @contextlib.contextmanager
-def output_folder(out, what):
+def output_folder(out: Path | str, what: str) -> Iterator[Path]:
     """Create the output folder ``out`` (and its missing parents) and hold its lock
     (:func:`servogen.util.lock.folder_lock`, the owner ``what``) for the block.
 
@@ -182,7 +192,7 @@ def _print_metrics(name, result, out, stream):
 FIGURES_WARM_UP = "servogen.sim.figures:warm_up"
 
 
-def figure_helper(wanted=True):
+def figure_helper(wanted: bool = True) -> contextlib.AbstractContextManager[Prefork | None]:
     """A helper process forked now that imports matplotlib while the run is set up and
     simulated, then draws the figures two at a time (:mod:`servogen.util.prefork`; where
     it cannot help, everything stays in this process). Without figures: no helper (None).
@@ -206,7 +216,7 @@ def figure_helper(wanted=True):
     return prefork.start(FIGURES_WARM_UP)
 
 
-def run_simulate(args, stream=None):
+def run_simulate(args: argparse.Namespace, stream: TextIO | None = None) -> int:
     """Run ``servogen simulate`` from parsed arguments; returns the process exit code.
 
     Parameters
@@ -348,7 +358,9 @@ def _with_engines(args):
     return Scenario(data, sc.source)
 
 
-def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, **overrides):
+def run_demo(out_dir: Path | str = "results", stream: TextIO | None = None,
+             stop: StopRequest | None = None, pdf: bool = False, helper: Prefork | None = None,
+             **overrides: Any) -> dict[str, dict[str, Any]]:
     """Run the three paper scenarios; write results and figures under ``out_dir``.
 
     ``stop`` (a :class:`servogen.util.interrupt.StopRequest`): a stop ends the current run as
@@ -404,7 +416,7 @@ def run_demo(out_dir="results", stream=None, stop=None, pdf=False, helper=None, 
     return summary
 
 
-def run_demo_command(args):
+def run_demo_command(args: argparse.Namespace) -> int:
     """``servogen demo`` from parsed arguments; returns the exit code.
 
     Parameters

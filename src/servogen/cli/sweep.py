@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 from servogen.util.interrupt import interruptible
 
+if TYPE_CHECKING:
+    import argparse
 
-def add_sweep_parser(subparsers):
+
+def add_sweep_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]
+                     ) -> argparse.ArgumentParser:
     """Add the ``sweep`` sub-command to an ``argparse`` sub-parsers object.
 
     Parameters
@@ -47,7 +52,7 @@ def add_sweep_parser(subparsers):
     return p
 
 
-def run_sweep(args, stream=None):
+def run_sweep(args: argparse.Namespace, stream: TextIO | None = None) -> int:
     """Run ``servogen sweep`` from parsed arguments; returns the process exit code.
 
     Parameters

@@ -10,8 +10,13 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from servogen.errors import DescriptionError
+
+if TYPE_CHECKING:
+    from servogen.robots.chain import Chain
+    from servogen.robots.description import PlanarArm, SpatialArm
 
 
 def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,7 +33,7 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     u.add_argument("--name", metavar="NAME", help="model name (a C identifier); default: the robot's name")
 
 
-def is_urdf(target) -> bool:
+def is_urdf(target: str | Path) -> bool:
     """Whether a command-line target is a URDF file (``.urdf`` or ``.xml``).
 
     Parameters
@@ -44,7 +49,8 @@ def is_urdf(target) -> bool:
     return Path(str(target)).suffix.lower() in (".urdf", ".xml")
 
 
-def robot_from_target(target, args=None):
+def robot_from_target(target: str | Path, args: argparse.Namespace | None = None
+                      ) -> PlanarArm | SpatialArm | Chain:
     """The description (or URDF chain) to generate for one command-line ``target``.
 
     Parameters
