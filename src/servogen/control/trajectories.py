@@ -16,7 +16,7 @@ Pure numerics: this module knows nothing about robots or cameras.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from types import ModuleType
 from typing import Any
@@ -481,9 +481,9 @@ class JointSines(Trajectory):
     (:func:`servogen.control.laws.joint.joint_reference`).
     """
 
-    offset: float | tuple[float, ...] = 0.0
-    amplitude: float | tuple[float, ...] = 0.2
-    frequency: float | tuple[float, ...] = 0.2
+    offset: float | Sequence[float] = 0.0
+    amplitude: float | Sequence[float] = 0.2
+    frequency: float | Sequence[float] = 0.2
     space = "joint"
 
     def _arrays(self, n: int | None = None) -> list[np.ndarray]:
