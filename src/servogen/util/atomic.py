@@ -17,7 +17,9 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+from collections.abc import Iterator
 from pathlib import Path
+from typing import IO, Any, Literal
 
 from servogen.errors import OutputError
 
@@ -60,7 +62,8 @@ def _discard(tmp):
 
 
 @contextlib.contextmanager
-def atomic_write(path, mode="wb", fsync=True):
+def atomic_write(path: str | Path, mode: Literal["wb", "w"] = "wb",
+                 fsync: bool = True) -> Iterator[IO[Any]]:
     """``with atomic_write(path) as f: f.write(...)``: ``path`` appears, complete, when
     the block ends without an exception; an exception leaves the old file (if any).
 
@@ -68,22 +71,22 @@ def atomic_write(path, mode="wb", fsync=True):
     ----------
     path : str or Path
         The file.
-    mode
+    mode : {"wb", "w"}
         "wb" or "w" (text, UTF-8).
-    fsync
+    fsync : bool
         Flush the data to disk before the rename.
 
     Yields
     ------
-    file object
-        The temporary file to write.
+    IO
+        The temporary file to write (binary for "wb", text for "w").
     """
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_write: mode {mode!r}; use 'wb' or 'w'")
     path = Path(path)
     tmp, fd = _open_temp(path)
     try:
-        kw = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
+        kw: dict[str, Any] = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
         with os.fdopen(fd, mode, **kw) as f:
             yield f
             f.flush()
@@ -99,14 +102,14 @@ def atomic_write(path, mode="wb", fsync=True):
 
 
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path: str | Path) -> Iterator[Path]:
     """``with atomic_path(path) as tmp: writer(tmp)``: a temporary path next to ``path``
     (same folder; its suffix is ``.tmp``, so tell the writer the format), renamed to
     ``path`` when the block ends without an exception.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The final path.
 
     Yields
@@ -130,7 +133,7 @@ def atomic_path(path):
     _commit(tmp, path)
 
 
-def writable_folder(folder, option="--out"):
+def writable_folder(folder: str | Path, option: str = "--out") -> Path:
     """Create ``folder`` if needed and check that files can be created in it; else an
     :class:`OutputError` naming it and ``option`` (a file in the way, a read-only file
     system, no permission). The probe is a fresh temporary file (``O_EXCL``, no symlink
@@ -139,7 +142,7 @@ def writable_folder(folder, option="--out"):
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         The folder.
     option : str
         The option that named it, for the message.
@@ -166,12 +169,12 @@ def writable_folder(folder, option="--out"):
     return folder
 
 
-def write_bytes(path, data):
+def write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The file.
     data : bytes
         Its content.
@@ -186,12 +189,12 @@ def write_bytes(path, data):
     return Path(path)
 
 
-def write_text(path, text):
+def write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The file.
     text : str
         Its content.
@@ -223,13 +226,13 @@ class FileSet:
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         The folder.
     manifest : str
         The file renamed last (``summary.json``).
     """
 
-    def __init__(self, folder, manifest):
+    def __init__(self, folder: str | Path, manifest: str) -> None:
         self.folder = Path(folder)
         self.manifest = str(manifest)
         self.staging = self.folder / f".partial-{os.getpid()}-{secrets.token_hex(4)}"
@@ -237,9 +240,9 @@ class FileSet:
             self.staging.mkdir()
         except OSError as e:
             raise OutputError(f"cannot write into {self.folder}: {e.strerror or e}") from None
-        self.names = []
+        self.names: list[str] = []
 
-    def path(self, name) -> Path:
+    def path(self, name: str) -> Path:
         """Where the writer of ``name`` writes it before the commit: a plain file name, or
         ``sub/name`` (one plain sub-folder, such as ``figures/image.png``).
 
@@ -282,7 +285,7 @@ class FileSet:
         except OSError as e:
             raise OutputError(f"cannot write into {sub}: {e.strerror or e}") from None
 
-    def commit(self):
+    def commit(self) -> None:
         """Move the staged files into the folder, the manifest last."""
         written = [n for n in self.names if (self.staging / n).is_file()]
         if self.manifest not in written:
@@ -309,7 +312,7 @@ class FileSet:
         _commit(self.staging / self.manifest, self.folder / self.manifest)
         self.discard()
 
-    def discard(self):
+    def discard(self) -> None:
         """Remove the staging folder and what is in it."""
         import shutil
 
@@ -349,13 +352,13 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def clean_stale(folder) -> list[Path]:
+def clean_stale(folder: str | Path) -> list[Path]:
     """Remove what killed writers left in ``folder``: staging folders ``.partial-<pid>-*``
     and temporary files ``.<name>.<pid>.<token>.tmp`` whose process is gone. Returns them.
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         The folder.
 
     Returns
@@ -385,7 +388,7 @@ def clean_stale(folder) -> list[Path]:
 
 
 @contextlib.contextmanager
-def file_set(folder, manifest):
+def file_set(folder: str | Path, manifest: str) -> Iterator[FileSet]:
     """``with file_set(out, "summary.json") as fs: np.savez(fs.path("result.npz"), ...)``:
     the files written through ``fs.path(name)`` appear in ``folder`` as one set when the
     block ends without an exception (:class:`FileSet`); an exception leaves the previous
@@ -394,7 +397,7 @@ def file_set(folder, manifest):
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         The folder.
     manifest : str
         The file renamed last.

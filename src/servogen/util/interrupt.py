@@ -23,11 +23,14 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
+from collections.abc import Iterator, Sequence
+from types import FrameType
+from typing import Any
 
 from servogen.errors import StopRequested
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_ACTIVE: list = []  # the StopRequests of the interruptible() blocks now open, innermost last
+_ACTIVE: list[StopRequest] = []  # the StopRequests of the interruptible() blocks now open, innermost last
 
 
 class StopRequest:
@@ -39,18 +42,18 @@ class StopRequest:
         The first signal received.
     """
 
-    def __init__(self):
-        self.signum = None
+    def __init__(self) -> None:
+        self.signum: int | None = None
 
     @property
-    def requested(self):
+    def requested(self) -> bool:
         """True once a stop was asked for."""
         return self.signum is not None
 
-    def __bool__(self):
+    def __bool__(self) -> bool:
         return self.requested
 
-    def request(self, signum=signal.SIGTERM):
+    def request(self, signum: int = signal.SIGTERM) -> None:
         """Ask for a stop (as if ``signum`` had been received); a second request raises
         :class:`KeyboardInterrupt`.
 
@@ -64,18 +67,18 @@ class StopRequest:
         self.signum = int(signum)
 
     @property
-    def signame(self):
+    def signame(self) -> str:
         """``"SIGINT"``, ``"SIGTERM"`` or ``""``."""
         return signal.Signals(self.signum).name if self.signum is not None else ""
 
     @property
-    def exit_code(self):
+    def exit_code(self) -> int:
         """128 + the signal number (the shell's convention), or 0 with no stop."""
         return 128 + self.signum if self.signum is not None else 0
 
 
 @contextlib.contextmanager
-def interruptible(signals=SIGNALS):
+def interruptible(signals: Sequence[int] = SIGNALS) -> Iterator[StopRequest]:
     """Record SIGINT/SIGTERM in a :class:`StopRequest` for the duration of the block.
 
     Parameters
@@ -92,9 +95,9 @@ def interruptible(signals=SIGNALS):
     if threading.current_thread() is not threading.main_thread():
         yield stop
         return
-    previous = {}
+    previous: dict[int, Any] = {}
 
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None) -> None:
         stop.request(signum)
 
     _ACTIVE.append(stop)
@@ -108,7 +111,7 @@ def interruptible(signals=SIGNALS):
         _ACTIVE.remove(stop)
 
 
-def current_stop():
+def current_stop() -> StopRequest | None:
     """The :class:`StopRequest` of the innermost open :func:`interruptible` block (in the
     main thread), or None.
 
@@ -120,7 +123,7 @@ def current_stop():
     return _ACTIVE[-1] if _ACTIVE else None
 
 
-def honour_stop(what="the work"):
+def honour_stop(what: str = "the work") -> None:
     """Raise :class:`~servogen.errors.StopRequested` if the current stop was asked for.
 
     Cheap (a list look-up): call it every few thousand iterations of a long loop that

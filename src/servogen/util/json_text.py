@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
+from typing import Any
 
 
-def finite_or_none(obj):
+def finite_or_none(obj: Any) -> Any:
     """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None``.
 
     Parameters
@@ -35,7 +37,7 @@ def finite_or_none(obj):
     return obj
 
 
-def dumps(obj, default=None, **kw) -> str:
+def dumps(obj: Any, default: Callable[[Any], Any] | None = None, **kw: Any) -> str:
     """``json.dumps`` of ``obj`` as standard JSON (non-finite numbers as ``null``);
     ``default`` converts other objects first (NumPy arrays...), as in ``json.dumps``.
 
@@ -45,7 +47,7 @@ def dumps(obj, default=None, **kw) -> str:
         The value.
     default : callable, optional
         Converts objects JSON does not know.
-    **kw
+    **kw : Any
         ``json.dumps``'s other options (``indent``, ``sort_keys``...).
 
     Returns

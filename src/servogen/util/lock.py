@@ -16,6 +16,7 @@ import contextlib
 import errno
 import fcntl
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from servogen.errors import OutputError
@@ -43,7 +44,7 @@ def _owner(fd: int) -> str:
 
 
 @contextlib.contextmanager
-def folder_lock(folder, what: str = "servogen"):
+def folder_lock(folder: str | Path, what: str = "servogen") -> Iterator[Path]:
     """Hold the folder's lock for the block.
 
     Parameters

@@ -29,7 +29,7 @@ _PATTERNS = {
 }
 
 
-def name_problem(name, kind: str = "c") -> str | None:
+def name_problem(name: object, kind: str = "c") -> str | None:
     """Why ``name`` is not a valid name of ``kind`` (``"c"``: a C identifier, ``"file"``:
     a plain folder name), or ``None`` when it is.
 
@@ -57,20 +57,21 @@ def name_problem(name, kind: str = "c") -> str | None:
     return None
 
 
-def check_name(name, what: str, *, kind: str = "c", error=ValueError) -> str:
+def check_name(name: object, what: str, *, kind: str = "c",
+               error: type[Exception] = ValueError) -> str:
     """``name`` if it is a valid name of ``kind``; else ``error`` with one line naming
     ``what``, the value (cut to a readable length) and the rule.
 
     Parameters
     ----------
-    name : str
-        The name.
+    name : object
+        The name (a string, to be valid).
     what : str
         What the name is, for the message (``"robot name"``, ``"sweep name"``).
     kind : {"c", "file"}
         ``"c"``: a C identifier (robot names, C prefixes); ``"file"``: a plain folder name
         (sweep names; ``-`` and ``.`` allowed).
-    error
+    error : type of Exception
         Exception class raised.
 
     Returns
@@ -81,4 +82,5 @@ def check_name(name, what: str, *, kind: str = "c", error=ValueError) -> str:
     problem = name_problem(name, kind)
     if problem is not None:
         raise error(f"{what} {shown(name)} {problem}")
+    assert isinstance(name, str)  # name_problem accepts strings only
     return name

@@ -35,6 +35,8 @@ import pickle
 import signal
 import sys
 import threading
+from collections.abc import Callable, Iterable
+from typing import IO, Any
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
@@ -155,9 +157,11 @@ class Prefork:
         The helper's process id (None: everything runs in the caller).
     """
 
-    def __init__(self, warm=None, fork=None):
-        self.pid = None
-        self._w = self._r = None
+    def __init__(self, warm: Callable[[], object] | str | None = None,
+                 fork: bool | None = None) -> None:
+        self.pid: int | None = None
+        self._w: IO[bytes] | None = None
+        self._r: IO[bytes] | None = None
         if not (can_fork() if fork is None else fork):
             return
         r1, w1 = os.pipe()  # caller -> helper
@@ -192,7 +196,7 @@ class Prefork:
         self._w = os.fdopen(w1, "wb")
         self._r = os.fdopen(r2, "rb")
 
-    def map(self, fn, common, groups):
+    def map(self, fn: Callable[[Any, Any], Any], common: Any, groups: Iterable[Any]) -> list[Any]:
         """``[fn(common, g) for g in groups]``, each group in its own process when the
         helper is there (``fn`` a module-level function, ``common`` and the groups
         picklable); the first exception a job raised is raised here.
@@ -203,7 +207,7 @@ class Prefork:
             A module-level function ``fn(common, group)``.
         common : object
             What every job gets.
-        groups : sequence
+        groups : iterable
             One job each.
 
         Returns
@@ -219,6 +223,7 @@ class Prefork:
             except Exception:  # noqa: BLE001 -- data that does not pickle: done here
                 request = None
         if request is not None:
+            assert self._w is not None and self._r is not None  # set with self.pid
             try:
                 self._w.write(request)
                 self._w.flush()
@@ -233,7 +238,7 @@ class Prefork:
                 raise value
         return [value for _, value in outcomes]
 
-    def close(self):
+    def close(self) -> None:
         """End the helper and its workers (SIGKILL to their process group, then reaped):
         between requests they hold nothing, during one (the caller stopped waiting: an
         error, Ctrl-C) only files the caller discards."""
@@ -242,7 +247,8 @@ class Prefork:
         pid, self.pid = self.pid, None
         for f in (self._w, self._r):
             with contextlib.suppress(OSError):
-                f.close()
+                if f is not None:  # both are set with self.pid
+                    f.close()
         with contextlib.suppress(OSError):
             os.killpg(pid, signal.SIGKILL)
         with contextlib.suppress(ChildProcessError, OSError):
@@ -256,7 +262,7 @@ class Prefork:
         return False
 
 
-def start(warm=None, fork=None) -> Prefork:
+def start(warm: Callable[[], object] | str | None = None, fork: bool | None = None) -> Prefork:
     """Fork a helper now (where :func:`can_fork`; ``fork`` True/False forces the choice)
     that runs ``warm`` (a callable or ``"pkg.mod:name"``, e.g. heavy imports) and then
     waits for :meth:`Prefork.map`.

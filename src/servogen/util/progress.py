@@ -17,13 +17,19 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any, TextIO
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 AFTER = 1.0
 """Seconds a step runs before its progress line appears."""
 
 
-def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave=True,
-                 postfix=None):
+def progress_bar(enabled: bool | None, total: int, desc: str, unit: str = "it",
+                 initial: int = 0, auto_above: int = 0, leave: bool = True,
+                 postfix: str | None = None) -> tqdm[Any] | None:
     """A tqdm bar, or None.
 
     Parameters
@@ -49,6 +55,7 @@ def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave
     Returns
     -------
     tqdm.tqdm or None
+        The bar (None when disabled).
     """
     if enabled is None:
         enabled = sys.stderr.isatty() and total > auto_above
@@ -64,7 +71,7 @@ def progress_bar(enabled, total, desc, unit="it", initial=0, auto_above=0, leave
 
 
 @contextlib.contextmanager
-def step(what: str, out=None, after: float = AFTER):
+def step(what: str, out: TextIO | None = None, after: float = AFTER) -> Iterator[None]:
     """Print ``"<what> ..."`` to ``out`` if the block is still running after ``after`` s.
 
     Parameters
@@ -86,7 +93,7 @@ def step(what: str, out=None, after: float = AFTER):
         return
     lock, done = threading.Lock(), [False]
 
-    def say():
+    def say() -> None:
         with lock:
             if not done[0]:
                 print(f"{what} ...", file=out, flush=True)

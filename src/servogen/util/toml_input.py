@@ -11,6 +11,7 @@ NUL bytes. Imports nothing from servogen but :mod:`servogen.util.validation`.
 from __future__ import annotations
 
 import tomllib
+from typing import Any
 
 from servogen.util.validation import shown
 
@@ -24,7 +25,7 @@ INT_RANGE = (-2**63, 2**63 - 1)
 """TOML integers are 64-bit signed (the TOML spec); larger ones are refused."""
 
 
-def parse_toml(text: str, where: str, error=ValueError) -> dict:
+def parse_toml(text: str, where: str, error: type[Exception] = ValueError) -> dict[str, Any]:
     """The tables of the TOML ``text``, checked; else ``error`` with one line.
 
     Parameters
@@ -33,7 +34,7 @@ def parse_toml(text: str, where: str, error=ValueError) -> dict:
         The file's text.
     where : str
         The file (or what the text is), starting the message.
-    error
+    error : type of Exception
         Exception class raised.
 
     Returns

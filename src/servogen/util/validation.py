@@ -8,11 +8,17 @@ servogen.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Collection, Mapping, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
+
 SHOWN_MAX = 80
 """Longest value a message shows: longer ones are cut, with their length."""
 
 
-def shown(value, limit: int = SHOWN_MAX) -> str:
+def shown(value: object, limit: int = SHOWN_MAX) -> str:
     """``repr(value)`` cut to ``limit`` characters, with the full length when cut (a
     million-element array or a 5000-digit integer stays one readable line); line breaks
     are shown as ``\\n``.
@@ -69,7 +75,9 @@ def _key(loc, tags=()):
     return parts
 
 
-def describe(exc, where, tables=(), tags=(), counted=None, known=None):
+def describe(exc: ValidationError, where: str, tables: Collection[str] = (),
+             tags: Collection[str] = (), counted: Mapping[str, str] | None = None,
+             known: Callable[[str | None], Sequence[str]] | None = None) -> str:
     """One line for the pydantic ``ValidationError`` ``exc`` (line breaks inside a quoted
     value are written as ``\\n``, so the message stays one line).
 
@@ -79,14 +87,16 @@ def describe(exc, where, tables=(), tags=(), counted=None, known=None):
         The error.
     where : str
         Where the values came from (a file name, ``"gains"``...).
-    tables
+    tables : collection of str
         Names of the sub-models that are TOML tables (written ``[name] key``).
-    tags
+    tags : collection of str
         Discriminator values of tagged unions (left out of the key's name).
-    counted : dict, lists of TOML tables (``[[links]]``) -> the word for one item: their
-        items are counted from 1 as in the file (``links[2] (link 2), key``)
-    known : callable, optional: the table's name (``None`` at the top level) -> the keys
-        it allows, listed after an unknown key (default: a pointer to the schema)
+    counted : dict of str to str, optional
+        Lists of TOML tables (``[[links]]``) -> the word for one item: their items are
+        counted from 1 as in the file (``links[2] (link 2), key``).
+    known : callable, optional
+        The table's name (``None`` at the top level) -> the keys it allows, listed after
+        an unknown key (default: a pointer to the schema).
 
     Returns
     -------
