@@ -6,20 +6,32 @@ Data flows one way: description (:mod:`servogen.robots`) → derivation
 Importing this package does not import SymPy.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from servogen._version import __version__
 
+if TYPE_CHECKING:
+    from pathlib import Path
 
-def load(robot, backend="compiled", **kwargs):
+    import pandas as pd
+
+    from servogen.model.loader import Model
+    from servogen.sweep.spec import SweepSpec
+
+
+def load(robot: str | Path, backend: str = "compiled", **kwargs: Any) -> Model:
     """Load a generated robot model; see :func:`servogen.model.loader.load`.
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or Path
         A preset or generated model's name (``"a465_planar"``), or a folder holding
         ``manifest.json``.
     backend : {"compiled", "casadi", "sympy"}
         Which implementation evaluates the functions.
-    **kwargs
+    **kwargs : Any
         Passed on to :func:`servogen.model.loader.load`.
 
     Returns
@@ -32,8 +44,24 @@ def load(robot, backend="compiled", **kwargs):
     return _load(robot, backend=backend, **kwargs)
 
 
-def sweep(spec, client=None, **kwargs):
-    """Run a sweep, one row per run; see :func:`servogen.sweep.run.sweep`."""
+def sweep(spec: str | Path | dict[str, Any] | SweepSpec, client: Any = None,
+          **kwargs: Any) -> pd.DataFrame:
+    """Run a sweep, one row per run; see :func:`servogen.sweep.run.sweep`.
+
+    Parameters
+    ----------
+    spec : str, Path, dict or SweepSpec
+        A packaged sweep name (``"paper-gamma"``), a TOML file, or its content.
+    client : distributed.Client, optional
+        Run on this client (default: a new local cluster).
+    **kwargs : Any
+        Passed on to :func:`servogen.sweep.run.sweep` (``out``, ``workers``...).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per run.
+    """
     from servogen.sweep.run import sweep as _sweep
 
     return _sweep(spec, client=client, **kwargs)

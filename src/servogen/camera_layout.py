@@ -11,6 +11,8 @@ o1, o2, u0, v0``): ``alpha`` pixels per metre, ``focal`` the focal length ``lamb
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 CAMERA_NAMES = ("alpha", "focal", "o3", "phi", "o1", "o2", "u0", "v0")
 """Names of the camera vector's entries, in order."""
@@ -18,7 +20,7 @@ CAMERA_NAMES = ("alpha", "focal", "o3", "phi", "o1", "o2", "u0", "v0")
 CAMERA_INDEX = {name: i for i, name in enumerate(CAMERA_NAMES)}
 
 
-def camera_problem(values):
+def camera_problem(values: Mapping[str, Any]) -> str | None:
     """Why the camera values ``values`` (a mapping name -> float) are invalid, or ``None``.
 
     A camera needs finite values, ``alpha > 0`` and ``o3 > focal > 0`` (the plane lies

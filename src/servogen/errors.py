@@ -15,6 +15,10 @@ This module imports nothing from servogen (everything else may import it).
 from __future__ import annotations
 
 import enum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 class Status(enum.StrEnum):
@@ -42,7 +46,7 @@ class ServogenError(Exception):
     status = Status.ERROR  # the status of a run this error ends
 
 
-def status_of(exc) -> Status:
+def status_of(exc: BaseException) -> Status:
     """The :class:`Status` of a run ended by ``exc`` (any exception: ``error`` unless its
     class carries another ``status``).
 
@@ -169,7 +173,8 @@ class SingularConfigurationError(ServogenError, ValueError):
 
     status = Status.SINGULAR
 
-    def __init__(self, message, index=None, t=None, q=None):
+    def __init__(self, message: str, index: int | None = None, t: float | None = None,
+                 q: ArrayLike | None = None) -> None:
         super().__init__(message)
         self.index, self.t, self.q = index, t, q
 
@@ -193,7 +198,7 @@ class WorkspaceError(ServogenError, ValueError):
 
     status = Status.SINGULAR
 
-    def __init__(self, message, t=None):
+    def __init__(self, message: str, t: float | None = None) -> None:
         super().__init__(message)
         self.t = t
 
@@ -215,7 +220,8 @@ class NonFiniteMeasurementError(ServogenError, ValueError):
 
     status = Status.NON_FINITE
 
-    def __init__(self, message, index=None, t=None, signal=None):
+    def __init__(self, message: str, index: int | None = None, t: float | None = None,
+                 signal: str | None = None) -> None:
         super().__init__(message)
         self.index, self.t, self.signal = index, t, signal
 

@@ -15,11 +15,14 @@ Imports only NumPy (CasADi only inside :meth:`~Layout.split`, :meth:`~Layout.joi
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from math import prod
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -39,9 +42,9 @@ class Block:
     """
 
     name: str
-    shape: tuple = ()
+    shape: tuple[int, ...] = ()
     doc: str = ""
-    value: tuple = ()
+    value: tuple[float, ...] = ()
 
     @property
     def size(self) -> int:
@@ -75,9 +78,9 @@ class Layout:
     (9, slice(2, 8, None))
     """
 
-    blocks: tuple = field(default_factory=tuple)
+    blocks: tuple[Block, ...] = field(default_factory=tuple)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names = [b.name for b in self.blocks]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
@@ -85,7 +88,7 @@ class Layout:
         object.__setattr__(self, "blocks", tuple(self.blocks))
 
     @classmethod
-    def of(cls, *items) -> Layout:
+    def of(cls, *items: tuple[Any, ...] | Block) -> Layout:
         """A layout from ``(name, shape)`` or ``(name, shape, doc)`` tuples, or Blocks.
 
         Parameters
@@ -103,40 +106,41 @@ class Layout:
     def __add__(self, other: Layout) -> Layout:
         return Layout(self.blocks + other.blocks)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Block]:
         return iter(self.blocks)
 
     def __len__(self) -> int:
         return len(self.blocks)
 
-    def __contains__(self, name) -> bool:
+    def __contains__(self, name: object) -> bool:
         return any(b.name == name for b in self.blocks)
 
-    def __getitem__(self, name) -> Block:
+    def __getitem__(self, name: str) -> Block:
         for b in self.blocks:
             if b.name == name:
                 return b
         raise KeyError(f"no block {name!r} in the layout ({', '.join(self.names)})")
 
     @property
-    def names(self) -> tuple:
+    def names(self) -> tuple[str, ...]:
         """The block names, in order."""
         return tuple(b.name for b in self.blocks)
 
     @property
-    def sizes(self) -> dict:
+    def sizes(self) -> dict[str, int]:
         """Name -> number of doubles."""
         return {b.name: b.size for b in self.blocks}
 
     @property
-    def shapes(self) -> dict:
+    def shapes(self) -> dict[str, tuple[int, ...]]:
         """Name -> shape."""
         return {b.name: b.shape for b in self.blocks}
 
     @cached_property  # the blocks are frozen: computed once per layout
-    def slices(self) -> dict:
+    def slices(self) -> dict[str, slice]:
         """Name -> ``slice`` in the packed vector."""
-        out, i = {}, 0
+        out: dict[str, slice] = {}
+        i = 0
         for b in self.blocks:
             out[b.name] = slice(i, i + b.size)
             i += b.size
@@ -161,13 +165,13 @@ class Layout:
         return np.array([v for b in self.blocks for v in b.value], float)
 
     # ------------------------------------------------------------------ NumPy
-    def pack(self, values: dict) -> np.ndarray:
+    def pack(self, values: Mapping[str, ArrayLike]) -> np.ndarray:
         """The packed vector of ``values`` (name -> array of the block's shape; matrices
         column-major). Every block must be given.
 
         Parameters
         ----------
-        values : dict
+        values : mapping
             Name -> value.
 
         Returns
@@ -187,7 +191,7 @@ class Layout:
             out[sl] = np.ravel(v, order="F")
         return out
 
-    def unpack(self, x) -> dict:
+    def unpack(self, x: ArrayLike) -> dict[str, Any]:
         """Name -> a copy of the block's values in ``x`` (a float for a scalar block,
         arrays of the block's shape otherwise).
 
@@ -199,19 +203,19 @@ class Layout:
         Returns
         -------
         dict
-            Name -> value.
+            Name -> value (a float, or an array of the block's shape).
         """
         x = np.asarray(x, float)
         if x.shape[0] < self.size:
             raise ValueError(f"Layout.unpack: {x.shape[0]} values, the layout needs {self.size}")
-        out = {}
+        out: dict[str, Any] = {}
         for b, sl in zip(self.blocks, self.slices.values()):
             v = x[sl]
             out[b.name] = float(v[0]) if not b.shape else v.reshape(b.shape, order="F").copy()
         return out
 
     # ------------------------------------------------------------------ CasADi
-    def symbol(self, name: str):
+    def symbol(self, name: str) -> tuple[Any, dict[str, Any]]:
         """A CasADi SX vector of the layout's size, and :meth:`split` of it.
 
         Parameters
@@ -229,7 +233,7 @@ class Layout:
         v = ca.SX.sym(name, self.size)
         return v, self.split(v)
 
-    def split(self, x) -> dict:
+    def split(self, x: Any) -> dict[str, Any]:
         """Name -> the block of the CasADi vector ``x`` (matrices reshaped column-major,
         as CasADi stores them).
 
@@ -245,19 +249,19 @@ class Layout:
         """
         import casadi as ca
 
-        out = {}
+        out: dict[str, Any] = {}
         for b, sl in zip(self.blocks, self.slices.values()):
             v = x[sl.start:sl.stop]
             out[b.name] = ca.reshape(v, *b.shape) if len(b.shape) == 2 else v
         return out
 
-    def join(self, values: dict):
+    def join(self, values: Mapping[str, Any]) -> Any:
         """The CasADi column of ``values`` (name -> CasADi value), in the layout's order;
         a missing or wrong-sized block is an error here, not a silent shift.
 
         Parameters
         ----------
-        values : dict
+        values : mapping
             Name -> CasADi value.
 
         Returns
