@@ -13,6 +13,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import casadi as ca
@@ -164,7 +165,7 @@ def polish(text: str, zeros: str, n_zeros: int) -> str:
     return use_kernels(_mark_parameters_used(_hoist_input_checks(text, zeros, n_zeros)))
 
 
-def zeros_size(funcs) -> int:
+def zeros_size(funcs: Iterable[ca.Function]) -> int:
     """The longest input of ``funcs``: the size of the zeros a missing input reads.
 
     Parameters

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable
 
 from servogen.errors import CompilerError
 
@@ -155,7 +156,7 @@ _DEFS = {
 _END = "/* ---- end of servogen's inline math ------------------------------------------------------ */\n"
 
 
-def kernels(used) -> str:
+def kernels(used: Iterable[str]) -> str:
     """The C block defining the kernels of ``used`` (names among ``sin``, ``cos``, ``tanh``):
     only those, so that no unused static function is left (clang warns of one). Each piece
     has its own include guard: two servogen files may share a translation unit.
@@ -170,11 +171,12 @@ def kernels(used) -> str:
     str
         The C block.
     """
-    used = [k for k in _DEFS if k in set(used)]
+    names = set(used)
+    used = [k for k in _DEFS if k in names]
     if not used:
         return ""
 
-    def guarded(tag, text):
+    def guarded(tag: str, text: str) -> str:
         return f"#ifndef SERVOGEN_MATH_{tag}\n#define SERVOGEN_MATH_{tag}\n{text}#endif\n"
 
     trig = bool({"sin", "cos"} & set(used))

@@ -44,13 +44,13 @@ def cache_root() -> Path:
     return Path(platformdirs.user_cache_dir("servogen", appauthor=False))
 
 
-def trusted_folder(folder, create: bool = True) -> Path:
+def trusted_folder(folder: str | Path, create: bool = True) -> Path:
     """``folder`` (created with mode 0700 when missing, like each missing parent), checked to be a folder owned by the
     user and writable by nobody else; else a :class:`CompilerError` saying what to fix.
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         The folder.
     create : bool
         Create it when missing.
@@ -126,12 +126,12 @@ def _mac(lib: Path) -> str:
     return hmac.new(_key(), Path(lib).read_bytes(), hashlib.sha256).hexdigest()
 
 
-def seal(lib) -> None:
+def seal(lib: str | Path) -> None:
     """Write ``<lib>.seal``: the HMAC of the library's bytes (after it is compiled).
 
     Parameters
     ----------
-    lib : path
+    lib : str or Path
         The library.
     """
     lib = Path(lib)
@@ -143,12 +143,12 @@ def seal(lib) -> None:
     os.replace(tmp, sig)
 
 
-def verified(lib) -> bool:
+def verified(lib: str | Path) -> bool:
     """Whether ``lib`` exists, is a regular file (not a link) and matches its seal.
 
     Parameters
     ----------
-    lib : path
+    lib : str or Path
         The library.
 
     Returns

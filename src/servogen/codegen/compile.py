@@ -14,7 +14,9 @@ import importlib.util
 import os
 import shutil
 import tempfile
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -25,7 +27,7 @@ from servogen.errors import CompilerError
 from servogen.util.process_caches import process_cache
 
 
-def have_compiler():
+def have_compiler() -> bool:
     """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``.
 
     Returns
@@ -38,7 +40,9 @@ def have_compiler():
                 or shutil.which("clang"))
 
 
-def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
+def compile_function(f: ca.Function, build_dir: str | Path, name: str | None = None,
+                     flags: Sequence[str] = ("-O3",),
+                     functions: Sequence[ca.Function] = ()) -> ca.Function | tuple[ca.Function, ...]:
     """Generate C for ``f`` (and ``functions``), compile it into ``build_dir`` and return
     ``casadi.external`` of ``f`` (with ``functions``: a tuple, ``f``'s first).
 
@@ -50,11 +54,11 @@ def compile_function(f, build_dir, name=None, flags=("-O3",), functions=()):
     ----------
     f : casadi.Function
         The function.
-    build_dir : path
+    build_dir : str or Path
         The build folder.
     name : str, optional
         The library's name (default ``f``'s).
-    flags : tuple of str
+    flags : sequence of str
         The compiler flags.
     functions : sequence of casadi.Function
         More functions in the same library.
@@ -81,7 +85,7 @@ _HASHES = process_cache("codegen.compile.source_hashes")
 """modules (None: the whole package) -> their SHA-256."""
 
 
-def source_hash(modules=None):
+def source_hash(modules: Iterable[str] | None = None) -> str:
     """SHA-256 of servogen's code, computed once per process: with ``modules=None`` every
     ``.py`` and template file of the installed package (what every compiled library's
     cache key holds: a module that shapes a graph can never be left off a list), else the
@@ -89,7 +93,7 @@ def source_hash(modules=None):
 
     Parameters
     ----------
-    modules : sequence of str, optional
+    modules : iterable of str, optional
         Module names (default the whole package).
 
     Returns
@@ -107,7 +111,11 @@ def source_hash(modules=None):
                     h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
         else:
             for mod in modules:
-                h.update(Path(importlib.util.find_spec(mod).origin).read_bytes())
+                spec = importlib.util.find_spec(mod)
+                if spec is None or spec.origin is None:  # was an AttributeError/TypeError
+                    raise CompilerError(f"cannot key a compiled library by module {mod!r}: it "
+                                        "has no source file; define it in a module file")
+                h.update(Path(spec.origin).read_bytes())
         _HASHES[modules] = h.hexdigest()
     return _HASHES[modules]
 
@@ -116,7 +124,10 @@ _LOADED = process_cache("codegen.compile.loaded")
 """(key, build folder) -> the loaded library's function, once per process."""
 
 
-def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
+def cached_function(key: str, build: Callable[[], ca.Function], build_dir: str | Path, name: str,
+                    flags: Sequence[str] = ("-O3",),
+                    also: Callable[[], Iterable[ca.Function]] | None = None,
+                    ) -> ca.Function | tuple[ca.Function, ...]:
     """The compiled function of structure ``key``, loaded once per process.
 
     ``build()`` returns the ``casadi.Function``; it is called (and its C generated and
@@ -136,11 +147,11 @@ def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
         The structure's key.
     build : callable
         Returns the function.
-    build_dir : path
+    build_dir : str or Path
         The build folder.
     name : str
         The library's name.
-    flags : tuple of str
+    flags : sequence of str
         The compiler flags.
     also : callable, optional
         Returns more functions for the same library.
@@ -150,14 +161,17 @@ def cached_function(key, build, build_dir, name, flags=("-O3",), also=None):
     casadi.Function or tuple of casadi.Function
         ``F``, or ``(F, *others)``.
     """
-    def load(lib, names):
+    def load(lib: str, names: Sequence[str]) -> ca.Function | tuple[ca.Function, ...]:
         F = tuple(ca.external(nm, lib) for nm in names)
         return F if also is not None else F[0]
 
     return cached_library(key, build, build_dir, name, load, flags=flags, also=also)
 
 
-def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None, extra_c=None):
+def cached_library(key: str, build: Callable[[], ca.Function], build_dir: str | Path, name: str,
+                   load: Callable[[str, Sequence[str]], Any], flags: Sequence[str] = ("-O3",),
+                   also: Callable[[], Iterable[ca.Function]] | None = None,
+                   extra_c: Callable[[ca.Function], str] | None = None) -> Any:
     """``load(library path, function names)`` of the library of structure ``key``, once
     per process; :func:`cached_function` without the choice of how to load it.
 
@@ -171,13 +185,13 @@ def cached_library(key, build, build_dir, name, load, flags=("-O3",), also=None,
         The structure's key.
     build : callable
         Returns the function.
-    build_dir : path
+    build_dir : str or Path
         The build folder.
     name : str
         The library's name.
     load : callable
         ``load(path, names)``.
-    flags : tuple of str
+    flags : sequence of str
         The compiler flags.
     also : callable, optional
         Returns more functions for the same library.
@@ -240,7 +254,9 @@ def _indexed(index, build_dir):
     return names, str(lib)
 
 
-def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra_c=""):
+def compile_library(f: ca.Function, build_dir: str | Path, name: str | None = None,
+                    flags: Sequence[str] = ("-O3",), functions: Sequence[ca.Function] = (),
+                    extra_c: str = "") -> str:
     """:func:`compile_function` without loading: the absolute path of the library
     (``extra_c``: C appended to the generated source).
 
@@ -248,11 +264,11 @@ def compile_library(f, build_dir, name=None, flags=("-O3",), functions=(), extra
     ----------
     f : casadi.Function
         The function.
-    build_dir : path
+    build_dir : str or Path
         The build folder.
     name : str, optional
         The library's name.
-    flags : tuple of str
+    flags : sequence of str
         The compiler flags.
     functions : sequence of casadi.Function
         More functions in the same library.

@@ -10,10 +10,17 @@ inputs, then two per-run inputs).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
 from servogen.errors import NonFiniteError
 
+if TYPE_CHECKING:
+    import casadi as ca
+    import numpy as np
 
-def driver_c(period, name):
+
+def driver_c(period: ca.Function, name: str) -> str:
     """C of ``int NAME_run(const double** in, double** out, long m, long ld)``: ``period``
     over ``m`` samples, in a plain loop. ``in``/``out`` point at the arrays of
     :func:`servogen.sim.fused.run_fused` (accumulated states first, then per-sample inputs, then ``prm`` and
@@ -75,15 +82,15 @@ class CompiledLoop:
 
     Parameters
     ----------
-    lib : path
-        The shared library.
+    lib : str
+        The shared library's path.
     name : str
         The driver's C prefix.
     n_in, n_out : int
         The numbers of inputs and outputs.
     """
 
-    def __init__(self, lib, name, n_in, n_out):
+    def __init__(self, lib: str, name: str, n_in: int, n_out: int) -> None:
         import ctypes
 
         self._ct = ctypes
@@ -93,7 +100,8 @@ class CompiledLoop:
         self._run.restype = ctypes.c_int
         self.n_in, self.n_out = n_in, n_out
 
-    def bind(self, args, outs, chunk):
+    def bind(self, args: Sequence[np.ndarray], outs: Sequence[np.ndarray],
+             chunk: int) -> Callable[[int], None]:
         """``call(m)``: run ``m <= chunk`` samples on the (C-contiguous float64) arrays
         ``args`` and ``outs`` (sized for ``chunk`` samples, the last, the record,
         ``(width, chunk)``), which must outlive it.
@@ -115,7 +123,7 @@ class CompiledLoop:
         res = (ct.c_void_p * self.n_out)(*(a.ctypes.data for a in outs))
         run = self._run
 
-        def call(m):
+        def call(m: int) -> None:
             if not 0 < m <= chunk:
                 raise ValueError(f"{m} samples: the loop is bound for 1 to {chunk}")
             if run(ins, res, m, chunk):

@@ -24,7 +24,7 @@ import casadi as ca
 _SPECIAL = (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST)
 
 
-def division_count(f) -> int:
+def division_count(f: ca.Function) -> int:
     """The number of divisions in the SX function ``f``.
 
     Parameters

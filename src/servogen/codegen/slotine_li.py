@@ -8,10 +8,13 @@ Used by the generated ``regressor_sl`` (:mod:`servogen.model.functions`) and by 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 
 
-def slotine_li_form(f_of, qd, v, a):
+def slotine_li_form(f_of: Callable[[ca.SX, ca.SX], ca.SX], qd: ca.SX, v: ca.SX,
+                    a: ca.SX) -> ca.SX:
     """``f(q, 0, a) + (d f(q, x, 0)/dx . v at x = q' + the same at x = 0) / 2``: the
     Slotine–Li form of an inverse-dynamics-like expression ``f_of(x, z) = f(q, x, z)`` (the
     base regressor, or the recursion in the base parameters).

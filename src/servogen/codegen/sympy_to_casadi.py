@@ -8,7 +8,8 @@ names the function (and every free symbol must be an input, or the error names i
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from typing import Protocol
 
 import casadi as ca
 import sympy as sp
@@ -198,7 +199,16 @@ class Converter:
         return [self._node(e) for e in reduced]
 
 
-def program_to_sx(program, outputs, inputs: dict) -> list[ca.SX]:
+class _Program(Protocol):
+    """What :func:`program_to_sx` needs of a :class:`~servogen.derive.program.Program`
+    (derive lies above codegen: named here by its shape, not imported)."""
+
+    def used_by(self, outputs: Sequence[sp.Expr]) -> Iterable[tuple[sp.Symbol, sp.Expr]]:
+        ...
+
+
+def program_to_sx(program: _Program, outputs: Sequence[sp.Expr],
+                  inputs: dict[sp.Symbol, ca.SX]) -> list[ca.SX]:
     """Convert the outputs of a :class:`~servogen.derive.program.Program`, step by step,
     without re-expanding: each step becomes one SX node (CasADi simplifies the steps that
     ``inputs`` make zero). ``inputs`` maps the program's free symbols to SX.
@@ -209,7 +219,7 @@ def program_to_sx(program, outputs, inputs: dict) -> list[ca.SX]:
         The program.
     outputs : sequence of sympy.Expr
         The outputs to convert.
-    inputs : dict
+    inputs : dict of sympy.Symbol to casadi.SX
         Free symbol -> SX.
 
     Returns
