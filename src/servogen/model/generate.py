@@ -24,6 +24,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 import casadi as ca
 import numpy as np
@@ -37,6 +38,9 @@ from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
 from servogen.robots.chain import Chain
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
+
+if TYPE_CHECKING:
+    from servogen.robots.description import PlanarArm, SpatialArm
 
 GENERATOR_VERSION = 11  # bump when the generated output changes for the same input
 CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
@@ -126,13 +130,13 @@ def _versions() -> dict:
             "generator": GENERATOR_VERSION}
 
 
-def input_key(robot, snap: float = SNAP_TOLERANCE) -> str:
+def input_key(robot: PlanarArm | SpatialArm | Chain, snap: float = SNAP_TOLERANCE) -> str:
     """What the generated files depend on: the description, the angle snapping tolerance
     (of a description; a chain has applied its own) and the tool versions.
 
     Parameters
     ----------
-    robot : description or Chain
+    robot : PlanarArm, SpatialArm or Chain
         The robot, loaded.
     snap : float
         The angle snapping tolerance (rad).
@@ -158,7 +162,9 @@ def _is_preset(robot) -> bool:
 _PYTHON_LINE = "generate(from_dict(<manifest.json's description>), <this folder>"
 
 
-def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
+def regenerate_line(robot: PlanarArm | SpatialArm | Chain,
+                    spec: str | Path | PlanarArm | SpatialArm | Chain,
+                    snap: float = SNAP_TOLERANCE) -> str:
     """The ``servogen generate`` command that makes ``robot`` again (``spec``: what
     :func:`generate` was given): a preset's name, a TOML file's path, a URDF chain's
     recorded command (file, ``--base``, ``--tip``, ``--name``); for a chain or
@@ -166,9 +172,9 @@ def regenerate_line(robot, spec, snap: float = SNAP_TOLERANCE) -> str:
 
     Parameters
     ----------
-    robot : description or Chain
+    robot : PlanarArm, SpatialArm or Chain
         The robot, loaded.
-    spec : str, path, description or Chain
+    spec : str, Path, PlanarArm, SpatialArm or Chain
         What :func:`generate` was given.
     snap : float
         The angle snapping tolerance (rad): an option when it is not the default.
@@ -244,13 +250,13 @@ def _manifest(robot, model, funcs, key, command) -> dict:
     }
 
 
-def check_not_a_preset(robot) -> None:
+def check_not_a_preset(robot: PlanarArm | SpatialArm | Chain) -> None:
     """Refuse a robot that takes a preset's name without being that preset: a model named
     ``a465_planar`` is always the packaged one (docs/robustness.md).
 
     Parameters
     ----------
-    robot : description or Chain
+    robot : PlanarArm, SpatialArm or Chain
         The robot, loaded.
 
     Raises
@@ -350,15 +356,16 @@ def _replace(new: Path, out_dir: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def generate(robot, out_dir: Path | str, *, force: bool = False, verbose: bool = False,
-             snap: float = SNAP_TOLERANCE, compile: bool = False, command: str | None = None,
-             progress=None) -> GenerationReport:
+def generate(robot: str | Path | PlanarArm | SpatialArm | Chain, out_dir: Path | str, *,
+             force: bool = False, verbose: bool = False, snap: float = SNAP_TOLERANCE,
+             compile: bool = False, command: str | None = None,
+             progress: TextIO | None = None) -> GenerationReport:
     """Derive, convert and write the artifacts of ``robot`` (a preset name, TOML path,
     description or :class:`~servogen.robots.chain.Chain`) into ``out_dir``.
 
     Parameters
     ----------
-    robot : str, Path, description or Chain
+    robot : str, Path, PlanarArm, SpatialArm or Chain
         What to generate; a chain is taken as it is (it has snapped its angles already).
     out_dir : Path or str
         The model's folder (replaced as a whole).

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.codegen.c_code import c_identifier, compile_shared
 from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
@@ -71,13 +73,13 @@ def build_root() -> Path:
     return Path(env) if env else cache_root() / "build"
 
 
-def is_name(robot) -> bool:
+def is_name(robot: object) -> bool:
     """Whether ``robot`` is a plain name (``"a465_planar"``), not a path: a ``str`` with
     no folder separator that does not start with ``.`` (a ``Path`` is always a path).
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or Path
         What the user gave.
 
     Returns
@@ -89,7 +91,7 @@ def is_name(robot) -> bool:
             and "/" not in robot and os.sep not in robot)
 
 
-def search_path(robot) -> list[Path]:
+def search_path(robot: str | Path) -> list[Path]:
     """The folders :func:`load` tries for ``robot``, in order.
 
     A preset's name (``a465_planar``) resolves to ``$SERVOGEN_GENERATED/<name>`` if that is
@@ -101,7 +103,7 @@ def search_path(robot) -> list[Path]:
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or Path
         A name or a folder.
 
     Returns
@@ -126,13 +128,13 @@ def search_path(robot) -> list[Path]:
     return uniq
 
 
-def resolve(robot) -> Path:
+def resolve(robot: str | Path) -> Path:
     """The folder of the generated model ``robot``: the first of :func:`search_path` that holds
     ``manifest.json``.
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or Path
         A name or a folder.
 
     Returns
@@ -158,13 +160,13 @@ def resolve(robot) -> Path:
     )
 
 
-def content_hash(folder) -> str:
+def content_hash(folder: str | Path) -> str:
     """SHA-256 over the files of a generated model folder (names and bytes, sorted by
     name): what ``summary.json`` records as the model a run used.
 
     Parameters
     ----------
-    folder : path
+    folder : str or Path
         A generated model's folder.
 
     Returns
@@ -209,24 +211,34 @@ class FastFunction:
         A function whose CasADi buffer is bound to the arrays (the compiled backend).
     """
 
-    def __init__(self, name, shapes_in, shapes_out, evaluate=None, buffer_of=None):
+    def __init__(self, name: str, shapes_in: Sequence[tuple[int, int]],
+                 shapes_out: Sequence[tuple[int, int]],
+                 evaluate: Callable[[list[np.ndarray], list[np.ndarray]], None] | None = None,
+                 buffer_of: ca.Function | None = None) -> None:
         self.name = name
         self._flat_in = [np.zeros(r * c) for r, c in shapes_in]
         self._flat_out = [np.zeros(r * c) for r, c in shapes_out]
         self.inputs = tuple(_view(a, s) for a, s in zip(self._flat_in, shapes_in))
         self.outputs = tuple(_view(a, s) for a, s in zip(self._flat_out, shapes_out))
+        # ``a.data``: the array's memoryview (numpy's stubs give ndarray no buffer protocol
+        # before Python 3.12); casadi's stub asks for a byte size the SWIG wrapper takes
+        # from the buffer itself
+        self._eval: Callable[[], object]
         if buffer_of is not None:
             self._buf, trigger = buffer_of.buffer()
             for i, a in enumerate(self._flat_in):
-                self._buf.set_arg(i, memoryview(a))
+                self._buf.set_arg(i, a.data)  # type: ignore[call-arg]
             for j, a in enumerate(self._flat_out):
-                self._buf.set_res(j, memoryview(a))
+                self._buf.set_res(j, a.data)  # type: ignore[call-arg]
             self._eval = trigger
+        elif evaluate is not None:
+            ev = evaluate
+            self._eval = lambda: ev(self._flat_in, self._flat_out)
         else:
-            self._eval = lambda: evaluate(self._flat_in, self._flat_out)
+            raise TypeError(f"FastFunction {name}: give evaluate or buffer_of")
         # the copying call, unrolled for this number of inputs (see _arity_class)
         for k, a in enumerate(self._flat_in):
-            setattr(self, f"_mv{k}", memoryview(a))
+            setattr(self, f"_mv{k}", a.data)
         self._out0 = self.outputs[0] if self.outputs else None
         self.__class__ = _arity_class(len(shapes_in))
 
@@ -306,13 +318,13 @@ class Model:
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The generated model's folder (holding ``manifest.json``).
     backend : {"compiled", "casadi", "sympy"}
         Which implementation evaluates the functions.
     """
 
-    def __init__(self, path: Path, backend: str):
+    def __init__(self, path: str | Path, backend: str) -> None:
         if backend not in BACKENDS:
             raise UnknownBackendError(
                 f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -421,7 +433,7 @@ class Model:
 
         return FastFunction(name, shapes_in, shapes_out, evaluate=evaluate)
 
-    def call(self, name: str, *args):
+    def call(self, name: str, *args: ArrayLike) -> np.ndarray | tuple[np.ndarray, ...]:
         """Shape-checked call: numpy in, numpy out (vectors 1-D, matrices 2-D).
 
         Parameters
@@ -506,7 +518,7 @@ def _checked(a, d, where) -> np.ndarray:
     return arr.reshape(r, c)
 
 
-def load(robot, backend: str = "compiled") -> Model:
+def load(robot: str | Path, backend: str = "compiled") -> Model:
     """Load a generated model by name or by the path of a ``generated/<robot>`` folder.
 
     A preset's name resolves to the presets shipped in the package (or
@@ -517,7 +529,7 @@ def load(robot, backend: str = "compiled") -> Model:
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or Path
         A name (``"a465_planar"``, ``"pelican"``, ``"puma560"``, ``"my_arm"``) or a folder
         holding ``manifest.json``.
     backend : {"compiled", "casadi", "sympy"}
