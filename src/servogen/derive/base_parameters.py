@@ -26,11 +26,17 @@ Both results are checked against a numerical rank of the sampled regressor.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import sympy as sp
 from sympy.polys.matrices import DomainMatrix
+
+if TYPE_CHECKING:
+    from servogen.derive.parameters import Symbols
 
 RANK_RTOL = 1e-8
 COEFF_RTOL = 1e-9
@@ -96,7 +102,8 @@ def _exact_reduction(Y: sp.Matrix, sym) -> tuple[list[int], sp.Matrix]:
     return list(pivots), R[: len(pivots), :].applyfunc(sp.factor)
 
 
-def sample_regressor(Y: sp.Matrix, sym, subs: dict, n_samples: int, seed: int = 0) -> np.ndarray:
+def sample_regressor(Y: sp.Matrix, sym: Symbols, subs: dict[sp.Symbol, Any], n_samples: int,
+                     seed: int = 0) -> np.ndarray:
     """Stack ``Y`` evaluated at random states (fixed seed) into a tall numeric matrix.
 
     Parameters
@@ -105,7 +112,7 @@ def sample_regressor(Y: sp.Matrix, sym, subs: dict, n_samples: int, seed: int = 
         The regressor.
     sym : servogen.derive.parameters.Symbols
         Its symbols.
-    subs : dict
+    subs : dict of sympy.Symbol
         Numbers for every non-state symbol.
     n_samples : int
         The number of random states.
@@ -174,7 +181,8 @@ def _describe(pivot_name: str, row, std_names, pivot_idx) -> str:
     return " + ".join(parts).replace("+ -", "- ")
 
 
-def find_base_parameters(Y_std: sp.Matrix, sym, exact: bool, subs: dict) -> BaseParameters:
+def find_base_parameters(Y_std: sp.Matrix, sym: Symbols, exact: bool,
+                         subs: dict[sp.Symbol, Any]) -> BaseParameters:
     """Base parameters of a standard regressor ``Y_std`` (columns in ``sym.std`` order).
 
     ``subs`` gives numbers for every non-state symbol (geometry, g0) for the numerical
@@ -188,7 +196,7 @@ def find_base_parameters(Y_std: sp.Matrix, sym, exact: bool, subs: dict) -> Base
         Its symbols.
     exact : bool
         Every number of the robot is exact.
-    subs : dict
+    subs : dict of sympy.Symbol
         Numbers for every non-state symbol.
 
     Returns
@@ -256,7 +264,9 @@ def _finite_samples(rows, p) -> np.ndarray:
     return W
 
 
-def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BaseParameters:
+def base_from_samples(rows: Sequence[Sequence[Fraction | float]],
+                      check_rows: Sequence[Sequence[Fraction | float]],
+                      std_names: Sequence[str], std: sp.Matrix, exact: bool) -> BaseParameters:
     """Base parameters from exact samples of the standard regressor (rows of Fractions,
     columns in ``std_names`` order).
 
@@ -268,10 +278,10 @@ def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BasePara
 
     Parameters
     ----------
-    rows : sequence of sequence of Fraction
-        Samples of the standard regressor.
-    check_rows : sequence of sequence of Fraction
-        Fresh samples, for the check.
+    rows : sequence of sequence of Fraction or float
+        Samples of the standard regressor (Fractions when ``exact``).
+    check_rows : sequence of sequence of Fraction or float
+        Fresh samples, for the check (Fractions when ``exact``).
     std_names : sequence of str
         The columns' names.
     std : sympy.Matrix
@@ -290,14 +300,16 @@ def base_from_samples(rows, check_rows, std_names, std, exact: bool) -> BasePara
     W = _finite_samples(rows, p)
     piv_num = _greedy_independent(W)
     R = None
-    if exact:
-        dM = DomainMatrix([[QQ(x.numerator, x.denominator) for x in r] for r in rows], (len(rows), p), QQ)
+    if exact:  # the samples are Fractions (exact_evaluator's)
+        rows_q = cast(Sequence[Sequence[Fraction]], rows)
+        dM = DomainMatrix([[QQ(x.numerator, x.denominator) for x in r] for r in rows_q],
+                          (len(rows), p), QQ)
         Rd, piv = dM.rref()
         piv = list(piv)
         Rrows = Rd.to_Matrix()[: len(piv), :]
         ok = len(piv) == len(piv_num)
         if ok:
-            for r in check_rows:
+            for r in cast(Sequence[Sequence[Fraction]], check_rows):
                 rv = sp.Matrix([[sp.Rational(x.numerator, x.denominator) for x in r]])
                 if rv.extract([0], piv) * Rrows != rv:
                     ok = False

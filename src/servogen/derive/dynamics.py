@@ -7,13 +7,19 @@ standard parameters ``Symbols.std``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import sympy as sp
 
 from servogen.derive.kinematics import absolute_angles, phasor_dot
 from servogen.derive.parameters import Symbols, std_symbol
 
+if TYPE_CHECKING:
+    from servogen.robots.description import PlanarArm, SpatialArm
 
-def linear_coefficients(e: sp.Expr, params) -> dict:
+
+def linear_coefficients(e: sp.Expr, params: Iterable[sp.Symbol]) -> dict[sp.Symbol, sp.Expr]:
     """{parameter: coefficient} of an expanded expression linear in ``params``, in one
     pass over its terms (much faster than differentiating or ``collect``).
 
@@ -21,7 +27,7 @@ def linear_coefficients(e: sp.Expr, params) -> dict:
     ----------
     e : sympy.Expr
         The expression, expanded.
-    params : collection of sympy.Symbol
+    params : iterable of sympy.Symbol
         The parameters.
 
     Returns
@@ -29,10 +35,10 @@ def linear_coefficients(e: sp.Expr, params) -> dict:
     dict
         Parameter -> coefficient.
     """
-    params = set(params)
-    out: dict = {}
+    wanted = set(params)
+    out: dict[sp.Symbol, sp.Expr] = {}
     for term in sp.Add.make_args(e):
-        hit = [f for f in sp.Mul.make_args(term) if f in params]
+        hit = [f for f in sp.Mul.make_args(term) if f in wanted]
         if len(hit) != 1:
             if term == 0:
                 continue
@@ -42,7 +48,8 @@ def linear_coefficients(e: sp.Expr, params) -> dict:
     return out
 
 
-def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
+def standard_regressor(H: sp.Matrix, C: sp.Matrix, D: sp.Matrix, g: sp.Matrix,
+                       sym: Symbols) -> sp.Matrix:
     """Y_std with ``H qdd + C qd + D qd + g = Y_std std``, from the parameter coefficients
     of each (expanded) entry — no product ``tau`` is ever expanded.
 
@@ -71,7 +78,7 @@ def standard_regressor(H, C, D, g, sym: Symbols) -> sp.Matrix:
     return sp.Matrix(n, len(sym.std), lambda k, j: sp.Add(*acc[k][j]))
 
 
-def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
+def planar_energies(robot: PlanarArm, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
     """Kinetic and potential energy of a planar arm (docs/algorithm.md §1).
 
     Per link, with ``v_o`` the link-origin velocity and ``ms = MX u(theta) + MY u(theta+pi/2)``:
@@ -105,14 +112,14 @@ def planar_energies(robot, sym: Symbols) -> tuple[sp.Expr, sp.Expr]:
     return K, V
 
 
-def inertia_matrix(robot, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
+def inertia_matrix(robot: PlanarArm, sym: Symbols) -> tuple[sp.Matrix, sp.Expr]:
     """``H(q)`` (symmetric, entries expanded) and the potential energy ``V(q)`` of a
     planar arm (spatial arms: :func:`servogen.derive.trig_ring.spatial_model`).
 
     Parameters
     ----------
     robot : servogen.robots.description.PlanarArm
-        The description.
+        The description (a spatial arm is refused).
     sym : servogen.derive.parameters.Symbols
         Its symbols.
 
@@ -173,7 +180,7 @@ def gravity_vector(V: sp.Expr, sym: Symbols) -> sp.Matrix:
     return sp.Matrix([sp.expand(V.diff(qi)) for qi in sym.q])
 
 
-def damping_matrix(robot, sym: Symbols) -> sp.Matrix:
+def damping_matrix(robot: PlanarArm | SpatialArm, sym: Symbols) -> sp.Matrix:
     """D = diag(FV) (viscous friction; Coulomb friction is not in the model).
 
     Parameters

@@ -44,12 +44,12 @@ def require_image_model(model: JointModel) -> None:
         )
 
 
-def R_phi(phi) -> sp.Matrix:
+def R_phi(phi: sp.Expr | float) -> sp.Matrix:
     """The camera rotation ``R_phi`` (3) in SymPy.
 
     Parameters
     ----------
-    phi : sympy.Expr
+    phi : sympy.Expr or float
         The rotation.
 
     Returns

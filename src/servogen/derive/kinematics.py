@@ -9,9 +9,14 @@ Spatial arms are derived in :mod:`servogen.derive.trig_ring`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import sympy as sp
 
 from servogen.derive.parameters import Symbols, exact
+
+if TYPE_CHECKING:
+    from servogen.robots.description import PlanarArm
 
 Phasor = list[tuple[sp.Expr, sp.Expr]]  # [(coefficient, angle)]: sum of c * u(angle)
 
@@ -69,7 +74,7 @@ def phasor_dot(p1: Phasor, p2: Phasor) -> sp.Expr:
     return sp.Add(*[c1 * c2 * sp.cos(a1 - a2) for c1, a1 in p1 for c2, a2 in p2])
 
 
-def planar_target_phasor(robot, sym: Symbols) -> Phasor:
+def planar_target_phasor(robot: PlanarArm, sym: Symbols) -> Phasor:
     """Target position: sum_k l_k u(theta_k) + tx u(theta_n) + ty u(theta_n + pi/2).
 
     Parameters
@@ -95,14 +100,14 @@ def planar_target_phasor(robot, sym: Symbols) -> Phasor:
     return p
 
 
-def target_position(robot, sym: Symbols) -> sp.Matrix:
+def target_position(robot: PlanarArm, sym: Symbols) -> sp.Matrix:
     """x(q): the target of a planar arm in the robot frame (spatial arms:
     :func:`servogen.derive.trig_ring.spatial_model`).
 
     Parameters
     ----------
     robot : servogen.robots.description.PlanarArm
-        The description.
+        The description (a spatial arm is refused).
     sym : servogen.derive.parameters.Symbols
         Its symbols.
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
@@ -19,6 +19,12 @@ from servogen.derive.base_parameters import BaseParameters, find_base_parameters
 from servogen.derive.parameters import Symbols, make_symbols, rational
 from servogen.derive.trig_ring import spatial_model
 from servogen.robots import load_robot
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from servogen.robots.chain import Chain
+    from servogen.robots.description import PlanarArm, SpatialArm
 
 
 @dataclass
@@ -97,7 +103,7 @@ class JointModel:
         """{standard symbol: expression in pi} with structural zeros applied."""
         return dict(zip(self.sym.std, self.sym.std_of_pi))
 
-    def in_pi(self, M):
+    def in_pi(self, M: sp.Expr | sp.Matrix) -> sp.Expr | sp.Matrix:
         """A standard-parameter expression in terms of ``pi`` with numbers substituted.
 
         Parameters
@@ -112,7 +118,7 @@ class JointModel:
         """
         return M.xreplace(self.std_to_pi).xreplace(self.constants)
 
-    def numeric(self, M):
+    def numeric(self, M: sp.Expr | sp.Matrix) -> sp.Expr | sp.Matrix:
         """Substitute the geometry and gravity numbers (parameters stay symbolic).
 
         Parameters
@@ -133,12 +139,13 @@ class JointModel:
         return self.in_pi(self.theta)
 
 
-def derive(robot, *, verbose: bool = False) -> JointModel:
+def derive(robot: str | Path | PlanarArm | SpatialArm | Chain, *,
+           verbose: bool = False) -> JointModel:
     """Derive the joint-space model of a robot description (or preset name / TOML path).
 
     Parameters
     ----------
-    robot : str, path, description or Chain
+    robot : str, Path, PlanarArm, SpatialArm or Chain
         A preset's name, a TOML file or a robot already loaded.
     verbose : bool
         Print the time of each step.

@@ -17,10 +17,15 @@ SymPy only; knows nothing of CasADi.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from fractions import Fraction
 
 import sympy as sp
 from sympy.printing.str import StrPrinter
+
+Evaluator = Callable[..., list[Fraction | float]]
+"""What :func:`exact_evaluator` (Fractions) and :func:`float_evaluator` (floats) return: one
+type, so a caller may hold either (``derive_recursive`` falls back from one to the other)."""
 
 
 def _inline(e: sp.Expr) -> bool:
@@ -38,18 +43,18 @@ class Program:
         The steps' symbols' prefix.
     """
 
-    def __init__(self, prefix: str = "w"):
+    def __init__(self, prefix: str = "w") -> None:
         self.steps: list[tuple[sp.Symbol, sp.Expr]] = []
         self._prefix = prefix
         self._memo: dict[sp.Expr, sp.Symbol] = {}
 
-    def let(self, e) -> sp.Expr:
+    def let(self, e: sp.Expr | float) -> sp.Expr:
         """A symbol for ``e`` (or ``e`` itself when it is an atom or ``number * atom``).
 
         Parameters
         ----------
-        e : sympy.Expr
-            The expression.
+        e : sympy.Expr or float
+            The expression (sympified).
 
         Returns
         -------
@@ -67,12 +72,12 @@ class Program:
         self._memo[e] = s
         return s
 
-    def vec(self, v) -> list[sp.Expr]:
+    def vec(self, v: Iterable[sp.Expr | float]) -> list[sp.Expr]:
         """:meth:`let` of each entry of ``v``.
 
         Parameters
         ----------
-        v : sequence of sympy.Expr
+        v : iterable of sympy.Expr
             The expressions.
 
         Returns
@@ -85,12 +90,12 @@ class Program:
     def __len__(self) -> int:
         return len(self.steps)
 
-    def used_by(self, outputs) -> list[tuple[sp.Symbol, sp.Expr]]:
+    def used_by(self, outputs: Iterable[sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
         """The steps the outputs depend on, in order (dead steps dropped).
 
         Parameters
         ----------
-        outputs : sequence of sympy.Expr
+        outputs : iterable of sympy.Expr
             The outputs.
 
         Returns
@@ -98,7 +103,7 @@ class Program:
         list of tuple
             ``(symbol, expression)`` steps.
         """
-        need = set()
+        need: set[sp.Symbol] = set()
         for o in outputs:
             need |= sp.sympify(o).free_symbols
         out = []
@@ -108,7 +113,7 @@ class Program:
                 need |= e.free_symbols
         return out[::-1]
 
-    def expand(self, outputs) -> list[sp.Expr]:
+    def expand(self, outputs: Sequence[sp.Expr]) -> list[sp.Expr]:
         """The outputs as plain expressions (steps substituted) — for review and tests only.
 
         Parameters
@@ -166,7 +171,8 @@ def _evaluator(program: Program, inputs, outputs, pr, ns):
     return ns["_f"]
 
 
-def exact_evaluator(program: Program, inputs, outputs):
+def exact_evaluator(program: Program, inputs: Sequence[sp.Symbol],
+                    outputs: Sequence[sp.Expr]) -> Evaluator:
     """``f(*input_values) -> list`` evaluating ``outputs`` exactly over ``Fraction``.
 
     Raises ``ValueError`` when the program holds a non-rational number.
@@ -188,7 +194,8 @@ def exact_evaluator(program: Program, inputs, outputs):
     return _evaluator(program, inputs, outputs, _FractionPrinter(), {"_F": Fraction})
 
 
-def float_evaluator(program: Program, inputs, outputs):
+def float_evaluator(program: Program, inputs: Sequence[sp.Symbol],
+                    outputs: Sequence[sp.Expr]) -> Evaluator:
     """``f(*input_values) -> list`` evaluating ``outputs`` in floating point (inputs are
     converted to ``float``): :func:`exact_evaluator` for a program holding floating-point
     numbers.

@@ -11,11 +11,16 @@ polynomials), so cancellations happen without any simplification pass.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import sympy as sp
 from sympy.polys.domains import QQ
-from sympy.polys.rings import ring
+from sympy.polys.rings import PolyElement, ring
 
 from servogen.derive.parameters import Symbols, exact, rational
+
+if TYPE_CHECKING:
+    from servogen.robots.description import SpatialArm
 
 
 def _rational(value: sp.Expr):
@@ -34,7 +39,7 @@ class TrigRing:
     sym : servogen.derive.parameters.Symbols
         The model's symbols.
     """
-    def __init__(self, sym: Symbols):
+    def __init__(self, sym: Symbols) -> None:
         n = len(sym.q)
         self.sym = sym
         self.s = sp.symbols(f"_s1:{n + 1}", real=True)
@@ -50,7 +55,7 @@ class TrigRing:
         self.ideal = [si**2 + ci**2 - 1 for si, ci in zip(self.S, self.C)]
         self.n = n
 
-    def std(self, name):
+    def std(self, name: str) -> PolyElement:
         """The ring element of a standard parameter (0 when it vanishes structurally).
 
         Parameters
@@ -65,7 +70,7 @@ class TrigRing:
         """
         return self.STD.get(name, self.R(0))
 
-    def const(self, value):
+    def const(self, value: float | sp.Expr) -> PolyElement:
         """An exact constant of the ring.
 
         Parameters
@@ -80,7 +85,7 @@ class TrigRing:
         """
         return self.R(_rational(value))
 
-    def red(self, p):
+    def red(self, p: PolyElement) -> PolyElement:
         """``p`` reduced by ``sin^2 + cos^2 = 1``.
 
         Parameters
@@ -95,7 +100,7 @@ class TrigRing:
         """
         return p.rem(self.ideal)
 
-    def d(self, p, i):
+    def d(self, p: PolyElement, i: int) -> PolyElement:
         """d p / d q_i.
 
         Parameters
@@ -112,23 +117,24 @@ class TrigRing:
         """
         return self.red(self.C[i] * p.diff(self.S[i]) - self.S[i] * p.diff(self.C[i]))
 
-    def mat_mul(self, A, B):
+    def mat_mul(self, A: list[list[PolyElement]],
+                B: list[list[PolyElement]]) -> list[list[PolyElement]]:
         """The product of two matrices of ring elements (lists of rows), reduced.
 
         Parameters
         ----------
-        A, B : list of list
+        A, B : list of list of PolyElement
             The matrices.
 
         Returns
         -------
-        list of list
+        list of list of PolyElement
             ``A B``.
         """
         return [[self.red(sum((A[i][k] * B[k][j] for k in range(len(B))), self.R(0)))
                  for j in range(len(B[0]))] for i in range(len(A))]
 
-    def to_expr(self, p) -> sp.Expr:
+    def to_expr(self, p: PolyElement) -> sp.Expr:
         """A ring element as a SymPy expression in ``sin q_i``, ``cos q_i``.
 
         Parameters
@@ -146,12 +152,12 @@ class TrigRing:
                **{c: sp.cos(q) for c, q in zip(self.c, self.sym.q)}}
         return e.xreplace(rep)
 
-    def to_matrix(self, M) -> sp.Matrix:
+    def to_matrix(self, M: list[list[PolyElement]]) -> sp.Matrix:
         """A matrix of ring elements as a SymPy matrix.
 
         Parameters
         ----------
-        M : list of list
+        M : list of list of PolyElement
             The matrix.
 
         Returns
@@ -185,7 +191,9 @@ def _dh(tr: TrigRing, i: int, L, convention: str):
             [zero, zero, zero, one]]
 
 
-def spatial_model(robot, sym: Symbols):
+def spatial_model(robot: SpatialArm, sym: Symbols) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix,
+                                                             sp.Matrix, sp.Matrix, sp.Matrix,
+                                                             sp.Expr, sp.Matrix]:
     """x, J, Jd, H, C, g, V and the standard regressor Y_std of a spatial arm (SymPy,
     standard parameters). ``D = diag(FV)`` is added to the regressor here.
 
