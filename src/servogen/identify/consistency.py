@@ -16,16 +16,24 @@ uniform on the range given (by default the range of the identification data).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.identify.limits import joint_types
 from servogen.identify.regressor import Batched
 from servogen.identify.standard import StandardLayout, pseudo_inertia_eigenvalues
 
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
+
 N_CONFIGURATIONS = 10_000
 
 
-def random_configurations(model, count=N_CONFIGURATIONS, prismatic_range=None, seed=0) -> np.ndarray:
+def random_configurations(model: Model, count: int = N_CONFIGURATIONS,
+                          prismatic_range: tuple[float, float] | None = None,
+                          seed: int = 0) -> np.ndarray:
     """``count`` configurations, shape ``(count, n)`` (see the module docstring).
 
     Parameters
@@ -56,7 +64,8 @@ def random_configurations(model, count=N_CONFIGURATIONS, prismatic_range=None, s
     return q
 
 
-def mass_matrices(model, theta, q, batched: Batched | None = None) -> np.ndarray:
+def mass_matrices(model: Model, theta: ArrayLike, q: ArrayLike,
+                  batched: Batched | None = None) -> np.ndarray:
     """``H(q_k; theta)`` for every row of ``q``: shape ``(N, n, n)``.
 
     Parameters
@@ -81,13 +90,17 @@ def mass_matrices(model, theta, q, batched: Batched | None = None) -> np.ndarray
     E = np.vstack([np.zeros((1, n)), np.eye(n)])             # qdd = 0, e_1, ..., e_n
     Q = np.repeat(q, n + 1, axis=0)
     A = np.tile(E, (N, 1))
-    T = np.broadcast_to(np.asarray(theta, float), (N * (n + 1), len(theta)))
+    th = np.asarray(theta, float)
+    T = np.broadcast_to(th, (N * (n + 1), len(th)))
     tau = f(Q, np.zeros_like(Q), A, T).reshape(N, n + 1, n)
     H = tau[:, 1:, :] - tau[:, :1, :]                          # row k: H e_k (H symmetric)
     return 0.5 * (H + H.transpose(0, 2, 1))
 
 
-def mass_matrix_check(model, theta, q=None, count=N_CONFIGURATIONS, prismatic_range=None, seed=0) -> dict:
+def mass_matrix_check(model: Model, theta: ArrayLike, q: ArrayLike | None = None,
+                      count: int = N_CONFIGURATIONS,
+                      prismatic_range: tuple[float, float] | None = None,
+                      seed: int = 0) -> dict[str, Any]:
     """Share of configurations where ``H(q; theta)`` is positive definite, and the
     smallest eigenvalue met (relative to the largest at that configuration).
 
@@ -111,8 +124,8 @@ def mass_matrix_check(model, theta, q=None, count=N_CONFIGURATIONS, prismatic_ra
     dict
         ``configurations``, ``positive_definite_share``, the smallest relative eigenvalue.
     """
-    if q is None:
-        q = random_configurations(model, count, prismatic_range, seed)
+    q = (random_configurations(model, count, prismatic_range, seed) if q is None
+         else np.asarray(q, float))
     H = mass_matrices(model, theta, q)
     w = np.linalg.eigvalsh(H)
     pd = w[:, 0] > 0
@@ -121,7 +134,8 @@ def mass_matrix_check(model, theta, q=None, count=N_CONFIGURATIONS, prismatic_ra
             "min_eigenvalue": float(w[:, 0].min()), "min_relative_eigenvalue": float(rel.min())}
 
 
-def pseudo_inertia_check(layout: StandardLayout, phi, tol=0.0) -> dict:
+def pseudo_inertia_check(layout: StandardLayout, phi: ArrayLike,
+                         tol: float = 0.0) -> dict[str, Any]:
     """Per link the smallest pseudo-inertia eigenvalue, and the links (1-based) below
     ``-tol``.
 

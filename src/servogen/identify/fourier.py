@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.control.trajectories import fourier_basis, fourier_coefficients
 from servogen.control.trajectories import fourier_series as fourier_reference
@@ -100,7 +101,7 @@ class FourierReference:
     def period(self) -> float:
         return 1.0 / self.base_frequency
 
-    def __call__(self, t):
+    def __call__(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``q, qd, qdd`` at ``t`` (see :func:`fourier_reference`).
 
         Parameters
@@ -115,7 +116,7 @@ class FourierReference:
         """
         return fourier_reference(t, self.base_frequency, self.q0, self.a, self.b)
 
-    def sample(self, rate):
+    def sample(self, rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``t, q, qd, qdd`` on ``[0, duration]`` at ``rate`` samples per second.
 
         Parameters
@@ -181,12 +182,12 @@ def reference_from_dict(d: dict, origin: str = "<dict>") -> FourierReference:
         raise IdentificationError(f"{origin}: [reference] values must be numbers and lists of numbers ({e})") from None
 
 
-def read_reference(path) -> FourierReference:
+def read_reference(path: str | Path) -> FourierReference:
     """Read a trajectory file written by ``servogen excite``.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The trajectory file.
 
     Returns

@@ -18,11 +18,17 @@ and no torque limit. The joint types come from the generated model's manifest.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from servogen.errors import IdentificationError
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 DEFAULTS = {
     "revolute": {"q_min": -math.pi, "q_max": math.pi, "qd_max": 2.0, "qdd_max": 10.0},
@@ -30,7 +36,7 @@ DEFAULTS = {
 }
 
 
-def joint_types(model) -> tuple[str, ...]:
+def joint_types(model: Model) -> tuple[str, ...]:
     """``"revolute"`` or ``"prismatic"`` per joint, from the model's manifest description.
 
     Parameters
@@ -49,7 +55,7 @@ def joint_types(model) -> tuple[str, ...]:
     return tuple(L.get("joint", "revolute") for L in desc.get("links", ()))
 
 
-def joint_names(model) -> tuple[str, ...]:
+def joint_names(model: Model) -> tuple[str, ...]:
     """Joint names (a URDF chain's, else ``joint1..n``).
 
     Parameters
@@ -129,7 +135,7 @@ class JointLimits:
         return d
 
 
-def default_limits(types) -> JointLimits:
+def default_limits(types: Sequence[str]) -> JointLimits:
     """The defaults of the module docstring for these joint types.
 
     Parameters
@@ -148,7 +154,7 @@ def default_limits(types) -> JointLimits:
     return JointLimits(q_min, q_max, qd_max, qdd_max, np.full(len(rows), np.inf))
 
 
-def per_joint(text, n: int, what: str) -> np.ndarray:
+def per_joint(text: str | float | Sequence[float], n: int, what: str) -> np.ndarray:
     """``"2"`` (every joint) or ``"2,2,3"`` (one per joint) as an array of ``n`` floats.
 
     Parameters
@@ -176,14 +182,14 @@ def per_joint(text, n: int, what: str) -> np.ndarray:
     return np.array(vals)
 
 
-def urdf_limits(path, names, base: JointLimits) -> JointLimits:
+def urdf_limits(path: str | Path, names: Sequence[str], base: JointLimits) -> JointLimits:
     """``base`` with the ``<limit>`` values of the URDF joints called ``names``, read by
     :func:`servogen.robots.urdf.urdf_limits` (the URDF reader's bounded, entity-free parse;
     a limit that is not a finite number is refused naming its joint).
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The URDF file.
     names : sequence of str
         The chain's joint names.
@@ -216,7 +222,7 @@ def urdf_limits(path, names, base: JointLimits) -> JointLimits:
     return JointLimits(**vals)
 
 
-def resolve_limits(model, urdf=None, **overrides) -> JointLimits:
+def resolve_limits(model: Model, urdf: str | Path | None = None, **overrides: Any) -> JointLimits:
     """The limits of :func:`default_limits`, then the URDF's, then ``overrides``
     (``q_min=..., qd_max=...``: a number, a per-joint sequence or a CLI string).
 
@@ -224,10 +230,10 @@ def resolve_limits(model, urdf=None, **overrides) -> JointLimits:
     ----------
     model : servogen.model.loader.Model
         The model.
-    urdf : path, optional
+    urdf : str or Path, optional
         A URDF file with ``<limit>`` elements.
-    **overrides
-        Limit name -> value(s).
+    **overrides : str, float or sequence of float
+        Limit name -> value(s) (None: not changed).
 
     Returns
     -------

@@ -20,19 +20,25 @@ Friction columns per joint ``i`` (``--friction``):
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import IdentificationError
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 CHUNK = 16384
 FRICTION_KINDS = ("viscous", "coulomb", "offset")
 DEFAULT_V_S = 0.01  # the plant's default Coulomb smoothing velocity (rad/s)
 
 
-def model_function(model, name) -> ca.Function:
+def model_function(model: Model, name: str) -> ca.Function:
     """The numeric ``casadi.Function`` of a generated function for batched calls: the
     compiled library's symbol for the ``"compiled"`` backend, else the serialised SX
     function (the ``"sympy"`` backend has no batched form; its SX twin is used).
@@ -65,7 +71,7 @@ class Batched:
 
     Parameters
     ----------
-    model : servogen model
+    model : servogen.model.loader.Model
         The robot's model (``servogen.load``).
     name : str
         A generated function with vector inputs (``"regressor"``,
@@ -74,7 +80,7 @@ class Batched:
         Samples per mapped call.
     """
 
-    def __init__(self, model, name, chunk=CHUNK):
+    def __init__(self, model: Model, name: str, chunk: int = CHUNK) -> None:
         self.name = name
         f = model_function(model, name)
         sig = model.manifest["functions"][name]
@@ -83,11 +89,11 @@ class Batched:
         if any(c != 1 for _, c in self.shapes_in):
             raise IdentificationError(f"{name}: batched evaluation takes vector inputs only")
         args = [ca.MX.sym(f"x{i}", r) for i, (r, _) in enumerate(self.shapes_in)]
-        outs = f(*args)
-        outs = [outs] if isinstance(outs, ca.MX) else list(outs)
+        res = f(*args)
+        outs = [res] if isinstance(res, ca.MX) else list(res)
         self.f = ca.Function(f"{name}_T", args, [o.T for o in outs])
         self.chunk = int(chunk)
-        self._maps = {}
+        self._maps: dict[int, tuple[ca.FunctionBuffer, Callable[[], object]]] = {}
 
     def _mapped(self, m):
         if m not in self._maps:
@@ -136,7 +142,8 @@ class Batched:
         return res[0] if len(res) == 1 else tuple(res)
 
 
-def stack_regressor(model, q, qd, qdd, batched: Batched | None = None) -> np.ndarray:
+def stack_regressor(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
+                    batched: Batched | None = None) -> np.ndarray:
     """The base regressor at every sample: shape ``(N, n, n_theta)``, C-ordered (its
     reshape to ``(N n, n_theta)`` is the stacked regressor, rows sample by sample).
 
@@ -158,13 +165,13 @@ def stack_regressor(model, q, qd, qdd, batched: Batched | None = None) -> np.nda
     return f(q, qd, qdd)
 
 
-def parse_friction(text) -> tuple[str, ...]:
+def parse_friction(text: str | Sequence[str] | None) -> tuple[str, ...]:
     """``"viscous,coulomb"`` -> ``("viscous", "coulomb")`` (``""``/``"none"``: none).
 
     Parameters
     ----------
-    text : str or sequence of str
-        The friction kinds.
+    text : str or sequence of str or None
+        The friction kinds (None: viscous only).
 
     Returns
     -------
@@ -185,7 +192,7 @@ def parse_friction(text) -> tuple[str, ...]:
     return tuple(k for k in FRICTION_KINDS if k in items)
 
 
-def viscous_theta(model) -> dict[int, int]:
+def viscous_theta(model: Model) -> dict[int, int]:
     """``{joint (0-based): theta index}`` of the ``FV_i`` base parameters.
 
     Parameters
@@ -283,7 +290,7 @@ class Regression:
     def p(self) -> int:
         return self.n_base + len(self.extra_names)
 
-    def split(self, x):
+    def split(self, x: ArrayLike) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """``(theta_free, fc, offset)`` of a solution vector (``None`` where absent).
 
         Parameters
@@ -303,7 +310,7 @@ class Regression:
         off = x[k:k + n] if self.has_offset else None
         return x[: self.n_base], fc, off
 
-    def full_theta(self, x) -> np.ndarray:
+    def full_theta(self, x: ArrayLike) -> np.ndarray:
         """The model's ``theta`` of a solution (fixed entries 0).
 
         Parameters
@@ -320,7 +327,7 @@ class Regression:
         th[self.keep] = self.split(x)[0]
         return th
 
-    def predict(self, x) -> np.ndarray:
+    def predict(self, x: ArrayLike) -> np.ndarray:
         """``W x``, shape ``(N, n)``.
 
         Parameters
@@ -336,12 +343,13 @@ class Regression:
         th, fc, off = self.split(x)
         tau = self.Y[:, :, self.keep] @ th if self.fixed.size else self.Y @ self.full_theta(x)
         if fc is not None:
+            assert self.coulomb is not None  # has_coulomb: the columns were made
             tau = tau + self.coulomb * fc
         if off is not None:
             tau = tau + off
         return tau
 
-    def gram(self, weights=None):
+    def gram(self, weights: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Normal equations of the (row-weighted) problem.
 
         Parameters
@@ -370,6 +378,7 @@ class Regression:
         h = [h_full[idx]]
         blocks = []                                     # (N, n) diagonal columns, weighted
         if self.has_coulomb:
+            assert self.coulomb is not None  # has_coulomb: the columns were made
             blocks.append(self.coulomb * w)
         if self.has_offset:
             blocks.append(np.broadcast_to(w, (N, n)))
@@ -383,8 +392,7 @@ class Regression:
                     r.append(np.diag(np.einsum("ki,ki->i", Ba, Bb)))
                 G.append(r)
                 h.append(np.einsum("ki,ki->i", Ba, tw))
-        G = np.block(G)
-        return G, np.concatenate(h), float(tw.reshape(-1) @ tw.reshape(-1))
+        return np.block(G), np.concatenate(h), float(tw.reshape(-1) @ tw.reshape(-1))
 
     def dense(self) -> np.ndarray:
         """``W`` as a dense ``(N n, p)`` matrix (small problems, tests).
@@ -405,19 +413,21 @@ class Regression:
         return np.concatenate(cols, axis=2).reshape(N * n, -1)
 
 
-def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_V_S,
-                     batched: Batched | None = None, lowpass=None) -> Regression:
+def build_regression(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, tau: ArrayLike,
+                     friction: str | Sequence[str] | None = ("viscous",),
+                     v_s: float = DEFAULT_V_S, batched: Batched | None = None,
+                     lowpass: Callable[[np.ndarray], np.ndarray] | None = None) -> Regression:
     """Stack the base regressor over every sample (one batched call) with the friction
     columns of ``friction``.
 
     Parameters
     ----------
-    model : servogen model
+    model : servogen.model.loader.Model
         The robot's model (``servogen.load``).
-    q, qd, qdd, tau : ndarray
+    q, qd, qdd, tau : array_like
         Shape (N, n).
-    friction
-        Sequence of {"viscous", "coulomb", "offset"}.
+    friction : str or sequence of str
+        Sequence of {"viscous", "coulomb", "offset"} (or :func:`parse_friction`'s text).
     v_s : float
         Coulomb smoothing velocity (the plant's ``v_s``).
     lowpass : callable, optional
@@ -437,7 +447,7 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
     Regression
         The problem.
     """
-    friction = parse_friction(friction)
+    kinds = parse_friction(friction)
     Y = stack_regressor(model, q, qd, qdd, batched)
     tau = np.asarray(tau, float)
     N = Y.shape[0]
@@ -447,21 +457,21 @@ def build_regression(model, q, qd, qdd, tau, friction=("viscous",), v_s=DEFAULT_
         Y = np.ascontiguousarray(lowpass(Y)[rows])
         tau = lowpass(tau)[rows]
     fv = viscous_theta(model)
-    fixed = np.array([] if "viscous" in friction else sorted(fv.values()), int)
+    fixed = np.array([] if "viscous" in kinds else sorted(fv.values()), int)
     keep = np.array([k for k in range(model.n_theta) if k not in set(fixed.tolist())], int)
     coulomb = None
-    if "coulomb" in friction:
+    if "coulomb" in kinds:
         if not (np.isfinite(v_s) and v_s > 0):
             raise IdentificationError(f"v_s = {v_s!r}: the Coulomb smoothing velocity must be a positive number")
         coulomb = np.tanh(np.asarray(qd, float) * (1.0 / v_s))
         if lowpass is not None:
             coulomb = lowpass(coulomb)[rows]
-    return Regression(Y, tau, keep, fixed, friction, float(v_s),
+    return Regression(Y, tau, keep, fixed, kinds, float(v_s),
                       tuple(model.theta_names), coulomb,
                       1.0 if lowpass is None else noise_gain(lowpass, N), rows)
 
 
-def noise_gain(lowpass, N) -> float:
+def noise_gain(lowpass: Callable[[np.ndarray], np.ndarray], N: int) -> float:
     """``rho = sum_k h_k^2``: the share of a white noise's power that the linear filter
     ``lowpass`` keeps (its impulse response at the middle of ``N`` samples). A residual
     filtered in parallel is coloured noise of variance ``rho sigma^2``; the fit's noise

@@ -18,7 +18,9 @@ parameters with two-standard-deviation error bars (matplotlib, Agg backend).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,12 +39,12 @@ def _jsonable(o):
     raise TypeError(type(o).__name__)
 
 
-def write_json(path, doc) -> Path:
+def write_json(path: str | Path, doc: dict[str, Any]) -> Path:
     """Write ``doc`` as standard, indented JSON to ``path`` atomically.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The file.
     doc : dict
         JSON-serialisable.
@@ -56,19 +58,21 @@ def write_json(path, doc) -> Path:
     return Path(path)
 
 
-def plot_fit(path, t, tau, pred, names, values, stds, title, max_points=2000) -> Path:
+def plot_fit(path: str | Path, t: np.ndarray, tau: np.ndarray, pred: np.ndarray,
+             names: Sequence[str], values: Sequence[float] | np.ndarray,
+             stds: Sequence[float] | np.ndarray, title: str, max_points: int = 2000) -> Path:
     """Measured vs predicted torque and residuals per joint, and parameter bars.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The PNG to write.
     t : numpy.ndarray
         ``(N,)`` times (s).
     tau, pred : numpy.ndarray
         ``(N, n)`` measured and predicted torques.
     names, values, stds : sequence
-        The parameters, drawn as bars with +- 2 std.
+        The parameters' names, values and standard deviations, drawn as bars with +- 2 std.
     title : str
         The figure's title.
     max_points : int

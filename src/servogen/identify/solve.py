@@ -41,9 +41,12 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import IdentificationError
 from servogen.identify.regressor import Regression
@@ -114,7 +117,7 @@ def _scaled(G):
     return G / np.outer(safe, safe), d, safe
 
 
-def condition(G) -> tuple[float, float]:
+def condition(G: np.ndarray) -> tuple[float, float]:
     """``(cond(W), cond(W D^{-1}))`` from ``G = W^T W`` (``D``: column norms).
 
     Parameters
@@ -135,7 +138,7 @@ def condition(G) -> tuple[float, float]:
     return cond, conds
 
 
-def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
+def unexcited(G: np.ndarray, names: Sequence[str], rtol: float = RANK_RTOL) -> list[str]:
     """Parameters in the numerical null space of the column-scaled ``G`` (zero columns,
     or a share above :data:`SHARE_NAMED` of a singular direction).
 
@@ -154,18 +157,19 @@ def unexcited(G, names, rtol=RANK_RTOL) -> list[str]:
         The names.
     """
     Gs, d, _ = _scaled(G)
-    out = [names[k] for k in np.flatnonzero(d == 0)]
+    out = [names[int(k)] for k in np.flatnonzero(d == 0)]
     keep = np.flatnonzero(d > 0)
     if keep.size:
         w, V = np.linalg.eigh(Gs[np.ix_(keep, keep)])
         null = w < (rtol ** 2) * max(w[-1], 1e-300)
         if null.any():
             share = (V[:, null] ** 2).sum(axis=1)
-            out += [names[keep[k]] for k in np.flatnonzero(share > SHARE_NAMED)]
+            out += [names[int(keep[k])] for k in np.flatnonzero(share > SHARE_NAMED)]
     return out
 
 
-def check_problem(reg: Regression, G=None, allow_deficient=False):
+def check_problem(reg: Regression, G: np.ndarray | None = None,
+                  allow_deficient: bool = False) -> list[str]:
     """Raise :class:`IdentificationError` if there are too few equations or the regressor
     is rank-deficient (naming the unexcited parameters).
 
@@ -242,7 +246,7 @@ def _least_squares(reg: Regression, weights=None):
     return x, r, G, 0.5 * (Ginv + Ginv.T)
 
 
-def noise_levels(r, p, gain=1.0) -> np.ndarray:
+def noise_levels(r: np.ndarray, p: int, gain: float = 1.0) -> np.ndarray:
     """Per-joint noise ``sigma_i = sqrt(|r_i|^2 / (gain N - p/n))`` from residuals ``r``
     (N, n) of a fit whose data were filtered with noise power gain ``gain``
     (:func:`servogen.identify.regressor.noise_gain`; 1: not filtered), floored at
@@ -322,7 +326,7 @@ def wls(reg: Regression, base: Solution | None = None) -> Solution:
 
 # ---- standard parameters ----------------------------------------------------------------------
 
-def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
+def parameter_scales(layout: StandardLayout, phi0: ArrayLike) -> np.ndarray:
     """``S``: per standard parameter the RMS magnitude of its kind (mass, first moment,
     inertia, viscous friction) in the CAD values ``phi0`` (fallbacks 1 kg, 0.1 kg m,
     0.01 kg m^2, 1 N m s when the CAD values of a kind are all zero).
@@ -357,7 +361,7 @@ def parameter_scales(layout: StandardLayout, phi0) -> np.ndarray:
     return S.reshape(-1)
 
 
-def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
+def realise_standard(layout: StandardLayout, theta: ArrayLike, phi0: ArrayLike) -> np.ndarray:
     """Standard parameters reproducing ``theta`` exactly, nearest the CAD values ``phi0``
     in the scaled norm ``|S^{-1} (phi - phi0)|`` (minimum-norm correction; not
     necessarily physically consistent).
@@ -386,9 +390,11 @@ def realise_standard(layout: StandardLayout, theta, phi0) -> np.ndarray:
     return phi
 
 
-def sdp(reg: Regression, layout: StandardLayout, phi0, weights=None, prior_weight=0.0,
-        null_weight=NULL_WEIGHT, mass_min=None, mass_max=None, rotor=None, tol=1e-8,
-        max_iter=500, verbose=False) -> Solution:
+def sdp(reg: Regression, layout: StandardLayout, phi0: ArrayLike,
+        weights: ArrayLike | None = None, prior_weight: float = 0.0,
+        null_weight: float = NULL_WEIGHT, mass_min: ArrayLike | None = None,
+        mass_max: ArrayLike | None = None, rotor: ArrayLike | None = None, tol: float = 1e-8,
+        max_iter: int = 500, verbose: bool = False) -> Solution:
     """The physically consistent fit (see the module docstring).
 
     Parameters
@@ -600,7 +606,8 @@ def _polish(x, phi, G, h, layout, Bk, S, free, reg, rotor_phi):
     return x, phi, False
 
 
-def solve(reg: Regression, method: str, layout: StandardLayout | None = None, phi0=None, **sdp_options) -> Solution:
+def solve(reg: Regression, method: str, layout: StandardLayout | None = None,
+          phi0: ArrayLike | None = None, **sdp_options: Any) -> Solution:
     """Dispatch to :func:`ols`, :func:`wls` or :func:`sdp`; OLS/WLS get the standard-
     parameter realisation of :func:`realise_standard` when ``layout`` is given.
 
@@ -614,7 +621,7 @@ def solve(reg: Regression, method: str, layout: StandardLayout | None = None, ph
         The standard-parameter layout (needed by ``sdp``).
     phi0 : array_like, optional
         The CAD standard parameters.
-    **sdp_options
+    **sdp_options : Any
         The options of :func:`sdp`.
 
     Returns

@@ -38,11 +38,16 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import IdentificationError
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 SPATIAL_PHI = ("M", "MX", "MY", "MZ", "XX", "XY", "XZ", "YY", "YZ", "ZZ", "FV")
 PLANAR_PHI = ("M", "MX", "MY", "ZZ", "FV")
@@ -58,7 +63,7 @@ def _link_zeros(model) -> list[tuple[str, ...]]:
     return [tuple(L.get("zeros", ())) for L in desc.get("links", ())]
 
 
-def pi_fields(model) -> tuple[str, ...]:
+def pi_fields(model: Model) -> tuple[str, ...]:
     """The per-link field names of ``pi`` (``("m", "cx", ..., "fc")``).
 
     Parameters
@@ -156,7 +161,7 @@ def _inertia_O(kinds, p) -> np.ndarray | None:
     return np.array([[g["XX"], g["XY"], g["XZ"]], [g["XY"], g["YY"], g["YZ"]], [g["XZ"], g["YZ"], g["ZZ"]]])
 
 
-def phi_of_pi(layout: StandardLayout, pi) -> np.ndarray:
+def phi_of_pi(layout: StandardLayout, pi: ArrayLike) -> np.ndarray:
     """Standard parameters of a physical vector ``pi`` (the model's layout).
 
     Parameters
@@ -191,7 +196,8 @@ def phi_of_pi(layout: StandardLayout, pi) -> np.ndarray:
     return phi
 
 
-def pi_of_phi(layout: StandardLayout, phi, fc=None, tiny_mass: float = TINY_MASS) -> np.ndarray:
+def pi_of_phi(layout: StandardLayout, phi: ArrayLike, fc: ArrayLike | None = None,
+              tiny_mass: float = TINY_MASS) -> np.ndarray:
     """The physical vector ``pi`` (COM, inertia about the COM) of standard parameters.
 
     A link whose mass is below ``tiny_mass`` times the largest is massless: ``c = 0`` and
@@ -284,7 +290,7 @@ def pseudo_inertia_map(layout: StandardLayout) -> np.ndarray:
     return P
 
 
-def pseudo_inertias(layout: StandardLayout, phi) -> np.ndarray:
+def pseudo_inertias(layout: StandardLayout, phi: ArrayLike) -> np.ndarray:
     """Every link's pseudo-inertia: shape ``(n, d, d)``.
 
     Parameters
@@ -304,7 +310,7 @@ def pseudo_inertias(layout: StandardLayout, phi) -> np.ndarray:
     return (P @ np.asarray(phi, float)).reshape(layout.n, d, d)
 
 
-def pseudo_inertia_eigenvalues(layout: StandardLayout, phi) -> np.ndarray:
+def pseudo_inertia_eigenvalues(layout: StandardLayout, phi: ArrayLike) -> np.ndarray:
     """Eigenvalues of every link's pseudo-inertia, ascending: shape ``(n, d)``.
 
     Parameters
@@ -322,7 +328,7 @@ def pseudo_inertia_eigenvalues(layout: StandardLayout, phi) -> np.ndarray:
     return np.linalg.eigvalsh(pseudo_inertias(layout, phi))
 
 
-def project_consistent(layout: StandardLayout, phi) -> np.ndarray:
+def project_consistent(layout: StandardLayout, phi: ArrayLike) -> np.ndarray:
     """The nearest standard parameters whose pseudo-inertias are positive semidefinite
     (eigenvalues clipped at 0; planar links: ``m >= 0``, ``m ZZ >= |h|^2``), friction
     ``FV >= 0``. Used to remove a solver's tolerance-level violations.
@@ -377,7 +383,7 @@ def _rpy_matrix(rpy) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
-def joint_axes(model) -> tuple[np.ndarray, tuple[str, ...]]:
+def joint_axes(model: Model) -> tuple[np.ndarray, tuple[str, ...]]:
     """Each joint's axis in its link's inertial frame (the frame of ``pi``), shape ``(n, 3)``
     (unit vectors), and the joint types: from the model's description, through its chain.
 
@@ -406,7 +412,7 @@ def joint_axes(model) -> tuple[np.ndarray, tuple[str, ...]]:
     return out, tuple(j.type for j in chain.joints)
 
 
-def rotor_map(model, layout: StandardLayout) -> np.ndarray:
+def rotor_map(model: Model, layout: StandardLayout) -> np.ndarray:
     """``U``, shape ``(n_phi, n)``: column ``i`` the standard parameters of a rotor of unit
     inertia turning about revolute joint ``i``'s axis ``a`` with its link: ``I_O += a a^T``
     (kinetic energy ``Ir (a . omega)^2 / 2``; how a description carries a motor's reflected
@@ -464,7 +470,7 @@ def _fixed_mask(model, planar, kinds) -> np.ndarray:
     return fixed.reshape(-1)
 
 
-def standard_layout(model) -> StandardLayout:
+def standard_layout(model: Model) -> StandardLayout:
     """The standard-parameter layout of ``model`` and ``B`` with ``theta = B phi``.
 
     ``B`` is the Jacobian of ``base_parameters(pi_of_phi(phi))`` (CasADi SX), evaluated at
@@ -525,7 +531,7 @@ def standard_layout(model) -> StandardLayout:
 
 # ---- descriptions ------------------------------------------------------------------------------
 
-def clean_for_description(layout: StandardLayout, pi) -> np.ndarray:
+def clean_for_description(layout: StandardLayout, pi: ArrayLike) -> np.ndarray:
     """``pi`` with tolerance-level violations of the description's ranges removed:
     masses, ``fv`` and ``fc`` clipped at 0, the inertia about the COM made positive
     semidefinite (eigenvalues clipped at 0; planar ``Izz`` at a tiny positive value).
@@ -563,7 +569,8 @@ def clean_for_description(layout: StandardLayout, pi) -> np.ndarray:
     return P.reshape(-1)
 
 
-def description_with_pi(model, pi, name: str, source: str = "") -> dict:
+def description_with_pi(model: Model, pi: ArrayLike, name: str,
+                        source: str = "") -> dict[str, Any]:
     """The model's robot description (its manifest's, the TOML layout) with the inertial
     parameters and friction of ``pi``, renamed ``name``. Structural zeros stay zeros.
 

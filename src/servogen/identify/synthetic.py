@@ -10,18 +10,27 @@ RMS torque on ``tau``, from a fixed seed.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.identify.regressor import DEFAULT_V_S, Batched
 
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
-def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0, noise_tau=0.0,
-            seed=0, duration=None, t0=0.0) -> dict:
+
+def measure(model: Model, reference: Callable[[np.ndarray], tuple[np.ndarray, ...]],
+            rate: float = 1000.0, pi: ArrayLike | None = None, v_s: float = DEFAULT_V_S,
+            noise_q: float = 0.0, noise_tau: float = 0.0, seed: int = 0,
+            duration: float | None = None, t0: float = 0.0) -> dict[str, np.ndarray]:
     """Samples of ``reference`` (a callable ``t -> q, qd, qdd``) at ``rate`` Hz.
 
     Parameters
     ----------
-    model : servogen model
+    model : servogen.model.loader.Model
         The robot's model (``servogen.load``).
     reference : FourierReference or callable
         The joint reference, ``t -> (q, qd, qdd)``.
@@ -65,7 +74,8 @@ def measure(model, reference, rate=1000.0, pi=None, v_s=DEFAULT_V_S, noise_q=0.0
             "sigma_tau": sigma_tau}
 
 
-def sensor_noise(q, tau, noise_q=0.0, noise_tau=0.0, seed=0):
+def sensor_noise(q: ArrayLike, tau: ArrayLike, noise_q: float = 0.0, noise_tau: float = 0.0,
+                 seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``q`` and ``tau`` as sensors would record them: Gaussian noise of standard deviation
     ``noise_q`` on ``q`` and ``noise_tau`` times each joint's RMS torque on ``tau`` (one
     generator seeded ``seed``: ``q``'s noise drawn first).

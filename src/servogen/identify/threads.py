@@ -10,9 +10,10 @@ each, which on a busy machine makes a 42x42 ``eigh`` 50 times slower (35 ms inst
 from __future__ import annotations
 
 import contextlib
+from typing import Any
 
 
-def single_threaded_blas():
+def single_threaded_blas() -> contextlib.AbstractContextManager[Any]:
     """A context manager limiting BLAS/LAPACK to one thread.
 
     Returns
