@@ -35,8 +35,10 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import IdentificationError
 
@@ -89,14 +91,14 @@ class JointData:
     def n(self) -> int:
         return self.q.shape[1]
 
-    def lowpass(self):
+    def lowpass(self) -> ParallelFilter | None:
         """The filter applied to the signals, for parallel filtering (a
         :class:`ParallelFilter`), or None.
 
         Returns
         -------
-        callable or None
-            The filter.
+        ParallelFilter or None
+            The filter (a callable).
         """
         if not self.filter:
             return None
@@ -134,12 +136,12 @@ class ParallelFilter:
     def edge(self) -> int:
         return int(math.ceil(PARALLEL_EDGE_PERIODS * self.fs / self.cutoff))
 
-    def __call__(self, x):
+    def __call__(self, x: np.ndarray) -> np.ndarray:
         """``x`` filtered along its first axis (:func:`zero_phase_lowpass`).
 
         Parameters
         ----------
-        x : array_like
+        x : numpy.ndarray
             The signal(s), time first.
 
         Returns
@@ -206,12 +208,12 @@ def _read_parquet(p: Path) -> dict[str, np.ndarray]:
     return {name: np.asarray(table.column(name).to_numpy(zero_copy_only=False)) for name in table.column_names}
 
 
-def read_columns(path) -> tuple[dict[str, np.ndarray], dict]:
+def read_columns(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The named arrays of a data file, and metadata (``v_s``, ``robot``) of a result.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         A CSV, Parquet or ``result.npz`` file (or a result's folder).
 
     Returns
@@ -328,7 +330,7 @@ def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarra
 
 # ---- filtering and differentiation --------------------------------------------------------------
 
-def edge_samples(fs, cutoff) -> int:
+def edge_samples(fs: float, cutoff: float) -> int:
     """Samples dropped at each end after filtering: ``ceil(EDGE_PERIODS fs / cutoff)``.
 
     Parameters
@@ -346,7 +348,8 @@ def edge_samples(fs, cutoff) -> int:
     return int(math.ceil(EDGE_PERIODS * fs / cutoff))
 
 
-def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
+def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float,
+                       order: int = FILTER_ORDER) -> np.ndarray:
     """Butterworth low-pass of order ``order`` applied forward and backward (zero phase)
     along the first axis of ``x``, the signal extended at each end by its odd reflection
     over ``PAD_PERIODS fs / cutoff`` samples (scipy's default, ``3 (2 sections + 1)``
@@ -354,7 +357,7 @@ def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
 
     Parameters
     ----------
-    x : array_like
+    x : numpy.ndarray
         The signal(s), time first.
     fs : float
         The sampling rate (Hz).
@@ -375,7 +378,8 @@ def zero_phase_lowpass(x, fs, cutoff, order=FILTER_ORDER):
     return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=pad)
 
 
-def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointData:
+def prepare(sig: dict[str, np.ndarray], cutoff: float | None = None, order: int = FILTER_ORDER,
+            source: str = "data") -> JointData:
     """Rates and filtering of checked signals (see the module docstring).
 
     Parameters
@@ -433,12 +437,13 @@ def prepare(sig: dict, cutoff=None, order=FILTER_ORDER, source="data") -> JointD
     return JointData(t[s], qf[s], qdf[s], qddf[s], tau[s], source, tuple(estimated), filt)
 
 
-def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
+def load_data(path: str | Path, n: int, cutoff: float | None = None,
+              order: int = FILTER_ORDER) -> JointData:
     """Read, check and prepare a data file for an ``n``-joint robot.
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The data file.
     n : int
         The robot's joints.
@@ -460,18 +465,19 @@ def load_data(path, n: int, cutoff=None, order=FILTER_ORDER) -> JointData:
     return data
 
 
-def write_csv(path, t, q, tau, qd=None, qdd=None) -> Path:
+def write_csv(path: str | Path, t: ArrayLike, q: np.ndarray, tau: np.ndarray,
+              qd: np.ndarray | None = None, qdd: np.ndarray | None = None) -> Path:
     """Write samples in the CSV layout of the module docstring (full precision).
 
     Parameters
     ----------
-    path : path
+    path : str or Path
         The file.
     t : array_like
         ``(N,)`` times (s).
-    q, tau : array_like
+    q, tau : numpy.ndarray
         ``(N, n)`` each.
-    qd, qdd : array_like, optional
+    qd, qdd : numpy.ndarray, optional
         ``(N, n)`` each.
 
     Returns

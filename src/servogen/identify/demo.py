@@ -35,12 +35,20 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import IdentificationError, OutputError
+
+if TYPE_CHECKING:
+    from servogen.identify.data import JointData
+    from servogen.identify.solve import Solution
+    from servogen.model.loader import Model
 
 EXCITE_ROBOT = "puma560"        # the excitation is designed for the PUMA 560 ...
 PLANT_ROBOT = "puma560_motors"  # ... and run on it with its motors (what the laws control)
@@ -153,7 +161,7 @@ def _record(out, name, s: DemoSettings, seed_noise, log):
     return {"t": t, "tau_true": tau, "sigma_tau": sigma, "tracking_max": track}
 
 
-def sample_instant_torque(tau_held):
+def sample_instant_torque(tau_held: ArrayLike) -> np.ndarray:
     """The torque at each sample instant ``t_k`` of a loop that holds ``tau_k`` over
     ``[t_k, t_k + T)``: the mean of the two held values around ``t_k`` (the first sample
     as it is). A held torque acts, smoothed, half a sample late; paired with the states at
@@ -175,7 +183,9 @@ def sample_instant_torque(tau_held):
     return tau
 
 
-def held_out_errors(model, solution, data, tau_true, sigma_tau, friction=FRICTION, v_s=None):
+def held_out_errors(model: Model, solution: Solution, data: JointData, tau_true: np.ndarray,
+                    sigma_tau: np.ndarray, friction: str | Sequence[str] = FRICTION,
+                    v_s: float | None = None) -> dict[str, list[float]]:
     """Per joint, the RMS of measured minus predicted torque on held-out ``data`` (a
     :class:`~servogen.identify.data.JointData`: filtered states, torque *not* filtered)
     over the injected noise ``sigma_tau``, and the same against the noise-free torque
@@ -301,12 +311,13 @@ def _plot_tracking(path, runs):
     plt.close(fig)
 
 
-def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
+def run_demo(out: str | Path, settings: DemoSettings = FULL,
+             log: Callable[[str], object] | None = print) -> dict[str, Any]:
     """Run the example into the folder ``out``; returns the summary (also ``summary.json``).
 
     Parameters
     ----------
-    out : path
+    out : str or Path
         Output folder (created; files of a previous run are replaced).
     settings : DemoSettings
         :data:`FULL` (the documented numbers) or :data:`QUICK`.
@@ -411,7 +422,7 @@ def run_demo(out, settings: DemoSettings = FULL, log=print) -> dict:
     return {**summary, "timing": times}
 
 
-def format_summary(summary) -> list[str]:
+def format_summary(summary: dict[str, Any]) -> list[str]:
     """The summary as a Markdown table (what ``servogen identify-demo`` prints).
 
     Parameters

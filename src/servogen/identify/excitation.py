@@ -34,6 +34,8 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -43,6 +45,9 @@ from servogen.identify.fourier import FourierReference, fourier_basis
 from servogen.identify.limits import JointLimits, resolve_limits
 from servogen.identify.regressor import Batched
 from servogen.identify.threads import single_threaded_blas
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 CRITERIA = ("cond", "dopt")
 MARGIN = 0.98
@@ -169,7 +174,8 @@ def _grid(f, M):
     return np.arange(M) / (f * M)
 
 
-def stacked_gram(model, ref: FourierReference, M, batched=None):
+def stacked_gram(model: Model, ref: FourierReference, M: int,
+                 batched: Batched | None = None) -> tuple[np.ndarray, float]:
     """``W^T W / (M n)`` of the base regressor on ``M`` points of one period, and ``W``'s
     condition number.
 
@@ -199,7 +205,8 @@ def stacked_gram(model, ref: FourierReference, M, batched=None):
     return G, cond
 
 
-def peak_fractions(model, ref: FourierReference, limits: JointLimits, M, batched_id=None) -> dict:
+def peak_fractions(model: Model, ref: FourierReference, limits: JointLimits, M: int,
+                   batched_id: Batched | None = None) -> dict[str, np.ndarray]:
     """Per joint the largest fraction of each limit used on ``M`` points per period
     (position: of the distance from the range's centre to its ends).
 
@@ -252,15 +259,17 @@ def _initial(rng, n, K, f, limits, Pq, Pv, Pa, centred=True):
     return np.concatenate([mid, C.reshape(-1)])
 
 
-def design_excitation(model, duration=10.0, harmonics=5, base_frequency=None, criterion="cond",
-                      limits: JointLimits | None = None, n_objective=None, n_constraint=None,
-                      n_check=2000, starts=2, seed=0, max_iter=200, torque=True,
-                      verbose=False) -> Excitation:
+def design_excitation(model: Model, duration: float = 10.0, harmonics: int = 5,
+                      base_frequency: float | None = None, criterion: str = "cond",
+                      limits: JointLimits | None = None, n_objective: int | None = None,
+                      n_constraint: int | None = None, n_check: int = 2000, starts: int = 2,
+                      seed: int = 0, max_iter: int = 200, torque: bool = True,
+                      verbose: bool = False) -> Excitation:
     """Optimise a Fourier-series excitation (see the module docstring).
 
     Parameters
     ----------
-    model : servogen model
+    model : servogen.model.loader.Model
         The robot's model (``servogen.load``).
     duration : float
         Trajectory length, s; a whole number of periods ``1/f``.
@@ -426,14 +435,14 @@ def _design(model, duration, harmonics, base_frequency, criterion, limits, n_obj
                        "n_objective": M, "n_constraint": Mc, "n_check": Mf})
 
 
-def write_excitation(exc: Excitation, path, robot: str) -> None:
+def write_excitation(exc: Excitation, path: str | Path, robot: str) -> None:
     """Write the trajectory file (``[reference]`` and ``[excitation]``).
 
     Parameters
     ----------
     exc : Excitation
         The design.
-    path : path
+    path : str or Path
         The TOML file.
     robot : str
         The robot it is for.

@@ -8,11 +8,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import DescriptionError, IdentificationError, OutputError
 from servogen.identify.consistency import mass_matrix_check, pseudo_inertia_check
@@ -29,6 +31,9 @@ from servogen.identify.standard import (
     rotor_map,
     standard_layout,
 )
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 PSD_TOL = 1e-9   # a pseudo-inertia eigenvalue below -PSD_TOL counts as a violation
 DESCRIPTION_RTOL = 1e-8   # identified.toml must reproduce theta to this (relative to max |theta|)
@@ -74,7 +79,7 @@ class IdentificationResult:
         Anything else recorded.
     """
 
-    model: Any                # servogen.model.loader.Model
+    model: Model
     method: str
     data: JointData
     regression: Regression
@@ -152,16 +157,20 @@ def _v_s(v_s, data: JointData) -> float:
     return DEFAULT_V_S
 
 
-def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=None, cutoff=None,
-             validate=None, prior_weight=0.0, mass_min=None, mass_max=None, rotor=False,
-             configurations=10_000, seed=0) -> IdentificationResult:
+def identify(model: Model, data: str | Path | JointData, method: str = "sdp",
+             friction: str | Sequence[str] | None = ("viscous", "coulomb"),
+             v_s: float | None = None, cutoff: float | None = None,
+             validate: str | Path | JointData | None = None, prior_weight: float = 0.0,
+             mass_min: ArrayLike | None = None, mass_max: ArrayLike | None = None,
+             rotor: bool = False, configurations: int = 10_000,
+             seed: int = 0) -> IdentificationResult:
     """Identify ``model``'s parameters from recorded data.
 
     Parameters
     ----------
-    model : servogen model (``servogen.load``)
-        The robot's model.
-    data : path or JointData
+    model : servogen.model.loader.Model
+        The robot's model (``servogen.load``).
+    data : str, Path or JointData
         The identification data (:mod:`.data`).
     method : {"ols", "wls", "sdp"}
         The fitting method: ordinary or weighted least squares, or the physically consistent semidefinite fit.
@@ -171,9 +180,9 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
         Coulomb smoothing velocity (default: the result's plant, else 0.01 rad/s).
     cutoff : float, optional
         Filter cut-off, Hz, when rates are estimated.
-    validate : path or JointData, optional
+    validate : str, Path or JointData, optional
         Held-out data: prediction error with the identified parameters.
-    prior_weight, mass_min, mass_max :
+    prior_weight, mass_min, mass_max : float, array_like, array_like
         SDP options (:func:`servogen.identify.solve.sdp`).
     rotor : bool
         SDP: each link may carry a rotor inertia ``Ir_i >= 0`` about its joint's axis on
@@ -258,7 +267,8 @@ def identify(model, data, method="sdp", friction=("viscous", "coulomb"), v_s=Non
     return res
 
 
-def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path]:
+def write_outputs(res: IdentificationResult, out_dir: str | Path,
+                  figures: bool = True) -> list[Path]:
     """Write ``identified.toml`` (when valid), ``theta.json``, ``report.png`` and, with
     validation data, ``validation.png`` into ``out_dir``.
 
@@ -266,7 +276,7 @@ def write_outputs(res: IdentificationResult, out_dir, figures=True) -> list[Path
     ----------
     res : IdentificationResult
         The result.
-    out_dir : path
+    out_dir : str or Path
         The folder.
     figures : bool
         Draw the PNG figures.
