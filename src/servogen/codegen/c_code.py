@@ -200,7 +200,7 @@ def renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict,
+def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict[str, str],
                stem: str | None = None) -> list[Path]:
     """Write ``<stem>.c`` and ``<stem>.h`` into ``out_dir`` (``stem``: the robot's C
     identifier unless given; it also prefixes CasADi's helpers, so the files of one robot

@@ -69,7 +69,7 @@ class JointModel:
     V: sp.Expr
     Y_std: sp.Matrix
     base: BaseParameters
-    timings: dict = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -91,7 +91,7 @@ class JointModel:
 
     # ---- numbers and the physical vector ---------------------------------------------
     @cached_property
-    def constants(self) -> dict:
+    def constants(self) -> dict[sp.Symbol, sp.Expr]:
         """Numbers of every non-input symbol: geometry (exact) and ``g0``."""
         c = dict(self.sym.geometry)
         if self.sym.g0 != 0:
@@ -99,7 +99,7 @@ class JointModel:
         return c
 
     @cached_property
-    def std_to_pi(self) -> dict:
+    def std_to_pi(self) -> dict[sp.Symbol, sp.Expr]:
         """{standard symbol: expression in pi} with structural zeros applied."""
         return dict(zip(self.sym.std, self.sym.std_of_pi))
 

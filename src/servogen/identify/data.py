@@ -79,7 +79,7 @@ class JointData:
     tau: np.ndarray
     source: str = ""
     estimated: tuple[str, ...] = ()
-    filter: dict = field(default_factory=dict)
+    filter: dict[str, Any] = field(default_factory=dict)
     v_s: float | None = None       # from a result's summary.json
     robot: str | None = None       # from a result's summary.json
 
@@ -272,7 +272,7 @@ def _signal(cols, name, n, N, source, required) -> np.ndarray | None:
     return np.column_stack([np.asarray(cols[k]) for k in names])
 
 
-def raw_signals(cols: dict, n: int, source: str = "data") -> dict[str, np.ndarray]:
+def raw_signals(cols: dict[str, np.ndarray], n: int, source: str = "data") -> dict[str, np.ndarray]:
     """``t, q, tau`` and, if present, ``qd, qdd`` as float arrays, checked: present,
     numeric, of one length, finite, ``t`` strictly increasing.
 

@@ -94,8 +94,8 @@ class DemoSettings:
     T: float = 1e-3
     noise_q: float = 1e-3
     noise_tau: float = 0.01
-    noise_seeds: tuple = (11, 12)
-    excitation_seeds: tuple = (0, 1)
+    noise_seeds: tuple[int, ...] = (11, 12)
+    excitation_seeds: tuple[int, ...] = (0, 1)
     K_p: float = 400.0
     K_d: float = 40.0
     configurations: int = 10_000

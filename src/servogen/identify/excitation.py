@@ -35,7 +35,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -139,9 +139,9 @@ class Excitation:
     limits: JointLimits
     peak: dict                        # fraction of each limit used, per joint, fine grid
     scaled: float                     # factor applied after the fine-grid check (1: none)
-    solver: dict = field(default_factory=dict)
+    solver: dict[str, Any] = field(default_factory=dict)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The ``[excitation]`` provenance table of the trajectory file.
 
         Returns

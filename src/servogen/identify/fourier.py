@@ -39,6 +39,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -133,7 +134,7 @@ class FourierReference:
         t = np.linspace(0.0, self.duration, N)
         return (t, *self(t))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The ``[reference]`` table.
 
         Returns

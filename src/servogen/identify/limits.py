@@ -121,7 +121,7 @@ class JointLimits:
     def n(self) -> int:
         return self.q_min.size
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, list[float]]:
         """The limits as lists (the ``[excitation]`` table's ``limits``).
 
         Returns

@@ -105,7 +105,7 @@ class Solution:
     cond: float
     cond_scaled: float
     phi: np.ndarray | None = None
-    solver: dict = field(default_factory=dict)
+    solver: dict[str, Any] = field(default_factory=dict)
     rotor: np.ndarray | None = None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 
@@ -83,7 +84,7 @@ def _emit(table: dict, path: list[str], lines: list[str]) -> None:
                 _emit(item, p, lines)
 
 
-def dumps(data: dict, header: str = "") -> str:
+def dumps(data: dict[str, Any], header: str = "") -> str:
     """The TOML text of ``data`` (a dictionary), after the comment lines of ``header``.
 
     Parameters

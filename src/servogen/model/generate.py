@@ -87,7 +87,7 @@ class GenerationReport:
     robot: str
     out_dir: Path
     regenerated: bool
-    timings: dict = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
     library: Path | None = None          # the compiled C in the per-user cache (None: not compiled)
     snap_tolerance: float | None = None  # the angle snapping applied (regenerated models)
     snapped: tuple[str, ...] = ()

@@ -7,6 +7,9 @@ derivation independent of the CasADi composition in :mod:`servogen.model.functio
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import sympy as sp
 
@@ -21,7 +24,7 @@ def _lam(args, expr):
     return lambda *x: np.asarray(f(*x), float)
 
 
-def lambdified(manifest: dict) -> dict:
+def lambdified(manifest: dict[str, Any]) -> dict[str, Callable[..., np.ndarray]]:
     """The ``"sympy"`` backend's functions: the model derived again from the manifest's
     description and ``lambdify``-ed.
 
