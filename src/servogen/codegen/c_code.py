@@ -13,6 +13,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import casadi as ca
@@ -164,7 +165,7 @@ def polish(text: str, zeros: str, n_zeros: int) -> str:
     return use_kernels(_mark_parameters_used(_hoist_input_checks(text, zeros, n_zeros)))
 
 
-def zeros_size(funcs) -> int:
+def zeros_size(funcs: Iterable[ca.Function]) -> int:
     """The longest input of ``funcs``: the size of the zeros a missing input reads.
 
     Parameters
@@ -199,7 +200,7 @@ def renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict,
+def generate_c(funcs: dict[str, ca.Function], robot: str, out_dir: Path, header_info: dict[str, str],
                stem: str | None = None) -> list[Path]:
     """Write ``<stem>.c`` and ``<stem>.h`` into ``out_dir`` (``stem``: the robot's C
     identifier unless given; it also prefixes CasADi's helpers, so the files of one robot
