@@ -14,6 +14,7 @@ import sympy as sp
 import servogen
 from servogen.codegen import c_code
 from servogen.codegen.c_code import CompilerError, compile_shared, find_compiler
+from servogen.codegen.compile import have_compiler
 from servogen.model.loader import BACKENDS, InputError, ModelNotFound
 from servogen.codegen.sympy_to_casadi import ConversionError, Converter, matrix_to_sx, symbol_inputs
 
@@ -150,14 +151,19 @@ def test_compiler_path_does_not_exist(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     c = tmp_path / "x.c"
     c.write_text("double f(double x) { return x; }\n")
-    with pytest.raises(CompilerError, match=rf"could not run the C compiler '{re.escape(str(tmp_path))}/no-such-cc'"):
+    with pytest.raises(CompilerError, match=rf"\$CC = '{re.escape(str(tmp_path))}/no-such-cc' is not an "
+                                            "executable on the PATH"):
         compile_shared(c, tmp_path / "build")
+    assert have_compiler(), "a $CC asked for counts: compiling it says what is wrong"
+    monkeypatch.setenv("CC", str(c))  # there, but not executable
+    with pytest.raises(CompilerError, match="is not an executable on the PATH"):
+        find_compiler()
 
 
 def test_compiled_backend_without_compiler_is_a_compiler_error(monkeypatch, tmp_path):
     monkeypatch.setenv("SERVOGEN_BUILD_DIR", str(tmp_path / "build"))  # nothing cached
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.raises(CompilerError, match="could not run the C compiler"):
+    with pytest.raises(CompilerError, match=r"\$CC = .*no-such-cc' is not an executable"):
         servogen.load("a465_planar", backend="compiled")
 
 

@@ -20,24 +20,29 @@ from typing import Any
 
 import casadi as ca
 
-from servogen.codegen.c_code import compile_shared, polish, zeros_size
+from servogen.codegen.c_code import compile_shared, find_compiler, polish, zeros_size
 from servogen.codegen.c_math import libm_flags
 from servogen.codegen.cache import trusted_folder, verified
 from servogen.errors import CompilerError
+from servogen.util.atomic import atomic_path, write_text
 from servogen.util.process_caches import process_cache
 
 
 def have_compiler() -> bool:
-    """Whether a C compiler (``$CC``, cc, gcc or clang) is on the ``PATH``.
+    """Whether :func:`~servogen.codegen.c_code.find_compiler` finds a C compiler (or ``$CC``
+    names one: compiling then says what is wrong with it).
 
     Returns
     -------
     bool
         Whether one is found.
     """
-    cc = os.environ.get("CC")
-    return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc")
-                or shutil.which("clang"))
+    try:
+        find_compiler()
+    except CompilerError:
+        # a $CC that is not there is still a compiler asked for: compiling says why not
+        return bool(os.environ.get("CC"))
+    return True
 
 
 def compile_function(f: ca.Function, build_dir: str | Path, name: str | None = None,
@@ -223,10 +228,8 @@ def cached_library(key: str, build: Callable[[], ca.Function], build_dir: str | 
                               extra_c=extra_c(f) if extra_c is not None else "")
         names = [g.name() for g in (f, *others)]
         out = load(lib, names)
-        tmp = index.with_suffix(f".tmp{os.getpid()}")
         try:
-            tmp.write_text(" ".join(names) + f"\n{lib}\n")
-            os.replace(tmp, index)
+            write_text(index, " ".join(names) + f"\n{lib}\n")
         except OSError as e:
             raise CompilerError(f"writing {index}: {e.strerror or e}; choose a writable "
                                 "build folder") from None
@@ -281,10 +284,11 @@ def compile_library(f: ca.Function, build_dir: str | Path, name: str | None = No
         The library's path.
     """
     name = name or f.name()
-    if not have_compiler():
-        raise CompilerError(f"compiling {name}: no C compiler found (looked for $CC, cc, gcc, "
-                            "clang); install one (e.g. `apt-get install gcc`) or run "
-                            "without compiling (compile=False, --no-compile)")
+    try:
+        find_compiler()
+    except CompilerError as e:
+        raise CompilerError(f"compiling {name}: {e}; or run without compiling (compile=False, "
+                            "--no-compile)") from None
     build_dir = Path(build_dir)
     try:
         build_dir.mkdir(parents=True, exist_ok=True)
@@ -299,10 +303,8 @@ def compile_library(f: ca.Function, build_dir: str | Path, name: str | None = No
                                + extra_c)
             lib = compile_shared(src_tmp, build_dir, flags=tuple(flags))
             os.replace(src_tmp, build_dir / f"{name}.c")
-        plain = build_dir / f"lib{name}.so"
-        tmp = plain.with_suffix(f".so.tmp{os.getpid()}")
-        shutil.copyfile(lib, tmp)
-        os.replace(tmp, plain)
+        with atomic_path(build_dir / f"lib{name}.so") as tmp:
+            shutil.copyfile(lib, tmp)
     except OSError as e:
         raise CompilerError(f"compiling {name} into {build_dir}: {e.strerror or e}; choose a "
                             "writable build folder") from None
