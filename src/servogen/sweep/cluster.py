@@ -26,9 +26,15 @@ import logging
 import os
 import re
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from servogen.errors import SchedulerError, SweepSpecError
+
+if TYPE_CHECKING:
+    from distributed import Client
+    from distributed.security import Security
 
 SCHEMES = ("tcp", "tls")
 CONNECT_TIMEOUT_S = 5.0  # every step of reaching a scheduler
@@ -40,7 +46,7 @@ START = ("start one with `dask scheduler --host HOST` and workers with `dask wor
          "tcp://HOST:8786`, or leave out --scheduler to use this machine")
 
 
-def max_workers():
+def max_workers() -> int:
     """The most LocalCluster workers: 4 per core (each a single-threaded process).
 
     Returns
@@ -51,7 +57,7 @@ def max_workers():
     return 4 * (os.cpu_count() or 1)
 
 
-def check_workers(workers):
+def check_workers(workers: int | None) -> int:
     """The LocalCluster's worker count: ``None`` is one per core; 1 to :func:`max_workers`
     is taken as given.
 
@@ -81,7 +87,7 @@ def check_workers(workers):
     return workers
 
 
-def check_address(address):
+def check_address(address: str) -> str:
     """``address`` as ``scheme://host:port`` (a bare ``host:port`` is ``tcp://``).
 
     Parameters
@@ -116,7 +122,7 @@ def check_address(address):
     return f"{scheme}://{m.group('host')}:{port}"
 
 
-def load_security(path):
+def load_security(path: str | Path) -> Security:
     """A ``distributed.security.Security`` from a security file (TOML)::
 
         [tls]
@@ -129,7 +135,7 @@ def load_security(path):
 
     Parameters
     ----------
-    path : path
+    path : str or pathlib.Path
         The security file.
 
     Returns
@@ -181,21 +187,21 @@ def load_security(path):
     return Security(require_encryption=req, **kw)
 
 
-def security(value, address):
+def security(value: Security | str | Path | None, address: str) -> Security:
     """The ``Security`` for ``address``: ``value`` (a Security, a security file or None:
     Dask's configuration).
 
     Parameters
     ----------
-    value : distributed.security.Security, path or None
+    value : distributed.security.Security, str, pathlib.Path or None
         What the user gave.
     address : str
         The scheduler's address (``tls://`` needs TLS settings).
 
     Returns
     -------
-    distributed.security.Security or None
-        The settings (None: Dask's configuration).
+    distributed.security.Security
+        The settings (from Dask's configuration when ``value`` is None).
     """
     from distributed.security import Security
 
@@ -205,7 +211,9 @@ def security(value, address):
         sec = value
     else:
         sec = load_security(value)
-    if address.startswith("tls://") and not sec.tls_client_cert and not sec.tls_ca_file:
+    # Security sets its fields with setattr over __slots__ names, which mypy cannot see
+    certs = (sec.tls_client_cert, sec.tls_ca_file)  # type: ignore[attr-defined]
+    if address.startswith("tls://") and not any(certs):
         raise SchedulerError(f"--scheduler {address}: tls:// needs certificates: give "
                              "--security FILE (docs/sweeps.md, 'Security') or set Dask's "
                              "distributed.comm.tls configuration")
@@ -227,7 +235,7 @@ async def _identity(address, sec, timeout):
         comm.abort()
 
 
-def probe(address, sec, timeout=CONNECT_TIMEOUT_S):
+def probe(address: str, sec: Security, timeout: float = CONNECT_TIMEOUT_S) -> dict[str, Any]:
     """Ask the server at ``address`` who it is: the TCP connection, the TLS and Dask
     handshakes and the reply all within ``timeout`` s; returns its identity (a dict).
 
@@ -235,7 +243,7 @@ def probe(address, sec, timeout=CONNECT_TIMEOUT_S):
     ----------
     address : str
         The scheduler's address.
-    sec : distributed.security.Security or None
+    sec : distributed.security.Security
         The TLS settings.
     timeout : float
         Seconds for the whole exchange.
@@ -272,7 +280,9 @@ def probe(address, sec, timeout=CONNECT_TIMEOUT_S):
 
 
 @contextlib.contextmanager
-def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT_S, security=None):
+def connect(scheduler: str | None = None, workers: int | None = None,
+            timeout: float = CONNECT_TIMEOUT_S,
+            security: Security | str | Path | None = None) -> Iterator[Client]:
     """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``, ``tls://HOST:PORT``
     with ``security``), or on a new LocalCluster of ``workers`` single-threaded processes
     (default: one per core; see :func:`check_workers`).
@@ -285,7 +295,7 @@ def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT_S, security=No
         The LocalCluster's worker count.
     timeout : float
         Seconds to connect.
-    security : distributed.security.Security or path, optional
+    security : distributed.security.Security, str or pathlib.Path, optional
         TLS settings for a ``tls://`` scheduler.
 
     Yields

@@ -13,6 +13,11 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from servogen.sweep.expand import RunPoint
+    from servogen.sweep.spec import SweepSpec
 
 
 def _sha(data: bytes) -> str:
@@ -45,14 +50,14 @@ def _robot_file(robot, source):
         return None
 
 
-def experiment(spec, points):
+def experiment(spec: SweepSpec, points: list[RunPoint]) -> dict[str, Any]:
     """The parts of the digest: ``{"spec", "base", "files", "servogen"}``.
 
     Parameters
     ----------
     spec : SweepSpec
         The sweep.
-    points
+    points : list of RunPoint
         The expanded runs (:func:`servogen.sweep.expand.expand`).
 
     Returns
@@ -78,7 +83,7 @@ def experiment(spec, points):
             "servogen": __version__}
 
 
-def digest(parts) -> str:
+def digest(parts: dict[str, Any]) -> str:
     """One hash of :func:`experiment`'s parts.
 
     Parameters
@@ -94,13 +99,15 @@ def digest(parts) -> str:
     return _sha(json.dumps(parts, sort_keys=True).encode())
 
 
-def what_changed(old, new) -> str:
+def what_changed(old: Any, new: dict[str, Any]) -> str:
     """The parts that differ, in words (for the refusal's message).
 
     Parameters
     ----------
-    old, new : dict
-        The recorded and the current parts.
+    old : dict or object
+        The recorded parts (anything else: an older record without them).
+    new : dict
+        The current parts.
 
     Returns
     -------

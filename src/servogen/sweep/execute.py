@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections.abc import Callable, Collection
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from servogen.errors import (
     SchedulerError,
@@ -36,8 +39,14 @@ from servogen.errors import (
 )
 from servogen.sweep.runners import RUN_ONLY, runner_for  # noqa: F401 - RUN_ONLY: the paper's
 
+if TYPE_CHECKING:
+    from distributed import Client
 
-def default_build_dir():
+    from servogen.sweep.expand import RunPoint
+    from servogen.util.interrupt import StopRequest
+
+
+def default_build_dir() -> str:
     """Where a worker keeps compiled libraries: ``sweep/`` in the one build folder of
     :func:`servogen.model.loader.build_root` (``$SERVOGEN_BUILD_DIR``, else the per-user
     cache's ``build/``).
@@ -61,7 +70,8 @@ def _simulate(point, build_dir=None, duration=None, checked=False):
                                                duration=duration, checked=checked)
 
 
-def check_point(point, build_dir=None):
+def check_point(point: RunPoint, build_dir: str | Path | None = None,
+                ) -> tuple[int, str | None, list[str] | None]:
     """Set a run up without running it (nothing compiled): ``(run, problem, columns)``.
 
     ``problem`` is None or the error's message; ``columns`` the metric columns of the
@@ -73,13 +83,13 @@ def check_point(point, build_dir=None):
     ----------
     point : servogen.sweep.expand.RunPoint
         The run.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
 
     Returns
     -------
-    tuple
-        ``(run, problem, info)``.
+    tuple of (int, str or None, list of str or None)
+        ``(run, problem, columns)``.
     """
     try:
         return point.run, None, runner_for(point.scenario).check(point)
@@ -87,7 +97,8 @@ def check_point(point, build_dir=None):
         return point.run, f"{type(e).__name__}: {e}", None
 
 
-def run_point(point, build_dir=None, checked=False):
+def run_point(point: RunPoint, build_dir: str | Path | None = None,
+              checked: bool = False) -> dict[str, Any]:
     """Run one point; return its row (``run``, axis values, ``status``, ``message``, metrics).
 
     Never raises for a run's own failure: a diverged run keeps ``status = "diverged"``
@@ -99,7 +110,7 @@ def run_point(point, build_dir=None, checked=False):
     ----------
     point : servogen.sweep.expand.RunPoint
         The run.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
     checked : bool
         Its set-up passed :func:`check` (not checked again).
@@ -110,7 +121,7 @@ def run_point(point, build_dir=None, checked=False):
         The row.
     """
     t0 = time.perf_counter()
-    row = {"run": point.run, **point.values}
+    row: dict[str, Any] = {"run": point.run, **point.values}
     try:
         r = _simulate(point, build_dir, checked=checked)
         row.update(runner_for(point.scenario).row(r))
@@ -122,7 +133,7 @@ def run_point(point, build_dir=None, checked=False):
     return row
 
 
-def library_key(point):
+def library_key(point: RunPoint) -> str:
     """Runs with the same key use the same compiled libraries (its runner's
     ``library_key``: for the paper's scenarios one per robot, law, trajectory kind, plant
     integration and loop; for a declared law one per law, robot, reference kind and plant
@@ -142,14 +153,14 @@ def library_key(point):
     return f"{r.kind}:{r.library_key(point)}"
 
 
-def prepare_point(point, build_dir=None):
+def prepare_point(point: RunPoint, build_dir: str | Path | None = None) -> float:
     """Generate and compile the libraries of ``point``'s configuration (a 10-sample run).
 
     Parameters
     ----------
     point : servogen.sweep.expand.RunPoint
         A run of the configuration.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
 
     Returns
@@ -203,7 +214,8 @@ def _wait_workers(client, timeout=30.0, stop=None):
         time.sleep(0.2)
 
 
-def check(client, points, build_dir=None, stop=None):
+def check(client: Client, points: list[RunPoint], build_dir: str | Path | None = None,
+          stop: StopRequest | None = None) -> tuple[list[str] | None, set[int]]:
     """Phase 1: every run's set-up; returns the metric columns of the rows (None when no
     run's set-up passed whole) and the set of runs whose set-up passed whole.
 
@@ -213,15 +225,15 @@ def check(client, points, build_dir=None, stop=None):
         The Dask client.
     points : list of servogen.sweep.expand.RunPoint
         The runs.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
     stop : servogen.util.interrupt.StopRequest, optional
         Checked while waiting.
 
     Returns
     -------
-    tuple
-        ``(info, passed)``.
+    tuple of (list of str or None, set of int)
+        ``(info, passed)``: the metric columns and the runs whose set-up passed whole.
 
     Raises
     ------
@@ -231,7 +243,8 @@ def check(client, points, build_dir=None, stop=None):
         ``stop`` was asked for.
     """
     _wait_workers(client, stop=stop)
-    info, passed = None, set()
+    info: list[str] | None = None
+    passed: set[int] = set()
     futures = client.map(check_point, points, build_dir=build_dir, pure=False)
     _wait(futures, stop, "check")
     results = client.gather(futures)
@@ -245,7 +258,8 @@ def check(client, points, build_dir=None, stop=None):
     return info, passed
 
 
-def prepare(client, points, build_dir=None, stop=None):
+def prepare(client: Client, points: list[RunPoint], build_dir: str | Path | None = None,
+            stop: StopRequest | None = None) -> int:
     """Phase 2: compile each distinct library configuration once; returns its count.
     A ``stop`` raises :class:`~servogen.errors.StopRequested`.
 
@@ -255,7 +269,7 @@ def prepare(client, points, build_dir=None, stop=None):
         The Dask client.
     points : list of servogen.sweep.expand.RunPoint
         The runs.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
     stop : servogen.util.interrupt.StopRequest, optional
         Checked while waiting.
@@ -265,7 +279,7 @@ def prepare(client, points, build_dir=None, stop=None):
     int
         The number of library configurations.
     """
-    first = {}
+    first: dict[str, RunPoint] = {}
     for p in points:
         first.setdefault(library_key(p), p)
     futures = client.map(prepare_point, list(first.values()), build_dir=build_dir, pure=False)
@@ -274,7 +288,9 @@ def prepare(client, points, build_dir=None, stop=None):
     return len(first)
 
 
-def run_all(client, points, on_row, build_dir=None, checked=(), stop=None):
+def run_all(client: Client, points: list[RunPoint], on_row: Callable[[dict[str, Any]], object],
+            build_dir: str | Path | None = None, checked: Collection[int] = (),
+            stop: StopRequest | None = None) -> int:
     """Phase 3: every point; ``on_row(row)`` is called as each run finishes (any order).
     ``checked``: the runs whose set-up :func:`check` passed whole. A ``stop`` (looked at
     every :data:`POLL_S` s) cancels the runs not finished and returns: the rows given to
@@ -288,7 +304,7 @@ def run_all(client, points, on_row, build_dir=None, checked=(), stop=None):
         The runs.
     on_row : callable
         ``on_row(row)``, per finished run.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where libraries are built.
     checked : collection of int
         The runs whose set-up passed.
@@ -302,8 +318,8 @@ def run_all(client, points, on_row, build_dir=None, checked=(), stop=None):
     """
     from distributed import as_completed
 
-    checked = set(checked)
-    futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in checked,
+    passed = set(checked)
+    futures = [client.submit(run_point, p, build_dir=build_dir, checked=p.run in passed,
                              pure=False) for p in points]
     n = 0
     try:

@@ -19,6 +19,7 @@ import copy
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +47,11 @@ class RunPoint:
     """
 
     run: int
-    values: dict
-    scenario: dict
+    values: dict[str, Any]
+    scenario: dict[str, Any]
     source: str = "<dict>"  # the base scenario's file: relative robot paths resolve from it
 
-    def label(self):
+    def label(self) -> str:
         """``key = value, ...`` for messages.
 
         Returns
@@ -61,7 +62,7 @@ class RunPoint:
         return ", ".join(f"{k} = {v!r}" for k, v in self.values.items())
 
 
-def set_dotted(data, key, value, where):
+def set_dotted(data: dict[str, Any], key: str, value: Any, where: str) -> None:
     """Set ``data[a][b] = value`` for ``key = "a.b"`` (creating the table if missing).
 
     Parameters
@@ -103,7 +104,7 @@ def _native(v):
     return v.item() if isinstance(v, np.generic) else v
 
 
-def random_values(spec: SweepSpec):
+def random_values(spec: SweepSpec) -> list[dict[str, Any]]:
     """The ``samples`` draws of the random axes: a list of dicts ``key -> value``.
 
     One Latin hypercube of dimension ``len(random_axes)``, seeded by ``spec.seed``; column
@@ -128,21 +129,22 @@ def random_values(spec: SweepSpec):
     u = qmc.LatinHypercube(d=len(axes), seed=spec.seed).random(spec.samples)
     draws = []
     for row in u:
-        d = {}
+        d: dict[str, Any] = {}
         for a, x in zip(axes, row):
-            if a.kind == "uniform":
+            # a random axis has exactly one of uniform, loguniform, choice (Axis's validator)
+            if a.uniform is not None:
                 lo, hi = a.uniform
                 d[a.key] = float(lo + x * (hi - lo))
-            elif a.kind == "loguniform":
+            elif a.loguniform is not None:
                 lo, hi = a.loguniform
                 d[a.key] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
-            else:
+            elif a.choice is not None:
                 d[a.key] = _native(a.choice[min(int(x * len(a.choice)), len(a.choice) - 1)])
         draws.append(d)
     return draws
 
 
-def grid_values(spec: SweepSpec):
+def grid_values(spec: SweepSpec) -> list[dict[str, Any]]:
     """Every combination of the grid axes, first axis slowest: a list of dicts.
 
     Parameters
@@ -157,7 +159,7 @@ def grid_values(spec: SweepSpec):
     """
     axes = spec.grid_axes
     return [dict(zip([a.key for a in axes], combo))
-            for combo in itertools.product(*[a.values for a in axes])]
+            for combo in itertools.product(*[a.values or [] for a in axes])]
 
 
 def _base(spec):
@@ -173,7 +175,7 @@ def _base(spec):
     return data, sc.source, runner_for(sc.data)
 
 
-def expand(spec: SweepSpec):
+def expand(spec: SweepSpec) -> list[RunPoint]:
     """The runs of ``spec``, each with a validated scenario; grid outer, draws inner.
 
     Parameters
@@ -216,7 +218,7 @@ def expand(spec: SweepSpec):
                     f"sweep spec {spec.source}: axis {a.key!r}, value {v!r}: turns the base "
                     f"{KINDS[runner.kind]} into {KINDS[runner_for(data).kind]}; the runs of one "
                     "sweep are all the paper's scenarios or all declared laws' (split the sweep)")
-    runs: list = []
+    runs: list[RunPoint] = []
     for g in grid_values(spec):
         for d in draws:
             values = {a.key: (g if a.is_grid else d)[a.key] for a in spec.axis}

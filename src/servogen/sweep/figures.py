@@ -17,11 +17,19 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Collection, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
 from servogen.sweep.results import WORST, worst_column
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from servogen.sweep.spec import SweepSpec
 
 METRIC = "tracking_worst_px"  # the paper's rows' (the default of the functions below)
 MARK = {"diverged": "x", "non-finite": "+", "singular": "s", "lost": "v", "interrupted": "o",
@@ -52,21 +60,37 @@ def _label(key):
             "params.phi_nominal": "phi' (rad)", "elbow": "start (elbow)"}.get(key, key)
 
 
-def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png", "pdf"),
-                  metric=METRIC):
+@overload
+def stability_map(df: pd.DataFrame, x_key: str, y_key: str, panels: Sequence[str] = (),
+                  title: str = "", out: None = None, formats: Sequence[str] = ("png", "pdf"),
+                  metric: str = METRIC) -> Figure: ...
+@overload
+def stability_map(df: pd.DataFrame, x_key: str, y_key: str, panels: Sequence[str] = (),
+                  title: str = "", *, out: str | Path, formats: Sequence[str] = ("png", "pdf"),
+                  metric: str = METRIC) -> list[Path]: ...
+@overload
+def stability_map(df: pd.DataFrame, x_key: str, y_key: str, panels: Sequence[str],
+                  title: str, out: str | Path, formats: Sequence[str] = ("png", "pdf"),
+                  metric: str = METRIC) -> list[Path]: ...
+def stability_map(df: pd.DataFrame, x_key: str, y_key: str, panels: Sequence[str] = (),
+                  title: str = "", out: str | Path | None = None,
+                  formats: Sequence[str] = ("png", "pdf"),
+                  metric: str = METRIC) -> Figure | list[Path]:
     """Stability map of ``metric`` over two grid axes; one panel per value of ``panels``.
 
     Parameters
     ----------
     df : pandas.DataFrame
         The sweep's rows.
-    x_key, y_key : str
-        The two grid axes (columns of ``df``).
+    x_key : str
+        The grid axis along x (a column of ``df``).
+    y_key : str
+        The grid axis along y (a column of ``df``).
     panels : sequence of str
         Further grid axes: one panel per combination of their values.
     title : str
         The figure's title.
-    out : path, optional
+    out : str or pathlib.Path, optional
         The folder to write ``map.<format>`` into; ``None``: return the figure.
     formats : sequence of str
         The file formats written when ``out`` is given.
@@ -75,7 +99,7 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
 
     Returns
     -------
-    matplotlib.figure.Figure or list of Path
+    matplotlib.figure.Figure or list of pathlib.Path
         The figure, or the written paths if ``out`` is given.
     """
     import matplotlib
@@ -118,6 +142,7 @@ def stability_map(df, x_key, y_key, panels=(), title="", out=None, formats=("png
         ax.set_ylabel(_label(y_key))
         ax.set_title(", ".join(f"{_label(k)} = {_fmt(v)}" for k, v in zip(panels, combo)),
                      fontsize=9)
+    assert im is not None  # n >= 1 panels: plt.subplots refuses 0 columns
     cb = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
     cb.set_label(WORST.get(metric, metric))
     if title:
@@ -137,7 +162,18 @@ def _failed_marks(ax, df, x_key, top):
                        label=f"{status} ({len(f)})", clip_on=False)
 
 
-def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METRIC):
+@overload
+def line_plot(df: pd.DataFrame, x_key: str, title: str = "", out: None = None,
+              formats: Sequence[str] = ("png", "pdf"), metric: str = METRIC) -> Figure: ...
+@overload
+def line_plot(df: pd.DataFrame, x_key: str, title: str = "", *, out: str | Path,
+              formats: Sequence[str] = ("png", "pdf"), metric: str = METRIC) -> list[Path]: ...
+@overload
+def line_plot(df: pd.DataFrame, x_key: str, title: str, out: str | Path,
+              formats: Sequence[str] = ("png", "pdf"), metric: str = METRIC) -> list[Path]: ...
+def line_plot(df: pd.DataFrame, x_key: str, title: str = "", out: str | Path | None = None,
+              formats: Sequence[str] = ("png", "pdf"),
+              metric: str = METRIC) -> Figure | list[Path]:
     """``metric`` against one grid axis (log scale); failed runs marked at the top.
 
     Parameters
@@ -148,7 +184,7 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METR
         The grid axis.
     title : str
         The figure's title.
-    out : path, optional
+    out : str or pathlib.Path, optional
         The folder to write ``line.<format>`` into.
     formats : sequence of str
         The formats.
@@ -181,8 +217,9 @@ def line_plot(df, x_key, title="", out=None, formats=("png", "pdf"), metric=METR
     return paths
 
 
-def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=(),
-                 metric=METRIC):
+def distribution(df: pd.DataFrame, keys: Sequence[str], title: str = "",
+                 out: str | Path | None = None, formats: Sequence[str] = ("png", "pdf"),
+                 log_keys: Collection[str] = (), metric: str = METRIC) -> list[Path]:
     """Histogram of ``metric`` (ok runs, log bins) and its scatter against each random axis
     (axes in ``log_keys`` on a log scale), with the fraction of failed runs per decile of
     the axis (right-hand scale).
@@ -195,8 +232,8 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
         The random axes.
     title : str
         The figure's title.
-    out : path
-        The folder to write into.
+    out : str or pathlib.Path, optional
+        The folder to write into (None: nothing written, no paths returned).
     formats : sequence of str
         The formats.
     log_keys : collection of str
@@ -222,7 +259,8 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
     v = ok[metric].astype(float).clip(lower=1e-6)
     if len(v):
         lo, hi = math.floor(np.log10(v.min()) * 4) / 4, math.ceil(np.log10(v.max()) * 4) / 4
-        ax.hist(v, bins=np.logspace(lo, max(hi, lo + 0.25), 40), color="C0")
+        # matplotlib's stub types bins as a Sequence; hist takes an array (its documentation)
+        ax.hist(v, bins=np.logspace(lo, max(hi, lo + 0.25), 40), color="C0")  # type: ignore[arg-type]
         ax.axvline(float(v.median()), color="k", lw=1, ls="--",
                    label=f"median {float(v.median()):.3g} {unit}")
         ax.legend(fontsize=8)
@@ -266,7 +304,8 @@ def distribution(df, keys, title="", out=None, formats=("png", "pdf"), log_keys=
     return paths
 
 
-def plot_sweep(df, spec, out, formats=("png", "pdf")):
+def plot_sweep(df: pd.DataFrame, spec: SweepSpec, out: str | Path,
+               formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
     """Every figure that fits the spec's axes into ``out``, of the rows' kind of error
     (:func:`servogen.sweep.results.worst_column`); returns the written paths.
 
@@ -276,7 +315,7 @@ def plot_sweep(df, spec, out, formats=("png", "pdf")):
         The sweep's rows.
     spec : servogen.sweep.spec.SweepSpec
         The sweep.
-    out : path
+    out : str or pathlib.Path
         The folder to write into.
     formats : sequence of str
         The formats.
@@ -288,7 +327,7 @@ def plot_sweep(df, spec, out, formats=("png", "pdf")):
     """
     if not len(df):
         return []
-    grid = [a.key for a in spec.grid_axes if len(set(map(repr, a.values))) > 1]  # varying
+    grid = [a.key for a in spec.grid_axes if len(set(map(repr, a.values or []))) > 1]  # varying
     rand = [a.key for a in spec.random_axes]
     df = df.copy()
     for k in grid + rand:  # a per-joint list value (params.K_D = [...]): one label each

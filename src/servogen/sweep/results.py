@@ -34,13 +34,19 @@ import json
 import platform
 import re
 import time
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from servogen.errors import Status, SweepSpecError
 from servogen.util.atomic import atomic_path, write_text
 from servogen.util.json_text import dumps
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import pyarrow as pa
 
 RUNS = "runs.parquet"
 SWEEP_JSON = "sweep.json"
@@ -50,7 +56,7 @@ PER_COORD = ("tracking_max_px", "tracking_rms_px", "observation_max_px", "observ
 TIMING = ("wall_time_s", "run_time_s")  # differ from run to run: not part of a row's identity
 
 
-def metric_columns(n_joints, theta_names):
+def metric_columns(n_joints: int, theta_names: Sequence[str]) -> list[str]:
     """The metric columns (after ``run``, the axes, ``status`` and ``message``).
 
     Parameters
@@ -75,7 +81,7 @@ def metric_columns(n_joints, theta_names):
     return cols
 
 
-def metrics_row(m, theta_names):
+def metrics_row(m: Mapping[str, Any], theta_names: Sequence[str]) -> dict[str, Any]:
     """Flatten ``Result.metrics()`` into row columns (vectors split per component).
 
     Parameters
@@ -90,7 +96,7 @@ def metrics_row(m, theta_names):
     dict
         Column -> value.
     """
-    row = {}
+    row: dict[str, Any] = {}
     for key in PER_COORD:
         v = m.get(key)
         row[f"{key}_u"], row[f"{key}_v"] = (None, None) if v is None else (v[0], v[1])
@@ -112,7 +118,7 @@ WORST = {"tracking_worst_px": "worst |y - y_d| after settling (px)",
 """The worst-error column of each kind of row, and what it is."""
 
 
-def worst_column(columns):
+def worst_column(columns: Collection[str]) -> str:
     """The :data:`WORST` column among ``columns`` (``tracking_worst_px`` if none).
 
     Parameters
@@ -142,7 +148,9 @@ def _state_columns(blocks, theta_names):
     return cols
 
 
-def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
+def law_metric_columns(reference_kind: str, n_joints: int,
+                       state_blocks: Sequence[tuple[str, int]],
+                       theta_names: Sequence[str]) -> list[str]:
     """The metric columns of a declared law's run: the errors by its reference kind
     (``"joint"``: per joint; ``"image"``: per image coordinate, px), the torques, the
     saturated fraction, the law's final state (``state_blocks``: ``(name, size)`` of its
@@ -154,7 +162,7 @@ def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
         The law's reference kind.
     n_joints : int
         The robot's joints.
-    state_blocks : sequence of tuple
+    state_blocks : sequence of tuple of (str, int)
         ``(name, size)`` of the law's state.
     theta_names : sequence of str
         The base parameters' names.
@@ -178,7 +186,7 @@ def law_metric_columns(reference_kind, n_joints, state_blocks, theta_names):
     return cols
 
 
-def law_metrics_row(m, meta):
+def law_metrics_row(m: Mapping[str, Any], meta: Mapping[str, Any]) -> dict[str, Any]:
     """Flatten a declared law's ``Result.metrics()`` into the columns of
     :func:`law_metric_columns` (``meta``: the result's, for the state's names).
 
@@ -194,7 +202,7 @@ def law_metrics_row(m, meta):
     dict
         Column -> value.
     """
-    row = {}
+    row: dict[str, Any] = {}
     image = "image_error_max_px" in m
     keys = ("image_error_max_px", "image_error_rms_px") if image else ("joint_error_max",
                                                                       "joint_error_rms")
@@ -235,7 +243,7 @@ def _axis_type(values):
     return pa.string()
 
 
-def schema(axis_values, columns):
+def schema(axis_values: Mapping[str, Sequence[Any]], columns: Sequence[str]) -> pa.Schema:
     """The pyarrow schema of a sweep's rows; ``axis_values``: key -> the values it takes;
     ``columns``: the metric columns (:func:`metric_columns`, :func:`law_metric_columns`).
 
@@ -263,7 +271,7 @@ def schema(axis_values, columns):
     return pa.schema(fields)
 
 
-def rows_table(rows, schema):
+def rows_table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
     """The rows as a ``pyarrow.Table`` of ``schema``; an axis of mixed values (a scalar
     and a per-joint list: a string column) holds each value as JSON text.
 
@@ -295,30 +303,32 @@ class RunsWriter:
 
     Parameters
     ----------
-    out
+    out : str or pathlib.Path
         Folder of the sweep.
-    schema
-        Pyarrow.Schema of the rows (:func:`schema`).
+    schema : pyarrow.Schema
+        The rows' schema (:func:`schema`).
     total : int, optional
         The sweep's number of runs (for the default ``batch``).
+    batch : int, optional
+        Rows per part (default: about a twentieth of ``total``, 1 to 32).
     every_s : float
         Also write a part when this many seconds have passed.
-    batch : rows per part (default: about a twentieth of ``total``, 1 to 32); ``every_s``:
-        also write when this many seconds have passed
     """
 
-    def __init__(self, out, schema, total=None, batch=None, every_s=10.0):
+    def __init__(self, out: str | Path, schema: pa.Schema, total: int | None = None,
+                 batch: int | None = None, every_s: float = 10.0):
         if batch is None:
             batch = max(1, min(32, (total or 640) // 20))
         self.dir = Path(out) / RUNS
         self.dir.mkdir(parents=True, exist_ok=True)
         self.schema = schema
         self.batch, self.every_s = int(batch), float(every_s)
-        self.rows, self._last = [], time.monotonic()
+        self.rows: list[Mapping[str, Any]] = []
+        self._last = time.monotonic()
         self._next = 1 + max((int(m.group(1)) for p in self.dir.iterdir()
                               if (m := PART.match(p.name))), default=-1)
 
-    def add(self, row):
+    def add(self, row: Mapping[str, Any]) -> None:
         """Add one row; write a part when the batch is full or ``every_s`` has passed.
 
         Parameters
@@ -330,7 +340,7 @@ class RunsWriter:
         if len(self.rows) >= self.batch or time.monotonic() - self._last >= self.every_s:
             self.flush()
 
-    def flush(self):
+    def flush(self) -> Path | None:
         """Write the pending rows as one part (nothing if none).
 
         Returns
@@ -352,12 +362,12 @@ class RunsWriter:
         return path
 
 
-def part_files(out):
+def part_files(out: str | Path) -> list[Path]:
     """The part files of ``out/runs.parquet`` (named as :class:`RunsWriter` names them).
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
 
     Returns
@@ -369,12 +379,12 @@ def part_files(out):
     return sorted(p for p in d.iterdir() if PART.match(p.name)) if d.is_dir() else []
 
 
-def read_runs(out):
+def read_runs(out: str | Path) -> pd.DataFrame:
     """All rows written so far in ``out`` (a DataFrame sorted by ``run``; empty if none).
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
 
     Returns
@@ -392,12 +402,12 @@ def read_runs(out):
     return table.to_pandas().sort_values("run", kind="stable").reset_index(drop=True)
 
 
-def done_runs(out):
+def done_runs(out: str | Path) -> set[int]:
     """The run indices already in ``out/runs.parquet``.
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
 
     Returns
@@ -414,12 +424,12 @@ def done_runs(out):
     return set(col.column("run").to_pylist())
 
 
-def has_rows(out):
+def has_rows(out: str | Path) -> bool:
     """Whether ``out/runs.parquet`` holds anything but hidden files (parts or not).
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
 
     Returns
@@ -431,7 +441,8 @@ def has_rows(out):
     return d.is_dir() and any(not p.name.startswith((".", "_")) for p in d.iterdir())
 
 
-def scan_parts(out, n_runs, axis_keys, notice=None):
+def scan_parts(out: str | Path, n_runs: int, axis_keys: Sequence[str],
+               notice: Callable[[str], object] | None = None) -> set[int]:
     """Check every file of ``out/runs.parquet`` before a resume; returns the runs done.
 
     A file is kept when it is named ``part-NNNNN.parquet``, reads whole as parquet, has the
@@ -443,7 +454,7 @@ def scan_parts(out, n_runs, axis_keys, notice=None):
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
     n_runs : int
         The sweep's number of runs.
@@ -463,7 +474,7 @@ def scan_parts(out, n_runs, axis_keys, notice=None):
     if not d.is_dir():
         return set()
     need = {"run", "status", "message", *axis_keys}
-    done = set()
+    done: set[int] = set()
     for p in sorted(d.iterdir()):
         if p.name.startswith((".", "_")):
             continue  # hidden: pyarrow and pandas skip them (stale temporary files)
@@ -505,7 +516,7 @@ def _set_aside(out, p):
     return dest
 
 
-def versions():
+def versions() -> dict[str, str | None]:
     """Versions of the tools a sweep's numbers depend on.
 
     Returns
@@ -515,7 +526,8 @@ def versions():
     """
     from importlib import metadata
 
-    out = {"python": platform.python_version(), "platform": platform.platform()}
+    out: dict[str, str | None] = {"python": platform.python_version(),
+                                  "platform": platform.platform()}
     for pkg in ("servogen", "numpy", "casadi", "scipy", "pandas", "pyarrow", "dask",
                 "distributed", "pydantic"):
         try:
@@ -529,7 +541,7 @@ def versions():
     return out
 
 
-def totals(df):
+def totals(df: pd.DataFrame) -> dict[str, int]:
     """Counts of runs by status.
 
     Parameters
@@ -550,12 +562,12 @@ def totals(df):
     return counts
 
 
-def write_sweep_json(out, doc):
+def write_sweep_json(out: str | Path, doc: Mapping[str, Any]) -> Path:
     """Write ``out/sweep.json`` atomically.
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
     doc : dict
         The record.
@@ -569,12 +581,12 @@ def write_sweep_json(out, doc):
     return write_text(Path(out) / SWEEP_JSON, text)
 
 
-def read_sweep_json(out):
+def read_sweep_json(out: str | Path) -> dict[str, Any] | None:
     """``out/sweep.json`` as a dict, or None when there is none.
 
     Parameters
     ----------
-    out : path
+    out : str or pathlib.Path
         The sweep's folder.
 
     Returns

@@ -11,8 +11,10 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from servogen.errors import StopRequested, SweepSpecError
 from servogen.util.atomic import clean_stale, writable_folder
@@ -20,15 +22,26 @@ from servogen.util.interrupt import interruptible
 from servogen.util.lock import folder_lock
 from servogen.util.progress import progress_bar
 
+if TYPE_CHECKING:
+    import pandas as pd
+    from distributed import Client
+    from distributed.security import Security
 
-def sweep(spec, client=None, out=None, resume=False, progress=False, workers=None,
-          scheduler=None, figures=False, build_dir=None, stop=None, yes=False,
-          security=None, notice=None):
+    from servogen.sweep.spec import SweepSpec
+    from servogen.util.interrupt import StopRequest
+
+
+def sweep(spec: str | Path | dict[str, Any] | SweepSpec, client: Client | None = None,
+          out: str | Path | None = None, resume: bool = False, progress: bool | None = False,
+          workers: int | None = None, scheduler: str | None = None, figures: bool = False,
+          build_dir: str | Path | None = None, stop: StopRequest | None = None,
+          yes: bool = False, security: Security | str | Path | None = None,
+          notice: Callable[[str], object] | None = None) -> pd.DataFrame:
     """Run a sweep and return one row per run (a ``pandas.DataFrame`` sorted by ``run``).
 
     Parameters
     ----------
-    spec : str, path, dict or SweepSpec
+    spec : str, pathlib.Path, dict or SweepSpec
         A packaged sweep name (``"paper-gamma"``), a TOML file, or its content.
     client : distributed.Client, optional
         Run on this client; otherwise on ``scheduler`` (``"tcp://HOST:PORT"``) or on a new
@@ -38,7 +51,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         per core); not with ``client`` or ``scheduler``.
     scheduler : str, optional
         The address of a running Dask scheduler (``"tcp://HOST:PORT"``, ``"tls://..."``).
-    out : folder, optional
+    out : str or pathlib.Path, optional
         Write ``runs.parquet`` (appended in batches as runs finish) and ``sweep.json``
         there; without it nothing is written.
     resume : bool
@@ -50,7 +63,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
     yes : bool
         Run more than :data:`servogen.sweep.spec.ASK_RUNS` runs (never more than
         :data:`servogen.sweep.spec.MAX_RUNS`).
-    security : str, path or distributed.Security, optional
+    security : distributed.security.Security, str or pathlib.Path, optional
         TLS for ``scheduler = "tls://..."`` (see :func:`servogen.sweep.cluster.security`).
     notice : callable, optional
         Called with one line for each thing the user should know (a part set aside);
@@ -59,8 +72,9 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         A progress bar (None: on a terminal).
     figures : bool
         With ``out``: draw the figures into ``out/figures/``.
-    build_dir : folder for the compiled libraries on the workers (default: each worker's
-        user cache, see :func:`servogen.sweep.execute.default_build_dir`)
+    build_dir : str or pathlib.Path, optional
+        The folder for the compiled libraries on the workers (default: each worker's
+        user cache, see :func:`servogen.sweep.execute.default_build_dir`).
     stop : servogen.util.interrupt.StopRequest, optional
         Checked while the sweep waits for its workers (about every 0.1 s); a stop ends it
         with the rows finished so far written and kept, ``sweep.json``'s state
@@ -124,6 +138,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         doc["resumed_with"] = len(done)
         todo = [p for p in points if p.run not in done]
         try:
+            cm: contextlib.AbstractContextManager[Client]
             if client is None:
                 cm = connect(scheduler, workers, security=security)
             else:
@@ -185,7 +200,7 @@ def sweep(spec, client=None, out=None, resume=False, progress=False, workers=Non
         if figures and not interrupted:
             from servogen.sweep.figures import plot_sweep
 
-            plot_sweep(df, spec, out / "figures")
+            plot_sweep(df, spec, Path(out) / "figures")
     elif not rows:
         import pandas as pd
 

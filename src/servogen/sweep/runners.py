@@ -23,6 +23,14 @@ from __future__ import annotations
 
 import copy
 import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from servogen.sim.law_loop import LawRun
+    from servogen.sim.law_scenario import LawScenario
+    from servogen.sim.result import Result
+    from servogen.sim.scenarios import Scenario
 
 # the paper's scenario keys that only change a run's start, length, measurement or the
 # values of its compiled libraries' inputs (gains, cameras, bounds, true parameters, the
@@ -39,6 +47,17 @@ LAW_RUN_ONLY = ("name", "description", "duration", "settle", "q0", "record_every
 LAW_PLANT_RUN_ONLY = ("pi_scale", "torque_limits", "noise_q", "seed")
 
 
+class Point(Protocol):
+    """What a runner reads of a sweep's point (a :class:`servogen.sweep.expand.RunPoint`,
+    which imports this module): its scenario's tables and the base scenario's file."""
+
+    @property
+    def scenario(self) -> dict[str, Any]: ...
+
+    @property
+    def source(self) -> str: ...
+
+
 class PaperRunner:
     """The paper's scenarios: :func:`servogen.sim.run.make_run`, ``simulate`` on the fused
     loop, compiled (the per-sample loop when the measurement is rounded)."""
@@ -46,7 +65,7 @@ class PaperRunner:
     kind = "paper"
 
     @staticmethod
-    def validate(data, source):
+    def validate(data: dict[str, Any], source: str) -> Scenario:
         """The point's scenario, validated.
 
         Parameters
@@ -65,7 +84,7 @@ class PaperRunner:
 
         return Scenario(data, source)
 
-    def scenario(self, point):
+    def scenario(self, point: Point) -> Scenario:
         """The point's scenario (a copy), validated.
 
         Parameters
@@ -80,7 +99,7 @@ class PaperRunner:
         """
         return self.validate(copy.deepcopy(point.scenario), point.source)
 
-    def check(self, point):
+    def check(self, point: Point) -> list[str] | None:
         """Set the point's run up without running it (nothing compiled).
 
         Parameters
@@ -105,7 +124,8 @@ class PaperRunner:
             raise
         return metric_columns(int(run.model.n), list(run.meta["theta_names"]))
 
-    def simulate(self, point, build_dir, duration=None, checked=False):
+    def simulate(self, point: Point, build_dir: str | Path, duration: float | None = None,
+                 checked: bool = False) -> Result:
         """``checked``: :meth:`check` passed, workspace included, so the simulator does not
         check the trajectory's workspace a second time.
 
@@ -113,7 +133,7 @@ class PaperRunner:
         ----------
         point : servogen.sweep.expand.RunPoint
             The point.
-        build_dir : path
+        build_dir : str or pathlib.Path
             Where libraries are built.
         duration : float, optional
             The run's length (default the scenario's).
@@ -131,7 +151,7 @@ class PaperRunner:
                         duration=duration, check_workspace=not checked, build_dir=build_dir)
 
     @staticmethod
-    def row(result):
+    def row(result: Result) -> dict[str, Any]:
         """A run's metrics as row columns.
 
         Parameters
@@ -149,7 +169,7 @@ class PaperRunner:
         return metrics_row(result.metrics(), result.meta.get("theta_names", ()))
 
     @staticmethod
-    def default_columns():
+    def default_columns() -> list[str]:
         """The metric columns of a two-joint arm, for rows of runs whose set-up failed.
 
         Returns
@@ -162,7 +182,7 @@ class PaperRunner:
         return metric_columns(2, [])
 
     @staticmethod
-    def library_key(point):
+    def library_key(point: Point) -> str:
         """One per robot, law, trajectory kind, plant integration and loop (fused or not,
         and the fused loop's frame ring for a frame rate or latency).
 
@@ -205,7 +225,7 @@ class LawRunner:
     kind = "law"
 
     @staticmethod
-    def validate(data, source):
+    def validate(data: dict[str, Any], source: str) -> LawScenario:
         """The point's scenario, validated.
 
         Parameters
@@ -224,7 +244,8 @@ class LawRunner:
 
         return LawScenario(data, source)
 
-    def make_run(self, point, duration=None, backend=None):
+    def make_run(self, point: Point, duration: float | None = None,
+                 backend: str | None = None) -> LawRun:
         """The point's run set up.
 
         Parameters
@@ -246,7 +267,7 @@ class LawRunner:
         return make_law_run(self.validate(copy.deepcopy(point.scenario), point.source),
                             duration=duration, backend=backend)
 
-    def check(self, point):
+    def check(self, point: Point) -> list[str]:
         """Set the point's run up without running it (the law's graph built, nothing compiled).
 
         Parameters
@@ -266,14 +287,15 @@ class LawRunner:
         return law_metric_columns(run.law.reference_kind, run.n, blocks,
                                   list(run.model.theta_names))
 
-    def simulate(self, point, build_dir, duration=None, checked=False):
+    def simulate(self, point: Point, build_dir: str | Path, duration: float | None = None,
+                 checked: bool = False) -> Result:
         """Run the point (compiled law loop, or per sample on a plant without a generated step).
 
         Parameters
         ----------
         point : servogen.sweep.expand.RunPoint
             The point.
-        build_dir : path
+        build_dir : str or pathlib.Path
             Where libraries are built.
         duration : float, optional
             The run's length (default the scenario's).
@@ -285,8 +307,6 @@ class LawRunner:
         servogen.sim.result.Result
             The run.
         """
-        from pathlib import Path
-
         from servogen.sim.law_loop import run_law, run_law_per_sample
 
         run = self.make_run(point, duration)
@@ -296,7 +316,7 @@ class LawRunner:
         return run_law(run, compile=True, build_dir=folder)
 
     @staticmethod
-    def row(result):
+    def row(result: Result) -> dict[str, Any]:
         """A run's metrics as row columns.
 
         Parameters
@@ -314,7 +334,7 @@ class LawRunner:
         return law_metrics_row(result.metrics(), result.meta)
 
     @staticmethod
-    def default_columns():
+    def default_columns() -> list[str]:
         """The metric columns of a joint law on no joints, for rows of runs whose set-up failed.
 
         Returns
@@ -327,7 +347,7 @@ class LawRunner:
         return law_metric_columns("joint", 0, [], [])
 
     @staticmethod
-    def library_key(point):
+    def library_key(point: Point) -> str:
         """One per law, robot, reference kind, plant engine and integration (``T``,
         substeps, ``v_s``): gains, reference values, true parameters, camera, torque
         limits and noise are run-time inputs.
@@ -349,9 +369,10 @@ class LawRunner:
 
 
 PAPER, LAW = PaperRunner(), LawRunner()
+Runner = PaperRunner | LawRunner
 
 
-def runner_for(data):
+def runner_for(data: dict[str, Any]) -> Runner:
     """The runner of a scenario given as its tables: ``LAW`` for a declared law other
     than the paper's two (:func:`servogen.sim.law_scenario.is_law_scenario`), else
     ``PAPER``.

@@ -76,13 +76,13 @@ class Axis(BaseModel):
         return self
 
     @property
-    def kind(self):
+    def kind(self) -> str:
         """``"values"``, ``"uniform"``, ``"loguniform"`` or ``"choice"``."""
         return next(k for k in ("values", "uniform", "loguniform", "choice")
                     if getattr(self, k) is not None)
 
     @property
-    def is_grid(self):
+    def is_grid(self) -> bool:
         return self.values is not None
 
 
@@ -125,23 +125,23 @@ class SweepSpec(BaseModel):
         return self
 
     @property
-    def grid_axes(self):
+    def grid_axes(self) -> list[Axis]:
         return [a for a in self.axis if a.is_grid]
 
     @property
-    def random_axes(self):
+    def random_axes(self) -> list[Axis]:
         return [a for a in self.axis if not a.is_grid]
 
     @property
-    def n_runs(self):
+    def n_runs(self) -> int:
         """How many runs the spec makes (counted, not expanded): the grid's product times
         ``samples``."""
         n = self.samples or 1
         for a in self.grid_axes:
-            n *= len(a.values)
+            n *= len(a.values or ())  # a grid axis has values (the validator)
         return n
 
-    def base_path(self):
+    def base_path(self) -> str:
         """The base scenario as ``load_scenario`` takes it: a packaged name or a path.
 
         Returns
@@ -156,7 +156,7 @@ class SweepSpec(BaseModel):
                 return str(cand)
         return self.base
 
-    def document(self):
+    def document(self) -> dict[str, Any]:
         """The spec as a JSON-serialisable dict (what ``sweep.json`` records).
 
         Returns
@@ -166,7 +166,7 @@ class SweepSpec(BaseModel):
         """
         return self.model_dump(mode="json")
 
-    def digest(self):
+    def digest(self) -> str:
         """A hash of the spec's content: ``--resume`` refuses a folder of another sweep.
 
         Returns
@@ -179,7 +179,7 @@ class SweepSpec(BaseModel):
         return hashlib.sha256(json.dumps(self.document(), sort_keys=True).encode()).hexdigest()[:16]
 
 
-def check_run_count(spec, yes=False):
+def check_run_count(spec: SweepSpec, yes: bool = False) -> int:
     """Refuse a spec of more than :data:`MAX_RUNS` runs, or more than :data:`ASK_RUNS`
     without ``yes``, before anything is expanded.
 
@@ -203,7 +203,7 @@ def check_run_count(spec, yes=False):
     n = spec.n_runs
     if n <= ASK_RUNS or (yes and n <= MAX_RUNS):
         return n
-    how = " x ".join([str(len(a.values)) for a in spec.grid_axes]
+    how = " x ".join([str(len(a.values or ())) for a in spec.grid_axes]
                      + ([f"{spec.samples} samples"] if spec.samples else []))
     if n > MAX_RUNS:
         raise SweepSpecError(f"sweep spec {spec.source}: {n:,} runs ({how}), more than the "
@@ -237,7 +237,7 @@ def _message(err: ValidationError, data, source):
     return f"sweep spec {source}: {where + ': ' if where else ''}{msg}{got}"
 
 
-def parse_sweep(data, source="<dict>"):
+def parse_sweep(data: Any, source: str = "<dict>") -> SweepSpec:
     """Validate a sweep spec given as a dict (the TOML's tables); see :func:`load_sweep`.
 
     Parameters
@@ -260,7 +260,7 @@ def parse_sweep(data, source="<dict>"):
         raise SweepSpecError(_message(e, data, source)) from None
 
 
-def sweep_dir():
+def sweep_dir() -> Path:
     """The folder of the packaged sweeps.
 
     Returns
@@ -271,7 +271,7 @@ def sweep_dir():
     return Path(str(resources.files("servogen.sim") / "sweeps"))
 
 
-def list_sweeps():
+def list_sweeps() -> list[str]:
     """Names of the packaged sweeps.
 
     Returns
@@ -282,7 +282,7 @@ def list_sweeps():
     return sorted(p.stem for p in sweep_dir().glob("*.toml"))
 
 
-def load_sweep(spec):
+def load_sweep(spec: str | Path | dict[str, Any] | SweepSpec) -> SweepSpec:
     """A :class:`SweepSpec` from a packaged name, a TOML path, a dict or a SweepSpec.
 
     Parameters
@@ -321,7 +321,7 @@ def load_sweep(spec):
     return parse_sweep(data, str(path))
 
 
-def json_schema():
+def json_schema() -> dict[str, Any]:
     """The JSON Schema of the sweep TOML (``docs/schemas/sweep.schema.json``).
 
     Returns
@@ -336,12 +336,12 @@ def json_schema():
     return schema
 
 
-def write_json_schema(path):
+def write_json_schema(path: str | Path) -> str:
     """Write :func:`json_schema` to ``path`` (deterministic: sorted keys, 2-space indent).
 
     Parameters
     ----------
-    path : path
+    path : str or pathlib.Path
         The file.
 
     Returns
