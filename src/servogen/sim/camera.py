@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.camera_layout import CAMERA_NAMES, camera_problem
 from servogen.errors import CameraError, ScenarioError
@@ -52,7 +54,7 @@ class Camera:
     width: float = 640.0
     height: float = 480.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
@@ -64,7 +66,7 @@ class Camera:
         if not (self.width > 0 and self.height > 0):
             raise CameraError(f"camera image size {self.width} x {self.height} must be > 0")
 
-    def vector(self):
+    def vector(self) -> NDArray[np.float64]:
         """The camera vector ``cam`` (layout ``CAMERA_NAMES``, the generated functions').
 
         Returns
@@ -75,11 +77,11 @@ class Camera:
         return np.array([getattr(self, k) for k in CAMERA_NAMES])
 
     @property
-    def alpha_l(self):
+    def alpha_l(self) -> float:
         """``alpha focal / (o3 - focal)`` (px/m)."""
         return self.alpha * self.focal / (self.o3 - self.focal)
 
-    def replace(self, **kw):
+    def replace(self, **kw: Any) -> Camera:
         """A copy with the fields ``kw`` changed (the camera is frozen).
 
         Parameters
@@ -94,7 +96,7 @@ class Camera:
         """
         return replace(self, **kw)
 
-    def to_plane(self, y):
+    def to_plane(self, y: ArrayLike) -> NDArray[np.float64]:
         """Robot-plane point whose image is ``y`` (inverse of (3)).
 
         Parameters
@@ -111,7 +113,7 @@ class Camera:
         R = np.array([[c, s], [s, -c]])
         return R @ (np.asarray(y, float) - [self.u0, self.v0]) / self.alpha_l + [self.o1, self.o2]
 
-    def to_image(self, x):
+    def to_image(self, x: ArrayLike) -> NDArray[np.float64]:
         """Image of the robot-plane point ``x`` (3).
 
         Parameters
@@ -141,8 +143,9 @@ class Measurement:
         Seed of the noise generator (runs are reproducible).
     quantize : bool
         Round to whole pixels.
-    frame_rate : float or None, camera frames per second (None: one frame per sample);
-        between frames the last frame is held
+    frame_rate : float or None
+        Camera frames per second (None: one frame per sample); between frames the last
+        frame is held.
     latency : float
         Delay between capture and availability (rounded to samples) (s).
     """
@@ -153,7 +156,7 @@ class Measurement:
     frame_rate: float | None = None
     latency: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.noise_px >= 0 and math.isfinite(self.noise_px)):
             raise ScenarioError(f"measurement noise_px = {self.noise_px!r} must be finite, >= 0")
         if self.frame_rate is not None and not (self.frame_rate > 0
@@ -164,16 +167,17 @@ class Measurement:
             raise ScenarioError(f"measurement latency = {self.latency!r} must be finite, >= 0")
 
     @property
-    def ideal(self):
+    def ideal(self) -> bool:
+        """True when the controller reads the true image (:attr:`additive`, no noise)."""
         return self.noise_px == 0 and self.additive
 
     @property
-    def additive(self):
+    def additive(self) -> bool:
         """True when the measurement is the true image plus noise (no frame rate, latency
         or rounding): the fused loop runs it, drawing the noise with :meth:`noise`."""
         return not self.quantize and self.frame_rate is None and self.latency == 0
 
-    def reset(self, T, n_samples):
+    def reset(self, T: float, n_samples: int) -> None:
         """Prepare for ``n_samples`` control samples of period ``T`` (memory independent
         of ``n_samples``: only the frames the latency still needs are kept).
 
@@ -191,7 +195,7 @@ class Measurement:
         self._frames = np.zeros((self._ring, 2))
         self._out = np.zeros(2)
 
-    def measure(self, k, y_true):
+    def measure(self, k: int, y_true: NDArray[np.float64]) -> NDArray[np.float64]:
         """The image available at sample ``k`` given the true image ``y_true`` at ``k``.
 
         Parameters
@@ -209,7 +213,7 @@ class Measurement:
         if k % self._every == 0:  # a frame is captured now
             f = self._frames[(k // self._every) % self._ring]
             f[:] = y_true
-            if self.noise_px > 0:
+            if self.noise_px > 0 and self._rng is not None:  # (reset made it for noise)
                 self._last_noise = self._rng.normal(0.0, self.noise_px, 2)
                 f += self._last_noise
             if self.quantize:
@@ -219,7 +223,7 @@ class Measurement:
         self._out[:] = self._frames[c % self._ring]
         return self._out
 
-    def frame_samples(self, T):
+    def frame_samples(self, T: float) -> tuple[int, int]:
         """``(every, delay)``: samples per frame and the latency in samples at period ``T``.
 
         Parameters
@@ -235,7 +239,8 @@ class Measurement:
         every = 1 if self.frame_rate is None else max(1, round(1.0 / (self.frame_rate * T)))
         return every, round(self.latency / T)
 
-    def schedule(self, k0, m, noise, sched, ring):
+    def schedule(self, k0: int, m: int, noise: NDArray[np.float64], sched: NDArray[Any],
+                 ring: int) -> tuple[NDArray[np.float64], NDArray[Any]]:
         """What the fused loop's camera does at samples ``k0 .. k0 + m - 1``, the same as
         :meth:`measure` (after :meth:`reset`; sample 0's noise drawn there): ``noise[j]``
         the noise added to a frame captured at sample ``k0 + j`` (0 between frames),
@@ -265,7 +270,7 @@ class Measurement:
         sched[:m, 1] = (k // self._every) % ring
         sched[:m, 2] = (np.maximum(k - self._delay, 0) // self._every) % ring
         noise[:m] = 0.0
-        if self.noise_px > 0:
+        if self.noise_px > 0 and self._rng is not None:  # (reset made it for noise)
             idx = np.flatnonzero(cap)
             if k0 == 0 and idx.size:  # sample 0's noise was drawn by measure(0, ...)
                 noise[0] = self._last_noise
@@ -274,7 +279,7 @@ class Measurement:
                 noise[idx] = self._rng.normal(0.0, self.noise_px, (idx.size, 2))
         return noise, sched
 
-    def noise(self, k0, m, out):
+    def noise(self, k0: int, m: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
         """The noise of samples ``k0 .. k0 + m - 1`` into ``out`` (``(m, 2)``), the same
         numbers :meth:`measure` adds (an :attr:`additive` measurement, from sample 1:
         sample 0 was measured by :meth:`measure`).
@@ -293,7 +298,7 @@ class Measurement:
         numpy.ndarray
             ``out``.
         """
-        if self.noise_px == 0:
+        if self.noise_px == 0 or self._rng is None:  # (reset made it for noise)
             out[:] = 0.0
             return out
         if k0 == 0:  # sample 0's noise was drawn by measure(0, ...) at reset

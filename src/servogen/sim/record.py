@@ -11,13 +11,20 @@ observation errors after the settling time, the peak torque, and the smallest ma
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from servogen.control.bounds import Bounds
 
 MAX_RECORD_BYTES = 4 * 2**30
 """Largest record a run may keep (4 GiB); beyond it set ``record_every``."""
 
 
-def signal_widths(n, p):
+def signal_widths(n: int, p: int) -> dict[str, int]:
     """Name -> values per sample of each recorded signal (0: a scalar per sample), in the
     order of :func:`record_layout`.
 
@@ -37,7 +44,7 @@ def signal_widths(n, p):
             "sigma": 2, "tau": n, "y_d": 2, "zeta_1": 0}
 
 
-def record_layout(n, p):
+def record_layout(n: int, p: int) -> tuple[dict[str, int | slice], int]:
     """The columns of one recorded sample: ``(layout, width)``, ``layout`` name -> slice
     (a column index for a scalar signal). Every loop writes its samples in this layout
     (the fused loop's generated code too), so that a block of samples is recorded with
@@ -53,17 +60,18 @@ def record_layout(n, p):
 
     Returns
     -------
-    tuple
+    tuple of (dict, int)
         ``(layout, width)``: name -> slice or column, and the number of columns.
     """
-    out, i = {}, 0
+    out: dict[str, int | slice] = {}
+    i = 0
     for name, w in signal_widths(n, p).items():
         out[name] = i if w == 0 else slice(i, i + w)
         i += max(w, 1)
     return out, i
 
 
-def n_recorded(n_samples, record_every):
+def n_recorded(n_samples: int, record_every: int) -> int:
     """Rows kept of a run of ``n_samples`` samples: every ``record_every``-th and the last.
 
     Parameters
@@ -81,15 +89,17 @@ def n_recorded(n_samples, record_every):
     return (n_samples - 1) // record_every + 2 if n_samples else 0
 
 
-def record_bytes(n_samples, n, p, record_every=1):
+def record_bytes(n_samples: int, n: int, p: int, record_every: int = 1) -> int:
     """Bytes of the record of a run (float64).
 
     Parameters
     ----------
     n_samples : int
         The run's samples.
-    n, p : int
-        The number of joints and of base parameters.
+    n : int
+        The number of joints.
+    p : int
+        The number of base parameters.
     record_every : int
         Every how many samples one is kept.
 
@@ -112,8 +122,10 @@ class Recorder:
     ----------
     n_samples : int
         Samples the run will have at most.
-    n, p
-        Joints, base parameters.
+    n : int
+        The number of joints.
+    p : int
+        The number of base parameters.
     record_every : int >= 1
         Keep every ``record_every``-th sample (and the last).
     block : int
@@ -125,16 +137,21 @@ class Recorder:
 
     Attributes
     ----------
-    layout, width
-        :func:`record_layout`.
-    block : array ``(width, block)``, for loops that fill a block sample by sample (then
-        :meth:`add_block` ``(block, m)``); ``buffer``: its signals by name (views, time
-        first, like :meth:`signals`)
+    layout : dict
+        Name -> slice or column (:func:`record_layout`).
+    width : int
+        Columns of one sample (:func:`record_layout`).
+    block : numpy.ndarray
+        ``(width, block)``, for loops that fill a block sample by sample (then
+        :meth:`add_block` ``(block, m)``).
+    buffer : dict
+        The block's signals by name (views, time first, like :meth:`signals`).
     k : int
         Samples recorded so far.
     """
 
-    def __init__(self, n_samples, n, p, record_every=1, block=1000, bounds=None, settle=0.0):
+    def __init__(self, n_samples: int, n: int, p: int, record_every: int = 1, block: int = 1000,
+                 bounds: Bounds | None = None, settle: float = 0.0):
         self.r = int(record_every)
         self.layout, self.width = record_layout(n, p)
         self.store = np.zeros((self.width, n_recorded(n_samples, self.r)))
@@ -145,12 +162,12 @@ class Recorder:
         self.bounds = bounds
         self.settle = float(settle)
         self._last = np.zeros(self.width)
-        self._acc = {"tracking_max": np.zeros(2), "tracking_ss": np.zeros(2),
+        self._acc: dict[str, Any] = {"tracking_max": np.zeros(2), "tracking_ss": np.zeros(2),
                      "observation_max": np.zeros(2), "observation_ss": np.zeros(2),
                      "n_settled": 0, "peak_tau": np.zeros(n),
                      "margin_L": np.full(p, np.inf), "margin_U": np.full(p, np.inf)}
 
-    def views(self, a):
+    def views(self, a: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         """The signals of the signal-major array ``a`` by name, time first (``(samples,)``
         or ``(samples, width)``): views, no copies.
 
@@ -166,7 +183,7 @@ class Recorder:
         """
         return {name: a[c] if isinstance(c, int) else a[c].T for name, c in self.layout.items()}
 
-    def add(self, rows, m):
+    def add(self, rows: Mapping[str, NDArray[np.float64]], m: int) -> None:
         """Record the next ``m <= block`` samples given by name, time first,
         ``rows[name][:m]`` (the ``k``-th to ``k+m-1``-th): :meth:`add_block` of them.
 
@@ -181,7 +198,7 @@ class Recorder:
             v[:m] = rows[name][:m]
         self.add_block(self.block, m)
 
-    def add_block(self, block, m):
+    def add_block(self, block: NDArray[np.float64], m: int) -> None:
         """Record the next ``m`` samples, the columns ``block[:, :m]``.
 
         Parameters
@@ -219,7 +236,7 @@ class Recorder:
             np.minimum(acc["margin_L"], th.min(axis=1) - self.bounds.L, out=acc["margin_L"])
             np.minimum(acc["margin_U"], self.bounds.U - th.max(axis=1), out=acc["margin_U"])
 
-    def signals(self):
+    def signals(self) -> dict[str, NDArray[np.float64]]:
         """The kept samples, the last sample included (views of the record: no copy).
 
         Returns
@@ -233,7 +250,7 @@ class Recorder:
             rows += 1
         return self.views(self.store[:, :rows])
 
-    def running(self):
+    def running(self) -> dict[str, Any]:
         """The checks over every sample so far (JSON-serialisable; saved in ``meta``).
 
         Returns
@@ -243,7 +260,7 @@ class Recorder:
         """
         acc = self._acc
         ns = acc["n_settled"]
-        out = {"n_samples": self.k, "record_every": self.r, "settle_time": self.settle,
+        out: dict[str, Any] = {"n_samples": self.k, "record_every": self.r, "settle_time": self.settle,
                "n_settled": ns}
         for name in ("tracking", "observation"):
             out[f"{name}_max_px"] = acc[f"{name}_max"].tolist() if ns else None

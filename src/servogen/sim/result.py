@@ -5,13 +5,21 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servogen.errors import InputFileError, OutputError
 from servogen.util.atomic import file_set
 from servogen.util.json_text import dumps
+
+if TYPE_CHECKING:
+    from servogen.errors import Status
+    from servogen.util.atomic import FileSet
+    from servogen.util.prefork import Prefork
 
 MANIFEST = "summary.json"
 """The file a result folder's set is complete with (written last)."""
@@ -19,7 +27,7 @@ MANIFEST = "summary.json"
 REQUIRED = ("t", "q", "qd", "y", "y_d", "y_hat", "tau", "theta_hat", "sigma", "zeta_1")
 
 
-def settle_time(duration, settle=None):
+def settle_time(duration: float, settle: float | None = None) -> float:
     """Default settling time: 15 s, or the second half of runs shorter than 30 s.
 
     Parameters
@@ -44,8 +52,8 @@ class Result:
 
     Parameters
     ----------
-    signals
-        Dict of name -> ndarray, first axis time (at least :data:`REQUIRED`).
+    signals : dict
+        Name -> array, first axis time (at least :data:`REQUIRED`).
     meta : dict
         JSON-serialisable description of the run (scenario, bounds, wall time...).
     status : servogen.errors.Status or str
@@ -61,12 +69,13 @@ class Result:
     ``meta["running"]``, accumulated over every sample.
     """
 
-    def __init__(self, signals, meta=None, status="ok", message=""):
+    def __init__(self, signals: Mapping[str, ArrayLike], meta: Mapping[str, Any] | None = None,
+                 status: Status | str = "ok", message: str = ""):
         self.signals = {k: np.asarray(v) for k, v in signals.items()}
         self.meta = dict(meta or {})
         self.status = status
         self.message = message
-        self._summary = None
+        self._summary: dict[str, Any] | None = None
 
     def __getattr__(self, name):
         sig = self.__dict__.get("signals", {})
@@ -80,7 +89,7 @@ class Result:
                 f" {len(t)} samples, t_end={t[-1] if len(t) else 0:.3f} s)")
 
     # -------------------------------------------------------------- metrics
-    def metrics(self, settle=None):
+    def metrics(self, settle: float | None = None) -> dict[str, Any]:
         """Error and torque metrics after the settling time (``settle``; default the
         scenario's ``settle``, else :func:`settle_time`), over every sample when the run
         accumulated them (``meta["running"]``), else over the recorded ones.
@@ -105,9 +114,9 @@ class Result:
         running = self.meta.get("running")
         if running and abs(running.get("settle_time", -1.0) - ts) > 1e-12:
             running = None  # another settling time: only the recorded samples know
-        m = {"settle_time": ts, "status": self.status, "message": self.message,
-             "t_end": float(t[-1]) if len(t) else 0.0,
-             "n_samples": running["n_samples"] if running else len(t), "n_recorded": len(t)}
+        m: dict[str, Any] = {"settle_time": ts, "status": self.status, "message": self.message,
+                             "t_end": float(t[-1]) if len(t) else 0.0,
+                             "n_samples": running["n_samples"] if running else len(t), "n_recorded": len(t)}
         keys = ("tracking_max_px", "tracking_rms_px", "observation_max_px",
                 "observation_rms_px", "peak_torque_Nm")
         if running:
@@ -173,13 +182,14 @@ class Result:
         return m
 
     @property
-    def summary(self):
+    def summary(self) -> dict[str, Any]:
+        """The metrics with the default settling time (:meth:`metrics`, computed once)."""
         if self._summary is None:
             self._summary = self.metrics()
         return self._summary
 
     # -------------------------------------------------------------- save/load
-    def write(self, files):
+    def write(self, files: FileSet) -> None:
         """Write ``result.npz`` (signals) and ``summary.json`` (metrics, meta, the set's
         manifest) into ``files``, a :class:`servogen.util.atomic.FileSet` whose manifest is
         ``summary.json`` (the command line adds the figures and the MJCF to the same set).
@@ -194,13 +204,15 @@ class Result:
         text = dumps(doc, indent=2, default=_jsonable) + "\n"  # standard JSON
         try:
             with open(files.path("result.npz"), "wb") as f:
-                np.savez(f, **self.signals)  # uncompressed: deflate took longer than the run
+                # uncompressed: deflate took longer than the run. (numpy's stub types **kwds
+                # as possibly its allow_pickle: bool; they are the signals' arrays here)
+                np.savez(f, **self.signals)  # type: ignore[arg-type]
             files.path(MANIFEST).write_text(text, encoding="utf-8")
         except OSError as e:
             raise OutputError(f"cannot write the result into {files.folder}: "
                               f"{e.strerror or e}") from None
 
-    def save(self, out_dir):
+    def save(self, out_dir: str | Path) -> Path:
         """Write ``result.npz`` and ``summary.json`` into ``out_dir`` as one set
         (:func:`servogen.util.atomic.file_set`, ``summary.json`` last): a killed process
         leaves the old pair or the new one, or ``result.npz`` without ``summary.json``,
@@ -208,7 +220,7 @@ class Result:
 
         Parameters
         ----------
-        out_dir : path
+        out_dir : str or pathlib.Path
             The folder (created if missing).
 
         Returns
@@ -226,7 +238,7 @@ class Result:
         return out
 
     @classmethod
-    def load(cls, out_dir):
+    def load(cls, out_dir: str | Path) -> Result:
         """Read a result written by :meth:`save` (or ``servogen simulate``).
 
         Raises
@@ -237,7 +249,7 @@ class Result:
 
         Parameters
         ----------
-        out_dir : path
+        out_dir : str or pathlib.Path
             The folder holding ``result.npz`` and ``summary.json``.
 
         Returns
@@ -261,14 +273,16 @@ class Result:
             raise InputFileError(f"{out}: cannot read the result: {e}") from None
         return cls(signals, doc.get("meta"), doc.get("status", "ok"), doc.get("message", ""))
 
-    def plot(self, out_dir=None, which=None, formats=("png", "pdf"), files=None, helper=None):
+    def plot(self, out_dir: str | Path | None = None, which: Iterable[str] | None = None,
+             formats: Sequence[str] = ("png", "pdf"), files: FileSet | None = None,
+             helper: Prefork | None = None) -> dict[str, Any]:
         """Draw the figures (see :func:`servogen.sim.figures.plot_result`, which draws
         them in ``helper``'s processes when given; a declared law's joint-space run:
         :func:`servogen.sim.joint_figures.plot_joint_result`).
 
         Parameters
         ----------
-        out_dir : path, optional
+        out_dir : str or pathlib.Path, optional
             Where to write the figures (``<name>.<format>``); ``None``: only drawn.
         which : iterable of str, optional
             The figures to draw (default all).

@@ -19,16 +19,21 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.errors import ScenarioError
 from servogen.robots.angles import SNAP_TOLERANCE
 from servogen.util.process_caches import process_cache
 from servogen.util.validation import describe
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
 
 
 class UrdfRobot(BaseModel):
@@ -52,7 +57,7 @@ def _relative(path, source) -> Path:
     return p
 
 
-def urdf_robot(table, source) -> UrdfRobot:
+def urdf_robot(table: Mapping[str, Any], source: str) -> UrdfRobot:
     """The validated ``[robot]`` table of a scenario (its ``urdf`` made absolute).
 
     Parameters
@@ -94,15 +99,15 @@ _MODEL_CACHE = process_cache("sim.robot_model.models")
 """(model folder, backend, manifest mtime) -> the loaded model."""
 
 
-def resolve_robot(robot, source):
+def resolve_robot(robot: str | Path | dict[str, Any], source: str) -> str:
     """A scenario's ``robot``: a preset name, a generated folder, a robot description
     TOML (generated on first use into ``build/models/``) or a URDF table
     (:class:`UrdfRobot`); relative paths are taken from the scenario file's folder.
 
     Parameters
     ----------
-    robot : str
-        The scenario's ``robot`` value.
+    robot : str, pathlib.Path or dict
+        The scenario's ``robot`` value (a dict: a URDF table).
     source : str
         The scenario file (relative paths are taken from its folder).
 
@@ -113,13 +118,13 @@ def resolve_robot(robot, source):
     """
     if isinstance(robot, dict):
         return _generate_urdf(urdf_robot(robot, source))
-    robot = str(robot)
+    name = str(robot)
     from servogen.model.loader import is_name
     from servogen.robots import preset_names
 
-    if is_name(robot) and robot in preset_names():  # a preset: the packaged one, never a folder
-        return robot
-    p = _relative(robot, source)
+    if is_name(name) and name in preset_names():  # a preset: the packaged one, never a folder
+        return name
+    p = _relative(name, source)
     if p.suffix == ".toml":
         if not p.is_file():
             raise ScenarioError(f"scenario {source}: robot description {str(p)!r} does not exist")
@@ -133,15 +138,15 @@ def resolve_robot(robot, source):
         out = build_root() / "models" / desc.name
         generate(desc, out)
         return str(out)
-    return str(p) if p.exists() else robot
+    return str(p) if p.exists() else name
 
 
-def load_model(robot, backend):
+def load_model(robot: str | Path, backend: str) -> Model:
     """``servogen.load(robot, backend)``, cached (a regenerated folder reloads).
 
     Parameters
     ----------
-    robot : str or path
+    robot : str or pathlib.Path
         A name or a generated folder.
     backend : str
         The loader's backend.
@@ -161,14 +166,15 @@ def load_model(robot, backend):
     return _MODEL_CACHE[key]
 
 
-def torque_limits(robot, source, model) -> np.ndarray | None:
+def torque_limits(robot: str | Path | dict[str, Any], source: str,
+                  model: Model) -> NDArray[np.float64] | None:
     """Per-joint torque (force) limits from a URDF robot's ``<limit effort>``: an array of
     ``model.n`` values (``inf`` where a chain joint writes none), or ``None`` when the robot
     is not a URDF table or no chain joint writes an effort.
 
     Parameters
     ----------
-    robot : str or dict
+    robot : str, pathlib.Path or dict
         The scenario's ``robot`` value.
     source : str
         The scenario file.
