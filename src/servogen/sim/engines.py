@@ -6,71 +6,31 @@ model integrated by RK4, :class:`~servogen.sim.rk4_plant.Plant`) and ``[measurem
 camera`` the measurement (``"model"``: the camera model applied to the true state,
 :class:`~servogen.sim.camera.Measurement`). Another engine is one factory added to
 :data:`PLANT_ENGINES` (or :data:`MEASUREMENT_CAMERAS`): a function of the spec returning
-an object with the plant interface ``reset(q0, qd0=None)``, ``step(t, tau)``, ``q``,
-``qd``, ``image(out=None)`` and ``n``, ``cam``, ``x`` (or the measurement interface
-``reset(T, n_samples)``, ``measure(k, y_true)``, ``ideal``).
+an object with the plant interface (:class:`~servogen.sim.specs.SimPlant`:
+``reset(q0, qd0=None)``, ``step(t, tau)``, ``q``, ``qd``, ``image(out=None)`` and ``n``,
+``T``, ``cam``, ``x``) or the measurement interface (``reset(T, n_samples)``,
+``measure(k, y_true)``, ``ideal``). The specs are :mod:`servogen.sim.specs`'.
 
 Knows nothing of scenarios' files or of the loops that run the plant.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 from servogen.errors import ScenarioError
+from servogen.sim.specs import MeasurementSpec, PlantSpec, SimPlant
+
+if TYPE_CHECKING:
+    from servogen.sim.camera import Measurement
+
+_S = TypeVar("_S")
+_R = TypeVar("_R")
 
 
-@dataclass(frozen=True)
-class PlantSpec:
-    """What a plant engine is built from.
-
-    Attributes
-    ----------
-    engine : str
-        The registry key (``[plant] engine``).
-    model
-        The loaded servogen model (nominal parameters, generated functions).
-    camera : Camera
-        The *true* camera.
-    T : float
-        Control sample time (s).
-    substeps : int
-        Integration substeps per sample.
-    integrator : {"rk4", "solve_ivp"}
-        How the plant is integrated over a sample (``solve_ivp``: RK45 with ``rtol``, ``atol``).
-    v_s : float
-        Coulomb smoothing velocity (rad/s).
-    pi_true : tuple or None
-        The true physical parameters (None: nominal).
-    disturbance
-        Callable ``d(t, q, qd)`` or None.
-    compile : bool
-        Compile generated functions to C.
-    build_dir : Path or None
-        Where compiled code goes (None: the per-user cache).
-    robot : str
-        The scenario's robot (preset, generated folder or description file).
-    options : dict
-        The other keys of ``[plant]`` (engine-specific).
-    """
-
-    engine: str
-    model: object
-    camera: object
-    T: float
-    substeps: int = 10
-    integrator: str = "rk4"
-    v_s: float = 0.01
-    pi_true: tuple | None = None
-    disturbance: object = None
-    compile: bool = False
-    build_dir: Path | None = None  # None: the per-user cache (servogen.model.loader.build_root)
-    robot: str = ""
-    options: dict = field(default_factory=dict)
-
-
-def _build_dir(build_dir):
+def _build_dir(build_dir: str | Path | None) -> Path:
     """``build_dir``, or the per-user cache's ``sim`` folder when None: compiled code never
     goes into the working folder or a results folder."""
     if build_dir is not None:
@@ -80,7 +40,7 @@ def _build_dir(build_dir):
     return build_root() / "sim"
 
 
-def _servogen_plant(spec):
+def _servogen_plant(spec: PlantSpec) -> SimPlant:
     from servogen.sim.rk4_plant import Plant
 
     if spec.options:
@@ -93,24 +53,24 @@ def _servogen_plant(spec):
                  build_dir=str(_build_dir(spec.build_dir) / "plant"))
 
 
-def _mujoco_plant(spec):
+def _mujoco_plant(spec: PlantSpec) -> SimPlant:
     from servogen.sim.mujoco_plant import plant_from_spec
 
     return plant_from_spec(spec)
 
 
-PLANT_ENGINES = {"servogen": _servogen_plant, "mujoco": _mujoco_plant}
+PLANT_ENGINES: dict[str, Callable[[PlantSpec], SimPlant]] = {"servogen": _servogen_plant, "mujoco": _mujoco_plant}
 """``[plant] engine`` -> factory ``f(PlantSpec) -> plant``."""
 
 
-def _dispatch(registry, key, where, spec):
+def _dispatch(registry: Mapping[str, Callable[[_S], _R]], key: str, where: str, spec: _S) -> _R:
     factory = registry.get(key)
     if factory is None:
         raise ScenarioError(f"{where} = {key!r} is unknown; choose one of {sorted(registry)}")
     return factory(spec)
 
 
-def make_plant(spec):
+def make_plant(spec: PlantSpec) -> SimPlant:
     """The plant of ``spec.engine`` (a :class:`ScenarioError` for an unknown engine).
 
     Parameters
@@ -120,53 +80,29 @@ def make_plant(spec):
 
     Returns
     -------
-    object
-        The plant (``RK4Plant``, ``MujocoPlant``...).
+    SimPlant
+        The plant (``Plant``, ``MujocoPlant``...).
     """
     return _dispatch(PLANT_ENGINES, spec.engine, "[plant] engine", spec)
 
 
-@dataclass(frozen=True)
-class MeasurementSpec:
-    """What a measurement is built from: ``camera`` (the registry key, ``[measurement]
-    camera``), ``options`` (the other keys of ``[measurement]``), the true ``camera_model``
-    (Camera) and the ``plant``.
-
-    Parameters
-    ----------
-    camera : str
-        The registry key (``"model"``, ``"rendered"``).
-    options : dict
-        The other keys of ``[measurement]``.
-    camera_model : servogen.sim.camera.Camera
-        The true camera.
-    plant : object
-        The plant (a rendered camera draws its state).
-    """
-
-    camera: str
-    options: dict = field(default_factory=dict)
-    camera_model: object = None
-    plant: object = None
-
-
-def _model_measurement(spec):
+def _model_measurement(spec: MeasurementSpec) -> Measurement:
     from servogen.sim.camera import Measurement
 
     return Measurement(**spec.options)
 
 
-def _rendered_measurement(spec):
+def _rendered_measurement(spec: MeasurementSpec) -> Measurement:
     from servogen.sim.rendered_camera import measurement_from_spec
 
     return measurement_from_spec(spec)
 
 
-MEASUREMENT_CAMERAS = {"model": _model_measurement, "rendered": _rendered_measurement}
+MEASUREMENT_CAMERAS: dict[str, Callable[[MeasurementSpec], Measurement]] = {"model": _model_measurement, "rendered": _rendered_measurement}
 """``[measurement] camera`` -> factory ``f(MeasurementSpec) -> measurement``."""
 
 
-def make_measurement(spec):
+def make_measurement(spec: MeasurementSpec) -> Measurement:
     """The measurement of ``spec.camera`` (a :class:`ScenarioError` for an unknown one).
 
     Parameters
@@ -176,7 +112,7 @@ def make_measurement(spec):
 
     Returns
     -------
-    object
+    servogen.sim.camera.Measurement
         The measurement (``Measurement``, a rendered camera...).
     """
     return _dispatch(MEASUREMENT_CAMERAS, spec.camera, "[measurement] camera", spec)

@@ -25,11 +25,23 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypeAlias, TypeGuard, cast
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from servogen.robots.chain import Chain
+    from servogen.robots.description import PlanarArm, SpatialArm
+    from servogen.sim.camera import Camera
+
+    Robot: TypeAlias = PlanarArm | SpatialArm | Chain
+    """A robot description (planar or spatial DH) or a kinematic chain."""
 
 FRICTION_MODES = ("frictionloss", "tanh", "none")
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
@@ -38,7 +50,7 @@ MARKER_RGBA = (1.0, 0.0, 0.0, 1.0)  # the target marker: pure emissive red
 LINK_RGBA = (0.6, 0.6, 0.6, 1.0)  # neutral grey: R - max(G, B) is then the marker coverage
 
 
-def import_mujoco():
+def import_mujoco() -> ModuleType:
     """``import mujoco``, choosing headless EGL rendering when ``MUJOCO_GL`` is unset.
 
     MuJoCo picks its OpenGL backend when first imported, so every servogen module that
@@ -71,7 +83,7 @@ MAX_MUJOCO_WARNINGS = 5
 _mujoco_warnings: list[str] = []
 
 
-def mujoco_warning(message):
+def mujoco_warning(message: bytes | str) -> None:
     """MuJoCo's warning handler while servogen uses it: one line on stderr through the
     ``servogen.mujoco`` logger (``MuJoCo warning: ...``), the first
     :data:`MAX_MUJOCO_WARNINGS` of the process; without it MuJoCo appends every warning to
@@ -133,7 +145,7 @@ def _vec(v):
 
 
 # ----------------------------------------------------------------------- descriptions
-def is_chain(robot):
+def is_chain(robot: Robot) -> TypeGuard[Chain]:
     """True for a kinematic-chain description (``joints``: URDF conversions).
 
     Parameters
@@ -149,7 +161,7 @@ def is_chain(robot):
     return hasattr(robot, "joints") and not hasattr(robot, "links")
 
 
-def is_planar(robot):
+def is_planar(robot: Robot) -> bool:
     """True for an arm moving in the ``x, y`` plane (a planar description or chain).
 
     Parameters
@@ -165,7 +177,7 @@ def is_planar(robot):
     return bool(robot.planar) if is_chain(robot) else robot.kind == "planar"
 
 
-def field_names(robot):
+def field_names(robot: Robot) -> tuple[str, ...]:
     """The per-link (per-joint) layout of the physical vector ``pi``.
 
     Parameters
@@ -181,7 +193,7 @@ def field_names(robot):
     return tuple(robot.fields) if is_chain(robot) else tuple(robot.field_names)
 
 
-def physical_vector(robot):
+def physical_vector(robot: Robot) -> NDArray[np.float64]:
     """``pi`` of a description or chain.
 
     Parameters
@@ -197,7 +209,7 @@ def physical_vector(robot):
     return np.asarray(robot.physical_vector(), float)
 
 
-def with_physical(robot, pi):
+def with_physical(robot: Robot, pi: ArrayLike | None) -> Robot:
     """The description with its physical fields replaced by the vector ``pi`` (the layout
     of ``physical_vector(robot)``: per link the fields of ``field_names(robot)``).
 
@@ -224,7 +236,11 @@ def with_physical(robot, pi):
             for i in range(robot.n)]
     if is_chain(robot):
         return replace(robot, joints=tuple(_joint_with(j, v) for j, v in zip(robot.joints, vals)))
-    return replace(robot, links=tuple(replace(L, **v) for L, v in zip(robot.links, vals)))
+    arm = cast("PlanarArm | SpatialArm", robot)  # not a chain: a description (its links)
+    # (mypy types dataclasses.replace on the union of the two arms' links as object's and
+    # on the union of the two arms as taking Never)
+    links = tuple(replace(L, **v) for L, v in zip(arm.links, vals))  # type: ignore[type-var]
+    return replace(arm, links=links)  # type: ignore[arg-type]
 
 
 def _joint_with(j, v):
@@ -369,7 +385,7 @@ def _gravity(robot):
 
 
 # ----------------------------------------------------------------------- camera
-def camera_pose(camera):
+def camera_pose(camera: Camera) -> dict[str, tuple[float, ...]]:
     """MuJoCo camera placement from the image model's camera parameters.
 
     The image model (3) is ``y = alpha_l R_phi (x - [o1, o2]) + [u0, v0]`` with
@@ -411,18 +427,21 @@ def camera_pose(camera):
 
 
 # ----------------------------------------------------------------------- MJCF
-def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e-4,
-            integrator="RK4", marker_radius=0.012, comment=None, torque_limits=None):
+def to_mjcf(robot: Robot, pi: ArrayLike | None = None, *, camera: Camera | None = None,
+            friction: str = "frictionloss", timestep: float = 1e-4, integrator: str = "RK4",
+            marker_radius: float = 0.012, comment: str | None = None,
+            torque_limits: Sequence[float] | None = None) -> str:
     """The MJCF document of a robot.
 
     Parameters
     ----------
-    robot
-        PlanarArm or SpatialArm (:mod:`servogen.robots`).
-    pi : array_like or None, the physical vector to use instead of the description's (the
-        plant's *true* parameters)
-    camera : servogen.sim.camera.Camera or None, adds ``<camera name="camera">`` placed by
-        :func:`camera_pose` (planar arms)
+    robot : PlanarArm, SpatialArm or Chain
+        The robot (:mod:`servogen.robots`).
+    pi : array_like or None
+        The physical vector to use instead of the description's (the plant's *true*
+        parameters).
+    camera : servogen.sim.camera.Camera or None
+        Adds ``<camera name="camera">`` placed by :func:`camera_pose` (planar arms).
     friction : {"frictionloss", "tanh", "none"}
         ``"frictionloss"``: Coulomb ``fc`` as MuJoCo's joint ``frictionloss`` (a soft
         constraint solved with the dynamics, no smoothing velocity); ``"tanh"`` and
@@ -431,16 +450,19 @@ def to_mjcf(robot, pi=None, *, camera=None, friction="frictionloss", timestep=1e
         MuJoCo's step (the plant's sub-step) (s).
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
         MuJoCo's integrator.
-    marker_radius : float, m, radius of the emissive disc (planar) or sphere (spatial)
-        carried by the target site
+    marker_radius : float
+        Radius of the emissive disc (planar) or sphere (spatial) carried by the target
+        site (m).
     comment : str or None
         An XML comment at the top (what made the file).
-    torque_limits : sequence of float or None, N m (N) per joint: each motor's
-        ``ctrlrange`` (MuJoCo saturates the control); ``inf`` or ``None``: unlimited
+    torque_limits : sequence of float or None
+        Per joint (N m or N): each motor's ``ctrlrange`` (MuJoCo saturates the control);
+        ``inf`` or ``None``: unlimited.
 
     Returns
     -------
     str
+        The MJCF document.
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction = {friction!r}; expected one of {list(FRICTION_MODES)}")
@@ -561,7 +583,7 @@ def _physical(I, tol=1e-12):
     return w[0] + w[1] >= w[2] - tol * max(1.0, w[2])
 
 
-def compile_model(robot, pi=None, **kw):
+def compile_model(robot: Robot, pi: ArrayLike | None = None, **kw: Any) -> tuple[Any, str]:
     """Compile :func:`to_mjcf` into a ``mujoco.MjModel`` whose inertias are the
     description's, exactly.
 
@@ -583,8 +605,8 @@ def compile_model(robot, pi=None, **kw):
 
     Returns
     -------
-    tuple
-        ``(mujoco.MjModel, str)``: the model and its MJCF.
+    tuple of (mujoco.MjModel, str)
+        The model and its MJCF.
     """
     mujoco = import_mujoco()
     xml = to_mjcf(robot, pi, **kw)
@@ -610,12 +632,12 @@ def compile_model(robot, pi=None, **kw):
     return m, xml
 
 
-def write_mjcf(path, robot, pi=None, **kw):
+def write_mjcf(path: str | Path, robot: Robot, pi: ArrayLike | None = None, **kw: Any) -> Path:
     """Write :func:`to_mjcf` to ``path`` (e.g. ``results/<run>/model.xml``); returns the path.
 
     Parameters
     ----------
-    path : path
+    path : str or pathlib.Path
         The file.
     robot : description or Chain
         The robot.
@@ -626,7 +648,7 @@ def write_mjcf(path, robot, pi=None, **kw):
 
     Returns
     -------
-    path
+    pathlib.Path
         ``path``.
     """
     path = Path(path)
@@ -635,7 +657,7 @@ def write_mjcf(path, robot, pi=None, **kw):
     return path
 
 
-def mass_matrix(m, d):
+def mass_matrix(m: Any, d: Any) -> NDArray[np.float64]:
     """MuJoCo's dense joint-space mass matrix at ``d`` (``mj_fullM``; after
     ``mj_forward``), whichever of its two signatures this MuJoCo has.
 

@@ -25,8 +25,11 @@ This module knows nothing of the controller or of rendering.
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.sim.mjcf import (
     compile_model,
@@ -36,10 +39,17 @@ from servogen.sim.mjcf import (
     physical_vector,
 )
 
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera
+    from servogen.sim.mjcf import Robot
+    from servogen.sim.rk4_plant import Plant
+    from servogen.sim.specs import Disturbance, PlantSpec
+
 FRICTION = ("frictionloss", "tanh", "tanh-held", "none")
 
 
-def description_of(model_or_robot):
+def description_of(model_or_robot: Model | Robot) -> Robot:
     """The robot description of a loaded servogen model (its manifest), or the
     description itself.
 
@@ -54,11 +64,12 @@ def description_of(model_or_robot):
         The robot.
     """
     man = getattr(model_or_robot, "manifest", None)
-    if man is None:
-        return model_or_robot
+    if man is None:  # a description (only a loaded model has a manifest)
+        return cast("Robot", model_or_robot)
     from servogen.robots import from_dict
 
-    return from_dict(man["description"], origin=f"{model_or_robot.path}/manifest.json")
+    path = cast("Model", model_or_robot).path
+    return from_dict(man["description"], origin=f"{path}/manifest.json")
 
 
 class MujocoPlant:
@@ -66,16 +77,19 @@ class MujocoPlant:
 
     Parameters
     ----------
-    robot : a loaded servogen model (its manifest's description is used, not its
-        functions) or a robot description
-    camera : servogen.sim.camera.Camera, the *true* camera (for :meth:`image`; also put
-        in the MJCF as ``camera``, for the rendered camera and the viewer)
-    pi_true : array_like
-        Optional, true physical vector (default: the description's).
+    robot : servogen.model.loader.Model, description or Chain
+        A loaded servogen model (its manifest's description is used, not its functions)
+        or a robot description.
+    camera : servogen.sim.camera.Camera
+        The *true* camera (for :meth:`image`; also put in the MJCF as ``camera``, for the
+        rendered camera and the viewer).
+    pi_true : array_like, optional
+        The true physical vector (default: the description's).
     v_s : float
         Smoothing velocity of the ``"tanh"`` friction (rad/s).
-    disturbance : callable ``d(t, q, qd) -> (n,)`` or None, extra perturbation torque
-        (subtracted like ``tau_p``), evaluated at each MuJoCo step
+    disturbance : callable or None
+        ``d(t, q, qd) -> (n,)``, an extra perturbation torque (subtracted like ``tau_p``),
+        evaluated at each MuJoCo step.
     T : float
         Control sample time.
     substeps : int
@@ -92,9 +106,10 @@ class MujocoPlant:
 
     engine = "mujoco"
 
-    def __init__(self, robot, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
-                 substeps=10, friction="frictionloss", integrator="RK4", marker_radius=0.012,
-                 torque_limits=None):
+    def __init__(self, robot: Model | Robot, camera: Camera, pi_true: ArrayLike | None = None,
+                 v_s: float = 0.01, disturbance: Disturbance | None = None, T: float = 1e-3,
+                 substeps: int = 10, friction: str = "frictionloss", integrator: str = "RK4",
+                 marker_radius: float = 0.012, torque_limits: ArrayLike | None = None):
         mujoco = import_mujoco()
         self._mj = mujoco
         self.model = robot if hasattr(robot, "manifest") else None
@@ -130,7 +145,7 @@ class MujocoPlant:
         self.reset(np.zeros(self.n))
 
     # ------------------------------------------------------------------ state
-    def reset(self, q0, qd0=None):
+    def reset(self, q0: ArrayLike, qd0: ArrayLike | None = None) -> None:
         """Set the state ``x = [q, q']`` (at rest by default).
 
         Parameters
@@ -153,40 +168,40 @@ class MujocoPlant:
         self.x[self.n:] = d.qvel
 
     @property
-    def q(self):
+    def q(self) -> NDArray[np.float64]:
+        """The joint positions (a view of :attr:`x`)."""
         return self.x[: self.n]
 
     @property
-    def qd(self):
+    def qd(self) -> NDArray[np.float64]:
+        """The joint velocities (a view of :attr:`x`)."""
         return self.x[self.n:]
 
     @property
-    def target(self):
+    def target(self) -> NDArray[np.float64]:
         """Position of the target site (m, world frame) at the current state."""
         return self.mj_data.site_xpos[self._site]
 
-    def write_model(self, path):
+    def write_model(self, path: str | Path) -> Path:
         """Write the MJCF of this plant (e.g. ``model.xml`` next to the results).
 
         Parameters
         ----------
-        path : path
+        path : str or pathlib.Path
             The file.
 
         Returns
         -------
-        path
+        pathlib.Path
             ``path``.
         """
-        from pathlib import Path
-
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.xml)
-        return path
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(self.xml)
+        return out
 
     # ------------------------------------------------------------------ measurement
-    def image(self, out=None):
+    def image(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """The model camera (3) applied to the target site: true image at the state.
 
         Parameters
@@ -206,7 +221,8 @@ class MujocoPlant:
         return y
 
     # ------------------------------------------------------------------ dynamics
-    def tau_p(self, t, q, qd):
+    def tau_p(self, t: float, q: NDArray[np.float64],
+              qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """The perturbation torque applied by this plant (``"tanh"`` friction and the
         disturbance); MuJoCo's own ``frictionloss`` is not included.
 
@@ -214,8 +230,10 @@ class MujocoPlant:
         ----------
         t : float
             The time (s).
-        q, qd : numpy.ndarray
-            Joint angles and velocities.
+        q : numpy.ndarray
+            Joint angles.
+        qd : numpy.ndarray
+            Joint velocities.
 
         Returns
         -------
@@ -237,7 +255,7 @@ class MujocoPlant:
         for i in range(len(fc)):  # plain floats: cheaper than NumPy for a few joints
             f[i] -= fc[i] * math.tanh(qv[i] * (1.0 / vs))
 
-    def step(self, t, tau):
+    def step(self, t: float, tau: ArrayLike) -> NDArray[np.float64]:
         """Advance from ``t`` to ``t + T`` under the zero-order-held ``tau``.
 
         Parameters
@@ -274,7 +292,7 @@ class MujocoPlant:
         return self.x
 
 
-def run_open_loop(plant, q0, taus):
+def run_open_loop(plant: MujocoPlant | Plant, q0: ArrayLike, taus: ArrayLike) -> NDArray[np.float64]:
     """States of ``plant`` from rest at ``q0`` under the torque samples ``taus``
     (``(N, n)``, each held for one sample): ``(N + 1, 2n)``.
 
@@ -305,7 +323,7 @@ def run_open_loop(plant, q0, taus):
 PLANT_OPTIONS = ("friction", "mujoco_integrator", "marker_radius")
 
 
-def plant_from_spec(spec):
+def plant_from_spec(spec: PlantSpec) -> MujocoPlant:
     """The ``[plant] engine = "mujoco"`` factory: a :class:`MujocoPlant` from a plant
     spec (``model, camera, T, substeps, v_s, pi_true, disturbance, integrator, options``).
 
@@ -315,7 +333,7 @@ def plant_from_spec(spec):
 
     Parameters
     ----------
-    spec : servogen.sim.engines.PlantSpec
+    spec : servogen.sim.specs.PlantSpec
         The plant spec.
 
     Returns

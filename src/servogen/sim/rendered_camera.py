@@ -23,13 +23,19 @@ each frame. This module knows the plant only as ``mj_model``, ``mj_data``, ``cam
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from servogen.errors import CameraError, MarkerLostError, RenderingError
 from servogen.sim.camera import Measurement
 from servogen.sim.mjcf import import_mujoco
+
+if TYPE_CHECKING:
+    from servogen.sim.specs import MeasurementSpec
 
 PACKAGES = ("Debian packages libegl1 libopengl0 libgl1-mesa-dri (MUJOCO_GL=egl) or "
             "libosmesa6 (MUJOCO_GL=osmesa)")
@@ -40,7 +46,9 @@ MARKER_HI = (255, 80, 80)
 MIN_PIXELS = 4  # fewer thresholded pixels than this: the marker is not in the frame
 
 
-def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
+def marker_centroid(rgb: NDArray[np.uint8], lo: Sequence[int] = MARKER_LO,
+                    hi: Sequence[int] = MARKER_HI,
+                    min_pixels: int = MIN_PIXELS) -> NDArray[np.float64] | None:
     """Sub-pixel centroid ``(u, v)`` of the red marker in an RGB image, or None.
 
     ``cv2.inRange`` finds the marker's pixels; the centroid is ``cv2.moments`` of the red
@@ -52,8 +60,10 @@ def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
     ----------
     rgb : numpy.ndarray
         ``(height, width, 3)`` uint8.
-    lo, hi : tuple of int
-        The marker's colour range (RGB).
+    lo : tuple of int
+        The marker's colour range's low end (RGB).
+    hi : tuple of int
+        Its high end (RGB).
     min_pixels : int
         Fewer marker pixels than this: no marker.
 
@@ -79,7 +89,7 @@ def marker_centroid(rgb, lo=MARKER_LO, hi=MARKER_HI, min_pixels=MIN_PIXELS):
     return np.array([x0 + mom["m10"] / mom["m00"], y0 + mom["m01"] / mom["m00"]])
 
 
-def gl_context(width, height):
+def gl_context(width: int, height: int) -> tuple[Any, str]:
     """A current headless OpenGL context: ``MUJOCO_GL`` if it names one (``egl``,
     ``osmesa``, ``glfw``), else EGL then OSMesa. Returns ``(context, backend)``.
 
@@ -88,12 +98,14 @@ def gl_context(width, height):
 
     Parameters
     ----------
-    width, height : int
-        The framebuffer's size (px).
+    width : int
+        The framebuffer's width (px).
+    height : int
+        Its height (px).
 
     Returns
     -------
-    tuple
+    tuple of (GLContext, str)
         ``(context, backend)``.
     """
     import_mujoco()
@@ -132,13 +144,15 @@ class Renderer:
     ----------
     mj_model : mujoco.MjModel
         The model.
-    width, height : int
-        The frame's size (px).
+    width : int
+        The frame's width (px).
+    height : int
+        The frame's height (px).
     camera : str
         The MJCF camera's name.
     """
 
-    def __init__(self, mj_model, width, height, camera="camera"):
+    def __init__(self, mj_model: Any, width: int, height: int, camera: str = "camera"):
         mujoco = import_mujoco()
         self._mj = mujoco
         cam_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
@@ -168,9 +182,14 @@ class Renderer:
         import weakref
 
         ref = weakref.ref(self)
-        atexit.register(lambda: ref() is not None and ref().close())  # free GL before exit
+        def close_at_exit() -> None:  # free GL before exit
+            r = ref()
+            if r is not None:
+                r.close()
 
-    def render(self, mj_data):
+        atexit.register(close_at_exit)
+
+    def render(self, mj_data: Any) -> NDArray[np.uint8]:
         """The RGB frame (``height x width x 3``, ``uint8``, top row first) at ``mj_data``.
 
         Parameters
@@ -191,7 +210,7 @@ class Renderer:
         mj.mjr_readPixels(self._rgb, None, self._rect, self._con)
         return np.flipud(self._rgb)
 
-    def close(self):
+    def close(self) -> None:
         """Free the GL context (also done at exit)."""
         ctx, self._ctx = getattr(self, "_ctx", None), None
         if ctx is not None:
@@ -206,26 +225,33 @@ class RenderedMeasurement(Measurement):
 
     Parameters
     ----------
-    plant : the plant watched: a :class:`~servogen.sim.mujoco_plant.MujocoPlant`, or any
-        plant with ``model`` (a loaded servogen model), ``camera`` and ``q``
+    plant : MujocoPlant or plant
+        The plant watched: a :class:`~servogen.sim.mujoco_plant.MujocoPlant`, or any
+        plant with ``model`` (a loaded servogen model), ``camera`` and ``q``.
     frame_rate : float
         Frames per second (default 60; rounded to whole samples).
-    latency, noise_px, seed, quantize
+    latency : float
         As :class:`Measurement`.
-    on_frame
-        Callable ``f(k, rgb, y)`` or None, called with each rendered frame.
+    noise_px : float
+        As :class:`Measurement`.
+    seed : int
+        As :class:`Measurement`.
+    quantize : bool
+        As :class:`Measurement`.
+    on_frame : callable or None
+        ``f(k, rgb, y)``, called with each rendered frame.
     """
 
-    plant: object = None
+    plant: Any = None  # duck-typed: mj_model, mj_data, camera (or model, camera, q)
     frame_rate: float | None = 60.0
-    on_frame: object = None
+    on_frame: Callable[[int, NDArray[np.uint8], NDArray[np.float64] | None], object] | None = None
     frames_rendered: int = field(default=0, init=False)
-    frame_log: list = field(default_factory=list, init=False, repr=False)
+    frame_log: list[tuple[float, ...]] = field(default_factory=list, init=False, repr=False)
     render_time_s: float = field(default=0.0, init=False)
-    _renderer: object = field(default=None, init=False, repr=False)
-    _scene: object = field(default=None, init=False, repr=False)
+    _renderer: Renderer | None = field(default=None, init=False, repr=False)
+    _scene: Any = field(default=None, init=False, repr=False)  # the MuJoCo plant drawn
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         super().__post_init__()
         self._scene = self.plant
         if not hasattr(self.plant, "mj_model"):
@@ -240,17 +266,19 @@ class RenderedMeasurement(Measurement):
             self.frame_rate = 60.0
 
     @property
-    def ideal(self):
+    def ideal(self) -> bool:
+        """Never: the controller reads the marker found in a rendered frame."""
         return False
 
     @property
-    def renderer(self):
+    def renderer(self) -> Renderer:
+        """The offscreen renderer of the scene (opened on first use)."""
         if self._renderer is None:
             cam = self._scene.camera
             self._renderer = Renderer(self._scene.mj_model, cam.width, cam.height)
         return self._renderer
 
-    def reset(self, T, n_samples):
+    def reset(self, T: float, n_samples: int) -> None:
         """Prepare for ``n_samples`` samples of period ``T``, clear the frame log and open the
         renderer (a missing OpenGL fails here, before the run).
 
@@ -267,7 +295,7 @@ class RenderedMeasurement(Measurement):
         self.frame_log = []
         _ = self.renderer  # fail now, before the run, if rendering is unavailable
 
-    def capture(self, k):
+    def capture(self, k: int) -> NDArray[np.float64]:
         """Render the plant now and extract the marker: ``(u, v)`` (raises if lost).
 
         Parameters
@@ -307,7 +335,7 @@ class RenderedMeasurement(Measurement):
                 f"{cam.width:.0f}x{cam.height:.0f})")
         return y
 
-    def centroid_errors(self):
+    def centroid_errors(self) -> NDArray[np.float64]:
         """Per rendered frame: ``(k, u, v, u_model, v_model)``, the extracted centroid and
         the image model's projection of the target at that state (``(n, 5)``).
 
@@ -318,7 +346,7 @@ class RenderedMeasurement(Measurement):
         """
         return np.array(self.frame_log, float).reshape(-1, 5)
 
-    def measure(self, k, y_true):
+    def measure(self, k: int, y_true: NDArray[np.float64]) -> NDArray[np.float64]:
         """The rendered image available at sample ``k`` (``y_true`` is not used for it).
 
         Parameters
@@ -336,21 +364,21 @@ class RenderedMeasurement(Measurement):
         y = self.capture(k) if k % self._every == 0 else y_true
         return super().measure(k, y)
 
-    def close(self):
+    def close(self) -> None:
         """Close the renderer and free its OpenGL context."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
 
 
-def measurement_from_spec(spec):
+def measurement_from_spec(spec: MeasurementSpec) -> RenderedMeasurement:
     """The ``[measurement] camera = "rendered"`` factory: a :class:`RenderedMeasurement`
     of ``spec.plant`` with ``spec.options`` (``noise_px, seed, quantize, frame_rate,
     latency``; ``frame_rate`` defaults to 60 Hz).
 
     Parameters
     ----------
-    spec : servogen.sim.engines.MeasurementSpec
+    spec : servogen.sim.specs.MeasurementSpec
         The measurement spec.
 
     Returns

@@ -8,14 +8,23 @@ The plant knows the true parameters and the true camera; the controller never se
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.errors import ScenarioError
 from servogen.util.process_caches import process_cache
 
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera
+    from servogen.sim.specs import Disturbance
 
-def coulomb_indices(model):
+
+def coulomb_indices(model: Model) -> NDArray[np.intp]:
     """Indices of the Coulomb coefficients ``fc_i`` in the physical vector ``pi``.
 
     Parameters
@@ -52,7 +61,7 @@ def _plant_step(model, T, substeps, v_s):
     return steps[key]
 
 
-def plant_qdd(model, q, qd, tau, theta, fc, v_s):
+def plant_qdd(model: Model, q: Any, qd: Any, tau: Any, theta: Any, fc: Any, v_s: float) -> Any:
     """The plant's ``q''`` under the torque ``tau``: ``forward_dynamics_theta(q, q', tau -
     fc tanh(q' (1/v_s)), theta)``, ``theta = base_parameters(pi)`` of the true parameters.
 
@@ -66,8 +75,12 @@ def plant_qdd(model, q, qd, tau, theta, fc, v_s):
     ----------
     model : servogen.model.loader.Model
         The robot's model (its CasADi functions are used).
-    q, qd, tau : casadi.SX or casadi.MX
-        Joint angles, velocities and the applied torque.
+    q : casadi.SX or casadi.MX
+        Joint angles.
+    qd : casadi.SX or casadi.MX
+        Joint velocities.
+    tau : casadi.SX or casadi.MX
+        The applied torque.
     theta : casadi.SX or casadi.MX
         The true base parameters.
     fc : casadi.SX or casadi.MX
@@ -84,7 +97,7 @@ def plant_qdd(model, q, qd, tau, theta, fc, v_s):
     return fd(q, qd, tau - fc * ca.tanh(qd * (1.0 / v_s)), theta)
 
 
-def make_plant_step(model, T, substeps, v_s):
+def make_plant_step(model: Model, T: float, substeps: int, v_s: float) -> ca.Function:
     """CasADi ``plant_step(x, tau, pi, fc) -> x+``: ``substeps`` RK4 steps over ``T``.
 
     ``x = [q, q']``; ``q'' = forward_dynamics_theta(q, q', tau - fc tanh(q'/v_s), theta)``
@@ -107,7 +120,8 @@ def make_plant_step(model, T, substeps, v_s):
         ``plant_step``.
     """
     n, n_th = model.n, model.casadi("base_parameters").nnz_out(0)
-    for sym in (ca.SX, ca.MX):  # an external (compiled) function only takes MX
+    kinds: tuple[Any, ...] = (ca.SX, ca.MX)  # (SX and MX graphs mixed: casadi's stub cannot)
+    for sym in kinds:  # an external (compiled) function only takes MX
         x, xs, tau, fc = sym.sym("x", 2 * n), sym.sym("xs", 2 * n), sym.sym("tau", n), sym.sym("fc", n)
         pi, th = sym.sym("pi", model.n_pi), sym.sym("theta", n_th)
         try:
@@ -136,8 +150,8 @@ class Plant:
     ----------
     model : servogen.model.loader.Model
         The robot's model (``base_parameters``, ``forward_dynamics_theta``, ``image``).
-    camera : servogen.sim.camera.Camera
-        The *true* camera.
+    camera : servogen.sim.camera.Camera or array_like
+        The *true* camera (or its vector).
     pi_true : array_like, optional
         The true physical vector (default ``model.pi_nominal``).
     v_s : float
@@ -151,18 +165,21 @@ class Plant:
         RK4 substeps per sample.
     integrator : {"rk4", "solve_ivp"}
         ``solve_ivp`` uses RK45 with ``rtol`` and ``atol``.
-    rtol, atol : float
-        The tolerances of ``solve_ivp``.
+    rtol : float
+        The relative tolerance of ``solve_ivp``.
+    atol : float
+        Its absolute tolerance.
     compile : bool
         Generate C for ``plant_step`` and compile it (gcc -O3) into ``build_dir``.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where (default ``sim/plant`` in the per-user cache,
         :func:`servogen.model.loader.build_root`).
     """
 
-    def __init__(self, model, camera, pi_true=None, v_s=0.01, disturbance=None, T=1e-3,
-                 substeps=10, integrator="rk4", rtol=1e-9, atol=1e-11, compile=False,
-                 build_dir=None):
+    def __init__(self, model: Model, camera: Camera | ArrayLike, pi_true: ArrayLike | None = None,
+                 v_s: float = 0.01, disturbance: Disturbance | None = None, T: float = 1e-3,
+                 substeps: int = 10, integrator: str = "rk4", rtol: float = 1e-9,
+                 atol: float = 1e-11, compile: bool = False, build_dir: str | Path | None = None):
         self.model = model
         self.camera = camera
         self.n = model.n
@@ -211,13 +228,15 @@ class Plant:
             self._tau_in = np.zeros(self.n)
             self._x_out = np.zeros(2 * self.n)
             self._buf, self._trig = self.plant_step.buffer()
+            # ``a.data``: the array's memoryview (numpy's stubs give ndarray no buffer
+            # protocol before Python 3.12, so memoryview(a) does not type-check)
             for i, a in enumerate((self._x_in, self._tau_in, self.pi, self.fc)):
-                self._buf.set_arg(i, memoryview(a))
-            self._buf.set_res(0, memoryview(self._x_out))
+                self._buf.set_arg(i, a.data)
+            self._buf.set_res(0, self._x_out.data)
         else:
             self.plant_step = self.plant_step_sx = None
 
-    def reset(self, q0, qd0=None):
+    def reset(self, q0: ArrayLike, qd0: ArrayLike | None = None) -> None:
         """Set the state ``x = [q, q']`` (at rest by default).
 
         Parameters
@@ -231,14 +250,16 @@ class Plant:
         self.x[self.n:] = 0.0 if qd0 is None else qd0
 
     @property
-    def q(self):
+    def q(self) -> NDArray[np.float64]:
+        """The joint positions (a view of :attr:`x`)."""
         return self.x[: self.n]
 
     @property
-    def qd(self):
+    def qd(self) -> NDArray[np.float64]:
+        """The joint velocities (a view of :attr:`x`)."""
         return self.x[self.n:]
 
-    def image(self, out=None):
+    def image(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """True image of the target at the current state.
 
         Parameters
@@ -264,15 +285,18 @@ class Plant:
             return out
         return y.copy()
 
-    def tau_p(self, t, q, qd):
+    def tau_p(self, t: float, q: NDArray[np.float64],
+              qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """Perturbation torque: Coulomb friction plus the disturbance.
 
         Parameters
         ----------
         t : float
             The time (s).
-        q, qd : numpy.ndarray
-            Joint angles and velocities.
+        q : numpy.ndarray
+            Joint angles.
+        qd : numpy.ndarray
+            Joint velocities.
 
         Returns
         -------
@@ -284,7 +308,7 @@ class Plant:
             tp = tp + np.asarray(self.disturbance(t, q, qd), float)
         return tp
 
-    def rhs(self, t, x, tau):
+    def rhs(self, t: float, x: NDArray[np.float64], tau: ArrayLike) -> NDArray[np.float64]:
         """``x' = [q', q'']`` under the held torque ``tau``.
 
         Parameters
@@ -293,7 +317,7 @@ class Plant:
             The time (s).
         x : numpy.ndarray
             The state ``[q, q']``.
-        tau : numpy.ndarray
+        tau : array_like
             The held torque.
 
         Returns
@@ -306,11 +330,11 @@ class Plant:
         fd = self._fd
         fd.inputs[0][:] = q
         fd.inputs[1][:] = qd
-        fd.inputs[2][:] = tau - self.tau_p(t, q, qd)
+        fd.inputs[2][:] = np.subtract(tau, self.tau_p(t, q, qd))
         fd()
         return np.concatenate((qd, fd.outputs[0]))
 
-    def step(self, t, tau):
+    def step(self, t: float, tau: ArrayLike) -> NDArray[np.float64]:
         """Advance the state from ``t`` to ``t + T`` under the zero-order-held ``tau``.
 
         Parameters
