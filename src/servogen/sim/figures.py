@@ -23,15 +23,55 @@ at once, shared out by :data:`COST` — the same files.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.util.atomic import atomic_path
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from servogen.util.atomic import FileSet
+    from servogen.util.prefork import Prefork
 
 DPI = 120
 
 FIGURES = ("image", "tracking", "observation", "path", "torques", "theta_hat")
+
+
+class RunResult(Protocol):
+    """What the figures read of a run: a :class:`servogen.sim.result.Result` (which
+    imports this module), its signals also as attributes (``result.t``)."""
+
+    @property
+    def signals(self) -> dict[str, NDArray[Any]]: ...
+
+    @property
+    def meta(self) -> dict[str, Any]: ...
+
+    @property
+    def status(self) -> object: ...
+
+    def metrics(self, settle: float | None = None) -> dict[str, Any]:
+        """The run's metrics (:meth:`servogen.sim.result.Result.metrics`).
+
+        Parameters
+        ----------
+        settle : float, optional
+            The settling time (s).
+
+        Returns
+        -------
+        dict
+            The metrics.
+        """
+        ...
+
+    def __getattr__(self, name: str) -> NDArray[Any]: ...
 
 
 class _Figures:
@@ -59,7 +99,7 @@ MAX_POINTS = 2000
 a 40 s run has 40 001 samples per signal, more than a figure shows."""
 
 
-def decimate(t, y, n=MAX_POINTS):
+def decimate(t: ArrayLike, y: ArrayLike, n: int = MAX_POINTS) -> tuple[NDArray[Any], NDArray[Any]]:
     """``(t, y)`` reduced for drawing: the smallest and the largest sample of each of ``n``
     equal buckets, in time order, and the last sample (so that peaks, a transient's
     overshoot and the end stay visible). Shorter signals are returned as they are.
@@ -142,7 +182,7 @@ def _mark_settle(ax, ts, label=True):
                label=f"metrics from t = {ts:g} s" if label else None)
 
 
-def fig_image(result, plt):
+def fig_image(result: RunResult, plt: Any) -> Figure:
     """The image coordinates and their references over time, and the size of the tracking
     and observation errors (log scale: the start-up transient and the steady state).
 
@@ -221,7 +261,7 @@ def _error_fig(result, e, label, plt):
     return _margins(fig, top=0.65, wspace=0.25, hspace=0.35)
 
 
-def fig_tracking(result, plt):
+def fig_tracking(result: RunResult, plt: Any) -> Figure:
     """The tracking error ``y - y_d`` per coordinate: the whole run with the settling line,
     and the samples after it zoomed, titled with the largest value.
 
@@ -240,7 +280,7 @@ def fig_tracking(result, plt):
     return _error_fig(result, result.y - result.y_d, lambda i: f"$y_{i} - y_{{d,{i}}}$", plt)
 
 
-def fig_observation(result, plt):
+def fig_observation(result: RunResult, plt: Any) -> Figure:
     """The observation error ``y - y_hat`` per coordinate, drawn as :func:`fig_tracking`.
 
     Parameters
@@ -259,7 +299,7 @@ def fig_observation(result, plt):
                       plt)
 
 
-def fig_path(result, plt):
+def fig_path(result: RunResult, plt: Any) -> Figure:
     """The image-plane path of the target against the reference, start and end marked.
 
     Parameters
@@ -293,7 +333,7 @@ def fig_path(result, plt):
     return _margins(fig, right=LEGEND_BESIDE + 0.1)
 
 
-def fig_torques(result, plt):
+def fig_torques(result: RunResult, plt: Any) -> Figure:
     """The joint torques over time, one line per joint.
 
     Parameters
@@ -329,7 +369,7 @@ def _theta_scales(nom, bounds, p):
     return np.asarray(out)
 
 
-def fig_theta_hat(result, plt):
+def fig_theta_hat(result: RunResult, plt: Any) -> Figure:
     """Each ``theta_hat`` over its scale (``|nominal|``), with the bounds ``[L, U]`` of the
     adaptive law's bounding term on the same scale; the legend beside the axes.
 
@@ -385,7 +425,7 @@ PNG_OPTIONS = {"compress_level": 1}
 time, for files about 10 % larger (the same pixels)."""
 
 
-def warm_up():
+def warm_up() -> None:
     """Import matplotlib's ``Figure`` and Agg canvas, load the font and build the
     mathtext parser: what drawing the first figure would pay (half a second), done ahead
     by a helper process (:func:`servogen.util.prefork.start`)."""
@@ -419,7 +459,7 @@ def _draw_and_save(result, jobs):
     return len(jobs)
 
 
-def share_out(names, n, cost=COST):
+def share_out(names: Sequence[str], n: int, cost: Mapping[str, float] = COST) -> list[list[str]]:
     """``names`` in at most ``n`` groups of about equal total ``cost`` (the costliest
     first into the cheapest group), each group in :data:`FIGURES` order.
 
@@ -437,29 +477,30 @@ def share_out(names, n, cost=COST):
     list of list of str
         The groups.
     """
-    groups = [[] for _ in range(max(1, min(n, len(names))))]
+    groups: list[list[str]] = [[] for _ in range(max(1, min(n, len(names))))]
     load = [0.0] * len(groups)
     for name in sorted(names, key=lambda k: -cost.get(k, 1)):
         i = load.index(min(load))
         groups[i].append(name)
         load[i] += cost.get(name, 1)
     order = {k: i for i, k in enumerate(names)}
-    return [sorted(g, key=order.get) for g in groups if g]
+    return [sorted(g, key=order.__getitem__) for g in groups if g]
 
 
-def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=None,
-                helper=None):
+def plot_result(result: RunResult, out_dir: str | Path | None = None,
+                which: Iterable[str] | None = None, formats: Sequence[str] = ("png", "pdf"),
+                files: FileSet | None = None, helper: Prefork | None = None) -> dict[str, Any]:
     """Draw figures of ``result``; save them into ``out_dir`` when given.
 
     Parameters
     ----------
     result : servogen.sim.result.Result
         The run.
-    out_dir : path, optional
+    out_dir : str or pathlib.Path, optional
         The folder to write ``<name>.<format>`` into.
-    which
-        Iterable of names from :data:`FIGURES` (default all).
-    formats
+    which : iterable of str, optional
+        Names from :data:`FIGURES` (default all).
+    formats : sequence of str
         File formats to write.
     files : FileSet, optional
         Write ``figures/<name>.<fmt>`` into this set (:func:`servogen.util.atomic.file_set`)
@@ -470,27 +511,30 @@ def plot_result(result, out_dir=None, which=None, formats=("png", "pdf"), files=
 
     Returns
     -------
-    dict name -> list of written paths (``out_dir`` or ``files`` given) or name -> Figure.
+    dict
+        Name -> list of written paths (``out_dir`` or ``files`` given) or name -> Figure.
     """
     which = FIGURES if which is None else tuple(which)
     unknown = set(which) - set(FIGURES)
     if unknown:
         raise ValueError(f"unknown figure(s) {sorted(unknown)}; known: {list(FIGURES)}")
     if out_dir is None and files is None:
-        out = {}
+        figs = {}
         for name in which:
-            out[name] = _DRAW[name](result, _Figures)
-            out[name].suptitle(_title(result), fontsize="medium")
-        return out
-    if files is None:
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-    out, jobs = {}, {}
+            figs[name] = _DRAW[name](result, _Figures)
+            figs[name].suptitle(_title(result), fontsize="medium")
+        return figs
+    folder = None if out_dir is None else Path(out_dir)
+    if files is None and folder is not None:  # (one of the two is given)
+        folder.mkdir(parents=True, exist_ok=True)
+    out: dict[str, Any] = {}
+    jobs = {}
     for name in which:
         if files is not None:
             targets = [(files.path(f"figures/{name}.{fmt}"), fmt, False) for fmt in formats]
             out[name] = [files.folder / "figures" / f"{name}.{fmt}" for fmt in formats]
-        else:
-            targets = [(Path(out_dir) / f"{name}.{fmt}", fmt, True) for fmt in formats]
+        elif folder is not None:
+            targets = [(folder / f"{name}.{fmt}", fmt, True) for fmt in formats]
             out[name] = [p for p, _, _ in targets]
         jobs[name] = (name, targets)
     if helper is None or helper.pid is None:

@@ -9,8 +9,10 @@ offset); a Newton polish on ``fk`` makes the result exact.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.control.singularity import arm_geometry
 from servogen.errors import (
@@ -20,8 +22,13 @@ from servogen.errors import (
     WorkspaceError,
 )
 
+if TYPE_CHECKING:
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera
 
-def link_lengths(model):
+
+def link_lengths(model: Model) -> tuple[float, float]:
     """``(l1, r)`` of a two-link planar model: the first link and the elbow-to-target
     distance (``l2`` when the target is on the tip).
 
@@ -39,19 +46,20 @@ def link_lengths(model):
     return l1, r
 
 
-def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
+def ik_plane(model: Model, x: ArrayLike, elbow: str = "up", singular_tol: float = 0.02,
+             where: str = "point") -> NDArray[np.float64]:
     """Joint angles putting the target at the plane point ``x``.
 
     Parameters
     ----------
-    elbow
-        {"up", "down"}; "up" is the solution whose elbow is higher (larger y).
-    singular_tol
-        ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error.
     model : servogen.model.loader.Model
         A two-link planar model.
     x : array_like
         The plane point (m), in the robot frame.
+    elbow : {"up", "down"}
+        ``"up"`` is the solution whose elbow is higher (larger y).
+    singular_tol : float
+        ``|sin(q2 + delta)| = |det J| / (l1 r)`` below this is an error.
     where : str
         What the point is, for the message (``"y_d(0)"``).
 
@@ -94,6 +102,7 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
         elbow_y = l1 * math.sin(q[0])
         if best is None or (elbow == "up") == (elbow_y > best[0]):
             best = (elbow_y, q)
+    assert best is not None  # both solutions were looked at
     q = best[1]
     q = np.array([math.remainder(q[0], 2 * math.pi), math.remainder(q[1], 2 * math.pi)])
     if abs(math.sin(q[1] + delta)) < singular_tol:
@@ -105,7 +114,8 @@ def ik_plane(model, x, elbow="up", singular_tol=0.02, where="point"):
     return q
 
 
-def ik_image(model, camera, y, elbow="up", singular_tol=0.02):
+def ik_image(model: Model, camera: Camera, y: ArrayLike, elbow: str = "up",
+             singular_tol: float = 0.02) -> NDArray[np.float64]:
     """Joint angles whose image through ``camera`` is ``y`` (px).
 
     Parameters
@@ -130,8 +140,9 @@ def ik_image(model, camera, y, elbow="up", singular_tol=0.02):
                     where=f"image point {np.asarray(y, float).round(3).tolist()} px")
 
 
-def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0.01,
-                               singular_tol=0.02):
+def check_trajectory_workspace(model: Model, camera: Camera, trajectory: Trajectory, t0: float,
+                               duration: float, y0: ArrayLike, dt: float = 0.01,
+                               singular_tol: float = 0.02) -> None:
     """Check that ``y_d`` stays in the reachable, non-singular image region over the run.
 
     Every ``dt`` over ``[t0, t0 + duration]``, or only up to the trajectory's
@@ -152,8 +163,10 @@ def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0
         The camera the controller assumes.
     trajectory : servogen.control.trajectories.Trajectory
         The desired image trajectory.
-    t0, duration : float
-        The run's start and length (s).
+    t0 : float
+        The run's start (s).
+    duration : float
+        The run's length (s).
     y0 : array_like
         The image at the start (px).
     dt : float
@@ -165,7 +178,8 @@ def check_trajectory_workspace(model, camera, trajectory, t0, duration, y0, dt=0
 
     from servogen.util.interrupt import honour_stop
 
-    traj = copy.deepcopy(trajectory)
+    # a copy rolled forward (Any: evaluate is defined by Trajectory's subclasses)
+    traj: Any = copy.deepcopy(trajectory)
     traj.reset(t0, y0)
     h = traj.horizon()
     if h is not None:

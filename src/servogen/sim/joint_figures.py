@@ -7,9 +7,18 @@ Written as ``figures/<name>.<fmt>`` into the run's file set, like the paper's fi
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
-from servogen.sim.figures import DPI, _plt
+from servogen.sim.figures import DPI, RunResult, _plt
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from servogen.util.atomic import FileSet
 
 JOINT_FIGURES = ("joint_error", "torques", "law_state")
 
@@ -20,7 +29,7 @@ def _title(result):
         + ("" if result.status == "ok" else f" ({result.status})")
 
 
-def fig_joint_error(result, plt):
+def fig_joint_error(result: RunResult, plt: Any) -> Figure:
     """The joint tracking error ``q - q_d`` over time, one line per joint.
 
     Parameters
@@ -54,7 +63,7 @@ def fig_joint_error(result, plt):
     return fig
 
 
-def fig_torques(result, plt):
+def fig_torques(result: RunResult, plt: Any) -> Figure:
     """The joint torques over time.
 
     Parameters
@@ -84,7 +93,7 @@ def fig_torques(result, plt):
     return fig
 
 
-def fig_law_state(result, plt):
+def fig_law_state(result: RunResult, plt: Any) -> Figure:
     """The law's own state over time (its recorded ``x``: an adaptive law's estimates).
 
     Parameters
@@ -116,7 +125,9 @@ def fig_law_state(result, plt):
 _DRAW = {"joint_error": fig_joint_error, "torques": fig_torques, "law_state": fig_law_state}
 
 
-def plot_joint_result(result, out_dir=None, which=None, formats=("png",), files=None):
+def plot_joint_result(result: RunResult, out_dir: str | Path | None = None,
+                      which: Iterable[str] | None = None, formats: Sequence[str] = ("png",),
+                      files: FileSet | None = None) -> dict[str, Any]:
     """Draw the joint-space figures (:data:`JOINT_FIGURES`); into ``files`` (a file set) or
     ``out_dir`` when given, else return them (name -> Figure).
 
@@ -124,7 +135,7 @@ def plot_joint_result(result, out_dir=None, which=None, formats=("png",), files=
     ----------
     result : servogen.sim.result.Result
         A declared law's joint-space run.
-    out_dir : path, optional
+    out_dir : str or pathlib.Path, optional
         The folder to write ``<name>.<format>`` into.
     which : iterable of str, optional
         Names from :data:`JOINT_FIGURES` (default all).
@@ -138,12 +149,10 @@ def plot_joint_result(result, out_dir=None, which=None, formats=("png",), files=
     dict
         Name -> list of written paths, or name -> Figure when nothing is written.
     """
-    from pathlib import Path
-
     from servogen.util.atomic import atomic_path
 
     plt = _plt()
-    out = {}
+    out: dict[str, Any] = {}
     for name in (JOINT_FIGURES if which is None else tuple(which)):
         fig = _DRAW[name](result, plt)
         fig.suptitle(_title(result), fontsize="medium")
@@ -157,7 +166,7 @@ def plot_joint_result(result, out_dir=None, which=None, formats=("png",), files=
                 p = files.path(f"figures/{name}.{fmt}")
                 fig.savefig(p, dpi=DPI, format=fmt)
                 paths.append(files.folder / "figures" / p.name)
-            else:
+            elif out_dir is not None:
                 d = Path(out_dir)
                 d.mkdir(parents=True, exist_ok=True)
                 with atomic_path(d / f"{name}.{fmt}") as tmp:

@@ -15,8 +15,16 @@ controller.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera
+    from servogen.sim.mjcf import Robot
+    from servogen.sim.result import Result
 
 PATH_BGR = (80, 200, 255)      # desired path travelled so far: amber
 AHEAD_BGR = (40, 90, 120)      # the whole desired path: dim amber
@@ -29,7 +37,9 @@ def _pts(y, shift=4):
     return np.round(np.asarray(y, float) * (1 << shift)).astype(np.int32)
 
 
-def annotate(bgr, t, y_d_path, y_d, y_hat, y_d_all=None):
+def annotate(bgr: NDArray[np.uint8], t: float, y_d_path: NDArray[np.float64],
+             y_d: ArrayLike, y_hat: ArrayLike,
+             y_d_all: NDArray[np.float64] | None = None) -> NDArray[np.uint8]:
     """Draw the overlays on a BGR frame in place (sub-pixel positions, 4 fractional bits):
     the whole desired path ``y_d_all`` dim, the part travelled ``y_d_path`` bright.
 
@@ -41,8 +51,10 @@ def annotate(bgr, t, y_d_path, y_d, y_hat, y_d_all=None):
         The frame's time (s), written in a corner.
     y_d_path : numpy.ndarray
         The desired image points travelled so far, ``(k, 2)`` px.
-    y_d, y_hat : numpy.ndarray
-        The desired point and the observer's estimate now (px).
+    y_d : numpy.ndarray
+        The desired point now (px).
+    y_hat : numpy.ndarray
+        The observer's estimate now (px).
     y_d_all : numpy.ndarray, optional
         The whole desired path, ``(m, 2)`` px.
 
@@ -74,24 +86,25 @@ def annotate(bgr, t, y_d_path, y_d, y_hat, y_d_all=None):
     return bgr
 
 
-def write_video(result, robot, camera, out_dir, fps=25.0, gif_fps=10.0, pi_true=None):
+def write_video(result: Result, robot: Model | Robot, camera: Camera, out_dir: str | Path,
+                fps: float = 25.0, gif_fps: float = 10.0,
+                pi_true: ArrayLike | None = None) -> Path:
     """Render ``result`` as ``out_dir/video.mp4`` (or ``video.gif``); returns the path.
 
     Parameters
     ----------
-    result
-        Result with signals ``t, q, y_d, y_hat``.
-    robot
-        a loaded servogen model or a robot description (its geometry is drawn).
+    result : servogen.sim.result.Result
+        A result with signals ``t, q, y_d, y_hat``.
+    robot : servogen.model.loader.Model, description or Chain
+        A loaded servogen model or a robot description (its geometry is drawn).
     camera : servogen.sim.camera.Camera
         The true camera.
-    fps
-        Frames per second of the MP4 (one frame per ``1/fps`` s of the run).
-    gif_fps
-        Frames per second of the GIF fallback (at half resolution).
-
-    out_dir : path
+    out_dir : str or pathlib.Path
         The folder the video is written to.
+    fps : float
+        Frames per second of the MP4 (one frame per ``1/fps`` s of the run).
+    gif_fps : float
+        Frames per second of the GIF fallback (at half resolution).
     pi_true : array_like, optional
         The true physical parameters of the rendered arm (default the nominal ones).
 
@@ -116,7 +129,10 @@ def write_video(result, robot, camera, out_dir, fps=25.0, gif_fps=10.0, pi_true=
     W, H = round(camera.width), round(camera.height)
     ren = Renderer(plant.mj_model, W, H)
     path = out / "video.mp4"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (W, H))
+    # cv2.VideoWriter_fourcc: the module function (OpenCV's stub lists only the static
+    # VideoWriter.fourcc, which a replaced VideoWriter class would not have)
+    fourcc = cv2.VideoWriter_fourcc(*"mp4v")  # type: ignore[attr-defined]
+    writer = cv2.VideoWriter(str(path), fourcc, float(fps), (W, H))
     gif = not writer.isOpened()
     rate = gif_fps if gif else fps
     frames = []
