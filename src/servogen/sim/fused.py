@@ -11,10 +11,13 @@ per-sample loop (:mod:`servogen.sim.loop`), to rounding. Knows nothing of scenar
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.codegen.c_code import renamed
 from servogen.codegen.driver import CompiledLoop, driver_c
@@ -32,8 +35,16 @@ from servogen.sim.loop import (
 from servogen.sim.record import record_layout
 from servogen.util.process_caches import process_cache
 
+if TYPE_CHECKING:
+    from servogen.control.controller import Controller
+    from servogen.sim.camera import Measurement
+    from servogen.sim.result import Result
+    from servogen.sim.rk4_plant import Plant
+    from servogen.sim.specs import SimPlant
+    from servogen.util.interrupt import StopRequest
 
-def fused_eligible(plant, measurement):
+
+def fused_eligible(plant: SimPlant, measurement: Measurement) -> bool:
     """True when the loop can run fused: the generated RK4 ``plant_step`` (no
     disturbance function) and a measurement that is the true image plus noise
     (``measurement.additive``), possibly held between frames and delayed
@@ -41,9 +52,9 @@ def fused_eligible(plant, measurement):
 
     Parameters
     ----------
-    plant : object
+    plant : servogen.sim.specs.SimPlant
         The plant.
-    measurement : object
+    measurement : servogen.sim.camera.Measurement
         The measurement.
 
     Returns
@@ -56,20 +67,20 @@ def fused_eligible(plant, measurement):
                  or held_frames(measurement) is not None))
 
 
-def held_frames(measurement):
-    """``(every, delay)`` in samples when ``measurement`` is a :class:`~servogen.sim.camera.
-    Measurement` with a frame rate or a latency and no rounding (after ``reset``: its
-    own values), None otherwise.
+def held_frames(measurement: Measurement) -> Measurement | None:
+    """``measurement`` when it is a :class:`~servogen.sim.camera.Measurement` with a frame
+    rate or a latency and no rounding (its :meth:`~servogen.sim.camera.Measurement.
+    frame_samples` give ``(every, delay)`` in samples), None otherwise.
 
     Parameters
     ----------
-    measurement : object
+    measurement : servogen.sim.camera.Measurement
         The measurement.
 
     Returns
     -------
-    tuple of int or None
-        ``(every, delay)``, or None.
+    servogen.sim.camera.Measurement or None
+        ``measurement``, or None.
     """
     if not hasattr(measurement, "frame_rate") or getattr(measurement, "quantize", True):
         return None
@@ -78,7 +89,7 @@ def held_frames(measurement):
     return measurement
 
 
-def ring_size(every, delay):
+def ring_size(every: int, delay: int) -> int:
     """Frames the fused loop keeps: a power of two >= ``delay // every + 2`` (the frames
     alive at once), so that runs with similar frame rates and latencies share a library.
 
@@ -98,7 +109,8 @@ def ring_size(every, delay):
     return 1 << (need - 1).bit_length()
 
 
-def fused_parameters(controller, plant):
+def fused_parameters(controller: Controller, plant: Plant,
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(prm, pp)``: the values of the fused function's parameter inputs: the law's
     (:func:`servogen.control.parametric.law_parameters`) and the plant's ``[pi, fc,
     camera]`` (true parameters, Coulomb coefficients, true camera).
@@ -122,7 +134,7 @@ def fused_parameters(controller, plant):
     return prm, pp
 
 
-def structure_key(controller, plant, chunk, ring=0):
+def structure_key(controller: Controller, plant: Plant, chunk: int, ring: int = 0) -> str:
     """What the fused function's code depends on once every per-run value is an input:
     the law's (:func:`servogen.control.parametric.law_key`: model, adaptive, theta
     update, trajectory kind), the plant's integration (``T``, substeps, ``v_s``), the
@@ -161,7 +173,8 @@ _GRAPHS = process_cache("sim.fused.graphs")
 """structure key -> the fused graph (built once per process)."""
 
 
-def fused_function(controller, plant, chunk=1000, ring=0):
+def fused_function(controller: Controller, plant: Plant, chunk: int = 1000,
+                   ring: int = 0) -> ca.Function:
     """``periods(xc, xp, t[1 x chunk], noise[2 x chunk], prm, pp) -> (XC, XP, REC)``:
     ``chunk`` control periods.
 
@@ -202,7 +215,7 @@ def fused_function(controller, plant, chunk=1000, ring=0):
     return _GRAPHS[key]
 
 
-def period_function(controller, plant, ring=0):
+def period_function(controller: Controller, plant: Plant, ring: int = 0) -> ca.Function:
     """One control period, ``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)`` (with
     ``ring``: ``frames`` after ``xp`` and ``sched`` after ``noise``, ``frames+`` after
     ``xp+``): what :func:`fused_function` repeats, and what the compiled loop calls.
@@ -282,7 +295,7 @@ def _repeat(period, chunk, ring):
                        names_in, names_out)
 
 
-def image_function(plant, name="image"):
+def image_function(plant: Plant, name: str = "image") -> ca.Function:
     """The true-image function ``(q, cam) -> y`` of the fused graph, named ``name``.
 
     Parameters
@@ -313,7 +326,8 @@ def _bind_casadi(F, args, outs):
     return call
 
 
-def compiled_fused(controller, plant, chunk, build_dir, ring=0):
+def compiled_fused(controller: Controller, plant: Plant, chunk: int, build_dir: str | Path,
+                   ring: int = 0) -> tuple[CompiledLoop, ca.Function]:
     """The fused loop compiled to C in ``build_dir/fused`` (:func:`period_function` and
     :func:`driver_c`), loaded once per process
     (:func:`servogen.codegen.compile.cached_library` keyed by :func:`structure_key`: a
@@ -330,14 +344,14 @@ def compiled_fused(controller, plant, chunk, build_dir, ring=0):
         The plant.
     chunk : int
         Periods per call.
-    build_dir : path
+    build_dir : str or pathlib.Path
         Where to build.
     ring : int
         Frame slots (0: no frame rate or latency).
 
     Returns
     -------
-    tuple
+    tuple of (CompiledLoop, casadi.Function)
         ``(loop, image)``: a :class:`~servogen.codegen.driver.CompiledLoop` and a
         ``casadi.Function``.
     """
@@ -358,9 +372,12 @@ def compiled_fused(controller, plant, chunk, build_dir, ring=0):
                           extra_c=lambda f: driver_c(f, name))
 
 
-def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
-              y_bound=1e4, meta=None, desc="simulate", chunk=1000, compile=False,
-              build_dir=None, record_every=1, settle=None, stop=None):
+def run_fused(controller: Controller, plant: Plant, measurement: Measurement, q0: ArrayLike,
+              duration: float, T: float, t0: float = 0.0, progress: bool | None = None,
+              y_bound: float = 1e4, meta: Mapping[str, Any] | None = None,
+              desc: str = "simulate", chunk: int = 1000, compile: bool = False,
+              build_dir: str | Path | None = None, record_every: int = 1,
+              settle: float | None = None, stop: StopRequest | None = None) -> Result:
     """:func:`servogen.sim.loop.run_closed_loop` evaluating ``chunk`` samples per call of
     :func:`fused_function` (compiled to C into ``build_dir/fused`` with ``compile``;
     ``build_dir`` None: ``sim`` in the per-user cache).
@@ -373,15 +390,39 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
 
     Parameters
     ----------
-    controller, plant, measurement, q0, duration, T, t0, progress, y_bound, meta, desc
+    controller : servogen.control.controller.Controller
+        The controller.
+    plant : servogen.sim.rk4_plant.Plant
+        The plant (with its generated RK4 ``plant_step``: :func:`fused_eligible`).
+    measurement : servogen.sim.camera.Measurement
+        The measurement (additive, or holding frames: :func:`fused_eligible`).
+    q0 : array_like
+        The start (rad), at rest.
+    duration : float
+        The run's length (s).
+    T : float
+        The control period (s).
+    t0 : float
+        The start time (s).
+    progress : bool or None
         As for :func:`servogen.sim.loop.run_closed_loop`.
+    y_bound : float
+        As for :func:`servogen.sim.loop.run_closed_loop`.
+    meta : dict, optional
+        The run's description, kept in the result.
+    desc : str
+        The progress bar's label.
     chunk : int
         Control periods per call.
     compile : bool
         Compile the loop to C.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where to build.
-    record_every, settle, stop
+    record_every : int
+        As for :func:`servogen.sim.loop.run_closed_loop`.
+    settle : float or None
+        As for :func:`servogen.sim.loop.run_closed_loop`.
+    stop : servogen.util.interrupt.StopRequest or None
         As for :func:`servogen.sim.loop.run_closed_loop`.
 
     Returns
@@ -392,9 +433,12 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     N = int(round(duration / T))
     n, p = plant.n, controller.p
     sl, nr = record_layout(n, p)
-    x_sl = slice(sl["q"].start, sl["qd"].stop)  # the plant state, [q, qd]
+    q_sl, qd_sl, y_sl = sl["q"], sl["qd"], sl["y"]
+    assert isinstance(q_sl, slice) and isinstance(qd_sl, slice) and isinstance(y_sl, slice)
+    x_sl = slice(q_sl.start, qd_sl.stop)  # the plant state, [q, qd]
     held = None if getattr(measurement, "additive", False) else held_frames(measurement)
     ring = ring_size(*held.frame_samples(T)) if held is not None else 0
+    F: CompiledLoop | ca.Function
     if compile:
         if build_dir is None:
             from servogen.model.loader import build_root
@@ -412,13 +456,13 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
     # CasADi's mapaccum sample-major (REC), copied over after each chunk
     RT = np.zeros((nr, chunk))
     REC = RT if compile else np.zeros((chunk, nr))
-    iy, iq = sl["y"].start, sl["q"].start
+    iy, iq = y_sl.start, q_sl.start
     fr_in, FR = np.zeros(2 * ring), np.zeros((chunk, 2 * ring))
     sched = np.zeros((chunk, 3))
     args = (xc_in, xp_in, fr_in, tt, noise, sched, prm, pp) if ring else \
         (xc_in, xp_in, tt, noise, prm, pp)
     outs = (XC, XP, FR, REC) if ring else (XC, XP, REC)
-    trig = F.bind(args, outs, chunk) if compile else _bind_casadi(F, args, outs)
+    trig = F.bind(args, outs, chunk) if isinstance(F, CompiledLoop) else _bind_casadi(F, args, outs)
     rec = new_recorder(N, n, controller, record_every, settle, duration, chunk)
     center = plant.cam[6:8]
     tol, delta = controller.singular_tol, controller.singular_offset
@@ -450,7 +494,7 @@ def run_fused(controller, plant, measurement, q0, duration, T, t0=0.0, progress=
             m = min(chunk, N + 1 - k0)
             np.multiply(ks + k0, T, out=tt)
             tt += t0
-            if ring:
+            if held is not None:  # ring > 0
                 held.schedule(k0, m, noise, sched, ring)
             elif draw is not None:
                 draw(k0, m, noise[:m])

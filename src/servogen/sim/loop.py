@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.errors import (
     DivergenceError,
@@ -27,8 +30,20 @@ from servogen.sim.record import Recorder
 from servogen.sim.result import Result, settle_time
 from servogen.util.progress import progress_bar as _progress_bar
 
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
-def progress_bar(enabled, total, desc):
+    from servogen.control.bounds import Bounds
+    from servogen.control.controller import Controller
+    from servogen.sim.camera import Measurement
+    from servogen.sim.specs import SimPlant
+    from servogen.util.interrupt import StopRequest
+
+Finish = Callable[..., Result]
+"""``finish(k, status, message, error=None) -> Result`` (:func:`result_maker`)."""
+
+
+def progress_bar(enabled: bool | None, total: int, desc: str) -> tqdm[Any] | None:
     """The samples' bar (:func:`servogen.util.progress.progress_bar`; ``enabled`` None: on a
     terminal, for runs over 5000 samples), or None.
 
@@ -43,13 +58,16 @@ def progress_bar(enabled, total, desc):
 
     Returns
     -------
-    object or None
+    tqdm.tqdm or None
         The bar (``update(n)``, ``close()``), or None.
     """
     return _progress_bar(enabled, total, desc, unit="sample", auto_above=5000, leave=False)
 
 
-def begin(controller, plant, measurement, q0, T, N, t0, image=None):
+def begin(controller: Controller, plant: SimPlant, measurement: Measurement, q0: ArrayLike,
+          T: float, N: int, t0: float,
+          image: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Reset plant, measurement and controller for ``N + 1`` samples from rest at ``q0``;
     returns the true and the measured image at ``t0`` (``image(q)``, when given, computes
     the true image instead of ``plant.image``).
@@ -58,9 +76,9 @@ def begin(controller, plant, measurement, q0, T, N, t0, image=None):
     ----------
     controller : servogen.control.controller.Controller
         The controller.
-    plant : object
+    plant : servogen.sim.specs.SimPlant
         The plant.
-    measurement : object
+    measurement : servogen.sim.camera.Measurement
         The measurement.
     q0 : array_like
         The start (rad), at rest.
@@ -90,7 +108,8 @@ def begin(controller, plant, measurement, q0, T, N, t0, image=None):
     return y_true, y_meas
 
 
-def new_recorder(N, n, controller, record_every, settle, duration, block):
+def new_recorder(N: int, n: int, controller: Controller, record_every: int, settle: float | None,
+                 duration: float, block: int) -> Recorder:
     """The :class:`~servogen.sim.record.Recorder` of a run of ``N + 1`` samples.
 
     Parameters
@@ -120,7 +139,7 @@ def new_recorder(N, n, controller, record_every, settle, duration, block):
                     bounds=controller.bounds, settle=ts)
 
 
-def end_of_run(e, k, finish):
+def end_of_run(e: ServogenError, k: int, finish: Finish) -> tuple[Status, str]:
     """How a run that raised ``e`` at sample ``k`` ends; returns ``(status, message)``.
 
     The status is the error's (:func:`servogen.errors.status_of`): the image beyond its
@@ -133,7 +152,7 @@ def end_of_run(e, k, finish):
 
     Parameters
     ----------
-    e : Exception
+    e : servogen.errors.ServogenError
         What the run raised.
     k : int
         The sample at which it did.
@@ -142,38 +161,44 @@ def end_of_run(e, k, finish):
 
     Returns
     -------
-    tuple
+    tuple of (servogen.errors.Status, str)
         ``(status, message)``.
     """
     status = status_of(e)
     if status is not Status.ERROR and (isinstance(e, DivergenceError) or k > 0):
         return status, str(e)
-    e.result = finish(k, Status.ERROR, f"{type(e).__name__}: {e}")
+    # the samples so far, attached to the error raised again (ServogenError declares no
+    # result: only errors that end a run carry one)
+    e.result = finish(k, Status.ERROR, f"{type(e).__name__}: {e}")  # type: ignore[attr-defined]
     raise e
 
 
-def interrupted(stop, k, T, t0):
+def interrupted(stop: StopRequest | None, k: int, T: float, t0: float) -> tuple[Status, str]:
     """``(status, message)`` of a run stopped by ``stop`` after ``k`` samples.
 
     Parameters
     ----------
-    stop : servogen.util.interrupt.StopRequest
+    stop : servogen.util.interrupt.StopRequest or None
         The stop request.
     k : int
         The samples done.
-    T, t0 : float
-        The control period and the start time (s).
+    T : float
+        The control period (s).
+    t0 : float
+        The start time (s).
 
     Returns
     -------
-    tuple
+    tuple of (servogen.errors.Status, str)
         ``(Status.INTERRUPTED, message)``.
     """
-    return Status.INTERRUPTED, (f"interrupted by {stop.signame or 'a stop request'} at t = "
+    by = stop.signame if stop is not None else None
+    return Status.INTERRUPTED, (f"interrupted by {by or 'a stop request'} at t = "
                            f"{t0 + (k - 1) * T:.4f} s (after {k} samples)")
 
 
-def result_maker(recorder, meta, duration, T, bounds):
+def result_maker(recorder: Recorder, meta: Mapping[str, Any] | None, duration: float, T: float,
+                 bounds: Bounds | None) -> Finish:
     """``finish(k, status, message, error=None) -> Result`` of the ``k`` samples the
     recorder holds (wall time counted from this call; ``error`` the exception that ended
     the run, whose ``t``, ``q`` are kept in ``meta["stop"]``).
@@ -182,10 +207,12 @@ def result_maker(recorder, meta, duration, T, bounds):
     ----------
     recorder : servogen.sim.record.Recorder
         The run's recorder.
-    meta : dict
+    meta : dict or None
         The run's description.
-    duration, T : float
-        The run's length and period (s).
+    duration : float
+        The run's length (s).
+    T : float
+        The control period (s).
     bounds : servogen.control.bounds.Bounds or None
         The parameter bounds, recorded in ``meta``.
 
@@ -196,7 +223,8 @@ def result_maker(recorder, meta, duration, T, bounds):
     """
     wall0 = time.perf_counter()
 
-    def finish(k, status, message, error=None):
+    def finish(k: int, status: Status | str, message: str,
+               error: BaseException | None = None) -> Result:
         m = dict(meta or {})
         m.setdefault("duration", duration)
         m["T"] = T
@@ -205,7 +233,7 @@ def result_maker(recorder, meta, duration, T, bounds):
             m["bounds"] = {k2: getattr(bounds, k2).tolist() for k2 in "LlmMuU"}
         m["running"] = recorder.running()
         if status != "ok":
-            stop = {"sample": int(k)}
+            stop: dict[str, Any] = {"sample": int(k)}
             for key in ("t", "q"):
                 v = getattr(error, key, None)
                 if v is not None:
@@ -216,7 +244,7 @@ def result_maker(recorder, meta, duration, T, bounds):
     return finish
 
 
-def diverged_image(k, t, y, y_bound):
+def diverged_image(k: int, t: float, y: Iterable[float], y_bound: float) -> DivergenceError:
     """The error of an image ``y`` beyond ``y_bound`` px from the principal point.
 
     Parameters
@@ -225,7 +253,7 @@ def diverged_image(k, t, y, y_bound):
         The sample.
     t : float
         Its time (s).
-    y : array_like
+    y : iterable of float
         The image (px).
     y_bound : float
         The bound (px).
@@ -239,23 +267,28 @@ def diverged_image(k, t, y, y_bound):
                            f"more than {y_bound:g} px from the image centre")
 
 
-def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, progress=None,
-                    y_bound=1e4, meta=None, desc="simulate", record_every=1, settle=None,
-                    stop=None, block=1000):
+def run_closed_loop(controller: Controller, plant: SimPlant, measurement: Measurement,
+                    q0: ArrayLike, duration: float, T: float, t0: float = 0.0,
+                    progress: bool | None = None, y_bound: float = 1e4,
+                    meta: Mapping[str, Any] | None = None, desc: str = "simulate",
+                    record_every: int = 1, settle: float | None = None,
+                    stop: StopRequest | None = None, block: int = 1000) -> Result:
     """Run the closed loop sample by sample from rest at ``q0`` for ``duration`` seconds.
 
     Parameters
     ----------
     controller : servogen.control.controller.Controller
         The controller.
-    plant
+    plant : servogen.sim.specs.SimPlant
         Plant interface (see :mod:`servogen.sim.engines`).
-    measurement
+    measurement : servogen.sim.camera.Measurement
         Measurement interface (see :mod:`servogen.sim.engines`).
-    q0
-        (n,) initial joint angles (at rest).
-    duration, T : float
-        The run's length and the control period (s).
+    q0 : array_like
+        ``(n,)`` initial joint angles (at rest).
+    duration : float
+        The run's length (s).
+    T : float
+        The control period (s).
     t0 : float
         The start time (s).
     meta : dict, optional
@@ -266,19 +299,21 @@ def run_closed_loop(controller, plant, measurement, q0, duration, T, t0=0.0, pro
         Samples between stop checks and recorded blocks.
     progress : bool or None
         None shows a tqdm bar on a terminal for long runs.
-    y_bound : px; ``|y - (u0, v0)|`` beyond this stops the run as diverged, a non-finite
-        torque or plant state as non-finite, a near-singular configuration as singular,
-        each keeping the samples so far
+    y_bound : float
+        ``|y - (u0, v0)|`` (px) beyond this stops the run as diverged, a non-finite torque
+        or plant state as non-finite, a near-singular configuration as singular, each
+        keeping the samples so far.
     record_every : int
         Keep every n-th sample (:class:`~servogen.sim.record.Recorder`).
     settle : float or None
         Settling time of the running metrics (s).
-    stop : object with ``requested`` (:class:`servogen.util.interrupt.StopRequest`) or None;
-        checked every ``block`` samples: the run ends there with status ``interrupted``
+    stop : servogen.util.interrupt.StopRequest or None
+        Checked every ``block`` samples: the run ends there with status ``interrupted``.
 
     Returns
     -------
     Result
+        The run.
     """
     N = int(round(duration / T))
     n = plant.n

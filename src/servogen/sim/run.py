@@ -13,9 +13,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from servogen.control.laws import get_law
@@ -24,6 +25,14 @@ from servogen.sim.result import settle_time
 from servogen.sim.robot_model import load_model, resolve_robot
 from servogen.sim.scenarios import Finite, Positive
 from servogen.util.validation import describe
+
+if TYPE_CHECKING:
+    from servogen.control.controller import Controller
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera, Measurement
+    from servogen.sim.scenarios import Scenario
+    from servogen.sim.specs import SimPlant
 
 PAPER_LAWS = {"adaptive": "arteaga-adaptive", "nonadaptive": "arteaga-nonadaptive"}
 """A scenario's ``law`` (the paper's two) -> the registered law (:mod:`servogen.control.laws`)."""
@@ -39,30 +48,34 @@ class Run:
     ----------
     scenario : Scenario
         The validated scenario.
-    model
+    model : servogen.model.loader.Model
         The loaded servogen model.
-    camera, camera_nominal : Camera
-        The true camera (plant) and the controller's.
+    camera : Camera
+        The true camera (the plant's).
+    camera_nominal : Camera
+        The controller's camera.
     trajectory : Trajectory
         The desired image trajectory (its ``symbolic`` form gives ``y_d, y_d', y_d''``).
     controller : Controller
         The controller.
-    plant
+    plant : servogen.sim.specs.SimPlant
         Plant (see :mod:`servogen.sim.engines`).
-    measurement
+    measurement : servogen.sim.camera.Measurement
         Measurement (see :mod:`servogen.sim.engines`).
-    q0 : ndarray
+    q0 : numpy.ndarray
         The start configuration (at rest).
-    duration, T : float
-        Seconds.
+    duration : float
+        The run's length (s).
+    T : float
+        The control period (s).
     y_bound : float
         px from the image centre that ends the run as diverged.
     record_every : int
         Keep every n-th sample (:mod:`servogen.sim.record`).
     settle : float
         The settling time of the metrics (s).
-    path
-        {"fused", "per-sample"}, the loop that will run (fused only when eligible).
+    path : {"fused", "per-sample"}
+        The loop that will run (fused only when eligible).
     compile : bool
         Generated code compiled to C.
     build_dir : Path
@@ -73,15 +86,15 @@ class Run:
         JSON-serialisable description of the run (saved with the result).
     """
 
-    scenario: object
-    model: object
-    camera: object
-    camera_nominal: object
-    trajectory: object
-    controller: object
-    plant: object
-    measurement: object
-    q0: np.ndarray
+    scenario: Scenario
+    model: Model
+    camera: Camera
+    camera_nominal: Camera
+    trajectory: Trajectory
+    controller: Controller
+    plant: SimPlant
+    measurement: Measurement
+    q0: NDArray[np.float64]
     duration: float
     T: float
     y_bound: float
@@ -90,8 +103,8 @@ class Run:
     path: str
     compile: bool
     build_dir: Path
-    progress: object
-    meta: dict
+    progress: bool | None
+    meta: dict[str, Any]
 
 
 def _camera(section, base=None):
@@ -145,7 +158,7 @@ OVERRIDES = tuple(OverridesModel.model_fields)
 """Keyword overrides :func:`make_run` (and ``simulate``) accept."""
 
 
-def check_overrides(ov, where="simulate", option_names=False):
+def check_overrides(ov: dict[str, Any], where: str = "simulate", option_names: bool = False) -> None:
     """Validate the overrides ``ov`` (finite numbers, ranges, choices); a bad one is a
     :class:`ScenarioError` naming it (as a ``--option`` with ``option_names``).
 
@@ -173,14 +186,17 @@ def check_overrides(ov, where="simulate", option_names=False):
         raise ScenarioError(msg) from None
 
 
-def check_run_size(duration, T, n, p, record_every, where):
+def check_run_size(duration: float, T: float, n: int, p: int, record_every: int,
+                   where: str) -> None:
     """A :class:`ScenarioError` when a run would have more than :data:`MAX_SAMPLES`
     samples, or a record larger than :data:`~servogen.sim.record.MAX_RECORD_BYTES`.
 
     Parameters
     ----------
-    duration, T : float
-        The run's length and sampling period (s).
+    duration : float
+        The run's length (s).
+    T : float
+        The sampling period (s).
     n : int
         The number of joints.
     p : int
@@ -210,12 +226,12 @@ def check_run_size(duration, T, n, p, record_every, where):
                             "(--record-every)")
 
 
-def make_run(scenario, **overrides):
+def make_run(scenario: str | Path | dict[str, Any] | Scenario, **overrides: Any) -> Run:
     """Set up a run from a scenario and overrides (see :func:`servogen.sim.simulate`).
 
     Parameters
     ----------
-    scenario : str, path, dict or Scenario
+    scenario : str, pathlib.Path, dict or Scenario
         A packaged scenario name, a TOML file, or its content.
     **overrides
         As for :func:`servogen.sim.simulation.simulate`.
@@ -223,6 +239,7 @@ def make_run(scenario, **overrides):
     Returns
     -------
     Run
+        The run, set up.
     """
     from servogen.codegen.compile import have_compiler
     from servogen.control.bounds import Bounds

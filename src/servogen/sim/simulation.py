@@ -9,15 +9,24 @@ the default) or the per-sample loop (:mod:`servogen.sim.loop`, ``path="per-sampl
 from __future__ import annotations
 
 import copy
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from servogen.sim.fused import run_fused
 from servogen.sim.loop import run_closed_loop
-from servogen.sim.run import make_run
+from servogen.sim.run import Run, make_run
+
+if TYPE_CHECKING:
+    from servogen.sim.result import Result
+    from servogen.sim.rk4_plant import Plant
+    from servogen.sim.scenarios import Scenario
+    from servogen.util.interrupt import StopRequest
 
 
-def execute(run, stop=None):
+def execute(run: Run, stop: StopRequest | None = None) -> Result:
     """Run a :class:`~servogen.sim.run.Run` with its loop; returns the Result.
 
     ``stop``: a :class:`servogen.util.interrupt.StopRequest` (or any object with
@@ -40,18 +49,21 @@ def execute(run, stop=None):
               desc=run.meta["scenario"]["name"], record_every=run.record_every,
               settle=run.settle, stop=stop)
     if run.path == "fused":
-        return run_fused(run.controller, run.plant, run.measurement, run.q0, run.duration,
+        # the fused path is chosen for a plant with a generated step only (fused_eligible)
+        plant = cast("Plant", run.plant)
+        return run_fused(run.controller, plant, run.measurement, run.q0, run.duration,
                          run.T, compile=run.compile, build_dir=run.build_dir, **kw)
     return run_closed_loop(run.controller, run.plant, run.measurement, run.q0, run.duration,
                            run.T, **kw)
 
 
-def simulate(scenario, stop=None, **overrides):
+def simulate(scenario: str | Path | dict[str, Any] | Scenario, stop: StopRequest | None = None,
+             **overrides: Any) -> Result:
     """Run a scenario and return its :class:`~servogen.sim.result.Result`.
 
     Parameters
     ----------
-    scenario : str, path, dict or Scenario
+    scenario : str, pathlib.Path, dict or Scenario
         A packaged scenario name (``"paper-circle"``), a TOML file, or its content.
     **overrides
         ``phi``, ``phi_nominal`` (degrees), ``law`` ("adaptive"|"nonadaptive"),
@@ -70,12 +82,15 @@ def simulate(scenario, stop=None, **overrides):
 
     Returns
     -------
-    Result, with ``status`` "ok", "interrupted", "diverged", "non-finite" or "singular"
+    Result
+        The run, with ``status`` "ok", "interrupted", "diverged", "non-finite" or
+        "singular".
     """
     return execute(make_run(scenario, **overrides), stop=stop)
 
 
-def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
+def reference_gamma(scenario: str | Path | dict[str, Any] | Scenario, gamma: float = 100.0,
+                    n_samples: int = 200, **overrides: Any) -> NDArray[np.float64]:
     """Per-parameter ``Gamma`` scaled to the regressor's columns along the reference.
 
     Samples ``y_d, y_d', y_d''`` over the run, maps ``y_d`` to joint angles through the
@@ -90,7 +105,7 @@ def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
 
     Parameters
     ----------
-    scenario : str, path, dict or Scenario
+    scenario : str, pathlib.Path, dict or Scenario
         The scenario whose reference is sampled (as for :func:`simulate`).
     gamma : float
         The median ``Gamma`` the scaling is normalised to.
@@ -108,7 +123,8 @@ def reference_gamma(scenario, gamma=100.0, n_samples=200, **overrides):
     from servogen.sim.ik import ik_image
 
     r = make_run(scenario, **dict(overrides, compile=False, path="per-sample"))
-    traj = copy.deepcopy(r.trajectory)
+    # a copy rolled forward (Any: evaluate is defined by Trajectory's subclasses)
+    traj: Any = copy.deepcopy(r.trajectory)
     cam = r.camera_nominal
     traj.reset(0.0, r.model.image(r.q0, r.camera.vector()))
     dt = r.duration / n_samples

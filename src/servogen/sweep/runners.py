@@ -201,6 +201,7 @@ class PaperRunner:
 
         d = {k: v for k, v in point.scenario.items() if k not in RUN_ONLY}
         m = point.scenario.get("measurement", {})
+        fused: bool | int  # the loop: per-sample (False), fused (True) or its ring's size
         if m.get("quantize", False):
             fused = False  # the per-sample loop
         elif m.get("latency", 0) or m.get("frame_rate") is not None:  # held frames: a ring
