@@ -226,3 +226,11 @@ def test_substeps_are_bounded(tmp_path):
         make_run("paper-circle", substeps=10001, compile=False, duration=0.01)
     with pytest.raises(ScenarioError, match="substeps.*10000000.*10000"):
         load_scenario(_edit(tmp_path, None, "substeps", 10**7))
+
+
+def test_simulate_refuses_a_declared_law_scenario():
+    """make_run/simulate set up the paper's two laws; a declared law's scenario (which
+    load_scenario returns as a LawScenario) is a ScenarioError naming the law and the way
+    to run it (it was an AttributeError: 'LawScenario' object has no attribute 'get')."""
+    with pytest.raises(ScenarioError, match="declared law.*make_law_run"):
+        run_setup.make_run("puma560-slotine-li-mujoco")

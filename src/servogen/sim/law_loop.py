@@ -22,19 +22,34 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from servogen.layout import Layout
 from servogen.sim.loop import diverged_image
 from servogen.sim.result import Result, settle_time
 from servogen.util.process_caches import process_cache
 
+if TYPE_CHECKING:
+    from pydantic import BaseModel
+
+    from servogen.codegen.driver import CompiledLoop
+    from servogen.control.laws.base import Law
+    from servogen.control.trajectories import Trajectory
+    from servogen.model.loader import Model
+    from servogen.sim.mujoco_plant import MujocoPlant
+    from servogen.sim.rk4_plant import Plant
+    from servogen.util.interrupt import StopRequest
+
 FLAGS = ("-O3",)
 
 
-def signal_layout(n, n_aux, nx, image=False):
+def signal_layout(n: int, n_aux: int, nx: int, image: bool = False) -> Layout:
     """One recorded sample of a law run: ``t, q, qd`` (the plant state at ``t``), ``tau``
     (the torque applied over the sample, after saturation), ``ref`` (the law's ``aux``:
     its reference at ``t``), ``x`` (the law's state at ``t``), ``sat`` (1 when a torque
@@ -62,7 +77,8 @@ def signal_layout(n, n_aux, nx, image=False):
     return lay + Layout.of(("y", (2,))) if image else lay
 
 
-def measurement(law, model, q, qd, image=None):
+def measurement(law: Law, model: Model, q: Any, qd: Any,
+                image: Callable[[Any], Any] | None = None) -> Any:
     """The law's measurement vector ``m`` (``q``, ``q'``, ``y`` as it declares).
 
     Parameters
@@ -71,10 +87,12 @@ def measurement(law, model, q, qd, image=None):
         The law (its ``measures``).
     model : servogen.model.loader.Model
         The robot's model (its ``image`` function).
-    q, qd : casadi.SX or casadi.MX
-        Joint angles and velocities.
-    image : casadi.SX or casadi.MX, optional
-        The image, when the law measures it.
+    q : casadi.SX or casadi.MX
+        Joint angles.
+    qd : casadi.SX or casadi.MX
+        Joint velocities.
+    image : callable, optional
+        ``image(q)``: the image, when the law measures it.
 
     Returns
     -------
@@ -83,11 +101,14 @@ def measurement(law, model, q, qd, image=None):
     """
     parts = {"q": q, "qd": qd}
     if "y" in law.measures:
+        if image is None:  # (was: 'NoneType' object is not callable)
+            raise TypeError(f"law {law.name!r} measures the image y: give image(q)")
         parts["y"] = image(q)
     return ca.vertcat(*(parts[k] for k in law.measures))
 
 
-def period_function(law, step, model, plant_step, n_x):
+def period_function(law: Law, step: ca.Function, model: Model, plant_step: ca.Function,
+                    n_x: int) -> ca.Function:
     """``period(xc, xp, t, noise, prm, pp) -> (xc+, xp+, rec)``: one control period.
 
     ``xp = [q, q']`` the plant state, ``noise`` added to the measured ``q`` (``n``
@@ -157,7 +178,8 @@ def _structure(value):
     return "#" if isinstance(value, float) else value
 
 
-def step_graph(law, model, params, reference):
+def step_graph(law: Law, model: Model, params: BaseModel,
+               reference: Trajectory | None) -> ca.Function:
     """``law.step_function(model, params, reference)``, built once per process for a law,
     robot, reference kind, structure of the parameters (:func:`_structure`: ``prm`` is
     symbolic, so one graph serves every value of the gains, as one compiled library does)
@@ -172,8 +194,8 @@ def step_graph(law, model, params, reference):
         The robot's model.
     params : pydantic.BaseModel
         The law's parameters.
-    reference : object
-        The reference.
+    reference : servogen.control.trajectories.Trajectory or None
+        The reference (None: an image point, in the parameters).
 
     Returns
     -------
@@ -205,16 +227,18 @@ class LawRun:
         The declared law (checked against the robot).
     params : pydantic.BaseModel
         Its validated parameters.
-    reference : object
-        The reference (``joint_sines``, an image point...).
+    reference : servogen.control.trajectories.Trajectory or None
+        The reference (``joint_sines``, ``fourier``; None: an image point, in ``params``).
     model : servogen.model.loader.Model
         The robot's model.
-    plant : object
+    plant : servogen.sim.rk4_plant.Plant or servogen.sim.mujoco_plant.MujocoPlant
         The plant.
     q0 : array_like
         The start (rad), at rest.
-    duration, T : float
-        The run's length and control period (s).
+    duration : float
+        The run's length (s).
+    T : float
+        The control period (s).
     torque_limits : array_like, optional
         Actuator limits (N m); None: none.
     noise_q : float
@@ -229,9 +253,11 @@ class LawRun:
         The joint error ``|q - q_d|`` beyond which a joint law's run has diverged.
     """
 
-    def __init__(self, law, params, reference, model, plant, q0, duration, T,
-                 torque_limits=None, noise_q=0.0, seed=0, meta=None, y_bound=1e4,
-                 q_error_bound=math.inf):
+    def __init__(self, law: Law, params: BaseModel, reference: Trajectory | None, model: Model,
+                 plant: Plant | MujocoPlant, q0: ArrayLike, duration: float, T: float,
+                 torque_limits: ArrayLike | None = None, noise_q: float = 0.0, seed: int = 0,
+                 meta: Mapping[str, Any] | None = None, y_bound: float = 1e4,
+                 q_error_bound: float = math.inf):
         law.check_robot(model)
         self.law, self.params, self.reference = law, params, reference
         self.model, self.plant = model, plant
@@ -249,7 +275,7 @@ class LawRun:
         self.layout = signal_layout(self.n, self.n_aux, self.n_x, "y" in law.measures)
         self.meta = dict(meta or {})
 
-    def initial(self):
+    def initial(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(xc0, xp0)``: the law's state at the first sample and the plant's (at rest).
 
         Returns
@@ -266,7 +292,7 @@ class LawRun:
                          float).ravel()
         return xc0, np.concatenate([self.q0, qd0])
 
-    def plant_parameters(self):
+    def plant_parameters(self) -> NDArray[np.float64]:
         """The plant's inputs of the period function: ``[pi, fc, cam, tau_max]``.
 
         Returns
@@ -278,7 +304,7 @@ class LawRun:
         return np.concatenate([p.pi, p.fc, p.cam, self.torque_limits]).astype(float)
 
 
-def divergence(run, rec, k0):
+def divergence(run: LawRun, rec: NDArray[np.float64], k0: int) -> tuple[int | None, str]:
     """The first diverged sample of the record block ``rec`` (signal-major, its first
     column sample ``k0``) and why: ``(j, message)``, or ``(None, "")``.
 
@@ -298,7 +324,7 @@ def divergence(run, rec, k0):
 
     Returns
     -------
-    tuple
+    tuple of (int or None, str)
         ``(j, message)`` or ``(None, "")``.
     """
     sl = run.layout.slices
@@ -320,7 +346,7 @@ def divergence(run, rec, k0):
                f"more than {run.q_error_bound:g} (rad or m)")
 
 
-def compiled_period(run, build_dir=None):
+def compiled_period(run: LawRun, build_dir: str | Path | None = None) -> CompiledLoop:
     """The compiled loop (:class:`~servogen.codegen.driver.CompiledLoop`) of ``run``'s
     period, built once per key into the per-user cache.
 
@@ -328,7 +354,7 @@ def compiled_period(run, build_dir=None):
     ----------
     run : LawRun
         The run.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where to build (default the per-user cache).
 
     Returns
@@ -355,7 +381,8 @@ def compiled_period(run, build_dir=None):
                           folder, name, load, flags=FLAGS, extra_c=lambda f: driver_c(f, name))
 
 
-def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
+def run_law(run: LawRun, chunk: int = 1000, compile: bool = True,
+            stop: StopRequest | None = None, build_dir: str | Path | None = None) -> Result:
     """Run ``run`` (a :class:`LawRun` on a plant with a generated step) to its duration.
 
     Parameters
@@ -368,7 +395,7 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
         Compile the loop to C (False: the per-sample path, interpreted).
     stop : servogen.util.interrupt.StopRequest, optional
         Checked between chunks.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where to build (default the per-user cache).
 
     Returns
@@ -378,7 +405,8 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
         ``"non-finite"`` (the samples before the first non-finite torque or state are
         kept) or ``"interrupted"`` (``stop.requested``).
     """
-    if getattr(run.plant, "plant_step_sx", None) is None:
+    plant_step = getattr(run.plant, "plant_step_sx", None)
+    if plant_step is None:
         return run_law_per_sample(run, stop=stop)
     t_wall = time.perf_counter()
     N = int(round(run.duration / run.T))
@@ -399,8 +427,7 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
         ins = [np.ascontiguousarray(xc), np.ascontiguousarray(xp), ts, noise, run.prm, pp]
         call = loop.bind(ins, [xcs, xps, block], chunk)
     else:
-        period = period_function(run.law, run.step, run.model, run.plant.plant_step_sx,
-                                 run.n_x)
+        period = period_function(run.law, run.step, run.model, plant_step, run.n_x)
         F = period.mapaccum("periods", chunk, 2)
     while done < N:
         if stop is not None and stop.requested:
@@ -445,7 +472,7 @@ def run_law(run, chunk=1000, compile=True, stop=None, build_dir=None):
     return _result(run, rec[:, :done], status, message, meta)
 
 
-def compiled_step(run, build_dir=None):
+def compiled_step(run: LawRun, build_dir: str | Path | None = None) -> ca.Function:
     """The law's step compiled to C (one library per law and robot, in the per-user
     cache), as a ``casadi.Function``.
 
@@ -453,7 +480,7 @@ def compiled_step(run, build_dir=None):
     ----------
     run : LawRun
         The run.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where to build (default the per-user cache).
 
     Returns
@@ -467,7 +494,8 @@ def compiled_step(run, build_dir=None):
 
     key = digest({"law": run.law.name, "law_source": source_hash((run.law.build.__module__,)),
                   "model": model_hash(run.model), "reference": type(run.reference).__name__,
-                  "n_prm": int(run.prm.size), "casadi": ca.__version__, "source": source_hash()})
+                  "n_prm": int(run.prm.size), "casadi": ca.__version__,  # type: ignore[attr-defined]  # (not in CasADi's stubs)
+                  "source": source_hash()})
     folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
     return cached_function(key, lambda: run.step, folder,
                            name=f"step_{run.law.name.replace('-', '_')}_{run.model.name}")
@@ -486,7 +514,8 @@ def _bound(f, args, outs):
     return call
 
 
-def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
+def run_law_per_sample(run: LawRun, stop: StopRequest | None = None, compile: bool = True,
+                       build_dir: str | Path | None = None) -> Result:
     """The same law, one sample at a time, on any plant (``reset``, ``step``, ``q``,
     ``qd``, ``image``): the MuJoCo plant's path. The law's step is compiled (or, with
     ``compile=False``, interpreted) and evaluated in place through CasADi's buffers.
@@ -499,7 +528,7 @@ def run_law_per_sample(run, stop=None, compile=True, build_dir=None):
         Checked every sample.
     compile : bool
         Compile the step to C.
-    build_dir : path, optional
+    build_dir : str or pathlib.Path, optional
         Where to build (default the per-user cache).
 
     Returns

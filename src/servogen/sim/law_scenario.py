@@ -39,13 +39,22 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from servogen.errors import ScenarioError
 from servogen.util.validation import describe
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+
+    from servogen.model.loader import Model
+    from servogen.sim.camera import Camera
+    from servogen.sim.law_loop import LawRun
+    from servogen.sim.mujoco_plant import MujocoPlant
+    from servogen.sim.rk4_plant import Plant
 
 PAPER_LAW_NAMES = ("adaptive", "nonadaptive", "arteaga-adaptive", "arteaga-nonadaptive")
 
@@ -133,7 +142,7 @@ class LawScenarioModel(BaseModel):
     camera: CameraModel = Field(default_factory=CameraModel)
 
 
-def is_law_scenario(data) -> bool:
+def is_law_scenario(data: Any) -> bool:
     """True when the tables ``data`` name a declared law other than the paper's two.
 
     Parameters
@@ -161,12 +170,13 @@ class LawScenario:
         Where they came from.
     """
 
-    def __init__(self, data, source="<dict>"):
+    def __init__(self, data: dict[str, Any], source: str = "<dict>"):
         from servogen.control.laws import get_law
 
         self.data, self.source = data, source
         try:
-            self.law = get_law(data.get("law"))  # an unknown law first: the likeliest mistake
+            # an unknown law first: the likeliest mistake (none given: get_law's 'unknown law None')
+            self.law = get_law(data.get("law"))  # type: ignore[arg-type]
         except ScenarioError as e:
             raise ScenarioError(f"{source}: {e}") from None
         try:
@@ -177,7 +187,7 @@ class LawScenario:
         self.parameters()  # the law's own parameter model (per-joint lengths: with the robot)
         self.camera()
 
-    def parameter_values(self, T=None):
+    def parameter_values(self, T: float | None = None) -> dict[str, Any]:
         """The ``[params]`` values, with the scenario's ``T`` and image target where the
         law's parameters have them and ``[params]`` does not.
 
@@ -193,13 +203,14 @@ class LawScenario:
         """
         law, m = self.law, self.model
         values = dict(m.params)
-        if "T" in law.params.model_fields:
+        params_model: Any = law.params  # the law's pydantic parameter model (a class)
+        if "T" in params_model.model_fields:
             values.setdefault("T", float(T or m.T))
         if law.reference_kind == "image" and m.reference.y_d is not None:
             values.setdefault("y_d", tuple(m.reference.y_d))
         return values
 
-    def parameters(self, model=None, T=None):
+    def parameters(self, model: Model | None = None, T: float | None = None) -> BaseModel:
         """The law's validated parameters (:meth:`Law.parameters`).
 
         Parameters
@@ -225,7 +236,7 @@ class LawScenario:
             raise ScenarioError(describe(e, f"{self.source} [params] of law "
                                             f"{self.law.name!r}")) from None
 
-    def camera(self):
+    def camera(self) -> Camera:
         """The true camera: the paper's, with the ``[camera]`` keys replaced.
 
         Returns
@@ -254,7 +265,7 @@ class LawScenario:
         except CameraError as e:
             raise ScenarioError(f"{self.source}: [camera] {e}") from None
 
-    def copy(self):
+    def copy(self) -> LawScenario:
         """A deep copy, validated again.
 
         Returns
@@ -314,7 +325,7 @@ def _reference(ref, law, source="<dict>", n=None):
     return None
 
 
-def make_law_run(scenario, **overrides):
+def make_law_run(scenario: dict[str, Any] | LawScenario, **overrides: Any) -> LawRun:
     """A :class:`~servogen.sim.law_loop.LawRun` of a declared-law scenario.
 
     The law is checked against the robot before anything is built; the law's ``[params]``
@@ -324,10 +335,10 @@ def make_law_run(scenario, **overrides):
 
     Parameters
     ----------
-    scenario : str, path, dict or LawScenario
-        The scenario.
+    scenario : dict or LawScenario
+        The scenario (a dict: its tables).
     **overrides
-        ``duration``, ``T``.
+        ``duration``, ``T``, ``backend``.
 
     Returns
     -------
@@ -349,17 +360,20 @@ def make_law_run(scenario, **overrides):
     params = sc.parameters(model, T)
     camera = sc.camera()
     pi_true = np.asarray(model.pi_nominal, float) * m.plant.pi_scale
-    lim, lim_from = m.plant.torque_limits, "scenario"
-    if lim is None:
-        lim, lim_from = torque_limits(m.robot, sc.source, model), "urdf"
-    if lim is not None:
-        lim = np.asarray(lim, float)
+    given: ArrayLike | None = m.plant.torque_limits
+    lim_from = "scenario"
+    if given is None:
+        given, lim_from = torque_limits(m.robot, sc.source, model), "urdf"
+    lim: NDArray[np.float64] | None = None
+    if given is not None:
+        lim = np.asarray(given, float)
         if lim.ndim and lim.size != model.n:
             raise ScenarioError(f"{sc.source}: [plant] torque_limits has {lim.size} values, robot "
                                 f"{model.name!r} has {model.n} joints; give one per joint")
         if np.any(lim <= 0):
             raise ScenarioError(f"{sc.source}: [plant] torque_limits = {lim.tolist()} must be > 0")
         lim = np.broadcast_to(lim, (model.n,))
+    plant: MujocoPlant | Plant
     if m.plant.engine == "mujoco":
         from servogen.sim.mujoco_plant import MujocoPlant
 

@@ -240,6 +240,12 @@ def make_run(scenario: str | Path | dict[str, Any] | Scenario, **overrides: Any)
     -------
     Run
         The run, set up.
+
+    Raises
+    ------
+    ScenarioError
+        A bad scenario or override, or a declared law's scenario (not one of the paper's
+        two laws: :func:`servogen.sim.law_scenario.make_law_run` sets those up).
     """
     from servogen.codegen.compile import have_compiler
     from servogen.control.bounds import Bounds
@@ -255,12 +261,16 @@ def make_run(scenario: str | Path | dict[str, Any] | Scenario, **overrides: Any)
     )
     from servogen.sim.fused import fused_eligible
     from servogen.sim.ik import check_trajectory_workspace, ik_image
-    from servogen.sim.scenarios import load_scenario
+    from servogen.sim.scenarios import Scenario, load_scenario
 
     bad = set(overrides) - set(OVERRIDES)
     if bad:
         raise TypeError(f"simulate: unknown override(s) {sorted(bad)}; known: {list(OVERRIDES)}")
     sc = load_scenario(scenario)
+    if not isinstance(sc, Scenario):  # a declared law's (LawScenario): it has its own loop
+        raise ScenarioError(f"{sc.source}: law = {sc.law.name!r} is a declared law; its scenario "
+                            "runs with servogen.sim.law_loop.run_law(servogen.sim.law_scenario."
+                            "make_law_run(scenario)) or `servogen simulate`, not simulate()")
     ov = {k: v for k, v in overrides.items() if v is not None}
     check_overrides(ov)
     get = lambda k: ov.get(k, sc.get(k))

@@ -22,7 +22,7 @@ import json
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -35,6 +35,9 @@ from pydantic import (
 from servogen.control.gains import Gains
 from servogen.errors import CameraError, ScenarioError
 from servogen.util.validation import describe
+
+if TYPE_CHECKING:
+    from servogen.sim.law_scenario import LawScenario
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
@@ -212,7 +215,7 @@ TABLES = ("camera", "camera_nominal", "trajectory", "gains", "bounds", "plant", 
 _TAGS = ("circle", "quintic", "velocity_field")
 
 
-def scenario_json_schema():
+def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema of a scenario file (``docs/schemas/scenario.schema.json``).
 
     Returns
@@ -228,7 +231,7 @@ def scenario_json_schema():
     return schema
 
 
-def scenario_json_schema_text():
+def scenario_json_schema_text() -> str:
     """:func:`scenario_json_schema` as the committed file's text.
 
     Returns
@@ -239,28 +242,28 @@ def scenario_json_schema_text():
     return json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
 
 
-def write_scenario_schema(path):
+def write_scenario_schema(path: str | Path) -> Path:
     """Write :func:`scenario_json_schema` to ``path`` (the repository keeps it in
     ``docs/schemas/scenario.schema.json``: ``python tools/write_schemas.py``); returns the
     path.
 
     Parameters
     ----------
-    path : path
+    path : str or pathlib.Path
         The file to write.
 
     Returns
     -------
-    path
+    pathlib.Path
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(scenario_json_schema_text())
-    return path
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(scenario_json_schema_text())
+    return out
 
 
-def validate(data, source="<dict>"):
+def validate(data: Any, source: str = "<dict>") -> ScenarioModel:
     """Validate scenario ``data`` (the TOML tables); returns the :class:`ScenarioModel`.
 
     Parameters
@@ -310,16 +313,16 @@ class Scenario:
         The validated tables, defaults filled in.
     """
 
-    data: dict
+    data: dict[str, Any]
     source: str = "<dict>"
     name: str = field(init=False)
     model: ScenarioModel = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.model = validate(self.data, self.source)
         self.name = self.model.name or Path(self.source).stem
 
-    def get(self, key, default=None):
+    def get(self, key: str, default: Any = None) -> Any:
         """A top-level value (the default when the file does not give it).
 
         Parameters
@@ -337,7 +340,7 @@ class Scenario:
         v = getattr(self.model, key, None)
         return default if v is None else v
 
-    def section(self, name, given_only=False):
+    def section(self, name: str, given_only: bool = False) -> dict[str, Any]:
         """A table as a dict (``given_only``: only the keys the file gives).
 
         Parameters
@@ -355,7 +358,7 @@ class Scenario:
         table = getattr(self.model, name)
         return table.model_dump(exclude_unset=given_only, exclude_none=True)
 
-    def copy(self):
+    def copy(self) -> Scenario:
         """A deep copy (changing it leaves this scenario as it is).
 
         Returns
@@ -366,7 +369,7 @@ class Scenario:
         return Scenario(copy.deepcopy(self.data), self.source)
 
 
-def scenario_dir():
+def scenario_dir() -> Path:
     """The folder of the packaged scenarios.
 
     Returns
@@ -377,7 +380,7 @@ def scenario_dir():
     return Path(str(resources.files("servogen.sim") / "scenarios"))
 
 
-def list_scenarios():
+def list_scenarios() -> list[str]:
     """Names of the packaged scenarios.
 
     Returns
@@ -388,13 +391,13 @@ def list_scenarios():
     return sorted(p.stem for p in scenario_dir().glob("*.toml"))
 
 
-def read_toml(path, what="scenario"):
+def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
     """The tables of a TOML file; a missing, unreadable, binary or malformed file is a
     :class:`ScenarioError` naming it.
 
     Parameters
     ----------
-    path : path
+    path : str or pathlib.Path
         The file.
     what : str
         What the file is, for the messages.
@@ -424,12 +427,13 @@ def read_toml(path, what="scenario"):
     return parse_toml(text, str(path), ScenarioError)
 
 
-def load_scenario(name_or_path):
+def load_scenario(name_or_path: str | Path | dict[str, Any] | Scenario,
+                  ) -> Scenario | LawScenario:
     """Load a packaged scenario by name, or a TOML file by path (or pass a Scenario/dict).
 
     Parameters
     ----------
-    name_or_path : str, path, dict or Scenario
+    name_or_path : str, pathlib.Path, dict or Scenario
         A packaged name (``"paper-circle"``), a TOML file, its tables, or a scenario
         (copied).
 
@@ -463,7 +467,7 @@ def load_scenario(name_or_path):
     return Scenario(data, str(path))
 
 
-def check_not_robot(data, given):
+def check_not_robot(data: dict[str, Any], given: str) -> None:
     """A :class:`ScenarioError` when the tables ``data`` (of the file ``given``) are a robot
     description (``[[links]]``, ``kind``) rather than a scenario: the message shows the
     scenario line that uses the description.
