@@ -506,7 +506,7 @@ def run_fused(controller: Controller, plant: Plant, measurement: Measurement, q0
             # chunk first: a sum is finite when every term is)
             dy0, dy1 = r[iy] - center[0], r[iy + 1] - center[1]
             bad_y = ~(dy0 * dy0 + dy1 * dy1 <= y_bound * y_bound)
-            bad_s = singularity_measure(r[iq + 1], delta) < tol
+            bad_s = np.asarray(singularity_measure(r[iq + 1], delta) < tol)  # (an array: q2's)
             bad = bad_y | bad_s
             last_x = m - 1 if k0 + m - 1 == N else m  # no plant step after the last sample
             if bad.any() or not (np.isfinite(r[sl["tau"]].sum())

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-from numpy.typing import NDArray
 
 from servogen.sim.fused import run_fused
 from servogen.sim.loop import run_closed_loop
@@ -90,7 +89,7 @@ def simulate(scenario: str | Path | dict[str, Any] | Scenario, stop: StopRequest
 
 
 def reference_gamma(scenario: str | Path | dict[str, Any] | Scenario, gamma: float = 100.0,
-                    n_samples: int = 200, **overrides: Any) -> NDArray[np.float64]:
+                    n_samples: int = 200, **overrides: Any) -> tuple[float, ...]:
     """Per-parameter ``Gamma`` scaled to the regressor's columns along the reference.
 
     Samples ``y_d, y_d', y_d''`` over the run, maps ``y_d`` to joint angles through the
@@ -116,8 +115,8 @@ def reference_gamma(scenario: str | Path | dict[str, Any] | Scenario, gamma: flo
 
     Returns
     -------
-    numpy.ndarray
-        One ``Gamma`` per base parameter.
+    tuple of float
+        One ``Gamma`` per base parameter (:func:`servogen.control.gains.scaled_gamma`'s).
     """
     from servogen.control.gains import scaled_gamma
     from servogen.sim.ik import ik_image
