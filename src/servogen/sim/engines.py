@@ -59,7 +59,8 @@ def _mujoco_plant(spec: PlantSpec) -> SimPlant:
     return plant_from_spec(spec)
 
 
-PLANT_ENGINES: dict[str, Callable[[PlantSpec], SimPlant]] = {"servogen": _servogen_plant, "mujoco": _mujoco_plant}
+PLANT_ENGINES: dict[str, Callable[[PlantSpec], SimPlant]] = {"servogen": _servogen_plant,
+                                                             "mujoco": _mujoco_plant}
 """``[plant] engine`` -> factory ``f(PlantSpec) -> plant``."""
 
 
@@ -98,7 +99,8 @@ def _rendered_measurement(spec: MeasurementSpec) -> Measurement:
     return measurement_from_spec(spec)
 
 
-MEASUREMENT_CAMERAS: dict[str, Callable[[MeasurementSpec], Measurement]] = {"model": _model_measurement, "rendered": _rendered_measurement}
+MEASUREMENT_CAMERAS: dict[str, Callable[[MeasurementSpec], Measurement]] = {
+    "model": _model_measurement, "rendered": _rendered_measurement}
 """``[measurement] camera`` -> factory ``f(MeasurementSpec) -> measurement``."""
 
 

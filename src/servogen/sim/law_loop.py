@@ -494,7 +494,8 @@ def compiled_step(run: LawRun, build_dir: str | Path | None = None) -> ca.Functi
 
     key = digest({"law": run.law.name, "law_source": source_hash((run.law.build.__module__,)),
                   "model": model_hash(run.model), "reference": type(run.reference).__name__,
-                  "n_prm": int(run.prm.size), "casadi": ca.__version__,  # type: ignore[attr-defined]  # (not in CasADi's stubs)
+                  "n_prm": int(run.prm.size),
+                  "casadi": ca.__version__,  # type: ignore[attr-defined]  # (not in CasADi's stubs)
                   "source": source_hash()})
     folder = build_root() / "sim" / "laws" if build_dir is None else build_dir
     return cached_function(key, lambda: run.step, folder,
