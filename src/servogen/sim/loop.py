@@ -31,8 +31,6 @@ from servogen.sim.result import Result, settle_time
 from servogen.util.progress import progress_bar as _progress_bar
 
 if TYPE_CHECKING:
-    from tqdm import tqdm
-
     from servogen.control.bounds import Bounds
     from servogen.control.controller import Controller
     from servogen.sim.camera import Measurement
@@ -43,7 +41,7 @@ Finish = Callable[..., Result]
 """``finish(k, status, message, error=None) -> Result`` (:func:`result_maker`)."""
 
 
-def progress_bar(enabled: bool | None, total: int, desc: str) -> tqdm[Any] | None:
+def progress_bar(enabled: bool | None, total: int, desc: str) -> Any:
     """The samples' bar (:func:`servogen.util.progress.progress_bar`; ``enabled`` None: on a
     terminal, for runs over 5000 samples), or None.
 
@@ -59,7 +57,8 @@ def progress_bar(enabled: bool | None, total: int, desc: str) -> tqdm[Any] | Non
     Returns
     -------
     tqdm.tqdm or None
-        The bar (``update(n)``, ``close()``), or None.
+        The bar (``update(n)``, ``close()``), or None (annotated ``Any``: the loops name
+        no tqdm, :mod:`servogen.util.progress` is the one place that does).
     """
     return _progress_bar(enabled, total, desc, unit="sample", auto_above=5000, leave=False)
 
