@@ -16,7 +16,7 @@ import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import casadi as ca
 
@@ -127,6 +127,17 @@ def source_hash(modules: Iterable[str] | None = None) -> str:
 
 _LOADED = process_cache("codegen.compile.loaded")
 """(key, build folder) -> the loaded library's function, once per process."""
+
+
+@overload
+def cached_function(key: str, build: Callable[[], ca.Function], build_dir: str | Path, name: str,
+                    flags: Sequence[str] = ..., also: None = None) -> ca.Function: ...
+
+
+@overload
+def cached_function(key: str, build: Callable[[], ca.Function], build_dir: str | Path, name: str,
+                    flags: Sequence[str] = ..., *,
+                    also: Callable[[], Iterable[ca.Function]]) -> tuple[ca.Function, ...]: ...
 
 
 def cached_function(key: str, build: Callable[[], ca.Function], build_dir: str | Path, name: str,

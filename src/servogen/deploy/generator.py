@@ -234,7 +234,7 @@ def template_values(spec: ExportSpec, name: str | None = None) -> dict[str, Any]
     }
 
 
-def export_controller(scenario: str | Path | Mapping[str, Any] | Scenario | LawScenario,
+def export_controller(scenario: str | Path | dict[str, Any] | Scenario | LawScenario,
                       out: Path | str, name: str | None = None,
                       **overrides: Any) -> ExportReport:
     """Write the standalone C controller of ``scenario`` into the folder ``out``.
@@ -279,7 +279,7 @@ def export_controller(scenario: str | Path | Mapping[str, Any] | Scenario | LawS
                         notes=list(spec.notes))
 
 
-def make_spec(scenario: str | Path | Mapping[str, Any] | Scenario | LawScenario,
+def make_spec(scenario: str | Path | dict[str, Any] | Scenario | LawScenario,
               name: str | None = None, overrides: Mapping[str, Any] | None = None
               ) -> ExportSpec:
     """The :class:`~servogen.deploy.spec.ExportSpec` of ``scenario``: a declared law's

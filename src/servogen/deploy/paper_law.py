@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import casadi as ca
 import numpy as np
@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from servogen.model.loader import Model
     from servogen.sim.rk4_plant import Plant
     from servogen.sim.scenarios import Scenario
+    from servogen.sim.specs import SimPlant
 
 
 class PaperRun(Protocol):
@@ -51,7 +52,7 @@ class PaperRun(Protocol):
     def trajectory(self) -> Trajectory: ...
 
     @property
-    def plant(self) -> Plant: ...
+    def plant(self) -> SimPlant: ...  # the RK4 Plant when exportable (check_exportable)
 
     @property
     def q0(self) -> np.ndarray: ...
@@ -227,7 +228,7 @@ def check_exportable(run: PaperRun) -> None:
             "exists for two-joint arms only")
 
 
-def setup(scenario: str | Path | Mapping[str, Any] | Scenario,
+def setup(scenario: str | Path | dict[str, Any] | Scenario,
           overrides: Mapping[str, Any]) -> PaperRun:
     """The scenario's run set-up (the simulator's own): controller, trajectory, plant.
 
@@ -300,7 +301,7 @@ _OVERRIDES = {
 }
 
 
-def paper_spec(scenario: str | Path | Mapping[str, Any] | Scenario,
+def paper_spec(scenario: str | Path | dict[str, Any] | Scenario,
                overrides: Mapping[str, Any], name: str | None = None) -> ExportSpec:
     """The :class:`~servogen.deploy.spec.ExportSpec` of a paper-format scenario (its law
     ``adaptive`` or ``nonadaptive``, ``overrides`` as for :func:`servogen.sim.simulate`),
@@ -324,7 +325,8 @@ def paper_spec(scenario: str | Path | Mapping[str, Any] | Scenario,
 
     run = setup(scenario, overrides)
     check_exportable(run)
-    config, plant, model = run.controller.config, run.plant, run.model
+    config, model = run.controller.config, run.model
+    plant = cast("Plant", run.plant)  # check_exportable: the model's RK4 plant
     name = c_identifier(name if name is not None else model.name)
     name_prefix = f"{name}_"
     p, n = config.p, model.n

@@ -189,13 +189,13 @@ class Law:
         widths = {"q": (n,), "qd": (n,), "y": (2,)}
         return Layout.of(*((k, widths[k]) for k in self.measures))
 
-    def parameters(self, model: Model, **values: Any) -> BaseModel:
+    def parameters(self, model: Model | None, **values: Any) -> BaseModel:
         """The validated parameter model (``values`` override the defaults).
 
         Parameters
         ----------
-        model : servogen.model.loader.Model
-            The robot's model.
+        model : servogen.model.loader.Model or None
+            The robot's model (None: checks that need no model, as a scenario's).
         **values
             Parameter name -> value.
 
