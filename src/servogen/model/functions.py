@@ -11,6 +11,7 @@ against.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 import casadi as ca
@@ -148,6 +149,63 @@ def christoffel(H: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
     return C
 
 
+def _monomial_factors(f: sp.Expr) -> list | None:
+    """The symbols of a monomial with their multiplicities (``c**2*m -> [c, c, m]``), or
+    None when ``f`` is not a product of positive integer powers of symbols."""
+    powers = f.as_powers_dict()
+    if not all(s.is_Symbol and k.is_Integer and k > 0 for s, k in powers.items()):
+        return None
+    return [s for s, k in powers.items() for _ in range(int(k))]
+
+
+def _std_of_pi_sx(exprs: list, pi: dict) -> list[ca.SX]:
+    """The standard parameters of the physical ones (``sym.std_of_pi``: about each link
+    frame's origin, from the mass, centre of mass and inertia about it) in CasADi, with
+    each cubic term written as a shared quadratic times a symbol: ``m c_a c_b = (m c_a)
+    c_b``, the pair chosen by how many cubic terms each symbol is in (the mass first,
+    so ``m c_a`` is also the first moment ``MX``...). ``I_xx + m c_y^2 + m c_z^2``
+    becomes ``I_xx + MY c_y + MZ c_z`` and ``I_xy - m c_x c_y`` becomes ``I_xy - MX c_y``
+    (the KUKA iiwa's ``inertia``: 698 operations against 715 with the squares).
+
+    Parameters
+    ----------
+    exprs : list of sympy.Expr
+        The standard parameters as polynomials in the physical ones.
+    pi : dict
+        Physical symbol -> SX.
+
+    Returns
+    -------
+    list of casadi.SX
+        The standard parameters.
+    """
+    conv = Converter(pi)
+    terms = [[t.as_coeff_Mul() for t in sp.Add.make_args(sp.expand(e))] for e in exprs]
+    count: Counter = Counter()
+    for ts in terms:
+        for _, f in ts:
+            fl = _monomial_factors(f)
+            if fl is not None and len(fl) == 3:
+                count.update(set(fl))
+    out = []
+    for ts in terms:
+        acc = None
+        for c, f in ts:
+            fl = _monomial_factors(f)
+            if fl is not None and len(fl) == 3:
+                fl.sort(key=lambda s: (-count[s], sp.default_sort_key(s)))
+                node = conv.node(fl[0] * fl[1]) * conv.node(fl[2])
+            else:
+                node = conv.node(f)
+            if c == -1:
+                acc = -node if acc is None else acc - node
+            else:
+                node = node if c == 1 else conv.node(c) * node
+                acc = node if acc is None else acc + node
+        out.append(ca.SX(0) if acc is None else acc)
+    return out
+
+
 def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
     """All contract functions of a :class:`~servogen.derive.recursive.RecursiveModel`.
 
@@ -185,7 +243,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         trig[sym.q[i]] = q[i]
     zero = {s: ca.SX(0) for s in (*sym.qd, *sym.qdd)}
     rates = {**symbol_inputs(sym.qd, qd), **symbol_inputs(sym.qdd, qdd)}
-    std_pi = dict(zip(sym.std, Converter(symbol_inputs(sym.pi, pi)).convert(list(sym.std_of_pi))))
+    pis = symbol_inputs(sym.pi, pi)
+    std_pi = dict(zip(sym.std, _std_of_pi_sx(list(sym.std_of_pi), pis)))
     std_th = {s: ca.SX(0) for s in sym.std}
     for j, k in enumerate(model.base.pivots):
         std_th[sym.std[k]] = theta[j]
@@ -206,7 +265,6 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     J = ca.jacobian(x, q)
     Jd = ca.jtimes(J, q, qd)
     H = sx(Hs, std_pi, shape=(n, n))
-    pis = symbol_inputs(sym.pi, pi)
     g = sx(model.tau_pi, pis, zero)
     tau_pi = sx(model.tau_pi, pis, rates)
     bias = sx(model.tau_pi, pis, rates, {s: ca.SX(0) for s in sym.qdd})
@@ -218,7 +276,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     Y_sl = slotine_li_form(lambda x, z: sx(list(model.Y), symbol_inputs(sym.qd, x),
                                            symbol_inputs(sym.qdd, z), shape=model.Y.shape),
                            qd, v_sl, a_sl)
-    beta = sx(list(model.beta), pis)
+    # theta = T std (T numbers) over the std of pi above: the products m c shared with it
+    beta = ca.vertcat(*Converter(std_pi).convert(list(model.base.theta_of_std)))
     H_th = sx(Hs, std_th, shape=(n, n))
     tau_th = sx(model.tau, std_th, rates)
     bias_th = sx(model.tau, std_th, rates, {s: ca.SX(0) for s in sym.qdd})
