@@ -19,6 +19,7 @@ import sympy as sp
 
 from servogen.codegen.derivatives import at_base_parameters, forward_dynamics_derivatives
 from servogen.codegen.linalg import ldl_solve
+from servogen.codegen.negations import fold_negations
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.slotine_li import slotine_li_form
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
@@ -309,7 +310,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
             o = ca.cse(o)
         # a denominator shared by several divisions (the LDL^T pivots, the image model's
         # alpha_l and det J) inverted once (codegen/reciprocals.py)
-        return shared_reciprocals(ca.Function(name, i, o, names_in, names_out))
+        # and the negations folded into the sums and products using them (codegen/negations.py)
+        return fold_negations(shared_reciprocals(ca.Function(name, i, o, names_in, names_out)))
 
     funcs: dict[str, ca.Function] = {}
     theta_forms: dict[str, ca.Function | None] = {}
