@@ -31,6 +31,8 @@ the recursion more operations than the map costs). The functions go through the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 
 from servogen.codegen.linalg import ldl_factor, ldl_substitute
@@ -69,7 +71,9 @@ def ldl_inverse(L: list, dinv: list) -> ca.SX:
     return Hi
 
 
-def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX, id_derivatives_at):
+def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
+                                 id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
+                                 ) -> tuple[ca.SX, ca.SX, ca.SX]:
     """``(d q''/d q, d q''/d q', d q''/d tau)`` of the forward dynamics
     ``q'' = H^-1 (tau_in - bias)``, from the inverse-dynamics derivatives.
 

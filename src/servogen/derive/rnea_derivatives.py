@@ -44,12 +44,17 @@ SymPy only; knows nothing of CasADi.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
 from servogen.derive.program import Program
-from servogen.derive.spatial import Spatial, cross, matvec
+from servogen.derive.spatial import Spatial, SpatialVector, cross, matvec
+
+if TYPE_CHECKING:  # the chain's programs: recursive.py imports this module
+    from servogen.derive.recursive import ChainPrograms
 
 Z = sp.Integer(0)
 
@@ -81,7 +86,7 @@ class DerivativePrograms:
     bias: list            # tau at q'' = 0: C q' + D q' + g
 
 
-def _poses(cp, m: int):
+def _poses(cp: ChainPrograms, m: int) -> tuple[list, list]:
     """``(R_i, p_i)`` of bodies ``0..n`` (0: the base) in body ``m``'s frame:
     ``x_m = R_i x_i + p_i``."""
     P, n = cp.P, len(cp.links)
@@ -105,7 +110,7 @@ def _poses(cp, m: int):
     return R, p
 
 
-def derivative_program(cp, std: dict, frame: int) -> DerivativePrograms:
+def derivative_program(cp: ChainPrograms, std: dict, frame: int) -> DerivativePrograms:
     """The derivatives of ``tau(q, q', q'')`` (the program's symbols, standard parameters
     ``std``: {name: value}, missing ones zero) written in body ``frame``'s frame, built
     into the program of ``cp`` (a :class:`~servogen.derive.recursive.ChainPrograms`: the
@@ -131,7 +136,8 @@ def derivative_program(cp, std: dict, frame: int) -> DerivativePrograms:
     zero3 = [Z] * 3
     g_base = [-g for g in cp.gravity]
     a0 = (X.vec(matvec(R[0], g_base)), zero3)             # the base accelerated by -g
-    body, v = [], (zero3, zero3)
+    body: list[dict] = []
+    v: SpatialVector = (zero3, zero3)
     for i, L in enumerate(cp.links):
         Ri, pi_ = R[i + 1], list(p[i + 1])
         z = X.vec(matvec(Ri, L.axis))
@@ -173,7 +179,10 @@ def derivative_program(cp, std: dict, frame: int) -> DerivativePrograms:
     acc = accelerations(list(sym.qdd))
     dq, dqd, H = sp.zeros(n, n), sp.zeros(n, n), sp.zeros(n, n)
     YC = YdC = hC = FC = None
-    dFda, StB, dFdq, dFdqd = ([None] * n for _ in range(4))
+    dFda: list[Any] = [None] * n
+    StB: list[Any] = [None] * n
+    dFdq: list[Any] = [None] * n
+    dFdqd: list[Any] = [None] * n
     for i in reversed(range(n)):
         b, (dA, f) = body[i], acc[i]
         YC, YdC = X.add_inertia(YC, b["Y"]), X.add_inertia(YdC, b["Yd"])
@@ -209,7 +218,8 @@ bodies 1, 2, ...): KUKA iiwa 5101, 4524, **3827**, 4279, 4364, 4547, 4651, 5179;
 costs about a second of SymPy at generation."""
 
 
-def rnea_derivatives(new_programs, std: dict, frames=FRAMES) -> DerivativePrograms:
+def rnea_derivatives(new_programs: Callable[[], ChainPrograms], std: dict,
+                     frames: Sequence[int] = FRAMES) -> DerivativePrograms:
     """:func:`derivative_program` in the frame (of the bodies ``frames`` the chain has)
     whose program has the fewest steps (the step count ranked the frames as the operation
     count did on the four arms of :data:`FRAMES`), each candidate in a program of its

@@ -12,14 +12,24 @@ SymPy only; knows nothing of CasADi.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import sympy as sp
 
 from servogen.derive.program import Program
 
 Z = sp.Integer(0)
 
+Vector = Sequence[Any]
+"""A vector: a sequence of SymPy expressions (three for :func:`cross` and :func:`matvec`)."""
+SpatialVector = tuple[Vector, Vector]
+"""A motion ``(v, w)`` or a force ``(f, n)``: two three-vectors."""
+SpatialInertia = tuple[Any, Vector, Any]
+"""``(M, h, I)``: the mass, the first moment and the 3 x 3 rotational inertia (a SymPy matrix)."""
 
-def cross(a, b) -> list:
+
+def cross(a: Vector, b: Vector) -> list:
     """The cross product of two 3-vectors (lists of expressions).
 
     Parameters
@@ -35,7 +45,7 @@ def cross(a, b) -> list:
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
-def dot(a, b):
+def dot(a: Vector, b: Vector) -> Any:
     """The dot product of two vectors (lists of expressions).
 
     Parameters
@@ -51,7 +61,7 @@ def dot(a, b):
     return sum((x * y for x, y in zip(a, b)), sp.Integer(0))
 
 
-def matvec(R, v) -> list:
+def matvec(R: Any, v: Vector) -> list:
     """``R v`` for a 3 x 3 matrix and a 3-vector.
 
     Parameters
@@ -69,7 +79,7 @@ def matvec(R, v) -> list:
     return [sum((R[r, k] * v[k] for k in range(3)), sp.Integer(0)) for r in range(3)]
 
 
-def matTvec(R, v) -> list:
+def matTvec(R: Any, v: Vector) -> list:
     """``R^T v`` for a 3 x 3 matrix and a 3-vector.
 
     Parameters
@@ -97,10 +107,10 @@ class Spatial:
         The program the steps go into.
     """
 
-    def __init__(self, P: Program):
+    def __init__(self, P: Program) -> None:
         self.P = P
 
-    def vec(self, x) -> list:
+    def vec(self, x: Vector) -> list:
         """Each entry of ``x`` as a step of the program.
 
         Parameters
@@ -115,7 +125,7 @@ class Spatial:
         """
         return self.P.vec(x)
 
-    def add(self, a, b):
+    def add(self, a: SpatialVector, b: SpatialVector) -> SpatialVector:
         """``a + b`` of two spatial vectors.
 
         Parameters
@@ -130,7 +140,7 @@ class Spatial:
         """
         return (self.vec([x + y for x, y in zip(a[0], b[0])]), self.vec([x + y for x, y in zip(a[1], b[1])]))
 
-    def sub(self, a, b):
+    def sub(self, a: SpatialVector, b: SpatialVector) -> SpatialVector:
         """``a - b`` of two spatial vectors.
 
         Parameters
@@ -145,7 +155,7 @@ class Spatial:
         """
         return (self.vec([x - y for x, y in zip(a[0], b[0])]), self.vec([x - y for x, y in zip(a[1], b[1])]))
 
-    def scale(self, a, s):
+    def scale(self, a: SpatialVector, s: Any) -> SpatialVector:
         """``a s`` of a spatial vector and a scalar.
 
         Parameters
@@ -162,7 +172,7 @@ class Spatial:
         """
         return (self.vec([x * s for x in a[0]]), self.vec([x * s for x in a[1]]))
 
-    def cross_motion(self, m1, m2):
+    def cross_motion(self, m1: SpatialVector, m2: SpatialVector) -> SpatialVector:
         """``m1 x m2`` of two motions.
 
         Parameters
@@ -178,7 +188,7 @@ class Spatial:
         (v1, w1), (v2, w2) = m1, m2
         return (self.vec([x + y for x, y in zip(cross(w1, v2), cross(v1, w2))]), self.vec(cross(w1, w2)))
 
-    def cross_force(self, m, f):
+    def cross_force(self, m: SpatialVector, f: SpatialVector) -> SpatialVector:
         """``m x* f``, a motion acting on a force.
 
         Parameters
@@ -196,7 +206,7 @@ class Spatial:
         (v, w), (fl, n) = m, f
         return (self.vec(cross(w, fl)), self.vec([x + y for x, y in zip(cross(w, n), cross(v, fl))]))
 
-    def inertia_times(self, Y, m):
+    def inertia_times(self, Y: SpatialInertia, m: SpatialVector) -> SpatialVector:
         """``Y m`` of a spatial inertia ``Y = (M, h, I)`` (mass, first moment, rotational
         inertia about the origin): ``(M v + w x h, h x v + I w)``.
 
@@ -216,7 +226,7 @@ class Spatial:
         return (self.vec([M * v[r] + x for r, x in enumerate(cross(w, h))]),
                 self.vec([x + y for x, y in zip(cross(h, v), matvec(I, w))]))
 
-    def dot(self, m, f):
+    def dot(self, m: SpatialVector, f: SpatialVector) -> Any:
         """The scalar product of a motion and a force (power), as one step.
 
         Parameters
@@ -233,7 +243,7 @@ class Spatial:
         """
         return self.P.let(dot(m[0], f[0]) + dot(m[1], f[1]))
 
-    def rate_of_inertia(self, Y, m):
+    def rate_of_inertia(self, Y: SpatialInertia, m: SpatialVector) -> SpatialInertia:
         """``m x* Y - Y m x``: the rate of ``Y`` carried by the motion ``m``, the spatial
         inertia of mass rate 0, first moment rate ``M v + w x h`` and rotational inertia
         rate ``[w] I - I [w] + 2 (h . v) E - v h^T - h v^T``.
@@ -259,7 +269,7 @@ class Spatial:
         Id = sp.Matrix(3, 3, lambda r, k: Id[max(r, k), min(r, k)])
         return Z, hd, sp.Matrix(3, 3, lambda r, k: self.P.let(Id[r, k]))
 
-    def add_inertia(self, Y1, Y2):
+    def add_inertia(self, Y1: SpatialInertia | None, Y2: SpatialInertia) -> SpatialInertia:
         """The sum of two spatial inertias ``(M, h, I)`` (``Y1`` None: ``Y2``).
 
         Parameters

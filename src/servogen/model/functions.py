@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import casadi as ca
 import sympy as sp
@@ -23,6 +24,10 @@ from servogen.codegen.negations import fold_negations
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.slotine_li import slotine_li_form
 from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
+
+if TYPE_CHECKING:
+    from servogen.derive.recursive import RecursiveModel
+    from servogen.derive.rnea_derivatives import DerivativePrograms
 
 
 @dataclass(frozen=True)
@@ -207,7 +212,7 @@ def _std_of_pi_sx(exprs: list, pi: dict) -> list[ca.SX]:
     return out
 
 
-def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
+def build_functions(model: RecursiveModel, *, cse: bool = True) -> tuple[dict[str, ca.Function], dict]:
     """All contract functions of a :class:`~servogen.derive.recursive.RecursiveModel`.
 
     Every function starts from ``sin q_i``, ``cos q_i`` computed once per joint; the
@@ -301,7 +306,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
         "forward_dynamics_theta": ([q, qd, tau, theta], [ldl_solve(H_th, tau - bias_th)]),
     }
     if model.derivatives is not None:
-        exprs.update(_derivative_exprs(model.derivatives, q, qd, tau, theta, {**trig, **std_th}, sym))
+        exprs.update(_derivative_exprs(cast("DerivativePrograms", model.derivatives), q, qd, tau, theta,
+                                       {**trig, **std_th}, sym))
     if n == 2 and model.chain.planar:
         exprs.update(_image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth))
     def finish(name, i, o, names_in, names_out):
@@ -328,7 +334,8 @@ def build_functions(model, *, cse: bool = True) -> tuple[dict[str, ca.Function],
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 
-def _derivative_exprs(d, q, qd, tau, theta, env, sym) -> dict:
+def _derivative_exprs(d: DerivativePrograms, q: ca.SX, qd: ca.SX, tau: ca.SX, theta: ca.SX, env: dict,
+                      sym: Any) -> dict[str, tuple[list, list]]:
     """The ``_theta`` forms of the derivatives (issue 25) from the derivative recursion
     ``d`` (:class:`~servogen.derive.rnea_derivatives.DerivativePrograms`, in the base
     parameters), converted step by step; the forward dynamics' from its ``H``, bias and

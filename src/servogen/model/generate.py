@@ -38,7 +38,7 @@ from servogen.robots.chain import Chain
 from servogen.util.atomic import pid_alive
 from servogen.util.progress import step
 
-GENERATOR_VERSION = 11  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 12  # bump when the generated output changes for the same input
 CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
