@@ -4,7 +4,7 @@
 
 For each robot the contract's own functions are built (``build_functions``) and each
 formulation of the derivatives is written from their SX graphs, then passed through the
-same ``ca.cse`` and shared-reciprocal pass as the generated functions; the table gives
+same ``ca.cse``, shared-reciprocal and negation passes as the generated functions; the table gives
 ``n_instructions`` (``n_nodes`` in parentheses):
 
 - inverse dynamics ``(d tau/d q, d tau/d q')``: ``ca.jacobian`` (forward mode) and
@@ -37,11 +37,13 @@ sys.path.insert(0, str(HERE))
 
 
 def finished(name, ins, outs):
-    """``outs`` as a generated function is: dense, ``ca.cse``, shared reciprocals."""
+    """``outs`` as a generated function is: dense, ``ca.cse``, shared reciprocals, negations
+    folded."""
+    from servogen.codegen.negations import fold_negations
     from servogen.codegen.reciprocals import shared_reciprocals
 
     outs = [ca.cse(ca.densify(e)) for e in outs]
-    return shared_reciprocals(ca.Function(name, ins, outs))
+    return fold_negations(shared_reciprocals(ca.Function(name, ins, outs)))
 
 
 def counts(funcs, n):

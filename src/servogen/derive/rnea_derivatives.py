@@ -46,15 +46,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import sympy as sp
 
 from servogen.derive.program import Program
 from servogen.derive.spatial import Spatial, SpatialVector, cross, matvec
 
-if TYPE_CHECKING:  # the chain's programs: recursive.py imports this module
-    from servogen.derive.recursive import ChainPrograms
+ChainPrograms = Any
+"""A :class:`servogen.derive.recursive.ChainPrograms` (not imported: that module imports
+this one)."""
 
 Z = sp.Integer(0)
 
