@@ -25,7 +25,7 @@ the factors (its lower triangle, mirrored).
 Both are written in the base parameters; the ``pi`` forms are the same graphs at
 ``theta = base_parameters(pi)``, computed once per call (the regrouped parameters spare
 the recursion more operations than the map costs). The functions go through the same
-``ca.cse`` and shared-reciprocal pass as the others
+``ca.cse``, shared-reciprocal and negation passes as the others
 (:func:`servogen.model.functions.build_functions`).
 """
 
