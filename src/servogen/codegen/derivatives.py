@@ -25,11 +25,13 @@ the factors (its lower triangle, mirrored).
 Both are written in the base parameters; the ``pi`` forms are the same graphs at
 ``theta = base_parameters(pi)``, computed once per call (the regrouped parameters spare
 the recursion more operations than the map costs). The functions go through the same
-``ca.cse`` and shared-reciprocal pass as the others
+``ca.cse``, shared-reciprocal and negation passes as the others
 (:func:`servogen.model.functions.build_functions`).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import casadi as ca
 
@@ -69,7 +71,9 @@ def ldl_inverse(L: list, dinv: list) -> ca.SX:
     return Hi
 
 
-def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX, id_derivatives_at):
+def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
+                                 id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
+                                 ) -> tuple[ca.SX, ca.SX, ca.SX]:
     """``(d q''/d q, d q''/d q', d q''/d tau)`` of the forward dynamics
     ``q'' = H^-1 (tau_in - bias)``, from the inverse-dynamics derivatives.
 
