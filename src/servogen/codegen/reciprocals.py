@@ -3,14 +3,17 @@
 A division costs several times a multiplication and sits on the dependency chains that
 bound a sequential computation (an RK4 stage's solve of ``H``, the law's projections):
 ``x1/d, x2/d, ...`` becomes ``r = 1/d; x1 r, x2 r, ...``. CasADi folds ``x*(1/d)`` back
-into ``x/d`` as an expression is built, so the reciprocal is written ``2/(2 d)``, which
-CasADi keeps as it is and multiplies without folding: the same double as ``1/d`` (``2 d``
-is exact, and both quotients are the correctly rounded ``1/d``), one doubling per
-denominator (``(-1)/(-d)``, written earlier, cost a negation in every product).
+into ``x/d`` as an expression is built, so the reciprocal is written ``(-1)/(-d)``, which
+CasADi keeps as ``-(-1/d)`` and each product as ``-(x (-1/d))``: the same doubles as
+``1/d`` and ``x (1/d)`` (negation is exact), a sign flip (free in C) instead of a fold.
 Each quotient moves by at most one rounding (``x r`` against ``x/d``). A denominator used
-once keeps its division, unless its reciprocal ``1/d`` is an operation of the function too
-(the LDLᵀ pivots' inverses that ``H^-1`` keeps while CasADi folds ``L``'s products into
-divisions): then that reciprocal, the same double, serves both, one division instead of two.
+once keeps its division, and a division whose reciprocal ``1/d`` is also an operation of
+the function keeps both: writing that ``1/d`` as the shared reciprocal (``2/(2 d)``, the
+same double) cut 7 of the 14 divisions of a 7-joint arm's ``forward_dynamics_derivatives``
+(15 of its 6 147 operations) but put a multiplication and a doubling on each LDLᵀ pivot's
+dependency chain: the exported RK4 plant step ran 10 % slower with 3 % fewer instructions
+(``python benchmarks/bench_c_controller.py``, a465_planar, minima 2 051-2 153 ns against
+2 284-2 434 ns in interleaved runs), so it was taken back.
 
 :func:`shared_reciprocals` replays the function's algorithm instruction by instruction
 into a new SX graph; the per-sample graphs (the law, the plant step, the model's
@@ -25,12 +28,6 @@ from collections import Counter
 import casadi as ca
 
 _SPECIAL = (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST)
-
-
-def _reciprocal(d: ca.SX) -> ca.SX:
-    """``1/d`` written ``2/(2 d)`` (the same double: ``2 d`` is exact), which CasADi does
-    not fold back into a division when it multiplies."""
-    return ca.SX(2.0) / (2 * d)
 
 
 def division_count(f: ca.Function) -> int:
@@ -75,17 +72,12 @@ def shared_reciprocals(f: ca.Function, min_uses: int = 2) -> ca.Function:
     # a value is named by the instruction that wrote it (work registers are reused)
     writer: dict = {}
     uses: Counter = Counter()
-    inverted: Counter = Counter()
     for k in range(n):
         if ops[k] == ca.OP_DIV:
             uses[writer[args[k][1]]] += 1
-        elif ops[k] == ca.OP_INV:
-            inverted[writer[args[k][0]]] += 1
         if ops[k] != ca.OP_OUTPUT:
             writer[res[k][0]] = k
-    # a denominator whose reciprocal 1/d is also an operation of its own (the LDL^T
-    # pivots' inverses kept by H^-1, with the divisions CasADi folded) counts it as a use
-    shared = {d for d, u in uses.items() if u + inverted[d] >= min_uses}
+    shared = {d for d, u in uses.items() if u >= min_uses}
     if not shared:
         return f
     ins = f.sx_in()
@@ -105,13 +97,8 @@ def shared_reciprocals(f: ca.Function, min_uses: int = 2) -> ca.Function:
         elif op == ca.OP_DIV and writer[a[1]] in shared:
             d = writer[a[1]]
             if d not in inverse:
-                inverse[d] = _reciprocal(reg[a[1]])
+                inverse[d] = ca.SX(-1.0) / (-reg[a[1]])   # = 1/d, not folded back into x/d
             v = reg[a[0]] * inverse[d]
-        elif op == ca.OP_INV and writer[a[0]] in shared:
-            d = writer[a[0]]
-            if d not in inverse:
-                inverse[d] = _reciprocal(reg[a[0]])
-            v = inverse[d]                                    # the same double as 1/d
         elif len(a) == 1:
             v = ca.SX.unary(op, reg[a[0]])
         elif len(a) == 2:

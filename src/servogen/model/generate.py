@@ -42,7 +42,7 @@ from servogen.util.progress import step
 if TYPE_CHECKING:
     from servogen.robots.description import PlanarArm, SpatialArm
 
-GENERATOR_VERSION = 12  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 13  # bump when the generated output changes for the same input
 CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
