@@ -10,7 +10,6 @@ and the allowed range.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ from pydantic import ValidationError
 
 from servogen.errors import DescriptionError
 from servogen.robots.description import PlanarArm, SpatialArm, known_keys
+from servogen.util.json_text import schema_text, write_schema
 from servogen.util.validation import describe
 
 KINDS: dict[str, type[PlanarArm] | type[SpatialArm]] = {"planar": PlanarArm, "spatial": SpatialArm}
@@ -91,7 +91,7 @@ def json_schema_text() -> str:
     str
         Indented, sorted JSON with a final newline.
     """
-    return json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
+    return schema_text(json_schema())
 
 
 def write_json_schema(path: str | Path) -> Path:
@@ -107,7 +107,4 @@ def write_json_schema(path: str | Path) -> Path:
     path
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json_schema_text())
-    return path
+    return write_schema(path, json_schema())

@@ -18,7 +18,6 @@ Knows nothing of how a run is set up or executed (that is :mod:`servogen.sim.run
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -34,6 +33,7 @@ from pydantic import (
 
 from servogen.control.gains import Gains
 from servogen.errors import CameraError, ScenarioError
+from servogen.util.json_text import schema_text, write_schema
 from servogen.util.validation import describe
 
 if TYPE_CHECKING:
@@ -239,7 +239,7 @@ def scenario_json_schema_text() -> str:
     str
         Indented, sorted JSON with a final newline.
     """
-    return json.dumps(scenario_json_schema(), indent=2, sort_keys=True) + "\n"
+    return schema_text(scenario_json_schema())
 
 
 def write_scenario_schema(path: str | Path) -> Path:
@@ -257,10 +257,7 @@ def write_scenario_schema(path: str | Path) -> Path:
     pathlib.Path
         ``path``.
     """
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(scenario_json_schema_text())
-    return out
+    return write_schema(path, scenario_json_schema())
 
 
 def validate(data: Any, source: str = "<dict>") -> ScenarioModel:

@@ -33,6 +33,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from servogen.errors import SweepSpecError
+from servogen.util.json_text import write_schema
 from servogen.util.names import name_problem
 from servogen.util.toml_input import parse_toml
 from servogen.util.validation import shown
@@ -336,7 +337,7 @@ def json_schema() -> dict[str, Any]:
     return schema
 
 
-def write_json_schema(path: str | Path) -> str:
+def write_json_schema(path: str | Path) -> Path:
     """Write :func:`json_schema` to ``path`` (deterministic: sorted keys, 2-space indent).
 
     Parameters
@@ -346,9 +347,7 @@ def write_json_schema(path: str | Path) -> str:
 
     Returns
     -------
-    str
-        The text written.
+    pathlib.Path
+        ``path``.
     """
-    text = json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
-    Path(path).write_text(text)
-    return text
+    return write_schema(path, json_schema())
