@@ -83,22 +83,12 @@ def atomic_write(path: str | Path, mode: Literal["wb", "w"] = "wb",
     """
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_write: mode {mode!r}; use 'wb' or 'w'")
-    path = Path(path)
-    tmp, fd = _open_temp(path)
-    try:
-        kw: dict[str, Any] = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
-        with os.fdopen(fd, mode, **kw) as f:
-            yield f
-            f.flush()
-            if fsync:
-                os.fsync(f.fileno())
-    except OSError as e:
-        _discard(tmp)
-        raise _naming(e, path, tmp) from e
-    except BaseException:
-        _discard(tmp)
-        raise
-    _commit(tmp, path)
+    kw: dict[str, Any] = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
+    with atomic_path(path) as tmp, open(tmp, mode, **kw) as f:
+        yield f
+        f.flush()
+        if fsync:
+            os.fsync(f.fileno())
 
 
 @contextlib.contextmanager
