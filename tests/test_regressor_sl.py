@@ -41,7 +41,9 @@ def _check(Ysl, theta, rhs, n, seed, Y=None):
         np.testing.assert_allclose(Y2 - Y0, 2 * (Y1 - Y0), rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("robot", ["a465_planar", "pelican", "puma560"])
+@pytest.mark.parametrize("robot", ["a465_planar", "pelican",
+                                   # the Lagrangian PUMA 560 (sympy backend): ~130 s in CI
+                                   pytest.param("puma560", marks=pytest.mark.slow)])
 def test_against_the_euler_lagrange_model(robot):
     m = servogen.load(robot, backend="compiled")
     el = servogen.load(robot, backend="sympy")
