@@ -323,6 +323,7 @@ class _Arm(_Description):
     gravity: StrictBool = Field(True, description="false: no gravity")
     g0: NonNegative = Field(9.81, description="gravitational acceleration, m/s^2")
     source: StrictStr = Field("", description="where the numbers come from")
+    links: tuple[PlanarLink, ...] | tuple[SpatialLink, ...]  # each arm declares its own
 
     @field_validator("name")
     @classmethod
@@ -332,7 +333,7 @@ class _Arm(_Description):
             raise ValueError(problem)
         return v
 
-    @field_validator("links", check_fields=False)
+    @field_validator("links")
     @classmethod
     def _some_links(cls, v: tuple) -> tuple:
         if not v:
@@ -342,7 +343,7 @@ class _Arm(_Description):
     @property
     def n(self) -> int:
         """The number of joints."""
-        return len(self.links)  # type: ignore[attr-defined]  # (declared by the subclasses)
+        return len(self.links)
 
     @property
     def field_names(self) -> tuple[str, ...]:
@@ -357,12 +358,12 @@ class _Arm(_Description):
         numpy.ndarray
             ``pi``.
         """
-        return np.array([getattr(L, k) for L in self.links for k in self.FIELDS], float)  # type: ignore[attr-defined]
+        return np.array([getattr(L, k) for L in self.links for k in self.FIELDS], float)
 
     @property
     def joint_types(self) -> tuple[str, ...]:
         """``"revolute"`` or ``"prismatic"`` per joint, base to tip."""
-        return tuple(L.joint for L in self.links)  # type: ignore[attr-defined]
+        return tuple(L.joint for L in self.links)
 
     def to_dict(self) -> dict:
         """The TOML layout. Revolute links omit ``joint`` (and spatial ones ``theta``), so
@@ -497,21 +498,17 @@ Robot = PlanarArm | SpatialArm
 
 # ---- descriptions -> chains -------------------------------------------------------------
 
-def _snapped_angles(link, snap: Snapper, where: str, typ: str) -> tuple[float, float, float]:
+def _snapped_angles(link: SpatialLink, snap: Snapper, where: str) -> tuple[float, float, float]:
     """A DH link's ``(alpha, offset, theta)`` with its angles snapped: ``alpha``, and
     ``offset`` (revolute) or the constant ``theta`` (prismatic; its ``offset`` is a length)."""
     alpha = snap(link.alpha, f"{where} alpha")
-    if typ == "prismatic":
-        return alpha, link.offset, snap(getattr(link, "theta", 0.0), f"{where} theta")
-    return alpha, snap(link.offset, f"{where} offset"), getattr(link, "theta", 0.0)
+    if link.joint == "prismatic":
+        return alpha, link.offset, snap(link.theta, f"{where} theta")
+    return alpha, snap(link.offset, f"{where} offset"), link.theta
 
 
 _Z = (0.0, 0.0, 1.0)
 _X = (1.0, 0.0, 0.0)
-
-
-def _joint_type(link) -> str:
-    return getattr(link, "joint", "revolute") or "revolute"
 
 
 def chain_from_description(desc: PlanarArm | SpatialArm, snap: float = SNAP_TOLERANCE) -> Chain:
@@ -541,19 +538,18 @@ def chain_from_description(desc: PlanarArm | SpatialArm, snap: float = SNAP_TOLE
     Chain
         The chain.
     """
-    kind = getattr(desc, "kind", None)
-    if kind == "planar":
+    if isinstance(desc, PlanarArm):
         return _planar_chain(desc, Snapper(snap))
-    if kind == "spatial":
+    if isinstance(desc, SpatialArm):
         return _dh_chain(desc, Snapper(snap))
-    raise DescriptionError(f"cannot make a chain of {type(desc).__name__} (kind {kind!r})")
+    raise DescriptionError(f"cannot make a chain of {type(desc).__name__}: give a PlanarArm or SpatialArm")
 
 
-def _planar_chain(desc, snap: Snapper) -> Chain:
+def _planar_chain(desc: PlanarArm, snap: Snapper) -> Chain:
     joints = []
     prev = 0.0
     for i, L in enumerate(desc.links, 1):
-        typ = _joint_type(L)
+        typ = L.joint
         inert = Inertial(L.m, (L.cx, L.cy, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, L.Izz))
         joints.append(Joint(f"joint{i}", typ, (Origin((prev, 0.0, 0.0)),), _Z if typ == "revolute" else _X,
                             inert, L.fv, L.fc, 0.0, tuple(L.zeros)))
@@ -564,13 +560,13 @@ def _planar_chain(desc, snap: Snapper) -> Chain:
     return Chain(desc.name, tuple(joints), g, tip, PLANAR_FIELDS, True, desc.source, snap.tolerance)
 
 
-def _dh_chain(desc, snap: Snapper) -> Chain:
+def _dh_chain(desc: SpatialArm, snap: Snapper) -> Chain:
     joints = []
     std = desc.convention == "standard"
     after: tuple[Origin, ...] = ()           # standard DH: X_{i-1} = Tz(d) Tx(a) Rx(alpha)
     for i, L in enumerate(desc.links, 1):
-        typ = _joint_type(L)
-        alpha, off, theta = _snapped_angles(L, snap, f"links[{i}]", typ)
+        typ = L.joint
+        alpha, off, theta = _snapped_angles(L, snap, f"links[{i}]")
         inert = Inertial(L.m, (L.cx, L.cy, L.cz), (L.Ixx, L.Ixy, L.Ixz, L.Iyy, L.Iyz, L.Izz))
         if std:
             if typ == "revolute":
