@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from servogen.codegen.buffers import bind_buffer
 from servogen.control.bounds import Bounds
 from servogen.control.gains import Gains
 from servogen.control.law import initial_state, inspect_slices, law_function
@@ -191,15 +192,10 @@ class Controller:
         if self.inspect:
             self._info = np.zeros(f.nnz_out(3))
             outs.append(self._info)
-        self._buf, self._trig = f.buffer()
         ins: tuple[np.ndarray, ...] = (self._t, self._q, self._y, self.x)
         if f.n_in() > 4:
             ins += (self._prm,)
-        # ndarray is a buffer; numpy's stubs declare __buffer__ only for Python >= 3.12
-        for i, a in enumerate(ins):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
-        for j, a in enumerate(outs):
-            self._buf.set_res(j, memoryview(a))  # type: ignore[arg-type]
+        self._buf, self._trig = bind_buffer(f, ins, outs)
 
     # ------------------------------------------------------------------ configuration views
     @property

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from servogen.codegen.buffers import bind_buffer
 from servogen.codegen.c_code import c_identifier, compile_shared
 from servogen.codegen.cache import cache_root  # noqa: F401 - the per-user cache, here too
 from servogen.errors import InputError, ModelNotFound, UnknownBackendError
@@ -220,23 +221,16 @@ class FastFunction:
         self._flat_out = [np.zeros(r * c) for r, c in shapes_out]
         self.inputs = tuple(_view(a, s) for a, s in zip(self._flat_in, shapes_in))
         self.outputs = tuple(_view(a, s) for a, s in zip(self._flat_out, shapes_out))
-        # ``a.data``: the array's memoryview (numpy's stubs give ndarray no buffer protocol
-        # before Python 3.12); casadi's stub asks for a byte size the SWIG wrapper takes
-        # from the buffer itself
         self._eval: Callable[[], object]
         if buffer_of is not None:
-            self._buf, trigger = buffer_of.buffer()
-            for i, a in enumerate(self._flat_in):
-                self._buf.set_arg(i, a.data)  # type: ignore[call-arg]
-            for j, a in enumerate(self._flat_out):
-                self._buf.set_res(j, a.data)  # type: ignore[call-arg]
-            self._eval = trigger
+            self._buf, self._eval = bind_buffer(buffer_of, self._flat_in, self._flat_out)
         elif evaluate is not None:
             ev = evaluate
             self._eval = lambda: ev(self._flat_in, self._flat_out)
         else:
             raise TypeError(f"FastFunction {name}: give evaluate or buffer_of")
-        # the copying call, unrolled for this number of inputs (see _arity_class)
+        # the copying call, unrolled for this number of inputs (see _arity_class); ``a.data``
+        # is the array's memoryview
         for k, a in enumerate(self._flat_in):
             setattr(self, f"_mv{k}", a.data)
         self._out0 = self.outputs[0] if self.outputs else None

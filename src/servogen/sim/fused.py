@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from servogen.codegen.buffers import bind_buffer
 from servogen.codegen.c_code import renamed
 from servogen.codegen.driver import CompiledLoop, driver_c
 from servogen.control.singularity import check_configuration, singularity_measure
@@ -315,11 +316,7 @@ def image_function(plant: Plant, name: str = "image") -> ca.Function:
 
 def _bind_casadi(F, args, outs):
     """``F``'s buffer bound to ``args`` and ``outs``; returns ``call(m)``, which runs the whole chunk."""
-    buf, trig = F.buffer()
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a.reshape(-1)))
-    for j, a in enumerate(outs):
-        buf.set_res(j, memoryview(a.reshape(-1)))
+    buf, trig = bind_buffer(F, [a.reshape(-1) for a in args], [a.reshape(-1) for a in outs])
 
     def call(m, buf=buf):  # holds the buffer, which the trigger alone does not keep alive
         trig()                # (always the whole chunk: the graph's size is fixed)

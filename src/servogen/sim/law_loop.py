@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from servogen.codegen.buffers import bind_buffer
 from servogen.layout import Layout
 from servogen.sim.loop import diverged_image
 from servogen.sim.result import Result, settle_time
@@ -504,11 +505,7 @@ def compiled_step(run: LawRun, build_dir: str | Path | None = None) -> ca.Functi
 
 def _bound(f, args, outs):
     """``call()``: ``f`` evaluated on the arrays ``args`` into ``outs`` (CasADi's buffer)."""
-    buf, trig = f.buffer()
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
-    for j, a in enumerate(outs):
-        buf.set_res(j, memoryview(a))
+    buf, trig = bind_buffer(f, args, outs)
 
     def call(buf=buf):  # holds the buffer, which the trigger alone does not keep alive
         trig()

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from servogen.codegen.buffers import bind_buffer
 from servogen.errors import ScenarioError
 from servogen.util.process_caches import process_cache
 
@@ -227,12 +228,8 @@ class Plant:
             self._x_in = np.zeros(2 * self.n)
             self._tau_in = np.zeros(self.n)
             self._x_out = np.zeros(2 * self.n)
-            self._buf, self._trig = self.plant_step.buffer()
-            # ``a.data``: the array's memoryview (numpy's stubs give ndarray no buffer
-            # protocol before Python 3.12, so memoryview(a) does not type-check)
-            for i, a in enumerate((self._x_in, self._tau_in, self.pi, self.fc)):
-                self._buf.set_arg(i, a.data)
-            self._buf.set_res(0, self._x_out.data)
+            self._buf, self._trig = bind_buffer(
+                self.plant_step, (self._x_in, self._tau_in, self.pi, self.fc), (self._x_out,))
         else:
             self.plant_step = self.plant_step_sx = None
 
