@@ -16,6 +16,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from servogen.util.atomic import write_text
+
 
 def finite_or_none(obj: Any) -> Any:
     """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None``.
@@ -94,8 +96,6 @@ def write_schema(path: str | Path, schema: dict[str, Any]) -> Path:
     pathlib.Path
         ``path``.
     """
-    from servogen.util.atomic import write_text
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_text(path, schema_text(schema))
