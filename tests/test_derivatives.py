@@ -176,3 +176,19 @@ def test_urdf_arms_against_pinocchio(urdf_arm, name):
 
     m, model, data = urdf_arm(name)
     check_against_pinocchio(m, model, data, 32, 10, pin_q=lambda q: pin_q(model, q))
+
+
+@pytest.mark.slow
+def test_seven_joint_products_in_every_backend(urdf_arm):
+    """The Panda's forward-dynamics derivatives are an MX function (the products as dense
+    loops, codegen/derivatives.with_products): the serialised CasADi function, the
+    compiled C and the finite differences above agree."""
+    m = urdf_arm("panda")[0]
+    assert m.manifest["functions"]["forward_dynamics_derivatives"]["n_instructions"] > (
+        m.manifest["functions"]["inverse_dynamics_derivatives"]["n_instructions"] + 2 * 2 * m.n ** 3)
+    c = servogen.load(m.path, backend="casadi")
+    for q, qd, _, tau, pi in _states(m, 33, 3):
+        th = m.base_parameters(pi)
+        for name, p in (("forward_dynamics_derivatives", pi), ("forward_dynamics_derivatives_theta", th)):
+            for a, b in zip(getattr(m, name)(q, qd, tau, p), getattr(c, name)(q, qd, tau, p)):
+                assert_rel(np.asarray(a), np.asarray(b), 1e-12, f"panda {name}: compiled vs casadi")

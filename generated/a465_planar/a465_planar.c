@@ -203,7 +203,7 @@ SERVOGEN_INLINE double servogen_cos(double x) {
   #endif
 #endif
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+static inline casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void a465_planar__casadi_version(int* major, int* minor, int* patch) {

@@ -22,6 +22,16 @@ factorisation, whose divisions and substitutions it would go through:
 ``benchmarks/measure_derivatives.py`` counts both). ``H^-1`` is assembled symmetric from
 the factors (its lower triangle, mirrored).
 
+On arms of seven joints or more (:data:`servogen.model.functions.PRODUCTS_FROM`) the
+function is built in two parts (:func:`with_products`): the scalar graph of
+``(d ID/d q', H^-1, d ID/d q)`` (:func:`forward_dynamics_parts`, an SX function) and the
+two products ``-H^-1 d ID/d x`` as CasADi's dense matrix multiplication, which its code
+generator writes as a loop the C compiler vectorises instead of ``n^3`` scalar steps
+(the KUKA iiwa's function 5–6 % faster, the Panda's 4–9 %, on a 2-core AMD EPYC VM at
+``-O3``; ``benchmarks/bench_native.py`` times the generated functions). The sums of each
+product are the same, in the same order, as the unrolled ones. Smaller arms keep the
+products unrolled in the one SX function (:func:`forward_dynamics_derivatives`).
+
 Both are written in the base parameters; the ``pi`` forms are the same graphs at
 ``theta = base_parameters(pi)``, computed once per call (the regrouped parameters spare
 the recursion more operations than the map costs). The functions go through the same
@@ -71,11 +81,18 @@ def ldl_inverse(L: list, dinv: list) -> ca.SX:
     return Hi
 
 
-def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
-                                 id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
-                                 ) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """``(d q''/d q, d q''/d q', d q''/d tau)`` of the forward dynamics
-    ``q'' = H^-1 (tau_in - bias)``, from the inverse-dynamics derivatives.
+PARTS = ("dtau_dqd", "H_inv", "dtau_dq")
+"""The outputs of :func:`forward_dynamics_parts`, in the order the scalar graph is written
+(``d tau/d q'`` does not depend on ``q''``, so its steps come before the factorisation's
+divisions and overlap them)."""
+
+
+def forward_dynamics_parts(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
+                           id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
+                           ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The scalar part of the forward-dynamics derivatives of ``q'' = H^-1 (tau_in -
+    bias)``: ``(d tau/d q', H^-1, d tau/d q)`` at ``q'' = FD(q, q', tau)``, from one LDLᵀ
+    factorisation of ``H`` and the inverse-dynamics derivatives (:data:`PARTS`).
 
     Parameters
     ----------
@@ -91,14 +108,92 @@ def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
 
     Returns
     -------
-    dqdd_dq, dqdd_dqd, dqdd_dtau : casadi.SX
-        ``n x n`` each; ``dqdd_dtau = H^-1``.
+    dtau_dqd, H_inv, dtau_dq : casadi.SX
+        ``n x n`` each.
     """
     L, dinv = ldl_factor(H)
     dq, dqd = id_derivatives_at(ldl_substitute(L, dinv, tau_in - bias))   # at q'' = FD(q, q', tau)
-    Hi = ldl_inverse(L, dinv)
+    return dqd, ldl_inverse(L, dinv), dq
+
+
+def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
+                                 id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
+                                 ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(d q''/d q, d q''/d q', d q''/d tau)`` of ``q'' = H^-1 (tau_in - bias)`` as one
+    SX graph (the products unrolled): :func:`forward_dynamics_parts`, then ``-H^-1 d
+    tau/d x``.
+
+    Parameters
+    ----------
+    H, bias, tau_in, id_derivatives_at
+        As for :func:`forward_dynamics_parts`.
+
+    Returns
+    -------
+    dqdd_dq, dqdd_dqd, dqdd_dtau : casadi.SX
+        ``n x n`` each; ``dqdd_dtau = H^-1``.
+    """
+    dqd, Hi, dq = forward_dynamics_parts(H, bias, tau_in, id_derivatives_at)
     nHi = -Hi                                                    # n(n+1)/2 negations, not 2 n^2
     return nHi @ dq, nHi @ dqd, Hi
+
+
+def with_products(parts: ca.Function, name: str, names_in: list[str], names_out: list[str]) -> ca.Function:
+    """``(d q''/d q, d q''/d q', d q''/d tau) = (-H^-1 d tau/d q, -H^-1 d tau/d q', H^-1)``
+    from ``parts`` (a function with the outputs :data:`PARTS`): an MX function calling it
+    once, the two products as dense multiplications (one loop each in the generated C).
+
+    Parameters
+    ----------
+    parts : casadi.Function
+        ``(inputs) -> (d tau/d q', H^-1, d tau/d q)``.
+    name : str
+        The function's name.
+    names_in, names_out : list of str
+        Its inputs' and outputs' names.
+
+    Returns
+    -------
+    casadi.Function
+        The derivatives.
+    """
+    x = [ca.MX.sym(parts.name_in(k), parts.sparsity_in(k)) for k in range(parts.n_in())]
+    dqd, Hi, dq = parts(*x)
+    nHi = -Hi                                                     # n^2 negations, once
+    return ca.Function(name, x, [ca.mtimes(nHi, dq), ca.mtimes(nHi, dqd), Hi], names_in, names_out)
+
+
+def operation_count(f: ca.Function) -> tuple[int, int]:
+    """``(instructions, nodes)`` of ``f``'s generated code: an SX function's own counts;
+    for an MX function (:func:`with_products`) the sums over the SX functions it calls,
+    plus ``2 r k c`` for each ``r x k`` by ``k x c`` dense product (a multiplication and an
+    addition per term) and one per entry for each negation.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        The function.
+
+    Returns
+    -------
+    tuple of int
+        ``(n_instructions, n_nodes)``.
+    """
+    if f.is_a("SXFunction"):
+        return int(f.n_instructions()), int(f.n_nodes())
+    ins = nodes = 0
+    for k in range(f.n_instructions()):
+        op, e = f.instruction_id(k), f.instruction_MX(k)
+        if op == ca.OP_CALL:
+            a, b = operation_count(e.which_function())
+            ins, nodes = ins + a, nodes + b
+        elif op == ca.OP_MTIMES:                                  # z + x y: deps (z, x, y)
+            x, y = e.dep(1), e.dep(2)
+            a = 2 * x.size1() * x.size2() * y.size2()
+            ins, nodes = ins + a, nodes + a
+        elif op == ca.OP_NEG:
+            ins, nodes = ins + e.nnz(), nodes + e.nnz()
+    return ins, nodes
 
 
 def at_base_parameters(f: ca.Function, beta: ca.Function) -> tuple[list, list]:

@@ -263,6 +263,59 @@ def matrix_to_sx(M: sp.Matrix, inputs: dict[sp.Symbol, ca.SX]) -> ca.SX:
     return out
 
 
+def linear_combinations(exprs: Sequence[sp.Expr], inputs: dict[sp.Symbol, ca.SX]) -> list[ca.SX]:
+    """SX of expressions linear in the symbols of ``inputs`` with numeric coefficients (the
+    base parameters' map ``theta = T std``), each written ``sum_c c (x_1 + x_2 + ...)``:
+    the symbols of one coefficient summed before the one multiplication, and each sum
+    folded from the right in the order of ``inputs``, so the sums of the distal masses
+    ``M_k + ... + M_n`` that many base parameters carry are the same subexpressions for
+    ``ca.cse`` to share (the term-by-term form multiplies and adds each mass again).
+
+    Parameters
+    ----------
+    exprs : sequence of sympy.Expr
+        Linear forms in the symbols of ``inputs``.
+    inputs : dict
+        SymPy symbol -> SX.
+
+    Returns
+    -------
+    list of casadi.SX
+        One per expression.
+    """
+    rank = {s: k for k, s in enumerate(inputs)}
+    sums: dict[tuple, ca.SX] = {}
+
+    def total(syms: tuple) -> ca.SX:               # x_1 + (x_2 + (... + x_m)), shared
+        if syms not in sums:
+            sums[syms] = inputs[syms[0]] if len(syms) == 1 else inputs[syms[0]] + total(syms[1:])
+        return sums[syms]
+
+    out = []
+    for e in exprs:
+        groups: dict[sp.Expr, list] = {}
+        const = sp.Integer(0)
+        for term, c in sp.expand(e).as_coefficients_dict().items():
+            if term == 1:
+                const += c
+            elif term in rank:
+                groups.setdefault(c, []).append(term)
+            else:
+                raise ConversionError(f"{e} is not linear in the inputs ({term})")
+        acc: ca.SX | None = None
+        for c, syms in sorted(groups.items(), key=lambda g: min(rank[s] for s in g[1])):
+            t = total(tuple(sorted(syms, key=rank.__getitem__)))
+            if c == 1 or c == -1:
+                acc = (t if c == 1 else -t) if acc is None else (acc + t if c == 1 else acc - t)
+            else:
+                t = ca.SX(float(c)) * t
+                acc = t if acc is None else acc + t
+        if const != 0:
+            acc = ca.SX(float(const)) if acc is None else acc + float(const)
+        out.append(ca.SX(0) if acc is None else acc)
+    return out
+
+
 def symbol_inputs(symbols: Iterable[sp.Symbol], sx: ca.SX) -> dict[sp.Symbol, ca.SX]:
     """Pair SymPy symbols with the entries of an SX vector.
 

@@ -18,12 +18,18 @@ from typing import TYPE_CHECKING, Any, cast
 import casadi as ca
 import sympy as sp
 
-from servogen.codegen.derivatives import at_base_parameters, forward_dynamics_derivatives
+from servogen.codegen.derivatives import (
+    PARTS,
+    at_base_parameters,
+    forward_dynamics_derivatives,
+    forward_dynamics_parts,
+    with_products,
+)
 from servogen.codegen.linalg import ldl_solve
 from servogen.codegen.negations import fold_negations
 from servogen.codegen.reciprocals import shared_reciprocals
 from servogen.codegen.slotine_li import slotine_li_form
-from servogen.codegen.sympy_to_casadi import Converter, program_to_sx, symbol_inputs
+from servogen.codegen.sympy_to_casadi import Converter, linear_combinations, program_to_sx, symbol_inputs
 
 if TYPE_CHECKING:
     from servogen.derive.recursive import RecursiveModel
@@ -89,6 +95,17 @@ SIGNATURES: tuple[Signature, ...] = (
     Signature("regressor_n_y", ("q", "v", "cam"), ("Y_N",), "Y_N theta = (C_y - H_y') v + D_y v + g_y", True),
 )
 SIGNATURE = {s.name: s for s in SIGNATURES}
+
+COMPOSED = frozenset({"forward_dynamics_derivatives", "forward_dynamics_derivatives_theta"})
+"""The functions built as a scalar graph and dense products
+(:func:`servogen.codegen.derivatives.with_products`) on arms of :data:`PRODUCTS_FROM`
+joints or more: MX functions; the others are SX."""
+
+PRODUCTS_FROM = 7
+"""The fewest joints for which the forward-dynamics derivatives' products are dense loops:
+measured with ``benchmarks/bench_native.py`` (2-core AMD EPYC VM, ``-O3``), 5–9 % faster
+on the 7-joint KUKA iiwa and Panda, no faster on the 6-joint UR5; below that the unrolled
+scalar products are short and the MX function's buffer copies are not worth it."""
 
 
 def signatures_for(model: RecursiveModel) -> list[Signature]:
@@ -283,7 +300,7 @@ def build_functions(model: RecursiveModel, *, cse: bool = True) -> tuple[dict[st
                                            symbol_inputs(sym.qdd, z), shape=model.Y.shape),
                            qd, v_sl, a_sl)
     # theta = T std (T numbers) over the std of pi above: the products m c shared with it
-    beta = ca.vertcat(*Converter(std_pi).convert(list(model.base.theta_of_std)))
+    beta = ca.vertcat(*linear_combinations(list(model.base.theta_of_std), std_pi))
     H_th = sx(Hs, std_th, shape=(n, n))
     tau_th = sx(model.tau, std_th, rates)
     bias_th = sx(model.tau, std_th, rates, {s: ca.SX(0) for s in sym.qdd})
@@ -319,18 +336,27 @@ def build_functions(model: RecursiveModel, *, cse: bool = True) -> tuple[dict[st
         # and the negations folded into the sums and products using them (codegen/negations.py)
         return fold_negations(shared_reciprocals(ca.Function(name, i, o, names_in, names_out)))
 
+    composed = COMPOSED if n >= PRODUCTS_FROM else frozenset()
+
+    def contract(s, f):
+        # the forward-dynamics derivatives: their scalar part f, then the products (codegen/derivatives.py)
+        return with_products(f, s.name, list(s.inputs), list(s.outputs)) if s.name in composed else f
+
+    def outputs(s):
+        return list(PARTS) if s.name in composed else list(s.outputs)
+
     funcs: dict[str, ca.Function] = {}
     theta_forms: dict[str, ca.Function | None] = {}
     for s in signatures_for(model):
         if s.name in exprs:
-            funcs[s.name] = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs),
-                                                                   list(s.outputs))
+            f = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs), outputs(s))
+            funcs[s.name] = contract(s, f)
             continue
         # a derivative's pi form (issue 25): its finished theta form at theta = beta(pi)
         th = SIGNATURE[s.name + "_theta"]
-        theta_forms[th.name] = f = finish(th.name, *exprs[th.name], list(th.inputs), list(th.outputs))
-        funcs[s.name] = finish(s.name, *at_base_parameters(f, funcs["base_parameters"]), list(s.inputs),
-                               list(s.outputs))
+        theta_forms[th.name] = f = finish(th.name, *exprs[th.name], list(th.inputs), outputs(th))
+        funcs[s.name] = contract(s, finish(s.name, *at_base_parameters(f, funcs["base_parameters"]),
+                                           list(s.inputs), outputs(s)))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
 
 
@@ -339,7 +365,9 @@ def _derivative_exprs(d: DerivativePrograms, q: ca.SX, qd: ca.SX, tau: ca.SX, th
     """The ``_theta`` forms of the derivatives (issue 25) from the derivative recursion
     ``d`` (:class:`~servogen.derive.rnea_derivatives.DerivativePrograms`, in the base
     parameters), converted step by step; the forward dynamics' from its ``H``, bias and
-    the inverse-dynamics derivatives at ``q'' = FD`` (:mod:`servogen.codegen.derivatives`)."""
+    the inverse-dynamics derivatives at ``q'' = FD`` (:mod:`servogen.codegen.derivatives`):
+    on arms of :data:`PRODUCTS_FROM` joints or more only their scalar part (``PARTS``),
+    which :func:`build_functions` completes with the dense products."""
     n = q.numel()
     env = {**env, **symbol_inputs(sym.qd, qd)}
 
@@ -355,7 +383,8 @@ def _derivative_exprs(d: DerivativePrograms, q: ca.SX, qd: ca.SX, tau: ca.SX, th
     qdd = ca.SX.sym("qdd", n)
     return {"inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(at(qdd))),
             "forward_dynamics_derivatives_theta": ([q, qd, tau, theta],
-                                                   list(forward_dynamics_derivatives(H, bias, tau, at)))}
+                                                   list((forward_dynamics_parts if n >= PRODUCTS_FROM
+                                                         else forward_dynamics_derivatives)(H, bias, tau, at)))}
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):

@@ -32,6 +32,7 @@ import numpy as np
 from servogen._version import __version__ as servogen_version
 from servogen.camera_layout import CAMERA_NAMES
 from servogen.codegen.c_code import c_identifier, c_symbol, compile_shared, generate_c
+from servogen.codegen.derivatives import operation_count
 from servogen.errors import CompilerError, OutputError
 from servogen.model.functions import SIGNATURE, SIGNATURES, build_functions
 from servogen.robots.angles import SNAP_TOLERANCE, check_tolerance, snap_option
@@ -42,7 +43,7 @@ from servogen.util.progress import step
 if TYPE_CHECKING:
     from servogen.robots.description import PlanarArm, SpatialArm
 
-GENERATOR_VERSION = 13  # bump when the generated output changes for the same input
+GENERATOR_VERSION = 14  # bump when the generated output changes for the same input
 CASADI_VERSION: str = ca.__version__  # type: ignore[attr-defined]  # (not in CasADi's stubs)
 DERIVATIVE_FUNCTIONS = tuple(s.name for s in SIGNATURES if "_derivatives" in s.name)
 
@@ -213,6 +214,7 @@ def _manifest(robot, model, funcs, key, command) -> dict:
     fn = {}
     for name, f in funcs.items():
         s = SIGNATURE[name]
+        ops = operation_count(f)        # an MX function's: its SX parts' and products' (codegen/derivatives.py)
         fn[name] = {
             "doc": s.doc,
             "c_symbol": c_symbol(robot.name, name),
@@ -220,8 +222,8 @@ def _manifest(robot, model, funcs, key, command) -> dict:
             "outputs": [{"name": f.name_out(i), "shape": [f.size1_out(i), f.size2_out(i)]} for i in range(f.n_out())],
             "c_file": (derivatives_stem(robot.name) if name in DERIVATIVE_FUNCTIONS
                        else c_identifier(robot.name)) + ".c",
-            "n_instructions": int(f.n_instructions()),
-            "n_nodes": int(f.n_nodes()),
+            "n_instructions": ops[0],
+            "n_nodes": ops[1],
         }
     return {
         "what": "servogen generated model; do not edit by hand — regenerate with `servogen generate`",
