@@ -1,6 +1,7 @@
-"""codegen/derivatives.with_products and codegen/c_code's file-local helpers: the forward
-dynamics derivatives' products as dense multiplications (arms of seven joints or more),
-the same doubles as the unrolled products, in CasADi and in the compiled C."""
+"""codegen/derivatives.with_products, codegen/c_code._products_in_place and the
+file-local helpers: the forward dynamics derivatives' products as dense multiplications
+(arms of seven joints or more), the same doubles as the unrolled products in CasADi, and
+the same values in servogen's C body."""
 
 import ctypes
 import subprocess
@@ -71,7 +72,7 @@ def test_compiled_products_match_casadi(tmp_path):
     info = {"version": "test", "casadi": ca.__version__, "digest": "-", "regenerate": "-"}
     c_file, _ = generate_c({"fdd": f}, "arm", tmp_path, info)
     text = c_file.read_text()
-    assert "static inline void casadi_mtimes_dense(" in text
+    assert "servogen_neg_mtimes_7(hi, dq, res[0]);" in text        # servogen's body, not CasADi's MX code
     lib = tmp_path / "libarm.so"
     subprocess.run([find_compiler(), "-O2", "-shared", "-fPIC", "-Wall", "-Wextra", "-Werror", "-o", str(lib),
                     str(c_file), "-lm"], check=True)
@@ -89,3 +90,8 @@ def test_compiled_products_match_casadi(tmp_path):
     assert so.arm_fdd(arg, res, iw, w, 0) == 0
     for got, want in zip(outs, f(x)):
         np.testing.assert_allclose(got, np.asarray(want).ravel(order="F"), rtol=1e-13, atol=1e-13)
+    # a missing output is skipped, as in CasADi's code
+    res = (ctypes.c_void_p * max(n_res.value, 3))(None, outs[1].ctypes.data, None)
+    outs[1][:] = 0
+    assert so.arm_fdd(arg, res, iw, w, 0) == 0
+    np.testing.assert_allclose(outs[1], np.asarray(f(x)[1]).ravel(order="F"), rtol=1e-13, atol=1e-13)

@@ -163,6 +163,29 @@ def with_products(parts: ca.Function, name: str, names_in: list[str], names_out:
     return ca.Function(name, x, [ca.mtimes(nHi, dq), ca.mtimes(nHi, dqd), Hi], names_in, names_out)
 
 
+def products_parts(f: ca.Function) -> ca.Function | None:
+    """The scalar part of ``f`` if ``f`` is a function of :func:`with_products` (an MX
+    function calling one SX function with the outputs :data:`PARTS`), else ``None``.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        A function.
+
+    Returns
+    -------
+    casadi.Function or None
+        The SX function it calls.
+    """
+    if f.is_a("SXFunction"):
+        return None
+    calls = [f.instruction_MX(k).which_function() for k in range(f.n_instructions())
+             if f.instruction_id(k) == ca.OP_CALL]
+    if len(calls) != 1 or not calls[0].is_a("SXFunction") or tuple(calls[0].name_out()) != PARTS:
+        return None
+    return calls[0]
+
+
 def operation_count(f: ca.Function) -> tuple[int, int]:
     """``(instructions, nodes)`` of ``f``'s generated code: an SX function's own counts;
     for an MX function (:func:`with_products`) the sums over the SX functions it calls,
