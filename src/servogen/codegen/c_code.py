@@ -162,16 +162,12 @@ _PRODUCTS_BODY = """{{
   /* servogen (codegen/c_code._products_in_place): the scalar part {parts_c} into w, then
    * -H^-1 d tau/d q and -H^-1 d tau/d q' by a kernel holding a column in registers; the same
    * sums in the same order as CasADi's, so the same doubles */
-  casadi_real *dqd = w + {sz_w}, *hi = dqd + {nn}, *dq = hi + {nn};
+  casadi_real *dqd = w + {sz_w}, *dq = dqd + {nn}, *hi = res[2] ? res[2] : dq + {nn};
   casadi_real* r[3];
-  r[0] = dqd; r[1] = hi; r[2] = dq;
+  r[0] = dqd; r[1] = hi; r[2] = dq;          /* H^-1 written where it is wanted */
   if ({parts_c}(arg, r, iw, w, 0)) return 1;
   if (res[0]) servogen_neg_mtimes_{n}(hi, dq, res[0]);
   if (res[1]) servogen_neg_mtimes_{n}(hi, dqd, res[1]);
-  if (res[2]) {{
-    casadi_int k;
-    for (k=0; k<{nn}; ++k) res[2][k] = hi[k];
-  }}
   return 0;
 }}
 """
@@ -198,9 +194,10 @@ static inline void servogen_neg_mtimes_{n}(const casadi_real* restrict x, const 
 def _products_in_place(text: str, sym: str, f: ca.Function) -> str:
     """The C of ``f``, a function of :func:`servogen.codegen.derivatives.with_products`
     (C symbol ``sym``), written by servogen instead of CasADi's MX code: the scalar part
-    writes ``(d tau/d q', H^-1, d tau/d q)`` into the work vector and the two products go
-    straight into the outputs — no copies of the inputs into work vectors, no zeroed
-    accumulators, no negated copy of ``H^-1``, no copies of the results (3.9 % of the
+    writes ``d tau/d q'`` and ``d tau/d q`` into the work vector and ``H^-1`` into its
+    output, and the two products go straight into the outputs — no copies of the inputs
+    into work vectors, no zeroed accumulators, no negated copy of ``H^-1``, no copies of
+    the results (3.9 % of the
     7-joint Panda's function, measured in one program against CasADi's body on the 2-core
     AMD EPYC VM). CasADi's interface functions (``<sym>_work`` and the others) stay, and
     its work size covers this body's; the text is left as CasADi wrote it if it does not
