@@ -48,7 +48,7 @@ def finished(name, ins, outs):
 
 def counts(funcs, n):
     """{formulation: (n_instructions, n_nodes)} from a robot's contract functions."""
-    from servogen.codegen.derivatives import forward_dynamics_derivatives, ldl_inverse
+    from servogen.codegen.derivatives import forward_dynamics_derivatives, ldl_inverse, operation_count
     from servogen.codegen.linalg import ldl_factor, ldl_substitute
 
     ID, FD, M = funcs["inverse_dynamics"], funcs["forward_dynamics"], funcs["inertia"]
@@ -62,8 +62,8 @@ def counts(funcs, n):
     eye = ca.SX.eye(n)
     rows = {}
 
-    def put(key, f):
-        rows[key] = (int(f.n_instructions()), int(f.n_nodes()))
+    def put(key, f):          # an MX function (the 7-joint arms' FD derivatives): its SX part and products
+        rows[key] = operation_count(f)
 
     def forward_mode(x):                     # d ID/d q, d ID/d q' at q'' = x (partials, then x)
         return tuple(ca.substitute([ca.jacobian(t, q), ca.jacobian(t, qd)], [qdd], [x]))
