@@ -458,15 +458,21 @@ def sg_declarations(sym):
 
 
 def code_size(obj: Path, c_file: Path, sym: str) -> int:
-    """Bytes of machine code of ``sym`` and the static body it calls (``nm -S``)."""
+    """Bytes of machine code of ``sym``, the static body it calls and the static functions
+    that body calls (the scalar part of a function with dense products) (``nm -S``)."""
     text = c_file.read_text()
     m = re.search(rf"int {sym}\(const casadi_real\*\* arg.*?\{{.*?return (casadi_f\d+)\(", text, re.S)
-    body = None
+    pfx = re.search(r"#define CASADI_PREFIX\(ID\) (\w+)_ ## ID", text)
+    names = [m.group(1)] if m else []
     if m:
-        pre = re.search(rf"#define {m.group(1)} CASADI_PREFIX\((\w+)\)", text)
-        pfx = re.search(r"#define CASADI_PREFIX\(ID\) (\w+)_ ## ID", text)
+        start = text.find(f"static int {m.group(1)}(")
+        end = text.find("\n}\n", start)
+        names += sorted(set(re.findall(r"\b(casadi_f\d+)\(arg", text[text.find("{", start):end])))
+    bodies = []
+    for name in names:
+        pre = re.search(rf"#define {name} CASADI_PREFIX\((\w+)\)", text)
         if pre and pfx:
-            body = f"{pfx.group(1)}_{pre.group(1)}"
+            bodies.append(f"{pfx.group(1)}_{pre.group(1)}")
     sizes = {}
     for line in subprocess.run(["nm", "-S", str(obj)], capture_output=True, text=True).stdout.splitlines():
         parts = line.split()
@@ -474,7 +480,7 @@ def code_size(obj: Path, c_file: Path, sym: str) -> int:
             sizes[parts[3]] = int(parts[1], 16)
     # the body may be a specialised clone (gcc: "<name>.constprop.0")
     return sizes.get(sym, 0) + sum(v for k, v in sizes.items()
-                                   if body and (k == body or k.startswith(body + ".")))
+                                   if any(k == b or k.startswith(b + ".") for b in bodies))
 
 
 def lscpu_model() -> str:
