@@ -154,7 +154,7 @@ def _file_local_helpers(text: str) -> str:
     called — a shared library's exported function is called through the PLT at ``-fPIC``
     unless ``-fno-semantic-interposition``: CasADi's own code for the functions of
     :func:`servogen.codegen.derivatives.with_products` (before :func:`_products_in_place`)
-    called ``casadi_mtimes_dense`` so and was 9–19 % slower (the whole function,
+    called ``casadi_mtimes_dense`` so and was 10–22 % slower (the whole function,
     ``benchmarks/bench_native.py`` on the 2-core AMD EPYC VM)."""
     helpers = set(re.findall(r"^#define (casadi_\w+) CASADI_PREFIX\(", text, re.M))
     return _HELPER.sub(lambda m: "static inline " if m.group(1) in helpers else "", text)
