@@ -516,3 +516,26 @@ def test_without_resume_a_folder_with_any_part_is_refused(tmp_path, fake_dask):
     (out / "runs.parquet" / "part-00001 (copy).parquet").write_bytes(b"junk")
     with pytest.raises(SweepSpecError, match="already holds files in runs.parquet/ .*--resume"):
         sweep(spec, out=out)
+
+
+def test_the_digest_covers_a_fourier_reference_file(tmp_path):
+    """A joint law's ``kind = "fourier"`` reference reads its coefficients from a file:
+    editing that file makes ``--resume`` see another experiment."""
+    from servogen.sweep.digest import experiment, what_changed
+    from servogen.sweep.expand import RunPoint
+    from servogen.sweep.spec import SweepSpec
+
+    base = tmp_path / "base.toml"
+    base.write_text("# the base scenario\n")
+    traj = tmp_path / "traj.toml"
+    traj.write_text('[reference]\nkind = "fourier"\nbase_frequency = 0.1\n')
+    scenario = {"robot": "puma560", "reference": {"kind": "fourier", "file": "traj.toml"}}
+    spec = SweepSpec.model_validate({"name": "f", "base": str(base),
+                                     "axis": [{"key": "gains.Gamma", "values": [1.0]}]})
+    points = [RunPoint(0, {"gains.Gamma": 1.0}, scenario, str(base))]
+    before = experiment(spec, points)
+    assert str(traj.resolve()) in before["files"]
+    traj.write_text('[reference]\nkind = "fourier"\nbase_frequency = 0.2\n')
+    after = experiment(spec, points)
+    assert after["files"] != before["files"]
+    assert str(traj.resolve()) in what_changed(before, after)

@@ -3,8 +3,9 @@ experiment.
 
 :func:`experiment` hashes, each on its own (so a refusal can say what changed): the spec's
 content, the base scenario file's bytes, the files the runs' scenarios name (a robot
-description or URDF file, a declared law's ``[robot] urdf``: its bytes; a generated model
-folder or a preset: its ``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
+description or URDF file, a declared law's ``[robot] urdf``, a ``kind = "fourier"``
+reference's trajectory file: their bytes; a generated model folder or a preset: its
+``manifest.json``), and the servogen version. :func:`digest` is the hash of all four.
 Knows nothing of Dask or of running.
 """
 
@@ -50,6 +51,18 @@ def _robot_file(robot, source):
         return None
 
 
+def _reference_file(scenario: dict, source) -> Path | None:
+    """The trajectory file of a ``kind = "fourier"`` ``[reference]`` (relative to the base
+    scenario, as the run reads it), or None."""
+    ref = scenario.get("reference")
+    if not (isinstance(ref, dict) and ref.get("kind") == "fourier" and ref.get("file")):
+        return None
+    p = Path(str(ref["file"]))
+    if not p.is_absolute() and source and not str(source).startswith("<"):
+        p = Path(source).resolve().parent / p
+    return p
+
+
 def experiment(spec: SweepSpec, points: list[RunPoint]) -> dict[str, Any]:
     """The parts of the digest: ``{"spec", "base", "files", "servogen"}``.
 
@@ -77,6 +90,10 @@ def experiment(spec: SweepSpec, points: list[RunPoint]) -> dict[str, Any]:
         robots.add(str(robot.get("urdf", "")) if isinstance(robot, dict) else str(robot))
     for robot in sorted(robots):
         f = _robot_file(robot, source)
+        if f is not None:
+            files[str(f)] = _file_sha(f)
+    for p in points:          # the coefficients a fourier reference reads from its file
+        f = _reference_file(p.scenario, source)
         if f is not None:
             files[str(f)] = _file_sha(f)
     return {"spec": spec.digest(), "base": {str(source): base}, "files": files,
