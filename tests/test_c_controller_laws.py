@@ -363,6 +363,28 @@ def test_the_laws_ranges_are_checked_by_init_and_step(case):
         lib.prm = lib.default()
 
 
+def test_an_empty_theta_box_is_refused_by_init_and_step(case):
+    """A law that clamps theta_hat into [theta_L, theta_U] (slotine-li) refuses theta_L >
+    theta_U in the C as the Python side does (the per-field ranges cannot say it)."""
+    run, lib, rep = case["run"], case["lib"], case["rep"]
+    off, i = {}, 0
+    for b in rep.values["param_blocks"]:
+        off[b.name] = i
+        i += b.size
+    if "theta_L" not in off:
+        pytest.skip(f"{case['scenario']} has no theta bounds")
+    M = _measurements(run, case["result"].signals)
+    try:
+        lib.prm = lib.default()
+        lib.params[off["theta_L"] + 2] = 1.0
+        lib.params[off["theta_U"] + 2] = 1.0        # equal: allowed
+        assert lib.init(0.0, M[0]) == OK
+        lib.params[off["theta_L"] + 2] = 1.5
+        assert lib.init(0.0, M[0]) == BAD_PARAMS and lib.step(0.0, M[0]) == BAD_PARAMS
+    finally:
+        lib.prm = lib.default()
+
+
 def test_status_codes_for_bad_inputs_and_the_clock(case):
     run, lib = case["run"], case["lib"]
     s = case["result"].signals

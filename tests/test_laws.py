@@ -160,6 +160,20 @@ def test_slotine_li_bounds_clip_theta_hat():
     assert np.all(np.abs(th_next) <= 0.01 + 1e-15) and np.any(np.abs(th_next) == 0.01)
 
 
+def test_slotine_li_refuses_a_lower_bound_above_the_upper_one():
+    """fmin(fmax(theta, L), U) with L > U would pin theta_hat at U: one line instead."""
+    from servogen.errors import GainsError
+
+    model = servogen.load("pelican", backend="casadi")
+    law = get_law("slotine-li")
+    L = [-1.0] * model.n_theta
+    L[3] = 0.5
+    params = law.parameters(model, theta_L=L, theta_U=0.2)
+    with pytest.raises(GainsError, match=r"theta_L\[3\] = 0.5 is above theta_U\[3\] = 0.2"):
+        law.prm(model, params, JointSines())
+    law.prm(model, law.parameters(model, theta_L=0.2, theta_U=0.2), JointSines())   # equal: a fixed value
+
+
 def test_kelly_against_numpy():
     model = servogen.load("a465_planar", backend="casadi")
     law = get_law("kelly-1996")
