@@ -16,13 +16,14 @@ from servogen.codegen.derivatives import PARTS, operation_count, with_products
 N = 7
 
 
-def _parts():
+def _parts(n=N):
     """A random SX function with the outputs of ``forward_dynamics_parts`` (``d tau/d q'``,
-    a symmetric ``H^-1``, ``d tau/d q``) of ``x``."""
+    a symmetric ``H^-1``, ``d tau/d q``) of ``x``, ``n x n`` each."""
     x = ca.SX.sym("x", 6)
     rng = np.random.default_rng(3)
+
     def mat(k):
-        A, B = rng.normal(size=(2, N, N))
+        A, B = rng.normal(size=(2, n, n))
         return ca.sin(A * x[k % 6] + B) * x[(k + 1) % 6]
     hi = mat(2)
     return ca.Function("parts", [x], [mat(0), hi + hi.T, mat(1)], ["x"], list(PARTS)), x
@@ -61,18 +62,19 @@ def test_casadi_helpers_are_file_local():
     assert "CASADI_SYMBOL_EXPORT int robot_f(" in out
 
 
-def test_compiled_products_match_casadi(tmp_path):
+@pytest.mark.parametrize("n", [7, 10])
+def test_compiled_products_match_casadi(tmp_path, n):
     from servogen.codegen.c_code import find_compiler
     from servogen.codegen.compile import have_compiler
 
     if not have_compiler():
         pytest.skip("no C compiler")
-    parts, _ = _parts()
+    parts, _ = _parts(n)
     f = with_products(parts, "fdd", ["x"], ["a", "b", "c"])
     info = {"version": "test", "casadi": ca.__version__, "digest": "-", "regenerate": "-"}
     c_file, _ = generate_c({"fdd": f}, "arm", tmp_path, info)
     text = c_file.read_text()
-    assert "servogen_neg_mtimes_7(hi, dq, res[0]);" in text        # servogen's body, not CasADi's MX code
+    assert f"servogen_neg_mtimes_{n}(hi, dq, res[0]);" in text        # servogen's body, not CasADi's MX code
     lib = tmp_path / "libarm.so"
     subprocess.run([find_compiler(), "-O2", "-shared", "-fPIC", "-Wall", "-Wextra", "-Werror", "-o", str(lib),
                     str(c_file), "-lm"], check=True)
@@ -82,7 +84,7 @@ def test_compiled_products_match_casadi(tmp_path):
     n_arg, n_res, n_iw, n_w = (ctypes.c_longlong() for _ in range(4))
     so.arm_fdd_work(*(ctypes.byref(v) for v in (n_arg, n_res, n_iw, n_w)))
     x = np.random.default_rng(5).uniform(-2, 2, 6)
-    outs = [np.zeros(N * N) for _ in range(3)]
+    outs = [np.zeros(n * n) for _ in range(3)]
     arg = (ctypes.c_void_p * max(n_arg.value, 1))(x.ctypes.data)
     res = (ctypes.c_void_p * max(n_res.value, 3))(*(o.ctypes.data for o in outs))
     iw = (ctypes.c_longlong * max(n_iw.value, 1))()
