@@ -363,16 +363,16 @@ def test_the_laws_ranges_are_checked_by_init_and_step(case):
         lib.prm = lib.default()
 
 
-def test_an_empty_theta_box_is_refused_by_init_and_step(case):
+@pytest.mark.slow
+def test_an_empty_theta_box_is_refused_by_init_and_step(tmp_path_factory):
     """A law that clamps theta_hat into [theta_L, theta_U] (slotine-li) refuses theta_L >
     theta_U in the C as the Python side does (the per-field ranges cannot say it)."""
+    case = _case("puma560-slotine-li", tmp_path_factory)
     run, lib, rep = case["run"], case["lib"], case["rep"]
     off, i = {}, 0
     for b in rep.values["param_blocks"]:
         off[b.name] = i
         i += b.size
-    if "theta_L" not in off:
-        pytest.skip(f"{case['scenario']} has no theta bounds")
     M = _measurements(run, case["result"].signals)
     try:
         lib.prm = lib.default()
