@@ -199,11 +199,10 @@ def _products_in_place(text: str, sym: str, f: ca.Function) -> str:
     writes ``d tau/d q'`` and ``d tau/d q`` into the work vector and ``H^-1`` into its
     output, and the two products go straight into the outputs — no copies of the inputs
     into work vectors, no zeroed accumulators, no negated copy of ``H^-1``, no copies of
-    the results (3.9 % of the
-    7-joint Panda's function, measured in one program against CasADi's body on the 2-core
-    AMD EPYC VM). CasADi's interface functions (``<sym>_work`` and the others) stay, and
-    its work size covers this body's; the text is left as CasADi wrote it if it does not
-    have the expected form."""
+    the results (3.9 % of the 7-joint Panda's function, measured in one program against
+    CasADi's body on the 2-core AMD EPYC VM). CasADi's interface functions (``<sym>_work``
+    and the others) stay, and its work size covers this body's; the text is left as CasADi
+    wrote it if it does not have the expected form."""
     parts = products_parts(f)
     n = f.size1_out(0)
     if parts is None or f.sz_w() < parts.sz_w() + 3 * n * n:
