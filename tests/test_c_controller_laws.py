@@ -23,7 +23,7 @@ from servogen.deploy.generator import export_controller
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
                                 reason="needs gcc and make")
 
-OK, NONFINITE, BAD_PARAMS, CLOCK, NOT_READY = 0, 2, 5, 7, 8
+OK, NONFINITE, THETA_OUT_OF_BOUNDS, BAD_PARAMS, CLOCK, NOT_READY = 0, 2, 3, 5, 7, 8
 SCENARIOS = [
     "pelican-pd-gravity",  # 2 joints, stateless, joint_sines: the fast case
     "a465-kelly-1996",     # image point reference, measures q, qd and y
@@ -364,9 +364,12 @@ def test_the_laws_ranges_are_checked_by_init_and_step(case):
 
 
 @pytest.mark.slow
-def test_an_empty_theta_box_is_refused_by_init_and_step(tmp_path_factory):
-    """A law that clamps theta_hat into [theta_L, theta_U] (slotine-li) refuses theta_L >
-    theta_U in the C as the Python side does (the per-field ranges cannot say it)."""
+def test_an_empty_theta_box_stops_the_first_step(tmp_path_factory):
+    """A law that clamps theta_hat into [theta_L, theta_U] (slotine-li) with theta_L >
+    theta_U set at run time: the Python side refuses it in one line (test_laws.py); the C
+    step's own bounds check finds the clamped theta_hat outside the box at the first step:
+    THETA_OUT_OF_BOUNDS ("stop or re-init"; its torque is the initial estimate's). No extra
+    rule in params_ok: 36 more comparisons per step, about 2 % of the PUMA 560's step."""
     case = _case("puma560-slotine-li", tmp_path_factory)
     run, lib, rep = case["run"], case["lib"], case["rep"]
     off, i = {}, 0
@@ -377,10 +380,11 @@ def test_an_empty_theta_box_is_refused_by_init_and_step(tmp_path_factory):
     try:
         lib.prm = lib.default()
         lib.params[off["theta_L"] + 2] = 1.0
-        lib.params[off["theta_U"] + 2] = 1.0        # equal: allowed
-        assert lib.init(0.0, M[0]) == OK
+        lib.params[off["theta_U"] + 2] = 1.0        # equal: a fixed value
+        assert lib.init(0.0, M[0]) == OK and lib.step(0.0, M[0]) == OK
         lib.params[off["theta_L"] + 2] = 1.5
-        assert lib.init(0.0, M[0]) == BAD_PARAMS and lib.step(0.0, M[0]) == BAD_PARAMS
+        assert lib.init(0.0, M[0]) == OK
+        assert lib.step(0.0, M[0]) == THETA_OUT_OF_BOUNDS
     finally:
         lib.prm = lib.default()
 

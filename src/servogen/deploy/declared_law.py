@@ -378,10 +378,6 @@ def declared_spec(sc: LawScenario, overrides: Mapping[str, Any], name: str | Non
     p = slay["theta_hat"].size if bounds else int(model.n_theta)
     checks = Checks()
     checks.fields(blocks, param_rules(law, blocks), where=f"law {law.name!r}'s parameter model")
-    if bounds:  # the projection clamps theta_hat into [theta_L, theta_U]: an empty box is refused
-        for i in range(lay["theta_L"].size):
-            checks.rule(f"p->theta_U[{i}] - p->theta_L[{i}]", ">=", "theta_L <= theta_U")
-        checks.md.append("- `theta_L <= theta_U` element-wise;")
     n_aux, n_x = run.n_aux, run.n_x
     ref_name = "y_d" if law.reference_kind == "image" else "q_d"
     unit = "px" if law.reference_kind == "image" else "rad or m"
