@@ -48,7 +48,7 @@ def finished(name, ins, outs):
 
 def counts(funcs, n):
     """{formulation: (n_instructions, n_nodes)} from a robot's contract functions."""
-    from servogen.codegen.derivatives import forward_dynamics_derivatives, ldl_inverse, operation_count
+    from servogen.codegen.derivatives import forward_dynamics_parts, ldl_inverse, operation_count, products
     from servogen.codegen.linalg import ldl_factor, ldl_substitute
 
     ID, FD, M = funcs["inverse_dynamics"], funcs["forward_dynamics"], funcs["inertia"]
@@ -81,7 +81,7 @@ def counts(funcs, n):
     put("FD: AD of the FD graph", finished("d", [q, qd, tau, pi],
                                           [ca.jacobian(a, q), ca.jacobian(a, qd), ca.jacobian(a, tau)]))
     put("FD: -H^-1 dID (forward mode), symmetric H^-1", finished(
-        "d", [q, qd, tau, pi], list(forward_dynamics_derivatives(H, bias, tau, forward_mode))))
+        "d", [q, qd, tau, pi], list(products(*forward_dynamics_parts(H, bias, tau, forward_mode)))))
     L, dinv = ldl_factor(H)
     acc = ldl_substitute(L, dinv, tau - bias)
     dq, dqd = forward_mode(acc)

@@ -30,7 +30,7 @@ generator writes as a loop the C compiler vectorises instead of ``n^3`` scalar s
 (the KUKA iiwa's function 5–6 % faster, the Panda's 4–9 %, on a 2-core AMD EPYC VM at
 ``-O3``; ``benchmarks/bench_native.py`` times the generated functions). The sums of each
 product are the same, in the same order, as the unrolled ones. Smaller arms keep the
-products unrolled in the one SX function (:func:`forward_dynamics_derivatives`).
+products unrolled in the one SX function (:func:`products` on the SX parts).
 
 Both are written in the base parameters; the ``pi`` forms are the same graphs at
 ``theta = base_parameters(pi)``, computed once per call (the regrouped parameters spare
@@ -42,6 +42,7 @@ the recursion more operations than the map costs). The functions go through the 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 
@@ -116,25 +117,22 @@ def forward_dynamics_parts(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
     return dqd, ldl_inverse(L, dinv), dq
 
 
-def forward_dynamics_derivatives(H: ca.SX, bias: ca.SX, tau_in: ca.SX,
-                                 id_derivatives_at: Callable[[ca.SX], tuple[ca.SX, ca.SX]]
-                                 ) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """``(d q''/d q, d q''/d q', d q''/d tau)`` of ``q'' = H^-1 (tau_in - bias)`` as one
-    SX graph (the products unrolled): :func:`forward_dynamics_parts`, then ``-H^-1 d
-    tau/d x``.
+def products(dqd: Any, Hi: Any, dq: Any) -> tuple[Any, Any, Any]:
+    """``(d q''/d q, d q''/d q', d q''/d tau) = (-H^-1 d tau/d q, -H^-1 d tau/d q', H^-1)``
+    from the outputs of :func:`forward_dynamics_parts`: on SX the products unrolled, on MX
+    dense multiplications (:func:`with_products`).
 
     Parameters
     ----------
-    H, bias, tau_in, id_derivatives_at
-        As for :func:`forward_dynamics_parts`.
+    dqd, Hi, dq : casadi.SX or casadi.MX
+        ``d tau/d q'``, ``H^-1`` and ``d tau/d q``.
 
     Returns
     -------
-    dqdd_dq, dqdd_dqd, dqdd_dtau : casadi.SX
-        ``n x n`` each; ``dqdd_dtau = H^-1``.
+    dqdd_dq, dqdd_dqd, dqdd_dtau : casadi.SX or casadi.MX
+        ``n x n`` each.
     """
-    dqd, Hi, dq = forward_dynamics_parts(H, bias, tau_in, id_derivatives_at)
-    nHi = -Hi                                                    # n(n+1)/2 negations, not 2 n^2
+    nHi = -Hi                          # once: on SX n(n+1)/2 negations (Hi is symmetric), not 2 n^2
     return nHi @ dq, nHi @ dqd, Hi
 
 
@@ -158,9 +156,7 @@ def with_products(parts: ca.Function, name: str, names_in: list[str], names_out:
         The derivatives.
     """
     x = [ca.MX.sym(parts.name_in(k), parts.sparsity_in(k)) for k in range(parts.n_in())]
-    dqd, Hi, dq = parts(*x)
-    nHi = -Hi                                                     # n^2 negations, once
-    return ca.Function(name, x, [ca.mtimes(nHi, dq), ca.mtimes(nHi, dqd), Hi], names_in, names_out)
+    return ca.Function(name, x, list(products(*parts(*x))), names_in, names_out)
 
 
 def products_parts(f: ca.Function) -> ca.Function | None:

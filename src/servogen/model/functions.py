@@ -21,8 +21,8 @@ import sympy as sp
 from servogen.codegen.derivatives import (
     PARTS,
     at_base_parameters,
-    forward_dynamics_derivatives,
     forward_dynamics_parts,
+    products,
     with_products,
 )
 from servogen.codegen.linalg import ldl_solve
@@ -99,7 +99,7 @@ SIGNATURE = {s.name: s for s in SIGNATURES}
 COMPOSED = frozenset({"forward_dynamics_derivatives", "forward_dynamics_derivatives_theta"})
 """The functions built as a scalar graph and dense products
 (:func:`servogen.codegen.derivatives.with_products`) on arms of :data:`PRODUCTS_FROM`
-joints or more: MX functions; the others are SX."""
+joints or more: MX functions; on shorter arms, and all others, SX."""
 
 PRODUCTS_FROM = 7
 """The fewest joints for which the forward-dynamics derivatives' products are dense loops:
@@ -336,25 +336,30 @@ def build_functions(model: RecursiveModel, *, cse: bool = True) -> tuple[dict[st
         # and the negations folded into the sums and products using them (codegen/negations.py)
         return fold_negations(shared_reciprocals(ca.Function(name, i, o, names_in, names_out)))
 
-    composed = COMPOSED if n >= PRODUCTS_FROM else frozenset()
+    # the forward-dynamics derivatives' products: dense (an MX function around the finished
+    # scalar part, codegen/derivatives.with_products) on long arms, else unrolled in the SX
+    dense = COMPOSED if n >= PRODUCTS_FROM else frozenset()
 
-    def contract(s, f):
-        # the forward-dynamics derivatives: their scalar part f, then the products (codegen/derivatives.py)
-        return with_products(f, s.name, list(s.inputs), list(s.outputs)) if s.name in composed else f
+    def theta_exprs(s: Signature) -> tuple[list, list]:
+        ins, outs = exprs[s.name]
+        return ins, (list(products(*outs)) if s.name in COMPOSED and s.name not in dense else outs)
 
     def outputs(s):
-        return list(PARTS) if s.name in composed else list(s.outputs)
+        return list(PARTS) if s.name in dense else list(s.outputs)
+
+    def contract(s, f):
+        return with_products(f, s.name, list(s.inputs), list(s.outputs)) if s.name in dense else f
 
     funcs: dict[str, ca.Function] = {}
     theta_forms: dict[str, ca.Function | None] = {}
     for s in signatures_for(model):
         if s.name in exprs:
-            f = theta_forms.pop(s.name, None) or finish(s.name, *exprs[s.name], list(s.inputs), outputs(s))
+            f = theta_forms.pop(s.name, None) or finish(s.name, *theta_exprs(s), list(s.inputs), outputs(s))
             funcs[s.name] = contract(s, f)
             continue
         # a derivative's pi form (issue 25): its finished theta form at theta = beta(pi)
         th = SIGNATURE[s.name + "_theta"]
-        theta_forms[th.name] = f = finish(th.name, *exprs[th.name], list(th.inputs), outputs(th))
+        theta_forms[th.name] = f = finish(th.name, *theta_exprs(th), list(th.inputs), outputs(th))
         funcs[s.name] = contract(s, finish(s.name, *at_base_parameters(f, funcs["base_parameters"]),
                                            list(s.inputs), outputs(s)))
     return funcs, {"convert": t_convert, "compose": time.perf_counter() - t0}
@@ -366,8 +371,8 @@ def _derivative_exprs(d: DerivativePrograms, q: ca.SX, qd: ca.SX, tau: ca.SX, th
     ``d`` (:class:`~servogen.derive.rnea_derivatives.DerivativePrograms`, in the base
     parameters), converted step by step; the forward dynamics' from its ``H``, bias and
     the inverse-dynamics derivatives at ``q'' = FD`` (:mod:`servogen.codegen.derivatives`):
-    on arms of :data:`PRODUCTS_FROM` joints or more only their scalar part (``PARTS``),
-    which :func:`build_functions` completes with the dense products."""
+    their scalar part (``PARTS``), which :func:`build_functions` completes with the
+    products."""
     n = q.numel()
     env = {**env, **symbol_inputs(sym.qd, qd)}
 
@@ -383,8 +388,7 @@ def _derivative_exprs(d: DerivativePrograms, q: ca.SX, qd: ca.SX, tau: ca.SX, th
     qdd = ca.SX.sym("qdd", n)
     return {"inverse_dynamics_derivatives_theta": ([q, qd, qdd, theta], list(at(qdd))),
             "forward_dynamics_derivatives_theta": ([q, qd, tau, theta],
-                                                   list((forward_dynamics_parts if n >= PRODUCTS_FROM
-                                                         else forward_dynamics_derivatives)(H, bias, tau, at)))}
+                                                   list(forward_dynamics_parts(H, bias, tau, at)))}
 
 
 def _image_exprs(q, qd, qdd, pi, x, J, Jd, H, C, D, g, Y, nth):
