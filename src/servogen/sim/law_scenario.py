@@ -276,13 +276,33 @@ class LawScenario:
         return LawScenario(copy.deepcopy(self.data), self.source)
 
 
+def fourier_file(file: str, source: str) -> Path:
+    """The path of a ``kind = "fourier"`` reference's trajectory ``file``, as given in the
+    scenario ``source`` (a file name, or ``"<dict>"``): relative to the scenario's folder.
+
+    Parameters
+    ----------
+    file : str
+        The ``[reference] file`` value.
+    source : str
+        The scenario's file.
+
+    Returns
+    -------
+    pathlib.Path
+        The trajectory file's path.
+    """
+    path = Path(file)
+    if not path.is_absolute() and source != "<dict>":
+        path = Path(source).parent / path
+    return path
+
+
 def _fourier_file(ref, source):
     """The ``[reference]`` of the trajectory file ``ref.file`` (relative to the scenario)."""
     from servogen.util.toml_input import parse_toml
 
-    path = Path(ref.file)
-    if not path.is_absolute() and source != "<dict>":
-        path = Path(source).parent / path
+    path = fourier_file(ref.file, source)
     if not path.is_file():
         raise ScenarioError(f"{source}: [reference] file = {ref.file!r}: no such file ({path}); "
                             "write one with `servogen excite ROBOT --out FILE`")

@@ -16,6 +16,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from servogen.sim.law_scenario import fourier_file
+
 if TYPE_CHECKING:
     from servogen.sweep.expand import RunPoint
     from servogen.sweep.spec import SweepSpec
@@ -51,16 +53,13 @@ def _robot_file(robot, source):
         return None
 
 
-def _reference_file(scenario: dict, source) -> Path | None:
-    """The trajectory file of a ``kind = "fourier"`` ``[reference]`` (relative to the base
-    scenario, as the run reads it), or None."""
+def _reference_file(scenario: dict, source: str) -> Path | None:
+    """The trajectory file of a ``kind = "fourier"`` ``[reference]``, found as the run finds
+    it (:func:`servogen.sim.law_scenario.fourier_file`), or None."""
     ref = scenario.get("reference")
     if not (isinstance(ref, dict) and ref.get("kind") == "fourier" and ref.get("file")):
         return None
-    p = Path(str(ref["file"]))
-    if not p.is_absolute() and source and not str(source).startswith("<"):
-        p = Path(source).resolve().parent / p
-    return p
+    return fourier_file(str(ref["file"]), str(source)).resolve()
 
 
 def experiment(spec: SweepSpec, points: list[RunPoint]) -> dict[str, Any]:
