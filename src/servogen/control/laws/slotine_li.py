@@ -101,19 +101,18 @@ def param_layout(model: Model, params: Params, reference: JointSines | FourierSe
     th0 = theta_hat_start(model, params)
     L = -_UNBOUNDED if params.theta_L is None else params.theta_L
     U = _UNBOUNDED if params.theta_U is None else params.theta_U
-    lo, hi = joint.per_joint(L, p, "theta_L"), joint.per_joint(U, p, "theta_U")
-    bad = [i for i in range(p) if not lo[i] <= hi[i]]
-    if bad:
-        i = bad[0]
-        raise GainsError(f"theta_L[{i}] = {lo[i]:g} is above theta_U[{i}] = {hi[i]:g} ({model.theta_names[i]}): "
-                         "give lower bounds at or below the upper ones")
+    lo = joint.gain_block("theta_L", L, p, "lower bound of theta_hat")
+    hi = joint.gain_block("theta_U", U, p, "upper bound of theta_hat")
+    bad = next((i for i, (a, b) in enumerate(zip(lo.value, hi.value)) if not a <= b), None)
+    if bad is not None:
+        raise GainsError(f"theta_L[{bad}] = {lo.value[bad]:g} is above theta_U[{bad}] = {hi.value[bad]:g} "
+                         f"({model.theta_names[bad]}): give lower bounds at or below the upper ones")
     return Layout((Block("T", (), "sample time (s)", (params.T,)),
                    joint.gain_block("Lambda", params.Lambda, n, "sliding-surface gain (1/s)"),
                    joint.gain_block("K_D", params.K_D, n, "feedback on s"),
                    joint.gain_block("Gamma", params.Gamma, p, "adaptation gain, diagonal"),
                    Block("theta_hat0", (p,), "theta_hat at the first sample", tuple(th0)),
-                   joint.gain_block("theta_L", L, p, "lower bound of theta_hat"),
-                   joint.gain_block("theta_U", U, p, "upper bound of theta_hat"),
+                   lo, hi,
                    *joint.reference_blocks(reference, n)))
 
 
