@@ -40,6 +40,7 @@ from servogen.deploy.paper_law import (  # noqa: F401  (re-exported: the paper l
 )
 from servogen.deploy.spec import ExportSpec, law_pieces, plant_fields  # noqa: F401
 from servogen.errors import OutputError
+from servogen.util.atomic import write_text
 
 if TYPE_CHECKING:
     from servogen.sim.law_scenario import LawScenario
@@ -273,7 +274,7 @@ def export_controller(scenario: str | Path | dict[str, Any] | Scenario | LawScen
     files = []
     for tpl, fname in TEMPLATE_FILES.items():
         dst = out / fname.format(name=spec.name)
-        dst.write_text(render(tpl, values))
+        write_text(dst, render(tpl, values))
         files.append(dst)
     return ExportReport(out, spec.name, files, values["p"], values["n"], values,
                         notes=list(spec.notes))
@@ -331,4 +332,4 @@ def write_measured(report: ExportReport, text: str) -> None:
         The section's text (:func:`servogen.deploy.build.measured_text`).
     """
     values = dict(report.values, measured=text.strip())
-    (report.out / "README.md").write_text(render("README.md.in", values))
+    write_text(report.out / "README.md", render("README.md.in", values))

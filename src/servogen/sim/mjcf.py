@@ -35,6 +35,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from servogen.util.atomic import write_text
+
 if TYPE_CHECKING:
     from servogen.robots.chain import Chain
     from servogen.robots.description import PlanarArm, SpatialArm
@@ -650,8 +652,7 @@ def write_mjcf(path: str | Path, robot: Robot, pi: ArrayLike | None = None, **kw
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(to_mjcf(robot, pi, **kw))
-    return path
+    return write_text(path, to_mjcf(robot, pi, **kw))       # atomic, as every file servogen writes
 
 
 def mass_matrix(m: Any, d: Any) -> NDArray[np.float64]:

@@ -38,6 +38,7 @@ from servogen.sim.mjcf import (
     is_planar,
     physical_vector,
 )
+from servogen.util.atomic import write_text
 
 if TYPE_CHECKING:
     from servogen.model.loader import Model
@@ -197,8 +198,7 @@ class MujocoPlant:
         """
         out = Path(path)
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(self.xml)
-        return out
+        return write_text(out, self.xml)
 
     # ------------------------------------------------------------------ measurement
     def image(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
