@@ -193,6 +193,10 @@ static inline void servogen_neg_mtimes_{n}(const casadi_real* restrict x, const 
 """
 
 
+_CASADI_ZEROS = re.compile(r"static const casadi_real casadi_zeros\[\d+\] = \n  \{0\.\};\n")
+"""CasADi's zeros for a missing input of its MX code."""
+
+
 def _products_in_place(text: str, sym: str, f: ca.Function) -> str:
     """The C of ``f``, a function of :func:`servogen.codegen.derivatives.with_products`
     (C symbol ``sym``), written by servogen instead of CasADi's MX code: the scalar part
@@ -218,10 +222,8 @@ def _products_in_place(text: str, sym: str, f: ca.Function) -> str:
         return text
     body = _PRODUCTS_BODY.format(parts_c=calls[0], sz_w=parts.sz_w(), nn=n * n, n=n)
     text = text[:open_] + body + text[end + 3:]
-    # CasADi's zeros for a missing input, now read by no function: not defined (-Wextra)
-    zeros = re.compile(r"static const casadi_real casadi_zeros\[\d+\] = \n  \{0\.\};\n")
-    if len(re.findall(r"\bcasadi_zeros\b", text)) == 2:
-        text = zeros.sub("", text)
+    if len(re.findall(r"\bcasadi_zeros\b", text)) == 2:   # its #define and definition: read by no function
+        text = _CASADI_ZEROS.sub("", text)                   # (-Wextra: an unused static)
     kernel = _NEG_PRODUCT_KERNEL.format(n=n)
     if kernel not in text:
         first = text.rfind("\n/*", 0, text.find("static int casadi_f")) + 1
